@@ -1,0 +1,18 @@
+"""Body models: the open default skeleton and the SMPL family (user-supplied model files)."""
+from .base import BodyModel, BodyOutput, forward_kinematics
+from .skeleton import SkeletonBody
+
+__all__ = ["BodyModel", "BodyOutput", "SkeletonBody", "forward_kinematics", "make_body"]
+
+
+def make_body(kind: str = "skeleton", family: str = "smpl", model_path=None, **kw) -> BodyModel:
+    """Build a body by name: ``"skeleton"`` (default, open) or ``"smpl"``/``"smplh"``/``"smplx"`` from ``model_path``."""
+    if kind == "skeleton":
+        return SkeletonBody(family=family, **kw)
+    if kind in ("smpl", "smplh", "smplx"):
+        if model_path is None:
+            raise ValueError(f"body {kind!r} needs a model file (--body-model PATH); SMPL files are licence-gated and not shipped")
+        from .smpl import SMPLBody
+
+        return SMPLBody(model_path, family=kind, **kw)
+    raise ValueError(f"unknown body {kind!r}; expected skeleton, smpl, smplh or smplx")

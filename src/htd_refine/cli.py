@@ -1,0 +1,85 @@
+"""``htd-refine``: the command line.
+
+Each command lives in ``htd_refine.commands.<module>`` with ``add_arguments(parser)`` and
+``run(args) -> int``. Command modules keep heavy imports (torch) inside ``run`` so that
+``htd-refine --help`` answers at once.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from . import __version__
+
+#: (command, module, one-line help), in the order of the pipeline.
+COMMANDS: tuple[tuple[str, str, str], ...] = (
+    ("demo", "demo", "run the whole method on a built-in example (no licensed files needed)"),
+    ("refine", "refine", "refine an HMR result (GVHMR, TRAM, WHAM, Human3R or npz) with HTD-Refine"),
+    ("inspect", "inspect", "print what a file holds: frames, fps, people, fields and conventions"),
+    ("export", "export", "write a motion as BVH, AMASS-style npz or GVHMR-style results"),
+    ("eval", "eval", "compute Jitter, FS, MPJVE, MPJAE, WA/W-MPJPE, RTE, PA-MPJPE against ground truth"),
+    ("bench", "bench", "benchmark init, filters and HTD-Refine on motion capture with simulated HMR errors"),
+    ("train-pva", "train_pva", "train PVA-Net (keypoint encoder) on motion capture"),
+    ("predict-pva", "predict_pva", "predict 2D keypoints, velocities and accelerations with PVA-Net"),
+    ("eval-pva", "eval_pva", "evaluate PVA-Net cues (PCE, PCK, 2D ACCEL) on validation clips"),
+)
+
+
+class _Unavailable:
+    """Stand-in for a command whose module failed to import, so ``--help`` still works."""
+
+    def __init__(self, name: str, err: Exception):
+        self.name, self.err = name, err
+
+    def add_arguments(self, parser):
+        parser.add_argument("rest", nargs=argparse.REMAINDER)
+
+    def run(self, args) -> int:
+        print(f"htd-refine {self.name}: not available in this install ({self.err})", file=sys.stderr)
+        return 2
+
+
+def _load(module: str, name: str):
+    try:
+        return importlib.import_module(f"htd_refine.commands.{module}")
+    except ImportError as e:
+        return _Unavailable(name, e)
+
+
+def build_parser() -> tuple[argparse.ArgumentParser, dict]:
+    parser = argparse.ArgumentParser(
+        prog="htd-refine",
+        description="HTD-Refine: make monocular human motion recovery look and measure like real motion.",
+    )
+    parser.add_argument("--version", action="version", version=f"htd-refine {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    handlers = {}
+    for name, module, help_ in COMMANDS:
+        mod = _load(module, name)
+        p = sub.add_parser(name, help=help_, description=help_)
+        mod.add_arguments(p)
+        handlers[name] = mod
+    return parser, handlers
+
+
+def main(argv=None) -> int:
+    parser, handlers = build_parser()
+    args = parser.parse_args(argv)
+    if not args.command:
+        parser.print_help()
+        return 0
+    from .io.npz import InputError
+
+    try:
+        return int(handlers[args.command].run(args) or 0)
+    except InputError as e:
+        print(f"htd-refine {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,189 @@
+"""``htd-refine eval``: score a predicted motion (.npz) against ground truth (.npz).
+
+Each file holds ``joints_world`` (T, J, 3) metres, world frame y-up;
+optionally ``feet_world`` (T, 4, 3), ``R_w2c`` (T, 3, 3) with ``t_w2c``
+(T, 3), and a scalar ``fps``. Prints the paper's table columns and can write
+them as JSON (keys :data:`htd_refine.metrics.METRIC_KEYS`, NaN as null).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from htd_refine.metrics import METRIC_KEYS, METRIC_UNITS, evaluate_motion
+
+DEFAULT_FPS = 30.0
+COLUMN_TITLES = {
+    "jitter": "Jitter",
+    "fs": "FS",
+    "mpjve": "MPJVE",
+    "mpjae": "MPJAE",
+    "wa_mpjpe": "WA-MPJPE",
+    "w_mpjpe": "W-MPJPE",
+    "rte": "RTE",
+    "pa_mpjpe": "PA-MPJPE",
+}
+# Trailing shape each field must have; T is checked separately.
+FIELD_SHAPES = {"joints_world": (None, 3), "feet_world": (4, 3), "R_w2c": (3, 3), "t_w2c": (3,)}
+
+
+class EvalInputError(Exception):
+    """A user-facing input problem; the message names the file and field."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the ``eval`` options on ``parser``."""
+    parser.add_argument("--pred", required=True, type=Path, help="predicted motion .npz")
+    parser.add_argument("--gt", required=True, type=Path, help="ground-truth motion .npz")
+    parser.add_argument(
+        "--fps", type=float, default=None,
+        help=f"frame rate; default: the 'fps' stored in the files, else {DEFAULT_FPS:g}",
+    )
+    parser.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the metrics to this JSON file")
+
+
+def _load(path: Path, label: str) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            raw = {k: data[k] for k in data.files}
+    except FileNotFoundError:
+        raise EvalInputError(f"{label} file {path}: not found") from None
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise EvalInputError(f"{label} file {path}: cannot read as .npz ({exc})") from None
+
+    if "joints_world" not in raw:
+        raise EvalInputError(f"{label} file {path}: missing required field 'joints_world' (T, J, 3)")
+    if ("R_w2c" in raw) != ("t_w2c" in raw):
+        have, lack = ("R_w2c", "t_w2c") if "R_w2c" in raw else ("t_w2c", "R_w2c")
+        raise EvalInputError(f"{label} file {path}: has '{have}' but missing field '{lack}'")
+
+    out: dict[str, np.ndarray] = {}
+    T = None
+    for name, trailing in FIELD_SHAPES.items():
+        if name not in raw:
+            continue
+        arr = raw[name]
+        if not np.issubdtype(arr.dtype, np.number):
+            raise EvalInputError(f"{label} file {path}: field '{name}' is not numeric (dtype {arr.dtype})")
+        ok = arr.ndim == 1 + len(trailing) and all(w is None or w == s for w, s in zip(trailing, arr.shape[1:]))
+        if not ok:
+            want = "(T, " + ", ".join("J" if w is None else str(w) for w in trailing) + ")"
+            raise EvalInputError(f"{label} file {path}: field '{name}' has shape {arr.shape}, expected {want}")
+        arr = arr.astype(np.float64)
+        if not np.all(np.isfinite(arr)):
+            raise EvalInputError(f"{label} file {path}: field '{name}' contains NaN or Inf")
+        if T is None:
+            T = arr.shape[0]
+        elif arr.shape[0] != T:
+            raise EvalInputError(
+                f"{label} file {path}: field '{name}' has {arr.shape[0]} frames but 'joints_world' has {T}"
+            )
+        out[name] = arr
+    if T < 4:
+        raise EvalInputError(f"{label} file {path}: 'joints_world' has {T} frames, need at least 4")
+
+    if "fps" in raw:
+        fps = np.asarray(raw["fps"])
+        if fps.size != 1 or not np.issubdtype(fps.dtype, np.number) or not float(fps.ravel()[0]) > 0:
+            raise EvalInputError(f"{label} file {path}: field 'fps' must be one positive number, got {fps!r}")
+        out["fps"] = np.float64(fps.ravel()[0])
+    return out
+
+
+def _resolve_fps(cli_fps: float | None, pred: dict, gt: dict, args) -> float:
+    if cli_fps is not None:
+        if not cli_fps > 0:
+            raise EvalInputError(f"--fps must be positive, got {cli_fps}")
+        return float(cli_fps)
+    stored = {label: float(d["fps"]) for label, d in (("pred", pred), ("gt", gt)) if "fps" in d}
+    if len(stored) == 2 and not math.isclose(stored["pred"], stored["gt"], rel_tol=1e-6):
+        raise EvalInputError(
+            f"fps differs: {args.pred} has {stored['pred']:g}, {args.gt} has {stored['gt']:g}; pass --fps"
+        )
+    return next(iter(stored.values()), DEFAULT_FPS)
+
+
+def _check_pair(pred: dict, gt: dict, args) -> None:
+    pj, gj = pred["joints_world"], gt["joints_world"]
+    if pj.shape[0] != gj.shape[0]:
+        raise EvalInputError(
+            f"length mismatch: {args.pred} has {pj.shape[0]} frames, {args.gt} has {gj.shape[0]}"
+        )
+    if pj.shape[1] != gj.shape[1]:
+        raise EvalInputError(
+            f"joint count mismatch: {args.pred} has {pj.shape[1]} joints, {args.gt} has {gj.shape[1]}"
+        )
+    if pj.shape[1] < 3:
+        raise EvalInputError(f"'joints_world' needs at least 3 joints (root and two hips), got {pj.shape[1]}")
+
+
+def format_table(metrics: dict[str, float]) -> str:
+    """Two-line text table of the paper's columns, with units in the header."""
+    heads = [f"{COLUMN_TITLES[k]} [{METRIC_UNITS[k]}]" for k in METRIC_KEYS]
+    cells = ["nan" if math.isnan(metrics[k]) else f"{metrics[k]:.2f}" for k in METRIC_KEYS]
+    widths = [max(len(h), len(c)) for h, c in zip(heads, cells)]
+    return "\n".join(
+        "  ".join(s.rjust(w) for s, w in zip(row, widths)) for row in (heads, cells)
+    )
+
+
+def write_json_atomic(path: Path, metrics: dict[str, float]) -> None:
+    """Write ``metrics`` (NaN as null) via a temp file in the same directory and ``os.replace``."""
+    payload = {k: (None if math.isnan(metrics[k]) else metrics[k]) for k in METRIC_KEYS}
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            json.dump(payload, f, indent=2, allow_nan=False)
+            f.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the evaluation; returns 0, or 2 on an input error (message on stderr)."""
+    try:
+        pred = _load(args.pred, "pred")
+        gt = _load(args.gt, "gt")
+        _check_pair(pred, gt, args)
+        fps = _resolve_fps(args.fps, pred, gt, args)
+    except EvalInputError as exc:
+        print(f"htd-refine eval: error: {exc}", file=sys.stderr)
+        return 2
+
+    result = evaluate_motion(pred, gt, fps=fps)
+    print(format_table(result.metrics))
+    for note in result.notes:
+        print(f"note: {note}", file=sys.stderr)
+
+    if args.json is not None:
+        try:
+            write_json_atomic(args.json, result.metrics)
+        except OSError as exc:
+            print(f"htd-refine eval: error: cannot write {args.json}: {exc}", file=sys.stderr)
+            return 2
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry point (the package CLI registers :func:`add_arguments`/:func:`run`)."""
+    parser = argparse.ArgumentParser(prog="htd-refine eval", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,132 @@
+"""The project's generic npz format for a :class:`~htd_refine.sequence.MotionSequence`.
+
+Fields (see :mod:`htd_refine.conventions` for frames and units):
+
+==================  ===========  ==========================================================
+field               shape        meaning
+==================  ===========  ==========================================================
+global_orient       (T,3)        world root orientation, axis-angle (rad)
+body_pose           (T,63|69)    local joint rotations, axis-angle (rad)
+transl              (T,3)        world translation of the model origin (m)
+betas               (S,)         optional shape coefficients of ``family``
+family              str          smpl | smplh | smplx (whose ``transl`` convention)
+R_w2c, t_w2c        (T,3,3),(T,3) world-to-camera extrinsics (m); optional: static camera
+K                   (T,3,3)|(3,3) intrinsics (px); optional with image_size
+fps                 scalar       frames per second (default 30 with a warning)
+image_size          (2,)         width, height (px)
+kp2d, kp2d_conf     (T,17,2),(T,17) optional COCO-17 keypoints (px) and confidences
+==================  ===========  ==========================================================
+
+Outputs of ``refine`` add ``joints_world (T,J,3)``, ``coco17_world (T,17,3)``,
+``feet_world (T,4,3)`` in metres.
+"""
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Union
+
+import numpy as np
+
+from ..conventions import DEFAULT_FPS
+from ..sequence import MotionSequence
+from .atomic import save_npz
+
+REQUIRED = ("global_orient", "body_pose", "transl")
+
+
+class InputError(ValueError):
+    """A bad input file: the message names the file and the field."""
+
+
+def _field(data, path, name, ndim=None, last=None):
+    if name not in data:
+        raise InputError(f"{path}: missing field {name!r}")
+    arr = np.asarray(data[name])
+    if ndim is not None and arr.ndim != ndim:
+        raise InputError(f"{path}: field {name!r} must have {ndim} dimensions, got shape {arr.shape}")
+    if last is not None and arr.shape[-1] not in last:
+        raise InputError(f"{path}: field {name!r} must end in {last}, got shape {arr.shape}")
+    if arr.dtype.kind in "fc" and not np.isfinite(arr).all():
+        bad = np.argwhere(~np.isfinite(arr.reshape(arr.shape[0], -1)).all(-1)).ravel() if arr.ndim else []
+        raise InputError(f"{path}: field {name!r} has NaN/Inf (frames {list(bad[:10])})")
+    return arr
+
+
+def default_camera(T: int, image_size=(1920, 1080)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A static identity camera with a phone-like focal length (image diagonal)."""
+    w, h = image_size
+    f = float(np.hypot(w, h))
+    K = np.array([[f, 0, w / 2], [0, f, h / 2], [0, 0, 1]], np.float32)
+    return np.tile(np.eye(3, dtype=np.float32), (T, 1, 1)), np.zeros((T, 3), np.float32), np.tile(K, (T, 1, 1))
+
+
+def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
+    """Read and validate a generic npz input (errors name the file and field)."""
+    path = Path(path)
+    try:
+        data = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except Exception as e:  # truncated or not an npz
+        raise InputError(f"{path}: not a readable npz file ({e.__class__.__name__}: {e})") from None
+    with data:
+        go = _field(data, path, "global_orient", 2, (3,))
+        T = go.shape[0]
+        if T < 4:
+            raise InputError(f"{path}: field 'global_orient' has {T} frames; at least 4 are needed")
+        bp = _field(data, path, "body_pose", 2, (63, 69))
+        tr = _field(data, path, "transl", 2, (3,))
+        for name, arr in (("body_pose", bp), ("transl", tr)):
+            if arr.shape[0] != T:
+                raise InputError(f"{path}: field {name!r} has {arr.shape[0]} frames, 'global_orient' has {T}")
+        fps = float(data["fps"]) if "fps" in data else None
+        if fps is None:
+            warnings.warn(f"{path}: no 'fps' field, assuming {DEFAULT_FPS}")
+            fps = DEFAULT_FPS
+        image_size = tuple(int(v) for v in data["image_size"]) if "image_size" in data else None
+        if "R_w2c" in data:
+            R = _field(data, path, "R_w2c", 3)
+            t = _field(data, path, "t_w2c", 2)
+            K = _field(data, path, "K")
+            if R.shape[0] != T or t.shape[0] != T:
+                raise InputError(f"{path}: camera fields 'R_w2c'/'t_w2c' have {R.shape[0]}/{t.shape[0]} frames, expected {T}")
+        else:
+            warnings.warn(f"{path}: no camera ('R_w2c', 't_w2c'); using a static identity camera")
+            R, t, K = default_camera(T, image_size or (1920, 1080))
+            if "K" in data:
+                K = _field(data, path, "K")
+        kp2d = _field(data, path, "kp2d", 3) if "kp2d" in data else None
+        conf = _field(data, path, "kp2d_conf", 2) if "kp2d_conf" in data else None
+        family = str(data["family"]) if "family" in data else "smpl"
+        betas = _field(data, path, "betas").reshape(-1) if "betas" in data else None
+        if betas is not None and np.asarray(data["betas"]).ndim == 2:
+            betas = np.asarray(data["betas"]).mean(0)
+        try:
+            return MotionSequence(
+                global_orient=go, body_pose=bp, transl=tr, R_w2c=R, t_w2c=t, K=K, fps=fps, family=family,
+                betas=betas, image_size=image_size, kp2d=kp2d, kp2d_conf=conf,
+                meta={"source": str(path), "format": "npz"},
+            )
+        except ValueError as e:
+            raise InputError(str(e)) from None
+
+
+def sequence_arrays(seq: MotionSequence) -> dict:
+    """The npz fields of a sequence (no derived joints)."""
+    out = dict(
+        global_orient=seq.global_orient, body_pose=seq.body_pose, transl=seq.transl,
+        R_w2c=seq.R_w2c, t_w2c=seq.t_w2c, K=seq.K, fps=np.float64(seq.fps), family=np.str_(seq.family),
+    )
+    if seq.betas is not None:
+        out["betas"] = seq.betas
+    if seq.image_size is not None:
+        out["image_size"] = np.asarray(seq.image_size, np.int64)
+    if seq.kp2d is not None:
+        out["kp2d"], out["kp2d_conf"] = seq.kp2d, seq.kp2d_conf
+    return out
+
+
+def save_sequence_npz(path: Union[str, Path], seq: MotionSequence, **extra) -> Path:
+    """Write a sequence (plus extra arrays such as ``joints_world``) atomically."""
+    return save_npz(path, **sequence_arrays(seq), **extra)
