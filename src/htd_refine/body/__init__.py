@@ -16,3 +16,13 @@ def make_body(kind: str = "skeleton", family: str = "smpl", model_path=None, **k
 
         return SMPLBody(model_path, family=kind, **kw)
     raise ValueError(f"unknown body {kind!r}; expected skeleton, smpl, smplh or smplx")
+
+
+def pose_sequence(body: BodyModel, seq, device=None) -> BodyOutput:
+    """Forward kinematics of a :class:`~htd_refine.sequence.MotionSequence`'s world parameters (no grad)."""
+    import torch
+
+    d = seq.torch(device=device or body.device, dtype=body.dtype)
+    betas = d["betas"] if body.num_betas and d["betas"] is not None and d["betas"].shape[-1] <= body.num_betas else None
+    with torch.no_grad():
+        return body(d["global_orient"], d["body_pose"], d["transl"], betas)

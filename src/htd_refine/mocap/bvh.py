@@ -234,10 +234,11 @@ def load_bvh(path: str | os.PathLike, *, skeleton: str | None = None,
     ``skeleton`` overrides the tag detected from the path/joint names;
     ``unit_scale`` overrides the table/auto unit choice.  End Sites are
     dropped unless ``include_end_sites`` (then named ``<parent>_end``).
-    With ``drop_static_root`` a root that never moves (all channels zero and
-    zero offset, like Bandai's dummy ``joint_Root``) is removed so its only
-    child (``Hips``) becomes the root; its transform is the identity, so no
-    other joint changes.
+    With ``drop_static_root`` a dummy root is removed so its only child
+    becomes the root: Bandai's ``joint_Root`` (mostly static, but a few clips
+    such as dash_normal_001 translate it) or any root whose channels and
+    offset are all zero.  Its transform is folded into the child's local
+    rotation/translation, so global positions do not change.
     """
     path = str(path)
     skel, values, frame_time = parse_bvh(path)
@@ -253,9 +254,13 @@ def load_bvh(path: str | os.PathLike, *, skeleton: str | None = None,
     else:
         how = "given"
     keep = [k for k in range(len(skel.names)) if include_end_sites or not skel.is_end_site[k]]
-    dropped_root = drop_static_root and _is_static_identity_root(skel, values)
+    dropped_root = drop_static_root and _is_dummy_root(skel, values, tag)
     if dropped_root:
         keep = keep[1:]
+        # fold the dummy's transform into its child, which becomes the root
+        child = skel.parents.index(0)
+        rot[:, child] = g_rot[:, child]
+        trans[:, child] = g_pos[:, child]
     remap = {old: new for new, old in enumerate(keep)}
     parents = np.array([remap.get(skel.parents[k], -1) for k in keep])
     offsets = np.asarray(skel.offsets)[keep] * unit_scale
@@ -276,11 +281,14 @@ def load_bvh(path: str | os.PathLike, *, skeleton: str | None = None,
     )
 
 
-def _is_static_identity_root(skel: BvhSkeleton, values: np.ndarray) -> bool:
+def _is_dummy_root(skel: BvhSkeleton, values: np.ndarray, tag: str) -> bool:
     n_root_children = sum(1 for p in skel.parents if p == 0)
     n = len(skel.channels[0])
-    return (n_root_children == 1 and len(skel.names) > 1
-            and not np.any(np.abs(skel.offsets[0]) > 1e-9)
+    if n_root_children != 1 or len(skel.names) < 2:
+        return False
+    if tag == "bandai" and skel.names[0] == "joint_Root":
+        return True
+    return (not np.any(np.abs(skel.offsets[0]) > 1e-9)
             and (n == 0 or not np.any(np.abs(values[:, :n]) > 1e-9)))
 
 

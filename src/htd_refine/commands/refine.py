@@ -1,0 +1,121 @@
+"""``htd-refine refine INPUT -o OUT.npz``: the main job."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+FORMATS = ("auto", "gvhmr", "tram", "wham", "human3r", "npz")
+
+
+def add_body_arguments(p) -> None:
+    p.add_argument("--body", default="skeleton", choices=("skeleton", "smpl", "smplh", "smplx"),
+                   help="body model: the open skeleton (default) or an SMPL-family model file given with --body-model")
+    p.add_argument("--body-model", metavar="PATH", help="SMPL/SMPL-H/SMPL-X model file (.npz or .pkl)")
+    p.add_argument("--coco-regressor", metavar="PATH", help="(17,V) COCO-17 joint regressor for SMPL bodies")
+
+
+def add_input_arguments(p) -> None:
+    p.add_argument("input", help="HMR output (GVHMR hmr4d_results.pt, TRAM folder, WHAM pkl, Human3R folder) or npz")
+    p.add_argument("--format", default="auto", choices=FORMATS, help="input format (default: detect)")
+    p.add_argument("--track", type=int, default=None, help="person/track id (default: the longest track)")
+
+
+def add_arguments(p) -> None:
+    add_input_arguments(p)
+    p.add_argument("-o", "--out", required=True, help="output npz (refined parameters + world joints)")
+    p.add_argument("--cues", default="auto",
+                   help="auto (PVA-Net on the input's 2D keypoints, else the keypoints alone), pva, none, or a cues npz")
+    p.add_argument("--pva-model", metavar="PATH", help="PVA-Net checkpoint (default: the shipped model)")
+    p.add_argument("--iters", type=int, default=1500, help="Adam iterations (paper: 1500)")
+    p.add_argument("--no-postproc", action="store_true", help="skip the contact post-processing and IK")
+    p.add_argument("--wo-vel", action="store_true", help="ablation: drop the velocity term E_V")
+    p.add_argument("--wo-acc", action="store_true", help="ablation: drop the acceleration term E_A")
+    p.add_argument("--wo-vel-acc", action="store_true", help="ablation: drop E_V and E_A (2D keypoints only)")
+    p.add_argument("--no-scale-calibration", action="store_true", help="skip the camera scale calibration")
+    p.add_argument("--report", metavar="JSON", help="write energies, history, timings")
+    p.add_argument("--device", default="cpu", help="torch device (cpu, cuda, cuda:1, ...)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_body_arguments(p)
+
+
+def read_any(path: str, fmt: str = "auto", track=None):
+    """Read any supported input into a MotionSequence."""
+    from ..io.npz import InputError, load_sequence_npz
+
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"{p}: no such file or folder")
+    if fmt == "npz" or (fmt == "auto" and p.suffix == ".npz"):
+        return load_sequence_npz(p)
+    from ..io.readers import read_input
+
+    return read_input(p, format=fmt, track=track)
+
+
+def make_body_from_args(args, family: str):
+    from ..body import make_body
+
+    kw = {}
+    if args.body != "skeleton" and args.coco_regressor:
+        kw["coco_regressor"] = args.coco_regressor
+    body = make_body(args.body, family=family if args.body == "skeleton" else args.body, model_path=args.body_model, **kw)
+    return body.to(args.device)
+
+
+def resolve_cues(spec: str, seq, args, body=None):
+    """Cues for a sequence from ``--cues``: auto | pva | none | path of a cues npz."""
+    from ..cues.cues import Cues, cues_from_sequence, load_cues_npz
+
+    if spec == "none":
+        return Cues(fps=seq.fps), "none"
+    if spec in ("auto", "pva"):
+        if seq.kp2d is not None:
+            try:
+                from ..cues.predict import predict_cues
+
+                return predict_cues(seq, model_path=getattr(args, "pva_model", None), device=args.device), "pva"
+            except (ImportError, FileNotFoundError) as e:
+                if spec == "pva":
+                    raise
+                print(f"note: PVA-Net unavailable ({e}); using the input's 2D keypoints without vel/acc", file=sys.stderr)
+            return cues_from_sequence(seq), "kp2d"
+        if spec == "pva":
+            from ..io.npz import InputError
+
+            raise InputError(f"{seq.meta.get('source', 'input')}: --cues pva needs 2D keypoints in the input (field 'kp2d')")
+        print("note: the input has no 2D keypoints and no cues were given; refining with smoothness terms only", file=sys.stderr)
+        return Cues(fps=seq.fps), "none"
+    return load_cues_npz(spec), "file"
+
+
+def run(args) -> int:
+    import torch
+
+    from ..body import pose_sequence
+    from ..io.atomic import save_json
+    from ..io.npz import save_sequence_npz
+    from ..optim import RefineConfig, refine
+
+    seq = read_any(args.input, args.format, args.track)
+    body = make_body_from_args(args, seq.family)
+    cues, cue_kind = resolve_cues(args.cues, seq, args, body)
+    cfg = RefineConfig(
+        iters=args.iters,
+        postproc=not args.no_postproc,
+        use_vel=not (args.wo_vel or args.wo_vel_acc),
+        use_acc=not (args.wo_acc or args.wo_vel_acc),
+        scale_calibration=not args.no_scale_calibration,
+        device=torch.device(args.device),
+        progress=not args.quiet,
+    )
+    result = refine(seq, body, cues, cfg)
+    out = pose_sequence(body, result.sequence)
+    save_sequence_npz(args.out, result.sequence, joints_world=out.joints.cpu().numpy(),
+                      coco17_world=out.coco17.cpu().numpy(), feet_world=out.feet.cpu().numpy())
+    print(f"wrote {args.out} ({seq.num_frames} frames, cues: {cue_kind}, {result.wall_time_s:.1f} s)")
+    if args.report:
+        rep = result.report()
+        rep.update(input=str(args.input), cues=cue_kind, body=args.body)
+        save_json(args.report, rep)
+        print(f"wrote {args.report}")
+    return 0

@@ -1,0 +1,301 @@
+"""Checks and repairs shared by the HMR readers (``htd_refine.io.readers``).
+
+Every failure raises :class:`~htd_refine.io.npz.InputError` with the file and the field in
+the message. Repairs that change the data (gap filling, unit rescaling, a missing camera)
+emit a :class:`UserWarning` and append a line to the notes list the caller keeps for
+``meta['notes']``.
+
+Also here, as small NumPy functions: the closed-form camera/root algebra that readers need
+(:func:`extrinsics_from_roots`, :func:`incam_to_world`, :func:`world_to_incam`), a safe
+``torch.load`` wrapper and an MP4 header reader for the image size. Rotations are
+axis-angle (rad) in parameters; all maths in float64.
+"""
+from __future__ import annotations
+
+import struct
+import warnings
+from pathlib import Path
+from typing import Optional, Sequence, Union
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from .npz import InputError
+
+#: gaps of at most this many missing frames are filled by interpolation
+MAX_FILL_GAP = 5
+
+
+# ---------------------------------------------------------------------------------------
+# Array checks
+# ---------------------------------------------------------------------------------------
+def as_array(value, path, name: str, shape: Sequence[Optional[int]] = None, dtype=np.float64) -> np.ndarray:
+    """``value`` as an array of ``shape`` (``None`` = any size), finite; else :class:`InputError`.
+
+    Accepts NumPy arrays, torch tensors and nested lists.
+    """
+    if value is None:
+        raise InputError(f"{path}: missing field {name!r}")
+    if hasattr(value, "detach"):  # torch tensor, without importing torch here
+        value = value.detach().cpu().numpy()
+    try:
+        arr = np.asarray(value, dtype=dtype)
+    except (TypeError, ValueError) as e:
+        raise InputError(f"{path}: field {name!r} is not numeric ({e})") from None
+    if shape is not None:
+        ok = arr.ndim == len(shape) and all(s is None or s == a for s, a in zip(shape, arr.shape))
+        if not ok:
+            want = "(" + ",".join("N" if s is None else str(s) for s in shape) + ")"
+            raise InputError(f"{path}: field {name!r} has shape {arr.shape}, expected {want}")
+    check_finite(arr, path, name)
+    return arr
+
+
+def check_finite(arr: np.ndarray, path, name: str) -> None:
+    if arr.dtype.kind in "fc" and not np.isfinite(arr).all():
+        rows = arr.reshape(arr.shape[0], -1) if arr.ndim > 1 else arr.reshape(-1, 1)
+        bad = np.flatnonzero(~np.isfinite(rows).all(-1))
+        raise InputError(f"{path}: field {name!r} has NaN/Inf at indices {bad[:10].tolist()}"
+                         + (" ..." if bad.size > 10 else ""))
+
+
+def check_lengths(path, **arrays) -> int:
+    """All arrays share their first dimension; returns it. Names the mismatching fields."""
+    lengths = {k: int(np.shape(v)[0]) for k, v in arrays.items() if v is not None}
+    if len(set(lengths.values())) > 1:
+        desc = ", ".join(f"{k!r}: {n}" for k, n in lengths.items())
+        raise InputError(f"{path}: fields have different numbers of frames ({desc})")
+    n = next(iter(lengths.values()), 0)
+    if n == 0:
+        raise InputError(f"{path}: empty track (fields {sorted(lengths)} have 0 frames)")
+    return n
+
+
+def warn_note(notes: list, message: str) -> None:
+    warnings.warn(message, stacklevel=3)
+    notes.append(message)
+
+
+# ---------------------------------------------------------------------------------------
+# Frame indices: gaps
+# ---------------------------------------------------------------------------------------
+def fill_gaps(path, frames, rot: dict, lin: dict, notes: list, *, max_gap: int = MAX_FILL_GAP,
+              long_gaps: str = "longest") -> tuple[np.ndarray, dict, dict]:
+    """Make a track's frame indices contiguous.
+
+    frames: (N,) integer frame indices of the samples, strictly increasing after sorting.
+    rot: name → (N, K, 3) or (N, 3) axis-angle fields (interpolated with slerp per joint).
+    lin: name → (N, ...) fields interpolated linearly (translations, keypoints).
+    Gaps of ≤ ``max_gap`` missing frames are filled. A longer gap is refused
+    (``long_gaps="refuse"``: :class:`InputError` naming the gap) or the longest gap-free
+    segment is kept (``"longest"``, the default) with a note.
+    Returns dense frames (M,), rot and lin dicts of M samples.
+    """
+    frames = np.asarray(frames).astype(np.int64).reshape(-1)
+    if frames.size == 0:
+        raise InputError(f"{path}: empty track (no frames)")
+    order = np.argsort(frames, kind="stable")
+    frames = frames[order]
+    rot = {k: np.asarray(v)[order] for k, v in rot.items()}
+    lin = {k: np.asarray(v)[order] for k, v in lin.items()}
+    if np.any(np.diff(frames) == 0):
+        dup = frames[1:][np.diff(frames) == 0]
+        raise InputError(f"{path}: duplicate frame indices {dup[:10].tolist()}")
+    missing = np.diff(frames) - 1
+    long_ = np.flatnonzero(missing > max_gap)
+    if long_.size:
+        gaps = ", ".join(f"{frames[i] + 1}..{frames[i + 1] - 1}" for i in long_[:5])
+        if long_gaps == "refuse":
+            raise InputError(f"{path}: frame indices have gaps longer than {max_gap} frames "
+                             f"(missing frames {gaps}); split the track or pass long_gaps='longest'")
+        bounds = np.concatenate(([0], long_ + 1, [frames.size]))
+        seg = int(np.argmax(np.diff(bounds)))
+        a, b = int(bounds[seg]), int(bounds[seg + 1])
+        warn_note(notes, f"{path}: frame gaps longer than {max_gap} frames (missing {gaps}); "
+                         f"kept the longest gap-free segment, frames {frames[a]}..{frames[b - 1]}")
+        frames = frames[a:b]
+        rot = {k: v[a:b] for k, v in rot.items()}
+        lin = {k: v[a:b] for k, v in lin.items()}
+        missing = np.diff(frames) - 1
+    if not np.any(missing > 0):
+        return frames, rot, lin
+    dense = np.arange(frames[0], frames[-1] + 1)
+    n_filled = int(missing.sum())
+    warn_note(notes, f"{path}: filled {n_filled} missing frame(s) in {int((missing > 0).sum())} short gap(s) "
+                     f"by interpolation (slerp for rotations, linear for translations)")
+    out_rot = {}
+    for k, v in rot.items():
+        shp = v.shape
+        flat = v.reshape(shp[0], -1, 3)
+        res = np.empty((dense.size, flat.shape[1], 3))
+        for j in range(flat.shape[1]):
+            res[:, j] = Slerp(frames, Rotation.from_rotvec(flat[:, j]))(dense).as_rotvec()
+        out_rot[k] = res.reshape((dense.size,) + shp[1:]).astype(v.dtype)
+    out_lin = {}
+    for k, v in lin.items():
+        flat = v.reshape(v.shape[0], -1).astype(np.float64)
+        res = np.stack([np.interp(dense, frames, flat[:, c]) for c in range(flat.shape[1])], -1)
+        out_lin[k] = res.reshape((dense.size,) + v.shape[1:]).astype(v.dtype)
+    return dense, out_rot, out_lin
+
+
+# ---------------------------------------------------------------------------------------
+# Units
+# ---------------------------------------------------------------------------------------
+def looks_like_centimetres(transl_world=None, transl_cam=None, fps: float = 30.0) -> bool:
+    """Whether translations are in centimetres rather than metres.
+
+    SMPL-family parameters carry length only in ``transl`` (rotations are unitless and the
+    rest skeleton is the body model's, in metres), so the evidence is there:
+
+    * camera-frame depth: a visible person stands 0.3–30 m from the camera; a median
+      ``|z|`` above 30 is centimetres (a body in metres that far would be a few pixels);
+    * world trajectory: a median distance from the world origin above 50 together with a
+      median root speed above 15 "m/s", or a median distance above 300 (a body 300 m from
+      the first camera or the first frame is not in the video).
+    """
+    if transl_cam is not None and len(transl_cam):
+        if float(np.median(np.abs(np.asarray(transl_cam)[:, 2]))) > 30.0:
+            return True
+    if transl_world is not None and len(transl_world):
+        tw = np.asarray(transl_world, np.float64)
+        dist = float(np.median(np.linalg.norm(tw, axis=-1)))
+        speed = float(np.median(np.linalg.norm(np.diff(tw, axis=0), axis=-1))) * fps if len(tw) > 1 else 0.0
+        if dist > 300.0 or (dist > 50.0 and speed > 15.0):
+            return True
+    return False
+
+
+# ---------------------------------------------------------------------------------------
+# Root / camera algebra (float64). J0 = rest pelvis relative to the model origin.
+# SMPL-family FK puts the pelvis at R(go)·0 + J0 + transl = J0 + transl, and every other
+# joint rotates about it, so a rigid map X ↦ R X + t of the posed body is
+# go' = R·go and transl' = R (transl + J0) + t − J0.
+# ---------------------------------------------------------------------------------------
+def rotmat(rotvec) -> np.ndarray:
+    rv = np.asarray(rotvec, np.float64)
+    return Rotation.from_rotvec(rv.reshape(-1, 3)).as_matrix().reshape(rv.shape[:-1] + (3, 3))
+
+
+def rotvec(matrix) -> np.ndarray:
+    m = np.asarray(matrix, np.float64)
+    return Rotation.from_matrix(m.reshape(-1, 3, 3)).as_rotvec().reshape(m.shape[:-2] + (3,))
+
+
+def extrinsics_from_roots(go_w, transl_w, go_c, transl_c, J0) -> tuple[np.ndarray, np.ndarray]:
+    """World-to-camera ``R_w2c (T,3,3)``, ``t_w2c (T,3)`` that map the world-parameter body onto the in-camera body.
+
+    ``R_w2c = R_c R_w^T``, ``t_w2c = (I − R_w2c) J0 + transl_c − R_w2c transl_w``.
+    """
+    Rw, Rc = rotmat(go_w), rotmat(go_c)
+    R = Rc @ np.swapaxes(Rw, -1, -2)
+    J0 = np.asarray(J0, np.float64).reshape(3)
+    t = J0 - (R @ J0) + np.asarray(transl_c, np.float64) - np.einsum("tij,tj->ti", R, np.asarray(transl_w, np.float64))
+    return R, t
+
+
+def rigid_params(go, transl, R, t, J0) -> tuple[np.ndarray, np.ndarray]:
+    """Root parameters of the body after the rigid map ``X ↦ R X + t`` (R (T,3,3), t (T,3))."""
+    J0 = np.asarray(J0, np.float64).reshape(3)
+    go2 = rotvec(R @ rotmat(go))
+    tr2 = np.einsum("tij,tj->ti", R, np.asarray(transl, np.float64) + J0) + t - J0
+    return go2, tr2
+
+
+def incam_to_world(go_c, transl_c, R_c2w, t_c2w, J0) -> tuple[np.ndarray, np.ndarray]:
+    """Paper Sec. 3.1 (after TRAM): ``Γ_w = R_c Γ_c``, ``τ_w = t_c + R_c(τ_c + J0) − J0`` with camera-to-world ``R_c, t_c``."""
+    return rigid_params(go_c, transl_c, R_c2w, t_c2w, J0)
+
+
+def world_to_incam(go_w, transl_w, R_w2c, t_w2c, J0) -> tuple[np.ndarray, np.ndarray]:
+    return rigid_params(go_w, transl_w, R_w2c, t_w2c, J0)
+
+
+def invert_rigid(R, t) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) of ``X ↦ R X + t`` → its inverse ``(Rᵀ, −Rᵀ t)``."""
+    Rt = np.swapaxes(np.asarray(R, np.float64), -1, -2)
+    return Rt, -np.einsum("tij,tj->ti", Rt, np.asarray(t, np.float64))
+
+
+def rest_pelvis(body, betas=None) -> np.ndarray:
+    """J0 (3,) metres of ``body``; betas are used only when the body has that shape space.
+
+    The open :class:`~htd_refine.body.skeleton.SkeletonBody` has its own shape space (not
+    SMPL's betas), so HMR betas are ignored for it and its family's mean pelvis is used.
+    """
+    from ..body.skeleton import SkeletonBody
+
+    b = None
+    if betas is not None and not isinstance(body, SkeletonBody) and getattr(body, "num_betas", 0) >= np.size(betas):
+        import torch
+
+        b = torch.as_tensor(np.asarray(betas, np.float32).reshape(-1), dtype=body.dtype, device=body.device)
+    return body.rest_pelvis(b).detach().cpu().double().numpy().reshape(3)
+
+
+# ---------------------------------------------------------------------------------------
+# Files
+# ---------------------------------------------------------------------------------------
+def load_torch(path, what: str = "torch file"):
+    """``torch.load(weights_only=True)`` that also admits NumPy arrays (WHAM saves them); errors name the file."""
+    import pickle
+
+    import torch
+
+    from .safe_pickle import SAFE_GLOBALS
+
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such file")
+    allowed = [v for (mod, _), v in SAFE_GLOBALS.items() if mod.startswith("numpy")]
+    try:
+        with torch.serialization.safe_globals(allowed):
+            return torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        msg = str(e).split("WeightsUnpickler error:")[-1].strip().splitlines()[0]
+        raise InputError(f"{path}: refusing to load {what}: it needs objects beyond tensors and arrays ({msg})") from None
+    except Exception as e:  # truncated zip, not a torch file
+        raise InputError(f"{path}: not a readable {what} ({e.__class__.__name__}: {e})") from None
+
+
+def mp4_size(path) -> Optional[tuple[int, int]]:
+    """Display (width, height) of an MP4/MOV from its first video ``tkhd`` box, no decoding; None if unreadable.
+
+    A 90°/270° rotation matrix (phone portrait videos) swaps the two.
+    """
+    try:
+        data = Path(path).read_bytes()
+    except OSError:
+        return None
+    start = 0
+    while True:
+        i = data.find(b"tkhd", start)
+        if i < 0 or i + 96 > len(data):
+            return None
+        start = i + 4
+        box = data[i + 4:]
+        ver = box[0]
+        o = 4 + (32 if ver == 1 else 20) + 16
+        try:
+            m = struct.unpack(">9i", box[o:o + 36])
+            w, h = struct.unpack(">II", box[o + 36:o + 44])
+        except struct.error:
+            return None
+        w, h = w / 65536.0, h / 65536.0
+        if w >= 1 and h >= 1:
+            if m[0] == 0 and abs(m[1]) == 65536:
+                w, h = h, w
+            return int(round(w)), int(round(h))
+
+
+def image_size_near(folder: Union[str, Path]) -> Optional[tuple[tuple[int, int], str]]:
+    """(width, height) and the file it came from: an MP4/MOV in ``folder``; else None."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return None
+    for pat in ("*.mp4", "*.MP4", "*.mov", "*.MOV"):
+        for f in sorted(folder.glob(pat)):
+            size = mp4_size(f)
+            if size:
+                return size, str(f)
+    return None
