@@ -57,11 +57,12 @@ def _toy_kp_batch(B: int = 2, L: int = 32, seed: int = 0) -> dict[str, torch.Ten
     kp[..., 1] = kp[..., 1] * 0.5
     feat = torch.cat((kp + 0.01 * torch.randn(B, L, J, 2, generator=g), kp * 0.5), dim=-1)
     conf = torch.rand(B, L, J, generator=g) * 0.5 + 0.5
-    vel = torch.randn(B, L, J, 3, generator=g)
-    vel[:, 0] = float("nan")  # undefined on the first frame
-    acc = torch.randn(B, L, J, 3, generator=g)
-    acc[:, 0] = float("nan")
-    acc[:, -1] = float("nan")
+    # learnable toy dynamics: finite differences of the keypoint track (depth fixed)
+    pos = torch.cat((kp, torch.zeros(B, L, J, 1)), dim=-1) * 10.0
+    vel = torch.full((B, L, J, 3), float("nan"))
+    vel[:, 1:] = pos[:, 1:] - pos[:, :-1]
+    acc = torch.full((B, L, J, 3), float("nan"))
+    acc[:, 1:-1] = (pos[:, 2:] - 2 * pos[:, 1:-1] + pos[:, :-2]) * 10.0
     return {"kp_feat": feat, "kp_conf": conf, "valid": torch.ones(B, L, dtype=torch.bool),
             "kp2d": kp, "kp2d_weight": conf, "vel": vel, "acc": acc}
 

@@ -18,6 +18,11 @@ def add_input_arguments(p) -> None:
     p.add_argument("input", help="HMR output (GVHMR hmr4d_results.pt, TRAM folder, WHAM pkl, Human3R folder) or npz")
     p.add_argument("--format", default="auto", choices=FORMATS, help="input format (default: detect)")
     p.add_argument("--track", type=int, default=None, help="person/track id (default: the longest track)")
+    p.add_argument("--fps", type=float, default=None, help="override the input's frame rate")
+    p.add_argument("--orig-size", type=int, nargs=2, metavar=("W", "H"), default=None,
+                   help="original video size in pixels (Human3R writes intrinsics at its resized input)")
+    p.add_argument("--long-gaps", default="longest", choices=("longest", "refuse"),
+                   help="frame gaps > 5 frames: keep the longest gap-free segment (default) or refuse")
 
 
 def add_arguments(p) -> None:
@@ -38,18 +43,12 @@ def add_arguments(p) -> None:
     add_body_arguments(p)
 
 
-def read_any(path: str, fmt: str = "auto", track=None):
-    """Read any supported input into a MotionSequence."""
-    from ..io.npz import InputError, load_sequence_npz
-
-    p = Path(path)
-    if not p.exists():
-        raise InputError(f"{p}: no such file or folder")
-    if fmt == "npz" or (fmt == "auto" and p.suffix == ".npz"):
-        return load_sequence_npz(p)
+def read_any(args):
+    """Read the input named by the parsed ``args`` (see :func:`add_input_arguments`) into a MotionSequence."""
     from ..io.readers import read_input
 
-    return read_input(p, format=fmt, track=track)
+    return read_input(args.input, format=args.format, track=args.track, fps=args.fps,
+                      image_size=tuple(args.orig_size) if args.orig_size else None, long_gaps=args.long_gaps)
 
 
 def make_body_from_args(args, family: str):
@@ -96,7 +95,7 @@ def run(args) -> int:
     from ..io.npz import save_sequence_npz
     from ..optim import RefineConfig, refine
 
-    seq = read_any(args.input, args.format, args.track)
+    seq = read_any(args)
     body = make_body_from_args(args, seq.family)
     cues, cue_kind = resolve_cues(args.cues, seq, args, body)
     cfg = RefineConfig(

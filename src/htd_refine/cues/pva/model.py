@@ -55,11 +55,14 @@ class PVANetConfig:
 
     encoder: str = "keypoint"  # "keypoint" | "vitpose"
     num_joints: int = NUM_JOINTS
-    d_model: int | None = 160
+    # Keep d_model / n_heads a multiple of 16 (32 here): on CPU, SDPA with e.g. head
+    # size 40 falls off the fast kernel path and runs ~20x slower (measured).
+    d_model: int | None = 128
     n_blocks: int = 8
     n_heads: int = 4
     mlp_ratio: float = 4.0
-    dropout: float = 0.1
+    dropout: float = 0.1  # residual / MLP / embedding dropout
+    attn_dropout: float = 0.0
     rope_base: float = 10000.0
     # keypoint encoder / regression head
     kp_feat_dim: int = KP_FEAT_DIM
@@ -249,6 +252,7 @@ class DynamicsHead(nn.Module):
         dropout: float = 0.0,
         kernel: int = 3,
         rope_base: float = 10000.0,
+        attn_dropout: float = 0.0,
     ) -> None:
         super().__init__()
         self.spatial = spatial
@@ -258,7 +262,7 @@ class DynamicsHead(nn.Module):
         else:
             self.conv = nn.Conv1d(in_dim, dim, kernel, padding=kernel // 2)
         self.act = nn.GELU()
-        self.temporal = TemporalTransformer(dim, n_blocks, n_heads, mlp_ratio, dropout, rope_base)
+        self.temporal = TemporalTransformer(dim, n_blocks, n_heads, mlp_ratio, dropout, rope_base, attn_dropout)
         self.mlp = nn.Sequential(nn.Linear(dim, dim), nn.GELU(), nn.Linear(dim, num_joints * 3))
         # Start at the target mean (0 in normalized units): stable first steps.
         nn.init.zeros_(self.mlp[-1].weight)
@@ -289,7 +293,7 @@ class PVANet(nn.Module):
         self.config = cfg
         J = cfg.num_joints
         if cfg.encoder == "keypoint":
-            d = cfg.d_model or 160
+            d = cfg.d_model or 128
             self.encoder: FrameEncoder = KeypointEncoder(d, J, cfg.kp_feat_dim, cfg.kp_hidden, cfg.kp_conf_threshold, cfg.dropout)
             self.in_proj: nn.Module = nn.Identity()
             spatial = False
@@ -303,7 +307,9 @@ class PVANet(nn.Module):
         else:
             raise ValueError(f"unknown encoder {cfg.encoder!r} (use 'keypoint' or 'vitpose')")
         self.d_model = d
-        self.temporal = TemporalTransformer(d, cfg.n_blocks, cfg.n_heads, cfg.mlp_ratio, cfg.dropout, cfg.rope_base)
+        self.temporal = TemporalTransformer(
+            d, cfg.n_blocks, cfg.n_heads, cfg.mlp_ratio, cfg.dropout, cfg.rope_base, cfg.attn_dropout
+        )
         if spatial:
             self.kp_head: nn.Module = HeatmapHead(d, J, cfg.deconv_channels, cfg.head_mlp_layers)
         else:
@@ -311,6 +317,7 @@ class PVANet(nn.Module):
         dyn = dict(
             dim=cfg.dyn_dim, num_joints=J, spatial=spatial, n_blocks=cfg.dyn_blocks, n_heads=cfg.dyn_heads,
             mlp_ratio=cfg.mlp_ratio, dropout=cfg.dropout, kernel=cfg.dyn_kernel, rope_base=cfg.rope_base,
+            attn_dropout=cfg.attn_dropout,
         )
         self.vel_head = DynamicsHead(d, **dyn)  # type: ignore[arg-type]
         self.acc_head = DynamicsHead(d, **dyn)  # type: ignore[arg-type]

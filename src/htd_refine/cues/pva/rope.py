@@ -50,21 +50,28 @@ class RotaryEmbedding(nn.Module):
         return ang.cos(), ang.sin()
 
     def forward(
-        self, q: torch.Tensor, k: torch.Tensor, positions: torch.Tensor | None = None
+        self,
+        q: torch.Tensor,
+        k: torch.Tensor,
+        positions: torch.Tensor | None = None,
+        cos_sin: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Rotate queries and keys.
 
         Args:
             q, k: (B, H, L, D).
             positions: (L,) or (B, L) frame indices; default ``arange(L)``.
+            cos_sin: precomputed :meth:`cos_sin` of the positions (lets a stack of
+                blocks share one table instead of recomputing it per layer).
 
         Returns:
             rotated q, k with the input dtype and shape.
         """
-        L = q.shape[-2]
-        if positions is None:
-            positions = torch.arange(L, device=q.device)
-        cos, sin = self.cos_sin(positions)
+        if cos_sin is None:
+            if positions is None:
+                positions = torch.arange(q.shape[-2], device=q.device)
+            cos_sin = self.cos_sin(positions)
+        cos, sin = cos_sin
         if cos.dim() == 3:  # (B, L, D) -> broadcast over heads
             cos, sin = cos[:, None], sin[:, None]
         # Rotation done in float32: under fp16 autocast, large position*frequency

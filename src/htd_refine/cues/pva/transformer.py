@@ -41,12 +41,13 @@ class RoPESelfAttention(nn.Module):
         x: torch.Tensor,
         valid: torch.Tensor | None = None,
         positions: torch.Tensor | None = None,
+        cos_sin: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """x: (B, L, C); valid: (B, L) bool; positions: (L,) or (B, L). Returns (B, L, C)."""
         B, L, C = x.shape
         qkv = self.qkv(x).view(B, L, 3, self.n_heads, self.head_dim).permute(2, 0, 3, 1, 4)
         q, k, v = qkv[0], qkv[1], qkv[2]  # (B, H, L, D)
-        q, k = self.rope(q, k, positions)
+        q, k = self.rope(q, k, positions, cos_sin)
         attn_mask = None
         if valid is not None:
             valid = valid.to(torch.bool)
@@ -71,11 +72,14 @@ class TransformerBlock(nn.Module):
         mlp_ratio: float = 4.0,
         dropout: float = 0.0,
         rope_base: float = 10000.0,
+        attn_dropout: float = 0.0,
     ) -> None:
         super().__init__()
         hidden = int(round(dim * mlp_ratio))
         self.norm1 = nn.LayerNorm(dim)
-        self.attn = RoPESelfAttention(dim, n_heads, dropout=dropout, rope_base=rope_base)
+        # Attention-probability dropout is separate (default 0): with dropout_p > 0 the
+        # CPU SDPA leaves its fused kernel and training gets several times slower.
+        self.attn = RoPESelfAttention(dim, n_heads, dropout=attn_dropout, rope_base=rope_base)
         self.drop1 = nn.Dropout(dropout)
         self.norm2 = nn.LayerNorm(dim)
         self.mlp = nn.Sequential(
@@ -88,9 +92,10 @@ class TransformerBlock(nn.Module):
         x: torch.Tensor,
         valid: torch.Tensor | None = None,
         positions: torch.Tensor | None = None,
+        cos_sin: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """x: (B, L, C) -> (B, L, C)."""
-        x = x + self.drop1(self.attn(self.norm1(x), valid, positions))
+        x = x + self.drop1(self.attn(self.norm1(x), valid, positions, cos_sin))
         x = x + self.drop2(self.mlp(self.norm2(x)))
         return x
 
@@ -109,10 +114,11 @@ class TemporalTransformer(nn.Module):
         mlp_ratio: float = 4.0,
         dropout: float = 0.0,
         rope_base: float = 10000.0,
+        attn_dropout: float = 0.0,
     ) -> None:
         super().__init__()
         self.blocks = nn.ModuleList(
-            TransformerBlock(dim, n_heads, mlp_ratio, dropout, rope_base) for _ in range(depth)
+            TransformerBlock(dim, n_heads, mlp_ratio, dropout, rope_base, attn_dropout) for _ in range(depth)
         )
         self.norm = nn.LayerNorm(dim)
 
@@ -123,6 +129,11 @@ class TemporalTransformer(nn.Module):
         positions: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """x: (B, L, C); valid: (B, L) bool (True = real frame). Returns (B, L, C)."""
+        if len(self.blocks) == 0:
+            return self.norm(x)
+        if positions is None:
+            positions = torch.arange(x.shape[1], device=x.device)
+        cos_sin = self.blocks[0].attn.rope.cos_sin(positions)  # shared by all blocks
         for blk in self.blocks:
-            x = blk(x, valid, positions)
+            x = blk(x, valid, positions, cos_sin)
         return self.norm(x)

@@ -1,0 +1,65 @@
+"""PVA-Net inference speed (frames per second), CPU by default.
+
+    PYTHONPATH=src python benchmarks/pva_speed.py [--threads 2] [--frames 1000] [--skip-vitl]
+
+Rows: the default keypoint model on one 1,000-frame sequence, and the image model
+(tiny and ViT-L backbone configs at 256x192, few frames: report only).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+
+from htd_refine.cues.pva import PVANet, PVANetConfig, count_parameters
+
+
+def _time(fn, repeats: int) -> float:
+    fn()  # warm-up (allocations, kernel selection)
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--frames", type=int, default=1000)
+    ap.add_argument("--image-frames", type=int, default=8)
+    ap.add_argument("--vitl-frames", type=int, default=2)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--skip-vitl", action="store_true")
+    ap.add_argument("--device", default="cpu")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    dev = torch.device(args.device)
+    rows = []
+
+    with torch.inference_mode():
+        m = PVANet(PVANetConfig()).to(dev).eval()
+        L = args.frames
+        b = {"kp_feat": torch.randn(1, L, 17, 4, device=dev), "kp_conf": torch.rand(1, L, 17, device=dev)}
+        t = _time(lambda: m(b), args.repeats)
+        rows.append(("keypoint (default)", count_parameters(m), f"1x{L}", t, L / t))
+
+        sizes = [("tiny", args.image_frames)] + ([] if args.skip_vitl else [("vit-l", args.vitl_frames)])
+        for size, n in sizes:
+            mi = PVANet(PVANetConfig.vitpose(size)).to(dev).eval()
+            bi = {"images": torch.randn(1, n, 3, 256, 192, device=dev)}
+            t = _time(lambda: mi(bi), 1 if size == "vit-l" else args.repeats)
+            rows.append((f"image {size} 256x192", count_parameters(mi), f"1x{n}", t, n / t))
+            del mi
+
+    print(f"PVA-Net speed, device={dev}, threads={args.threads}, torch {torch.__version__}")
+    print(f"{'model':<24}{'params':>14}{'input':>10}{'seconds':>10}{'fps':>12}")
+    for name, p, inp, t, fps in rows:
+        print(f"{name:<24}{p:>14,}{inp:>10}{t:>10.3f}{fps:>12.1f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Benchmark building blocks: retargeted mocap GT, virtual cameras, simulated HMR errors and cues, baseline filters."""

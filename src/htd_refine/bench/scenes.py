@@ -1,0 +1,192 @@
+"""Virtual cameras filming a retargeted clip: static tripods (RICH-like) and hand-held phones (EMDB-like).
+
+All extrinsics are world-to-camera, OpenCV camera axes (x right, y down, z forward), world
+y-up, metres (:mod:`htd_refine.conventions`). Intrinsics are phone-like: focal length =
+image diagonal in pixels, principal point at the image centre. Everything is drawn from the
+``numpy.random.Generator`` passed in, so a seed fixes the scene.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import gaussian_filter1d
+
+WORLD_UP = np.array([0.0, 1.0, 0.0])
+
+
+@dataclass
+class Scene:
+    """A camera over T frames. R_w2c (T,3,3), t_w2c (T,3) metres, K (T,3,3) pixels, image_size (w, h) pixels."""
+
+    R_w2c: np.ndarray
+    t_w2c: np.ndarray
+    K: np.ndarray
+    image_size: tuple[int, int]
+    kind: str
+
+    @property
+    def centers(self) -> np.ndarray:
+        """Camera centres in the world (T,3): ``-R_w2c^T t_w2c``."""
+        return -np.einsum("tji,tj->ti", self.R_w2c, self.t_w2c)
+
+
+@dataclass
+class StaticCameraConfig:
+    """Tripod: distance U(distance_m) from the clip's mean pelvis, height U(height_m), look-at the mean pelvis."""
+
+    distance_m: tuple[float, float] = (3.0, 6.0)
+    height_m: tuple[float, float] = (1.2, 1.8)
+    portrait_prob: float = 0.0  # RICH is landscape
+    min_in_view: float = 0.95
+    max_tries: int = 20
+
+
+@dataclass
+class MovingCameraConfig:
+    """Hand-held phone walking with the person.
+
+    distance_m: camera-person distance; the camera follows a lagged (``follow_lag_s``) copy of the
+        pelvis path at that distance, orbiting slowly (``orbit_deg_per_s`` random-walk rate).
+    height_m: camera height; ``bob_m`` vertical walking bob amplitude at ~``bob_hz``.
+    look_lag_s: time constant of the look-at target (lagged pelvis).
+    shake_deg / shake_m: hand-shake rotation (deg) and translation (m) std, smoothed over
+        ``shake_frames`` frames (a few Hz).
+    """
+
+    distance_m: tuple[float, float] = (2.5, 4.0)
+    height_m: tuple[float, float] = (1.3, 1.7)
+    portrait_prob: float = 0.8  # EMDB is mostly portrait phone video
+    follow_lag_s: float = 0.5
+    look_lag_s: float = 0.25
+    orbit_deg_per_s: float = 10.0
+    bob_m: float = 0.015
+    bob_hz: float = 1.8
+    shake_deg: float = 0.4
+    shake_m: float = 0.004
+    shake_frames: float = 2.0
+    min_in_view: float = 0.9
+    max_tries: int = 20
+
+
+def phone_intrinsics(portrait: bool) -> tuple[np.ndarray, tuple[int, int]]:
+    """K (3,3) with focal = image diagonal (px), for 1080x1920 (portrait) or 1920x1080 (landscape)."""
+    w, h = (1080, 1920) if portrait else (1920, 1080)
+    f = float(np.hypot(w, h))
+    return np.array([[f, 0, w / 2], [0, f, h / 2], [0, 0, 1]], np.float64), (w, h)
+
+
+def look_at(centers: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World-to-camera (R (T,3,3), t (T,3)) of cameras at ``centers`` looking at ``targets``, no roll, OpenCV axes."""
+    f = targets - centers
+    f /= np.linalg.norm(f, axis=-1, keepdims=True)
+    x = np.cross(f, WORLD_UP)
+    x /= np.linalg.norm(x, axis=-1, keepdims=True).clip(1e-8)
+    y = np.cross(f, x)  # points down in the world when the camera is level
+    R_c2w = np.stack((x, y, f), axis=-1)
+    R = np.transpose(R_c2w, (0, 2, 1))
+    return R, -np.einsum("tij,tj->ti", R, centers)
+
+
+def in_view_fraction(points_world: np.ndarray, scene: Scene, margin_px: float = 0.0) -> float:
+    """Share of (frame, point) pairs in front of the camera and inside the image (points (T,N,3))."""
+    pc = np.einsum("tij,tnj->tni", scene.R_w2c, points_world) + scene.t_w2c[:, None]
+    z = pc[..., 2]
+    uv = np.einsum("tij,tnj->tni", scene.K, pc / np.maximum(z[..., None], 1e-6))[..., :2]
+    w, h = scene.image_size
+    ok = (z > 0.1) & (uv[..., 0] >= margin_px) & (uv[..., 0] < w - margin_px) & (uv[..., 1] >= margin_px) & (uv[..., 1] < h - margin_px)
+    return float(ok.mean())
+
+
+def _rotvec_to_rotmat(v: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_rotvec(v.reshape(-1, 3)).as_matrix().reshape(*v.shape[:-1], 3, 3)
+
+
+def _smooth_noise(rng: np.random.Generator, shape, std: float, frames: float) -> np.ndarray:
+    """Gaussian noise low-passed over ``frames`` (Gaussian σ in frames) and rescaled to std ``std``."""
+    n = rng.standard_normal(shape)
+    if frames > 0:
+        n = gaussian_filter1d(n, frames, axis=0, mode="nearest")
+        n /= max(n.std(), 1e-12)
+    return n * std
+
+
+def static_camera(pelvis: np.ndarray, points: np.ndarray, rng: np.random.Generator, cfg: StaticCameraConfig = StaticCameraConfig()) -> Scene:
+    """A tripod looking at the clip's mean pelvis; retried (farther each time) until ``min_in_view`` of ``points`` are visible.
+
+    pelvis (T,3), points (T,N,3) (e.g. COCO-17) world metres.
+    """
+    T = pelvis.shape[0]
+    portrait = bool(rng.random() < cfg.portrait_prob)
+    K, size = phone_intrinsics(portrait)
+    target = pelvis.mean(0)
+    best = None
+    for k in range(cfg.max_tries):
+        d = rng.uniform(*cfg.distance_m) * (1.0 + 0.15 * k)
+        az = rng.uniform(0, 2 * np.pi)
+        c = target + d * np.array([np.sin(az), 0.0, np.cos(az)])
+        c[1] = rng.uniform(*cfg.height_m)
+        R, t = look_at(c[None], target[None])
+        scene = Scene(np.repeat(R, T, 0), np.repeat(t, T, 0), np.repeat(K[None], T, 0), size, "static")
+        frac = in_view_fraction(points, scene)
+        if best is None or frac > best[0]:
+            best = (frac, scene)
+        if frac >= cfg.min_in_view:
+            break
+    return best[1]
+
+
+def _ema(x: np.ndarray, fps: float, tau_s: float) -> np.ndarray:
+    """Causal exponential moving average along time (lag ≈ tau_s seconds)."""
+    if tau_s <= 0:
+        return x.copy()
+    a = 1.0 - np.exp(-1.0 / (fps * tau_s))
+    out = np.empty_like(x)
+    out[0] = x[0]
+    for i in range(1, len(x)):
+        out[i] = out[i - 1] + a * (x[i] - out[i - 1])
+    return out
+
+
+def moving_camera(pelvis: np.ndarray, points: np.ndarray, fps: float, rng: np.random.Generator,
+                  cfg: MovingCameraConfig = MovingCameraConfig()) -> Scene:
+    """A hand-held camera following the person (lagged path, slow orbit, bob, hand shake); see :class:`MovingCameraConfig`."""
+    T = pelvis.shape[0]
+    portrait = bool(rng.random() < cfg.portrait_prob)
+    K, size = phone_intrinsics(portrait)
+    best = None
+    for k in range(cfg.max_tries):
+        d = rng.uniform(*cfg.distance_m) * (1.0 + 0.1 * k)
+        h = rng.uniform(*cfg.height_m)
+        az0 = rng.uniform(0, 2 * np.pi)
+        # Orbit angle: a smooth random walk, so the operator drifts around the subject.
+        rate = _smooth_noise(rng, (T,), np.deg2rad(cfg.orbit_deg_per_s), fps * 1.0)
+        az = az0 + np.cumsum(rate) / fps
+        follow = _ema(pelvis, fps, cfg.follow_lag_s)
+        c = follow + d * np.stack((np.sin(az), np.zeros(T), np.cos(az)), -1)
+        tt = np.arange(T) / fps
+        c[:, 1] = h + cfg.bob_m * np.sin(2 * np.pi * cfg.bob_hz * tt + rng.uniform(0, 2 * np.pi))
+        c = c + _smooth_noise(rng, (T, 3), cfg.shake_m, cfg.shake_frames)
+        target = _ema(pelvis, fps, cfg.look_lag_s)
+        R, t = look_at(c, target)
+        shake = _rotvec_to_rotmat(_smooth_noise(rng, (T, 3), np.deg2rad(cfg.shake_deg), cfg.shake_frames))
+        R = shake @ R  # small rotation in the camera frame
+        t = -np.einsum("tij,tj->ti", R, c)
+        scene = Scene(R, t, np.repeat(K[None], T, 0), size, "moving")
+        frac = in_view_fraction(points, scene)
+        if best is None or frac > best[0]:
+            best = (frac, scene)
+        if frac >= cfg.min_in_view:
+            break
+    return best[1]
+
+
+def make_scene(kind: str, pelvis: np.ndarray, points: np.ndarray, fps: float, rng: np.random.Generator, cfg=None) -> Scene:
+    """``kind`` = "static" (RICH-like) or "moving" (EMDB-like)."""
+    if kind == "static":
+        return static_camera(pelvis, points, rng, cfg or StaticCameraConfig())
+    if kind == "moving":
+        return moving_camera(pelvis, points, fps, rng, cfg or MovingCameraConfig())
+    raise ValueError(f"unknown scene kind {kind!r}; expected 'static' or 'moving'")

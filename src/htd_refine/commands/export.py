@@ -1,0 +1,23 @@
+"""``htd-refine export IN --to bvh|amass|gvhmr|wham|npz -o OUT``."""
+from __future__ import annotations
+
+from .refine import add_input_arguments, read_any
+
+
+def add_arguments(p) -> None:
+    add_input_arguments(p)
+    p.add_argument("--to", default="auto", choices=("auto", "bvh", "amass", "gvhmr", "wham", "npz"),
+                   help="output format (default: from the output's suffix)")
+    p.add_argument("-o", "--out", required=True, help="output file")
+    p.add_argument("--template", metavar="PATH",
+                   help="original hmr4d_results.pt / wham_output.pkl whose other keys are kept (gvhmr, wham)")
+    p.add_argument("--units", default="cm", choices=("cm", "m"), help="BVH length unit (default cm, as Blender expects)")
+
+
+def run(args) -> int:
+    from ..io.writers import write_output
+
+    seq = read_any(args)
+    out = write_output(args.out, seq, to=args.to, template=args.template, units=args.units)
+    print(f"wrote {out} ({seq.num_frames} frames at {seq.fps:g} fps)")
+    return 0

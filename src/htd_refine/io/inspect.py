@@ -1,0 +1,71 @@
+"""``htd-refine inspect FILE``: a plain-text summary of an input or output file."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Union
+
+import numpy as np
+
+WORLD_NOTES = {
+    "gvhmr": "world gravity-aligned, y up; SMPL-X; extrinsics not saved (recovered in closed form)",
+    "tram": "SMPL; cameras camera-to-world from DROID-SLAM, gravity-aligned with world_cam_R/T when present",
+    "wham": "world gravity-aligned, y up; SMPL; no camera saved (recovered in closed form), no intrinsics",
+    "human3r": "Human3R world is the first camera, not gravity-aligned; transl was the head joint",
+    "npz": "htd-refine generic npz (world y up, camera OpenCV, metres)",
+}
+
+
+def describe(path_or_seq: Union[str, Path, "MotionSequence"], track=None, **read_kw) -> str:  # noqa: F821
+    """Frames, fps, people/tracks, fields and conventions found, and the reader's notes."""
+    from ..sequence import MotionSequence
+    from .readers import read_input
+
+    if isinstance(path_or_seq, MotionSequence):
+        seq = path_or_seq
+    else:
+        import warnings
+
+        with warnings.catch_warnings():  # the warnings are repeated in the notes below
+            warnings.simplefilter("ignore")
+            seq = read_input(path_or_seq, track=track, **read_kw)
+    m = seq.meta
+    fmt = m.get("format", "?")
+    T = seq.num_frames
+    lines = [f"{m.get('source', '<sequence>')}", f"  format: {fmt}  ({WORLD_NOTES.get(fmt, '')})"]
+    frames = m.get("frames")
+    span = f", video frames {int(frames[0])}..{int(frames[-1])}" if frames is not None and len(frames) else ""
+    lines.append(f"  frames: {T} at {seq.fps:g} fps ({T / seq.fps:.2f} s){span}")
+    tracks = m.get("tracks") or {}
+    if tracks:
+        lines.append(f"  people/tracks: {len(tracks)}; read track {m.get('track')!r}")
+        for k, info in tracks.items():
+            if isinstance(info, dict) and info.get("frames"):
+                lines.append(f"    track {k}: {info['frames']} frames ({info.get('first')}..{info.get('last')})")
+            else:
+                lines.append(f"    track {k}: empty")
+    lines.append(f"  world: {m.get('world', 'y up, gravity-aligned (project convention)')}")
+    lines.append(f"  body: family {seq.family}, body_pose {seq.body_pose.shape[1]} values/frame, "
+                 f"betas {'none' if seq.betas is None else np.size(seq.betas)}")
+    tr = np.asarray(seq.transl)
+    lines.append(f"  root travel: {float(np.linalg.norm(tr[-1] - tr[0])):.2f} m end to end, "
+                 f"path {float(np.linalg.norm(np.diff(tr, axis=0), axis=-1).sum()):.2f} m")
+    cam_c = -np.einsum("tji,tj->ti", seq.R_w2c, seq.t_w2c)
+    moving = float(np.ptp(cam_c, axis=0).max()) if T else 0.0
+    static = np.allclose(seq.R_w2c, seq.R_w2c[:1], atol=1e-6) and moving < 1e-6
+    lines.append(f"  camera: world-to-camera R_w2c/t_w2c, {'static' if static else f'moving (centre spans {moving:.2f} m)'}; "
+                 f"fx {float(seq.K[0, 0, 0]):.1f} px, principal point ({float(seq.K[0, 0, 2]):.1f}, {float(seq.K[0, 1, 2]):.1f})")
+    lines.append(f"  image size: {'unknown' if seq.image_size is None else '%dx%d px' % tuple(seq.image_size)}")
+    if seq.kp2d is not None:
+        conf = np.asarray(seq.kp2d_conf)
+        lines.append(f"  2D keypoints: COCO-17, mean confidence {float(conf.mean()):.2f}"
+                     + (f" (from {Path(m['kp2d_source']).name})" if m.get("kp2d_source") else ""))
+    else:
+        lines.append("  2D keypoints: none")
+    extra = [k for k in ("incam", "bbx_xyxy") if k in m]
+    if extra:
+        lines.append(f"  also: {', '.join('in-camera parameters' if k == 'incam' else 'bounding boxes' for k in extra)}")
+    notes = m.get("notes") or []
+    if notes:
+        lines.append("  notes:")
+        lines += [f"    - {n}" for n in notes]
+    return "\n".join(lines)

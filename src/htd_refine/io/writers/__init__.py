@@ -1,0 +1,52 @@
+"""Writers of refined motion in formats that HMR tooling and animation tools open.
+
+======== ================================ ==================================================
+format   function                         opens in
+======== ================================ ==================================================
+gvhmr    :func:`write_gvhmr`              GVHMR tooling (replaces ``hmr4d_results.pt``)
+wham     :func:`write_wham`               WHAM tooling (``wham_output.pkl``-like)
+amass    :func:`write_amass`              Blender SMPL-X add-on, aitviewer (z-up npz)
+bvh      :func:`export_bvh`               Blender, Maya, Unity, MotionBuilder
+npz      :func:`~htd_refine.io.npz.save_sequence_npz`  htd-refine itself
+======== ================================ ==================================================
+
+All writes are atomic (temporary file, then rename).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from .amass import write_amass
+from .bvh_export import export_bvh, read_smpl_bvh
+from .gvhmr import write_gvhmr, write_wham
+
+EXPORT_FORMATS = ("npz", "gvhmr", "wham", "amass", "bvh")
+
+__all__ = ["EXPORT_FORMATS", "write_output", "write_gvhmr", "write_wham", "write_amass", "export_bvh", "read_smpl_bvh"]
+
+
+def write_output(path, seq, to: str = "auto", *, template=None, body=None, units: str = "cm", **kw) -> Path:
+    """Write ``seq`` as ``to`` (or from the suffix: .bvh, .pt → gvhmr, .pkl → wham, ``*amass*.npz`` → amass, .npz).
+
+    template: the original GVHMR/WHAM file whose other keys are copied.
+    units: BVH length unit, "cm" (default) or "m".
+    """
+    p = Path(path)
+    if to in (None, "auto"):
+        suf = p.suffix.lower()
+        to = {".bvh": "bvh", ".pt": "gvhmr", ".pth": "gvhmr", ".pkl": "wham"}.get(suf)
+        if to is None:
+            to = "amass" if "amass" in p.name.lower() else "npz"
+    if to == "gvhmr":
+        return write_gvhmr(p, seq, template, body=body, **kw)
+    if to == "wham":
+        return write_wham(p, seq, template, body=body, **kw)
+    if to == "amass":
+        return write_amass(p, seq, body=body, **kw)
+    if to == "bvh":
+        return export_bvh(p, seq, body=body, units=units, **kw)
+    if to == "npz":
+        from ..npz import save_sequence_npz
+
+        return save_sequence_npz(p, seq)
+    raise ValueError(f"unknown output format {to!r}; expected one of {EXPORT_FORMATS}")

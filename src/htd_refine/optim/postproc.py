@@ -1,0 +1,197 @@
+"""Contact post-processing (paper Sec. 3.3, "Post-Processing"): pin stationary feet and hands, then IK.
+
+Stationary probability, per contact point and frame: ``p_s = max(0, 1 − ‖V^t‖ / ξ_v)``,
+ξ_v = 0.1 m/s.
+
+How we read the target formula ``Ĵ^t = p_s J^t + (1 − p_s) J^{t+1}``: as a contact lock run
+forward in time, ``Ĵ^{t+1} = p_s^{t+1} Ĵ^t + (1 − p_s^{t+1}) J^{t+1}`` with ``Ĵ^0 = J^0``. A
+point that is stationary (p_s = 1) keeps the previous target, so during a run of stationary
+frames the target stays where the contact began; a moving point (p_s = 0) follows the
+motion; in between the two blend, which releases the lock smoothly. (Read literally, with
+p_s = 1 the target would just be the current position, and nothing would be pinned.)
+
+Contact points: COCO ankles and wrists and the body's four foot points (toes, heels; they
+use the speed of the ankle on their side).
+
+Speeds: from the velocity cues when there are any. The cues are camera-space (eq. 3), so
+a moving camera makes a planted foot look like it moves; by default (``speed_frame="world"``)
+we remove the camera motion: the cue predicts the point's position in camera t as
+``J_c^{t−1} + V̂^t/fps`` (``J_c^{t−1}`` from the refined motion), which we map to the world and
+difference with the refined ``J_w^{t−1}``. For a static camera this is just ``‖V̂^t‖``;
+``speed_frame="camera"`` uses ``‖V̂^t‖`` literally, as the paper writes it. Without velocity
+cues the refined motion's own world speeds are used.
+
+IK: a short Adam optimisation over pose and root (shape fixed) of
+``w_contact·E_contact + w_keep·E_keep + w_smooth·E_smooth + w_param·E_param`` with, all summed
+over points and averaged over frames (m², rad²):
+
+* E_contact = ‖P_k^t − Ĵ_k^t‖² on the contact points;
+* E_keep = ‖X^t − X_ref^t‖² on all skeleton joints and COCO-17 keypoints (stay close to the
+  refined motion);
+* E_smooth = ‖Δ³(X − X_ref)‖²: the correction itself is smooth in time, so locking does not
+  add jitter, while the refined motion's own detail is untouched;
+* E_param = ‖q − q_ref‖² on (θ, Γ, τ).
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Optional
+
+import numpy as np
+import torch
+
+from ..conventions import camera_to_world, world_to_camera
+
+XI_V = 0.1  # m/s
+#: COCO-17 indices of the contact joints and the cue joint whose speed each contact point uses.
+COCO_CONTACTS = {"left_ankle": 15, "right_ankle": 16, "left_wrist": 9, "right_wrist": 10}
+FOOT_POINT_SPEED_FROM = (15, 15, 16, 16)  # left toe, left heel, right toe, right heel
+CONTACT_NAMES = ("left_ankle", "right_ankle", "left_wrist", "right_wrist", "left_toe", "left_heel", "right_toe", "right_heel")
+
+
+@dataclass
+class PostprocConfig:
+    """Contact lock and IK settings (weights per m² or rad², see the module docstring)."""
+
+    xi_v: float = XI_V
+    hands: bool = True
+    speed_frame: str = "world"  # "world" (camera motion removed) or "camera" (paper literal)
+    iters: int = 200
+    lr: float = 2e-3
+    decay_at: Optional[int] = None  # default: 3/4 of iters
+    w_contact: float = 1e4
+    w_keep: float = 1e2
+    w_smooth: float = 1e3
+    w_param: float = 10.0
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def stationary_probability(speed: torch.Tensor, xi_v: float = XI_V) -> torch.Tensor:
+    """``p_s = max(0, 1 − speed / ξ_v)``; speed in m/s, any shape."""
+    return (1.0 - speed / xi_v).clamp(min=0.0)
+
+
+def contact_targets(points: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Contact-lock targets ``Ĵ^t = p^t Ĵ^{t−1} + (1 − p^t) J^t``, ``Ĵ^0 = J^0``.
+
+    points (T,N,3) m, p (T,N) in [0,1]. Runs forward in time (see the module docstring).
+    """
+    T = points.shape[0]
+    out = np.empty_like(points)
+    out[0] = points[0]
+    for t in range(1, T):
+        out[t] = p[t, :, None] * out[t - 1] + (1.0 - p[t, :, None]) * points[t]
+    return out
+
+
+def contact_points(out) -> torch.Tensor:
+    """(T,8,3) contact points of a BodyOutput, in :data:`CONTACT_NAMES` order."""
+    idx = list(COCO_CONTACTS.values())
+    return torch.cat((out.coco17[:, idx], out.feet), dim=1)
+
+
+def contact_speeds(
+    coco_world: torch.Tensor, contacts_world: torch.Tensor, fps: float, vel_hat: Optional[torch.Tensor] = None,
+    R_w2c: Optional[torch.Tensor] = None, t_w2c: Optional[torch.Tensor] = None, speed_frame: str = "world",
+) -> torch.Tensor:
+    """Speeds (T,8) m/s of the contact points; frame 0 copies frame 1 (no velocity there)."""
+    T = coco_world.shape[0]
+    if vel_hat is None:
+        v = (contacts_world[1:] - contacts_world[:-1]).norm(dim=-1) * fps
+    else:
+        idx = list(COCO_CONTACTS.values()) + list(FOOT_POINT_SPEED_FROM)
+        if speed_frame == "camera":
+            v = vel_hat[1:, idx].norm(dim=-1)
+        elif speed_frame == "world":
+            cam = world_to_camera(coco_world, R_w2c, t_w2c)  # each frame in its own camera
+            pred_cam = cam[:-1] + vel_hat[1:] / fps  # frame t's joints in camera t, t = 1..T-1
+            pred_world = camera_to_world(pred_cam, R_w2c[1:], t_w2c[1:])
+            v = ((pred_world - coco_world[:-1]).norm(dim=-1) * fps)[:, idx]
+        else:
+            raise ValueError(f"speed_frame must be 'world' or 'camera', got {speed_frame!r}")
+    return torch.cat((v[:1], v), dim=0) if T > 1 else v.new_zeros(T, 8)
+
+
+def sliding(points: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Contact-weighted mean displacement per frame (N,) m: ``Σ_t p^t ‖P^t − P^{t−1}‖ / Σ_t p^t``."""
+    d = np.linalg.norm(points[1:] - points[:-1], axis=-1)
+    w = np.minimum(p[1:], p[:-1])
+    return (d * w).sum(0) / np.maximum(w.sum(0), 1e-9)
+
+
+def contact_ik(
+    body, params: dict, betas, targets: torch.Tensor, p: torch.Tensor, config: PostprocConfig = PostprocConfig()
+) -> tuple[dict, dict]:
+    """IK toward contact targets. params: ``body_pose``, ``global_orient``, ``transl`` tensors (refined).
+
+    targets (T,8,3) m, p (T,8). Returns (new params, stats).
+    """
+    ref = {k: v.detach() for k, v in params.items()}
+    with torch.no_grad():
+        o = body(ref["global_orient"], ref["body_pose"], ref["transl"], betas)
+        X_ref = torch.cat((o.joints, o.coco17), dim=1)
+    q = {k: v.clone().requires_grad_(True) for k, v in ref.items()}
+    opt = torch.optim.Adam(list(q.values()), lr=config.lr)
+    decay_at = config.decay_at if config.decay_at is not None else round(0.75 * config.iters)
+    mask = (p > 0).any(0)  # contact points that are ever stationary
+    w_c = torch.where(mask, 1.0, 0.0).to(targets)
+    T = targets.shape[0]
+    for it in range(config.iters):
+        if it == decay_at:
+            for g in opt.param_groups:
+                g["lr"] = config.lr * 0.1
+        opt.zero_grad(set_to_none=True)
+        o = body(q["global_orient"], q["body_pose"], q["transl"], betas)
+        X = torch.cat((o.joints, o.coco17), dim=1)
+        P = contact_points(o)
+        e_contact = ((P - targets).square().sum(-1) * w_c).sum(-1).mean()
+        dX = X - X_ref
+        e_keep = dX.square().sum((-1, -2)).mean()
+        if T > 3:
+            d3 = dX[3:] - 3 * dX[2:-1] + 3 * dX[1:-2] - dX[:-3]
+            e_smooth = d3.square().sum((-1, -2)).mean()
+        else:
+            e_smooth = X.new_zeros(())
+        e_param = sum((q[k] - ref[k]).square().sum(-1).mean() for k in q)
+        loss = config.w_contact * e_contact + config.w_keep * e_keep + config.w_smooth * e_smooth + config.w_param * e_param
+        loss.backward()
+        opt.step()
+    stats = {"ik_iters": config.iters, "ik_contact_m2": float(e_contact), "ik_keep_m2": float(e_keep)}
+    return {k: v.detach() for k, v in q.items()}, stats
+
+
+def postprocess(
+    body, params: dict, betas, fps: float, R_w2c: torch.Tensor, t_w2c: torch.Tensor,
+    vel_hat: Optional[torch.Tensor] = None, config: PostprocConfig = PostprocConfig(),
+) -> tuple[dict, dict]:
+    """Contact lock + IK on refined parameters; returns (new params, contact stats)."""
+    with torch.no_grad():
+        o = body(params["global_orient"], params["body_pose"], params["transl"], betas)
+        P = contact_points(o)
+        speed = contact_speeds(o.coco17, P, fps, vel_hat, R_w2c, t_w2c, config.speed_frame)
+        p = stationary_probability(speed, config.xi_v)
+        if not config.hands:
+            p[:, 2:4] = 0.0
+    P_np, p_np = P.cpu().double().numpy(), p.cpu().double().numpy()
+    targets = torch.as_tensor(contact_targets(P_np, p_np), dtype=P.dtype, device=P.device)
+    stats = {
+        "contact_points": list(CONTACT_NAMES),
+        "speed_source": "cues" if vel_hat is not None else "refined motion",
+        "speed_frame": config.speed_frame if vel_hat is not None else "world",
+        "contact_frames": (p_np > 0.5).sum(0).astype(int).tolist(),
+        "sliding_before_m": sliding(P_np, p_np).tolist(),
+    }
+    if not (p_np > 0).any() or config.iters <= 0:
+        stats.update(sliding_after_m=stats["sliding_before_m"], ik_iters=0)
+        return {k: v.detach() for k, v in params.items()}, stats
+    new, ik_stats = contact_ik(body, params, betas, targets, p, config)
+    with torch.no_grad():
+        o2 = body(new["global_orient"], new["body_pose"], new["transl"], betas)
+        P2 = contact_points(o2).cpu().double().numpy()
+        moved = (torch.cat((o2.joints, o2.coco17), 1) - torch.cat((o.joints, o.coco17), 1)).norm(dim=-1)
+    stats.update(ik_stats)
+    stats.update(sliding_after_m=sliding(P2, p_np).tolist(), mean_joint_change_m=float(moved.mean()),
+                 max_joint_change_m=float(moved.max()))
+    return new, stats

@@ -1,0 +1,242 @@
+"""The HTD-Refine optimizer (paper Sec. 3.3 and supp. D).
+
+Adam over the world-space pose θ (``body_pose``), root orientation Γ_w (``global_orient``)
+and root translation τ_w (``transl``) of all frames jointly, shape fixed, minimising
+:func:`htd_refine.optim.energy.total_energy`. Schedule (supp. D): learning rate 1e-3, linear
+warm-up over the first 10 iterations, ×0.1 at iteration 1,000 of 1,500. With another
+``iters`` the decay comes at ``round(2/3 · iters)`` unless ``decay_at`` is given.
+
+Before the optimisation the world layout is rescaled so that induced camera-space speeds
+match the velocity cues (:mod:`htd_refine.optim.scale`); after it, stationary feet and hands
+are pinned by a contact lock and an IK step (:mod:`htd_refine.optim.postproc`).
+"""
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import asdict, dataclass, field
+from typing import Optional, Union
+
+import numpy as np
+import torch
+
+from ..cues.cues import Cues
+from ..sequence import MotionSequence
+from .energy import TERMS, CueTensors, EnergyWeights, total_energy
+from .postproc import PostprocConfig, postprocess
+from .scale import ScaleResult, apply_scale, estimate_scale
+
+PARAMS = ("body_pose", "global_orient", "transl")
+
+
+@dataclass
+class RefineConfig:
+    """Optimizer settings; defaults are the paper's.
+
+    ``use_vel`` / ``use_acc`` / ``use_kp2d`` switch energy terms off for the Table 4
+    ablations (w/o vel, w/o acc, w/o vel & acc = both off); ``postproc=False`` is "w/o
+    post-proc". Scale calibration runs whenever velocity cues exist and
+    ``scale_calibration`` is on (it is pre-processing, not an energy term).
+    ``device``: where the parameters live (None = the body's device); the body is moved there.
+    """
+
+    iters: int = 1500
+    lr: float = 1e-3
+    warmup: int = 10
+    decay_at: Optional[int] = None  # None: round(2/3 · iters), i.e. 1000 of 1500
+    decay: float = 0.1
+    weights: EnergyWeights = field(default_factory=EnergyWeights)
+    use_vel: bool = True
+    use_acc: bool = True
+    use_kp2d: bool = True
+    postproc: bool = True
+    postproc_config: PostprocConfig = field(default_factory=PostprocConfig)
+    scale_calibration: bool = True
+    scale_mode: str = "layout"
+    device: Optional[Union[str, torch.device]] = None
+    dtype: torch.dtype = torch.float32
+    progress: bool = True
+    log_every: int = 25
+
+    def decay_iteration(self) -> int:
+        return self.decay_at if self.decay_at is not None else round(2 * self.iters / 3)
+
+    def lr_at(self, it: int) -> float:
+        """Learning rate of iteration ``it`` (0-based): linear warm-up, then one step decay."""
+        lr = self.lr * min(1.0, (it + 1) / max(self.warmup, 1))
+        return lr * self.decay if it >= self.decay_iteration() else lr
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["device"] = None if self.device is None else str(self.device)
+        d["dtype"] = str(self.dtype)
+        return d
+
+
+@dataclass
+class RefineResult:
+    """What :func:`refine` returns.
+
+    sequence: refined MotionSequence (calibrated camera ``t_w2c`` and root ``transl``).
+    history: term → value at every iteration (unweighted, before that iteration's step),
+        plus ``total`` (weighted).
+    initial / final: term values of the (calibrated) initialization and of the returned
+        motion (after post-processing); ``final_before_postproc`` too.
+    """
+
+    sequence: MotionSequence
+    history: dict
+    final: dict
+    initial: dict
+    final_before_postproc: dict
+    wall_time_s: float
+    scale: float
+    iters: int
+    scale_info: dict = field(default_factory=dict)
+    contact: dict = field(default_factory=dict)
+    config: dict = field(default_factory=dict)
+    timings_s: dict = field(default_factory=dict)
+
+    def report(self) -> dict:
+        """A JSON-able summary (energies, history, scale, contacts, timings, config)."""
+        return {
+            "frames": self.sequence.num_frames,
+            "fps": self.sequence.fps,
+            "iters": self.iters,
+            "wall_time_s": self.wall_time_s,
+            "timings_s": self.timings_s,
+            "scale": self.scale,
+            "scale_info": self.scale_info,
+            "energy_initial": self.initial,
+            "energy_final_before_postproc": self.final_before_postproc,
+            "energy_final": self.final,
+            "history": self.history,
+            "contact": self.contact,
+            "config": self.config,
+        }
+
+
+def _betas(body, seq: MotionSequence, device, dtype):
+    # Same rule as htd_refine.body.pose_sequence, so the refined and the written joints agree.
+    if seq.betas is None or not body.num_betas:
+        return None
+    b = torch.as_tensor(np.asarray(seq.betas), dtype=dtype, device=device).reshape(-1)
+    if b.shape[0] > body.num_betas:
+        warnings.warn(f"{seq.meta.get('source', 'sequence')}: {b.shape[0]} shape coefficients for a body with "
+                      f"{body.num_betas}; using the body's mean shape")
+        return None
+    return b
+
+
+def _terms_float(total: torch.Tensor, terms: dict) -> dict:
+    out = {k: float(v) for k, v in terms.items()}
+    out["total"] = float(total)
+    return out
+
+
+def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optional[RefineConfig] = None) -> RefineResult:
+    """Refine a world-space motion with the HTD-Refine energy; see the module docstring."""
+    config = config or RefineConfig()
+    cues = cues if cues is not None else Cues(fps=seq.fps)
+    t_start = time.perf_counter()
+    T, fps = seq.num_frames, float(seq.fps)
+    cues.check_against(T, fps, cues.meta.get("source"))
+    if T < 4:
+        raise ValueError(f"{seq.meta.get('source', 'sequence')}: refinement needs at least 4 frames, got {T}")
+    device = torch.device(config.device) if config.device is not None else body.device
+    dtype = config.dtype
+    body = body.to(device)
+    betas = _betas(body, seq, device, dtype)
+    timings = {}
+
+    # --- scale calibration (pre-processing) ------------------------------------------
+    scale_res = ScaleResult(mode=config.scale_mode, reason="no velocity cues" if cues.vel is None else "disabled")
+    if config.scale_calibration and cues.vel is not None:
+        d = seq.torch(device=device, dtype=dtype)
+        with torch.no_grad():
+            o = body(d["global_orient"], d["body_pose"], d["transl"], betas)
+        vc = None if cues.vel_conf is None else torch.as_tensor(cues.vel_conf)
+        scale_res = estimate_scale(o.coco17, o.joints[:, 0], d["R_w2c"], d["t_w2c"], torch.as_tensor(cues.vel), fps,
+                                   vc, mode=config.scale_mode)
+        J0 = body.rest_pelvis(betas).detach().cpu().numpy()
+        seq = apply_scale(seq, J0, scale_res.scale, config.scale_mode)
+    timings["scale_s"] = time.perf_counter() - t_start
+
+    d = seq.torch(device=device, dtype=dtype)
+    R_w2c, t_w2c, K = d["R_w2c"], d["t_w2c"], d["K"]
+    targets = CueTensors.from_cues(cues, device, dtype, config.use_kp2d, config.use_vel, config.use_acc)
+    init = {k: d[k].detach().clone() for k in PARAMS}
+    params = {k: d[k].detach().clone().requires_grad_(True) for k in PARAMS}
+    weights = config.weights
+
+    def evaluate(p):
+        o = body(p["global_orient"], p["body_pose"], p["transl"], betas)
+        return total_energy(o.coco17, p, init, R_w2c, t_w2c, K, fps, targets, weights)
+
+    with torch.no_grad():
+        total0, terms0 = evaluate(params)
+    initial = _terms_float(total0, terms0)
+    names = [k for k in TERMS if k in terms0]
+
+    # --- optimisation ------------------------------------------------------------------
+    t_opt = time.perf_counter()
+    hist: list[torch.Tensor] = []
+    if config.iters > 0:
+        opt = torch.optim.Adam([params[k] for k in PARAMS], lr=config.lr_at(0))
+        bar = None
+        if config.progress:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=config.iters, desc=f"refine {T} frames", unit="it", leave=False)
+        for it in range(config.iters):
+            lr = config.lr_at(it)
+            for g in opt.param_groups:
+                g["lr"] = lr
+            opt.zero_grad(set_to_none=True)
+            total, terms = evaluate(params)
+            total.backward()
+            opt.step()
+            hist.append(torch.stack([total.detach()] + [terms[k].detach() for k in names]))
+            if bar is not None:
+                bar.update(1)
+                if it % config.log_every == 0 or it == config.iters - 1:
+                    bar.set_postfix({k: f"{float(v):.3g}" for k, v in zip(["E"] + names, hist[-1])}, refresh=False)
+        if bar is not None:
+            bar.close()
+    timings["optim_s"] = time.perf_counter() - t_opt
+    with torch.no_grad():
+        total1, terms1 = evaluate(params)
+    final_before = _terms_float(total1, terms1)
+    H = torch.stack(hist).cpu().numpy() if hist else np.zeros((0, len(names) + 1))
+    history = {k: H[:, i].tolist() for i, k in enumerate(["total"] + names)}
+
+    # --- post-processing ---------------------------------------------------------------
+    contact: dict = {}
+    t_pp = time.perf_counter()
+    if config.postproc:
+        vel_hat = None if cues.vel is None else torch.as_tensor(cues.vel, dtype=dtype, device=device)
+        new, contact = postprocess(body, {k: v.detach() for k, v in params.items()}, betas, fps, R_w2c, t_w2c,
+                                   vel_hat, config.postproc_config)
+        params = new
+        with torch.no_grad():
+            total2, terms2 = evaluate(params)
+        final = _terms_float(total2, terms2)
+    else:
+        final = final_before
+    timings["postproc_s"] = time.perf_counter() - t_pp
+
+    if config.iters > 0 or config.postproc:
+        changes = {k: params[k].detach().cpu().numpy().astype(getattr(seq, k).dtype) for k in PARAMS}
+        out = seq.replace(**changes)
+    else:
+        out = seq  # nothing to do: hand back the (calibrated) input exactly
+    wall = time.perf_counter() - t_start
+    out = out.replace(meta={**seq.meta, "refined": {
+        "iters": config.iters, "scale": scale_res.scale, "postproc": config.postproc,
+        "terms": names, "energy_final": final,
+    }})
+    return RefineResult(
+        sequence=out, history=history, final=final, initial=initial, final_before_postproc=final_before,
+        wall_time_s=wall, scale=scale_res.scale, iters=config.iters, scale_info=scale_res.as_dict(),
+        contact=contact, config=config.as_dict(), timings_s=timings,
+    )

@@ -1,0 +1,168 @@
+"""Scale calibration before refinement (paper Sec. 3.3, "Input and Pre-Processing").
+
+Monocular pipelines get the metric scale of the world layout (camera trajectory, and the
+human root path composed with it) from depth networks or body-size priors, and the two may
+disagree. The body itself (bone lengths, from the HMR's shape) is taken as right. We pick
+one scale ``s`` so that the camera-space joint speeds induced by the initial motion match
+the speeds PVA-Net predicts.
+
+What is rescaled (``mode``):
+
+* ``"layout"`` (default): the world translations of **both** the camera centres ``C^t`` and
+  the pelvis ``p^t`` about the first camera centre ``C^0``: ``C' = C^0 + s (C − C^0)``,
+  ``p' = C^0 + s (p − C^0)``. Rotations and the pose are unchanged, so every frame's
+  camera-to-pelvis vector is scaled by s (depth and root motion), the limbs are not. This is
+  the error of a reconstruction whose whole layout has the wrong metric scale (TRAM's
+  depth-scaled SLAM trajectory composed with the human, a wrong focal length).
+* ``"camera"``: only the camera centres (the human world motion is taken as metric, the
+  camera trajectory came from a separately scaled SLAM).
+
+In both modes the camera-space joints are affine in s: ``J_c(s) = a + s b``. Speeds are
+compared on displacements over a window (``window_s``, default 0.5 s), which sums the
+per-frame velocities; this keeps the initial motion's jitter from inflating its speeds.
+``s`` minimises ``Σ w (‖a_d + s b_d‖ − ‖D̂‖)²`` over a log-spaced grid on ``bounds`` (then a
+finer grid around the best value); an optimum on a bound is reported as clamped. Without
+velocity cues, or when the cost does not depend on s (static camera and static person),
+s = 1.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Optional
+
+import numpy as np
+import torch
+
+from ..conventions import world_to_camera
+from ..sequence import MotionSequence
+
+MODES = ("layout", "camera")
+
+
+@dataclass
+class ScaleResult:
+    """Outcome of :func:`estimate_scale` (``scale`` is what was applied)."""
+
+    scale: float = 1.0
+    raw_scale: float = 1.0
+    clamped: bool = False
+    mode: str = "layout"
+    samples: int = 0
+    cost_at_1: float = float("nan")
+    cost_at_scale: float = float("nan")
+    reason: str = ""
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def camera_centres(R_w2c: torch.Tensor, t_w2c: torch.Tensor) -> torch.Tensor:
+    """World positions (T,3) m of the camera centres: ``C = −R^T t``."""
+    return -(R_w2c.transpose(-1, -2) @ t_w2c[..., None])[..., 0]
+
+
+def affine_camera_joints(
+    joints_world: torch.Tensor, pelvis_world: torch.Tensor, R_w2c: torch.Tensor, t_w2c: torch.Tensor, mode: str = "layout"
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(a, b) with camera-space joints ``J_c(s) = a + s b`` (T,J,3) after rescaling by s."""
+    if mode not in MODES:
+        raise ValueError(f"scale mode must be one of {MODES}, got {mode!r}")
+    C = camera_centres(R_w2c, t_w2c)
+    if mode == "layout":
+        a = torch.einsum("tij,tnj->tni", R_w2c, joints_world - pelvis_world[:, None])
+        b = torch.einsum("tij,tj->ti", R_w2c, pelvis_world - C)[:, None].expand_as(a)
+    else:
+        a = world_to_camera(joints_world, R_w2c, R_w2c.new_zeros(t_w2c.shape)) - torch.einsum("tij,j->ti", R_w2c, C[0])[:, None]
+        b = -torch.einsum("tij,tj->ti", R_w2c, C - C[0])[:, None].expand_as(a)
+    return a, b
+
+
+def estimate_scale(
+    joints_world: torch.Tensor,
+    pelvis_world: torch.Tensor,
+    R_w2c: torch.Tensor,
+    t_w2c: torch.Tensor,
+    vel_hat: torch.Tensor,
+    fps: float,
+    vel_conf: Optional[torch.Tensor] = None,
+    mode: str = "layout",
+    window_s: float = 0.5,
+    bounds: tuple[float, float] = (0.5, 2.0),
+    min_gain: float = 1e-3,
+) -> ScaleResult:
+    """Scale s that matches induced to predicted camera-space speeds (see the module docstring).
+
+    joints_world (T,J,3) m and pelvis_world (T,3) m of the initial motion; vel_hat (T,J,3) m/s
+    with frame 0 ignored; vel_conf (T,J) or None. ``min_gain``: keep s = 1 unless the best s
+    lowers the cost by at least this fraction.
+    """
+    f64 = dict(dtype=torch.float64, device="cpu")
+    Jw, p = joints_world.detach().to(**f64), pelvis_world.detach().to(**f64)
+    R, t = R_w2c.detach().to(**f64), t_w2c.detach().to(**f64)
+    V = vel_hat.detach().to(**f64).clone()
+    V[0] = 0.0
+    T = Jw.shape[0]
+    w = int(max(1, min(round(window_s * fps), (T - 1) // 2)))
+    if T < 3:
+        return ScaleResult(mode=mode, reason="too few frames")
+    a, b = affine_camera_joints(Jw, p, R, t, mode)
+    # Windowed displacements: D^t = J_c^t − J_c^{t−w} (each in its own camera), t = w..T−1,
+    # and the same from the predicted velocities, Σ_{k=t−w+1..t} V̂^k / fps.
+    S = torch.cumsum(V / fps, dim=0)
+    d_hat = (S[w:] - S[:-w]).norm(dim=-1)  # (T−w, J)
+    a_d, b_d = a[w:] - a[:-w], b[w:] - b[:-w]
+    if vel_conf is None:
+        weight = torch.ones_like(d_hat)
+    else:
+        c = vel_conf.detach().to(**f64).clone()
+        c[0] = 0.0
+        Sc = torch.cumsum(c, 0)
+        weight = (Sc[w:] - Sc[:-w]) / w
+    n = int((weight > 0).sum())
+    if n == 0:
+        return ScaleResult(mode=mode, reason="no confident velocity cues")
+
+    def cost(s: torch.Tensor) -> torch.Tensor:  # s: (S,) → (S,)
+        d = (a_d[None] + s[:, None, None, None] * b_d[None]).norm(dim=-1)
+        return ((d - d_hat[None]).square() * weight[None]).sum((1, 2)) / weight.sum()
+
+    lo, hi = np.log(bounds[0]), np.log(bounds[1])
+    grid = torch.exp(torch.linspace(lo, hi, 121, dtype=torch.float64))
+    c = torch.cat([cost(g) for g in grid.split(16)])
+    k = int(torch.argmin(c))
+    fine = torch.exp(torch.linspace(np.log(grid[max(k - 1, 0)]), np.log(grid[min(k + 1, len(grid) - 1)]), 81, dtype=torch.float64))
+    cf = torch.cat([cost(g) for g in fine.split(16)])
+    kf = int(torch.argmin(cf))
+    s_best, c_best = float(fine[kf]), float(cf[kf])
+    c1 = float(cost(torch.ones(1, dtype=torch.float64))[0])
+    clamped = k in (0, len(grid) - 1) and (kf in (0, len(fine) - 1))
+    res = ScaleResult(scale=s_best, raw_scale=s_best, clamped=clamped, mode=mode, samples=n, cost_at_1=c1, cost_at_scale=c_best)
+    if not (c1 - c_best > min_gain * max(c1, 1e-12)):
+        res.scale, res.cost_at_scale, res.reason = 1.0, c1, "cost does not depend on the scale"
+    elif clamped:
+        res.reason = f"optimum at the bound {bounds}"
+    return res
+
+
+def apply_scale(seq: MotionSequence, J0: np.ndarray, s: float, mode: str = "layout") -> MotionSequence:
+    """Rescale a sequence's world layout by s about the first camera centre (see module docstring).
+
+    J0 (3,) m: rest pelvis of the body in use (``transl`` moves the model origin, the pelvis
+    sits at ``transl + J0`` because the root rotation turns about the pelvis).
+    """
+    if mode not in MODES:
+        raise ValueError(f"scale mode must be one of {MODES}, got {mode!r}")
+    if s == 1.0:
+        return seq
+    R = np.asarray(seq.R_w2c, np.float64)
+    t = np.asarray(seq.t_w2c, np.float64)
+    C = -np.einsum("tji,tj->ti", R, t)
+    C0 = C[0]
+    C_new = C0 + s * (C - C0)
+    t_new = -np.einsum("tij,tj->ti", R, C_new)
+    changes = {"t_w2c": t_new.astype(seq.t_w2c.dtype)}
+    if mode == "layout":
+        J0 = np.asarray(J0, np.float64).reshape(3)
+        pelvis = np.asarray(seq.transl, np.float64) + J0
+        changes["transl"] = (C0 + s * (pelvis - C0) - J0).astype(seq.transl.dtype)
+    return seq.replace(**changes)
