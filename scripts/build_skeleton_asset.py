@@ -57,7 +57,10 @@ SMPL_FROM_ANNY: dict[str, tuple[str, ...]] = {
     # Pelvis: special rule in smpl_joints(): x / depth of the hip-joint midpoint, height of
     # the mean of the root and spine04 heads (PELVIS_HEIGHT_BONES). SMPL's pelvis sits above
     # its hips, in line with them front to back; Anny's root head is at hip height and its
-    # spine04 head ~8 cm above and 3 cm behind. See the README note on the choice.
+    # spine04 head ~8 cm above and 3 cm behind. Their mean was checked against real GVHMR
+    # SMPL-X output (tests/test_body_skeleton.py): with spine04 alone the legs' COCO points
+    # project ~25 px (~5 cm) below ViTPose's, with the root alone ~20 px above, with the mean
+    # within ~8 px.
     "pelvis": ("upperleg01.L", "upperleg01.R"),
     "left_hip": ("upperleg01.L",),
     "right_hip": ("upperleg01.R",),

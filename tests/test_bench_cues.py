@@ -49,7 +49,8 @@ def test_kp2d_detector_like(cues):
 def test_cues_type_and_invalid_frames(cues):
     gt, sc, (c, truth) = cues
     d = c if isinstance(c, dict) else vars(c)
-    assert np.isnan(d["vel"][0]).all() and np.isnan(d["acc"][[0, -1]]).all()
+    invalid = lambda x: (np.isnan(x) | (x == 0)).all()  # noqa: E731  (Cues.validate zeroes them)
+    assert invalid(d["vel"][0]) and invalid(d["acc"][[0, -1]])
     assert np.isfinite(d["vel"][1:]).all()
     try:
         from htd_refine.cues.cues import Cues

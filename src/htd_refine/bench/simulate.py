@@ -108,12 +108,13 @@ class CameraSpaceErrors:
     """Camera-space HMR errors (TRAM / Human3R structure).
 
     pose_white_deg: per-axis noise on every local joint rotation (deg), correlated over
-        ``white_frames`` (0 = white) → jitter, MPJAE.
+        ``pose_white_frames`` (Gaussian σ in frames; 0 = white) → jitter, MPJAE.
     pose_bias_deg: slowly varying pose error (deg), correlated over ``bias_frames`` → MPJPE.
     orient_white_deg / orient_bias_deg: the same on the camera-space root orientation.
     depth_white_m: root depth noise along the viewing ray (m; the 2D projection is kept).
     depth_bias_rel: slowly varying relative depth error (fraction of depth).
     lateral_white_m: root noise parallel to the image plane (m).
+    white_frames: correlation (Gaussian σ, frames) of the root depth/lateral "white" noise.
     camera: errors of the method's camera estimate.
     traj_filter / traj_filter_sigma: TRAM's Gaussian root filter (frames) on the world translation.
     """
@@ -126,6 +127,7 @@ class CameraSpaceErrors:
     depth_bias_rel: float = 0.05
     lateral_white_m: float = 0.003
     white_frames: float = 0.7
+    pose_white_frames: float = 2.0
     bias_frames: float = 15.0
     camera: CameraEstimateErrors = field(default_factory=CameraEstimateErrors)
     traj_filter: bool = False
@@ -166,22 +168,27 @@ class GvhmrLikeErrors:
 
 def tram_like(traj_filter: bool = False, **kw) -> CameraSpaceErrors:
     """TRAM-like preset (calibrated on EMDB Table 1 / 4 rows; see docs/benchmark_models.md)."""
-    p = dict(pose_white_deg=2.2, pose_bias_deg=5.0, orient_white_deg=1.2, orient_bias_deg=3.0, depth_white_m=0.03,
-             depth_bias_rel=0.05, lateral_white_m=0.002, white_frames=0.7, bias_frames=15.0,
+    p = dict(pose_white_deg=1.5, pose_bias_deg=3.3, orient_white_deg=0.7, orient_bias_deg=2.0, depth_white_m=0.035,
+             depth_bias_rel=0.02, lateral_white_m=0.002, white_frames=1.0, pose_white_frames=2.5, bias_frames=15.0,
+             camera=CameraEstimateErrors(scale_range=(0.85, 1.15), rot_drift_deg=2.0, rot_white_deg=0.02, trans_white_m=0.001),
              traj_filter=traj_filter, name="tram_like" + ("+filter" if traj_filter else ""))
     p.update(kw)
     return CameraSpaceErrors(**p)
 
 
 def gvhmr_like(**kw) -> GvhmrLikeErrors:
-    return GvhmrLikeErrors(**kw)
+    """GVHMR-like preset (calibrated on EMDB Table 1 / RICH Table 2 rows)."""
+    p = dict(pose_white_deg=0.1, pose_bias_deg=4.0, heading_rate_deg_s=8.0, speed_scale_std=0.1,
+             camera=CameraEstimateErrors(scale_range=(0.85, 1.15), rot_drift_deg=2.0, rot_white_deg=0.02, trans_white_m=0.001))
+    p.update(kw)
+    return GvhmrLikeErrors(**p)
 
 
 def human3r_like(**kw) -> CameraSpaceErrors:
     """Human3R-like preset: large per-frame noise everywhere, noisy per-frame camera."""
-    p = dict(pose_white_deg=8.0, pose_bias_deg=8.0, orient_white_deg=5.0, orient_bias_deg=5.0, depth_white_m=0.15,
-             depth_bias_rel=0.08, lateral_white_m=0.02, white_frames=0.5, bias_frames=15.0,
-             camera=CameraEstimateErrors(scale_range=(0.8, 1.2), rot_drift_deg=2.0, rot_white_deg=0.5, trans_white_m=0.01),
+    p = dict(pose_white_deg=3.5, pose_bias_deg=6.0, orient_white_deg=2.0, orient_bias_deg=3.0, depth_white_m=0.08,
+             depth_bias_rel=0.05, lateral_white_m=0.008, white_frames=0.7, pose_white_frames=1.0, bias_frames=15.0,
+             camera=CameraEstimateErrors(scale_range=(0.8, 1.2), rot_drift_deg=2.0, rot_white_deg=0.2, trans_white_m=0.004),
              name="human3r_like")
     p.update(kw)
     return CameraSpaceErrors(**p)
@@ -247,9 +254,9 @@ def _simulate_camera_space(gt, scene, m: CameraSpaceErrors, rng, body) -> Motion
     d2r = np.deg2rad
     go_c, tr_c = to_camera_params(gt.global_orient, gt.transl, scene.R_w2c, scene.t_w2c, J0)
     nb = gt.body_pose.shape[1] // 3
-    pose_noise = colored_noise(rng, (T, nb, 3), d2r(m.pose_white_deg), m.white_frames) + colored_noise(rng, (T, nb, 3), d2r(m.pose_bias_deg), m.bias_frames)
+    pose_noise = colored_noise(rng, (T, nb, 3), d2r(m.pose_white_deg), m.pose_white_frames) + colored_noise(rng, (T, nb, 3), d2r(m.pose_bias_deg), m.bias_frames)
     pose = perturb(gt.body_pose.reshape(T, nb, 3), pose_noise).reshape(T, -1)
-    go_noise = colored_noise(rng, (T, 3), d2r(m.orient_white_deg), m.white_frames) + colored_noise(rng, (T, 3), d2r(m.orient_bias_deg), m.bias_frames)
+    go_noise = colored_noise(rng, (T, 3), d2r(m.orient_white_deg), m.pose_white_frames) + colored_noise(rng, (T, 3), d2r(m.orient_bias_deg), m.bias_frames)
     go_c = perturb(go_c, go_noise)
     pel_c = tr_c + J0
     z = pel_c[:, 2:3]

@@ -32,10 +32,10 @@ import numpy as np
 import roma
 import torch
 
-from ..conventions import SMPL_FOOT_VERTEX_IDS, SMPL_PARENTS, check_family
+from ..conventions import SMPL_FOOT_VERTEX_IDS, SMPL_PARENTS, check_family, tree_levels
 from ..io.npz import InputError
 from ..io.safe_pickle import ChumpyStandIn, UnsafePickleError, safe_load
-from .base import BodyModel, BodyOutput, broadcast_betas, forward_kinematics, split_pose
+from .base import BodyModel, BodyOutput, broadcast_betas, split_pose
 
 __all__ = [
     "SMPLBody",
@@ -385,6 +385,39 @@ def _ids_matrix(ids: Sequence[int], V: int, what: str, where: str) -> np.ndarray
     return m
 
 
+def _fk_levels(parents: Sequence[int]) -> list[tuple[list[int], list[int]]]:
+    """(joints, their parents) per depth of the tree, root level excluded."""
+    return [(lvl, [parents[j] for j in lvl]) for lvl in tree_levels(parents)[1:]]
+
+
+def _fk_rotmats(local: torch.Tensor, rest: torch.Tensor, levels, root_position: torch.Tensor):
+    """SMPL forward kinematics from local rotation matrices (T,n,3,3).
+
+    Same maths as :func:`~htd_refine.body.base.forward_kinematics`, which takes rotation
+    vectors; SMPL needs the local matrices for its pose blend shapes as well, so they are
+    converted once. Per-joint tensors are kept in lists (unbind/stack) so that autograd
+    never scatters into full-size zero tensors.
+    """
+    T, n = local.shape[:2]
+    if rest.dim() == 2:
+        rest = rest.expand(T, n, 3)
+    L = local.unbind(1)
+    Jr = rest.unbind(1)
+    rots: list = [None] * n
+    pos: list = [None] * n
+    rots[0], pos[0] = L[0], root_position
+    for joints, pars in levels:
+        R_par = torch.stack([rots[p] for p in pars], dim=1)
+        x_par = torch.stack([pos[p] for p in pars], dim=1)
+        loc = torch.stack([L[j] for j in joints], dim=1)
+        bone = torch.stack([Jr[j] - Jr[p] for j, p in zip(joints, pars)], dim=1)
+        R = R_par @ loc
+        x = x_par + (R_par @ bone[..., None])[..., 0]
+        for j, Rj, xj in zip(joints, R.unbind(1), x.unbind(1)):
+            rots[j], pos[j] = Rj, xj
+    return torch.stack(rots, dim=1), torch.stack(pos, dim=1)
+
+
 # ---------------------------------------------------------------------------------------
 # The body
 # ---------------------------------------------------------------------------------------
@@ -434,6 +467,7 @@ class SMPLBody(BodyModel):
         n = FAMILY_OUTPUT_JOINTS[family]
         self.num_joints = n
         self.parents = SMPL_PARENTS[:n]
+        self._levels = _fk_levels(self.parents)
         self.num_vertices = V
         self.num_betas = int(min(num_betas, m["num_shape"]))
         self.model_path = where
@@ -459,15 +493,33 @@ class SMPLBody(BodyModel):
         t = lambda a: torch.as_tensor(np.ascontiguousarray(a), **kw)  # noqa: E731
         self.register_buffer("J_template", t(J_template))
         self.register_buffer("J_shapedirs", t(J_dirs.reshape(S, n * 3)))
-        sel = support
-        self.register_buffer("sparse_ids", torch.as_tensor(sel, dtype=torch.long, device=device))
-        self.register_buffer("sparse_template", t(m["v_template"][sel]))
-        self.register_buffer("sparse_shapedirs", t(sd[sel].transpose(2, 0, 1).reshape(S, -1)))
-        self.register_buffer("sparse_posedirs", t(pd[sel].transpose(2, 0, 1).reshape(P, -1)))
-        self.register_buffer("sparse_weights", t(W[sel]))
-        self.register_buffer("coco_from_vertices", t(coco_v[:, sel]))
+        self.register_buffer("sparse_ids", torch.as_tensor(support, dtype=torch.long, device=device))
+
+        # Keypoints (COCO-17 then feet, K = 21) are linear in the skinned vertices, and a
+        # skinned vertex is Σ_j w_vj (R_j p_v + t_j). Summing over the vertices first gives,
+        # per (keypoint k, joint j) pair, kp_k = Σ_j R_j q_kj + m_kj t_j with
+        # q_kj = Σ_v c_kv w_vj p_v (p_v: shaped and pose-blended rest vertex, linear in β and
+        # in the pose features) and m_kj = Σ_v c_kv w_vj. The cost is bounded by 17+4 times
+        # the joints a keypoint touches, however many vertices a COCO regressor spreads over.
+        C = np.concatenate((coco_v, feet_v))[:, support]  # (K,N)
+        Ws = W[support]  # (N,n)
+        m_kj = C @ Ws  # (K,n)
+        pk, pj = np.nonzero((np.abs(C) @ np.abs(Ws)) > 0)  # |·|: regressors may hold negative weights
+        order = np.lexsort((pk, pj))  # group the pairs by joint: one small matmul per joint
+        pk, pj = pk[order], pj[order]
+        G = C[pk] * Ws[:, pj].T  # (pairs,N): weight of each support vertex in each pair
+        self.num_keypoint_pairs = len(pk)
+        q0 = G @ m["v_template"][support]  # (pairs,3)
+        qs = np.einsum("iv,vcs->sic", G, sd[support])  # (S,pairs,3)
+        qp = (G @ pd[support].reshape(len(support), 3 * P)).reshape(-1, 3, P)  # (pairs,3,P)
+        joints_used, counts = np.unique(pj, return_counts=True)
+        self._pair_groups = [(int(j), int(c)) for j, c in zip(joints_used, counts)]
+        self.register_buffer("pair_sum", t(np.eye(len(C))[:, pk]))  # (K,pairs) pair → keypoint
+        self.register_buffer("pair_m", t(m_kj[pk, pj]))
+        self.register_buffer("pair_template", t(q0))
+        self.register_buffer("pair_shapedirs", t(qs.reshape(S, -1)))
+        self.register_buffer("pair_posedirs", t(qp.transpose(2, 0, 1).reshape(P, -1)))
         self.register_buffer("coco_from_joints", t(coco_j))
-        self.register_buffer("feet_from_vertices", t(feet_v[:, sel]))
         self._coco_uses_joints = bool(np.any(coco_j))
         # Dense path (export / visualization only); not saved in state dicts.
         self.register_buffer("v_template", t(m["v_template"]), persistent=False)
@@ -547,15 +599,15 @@ class SMPLBody(BodyModel):
 
     # -- posing ------------------------------------------------------------------------------
     def _pose(self, global_orient, body_pose, transl, b):
+        """Global rotations, joints (T,n,3), pose features (T,(n-1)·9) and skinning transforms (T,n,12)."""
         T = global_orient.shape[0]
         n = self.num_joints
         rotvecs = torch.cat((global_orient[:, None], split_pose(body_pose, n - 1)), dim=1)
+        local = roma.rotvec_to_rotmat(rotvecs.reshape(-1, 3)).reshape(T, n, 3, 3)
         J_rest = self._rest_joints(b)
-        root = (J_rest[..., 0, :]) + transl
-        rotmats, joints = forward_kinematics(rotvecs, J_rest, self.parents, root)
-        local = roma.rotvec_to_rotmat(rotvecs[:, 1:].reshape(-1, 3)).reshape(T, n - 1, 3, 3)
+        rotmats, joints = _fk_rotmats(local, J_rest, self._levels, J_rest[..., 0, :] + transl)
         eye = torch.eye(3, dtype=local.dtype, device=local.device)
-        pose_feature = (local - eye).reshape(T, (n - 1) * 9)
+        pose_feature = (local[:, 1:] - eye).reshape(T, (n - 1) * 9)
         # Skinning transforms A_j = [R_j | x_j − R_j J_j], flattened to 12 numbers per joint.
         t = joints - (rotmats @ J_rest[..., None])[..., 0]
         A = torch.cat((rotmats.reshape(T, n, 9), t), dim=-1)
@@ -567,7 +619,7 @@ class SMPLBody(BodyModel):
         T, N = A.shape[0], template.shape[0]
         v = template if b is None else template + (b @ shapedirs).view(-1, N, 3)
         v = v + (pose_feature @ posedirs).view(T, N, 3)
-        Av = weights @ A  # (T,N,12)
+        Av = torch.einsum("vj,tjk->tvk", weights, A)
         R = Av[..., :9].reshape(T, N, 3, 3)
         return (R @ v[..., None])[..., 0] + Av[..., 9:]
 
@@ -576,12 +628,18 @@ class SMPLBody(BodyModel):
         T = global_orient.shape[0]
         b = self._betas(betas, T)
         rotmats, joints, pose_feature, A = self._pose(global_orient, body_pose, transl, b)
-        v = self._skin(self.sparse_template, self.sparse_shapedirs, self.sparse_posedirs, self.sparse_weights,
-                       b, pose_feature, A)
-        coco = self.coco_from_vertices @ v
+        n_pairs = self.pair_template.shape[0]
+        q = self.pair_template if b is None else self.pair_template + (b @ self.pair_shapedirs).view(-1, n_pairs, 3)
+        q = q + (pose_feature @ self.pair_posedirs).view(T, n_pairs, 3)
+        # One (T,c,3)·(T,3,3) product per joint over its c pairs; unbind keeps autograd cheap.
+        Rs, ts, qs = rotmats.unbind(1), A[..., 9:].unbind(1), q.split([c for _, c in self._pair_groups], dim=1)
+        ms = self.pair_m.split([c for _, c in self._pair_groups])
+        x = torch.cat([qj @ Rs[j].transpose(1, 2) + mj[:, None] * ts[j][:, None]
+                       for (j, _), qj, mj in zip(self._pair_groups, qs, ms)], dim=1)
+        kp = torch.einsum("ki,tic->tkc", self.pair_sum, x)
+        coco, feet = kp[:, :17], kp[:, 17:]
         if self._coco_uses_joints:
-            coco = coco + self.coco_from_joints @ joints
-        feet = self.feet_from_vertices @ v
+            coco = coco + torch.einsum("kj,tjc->tkc", self.coco_from_joints, joints)
         return BodyOutput(joints=joints, coco17=coco, feet=feet, rotmats=rotmats)
 
     def vertices(self, global_orient, body_pose, transl, betas=None, chunk: int = 256) -> torch.Tensor:
@@ -636,22 +694,31 @@ def synthetic_model_arrays(
     joints = np.zeros((J, 3))
     for j in range(1, J):
         joints[j] = joints[parents[j]] + rng.normal(0, 0.1, 3)
-    # vertices scattered around random joints
+    # Vertices scattered around an owner joint; as on a real body, a vertex is skinned to
+    # its owner and the owner's tree neighbours, and a joint is regressed from nearby vertices.
     owner = rng.integers(0, J, V)
     v = joints[owner] + rng.normal(0, 0.05, (V, 3))
-    jreg = np.zeros((J, V))
-    for j in range(J):
-        ids = rng.choice(V, size=min(joint_support, V), replace=False)
-        w = rng.random(len(ids)) + 0.1
-        jreg[j, ids] = w / w.sum()
+    children = [[c for c in range(J) if parents[c] == j] for j in range(J)]
     weights = np.zeros((V, J))
     for i in range(V):
-        js = rng.choice(J, size=min(nnz_weights, J), replace=False)
+        j = owner[i]
+        near = [x for x in [parents[j]] + children[j] if x >= 0]
+        extra = rng.choice(near, size=min(nnz_weights - 1, len(near)), replace=False) if near else []
+        js = np.array([j, *extra], dtype=np.int64)
         w = rng.random(len(js)) + 0.05
+        w[0] += 1.0  # the owner dominates
         weights[i, js] = w / w.sum()
+    jreg = np.zeros((J, V))
+    for j in range(J):
+        own = np.flatnonzero(owner == j)
+        pool = own if len(own) >= min(joint_support, V) else np.arange(V)
+        ids = rng.choice(pool, size=min(joint_support, len(pool)), replace=False)
+        w = rng.random(len(ids)) + 0.1
+        jreg[j, ids] = w / w.sum()
     S = num_shape + (100 if family == "smplx" and num_shape == 300 else 0)
     f = rng.integers(0, V, (max(1, 2 * V), 3))
     return {
+        "owner": owner,  # not a model field: the joint each vertex was placed around
         "v_template": v,
         "shapedirs": rng.normal(0, 0.01, (V, 3, S)),
         "posedirs": rng.normal(0, 0.002, (V, 3, (J - 1) * 9)),

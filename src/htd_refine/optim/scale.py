@@ -77,6 +77,14 @@ def affine_camera_joints(
     return a, b
 
 
+def _box(x: torch.Tensor, h: int) -> torch.Tensor:
+    """Moving average over 2h+1 frames along dim 0, valid part only (T−2h frames)."""
+    if h <= 0:
+        return x
+    c = torch.cumsum(torch.cat((x.new_zeros(1, *x.shape[1:]), x)), 0)
+    return (c[2 * h + 1:] - c[:-2 * h - 1]) / (2 * h + 1)
+
+
 def estimate_scale(
     joints_world: torch.Tensor,
     pelvis_world: torch.Tensor,
@@ -86,15 +94,18 @@ def estimate_scale(
     fps: float,
     vel_conf: Optional[torch.Tensor] = None,
     mode: str = "layout",
-    window_s: float = 0.5,
+    window_s: float = 1.0,
     bounds: tuple[float, float] = (0.5, 2.0),
     min_gain: float = 1e-3,
+    centroid: bool = True,
+    smooth_s: float = 0.15,
+    deadband: float = 0.02,
 ) -> ScaleResult:
     """Scale s that matches induced to predicted camera-space speeds (see the module docstring).
 
     joints_world (T,J,3) m and pelvis_world (T,3) m of the initial motion; vel_hat (T,J,3) m/s
     with frame 0 ignored; vel_conf (T,J) or None. ``min_gain``: keep s = 1 unless the best s
-    lowers the cost by at least this fraction.
+    lowers the cost by at least this fraction; ``deadband``: keep s = 1 when |log s| is below it.
     """
     f64 = dict(dtype=torch.float64, device="cpu")
     Jw, p = joints_world.detach().to(**f64), pelvis_world.detach().to(**f64)
@@ -106,17 +117,28 @@ def estimate_scale(
     if T < 3:
         return ScaleResult(mode=mode, reason="too few frames")
     a, b = affine_camera_joints(Jw, p, R, t, mode)
+    if centroid:
+        # The body centroid carries the root motion that s scales; averaging the joints
+        # cancels most of the initial pose jitter, which would otherwise inflate the
+        # induced speeds (|D + noise| is biased upwards) and bias s low.
+        a, b, V = a.mean(1, keepdim=True), b.mean(1, keepdim=True), V.mean(1, keepdim=True)
+        if vel_conf is not None:
+            vel_conf = vel_conf.mean(1, keepdim=True)
     # Windowed displacements: D^t = J_c^t − J_c^{t−w} (each in its own camera), t = w..T−1,
     # and the same from the predicted velocities, Σ_{k=t−w+1..t} V̂^k / fps.
     S = torch.cumsum(V / fps, dim=0)
-    d_hat = (S[w:] - S[:-w]).norm(dim=-1)  # (T−w, J)
+    # Endpoints are averaged over ±h frames (the same linear filter on both sides keeps
+    # exact cues exact), which divides the initial jitter in a and b by √(2h+1).
+    h = int(max(0, min(round(smooth_s * fps), (T - 1 - w) // 2 - 1)))
+    S, a, b = _box(S, h), _box(a, h), _box(b, h)
+    d_hat = (S[w:] - S[:-w]).norm(dim=-1)  # (T−w−2h, J)
     a_d, b_d = a[w:] - a[:-w], b[w:] - b[:-w]
     if vel_conf is None:
         weight = torch.ones_like(d_hat)
     else:
         c = vel_conf.detach().to(**f64).clone()
         c[0] = 0.0
-        Sc = torch.cumsum(c, 0)
+        Sc = _box(torch.cumsum(c, 0), h)
         weight = (Sc[w:] - Sc[:-w]) / w
     n = int((weight > 0).sum())
     if n == 0:
@@ -137,8 +159,14 @@ def estimate_scale(
     c1 = float(cost(torch.ones(1, dtype=torch.float64))[0])
     clamped = k in (0, len(grid) - 1) and (kf in (0, len(fine) - 1))
     res = ScaleResult(scale=s_best, raw_scale=s_best, clamped=clamped, mode=mode, samples=n, cost_at_1=c1, cost_at_scale=c_best)
-    if not (c1 - c_best > min_gain * max(c1, 1e-12)):
+    c_max = float(c.max())
+    if not (c_max - c_best > min_gain * max(c_max, 1e-12)):
         res.scale, res.cost_at_scale, res.reason = 1.0, c1, "cost does not depend on the scale"
+    elif abs(np.log(s_best)) < deadband:
+        # Below the estimator's noise floor (about 0.5 % with 1.5 cm of per-frame jitter on
+        # a tracking shot); rescaling about the first camera would move distant frames by
+        # centimetres for no gain.
+        res.scale, res.cost_at_scale, res.reason = 1.0, c1, f"within the ±{deadband:.0%} dead band"
     elif clamped:
         res.reason = f"optimum at the bound {bounds}"
     return res
