@@ -26,21 +26,26 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from htd_refine.body import SkeletonBody  # noqa: E402
-from htd_refine.body.smpl import SMPLBody, synthetic_model_arrays  # noqa: E402
+from htd_refine.body.smpl import COCO17_FROM_JOINTS, SMPLBody, synthetic_model_arrays  # noqa: E402
 
 
-def timed(fn, repeats: int) -> float:
-    """Median wall time of ``fn()`` in milliseconds, after one warm-up call."""
+def timed(fn, repeats: int) -> tuple[float, float]:
+    """Best wall time and median process CPU time of ``fn()``, ms, after one warm-up call.
+
+    The best of N is the figure least disturbed by other processes on a shared machine;
+    the CPU time (all threads of this process) shows how much work a call really is.
+    """
     fn()
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(times)
+        wall.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.process_time() - c0) * 1e3)
+    return min(wall), statistics.median(cpu)
 
 
-def bench_body(body, T: int, repeats: int, n_pose: int = 69) -> tuple[float, float]:
+def bench_body(body, T: int, repeats: int, n_pose: int = 69):
     g = torch.Generator().manual_seed(0)
     dt = body.dtype
     go = (torch.randn(T, 3, generator=g) * 0.5).to(dt).requires_grad_(True)
@@ -72,10 +77,14 @@ def main(argv=None) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         arr = synthetic_model_arrays("smpl", num_vertices=6890, num_shape=10, nnz_weights=4, joint_support=30, seed=0)
         np.savez(Path(tmp) / "smpl_like.npz", **arr)
+        # A regressor like the shipped ones: each keypoint averages 20 vertices around the
+        # joint it sits on (face keypoints on the head).
         rng = np.random.default_rng(0)
         reg = np.zeros((17, 6890))
+        anchor = {k: 15 for k in range(5)} | COCO17_FROM_JOINTS
         for k in range(17):
-            reg[k, rng.choice(6890, 20, replace=False)] = 1 / 20
+            pool = np.flatnonzero(arr["owner"] == anchor[k])
+            reg[k, rng.choice(pool, 20, replace=False)] = 1 / 20
         np.save(Path(tmp) / "coco.npy", reg)
         bodies = [
             ("SkeletonBody", SkeletonBody(family="smpl")),
@@ -83,19 +92,22 @@ def main(argv=None) -> None:
             ("SMPLBody (COCO regressor)", SMPLBody(Path(tmp) / "smpl_like.npz", family="smpl",
                                                    coco_regressor=Path(tmp) / "coco.npy")),
         ]
+        load0 = os.getloadavg()[0]
         rows = []
         for name, body in bodies:
-            f, fb = bench_body(body, args.frames, args.repeats)
-            extra = f"{body.num_sparse_vertices} skinned vertices" if isinstance(body, SMPLBody) else "rigid keypoints"
-            rows.append((name, f, fb, extra))
+            (f, fc), (fb, fbc) = bench_body(body, args.frames, args.repeats)
+            extra = (f"{body.num_sparse_vertices} support vertices, {body.num_keypoint_pairs} keypoint-joint pairs"
+                     if isinstance(body, SMPLBody) else "rigid keypoints")
+            rows.append((name, f, fb, fc, fbc, extra))
 
     print(f"machine: {platform.processor() or platform.machine()} | {os.cpu_count()} cores | "
-          f"torch {torch.__version__} | {torch.get_num_threads()} threads | {args.frames} frames, float32, "
-          f"median of {args.repeats}")
+          f"torch {torch.__version__} | {torch.get_num_threads()} threads | {args.frames} frames, float32 | "
+          f"best wall of {args.repeats} (CPU: median process time) | load avg {load0:.1f} -> {os.getloadavg()[0]:.1f}")
     base_f, base_fb = rows[0][1], rows[0][2]
-    print(f"{'body':28s} {'forward ms':>11s} {'fwd+bwd ms':>11s} {'x skel f':>9s} {'x skel fb':>10s}  notes")
-    for name, f, fb, extra in rows:
-        print(f"{name:28s} {f:11.2f} {fb:11.2f} {f / base_f:9.2f} {fb / base_fb:10.2f}  {extra}")
+    print(f"{'body':26s} {'fwd ms':>8s} {'fwd+bwd ms':>11s} {'fwd CPU':>8s} {'f+b CPU':>8s} "
+          f"{'x skel f':>9s} {'x skel fb':>10s}  notes")
+    for name, f, fb, fc, fbc, extra in rows:
+        print(f"{name:26s} {f:8.2f} {fb:11.2f} {fc:8.2f} {fbc:8.2f} {f / base_f:9.2f} {fb / base_fb:10.2f}  {extra}")
 
 
 if __name__ == "__main__":

@@ -337,3 +337,27 @@ def test_bad_files_name_the_field(tmp_path):
     np.save(tmp_path / "reg.npy", np.ones((17, 6890)) / 6890)
     with pytest.raises(InputError, match="smplx2smpl"):
         SMPLBody(tmp_path / "x.npz", family="smplx", coco_regressor=tmp_path / "reg.npy", foot_vertex_ids=FOOT_IDS)
+
+
+def test_fk_from_rotmats_matches_base_and_vertices_chunking(tmp_path):
+    import roma
+
+    from htd_refine.body.base import forward_kinematics
+    from htd_refine.body.smpl import _fk_levels, _fk_rotmats
+    from htd_refine.conventions import SMPL_PARENTS
+
+    rv = torch.randn(5, 24, 3, dtype=torch.float64)
+    rest = torch.randn(5, 24, 3, dtype=torch.float64)
+    root = torch.randn(5, 3, dtype=torch.float64)
+    R0, x0 = forward_kinematics(rv, rest, SMPL_PARENTS, root)
+    R1, x1 = _fk_rotmats(roma.rotvec_to_rotmat(rv), rest, _fk_levels(SMPL_PARENTS), root)
+    assert torch.allclose(R0, R1) and torch.allclose(x0, x1)
+
+    arr = synthetic_model_arrays("smplh", num_vertices=100, seed=12)
+    np.savez(tmp_path / "m.npz", **arr)
+    body = SMPLBody(tmp_path / "m.npz", family="smplh", dtype=torch.float64,
+                    foot_vertex_ids=FOOT_IDS, face_vertex_ids=FACE_IDS)
+    go, bp, tr, _ = random_params(5, 63, 10, seed=13)
+    b_t = torch.randn(5, 10, dtype=torch.float64)
+    assert torch.allclose(body.vertices(go, bp, tr, b_t, chunk=2), body.vertices(go, bp, tr, b_t))
+    assert body.faces.shape[1] == 3 and body.vertices(go, bp, tr).shape == (5, 100, 3)

@@ -13,8 +13,11 @@ Linear blend skinning (written here from the SMPL paper's formulation):
   of :func:`~htd_refine.body.base.forward_kinematics`, root at ``J_0 + transl``.
 
 :meth:`SMPLBody.forward` evaluates only what the optimizer needs: the joints (from the
-shaped rest joints, as real SMPL does) and a sparse set of vertices, namely the support of
-the COCO-17 regressor plus the four foot vertices, skinned with their pose blend shapes.
+shaped rest joints, as real SMPL does) and the keypoints, from a sparse set of vertices
+(the support of the COCO-17 regressor plus the four foot vertices) with their shape and
+pose blend shapes. Since keypoints are linear in skinned vertices, the vertices are summed
+per (keypoint, joint) pair at load time, so that the per-frame cost grows with the joints
+each keypoint touches (tens of pairs on a real body), not with the regressor's support.
 :meth:`SMPLBody.vertices` is the dense path for export and visualization.
 
 Hand, jaw and eye joints of SMPL-H / SMPL-X are held at identity rotation. Then their

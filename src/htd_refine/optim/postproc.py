@@ -56,9 +56,10 @@ class PostprocConfig:
     xi_v: float = XI_V
     hands: bool = True
     speed_frame: str = "world"  # "world" (camera motion removed) or "camera" (paper literal)
-    iters: int = 200
-    lr: float = 2e-3
-    decay_at: Optional[int] = None  # default: 3/4 of iters
+    optimizer: str = "lbfgs"  # or "adam"
+    iters: int = 100  # L-BFGS: max iterations; Adam: steps
+    lr: float = 2e-3  # Adam only
+    decay_at: Optional[int] = None  # Adam only; default: 3/4 of iters
     w_contact: float = 1e4
     w_keep: float = 1e2
     w_smooth: float = 1e3
@@ -133,20 +134,14 @@ def contact_ik(
         o = body(ref["global_orient"], ref["body_pose"], ref["transl"], betas)
         X_ref = torch.cat((o.joints, o.coco17), dim=1)
     q = {k: v.clone().requires_grad_(True) for k, v in ref.items()}
-    opt = torch.optim.Adam(list(q.values()), lr=config.lr)
-    decay_at = config.decay_at if config.decay_at is not None else round(0.75 * config.iters)
     mask = (p > 0).any(0)  # contact points that are ever stationary
     w_c = torch.where(mask, 1.0, 0.0).to(targets)
     T = targets.shape[0]
-    for it in range(config.iters):
-        if it == decay_at:
-            for g in opt.param_groups:
-                g["lr"] = config.lr * 0.1
-        opt.zero_grad(set_to_none=True)
+
+    def objective():
         o = body(q["global_orient"], q["body_pose"], q["transl"], betas)
         X = torch.cat((o.joints, o.coco17), dim=1)
-        P = contact_points(o)
-        e_contact = ((P - targets).square().sum(-1) * w_c).sum(-1).mean()
+        e_contact = ((contact_points(o) - targets).square().sum(-1) * w_c).sum(-1).mean()
         dX = X - X_ref
         e_keep = dX.square().sum((-1, -2)).mean()
         if T > 3:
@@ -156,9 +151,36 @@ def contact_ik(
             e_smooth = X.new_zeros(())
         e_param = sum((q[k] - ref[k]).square().sum(-1).mean() for k in q)
         loss = config.w_contact * e_contact + config.w_keep * e_keep + config.w_smooth * e_smooth + config.w_param * e_param
-        loss.backward()
-        opt.step()
-    stats = {"ik_iters": config.iters, "ik_contact_m2": float(e_contact), "ik_keep_m2": float(e_keep)}
+        return loss, e_contact, e_keep
+
+    if config.optimizer == "lbfgs":
+        # The IK problem is smooth and nearly quadratic: L-BFGS reaches its optimum in a
+        # few dozen steps, where Adam's per-parameter steps also drag the root along.
+        opt = torch.optim.LBFGS(list(q.values()), lr=1.0, max_iter=config.iters, history_size=20,
+                                tolerance_grad=1e-9, tolerance_change=1e-12, line_search_fn="strong_wolfe")
+
+        def closure():
+            opt.zero_grad(set_to_none=True)
+            loss = objective()[0]
+            loss.backward()
+            return loss
+
+        opt.step(closure)
+    elif config.optimizer == "adam":
+        opt = torch.optim.Adam(list(q.values()), lr=config.lr)
+        decay_at = config.decay_at if config.decay_at is not None else round(0.75 * config.iters)
+        for it in range(config.iters):
+            if it == decay_at:
+                for g in opt.param_groups:
+                    g["lr"] = config.lr * 0.1
+            opt.zero_grad(set_to_none=True)
+            objective()[0].backward()
+            opt.step()
+    else:
+        raise ValueError(f"postproc optimizer must be 'lbfgs' or 'adam', got {config.optimizer!r}")
+    with torch.no_grad():
+        _, e_contact, e_keep = objective()
+    stats = {"ik_iters": config.iters, "ik_contact_m2": float(e_contact.detach()), "ik_keep_m2": float(e_keep.detach())}
     return {k: v.detach() for k, v in q.items()}, stats
 
 

@@ -1,0 +1,88 @@
+"""``htd-refine train-pva --mocap DIR``: train PVA-Net (keypoint encoder) on motion capture.
+
+Ground truth is retargeted once and cached (:mod:`htd_refine.cues.gt_cache`); windows are
+synthesized on the fly (:mod:`htd_refine.cues.pva_data`); see :mod:`htd_refine.cues.train`.
+"""
+from __future__ import annotations
+
+import shlex
+import sys
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--mocap", required=True, metavar="DIR", help="mocap root (folders bandai_namco_1, ..., cmu_131_bvh)")
+    p.add_argument("--out", default="pva_keypoint.pt", metavar="MODEL.pt", help="model file to write")
+    p.add_argument("--ckpt", default=None, metavar="CKPT", help="training checkpoint (default: <out stem>.ckpt.pt)")
+    p.add_argument("--resume", default=None, metavar="CKPT", help="continue a run from its training checkpoint")
+    p.add_argument("--ckpt-every", type=int, default=200, metavar="K", help="checkpoint + validate every K steps")
+    p.add_argument("--steps", type=int, default=3000, help="optimizer steps (LR halves at 40/60/80 %%)")
+    p.add_argument("--batch", type=int, default=12, help="windows per step")
+    p.add_argument("--window", type=int, default=96, help="frames per window (paper: 120)")
+    p.add_argument("--width", type=int, default=128, help="transformer width C")
+    p.add_argument("--blocks", type=int, default=8, help="temporal transformer blocks (paper: 8)")
+    p.add_argument("--heads", type=int, default=4, help="attention heads (width/heads should be a multiple of 16)")
+    p.add_argument("--lr", type=float, default=2e-4, help="AdamW learning rate (paper: 2e-4)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    p.add_argument("--max-clips", type=int, default=None, metavar="N", help="at most N files per subset (spread evenly)")
+    p.add_argument("--train-subsets", nargs="+", default=None, metavar="NAME",
+                   help="top-level mocap folders to train on (default: bandai_namco_1 bandai_namco_2 deepmimic ase)")
+    p.add_argument("--val-subsets", nargs="+", default=None, metavar="NAME",
+                   help="folders to validate on (default: cmu_131_bvh; 'none' for no validation)")
+    p.add_argument("--cache-dir", default=None, help="ground-truth cache root (default $HTD_REFINE_CACHE or ~/.cache/htd-refine)")
+    p.add_argument("--ik-iters", type=int, default=None, help=argparse_suppress())
+    p.add_argument("--device", default="cpu", help="torch device (cpu, cuda, ...)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def argparse_suppress():
+    import argparse
+
+    return argparse.SUPPRESS
+
+
+def retarget_config(args):
+    from ..bench.retarget import RetargetConfig
+
+    cfg = RetargetConfig()
+    if getattr(args, "ik_iters", None):
+        cfg = RetargetConfig(iters=args.ik_iters, root_iters=max(1, args.ik_iters // 6))
+    return cfg
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    import torch
+
+    from ..cues.gt_cache import load_gt_pool
+    from ..cues.train import DEFAULT_TRAIN_SUBSETS, DEFAULT_VAL_SUBSETS, TrainConfig, resolve_subsets, train
+
+    torch.set_num_threads(max(1, args.threads))
+    root = Path(args.mocap)
+    val_sub = resolve_subsets(root, args.val_subsets, DEFAULT_VAL_SUBSETS)
+    if args.val_subsets is None and not any(s in DEFAULT_VAL_SUBSETS for s in val_sub):
+        val_sub = []
+    train_sub = resolve_subsets(root, args.train_subsets, DEFAULT_TRAIN_SUBSETS, exclude=val_sub)
+    if not train_sub:
+        print(f"train-pva: no training subsets under {root}", file=sys.stderr)
+        return 2
+    rcfg = retarget_config(args)
+    prog = not args.quiet
+    train_pool = load_gt_pool(root, train_sub, args.max_clips, cache_dir=args.cache_dir, cfg=rcfg, progress=prog)
+    val_pool = load_gt_pool(root, val_sub, args.max_clips, cache_dir=args.cache_dir, cfg=rcfg, progress=prog) if val_sub else []
+    cfg = TrainConfig(steps=args.steps, batch=args.batch, window=args.window, width=args.width, blocks=args.blocks,
+                      heads=args.heads, seed=args.seed, lr=args.lr)
+    extra = {
+        "train_command": "htd-refine train-pva " + shlex.join(sys.argv[2:] if len(sys.argv) > 2 else []),
+        "train_subsets": train_sub, "val_subsets": val_sub, "seed": args.seed, "max_clips": args.max_clips,
+        "train_files": len({g.source for g in train_pool}), "val_files": len({g.source for g in val_pool}),
+        "torch": torch.__version__,
+    }
+    print(f"train-pva: {len(train_pool)} training clips ({sum(g.num_frames for g in train_pool)} frames) from "
+          f"{train_sub}; {len(val_pool)} validation clips from {val_sub}", file=sys.stderr)
+    res = train(train_pool, val_pool, cfg, Path(args.out), ckpt=Path(args.ckpt) if args.ckpt else None,
+                resume=Path(args.resume) if args.resume else None, ckpt_every=args.ckpt_every, extra=extra,
+                progress=prog, device=args.device)
+    print(f"train-pva: wrote {res.model_path} after {res.step} steps (checkpoint {res.ckpt_path})")
+    return 0

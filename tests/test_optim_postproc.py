@@ -1,0 +1,80 @@
+"""Contact lock + IK pins a sliding foot whose cue says it is stationary."""
+import numpy as np
+import pytest
+import torch
+
+from htd_refine.body.skeleton import SkeletonBody
+from htd_refine.optim import RefineConfig, refine
+from htd_refine.optim.postproc import contact_targets, stationary_probability
+
+from test_optim_refine import exact_cues, make_walk
+
+LEFT_LEG_SMPL = [1, 4, 7, 10]  # left hip, knee, ankle, foot
+LEFT_LEG_COCO = [11, 13, 15]
+A, B = 20, 80  # stationary-cue interval
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def test_stationary_probability_and_lock():
+    p = stationary_probability(torch.tensor([0.0, 0.05, 0.1, 0.3]))
+    assert torch.allclose(p, torch.tensor([1.0, 0.5, 0.0, 0.0]))
+    pts = np.arange(6, dtype=float)[:, None, None] * np.ones((1, 1, 3))
+    pr = np.array([0, 1, 1, 1, 0, 0], float)[:, None]
+    tg = contact_targets(pts, pr)
+    np.testing.assert_allclose(tg[:, 0, 0], [0, 0, 0, 0, 4, 5])  # held where the contact began
+
+
+def sliding_foot_case(T=100):
+    body = SkeletonBody("smpl")
+    seq = make_walk(T)
+    # standing still, static camera, the left leg slowly abducts: its ankle slides ~1.2 mm/frame
+    pose = np.zeros((T, 23, 3), np.float32)
+    pose[:, 15, 2], pose[:, 16, 2] = -1.2, 1.2
+    pose[:, 0, 2] = np.linspace(0.0, 0.15, T)
+    seq = seq.replace(body_pose=pose.reshape(T, 69), global_orient=np.zeros((T, 3), np.float32),
+                      transl=np.zeros((T, 3), np.float32), R_w2c=np.repeat(seq.R_w2c[:1], T, 0),
+                      t_w2c=np.repeat(seq.t_w2c[:1], T, 0))
+    cues = exact_cues(body, seq)
+    vel = cues.vel.copy()
+    vel[:, 15] = 0.3 / np.sqrt(3)  # the cue says: left ankle moves, except...
+    vel[A:B, 15] = 0.0  # ... here, where it is planted
+    return body, seq, cues.replace(vel=vel)
+
+
+def posed(body, seq):
+    d = seq.torch()
+    with torch.no_grad():
+        o = body(d["global_orient"], d["body_pose"], d["transl"])
+    return o.joints.numpy(), o.coco17.numpy()
+
+
+def test_sliding_foot_is_pinned():
+    body, seq, cues = sliding_foot_case()
+    res = refine(seq, body, cues, RefineConfig(iters=0, postproc=True, scale_calibration=False, progress=False))
+    j0, c0 = posed(body, seq)
+    j1, c1 = posed(body, res.sequence)
+    before = np.linalg.norm(c0[B - 1, 15] - c0[A, 15])
+    after = np.linalg.norm(c1[B - 1, 15] - c1[A, 15])
+    assert before > 0.05
+    assert after < 0.2 * before, (before, after)
+    others_smpl = [j for j in range(24) if j not in LEFT_LEG_SMPL]
+    others_coco = [j for j in range(17) if j not in LEFT_LEG_COCO]
+    assert np.linalg.norm(j1[:, others_smpl] - j0[:, others_smpl], axis=-1).max() < 0.01
+    assert np.linalg.norm(c1[:, others_coco] - c0[:, others_coco], axis=-1).max() < 0.01
+    st = res.contact
+    assert st["contact_frames"][0] >= B - A - 2 and st["sliding_after_m"][0] < 0.2 * st["sliding_before_m"][0]
+
+
+def test_no_velocity_cues_use_own_speeds():
+    body, seq, _ = sliding_foot_case()
+    res = refine(seq, body, None, RefineConfig(iters=0, postproc=True, progress=False))
+    assert res.contact["speed_source"] == "refined motion"
+    # a 3.6 cm/s slide is below ξ_v: partly stationary, so the lock slows it
+    assert res.contact["sliding_after_m"][0] < res.contact["sliding_before_m"][0]
