@@ -31,6 +31,8 @@ def add_arguments(p) -> None:
                    help="folders to validate on (default: cmu_131_bvh; 'none' for no validation)")
     p.add_argument("--cache-dir", default=None, help="ground-truth cache root (default $HTD_REFINE_CACHE or ~/.cache/htd-refine)")
     p.add_argument("--ik-iters", type=int, default=None, help=argparse_suppress())
+    p.add_argument("--stop-after", type=int, default=None, metavar="N",
+                   help="stop this session after N steps with a checkpoint (continue with --resume)")
     p.add_argument("--device", default="cpu", help="torch device (cpu, cuda, ...)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
@@ -77,12 +79,15 @@ def run(args) -> int:
         "train_command": "htd-refine train-pva " + shlex.join(sys.argv[2:] if len(sys.argv) > 2 else []),
         "train_subsets": train_sub, "val_subsets": val_sub, "seed": args.seed, "max_clips": args.max_clips,
         "train_files": len({g.source for g in train_pool}), "val_files": len({g.source for g in val_pool}),
-        "torch": torch.__version__,
+        "torch": str(torch.__version__),
     }
     print(f"train-pva: {len(train_pool)} training clips ({sum(g.num_frames for g in train_pool)} frames) from "
           f"{train_sub}; {len(val_pool)} validation clips from {val_sub}", file=sys.stderr)
     res = train(train_pool, val_pool, cfg, Path(args.out), ckpt=Path(args.ckpt) if args.ckpt else None,
                 resume=Path(args.resume) if args.resume else None, ckpt_every=args.ckpt_every, extra=extra,
-                progress=prog, device=args.device)
-    print(f"train-pva: wrote {res.model_path} after {res.step} steps (checkpoint {res.ckpt_path})")
+                progress=prog, device=args.device, stop_after=args.stop_after)
+    if res.step < cfg.steps:
+        print(f"train-pva: stopped at step {res.step}/{cfg.steps}; continue with --resume {res.ckpt_path}")
+    else:
+        print(f"train-pva: wrote {res.model_path} after {res.step} steps (checkpoint {res.ckpt_path})")
     return 0

@@ -160,8 +160,12 @@ def load_training_checkpoint(path) -> dict:
 
 def train(train_pool, val_pool, cfg: TrainConfig, out: Path, ckpt: Optional[Path] = None, resume: Optional[Path] = None,
           ckpt_every: int = 200, extra: Optional[dict] = None, progress: bool = True, log=None,
-          device: str = "cpu") -> TrainResult:
-    """Train (or resume) and write the model to ``out``; see the module docstring."""
+          device: str = "cpu", stop_after: Optional[int] = None) -> TrainResult:
+    """Train (or resume) and write the model to ``out``; see the module docstring.
+
+    ``stop_after``: end this session after that many steps with a checkpoint (to continue
+    later with ``resume``); the model file is written only when all ``cfg.steps`` are done.
+    """
     out = Path(out)
     ckpt = Path(ckpt) if ckpt else out.with_name(out.stem + ".ckpt.pt")
     wcfg = WindowConfig(window=cfg.window)
@@ -205,7 +209,8 @@ def train(train_pool, val_pool, cfg: TrainConfig, out: Path, ckpt: Optional[Path
     ema: dict[str, float] = {}
     val: dict = {}
     t0 = time.perf_counter()
-    while step < cfg.steps:
+    end = cfg.steps if stop_after is None else min(cfg.steps, step + stop_after)
+    while step < end:
         terms = train_step(model, sampler.batch(step), opt, loss_cfg=loss_cfg, scheduler=sched)
         step += 1
         for k, v in terms.items():
@@ -214,7 +219,7 @@ def train(train_pool, val_pool, cfg: TrainConfig, out: Path, ckpt: Optional[Path
         if bar is not None:
             bar.update(1)
             bar.set_postfix({k.replace("L_", ""): f"{v:.3g}" for k, v in ema.items()}, refresh=False)
-        if step % ckpt_every == 0 or step == cfg.steps:
+        if step % ckpt_every == 0 or step == end:
             val = validate(model, val_w, loss_cfg)
             info["val_loss"] = val
             save_training_checkpoint(ckpt, model, opt, sched, step, cfg, info)
@@ -226,6 +231,8 @@ def train(train_pool, val_pool, cfg: TrainConfig, out: Path, ckpt: Optional[Path
                 log(msg)
     if bar is not None:
         bar.close()
+    if step < cfg.steps:
+        return TrainResult(step=step, model_path=out, ckpt_path=ckpt, last_terms=ema, val=val)
     info["steps"] = step
     model.eval()
     save_model(out, model.cpu(), extra=info)

@@ -20,15 +20,20 @@ Units, and why the paper's weights balance with them:
   equals plain pixels for a camera with a 1000 px focal length (a 1080p frame with a ~57°
   vertical field of view, the typical phone / EMDB setting).
 
-With these units a per-frame displacement δ (m) of a body at depth z ≈ 4 m costs about
-``17·(1000/z)²·δ² ≈ 1e6 δ²`` in E_K (lateral only), ``1e4 δ²`` in λ_reg E_reg (root),
-``17·1e4·|2 sin(ω/2)|⁶ δ²`` in λ_jerk E_jerk and ``17·0.1·fps⁴|2 sin(ω/2)|⁴ δ²`` in
-λ_A E_A at temporal frequency ω (rad/frame). So jerk and the acceleration cue own the
-high frequencies (above ≈ fps/12), regularization and 2D keypoints the low ones, and the
-velocity cue ``17·fps²|2 sin(ω/2)|² δ²`` sits in between. Normalising 2D by the image size
-or the focal length alone (residuals ~1e-3) would make λ_K = 1 vanish against λ_reg = 1e4;
-raw pixels would make the balance depend on the video resolution. The end-to-end test
-(tests/test_optim_refine.py) checks the balance on a synthetic sequence.
+How the weights then balance: perturb one frame's root translation by δ (m), so that all
+17 joints move, and look at frequency ω (rad/frame; ``x = 2 sin(ω/2)`` is the gain of one
+finite difference). The stiffness of each weighted term is about (fps = 30, body at z = 4 m):
+λ_reg E_reg ``1e4``; λ_jerk E_jerk ``1.7e5 x⁶``; λ_A E_A ``0.1·17·fps⁴ x⁴ = 1.4e6 x⁴``;
+λ_V E_V ``17·fps² x² = 1.5e4 x²``; λ_K E_K ``17·(1000/z)² ≈ 1.1e6`` (lateral only, flat in ω).
+So the acceleration cue beats the regulariser above ≈ 0.29 rad/frame (1.4 Hz), jerk above
+≈ 3 Hz; the 2D keypoints hold the lateral position below ≈ 4.6 Hz and the regulariser holds
+depth; the velocity cue is the weakest term everywhere. Normalising 2D by the image size or
+the focal length alone (residuals ~1e-3) would make λ_K = 1 vanish next to λ_reg = 1e4,
+and raw pixels would make the balance depend on the video resolution. Measured on the
+synthetic walk of tests/test_optim_refine.py (120 frames, 300 iterations, exact vel/acc
+cues): per-joint error falls to 22 % of the init's with f_ref = 1000 px, to 48 % with
+f_ref = 100 px and to 49 % with f_ref = 1 (focal-normalised: the 2D term has no effect);
+with 4 px of noise on the keypoints, 27 %, 48 % and 49 %.
 """
 from __future__ import annotations
 

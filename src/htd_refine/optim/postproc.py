@@ -62,7 +62,7 @@ class PostprocConfig:
     decay_at: Optional[int] = None  # Adam only; default: 3/4 of iters
     w_contact: float = 1e4
     w_keep: float = 1e2
-    w_smooth: float = 1e3
+    w_smooth: float = 1e2
     w_param: float = 10.0
 
     def as_dict(self) -> dict:

@@ -37,7 +37,8 @@ class RefineConfig:
     ablations (w/o vel, w/o acc, w/o vel & acc = both off); ``postproc=False`` is "w/o
     post-proc". Scale calibration runs whenever velocity cues exist and
     ``scale_calibration`` is on (it is pre-processing, not an energy term).
-    ``device``: where the parameters live (None = the body's device); the body is moved there.
+    ``device`` / ``dtype``: where and in what precision the parameters live (None = the
+    body's); the body is moved there (``nn.Module.to``, in place).
     """
 
     iters: int = 1500
@@ -54,7 +55,7 @@ class RefineConfig:
     scale_calibration: bool = True
     scale_mode: str = "layout"
     device: Optional[Union[str, torch.device]] = None
-    dtype: torch.dtype = torch.float32
+    dtype: Optional[torch.dtype] = None  # None: the body's dtype (float32 for the shipped bodies)
     progress: bool = True
     log_every: int = 25
 
@@ -144,8 +145,8 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     if T < 4:
         raise ValueError(f"{seq.meta.get('source', 'sequence')}: refinement needs at least 4 frames, got {T}")
     device = torch.device(config.device) if config.device is not None else body.device
-    dtype = config.dtype
-    body = body.to(device)
+    dtype = config.dtype or body.dtype
+    body = body.to(device=device, dtype=dtype)
     betas = _betas(body, seq, device, dtype)
     timings = {}
 

@@ -17,13 +17,24 @@ What is rescaled (``mode``):
 * ``"camera"``: only the camera centres (the human world motion is taken as metric, the
   camera trajectory came from a separately scaled SLAM).
 
-In both modes the camera-space joints are affine in s: ``J_c(s) = a + s b``. Speeds are
-compared on displacements over a window (``window_s``, default 0.5 s), which sums the
-per-frame velocities; this keeps the initial motion's jitter from inflating its speeds.
-``s`` minimises ``Σ w (‖a_d + s b_d‖ − ‖D̂‖)²`` over a log-spaced grid on ``bounds`` (then a
-finer grid around the best value); an optimum on a bound is reported as clamped. Without
-velocity cues, or when the cost does not depend on s (static camera and static person),
-s = 1.
+In both modes the camera-space joints are affine in s: ``J_c(s) = a + s b``. The estimator,
+chosen to be robust to the jitter of the initial motion (which inflates its speeds):
+
+* the COCO-17 joints are averaged to the body centroid (the root motion is what s scales;
+  averaging cancels most pose jitter);
+* speeds are compared on displacements over a window (``window_s`` = 1 s): the predicted
+  displacement ``Σ V̂^k / fps`` over the window against ``J_c^t − J_c^{t−w}`` of the init
+  (each frame in its own camera, so the sum telescopes exactly);
+* both sides are averaged over ±``smooth_s`` = 0.15 s at the window ends (the same linear
+  filter on both keeps exact cues exact);
+* ``s`` minimises ``Σ w (‖a_d + s b_d‖ − ‖D̂‖)²`` (magnitudes, as the paper says; w = the
+  velocity confidences) over 121 log-spaced values in ``bounds`` = [0.5, 2], then 81 finer ones
+  around the best; an optimum on a bound is reported as clamped.
+
+s stays 1 without velocity cues, when the cost does not depend on s (static camera and
+static person), or when |log s| < ``deadband`` = 2 %: with 1.5 cm of per-frame root jitter
+on a tracking shot the estimate scatters by about 0.5 %, and a needless rescale about the
+first camera moves frames 5 m away by centimetres.
 """
 from __future__ import annotations
 

@@ -1,0 +1,163 @@
+"""``htd-refine bench``: init vs filters vs HTD-Refine on motion capture with simulated HMR errors.
+
+Test clips (the "dev pool", default ``cmu_131_bvh`` + an even spread of ``bandai_namco_1``)
+and a disjoint training pool (default ``bandai_namco_2``, used only to tune the
+Savitzky–Golay and One-Euro baselines and the cue noise ranges) are found recursively under
+``--mocap`` and retargeted once (cached, :mod:`htd_refine.cues.gt_cache`). Prints tables laid
+out like the paper's Tables 1, 2 and 4; see ``docs/benchmark.md``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+
+DEFAULT_TEST = "cmu_131_bvh,bandai_namco_1"
+DEFAULT_TRAIN = "bandai_namco_2"
+#: --quick: small enough for < 10 min on 2 busy CPU cores (see docs/benchmark.md).
+QUICK = {"max_clips": 3, "max_frames": 150, "iters": 300, "train_clips": 3}
+FULL = {"max_clips": 10, "max_frames": 300, "iters": 1500, "train_clips": 8}
+
+
+def _csv(s: str) -> list[str]:
+    return [x.strip() for x in s.split(",") if x.strip()]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--mocap", required=True, type=Path, metavar="DIR",
+                        help="folder of motion-capture clips (BVH, ASF/AMC, DeepMimic, ASE), searched recursively")
+    parser.add_argument("--scenes", default="static,moving", help="camera kinds: static (RICH-like), moving (EMDB-like)")
+    parser.add_argument("--init", default="tram,gvhmr,human3r", help="simulated initializations: tram, gvhmr, human3r")
+    parser.add_argument("--methods", default=None,
+                        help="comma list of init, traj_filter, savgol, one_euro, htd_refine, htd_wo_vel, htd_wo_acc, "
+                             "htd_wo_vel_acc, htd_wo_postproc, htd_wo_scale (diagnostic), or 'all' (default: all but the "
+                             "diagnostic; with --quick: no ablations)")
+    parser.add_argument("--ablations", action="store_true", help="add the Table 4 ablations (also with --quick)")
+    parser.add_argument("--ablation-inits", default="tram",
+                        help="inits the ablations run for ('all' for every init; default tram, as Table 4)")
+    parser.add_argument("--max-clips", type=int, default=None,
+                        help=f"test clips in all, spread over the test subsets (default {FULL['max_clips']}, quick {QUICK['max_clips']})")
+    parser.add_argument("--train-clips", type=int, default=None,
+                        help=f"training clips per training subset (default {FULL['train_clips']}, quick {QUICK['train_clips']})")
+    parser.add_argument("--max-frames", type=int, default=None,
+                        help=f"crop clips to their central N frames at 30 fps (default {FULL['max_frames']}, quick {QUICK['max_frames']})")
+    parser.add_argument("--test-subsets", default=DEFAULT_TEST, help="top-level folders of --mocap holding the test clips")
+    parser.add_argument("--train-subsets", default=DEFAULT_TRAIN, help="top-level folders holding the training clips")
+    parser.add_argument("--seed", type=int, default=0, help="root seed of every random draw")
+    parser.add_argument("--iters", type=int, default=None,
+                        help=f"optimizer iterations (default {FULL['iters']} as the paper, quick {QUICK['iters']})")
+    parser.add_argument("--cues", choices=("sim", "pva"), default="sim",
+                        help="sim: simulated PVA-like cues; pva: PVA-Net on the simulated 2D keypoints (--pva-model)")
+    parser.add_argument("--pva-model", default=None, metavar="PATH", help="PVA-Net checkpoint for --cues pva")
+    parser.add_argument("--quick", action="store_true",
+                        help="small preset: 3 test clips of <= 150 frames, 300 iterations, all inits, both scenes, no ablations")
+    parser.add_argument("--workers", type=int, default=1, help="processes over (clip, scene, init) tasks (one torch thread each)")
+    parser.add_argument("--json", type=Path, default=None, metavar="OUT", help="write results + _meta as JSON")
+    parser.add_argument("--markdown", type=Path, default=None, metavar="OUT", help="write the tables as Markdown")
+    parser.add_argument("--plots", type=Path, default=None, metavar="DIR",
+                        help="write speed/acceleration plots (GT, init, refined) of the first clips here")
+    parser.add_argument("--plot-clips", type=int, default=2, help="how many test clips get plots (default 2)")
+    parser.add_argument("--filter-params", type=Path, default=None, metavar="JSON",
+                        help="reuse the tuned filter parameters of a previous --json output instead of tuning again")
+    parser.add_argument("--cache", type=Path, default=None, metavar="DIR",
+                        help="ground-truth cache root (default $HTD_REFINE_CACHE or ~/.cache/htd-refine)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def _spread(pools: list[list], n: int) -> list:
+    """Round-robin over subsets so that n clips mix every subset."""
+    out, k = [], 0
+    while len(out) < n and any(k < len(p) for p in pools):
+        for p in pools:
+            if k < len(p) and len(out) < n:
+                out.append(p[k])
+        k += 1
+    return out
+
+
+def load_pools(args, max_clips: int, train_clips: int, min_frames: int):
+    """(test GTs, train GTs) from ``args.mocap``; InputError for a bad folder or subset."""
+    from ..cues.gt_cache import load_gt_pool
+    from ..io.npz import InputError
+
+    root = args.mocap
+    if not root.is_dir():
+        raise InputError(f"{root}: --mocap folder does not exist")
+    test_subsets, train_subsets = _csv(args.test_subsets), _csv(args.train_subsets)
+    overlap = set(test_subsets) & set(train_subsets)
+    if overlap:
+        raise InputError(f"--test-subsets and --train-subsets share {sorted(overlap)}: filters must be tuned on other clips")
+    progress = not args.no_progress
+    try:
+        per = -(-max_clips // max(len(test_subsets), 1))
+        pools = []
+        for s in test_subsets:
+            gts = [g for g in load_gt_pool(root, [s], max_clips=per, cache_dir=args.cache, progress=progress) if g.num_frames >= min_frames]
+            pools.append(gts)
+        test = _spread(pools, max_clips)
+        train = [g for g in load_gt_pool(root, train_subsets, max_clips=train_clips, cache_dir=args.cache, progress=progress)
+                 if g.num_frames >= min_frames] if train_subsets else []
+    except FileNotFoundError as e:
+        raise InputError(str(e)) from None
+    return test, train
+
+
+def run(args) -> int:
+    from ..bench.runner import ABLATION_METHODS, ALL_METHODS, BASE_METHODS, INITS, BenchConfig, run_benchmark
+    from ..bench.tables import paper_tables
+    from ..io.atomic import save_json, save_text
+    from ..io.npz import InputError
+
+    preset = QUICK if args.quick else FULL
+    max_clips = args.max_clips or preset["max_clips"]
+    train_clips = args.train_clips or preset["train_clips"]
+    max_frames = args.max_frames or preset["max_frames"]
+    iters = preset["iters"] if args.iters is None else args.iters
+    if args.methods is None or args.methods == "all":
+        methods = list(ALL_METHODS) if (args.methods == "all" or not args.quick) else list(BASE_METHODS)
+    else:
+        methods = _csv(args.methods)
+    if args.ablations:
+        methods += [m for m in ABLATION_METHODS if m not in methods]
+    abl_inits = None if args.ablation_inits == "all" else _csv(args.ablation_inits)
+    fparams = None
+    if args.filter_params is not None:
+        try:
+            fparams = json.loads(args.filter_params.read_text())["_meta"]["filter_params"]
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise InputError(f"{args.filter_params}: no usable '_meta.filter_params' ({e.__class__.__name__}: {e})") from None
+    cfg = BenchConfig(scenes=_csv(args.scenes), inits=_csv(args.init), methods=methods, ablation_inits=abl_inits,
+                      seed=args.seed, iters=iters, max_frames=max_frames, cues=args.cues, pva_model=args.pva_model,
+                      workers=max(1, args.workers), plots_dir=str(args.plots) if args.plots else None,
+                      plot_clips=args.plot_clips, filter_params=fparams, progress=not args.no_progress)
+    try:
+        cfg.validate()
+    except ValueError as e:
+        raise InputError(f"bench: {e}") from None
+    t0 = time.perf_counter()
+    test, train = load_pools(args, max_clips, train_clips, cfg.min_frames)
+    if not test:
+        raise InputError(f"{args.mocap}: no test clips found in subsets {args.test_subsets}")
+    t_data = time.perf_counter() - t0
+    print(f"bench: {len(test)} test clips, {len(train)} training clips, scenes {cfg.scenes}, inits {cfg.inits}, "
+          f"{iters} iterations, clips cropped to <= {max_frames} frames", file=sys.stderr)
+    command = "htd-refine bench " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 1 and sys.argv[1] == "bench" else None
+    try:
+        res = run_benchmark(test, train, cfg, extra_meta={"command": command, "data_s": t_data})
+    except ValueError as e:
+        raise InputError(f"bench: {e}") from None
+    res["_meta"]["wall_time_s_with_data"] = time.perf_counter() - t0
+    text = paper_tables(res, markdown=False, inits=[i for i in INITS if i in cfg.inits])
+    print(text)
+    m = res["_meta"]
+    print(f"\n{len(test)} clips ({sum(c['frames'] for c in m['clips'])} frames), seed {cfg.seed}, "
+          f"wall time {m['wall_time_s_with_data']:.0f} s (data {t_data:.0f} s, filter tuning {m['timings_s']['filter_tuning_s']:.0f} s)")
+    if args.markdown:
+        save_text(args.markdown, paper_tables(res, markdown=True, inits=[i for i in INITS if i in cfg.inits]) + "\n")
+    if args.json:
+        save_json(args.json, res)
+        print(f"wrote {args.json}", file=sys.stderr)
+    return 0
