@@ -67,7 +67,8 @@ class BenchConfig:
     """What to run.
 
     scenes / inits / methods: subsets of :data:`SCENES`, :data:`INITS`, :data:`ALL_METHODS`.
-    ablation_inits: inits for which the ablation methods run (Table 4 is TRAM only); None = all.
+    ablation_inits: inits for which the ablation (and diagnostic) methods run (Table 4 is TRAM only); None = all.
+    ablation_scenes: scenes for which they run (Table 4 is EMDB, i.e. ``("moving",)``); None = all.
     seed: root seed of every random draw.
     iters: Adam iterations of the optimizer (paper: 1,500).
     max_frames: clips longer than this are cropped to their central ``max_frames`` frames.
@@ -84,6 +85,7 @@ class BenchConfig:
     inits: Sequence[str] = INITS
     methods: Sequence[str] = BASE_METHODS
     ablation_inits: Optional[Sequence[str]] = ("tram",)
+    ablation_scenes: Optional[Sequence[str]] = None
     seed: int = 0
     iters: int = 1500
     max_frames: int = 300
@@ -107,8 +109,10 @@ class BenchConfig:
         if self.iters < 0 or self.max_frames < 8:
             raise ValueError("iters must be >= 0 and max_frames >= 8")
 
-    def methods_for(self, init: str) -> list[str]:
-        if self.ablation_inits is None or init in self.ablation_inits:
+    def methods_for(self, init: str, scene: Optional[str] = None) -> list[str]:
+        ok_init = self.ablation_inits is None or init in self.ablation_inits
+        ok_scene = scene is None or self.ablation_scenes is None or scene in self.ablation_scenes
+        if ok_init and ok_scene:
             return list(self.methods)
         return [m for m in self.methods if m not in ABLATION_METHODS + DIAGNOSTIC_METHODS]
 
@@ -247,7 +251,7 @@ def run_task(gt: GroundTruth, clip: int, scene_kind: str, init: str, cfg: BenchC
     scene = make_scene_for(gt, scene_kind, cfg.seed, clip)
     init_seq = simulate_init(gt, scene, init, cfg.seed, clip, body)
     g = _gt_dict(gt, scene)
-    methods = cfg.methods_for(init)
+    methods = cfg.methods_for(init, scene_kind)
     cues = make_cues(gt, scene, init_seq, cfg, clip, ranges) if any(m in HTD_METHODS for m in methods) else None
     fps = gt.fps
     j0, f0 = _fk(body, init_seq)
@@ -437,7 +441,7 @@ def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg
         from concurrent.futures import ProcessPoolExecutor
 
         # Longest tasks first (they hold the HTD ablations) keeps the workers busy to the end.
-        order = sorted(range(len(tasks)), key=lambda i: -(tasks[i][0].num_frames * len(cfg.methods_for(tasks[i][3]))))
+        order = sorted(range(len(tasks)), key=lambda i: -(tasks[i][0].num_frames * len(cfg.methods_for(tasks[i][3], tasks[i][2]))))
         with ProcessPoolExecutor(max_workers=cfg.workers, mp_context=mp.get_context("spawn")) as ex:
             futs = {ex.submit(_worker, tasks[i]): i for i in order}
             from concurrent.futures import as_completed
@@ -467,7 +471,7 @@ def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg
         for kind in cfg.scenes:
             rs = [r for r in results if r.init == init and r.scene == kind]
             out[init][kind] = {}
-            for m in cfg.methods_for(init):
+            for m in cfg.methods_for(init, kind):
                 out[init][kind][m] = {k: _finite_or_none(aggregate([r.per_frame[m][k] for r in rs])) for k in METRIC_KEYS}
     for r in results:
         per_clip.append({"clip": test[r.clip].name, "scene": r.scene, "init": r.init,

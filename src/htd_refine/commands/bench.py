@@ -38,6 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ablations", action="store_true", help="add the Table 4 ablations (also with --quick)")
     parser.add_argument("--ablation-inits", default="tram",
                         help="inits the ablations run for ('all' for every init; default tram, as Table 4)")
+    parser.add_argument("--ablation-scenes", default="all",
+                        help="scenes the ablations run for ('all' or e.g. 'moving', as Table 4 on EMDB)")
     parser.add_argument("--max-clips", type=int, default=None,
                         help=f"test clips in all, spread over the test subsets (default {FULL['max_clips']}, quick {QUICK['max_clips']})")
     parser.add_argument("--train-clips", type=int, default=None,
@@ -130,6 +132,7 @@ def run(args) -> int:
         except (OSError, ValueError, KeyError, TypeError) as e:
             raise InputError(f"{args.filter_params}: no usable '_meta.filter_params' ({e.__class__.__name__}: {e})") from None
     cfg = BenchConfig(scenes=_csv(args.scenes), inits=_csv(args.init), methods=methods, ablation_inits=abl_inits,
+                      ablation_scenes=None if args.ablation_scenes == "all" else _csv(args.ablation_scenes),
                       seed=args.seed, iters=iters, max_frames=max_frames, cues=args.cues, pva_model=args.pva_model,
                       workers=max(1, args.workers), plots_dir=str(args.plots) if args.plots else None,
                       plot_clips=args.plot_clips, filter_params=fparams, progress=not args.no_progress)

@@ -22,6 +22,8 @@ def add_arguments(p) -> None:
     p.add_argument("--blocks", type=int, default=8, help="temporal transformer blocks (paper: 8)")
     p.add_argument("--heads", type=int, default=4, help="attention heads (width/heads should be a multiple of 16)")
     p.add_argument("--lr", type=float, default=2e-4, help="AdamW learning rate (paper: 2e-4)")
+    p.add_argument("--alpha-kp", type=float, default=1000.0,
+                   help="weight of the keypoint and temporal-gradient losses (box-normalized units)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     p.add_argument("--max-clips", type=int, default=None, metavar="N", help="at most N files per subset (spread evenly)")
@@ -31,6 +33,7 @@ def add_arguments(p) -> None:
                    help="folders to validate on (default: cmu_131_bvh; 'none' for no validation)")
     p.add_argument("--cache-dir", default=None, help="ground-truth cache root (default $HTD_REFINE_CACHE or ~/.cache/htd-refine)")
     p.add_argument("--ik-iters", type=int, default=None, help=argparse_suppress())
+    p.add_argument("--stats-windows", type=int, default=256, help="windows to fit target statistics and PCE ranges on")
     p.add_argument("--stop-after", type=int, default=None, metavar="N",
                    help="stop this session after N steps with a checkpoint (continue with --resume)")
     p.add_argument("--device", default="cpu", help="torch device (cpu, cuda, ...)")
@@ -74,7 +77,9 @@ def run(args) -> int:
     train_pool = load_gt_pool(root, train_sub, args.max_clips, cache_dir=args.cache_dir, cfg=rcfg, progress=prog)
     val_pool = load_gt_pool(root, val_sub, args.max_clips, cache_dir=args.cache_dir, cfg=rcfg, progress=prog) if val_sub else []
     cfg = TrainConfig(steps=args.steps, batch=args.batch, window=args.window, width=args.width, blocks=args.blocks,
-                      heads=args.heads, seed=args.seed, lr=args.lr)
+                      heads=args.heads, seed=args.seed, lr=args.lr,
+                      alpha_h=args.alpha_kp, alpha_tgm=args.alpha_kp,
+                      stats_windows=args.stats_windows)
     extra = {
         "train_command": "htd-refine train-pva " + shlex.join(sys.argv[2:] if len(sys.argv) > 2 else []),
         "train_subsets": train_sub, "val_subsets": val_sub, "seed": args.seed, "max_clips": args.max_clips,

@@ -131,7 +131,7 @@ def synthesize_window(gt, rng: np.random.Generator, cfg: WindowConfig = WindowCo
     kp_feat (L,17,4), kp_conf (L,17), valid (L,) bool, kp2d (L,17,2) box-normalized GT,
     kp2d_weight (L,17), vel (L,17,3) m/s, acc (L,17,3) m/s² (camera frame, NaN where undefined),
     and for evaluation: kp_px (L,17,2) noisy px, kp_gt_px (L,17,2) px, bbox_center (L,2),
-    bbox_scale (L,), K (L,3,3), kind (str).
+    bbox_scale (L,), K (L,3,3), joints_cam (L,17,3) m (camera-space GT joints), kind (str), frames (int).
     """
     L, T = cfg.window, gt.num_frames
     n = min(L, T)
@@ -170,6 +170,7 @@ def synthesize_window(gt, rng: np.random.Generator, cfg: WindowConfig = WindowCo
         "vel": pad(vel.astype(np.float32), np.nan), "acc": pad(acc.astype(np.float32), np.nan),
         "kp_px": pad(kp, np.nan), "kp_gt_px": pad(uv, np.nan), "bbox_center": pad(center, 0.0),
         "bbox_scale": pad(side, 1.0), "K": pad(scene.K.astype(np.float32), 0.0), "kind": kind, "frames": n,
+        "joints_cam": pad(coco_cam.astype(np.float32), np.nan),
     }
 
 

@@ -239,5 +239,19 @@ def train(train_pool, val_pool, cfg: TrainConfig, out: Path, ckpt: Optional[Path
     return TrainResult(step=step, model_path=out, ckpt_path=ckpt, last_terms=ema, val=val)
 
 
-__all__ = ["TrainConfig", "TrainResult", "train", "fit_statistics", "validate", "resolve_subsets",
+def export_checkpoint(ckpt_path, out) -> Path:
+    """Write the model of a (possibly unfinished) training checkpoint as a model file.
+
+    ``extra['steps']`` records the step reached and ``extra['planned_steps']`` the plan, so
+    a model exported from an interrupted run says so.
+    """
+    ck = load_training_checkpoint(ckpt_path)
+    model = PVANet(PVANetConfig.from_dict(ck["model_config"]))
+    model.load_state_dict(ck["model"])
+    model.eval()
+    extra = {**ck["extra"], "steps": int(ck["step"]), "planned_steps": int(ck["config"]["steps"])}
+    return save_model(out, model, extra=extra)
+
+
+__all__ = ["TrainConfig", "export_checkpoint", "TrainResult", "train", "fit_statistics", "validate", "resolve_subsets",
            "load_training_checkpoint", "save_training_checkpoint", "DEFAULT_TRAIN_SUBSETS", "DEFAULT_VAL_SUBSETS"]

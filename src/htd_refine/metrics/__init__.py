@@ -12,7 +12,7 @@ from .summary import (
     METRIC_KEYS,
     METRIC_UNITS,
     MotionEvaluation,
-    MotionSequence,
+    EvalMotion,
     compute_motion_metrics,
     evaluate_motion,
 )
@@ -41,7 +41,7 @@ __all__ = [
     "METRIC_KEYS",
     "METRIC_UNITS",
     "MotionEvaluation",
-    "MotionSequence",
+    "EvalMotion",
     "compute_motion_metrics",
     "evaluate_motion",
 ]

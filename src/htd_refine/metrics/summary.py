@@ -9,7 +9,7 @@ import numpy as np
 
 from .motion import foot_sliding, jitter, mpjae, mpjve, pa_mpjpe, rte, to_camera, w_mpjpe, wa_mpjpe
 
-__all__ = ["METRIC_KEYS", "METRIC_UNITS", "MotionSequence", "MotionEvaluation", "evaluate_motion", "compute_motion_metrics"]
+__all__ = ["METRIC_KEYS", "METRIC_UNITS", "EvalMotion", "MotionEvaluation", "evaluate_motion", "compute_motion_metrics"]
 
 #: Keys of :func:`compute_motion_metrics`, in the paper's column order.
 METRIC_KEYS: tuple[str, ...] = ("jitter", "fs", "mpjve", "mpjae", "wa_mpjpe", "w_mpjpe", "rte", "pa_mpjpe")
@@ -26,7 +26,7 @@ METRIC_UNITS: dict[str, str] = {
 
 
 @dataclass(frozen=True)
-class MotionSequence:
+class EvalMotion:
     """A motion to evaluate. World frame y-up, metres.
 
     Attributes:
@@ -76,7 +76,7 @@ def evaluate_motion(pred: Any, gt: Any, fps: float = 30.0, hip_indices: Sequence
     are computed on world coordinates and a note says so.
 
     Args:
-        pred, gt: mappings or :class:`MotionSequence`-like objects with
+        pred, gt: mappings or :class:`EvalMotion`-like objects with
             ``joints_world`` (T, J, 3) and optional ``feet_world`` (T, 4, 3),
             ``R_w2c`` (T, 3, 3), ``t_w2c`` (T, 3).
         fps: frames per second.

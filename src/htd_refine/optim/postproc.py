@@ -116,7 +116,7 @@ def contact_speeds(
 
 
 def sliding(points: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Contact-weighted mean displacement per frame (N,) m: ``Σ_t p^t ‖P^t − P^{t−1}‖ / Σ_t p^t``."""
+    """Contact-weighted mean displacement per frame (N,) m: ``Σ_t w^t ‖P^t − P^{t−1}‖ / Σ_t w^t``, ``w^t = min(p^t, p^{t−1})``."""
     d = np.linalg.norm(points[1:] - points[:-1], axis=-1)
     w = np.minimum(p[1:], p[:-1])
     return (d * w).sum(0) / np.maximum(w.sum(0), 1e-9)
