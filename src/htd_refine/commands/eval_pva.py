@@ -60,7 +60,10 @@ def evaluate_pva(pool, model_path=None, seed: int = 0, repeats: int = 3, device:
     from ..metrics import accel_2d, pce, pck
 
     path = resolve_model_path(model_path)
-    _, extra = _load(path, device)
+    model, extra = _load(path, device)
+    # Baseline: predict the training mean everywhere (shows how lenient each PCE threshold is).
+    v_mean = model.stats.vel_mean.detach().cpu().double().numpy()
+    a_mean = model.stats.acc_mean.detach().cpu().double().numpy()
     vr, ar = extra.get("vel_range"), extra.get("acc_range")
     if vr is None or ar is None:
         raise ValueError(f"{path}: model has no stored PCE reference ranges (extra 'vel_range', 'acc_range')")
@@ -87,6 +90,8 @@ def evaluate_pva(pool, model_path=None, seed: int = 0, repeats: int = 3, device:
         vp, vg = np.concatenate(cat["vp"]), np.concatenate(cat["vg"])
         ap, ag = np.concatenate(cat["ap"]), np.concatenate(cat["ag"])
         pv, pa = pce(vp, vg, *vr, TAUS), pce(ap, ag, *ar, TAUS)
+        bv = pce(np.broadcast_to(v_mean, vg.shape), vg, *vr, TAUS)
+        ba = pce(np.broadcast_to(a_mean, ag.shape), ag, *ar, TAUS)
 
         def kpm(key):
             # per clip for ACCEL (second differences must not straddle clips), pooled for PCK
@@ -97,6 +102,15 @@ def evaluate_pva(pool, model_path=None, seed: int = 0, repeats: int = 3, device:
                     "accel_2d": float(np.nansum(np.array(acc2) * n) / sum(n))}
 
         out = {"velocity": {f"pce@{t:.2f}": pv[t] for t in TAUS}, "acceleration": {f"pce@{t:.2f}": pa[t] for t in TAUS}}
+        def rmse(p, g):
+            ok = np.isfinite(g)
+            return float(np.sqrt(np.mean((p[ok] - g[ok]) ** 2)))
+
+        out["mean_baseline"] = {"velocity": {f"pce@{t:.2f}": bv[t] for t in TAUS},
+                                "acceleration": {f"pce@{t:.2f}": ba[t] for t in TAUS},
+                                "rmse_vel_m_s": rmse(np.broadcast_to(v_mean, vg.shape), vg),
+                                "rmse_acc_m_s2": rmse(np.broadcast_to(a_mean, ag.shape), ag)}
+        out["rmse_vel_m_s"], out["rmse_acc_m_s2"] = rmse(vp, vg), rmse(ap, ag)
         out.update(kpm("kp"))
         out["input"] = kpm("ki")
         out["clips"] = len(cat["vp"])
@@ -118,8 +132,13 @@ def format_table(res: dict) -> str:
         lines.append(f"{name + ' (ours)':<22}" + "".join(f"{r[f'pce@{t:.2f}']:>10.1f}" for t in TAUS))
         for k, s in res.get("by_scene", {}).items():
             lines.append(f"{'  ' + k:<22}" + "".join(f"{s[name][f'pce@{t:.2f}']:>10.1f}" for t in TAUS))
+        b = res["mean_baseline"][name]
+        lines.append(f"{'  mean predictor':<22}" + "".join(f"{b[f'pce@{t:.2f}']:>10.1f}" for t in TAUS))
         lines.append(f"{name + ' (EMDB)':<22}" + "".join(f"{v:>10.1f}" for v in PAPER_EMDB[name]))
         lines.append(f"{name + ' (RICH)':<22}" + "".join(f"{v:>10.1f}" for v in PAPER_RICH[name]))
+    mb = res["mean_baseline"]
+    lines.append(f"per-component RMSE: velocity {res['rmse_vel_m_s']:.3f} m/s (mean predictor {mb['rmse_vel_m_s']:.3f}), "
+                 f"acceleration {res['rmse_acc_m_s2']:.2f} m/s^2 (mean predictor {mb['rmse_acc_m_s2']:.2f})")
     lines += ["", f"{'':<22}{'PCK@10':>10}{'PCK@5':>10}{'ACCEL':>10}  (px, px/frame^2)"]
     lines.append(f"{'input (simulated)':<22}{res['input']['pck@10']:>10.1f}{res['input']['pck@5']:>10.1f}{res['input']['accel_2d']:>10.2f}")
     lines.append(f"{'PVA-Net (ours)':<22}{res['pck@10']:>10.1f}{res['pck@5']:>10.1f}{res['accel_2d']:>10.2f}")

@@ -193,6 +193,11 @@ def train(train_pool, val_pool, cfg: TrainConfig, out: Path, ckpt: Optional[Path
     else:
         torch.manual_seed(cfg.seed)
         model = PVANet(cfg.model_config())
+        # Start the keypoint head at "output = input detection" (its residual MLP ends at zero):
+        # a randomly initialized residual adds pixels of per-frame noise that takes thousands
+        # of steps to unlearn (measured: PCK@10 81 vs 95 for the input after 1000 steps).
+        torch.nn.init.zeros_(model.kp_head.mlp[-1].weight)
+        torch.nn.init.zeros_(model.kp_head.mlp[-1].bias)
         ranges = fit_statistics(model, sampler, cfg.stats_windows, cfg.seed)
         model.to(device)
         opt, sched = make_optimizer(model, cfg.steps, lr=cfg.lr)

@@ -27,11 +27,16 @@ chosen to be robust to the jitter of the initial motion (which inflates its spee
   (each frame in its own camera, so the sum telescopes exactly);
 * both sides are averaged over ±``smooth_s`` = 0.15 s at the window ends (the same linear
   filter on both keeps exact cues exact);
-* ``s`` minimises ``Σ w (‖a_d + s b_d‖ − ‖D̂‖)²`` (magnitudes, as the paper says; w = the
-  velocity confidences) over 121 log-spaced values in ``bounds`` = [0.5, 2], then 81 finer ones
-  around the best; an optimum on a bound is reported as clamped.
+* ``s`` minimises the vector least squares ``Σ w ‖a_d + s b_d − D̂‖²`` in closed form (w = the
+  velocity confidences). The paper matches *magnitudes*; we measured that magnitudes are
+  biased by the initial jitter (``|D + noise|`` > ``|D|``): on simulated TRAM-like tracking
+  shots whose true scale was 1 they gave 0.36–0.78. The denominator is corrected for the
+  jitter power of ``b`` (errors in variables);
+* the estimate is accepted only if it is observable (corrected signal power ≥ ``min_snr`` ×
+  noise power) and stable (both halves of the clip agree within ``max_half_disagreement``
+  in log scale): slowly varying depth errors of an HMR make an unobservable scale wander.
 
-s stays 1 without velocity cues, when the cost does not depend on s (static camera and
+s stays 1 (with the reason recorded) when it is not observable or not stable, without velocity cues, when the cost does not depend on s (static camera and
 static person), or when |log s| < ``deadband`` = 2 %: with 1.5 cm of per-frame root jitter
 on a tracking shot the estimate scatters by about 0.5 %, and a needless rescale about the
 first camera moves frames 5 m away by centimetres.
@@ -109,8 +114,10 @@ def estimate_scale(
     bounds: tuple[float, float] = (0.5, 2.0),
     min_gain: float = 1e-3,
     centroid: bool = True,
-    smooth_s: float = 0.15,
+    smooth_s: float = 0.25,
     deadband: float = 0.02,
+    min_snr: float = 3.0,
+    max_half_disagreement: float = 0.05,
 ) -> ScaleResult:
     """Scale s that matches induced to predicted camera-space speeds (see the module docstring).
 
@@ -141,8 +148,10 @@ def estimate_scale(
     # Endpoints are averaged over ±h frames (the same linear filter on both sides keeps
     # exact cues exact), which divides the initial jitter in a and b by √(2h+1).
     h = int(max(0, min(round(smooth_s * fps), (T - 1 - w) // 2 - 1)))
+    b_raw = b
     S, a, b = _box(S, h), _box(a, h), _box(b, h)
-    d_hat = (S[w:] - S[:-w]).norm(dim=-1)  # (T−w−2h, J)
+    d_hat_vec = S[w:] - S[:-w]  # (T−w−2h, J, 3)
+    d_hat = d_hat_vec.norm(dim=-1)
     a_d, b_d = a[w:] - a[:-w], b[w:] - b[:-w]
     if vel_conf is None:
         weight = torch.ones_like(d_hat)
@@ -154,32 +163,50 @@ def estimate_scale(
     n = int((weight > 0).sum())
     if n == 0:
         return ScaleResult(mode=mode, reason="no confident velocity cues")
-
-    def cost(s: torch.Tensor) -> torch.Tensor:  # s: (S,) → (S,)
-        d = (a_d[None] + s[:, None, None, None] * b_d[None]).norm(dim=-1)
-        return ((d - d_hat[None]).square() * weight[None]).sum((1, 2)) / weight.sum()
-
-    lo, hi = np.log(bounds[0]), np.log(bounds[1])
-    grid = torch.exp(torch.linspace(lo, hi, 121, dtype=torch.float64))
-    c = torch.cat([cost(g) for g in grid.split(16)])
-    k = int(torch.argmin(c))
-    g_lo, g_hi = float(grid[max(k - 1, 0)]), float(grid[min(k + 1, len(grid) - 1)])
-    fine = torch.exp(torch.linspace(np.log(g_lo), np.log(g_hi), 81, dtype=torch.float64))
-    cf = torch.cat([cost(g) for g in fine.split(16)])
-    kf = int(torch.argmin(cf))
-    s_best, c_best = float(fine[kf]), float(cf[kf])
-    c1 = float(cost(torch.ones(1, dtype=torch.float64))[0])
-    clamped = k in (0, len(grid) - 1) and (kf in (0, len(fine) - 1))
-    res = ScaleResult(scale=s_best, raw_scale=s_best, clamped=clamped, mode=mode, samples=n, cost_at_1=c1, cost_at_scale=c_best)
-    c_max = float(c.max())
-    if not (c_max - c_best > min_gain * max(c_max, 1e-12)):
+    # Vector least squares  min_s Σ w ‖a_d + s b_d − D̂‖²  (not magnitudes: |D + noise| is
+    # biased upwards by the initial jitter, which pulled s to 0.5–0.8 on tracking shots whose
+    # true scale was 1). Jitter in b_d still inflates Σ w ‖b_d‖² (errors in variables), so
+    # the denominator is corrected by the expected noise power, estimated from b's
+    # frame-to-frame high-pass. When the corrected signal power is small against that noise
+    # (a camera that tracks the subject leaves little camera-space root motion to compare),
+    # s is not observable and stays 1.
+    wsum = weight.sum()
+    r = d_hat_vec - a_d
+    num = float((weight[..., None] * b_d * r).sum())
+    den_raw = float((weight[..., None] * b_d * b_d).sum())
+    b_full = b_raw[:, 0] if b_raw.dim() == 3 else b_raw
+    hp = b_full[2:] - 2 * b_full[1:-1] + b_full[:-2]  # second difference: 6σ² per component for white jitter
+    sigma2 = float(hp.square().mean()) / 6.0 if hp.shape[0] > 0 else 0.0
+    noise_power = float(wsum) * 3 * 2 * sigma2 / (2 * h + 1)
+    den = den_raw - noise_power
+    c1 = float((weight[..., None] * (a_d + b_d - d_hat_vec).square()).sum() / wsum)
+    if den <= min_snr * noise_power or den <= 0:
+        return ScaleResult(scale=1.0, raw_scale=float("nan"), mode=mode, samples=n, cost_at_1=c1, cost_at_scale=c1,
+                           reason=f"scale not observable (camera-space root motion SNR {max(den, 0) / max(noise_power, 1e-12):.1f} < {min_snr})")
+    s_raw = num / den
+    # Split-half check: slowly varying depth errors of the initial motion are not removed by
+    # the noise correction above; they make the estimate wander along the clip. Accept s
+    # only when both halves of the clip agree on it.
+    m = d_hat_vec.shape[0] // 2
+    halves = []
+    for sl in (slice(0, m), slice(m, None)):
+        wb = weight[sl][..., None] * b_d[sl]
+        dh = float((wb * b_d[sl]).sum()) - noise_power * float(weight[sl].sum()) / float(wsum)
+        halves.append(float((wb * r[sl]).sum()) / dh if dh > 0 else float("nan"))
+    if not all(np.isfinite(halves)) or abs(np.log(max(halves[0], 1e-6) / max(halves[1], 1e-6))) > max_half_disagreement:
+        return ScaleResult(scale=1.0, raw_scale=s_raw, mode=mode, samples=n, cost_at_1=c1, cost_at_scale=c1,
+                           reason=f"unstable estimate: halves of the clip give {halves[0]:.3f} and {halves[1]:.3f}")
+    s_best = float(np.clip(s_raw, *bounds))
+    c_best = float((weight[..., None] * (a_d + s_best * b_d - d_hat_vec).square()).sum() / wsum)
+    res = ScaleResult(scale=s_best, raw_scale=s_raw, clamped=s_best != s_raw, mode=mode, samples=n,
+                      cost_at_1=c1, cost_at_scale=c_best)
+    if not (c1 - c_best > min_gain * max(c1, 1e-12)):
         res.scale, res.cost_at_scale, res.reason = 1.0, c1, "cost does not depend on the scale"
     elif abs(np.log(s_best)) < deadband:
-        # Below the estimator's noise floor (about 0.5 % with 1.5 cm of per-frame jitter on
-        # a tracking shot); rescaling about the first camera would move distant frames by
-        # centimetres for no gain.
+        # Below the estimator's noise floor; rescaling about the first camera would move
+        # distant frames by centimetres for no gain.
         res.scale, res.cost_at_scale, res.reason = 1.0, c1, f"within the ±{deadband:.0%} dead band"
-    elif clamped:
+    elif res.clamped:
         res.reason = f"optimum at the bound {bounds}"
     return res
 
