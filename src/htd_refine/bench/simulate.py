@@ -30,6 +30,7 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
 from ..conventions import FAMILY_REST_PELVIS
+from ..optim.transforms import incam_to_world, invert_rigid, world_to_incam
 from ..sequence import MotionSequence
 from .filters import gaussian_traj_filter, smooth_rotvecs
 from .scenes import Scene, _ema
@@ -65,19 +66,13 @@ def perturb(rv: np.ndarray, noise_rv: np.ndarray) -> np.ndarray:
 
 
 def to_camera_params(go_w, tr_w, R_w2c, t_w2c, J0):
-    """World (Γ_w, τ_w) → camera (Γ_c, τ_c): rotate the root, move the pelvis ``τ + J0`` into the camera."""
-    go_c = _rv(R_w2c @ _R(go_w))
-    pel_c = np.einsum("tij,tj->ti", R_w2c, tr_w + J0) + t_w2c
-    return go_c, pel_c - J0
+    """World (Γ_w, τ_w) → camera (Γ_c, τ_c) with world-to-camera extrinsics."""
+    return world_to_incam(go_w, tr_w, R_w2c, t_w2c, J0)
 
 
 def to_world_params(go_c, tr_c, R_w2c, t_w2c, J0):
-    """Paper eq. (1)-(2): ``Γ_w = R_c Γ_c``, ``τ_w = t_c + R_c(τ_c + J0) − J0``."""
-    R_c = np.transpose(R_w2c, (0, 2, 1))
-    t_c = -np.einsum("tij,tj->ti", R_c, t_w2c)
-    go_w = _rv(R_c @ _R(go_c))
-    tr_w = t_c + np.einsum("tij,tj->ti", R_c, tr_c + J0) - J0
-    return go_w, tr_w
+    """Paper eq. (1)-(2): ``Γ_w = R_c Γ_c``, ``τ_w = t_c + R_c(τ_c + J0) − J0`` (R_c, t_c = inverse of world-to-camera)."""
+    return incam_to_world(go_c, tr_c, *invert_rigid(R_w2c, t_w2c), J0)
 
 
 # ---------------------------------------------------------------------------------------

@@ -20,6 +20,9 @@ from typing import Optional, Sequence, Union
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+# One implementation of the root transforms serves readers, writers, simulators and the optimizer.
+from ..optim.transforms import extrinsics_from_roots, incam_to_world, invert_rigid, world_to_incam  # noqa: F401
+from ..optim.transforms import rigid_transform_root as rigid_params  # noqa: F401
 from .npz import InputError
 
 #: gaps of at most this many missing frames are filled by interpolation
@@ -193,41 +196,6 @@ def rotmat(rotvec) -> np.ndarray:
 def rotvec(matrix) -> np.ndarray:
     m = np.asarray(matrix, np.float64)
     return Rotation.from_matrix(m.reshape(-1, 3, 3)).as_rotvec().reshape(m.shape[:-2] + (3,))
-
-
-def extrinsics_from_roots(go_w, transl_w, go_c, transl_c, J0) -> tuple[np.ndarray, np.ndarray]:
-    """World-to-camera ``R_w2c (T,3,3)``, ``t_w2c (T,3)`` that map the world-parameter body onto the in-camera body.
-
-    ``R_w2c = R_c R_w^T``, ``t_w2c = (I − R_w2c) J0 + transl_c − R_w2c transl_w``.
-    """
-    Rw, Rc = rotmat(go_w), rotmat(go_c)
-    R = Rc @ np.swapaxes(Rw, -1, -2)
-    J0 = np.asarray(J0, np.float64).reshape(3)
-    t = J0 - (R @ J0) + np.asarray(transl_c, np.float64) - np.einsum("tij,tj->ti", R, np.asarray(transl_w, np.float64))
-    return R, t
-
-
-def rigid_params(go, transl, R, t, J0) -> tuple[np.ndarray, np.ndarray]:
-    """Root parameters of the body after the rigid map ``X ↦ R X + t`` (R (T,3,3), t (T,3))."""
-    J0 = np.asarray(J0, np.float64).reshape(3)
-    go2 = rotvec(R @ rotmat(go))
-    tr2 = np.einsum("tij,tj->ti", R, np.asarray(transl, np.float64) + J0) + t - J0
-    return go2, tr2
-
-
-def incam_to_world(go_c, transl_c, R_c2w, t_c2w, J0) -> tuple[np.ndarray, np.ndarray]:
-    """Paper Sec. 3.1 (after TRAM): ``Γ_w = R_c Γ_c``, ``τ_w = t_c + R_c(τ_c + J0) − J0`` with camera-to-world ``R_c, t_c``."""
-    return rigid_params(go_c, transl_c, R_c2w, t_c2w, J0)
-
-
-def world_to_incam(go_w, transl_w, R_w2c, t_w2c, J0) -> tuple[np.ndarray, np.ndarray]:
-    return rigid_params(go_w, transl_w, R_w2c, t_w2c, J0)
-
-
-def invert_rigid(R, t) -> tuple[np.ndarray, np.ndarray]:
-    """(R, t) of ``X ↦ R X + t`` → its inverse ``(Rᵀ, −Rᵀ t)``."""
-    Rt = np.swapaxes(np.asarray(R, np.float64), -1, -2)
-    return Rt, -np.einsum("tij,tj->ti", Rt, np.asarray(t, np.float64))
 
 
 def rest_pelvis(body, betas=None) -> np.ndarray:

@@ -10,13 +10,17 @@ SMPL-style ``transl`` moves the model origin, not the pelvis: the pelvis sits at
 which with the paper's camera-to-world ``{R_c, t_c}`` is its equation
 ``τ_w = t_c + R_c(τ_c + t_root) − t_root``. Local joint rotations and shape do not change.
 
-All functions work on torch tensors batched over T frames: orientations are axis-angle
+All functions work on torch tensors (or, for readers and simulators, NumPy arrays: then
+they compute in float64 and return float64 arrays) batched over T frames: orientations are axis-angle
 (T,3) radians, translations (T,3) metres, rotations (T,3,3); ``J0`` is (3,) or (T,3).
 Extrinsics in the rest of the project are world-to-camera (``X_cam = R_w2c X_world + t_w2c``,
 see :mod:`htd_refine.conventions`).
 """
 from __future__ import annotations
 
+import functools
+
+import numpy as np
 import roma
 import torch
 
@@ -29,12 +33,27 @@ __all__ = [
 ]
 
 
+def _numpy_in_numpy_out(fn):
+    """Let a tensor function take NumPy arrays: float64 inside, NumPy float64 out."""
+
+    @functools.wraps(fn)
+    def wrapper(*args):
+        if not any(isinstance(a, np.ndarray) for a in args):
+            return fn(*args)
+        out = fn(*(torch.from_numpy(np.array(a, np.float64)) for a in args))
+        return tuple(o.numpy() for o in out)
+
+    return wrapper
+
+
+@_numpy_in_numpy_out
 def invert_rigid(R: torch.Tensor, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Inverse of ``X' = R X + t``: returns ``(R^T, −R^T t)``; R (T,3,3), t (T,3)."""
     Rt = R.transpose(-1, -2)
     return Rt, -(Rt @ t[..., None])[..., 0]
 
 
+@_numpy_in_numpy_out
 def rigid_transform_root(
     global_orient: torch.Tensor, transl: torch.Tensor, R: torch.Tensor, t: torch.Tensor, J0: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -50,6 +69,7 @@ def rigid_transform_root(
     return go_new, transl_new
 
 
+@_numpy_in_numpy_out
 def incam_to_world(
     go_c: torch.Tensor, transl_c: torch.Tensor, R_c2w: torch.Tensor, t_c2w: torch.Tensor, J0: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -57,6 +77,7 @@ def incam_to_world(
     return rigid_transform_root(go_c, transl_c, R_c2w, t_c2w, J0)
 
 
+@_numpy_in_numpy_out
 def world_to_incam(
     go_w: torch.Tensor, transl_w: torch.Tensor, R_w2c: torch.Tensor, t_w2c: torch.Tensor, J0: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -64,6 +85,7 @@ def world_to_incam(
     return rigid_transform_root(go_w, transl_w, R_w2c, t_w2c, J0)
 
 
+@_numpy_in_numpy_out
 def extrinsics_from_roots(
     go_w: torch.Tensor, transl_w: torch.Tensor, go_c: torch.Tensor, transl_c: torch.Tensor, J0: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
