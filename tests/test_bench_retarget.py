@@ -4,6 +4,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from htd_refine.data import data_dir
 import torch
 
 from htd_refine.bench.retarget import CORRESPONDENCE, RetargetConfig, gt_from_params, retarget_clip, synthetic_walk_params
@@ -11,7 +13,7 @@ from htd_refine.body.skeleton import SkeletonBody
 from htd_refine.conventions import SMPL_JOINT_NAMES
 from htd_refine.mocap.clip import MocapClip
 
-DATA = Path(os.environ.get("HTD_REFINE_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
+DATA = data_dir()
 
 
 def _self_clip(T=60, scale=0.9, seed=0):

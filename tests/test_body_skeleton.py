@@ -9,6 +9,8 @@ import os
 from pathlib import Path
 
 import pytest
+
+from htd_refine.data import data_dir
 import torch
 
 from htd_refine.body import SkeletonBody
@@ -17,7 +19,7 @@ from htd_refine.body.skeleton import load_asset
 from htd_refine.conventions import COCO17_NAMES, FAMILY_REST_PELVIS, SMPL_JOINT_NAMES, project
 
 REPO = Path(__file__).resolve().parents[1]
-DATA = Path(os.environ.get("HTD_REFINE_DATA", REPO.parent / "shared" / "data"))
+DATA = data_dir()
 DEMO = DATA / "hmr_outputs" / "gvhmr_demo1"
 needs_demo = pytest.mark.skipif(
     not (DEMO / "hmr4d_results.pt").is_file(), reason=f"real GVHMR output not found under {DEMO} (set HTD_REFINE_DATA)"

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from htd_refine.data import data_dir
 import torch
 
 from htd_refine.body import SkeletonBody
@@ -18,7 +20,7 @@ from htd_refine.io.readers import detect_format, read_input
 from htd_refine.io.validate import (extrinsics_from_roots, fill_gaps, incam_to_world, invert_rigid, rest_pelvis, rotmat,
                                     rotvec, world_to_incam)
 
-DATA = Path(os.environ.get("HTD_REFINE_DATA", Path(__file__).resolve().parents[1] / ".." / "shared" / "data"))
+DATA = data_dir()
 GVHMR_DEMOS = sorted((DATA / "hmr_outputs").glob("gvhmr_demo*/hmr4d_results.pt")) if (DATA / "hmr_outputs").is_dir() else []
 
 

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from htd_refine.data import data_dir
 import torch
 
 from htd_refine.body import SkeletonBody
@@ -18,7 +20,7 @@ from htd_refine.io.writers.amass import R_YUP_TO_ZUP
 from htd_refine.mocap.bvh import load_bvh
 from htd_refine.sequence import MotionSequence
 
-DATA = Path(os.environ.get("HTD_REFINE_DATA", Path(__file__).resolve().parents[1] / ".." / "shared" / "data"))
+DATA = data_dir()
 GVHMR_DEMOS = sorted((DATA / "hmr_outputs").glob("gvhmr_demo*/hmr4d_results.pt")) if (DATA / "hmr_outputs").is_dir() else []
 
 

@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from htd_refine.data import data_dir
+
 from htd_refine.mocap import (
     CMU_UNIT_TO_M,
     DEEPMIMIC_OFFSETS,
@@ -442,8 +444,7 @@ def test_find_clips_and_pool(tmp_path):
 
 # ---------------------------------------------------------------- real data (optional)
 
-DATA = Path(os.environ.get("HTD_REFINE_DATA",
-                           Path(__file__).resolve().parents[1].parent / "shared" / "data"))
+DATA = data_dir()
 MOCAP = DATA / "mocap"
 
 
