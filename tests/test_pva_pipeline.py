@@ -177,6 +177,12 @@ def test_predict_cues_shapes_and_units(trained, gt):
     # refined keypoints are pixels near the detections, velocities m/s of a walk
     assert np.median(np.linalg.norm(cues.kp2d - kp, axis=-1)) < 200
     assert np.abs(cues.vel).max() < 50
+    from htd_refine.cues.predict import predict_from_keypoints
+
+    raw = predict_from_keypoints(kp, conf, sc.K, FPS, model_path=trained / "full.pt", use_kp_head=False)
+    np.testing.assert_array_equal(raw.kp2d, kp)
+    np.testing.assert_allclose(raw.vel, cues.vel)
+    assert raw.meta["kp2d_from"] == "input detections"
 
 
 def test_predict_without_weights_is_a_clear_error(monkeypatch, tmp_path, gt):

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .refine import add_runtime_arguments, apply_runtime
+
 
 def add_arguments(p) -> None:
     p.add_argument("--out", default="demo_out", help="output folder (default: demo_out)")
@@ -17,8 +19,7 @@ def add_arguments(p) -> None:
     p.add_argument("--init", default="tram", choices=("tram", "gvhmr", "human3r"), help="which HMR error model to simulate")
     p.add_argument("--scene", default="moving", choices=("moving", "static"), help="camera: hand-held or tripod")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_runtime_arguments(p)
 
 
 def metrics_inputs(body, seq) -> dict:
@@ -58,6 +59,7 @@ def run(args) -> int:
     from ..optim import RefineConfig, refine
     from ..viz import plot_dynamics
 
+    apply_runtime(args)
     out_dir = Path(args.out)
     fps = 30.0
     rng = np.random.default_rng(args.seed)

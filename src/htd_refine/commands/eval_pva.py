@@ -78,7 +78,7 @@ def evaluate_pva(pool, model_path=None, seed: int = 0, repeats: int = 3, device:
         rng = np.random.default_rng([seed, k])
         w = synthesize_window(g, rng, WindowConfig(window=g.num_frames, augment=False), start=0, kind=kind)
         cues = predict_from_keypoints(w["kp_px"], w["kp_conf"], w["K"], g.fps, model_path=path, device=device,
-                                      source=g.name)
+                                      source=g.name, use_kp_head=True)
         mask = _in_image(w["kp_gt_px"], w["K"]) & (w["kp2d_weight"] > 0)
         d = acc_by.setdefault(kind, {k2: [] for k2 in ("vp", "vg", "ap", "ag", "kp", "ki", "kg", "m")})
         d["vp"].append(cues.vel[1:]); d["vg"].append(w["vel"][1:])
@@ -120,6 +120,7 @@ def evaluate_pva(pool, model_path=None, seed: int = 0, repeats: int = 3, device:
     res["by_scene"] = {k: block([v]) for k, v in acc_by.items()}
     res["reference_range"] = {"velocity_m_s": list(vr), "acceleration_m_s2": list(ar)}
     res["model"] = str(path)
+    res["model_uses_kp_head"] = bool(extra.get("use_kp_head", True))
     res["seed"], res["repeats"] = seed, repeats
     return res
 

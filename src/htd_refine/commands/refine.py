@@ -14,6 +14,21 @@ def add_body_arguments(p) -> None:
     p.add_argument("--coco-regressor", metavar="PATH", help="(17,V) COCO-17 joint regressor for SMPL bodies")
 
 
+def add_runtime_arguments(p) -> None:
+    p.add_argument("--device", default="cpu", help="torch device (cpu, cuda, cuda:1, ...)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="CPU threads for torch (default 1: the per-frame tensors are small, and on our 2-core "
+                        "machine one thread ran up to 10x faster than two under load)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def apply_runtime(args) -> None:
+    import torch
+
+    if args.threads and args.threads > 0:
+        torch.set_num_threads(args.threads)
+
+
 def add_input_arguments(p) -> None:
     p.add_argument("input", help="HMR output (GVHMR hmr4d_results.pt, TRAM folder, WHAM pkl, Human3R folder) or npz")
     p.add_argument("--format", default="auto", choices=FORMATS, help="input format (default: detect)")
@@ -38,8 +53,7 @@ def add_arguments(p) -> None:
     p.add_argument("--wo-vel-acc", action="store_true", help="ablation: drop E_V and E_A (2D keypoints only)")
     p.add_argument("--no-scale-calibration", action="store_true", help="skip the camera scale calibration")
     p.add_argument("--report", metavar="JSON", help="write energies, history, timings")
-    p.add_argument("--device", default="cpu", help="torch device (cpu, cuda, cuda:1, ...)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_runtime_arguments(p)
     add_body_arguments(p)
 
 
@@ -95,6 +109,7 @@ def run(args) -> int:
     from ..io.npz import save_sequence_npz
     from ..optim import RefineConfig, refine
 
+    apply_runtime(args)
     seq = read_any(args)
     body = make_body_from_args(args, seq.family)
     cues, cue_kind = resolve_cues(args.cues, seq, args, body)

@@ -12,7 +12,9 @@ count least). Sequences shorter than one window run as one piece.
 
 Output :class:`Cues`:
 
-* ``kp2d (T,17,2)``: refined keypoints, full-image px.
+* ``kp2d (T,17,2)``: refined keypoints, full-image px — or the input detections unchanged
+  when the model says ``extra['use_kp_head'] = False`` (set when its keypoint head did not
+  beat its input on validation; ``meta['kp2d_from']`` tells which).
 * ``kp2d_conf (T,17)``: the input confidence where the detection was used; joints the
   network filled in (input confidence below the model's masking threshold, i.e. treated as
   occluded) get :data:`FILLED_CONF` = 0.5: the network's guess is better than the detection,
@@ -116,8 +118,12 @@ def run_model(model, kp_feat: np.ndarray, kp_conf: np.ndarray, window: int, stri
 
 
 def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, device: str = "cpu", bbx_xys=None,
-                           source: str = "keypoints") -> Cues:
-    """PVA-Net cues from detections kp2d (T,17,2) px, conf (T,17), K (3,3)|(T,3,3) px; see the module doc."""
+                           source: str = "keypoints", use_kp_head: Optional[bool] = None) -> Cues:
+    """PVA-Net cues from detections kp2d (T,17,2) px, conf (T,17), K (3,3)|(T,3,3) px; see the module doc.
+
+    ``use_kp_head``: output the network's refined keypoints (True) or pass the detections
+    through (False); None = the model's ``extra['use_kp_head']`` (default True).
+    """
     path = resolve_model_path(model_path)
     model, extra = _load(path, device)
     kp = np.asarray(kp2d, np.float32)
@@ -149,14 +155,19 @@ def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, devi
                                   torch.from_numpy(side)[None], torch.from_numpy(K)[None])[0].numpy()
     window = int(extra.get("window", 120))
     kp_n, vel, acc = run_model(model, feat, conf, window, device=device)
-    kp_px = keypoints_to_pixels(torch.from_numpy(kp_n), torch.from_numpy(center), torch.from_numpy(side)).numpy()
-    filled = conf < model.config.kp_conf_threshold
-    conf_out = np.where(filled, FILLED_CONF, conf).astype(np.float32)
+    use_head = bool(extra.get("use_kp_head", True)) if use_kp_head is None else bool(use_kp_head)
+    if use_head:
+        kp_px = keypoints_to_pixels(torch.from_numpy(kp_n), torch.from_numpy(center), torch.from_numpy(side)).numpy()
+        filled = conf < model.config.kp_conf_threshold
+        conf_out = np.where(filled, FILLED_CONF, conf).astype(np.float32)
+    else:  # the model's keypoint head did not beat its input on validation: pass detections through
+        kp_px, conf_out = kp, conf.astype(np.float32)
     vel[0] = 0.0
     acc[0] = acc[-1] = 0.0
     meta = {
         "source": f"PVA-Net on {source}", "kind": "pva", "model": str(path), "model_config": model.config.to_dict(),
         "window": window, "stride": max(1, window // 2), "bbox": bsrc, "filled_conf": FILLED_CONF,
+        "kp2d_from": "pva-net" if use_head else "input detections",
         "vel_range": extra.get("vel_range"), "acc_range": extra.get("acc_range"),
         "frame": "camera (OpenCV), per frame", "units": {"kp2d": "px", "vel": "m/s", "acc": "m/s^2"},
     }
