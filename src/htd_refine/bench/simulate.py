@@ -30,7 +30,7 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
 from ..conventions import FAMILY_REST_PELVIS
-from ..optim.transforms import incam_to_world, invert_rigid, world_to_incam
+from ..optim.transforms import extrinsics_from_roots, incam_to_world, invert_rigid, world_to_incam
 from ..sequence import MotionSequence
 from .filters import gaussian_traj_filter, smooth_rotvecs
 from .scenes import Scene, _ema
@@ -144,7 +144,15 @@ class GvhmrLikeErrors:
         error is its integral (yaw about world y, applied to velocity and orientation).
     speed_scale_std: per-clip relative speed error (the path is integrated from scaled velocity).
     root_bias_m: slow root position error (m, over ``bias_frames``).
-    camera: the camera GVHMR is evaluated with (TRAM's, in the paper).
+    camera: the SLAM-like camera estimate, used only with ``camera_from_roots=False``.
+    camera_from_roots: GVHMR saves no camera; its users recover one in closed form from the
+        world and in-camera roots (``extrinsics_from_roots``), so world motion, camera and image
+        agree by construction. True (default) simulates that: the in-camera root is the true
+        camera-space root, over-smoothed like the rest (``orient_lowpass_frames``,
+        ``traj_lowpass_frames``) with a slow relative depth error ``incam_depth_rel``.
+        False pairs the drifting world motion with an independent SLAM-like camera, which
+        disagrees with it (an inconsistent input that no refinement in camera space can fix).
+    incam_depth_rel: slow relative depth error of the in-camera root (fraction, over ``bias_frames``).
     """
 
     pose_lowpass_frames: float = 2.0
@@ -158,6 +166,8 @@ class GvhmrLikeErrors:
     speed_scale_std: float = 0.08
     root_bias_m: float = 0.03
     camera: CameraEstimateErrors = field(default_factory=CameraEstimateErrors)
+    camera_from_roots: bool = True
+    incam_depth_rel: float = 0.03
     name: str = "gvhmr_like"
 
 
@@ -292,5 +302,12 @@ def _simulate_gvhmr(gt, scene, m: GvhmrLikeErrors, rng, body) -> MotionSequence:
     pel_new = _ema(pel_new, fps, m.lag_s) + colored_noise(rng, (T, 3), m.root_bias_m, m.bias_frames)
     go = smooth_rotvecs(gt.global_orient[:, None], lambda q: _ema(lp(m.orient_lowpass_frames)(q), fps, m.lag_s))[:, 0]
     go = _rv(Ry @ _R(go))
-    R_est, t_est, s = estimate_camera(scene, rng, m.camera, fps)
-    return _pack(gt, scene, go, pose, pel_new - J0, R_est, t_est, m, {"camera_scale": s})
+    if not m.camera_from_roots:
+        R_est, t_est, s = estimate_camera(scene, rng, m.camera, fps)
+        return _pack(gt, scene, go, pose, pel_new - J0, R_est, t_est, m, {"camera_scale": s})
+    go_c, tr_c = to_camera_params(gt.global_orient, gt.transl, scene.R_w2c, scene.t_w2c, J0)
+    go_c = smooth_rotvecs(go_c[:, None], lambda q: _ema(lp(m.orient_lowpass_frames)(q), fps, m.lag_s))[:, 0]
+    pel_c = _ema(lp(m.traj_lowpass_frames)(tr_c + J0), fps, m.lag_s)
+    pel_c = pel_c * (1 + colored_noise(rng, (T, 1), m.incam_depth_rel, m.bias_frames))  # along the viewing ray
+    R_est, t_est = extrinsics_from_roots(go, pel_new - J0, go_c, pel_c - J0, J0)
+    return _pack(gt, scene, go, pose, pel_new - J0, R_est, t_est, m, {"camera_scale": 1.0, "camera": "from roots"})

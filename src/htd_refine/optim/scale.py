@@ -27,16 +27,17 @@ chosen to be robust to the jitter of the initial motion (which inflates its spee
   (each frame in its own camera, so the sum telescopes exactly);
 * both sides are averaged over ±``smooth_s`` = 0.15 s at the window ends (the same linear
   filter on both keeps exact cues exact);
-* ``s`` minimises the vector least squares ``Σ w ‖a_d + s b_d − D̂‖²`` in closed form (w = the
-  velocity confidences). The paper matches *magnitudes*; we measured that magnitudes are
-  biased by the initial jitter (``|D + noise|`` > ``|D|``): on simulated TRAM-like tracking
-  shots whose true scale was 1 they gave 0.36–0.78. The denominator is corrected for the
-  jitter power of ``b`` (errors in variables);
-* the estimate is accepted only if it is observable (corrected signal power ≥ ``min_snr`` ×
-  noise power) and stable (both halves of the clip agree within ``max_half_disagreement``
-  in log scale): slowly varying depth errors of an HMR make an unobservable scale wander.
+* ``s`` comes from the vector least squares between the initial root displacements ``b_d``
+  and the predicted ones ``D̂ − a_d``, in closed form (w = the velocity confidences), as the
+  regression ``b_d ≈ (1/s)(D̂ − a_d)``: the initial motion is the noisy side, so it is the
+  dependent variable. The paper matches *magnitudes*; we measured that magnitudes, and the
+  regression the other way round, are biased towards small s by the initial jitter and
+  depth errors (0.36–0.78 on simulated TRAM-like tracking shots whose true scale was 1);
+* the estimate is accepted only if it is stable: both halves of the clip agree within
+  ``max_half_disagreement`` in log scale (a camera that tracks its subject leaves little
+  camera-space root motion, and the estimate then wanders).
 
-s stays 1 (with the reason recorded) when it is not observable or not stable, without velocity cues, when the cost does not depend on s (static camera and
+s stays 1 (with the reason recorded) when it is not stable, without velocity cues, when the cost does not depend on s (static camera and
 static person), or when |log s| < ``deadband`` = 2 %: with 1.5 cm of per-frame root jitter
 on a tracking shot the estimate scatters by about 0.5 %, and a needless rescale about the
 first camera moves frames 5 m away by centimetres.
@@ -116,7 +117,6 @@ def estimate_scale(
     centroid: bool = True,
     smooth_s: float = 0.25,
     deadband: float = 0.02,
-    min_snr: float = 3.0,
     max_half_disagreement: float = 0.05,
 ) -> ScaleResult:
     """Scale s that matches induced to predicted camera-space speeds (see the module docstring).
@@ -163,36 +163,31 @@ def estimate_scale(
     n = int((weight > 0).sum())
     if n == 0:
         return ScaleResult(mode=mode, reason="no confident velocity cues")
-    # Vector least squares  min_s Σ w ‖a_d + s b_d − D̂‖²  (not magnitudes: |D + noise| is
-    # biased upwards by the initial jitter, which pulled s to 0.5–0.8 on tracking shots whose
-    # true scale was 1). Jitter in b_d still inflates Σ w ‖b_d‖² (errors in variables), so
-    # the denominator is corrected by the expected noise power, estimated from b's
-    # frame-to-frame high-pass. When the corrected signal power is small against that noise
-    # (a camera that tracks the subject leaves little camera-space root motion to compare),
-    # s is not observable and stays 1.
+    # Vector least squares on displacements, written as the regression of the *initial*
+    # root displacement b_d on the predicted one (D̂ − a_d):  b_d ≈ (1/s)(D̂ − a_d).
+    # The initial motion is the noisy side (HMR jitter and slowly varying depth errors), so it
+    # must be the dependent variable: regressing the other way (min_s ‖a_d + s b_d − D̂‖²)
+    # puts that noise into the denominator and biases s towards 0 (errors in variables;
+    # measured 0.36–0.78 on simulated tracking shots whose true scale was 1, 0.55 on a
+    # Human3R-like init). Magnitude matching, as the paper words it, is biased the same way.
     wsum = weight.sum()
     r = d_hat_vec - a_d
-    num = float((weight[..., None] * b_d * r).sum())
-    den_raw = float((weight[..., None] * b_d * b_d).sum())
-    b_full = b_raw[:, 0] if b_raw.dim() == 3 else b_raw
-    hp = b_full[2:] - 2 * b_full[1:-1] + b_full[:-2]  # second difference: 6σ² per component for white jitter
-    sigma2 = float(hp.square().mean()) / 6.0 if hp.shape[0] > 0 else 0.0
-    noise_power = float(wsum) * 3 * 2 * sigma2 / (2 * h + 1)
-    den = den_raw - noise_power
+    wr = weight[..., None] * r
+    num = float((wr * r).sum())
+    den = float((wr * b_d).sum())
     c1 = float((weight[..., None] * (a_d + b_d - d_hat_vec).square()).sum() / wsum)
-    if den <= min_snr * noise_power or den <= 0:
+    if den <= 0 or num <= 0:
         return ScaleResult(scale=1.0, raw_scale=float("nan"), mode=mode, samples=n, cost_at_1=c1, cost_at_scale=c1,
-                           reason=f"scale not observable (camera-space root motion SNR {max(den, 0) / max(noise_power, 1e-12):.1f} < {min_snr})")
+                           reason="scale not observable (initial and predicted root motion do not correlate)")
     s_raw = num / den
-    # Split-half check: slowly varying depth errors of the initial motion are not removed by
-    # the noise correction above; they make the estimate wander along the clip. Accept s
-    # only when both halves of the clip agree on it.
+    # Split-half check: with little camera-space root motion (a camera that tracks the
+    # subject) the estimate is dominated by noise and wanders along the clip. Accept s only
+    # when both halves of the clip agree on it.
     m = d_hat_vec.shape[0] // 2
     halves = []
     for sl in (slice(0, m), slice(m, None)):
-        wb = weight[sl][..., None] * b_d[sl]
-        dh = float((wb * b_d[sl]).sum()) - noise_power * float(weight[sl].sum()) / float(wsum)
-        halves.append(float((wb * r[sl]).sum()) / dh if dh > 0 else float("nan"))
+        dh = float((wr[sl] * b_d[sl]).sum())
+        halves.append(float((wr[sl] * r[sl]).sum()) / dh if dh > 0 else float("nan"))
     if not all(np.isfinite(halves)) or abs(np.log(max(halves[0], 1e-6) / max(halves[1], 1e-6))) > max_half_disagreement:
         return ScaleResult(scale=1.0, raw_scale=s_raw, mode=mode, samples=n, cost_at_1=c1, cost_at_scale=c1,
                            reason=f"unstable estimate: halves of the clip give {halves[0]:.3f} and {halves[1]:.3f}")
