@@ -122,18 +122,27 @@ def static_camera(pelvis: np.ndarray, points: np.ndarray, rng: np.random.Generat
     portrait = bool(rng.random() < cfg.portrait_prob)
     K, size = phone_intrinsics(portrait)
     target = pelvis.mean(0)
+
+    def candidates():
+        for k in range(cfg.max_tries):
+            d = rng.uniform(*cfg.distance_m) * (1.0 + 0.15 * k)
+            az = rng.uniform(0, 2 * np.pi)
+            c = target + d * np.array([np.sin(az), 0.0, np.cos(az)])
+            c[1] = rng.uniform(*cfg.height_m)
+            R, t = look_at(c[None], target[None])
+            yield Scene(np.repeat(R, T, 0), np.repeat(t, T, 0), np.repeat(K[None], T, 0), size, "static")
+
+    return _first_in_view(candidates(), points, cfg.min_in_view)
+
+
+def _first_in_view(candidates, points: np.ndarray, min_in_view: float) -> Scene:
+    """The first candidate scene that sees ``min_in_view`` of ``points``, else the one that sees most."""
     best = None
-    for k in range(cfg.max_tries):
-        d = rng.uniform(*cfg.distance_m) * (1.0 + 0.15 * k)
-        az = rng.uniform(0, 2 * np.pi)
-        c = target + d * np.array([np.sin(az), 0.0, np.cos(az)])
-        c[1] = rng.uniform(*cfg.height_m)
-        R, t = look_at(c[None], target[None])
-        scene = Scene(np.repeat(R, T, 0), np.repeat(t, T, 0), np.repeat(K[None], T, 0), size, "static")
+    for scene in candidates:
         frac = in_view_fraction(points, scene)
         if best is None or frac > best[0]:
             best = (frac, scene)
-        if frac >= cfg.min_in_view:
+        if frac >= min_in_view:
             break
     return best[1]
 
@@ -156,31 +165,28 @@ def moving_camera(pelvis: np.ndarray, points: np.ndarray, fps: float, rng: np.ra
     T = pelvis.shape[0]
     portrait = bool(rng.random() < cfg.portrait_prob)
     K, size = phone_intrinsics(portrait)
-    best = None
-    for k in range(cfg.max_tries):
-        d = rng.uniform(*cfg.distance_m) * (1.0 + 0.1 * k)
-        h = rng.uniform(*cfg.height_m)
-        az0 = rng.uniform(0, 2 * np.pi)
-        # Orbit angle: a smooth random walk, so the operator drifts around the subject.
-        rate = _smooth_noise(rng, (T,), np.deg2rad(cfg.orbit_deg_per_s), fps * 1.0)
-        az = az0 + np.cumsum(rate) / fps
-        follow = _ema(pelvis, fps, cfg.follow_lag_s)
-        c = follow + d * np.stack((np.sin(az), np.zeros(T), np.cos(az)), -1)
-        tt = np.arange(T) / fps
-        c[:, 1] = h + cfg.bob_m * np.sin(2 * np.pi * cfg.bob_hz * tt + rng.uniform(0, 2 * np.pi))
-        c = c + _smooth_noise(rng, (T, 3), cfg.shake_m, cfg.shake_frames)
-        target = _ema(pelvis, fps, cfg.look_lag_s)
-        R, t = look_at(c, target)
-        shake = _rotvec_to_rotmat(_smooth_noise(rng, (T, 3), np.deg2rad(cfg.shake_deg), cfg.shake_frames))
-        R = shake @ R  # small rotation in the camera frame
-        t = -np.einsum("tij,tj->ti", R, c)
-        scene = Scene(R, t, np.repeat(K[None], T, 0), size, "moving")
-        frac = in_view_fraction(points, scene)
-        if best is None or frac > best[0]:
-            best = (frac, scene)
-        if frac >= cfg.min_in_view:
-            break
-    return best[1]
+
+    def candidates():
+        for k in range(cfg.max_tries):
+            d = rng.uniform(*cfg.distance_m) * (1.0 + 0.1 * k)
+            h = rng.uniform(*cfg.height_m)
+            az0 = rng.uniform(0, 2 * np.pi)
+            # Orbit angle: a smooth random walk, so the operator drifts around the subject.
+            rate = _smooth_noise(rng, (T,), np.deg2rad(cfg.orbit_deg_per_s), fps * 1.0)
+            az = az0 + np.cumsum(rate) / fps
+            follow = _ema(pelvis, fps, cfg.follow_lag_s)
+            c = follow + d * np.stack((np.sin(az), np.zeros(T), np.cos(az)), -1)
+            tt = np.arange(T) / fps
+            c[:, 1] = h + cfg.bob_m * np.sin(2 * np.pi * cfg.bob_hz * tt + rng.uniform(0, 2 * np.pi))
+            c = c + _smooth_noise(rng, (T, 3), cfg.shake_m, cfg.shake_frames)
+            target = _ema(pelvis, fps, cfg.look_lag_s)
+            R, t = look_at(c, target)
+            shake = _rotvec_to_rotmat(_smooth_noise(rng, (T, 3), np.deg2rad(cfg.shake_deg), cfg.shake_frames))
+            R = shake @ R  # small rotation in the camera frame
+            t = -np.einsum("tij,tj->ti", R, c)
+            yield Scene(R, t, np.repeat(K[None], T, 0), size, "moving")
+
+    return _first_in_view(candidates(), points, cfg.min_in_view)
 
 
 def make_scene(kind: str, pelvis: np.ndarray, points: np.ndarray, fps: float, rng: np.random.Generator, cfg=None) -> Scene:

@@ -23,7 +23,7 @@ from typing import Optional, Union
 import numpy as np
 
 from ..io.atomic import save_npz
-from ..io.npz import InputError
+from ..io.npz import InputError, open_npz
 
 NUM_KP = 17
 ARRAY_FIELDS = ("kp2d", "kp2d_conf", "vel", "vel_conf", "acc", "acc_conf")
@@ -115,13 +115,7 @@ class Cues:
 def load_cues_npz(path: Union[str, Path]) -> Cues:
     """Read and validate a cues npz (fields as in :class:`Cues`, all optional)."""
     path = Path(path)
-    try:
-        data = np.load(path, allow_pickle=False)
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except Exception as e:  # truncated, not an npz, or object arrays
-        raise InputError(f"{path}: not a readable npz file ({e.__class__.__name__}: {e})") from None
-    with data:
+    with open_npz(path) as data:
         arrays = {}
         for name in ARRAY_FIELDS:
             if name in data:

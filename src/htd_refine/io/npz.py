@@ -61,16 +61,20 @@ def default_camera(T: int, image_size=(1920, 1080)) -> tuple[np.ndarray, np.ndar
     return np.tile(np.eye(3, dtype=np.float32), (T, 1, 1)), np.zeros((T, 3), np.float32), np.tile(K, (T, 1, 1))
 
 
+def open_npz(path: Union[str, Path]):
+    """``np.load`` without pickles; a missing, truncated or non-npz file is an :class:`InputError`."""
+    try:
+        return np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except Exception as e:  # truncated, not an npz, or object arrays
+        raise InputError(f"{path}: not a readable npz file ({e.__class__.__name__}: {e})") from None
+
+
 def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
     """Read and validate a generic npz input (errors name the file and field)."""
     path = Path(path)
-    try:
-        data = np.load(path, allow_pickle=False)
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except Exception as e:  # truncated or not an npz
-        raise InputError(f"{path}: not a readable npz file ({e.__class__.__name__}: {e})") from None
-    with data:
+    with open_npz(path) as data:
         go = _field(data, path, "global_orient", 2, (3,))
         T = go.shape[0]
         if T < 4:
