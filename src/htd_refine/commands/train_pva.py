@@ -1,5 +1,7 @@
 """``htd-refine train-pva --mocap DIR``: train PVA-Net (keypoint encoder) on motion capture.
 
+The defaults are the recipe of the shipped model (its card adds ``--max-clips 40 --threads 1``).
+
 Ground truth is retargeted once and cached (:mod:`htd_refine.cues.gt_cache`); windows are
 synthesized on the fly (:mod:`htd_refine.cues.pva_data`); see :mod:`htd_refine.cues.train`.
 """
@@ -15,14 +17,15 @@ def add_arguments(p) -> None:
     p.add_argument("--ckpt", default=None, metavar="CKPT", help="training checkpoint (default: <out stem>.ckpt.pt)")
     p.add_argument("--resume", default=None, metavar="CKPT", help="continue a run from its training checkpoint")
     p.add_argument("--ckpt-every", type=int, default=200, metavar="K", help="checkpoint + validate every K steps")
-    p.add_argument("--steps", type=int, default=3000, help="optimizer steps (LR halves at 40/60/80 %%)")
-    p.add_argument("--batch", type=int, default=12, help="windows per step")
+    p.add_argument("--steps", type=int, default=3600, help="optimizer steps (LR halves at 40/60/80 %%)")
+    p.add_argument("--batch", type=int, default=8, help="windows per step")
     p.add_argument("--window", type=int, default=96, help="frames per window (paper: 120)")
-    p.add_argument("--width", type=int, default=128, help="transformer width C")
+    p.add_argument("--width", type=int, default=96, help="transformer width C")
     p.add_argument("--blocks", type=int, default=8, help="temporal transformer blocks (paper: 8)")
-    p.add_argument("--heads", type=int, default=4, help="attention heads (width/heads should be a multiple of 16)")
-    p.add_argument("--lr", type=float, default=2e-4, help="AdamW learning rate (paper: 2e-4)")
-    p.add_argument("--alpha-kp", type=float, default=1000.0,
+    p.add_argument("--heads", type=int, default=3, help="attention heads (width/heads should be a multiple of 16)")
+    p.add_argument("--lr", type=float, default=6e-4,
+                   help="AdamW learning rate (paper: 2e-4 for 100 epochs; 6e-4 suits a few thousand steps)")
+    p.add_argument("--alpha-kp", type=float, default=300.0,
                    help="weight of the keypoint and temporal-gradient losses (box-normalized units)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads")

@@ -44,16 +44,16 @@ STATS_STREAM, VAL_STREAM = 1_000_003, 2_000_003
 class TrainConfig:
     """Everything that defines a training run (plain types: stored in the checkpoint)."""
 
-    steps: int = 3000
-    batch: int = 12
+    steps: int = 3600
+    batch: int = 8
     window: int = 96
-    width: int = 128
+    width: int = 96
     blocks: int = 8
-    heads: int = 4
+    heads: int = 3
     seed: int = 0
-    lr: float = 2e-4
-    alpha_h: float = 1000.0  # box-normalized keypoints: 1 px ≈ 2e-3 units, so MSE needs a large weight
-    alpha_tgm: float = 1000.0
+    lr: float = 6e-4
+    alpha_h: float = 300.0  # box-normalized keypoints: 1 px ≈ 2e-3 units, so MSE needs a large weight
+    alpha_tgm: float = 300.0
     alpha_v: float = 1.0
     alpha_a: float = 1.0
     stats_windows: int = 256
