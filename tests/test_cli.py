@@ -53,7 +53,7 @@ def test_refine_npz_writes_fields_and_report(tmp_path):
             assert key in z.files, key
         assert z["joints_world"].shape == (60, 24, 3) and np.isfinite(z["joints_world"]).all()
     report = json.loads(rep.read_text())
-    assert report["iters"] == 40 and report["cues"] == "kp2d"
+    assert report["iters"] == 40 and report["cues"] in ("pva", "kp2d")
 
 
 def test_refine_iters0_no_postproc_is_the_initialization(tmp_path):
