@@ -186,3 +186,28 @@ def test_smplx_family_and_float64_device_cpu():
     cues = exact_cues(body, clean)
     res = refine(noisy, body, cues, RefineConfig(iters=20, progress=False, device="cpu", dtype=torch.float64))
     assert res.sequence.body_pose.shape == (40, 69) and res.sequence.transl.dtype == np.float32
+
+
+def test_smooth_camera_lowers_camera_jitter_and_keeps_a_smooth_camera():
+    import numpy as np
+
+    from htd_refine.optim.camera import smooth_camera
+    from htd_refine.sequence import MotionSequence
+
+    T = 90
+    rng = np.random.default_rng(0)
+    t = np.arange(T) / 30.0
+    C = np.stack([0.5 * t, np.full(T, 1.5), np.full(T, -4.0)], -1)
+    yaw = 0.2 * t
+    R = np.stack([np.array([[np.cos(a), 0, -np.sin(a)], [0, 1, 0], [np.sin(a), 0, np.cos(a)]]) for a in yaw])
+    tw = -np.einsum("tij,tj->ti", R, C)
+    noisy_C = C + rng.normal(0, 0.01, C.shape)
+    seq = MotionSequence(global_orient=np.zeros((T, 3)), body_pose=np.zeros((T, 63)), transl=np.zeros((T, 3)),
+                         R_w2c=R, t_w2c=-np.einsum("tij,tj->ti", R, noisy_C), K=np.eye(3), family="smplx")
+    out = smooth_camera(seq, 3.0)
+    centre = lambda s: -np.einsum("tji,tj->ti", s.R_w2c, s.t_w2c)  # noqa: E731
+    third = lambda x: np.linalg.norm(x[3:] - 3 * x[2:-1] + 3 * x[1:-2] - x[:-3], axis=-1).mean()  # noqa: E731
+    assert third(centre(out)) < 0.2 * third(centre(seq))
+    np.testing.assert_allclose(centre(out)[10:-10], C[10:-10], atol=0.01)
+    clean = seq.replace(t_w2c=tw)
+    np.testing.assert_allclose(smooth_camera(clean, 3.0).R_w2c[5:-5], R[5:-5], atol=1e-3)

@@ -30,6 +30,7 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
 from ..conventions import FAMILY_REST_PELVIS
+from ..optim.camera import FROM_ROOTS
 from ..optim.transforms import extrinsics_from_roots, incam_to_world, invert_rigid, world_to_incam
 from ..sequence import MotionSequence
 from .filters import gaussian_traj_filter, smooth_rotvecs
@@ -310,4 +311,4 @@ def _simulate_gvhmr(gt, scene, m: GvhmrLikeErrors, rng, body) -> MotionSequence:
     pel_c = _ema(lp(m.traj_lowpass_frames)(tr_c + J0), fps, m.lag_s)
     pel_c = pel_c * (1 + colored_noise(rng, (T, 1), m.incam_depth_rel, m.bias_frames))  # along the viewing ray
     R_est, t_est = extrinsics_from_roots(go, pel_new - J0, go_c, pel_c - J0, J0)
-    return _pack(gt, scene, go, pose, pel_new - J0, R_est, t_est, m, {"camera_scale": 1.0, "camera": "from roots"})
+    return _pack(gt, scene, go, pose, pel_new - J0, R_est, t_est, m, {"camera_scale": 1.0, "camera": FROM_ROOTS})

@@ -30,6 +30,7 @@ from typing import Optional
 import numpy as np
 
 from ..npz import InputError
+from ...optim.camera import FROM_ROOTS
 from ..validate import (as_array, centimetre_scale, check_lengths, default_body, extrinsics_from_roots, image_size_near, load_torch,
                         make_sequence, rest_pelvis, static_camera, warn_note)
 
@@ -129,7 +130,7 @@ def read_gvhmr(path, *, body=None, fps: float = FPS, image_size=None) -> "Motion
 
     # 2D keypoints and boxes beside the results.
     kp2d = conf = None
-    meta = {"format": "gvhmr", "track": 0, "tracks": {0: {"frames": T, "first": 0, "last": T - 1}}, "frames": np.arange(T),
+    meta = {"format": "gvhmr", "camera": FROM_ROOTS if c is not None else "static", "track": 0, "tracks": {0: {"frames": T, "first": 0, "last": T - 1}}, "frames": np.arange(T),
             "world": "gravity-aligned, y up (GVHMR)"}
     vp = find_sidecar(folder, ("preprocess_vitpose.pt", "preprocess/vitpose.pt"))
     if vp is not None:

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..npz import InputError, default_camera
 from ..safe_pickle import UnsafePickleError, safe_joblib_load
+from ...optim.camera import FROM_ROOTS
 from ..validate import (as_array, centimetre_scale, check_lengths, default_body, extrinsics_from_roots, fill_gaps, image_size_near,
                         load_torch, make_sequence, rest_pelvis, select_track, warn_note)
 
@@ -125,7 +126,7 @@ def read_wham(path, *, track=None, body=None, fps: float = FPS, image_size=None,
             warn_note(notes, f"{path}: WHAM saves no intrinsics or image size; assuming 1920x1080 "
                              "and WHAM's default focal length (image diagonal); pass image_size")
     K = default_camera(T, image_size or (1920, 1080))[2]
-    meta = {"format": "wham", "track": k, "frames": frames, "world": "gravity-aligned, y up (WHAM)",
+    meta = {"format": "wham", "camera": FROM_ROOTS, "track": k, "frames": frames, "world": "gravity-aligned, y up (WHAM)",
             "tracks": {kk: _info(v) for kk, v in data.items()}}
     if kp is not None:
         meta["kp2d_source"] = str(tr_file)

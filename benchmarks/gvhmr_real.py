@@ -1,0 +1,74 @@
+"""Refine the real GVHMR demo outputs: raw ViTPose keypoints vs PVA-Net cues.
+
+There is no ground truth for these videos, so this prints what can be measured: jitter of the
+world joints (10 m/s³, GVHMR convention), 2D reprojection error against the ViTPose keypoints
+with confidence > 0.5 (px), and foot-point speed while the predicted foot speed is below
+ξ_v (a sliding proxy, mm/frame). Usage:
+
+    python benchmarks/gvhmr_real.py [--data DIR] [--iters 1500] [--json OUT]
+"""
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import numpy as np
+import torch
+
+from htd_refine.body import SkeletonBody, pose_sequence
+from htd_refine.conventions import project, world_to_camera
+from htd_refine.cues.cues import cues_from_sequence
+from htd_refine.cues.predict import predict_cues
+from htd_refine.data import data_dir
+from htd_refine.io.atomic import save_json
+from htd_refine.io.readers import read_input
+from htd_refine.metrics import jitter
+from htd_refine.optim import RefineConfig, refine
+
+
+def measure(body, seq) -> dict:
+    out = pose_sequence(body, seq)
+    d = seq.torch(dtype=torch.float64)
+    uv = project(world_to_camera(out.coco17.double(), d["R_w2c"], d["t_w2c"]), d["K"]).numpy()
+    ok = seq.kp2d_conf > 0.5
+    feet = out.feet.double().numpy()
+    step = np.linalg.norm(np.diff(feet, axis=0), axis=-1)  # (T-1, 4) metres per frame
+    slow = step * seq.fps < 0.1
+    return {"jitter": jitter(out.joints.double().numpy(), fps=seq.fps),
+            "reproj_px": float(np.linalg.norm(uv - seq.kp2d, axis=-1)[ok].mean()),
+            "slow_feet_mm_per_frame": float(step[slow].mean() * 1000) if slow.any() else float("nan")}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", default=str(data_dir()))
+    ap.add_argument("--iters", type=int, default=1500)
+    ap.add_argument("--json")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    demos = sorted((__import__("pathlib").Path(args.data) / "hmr_outputs").glob("gvhmr_demo*/hmr4d_results.pt"))
+    if not demos:
+        raise SystemExit(f"no GVHMR outputs under {args.data}/hmr_outputs")
+    results = {}
+    print(f"machine: {platform.machine()} {platform.processor() or ''}, torch {torch.__version__}, 1 thread, {args.iters} iterations")
+    print(f"{'demo':<12}{'cues':<10}{'frames':>7}{'jitter':>9}{'reproj px':>11}{'slow feet mm/f':>16}{'time s':>8}")
+    for path in demos:
+        seq = read_input(path)
+        body = SkeletonBody(seq.family)
+        rows = {"init": (measure(body, seq), 0.0)}
+        for name, cues in (("kp2d", cues_from_sequence(seq)), ("pva", predict_cues(seq))):
+            t0 = time.perf_counter()
+            res = refine(seq, body, cues, RefineConfig(iters=args.iters, progress=False))
+            rows[name] = (measure(body, res.sequence), time.perf_counter() - t0)
+        name = path.parent.name
+        results[name] = {k: {**m, "seconds": s} for k, (m, s) in rows.items()}
+        for k, (m, s) in rows.items():
+            print(f"{name:<12}{k:<10}{seq.num_frames:>7}{m['jitter']:>9.2f}{m['reproj_px']:>11.2f}"
+                  f"{m['slow_feet_mm_per_frame']:>16.2f}{s:>8.1f}")
+    if args.json:
+        save_json(args.json, results)
+
+
+if __name__ == "__main__":
+    main()
