@@ -35,3 +35,23 @@ def test_gvhmr_refine_with_keypoints_only_lowers_reprojection():
         assert np.isfinite(getattr(out, name)).all(), name
     after = _reprojection_px(body, out)
     assert after < before, (before, after)
+
+
+def test_gvhmr_refine_with_pva_cues_lowers_jitter_and_keeps_reprojection():
+    from htd_refine.body import SkeletonBody, pose_sequence
+    from htd_refine.cues.cues import cues_from_sequence
+    from htd_refine.cues.predict import predict_cues
+    from htd_refine.io.readers import read_input
+    from htd_refine.metrics import jitter
+    from htd_refine.optim import RefineConfig, refine
+
+    seq = read_input(DEMO)
+    body = SkeletonBody(seq.family)
+    cfg = RefineConfig(iters=300, progress=False)
+    with_pva = refine(seq, body, predict_cues(seq), cfg).sequence
+    with_kp = refine(seq, body, cues_from_sequence(seq), cfg).sequence
+    jit = lambda s: jitter(pose_sequence(body, s).joints.double().numpy(), fps=s.fps)  # noqa: E731
+    assert jit(with_pva) < jit(seq)
+    # "no worse than with the raw keypoints", up to 2 % (the velocity/acceleration terms
+    # trade a fraction of a pixel for dynamics).
+    assert _reprojection_px(body, with_pva) <= 1.02 * _reprojection_px(body, with_kp)
