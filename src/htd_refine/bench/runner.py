@@ -399,8 +399,9 @@ def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg
     if leaked:
         raise ValueError(f"training and test pools share clips {leaked[:5]}: filters must be tuned on other clips")
     if cfg.cues == "pva":
-        if not cfg.pva_model:
-            raise ValueError("--cues pva needs a PVA-Net checkpoint (--pva-model PATH)")
+        from ..cues.predict import resolve_model_path
+
+        cfg.pva_model = str(resolve_model_path(cfg.pva_model))  # None = the shipped model
         load_pva_predictor()
     if cfg.plots_dir:
         os.makedirs(cfg.plots_dir, exist_ok=True)

@@ -53,7 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"optimizer iterations (default {FULL['iters']} as the paper, quick {QUICK['iters']})")
     parser.add_argument("--cues", choices=("sim", "pva"), default="sim",
                         help="sim: simulated PVA-like cues; pva: PVA-Net on the simulated 2D keypoints (--pva-model)")
-    parser.add_argument("--pva-model", default=None, metavar="PATH", help="PVA-Net checkpoint for --cues pva")
+    parser.add_argument("--pva-model", default=None, metavar="PATH", help="PVA-Net checkpoint for --cues pva (default: the shipped model)")
     parser.add_argument("--quick", action="store_true",
                         help="small preset: 3 test clips of <= 150 frames, 300 iterations, all inits, both scenes, no ablations")
     parser.add_argument("--workers", type=int, default=1, help="processes over (clip, scene, init) tasks (one torch thread each)")
