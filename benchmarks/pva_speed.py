@@ -45,7 +45,16 @@ def main() -> None:
         L = args.frames
         b = {"kp_feat": torch.randn(1, L, 17, 4, device=dev), "kp_conf": torch.rand(1, L, 17, device=dev)}
         t = _time(lambda: m(b), args.repeats)
-        rows.append(("keypoint (default)", count_parameters(m), f"1x{L}", t, L / t))
+        rows.append(("keypoint (default cfg)", count_parameters(m), f"1x{L}", t, L / t))
+        from htd_refine.cues.predict import shipped_model_path
+
+        if shipped_model_path().exists():
+            from htd_refine.cues.pva import load_model
+
+            ms, _ = load_model(shipped_model_path(), map_location=dev)
+            ms.eval()
+            t = _time(lambda: ms(b), args.repeats)
+            rows.append(("keypoint (shipped)", count_parameters(ms), f"1x{L}", t, L / t))
 
         sizes = [("tiny", args.image_frames)] + ([] if args.skip_vitl else [("vit-l", args.vitl_frames)])
         for size, n in sizes:
