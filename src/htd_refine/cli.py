@@ -73,7 +73,7 @@ def main(argv=None) -> int:
 
     try:
         return int(handlers[args.command].run(args) or 0)
-    except InputError as e:
+    except (InputError, FileNotFoundError) as e:  # bad input, missing weights or a wrong path
         print(f"htd-refine {args.command}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

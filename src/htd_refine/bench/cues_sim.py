@@ -117,7 +117,6 @@ def camera_dynamics(coco_cam: np.ndarray, fps: float) -> tuple[np.ndarray, np.nd
 
     Velocity (eq. 3) is valid from frame 1, acceleration (eq. 4) on frames 1..T-2 (conventions).
     """
-    T = coco_cam.shape[0]
     vel = np.full_like(coco_cam, np.nan)
     acc = np.full_like(coco_cam, np.nan)
     vel[1:] = (coco_cam[1:] - coco_cam[:-1]) * fps

@@ -23,7 +23,7 @@ Camera-space → world follows the paper (Sec. 3.1): ``Γ_w = R_c Γ_c``,
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
-from typing import Optional, Union
+from typing import Union
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d

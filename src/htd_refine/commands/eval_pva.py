@@ -153,14 +153,6 @@ def format_table(res: dict) -> str:
 
 
 def run(args) -> int:
-    try:
-        return _run(args)
-    except FileNotFoundError as e:  # no shipped weights, or a wrong --model path
-        print(f"htd-refine: error: {e}", file=sys.stderr)
-        return 2
-
-
-def _run(args) -> int:
     import torch
 
     from ..cues.gt_cache import load_gt_pool

@@ -61,14 +61,6 @@ def _is_keypoints_npz(path: Path) -> bool:
 
 
 def run(args) -> int:
-    try:
-        return _run(args)
-    except FileNotFoundError as e:  # no shipped weights, or a wrong --model path
-        print(f"htd-refine: error: {e}", file=sys.stderr)
-        return 2
-
-
-def _run(args) -> int:
     import torch
 
     from ..cues.cues import save_cues_npz

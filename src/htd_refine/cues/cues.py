@@ -16,7 +16,7 @@ Cue npz files hold the same field names (``fps`` a scalar); every field is optio
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Optional, Union
 

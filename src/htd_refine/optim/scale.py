@@ -148,7 +148,6 @@ def estimate_scale(
     # Endpoints are averaged over ±h frames (the same linear filter on both sides keeps
     # exact cues exact), which divides the initial jitter in a and b by √(2h+1).
     h = int(max(0, min(round(smooth_s * fps), (T - 1 - w) // 2 - 1)))
-    b_raw = b
     S, a, b = _box(S, h), _box(a, h), _box(b, h)
     d_hat_vec = S[w:] - S[:-w]  # (T−w−2h, J, 3)
     d_hat = d_hat_vec.norm(dim=-1)
