@@ -1,6 +1,5 @@
 """Contact lock + IK pins a sliding foot whose cue says it is stationary."""
 import numpy as np
-import pytest
 import torch
 
 from htd_refine.body.skeleton import SkeletonBody
@@ -13,13 +12,6 @@ LEFT_LEG_SMPL = [1, 4, 7, 10]  # left hip, knee, ankle, foot
 LEFT_LEG_COCO = [11, 13, 15]
 A, B = 20, 80  # stationary-cue interval
 
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 def test_stationary_probability_and_lock():

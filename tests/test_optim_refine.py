@@ -84,14 +84,6 @@ def per_joint_error(J, J_ref):
 FAST = dict(iters=300, progress=False)
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    # Two threads on two busy cores are slower than one for these small tensors.
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
 
 @pytest.fixture(scope="module")
 def walk():
