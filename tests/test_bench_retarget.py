@@ -1,12 +1,9 @@
 """Retargeting: a clip produced by the body itself is recovered; correspondence tables are sane."""
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from htd_refine.data import data_dir
-import torch
 
 from htd_refine.bench.retarget import CORRESPONDENCE, RetargetConfig, gt_from_params, retarget_clip, synthetic_walk_params
 from htd_refine.body.skeleton import SkeletonBody

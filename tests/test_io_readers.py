@@ -18,7 +18,7 @@ from htd_refine.io.inspect import describe
 from htd_refine.io.npz import InputError
 from htd_refine.io.readers import detect_format, read_input
 from htd_refine.io.validate import (extrinsics_from_roots, fill_gaps, incam_to_world, invert_rigid, rest_pelvis, rotmat,
-                                    rotvec, world_to_incam)
+                                    world_to_incam)
 
 DATA = data_dir()
 GVHMR_DEMOS = sorted((DATA / "hmr_outputs").glob("gvhmr_demo*/hmr4d_results.pt")) if (DATA / "hmr_outputs").is_dir() else []

@@ -1,9 +1,7 @@
 """Writers: GVHMR/WHAM replacement files, AMASS npz (z-up), BVH export and re-import."""
 from __future__ import annotations
 
-import os
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest

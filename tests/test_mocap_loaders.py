@@ -3,7 +3,6 @@
 import collections
 import json
 import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,7 +24,7 @@ from htd_refine.mocap import (
     resample_clip,
     write_bvh,
 )
-from htd_refine.mocap._rot import axis_rotation, forward_kinematics
+from htd_refine.mocap._rot import forward_kinematics
 
 # ---------------------------------------------------------------- BVH
 

@@ -14,7 +14,6 @@ from htd_refine.body.skeleton import SkeletonBody
 from htd_refine.conventions import SMPL_PARENTS
 from htd_refine.cues.pva_data import WindowConfig, WindowSampler, bbox_from_keypoints, synthesize_window
 from htd_refine.mocap.bvh import CMU_UNIT_TO_M, write_bvh
-from htd_refine.sequence import MotionSequence
 
 FPS = 30.0
 
