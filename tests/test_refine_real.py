@@ -55,3 +55,29 @@ def test_gvhmr_refine_with_pva_cues_lowers_jitter_and_keeps_reprojection():
     # "no worse than with the raw keypoints", up to 2 % (the velocity/acceleration terms
     # trade a fraction of a pixel for dynamics).
     assert _reprojection_px(body, with_pva) <= 1.02 * _reprojection_px(body, with_kp)
+
+
+def test_gvhmr_read_refine_write_keeps_layout_and_bvh_round_trips(tmp_path):
+    from htd_refine.body import SkeletonBody, pose_sequence
+    from htd_refine.cues.cues import cues_from_sequence
+    from htd_refine.io.readers import read_input
+    from htd_refine.io.writers import export_bvh, read_smpl_bvh, write_gvhmr
+    from htd_refine.optim import RefineConfig, refine
+
+    seq = read_input(DEMO)
+    body = SkeletonBody(seq.family)
+    refined = refine(seq, body, cues_from_sequence(seq), RefineConfig(iters=100, progress=False)).sequence
+    out = write_gvhmr(tmp_path / "hmr4d_results.pt", refined, DEMO)
+    orig = torch.load(DEMO, weights_only=True, map_location="cpu")
+    new = torch.load(out, weights_only=True, map_location="cpu")
+    assert set(new) == set(orig)
+    for k, v in orig["smpl_params_global"].items():
+        assert new["smpl_params_global"][k].shape == v.shape and new["smpl_params_global"][k].dtype == v.dtype, k
+    assert not torch.allclose(new["smpl_params_global"]["transl"], orig["smpl_params_global"]["transl"])
+
+    bvh = export_bvh(tmp_path / "out.bvh", refined, body=body)
+    go, bp, tr, fps = read_smpl_bvh(bvh, body=body, family=seq.family)
+    back = refined.replace(global_orient=np.asarray(go, np.float32), body_pose=np.asarray(bp, np.float32),
+                           transl=np.asarray(tr, np.float32))
+    a, b = pose_sequence(body, refined).joints, pose_sequence(body, back).joints
+    assert float((a - b).norm(dim=-1).max()) < 1e-3 and fps == refined.fps
