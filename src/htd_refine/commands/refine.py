@@ -51,6 +51,8 @@ def add_arguments(p) -> None:
     p.add_argument("--wo-acc", action="store_true", help="ablation: drop the acceleration term E_A")
     p.add_argument("--wo-vel-acc", action="store_true", help="ablation: drop E_V and E_A (2D keypoints only)")
     p.add_argument("--no-scale-calibration", action="store_true", help="skip the camera scale calibration")
+    p.add_argument("--camera-smoothing", type=float, default=3.0, metavar="SIGMA",
+                   help="low-pass the input camera over time, Gaussian sigma in frames (0 = off; default 3)")
     p.add_argument("--report", metavar="JSON", help="write energies, history, timings")
     add_runtime_arguments(p)
     add_body_arguments(p)
@@ -118,6 +120,7 @@ def run(args) -> int:
         use_vel=not (args.wo_vel or args.wo_vel_acc),
         use_acc=not (args.wo_acc or args.wo_vel_acc),
         scale_calibration=not args.no_scale_calibration,
+        camera_smoothing=args.camera_smoothing,
         device=torch.device(args.device),
         progress=not args.quiet,
     )

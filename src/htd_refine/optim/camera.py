@@ -1,14 +1,20 @@
-"""Smoothing a camera recovered in closed form (pre-processing before refinement).
+"""Smoothing the input camera over time (pre-processing before refinement).
 
-GVHMR and WHAM save no camera; their users (and our readers) recover one exactly from the
-world and in-camera root parameters (:func:`~htd_refine.optim.transforms.extrinsics_from_roots`).
-That camera inherits the frame-to-frame noise of *both* network outputs: on the real GVHMR
-demo 1 its centre has a jitter of 14.8 (10 m/s³), more than twice the body's own 6.4. A phone
-camera moves smoothly, and E_V / E_A compare velocities in each frame's camera, so a jittery
-camera makes the optimizer add that jitter to the world motion to match smooth camera-space
-cues (measured: world jitter 6.4 → 7.0 with PVA-Net cues on the raw camera, 6.4 → 2.9 on the
-smoothed one). We therefore low-pass such cameras: rotations as quaternions (hemisphere-
-aligned, renormalised) and camera centres, with a Gaussian of ``sigma_frames``.
+E_V and E_A compare velocities and accelerations in each frame's camera. A camera estimate
+jitters from frame to frame (SLAM noise; and a camera recovered in closed form from GVHMR's or
+WHAM's world and in-camera roots inherits the noise of both network outputs), while a real
+phone or tripod camera moves smoothly. To match smooth camera-space cues through a jittery
+camera, the optimizer has to copy the camera's jitter into the world motion. Measured:
+
+* real GVHMR demo 1 (camera-centre jitter 14.8 against the body's 6.4, 10 m/s³): world jitter
+  6.4 → 7.0 after refinement with PVA-Net cues on the raw camera, 6.4 → 2.9 on the smoothed one;
+* simulated TRAM-like walks (synthetic, not benchmark clips; SLAM-like camera with 0.05° and
+  2 mm per-frame noise): jitter after refinement 19–33 on the raw camera, 5–15 smoothed, MPJAE
+  1.9–3.3 → 1.5–3.1, WA-MPJPE unchanged.
+
+Rotations are low-passed as quaternions (one hemisphere, renormalised) and camera centres
+directly, with a Gaussian of ``sigma_frames`` (default 3 frames = 0.1 s at 30 fps, short
+enough to keep a deliberate pan). A static camera is unchanged.
 """
 from __future__ import annotations
 
@@ -18,7 +24,8 @@ from scipy.spatial.transform import Rotation
 
 from ..sequence import MotionSequence
 
-#: ``meta['camera']`` value of readers and simulators whose camera was recovered from roots.
+#: ``meta['camera']`` value of readers and simulators whose camera was recovered from roots
+#: (reported by ``inspect``).
 FROM_ROOTS = "from roots"
 
 

@@ -24,7 +24,7 @@ from ..cues.cues import Cues
 from ..sequence import MotionSequence
 from .energy import TERMS, CueTensors, EnergyWeights, total_energy
 from .postproc import PostprocConfig, postprocess
-from .camera import FROM_ROOTS, smooth_camera
+from .camera import smooth_camera
 from .scale import ScaleResult, apply_scale, estimate_scale
 
 PARAMS = ("body_pose", "global_orient", "transl")
@@ -54,9 +54,9 @@ class RefineConfig:
     postproc: bool = True
     postproc_config: PostprocConfig = field(default_factory=PostprocConfig)
     scale_calibration: bool = True
-    #: Gaussian σ (frames) for cameras recovered in closed form from the roots (GVHMR, WHAM;
-    #: ``meta['camera'] == "from roots"``), 0 = off. See :mod:`htd_refine.optim.camera`.
-    smooth_recovered_camera: float = 3.0
+    #: Gaussian σ (frames) of the camera low-pass before refinement, 0 = off.
+    #: See :mod:`htd_refine.optim.camera`.
+    camera_smoothing: float = 3.0
     scale_mode: str = "layout"
     device: Optional[Union[str, torch.device]] = None
     dtype: Optional[torch.dtype] = None  # None: the body's dtype (float32 for the shipped bodies)
@@ -154,10 +154,6 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     betas = _betas(body, seq, device, dtype)
     timings = {}
 
-    # --- camera smoothing (pre-processing): only for cameras recovered from the roots ---
-    if config.smooth_recovered_camera > 0 and seq.meta.get("camera") == FROM_ROOTS:
-        seq = smooth_camera(seq, config.smooth_recovered_camera)
-
     # --- scale calibration (pre-processing) ------------------------------------------
     scale_res = ScaleResult(mode=config.scale_mode, reason="no velocity cues" if cues.vel is None else "disabled")
     if config.scale_calibration and cues.vel is not None:
@@ -170,6 +166,10 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
         J0 = body.rest_pelvis(betas).detach().cpu().numpy()
         seq = apply_scale(seq, J0, scale_res.scale, config.scale_mode)
     timings["scale_s"] = time.perf_counter() - t_start
+
+    # --- camera smoothing (pre-processing; after the scale, which it would bias slightly) ---
+    if config.camera_smoothing > 0 and (config.iters > 0 or config.postproc):
+        seq = smooth_camera(seq, config.camera_smoothing)
 
     d = seq.torch(device=device, dtype=dtype)
     R_w2c, t_w2c, K = d["R_w2c"], d["t_w2c"], d["K"]

@@ -33,9 +33,11 @@ chosen to be robust to the jitter of the initial motion (which inflates its spee
   dependent variable. The paper matches *magnitudes*; we measured that magnitudes, and the
   regression the other way round, are biased towards small s by the initial jitter and
   depth errors (0.36–0.78 on simulated TRAM-like tracking shots whose true scale was 1);
-* the estimate is accepted only if it is stable: both halves of the clip agree within
-  ``max_half_disagreement`` in log scale (a camera that tracks its subject leaves little
-  camera-space root motion, and the estimate then wanders).
+* the estimate is accepted only if it is stable: the estimates of ``parts`` = 4 consecutive
+  pieces of the clip span at most ``max_part_disagreement`` = 0.1 in log scale (a camera that
+  tracks its subject leaves little camera-space root motion, and slowly varying HMR depth errors
+  make the estimate wander). With two halves and 5 %, 2 of 20 simulated TRAM-like walks (true
+  scale 1) still got 0.83 and 1.05, and the 0.83 raised WA-MPJPE from 92 to 158 mm.
 
 s stays 1 (with the reason recorded) when it is not stable, without velocity cues, when the cost does not depend on s (static camera and
 static person), or when |log s| < ``deadband`` = 2 %: with 1.5 cm of per-frame root jitter
@@ -117,7 +119,8 @@ def estimate_scale(
     centroid: bool = True,
     smooth_s: float = 0.25,
     deadband: float = 0.02,
-    max_half_disagreement: float = 0.05,
+    parts: int = 4,
+    max_part_disagreement: float = 0.1,
 ) -> ScaleResult:
     """Scale s that matches induced to predicted camera-space speeds (see the module docstring).
 
@@ -179,17 +182,20 @@ def estimate_scale(
         return ScaleResult(scale=1.0, raw_scale=float("nan"), mode=mode, samples=n, cost_at_1=c1, cost_at_scale=c1,
                            reason="scale not observable (initial and predicted root motion do not correlate)")
     s_raw = num / den
-    # Split-half check: with little camera-space root motion (a camera that tracks the
-    # subject) the estimate is dominated by noise and wanders along the clip. Accept s only
-    # when both halves of the clip agree on it.
-    m = d_hat_vec.shape[0] // 2
-    halves = []
-    for sl in (slice(0, m), slice(m, None)):
+    # Split check: with little camera-space root motion (a camera that tracks the subject)
+    # or slowly varying depth errors, the estimate is dominated by noise and wanders along the
+    # clip. Accept s only when every one of ``parts`` consecutive pieces of the clip agrees on
+    # it (their log-estimates span at most ``max_part_disagreement``).
+    bounds_idx = np.linspace(0, d_hat_vec.shape[0], parts + 1).round().astype(int)
+    pieces = []
+    for i0, i1 in zip(bounds_idx[:-1], bounds_idx[1:]):
+        sl = slice(int(i0), int(i1))
         dh = float((wr[sl] * b_d[sl]).sum())
-        halves.append(float((wr[sl] * r[sl]).sum()) / dh if dh > 0 else float("nan"))
-    if not all(np.isfinite(halves)) or abs(np.log(max(halves[0], 1e-6) / max(halves[1], 1e-6))) > max_half_disagreement:
+        pieces.append(float((wr[sl] * r[sl]).sum()) / dh if dh > 0 else float("nan"))
+    logs = np.log(np.clip(pieces, 1e-6, None)) if all(np.isfinite(pieces)) else None
+    if logs is None or float(logs.max() - logs.min()) > max_part_disagreement:
         return ScaleResult(scale=1.0, raw_scale=s_raw, mode=mode, samples=n, cost_at_1=c1, cost_at_scale=c1,
-                           reason=f"unstable estimate: halves of the clip give {halves[0]:.3f} and {halves[1]:.3f}")
+                           reason="unstable estimate: parts of the clip give " + ", ".join(f"{p:.3f}" for p in pieces))
     s_best = float(np.clip(s_raw, *bounds))
     c_best = float((weight[..., None] * (a_d + s_best * b_d - d_hat_vec).square()).sum() / wsum)
     res = ScaleResult(scale=s_best, raw_scale=s_raw, clamped=s_best != s_raw, mode=mode, samples=n,
