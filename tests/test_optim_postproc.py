@@ -4,7 +4,7 @@ import torch
 
 from htd_refine.body.skeleton import SkeletonBody
 from htd_refine.optim import RefineConfig, refine
-from htd_refine.optim.postproc import contact_targets, stationary_probability
+from htd_refine.optim.postproc import PostprocConfig, contact_targets, stationary_probability
 
 from test_optim_refine import exact_cues, make_walk
 
@@ -49,7 +49,9 @@ def posed(body, seq):
 
 def test_sliding_foot_is_pinned():
     body, seq, cues = sliding_foot_case()
-    res = refine(seq, body, cues, RefineConfig(iters=0, postproc=True, scale_calibration=False, progress=False))
+    cfg = RefineConfig(iters=0, postproc=True, scale_calibration=False, progress=False,
+                       postproc_config=PostprocConfig(speed_source="cues"))  # the paper's rule: the cue alone
+    res = refine(seq, body, cues, cfg)
     j0, c0 = posed(body, seq)
     j1, c1 = posed(body, res.sequence)
     before = np.linalg.norm(c0[B - 1, 15] - c0[A, 15])
@@ -70,3 +72,16 @@ def test_no_velocity_cues_use_own_speeds():
     assert res.contact["speed_source"] == "refined motion"
     # a 3.6 cm/s slide is below ξ_v: partly stationary, so the lock slows it
     assert res.contact["sliding_after_m"][0] < res.contact["sliding_before_m"][0]
+
+
+def test_cues_plus_motion_locks_a_slow_point_the_cue_calls_moving():
+    # Outside [A, B) the cue says the left ankle moves at 0.3 m/s, but the motion itself slides
+    # at ~0.04 m/s (< ξ_v): the default "cues+motion" treats it as planted over the whole clip.
+    body, seq, cues = sliding_foot_case()
+    base = dict(iters=0, postproc=True, scale_calibration=False, progress=False)
+    only_cue = refine(seq, body, cues, RefineConfig(**base, postproc_config=PostprocConfig(speed_source="cues"))).contact
+    both = refine(seq, body, cues, RefineConfig(**base)).contact
+    assert both["speed_source"] == "cues+motion"
+    assert only_cue["contact_frames"][0] <= B - A + 2 < both["contact_frames"][0]
+    # p_s ≈ 0.6 at 0.04 m/s, so the lock is partial over a 12 cm drift: it must still reduce it.
+    assert both["sliding_after_m"][0] < 0.9 * both["sliding_before_m"][0]

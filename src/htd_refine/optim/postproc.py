@@ -56,6 +56,13 @@ class PostprocConfig:
     xi_v: float = XI_V
     hands: bool = True
     speed_frame: str = "world"  # "world" (camera motion removed) or "camera" (paper literal)
+    #: "cues+motion" (default): a point is as stationary as the *lower* of its cue speed and the
+    #: refined motion's own world speed says; "cues": the cue alone (the paper). PVA-Net's speed
+    #: error (RMSE 0.45 m/s) exceeds ξ_v, so on real GVHMR demo 1 the cue alone found contacts in
+    #: 0–3 of 132 frames for a person standing still, and refinement raised the slow-foot drift
+    #: from 0.73 to 1.07 mm/frame; with both, 87–99 frames and 0.85 mm/frame (training clips of
+    #: the benchmark: FS unchanged or lower).
+    speed_source: str = "cues+motion"
     optimizer: str = "lbfgs"  # or "adam"
     iters: int = 100  # L-BFGS: max iterations; Adam: steps
     lr: float = 2e-3  # Adam only
@@ -193,6 +200,8 @@ def postprocess(
         o = body(params["global_orient"], params["body_pose"], params["transl"], betas)
         P = contact_points(o)
         speed = contact_speeds(o.coco17, P, fps, vel_hat, R_w2c, t_w2c, config.speed_frame)
+        if vel_hat is not None and config.speed_source == "cues+motion":
+            speed = torch.minimum(speed, contact_speeds(o.coco17, P, fps))
         p = stationary_probability(speed, config.xi_v)
         if not config.hands:
             p[:, 2:4] = 0.0
@@ -200,7 +209,7 @@ def postprocess(
     targets = torch.as_tensor(contact_targets(P_np, p_np), dtype=P.dtype, device=P.device)
     stats = {
         "contact_points": list(CONTACT_NAMES),
-        "speed_source": "cues" if vel_hat is not None else "refined motion",
+        "speed_source": config.speed_source if vel_hat is not None else "refined motion",
         "speed_frame": config.speed_frame if vel_hat is not None else "world",
         "contact_frames": (p_np > 0.5).sum(0).astype(int).tolist(),
         "sliding_before_m": sliding(P_np, p_np).tolist(),
