@@ -16,6 +16,10 @@ from . import __version__
 COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("demo", "demo", "run the whole method on a built-in example (no licensed files needed)"),
     ("refine", "refine", "refine an HMR result (GVHMR, TRAM, WHAM, Human3R or npz) with HTD-Refine"),
+    ("batch", "batch", "refine many inputs into one folder (local process pool or Ray), resumable, with a manifest"),
+    ("keypoints", "keypoints", "detect COCO-17 2D keypoints in a video (per person, cached beside the video)"),
+    ("render", "render", "render the refined motion over the input video and in a world view (MP4)"),
+    ("view", "view", "write a self-contained HTML 3D viewer of the motion(s), opens offline"),
     ("inspect", "inspect", "print what a file holds: frames, fps, people, fields and conventions"),
     ("export", "export", "write a motion as BVH, AMASS-style npz or GVHMR-style results"),
     ("eval", "eval", "compute Jitter, FS, MPJVE, MPJAE, WA/W-MPJPE, RTE, PA-MPJPE against ground truth"),
