@@ -102,7 +102,8 @@ def resolve_cues(spec: str, seq, args, body=None):
     return load_cues_npz(spec), "file"
 
 
-def run(args) -> int:
+def run(args, summary: "dict | None" = None) -> int:
+    """Refine ``args.input`` into ``args.out``; ``summary`` (if given) receives the report (``htd-refine batch`` reuses this)."""
     import torch
 
     from ..body import pose_sequence
@@ -134,4 +135,6 @@ def run(args) -> int:
         rep.update(input=str(args.input), cues=cue_kind, body=args.body)
         save_json(args.report, rep)
         print(f"wrote {args.report}")
+    if summary is not None:
+        summary.update(report=result.report(), cues=cue_kind, frames=seq.num_frames)
     return 0
