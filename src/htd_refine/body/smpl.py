@@ -36,8 +36,8 @@ import roma
 import torch
 
 from ..conventions import SMPL_FOOT_VERTEX_IDS, SMPL_PARENTS, check_family, tree_levels
-from ..io.npz import InputError
-from ..io.safe_pickle import ChumpyStandIn, UnsafePickleError, safe_load
+from ..core.errors import InputError
+from ..core.safe_pickle import ChumpyStandIn, UnsafePickleError, safe_load
 from .base import BodyModel, BodyOutput, broadcast_betas, split_pose
 
 __all__ = [

@@ -35,8 +35,7 @@ from .atomic import save_npz
 REQUIRED = ("global_orient", "body_pose", "transl")
 
 
-class InputError(ValueError):
-    """A bad input file: the message names the file and the field."""
+from ..core.errors import InputError, OutputError  # noqa: F401  (defined in the lowest layer; re-exported here)
 
 
 def _field(data, path, name, ndim=None, last=None):

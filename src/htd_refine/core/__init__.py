@@ -1,0 +1,9 @@
+"""The lowest layer of htd-refine: imports nothing else from the package.
+
+* :mod:`htd_refine.core.errors` — :class:`InputError` / :class:`OutputError` (bad input / unusable output path);
+* :mod:`htd_refine.core.geometry` — rotation and root/camera transform maths (torch or NumPy);
+* :mod:`htd_refine.core.safe_pickle` — the restricted unpickler and the joblib container parser.
+
+Layers above (conventions/sequence < body < io < cues < optim < ... < commands) import these;
+the old paths ``htd_refine.optim.transforms`` and ``htd_refine.io.safe_pickle`` re-export them.
+"""
