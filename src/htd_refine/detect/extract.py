@@ -1,0 +1,234 @@
+"""Landmarks of every person in every frame of a video, cached beside the video.
+
+:func:`extract_landmarks` decodes the video once (:mod:`htd_refine.io.video`) and runs one
+:class:`~htd_refine.detect.blazepose.BlazePose` per person: on a crop around that person's
+box where boxes are given, else on the whole frame with BlazePose's own person detection
+(one person). The raw 33 landmarks are kept; the COCO-17 map
+(:mod:`htd_refine.detect.coco_map`) is applied on top, so a new map never needs a rerun.
+
+Cache: ``<video folder>/.htd_refine_cache/<video name>.<key>.npz`` where ``key`` hashes the
+video's path, size and modification time, :data:`DETECTOR_VERSION`, the boxes and the frame
+range; a folder that cannot be written (read-only data) falls back to
+``$HTD_REFINE_CACHE`` or ``~/.cache/htd_refine/keypoints``. Written atomically, only after
+the whole video decoded: a truncated video leaves nothing behind.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+
+from ..io.npz import InputError
+from .blazepose import CROP_PX, CROP_SCALE, NUM_LANDMARKS, BlazePose, mediapipe_version
+
+#: Bump whenever what the detector writes changes (crop rule, model, landmark fields).
+DETECTOR_VERSION = f"blazepose-full-mp{mediapipe_version()}-crop{CROP_SCALE:g}x{CROP_PX}-v1"
+CACHE_ENV = "HTD_REFINE_CACHE"
+
+
+@dataclass
+class PersonBoxes:
+    """One person's boxes: ``boxes (T,3)`` = centre x, centre y, side (px) per frame of the range, NaN where absent."""
+
+    person_id: int
+    boxes: Optional[np.ndarray]  # None: BlazePose's own person detection on the whole frame
+    source: str = ""
+
+
+@dataclass
+class VideoLandmarks:
+    """BlazePose landmarks of P people over the frames ``frames`` (T,) of ``video``.
+
+    landmarks (P,T,33,4): x, y (full-image px), visibility, presence; zeros where not detected.
+    detected (P,T) bool; boxes (P,T,3) the crop boxes used (NaN: none / own detection).
+    """
+
+    landmarks: np.ndarray
+    detected: np.ndarray
+    boxes: np.ndarray
+    person_ids: np.ndarray
+    frames: np.ndarray
+    fps: float
+    image_size: tuple[int, int]
+    video: str
+    detector: str = DETECTOR_VERSION
+    box_sources: list = field(default_factory=list)
+    seconds: float = 0.0
+    cached: bool = False
+
+    def arrays(self) -> dict:
+        return dict(landmarks=self.landmarks, detected=self.detected, boxes=self.boxes, person_ids=self.person_ids,
+                    frames=self.frames, fps=np.float64(self.fps), image_size=np.asarray(self.image_size, np.int64),
+                    video=np.str_(self.video), detector=np.str_(self.detector),
+                    box_sources=np.asarray([str(s) for s in self.box_sources] or [""], dtype=np.str_),
+                    seconds=np.float64(self.seconds))
+
+
+def _video_stat(path: Path) -> tuple[int, int]:
+    st = path.stat()
+    return int(st.st_size), int(st.st_mtime_ns)
+
+
+def cache_key(video: Path, people: Sequence[PersonBoxes], start: int, stop: int) -> str:
+    h = hashlib.sha1()
+    size, mtime = _video_stat(video)
+    h.update(f"{video.resolve()}|{size}|{mtime}|{DETECTOR_VERSION}|{start}|{stop}".encode())
+    for p in people:
+        h.update(f"|{p.person_id}|".encode())
+        if p.boxes is not None:
+            h.update(np.ascontiguousarray(np.round(np.asarray(p.boxes, np.float64), 2)).tobytes())
+        else:
+            h.update(b"own-detection")
+    return h.hexdigest()[:16]
+
+
+def _writable(folder: Path) -> bool:
+    # The mode bits too, not only os.access: root may write anywhere, but a folder marked
+    # read-only (shared data sets) is meant to stay untouched.
+    try:
+        return os.access(folder, os.W_OK) and bool(folder.stat().st_mode & 0o222)
+    except OSError:
+        return False
+
+
+def cache_dirs(video: Path) -> list[Path]:
+    """Candidate cache folders, best first: beside the video (if its folder is writable), then the user cache."""
+    user = Path(os.environ[CACHE_ENV]) if os.environ.get(CACHE_ENV) else Path.home() / ".cache" / "htd_refine" / "keypoints"
+    here = video.resolve().parent
+    return ([here / ".htd_refine_cache"] if _writable(here) else []) + [user]
+
+
+def _find_cached(video: Path, key: str) -> Optional[Path]:
+    for d in cache_dirs(video):
+        p = d / f"{video.name}.{key}.npz"
+        if p.exists():
+            return p
+    return None
+
+
+def _write_cache(video: Path, key: str, res: VideoLandmarks) -> Optional[Path]:
+    from ..io.atomic import save_npz
+
+    for d in cache_dirs(video):
+        try:
+            return save_npz(d / f"{video.name}.{key}.npz", **res.arrays())
+        except OSError:
+            continue
+    return None
+
+
+def _load_cached(path: Path) -> Optional[VideoLandmarks]:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return VideoLandmarks(
+                landmarks=z["landmarks"], detected=z["detected"], boxes=z["boxes"], person_ids=z["person_ids"],
+                frames=z["frames"], fps=float(z["fps"]), image_size=tuple(int(v) for v in z["image_size"]),
+                video=str(z["video"]), detector=str(z["detector"]),
+                box_sources=[str(s) for s in z["box_sources"]], seconds=float(z["seconds"]), cached=True)
+    except Exception:
+        return None  # a damaged cache entry is recomputed, not trusted
+
+
+class Progress:
+    """A tqdm bar on a tty; otherwise one line every ``every_s`` seconds on stderr."""
+
+    def __init__(self, total: int, desc: str, enabled: bool = True, every_s: float = 5.0, stream=None):
+        self.total, self.desc, self.n = total, desc, 0
+        self.stream = stream or sys.stderr
+        self.enabled = enabled
+        self.every_s = every_s
+        self.t0 = self.t_last = time.perf_counter()
+        self.bar = None
+        if enabled and self.stream.isatty():
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=total, desc=desc, unit="frame", leave=False, file=self.stream)
+
+    def update(self, k: int = 1) -> None:
+        self.n += k
+        if self.bar is not None:
+            self.bar.update(k)
+        elif self.enabled:
+            now = time.perf_counter()
+            if now - self.t_last >= self.every_s:
+                self.t_last = now
+                rate = self.n / max(now - self.t0, 1e-9)
+                print(f"{self.desc}: {self.n}/{self.total} frames ({rate:.1f} frames/s)", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def extract_landmarks(video, people: Optional[Sequence[PersonBoxes]] = None, start: int = 0, stop: Optional[int] = None,
+                      progress: bool = True, cache: bool = True, detector_factory: Optional[Callable] = None,
+                      log: Callable[[str], None] = lambda s: None) -> VideoLandmarks:
+    """BlazePose landmarks for ``people`` (None: one person, BlazePose's own detection) in frames [start, stop).
+
+    Each person's ``boxes`` must have ``stop - start`` rows. Raises :class:`InputError` for an
+    unreadable or truncated video, or boxes that do not fit the frame range.
+    """
+    from ..io.video import open_video
+
+    video = Path(video)
+    reader = open_video(video)
+    n = reader.num_frames
+    stop = n if stop is None else int(stop)
+    if stop > n:
+        raise InputError(f"{video}: the video has {n} frames, frames up to {stop - 1} are needed "
+                         "(is it the video this motion came from?)")
+    if not 0 <= start < stop:
+        raise InputError(f"{video}: empty frame range [{start}, {stop})")
+    T = stop - start
+    people = list(people) if people else [PersonBoxes(0, None, "BlazePose person detection")]
+    for p in people:
+        if p.boxes is not None and np.asarray(p.boxes).shape != (T, 3):
+            raise InputError(f"{video}: person {p.person_id}: boxes have shape {np.asarray(p.boxes).shape}, "
+                             f"expected ({T},3) for frames [{start}, {stop})")
+    key = cache_key(video, people, start, stop)
+    if cache:
+        hit = _find_cached(video, key)
+        if hit is not None:
+            res = _load_cached(hit)
+            if res is not None and res.landmarks.shape[:2] == (len(people), T):
+                log(f"keypoints from cache {hit}")
+                return res
+    factory = detector_factory or (lambda tracking: BlazePose(tracking=tracking))
+    dets = [factory(p.boxes is None) for p in people]
+    P = len(people)
+    L = np.zeros((P, T, NUM_LANDMARKS, 4), np.float32)
+    found = np.zeros((P, T), bool)
+    boxes = np.full((P, T, 3), np.nan, np.float32)
+    for i, p in enumerate(people):
+        if p.boxes is not None:
+            boxes[i] = np.asarray(p.boxes, np.float32)
+    bar = Progress(T, f"keypoints {video.name}", enabled=progress)
+    t0 = time.perf_counter()
+    try:
+        for t, img in enumerate(reader.frames(start, stop)):
+            for i, p in enumerate(people):
+                b = None if p.boxes is None else boxes[i, t]
+                if b is not None and not np.isfinite(b).all():
+                    continue  # this person has no box here: not present, nothing detected
+                out = dets[i](img, b)
+                if out is not None:
+                    L[i, t], found[i, t] = out, True
+            bar.update(1)
+    finally:
+        bar.close()
+        for d in dets:
+            d.close()
+    res = VideoLandmarks(landmarks=L, detected=found, boxes=boxes, person_ids=np.array([p.person_id for p in people], np.int64),
+                         frames=np.arange(start, stop, dtype=np.int64), fps=reader.fps, image_size=tuple(reader.size),
+                         video=str(video), box_sources=[p.source for p in people], seconds=time.perf_counter() - t0)
+    if cache:
+        where = _write_cache(video, key, res)
+        if where is not None:
+            log(f"cached keypoints in {where}")
+    return res
