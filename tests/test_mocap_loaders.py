@@ -245,7 +245,7 @@ def test_asf_amc_hand_computed(tmp_path):
                                atol=1e-12)
     np.testing.assert_allclose(clip.positions[1], np.array([[1, 2, 3], [1, 12, 3], [6, 12, 3]]) * s,
                                atol=1e-12)
-    assert clip.skeleton == "cmu" and clip.fps == 120.0
+    assert clip.skeleton == "cmu_asf" and clip.fps == 120.0
     assert s == pytest.approx(CMU_UNIT_TO_M)
     # discovery pairs the AMC with its ASF
     assert load_clip(tmp_path / "test_01.amc").positions.shape == (2, 3, 3)
@@ -434,7 +434,7 @@ def test_find_clips_and_pool(tmp_path):
     assert found == ["bvh/dataset-1_x.bvh", "cmu/test_01.amc", "dm/walk.txt", "m.npy"]
     reports = []
     pool = load_pool(tmp_path, fps=30, progress=False, reports=reports)
-    assert [c.skeleton for c in pool] == ["bandai", "cmu", "deepmimic", "ase"]
+    assert [c.skeleton for c in pool] == ["bandai", "cmu_asf", "deepmimic", "ase"]
     assert all(c.fps == 30 and c.times is None for c in pool)
     assert [c.num_frames for c in pool] == [40, 12, 30, 40]
     assert len(reports) == 4

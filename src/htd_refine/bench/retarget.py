@@ -52,6 +52,20 @@ CORRESPONDENCE: dict[str, dict[int, tuple[str, float]]] = {
         15: ("Head", 0.7), 16: ("LeftShoulder", 1.0), 17: ("RightShoulder", 1.0),
         18: ("LeftElbow", 1.0), 19: ("RightElbow", 1.0), 20: ("LeftWrist", 1.0), 21: ("RightWrist", 1.0),
     },
+    # CMU's native ASF/AMC (:func:`htd_refine.mocap.load_asf_amc`): a joint position is its
+    # bone's *tip*, so each SMPL joint is the tip of the bone that ends there (``lhipjoint`` ends
+    # at the hip, ``lfemur`` at the knee, ``ltibia`` at the ankle, ``lfoot`` at the toe base,
+    # ``lclavicle`` at the shoulder, ``lhumerus`` at the elbow, ``lradius`` at the wrist,
+    # ``upperback`` at mid-chest, ``lowerneck`` mid-neck, ``upperneck`` at the skull base).
+    # The same anatomical points as the BVH conversion's table above (its joints are the
+    # ASF bones' start points), weighted the same.
+    "cmu_asf": {
+        0: ("root", 1.0), 1: ("lhipjoint", 1.0), 2: ("rhipjoint", 1.0), 4: ("lfemur", 1.0),
+        5: ("rfemur", 1.0), 7: ("ltibia", 1.0), 8: ("rtibia", 1.0),
+        10: ("lfoot", 1.0), 11: ("rfoot", 1.0), 6: ("upperback", 0.3), 12: ("lowerneck", 0.5),
+        15: ("upperneck", 0.7), 16: ("lclavicle", 1.0), 17: ("rclavicle", 1.0),
+        18: ("lhumerus", 1.0), 19: ("rhumerus", 1.0), 20: ("lradius", 1.0), 21: ("rradius", 1.0),
+    },
     # DeepMimic humanoid3d: no head or toe joints (head/feet are bodies on neck/ankles).
     "deepmimic": {
         0: ("root", 1.0), 1: ("left_hip", 1.0), 2: ("right_hip", 1.0), 4: ("left_knee", 1.0),
@@ -296,6 +310,13 @@ def retarget_clip(clip, body: Optional[BodyModel] = None, cfg: RetargetConfig = 
 
         body = SkeletonBody(family=cfg.family)
     if correspondence is None:
+        tag = clip.skeleton
+        names = set(clip.joint_names)
+        if tag in CORRESPONDENCE and not {n for n, _ in CORRESPONDENCE[tag].values()} <= names:
+            # A tag shared by two namings (CMU: BVH conversion vs native ASF bones): take the
+            # table whose joints the clip has.
+            tag = next((t for t, tab in CORRESPONDENCE.items() if {n for n, _ in tab.values()} <= names), tag)
+        clip = clip.replace(skeleton=tag) if tag != clip.skeleton else clip
         if clip.skeleton not in CORRESPONDENCE:
             raise ValueError(f"{clip.source}: no joint correspondence for skeleton {clip.skeleton!r} "
                              f"(known: {sorted(CORRESPONDENCE)}); pass one explicitly")

@@ -251,7 +251,7 @@ def load_asf_amc(asf_path: str | os.PathLike, amc_path: str | os.PathLike,
         pos[:, k] = pos[:, p] + bone.length * (g_rot[:, k] @ bone.direction)
     parents = np.array([-1] + [names.index(skel.parent[n]) for n in names[1:]])
     return MocapClip(name=Path(amc_path).stem, joint_names=names, parents=parents,
-                     positions=pos * scale, fps=float(fps), source=amc_path, skeleton="cmu",
+                     positions=pos * scale, fps=float(fps), source=amc_path, skeleton="cmu_asf",
                      local_rotations=local,
                      meta={"asf": asf_path, "unit_scale": scale})
 

@@ -15,7 +15,7 @@ import numpy as np
 __all__ = ["MocapClip", "SKELETON_TAGS"]
 
 #: skeleton tags a loader may put in :attr:`MocapClip.skeleton`
-SKELETON_TAGS = ("bandai", "cmu", "deepmimic", "ase", "bvh-generic")
+SKELETON_TAGS = ("bandai", "cmu", "cmu_asf", "deepmimic", "ase", "bvh-generic")
 
 
 @dataclass
