@@ -97,3 +97,27 @@ def test_moving_camera_velocity_is_camera_space():
     Xc = world_to_camera(X, R, tt)
     v = torch.tensor([-1.0, 0, 0], dtype=torch.float64).expand(T, 1, 3)
     assert energy_vel(Xc, v, FPS) < 1e-20
+
+
+def test_jerk_point_sets():
+    from htd_refine.body.skeleton import SkeletonBody
+    from htd_refine.optim.energy import jerk_points
+
+    body = SkeletonBody("smpl")
+    Tn = 6
+    o = body(torch.zeros(Tn, 3), torch.randn(Tn, 69) * 0.1, torch.zeros(Tn, 3))
+    assert jerk_points(o, "all").shape == (Tn, 28, 3)
+    assert jerk_points(o, "all+coco17").shape == (Tn, 45, 3)
+    assert torch.equal(jerk_points(o, "coco17"), o.coco17)
+    with pytest.raises(ValueError, match="jerk_points"):
+        jerk_points(o, "hands")
+    # total_energy takes jerk on the given points, not on the cue joints
+    p = {"body_pose": torch.zeros(Tn, 69), "global_orient": torch.zeros(Tn, 3), "transl": torch.zeros(Tn, 3)}
+    R, tt = torch.eye(3).expand(Tn, 3, 3), torch.zeros(Tn, 3)
+    K = torch.eye(3).expand(Tn, 3, 3)
+    X = torch.zeros(Tn, 17, 3)
+    cubic = (torch.arange(Tn, dtype=torch.float32) ** 3)[:, None, None].expand(Tn, 2, 3)
+    _, terms = total_energy(X, p, p, R, tt, K, FPS, CueTensors(), jerk_world=cubic)
+    assert float(terms["jerk"]) == pytest.approx(2 * 3 * 36.0)
+    _, terms = total_energy(X, p, p, R, tt, K, FPS, CueTensors())
+    assert float(terms["jerk"]) == 0.0

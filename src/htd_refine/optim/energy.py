@@ -3,7 +3,9 @@
 ``E = λ_V E_V + λ_A E_A + λ_K E_K + λ_jerk E_jerk + λ_reg E_reg`` with the paper's weights
 λ_K = 1, λ_V = 1, λ_A = 0.1, λ_jerk = 1e4, λ_reg = 1e4 (:class:`EnergyWeights`).
 
-Joints are COCO-17, the joints the cues are given on. Reductions follow the paper's
+E_V, E_A and E_K are on the COCO-17 joints, the joints the cues are given on. E_jerk is on
+the points given to :func:`total_energy` as ``jerk_points`` (by default, in :func:`refine`,
+every skeleton joint and the four foot points: see :data:`JERK_POINT_SETS`). Reductions follow the paper's
 formulas: **squared norms are summed over joints (and coordinates) and averaged over the
 frames where a term is defined** (T−1 for E_V, T−2 for E_A, T for E_K and E_reg, T−3 for
 E_jerk). Cue confidences, where given, multiply each joint's squared residual (the
@@ -49,6 +51,24 @@ from ..conventions import acceleration, project, velocity, world_to_camera
 REF_FOCAL_PX = 1000.0
 
 TERMS = ("vel", "acc", "kp2d", "jerk", "reg")
+
+#: Point sets E_jerk can be taken on (``RefineConfig.jerk_points``):
+#: ``"all"`` (default): the body's skeleton joints (24 for SMPL / the open body, 22 for
+#: SMPL-H / SMPL-X) and its four foot points (toes, heels) — what is shown and exported;
+#: ``"all+coco17"``: those and the COCO-17 keypoints; ``"coco17"``: the 17 cue joints only
+#: (the code before issue 10; the feet, hands and foot points then keep the init's jitter).
+JERK_POINT_SETS = ("all", "all+coco17", "coco17")
+
+
+def jerk_points(out, which: str = "all") -> torch.Tensor:
+    """World points (T,P,3) E_jerk is taken on, from a :class:`~htd_refine.body.BodyOutput`."""
+    if which == "all":
+        return torch.cat((out.joints, out.feet), dim=1)
+    if which == "all+coco17":
+        return torch.cat((out.joints, out.feet, out.coco17), dim=1)
+    if which == "coco17":
+        return out.coco17
+    raise ValueError(f"jerk_points must be one of {JERK_POINT_SETS}, got {which!r}")
 
 
 @dataclass
@@ -164,10 +184,12 @@ def total_energy(
     fps: float,
     cues: CueTensors,
     weights: EnergyWeights = EnergyWeights(),
+    jerk_world: Optional[torch.Tensor] = None,
 ) -> tuple[torch.Tensor, dict]:
     """Weighted sum of the terms that have cues; returns (total, {term: unweighted value}).
 
-    joints_world (T,17,3) world COCO-17 of the current parameters; the terms dict holds
+    joints_world (T,17,3) world COCO-17 of the current parameters; jerk_world (T,P,3) the
+    world points E_jerk is taken on (None: joints_world, i.e. COCO-17); the terms dict holds
     0-dim tensors (not detached) for the terms that were evaluated.
     """
     terms: dict[str, torch.Tensor] = {}
@@ -180,7 +202,7 @@ def total_energy(
     if cues.kp2d is not None and weights.kp2d:
         terms["kp2d"] = energy_kp2d(joints_cam, K, cues.kp2d, cues.kp2d_conf)
     if weights.jerk:
-        terms["jerk"] = energy_jerk(joints_world)
+        terms["jerk"] = energy_jerk(joints_world if jerk_world is None else jerk_world)
     if weights.reg:
         terms["reg"] = energy_reg(params, init)
     total = joints_world.new_zeros(())

@@ -22,7 +22,7 @@ import torch
 
 from ..cues.cues import Cues
 from ..sequence import MotionSequence
-from .energy import TERMS, CueTensors, EnergyWeights, total_energy
+from .energy import JERK_POINT_SETS, TERMS, CueTensors, EnergyWeights, jerk_points, total_energy
 from .postproc import PostprocConfig, postprocess
 from .camera import smooth_camera
 from .scale import ScaleResult, apply_scale, estimate_scale
@@ -48,6 +48,9 @@ class RefineConfig:
     decay_at: Optional[int] = None  # None: round(2/3 · iters), i.e. 1000 of 1500
     decay: float = 0.1
     weights: EnergyWeights = field(default_factory=EnergyWeights)
+    #: Points E_jerk smooths (:data:`~htd_refine.optim.energy.JERK_POINT_SETS`): "all" = every
+    #: skeleton joint + the 4 foot points (default), "all+coco17", or "coco17" (cue joints only).
+    jerk_points: str = "all"
     use_vel: bool = True
     use_acc: bool = True
     use_kp2d: bool = True
@@ -177,10 +180,13 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     init = {k: d[k].detach().clone() for k in PARAMS}
     params = {k: d[k].detach().clone().requires_grad_(True) for k in PARAMS}
     weights = config.weights
+    if config.jerk_points not in JERK_POINT_SETS:
+        raise ValueError(f"jerk_points must be one of {JERK_POINT_SETS}, got {config.jerk_points!r}")
 
     def evaluate(p):
         o = body(p["global_orient"], p["body_pose"], p["transl"], betas)
-        return total_energy(o.coco17, p, init, R_w2c, t_w2c, K, fps, targets, weights)
+        return total_energy(o.coco17, p, init, R_w2c, t_w2c, K, fps, targets, weights,
+                            jerk_world=jerk_points(o, config.jerk_points))
 
     with torch.no_grad():
         total0, terms0 = evaluate(params)
