@@ -54,6 +54,14 @@ def describe(path_or_seq: Union[str, Path, "MotionSequence"], track=None, **read
     static = np.allclose(seq.R_w2c, seq.R_w2c[:1], atol=1e-6) and moving < 1e-6
     lines.append(f"  camera: world-to-camera R_w2c/t_w2c, {'static' if static else f'moving (centre spans {moving:.2f} m)'}; "
                  f"fx {float(seq.K[0, 0, 0]):.1f} px, principal point ({float(seq.K[0, 0, 2]):.1f}, {float(seq.K[0, 1, 2]):.1f})")
+    from ..optim.camera import camera_smoothing_sigma, camera_source
+
+    src = camera_source(seq)
+    what = {"from roots": "recovered in closed form from the world and in-camera roots",
+            "given": "given by the method or file", "static": "none in the input (static placeholder)"}[src]
+    sig = camera_smoothing_sigma("auto", seq)
+    lines.append(f"  camera source: {src} ({what}); refine --camera-smoothing auto: "
+                 + (f"Gaussian low-pass, sigma {sig:g} frames" if sig > 0 else "left untouched"))
     lines.append(f"  image size: {'unknown' if seq.image_size is None else '%dx%d px' % tuple(seq.image_size)}")
     if seq.kp2d is not None:
         conf = np.asarray(seq.kp2d_conf)

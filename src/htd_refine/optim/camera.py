@@ -15,6 +15,14 @@ camera, the optimizer has to copy the camera's jitter into the world motion. Mea
 Rotations are low-passed as quaternions (one hemisphere, renormalised) and camera centres
 directly, with a Gaussian of ``sigma_frames`` (default 3 frames = 0.1 s at 30 fps, short
 enough to keep a deliberate pan). A static camera is unchanged.
+
+**Policy** (:func:`camera_smoothing_sigma`, ``--camera-smoothing auto``, the default): only a
+camera *recovered* from the HMR's world and in-camera roots (GVHMR, WHAM; ``meta['camera'] ==
+FROM_ROOTS``) is smoothed. A *given* camera (TRAM's ``camera.npy``, Human3R's ``cam2world``, an
+npz with ``R_w2c``/``t_w2c``, a file passed with ``refine --camera``) is left bit-identical: an
+accurate camera's real hand shake is also in the camera-space cues, and smoothing it away copies
+the shake into the world motion (measured on a simulated hand-held walk with the exact camera:
+FS 5.5 → 20.1 mm, WA-MPJPE 44.9 → 66.0 mm, issue #10). A number forces σ (0 = off).
 """
 from __future__ import annotations
 
@@ -27,6 +35,60 @@ from ..sequence import MotionSequence
 #: ``meta['camera']`` value of readers and simulators whose camera was recovered from roots
 #: (reported by ``inspect``).
 FROM_ROOTS = "from roots"
+#: ``meta['camera']`` of a camera trajectory the method (or a file) gave explicitly.
+GIVEN = "given"
+#: ``meta['camera']`` of a placeholder static camera (no camera in the input).
+STATIC = "static"
+CAMERA_SOURCES = (FROM_ROOTS, GIVEN, STATIC)
+#: σ (frames) that ``auto`` applies to a camera recovered from roots.
+AUTO_SIGMA_FRAMES = 3.0
+
+
+def camera_source(seq: MotionSequence) -> str:
+    """Where the sequence's camera came from: one of :data:`CAMERA_SOURCES`.
+
+    ``meta['camera']`` as the reader set it; anything else (older npz files, hand-made
+    sequences) counts as :data:`GIVEN`, so that ``auto`` never alters a camera of unknown origin.
+    """
+    c = seq.meta.get("camera")
+    return c if c in CAMERA_SOURCES else GIVEN
+
+
+def parse_camera_smoothing(value) -> "float | str":
+    """``"auto"`` or a σ ≥ 0 in frames, from a CLI string or a number; ValueError otherwise."""
+    if value is None or (isinstance(value, str) and value.strip().lower() == "auto"):
+        return "auto"
+    try:
+        sigma = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"camera smoothing must be 'auto' or a sigma in frames >= 0, got {value!r}") from None
+    if not np.isfinite(sigma) or sigma < 0:
+        raise ValueError(f"camera smoothing must be 'auto' or a sigma in frames >= 0, got {value!r}")
+    return sigma
+
+
+def camera_smoothing_sigma(setting, seq: MotionSequence) -> float:
+    """σ (frames) to apply to ``seq``'s camera under ``setting`` ("auto" or a number; 0 = off)."""
+    setting = parse_camera_smoothing(setting)
+    if setting == "auto":
+        return AUTO_SIGMA_FRAMES if camera_source(seq) == FROM_ROOTS else 0.0
+    return float(setting)
+
+
+def apply_camera_policy(seq: MotionSequence, setting="auto") -> tuple[MotionSequence, dict]:
+    """(sequence, info) after the camera policy; info = ``{"camera_source", "camera_smoothing",
+    "camera_smoothing_sigma_frames"}`` (σ actually applied, 0 = untouched).
+
+    Under ``auto`` a given camera comes back as the same object (bit-identical).
+    """
+    sigma = camera_smoothing_sigma(setting, seq)
+    info = {"camera_source": camera_source(seq), "camera_smoothing": str(parse_camera_smoothing(setting)),
+            "camera_smoothing_sigma_frames": float(sigma)}
+    if seq.meta.get("camera_file"):
+        info["camera_file"] = str(seq.meta["camera_file"])
+    if sigma <= 0:
+        return seq, info
+    return smooth_camera(seq, sigma), info
 
 
 def smooth_camera(seq: MotionSequence, sigma_frames: float = 3.0) -> MotionSequence:

@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...optim.camera import GIVEN
 from ..npz import InputError
 from ..validate import (as_array, centimetre_scale, default_body, fill_gaps, image_size_near, incam_to_world, invert_rigid,
                         make_sequence, rest_pelvis, rotvec, rotmat, select_track, warn_note)
@@ -165,6 +166,7 @@ def read_human3r(path, *, track=None, body=None, fps: float = FPS, orig_size=Non
         K = default_camera(T, image_size or (1920, 1080))[2]
         warn_note(notes, f"{folder}: no 'intrinsics' in the frame files; using a default focal length")
     meta = {"format": "human3r", "track": k, "frames": fr, "world": "first camera, not gravity-aligned (Human3R)",
+            "camera": GIVEN,  # cam2world is Human3R's own camera estimate: never smoothed under auto
             "tracks": {p: {"frames": n, **({"first": int(min(i for i in frames_all if n_people[i] > p)),
                                             "last": int(max(i for i in frames_all if n_people[i] > p))} if n else {})}
                        for p, n in lengths.items()}}

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...optim.camera import GIVEN, STATIC
 from ..npz import InputError
 from ..safe_pickle import UnsafePickleError, load_npy_pickled
 from ..validate import (as_array, centimetre_scale, check_lengths, default_body, fill_gaps, incam_to_world, invert_rigid, make_sequence,
@@ -157,6 +158,7 @@ def read_tram(path, *, track=None, body=None, fps: float = FPS, image_size=None,
         warn_note(notes, f"{cam_path}: {why}; using a default focal length (image diagonal)")
     meta = {
         "format": "tram", "track": k, "frames": frames, "world": world, "track_file": str(hfile),
+        "camera": GIVEN if cam is not None else STATIC,  # camera.npy is a given (SLAM) camera: never smoothed under auto
         "tracks": {kk: _track_info(h) for kk, h in hps_all.items()},
     }
     return make_sequence(
