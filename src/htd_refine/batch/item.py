@@ -1,0 +1,114 @@
+"""Refining one batch item: ``htd_refine.commands.refine.run`` on a Namespace built from the batch's options.
+
+Runs in a worker (process pool or Ray task); returns a manifest row and never raises for a bad
+input: the error becomes the row's one-line ``error``. Output validation for resume lives here too.
+
+Test hook: with ``HTD_REFINE_BATCH_CRASH=<substring>`` in the environment, the worker handling an
+input whose path contains the substring dies (``os._exit(70)``) on its first attempt, exactly as a
+killed worker would; a marker file ``.<name>.crashed`` in the output folder remembers the attempt.
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+#: Arrays a finished output must hold (``refine`` writes them all).
+REQUIRED_OUTPUT = ("global_orient", "body_pose", "transl", "joints_world")
+CRASH_ENV = "HTD_REFINE_BATCH_CRASH"
+
+
+def output_is_valid(path) -> bool:
+    """The output exists, is a readable npz with the fields ``refine`` writes, and its joints are finite.
+
+    Cheap (one small array read): resuming checks ~100 outputs in well under a second.
+    """
+    p = Path(path)
+    if not p.is_file():
+        return False
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            if not all(k in z.files for k in REQUIRED_OUTPUT):
+                return False
+            j = z["joints_world"]
+            return j.ndim == 3 and j.shape[0] > 0 and bool(np.isfinite(j).all())
+    except Exception:
+        return False
+
+
+def _crash_hook(task: dict) -> None:
+    needle = os.environ.get(CRASH_ENV)
+    if not needle or needle not in task["input"]:
+        return
+    out = Path(task["output"])
+    marker = out.parent / f".{out.stem}.crashed"
+    if marker.exists():
+        return
+    marker.parent.mkdir(parents=True, exist_ok=True)
+    marker.write_text("crashed once on purpose (test hook)\n")
+    os._exit(70)
+
+
+def _one_line(e: BaseException) -> str:
+    msg = " ".join(str(e).split()) or e.__class__.__name__
+    return msg if len(msg) < 500 else msg[:497] + "..."
+
+
+def key_figures(summary: dict) -> dict:
+    """The manifest's figures from ``refine``'s report."""
+    rep = summary.get("report") or {}
+    cf = (rep.get("contact") or {}).get("contact_frames")
+    return {
+        "frames": rep.get("frames", summary.get("frames")), "fps": rep.get("fps"), "cues": summary.get("cues"),
+        "iters": rep.get("iters"), "scale": rep.get("scale"),
+        "energy_initial": (rep.get("energy_initial") or {}).get("total"),
+        "energy_final": (rep.get("energy_final") or {}).get("total"),
+        "contact_frames": int(sum(cf)) if cf else None, "refine_s": rep.get("wall_time_s"),
+    }
+
+
+def run_item(task: dict) -> dict:
+    """Refine ``task['input']`` into ``task['output']`` with ``task['options']`` (refine's parsed options).
+
+    Returns a manifest row (``status`` ok or error). Output and notes of ``refine`` are captured
+    (``notes``: up to 5 of its stderr lines) so many workers do not interleave on the terminal.
+    """
+    from ..commands import refine as refine_cmd
+    from ..io.npz import InputError
+
+    _crash_hook(task)
+    t0 = time.perf_counter()
+    row = {"input": task["input"], "output": task["output"], "attempts": task.get("attempt", 1)}
+    opts = dict(task.get("options") or {})
+    opts.update(input=task["input"], out=task["output"], report=None, quiet=True)
+    ns = argparse.Namespace(**opts)
+    summary: dict = {}
+    err = io.StringIO()
+    try:
+        if os.path.realpath(task["input"]) == os.path.realpath(task["output"]):
+            raise InputError(f"{task['input']}: the output would overwrite the input")
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+            import warnings
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("always")
+                rc = refine_cmd.run(ns, summary)
+        if rc:
+            raise RuntimeError(f"refine exited with status {rc}")
+        if not output_is_valid(task["output"]):
+            raise RuntimeError(f"{task['output']}: refine finished but the output does not validate")
+        row.update(status="ok", error=None, **key_figures(summary))
+    except (InputError, FileNotFoundError) as e:
+        row.update(status="error", error=_one_line(e))
+    except Exception as e:  # a bug or a numerical failure on this input: record it, keep the batch going
+        row.update(status="error", error=f"{e.__class__.__name__}: {_one_line(e)}")
+    row["seconds"] = time.perf_counter() - t0
+    notes = [ln for ln in err.getvalue().splitlines() if ln.strip()]
+    if notes:
+        row["notes"] = notes[:5]
+    return row

@@ -1,0 +1,79 @@
+"""``htd-refine batch INPUTS... -o OUT_DIR``: refine many inputs into one folder, resumably, with a manifest.
+
+Every option of ``refine`` (``--iters``, ``--cues``, ``--solver``, ``--body``, ...) is accepted and
+passed to each input: the options are taken from :mod:`htd_refine.commands.refine`'s own argument
+builders, so the two commands never drift apart. See :mod:`htd_refine.batch`.
+"""
+from __future__ import annotations
+
+import sys
+
+#: refine's per-input arguments that batch replaces with its own.
+_NOT_PASSED = ("input", "out", "report")
+
+
+class _RefineOptions:
+    """Argument-group proxy: lets ``refine.add_arguments`` add its options, minus the per-input ones."""
+
+    def __init__(self, group):
+        self._group = group
+        self.dests: list[str] = []
+
+    def add_argument(self, *names, **kw):
+        if names and names[0] == "input":
+            return None
+        if any(n in ("-o", "--out", "--report") for n in names):
+            return None
+        action = self._group.add_argument(*names, **kw)
+        self.dests.append(action.dest)
+        return action
+
+    def __getattr__(self, name):  # add_argument_group, add_mutually_exclusive_group, ...
+        return getattr(self._group, name)
+
+
+def add_arguments(p) -> None:
+    from . import refine
+
+    p.add_argument("inputs", nargs="+", metavar="INPUT",
+                   help="inputs: paths (any format refine reads), globs ('runs/*/hmr4d_results.pt', quoted) or @list.txt")
+    p.add_argument("-o", "--out-dir", required=True, metavar="DIR",
+                   help="output folder: one <name>.npz per input (named from the input) and manifest.jsonl")
+    p.add_argument("--workers", type=int, default=1, help="local worker processes (one torch thread each; default 1)")
+    p.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                   help="run on Ray: a local instance (--ray) or an existing cluster (--ray auto | HOST:PORT | ray://HOST:10001); "
+                        "inputs and DIR must be at the same paths on every node")
+    p.add_argument("--cpus-per-task", type=float, default=1.0, help="Ray: CPUs each task asks for (default 1)")
+    p.add_argument("--gpus-per-task", type=float, default=0.0, help="Ray: GPUs each task asks for (default 0; use with --device cuda)")
+    p.add_argument("--retries", type=int, default=2,
+                   help="re-runs of an item whose worker died (killed, out of memory); a bad input is not retried (default 2)")
+    p.add_argument("--force", action="store_true", help="refine again inputs whose output exists and validates")
+    p.add_argument("--manifest", metavar="JSONL", help="manifest path (default DIR/manifest.jsonl)")
+    g = _RefineOptions(p.add_argument_group("refine options (passed to every input)"))
+    refine.add_arguments(g)
+    p.set_defaults(_refine_dests=tuple(g.dests))
+
+
+def run(args) -> int:
+    from ..batch.run import _Interrupted, run_batch, summary_table
+
+    if args.ray is not None:
+        from ..batch.ray_backend import INSTALL_HINT, ray_available
+
+        if not ray_available():
+            print(f"htd-refine batch: error: {INSTALL_HINT}", file=sys.stderr)
+            return 2
+    if args.workers < 1 or args.retries < 0:
+        print("htd-refine batch: error: --workers must be >= 1 and --retries >= 0", file=sys.stderr)
+        return 2
+    options = {d: getattr(args, d) for d in args._refine_dests}
+    try:
+        res = run_batch(args.inputs, args.out_dir, options, workers=args.workers, ray_address=args.ray,
+                        cpus_per_task=args.cpus_per_task, gpus_per_task=args.gpus_per_task, retries=args.retries,
+                        force=args.force, manifest=args.manifest, progress=not args.quiet)
+    except _Interrupted as e:
+        print(summary_table(e.result), file=sys.stderr)
+        print("interrupted: finished items are in the manifest; rerun the same command to continue", file=sys.stderr)
+        return 130
+    print(summary_table(res))
+    return 0 if res.counts.get("error", 0) == 0 else 1

@@ -1,0 +1,184 @@
+"""``htd-refine batch``: naming, lists and globs, a corrupt input among good ones, a worker killed
+mid-item, resume, Ctrl-C, and a real local Ray instance giving the local pool's outputs exactly."""
+import json
+import multiprocessing
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from htd_refine.batch import expand_inputs, plan_items, read_manifest, run_batch
+from htd_refine.batch.inputs import output_names
+from htd_refine.batch.item import CRASH_ENV, output_is_valid
+from htd_refine.cli import main
+
+ITERS = "5"  # few iterations: these tests check the plumbing, not the optimizer
+FAST = ["--iters", ITERS, "--cues", "none", "--quiet"]
+
+
+def _walk_npz(path, T=24, seed=0):
+    """A small generic-npz input (synthetic walk, static camera, with 2D keypoints)."""
+    import torch
+
+    from htd_refine.bench.retarget import gt_from_params, synthetic_walk_params
+    from htd_refine.body import SkeletonBody
+    from htd_refine.conventions import project, world_to_camera
+
+    rng = np.random.default_rng(seed)
+    gt = gt_from_params(SkeletonBody("smplx"), *synthetic_walk_params(T, 30.0, rng), fps=30.0)
+    R = np.tile(np.diag([1.0, -1.0, -1.0]), (T, 1, 1))
+    t = -np.einsum("tij,j->ti", R, np.array([0.0, 1.2, 6.0]))
+    K = np.array([[1500.0, 0, 960], [0, 1500, 540], [0, 0, 1]])
+    cam = world_to_camera(torch.as_tensor(gt.coco17), torch.as_tensor(R), torch.as_tensor(t))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, global_orient=gt.global_orient + rng.normal(0, 0.02, (T, 3)), body_pose=gt.body_pose,
+             transl=gt.transl + rng.normal(0, 0.01, (T, 3)), R_w2c=R, t_w2c=t, K=K, fps=30.0, family="smplx",
+             image_size=np.array([1920, 1080]), kp2d=project(cam, torch.as_tensor(K)).numpy(), kp2d_conf=np.ones((T, 17)))
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("batch_in")
+    for i in range(3):  # three inputs that share the basename clip.npz
+        _walk_npz(d / f"c{i}" / "clip.npz", seed=i)
+    (d / "bad.npz").write_bytes(b"this is not an npz file")
+    return d
+
+
+@pytest.fixture(scope="module")
+def local_run(inputs, tmp_path_factory):
+    """The local pool (2 workers) on 3 good inputs + 1 corrupt one; c1's worker dies on its first attempt."""
+    out = tmp_path_factory.mktemp("batch_out")
+    mp = pytest.MonkeyPatch()
+    mp.setenv(CRASH_ENV, "/c1/")
+    try:
+        rc = main(["batch", str(inputs / "*" / "clip.npz"), str(inputs / "bad.npz"), "-o", str(out), "--workers", "2", *FAST])
+    finally:
+        mp.undo()
+    return rc, out
+
+
+def test_output_names_unique_and_stable(tmp_path):
+    paths = [Path("/d/a/run1/hmr4d_results.pt"), Path("/d/b/run1/hmr4d_results.pt"), Path("/d/x/clip.npz"),
+             Path("/d/y/clip.npz"), Path("/d/z/walk.npz"), Path("/d/z/walk.pkl")]
+    names = output_names(paths)
+    assert len({n.lower() for n in names}) == len(names)
+    assert names[0] == "a__run1__hmr4d_results" and names[1] == "b__run1__hmr4d_results"
+    assert names[2] == "x__clip" and names[4:] == ["walk_npz", "walk_pkl"]
+    assert output_names([paths[4]]) == ["walk"] and output_names([paths[0]]) == ["run1__hmr4d_results"]
+    assert names == output_names(paths)
+
+
+def test_expand_globs_lists_and_duplicates(inputs, tmp_path):
+    lst = tmp_path / "list.txt"
+    lst.write_text(f"# inputs\n{inputs / 'c0' / 'clip.npz'}\n\n{inputs / 'bad.npz'}\n")
+    got = expand_inputs([str(inputs / "*" / "clip.npz"), f"@{lst}", str(inputs / "c0" / "clip.npz")])
+    assert [p.parent.name for p in got] == ["c0", "c1", "c2", inputs.name]
+    from htd_refine.io.npz import InputError
+
+    with pytest.raises(InputError, match="matches no file"):
+        expand_inputs([str(tmp_path / "nothing-*.npz")])
+    items = plan_items([str(inputs / "*" / "clip.npz")], tmp_path / "o")
+    assert [Path(i.output).name for i in items] == ["c0__clip.npz", "c1__clip.npz", "c2__clip.npz"]
+
+
+def test_corrupt_input_is_recorded_and_killed_worker_is_retried(local_run, inputs):
+    rc, out = local_run
+    assert rc == 1  # one input failed
+    rows = {Path(r["input"]).relative_to(inputs).as_posix(): r for r in read_manifest(out / "manifest.jsonl")}
+    assert set(rows) == {"c0/clip.npz", "c1/clip.npz", "c2/clip.npz", "bad.npz"}
+    bad = rows["bad.npz"]
+    assert bad["status"] == "error" and "bad.npz" in bad["error"] and "npz" in bad["error"]
+    assert not Path(bad["output"]).exists()
+    for k in ("c0/clip.npz", "c1/clip.npz", "c2/clip.npz"):
+        r = rows[k]
+        assert r["status"] == "ok" and output_is_valid(r["output"]), r
+        assert r["frames"] == 24 and r["iters"] == int(ITERS) and np.isfinite(r["energy_final"])
+    assert rows["c1/clip.npz"]["attempts"] == 2 and rows["c0/clip.npz"]["attempts"] == 1
+    assert (out / ".c1__clip.crashed").exists()  # the hook really killed the first attempt
+    assert not [f for f in out.iterdir() if ".npz." in f.name]  # no temporary files left
+
+
+def test_rerun_skips_everything_fast(local_run, inputs, monkeypatch):
+    _, out = local_run
+    import htd_refine.batch.local as local
+
+    def boom(*a, **k):
+        raise AssertionError("nothing should be refined again")
+
+    monkeypatch.setattr(local, "run_local", boom)
+    before = {p.name: p.stat().st_mtime_ns for p in out.glob("*.npz")}
+    t0 = time.perf_counter()
+    res = run_batch([str(inputs / "*" / "clip.npz")], out, {}, progress=False)
+    dt = time.perf_counter() - t0
+    assert res.counts == {"skipped": 3}
+    assert dt < 1.0  # the issue's bound is 1 s per 100 items; 3 items on a loaded machine stay far below 1 s
+    assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.npz")} == before
+    rows = read_manifest(out / "manifest.jsonl")
+    assert [r["status"] for r in rows] == ["skipped"] * 3 and all(r["frames"] == 24 for r in rows)
+
+
+def test_ctrl_c_leaves_no_partial_output_and_a_consistent_manifest(inputs, tmp_path, monkeypatch):
+    import htd_refine.batch.run as run_mod
+
+    calls = []
+    real = run_mod._Progress.update
+
+    def interrupt_after_first(self, row):
+        real(self, row)
+        calls.append(row)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(run_mod._Progress, "update", interrupt_after_first)
+    with pytest.raises(KeyboardInterrupt) as e:
+        run_batch([str(inputs / "*" / "clip.npz")], tmp_path, {"iters": 5, "cues": "none"} | _defaults(),
+                  workers=2, progress=False)
+    rows = read_manifest(tmp_path / "manifest.jsonl")
+    assert len(rows) == 1 and rows[0]["status"] == "ok" and e.value.result.interrupted
+    assert not [f for f in tmp_path.iterdir() if ".npz." in f.name]
+    outs = sorted(p.name for p in tmp_path.glob("*.npz"))
+    assert all(output_is_valid(tmp_path / n) for n in outs) and len(outs) <= 2
+    assert multiprocessing.active_children() == []
+
+
+def _defaults() -> dict:
+    """refine's defaults, as the batch command would pass them."""
+    import argparse
+
+    from htd_refine.commands import batch as batch_cmd
+
+    p = argparse.ArgumentParser()
+    batch_cmd.add_arguments(p)
+    a = p.parse_args(["x", "-o", "y"])
+    d = {k: getattr(a, k) for k in a._refine_dests}
+    d.update(quiet=True)
+    return d
+
+
+def test_ray_missing_says_how_to_install(monkeypatch, tmp_path, capsys):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    assert main(["batch", str(tmp_path / "x.npz"), "-o", str(tmp_path / "o"), "--ray"]) == 2
+    assert 'pip install -e ".[ray]"' in capsys.readouterr().err
+
+
+def test_ray_local_instance_matches_local_pool(local_run, inputs, tmp_path, monkeypatch):
+    ray = pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]'); the Ray backend is untested here")
+    _, local_out = local_run
+    monkeypatch.setenv(CRASH_ENV, "/c2/")  # set before ray.init: the local Ray workers inherit it
+    ray.init(address="local", num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1",
+             log_to_driver=False, configure_logging=False)
+    try:
+        opts = _defaults() | {"iters": int(ITERS), "cues": "none"}
+        res = run_batch([str(inputs / "*" / "clip.npz")], tmp_path, opts, ray_address="local", retries=2, progress=False)
+    finally:
+        ray.shutdown()
+    assert res.counts == {"ok": 3}
+    assert (tmp_path / ".c2__clip.crashed").exists()  # a Ray worker died on c2 and the task was retried
+    for name in ("c0__clip.npz", "c1__clip.npz", "c2__clip.npz"):
+        with np.load(tmp_path / name) as a, np.load(local_out / name) as b:
+            assert sorted(a.files) == sorted(b.files)
+            for k in a.files:
+                assert np.array_equal(a[k], b[k]), (name, k)
+    assert json.loads((tmp_path / "manifest.jsonl").read_text().splitlines()[0])["status"] == "ok"
