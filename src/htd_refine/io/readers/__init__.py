@@ -28,7 +28,7 @@ from ..npz import InputError
 
 FORMATS = ("gvhmr", "tram", "wham", "human3r", "npz")
 
-__all__ = ["FORMATS", "detect_format", "read_input", "InputError"]
+__all__ = ["FORMATS", "detect_format", "read_input", "read_all_tracks", "InputError"]
 
 
 def _npz_keys(path: Path) -> set:
@@ -119,3 +119,24 @@ def read_input(path, format: str = "auto", track=None, *, body=None, fps: Option
         seq.meta.setdefault("notes", [])
         return seq
     raise InputError(f"{path}: unknown format {format!r}; expected auto or one of {FORMATS}")
+
+
+def read_all_tracks(path, format: str = "auto", *, min_frames: int = 4, **kw) -> list:
+    """Every person track of an input, the longest first (``meta['tracks']`` of the first read).
+
+    Keyword arguments as :func:`read_input` (``track`` excluded). Tracks shorter than
+    ``min_frames`` (too short to refine) are left out, with a note on the first sequence.
+    """
+    first = read_input(path, format=format, track=None, **kw)
+    tracks = first.meta.get("tracks") or {}
+    out, skipped = [first], []
+    for k in sorted(tracks, key=lambda k: -int((tracks[k] or {}).get("frames", 0))):
+        if k == first.meta.get("track"):
+            continue
+        if int((tracks[k] or {}).get("frames", 0)) < min_frames:
+            skipped.append(k)
+            continue
+        out.append(read_input(path, format=format, track=k, **kw))
+    if skipped:
+        first.meta.setdefault("notes", []).append(f"tracks {skipped} have fewer than {min_frames} frames; left out")
+    return out
