@@ -24,7 +24,7 @@ from ..cues.cues import Cues
 from ..sequence import MotionSequence
 from .energy import JERK_POINT_SETS, TERMS, CueTensors, EnergyWeights, jerk_points, total_energy
 from .postproc import PostprocConfig, postprocess
-from .camera import smooth_camera
+from .camera import apply_camera_policy
 from .scale import ScaleResult, apply_scale, estimate_scale
 
 PARAMS = ("body_pose", "global_orient", "transl")
@@ -57,9 +57,10 @@ class RefineConfig:
     postproc: bool = True
     postproc_config: PostprocConfig = field(default_factory=PostprocConfig)
     scale_calibration: bool = True
-    #: Gaussian σ (frames) of the camera low-pass before refinement, 0 = off.
-    #: See :mod:`htd_refine.optim.camera`.
-    camera_smoothing: float = 3.0
+    #: Camera low-pass before refinement: "auto" (default) smooths only a camera recovered from
+    #: the HMR's roots (``meta['camera'] == "from roots"``, σ = 3 frames) and leaves a given one
+    #: untouched; a number forces that Gaussian σ in frames, 0 = off. See :mod:`htd_refine.optim.camera`.
+    camera_smoothing: Union[str, float] = "auto"
     scale_mode: str = "layout"
     device: Optional[Union[str, torch.device]] = None
     dtype: Optional[torch.dtype] = None  # None: the body's dtype (float32 for the shipped bodies)
@@ -104,6 +105,8 @@ class RefineResult:
     contact: dict = field(default_factory=dict)
     config: dict = field(default_factory=dict)
     timings_s: dict = field(default_factory=dict)
+    #: Where the camera came from and what was done to it (:func:`~htd_refine.optim.camera.apply_camera_policy`).
+    camera: dict = field(default_factory=dict)
 
     def report(self) -> dict:
         """A JSON-able summary (energies, history, scale, contacts, timings, config)."""
@@ -120,6 +123,7 @@ class RefineResult:
             "energy_final": self.final,
             "history": self.history,
             "contact": self.contact,
+            "camera": self.camera,
             "config": self.config,
         }
 
@@ -171,8 +175,10 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     timings["scale_s"] = time.perf_counter() - t_start
 
     # --- camera smoothing (pre-processing; after the scale, which it would bias slightly) ---
-    if config.camera_smoothing > 0 and (config.iters > 0 or config.postproc):
-        seq = smooth_camera(seq, config.camera_smoothing)
+    if config.iters > 0 or config.postproc:
+        seq, camera_info = apply_camera_policy(seq, config.camera_smoothing)
+    else:
+        camera_info = apply_camera_policy(seq, 0.0)[1]  # nothing runs: the input comes back as it is
 
     d = seq.torch(device=device, dtype=dtype)
     R_w2c, t_w2c, K = d["R_w2c"], d["t_w2c"], d["K"]
@@ -248,10 +254,10 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     wall = time.perf_counter() - t_start
     out = out.replace(meta={**seq.meta, "refined": {
         "iters": config.iters, "scale": scale_res.scale, "postproc": config.postproc,
-        "terms": names, "energy_final": final,
+        "terms": names, "energy_final": final, "camera": camera_info,
     }})
     return RefineResult(
         sequence=out, history=history, final=final, initial=initial, final_before_postproc=final_before,
-        wall_time_s=wall, scale=scale_res.scale, iters=config.iters, scale_info=scale_res.as_dict(),
+        wall_time_s=wall, scale=scale_res.scale, iters=config.iters, scale_info=scale_res.as_dict(), camera=camera_info,
         contact=contact, config=config.as_dict(), timings_s=timings,
     )
