@@ -20,7 +20,8 @@ How it is run (one :class:`BlazePose` per person track):
   landmark-based ROI tracking; one person only, BlazePose's limit).
 
 Output per frame: ``(33, 4)`` = x, y (full-image px, x right, y down), visibility, presence
-(both in [0, 1], MediaPipe's sigmoid scores), or ``None`` when no person is found. Nothing
+(in [0, 1], MediaPipe's scores; this legacy solution
+leaves presence at 0), or ``None`` when no person is found. Nothing
 is ever invented: a frame without a detection has no landmarks.
 """
 from __future__ import annotations

@@ -16,7 +16,8 @@ landmark ``b(j)`` (the same-named one) and a few neighbouring landmarks ``N(j)``
   shared GVHMR demo videos (``scripts/fit_coco_map.py``); the numbers ship in
   ``coco_map.json`` beside this module (derived coefficients, no data).
 
-Confidence of ``kp_j`` = BlazePose visibility × presence of the base landmark; frames without a
+Confidence of ``kp_j`` = BlazePose's visibility of the base landmark (MediaPipe's legacy Pose
+solution leaves ``presence`` at 0, so it is not used); frames without a
 detection get 0 everywhere (and coordinates 0: nothing is invented).
 """
 from __future__ import annotations
@@ -89,7 +90,7 @@ class CocoMap:
             base = xy[..., b, :]
             d = xy[..., list(nb), :] - base[..., None, :]
             out[..., j, :] = base + np.einsum("...kc,k->...c", d, np.asarray(self.weights[j], np.float64)) + s * self.offsets[j]
-        conf = L[..., list(BASE), 2] * L[..., list(BASE), 3]
+        conf = L[..., list(BASE), 2]
         if detected is not None:
             det = np.asarray(detected, bool)
             out = np.where(det[..., None, None], out, 0.0)
