@@ -27,6 +27,7 @@ import collections
 import io
 import os
 import pickle
+import zlib
 from typing import IO, Any, Callable
 
 import numpy as np
@@ -220,58 +221,235 @@ def _load_stream(fh: IO[bytes], label: str, extra: Any, encoding: str) -> Any:
         raise ValueError(f"{label}: not a readable pickle ({exc})") from exc
 
 
+# ---------------------------------------------------------------------------------------
+# joblib containers, parsed here without joblib
+# ---------------------------------------------------------------------------------------
+#: Refuse to decompress or read more than this many bytes from one joblib file (a
+#: decompression bomb or a forged array length stops here instead of exhausting memory).
+MAX_JOBLIB_BYTES = 4 * 1024 ** 3
+
+_JOBLIB_PREFIXES = (  # joblib.compressor: the first bytes of each compressed stream
+    (b"ZF", "pre-0.10"), (b"\x78", "zlib"), (b"\x1f\x8b", "gzip"), (b"BZ", "bz2"),
+    (b"\xfd\x37\x7a\x58\x5a", "xz"), (b"\x5d\x00", "lzma"), (b"\x04\x22\x4d\x18", "lz4"),
+)
+_OLD_JOBLIB = {("joblib.numpy_pickle_compat", "NDArrayWrapper"), ("joblib.numpy_pickle_compat", "ZNDArrayWrapper"),
+               ("joblib.numpy_pickle", "NDArrayWrapper"), ("joblib.numpy_pickle", "ZNDArrayWrapper")}
+
+
+class _ArrayRecord:
+    """Stand-in for ``joblib.numpy_pickle.NumpyArrayWrapper``: what the array bytes after it hold.
+
+    joblib pickles each array as this record (``subclass``, ``shape``, ``order``, ``dtype``,
+    ``allow_mmap``, ``numpy_array_alignment_bytes``) and writes the raw bytes right after its
+    BUILD opcode: an optional padding (one length byte, then that many bytes), then
+    ``prod(shape) * itemsize`` bytes in ``order``. Object arrays are a nested pickle instead;
+    they are refused.
+    """
+
+    def __setstate__(self, state: Any) -> None:
+        if not isinstance(state, dict):
+            raise UnsafePickleError("joblib array record without a state dict")
+        self.__dict__["_state"] = state
+
+
+class _ZlibReader(io.RawIOBase):
+    """A zlib stream (joblib's ``compress=`` default, ``.z``) as a readable file."""
+
+    def __init__(self, fh: IO[bytes]) -> None:
+        self._fh, self._d, self._eof = fh, zlib.decompressobj(zlib.MAX_WBITS), False
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, b) -> int:
+        if len(b) == 0:
+            return 0
+        while not self._eof:
+            data = self._d.decompress(self._d.unconsumed_tail or self._fh.read(65536) or b"", len(b))
+            if data:
+                b[:len(data)] = data
+                return len(data)
+            if self._d.eof or not self._d.unconsumed_tail and not self._fh.peek(1):
+                self._eof = True
+        return 0
+
+
+class _LimitedReader:
+    """read/readline over a stream that stop with an error past ``limit`` bytes."""
+
+    def __init__(self, fh: Any, limit: int, label: str) -> None:
+        self._fh, self._left, self._label = fh, limit, label
+
+    def _take(self, data: bytes) -> bytes:
+        self._left -= len(data)
+        if self._left < 0:
+            raise UnsafePickleError(f"{self._label}: more than {MAX_JOBLIB_BYTES} bytes of data; refusing to read on")
+        return data
+
+    def read(self, n: int = -1) -> bytes:
+        if n is None or n < 0 or n > self._left + 1:
+            n = self._left + 1
+        return self._take(self._fh.read(n))
+
+    def readline(self, n: int = -1) -> bytes:
+        return self._take(self._fh.readline(self._left + 1 if n is None or n < 0 else min(n, self._left + 1)))
+
+
+def _open_joblib_stream(fh: IO[bytes], label: str) -> tuple[Any, str]:
+    head = fh.peek(8)[:8] if hasattr(fh, "peek") else b""
+    kind = next((k for p, k in _JOBLIB_PREFIXES if head.startswith(p)), "raw")
+    if kind == "raw":
+        return fh, kind
+    if kind == "pre-0.10":
+        raise UnsafePickleError(f"{label}: pre-0.10 joblib format (arrays in companion files) is not supported")
+    if kind == "zlib":
+        return io.BufferedReader(_ZlibReader(fh)), kind
+    if kind == "gzip":
+        import gzip
+
+        return gzip.GzipFile(fileobj=fh, mode="rb"), kind
+    if kind == "bz2":
+        import bz2
+
+        return bz2.BZ2File(fh, mode="rb"), kind
+    if kind in ("xz", "lzma"):
+        import lzma
+
+        return lzma.LZMAFile(fh, mode="rb"), kind
+    try:
+        import lz4.frame  # type: ignore
+    except ImportError:
+        raise ValueError(f"{label}: lz4-compressed joblib file; reading it needs the 'lz4' package") from None
+    return lz4.frame.LZ4FrameFile(fh, mode="rb"), kind
+
+
+def _read_record(rec: _ArrayRecord, read: Callable[[int], bytes], label: str) -> np.ndarray:
+    st = rec.__dict__.get("_state", {})
+    dtype, shape, order = st.get("dtype"), st.get("shape"), st.get("order", "C")
+    sub = st.get("subclass", np.ndarray)
+    if not isinstance(dtype, np.dtype):
+        raise UnsafePickleError(f"{label}: joblib array record without a NumPy dtype")
+    if dtype.hasobject:
+        raise UnsafePickleError(f"{label}: refusing a joblib object array (its elements are a nested pickle "
+                                "that could run code; only numeric arrays are allowed)")
+    if not (isinstance(shape, tuple) and all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in shape)):
+        raise UnsafePickleError(f"{label}: joblib array record with an invalid shape")
+    if order not in ("C", "F") or not (isinstance(sub, type) and issubclass(sub, np.ndarray)):
+        raise UnsafePickleError(f"{label}: joblib array record with an invalid order or array class")
+    count = 1
+    for n in shape:
+        count *= n
+    nbytes = count * dtype.itemsize
+    if nbytes > MAX_JOBLIB_BYTES:
+        raise UnsafePickleError(f"{label}: joblib array of {nbytes} bytes exceeds the {MAX_JOBLIB_BYTES}-byte limit")
+    if st.get("numpy_array_alignment_bytes") is not None:
+        pad = read(1)
+        if len(pad) != 1:
+            raise ValueError(f"{label}: truncated joblib file (array padding)")
+        if pad[0] and len(read(pad[0])) != pad[0]:
+            raise ValueError(f"{label}: truncated joblib file (array padding)")
+    buf = bytearray()
+    while len(buf) < nbytes:
+        chunk = read(min(1 << 24, nbytes - len(buf)))
+        if not chunk:
+            raise ValueError(f"{label}: truncated joblib file (array data: {len(buf)} of {nbytes} bytes)")
+        buf += chunk
+    if dtype.itemsize == 0:
+        arr = np.zeros(count, dtype)
+    else:
+        arr = np.frombuffer(buf, dtype=dtype, count=count)
+    arr = arr.reshape(shape[::-1]).T if order == "F" else arr.reshape(shape)
+    if arr.dtype.byteorder not in ("=", "|"):  # joblib's ensure_native_byte_order
+        arr = arr.astype(arr.dtype.newbyteorder("="))
+    return np.ascontiguousarray(arr) if order == "C" else arr
+
+
+class _JoblibUnpickler(pickle._Unpickler):  # type: ignore[name-defined]
+    """The pure-Python unpickler (its opcode table can be extended) with the same allow-list
+    as :class:`_RestrictedUnpickler`, plus joblib's array records read from the stream."""
+
+    dispatch = pickle._Unpickler.dispatch.copy()  # type: ignore[attr-defined]
+
+    def __init__(self, file: Any, *, label: str, extra: dict | None) -> None:
+        super().__init__(file, encoding="latin1")
+        self._label = label
+        self._allowed = {**SAFE_GLOBALS, **(extra or {}), ("builtins", "object"): object,
+                         ("__builtin__", "object"): object, ("joblib.numpy_pickle", "NumpyArrayWrapper"): _ArrayRecord,
+                         ("numpy", "matrix"): np.matrix, ("numpy.matrixlib.defmatrix", "matrix"): np.matrix,
+                         ("numpy", "memmap"): np.memmap, ("numpy.memmap", "memmap"): np.memmap}
+        self._extra_values = [v for v in (extra or {}).values() if isinstance(v, type)] + [_ArrayRecord]
+
+    def find_class(self, module: str, name: str) -> Any:
+        if (module, name) in _OLD_JOBLIB:
+            raise UnsafePickleError(f"{self._label}: pre-0.10 joblib format (arrays in companion files) is not supported")
+        if (module, name) in _RECONSTRUCTOR_NAMES:
+            return _guarded_reconstructor(self._label, self._extra_values)
+        try:
+            return self._allowed[(module, name)]
+        except KeyError:
+            raise UnsafePickleError(
+                f"{self._label}: refusing to unpickle global '{module}.{name}' "
+                "(only numpy arrays and plain containers are allowed)"
+            ) from None
+
+    def persistent_load(self, pid: Any) -> Any:
+        raise UnsafePickleError(f"{self._label}: persistent ids are not allowed")
+
+    def load_build(self) -> None:
+        pickle._Unpickler.load_build(self)  # type: ignore[attr-defined]
+        if isinstance(self.stack[-1], _ArrayRecord):
+            self.stack[-1] = _read_record(self.stack[-1], self.read, self._label)
+
+    dispatch[pickle.BUILD[0]] = load_build
+
+
+def _no_records(obj: Any, label: str, depth: int = 0) -> Any:
+    """Refuse array records that were never followed by their data (a forged stream)."""
+    if depth > 100:
+        return obj
+    if isinstance(obj, _ArrayRecord):
+        raise UnsafePickleError(f"{label}: malformed joblib file (an array record without its data)")
+    if isinstance(obj, dict):
+        for v in obj.values():
+            _no_records(v, label, depth + 1)
+    elif isinstance(obj, (list, tuple, set, frozenset)):
+        for v in obj:
+            _no_records(v, label, depth + 1)
+    return obj
+
+
 def safe_joblib_load(path: str | os.PathLike, *,
                      extra_classes: dict[tuple[str, str], Callable] | None = None) -> Any:
-    """Load a joblib dump (>= 0.10 format, optionally compressed) safely.
+    """Load a ``joblib.dump`` file (or a plain pickle) without joblib and without running code.
 
-    joblib stores each ndarray as a ``NumpyArrayWrapper`` in the pickle
-    stream with the raw array bytes following it in the same file.  We reuse
-    joblib's ``NumpyUnpickler`` (which knows that layout) but restrict its
-    ``find_class`` to the allow-list plus the wrapper class itself; joblib
-    routes nested object-array streams through the same ``find_class``.  The
-    pre-0.10 ``NDArrayWrapper`` format (companion ``.npy`` files read with
-    ``allow_pickle``) is refused.
+    joblib's container (format >= 0.10, the only one joblib has written since 2016) is a
+    pickle stream in which every ndarray is a ``NumpyArrayWrapper`` record whose raw bytes
+    follow its BUILD opcode in the same file (after an alignment padding in uncompressed
+    files); the whole stream may be zlib (``compress=True``/``3``, ``.z``), gzip, bz2, xz or
+    lzma compressed (lz4 needs the ``lz4`` package). It is parsed here with the same
+    allow-list as :func:`safe_load`, so the installed joblib (any version, or none) is never
+    used. Object arrays (a nested pickle) and the pre-0.10 format (companion ``.npy`` files)
+    are refused with :class:`UnsafePickleError`; a truncated or garbled file is a
+    :class:`ValueError` naming the file.
     """
     label = str(path)
-    try:
-        from joblib import numpy_pickle as jnp
-        from joblib.numpy_pickle_utils import _validate_fileobject_and_memmap
-    except ImportError as exc:
-        raise ImportError(
-            f"{label}: reading joblib files needs the 'joblib' package (pip install joblib)"
-        ) from exc
-
-    allowed = {**SAFE_GLOBALS, **(extra_classes or {}),
-               ("joblib.numpy_pickle", "NumpyArrayWrapper"): jnp.NumpyArrayWrapper}
-
-    class _SafeNumpyUnpickler(jnp.NumpyUnpickler):
-        dispatch = jnp.NumpyUnpickler.dispatch.copy()
-
-        def find_class(self, module: str, name: str) -> Any:
-            try:
-                return allowed[(module, name)]
-            except KeyError:
-                raise UnsafePickleError(
-                    f"{label}: refusing to unpickle global '{module}.{name}' "
-                    "(only numpy arrays and plain containers are allowed)"
-                ) from None
-
-        def persistent_load(self, pid: Any) -> Any:
-            raise UnsafePickleError(f"{label}: persistent ids are not allowed ({pid!r})")
-
-    with open(path, "rb") as f:
-        with _validate_fileobject_and_memmap(f, label, None) as (fobj, _mmap):
-            if isinstance(fobj, str):
-                raise UnsafePickleError(
-                    f"{label}: pre-0.10 joblib format (companion files) is not supported"
-                )
-            unp = _SafeNumpyUnpickler(label, fobj, ensure_native_byte_order=True)
-            try:
-                return unp.load()
-            except UnsafePickleError:
-                raise
-            except (pickle.UnpicklingError, EOFError) as exc:
-                raise ValueError(f"{label}: not a readable joblib file ({exc})") from exc
+    with open(path, "rb") as raw:
+        try:
+            stream, _kind = _open_joblib_stream(raw, label)
+            unp = _JoblibUnpickler(_LimitedReader(stream, MAX_JOBLIB_BYTES, label), label=label, extra=extra_classes)
+            obj = unp.load()
+        except UnsafePickleError:
+            raise
+        except RecursionError:
+            raise ValueError(f"{label}: not a readable joblib file (nesting too deep)") from None
+        except MemoryError:
+            raise ValueError(f"{label}: not a readable joblib file (it asks for more memory than there is)") from None
+        except Exception as exc:  # truncated, garbled, wrong opcodes, bad compressed data
+            msg = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
+            if msg.startswith(label):
+                raise ValueError(msg) from None
+            raise ValueError(f"{label}: not a readable joblib file ({exc.__class__.__name__}: {msg[:200]})") from None
+    return _no_records(obj, label)
 
 
 def load_npy_pickled(path: str | os.PathLike, *,

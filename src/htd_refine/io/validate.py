@@ -21,8 +21,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 # One implementation of the root transforms serves readers, writers, simulators and the optimizer.
-from ..optim.transforms import extrinsics_from_roots, incam_to_world, invert_rigid, world_to_incam  # noqa: F401
-from ..optim.transforms import rigid_transform_root as rigid_params  # noqa: F401
+from ..core.geometry import extrinsics_from_roots, incam_to_world, invert_rigid, world_to_incam  # noqa: F401
+from ..core.geometry import rigid_transform_root as rigid_params  # noqa: F401
 from .npz import InputError
 
 #: gaps of at most this many missing frames are filled by interpolation
@@ -223,7 +223,7 @@ def load_torch(path, what: str = "torch file"):
 
     import torch
 
-    from .safe_pickle import SAFE_GLOBALS
+    from ..core.safe_pickle import SAFE_GLOBALS
 
     path = Path(path)
     if not path.exists():

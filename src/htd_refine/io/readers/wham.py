@@ -1,6 +1,7 @@
 """WHAM ``wham_output.pkl`` reader.
 
-What WHAM's demo writes (``joblib.dump``; read with the restricted joblib unpickler): a
+What WHAM's demo writes (``joblib.dump``; parsed by :func:`htd_refine.core.safe_pickle.safe_joblib_load`,
+which needs no joblib and refuses object arrays): a
 dict keyed by person track id, each holding
 
 * ``pose (N,72)``, ``trans (N,3)``: SMPL parameters in the **camera frame** (OpenCV),
@@ -34,23 +35,19 @@ FAMILY = "smpl"
 
 
 def load_wham_pickle(path) -> dict:
+    """The dict in a ``joblib.dump`` (or plain pickle) WHAM file, parsed without joblib and without running code."""
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: no such file")
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder, expected a WHAM output file (wham_output.pkl)")
     try:
         obj = safe_joblib_load(path)
     except UnsafePickleError as e:
-        raise InputError(f"{path}: refusing to load WHAM output: {e}") from None
-    except Exception as e:  # truncated, not a joblib/pickle file
-        # joblib falls back to plain pickle for files it did not write; try our restricted one
-        try:
-            from ..safe_pickle import safe_load
-
-            obj = safe_load(path)
-        except UnsafePickleError as e2:
-            raise InputError(f"{path}: refusing to load WHAM output: {e2}") from None
-        except Exception:
-            raise InputError(f"{path}: not a readable WHAM output ({e.__class__.__name__}: {e})") from None
+        raise InputError(f"refusing to load WHAM output: {e}") from None
+    except (ValueError, OSError) as e:  # truncated, empty, random bytes, bad compressed data
+        msg = str(e)
+        raise InputError(msg if msg.startswith(str(path)) else f"{path}: not a readable WHAM output ({msg})") from None
     if not isinstance(obj, dict):
         raise InputError(f"{path}: expected a dict of tracks, got {type(obj).__name__}")
     return obj
