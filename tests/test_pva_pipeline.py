@@ -12,7 +12,8 @@ from htd_refine.bench.scenes import make_scene
 from htd_refine.bench.cues_sim import simulate_kp2d
 from htd_refine.body.skeleton import SkeletonBody
 from htd_refine.conventions import SMPL_PARENTS
-from htd_refine.cues.pva_data import WindowConfig, WindowSampler, bbox_from_keypoints, synthesize_window
+from htd_refine.bench.pva_data import FilmBank, WindowConfig, film_clip, synthesize_window
+from htd_refine.cues.boxes import bbox_from_keypoints
 from htd_refine.mocap.bvh import CMU_UNIT_TO_M, write_bvh
 
 FPS = 30.0
@@ -51,9 +52,9 @@ def test_window_padding_and_determinism(gt):
     w = synthesize_window(gt, np.random.default_rng(2), WindowConfig(window=100))
     assert w["valid"].sum() == 80 and not w["valid"][80:].any()
     assert np.isnan(w["vel"][80:]).all()
-    a = WindowSampler([gt], 3, seed=5, cfg=WindowConfig(window=32)).batch(7)
-    b = WindowSampler([gt], 3, seed=5, cfg=WindowConfig(window=32)).batch(7)
-    c = WindowSampler([gt], 3, seed=5, cfg=WindowConfig(window=32)).batch(8)
+    bank = lambda: FilmBank([gt], 3, seed=5, cfg=WindowConfig(window=32), films=1, progress=False)  # noqa: E731
+    a, b, c = bank().batch(7), bank().batch(7), bank().batch(8)
+    assert a["init_feat"].shape == (3, 32, 17, 7)
     for k in a:
         assert torch.equal(torch.nan_to_num(a[k].float()), torch.nan_to_num(b[k].float())), k
     assert not torch.equal(a["kp_feat"], c["kp_feat"])
@@ -66,10 +67,44 @@ def test_bbox_from_keypoints_ignores_low_confidence():
     conf = np.ones((5, 17), np.float32)
     kp[:, 0] = 5000.0
     conf[:, 0] = 0.0  # a wild low-confidence point must not stretch the box
-    c, s = bbox_from_keypoints(kp, conf, smooth_frames=0)
+    c, s = bbox_from_keypoints(kp, conf, smooth_s=0)
     assert c.shape == (5, 2) and s.shape == (5,)
     assert s[0] == pytest.approx(1.2 * (500 - 300 * 1 - (500 - 300) / 16 * 1), rel=0.05)
     assert 100 < c[0, 0] < 200
+
+
+def test_init_stream_is_the_simulated_hmr_in_camera_space(gt):
+    f = film_clip(gt, np.random.default_rng(3), WindowConfig(augment=False), kind="static")
+    T = gt.num_frames
+    assert f["init_cam"].shape == (T, 17, 3) and f["init_feat"].shape == (T, 17, 7)
+    err = np.linalg.norm(f["init_cam"] - f["joints_cam"], axis=-1).mean()
+    assert 0.005 < err < 0.5, err  # an HMR-like error: present, but centimetres, not metres
+    assert f["init_model"] in ("tram", "gvhmr", "human3r")
+    # the velocity feature is the init's own backward difference (scaled)
+    from htd_refine.cues.features import VEL_SCALE
+
+    v = (f["init_cam"][1:] - f["init_cam"][:-1]) * FPS * VEL_SCALE
+    np.testing.assert_allclose(f["init_feat"][1:, :, 3:6], v, atol=1e-3)
+
+
+def test_cues_layer_never_imports_bench():
+    """cues/ sits below bench/ (layout rule): importing every cues module must not load bench."""
+    import pathlib
+    import subprocess
+    import sys
+
+    import htd_refine.cues as pkg
+
+    root = pathlib.Path(pkg.__file__).parent
+    mods = sorted("htd_refine.cues." + ".".join(p.relative_to(root).with_suffix("").parts)
+                  for p in root.rglob("*.py") if p.name != "__init__.py")
+    code = ("import sys\n" + "".join(f"import {m}\n" for m in mods)
+            + "bad = sorted(m for m in sys.modules if m.startswith('htd_refine.bench'))\n"
+            + "assert not bad, bad\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    for p in root.rglob("*.py"):
+        assert "from ..bench" not in p.read_text() and "from ...bench" not in p.read_text(), p
 
 
 # ------------------------------------------------------------------ synthetic mocap folder
@@ -125,7 +160,14 @@ def _train(mocap, out, *extra):
 @pytest.fixture(scope="module")
 def trained(mocap, tmp_path_factory):
     d = tmp_path_factory.mktemp("run")
-    assert _train(mocap, d / "full.pt", "--steps", "4") == 0
+    assert _train(mocap, d / "full.pt", "--steps", "4", "--films", "1") == 0
+    return d
+
+
+@pytest.fixture(scope="module")
+def trained_kp(mocap, tmp_path_factory):
+    d = tmp_path_factory.mktemp("run_kp")
+    assert _train(mocap, d / "kp.pt", "--steps", "2", "--films", "1", "--stream", "keypoints") == 0
     return d
 
 
@@ -144,11 +186,11 @@ def test_train_writes_model_with_provenance(trained):
 
 def test_resume_continues_exactly(mocap, trained):
     d = trained
-    assert _train(mocap, d / "part.pt", "--steps", "4", "--stop-after", "2") == 0
+    assert _train(mocap, d / "part.pt", "--steps", "4", "--films", "1", "--stop-after", "2") == 0
     assert not (d / "part.pt").exists()
     ck = torch.load(d / "part.ckpt.pt", weights_only=True)
     assert ck["step"] == 2
-    assert _train(mocap, d / "part.pt", "--steps", "4", "--resume", str(d / "part.ckpt.pt")) == 0
+    assert _train(mocap, d / "part.pt", "--steps", "4", "--films", "1", "--resume", str(d / "part.ckpt.pt")) == 0
     a = torch.load(d / "full.pt", weights_only=True)["state_dict"]
     b = torch.load(d / "part.pt", weights_only=True)["state_dict"]
     assert a.keys() == b.keys()
@@ -176,9 +218,12 @@ def test_predict_cues_shapes_and_units(trained, gt):
     # refined keypoints are pixels near the detections, velocities m/s of a walk
     assert np.median(np.linalg.norm(cues.kp2d - kp, axis=-1)) < 200
     assert np.abs(cues.vel).max() < 50
-    from htd_refine.cues.predict import predict_from_keypoints
+    from htd_refine.cues.predict import init_joints_from_sequence, predict_from_keypoints
 
-    raw = predict_from_keypoints(kp, conf, sc.K, FPS, model_path=trained / "full.pt", use_kp_head=False)
+    assert cues.meta["init_stream"] and not cues.meta["resampled"]
+    init = init_joints_from_sequence(seq)
+    raw = predict_from_keypoints(kp, conf, sc.K, FPS, model_path=trained / "full.pt", use_kp_head=False,
+                                 init_joints_cam=init)
     np.testing.assert_array_equal(raw.kp2d, kp)
     np.testing.assert_allclose(raw.vel, cues.vel)
     assert raw.meta["kp2d_from"] == "input detections"
@@ -211,7 +256,7 @@ def test_eval_pva_json(mocap, trained, tmp_path):
     assert set(res["by_scene"]) == {"static", "moving"}
 
 
-def test_predict_pva_cli(tmp_path, trained, gt, capsys):
+def test_predict_pva_cli(tmp_path, trained, trained_kp, gt, capsys):
     from htd_refine.cli import main
     from htd_refine.cues.cues import load_cues_npz
     from htd_refine.io.npz import save_sequence_npz
@@ -230,6 +275,9 @@ def test_predict_pva_cli(tmp_path, trained, gt, capsys):
     kpf = tmp_path / "kp.npz"
     np.savez(kpf, kp2d=np.concatenate([uv, np.full((T, 17, 1), 0.9)], -1), K=K, fps=FPS)
     rc = main(["predict-pva", str(kpf), "-o", str(tmp_path / "c.npz"), "--model", str(trained / "full.pt")])
+    assert rc == 2  # a model with the init stream needs the whole HMR sequence, not keypoints alone
+    assert "initialization" in capsys.readouterr().err
+    rc = main(["predict-pva", str(kpf), "-o", str(tmp_path / "c.npz"), "--model", str(trained_kp / "kp.pt")])
     assert rc == 0
     c = load_cues_npz(tmp_path / "c.npz")
     assert c.vel.shape == (T, 17, 3) and c.fps == FPS

@@ -1,10 +1,10 @@
 """Simulated cues: detector-like 2D keypoints and PVA-Net-like camera-space velocities/accelerations.
 
-* 2D keypoints (:class:`Kp2dNoise`): the GT COCO-17 projection plus an isotropic Gaussian
-  (``inlier_px``), heavy-tailed outliers (probability ``outlier_prob``, Gaussian of
-  ``outlier_px``), occlusion events (runs of frames where a limb group gets extra error and a
-  low confidence), and a confidence that decreases with the error. The defaults land near
-  ViTPose-L on EMDB (PCK@10 ≈ 95.5, PCK@5 ≈ 78.8, paper supp. Table).
+* 2D keypoints (:class:`Kp2dNoise`): the GT COCO-17 projection plus temporally correlated
+  error (AR(1) per joint and axis) with a small white part, outlier runs, occlusion events
+  (runs of frames where a limb group drifts and gets a low confidence), left/right swaps, and
+  a confidence that decreases with the error. The defaults meet ViTPose-L on EMDB together
+  (PCK@10 95.5, PCK@5 78.8, 2D ACCEL 4.9 px/frame², paper supp. Table 7).
 * velocity / acceleration (:class:`DynamicsNoise`): the GT camera-space COCO-17 finite
   differences (paper eq. 3-4; m/s and m/s²) plus per-component noise from a two-Gaussian
   mixture whose widths are relative to the PCE range ``W = r_max − r_min``; its three numbers
@@ -47,29 +47,66 @@ OCCLUSION_GROUPS = ((0, 1, 2, 3, 4), (5, 7, 9), (6, 8, 10), (11, 13, 15), (12, 1
 
 @dataclass
 class Kp2dNoise:
-    """2D keypoint noise (pixels of the full image).
+    """2D keypoint noise of a video detector (pixels of the full image); see :func:`simulate_kp2d`.
 
-    inlier_px: std of the per-axis Gaussian error of ordinary detections.
-    outlier_prob / outlier_px: share of heavy-tailed detections and their per-axis std.
+    The error of a real detector is mostly *slow*: a keypoint sits a few pixels off for many
+    frames (the same image evidence gives the same mistake), plus a small per-frame flicker.
+    White noise of the same size would give a 2D ACCEL several times too high (measured:
+    12.2 px/frame² for white noise at PCK@5 79 against ViTPose-L's 4.9 on EMDB).
+
+    corr_px / corr_s: per-axis std and time constant (s) of the correlated part, an AR(1)
+        process per joint and axis (``rho = exp(-dt / corr_s)``, so it is the same motion of
+        the error at any frame rate).
+    inlier_px: std of the white (per-frame) part; the name is kept from the white-noise model.
+    outlier_prob / outlier_px / outlier_len_s: probability per joint and frame that a wrong
+        detection starts, its per-axis offset std (a fixed offset for the run) and its length (s).
     occlusions_per_s: expected occlusion events per second; each hides one group of
-        :data:`OCCLUSION_GROUPS` for U(occlusion_len_s) seconds, adding ``occlusion_px`` error
-        and setting the confidence to U(occlusion_conf).
+        :data:`OCCLUSION_GROUPS` for U(occlusion_len_s) seconds, adding a smooth drift of
+        ``occlusion_px`` and setting the confidence to U(occlusion_conf).
+    swaps_per_s / swap_len_s / swap_conf: left/right confusions (a whole limb pair exchanged
+        for U(swap_len_s) seconds, confidence ×swap_conf).
     conf_max: confidence of a perfect detection; it falls off with the error as
         ``conf_max · exp(−err² / (2 conf_err_px²))`` plus N(0, conf_noise), clipped to [0, 1].
     outside_conf: confidence multiplier for keypoints outside the image.
+
+    Defaults: calibrated so that the scenes of :mod:`htd_refine.bench.scenes` (1080×1920
+    phone images) score ViTPose-L on EMDB together: PCK@10 95.5, PCK@5 78.8, 2D ACCEL
+    4.9 px/frame² (paper supp. Table 7); measured figures in docs/pva.md.
     """
 
-    inlier_px: float = 2.6
-    outlier_prob: float = 0.04
-    outlier_px: float = 25.0
+    inlier_px: float = 0.9
+    corr_px: float = 2.5
+    corr_s: float = 0.15
+    outlier_prob: float = 0.008
+    outlier_px: float = 12.0
+    outlier_len_s: tuple[float, float] = (0.03, 0.2)
     occlusions_per_s: float = 0.2
     occlusion_len_s: tuple[float, float] = (0.2, 1.0)
-    occlusion_px: float = 20.0
+    occlusion_px: float = 15.0
     occlusion_conf: tuple[float, float] = (0.05, 0.35)
+    swaps_per_s: float = 0.05
+    swap_len_s: tuple[float, float] = (0.1, 0.5)
+    swap_conf: float = 0.6
     conf_max: float = 0.95
     conf_err_px: float = 15.0
     conf_noise: float = 0.03
     outside_conf: float = 0.2
+
+
+#: Left/right COCO-17 pairs a detector confuses (a swap exchanges one limb: its pairs together).
+SWAP_LIMBS = (((5, 6), (7, 8), (9, 10)), ((11, 12), (13, 14), (15, 16)), ((13, 14), (15, 16)), ((9, 10),), ((15, 16),))
+
+
+def ar1_noise(rng: np.random.Generator, shape, std: float, tau_s: float, fps: float) -> np.ndarray:
+    """Stationary AR(1) noise along axis 0: marginal std ``std``, correlation exp(−|Δt|/tau_s)."""
+    n = rng.standard_normal(shape)
+    if tau_s <= 0 or shape[0] < 2:
+        return n * std
+    rho = float(np.exp(-1.0 / (tau_s * fps)))
+    from scipy.signal import lfilter
+
+    x = lfilter([np.sqrt(1 - rho**2)], [1.0, -rho], n[1:], axis=0, zi=(rho * n[:1])[None].reshape(1, *shape[1:]))[0]
+    return np.concatenate((n[:1], x), 0) * std
 
 
 @dataclass
@@ -126,28 +163,42 @@ def camera_dynamics(coco_cam: np.ndarray, fps: float) -> tuple[np.ndarray, np.nd
 
 def simulate_kp2d(coco_world: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray, K: np.ndarray, image_size,
                   fps: float, rng: np.random.Generator, cfg: Kp2dNoise = Kp2dNoise()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Noisy detections. Returns kp2d (T,17,2) px, conf (T,17) in [0,1], and the GT projection (T,17,2) px."""
+    """Noisy detections. Returns kp2d (T,17,2) px, conf (T,17) in [0,1], and the GT projection (T,17,2) px.
+
+    Error = AR(1) correlated part + white part + outlier runs (fixed offset) + occlusion drift,
+    then left/right swaps on the noisy points; durations are in seconds so that the same
+    detector is simulated at any frame rate (see :class:`Kp2dNoise`).
+    """
     T = coco_world.shape[0]
     pc = np.einsum("tij,tnj->tni", R_w2c, coco_world) + t_w2c[:, None]
     uv = np.einsum("tij,tnj->tni", K, pc / np.maximum(pc[..., 2:3], 1e-3))[..., :2]
-    err = rng.standard_normal((T, 17, 2)) * cfg.inlier_px
-    out = rng.random((T, 17)) < cfg.outlier_prob
-    err[out] = rng.standard_normal((int(out.sum()), 2)) * cfg.outlier_px
+    err = ar1_noise(rng, (T, 17, 2), cfg.corr_px, cfg.corr_s, fps) + rng.standard_normal((T, 17, 2)) * cfg.inlier_px
+    starts = np.argwhere(rng.random((T, 17)) < cfg.outlier_prob)
+    for t, j in starts:
+        L = max(1, int(round(rng.uniform(*cfg.outlier_len_s) * fps)))
+        err[t:t + L, j] += rng.standard_normal(2) * cfg.outlier_px
     occ = np.zeros((T, 17), bool)
-    n_events = rng.poisson(cfg.occlusions_per_s * T / fps)
-    for _ in range(n_events):
+    for _ in range(rng.poisson(cfg.occlusions_per_s * T / fps)):
         g = OCCLUSION_GROUPS[rng.integers(len(OCCLUSION_GROUPS))]
         L = max(1, int(rng.uniform(*cfg.occlusion_len_s) * fps))
         s = int(rng.integers(0, max(1, T - L)))
         occ[s:s + L, list(g)] = True
     # An occluded keypoint drifts smoothly (detectors guess coherently), not white.
     if occ.any():
-        drift = rng.standard_normal((T, 17, 2)).cumsum(0)
-        drift = drift / max(drift.std(), 1e-9) * cfg.occlusion_px
+        drift = ar1_noise(rng, (T, 17, 2), cfg.occlusion_px, 0.5, fps)
         err[occ] += drift[occ]
     kp = uv + err
-    e = np.linalg.norm(err, axis=-1)
+    swapped = np.zeros((T, 17), bool)
+    for _ in range(rng.poisson(cfg.swaps_per_s * T / fps)):
+        limb = SWAP_LIMBS[rng.integers(len(SWAP_LIMBS))]
+        L = max(1, int(rng.uniform(*cfg.swap_len_s) * fps))
+        s = int(rng.integers(0, max(1, T - L)))
+        for l, r in limb:
+            kp[s:s + L, [l, r]] = kp[s:s + L, [r, l]]
+            swapped[s:s + L, [l, r]] = True
+    e = np.linalg.norm(kp - uv, axis=-1)
     conf = cfg.conf_max * np.exp(-(e**2) / (2 * cfg.conf_err_px**2)) + rng.standard_normal((T, 17)) * cfg.conf_noise
+    conf[swapped] *= cfg.swap_conf  # a detector is less sure where left and right look alike
     conf[occ] = rng.uniform(*cfg.occlusion_conf, size=int(occ.sum()))
     w, h = image_size
     outside = (uv[..., 0] < 0) | (uv[..., 0] >= w) | (uv[..., 1] < 0) | (uv[..., 1] >= h) | (pc[..., 2] <= 0.1)

@@ -1,9 +1,9 @@
 """``htd-refine eval-pva --mocap DIR``: score PVA-Net cues on held-out motion capture.
 
 Each validation clip (``cmu_131_bvh`` by default) is filmed by static and moving virtual
-cameras and given detector-like 2D keypoints exactly as in training
-(:func:`htd_refine.cues.pva_data.synthesize_window`, without the bone/noise augmentation:
-the default noise is the ViTPose-L-on-EMDB level of :class:`htd_refine.bench.cues_sim.Kp2dNoise`).
+cameras and given detector-like 2D keypoints and a simulated HMR initialization exactly as in
+training (:func:`htd_refine.bench.pva_data.film_clip`, without the bone/noise augmentation:
+the noise is the calibrated ViTPose-L-on-EMDB level of :class:`htd_refine.bench.cues_sim.Kp2dNoise`).
 PVA-Net then runs on the whole clip through :func:`htd_refine.cues.predict.predict_from_keypoints`
 (the code path of ``predict-pva`` and ``refine``).
 
@@ -55,7 +55,7 @@ def evaluate_pva(pool, model_path=None, seed: int = 0, repeats: int = 3, device:
     """Metrics over ``pool`` (GroundTruth list) × {static, moving} × ``repeats``; see module doc."""
     import numpy as np
 
-    from ..cues.pva_data import WindowConfig, synthesize_window
+    from ..bench.pva_data import WindowConfig, film_clip
     from ..cues.predict import _load, predict_from_keypoints, resolve_model_path
     from ..metrics import accel_2d, pce, pck
 
@@ -76,9 +76,9 @@ def evaluate_pva(pool, model_path=None, seed: int = 0, repeats: int = 3, device:
         it = tqdm(jobs, desc="eval-pva", unit="clip", file=sys.stderr, dynamic_ncols=True)
     for k, (g, kind, r) in enumerate(it):
         rng = np.random.default_rng([seed, k])
-        w = synthesize_window(g, rng, WindowConfig(window=g.num_frames, augment=False), start=0, kind=kind)
+        w = film_clip(g, rng, WindowConfig(window=g.num_frames, augment=False), kind=kind)
         cues = predict_from_keypoints(w["kp_px"], w["kp_conf"], w["K"], g.fps, model_path=path, device=device,
-                                      source=g.name, use_kp_head=True)
+                                      source=g.name, use_kp_head=True, init_joints_cam=w["init_cam"])
         mask = _in_image(w["kp_gt_px"], w["K"]) & (w["kp2d_weight"] > 0)
         d = acc_by.setdefault(kind, {k2: [] for k2 in ("vp", "vg", "ap", "ag", "kp", "ki", "kg", "m")})
         d["vp"].append(cues.vel[1:]); d["vg"].append(w["vel"][1:])
@@ -155,7 +155,7 @@ def format_table(res: dict) -> str:
 def run(args) -> int:
     import torch
 
-    from ..cues.gt_cache import load_gt_pool
+    from ..bench.gt_cache import load_gt_pool
     from ..io.atomic import save_json
     from .train_pva import retarget_config
 

@@ -1,9 +1,12 @@
 """``htd-refine train-pva --mocap DIR``: train PVA-Net (keypoint encoder) on motion capture.
 
-The defaults are the recipe of the shipped model (its card adds ``--max-clips 40 --threads 1``).
+The defaults are the recipe of the shipped model (its card gives the exact command).
 
-Ground truth is retargeted once and cached (:mod:`htd_refine.cues.gt_cache`); windows are
-synthesized on the fly (:mod:`htd_refine.cues.pva_data`); see :mod:`htd_refine.cues.train`.
+Ground truth is retargeted once and cached (:mod:`htd_refine.bench.gt_cache`); every clip is
+then filmed ``--films`` times by virtual cameras with detector-like noise and a simulated HMR
+initialization (:class:`htd_refine.bench.pva_data.FilmBank`), and windows are cut from those
+films for every step (:mod:`htd_refine.cues.train`). The film bank's cost is printed apart
+from the network's.
 """
 from __future__ import annotations
 
@@ -17,21 +20,27 @@ def add_arguments(p) -> None:
     p.add_argument("--ckpt", default=None, metavar="CKPT", help="training checkpoint (default: <out stem>.ckpt.pt)")
     p.add_argument("--resume", default=None, metavar="CKPT", help="continue a run from its training checkpoint")
     p.add_argument("--ckpt-every", type=int, default=200, metavar="K", help="checkpoint + validate every K steps")
-    p.add_argument("--steps", type=int, default=3600, help="optimizer steps (LR halves at 40/60/80 %%)")
-    p.add_argument("--batch", type=int, default=8, help="windows per step")
-    p.add_argument("--window", type=int, default=96, help="frames per window (paper: 120)")
-    p.add_argument("--width", type=int, default=96, help="transformer width C")
-    p.add_argument("--blocks", type=int, default=8, help="temporal transformer blocks (paper: 8)")
-    p.add_argument("--heads", type=int, default=3, help="attention heads (width/heads should be a multiple of 16)")
-    p.add_argument("--lr", type=float, default=6e-4,
-                   help="AdamW learning rate (paper: 2e-4 for 100 epochs; 6e-4 suits a few thousand steps)")
+    p.add_argument("--steps", type=int, default=4500, help="optimizer steps (the LR schedule ends at the last one)")
+    p.add_argument("--schedule", choices=("cosine", "step"), default="cosine",
+                   help="cosine: 3 %% warm-up then cosine to 2 %% of --lr; step: halve at 40/60/80 %%")
+    p.add_argument("--batch", type=int, default=16, help="windows per step")
+    p.add_argument("--window", type=int, default=64, help="frames per window (paper: 120)")
+    p.add_argument("--width", type=int, default=64, help="transformer width C")
+    p.add_argument("--blocks", type=int, default=6, help="temporal transformer blocks (paper: 8)")
+    p.add_argument("--heads", type=int, default=4, help="attention heads (width/heads should be a multiple of 16)")
+    p.add_argument("--stream", choices=("init", "keypoints"), default="init",
+                   help="init: the HMR initialization's camera-space joints are a second input (beyond the paper); "
+                        "keypoints: 2D detections only (the paper's input)")
+    p.add_argument("--films", type=int, default=8, metavar="N", help="times every clip is filmed for the film bank")
+    p.add_argument("--lr", type=float, default=1e-3,
+                   help="AdamW peak learning rate (paper: 2e-4 for 100 epochs; higher suits a few thousand steps)")
     p.add_argument("--alpha-kp", type=float, default=300.0,
                    help="weight of the keypoint and temporal-gradient losses (box-normalized units)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     p.add_argument("--max-clips", type=int, default=None, metavar="N", help="at most N files per subset (spread evenly)")
     p.add_argument("--train-subsets", nargs="+", default=None, metavar="NAME",
-                   help="top-level mocap folders to train on (default: bandai_namco_1 bandai_namco_2 deepmimic ase)")
+                   help="top-level mocap folders to train on (default: every folder present except the validation ones)")
     p.add_argument("--val-subsets", nargs="+", default=None, metavar="NAME",
                    help="folders to validate on (default: cmu_131_bvh; 'none' for no validation)")
     p.add_argument("--cache-dir", default=None, help="ground-truth cache root (default $HTD_REFINE_CACHE or ~/.cache/htd-refine)")
@@ -58,13 +67,27 @@ def retarget_config(args):
     return cfg
 
 
+def resolve_subsets(root, requested, default, exclude=()) -> list[str]:
+    """Requested subsets, or the defaults present under ``root``, or (if none) every other subset."""
+    from ..bench.gt_cache import list_sources
+
+    present = sorted({s for s, _ in list_sources(root)})
+    if requested is not None:
+        return [s for s in requested if s.lower() != "none"]
+    chosen = [s for s in default if s in present]
+    return chosen or [s for s in present if s not in exclude]
+
+
 def run(args) -> int:
+    import os
     from pathlib import Path
 
     import torch
 
-    from ..cues.gt_cache import load_gt_pool
-    from ..cues.train import DEFAULT_TRAIN_SUBSETS, DEFAULT_VAL_SUBSETS, TrainConfig, resolve_subsets, train
+    from ..bench.gt_cache import load_gt_pool
+    from ..bench.pva_data import FilmBank, WindowConfig
+    from ..cues.features import INIT_FEAT_DIM
+    from ..cues.train import DEFAULT_TRAIN_SUBSETS, DEFAULT_VAL_SUBSETS, VAL_STREAM, TrainConfig, train
 
     torch.set_num_threads(max(1, args.threads))
     root = Path(args.mocap)
@@ -76,22 +99,36 @@ def run(args) -> int:
         print(f"train-pva: no training subsets under {root}", file=sys.stderr)
         return 2
     rcfg = retarget_config(args)
-    prog = not args.quiet
+    prog = not args.quiet and sys.stderr.isatty()
     train_pool = load_gt_pool(root, train_sub, args.max_clips, cache_dir=args.cache_dir, cfg=rcfg, progress=prog)
     val_pool = load_gt_pool(root, val_sub, args.max_clips, cache_dir=args.cache_dir, cfg=rcfg, progress=prog) if val_sub else []
+    with_init = args.stream == "init"
     cfg = TrainConfig(steps=args.steps, batch=args.batch, window=args.window, width=args.width, blocks=args.blocks,
-                      heads=args.heads, seed=args.seed, lr=args.lr,
-                      alpha_h=args.alpha_kp, alpha_tgm=args.alpha_kp,
-                      stats_windows=args.stats_windows)
+                      heads=args.heads, seed=args.seed, lr=args.lr, alpha_h=args.alpha_kp, alpha_tgm=args.alpha_kp,
+                      stats_windows=args.stats_windows, init_feat_dim=INIT_FEAT_DIM if with_init else 0,
+                      schedule=args.schedule)
+    wcfg = WindowConfig(window=args.window, with_init=with_init)
+    print(f"train-pva: {len(train_pool)} training clips ({sum(g.num_frames for g in train_pool)} frames) from "
+          f"{train_sub}; {len(val_pool)} validation clips from {val_sub}; filming each {args.films}x", file=sys.stderr)
+    source = FilmBank(train_pool, args.batch, args.seed, wcfg, films=args.films, progress=not args.quiet)
+    val_w = []
+    if val_pool:
+        from dataclasses import replace
+
+        vbank = FilmBank(val_pool, args.batch, args.seed + VAL_STREAM, replace(wcfg, augment=False), films=2, progress=False)
+        val_w = vbank.windows(48, 0)
+    d = source.describe()
+    print(f"train-pva: film bank {d['filmed_frames']} frames in {d['synth_seconds']} s wall "
+          f"({d['synth_cpu_seconds']} s CPU); windows are then slices (no synthesis per step)", file=sys.stderr)
     extra = {
         "train_command": "htd-refine train-pva " + shlex.join(sys.argv[2:] if len(sys.argv) > 2 else []),
         "train_subsets": train_sub, "val_subsets": val_sub, "seed": args.seed, "max_clips": args.max_clips,
         "train_files": len({g.source for g in train_pool}), "val_files": len({g.source for g in val_pool}),
-        "torch": str(torch.__version__),
+        "train_clips": len(train_pool), "train_frames": int(sum(g.num_frames for g in train_pool)),
+        "torch": str(torch.__version__), "stream": args.stream, "ik_iters": args.ik_iters,
+        "machine": f"{os.cpu_count()} CPU cores, torch {torch.__version__}, {args.threads} thread(s), device {args.device}",
     }
-    print(f"train-pva: {len(train_pool)} training clips ({sum(g.num_frames for g in train_pool)} frames) from "
-          f"{train_sub}; {len(val_pool)} validation clips from {val_sub}", file=sys.stderr)
-    res = train(train_pool, val_pool, cfg, Path(args.out), ckpt=Path(args.ckpt) if args.ckpt else None,
+    res = train(source, val_w, cfg, Path(args.out), ckpt=Path(args.ckpt) if args.ckpt else None,
                 resume=Path(args.resume) if args.resume else None, ckpt_every=args.ckpt_every, extra=extra,
                 progress=prog, device=args.device, stop_after=args.stop_after)
     if res.step < cfg.steps:

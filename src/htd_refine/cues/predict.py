@@ -1,9 +1,22 @@
 """Run PVA-Net (keypoint encoder) over a whole sequence: 2D detections -> :class:`Cues`.
 
 Inputs are the sequence's COCO-17 detections ``kp2d (T,17,2)`` px with ``kp2d_conf (T,17)``
-and intrinsics ``K (T,3,3)``. The bounding box is ``seq.meta['bbx_xys']`` (GVHMR's
-(cx, cy, size) px) when present, else built from the keypoints exactly as in training
-(:func:`htd_refine.cues.pva_data.bbox_from_keypoints`).
+and intrinsics ``K (T,3,3)`` at ``fps``, and, for a model with the second input stream
+(``config.init_feat_dim > 0``), the HMR initialization's camera-space COCO-17 joints
+``init_joints_cam (T,17,3)`` m (:func:`predict_cues` computes them: body forward kinematics of
+the sequence's world parameters, then ``R_w2c · J + t_w2c``).
+
+**Frame rate.** The network runs at its training rate (``extra['fps']``, 30). Inputs at any
+other rate are resampled to it (linear interpolation in time of keypoints, confidence,
+intrinsics and init joints; a keypoint is missing at a resampled time if it is missing at
+either neighbouring input frame), and the outputs are sampled back at the input frames: the
+velocity, a backward difference, is read at ``(i − ½)/fps`` from the network's samples at
+``(k − ½)/30``, the acceleration (a central difference) and the keypoints at ``i/fps``.
+Velocities stay in m/s and accelerations in m/s² (they are physical rates, not per-frame
+differences), so the optimizer's E_V and E_A compare like with like at any rate.
+
+**Box.** One rule for training and inference: :func:`htd_refine.cues.boxes.bbox_from_keypoints`
+on the detections (a detector's own ``bbx_xys`` is ignored; see that module).
 
 The network was trained on windows of ``extra['window']`` frames. RoPE extrapolates, but the
 model is run on windows of that length, overlapping by half, and the overlaps are blended
@@ -21,7 +34,7 @@ Output :class:`Cues`:
   but still a guess, so the optimizer should trust it less than a good detection.
 * ``vel (T,17,3)`` m/s and ``acc (T,17,3)`` m/s², each frame's own camera frame (OpenCV),
   frame 0 (vel) and frames 0, T-1 (acc) zeroed (undefined).
-* ``meta``: model path, config, window/stride, PCE reference ranges, bbox source.
+* ``meta``: model path, config, window/stride, PCE reference ranges, box rule, rates.
 """
 from __future__ import annotations
 
@@ -34,8 +47,9 @@ import torch
 
 from ..io.npz import InputError
 from .cues import Cues
+from .boxes import bbox_from_keypoints
+from .features import init_features
 from .pva import keypoints_to_pixels, load_model, make_keypoint_features
-from .pva_data import bbox_from_keypoints
 
 SHIPPED_MODEL = "pva_keypoint.pt"
 #: Confidence given to keypoints the network filled in (see module docstring).
@@ -87,8 +101,9 @@ def _blend_weights(n: int) -> np.ndarray:
 
 @torch.no_grad()
 def run_model(model, kp_feat: np.ndarray, kp_conf: np.ndarray, window: int, stride: Optional[int] = None,
-              device: str = "cpu") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Sliding-window inference. kp_feat (T,17,F), kp_conf (T,17) -> kp2d_norm (T,17,2), vel, acc (T,17,3) physical."""
+              device: str = "cpu", init_feat: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sliding-window inference. kp_feat (T,17,F), kp_conf (T,17) [, init_feat (T,17,F2)] ->
+    kp2d_norm (T,17,2), vel, acc (T,17,3) physical."""
     T = kp_feat.shape[0]
     stride = stride or max(1, window // 2)
     acc_kp = np.zeros((T, 17, 2))
@@ -100,6 +115,8 @@ def run_model(model, kp_feat: np.ndarray, kp_conf: np.ndarray, window: int, stri
         e = min(T, s + window)
         b = {"kp_feat": torch.from_numpy(kp_feat[None, s:e]).float().to(device),
              "kp_conf": torch.from_numpy(kp_conf[None, s:e]).float().to(device)}
+        if init_feat is not None:
+            b["init_feat"] = torch.from_numpy(init_feat[None, s:e]).float().to(device)
         out = model.denormalize(model(b))
         w = _blend_weights(e - s)
         # A window's first frame has no velocity, its first/last no acceleration: let a
@@ -117,10 +134,27 @@ def run_model(model, kp_feat: np.ndarray, kp_conf: np.ndarray, window: int, stri
             (acc_a / wsum[2, :, None, None]).astype(np.float32))
 
 
-def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, device: str = "cpu", bbx_xys=None,
-                           source: str = "keypoints", use_kp_head: Optional[bool] = None) -> Cues:
-    """PVA-Net cues from detections kp2d (T,17,2) px, conf (T,17), K (3,3)|(T,3,3) px; see the module doc.
+def _resample(x: np.ndarray, t_src: np.ndarray, t_dst: np.ndarray) -> np.ndarray:
+    """Linear interpolation along axis 0 from times t_src to t_dst (clamped at the ends)."""
+    i = np.clip(np.searchsorted(t_src, t_dst, side="right") - 1, 0, len(t_src) - 2)
+    w = np.clip((t_dst - t_src[i]) / (t_src[i + 1] - t_src[i]), 0.0, 1.0).reshape(-1, *([1] * (x.ndim - 1)))
+    return (1 - w) * x[i] + w * x[i + 1]
 
+
+def _resample_missing(missing: np.ndarray, t_src: np.ndarray, t_dst: np.ndarray) -> np.ndarray:
+    i = np.clip(np.searchsorted(t_src, t_dst, side="right") - 1, 0, len(t_src) - 2)
+    exact = np.isclose(t_dst, t_src[i])[:, None]
+    return np.where(exact, missing[i], missing[i] | missing[i + 1])
+
+
+def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, device: str = "cpu", bbx_xys=None,
+                           source: str = "keypoints", use_kp_head: Optional[bool] = None,
+                           init_joints_cam=None) -> Cues:
+    """PVA-Net cues from detections kp2d (T,17,2) px, conf (T,17), K (3,3)|(T,3,3) px at ``fps``; see the module doc.
+
+    ``init_joints_cam`` (T,17,3) m: the initialization's camera-space joints, required by a
+    model with the second input stream (ignored by a keypoints-only model).
+    ``bbx_xys`` is accepted for compatibility and ignored (one box rule, see the module doc).
     ``use_kp_head``: output the network's refined keypoints (True) or pass the detections
     through (False); None = the model's ``extra['use_kp_head']`` (default True).
     """
@@ -128,66 +162,109 @@ def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, devi
     model, extra = _load(path, device)
     kp = np.asarray(kp2d, np.float32)
     T = kp.shape[0]
-    if kp.shape != (T, 17, 2):
+    if kp.ndim != 3 or kp.shape[1:] != (17, 2):
         raise InputError(f"{source}: field 'kp2d' has shape {kp.shape}, expected (T,17,2)")
     if T < 3:
         raise InputError(f"{source}: PVA-Net needs at least 3 frames, got {T}")
+    fps = float(fps)
+    if not np.isfinite(fps) or fps <= 0:
+        raise InputError(f"{source}: field 'fps' must be a positive number, got {fps}")
     conf = np.ones((T, 17), np.float32) if kp2d_conf is None else np.asarray(kp2d_conf, np.float32).copy()
-    missing = ~np.isfinite(kp).all(-1)
-    conf[missing] = 0.0
-    kp = np.where(missing[..., None], 0.0, kp).astype(np.float32)
+    if conf.shape != (T, 17):
+        raise InputError(f"{source}: field 'kp2d_conf' has shape {conf.shape}, expected ({T},17)")
+    missing = ~np.isfinite(kp).all(-1) | ~np.isfinite(conf)
     K = np.asarray(K, np.float32)
     K = np.broadcast_to(K, (T, 3, 3)).copy() if K.shape == (3, 3) else K
     if K.shape != (T, 3, 3):
         raise InputError(f"{source}: field 'K' has shape {K.shape}, expected (3,3) or ({T},3,3)")
-    if bbx_xys is not None:
-        b = np.asarray(bbx_xys, np.float32)
-        if b.shape != (T, 3):
-            raise InputError(f"{source}: 'bbx_xys' has shape {b.shape}, expected ({T},3) (cx, cy, size px)")
-        center, side, bsrc = b[:, :2], b[:, 2], "bbx_xys"
+    needs_init = model.config.init_feat_dim > 0
+    init = None
+    if needs_init:
+        if init_joints_cam is None:
+            raise InputError(f"{source}: this PVA-Net model ({path.name}) takes the initialization's camera-space "
+                             "joints as a second input; give the whole HMR sequence (refine / predict-pva on the "
+                             "HMR output), not keypoints alone")
+        init = np.asarray(init_joints_cam, np.float64)
+        if init.shape != (T, 17, 3):
+            raise InputError(f"{source}: init joints have shape {init.shape}, expected ({T},17,3)")
+    # -- resample to the network's rate --------------------------------------------------
+    net_fps = float(extra.get("fps", 30.0))
+    resampled = abs(fps - net_fps) > 1e-3 * net_fps
+    kp0 = np.where(missing[..., None], 0.0, kp).astype(np.float32)
+    t_in = np.arange(T) / fps
+    if resampled:
+        t_net = np.arange(int(np.floor((T - 1) * net_fps / fps + 1e-6)) + 1) / net_fps
+        if len(t_net) < 3:
+            raise InputError(f"{source}: {T} frames at {fps:g} fps are too short for PVA-Net at {net_fps:g} fps")
+        kp_n_in = _resample(np.where(missing[..., None], np.nan, kp0).astype(np.float64), t_in, t_net)
+        miss_n = _resample_missing(missing, t_in, t_net) | ~np.isfinite(kp_n_in).all(-1)
+        kp_net = np.where(miss_n[..., None], 0.0, kp_n_in).astype(np.float32)
+        conf_net = np.where(miss_n, 0.0, _resample(np.where(missing, 0.0, conf), t_in, t_net)).astype(np.float32)
+        K_net = _resample(K.astype(np.float64), t_in, t_net).astype(np.float32)
+        init_net = None if init is None else _resample(init, t_in, t_net)
     else:
-        try:
-            center, side = bbox_from_keypoints(np.where(missing[..., None], np.nan, kp), conf)
-        except ValueError as e:
-            raise InputError(f"{source}: field 'kp2d': {e}") from None
-        bsrc = "keypoints"
-    feat = make_keypoint_features(torch.from_numpy(kp)[None], torch.from_numpy(center)[None],
-                                  torch.from_numpy(side)[None], torch.from_numpy(K)[None])[0].numpy()
+        t_net, miss_n, kp_net, K_net, init_net = t_in, missing, kp0, K, init
+        conf_net = np.where(missing, 0.0, conf).astype(np.float32)
+    try:
+        center, side = bbox_from_keypoints(np.where(miss_n[..., None], np.nan, kp_net), conf_net, net_fps)
+    except ValueError as e:
+        raise InputError(f"{source}: field 'kp2d': {e}") from None
+    feat = make_keypoint_features(torch.from_numpy(kp_net)[None], torch.from_numpy(center)[None],
+                                  torch.from_numpy(side)[None], torch.from_numpy(K_net)[None])[0].numpy()
+    ifeat = None if init_net is None else init_features(init_net, net_fps)
     window = int(extra.get("window", 120))
-    kp_n, vel, acc = run_model(model, feat, conf, window, device=device)
+    kp_n, vel, acc = run_model(model, feat, conf_net, window, device=device, init_feat=ifeat)
     use_head = bool(extra.get("use_kp_head", True)) if use_kp_head is None else bool(use_kp_head)
+    kp_px = keypoints_to_pixels(torch.from_numpy(kp_n), torch.from_numpy(center), torch.from_numpy(side)).numpy()
+    if resampled:  # back to the input frames (see the module doc for the half-frame shift of vel)
+        Tn = len(t_net)
+        vel = _resample(vel[1:].astype(np.float64), (np.arange(1, Tn) - 0.5) / net_fps, (np.arange(T) - 0.5) / fps)
+        acc = _resample(acc[1:-1].astype(np.float64), np.arange(1, Tn - 1) / net_fps, t_in)
+        kp_px = _resample(kp_px.astype(np.float64), t_net, t_in)
+        vel, acc = vel.astype(np.float32), acc.astype(np.float32)
     if use_head:
-        kp_px = keypoints_to_pixels(torch.from_numpy(kp_n), torch.from_numpy(center), torch.from_numpy(side)).numpy()
         filled = conf < model.config.kp_conf_threshold
-        conf_out = np.where(filled, FILLED_CONF, conf).astype(np.float32)
+        conf_out = np.where(filled | missing, FILLED_CONF, conf).astype(np.float32)
     else:  # the model's keypoint head did not beat its input on validation: pass detections through
-        kp_px, conf_out = kp, conf.astype(np.float32)
+        kp_px, conf_out = kp0, np.where(missing, 0.0, conf).astype(np.float32)
     vel[0] = 0.0
     acc[0] = acc[-1] = 0.0
     meta = {
         "source": f"PVA-Net on {source}", "kind": "pva", "model": str(path), "model_config": model.config.to_dict(),
-        "window": window, "stride": max(1, window // 2), "bbox": bsrc, "filled_conf": FILLED_CONF,
-        "kp2d_from": "pva-net" if use_head else "input detections",
+        "window": window, "stride": max(1, window // 2), "bbox": "keypoints (htd_refine.cues.boxes)",
+        "filled_conf": FILLED_CONF, "kp2d_from": "pva-net" if use_head else "input detections",
+        "init_stream": bool(needs_init), "input_fps": fps, "network_fps": net_fps, "resampled": bool(resampled),
         "vel_range": extra.get("vel_range"), "acc_range": extra.get("acc_range"),
         "frame": "camera (OpenCV), per frame", "units": {"kp2d": "px", "vel": "m/s", "acc": "m/s^2"},
     }
-    return Cues(kp2d=kp_px.astype(np.float32), kp2d_conf=conf_out, vel=vel, acc=acc, fps=float(fps), meta=meta)
+    return Cues(kp2d=kp_px.astype(np.float32), kp2d_conf=conf_out, vel=vel, acc=acc, fps=fps, meta=meta)
 
 
-def predict_cues(seq, model_path=None, device: str = "cpu") -> Cues:
+def init_joints_from_sequence(seq, body=None) -> np.ndarray:
+    """The sequence's own camera-space COCO-17 joints (T,17,3) m: FK of its world parameters, then R_w2c·J + t_w2c."""
+    from ..body import make_body, pose_sequence
+
+    body = body if body is not None else make_body("skeleton", family=seq.family)
+    cw = pose_sequence(body, seq).coco17.detach().cpu().double().numpy()
+    R, t = np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64)
+    return np.einsum("tij,tnj->tni", R, cw) + t[:, None]
+
+
+def predict_cues(seq, model_path=None, device: str = "cpu", body=None) -> Cues:
     """PVA-Net cues for a :class:`~htd_refine.sequence.MotionSequence` with 2D keypoints.
 
     ``model_path`` None = the shipped model (:class:`FileNotFoundError` if none is shipped).
+    ``body``: the body model that poses ``seq`` (for the second input stream; default the
+    skeleton body of ``seq.family``).
     """
     src = str(seq.meta.get("source", "sequence"))
     if seq.kp2d is None:
         raise InputError(f"{src}: no 2D keypoints (field 'kp2d'); PVA-Net needs COCO-17 detections")
-    bbx = seq.meta.get("bbx_xys") if isinstance(seq.meta, dict) else None
-    if bbx is not None and np.asarray(bbx).shape != (seq.num_frames, 3):
-        bbx = None  # e.g. a cropped/gap-filled sequence whose boxes no longer line up
+    model, _ = _load(resolve_model_path(model_path), device)
+    init = init_joints_from_sequence(seq, body) if model.config.init_feat_dim > 0 else None
     return predict_from_keypoints(seq.kp2d, seq.kp2d_conf, seq.K, seq.fps, model_path=model_path, device=device,
-                                  bbx_xys=bbx, source=src)
+                                  source=src, init_joints_cam=init)
 
 
-__all__ = ["predict_cues", "predict_from_keypoints", "run_model", "window_starts", "shipped_model_path",
+__all__ = ["predict_cues", "predict_from_keypoints", "init_joints_from_sequence", "run_model", "window_starts", "shipped_model_path",
            "resolve_model_path", "FILLED_CONF"]

@@ -1,9 +1,19 @@
-"""Train PVA-Net (keypoint encoder) on windows synthesized from motion capture.
+"""Train PVA-Net (keypoint encoder) on windows from any *window source*.
 
-The loop is deliberately plain: batch ``k`` is a pure function of (pool, seed, k)
-(:class:`~htd_refine.cues.pva_data.WindowSampler`), so a resumable checkpoint needs only
-the model, optimizer, scheduler, step and torch RNG (dropout) states; ``--resume`` then
-continues exactly where the interrupted run was.
+A window source is any object with
+
+* ``batch(step) -> dict[str, Tensor]``: the training batch of optimizer step ``step``
+  (keys ``kp_feat``, ``kp_conf``, ``valid``, ``kp2d``, ``kp2d_weight``, ``vel``, ``acc`` and,
+  for a model with the second input stream, ``init_feat``; see :mod:`.pva.encoders`), a pure
+  function of ``step`` so that ``--resume`` continues exactly;
+* ``windows(n, stream) -> list[dict]``: ``n`` NumPy windows of a separate stream (target
+  statistics);
+* optionally ``describe() -> dict`` (provenance stored in the model) and ``init_feat_dim``.
+
+This package does not make windows: :class:`htd_refine.bench.pva_data.FilmBank` (motion capture
+filmed by virtual cameras) is the one the project ships, built by ``htd-refine train-pva``.
+A resumable checkpoint needs only the model, optimizer, scheduler, step and torch RNG (dropout)
+states.
 
 Two files come out:
 
@@ -12,7 +22,8 @@ Two files come out:
   rewritten atomically every ``ckpt_every`` steps; readable with ``weights_only=True``.
 * the model (``out``): :func:`htd_refine.cues.pva.save_model` with target statistics in the
   weights and, in ``extra``, the PCE reference ranges (0.1/99.9 percentiles of the training
-  GT per component, m/s and m/s²), the window length, data subsets, steps, seed, command.
+  GT per component, m/s and m/s²), the window length, training fps, data provenance, steps,
+  seed, command, and the throughput (windows/s of the network alone, and of data + network).
 """
 from __future__ import annotations
 
@@ -31,9 +42,9 @@ import torch
 
 from ..metrics.pce import pce_range
 from .pva import PVALossConfig, PVANet, PVANetConfig, make_optimizer, pva_losses, save_model, train_step
-from .pva_data import TRAIN_KEYS, WindowConfig, WindowSampler, collate, pooled_targets, synthesize_window
 
 CKPT_FORMAT = "htd_refine.pva-train/1"
+#: Training folders: all the shared motion capture except the validation subset.
 DEFAULT_TRAIN_SUBSETS = ("bandai_namco_1", "bandai_namco_2", "deepmimic", "ase")
 DEFAULT_VAL_SUBSETS = ("cmu_131_bvh",)
 #: Seed offsets of the separate streams (statistics, validation) so they never equal training batches.
@@ -59,11 +70,14 @@ class TrainConfig:
     stats_windows: int = 256
     val_windows: int = 48
     dropout: float = 0.1
+    init_feat_dim: int = 0  # > 0: second input stream (the HMR initialization's joints)
+    schedule: str = "cosine"  # "cosine" (warm-up + cosine to 2 %) or "step" (halve at 40/60/80 %)
+    fps: float = 30.0  # the rate the windows are sampled at (inference resamples to it)
 
     def model_config(self) -> PVANetConfig:
         return PVANetConfig(encoder="keypoint", d_model=self.width, n_blocks=self.blocks, n_heads=self.heads,
                             dropout=self.dropout, kp_hidden=2 * self.width, dyn_dim=self.width,
-                            dyn_heads=self.heads, dyn_blocks=2)
+                            dyn_heads=self.heads, dyn_blocks=2, init_feat_dim=self.init_feat_dim)
 
     def loss_config(self) -> PVALossConfig:
         return PVALossConfig(alpha_h=self.alpha_h, alpha_v=self.alpha_v, alpha_a=self.alpha_a, alpha_tgm=self.alpha_tgm)
@@ -78,32 +92,20 @@ class TrainResult:
     val: dict = field(default_factory=dict)
 
 
-def resolve_subsets(root, requested: Optional[Sequence[str]], default: Sequence[str], exclude: Sequence[str] = ()) -> list[str]:
-    """Requested subsets, or the defaults present under ``root``, or (if none) every other subset."""
-    from .gt_cache import list_sources
-
-    present = sorted({s for s, _ in list_sources(root)})
-    if requested is not None:
-        return [s for s in requested if s.lower() != "none"]
-    chosen = [s for s in default if s in present]
-    return chosen or [s for s in present if s not in exclude]
+def _collate(windows: Sequence[dict], keys: Sequence[str]) -> dict[str, torch.Tensor]:
+    return {k: torch.from_numpy(np.stack([w[k] for w in windows])) for k in keys if k in windows[0]}
 
 
-def fit_statistics(model: PVANet, sampler: WindowSampler, n: int, seed: int) -> dict:
+TRAIN_KEYS = ("kp_feat", "kp_conf", "valid", "kp2d", "kp2d_weight", "vel", "acc", "init_feat")
+
+
+def fit_statistics(model: PVANet, source, n: int) -> dict:
     """Fit the model's TargetStats on ``n`` windows of a separate stream; return PCE ranges."""
-    rng = np.random.default_rng([seed, STATS_STREAM])
-    idx = rng.choice(len(sampler.pool), size=n, p=sampler.p)
-    wins = [synthesize_window(sampler.pool[i], rng, sampler.cfg) for i in idx]
-    v, a = pooled_targets(wins)
+    wins = source.windows(n, STATS_STREAM)
+    v = np.concatenate([w["vel"][w["valid"]] for w in wins])
+    a = np.concatenate([w["acc"][w["valid"]] for w in wins])
     model.stats.fit(torch.from_numpy(v), torch.from_numpy(a))
     return {"vel_range": list(pce_range(v)), "acc_range": list(pce_range(a))}
-
-
-def validation_windows(pool, n: int, seed: int, cfg: WindowConfig) -> list[dict]:
-    if not pool:
-        return []
-    s = WindowSampler(pool, n, seed + VAL_STREAM, dataclasses.replace(cfg, augment=False))
-    return s.windows(0, n)
 
 
 @torch.no_grad()
@@ -114,7 +116,7 @@ def validate(model: PVANet, windows: Sequence[dict], loss_cfg: PVALossConfig, ch
     model.eval()
     sums: dict[str, float] = {}
     for i in range(0, len(windows), chunk):
-        b = collate(windows[i:i + chunk], TRAIN_KEYS)
+        b = _collate(windows[i:i + chunk], TRAIN_KEYS)
         t = dict(b)
         t["vel"], t["acc"] = model.normalize_targets(b["vel"], b["acc"])
         out = model(b)
@@ -158,20 +160,21 @@ def load_training_checkpoint(path) -> dict:
     return ck
 
 
-def train(train_pool, val_pool, cfg: TrainConfig, out: Path, ckpt: Optional[Path] = None, resume: Optional[Path] = None,
-          ckpt_every: int = 200, extra: Optional[dict] = None, progress: bool = True, log=None,
-          device: str = "cpu", stop_after: Optional[int] = None) -> TrainResult:
-    """Train (or resume) and write the model to ``out``; see the module docstring.
+def train(source, val_windows: Sequence[dict], cfg: TrainConfig, out: Path, ckpt: Optional[Path] = None,
+          resume: Optional[Path] = None, ckpt_every: int = 200, extra: Optional[dict] = None, progress: bool = True,
+          log=None, device: str = "cpu", stop_after: Optional[int] = None, on_checkpoint=None) -> TrainResult:
+    """Train (or resume) on ``source`` (see the module docstring) and write the model to ``out``.
 
+    ``val_windows``: NumPy windows scored every ``ckpt_every`` steps (may be empty).
     ``stop_after``: end this session after that many steps with a checkpoint (to continue
     later with ``resume``); the model file is written only when all ``cfg.steps`` are done.
+    ``on_checkpoint(step, ckpt_path)``: called after each checkpoint (e.g. to commit it).
     """
     out = Path(out)
     ckpt = Path(ckpt) if ckpt else out.with_name(out.stem + ".ckpt.pt")
-    wcfg = WindowConfig(window=cfg.window)
-    sampler = WindowSampler(train_pool, cfg.batch, cfg.seed, wcfg)
     loss_cfg = cfg.loss_config()
-    val_w = validation_windows(val_pool, cfg.val_windows, cfg.seed, wcfg)
+    if cfg.init_feat_dim and getattr(source, "init_feat_dim", cfg.init_feat_dim) != cfg.init_feat_dim:
+        raise ValueError(f"the window source gives init features of width {source.init_feat_dim}, the config wants {cfg.init_feat_dim}")
 
     if resume is not None:
         ck = load_training_checkpoint(resume)
@@ -184,7 +187,7 @@ def train(train_pool, val_pool, cfg: TrainConfig, out: Path, ckpt: Optional[Path
         model = PVANet(PVANetConfig.from_dict(ck["model_config"]))
         model.load_state_dict(ck["model"])
         model.to(device)
-        opt, sched = make_optimizer(model, cfg.steps, lr=cfg.lr)
+        opt, sched = make_optimizer(model, cfg.steps, lr=cfg.lr, schedule=cfg.schedule)
         opt.load_state_dict(ck["optimizer"])
         sched.load_state_dict(ck["scheduler"])
         torch.set_rng_state(ck["torch_rng"])
@@ -198,13 +201,13 @@ def train(train_pool, val_pool, cfg: TrainConfig, out: Path, ckpt: Optional[Path
         # of steps to unlearn (measured: PCK@10 81 vs 95 for the input after 1000 steps).
         torch.nn.init.zeros_(model.kp_head.mlp[-1].weight)
         torch.nn.init.zeros_(model.kp_head.mlp[-1].bias)
-        ranges = fit_statistics(model, sampler, cfg.stats_windows, cfg.seed)
+        ranges = fit_statistics(model, source, cfg.stats_windows)
         model.to(device)
-        opt, sched = make_optimizer(model, cfg.steps, lr=cfg.lr)
+        opt, sched = make_optimizer(model, cfg.steps, lr=cfg.lr, schedule=cfg.schedule)
         step = 0
-        info = {**(extra or {}), **ranges, "window": cfg.window, "window_config": wcfg.to_dict(),
-                "train_config": dataclasses.asdict(cfg), "train_windows_clips": len(sampler.pool),
-                "train_frames": int(sum(g.num_frames for g in sampler.pool))}
+        desc = source.describe() if hasattr(source, "describe") else {}
+        info = {**(extra or {}), **ranges, "window": cfg.window, "fps": cfg.fps, "train_config": dataclasses.asdict(cfg),
+                "data": desc, "throughput": {}}
 
     bar = None
     if progress:
@@ -214,9 +217,17 @@ def train(train_pool, val_pool, cfg: TrainConfig, out: Path, ckpt: Optional[Path
     ema: dict[str, float] = {}
     val: dict = {}
     t0 = time.perf_counter()
+    t_data = t_net = 0.0
+    n_steps = 0
     end = cfg.steps if stop_after is None else min(cfg.steps, step + stop_after)
     while step < end:
-        terms = train_step(model, sampler.batch(step), opt, loss_cfg=loss_cfg, scheduler=sched)
+        ta = time.perf_counter()
+        batch = source.batch(step)
+        tb = time.perf_counter()
+        terms = train_step(model, batch, opt, loss_cfg=loss_cfg, scheduler=sched)
+        t_data += tb - ta
+        t_net += time.perf_counter() - tb
+        n_steps += 1
         step += 1
         for k, v in terms.items():
             if math.isfinite(v):
@@ -225,20 +236,35 @@ def train(train_pool, val_pool, cfg: TrainConfig, out: Path, ckpt: Optional[Path
             bar.update(1)
             bar.set_postfix({k.replace("L_", ""): f"{v:.3g}" for k, v in ema.items()}, refresh=False)
         if step % ckpt_every == 0 or step == end:
-            val = validate(model, val_w, loss_cfg)
+            val = validate(model, val_windows, loss_cfg)
             info["val_loss"] = val
+            info.setdefault("val_history", []).append({"step": step, **{k: round(v, 5) for k, v in val.items()}})
+            nw = n_steps * cfg.batch
+            info["throughput"] = {"windows_per_s_network": round(nw / max(t_net, 1e-9), 1),
+                                  "windows_per_s_total": round(nw / max(t_net + t_data, 1e-9), 1),
+                                  "batch_seconds_data": round(t_data / n_steps, 5),
+                                  "batch_seconds_network": round(t_net / n_steps, 5),
+                                  "steps_measured": n_steps, "threads": torch.get_num_threads()}
             save_training_checkpoint(ckpt, model, opt, sched, step, cfg, info)
-            msg = (f"step {step}/{cfg.steps} {time.perf_counter() - t0:.0f}s train "
+            tp = info["throughput"]
+            msg = (f"step {step}/{cfg.steps} {time.perf_counter() - t0:.0f}s lr {sched.get_last_lr()[0]:.2e} "
+                   f"{tp['windows_per_s_network']} win/s net ({tp['batch_seconds_data'] * 1e3:.1f} ms data/batch) train "
                    + " ".join(f"{k}={v:.4g}" for k, v in ema.items())
                    + (" | val " + " ".join(f"{k}={v:.4g}" for k, v in val.items()) if val else ""))
-            (bar.write if bar is not None else print)(msg)
+            if bar is None:
+                print(msg, flush=True)
+            else:
+                bar.write(msg)
             if log is not None:
                 log(msg)
+            if on_checkpoint is not None:
+                on_checkpoint(step, ckpt)
     if bar is not None:
         bar.close()
     if step < cfg.steps:
         return TrainResult(step=step, model_path=out, ckpt_path=ckpt, last_terms=ema, val=val)
     info["steps"] = step
+    info["train_seconds"] = round(time.perf_counter() - t0, 1)
     model.eval()
     save_model(out, model.cpu(), extra=info)
     return TrainResult(step=step, model_path=out, ckpt_path=ckpt, last_terms=ema, val=val)
@@ -258,5 +284,5 @@ def export_checkpoint(ckpt_path, out) -> Path:
     return save_model(out, model, extra=extra)
 
 
-__all__ = ["TrainConfig", "export_checkpoint", "TrainResult", "train", "fit_statistics", "validate", "resolve_subsets",
+__all__ = ["TrainConfig", "export_checkpoint", "TrainResult", "train", "fit_statistics", "validate", "TRAIN_KEYS",
            "load_training_checkpoint", "save_training_checkpoint", "DEFAULT_TRAIN_SUBSETS", "DEFAULT_VAL_SUBSETS"]

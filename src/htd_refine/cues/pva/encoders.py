@@ -9,6 +9,9 @@ Batch convention (a ``Mapping[str, Tensor]``):
   ``y_n = (v - c_y)/f_y`` the intrinsics-normalized coordinates. Build it with
   :func:`make_keypoint_features`.
 * ``"kp_conf"``  (B, L, 17) float in [0, 1]: detector confidence.
+* ``"init_feat"`` (B, L, 17, F2) float (only for a model with ``init_feat_dim = F2 > 0``):
+  the HMR initialization's camera-space joints as features
+  (:func:`htd_refine.cues.features.init_features`), a second input stream.
 * ``"images"``   (B, L, 3, H, W) float: ImageNet-normalized crops for
   :class:`ViTPoseEncoder`.
 * ``"valid"``    (B, L) bool (optional): True for real frames, False for padding.
@@ -121,8 +124,10 @@ class KeypointEncoder(FrameEncoder):
         hidden: int = 256,
         conf_threshold: float = 0.1,
         dropout: float = 0.0,
+        init_feat_dim: int = 0,
     ) -> None:
         super().__init__()
+        self.init_feat_dim = int(init_feat_dim)
         self.out_dim = dim
         self.has_spatial = False
         self.num_joints = num_joints
@@ -130,7 +135,7 @@ class KeypointEncoder(FrameEncoder):
         self.conf_threshold = conf_threshold
         self.mask_token = nn.Parameter(torch.zeros(num_joints, feat_dim))
         self.mlp = nn.Sequential(
-            nn.Linear(num_joints * (feat_dim + 1), hidden),
+            nn.Linear(num_joints * (feat_dim + 1 + self.init_feat_dim), hidden),
             nn.GELU(),
             nn.Dropout(dropout),
             nn.Linear(hidden, dim),
@@ -148,8 +153,17 @@ class KeypointEncoder(FrameEncoder):
         B, L, J, Fd = feat.shape
         if J != self.num_joints or Fd != self.feat_dim:
             raise ValueError(f"kp_feat must be (B, L, {self.num_joints}, {self.feat_dim}), got {tuple(feat.shape)}")
-        x = torch.cat((self.masked_features(feat, conf), conf[..., None].to(feat.dtype)), dim=-1)
-        return EncoderOutput(tokens=self.mlp(x.reshape(B, L, J * (Fd + 1))))
+        parts = [self.masked_features(feat, conf), conf[..., None].to(feat.dtype)]
+        if self.init_feat_dim:
+            if "init_feat" not in batch:
+                raise ValueError("this PVA-Net takes the initialization's joints: batch needs 'init_feat' "
+                                 f"(B, L, {self.num_joints}, {self.init_feat_dim})")
+            init = batch["init_feat"].to(feat.dtype)
+            if init.shape != (B, L, J, self.init_feat_dim):
+                raise ValueError(f"init_feat must be {(B, L, J, self.init_feat_dim)}, got {tuple(init.shape)}")
+            parts.append(torch.nan_to_num(init))
+        x = torch.cat(parts, dim=-1)
+        return EncoderOutput(tokens=self.mlp(x.reshape(B, L, -1)))
 
 
 # --------------------------------------------------------------------------------------

@@ -68,6 +68,8 @@ class PVANetConfig:
     kp_feat_dim: int = KP_FEAT_DIM
     kp_hidden: int = 256
     kp_conf_threshold: float = 0.1
+    # second input stream: the HMR initialization's camera-space joints (0 = keypoints only)
+    init_feat_dim: int = 0
     # ViTPose encoder / heatmap head
     vit_size: str = "vit-l"
     image_size: tuple[int, int] = (256, 192)
@@ -294,7 +296,8 @@ class PVANet(nn.Module):
         J = cfg.num_joints
         if cfg.encoder == "keypoint":
             d = cfg.d_model or 128
-            self.encoder: FrameEncoder = KeypointEncoder(d, J, cfg.kp_feat_dim, cfg.kp_hidden, cfg.kp_conf_threshold, cfg.dropout)
+            self.encoder: FrameEncoder = KeypointEncoder(d, J, cfg.kp_feat_dim, cfg.kp_hidden, cfg.kp_conf_threshold, cfg.dropout,
+                                                         cfg.init_feat_dim)
             self.in_proj: nn.Module = nn.Identity()
             spatial = False
         elif cfg.encoder == "vitpose":

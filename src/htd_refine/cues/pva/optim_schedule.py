@@ -1,7 +1,9 @@
-"""Optimizer, step LR schedule and one training step (supp. B).
+"""Optimizer, LR schedule and one training step (supp. B).
 
 AdamW, lr 2e-4, halved at 40 %, 60 % and 80 % of training (the paper's epochs
-40/60/80 of 100), stepped once per optimizer step. Mixed precision (fp16 autocast
+40/60/80 of 100), stepped once per optimizer step; or (``schedule="cosine"``) a linear
+warm-up over ``warmup`` of the steps then a cosine decay to ``final`` × lr at the last step,
+so the schedule reaches its end exactly when the planned steps are done. Mixed precision (fp16 autocast
 + GradScaler) is used only on CUDA; elsewhere the step runs in fp32.
 """
 
@@ -24,12 +26,24 @@ def step_lr_factor(step: int, total_steps: int, milestones: tuple[float, ...] = 
     return gamma**passed
 
 
+def cosine_lr_factor(step: int, total_steps: int, warmup: float = 0.03, final: float = 0.02) -> float:
+    """LR multiplier: linear warm-up over ``warmup`` × total steps, cosine to ``final`` at the end."""
+    import math
+
+    w = max(1, int(round(warmup * total_steps)))
+    if step < w:
+        return (step + 1) / w
+    x = min(1.0, (step - w) / max(1, total_steps - w))
+    return final + (1 - final) * 0.5 * (1 + math.cos(math.pi * x))
+
+
 def make_optimizer(
     model: nn.Module,
     total_steps: int,
     lr: float = 2e-4,
     weight_decay: float = 0.01,
     milestones: tuple[float, ...] = MILESTONES,
+    schedule: str = "step",
 ) -> tuple[torch.optim.AdamW, torch.optim.lr_scheduler.LambdaLR]:
     """AdamW over trainable parameters (frozen backbone excluded) + step LambdaLR.
 
@@ -43,7 +57,12 @@ def make_optimizer(
     opt = torch.optim.AdamW(
         [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}], lr=lr
     )
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: step_lr_factor(s, total_steps, milestones))
+    if schedule == "cosine":
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: cosine_lr_factor(s, total_steps))
+    elif schedule == "step":
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: step_lr_factor(s, total_steps, milestones))
+    else:
+        raise ValueError(f"unknown LR schedule {schedule!r} (use 'step' or 'cosine')")
     return opt, sched
 
 
