@@ -210,6 +210,7 @@ def train(source, val_windows: Sequence[dict], cfg: TrainConfig, out: Path, ckpt
                 "data": desc, "throughput": {}}
 
     bar = None
+    progress_lines, last_line = log is None, time.perf_counter()
     if progress:
         from tqdm import tqdm
 
@@ -235,6 +236,9 @@ def train(source, val_windows: Sequence[dict], cfg: TrainConfig, out: Path, ckpt
         if bar is not None:
             bar.update(1)
             bar.set_postfix({k.replace("L_", ""): f"{v:.3g}" for k, v in ema.items()}, refresh=False)
+        elif progress_lines and time.perf_counter() - last_line > 30:  # not a tty: a short line now and then
+            last_line = time.perf_counter()
+            print(f"train-pva: step {step}/{cfg.steps} loss {ema.get('loss', float('nan')):.4g}", flush=True)
         if step % ckpt_every == 0 or step == end:
             val = validate(model, val_windows, loss_cfg)
             info["val_loss"] = val
