@@ -104,8 +104,10 @@ class VideoReader:
         return (f"VideoReader({str(self.path)!r}, fps={self.fps:g}, num_frames={self.num_frames}, "
                 f"size={self.size}, rotation={self.rotation})")
 
-    def frames(self, start: int = 0, stop: Optional[int] = None) -> Iterator[np.ndarray]:
+    def frames(self, start: int = 0, stop: Optional[int] = None, size: Optional[tuple[int, int]] = None) -> Iterator[np.ndarray]:
         """Yield upright HxWx3 uint8 RGB frames ``start <= i < stop`` (``stop=None``: to the end).
+
+        size: optional upright (width, height) to scale to (FFmpeg's swscale, bilinear).
 
         Decodes from the beginning (exact frame indices; seeking by timestamp is not frame
         exact on every file). A video that ends early or breaks while decoding is an
@@ -119,11 +121,16 @@ class VideoReader:
             with av.open(str(self.path)) as c:
                 s = c.streams.video[0]
                 s.thread_type = "AUTO"  # frame threads: decoding 720p H.264 is then far faster than drawing
+                kw = {}
+                if size is not None and tuple(size) != tuple(self.size):
+                    w, h = int(size[0]), int(size[1])
+                    kw = dict(width=h, height=w) if self.rotation in (90, 270) else dict(width=w, height=h)
+                    kw["interpolation"] = "BILINEAR"
                 for frame in c.decode(s):
                     if i >= stop:
                         break
                     if i >= start:
-                        yield upright(frame.to_ndarray(format="rgb24"), self.rotation)
+                        yield upright(frame.to_ndarray(format="rgb24", **kw), self.rotation)
                     i += 1
         except InputError:
             raise

@@ -1,0 +1,87 @@
+"""``htd-refine render REFINED.npz [--init INIT.npz | --input HMR_OUTPUT] [--video VIDEO] -o OUT.mp4``."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from .refine import FORMATS
+
+
+def add_arguments(p) -> None:
+    p.add_argument("refined", help="refined motion (npz written by `htd-refine refine`; several people where the file holds them)")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--init", metavar="NPZ", help="the initialization as an npz, drawn in a second colour")
+    src.add_argument("--input", metavar="HMR_OUTPUT", help="the HMR output that was refined (GVHMR, TRAM, WHAM, Human3R), drawn as the initialization")
+    p.add_argument("--format", default="auto", choices=FORMATS, help="format of --input (default: detect)")
+    p.add_argument("--video", metavar="VIDEO", help="the input video (default: a neutral background at the input's resolution)")
+    p.add_argument("--video-start", type=int, default=None, metavar="N",
+                   help="video frame of the motion's first frame (default: the reader's frame indices, else 0 with equal lengths)")
+    p.add_argument("-o", "--out", required=True, help="output MP4 (H.264)")
+    p.add_argument("--joint", default="left_ankle", help="SMPL joint whose speed/acceleration is traced under the frames (default left_ankle)")
+    p.add_argument("--no-trace", action="store_true", help="no speed/acceleration strip")
+    p.add_argument("--no-keypoints", action="store_true", help="do not draw the 2D keypoints")
+    p.add_argument("--scale", type=float, default=1.0, help="output scale relative to the input video (e.g. 0.5 for a quick look)")
+    p.add_argument("--crf", type=int, default=20, help="x264 quality, lower = better (default 20)")
+    p.add_argument("--preset", default="veryfast", help="x264 speed preset (default veryfast)")
+    p.add_argument("--init-label", default=None, help="legend text of the initialization (default: its format)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def load_motions(path, kind: str, label: str):
+    """All people of an npz as :class:`~htd_refine.viz.scene.Motion` (several where the file holds several)."""
+    from ..viz.scene import motion_from_sequence
+
+    try:
+        from ..io.people import load_people  # multi-person layout (H5); a single-person npz gives one
+    except ImportError:
+        load_people = None
+    if load_people is not None:
+        seqs = load_people(path)
+    else:
+        from ..io.npz import load_sequence_npz
+
+        seqs = [load_sequence_npz(path)]
+    return [motion_from_sequence(s, kind, label=label, person=i) for i, s in enumerate(seqs)]
+
+
+def run(args) -> int:
+    import warnings
+
+    from ..io.npz import InputError
+    from ..io.video import open_video
+    from ..viz.render import RenderOptions, render_video
+    from ..viz.scene import motion_from_sequence
+
+    out = Path(args.out)
+    inputs = [Path(p).resolve() for p in (args.refined, args.init, args.input, args.video) if p]
+    if out.resolve() in inputs:
+        raise InputError(f"{out}: output would overwrite an input")
+    if out.is_dir():
+        raise InputError(f"{out}: output is a folder")
+    if args.scale <= 0 or args.scale > 4:
+        raise InputError(f"--scale must be in (0, 4], got {args.scale}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # no 'fps'/'camera' warnings: render draws what the file holds
+        refined = load_motions(args.refined, "refined", "HTD-Refine")
+        init = []
+        if args.init:
+            init = load_motions(args.init, "init", args.init_label or "initialization")
+        elif args.input:
+            from ..io.readers import read_input
+
+            seq = read_input(args.input, format=args.format)
+            label = args.init_label or f"{seq.meta.get('format', 'HMR')} (init)".replace("gvhmr", "GVHMR").replace("tram", "TRAM").replace("wham", "WHAM").replace("human3r", "Human3R")
+            init = [motion_from_sequence(seq, "init", label=label)]
+    # A reader that knows the video frame of each motion frame (a track that starts late) lets the video be longer.
+    explicit = bool(init) and args.input is not None and not (init[0].frames == range(len(init[0].frames))).all()
+    if args.input and init and len(refined) == 1 and len(init[0].frames) == refined[0].num_frames:
+        import dataclasses
+
+        refined = [dataclasses.replace(refined[0], frames=init[0].frames)]  # the reader knows the video frames
+    video = open_video(args.video) if args.video else None
+    opts = RenderOptions(joint=None if args.no_trace else args.joint, scale=args.scale, crf=args.crf, preset=args.preset,
+                         keypoints=not args.no_keypoints, progress=not args.quiet)
+    stats = render_video(out, init + refined, video=video, video_start=args.video_start or 0, options=opts,
+                         explicit_mapping=explicit)
+    print(f"wrote {out}: {stats.summary()}", file=sys.stdout)
+    return 0

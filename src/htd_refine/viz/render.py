@@ -1,0 +1,280 @@
+"""Compose the panels into one H.264 MP4: [in-camera overlay | world view] over a speed/acceleration strip.
+
+Decoding, drawing and encoding overlap: PyAV decodes and libx264 encodes in their own
+threads (both release the GIL), so the frame rate is bounded by the slowest of the three,
+usually the Pillow drawing (see ``benchmarks/render_speed.py``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import queue
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional, Sequence
+
+import numpy as np
+from PIL import Image, ImageDraw
+
+from ..conventions import SMPL_JOINT_NAMES
+from ..io.npz import InputError
+from ..io.video import VideoReader, VideoWriter
+from .overlay import OverlayPanel
+from .scene import Motion, frame_lookup, ground_height, timeline
+from .trace import TracePanel
+from .world import WorldPanel
+
+
+@dataclass
+class RenderOptions:
+    """joint: SMPL joint whose speed/acceleration is traced under the frames (None: no strip).
+    scale: output scale relative to the input resolution. crf/preset: x264 quality and speed.
+    keypoints: draw the 2D keypoints. progress: tqdm on a tty, else a line every few seconds.
+    world_distance_m, world_elevation_deg, world_azimuth_deg: the follow camera."""
+
+    joint: Optional[str] = "left_ankle"
+    scale: float = 1.0
+    crf: int = 20
+    preset: str = "veryfast"
+    keypoints: bool = True
+    progress: bool = True
+    world_distance_m: float = 5.0
+    world_elevation_deg: float = 20.0
+    world_azimuth_deg: float = 40.0
+
+
+@dataclass
+class RenderStats:
+    frames: int
+    size: tuple[int, int]
+    fps: float
+    wall_s: float
+    draw_s: dict = field(default_factory=dict)
+    encode_s: float = 0.0
+    decode_wait_s: float = 0.0
+
+    @property
+    def frames_per_s(self) -> float:
+        return self.frames / max(self.wall_s, 1e-9)
+
+    def summary(self) -> str:
+        per = {k: 1e3 * v / max(self.frames, 1) for k, v in self.draw_s.items()}
+        parts = ", ".join(f"{k} {v:.1f}" for k, v in per.items())
+        return (f"{self.frames} frames {self.size[0]}x{self.size[1]} in {self.wall_s:.1f} s = {self.frames_per_s:.1f} frames/s "
+                f"(ms/frame: {parts}, encode {1e3 * self.encode_s / max(self.frames, 1):.1f} in its thread, "
+                f"waiting for decode {1e3 * self.decode_wait_s / max(self.frames, 1):.1f})")
+
+
+def _even(n: float) -> int:
+    n = int(round(n))
+    return n + (n & 1)
+
+
+def scale_motion(m: Motion, s: float) -> Motion:
+    """The same motion seen by a camera whose image is scaled by ``s`` (intrinsics and keypoints scale)."""
+    if s == 1.0:
+        return m
+    K = m.K.copy()
+    K[:, :2] *= s
+    w, h = m.image_size
+    return dataclasses.replace(m, K=K, image_size=(int(round(w * s)), int(round(h * s))),
+                               kp2d=None if m.kp2d is None else m.kp2d * s)
+
+
+def check_video(video: VideoReader, motions: Sequence[Motion], start: int, stop: int, explicit_mapping: bool) -> None:
+    """The video must cover the motion's frames and have its image size (errors name the video)."""
+    need = stop
+    if video.num_frames < need or (not explicit_mapping and video.num_frames != stop - start):
+        raise InputError(f"{video.path}: video has {video.num_frames} frames, the motion has {stop - start} "
+                         f"(frames {start}..{stop - 1}); pass the video the motion was made from, or --video-start")
+    size = motions[0].image_size
+    if tuple(video.size) != tuple(size):
+        raise InputError(f"{video.path}: video is {video.size[0]}x{video.size[1]} px (after rotation {video.rotation}°), "
+                         f"the motion's camera is for {size[0]}x{size[1]}")
+
+
+class _Progress:
+    def __init__(self, total: int, enabled: bool, desc: str = "render"):
+        self.total, self.enabled, self.n, self.desc = total, enabled, 0, desc
+        self.t0 = self.t_last = time.perf_counter()
+        self.bar = None
+        if enabled and sys.stderr.isatty():
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=total, desc=desc, unit="frame", leave=False)
+
+    def update(self) -> None:
+        self.n += 1
+        if self.bar is not None:
+            self.bar.update(1)
+        elif self.enabled and time.perf_counter() - self.t_last > 5.0:
+            self.t_last = time.perf_counter()
+            rate = self.n / (self.t_last - self.t0)
+            print(f"{self.desc}: {self.n}/{self.total} frames ({rate:.1f} frames/s)", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _prefetch(it, depth: int = 6):
+    """Run a frame iterator in a thread (PyAV decodes without the GIL); re-raise its errors here."""
+    q: queue.Queue = queue.Queue(maxsize=depth)
+    done = object()
+    stop = threading.Event()
+
+    def work():
+        try:
+            for x in it:
+                while not stop.is_set():
+                    try:
+                        q.put(x, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            q.put(done)
+        except BaseException as e:  # handed to the consumer
+            q.put(e)
+
+    th = threading.Thread(target=work, daemon=True)
+    th.start()
+    try:
+        while True:
+            x = q.get()
+            if x is done:
+                return
+            if isinstance(x, BaseException):
+                raise x
+            yield x
+    finally:
+        stop.set()
+
+
+class Layout:
+    """Where the panels go in the output frame."""
+
+    def __init__(self, size: tuple[int, int], trace: bool):
+        w, h = size
+        self.overlay = (w, h)
+        self.world = (_even(max(h * 0.8, w * 0.75)), h)
+        width = w + self.world[0]
+        self.trace = (width, _even(max(h * 0.2, 90))) if trace else (width, 0)
+        self.bar = max(_even(h / 160), 4)
+        self.size = (width, h + self.trace[1] + self.bar)
+
+
+def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReader] = None, video_start: int = 0,
+                 options: RenderOptions = RenderOptions(), explicit_mapping: bool = False) -> RenderStats:
+    """Render ``motions`` (drawn in order; the refinement last) into ``out_path`` (H.264 MP4, atomic).
+
+    video: the input video (frames drawn under the overlay), or None for a neutral background.
+    video_start: added to every motion's frame indices (the video frame of motion frame 0).
+    explicit_mapping: the motions carry real video frame indices, so the video may be longer.
+    """
+    if not motions:
+        raise ValueError("nothing to render")
+    if video_start:
+        motions = [dataclasses.replace(m, frames=m.frames + int(video_start)) for m in motions]
+        explicit_mapping = True
+    start, stop = timeline(motions)
+    if video is not None:
+        check_video(video, motions, start, stop, explicit_mapping)
+        if not explicit_mapping:
+            start, stop = 0, video.num_frames
+    s = float(options.scale)
+    motions = [scale_motion(m, s) for m in motions]
+    size = (_even(motions[0].image_size[0]), _even(motions[0].image_size[1]))
+    size = motions[0].image_size if s == 1.0 else size
+    lookups = [frame_lookup(m, start, stop) for m in motions]
+    F = stop - start
+    lay = Layout(size, options.joint is not None)
+    fps = video.fps if video is not None else motions[0].fps
+
+    t0 = time.perf_counter()
+    overlay = OverlayPanel(motions, lookups, size, show_keypoints=options.keypoints)
+    world = WorldPanel(motions, lookups, lay.world, ground_height(motions), distance=options.world_distance_m,
+                       elevation_deg=options.world_elevation_deg, azimuth_deg=options.world_azimuth_deg)
+    trace = None
+    if options.joint is not None:
+        if options.joint not in SMPL_JOINT_NAMES:
+            raise ValueError(f"unknown joint {options.joint!r}; expected one of {', '.join(SMPL_JOINT_NAMES)}")
+        trace = TracePanel(motions, lookups, lay.trace, SMPL_JOINT_NAMES.index(options.joint), options.joint)
+    setup_s = time.perf_counter() - t0
+
+    if video is not None:
+        src = _prefetch(video.frames(start, stop, size=size))
+    else:
+        bg = overlay.background()
+        src = (bg for _ in range(F))
+    canvas = Image.new("RGB", lay.size, (0, 0, 0))
+    timers = {"setup": setup_s, "overlay": 0.0, "world": 0.0, "trace": 0.0, "compose": 0.0}
+    enc = {"s": 0.0}
+    prog = _Progress(F, options.progress)
+    wait = 0.0
+    t_start = time.perf_counter()
+    with VideoWriter(out_path, fps=fps, size=lay.size, crf=options.crf, preset=options.preset) as writer:
+        jobs: queue.Queue = queue.Queue(maxsize=4)
+        failure: list = []
+
+        def encode():
+            while True:
+                item = jobs.get()
+                if item is None:
+                    return
+                if failure:
+                    continue
+                try:
+                    te = time.perf_counter()
+                    writer.write(item)
+                    enc["s"] += time.perf_counter() - te
+                except BaseException as e:
+                    failure.append(e)
+
+        th = threading.Thread(target=encode, daemon=True)
+        th.start()
+        try:
+            for f in range(F):
+                tw = time.perf_counter()
+                frame = next(src, None)
+                wait += time.perf_counter() - tw
+                if frame is None:
+                    raise InputError(f"{getattr(video, 'path', 'video')}: ended early at frame {start + f}")
+                ta = time.perf_counter()
+                img = Image.fromarray(frame)  # a copy: the background array is reused
+                overlay.draw(img, f)
+                tb = time.perf_counter()
+                wimg = world.render(f)
+                tc = time.perf_counter()
+                canvas.paste(img, (0, 0))
+                canvas.paste(wimg, (lay.overlay[0], 0))
+                y = lay.overlay[1]
+                td = time.perf_counter()
+                if trace is not None:
+                    canvas.paste(trace.render(f), (0, y))
+                    y += lay.trace[1]
+                te = time.perf_counter()
+                d = ImageDraw.Draw(canvas)
+                d.rectangle((0, y, lay.size[0], lay.size[1]), fill=(30, 32, 38))
+                d.rectangle((0, y, int(round(lay.size[0] * (f + 1) / F)), lay.size[1]), fill=(40, 160, 255))
+                arr = np.asarray(canvas).copy()
+                tf = time.perf_counter()
+                timers["overlay"] += tb - ta
+                timers["world"] += tc - tb
+                timers["trace"] += te - td
+                timers["compose"] += (td - tc) + (tf - te)
+                if failure:
+                    raise failure[0]
+                jobs.put(arr)
+                prog.update()
+        finally:
+            jobs.put(None)
+            th.join()
+            prog.close()
+        if failure:
+            raise failure[0]
+    wall = time.perf_counter() - t_start
+    return RenderStats(frames=F, size=lay.size, fps=fps, wall_s=wall, draw_s=timers, encode_s=enc["s"], decode_wait_s=wait)

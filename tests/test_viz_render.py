@@ -1,0 +1,136 @@
+"""htd-refine render: the MP4 decodes, has T frames at the input's fps, the overlay is registered
+to the image (drawn joints at their projected pixels, within 2 px), and bad inputs fail cleanly."""
+import numpy as np
+import pytest
+
+pytest.importorskip("av")
+
+from htd_refine.cli import main
+from htd_refine.io.npz import InputError, save_sequence_npz
+from htd_refine.io.video import VideoWriter, open_video
+from htd_refine.sequence import MotionSequence
+from htd_refine.viz.scene import COLOURS, motion_from_sequence
+
+W, H, FPS, T = 320, 240, 25.0, 6
+
+
+def _seq(T=T, dx=0.0, walk=0.0, kp=False):
+    """A person standing 3 m in front of a static camera (world y up; camera looks along world -z)."""
+    R = np.tile(np.diag([1.0, -1.0, -1.0]), (T, 1, 1))
+    t = np.zeros((T, 3))
+    K = np.array([[260.0, 0, W / 2], [0, 260.0, H / 2], [0, 0, 1]])
+    transl = np.zeros((T, 3))
+    transl[:, 0] = dx + walk * np.arange(T) / FPS
+    transl[:, 1] = 0.1
+    transl[:, 2] = -3.0
+    go = np.zeros((T, 3))
+    go[:, 1] = np.pi  # face the camera
+    pose = np.zeros((T, 69))
+    pose[:, 3 * 15 + 2] = 0.4  # raise the left shoulder a little so the arms stand off the body
+    kw = {}
+    if kp:
+        kw = dict(kp2d=np.tile(np.array([[W / 2, H / 2]]), (T, 17, 1)), kp2d_conf=np.ones((T, 17)))
+    return MotionSequence(global_orient=go, body_pose=pose, transl=transl, R_w2c=R, t_w2c=t, K=np.tile(K, (T, 1, 1)),
+                          fps=FPS, family="smpl", image_size=(W, H), **kw)
+
+
+def _is(pixels, kind):
+    """Pixels (N,3) whose colour is the motion's (H.264 keeps hue, not exact values, on thin lines)."""
+    c = np.array(COLOURS[kind], float)
+    p = pixels.astype(float)
+    cos = (p @ c) / (np.linalg.norm(p, axis=1) * np.linalg.norm(c) + 1e-9)
+    return (cos > 0.97) & (np.linalg.norm(p, axis=1) > 0.6 * np.linalg.norm(c))
+
+
+def _video(path, n=T, size=(W, H), fps=FPS):
+    with VideoWriter(path, fps=fps, size=size) as w:
+        for i in range(n):
+            w.write(np.full((size[1], size[0], 3), 30 + 10 * i, np.uint8))
+    return path
+
+
+def test_mp4_frames_fps_and_registration(tmp_path):
+    seq = _seq()
+    save_sequence_npz(tmp_path / "refined.npz", seq)
+    out = tmp_path / "r.mp4"
+    assert main(["render", str(tmp_path / "refined.npz"), "-o", str(out), "--no-trace", "--quiet"]) == 0
+    v = open_video(out)
+    assert v.num_frames == T and v.fps == pytest.approx(FPS)
+    assert v.size[1] >= H and v.size[0] > W  # overlay + world view side by side
+    frames = v.read_all()
+    m = motion_from_sequence(seq, "refined")
+    uv, z = m.project(m.joints)
+    hits = misses = 0
+    for f in (0, T - 1):
+        img = frames[f].astype(float)
+        for j in range(24):
+            x, y = np.round(uv[f, j]).astype(int)
+            assert 2 <= x < W - 2 and 2 <= y < H - 2
+            win = img[y - 2:y + 3, x - 2:x + 3].reshape(-1, 3)  # within 2 px
+            hits += _is(win, "refined").any()
+        # away from the body (left of it, below the legend): background, not the motion's colour
+        far = img[H - 20, 20]
+        misses += _is(far[None], "refined").any()
+    assert hits == 48 and misses == 0
+
+
+def test_video_under_overlay_and_init_colour(tmp_path):
+    save_sequence_npz(tmp_path / "refined.npz", _seq(kp=True))
+    save_sequence_npz(tmp_path / "init.npz", _seq(dx=0.6))
+    vid = _video(tmp_path / "in.mp4")
+    out = tmp_path / "r.mp4"
+    assert main(["render", str(tmp_path / "refined.npz"), "--init", str(tmp_path / "init.npz"), "--video", str(vid),
+                 "-o", str(out), "--quiet", "--joint", "right_wrist"]) == 0
+    frames = open_video(out).read_all()
+    assert len(frames) == T
+    m = motion_from_sequence(_seq(dx=0.6), "init")
+    uv, _ = m.project(m.joints)
+    x, y = np.round(uv[0, 0]).astype(int)  # init pelvis drawn in the init colour
+    win = frames[0, y - 2:y + 3, x - 2:x + 3].reshape(-1, 3).astype(float)
+    assert _is(win, "init").any() and not _is(win, "refined").any()
+    # the video shows through: a corner pixel follows the input's grey level
+    assert abs(int(frames[0, H - 5, 5, 1]) - 30) < 12 and abs(int(frames[5, H - 5, 5, 1]) - 80) < 12
+
+
+def test_walking_world_view_changes(tmp_path):
+    save_sequence_npz(tmp_path / "refined.npz", _seq(T=10, walk=1.2))
+    out = tmp_path / "w.mp4"
+    assert main(["render", str(tmp_path / "refined.npz"), "-o", str(out), "--quiet"]) == 0
+    fr = open_video(out).read_all()
+    world = fr[:, :H, W:]
+    assert np.abs(world[0].astype(int) - world[-1].astype(int)).mean() > 0.5
+
+
+@pytest.mark.parametrize("n,size,what", [(T + 3, (W, H), "frames"), (T, (W + 16, H), "px")])
+def test_video_disagreeing_with_motion(tmp_path, capsys, n, size, what):
+    save_sequence_npz(tmp_path / "refined.npz", _seq())
+    vid = _video(tmp_path / "bad.mp4", n=n, size=size)
+    out = tmp_path / "r.mp4"
+    assert main(["render", str(tmp_path / "refined.npz"), "--video", str(vid), "-o", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "bad.mp4" in err and what in err and "Traceback" not in err
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["bad.mp4", "refined.npz"]
+
+
+def test_unreadable_video_and_unwritable_output(tmp_path, capsys):
+    save_sequence_npz(tmp_path / "refined.npz", _seq())
+    junk = tmp_path / "junk.mp4"
+    junk.write_bytes(b"\x00" * 1000)
+    assert main(["render", str(tmp_path / "refined.npz"), "--video", str(junk), "-o", str(tmp_path / "r.mp4"), "--quiet"]) == 2
+    assert "junk.mp4" in capsys.readouterr().err
+    (tmp_path / "afile").write_text("x")
+    bad_out = tmp_path / "afile" / "r.mp4"
+    assert main(["render", str(tmp_path / "refined.npz"), "-o", str(bad_out), "--quiet"]) == 2
+    assert "afile/r.mp4" in capsys.readouterr().err
+    assert main(["render", str(tmp_path / "refined.npz"), "-o", str(tmp_path / "refined.npz"), "--quiet"]) == 2
+    assert "overwrite an input" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "junk.mp4", "refined.npz"]
+
+
+def test_bad_joint_name(tmp_path):
+    save_sequence_npz(tmp_path / "refined.npz", _seq())
+    with pytest.raises(ValueError, match="unknown joint"):
+        from htd_refine.viz.render import RenderOptions, render_video
+
+        render_video(tmp_path / "x.mp4", [motion_from_sequence(_seq(), "refined")], options=RenderOptions(joint="elbow"))
+    assert not (tmp_path / "x.mp4").exists()
