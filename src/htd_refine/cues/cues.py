@@ -114,26 +114,37 @@ class Cues:
 
 def load_cues_npz(path: Union[str, Path]) -> Cues:
     """Read and validate a cues npz (fields as in :class:`Cues`, all optional)."""
+    # Loader validation (htd_refine.io.validate, the checks every input goes through): numbers only
+    # (no text/bytes/objects), finite where defined, pixels and speeds in plausible ranges, fps in (0, 1000].
+    from ..io.npz import npz_get
+    from ..io.validate import MAX_PIXELS, MAX_TRANSL_M, as_array, check_fps, check_max_abs, check_min_frames
+
     path = Path(path)
     with open_npz(path) as data:
         arrays = {}
         for name in ARRAY_FIELDS:
             if name in data:
-                arr = np.asarray(data[name])
-                if arr.dtype.kind not in "fiu":
-                    raise InputError(f"{path}: field {name!r} is not numeric (dtype {arr.dtype})")
-                arrays[name] = arr.astype(np.float32)
+                raw = npz_get(data, path, name)
+                if raw.dtype.kind not in "biuf":
+                    raise InputError(f"{path}: field {name!r} is not numeric (dtype {raw.dtype})")
+                # vel/acc may be NaN at their undefined first/last frames: Cues.validate checks the rest
+                arr = raw.astype(np.float32) if name in ("vel", "acc", "vel_conf", "acc_conf") else \
+                    as_array(raw, path, name, dtype=np.float32)
+                if arr.ndim == 0:
+                    raise InputError(f"{path}: field {name!r} is a scalar, expected per-frame values")
+                limit, unit = (MAX_PIXELS, "px") if name == "kp2d" else (MAX_TRANSL_M, "m/s or m/s^2")
+                if not name.endswith("conf"):
+                    check_max_abs(np.nan_to_num(arr), path, name, limit, unit)
+                arrays[name] = arr
         if not any(k in arrays for k in ("kp2d", "vel", "acc")):
             raise InputError(f"{path}: no cue fields; expected at least one of 'kp2d', 'vel', 'acc'")
         fps = None
         if "fps" in data:
-            f = np.asarray(data["fps"])
-            if f.size != 1:
-                raise InputError(f"{path}: field 'fps' must be a scalar, got shape {f.shape}")
-            fps = f.item()
-        lengths = {k: v.shape[0] for k, v in arrays.items() if v.ndim >= 1}
+            fps = check_fps(as_array(npz_get(data, path, "fps"), path, "fps"), path)
+        lengths = {k: int(v.shape[0]) for k, v in arrays.items() if v.ndim >= 1}
         if len(set(lengths.values())) > 1:
             raise InputError(f"{path}: fields disagree on the number of frames: {lengths}")
+        check_min_frames(next(iter(lengths.values())), path, next(iter(lengths)))
     return Cues(**arrays, fps=fps, meta={"source": str(path)})
 
 

@@ -38,18 +38,37 @@ REQUIRED = ("global_orient", "body_pose", "transl")
 from ..core.errors import InputError, OutputError  # noqa: F401  (defined in the lowest layer; re-exported here)
 
 
+def npz_get(data, path, name):
+    """``data[name]`` of an open npz as an array; an unreadable member (object array, truncated) is an :class:`InputError`."""
+    try:
+        return np.asarray(data[name])
+    except Exception as e:  # object arrays need pickles (refused), a corrupt member, ...
+        why = "it holds Python objects (pickles are refused)" if "allow_pickle" in str(e) else \
+            f"{e.__class__.__name__}: {str(e).splitlines()[0][:80] if str(e) else ''}"
+        raise InputError(f"{path}: field {name!r} cannot be read ({why})") from None
+
+
 def _field(data, path, name, ndim=None, last=None):
+    from .validate import as_array
+
     if name not in data:
         raise InputError(f"{path}: missing field {name!r}")
-    arr = np.asarray(data[name])
+    arr = as_array(npz_get(data, path, name), path, name)
     if ndim is not None and arr.ndim != ndim:
-        raise InputError(f"{path}: field {name!r} must have {ndim} dimensions, got shape {arr.shape}")
+        raise InputError(f"{path}: field {name!r} must have {ndim} dimensions, got shape {tuple(arr.shape)}")
     if last is not None and arr.shape[-1] not in last:
-        raise InputError(f"{path}: field {name!r} must end in {last}, got shape {arr.shape}")
-    if arr.dtype.kind in "fc" and not np.isfinite(arr).all():
-        bad = np.argwhere(~np.isfinite(arr.reshape(arr.shape[0], -1)).all(-1)).ravel() if arr.ndim else []
-        raise InputError(f"{path}: field {name!r} has NaN/Inf (frames {list(bad[:10])})")
+        raise InputError(f"{path}: field {name!r} must end in {last}, got shape {tuple(arr.shape)}")
     return arr
+
+
+def _text(data, path, name, default):
+    if name not in data:
+        return default
+    v = npz_get(data, path, name)
+    if v.dtype.kind not in "US" or v.size != 1:
+        raise InputError(f"{path}: field {name!r} must be one string, got dtype {v.dtype} shape {tuple(v.shape)}")
+    v = v.reshape(-1)[0]
+    return v.decode("utf-8", "replace") if isinstance(v, bytes) else str(v)
 
 
 def default_camera(T: int, image_size=(1920, 1080)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -71,26 +90,35 @@ def open_npz(path: Union[str, Path]):
 
 
 def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
-    """Read and validate a generic npz input (errors name the file and field)."""
+    """Read and validate a generic npz input (errors name the file and field).
+
+    Goes through the same checks as every HMR reader (:func:`htd_refine.io.validate.check_sequence`)
+    and the same centimetre rule (:func:`htd_refine.io.validate.centimetre_scale`).
+    """
+    from .validate import (as_array, centimetre_scale, check_fps, check_image_size, check_min_frames, check_rotations,
+                           check_sequence)
+
     path = Path(path)
+    notes: list[str] = []
     with open_npz(path) as data:
         go = _field(data, path, "global_orient", 2, (3,))
         T = go.shape[0]
-        if T < 4:
-            raise InputError(f"{path}: field 'global_orient' has {T} frames; at least 4 are needed")
+        check_min_frames(T, path, "global_orient")
         bp = _field(data, path, "body_pose", 2, (63, 69))
         tr = _field(data, path, "transl", 2, (3,))
         for name, arr in (("body_pose", bp), ("transl", tr)):
             if arr.shape[0] != T:
                 raise InputError(f"{path}: field {name!r} has {arr.shape[0]} frames, 'global_orient' has {T}")
-        fps = float(data["fps"]) if "fps" in data else None
-        if fps is None:
+        if "fps" in data:
+            fps = check_fps(as_array(npz_get(data, path, "fps"), path, "fps"), path)
+        else:
             warnings.warn(f"{path}: no 'fps' field, assuming {DEFAULT_FPS}")
             fps = DEFAULT_FPS
-        image_size = tuple(int(v) for v in data["image_size"]) if "image_size" in data else None
+        image_size = check_image_size(as_array(npz_get(data, path, "image_size"), path, "image_size"), path) \
+            if "image_size" in data else None
         if "R_w2c" in data:
-            R = _field(data, path, "R_w2c", 3)
-            t = _field(data, path, "t_w2c", 2)
+            R = check_rotations(_field(data, path, "R_w2c", 3), path, "R_w2c")
+            t = _field(data, path, "t_w2c", 2, (3,))
             K = _field(data, path, "K")
             if R.shape[0] != T or t.shape[0] != T:
                 raise InputError(f"{path}: camera fields 'R_w2c'/'t_w2c' have {R.shape[0]}/{t.shape[0]} frames, expected {T}")
@@ -99,20 +127,28 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
             R, t, K = default_camera(T, image_size or (1920, 1080))
             if "K" in data:
                 K = _field(data, path, "K")
+        if K.shape not in ((3, 3), (T, 3, 3)):
+            raise InputError(f"{path}: field 'K' has shape {tuple(K.shape)}, expected (3,3) or ({T},3,3)")
         kp2d = _field(data, path, "kp2d", 3) if "kp2d" in data else None
         conf = _field(data, path, "kp2d_conf", 2) if "kp2d_conf" in data else None
-        family = str(data["family"]) if "family" in data else "smpl"
-        betas = _field(data, path, "betas").reshape(-1) if "betas" in data else None
-        if betas is not None and np.asarray(data["betas"]).ndim == 2:
-            betas = np.asarray(data["betas"]).mean(0)
-        try:
-            return MotionSequence(
-                global_orient=go, body_pose=bp, transl=tr, R_w2c=R, t_w2c=t, K=K, fps=fps, family=family,
-                betas=betas, image_size=image_size, kp2d=kp2d, kp2d_conf=conf,
-                meta={"source": str(path), "format": "npz"},
-            )
-        except ValueError as e:
-            raise InputError(str(e)) from None
+        family = _text(data, path, "family", "smpl")
+        betas = None
+        if "betas" in data:
+            b = _field(data, path, "betas")
+            betas = b.mean(0) if b.ndim == 2 else b.reshape(-1)
+    # the one centimetre rule: world translations and the camera-frame root
+    cam_tr = np.einsum("tij,tj->ti", np.asarray(R, np.float64), tr) + np.asarray(t, np.float64)
+    s = centimetre_scale(path, notes, tr, cam_tr, fps)
+    tr, t = tr * s, np.asarray(t) * s
+    try:
+        seq = MotionSequence(
+            global_orient=go, body_pose=bp, transl=tr, R_w2c=R, t_w2c=t, K=K, fps=fps, family=family,
+            betas=betas, image_size=image_size, kp2d=kp2d, kp2d_conf=conf,
+            meta={"source": str(path), "format": "npz", "notes": notes},
+        )
+    except ValueError as e:
+        raise InputError(f"{path}: {e}" if str(path) not in str(e) else str(e)) from None
+    return check_sequence(seq, path)
 
 
 def sequence_arrays(seq: MotionSequence) -> dict:

@@ -90,6 +90,11 @@ def read_input(path, format: str = "auto", track=None, *, body=None, fps: Option
     image_size: (width, height) px; for Human3R the original video size (``--orig-size``).
     long_gaps: frame gaps > 5 frames: "longest" keeps the longest gap-free segment, "refuse" errors.
     """
+    from ..validate import check_fps, check_image_size
+
+    if fps is not None:
+        fps = check_fps(fps, f"{path}: option --fps", "fps")
+    image_size = check_image_size(image_size, f"{path}: option --orig-size", "image_size")
     fmt = detect_format(path) if format in (None, "auto") else format.lower()
     kw = {} if fps is None else {"fps": float(fps)}
     if fmt == "gvhmr":

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..npz import InputError
 from ...optim.camera import FROM_ROOTS
-from ..validate import (as_array, centimetre_scale, check_lengths, default_body, extrinsics_from_roots, image_size_near, load_torch,
+from ..validate import (as_array, centimetre_scale, check_intrinsics, check_lengths, check_min_frames, default_body, extrinsics_from_roots, image_size_near, load_torch,
                         make_sequence, rest_pelvis, static_camera, warn_note)
 
 FPS = 30.0
@@ -60,6 +60,7 @@ def _params(path, data, key: str, T: Optional[int] = None) -> dict:
         b = as_array(d["betas"], path, f"{key}.betas")
         out["betas"] = b if b.ndim == 2 else np.broadcast_to(b.reshape(1, -1), (out["transl"].shape[0], b.size))
     n = check_lengths(path, **{f"{key}.{k}": v for k, v in out.items()})
+    check_min_frames(n, path, f"{key}.transl")
     if T is not None and n != T:
         raise InputError(f"{path}: {key!r} has {n} frames, 'smpl_params_global' has {T}")
     return out
@@ -97,7 +98,8 @@ def read_gvhmr(path, *, body=None, fps: float = FPS, image_size=None) -> "Motion
         if K.shape == (3, 3):
             K = np.broadcast_to(K, (T, 3, 3))
         if K.shape != (T, 3, 3):
-            raise InputError(f"{path}: field 'K_fullimg' has shape {K.shape}, expected ({T},3,3)")
+            raise InputError(f"{path}: field 'K_fullimg' has shape {tuple(K.shape)}, expected ({T},3,3)")
+        check_intrinsics(K, path, "K_fullimg")
     if image_size is None:
         found = image_size_near(folder)
         if found:

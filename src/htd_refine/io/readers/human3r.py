@@ -39,7 +39,7 @@ import numpy as np
 
 from ...optim.camera import GIVEN
 from ..npz import InputError
-from ..validate import (as_array, centimetre_scale, default_body, fill_gaps, image_size_near, incam_to_world, invert_rigid,
+from ..validate import (as_array, centimetre_scale, check_intrinsics, check_min_frames, check_rotations, default_body, fill_gaps, image_size_near, incam_to_world, invert_rigid,
                         make_sequence, rest_pelvis, rotvec, rotmat, select_track, warn_note)
 
 FPS = 30.0
@@ -79,10 +79,11 @@ def _load_frame(f: Path) -> dict:
     if tr.shape[0] != n:
         raise InputError(f"{f}: field 'transl' has {tr.shape[0]} people, 'rotvec' has {n}")
     out = {"rotvec": rv, "transl": tr, "cam2world": as_array(d["cam2world"], f, "cam2world", (4, 4))}
+    check_rotations(out["cam2world"][:3, :3], f, "cam2world")
     if "shape" in d:
         out["shape"] = as_array(d["shape"], f, "shape").reshape(n, -1) if n else np.zeros((0, 10))
     if "intrinsics" in d:
-        out["intrinsics"] = as_array(d["intrinsics"], f, "intrinsics", (3, 3))
+        out["intrinsics"] = check_intrinsics(as_array(d["intrinsics"], f, "intrinsics", (3, 3)), f, "intrinsics")
     return out
 
 
@@ -116,6 +117,7 @@ def read_human3r(path, *, track=None, body=None, fps: float = FPS, orig_size=Non
         raise InputError(f"{folder}: empty: no person in any of {len(files)} frame files")
     k = select_track(folder, lengths, None if track is None else int(track))
     fr = np.array([i for i in frames_all if n_people[i] > k], np.int64)
+    check_min_frames(fr.size, folder, f"track {k} (frames with person {k})")
     rv = np.stack([data[i]["rotvec"][k, :22] for i in fr])  # (N,22,3)
     head_c = np.stack([data[i]["transl"][k] for i in fr])
     c2w = np.stack([data[i]["cam2world"] for i in fr])

@@ -34,7 +34,7 @@ import numpy as np
 from ...optim.camera import GIVEN, STATIC
 from ..npz import InputError
 from ..safe_pickle import UnsafePickleError, load_npy_pickled
-from ..validate import (as_array, centimetre_scale, check_lengths, default_body, fill_gaps, incam_to_world, invert_rigid, make_sequence,
+from ..validate import (as_array, centimetre_scale, check_intrinsics, check_lengths, check_min_frames, check_rotations, default_body, fill_gaps, incam_to_world, invert_rigid, make_sequence,
                         rest_pelvis, rotvec, select_track, static_camera, warn_note)
 
 FPS = 30.0
@@ -100,6 +100,8 @@ def read_tram(path, *, track=None, body=None, fps: float = FPS, image_size=None,
         else as_array(None, hfile, "pred_trans")
     frames = as_array(hp.get("frame"), hfile, "frame", (None,), dtype=np.float64).astype(np.int64)
     check_lengths(hfile, pred_rotmat=rotmat_c, pred_shape=shape, pred_trans=trans, frame=frames)
+    check_min_frames(frames.size, hfile, "frame")
+    check_rotations(rotmat_c, hfile, "pred_rotmat")
     s = centimetre_scale(hfile, notes, None, trans, fps)
     trans = trans * s
     pose_c = rotvec(rotmat_c)  # (N,24,3), joint 0 = camera-frame global orientation
@@ -118,6 +120,7 @@ def read_tram(path, *, track=None, body=None, fps: float = FPS, image_size=None,
             world = "first camera (TRAM pred_cam_R/T), not gravity-aligned"
             notes.append("TRAM world is the first camera (no world_cam_R/T in camera.npy), not gravity-aligned")
         check_lengths(cam_path, cam_R=Rc2w, cam_T=tc2w)
+        check_rotations(Rc2w, cam_path, "world_cam_R" if cam.get("world_cam_R") is not None else "pred_cam_R")
         tc2w = tc2w * s  # same units as the people
         if frames.max() >= Rc2w.shape[0] or frames.min() < 0:
             raise InputError(f"{hfile}: field 'frame' indexes frame {int(frames.max())}, "
@@ -139,14 +142,14 @@ def read_tram(path, *, track=None, body=None, fps: float = FPS, image_size=None,
         go_w, tr_w = pose_c[:, 0], trans
     # Intrinsics.
     if cam is not None and cam.get("img_focal") is not None:
-        f = float(np.asarray(cam["img_focal"]).reshape(-1)[0])
+        f = float(as_array(cam["img_focal"], cam_path, "img_focal").reshape(-1)[0])
         if cam.get("img_center") is not None:
-            cx, cy = (float(v) for v in np.asarray(cam["img_center"], np.float64).reshape(-1)[:2])
+            cx, cy = (float(v) for v in as_array(cam["img_center"], cam_path, "img_center", (2,)))
         else:
             cx, cy = (image_size[0] / 2, image_size[1] / 2) if image_size else (None, None)
             if cx is None:
                 raise InputError(f"{cam_path}: missing field 'img_center' (pass image_size)")
-        K = np.array([[f, 0, cx], [0, f, cy], [0, 0, 1]], np.float64)
+        K = check_intrinsics(np.array([[f, 0, cx], [0, f, cy], [0, 0, 1]], np.float64), cam_path, "img_focal")
         if image_size is None:
             image_size = (int(round(2 * cx)), int(round(2 * cy)))
             notes.append(f"image size {image_size[0]}x{image_size[1]} estimated as twice 'img_center'")

@@ -27,7 +27,7 @@ import numpy as np
 from ..npz import InputError, default_camera
 from ..safe_pickle import UnsafePickleError, safe_joblib_load
 from ...optim.camera import FROM_ROOTS
-from ..validate import (as_array, centimetre_scale, check_lengths, default_body, extrinsics_from_roots, fill_gaps, image_size_near,
+from ..validate import (as_array, centimetre_scale, check_lengths, check_min_frames, default_body, extrinsics_from_roots, fill_gaps, image_size_near,
                         load_torch, make_sequence, rest_pelvis, select_track, warn_note)
 
 FPS = 30.0
@@ -79,6 +79,7 @@ def read_wham(path, *, track=None, body=None, fps: float = FPS, image_size=None,
     check_lengths(path, **{f"[{k}].pose": pose_c, f"[{k}].trans": trans_c, f"[{k}].pose_world": pose_w,
                            f"[{k}].trans_world": trans_w, f"[{k}].frame_ids": frames,
                            **({f"[{k}].betas": betas} if betas is not None and betas.shape[0] > 1 else {})})
+    check_min_frames(pose_w.shape[0], path, f"[{k}].pose_world")
 
     s = centimetre_scale(path, notes, trans_w, trans_c, fps)
     trans_c, trans_w = trans_c * s, trans_w * s
