@@ -95,8 +95,12 @@ def main(argv=None) -> int:
         full = fit_coco_map(cat["L"], cat["vit"], cat["valid"].astype(float))
         off = offset_only(cat)
         out = {}
-        for label, m in (("same-name", ident), ("offset only", off), ("calibrated map", full)):
-            pred, _ = m.apply(test["L"], test["det"])
+        from htd_refine.detect.keypoints import smooth_landmarks
+
+        Ls = smooth_landmarks(test["L"][None], test["det"][None], 30.0)[0]
+        for label, m, L in (("same-name", ident, test["L"]), ("offset only", off, test["L"]), ("calibrated map", full, test["L"]),
+                            ("map + 1-frame smoothing", full, Ls)):
+            pred, _ = m.apply(L, test["det"])
             out[label] = pck_table(pred, test["vit"], test["valid"]).tolist()
             out[label + " @10px-at-400px"] = scaled_pck(pred, test["vit"], test["valid"], test["height"])
         report["videos"][test["name"]] = {"fitted_on": [d["name"] for d in train], "frames": test["frames"],

@@ -16,8 +16,9 @@ Keypoints file (``htd-refine keypoints``; one file for all people, person axis f
 field            shape           meaning
 ===============  ==============  ===================================================
 kp2d             (P,T,17,2)      COCO-17 px (full image), 0 where not detected
+                                 (landmarks smoothed over ``LANDMARK_SMOOTH_S``, then mapped)
 kp2d_conf        (P,T,17)        confidence in [0,1], 0 where not detected
-landmarks        (P,T,33,4)      BlazePose x px, y px, visibility, presence
+landmarks        (P,T,33,4)      raw BlazePose x px, y px, visibility, presence
 detected         (P,T) bool      BlazePose found the person in its crop
 boxes            (P,T,3)         crop boxes cx, cy, side px (NaN: none)
 person_ids       (P,)            track ids (the input's ``--track`` ids)
@@ -41,6 +42,27 @@ from .extract import PersonBoxes, VideoLandmarks, extract_landmarks
 
 PROJECTED_ENLARGE = 1.45
 BOX_SMOOTH_S = 0.1
+#: Temporal Gaussian σ (seconds) on the landmarks before the map: 1 frame at 30 fps.
+#: BlazePose on moving crops (static-image mode) is about twice as jerky as ViTPose-H
+#: (mean 2D acceleration 2.4/3.0 against 1.2/1.4 px/frame² on the two GVHMR demos); MediaPipe's
+#: own video mode smooths its landmarks too. σ = 1 frame brings it to 0.7/0.8 px/frame² with
+#: PCK@10 against ViTPose unchanged or better (88.8 → 89.0 %, 88.9 → 89.7 %, map fitted on both).
+LANDMARK_SMOOTH_S = 1.0 / 30.0
+
+
+def smooth_landmarks(landmarks: np.ndarray, detected: np.ndarray, fps: float, sigma_s: float = LANDMARK_SMOOTH_S) -> np.ndarray:
+    """Landmarks (P,T,33,4) with x, y low-passed over time within each run of detected frames (gaps stay gaps)."""
+    out = np.array(landmarks, np.float32, copy=True)
+    sig = float(sigma_s) * float(fps)
+    if sig <= 0:
+        return out
+    for p in range(out.shape[0]):
+        det = np.asarray(detected[p], bool)
+        edges = np.flatnonzero(np.diff(np.concatenate(([0], det.astype(np.int8), [0]))))
+        for a, b in zip(edges[::2], edges[1::2]):
+            if b - a >= 3:
+                out[p, a:b, :, :2] = gaussian_filter1d(out[p, a:b, :, :2].astype(np.float64), sig, axis=0, mode="nearest")
+    return out
 
 
 def project_coco17(seq, body=None) -> np.ndarray:
@@ -172,7 +194,7 @@ def keypoints_for_sequences(seqs: Sequence, video, body=None, progress: bool = T
         sources.append(why)
     res = extract_landmarks(video, people, start=start, stop=stop, progress=progress, cache=cache, log=log,
                             detector_factory=detector_factory)
-    kp, conf = coco_map.apply(res.landmarks, res.detected)
+    kp, conf = coco_map.apply(smooth_landmarks(res.landmarks, res.detected, res.fps), res.detected)
     out = []
     for i, fr in enumerate(frame_lists):
         rows = fr - start
@@ -190,5 +212,5 @@ def save_keypoints_npz(path, res: VideoLandmarks, coco_map: Optional[CocoMap] = 
     from ..io.atomic import save_npz
 
     coco_map = coco_map or load_coco_map()
-    kp, conf = coco_map.apply(res.landmarks, res.detected)
+    kp, conf = coco_map.apply(smooth_landmarks(res.landmarks, res.detected, res.fps), res.detected)
     return save_npz(path, kp2d=kp, kp2d_conf=conf, map=np.str_(coco_map.version), **res.arrays())
