@@ -1,0 +1,179 @@
+"""``htd-refine refine INPUT -o OUT.npz``: the main job."""
+from __future__ import annotations
+
+import sys
+
+FORMATS = ("auto", "gvhmr", "tram", "wham", "human3r", "npz")
+
+
+def add_body_arguments(p) -> None:
+    p.add_argument("--body", default="skeleton", choices=("skeleton", "smpl", "smplh", "smplx"),
+                   help="body model: the open skeleton (default) or an SMPL-family model file given with --body-model")
+    p.add_argument("--body-model", metavar="PATH", help="SMPL/SMPL-H/SMPL-X model file (.npz or .pkl)")
+    p.add_argument("--coco-regressor", metavar="PATH", help="(17,V) COCO-17 joint regressor for SMPL bodies")
+
+
+def add_runtime_arguments(p) -> None:
+    p.add_argument("--device", default="cpu", help="torch device (cpu, cuda, cuda:1, ...)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="CPU threads for torch (default 1: on our 2-core machine two threads were 15%% faster "
+                        "when idle, 35.7 vs 41.3 s for 1,000 frames, but up to 10x slower when other jobs ran)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def apply_runtime(args) -> None:
+    import torch
+
+    if args.threads and args.threads > 0:
+        torch.set_num_threads(args.threads)
+
+
+def add_input_arguments(p) -> None:
+    p.add_argument("input", help="HMR output (GVHMR hmr4d_results.pt, TRAM folder, WHAM pkl, Human3R folder) or npz")
+    p.add_argument("--format", default="auto", choices=FORMATS, help="input format (default: detect)")
+    p.add_argument("--track", type=int, default=None, help="person/track id (default: the longest track)")
+    p.add_argument("--fps", type=float, default=None, help="override the input's frame rate")
+    p.add_argument("--orig-size", type=int, nargs=2, metavar=("W", "H"), default=None,
+                   help="original video size in pixels (Human3R writes intrinsics at its resized input)")
+    p.add_argument("--long-gaps", default="longest", choices=("longest", "refuse"),
+                   help="frame gaps > 5 frames: keep the longest gap-free segment (default) or refuse")
+
+
+def add_arguments(p) -> None:
+    add_input_arguments(p)
+    p.add_argument("-o", "--out", required=True, help="output npz (refined parameters + world joints)")
+    p.add_argument("--cues", default="auto",
+                   help="auto (PVA-Net on the input's 2D keypoints, else the keypoints alone), pva, none, or a cues npz")
+    p.add_argument("--pva-model", metavar="PATH", help="PVA-Net checkpoint (default: the shipped model)")
+    p.add_argument("--iters", type=int, default=1500, help="Adam iterations (paper: 1500)")
+    p.add_argument("--no-postproc", action="store_true", help="skip the contact post-processing and IK")
+    p.add_argument("--wo-vel", action="store_true", help="ablation: drop the velocity term E_V")
+    p.add_argument("--wo-acc", action="store_true", help="ablation: drop the acceleration term E_A")
+    p.add_argument("--wo-vel-acc", action="store_true", help="ablation: drop E_V and E_A (2D keypoints only)")
+    p.add_argument("--no-scale-calibration", action="store_true", help="skip the camera scale calibration")
+    p.add_argument("--camera-smoothing", type=_camera_smoothing, default="auto", metavar="auto|SIGMA",
+                   help="low-pass the input camera over time: auto (default) smooths only a camera recovered from the "
+                        "HMR's roots (GVHMR, WHAM; sigma 3 frames) and leaves a given one (TRAM, Human3R, npz, --camera) "
+                        "untouched; a number forces that Gaussian sigma in frames, 0 = off")
+    p.add_argument("--camera", metavar="FILE", default=None,
+                   help="take the camera trajectory from another method (a TRAM camera.npy, or an npz with R_w2c/t_w2c[/K]) "
+                        "and re-express the world motion in its world through the input's in-camera motion "
+                        "(as the paper evaluates GVHMR with TRAM's camera); scale calibration then reconciles the layouts")
+    p.add_argument("--report", metavar="JSON", help="write energies, history, timings")
+    from .keypoints import add_video_arguments
+
+    add_video_arguments(p)
+    add_runtime_arguments(p)
+    add_body_arguments(p)
+
+
+def _camera_smoothing(value):
+    import argparse
+
+    from ..optim.camera import parse_camera_smoothing
+
+    try:
+        return parse_camera_smoothing(value)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def read_any(args):
+    """Read the input named by the parsed ``args`` (see :func:`add_input_arguments`) into a MotionSequence."""
+    from ..io.readers import read_input
+
+    return read_input(args.input, format=args.format, track=args.track, fps=args.fps,
+                      image_size=tuple(args.orig_size) if args.orig_size else None, long_gaps=args.long_gaps)
+
+
+def make_body_from_args(args, family: str):
+    from ..body import make_body
+
+    kw = {}
+    if args.body != "skeleton" and args.coco_regressor:
+        kw["coco_regressor"] = args.coco_regressor
+    body = make_body(args.body, family=family if args.body == "skeleton" else args.body, model_path=args.body_model, **kw)
+    return body.to(args.device)
+
+
+def resolve_cues(spec: str, seq, args, body=None):
+    """Cues for a sequence from ``--cues``: auto | pva | none | path of a cues npz."""
+    from ..cues.cues import Cues, cues_from_sequence, load_cues_npz
+
+    if spec == "none":
+        return Cues(fps=seq.fps), "none"
+    if spec in ("auto", "pva"):
+        if seq.kp2d is not None:
+            try:
+                from ..cues.predict import predict_cues
+
+                return predict_cues(seq, model_path=getattr(args, "pva_model", None), device=args.device,
+                                    body=body), "pva"
+            except (ImportError, FileNotFoundError) as e:
+                if spec == "pva":
+                    raise
+                print(f"note: PVA-Net unavailable ({e}); using the input's 2D keypoints without vel/acc", file=sys.stderr)
+            return cues_from_sequence(seq), "kp2d"
+        if spec == "pva":
+            from ..io.npz import InputError
+
+            raise InputError(f"{seq.meta.get('source', 'input')}: --cues pva needs 2D keypoints in the input (field 'kp2d')")
+        print("note: the input has no 2D keypoints and no cues were given; refining with smoothness terms only "
+              "(pass --video VIDEO to detect keypoints in the input's video)", file=sys.stderr)
+        return Cues(fps=seq.fps), "none"
+    return load_cues_npz(spec), "file"
+
+
+def run(args, summary: "dict | None" = None) -> int:
+    """Refine ``args.input`` into ``args.out``; ``summary`` (if given) receives the report (``htd-refine batch`` reuses this)."""
+    import numpy as np
+    import torch
+
+    from ..body import pose_sequence
+    from ..io.atomic import save_json
+    from ..io.npz import save_sequence_npz
+    from ..optim import RefineConfig, refine
+
+    apply_runtime(args)
+    seq = read_any(args)
+    body = make_body_from_args(args, seq.family)
+    if getattr(args, "camera", None):
+        from ..io.camera_file import load_camera_file, rebase_on_camera
+        from ..io.validate import rest_pelvis
+
+        seq = rebase_on_camera(seq, load_camera_file(args.camera), rest_pelvis(body, seq.betas))
+    from .keypoints import describe, video_keypoints
+
+    seq, kp_info = video_keypoints(seq, args, body)
+    cues, cue_kind = resolve_cues(args.cues, seq, args, body)
+    cfg = RefineConfig(
+        iters=args.iters,
+        postproc=not args.no_postproc,
+        use_vel=not (args.wo_vel or args.wo_vel_acc),
+        use_acc=not (args.wo_acc or args.wo_vel_acc),
+        scale_calibration=not args.no_scale_calibration,
+        camera_smoothing=getattr(args, "camera_smoothing", "auto"),
+        device=torch.device(args.device),
+        progress=not args.quiet,
+    )
+    result = refine(seq, body, cues, cfg)
+    out = pose_sequence(body, result.sequence)
+    save_sequence_npz(args.out, result.sequence, joints_world=out.joints.cpu().numpy(),
+                      coco17_world=out.coco17.cpu().numpy(), feet_world=out.feet.cpu().numpy(),
+                      camera_source=np.str_(result.camera.get("camera_source", "")),
+                      camera_smoothing_sigma_frames=np.float64(result.camera.get("camera_smoothing_sigma_frames", 0.0)),
+                      **({"camera_file": np.str_(result.camera["camera_file"])} if result.camera.get("camera_file") else {}))
+    print(f"wrote {args.out} ({seq.num_frames} frames, cues: {cue_kind}, {result.wall_time_s:.1f} s)")
+    print(describe(kp_info))
+    cam = result.camera
+    print(f"camera: {cam.get('camera_source', '?')}" + (f" from {cam['camera_file']}" if cam.get("camera_file") else "")
+          + f"; smoothing {cam.get('camera_smoothing', '?')}: "
+          + (f"sigma {cam['camera_smoothing_sigma_frames']:g} frames" if cam.get("camera_smoothing_sigma_frames") else "untouched"))
+    if args.report:
+        rep = result.report()
+        rep.update(input=str(args.input), cues=cue_kind, body=args.body, keypoints=kp_info)
+        save_json(args.report, rep)
+        print(f"wrote {args.report}")
+    if summary is not None:
+        summary.update(report=result.report(), cues=cue_kind, frames=seq.num_frames, keypoints=kp_info)
+    return 0
