@@ -24,6 +24,9 @@ def add_runtime_arguments(p) -> None:
 def apply_runtime(args) -> None:
     import torch
 
+    from ..io.validate import check_device
+
+    check_device(args.device)  # a clean error for --device cudaX / cuda without CUDA, before any work
     if args.threads and args.threads > 0:
         torch.set_num_threads(args.threads)
 
@@ -60,6 +63,7 @@ def add_arguments(p) -> None:
                         "and re-express the world motion in its world through the input's in-camera motion "
                         "(as the paper evaluates GVHMR with TRAM's camera); scale calibration then reconciles the layouts")
     p.add_argument("--report", metavar="JSON", help="write energies, history, timings")
+    p.add_argument("--force", action="store_true", help="allow -o/--report to replace an input file of this command")
     from .keypoints import add_video_arguments
 
     add_video_arguments(p)
@@ -124,6 +128,28 @@ def resolve_cues(spec: str, seq, args, body=None):
     return load_cues_npz(spec), "file"
 
 
+def precheck_outputs(args) -> None:
+    """Refuse unusable ``-o``/``--report`` paths and a bad ``--device``/``--pva-model`` before any reading or refining.
+
+    ``-o`` and ``--report`` must be writable files, different from each other and (unless
+    ``--force``) from every input of the command (:func:`htd_refine.io.atomic.check_output_path`).
+    """
+    from ..io.atomic import check_output_path, input_files
+    from ..io.validate import check_device, check_pva_model
+
+    cues = getattr(args, "cues", None)
+    extra = [cues if cues not in (None, "auto", "pva", "none") else None] + \
+        [getattr(args, k, None) for k in ("camera", "pva_model", "video")]
+    inputs = input_files(args.input) + [p for p in extra if p and isinstance(p, str)]
+    force = getattr(args, "force", False)
+    check_output_path(args.out, flag="-o", inputs=inputs, force=force)
+    if getattr(args, "report", None):
+        check_output_path(args.report, flag="--report", inputs=inputs, outputs=[("-o", args.out)], force=force)
+    check_device(args.device)
+    if getattr(args, "pva_model", None):
+        check_pva_model(args.pva_model)
+
+
 def run(args, summary: "dict | None" = None) -> int:
     """Refine ``args.input`` into ``args.out``; ``summary`` (if given) receives the report (``htd-refine batch`` reuses this)."""
     import numpy as np
@@ -134,6 +160,7 @@ def run(args, summary: "dict | None" = None) -> int:
     from ..io.npz import save_sequence_npz
     from ..optim import RefineConfig, refine
 
+    precheck_outputs(args)
     apply_runtime(args)
     seq = read_any(args)
     body = make_body_from_args(args, seq.family)
@@ -158,6 +185,12 @@ def run(args, summary: "dict | None" = None) -> int:
     )
     result = refine(seq, body, cues, cfg)
     out = pose_sequence(body, result.sequence)
+    from ..io.validate import check_finite_output
+
+    rs = result.sequence  # nothing non-finite is ever written (exit 2 instead, naming -o and the field)
+    check_finite_output(args.out, "refined motion", global_orient=rs.global_orient, body_pose=rs.body_pose,
+                        transl=rs.transl, R_w2c=rs.R_w2c, t_w2c=rs.t_w2c, K=rs.K, betas=rs.betas,
+                        joints_world=out.joints, feet_world=out.feet)
     save_sequence_npz(args.out, result.sequence, joints_world=out.joints.cpu().numpy(),
                       coco17_world=out.coco17.cpu().numpy(), feet_world=out.feet.cpu().numpy(),
                       camera_source=np.str_(result.camera.get("camera_source", "")),
