@@ -1,6 +1,7 @@
 """``htd-refine refine INPUT -o OUT.npz``: the main job."""
 from __future__ import annotations
 
+import argparse
 import sys
 
 FORMATS = ("auto", "gvhmr", "tram", "wham", "human3r", "npz")
@@ -63,7 +64,10 @@ def add_arguments(p) -> None:
                         "and re-express the world motion in its world through the input's in-camera motion "
                         "(as the paper evaluates GVHMR with TRAM's camera); scale calibration then reconciles the layouts")
     p.add_argument("--report", metavar="JSON", help="write energies, history, timings")
-    p.add_argument("--force", action="store_true", help="allow -o/--report to replace an input file of this command")
+    try:  # ``batch`` reuses these options and has its own --force
+        p.add_argument("--force", action="store_true", help="allow -o/--report to replace an input file of this command")
+    except argparse.ArgumentError:
+        pass
     from .keypoints import add_video_arguments
 
     add_video_arguments(p)
