@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import traceback
 
 from . import __version__
 
@@ -57,6 +58,8 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
         description="HTD-Refine: make monocular human motion recovery look and measure like real motion.",
     )
     parser.add_argument("--version", action="version", version=f"htd-refine {__version__}")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the Python traceback of an error (otherwise: one line, exit code 2 for bad input)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     handlers = {}
     for name, module, help_ in COMMANDS:
@@ -68,21 +71,40 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
 
 
 def main(argv=None) -> int:
+    """Run one command; exit codes: 0 done, 2 bad input/option/output path (one line naming the file and the
+    field), 1 an unexpected internal error (one line; ``--debug`` shows the traceback), 130 interrupted."""
     parser, handlers = build_parser()
     args = parser.parse_args(argv)
     if not args.command:
         parser.print_help()
         return 0
-    from .io.npz import InputError
+    from .core.errors import InputError
 
+    debug = bool(getattr(args, "debug", False))
     try:
         return int(handlers[args.command].run(args) or 0)
-    except (InputError, FileNotFoundError) as e:  # bad input, missing weights or a wrong path
-        print(f"htd-refine {args.command}: error: {e}", file=sys.stderr)
+    except (InputError, FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError) as e:
+        # bad input, an unusable output path, missing weights or a wrong path
+        if debug:
+            traceback.print_exc()
+        print(f"htd-refine {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except Exception as e:  # a bug: say so in one line; --debug shows where
+        if debug:
+            traceback.print_exc()
+        print(f"htd-refine {args.command}: internal error ({e.__class__.__name__}: {_one_line(e)})"
+              + ("" if debug else "; rerun with --debug for the traceback"), file=sys.stderr)
+        return 1
+
+
+def _one_line(e: BaseException) -> str:
+    msg = str(e) if str(e) else e.__class__.__name__
+    if isinstance(e, OSError) and e.filename is not None and e.strerror:
+        msg = f"{e.filename}: {e.strerror}"
+    return " ".join(msg.split())[:500]
 
 
 if __name__ == "__main__":

@@ -9,16 +9,14 @@ them as JSON (keys :data:`htd_refine.metrics.METRIC_KEYS`, NaN as null).
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
 import sys
-import tempfile
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from htd_refine.io.atomic import check_output_path
+from htd_refine.io.validate import MAX_TRANSL_M, check_fps, check_max_abs, check_rotations, looks_like_centimetres
 from htd_refine.metrics import METRIC_KEYS, METRIC_UNITS, evaluate_motion
 
 DEFAULT_FPS = 30.0
@@ -36,7 +34,10 @@ COLUMN_TITLES = {
 FIELD_SHAPES = {"joints_world": (None, 3), "feet_world": (4, 3), "R_w2c": (3, 3), "t_w2c": (3,)}
 
 
-class EvalInputError(Exception):
+from htd_refine.core.errors import InputError
+
+
+class EvalInputError(InputError):
     """A user-facing input problem; the message names the file and field."""
 
 
@@ -49,6 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"frame rate; default: the 'fps' stored in the files, else {DEFAULT_FPS:g}",
     )
     parser.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the metrics to this JSON file")
+    parser.add_argument("--force", action="store_true", help="allow --json to replace one of the input files")
 
 
 def _load(path: Path, label: str) -> dict[str, np.ndarray]:
@@ -57,8 +59,11 @@ def _load(path: Path, label: str) -> dict[str, np.ndarray]:
             raw = {k: data[k] for k in data.files}
     except FileNotFoundError:
         raise EvalInputError(f"{label} file {path}: not found") from None
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise EvalInputError(f"{label} file {path}: cannot read as .npz ({exc})") from None
+    except IsADirectoryError:
+        raise EvalInputError(f"{label} file {path}: is a folder, expected an .npz file") from None
+    except Exception as exc:  # empty, truncated, not a zip, object arrays (pickles are refused)
+        why = str(exc).splitlines()[0][:120] if str(exc) else exc.__class__.__name__
+        raise EvalInputError(f"{label} file {path}: cannot read as .npz ({why})") from None
 
     if "joints_world" not in raw:
         raise EvalInputError(f"{label} file {path}: missing required field 'joints_world' (T, J, 3)")
@@ -81,6 +86,13 @@ def _load(path: Path, label: str) -> dict[str, np.ndarray]:
         arr = arr.astype(np.float64)
         if not np.all(np.isfinite(arr)):
             raise EvalInputError(f"{label} file {path}: field '{name}' contains NaN or Inf")
+        try:  # the checks every input goes through (htd_refine.io.validate)
+            if name == "R_w2c":
+                check_rotations(arr, f"{label} file {path}", name)
+            elif name in ("joints_world", "feet_world", "t_w2c"):
+                check_max_abs(arr, f"{label} file {path}", name, MAX_TRANSL_M, "m", per_row=True)
+        except InputError as e:
+            raise EvalInputError(str(e)) from None
         if T is None:
             T = arr.shape[0]
         elif arr.shape[0] != T:
@@ -93,17 +105,29 @@ def _load(path: Path, label: str) -> dict[str, np.ndarray]:
 
     if "fps" in raw:
         fps = np.asarray(raw["fps"])
-        if fps.size != 1 or not np.issubdtype(fps.dtype, np.number) or not float(fps.ravel()[0]) > 0:
-            raise EvalInputError(f"{label} file {path}: field 'fps' must be one positive number, got {fps!r}")
-        out["fps"] = np.float64(fps.ravel()[0])
+        if fps.size != 1 or not np.issubdtype(fps.dtype, np.number):
+            raise EvalInputError(f"{label} file {path}: field 'fps' must be one positive number "
+                                 f"(got dtype {fps.dtype}, shape {tuple(fps.shape)})")
+        try:
+            out["fps"] = np.float64(check_fps(fps, f"{label} file {path}", "fps"))
+        except InputError as e:
+            raise EvalInputError(str(e)) from None
+    # the one centimetre rule of the readers, on the root joint
+    if looks_like_centimetres(transl_world=out["joints_world"][:, 0], fps=float(out.get("fps", DEFAULT_FPS))):
+        print(f"note: {label} file {path}: 'joints_world' looks like centimetres (body far beyond any plausible "
+              "distance in metres); divided lengths by 100", file=sys.stderr)
+        for k in ("joints_world", "feet_world", "t_w2c"):
+            if k in out:
+                out[k] = out[k] * 0.01
     return out
 
 
 def _resolve_fps(cli_fps: float | None, pred: dict, gt: dict, args) -> float:
     if cli_fps is not None:
-        if not cli_fps > 0:
-            raise EvalInputError(f"--fps must be positive, got {cli_fps}")
-        return float(cli_fps)
+        try:
+            return check_fps(cli_fps, "option --fps", "fps")
+        except InputError as e:
+            raise EvalInputError(str(e)) from None
     stored = {label: float(d["fps"]) for label, d in (("pred", pred), ("gt", gt)) if "fps" in d}
     if len(stored) == 2 and not math.isclose(stored["pred"], stored["gt"], rel_tol=1e-6):
         raise EvalInputError(
@@ -137,30 +161,22 @@ def format_table(metrics: dict[str, float]) -> str:
 
 
 def write_json_atomic(path: Path, metrics: dict[str, float]) -> None:
-    """Write ``metrics`` (NaN as null) via a temp file in the same directory and ``os.replace``."""
-    payload = {k: (None if math.isnan(metrics[k]) else metrics[k]) for k in METRIC_KEYS}
-    path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(payload, f, indent=2, allow_nan=False)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write ``metrics`` atomically (:func:`htd_refine.io.atomic.save_json`); NaN/Inf as null, never a non-finite number."""
+    from htd_refine.io.atomic import save_json
+
+    save_json(path, {k: (float(metrics[k]) if math.isfinite(metrics[k]) else None) for k in METRIC_KEYS})
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the evaluation; returns 0, or 2 on an input error (message on stderr)."""
     try:
+        if args.json is not None:
+            check_output_path(args.json, flag="--json", inputs=[args.pred, args.gt], force=getattr(args, "force", False))
         pred = _load(args.pred, "pred")
         gt = _load(args.gt, "gt")
         _check_pair(pred, gt, args)
         fps = _resolve_fps(args.fps, pred, gt, args)
-    except EvalInputError as exc:
+    except InputError as exc:  # EvalInputError and OutputError (a --json path that cannot be written)
         print(f"htd-refine eval: error: {exc}", file=sys.stderr)
         return 2
 
@@ -172,8 +188,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json is not None:
         try:
             write_json_atomic(args.json, result.metrics)
-        except OSError as exc:
-            print(f"htd-refine eval: error: cannot write {args.json}: {exc}", file=sys.stderr)
+        except InputError as exc:  # OutputError names args.json, not the temporary file
+            print(f"htd-refine eval: error: {exc}", file=sys.stderr)
             return 2
     return 0
 

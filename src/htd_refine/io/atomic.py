@@ -1,32 +1,134 @@
 """Atomic output: write to a temporary file beside the target, then rename over it.
 
-A crash or a bad input half-way through never leaves a half-written output behind.
+A crash or a bad input half-way through never leaves a half-written output behind, and the
+previous output (if any) stays until the new one is complete.
+
+* Temporary files are named ``.{name}.htd-{pid}-{random}{suffix}`` in the target's folder.
+  One left by a killed writer (SIGKILL, power loss) is removed by the next write to the same
+  target once its process no longer runs (or it is older than a day):
+  :func:`remove_stale_temporaries`.
+* The written file gets the mode of the file it replaces, or for a new file the mode
+  ``open()`` would give it (0666 minus the umask), not ``mkstemp``'s 0600.
+* Errors (:class:`~htd_refine.core.errors.OutputError`, exit code 2 on the command line)
+  name the target path, never the temporary file.
+* :func:`check_output_path` checks a target before any work starts (see there).
 """
 from __future__ import annotations
 
 import contextlib
 import json
 import os
-import tempfile
+import re
+import secrets
+import time
 from pathlib import Path
-from typing import Iterator, Union
+from typing import Iterable, Iterator, Union
 
 import numpy as np
+
+from ..core.errors import OutputError
+
+#: a temporary of a writer that is still running is never touched; one older than this is stale anyway
+STALE_AFTER_S = 24 * 3600.0
+
+
+def _umask() -> int:
+    """The process umask, read without changing it where Linux allows (else set and restored at once)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _temp_re(name: str) -> "re.Pattern[str]":
+    return re.compile(r"^\." + re.escape(name) + r"\.htd-(\d+)-[0-9a-f]{8}(\..*)?$")
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's live process
+        return True
+    except OSError:
+        return False
+    return True
+
+
+def remove_stale_temporaries(path: Union[str, Path]) -> list[Path]:
+    """Remove temporaries of our own naming for ``path`` whose writer is gone; returns what was removed."""
+    path = Path(path)
+    pat = _temp_re(path.name)
+    removed = []
+    try:
+        entries = list(os.scandir(path.parent if str(path.parent) else "."))
+    except OSError:
+        return removed
+    now = time.time()
+    for e in entries:
+        m = pat.match(e.name)
+        if not m:
+            continue
+        try:
+            old = now - e.stat(follow_symlinks=False).st_mtime > STALE_AFTER_S
+            if old or not _pid_alive(int(m.group(1))):
+                os.unlink(e.path)
+                removed.append(Path(e.path))
+        except OSError:
+            pass
+    return removed
+
+
+def _describe_os_error(e: OSError) -> str:
+    return e.strerror or e.__class__.__name__
 
 
 @contextlib.contextmanager
 def atomic_path(path: Union[str, Path], suffix: str = "") -> Iterator[Path]:
-    """Yield a temporary path in the target's folder; on success rename it to ``path``."""
+    """Yield a temporary path in the target's folder; on success rename it to ``path``.
+
+    The temporary is removed on any error; an :class:`OSError` becomes an
+    :class:`~htd_refine.core.errors.OutputError` naming ``path``.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or ".tmp", dir=path.parent)
-    os.close(fd)
+    if path.is_dir():
+        raise OutputError(f"{path}: is a folder; give a file name")
     try:
-        yield Path(tmp)
-        os.replace(tmp, path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"{path}: cannot create its folder ({_describe_os_error(e)})") from None
+    remove_stale_temporaries(path)
+    tmp = path.parent / f".{path.name}.htd-{os.getpid()}-{secrets.token_hex(4)}{suffix or '.tmp'}"
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        os.close(fd)
+    except OSError as e:
+        raise OutputError(f"{path}: cannot write here ({_describe_os_error(e)})") from None
+    try:
+        try:
+            yield tmp
+            try:
+                mode = os.stat(path).st_mode & 0o7777
+            except OSError:
+                mode = 0o666 & ~_umask()
+            os.chmod(tmp, mode)
+            os.replace(tmp, path)
+        except OSError as e:
+            raise OutputError(f"{path}: cannot write ({_describe_os_error(e)})") from None
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        if os.path.lexists(tmp):
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
 
 
 def save_npz(path: Union[str, Path], **arrays) -> Path:
@@ -36,9 +138,24 @@ def save_npz(path: Union[str, Path], **arrays) -> Path:
     return Path(path)
 
 
+def _finite_json(o):
+    """NaN/Inf (not JSON) become null, recursively, so that every JSON we write is strict JSON."""
+    if isinstance(o, float) or isinstance(o, np.floating):
+        return float(o) if np.isfinite(o) else None
+    if isinstance(o, dict):
+        return {k: _finite_json(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite_json(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _finite_json(o.tolist())
+    return o
+
+
 def save_json(path: Union[str, Path], obj) -> Path:
+    """JSON atomically; NaN/Inf are written as null (strict JSON, never a non-finite number)."""
+    text = json.dumps(_finite_json(obj), indent=2, default=_json_default, allow_nan=False)
     with atomic_path(path, suffix=".json") as tmp:
-        tmp.write_text(json.dumps(obj, indent=2, default=_json_default))
+        tmp.write_text(text + "\n")
     return Path(path)
 
 
@@ -53,4 +170,90 @@ def _json_default(o):
         return o.tolist()
     if isinstance(o, (np.floating, np.integer)):
         return o.item()
+    if isinstance(o, np.bool_):
+        return bool(o)
+    if isinstance(o, Path):
+        return str(o)
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+# ---------------------------------------------------------------------------------------
+# Checks before the work starts
+# ---------------------------------------------------------------------------------------
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+    except OSError:
+        pass
+    return os.path.abspath(a) == os.path.abspath(b)
+
+
+def check_output_path(path: Union[str, Path], *, flag: str = "-o", inputs: Iterable = (),
+                      outputs: Iterable = (), force: bool = False) -> Path:
+    """Refuse an output path before any work is done; returns it as a :class:`Path`.
+
+    Refused (:class:`~htd_refine.core.errors.OutputError` naming ``flag`` and the path): an
+    existing folder; a path under a file; a folder we may not write to (or create); a path
+    equal to one of ``inputs`` (files this command reads; ``force=True`` allows it, the
+    input is then replaced only after it has been read in full) or to another output
+    of the same command (``outputs``: ``(flag, path)`` pairs, never allowed).
+    """
+    p = Path(path)
+    if str(path) == "":
+        raise OutputError(f"{flag}: empty output path")
+    if p.is_dir():
+        raise OutputError(f"{flag} {p}: is a folder; give a file name")
+    for other_flag, other in outputs:
+        if other is not None and _same_file(p, Path(other)):
+            raise OutputError(f"{flag} {p}: is also the {other_flag} output of this command; give two different files")
+    if not force:
+        for q in inputs:
+            if q is not None and _same_file(p, Path(q)):
+                raise OutputError(f"{flag} {p}: is an input of this command and would be overwritten "
+                                  "(pass --force to replace it)")
+    # the nearest existing ancestor must be a folder we can write into (we create the rest)
+    anc = p.parent if str(p.parent) else Path(".")
+    while not anc.exists():
+        if anc.parent == anc:
+            break
+        anc = anc.parent
+    if not anc.is_dir():
+        raise OutputError(f"{flag} {p}: {anc} is a file, not a folder")
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise OutputError(f"{flag} {p}: folder {anc} is not writable")
+    # access() says yes to root on read-only or virtual file systems: try it (a probe file, removed at once)
+    probe = anc / f".{p.name}.htd-{os.getpid()}-{secrets.token_hex(4)}.probe"
+    try:
+        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise OutputError(f"{flag} {p}: folder {anc} is not writable ({_describe_os_error(e)})") from None
+    return p
+
+
+def input_files(path: Union[str, Path, None]) -> list[Path]:
+    """The files a reader may read for ``path`` (the path itself and the side files found beside it).
+
+    For a folder: the known HMR output and side-file names in it (``hmr4d_results.pt``,
+    ``wham_output.pkl``, ``tracking_results.pth``, ``camera.npy``, ``preprocess*``, ``hps/*``,
+    ``smpl/*.npz``, ``*.npz``). Used to refuse an output that would overwrite an input.
+    """
+    if path is None:
+        return []
+    p = Path(path)
+    folder = p if p.is_dir() else p.parent
+    names = ["hmr4d_results.pt", "wham_output.pkl", "tracking_results.pth", "camera.npy", "preprocess_vitpose.pt",
+             "preprocess_bbx.pt", "preprocess/vitpose.pt", "preprocess/bbx.pt"]
+    out = [p] + [folder / n for n in names]
+    for sub in ("hps", "smpl"):
+        if (folder / sub).is_dir():
+            out += sorted((folder / sub).glob("*"))
+    if p.is_dir():
+        out += sorted(p.glob("*.npz"))
+    return out
+
+
+__all__ = ["atomic_path", "save_npz", "save_json", "save_text", "remove_stale_temporaries", "check_output_path",
+           "input_files", "STALE_AFTER_S"]

@@ -359,6 +359,8 @@ def load_torch(path, what: str = "torch file"):
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: no such file")
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder, expected a {what}")
     allowed = [v for (mod, _), v in SAFE_GLOBALS.items() if mod.startswith("numpy")]
     try:
         with torch.serialization.safe_globals(allowed):
@@ -366,8 +368,9 @@ def load_torch(path, what: str = "torch file"):
     except pickle.UnpicklingError as e:
         msg = str(e).split("WeightsUnpickler error:")[-1].strip().splitlines()[0]
         raise InputError(f"{path}: refusing to load {what}: it needs objects beyond tensors and arrays ({msg})") from None
-    except Exception as e:  # truncated zip, not a torch file
-        raise InputError(f"{path}: not a readable {what} ({e.__class__.__name__}: {e})") from None
+    except Exception as e:  # truncated zip, not a torch file, empty file
+        msg = str(e).splitlines()[0][:160] if str(e) else ""
+        raise InputError(f"{path}: not a readable {what} ({e.__class__.__name__}: {msg})") from None
 
 
 def mp4_size(path) -> Optional[tuple[int, int]]:
@@ -530,3 +533,38 @@ def default_body(family: str, body=None):
     from ..body.skeleton import SkeletonBody
 
     return body if body is not None else SkeletonBody(family)
+
+
+# ---------------------------------------------------------------------------------------
+# Options checked before the work starts
+# ---------------------------------------------------------------------------------------
+def check_device(spec: str, flag: str = "--device") -> str:
+    """A torch device string that parses and exists here (cpu, cuda, cuda:N, mps); else :class:`InputError`."""
+    import torch
+
+    try:
+        dev = torch.device(str(spec))
+    except (RuntimeError, TypeError, ValueError):
+        raise InputError(f"{flag} {spec!r}: not a torch device (use cpu, cuda, cuda:N or mps)") from None
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            raise InputError(f"{flag} {spec!r}: no CUDA device is available in this install (torch {torch.__version__})")
+        if dev.index is not None and dev.index >= torch.cuda.device_count():
+            raise InputError(f"{flag} {spec!r}: there are only {torch.cuda.device_count()} CUDA device(s)")
+    elif dev.type == "mps":
+        if not (getattr(torch.backends, "mps", None) and torch.backends.mps.is_available()):
+            raise InputError(f"{flag} {spec!r}: no MPS device is available here")
+    elif dev.type != "cpu":
+        raise InputError(f"{flag} {spec!r}: device type {dev.type!r} is not supported (use cpu, cuda, cuda:N or mps)")
+    return str(dev)
+
+
+def check_pva_model(path, flag: str = "--pva-model") -> None:
+    """A PVA-Net checkpoint that loads with ``weights_only=True`` and has its format tag; else :class:`InputError` naming it."""
+    ck = load_torch(path, f"PVA-Net model ({flag})")
+    try:
+        from ..cues.pva.checkpoint import FORMAT
+    except ImportError:  # pragma: no cover - the cues package is part of the install
+        FORMAT = None
+    if not isinstance(ck, dict) or "state_dict" not in ck or (FORMAT is not None and ck.get("format") != FORMAT):
+        raise InputError(f"{path}: not a PVA-Net checkpoint ({flag}; expected a dict with format {FORMAT!r} and 'state_dict')")

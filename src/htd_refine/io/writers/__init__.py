@@ -31,7 +31,13 @@ def write_output(path, seq, to: str = "auto", *, template=None, body=None, units
     template: the original GVHMR/WHAM file whose other keys are copied.
     units: BVH length unit, "cm" (default) or "m".
     """
+    from ..npz import InputError
+    from ..validate import check_fps, check_finite_output
+
     p = Path(path)
+    check_fps(seq.fps, seq.meta.get("source", "input"), "fps")
+    check_finite_output(p, "motion", global_orient=seq.global_orient, body_pose=seq.body_pose, transl=seq.transl,
+                        R_w2c=seq.R_w2c, t_w2c=seq.t_w2c, K=seq.K, betas=seq.betas)
     if to in (None, "auto"):
         suf = p.suffix.lower()
         to = {".bvh": "bvh", ".pt": "gvhmr", ".pth": "gvhmr", ".pkl": "wham"}.get(suf)
@@ -49,4 +55,4 @@ def write_output(path, seq, to: str = "auto", *, template=None, body=None, units
         from ..npz import save_sequence_npz
 
         return save_sequence_npz(p, seq)
-    raise ValueError(f"unknown output format {to!r}; expected one of {EXPORT_FORMATS}")
+    raise InputError(f"{p}: unknown output format {to!r}; expected one of {EXPORT_FORMATS}")

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import save_npz
+from ..npz import InputError
 from ..validate import default_body, rest_pelvis, rigid_params
 
 R_YUP_TO_ZUP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
@@ -37,11 +38,12 @@ def amass_arrays(seq, *, body=None, model_type=None, z_up: bool = True) -> dict:
     """The AMASS fields of ``seq``; ``model_type`` defaults to the sequence's family."""
     model = (model_type or seq.family).lower()
     if model not in POSE_DIMS:
-        raise ValueError(f"unknown AMASS model type {model!r}; expected one of {tuple(POSE_DIMS)}")
+        raise InputError(f"unknown AMASS model type {model!r}; expected one of {tuple(POSE_DIMS)}")
+    src = seq.meta.get("source", "input")
     if model == "smpl" and seq.body_pose.shape[1] != 69 and seq.family != "smpl":
-        raise ValueError(f"a {seq.family} sequence cannot be written as SMPL (transl conventions differ)")
+        raise InputError(f"{src}: field 'family' is {seq.family}: cannot be written as SMPL (transl conventions differ)")
     if model != "smpl" and seq.family == "smpl":
-        raise ValueError("an SMPL sequence cannot be written as SMPL-H/SMPL-X (transl conventions differ)")
+        raise InputError(f"{src}: field 'family' is smpl: cannot be written as SMPL-H/SMPL-X (transl conventions differ)")
     T = seq.num_frames
     go, tr = np.asarray(seq.global_orient, np.float64), np.asarray(seq.transl, np.float64)
     if z_up:

@@ -57,8 +57,11 @@ def export_bvh(path, seq, *, body=None, units: str = "cm", order: str = "ZXY") -
     """Write ``seq``'s world motion as a BVH file (atomically)."""
     from ...mocap.bvh import write_bvh
 
+    from ..validate import check_fps
+
     if units not in UNITS:
-        raise ValueError(f"units must be one of {tuple(UNITS)}, got {units!r}")
+        raise InputError(f"units must be one of {tuple(UNITS)}, got {units!r}")
+    check_fps(seq.fps, seq.meta.get("source", "input"), "fps")  # Frame Time 1/fps must be a positive number
     names, parents, offsets, J0 = bvh_skeleton(seq, body)
     J, T = len(names), seq.num_frames
     pose = np.concatenate([seq.global_orient[:, None], seq.body_pose.reshape(T, -1, 3)[:, :J - 1]], 1)
@@ -66,8 +69,10 @@ def export_bvh(path, seq, *, body=None, units: str = "cm", order: str = "ZXY") -
     s = UNITS[units]
     root = (np.asarray(seq.transl, np.float64) + J0) * s
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_bvh(path, names, parents, offsets * s, root, local, seq.fps, order=order)
+    from ..atomic import atomic_path
+
+    with atomic_path(path, suffix=".bvh") as tmp:  # our temp naming, the replaced file's mode, errors name path
+        write_bvh(tmp, names, parents, offsets * s, root, local, seq.fps, order=order)
     return path
 
 

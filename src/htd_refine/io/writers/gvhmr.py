@@ -43,8 +43,8 @@ def gvhmr_dict(seq, template=None, *, body=None, update_incam: bool = True) -> d
     from ..validate import load_torch
 
     if seq.family != "smplx" or seq.body_pose.shape[1] != 63:
-        raise ValueError(f"GVHMR files hold SMPL-X parameters; this sequence is {seq.family} with "
-                         f"body_pose {seq.body_pose.shape}")
+        raise InputError(f"{seq.meta.get('source', 'input')}: field 'family' is {seq.family} (body_pose "
+                         f"{seq.body_pose.shape[1]} values/frame); GVHMR files hold SMPL-X parameters (63)")
     T = seq.num_frames
     out = {}
     if template is not None:
@@ -53,9 +53,11 @@ def gvhmr_dict(seq, template=None, *, body=None, update_incam: bool = True) -> d
             raise InputError(f"{template}: not a GVHMR result dict")
         out = copy.copy(out)  # shallow: untouched entries are shared, replaced ones are new
         tg = out.get("smpl_params_global")
-        if isinstance(tg, dict) and "transl" in tg and tg["transl"].shape[0] != T:
-            raise ValueError(f"{template}: has {tg['transl'].shape[0]} frames, the sequence {T} "
-                             "(a segment was taken); write without template=")
+        if not isinstance(tg, dict) or "transl" not in tg or not hasattr(tg["transl"], "shape"):
+            raise InputError(f"{template}: missing field 'smpl_params_global.transl' (not a GVHMR result file)")
+        if tg["transl"].shape[0] != T:
+            raise InputError(f"{template}: field 'smpl_params_global.transl' has {int(tg['transl'].shape[0])} frames, "
+                             f"the sequence {T} (a segment was taken); write without a template")
     betas = np.zeros(10, np.float32) if seq.betas is None else np.asarray(seq.betas, np.float32).reshape(-1)
 
     def params(go, tr, key):
@@ -96,7 +98,8 @@ def wham_dict(seq, template=None, *, track=None, body=None) -> dict:
     from ..readers.wham import load_wham_pickle
 
     if seq.body_pose.shape[1] != 69:
-        raise ValueError(f"WHAM files hold SMPL parameters (body_pose (T,69)); got {seq.body_pose.shape}")
+        raise InputError(f"{seq.meta.get('source', 'input')}: field 'body_pose' has {seq.body_pose.shape[1]} values/frame "
+                         f"(family {seq.family}); WHAM files hold SMPL parameters (69)")
     out = {} if template is None else dict(load_wham_pickle(template))
     if track is None:
         track = seq.meta.get("track", 0) if seq.meta.get("format") == "wham" else 0
