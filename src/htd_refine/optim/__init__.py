@@ -3,9 +3,10 @@ from .energy import EnergyWeights, total_energy
 from .postproc import PostprocConfig
 from .refine import RefineConfig, RefineResult, refine
 from .scale import ScaleResult, apply_scale, estimate_scale
+from .solver_lm import LMSettings
 from .transforms import extrinsics_from_roots, incam_to_world, world_to_incam
 
 __all__ = [
-    "EnergyWeights", "PostprocConfig", "RefineConfig", "RefineResult", "ScaleResult", "apply_scale",
+    "EnergyWeights", "LMSettings", "PostprocConfig", "RefineConfig", "RefineResult", "ScaleResult", "apply_scale",
     "estimate_scale", "extrinsics_from_roots", "incam_to_world", "refine", "total_energy", "world_to_incam",
 ]

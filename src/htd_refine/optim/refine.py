@@ -26,8 +26,10 @@ from .energy import JERK_POINT_SETS, TERMS, CueTensors, EnergyWeights, jerk_poin
 from .postproc import PostprocConfig, postprocess
 from .camera import apply_camera_policy
 from .scale import ScaleResult, apply_scale, estimate_scale
+from .solver_lm import LMSettings, Problem, as_float64_body, lm_solve
 
 PARAMS = ("body_pose", "global_orient", "transl")
+SOLVERS = ("adam", "lm")
 
 
 @dataclass
@@ -42,6 +44,11 @@ class RefineConfig:
     body's); the body is moved there (``nn.Module.to``, in place).
     """
 
+    #: "adam": the paper's schedule (``iters``, ``lr``, ``warmup``, ``decay_at``), unchanged;
+    #: "lm": banded Gauss–Newton / Levenberg–Marquardt run to convergence (:mod:`.solver_lm`,
+    #: settings in ``lm``). ``iters=0`` switches the optimisation off with either solver.
+    solver: str = "adam"
+    lm: LMSettings = field(default_factory=LMSettings)
     iters: int = 1500
     lr: float = 1e-3
     warmup: int = 10
@@ -88,7 +95,10 @@ class RefineResult:
 
     sequence: refined MotionSequence (calibrated camera ``t_w2c`` and root ``transl``).
     history: term → value at every iteration (unweighted, before that iteration's step),
-        plus ``total`` (weighted).
+        plus ``total`` (weighted). With ``solver="lm"``: entry 0 is the initialization and entry
+        i the state after iteration i, plus ``grad_max`` (‖∂E/∂x‖∞ there), ``lambda`` (LM
+        damping after the iteration) and ``seconds`` per iteration.
+    iters: iterations done (Adam: ``config.iters``; LM: Gauss–Newton steps taken).
     initial / final: term values of the (calibrated) initialization and of the returned
         motion (after post-processing); ``final_before_postproc`` too.
     """
@@ -107,6 +117,8 @@ class RefineResult:
     timings_s: dict = field(default_factory=dict)
     #: Where the camera came from and what was done to it (:func:`~htd_refine.optim.camera.apply_camera_policy`).
     camera: dict = field(default_factory=dict)
+    #: The solver's own summary ("lm": iterations, stop reason, seconds); empty for "adam".
+    solver: dict = field(default_factory=dict)
 
     def report(self) -> dict:
         """A JSON-able summary (energies, history, scale, contacts, timings, config)."""
@@ -124,6 +136,7 @@ class RefineResult:
             "history": self.history,
             "contact": self.contact,
             "camera": self.camera,
+            "solver": self.solver,
             "config": self.config,
         }
 
@@ -144,6 +157,36 @@ def _terms_float(total: torch.Tensor, terms: dict) -> dict:
     out = {k: float(v) for k, v in terms.items()}
     out["total"] = float(total)
     return out
+
+
+def _run_lm(body, betas, init, R_w2c, t_w2c, K, fps, targets, weights, config, names, dtype, evaluate):
+    """The "lm" solver in float64 from ``init``; returns (params in ``dtype``, history rows, info)."""
+    f64 = torch.float64
+    body64 = as_float64_body(body)
+    c64 = CueTensors(**{k: None if v is None else v.to(f64) for k, v in vars(targets).items()})
+    x0 = torch.cat([init[k].to(f64) for k in PARAMS], dim=1)
+    prob = Problem(body64, init["body_pose"].shape[1], None if betas is None else betas.to(f64), x0, R_w2c.to(f64),
+                   t_w2c.to(f64), K.to(f64), fps, c64, weights, config.jerk_points)
+    rows: list[torch.Tensor] = []
+
+    def record(x):
+        total, terms = prob.energy(x)
+        rows.append(torch.stack([total.detach()] + [terms[k].detach() for k in names]))
+
+    with torch.no_grad():
+        record(x0)
+        x, info = lm_solve(prob, config.lm, progress=config.progress, on_accept=record)
+    xg = x.clone().requires_grad_(True)
+    prob.energy(xg)[0].backward()  # the final gradient, for the report
+    h = info.pop("history")
+    info["grad_max"] = [r["grad_max"] for r in h] + [float(xg.grad.abs().max())]
+    info["lambda"] = [None] + [r["mu"] for r in h]
+    info["seconds"] = [0.0] + [r["seconds"] for r in h]
+    info["rejected_steps"] = sum(r["rejected"] for r in h)
+    info["name"] = "lm"
+    info["settings"] = config.lm.as_dict()
+    params = {k: v.detach().to(dtype) for k, v in prob.split(x).items()}
+    return params, rows, info
 
 
 def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optional[RefineConfig] = None) -> RefineResult:
@@ -169,7 +212,7 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
             o = body(d["global_orient"], d["body_pose"], d["transl"], betas)
         vc = None if cues.vel_conf is None else torch.as_tensor(cues.vel_conf)
         scale_res = estimate_scale(o.coco17, o.joints[:, 0], d["R_w2c"], d["t_w2c"], torch.as_tensor(cues.vel), fps,
-                                   vc, mode=config.scale_mode)
+                                   vc, mode=config.scale_mode, kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf, K=d["K"])
         J0 = body.rest_pelvis(betas).detach().cpu().numpy()
         seq = apply_scale(seq, J0, scale_res.scale, config.scale_mode)
     timings["scale_s"] = time.perf_counter() - t_start
@@ -188,6 +231,8 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     weights = config.weights
     if config.jerk_points not in JERK_POINT_SETS:
         raise ValueError(f"jerk_points must be one of {JERK_POINT_SETS}, got {config.jerk_points!r}")
+    if config.solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {SOLVERS}, got {config.solver!r}")
 
     def evaluate(p):
         o = body(p["global_orient"], p["body_pose"], p["transl"], betas)
@@ -202,7 +247,11 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     # --- optimisation ------------------------------------------------------------------
     t_opt = time.perf_counter()
     hist: list[torch.Tensor] = []
-    if config.iters > 0:
+    solver_info: dict = {}
+    if config.iters > 0 and config.solver == "lm":
+        params, hist, solver_info = _run_lm(body, betas, init, R_w2c, t_w2c, K, fps, targets, weights, config, names,
+                                            dtype, evaluate)
+    elif config.iters > 0:
         opt = torch.optim.Adam([params[k] for k in PARAMS], lr=config.lr_at(0))
         bar = None
         if config.progress:
@@ -256,8 +305,10 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
         "iters": config.iters, "scale": scale_res.scale, "postproc": config.postproc,
         "terms": names, "energy_final": final, "camera": camera_info,
     }})
+    if solver_info:  # LM: per-iteration gradient norm, damping, time; iterations done
+        history.update({k: solver_info.pop(k) for k in ("grad_max", "lambda", "seconds")})
     return RefineResult(
         sequence=out, history=history, final=final, initial=initial, final_before_postproc=final_before,
-        wall_time_s=wall, scale=scale_res.scale, iters=config.iters, scale_info=scale_res.as_dict(), camera=camera_info,
+        wall_time_s=wall, scale=scale_res.scale, iters=solver_info.get("iters", config.iters), solver=solver_info, scale_info=scale_res.as_dict(), camera=camera_info,
         contact=contact, config=config.as_dict(), timings_s=timings,
     )

@@ -1,0 +1,135 @@
+"""Per-frame Jacobians of a body's points with respect to that frame's parameters.
+
+The body forward is per frame: frame t's points depend only on frame t's
+``x_t = [θ_t (D), Γ_t (3), τ_t (3)]`` (D = ``body_pose`` width, 69 or 63), so the Jacobian
+of all frames is T blocks of (points·3) × (D+6). :func:`point_jacobians` returns them for
+the points the solver needs, in this order: COCO-17 (17), the skeleton joints (J = 24 or 22),
+the four foot points.
+
+* :class:`~htd_refine.body.skeleton.SkeletonBody`: analytic. Every point is rigidly attached
+  to a joint a(p); rotating joint k (an ancestor of a(p) or a(p) itself) by dθ turns the
+  subtree about the joint's position x_k with the world angular velocity
+  ``ω = G_parent(k) J_l(θ_k) dθ`` (J_l: left Jacobian of SO(3), since the local rotation
+  composes as ``G_k = G_parent(k) exp([θ_k]×)``), so ``∂p/∂θ_k = [ω_c × (p − x_k)]_c``; and
+  ``∂p/∂τ = I``. One batched pass, no autograd.
+* any other body (SMPL family): ``torch.func.vmap(jacfwd(...))`` over frames, in chunks.
+"""
+from __future__ import annotations
+
+import torch
+
+from ..body.base import split_pose
+
+#: frames per chunk of the autograd (torch.func) path; bounds its memory.
+FUNC_CHUNK = 256
+
+
+def skew_left_jacobian(phi: torch.Tensor) -> torch.Tensor:
+    """Left Jacobian of SO(3) for rotation vectors (..., 3) → (..., 3, 3).
+
+    ``exp([φ + dφ]×) ≈ exp([J_l(φ) dφ]×) exp([φ]×)``; ``J_l = I + a [φ]× + b [φ]×²`` with
+    ``a = (1 − cos θ)/θ²``, ``b = (θ − sin θ)/θ³`` (series below 1e-3 rad, where the closed forms
+    lose precision).
+    """
+    th2 = (phi * phi).sum(-1, keepdim=True)[..., None]  # (...,1,1)
+    th = th2.clamp(min=1e-30).sqrt()
+    small = th < 1e-3
+    a = torch.where(small, 0.5 - th2 / 24.0, (1 - torch.cos(th)) / th2.clamp(min=1e-30))
+    b = torch.where(small, 1.0 / 6.0 - th2 / 120.0, (th - torch.sin(th)) / (th2 * th).clamp(min=1e-30))
+    x, y, z = phi.unbind(-1)
+    zero = torch.zeros_like(x)
+    Kx = torch.stack((zero, -z, y, z, zero, -x, -y, x, zero), -1).reshape(*phi.shape[:-1], 3, 3)
+    eye = torch.eye(3, dtype=phi.dtype, device=phi.device).expand_as(Kx)
+    return eye + a * Kx + b * (Kx @ Kx)
+
+
+def _skeleton_dependency(body) -> torch.Tensor:
+    """(17+J+4, J) 0/1: point p moves when joint k rotates (k ancestor-or-self of p's attachment)."""
+    parents = body.parents
+    J = len(parents)
+    anc = torch.zeros(J, J)
+    for j in range(J):
+        k = j
+        while k >= 0:
+            anc[j, k] = 1.0
+            k = parents[k]
+    attach = [int(a) for a in body.coco17_parent.tolist()] + list(parents) + [int(a) for a in body.feet_parent.tolist()]
+    rows = [anc[a] if a >= 0 else torch.zeros(J) for a in attach]
+    return torch.stack(rows)
+
+
+def _skeleton_jacobians(body, x: torch.Tensor, D: int, betas) -> tuple[torch.Tensor, torch.Tensor]:
+    T, n = x.shape
+    bp, go, tr = x[:, :D], x[:, D:D + 3], x[:, D + 3:D + 6]
+    o = body(go, bp, tr, betas)
+    pts = torch.cat((o.coco17, o.joints, o.feet), dim=1)  # (T,N,3)
+    J = o.joints.shape[1]
+    rotvecs = torch.cat((go[:, None], split_pose(bp, J - 1)), dim=1)  # (T,J,3)
+    par = torch.tensor([max(p, 0) for p in body.parents], device=x.device)
+    Gpar = o.rotmats[:, par].clone()
+    Gpar[:, 0] = torch.eye(3, dtype=x.dtype, device=x.device)
+    M = Gpar @ skew_left_jacobian(rotvecs)  # (T,J,3,3): column c = world axis of dθ_k,c
+    # Only the (point, joint) pairs where the joint moves the point (≈ 1/5 of all pairs).
+    npose = min(D, 3 * (J - 1))  # pose columns beyond the body's joints do not move it
+    key = (J, D, str(x.device))
+    cache = body.__dict__.setdefault("_htd_jacobian_pairs", {})
+    if key not in cache:
+        dep = _skeleton_dependency(body)
+        pp, kk = torch.nonzero(dep, as_tuple=True)
+        keep = (kk == 0) | (3 * kk <= npose)
+        pp, kk = pp[keep], kk[keep]
+        col0 = torch.where(kk == 0, torch.full_like(kk, D), 3 * (kk - 1))
+        cache[key] = (pp.to(x.device), kk.to(x.device), (col0[:, None] + torch.arange(3)).to(x.device))
+    pp, kk, cols = cache[key]
+    r = pts[:, pp] - o.joints[:, kk]  # (T,P,3) lever arm from the pivot joint
+    Mk = M[:, kk]  # (T,P,3,3)
+    # ∂p/∂θ_k = −[r]× M_k (column c: M_k[:,c] × r)
+    rx, ry, rz = r.unbind(-1)
+    zero = torch.zeros_like(rx)
+    negskew = torch.stack((zero, rz, -ry, -rz, zero, rx, ry, -rx, zero), -1).reshape(*r.shape[:-1], 3, 3)
+    block = negskew @ Mk  # (T,P,3xyz,3c)
+    A = x.new_zeros(T, pts.shape[1], 3, n)
+    xyz = torch.arange(3, device=x.device)
+    A[:, pp[:, None, None], xyz[None, :, None], cols[:, None, :]] = block
+    A[..., D + 3:] = torch.eye(3, dtype=x.dtype, device=x.device)
+    return pts, A
+
+
+def _func_jacobians(body, x: torch.Tensor, D: int, betas) -> tuple[torch.Tensor, torch.Tensor]:
+    from torch.func import jacfwd, vmap
+
+    one_shape = betas is None or torch.as_tensor(betas).dim() == 1 or torch.as_tensor(betas).shape[0] == 1
+
+    def points(xt, bt):
+        o = body(xt[None, D:D + 3], xt[None, :D], xt[None, D + 3:D + 6], bt)
+        p = torch.cat((o.coco17, o.joints, o.feet), dim=1)[0]
+        return p, p
+
+    pts, jac = [], []
+    for s in range(0, x.shape[0], FUNC_CHUNK):
+        xs = x[s:s + FUNC_CHUNK]
+        if one_shape:
+            A, P = vmap(jacfwd(points, has_aux=True), in_dims=(0, None))(xs, betas)
+        else:
+            A, P = vmap(jacfwd(points, has_aux=True))(xs, betas[s:s + FUNC_CHUNK])
+        pts.append(P)
+        jac.append(A)
+    return torch.cat(pts), torch.cat(jac)
+
+
+def point_jacobians(body, x: torch.Tensor, D: int, betas=None, method: str = "auto") -> tuple[torch.Tensor, torch.Tensor]:
+    """Points (T,N,3) and their per-frame Jacobians (T,N,3,n), N = 17 + J + 4, n = D + 6.
+
+    x (T,n) = ``[body_pose (D), global_orient (3), transl (3)]`` per frame, in the body's
+    frame (world). ``method``: "auto" (analytic for SkeletonBody, else torch.func),
+    "analytic", "func".
+    """
+    from ..body.skeleton import SkeletonBody
+
+    if method == "auto":
+        method = "analytic" if isinstance(body, SkeletonBody) else "func"
+    if method == "analytic":
+        return _skeleton_jacobians(body, x, D, betas)
+    if method == "func":
+        return _func_jacobians(body, x, D, betas)
+    raise ValueError(f"jacobian method must be auto, analytic or func, got {method!r}")

@@ -1,0 +1,416 @@
+"""A converged solver for the refinement energy: banded Gauss–Newton with Levenberg–Marquardt damping.
+
+Why it is fast. Every term of :func:`~htd_refine.optim.energy.total_energy` is a sum of squared
+residuals that depend on one frame's points (E_K, E_reg) or on a short window of frames
+(E_V: 2, E_A: 3, E_jerk: 4), and frame t's points depend only on frame t's parameters
+``x_t = [θ_t, Γ_t, τ_t]`` (n = D + 6 = 75 for a 69-wide ``body_pose``). So with the per-frame
+point Jacobians ``A_t = ∂P_t/∂x_t`` (:mod:`htd_refine.optim.jacobian`) the Gauss–Newton matrix
+``H = JᵀWJ`` is block-banded, n×n blocks with a block half-bandwidth of 3:
+
+* camera terms (E_V, E_A): rows ``C_t = R_t A_t`` (COCO-17 in camera t),
+  ``H_{t,t+d} += C_tᵀ diag(m_{t,d}) C_{t+d}`` with the per-joint weights ``m`` summed over the
+  finite-difference stencils that cover frames t and t+d (confidences included);
+* E_K: ``H_tt += Π_tᵀ diag(w) Π_t`` with ``Π_t = ∂π/∂X_c · C_t`` (f_ref / f_t scaled);
+* E_jerk: ``H_{t,t+d} += m_{t,d} B_tᵀ B_{t+d}``, B_t the world Jacobian of the jerk points;
+* E_reg: ``H_tt += λ_reg / T · I``, which makes H positive definite whatever the cues.
+
+The system ``(H + μI) δ = −g`` (g = JᵀWr, half the energy gradient) is assembled in float64 and
+solved with a banded Cholesky: LAPACK's ``pbtrf`` via :func:`scipy.linalg.cholesky_banded` on
+the CPU, or a block-tridiagonal Cholesky in torch (3-frame super-blocks) on any device.
+Cost per iteration ∝ T: Jacobians, assembly ≈ T·n²·(rows·offsets), factorisation ≈ T·n·(4n)².
+
+Damping (Nielsen's rule): μ starts at ``mu0 · mean(diag H)``; a step is accepted only if the
+true energy (:func:`total_energy` through the body, not the model) goes down; the gain ratio
+ρ = actual / predicted decrease sets ``μ ← μ·max(1/3, 1 − (2ρ − 1)³)`` after a success and
+``μ ← μ·ν, ν ← 2ν`` after a failure. Stop when an accepted step lowers the energy by less than
+``ftol`` (relative), when ``‖∇E‖∞ < gtol``, or after ``max_iters`` Jacobian evaluations.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass
+from typing import Callable, Optional
+
+import numpy as np
+import torch
+
+from .energy import REF_FOCAL_PX, CueTensors, EnergyWeights, total_energy
+from .jacobian import point_jacobians
+
+#: frames per chunk of the Jacobian / assembly pass (bounds the peak memory; ≈ 110 MB per
+#: 1,000 frames of float64 Jacobians)
+CHUNK_FRAMES = 1000
+MIN_DEPTH = 1e-3  # m, as htd_refine.conventions.project
+
+
+@dataclass
+class LMSettings:
+    """Stopping and damping of :func:`lm_solve` (see the module docstring)."""
+
+    max_iters: int = 25
+    ftol: float = 1e-6  # stop when an accepted step lowers E by less than this fraction
+    gtol: float = 1e-7  # stop when max |∂E/∂x| is below this
+    mu0: float = 1e-5  # initial damping, relative to mean(diag H)
+    max_rejects: int = 12  # consecutive rejected steps before giving up
+    #: "blocktri" (default): block-tridiagonal Cholesky in torch, any device, torch's threads;
+    #: "banded": LAPACK pbtrf through SciPy (CPU; uses OpenBLAS's own thread count)
+    linear_solver: str = "blocktri"
+    jacobian: str = "auto"  # "auto", "analytic" (SkeletonBody), "func" (torch.func)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class Problem:
+    """The energy of :func:`~htd_refine.optim.refine.refine` over flat per-frame parameters.
+
+    x (T, n) = ``[body_pose (D), global_orient (3), transl (3)]`` in world space; all tensors
+    float64 on one device. ``jerk`` selects the points E_jerk is taken on
+    (:data:`~htd_refine.optim.energy.JERK_POINT_SETS`).
+    """
+
+    body: object
+    D: int
+    betas: Optional[torch.Tensor]
+    x_init: torch.Tensor
+    R_w2c: torch.Tensor
+    t_w2c: torch.Tensor
+    K: torch.Tensor
+    fps: float
+    cues: CueTensors
+    weights: EnergyWeights
+    jerk: str = "all"
+
+    @property
+    def T(self) -> int:
+        return self.x_init.shape[0]
+
+    def split(self, x: torch.Tensor) -> dict:
+        D = self.D
+        return {"body_pose": x[:, :D], "global_orient": x[:, D:D + 3], "transl": x[:, D + 3:D + 6]}
+
+    def energy(self, x: torch.Tensor) -> tuple[torch.Tensor, dict]:
+        """The true energy (through the body), (total, terms)."""
+        from .energy import jerk_points
+
+        p = self.split(x)
+        o = self.body(p["global_orient"], p["body_pose"], p["transl"], self.betas)
+        return total_energy(o.coco17, p, self.split(self.x_init), self.R_w2c, self.t_w2c, self.K, self.fps,
+                            self.cues, self.weights, jerk_world=jerk_points(o, self.jerk))
+
+    def jerk_index(self, J: int) -> torch.Tensor:
+        coco, joints, feet = list(range(17)), list(range(17, 17 + J)), list(range(17 + J, 21 + J))
+        idx = {"all": joints + feet, "all+coco17": joints + feet + coco, "coco17": coco}[self.jerk]
+        return torch.tensor(idx, device=self.x_init.device)
+
+
+# ---------------------------------------------------------------------------------------
+# Gauss–Newton system
+# ---------------------------------------------------------------------------------------
+def _stencil(M: torch.Tensor, adj: torch.Tensor, u0: int, a, w: torch.Tensor, res: torch.Tensor) -> torch.Tensor:
+    """Accumulate one finite-difference term into the per-row weights M (F,4,R) and adjoints adj (F,R).
+
+    Residual k (local index, frames u0+k .. u0+k+L−1 of the chunk) is ``res_k = Σ_m a_m Y_{u0+k+m} − ŷ``
+    (res (U,R), given), weight w (U,R) or (U,1). Returns Σ w res².
+    """
+    U, L = res.shape[0], len(a)
+    wr = w * res
+    for m1 in range(L):
+        adj[u0 + m1:u0 + m1 + U] += a[m1] * wr
+        for m2 in range(m1, L):
+            M[u0 + m1:u0 + m1 + U, m2 - m1] += (a[m1] * a[m2]) * w
+    return (wr * res).sum()
+
+
+def _band_products(Hb: torch.Tensor, s: int, B: torch.Tensor, M: torch.Tensor, offsets: int) -> None:
+    """Hb[s+i, d] += B_iᵀ diag(M[i,d]) B_{i+d} for the chunk's frames i (B (F,R,n), M (F,4,R))."""
+    F = B.shape[0]
+    for d in range(offsets):
+        if F - d <= 0:
+            break
+        Bw = B[:F - d] * M[:F - d, d, :, None]
+        Hb[s:s + F - d, d] += Bw.transpose(1, 2) @ B[d:]
+
+
+def gn_system(prob: Problem, x: torch.Tensor, chunk: int = CHUNK_FRAMES, jacobian: str = "auto"):
+    """(E, g, Hb) at x: energy from the residuals (equals :meth:`Problem.energy`), g = JᵀWr (T,n)
+    (half the gradient), Hb (T,4,n,n) with ``Hb[t,d] = H_{t,t+d}`` (zero past the end)."""
+    T, n = x.shape
+    D, w, c = prob.D, prob.weights, prob.cues
+    dev, dt = x.device, x.dtype
+    K = prob.K.expand(T, 3, 3) if prob.K.dim() == 2 else prob.K
+    g = x.new_zeros(T, n)
+    Hb = x.new_zeros(T, 4, n, n)
+    E = x.new_zeros(())
+    use_v = c.vel is not None and bool(w.vel)
+    use_a = c.acc is not None and bool(w.acc)
+    use_k = c.kp2d is not None and bool(w.kp2d)
+    use_j = bool(w.jerk)
+    for s in range(0, T, chunk):
+        e = min(T, s + chunk)
+        f = min(T, e + 3)  # residuals starting in [s, e) reach up to frame e+2
+        F = f - s
+        P, A = point_jacobians(prob.body, x[s:f], D, prob.betas, jacobian)
+        J = P.shape[1] - 21
+        # -- camera-space terms on COCO-17 ---------------------------------------------
+        if use_v or use_a or use_k:
+            R, tt = prob.R_w2c[s:f], prob.t_w2c[s:f]
+            Xc = torch.einsum("tij,tnj->tni", R, P[:, :17]) + tt[:, None]
+            C = torch.einsum("tij,tnjk->tnik", R, A[:, :17])  # (F,17,3,n)
+        if use_v or use_a:
+            Y = Xc.reshape(F, 51)
+            M = x.new_zeros(F, 4, 51)
+            adj = x.new_zeros(F, 51)
+            if use_v:  # residual u = 1..T−1 on frames (u−1, u); local starts s..e−1 (≤ T−2)
+                u_hi = min(e, T - 1)
+                if u_hi > s:
+                    fps = prob.fps
+                    res = (Y[1:u_hi - s + 1] - Y[:u_hi - s]) * fps - c.vel[s + 1:u_hi + 1].reshape(-1, 51)
+                    cw = None if c.vel_conf is None else c.vel_conf[s + 1:u_hi + 1].repeat_interleave(3, -1)
+                    wt = (w.vel / (T - 1)) * (torch.ones_like(res) if cw is None else cw)
+                    E = E + _stencil(M, adj, 0, (-fps, fps), wt, res)
+            if use_a:  # residual u = 1..T−2 on frames (u−1, u, u+1); starts s..min(e, T−2)−1
+                u_hi = min(e, T - 2)
+                if u_hi > s:
+                    f2 = prob.fps ** 2
+                    U = u_hi - s
+                    res = (Y[2:U + 2] - 2 * Y[1:U + 1] + Y[:U]) * f2 - c.acc[s + 1:u_hi + 1].reshape(-1, 51)
+                    cw = None if c.acc_conf is None else c.acc_conf[s + 1:u_hi + 1].repeat_interleave(3, -1)
+                    wt = (w.acc / (T - 2)) * (torch.ones_like(res) if cw is None else cw)
+                    E = E + _stencil(M, adj, 0, (f2, -2 * f2, f2), wt, res)
+            Cf = C.reshape(F, 51, n)
+            _band_products(Hb, s, Cf, M, 3)
+            g[s:f] += (Cf.transpose(1, 2) @ adj[..., None])[..., 0]
+        if use_k:  # per frame, frames s..e−1
+            Fk = e - s
+            Z = Xc[:Fk, :, 2]
+            z = Z.clamp(min=MIN_DEPTH)
+            live = (Z >= MIN_DEPTH).to(dt)
+            fx, fy, cx, cy = K[s:e, 0, 0, None], K[s:e, 1, 1, None], K[s:e, 0, 2, None], K[s:e, 1, 2, None]
+            sc = (REF_FOCAL_PX / (0.5 * (K[s:e, 0, 0] + K[s:e, 1, 1])))[:, None]
+            X, Yy = Xc[:Fk, :, 0], Xc[:Fk, :, 1]
+            res = torch.stack(((X / z * fx + cx - c.kp2d[s:e, :, 0]) * sc, (Yy / z * fy + cy - c.kp2d[s:e, :, 1]) * sc), -1)
+            dpi = x.new_zeros(Fk, 17, 2, 3)
+            dpi[:, :, 0, 0] = fx / z * sc
+            dpi[:, :, 0, 2] = -fx * X / z**2 * sc * live
+            dpi[:, :, 1, 1] = fy / z * sc
+            dpi[:, :, 1, 2] = -fy * Yy / z**2 * sc * live
+            Pi = (dpi @ C[:Fk]).reshape(Fk, 34, n)
+            cw = None if c.kp2d_conf is None else c.kp2d_conf[s:e].repeat_interleave(2, -1)
+            wt = (w.kp2d / T) * (torch.ones(Fk, 34, dtype=dt, device=dev) if cw is None else cw)
+            r2 = res.reshape(Fk, 34)
+            E = E + (wt * r2 * r2).sum()
+            g[s:e] += (Pi.transpose(1, 2) @ (wt * r2)[..., None])[..., 0]
+            Hb[s:e, 0] += (Pi * wt[..., None]).transpose(1, 2) @ Pi
+        if use_j and T > 3:  # residual u = 0..T−4 on frames u..u+3 (world points)
+            idx = prob.jerk_index(J)
+            B = A[:, idx].reshape(F, -1, n)
+            Yj = P[:, idx].reshape(F, -1)
+            u_hi = min(e, T - 3)
+            if u_hi > s:
+                U = u_hi - s
+                res = Yj[3:U + 3] - 3 * Yj[2:U + 2] + 3 * Yj[1:U + 1] - Yj[:U]
+                M = x.new_zeros(F, 4, 1)
+                adj = x.new_zeros(F, Yj.shape[1])
+                wt = x.new_full((U, 1), w.jerk / (T - 3))
+                E = E + _stencil(M, adj, 0, (-1.0, 3.0, -3.0, 1.0), wt, res)
+                for d in range(4):
+                    if F - d > 0:
+                        Hb[s:s + F - d, d] += M[:F - d, d, 0, None, None] * (B[:F - d].transpose(1, 2) @ B[d:])
+                g[s:f] += (B.transpose(1, 2) @ adj[..., None])[..., 0]
+    if w.reg:
+        wr = w.reg / T
+        dx = x - prob.x_init
+        E = E + wr * (dx * dx).sum()
+        g += wr * dx
+        Hb[:, 0] += wr * torch.eye(n, dtype=dt, device=dev)
+    return E, g, Hb
+
+
+# ---------------------------------------------------------------------------------------
+# Linear solvers for (H + μI) δ = −g
+# ---------------------------------------------------------------------------------------
+def _solve_banded(Hb: torch.Tensor, mu: float, rhs: torch.Tensor) -> torch.Tensor:
+    """LAPACK banded Cholesky (upper storage, kd = 4n − 1) on the CPU in float64."""
+    from scipy.linalg import cho_solve_banded, cholesky_banded
+
+    T, _, n, _ = Hb.shape
+    N, kd = T * n, 4 * n - 1
+    H = Hb.detach().cpu().numpy()
+    # Column b of block column c holds, from the top of the band down, H_{c−3,c}, H_{c−2,c},
+    # H_{c−1,c} and the upper part of H_{c,c}, shifted down by n − 1 − b: with Q_c the 4n×n stack
+    # of those blocks, ab[n − 1 − b + k, c·n + b] = Q_c[k, b] (ab[kd + i − j, j] = H[i, j], i ≤ j).
+    Q = np.zeros((T, 4 * n, n))
+    for d in (1, 2, 3):
+        if T - d > 0:
+            Q[d:, (3 - d) * n:(4 - d) * n] = H[:T - d, d]
+    Q[:, 3 * n:] = np.triu(H[:, 0])
+    Z = np.zeros((T, n, 5 * n))
+    Qt = Q.transpose(0, 2, 1)  # (T, b, k)
+    for b in range(n):
+        Z[:, b, n - 1 - b:n - 1 - b + 4 * n] = Qt[:, b]
+    ab = Z[:, :, :4 * n].reshape(N, 4 * n).T.copy()
+    ab[kd] += mu
+    cb = cholesky_banded(ab, lower=False, overwrite_ab=True, check_finite=False)
+    sol = cho_solve_banded((cb, False), rhs.detach().cpu().numpy().reshape(N), check_finite=False)
+    return torch.as_tensor(sol.reshape(T, n), dtype=rhs.dtype, device=rhs.device)
+
+
+def _solve_blocktri(Hb: torch.Tensor, mu: float, rhs: torch.Tensor, group: int = 3) -> torch.Tensor:
+    """Block-tridiagonal Cholesky over super-blocks of ``group`` ≥ 3 frames, in torch (any device)."""
+    T, _, n, _ = Hb.shape
+    G = -(-T // group)
+    Tp = G * group
+    b = group * n
+    eye = torch.eye(n, dtype=Hb.dtype, device=Hb.device)
+    # Dense super-blocks: S_i (diagonal), U_i = H[block i, block i+1].
+    Hfull = Hb.new_zeros(Tp, 4, n, n)
+    Hfull[:T] = Hb
+    Hfull[T:, 0] = eye  # padding frames: identity, decoupled
+    Hfull[:, 0] += mu * eye
+    S = Hb.new_zeros(G, b, b)
+    U = Hb.new_zeros(G, b, b)
+    for i in range(group):
+        for d in range(4):
+            j = i + d
+            blk = Hfull[i::group, d][:G]  # frame g·group+i with frame g·group+j
+            if j < group:
+                S[:, i * n:(i + 1) * n, j * n:(j + 1) * n] = blk
+                if d:
+                    S[:, j * n:(j + 1) * n, i * n:(i + 1) * n] = blk.transpose(1, 2)
+            else:
+                U[:, i * n:(i + 1) * n, (j - group) * n:(j - group + 1) * n] = blk
+    r = Hb.new_zeros(Tp, n)
+    r[:T] = rhs
+    r = r.reshape(G, b, 1)
+    Ls, Ws = [], []
+    W = None
+    for i in range(G):
+        Si = S[i] if W is None else S[i] - W @ W.transpose(0, 1)
+        L = torch.linalg.cholesky(Si)
+        Ls.append(L)
+        if i + 1 < G:
+            # W = U_iᵀ L_i^{−T}: the sub-diagonal factor block
+            W = torch.linalg.solve_triangular(L, U[i], upper=False).transpose(0, 1)
+            Ws.append(W)
+    y = []
+    for i in range(G):
+        ri = r[i] if i == 0 else r[i] - Ws[i - 1] @ y[i - 1]
+        y.append(torch.linalg.solve_triangular(Ls[i], ri, upper=False))
+    xs = [None] * G
+    for i in reversed(range(G)):
+        yi = y[i] if i == G - 1 else y[i] - Ws[i].transpose(0, 1) @ xs[i + 1]
+        xs[i] = torch.linalg.solve_triangular(Ls[i].transpose(0, 1), yi, upper=True)
+    return torch.cat(xs).reshape(Tp, n)[:T]
+
+
+def solve_damped(Hb: torch.Tensor, mu: float, rhs: torch.Tensor, method: str = "blocktri") -> torch.Tensor:
+    """Solve ``(H + μI) δ = rhs`` for the block-banded H of :func:`gn_system`."""
+    if method == "banded":
+        return _solve_banded(Hb, mu, rhs)
+    if method == "blocktri":
+        return _solve_blocktri(Hb, mu, rhs)
+    raise ValueError(f"linear solver must be banded or blocktri, got {method!r}")
+
+
+# ---------------------------------------------------------------------------------------
+# Progress and the LM loop
+# ---------------------------------------------------------------------------------------
+class _Progress:
+    """A tqdm bar on a tty; otherwise a short line on stderr every few seconds."""
+
+    def __init__(self, enabled: bool, total: int, desc: str, every_s: float = 3.0):
+        self.bar, self.enabled, self.desc, self.every, self.last = None, enabled, desc, every_s, time.perf_counter()
+        if enabled and sys.stderr.isatty():
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=total, desc=desc, unit="it", leave=False)
+
+    def update(self, it: int, info: dict) -> None:
+        if not self.enabled:
+            return
+        text = {k: f"{v:.3g}" for k, v in info.items()}
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix(text, refresh=True)
+        elif time.perf_counter() - self.last >= self.every:
+            self.last = time.perf_counter()
+            print(f"{self.desc}: iteration {it} " + " ".join(f"{k}={v}" for k, v in text.items()), file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def lm_solve(prob: Problem, settings: LMSettings = LMSettings(), progress: bool = False,
+             on_accept: Optional[Callable[[torch.Tensor], None]] = None) -> tuple[torch.Tensor, dict]:
+    """Minimise ``prob.energy`` from ``prob.x_init``; returns (x (T,n), info).
+
+    info: ``history`` (one dict per accepted iteration: energy after it, ‖∂E/∂x‖∞ before it,
+    μ after it, rejected trial steps, seconds), ``iters`` (accepted iterations), ``stop``
+    ("ftol", "gtol", "max_iters", "no_decrease"), ``energy_initial`` / ``energy_final``.
+    ``on_accept(x)`` is called with every accepted state.
+    """
+    x = prob.x_init.clone()
+    E = float(prob.energy(x)[0])
+    E0 = E
+    hist: list[dict] = []
+    stop = "max_iters"
+    mu, nu = None, 2.0
+    bar = _Progress(progress, settings.max_iters, f"refine (lm) {prob.T} frames")
+    t0 = time.perf_counter()
+    it = 0
+    for it in range(1, settings.max_iters + 1):
+        t_it = time.perf_counter()
+        _, g, Hb = gn_system(prob, x, jacobian=settings.jacobian)
+        gmax = 2.0 * float(g.abs().max())  # ∂E/∂x = 2 JᵀWr
+        if gmax < settings.gtol:
+            stop, it = "gtol", it - 1
+            break
+        if mu is None:
+            diag = torch.diagonal(Hb[:, 0], dim1=-2, dim2=-1)
+            mu = settings.mu0 * float(diag.mean())
+        rejects = 0
+        while True:
+            delta = solve_damped(Hb, mu, -g, settings.linear_solver)
+            x_new = x + delta
+            E_new = float(prob.energy(x_new)[0])
+            pred = float(-(g * delta).sum() + mu * (delta * delta).sum())
+            rho = (E - E_new) / pred if pred > 0 else -1.0
+            if math.isfinite(E_new) and E_new < E and rho > 0:
+                mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                nu = 2.0
+                break
+            mu *= nu
+            nu *= 2.0
+            rejects += 1
+            if rejects >= settings.max_rejects:
+                break
+        if rejects >= settings.max_rejects:
+            stop, it = "no_decrease", it - 1
+            break
+        rel = (E - E_new) / max(abs(E), 1e-300)
+        x, E = x_new, E_new
+        rec = {"energy": E, "grad_max": gmax, "mu": mu, "rejected": rejects, "seconds": time.perf_counter() - t_it}
+        hist.append(rec)
+        bar.update(it, {"E": E, "|g|": gmax, "lambda": mu})
+        if on_accept is not None:
+            on_accept(x)
+        if rel < settings.ftol:
+            stop = "ftol"
+            break
+    bar.close()
+    info = {"history": hist, "iters": it, "stop": stop, "energy_initial": E0, "energy_final": E,
+            "seconds": time.perf_counter() - t0}
+    return x, info
+
+
+def as_float64_body(body):
+    """The body itself if already float64, else a float64 copy (the solve needs float64)."""
+    if body.dtype == torch.float64:
+        return body
+    return copy.deepcopy(body).to(dtype=torch.float64)
