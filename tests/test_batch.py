@@ -133,7 +133,7 @@ def test_ctrl_c_leaves_no_partial_output_and_a_consistent_manifest(inputs, tmp_p
 
     monkeypatch.setattr(run_mod._Progress, "update", interrupt_after_first)
     with pytest.raises(KeyboardInterrupt) as e:
-        run_batch([str(inputs / "*" / "clip.npz")], tmp_path, {"iters": 5, "cues": "none"} | _defaults(),
+        run_batch([str(inputs / "*" / "clip.npz")], tmp_path, _defaults() | {"iters": 5, "cues": "none"},
                   workers=2, progress=False)
     rows = read_manifest(tmp_path / "manifest.jsonl")
     assert len(rows) == 1 and rows[0]["status"] == "ok" and e.value.result.interrupted
@@ -174,7 +174,7 @@ def test_ray_local_instance_matches_local_pool(local_run, inputs, tmp_path, monk
         res = run_batch([str(inputs / "*" / "clip.npz")], tmp_path, opts, ray_address="local", retries=2, progress=False)
     finally:
         ray.shutdown()
-    assert res.counts == {"ok": 3}
+    assert res.counts == {"ok": 3}, res.rows
     assert (tmp_path / ".c2__clip.crashed").exists()  # a Ray worker died on c2 and the task was retried
     for name in ("c0__clip.npz", "c1__clip.npz", "c2__clip.npz"):
         with np.load(tmp_path / name) as a, np.load(local_out / name) as b:
