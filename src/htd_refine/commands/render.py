@@ -44,13 +44,29 @@ def load_motions(path, kind: str, label: str):
     return [motion_from_sequence(s, kind, label=label, person=i) for i, s in enumerate(seqs)]
 
 
+def load_init(args) -> list:
+    """The initialization from ``--init NPZ`` or ``--input HMR_OUTPUT`` (none: an empty list)."""
+    from ..viz.scene import motion_from_sequence
+
+    if args.init:
+        return load_motions(args.init, "init", args.init_label or "initialization")
+    if args.input:
+        from ..io.readers import read_input
+
+        seq = read_input(args.input, format=args.format)
+        names = {"gvhmr": "GVHMR", "tram": "TRAM", "wham": "WHAM", "human3r": "Human3R"}
+        label = args.init_label or f"{names.get(seq.meta.get('format'), 'HMR')} (init)"
+        return [motion_from_sequence(seq, "init", label=label)]
+    return []
+
+
 def run(args) -> int:
     import warnings
 
     from ..io.npz import InputError
     from ..io.video import open_video
     from ..viz.render import RenderOptions, render_video
-    from ..viz.scene import motion_from_sequence
+    from .view import align_frames
 
     out = Path(args.out)
     inputs = [Path(p).resolve() for p in (args.refined, args.init, args.input, args.video) if p]
@@ -63,21 +79,10 @@ def run(args) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # no 'fps'/'camera' warnings: render draws what the file holds
         refined = load_motions(args.refined, "refined", "HTD-Refine")
-        init = []
-        if args.init:
-            init = load_motions(args.init, "init", args.init_label or "initialization")
-        elif args.input:
-            from ..io.readers import read_input
-
-            seq = read_input(args.input, format=args.format)
-            label = args.init_label or f"{seq.meta.get('format', 'HMR')} (init)".replace("gvhmr", "GVHMR").replace("tram", "TRAM").replace("wham", "WHAM").replace("human3r", "Human3R")
-            init = [motion_from_sequence(seq, "init", label=label)]
+        init = load_init(args)
     # A reader that knows the video frame of each motion frame (a track that starts late) lets the video be longer.
-    explicit = bool(init) and args.input is not None and not (init[0].frames == range(len(init[0].frames))).all()
-    if args.input and init and len(refined) == 1 and len(init[0].frames) == refined[0].num_frames:
-        import dataclasses
-
-        refined = [dataclasses.replace(refined[0], frames=init[0].frames)]  # the reader knows the video frames
+    explicit = bool(init) and args.input is not None and init[0].frames.tolist() != list(range(len(init[0].frames)))
+    refined = align_frames(refined, init)
     video = open_video(args.video) if args.video else None
     opts = RenderOptions(joint=None if args.no_trace else args.joint, scale=args.scale, crf=args.crf, preset=args.preset,
                          keypoints=not args.no_keypoints, progress=not args.quiet)

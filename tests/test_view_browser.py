@@ -1,0 +1,103 @@
+"""htd-refine view in a real browser: headless Debian Chromium driven by Selenium + chromedriver.
+
+Skips with a message where chromium, chromedriver or selenium is missing (.ci/run installs them).
+"""
+import io
+import re
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_viz_render import _seq  # noqa: E402  (the same synthetic person and camera)
+
+from htd_refine.cli import main  # noqa: E402
+from htd_refine.io.npz import save_sequence_npz  # noqa: E402
+
+CHROMIUM = next((p for p in map(shutil.which, ("chromium", "chromium-browser", "google-chrome")) if p), None)
+DRIVER = shutil.which("chromedriver")
+FLAGS = ("--headless=new", "--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox",
+         "--disable-dev-shm-usage", "--window-size=1000,760")
+
+
+def _html(tmp_path):
+    save_sequence_npz(tmp_path / "refined.npz", _seq(T=40, walk=1.0, kp=True))
+    save_sequence_npz(tmp_path / "init.npz", _seq(T=40, walk=1.0, dx=0.5))
+    out = tmp_path / "view.html"
+    assert main(["view", str(tmp_path / "refined.npz"), "--init", str(tmp_path / "init.npz"), "-o", str(out)]) == 0
+    return out
+
+
+def test_html_is_self_contained(tmp_path):
+    text = _html(tmp_path).read_text(encoding="utf-8")
+    assert not re.search(r"<script[^>]+src=", text), "no external scripts"
+    assert not re.search(r"<link[^>]+href=\"(?!data:)", text), "no external styles/icons"
+    assert "three.js" in text.lower() and "MIT" in text  # the vendored library keeps its licence header
+
+
+@pytest.fixture(scope="module")
+def driver():
+    if CHROMIUM is None or DRIVER is None:
+        pytest.skip("headless browser test needs Debian's chromium and chromium-driver (apt-get install chromium chromium-driver)")
+    webdriver = pytest.importorskip("selenium.webdriver", reason="browser test needs selenium (pip install selenium)")
+    from selenium.webdriver.chrome.service import Service
+
+    opts = webdriver.ChromeOptions()
+    for f in FLAGS:
+        opts.add_argument(f)
+    opts.binary_location = CHROMIUM
+    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    d = webdriver.Chrome(service=Service(DRIVER), options=opts)
+    yield d
+    d.quit()
+
+
+def _canvas(d):
+    from PIL import Image
+
+    png = d.find_element("css selector", "canvas.gl").screenshot_as_png
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+
+
+def _settle(d):
+    time.sleep(0.6)  # orbit damping settles and the next animation frame is drawn
+
+
+def test_viewer_in_chromium(driver, tmp_path):
+    d = driver
+    d.get(_html(tmp_path).as_uri())
+    for _ in range(150):
+        if d.execute_script("return document.body.dataset.ready") == "1":
+            break
+        time.sleep(0.1)
+    logs = d.get_log("browser")
+    errors = [e for e in logs if e.get("level") == "SEVERE"]
+    assert d.execute_script("return document.body.dataset.ready") == "1", f"viewer did not start: {logs}"
+    assert not errors, f"console errors: {errors}"
+    assert d.execute_script("return viewer.numFrames") == 40
+    _settle(d)
+    a = _canvas(d)
+    assert a.std() > 8 and len(np.unique(a.reshape(-1, 3), axis=0)) > 50, "canvas is blank"
+
+    slider = d.find_element("id", "slider")
+    d.execute_script("arguments[0].value = 35; arguments[0].dispatchEvent(new Event('input'))", slider)
+    _settle(d)
+    b = _canvas(d)
+    assert d.execute_script("return viewer.frame()") == 35
+    assert "frame 35" in d.find_element("id", "frameLabel").text
+    assert np.abs(a - b).mean() > 0.3, "moving the slider did not change the picture"
+
+    box = d.find_element("css selector", "input[data-name='initialization']")
+    box.click()
+    _settle(d)
+    c = _canvas(d)
+    assert not box.is_selected()
+    assert np.abs(b - c).mean() > 0.1, "hiding a motion did not change the picture"
+    shot = tmp_path / "viewer.png"
+    d.save_screenshot(str(shot))
+    assert shot.stat().st_size > 10_000
+    assert not [e for e in d.get_log("browser") if e.get("level") == "SEVERE"]
