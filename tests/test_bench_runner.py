@@ -47,7 +47,7 @@ def test_json_structure_and_finite(result):
     json.dumps(result, allow_nan=False)  # strict JSON: no NaN/Inf anywhere
     assert set(result) == {"tram", "gvhmr", "_meta"}
     for init in ("tram", "gvhmr"):
-        assert set(result[init]) == {"static", "moving"}
+        assert set(result[init]) == {"static/roots", "moving/roots"}
         for scene, block in result[init].items():
             want = set(ALL_METHODS) if init == "tram" else {"init", "traj_filter", "savgol", "one_euro", "htd_refine"}
             assert set(block) == want
@@ -59,13 +59,13 @@ def test_json_structure_and_finite(result):
                     assert v is not None and math.isfinite(v), (init, scene, m, k)
     meta = result["_meta"]
     assert meta["seed"] == 7 and len(meta["clips"]) == 2 and meta["clips"][0]["frames"] == 44  # cropped
-    fp = meta["filter_params"]["tram"]["moving"]
+    fp = meta["filter_params"]["tram"]["moving/roots"]
     assert {"savgol", "one_euro"} <= set(fp) and "window" in fp["savgol"] and "min_cutoff" in fp["one_euro"]
     assert meta["machine"]["nproc"] >= 1 and meta["wall_time_s"] > 0
 
 
 def test_methods_change_the_motion(result):
-    b = result["tram"]["moving"]
+    b = result["tram"]["moving/roots"]
     assert b["traj_filter"]["jitter"] < b["init"]["jitter"]
     assert b["htd_refine"] != b["init"]
 
@@ -75,7 +75,7 @@ def test_deterministic_under_seed(body, pools, result):
     strip = lambda r: {k: v for k, v in r.items() if k != "_meta"}  # noqa: E731
     assert json.dumps(strip(again), sort_keys=True) == json.dumps(strip(result), sort_keys=True)
     other = run_benchmark(*pools, _cfg(seed=8, methods=("init",)), body=body)
-    assert other["tram"]["moving"]["init"] != result["tram"]["moving"]["init"]
+    assert other["tram"]["moving/roots"]["init"] != result["tram"]["moving/roots"]["init"]
 
 
 def test_refuses_shared_clips(body, pools):
@@ -91,7 +91,7 @@ def test_crop_is_central(pools):
 
 
 def test_tables_layout(result):
-    txt = format_text(result, "moving", ["tram", "gvhmr"], ["init", "traj_filter", "htd_refine"], "Table 1")
+    txt = format_text(result, "moving/roots", ["tram", "gvhmr"], ["init", "traj_filter", "htd_refine"], "Table 1")
     lines = txt.splitlines()
     assert lines[0] == "Table 1"
     header = lines[2]
@@ -103,7 +103,7 @@ def test_tables_layout(result):
         "TRAM-like", "TRAM-like + Traj-Filter (σ=3)", "TRAM-like + HTD-Refine",
         "GVHMR-like", "GVHMR-like + Traj-Filter (σ=3)", "GVHMR-like + HTD-Refine"]
     assert all(len(r.split()) >= 9 for r in rows)
-    md = format_markdown(result, "static", ["tram"], ["init", "htd_refine"])
+    md = format_markdown(result, "static/roots", ["tram"], ["init", "htd_refine"])
     assert md.splitlines()[0].startswith("| Model | Jitter (10 m/s^3) |") and md.count("\n") == 3
     allt = paper_tables(result)
     assert "Table 1-style" in allt and "Table 2-style" in allt and "Table 4-style ablation: TRAM-like" in allt
@@ -123,11 +123,12 @@ def test_command_end_to_end(body, pools, tmp_path, monkeypatch, capsys):
                               "--plots", str(tmp_path / "plots"), "--plot-clips", "1"])
     assert handlers["bench"].run(args) == 0
     printed = capsys.readouterr().out
-    assert "Table 1-style: moving camera" in printed and "TRAM-like + HTD-Refine" in printed
+    assert "Table 1-style: moving camera" in printed and "exact camera" in printed and "SLAM camera" in printed and "TRAM-like + HTD-Refine" in printed
     res = json.loads(out.read_text())
-    assert set(res["tram"]["moving"]) == {"init", "traj_filter", "savgol", "one_euro", "htd_refine"}  # quick: no ablations
+    assert set(res["tram"]) == {"moving/roots", "moving/exact", "moving/slam"}
+    assert set(res["tram"]["moving/exact"]) == {"init", "traj_filter", "savgol", "one_euro", "htd_refine"}  # quick: no ablations
     assert res["_meta"]["config"]["iters"] == 3 and res["_meta"]["seed"] == 3
-    assert len(list((tmp_path / "plots").glob("*.png"))) == 1
+    assert len(list((tmp_path / "plots").glob("*.png"))) == 3  # one clip, three camera sources
     # Reusing the tuned filter parameters gives the same numbers without tuning.
     args2 = parser.parse_args(["bench", "--mocap", str(tmp_path), "--quick", "--iters", "3", "--init", "tram",
                                "--scenes", "moving", "--json", str(tmp_path / "b2.json"), "--no-progress", "--seed", "3",
@@ -158,3 +159,29 @@ def test_spread_round_robin():
 
     assert _spread([[1, 2, 3], ["a", "b"]], 4) == [1, "a", 2, "b"]
     assert _spread([[1], []], 5) == [1]
+
+
+def test_camera_sources(body, pools):
+    """exact: the init carries the true camera; slam: drifted and layout-scaled; the in-camera errors are shared."""
+    from htd_refine.bench.runner import make_scene_for, simulate_init
+    from htd_refine.optim.camera import FROM_ROOTS, GIVEN
+
+    gt = pools[0][0]
+    scene = make_scene_for(gt, "moving", 7, 0)
+    seqs = {s: simulate_init(gt, scene, "tram", 7, 0, body, s) for s in ("roots", "exact", "slam")}
+    assert seqs["roots"].meta["camera"] == FROM_ROOTS and seqs["exact"].meta["camera"] == GIVEN
+    np.testing.assert_allclose(seqs["exact"].R_w2c, scene.R_w2c, atol=1e-6)
+    np.testing.assert_array_equal(seqs["exact"].body_pose, seqs["roots"].body_pose)  # same HMR errors
+    s = seqs["slam"].meta["camera_scale"]
+    assert 0.7 <= s <= 1.3 and seqs["slam"].meta["camera"] == GIVEN
+    # the SLAM layout: camera path scaled by s about the first camera (plus a slow drift of a few cm)
+    C = lambda q: -np.einsum("tji,tj->ti", q.R_w2c.astype(float), q.t_w2c.astype(float))  # noqa: E731
+    ce, cs = C(seqs["exact"]), C(seqs["slam"])
+    ratio = np.linalg.norm(cs[-1] - cs[0]) / np.linalg.norm(ce[-1] - ce[0])
+    assert ratio == pytest.approx(s, rel=0.1)
+    res = run_benchmark(*pools, _cfg(camera_sources=("roots", "exact", "slam"), inits=("gvhmr",), scenes=("moving",),
+                                     methods=("init", "htd_refine")), body=body)
+    assert set(res["gvhmr"]) == {"moving/roots", "moving/exact", "moving/slam"}
+    assert {c["camera_source"] for c in res["_meta"]["per_clip"]} == {"roots", "exact", "slam"}
+    info = [c["refine"]["htd_refine"] for c in res["_meta"]["per_clip"] if c["camera_source"] == "exact"]
+    assert all(i["camera_source"] == GIVEN and i["camera_smoothing_sigma_frames"] == 0.0 for i in info)

@@ -1,7 +1,8 @@
 """The benchmark runner: retargeted mocap GT → virtual camera → simulated HMR init → methods → metrics.
 
-For every test clip, scene kind (``static`` RICH-like, ``moving`` EMDB-like) and simulated
-initialization (``tram``, ``gvhmr``, ``human3r``) the runner scores, against the GT:
+For every test clip, scene kind (``static`` RICH-like, ``moving`` EMDB-like), camera source
+(``roots``, ``exact``, ``slam``: which camera the init carries, :func:`htd_refine.bench.simulate.apply_camera_source`)
+and simulated initialization (``tram``, ``gvhmr``, ``human3r``) the runner scores, against the GT:
 
 * ``init``: the simulated HMR output itself (TRAM-like *without* its trajectory filter);
 * ``traj_filter``: TRAM's Gaussian trajectory filter, σ = 3 frames, on the root path;
@@ -18,9 +19,12 @@ GVHMR-style pool over clips (concatenate per-frame values, then mean). Camera-fr
 use each side's own camera: the GT the true camera, a prediction the camera it carries (the
 method's estimated camera; after refinement the scale-calibrated one).
 
+Results are keyed ``{init: {"<scene>/<source>": {method: {metric: value}}}}`` (:func:`scene_key`).
+
 Determinism: every random draw comes from a ``numpy`` generator seeded by
-``(seed, clip index, scene, init, purpose)``; the scene and the cues of a clip do not depend on
-the init, so all inits and methods of a clip see the same camera and cues. Torch runs on one
+``(seed, clip index, scene, init, purpose)``; the scene, the cues and the SLAM camera errors of a
+clip do not depend on the init, and the init's errors do not depend on the camera source, so all
+inits, sources and methods of a clip see the same camera and cues. Torch runs on one
 thread per worker (faster for these small tensors, and reproducible).
 """
 from __future__ import annotations
@@ -40,6 +44,8 @@ from .retarget import GroundTruth
 
 INITS = ("tram", "gvhmr", "human3r")
 SCENES = ("static", "moving")
+#: Camera sources (:data:`htd_refine.bench.simulate.CAMERA_SOURCES`).
+CAMERA_SOURCES = ("roots", "exact", "slam")
 BASE_METHODS = ("init", "traj_filter", "savgol", "one_euro", "htd_refine")
 ABLATION_METHODS = ("htd_wo_vel", "htd_wo_acc", "htd_wo_vel_acc", "htd_wo_postproc")
 ALL_METHODS = BASE_METHODS + ABLATION_METHODS
@@ -57,7 +63,7 @@ PLOT_JOINT_NAMES = ("left ankle", "right wrist")
 
 _SCENE_CODE = {"static": 0, "moving": 1}
 _INIT_CODE = {"tram": 0, "gvhmr": 1, "human3r": 2}
-_PURPOSE = {"scene": 0, "init": 1, "cues": 2}
+_PURPOSE = {"scene": 0, "init": 1, "cues": 2, "camera": 3}
 #: Clip indices of the training pool are offset so they never share a stream with test clips.
 TRAIN_INDEX_OFFSET = 100_000
 
@@ -67,6 +73,7 @@ class BenchConfig:
     """What to run.
 
     scenes / inits / methods: subsets of :data:`SCENES`, :data:`INITS`, :data:`ALL_METHODS`.
+    camera_sources: subset of :data:`CAMERA_SOURCES` (the camera each init carries).
     ablation_inits: inits for which the ablation (and diagnostic) methods run (Table 4 is TRAM only); None = all.
     ablation_scenes: scenes for which they run (Table 4 is EMDB, i.e. ``("moving",)``); None = all.
     seed: root seed of every random draw.
@@ -82,6 +89,7 @@ class BenchConfig:
     """
 
     scenes: Sequence[str] = SCENES
+    camera_sources: Sequence[str] = ("roots",)
     inits: Sequence[str] = INITS
     methods: Sequence[str] = BASE_METHODS
     ablation_inits: Optional[Sequence[str]] = ("tram",)
@@ -99,7 +107,8 @@ class BenchConfig:
     progress: bool = True
 
     def validate(self) -> None:
-        for name, vals, known in (("scenes", self.scenes, SCENES), ("inits", self.inits, INITS),
+        for name, vals, known in (("scenes", self.scenes, SCENES), ("camera sources", self.camera_sources, CAMERA_SOURCES),
+                                  ("inits", self.inits, INITS),
                                   ("methods", self.methods, KNOWN_METHODS)):
             bad = [v for v in vals if v not in known]
             if bad or not vals:
@@ -151,10 +160,17 @@ def make_scene_for(gt: GroundTruth, kind: str, seed: int, clip: int):
     return make_scene(kind, gt.joints[:, 0], gt.coco17, gt.fps, rng_for(seed, clip, kind, None, "scene"))
 
 
-def simulate_init(gt: GroundTruth, scene, init: str, seed: int, clip: int, body):
-    from .simulate import MODELS, simulate
+def scene_key(kind: str, source: str) -> str:
+    """Result key of a scene kind seen through a camera source, e.g. ``"moving/exact"``."""
+    return f"{kind}/{source}"
 
-    return simulate(gt, scene, MODELS[init](), rng_for(seed, clip, scene.kind, init, "init"), body=body)
+
+def simulate_init(gt: GroundTruth, scene, init: str, seed: int, clip: int, body, source: str = "roots"):
+    from .simulate import MODELS, _rest_pelvis, apply_camera_source, simulate
+
+    seq = simulate(gt, scene, MODELS[init](), rng_for(seed, clip, scene.kind, init, "init"), body=body)
+    return apply_camera_source(seq, scene, source, rng_for(seed, clip, scene.kind, None, "camera"),
+                               _rest_pelvis(gt.family, body))
 
 
 # ---------------------------------------------------------------------------------------
@@ -240,16 +256,17 @@ class TaskResult:
     metrics: dict  # method -> metric -> clip mean
     seconds: dict  # method -> wall seconds
     refine_info: dict = field(default_factory=dict)
+    source: str = "roots"
 
 
 def run_task(gt: GroundTruth, clip: int, scene_kind: str, init: str, cfg: BenchConfig, filter_params: dict,
-             ranges: Optional[dict], body, plot: bool = False) -> TaskResult:
-    """All requested methods of one (clip, scene, init)."""
+             ranges: Optional[dict], body, plot: bool = False, source: str = "roots") -> TaskResult:
+    """All requested methods of one (clip, scene, camera source, init)."""
     from .filters import gaussian_traj_filter, one_euro_joints, savgol_joints
     from ..optim import refine
 
     scene = make_scene_for(gt, scene_kind, cfg.seed, clip)
-    init_seq = simulate_init(gt, scene, init, cfg.seed, clip, body)
+    init_seq = simulate_init(gt, scene, init, cfg.seed, clip, body, source)
     g = _gt_dict(gt, scene)
     methods = cfg.methods_for(init, scene_kind)
     cues = make_cues(gt, scene, init_seq, cfg, clip, ranges) if any(m in HTD_METHODS for m in methods) else None
@@ -272,7 +289,9 @@ def run_task(gt: GroundTruth, clip: int, scene_kind: str, init: str, cfg: BenchC
         else:
             res = refine(init_seq, body, _strip_cues(cues, m), _refine_config(m, cfg.iters))
             pred = _pred(*_fk(body, res.sequence), res.sequence)
-            info[m] = {"scale": float(res.scale), "wall_time_s": float(res.wall_time_s)}
+            info[m] = {"scale": float(res.scale), "scale_reason": res.scale_info.get("reason", ""),
+                       "scale_method": res.scale_info.get("method", ""), "wall_time_s": float(res.wall_time_s),
+                       "camera_scale_true": float(init_seq.meta.get("camera_scale", 1.0)), **res.camera}
         ev = evaluate_motion(pred, g, fps=fps)
         seconds[m] = time.perf_counter() - t0
         per_frame[m] = {k: np.asarray(ev.per_frame[k], np.float64) for k in METRIC_KEYS}
@@ -286,9 +305,9 @@ def run_task(gt: GroundTruth, clip: int, scene_kind: str, init: str, cfg: BenchC
         if "htd_refine" in plotted:
             motions["refined (HTD-Refine)"] = plotted["htd_refine"]
         safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in gt.name)
-        plot_dynamics(os.path.join(cfg.plots_dir, f"dynamics_{clip:03d}_{safe}_{init}_{scene_kind}.png"), motions, fps,
-                      PLOT_JOINTS, PLOT_JOINT_NAMES, title=f"{gt.name}: {init} init, {scene_kind} camera (camera frame)")
-    return TaskResult(clip, scene_kind, init, per_frame, metrics, seconds, info)
+        plot_dynamics(os.path.join(cfg.plots_dir, f"dynamics_{clip:03d}_{safe}_{init}_{scene_kind}_{source}.png"), motions, fps,
+                      PLOT_JOINTS, PLOT_JOINT_NAMES, title=f"{gt.name}: {init} init, {scene_kind} camera, {source} (camera frame)")
+    return TaskResult(clip, scene_kind, init, per_frame, metrics, seconds, info, source)
 
 
 def _worker(args):
@@ -304,7 +323,7 @@ def _worker(args):
 
 
 def tune_on_training(train: Sequence[GroundTruth], cfg: BenchConfig, body) -> dict:
-    """``{init: {scene: {"savgol": params, "one_euro": params, "_tuning": details}}}`` from training clips only."""
+    """``{init: {scene_key: {"savgol": params, "one_euro": params, "_tuning": details}}}`` from training clips only."""
     from .filters import DEFAULT_GRIDS, tune_filters
 
     if not train:
@@ -314,19 +333,21 @@ def tune_on_training(train: Sequence[GroundTruth], cfg: BenchConfig, body) -> di
     for init in cfg.inits:
         out[init] = {}
         for kind in cfg.scenes:
-            pairs = []
-            for i, gt in enumerate(train):
-                idx = TRAIN_INDEX_OFFSET + i
-                scene = make_scene_for(gt, kind, cfg.seed, idx)
-                pred = simulate_init(gt, scene, init, cfg.seed, idx, body)
-                # tune_filters moves both sides to the camera with pred's (estimated) camera,
-                # unlike the test evaluation (GT: true camera); only its tuning objective sees this.
-                pairs.append((pred, gt))
-            res = tune_filters(pairs, body=body, grids=grids)
-            out[init][kind] = {key: dict(res[name]["params"]) for key, name in TUNED_FILTERS.items()}
-            out[init][kind]["_tuning"] = {key: {"objective": _finite_or_none(res[name]["objective"]),
-                                                 "raw_objective": _finite_or_none(res[name]["raw_objective"])}
-                                          for key, name in TUNED_FILTERS.items()}
+            for source in cfg.camera_sources:
+                pairs = []
+                for i, gt in enumerate(train):
+                    idx = TRAIN_INDEX_OFFSET + i
+                    scene = make_scene_for(gt, kind, cfg.seed, idx)
+                    pred = simulate_init(gt, scene, init, cfg.seed, idx, body, source)
+                    # tune_filters moves both sides to the camera with pred's (estimated) camera,
+                    # unlike the test evaluation (GT: true camera); only its tuning objective sees this.
+                    pairs.append((pred, gt))
+                res = tune_filters(pairs, body=body, grids=grids)
+                key_ = scene_key(kind, source)
+                out[init][key_] = {key: dict(res[name]["params"]) for key, name in TUNED_FILTERS.items()}
+                out[init][key_]["_tuning"] = {key: {"objective": _finite_or_none(res[name]["objective"]),
+                                                     "raw_objective": _finite_or_none(res[name]["raw_objective"])}
+                                              for key, name in TUNED_FILTERS.items()}
     return out
 
 
@@ -377,7 +398,7 @@ def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg
 
     test: evaluation clips (:class:`GroundTruth`, already cropped or not: they are cropped here).
     train: training clips, used only to tune Savitzky–Golay / One-Euro and for the cue PCE ranges.
-    Returns ``{init: {scene: {method: {metric: value}}}, "_meta": {...}}`` with metric keys
+    Returns ``{init: {"<scene>/<source>": {method: {metric: value}}}, "_meta": {...}}`` with metric keys
     :data:`htd_refine.metrics.METRIC_KEYS` (units in :data:`htd_refine.metrics.METRIC_UNITS`).
     """
     import torch
@@ -422,13 +443,15 @@ def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg
     tasks = []
     for ci, gt in enumerate(test):
         for kind in cfg.scenes:
-            for init in cfg.inits:
-                fp = fparams.get(init, {}).get(kind, {})
-                if need_filters:
-                    missing = [k for k in TUNED_FILTERS if k in cfg.methods and k not in fp]
-                    if missing:
-                        raise ValueError(f"no tuned parameters for {missing} ({init}, {kind})")
-                tasks.append((gt, ci, kind, init, cfg, fp, ranges, body, ci < cfg.plot_clips and bool(cfg.plots_dir)))
+            for source in cfg.camera_sources:
+                for init in cfg.inits:
+                    fp = fparams.get(init, {}).get(scene_key(kind, source), {})
+                    if need_filters:
+                        missing = [k for k in TUNED_FILTERS if k in cfg.methods and k not in fp]
+                        if missing:
+                            raise ValueError(f"no tuned parameters for {missing} ({init}, {scene_key(kind, source)})")
+                    tasks.append((gt, ci, kind, init, cfg, fp, ranges, body, ci < cfg.plot_clips and bool(cfg.plots_dir),
+                                  source))
 
     bar = None
     if cfg.progress:
@@ -455,14 +478,15 @@ def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg
         with few_threads(1):
             for t in tasks:
                 if bar is not None:
-                    bar.set_postfix_str(f"{t[0].name} {t[2]} {t[3]}")
+                    bar.set_postfix_str(f"{t[0].name} {t[2]}/{t[9]} {t[3]}")
                 results.append(run_task(*t))
                 if bar is not None:
                     bar.update(1)
     if bar is not None:
         bar.close()
     timings["tasks_s"] = time.perf_counter() - t0
-    results.sort(key=lambda r: (r.clip, cfg.scenes.index(r.scene) if r.scene in cfg.scenes else 0, INITS.index(r.init)))
+    results.sort(key=lambda r: (r.clip, cfg.scenes.index(r.scene) if r.scene in cfg.scenes else 0,
+                                CAMERA_SOURCES.index(r.source), INITS.index(r.init)))
 
     out: dict = {}
     per_clip = []
@@ -470,12 +494,14 @@ def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg
     for init in cfg.inits:
         out[init] = {}
         for kind in cfg.scenes:
-            rs = [r for r in results if r.init == init and r.scene == kind]
-            out[init][kind] = {}
-            for m in cfg.methods_for(init, kind):
-                out[init][kind][m] = {k: _finite_or_none(aggregate([r.per_frame[m][k] for r in rs])) for k in METRIC_KEYS}
+            for source in cfg.camera_sources:
+                rs = [r for r in results if r.init == init and r.scene == kind and r.source == source]
+                key = scene_key(kind, source)
+                out[init][key] = {}
+                for m in cfg.methods_for(init, kind):
+                    out[init][key][m] = {k: _finite_or_none(aggregate([r.per_frame[m][k] for r in rs])) for k in METRIC_KEYS}
     for r in results:
-        per_clip.append({"clip": test[r.clip].name, "scene": r.scene, "init": r.init,
+        per_clip.append({"clip": test[r.clip].name, "scene": r.scene, "camera_source": r.source, "init": r.init,
                          "metrics": {m: {k: _finite_or_none(v) for k, v in d.items()} for m, d in r.metrics.items()},
                          "refine": r.refine_info})
         for m, s in r.seconds.items():
@@ -502,5 +528,5 @@ def _finite_or_none(x: float):
     return x if math.isfinite(x) else None
 
 
-__all__ = ["ALL_METHODS", "KNOWN_METHODS", "DIAGNOSTIC_METHODS", "BASE_METHODS", "ABLATION_METHODS", "INITS", "SCENES", "BenchConfig", "TaskResult", "crop_gt",
+__all__ = ["CAMERA_SOURCES", "scene_key", "ALL_METHODS", "KNOWN_METHODS", "DIAGNOSTIC_METHODS", "BASE_METHODS", "ABLATION_METHODS", "INITS", "SCENES", "BenchConfig", "TaskResult", "crop_gt",
            "prepare_clips", "rng_for", "run_task", "run_benchmark", "tune_on_training", "cue_ranges", "machine_info"]

@@ -16,6 +16,20 @@ described in ``docs/benchmark_models.md``; ``scripts/calibrate_sims.py`` measure
 * **Human3R-like** (:func:`human3r_like`): the TRAM structure with much larger white noise and
   a noisier per-frame camera.
 
+**Camera sources** (:func:`apply_camera_source`, ``bench --camera-source``): which camera the init
+carries and so in which world its motion is expressed. Every model produces an in-camera root
+(``meta['incam']``, as the readers deliver it) and a native world motion:
+
+* ``roots``: the native world motion with the camera recovered in closed form from its world and
+  in-camera roots, as GVHMR and WHAM users do (``meta['camera'] = "from roots"``). For the
+  camera-space models this is their own SLAM-like camera (×U(0.85, 1.15) scale, drift, noise).
+* ``exact``: the scene's true camera, hand shake included; the world motion is the in-camera
+  estimate mapped through it (``meta['camera'] = "given"``).
+* ``slam``: a SLAM trajectory of the true camera: its shake, plus a slow rotation and centre
+  drift, and a metric scale error ×U(0.7, 1.3) of the whole layout (camera path and the human
+  placed in it, about the first camera; :class:`SlamCameraErrors`) — the case scale calibration
+  exists for. ``meta['camera_scale']`` is the factor applied.
+
 Camera-space → world follows the paper (Sec. 3.1): ``Γ_w = R_c Γ_c``,
 ``τ_w = t_c + R_c(τ_c + J0) − J0`` with ``J0`` the body's rest pelvis and
 ``{R_c, t_c}`` camera-to-world (``R_c = R_w2c^T``, ``t_c = −R_w2c^T t_w2c``).
@@ -31,7 +45,7 @@ from scipy.spatial.transform import Rotation
 
 from ..conventions import FAMILY_REST_PELVIS
 from ..optim.camera import FROM_ROOTS
-from ..optim.transforms import extrinsics_from_roots, incam_to_world, invert_rigid, world_to_incam
+from ..core.geometry import extrinsics_from_roots, incam_to_world, invert_rigid, world_to_incam
 from ..sequence import MotionSequence
 from .filters import gaussian_traj_filter, smooth_rotvecs
 from .scenes import Scene, _ema
@@ -271,7 +285,8 @@ def _simulate_camera_space(gt, scene, m: CameraSpaceErrors, rng, body) -> Motion
     pel_c[:, :2] += colored_noise(rng, (T, 2), m.lateral_white_m, m.white_frames)
     R_est, t_est, s = estimate_camera(scene, rng, m.camera, gt.fps)
     go_w, tr_w = to_world_params(go_c, pel_c - J0, R_est, t_est, J0)
-    seq = _pack(gt, scene, go_w, pose, tr_w, R_est, t_est, m, {"camera_scale": s})
+    seq = _pack(gt, scene, go_w, pose, tr_w, R_est, t_est, m,
+                {"camera_scale": s, "incam": {"global_orient": go_c, "transl": pel_c - J0}})
     if m.traj_filter:
         seq = gaussian_traj_filter(seq, m.traj_filter_sigma)
     return seq
@@ -311,4 +326,74 @@ def _simulate_gvhmr(gt, scene, m: GvhmrLikeErrors, rng, body) -> MotionSequence:
     pel_c = _ema(lp(m.traj_lowpass_frames)(tr_c + J0), fps, m.lag_s)
     pel_c = pel_c * (1 + colored_noise(rng, (T, 1), m.incam_depth_rel, m.bias_frames))  # along the viewing ray
     R_est, t_est = extrinsics_from_roots(go, pel_new - J0, go_c, pel_c - J0, J0)
-    return _pack(gt, scene, go, pose, pel_new - J0, R_est, t_est, m, {"camera_scale": 1.0, "camera": FROM_ROOTS})
+    return _pack(gt, scene, go, pose, pel_new - J0, R_est, t_est, m,
+                 {"camera_scale": 1.0, "camera": FROM_ROOTS, "incam": {"global_orient": go_c, "transl": pel_c - J0}})
+
+
+# ---------------------------------------------------------------------------------------
+# camera sources
+# ---------------------------------------------------------------------------------------
+
+CAMERA_SOURCES = ("roots", "exact", "slam")
+
+
+@dataclass
+class SlamCameraErrors:
+    """A SLAM trajectory of the true (shaking) camera: slow drift and a metric scale error.
+
+    scale_range: the whole layout (camera centres and the human placed through them) is scaled
+        about the first camera by U(scale_range), as a monocular SLAM world whose metric scale is off.
+    rot_drift_deg / drift_frames: slowly varying rotation error (deg std, Gaussian correlation
+        σ in frames), zero at frame 0 (the SLAM world's reference).
+    centre_drift_m: slowly varying camera-centre error (m std, same correlation), zero at frame 0.
+    """
+
+    scale_range: tuple[float, float] = (0.7, 1.3)
+    rot_drift_deg: float = 1.0
+    centre_drift_m: float = 0.03
+    drift_frames: float = 90.0
+
+
+def slam_camera(scene: Scene, rng: np.random.Generator, err: SlamCameraErrors = SlamCameraErrors()) -> tuple[np.ndarray, np.ndarray, float]:
+    """(R_w2c, t_w2c) of the drifted true camera (before the scale) and the scale factor drawn."""
+    T = scene.R_w2c.shape[0]
+    s = float(rng.uniform(*err.scale_range))
+    drift = colored_noise(rng, (T, 3), np.deg2rad(err.rot_drift_deg), err.drift_frames)
+    drift -= drift[:1]
+    dc = colored_noise(rng, (T, 3), err.centre_drift_m, err.drift_frames)
+    dc -= dc[:1]
+    R_c = _R(drift) @ np.transpose(scene.R_w2c, (0, 2, 1))
+    R_w2c = np.transpose(R_c, (0, 2, 1))
+    return R_w2c, -np.einsum("tij,tj->ti", R_w2c, scene.centers + dc), s
+
+
+def apply_camera_source(seq: MotionSequence, scene: Scene, source: str, rng: np.random.Generator, J0,
+                        slam: SlamCameraErrors = SlamCameraErrors(), scale: "float | None" = None) -> MotionSequence:
+    """The init as the chosen camera source delivers it (see the module docstring).
+
+    ``rng`` draws the SLAM errors (use one stream per clip and scene, shared by every init);
+    ``scale`` overrides the drawn SLAM scale (tests).
+    """
+    from ..optim.camera import GIVEN
+    from ..optim.scale import apply_scale
+
+    if source == "roots":
+        return seq.replace(meta={**seq.meta, "camera": FROM_ROOTS, "camera_source": "roots"})
+    if source not in CAMERA_SOURCES:
+        raise ValueError(f"unknown camera source {source!r}; expected one of {CAMERA_SOURCES}")
+    inc = seq.meta.get("incam")
+    if inc is None:
+        raise ValueError(f"{seq.meta.get('source')}: camera source {source!r} needs the in-camera root (meta['incam'])")
+    J0 = np.asarray(J0, np.float64)
+    if source == "exact":
+        R, t, s = np.asarray(scene.R_w2c, np.float64), np.asarray(scene.t_w2c, np.float64), 1.0
+    else:
+        R, t, s = slam_camera(scene, rng, slam)
+        s = float(scale) if scale is not None else s
+    go_w, tr_w = to_world_params(np.asarray(inc["global_orient"], np.float64), np.asarray(inc["transl"], np.float64), R, t, J0)
+    f32 = np.float32
+    out = seq.replace(global_orient=go_w.astype(f32), transl=tr_w.astype(f32), R_w2c=R.astype(f32), t_w2c=t.astype(f32),
+                      meta={**seq.meta, "camera": GIVEN, "camera_source": source, "camera_scale": s})
+    if source == "slam":
+        out = apply_scale(out, J0, s, "layout")
+    return out

@@ -1,6 +1,7 @@
 """Benchmark tables laid out like the paper's Tables 1 (moving camera), 2 (static camera) and 4 (ablation).
 
-Input is the runner's result ``{init: {scene: {method: {metric: value}}}}``
+Input is the runner's result ``{init: {"<scene>/<source>": {method: {metric: value}}}}`` (a bare
+``scene`` key, as older results have, is read as that scene with the ``roots`` source)
 (:func:`htd_refine.bench.runner.run_benchmark`). Rows are the init, then "init + method";
 columns the paper's metrics with units (:data:`htd_refine.metrics.METRIC_UNITS`).
 Plain text for the terminal, Markdown for the docs.
@@ -21,6 +22,28 @@ METHOD_TITLES = {
     "htd_wo_scale": "HTD-Refine (w/o scale calib.)",
 }
 SCENE_TITLES = {"moving": "moving camera (EMDB-like)", "static": "static camera (RICH-like)"}
+SOURCE_TITLES = {"roots": "camera recovered from the init's roots", "exact": "exact camera (true, hand shake included)",
+                 "slam": "SLAM camera (true + drift, layout scale x0.7-1.3)"}
+SOURCE_ORDER = ("roots", "exact", "slam")
+
+
+def split_key(key: str) -> tuple[str, str]:
+    """(scene, source) of a result key ``"moving/exact"``; a bare scene key is the ``roots`` source."""
+    scene, _, source = key.partition("/")
+    return scene, source or "roots"
+
+
+def key_title(key: str) -> str:
+    scene, source = split_key(key)
+    return f"{SCENE_TITLES.get(scene, scene)}, {SOURCE_TITLES.get(source, source)}"
+
+
+def ordered_keys(results: dict, inits: Sequence[str], scenes: Sequence[str] = ("moving", "static")) -> list[str]:
+    """Result keys present, moving before static, then by source (roots, exact, slam)."""
+    present = {k for i in inits for k in results.get(i, {})}
+    rank = lambda k: (list(scenes).index(split_key(k)[0]) if split_key(k)[0] in scenes else 9,  # noqa: E731
+                      SOURCE_ORDER.index(split_key(k)[1]) if split_key(k)[1] in SOURCE_ORDER else 9, k)
+    return sorted((k for k in present if split_key(k)[0] in scenes), key=rank)
 #: Methods of the main tables and of the ablation table, in the paper's row order.
 MAIN_METHODS = ("init", "traj_filter", "savgol", "one_euro", "htd_refine")
 ABLATION_ROWS = ("init", "traj_filter", "htd_wo_vel_acc", "htd_wo_acc", "htd_wo_vel", "htd_wo_postproc", "htd_wo_scale",
@@ -97,22 +120,22 @@ def paper_tables(results: dict, markdown: bool = False, inits: Optional[Sequence
     """Table 1 (moving), Table 2 (static) and Table 4 (ablation, TRAM-like, each scene present)."""
     fmt = format_markdown if markdown else format_text
     inits = list(inits or [k for k in results if not k.startswith("_")])
-    scenes_present = {s for i in inits for s in results.get(i, {})}
+    keys = ordered_keys(results, inits)
     parts = []
-    for num, scene in ((1, "moving"), (2, "static")):
-        if scene in scenes_present:
-            parts.append(fmt(results, scene, inits, MAIN_METHODS, f"Table {num}-style: {SCENE_TITLES[scene]}"))
-    abl_inits = [i for i in inits if any(m in results.get(i, {}).get(s, {}) for s in scenes_present for m in ABLATION_ROWS[2:-1])]
+    for key in keys:
+        num = 1 if split_key(key)[0] == "moving" else 2
+        parts.append(fmt(results, key, inits, MAIN_METHODS, f"Table {num}-style: {key_title(key)}"))
+    abl_inits = [i for i in inits if any(m in results.get(i, {}).get(k, {}) for k in keys for m in ABLATION_ROWS[2:-1])]
     gt_jit = (results.get("_meta") or {}).get("gt_jitter")
     for init in abl_inits:
-        for scene in ("moving", "static"):
-            if scene in scenes_present:
-                parts.append(fmt(results, scene, [init], ABLATION_ROWS,
-                                 f"Table 4-style ablation: {INIT_TITLES.get(init, init)}, {SCENE_TITLES[scene]}"))
+        for key in keys:
+            if any(m in results.get(init, {}).get(key, {}) for m in ABLATION_ROWS[2:-1]):
+                parts.append(fmt(results, key, [init], ABLATION_ROWS,
+                                 f"Table 4-style ablation: {INIT_TITLES.get(init, init)}, {key_title(key)}"))
     if gt_jit is not None:
         parts.append(f"GT jitter (the floor of a faithful motion): {gt_jit:.1f} (10 m/s^3)")
     return "\n\n".join(parts)
 
 
-__all__ = ["format_text", "format_markdown", "paper_tables", "table_rows", "row_label", "column_header",
+__all__ = ["split_key", "key_title", "ordered_keys", "SOURCE_TITLES", "format_text", "format_markdown", "paper_tables", "table_rows", "row_label", "column_header",
            "MAIN_METHODS", "ABLATION_ROWS"]

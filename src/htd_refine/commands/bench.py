@@ -30,6 +30,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mocap", required=True, type=Path, metavar="DIR",
                         help="folder of motion-capture clips (BVH, ASF/AMC, DeepMimic, ASE), searched recursively")
     parser.add_argument("--scenes", default="static,moving", help="camera kinds: static (RICH-like), moving (EMDB-like)")
+    parser.add_argument("--camera-source", default="roots,exact,slam",
+                        help="camera each init carries (comma list, default all): roots = recovered from the init's world "
+                             "and in-camera roots (as GVHMR users do), exact = the true camera with its shake, slam = the "
+                             "true camera with slow drift and a layout scale error x0.7-1.3")
     parser.add_argument("--init", default="tram,gvhmr,human3r", help="simulated initializations: tram, gvhmr, human3r")
     parser.add_argument("--methods", default=None,
                         help="comma list of init, traj_filter, savgol, one_euro, htd_refine, htd_wo_vel, htd_wo_acc, "
@@ -131,7 +135,7 @@ def run(args) -> int:
             fparams = json.loads(args.filter_params.read_text())["_meta"]["filter_params"]
         except (OSError, ValueError, KeyError, TypeError) as e:
             raise InputError(f"{args.filter_params}: no usable '_meta.filter_params' ({e.__class__.__name__}: {e})") from None
-    cfg = BenchConfig(scenes=_csv(args.scenes), inits=_csv(args.init), methods=methods, ablation_inits=abl_inits,
+    cfg = BenchConfig(scenes=_csv(args.scenes), camera_sources=_csv(args.camera_source), inits=_csv(args.init), methods=methods, ablation_inits=abl_inits,
                       ablation_scenes=None if args.ablation_scenes == "all" else _csv(args.ablation_scenes),
                       seed=args.seed, iters=iters, max_frames=max_frames, cues=args.cues, pva_model=args.pva_model,
                       workers=max(1, args.workers), plots_dir=str(args.plots) if args.plots else None,
@@ -145,7 +149,12 @@ def run(args) -> int:
     if not test:
         raise InputError(f"{args.mocap}: no test clips found in subsets {args.test_subsets}")
     t_data = time.perf_counter() - t0
-    print(f"bench: {len(test)} test clips, {len(train)} training clips, scenes {cfg.scenes}, inits {cfg.inits}, "
+    for pool, what in ((test, "test"), (train, "train")):
+        for g in pool:
+            print(f"bench: {what} clip {g.name} ({getattr(g, 'subset', '')}, {g.skeleton}): {g.num_frames} frames, "
+                  f"retarget fit error {g.fit_error_mm_mean:.1f} mm mean, {g.fit_error_mm_max:.0f} mm max", file=sys.stderr)
+    print(f"bench: {len(test)} test clips, {len(train)} training clips, scenes {cfg.scenes}, camera sources "
+          f"{list(cfg.camera_sources)}, inits {cfg.inits}, "
           f"{iters} iterations, clips cropped to <= {max_frames} frames", file=sys.stderr)
     command = "htd-refine bench " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 1 and sys.argv[1] == "bench" else None
     try:

@@ -25,7 +25,7 @@ chosen to be robust to the jitter of the initial motion (which inflates its spee
 * speeds are compared on displacements over a window (``window_s`` = 1 s): the predicted
   displacement ``Σ V̂^k / fps`` over the window against ``J_c^t − J_c^{t−w}`` of the init
   (each frame in its own camera, so the sum telescopes exactly);
-* both sides are averaged over ±``smooth_s`` = 0.15 s at the window ends (the same linear
+* both sides are averaged over ±``smooth_s`` = 0.25 s at the window ends (the same linear
   filter on both keeps exact cues exact);
 * ``s`` comes from the vector least squares between the initial root displacements ``b_d``
   and the predicted ones ``D̂ − a_d``, in closed form (w = the velocity confidences), as the
@@ -38,6 +38,20 @@ chosen to be robust to the jitter of the initial motion (which inflates its spee
   tracks its subject leaves little camera-space root motion, and slowly varying HMR depth errors
   make the estimate wander). With two halves and 5 %, 2 of 20 simulated TRAM-like walks (true
   scale 1) still got 0.83 and 1.05, and the 0.83 raised WA-MPJPE from 92 to 158 mm.
+
+**Keypoint size first** (layout mode, when the 2D keypoints and intrinsics are passed): a layout
+scaled by s puts the body s times too far from the camera while its limbs keep their metric
+length, so the body projects 1/s times too small against the detected keypoints. Per frame,
+``r = spread(projected init) / spread(keypoints)`` (mean pixel distance of the confident
+keypoints from their centroid) is the factor to apply; s is the median over frames, accepted
+when the medians of the ``parts`` pieces of the clip agree within ``max_part_disagreement`` and
+|log s| exceeds ``kp_deadband`` = 7 % (HMR depth biases of a few per cent, which a layout rescale
+would wrongly push into an accurate camera path, stay below it). Measured on simulated
+hand-held walks (TRAM-like init, SLAM layout scaled by 0.8 / 1.0 / 1.25, 4 seeds, 150 frames):
+keypoint size gave 1.24–1.29 / 0.99–1.03 / 0.79–0.82 for targets 1.25 / 1 / 0.8, the velocity
+estimate 1.28–1.85 / 1.02–1.48 / 0.82–1.18 (a camera that tracks its subject leaves little
+camera-space root motion), and the velocity estimate was rejected as unstable in every case.
+The velocity estimate below is the fallback when there are no keypoints (or in camera mode).
 
 s stays 1 (with the reason recorded) when it is not stable, without velocity cues, when the cost does not depend on s (static camera and
 static person), or when |log s| < ``deadband`` = 2 %: with 1.5 cm of per-frame root jitter
@@ -66,6 +80,7 @@ class ScaleResult:
     raw_scale: float = 1.0
     clamped: bool = False
     mode: str = "layout"
+    method: str = "velocity"
     samples: int = 0
     cost_at_1: float = float("nan")
     cost_at_scale: float = float("nan")
@@ -121,13 +136,23 @@ def estimate_scale(
     deadband: float = 0.02,
     parts: int = 4,
     max_part_disagreement: float = 0.1,
+    kp2d: Optional[torch.Tensor] = None,
+    kp2d_conf: Optional[torch.Tensor] = None,
+    K: Optional[torch.Tensor] = None,
+    kp_deadband: float = 0.07,
 ) -> ScaleResult:
     """Scale s that matches induced to predicted camera-space speeds (see the module docstring).
+
+    kp2d (T,17,2) px, kp2d_conf (T,17), K (T,3,3) px: with them (layout mode) the keypoint-size
+    estimate (:func:`scale_from_keypoint_size`) decides; without them the velocity estimate does.
 
     joints_world (T,J,3) m and pelvis_world (T,3) m of the initial motion; vel_hat (T,J,3) m/s
     with frame 0 ignored; vel_conf (T,J) or None. ``min_gain``: keep s = 1 unless the best s
     lowers the cost by at least this fraction; ``deadband``: keep s = 1 when |log s| is below it.
     """
+    if kp2d is not None and K is not None and mode == "layout":
+        return scale_from_keypoint_size(joints_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, bounds=bounds,
+                                        deadband=kp_deadband, parts=parts, max_part_disagreement=max_part_disagreement)
     f64 = dict(dtype=torch.float64, device="cpu")
     Jw, p = joints_world.detach().to(**f64), pelvis_world.detach().to(**f64)
     R, t = R_w2c.detach().to(**f64), t_w2c.detach().to(**f64)
@@ -208,6 +233,72 @@ def estimate_scale(
         res.scale, res.cost_at_scale, res.reason = 1.0, c1, f"within the ±{deadband:.0%} dead band"
     elif res.clamped:
         res.reason = f"optimum at the bound {bounds}"
+    return res
+
+
+def _spread(uv: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Per-frame weighted mean distance (px) of points (T,N,2) from their weighted centroid."""
+    ws = w.sum(1).clip(1e-9)
+    c = (uv * w[..., None]).sum(1) / ws[:, None]
+    return (np.linalg.norm(uv - c[:, None], axis=-1) * w).sum(1) / ws
+
+
+def scale_from_keypoint_size(
+    joints_world: torch.Tensor,
+    R_w2c: torch.Tensor,
+    t_w2c: torch.Tensor,
+    K: torch.Tensor,
+    kp2d,
+    kp2d_conf=None,
+    bounds: tuple[float, float] = (0.5, 2.0),
+    deadband: float = 0.07,
+    parts: int = 4,
+    max_part_disagreement: float = 0.1,
+    min_conf: float = 0.3,
+    min_points: int = 8,
+) -> ScaleResult:
+    """Layout scale from the projected body size against the 2D keypoints (module docstring).
+
+    joints_world (T,17,3) m: COCO-17 of the initial motion; kp2d (T,17,2) px; kp2d_conf (T,17).
+    """
+    f64 = np.float64
+    Jw = joints_world.detach().cpu().double().numpy()
+    R, t = R_w2c.detach().cpu().double().numpy(), t_w2c.detach().cpu().double().numpy()
+    Km = np.asarray(K.detach().cpu().double().numpy() if torch.is_tensor(K) else K, f64)
+    Km = np.broadcast_to(Km, (Jw.shape[0], 3, 3)) if Km.ndim == 2 else Km
+    kp = np.asarray(kp2d.detach().cpu().numpy() if torch.is_tensor(kp2d) else kp2d, f64)
+    conf = np.ones(kp.shape[:2]) if kp2d_conf is None else np.asarray(
+        kp2d_conf.detach().cpu().numpy() if torch.is_tensor(kp2d_conf) else kp2d_conf, f64)
+    Jc = np.einsum("tij,tnj->tni", R, Jw) + t[:, None]
+    z = Jc[..., 2]
+    ok = np.isfinite(kp).all(-1) & np.isfinite(conf) & (conf >= min_conf) & (z > 0.1)
+    uv = np.einsum("tij,tnj->tni", Km, Jc / np.where(z > 0.1, z, 1.0)[..., None])[..., :2]
+    w = np.where(ok, np.nan_to_num(conf), 0.0)
+    good = ok.sum(1) >= min_points
+    res = ScaleResult(mode="layout", method="keypoint size", samples=int(good.sum()))
+    if good.sum() < max(3, parts):
+        res.reason = "too few frames with confident keypoints"
+        return res
+    kp0 = np.where(ok[..., None], kp, 0.0)
+    r = _spread(uv[good], w[good]) / _spread(kp0[good], w[good]).clip(1e-6)
+    r = r[np.isfinite(r) & (r > 0)]
+    if r.size < max(3, parts):
+        res.reason = "too few frames with confident keypoints"
+        return res
+    s_raw = float(np.median(r))
+    pieces = [float(np.median(p)) for p in np.array_split(r, parts) if p.size]
+    res.raw_scale = s_raw
+    logs = np.log(pieces)
+    if float(logs.max() - logs.min()) > max_part_disagreement:
+        res.reason = "unstable estimate: parts of the clip give " + ", ".join(f"{p:.3f}" for p in pieces)
+        return res
+    s_best = float(np.clip(s_raw, *bounds))
+    res.clamped = s_best != s_raw
+    if abs(np.log(s_best)) < deadband:
+        res.reason = f"within the ±{deadband:.0%} dead band of the keypoint-size estimate"
+        return res
+    res.scale = s_best
+    res.reason = f"optimum at the bound {bounds}" if res.clamped else ""
     return res
 
 
