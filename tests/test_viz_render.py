@@ -134,3 +134,19 @@ def test_bad_joint_name(tmp_path):
 
         render_video(tmp_path / "x.mp4", [motion_from_sequence(_seq(), "refined")], options=RenderOptions(joint="elbow"))
     assert not (tmp_path / "x.mp4").exists()
+
+
+def test_several_people_all_drawn(tmp_path):
+    people = pytest.importorskip("htd_refine.io.people", reason="multi-person layout (htd_refine.io.people) not in this tree")
+    a, b = _seq(dx=-0.7), _seq(dx=0.7)
+    path = tmp_path / "two.npz"
+    people.save_people_npz(path, [a, b], np.arange(T), a.R_w2c, a.t_w2c, a.K)
+    assert len(people.load_people(path)) == 2
+    out = tmp_path / "r.mp4"
+    assert main(["render", str(path), "-o", str(out), "--quiet", "--no-trace"]) == 0
+    img = open_video(out).read_all()[0]
+    for s in (a, b):
+        m = motion_from_sequence(s, "refined")
+        uv, _ = m.project(m.joints)
+        x, y = np.round(uv[0, 0]).astype(int)
+        assert _is(img[y - 2:y + 3, x - 2:x + 3].reshape(-1, 3), "refined").any()

@@ -44,8 +44,11 @@ def load_motions(path, kind: str, label: str):
     return [motion_from_sequence(s, kind, label=label, person=i) for i, s in enumerate(seqs)]
 
 
-def load_init(args) -> list:
-    """The initialization from ``--init NPZ`` or ``--input HMR_OUTPUT`` (none: an empty list)."""
+def load_init(args, people: int = 1) -> list:
+    """The initialization from ``--init NPZ`` or ``--input HMR_OUTPUT`` (none: an empty list).
+
+    people: how many people the refined file holds; with several, every track of the HMR output is read.
+    """
     from ..viz.scene import motion_from_sequence
 
     if args.init:
@@ -53,10 +56,18 @@ def load_init(args) -> list:
     if args.input:
         from ..io.readers import read_input
 
-        seq = read_input(args.input, format=args.format)
+        seqs = None
+        if people > 1:
+            try:
+                from ..io.people import load_people
+
+                seqs = load_people(args.input)
+            except ImportError:
+                seqs = None
+        seqs = seqs or [read_input(args.input, format=args.format)]
         names = {"gvhmr": "GVHMR", "tram": "TRAM", "wham": "WHAM", "human3r": "Human3R"}
-        label = args.init_label or f"{names.get(seq.meta.get('format'), 'HMR')} (init)"
-        return [motion_from_sequence(seq, "init", label=label)]
+        label = args.init_label or f"{names.get(seqs[0].meta.get('format'), 'HMR')} (init)"
+        return [motion_from_sequence(s, "init", label=label, person=i) for i, s in enumerate(seqs)]
     return []
 
 
@@ -79,7 +90,7 @@ def run(args) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # no 'fps'/'camera' warnings: render draws what the file holds
         refined = load_motions(args.refined, "refined", "HTD-Refine")
-        init = load_init(args)
+        init = load_init(args, people=len(refined))
     # A reader that knows the video frame of each motion frame (a track that starts late) lets the video be longer.
     explicit = bool(init) and args.input is not None and init[0].frames.tolist() != list(range(len(init[0].frames)))
     refined = align_frames(refined, init)

@@ -38,7 +38,7 @@ def run(args) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         refined = load_motions(args.refined, "refined", "HTD-Refine")
-        init = load_init(args)
+        init = load_init(args, people=len(refined))
         gt = load_motions(args.gt, "gt", "ground truth") if args.gt else []
     refined = align_frames(refined, init)
     write_viewer(out, gt + init + refined, title=args.title or Path(args.refined).name, joint=args.joint)

@@ -19,7 +19,7 @@ from typing import Iterator, Optional, Union
 
 import numpy as np
 
-from .npz import InputError
+from ..core.errors import InputError, OutputError
 
 __all__ = ["VideoReader", "VideoWriter", "open_video", "upright"]
 
@@ -164,7 +164,7 @@ class VideoWriter:
 
     ``size`` is (width, height); odd sizes are padded by one pixel on the right/bottom (yuv420p
     needs even sizes), so pixel coordinates are unchanged. The file appears only when the
-    block ends without an exception; an unwritable path is an :class:`InputError` naming it.
+    block ends without an exception; an unwritable path is an :class:`OutputError` (an InputError) naming it.
 
     crf: x264 constant rate factor (lower = better; 18 is visually lossless-ish, 23 default).
     preset: x264 speed preset ("veryfast" keeps encoding well ahead of real time at 720p).
@@ -189,13 +189,13 @@ class VideoWriter:
     def __enter__(self) -> "VideoWriter":
         av = _av()
         if self.path.is_dir():
-            raise InputError(f"{self.path}: output is a folder")
+            raise OutputError(f"{self.path}: output is a folder")
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".mp4", dir=self.path.parent)
             os.close(fd)
         except OSError as e:
-            raise InputError(f"{self.path}: cannot write output ({e.strerror or e})") from None
+            raise OutputError(f"{self.path}: cannot write output ({e.strerror or e})") from None
         self._tmp = Path(tmp)
         try:
             self._container = av.open(str(self._tmp), mode="w", format="mp4")
@@ -252,7 +252,7 @@ class VideoWriter:
             os.replace(self._tmp, self.path)
         except OSError as e:
             self._abort()
-            raise InputError(f"{self.path}: cannot write output ({e.strerror or e})") from None
+            raise OutputError(f"{self.path}: cannot write output ({e.strerror or e})") from None
         except Exception:
             self._abort()
             raise

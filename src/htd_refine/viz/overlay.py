@@ -32,7 +32,9 @@ class OverlayPanel:
             self.z.append(z)
             self.cuv.append(cuv)
         self.show_keypoints = show_keypoints
-        self.kp_source = next((m for m in reversed(self.motions) if m.kp2d is not None), None)
+        # The keypoints the refinement used: each refined person's (else any motion's that has them).
+        with_kp = [m for m in self.motions if m.kp2d is not None]
+        self.kp_sources = [m for m in with_kp if m.kind == "refined"] or with_kp[-1:]
 
     def background(self) -> np.ndarray:
         """Neutral grey gradient at the input's resolution (no video given)."""
@@ -68,13 +70,13 @@ class OverlayPanel:
             for j in np.argsort(-z):
                 if vis[j]:
                     disc(d, uv[j, 0], uv[j, 1], max(lw * 1.5, 2.5), fill=m.colour, outline=dark)
-        if self.show_keypoints and self.kp_source is not None:
-            self._keypoints(d, f)
+        if self.show_keypoints:
+            for m in self.kp_sources:
+                self._keypoints(d, f, m)
         self._hud(d, f)
 
-    def _keypoints(self, d: ImageDraw.ImageDraw, f: int) -> None:
-        m = self.kp_source
-        k = self.motions.index(m)
+    def _keypoints(self, d: ImageDraw.ImageDraw, f: int, m: Motion) -> None:
+        k = next(i for i, x in enumerate(self.motions) if x is m)
         t = self.lookups[k][f]
         if t < 0:
             return
@@ -98,7 +100,7 @@ class OverlayPanel:
             if m.label not in seen:
                 seen.add(m.label)
                 items.append((m.label, m.colour))
-        if self.show_keypoints and self.kp_source is not None:
+        if self.show_keypoints and self.kp_sources:
             items.append(("2D keypoints", COLOURS["keypoints"]))
         items.append(("locked contact", COLOURS["contact"]))
         return items

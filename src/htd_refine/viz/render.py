@@ -19,7 +19,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from ..conventions import SMPL_JOINT_NAMES
-from ..io.npz import InputError
+from ..core.errors import InputError
 from ..io.video import VideoReader, VideoWriter
 from .overlay import OverlayPanel
 from .scene import Motion, frame_lookup, ground_height, timeline
@@ -180,6 +180,8 @@ def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReade
     if video_start:
         motions = [dataclasses.replace(m, frames=m.frames + int(video_start)) for m in motions]
         explicit_mapping = True
+    # Motions that carry their own video frame indices (tracks, several people) may cover part of the video.
+    explicit_mapping = explicit_mapping or any(not np.array_equal(m.frames, np.arange(m.num_frames)) for m in motions)
     start, stop = timeline(motions)
     if video is not None:
         check_video(video, motions, start, stop, explicit_mapping)
