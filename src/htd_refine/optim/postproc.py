@@ -71,6 +71,8 @@ class PostprocConfig:
     w_keep: float = 1e2
     w_smooth: float = 1e2
     w_param: float = 10.0
+    #: streaming: the first ``fixed_frames`` frames are held (their contact targets still anchor the lock)
+    fixed_frames: int = 0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -129,6 +131,14 @@ def sliding(points: np.ndarray, p: np.ndarray) -> np.ndarray:
     return (d * w).sum(0) / np.maximum(w.sum(0), 1e-9)
 
 
+def _hold(q: dict, n: int) -> None:
+    """Zero the gradient of the first ``n`` frames (held fixed, :attr:`PostprocConfig.fixed_frames`)."""
+    if n > 0:
+        for v in q.values():
+            if v.grad is not None:
+                v.grad[:n] = 0
+
+
 def contact_ik(
     body, params: dict, betas, targets: torch.Tensor, p: torch.Tensor, config: PostprocConfig = PostprocConfig()
 ) -> tuple[dict, dict]:
@@ -170,6 +180,7 @@ def contact_ik(
             opt.zero_grad(set_to_none=True)
             loss = objective()[0]
             loss.backward()
+            _hold(q, config.fixed_frames)
             return loss
 
         opt.step(closure)
@@ -182,6 +193,7 @@ def contact_ik(
                     g["lr"] = config.lr * 0.1
             opt.zero_grad(set_to_none=True)
             objective()[0].backward()
+            _hold(q, config.fixed_frames)
             opt.step()
     else:
         raise ValueError(f"postproc optimizer must be 'lbfgs' or 'adam', got {config.optimizer!r}")

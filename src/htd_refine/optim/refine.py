@@ -73,6 +73,12 @@ class RefineConfig:
     dtype: Optional[torch.dtype] = None  # None: the body's dtype (float32 for the shipped bodies)
     progress: bool = True
     log_every: int = 25
+    #: Streaming (:mod:`.streaming`): the first ``fixed_frames`` frames are held exactly at the
+    #: sequence's values (context for E_V/E_A/E_jerk; untouched by the solver and the contact IK). 0 = none.
+    fixed_frames: int = 0
+    #: Optional start of the optimisation (warm start): ``{"body_pose", "global_orient", "transl"}``
+    #: arrays (T, ·); the energy's prior stays on the sequence. None = start at the sequence.
+    warm_start: Optional[dict] = None
 
     def decay_iteration(self) -> int:
         return self.decay_at if self.decay_at is not None else round(2 * self.iters / 3)
@@ -86,6 +92,7 @@ class RefineConfig:
         d = asdict(self)
         d["device"] = None if self.device is None else str(self.device)
         d["dtype"] = str(self.dtype)
+        d["warm_start"] = None if self.warm_start is None else "given"
         return d
 
 
@@ -159,7 +166,7 @@ def _terms_float(total: torch.Tensor, terms: dict) -> dict:
     return out
 
 
-def _run_lm(body, betas, init, R_w2c, t_w2c, K, fps, targets, weights, config, names, dtype, evaluate):
+def _run_lm(body, betas, init, R_w2c, t_w2c, K, fps, targets, weights, config, names, dtype, evaluate, start=None):
     """The "lm" solver in float64 from ``init``; returns (params in ``dtype``, history rows, info)."""
     f64 = torch.float64
     body64 = as_float64_body(body)
@@ -167,6 +174,9 @@ def _run_lm(body, betas, init, R_w2c, t_w2c, K, fps, targets, weights, config, n
     x0 = torch.cat([init[k].to(f64) for k in PARAMS], dim=1)
     prob = Problem(body64, init["body_pose"].shape[1], None if betas is None else betas.to(f64), x0, R_w2c.to(f64),
                    t_w2c.to(f64), K.to(f64), fps, c64, weights, config.jerk_points)
+    prob.fixed_frames = int(config.fixed_frames)
+    if start is not None:
+        prob.x_start = torch.cat([start[k].detach().to(f64) for k in PARAMS], dim=1)
     rows: list[torch.Tensor] = []
 
     def record(x):
@@ -228,6 +238,11 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     targets = CueTensors.from_cues(cues, device, dtype, config.use_kp2d, config.use_vel, config.use_acc)
     init = {k: d[k].detach().clone() for k in PARAMS}
     params = {k: d[k].detach().clone().requires_grad_(True) for k in PARAMS}
+    nfix = max(0, min(int(config.fixed_frames), T))
+    if config.warm_start is not None:  # start elsewhere; pinned frames still start (and stay) at the sequence
+        params = {k: torch.cat((d[k][:nfix], torch.as_tensor(np.asarray(config.warm_start[k]), dtype=dtype,
+                                                              device=device)[nfix:])).detach().clone().requires_grad_(True)
+                  for k in PARAMS}
     weights = config.weights
     if config.jerk_points not in JERK_POINT_SETS:
         raise ValueError(f"jerk_points must be one of {JERK_POINT_SETS}, got {config.jerk_points!r}")
@@ -250,7 +265,7 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     solver_info: dict = {}
     if config.iters > 0 and config.solver == "lm":
         params, hist, solver_info = _run_lm(body, betas, init, R_w2c, t_w2c, K, fps, targets, weights, config, names,
-                                            dtype, evaluate)
+                                            dtype, evaluate, start=params if config.warm_start is not None else None)
     elif config.iters > 0:
         opt = torch.optim.Adam([params[k] for k in PARAMS], lr=config.lr_at(0))
         bar = None
@@ -265,6 +280,9 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
             opt.zero_grad(set_to_none=True)
             total, terms = evaluate(params)
             total.backward()
+            if nfix:  # zero gradient from the start: Adam never moves the pinned frames
+                for k in PARAMS:
+                    params[k].grad[:nfix] = 0
             opt.step()
             hist.append(torch.stack([total.detach()] + [terms[k].detach() for k in names]))
             if bar is not None:
@@ -285,8 +303,13 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     t_pp = time.perf_counter()
     if config.postproc:
         vel_hat = None if cues.vel is None else torch.as_tensor(cues.vel, dtype=dtype, device=device)
+        ppc = config.postproc_config
+        if nfix:
+            from dataclasses import replace as _replace
+
+            ppc = _replace(ppc, fixed_frames=nfix)
         new, contact = postprocess(body, {k: v.detach() for k, v in params.items()}, betas, fps, R_w2c, t_w2c,
-                                   vel_hat, config.postproc_config)
+                                   vel_hat, ppc)
         params = new
         with torch.no_grad():
             total2, terms2 = evaluate(params)
@@ -295,6 +318,8 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
         final = final_before
     timings["postproc_s"] = time.perf_counter() - t_pp
 
+    if nfix:  # exactly the given values (no float64 round trip)
+        params = {k: torch.cat((d[k][:nfix], params[k].detach()[nfix:])) for k in PARAMS}
     if config.iters > 0 or config.postproc:
         changes = {k: params[k].detach().cpu().numpy().astype(getattr(seq, k).dtype) for k in PARAMS}
         out = seq.replace(**changes)
