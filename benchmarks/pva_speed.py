@@ -2,8 +2,10 @@
 
     PYTHONPATH=src python benchmarks/pva_speed.py [--threads 2] [--frames 1000] [--skip-vitl]
 
-Rows: the default keypoint model on one 1,000-frame sequence, and the image model
-(tiny and ViT-L backbone configs at 256x192, few frames: report only).
+Rows: the default keypoint model on one 1,000-frame sequence, the shipped model (network
+forward on the whole sequence, and end to end through ``predict_from_keypoints``: box,
+features, init-stream features, sliding windows, blending), and the image model (tiny and
+ViT-L backbone configs at 256x192, few frames: report only).
 """
 
 from __future__ import annotations
@@ -53,8 +55,24 @@ def main() -> None:
 
             ms, _ = load_model(shipped_model_path(), map_location=dev)
             ms.eval()
-            t = _time(lambda: ms(b), args.repeats)
+            bs = dict(b)
+            if ms.config.init_feat_dim:
+                bs["init_feat"] = torch.randn(1, L, 17, ms.config.init_feat_dim, device=dev)
+            t = _time(lambda: ms(bs), args.repeats)
             rows.append(("keypoint (shipped)", count_parameters(ms), f"1x{L}", t, L / t))
+            import numpy as np
+
+            from htd_refine.cues.predict import predict_from_keypoints
+
+            rng = np.random.default_rng(0)
+            kp = (rng.random((L, 17, 2)) * [400, 800] + [300, 500]).astype(np.float32)
+            init = np.concatenate([rng.normal(0, 0.3, (L, 17, 2)), 4 + rng.normal(0, 0.1, (L, 17, 1))], -1)
+            K = np.array([[1500, 0, 540], [0, 1500, 960], [0, 0, 1.0]])
+            conf = np.full((L, 17), 0.9, np.float32)
+            for fps in (30.0, 60.0):
+                t = _time(lambda: predict_from_keypoints(kp, conf, K, fps, device=str(dev), init_joints_cam=init),
+                          args.repeats)
+                rows.append((f"shipped, predict @{fps:g}fps", count_parameters(ms), f"1x{L}", t, L / t))
 
         sizes = [("tiny", args.image_frames)] + ([] if args.skip_vitl else [("vit-l", args.vitl_frames)])
         for size, n in sizes:

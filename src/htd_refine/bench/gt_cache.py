@@ -144,7 +144,7 @@ def retarget_file(path: Path, body, cfg: RetargetConfig) -> list[GroundTruth]:
 
 def load_gt_pool(root: str | os.PathLike, subsets: Optional[Sequence[str]] = None, max_clips: Optional[int] = None,
                  body=None, cache_dir: Optional[str | os.PathLike] = None, cfg: Optional[RetargetConfig] = None,
-                 progress: bool = True) -> list[GroundTruth]:
+                 progress: bool = True, cached_only: bool = False) -> list[GroundTruth]:
     """Ground truth of every clip under ``root`` (retargeted on first use, then read from the cache).
 
     Args:
@@ -154,6 +154,8 @@ def load_gt_pool(root: str | os.PathLike, subsets: Optional[Sequence[str]] = Non
         body: body model (default ``SkeletonBody(family=cfg.family)``).
         cache_dir: the cache root (default :func:`default_cache_root`); ``gt/<hash>/`` is appended.
         cfg: retarget settings (default :class:`RetargetConfig`()).
+        cached_only: skip files that are not cached yet instead of retargeting them (e.g. a
+            training run that picks up clips while another process fills the cache).
     Returns:
         GroundTruth segments in file order; each carries ``.subset``.
     """
@@ -182,6 +184,8 @@ def load_gt_pool(root: str | os.PathLike, subsets: Optional[Sequence[str]] = Non
                     gts = _arrays_to_gt(data, subset)
             except Exception as e:  # a torn or foreign file: rebuild it
                 print(f"gt-cache: rebuilding {f} ({e.__class__.__name__}: {e})", file=sys.stderr)
+        if gts is None and cached_only:
+            continue
         if gts is None:
             if bar is not None:
                 bar.set_postfix_str(f"retarget {path.name}")

@@ -38,8 +38,9 @@ from __future__ import annotations
 
 import sys
 import time
+import zlib
 from dataclasses import dataclass, field, replace
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 import torch
@@ -68,7 +69,7 @@ class WindowConfig:
     body_scale: tuple[float, float] = (0.85, 1.15)
     limb_scale: tuple[float, float] = (0.9, 1.1)
     limb_prob: float = 0.5
-    jitter_scale: tuple[float, float] = (0.6, 1.6)
+    jitter_scale: tuple[float, float] = (0.2, 1.6)  # 0.2: easy video (GVHMR demos, ViTPose-H); 1.6: hard
     occlusion_scale: tuple[float, float] = (0.5, 2.0)
     augment: bool = True
     #: simulated initializations and their shares (keys of :data:`htd_refine.bench.simulate.MODELS`)
@@ -244,29 +245,57 @@ class FilmBank:
     films: int = 4
     progress: bool = True
 
+    refresh_pool: Optional[Callable[[], Sequence]] = None
+
     def __post_init__(self):
-        self.pool = [g for g in self.pool if g.num_frames >= self.cfg.min_frames]
-        if not self.pool:
+        pool = list(self.pool)
+        self.pool, self.bank, self._names = [], [], set()
+        self.synth_seconds = self.synth_cpu_seconds = 0.0
+        self.extend(pool)
+        if not self.bank:
             raise ValueError(f"no clip with at least {self.cfg.min_frames} frames in the pool")
+        self.init_feat_dim = int(self.bank[0]["init_feat"].shape[-1]) if self.cfg.with_init else 0
+
+    @staticmethod
+    def _key(g) -> str:
+        return f"{getattr(g, 'source', '')}|{g.name}"
+
+    def extend(self, pool: Sequence) -> int:
+        """Film the clips of ``pool`` not in the bank yet (``films`` times each); returns how many were added.
+
+        A clip's films are seeded by (seed, CRC-32 of its source and name, filming), so a clip is
+        filmed alike whatever else is in the bank and in whichever order clips arrive.
+        """
         keys = ("kp_feat", "kp_conf", "kp2d", "kp2d_weight", "vel", "acc") + (("init_feat",) if self.cfg.with_init else ())
-        self.bank: list[dict] = []
+        new = [g for g in pool if g.num_frames >= self.cfg.min_frames and self._key(g) not in self._names]
         t0, cpu0 = time.perf_counter(), time.process_time()
         last = t0
-        total = len(self.pool) * self.films
-        for f in range(self.films):
-            for i, g in enumerate(self.pool):
-                film = film_clip(g, np.random.default_rng([self.seed, i, f]), self.cfg)
+        for i, g in enumerate(new):
+            cid = zlib.crc32(self._key(g).encode())
+            for f in range(self.films):
+                film = film_clip(g, np.random.default_rng([self.seed, cid, f]), self.cfg)
                 self.bank.append({**{k: film[k] for k in keys}, "frames": film["frames"]})
-                now = time.perf_counter()
-                if self.progress and now - last > 10:
-                    last = now
-                    print(f"film bank: {len(self.bank)}/{total} filmed clips, {now - t0:.0f} s", file=sys.stderr, flush=True)
-        self.synth_seconds = time.perf_counter() - t0
-        self.synth_cpu_seconds = time.process_time() - cpu0
+            self._names.add(self._key(g))
+            self.pool.append(g)
+            now = time.perf_counter()
+            if self.progress and now - last > 10:
+                last = now
+                print(f"film bank: {i + 1}/{len(new)} new clips filmed, {now - t0:.0f} s", file=sys.stderr, flush=True)
+        self.synth_seconds += time.perf_counter() - t0
+        self.synth_cpu_seconds += time.process_time() - cpu0
         self.frames = int(sum(b["frames"] for b in self.bank))
         lengths = np.array([b["frames"] for b in self.bank], np.float64)
-        self.p = lengths / lengths.sum()
-        self.init_feat_dim = int(self.bank[0]["init_feat"].shape[-1]) if self.cfg.with_init else 0
+        self.p = lengths / max(lengths.sum(), 1.0)
+        return len(new)
+
+    def refresh(self) -> int:
+        """Add the clips ``refresh_pool()`` returns that are new (called by the trainer at checkpoints)."""
+        if self.refresh_pool is None:
+            return 0
+        n = self.extend(self.refresh_pool())
+        if n and self.progress:
+            print(f"film bank: +{n} clips, now {len(self.pool)} clips / {self.frames} filmed frames", file=sys.stderr, flush=True)
+        return n
 
     def _draw(self, rng: np.random.Generator, n: int) -> list[dict]:
         L = self.cfg.window
@@ -285,7 +314,7 @@ class FilmBank:
         return self._draw(np.random.default_rng([self.seed, 1 << 40, int(stream)]), n)
 
     def describe(self) -> dict:
-        return {"clips": len(self.pool), "films_per_clip": self.films, "filmed_frames": self.frames,
+        return {"clips": len(self.pool), "clip_frames": int(sum(g.num_frames for g in self.pool)), "films_per_clip": self.films, "filmed_frames": self.frames,
                 "synth_seconds": round(self.synth_seconds, 1), "synth_cpu_seconds": round(self.synth_cpu_seconds, 1),
                 "window_config": self.cfg.to_dict()}
 

@@ -32,6 +32,9 @@ def add_arguments(p) -> None:
                    help="init: the HMR initialization's camera-space joints are a second input (beyond the paper); "
                         "keypoints: 2D detections only (the paper's input)")
     p.add_argument("--films", type=int, default=8, metavar="N", help="times every clip is filmed for the film bank")
+    p.add_argument("--grow", action="store_true",
+                   help="start from the training clips already in the ground-truth cache and add the others at "
+                        "each checkpoint as a separate cache job retargets them (exact --resume needs a full cache)")
     p.add_argument("--lr", type=float, default=1e-3,
                    help="AdamW peak learning rate (paper: 2e-4 for 100 epochs; higher suits a few thousand steps)")
     p.add_argument("--alpha-kp", type=float, default=300.0,
@@ -100,7 +103,11 @@ def run(args) -> int:
         return 2
     rcfg = retarget_config(args)
     prog = not args.quiet and sys.stderr.isatty()
-    train_pool = load_gt_pool(root, train_sub, args.max_clips, cache_dir=args.cache_dir, cfg=rcfg, progress=prog)
+    def train_gt(cached_only: bool, progress: bool):
+        return load_gt_pool(root, train_sub, args.max_clips, cache_dir=args.cache_dir, cfg=rcfg, progress=progress,
+                            cached_only=cached_only)
+
+    train_pool = train_gt(args.grow, prog)
     val_pool = load_gt_pool(root, val_sub, args.max_clips, cache_dir=args.cache_dir, cfg=rcfg, progress=prog) if val_sub else []
     with_init = args.stream == "init"
     cfg = TrainConfig(steps=args.steps, batch=args.batch, window=args.window, width=args.width, blocks=args.blocks,
@@ -110,7 +117,8 @@ def run(args) -> int:
     wcfg = WindowConfig(window=args.window, with_init=with_init)
     print(f"train-pva: {len(train_pool)} training clips ({sum(g.num_frames for g in train_pool)} frames) from "
           f"{train_sub}; {len(val_pool)} validation clips from {val_sub}; filming each {args.films}x", file=sys.stderr)
-    source = FilmBank(train_pool, args.batch, args.seed, wcfg, films=args.films, progress=not args.quiet)
+    source = FilmBank(train_pool, args.batch, args.seed, wcfg, films=args.films, progress=not args.quiet,
+                      refresh_pool=(lambda: train_gt(True, False)) if args.grow else None)
     val_w = []
     if val_pool:
         from dataclasses import replace

@@ -8,7 +8,9 @@ A window source is any object with
   function of ``step`` so that ``--resume`` continues exactly;
 * ``windows(n, stream) -> list[dict]``: ``n`` NumPy windows of a separate stream (target
   statistics);
-* optionally ``describe() -> dict`` (provenance stored in the model) and ``init_feat_dim``.
+* optionally ``describe() -> dict`` (provenance stored in the model), ``init_feat_dim``, and
+  ``refresh() -> int`` (called at each checkpoint; a source may grow, e.g. while a cache job
+  adds clips; a resumed run then reproduces its batches only if the source is complete).
 
 This package does not make windows: :class:`htd_refine.bench.pva_data.FilmBank` (motion capture
 filmed by virtual cameras) is the one the project ships, built by ``htd-refine train-pva``.
@@ -240,6 +242,8 @@ def train(source, val_windows: Sequence[dict], cfg: TrainConfig, out: Path, ckpt
             last_line = time.perf_counter()
             print(f"train-pva: step {step}/{cfg.steps} loss {ema.get('loss', float('nan')):.4g}", flush=True)
         if step % ckpt_every == 0 or step == end:
+            if hasattr(source, "refresh") and step < cfg.steps and source.refresh():  # e.g. clips a cache job finished
+                info["data"] = source.describe() if hasattr(source, "describe") else info.get("data")
             val = validate(model, val_windows, loss_cfg)
             info["val_loss"] = val
             info.setdefault("val_history", []).append({"step": step, **{k: round(v, 5) for k, v in val.items()}})
