@@ -50,15 +50,20 @@ MIN_DEPTH = 1e-3  # m, as htd_refine.conventions.project
 class LMSettings:
     """Stopping and damping of :func:`lm_solve` (see the module docstring)."""
 
-    max_iters: int = 25
+    max_iters: int = 25  # full (Jacobian + factorisation) iterations
     ftol: float = 1e-6  # stop when an accepted step lowers E by less than this fraction
     gtol: float = 1e-7  # stop when max |∂E/∂x| is below this
     mu0: float = 1e-5  # initial damping, relative to mean(diag H)
     max_rejects: int = 12  # consecutive rejected steps before giving up
+    chord_steps: int = 4  # steps reusing a factorisation after each full iteration (0 = plain LM)
+    chord_below: float = 0.5  # ... only once a full step lowered E by less than this fraction
     #: "blocktri" (default): block-tridiagonal Cholesky in torch, any device, torch's threads;
     #: "banded": LAPACK pbtrf through SciPy (CPU; uses OpenBLAS's own thread count)
     linear_solver: str = "blocktri"
     jacobian: str = "auto"  # "auto", "analytic" (SkeletonBody), "func" (torch.func)
+    #: precision of the Gauss–Newton matrix and its factorisation; the residuals, the gradient
+    #: and every energy that decides a step are float64 whatever this is
+    matrix_dtype: str = "float32"
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -84,6 +89,10 @@ class Problem:
     cues: CueTensors
     weights: EnergyWeights
     jerk: str = "all"
+    #: streaming: the first ``fixed_frames`` frames are constants (zero step); ``x_start``: where
+    #: the iterations start (warm start; None = ``x_init``, which the prior term keeps anchoring)
+    fixed_frames: int = 0
+    x_start: Optional[torch.Tensor] = None
 
     @property
     def T(self) -> int:
@@ -101,6 +110,10 @@ class Problem:
         o = self.body(p["global_orient"], p["body_pose"], p["transl"], self.betas)
         return total_energy(o.coco17, p, self.split(self.x_init), self.R_w2c, self.t_w2c, self.K, self.fps,
                             self.cues, self.weights, jerk_world=jerk_points(o, self.jerk))
+
+    def system(self, x: torch.Tensor, jacobian: str = "auto", matrix_dtype=None):
+        """(E, g, Hb) of :func:`gn_system`; every problem :func:`lm_solve` takes has this and ``energy``."""
+        return gn_system(self, x, jacobian=jacobian, matrix_dtype=matrix_dtype)
 
     def jerk_index(self, J: int) -> torch.Tensor:
         coco, joints, feet = list(range(17)), list(range(17, 17 + J)), list(range(17 + J, 21 + J))
@@ -136,15 +149,21 @@ def _band_products(Hb: torch.Tensor, s: int, B: torch.Tensor, M: torch.Tensor, o
         Hb[s:s + F - d, d] += Bw.transpose(1, 2) @ B[d:]
 
 
-def gn_system(prob: Problem, x: torch.Tensor, chunk: int = CHUNK_FRAMES, jacobian: str = "auto"):
+def gn_system(prob: Problem, x: torch.Tensor, chunk: int = CHUNK_FRAMES, jacobian: str = "auto",
+              matrix_dtype: Optional[torch.dtype] = None):
     """(E, g, Hb) at x: energy from the residuals (equals :meth:`Problem.energy`), g = JᵀWr (T,n)
-    (half the gradient), Hb (T,4,n,n) with ``Hb[t,d] = H_{t,t+d}`` (zero past the end)."""
+    (half the gradient), Hb (T,4,n,n) with ``Hb[t,d] = H_{t,t+d}`` (zero past the end).
+
+    E and g are computed in x's dtype; the matrix products (most of the cost) in
+    ``matrix_dtype`` (default: x's).
+    """
+    mdt = matrix_dtype or x.dtype
     T, n = x.shape
     D, w, c = prob.D, prob.weights, prob.cues
     dev, dt = x.device, x.dtype
     K = prob.K.expand(T, 3, 3) if prob.K.dim() == 2 else prob.K
     g = x.new_zeros(T, n)
-    Hb = x.new_zeros(T, 4, n, n)
+    Hb = x.new_zeros(T, 4, n, n, dtype=mdt)
     E = x.new_zeros(())
     use_v = c.vel is not None and bool(w.vel)
     use_a = c.acc is not None and bool(w.acc)
@@ -183,7 +202,7 @@ def gn_system(prob: Problem, x: torch.Tensor, chunk: int = CHUNK_FRAMES, jacobia
                     wt = (w.acc / (T - 2)) * (torch.ones_like(res) if cw is None else cw)
                     E = E + _stencil(M, adj, 0, (f2, -2 * f2, f2), wt, res)
             Cf = C.reshape(F, 51, n)
-            _band_products(Hb, s, Cf, M, 3)
+            _band_products(Hb, s, Cf.to(mdt), M.to(mdt), 3)
             g[s:f] += (Cf.transpose(1, 2) @ adj[..., None])[..., 0]
         if use_k:  # per frame, frames s..e−1
             Fk = e - s
@@ -205,7 +224,8 @@ def gn_system(prob: Problem, x: torch.Tensor, chunk: int = CHUNK_FRAMES, jacobia
             r2 = res.reshape(Fk, 34)
             E = E + (wt * r2 * r2).sum()
             g[s:e] += (Pi.transpose(1, 2) @ (wt * r2)[..., None])[..., 0]
-            Hb[s:e, 0] += (Pi * wt[..., None]).transpose(1, 2) @ Pi
+            Pm = Pi.to(mdt)
+            Hb[s:e, 0] += (Pm * wt[..., None].to(mdt)).transpose(1, 2) @ Pm
         if use_j and T > 3:  # residual u = 0..T−4 on frames u..u+3 (world points)
             idx = prob.jerk_index(J)
             B = A[:, idx].reshape(F, -1, n)
@@ -218,103 +238,137 @@ def gn_system(prob: Problem, x: torch.Tensor, chunk: int = CHUNK_FRAMES, jacobia
                 adj = x.new_zeros(F, Yj.shape[1])
                 wt = x.new_full((U, 1), w.jerk / (T - 3))
                 E = E + _stencil(M, adj, 0, (-1.0, 3.0, -3.0, 1.0), wt, res)
+                Bm, Mm = B.to(mdt), M.to(mdt)
                 for d in range(4):
                     if F - d > 0:
-                        Hb[s:s + F - d, d] += M[:F - d, d, 0, None, None] * (B[:F - d].transpose(1, 2) @ B[d:])
+                        Hb[s:s + F - d, d] += Mm[:F - d, d, 0, None, None] * (Bm[:F - d].transpose(1, 2) @ Bm[d:])
                 g[s:f] += (B.transpose(1, 2) @ adj[..., None])[..., 0]
     if w.reg:
         wr = w.reg / T
         dx = x - prob.x_init
         E = E + wr * (dx * dx).sum()
         g += wr * dx
-        Hb[:, 0] += wr * torch.eye(n, dtype=dt, device=dev)
+        Hb[:, 0] += wr * torch.eye(n, dtype=mdt, device=dev)
     return E, g, Hb
 
 
 # ---------------------------------------------------------------------------------------
 # Linear solvers for (H + μI) δ = −g
 # ---------------------------------------------------------------------------------------
-def _solve_banded(Hb: torch.Tensor, mu: float, rhs: torch.Tensor) -> torch.Tensor:
-    """LAPACK banded Cholesky (upper storage, kd = 4n − 1) on the CPU in float64."""
-    from scipy.linalg import cho_solve_banded, cholesky_banded
+class BandedFactor:
+    """LAPACK banded Cholesky of ``H + μI`` (upper storage, kd = 4n − 1), CPU, float64, via SciPy."""
 
-    T, _, n, _ = Hb.shape
-    N, kd = T * n, 4 * n - 1
-    H = Hb.detach().cpu().numpy()
-    # Column b of block column c holds, from the top of the band down, H_{c−3,c}, H_{c−2,c},
-    # H_{c−1,c} and the upper part of H_{c,c}, shifted down by n − 1 − b: with Q_c the 4n×n stack
-    # of those blocks, ab[n − 1 − b + k, c·n + b] = Q_c[k, b] (ab[kd + i − j, j] = H[i, j], i ≤ j).
-    Q = np.zeros((T, 4 * n, n))
-    for d in (1, 2, 3):
-        if T - d > 0:
-            Q[d:, (3 - d) * n:(4 - d) * n] = H[:T - d, d]
-    Q[:, 3 * n:] = np.triu(H[:, 0])
-    Z = np.zeros((T, n, 5 * n))
-    Qt = Q.transpose(0, 2, 1)  # (T, b, k)
-    for b in range(n):
-        Z[:, b, n - 1 - b:n - 1 - b + 4 * n] = Qt[:, b]
-    ab = Z[:, :, :4 * n].reshape(N, 4 * n).T.copy()
-    ab[kd] += mu
-    cb = cholesky_banded(ab, lower=False, overwrite_ab=True, check_finite=False)
-    sol = cho_solve_banded((cb, False), rhs.detach().cpu().numpy().reshape(N), check_finite=False)
-    return torch.as_tensor(sol.reshape(T, n), dtype=rhs.dtype, device=rhs.device)
+    def __init__(self, Hb: torch.Tensor):
+        T, _, n, _ = Hb.shape
+        self.T, self.n, self.N, self.kd = T, n, T * n, 4 * n - 1
+        H = Hb.detach().cpu().numpy()
+        # Column b of block column c holds, from the top of the band down, H_{c−3,c}, H_{c−2,c},
+        # H_{c−1,c} and the upper part of H_{c,c}, shifted down by n − 1 − b: with Q_c the 4n×n
+        # stack of those blocks, ab[n − 1 − b + k, c·n + b] = Q_c[k, b] (ab[kd + i − j, j] = H[i, j]).
+        Q = np.zeros((T, 4 * n, n))
+        for d in (1, 2, 3):
+            if T - d > 0:
+                Q[d:, (3 - d) * n:(4 - d) * n] = H[:T - d, d]
+        Q[:, 3 * n:] = np.triu(H[:, 0])
+        Z = np.zeros((T, n, 5 * n))
+        Qt = Q.transpose(0, 2, 1)  # (T, b, k)
+        for b in range(n):
+            Z[:, b, n - 1 - b:n - 1 - b + 4 * n] = Qt[:, b]
+        self.ab = Z[:, :, :4 * n].reshape(self.N, 4 * n).T.copy()
+        self.dtype = Hb.dtype
+        self.cb = None
+
+    def factor(self, mu: float) -> None:
+        from scipy.linalg import cholesky_banded
+
+        ab = self.ab.copy()
+        ab[self.kd] += mu
+        self.cb = cholesky_banded(ab, lower=False, overwrite_ab=True, check_finite=False)
+
+    def solve(self, rhs: torch.Tensor) -> torch.Tensor:
+        from scipy.linalg import cho_solve_banded
+
+        sol = cho_solve_banded((self.cb, False), rhs.detach().cpu().numpy().reshape(self.N), check_finite=False)
+        return torch.as_tensor(sol.reshape(self.T, self.n), dtype=rhs.dtype, device=rhs.device)
 
 
-def _solve_blocktri(Hb: torch.Tensor, mu: float, rhs: torch.Tensor, group: int = 3) -> torch.Tensor:
-    """Block-tridiagonal Cholesky over super-blocks of ``group`` ≥ 3 frames, in torch (any device)."""
-    T, _, n, _ = Hb.shape
-    G = -(-T // group)
-    Tp = G * group
-    b = group * n
-    eye = torch.eye(n, dtype=Hb.dtype, device=Hb.device)
-    # Dense super-blocks: S_i (diagonal), U_i = H[block i, block i+1].
-    Hfull = Hb.new_zeros(Tp, 4, n, n)
-    Hfull[:T] = Hb
-    Hfull[T:, 0] = eye  # padding frames: identity, decoupled
-    Hfull[:, 0] += mu * eye
-    S = Hb.new_zeros(G, b, b)
-    U = Hb.new_zeros(G, b, b)
-    for i in range(group):
-        for d in range(4):
-            j = i + d
-            blk = Hfull[i::group, d][:G]  # frame g·group+i with frame g·group+j
-            if j < group:
-                S[:, i * n:(i + 1) * n, j * n:(j + 1) * n] = blk
-                if d:
-                    S[:, j * n:(j + 1) * n, i * n:(i + 1) * n] = blk.transpose(1, 2)
-            else:
-                U[:, i * n:(i + 1) * n, (j - group) * n:(j - group + 1) * n] = blk
-    r = Hb.new_zeros(Tp, n)
-    r[:T] = rhs
-    r = r.reshape(G, b, 1)
-    Ls, Ws = [], []
-    W = None
-    for i in range(G):
-        Si = S[i] if W is None else S[i] - W @ W.transpose(0, 1)
-        L = torch.linalg.cholesky(Si)
-        Ls.append(L)
-        if i + 1 < G:
-            # W = U_iᵀ L_i^{−T}: the sub-diagonal factor block
-            W = torch.linalg.solve_triangular(L, U[i], upper=False).transpose(0, 1)
-            Ws.append(W)
-    y = []
-    for i in range(G):
-        ri = r[i] if i == 0 else r[i] - Ws[i - 1] @ y[i - 1]
-        y.append(torch.linalg.solve_triangular(Ls[i], ri, upper=False))
-    xs = [None] * G
-    for i in reversed(range(G)):
-        yi = y[i] if i == G - 1 else y[i] - Ws[i].transpose(0, 1) @ xs[i + 1]
-        xs[i] = torch.linalg.solve_triangular(Ls[i].transpose(0, 1), yi, upper=True)
-    return torch.cat(xs).reshape(Tp, n)[:T]
+class BlockTriFactor:
+    """Block-tridiagonal Cholesky of ``H + μI`` over super-blocks of ``group`` ≥ 3 frames, in torch.
+
+    With 3-frame super-blocks (b = 3n) the block half-bandwidth of 3 frames becomes 1 super-block:
+    ``S_i`` on the diagonal, ``U_i = H[block i, block i+1]`` above it; ``L_i L_iᵀ = S_i + μI − W_{i−1} W_{i−1}ᵀ``,
+    ``W_i = U_iᵀ L_i^{−T}``. Any device; the flops are those of a banded Cholesky.
+    """
+
+    def __init__(self, Hb: torch.Tensor, group: int = 3):
+        T, _, n, _ = Hb.shape
+        self.T, self.n, self.group = T, n, group
+        G = -(-T // group)
+        self.G, b = G, group * n
+        pad = G * group - T
+        eye = torch.eye(n, dtype=Hb.dtype, device=Hb.device)
+        if pad:  # padding frames: identity blocks, decoupled from the rest
+            Hp = Hb.new_zeros(pad, 4, n, n)
+            Hp[:, 0] = eye
+            Hb = torch.cat((Hb, Hp))
+        S = Hb.new_zeros(G, b, b)
+        U = Hb.new_zeros(G, b, b)
+        for i in range(group):
+            for d in range(4):
+                j = i + d
+                blk = Hb[i::group, d]  # frame g·group+i with frame g·group+j
+                if j < group:
+                    S[:, i * n:(i + 1) * n, j * n:(j + 1) * n] = blk
+                    if d:
+                        S[:, j * n:(j + 1) * n, i * n:(i + 1) * n] = blk.transpose(1, 2)
+                else:
+                    U[:, i * n:(i + 1) * n, (j - group) * n:(j - group + 1) * n] = blk
+        self.S, self.U, self.dtype = S, U, Hb.dtype
+        self.eye_b = torch.eye(b, dtype=Hb.dtype, device=Hb.device)
+
+    def factor(self, mu: float) -> None:
+        Ls, Ws = [], []
+        W = None
+        for i in range(self.G):
+            Si = self.S[i] + mu * self.eye_b
+            if W is not None:
+                Si = Si - W @ W.transpose(0, 1)
+            L = torch.linalg.cholesky(Si)
+            Ls.append(L)
+            if i + 1 < self.G:
+                W = torch.linalg.solve_triangular(L, self.U[i], upper=False).transpose(0, 1)
+                Ws.append(W)
+        self.Ls, self.Ws = Ls, Ws
+
+    def solve(self, rhs: torch.Tensor) -> torch.Tensor:
+        G, n, T = self.G, self.n, self.T
+        r = rhs.new_zeros(G * self.group, n)
+        r[:T] = rhs
+        r = r.reshape(G, -1, 1)
+        y = []
+        for i in range(G):
+            ri = r[i] if i == 0 else r[i] - self.Ws[i - 1] @ y[i - 1]
+            y.append(torch.linalg.solve_triangular(self.Ls[i], ri, upper=False))
+        xs = [None] * G
+        for i in reversed(range(G)):
+            yi = y[i] if i == G - 1 else y[i] - self.Ws[i].transpose(0, 1) @ xs[i + 1]
+            xs[i] = torch.linalg.solve_triangular(self.Ls[i].transpose(0, 1), yi, upper=True)
+        return torch.cat(xs).reshape(-1, n)[:T]
+
+
+def make_factor(Hb: torch.Tensor, method: str = "blocktri"):
+    if method == "banded":
+        return BandedFactor(Hb)
+    if method == "blocktri":
+        return BlockTriFactor(Hb)
+    raise ValueError(f"linear solver must be banded or blocktri, got {method!r}")
 
 
 def solve_damped(Hb: torch.Tensor, mu: float, rhs: torch.Tensor, method: str = "blocktri") -> torch.Tensor:
     """Solve ``(H + μI) δ = rhs`` for the block-banded H of :func:`gn_system`."""
-    if method == "banded":
-        return _solve_banded(Hb, mu, rhs)
-    if method == "blocktri":
-        return _solve_blocktri(Hb, mu, rhs)
-    raise ValueError(f"linear solver must be banded or blocktri, got {method!r}")
+    f = make_factor(Hb, method)
+    f.factor(mu)
+    return f.solve(rhs)
 
 
 # ---------------------------------------------------------------------------------------
@@ -350,12 +404,21 @@ def lm_solve(prob: Problem, settings: LMSettings = LMSettings(), progress: bool 
              on_accept: Optional[Callable[[torch.Tensor], None]] = None) -> tuple[torch.Tensor, dict]:
     """Minimise ``prob.energy`` from ``prob.x_init``; returns (x (T,n), info).
 
-    info: ``history`` (one dict per accepted iteration: energy after it, ‖∂E/∂x‖∞ before it,
-    μ after it, rejected trial steps, seconds), ``iters`` (accepted iterations), ``stop``
-    ("ftol", "gtol", "max_iters", "no_decrease"), ``energy_initial`` / ``energy_final``.
-    ``on_accept(x)`` is called with every accepted state.
+    Each *full* iteration builds the Gauss–Newton system at x, factors ``H + μI`` and takes
+    the damped step (refactoring with a larger μ after a rejected step). It is followed by up
+    to ``chord_steps`` *chord* steps, which reuse that factorisation with the exact gradient at
+    the new x (one forward + backward of the body, no new Jacobian or factorisation); a chord
+    step is kept only if the true energy goes down. Stops when the predicted decrease of the
+    next step, or the decrease of an accepted step, is below ``ftol·E`` (relative), when
+    ``‖∂E/∂x‖∞ < gtol``, or after ``max_iters`` full iterations.
+
+    info: ``history`` (one dict per accepted step: energy after it, ‖∂E/∂x‖∞ before it, μ,
+    ``kind`` full|chord, rejected trial steps, seconds), ``iters`` (accepted steps),
+    ``full_iters`` (factorisations' iterations), ``stop`` ("ftol", "gtol", "max_iters",
+    "no_decrease"), ``energy_initial`` / ``energy_final``. ``on_accept(x)`` is called with
+    every accepted state.
     """
-    x = prob.x_init.clone()
+    x = (prob.x_init if prob.x_start is None else prob.x_start).clone()
     E = float(prob.energy(x)[0])
     E0 = E
     hist: list[dict] = []
@@ -363,20 +426,55 @@ def lm_solve(prob: Problem, settings: LMSettings = LMSettings(), progress: bool 
     mu, nu = None, 2.0
     bar = _Progress(progress, settings.max_iters, f"refine (lm) {prob.T} frames")
     t0 = time.perf_counter()
-    it = 0
-    for it in range(1, settings.max_iters + 1):
+    full = 0
+
+    def accept(x_new, E_new, gmax, kind, rejects, t_it):
+        rec = {"energy": E_new, "grad_max": gmax, "mu": mu, "kind": kind, "rejected": rejects,
+               "seconds": time.perf_counter() - t_it}
+        hist.append(rec)
+        bar.update(len(hist), {"E": E_new, "|g|": gmax, "lambda": mu})
+        if on_accept is not None:
+            on_accept(x_new)
+
+    def true_grad(x):
+        with torch.enable_grad():
+            xr = x.detach().clone().requires_grad_(True)
+            Et = prob.energy(xr)[0]
+            (gr,) = torch.autograd.grad(Et, xr)
+        return gr
+
+    while full < settings.max_iters:
+        full += 1
         t_it = time.perf_counter()
-        _, g, Hb = gn_system(prob, x, jacobian=settings.jacobian)
+        _, g, Hb = prob.system(x, jacobian=settings.jacobian, matrix_dtype=getattr(torch, settings.matrix_dtype))
+        if prob.fixed_frames:  # pinned frames: identity rows, no coupling, zero gradient -> zero step
+            g[:prob.fixed_frames] = 0
+            Hb[:prob.fixed_frames] = 0
+            Hb[:prob.fixed_frames, 0] = torch.eye(Hb.shape[-1], dtype=Hb.dtype, device=Hb.device)
         gmax = 2.0 * float(g.abs().max())  # ∂E/∂x = 2 JᵀWr
         if gmax < settings.gtol:
-            stop, it = "gtol", it - 1
+            stop = "gtol"
             break
         if mu is None:
-            diag = torch.diagonal(Hb[:, 0], dim1=-2, dim2=-1)
-            mu = settings.mu0 * float(diag.mean())
+            mu = settings.mu0 * float(torch.diagonal(Hb[:, 0], dim1=-2, dim2=-1).mean())
+        fac = make_factor(Hb, settings.linear_solver)
+        del Hb
         rejects = 0
         while True:
-            delta = solve_damped(Hb, mu, -g, settings.linear_solver)
+            try:
+                fac.factor(mu)
+            except (torch.linalg.LinAlgError, np.linalg.LinAlgError):
+                fac_ok = False  # not positive definite in this precision: damp more
+            else:
+                fac_ok = True
+            if not fac_ok:
+                mu *= nu
+                nu *= 2.0
+                rejects += 1
+                if rejects >= settings.max_rejects:
+                    break
+                continue
+            delta = fac.solve(-g.to(fac.dtype)).to(x.dtype)
             x_new = x + delta
             E_new = float(prob.energy(x_new)[0])
             pred = float(-(g * delta).sum() + mu * (delta * delta).sum())
@@ -391,21 +489,47 @@ def lm_solve(prob: Problem, settings: LMSettings = LMSettings(), progress: bool 
             if rejects >= settings.max_rejects:
                 break
         if rejects >= settings.max_rejects:
-            stop, it = "no_decrease", it - 1
+            stop = "no_decrease"
             break
         rel = (E - E_new) / max(abs(E), 1e-300)
         x, E = x_new, E_new
-        rec = {"energy": E, "grad_max": gmax, "mu": mu, "rejected": rejects, "seconds": time.perf_counter() - t_it}
-        hist.append(rec)
-        bar.update(it, {"E": E, "|g|": gmax, "lambda": mu})
-        if on_accept is not None:
-            on_accept(x)
+        accept(x, E, gmax, "full", rejects, t_it)
         if rel < settings.ftol:
             stop = "ftol"
             break
+        # -- chord steps: the same factorisation (and μ), the exact gradient at the new x ----
+        done = False
+        # Far from the optimum (a large relative decrease) the Jacobian changes too much for
+        # the old factorisation to be a good model: go straight to the next full iteration.
+        for _ in range(settings.chord_steps if rel < settings.chord_below else 0):
+            t_it = time.perf_counter()
+            gh = 0.5 * true_grad(x)
+            if prob.fixed_frames:
+                gh[:prob.fixed_frames] = 0
+            gmax = 2.0 * float(gh.abs().max())
+            if gmax < settings.gtol:
+                stop, done = "gtol", True
+                break
+            delta = fac.solve(-gh.to(fac.dtype)).to(x.dtype)
+            pred = float(-(gh * delta).sum() + mu * (delta * delta).sum())
+            if pred < settings.ftol * abs(E):
+                stop, done = "ftol", True
+                break
+            x_new = x + delta
+            E_new = float(prob.energy(x_new)[0])
+            if not (math.isfinite(E_new) and E_new < E):
+                break  # the old model no longer fits: a full iteration
+            rel = (E - E_new) / max(abs(E), 1e-300)
+            x, E = x_new, E_new
+            accept(x, E, gmax, "chord", 0, t_it)
+            if rel < settings.ftol:
+                stop, done = "ftol", True
+                break
+        if done:
+            break
     bar.close()
-    info = {"history": hist, "iters": it, "stop": stop, "energy_initial": E0, "energy_final": E,
-            "seconds": time.perf_counter() - t0}
+    info = {"history": hist, "iters": len(hist), "full_iters": full, "stop": stop, "energy_initial": E0,
+            "energy_final": E, "seconds": time.perf_counter() - t0}
     return x, info
 
 
