@@ -94,6 +94,14 @@ def as_array(value, path, name: str, shape: Sequence[Optional[int]] = None, dtyp
     return arr
 
 
+def as_vectors(value, path, name: str, n: int = 3) -> np.ndarray:
+    """:func:`as_array` reshaped to ``(N, n)`` (e.g. TRAM's ``(N,1,3)`` translations); a size not divisible by n is an error."""
+    arr = as_array(value, path, name)
+    if arr.size % n or (arr.ndim and arr.shape[-1] != n):
+        raise InputError(f"{path}: field {name!r} has shape {tuple(arr.shape)}, expected (N,{n})")
+    return arr.reshape(-1, n)
+
+
 def check_finite(arr: np.ndarray, path, name: str) -> None:
     if arr.dtype.kind in "fc" and not np.isfinite(arr).all():
         bad = _rows_bad(~np.isfinite(arr))

@@ -39,7 +39,7 @@ import numpy as np
 
 from ...optim.camera import GIVEN
 from ..npz import InputError
-from ..validate import (as_array, centimetre_scale, check_intrinsics, check_min_frames, check_rotations, default_body, fill_gaps, image_size_near, incam_to_world, invert_rigid,
+from ..validate import (as_array, as_vectors, centimetre_scale, check_intrinsics, check_min_frames, check_rotations, default_body, fill_gaps, image_size_near, incam_to_world, invert_rigid,
                         make_sequence, rest_pelvis, rotvec, rotmat, select_track, warn_note)
 
 FPS = 30.0
@@ -75,13 +75,16 @@ def _load_frame(f: Path) -> dict:
     if rv.ndim != 3 or rv.shape[1] < 22 or rv.shape[2] != 3:
         raise InputError(f"{f}: field 'rotvec' has shape {rv.shape}, expected (n,53,3)")
     n = rv.shape[0]
-    tr = as_array(d["transl"], f, "transl").reshape(-1, 3)
+    tr = as_vectors(d["transl"], f, "transl")
     if tr.shape[0] != n:
         raise InputError(f"{f}: field 'transl' has {tr.shape[0]} people, 'rotvec' has {n}")
     out = {"rotvec": rv, "transl": tr, "cam2world": as_array(d["cam2world"], f, "cam2world", (4, 4))}
     check_rotations(out["cam2world"][:3, :3], f, "cam2world")
     if "shape" in d:
-        out["shape"] = as_array(d["shape"], f, "shape").reshape(n, -1) if n else np.zeros((0, 10))
+        sh = as_array(d["shape"], f, "shape")
+        if n and sh.size % n:
+            raise InputError(f"{f}: field 'shape' has shape {tuple(sh.shape)}, expected ({n},S) for {n} people")
+        out["shape"] = sh.reshape(n, -1) if n else np.zeros((0, 10))
     if "intrinsics" in d:
         out["intrinsics"] = check_intrinsics(as_array(d["intrinsics"], f, "intrinsics", (3, 3)), f, "intrinsics")
     return out

@@ -34,7 +34,7 @@ import numpy as np
 from ...optim.camera import GIVEN, STATIC
 from ..npz import InputError
 from ..safe_pickle import UnsafePickleError, load_npy_pickled
-from ..validate import (as_array, centimetre_scale, check_intrinsics, check_lengths, check_min_frames, check_rotations, default_body, fill_gaps, incam_to_world, invert_rigid, make_sequence,
+from ..validate import (as_array, as_vectors, centimetre_scale, check_intrinsics, check_lengths, check_min_frames, check_rotations, default_body, fill_gaps, incam_to_world, invert_rigid, make_sequence,
                         rest_pelvis, rotvec, select_track, static_camera, warn_note)
 
 FPS = 30.0
@@ -96,7 +96,7 @@ def read_tram(path, *, track=None, body=None, fps: float = FPS, image_size=None,
 
     rotmat_c = as_array(hp.get("pred_rotmat"), hfile, "pred_rotmat", (None, 24, 3, 3))
     shape = as_array(hp.get("pred_shape"), hfile, "pred_shape", (None, None))
-    trans = as_array(hp.get("pred_trans"), hfile, "pred_trans").reshape(-1, 3) if hp.get("pred_trans") is not None \
+    trans = as_vectors(hp.get("pred_trans"), hfile, "pred_trans") if hp.get("pred_trans") is not None \
         else as_array(None, hfile, "pred_trans")
     frames = as_array(hp.get("frame"), hfile, "frame", (None,), dtype=np.float64).astype(np.int64)
     check_lengths(hfile, pred_rotmat=rotmat_c, pred_shape=shape, pred_trans=trans, frame=frames)
@@ -112,11 +112,11 @@ def read_tram(path, *, track=None, body=None, fps: float = FPS, image_size=None,
     if cam is not None:
         if cam.get("world_cam_R") is not None:
             Rc2w = as_array(cam["world_cam_R"], cam_path, "world_cam_R", (None, 3, 3))
-            tc2w = as_array(cam.get("world_cam_T"), cam_path, "world_cam_T").reshape(-1, 3)
+            tc2w = as_vectors(cam.get("world_cam_T"), cam_path, "world_cam_T")
             world = "gravity-aligned, y up (TRAM world_cam_R/T)"
         else:
             Rc2w = as_array(cam.get("pred_cam_R"), cam_path, "pred_cam_R", (None, 3, 3))
-            tc2w = as_array(cam.get("pred_cam_T"), cam_path, "pred_cam_T").reshape(-1, 3)
+            tc2w = as_vectors(cam.get("pred_cam_T"), cam_path, "pred_cam_T")
             world = "first camera (TRAM pred_cam_R/T), not gravity-aligned"
             notes.append("TRAM world is the first camera (no world_cam_R/T in camera.npy), not gravity-aligned")
         check_lengths(cam_path, cam_R=Rc2w, cam_T=tc2w)
