@@ -1,0 +1,368 @@
+"""Streaming refinement with a bounded, exact latency: frames in, refined frames out, ``latency_s`` later.
+
+:class:`StreamingRefiner` takes one HMR frame per :meth:`~StreamingRefiner.push` and returns the
+refined frames that became final. With ``D = round(latency_s · fps)`` frames of latency, frame
+``t`` comes out of the push of frame ``t + D`` — always, so the latency is exactly ``D / fps``
+seconds (:meth:`~StreamingRefiner.flush` emits the last ``D`` frames at the end of the stream).
+
+How (all through :func:`htd_refine.optim.refine.refine` and :class:`RefineConfig`):
+
+* Every ``hop`` frames (default ``D // 2``) a **window** is refined: the last ``context`` frames
+  already emitted (default 8), then every frame up to the newest. The emitted frames are
+  **pinned** (``RefineConfig.fixed_frames``: held exactly, used as context by E_V, E_A and
+  E_jerk), so the first new frame continues the emitted motion and a window seam adds no jitter.
+  The frames emitted until the next solve come from this window's solution; each had between
+  ``D − hop + 1`` and ``D`` frames of look-ahead when it was solved.
+* **Warm start** (``RefineConfig.warm_start``): frames the previous window solved start there,
+  new frames at their input; the energy's prior stays on the input.
+* **Cues**: ``"pva"`` runs PVA-Net (:func:`htd_refine.cues.predict.predict_from_keypoints`) on
+  the frames the latency allows (the newest ``model window`` frames, up to the newest frame) at
+  every solve; ``"given"`` uses per-frame cues pushed with the frames (e.g. a cue file replayed,
+  or the benchmark's simulated cues); ``"none"``: smoothness terms only.
+* **Contacts** across windows: the contact lock runs forward from the window's first frame,
+  a pinned, already-emitted frame, so a foot planted before the seam stays planted after it,
+  and the IK never moves pinned frames (``PostprocConfig.fixed_frames``).
+* **Scale calibration** needs velocity cues over a stretch of motion: it runs once, on the
+  first window (frames ``0..D``), and the same world scale is applied to every later frame
+  (about the first camera centre, as :func:`htd_refine.optim.scale.apply_scale`); a later
+  change would move frames already emitted. **Camera smoothing** (when the camera policy asks
+  for it) is a Gaussian over the raw cameras up to the newest frame; a frame's camera is
+  fixed when the frame is emitted.
+
+Cost: one window solve (about ``context + D + 1`` frames) per ``hop`` frames; ``stats`` holds
+wall and CPU seconds. With the converged solver (``RefineConfig(solver="lm")``, the default
+here) a 39-frame window takes a few tenths of a second on one core.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from typing import Optional, Union
+
+import numpy as np
+import torch
+
+from ..cues.cues import Cues
+from ..sequence import MotionSequence
+from .refine import PARAMS, RefineConfig, RefineResult, refine
+
+CAMERA = ("R_w2c", "t_w2c", "K")
+FRAME_KEYS = PARAMS + CAMERA
+CUE_KEYS = ("kp2d", "kp2d_conf", "vel", "acc", "vel_conf", "acc_conf")
+
+
+@dataclass
+class StreamStats:
+    """What the refiner did: solves, their timings (s; ``cpu_s`` = this thread's CPU time), seams, latency."""
+
+    latency_frames: int
+    hop: int
+    context: int
+    solves: int = 0
+    solve_wall_s: list = field(default_factory=list)
+    solve_cpu_s: list = field(default_factory=list)
+    window_frames: list = field(default_factory=list)
+    pva_wall_s: float = 0.0
+    #: frame index of the first frame each solve emitted (a seam between windows, except the first)
+    seams: list = field(default_factory=list)
+    #: for each emitted frame, the number of frames pushed when it came out (t + 1 + D while streaming)
+    emitted_after: list = field(default_factory=list)
+    scale: float = 1.0
+    frames_in: int = 0
+
+    def as_dict(self) -> dict:
+        n = max(self.frames_in, 1)
+        return {"latency_frames": self.latency_frames, "hop": self.hop, "context": self.context,
+                "solves": self.solves, "window_frames_mean": float(np.mean(self.window_frames)) if self.window_frames else 0.0,
+                "solve_wall_s_total": float(sum(self.solve_wall_s)), "solve_cpu_s_total": float(sum(self.solve_cpu_s)),
+                "compute_ms_per_frame_wall": 1e3 * float(sum(self.solve_wall_s)) / n,
+                "compute_ms_per_frame_cpu": 1e3 * float(sum(self.solve_cpu_s)) / n,
+                "pva_wall_s_total": self.pva_wall_s, "seams": list(self.seams), "scale": self.scale, "frames": self.frames_in}
+
+
+def default_stream_config() -> RefineConfig:
+    return RefineConfig(solver="lm", progress=False)
+
+
+class StreamingRefiner:
+    """Bounded-latency refinement of one person (see the module docstring).
+
+    body: the body model (its family's parameter conventions). fps: frame rate (Hz).
+    latency_s: seconds between a frame's arrival and its refined output (``round(latency_s·fps)`` frames).
+    hop: frames between window solves (default ``D // 2``); context: pinned frames per window.
+    config: :class:`RefineConfig` of each window (default: the "lm" solver, no progress bar);
+        ``fixed_frames``, ``warm_start``, ``scale_calibration`` and ``camera_smoothing`` are set per window.
+    cues: "pva" | "given" | "none" (see the module docstring); pva_model: checkpoint (default shipped).
+    betas: (S,) shape, fixed; family: parameter convention of the frames; meta: the input's meta
+        (camera source for the camera policy). image_size: (w, h) px.
+    """
+
+    def __init__(self, body, fps: float, latency_s: float = 1.0, *, hop: Optional[int] = None, context: int = 8,
+                 config: Optional[RefineConfig] = None, cues: str = "pva", pva_model=None, betas=None,
+                 family: Optional[str] = None, meta: Optional[dict] = None, image_size=None):
+        if cues not in ("pva", "given", "none"):
+            raise ValueError(f"cues must be 'pva', 'given' or 'none', got {cues!r}")
+        self.body, self.fps = body, float(fps)
+        self.D = int(round(latency_s * self.fps))
+        if self.D < 3:
+            raise ValueError(f"latency {latency_s} s at {fps} fps is {self.D} frames; streaming needs at least 3")
+        self.hop = int(hop) if hop else max(1, self.D // 2)
+        if not 1 <= self.hop <= self.D:
+            raise ValueError(f"hop must be in 1..{self.D} frames, got {self.hop}")
+        self.context = max(3, int(context))  # E_jerk spans 4 frames: 3 pinned frames of context at least
+        self.config = config or default_stream_config()
+        self.cue_mode, self.pva_model = cues, pva_model
+        self.betas = None if betas is None else np.asarray(betas)
+        self.family = family or getattr(body, "family", "smpl")
+        self.meta = dict(meta or {})
+        self.image_size = image_size
+        self.stats = StreamStats(self.D, self.hop, self.context)
+        self._raw: list[dict] = []  # pushed frames (scaled once the scale is known); index = frame - base
+        self._base = 0
+        self._out: dict[int, dict] = {}  # emitted frames still needed as context
+        self._sol: dict[int, dict] = {}  # the latest window solution, per frame
+        self._n = 0  # frames pushed
+        self._n_out = 0  # frames emitted
+        self._scale: Optional[float] = None
+        self._C0 = None
+        self._sigma: Optional[float] = None
+        self._pva_window = None
+
+    # -- public ------------------------------------------------------------------------
+    @property
+    def latency_frames(self) -> int:
+        return self.D
+
+    def push(self, frame: dict) -> list[dict]:
+        """Add the next frame; returns the refined frames that became final (0 or 1 while streaming).
+
+        frame: ``global_orient (3,)``, ``body_pose (63|69,)``, ``transl (3,)`` world, ``R_w2c (3,3)``,
+        ``t_w2c (3,)``, ``K (3,3)``; for cues "pva": ``kp2d (17,2)`` px and ``kp2d_conf (17,)``; for
+        "given": any of ``cue_kp2d``, ``cue_kp2d_conf``, ``vel``, ``acc``, ``vel_conf``, ``acc_conf``.
+        Returned frames: the same keys (refined parameters, the camera used) and ``frame`` (index).
+        """
+        f = {k: np.asarray(frame[k], np.float64) for k in FRAME_KEYS}
+        for k in ("kp2d", "kp2d_conf") + tuple(f"cue_{c}" for c in ("kp2d", "kp2d_conf")) + ("vel", "acc", "vel_conf", "acc_conf"):
+            if frame.get(k) is not None:
+                f[k] = np.asarray(frame[k], np.float64)
+        if self._scale is not None:
+            f = self._scale_frame(f)
+        self._raw.append(f)
+        self._n += 1
+        self.stats.frames_in = self._n
+        t = self._n - 1 - self.D  # the frame due now
+        if t < 0:
+            return []
+        if t % self.hop == 0 or t not in self._sol:
+            self._solve(t, self._n - 1)
+        return [self._emit(t)]
+
+    def flush(self) -> list[dict]:
+        """End of stream: refine and return every frame not emitted yet."""
+        if self._n_out >= self._n:
+            return []
+        t = self._n_out
+        if self._n >= 4:
+            self._solve(t, self._n - 1)
+        out = []
+        for i in range(t, self._n):
+            if i not in self._sol:  # a stream of < 4 frames cannot be refined: pass it through
+                self._sol[i] = {k: self._frame(i)[k] for k in FRAME_KEYS}
+            out.append(self._emit(i))
+        return out
+
+    # -- internals ---------------------------------------------------------------------
+    def _frame(self, i: int) -> dict:
+        return self._raw[i - self._base]
+
+    def _emit(self, t: int) -> dict:
+        f = {k: np.array(self._sol[t][k]) for k in FRAME_KEYS}
+        f["frame"] = t
+        self._out[t] = f
+        self._n_out = t + 1
+        self.stats.emitted_after.append(self._n)
+        # forget what no later window can need: emitted frames older than the context, raw
+        # frames older than the PVA window / camera smoothing margin
+        for k in [k for k in self._out if k < t + 1 - self.context]:
+            del self._out[k]
+        keep_from = max(0, min(t + 1 - self.context, self._n - self._history_frames()))
+        while self._base < keep_from and self._raw:
+            self._raw.pop(0)
+            self._base += 1
+        return f
+
+    def _history_frames(self) -> int:
+        pva = self._pva_window or 0
+        sig = int(np.ceil(4 * (self._sigma or 0)))
+        return max(pva, self.context + self.D + 1 + sig) + 1
+
+    def _scale_frame(self, f: dict) -> dict:
+        """``apply_scale``'s "layout" rule on one frame: camera centres and pelvis about the first camera centre."""
+        s = self._scale
+        if s == 1.0:
+            return f
+        R = f["R_w2c"]
+        C = -R.T @ f["t_w2c"]
+        f = dict(f, t_w2c=-R @ (self._C0 + s * (C - self._C0)))
+        if self.config.scale_mode == "layout":
+            pel = f["transl"] + self._J0
+            f["transl"] = self._C0 + s * (pel - self._C0) - self._J0
+        return f
+
+    def _window_seq(self, a: int, b: int, k: int) -> MotionSequence:
+        """Frames a..b: the k first are the emitted ones (pinned), the rest the (scaled) input."""
+        rows = [self._out[i] if i < a + k else self._frame(i) for i in range(a, b + 1)]
+        arr = {key: np.stack([r[key] for r in rows]) for key in FRAME_KEYS}
+        if self._sigma and self._sigma > 0:  # camera low-pass over the raw history up to the newest frame
+            from .camera import smooth_camera
+
+            lo = max(self._base, a - int(np.ceil(4 * self._sigma)))
+            hist = [self._frame(i) for i in range(lo, b + 1)]
+            hs = self._seq({key: np.stack([r[key] for r in hist]) for key in FRAME_KEYS})
+            sm = smooth_camera(hs, self._sigma)
+            for key in ("R_w2c", "t_w2c"):
+                v = np.asarray(getattr(sm, key))[a - lo:]
+                arr[key] = np.concatenate((arr[key][:k], v[k:]))
+        return self._seq(arr)
+
+    def _seq(self, arr: dict) -> MotionSequence:
+        return MotionSequence(global_orient=arr["global_orient"].astype(np.float32), body_pose=arr["body_pose"].astype(np.float32),
+                              transl=arr["transl"].astype(np.float32), R_w2c=arr["R_w2c"].astype(np.float32),
+                              t_w2c=arr["t_w2c"].astype(np.float32), K=arr["K"].astype(np.float32), fps=self.fps,
+                              family=self.family, betas=self.betas, image_size=self.image_size, meta=dict(self.meta))
+
+    def _window_cues(self, a: int, b: int) -> Cues:
+        T = b - a + 1
+        if self.cue_mode == "none":
+            return Cues(fps=self.fps)
+        if self.cue_mode == "given":
+            kw = {}
+            for name, key in (("kp2d", "cue_kp2d"), ("kp2d_conf", "cue_kp2d_conf"), ("vel", "vel"), ("acc", "acc"),
+                              ("vel_conf", "vel_conf"), ("acc_conf", "acc_conf")):
+                if all(key in self._frame(i) for i in range(a, b + 1)):
+                    kw[name] = np.stack([self._frame(i)[key] for i in range(a, b + 1)]).astype(np.float32)
+            return Cues(fps=self.fps, **kw, meta={"source": "streamed cues"})
+        # PVA-Net on the newest frames the latency allows (up to frame b)
+        from ..cues.predict import _load, predict_from_keypoints, resolve_model_path
+
+        if self._pva_window is None:
+            self._pva_window = int(_load(resolve_model_path(self.pva_model), "cpu")[1].get("window", 120))
+        lo = max(self._base, b + 1 - max(self._pva_window, T))
+        fr = [self._frame(i) for i in range(lo, b + 1)]
+        if not all("kp2d" in r for r in fr):
+            raise ValueError("cues='pva' needs 'kp2d' (and 'kp2d_conf') in every pushed frame")
+        kp = np.stack([r["kp2d"] for r in fr]).astype(np.float32)
+        conf = np.stack([r.get("kp2d_conf", np.ones(17)) for r in fr]).astype(np.float32)
+        K = np.stack([r["K"] for r in fr]).astype(np.float32)
+        t0 = time.perf_counter()
+        c = predict_from_keypoints(kp, conf, K, self.fps, model_path=self.pva_model, source="stream")
+        self.stats.pva_wall_s += time.perf_counter() - t0
+        s = a - lo
+        pick = {k: (None if getattr(c, k) is None else np.asarray(getattr(c, k))[s:s + T]) for k in CUE_KEYS}
+        return Cues(fps=self.fps, meta={"source": "PVA-Net on the stream", "kind": "pva"}, **pick)
+
+    def _calibrate(self, b: int) -> None:
+        """Scale (once, on frames 0..b) and the camera-smoothing σ; rescales the buffered frames."""
+        from .camera import camera_smoothing_sigma
+
+        base = self._seq({key: np.stack([self._frame(i)[key] for i in range(0, b + 1)]) for key in FRAME_KEYS})
+        self._sigma = camera_smoothing_sigma(self.config.camera_smoothing, base)
+        self._C0 = -self._frame(0)["R_w2c"].T @ self._frame(0)["t_w2c"]
+        betas = None if self.betas is None or not self.body.num_betas else torch.as_tensor(self.betas, dtype=self.body.dtype).reshape(-1)
+        self._J0 = self.body.rest_pelvis(betas).detach().cpu().double().numpy()
+        self._scale = 1.0
+        if self.config.scale_calibration and self.cue_mode != "none":
+            cues = self._window_cues(0, b)
+            if cues.vel is not None:
+                probe = refine(base, self.body, cues, replace(self.config, iters=0, postproc=False, camera_smoothing=0.0,
+                                                              fixed_frames=0, warm_start=None, progress=False))
+                self._scale = float(probe.scale)
+        self.stats.scale = self._scale
+        if self._scale != 1.0:
+            self._raw = [self._scale_frame(f) for f in self._raw]
+
+    def _solve(self, t: int, b: int) -> None:
+        """Refine the window [t−k, b] with its k = min(context, t) emitted frames pinned."""
+        c0, w0 = time.thread_time(), time.perf_counter()
+        if self._scale is None:
+            self._calibrate(b)
+        k = min(self.context, t)
+        a = t - k
+        seq = self._window_seq(a, b, k)
+        cues = self._window_cues(a, b)
+        warm = {key: np.stack([(self._out[i] if i < t else self._sol.get(i) or self._frame(i))[key]
+                               for i in range(a, b + 1)]) for key in PARAMS}
+        cfg = replace(self.config, fixed_frames=k, warm_start=warm, scale_calibration=False, camera_smoothing=0.0,
+                      progress=False)
+        res = refine(seq, self.body, cues, cfg)
+        rs = res.sequence
+        self._sol = {i: {key: np.asarray(getattr(rs, key))[i - a].astype(np.float64) for key in FRAME_KEYS}
+                     for i in range(t, b + 1)}
+        self.stats.solves += 1
+        self.stats.seams.append(t)
+        self.stats.window_frames.append(b - a + 1)
+        self.stats.solve_cpu_s.append(time.thread_time() - c0)
+        self.stats.solve_wall_s.append(time.perf_counter() - w0)
+
+
+# ---------------------------------------------------------------------------------------
+# replaying a whole sequence (``refine --stream``, benchmarks, tests)
+# ---------------------------------------------------------------------------------------
+def sequence_frames(seq: MotionSequence, cues: Optional[Cues] = None):
+    """Per-frame dicts of a sequence for :meth:`StreamingRefiner.push` (cues sliced per frame as "given")."""
+    T = seq.num_frames
+    for i in range(T):
+        f = {k: np.asarray(getattr(seq, k))[i] for k in FRAME_KEYS}
+        if seq.kp2d is not None:
+            f["kp2d"], f["kp2d_conf"] = seq.kp2d[i], seq.kp2d_conf[i]
+        if cues is not None:
+            for name, key in (("kp2d", "cue_kp2d"), ("kp2d_conf", "cue_kp2d_conf"), ("vel", "vel"), ("acc", "acc"),
+                              ("vel_conf", "vel_conf"), ("acc_conf", "acc_conf")):
+                v = getattr(cues, name)
+                if v is not None:
+                    f[key] = np.asarray(v)[i]
+        yield f
+
+
+def replay(seq: MotionSequence, body, cues: Union[Cues, str, None] = "pva", config: Optional[RefineConfig] = None,
+           latency_s: float = 1.0, **kw) -> tuple[MotionSequence, StreamingRefiner]:
+    """Stream ``seq`` through a :class:`StreamingRefiner`; returns (refined sequence, the refiner with its stats).
+
+    cues: a :class:`Cues` (streamed per frame as "given"), "pva", or "none"/None.
+    """
+    mode = "given" if isinstance(cues, Cues) else ("none" if cues in (None, "none") else cues)
+    sr = StreamingRefiner(body, seq.fps, latency_s, config=config, cues=mode, betas=seq.betas, family=seq.family,
+                          meta=seq.meta, image_size=seq.image_size, **kw)
+    out = []
+    for f in sequence_frames(seq, cues if isinstance(cues, Cues) else None):
+        out += sr.push(f)
+    out += sr.flush()
+    assert [f["frame"] for f in out] == list(range(seq.num_frames))
+    arr = {k: np.stack([f[k] for f in out]) for k in FRAME_KEYS}
+    refined = seq.replace(**{k: arr[k].astype(np.asarray(getattr(seq, k)).dtype) for k in FRAME_KEYS},
+                          meta={**seq.meta, "refined": {"streaming": sr.stats.as_dict()}})
+    return refined, sr
+
+
+def replay_result(seq: MotionSequence, body, cues, config: RefineConfig, latency_s: float = 1.0, **kw) -> RefineResult:
+    """:func:`replay` wrapped as a :class:`RefineResult` (what ``refine --stream`` writes and reports)."""
+    t0 = time.perf_counter()
+    cfg = config
+    refined, sr = replay(seq, body, cues, cfg, latency_s, **kw)
+    st = sr.stats.as_dict()
+    return RefineResult(sequence=refined, history={}, final={}, initial={}, final_before_postproc={},
+                        wall_time_s=time.perf_counter() - t0, scale=sr.stats.scale, iters=cfg.iters,
+                        config={**cfg.as_dict(), "stream": {"latency_s": latency_s}},
+                        timings_s={"solve_s": st["solve_wall_s_total"], "pva_s": st["pva_wall_s_total"]},
+                        camera=_camera_info(seq, cfg, sr),
+                        solver={"name": f"streaming ({cfg.solver})", **st})
+
+
+def _camera_info(seq: MotionSequence, cfg: RefineConfig, sr: StreamingRefiner) -> dict:
+    from .camera import camera_source, parse_camera_smoothing
+
+    return {"camera_source": camera_source(seq), "camera_smoothing": str(parse_camera_smoothing(cfg.camera_smoothing)),
+            "camera_smoothing_sigma_frames": float(sr._sigma or 0.0)}
+
+
+__all__ = ["StreamingRefiner", "StreamStats", "replay", "replay_result", "sequence_frames", "default_stream_config"]
