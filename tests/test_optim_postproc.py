@@ -1,4 +1,5 @@
 """Contact lock + IK pins a sliding foot whose cue says it is stationary."""
+import pytest
 import numpy as np
 import torch
 
@@ -85,3 +86,29 @@ def test_cues_plus_motion_locks_a_slow_point_the_cue_calls_moving():
     assert only_cue["contact_frames"][0] <= B - A + 2 < both["contact_frames"][0]
     # p_s ≈ 0.6 at 0.04 m/s, so the lock is partial over a 12 cm drift: it must still reduce it.
     assert both["sliding_after_m"][0] < 0.9 * both["sliding_before_m"][0]
+
+
+@pytest.mark.parametrize("optimizer", ["gn", "lbfgs"])
+def test_sliding_foot_is_pinned_by_each_ik_solver(optimizer):
+    """The GN IK (used with solver='lm') pins as well as L-BFGS and reaches an objective at least as low."""
+    from htd_refine.optim.ik_gn import IKProblem  # noqa: F401  (the GN path's module)
+
+    body, seq, cues = sliding_foot_case()
+    cfg = RefineConfig(iters=0, postproc=True, scale_calibration=False, progress=False,
+                       postproc_config=PostprocConfig(speed_source="cues", optimizer=optimizer))
+    res = refine(seq, body, cues, cfg)
+    _, c0 = posed(body, seq)
+    _, c1 = posed(body, res.sequence)
+    before = np.linalg.norm(c0[B - 1, 15] - c0[A, 15])
+    after = np.linalg.norm(c1[B - 1, 15] - c1[A, 15])
+    assert after < 0.2 * before, (before, after)
+    st = res.contact
+    assert st["sliding_after_m"][0] < 0.2 * st["sliding_before_m"][0]
+    if optimizer == "gn":
+        assert st["ik_optimizer"] == "gn" and st["ik_iters"] <= 10
+        ref = refine(seq, body, cues, RefineConfig(iters=0, postproc=True, scale_calibration=False, progress=False,
+                                                   postproc_config=PostprocConfig(speed_source="cues",
+                                                                                  optimizer="lbfgs"))).contact
+        w = PostprocConfig()
+        obj = lambda s: w.w_contact * s["ik_contact_m2"] + w.w_keep * s["ik_keep_m2"]  # noqa: E731
+        assert obj(st) <= 1.05 * obj(ref)

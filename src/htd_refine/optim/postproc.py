@@ -63,8 +63,10 @@ class PostprocConfig:
     #: from 0.73 to 1.07 mm/frame; with both, 87–99 frames and 0.85 mm/frame (training clips of
     #: the benchmark: FS unchanged or lower).
     speed_source: str = "cues+motion"
-    optimizer: str = "lbfgs"  # or "adam"
-    iters: int = 100  # L-BFGS: max iterations; Adam: steps
+    #: "lbfgs" (strong Wolfe), "adam", or "gn": banded Gauss–Newton/LM (:mod:`.ik_gn`), what
+    #: refine() uses with ``solver="lm"``; "auto" = "gn" there and "lbfgs" with Adam
+    optimizer: str = "auto"
+    iters: int = 100  # L-BFGS: max iterations; Adam: steps; GN: max full iterations (capped at 10)
     lr: float = 2e-3  # Adam only
     decay_at: Optional[int] = None  # Adam only; default: 3/4 of iters
     w_contact: float = 1e4
@@ -170,7 +172,10 @@ def contact_ik(
         loss = config.w_contact * e_contact + config.w_keep * e_keep + config.w_smooth * e_smooth + config.w_param * e_param
         return loss, e_contact, e_keep
 
-    if config.optimizer == "lbfgs":
+    optimizer = "lbfgs" if config.optimizer == "auto" else config.optimizer
+    if optimizer == "gn":
+        return _contact_ik_gn(body, ref, betas, X_ref, targets, w_c, config)
+    if optimizer == "lbfgs":
         # The IK problem is smooth and nearly quadratic: L-BFGS reaches its optimum in a
         # few dozen steps, where Adam's per-parameter steps also drag the root along.
         opt = torch.optim.LBFGS(list(q.values()), lr=1.0, max_iter=config.iters, history_size=20,
@@ -184,7 +189,7 @@ def contact_ik(
             return loss
 
         opt.step(closure)
-    elif config.optimizer == "adam":
+    elif optimizer == "adam":
         opt = torch.optim.Adam(list(q.values()), lr=config.lr)
         decay_at = config.decay_at if config.decay_at is not None else round(0.75 * config.iters)
         for it in range(config.iters):
@@ -196,11 +201,32 @@ def contact_ik(
             _hold(q, config.fixed_frames)
             opt.step()
     else:
-        raise ValueError(f"postproc optimizer must be 'lbfgs' or 'adam', got {config.optimizer!r}")
+        raise ValueError(f"postproc optimizer must be 'auto', 'gn', 'lbfgs' or 'adam', got {config.optimizer!r}")
     with torch.no_grad():
         _, e_contact, e_keep = objective()
     stats = {"ik_iters": config.iters, "ik_contact_m2": float(e_contact.detach()), "ik_keep_m2": float(e_keep.detach())}
     return {k: v.detach() for k, v in q.items()}, stats
+
+
+def _contact_ik_gn(body, ref: dict, betas, X_ref, targets, w_c, config: PostprocConfig) -> tuple[dict, dict]:
+    """The IK by banded Gauss–Newton/LM in float64 (:mod:`.ik_gn`)."""
+    from .ik_gn import IKProblem
+    from .solver_lm import LMSettings, as_float64_body, lm_solve
+
+    f64 = torch.float64
+    D = ref["body_pose"].shape[1]
+    x0 = torch.cat([ref[k].to(f64) for k in ("body_pose", "global_orient", "transl")], dim=1)
+    prob = IKProblem(as_float64_body(body), D, None if betas is None else betas.to(f64), x0, X_ref.to(f64),
+                     targets.to(f64), w_c.to(f64), config.w_contact, config.w_keep, config.w_smooth, config.w_param,
+                     fixed_frames=int(config.fixed_frames))
+    x, info = lm_solve(prob, LMSettings(max_iters=max(1, min(config.iters, 10)), ftol=1e-7))
+    with torch.no_grad():
+        _, terms = prob.energy(x)
+    dt = ref["transl"].dtype
+    new = {"body_pose": x[:, :D].to(dt), "global_orient": x[:, D:D + 3].to(dt), "transl": x[:, D + 3:].to(dt)}
+    stats = {"ik_iters": info["iters"], "ik_optimizer": "gn", "ik_stop": info["stop"],
+             "ik_contact_m2": float(terms["contact"]), "ik_keep_m2": float(terms["keep"])}
+    return new, stats
 
 
 def postprocess(

@@ -308,6 +308,10 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
             from dataclasses import replace as _replace
 
             ppc = _replace(ppc, fixed_frames=nfix)
+        if ppc.optimizer == "auto":  # the IK solver follows the refinement's: GN with "lm", L-BFGS with Adam
+            from dataclasses import replace as _replace_opt
+
+            ppc = _replace_opt(ppc, optimizer="gn" if config.solver == "lm" else "lbfgs")
         new, contact = postprocess(body, {k: v.detach() for k, v in params.items()}, betas, fps, R_w2c, t_w2c,
                                    vel_hat, ppc)
         params = new
