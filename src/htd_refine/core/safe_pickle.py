@@ -433,6 +433,8 @@ def safe_joblib_load(path: str | os.PathLike, *,
     :class:`ValueError` naming the file.
     """
     label = str(path)
+    if os.path.getsize(path) == 0:
+        raise ValueError(f"{label}: empty file (0 bytes)")
     with open(path, "rb") as raw:
         try:
             stream, _kind = _open_joblib_stream(raw, label)

@@ -68,7 +68,15 @@ def _text(data, path, name, default):
     if v.dtype.kind not in "US" or v.size != 1:
         raise InputError(f"{path}: field {name!r} must be one string, got dtype {v.dtype} shape {tuple(v.shape)}")
     v = v.reshape(-1)[0]
-    return v.decode("utf-8", "replace") if isinstance(v, bytes) else str(v)
+    v = v.decode("utf-8", "replace") if isinstance(v, bytes) else str(v)
+    if name == "family":
+        from ..conventions import check_family
+
+        try:
+            check_family(v)
+        except ValueError as e:
+            raise InputError(f"{path}: field 'family': {e}") from None
+    return v
 
 
 def default_camera(T: int, image_size=(1920, 1080)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -50,7 +50,8 @@ def load_npy_dict(path, what: str) -> dict:
     try:
         obj = load_npy_pickled(path)
     except UnsafePickleError as e:
-        raise InputError(f"{path}: refusing to load {what}: {e}") from None
+        why = str(e)[len(str(path)) + 2:] if str(e).startswith(f"{path}: ") else str(e)
+        raise InputError(f"{path}: refusing to load {what}: {why}") from None
     except Exception as e:
         raise InputError(f"{path}: not a readable {what} ({e.__class__.__name__}: {e})") from None
     if not isinstance(obj, dict):

@@ -44,10 +44,12 @@ def load_wham_pickle(path) -> dict:
     try:
         obj = safe_joblib_load(path)
     except UnsafePickleError as e:
-        raise InputError(f"refusing to load WHAM output: {e}") from None
+        why = str(e)[len(str(path)) + 2:] if str(e).startswith(f"{path}: ") else str(e)
+        raise InputError(f"{path}: refusing to load WHAM output: {why}") from None
     except (ValueError, OSError) as e:  # truncated, empty, random bytes, bad compressed data
         msg = str(e)
-        raise InputError(msg if msg.startswith(str(path)) else f"{path}: not a readable WHAM output ({msg})") from None
+        msg = msg[len(str(path)) + 2:] if msg.startswith(f"{path}: ") else msg
+        raise InputError(f"{path}: not a readable WHAM output ({msg})") from None
     if not isinstance(obj, dict):
         raise InputError(f"{path}: expected a dict of tracks, got {type(obj).__name__}")
     return obj
