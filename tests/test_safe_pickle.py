@@ -337,3 +337,28 @@ def test_garbage_is_value_error(tmp_path):
     path.write_bytes(b"\x80\x04not a pickle")
     with pytest.raises(ValueError, match="junk.pkl"):
         safe_load(path)
+
+
+def test_layering_core_body_io_import_nothing_higher():
+    """core < body < io: the lowest layers never import a higher one (checked in a fresh interpreter)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "def mods(): return {m.split('.')[1] for m in sys.modules if m.startswith('htd_refine.')}\n"
+        "import htd_refine.core.errors, htd_refine.core.safe_pickle, htd_refine.core.geometry\n"
+        "a = mods()\n"
+        "import htd_refine.body, htd_refine.body.smpl\n"
+        "b = mods()\n"
+        "import htd_refine.io.readers.gvhmr, htd_refine.io.readers.wham, htd_refine.io.readers.tram\n"
+        "import htd_refine.io.readers.human3r, htd_refine.io.writers\n"
+        "c = mods()\n"
+        "print(sorted(a)); print(sorted(b)); print(sorted(c))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    a, b, c = (eval(line) for line in r.stdout.strip().splitlines())
+    assert set(a) <= {"core"}
+    assert set(b) <= {"core", "conventions", "body"}
+    assert not set(c) & {"optim", "cues", "bench", "metrics", "viz", "commands", "batch", "detect"}, c

@@ -137,3 +137,14 @@ def velocity(points: torch.Tensor, fps: float) -> torch.Tensor:
 def acceleration(points: torch.Tensor, fps: float) -> torch.Tensor:
     """Central second difference ``(P^{t+1} - 2P^t + P^{t-1}) * fps²`` → (T-2, ...), frames 1..T-2 (m/s²)."""
     return (points[2:] - 2 * points[1:-1] + points[:-2]) * fps**2
+
+
+# Where a sequence's camera came from (``MotionSequence.meta['camera']``; readers set it, ``inspect``
+# reports it, the camera policy of :mod:`htd_refine.optim.camera` acts on it). Defined here, in the
+# lowest layer, so that readers need not import the optimizer.
+#: the camera was recovered in closed form from world vs in-camera roots (GVHMR, WHAM)
+CAMERA_FROM_ROOTS = "from roots"
+#: the method (or a file) gave the camera trajectory explicitly (TRAM, Human3R, npz, --camera)
+CAMERA_GIVEN = "given"
+#: a placeholder static camera (no camera in the input)
+CAMERA_STATIC = "static"

@@ -30,7 +30,7 @@ from typing import Optional
 import numpy as np
 
 from ..npz import InputError
-from ...optim.camera import FROM_ROOTS
+from ...conventions import CAMERA_FROM_ROOTS as FROM_ROOTS
 from ..validate import (as_array, centimetre_scale, check_intrinsics, check_lengths, check_min_frames, default_body, extrinsics_from_roots, image_size_near, load_torch,
                         make_sequence, rest_pelvis, static_camera, warn_note)
 

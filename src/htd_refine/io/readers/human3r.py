@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ...optim.camera import GIVEN
+from ...conventions import CAMERA_GIVEN as GIVEN
 from ..npz import InputError
 from ..validate import (as_array, as_vectors, centimetre_scale, check_intrinsics, check_min_frames, check_rotations, default_body, fill_gaps, image_size_near, incam_to_world, invert_rigid,
                         make_sequence, rest_pelvis, rotvec, rotmat, select_track, warn_note)

@@ -31,7 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ...optim.camera import GIVEN, STATIC
+from ...conventions import CAMERA_GIVEN as GIVEN
+from ...conventions import CAMERA_STATIC as STATIC
 from ..npz import InputError
 from ..safe_pickle import UnsafePickleError, load_npy_pickled
 from ..validate import (as_array, as_vectors, centimetre_scale, check_intrinsics, check_lengths, check_min_frames, check_rotations, default_body, fill_gaps, incam_to_world, invert_rigid, make_sequence,

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..npz import InputError, default_camera
 from ..safe_pickle import UnsafePickleError, safe_joblib_load
-from ...optim.camera import FROM_ROOTS
+from ...conventions import CAMERA_FROM_ROOTS as FROM_ROOTS
 from ..validate import (as_array, centimetre_scale, check_lengths, check_min_frames, default_body, extrinsics_from_roots, fill_gaps, image_size_near,
                         load_torch, make_sequence, rest_pelvis, select_track, warn_note)
 
