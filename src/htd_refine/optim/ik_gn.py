@@ -16,7 +16,7 @@ from typing import Optional
 import torch
 
 from .jacobian import point_jacobians
-from .solver_lm import CHUNK_FRAMES, _stencil
+from .solver_lm import CHUNK_FRAMES, _stencil, zeros_buffer
 
 #: COCO-17 indices of the contact joints among the points of point_jacobians (COCO first)
 _COCO_CONTACT = (15, 16, 9, 10)
@@ -70,7 +70,7 @@ class IKProblem:
         D = self.D
         mdt = matrix_dtype or x.dtype
         g = x.new_zeros(T, n)
-        Hb = x.new_zeros(T, 4, n, n, dtype=mdt)
+        Hb = zeros_buffer(self, "_Hb", (T, 4, n, n), mdt, x.device)
         E = x.new_zeros(())
         for s in range(0, T, chunk):
             e = min(T, s + chunk)

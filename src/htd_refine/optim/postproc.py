@@ -219,7 +219,8 @@ def _contact_ik_gn(body, ref: dict, betas, X_ref, targets, w_c, config: Postproc
     prob = IKProblem(as_float64_body(body), D, None if betas is None else betas.to(f64), x0, X_ref.to(f64),
                      targets.to(f64), w_c.to(f64), config.w_contact, config.w_keep, config.w_smooth, config.w_param,
                      fixed_frames=int(config.fixed_frames))
-    x, info = lm_solve(prob, LMSettings(max_iters=max(1, min(config.iters, 10)), ftol=1e-7))
+    # Nearly quadratic (small corrections): chord steps from the first factorisation on.
+    x, info = lm_solve(prob, LMSettings(max_iters=max(1, min(config.iters, 10)), ftol=1e-7, chord_below=2.0))
     with torch.no_grad():
         _, terms = prob.energy(x)
     dt = ref["transl"].dtype

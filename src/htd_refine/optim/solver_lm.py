@@ -139,6 +139,18 @@ def _stencil(M: torch.Tensor, adj: torch.Tensor, u0: int, a, w: torch.Tensor, re
     return (wr * res).sum()
 
 
+def zeros_buffer(owner, name: str, shape, dtype, device) -> torch.Tensor:
+    """A zeroed tensor kept on ``owner`` between iterations: refilling mapped memory is much
+    cheaper than faulting in a fresh 100 MB–1 GB allocation every iteration."""
+    buf = owner.__dict__.get(name)
+    if buf is None or tuple(buf.shape) != tuple(shape) or buf.dtype != dtype or buf.device != torch.device(device):
+        buf = torch.zeros(shape, dtype=dtype, device=device)
+        owner.__dict__[name] = buf
+    else:
+        buf.zero_()
+    return buf
+
+
 def _band_products(Hb: torch.Tensor, s: int, B: torch.Tensor, M: torch.Tensor, offsets: int) -> None:
     """Hb[s+i, d] += B_iᵀ diag(M[i,d]) B_{i+d} for the chunk's frames i (B (F,R,n), M (F,4,R))."""
     F = B.shape[0]
@@ -163,7 +175,7 @@ def gn_system(prob: Problem, x: torch.Tensor, chunk: int = CHUNK_FRAMES, jacobia
     dev, dt = x.device, x.dtype
     K = prob.K.expand(T, 3, 3) if prob.K.dim() == 2 else prob.K
     g = x.new_zeros(T, n)
-    Hb = x.new_zeros(T, 4, n, n, dtype=mdt)
+    Hb = zeros_buffer(prob, "_Hb", (T, 4, n, n), mdt, x.device)
     E = x.new_zeros(())
     use_v = c.vel is not None and bool(w.vel)
     use_a = c.acc is not None and bool(w.acc)
@@ -300,7 +312,7 @@ class BlockTriFactor:
     ``W_i = U_iᵀ L_i^{−T}``. Any device; the flops are those of a banded Cholesky.
     """
 
-    def __init__(self, Hb: torch.Tensor, group: int = 3):
+    def __init__(self, Hb: torch.Tensor, group: int = 3, reuse: Optional["BlockTriFactor"] = None):
         T, _, n, _ = Hb.shape
         self.T, self.n, self.group = T, n, group
         G = -(-T // group)
@@ -311,8 +323,10 @@ class BlockTriFactor:
             Hp = Hb.new_zeros(pad, 4, n, n)
             Hp[:, 0] = eye
             Hb = torch.cat((Hb, Hp))
-        S = Hb.new_zeros(G, b, b)
-        U = Hb.new_zeros(G, b, b)
+        owner = reuse if reuse is not None else self
+        S = zeros_buffer(owner, "_S", (G, b, b), Hb.dtype, Hb.device)
+        U = zeros_buffer(owner, "_U", (G, b, b), Hb.dtype, Hb.device)
+        self._S, self._U = S, U
         for i in range(group):
             for d in range(4):
                 j = i + d
@@ -356,11 +370,12 @@ class BlockTriFactor:
         return torch.cat(xs).reshape(-1, n)[:T]
 
 
-def make_factor(Hb: torch.Tensor, method: str = "blocktri"):
+def make_factor(Hb: torch.Tensor, method: str = "blocktri", reuse=None):
+    """The factorisation object for Hb; ``reuse``: a previous one whose buffers may be recycled."""
     if method == "banded":
         return BandedFactor(Hb)
     if method == "blocktri":
-        return BlockTriFactor(Hb)
+        return BlockTriFactor(Hb, reuse=reuse if isinstance(reuse, BlockTriFactor) else None)
     raise ValueError(f"linear solver must be banded or blocktri, got {method!r}")
 
 
@@ -427,6 +442,7 @@ def lm_solve(prob: Problem, settings: LMSettings = LMSettings(), progress: bool 
     bar = _Progress(progress, settings.max_iters, f"refine (lm) {prob.T} frames")
     t0 = time.perf_counter()
     full = 0
+    fac = None
 
     def accept(x_new, E_new, gmax, kind, rejects, t_it):
         rec = {"energy": E_new, "grad_max": gmax, "mu": mu, "kind": kind, "rejected": rejects,
@@ -457,7 +473,7 @@ def lm_solve(prob: Problem, settings: LMSettings = LMSettings(), progress: bool 
             break
         if mu is None:
             mu = settings.mu0 * float(torch.diagonal(Hb[:, 0], dim1=-2, dim2=-1).mean())
-        fac = make_factor(Hb, settings.linear_solver)
+        fac = make_factor(Hb, settings.linear_solver, reuse=fac)
         del Hb
         rejects = 0
         while True:
