@@ -21,7 +21,9 @@ difference with the refined ``J_w^{t−1}``. For a static camera this is just ``
 ``speed_frame="camera"`` uses ``‖V̂^t‖`` literally, as the paper writes it. Without velocity
 cues the refined motion's own world speeds are used.
 
-IK: a short Adam optimisation over pose and root (shape fixed) of
+IK: a short optimisation over pose and root (shape fixed) — L-BFGS with a strong-Wolfe line
+search (≤ 100 iterations) after the Adam refinement, banded Gauss–Newton/LM (:mod:`.ik_gn`) after
+the "lm" solver (``PostprocConfig.optimizer="auto"``; Adam also available) — of
 ``w_contact·E_contact + w_keep·E_keep + w_smooth·E_smooth + w_param·E_param`` with, all summed
 over points and averaged over frames (m², rad²):
 
