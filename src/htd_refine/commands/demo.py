@@ -19,6 +19,8 @@ def add_arguments(p) -> None:
     p.add_argument("--init", default="tram", choices=("tram", "gvhmr", "human3r"), help="which HMR error model to simulate")
     p.add_argument("--scene", default="moving", choices=("moving", "static"), help="camera: hand-held or tripod")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-render", action="store_true", help="skip demo.mp4 and view.html (the video render and the browser viewer)")
+    p.add_argument("--render-height", type=int, default=720, help="height of the rendered video's panels in pixels (default 720)")
     add_runtime_arguments(p)
 
 
@@ -99,4 +101,24 @@ def run(args) -> int:
                           "refined": cam(metrics_inputs(cpu_body, result.sequence))},
                          fps, joints, [SMPL_JOINT_NAMES[j] for j in joints], title="HTD-Refine demo (camera frame)")
     print(f"wrote {out_dir}/refined.npz, init.npz, gt.npz, cues.npz, metrics.json and {plot}")
+    if not args.no_render:
+        write_visuals(out_dir, gt_seq, init, result.sequence, args)
     return 0
+
+
+def write_visuals(out_dir: Path, gt_seq, init, refined, args) -> None:
+    """demo.mp4 (in-camera overlay on a neutral background + world view) and view.html (browser viewer)."""
+    from ..viz.html import write_viewer
+    from ..viz.render import RenderOptions, render_video
+    from ..viz.scene import motion_from_sequence
+
+    label = f"{args.init.upper() if args.init != 'human3r' else 'Human3R'}-like init"
+    m_init = motion_from_sequence(init, "init", label=label)
+    m_ref = motion_from_sequence(refined, "refined", label="HTD-Refine")
+    m_gt = motion_from_sequence(gt_seq, "gt", label="ground truth")
+    h = m_ref.image_size[1]
+    scale = min(1.0, args.render_height / h) if args.render_height > 0 else 1.0
+    stats = render_video(out_dir / "demo.mp4", [m_init, m_ref],
+                         options=RenderOptions(scale=scale, progress=not args.quiet, joint="left_ankle"))
+    write_viewer(out_dir / "view.html", [m_gt, m_init, m_ref], title="htd-refine demo", joint="left_ankle")
+    print(f"wrote {out_dir}/demo.mp4 ({stats.summary()}) and {out_dir}/view.html")

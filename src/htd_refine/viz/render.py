@@ -54,6 +54,7 @@ class RenderStats:
     draw_s: dict = field(default_factory=dict)
     encode_s: float = 0.0
     decode_wait_s: float = 0.0
+    cpu_s: float = 0.0  # process CPU time, all threads (decoder, drawing, encoder)
 
     @property
     def frames_per_s(self) -> float:
@@ -62,7 +63,8 @@ class RenderStats:
     def summary(self) -> str:
         per = {k: 1e3 * v / max(self.frames, 1) for k, v in self.draw_s.items()}
         parts = ", ".join(f"{k} {v:.1f}" for k, v in per.items())
-        return (f"{self.frames} frames {self.size[0]}x{self.size[1]} in {self.wall_s:.1f} s = {self.frames_per_s:.1f} frames/s "
+        return (f"{self.frames} frames {self.size[0]}x{self.size[1]} in {self.wall_s:.1f} s = {self.frames_per_s:.1f} frames/s, "
+                f"CPU {1e3 * self.cpu_s / max(self.frames, 1):.0f} ms/frame "
                 f"(ms/frame: {parts}, encode {1e3 * self.encode_s / max(self.frames, 1):.1f} in its thread, "
                 f"waiting for decode {1e3 * self.decode_wait_s / max(self.frames, 1):.1f})")
 
@@ -218,6 +220,7 @@ def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReade
     prog = _Progress(F, options.progress)
     wait = 0.0
     t_start = time.perf_counter()
+    c_start = time.process_time()
     with VideoWriter(out_path, fps=fps, size=lay.size, crf=options.crf, preset=options.preset) as writer:
         jobs: queue.Queue = queue.Queue(maxsize=4)
         failure: list = []
@@ -262,7 +265,7 @@ def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReade
                 d = ImageDraw.Draw(canvas)
                 d.rectangle((0, y, lay.size[0], lay.size[1]), fill=(30, 32, 38))
                 d.rectangle((0, y, int(round(lay.size[0] * (f + 1) / F)), lay.size[1]), fill=(40, 160, 255))
-                arr = np.asarray(canvas).copy()
+                arr = np.asarray(canvas)  # a fresh buffer (PIL converts), handed to the encoder thread
                 tf = time.perf_counter()
                 timers["overlay"] += tb - ta
                 timers["world"] += tc - tb
@@ -279,4 +282,5 @@ def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReade
         if failure:
             raise failure[0]
     wall = time.perf_counter() - t_start
-    return RenderStats(frames=F, size=lay.size, fps=fps, wall_s=wall, draw_s=timers, encode_s=enc["s"], decode_wait_s=wait)
+    return RenderStats(frames=F, size=lay.size, fps=fps, wall_s=wall, draw_s=timers, encode_s=enc["s"], decode_wait_s=wait,
+                       cpu_s=time.process_time() - c_start)

@@ -1,0 +1,29 @@
+"""render and view end to end on the real GVHMR demo videos (skips without ../shared)."""
+import pytest
+
+pytest.importorskip("av")
+
+from htd_refine.cli import main
+from htd_refine.data import data_dir, missing_message
+from htd_refine.io.video import open_video
+
+DEMOS = [data_dir() / "hmr_outputs" / f"gvhmr_demo{i}" for i in (1, 2)]
+
+
+@pytest.mark.parametrize("demo", DEMOS, ids=["demo1", "demo2"])
+def test_render_and_view_real_gvhmr(tmp_path, demo):
+    res, vid = demo / "hmr4d_results.pt", demo / "0_input_video.mp4"
+    if not (res.is_file() and vid.is_file()):
+        pytest.skip(missing_message(f"real GVHMR output and video {demo.name}"))
+    refined = tmp_path / "refined.npz"
+    assert main(["refine", str(res), "-o", str(refined), "--iters", "10", "--cues", "none", "--no-postproc", "--quiet"]) == 0
+    src = open_video(vid)
+    out = tmp_path / "render.mp4"
+    # a quarter of the 720x1280 resolution keeps the test fast; benchmarks/render_speed.py times full size
+    assert main(["render", str(refined), "--input", str(res), "--video", str(vid), "-o", str(out), "--scale", "0.25", "--quiet"]) == 0
+    v = open_video(out)
+    assert v.num_frames == src.num_frames and v.fps == pytest.approx(src.fps)
+    assert v.size[1] > src.size[1] * 0.25  # overlay + strip below
+    html = tmp_path / "view.html"
+    assert main(["view", str(refined), "--input", str(res), "-o", str(html)]) == 0
+    assert html.stat().st_size > 500_000
