@@ -748,26 +748,30 @@ def test_non_finite_results_never_written(tmp_path):
         check_finite_output(tmp_path / "o.npz", "refined motion", joints_world=torch.tensor([[0.0]] * 2 + [[float("inf")]]))
 
 
-def test_debug_flag_shows_the_traceback(tmp_path):
+def test_debug_flag_shows_the_traceback(tmp_path, capsys):
     p = write_npz(tmp_path, R_w2c=np.zeros((T, 3, 3)))
-    r = subprocess.run([sys.executable, "-m", "htd_refine", "--debug", "inspect", str(p)], capture_output=True,
-                       text=True, timeout=300)
-    assert r.returncode == 2 and "Traceback" in r.stderr and "R_w2c" in r.stderr
+    rc, err = run_main(["--debug", "inspect", p], capsys)
+    assert rc == 2 and "Traceback" in err and "R_w2c" in err
+    rc, err = run_main(["inspect", p], capsys)
+    assert rc == 2 and "Traceback" not in err and len(err.strip().splitlines()) == 1
 
 
-@pytest.mark.parametrize("argv", [
-    ["refine", "{npz}", "-o", "{npz}"],
-    ["inspect", "{evil}"],
-])
-def test_exit_code_in_a_subprocess(tmp_path, argv):
+def test_exit_code_in_a_subprocess(tmp_path):
+    """The real process: exit code 2, one line, no traceback, nothing changed, no code run."""
     p = write_npz(tmp_path)
     marker = tmp_path / "pwned"
     evil = _evil_wham(tmp_path / "w", marker)
     before = snapshot(tmp_path)
-    r = subprocess.run([sys.executable, "-m", "htd_refine", *(a.format(npz=p, evil=evil) for a in argv)],
-                       capture_output=True, text=True, timeout=300)
+    # one process (imports take seconds on a loaded machine): the evil WHAM file first, then -o = input
+    code = ("import sys\n"
+            "from htd_refine.cli import main\n"
+            "rc = main(['inspect', sys.argv[1]])\n"
+            "assert rc == 2, rc\n"
+            "sys.exit(main(['refine', sys.argv[2], '-o', sys.argv[2]]))\n")
+    r = subprocess.run([sys.executable, "-c", code, str(evil), str(p)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 2, r.stderr
-    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 2, r.stderr
+    assert "object array" in r.stderr and "is an input" in r.stderr
     assert snapshot(tmp_path) == before and not marker.exists()
 
 

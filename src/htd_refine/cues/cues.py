@@ -128,8 +128,9 @@ def load_cues_npz(path: Union[str, Path]) -> Cues:
                 if raw.dtype.kind not in "biuf":
                     raise InputError(f"{path}: field {name!r} is not numeric (dtype {raw.dtype})")
                 # vel/acc may be NaN at their undefined first/last frames: Cues.validate checks the rest
-                arr = raw.astype(np.float32) if name in ("vel", "acc", "vel_conf", "acc_conf") else \
-                    as_array(raw, path, name, dtype=np.float32)
+                with np.errstate(over="ignore", invalid="ignore"):  # float64 beyond float32 -> inf, refused below
+                    arr = raw.astype(np.float32) if name in ("vel", "acc", "vel_conf", "acc_conf") else \
+                        as_array(raw, path, name, dtype=np.float32)
                 if arr.ndim == 0:
                     raise InputError(f"{path}: field {name!r} is a scalar, expected per-frame values")
                 limit, unit = (MAX_PIXELS, "px") if name == "kp2d" else (MAX_TRANSL_M, "m/s or m/s^2")
