@@ -39,8 +39,8 @@ def make_inputs(folder: Path, n: int, frames: int) -> list[str]:
         rng = np.random.default_rng(1000 + i)
         gt = gt_from_params(body, *synthetic_walk_params(frames, 30.0, rng), fps=30.0)
         R = np.tile(np.diag([1.0, -1.0, -1.0]), (frames, 1, 1))
-        t = -np.einsum("tij,j->ti", R, np.array([0.0, 1.2, 6.0]))
-        K = np.array([[1500.0, 0, 960], [0, 1500, 540], [0, 0, 1]])
+        t = -np.einsum("tij,j->ti", R, np.array([0.0, 1.2, 25.0]))
+        K = np.array([[3000.0, 0, 960], [0, 3000, 540], [0, 0, 1]])
         cam = world_to_camera(torch.as_tensor(gt.coco17), torch.as_tensor(R), torch.as_tensor(t))
         kp = project(cam, torch.as_tensor(K)).numpy() + rng.normal(0, 2.0, (frames, 17, 2))
         p = folder / f"clip{i:03d}" / "walk.npz"
