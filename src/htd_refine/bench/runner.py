@@ -51,8 +51,11 @@ ABLATION_METHODS = ("htd_wo_vel", "htd_wo_acc", "htd_wo_vel_acc", "htd_wo_postpr
 ALL_METHODS = BASE_METHODS + ABLATION_METHODS
 #: Diagnostics run only when named: ``htd_wo_scale`` = HTD-Refine without the scale calibration.
 DIAGNOSTIC_METHODS = ("htd_wo_scale",)
-KNOWN_METHODS = ALL_METHODS + DIAGNOSTIC_METHODS
-HTD_METHODS = ("htd_refine",) + ABLATION_METHODS + DIAGNOSTIC_METHODS
+#: Solver comparison (H2, issue 12), run only when named, for every init and scene:
+#: ``htd_refine_lm`` = HTD-Refine with the converged LM solver (``htd_refine`` uses ``BenchConfig.solver``).
+SOLVER_METHODS = ("htd_refine_lm",)
+KNOWN_METHODS = ALL_METHODS + DIAGNOSTIC_METHODS + SOLVER_METHODS
+HTD_METHODS = ("htd_refine",) + ABLATION_METHODS + DIAGNOSTIC_METHODS + SOLVER_METHODS
 #: Filter names of :func:`~htd_refine.bench.filters.tune_filters` behind each baseline key.
 TUNED_FILTERS = {"savgol": "savgol_joints", "one_euro": "one_euro_joints"}
 #: TRAM's trajectory filter: Gaussian σ in frames (fixed, as in TRAM; not tuned).
@@ -96,6 +99,8 @@ class BenchConfig:
     ablation_scenes: Optional[Sequence[str]] = None
     seed: int = 0
     iters: int = 1500
+    #: solver of the htd_* methods ("adam" = the paper's schedule, "lm"); htd_refine_lm is always "lm"
+    solver: str = "adam"
     max_frames: int = 300
     min_frames: int = 30
     cues: str = "sim"
@@ -207,10 +212,10 @@ def _strip_cues(cues, method: str):
     return cues
 
 
-def _refine_config(method: str, iters: int):
+def _refine_config(method: str, iters: int, solver: str = "adam"):
     from ..optim import RefineConfig
 
-    return RefineConfig(iters=iters, use_vel=method not in ("htd_wo_vel", "htd_wo_vel_acc"),
+    return RefineConfig(iters=iters, solver="lm" if method == "htd_refine_lm" else solver, use_vel=method not in ("htd_wo_vel", "htd_wo_vel_acc"),
                         use_acc=method not in ("htd_wo_acc", "htd_wo_vel_acc"),
                         postproc=method != "htd_wo_postproc", scale_calibration=method != "htd_wo_scale", progress=False)
 
@@ -287,7 +292,7 @@ def run_task(gt: GroundTruth, clip: int, scene_kind: str, init: str, cfg: BenchC
             p = filter_params["one_euro"]
             pred = _pred(one_euro_joints(j0, fps, **p), one_euro_joints(f0, fps, **p), init_seq)
         else:
-            res = refine(init_seq, body, _strip_cues(cues, m), _refine_config(m, cfg.iters))
+            res = refine(init_seq, body, _strip_cues(cues, m), _refine_config(m, cfg.iters, cfg.solver))
             pred = _pred(*_fk(body, res.sequence), res.sequence)
             info[m] = {"scale": float(res.scale), "scale_reason": res.scale_info.get("reason", ""),
                        "scale_method": res.scale_info.get("method", ""), "wall_time_s": float(res.wall_time_s),
