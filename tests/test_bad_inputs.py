@@ -929,3 +929,28 @@ def test_fuzz_helpers_are_not_vacuous(tmp_path):
     assert _read_or_input_error(write_tram(tmp_path / "t")) is not None
     assert _read_or_input_error(write_wham(tmp_path / "w")) is not None
     assert _read_or_input_error(write_human3r(tmp_path / "h")) is not None
+
+
+def test_sigkill_mid_write_keeps_the_old_output_and_the_next_write_cleans_up(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "o.txt"
+    out.write_text("previous")
+    code = ("import sys, time\n"
+            "from htd_refine.io.atomic import atomic_path\n"
+            "with atomic_path(sys.argv[1]) as tmp:\n"
+            "    tmp.write_text('half')\n"
+            "    print('writing', flush=True)\n"
+            "    time.sleep(60)\n")
+    p = subprocess.Popen([sys.executable, "-c", code, str(out)], stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "writing"
+    p.send_signal(signal.SIGKILL)
+    p.wait(timeout=30)
+    left = [f for f in tmp_path.iterdir() if f.name.startswith(".o.txt.htd-")]
+    assert len(left) == 1 and out.read_text() == "previous"  # the old output is intact
+    time.sleep(0.05)
+    from htd_refine.io.atomic import save_text
+
+    save_text(out, "new")
+    assert out.read_text() == "new" and sorted(f.name for f in tmp_path.iterdir()) == ["o.txt"]
