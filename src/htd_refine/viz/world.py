@@ -149,9 +149,9 @@ class WorldPanel:
             root = m.joints[:, 0].copy()
             root[:, 1] = gy + 0.002
             tt = max(t, 0)
-            self._polyline(d, f, root[tt:], mix(m.colour, GROUND, 0.65), max(int(u), 1))
+            self._polyline(d, f, root[tt:], mix(m.colour, GROUND, 0.55), max(int(u), 1))
             if t > 0:
-                self._polyline(d, f, root[: t + 1], m.colour, max(int(u * 1.5), 2))
+                self._polyline(d, f, root[: t + 1], m.colour, max(int(u * 2), 2))
         # blob shadows of the bodies
         shadow = mix(GROUND, (0, 0, 0), 0.45)
         for k, m in enumerate(self.motions):

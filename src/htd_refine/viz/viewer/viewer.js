@@ -401,7 +401,7 @@ if (cam) {
   dir.normalize().applyAxisAngle(UP, -0.6);
 }
 dir.normalize();
-camera.position.copy(tgt0).addScaledVector(dir, 4.6).add(new THREE.Vector3(0, 1.5, 0));
+camera.position.copy(tgt0).addScaledVector(dir, 3.8).add(new THREE.Vector3(0, 1.2, 0));
 controls.target.copy(tgt0);
 controls.update();
 resize();
