@@ -146,3 +146,24 @@ def test_refine_lm_matches_or_beats_adam_energy():
     assert all(a >= b for a, b in zip(h["total"], h["total"][1:]))  # accepted steps only go down
     assert h["grad_max"][-1] < 1e-2 * h["grad_max"][0]
     assert lm.sequence.body_pose.dtype == np.float32
+
+
+@pytest.mark.parametrize("family", ["smpl", "smplx"])
+def test_lm_on_an_smpl_body_uses_torch_func_and_converges(tmp_path, family):
+    """The SMPL family goes through the torch.func Jacobians; SMPL-X has 22 joints and a 63-wide pose."""
+    from htd_refine.body.smpl import SMPLBody, synthetic_model_arrays
+
+    arr = synthetic_model_arrays(family, num_vertices=120, num_shape=10, seed=2)
+    np.savez(tmp_path / "m.npz", **arr)
+    body = SMPLBody(tmp_path / "m.npz", family=family, foot_vertex_ids=(0, 1, 2, 3), face_vertex_ids=(4, 5, 6, 7, 8))
+    T, D = 16, 69 if family == "smpl" else 63
+    clean = make_walk(T, family=family)
+    clean = clean.replace(body_pose=clean.body_pose[:, :D])
+    noisy = make_walk(T, family=family, root_noise=0.01, pose_noise=0.02)
+    noisy = noisy.replace(body_pose=noisy.body_pose[:, :D])
+    cues = exact_cues(body, clean)
+    res = refine(noisy, body, cues, RefineConfig(solver="lm", postproc=True, progress=False))
+    assert res.solver["stop"] in ("ftol", "gtol") and res.sequence.body_pose.shape == (T, D)
+    assert res.final_before_postproc["total"] < 0.2 * res.initial["total"]
+    # at the optimum: the gradient (autograd, float64) is small against the initial one
+    assert res.history["grad_max"][-1] < 1e-3 * res.history["grad_max"][0]
