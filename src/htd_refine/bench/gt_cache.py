@@ -197,4 +197,16 @@ def load_gt_pool(root: str | os.PathLike, subsets: Optional[Sequence[str]] = Non
     return pool
 
 
-__all__ = ["load_gt_pool", "list_sources", "config_hash", "default_cache_root", "retarget_file", "CACHE_VERSION"]
+def fit_error_lines(pool: Sequence[GroundTruth], per_clip: bool = False) -> list[str]:
+    """Retargeting (IK) fit error, mm: one line per subset (mean / max of the clips' means), or per clip."""
+    if per_clip:
+        return [f"  {getattr(g, 'subset', '')}/{g.name}: IK fit error {g.fit_error_mm_mean:.1f} mm mean, "
+                f"{g.fit_error_mm_max:.0f} mm max" for g in pool]
+    by: dict[str, list[float]] = {}
+    for g in pool:
+        by.setdefault(getattr(g, "subset", ""), []).append(g.fit_error_mm_mean)
+    return [f"  {s}: {len(v)} clips, IK fit error per clip {np.mean(v):.1f} mm mean (worst clip {np.max(v):.1f} mm)"
+            for s, v in by.items()]
+
+
+__all__ = ["load_gt_pool", "fit_error_lines", "list_sources", "config_hash", "default_cache_root", "retarget_file", "CACHE_VERSION"]

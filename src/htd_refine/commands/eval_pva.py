@@ -165,6 +165,10 @@ def run(args) -> int:
     if not pool:
         print(f"eval-pva: no clips in {args.subsets} under {args.mocap}", file=sys.stderr)
         return 2
+    from ..bench.gt_cache import fit_error_lines
+
+    for line in fit_error_lines(pool, per_clip=True):
+        print(line, file=sys.stderr)
     res = evaluate_pva(pool, args.model, seed=args.seed, repeats=args.repeats, device=args.device, progress=not args.quiet)
     res["subsets"] = list(args.subsets)
     print(format_table(res))

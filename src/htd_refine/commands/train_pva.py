@@ -109,6 +109,10 @@ def run(args) -> int:
 
     train_pool = train_gt(args.grow, prog)
     val_pool = load_gt_pool(root, val_sub, args.max_clips, cache_dir=args.cache_dir, cfg=rcfg, progress=prog) if val_sub else []
+    from ..bench.gt_cache import fit_error_lines
+
+    for line in fit_error_lines(train_pool) + fit_error_lines(val_pool, per_clip=True):
+        print(line, file=sys.stderr)
     with_init = args.stream == "init"
     cfg = TrainConfig(steps=args.steps, batch=args.batch, window=args.window, width=args.width, blocks=args.blocks,
                       heads=args.heads, seed=args.seed, lr=args.lr, alpha_h=args.alpha_kp, alpha_tgm=args.alpha_kp,
