@@ -1,0 +1,64 @@
+"""htd-refine view without a browser: the data block, frames and bad inputs."""
+import json
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_viz_render import _seq  # noqa: E402
+
+from htd_refine.cli import main  # noqa: E402
+from htd_refine.io.npz import save_sequence_npz  # noqa: E402
+from htd_refine.viz.html import frustum_points, viewer_data  # noqa: E402
+from htd_refine.viz.scene import motion_from_sequence  # noqa: E402
+
+
+def _data(path):
+    text = path.read_text(encoding="utf-8")
+    block = re.search(r'<script type="application/json" id="htd-data">(.*?)</script>', text, re.S).group(1)
+    return json.loads(block)
+
+
+def test_data_block_has_every_motion(tmp_path):
+    for name, dx in (("refined", 0.0), ("init", 0.4), ("gt", -0.4)):
+        save_sequence_npz(tmp_path / f"{name}.npz", _seq(T=12, walk=1.0, dx=dx, kp=name == "refined"))
+    out = tmp_path / "v.html"
+    assert main(["view", str(tmp_path / "refined.npz"), "--init", str(tmp_path / "init.npz"), "--gt", str(tmp_path / "gt.npz"),
+                 "-o", str(out), "--joint", "right_wrist", "--title", "a </script> title"]) == 0
+    d = _data(out)
+    assert [m["kind"] for m in d["motions"]] == ["gt", "init", "refined"]
+    assert d["numFrames"] == 12 and d["fps"] == 25.0 and d["jointNames"][d["defaultJoint"]] == "right_wrist"
+    ref = motion_from_sequence(_seq(T=12, walk=1.0), "refined")
+    assert np.allclose(np.reshape(d["motions"][2]["joints"], (12, 24, 3)), ref.joints, atol=1e-4)
+    assert d["kp2d"] is not None and len(d["kp2d"]["points"]) == 12 * 34
+    assert "a &lt;/script&gt; title" in out.read_text(encoding="utf-8")
+
+
+def test_frustum_apex_is_camera_and_corners_project_to_image_corners():
+    m = motion_from_sequence(_seq(T=4), "refined")
+    P = frustum_points(m)
+    assert np.allclose(P[:, 0], m.camera_centres())
+    uv, z = m.project(P[:, 1:])
+    w, h = m.image_size
+    assert np.allclose(uv[0], [[0, 0], [w, 0], [w, h], [0, h]], atol=1e-6) and np.allclose(z, 0.4)
+
+
+def test_viewer_data_is_finite_json():
+    d = viewer_data([motion_from_sequence(_seq(T=5), "refined")])
+    json.dumps(d, allow_nan=False)
+
+
+def test_bad_inputs(tmp_path, capsys):
+    save_sequence_npz(tmp_path / "refined.npz", _seq())
+    (tmp_path / "bad.npz").write_bytes(b"junk")
+    assert main(["view", str(tmp_path / "bad.npz"), "-o", str(tmp_path / "v.html")]) == 2
+    assert "bad.npz" in capsys.readouterr().err
+    (tmp_path / "afile").write_text("x")
+    assert main(["view", str(tmp_path / "refined.npz"), "-o", str(tmp_path / "afile" / "v.html")]) == 2
+    assert "afile" in capsys.readouterr().err
+    assert main(["view", str(tmp_path / "refined.npz"), "-o", str(tmp_path / "refined.npz")]) == 2
+    assert main(["view", str(tmp_path / "refined.npz"), "-o", str(tmp_path / "v.html"), "--joint", "elbow"]) == 2
+    assert "elbow" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "bad.npz", "refined.npz"]
