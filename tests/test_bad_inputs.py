@@ -954,3 +954,21 @@ def test_sigkill_mid_write_keeps_the_old_output_and_the_next_write_cleans_up(tmp
 
     save_text(out, "new")
     assert out.read_text() == "new" and sorted(f.name for f in tmp_path.iterdir()) == ["o.txt"]
+
+
+@pytest.mark.parametrize("bad", [np.float64(3), "abc", np.array(["a", "b"]), None, {"x": 1}, [1, 2, "a"]])
+def test_garbled_second_track_does_not_block_the_good_one(tmp_path, bad):
+    from htd_refine.io.readers import read_input
+
+    w = tmp_path / "w"
+    w.mkdir()
+    good = wham_track()
+    (w / "wham_output.pkl").write_bytes(pickle.dumps({0: good, 1: dict(good, frame_ids=bad)}))
+    d = write_tram(tmp_path / "t")
+    np.save(d / "hps" / "hps_track_1.npy", np.array({"frame": bad}, dtype=object), allow_pickle=True)
+    for src in (w / "wham_output.pkl", d):
+        assert _read_or_input_error(src).meta["track"] == 0
+        with pytest.raises(InputError):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                read_input(src, track=1)

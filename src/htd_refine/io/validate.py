@@ -102,6 +102,20 @@ def as_vectors(value, path, name: str, n: int = 3) -> np.ndarray:
     return arr.reshape(-1, n)
 
 
+def frame_ids_or_none(value) -> Optional[np.ndarray]:
+    """``value`` as (N,) int64 frame indices if it is a finite numeric array, else None (for track summaries:
+    a garbled track that is not read must not stop the one that is; reading it names the field)."""
+    if value is None or isinstance(value, (dict, str, bytes)):
+        return None
+    try:
+        a = np.asarray(value)
+        if a.dtype.kind not in "biuf" or (a.dtype.kind == "f" and not np.isfinite(a).all()):
+            return None
+        return a.reshape(-1).astype(np.int64)
+    except (TypeError, ValueError, OverflowError):
+        return None
+
+
 def check_finite(arr: np.ndarray, path, name: str) -> None:
     if arr.dtype.kind in "fc" and not np.isfinite(arr).all():
         bad = _rows_bad(~np.isfinite(arr))

@@ -35,7 +35,7 @@ from ...conventions import CAMERA_GIVEN as GIVEN
 from ...conventions import CAMERA_STATIC as STATIC
 from ..npz import InputError
 from ..safe_pickle import UnsafePickleError, load_npy_pickled
-from ..validate import (as_array, as_vectors, centimetre_scale, check_intrinsics, check_lengths, check_min_frames, check_rotations, default_body, fill_gaps, incam_to_world, invert_rigid, make_sequence,
+from ..validate import (as_array, as_vectors, centimetre_scale, frame_ids_or_none, check_intrinsics, check_lengths, check_min_frames, check_rotations, default_body, fill_gaps, incam_to_world, invert_rigid, make_sequence,
                         rest_pelvis, rotvec, select_track, static_camera, warn_note)
 
 FPS = 30.0
@@ -89,12 +89,11 @@ def read_tram(path, *, track=None, body=None, fps: float = FPS, image_size=None,
     hps_all = {k: load_npy_dict(f, "TRAM track file") for k, f in files.items()}
     lengths = {}
     for k, h in hps_all.items():
-        fr = h.get("frame")
-        lengths[k] = 0 if fr is None else int(np.size(fr))
+        lengths[k] = _track_info(h)["frames"]
     k = select_track(folder, lengths, track)
     hp, hfile = hps_all[k], files[k]
     if lengths[k] == 0:
-        raise InputError(f"{hfile}: empty track (field 'frame' has 0 entries)")
+        raise InputError(f"{hfile}: empty track (field 'frame' is missing, empty or not numeric)")
 
     rotmat_c = as_array(hp.get("pred_rotmat"), hfile, "pred_rotmat", (None, 24, 3, 3))
     shape = as_array(hp.get("pred_shape"), hfile, "pred_shape", (None, None))
@@ -174,7 +173,7 @@ def read_tram(path, *, track=None, body=None, fps: float = FPS, image_size=None,
 
 
 def _track_info(h: dict) -> dict:
-    fr = np.asarray(h.get("frame", []), np.int64).reshape(-1)
-    if fr.size == 0:
+    fr = frame_ids_or_none(h.get("frame"))
+    if fr is None or fr.size == 0:
         return {"frames": 0}
     return {"frames": int(fr.size), "first": int(fr.min()), "last": int(fr.max())}

@@ -27,7 +27,7 @@ import numpy as np
 from ..npz import InputError, default_camera
 from ..safe_pickle import UnsafePickleError, safe_joblib_load
 from ...conventions import CAMERA_FROM_ROOTS as FROM_ROOTS
-from ..validate import (as_array, centimetre_scale, check_lengths, check_min_frames, default_body, extrinsics_from_roots, fill_gaps, image_size_near,
+from ..validate import (as_array, centimetre_scale, check_lengths, check_min_frames, default_body, frame_ids_or_none, extrinsics_from_roots, fill_gaps, image_size_near,
                         load_torch, make_sequence, rest_pelvis, select_track, warn_note)
 
 FPS = 30.0
@@ -65,14 +65,13 @@ def read_wham(path, *, track=None, body=None, fps: float = FPS, image_size=None,
         path = path / "wham_output.pkl"
     notes: list[str] = []
     data = load_wham_pickle(path)
-    lengths = {k: (int(np.shape(v.get("frame_ids", v.get("trans", [])))[0]) if isinstance(v, dict) else 0)
-               for k, v in data.items()}
+    lengths = {k: _info(v)["frames"] for k, v in data.items()}
     k = select_track(path, lengths, track)
     d = data[k]
     if not isinstance(d, dict):
         raise InputError(f"{path}: track {k!r} is a {type(d).__name__}, expected a dict")
     if lengths[k] == 0:
-        raise InputError(f"{path}: empty track {k!r}")
+        raise InputError(f"{path}: empty track {k!r} (field '[{k}].frame_ids' is missing, empty or not numeric)")
     f = lambda name, shape: as_array(d.get(name), path, f"[{k}].{name}", shape)  # noqa: E731
     pose_c, trans_c = f("pose", (None, 72)), f("trans", (None, 3))
     pose_w, trans_w = f("pose_world", (None, 72)), f("trans_world", (None, 3))
@@ -141,7 +140,10 @@ def read_wham(path, *, track=None, body=None, fps: float = FPS, image_size=None,
 def _info(v) -> dict:
     if not isinstance(v, dict):
         return {"frames": 0}
-    fr = np.asarray(v.get("frame_ids", np.arange(np.shape(v.get("trans", []))[0]))).reshape(-1)
-    if fr.size == 0:
+    fr = frame_ids_or_none(v["frame_ids"]) if "frame_ids" in v else None
+    if fr is None and "frame_ids" not in v:
+        tr = v.get("trans")
+        fr = np.arange(np.shape(tr)[0]) if hasattr(tr, "shape") and np.ndim(tr) >= 1 else None
+    if fr is None or fr.size == 0:
         return {"frames": 0}
     return {"frames": int(fr.size), "first": int(fr.min()), "last": int(fr.max())}
