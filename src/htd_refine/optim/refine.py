@@ -5,6 +5,8 @@ and root translation τ_w (``transl``) of all frames jointly, shape fixed, minim
 :func:`htd_refine.optim.energy.total_energy`. Schedule (supp. D): learning rate 1e-3, linear
 warm-up over the first 10 iterations, ×0.1 at iteration 1,000 of 1,500. With another
 ``iters`` the decay comes at ``round(2/3 · iters)`` unless ``decay_at`` is given.
+``solver="lm"`` minimises the same energy to convergence instead (banded Gauss–Newton /
+Levenberg–Marquardt, :mod:`htd_refine.optim.solver_lm`).
 
 Before the optimisation the world layout is rescaled so that induced camera-space speeds
 match the velocity cues (:mod:`htd_refine.optim.scale`); after it, stationary feet and hands
@@ -331,7 +333,7 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
         out = seq  # nothing to do: hand back the (calibrated) input exactly
     wall = time.perf_counter() - t_start
     out = out.replace(meta={**seq.meta, "refined": {
-        "iters": config.iters, "scale": scale_res.scale, "postproc": config.postproc,
+        "solver": config.solver, "iters": solver_info.get("iters", config.iters), "scale": scale_res.scale, "postproc": config.postproc,
         "terms": names, "energy_final": final, "camera": camera_info,
     }})
     if solver_info:  # LM: per-iteration gradient norm, damping, time; iterations done
