@@ -150,3 +150,28 @@ def test_several_people_all_drawn(tmp_path):
         uv, _ = m.project(m.joints)
         x, y = np.round(uv[0, 0]).astype(int)
         assert _is(img[y - 2:y + 3, x - 2:x + 3].reshape(-1, 3), "refined").any()
+
+
+def test_rotated_phone_video_is_upright_under_the_overlay(tmp_path):
+    """A video stored sideways with a 90° display matrix: the motion's camera is for the upright frame."""
+    import av
+
+    save_sequence_npz(tmp_path / "refined.npz", _seq())
+    path = tmp_path / "phone.mp4"
+    c = av.open(str(path), "w")
+    s = c.add_stream("libx264", rate=int(FPS))
+    s.width, s.height, s.pix_fmt = H, W, "yuv420p"  # stored 240x320, shown 320x240
+    s.set_display_rotation(90)
+    for i in range(T):
+        img = np.full((W, H, 3), 60, np.uint8)
+        img[:, -40:] = (250, 40, 40)  # a red band on the stored right edge = the top once turned upright
+        for p in s.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
+            c.mux(p)
+    for p in s.encode():
+        c.mux(p)
+    c.close()
+    out = tmp_path / "r.mp4"
+    assert main(["render", str(tmp_path / "refined.npz"), "--video", str(path), "-o", str(out), "--quiet", "--no-trace"]) == 0
+    fr = open_video(out).read_all()[0]
+    assert fr[H - 10, W // 2, 0] < 120  # bottom of the camera view: grey
+    assert fr[25, W // 2, 0] > 180 and fr[25, W // 2, 1] < 100  # top: the red band, upright
