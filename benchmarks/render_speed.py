@@ -4,8 +4,9 @@
 
 For each demo: refine the GVHMR output (a few iterations: the motion's quality does not change
 the drawing cost), then render it over the video at each x264 preset and scale, and print
-frames/s (wall), CPU ms per frame (all threads: decoder, drawing, encoder) and the per-stage
-drawing times. Skips (exit 0) without ../shared/data. On a busy machine wall times are upper
+frames/s (wall), CPU ms per frame (all threads: decoder, drawing, encoder), the drawing
+thread's CPU per stage and the CPU of the thread that feeds the encoder (x264's worker threads
+make up most of the rest). Skips (exit 0) without ../shared/data. On a busy machine wall times are upper
 bounds; the CPU time per frame is what the renderer costs.
 """
 from __future__ import annotations
@@ -65,8 +66,8 @@ def main() -> int:
                                  out.stat().st_size / 1e6))
                     r = rows[-1]
                     print(f"{r[0]} {r[1]} frames {r[2]} scale {r[3]:g} -> {r[4]} {r[5]}: {r[6]:.1f} frames/s wall, "
-                          f"CPU {r[7]:.0f} ms/frame; drawing ms/frame " + ", ".join(f"{n} {v:.1f}" for n, v in r[8].items())
-                          + f"; encode {r[9]:.1f} (thread); {r[10]:.1f} MB", flush=True)
+                          f"CPU {r[7]:.0f} ms/frame (all threads); drawing-thread CPU ms/frame " + ", ".join(f"{n} {v:.1f}" for n, v in r[8].items())
+                          + f"; encoder feed {r[9]:.1f}; {r[10]:.1f} MB", flush=True)
     if not rows:
         return 0
     print("\n| clip | frames | input | scale | output | x264 preset | frames/s (wall) | CPU ms/frame | overlay | world | strip | compose | encode |")

@@ -51,8 +51,8 @@ class RenderStats:
     size: tuple[int, int]
     fps: float
     wall_s: float
-    draw_s: dict = field(default_factory=dict)
-    encode_s: float = 0.0
+    draw_s: dict = field(default_factory=dict)  # CPU seconds of the drawing thread per stage
+    encode_s: float = 0.0  # CPU seconds of the thread that feeds x264 (RGB->YUV + x264's own share)
     decode_wait_s: float = 0.0
     cpu_s: float = 0.0  # process CPU time, all threads (decoder, drawing, encoder)
 
@@ -62,11 +62,11 @@ class RenderStats:
 
     def summary(self) -> str:
         per = {k: 1e3 * v / max(self.frames, 1) for k, v in self.draw_s.items()}
-        parts = ", ".join(f"{k} {v:.1f}" for k, v in per.items())
+        parts = ", ".join(f"{k} {v:.1f}" for k, v in per.items() if k != "setup")
         return (f"{self.frames} frames {self.size[0]}x{self.size[1]} in {self.wall_s:.1f} s = {self.frames_per_s:.1f} frames/s, "
-                f"CPU {1e3 * self.cpu_s / max(self.frames, 1):.0f} ms/frame "
-                f"(ms/frame: {parts}, encode {1e3 * self.encode_s / max(self.frames, 1):.1f} in its thread, "
-                f"waiting for decode {1e3 * self.decode_wait_s / max(self.frames, 1):.1f})")
+                f"CPU {1e3 * self.cpu_s / max(self.frames, 1):.0f} ms/frame in all threads "
+                f"(drawing thread CPU ms/frame: {parts}; encoder feed thread {1e3 * self.encode_s / max(self.frames, 1):.1f}; "
+                f"wall ms/frame waiting for the decoder {1e3 * self.decode_wait_s / max(self.frames, 1):.1f})")
 
 
 def _even(n: float) -> int:
@@ -233,9 +233,9 @@ def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReade
                 if failure:
                     continue
                 try:
-                    te = time.perf_counter()
+                    te = time.thread_time()
                     writer.write(item)
-                    enc["s"] += time.perf_counter() - te
+                    enc["s"] += time.thread_time() - te
                 except BaseException as e:
                     failure.append(e)
 
@@ -248,25 +248,25 @@ def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReade
                 wait += time.perf_counter() - tw
                 if frame is None:
                     raise InputError(f"{getattr(video, 'path', 'video')}: ended early at frame {start + f}")
-                ta = time.perf_counter()
+                ta = time.thread_time()
                 img = Image.fromarray(frame)  # a copy: the background array is reused
                 overlay.draw(img, f)
-                tb = time.perf_counter()
+                tb = time.thread_time()
                 wimg = world.render(f)
-                tc = time.perf_counter()
+                tc = time.thread_time()
                 canvas.paste(img, (0, 0))
                 canvas.paste(wimg, (lay.overlay[0], 0))
                 y = lay.overlay[1]
-                td = time.perf_counter()
+                td = time.thread_time()
                 if trace is not None:
                     canvas.paste(trace.render(f), (0, y))
                     y += lay.trace[1]
-                te = time.perf_counter()
+                te = time.thread_time()
                 d = ImageDraw.Draw(canvas)
                 d.rectangle((0, y, lay.size[0], lay.size[1]), fill=(30, 32, 38))
                 d.rectangle((0, y, int(round(lay.size[0] * (f + 1) / F)), lay.size[1]), fill=(40, 160, 255))
                 arr = np.asarray(canvas)  # a fresh buffer (PIL converts), handed to the encoder thread
-                tf = time.perf_counter()
+                tf = time.thread_time()
                 timers["overlay"] += tb - ta
                 timers["world"] += tc - tb
                 timers["trace"] += te - td
