@@ -972,3 +972,20 @@ def test_garbled_second_track_does_not_block_the_good_one(tmp_path, bad):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 read_input(src, track=1)
+
+
+@FUZZ
+@given(joints=_array((T, 24, 3)), R=_array((T, 3, 3)), t=_array((T, 3)), fps=_array(()))
+def test_fuzz_eval_loader(tmp_path_factory, joints, R, t, fps):
+    from htd_refine.commands.eval import EvalInputError, _load
+
+    d = tmp_path_factory.mktemp("fz")
+    ch = {k: v for k, v in (("joints_world", joints), ("R_w2c", R), ("t_w2c", t), ("fps", fps)) if v is not None}
+    p = write_eval(d, "pred.npz", **ch)
+    try:
+        out = _load(p, "pred")
+    except EvalInputError:
+        return
+    for k, v in out.items():
+        assert np.isfinite(np.asarray(v)).all(), k
+    assert out["joints_world"].shape[0] >= 4

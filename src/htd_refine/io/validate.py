@@ -127,7 +127,8 @@ def check_max_abs(arr, path, name: str, limit: float, unit: str, per_row: bool =
     a = np.asarray(arr, np.float64)
     if a.size == 0:
         return
-    mag = np.linalg.norm(a, axis=-1) if per_row else np.abs(a)
+    with np.errstate(over="ignore", invalid="ignore"):  # 1e300² overflows to inf: still refused below
+        mag = np.linalg.norm(a, axis=-1) if per_row else np.abs(a)
     bad = mag >= limit
     if bad.any():
         frames = _rows_bad(bad)
@@ -194,8 +195,10 @@ def check_rotations(R, path, name: str, tol: float = ROTATION_TOL) -> np.ndarray
     Rf = R.reshape(-1, 3, 3)
     if Rf.shape[0] == 0:
         return R
-    orth = np.abs(np.einsum("nji,njk->nik", Rf, Rf) - np.eye(3)).max(axis=(1, 2))
-    det = np.linalg.det(Rf)
+    with np.errstate(over="ignore", invalid="ignore"):
+        orth = np.abs(np.einsum("nji,njk->nik", Rf, Rf) - np.eye(3)).max(axis=(1, 2))
+        det = np.linalg.det(Rf)
+    orth, det = np.nan_to_num(orth, nan=np.inf), np.nan_to_num(det, nan=np.inf)
     bad = (orth > tol) | (np.abs(det - 1.0) > tol)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
