@@ -13,6 +13,7 @@ def add_arguments(p) -> None:
     src.add_argument("--init", metavar="NPZ", help="the initialization as an npz, drawn in a second colour")
     src.add_argument("--input", metavar="HMR_OUTPUT", help="the HMR output that was refined (GVHMR, TRAM, WHAM, Human3R), drawn as the initialization")
     p.add_argument("--format", default="auto", choices=FORMATS, help="format of --input (default: detect)")
+    p.add_argument("--gt", metavar="NPZ", help="ground truth as an npz (e.g. the demo's gt.npz), drawn in green")
     p.add_argument("--video", metavar="VIDEO", help="the input video (default: a neutral background at the input's resolution)")
     p.add_argument("--video-start", type=int, default=None, metavar="N",
                    help="video frame of the motion's first frame (default: the reader's frame indices, else 0 with equal lengths)")
@@ -80,7 +81,7 @@ def run(args) -> int:
     from .view import align_frames
 
     out = Path(args.out)
-    inputs = [Path(p).resolve() for p in (args.refined, args.init, args.input, args.video) if p]
+    inputs = [Path(p).resolve() for p in (args.refined, args.init, args.input, args.gt, args.video) if p]
     if out.resolve() in inputs:
         raise InputError(f"{out}: output would overwrite an input")
     if out.is_dir():
@@ -91,13 +92,14 @@ def run(args) -> int:
         warnings.simplefilter("ignore")  # no 'fps'/'camera' warnings: render draws what the file holds
         refined = load_motions(args.refined, "refined", "HTD-Refine")
         init = load_init(args, people=len(refined))
+        gt = load_motions(args.gt, "gt", "ground truth") if args.gt else []
     # A reader that knows the video frame of each motion frame (a track that starts late) lets the video be longer.
     explicit = bool(init) and args.input is not None and init[0].frames.tolist() != list(range(len(init[0].frames)))
     refined = align_frames(refined, init)
     video = open_video(args.video) if args.video else None
     opts = RenderOptions(joint=None if args.no_trace else args.joint, scale=args.scale, crf=args.crf, preset=args.preset,
                          keypoints=not args.no_keypoints, progress=not args.quiet)
-    stats = render_video(out, init + refined, video=video, video_start=args.video_start or 0, options=opts,
+    stats = render_video(out, gt + init + refined, video=video, video_start=args.video_start or 0, options=opts,
                          explicit_mapping=explicit)
     print(f"wrote {out}: {stats.summary()}", file=sys.stdout)
     return 0
