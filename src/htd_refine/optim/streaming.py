@@ -268,7 +268,9 @@ class StreamingRefiner:
         base = self._seq({key: np.stack([self._frame(i)[key] for i in range(0, b + 1)]) for key in FRAME_KEYS})
         self._sigma = camera_smoothing_sigma(self.config.camera_smoothing, base)
         self._C0 = -self._frame(0)["R_w2c"].T @ self._frame(0)["t_w2c"]
-        betas = None if self.betas is None or not self.body.num_betas else torch.as_tensor(self.betas, dtype=self.body.dtype).reshape(-1)
+        betas = None  # same rule as refine(): more coefficients than the body has -> its mean shape
+        if self.betas is not None and self.body.num_betas and np.asarray(self.betas).size <= self.body.num_betas:
+            betas = torch.as_tensor(self.betas, dtype=self.body.dtype).reshape(-1)
         self._J0 = self.body.rest_pelvis(betas).detach().cpu().double().numpy()
         self._scale = 1.0
         if self.config.scale_calibration and self.cue_mode != "none":
