@@ -55,6 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="root seed of every random draw")
     parser.add_argument("--iters", type=int, default=None,
                         help=f"optimizer iterations (default {FULL['iters']} as the paper, quick {QUICK['iters']})")
+    parser.add_argument("--solver", choices=("adam", "lm"), default="adam",
+                        help="solver of the HTD-Refine rows: adam (the paper's 1,500-step schedule, default) or lm "
+                             "(converged Gauss-Newton/LM, much faster; see docs/optimizer.md)")
     parser.add_argument("--cues", choices=("sim", "pva"), default="sim",
                         help="sim: simulated PVA-like cues; pva: PVA-Net on the simulated 2D keypoints (--pva-model)")
     parser.add_argument("--pva-model", default=None, metavar="PATH", help="PVA-Net checkpoint for --cues pva (default: the shipped model)")
@@ -137,7 +140,7 @@ def run(args) -> int:
             raise InputError(f"{args.filter_params}: no usable '_meta.filter_params' ({e.__class__.__name__}: {e})") from None
     cfg = BenchConfig(scenes=_csv(args.scenes), camera_sources=_csv(args.camera_source), inits=_csv(args.init), methods=methods, ablation_inits=abl_inits,
                       ablation_scenes=None if args.ablation_scenes == "all" else _csv(args.ablation_scenes),
-                      seed=args.seed, iters=iters, max_frames=max_frames, cues=args.cues, pva_model=args.pva_model,
+                      seed=args.seed, iters=iters, solver=args.solver, max_frames=max_frames, cues=args.cues, pva_model=args.pva_model,
                       workers=max(1, args.workers), plots_dir=str(args.plots) if args.plots else None,
                       plot_clips=args.plot_clips, filter_params=fparams, progress=not args.no_progress)
     try:
@@ -154,7 +157,7 @@ def run(args) -> int:
             print(f"bench: {what} clip {g.name} ({getattr(g, 'subset', '')}, {g.skeleton}): {g.num_frames} frames, "
                   f"retarget fit error {g.fit_error_mm_mean:.1f} mm mean, {g.fit_error_mm_max:.0f} mm max", file=sys.stderr)
     print(f"bench: {len(test)} test clips, {len(train)} training clips, scenes {cfg.scenes}, camera sources "
-          f"{list(cfg.camera_sources)}, inits {cfg.inits}, "
+          f"{list(cfg.camera_sources)}, inits {cfg.inits}, solver {cfg.solver}, "
           f"{iters} iterations, clips cropped to <= {max_frames} frames", file=sys.stderr)
     command = "htd-refine bench " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 1 and sys.argv[1] == "bench" else None
     try:
