@@ -186,3 +186,15 @@ def test_old_rotate_tag():
     assert _rotation_of(S, F) == 270  # 90° clockwise = 270° counter-clockwise
     F.rotation = 90
     assert _rotation_of(S, F) == 90  # the display matrix wins
+
+
+def test_writer_accepts_pil_images(tmp_path):
+    from PIL import Image
+
+    with VideoWriter(tmp_path / "p.mp4", fps=30, size=(48, 32)) as w:
+        for i in range(3):
+            w.write(Image.fromarray(_pattern(i)))
+        w.write(_pattern(3))  # arrays and images mix
+    back = open_video(tmp_path / "p.mp4").read_all()
+    assert back.shape == (4, 32, 48, 3)
+    assert np.abs(back.astype(int) - np.stack([_pattern(i) for i in range(4)]).astype(int)).mean() < 6

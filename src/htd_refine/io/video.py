@@ -212,9 +212,15 @@ class VideoWriter:
             raise
         return self
 
-    def write(self, image: np.ndarray) -> None:
-        """Append one HxWx3 uint8 RGB frame of the writer's size."""
+    def write(self, image) -> None:
+        """Append one HxWx3 uint8 RGB frame of the writer's size (a NumPy array or an RGB PIL image)."""
         av = _av()
+        if getattr(image, "mode", None) == "RGB" and tuple(image.size) == self.size == self.encoded_size:
+            frame = av.VideoFrame.from_image(image)  # PIL → frame without an intermediate array
+            for packet in self._stream.encode(frame):
+                self._container.mux(packet)
+            self.frames_written += 1
+            return
         img = np.asarray(image)
         w, h = self.size
         if img.shape != (h, w, 3):

@@ -162,10 +162,10 @@ class Layout:
     def __init__(self, size: tuple[int, int], trace: bool):
         w, h = size
         self.overlay = (w, h)
-        self.world = (_even(max(h * 0.8, w * 0.75)), h)
+        self.world = (_even(max(h * 0.8, w * 0.75)) + (w & 1), h)  # even total width: no padding in yuv420p
         width = w + self.world[0]
         self.trace = (width, _even(max(h * 0.2, 90))) if trace else (width, 0)
-        self.bar = max(_even(h / 160), 4)
+        self.bar = max(_even(h / 160), 4) + ((h + self.trace[1]) & 1)
         self.size = (width, h + self.trace[1] + self.bar)
 
 
@@ -249,12 +249,13 @@ def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReade
                 if frame is None:
                     raise InputError(f"{getattr(video, 'path', 'video')}: ended early at frame {start + f}")
                 ta = time.thread_time()
-                img = Image.fromarray(frame)  # a copy: the background array is reused
-                overlay.draw(img, f)
+                # The overlay draws straight onto the canvas; whatever spills past its panel is
+                # covered by the world view and the strip pasted after it.
+                canvas.paste(Image.fromarray(frame), (0, 0))
+                overlay.draw(canvas, f)
                 tb = time.thread_time()
                 wimg = world.render(f)
                 tc = time.thread_time()
-                canvas.paste(img, (0, 0))
                 canvas.paste(wimg, (lay.overlay[0], 0))
                 y = lay.overlay[1]
                 td = time.thread_time()
@@ -265,7 +266,7 @@ def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReade
                 d = ImageDraw.Draw(canvas)
                 d.rectangle((0, y, lay.size[0], lay.size[1]), fill=(30, 32, 38))
                 d.rectangle((0, y, int(round(lay.size[0] * (f + 1) / F)), lay.size[1]), fill=(40, 160, 255))
-                arr = np.asarray(canvas)  # a fresh buffer (PIL converts), handed to the encoder thread
+                arr = canvas.copy()  # a memcpy; the encoder thread converts it to YUV
                 tf = time.thread_time()
                 timers["overlay"] += tb - ta
                 timers["world"] += tc - tb
