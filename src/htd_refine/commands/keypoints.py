@@ -154,6 +154,11 @@ def video_keypoints(seqs, args, body=None, log=None):
             raise InputError(f"{video}: cannot detect keypoints: {e}") from None
         for i, r in zip(need, res):
             s = seqs[i]
+            if r.info["detected_frames"] == 0:
+                log(f"warning: {video.name}: person {s.meta.get('track', i)} not found in any of its {r.info['frames']} "
+                    "frames; it keeps " + ("its own keypoints" if s.kp2d is not None else "no keypoints"))
+                infos[i] = {**own(s), "video": str(video), "video_detected_frames": 0}
+                continue
             if r.info["detected_frames"] < 0.5 * r.info["frames"]:
                 log(f"warning: {video.name}: person {s.meta.get('track', i)} found in only {r.info['detected_frames']}/"
                     f"{r.info['frames']} frames; the others have confidence 0")

@@ -35,7 +35,8 @@ def apply_runtime(args) -> None:
 def add_input_arguments(p) -> None:
     p.add_argument("input", help="HMR output (GVHMR hmr4d_results.pt, TRAM folder, WHAM pkl, Human3R folder) or npz")
     p.add_argument("--format", default="auto", choices=FORMATS, help="input format (default: detect)")
-    p.add_argument("--track", type=int, default=None, help="person/track id (default: the longest track)")
+    p.add_argument("--track", type=track_arg, default=None,
+                   help="person/track id (default: the longest track); 'all' (refine, export): every track, in one world")
     p.add_argument("--fps", type=float, default=None, help="override the input's frame rate")
     p.add_argument("--orig-size", type=int, nargs=2, metavar=("W", "H"), default=None,
                    help="original video size in pixels (Human3R writes intrinsics at its resized input)")
@@ -67,6 +68,11 @@ def add_arguments(p) -> None:
                         "and re-express the world motion in its world through the input's in-camera motion "
                         "(as the paper evaluates GVHMR with TRAM's camera); scale calibration then reconciles the layouts")
     p.add_argument("--report", metavar="JSON", help="write energies, history, timings")
+    p.add_argument("--stream", action="store_true",
+                   help="replay the input through the bounded-latency streaming refiner (sliding windows, the lm solver; "
+                        "docs/batch.md)")
+    p.add_argument("--latency", type=float, default=1.0, metavar="SECONDS",
+                   help="--stream: seconds between a frame's arrival and its refined output (default 1.0)")
     try:  # ``batch`` reuses these options and has its own --force
         p.add_argument("--force", action="store_true", help="allow -o/--report to replace an input file of this command")
     except argparse.ArgumentError:
@@ -87,6 +93,22 @@ def _camera_smoothing(value):
         return parse_camera_smoothing(value)
     except ValueError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def track_arg(value):
+    """``--track``: an integer id or ``all``."""
+    import argparse
+
+    if str(value).strip().lower() == "all":
+        return "all"
+    try:
+        return int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--track must be an integer id or 'all', got {value!r}") from None
+
+
+def all_tracks(args) -> bool:
+    return getattr(args, "track", None) == "all"
 
 
 def read_any(args):
@@ -135,6 +157,25 @@ def resolve_cues(spec: str, seq, args, body=None):
     return load_cues_npz(spec), "file"
 
 
+def config_from_args(args):
+    """The :class:`~htd_refine.optim.RefineConfig` the parsed ``args`` ask for (one person or ``--track all``)."""
+    import torch
+
+    from ..optim import RefineConfig
+
+    return RefineConfig(
+        iters=args.iters,
+        solver=getattr(args, "solver", "adam"),
+        postproc=not args.no_postproc,
+        use_vel=not (args.wo_vel or args.wo_vel_acc),
+        use_acc=not (args.wo_acc or args.wo_vel_acc),
+        scale_calibration=not args.no_scale_calibration,
+        camera_smoothing=getattr(args, "camera_smoothing", "auto"),
+        device=torch.device(args.device),
+        progress=not args.quiet,
+    )
+
+
 def precheck_outputs(args) -> None:
     """Refuse unusable ``-o``/``--report`` paths and a bad ``--device``/``--pva-model`` before any reading or refining.
 
@@ -168,6 +209,10 @@ def run(args, summary: "dict | None" = None) -> int:
     from ..optim import RefineConfig, refine
 
     precheck_outputs(args)
+    if all_tracks(args):  # every person in one world: htd_refine.optim.multi
+        from .refine_people import run_all_tracks
+
+        return run_all_tracks(args, summary)
     apply_runtime(args)
     seq = read_any(args)
     body = make_body_from_args(args, seq.family)
@@ -180,18 +225,16 @@ def run(args, summary: "dict | None" = None) -> int:
 
     seq, kp_info = video_keypoints(seq, args, body)
     cues, cue_kind = resolve_cues(args.cues, seq, args, body)
-    cfg = RefineConfig(
-        iters=args.iters,
-        solver=getattr(args, "solver", "adam"),
-        postproc=not args.no_postproc,
-        use_vel=not (args.wo_vel or args.wo_vel_acc),
-        use_acc=not (args.wo_acc or args.wo_vel_acc),
-        scale_calibration=not args.no_scale_calibration,
-        camera_smoothing=getattr(args, "camera_smoothing", "auto"),
-        device=torch.device(args.device),
-        progress=not args.quiet,
-    )
-    result = refine(seq, body, cues, cfg)
+    cfg = config_from_args(args)
+    if getattr(args, "stream", False):  # bounded latency: htd_refine.optim.streaming (PVA-Net per window)
+        from dataclasses import replace as _replace
+
+        from ..optim.streaming import replay_result
+
+        result = replay_result(seq, body, "pva" if cue_kind == "pva" else cues, _replace(cfg, solver="lm", progress=False),
+                               latency_s=args.latency, pva_model=getattr(args, "pva_model", None))
+    else:
+        result = refine(seq, body, cues, cfg)
     out = pose_sequence(body, result.sequence)
     from ..io.validate import check_finite_output
 

@@ -1,0 +1,62 @@
+"""``htd-refine refine INPUT --track all -o OUT.npz``: every track of an input refined together in one world.
+
+One shared camera, one camera policy, one scale pooled over the people, each person's own
+energy (:mod:`htd_refine.optim.multi`); one output holding all people with the shared camera
+(layout: :mod:`htd_refine.io.people`; read it back with
+:func:`htd_refine.io.people.load_people`).
+"""
+from __future__ import annotations
+
+import sys
+
+
+def run_all_tracks(args, summary: "dict | None" = None) -> int:
+    import numpy as np
+
+    from ..body import pose_sequence
+    from ..io.atomic import save_json
+    from ..io.people import save_people_npz
+    from ..io.readers import read_all_tracks
+    from ..optim.multi import refine_people
+    from .keypoints import describe, video_keypoints
+    from .refine import apply_runtime, config_from_args, make_body_from_args, resolve_cues
+
+    apply_runtime(args)
+    seqs = read_all_tracks(args.input, format=args.format, fps=args.fps,
+                           image_size=tuple(args.orig_size) if args.orig_size else None, long_gaps=args.long_gaps)
+    body = make_body_from_args(args, seqs[0].family)
+    log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr))
+    if getattr(args, "camera", None):
+        from ..io.camera_file import load_camera_file, rebase_on_camera
+        from ..io.validate import rest_pelvis
+
+        cam = load_camera_file(args.camera)
+        seqs = [rebase_on_camera(s, cam, rest_pelvis(body, s.betas)) for s in seqs]
+    seqs, kp_infos = video_keypoints(seqs, args, body)
+    resolved = [resolve_cues(args.cues, s, args, body) for s in seqs]
+    cues, kinds = [c for c, _ in resolved], [k for _, k in resolved]
+    log(f"{len(seqs)} people: tracks {[s.meta.get('track') for s in seqs]}")
+    res = refine_people(seqs, body, cues, config_from_args(args), log=log)
+    outs = [r.sequence for r in res.people]
+    extras = []
+    for s in outs:
+        o = pose_sequence(body, s)
+        extras.append({"joints_world": o.joints.cpu().numpy(), "coco17_world": o.coco17.cpu().numpy(),
+                       "feet_world": o.feet.cpu().numpy()})
+    cam = res.camera
+    save_people_npz(args.out, outs, cam.frames, cam.R_w2c, cam.t_w2c, cam.K, extras,
+                    camera_source=np.str_(res.camera_info.get("camera_source", "")),
+                    camera_smoothing_sigma_frames=np.float64(res.camera_info.get("camera_smoothing_sigma_frames", 0.0)))
+    print(f"wrote {args.out} ({len(outs)} people, {cam.frames.size} camera frames, one shared camera, "
+          f"scale {res.scale:.4f}, {res.wall_time_s:.1f} s)")
+    for s, k, info in zip(outs, kinds, kp_infos):
+        print(f"  track {s.meta.get('track')}: {s.num_frames} frames, cues: {k}; {describe(info)}")
+    rep = res.report()
+    rep.update(input=str(args.input), cues=kinds, body=args.body, keypoints=kp_infos, layout="htd-refine/people-v1")
+    if args.report:
+        save_json(args.report, rep)
+        print(f"wrote {args.report}")
+    if summary is not None:
+        summary.update(report=rep, cues=",".join(kinds), frames=int(sum(s.num_frames for s in outs)), keypoints=kp_infos,
+                       people=len(outs))
+    return 0

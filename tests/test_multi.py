@@ -1,0 +1,179 @@
+"""Several people refined together (htd_refine.optim.multi) and the multi-person output (htd_refine.io.people)."""
+import numpy as np
+import pytest
+
+from htd_refine.bench.cues_sim import simulate_cues
+from htd_refine.bench.retarget import gt_from_params, synthetic_walk_params
+from htd_refine.bench.scenes import Scene, make_scene
+from htd_refine.bench.simulate import simulate, tram_like
+from htd_refine.body import SkeletonBody, pose_sequence
+from htd_refine.io.people import LAYOUT, load_people, save_people_npz
+from htd_refine.metrics import jitter, wa_mpjpe
+from htd_refine.optim import RefineConfig, refine
+from htd_refine.optim.multi import refine_people, shared_camera
+
+BODY = SkeletonBody(family="smpl")
+T, START_B, FPS = 90, 20, 30.0
+KIND = "static"
+
+
+def _crop_gt(gt, a):
+    from dataclasses import fields, replace
+
+    ch = {}
+    for f in fields(gt):
+        v = getattr(gt, f.name)
+        if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == gt.num_frames and f.name != "betas":
+            ch[f.name] = v[a:]
+    return replace(gt, **ch)
+
+
+@pytest.fixture(scope="module")
+def scene_two():
+    """Two walkers filmed by one static camera; B enters at frame 20. Both inits share one estimated camera."""
+    from htd_refine.io.camera_file import CameraTrajectory, rebase_on_camera
+    from htd_refine.io.validate import rest_pelvis
+
+    gtA = gt_from_params(BODY, *synthetic_walk_params(T, FPS, np.random.default_rng(11)), FPS)
+    go, bp, tr = synthetic_walk_params(T, FPS, np.random.default_rng(12), speed_m_s=0.9)
+    gtB = _crop_gt(gt_from_params(BODY, go, bp, tr + np.array([1.5, 0.0, 0.5]), FPS), START_B)
+    pts = np.concatenate((gtA.coco17, np.concatenate((gtB.coco17[:1].repeat(START_B, 0), gtB.coco17))), 1)
+    sc = make_scene(KIND, gtA.joints[:, 0], pts, FPS, np.random.default_rng(3))
+    scB = Scene(sc.R_w2c[START_B:], sc.t_w2c[START_B:], sc.K[START_B:], sc.image_size, sc.kind)
+    sA = simulate(gtA, sc, tram_like(), np.random.default_rng(21), body=BODY)
+    sB = simulate(gtB, scB, tram_like(), np.random.default_rng(22), body=BODY)
+    sA.meta.update(frames=np.arange(T), track=0)
+    sB.meta.update(frames=np.arange(START_B, T), track=1)
+    # one camera for the video (as TRAM writes it): B re-expressed on A's estimated camera
+    cam = CameraTrajectory(sA.R_w2c.astype(np.float64), sA.t_w2c.astype(np.float64), None, "A's", "A's camera", "test")
+    sB = rebase_on_camera(sB, cam, rest_pelvis(BODY, sB.betas))
+    cA, _ = simulate_cues(gtA, sc, np.random.default_rng(31))
+    cB, _ = simulate_cues(gtB, scB, np.random.default_rng(32))
+    return (gtA, gtB), (sA, sB), (cA, cB), sc
+
+
+def _metrics(gt, seq):
+    j = pose_sequence(BODY, seq).joints.double().numpy()
+    return wa_mpjpe(j, gt.joints), jitter(j, fps=FPS)  # mm, m/s³
+
+
+CFG = RefineConfig(iters=120, progress=False)
+
+
+def test_two_people_together_no_worse_than_alone_and_one_camera(scene_two, tmp_path):
+    gts, seqs, cues, _ = scene_two
+    alone = [refine(s, BODY, c, CFG).sequence for s, c in zip(seqs, cues)]
+    res = refine_people(seqs, BODY, cues, CFG)
+    together = [r.sequence for r in res.people]
+    for gt, a, b, s in zip(gts, alone, together, seqs):
+        (ea, ja), (eb, jb), (e0, j0) = _metrics(gt, a), _metrics(gt, b), _metrics(gt, s)
+        assert eb <= 1.02 * ea + 1.0, (ea, eb)  # WA-MPJPE mm
+        assert jb <= 1.02 * ja + 1e-3, (ja, jb)
+        assert jb < j0  # and the refinement did something
+    # one camera: at shared frames both people carry exactly the same extrinsics
+    A, B = together
+    np.testing.assert_array_equal(A.R_w2c[START_B:], B.R_w2c)
+    np.testing.assert_array_equal(A.t_w2c[START_B:], B.t_w2c)
+    assert res.camera.frames.tolist() == list(range(T))
+    # written together, read back: P people, one camera
+    extras = [{"joints_world": pose_sequence(BODY, s).joints.numpy()} for s in together]
+    p = save_people_npz(tmp_path / "people.npz", together, res.camera.frames, res.camera.R_w2c, res.camera.t_w2c,
+                        res.camera.K, extras)
+    back = load_people(p)
+    assert [s.meta["track"] for s in back] == [0, 1] and back[1].meta["frames"][0] == START_B
+    np.testing.assert_allclose(back[1].transl, B.transl)
+    np.testing.assert_allclose(back[1].R_w2c, B.R_w2c)
+    assert back[0].meta["arrays"]["joints_world"].shape[0] == T
+    # the top level is person 0 in the single-person layout
+    from htd_refine.io.npz import load_sequence_npz
+
+    np.testing.assert_allclose(load_sequence_npz(p).transl, A.transl)
+    with np.load(p) as z:
+        assert str(z["people_layout"]) == LAYOUT
+
+
+def test_one_person_is_plain_refine(scene_two):
+    _, seqs, cues, _ = scene_two
+    cfg = RefineConfig(iters=30, progress=False)
+    a = refine(seqs[0], BODY, cues[0], cfg)
+    b = refine_people([seqs[0]], BODY, [cues[0]], cfg).people[0]
+    assert abs(a.scale - b.scale) < 1e-9
+    np.testing.assert_allclose(b.sequence.transl, a.sequence.transl, atol=1e-5)
+    np.testing.assert_allclose(b.sequence.t_w2c, a.sequence.t_w2c, atol=1e-5)
+
+
+def test_cameras_recovered_per_track_are_averaged(scene_two):
+    from htd_refine.optim.camera import FROM_ROOTS
+
+    _, (sA, sB), _, _ = scene_two
+    rng = np.random.default_rng(0)
+    sB2 = sB.replace(t_w2c=sB.t_w2c + rng.normal(0, 0.01, sB.t_w2c.shape).astype(np.float32),
+                     meta={**sB.meta, "camera": FROM_ROOTS})
+    sA2 = sA.replace(meta={**sA.meta, "camera": FROM_ROOTS})
+    cam = shared_camera([sA2, sB2])
+    CA = -np.einsum("tji,tj->ti", sA.R_w2c.astype(np.float64), sA.t_w2c.astype(np.float64))
+    CB = -np.einsum("tji,tj->ti", sB2.R_w2c.astype(np.float64), sB2.t_w2c.astype(np.float64))
+    np.testing.assert_allclose(cam.centres[:START_B], CA[:START_B], atol=1e-5)
+    np.testing.assert_allclose(cam.centres[START_B:], 0.5 * (CA[START_B:] + CB), atol=1e-5)
+
+
+def test_single_person_file_loads_as_a_list_of_one(tmp_path, scene_two):
+    from htd_refine.io.npz import save_sequence_npz
+
+    _, (sA, _), _, _ = scene_two
+    p = save_sequence_npz(tmp_path / "one.npz", sA, joints_world=np.zeros((T, 24, 3), np.float32))
+    out = load_people(p)
+    assert len(out) == 1 and out[0].meta["arrays"]["joints_world"].shape == (T, 24, 3)
+
+
+def _write_tram(folder, seqs):
+    """A TRAM-format folder (camera.npy + hps/hps_track_<k>.npy) holding ``seqs`` on one camera."""
+    from scipy.spatial.transform import Rotation
+
+    from htd_refine.io.validate import rest_pelvis
+
+    (folder / "hps").mkdir(parents=True)
+    A = seqs[0]
+    R = A.R_w2c.astype(np.float64)
+    Rc2w = np.transpose(R, (0, 2, 1))
+    tc2w = -np.einsum("tij,tj->ti", Rc2w, A.t_w2c.astype(np.float64))
+    K = A.K[0].astype(np.float64)
+    np.save(folder / "camera.npy", {"world_cam_R": Rc2w, "world_cam_T": tc2w, "img_focal": K[0, 0],
+                                    "img_center": K[:2, 2]}, allow_pickle=True)
+    J0 = rest_pelvis(BODY, None)
+    for k, s in enumerate(seqs):
+        fr = s.meta["frames"]
+        Rw = Rotation.from_rotvec(s.global_orient.astype(np.float64)).as_matrix()
+        nb = s.body_pose.shape[1] // 3
+        rot = np.tile(np.eye(3), (s.num_frames, 24, 1, 1))
+        rot[:, 0] = R[fr] @ Rw
+        rot[:, 1:1 + nb] = Rotation.from_rotvec(s.body_pose.astype(np.float64).reshape(-1, 3)).as_matrix().reshape(-1, nb, 3, 3)
+        tr_c = np.einsum("tij,tj->ti", R[fr], s.transl.astype(np.float64) + J0) + A.t_w2c.astype(np.float64)[fr] - J0
+        np.save(folder / "hps" / f"hps_track_{k}.npy", {"pred_rotmat": rot, "pred_shape": np.zeros((s.num_frames, 10)),
+                                                       "pred_trans": tr_c[:, None], "frame": fr}, allow_pickle=True)
+
+
+def test_cli_track_all_writes_every_person_with_one_camera_and_export_handles_them(scene_two, tmp_path):
+    from htd_refine.cli import main
+
+    _, seqs, _, _ = scene_two
+    _write_tram(tmp_path / "tram", seqs)
+    out = tmp_path / "all.npz"
+    assert main(["refine", str(tmp_path / "tram"), "--track", "all", "-o", str(out), "--iters", "5", "--cues", "none",
+                 "--no-postproc", "--quiet", "--report", str(tmp_path / "r.json")]) == 0
+    people = load_people(out)
+    assert [p.meta["track"] for p in people] == [0, 1]
+    assert people[1].meta["frames"].tolist() == list(range(START_B, T))
+    np.testing.assert_array_equal(people[0].R_w2c[START_B:], people[1].R_w2c)
+    np.testing.assert_array_equal(people[0].t_w2c[START_B:], people[1].t_w2c)
+    import json
+
+    rep = json.loads((tmp_path / "r.json").read_text())
+    assert len(rep["people"]) == 2 and rep["layout"] == LAYOUT
+    # export: one file per person
+    assert main(["export", str(out), "-o", str(tmp_path / "x.bvh")]) == 0
+    assert (tmp_path / "x_track0.bvh").is_file() and (tmp_path / "x_track1.bvh").is_file()
+    # a bad track id is a clean error, nothing written
+    assert main(["refine", str(tmp_path / "tram"), "--track", "7", "-o", str(tmp_path / "no.npz"), "--iters", "2",
+                 "--quiet"]) == 2
+    assert not (tmp_path / "no.npz").exists()
