@@ -5,7 +5,10 @@ world joints (10 m/s³, GVHMR convention), 2D reprojection error against the ViT
 with confidence > 0.5 (px), and foot-point speed while the predicted foot speed is below
 ξ_v (a sliding proxy, mm/frame). Usage:
 
-    python benchmarks/gvhmr_real.py [--data DIR] [--iters 1500] [--json OUT]
+    python benchmarks/gvhmr_real.py [--data DIR] [--iters 1500] [--solver adam|lm] [--camera-smoothing auto|SIGMA] [--json OUT]
+
+GVHMR saves no camera: the readers recover it from the world and in-camera roots
+(``meta['camera'] = "from roots"``), so ``--camera-smoothing auto`` (the default) low-passes it.
 """
 from __future__ import annotations
 
@@ -25,6 +28,7 @@ from htd_refine.io.atomic import save_json
 from htd_refine.io.readers import read_input
 from htd_refine.metrics import jitter
 from htd_refine.optim import RefineConfig, refine
+from htd_refine.optim.camera import parse_camera_smoothing
 
 
 def measure(body, seq) -> dict:
@@ -44,6 +48,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(data_dir()))
     ap.add_argument("--iters", type=int, default=1500)
+    ap.add_argument("--solver", default="adam", choices=("adam", "lm"))
+    ap.add_argument("--camera-smoothing", default="auto", help="auto (default) or a sigma in frames (0 = off)")
     ap.add_argument("--json")
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -51,7 +57,8 @@ def main() -> None:
     if not demos:
         raise SystemExit(f"no GVHMR outputs under {args.data}/hmr_outputs")
     results = {}
-    print(f"machine: {platform.machine()} {platform.processor() or ''}, torch {torch.__version__}, 1 thread, {args.iters} iterations")
+    print(f"machine: {platform.machine()} {platform.processor() or ''}, torch {torch.__version__}, 1 thread, "
+          f"solver {args.solver}, {args.iters} iterations, --camera-smoothing {args.camera_smoothing}")
     print(f"{'demo':<12}{'cues':<10}{'frames':>7}{'jitter':>9}{'reproj px':>11}{'slow feet mm/f':>16}{'time s':>8}")
     for path in demos:
         seq = read_input(path)
@@ -59,10 +66,14 @@ def main() -> None:
         rows = {"init": (measure(body, seq), 0.0)}
         for name, cues in (("kp2d", cues_from_sequence(seq)), ("pva", predict_cues(seq))):
             t0 = time.perf_counter()
-            res = refine(seq, body, cues, RefineConfig(iters=args.iters, progress=False))
+            res = refine(seq, body, cues, RefineConfig(iters=args.iters, progress=False, solver=args.solver,
+                                                       camera_smoothing=parse_camera_smoothing(args.camera_smoothing)))
             rows[name] = (measure(body, res.sequence), time.perf_counter() - t0)
+            cam = res.camera
         name = path.parent.name
+        print(f"{name}: camera {cam['camera_source']}, smoothing sigma {cam['camera_smoothing_sigma_frames']:g} frames")
         results[name] = {k: {**m, "seconds": s} for k, (m, s) in rows.items()}
+        results[name]["camera"] = cam
         for k, (m, s) in rows.items():
             print(f"{name:<12}{k:<10}{seq.num_frames:>7}{m['jitter']:>9.2f}{m['reproj_px']:>11.2f}"
                   f"{m['slow_feet_mm_per_frame']:>16.2f}{s:>8.1f}")
