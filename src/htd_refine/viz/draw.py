@@ -95,3 +95,32 @@ def legend(d: ImageDraw.ImageDraw, x: float, y: float, items, size: int, box=Tru
         d.rounded_rectangle((x + pad, yy + size * 0.1, x + pad + size * 1.1, yy + size * 0.9), radius=size * 0.2, fill=colour)
         d.text((x + pad + size * 1.5, yy), label, font=f, fill=(235, 235, 235))
         yy += size * 1.35
+
+
+def legend_image(items, size: int, title: str = ""):
+    """The legend (and an optional title line above nothing) pre-drawn once as an RGBA image.
+
+    Text rasterisation is the dearest Pillow call per frame; panels paste this instead.
+    """
+    from PIL import Image
+
+    f = font(size)
+    probe = ImageDraw.Draw(Image.new("RGBA", (1, 1)))
+    pad = size * 0.5
+    w = max([probe.textlength(label, font=f) for label, _ in items] or [0]) + size * 1.9 + 2 * pad
+    h = len(items) * size * 1.35 + 2 * pad - size * 0.35
+    img = Image.new("RGBA", (int(w) + 2, int(h) + 2), (0, 0, 0, 0))
+    legend(ImageDraw.Draw(img), 0, 0, items, size)
+    return img
+
+
+def text_image(s: str, size: int, fill=(255, 255, 255)):
+    """One line of shadowed text pre-drawn as an RGBA image."""
+    from PIL import Image
+
+    f = font(size)
+    probe = ImageDraw.Draw(Image.new("RGBA", (1, 1)))
+    x0, y0, x1, y1 = probe.textbbox((0, 0), s, font=f)
+    img = Image.new("RGBA", (int(x1) + 4, int(y1) + 4), (0, 0, 0, 0))
+    text(ImageDraw.Draw(img), (0, 0), s, size, fill=fill)
+    return img

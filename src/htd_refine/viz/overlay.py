@@ -6,7 +6,7 @@ from typing import Sequence
 import numpy as np
 from PIL import Image, ImageDraw
 
-from .draw import disc, legend, mix, shade, text, ui_size
+from .draw import disc, legend_image, mix, shade, text_image, ui_size
 from .scene import COCO_EDGES, COLOURS, OVERLAY_BONES, Motion
 
 KP_MIN_CONF = 0.3  # keypoints below this confidence are not drawn (nor used much by the refinement)
@@ -32,6 +32,7 @@ class OverlayPanel:
             self.z.append(z)
             self.cuv.append(cuv)
         self.show_keypoints = show_keypoints
+        self._hud_imgs = None
         # The keypoints the refinement used: each refined person's (else any motion's that has them).
         with_kp = [m for m in self.motions if m.kp2d is not None]
         self.kp_sources = [m for m in with_kp if m.kind == "refined"] or with_kp[-1:]
@@ -73,7 +74,7 @@ class OverlayPanel:
         if self.show_keypoints:
             for m in self.kp_sources:
                 self._keypoints(d, f, m)
-        self._hud(d, f)
+        self._hud(img)
 
     def _keypoints(self, d: ImageDraw.ImageDraw, f: int, m: Motion) -> None:
         k = next(i for i, x in enumerate(self.motions) if x is m)
@@ -105,7 +106,10 @@ class OverlayPanel:
         items.append(("locked contact", COLOURS["contact"]))
         return items
 
-    def _hud(self, d: ImageDraw.ImageDraw, f: int) -> None:
+    def _hud(self, img: Image.Image) -> None:
         s = ui_size(self.size[1])
-        legend(d, s * 0.6, s * 0.6, self.legend_items(), s)
-        text(d, (self.size[0] - s * 0.6, s * 0.6), "camera view", s, anchor="ra")
+        if self._hud_imgs is None:  # text is dear to rasterise: once, then pasted
+            self._hud_imgs = (legend_image(self.legend_items(), s), text_image("camera view", s))
+        leg, ttl = self._hud_imgs
+        img.paste(leg, (int(s * 0.6), int(s * 0.6)), leg)
+        img.paste(ttl, (int(self.size[0] - s * 0.6 - ttl.size[0]), int(s * 0.6)), ttl)

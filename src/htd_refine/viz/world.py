@@ -14,7 +14,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from .camera3d import clip_polygon, clip_segments, follow_camera
-from .draw import capsule, legend, mix, shaded_capsule, shaded_sphere, text, ui_size
+from .draw import capsule, legend_image, mix, shaded_capsule, shaded_sphere, text_image, ui_size
 from .scene import BONES, COLOURS, HEAD_JOINT, HEAD_RADIUS, NECK_JOINT, Motion
 
 SKY_TOP, SKY_BOTTOM = (32, 36, 46), (74, 80, 94)
@@ -87,6 +87,7 @@ class WorldPanel:
         self.runs = [contact_runs(m.contact[:, list(FOOT_CONTACTS)], m.contact_points[:, list(FOOT_CONTACTS)])
                      if m.kind == "refined" else [] for m in self.motions]
         self.cam_path = lead.camera_centres()
+        self._hud = None  # legend and title, drawn once
 
     # -- helpers ---------------------------------------------------------------------------
     def _segments(self, f: int, a: np.ndarray, b: np.ndarray):
@@ -99,11 +100,14 @@ class WorldPanel:
         if len(pts) < 2:
             return
         pa, pb, _, keep = self._segments(f, pts[:-1], pts[1:])
-        if keep.all():
-            d.line([tuple(p) for p in np.vstack((pa[:1], pb))], fill=fill, width=width, joint="curve")
-        else:
-            for i in np.nonzero(keep)[0]:
-                d.line((*pa[i], *pb[i]), fill=fill, width=width)
+        # one call per run of segments in front of the camera (a clipped end starts a new run)
+        clipped = np.any(np.abs(pa - np.roll(pb, 1, axis=0)) > 1e-6, axis=1)
+        start = keep & (np.concatenate(([True], ~keep[:-1])) | clipped)
+        for a in np.nonzero(start)[0]:
+            b = a + 1
+            while b < len(keep) and keep[b] and not start[b]:
+                b += 1
+            d.line([tuple(p) for p in np.vstack((pa[a:a + 1], pb[a:b]))], fill=fill, width=width, joint="curve")
 
     def _ground_disc(self, d, f, centre, radius, fill=None, outline=None, width=1):
         ang = np.linspace(0, 2 * np.pi, 14, endpoint=False)
@@ -195,10 +199,13 @@ class WorldPanel:
                 rad = self.cam.f * r / (0.5 * (ca[2] + cb[2]))
                 shaded_capsule(d, pa, pb, rad, colour)
         s = ui_size(self.size[1])
-        items = [(m.label, m.colour) for m in _unique_labels(self.motions)]
-        items += [("root trajectory", mix(CAMERA, GROUND, 0.2)), ("foot contact", COLOURS["contact"]), ("video camera", CAMERA)]
-        legend(d, s * 0.6, s * 0.6, items, s)
-        text(d, (self.size[0] - s * 0.6, s * 0.6), title, s, anchor="ra")
+        if self._hud is None or self._hud[0] != title:
+            items = [(m.label, m.colour) for m in _unique_labels(self.motions)]
+            items += [("root trajectory", mix(CAMERA, GROUND, 0.2)), ("foot contact", COLOURS["contact"]), ("video camera", CAMERA)]
+            self._hud = (title, legend_image(items, s), text_image(title, s))
+        _, leg, ttl = self._hud
+        img.paste(leg, (int(s * 0.6), int(s * 0.6)), leg)
+        img.paste(ttl, (int(self.size[0] - s * 0.6 - ttl.size[0]), int(s * 0.6)), ttl)
         return img
 
     def _frustum(self, d, f, m: Motion, t: int, depth: float = 0.45) -> None:
