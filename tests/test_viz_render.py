@@ -175,3 +175,25 @@ def test_rotated_phone_video_is_upright_under_the_overlay(tmp_path):
     fr = open_video(out).read_all()[0]
     assert fr[H - 10, W // 2, 0] < 120  # bottom of the camera view: grey
     assert fr[25, W // 2, 0] > 180 and fr[25, W // 2, 1] < 100  # top: the red band, upright
+
+
+def test_track_starting_late_lands_on_its_video_frames(tmp_path):
+    """A motion that carries video frame indices (a track from frame 3) may sit in a longer video."""
+    pytest.importorskip("htd_refine.io.people")
+    seq = _seq()
+    from htd_refine.io.atomic import save_npz
+    from htd_refine.io.npz import sequence_arrays
+
+    save_npz(tmp_path / "late.npz", **sequence_arrays(seq), frames=np.arange(T) + 3)
+    vid = _video(tmp_path / "long.mp4", n=T + 5)
+    out = tmp_path / "r.mp4"
+    assert main(["render", str(tmp_path / "late.npz"), "--video", str(vid), "-o", str(out), "--quiet", "--no-trace"]) == 0
+    fr = open_video(out).read_all()
+    assert len(fr) == T
+    assert abs(int(fr[0, H - 5, 5, 1]) - (30 + 10 * 3)) < 12  # output frame 0 shows video frame 3
+    # the same motion without frame indices must match the video's length
+    save_sequence_npz(tmp_path / "plain.npz", seq)
+    assert main(["render", str(tmp_path / "plain.npz"), "--video", str(vid), "-o", str(out), "--quiet"]) == 2
+    assert main(["render", str(tmp_path / "plain.npz"), "--video", str(vid), "--video-start", "3", "-o", str(tmp_path / "s.mp4"),
+                 "--quiet", "--no-trace"]) == 0
+    assert abs(int(open_video(tmp_path / "s.mp4").read_all()[0, H - 5, 5, 1]) - 60) < 12
