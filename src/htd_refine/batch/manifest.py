@@ -48,10 +48,11 @@ class Manifest:
         self._last = 0.0
         self._dirty = False
 
-    def set(self, row: dict) -> None:
+    def set(self, row: dict, write: bool = True) -> None:
+        """Record a row; write the file now (``write``) unless the last write is too recent."""
         self.rows[row["input"]] = {k: row.get(k) for k in ROW_KEYS}
         self._dirty = True
-        if time.monotonic() - self._last >= self.min_interval_s:
+        if write and time.monotonic() - self._last >= self.min_interval_s:
             self.write()
 
     def write(self) -> None:

@@ -92,8 +92,8 @@ def run_batch(specs, out_dir, options: Optional[dict] = None, *, workers: int = 
     prog = _Progress(len(items), progress)
     counts: dict = {}
 
-    def record(row: dict) -> None:
-        man.set(row)
+    def record(row: dict, write: bool = True) -> None:
+        man.set(row, write)
         counts[row["status"]] = counts.get(row["status"], 0) + 1
         prog.update(row)
 
@@ -103,7 +103,7 @@ def run_batch(specs, out_dir, options: Optional[dict] = None, *, workers: int = 
             prev = old.get(it.input, {})
             row = {**prev, "input": it.input, "output": it.output, "status": "skipped",
                    "seconds": prev.get("seconds"), "error": None}
-            record(row)
+            record(row, write=False)  # one manifest write after the whole check, not one per item
         else:
             _remove_temporaries(it.output)  # left by a killed earlier run
             todo.append({"input": it.input, "output": it.output, "options": dict(options or {})})
