@@ -80,6 +80,8 @@ def run_one(frames: int, solver: str, threads: int, postproc: bool, device: str,
     if solver == "lm":
         out["lm_stop"] = res.solver.get("stop")
         out["lm_full_iters"] = res.solver.get("full_iters")
+        out["lm_seconds_per_step"] = [round(v, 2) for v in res.history.get("seconds", [])]
+    out["ik"] = {k: res.contact.get(k) for k in ("ik_iters", "ik_full_iters", "ik_stop")}
     if device.startswith("cuda"):
         out["cuda_peak_mb"] = round(torch.cuda.max_memory_allocated() / 2**20, 1)
     return out

@@ -68,7 +68,7 @@ class PostprocConfig:
     #: "lbfgs" (strong Wolfe), "adam", or "gn": banded Gauss–Newton/LM (:mod:`.ik_gn`), what
     #: refine() uses with ``solver="lm"``; "auto" = "gn" there and "lbfgs" with Adam
     optimizer: str = "auto"
-    iters: int = 100  # L-BFGS: max iterations; Adam: steps; GN: max full iterations (capped at 10)
+    iters: int = 100  # L-BFGS: max iterations; Adam: steps; GN: max full iterations (capped at 5)
     lr: float = 2e-3  # Adam only
     decay_at: Optional[int] = None  # Adam only; default: 3/4 of iters
     w_contact: float = 1e4
@@ -222,12 +222,12 @@ def _contact_ik_gn(body, ref: dict, betas, X_ref, targets, w_c, config: Postproc
                      targets.to(f64), w_c.to(f64), config.w_contact, config.w_keep, config.w_smooth, config.w_param,
                      fixed_frames=int(config.fixed_frames))
     # Nearly quadratic (small corrections): chord steps from the first factorisation on.
-    x, info = lm_solve(prob, LMSettings(max_iters=max(1, min(config.iters, 10)), ftol=1e-7, chord_below=2.0))
+    x, info = lm_solve(prob, LMSettings(max_iters=max(1, min(config.iters, 5)), ftol=1e-6, chord_below=2.0))
     with torch.no_grad():
         _, terms = prob.energy(x)
     dt = ref["transl"].dtype
     new = {"body_pose": x[:, :D].to(dt), "global_orient": x[:, D:D + 3].to(dt), "transl": x[:, D + 3:].to(dt)}
-    stats = {"ik_iters": info["iters"], "ik_optimizer": "gn", "ik_stop": info["stop"],
+    stats = {"ik_iters": info["iters"], "ik_full_iters": info["full_iters"], "ik_optimizer": "gn", "ik_stop": info["stop"],
              "ik_contact_m2": float(terms["contact"]), "ik_keep_m2": float(terms["keep"])}
     return new, stats
 
