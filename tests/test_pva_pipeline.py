@@ -54,7 +54,7 @@ def test_window_padding_and_determinism(gt):
     assert np.isnan(w["vel"][80:]).all()
     bank = lambda: FilmBank([gt], 3, seed=5, cfg=WindowConfig(window=32), films=1, progress=False)  # noqa: E731
     a, b, c = bank().batch(7), bank().batch(7), bank().batch(8)
-    assert a["init_feat"].shape == (3, 32, 17, 7)
+    assert a["init_feat"].shape == (3, 32, 17, 13)
     for k in a:
         assert torch.equal(torch.nan_to_num(a[k].float()), torch.nan_to_num(b[k].float())), k
     assert not torch.equal(a["kp_feat"], c["kp_feat"])
@@ -76,7 +76,7 @@ def test_bbox_from_keypoints_ignores_low_confidence():
 def test_init_stream_is_the_simulated_hmr_in_camera_space(gt):
     f = film_clip(gt, np.random.default_rng(3), WindowConfig(augment=False), kind="static")
     T = gt.num_frames
-    assert f["init_cam"].shape == (T, 17, 3) and f["init_feat"].shape == (T, 17, 7)
+    assert f["init_cam"].shape == (T, 17, 3) and f["init_feat"].shape == (T, 17, 13)
     err = np.linalg.norm(f["init_cam"] - f["joints_cam"], axis=-1).mean()
     assert 0.005 < err < 0.5, err  # an HMR-like error: present, but centimetres, not metres
     assert f["init_model"] in ("tram", "gvhmr", "human3r")

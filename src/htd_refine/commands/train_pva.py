@@ -31,6 +31,9 @@ def add_arguments(p) -> None:
     p.add_argument("--stream", choices=("init", "keypoints"), default="init",
                    help="init: the HMR initialization's camera-space joints are a second input (beyond the paper); "
                         "keypoints: 2D detections only (the paper's input)")
+    p.add_argument("--dyn-base", choices=("init", "none"), default="init",
+                   help="with --stream init: the velocity/acceleration heads predict a correction of the init's "
+                        "smoothed dynamics (init) or the dynamics alone (none)")
     p.add_argument("--films", type=int, default=8, metavar="N", help="times every clip is filmed for the film bank")
     p.add_argument("--grow", action="store_true",
                    help="start from the training clips already in the ground-truth cache and add the others at "
@@ -117,6 +120,7 @@ def run(args) -> int:
     cfg = TrainConfig(steps=args.steps, batch=args.batch, window=args.window, width=args.width, blocks=args.blocks,
                       heads=args.heads, seed=args.seed, lr=args.lr, alpha_h=args.alpha_kp, alpha_tgm=args.alpha_kp,
                       stats_windows=args.stats_windows, init_feat_dim=INIT_FEAT_DIM if with_init else 0,
+                      dyn_base=args.dyn_base if with_init else "none",
                       schedule=args.schedule)
     wcfg = WindowConfig(window=args.window, with_init=with_init)
     print(f"train-pva: {len(train_pool)} training clips ({sum(g.num_frames for g in train_pool)} frames) from "

@@ -73,13 +73,15 @@ class TrainConfig:
     val_windows: int = 48
     dropout: float = 0.1
     init_feat_dim: int = 0  # > 0: second input stream (the HMR initialization's joints)
+    dyn_base: str = "none"  # "init": vel/acc heads correct the init's smoothed dynamics
     schedule: str = "cosine"  # "cosine" (warm-up + cosine to 2 %) or "step" (halve at 40/60/80 %)
     fps: float = 30.0  # the rate the windows are sampled at (inference resamples to it)
 
     def model_config(self) -> PVANetConfig:
         return PVANetConfig(encoder="keypoint", d_model=self.width, n_blocks=self.blocks, n_heads=self.heads,
                             dropout=self.dropout, kp_hidden=2 * self.width, dyn_dim=self.width,
-                            dyn_heads=self.heads, dyn_blocks=2, init_feat_dim=self.init_feat_dim)
+                            dyn_heads=self.heads, dyn_blocks=2, init_feat_dim=self.init_feat_dim,
+                            dyn_base=self.dyn_base)
 
     def loss_config(self) -> PVALossConfig:
         return PVALossConfig(alpha_h=self.alpha_h, alpha_v=self.alpha_v, alpha_a=self.alpha_a, alpha_tgm=self.alpha_tgm)

@@ -70,6 +70,9 @@ class PVANetConfig:
     kp_conf_threshold: float = 0.1
     # second input stream: the HMR initialization's camera-space joints (0 = keypoints only)
     init_feat_dim: int = 0
+    # "init": the vel / acc heads predict a correction added to the init's smoothed dynamics
+    # (htd_refine.cues.features VEL_BASE / ACC_BASE); "none": they predict the dynamics alone
+    dyn_base: str = "none"
     # ViTPose encoder / heatmap head
     vit_size: str = "vit-l"
     image_size: tuple[int, int] = (256, 192)
@@ -325,6 +328,10 @@ class PVANet(nn.Module):
         self.vel_head = DynamicsHead(d, **dyn)  # type: ignore[arg-type]
         self.acc_head = DynamicsHead(d, **dyn)  # type: ignore[arg-type]
         self.stats = TargetStats(J)
+        if cfg.dyn_base not in ("none", "init"):
+            raise ValueError(f"dyn_base must be 'none' or 'init', got {cfg.dyn_base!r}")
+        if cfg.dyn_base == "init" and (cfg.encoder != "keypoint" or cfg.init_feat_dim < 13):
+            raise ValueError("dyn_base='init' needs the keypoint encoder with the init stream (init_feat_dim 13)")
 
     @property
     def is_image_model(self) -> bool:
@@ -348,7 +355,14 @@ class PVANet(nn.Module):
             low = (conf < self.encoder.conf_threshold) | ~torch.isfinite(feat[..., :2]).all(dim=-1)
             base = torch.where(low[..., None], torch.zeros_like(feat[..., :2]), torch.nan_to_num(feat[..., :2]))
             kp2d = self.kp_head(z, base)
-            return PVAOutput(kp2d=kp2d, vel=self.vel_head(z, valid, positions), acc=self.acc_head(z, valid, positions))
+            vel, acc = self.vel_head(z, valid, positions), self.acc_head(z, valid, positions)
+            if self.config.dyn_base == "init":
+                from ..features import ACC_BASE, ACC_SCALE, VEL_BASE, VEL_SCALE
+
+                init = torch.nan_to_num(batch["init_feat"].to(vel.dtype))
+                bv, ba = self.stats.normalize(init[..., VEL_BASE] / VEL_SCALE, init[..., ACC_BASE] / ACC_SCALE)
+                vel, acc = vel + bv, acc + ba
+            return PVAOutput(kp2d=kp2d, vel=vel, acc=acc)
 
         fmap = enc.feature_map
         assert fmap is not None
