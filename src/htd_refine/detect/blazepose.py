@@ -33,7 +33,6 @@ from typing import Optional
 
 import numpy as np
 
-from ..io.npz import InputError
 
 #: BlazePose's 33 landmarks, in its order.
 LANDMARK_NAMES: tuple[str, ...] = (

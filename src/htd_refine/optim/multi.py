@@ -36,7 +36,7 @@ from scipy.spatial.transform import Rotation
 from ..cues.cues import Cues
 from ..sequence import MotionSequence
 from .camera import FROM_ROOTS, GIVEN, camera_smoothing_sigma, camera_source, parse_camera_smoothing, smooth_camera
-from .refine import RefineConfig, RefineResult, refine
+from .refine import RefineConfig, refine
 from .scale import ScaleResult, estimate_scale
 
 
