@@ -70,7 +70,8 @@ def main() -> int:
                           + f"; encoder feed {r[9]:.1f}; {r[10]:.1f} MB", flush=True)
     if not rows:
         return 0
-    print("\n| clip | frames | input | scale | output | x264 preset | frames/s (wall) | CPU ms/frame | overlay | world | strip | compose | encode |")
+    print("\n| clip | frames | input | scale | output | x264 preset | frames/s (wall) | CPU ms/frame, all threads | "
+          "drawing-thread CPU ms/frame: overlay | world | strip | compose | encoder-feed thread CPU ms/frame |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         p = r[8]
