@@ -88,6 +88,8 @@ class WorldPanel:
                      if m.kind == "refined" else [] for m in self.motions]
         self.cam_path = lead.camera_centres()
         self._hud = None  # legend and title, drawn once
+        ang = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+        self._ring = np.stack((np.cos(ang), np.zeros_like(ang), np.sin(ang)), -1)  # unit circle on the ground
 
     # -- helpers ---------------------------------------------------------------------------
     def _segments(self, f: int, a: np.ndarray, b: np.ndarray):
@@ -107,15 +109,8 @@ class WorldPanel:
             b = a + 1
             while b < len(keep) and keep[b] and not start[b]:
                 b += 1
-            d.line([tuple(p) for p in np.vstack((pa[a:a + 1], pb[a:b]))], fill=fill, width=width, joint="curve")
-
-    def _ground_disc(self, d, f, centre, radius, fill=None, outline=None, width=1):
-        ang = np.linspace(0, 2 * np.pi, 14, endpoint=False)
-        ring = centre + radius * np.stack((np.cos(ang), np.zeros_like(ang), np.sin(ang)), -1)
-        ring[:, 1] = self.ground_y + 0.003
-        poly = clip_polygon(self.cam.to_camera(f, ring))
-        if len(poly) >= 3:
-            d.polygon([tuple(p) for p in self.cam.project_cam(poly)], fill=fill, outline=outline, width=width)
+            # flat [x0, y0, x1, y1, ...]; no joint="curve" (Pillow draws a pie slice per vertex for it)
+            d.line(np.vstack((pa[a:a + 1], pb[a:b])).ravel().tolist(), fill=fill, width=width)
 
     # -- the frame ---------------------------------------------------------------------------
     def render(self, f: int, title: str = "world view") -> Image.Image:
@@ -141,12 +136,22 @@ class WorldPanel:
             t = self.lookups[k][f]
             if t < 0:
                 continue
-            for p, a, b, pos in self.runs[k]:
-                if a > t:
-                    continue
-                now = a <= t <= b
-                self._ground_disc(d, f, pos, 0.05 if now else 0.035,
-                                  fill=COLOURS["contact"] if now else mix(COLOURS["contact"], GROUND, 0.55))
+            runs = [(a <= t <= b, pos) for p, a, b, pos in self.runs[k] if a <= t]
+            if not runs:
+                continue
+            # all footprints in one transform: rings (R,12,3) on the ground; a ring that crosses
+            # the near plane is skipped (footprints lie around the person, in front of the camera)
+            now = np.array([r[0] for r in runs])
+            pos = np.array([r[1] for r in runs])
+            rad = np.where(now, 0.05, 0.035)
+            rings = pos[:, None] + rad[:, None, None] * self._ring
+            rings[..., 1] = gy + 0.003
+            cam = self.cam.to_camera(f, rings)
+            ok = (cam[..., 2] > 0.05).all(-1)
+            px = self.cam.project_cam(cam)
+            past, bright = mix(COLOURS["contact"], GROUND, 0.55), COLOURS["contact"]
+            for i in np.nonzero(ok)[0]:
+                d.polygon(px[i].ravel().tolist(), fill=bright if now[i] else past)
         # root trajectories on the ground: past solid, future faint
         for k, m in enumerate(self.motions):
             t = self.lookups[k][f]
