@@ -332,6 +332,9 @@ class PVANet(nn.Module):
             raise ValueError(f"dyn_base must be 'none' or 'init', got {cfg.dyn_base!r}")
         if cfg.dyn_base == "init" and (cfg.encoder != "keypoint" or cfg.init_feat_dim < 13):
             raise ValueError("dyn_base='init' needs the keypoint encoder with the init stream (init_feat_dim 13)")
+        if cfg.dyn_base == "init":
+            self.base_gain_v = nn.Parameter(torch.ones(J, 3))
+            self.base_gain_a = nn.Parameter(torch.zeros(J, 3))
 
     @property
     def is_image_model(self) -> bool:
@@ -361,7 +364,10 @@ class PVANet(nn.Module):
 
                 init = torch.nan_to_num(batch["init_feat"].to(vel.dtype))
                 bv, ba = self.stats.normalize(init[..., VEL_BASE] / VEL_SCALE, init[..., ACC_BASE] / ACC_SCALE)
-                vel, acc = vel + bv, acc + ba
+                # Learned per joint/axis gains: the init's smoothed acceleration is noisy (gain starts at
+                # 0, measured: adding it whole made validation L_A worse than the mean), its velocity is good.
+                vel = vel + self.base_gain_v * bv
+                acc = acc + self.base_gain_a * ba
             return PVAOutput(kp2d=kp2d, vel=vel, acc=acc)
 
         fmap = enc.feature_map

@@ -53,7 +53,7 @@ def make_optimizer(
     for name, p in model.named_parameters():
         if not p.requires_grad:
             continue
-        (no_decay if p.dim() <= 1 or name.endswith("mask_token") else decay).append(p)
+        (no_decay if p.dim() <= 1 or name.endswith("mask_token") or "base_gain" in name else decay).append(p)
     opt = torch.optim.AdamW(
         [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}], lr=lr
     )
