@@ -21,6 +21,10 @@ def run_all_tracks(args, summary: "dict | None" = None) -> int:
     from .keypoints import describe, video_keypoints
     from .refine import apply_runtime, config_from_args, make_body_from_args, resolve_cues
 
+    if getattr(args, "stream", False):
+        from ..io.npz import InputError
+
+        raise InputError(f"{args.input}: --stream refines one track; with --track all pass a --track id, or drop --stream")
     apply_runtime(args)
     seqs = read_all_tracks(args.input, format=args.format, fps=args.fps,
                            image_size=tuple(args.orig_size) if args.orig_size else None, long_gaps=args.long_gaps)
