@@ -127,8 +127,10 @@ def test_unreadable_video_and_unwritable_output(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "junk.mp4", "refined.npz"]
 
 
-def test_bad_joint_name(tmp_path):
+def test_bad_joint_name(tmp_path, capsys):
     save_sequence_npz(tmp_path / "refined.npz", _seq())
+    assert main(["render", str(tmp_path / "refined.npz"), "-o", str(tmp_path / "x.mp4"), "--joint", "elbow", "--quiet"]) == 2
+    assert "elbow" in capsys.readouterr().err
     with pytest.raises(ValueError, match="unknown joint"):
         from htd_refine.viz.render import RenderOptions, render_video
 

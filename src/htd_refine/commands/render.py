@@ -86,6 +86,10 @@ def run(args) -> int:
         raise InputError(f"{out}: output would overwrite an input")
     if out.is_dir():
         raise InputError(f"{out}: output is a folder")
+    from ..conventions import SMPL_JOINT_NAMES
+
+    if not args.no_trace and args.joint not in SMPL_JOINT_NAMES:
+        raise InputError(f"--joint {args.joint!r}: unknown joint; expected one of {', '.join(SMPL_JOINT_NAMES)}")
     if args.scale <= 0 or args.scale > 4:
         raise InputError(f"--scale must be in (0, 4], got {args.scale}")
     with warnings.catch_warnings():
