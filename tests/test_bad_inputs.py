@@ -449,6 +449,16 @@ def _(tmp, m):
     return ["inspect", d], ["hps_track_0.npy", "pred_rotmat", "not a rotation"], None
 
 
+for _fv_name, _fv in (("empty", np.array([])), ("zero", np.float32(0.0)), ("negative", np.float32(-900.0)),
+                      ("text", np.array("900"))):
+    def _mk(fv):
+        def build(tmp, m):
+            d = write_tram(tmp / "t", cam_changes={"img_focal": fv})
+            return ["inspect", d], ["camera.npy", "img_focal"], None
+        return build
+    CASES[f"tram-img-focal-{_fv_name}"] = _mk(_fv)
+
+
 @case("human3r-cam2world-5I")
 def _(tmp, m):
     c = np.eye(4)

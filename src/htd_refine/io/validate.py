@@ -94,6 +94,14 @@ def as_array(value, path, name: str, shape: Sequence[Optional[int]] = None, dtyp
     return arr
 
 
+def as_scalar(value, path, name: str) -> float:
+    """One finite number (a 0-d or one-element array); else :class:`InputError` naming the field."""
+    arr = as_array(value, path, name)
+    if arr.size != 1:
+        raise InputError(f"{path}: field {name!r} must be one number, got shape {tuple(arr.shape)}")
+    return float(arr.reshape(-1)[0])
+
+
 def as_vectors(value, path, name: str, n: int = 3) -> np.ndarray:
     """:func:`as_array` reshaped to ``(N, n)`` (e.g. TRAM's ``(N,1,3)`` translations); a size not divisible by n is an error."""
     arr = as_array(value, path, name)

@@ -35,7 +35,7 @@ from ...conventions import CAMERA_GIVEN as GIVEN
 from ...conventions import CAMERA_STATIC as STATIC
 from ..npz import InputError
 from ..safe_pickle import UnsafePickleError, load_npy_pickled
-from ..validate import (as_array, as_vectors, centimetre_scale, frame_ids_or_none, check_intrinsics, check_lengths, check_min_frames, check_rotations, default_body, fill_gaps, incam_to_world, invert_rigid, make_sequence,
+from ..validate import (as_array, as_scalar, as_vectors, centimetre_scale, frame_ids_or_none, check_intrinsics, check_lengths, check_min_frames, check_rotations, default_body, fill_gaps, incam_to_world, invert_rigid, make_sequence,
                         rest_pelvis, rotvec, select_track, static_camera, warn_note)
 
 FPS = 30.0
@@ -143,7 +143,7 @@ def read_tram(path, *, track=None, body=None, fps: float = FPS, image_size=None,
         go_w, tr_w = pose_c[:, 0], trans
     # Intrinsics.
     if cam is not None and cam.get("img_focal") is not None:
-        f = float(as_array(cam["img_focal"], cam_path, "img_focal").reshape(-1)[0])
+        f = as_scalar(cam["img_focal"], cam_path, "img_focal")
         if cam.get("img_center") is not None:
             cx, cy = (float(v) for v in as_array(cam["img_center"], cam_path, "img_center", (2,)))
         else:
