@@ -48,6 +48,12 @@ def run_all_tracks(args, summary: "dict | None" = None) -> int:
         extras.append({"joints_world": o.joints.cpu().numpy(), "coco17_world": o.coco17.cpu().numpy(),
                        "feet_world": o.feet.cpu().numpy()})
     cam = res.camera
+    from ..io.validate import check_finite_output
+
+    for s, ex in zip(outs, extras):  # nothing non-finite is ever written (exit 2 instead)
+        check_finite_output(args.out, f"refined motion of track {s.meta.get('track')}", global_orient=s.global_orient,
+                            body_pose=s.body_pose, transl=s.transl, R_w2c=s.R_w2c, t_w2c=s.t_w2c, K=s.K,
+                            joints_world=ex["joints_world"], feet_world=ex["feet_world"])
     save_people_npz(args.out, outs, cam.frames, cam.R_w2c, cam.t_w2c, cam.K, extras,
                     camera_source=np.str_(res.camera_info.get("camera_source", "")),
                     camera_smoothing_sigma_frames=np.float64(res.camera_info.get("camera_smoothing_sigma_frames", 0.0)))
