@@ -176,7 +176,12 @@ function toggle(text, colour, init, onChange) {
   l.appendChild(document.createTextNode(text));
   $("toggles").appendChild(l);
 }
-motions.forEach(m => toggle(m.data.label, m.data.colour, true, on => { m.visible = on; drawPlot(); }));
+const labelCount = {};
+motions.forEach(m => { labelCount[m.data.label] = (labelCount[m.data.label] || 0) + 1; });
+motions.forEach(m => {  // several people share a label: name each toggle by person
+  const name = labelCount[m.data.label] > 1 ? `${m.data.label} · person ${m.data.person}` : m.data.label;
+  toggle(name, m.data.colour, true, on => { m.visible = on; drawPlot(); });
+});
 toggle("keypoints", "#aaff3c", true, on => { state.keypoints = on; });
 toggle("contacts", "#ffe628", true, on => { state.contacts = on; });
 toggle("trajectories", null, true, on => { state.trajectories = on; });
