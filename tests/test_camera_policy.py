@@ -111,9 +111,10 @@ def test_exact_shaky_camera_metrics_not_worse_under_auto(scene):
     noisy = shaky_walk(noise=0.03, meta={"camera": GIVEN})
     Jgt = coco(body, clean)
     errs = {}
-    for setting in ("auto", 3.0):
+    for setting in ("auto", 0.0, 3.0):
         res = refine(noisy, body, cues, RefineConfig(iters=200, progress=False, postproc=False, camera_smoothing=setting))
         errs[setting] = np.linalg.norm(coco(body, res.sequence) - Jgt, axis=-1).mean()
     init = np.linalg.norm(coco(body, noisy) - Jgt, axis=-1).mean()
     assert errs["auto"] < init
+    assert errs["auto"] <= errs[0.0] + 1e-9, errs  # the same run: a given camera is not touched under auto
     assert errs["auto"] < errs[3.0], errs  # measured 8.7 vs 19.0 mm
