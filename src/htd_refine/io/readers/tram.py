@@ -34,7 +34,7 @@ import numpy as np
 from ...conventions import CAMERA_GIVEN as GIVEN
 from ...conventions import CAMERA_STATIC as STATIC
 from ..npz import InputError
-from ..safe_pickle import UnsafePickleError, load_npy_pickled
+from ...core.safe_pickle import UnsafePickleError, load_npy_pickled
 from ..validate import (as_array, as_scalar, as_vectors, centimetre_scale, frame_ids_or_none, check_intrinsics, check_lengths, check_min_frames, check_rotations, default_body, fill_gaps, incam_to_world, invert_rigid, make_sequence,
                         rest_pelvis, rotvec, select_track, static_camera, warn_note)
 

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..npz import InputError, default_camera
-from ..safe_pickle import UnsafePickleError, safe_joblib_load
+from ...core.safe_pickle import UnsafePickleError, safe_joblib_load
 from ...conventions import CAMERA_FROM_ROOTS as FROM_ROOTS
 from ..validate import (as_array, centimetre_scale, check_lengths, check_min_frames, default_body, frame_ids_or_none, extrinsics_from_roots, fill_gaps, image_size_near,
                         load_torch, make_sequence, rest_pelvis, select_track, warn_note)
