@@ -75,6 +75,10 @@ class PostprocConfig:
     w_keep: float = 1e2
     w_smooth: float = 1e2
     w_param: float = 10.0
+    #: gain g of a saturating lock ``p_s = clamp(g·(1 − v/ξ_v), 0, 1)``; 1 = the paper's p_s. g > 1 holds
+    #: slowly drifting feet harder at some cost in jitter (H3's measurement on the GVHMR demos:
+    #: drift 0.84 → 0.65 mm/frame, jitter 2.67 → 2.79 at g = 1.25 on demo 1)
+    lock_gain: float = 1.0
     #: streaming: the first ``fixed_frames`` frames are held (their contact targets still anchor the lock)
     fixed_frames: int = 0
 
@@ -244,6 +248,8 @@ def postprocess(
         if vel_hat is not None and config.speed_source == "cues+motion":
             speed = torch.minimum(speed, contact_speeds(o.coco17, P, fps))
         p = stationary_probability(speed, config.xi_v)
+        if config.lock_gain != 1.0:  # saturating lock: p_s = clamp(g (1 − v/ξ_v), 0, 1)
+            p = (config.lock_gain * p).clamp(max=1.0)
         if not config.hands:
             p[:, 2:4] = 0.0
     P_np, p_np = P.cpu().double().numpy(), p.cpu().double().numpy()
