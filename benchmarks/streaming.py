@@ -46,6 +46,9 @@ def main(argv=None) -> int:
     ap.add_argument("--context", type=int, default=8)
     ap.add_argument("--offline-solver", default="lm", choices=("lm", "adam"))
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--camera-source", default="roots", choices=("roots", "exact", "slam"),
+                    help="camera the init carries (bench: roots = recovered from the init's roots; slam = drift and a "
+                         "layout scale error, which the scale calibration must undo)")
     ap.add_argument("--no-pva-timing", action="store_true")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
@@ -89,7 +92,7 @@ def main(argv=None) -> int:
         for kind in scenes:
             scene = make_scene_for(gt, kind, cfg.seed, ci)
             for init in inits:
-                init_seq = simulate_init(gt, scene, init, cfg.seed, ci, body)
+                init_seq = simulate_init(gt, scene, init, cfg.seed, ci, body, source=a.camera_source)
                 cues = make_cues(gt, scene, init_seq, cfg, ci, ranges)
                 g = _gt_dict(gt, scene)
                 t0 = time.perf_counter()
@@ -131,7 +134,7 @@ def main(argv=None) -> int:
                       f"{st['compute_ms_per_frame_cpu']:.1f} ms/frame CPU, scale {st['scale']:.3f} (offline {off.scale:.3f})",
                       flush=True)
 
-    out = {"latency_s": a.latency, "latency_frames": D, "hop": sr.hop, "context": sr.context,
+    out = {"camera_source": a.camera_source, "latency_s": a.latency, "latency_frames": D, "hop": sr.hop, "context": sr.context,
            "offline_solver": a.offline_solver, "clips": [g.name for g in test], "per_task": rows, "groups": {}}
     print(f"\nlatency {a.latency} s = {D} frames; max |delay - {D}| over every streamed frame: {max(lat_err)} frames")
     hdr = f"{'init/scene':<16} {'method':<8} " + " ".join(f"{k:>9}" for k in ("mpjae", "wa_mpjpe", "fs", "jitter", "pa_mpjpe"))
@@ -161,7 +164,7 @@ def main(argv=None) -> int:
         pva = {}
         for kind in scenes:
             scene = make_scene_for(gt, kind, cfg.seed, 0)
-            init_seq = simulate_init(gt, scene, inits[0], cfg.seed, 0, body)
+            init_seq = simulate_init(gt, scene, inits[0], cfg.seed, 0, body, source=a.camera_source)
             cues = make_cues(gt, scene, init_seq, cfg, 0, ranges)
             s = init_seq.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf)
             c0, w0 = time.thread_time(), time.perf_counter()
