@@ -653,13 +653,8 @@ def _(tmp, m):
     return ["export", p, "--to", "bvh", "-o", "/proc/htd_refine_test.bvh"], ["-o", "/proc"], None
 
 
-PVA_H4 = {k for k in CASES if k.startswith("predict-pva-")}
-
-
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_bad_input_case(name, tmp_path, capsys):
-    if name in PVA_H4 and os.environ.get("HTD_STRICT_PVA") != "1":
-        pytest.xfail("predict-pva's keypoints-npz reader belongs to issue 13 (H4); see NOTES")
     marker = tmp_path / "pwned"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -26,25 +26,39 @@ def read_keypoints_npz(path: Path, fps_override=None) -> dict:
     """Read a keypoints npz (see module doc) → dict(kp2d, kp2d_conf, K, fps, bbx_xys); InputError on bad fields."""
     import numpy as np
 
-    from ..io.npz import InputError
+    from ..io.npz import InputError, npz_get
+    from ..io.validate import as_array, check_fps, check_intrinsics, check_min_frames
 
-    with np.load(path, allow_pickle=False) as z:
-        d = {k: np.asarray(z[k]) for k in z.files}
-    kp = d["kp2d"].astype(np.float32)
-    if kp.ndim != 3 or kp.shape[1] != 17 or kp.shape[2] not in (2, 3):
-        raise InputError(f"{path}: field 'kp2d' has shape {kp.shape}, expected (T,17,2) or (T,17,3)")
-    T = kp.shape[0]
-    conf = kp[..., 2] if kp.shape[2] == 3 else d.get("kp2d_conf")
-    if "K" not in d:
-        raise InputError(f"{path}: field 'K' (intrinsics, (3,3) or (T,3,3) px) is missing")
-    fps = fps_override if fps_override is not None else (float(d["fps"]) if "fps" in d else None)
-    if fps is None:
-        raise InputError(f"{path}: field 'fps' is missing (or pass --fps)")
+    try:
+        z = np.load(path, allow_pickle=False)
+    except Exception as e:  # truncated or not an npz
+        raise InputError(f"{path}: not a readable npz ({e.__class__.__name__})") from None
+    with z:
+        files = set(z.files)
+        kp = as_array(npz_get(z, path, "kp2d"), path, "kp2d").astype(np.float32)
+        if kp.ndim != 3 or kp.shape[1] != 17 or kp.shape[2] not in (2, 3):
+            raise InputError(f"{path}: field 'kp2d' has shape {tuple(kp.shape)}, expected (T,17,2) or (T,17,3)")
+        T = kp.shape[0]
+        check_min_frames(T, path, "kp2d")
+        conf = kp[..., 2] if kp.shape[2] == 3 else (
+            as_array(npz_get(z, path, "kp2d_conf"), path, "kp2d_conf") if "kp2d_conf" in files else None)
+        if "K" not in files:
+            raise InputError(f"{path}: field 'K' (intrinsics, (3,3) or (T,3,3) px) is missing")
+        K = check_intrinsics(as_array(npz_get(z, path, "K"), path, "K"), path, "K")
+        if fps_override is not None:
+            fps = check_fps(fps_override, path, "--fps")
+        elif "fps" in files:
+            fps = check_fps(as_array(npz_get(z, path, "fps"), path, "fps"), path, "fps")
+        else:
+            raise InputError(f"{path}: field 'fps' is missing (or pass --fps)")
+        bbx = as_array(npz_get(z, path, "bbx_xys"), path, "bbx_xys") if "bbx_xys" in files else None
     if conf is not None:
         conf = np.clip(np.asarray(conf, np.float32), 0.0, 1.0)
         if conf.shape != (T, 17):
-            raise InputError(f"{path}: field 'kp2d_conf' has shape {conf.shape}, expected ({T},17)")
-    return {"kp2d": kp[..., :2], "kp2d_conf": conf, "K": d["K"], "fps": fps, "bbx_xys": d.get("bbx_xys")}
+            raise InputError(f"{path}: field 'kp2d_conf' has shape {tuple(conf.shape)}, expected ({T},17)")
+    if bbx is not None and bbx.shape != (T, 3):
+        raise InputError(f"{path}: field 'bbx_xys' has shape {tuple(bbx.shape)}, expected ({T},3)")
+    return {"kp2d": kp[..., :2], "kp2d_conf": conf, "K": K, "fps": fps, "bbx_xys": bbx}
 
 
 def _is_keypoints_npz(path: Path) -> bool:
@@ -68,8 +82,16 @@ def run(args) -> int:
     from ..io.npz import InputError
     from .refine import read_any
 
+    from ..io.atomic import check_output_path, input_files
+    from ..io.validate import check_device, check_pva_model
+
     torch.set_num_threads(max(1, args.threads))
     path = Path(args.input)
+    # Before any work: the output must be writable and not one of the inputs; model and device must load.
+    check_output_path(args.out, flag="-o", inputs=input_files(path) + ([Path(args.model)] if args.model else []))
+    check_device(args.device)
+    if args.model:
+        check_pva_model(args.model, "--model")
     if _is_keypoints_npz(path):
         d = read_keypoints_npz(path, args.fps)
         cues = predict_from_keypoints(d["kp2d"], d["kp2d_conf"], d["K"], d["fps"], model_path=args.model,
