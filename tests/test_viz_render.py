@@ -199,3 +199,12 @@ def test_track_starting_late_lands_on_its_video_frames(tmp_path):
     assert main(["render", str(tmp_path / "plain.npz"), "--video", str(vid), "--video-start", "3", "-o", str(tmp_path / "s.mp4"),
                  "--quiet", "--no-trace"]) == 0
     assert abs(int(open_video(tmp_path / "s.mp4").read_all()[0, H - 5, 5, 1]) - 60) < 12
+
+
+def test_video_fps_differing_from_the_motion_is_noted(tmp_path, capsys):
+    save_sequence_npz(tmp_path / "refined.npz", _seq())
+    vid = _video(tmp_path / "v50.mp4", fps=50)
+    out = tmp_path / "r.mp4"
+    assert main(["render", str(tmp_path / "refined.npz"), "--video", str(vid), "-o", str(out), "--quiet", "--no-trace"]) == 0
+    assert "50 fps" in capsys.readouterr().err
+    assert open_video(out).fps == pytest.approx(50)

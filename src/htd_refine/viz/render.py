@@ -91,6 +91,10 @@ def check_video(video: VideoReader, motions: Sequence[Motion], start: int, stop:
     if video.num_frames < need or (not explicit_mapping and video.num_frames != stop - start):
         raise InputError(f"{video.path}: video has {video.num_frames} frames, the motion has {stop - start} "
                          f"(frames {start}..{stop - 1}); pass the video the motion was made from, or --video-start")
+    fps = motions[-1].fps
+    if abs(video.fps - fps) > 0.01 * fps:  # frames are matched one to one; only the timing labels differ
+        print(f"note: {video.path} runs at {video.fps:g} fps, the motion says {fps:g} fps; "
+              f"the MP4 uses the video's rate", file=sys.stderr)
     size = motions[0].image_size
     if tuple(video.size) != tuple(size):
         raise InputError(f"{video.path}: video is {video.size[0]}x{video.size[1]} px (after rotation {video.rotation}°), "
