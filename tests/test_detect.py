@@ -210,3 +210,23 @@ def test_keypoints_command_on_a_video_without_people_then_from_cache(tmp_path, c
     assert main(["keypoints", str(v), "-o", str(tmp_path / "kp.txt"), "--quiet"]) == 2
     assert main(["keypoints", str(tmp_path / "missing.mp4"), "-o", str(tmp_path / "kp3.npz"), "--quiet"]) == 2
     assert not (tmp_path / "kp3.npz").exists()
+
+
+def test_wham_tracking_boxes_are_used(tmp_path):
+    import torch
+
+    from htd_refine.detect.keypoints import boxes_for_sequence
+    from htd_refine.sequence import MotionSequence
+
+    T = 6
+    bbox = np.stack([np.full(T, 300.0), np.arange(T) + 400.0, np.full(T, 4.5)], -1)  # side 900 px
+    torch.save({0: {"frame_id": np.arange(10, 10 + T), "bbox": bbox}}, tmp_path / "tracking_results.pth")
+    z = np.zeros((T, 3))
+    seq = MotionSequence(global_orient=z, body_pose=np.zeros((T, 69)), transl=z + [0, 0, 5], R_w2c=np.tile(np.eye(3), (T, 1, 1)),
+                         t_w2c=z.copy(), K=np.diag([1000.0, 1000.0, 1.0]),
+                         meta={"format": "wham", "source": str(tmp_path / "wham_output.pkl"), "track": 0,
+                               "frames": np.arange(10, 10 + T)})
+    b, src = boxes_for_sequence(seq)
+    assert src.startswith("WHAM") and np.allclose(b[:, 2], 900.0) and np.allclose(b[:, 1], bbox[:, 1])
+    seq.meta["track"] = 3  # no such track: the projected motion
+    assert boxes_for_sequence(seq)[1].startswith("the input's motion")

@@ -5,6 +5,7 @@ Boxes (which crop each person's BlazePose sees), best first:
 1. ``seq.meta['bbx_xys']`` (GVHMR's ``preprocess_bbx.pt``: centre x, centre y, side px);
 2. TRAM's ``tracks.npy`` beside its ``hps/`` folder (``det_box`` x1, y1, x2, y2 of each
    detection; TRAM writes ``hps_track_<k>`` for its k-th *longest* track, matched the same way);
+   WHAM's ``tracking_results.pth`` beside its output (``bbox`` = cx, cy, side/200 per ``frame_id``);
 3. the HMR's own motion projected through its camera: the box of the projected COCO-17
    joints, side = :data:`PROJECTED_ENLARGE` × their larger extent (GVHMR's ``bbx_xys`` measure
    1.42-1.46× the ViTPose keypoint extent on the two demos), smoothed over
@@ -121,6 +122,31 @@ def _tram_boxes(seq) -> Optional[np.ndarray]:
     return np.concatenate((c, side[:, None]), -1)
 
 
+def _wham_boxes(seq) -> Optional[np.ndarray]:
+    """Boxes (T,3) from WHAM's tracking_results.pth (``bbox`` = cx, cy, side / 200 per ``frame_id``), or None."""
+    if seq.meta.get("format") != "wham" or not seq.meta.get("source"):
+        return None
+    f = Path(seq.meta["source"]).parent / "tracking_results.pth"
+    if not f.exists():
+        return None
+    try:
+        from ..io.validate import load_torch
+
+        tr = load_torch(f, "WHAM tracking results")
+        k = seq.meta.get("track")
+        t = tr.get(k, tr.get(str(k))) if isinstance(tr, dict) else None
+        bb = np.asarray(t["bbox"], np.float64).reshape(-1, 3)
+        fid = np.asarray(t.get("frame_id", np.arange(bb.shape[0])), np.int64).reshape(-1)
+    except Exception:
+        return None  # not the layout we know: fall back to the projected body
+    lut = {int(v): i for i, v in enumerate(fid)}
+    frames = sample_frames(seq)
+    if bb.shape[0] != fid.shape[0] or not all(int(v) in lut for v in frames):
+        return None
+    b = bb[[lut[int(v)] for v in frames]]
+    return np.concatenate((b[:, :2], 200.0 * b[:, 2:3]), -1)  # WHAM: side = scale × 200 px
+
+
 def boxes_for_sequence(seq, body=None) -> tuple[np.ndarray, str]:
     """Crop boxes (T,3) cx, cy, side px for each sample of ``seq`` and where they came from."""
     T = seq.num_frames
@@ -134,6 +160,9 @@ def boxes_for_sequence(seq, body=None) -> tuple[np.ndarray, str]:
     tb = _tram_boxes(seq)
     if tb is not None:
         return tb, "TRAM tracks.npy det_box"
+    wb = _wham_boxes(seq)
+    if wb is not None:
+        return wb, "WHAM tracking_results.pth bbox"
     pts = project_coco17(seq, body)
     if not np.isfinite(pts).all():
         raise InputError(f"{seq.meta.get('source', 'input')}: the motion projects behind the camera; "
