@@ -230,3 +230,29 @@ def test_wham_tracking_boxes_are_used(tmp_path):
     assert src.startswith("WHAM") and np.allclose(b[:, 2], 900.0) and np.allclose(b[:, 1], bbox[:, 1])
     seq.meta["track"] = 3  # no such track: the projected motion
     assert boxes_for_sequence(seq)[1].startswith("the input's motion")
+
+
+def test_video_auto_discovery_and_keypoints_from_rules(tmp_path):
+    from types import SimpleNamespace
+
+    from htd_refine.commands.keypoints import find_video, video_keypoints
+    from htd_refine.sequence import MotionSequence
+
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "other.mp4").write_bytes(b"x")
+    (tmp_path / "run" / "0_input_video.mp4").write_bytes(b"x")
+    assert find_video(tmp_path / "run").name == "0_input_video.mp4"
+    assert find_video(tmp_path / "run" / "hmr4d_results.pt").name == "0_input_video.mp4"
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(InputError, match="no video"):
+        find_video(tmp_path / "empty" / "x")
+    T = 5
+    z = np.zeros((T, 3))
+    seq = MotionSequence(global_orient=z, body_pose=np.zeros((T, 69)), transl=z, R_w2c=np.tile(np.eye(3), (T, 1, 1)),
+                         t_w2c=z, K=np.eye(3), kp2d=np.zeros((T, 17, 2)), meta={"kp2d_source": "vitpose.pt"})
+    args = SimpleNamespace(input=str(tmp_path / "run"), video=None, keypoints_from="video", quiet=True)
+    with pytest.raises(InputError, match="needs --video"):
+        video_keypoints(seq, args)
+    args.keypoints_from, args.video = "auto", "auto"  # the input has keypoints: kept, nothing detected
+    out, info = video_keypoints(seq, args, log=lambda s: None)
+    assert out is seq and info == {"keypoints": "input", "file": "vitpose.pt"}
