@@ -64,6 +64,9 @@ class LMSettings:
     #: precision of the Gauss–Newton matrix and its factorisation; the residuals, the gradient
     #: and every energy that decides a step are float64 whatever this is
     matrix_dtype: str = "float32"
+    #: intra-op threads while solving (None: torch's setting); 1 because the solve is many small
+    #: ops in sequence, which more threads slow down on a shared CPU (see :class:`_one_thread`)
+    threads: Optional[int] = 1
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -341,6 +344,9 @@ class BlockTriFactor:
         self.eye_b = torch.eye(b, dtype=Hb.dtype, device=Hb.device)
 
     def factor(self, mu: float) -> None:
+        self._factor(mu)
+
+    def _factor(self, mu: float) -> None:
         Ls, Ws = [], []
         W = None
         for i in range(self.G):
@@ -355,6 +361,9 @@ class BlockTriFactor:
         self.Ls, self.Ws = Ls, Ws
 
     def solve(self, rhs: torch.Tensor) -> torch.Tensor:
+        return self._solve(rhs)
+
+    def _solve(self, rhs: torch.Tensor) -> torch.Tensor:
         G, n, T = self.G, self.n, self.T
         r = rhs.new_zeros(G * self.group, n)
         r[:T] = rhs
@@ -368,6 +377,26 @@ class BlockTriFactor:
             yi = y[i] if i == G - 1 else y[i] - self.Ws[i].transpose(0, 1) @ xs[i + 1]
             xs[i] = torch.linalg.solve_triangular(self.Ls[i].transpose(0, 1), yi, upper=True)
         return torch.cat(xs).reshape(-1, n)[:T]
+
+
+class _one_thread:
+    """Run a block with ``threads`` intra-op threads (None: leave torch's setting).
+
+    The solver is thousands of small ops in sequence (225×225 blocks, per-chunk products): with
+    more intra-op threads each op synchronises them, which measured 10× slower on the shared
+    2-core machine (300 frames: 1.2 s with 1 thread, 12.9 s with 2, load ≈ 2)."""
+
+    def __init__(self, threads: Optional[int] = 1):
+        self.threads = threads
+
+    def __enter__(self):
+        self.n = torch.get_num_threads()
+        if self.threads is not None and self.threads != self.n:
+            torch.set_num_threads(self.threads)
+
+    def __exit__(self, *exc):
+        if self.threads is not None and self.threads != self.n:
+            torch.set_num_threads(self.n)
 
 
 def make_factor(Hb: torch.Tensor, method: str = "blocktri", reuse=None):
@@ -417,6 +446,13 @@ class _Progress:
 
 def lm_solve(prob: Problem, settings: LMSettings = LMSettings(), progress: bool = False,
              on_accept: Optional[Callable[[torch.Tensor], None]] = None) -> tuple[torch.Tensor, dict]:
+    """See :func:`_lm_solve`; runs with ``settings.threads`` intra-op threads."""
+    with _one_thread(settings.threads):
+        return _lm_solve(prob, settings, progress, on_accept)
+
+
+def _lm_solve(prob: Problem, settings: LMSettings, progress: bool,
+              on_accept: Optional[Callable[[torch.Tensor], None]]) -> tuple[torch.Tensor, dict]:
     """Minimise ``prob.energy`` from ``prob.x_init``; returns (x (T,n), info).
 
     Each *full* iteration builds the Gauss–Newton system at x, factors ``H + μI`` and takes
