@@ -3,7 +3,7 @@
 Test clips (the "dev pool", default ``cmu_131_bvh`` + an even spread of ``bandai_namco_1``)
 and a disjoint training pool (default ``bandai_namco_2``, used only to tune the
 Savitzky–Golay and One-Euro baselines and the cue noise ranges) are found recursively under
-``--mocap`` and retargeted once (cached, :mod:`htd_refine.cues.gt_cache`). Prints tables laid
+``--mocap`` and retargeted once (cached, :mod:`htd_refine.bench.gt_cache`). Prints tables laid
 out like the paper's Tables 1, 2 and 4; see ``docs/benchmark.md``.
 """
 from __future__ import annotations
@@ -89,7 +89,7 @@ def _spread(pools: list[list], n: int) -> list:
 
 def load_pools(args, max_clips: int, train_clips: int, min_frames: int):
     """(test GTs, train GTs) from ``args.mocap``; InputError for a bad folder or subset."""
-    from ..cues.gt_cache import load_gt_pool
+    from ..bench.gt_cache import load_gt_pool
     from ..io.npz import InputError
 
     root = args.mocap

@@ -145,7 +145,7 @@ def rebase_on_camera(seq: MotionSequence, cam: CameraTrajectory, J0) -> MotionSe
     ``meta['camera'] = "given"`` (so ``--camera-smoothing auto`` leaves it untouched),
     ``meta['camera_file']`` and a note.
     """
-    from ..optim.camera import GIVEN
+    from ..conventions import CAMERA_GIVEN as GIVEN
 
     R_new, t_new, how = align_frames(cam, seq)
     go_c, tr_c = world_to_incam(np.asarray(seq.global_orient, np.float64), np.asarray(seq.transl, np.float64),

@@ -15,8 +15,12 @@ WORLD_NOTES = {
 }
 
 
-def describe(path_or_seq: Union[str, Path, "MotionSequence"], track=None, **read_kw) -> str:  # noqa: F821
-    """Frames, fps, people/tracks, fields and conventions found, and the reader's notes."""
+def describe(path_or_seq: Union[str, Path, "MotionSequence"], track=None, camera_policy=None, **read_kw) -> str:  # noqa: F821
+    """Frames, fps, people/tracks, fields and conventions found, and the reader's notes.
+
+    camera_policy: optional ``f(seq) -> str`` appended to the camera-source line (the inspect
+    command passes what refine's default camera policy would do; io does not import the optimizer).
+    """
     from ..sequence import MotionSequence
     from .readers import read_input
 
@@ -54,14 +58,15 @@ def describe(path_or_seq: Union[str, Path, "MotionSequence"], track=None, **read
     static = np.allclose(seq.R_w2c, seq.R_w2c[:1], atol=1e-6) and moving < 1e-6
     lines.append(f"  camera: world-to-camera R_w2c/t_w2c, {'static' if static else f'moving (centre spans {moving:.2f} m)'}; "
                  f"fx {float(seq.K[0, 0, 0]):.1f} px, principal point ({float(seq.K[0, 0, 2]):.1f}, {float(seq.K[0, 1, 2]):.1f})")
-    from ..optim.camera import camera_smoothing_sigma, camera_source
+    from ..conventions import CAMERA_FROM_ROOTS, CAMERA_GIVEN, CAMERA_STATIC
 
-    src = camera_source(seq)
-    what = {"from roots": "recovered in closed form from the world and in-camera roots",
-            "given": "given by the method or file", "static": "none in the input (static placeholder)"}[src]
-    sig = camera_smoothing_sigma("auto", seq)
-    lines.append(f"  camera source: {src} ({what}); refine --camera-smoothing auto: "
-                 + (f"Gaussian low-pass, sigma {sig:g} frames" if sig > 0 else "left untouched"))
+    src = m.get("camera") if m.get("camera") in (CAMERA_FROM_ROOTS, CAMERA_GIVEN, CAMERA_STATIC) else CAMERA_GIVEN
+    what = {CAMERA_FROM_ROOTS: "recovered in closed form from the world and in-camera roots",
+            CAMERA_GIVEN: "given by the method or file", CAMERA_STATIC: "none in the input (static placeholder)"}[src]
+    line = f"  camera source: {src} ({what})"
+    if camera_policy is not None:
+        line += f"; {camera_policy(seq)}"
+    lines.append(line)
     lines.append(f"  image size: {'unknown' if seq.image_size is None else '%dx%d px' % tuple(seq.image_size)}")
     if seq.kp2d is not None:
         conf = np.asarray(seq.kp2d_conf)

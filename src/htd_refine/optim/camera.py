@@ -30,15 +30,11 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
+from ..conventions import CAMERA_FROM_ROOTS, CAMERA_GIVEN, CAMERA_STATIC
 from ..sequence import MotionSequence
 
-#: ``meta['camera']`` value of readers and simulators whose camera was recovered from roots
-#: (reported by ``inspect``).
-FROM_ROOTS = "from roots"
-#: ``meta['camera']`` of a camera trajectory the method (or a file) gave explicitly.
-GIVEN = "given"
-#: ``meta['camera']`` of a placeholder static camera (no camera in the input).
-STATIC = "static"
+# The labels of ``meta['camera']`` are conventions (readers set them without importing the optimizer).
+FROM_ROOTS, GIVEN, STATIC = CAMERA_FROM_ROOTS, CAMERA_GIVEN, CAMERA_STATIC
 CAMERA_SOURCES = (FROM_ROOTS, GIVEN, STATIC)
 #: σ (frames) that ``auto`` applies to a camera recovered from roots.
 AUTO_SIGMA_FRAMES = 3.0
