@@ -114,7 +114,7 @@ def test_writer_failure_leaves_nothing(tmp_path):
 
 def test_writer_path_under_a_file(tmp_path):
     (tmp_path / "afile").write_text("x")
-    with pytest.raises(InputError, match="afile/z.mp4: cannot write"):
+    with pytest.raises(InputError, match="afile/z.mp4: cannot (write|create)"):
         with VideoWriter(tmp_path / "afile" / "z.mp4", fps=30, size=(16, 16)) as w:
             w.write(np.zeros((16, 16, 3), np.uint8))
     with pytest.raises(InputError, match="output is a folder"):

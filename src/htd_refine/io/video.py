@@ -11,8 +11,6 @@ Images are HxWx3 ``uint8`` RGB throughout; frame indices count from 0.
 from __future__ import annotations
 
 import contextlib
-import os
-import tempfile
 from fractions import Fraction
 from pathlib import Path
 from typing import Iterator, Optional, Union
@@ -20,6 +18,7 @@ from typing import Iterator, Optional, Union
 import numpy as np
 
 from ..core.errors import InputError, OutputError
+from .atomic import atomic_path
 
 __all__ = ["VideoReader", "VideoWriter", "open_video", "upright"]
 
@@ -183,20 +182,17 @@ class VideoWriter:
         self.encoded_size = (_even(w), _even(h))
         self.crf, self.preset, self.codec = crf, preset, codec
         self.frames_written = 0
-        self._container = self._stream = self._tmp = None
+        self._container = self._stream = self._tmp = self._atomic = None
 
     # -- lifecycle ---------------------------------------------------------------------
     def __enter__(self) -> "VideoWriter":
         av = _av()
         if self.path.is_dir():
             raise OutputError(f"{self.path}: output is a folder")
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".mp4", dir=self.path.parent)
-            os.close(fd)
-        except OSError as e:
-            raise OutputError(f"{self.path}: cannot write output ({e.strerror or e})") from None
-        self._tmp = Path(tmp)
+        # io.atomic's temporary: our naming (stale ones are cleaned), the replaced file's mode
+        # (or the umask's), errors naming the target.
+        self._atomic = atomic_path(self.path, suffix=".mp4")
+        self._tmp = self._atomic.__enter__()
         try:
             self._container = av.open(str(self._tmp), mode="w", format="mp4")
             codec = self.codec or ("libx264" if "libx264" in av.codecs_available else "h264")
@@ -240,8 +236,10 @@ class VideoWriter:
             with contextlib.suppress(Exception):
                 self._container.close()
         self._container = None
-        if self._tmp is not None and self._tmp.exists():
-            self._tmp.unlink()
+        if self._atomic is not None:  # removes the temporary, leaves the target as it was
+            atomic, self._atomic = self._atomic, None
+            with contextlib.suppress(BaseException):
+                atomic.__exit__(RuntimeError, RuntimeError("aborted"), None)
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is not None:
@@ -255,7 +253,8 @@ class VideoWriter:
                 self._container.mux(packet)
             self._container.close()
             self._container = None
-            os.replace(self._tmp, self.path)
+            atomic, self._atomic = self._atomic, None
+            atomic.__exit__(None, None, None)  # chmod + rename onto the target
         except OSError as e:
             self._abort()
             raise OutputError(f"{self.path}: cannot write output ({e.strerror or e})") from None

@@ -14,12 +14,12 @@ and tensors, so that it can be read back with ``weights_only=True``.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from ...io.atomic import atomic_path
 from .model import PVANet, PVANetConfig
 
 FORMAT = "htd_refine.pva/1"
@@ -42,7 +42,7 @@ def _check_plain(obj: Any, where: str = "extra") -> None:
 
 
 def save_model(path: str | os.PathLike[str], model: PVANet, extra: dict[str, Any] | None = None) -> Path:
-    """Atomically write a checkpoint (temp file in the same folder + ``os.replace``)."""
+    """Atomically write a checkpoint (:func:`htd_refine.io.atomic.atomic_path`: temporary beside it, then a rename)."""
     extra = dict(extra or {})
     _check_plain(extra)
     path = Path(path)
@@ -55,17 +55,11 @@ def save_model(path: str | os.PathLike[str], model: PVANet, extra: dict[str, Any
         "target_stats": {k: getattr(s, k).detach().cpu().clone() for k in ("vel_mean", "vel_std", "acc_mean", "acc_std")},
         "extra": extra,
     }
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
+    with atomic_path(path, suffix=".pt") as tmp:  # the project's temporaries: mode kept, stale ones cleaned
+        with open(tmp, "wb") as f:
             torch.save(payload, f)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path
 
 
