@@ -7,13 +7,18 @@ from pathlib import Path
 from .refine import FORMATS
 
 
-def add_arguments(p) -> None:
+def add_motion_arguments(p) -> None:
+    """The motions ``render`` and ``view`` show: the refined file, its initialization, ground truth."""
     p.add_argument("refined", help="refined motion (npz written by `htd-refine refine`; several people where the file holds them)")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--init", metavar="NPZ", help="the initialization as an npz, drawn in a second colour")
     src.add_argument("--input", metavar="HMR_OUTPUT", help="the HMR output that was refined (GVHMR, TRAM, WHAM, Human3R), drawn as the initialization")
     p.add_argument("--format", default="auto", choices=FORMATS, help="format of --input (default: detect)")
     p.add_argument("--gt", metavar="NPZ", help="ground truth as an npz (e.g. the demo's gt.npz), drawn in green")
+
+
+def add_arguments(p) -> None:
+    add_motion_arguments(p)
     p.add_argument("--video", metavar="VIDEO", help="the input video (default: a neutral background at the input's resolution)")
     p.add_argument("--video-start", type=int, default=None, metavar="N",
                    help="video frame of the motion's first frame (default: the reader's frame indices, else 0 with equal lengths)")

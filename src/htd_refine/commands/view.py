@@ -3,16 +3,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .refine import FORMATS
+from .render import add_motion_arguments
 
 
 def add_arguments(p) -> None:
-    p.add_argument("refined", help="refined motion (npz written by `htd-refine refine`; several people where the file holds them)")
-    src = p.add_mutually_exclusive_group()
-    src.add_argument("--init", metavar="NPZ", help="the initialization as an npz")
-    src.add_argument("--input", metavar="HMR_OUTPUT", help="the HMR output that was refined (GVHMR, TRAM, WHAM, Human3R)")
-    p.add_argument("--format", default="auto", choices=FORMATS, help="format of --input (default: detect)")
-    p.add_argument("--gt", metavar="NPZ", help="ground truth as an npz (e.g. the demo's gt.npz), drawn in green")
+    add_motion_arguments(p)
     p.add_argument("-o", "--out", required=True, help="output HTML file (self-contained, opens offline)")
     p.add_argument("--joint", default="left_ankle", help="joint plotted first (default left_ankle; any SMPL joint can be picked in the page)")
     p.add_argument("--title", default=None, help="page title (default: the refined file's name)")

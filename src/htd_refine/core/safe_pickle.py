@@ -147,14 +147,16 @@ def _describe(src: Any) -> str:
     return str(getattr(src, "name", "<stream>"))
 
 
-class _RestrictedUnpickler(pickle.Unpickler):
-    def __init__(self, file: IO[bytes], *, label: str,
-                 extra: dict[tuple[str, str], Any] | None, encoding: str) -> None:
-        super().__init__(file, encoding=encoding)
+class _AllowList:
+    """The allow-list both unpicklers share: globals from :data:`SAFE_GLOBALS` (+ the caller's
+    ``extra``), ``copyreg._reconstructor`` only for mapped classes, no persistent ids."""
+
+    def _init_allow_list(self, label: str, extra: dict | None, more: dict | None = None,
+                         more_classes: tuple = ()) -> None:
         self._label = label
-        self._allowed = {**SAFE_GLOBALS, **(extra or {}),
-                         ("builtins", "object"): object, ("__builtin__", "object"): object}
-        self._extra_values = [v for v in (extra or {}).values() if isinstance(v, type)]
+        self._allowed = {**SAFE_GLOBALS, **(extra or {}), ("builtins", "object"): object,
+                         ("__builtin__", "object"): object, **(more or {})}
+        self._extra_values = [v for v in (extra or {}).values() if isinstance(v, type)] + list(more_classes)
 
     def find_class(self, module: str, name: str) -> Any:
         if (module, name) in _RECONSTRUCTOR_NAMES:
@@ -168,7 +170,14 @@ class _RestrictedUnpickler(pickle.Unpickler):
             ) from None
 
     def persistent_load(self, pid: Any) -> Any:
-        raise UnsafePickleError(f"{self._label}: persistent ids are not allowed ({pid!r})")
+        raise UnsafePickleError(f"{self._label}: persistent ids are not allowed")
+
+
+class _RestrictedUnpickler(_AllowList, pickle.Unpickler):
+    def __init__(self, file: IO[bytes], *, label: str,
+                 extra: dict[tuple[str, str], Any] | None, encoding: str) -> None:
+        super().__init__(file, encoding=encoding)
+        self._init_allow_list(label, extra)
 
 
 # Protocol 0/1 pickles build plain-class instances via copyreg._reconstructor
@@ -364,7 +373,7 @@ def _read_record(rec: _ArrayRecord, read: Callable[[int], bytes], label: str) ->
     return np.ascontiguousarray(arr) if order == "C" else arr
 
 
-class _JoblibUnpickler(pickle._Unpickler):  # type: ignore[name-defined]
+class _JoblibUnpickler(_AllowList, pickle._Unpickler):  # type: ignore[name-defined]
     """The pure-Python unpickler (its opcode table can be extended) with the same allow-list
     as :class:`_RestrictedUnpickler`, plus joblib's array records read from the stream."""
 
@@ -372,28 +381,15 @@ class _JoblibUnpickler(pickle._Unpickler):  # type: ignore[name-defined]
 
     def __init__(self, file: Any, *, label: str, extra: dict | None) -> None:
         super().__init__(file, encoding="latin1")
-        self._label = label
-        self._allowed = {**SAFE_GLOBALS, **(extra or {}), ("builtins", "object"): object,
-                         ("__builtin__", "object"): object, ("joblib.numpy_pickle", "NumpyArrayWrapper"): _ArrayRecord,
-                         ("numpy", "matrix"): np.matrix, ("numpy.matrixlib.defmatrix", "matrix"): np.matrix,
-                         ("numpy", "memmap"): np.memmap, ("numpy.memmap", "memmap"): np.memmap}
-        self._extra_values = [v for v in (extra or {}).values() if isinstance(v, type)] + [_ArrayRecord]
+        self._init_allow_list(label, extra, more={
+            ("joblib.numpy_pickle", "NumpyArrayWrapper"): _ArrayRecord,
+            ("numpy", "matrix"): np.matrix, ("numpy.matrixlib.defmatrix", "matrix"): np.matrix,
+            ("numpy", "memmap"): np.memmap, ("numpy.memmap", "memmap"): np.memmap}, more_classes=(_ArrayRecord,))
 
     def find_class(self, module: str, name: str) -> Any:
         if (module, name) in _OLD_JOBLIB:
             raise UnsafePickleError(f"{self._label}: pre-0.10 joblib format (arrays in companion files) is not supported")
-        if (module, name) in _RECONSTRUCTOR_NAMES:
-            return _guarded_reconstructor(self._label, self._extra_values)
-        try:
-            return self._allowed[(module, name)]
-        except KeyError:
-            raise UnsafePickleError(
-                f"{self._label}: refusing to unpickle global '{module}.{name}' "
-                "(only numpy arrays and plain containers are allowed)"
-            ) from None
-
-    def persistent_load(self, pid: Any) -> Any:
-        raise UnsafePickleError(f"{self._label}: persistent ids are not allowed")
+        return super().find_class(module, name)
 
     def load_build(self) -> None:
         pickle._Unpickler.load_build(self)  # type: ignore[attr-defined]
