@@ -15,7 +15,9 @@ from htd_refine.batch.item import CRASH_ENV, output_is_valid
 from htd_refine.cli import main
 
 ITERS = "5"  # few iterations: these tests check the plumbing, not the optimizer
-FAST = ["--iters", ITERS, "--cues", "none", "--quiet"]
+# The paper's Adam with few steps: a fixed, cheap amount of work per item, and "iters" in the
+# report is then the count passed through (refine's options reach every worker).
+FAST = ["--solver", "adam", "--iters", ITERS, "--cues", "none", "--quiet"]
 
 
 def _walk_npz(path, T=24, seed=0):
@@ -170,7 +172,7 @@ def test_ray_local_instance_matches_local_pool(local_run, inputs, tmp_path, monk
     ray.init(address="local", num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1",
              log_to_driver=False, configure_logging=False)
     try:
-        opts = _defaults() | {"iters": int(ITERS), "cues": "none"}
+        opts = _defaults() | {"solver": "adam", "iters": int(ITERS), "cues": "none"}
         res = run_batch([str(inputs / "*" / "clip.npz")], tmp_path, opts, ray_address="local", retries=2, progress=False)
     finally:
         ray.shutdown()

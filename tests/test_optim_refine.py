@@ -81,7 +81,7 @@ def per_joint_error(J, J_ref):
     return np.linalg.norm(J - J_ref, axis=-1).mean()
 
 
-FAST = dict(iters=300, progress=False)
+FAST = dict(iters=300, solver="adam", progress=False)  # the paper's schedule (LM: tests/test_optim_solver.py)
 
 
 
@@ -150,7 +150,7 @@ def test_report_is_json_and_schedule(walk):
     import json
 
     body, clean, noisy, cues = walk
-    res = refine(noisy, body, cues, RefineConfig(iters=12, progress=True, postproc=True))
+    res = refine(noisy, body, cues, RefineConfig(iters=12, solver="adam", progress=True, postproc=True))
     rep = json.loads(json.dumps(res.report()))
     assert rep["iters"] == 12 and rep["frames"] == 120 and "contact" in rep and rep["config"]["iters"] == 12
     cfg = RefineConfig()

@@ -99,8 +99,9 @@ class BenchConfig:
     ablation_scenes: Optional[Sequence[str]] = None
     seed: int = 0
     iters: int = 1500
-    #: solver of the htd_* methods ("adam" = the paper's schedule, "lm"); htd_refine_lm is always "lm"
-    solver: str = "adam"
+    #: solver of the htd_* methods ("lm" = refine's default, "adam" = the paper's schedule);
+    #: htd_refine_lm is always "lm" (side by side with --solver adam)
+    solver: str = "lm"
     max_frames: int = 300
     min_frames: int = 30
     cues: str = "sim"
@@ -212,7 +213,7 @@ def _strip_cues(cues, method: str):
     return cues
 
 
-def _refine_config(method: str, iters: int, solver: str = "adam"):
+def _refine_config(method: str, iters: int, solver: str = "lm"):
     from ..optim import RefineConfig
 
     return RefineConfig(iters=iters, solver="lm" if method == "htd_refine_lm" else solver, use_vel=method not in ("htd_wo_vel", "htd_wo_vel_acc"),

@@ -55,9 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="root seed of every random draw")
     parser.add_argument("--iters", type=int, default=None,
                         help=f"optimizer iterations (default {FULL['iters']} as the paper, quick {QUICK['iters']})")
-    parser.add_argument("--solver", choices=("adam", "lm"), default="adam",
-                        help="solver of the HTD-Refine rows: adam (the paper's 1,500-step schedule, default) or lm "
-                             "(converged Gauss-Newton/LM, much faster; see docs/optimizer.md)")
+    parser.add_argument("--solver", choices=("adam", "lm"), default="lm",
+                        help="solver of the HTD-Refine rows: lm (converged Gauss-Newton/LM, default, as refine) or adam "
+                             "(the paper's 1,500-step schedule; see docs/optimizer.md)")
     parser.add_argument("--cues", choices=("sim", "pva"), default="sim",
                         help="sim: simulated PVA-like cues; pva: PVA-Net on the simulated 2D keypoints (--pva-model)")
     parser.add_argument("--pva-model", default=None, metavar="PATH", help="PVA-Net checkpoint for --cues pva (default: the shipped model)")

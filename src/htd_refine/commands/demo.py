@@ -15,7 +15,9 @@ from .refine import add_runtime_arguments, apply_runtime
 def add_arguments(p) -> None:
     p.add_argument("--out", default="demo_out", help="output folder (default: demo_out)")
     p.add_argument("--frames", type=int, default=240, help="length of the example in frames at 30 fps")
-    p.add_argument("--iters", type=int, default=1500, help="Adam iterations (paper: 1500)")
+    p.add_argument("--solver", default="lm", choices=("adam", "lm"),
+                   help="lm (default): converged Gauss-Newton/LM; adam: the paper's 1,500-step schedule")
+    p.add_argument("--iters", type=int, default=1500, help="Adam iterations with --solver adam (paper: 1500)")
     p.add_argument("--init", default="tram", choices=("tram", "gvhmr", "human3r"), help="which HMR error model to simulate")
     p.add_argument("--scene", default="moving", choices=("moving", "static"), help="camera: hand-held or tripod")
     p.add_argument("--seed", type=int, default=0)
@@ -75,8 +77,9 @@ def run(args) -> int:
     init = init.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf)
 
     print(f"demo: {args.frames} frames of a walk, {args.scene} camera, {args.init}-like initialization, "
-          f"simulated cues; refining with {args.iters} iterations on {args.device}")
-    result = refine(init, body, cues, RefineConfig(iters=args.iters, device=torch.device(args.device), progress=not args.quiet))
+          f"simulated cues; refining with "
+          + (f"{args.iters} Adam iterations" if args.solver == "adam" else "the converged LM solver") + f" on {args.device}")
+    result = refine(init, body, cues, RefineConfig(iters=args.iters, solver=args.solver, device=torch.device(args.device), progress=not args.quiet))
 
     gt_m = metrics_inputs(cpu_body, gt_seq)
     rows = {"init": compute_motion_metrics(metrics_inputs(cpu_body, init), gt_m, fps=fps),

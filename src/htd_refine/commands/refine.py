@@ -50,10 +50,11 @@ def add_arguments(p) -> None:
     p.add_argument("--cues", default="auto",
                    help="auto (PVA-Net on the input's 2D keypoints, else the keypoints alone), pva, none, or a cues npz")
     p.add_argument("--pva-model", metavar="PATH", help="PVA-Net checkpoint (default: the shipped model)")
-    p.add_argument("--iters", type=int, default=1500, help="Adam iterations (paper: 1500); 0 = no optimisation")
-    p.add_argument("--solver", default="adam", choices=("adam", "lm"),
-                   help="adam: the paper's 1,500-step schedule; lm: banded Gauss-Newton/Levenberg-Marquardt run to "
-                        "convergence (docs/optimizer.md)")
+    p.add_argument("--iters", type=int, default=1500,
+                   help="Adam iterations with --solver adam (paper: 1500); 0 = no optimisation (either solver)")
+    p.add_argument("--solver", default="lm", choices=("adam", "lm"),
+                   help="lm (default): banded Gauss-Newton/Levenberg-Marquardt run to convergence, same energy, "
+                        "~15x faster (docs/optimizer.md); adam: the paper's 1,500-step schedule")
     p.add_argument("--no-postproc", action="store_true", help="skip the contact post-processing and IK")
     p.add_argument("--wo-vel", action="store_true", help="ablation: drop the velocity term E_V")
     p.add_argument("--wo-acc", action="store_true", help="ablation: drop the acceleration term E_A")
@@ -165,7 +166,7 @@ def config_from_args(args):
 
     return RefineConfig(
         iters=args.iters,
-        solver=getattr(args, "solver", "adam"),
+        solver=getattr(args, "solver", "lm"),
         postproc=not args.no_postproc,
         use_vel=not (args.wo_vel or args.wo_vel_acc),
         use_acc=not (args.wo_acc or args.wo_vel_acc),

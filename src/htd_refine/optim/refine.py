@@ -22,6 +22,7 @@ from typing import Optional, Union
 import numpy as np
 import torch
 
+from ..core.progress import Progress
 from ..cues.cues import Cues
 from ..sequence import MotionSequence
 from .energy import JERK_POINT_SETS, TERMS, CueTensors, EnergyWeights, jerk_points, total_energy
@@ -46,10 +47,12 @@ class RefineConfig:
     body's); the body is moved there (``nn.Module.to``, in place).
     """
 
-    #: "adam": the paper's schedule (``iters``, ``lr``, ``warmup``, ``decay_at``), unchanged;
-    #: "lm": banded Gauss–Newton / Levenberg–Marquardt run to convergence (:mod:`.solver_lm`,
-    #: settings in ``lm``). ``iters=0`` switches the optimisation off with either solver.
-    solver: str = "adam"
+    #: "lm" (default): banded Gauss–Newton / Levenberg–Marquardt run to convergence
+    #: (:mod:`.solver_lm`, settings in ``lm``): the same energy, ends ≈ 0.4 % below Adam-1500's and
+    #: no benchmark metric worse beyond seed noise (docs/benchmark.md), 15–20× faster.
+    #: "adam": the paper's schedule (``iters``, ``lr``, ``warmup``, ``decay_at``), unchanged (the
+    #: faithful mode). ``iters=0`` switches the optimisation off with either solver.
+    solver: str = "lm"
     lm: LMSettings = field(default_factory=LMSettings)
     iters: int = 1500
     lr: float = 1e-3
@@ -270,11 +273,7 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
                                             dtype, evaluate, start=params if config.warm_start is not None else None)
     elif config.iters > 0:
         opt = torch.optim.Adam([params[k] for k in PARAMS], lr=config.lr_at(0))
-        bar = None
-        if config.progress:
-            from tqdm.auto import tqdm
-
-            bar = tqdm(total=config.iters, desc=f"refine {T} frames", unit="it", leave=False)
+        bar = Progress(config.progress, config.iters, f"refine (adam) {T} frames")
         for it in range(config.iters):
             lr = config.lr_at(it)
             for g in opt.param_groups:
@@ -287,12 +286,9 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
                     params[k].grad[:nfix] = 0
             opt.step()
             hist.append(torch.stack([total.detach()] + [terms[k].detach() for k in names]))
-            if bar is not None:
-                bar.update(1)
-                if it % config.log_every == 0 or it == config.iters - 1:
-                    bar.set_postfix({k: f"{float(v):.3g}" for k, v in zip(["E"] + names, hist[-1])}, refresh=False)
-        if bar is not None:
-            bar.close()
+            bar.update(it, lambda: {k: float(v) for k, v in zip(["E"] + names, hist[-1])},
+                       refresh=it % config.log_every == 0 or it == config.iters - 1)
+        bar.close()
     timings["optim_s"] = time.perf_counter() - t_opt
     with torch.no_grad():
         total1, terms1 = evaluate(params)

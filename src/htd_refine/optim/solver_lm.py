@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import copy
 import math
-import sys
 import time
 from dataclasses import asdict, dataclass
 from typing import Callable, Optional
@@ -37,6 +36,7 @@ from typing import Callable, Optional
 import numpy as np
 import torch
 
+from ..core.progress import Progress
 from .energy import REF_FOCAL_PX, CueTensors, EnergyWeights, total_energy
 from .jacobian import point_jacobians
 
@@ -418,32 +418,6 @@ def solve_damped(Hb: torch.Tensor, mu: float, rhs: torch.Tensor, method: str = "
 # ---------------------------------------------------------------------------------------
 # Progress and the LM loop
 # ---------------------------------------------------------------------------------------
-class _Progress:
-    """A tqdm bar on a tty; otherwise a short line on stderr every few seconds."""
-
-    def __init__(self, enabled: bool, total: int, desc: str, every_s: float = 3.0):
-        self.bar, self.enabled, self.desc, self.every, self.last = None, enabled, desc, every_s, time.perf_counter()
-        if enabled and sys.stderr.isatty():
-            from tqdm.auto import tqdm
-
-            self.bar = tqdm(total=total, desc=desc, unit="it", leave=False)
-
-    def update(self, it: int, info: dict) -> None:
-        if not self.enabled:
-            return
-        text = {k: f"{v:.3g}" for k, v in info.items()}
-        if self.bar is not None:
-            self.bar.update(1)
-            self.bar.set_postfix(text, refresh=True)
-        elif time.perf_counter() - self.last >= self.every:
-            self.last = time.perf_counter()
-            print(f"{self.desc}: iteration {it} " + " ".join(f"{k}={v}" for k, v in text.items()), file=sys.stderr, flush=True)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-
-
 def lm_solve(prob: Problem, settings: LMSettings = LMSettings(), progress: bool = False,
              on_accept: Optional[Callable[[torch.Tensor], None]] = None) -> tuple[torch.Tensor, dict]:
     """See :func:`_lm_solve`; runs with ``settings.threads`` intra-op threads."""
@@ -475,7 +449,7 @@ def _lm_solve(prob: Problem, settings: LMSettings, progress: bool,
     hist: list[dict] = []
     stop = "max_iters"
     mu, nu = None, 2.0
-    bar = _Progress(progress, settings.max_iters, f"refine (lm) {prob.T} frames")
+    bar = Progress(progress, settings.max_iters, f"refine (lm) {prob.T} frames")
     t0 = time.perf_counter()
     full = 0
     fac = None
