@@ -177,3 +177,26 @@ def test_cli_track_all_writes_every_person_with_one_camera_and_export_handles_th
     assert main(["refine", str(tmp_path / "tram"), "--track", "7", "-o", str(tmp_path / "no.npz"), "--iters", "2",
                  "--quiet"]) == 2
     assert not (tmp_path / "no.npz").exists()
+
+
+@pytest.mark.parametrize("field, bad, says", [
+    ("person_ids", lambda v: np.array(["a", "b"]), "person_ids"),
+    ("camera_R_w2c", lambda v: 2.0 * v, "R_w2c"),
+    ("person1.transl", lambda v: np.where(np.arange(v.size).reshape(v.shape) == 4, np.nan, v), "transl"),
+    ("fps", lambda v: np.array(0.0), "fps"),
+    ("camera_frames", lambda v: np.array([object()] * v.size, dtype=object), "camera_frames"),
+])
+def test_people_file_goes_through_the_validation_layer(scene_two, tmp_path, field, bad, says):
+    from htd_refine.io.npz import InputError
+
+    _, (sA, sB), _, _ = scene_two
+    p = save_people_npz(tmp_path / "people.npz", [sA, sB], np.arange(T), sA.R_w2c, sA.t_w2c, sA.K)
+    assert [s.num_frames for s in load_people(p)] == [T, T - START_B]  # the good file reads
+    with np.load(p, allow_pickle=False) as z:
+        d = {k: z[k] for k in z.files}
+    d[field] = bad(d[field])
+    q = tmp_path / "bad.npz"
+    np.savez(q, **d)
+    with pytest.raises(InputError, match=says) as e:
+        load_people(q)
+    assert "bad.npz" in str(e.value)

@@ -31,7 +31,8 @@ from typing import Optional, Sequence, Union
 import numpy as np
 
 from ..sequence import MotionSequence
-from .npz import InputError, open_npz, sequence_arrays
+from .npz import InputError, npz_get, open_npz, sequence_arrays
+from .validate import as_array, check_fps, check_sequence
 
 LAYOUT = "htd-refine/people-v1"
 #: Per-person derived arrays carried into ``meta['arrays']`` by :func:`load_people`.
@@ -131,25 +132,39 @@ def load_people(path: Union[str, Path]) -> list[MotionSequence]:
             if "frames" in files:
                 seq.meta["frames"] = np.asarray(z["frames"], np.int64)
             return [seq]
-        layout = str(z["people_layout"])
+        layout = str(npz_get(z, path, "people_layout"))
         if layout != LAYOUT:
             raise InputError(f"{path}: field 'people_layout' is {layout!r}, this version reads {LAYOUT!r}")
-        ids = np.asarray(z["person_ids"], np.int64)
-        cf = np.asarray(z["camera_frames"], np.int64)
-        R, t, K = (np.asarray(z[n]) for n in ("camera_R_w2c", "camera_t_w2c", "camera_K"))
-        fps = float(z["fps"])
-        size = tuple(int(v) for v in z["image_size"]) if "image_size" in files else None
+        def field(name, dtype=None):  # numeric, finite, no objects/text (else an InputError naming it); stored dtype kept
+            raw = npz_get(z, path, name)
+            as_array(raw, path, name)
+            return raw if dtype is None else raw.astype(dtype)
+
+        ids = field("person_ids", np.int64).reshape(-1)
+        cf = field("camera_frames", np.int64).reshape(-1)
+        R, t, K = (field(n) for n in ("camera_R_w2c", "camera_t_w2c", "camera_K"))
+        if not (R.ndim == 3 and R.shape[1:] == (3, 3) and t.shape == (R.shape[0], 3) and len(K) == len(R) == cf.size):
+            raise InputError(f"{path}: fields 'camera_R_w2c' {tuple(R.shape)}, 'camera_t_w2c' {tuple(t.shape)}, "
+                             f"'camera_K' {tuple(K.shape)} and 'camera_frames' ({cf.size}) do not match")
+        fps = check_fps(field("fps"), path)
+        size = tuple(int(v) for v in field("image_size").reshape(-1)) if "image_size" in files else None
         out = []
         for k, tid in enumerate(ids):
             pre = f"person{k}."
             missing = [n for n in ("global_orient", "body_pose", "transl", "frames") if pre + n not in files]
             if missing:
                 raise InputError(f"{path}: missing field {pre + missing[0]!r}")
-            fr = np.asarray(z[pre + "frames"], np.int64)
+            fr = field(pre + "frames", np.int64).reshape(-1)
             idx = np.searchsorted(cf, fr)
             if (idx >= cf.size).any() or not np.array_equal(cf[np.minimum(idx, cf.size - 1)], fr):
                 raise InputError(f"{path}: field {pre + 'frames'!r} has frames the shared camera does not cover")
-            g = lambda n: np.asarray(z[pre + n]) if pre + n in files else None  # noqa: E731
+            def g(n):
+                if pre + n not in files:
+                    return None
+                if n == "family":
+                    return npz_get(z, path, pre + n)
+                return field(pre + n)
+
             try:
                 seq = MotionSequence(
                     global_orient=g("global_orient"), body_pose=g("body_pose"), transl=g("transl"), R_w2c=R[idx],
@@ -160,5 +175,5 @@ def load_people(path: Union[str, Path]) -> list[MotionSequence]:
                           "arrays": {n: g(n) for n in DERIVED if g(n) is not None}})
             except ValueError as e:
                 raise InputError(f"{path}: person {k}: {e}") from None
-            out.append(seq)
+            out.append(check_sequence(seq, f"{path}: person {k}"))
         return out
