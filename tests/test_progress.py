@@ -29,3 +29,13 @@ def test_disabled_prints_nothing(capsys):
     p.update(0, {"E": 1.0})
     p.close()
     assert capsys.readouterr().err == ""
+
+
+def test_advance_counts_and_prints_rate_lines_off_a_tty(capsys):
+    p = Progress(True, 4, "render", every_s=0.0, unit="frame")
+    for _ in range(2):
+        p.advance()
+    p.close()
+    lines = capsys.readouterr().err.splitlines()
+    assert [ln.split(" (")[0] for ln in lines] == ["render: 1/4 frames", "render: 2/4 frames"]
+    assert all(ln.endswith("frames/s)") for ln in lines) and p.n == 2

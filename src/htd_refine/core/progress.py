@@ -10,20 +10,25 @@ import time
 
 
 class Progress:
-    """``Progress(enabled, total, desc)``; ``update(it, info)`` after each step; ``close()`` at the end.
+    """``Progress(enabled, total, desc)``; after each step either ``update(it, info)`` (iterative
+    solvers: the step and its figures) or ``advance(k)`` (counting loops: "n/total units, rate");
+    ``close()`` at the end. ``stream``: where the bar and lines go (default stderr).
 
     it: the 0-based step just done; info: ``{name: number}`` shown next to the bar or in the line,
     or a function returning it (called only when something is shown: reading a GPU value syncs).
     refresh=False: advance the bar without redrawing its numbers (the plain line keeps its clock).
     """
 
-    def __init__(self, enabled: bool, total: int, desc: str, every_s: float = 3.0, unit: str = "it"):
+    def __init__(self, enabled: bool, total: int, desc: str, every_s: float = 3.0, unit: str = "it", stream=None):
         self.bar, self.enabled, self.desc, self.every = None, enabled, desc, every_s
-        self.last = time.perf_counter() - every_s  # the first step is shown at once
-        if enabled and sys.stderr.isatty():
+        self.total, self.unit, self.n = total, unit, 0
+        self.stream = stream or sys.stderr
+        self.t0 = time.perf_counter()
+        self.last = self.t0 - every_s  # the first step is shown at once
+        if enabled and getattr(self.stream, "isatty", lambda: False)():
             from tqdm.auto import tqdm
 
-            self.bar = tqdm(total=total, desc=desc, unit=unit, leave=False)
+            self.bar = tqdm(total=total, desc=desc, unit=unit, leave=False, file=self.stream)
 
     def update(self, it: int, info: dict, refresh: bool = True) -> None:
         if not self.enabled:
@@ -38,7 +43,20 @@ class Progress:
             self.last = time.perf_counter()
             values = values if values is not None else info()
             print(f"{self.desc}: iteration {it} " + " ".join(f"{k}={v:.3g}" for k, v in values.items()),
-                  file=sys.stderr, flush=True)
+                  file=self.stream, flush=True)
+
+    def advance(self, k: int = 1) -> None:
+        """Count ``k`` more done; off a tty a line "desc: n/total units (rate units/s)" every period."""
+        self.n += k
+        if self.bar is not None:
+            self.bar.update(k)
+        elif self.enabled:
+            now = time.perf_counter()
+            if now - self.last >= self.every:
+                self.last = now
+                rate = self.n / max(now - self.t0, 1e-9)
+                print(f"{self.desc}: {self.n}/{self.total} {self.unit}s ({rate:.1f} {self.unit}s/s)",
+                      file=self.stream, flush=True)
 
     def close(self) -> None:
         if self.bar is not None:

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +23,7 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
+from ..core.progress import Progress
 from ..io.npz import InputError
 from .blazepose import CROP_PX, CROP_SCALE, NUM_LANDMARKS, BlazePose, mediapipe_version
 
@@ -135,37 +135,6 @@ def _load_cached(path: Path) -> Optional[VideoLandmarks]:
         return None  # a damaged cache entry is recomputed, not trusted
 
 
-class Progress:
-    """A tqdm bar on a tty; otherwise one line every ``every_s`` seconds on stderr."""
-
-    def __init__(self, total: int, desc: str, enabled: bool = True, every_s: float = 5.0, stream=None):
-        self.total, self.desc, self.n = total, desc, 0
-        self.stream = stream or sys.stderr
-        self.enabled = enabled
-        self.every_s = every_s
-        self.t0 = self.t_last = time.perf_counter()
-        self.bar = None
-        if enabled and self.stream.isatty():
-            from tqdm.auto import tqdm
-
-            self.bar = tqdm(total=total, desc=desc, unit="frame", leave=False, file=self.stream)
-
-    def update(self, k: int = 1) -> None:
-        self.n += k
-        if self.bar is not None:
-            self.bar.update(k)
-        elif self.enabled:
-            now = time.perf_counter()
-            if now - self.t_last >= self.every_s:
-                self.t_last = now
-                rate = self.n / max(now - self.t0, 1e-9)
-                print(f"{self.desc}: {self.n}/{self.total} frames ({rate:.1f} frames/s)", file=self.stream, flush=True)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-
-
 def extract_landmarks(video, people: Optional[Sequence[PersonBoxes]] = None, start: int = 0, stop: Optional[int] = None,
                       progress: bool = True, cache: bool = True, detector_factory: Optional[Callable] = None,
                       log: Callable[[str], None] = lambda s: None) -> VideoLandmarks:
@@ -208,7 +177,7 @@ def extract_landmarks(video, people: Optional[Sequence[PersonBoxes]] = None, sta
     for i, p in enumerate(people):
         if p.boxes is not None:
             boxes[i] = np.asarray(p.boxes, np.float32)
-    bar = Progress(T, f"keypoints {video.name}", enabled=progress)
+    bar = Progress(progress, T, f"keypoints {video.name}", every_s=5.0, unit="frame")
     t0 = time.perf_counter()
     try:
         for t, img in enumerate(reader.frames(start, stop)):
@@ -219,7 +188,7 @@ def extract_landmarks(video, people: Optional[Sequence[PersonBoxes]] = None, sta
                 out = dets[i](img, b)
                 if out is not None:
                     L[i, t], found[i, t] = out, True
-            bar.update(1)
+            bar.advance(1)
     finally:
         bar.close()
         for d in dets:

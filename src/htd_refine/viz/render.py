@@ -12,7 +12,6 @@ import sys
 import threading
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Optional, Sequence
 
 import numpy as np
@@ -20,6 +19,7 @@ from PIL import Image, ImageDraw
 
 from ..conventions import SMPL_JOINT_NAMES
 from ..core.errors import InputError
+from ..core.progress import Progress
 from ..io.video import VideoReader, VideoWriter
 from .overlay import OverlayPanel
 from .scene import Motion, frame_lookup, ground_height, timeline
@@ -99,30 +99,6 @@ def check_video(video: VideoReader, motions: Sequence[Motion], start: int, stop:
     if tuple(video.size) != tuple(size):
         raise InputError(f"{video.path}: video is {video.size[0]}x{video.size[1]} px (after rotation {video.rotation}°), "
                          f"the motion's camera is for {size[0]}x{size[1]}")
-
-
-class _Progress:
-    def __init__(self, total: int, enabled: bool, desc: str = "render"):
-        self.total, self.enabled, self.n, self.desc = total, enabled, 0, desc
-        self.t0 = self.t_last = time.perf_counter()
-        self.bar = None
-        if enabled and sys.stderr.isatty():
-            from tqdm.auto import tqdm
-
-            self.bar = tqdm(total=total, desc=desc, unit="frame", leave=False)
-
-    def update(self) -> None:
-        self.n += 1
-        if self.bar is not None:
-            self.bar.update(1)
-        elif self.enabled and time.perf_counter() - self.t_last > 5.0:
-            self.t_last = time.perf_counter()
-            rate = self.n / (self.t_last - self.t0)
-            print(f"{self.desc}: {self.n}/{self.total} frames ({rate:.1f} frames/s)", file=sys.stderr, flush=True)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
 
 
 def _prefetch(it, depth: int = 6):
@@ -221,7 +197,7 @@ def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReade
     canvas = Image.new("RGB", lay.size, (0, 0, 0))
     timers = {"setup": setup_s, "overlay": 0.0, "world": 0.0, "trace": 0.0, "compose": 0.0}
     enc = {"s": 0.0}
-    prog = _Progress(F, options.progress)
+    prog = Progress(options.progress, F, "render", every_s=5.0, unit="frame")
     wait = 0.0
     t_start = time.perf_counter()
     c_start = time.process_time()
@@ -279,7 +255,7 @@ def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReade
                 if failure:
                     raise failure[0]
                 jobs.put(arr)
-                prog.update()
+                prog.advance()
         finally:
             jobs.put(None)
             th.join()
