@@ -23,7 +23,7 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import Iterable, Optional, Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 
@@ -55,8 +55,17 @@ def config_hash(cfg: RetargetConfig, body) -> str:
 
 
 def _file_key(path: Path) -> str:
-    st = path.stat()
-    return hashlib.sha1(f"{path.resolve()}|{st.st_size}|{st.st_mtime_ns}".encode()).hexdigest()[:12]
+    """Cache key of a source file: its name and its bytes.
+
+    Not its path or mtime: a dataset copied again (a new checkout of ``../shared``, another
+    machine, a restored backup) keeps its cache, and a file edited in place gets a new key.
+    Hashing a mocap file (≤ a few MB) costs milliseconds against seconds of retargeting.
+    """
+    h = hashlib.sha1(path.name.encode() + b"\0")
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()[:12]
 
 
 def subset_of(path: Path, root: Path) -> str:
@@ -167,15 +176,11 @@ def load_gt_pool(root: str | os.PathLike, subsets: Optional[Sequence[str]] = Non
     base = Path(cache_dir).expanduser() if cache_dir is not None else default_cache_root()
     cdir = base / "gt" / config_hash(cfg, body)
     sources = list_sources(root, subsets, max_clips)
-    it: Iterable = sources
-    bar = None
-    if progress:
-        from tqdm import tqdm
+    from ..core.progress import Progress
 
-        bar = tqdm(sources, desc="ground truth", unit="file", dynamic_ncols=True, file=sys.stderr)
-        it = bar
+    bar = Progress(progress, len(sources), "ground truth", unit="file")
     pool: list[GroundTruth] = []
-    for subset, path in it:
+    for subset, path in sources:
         f = cdir / (subset or "_root") / f"{path.stem}-{_file_key(path)}.npz"
         gts = None
         if f.exists():
@@ -187,13 +192,13 @@ def load_gt_pool(root: str | os.PathLike, subsets: Optional[Sequence[str]] = Non
         if gts is None and cached_only:
             continue
         if gts is None:
-            if bar is not None:
-                bar.set_postfix_str(f"retarget {path.name}")
             gts = retarget_file(path, body, cfg)
             save_npz(f, **_gt_to_arrays(gts))
             for g in gts:
                 g.subset = subset  # type: ignore[attr-defined]
         pool.extend(gts)
+        bar.advance()
+    bar.close()
     return pool
 
 

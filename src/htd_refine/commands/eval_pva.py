@@ -15,7 +15,6 @@ GT projection is in front of the camera and inside the image.
 """
 from __future__ import annotations
 
-import argparse
 import sys
 
 PAPER_EMDB = {"velocity": (98.2, 93.0, 68.2), "acceleration": (99.6, 98.4, 82.3),
@@ -35,7 +34,10 @@ def add_arguments(p) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     p.add_argument("--cache-dir", default=None, help="ground-truth cache root")
-    p.add_argument("--ik-iters", type=int, default=None, help=argparse.SUPPRESS)
+    p.add_argument("--ik-iters", type=int, default=None, metavar="N",
+                   help="retargeting IK iterations (default: the model's training recipe)")
+    p.add_argument("--ik-smooth", type=float, default=None, metavar="W",
+                   help="retargeting IK temporal weight (default: the model's training recipe)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--quiet", action="store_true")
 
@@ -69,12 +71,11 @@ def evaluate_pva(pool, model_path=None, seed: int = 0, repeats: int = 3, device:
         raise ValueError(f"{path}: model has no stored PCE reference ranges (extra 'vel_range', 'acc_range')")
     acc_by: dict[str, dict[str, list]] = {}
     jobs = [(g, kind, r) for g in pool for kind in ("static", "moving") for r in range(repeats)]
-    it = jobs
-    if progress:
-        from tqdm import tqdm
+    from ..core.progress import Progress
 
-        it = tqdm(jobs, desc="eval-pva", unit="clip", file=sys.stderr, dynamic_ncols=True)
-    for k, (g, kind, r) in enumerate(it):
+    bar = Progress(progress, len(jobs), "eval-pva", unit="sequence")
+    for k, (g, kind, r) in enumerate(jobs):
+        bar.advance()
         rng = np.random.default_rng([seed, k])
         w = film_clip(g, rng, WindowConfig(window=g.num_frames, augment=False), kind=kind)
         cues = predict_from_keypoints(w["kp_px"], w["kp_conf"], w["K"], g.fps, model_path=path, device=device,
@@ -152,6 +153,20 @@ def format_table(res: dict) -> str:
     return "\n".join(lines)
 
 
+def _model_recipe(model_path) -> dict:
+    """The model's stored training extras (IK settings among them); {} when unreadable here
+    (evaluate_pva reports a bad model file itself)."""
+    from ..cues.predict import resolve_model_path
+    from ..cues.pva.checkpoint import load_checkpoint
+
+    try:
+        path = resolve_model_path(model_path)
+        extra = load_checkpoint(path).get("extra") or {}
+    except Exception:
+        return {}
+    return {k: extra[k] for k in ("ik_iters", "ik_smooth") if extra.get(k)}
+
+
 def run(args) -> int:
     import torch
 
@@ -160,7 +175,8 @@ def run(args) -> int:
     from .train_pva import retarget_config
 
     torch.set_num_threads(max(1, args.threads))
-    pool = load_gt_pool(args.mocap, args.subsets, args.max_clips, cache_dir=args.cache_dir, cfg=retarget_config(args),
+    recipe = _model_recipe(args.model)
+    pool = load_gt_pool(args.mocap, args.subsets, args.max_clips, cache_dir=args.cache_dir, cfg=retarget_config(args, recipe),
                         progress=not args.quiet)
     if not pool:
         print(f"eval-pva: no clips in {args.subsets} under {args.mocap}", file=sys.stderr)

@@ -50,7 +50,11 @@ def add_arguments(p) -> None:
     p.add_argument("--val-subsets", nargs="+", default=None, metavar="NAME",
                    help="folders to validate on (default: cmu_131_bvh; 'none' for no validation)")
     p.add_argument("--cache-dir", default=None, help="ground-truth cache root (default $HTD_REFINE_CACHE or ~/.cache/htd-refine)")
-    p.add_argument("--ik-iters", type=int, default=None, help=argparse_suppress())
+    p.add_argument("--ik-iters", type=int, default=None, metavar="N",
+                   help="retargeting IK iterations (default 400; the shipped model: 200)")
+    p.add_argument("--ik-smooth", type=float, default=None, metavar="W",
+                   help="retargeting IK temporal weight on rotations (default 1e-3; the shipped model: 1e-2, "
+                        "which removes the IK's own frame-to-frame jitter from the acceleration targets)")
     p.add_argument("--stats-windows", type=int, default=256, help="windows to fit target statistics and PCE ranges on")
     p.add_argument("--stop-after", type=int, default=None, metavar="N",
                    help="stop this session after N steps with a checkpoint (continue with --resume)")
@@ -64,13 +68,21 @@ def argparse_suppress():
     return argparse.SUPPRESS
 
 
-def retarget_config(args):
+def retarget_config(args, recipe: dict | None = None):
+    """The ground truth's IK settings: ``--ik-iters`` / ``--ik-smooth``, else ``recipe`` (a model's
+    ``extra``, so that ``eval-pva`` scores a model on the ground truth it was trained on), else
+    :class:`RetargetConfig`'s defaults."""
     from ..bench.retarget import RetargetConfig
 
-    cfg = RetargetConfig()
-    if getattr(args, "ik_iters", None):
-        cfg = RetargetConfig(iters=args.ik_iters, root_iters=max(1, args.ik_iters // 6))
-    return cfg
+    recipe = recipe or {}
+    iters = getattr(args, "ik_iters", None) or recipe.get("ik_iters")
+    smooth = getattr(args, "ik_smooth", None) or recipe.get("ik_smooth")
+    kw: dict = {}
+    if iters:
+        kw.update(iters=int(iters), root_iters=max(1, int(iters) // 6))
+    if smooth:
+        kw["w_smooth"] = float(smooth)
+    return RetargetConfig(**kw)
 
 
 def resolve_subsets(root, requested, default, exclude=()) -> list[str]:
@@ -141,7 +153,7 @@ def run(args) -> int:
         "train_subsets": train_sub, "val_subsets": val_sub, "seed": args.seed, "max_clips": args.max_clips,
         "train_files": len({g.source for g in train_pool}), "val_files": len({g.source for g in val_pool}),
         "train_clips": len(train_pool), "train_frames": int(sum(g.num_frames for g in train_pool)),
-        "torch": str(torch.__version__), "stream": args.stream, "ik_iters": args.ik_iters,
+        "torch": str(torch.__version__), "stream": args.stream, "ik_iters": rcfg.iters, "ik_smooth": rcfg.w_smooth,
         "machine": f"{os.cpu_count()} CPU cores, torch {torch.__version__}, {args.threads} thread(s), device {args.device}",
     }
     res = train(source, val_w, cfg, Path(args.out), ckpt=Path(args.ckpt) if args.ckpt else None,

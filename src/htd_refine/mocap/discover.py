@@ -76,15 +76,12 @@ def load_pool(root: str | os.PathLike, fps: float = 30.0, max_clips: int | None 
     paths = find_clips(root)
     if max_clips is not None:
         paths = paths[:max_clips]
-    it = paths
-    if progress:
-        try:
-            from tqdm import tqdm
-            it = tqdm(paths, desc="mocap", unit="clip")
-        except ImportError:
-            pass
+    from ..core.progress import Progress
+
+    bar = Progress(progress, len(paths), "mocap", unit="clip")
     pool: list[MocapClip] = []
-    for p in it:
+    for p in paths:
+        bar.advance()
         clip = resample_clip(load_clip(p), fps)
         cleaned, rep = clean_glitches(clip, max_speed=max_speed,
                                       min_segment_frames=min_segment_frames)
