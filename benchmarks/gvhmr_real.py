@@ -5,7 +5,8 @@ world joints (10 m/s³, GVHMR convention), 2D reprojection error against the ViT
 with confidence > 0.5 (px), and foot-point speed while the predicted foot speed is below
 ξ_v (a sliding proxy, mm/frame). Usage:
 
-    python benchmarks/gvhmr_real.py [--data DIR] [--iters 1500] [--solver adam|lm] [--camera-smoothing auto|SIGMA] [--json OUT]
+    python benchmarks/gvhmr_real.py [--data DIR] [--iters 1500] [--solver adam|lm] [--camera-smoothing auto|SIGMA]
+        [--camera-refine auto|on|off] [--json OUT]
 
 GVHMR saves no camera: the readers recover it from the world and in-camera roots
 (``meta['camera'] = "from roots"``), so ``--camera-smoothing auto`` (the default) low-passes it.
@@ -50,6 +51,8 @@ def main() -> None:
     ap.add_argument("--iters", type=int, default=1500)
     ap.add_argument("--solver", default="adam", choices=("adam", "lm"))
     ap.add_argument("--camera-smoothing", default="auto", help="auto (default) or a sigma in frames (0 = off)")
+    ap.add_argument("--camera-refine", default="auto", choices=("auto", "on", "off"),
+                    help="joint camera refinement (auto: cameras recovered from roots, as GVHMR's)")
     ap.add_argument("--json")
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -58,7 +61,8 @@ def main() -> None:
         raise SystemExit(f"no GVHMR outputs under {args.data}/hmr_outputs")
     results = {}
     print(f"machine: {platform.machine()} {platform.processor() or ''}, torch {torch.__version__}, 1 thread, "
-          f"solver {args.solver}, {args.iters} iterations, --camera-smoothing {args.camera_smoothing}")
+          f"solver {args.solver}, {args.iters} iterations, --camera-smoothing {args.camera_smoothing}, "
+          f"--camera-refine {args.camera_refine}")
     print(f"{'demo':<12}{'cues':<10}{'frames':>7}{'jitter':>9}{'reproj px':>11}{'slow feet mm/f':>16}{'time s':>8}")
     for path in demos:
         seq = read_input(path)
@@ -67,11 +71,14 @@ def main() -> None:
         for name, cues in (("kp2d", cues_from_sequence(seq)), ("pva", predict_cues(seq))):
             t0 = time.perf_counter()
             res = refine(seq, body, cues, RefineConfig(iters=args.iters, progress=False, solver=args.solver,
-                                                       camera_smoothing=parse_camera_smoothing(args.camera_smoothing)))
+                                                       camera_smoothing=parse_camera_smoothing(args.camera_smoothing),
+                                                       camera_refine=args.camera_refine))
             rows[name] = (measure(body, res.sequence), time.perf_counter() - t0)
             cam = res.camera
         name = path.parent.name
-        print(f"{name}: camera {cam['camera_source']}, smoothing sigma {cam['camera_smoothing_sigma_frames']:g} frames")
+        print(f"{name}: camera {cam['camera_source']}, smoothing sigma {cam['camera_smoothing_sigma_frames']:g} frames, "
+              f"refined {cam.get('camera_refined', False)}"
+              + (f" (correction rms {cam['camera_correction_rms_mm']:.1f} mm)" if "camera_correction_rms_mm" in cam else ""))
         results[name] = {k: {**m, "seconds": s} for k, (m, s) in rows.items()}
         results[name]["camera"] = cam
         for k, (m, s) in rows.items():

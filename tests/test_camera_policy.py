@@ -89,7 +89,8 @@ def test_given_camera_is_bit_identical_under_auto(scene):
     assert out is noisy and info["camera_smoothing_sigma_frames"] == 0.0 and info["camera_source"] == GIVEN
     res = refine(noisy, body, cues.replace(vel=None, acc=None), RefineConfig(iters=5, progress=False))
     assert np.array_equal(res.sequence.R_w2c, noisy.R_w2c) and np.array_equal(res.sequence.t_w2c, noisy.t_w2c)
-    assert res.camera == {"camera_source": GIVEN, "camera_smoothing": "auto", "camera_smoothing_sigma_frames": 0.0}
+    assert res.camera == {"camera_source": GIVEN, "camera_smoothing": "auto", "camera_smoothing_sigma_frames": 0.0,
+                          "camera_refine": "auto", "camera_refined": False}
     assert res.report()["camera"]["camera_source"] == GIVEN
 
 

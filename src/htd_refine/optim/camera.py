@@ -71,6 +71,32 @@ def camera_smoothing_sigma(setting, seq: MotionSequence) -> float:
     return float(setting)
 
 
+#: Settings of ``RefineConfig.camera_refine`` / ``refine --camera-refine``.
+CAMERA_REFINE_SETTINGS = ("auto", "on", "off")
+
+
+def camera_refine_active(setting, seq: MotionSequence) -> bool:
+    """Whether the joint camera refinement runs for ``seq`` under ``setting``.
+
+    "auto": only for a camera recovered from the HMR's roots (:data:`FROM_ROOTS`): such a camera is
+    as smooth as the network's in-camera root and lacks the real hand shake that the camera-space
+    cues (2D keypoints, PVA velocities) still hold, so the refinement may move it by a small
+    per-frame translation ε_t (``RefineConfig.camera_refine_weight``). A given camera is trusted and
+    comes back bit-identical. "on": any camera (not a static one's meaning: ε may make it shake);
+    "off": never.
+    """
+    key = str(setting).strip().lower() if setting is not None else "auto"
+    if key in ("true", "1", "yes"):
+        key = "on"
+    if key in ("false", "0", "no", "none"):
+        key = "off"
+    if key not in CAMERA_REFINE_SETTINGS:
+        raise ValueError(f"camera refinement must be one of {CAMERA_REFINE_SETTINGS}, got {setting!r}")
+    if key == "auto":
+        return camera_source(seq) == FROM_ROOTS
+    return key == "on"
+
+
 def apply_camera_policy(seq: MotionSequence, setting="auto") -> tuple[MotionSequence, dict]:
     """(sequence, info) after the camera policy; info = ``{"camera_source", "camera_smoothing",
     "camera_smoothing_sigma_frames"}`` (σ actually applied, 0 = untouched).

@@ -27,7 +27,7 @@ from ..cues.cues import Cues
 from ..sequence import MotionSequence
 from .energy import JERK_POINT_SETS, TERMS, CueTensors, EnergyWeights, jerk_points, total_energy
 from .postproc import PostprocConfig, postprocess
-from .camera import apply_camera_policy
+from .camera import apply_camera_policy, camera_refine_active
 from .scale import ScaleResult, apply_scale, estimate_scale
 from .solver_lm import LMSettings, Problem, as_float64_body, lm_solve
 
@@ -73,6 +73,13 @@ class RefineConfig:
     #: the HMR's roots (``meta['camera'] == "from roots"``, σ = 3 frames) and leaves a given one
     #: untouched; a number forces that Gaussian σ in frames, 0 = off. See :mod:`htd_refine.optim.camera`.
     camera_smoothing: Union[str, float] = "auto"
+    #: Joint camera refinement (:mod:`htd_refine.optim.camera`, "Joint camera refinement"):
+    #: "auto" (default) refines per-frame camera translations ε_t together with the body only
+    #: for a camera recovered from the HMR's roots; "off" never; "on" for any camera. A given
+    #: camera under "auto" comes back bit-identical.
+    camera_refine: str = "auto"
+    #: λ of the camera-correction prior ``λ/T Σ_t ‖ε_t‖²`` (m²; E_reg's λ is 1e4).
+    camera_refine_weight: float = 1e4
     scale_mode: str = "layout"
     device: Optional[Union[str, torch.device]] = None
     dtype: Optional[torch.dtype] = None  # None: the body's dtype (float32 for the shipped bodies)
@@ -171,17 +178,23 @@ def _terms_float(total: torch.Tensor, terms: dict) -> dict:
     return out
 
 
-def _run_lm(body, betas, init, R_w2c, t_w2c, K, fps, targets, weights, config, names, dtype, evaluate, start=None):
-    """The "lm" solver in float64 from ``init``; returns (params in ``dtype``, history rows, info)."""
+def _run_lm(body, betas, init, R_w2c, t_w2c, K, fps, targets, weights, config, names, dtype, evaluate, start=None,
+            cam_weight: float = 0.0):
+    """The "lm" solver in float64 from ``init``; returns (params in ``dtype``, history rows, info).
+
+    ``cam_weight > 0``: the camera corrections ε (T,3) are solved too and returned as
+    ``params["cam_eps"]`` (float64)."""
     f64 = torch.float64
     body64 = as_float64_body(body)
     c64 = CueTensors(**{k: None if v is None else v.to(f64) for k, v in vars(targets).items()})
-    x0 = torch.cat([init[k].to(f64) for k in PARAMS], dim=1)
+    T = init["body_pose"].shape[0]
+    extra = [torch.zeros(T, 3, dtype=f64, device=init["transl"].device)] if cam_weight > 0 else []
+    x0 = torch.cat([init[k].to(f64) for k in PARAMS] + extra, dim=1)
     prob = Problem(body64, init["body_pose"].shape[1], None if betas is None else betas.to(f64), x0, R_w2c.to(f64),
-                   t_w2c.to(f64), K.to(f64), fps, c64, weights, config.jerk_points)
+                   t_w2c.to(f64), K.to(f64), fps, c64, weights, config.jerk_points, cam_weight=float(cam_weight))
     prob.fixed_frames = int(config.fixed_frames)
     if start is not None:
-        prob.x_start = torch.cat([start[k].detach().to(f64) for k in PARAMS], dim=1)
+        prob.x_start = torch.cat([start[k].detach().to(f64) for k in PARAMS] + extra, dim=1)
     rows: list[torch.Tensor] = []
 
     def record(x):
@@ -201,6 +214,8 @@ def _run_lm(body, betas, init, R_w2c, t_w2c, K, fps, targets, weights, config, n
     info["name"] = "lm"
     info["settings"] = config.lm.as_dict()
     params = {k: v.detach().to(dtype) for k, v in prob.split(x).items()}
+    if cam_weight > 0:
+        params["cam_eps"] = prob.camera_correction(x).detach().clone()
     return params, rows, info
 
 
@@ -237,6 +252,12 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
         seq, camera_info = apply_camera_policy(seq, config.camera_smoothing)
     else:
         camera_info = apply_camera_policy(seq, 0.0)[1]  # nothing runs: the input comes back as it is
+    refine_cam = config.iters > 0 and camera_refine_active(config.camera_refine, seq)
+    cam_weight = float(config.camera_refine_weight) if refine_cam else 0.0
+    if refine_cam and not (np.isfinite(cam_weight) and cam_weight > 0):
+        raise ValueError(f"camera_refine_weight must be a positive number, got {config.camera_refine_weight!r}")
+    camera_info["camera_refine"] = str(config.camera_refine)
+    camera_info["camera_refined"] = bool(refine_cam)
 
     d = seq.torch(device=device, dtype=dtype)
     R_w2c, t_w2c, K = d["R_w2c"], d["t_w2c"], d["K"]
@@ -268,27 +289,56 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     t_opt = time.perf_counter()
     hist: list[torch.Tensor] = []
     solver_info: dict = {}
+    cam_eps = None  # joint camera refinement: per-frame translation corrections (T,3), camera frame
     if config.iters > 0 and config.solver == "lm":
         params, hist, solver_info = _run_lm(body, betas, init, R_w2c, t_w2c, K, fps, targets, weights, config, names,
-                                            dtype, evaluate, start=params if config.warm_start is not None else None)
+                                            dtype, evaluate, start=params if config.warm_start is not None else None,
+                                            cam_weight=cam_weight)
+        cam_eps = params.pop("cam_eps", None)
     elif config.iters > 0:
-        opt = torch.optim.Adam([params[k] for k in PARAMS], lr=config.lr_at(0))
+        cam_p = [torch.zeros(T, 3, dtype=dtype, device=device, requires_grad=True)] if refine_cam else []
+        t_base = t_w2c
+
+        def evaluate_adam(p):
+            if not cam_p:
+                return evaluate(p)
+            nonlocal t_w2c
+            t_w2c = t_base + cam_p[0]
+            try:
+                total, terms = evaluate(p)
+            finally:
+                t_w2c = t_base
+            terms = {**terms, "cam": cam_p[0].square().sum() / T}
+            return total + cam_weight * terms["cam"], terms
+
+        opt = torch.optim.Adam([params[k] for k in PARAMS] + cam_p, lr=config.lr_at(0))
         bar = Progress(config.progress, config.iters, f"refine (adam) {T} frames")
         for it in range(config.iters):
             lr = config.lr_at(it)
             for g in opt.param_groups:
                 g["lr"] = lr
             opt.zero_grad(set_to_none=True)
-            total, terms = evaluate(params)
+            total, terms = evaluate_adam(params)
             total.backward()
             if nfix:  # zero gradient from the start: Adam never moves the pinned frames
                 for k in PARAMS:
                     params[k].grad[:nfix] = 0
+                for c in cam_p:
+                    c.grad[:nfix] = 0
             opt.step()
             hist.append(torch.stack([total.detach()] + [terms[k].detach() for k in names]))
             bar.update(it, lambda: {k: float(v) for k, v in zip(["E"] + names, hist[-1])},
                        refresh=it % config.log_every == 0 or it == config.iters - 1)
         bar.close()
+        if cam_p:
+            cam_eps = cam_p[0].detach()
+    if cam_eps is not None:  # the refined camera is the one the output carries (and post-processing sees)
+        cam_eps = cam_eps.to(device=device, dtype=torch.float64)
+        if nfix:
+            cam_eps[:nfix] = 0
+        t_w2c = (t_w2c.to(torch.float64) + cam_eps).to(dtype)
+        camera_info["camera_correction_rms_mm"] = float(cam_eps.square().sum(-1).mean().sqrt()) * 1000.0
+        camera_info["camera_correction_max_mm"] = float(cam_eps.norm(dim=-1).max()) * 1000.0
     timings["optim_s"] = time.perf_counter() - t_opt
     with torch.no_grad():
         total1, terms1 = evaluate(params)
@@ -324,6 +374,8 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
         params = {k: torch.cat((d[k][:nfix], params[k].detach()[nfix:])) for k in PARAMS}
     if config.iters > 0 or config.postproc:
         changes = {k: params[k].detach().cpu().numpy().astype(getattr(seq, k).dtype) for k in PARAMS}
+        if cam_eps is not None:
+            changes["t_w2c"] = (np.asarray(seq.t_w2c, np.float64) + cam_eps.cpu().numpy()).astype(seq.t_w2c.dtype)
         out = seq.replace(**changes)
     else:
         out = seq  # nothing to do: hand back the (calibrated) input exactly

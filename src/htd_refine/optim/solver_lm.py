@@ -79,6 +79,13 @@ class Problem:
     x (T, n) = ``[body_pose (D), global_orient (3), transl (3)]`` in world space; all tensors
     float64 on one device. ``jerk`` selects the points E_jerk is taken on
     (:data:`~htd_refine.optim.energy.JERK_POINT_SETS`).
+
+    ``cam_weight > 0`` adds per-frame camera corrections (joint camera refinement of a camera
+    recovered from roots): x grows by 3 columns ``ε_t`` (m, in camera t's frame), the camera
+    becomes ``t_w2c + ε_t`` (camera-space points ``R_t P + t_t + ε_t``) and the energy gains
+    ``cam_weight / T · Σ_t ‖ε_t‖²``. ε enters no world term, so the frame-to-frame shake that the
+    camera-space cues hold but the camera lacks goes into ε (which costs ``cam_weight``) instead of
+    the world motion (which costs E_jerk); x_init's ε columns are the prior's centre (zeros).
     """
 
     body: object
@@ -96,14 +103,29 @@ class Problem:
     #: the iterations start (warm start; None = ``x_init``, which the prior term keeps anchoring)
     fixed_frames: int = 0
     x_start: Optional[torch.Tensor] = None
+    #: weight of the camera-correction prior; 0 = no camera columns (see the class docstring)
+    cam_weight: float = 0.0
 
     @property
     def T(self) -> int:
         return self.x_init.shape[0]
 
+    @property
+    def n_body(self) -> int:
+        return self.D + 6
+
     def split(self, x: torch.Tensor) -> dict:
         D = self.D
         return {"body_pose": x[:, :D], "global_orient": x[:, D:D + 3], "transl": x[:, D + 3:D + 6]}
+
+    def camera_correction(self, x: torch.Tensor) -> Optional[torch.Tensor]:
+        """ε (T,3) of x (m, camera frame), or None without camera columns."""
+        return x[:, self.n_body:self.n_body + 3] if self.cam_weight > 0 else None
+
+    def t_eff(self, x: torch.Tensor) -> torch.Tensor:
+        """The camera translation the camera-space terms see at x (``t_w2c + ε``)."""
+        eps = self.camera_correction(x)
+        return self.t_w2c if eps is None else self.t_w2c + eps
 
     def energy(self, x: torch.Tensor) -> tuple[torch.Tensor, dict]:
         """The true energy (through the body), (total, terms)."""
@@ -111,8 +133,13 @@ class Problem:
 
         p = self.split(x)
         o = self.body(p["global_orient"], p["body_pose"], p["transl"], self.betas)
-        return total_energy(o.coco17, p, self.split(self.x_init), self.R_w2c, self.t_w2c, self.K, self.fps,
-                            self.cues, self.weights, jerk_world=jerk_points(o, self.jerk))
+        total, terms = total_energy(o.coco17, p, self.split(self.x_init), self.R_w2c, self.t_eff(x), self.K, self.fps,
+                                    self.cues, self.weights, jerk_world=jerk_points(o, self.jerk))
+        eps = self.camera_correction(x)
+        if eps is not None:
+            terms["cam"] = (eps * eps).sum() / self.T
+            total = total + self.cam_weight * terms["cam"]
+        return total, terms
 
     def system(self, x: torch.Tensor, jacobian: str = "auto", matrix_dtype=None):
         """(E, g, Hb) of :func:`gn_system`; every problem :func:`lm_solve` takes has this and ``energy``."""
@@ -188,13 +215,18 @@ def gn_system(prob: Problem, x: torch.Tensor, chunk: int = CHUNK_FRAMES, jacobia
         e = min(T, s + chunk)
         f = min(T, e + 3)  # residuals starting in [s, e) reach up to frame e+2
         F = f - s
-        P, A = point_jacobians(prob.body, x[s:f], D, prob.betas, jacobian)
+        nb = prob.n_body
+        P, A = point_jacobians(prob.body, x[s:f, :nb], D, prob.betas, jacobian)
+        if n > nb:  # camera columns: no world point depends on them
+            A = torch.cat((A, A.new_zeros(*A.shape[:-1], n - nb)), -1)
         J = P.shape[1] - 21
         # -- camera-space terms on COCO-17 ---------------------------------------------
         if use_v or use_a or use_k:
-            R, tt = prob.R_w2c[s:f], prob.t_w2c[s:f]
+            R, tt = prob.R_w2c[s:f], prob.t_eff(x)[s:f]
             Xc = torch.einsum("tij,tnj->tni", R, P[:, :17]) + tt[:, None]
             C = torch.einsum("tij,tnjk->tnik", R, A[:, :17])  # (F,17,3,n)
+            if n > nb:  # ∂(R P + t + ε)/∂ε = I
+                C[..., nb:nb + 3] = torch.eye(3, dtype=dt, device=dev)
         if use_v or use_a:
             Y = Xc.reshape(F, 51)
             M = x.new_zeros(F, 4, 51)
@@ -258,12 +290,19 @@ def gn_system(prob: Problem, x: torch.Tensor, chunk: int = CHUNK_FRAMES, jacobia
                     if F - d > 0:
                         Hb[s:s + F - d, d] += Mm[:F - d, d, 0, None, None] * (Bm[:F - d].transpose(1, 2) @ Bm[d:])
                 g[s:f] += (B.transpose(1, 2) @ adj[..., None])[..., 0]
+    nb = prob.n_body
     if w.reg:
         wr = w.reg / T
-        dx = x - prob.x_init
+        dx = x[:, :nb] - prob.x_init[:, :nb]
         E = E + wr * (dx * dx).sum()
-        g += wr * dx
-        Hb[:, 0] += wr * torch.eye(n, dtype=mdt, device=dev)
+        g[:, :nb] += wr * dx
+        Hb[:, 0, :nb, :nb] += wr * torch.eye(nb, dtype=mdt, device=dev)
+    if n > nb:  # camera-correction prior (ε's centre is zero)
+        wc = prob.cam_weight / T
+        eps = x[:, nb:]
+        E = E + wc * (eps * eps).sum()
+        g[:, nb:] += wc * eps
+        Hb[:, 0, nb:, nb:] += wc * torch.eye(n - nb, dtype=mdt, device=dev)
     return E, g, Hb
 
 
