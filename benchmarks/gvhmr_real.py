@@ -6,7 +6,7 @@ with confidence > 0.5 (px), and foot-point speed while the predicted foot speed 
 ξ_v (a sliding proxy, mm/frame). Usage:
 
     python benchmarks/gvhmr_real.py [--data DIR] [--iters 1500] [--solver adam|lm] [--camera-smoothing auto|SIGMA]
-        [--camera-refine auto|on|off] [--json OUT]
+        [--camera-refine auto|on|off] [--lock recursive|run] [--json OUT]
 
 GVHMR saves no camera: the readers recover it from the world and in-camera roots
 (``meta['camera'] = "from roots"``), so ``--camera-smoothing auto`` (the default) low-passes it.
@@ -30,6 +30,7 @@ from htd_refine.io.readers import read_input
 from htd_refine.metrics import jitter
 from htd_refine.optim import RefineConfig, refine
 from htd_refine.optim.camera import parse_camera_smoothing
+from htd_refine.optim.postproc import PostprocConfig
 
 
 def measure(body, seq) -> dict:
@@ -53,6 +54,8 @@ def main() -> None:
     ap.add_argument("--camera-smoothing", default="auto", help="auto (default) or a sigma in frames (0 = off)")
     ap.add_argument("--camera-refine", default="auto", choices=("auto", "on", "off"),
                     help="joint camera refinement (auto: cameras recovered from roots, as GVHMR's)")
+    ap.add_argument("--lock", default=None, choices=("recursive", "run"),
+                    help="contact lock of the post-processing (default: PostprocConfig's)")
     ap.add_argument("--json")
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -60,9 +63,10 @@ def main() -> None:
     if not demos:
         raise SystemExit(f"no GVHMR outputs under {args.data}/hmr_outputs")
     results = {}
+    ppc = PostprocConfig() if args.lock is None else PostprocConfig(lock=args.lock)
     print(f"machine: {platform.machine()} {platform.processor() or ''}, torch {torch.__version__}, 1 thread, "
           f"solver {args.solver}, {args.iters} iterations, --camera-smoothing {args.camera_smoothing}, "
-          f"--camera-refine {args.camera_refine}")
+          f"--camera-refine {args.camera_refine}, lock {ppc.lock}")
     print(f"{'demo':<12}{'cues':<10}{'frames':>7}{'jitter':>9}{'reproj px':>11}{'slow feet mm/f':>16}{'time s':>8}")
     for path in demos:
         seq = read_input(path)
@@ -72,7 +76,7 @@ def main() -> None:
             t0 = time.perf_counter()
             res = refine(seq, body, cues, RefineConfig(iters=args.iters, progress=False, solver=args.solver,
                                                        camera_smoothing=parse_camera_smoothing(args.camera_smoothing),
-                                                       camera_refine=args.camera_refine))
+                                                       camera_refine=args.camera_refine, postproc_config=ppc))
             rows[name] = (measure(body, res.sequence), time.perf_counter() - t0)
             cam = res.camera
         name = path.parent.name

@@ -76,11 +76,27 @@ class PostprocConfig:
     w_smooth: float = 1e2
     w_param: float = 10.0
     #: gain g of a saturating lock ``p_s = clamp(g·(1 − v/ξ_v), 0, 1)``; 1 = the paper's p_s. g > 1 holds
-    #: slowly drifting feet harder at some cost in jitter (H3's measurement on the GVHMR demos:
-    #: drift 0.84 → 0.65 mm/frame, jitter 2.67 → 2.79 at g = 1.25 on demo 1)
-    lock_gain: float = 1.0
+    #: slowly drifting feet harder (a foot at v = 0.025 m/s gets p = 0.975 instead of 0.75, so the
+    #: forward lock no longer follows a steady drift) at some cost in jitter and reprojection.
+    #: Default 1.3, measured (docs/benchmark.md, real GVHMR demos, LM, PVA-Net cues, joint camera
+    #: refinement): slow-foot drift 0.79 → 0.55 (demo 1), 0.84 → 0.47 mm/frame (demo 2, GVHMR's own
+    #: 0.48), jitter 2.50 → 2.61 / 2.34 → 2.47, reprojection 8.43 → 8.29 / 11.12 → 11.19 px; dev-pool
+    #: benchmark FS equal or lower in every cell measured.
+    lock_gain: float = 1.3
     #: streaming: the first ``fixed_frames`` frames are held (their contact targets still anchor the lock)
     fixed_frames: int = 0
+    #: "recursive" (default): the paper's forward lock ``Ĵ^t = p Ĵ^{t−1} + (1 − p) J^t`` (follows a
+    #: steady slow drift); "run": a contact *run* (hysteresis on the speed: it starts below
+    #: ``run_enter·ξ_v`` and lasts until the speed exceeds ξ_v, at least ``run_min_frames`` long) pins
+    #: the point at the run's median position, blended in and out over ``run_blend`` frames
+    #: (:func:`run_targets`)
+    lock: str = "recursive"
+    run_enter: float = 0.5
+    run_min_frames: int = 4
+    run_blend: int = 3
+    #: share of the way to the run's median the target goes (1 = planted; less keeps part of the
+    #: refined motion, which follows the 2D detections)
+    run_strength: float = 1.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -102,6 +118,53 @@ def contact_targets(points: np.ndarray, p: np.ndarray) -> np.ndarray:
     for t in range(1, T):
         out[t] = p[t, :, None] * out[t - 1] + (1.0 - p[t, :, None]) * points[t]
     return out
+
+
+def contact_runs(speed: np.ndarray, xi_v: float = XI_V, enter: float = 0.5, min_frames: int = 4) -> np.ndarray:
+    """(T,N) bool: frames inside a contact run, per point, from speeds (T,N) m/s.
+
+    Hysteresis: a run starts at a frame slower than ``enter·ξ_v`` and goes on while the speed stays
+    ≤ ξ_v (so one noisy frame between the two thresholds neither starts nor ends a contact);
+    runs shorter than ``min_frames`` are dropped.
+    """
+    T, N = speed.shape
+    out = np.zeros((T, N), bool)
+    for n in range(N):
+        t = 0
+        while t < T:
+            if speed[t, n] < enter * xi_v:
+                e = t
+                while e < T and speed[e, n] <= xi_v:
+                    e += 1
+                if e - t >= min_frames:
+                    out[t:e, n] = True
+                t = e
+            else:
+                t += 1
+    return out
+
+
+def run_targets(points: np.ndarray, runs: np.ndarray, blend: int = 3, strength: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """(targets (T,N,3), weight (T,N) in [0,1]) of the run lock.
+
+    Inside each run of ``runs`` (T,N) the target is ``P + w (M − P)`` with M the run's median
+    position and ``w`` rising linearly from ``1/(blend+1)`` at the run's ends to 1 ``blend`` frames
+    in (so the foot is carried onto its planted position instead of jumping), times ``strength``;
+    outside runs the target is the point itself and the weight 0.
+    """
+    T, N = runs.shape
+    targets = points.copy()
+    weight = np.zeros((T, N))
+    for n in range(N):
+        r = runs[:, n].astype(np.int8)
+        edges = np.flatnonzero(np.diff(np.concatenate(([0], r, [0]))))
+        for a, b in zip(edges[::2], edges[1::2]):
+            M = np.median(points[a:b, n], axis=0)
+            k = np.arange(a, b)
+            w = np.minimum(1.0, np.minimum(k - a + 1, b - k) / (blend + 1.0)) if blend > 0 else np.ones(b - a)
+            targets[a:b, n] = points[a:b, n] + (strength * w[:, None]) * (M - points[a:b, n])
+            weight[a:b, n] = w
+    return targets, weight
 
 
 def contact_points(out) -> torch.Tensor:
@@ -253,7 +316,18 @@ def postprocess(
         if not config.hands:
             p[:, 2:4] = 0.0
     P_np, p_np = P.cpu().double().numpy(), p.cpu().double().numpy()
-    targets = torch.as_tensor(contact_targets(P_np, p_np), dtype=P.dtype, device=P.device)
+    if config.lock == "run":
+        runs = contact_runs(speed.cpu().double().numpy(), config.xi_v, config.run_enter, config.run_min_frames)
+        if not config.hands:
+            runs[:, 2:4] = False
+        tg, w_run = run_targets(P_np, runs, config.run_blend, config.run_strength)
+        p_np = np.maximum(w_run, 0.0)  # the lock's weight: what the IK pins and what sliding() weighs
+        p = torch.as_tensor(p_np, dtype=P.dtype, device=P.device)
+        targets = torch.as_tensor(tg, dtype=P.dtype, device=P.device)
+    elif config.lock == "recursive":
+        targets = torch.as_tensor(contact_targets(P_np, p_np), dtype=P.dtype, device=P.device)
+    else:
+        raise ValueError(f"contact lock must be 'recursive' or 'run', got {config.lock!r}")
     stats = {
         "contact_points": list(CONTACT_NAMES),
         "speed_source": config.speed_source if vel_hat is not None else "refined motion",
