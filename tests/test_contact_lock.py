@@ -1,10 +1,10 @@
-"""Contact locks of the post-processing: the saturating lock gain (default 1.3) and the run lock
-(``PostprocConfig(lock="run")``: hysteresis runs pinned at their median)."""
+"""Contact locks of the post-processing: the saturating lock gain (default 1.2 across the camera
+ray, 2 along it) and the run lock (``PostprocConfig(lock="run")``: hysteresis runs pinned at their median)."""
 import numpy as np
 import pytest
 
 from htd_refine.optim import RefineConfig, refine
-from htd_refine.optim.postproc import PostprocConfig, contact_runs, run_targets
+from htd_refine.optim.postproc import PostprocConfig, contact_runs, run_targets, split_targets
 
 from test_optim_postproc import posed, sliding_foot_case
 from test_optim_refine import exact_cues
@@ -48,8 +48,8 @@ def test_run_lock_plants_a_slowly_drifting_foot():
     body, seq, _ = sliding_foot_case()  # left ankle slides 1.2 mm/frame (0.036 m/s < ξ_v)
     cues = exact_cues(body, seq)
     run = _spread_mm(body, seq, cues, PostprocConfig(lock="run"))
-    rec = _spread_mm(body, seq, cues, PostprocConfig(lock="recursive"))
-    # measured: 1.1 mm with the run lock; the forward lock follows the steady drift (48 mm)
+    rec = _spread_mm(body, seq, cues, PostprocConfig(lock="recursive", lock_gain=1.0, depth_gain=None))
+    # measured: 1.1 mm with the run lock; the paper's forward lock follows the steady drift (48 mm)
     assert run < 5.0, run
     assert rec > 30.0, rec
     with pytest.raises(ValueError, match="contact lock"):
@@ -62,7 +62,47 @@ def test_lock_gain_holds_a_slow_drift_the_paper_lock_follows():
     pose[:, 0, 2] = np.linspace(0.0, 0.05, seq.num_frames)  # ≈ 0.4 mm/frame = 0.012 m/s
     seq = seq.replace(body_pose=pose.reshape(seq.num_frames, 69))
     cues = exact_cues(body, seq)
-    g1 = _spread_mm(body, seq, cues, PostprocConfig(lock_gain=1.0))
+    g1 = _spread_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=None))
     default = _spread_mm(body, seq, cues, PostprocConfig())
-    assert PostprocConfig().lock_gain == pytest.approx(1.3)
+    assert PostprocConfig().lock_gain == pytest.approx(1.2) and PostprocConfig().depth_gain == pytest.approx(2.0)
     assert default < 0.5 * g1, (default, g1)
+
+
+def test_split_targets_take_depth_and_lateral_from_their_locks():
+    P = np.array([[[0.0, 0.0, 5.0], [3.0, 0.0, 4.0]]])
+    centers = np.zeros((1, 3))
+    lateral = P + np.array([1.0, 0.0, 1.0])
+    depth = P + np.array([2.0, 0.0, 3.0])
+    out = split_targets(P, lateral, depth, centers)
+    np.testing.assert_allclose(out[0, 0], [1.0, 0.0, 8.0])  # ray = z: x from the lateral lock, z from the depth one
+    ray = P[0, 1] / 5.0
+    along = ray * np.dot(depth[0, 1] - P[0, 1], ray)
+    dl = lateral[0, 1] - P[0, 1]
+    np.testing.assert_allclose(out[0, 1], P[0, 1] + along + dl - ray * np.dot(dl, ray))
+    np.testing.assert_allclose(split_targets(P, depth, depth, centers), depth)  # one lock: unchanged
+
+
+def _ray_drift_mm(body, seq, cues, ppc, a=10, b=91):
+    res = refine(seq, body, cues, RefineConfig(iters=0, postproc=True, scale_calibration=False, progress=False,
+                                               postproc_config=ppc))
+    _, c = posed(body, res.sequence)
+    C = -np.einsum("tji,tj->ti", seq.R_w2c.astype(np.float64), seq.t_w2c.astype(np.float64))
+    ank = c[a:b, 15].astype(np.float64)
+    ray = ank - C[a:b]
+    ray /= np.linalg.norm(ray, axis=-1, keepdims=True)
+    d = ank - ank[0]
+    along = (d * ray).sum(-1)
+    across = np.linalg.norm(d - along[:, None] * ray, axis=-1)
+    return abs(along[-1]) * 1000, across[-1] * 1000
+
+
+def test_depth_gain_holds_the_foot_along_the_camera_ray_only():
+    body, seq, _ = sliding_foot_case()  # 0.036 m/s: p = 0.64 at gain 1, 1 at gain 3
+    cues = exact_cues(body, seq)
+    iso = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=None))
+    split = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=3.0))
+    same = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=1.0))
+    # measured (along / across the ray, mm over 80 frames): 83.6 / 47.2 isotropic, 1.6 / 46.7 split
+    assert iso[0] > 40.0 and split[0] < 0.1 * iso[0], (iso, split)
+    assert split[1] == pytest.approx(iso[1], rel=0.1)  # across the ray: as the lateral lock says
+    assert same == pytest.approx(iso)  # depth_gain = lock_gain is the isotropic lock

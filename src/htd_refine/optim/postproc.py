@@ -57,6 +57,9 @@ class PostprocConfig:
 
     xi_v: float = XI_V
     hands: bool = True
+    #: lock the COCO ankles too (False: only the four foot points; the foot may then roll about
+    #: its planted toe–heel line, so the ankle can still follow its 2D detection)
+    ankles: bool = True
     speed_frame: str = "world"  # "world" (camera motion removed) or "camera" (paper literal)
     #: "cues+motion" (default): a point is as stationary as the *lower* of its cue speed and the
     #: refined motion's own world speed says; "cues": the cue alone (the paper). PVA-Net's speed
@@ -76,13 +79,18 @@ class PostprocConfig:
     w_smooth: float = 1e2
     w_param: float = 10.0
     #: gain g of a saturating lock ``p_s = clamp(g·(1 − v/ξ_v), 0, 1)``; 1 = the paper's p_s. g > 1 holds
-    #: slowly drifting feet harder (a foot at v = 0.025 m/s gets p = 0.975 instead of 0.75, so the
-    #: forward lock no longer follows a steady drift) at some cost in jitter and reprojection.
-    #: Default 1.3, measured (docs/benchmark.md, real GVHMR demos, LM, PVA-Net cues, joint camera
-    #: refinement): slow-foot drift 0.79 → 0.55 (demo 1), 0.84 → 0.47 mm/frame (demo 2, GVHMR's own
-    #: 0.48), jitter 2.50 → 2.61 / 2.34 → 2.47, reprojection 8.43 → 8.29 / 11.12 → 11.19 px; dev-pool
-    #: benchmark FS equal or lower in every cell measured.
-    lock_gain: float = 1.3
+    #: slowly drifting feet harder (at g = 1 a foot at v = 0.025 m/s gets p = 0.75 and the forward
+    #: lock follows a steady drift) at some cost in jitter and in reprojection (the 2D detections
+    #: of a planted foot drift too). Default 1.2 across the camera ray and ``depth_gain`` = 2 along
+    #: it (depth costs no reprojection), measured on the real GVHMR demos (docs/benchmark.md; LM,
+    #: PVA-Net cues, joint camera refinement): slow-foot drift 0.79 → 0.53 (demo 1), 0.84 → 0.38
+    #: mm/frame (demo 2; GVHMR's own 0.73 / 0.48), jitter 2.50 → 2.68 / 2.34 → 2.55, reprojection
+    #: 8.43 → 8.32 / 11.12 → 11.12 px; dev-pool benchmark no cell worse (docs/benchmark.md).
+    lock_gain: float = 1.2
+    #: gain of the lock *along the camera ray* (depth); None = ``lock_gain`` (an isotropic lock).
+    #: Otherwise the target's component along the ray from the camera centre to the point comes
+    #: from a lock of this gain and the components across it from ``lock_gain`` (:func:`split_targets`).
+    depth_gain: Optional[float] = 2.0
     #: streaming: the first ``fixed_frames`` frames are held (their contact targets still anchor the lock)
     fixed_frames: int = 0
     #: "recursive" (default): the paper's forward lock ``Ĵ^t = p Ĵ^{t−1} + (1 − p) J^t`` (follows a
@@ -165,6 +173,18 @@ def run_targets(points: np.ndarray, runs: np.ndarray, blend: int = 3, strength: 
             targets[a:b, n] = points[a:b, n] + (strength * w[:, None]) * (M - points[a:b, n])
             weight[a:b, n] = w
     return targets, weight
+
+
+def split_targets(points: np.ndarray, lateral: np.ndarray, depth: np.ndarray, centers: np.ndarray) -> np.ndarray:
+    """Targets (T,N,3) whose component along each point's camera ray comes from ``depth`` and whose
+    components across it from ``lateral`` (both (T,N,3) targets of ``points``; ``centers`` (T,3)
+    the camera centres in the world)."""
+    ray = points - centers[:, None]
+    ray /= np.maximum(np.linalg.norm(ray, axis=-1, keepdims=True), 1e-9)
+    dl, dd = lateral - points, depth - points
+    along = (dd * ray).sum(-1, keepdims=True) * ray
+    across = dl - (dl * ray).sum(-1, keepdims=True) * ray
+    return points + along + across
 
 
 def contact_points(out) -> torch.Tensor:
@@ -315,17 +335,34 @@ def postprocess(
             p = (config.lock_gain * p).clamp(max=1.0)
         if not config.hands:
             p[:, 2:4] = 0.0
+        if not config.ankles:
+            p[:, 0:2] = 0.0
     P_np, p_np = P.cpu().double().numpy(), p.cpu().double().numpy()
     if config.lock == "run":
         runs = contact_runs(speed.cpu().double().numpy(), config.xi_v, config.run_enter, config.run_min_frames)
         if not config.hands:
             runs[:, 2:4] = False
+        if not config.ankles:
+            runs[:, 0:2] = False
         tg, w_run = run_targets(P_np, runs, config.run_blend, config.run_strength)
         p_np = np.maximum(w_run, 0.0)  # the lock's weight: what the IK pins and what sliding() weighs
         p = torch.as_tensor(p_np, dtype=P.dtype, device=P.device)
         targets = torch.as_tensor(tg, dtype=P.dtype, device=P.device)
     elif config.lock == "recursive":
-        targets = torch.as_tensor(contact_targets(P_np, p_np), dtype=P.dtype, device=P.device)
+        tg = contact_targets(P_np, p_np)
+        if config.depth_gain is not None and config.depth_gain != config.lock_gain:
+            pd = (config.depth_gain * stationary_probability(speed, config.xi_v)).clamp(max=1.0)
+            if not config.hands:
+                pd[:, 2:4] = 0.0
+            if not config.ankles:
+                pd[:, 0:2] = 0.0
+            pd_np = pd.cpu().double().numpy()
+            Rw = R_w2c.detach().cpu().double().numpy()
+            Cw = -np.einsum("tji,tj->ti", Rw, t_w2c.detach().cpu().double().numpy())
+            tg = split_targets(P_np, tg, contact_targets(P_np, pd_np), Cw)
+            p_np = np.maximum(p_np, pd_np)
+            p = torch.as_tensor(p_np, dtype=P.dtype, device=P.device)
+        targets = torch.as_tensor(tg, dtype=P.dtype, device=P.device)
     else:
         raise ValueError(f"contact lock must be 'recursive' or 'run', got {config.lock!r}")
     stats = {
