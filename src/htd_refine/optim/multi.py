@@ -260,7 +260,8 @@ def refine_people(seqs: Sequence[MotionSequence], body, cues: Optional[Sequence[
     log(f"shared camera ({cam.info.get('how')}), camera smoothing sigma {sigma:g} frames, scale {scale.scale:.4f}"
         + (f" ({scale.reason})" if scale.reason else ""))
     # 4. each person's own energy, on the shared camera and scale
-    per = replace(config, scale_calibration=False, camera_smoothing=0.0)
+    # camera_refine off: the people share one camera; per-person corrections would split it
+    per = replace(config, scale_calibration=False, camera_smoothing=0.0, camera_refine="off")
     results = []
     for i, (s, c) in enumerate(zip(seqs, cues)):
         log(f"person {s.meta.get('track', i)}: {s.num_frames} frames")

@@ -91,6 +91,9 @@ class PostprocConfig:
     #: Otherwise the target's component along the ray from the camera centre to the point comes
     #: from a lock of this gain and the components across it from ``lock_gain`` (:func:`split_targets`).
     depth_gain: Optional[float] = 2.0
+    #: gain of the wrists' lock (isotropic). 1 = the paper's: a stronger lock on slowly moving hands
+    #: measurably raised the benchmark's jitter and MPJAE; the drift it is for is the feet's
+    hand_gain: float = 1.0
     #: streaming: the first ``fixed_frames`` frames are held (their contact targets still anchor the lock)
     fixed_frames: int = 0
     #: "recursive" (default): the paper's forward lock ``Ĵ^t = p Ĵ^{t−1} + (1 − p) J^t`` (follows a
@@ -330,13 +333,19 @@ def postprocess(
         speed = contact_speeds(o.coco17, P, fps, vel_hat, R_w2c, t_w2c, config.speed_frame)
         if vel_hat is not None and config.speed_source == "cues+motion":
             speed = torch.minimum(speed, contact_speeds(o.coco17, P, fps))
-        p = stationary_probability(speed, config.xi_v)
-        if config.lock_gain != 1.0:  # saturating lock: p_s = clamp(g (1 − v/ξ_v), 0, 1)
-            p = (config.lock_gain * p).clamp(max=1.0)
-        if not config.hands:
-            p[:, 2:4] = 0.0
-        if not config.ankles:
-            p[:, 0:2] = 0.0
+        p0 = stationary_probability(speed, config.xi_v)
+        # saturating lock p_s = clamp(g (1 − v/ξ_v), 0, 1): the feet take lock_gain (across the ray)
+        # and depth_gain (along it), the wrists hand_gain
+        dg = config.lock_gain if config.depth_gain is None else config.depth_gain
+        g_lat = torch.tensor([config.lock_gain] * 2 + [config.hand_gain] * 2 + [config.lock_gain] * 4, dtype=p0.dtype, device=p0.device)
+        g_dep = torch.tensor([dg] * 2 + [config.hand_gain] * 2 + [dg] * 4, dtype=p0.dtype, device=p0.device)
+        p = p0 if bool((g_lat == 1.0).all()) else (g_lat * p0).clamp(max=1.0)
+        pd = p if bool((g_dep == g_lat).all()) else (g_dep * p0).clamp(max=1.0)
+        for q in (p, pd) if pd is not p else (p,):
+            if not config.hands:
+                q[:, 2:4] = 0.0
+            if not config.ankles:
+                q[:, 0:2] = 0.0
     P_np, p_np = P.cpu().double().numpy(), p.cpu().double().numpy()
     if config.lock == "run":
         runs = contact_runs(speed.cpu().double().numpy(), config.xi_v, config.run_enter, config.run_min_frames)
@@ -350,12 +359,7 @@ def postprocess(
         targets = torch.as_tensor(tg, dtype=P.dtype, device=P.device)
     elif config.lock == "recursive":
         tg = contact_targets(P_np, p_np)
-        if config.depth_gain is not None and config.depth_gain != config.lock_gain:
-            pd = (config.depth_gain * stationary_probability(speed, config.xi_v)).clamp(max=1.0)
-            if not config.hands:
-                pd[:, 2:4] = 0.0
-            if not config.ankles:
-                pd[:, 0:2] = 0.0
+        if pd is not p:
             pd_np = pd.cpu().double().numpy()
             Rw = R_w2c.detach().cpu().double().numpy()
             Cw = -np.einsum("tji,tj->ti", Rw, t_w2c.detach().cpu().double().numpy())

@@ -80,6 +80,8 @@ class RefineConfig:
     camera_refine: str = "auto"
     #: λ of the camera-correction prior ``λ/T Σ_t ‖ε_t‖²`` (m²; E_reg's λ is 1e4).
     camera_refine_weight: float = 1e4
+    #: λ of ε's depth component (along camera z); None = ``camera_refine_weight``
+    camera_refine_depth_weight: Optional[float] = None
     scale_mode: str = "layout"
     device: Optional[Union[str, torch.device]] = None
     dtype: Optional[torch.dtype] = None  # None: the body's dtype (float32 for the shipped bodies)
@@ -191,7 +193,9 @@ def _run_lm(body, betas, init, R_w2c, t_w2c, K, fps, targets, weights, config, n
     extra = [torch.zeros(T, 3, dtype=f64, device=init["transl"].device)] if cam_weight > 0 else []
     x0 = torch.cat([init[k].to(f64) for k in PARAMS] + extra, dim=1)
     prob = Problem(body64, init["body_pose"].shape[1], None if betas is None else betas.to(f64), x0, R_w2c.to(f64),
-                   t_w2c.to(f64), K.to(f64), fps, c64, weights, config.jerk_points, cam_weight=float(cam_weight))
+                   t_w2c.to(f64), K.to(f64), fps, c64, weights, config.jerk_points, cam_weight=float(cam_weight),
+                   cam_weight_depth=None if config.camera_refine_depth_weight is None or not cam_weight
+                   else float(config.camera_refine_depth_weight))
     prob.fixed_frames = int(config.fixed_frames)
     if start is not None:
         prob.x_start = torch.cat([start[k].detach().to(f64) for k in PARAMS] + extra, dim=1)
@@ -297,6 +301,8 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
         cam_eps = params.pop("cam_eps", None)
     elif config.iters > 0:
         cam_p = [torch.zeros(T, 3, dtype=dtype, device=device, requires_grad=True)] if refine_cam else []
+        wz = cam_weight if config.camera_refine_depth_weight is None else float(config.camera_refine_depth_weight)
+        cam_w = torch.tensor([cam_weight, cam_weight, wz], dtype=dtype, device=device)
         t_base = t_w2c
 
         def evaluate_adam(p):
@@ -309,7 +315,7 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
             finally:
                 t_w2c = t_base
             terms = {**terms, "cam": cam_p[0].square().sum() / T}
-            return total + cam_weight * terms["cam"], terms
+            return total + (cam_w * cam_p[0].square()).sum() / T, terms
 
         opt = torch.optim.Adam([params[k] for k in PARAMS] + cam_p, lr=config.lr_at(0))
         bar = Progress(config.progress, config.iters, f"refine (adam) {T} frames")

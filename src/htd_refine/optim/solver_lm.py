@@ -105,6 +105,8 @@ class Problem:
     x_start: Optional[torch.Tensor] = None
     #: weight of the camera-correction prior; 0 = no camera columns (see the class docstring)
     cam_weight: float = 0.0
+    #: its weight on ε's depth component (camera z); None = ``cam_weight``
+    cam_weight_depth: Optional[float] = None
 
     @property
     def T(self) -> int:
@@ -138,8 +140,13 @@ class Problem:
         eps = self.camera_correction(x)
         if eps is not None:
             terms["cam"] = (eps * eps).sum() / self.T
-            total = total + self.cam_weight * terms["cam"]
+            total = total + ((self.cam_weights() * eps * eps).sum() / self.T)
         return total, terms
+
+    def cam_weights(self) -> torch.Tensor:
+        """Prior weights (3,) of ε's x, y, z (camera frame)."""
+        wz = self.cam_weight if self.cam_weight_depth is None else self.cam_weight_depth
+        return self.x_init.new_tensor([self.cam_weight, self.cam_weight, wz])
 
     def system(self, x: torch.Tensor, jacobian: str = "auto", matrix_dtype=None):
         """(E, g, Hb) of :func:`gn_system`; every problem :func:`lm_solve` takes has this and ``energy``."""
@@ -298,11 +305,11 @@ def gn_system(prob: Problem, x: torch.Tensor, chunk: int = CHUNK_FRAMES, jacobia
         g[:, :nb] += wr * dx
         Hb[:, 0, :nb, :nb] += wr * torch.eye(nb, dtype=mdt, device=dev)
     if n > nb:  # camera-correction prior (ε's centre is zero)
-        wc = prob.cam_weight / T
+        wc = prob.cam_weights().to(dt) / T
         eps = x[:, nb:]
-        E = E + wc * (eps * eps).sum()
+        E = E + (wc * eps * eps).sum()
         g[:, nb:] += wc * eps
-        Hb[:, 0, nb:, nb:] += wc * torch.eye(n - nb, dtype=mdt, device=dev)
+        Hb[:, 0, nb:, nb:] += torch.diag(wc).to(mdt)
     return E, g, Hb
 
 

@@ -294,8 +294,10 @@ class StreamingRefiner:
         cues = self._window_cues(a, b)
         warm = {key: np.stack([(self._out[i] if i < t else self._sol.get(i) or self._frame(i))[key]
                                for i in range(a, b + 1)]) for key in PARAMS}
+        # camera_refine off: a window's camera corrections would not carry over to the pinned
+        # context frames of the next window (solved with the corrected camera, held with the raw one)
         cfg = replace(self.config, fixed_frames=k, warm_start=warm, scale_calibration=False, camera_smoothing=0.0,
-                      progress=False)
+                      camera_refine="off", progress=False)
         res = refine(seq, self.body, cues, cfg)
         rs = res.sequence
         self._sol = {i: {key: np.asarray(getattr(rs, key))[i - a].astype(np.float64) for key in FRAME_KEYS}
