@@ -50,8 +50,10 @@ def posed(body, seq):
 
 def test_sliding_foot_is_pinned():
     body, seq, cues = sliding_foot_case()
+    # the paper's rule (the cue alone) and the IK's smoothness weight before issue 10's lock change
+    # (w_smooth 1e2): how tightly the IK can pin a slide that starts and stops abruptly
     cfg = RefineConfig(iters=0, postproc=True, scale_calibration=False, progress=False,
-                       postproc_config=PostprocConfig(speed_source="cues"))  # the paper's rule: the cue alone
+                       postproc_config=PostprocConfig(speed_source="cues", w_smooth=1e2))
     res = refine(seq, body, cues, cfg)
     j0, c0 = posed(body, seq)
     j1, c1 = posed(body, res.sequence)
@@ -95,7 +97,7 @@ def test_sliding_foot_is_pinned_by_each_ik_solver(optimizer):
 
     body, seq, cues = sliding_foot_case()
     cfg = RefineConfig(iters=0, postproc=True, scale_calibration=False, progress=False,
-                       postproc_config=PostprocConfig(speed_source="cues", optimizer=optimizer))
+                       postproc_config=PostprocConfig(speed_source="cues", optimizer=optimizer, w_smooth=1e2))
     res = refine(seq, body, cues, cfg)
     _, c0 = posed(body, seq)
     _, c1 = posed(body, res.sequence)
@@ -107,8 +109,22 @@ def test_sliding_foot_is_pinned_by_each_ik_solver(optimizer):
     if optimizer == "gn":
         assert st["ik_optimizer"] == "gn" and st["ik_iters"] <= 10
         ref = refine(seq, body, cues, RefineConfig(iters=0, postproc=True, scale_calibration=False, progress=False,
-                                                   postproc_config=PostprocConfig(speed_source="cues",
+                                                   postproc_config=PostprocConfig(speed_source="cues", w_smooth=1e2,
                                                                                   optimizer="lbfgs"))).contact
         w = PostprocConfig()
         obj = lambda s: w.w_contact * s["ik_contact_m2"] + w.w_keep * s["ik_keep_m2"]  # noqa: E731
         assert obj(st) <= 1.05 * obj(ref)
+
+
+def test_default_smoothness_still_pins_an_abrupt_slide():
+    """With the default w_smooth (1e3: smoother corrections, less jitter on the benchmark) the abrupt
+    slide is pinned less tightly at its ends: measured 27 % of the slide kept (GN; 12 % at 1e2)."""
+    body, seq, cues = sliding_foot_case()
+    res = refine(seq, body, cues, RefineConfig(iters=0, postproc=True, scale_calibration=False, progress=False,
+                                               postproc_config=PostprocConfig(speed_source="cues")))
+    _, c0 = posed(body, seq)
+    _, c1 = posed(body, res.sequence)
+    before = np.linalg.norm(c0[B - 1, 15] - c0[A, 15])
+    after = np.linalg.norm(c1[B - 1, 15] - c1[A, 15])
+    assert PostprocConfig().w_smooth == 1e3
+    assert after < 0.35 * before, (before, after)

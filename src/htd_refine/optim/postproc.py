@@ -10,6 +10,12 @@ frames the target stays where the contact began; a moving point (p_s = 0) follow
 motion; in between the two blend, which releases the lock smoothly. (Read literally, with
 p_s = 1 the target would just be the current position, and nothing would be pinned.)
 
+Defaults beyond the paper (issue 10, real GVHMR demos' slow-foot drift): the feet's p_s saturates,
+``clamp(g·p_s, 0, 1)`` with g = ``lock_gain`` = 1.2 across the camera ray and ``depth_gain`` = 2
+along it (:func:`split_targets`), so a steady slow drift is held instead of followed; the wrists
+keep the paper's p_s. ``lock="run"`` pins hysteresis contact runs at their median instead
+(:func:`contact_runs`, :func:`run_targets`; an option).
+
 Contact points: COCO ankles and wrists and the body's four foot points (toes, heels; they
 use the speed of the ankle on their side).
 
@@ -76,16 +82,19 @@ class PostprocConfig:
     decay_at: Optional[int] = None  # Adam only; default: 3/4 of iters
     w_contact: float = 1e4
     w_keep: float = 1e2
-    w_smooth: float = 1e2
+    #: 1e3 (was 1e2): the stronger foot lock below made the correction's release steps show as jitter
+    #: (dev-pool benchmark, exact cameras, seed 0: jitter 19.09 → 19.39 at 1e2, 18.91 at 1e3; MPJAE
+    #: 2.67 → 2.72 / 2.65; FS unchanged; docs/benchmark.md)
+    w_smooth: float = 1e3
     w_param: float = 10.0
-    #: gain g of a saturating lock ``p_s = clamp(g·(1 − v/ξ_v), 0, 1)``; 1 = the paper's p_s. g > 1 holds
-    #: slowly drifting feet harder (at g = 1 a foot at v = 0.025 m/s gets p = 0.75 and the forward
-    #: lock follows a steady drift) at some cost in jitter and in reprojection (the 2D detections
-    #: of a planted foot drift too). Default 1.2 across the camera ray and ``depth_gain`` = 2 along
-    #: it (depth costs no reprojection), measured on the real GVHMR demos (docs/benchmark.md; LM,
-    #: PVA-Net cues, joint camera refinement): slow-foot drift 0.79 → 0.53 (demo 1), 0.84 → 0.38
-    #: mm/frame (demo 2; GVHMR's own 0.73 / 0.48), jitter 2.50 → 2.68 / 2.34 → 2.55, reprojection
-    #: 8.43 → 8.32 / 11.12 → 11.12 px; dev-pool benchmark no cell worse (docs/benchmark.md).
+    #: gain g of a saturating lock ``p_s = clamp(g·(1 − v/ξ_v), 0, 1)`` of the feet (ankles, toes,
+    #: heels); 1 = the paper's p_s. g > 1 holds slowly drifting feet harder (at g = 1 a foot at
+    #: v = 0.025 m/s gets p = 0.75 and the forward lock follows a steady drift) at some cost in
+    #: reprojection (the 2D detections of a planted foot drift too). Default 1.2 across the camera
+    #: ray and ``depth_gain`` = 2 along it (depth costs no reprojection). Measured on the real GVHMR
+    #: demos (docs/benchmark.md; LM, PVA-Net cues, joint camera refinement; jitter / reprojection px /
+    #: slow-foot drift mm/frame): demo 1 2.50 / 8.43 / 0.79 → 2.50 / 8.31 / 0.57, demo 2
+    #: 2.34 / 11.12 / 0.84 → 2.31 / 11.12 / 0.40 (GVHMR's own drift 0.73 / 0.48).
     lock_gain: float = 1.2
     #: gain of the lock *along the camera ray* (depth); None = ``lock_gain`` (an isotropic lock).
     #: Otherwise the target's component along the ray from the camera centre to the point comes
