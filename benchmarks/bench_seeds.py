@@ -114,12 +114,15 @@ def main() -> None:
                     worse.append(k)
             out.append(f"| {init} | {key} | " + " | ".join(parts) + f" | {', '.join(worse) or 'none'} |")
         out.append("")
-    for (init, key), ms in c.items():
-        out += [f"#### {INIT_TITLES.get(init, init)}: {key_title(key)}", "", "| Model | " + " | ".join(HEAD) + " |",
-                "|---|" + "---:|" * len(HEAD)]
-        for m, d in ms.items():
-            label = INIT_TITLES.get(init, init) if m == "init" else f"{INIT_TITLES.get(init, init)} + {METHOD_TITLES.get(m, m)}"
-            out.append(f"| {label} | " + " | ".join(fmt(d[k], k) for k in METRICS) + " |")
+    keys = list(dict.fromkeys(key for _, key in c))  # one table per scene/source, every init in it
+    for key in keys:
+        out += [f"#### {key_title(key)}", "", "| Model | " + " | ".join(HEAD) + " |", "|---|" + "---:|" * len(HEAD)]
+        for (init, k2), ms in c.items():
+            if k2 != key:
+                continue
+            for m, d in ms.items():
+                label = INIT_TITLES.get(init, init) if m == "init" else f"{INIT_TITLES.get(init, init)} + {METHOD_TITLES.get(m, m)}"
+                out.append(f"| {label} | " + " | ".join(fmt(d[k], k) for k in METRICS) + " |")
         out.append("")
     text = "\n".join(out)
     print(text)
