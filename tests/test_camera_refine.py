@@ -102,3 +102,21 @@ def test_bad_weight_is_refused(recovered):
     body, clean, init, cues = recovered
     with pytest.raises(ValueError, match="camera_refine_weight"):
         refine(init, body, cues, RefineConfig(iters=2, progress=False, camera_refine_weight=0.0))
+
+
+def test_recovered_tripod_camera_is_not_refined(recovered):
+    """A camera recovered from roots whose centre does not move is a tripod: nothing to recover, the
+    result is the one of camera_refine="off" (on benchmark cells such cameras only lost FS)."""
+    body, clean, init, cues = recovered
+    T = init.num_frames
+    still = init.replace(R_w2c=np.repeat(init.R_w2c[:1], T, 0), t_w2c=np.repeat(init.t_w2c[:1], T, 0))
+    outs = {}
+    for setting in ("auto", "off"):
+        res = refine(still, body, cues, RefineConfig(iters=30, progress=False, camera_refine=setting, camera_smoothing=0))
+        assert not res.camera["camera_refined"]
+        outs[setting] = res.sequence
+    assert "static camera" in refine(still, body, cues, RefineConfig(iters=2, progress=False)).camera["camera_refine_skipped"]
+    for k in ("body_pose", "global_orient", "transl", "t_w2c"):
+        assert np.array_equal(getattr(outs["auto"], k), getattr(outs["off"], k)), k
+    # "on" forces it
+    assert refine(still, body, cues, RefineConfig(iters=2, progress=False, camera_refine="on")).camera["camera_refined"]

@@ -82,6 +82,10 @@ class RefineConfig:
     camera_refine_weight: float = 1e4
     #: λ of ε's depth component (along camera z); None = ``camera_refine_weight``
     camera_refine_depth_weight: Optional[float] = None
+    #: a recovered camera whose centre stays within this distance (m) of its mean is a tripod: no
+    #: hand shake to recover, so it is not refined (ε there only trades the init's own noise:
+    #: TRAM-like static/roots benchmark cell FS 9.5 → 10.4 mm with it, docs/benchmark.md)
+    camera_refine_min_travel_m: float = 0.02
     scale_mode: str = "layout"
     device: Optional[Union[str, torch.device]] = None
     dtype: Optional[torch.dtype] = None  # None: the body's dtype (float32 for the shipped bodies)
@@ -257,6 +261,13 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     else:
         camera_info = apply_camera_policy(seq, 0.0)[1]  # nothing runs: the input comes back as it is
     refine_cam = config.iters > 0 and camera_refine_active(config.camera_refine, seq)
+    if refine_cam and str(config.camera_refine).strip().lower() == "auto":
+        Rc = np.asarray(seq.R_w2c, np.float64)
+        Cc = -np.einsum("tji,tj->ti", Rc, np.asarray(seq.t_w2c, np.float64))
+        travel = float(np.linalg.norm(Cc - Cc.mean(0), axis=-1).max())
+        if travel < config.camera_refine_min_travel_m:
+            refine_cam = False
+            camera_info["camera_refine_skipped"] = f"static camera (centre within {travel * 100:.1f} cm)"
     cam_weight = float(config.camera_refine_weight) if refine_cam else 0.0
     if refine_cam and not (np.isfinite(cam_weight) and cam_weight > 0):
         raise ValueError(f"camera_refine_weight must be a positive number, got {config.camera_refine_weight!r}")
