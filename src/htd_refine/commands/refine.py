@@ -64,6 +64,9 @@ def add_arguments(p) -> None:
                    help="low-pass the input camera over time: auto (default) smooths only a camera recovered from the "
                         "HMR's roots (GVHMR, WHAM; sigma 3 frames) and leaves a given one (TRAM, Human3R, npz, --camera) "
                         "untouched; a number forces that Gaussian sigma in frames, 0 = off")
+    p.add_argument("--camera-refine", choices=("auto", "on", "off"), default="auto",
+                   help="refine the camera's per-frame translation jointly with the body: auto (default) only for a "
+                        "camera recovered from the HMR's roots that moves (a given or tripod camera is kept bit for bit)")
     p.add_argument("--camera", metavar="FILE", default=None,
                    help="take the camera trajectory from another method (a TRAM camera.npy, or an npz with R_w2c/t_w2c[/K]) "
                         "and re-express the world motion in its world through the input's in-camera motion "
@@ -172,6 +175,7 @@ def config_from_args(args):
         use_acc=not (args.wo_acc or args.wo_vel_acc),
         scale_calibration=not args.no_scale_calibration,
         camera_smoothing=getattr(args, "camera_smoothing", "auto"),
+        camera_refine=getattr(args, "camera_refine", "auto"),
         device=torch.device(args.device),
         progress=not args.quiet,
     )
