@@ -1,4 +1,4 @@
-"""Contact locks of the post-processing: the saturating lock gain (default 1.2 across the camera
+"""Contact locks of the post-processing: the saturating lock gain (default 1.4 across the camera
 ray, 2 along it) and the run lock (``PostprocConfig(lock="run")``: hysteresis runs pinned at their median)."""
 import numpy as np
 import pytest
@@ -64,7 +64,7 @@ def test_lock_gain_holds_a_slow_drift_the_paper_lock_follows():
     cues = exact_cues(body, seq)
     g1 = _spread_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=None))
     default = _spread_mm(body, seq, cues, PostprocConfig())
-    assert PostprocConfig().lock_gain == pytest.approx(1.2) and PostprocConfig().depth_gain == pytest.approx(2.0)
+    assert PostprocConfig().lock_gain == pytest.approx(1.4) and PostprocConfig().depth_gain == pytest.approx(2.0)
     assert default < 0.5 * g1, (default, g1)
 
 

@@ -88,7 +88,7 @@ class BenchConfig:
     workers: processes over (clip, scene, init) tasks (each one torch thread).
     plots_dir / plot_clips: write dynamics plots of the first ``plot_clips`` test clips here.
     filter_params: tuned filter parameters to reuse (``{init: {scene: {key: params}}}``), else tuned.
-    progress: tqdm bar over tasks.
+    progress: report progress over tasks (a bar on a terminal, a line every few seconds otherwise).
     """
 
     scenes: Sequence[str] = SCENES
@@ -459,11 +459,10 @@ def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg
                     tasks.append((gt, ci, kind, init, cfg, fp, ranges, body, ci < cfg.plot_clips and bool(cfg.plots_dir),
                                   source))
 
-    bar = None
-    if cfg.progress:
-        from tqdm.auto import tqdm
+    from ..core.progress import Progress
 
-        bar = tqdm(total=len(tasks), desc="bench (clip, scene, init)", unit="task", file=sys.stderr, dynamic_ncols=True)
+    # A bar on a terminal; in logs and batch workers a short line every few seconds.
+    bar = Progress(cfg.progress, len(tasks), "bench (clip, scene, init)", unit="task")
     results: list[TaskResult] = []
     t0 = time.perf_counter()
     if cfg.workers > 1 and len(tasks) > 1:
@@ -478,18 +477,13 @@ def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg
 
             for fut in as_completed(futs):
                 results.append(fut.result())
-                if bar is not None:
-                    bar.update(1)
+                bar.advance()
     else:
         with few_threads(1):
             for t in tasks:
-                if bar is not None:
-                    bar.set_postfix_str(f"{t[0].name} {t[2]}/{t[9]} {t[3]}")
                 results.append(run_task(*t))
-                if bar is not None:
-                    bar.update(1)
-    if bar is not None:
-        bar.close()
+                bar.advance()
+    bar.close()
     timings["tasks_s"] = time.perf_counter() - t0
     results.sort(key=lambda r: (r.clip, cfg.scenes.index(r.scene) if r.scene in cfg.scenes else 0,
                                 CAMERA_SOURCES.index(r.source), INITS.index(r.init)))

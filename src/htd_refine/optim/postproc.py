@@ -11,7 +11,7 @@ motion; in between the two blend, which releases the lock smoothly. (Read litera
 p_s = 1 the target would just be the current position, and nothing would be pinned.)
 
 Defaults beyond the paper (issue 10, real GVHMR demos' slow-foot drift): the feet's p_s saturates,
-``clamp(g·p_s, 0, 1)`` with g = ``lock_gain`` = 1.2 across the camera ray and ``depth_gain`` = 2
+``clamp(g·p_s, 0, 1)`` with g = ``lock_gain`` = 1.4 across the camera ray and ``depth_gain`` = 2
 along it (:func:`split_targets`), so a steady slow drift is held instead of followed; the wrists
 keep the paper's p_s. ``lock="run"`` pins hysteresis contact runs at their median instead
 (:func:`contact_runs`, :func:`run_targets`; an option).
@@ -90,12 +90,14 @@ class PostprocConfig:
     #: gain g of a saturating lock ``p_s = clamp(g·(1 − v/ξ_v), 0, 1)`` of the feet (ankles, toes,
     #: heels); 1 = the paper's p_s. g > 1 holds slowly drifting feet harder (at g = 1 a foot at
     #: v = 0.025 m/s gets p = 0.75 and the forward lock follows a steady drift) at some cost in
-    #: reprojection (the 2D detections of a planted foot drift too). Default 1.2 across the camera
+    #: reprojection (the 2D detections of a planted foot drift too). Default 1.4 across the camera
     #: ray and ``depth_gain`` = 2 along it (depth costs no reprojection). Measured on the real GVHMR
-    #: demos (docs/benchmark.md; LM, PVA-Net cues, joint camera refinement; jitter / reprojection px /
-    #: slow-foot drift mm/frame): demo 1 2.50 / 8.43 / 0.79 → 2.50 / 8.31 / 0.57, demo 2
-    #: 2.34 / 11.12 / 0.84 → 2.31 / 11.12 / 0.40 (GVHMR's own drift 0.73 / 0.48).
-    lock_gain: float = 1.2
+    #: demos with the shipped PVA-Net (docs/pva.md; joint camera refinement; jitter / reprojection
+    #: px / slow-foot drift mm/frame, GVHMR's own drift 0.73 / 0.48): LM, g = 1.2 → 1.4: demo 1
+    #: 2.54 / 8.30 / 0.54 → 2.54 / 8.25 / 0.45, demo 2 2.38 / 11.13 / 0.47 → 2.38 / 11.18 / 0.37;
+    #: Adam 1,500: 2.68 / 8.23 / 0.60 → 2.70 / 8.17 / 0.54, 2.54 / 11.06 / 0.52 → 2.51 / 11.09 / 0.43.
+    #: On the simulated dev pool (bench, LM, 2 seeds) 1.2 and 1.4 agree to 0.01 in every cell.
+    lock_gain: float = 1.4
     #: gain of the lock *along the camera ray* (depth); None = ``lock_gain`` (an isotropic lock).
     #: Otherwise the target's component along the ray from the camera centre to the point comes
     #: from a lock of this gain and the components across it from ``lock_gain`` (:func:`split_targets`).
