@@ -114,6 +114,16 @@ def camera_to_world(points_cam: torch.Tensor, R_w2c: torch.Tensor, t_w2c: torch.
     return torch.einsum("tji,tnj->tni", R_w2c, points_cam - t_w2c[:, None, :])
 
 
+def camera_centres(R_w2c, t_w2c):
+    """World positions (..., 3) m of the camera centres, ``C = −R_w2cᵀ t_w2c``, from ``R_w2c (...,3,3)``
+    and ``t_w2c (...,3)``: a torch tensor for torch inputs, else a numpy array (dtype kept)."""
+    if isinstance(R_w2c, torch.Tensor):
+        return -(R_w2c.transpose(-1, -2) @ t_w2c[..., None])[..., 0]
+    import numpy as np
+
+    return -np.einsum("...ji,...j->...i", R_w2c, t_w2c)
+
+
 def project(points_cam: torch.Tensor, K: torch.Tensor, min_depth: float = 1e-3) -> torch.Tensor:
     """Perspective projection of camera-frame points (T, N, 3) with intrinsics (T,3,3) or (3,3) → pixels (T, N, 2).
 

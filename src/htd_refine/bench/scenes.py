@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
+from ..conventions import camera_centres
+
 WORLD_UP = np.array([0.0, 1.0, 0.0])
 
 
@@ -28,7 +30,7 @@ class Scene:
     @property
     def centers(self) -> np.ndarray:
         """Camera centres in the world (T,3): ``-R_w2c^T t_w2c``."""
-        return -np.einsum("tji,tj->ti", self.R_w2c, self.t_w2c)
+        return camera_centres(self.R_w2c, self.t_w2c)
 
 
 @dataclass

@@ -53,7 +53,9 @@ def describe(path_or_seq: Union[str, Path, "MotionSequence"], track=None, camera
     tr = np.asarray(seq.transl)
     lines.append(f"  root travel: {float(np.linalg.norm(tr[-1] - tr[0])):.2f} m end to end, "
                  f"path {float(np.linalg.norm(np.diff(tr, axis=0), axis=-1).sum()):.2f} m")
-    cam_c = -np.einsum("tji,tj->ti", seq.R_w2c, seq.t_w2c)
+    from ..conventions import camera_centres
+
+    cam_c = camera_centres(seq.R_w2c, seq.t_w2c)
     moving = float(np.ptp(cam_c, axis=0).max()) if T else 0.0
     static = np.allclose(seq.R_w2c, seq.R_w2c[:1], atol=1e-6) and moving < 1e-6
     lines.append(f"  camera: world-to-camera R_w2c/t_w2c, {'static' if static else f'moving (centre spans {moving:.2f} m)'}; "

@@ -30,7 +30,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
-from ..conventions import CAMERA_FROM_ROOTS, CAMERA_GIVEN, CAMERA_STATIC
+from ..conventions import CAMERA_FROM_ROOTS, CAMERA_GIVEN, CAMERA_STATIC, camera_centres
 from ..sequence import MotionSequence
 
 # The labels of ``meta['camera']`` are conventions (readers set them without importing the optimizer).
@@ -85,6 +85,16 @@ def camera_refine_active(setting, seq: MotionSequence) -> bool:
     comes back bit-identical. "on": any camera (not a static one's meaning: ε may make it shake);
     "off": never.
     """
+    return camera_refine_decision(setting, seq)[0]
+
+
+def camera_refine_decision(setting, seq: MotionSequence, min_travel_m: float = 0.0) -> tuple[bool, str | None]:
+    """(refine?, why not) for ``seq`` under ``setting`` (see :func:`camera_refine_active`).
+
+    Under "auto" a recovered camera whose centre stays within ``min_travel_m`` of its mean is a
+    tripod: there is no hand shake to recover, so it is left alone and the second item says so
+    (``RefineConfig.camera_refine_min_travel_m``). "on" refines every camera.
+    """
     key = str(setting).strip().lower() if setting is not None else "auto"
     if key in ("true", "1", "yes"):
         key = "on"
@@ -92,9 +102,15 @@ def camera_refine_active(setting, seq: MotionSequence) -> bool:
         key = "off"
     if key not in CAMERA_REFINE_SETTINGS:
         raise ValueError(f"camera refinement must be one of {CAMERA_REFINE_SETTINGS}, got {setting!r}")
-    if key == "auto":
-        return camera_source(seq) == FROM_ROOTS
-    return key == "on"
+    if key != "auto":
+        return key == "on", None
+    if camera_source(seq) != FROM_ROOTS:
+        return False, None
+    C = camera_centres(np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64))
+    travel = float(np.linalg.norm(C - C.mean(0), axis=-1).max())
+    if travel < min_travel_m:
+        return False, f"static camera (centre within {travel * 100:.1f} cm)"
+    return True, None
 
 
 def apply_camera_policy(seq: MotionSequence, setting="auto") -> tuple[MotionSequence, dict]:
@@ -118,7 +134,7 @@ def smooth_camera(seq: MotionSequence, sigma_frames: float = 3.0) -> MotionSeque
     if sigma_frames <= 0 or seq.num_frames < 3:
         return seq
     R = np.asarray(seq.R_w2c, np.float64)
-    C = -np.einsum("tji,tj->ti", R, np.asarray(seq.t_w2c, np.float64))
+    C = camera_centres(R, np.asarray(seq.t_w2c, np.float64))
     q = Rotation.from_matrix(R).as_quat()
     for i in range(1, len(q)):  # one hemisphere, so that averaging neighbours is meaningful
         if np.dot(q[i], q[i - 1]) < 0:

@@ -33,6 +33,7 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
+from ..conventions import camera_centres
 from ..cues.cues import Cues
 from ..sequence import MotionSequence
 from .camera import FROM_ROOTS, GIVEN, camera_smoothing_sigma, camera_source, parse_camera_smoothing, smooth_camera
@@ -107,7 +108,7 @@ def shared_camera(seqs: Sequence[MotionSequence]) -> SharedCamera:
         ref_q = q[0] if ref_q is None else ref_q
         q = np.where((q @ ref_q)[:, None] < 0, -q, q)  # one hemisphere before averaging
         q_sum[idx] += q
-        c_sum[idx] += -np.einsum("tji,tj->ti", R, t)
+        c_sum[idx] += camera_centres(R, t)
         n[idx] += 1
     if sources == {FROM_ROOTS} and len(seqs) > 1:
         # Each track recovered its own estimate of the one camera: average them.

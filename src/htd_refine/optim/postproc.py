@@ -48,7 +48,7 @@ from typing import Optional
 import numpy as np
 import torch
 
-from ..conventions import camera_to_world, world_to_camera
+from ..conventions import camera_centres, camera_to_world, world_to_camera
 
 XI_V = 0.1  # m/s
 #: COCO-17 indices of the contact joints and the cue joint whose speed each contact point uses.
@@ -372,8 +372,7 @@ def postprocess(
         tg = contact_targets(P_np, p_np)
         if pd is not p:
             pd_np = pd.cpu().double().numpy()
-            Rw = R_w2c.detach().cpu().double().numpy()
-            Cw = -np.einsum("tji,tj->ti", Rw, t_w2c.detach().cpu().double().numpy())
+            Cw = camera_centres(R_w2c.detach().cpu().double().numpy(), t_w2c.detach().cpu().double().numpy())
             tg = split_targets(P_np, tg, contact_targets(P_np, pd_np), Cw)
             p_np = np.maximum(p_np, pd_np)
             p = torch.as_tensor(p_np, dtype=P.dtype, device=P.device)

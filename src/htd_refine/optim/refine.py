@@ -27,7 +27,7 @@ from ..cues.cues import Cues
 from ..sequence import MotionSequence
 from .energy import JERK_POINT_SETS, TERMS, CueTensors, EnergyWeights, jerk_points, total_energy
 from .postproc import PostprocConfig, postprocess
-from .camera import apply_camera_policy, camera_refine_active
+from .camera import apply_camera_policy, camera_refine_decision
 from .scale import ScaleResult, apply_scale, estimate_scale
 from .solver_lm import LMSettings, Problem, as_float64_body, lm_solve
 
@@ -260,14 +260,10 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
         seq, camera_info = apply_camera_policy(seq, config.camera_smoothing)
     else:
         camera_info = apply_camera_policy(seq, 0.0)[1]  # nothing runs: the input comes back as it is
-    refine_cam = config.iters > 0 and camera_refine_active(config.camera_refine, seq)
-    if refine_cam and str(config.camera_refine).strip().lower() == "auto":
-        Rc = np.asarray(seq.R_w2c, np.float64)
-        Cc = -np.einsum("tji,tj->ti", Rc, np.asarray(seq.t_w2c, np.float64))
-        travel = float(np.linalg.norm(Cc - Cc.mean(0), axis=-1).max())
-        if travel < config.camera_refine_min_travel_m:
-            refine_cam = False
-            camera_info["camera_refine_skipped"] = f"static camera (centre within {travel * 100:.1f} cm)"
+    refine_cam, skipped = (camera_refine_decision(config.camera_refine, seq, config.camera_refine_min_travel_m)
+                           if config.iters > 0 else (False, None))
+    if skipped:
+        camera_info["camera_refine_skipped"] = skipped
     cam_weight = float(config.camera_refine_weight) if refine_cam else 0.0
     if refine_cam and not (np.isfinite(cam_weight) and cam_weight > 0):
         raise ValueError(f"camera_refine_weight must be a positive number, got {config.camera_refine_weight!r}")

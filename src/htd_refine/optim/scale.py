@@ -66,7 +66,7 @@ from typing import Optional
 import numpy as np
 import torch
 
-from ..conventions import world_to_camera
+from ..conventions import camera_centres, world_to_camera
 from ..sequence import MotionSequence
 
 MODES = ("layout", "camera")
@@ -88,11 +88,6 @@ class ScaleResult:
 
     def as_dict(self) -> dict:
         return asdict(self)
-
-
-def camera_centres(R_w2c: torch.Tensor, t_w2c: torch.Tensor) -> torch.Tensor:
-    """World positions (T,3) m of the camera centres: ``C = −R^T t``."""
-    return -(R_w2c.transpose(-1, -2) @ t_w2c[..., None])[..., 0]
 
 
 def affine_camera_joints(
@@ -314,7 +309,7 @@ def apply_scale(seq: MotionSequence, J0: np.ndarray, s: float, mode: str = "layo
         return seq
     R = np.asarray(seq.R_w2c, np.float64)
     t = np.asarray(seq.t_w2c, np.float64)
-    C = -np.einsum("tji,tj->ti", R, t)
+    C = camera_centres(R, t)
     C0 = C[0]
     C_new = C0 + s * (C - C0)
     t_new = -np.einsum("tij,tj->ti", R, C_new)

@@ -12,7 +12,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from ..conventions import SMPL_PARENTS
+from ..conventions import SMPL_PARENTS, camera_centres
 
 #: Default colours (RGB): clearly different hues that stay apart for colour-blind viewers
 #: (orange vs. blue) and on top of most video.
@@ -83,7 +83,7 @@ class Motion:
 
     def camera_centres(self) -> np.ndarray:
         """(T,3) world position of the video camera, metres: ``C = -R^T t``."""
-        return -np.einsum("tji,tj->ti", self.R_w2c, self.t_w2c)
+        return camera_centres(self.R_w2c, self.t_w2c)
 
     def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World points (T,N,3) → pixels (T,N,2) in the video camera and depth (T,N) in metres."""
