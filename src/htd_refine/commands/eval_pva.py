@@ -75,7 +75,6 @@ def evaluate_pva(pool, model_path=None, seed: int = 0, repeats: int = 3, device:
 
     bar = Progress(progress, len(jobs), "eval-pva", unit="sequence")
     for k, (g, kind, r) in enumerate(jobs):
-        bar.advance()
         rng = np.random.default_rng([seed, k])
         w = film_clip(g, rng, WindowConfig(window=g.num_frames, augment=False), kind=kind)
         cues = predict_from_keypoints(w["kp_px"], w["kp_conf"], w["K"], g.fps, model_path=path, device=device,
@@ -85,6 +84,8 @@ def evaluate_pva(pool, model_path=None, seed: int = 0, repeats: int = 3, device:
         d["vp"].append(cues.vel[1:]); d["vg"].append(w["vel"][1:])
         d["ap"].append(cues.acc[1:-1]); d["ag"].append(w["acc"][1:-1])
         d["kp"].append(cues.kp2d); d["ki"].append(w["kp_px"]); d["kg"].append(w["kp_gt_px"]); d["m"].append(mask)
+        bar.advance()
+    bar.close()
 
     def block(parts: list[dict]) -> dict:
         cat = {k: [x for p in parts for x in p[k]] for k in parts[0]}

@@ -62,12 +62,6 @@ def add_arguments(p) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
-def argparse_suppress():
-    import argparse
-
-    return argparse.SUPPRESS
-
-
 def retarget_config(args, recipe: dict | None = None):
     """The ground truth's IK settings: ``--ik-iters`` / ``--ik-smooth``, else ``recipe`` (a model's
     ``extra``, so that ``eval-pva`` scores a model on the ground truth it was trained on), else

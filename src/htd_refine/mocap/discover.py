@@ -81,11 +81,12 @@ def load_pool(root: str | os.PathLike, fps: float = 30.0, max_clips: int | None 
     bar = Progress(progress, len(paths), "mocap", unit="clip")
     pool: list[MocapClip] = []
     for p in paths:
-        bar.advance()
         clip = resample_clip(load_clip(p), fps)
         cleaned, rep = clean_glitches(clip, max_speed=max_speed,
                                       min_segment_frames=min_segment_frames)
         if reports is not None:
             reports.append(rep)
         pool.extend(cleaned)
+        bar.advance()
+    bar.close()
     return pool
