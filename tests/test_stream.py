@@ -128,3 +128,42 @@ def test_refine_stream_cli(tmp_path, walk, capsys):
     assert r["solver"]["latency_frames"] == 15 and r["frames"] == 50
     with np.load(out) as z:
         assert z["joints_world"].shape[0] == 50 and np.isfinite(z["joints_world"]).all()
+
+
+def test_refine_stream_cli_default_cues_runs_the_shipped_pva_net(tmp_path, walk, capsys):
+    """``refine --stream`` with its default options (``--cues auto``): PVA-Net from each window's own initialisation."""
+    from htd_refine.cli import main
+    from htd_refine.io.npz import save_sequence_npz
+
+    seq, _, _, _ = walk
+    n = 60
+    src = tmp_path / "walk.npz"
+    save_sequence_npz(src, seq.replace(**{k: getattr(seq, k)[:n] for k in ("global_orient", "body_pose", "transl",
+                                                                            "R_w2c", "t_w2c", "K", "kp2d", "kp2d_conf")}))
+    out, rep = tmp_path / "out.npz", tmp_path / "rep.json"
+    assert main(["refine", str(src), "-o", str(out), "--stream", "--latency", "0.5", "--report", str(rep), "--quiet"]) == 0
+    assert "cues: pva" in capsys.readouterr().out
+    r = json.loads(rep.read_text())
+    assert r["solver"]["latency_frames"] == 15 and r["solver"]["pva_wall_s_total"] > 0
+    with np.load(out) as z:
+        assert z["joints_world"].shape[0] == n and np.isfinite(z["joints_world"]).all()
+
+
+def test_stream_pva_init_stream_is_each_frames_unscaled_initialisation(walk):
+    """The init joints the streamed PVA-Net reads are the offline ones (FK of the input, its raw camera)."""
+    from htd_refine.cues.predict import init_joints_from_sequence
+
+    seq, _, body, _ = walk
+    s = seq.replace(**{k: getattr(seq, k)[:40] for k in ("global_orient", "body_pose", "transl", "R_w2c", "t_w2c", "K",
+                                                            "kp2d", "kp2d_conf")})
+    sr = StreamingRefiner(body, FPS, latency_s=0.5, config=RefineConfig(solver="lm", progress=False, postproc=False),
+                          cues="pva", betas=s.betas, family=s.family)
+    for f in sequence_frames(s):
+        sr.push(f)
+    sr._scale = 1.2  # frames pushed from now on are rescaled; the init stream must still see the input
+    extra = {k: np.asarray(getattr(s, k))[-1] for k in ("global_orient", "body_pose", "transl", "R_w2c", "t_w2c", "K")}
+    sr.push(dict(extra, kp2d=s.kp2d[-1], kp2d_conf=s.kp2d_conf[-1]))
+    want = init_joints_from_sequence(s, body)
+    got = sr._init_joints(sr._base, 40)
+    np.testing.assert_allclose(got[-1], want[-1], atol=1e-4)
+    np.testing.assert_allclose(got[:-1], want[sr._base:], atol=1e-4)

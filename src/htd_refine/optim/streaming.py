@@ -127,6 +127,7 @@ class StreamingRefiner:
         self._C0 = None
         self._sigma: Optional[float] = None
         self._pva_window = None
+        self._needs_init = False
 
     # -- public ------------------------------------------------------------------------
     @property
@@ -145,8 +146,8 @@ class StreamingRefiner:
         for k in ("kp2d", "kp2d_conf") + tuple(f"cue_{c}" for c in ("kp2d", "kp2d_conf")) + ("vel", "acc", "vel_conf", "acc_conf"):
             if frame.get(k) is not None:
                 f[k] = np.asarray(frame[k], np.float64)
-        if self._scale is not None:
-            f = self._scale_frame(f)
+        if self._scale is not None and self._scale != 1.0:
+            f = self._scale_frame(dict(f, _transl0=f["transl"], _t_w2c0=f["t_w2c"]))
         self._raw.append(f)
         self._n += 1
         self.stats.frames_in = self._n
@@ -246,7 +247,9 @@ class StreamingRefiner:
         from ..cues.predict import _load, predict_from_keypoints, resolve_model_path
 
         if self._pva_window is None:
-            self._pva_window = int(_load(resolve_model_path(self.pva_model), "cpu")[1].get("window", 120))
+            model, extra = _load(resolve_model_path(self.pva_model), "cpu")
+            self._pva_window = int(extra.get("window", 120))
+            self._needs_init = model.config.init_feat_dim > 0
         lo = max(self._base, b + 1 - max(self._pva_window, T))
         fr = [self._frame(i) for i in range(lo, b + 1)]
         if not all("kp2d" in r for r in fr):
@@ -255,11 +258,30 @@ class StreamingRefiner:
         conf = np.stack([r.get("kp2d_conf", np.ones(17)) for r in fr]).astype(np.float32)
         K = np.stack([r["K"] for r in fr]).astype(np.float32)
         t0 = time.perf_counter()
-        c = predict_from_keypoints(kp, conf, K, self.fps, model_path=self.pva_model, source="stream")
+        c = predict_from_keypoints(kp, conf, K, self.fps, model_path=self.pva_model, source="stream",
+                                   init_joints_cam=self._init_joints(lo, b) if self._needs_init else None)
         self.stats.pva_wall_s += time.perf_counter() - t0
         s = a - lo
         pick = {k: (None if getattr(c, k) is None else np.asarray(getattr(c, k))[s:s + T]) for k in CUE_KEYS}
         return Cues(fps=self.fps, meta={"source": "PVA-Net on the stream", "kind": "pva"}, **pick)
+
+    def _init_joints(self, lo: int, b: int) -> np.ndarray:
+        """The window's own initialisation in camera space, (b−lo+1, 17, 3) m: PVA-Net's second input.
+
+        As :func:`htd_refine.cues.predict.init_joints_from_sequence` on the whole input: forward
+        kinematics of each pushed frame's (unscaled) world parameters, then its raw camera. Each
+        frame is posed once (when it is first needed) and kept with the frame.
+        """
+        todo = [i for i in range(lo, b + 1) if "_init_cam" not in self._frame(i)]
+        if todo:
+            from ..cues.predict import init_joints_from_sequence
+
+            rows = [self._frame(i) for i in todo]
+            arr = {k: np.stack([r.get("_" + k + "0", r[k]) for r in rows]) for k in FRAME_KEYS}
+            cam = init_joints_from_sequence(self._seq(arr), self.body)
+            for r, c in zip(rows, cam):
+                r["_init_cam"] = c
+        return np.stack([self._frame(i)["_init_cam"] for i in range(lo, b + 1)])
 
     def _calibrate(self, b: int) -> None:
         """Scale (once, on frames 0..b) and the camera-smoothing σ; rescales the buffered frames."""
@@ -280,8 +302,8 @@ class StreamingRefiner:
                                                               fixed_frames=0, warm_start=None, progress=False))
                 self._scale = float(probe.scale)
         self.stats.scale = self._scale
-        if self._scale != 1.0:
-            self._raw = [self._scale_frame(f) for f in self._raw]
+        if self._scale != 1.0:  # the unscaled input is kept for PVA-Net's init stream (as offline: cues before scale)
+            self._raw = [self._scale_frame(dict(f, _transl0=f["transl"], _t_w2c0=f["t_w2c"])) for f in self._raw]
 
     def _solve(self, t: int, b: int) -> None:
         """Refine the window [t−k, b] with its k = min(context, t) emitted frames pinned."""
