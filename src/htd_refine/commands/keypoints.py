@@ -83,8 +83,14 @@ def run(args) -> int:
     except ImportError as e:
         print(f"htd-refine keypoints: error: {e}", file=sys.stderr)
         return 2
-    save_keypoints_npz(out, res)
     n = res.detected.sum(1)
+    T = res.landmarks.shape[1]
+    if not n.any():  # nobody in the video: an error, not an empty success (nothing is written)
+        from ..io.npz import InputError
+
+        raise InputError(f"{args.video}: no person detected in any of its {T} frames"
+                         + (f" (within the boxes of {args.boxes})" if args.boxes else "") + "; nothing written")
+    save_keypoints_npz(out, res)
     speed = "cached" if res.cached else f"{res.landmarks.shape[1] / max(res.seconds, 1e-9):.1f} frames/s"
     print(f"wrote {out} ({len(res.person_ids)} person(s), {res.landmarks.shape[1]} frames, detected in "
           + ", ".join(f"{int(k)}/{res.landmarks.shape[1]}" for k in n) + f"; {speed})")
@@ -155,6 +161,10 @@ def video_keypoints(seqs, args, body=None, log=None):
         for i, r in zip(need, res):
             s = seqs[i]
             if r.info["detected_frames"] == 0:
+                if s.kp2d is None and len(seqs) == 1:  # nothing to refine against: an error naming the video
+                    raise InputError(f"{video}: no person detected in any of the {r.info['frames']} frames of "
+                                     f"{args.input}'s motion; check that --video is this input's video (without "
+                                     "--video the motion is refined with smoothness terms only)")
                 log(f"warning: {video.name}: person {s.meta.get('track', i)} not found in any of its {r.info['frames']} "
                     "frames; it keeps " + ("its own keypoints" if s.kp2d is not None else "no keypoints"))
                 infos[i] = {**own(s), "video": str(video), "video_detected_frames": 0}

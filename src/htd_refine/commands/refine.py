@@ -155,8 +155,10 @@ def resolve_cues(spec: str, seq, args, body=None):
             from ..io.npz import InputError
 
             raise InputError(f"{seq.meta.get('source', 'input')}: --cues pva needs 2D keypoints in the input (field 'kp2d')")
+        hint = ("the person was not found in --video" if getattr(args, "video", None)
+                else "pass --video VIDEO to detect keypoints in the input's video")
         print("note: the input has no 2D keypoints and no cues were given; refining with smoothness terms only "
-              "(pass --video VIDEO to detect keypoints in the input's video)", file=sys.stderr)
+              f"({hint})", file=sys.stderr)
         return Cues(fps=seq.fps), "none"
     return load_cues_npz(spec), "file"
 
@@ -229,6 +231,9 @@ def run(args, summary: "dict | None" = None) -> int:
     from .keypoints import describe, video_keypoints
 
     seq, kp_info = video_keypoints(seq, args, body)
+    from ..optim.shape import shape_for_input
+
+    seq, shape_msg = shape_for_input(seq, body)  # betas the body cannot use: the subject's shape from the keypoints
     cues, cue_kind = resolve_cues(args.cues, seq, args, body)
     cfg = config_from_args(args)
     if getattr(args, "stream", False):  # bounded latency: htd_refine.optim.streaming (PVA-Net per window)
@@ -251,18 +256,22 @@ def run(args, summary: "dict | None" = None) -> int:
                       coco17_world=out.coco17.cpu().numpy(), feet_world=out.feet.cpu().numpy(),
                       camera_source=np.str_(result.camera.get("camera_source", "")),
                       camera_smoothing_sigma_frames=np.float64(result.camera.get("camera_smoothing_sigma_frames", 0.0)),
+                      **({"shape_source": np.str_(seq.meta["shape"]["from"])} if "shape" in seq.meta else {}),
                       **({"camera_file": np.str_(result.camera["camera_file"])} if result.camera.get("camera_file") else {}))
     print(f"wrote {args.out} ({seq.num_frames} frames, cues: {cue_kind}, {result.wall_time_s:.1f} s)")
     print(describe(kp_info))
+    if shape_msg:
+        print(shape_msg)
     cam = result.camera
     print(f"camera: {cam.get('camera_source', '?')}" + (f" from {cam['camera_file']}" if cam.get("camera_file") else "")
           + f"; smoothing {cam.get('camera_smoothing', '?')}: "
           + (f"sigma {cam['camera_smoothing_sigma_frames']:g} frames" if cam.get("camera_smoothing_sigma_frames") else "untouched"))
     if args.report:
         rep = result.report()
-        rep.update(input=str(args.input), cues=cue_kind, body=args.body, keypoints=kp_info)
+        rep.update(input=str(args.input), cues=cue_kind, body=args.body, keypoints=kp_info, shape=seq.meta.get("shape"))
         save_json(args.report, rep)
         print(f"wrote {args.report}")
     if summary is not None:
-        summary.update(report=result.report(), cues=cue_kind, frames=seq.num_frames, keypoints=kp_info)
+        summary.update(report=result.report(), cues=cue_kind, frames=seq.num_frames, keypoints=kp_info,
+                       shape=seq.meta.get("shape"))
     return 0

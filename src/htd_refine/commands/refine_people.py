@@ -37,6 +37,13 @@ def run_all_tracks(args, summary: "dict | None" = None) -> int:
         cam = load_camera_file(args.camera)
         seqs = [rebase_on_camera(s, cam, rest_pelvis(body, s.betas)) for s in seqs]
     seqs, kp_infos = video_keypoints(seqs, args, body)
+    from ..optim.shape import shape_for_input
+
+    shaped = [shape_for_input(s, body) for s in seqs]  # each person's own shape where the input's betas do not fit
+    seqs = [s for s, _ in shaped]
+    for s, (_, msg) in zip(seqs, shaped):
+        if msg:
+            print(f"  track {s.meta.get('track')}: {msg}")
     resolved = [resolve_cues(args.cues, s, args, body) for s in seqs]
     cues, kinds = [c for c, _ in resolved], [k for _, k in resolved]
     log(f"{len(seqs)} people: tracks {[s.meta.get('track') for s in seqs]}")

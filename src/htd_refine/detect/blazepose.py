@@ -92,6 +92,66 @@ def _no_download(download_utils):
         download_utils.download_oss_model = orig
 
 
+class _NativeStderrMute:
+    """Send what MediaPipe's C++ side (TFLite, absl) writes to file descriptor 2 to /dev/null while detectors live.
+
+    Its "Created TensorFlow Lite XNNPACK delegate", "All log messages before absl::InitializeLog()"
+    and "Feedback manager requires a model with a single signature" lines go straight to the
+    descriptor, bypassing Python, from its graph threads, on every run. While a :class:`BlazePose`
+    is open, descriptor 2 points to /dev/null and Python's ``sys.stderr`` (when it is the real
+    stderr) writes to a copy of the original descriptor, so htd-refine's own messages, warnings and
+    progress still appear. Nested detectors share one mute. ``HTD_REFINE_MEDIAPIPE_LOGS=1`` keeps the logs.
+    """
+
+    depth = 0
+    saved_fd = None
+    py_stderr = None
+
+    @classmethod
+    def on(cls) -> None:
+        import sys
+
+        if os.environ.get("HTD_REFINE_MEDIAPIPE_LOGS"):
+            return
+        if cls.depth == 0:
+            try:
+                sys.stderr.flush()
+                saved = os.dup(2)
+            except (OSError, ValueError, AttributeError):
+                return
+            try:
+                real = sys.stderr.fileno() == 2
+            except (OSError, ValueError, AttributeError):
+                real = False  # e.g. a test's capture object: leave it as it is
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 2)
+            os.close(devnull)
+            cls.saved_fd = saved
+            if real:
+                cls.py_stderr = sys.stderr
+                sys.stderr = open(os.dup(saved), "w", buffering=1, encoding=getattr(sys.stderr, "encoding", None) or "utf-8",
+                                  errors="backslashreplace")
+        cls.depth += 1
+
+    @classmethod
+    def off(cls) -> None:
+        import sys
+
+        if cls.depth == 0:
+            return
+        cls.depth -= 1
+        if cls.depth == 0 and cls.saved_fd is not None:
+            if cls.py_stderr is not None:
+                try:
+                    sys.stderr.flush()
+                    sys.stderr.close()
+                finally:
+                    sys.stderr, cls.py_stderr = cls.py_stderr, None
+            os.dup2(cls.saved_fd, 2)
+            os.close(cls.saved_fd)
+            cls.saved_fd = None
+
+
 def crop_square(image: np.ndarray, cx: float, cy: float, side: float, out_px: int) -> tuple[np.ndarray, float, float, float]:
     """Square crop of ``side`` px centred at (cx, cy), zero-padded, resized to ``out_px``.
 
@@ -117,9 +177,15 @@ class BlazePose:
                  tracking: bool = False):
         pose, dl = _mediapipe()
         self.crop_scale, self.crop_px = float(crop_scale), int(crop_px)
-        with _no_download(dl):
-            self._pose = pose.Pose(static_image_mode=not tracking, model_complexity=1, smooth_landmarks=tracking,
-                                   enable_segmentation=False, min_detection_confidence=min_detection_confidence)
+        self._pose = None
+        _NativeStderrMute.on()
+        try:
+            with _no_download(dl):
+                self._pose = pose.Pose(static_image_mode=not tracking, model_complexity=1, smooth_landmarks=tracking,
+                                       enable_segmentation=False, min_detection_confidence=min_detection_confidence)
+        except BaseException:
+            _NativeStderrMute.off()
+            raise
 
     def __call__(self, image: np.ndarray, box: Optional[np.ndarray] = None) -> Optional[np.ndarray]:
         """Landmarks (33,4) [x px, y px, visibility, presence] of the person in ``box`` (cx, cy, side px), or None."""
@@ -147,8 +213,11 @@ class BlazePose:
 
     def close(self) -> None:
         if self._pose is not None:
-            self._pose.close()
-            self._pose = None
+            try:
+                self._pose.close()
+            finally:
+                self._pose = None
+                _NativeStderrMute.off()
 
     def __enter__(self) -> "BlazePose":
         return self

@@ -1,0 +1,171 @@
+"""Body shape estimated from the input (htd_refine.optim.shape) against the true shape, on the dev benchmark pool.
+
+    PYTHONPATH=src python benchmarks/shape_estimate.py --json /tmp/shape.json
+    PYTHONPATH=src python benchmarks/shape_estimate.py --max-clips 2 --statures 0.9,1.1 --inits tram,gvhmr
+
+For every dev-pool test clip (``htd-refine bench``'s default subsets), each stature factor (the
+subject's bone lengths × 0.9 / × 1.1 the open body's mean: its ``stature`` shape coefficient set so
+that the mean rest bone length has that factor; the ground-truth motion is re-posed with that
+shape, its feet kept on the ground), both scenes (static, moving camera recovered from the roots)
+and the TRAM-/GVHMR-like inits with the benchmark's simulated cues and 2D keypoints:
+
+* ``mean``: refinement with the body's mean shape (what an input whose ``betas`` the body cannot
+  use got before);
+* ``true``: refinement with the true shape;
+* ``estimated``: the shape from :func:`htd_refine.optim.shape.estimate_shape` on the init and its
+  2D keypoints, then refinement with it.
+
+Printed: the estimated bone lengths against the truth (mean and max relative error over the 23
+SMPL bones, per subject), and WA-MPJPE / MPJAE / FS per method pooled as the benchmark pools them.
+Targets (issue 24): bone lengths within 3 % of the truth, WA-MPJPE at most 5 % above the true shape's.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def bone_lengths(body, betas) -> np.ndarray:
+    import torch
+
+    from htd_refine.conventions import SMPL_PARENTS
+
+    J = body.rest_joints(None if betas is None else torch.as_tensor(np.asarray(betas, np.float32))).double().numpy()
+    return np.array([np.linalg.norm(J[i] - J[SMPL_PARENTS[i]]) for i in range(1, 24)])
+
+
+def stature_betas(body, factor: float) -> np.ndarray:
+    """Betas along the stature direction whose mean rest bone-length factor is ``factor`` (bisection)."""
+    L0 = bone_lengths(body, None)
+    lo, hi = -6.0, 6.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        b = np.zeros(body.num_betas, np.float32)
+        b[0] = mid
+        (lo, hi) = (mid, hi) if (bone_lengths(body, b) / L0).mean() < factor else (lo, mid)
+    b = np.zeros(body.num_betas, np.float32)
+    b[0] = 0.5 * (lo + hi)
+    return b
+
+
+def reshape_gt(gt, body, betas):
+    """The GT motion re-posed with ``betas``, lifted so its lowest foot point keeps the original height."""
+    import torch
+
+    from htd_refine.body import pose_sequence
+
+    def fk(tr):
+        s = dataclasses.replace(gt, transl=tr, betas=betas).to_sequence(np.tile(np.eye(3), (gt.num_frames, 1, 1)),
+                                                                         np.zeros((gt.num_frames, 3)), np.eye(3))
+        return pose_sequence(body, s)
+
+    with torch.no_grad():
+        o = fk(gt.transl)
+        dy = float(np.min(gt.feet[..., 1]) - o.feet.double().numpy()[..., 1].min())
+        tr = gt.transl + np.array([0.0, dy, 0.0])
+        o = fk(tr)
+    return dataclasses.replace(gt, transl=tr.astype(gt.transl.dtype), betas=betas, joints=o.joints.double().numpy(),
+                               coco17=o.coco17.double().numpy(), feet=o.feet.double().numpy())
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--mocap", type=Path, default=None, help="motion-capture root (default: <data>/mocap)")
+    ap.add_argument("--max-clips", type=int, default=4)
+    ap.add_argument("--train-clips", type=int, default=4)
+    ap.add_argument("--max-frames", type=int, default=240)
+    ap.add_argument("--statures", default="0.9,1.1")
+    ap.add_argument("--inits", default="tram,gvhmr")
+    ap.add_argument("--scenes", default="static,moving")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", type=Path)
+    a = ap.parse_args(argv)
+
+    import torch
+
+    torch.set_num_threads(1)
+    from htd_refine.bench.runner import (BenchConfig, _fk, _gt_dict, _pred, cue_ranges, make_cues, make_scene_for,
+                                         prepare_clips, simulate_init)
+    from htd_refine.body.skeleton import SkeletonBody
+    from htd_refine.commands.bench import DEFAULT_TEST, DEFAULT_TRAIN, load_pools
+    from htd_refine.data import data_dir
+    from htd_refine.metrics import aggregate, evaluate_motion
+    from htd_refine.optim import RefineConfig, refine
+    from htd_refine.optim.shape import estimate_shape
+
+    mocap = a.mocap or data_dir() / "mocap"
+    if not mocap.is_dir():
+        print(f"no motion capture under {mocap} (set HTD_REFINE_DATA or --mocap)", file=sys.stderr)
+        return 2
+    ns = argparse.Namespace(mocap=mocap, test_subsets=DEFAULT_TEST, train_subsets=DEFAULT_TRAIN, cache=None,
+                            no_progress=True)
+    test, train = load_pools(ns, a.max_clips, a.train_clips, 30)
+    test, train = prepare_clips(test, a.max_frames, 30), prepare_clips(train, a.max_frames, 30)
+    print(f"{len(test)} test clips, {len(train)} training clips", flush=True)
+    cfg = BenchConfig(scenes=a.scenes.split(","), inits=a.inits.split(","), seed=a.seed, cues="sim", progress=False)
+    body = SkeletonBody(family=test[0].family)
+    with torch.no_grad():
+        ranges = cue_ranges(train, cfg) if train else None
+    rcfg = RefineConfig(solver="lm", progress=False)
+    L_mean = bone_lengths(body, None)
+    rows, per = [], {}
+    t0 = time.perf_counter()
+    for f in [float(x) for x in a.statures.split(",")]:
+        b_true = stature_betas(body, f)
+        L_true = bone_lengths(body, b_true)
+        for ci, gt0 in enumerate(test):
+            gt = reshape_gt(gt0, body, b_true)
+            for kind in cfg.scenes:
+                scene = make_scene_for(gt, kind, cfg.seed, ci)
+                for init in cfg.inits:
+                    init_seq = simulate_init(gt, scene, init, cfg.seed, ci, body)
+                    cues = make_cues(gt, scene, init_seq, cfg, ci, ranges)
+                    est = estimate_shape(init_seq.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf, betas=None), body)
+                    L_est = bone_lengths(body, est.betas)
+                    rel = np.abs(L_est / L_true - 1)
+                    g = _gt_dict(gt, scene)
+                    d = per.setdefault(f"x{f:g}", {})
+                    for m, betas in (("mean", None), ("true", b_true), ("estimated", est.betas)):
+                        s = init_seq.replace(betas=betas)
+                        res = refine(s, body, cues, rcfg)
+                        j, ft = _fk(body, res.sequence)
+                        ev = evaluate_motion(_pred(j, ft, res.sequence), g, fps=gt.fps)
+                        for k in ("wa_mpjpe", "mpjae", "fs"):
+                            d.setdefault(m, {}).setdefault(k, []).append(np.asarray(ev.per_frame[k], np.float64))
+                    rows.append({"stature": f, "clip": gt.name, "scene": kind, "init": init,
+                                 "estimated_stature": est.stature, "bone_err_mean": float(rel.mean()),
+                                 "bone_err_max": float(rel.max()), "mean_shape_bone_err_mean": float(np.abs(L_mean / L_true - 1).mean()),
+                                 "reason": est.reason})
+                    print(f"x{f:g} {gt.name} {kind} {init}: estimated x{est.stature:.3f}, bone error mean "
+                          f"{100 * rel.mean():.1f} % max {100 * rel.max():.1f} %", flush=True)
+    out = {"rows": rows, "groups": {}, "seconds": time.perf_counter() - t0}
+    print(f"\n{'subject':<8} {'method':<10} {'wa_mpjpe':>9} {'mpjae':>7} {'fs':>7}")
+    for key, d in per.items():
+        grp = {m: {k: float(aggregate(v)) for k, v in mm.items()} for m, mm in d.items()}
+        sub = [r for r in rows if f"x{r['stature']:g}" == key]
+        grp["bone_err_mean"] = float(np.mean([r["bone_err_mean"] for r in sub]))
+        grp["bone_err_max"] = float(np.max([r["bone_err_max"] for r in sub]))
+        grp["wa_mpjpe_estimated_over_true"] = grp["estimated"]["wa_mpjpe"] / grp["true"]["wa_mpjpe"]
+        out["groups"][key] = grp
+        for m in ("mean", "true", "estimated"):
+            print(f"{key:<8} {m:<10} {grp[m]['wa_mpjpe']:9.2f} {grp[m]['mpjae']:7.3f} {grp[m]['fs']:7.2f}")
+        print(f"{key:<8} bone lengths: mean error {100 * grp['bone_err_mean']:.2f} %, worst bone of any task "
+              f"{100 * grp['bone_err_max']:.2f} %; WA-MPJPE estimated / true {grp['wa_mpjpe_estimated_over_true']:.3f}")
+    worst = max(r["bone_err_mean"] for r in rows)
+    print(f"worst task's mean bone error {100 * worst:.2f} % (target 3 %)")
+    out["loadavg"] = os.getloadavg()
+    print(f"loadavg {out['loadavg']} on {os.cpu_count()} CPUs")
+    if a.json:
+        a.json.write_text(json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,187 @@
+"""The subject's body shape from the input itself, where the input's shape coefficients cannot be used.
+
+GVHMR writes SMPL-X ``betas`` (10), TRAM and WHAM SMPL ``betas`` (10); the open body has its own
+shape space (:class:`~htd_refine.body.skeleton.SkeletonBody`: ``stature`` then 5 principal
+directions). Coefficients of another model mean nothing to it, and refining with the mean shape
+refines a tall or short person with average proportions. :func:`estimate_shape` measures the
+subject instead:
+
+* the initialization is posed with the body's mean shape and projected by its own camera (the
+  camera-space placement the HMR chose, i.e. its depth, which the HMR fitted to its own body);
+* for each COCO-17 bone (upper arms, forearms, thighs, shins, shoulder and hip widths, torso
+  sides), the ratio of the detected 2D length to the projected one, in every frame where both
+  ends are confident and the projected bone is long enough not to be foreshortened to noise;
+  the median over the sequence is the bone's length factor;
+* the body's shape coefficients are fitted (a few Gauss–Newton steps, 6 unknowns) so that its
+  rest-pose bone lengths are the mean shape's times those factors, with a ridge prior on the
+  non-stature directions; the stature factor is bounded (``bounds``).
+
+This is the measurement the keypoint-size scale calibration
+(:func:`htd_refine.optim.scale.scale_from_keypoint_size`) makes for the whole body, done before
+it: once the body has the subject's size, the calibration finds the projected and detected sizes
+equal and keeps the layout scale at 1 unless the layout is wrong by more than the shape can
+explain. From 2D keypoints alone a wrong metric layout (a body placed too far) and a small subject
+look the same; the HMR's own depth decides, as it did when the HMR fitted its body.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Optional
+
+import numpy as np
+import torch
+
+#: COCO-17 index pairs measured (both ends must be confident).
+BONES = (
+    (5, 7), (7, 9), (6, 8), (8, 10),        # upper arms, forearms
+    (11, 13), (13, 15), (12, 14), (14, 16),  # thighs, shins
+    (5, 6), (11, 12), (5, 11), (6, 12),      # shoulder width, hip width, torso sides
+)
+
+
+@dataclass
+class ShapeEstimate:
+    """Outcome of :func:`estimate_shape`: ``betas`` (None = keep the mean shape) and why."""
+
+    betas: Optional[np.ndarray] = None
+    stature: float = 1.0  # mean bone-length factor of the fitted body against the mean shape
+    bone_factors: dict = field(default_factory=dict)  # "i-j": median detected / projected length
+    frames: int = 0
+    reason: str = ""
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["betas"] = None if self.betas is None else [float(v) for v in np.asarray(self.betas).reshape(-1)]
+        return d
+
+
+def betas_usable(body, betas) -> bool:
+    """The rule of :func:`htd_refine.body.pose_sequence`: at most as many coefficients as the body has."""
+    return betas is not None and bool(body.num_betas) and np.asarray(betas).size <= body.num_betas
+
+
+def _rest_coco(body, betas: Optional[torch.Tensor]) -> torch.Tensor:
+    dt, dev = body.dtype, body.device
+    z = torch.zeros(1, 3, dtype=dt, device=dev)
+    out = body(z, torch.zeros(1, 69 if getattr(body, "family", "smpl") == "smpl" else 63, dtype=dt, device=dev), z,
+               None if betas is None else betas.reshape(1, -1).to(dt))
+    return out.coco17[0]
+
+
+def _bone_lengths(coco: torch.Tensor) -> torch.Tensor:
+    i = torch.tensor([b[0] for b in BONES], device=coco.device)
+    j = torch.tensor([b[1] for b in BONES], device=coco.device)
+    return (coco[..., i, :] - coco[..., j, :]).norm(dim=-1)
+
+
+def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, min_frames: int = 10,
+                   min_bones: int = 6, bounds: tuple[float, float] = (0.8, 1.2), prior: float = 0.05,
+                   max_frames: int = 600) -> ShapeEstimate:
+    """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
+
+    seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``;
+    its world parameters and camera give the projected mean-shape body. min_conf: keypoint
+    confidence for a bone end; min_px: shortest projected bone used (px); min_frames: frames a
+    bone needs; min_bones: bones needed; bounds: of the stature factor; prior: ridge weight on the
+    non-stature coefficients; max_frames: frames used (evenly spaced).
+    """
+    from ..body import pose_sequence
+
+    res = ShapeEstimate()
+    if not getattr(body, "num_betas", 0):
+        res.reason = "the body has no shape space"
+        return res
+    if seq.kp2d is None:
+        res.reason = "no 2D keypoints to measure the subject from"
+        return res
+    T = seq.num_frames
+    idx = np.unique(np.linspace(0, T - 1, min(T, max_frames)).round().astype(int))
+    sub = seq.replace(**{k: np.asarray(getattr(seq, k))[idx] for k in ("global_orient", "body_pose", "transl", "R_w2c",
+                                                                      "t_w2c", "kp2d", "kp2d_conf")},
+                      K=np.asarray(seq.K)[idx] if np.ndim(seq.K) == 3 else seq.K, betas=None)
+    cw = pose_sequence(body, sub).coco17.detach().cpu().double().numpy()
+    R, t = np.asarray(sub.R_w2c, np.float64), np.asarray(sub.t_w2c, np.float64)
+    Jc = np.einsum("tij,tnj->tni", R, cw) + t[:, None]
+    K = np.asarray(sub.K, np.float64)
+    K = np.broadcast_to(K, (len(idx), 3, 3)) if K.ndim == 2 else K
+    z = Jc[..., 2]
+    uv = np.einsum("tij,tnj->tni", K, Jc / np.where(z > 0.1, z, 1.0)[..., None])[..., :2]
+    kp = np.asarray(sub.kp2d, np.float64)
+    conf = np.ones(kp.shape[:2]) if sub.kp2d_conf is None else np.asarray(sub.kp2d_conf, np.float64)
+    ok = np.isfinite(kp).all(-1) & np.isfinite(conf) & (conf >= min_conf) & (z > 0.1)
+    factors, used = {}, []
+    for bi, (i, j) in enumerate(BONES):
+        lp = np.linalg.norm(uv[:, i] - uv[:, j], axis=-1)
+        ld = np.linalg.norm(np.where(ok[:, i, None], kp[:, i], 0) - np.where(ok[:, j, None], kp[:, j], 0), axis=-1)
+        m = ok[:, i] & ok[:, j] & (lp > min_px)
+        if m.sum() >= min_frames:
+            factors[f"{i}-{j}"] = float(np.median(ld[m] / lp[m]))
+            used.append(bi)
+        res.frames = max(res.frames, int(m.sum()))
+    res.bone_factors = factors
+    if len(used) < min_bones:
+        res.reason = (f"only {len(used)} of {len(BONES)} bones seen confidently in ≥ {min_frames} frames "
+                      f"(need {min_bones})")
+        return res
+    f64 = torch.float64
+    with torch.no_grad():
+        L0 = _bone_lengths(_rest_coco(body, None)).to(f64)
+    target = torch.tensor([factors[f"{BONES[b][0]}-{BONES[b][1]}"] for b in used], dtype=f64) * L0[used]
+    S = int(body.num_betas)
+    beta = torch.zeros(S, dtype=f64, requires_grad=True)
+    reg = torch.full((S,), float(prior), dtype=f64)
+    reg[0] = 0.0
+    opt = torch.optim.LBFGS([beta], lr=1.0, max_iter=100, tolerance_grad=1e-10, tolerance_change=1e-12,
+                            line_search_fn="strong_wolfe")
+
+    def closure():
+        opt.zero_grad()
+        L = _bone_lengths(_rest_coco(body, beta.to(body.dtype))).to(f64)[used]
+        loss = ((L / target - 1.0) ** 2).mean() + (reg * beta**2).sum()
+        loss.backward()
+        return loss
+
+    opt.step(closure)
+    b = beta.detach()
+    with torch.no_grad():
+        def stature(bb):
+            return float((_bone_lengths(_rest_coco(body, bb.to(body.dtype))).to(f64) / L0).mean())
+
+        st = stature(b)
+        lo, hi = bounds
+        if not (lo <= st <= hi):  # scale the coefficients back to the bound (the space is linear in them)
+            goal = min(max(st, lo), hi)
+            a, c = 0.0, 1.0
+            for _ in range(40):
+                mid = 0.5 * (a + c)
+                (a, c) = (mid, c) if (stature(b * mid) - goal) * (st - goal) < 0 else (a, mid)
+            b, st = b * a, stature(b * a)
+            res.reason = f"stature factor bounded to {bounds}"
+    res.betas = b.numpy().astype(np.float32)
+    res.stature = st
+    return res
+
+
+def shape_for_input(seq, body):
+    """``(seq, message)``: ``seq`` with the body's own shape where the input's ``betas`` cannot be used.
+
+    Inputs whose coefficients fit the body (or that carry none) are returned unchanged, with
+    message None. Otherwise the shape is estimated (:func:`estimate_shape`) and ``seq.betas``
+    replaced; the message says so in one line, or that the mean shape is used and why.
+    ``seq.meta['shape']`` records the estimate (the report and the output npz carry it).
+    """
+    if seq.betas is None or betas_usable(body, seq.betas):
+        return seq, None
+    n = np.asarray(seq.betas).size
+    src = f"the input's {n} {seq.family.upper()} shape coefficients do not fit the open body ({body.num_betas})"
+    est = estimate_shape(seq, body)
+    info = {"from": "estimated from 2D keypoints" if est.betas is not None else "mean shape", "input_betas": n,
+            **est.as_dict()}
+    seq = seq.replace(betas=est.betas, meta={**seq.meta, "shape": info})
+    if est.betas is None:
+        return seq, f"shape: {src}; mean shape ({est.reason})"
+    return seq, (f"shape: {src}; estimated from the 2D keypoints ({len(est.bone_factors)} bones over "
+                 f"{est.frames} frames): bone lengths x{est.stature:.3f} the mean" + (f", {est.reason}" if est.reason else ""))
+
+
+__all__ = ["ShapeEstimate", "estimate_shape", "shape_for_input", "betas_usable", "BONES"]
