@@ -17,8 +17,9 @@ def add_body_arguments(p) -> None:
 def add_runtime_arguments(p) -> None:
     p.add_argument("--device", default="cpu", help="torch device (cpu, cuda, cuda:1, ...)")
     p.add_argument("--threads", type=int, default=1,
-                   help="CPU threads for torch (default 1: on our 2-core machine two threads were 15%% faster "
-                        "when idle, 35.7 vs 41.3 s for 1,000 frames, but up to 10x slower when other jobs ran)")
+                   help="CPU threads for torch (default 1: the lm solver runs its many small steps on one thread; "
+                        "on our 2-core machine 1,000 frames took 3.3 s with 1 thread and 3.35 s with 2, and more threads "
+                        "were several times slower when other jobs ran; benchmarks/refine_speed.py)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

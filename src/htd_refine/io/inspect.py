@@ -65,6 +65,12 @@ def describe(path_or_seq: Union[str, Path, "MotionSequence"], track=None, camera
     src = m.get("camera") if m.get("camera") in (CAMERA_FROM_ROOTS, CAMERA_GIVEN, CAMERA_STATIC) else CAMERA_GIVEN
     what = {CAMERA_FROM_ROOTS: "recovered in closed form from the world and in-camera roots",
             CAMERA_GIVEN: "given by the method or file", CAMERA_STATIC: "none in the input (static placeholder)"}[src]
+    rec = m.get("camera_recorded") or {}
+    if rec.get("camera_source"):  # an htd-refine output: say what the file records, then how it is read now
+        sig = rec.get("camera_smoothing_sigma_frames") or 0.0
+        what = ("recorded in the file's camera_source" + (f"; low-passed with sigma {sig:g} frames" if sig else "")
+                + f" when it was refined; read back as {src}: a later refine keeps this camera as it is")
+        src = rec["camera_source"]
     line = f"  camera source: {src} ({what})"
     if camera_policy is not None:
         line += f"; {camera_policy(seq)}"

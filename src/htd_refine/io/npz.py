@@ -140,6 +140,12 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
         kp2d = _field(data, path, "kp2d", 3) if "kp2d" in data else None
         conf = _field(data, path, "kp2d_conf", 2) if "kp2d_conf" in data else None
         family = _text(data, path, "family", "smpl")
+        recorded = {}  # an htd-refine output says where its camera came from (camera_source, smoothing)
+        if "camera_source" in data:
+            recorded["camera_source"] = _text(data, path, "camera_source", "")
+            if "camera_smoothing_sigma_frames" in data:
+                sig = as_array(npz_get(data, path, "camera_smoothing_sigma_frames"), path, "camera_smoothing_sigma_frames")
+                recorded["camera_smoothing_sigma_frames"] = float(np.asarray(sig).reshape(-1)[0]) if np.size(sig) else 0.0
         betas = None
         if "betas" in data:
             b = _field(data, path, "betas")
@@ -152,7 +158,7 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
         seq = MotionSequence(
             global_orient=go, body_pose=bp, transl=tr, R_w2c=R, t_w2c=t, K=K, fps=fps, family=family,
             betas=betas, image_size=image_size, kp2d=kp2d, kp2d_conf=conf,
-            meta={"source": str(path), "format": "npz", "notes": notes},
+            meta={"source": str(path), "format": "npz", "notes": notes, **({"camera_recorded": recorded} if recorded else {})},
         )
     except ValueError as e:
         raise InputError(f"{path}: {e}" if str(path) not in str(e) else str(e)) from None

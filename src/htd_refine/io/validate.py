@@ -581,7 +581,13 @@ def check_device(spec: str, flag: str = "--device") -> str:
         raise InputError(f"{flag} {spec!r}: not a torch device (use cpu, cuda, cuda:N or mps)") from None
     if dev.type == "cuda":
         if not torch.cuda.is_available():
-            raise InputError(f"{flag} {spec!r}: no CUDA device is available in this install (torch {torch.__version__})")
+            if torch.version.cuda is None:  # a CPU-only build: say what to do, not only why
+                raise InputError(f"{flag} {spec!r}: this torch ({torch.__version__}) is a CPU-only build; run with "
+                                 f"--device cpu, or install a CUDA build of torch {torch.__version__.split('+')[0]} "
+                                 "(the pip command for your CUDA version: https://pytorch.org/get-started/locally/)")
+            raise InputError(f"{flag} {spec!r}: torch {torch.__version__} was built with CUDA {torch.version.cuda} but "
+                             "finds no usable GPU (driver missing or too old, or CUDA_VISIBLE_DEVICES hides it); "
+                             "check nvidia-smi, or run with --device cpu")
         if dev.index is not None and dev.index >= torch.cuda.device_count():
             raise InputError(f"{flag} {spec!r}: there are only {torch.cuda.device_count()} CUDA device(s)")
     elif dev.type == "mps":
