@@ -217,15 +217,14 @@ def test_device_cuda_on_a_cpu_torch_says_what_to_do(demo, tmp_path, capsys):
 
 # -- the real GVHMR demo ---------------------------------------------------------------------------------
 @needs_real
-@pytest.mark.parametrize("extra", [[], ["--stream"], ["--stream", "--cues", "none"], ["--track", "all"]],
-                         ids=["default", "stream", "stream-cues-none", "track-all"])
-def test_real_gvhmr_default_paths(tmp_path, capsys, extra):
-    so, se, w, z = _refined(capsys, REAL / "hmr4d_results.pt", tmp_path / "o.npz", *extra)
-    assert not any("shape coefficients" in m for m in w) and "UserWarning" not in se
-    assert "shape:" in so and "estimated from the 2D keypoints" in so
-    n = 132
-    key = "joints_world" if "joints_world" in z else "person0.joints_world"
-    assert z[key].shape[0] == n
+def test_real_gvhmr_default_paths(tmp_path, capsys):
+    """The new user's commands on a real GVHMR output: default, --stream, --stream --cues none, --track all."""
+    for extra in ([], ["--stream"], ["--stream", "--cues", "none"], ["--track", "all"]):
+        so, se, w, z = _refined(capsys, REAL / "hmr4d_results.pt", tmp_path / "o.npz", *extra)
+        assert not any("shape coefficients" in m for m in w) and "UserWarning" not in se, extra
+        assert "shape:" in so and "estimated from the 2D keypoints" in so, extra
+        key = "joints_world" if "joints_world" in z else "person0.joints_world"
+        assert z[key].shape[0] == 132, extra
 
 
 @needs_real
