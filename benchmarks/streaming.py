@@ -44,6 +44,8 @@ def main(argv=None) -> int:
     ap.add_argument("--latency", type=float, default=1.0)
     ap.add_argument("--hop", type=int, default=None)
     ap.add_argument("--context", type=int, default=8)
+    ap.add_argument("--window-ftol", type=float, default=None,
+                    help="each window's LM stopping tolerance (default: StreamingRefiner's WINDOW_FTOL)")
     ap.add_argument("--offline-solver", default="lm", choices=("lm", "adam"))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--camera-source", default="roots", choices=("roots", "exact", "slam"),
@@ -82,6 +84,7 @@ def main(argv=None) -> int:
     with torch.no_grad():
         ranges = cue_ranges(train, cfg) if train else None
     scfg = RefineConfig(solver="lm", progress=False)
+    wkw = {} if a.window_ftol is None else {"window_ftol": a.window_ftol}
     ocfg = RefineConfig(solver=a.offline_solver, progress=False)
     per = {}  # (init, scene) -> method -> metric -> list of per-frame arrays
     seam = {}  # (init, scene) -> {"seam": [...], "interior": [...], "offline_seam": [...], "offline_interior": [...]}
@@ -99,7 +102,7 @@ def main(argv=None) -> int:
                 off = refine(init_seq, body, cues, ocfg)
                 offline_cost["wall_s"] += time.perf_counter() - t0
                 offline_cost["frames"] += gt.num_frames
-                stream, sr = replay(init_seq, body, cues, scfg, a.latency, hop=a.hop, context=a.context)
+                stream, sr = replay(init_seq, body, cues, scfg, a.latency, hop=a.hop, context=a.context, **wkw)
                 D = sr.latency_frames
                 T = gt.num_frames
                 delays = np.asarray(sr.stats.emitted_after[:T - D]) - 1 - np.arange(T - D)
@@ -168,7 +171,7 @@ def main(argv=None) -> int:
             cues = make_cues(gt, scene, init_seq, cfg, 0, ranges)
             s = init_seq.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf)
             c0, w0 = time.thread_time(), time.perf_counter()
-            _, sr2 = replay(s, body, "pva", scfg, a.latency, hop=a.hop, context=a.context)
+            _, sr2 = replay(s, body, "pva", scfg, a.latency, hop=a.hop, context=a.context, **wkw)
             pva[kind] = {"cpu_ms_per_frame": 1e3 * (time.thread_time() - c0) / s.num_frames,
                          "wall_ms_per_frame": 1e3 * (time.perf_counter() - w0) / s.num_frames,
                          "pva_wall_ms_per_frame": 1e3 * sr2.stats.pva_wall_s / s.num_frames}

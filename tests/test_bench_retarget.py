@@ -56,25 +56,22 @@ def test_tables_use_valid_smpl_indices():
 def _first(pattern):
     hits = sorted(DATA.glob(pattern))
     if not hits:
-        pytest.skip(f"real mocap data not found at {DATA} ({pattern}); set HTD_REFINE_DATA")
+        pytest.skip(f"needs real mocap {DATA}/{pattern} (docs/data.md; set HTD_REFINE_DATA)")
     return hits[0]
 
 
-@pytest.mark.parametrize("pattern,tag", [("mocap/bandai_namco_1/data/*.bvh", "bandai"), ("mocap/cmu_131_bvh/*.bvh", "cmu")])
-def test_real_bvh_headers_have_the_table_joints(pattern, tag):
-    path = _first(pattern)
-    names = set()
-    for line in path.read_text(errors="replace").splitlines():
-        tok = line.split()
-        if tok and tok[0] in ("ROOT", "JOINT"):
-            names.add(tok[1])
-        if tok and tok[0] == "MOTION":
-            break
-    need = {n for n, _ in CORRESPONDENCE[tag].values()}
-    assert need <= names, need - names
-
-
-def test_real_bandai_clip_fits():
+def test_real_bvh_headers_have_the_table_joints_and_a_bandai_clip_fits():
+    for pattern, tag in (("mocap/bandai_namco_1/data/*.bvh", "bandai"), ("mocap/cmu_131_bvh/*.bvh", "cmu")):
+        path = _first(pattern)
+        names = set()
+        for line in path.read_text(errors="replace").splitlines():
+            tok = line.split()
+            if tok and tok[0] in ("ROOT", "JOINT"):
+                names.add(tok[1])
+            if tok and tok[0] == "MOTION":
+                break
+        need = {n for n, _ in CORRESPONDENCE[tag].values()}
+        assert need <= names, (tag, need - names)
     path = _first("mocap/bandai_namco_1/data/dataset-1_bow_normal_001.bvh")
     from htd_refine.mocap.bvh import load_bvh
 

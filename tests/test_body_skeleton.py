@@ -22,8 +22,16 @@ REPO = Path(__file__).resolve().parents[1]
 DATA = data_dir()
 DEMO = DATA / "hmr_outputs" / "gvhmr_demo1"
 needs_demo = pytest.mark.skipif(
-    not (DEMO / "hmr4d_results.pt").is_file(), reason=f"real GVHMR output not found under {DEMO} (set HTD_REFINE_DATA)"
-)
+    not (DEMO / "hmr4d_results.pt").is_file(),
+    reason=f"needs the real GVHMR output {DEMO}/hmr4d_results.pt (docs/data.md; set HTD_REFINE_DATA)")
+
+
+@needs_demo
+def test_gvhmr_params_drive_the_body():
+    """Real GVHMR parameters: the world ones give a standing body on the ground, the in-camera ones land
+    on ViTPose with the SMPL-X rest pelvis (and far off without it)."""
+    _gvhmr_world_params_give_a_standing_body()
+    _gvhmr_incam_params_reproject_onto_vitpose()
 
 
 def _mirror_index(names) -> list[int]:
@@ -256,8 +264,7 @@ def _drive(body, params):
     return body(p["global_orient"], p["body_pose"], p["transl"])
 
 
-@needs_demo
-def test_gvhmr_world_params_give_a_standing_body():
+def _gvhmr_world_params_give_a_standing_body():
     res, _ = _load_demo()
     out = _drive(SkeletonBody("smplx", dtype=torch.float64), res["smpl_params_global"])
     for t in (out.joints, out.coco17, out.feet):
@@ -278,8 +285,7 @@ def _reprojection_px(family):
     return float(err[ok].mean())
 
 
-@needs_demo
-def test_gvhmr_incam_params_reproject_onto_vitpose():
+def _gvhmr_incam_params_reproject_onto_vitpose():
     e_smplx = _reprojection_px("smplx")
     e_none = _reprojection_px("none")
     print(f"mean reprojection error, COCO shoulders..ankles: smplx {e_smplx:.1f} px, none {e_none:.1f} px")

@@ -36,7 +36,7 @@ def _reproj_and_jitter(npz, kp, conf):
     return float(np.linalg.norm(uv - kp, axis=-1)[ok].mean()), float(jitter(out.joints.double().numpy(), fps=seq.fps))
 
 
-def test_refine_gvhmr_ignoring_vitpose_uses_video_keypoints_and_pva(tmp_path):
+def _gvhmr_ignoring_vitpose_uses_video_keypoints_and_pva(tmp_path):
     from htd_refine.cli import main
     from htd_refine.io.readers import read_input
 
@@ -56,7 +56,7 @@ def test_refine_gvhmr_ignoring_vitpose_uses_video_keypoints_and_pva(tmp_path):
     assert jit <= 1.2 * runs["vitpose"][2], (jit, runs["vitpose"][2])
 
 
-def test_tram_format_from_a_gvhmr_demo_with_video_gets_pva_cues(tmp_path):
+def _tram_format_from_a_gvhmr_demo_with_video_gets_pva_cues(tmp_path):
     """A TRAM folder (camera.npy + hps/hps_track_0.npy, no keypoints) of the first 45 frames of demo 1."""
     from scipy.spatial.transform import Rotation
 
@@ -90,18 +90,31 @@ def test_tram_format_from_a_gvhmr_demo_with_video_gets_pva_cues(tmp_path):
     assert r["keypoints"]["detected_frames"] >= 0.9 * n
 
 
-@pytest.mark.skipif(not (DEMO2 / "hmr4d_results.pt").is_file(), reason=missing_message("GVHMR demo gvhmr_demo2"))
-def test_video_shorter_than_the_motion_and_unreadable_video_are_clean_errors(tmp_path, capsys):
-    from htd_refine.cli import main
+def _blazepose_on_real_demo_frames_near_vitpose():
+    """BlazePose on the first 3 video frames, mapped to COCO-17, lands near GVHMR's ViTPose."""
+    from htd_refine.detect.coco_map import load_coco_map
+    from htd_refine.detect.extract import PersonBoxes, extract_landmarks
+    from htd_refine.io.validate import load_torch
 
-    out = tmp_path / "o.npz"
-    assert main(["refine", str(DEMO2), "-o", str(out), "--iters", "2", "--quiet", "--keypoints-from", "video",
-                 "--video", str(DEMO1 / "0_input_video.mp4")]) == 2
-    err = capsys.readouterr().err
-    assert "0_input_video.mp4" in err and "132 frames" in err and "Traceback" not in err
-    bad = tmp_path / "bad.mp4"
-    bad.write_bytes(b"\x00" * 1000)
-    assert main(["refine", str(DEMO1), "-o", str(out), "--iters", "2", "--quiet", "--keypoints-from", "video",
-                 "--video", str(bad)]) == 2
-    assert "bad.mp4" in capsys.readouterr().err
-    assert not out.exists()
+    n = 3
+    kp = np.asarray(load_torch(DEMO1 / "preprocess_vitpose.pt", "vitpose"))[:n]
+    xys = np.asarray(load_torch(DEMO1 / "preprocess_bbx.pt", "bbx")["bbx_xys"], np.float64)[:n]
+    r = extract_landmarks(DEMO1 / "0_input_video.mp4", [PersonBoxes(0, xys, "bbx_xys")], stop=n, progress=False, cache=False)
+    assert r.detected.all()
+    pred, conf = load_coco_map().apply(r.landmarks[0], r.detected[0])
+    e = np.linalg.norm(pred - kp[..., :2], axis=-1)
+    assert np.median(e) < 10.0 and (e < 20).mean() > 0.9, np.median(e)
+    assert (conf[kp[..., 2] > 0.8] > 0.5).mean() > 0.8
+
+
+def test_refine_video_keypoints_on_the_real_demo(tmp_path):
+    """On real GVHMR demo 1: BlazePose near ViTPose on its frames; refine --video with ViTPose ignored (GVHMR
+    format), then on a TRAM folder made from it.
+
+    (The clean errors for a too-short or unreadable video run on self-made inputs in
+    tests/test_paths_matrix.py.)"""
+    (tmp_path / "gvhmr").mkdir()
+    (tmp_path / "tram").mkdir()
+    _blazepose_on_real_demo_frames_near_vitpose()
+    _gvhmr_ignoring_vitpose_uses_video_keypoints_and_pva(tmp_path / "gvhmr")
+    _tram_format_from_a_gvhmr_demo_with_video_gets_pva_cues(tmp_path / "tram")

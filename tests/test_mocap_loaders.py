@@ -447,21 +447,29 @@ DATA = data_dir()
 MOCAP = DATA / "mocap"
 
 
-@pytest.mark.skipif(not MOCAP.is_dir(), reason=f"real mocap data not found at {MOCAP} "
-                    "(set HTD_REFINE_DATA)")
-@pytest.mark.parametrize("rel,head,foot", [
+REAL_SMOKE = [
     ("bandai_namco_1/data/dataset-1_walk_normal_001.bvh", "Head", "Foot_L"),
     ("cmu_131_bvh/131_01.bvh", "Head", "LeftAnkle"),
     ("deepmimic/motions/humanoid3d_walk.txt", "neck", "left_ankle"),
     ("ase/motions/amp_humanoid_walk.npy", "head", "left_foot"),
-])
-def test_real_data_smoke(rel, head, foot):
-    path = MOCAP / rel
-    if not path.exists():
-        pytest.skip(f"{path} missing")
-    clip = resample_clip(load_clip(path), 30)
-    p = clip.positions
-    h = np.median(p[:, clip.joint_index(head), 1] - p[:, clip.joint_index(foot), 1])
-    assert 1.0 < h < 1.9, h          # y-up, metres
-    assert np.percentile(p[..., 1].min(axis=1), 50) < 0.2  # feet near the floor
-    assert np.isfinite(p).all()
+]
+
+
+@pytest.mark.skipif(not MOCAP.is_dir(), reason=f"needs the real mocap folder {MOCAP} "
+                    "(docs/data.md; set HTD_REFINE_DATA)")
+def test_real_data_smoke():
+    """One real clip of each format: y-up metres, feet near the floor (every case found is checked)."""
+    bad, seen = [], 0
+    for rel, head, foot in REAL_SMOKE:
+        path = MOCAP / rel
+        if not path.exists():
+            continue
+        seen += 1
+        clip = resample_clip(load_clip(path), 30)
+        p = clip.positions
+        h = np.median(p[:, clip.joint_index(head), 1] - p[:, clip.joint_index(foot), 1])
+        if not (1.0 < h < 1.9 and np.percentile(p[..., 1].min(axis=1), 50) < 0.2 and np.isfinite(p).all()):
+            bad.append((rel, float(h)))
+    if not seen:
+        pytest.skip(f"none of {[r for r, _, _ in REAL_SMOKE]} under {MOCAP}")
+    assert not bad, bad

@@ -26,19 +26,27 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("fmt,pattern,table,max_mm", CASES, ids=[c[0] for c in CASES])
-def test_real_file_retargets(fmt, pattern, table, max_mm):
-    hits = sorted((DATA / "mocap").glob(pattern))
-    if not hits:
-        pytest.skip(f"real mocap data not found at {DATA}/mocap ({pattern}); set HTD_REFINE_DATA")
-    clip = resample_clip(load_clip(hits[0]), 30.0)
-    clip = clip.subclip(0, min(60, clip.num_frames))
-    gt = retarget_clip(clip, cfg=RetargetConfig(iters=200))
-    assert gt.skeleton == table
-    # every joint of the table was fitted, and the fit is close
-    assert len(gt.fit_error_mm_per_joint) == len(CORRESPONDENCE[table])
-    assert 0.8 < gt.scale < 1.25, gt.scale
-    assert gt.fit_error_mm_mean <= max_mm, (fmt, gt.fit_error_mm_mean, gt.fit_error_mm_per_joint)
+def test_real_files_retarget():
+    """Each format's first real clip (every one found under mocap/) fits through its table, closely."""
+    bad, seen = [], []
+    for fmt, pattern, table, max_mm in CASES:
+        hits = sorted((DATA / "mocap").glob(pattern))
+        if not hits:
+            continue
+        seen.append(fmt)
+        clip = resample_clip(load_clip(hits[0]), 30.0)
+        clip = clip.subclip(0, min(60, clip.num_frames))
+        gt = retarget_clip(clip, cfg=RetargetConfig(iters=200))
+        print(f"{fmt} {hits[0].name}: mean fit error {gt.fit_error_mm_mean:.1f} mm (60 frames, 200 iterations)")
+        # every joint of the table was fitted, and the fit is close
+        ok = (gt.skeleton == table and len(gt.fit_error_mm_per_joint) == len(CORRESPONDENCE[table])
+              and 0.8 < gt.scale < 1.25 and gt.fit_error_mm_mean <= max_mm)
+        if not ok:
+            bad.append((fmt, gt.skeleton, gt.scale, gt.fit_error_mm_mean, gt.fit_error_mm_per_joint))
+    if not seen:
+        pytest.skip(f"needs real mocap under {DATA}/mocap ({', '.join(c[1] for c in CASES)}; docs/data.md, "
+                    "set HTD_REFINE_DATA)")
+    assert not bad, bad
 
 
 def test_asf_bone_names_pick_the_asf_table():

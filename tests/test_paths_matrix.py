@@ -72,20 +72,29 @@ def gvhmr_folder(demo, tmp_path_factory):
     return d
 
 
-@pytest.fixture(scope="module")
-def nobody_video(tmp_path_factory):
+def _blank_video(p: Path, n: int) -> Path:
     av = pytest.importorskip("av", reason="needs PyAV (a dependency) to write the test video")
-    p = tmp_path_factory.mktemp("video") / "nobody.mp4"
     c = av.open(str(p), "w")
     s = c.add_stream("libx264", rate=30)
     s.width, s.height, s.pix_fmt = 320, 240, "yuv420p"
-    for i in range(64):
+    for i in range(n):
         for pk in s.encode(av.VideoFrame.from_ndarray(np.full((240, 320, 3), 80 + i, np.uint8), format="rgb24")):
             c.mux(pk)
     for pk in s.encode():
         c.mux(pk)
     c.close()
     return p
+
+
+@pytest.fixture(scope="module")
+def nobody_video(tmp_path_factory):
+    return _blank_video(tmp_path_factory.mktemp("video") / "nobody.mp4", 64)
+
+
+def _without_keypoints(demo, path):
+    with np.load(demo / "init.npz") as z:
+        np.savez(path, **{k: z[k] for k in z.files if not k.startswith("kp2d")})
+    return path
 
 
 def _refined(capsys, src, out, *extra):
@@ -200,13 +209,26 @@ def test_nobody_in_the_video_is_exit_2_naming_it(demo, nobody_video, tmp_path, c
     assert rc == 2 and str(nobody_video) in se and "no person" in se and not (tmp_path / "kp.npz").exists()
     assert "XNNPACK" not in se and "absl" not in se
     # an input without keypoints refined against that video: the same error, for offline and streamed refinement
-    with np.load(demo / "init.npz") as z:
-        np.savez(tmp_path / "nokp.npz", **{k: z[k] for k in z.files if not k.startswith("kp2d")})
+    _without_keypoints(demo, tmp_path / "nokp.npz")
     for extra in ([], ["--stream"]):
         rc, _, se, _ = run(["refine", tmp_path / "nokp.npz", "--video", nobody_video, "-o", tmp_path / "o.npz", "--quiet",
                             *extra], capsys)
         assert rc == 2 and str(nobody_video) in se and "no person" in se and not (tmp_path / "o.npz").exists()
         assert "pass --video" not in se
+
+
+def test_video_shorter_than_the_motion_and_unreadable_video_are_clean_errors(demo, tmp_path, capsys):
+    nokp = _without_keypoints(demo, tmp_path / "nokp.npz")
+    short = _blank_video(tmp_path / "short.mp4", 20)
+    out = tmp_path / "o.npz"
+    rc, _, se, _ = run(["refine", nokp, "--video", short, "-o", out, "--quiet"], capsys)
+    assert rc == 2 and "short.mp4" in se and "20 frames" in se and "Traceback" not in se
+    bad = tmp_path / "bad.mp4"
+    bad.write_bytes(b"\x00" * 1000)
+    rc, _, se, _ = run(["refine", demo / "init.npz", "--keypoints-from", "video", "--video", bad, "-o", out, "--quiet"],
+                       capsys)
+    assert rc == 2 and "bad.mp4" in se and "Traceback" not in se
+    assert not out.exists()
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="a CUDA device is present")
@@ -218,17 +240,15 @@ def test_device_cuda_on_a_cpu_torch_says_what_to_do(demo, tmp_path, capsys):
 # -- the real GVHMR demo ---------------------------------------------------------------------------------
 @needs_real
 def test_real_gvhmr_default_paths(tmp_path, capsys):
-    """The new user's commands on a real GVHMR output: default, --stream, --stream --cues none, --track all."""
+    """The new user's commands on a real GVHMR output: default, --stream, --stream --cues none, --track all;
+    inspect, view and export of the result."""
     for extra in ([], ["--stream"], ["--stream", "--cues", "none"], ["--track", "all"]):
         so, se, w, z = _refined(capsys, REAL / "hmr4d_results.pt", tmp_path / "o.npz", *extra)
         assert not any("shape coefficients" in m for m in w) and "UserWarning" not in se, extra
         assert "shape:" in so and "estimated from the 2D keypoints" in so, extra
         key = "joints_world" if "joints_world" in z else "person0.joints_world"
         assert z[key].shape[0] == 132, extra
-
-
-@needs_real
-def test_real_gvhmr_inspect_view_export(tmp_path, capsys):
+    # then inspect, view and export the (default) refined file
     _refined(capsys, REAL / "hmr4d_results.pt", tmp_path / "o.npz")
     rc, so, _, _ = run(["inspect", tmp_path / "o.npz"], capsys)
     assert rc == 0 and "camera source: from roots" in so

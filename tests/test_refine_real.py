@@ -20,7 +20,7 @@ def _reprojection_px(body, seq, conf_min=0.5):
     return float(np.linalg.norm(uv - seq.kp2d, axis=-1)[ok].mean())
 
 
-def test_gvhmr_refine_with_keypoints_only_lowers_reprojection():
+def _keypoints_only_lowers_reprojection():
     from htd_refine.body import SkeletonBody
     from htd_refine.cues.cues import cues_from_sequence
     from htd_refine.io.readers import read_input
@@ -37,7 +37,7 @@ def test_gvhmr_refine_with_keypoints_only_lowers_reprojection():
     assert after < before, (before, after)
 
 
-def test_gvhmr_refine_with_pva_cues_lowers_jitter_and_keeps_reprojection():
+def _pva_cues_lower_jitter_and_keep_reprojection():
     from htd_refine.body import SkeletonBody, pose_sequence
     from htd_refine.cues.cues import cues_from_sequence
     from htd_refine.cues.predict import predict_cues
@@ -57,7 +57,7 @@ def test_gvhmr_refine_with_pva_cues_lowers_jitter_and_keeps_reprojection():
     assert _reprojection_px(body, with_pva) <= 1.02 * _reprojection_px(body, with_kp)
 
 
-def test_gvhmr_read_refine_write_keeps_layout_and_bvh_round_trips(tmp_path):
+def _read_refine_write_keeps_layout_and_bvh_round_trips(tmp_path):
     from htd_refine.body import SkeletonBody, pose_sequence
     from htd_refine.cues.cues import cues_from_sequence
     from htd_refine.io.readers import read_input
@@ -81,3 +81,15 @@ def test_gvhmr_read_refine_write_keeps_layout_and_bvh_round_trips(tmp_path):
                            transl=np.asarray(tr, np.float32))
     a, b = pose_sequence(body, refined).joints, pose_sequence(body, back).joints
     assert float((a - b).norm(dim=-1).max()) < 1e-3 and fps == refined.fps
+
+
+def test_gvhmr_real_refine():
+    """On real GVHMR output: keypoints alone lower the reprojection; PVA-Net cues lower jitter at the same
+    reprojection; read -> refine -> write keeps GVHMR's layout and BVH round-trips."""
+    import tempfile
+    from pathlib import Path
+
+    _keypoints_only_lowers_reprojection()
+    _pva_cues_lower_jitter_and_keep_reprojection()
+    with tempfile.TemporaryDirectory() as d:
+        _read_refine_write_keeps_layout_and_bvh_round_trips(Path(d))

@@ -10,11 +10,18 @@ from htd_refine.io.video import open_video
 DEMOS = [data_dir() / "hmr_outputs" / f"gvhmr_demo{i}" for i in (1, 2)]
 
 
-@pytest.mark.parametrize("demo", DEMOS, ids=["demo1", "demo2"])
-def test_render_and_view_real_gvhmr(tmp_path, demo):
+def test_render_and_view_real_gvhmr(tmp_path):
+    """Both GVHMR demos (each one found): refine, render with the video, view."""
+    demos = [d for d in DEMOS if (d / "hmr4d_results.pt").is_file() and (d / "0_input_video.mp4").is_file()]
+    if not demos:
+        pytest.skip(missing_message("real GVHMR outputs and videos gvhmr_demo1/2"))
+    for demo in demos:
+        _render_and_view(tmp_path / demo.name, demo)
+
+
+def _render_and_view(tmp_path, demo):
+    tmp_path.mkdir()
     res, vid = demo / "hmr4d_results.pt", demo / "0_input_video.mp4"
-    if not (res.is_file() and vid.is_file()):
-        pytest.skip(missing_message(f"real GVHMR output and video {demo.name}"))
     refined = tmp_path / "refined.npz"
     assert main(["refine", str(res), "-o", str(refined), "--iters", "10", "--cues", "none", "--no-postproc", "--quiet"]) == 0
     src = open_video(vid)
