@@ -56,6 +56,9 @@ def main() -> None:
                     help="joint camera refinement (auto: cameras recovered from roots, as GVHMR's)")
     ap.add_argument("--lock", default=None, choices=("recursive", "run"),
                     help="contact lock of the post-processing (default: PostprocConfig's)")
+    ap.add_argument("--shape", default="estimated", choices=("estimated", "mean"),
+                    help="body shape: estimated from the keypoints as `htd-refine refine` does (default; GVHMR's SMPL-X "
+                         "betas do not fit the open body), or the body's mean shape")
     ap.add_argument("--json")
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -71,7 +74,12 @@ def main() -> None:
     for path in demos:
         seq = read_input(path)
         body = SkeletonBody(seq.family)
-        rows = {"init": (measure(body, seq), 0.0)}
+        rows = {"init": (measure(body, seq), 0.0)}  # GVHMR's own motion on the mean-shape body
+        if args.shape == "estimated":
+            from htd_refine.optim.shape import shape_for_input
+
+            seq, msg = shape_for_input(seq, body)
+            print(f"{path.parent.name}: {msg}")
         for name, cues in (("kp2d", cues_from_sequence(seq)), ("pva", predict_cues(seq))):
             t0 = time.perf_counter()
             res = refine(seq, body, cues, RefineConfig(iters=args.iters, progress=False, solver=args.solver,

@@ -181,13 +181,13 @@ def test_keypoints_command_on_a_video_without_people_then_from_cache(tmp_path, c
 
     v = write_video(tmp_path / "empty.mp4", n=6, size=(96, 64))
     out = tmp_path / "kp.npz"
-    assert main(["keypoints", str(v), "-o", str(out), "--quiet"]) == 0
-    with np.load(out) as z:
-        assert z["kp2d"].shape == (1, 6, 17, 2) and not z["detected"].any() and (z["kp2d_conf"] == 0).all()
-        assert str(z["detector"]).startswith("blazepose")
-    assert "detected in 0/6" in capsys.readouterr().out
-    assert main(["keypoints", str(v), "-o", str(tmp_path / "kp2.npz"), "--quiet"]) == 0
-    assert "cached" in capsys.readouterr().out
+    # nobody in the video: exit 2 naming it, nothing written (issue 24); the detections are cached all the same
+    assert main(["keypoints", str(v), "-o", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert str(v) in err and "no person detected in any of its 6 frames" in err and not out.exists()
+    assert main(["keypoints", str(v), "-o", str(tmp_path / "kp2.npz"), "--quiet"]) == 2
+    assert "no person" in capsys.readouterr().err and not (tmp_path / "kp2.npz").exists()
+    assert list(tmp_path.rglob("empty.mp4.*.npz")), "the detections of the empty video were not cached"
     # bad output path / bad video: exit 2, nothing written
     assert main(["keypoints", str(v), "-o", str(tmp_path / "kp.txt"), "--quiet"]) == 2
     assert main(["keypoints", str(tmp_path / "missing.mp4"), "-o", str(tmp_path / "kp3.npz"), "--quiet"]) == 2

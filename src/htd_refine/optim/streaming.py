@@ -7,7 +7,7 @@ seconds (:meth:`~StreamingRefiner.flush` emits the last ``D`` frames at the end 
 
 How (all through :func:`htd_refine.optim.refine.refine` and :class:`RefineConfig`):
 
-* Every ``hop`` frames (default ``D // 2``) a **window** is refined: the last ``context`` frames
+* Every ``hop`` frames (default ``2D/3``, :func:`default_hop`) a **window** is refined: the last ``context`` frames
   already emitted (default 8), then every frame up to the newest. The emitted frames are
   **pinned** (``RefineConfig.fixed_frames``: held exactly, used as context by E_V, E_A and
   E_jerk), so the first new frame continues the emitted motion and a window seam adds no jitter.
@@ -50,7 +50,7 @@ CAMERA = ("R_w2c", "t_w2c", "K")
 FRAME_KEYS = PARAMS + CAMERA
 CUE_KEYS = ("kp2d", "kp2d_conf", "vel", "acc", "vel_conf", "acc_conf")
 #: relative-decrease stopping tolerance of each window's LM, at least (the config's ``lm.ftol`` if larger)
-WINDOW_FTOL = 1e-6
+WINDOW_FTOL = 1e-5
 
 
 @dataclass
@@ -82,6 +82,16 @@ class StreamStats:
                 "pva_wall_s_total": self.pva_wall_s, "seams": list(self.seams), "scale": self.scale, "frames": self.frames_in}
 
 
+def default_hop(D: int) -> int:
+    """Frames between window solves for a latency of D frames: 2D/3 (20 at 1 s and 30 fps).
+
+    Against D/2 with window_ftol 1e-6 (the earlier defaults), on the dev pool with PVA-Net per window
+    (2 clips x 2 scenes x TRAM-/GVHMR-like, one thread, interleaved): 9.6 vs 14.0 ms CPU per frame,
+    WA-MPJPE 57.63 vs 57.57 mm, FS 9.13 vs 9.14 mm, MPJAE and jitter equal to 0.01.
+    """
+    return max(1, int(round(2 * D / 3)))
+
+
 def default_stream_config() -> RefineConfig:
     return RefineConfig(solver="lm", progress=False)
 
@@ -91,12 +101,13 @@ class StreamingRefiner:
 
     body: the body model (its family's parameter conventions). fps: frame rate (Hz).
     latency_s: seconds between a frame's arrival and its refined output (``round(latency_s·fps)`` frames).
-    hop: frames between window solves (default ``D // 2``); context: pinned frames per window.
+    hop: frames between window solves (default ``2D/3``, :func:`default_hop`); context: pinned frames per window.
     config: :class:`RefineConfig` of each window (default: the "lm" solver, no progress bar);
         ``fixed_frames``, ``warm_start``, ``scale_calibration`` and ``camera_smoothing`` are set per window.
     cues: "pva" | "given" | "none" (see the module docstring); pva_model: checkpoint (default shipped).
     window_ftol: each window's LM stops once a step lowers its energy by less than this fraction
-        (or the config's ``lm.ftol`` if larger).
+        (or the config's ``lm.ftol`` if larger; offline refinement stops at 1e-6): windows are
+        warm-started, so 1e-5 costs no accuracy measurable on the dev pool and ~7 % of the time.
     betas: (S,) shape, fixed; family: parameter convention of the frames; meta: the input's meta
         (camera source for the camera policy). image_size: (w, h) px.
     """
@@ -111,7 +122,7 @@ class StreamingRefiner:
         self.D = int(round(latency_s * self.fps))
         if self.D < 3:
             raise ValueError(f"latency {latency_s} s at {fps} fps is {self.D} frames; streaming needs at least 3")
-        self.hop = int(hop) if hop else max(1, self.D // 2)
+        self.hop = int(hop) if hop else default_hop(self.D)
         if not 1 <= self.hop <= self.D:
             raise ValueError(f"hop must be in 1..{self.D} frames, got {self.hop}")
         self.context = max(3, int(context))  # E_jerk spans 4 frames: 3 pinned frames of context at least
@@ -324,7 +335,7 @@ class StreamingRefiner:
                                for i in range(a, b + 1)]) for key in PARAMS}
         # camera_refine off: a window's camera corrections would not carry over to the pinned
         # context frames of the next window (solved with the corrected camera, held with the raw one)
-        # a warm-started window starts near its optimum: its LM may stop at a relative decrease of
+        # a warm-started window starts near its optimum: its LM stops at a relative decrease of
         # window_ftol (benchmarks/streaming.py --window-ftol)
         lm = replace(self.config.lm, ftol=max(self.config.lm.ftol, self.window_ftol))
         cfg = replace(self.config, fixed_frames=k, warm_start=warm, scale_calibration=False, camera_smoothing=0.0,
@@ -400,4 +411,5 @@ def _camera_info(seq: MotionSequence, cfg: RefineConfig, sr: StreamingRefiner) -
             "camera_smoothing_sigma_frames": float(sr._sigma or 0.0)}
 
 
-__all__ = ["StreamingRefiner", "StreamStats", "replay", "replay_result", "sequence_frames", "default_stream_config"]
+__all__ = ["StreamingRefiner", "StreamStats", "replay", "replay_result", "sequence_frames", "default_stream_config",
+           "default_hop", "WINDOW_FTOL"]
