@@ -416,12 +416,18 @@ def test_detect_format_errors(tmp_path):
 # ---------------------------------------------------------------------------------------
 # Real GVHMR outputs (skipped without the shared data)
 # ---------------------------------------------------------------------------------------
-needs_data = pytest.mark.skipif(not GVHMR_DEMOS, reason=f"real GVHMR outputs not found under {DATA} (set HTD_REFINE_DATA)")
+@pytest.fixture(params=GVHMR_DEMOS or ["self-made"], ids=lambda p: getattr(getattr(p, "parent", None), "name", p))
+def gvhmr_path(request, tmp_path):
+    """Each real GVHMR demo output, or (fresh clone, no ../shared) a self-made one (tests/selfmade.py)."""
+    if request.param == "self-made":
+        from selfmade import gvhmr_folder
+
+        return gvhmr_folder(tmp_path / "gvhmr")
+    return request.param
 
 
-@needs_data
-@pytest.mark.parametrize("path", GVHMR_DEMOS, ids=lambda p: p.parent.name)
-def test_real_gvhmr_extrinsics_reproject_incam(path):
+def test_real_gvhmr_extrinsics_reproject_incam(gvhmr_path):
+    path = gvhmr_path
     seq = read_input(path)
     body = SkeletonBody("smplx")
     d = seq.torch()

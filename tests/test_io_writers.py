@@ -118,12 +118,18 @@ def test_write_output_dispatch(tmp_path):
         write_output(tmp_path / "a.xyz", seq, to="fbx")
 
 
-needs_data = pytest.mark.skipif(not GVHMR_DEMOS, reason=f"real GVHMR outputs not found under {DATA} (set HTD_REFINE_DATA)")
+@pytest.fixture(params=GVHMR_DEMOS or ["self-made"], ids=lambda p: getattr(getattr(p, "parent", None), "name", p))
+def gvhmr_path(request, tmp_path):
+    """Each real GVHMR demo output, or (fresh clone, no ../shared) a self-made one (tests/selfmade.py)."""
+    if request.param == "self-made":
+        from selfmade import gvhmr_folder
+
+        return gvhmr_folder(tmp_path / "gvhmr")
+    return request.param
 
 
-@needs_data
-@pytest.mark.parametrize("path", GVHMR_DEMOS, ids=lambda p: p.parent.name)
-def test_real_gvhmr_identity_write_and_bvh(tmp_path, path):
+def test_real_gvhmr_identity_write_and_bvh(tmp_path, gvhmr_path):
+    path = gvhmr_path
     seq = read_input(path)  # identity "refine": the read sequence itself
     out = write_gvhmr(tmp_path / "hmr4d_results.pt", seq, template=path)
     orig, new = torch.load(path, weights_only=True), torch.load(out, weights_only=True)
