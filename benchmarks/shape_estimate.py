@@ -91,23 +91,18 @@ def main(argv=None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from htd_refine.bench.runner import (BenchConfig, _fk, _gt_dict, _pred, cue_ranges, make_cues, make_scene_for,
-                                         prepare_clips, simulate_init)
+    from htd_refine.bench.runner import BenchConfig, _fk, _gt_dict, _pred, cue_ranges, make_cues, make_scene_for, simulate_init
     from htd_refine.body.skeleton import SkeletonBody
-    from htd_refine.commands.bench import DEFAULT_TEST, DEFAULT_TRAIN, load_pools
+    from htd_refine.commands.bench import dev_pools
     from htd_refine.data import data_dir
     from htd_refine.metrics import aggregate, evaluate_motion
     from htd_refine.optim import RefineConfig, refine
     from htd_refine.optim.shape import estimate_shape
 
-    mocap = a.mocap or data_dir() / "mocap"
-    if not mocap.is_dir():
-        print(f"no motion capture under {mocap} (set HTD_REFINE_DATA or --mocap)", file=sys.stderr)
+    if not (a.mocap or data_dir() / "mocap").is_dir():
+        print(f"no motion capture under {a.mocap or data_dir() / 'mocap'} (set HTD_REFINE_DATA or --mocap)", file=sys.stderr)
         return 2
-    ns = argparse.Namespace(mocap=mocap, test_subsets=DEFAULT_TEST, train_subsets=DEFAULT_TRAIN, cache=None,
-                            no_progress=True)
-    test, train = load_pools(ns, a.max_clips, a.train_clips, 30)
-    test, train = prepare_clips(test, a.max_frames, 30), prepare_clips(train, a.max_frames, 30)
+    test, train = dev_pools(a.mocap, a.max_clips, a.train_clips, a.max_frames)
     print(f"{len(test)} test clips, {len(train)} training clips", flush=True)
     cfg = BenchConfig(scenes=a.scenes.split(","), inits=a.inits.split(","), seed=a.seed, cues="sim", progress=False)
     body = SkeletonBody(family=test[0].family)

@@ -87,6 +87,21 @@ def _spread(pools: list[list], n: int) -> list:
     return out
 
 
+def dev_pools(mocap, max_clips: int, train_clips: int, max_frames: int, fps: float = 30.0):
+    """The dev benchmark pool as benchmark scripts use it: (test GTs, train GTs), default subsets, cropped
+    to ``max_frames`` (:func:`htd_refine.bench.runner.prepare_clips`); ``mocap`` None = ``<data>/mocap``."""
+    import argparse
+    from pathlib import Path
+
+    from ..bench.runner import prepare_clips
+    from ..data import data_dir
+
+    ns = argparse.Namespace(mocap=Path(mocap) if mocap else data_dir() / "mocap", test_subsets=DEFAULT_TEST,
+                            train_subsets=DEFAULT_TRAIN, cache=None, no_progress=True)
+    test, train = load_pools(ns, max_clips, train_clips, int(fps))
+    return prepare_clips(test, max_frames, int(fps)), prepare_clips(train, max_frames, int(fps))
+
+
 def load_pools(args, max_clips: int, train_clips: int, min_frames: int):
     """(test GTs, train GTs) from ``args.mocap``; InputError for a bad folder or subset."""
     from ..bench.gt_cache import load_gt_pool
