@@ -49,6 +49,8 @@ from .refine import PARAMS, RefineConfig, RefineResult, refine
 CAMERA = ("R_w2c", "t_w2c", "K")
 FRAME_KEYS = PARAMS + CAMERA
 CUE_KEYS = ("kp2d", "kp2d_conf", "vel", "acc", "vel_conf", "acc_conf")
+#: relative-decrease stopping tolerance of each window's LM (at least; the config's own if larger)
+WINDOW_FTOL = 1e-5
 
 
 @dataclass
@@ -93,13 +95,17 @@ class StreamingRefiner:
     config: :class:`RefineConfig` of each window (default: the "lm" solver, no progress bar);
         ``fixed_frames``, ``warm_start``, ``scale_calibration`` and ``camera_smoothing`` are set per window.
     cues: "pva" | "given" | "none" (see the module docstring); pva_model: checkpoint (default shipped).
+    window_ftol: each window's LM stops once a step lowers the energy by less than this fraction
+        (the config's ``lm.ftol`` if larger); windows are warm-started, so 1e-5 (offline: 1e-6)
+        costs little accuracy and about a fifth of the solves' time.
     betas: (S,) shape, fixed; family: parameter convention of the frames; meta: the input's meta
         (camera source for the camera policy). image_size: (w, h) px.
     """
 
     def __init__(self, body, fps: float, latency_s: float = 1.0, *, hop: Optional[int] = None, context: int = 8,
                  config: Optional[RefineConfig] = None, cues: str = "pva", pva_model=None, betas=None,
-                 family: Optional[str] = None, meta: Optional[dict] = None, image_size=None):
+                 family: Optional[str] = None, meta: Optional[dict] = None, image_size=None,
+                 window_ftol: float = WINDOW_FTOL):
         if cues not in ("pva", "given", "none"):
             raise ValueError(f"cues must be 'pva', 'given' or 'none', got {cues!r}")
         self.body, self.fps = body, float(fps)
@@ -112,6 +118,7 @@ class StreamingRefiner:
         self.context = max(3, int(context))  # E_jerk spans 4 frames: 3 pinned frames of context at least
         self.config = config or default_stream_config()
         self.cue_mode, self.pva_model = cues, pva_model
+        self.window_ftol = float(window_ftol)
         self.betas = None if betas is None else np.asarray(betas)
         self.family = family or getattr(body, "family", "smpl")
         self.meta = dict(meta or {})
@@ -296,8 +303,11 @@ class StreamingRefiner:
                                for i in range(a, b + 1)]) for key in PARAMS}
         # camera_refine off: a window's camera corrections would not carry over to the pinned
         # context frames of the next window (solved with the corrected camera, held with the raw one)
+        # a warm-started window starts near its optimum: its LM stops at a relative decrease of
+        # window_ftol (default 1e-5 instead of 1e-6; benchmarks/streaming.py)
+        lm = replace(self.config.lm, ftol=max(self.config.lm.ftol, self.window_ftol))
         cfg = replace(self.config, fixed_frames=k, warm_start=warm, scale_calibration=False, camera_smoothing=0.0,
-                      camera_refine="off", progress=False)
+                      camera_refine="off", progress=False, lm=lm)
         res = refine(seq, self.body, cues, cfg)
         rs = res.sequence
         self._sol = {i: {key: np.asarray(getattr(rs, key))[i - a].astype(np.float64) for key in FRAME_KEYS}
