@@ -20,7 +20,7 @@ import torch
 
 from htd_refine.bench import cues_sim, retarget, scenes, simulate
 from htd_refine.body.skeleton import SkeletonBody
-from htd_refine.metrics import compute_motion_metrics, pck
+from htd_refine.metrics import accel_2d, compute_motion_metrics, pck
 
 # Paper Table 1 (EMDB), Table 2 (RICH), Table 4 (TRAM w/o filter, EMDB).
 TARGETS = {
@@ -146,7 +146,9 @@ def main(argv=None):
     print("  velocity     PCE@.10/.05/.01 target " + "/".join(f"{x:.1f}" for x in t["vel"]) + "  measured " + "/".join(f"{pv[k]:.1f}" for k in cues_sim.TAUS))
     print("  acceleration PCE@.10/.05/.01 target " + "/".join(f"{x:.1f}" for x in t["acc"]) + "  measured " + "/".join(f"{pa[k]:.1f}" for k in cues_sim.TAUS))
     K, G = np.concatenate(kp), np.concatenate(kg)
-    print(f"  2D PCK@10/@5 target 95.5/78.8 (ViTPose-L, EMDB) measured {pck(K, G, 10):.1f}/{pck(K, G, 5):.1f}")
+    acc2d = float(np.mean([accel_2d(a, b) for a, b in zip(kp, kg)]))  # per clip: no difference straddles two clips
+    print(f"  2D PCK@10/@5 target 95.5/78.8 (ViTPose-L, EMDB) measured {pck(K, G, 10):.1f}/{pck(K, G, 5):.1f}; "
+          f"2D ACCEL target 4.9 px/frame^2 measured {acc2d:.2f}")
 
 
 if __name__ == "__main__":

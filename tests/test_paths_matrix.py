@@ -57,6 +57,9 @@ def demo(tmp_path_factory):
     return d
 
 
+GVHMR_BETAS = np.array([0.8, -0.5, 1.0, -1.0, 0, -0.5, 0, -0.4, 0, 0], np.float32)  # a GVHMR subject's SMPL-X shape
+
+
 @pytest.fixture(scope="module")
 def gvhmr_folder(demo, tmp_path_factory):
     """A GVHMR output written from the demo's init: hmr4d_results.pt (SMPL-X betas, 10) + preprocess_vitpose.pt."""
@@ -65,8 +68,7 @@ def gvhmr_folder(demo, tmp_path_factory):
 
     d = tmp_path_factory.mktemp("gvhmr")
     seq = load_sequence_npz(demo / "init.npz")
-    betas = np.array([0.8, -0.5, 1.0, -1.0, 0, -0.5, 0, -0.4, 0, 0], np.float32)  # a GVHMR subject's SMPL-X shape
-    write_gvhmr(d / "hmr4d_results.pt", seq.replace(betas=betas))
+    write_gvhmr(d / "hmr4d_results.pt", seq.replace(betas=GVHMR_BETAS))
     kp = np.concatenate([seq.kp2d, seq.kp2d_conf[..., None]], -1).astype(np.float32)
     torch.save(torch.from_numpy(kp), d / "preprocess_vitpose.pt")
     return d
@@ -126,6 +128,12 @@ def test_gvhmr_input_gets_its_shape_estimated_in_one_line_and_streams(gvhmr_fold
         assert len(line) == 1 and "10 SMPLX shape coefficients" in line[0] and "estimated from the 2D keypoints" in line[0]
         assert z["betas"].shape == (6,) and str(z["shape_source"]) == "estimated from 2D keypoints"
         assert "cues: pva" in so
+        # the input's own SMPL-X coefficients travel on to GVHMR-format exports
+        np.testing.assert_allclose(z["source_betas"], GVHMR_BETAS)
+        rc, _, se, _ = run(["export", tmp_path / "o.npz", "--to", "gvhmr", "-o", tmp_path / "g.pt"], capsys)
+        assert rc == 0, se
+        b = torch.load(tmp_path / "g.pt", weights_only=True)["smpl_params_global"]["betas"]
+        assert b.shape[-1] == 10 and np.allclose(b[0].numpy(), GVHMR_BETAS)
 
 
 def test_inspect_agrees_with_the_files_camera_source(gvhmr_folder, tmp_path, capsys):

@@ -232,7 +232,7 @@ def run(args, summary: "dict | None" = None) -> int:
     from .keypoints import describe, video_keypoints
 
     seq, kp_info = video_keypoints(seq, args, body)
-    from ..optim.shape import shape_for_input
+    from ..optim.shape import shape_fields, shape_for_input
 
     seq, shape_msg = shape_for_input(seq, body)  # betas the body cannot use: the subject's shape from the keypoints
     cues, cue_kind = resolve_cues(args.cues, seq, args, body)
@@ -257,7 +257,7 @@ def run(args, summary: "dict | None" = None) -> int:
                       coco17_world=out.coco17.cpu().numpy(), feet_world=out.feet.cpu().numpy(),
                       camera_source=np.str_(result.camera.get("camera_source", "")),
                       camera_smoothing_sigma_frames=np.float64(result.camera.get("camera_smoothing_sigma_frames", 0.0)),
-                      **({"shape_source": np.str_(seq.meta["shape"]["from"])} if "shape" in seq.meta else {}),
+                      **shape_fields(seq),
                       **({"camera_file": np.str_(result.camera["camera_file"])} if result.camera.get("camera_file") else {}))
     print(f"wrote {args.out} ({seq.num_frames} frames, cues: {cue_kind}, {result.wall_time_s:.1f} s)")
     print(describe(kp_info))

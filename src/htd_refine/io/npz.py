@@ -140,6 +140,9 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
         kp2d = _field(data, path, "kp2d", 3) if "kp2d" in data else None
         conf = _field(data, path, "kp2d_conf", 2) if "kp2d_conf" in data else None
         family = _text(data, path, "family", "smpl")
+        source_betas = None  # an htd-refine output whose body shape was estimated keeps the input's own betas
+        if "source_betas" in data:
+            source_betas = _field(data, path, "source_betas").reshape(-1)
         recorded = {}  # an htd-refine output says where its camera came from (camera_source, smoothing)
         if "camera_source" in data:
             recorded["camera_source"] = _text(data, path, "camera_source", "")
@@ -158,7 +161,8 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
         seq = MotionSequence(
             global_orient=go, body_pose=bp, transl=tr, R_w2c=R, t_w2c=t, K=K, fps=fps, family=family,
             betas=betas, image_size=image_size, kp2d=kp2d, kp2d_conf=conf,
-            meta={"source": str(path), "format": "npz", "notes": notes, **({"camera_recorded": recorded} if recorded else {})},
+            meta={"source": str(path), "format": "npz", "notes": notes, **({"camera_recorded": recorded} if recorded else {}),
+                  **({"source_betas": source_betas} if source_betas is not None else {})},
         )
     except ValueError as e:
         raise InputError(f"{path}: {e}" if str(path) not in str(e) else str(e)) from None

@@ -177,11 +177,25 @@ def shape_for_input(seq, body):
     est = estimate_shape(seq, body)
     info = {"from": "estimated from 2D keypoints" if est.betas is not None else "mean shape", "input_betas": n,
             **est.as_dict()}
-    seq = seq.replace(betas=est.betas, meta={**seq.meta, "shape": info})
+    seq = seq.replace(betas=est.betas, meta={**seq.meta, "shape": info,
+                                             "source_betas": np.asarray(seq.betas, np.float32).reshape(-1)})
     if est.betas is None:
         return seq, f"shape: {src}; mean shape ({est.reason})"
     return seq, (f"shape: {src}; estimated from the 2D keypoints ({len(est.bone_factors)} bones over "
                  f"{est.frames} frames): bone lengths x{est.stature:.3f} the mean" + (f", {est.reason}" if est.reason else ""))
 
 
-__all__ = ["ShapeEstimate", "estimate_shape", "shape_for_input", "betas_usable", "BONES"]
+def shape_fields(seq) -> dict:
+    """Extra output-npz fields of a sequence whose shape :func:`shape_for_input` replaced: ``shape_source``
+    (how) and ``source_betas`` (the input's own coefficients, which the GVHMR / WHAM / AMASS writers
+    hand back to tools of that model); empty when the shape was not replaced."""
+    info = seq.meta.get("shape")
+    if not info:
+        return {}
+    out = {"shape_source": np.str_(info["from"])}
+    if seq.meta.get("source_betas") is not None:
+        out["source_betas"] = np.asarray(seq.meta["source_betas"], np.float32)
+    return out
+
+
+__all__ = ["ShapeEstimate", "estimate_shape", "shape_for_input", "shape_fields", "betas_usable", "BONES"]

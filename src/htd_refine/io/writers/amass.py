@@ -53,7 +53,9 @@ def amass_arrays(seq, *, body=None, model_type=None, z_up: bool = True) -> dict:
     poses[:, :3] = go
     n = min(seq.body_pose.shape[1], POSE_DIMS[model] - 3, 69 if model == "smpl" else 63)
     poses[:, 3:3 + n] = seq.body_pose[:, :n]
-    betas = np.zeros(10) if seq.betas is None else np.asarray(seq.betas, np.float64).reshape(-1)
+    from .gvhmr import model_betas
+
+    betas = model_betas(seq).astype(np.float64)
     return dict(
         poses=poses.astype(np.float32), trans=tr.astype(np.float32), betas=betas.astype(np.float32),
         mocap_framerate=np.float64(seq.fps), mocap_frame_rate=np.float64(seq.fps),

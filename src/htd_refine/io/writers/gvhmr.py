@@ -31,6 +31,13 @@ from ..validate import default_body, rest_pelvis, world_to_incam
 GVHMR_KEYS = ("body_pose", "betas", "global_orient", "transl")
 
 
+def model_betas(seq) -> np.ndarray:
+    """The SMPL-family shape coefficients to write: the input's own (``meta['source_betas']``) when htd-refine
+    estimated the open body's shape in their place, else the sequence's, else zeros(10)."""
+    b = seq.meta.get("source_betas") if seq.meta.get("source_betas") is not None else seq.betas
+    return np.zeros(10, np.float32) if b is None else np.asarray(b, np.float32).reshape(-1)
+
+
 def _incam(seq, body):
     J0 = rest_pelvis(default_body(seq.family, body), seq.betas)
     return world_to_incam(seq.global_orient, seq.transl, seq.R_w2c, seq.t_w2c, J0)
@@ -58,7 +65,7 @@ def gvhmr_dict(seq, template=None, *, body=None, update_incam: bool = True) -> d
         if tg["transl"].shape[0] != T:
             raise InputError(f"{template}: field 'smpl_params_global.transl' has {int(tg['transl'].shape[0])} frames, "
                              f"the sequence {T} (a segment was taken); write without a template")
-    betas = np.zeros(10, np.float32) if seq.betas is None else np.asarray(seq.betas, np.float32).reshape(-1)
+    betas = model_betas(seq)
 
     def params(go, tr, key):
         ref = out.get(key) if isinstance(out.get(key), dict) else {}
@@ -115,7 +122,7 @@ def wham_dict(seq, template=None, *, track=None, body=None) -> dict:
     if not same:  # per-frame fields we do not recompute would no longer line up
         d = {k: v for k, v in d.items() if not (isinstance(v, np.ndarray) and v.ndim and v.shape[0] == old_n)}
     f32 = lambda a: np.ascontiguousarray(np.asarray(a, np.float32))  # noqa: E731
-    betas = np.zeros(10, np.float32) if seq.betas is None else f32(seq.betas).reshape(-1)
+    betas = model_betas(seq)
     d.update(
         pose=f32(np.concatenate([go_c, seq.body_pose], 1)), trans=f32(tr_c),
         pose_world=f32(np.concatenate([seq.global_orient, seq.body_pose], 1)), trans_world=f32(seq.transl),
