@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import sys
 import time
@@ -155,10 +154,12 @@ def main(argv=None) -> int:
               f"{100 * grp['bone_err_max']:.2f} %; WA-MPJPE estimated / true {grp['wa_mpjpe_estimated_over_true']:.3f}")
     worst = max(r["bone_err_mean"] for r in rows)
     print(f"worst task's mean bone error {100 * worst:.2f} % (target 3 %)")
-    out["loadavg"] = os.getloadavg()
-    print(f"loadavg {out['loadavg']} on {os.cpu_count()} CPUs")
+    out["machine"] = {"loadavg": os.getloadavg(), "cpus": os.cpu_count(), "torch": torch.__version__, "threads": 1}
+    print(f"machine: {out['machine']}")
     if a.json:
-        a.json.write_text(json.dumps(out, indent=2))
+        from htd_refine.io.atomic import save_json
+
+        save_json(a.json, out)
     return 0
 
 

@@ -58,10 +58,9 @@ def main(argv=None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from htd_refine.bench.runner import (BenchConfig, _fk, _gt_dict, _pred, cue_ranges, make_cues, make_scene_for,
-                                         prepare_clips, simulate_init)
+    from htd_refine.bench.runner import BenchConfig, _fk, _gt_dict, _pred, cue_ranges, make_cues, make_scene_for, simulate_init
     from htd_refine.body.skeleton import SkeletonBody
-    from htd_refine.commands.bench import DEFAULT_TEST, DEFAULT_TRAIN, load_pools
+    from htd_refine.commands.bench import dev_pools
     from htd_refine.data import data_dir
     from htd_refine.metrics import METRIC_KEYS, aggregate, evaluate_motion, jitter
     from htd_refine.optim import RefineConfig, refine
@@ -71,12 +70,8 @@ def main(argv=None) -> int:
     if not mocap.is_dir():
         print(f"no motion capture under {mocap} (set HTD_REFINE_DATA or --mocap)", file=sys.stderr)
         return 2
-    ns = argparse.Namespace(mocap=mocap, test_subsets=DEFAULT_TEST, train_subsets=DEFAULT_TRAIN, cache=None,
-                            no_progress=True)
     t_load = time.perf_counter()
-    test, train = load_pools(ns, a.max_clips, a.train_clips, 30)
-    test = prepare_clips(test, a.max_frames, 30)
-    train = prepare_clips(train, a.max_frames, 30)
+    test, train = dev_pools(mocap, a.max_clips, a.train_clips, a.max_frames)
     print(f"{len(test)} test clips, {len(train)} training clips ({time.perf_counter() - t_load:.0f} s to load)", flush=True)
     inits, scenes = a.inits.split(","), a.scenes.split(",")
     cfg = BenchConfig(scenes=scenes, inits=inits, seed=a.seed, cues="sim", progress=False)
