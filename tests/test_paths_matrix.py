@@ -9,6 +9,7 @@ one-line error (exit 2, naming the file) and writes nothing.
 """
 from __future__ import annotations
 
+import importlib.util
 import json
 import shutil
 import warnings
@@ -22,6 +23,7 @@ from htd_refine.cli import main
 from htd_refine.data import data_dir
 
 REAL = data_dir() / "hmr_outputs" / "gvhmr_demo1"
+HAS_MP = importlib.util.find_spec("mediapipe") is not None
 needs_real = pytest.mark.skipif(not (REAL / "hmr4d_results.pt").is_file(),
                                 reason=f"needs the real GVHMR demo output {REAL}/hmr4d_results.pt "
                                        "(../shared/data, or set HTD_REFINE_DATA)")
@@ -208,9 +210,6 @@ def test_track_all_then_render_view_export(two_people, tmp_path, capsys):
 
 
 # -- documented clear errors --------------------------------------------------------------------------
-HAS_MP = __import__("importlib").util.find_spec("mediapipe") is not None
-
-
 @pytest.mark.skipif(not HAS_MP, reason="needs mediapipe (pip install -e '.[keypoints]')")
 def test_nobody_in_the_video_is_exit_2_naming_it(demo, nobody_video, tmp_path, capsys):
     rc, _, se, _ = run(["keypoints", nobody_video, "-o", tmp_path / "kp.npz", "--no-cache", "--quiet"], capsys)
@@ -248,9 +247,12 @@ def test_device_cuda_on_a_cpu_torch_says_what_to_do(demo, tmp_path, capsys):
 # -- the real GVHMR demo ---------------------------------------------------------------------------------
 @needs_real
 def test_real_gvhmr_default_paths(tmp_path, capsys):
-    """The new user's commands on a real GVHMR output: default, --stream, --stream --cues none, --track all;
-    inspect, view and export of the result."""
-    for extra in ([], ["--stream"], ["--stream", "--cues", "none"], ["--track", "all"]):
+    """The new user's commands on a real GVHMR output: default, --stream, --stream --cues none, --track all,
+    --stream with keypoints from --video; inspect, view and export of the result."""
+    cases = [[], ["--stream"], ["--stream", "--cues", "none"], ["--track", "all"]]
+    if HAS_MP:  # --stream with keypoints from the video (BlazePose; cached after the first run)
+        cases.append(["--stream", "--video", "auto", "--keypoints-from", "video"])
+    for extra in cases:
         so, se, w, z = _refined(capsys, REAL / "hmr4d_results.pt", tmp_path / "o.npz", *extra)
         assert not any("shape coefficients" in m for m in w) and "UserWarning" not in se, extra
         assert "shape:" in so and "estimated from the 2D keypoints" in so, extra
