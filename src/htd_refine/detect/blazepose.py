@@ -108,22 +108,27 @@ class _NativeStderrMute:
     py_stderr = None
 
     @classmethod
-    def on(cls) -> None:
+    def on(cls) -> bool:
+        """Mute (or join the mute); False when it could not be set up (then nothing changed: call no ``off``)."""
         import sys
 
         if os.environ.get("HTD_REFINE_MEDIAPIPE_LOGS"):
-            return
+            return False
         if cls.depth == 0:
             try:
                 sys.stderr.flush()
                 saved = os.dup(2)
             except (OSError, ValueError, AttributeError):
-                return
+                return False
             try:
                 real = sys.stderr.fileno() == 2
             except (OSError, ValueError, AttributeError):
                 real = False  # e.g. a test's capture object: leave it as it is
-            devnull = os.open(os.devnull, os.O_WRONLY)
+            try:
+                devnull = os.open(os.devnull, os.O_WRONLY)
+            except OSError:  # no usable /dev/null: keep the log lines rather than fail
+                os.close(saved)
+                return False
             os.dup2(devnull, 2)
             os.close(devnull)
             cls.saved_fd = saved
@@ -132,6 +137,7 @@ class _NativeStderrMute:
                 sys.stderr = open(os.dup(saved), "w", buffering=1, encoding=getattr(sys.stderr, "encoding", None) or "utf-8",
                                   errors="backslashreplace")
         cls.depth += 1
+        return True
 
     @classmethod
     def off(cls) -> None:
@@ -178,13 +184,14 @@ class BlazePose:
         pose, dl = _mediapipe()
         self.crop_scale, self.crop_px = float(crop_scale), int(crop_px)
         self._pose = None
-        _NativeStderrMute.on()
+        self._muted = _NativeStderrMute.on()
         try:
             with _no_download(dl):
                 self._pose = pose.Pose(static_image_mode=not tracking, model_complexity=1, smooth_landmarks=tracking,
                                        enable_segmentation=False, min_detection_confidence=min_detection_confidence)
         except BaseException:
-            _NativeStderrMute.off()
+            if self._muted:
+                _NativeStderrMute.off()
             raise
 
     def __call__(self, image: np.ndarray, box: Optional[np.ndarray] = None) -> Optional[np.ndarray]:
@@ -217,7 +224,9 @@ class BlazePose:
                 self._pose.close()
             finally:
                 self._pose = None
-                _NativeStderrMute.off()
+                if self._muted:
+                    self._muted = False
+                    _NativeStderrMute.off()
 
     def __enter__(self) -> "BlazePose":
         return self
