@@ -62,18 +62,31 @@ def demo(tmp_path_factory):
 GVHMR_BETAS = np.array([0.8, -0.5, 1.0, -1.0, 0, -0.5, 0, -0.4, 0, 0], np.float32)  # a GVHMR subject's SMPL-X shape
 
 
-@pytest.fixture(scope="module")
-def gvhmr_folder(demo, tmp_path_factory):
-    """A GVHMR output written from the demo's init: hmr4d_results.pt (SMPL-X betas, 10) + preprocess_vitpose.pt."""
+def _gvhmr_from_demo(demo, d: Path, size: float = 1.0) -> Path:
+    """A GVHMR output written from the demo's init: hmr4d_results.pt (SMPL-X betas, 10) + preprocess_vitpose.pt,
+    whose keypoints are those of a subject ``size`` times the demo's (scaled about each frame's centroid)."""
     from htd_refine.io.npz import load_sequence_npz
     from htd_refine.io.writers import write_gvhmr
 
-    d = tmp_path_factory.mktemp("gvhmr")
+    d.mkdir(parents=True, exist_ok=True)
     seq = load_sequence_npz(demo / "init.npz")
     write_gvhmr(d / "hmr4d_results.pt", seq.replace(betas=GVHMR_BETAS))
-    kp = np.concatenate([seq.kp2d, seq.kp2d_conf[..., None]], -1).astype(np.float32)
+    c = seq.kp2d.mean(1, keepdims=True)
+    kp = np.concatenate([c + size * (seq.kp2d - c), seq.kp2d_conf[..., None]], -1).astype(np.float32)
     torch.save(torch.from_numpy(kp), d / "preprocess_vitpose.pt")
     return d
+
+
+@pytest.fixture(scope="module")
+def gvhmr_folder(demo, tmp_path_factory):
+    """The demo's (mean-shaped) subject as a GVHMR output."""
+    return _gvhmr_from_demo(demo, tmp_path_factory.mktemp("gvhmr") / "mean")
+
+
+@pytest.fixture(scope="module")
+def gvhmr_tall(demo, tmp_path_factory):
+    """A subject 1.12 times the mean size as a GVHMR output (its keypoints spread 1.12 times wider)."""
+    return _gvhmr_from_demo(demo, tmp_path_factory.mktemp("gvhmr") / "tall", 1.12)
 
 
 def _blank_video(p: Path, n: int) -> Path:
@@ -122,12 +135,18 @@ def test_refine_each_cue_mode_offline_and_streamed(demo, tmp_path, capsys, cues,
         assert rep["solver"]["latency_frames"] == 15 and rep["frames"] == 60
 
 
-def test_gvhmr_input_gets_its_shape_estimated_in_one_line_and_streams(gvhmr_folder, tmp_path, capsys):
+def test_gvhmr_input_gets_its_shape_estimated_in_one_line_and_streams(gvhmr_tall, gvhmr_folder, tmp_path, capsys):
+    so, se, w, z = _refined(capsys, gvhmr_folder / "hmr4d_results.pt", tmp_path / "m.npz")
+    line = [s for s in so.splitlines() if s.startswith("shape:")]  # a mean-sized subject keeps the mean shape
+    assert len(line) == 1 and "mean shape" in line[0] and "dead band" in line[0] and "betas" not in z
+    assert not any("shape coefficients" in m for m in w) and "UserWarning" not in se
     for extra in ([], ["--stream"]):
-        so, se, w, z = _refined(capsys, gvhmr_folder / "hmr4d_results.pt", tmp_path / "o.npz", *extra)
+        so, se, w, z = _refined(capsys, gvhmr_tall / "hmr4d_results.pt", tmp_path / "o.npz", *extra)
         assert not any("shape coefficients" in m for m in w) and "UserWarning" not in se
         line = [s for s in so.splitlines() if s.startswith("shape:")]
         assert len(line) == 1 and "10 SMPLX shape coefficients" in line[0] and "estimated from the 2D keypoints" in line[0]
+        factor = float(line[0].split("bone lengths x")[1].split()[0])
+        assert 1.07 < factor < 1.17, line  # the subject is 1.12 times the mean size
         assert z["betas"].shape == (6,) and str(z["shape_source"]) == "estimated from 2D keypoints"
         assert "cues: pva" in so
         # the input's own SMPL-X coefficients travel on to GVHMR-format exports
@@ -255,7 +274,7 @@ def test_real_gvhmr_default_paths(tmp_path, capsys):
     for extra in cases:
         so, se, w, z = _refined(capsys, REAL / "hmr4d_results.pt", tmp_path / "o.npz", *extra)
         assert not any("shape coefficients" in m for m in w) and "UserWarning" not in se, extra
-        assert "shape:" in so and "estimated from the 2D keypoints" in so, extra
+        assert len([s for s in so.splitlines() if "shape: " in s]) == 1, extra  # one line, whichever way it went
         key = "joints_world" if "joints_world" in z else "person0.joints_world"
         assert z[key].shape[0] == 132, extra
     # then inspect, view and export the (default) refined file

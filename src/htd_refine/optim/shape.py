@@ -76,14 +76,17 @@ def _bone_lengths(coco: torch.Tensor) -> torch.Tensor:
 
 def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, min_frames: int = 10,
                    min_bones: int = 6, bounds: tuple[float, float] = (0.8, 1.2), prior: float = 0.05,
-                   max_frames: int = 600) -> ShapeEstimate:
+                   max_frames: int = 600, deadband: float = 0.04) -> ShapeEstimate:
     """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
 
     seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``;
     its world parameters and camera give the projected mean-shape body. min_conf: keypoint
     confidence for a bone end; min_px: shortest projected bone used (px); min_frames: frames a
     bone needs; min_bones: bones needed; bounds: of the stature factor; prior: ridge weight on the
-    non-stature coefficients; max_frames: frames used (evenly spaced).
+    non-stature coefficients; max_frames: frames used (evenly spaced); deadband: a fitted body whose
+    mean bone-length factor is within ±deadband of 1 keeps the mean shape (``betas`` None): on the dev
+    pool, subjects of the mean stature were estimated at 0.966–1.020 (benchmarks/shape_estimate.py),
+    and on real GVHMR demo 1 an estimate of 1.034 refined slightly worse than the mean shape.
     """
     from ..body import pose_sequence
 
@@ -157,8 +160,11 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
                 (a, c) = (mid, c) if (stature(b * mid) - goal) * (st - goal) < 0 else (a, mid)
             b, st = b * a, stature(b * a)
             res.reason = f"stature factor bounded to {bounds}"
-    res.betas = b.numpy().astype(np.float32)
     res.stature = st
+    if abs(st - 1.0) < deadband:
+        res.reason = f"x{st:.3f} is within the ±{deadband:.0%} dead band of the estimate"
+        return res
+    res.betas = b.numpy().astype(np.float32)
     return res
 
 
@@ -180,7 +186,7 @@ def shape_for_input(seq, body):
     seq = seq.replace(betas=est.betas, meta={**seq.meta, "shape": info,
                                              "source_betas": np.asarray(seq.betas, np.float32).reshape(-1)})
     if est.betas is None:
-        return seq, f"shape: {src}; mean shape ({est.reason})"
+        return seq, f"shape: {src}; the body's mean shape ({est.reason})"
     return seq, (f"shape: {src}; estimated from the 2D keypoints ({len(est.bone_factors)} bones over "
                  f"{est.frames} frames): bone lengths x{est.stature:.3f} the mean" + (f", {est.reason}" if est.reason else ""))
 
