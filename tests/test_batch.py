@@ -112,14 +112,18 @@ def test_rerun_skips_everything_fast(local_run, inputs, monkeypatch):
 
     monkeypatch.setattr(local, "run_local", boom)
     before = {p.name: p.stat().st_mtime_ns for p in out.glob("*.npz")}
+    manifest_before = (out / "manifest.jsonl").read_bytes()
     t0 = time.perf_counter()
     res = run_batch([str(inputs / "*" / "clip.npz")], out, {}, progress=False)
     dt = time.perf_counter() - t0
     assert res.counts == {"skipped": 3}
     assert dt < 1.0  # the bound is 1 s per 100 items; 3 items on a loaded machine stay far below 1 s
     assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.npz")} == before
+    assert [r["status"] for r in res.rows] == ["skipped"] * 3 and all(r["frames"] == 24 for r in res.rows)
+    # the manifest already said these are done: nothing appended; the first batch's rows (bad.npz too) all kept
+    assert (out / "manifest.jsonl").read_bytes() == manifest_before
     rows = read_manifest(out / "manifest.jsonl")
-    assert [r["status"] for r in rows] == ["skipped"] * 3 and all(r["frames"] == 24 for r in rows)
+    assert sorted(r["status"] for r in rows) == ["error", "ok", "ok", "ok"]
 
 
 def test_ctrl_c_leaves_no_partial_output_and_a_consistent_manifest(inputs, tmp_path, monkeypatch):

@@ -32,7 +32,7 @@ def output_is_valid(path) -> bool:
     if not p.is_file():
         return False
     try:
-        with np.load(p, allow_pickle=False) as z:
+        with open(p, "rb") as f, np.load(f, allow_pickle=False) as z:
             if not all(k in z.files for k in REQUIRED_OUTPUT):
                 return False
             j = z["joints_world"]
@@ -55,8 +55,9 @@ def _crash_hook(task: dict) -> None:
 
 
 def _one_line(e: BaseException) -> str:
-    msg = " ".join(str(e).split()) or e.__class__.__name__
-    return msg if len(msg) < 500 else msg[:497] + "..."
+    from ..core.errors import short_reason
+
+    return short_reason(str(e), 500) or e.__class__.__name__
 
 
 def key_figures(summary: dict) -> dict:
@@ -69,6 +70,8 @@ def key_figures(summary: dict) -> dict:
         "energy_initial": (rep.get("energy_initial") or {}).get("total"),
         "energy_final": (rep.get("energy_final") or {}).get("total"),
         "contact_frames": int(sum(cf)) if cf else None, "refine_s": rep.get("wall_time_s"),
+        # refine's own verdict on the item (issue 25 puts it in the summary as "status"); null until then
+        "refine_status": summary.get("status") if isinstance(summary.get("status"), str) else None,
     }
 
 

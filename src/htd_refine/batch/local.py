@@ -5,8 +5,15 @@ broken and it cannot tell which item killed it. Here the driver knows what each 
 a worker that dies (killed, out of memory, a crash in native code) costs only its item one
 attempt: the item is queued again (at most ``retries`` times) and a fresh worker replaces it.
 
-Workers ignore SIGINT; on Ctrl-C the driver terminates them and removes their temporary
-files (outputs are written to a temporary name and renamed, so none is ever half-written).
+Workers ignore SIGINT; on Ctrl-C (or SIGTERM/SIGHUP, see :func:`htd_refine.batch.run.signals_interrupt`)
+the driver terminates them and removes their temporary files (outputs are written to a temporary
+name and renamed, so none is ever half-written).
+
+Workers die with their driver, however it ends (SIGKILL included): on Linux the kernel sends them
+SIGTERM when the driver goes (``PR_SET_PDEATHSIG``), and on every system a thread in each worker
+watches the driver's PID (the parent-death check also covers a driver that died while the worker
+started). A worker that gets SIGTERM removes its own temporaries and exits at once, quietly
+(no ``BrokenPipeError`` traceback from a result it can no longer send).
 """
 from __future__ import annotations
 
@@ -14,12 +21,54 @@ import collections
 import multiprocessing as mp
 import os
 import signal
+import sys
+import threading
 from multiprocessing.connection import wait
 from typing import Callable
 
+from ..io.atomic import remove_stale_temporaries
 
-def _worker_main(conn) -> None:
+#: Seconds between two looks of a worker at its driver's PID (the fallback where there is no PDEATHSIG).
+PARENT_POLL_S = 0.5
+_current: dict = {}  # in a worker: the output it is writing
+
+
+def _die(code: int) -> None:
+    """In a worker: remove this process's temporaries for the current item, exit now (no cleanup handlers)."""
+    out = _current.get("output")
+    if out:
+        remove_stale_temporaries(out, pids=[os.getpid()])
+    os._exit(code)
+
+
+def _parent_death_signal(sig: int) -> bool:
+    """Ask Linux to send ``sig`` to this process when its parent exits; False where that is not available."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(1, int(sig), 0, 0, 0) == 0  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        return False
+
+
+def _watch_parent(ppid: int) -> None:
+    while True:
+        if os.getppid() != ppid:
+            _die(128 + signal.SIGTERM)
+        threading.Event().wait(PARENT_POLL_S)
+
+
+def _worker_main(conn, ppid: int = 0) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver decides what Ctrl-C means
+    signal.signal(signal.SIGTERM, lambda signum, frame: _die(128 + signum))
+    _parent_death_signal(signal.SIGTERM)
+    if ppid and os.getppid() != ppid:  # the driver died before the line above
+        _die(128 + signal.SIGTERM)
+    if ppid:
+        threading.Thread(target=_watch_parent, args=(ppid,), daemon=True, name="htd-parent-watch").start()
     import torch
 
     torch.set_num_threads(1)
@@ -29,17 +78,23 @@ def _worker_main(conn) -> None:
     while True:
         try:
             task = conn.recv()
-        except EOFError:
+        except (EOFError, OSError):  # the driver is gone
             return
         if task is None:
             return
-        conn.send(run_item(task))
+        _current["output"] = task.get("output")
+        row = run_item(task)
+        _current.pop("output", None)
+        try:
+            conn.send(row)
+        except (BrokenPipeError, ConnectionError, EOFError, OSError):  # the driver is gone: nobody to tell
+            _die(0)
 
 
 class _Worker:
     def __init__(self, ctx):
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker_main, args=(child,), daemon=True)
+        self.proc = ctx.Process(target=_worker_main, args=(child, os.getpid()), daemon=True)
         self.proc.start()
         child.close()
         self.task = None
@@ -96,7 +151,7 @@ def run_local(tasks: list, workers: int, retries: int, on_row: Callable[[dict], 
                     task, code = w.task, w.proc.exitcode
                     w.stop(kill=True)
                     pool.remove(w)
-                    _remove_temporaries(task["output"])
+                    remove_stale_temporaries(task["output"], pids=[w.proc.pid])
                     if task["attempt"] <= retries:
                         queue.appendleft(dict(task, attempt=task["attempt"] + 1))
                     else:
@@ -110,19 +165,5 @@ def run_local(tasks: list, workers: int, retries: int, on_row: Callable[[dict], 
             task = w.task
             w.stop(kill=True)
             if task is not None:
-                _remove_temporaries(task["output"])
+                remove_stale_temporaries(task["output"], pids=[w.proc.pid])
         raise
-
-
-def _remove_temporaries(output: str) -> None:
-    """Temporary files :func:`htd_refine.io.atomic.atomic_path` left for ``output`` (a killed writer)."""
-    d, name = os.path.split(output)
-    try:
-        for f in os.listdir(d or "."):
-            if f.startswith(f".{name}.") and (f.endswith(".npz") or f.endswith(".tmp")):
-                try:
-                    os.unlink(os.path.join(d, f))
-                except OSError:
-                    pass
-    except OSError:
-        pass

@@ -68,15 +68,15 @@ def run_ray(tasks: list, on_row: Callable[[dict], None], address: Optional[str] 
                 try:
                     row = ray.get(ref)
                 except ray.exceptions.RayError as e:  # the worker died more than `retries` times, or Ray failed
-                    from .local import _remove_temporaries
+                    from ..io.atomic import remove_stale_temporaries
 
-                    _remove_temporaries(t["output"])
+                    remove_stale_temporaries(t["output"])  # only a dead writer's (the PID rule of io.atomic)
                     row = {"input": t["input"], "output": t["output"], "status": "error", "attempts": retries + 1,
                            "seconds": None, "error": f"Ray task failed: {e.__class__.__name__}: "
                                                      f"{' '.join(str(e).split())[:300]}"}
                 on_row(row)
     except BaseException:
-        from .local import _remove_temporaries
+        from ..io.atomic import remove_stale_temporaries
 
         for ref, t in refs.items():
             try:
@@ -84,7 +84,7 @@ def run_ray(tasks: list, on_row: Callable[[dict], None], address: Optional[str] 
             except Exception:
                 pass
         for t in refs.values():
-            _remove_temporaries(t["output"])
+            remove_stale_temporaries(t["output"])
         raise
     finally:
         if started_here:

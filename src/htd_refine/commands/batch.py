@@ -35,8 +35,14 @@ class _RefineOptions:
 def add_arguments(p) -> None:
     from . import refine
 
+    p.epilog = ("exit codes: 0 every input refined (or already done), 1 some input failed (its manifest row "
+                "says why; the others are done), 2 a bad command line, output folder or manifest (nothing run), "
+                "130 Ctrl-C, 143 SIGTERM (finished items are kept; rerun to continue)")
     p.add_argument("inputs", nargs="+", metavar="INPUT",
-                   help="inputs: paths (any format refine reads), globs ('runs/*/hmr4d_results.pt', quoted) or @list.txt")
+                   help="inputs: paths (any format refine reads; a path that exists is always that path), "
+                        "globs ('runs/*/hmr4d_results.pt', quoted; [*] [?] [[] match * ? [ literally) or @list.txt")
+    p.add_argument("--no-glob", dest="glob", action="store_false",
+                   help="take every INPUT and list line as a literal path, never as a pattern")
     p.add_argument("-o", "--out-dir", required=True, metavar="DIR",
                    help="output folder: one <name>.npz per input (named from the input) and manifest.jsonl")
     p.add_argument("--workers", type=int, default=1, help="local worker processes (one torch thread each; default 1)")
@@ -55,7 +61,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from ..batch.run import _Interrupted, run_batch, summary_table
+    from ..batch.run import _Interrupted, run_batch, signals_interrupt, summary_table
 
     if args.ray is not None:
         from ..batch.ray_backend import INSTALL_HINT, ray_available
@@ -68,12 +74,38 @@ def run(args) -> int:
         return 2
     options = {d: getattr(args, d) for d in args._refine_dests}
     try:
-        res = run_batch(args.inputs, args.out_dir, options, workers=args.workers, ray_address=args.ray,
-                        cpus_per_task=args.cpus_per_task, gpus_per_task=args.gpus_per_task, retries=args.retries,
-                        force=args.force, manifest=args.manifest, progress=not args.quiet)
+        with signals_interrupt():
+            res = run_batch(args.inputs, args.out_dir, options, workers=args.workers, ray_address=args.ray,
+                            cpus_per_task=args.cpus_per_task, gpus_per_task=args.gpus_per_task, retries=args.retries,
+                            force=args.force, manifest=args.manifest, progress=not args.quiet,
+                            glob=getattr(args, "glob", True), on_note=_notes_printer())
     except _Interrupted as e:
         print(summary_table(e.result), file=sys.stderr)
-        print("interrupted: finished items are in the manifest; rerun the same command to continue", file=sys.stderr)
-        return 130
+        how = "interrupted" if e.result.signum in (None, 2) else f"stopped by {signal_name(e.result.signum)}"
+        print(f"{how}: finished items are in the manifest; rerun the same command to continue", file=sys.stderr)
+        return 128 + (e.result.signum or 2)
     print(summary_table(res))
     return 0 if res.counts.get("error", 0) == 0 else 1
+
+
+def _notes_printer():
+    """A driver-note sink: each note on stderr, at most 10, then one line saying there are more."""
+    shown: list = []
+
+    def note(line: str) -> None:
+        shown.append(line)
+        if len(shown) <= 10:
+            print(f"htd-refine batch: note: {line}", file=sys.stderr)
+        elif len(shown) == 11:
+            print("htd-refine batch: note: more notes not shown", file=sys.stderr)
+
+    return note
+
+
+def signal_name(signum: int) -> str:
+    import signal
+
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"

@@ -3,10 +3,14 @@
 A crash or a bad input half-way through never leaves a half-written output behind, and the
 previous output (if any) stays until the new one is complete.
 
-* Temporary files are named ``.{name}.htd-{pid}-{random}{suffix}`` in the target's folder.
+* Temporary files are named ``.{name}.htd-{pid}-{random}{suffix}`` in the target's folder (a
+  name too long for the 255-byte limit is cut and given a hash, so every valid target name has
+  a valid temporary).
   One left by a killed writer (SIGKILL, power loss) is removed by the next write to the same
   target once its process no longer runs (or it is older than a day):
-  :func:`remove_stale_temporaries`.
+  :func:`remove_stale_temporaries`. Nothing else is ever removed: not a file of another naming,
+  not a live writer's temporary. (The PID is checked on this machine: on a file system shared by
+  several machines a temporary of a live writer elsewhere is only safe for a day.)
 * The written file gets the mode of the file it replaces, or for a new file the mode
   ``open()`` would give it (0666 minus the umask), not ``mkstemp``'s 0600.
 * Errors (:class:`~htd_refine.core.errors.OutputError`, exit code 2 on the command line)
@@ -22,7 +26,7 @@ import re
 import secrets
 import time
 from pathlib import Path
-from typing import Iterable, Iterator, Union
+from typing import Iterable, Iterator, Optional, Union
 
 import numpy as np
 
@@ -45,8 +49,27 @@ def _umask() -> int:
     return mask
 
 
-def _temp_re(name: str) -> "re.Pattern[str]":
-    return re.compile(r"^\." + re.escape(name) + r"\.htd-(\d+)-[0-9a-f]{8}(\..*)?$")
+#: the longest file name most file systems take (ext4, xfs, btrfs, tmpfs, APFS, NTFS)
+NAME_MAX = 255
+#: bytes of a temporary's name beside the target's (".", ".htd-", a 10-digit pid, "-", 8 hex, a suffix of 8)
+_TEMP_EXTRA = 1 + 5 + 10 + 1 + 8 + 8
+
+
+def _temp_stem(name: str) -> str:
+    """``name``, or (when a temporary's name would pass :data:`NAME_MAX` bytes) its cut start + ``~`` + a hash."""
+    b = name.encode("utf-8", "surrogateescape")
+    room = NAME_MAX - _TEMP_EXTRA
+    if len(b) <= room:
+        return name
+    import hashlib
+
+    head = b[:room - 9].decode("utf-8", "ignore")  # whole characters only
+    return f"{head}~{hashlib.sha1(b).hexdigest()[:8]}"
+
+
+def temp_name(name: str, suffix: str = ".tmp") -> str:
+    """A fresh temporary's file name for target file name ``name`` (see the module docstring)."""
+    return f".{_temp_stem(name)}.htd-{os.getpid()}-{secrets.token_hex(4)}{suffix[:8]}"
 
 
 def _pid_alive(pid: int) -> bool:
@@ -63,23 +86,43 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def remove_stale_temporaries(path: Union[str, Path]) -> list[Path]:
-    """Remove temporaries of our own naming for ``path`` whose writer is gone; returns what was removed."""
+def remove_stale_temporaries(path: Union[str, Path], pids: Optional[Iterable[int]] = None) -> list[Path]:
+    """Remove temporaries of our own naming for ``path`` whose writer is provably gone; returns what was removed.
+
+    Provably gone: written by a process that no longer runs (on this machine), or older than
+    :data:`STALE_AFTER_S`. ``pids``: instead, only the temporaries of these writers, which the
+    caller knows are gone or going (a batch worker it has reaped; a process about to exit).
+    """
     path = Path(path)
-    pat = _temp_re(path.name)
+    return remove_stale_temporaries_in(path.parent if str(path.parent) else Path("."), [path.name], pids)
+
+
+def remove_stale_temporaries_in(folder: Union[str, Path], names: Iterable[str],
+                                pids: Optional[Iterable[int]] = None) -> list[Path]:
+    """:func:`remove_stale_temporaries` for many target ``names`` in one ``folder``, with one scan of it."""
+    by_stem = {_temp_stem(n) for n in names}
+    if not by_stem:
+        return []
+    pat = re.compile(r"^\.(.+)\.htd-(\d+)-[0-9a-f]{8}(\..*)?$")
+    only = None if pids is None else {int(p) for p in pids}
     removed = []
     try:
-        entries = list(os.scandir(path.parent if str(path.parent) else "."))
+        entries = list(os.scandir(folder))
     except OSError:
         return removed
     now = time.time()
     for e in entries:
         m = pat.match(e.name)
-        if not m:
+        if not m or m.group(1) not in by_stem:
+            continue
+        pid = int(m.group(2))
+        if only is not None and pid not in only:
             continue
         try:
-            old = now - e.stat(follow_symlinks=False).st_mtime > STALE_AFTER_S
-            if old or not _pid_alive(int(m.group(1))):
+            if not e.is_file(follow_symlinks=False):
+                continue
+            gone = only is not None or not _pid_alive(pid) or now - e.stat(follow_symlinks=False).st_mtime > STALE_AFTER_S
+            if gone:
                 os.unlink(e.path)
                 removed.append(Path(e.path))
         except OSError:
@@ -106,12 +149,17 @@ def atomic_path(path: Union[str, Path], suffix: str = "") -> Iterator[Path]:
     except OSError as e:
         raise OutputError(f"{path}: cannot create its folder ({_describe_os_error(e)})") from None
     remove_stale_temporaries(path)
-    tmp = path.parent / f".{path.name}.htd-{os.getpid()}-{secrets.token_hex(4)}{suffix or '.tmp'}"
-    try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-        os.close(fd)
-    except OSError as e:
-        raise OutputError(f"{path}: cannot write here ({_describe_os_error(e)})") from None
+    for attempt in range(8):
+        tmp = path.parent / temp_name(path.name, suffix or ".tmp")
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+            os.close(fd)
+            break
+        except FileExistsError:  # 32 random bits: another name
+            if attempt == 7:
+                raise OutputError(f"{path}: cannot write here (no free temporary name)") from None
+        except OSError as e:
+            raise OutputError(f"{path}: cannot write here ({_describe_os_error(e)})") from None
     try:
         try:
             yield tmp
@@ -204,6 +252,9 @@ def check_output_path(path: Union[str, Path], *, flag: str = "-o", inputs: Itera
         raise OutputError(f"{flag}: empty output path")
     if p.is_dir():
         raise OutputError(f"{flag} {p}: is a folder; give a file name")
+    if len(p.name.encode("utf-8", "surrogateescape")) > NAME_MAX:
+        raise OutputError(f"{flag} {p}: the file name is {len(p.name.encode('utf-8', 'surrogateescape'))} bytes; "
+                          f"a file name may have at most {NAME_MAX}")
     for other_flag, other in outputs:
         if other is not None and _same_file(p, Path(other)):
             raise OutputError(f"{flag} {p}: is also the {other_flag} output of this command; give two different files")
@@ -223,7 +274,7 @@ def check_output_path(path: Union[str, Path], *, flag: str = "-o", inputs: Itera
     if not os.access(anc, os.W_OK | os.X_OK):
         raise OutputError(f"{flag} {p}: folder {anc} is not writable")
     # access() says yes to root on read-only or virtual file systems: try it (a probe file, removed at once)
-    probe = anc / f".{p.name}.htd-{os.getpid()}-{secrets.token_hex(4)}.probe"
+    probe = anc / temp_name(p.name, ".probe")
     try:
         fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
         os.close(fd)
@@ -255,5 +306,6 @@ def input_files(path: Union[str, Path, None]) -> list[Path]:
     return out
 
 
-__all__ = ["atomic_path", "save_npz", "save_json", "save_text", "remove_stale_temporaries", "check_output_path",
-           "input_files", "STALE_AFTER_S"]
+__all__ = ["atomic_path", "save_npz", "save_json", "save_text", "remove_stale_temporaries",
+           "remove_stale_temporaries_in", "check_output_path",
+           "input_files", "temp_name", "STALE_AFTER_S", "NAME_MAX"]

@@ -402,7 +402,9 @@ def load_torch(path, what: str = "torch file"):
         msg = str(e).split("WeightsUnpickler error:")[-1].strip().splitlines()[0]
         raise InputError(f"{path}: refusing to load {what}: it needs objects beyond tensors and arrays ({msg})") from None
     except Exception as e:  # truncated zip, not a torch file, empty file
-        msg = str(e).splitlines()[0][:160] if str(e) else ""
+        from ..core.errors import short_reason
+
+        msg = short_reason(str(e).splitlines()[0], 160) if str(e) else ""
         raise InputError(f"{path}: not a readable {what} ({e.__class__.__name__}: {msg})") from None
 
 

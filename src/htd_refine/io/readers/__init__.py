@@ -32,8 +32,8 @@ __all__ = ["FORMATS", "detect_format", "read_input", "read_all_tracks", "InputEr
 
 
 def _npz_keys(path: Path) -> set:
-    try:
-        with np.load(path, allow_pickle=False) as z:
+    try:  # our own handle: np.load leaks its file when the zip is truncated (a ResourceWarning in every note)
+        with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
             return set(z.files)
     except Exception:
         return set()
