@@ -6,6 +6,8 @@ input: the error becomes the row's one-line ``error``. Output validation for res
 Test hook: with ``HTD_REFINE_BATCH_CRASH=<substring>`` in the environment, the worker handling an
 input whose path contains the substring dies (``os._exit(70)``) on its first attempt, exactly as a
 killed worker would; a marker file ``.<name>.crashed`` in the output folder remembers the attempt.
+With ``HTD_REFINE_BATCH_STARTED=<folder>``, a worker writes ``<folder>/<name>`` (its PID) as it
+starts an item (tests that signal a batch mid-solve).
 """
 from __future__ import annotations
 
@@ -21,6 +23,7 @@ import numpy as np
 #: Arrays a finished output must hold (``refine`` writes them all).
 REQUIRED_OUTPUT = ("global_orient", "body_pose", "transl", "joints_world")
 CRASH_ENV = "HTD_REFINE_BATCH_CRASH"
+STARTED_ENV = "HTD_REFINE_BATCH_STARTED"
 
 
 def output_is_valid(path) -> bool:
@@ -42,6 +45,9 @@ def output_is_valid(path) -> bool:
 
 
 def _crash_hook(task: dict) -> None:
+    started = os.environ.get(STARTED_ENV)
+    if started:
+        Path(started, Path(task["output"]).stem).write_text(str(os.getpid()))
     needle = os.environ.get(CRASH_ENV)
     if not needle or needle not in task["input"]:
         return

@@ -109,10 +109,12 @@ def check_manifest(man_path: Path, items, ex) -> None:
     outs = {os.path.normcase(it.output) for it in items}
     if os.path.normcase(str(man_path)) in outs:
         raise OutputError(f"--manifest {man_path}: is also the output of an input of this batch; give another file")
-    check_output_path(man_path, flag="--manifest")  # a folder, a path under a file, an unwritable folder
     try:
         st = man_path.stat()
     except OSError:
+        st = None
+    if st is None or stat.S_ISDIR(st.st_mode):
+        check_output_path(man_path, flag="--manifest")  # a folder, a path under a file, an unwritable folder
         return
     if not stat.S_ISREG(st.st_mode):
         raise OutputError(f"--manifest {man_path}: not a regular file (a device, FIFO or socket); give a file")
@@ -123,6 +125,7 @@ def check_manifest(man_path: Path, items, ex) -> None:
     if not looks_like_manifest(man_path):
         raise OutputError(f"--manifest {man_path}: exists and is not a JSON Lines manifest (rows are appended "
                           "to it); give another file")
+    check_output_path(man_path, flag="--manifest")  # its folder must be writable
 
 
 @contextlib.contextmanager
