@@ -218,9 +218,13 @@ def test_out_dir_that_is_a_file_or_a_dangling_link(kind, clip, tmp_path, capsys)
 # ---------------------------------------------------------------------------------------
 # List files: checked before they are read; lines taken as written
 # ---------------------------------------------------------------------------------------
-@pytest.mark.parametrize("kind", ["dev_zero", "fifo", "too_big", "folder", "binary"])
+@pytest.mark.parametrize("kind", ["dev_zero", "line_dev_zero", "fifo", "too_big", "folder", "binary"])
 def test_list_files_are_checked_before_reading(kind, tmp_path):
     if kind == "dev_zero":
+        lst = Path("/dev/zero")
+    elif kind == "line_dev_zero":  # a list whose line is "@/dev/zero"
+        outer = tmp_path / "outer.txt"
+        outer.write_text("@/dev/zero\n")
         lst = Path("/dev/zero")
     elif kind == "fifo":
         lst = tmp_path / "fifo.txt"
@@ -242,7 +246,8 @@ def test_list_files_are_checked_before_reading(kind, tmp_path):
         resource.setrlimit(resource.RLIMIT_AS, (6 << 30, 6 << 30))
 
     # a subprocess: the FIFO used to block forever (the timeout then fails the test)
-    r = subprocess.run([sys.executable, "-m", "htd_refine", "batch", f"@{lst}", "-o", str(out), "--cues", "none"],
+    spec = f"@{outer}" if kind == "line_dev_zero" else f"@{lst}"
+    r = subprocess.run([sys.executable, "-m", "htd_refine", "batch", spec, "-o", str(out), "--cues", "none"],
                        capture_output=True, text=True, timeout=180, preexec_fn=limit,
                        env={**os.environ, "PYTHONPATH": f"{SRC}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"})
     assert r.returncode == 2, r.stderr
@@ -426,6 +431,20 @@ def _no_worker_after(pids, seconds: float = 3.0) -> list:
     return [w for w in pids if _alive(w)]
 
 
+def _kill_left(pids) -> None:
+    """Kill what a failing test left running (only the PIDs it saw as the driver's children)."""
+    for w in pids:
+        try:
+            ours = b"multiprocessing" in Path(f"/proc/{w}/cmdline").read_bytes()  # a worker, not a reused PID
+        except OSError:
+            ours = False
+        if ours and _alive(w):
+            try:
+                os.kill(w, signal.SIGKILL)
+            except OSError:
+                pass
+
+
 def _wait_mid_solve(proc, markers: Path, n: int, timeout: float = 240.0) -> list[int]:
     """Wait until ``n`` workers have started an item, then 3 s more (reading done, solving); their PIDs."""
     t0 = time.monotonic()
@@ -470,6 +489,7 @@ def test_signal_mid_solve_leaves_no_worker_and_a_resumable_manifest(sig, four_in
                      progress=False).counts == {"ok": 1}
     before = hashes(*four_inputs)
     proc = _start_driver(four_inputs, out, tmp_path / "markers", iters=4000)
+    workers, seen = [], set()
     try:
         workers = _wait_mid_solve(proc, tmp_path / "markers", 2)
         assert set(workers) <= set(_children(proc.pid))
@@ -477,9 +497,11 @@ def test_signal_mid_solve_leaves_no_worker_and_a_resumable_manifest(sig, four_in
         err, seen = _finish_watching(proc)
         assert not _no_worker_after(seen | set(workers)), "a worker outlived its driver by 3 s"
     finally:
+        seen |= set(workers) | set(_children(proc.pid))
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+        _kill_left(seen)
     assert proc.returncode == (-9 if sig == signal.SIGKILL else 128 + sig), err
     assert "Traceback" not in err and "BrokenPipeError" not in err, err
     if sig != signal.SIGKILL:
@@ -497,7 +519,9 @@ def test_sigint_during_start_up(delay, four_inputs, tmp_path):
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     err, seen = _finish_watching(proc, timeout=240)
-    assert not _no_worker_after(seen)
+    left = _no_worker_after(seen)
+    _kill_left(left)
+    assert not left
     assert hashes(*four_inputs) == before
     if "Traceback" in err and "build_parser" in err:
         pytest.xfail("SIGINT while the parser imports torch: the torch-free parser is issue 26's other half (cli.py)")

@@ -1,7 +1,8 @@
 """Batch refinement: many inputs → one output folder, a manifest, a local process pool or Ray.
 
-* :mod:`.inputs`: expanding paths, globs and ``@list.txt`` files; naming one output per input.
-* :mod:`.manifest`: the JSON Lines manifest (one row per input), rewritten atomically.
+* :mod:`.inputs`: expanding paths (an existing path is always itself), globs and ``@list.txt``
+  files; de-duplicating; naming one output per input.
+* :mod:`.manifest`: the JSON Lines manifest (one row per finished item), appended to, never truncated.
 * :mod:`.item`: refining one input (runs in a worker process or a Ray task).
 * :mod:`.local`: the process pool (spawn; a dead worker's item is retried).
 * :mod:`.ray_backend`: one Ray task per input.

@@ -132,12 +132,11 @@ def expand(specs: Iterable[str], glob: bool = True) -> Expanded:
     res = Expanded()
     seen: dict = {}
 
-    def add(p: Path, spec: str):
+    def add(p: Path):
         p = p.expanduser().absolute()
         key = _identity(p)
         if key in seen:
-            if str(seen[key]) != str(p) or spec is not None:
-                res.notes.append(f"{p}: the same input as {seen[key]} (given twice); refined once")
+            res.notes.append(f"{p}: the same input as {seen[key]} (given twice); refined once")
             return
         seen[key] = p
         res.paths.append(p)
@@ -164,15 +163,15 @@ def expand(specs: Iterable[str], glob: bool = True) -> Expanded:
                     raise InputError(f"{spec}: the pattern matches no file or folder (a name with *, ? or [ "
                                      "that is not a pattern: pass --no-glob, or escape them as [*], [?], [[])")
                 for h in hits:
-                    add(Path(h), None)
+                    add(Path(h))
             else:
-                add(Path(spec), spec)
+                add(Path(spec))
 
     walk(list(specs), 0)
     return res
 
 
-def expand_inputs(specs: Iterable[str], _depth: int = 0, glob: bool = True) -> list[Path]:
+def expand_inputs(specs: Iterable[str], glob: bool = True) -> list[Path]:
     """Absolute input paths of ``specs`` (see :func:`expand`)."""
     return expand(specs, glob=glob).paths
 

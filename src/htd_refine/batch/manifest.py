@@ -109,7 +109,15 @@ def looks_like_manifest(path) -> bool:
 
 def _append(path: Path, text: str) -> None:
     """Append ``text`` (whole lines) under an exclusive lock, first ending a line a killed writer left open."""
-    data = text.encode("utf-8", "surrogateescape")
+    try:
+        _append_locked(path, text.encode("utf-8", "surrogateescape"))
+    except OSError as e:
+        from ..core.errors import OutputError
+
+        raise OutputError(f"{path}: cannot append to the manifest ({e.strerror or e.__class__.__name__})") from None
+
+
+def _append_locked(path: Path, data: bytes) -> None:
     fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
     try:
         try:

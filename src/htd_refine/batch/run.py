@@ -102,30 +102,36 @@ def check_out_dir(out_dir: Path) -> None:
                           "give an output folder")
     if out_dir.exists() and not out_dir.is_dir():
         raise OutputError(f"-o {out_dir}: is a file, not a folder; give an output folder")
+    anc = out_dir
+    while not os.path.lexists(anc) and anc.parent != anc:
+        anc = anc.parent
+    if not anc.is_dir():
+        raise OutputError(f"-o {out_dir}: {anc} is a file, not a folder")
 
 
-def check_manifest(man_path: Path, items, ex) -> None:
+def check_manifest(man_path: Path, items, ex, flag: str = "--manifest") -> None:
     """``--manifest``: never an input (or a file the batch reads), an output, a folder or a special file."""
+    who = f"--manifest {man_path}" if flag == "--manifest" else f"-o {man_path.parent}: the manifest {man_path}"
     outs = {os.path.normcase(it.output) for it in items}
     if os.path.normcase(str(man_path)) in outs:
-        raise OutputError(f"--manifest {man_path}: is also the output of an input of this batch; give another file")
+        raise OutputError(f"{who}: is also the output of an input of this batch; give another file")
     try:
         st = man_path.stat()
     except OSError:
         st = None
     if st is None or stat.S_ISDIR(st.st_mode):
-        check_output_path(man_path, flag="--manifest")  # a folder, a path under a file, an unwritable folder
+        check_output_path(man_path, flag=flag)  # a folder, a path under a file, an unwritable folder
         return
     if not stat.S_ISREG(st.st_mode):
-        raise OutputError(f"--manifest {man_path}: not a regular file (a device, FIFO or socket); give a file")
+        raise OutputError(f"{who}: not a regular file (a device, FIFO or socket); give a file")
     hit = input_identities(ex.paths, ex.lists).get((st.st_dev, st.st_ino))
     if hit is not None:
-        raise OutputError(f"--manifest {man_path}: is a file this batch reads ({hit}) and would be overwritten; "
+        raise OutputError(f"{who}: is a file this batch reads ({hit}) and would be written to; "
                           "give another file")
     if not looks_like_manifest(man_path):
-        raise OutputError(f"--manifest {man_path}: exists and is not a JSON Lines manifest (rows are appended "
+        raise OutputError(f"{who}: exists and is not a JSON Lines manifest (rows are appended "
                           "to it); give another file")
-    check_output_path(man_path, flag="--manifest")  # its folder must be writable
+    check_output_path(man_path, flag=flag)  # its folder must be writable
 
 
 @contextlib.contextmanager
@@ -148,6 +154,8 @@ def signals_interrupt(signums=(signal.SIGTERM, signal.SIGHUP, signal.SIGINT)):
     old = {}
     for sg in signums:
         with contextlib.suppress(ValueError, OSError, AttributeError):
+            if signal.getsignal(sg) is signal.SIG_IGN:  # nohup, a background job: ignored stays ignored
+                continue
             old[sg] = signal.signal(sg, handler)
     try:
         yield
@@ -182,7 +190,7 @@ def run_batch(specs, out_dir, options: Optional[dict] = None, *, workers: int = 
     ex = expand(specs, glob=glob)
     items = plan_items(specs, out_dir, expanded=ex)
     man_path = Path(manifest).expanduser().absolute() if manifest else out_dir / "manifest.jsonl"
-    check_manifest(man_path, items, ex)
+    check_manifest(man_path, items, ex, "--manifest" if manifest else "-o")
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as e:
