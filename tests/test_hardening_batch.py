@@ -300,7 +300,7 @@ def test_long_names_have_temporaries_that_fit(n, clip, tmp_path, capsys):
 
 
 def test_long_output_names_are_cut_with_a_hash(tmp_path):
-    long = "f" * 240
+    long = "f" * 246  # "fff…__results.npz": 259 bytes
     paths = [tmp_path / long / "results.npz", tmp_path / ("g" + long[1:]) / "results.npz"]
     names = output_names(paths)
     assert all(len((n + ".npz").encode()) <= 255 for n in names) and len(set(names)) == 2

@@ -66,6 +66,13 @@ class Expanded:
     paths: list = field(default_factory=list)
     lists: list = field(default_factory=list)
     notes: list = field(default_factory=list)
+    _ids: Optional[dict] = None
+
+    def identities(self) -> dict:
+        """:func:`input_identities` of these inputs and lists (computed once, when first asked)."""
+        if self._ids is None:
+            self._ids = input_identities(self.paths, self.lists)
+        return self._ids
 
 
 def _has_magic(s: str) -> bool:
@@ -258,15 +265,12 @@ def plan_items(specs: Iterable[str], out_dir, glob: bool = True, expanded: Optio
         raise InputError("no inputs given")
     out_dir = Path(out_dir).expanduser().absolute()
     items = [BatchItem(str(p), str(out_dir / f"{n}.npz"), n) for p, n in zip(paths, output_names(paths))]
-    ids = None
     for it in items:
         try:
             st = os.stat(it.output)
         except OSError:
             continue  # an output that does not exist yet replaces nothing
-        if ids is None:
-            ids = input_identities(paths, ex.lists)
-        hit = ids.get((st.st_dev, st.st_ino))
+        hit = ex.identities().get((st.st_dev, st.st_ino))
         if hit is not None:
             raise OutputError(f"-o {out_dir}: the output {it.output} of input {it.input} is also a file this batch "
                               f"reads ({hit}) and would be overwritten; give another output folder")

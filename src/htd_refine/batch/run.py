@@ -30,7 +30,7 @@ from typing import Callable, Optional
 
 from ..core.errors import OutputError
 from ..io.atomic import check_output_path, remove_stale_temporaries_in
-from .inputs import expand, input_identities, plan_items
+from .inputs import expand, plan_items
 from .item import output_is_valid
 from .manifest import Manifest, looks_like_manifest, read_manifest
 
@@ -124,7 +124,7 @@ def check_manifest(man_path: Path, items, ex, flag: str = "--manifest") -> None:
         return
     if not stat.S_ISREG(st.st_mode):
         raise OutputError(f"{who}: not a regular file (a device, FIFO or socket); give a file")
-    hit = input_identities(ex.paths, ex.lists).get((st.st_dev, st.st_ino))
+    hit = ex.identities().get((st.st_dev, st.st_ino))
     if hit is not None:
         raise OutputError(f"{who}: is a file this batch reads ({hit}) and would be written to; "
                           "give another file")
