@@ -530,3 +530,21 @@ def test_sigint_during_start_up(delay, four_inputs, tmp_path):
     if out.exists():
         assert not temporaries(out)
         _assert_consistent_and_resumable(four_inputs, out, set())
+
+
+@pytest.mark.parametrize("n", [236, 250, 255])
+def test_atomic_writes_to_long_names(n, tmp_path):
+    """Every writer (refine -o, render, export, the manifest) goes through io.atomic: its probe and
+    temporary names fit 255 bytes for any valid target name, and a name too long says so."""
+    from htd_refine.core.errors import OutputError
+    from htd_refine.io.atomic import check_output_path, save_npz
+
+    target = tmp_path / ("é" * 2 + "x" * (n - 4 - 4) + ".npz")  # two 2-byte characters: n bytes in all
+    assert len(target.name.encode()) == n
+    check_output_path(target)
+    save_npz(target, a=np.arange(3))
+    with np.load(target) as z:
+        assert z["a"].tolist() == [0, 1, 2]
+    assert not temporaries(tmp_path)
+    with pytest.raises(OutputError, match="at most 255"):
+        check_output_path(tmp_path / ("y" * 256))

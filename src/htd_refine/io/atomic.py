@@ -250,11 +250,11 @@ def check_output_path(path: Union[str, Path], *, flag: str = "-o", inputs: Itera
     p = Path(path)
     if str(path) == "":
         raise OutputError(f"{flag}: empty output path")
-    if p.is_dir():
-        raise OutputError(f"{flag} {p}: is a folder; give a file name")
     if len(p.name.encode("utf-8", "surrogateescape")) > NAME_MAX:
         raise OutputError(f"{flag} {p}: the file name is {len(p.name.encode('utf-8', 'surrogateescape'))} bytes; "
                           f"a file name may have at most {NAME_MAX}")
+    if p.is_dir():
+        raise OutputError(f"{flag} {p}: is a folder; give a file name")
     for other_flag, other in outputs:
         if other is not None and _same_file(p, Path(other)):
             raise OutputError(f"{flag} {p}: is also the {other_flag} output of this command; give two different files")
