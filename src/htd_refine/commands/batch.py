@@ -61,7 +61,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from ..batch.run import _Interrupted, run_batch, signals_interrupt, summary_table
+    from ..batch.run import BatchSignal, _Interrupted, run_batch, signals_interrupt, summary_table
 
     if args.ray is not None:
         from ..batch.ray_backend import INSTALL_HINT, ray_available
@@ -84,6 +84,9 @@ def run(args) -> int:
         how = "interrupted" if e.result.signum in (None, 2) else f"stopped by {signal_name(e.result.signum)}"
         print(f"{how}: finished items are in the manifest; rerun the same command to continue", file=sys.stderr)
         return 128 + (e.result.signum or 2)
+    except BatchSignal as e:  # while planning, before any item ran
+        print(f"htd-refine batch: stopped by {signal_name(e.signum)} before any input was refined", file=sys.stderr)
+        return 128 + e.signum
     print(summary_table(res))
     return 0 if res.counts.get("error", 0) == 0 else 1
 
