@@ -1,4 +1,4 @@
-"""``htd-refine export IN --to bvh|amass|gvhmr|wham|npz -o OUT``."""
+"""``htd-refine export IN --to glb|fbx|blend|bvh|amass|gvhmr|wham|npz -o OUT``."""
 from __future__ import annotations
 
 from .refine import add_input_arguments, read_any
@@ -6,12 +6,18 @@ from .refine import add_input_arguments, read_any
 
 def add_arguments(p) -> None:
     add_input_arguments(p)
-    p.add_argument("--to", default="auto", choices=("auto", "bvh", "amass", "gvhmr", "wham", "npz"),
+    p.add_argument("--to", default="auto", choices=("auto", "glb", "fbx", "blend", "bvh", "amass", "gvhmr", "wham", "npz"),
                    help="output format (default: from the output's suffix)")
     p.add_argument("-o", "--out", required=True, help="output file")
     p.add_argument("--template", metavar="PATH",
                    help="original hmr4d_results.pt / wham_output.pkl whose other keys are kept (gvhmr, wham)")
     p.add_argument("--units", default="cm", choices=("cm", "m"), help="BVH length unit (default cm, as Blender expects)")
+    p.add_argument("--rig", default="smpl", choices=("smpl", "mixamo"),
+                   help="bone names of glb/fbx/blend: SMPL's, or Mixamo's (Unity humanoid, Unreal, Mixamo retargeters)")
+    p.add_argument("--video", metavar="VIDEO", help="blend: the input video, shown behind the camera view (default: "
+                   "GVHMR's 0_input_video.mp4 beside the input, if there)")
+    p.add_argument("--blender", metavar="EXE", help="fbx/blend: run this Blender executable instead of the bpy module "
+                   "(default: bpy if installed, pip install -e '.[blender]', else `blender` on PATH)")
     p.add_argument("--force", action="store_true", help="allow -o to replace the input or the --template file")
 
 
@@ -43,12 +49,22 @@ def run(args) -> int:
     from pathlib import Path
 
     from ..io.atomic import check_output_path, input_files
-    from ..io.writers import write_output
+    from ..io.writers import MULTI_PERSON_FORMATS, output_format, write_output, write_scene
 
     # before any reading: -o must be writable and must not be the input or the template (the original,
     # with its net_outputs, would be lost) unless --force
     check_output_path(args.out, flag="-o", inputs=input_files(args.input) + ([args.template] if args.template else []),
                       force=args.force)
+    to = output_format(args.out, args.to)
+    if to in MULTI_PERSON_FORMATS:  # one scene with every person; checks that need no reading first
+        from ..io.writers.blender import check_scene_export
+
+        video = check_scene_export(to, args)
+        people = _people(args) or [read_any(args)]
+        out = write_scene(args.out, people, to, rig=args.rig, video=video, blender=args.blender)
+        print(f"wrote {out} ({len(people)} {'person' if len(people) == 1 else 'people'}, "
+              f"{max(p.num_frames for p in people)} frames at {people[0].fps:g} fps)")
+        return 0
     people = _people(args)
     if people is not None and len(people) > 1:  # several people: one file each, OUT_track<id>.<ext>
         o = Path(args.out)

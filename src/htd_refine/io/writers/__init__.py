@@ -7,6 +7,9 @@ gvhmr    :func:`write_gvhmr`              GVHMR tooling (replaces ``hmr4d_result
 wham     :func:`write_wham`               WHAM tooling (``wham_output.pkl``-like)
 amass    :func:`write_amass`              Blender SMPL-X add-on, aitviewer (z-up npz)
 bvh      :func:`export_bvh`               Blender, Maya, Unity, MotionBuilder
+glb      :func:`export_glb`               Blender, three.js, Unity, Godot, any glTF 2.0 tool
+fbx      :func:`~.blender.export_fbx`     Blender, Unity, Unreal, Maya, Mixamo (needs bpy or Blender)
+blend    :func:`~.blender.export_blend`   Blender: characters, animated camera, video background
 npz      :func:`~htd_refine.io.npz.save_sequence_npz`  htd-refine itself
 ======== ================================ ==================================================
 
@@ -18,11 +21,14 @@ from pathlib import Path
 
 from .amass import write_amass
 from .bvh_export import export_bvh, read_smpl_bvh
+from .gltf import export_glb
 from .gvhmr import write_gvhmr, write_wham
 
-EXPORT_FORMATS = ("npz", "gvhmr", "wham", "amass", "bvh")
+EXPORT_FORMATS = ("npz", "gvhmr", "wham", "amass", "bvh", "glb", "fbx", "blend")
+#: Formats that hold every person of a several-person file in one file.
+MULTI_PERSON_FORMATS = ("glb", "fbx", "blend")
 
-__all__ = ["EXPORT_FORMATS", "write_output", "write_gvhmr", "write_wham", "write_amass", "export_bvh", "read_smpl_bvh"]
+__all__ = ["EXPORT_FORMATS", "MULTI_PERSON_FORMATS", "export_glb", "output_format", "write_output", "write_gvhmr", "write_wham", "write_amass", "export_bvh", "read_smpl_bvh"]
 
 
 def write_output(path, seq, to: str = "auto", *, template=None, body=None, units: str = "cm", **kw) -> Path:
@@ -38,11 +44,7 @@ def write_output(path, seq, to: str = "auto", *, template=None, body=None, units
     check_fps(seq.fps, seq.meta.get("source", "input"), "fps")
     check_finite_output(p, "motion", global_orient=seq.global_orient, body_pose=seq.body_pose, transl=seq.transl,
                         R_w2c=seq.R_w2c, t_w2c=seq.t_w2c, K=seq.K, betas=seq.betas)
-    if to in (None, "auto"):
-        suf = p.suffix.lower()
-        to = {".bvh": "bvh", ".pt": "gvhmr", ".pth": "gvhmr", ".pkl": "wham"}.get(suf)
-        if to is None:
-            to = "amass" if "amass" in p.name.lower() else "npz"
+    to = output_format(p, to)
     if to == "gvhmr":
         return write_gvhmr(p, seq, template, body=body, **kw)
     if to == "wham":
@@ -51,8 +53,35 @@ def write_output(path, seq, to: str = "auto", *, template=None, body=None, units
         return write_amass(p, seq, body=body, **kw)
     if to == "bvh":
         return export_bvh(p, seq, body=body, units=units, **kw)
+    if to in MULTI_PERSON_FORMATS:
+        return write_scene(p, [seq], to, body=body, **kw)
     if to == "npz":
         from ..npz import save_sequence_npz
 
         return save_sequence_npz(p, seq)
     raise InputError(f"{p}: unknown output format {to!r}; expected one of {EXPORT_FORMATS}")
+
+
+def output_format(path, to: str = "auto") -> str:
+    """The export format: ``to``, or from the suffix of ``path`` when ``to`` is "auto"."""
+    if to not in (None, "auto"):
+        return to
+    p = Path(path)
+    suf = p.suffix.lower()
+    to = {".bvh": "bvh", ".pt": "gvhmr", ".pth": "gvhmr", ".pkl": "wham", ".glb": "glb", ".fbx": "fbx", ".blend": "blend"}.get(suf)
+    return to or ("amass" if "amass" in p.name.lower() else "npz")
+
+
+def write_scene(path, people, to: str, *, body=None, rig: str = "smpl", video=None, blender=None, **kw) -> Path:
+    """Write every person of ``people`` into one GLB / FBX / .blend file (formats of :data:`MULTI_PERSON_FORMATS`)."""
+    from ..validate import check_fps, check_finite_output
+
+    for seq in people:
+        check_fps(seq.fps, seq.meta.get("source", "input"), "fps")
+        check_finite_output(Path(path), "motion", global_orient=seq.global_orient, body_pose=seq.body_pose,
+                            transl=seq.transl, R_w2c=seq.R_w2c, t_w2c=seq.t_w2c, K=seq.K, betas=seq.betas)
+    if to == "glb":
+        return export_glb(path, people, body=body, rig=rig)
+    from .blender import export_with_blender
+
+    return export_with_blender(path, people, to, body=body, rig=rig, video=video, blender=blender)
