@@ -12,6 +12,8 @@ def add_arguments(p) -> None:
     p.add_argument("--joint", default="left_ankle", help="joint plotted first (default left_ankle; any SMPL joint can be picked in the page)")
     p.add_argument("--title", default=None, help="page title (default: the refined file's name)")
     p.add_argument("--init-label", default=None, help="legend text of the initialization")
+    p.add_argument("--body", default="mesh", choices=("mesh", "capsules"),
+                   help="draw the skinned body (default; a toggle in the page switches to capsules) or capsules only")
 
 
 def run(args) -> int:
@@ -36,7 +38,8 @@ def run(args) -> int:
         init = load_init(args, people=len(refined))
         gt = load_motions(args.gt, "gt", "ground truth") if args.gt else []
     refined = align_frames(refined, init)
-    write_viewer(out, gt + init + refined, title=args.title or Path(args.refined).name, joint=args.joint)
+    write_viewer(out, gt + init + refined, title=args.title or Path(args.refined).name, joint=args.joint,
+                 body=args.body)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB; open it in a browser, works offline)")
     return 0
 

@@ -112,9 +112,14 @@ def viewer_html(motions: Sequence[Motion], title: str = "htd-refine", joint: str
     return re.sub(r"__(TITLE|DATA|THREE|ORBIT|MAIN)__", lambda mt: parts[mt.group(1)], template)
 
 
-def write_viewer(path: Union[str, Path], motions: Sequence[Motion], title: str = "htd-refine", joint: str = "left_ankle") -> Path:
-    """Write ``view.html`` atomically."""
+def write_viewer(path: Union[str, Path], motions: Sequence[Motion], title: str = "htd-refine", joint: str = "left_ankle",
+                 body: str = "mesh") -> Path:
+    """Write ``view.html`` atomically; ``body="mesh"`` adds the skinned bodies (:mod:`.skinned`), "capsules" not."""
     text = viewer_html(motions, title, joint)
+    if body == "mesh":
+        from .skinned import add_skinned_body
+
+        text = add_skinned_body(text, motions)
     with atomic_path(path, suffix=".html") as tmp:
         tmp.write_text(text, encoding="utf-8")
     return Path(path)

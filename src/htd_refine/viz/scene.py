@@ -76,6 +76,7 @@ class Motion:
     kp2d_conf: Optional[np.ndarray] = None
     person: int = 0
     colour: tuple[int, int, int] = field(default=(255, 255, 255))
+    sequence: Optional[object] = None  # the MotionSequence it was posed from (the skinned body needs its parameters)
 
     @property
     def num_frames(self) -> int:
@@ -139,7 +140,7 @@ def motion_from_sequence(seq, kind: str, label: Optional[str] = None, body=None,
         image_size=size, fps=float(seq.fps), frames=np.asarray(frames, np.int64),
         kp2d=None if seq.kp2d is None else np.asarray(seq.kp2d, np.float64),
         kp2d_conf=None if seq.kp2d_conf is None else np.asarray(seq.kp2d_conf, np.float64),
-        person=person, colour=tuple(colour or COLOURS.get(kind, (255, 255, 255))),
+        person=person, colour=tuple(colour or COLOURS.get(kind, (255, 255, 255))), sequence=seq,
     )
 
 

@@ -70,9 +70,13 @@ def _compositor_backdrop(bpy, scene, clip):
     rl = tree.nodes.new("CompositorNodeRLayers")
     mc = tree.nodes.new("CompositorNodeMovieClip")
     mc.clip = clip
+    fit = tree.nodes.new("CompositorNodeScale")  # the clip at the render size, whatever resolution_percentage is
+    fit.space = "RENDER_SIZE"
+    fit.frame_method = "STRETCH"
     over = tree.nodes.new("CompositorNodeAlphaOver")
     comp = tree.nodes.new("CompositorNodeComposite")
-    tree.links.new(mc.outputs["Image"], over.inputs[1])
+    tree.links.new(mc.outputs["Image"], fit.inputs["Image"])
+    tree.links.new(fit.outputs["Image"], over.inputs[1])
     tree.links.new(rl.outputs["Image"], over.inputs[2])
     tree.links.new(over.outputs["Image"], comp.inputs["Image"])
     return True
@@ -125,6 +129,7 @@ def main(job):
     try:
         scene.cycles.samples = 32
         scene.cycles.device = "CPU"
+        scene.cycles.use_denoising = False  # Debian's Blender is built without OpenImageDenoise
     except AttributeError:
         pass
     scene.frame_set(scene.frame_start)

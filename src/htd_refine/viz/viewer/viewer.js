@@ -199,6 +199,7 @@ function leadRoot(f) {  // the last motion present (the refinement), visible or 
   return new THREE.Vector3(0, gy + 0.9, 0);
 }
 
+const frameHooks = [];
 function setFrame(f) {
   state.frame = Math.max(0, Math.min(F - 1, Math.round(f)));
   slider.value = String(state.frame);
@@ -240,6 +241,7 @@ function setFrame(f) {
   lastTarget = target;
   sun.position.set(target.x + 3, gy + 8, target.z + 4);
   sun.target.position.copy(target);
+  for (const hook of frameHooks) hook(state.frame);  // e.g. the skinned body (skinned.js)
   drawInset();
   drawPlot();
   render();
@@ -414,5 +416,6 @@ setFrame(0);
 requestAnimationFrame(loop);
 
 // A small API for scripts and tests: viewer.setFrame(f), viewer.frame(), viewer.numFrames.
-window.viewer = { setFrame, frame: () => state.frame, numFrames: F, setPlaying, scene, camera, render, ready: true };
+window.viewer = { setFrame, frame: () => state.frame, numFrames: F, setPlaying, scene, camera, render, ready: true,
+                  motions, toggle, frameHooks, startFrame: D.startFrame, fps: D.fps };
 document.body.dataset.ready = "1";
