@@ -6,6 +6,7 @@ and writes the FBX or the .blend (:mod:`.blender_scene`, a standalone script). B
 * the ``bpy`` module (``pip install -e ".[blender]"``: bpy 5.0, CPython 3.11, ~370 MB; it pins
   numpy 1.26, so install it in its own virtual environment, e.g. ``python -m venv --system-site-packages``),
   in a child process of the current interpreter, or
+* a Python that has bpy (``--blender /path/to/venv/bin/python``), or
 * a Blender executable (``--blender PATH``, else ``blender`` on PATH when bpy is absent):
   ``blender -b --factory-startup --python blender_scene.py -- JOB.json``.
 
@@ -37,7 +38,7 @@ def find_blender(blender=None):
         p = shutil.which(str(blender)) or (str(blender) if Path(blender).is_file() else None)
         if p is None:
             raise InputError(f"--blender {blender}: no such executable")
-        return "exe", p
+        return ("bpy", p) if Path(p).name.startswith("python") else ("exe", p)  # a Python with the bpy module
     if os.environ.get("HTD_REFINE_NO_BPY") != "1" and importlib.util.find_spec("bpy") is not None:
         return "bpy", sys.executable
     p = shutil.which("blender")
