@@ -19,7 +19,12 @@ const mapping = JSON.parse(document.getElementById("htd-glb-map").textContent); 
 const root = gltf.scene;
 V.scene.add(root);
 const mixer = new THREE.AnimationMixer(root);
-for (const clip of gltf.animations) mixer.clipAction(clip).play();
+for (const clip of gltf.animations) {  // LoopOnce + clamp: the last frame is the last pose, not the first again
+  const a = mixer.clipAction(clip);
+  a.setLoop(THREE.LoopOnce);
+  a.clampWhenFinished = true;
+  a.play();
+}
 const skinned = [];  // [{motion, group, meshes}]
 mapping.forEach((name, k) => {
   if (name === null) return;
