@@ -31,6 +31,8 @@ def add_arguments(p) -> None:
     p.add_argument("--preset", default="veryfast", help="x264 speed preset (default veryfast)")
     p.add_argument("--init-label", default=None, help="legend text of the initialization (default: its format)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--body", default="mesh", choices=("mesh", "capsules"),
+                   help="world view: the skinned body (default) or capsules")
 
 
 def load_motions(path, kind: str, label: str):
@@ -107,7 +109,7 @@ def run(args) -> int:
     refined = align_frames(refined, init)
     video = open_video(args.video) if args.video else None
     opts = RenderOptions(joint=None if args.no_trace else args.joint, scale=args.scale, crf=args.crf, preset=args.preset,
-                         keypoints=not args.no_keypoints, progress=not args.quiet)
+                         keypoints=not args.no_keypoints, progress=not args.quiet, body=args.body)
     stats = render_video(out, gt + init + refined, video=video, video_start=args.video_start or 0, options=opts,
                          explicit_mapping=explicit)
     print(f"wrote {out}: {stats.summary()}", file=sys.stdout)

@@ -43,6 +43,7 @@ class RenderOptions:
     world_distance_m: float = 5.0
     world_elevation_deg: float = 20.0
     world_azimuth_deg: float = 40.0
+    body: str = "mesh"  # world view: "mesh" (the skinned body) or "capsules"
 
 
 @dataclass
@@ -67,6 +68,12 @@ class RenderStats:
                 f"CPU {1e3 * self.cpu_s / max(self.frames, 1):.0f} ms/frame in all threads "
                 f"(drawing thread CPU ms/frame: {parts}; encoder feed thread {1e3 * self.encode_s / max(self.frames, 1):.1f}; "
                 f"wall ms/frame waiting for the decoder {1e3 * self.decode_wait_s / max(self.frames, 1):.1f})")
+
+
+def _meshes(motions):
+    from .mesh_draw import PosedMeshes
+
+    return PosedMeshes(motions)
 
 
 def _even(n: float) -> int:
@@ -181,7 +188,8 @@ def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReade
     t0 = time.perf_counter()
     overlay = OverlayPanel(motions, lookups, size, show_keypoints=options.keypoints)
     world = WorldPanel(motions, lookups, lay.world, ground_height(motions), distance=options.world_distance_m,
-                       elevation_deg=options.world_elevation_deg, azimuth_deg=options.world_azimuth_deg)
+                       elevation_deg=options.world_elevation_deg, azimuth_deg=options.world_azimuth_deg,
+                       meshes=_meshes(motions) if options.body == "mesh" else None)
     trace = None
     if options.joint is not None:
         if options.joint not in SMPL_JOINT_NAMES:

@@ -42,8 +42,9 @@ class WorldPanel:
 
     def __init__(self, motions: Sequence[Motion], lookups: Sequence[np.ndarray], size: tuple[int, int],
                  ground_y: float, distance: float = 5.0, elevation_deg: float = 20.0, azimuth_deg: float = 40.0,
-                 fov_deg: float = 46.0, camera_weight: float = 0.3):
+                 fov_deg: float = 46.0, camera_weight: float = 0.3, meshes=None):
         self.motions, self.lookups, self.size = list(motions), list(lookups), size
+        self.meshes = meshes  # viz.mesh_draw.PosedMeshes: skinned bodies instead of capsules (None: capsules)
         self.ground_y = ground_y
         F = len(lookups[0])
         lead = self.motions[-1]  # the refinement, drawn last, leads the camera
@@ -186,6 +187,12 @@ class WorldPanel:
             if t < 0:
                 continue
             J = m.joints[t]
+            verts = self.meshes.vertices(k, t) if self.meshes is not None else None
+            if verts is not None:
+                from .mesh_draw import mesh_prims
+
+                prims += mesh_prims(self.cam.to_camera(f, verts), self.meshes.faces(k), m.colour, self.cam.project_cam)
+                continue
             cam = self.cam.to_camera(f, J)
             for a, b, r in BONES:
                 za, zb = cam[a, 2], cam[b, 2]
@@ -197,6 +204,9 @@ class WorldPanel:
                 prims.append((ch[2], 1, ch, ch, HEAD_RADIUS, m.colour))
         prims.sort(key=lambda p: -p[0])
         for _, kind, ca, cb, r, colour in prims:
+            if kind == 2:  # a triangle of a skinned body
+                d.polygon(ca, fill=colour)
+                continue
             pa, pb = self.cam.project_cam(ca), self.cam.project_cam(cb)
             if kind == 1:
                 shaded_sphere(d, pa, self.cam.f * r / ca[2], colour)
