@@ -348,3 +348,23 @@ def test_blend_camera_view_lies_on_the_video(tmp_path):
         px = px[:, :2] / px[:, 2:]
         err = np.abs(uv - px).max()
         assert err < 2.0, f"frame {f}: joints {err:.2f} px from the npz projection"
+
+
+def test_glb_with_smpl_files_carries_their_mesh(tmp_path, capsys):
+    from htd_refine.body.smpl import SMPLBody, synthetic_model_arrays
+
+    model = tmp_path / "SMPL_TEST.npz"
+    np.savez(model, **synthetic_model_arrays("smpl", num_vertices=7000))
+    p, seq, _ = _npz(tmp_path)
+    out = tmp_path / "smpl.glb"
+    assert main(["export", str(p), "--to", "glb", "--body", "smpl", "--body-model", str(model), "-o", str(out)]) == 0
+    doc, binary = read_glb(out)
+    prim = doc["meshes"][0]["primitives"][0]
+    assert doc["accessors"][prim["attributes"]["POSITION"]]["count"] == 7000
+    J = pose_sequence(SMPLBody(model, family="smpl"), seq).joints.numpy()
+    names = [n["name"] for n in doc["nodes"]]
+    W = _fk(doc, binary, names.index("person0"), 20)
+    assert np.abs(np.array([W[names.index(n)][:3, 3] for n in SMPL_JOINT_NAMES]) - J[20]).max() < 1e-4
+    # an SMPL body without its file is refused before any reading
+    assert main(["export", str(p), "--to", "glb", "--body", "smplx", "-o", str(tmp_path / "x.glb")]) == 2
+    assert "--body-model" in capsys.readouterr().err

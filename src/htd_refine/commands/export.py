@@ -1,11 +1,12 @@
 """``htd-refine export IN --to glb|fbx|blend|bvh|amass|gvhmr|wham|npz -o OUT``."""
 from __future__ import annotations
 
-from .refine import add_input_arguments, read_any
+from .refine import add_body_arguments, add_input_arguments, read_any
 
 
 def add_arguments(p) -> None:
     add_input_arguments(p)
+    add_body_arguments(p)  # glb/fbx/blend: whose surface (the open body's, or your SMPL-family model's)
     p.add_argument("--to", default="auto", choices=("auto", "glb", "fbx", "blend", "bvh", "amass", "gvhmr", "wham", "npz"),
                    help="output format (default: from the output's suffix)")
     p.add_argument("-o", "--out", required=True, help="output file")
@@ -45,6 +46,22 @@ def _people(args):
     return people
 
 
+def _scene_body(args):
+    """None (the open body of each person's family) or the user's SMPL-family body, checked before any reading."""
+    if getattr(args, "body", "skeleton") == "skeleton":
+        return None
+    from ..body import make_body
+    from ..io.npz import InputError
+
+    if not args.body_model:
+        raise InputError(f"--body {args.body} needs --body-model PATH (SMPL files are licence-gated and not shipped)")
+    try:
+        kw = {"coco_regressor": args.coco_regressor} if args.coco_regressor else {}
+        return make_body(args.body, family=args.body, model_path=args.body_model, **kw)
+    except (ValueError, OSError) as e:
+        raise InputError(f"--body-model {args.body_model}: {e}") from None
+
+
 def run(args) -> int:
     from pathlib import Path
 
@@ -60,8 +77,9 @@ def run(args) -> int:
         from ..io.writers.blender import check_scene_export
 
         video = check_scene_export(to, args)
+        body = _scene_body(args)
         people = _people(args) or [read_any(args)]
-        out = write_scene(args.out, people, to, rig=args.rig, video=video, blender=args.blender)
+        out = write_scene(args.out, people, to, body=body, rig=args.rig, video=video, blender=args.blender)
         print(f"wrote {out} ({len(people)} {'person' if len(people) == 1 else 'people'}, "
               f"{max(p.num_frames for p in people)} frames at {people[0].fps:g} fps)")
         return 0
