@@ -115,7 +115,7 @@ def test_write_output_dispatch(tmp_path):
     with np.load(tmp_path / "a.npz") as z:
         assert "global_orient" in z.files
     with pytest.raises(ValueError, match="unknown output format"):
-        write_output(tmp_path / "a.xyz", seq, to="fbx")
+        write_output(tmp_path / "a.xyz", seq, to="obj")  # fbx is a format now (issue 20)
 
 
 needs_data = pytest.mark.skipif(not GVHMR_DEMOS, reason=f"real GVHMR outputs not found under {DATA} (set HTD_REFINE_DATA)")
