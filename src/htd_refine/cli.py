@@ -22,7 +22,7 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("render", "render", "render the refined motion over the input video and in a world view (MP4)"),
     ("view", "view", "write a self-contained HTML 3D viewer of the motion(s), opens offline"),
     ("inspect", "inspect", "print what a file holds: frames, fps, people, fields and conventions"),
-    ("export", "export", "write a motion as BVH, AMASS-style npz or GVHMR-style results"),
+    ("export", "export", "write a motion as GLB, FBX, a Blender scene (skinned body, animation, camera), BVH, AMASS-style npz or GVHMR-style results"),
     ("eval", "eval", "compute Jitter, FS, MPJVE, MPJAE, WA/W-MPJPE, RTE, PA-MPJPE against ground truth"),
     ("bench", "bench", "benchmark init, filters and HTD-Refine on motion capture with simulated HMR errors"),
     ("train-pva", "train_pva", "train PVA-Net (keypoint encoder) on motion capture"),
