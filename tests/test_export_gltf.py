@@ -203,14 +203,16 @@ path, out, fps = sys.argv[sys.argv.index("--") + 1:]
 fps = float(fps)
 bpy.ops.wm.read_factory_settings(use_empty=True)
 sc = bpy.context.scene
-sc.render.fps = int(round(fps)); sc.render.fps_base = sc.render.fps / fps
-if path.endswith(".glb"):
+if path.endswith(".glb"):  # glTF keys are in seconds: the scene's fps places them
+    sc.render.fps = int(round(fps)); sc.render.fps_base = sc.render.fps / fps
     bpy.ops.import_scene.gltf(filepath=path)
-else:
+else:  # FBX carries its frame rate: the importer sets the scene's (from 24 here)
+    sc.render.fps = 24
     bpy.ops.import_scene.fbx(filepath=path)
 arms = [o for o in sc.objects if o.type == "ARMATURE"]
 res = {"meshes": {o.name: len(o.data.vertices) for o in sc.objects if o.type == "MESH"},
-       "cameras": [o.name for o in sc.objects if o.type == "CAMERA"], "armatures": {}}
+       "cameras": [o.name for o in sc.objects if o.type == "CAMERA"], "armatures": {},
+       "fps": sc.render.fps / sc.render.fps_base}
 for a in arms:
     lo, hi = a.animation_data.action.frame_range
     frames = []
@@ -275,6 +277,18 @@ def _writer_args():
     return ["--blender", BLENDER]
 
 
+def _fbx_unit_scale(path) -> float:
+    """The UnitScaleFactor property of a binary FBX (its first double after the name)."""
+    import struct
+
+    data = Path(path).read_bytes()
+    i = data.find(b"UnitScaleFactor")
+    assert i > 0
+    seg = data[i:i + 96]
+    m = seg.index(b"D", len("UnitScaleFactor") + 8)
+    return struct.unpack("<d", seg[m + 1:m + 9])[0]
+
+
 def test_blender_imports_fbx(tmp_path):
     if BLENDER is None:
         pytest.skip("needs Blender (Debian: apt-get install blender python3-numpy)")
@@ -283,6 +297,8 @@ def test_blender_imports_fbx(tmp_path):
     assert main(["export", str(p), "--to", "fbx", "-o", str(out), *_writer_args()]) == 0
     res = _imported_joints(tmp_path, out, FPS)
     _check_import(res, J, _n_vertices())
+    assert res["fps"] == pytest.approx(FPS)
+    assert _fbx_unit_scale(out) == 1.0, "FBX in centimetres (UnitScaleFactor = cm per unit)"
     out = tmp_path / "mixamo.fbx"
     assert main(["export", str(p), "--to", "fbx", "--rig", "mixamo", "-o", str(out), *_writer_args()]) == 0
     res = _imported_joints(tmp_path, out, FPS)
