@@ -384,3 +384,16 @@ def test_glb_with_smpl_files_carries_their_mesh(tmp_path, capsys):
     # an SMPL body without its file is refused before any reading
     assert main(["export", str(p), "--to", "glb", "--body", "smplx", "-o", str(tmp_path / "x.glb")]) == 2
     assert "--body-model" in capsys.readouterr().err
+
+
+def test_body_without_a_surface_is_refused(tmp_path):
+    from htd_refine.body.base import BodyModel
+    from htd_refine.io.npz import InputError
+    from htd_refine.io.writers import write_scene
+
+    class Sticks(BodyModel):  # a body with joints and no surface
+        pass
+
+    with pytest.raises(InputError, match="no surface mesh"):
+        write_scene(tmp_path / "x.glb", [_seq()], "glb", body=Sticks())
+    assert not (tmp_path / "x.glb").exists()

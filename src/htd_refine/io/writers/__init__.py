@@ -74,8 +74,12 @@ def output_format(path, to: str = "auto") -> str:
 
 def write_scene(path, people, to: str, *, body=None, rig: str = "smpl", video=None, blender=None, **kw) -> Path:
     """Write every person of ``people`` into one GLB / FBX / .blend file (formats of :data:`MULTI_PERSON_FORMATS`)."""
+    from ...body.mesh import has_mesh
+    from ..npz import InputError
     from ..validate import check_fps, check_finite_output
 
+    if body is not None and not has_mesh(body):
+        raise InputError(f"{path}: {type(body).__name__} has no surface mesh; --to {to} needs the open body or an SMPL-family model")
     for seq in people:
         check_fps(seq.fps, seq.meta.get("source", "input"), "fps")
         check_finite_output(Path(path), "motion", global_orient=seq.global_orient, body_pose=seq.body_pose,
