@@ -145,6 +145,26 @@ def body_rows(model, regressor, ph, labels, body_idx):
     return rows, joints_t, G, geo["verts"][:, body_idx]
 
 
+def body_part(model):
+    """(vertex ids, faces, (V,24) weights) of the body part of Anny's mesh (its largest connected part, without
+    eyes and teeth): Anny's per-bone weights summed per SMPL segment."""
+    import trimesh
+
+    faces_all = model.faces.numpy()
+    full = trimesh.Trimesh(model.template_vertices.numpy(), faces_all, process=False)
+    comps = trimesh.graph.connected_components(full.edges, nodes=np.arange(len(full.vertices)))
+    body_idx = np.sort(max(comps, key=len))
+    remap = -np.ones(len(full.vertices), int)
+    remap[body_idx] = np.arange(len(body_idx))
+    faces = remap[faces_all[np.isin(faces_all, body_idx).all(1)]]
+    seg = bone_segments(list(model.bone_labels), list(model.bone_parents))
+    bi = model.vertex_bone_indices.numpy()[body_idx]
+    bw = model.vertex_bone_weights.numpy()[body_idx]
+    W = np.zeros((len(body_idx), 24))
+    np.add.at(W, (np.repeat(np.arange(len(body_idx)), bi.shape[1]), seg[bi].ravel()), bw.ravel())
+    return body_idx, faces, W / W.sum(1, keepdims=True)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--vertices", type=int, default=3500, help="vertices after decimation")
@@ -161,21 +181,8 @@ def main(argv=None) -> int:
         return 2
     import anny.shape_distribution  # noqa: F401
 
-    labels, parents = list(model.bone_labels), list(model.bone_parents)
-    faces_all = model.faces.numpy()
-    full = trimesh.Trimesh(model.template_vertices.numpy(), faces_all, process=False)
-    comps = trimesh.graph.connected_components(full.edges, nodes=np.arange(len(full.vertices)))
-    body_idx = np.sort(max(comps, key=len))
-    remap = -np.ones(len(full.vertices), int)
-    remap[body_idx] = np.arange(len(body_idx))
-    faces = remap[faces_all[np.isin(faces_all, body_idx).all(1)]]
-
-    seg = bone_segments(labels, parents)
-    bi = model.vertex_bone_indices.numpy()[body_idx]
-    bw = model.vertex_bone_weights.numpy()[body_idx]
-    W_full = np.zeros((len(body_idx), 24))
-    np.add.at(W_full, (np.repeat(np.arange(len(body_idx)), bi.shape[1]), seg[bi].ravel()), bw.ravel())
-    W_full /= W_full.sum(1, keepdims=True)
+    labels = list(model.bone_labels)
+    body_idx, faces, W_full = body_part(model)
 
     neutral = sk.neutral_phenotype(anny_mod, model)
     rows0, joints0, G0, verts_a = body_rows(model, regressor, neutral, labels, body_idx)

@@ -17,7 +17,7 @@ REPO = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def reference():
     pytest.importorskip("anny", reason="needs Anny (pip install -e '.[anny]'); its first model build takes minutes")
-    trimesh = pytest.importorskip("trimesh", reason="needs trimesh (installed with Anny)")
+    trimesh = pytest.importorskip("trimesh", reason="needs trimesh (installed with Anny)")  # noqa: F841
     pytest.importorskip("rtree", reason="needs rtree for closest-point queries (pip install rtree)")
     sys.path.insert(0, str(REPO / "scripts"))
     import build_body_mesh as bm
@@ -25,20 +25,9 @@ def reference():
 
     anny_mod, model, regressor = sk.build_model()
     labels = list(model.bone_labels)
-    faces_all = model.faces.numpy()
-    full = trimesh.Trimesh(model.template_vertices.numpy(), faces_all, process=False)
-    comps = trimesh.graph.connected_components(full.edges, nodes=np.arange(len(full.vertices)))
-    body_idx = np.sort(max(comps, key=len))
-    remap = -np.ones(len(full.vertices), int)
-    remap[body_idx] = np.arange(len(body_idx))
-    faces = remap[faces_all[np.isin(faces_all, body_idx).all(1)]]
-    seg = bm.bone_segments(labels, list(model.bone_parents))
-    bi = model.vertex_bone_indices.numpy()[body_idx]
-    bw = model.vertex_bone_weights.numpy()[body_idx]
-    W = np.zeros((len(body_idx), 24))
-    np.add.at(W, (np.repeat(np.arange(len(body_idx)), bi.shape[1]), seg[bi].ravel()), bw.ravel())
+    body_idx, faces, W = bm.body_part(model)
     _, joints_t, G, verts_a = bm.body_rows(model, regressor, sk.neutral_phenotype(anny_mod, model), labels, body_idx)
-    posed = bm.skin(verts_a, G, torch.tensor(W / W.sum(1, keepdims=True)))[0] - joints_t[0, 0]
+    posed = bm.skin(verts_a, G, torch.tensor(W))[0] - joints_t[0, 0]
     return trimesh.Trimesh(posed.numpy(), faces, process=False), (joints_t[0] - joints_t[0, 0]).numpy()
 
 
