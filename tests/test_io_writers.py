@@ -115,7 +115,7 @@ def test_write_output_dispatch(tmp_path):
     with np.load(tmp_path / "a.npz") as z:
         assert "global_orient" in z.files
     with pytest.raises(ValueError, match="unknown output format"):
-        write_output(tmp_path / "a.xyz", seq, to="fbx")
+        write_output(tmp_path / "a.xyz", seq, to="obj")  # fbx is a format now (issue 20)
 
 
 @pytest.fixture(params=GVHMR_DEMOS or ["self-made"], ids=lambda p: getattr(getattr(p, "parent", None), "name", p))
