@@ -73,13 +73,17 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
 def main(argv=None) -> int:
     """Run one command; exit codes: 0 done, 2 bad input/option/output path (one line naming the file and the
     field), 1 an unexpected internal error (one line; ``--debug`` shows the traceback), 130 interrupted."""
-    parser, handlers = build_parser()
-    args = parser.parse_args(argv)
+    try:  # a Ctrl-C while the parser builds or the options parse meets the same handler as one in run()
+        from .core.errors import InputError
+
+        parser, handlers = build_parser()
+        args = parser.parse_args(argv)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
     if not args.command:
         parser.print_help()
         return 0
-    from .core.errors import InputError
-
     debug = bool(getattr(args, "debug", False))
     try:
         return int(handlers[args.command].run(args) or 0)

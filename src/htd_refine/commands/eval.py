@@ -13,12 +13,7 @@ import math
 import sys
 from pathlib import Path
 
-import numpy as np
-
-from htd_refine.io.atomic import check_output_path
-from htd_refine.io.validate import MAX_TRANSL_M, check_fps, check_max_abs, check_rotations, looks_like_centimetres
-from htd_refine.metrics import METRIC_KEYS, METRIC_UNITS, evaluate_motion
-
+# numpy, io and metrics load inside the functions: the parser must build without them (issue 26).
 DEFAULT_FPS = 30.0
 COLUMN_TITLES = {
     "jitter": "Jitter",
@@ -54,6 +49,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _load(path: Path, label: str) -> dict[str, np.ndarray]:
+    import numpy as np
+
+    from htd_refine.io.validate import MAX_TRANSL_M, check_fps, check_max_abs, check_rotations, looks_like_centimetres
+
     try:
         with np.load(path, allow_pickle=False) as data:
             raw = {k: data[k] for k in data.files}
@@ -123,6 +122,8 @@ def _load(path: Path, label: str) -> dict[str, np.ndarray]:
 
 
 def _resolve_fps(cli_fps: float | None, pred: dict, gt: dict, args) -> float:
+    from htd_refine.io.validate import check_fps
+
     if cli_fps is not None:
         try:
             return check_fps(cli_fps, "option --fps", "fps")
@@ -152,6 +153,8 @@ def _check_pair(pred: dict, gt: dict, args) -> None:
 
 def format_table(metrics: dict[str, float]) -> str:
     """Two-line text table of the paper's columns, with units in the header."""
+    from htd_refine.metrics import METRIC_KEYS, METRIC_UNITS
+
     heads = [f"{COLUMN_TITLES[k]} [{METRIC_UNITS[k]}]" for k in METRIC_KEYS]
     cells = ["nan" if math.isnan(metrics[k]) else f"{metrics[k]:.2f}" for k in METRIC_KEYS]
     widths = [max(len(h), len(c)) for h, c in zip(heads, cells)]
@@ -163,12 +166,16 @@ def format_table(metrics: dict[str, float]) -> str:
 def write_json_atomic(path: Path, metrics: dict[str, float]) -> None:
     """Write ``metrics`` atomically (:func:`htd_refine.io.atomic.save_json`); NaN/Inf as null, never a non-finite number."""
     from htd_refine.io.atomic import save_json
+    from htd_refine.metrics import METRIC_KEYS
 
     save_json(path, {k: (float(metrics[k]) if math.isfinite(metrics[k]) else None) for k in METRIC_KEYS})
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the evaluation; returns 0, or 2 on an input error (message on stderr)."""
+    from htd_refine.io.atomic import check_output_path
+    from htd_refine.metrics import evaluate_motion
+
     try:
         if args.json is not None:
             check_output_path(args.json, flag="--json", inputs=[args.pred, args.gt], force=getattr(args, "force", False))
