@@ -173,12 +173,11 @@ def write_json_atomic(path: Path, metrics: dict[str, float]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the evaluation; returns 0, or 2 on an input error (message on stderr)."""
-    from htd_refine.io.atomic import check_output_path
+    from htd_refine.io.atomic import check_outputs
     from htd_refine.metrics import evaluate_motion
 
     try:
-        if args.json is not None:
-            check_output_path(args.json, flag="--json", inputs=[args.pred, args.gt], force=getattr(args, "force", False))
+        check_outputs(args, [("--json", args.json)])
         pred = _load(args.pred, "pred")
         gt = _load(args.gt, "gt")
         _check_pair(pred, gt, args)

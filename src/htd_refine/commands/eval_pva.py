@@ -172,9 +172,13 @@ def run(args) -> int:
     import torch
 
     from ..bench.gt_cache import load_gt_pool
-    from ..io.atomic import save_json
+    from ..cues.predict import resolve_model_path
+    from ..cues.pva.checkpoint import check_model_file
+    from ..io.atomic import check_outputs, save_json
     from .train_pva import retarget_config
 
+    check_outputs(args, [("--json", args.json)])  # before any work: never the --model file
+    check_model_file(resolve_model_path(args.model), "--model", need_ranges=True)
     torch.set_num_threads(max(1, args.threads))
     recipe = _model_recipe(args.model)
     pool = load_gt_pool(args.mocap, args.subsets, args.max_clips, cache_dir=args.cache_dir, cfg=retarget_config(args, recipe),

@@ -42,19 +42,17 @@ def _people(args):
 def run(args) -> int:
     from pathlib import Path
 
-    from ..io.atomic import check_output_path, input_files
+    from ..io.atomic import check_outputs
     from ..io.writers import write_output
 
     # before any reading: -o must be writable and must not be the input or the template (the original,
     # with its net_outputs, would be lost) unless --force
-    check_output_path(args.out, flag="-o", inputs=input_files(args.input) + ([args.template] if args.template else []),
-                      force=args.force)
+    check_outputs(args, [("-o", args.out)])
     people = _people(args)
     if people is not None and len(people) > 1:  # several people: one file each, OUT_track<id>.<ext>
         o = Path(args.out)
         dests = [o.with_name(f"{o.stem}_track{p.meta.get('track')}{o.suffix}") for p in people]
-        for d in dests:
-            check_output_path(d, flag="-o", inputs=input_files(args.input), force=args.force)
+        check_outputs(args, [("-o", d) for d in dests])
         for p, d in zip(people, dests):
             out = write_output(d, p, to=args.to, template=args.template, units=args.units)
             print(f"wrote {out} (track {p.meta.get('track')}, {p.num_frames} frames at {p.fps:g} fps)")

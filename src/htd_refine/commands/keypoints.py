@@ -26,16 +26,14 @@ def add_arguments(p) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
 
-def _check_out(out: Path, protect: list) -> None:
+def _check_out(args) -> None:
+    from ..io.atomic import check_outputs
     from ..io.npz import InputError
 
+    out = Path(args.out)
     if out.suffix.lower() != ".npz":
         raise InputError(f"{out}: the keypoints output must be an .npz file")
-    if out.is_dir():
-        raise InputError(f"{out}: output is a folder")
-    for p in protect:
-        if p is not None and out.exists() and Path(p).exists() and out.resolve() == Path(p).resolve():
-            raise InputError(f"{out}: refusing to overwrite the input {p}")
+    check_outputs(args, [("-o", out)])
 
 
 def people_for_video(video, inp, fmt: str = "auto", track="all", fps=None, log=print):
@@ -73,7 +71,7 @@ def run(args) -> int:
     from ..detect.keypoints import save_keypoints_npz
 
     out = Path(args.out)
-    _check_out(out, [args.video, args.boxes])
+    _check_out(args)
     log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr))
     try:
         people = None

@@ -82,13 +82,13 @@ def run(args) -> int:
     from ..io.npz import InputError
     from .refine import read_any
 
-    from ..io.atomic import check_output_path, input_files
+    from ..io.atomic import check_outputs
     from ..io.validate import check_device, check_pva_model
 
     torch.set_num_threads(max(1, args.threads))
     path = Path(args.input)
     # Before any work: the output must be writable and not one of the inputs; model and device must load.
-    check_output_path(args.out, flag="-o", inputs=input_files(path) + ([Path(args.model)] if args.model else []))
+    check_outputs(args, [("-o", args.out)])
     check_device(args.device)
     if args.model:
         check_pva_model(args.model, "--model")

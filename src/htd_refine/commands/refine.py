@@ -185,19 +185,17 @@ def precheck_outputs(args) -> None:
     """Refuse unusable ``-o``/``--report`` paths and a bad ``--device``/``--pva-model`` before any reading or refining.
 
     ``-o`` and ``--report`` must be writable files, different from each other and (unless
-    ``--force``) from every input of the command (:func:`htd_refine.io.atomic.check_output_path`).
+    ``--force``) from every input of the command (:func:`htd_refine.io.atomic.check_outputs`).
     """
-    from ..io.atomic import check_output_path, input_files
+    from ..io.atomic import check_outputs
     from ..io.validate import check_device, check_pva_model
 
-    cues = getattr(args, "cues", None)
-    extra = [cues if cues not in (None, "auto", "pva", "none") else None] + \
-        [getattr(args, k, None) for k in ("camera", "pva_model", "video")]
-    inputs = input_files(args.input) + [p for p in extra if p and isinstance(p, str)]
-    force = getattr(args, "force", False)
-    check_output_path(args.out, flag="-o", inputs=inputs, force=force)
-    if getattr(args, "report", None):
-        check_output_path(args.report, flag="--report", inputs=inputs, outputs=[("-o", args.out)], force=force)
+    check_outputs(args, [("-o", args.out), ("--report", getattr(args, "report", None))])
+    lat = getattr(args, "latency", 1.0)
+    if getattr(args, "stream", False) and not (lat > 0 and lat < float("inf")):  # NaN fails both
+        from ..core.errors import InputError
+
+        raise InputError(f"--latency {lat}: must be a positive number of seconds")
     check_device(args.device)
     if getattr(args, "pva_model", None):
         check_pva_model(args.pva_model)
@@ -209,7 +207,7 @@ def run(args, summary: "dict | None" = None) -> int:
     import torch
 
     from ..body import pose_sequence
-    from ..io.atomic import save_json
+    from ..io.atomic import atomic_group, save_json
     from ..io.npz import save_sequence_npz
     from ..optim import RefineConfig, refine
 
@@ -247,11 +245,17 @@ def run(args, summary: "dict | None" = None) -> int:
     check_finite_output(args.out, "refined motion", global_orient=rs.global_orient, body_pose=rs.body_pose,
                         transl=rs.transl, R_w2c=rs.R_w2c, t_w2c=rs.t_w2c, K=rs.K, betas=rs.betas,
                         joints_world=out.joints, feet_world=out.feet)
-    save_sequence_npz(args.out, result.sequence, joints_world=out.joints.cpu().numpy(),
-                      coco17_world=out.coco17.cpu().numpy(), feet_world=out.feet.cpu().numpy(),
-                      camera_source=np.str_(result.camera.get("camera_source", "")),
-                      camera_smoothing_sigma_frames=np.float64(result.camera.get("camera_smoothing_sigma_frames", 0.0)),
-                      **({"camera_file": np.str_(result.camera["camera_file"])} if result.camera.get("camera_file") else {}))
+    if args.report:
+        rep = result.report()
+        rep.update(input=str(args.input), cues=cue_kind, body=args.body, keypoints=kp_info)
+    with atomic_group():  # -o and --report replace their targets together, or neither does (a full disk)
+        save_sequence_npz(args.out, result.sequence, joints_world=out.joints.cpu().numpy(),
+                          coco17_world=out.coco17.cpu().numpy(), feet_world=out.feet.cpu().numpy(),
+                          camera_source=np.str_(result.camera.get("camera_source", "")),
+                          camera_smoothing_sigma_frames=np.float64(result.camera.get("camera_smoothing_sigma_frames", 0.0)),
+                          **({"camera_file": np.str_(result.camera["camera_file"])} if result.camera.get("camera_file") else {}))
+        if args.report:
+            save_json(args.report, rep)
     print(f"wrote {args.out} ({seq.num_frames} frames, cues: {cue_kind}, {result.wall_time_s:.1f} s)")
     print(describe(kp_info))
     cam = result.camera
@@ -259,9 +263,6 @@ def run(args, summary: "dict | None" = None) -> int:
           + f"; smoothing {cam.get('camera_smoothing', '?')}: "
           + (f"sigma {cam['camera_smoothing_sigma_frames']:g} frames" if cam.get("camera_smoothing_sigma_frames") else "untouched"))
     if args.report:
-        rep = result.report()
-        rep.update(input=str(args.input), cues=cue_kind, body=args.body, keypoints=kp_info)
-        save_json(args.report, rep)
         print(f"wrote {args.report}")
     if summary is not None:
         summary.update(report=result.report(), cues=cue_kind, frames=seq.num_frames, keypoints=kp_info)

@@ -14,7 +14,7 @@ def run_all_tracks(args, summary: "dict | None" = None) -> int:
     import numpy as np
 
     from ..body import pose_sequence
-    from ..io.atomic import save_json
+    from ..io.atomic import atomic_group, save_json
     from ..io.people import save_people_npz
     from ..io.readers import read_all_tracks
     from ..optim.multi import refine_people
@@ -54,17 +54,19 @@ def run_all_tracks(args, summary: "dict | None" = None) -> int:
         check_finite_output(args.out, f"refined motion of track {s.meta.get('track')}", global_orient=s.global_orient,
                             body_pose=s.body_pose, transl=s.transl, R_w2c=s.R_w2c, t_w2c=s.t_w2c, K=s.K,
                             joints_world=ex["joints_world"], feet_world=ex["feet_world"])
-    save_people_npz(args.out, outs, cam.frames, cam.R_w2c, cam.t_w2c, cam.K, extras,
-                    camera_source=np.str_(res.camera_info.get("camera_source", "")),
-                    camera_smoothing_sigma_frames=np.float64(res.camera_info.get("camera_smoothing_sigma_frames", 0.0)))
+    rep = res.report()
+    rep.update(input=str(args.input), cues=kinds, body=args.body, keypoints=kp_infos, layout="htd-refine/people-v1")
+    with atomic_group():  # -o and --report together, or neither (a full disk)
+        save_people_npz(args.out, outs, cam.frames, cam.R_w2c, cam.t_w2c, cam.K, extras,
+                        camera_source=np.str_(res.camera_info.get("camera_source", "")),
+                        camera_smoothing_sigma_frames=np.float64(res.camera_info.get("camera_smoothing_sigma_frames", 0.0)))
+        if args.report:
+            save_json(args.report, rep)
     print(f"wrote {args.out} ({len(outs)} people, {cam.frames.size} camera frames, one shared camera, "
           f"scale {res.scale:.4f}, {res.wall_time_s:.1f} s)")
     for s, k, info in zip(outs, kinds, kp_infos):
         print(f"  track {s.meta.get('track')}: {s.num_frames} frames, cues: {k}; {describe(info)}")
-    rep = res.report()
-    rep.update(input=str(args.input), cues=kinds, body=args.body, keypoints=kp_infos, layout="htd-refine/people-v1")
     if args.report:
-        save_json(args.report, rep)
         print(f"wrote {args.report}")
     if summary is not None:
         summary.update(report=rep, cues=",".join(kinds), frames=int(sum(s.num_frames for s in outs)), keypoints=kp_infos,

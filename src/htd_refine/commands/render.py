@@ -83,14 +83,11 @@ def run(args) -> int:
     from ..io.npz import InputError
     from ..io.video import open_video
     from ..viz.render import RenderOptions, render_video
-    from .view import align_frames
+    from .view import align_frames, check_timeline_of
 
-    out = Path(args.out)
-    inputs = [Path(p).resolve() for p in (args.refined, args.init, args.input, args.gt, args.video) if p]
-    if out.resolve() in inputs:
-        raise InputError(f"{out}: output would overwrite an input")
-    if out.is_dir():
-        raise InputError(f"{out}: output is a folder")
+    from ..io.atomic import check_outputs
+
+    out = check_outputs(args, [("-o", args.out)])[0]
     from ..conventions import SMPL_JOINT_NAMES
 
     if not args.no_trace and args.joint not in SMPL_JOINT_NAMES:
@@ -105,6 +102,12 @@ def run(args) -> int:
     # A reader that knows the video frame of each motion frame (a track that starts late) lets the video be longer.
     explicit = bool(init) and args.input is not None and init[0].frames.tolist() != list(range(len(init[0].frames)))
     refined = align_frames(refined, init)
+    check_timeline_of(args, gt, init, refined)
+    from ..viz.render import check_output_size
+
+    # the first motion drawn sets the frame size: refused before anything is allocated
+    path, first = next((p, ms[0]) for p, ms in ((args.gt, gt), (args.init or args.input, init), (args.refined, refined)) if ms)
+    check_output_size(first.image_size, args.scale, not args.no_trace, path)
     video = open_video(args.video) if args.video else None
     opts = RenderOptions(joint=None if args.no_trace else args.joint, scale=args.scale, crf=args.crf, preset=args.preset,
                          keypoints=not args.no_keypoints, progress=not args.quiet)

@@ -101,6 +101,15 @@ def run(args) -> int:
     from ..cues.features import INIT_FEAT_DIM
     from ..cues.train import DEFAULT_TRAIN_SUBSETS, DEFAULT_VAL_SUBSETS, VAL_STREAM, TrainConfig, train
 
+    from ..io.atomic import check_output_path, check_outputs
+
+    # before any work: the model and checkpoint paths are writable and never the --resume file's model
+    out = check_outputs(args, [("--out", args.out)])[0]
+    check_output_path(args.ckpt or out.with_name(out.stem + ".ckpt.pt"), flag="--ckpt", outputs=[("--out", out)])
+    if args.resume:
+        from ..cues.pva.checkpoint import check_training_checkpoint
+
+        check_training_checkpoint(args.resume, "--resume")
     torch.set_num_threads(max(1, args.threads))
     root = Path(args.mocap)
     val_sub = resolve_subsets(root, args.val_subsets, DEFAULT_VAL_SUBSETS)

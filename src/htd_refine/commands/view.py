@@ -22,12 +22,15 @@ def run(args) -> int:
     from ..viz.html import write_viewer
     from .render import load_init, load_motions
 
-    out = Path(args.out)
-    inputs = [Path(p).resolve() for p in (args.refined, args.init, args.input, args.gt) if p]
-    if out.resolve() in inputs:
-        raise InputError(f"{out}: output would overwrite an input")
-    if out.is_dir():
-        raise InputError(f"{out}: output is a folder")
+    from ..io.atomic import check_outputs
+
+    out = check_outputs(args, [("-o", args.out)])[0]
+    for flag, text in (("--title", args.title), ("--init-label", args.init_label)):
+        try:
+            (text or "").encode("utf-8")
+        except UnicodeEncodeError as e:  # a byte that is not UTF-8 (the shell passed it through as a surrogate)
+            raise InputError(f"{flag}: not valid UTF-8 text (byte 0x{ord(text[e.start]) & 0xFF:02x} at character "
+                             f"{e.start}); give the text in UTF-8") from None
     if args.joint not in SMPL_JOINT_NAMES:
         raise InputError(f"--joint {args.joint!r}: unknown joint; expected one of {', '.join(SMPL_JOINT_NAMES)}")
     with warnings.catch_warnings():
@@ -36,9 +39,21 @@ def run(args) -> int:
         init = load_init(args, people=len(refined))
         gt = load_motions(args.gt, "gt", "ground truth") if args.gt else []
     refined = align_frames(refined, init)
-    write_viewer(out, gt + init + refined, title=args.title or Path(args.refined).name, joint=args.joint)
+    check_timeline_of(args, gt, init, refined)
+    # a file name that is not UTF-8 still titles the page (its odd bytes shown as U+FFFD)
+    title = args.title or Path(args.refined).name.encode("utf-8", "surrogateescape").decode("utf-8", "replace")
+    write_viewer(out, gt + init + refined, title=title, joint=args.joint)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB; open it in a browser, works offline)")
     return 0
+
+
+def check_timeline_of(args, gt, init, refined) -> None:
+    """Each file's motions, then all together, span a timeline of sane length (before any allocation)."""
+    from ..viz.scene import check_timeline
+
+    for path, ms in ((args.refined, refined), (args.init or args.input, init), (args.gt, gt)):
+        check_timeline(ms, path)
+    check_timeline(gt + init + refined, ", ".join(str(p) for p in (args.refined, args.init or args.input, args.gt) if p))
 
 
 def align_frames(refined, init):

@@ -42,6 +42,7 @@ from typing import Optional, Sequence
 import numpy as np
 import torch
 
+from ..core.errors import InputError
 from ..metrics.pce import pce_range
 from .pva import PVALossConfig, PVANet, PVANetConfig, make_optimizer, pva_losses, save_model, train_step
 
@@ -154,14 +155,11 @@ def save_training_checkpoint(path: Path, model, opt, sched, step: int, cfg: Trai
 
 
 def load_training_checkpoint(path) -> dict:
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no such checkpoint")
-    ck = torch.load(path, map_location="cpu", weights_only=True)
-    if not isinstance(ck, dict) or ck.get("format") != CKPT_FORMAT:
-        raise ValueError(f"{path}: not a PVA-Net training checkpoint (format {CKPT_FORMAT!r}); "
-                         "a shipped model file cannot be resumed")
-    return ck
+    """The checkpoint, checked (:func:`htd_refine.cues.pva.checkpoint.check_training_checkpoint`: ``InputError``
+    naming the file and the field when it is not a complete training checkpoint)."""
+    from .pva.checkpoint import check_training_checkpoint
+
+    return check_training_checkpoint(path, "--resume")
 
 
 def train(source, val_windows: Sequence[dict], cfg: TrainConfig, out: Path, ckpt: Optional[Path] = None,
@@ -184,10 +182,10 @@ def train(source, val_windows: Sequence[dict], cfg: TrainConfig, out: Path, ckpt
         ck = load_training_checkpoint(resume)
         saved = TrainConfig(**ck["config"])
         if dataclasses.asdict(saved) != dataclasses.asdict(dataclasses.replace(cfg, steps=saved.steps)):
-            raise ValueError(f"{resume}: checkpoint was trained with {saved}, not {cfg}; "
+            raise InputError(f"{resume}: checkpoint was trained with {saved}, not {cfg}; "
                              "resume with the same settings (only --steps may change)")
         if saved.steps != cfg.steps:
-            raise ValueError(f"{resume}: checkpoint plans {saved.steps} steps (the LR schedule depends on it), got {cfg.steps}")
+            raise InputError(f"{resume}: checkpoint plans {saved.steps} steps (the LR schedule depends on it), got {cfg.steps}")
         model = PVANet(PVANetConfig.from_dict(ck["model_config"]))
         model.load_state_dict(ck["model"])
         model.to(device)

@@ -7,10 +7,13 @@ box where boxes are given, else on the whole frame with BlazePose's own person d
 (:mod:`htd_refine.detect.coco_map`) is applied on top, so a new map never needs a rerun.
 
 Cache: ``<video folder>/.htd_refine_cache/<video name>.<key>.npz`` where ``key`` hashes the
-video's path, size and modification time, :data:`DETECTOR_VERSION`, the boxes and the frame
-range; a folder that cannot be written (read-only data) falls back to
-``$HTD_REFINE_CACHE`` or ``~/.cache/htd_refine/keypoints``. Written atomically, only after
-the whole video decoded: a truncated video leaves nothing behind.
+video's content (all of it up to :data:`FULL_HASH_BYTES`; beyond, its size, modification time and
+sampled blocks), :data:`DETECTOR_VERSION`, the boxes and the frame range; a folder that cannot be
+written (read-only data) falls back to ``$HTD_REFINE_CACHE`` or ``~/.cache/htd_refine/keypoints``.
+Written atomically, only after the whole video decoded: a truncated video leaves nothing behind.
+A cache entry is an input like any other: one that is not a regular file (a FIFO is never opened),
+is far larger than its content needs, or holds wrong shapes, non-finite or implausible landmarks,
+or other frames or people is recomputed (and replaced), never trusted.
 """
 from __future__ import annotations
 
@@ -70,15 +73,34 @@ class VideoLandmarks:
                     seconds=np.float64(self.seconds))
 
 
-def _video_stat(path: Path) -> tuple[int, int]:
+#: videos up to this size are hashed whole for the cache key; larger ones by size, mtime and 64 sampled MiB blocks
+FULL_HASH_BYTES = 256 << 20
+_CONTENT: dict = {}
+
+
+def video_fingerprint(path: Path) -> str:
+    """A hash of the video's content (see :data:`FULL_HASH_BYTES`), memoized per (inode, size, mtime)."""
     st = path.stat()
-    return int(st.st_size), int(st.st_mtime_ns)
+    memo = (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+    if memo not in _CONTENT:
+        h = hashlib.sha256(f"{st.st_size}|".encode())
+        with open(path, "rb") as f:
+            if st.st_size <= FULL_HASH_BYTES:
+                for block in iter(lambda: f.read(1 << 20), b""):
+                    h.update(block)
+            else:  # sampled: the head, the tail and 62 blocks between; the mtime stands for the rest
+                h.update(f"{st.st_mtime_ns}|".encode())
+                for k in range(64):
+                    f.seek((st.st_size - (1 << 20)) * k // 63)
+                    h.update(f.read(1 << 20))
+        _CONTENT.clear()
+        _CONTENT[memo] = h.hexdigest()
+    return _CONTENT[memo]
 
 
 def cache_key(video: Path, people: Sequence[PersonBoxes], start: int, stop: int) -> str:
     h = hashlib.sha1()
-    size, mtime = _video_stat(video)
-    h.update(f"{video.resolve()}|{size}|{mtime}|{DETECTOR_VERSION}|{start}|{stop}".encode())
+    h.update(f"{video_fingerprint(video)}|{DETECTOR_VERSION}|{start}|{stop}".encode())
     for p in people:
         h.update(f"|{p.person_id}|".encode())
         if p.boxes is not None:
@@ -107,7 +129,7 @@ def cache_dirs(video: Path) -> list[Path]:
 def _find_cached(video: Path, key: str) -> Optional[Path]:
     for d in cache_dirs(video):
         p = d / f"{video.name}.{key}.npz"
-        if p.exists():
+        if os.path.lexists(p):
             return p
     return None
 
@@ -123,16 +145,54 @@ def _write_cache(video: Path, key: str, res: VideoLandmarks) -> Optional[Path]:
     return None
 
 
-def _load_cached(path: Path) -> Optional[VideoLandmarks]:
+def _load_cached(path: Path, people: Sequence[PersonBoxes], start: int, stop: int, reader=None) -> tuple:
+    """(the entry, None) when ``path`` is a sound entry for these people and frames, else (None, why).
+
+    Checked before it is read: a regular file (never a FIFO or a device), no larger than its arrays need;
+    then every field, as any input is."""
+    import stat
+
+    from ..io.validate import MAX_PIXELS
+
+    P, T = len(people), stop - start
+    try:
+        st = os.stat(path)
+    except OSError as e:
+        return None, e.strerror
+    if not stat.S_ISREG(st.st_mode):
+        return None, "not a regular file"
+    if st.st_size > 2 * P * T * (NUM_LANDMARKS * 4 * 4 + 3 * 4 + 8 + 1) + (1 << 20):
+        return None, f"{st.st_size} bytes, more than {P} person(s) x {T} frames need"
     try:
         with np.load(path, allow_pickle=False) as z:
-            return VideoLandmarks(
+            res = VideoLandmarks(
                 landmarks=z["landmarks"], detected=z["detected"], boxes=z["boxes"], person_ids=z["person_ids"],
                 frames=z["frames"], fps=float(z["fps"]), image_size=tuple(int(v) for v in z["image_size"]),
                 video=str(z["video"]), detector=str(z["detector"]),
                 box_sources=[str(s) for s in z["box_sources"]], seconds=float(z["seconds"]), cached=True)
-    except Exception:
-        return None  # a damaged cache entry is recomputed, not trusted
+    except Exception as e:  # not an npz, a missing field, objects, text where numbers belong
+        return None, f"unreadable ({e.__class__.__name__})"
+    L, det, bx = res.landmarks, res.detected, res.boxes
+    checks = (
+        ("detector", res.detector == DETECTOR_VERSION),
+        ("landmarks", L.dtype.kind == "f" and L.shape == (P, T, NUM_LANDMARKS, 4)),
+        ("detected", det.dtype == bool and det.shape == (P, T)),
+        ("boxes", bx.dtype.kind == "f" and bx.shape == (P, T, 3)),
+        ("person_ids", np.array_equal(res.person_ids, [p.person_id for p in people])),
+        ("frames", np.array_equal(res.frames, np.arange(start, stop))),
+        ("fps", np.isfinite(res.fps) and res.fps > 0),
+        ("image_size", len(res.image_size) == 2 and (reader is None or tuple(res.image_size) == tuple(reader.size))),
+    )
+    bad = next((name for name, ok in checks if not ok), None)
+    if bad is None:
+        with np.errstate(invalid="ignore"):
+            if not (np.isfinite(L).all() and (np.abs(L[..., :2]) < MAX_PIXELS).all()):
+                bad = "landmarks"
+            elif ((L[..., 2:] < -1e-3) | (L[..., 2:] > 1 + 1e-3)).any():
+                bad = "landmarks"  # visibility and presence are probabilities
+    if bad is not None:
+        return None, f"field {bad!r} does not fit {P} person(s) x frames {start}..{stop - 1} of this detector"
+    return res, None
 
 
 def extract_landmarks(video, people: Optional[Sequence[PersonBoxes]] = None, start: int = 0, stop: Optional[int] = None,
@@ -160,14 +220,15 @@ def extract_landmarks(video, people: Optional[Sequence[PersonBoxes]] = None, sta
         if p.boxes is not None and np.asarray(p.boxes).shape != (T, 3):
             raise InputError(f"{video}: person {p.person_id}: boxes have shape {np.asarray(p.boxes).shape}, "
                              f"expected ({T},3) for frames [{start}, {stop})")
-    key = cache_key(video, people, start, stop)
+    key = cache_key(video, people, start, stop) if cache else None  # hashing the content: only when caching
     if cache:
         hit = _find_cached(video, key)
         if hit is not None:
-            res = _load_cached(hit)
-            if res is not None and res.landmarks.shape[:2] == (len(people), T):
+            res, why = _load_cached(hit, people, start, stop, reader)
+            if res is not None:
                 log(f"keypoints from cache {hit}")
                 return res
+            log(f"cache entry {hit}: {why}; recomputing")  # and replaced below
     factory = detector_factory or (lambda tracking: BlazePose(tracking=tracking))
     dets = [factory(p.boxes is None) for p in people]
     P = len(people)

@@ -20,6 +20,7 @@ import json
 import os
 import re
 import secrets
+import threading
 import time
 from pathlib import Path
 from typing import Iterable, Iterator, Union
@@ -91,12 +92,42 @@ def _describe_os_error(e: OSError) -> str:
     return e.strerror or e.__class__.__name__
 
 
+_GROUP = threading.local()
+
+
+@contextlib.contextmanager
+def atomic_group() -> Iterator[None]:
+    """Outputs written inside (by :func:`atomic_path` and the ``save_*`` functions) replace their targets together
+    when the block ends, and none does if it fails: with ``--report`` on a full disk, ``-o`` is not written either.
+    Nested groups join the outermost one."""
+    if getattr(_GROUP, "pending", None) is not None:
+        yield
+        return
+    pending: list[tuple[Path, Path]] = []
+    _GROUP.pending = pending
+    try:
+        yield
+        _GROUP.pending = None
+        for tmp, path in pending:
+            try:
+                os.replace(tmp, path)
+            except OSError as e:
+                raise OutputError(f"{path}: cannot write ({_describe_os_error(e)})") from None
+    finally:
+        _GROUP.pending = None
+        for tmp, _ in pending:
+            if os.path.lexists(tmp):
+                with contextlib.suppress(OSError):
+                    os.unlink(tmp)
+
+
 @contextlib.contextmanager
 def atomic_path(path: Union[str, Path], suffix: str = "") -> Iterator[Path]:
-    """Yield a temporary path in the target's folder; on success rename it to ``path``.
+    """Yield a temporary path in the target's folder; on success rename it to ``path`` (at the end of the
+    enclosing :func:`atomic_group`, if any).
 
     The temporary is removed on any error; an :class:`OSError` becomes an
-    :class:`~htd_refine.core.errors.OutputError` naming ``path``.
+    :class:`~htd_refine.core.errors.OutputError` naming ``path``, never the temporary.
     """
     path = Path(path)
     if path.is_dir():
@@ -112,6 +143,8 @@ def atomic_path(path: Union[str, Path], suffix: str = "") -> Iterator[Path]:
         os.close(fd)
     except OSError as e:
         raise OutputError(f"{path}: cannot write here ({_describe_os_error(e)})") from None
+    group = getattr(_GROUP, "pending", None)
+    keep = False
     try:
         try:
             yield tmp
@@ -120,11 +153,15 @@ def atomic_path(path: Union[str, Path], suffix: str = "") -> Iterator[Path]:
             except OSError:
                 mode = 0o666 & ~_umask()
             os.chmod(tmp, mode)
-            os.replace(tmp, path)
+            if group is not None:  # renamed with the others when the group ends
+                group.append((tmp, path))
+                keep = True
+            else:
+                os.replace(tmp, path)
         except OSError as e:
             raise OutputError(f"{path}: cannot write ({_describe_os_error(e)})") from None
     finally:
-        if os.path.lexists(tmp):
+        if not keep and os.path.lexists(tmp):
             try:
                 os.unlink(tmp)
             except OSError:
@@ -233,6 +270,43 @@ def check_output_path(path: Union[str, Path], *, flag: str = "-o", inputs: Itera
     return p
 
 
+#: the argparse destinations through which a command reads files: an output equal to any of them is refused
+#: (:func:`check_outputs`). Keywords that are not paths (``--cues auto``, ``--video auto``) are skipped.
+INPUT_OPTIONS = ("input", "inputs", "refined", "init", "gt", "pred", "template", "model", "pva_model", "resume", "cues",
+                 "camera", "video", "boxes", "body_model", "coco_regressor", "manifest", "lists")
+_KEYWORDS = ("", "auto", "pva", "none", "all")
+
+
+def command_inputs(args, extra: Iterable = ()) -> list[Path]:
+    """Every file a command reads, from its parsed options (:data:`INPUT_OPTIONS`) and ``extra``.
+
+    The positional ``input`` (every entry of ``inputs``, ``--boxes``) brings its side files (:func:`input_files`).
+    """
+    out: list[Path] = []
+    for name in INPUT_OPTIONS:
+        v = getattr(args, name, None)
+        for item in (v if isinstance(v, (list, tuple)) else [v]):
+            if item is None or not isinstance(item, (str, os.PathLike)) or str(item).strip().lower() in _KEYWORDS:
+                continue
+            out += input_files(item) if name in ("input", "inputs", "boxes") else [Path(item)]
+    return out + [Path(p) for p in extra if p is not None]
+
+
+def check_outputs(args, outputs: Iterable, *, extra_inputs: Iterable = (), force: "bool | None" = None) -> list[Path]:
+    """The one output rule of every command: each ``(flag, path)`` in ``outputs`` (``None`` paths skipped) must be
+    a writable file (:func:`check_output_path`), different from every other output and from every input of the
+    command (:func:`command_inputs` of ``args`` plus ``extra_inputs``: the model, the template, the manifest, the
+    cues, the camera, the video...). ``force`` (default: ``args.force`` where the command has it) allows replacing
+    an input, never another output. Returns the checked paths."""
+    outputs = [(f, p) for f, p in outputs if p is not None]
+    inputs = command_inputs(args, extra_inputs)
+    force = bool(getattr(args, "force", False)) if force is None else force
+    done = []
+    for i, (flag, path) in enumerate(outputs):
+        done.append(check_output_path(path, flag=flag, inputs=inputs, outputs=outputs[:i], force=force))
+    return done
+
+
 def input_files(path: Union[str, Path, None]) -> list[Path]:
     """The files a reader may read for ``path`` (the path itself and the side files found beside it).
 
@@ -244,7 +318,7 @@ def input_files(path: Union[str, Path, None]) -> list[Path]:
         return []
     p = Path(path)
     folder = p if p.is_dir() else p.parent
-    names = ["hmr4d_results.pt", "wham_output.pkl", "tracking_results.pth", "camera.npy", "preprocess_vitpose.pt",
+    names = ["hmr4d_results.pt", "0_input_video.mp4", "wham_output.pkl", "tracking_results.pth", "camera.npy", "preprocess_vitpose.pt",
              "preprocess_bbx.pt", "preprocess/vitpose.pt", "preprocess/bbx.pt"]
     out = [p] + [folder / n for n in names]
     for sub in ("hps", "smpl"):
@@ -255,5 +329,5 @@ def input_files(path: Union[str, Path, None]) -> list[Path]:
     return out
 
 
-__all__ = ["atomic_path", "save_npz", "save_json", "save_text", "remove_stale_temporaries", "check_output_path",
-           "input_files", "STALE_AFTER_S"]
+__all__ = ["atomic_path", "atomic_group", "save_npz", "save_json", "save_text", "remove_stale_temporaries",
+           "check_output_path", "check_outputs", "command_inputs", "input_files", "INPUT_OPTIONS", "STALE_AFTER_S"]

@@ -52,12 +52,18 @@ class CameraTrajectory:
         return int(self.R_w2c.shape[0])
 
 
-def _finite(arr, path, name, shape):
-    a = np.asarray(arr, np.float64)
+def _finite(arr, path, name, shape, limit=None):
+    """Numeric (never text or objects, :func:`~htd_refine.io.validate.as_array`), finite, of ``shape``; translations
+    (``limit`` metres) within the readers' plausible range, so nothing overflows later under another file's name."""
+    from .validate import as_array, check_max_abs
+
+    a = as_array(arr, path, name)
+    if a.ndim == 3 and len(shape) == 2 and a.shape[1:] in ((3, 1), (1, 3)):  # TRAM writes (N,3,1) or (N,1,3) too
+        a = a.reshape(a.shape[0], 3)
     if a.ndim != len(shape) or any(s is not None and a.shape[i] != s for i, s in enumerate(shape)):
         raise InputError(f"{path}: field {name!r} must have shape {tuple('N' if s is None else s for s in shape)}, got {a.shape}")
-    if not np.isfinite(a).all():
-        raise InputError(f"{path}: field {name!r} has NaN/Inf")
+    if limit is not None:
+        check_max_abs(a, path, name, limit, "m", per_row=True)
     return a
 
 
@@ -89,17 +95,24 @@ def load_camera_file(path) -> CameraTrajectory:
             raise InputError(f"{p}: missing field 'world_cam_R' (or 'pred_cam_R') of a TRAM camera file")
         if cam.get(kT) is None:
             raise InputError(f"{p}: missing field {kT!r}")
+        from .validate import MAX_PIXELS, MAX_TRANSL_M
+
         Rc = _finite(cam[kR], p, kR, (None, 3, 3))
-        tc = _finite(np.asarray(cam[kT], np.float64).reshape(-1, 3), p, kT, (None, 3))
+        tc = _finite(cam[kT], p, kT, (None, 3), limit=MAX_TRANSL_M)
         if Rc.shape[0] != tc.shape[0]:
             raise InputError(f"{p}: fields {kR!r}/{kT!r} have {Rc.shape[0]}/{tc.shape[0]} frames")
         _check_rotations(Rc, p, kR)
         R, t = invert_rigid(Rc, tc)
         K = None
         if cam.get("img_focal") is not None and cam.get("img_center") is not None:
-            f = float(np.asarray(cam["img_focal"]).reshape(-1)[0])
-            cx, cy = (float(v) for v in np.asarray(cam["img_center"], np.float64).reshape(-1)[:2])
-            K = np.array([[f, 0, cx], [0, f, cy], [0, 0, 1]], np.float64)
+            from .validate import as_array
+
+            f, c = (as_array(cam[k], p, k).reshape(-1) for k in ("img_focal", "img_center"))
+            if f.size < 1 or not 0 < f[0] < MAX_PIXELS:
+                raise InputError(f"{p}: field 'img_focal' must be one focal length in (0, {MAX_PIXELS:g}) px, got {f[:3].tolist()}")
+            if c.size < 2 or (np.abs(c[:2]) >= MAX_PIXELS).any():
+                raise InputError(f"{p}: field 'img_center' must hold two pixel coordinates (cx, cy), got {c[:3].tolist()}")
+            K = np.array([[f[0], 0, c[0]], [0, f[0], c[1]], [0, 0, 1]], np.float64)
         return CameraTrajectory(R, t, K, world, str(p), "tram")
     if suf == ".npz":
         try:
@@ -110,8 +123,10 @@ def load_camera_file(path) -> CameraTrajectory:
         for k in ("R_w2c", "t_w2c"):
             if k not in data:
                 raise InputError(f"{p}: missing field {k!r} (a camera npz holds world-to-camera R_w2c, t_w2c, optional K)")
+        from .validate import MAX_TRANSL_M
+
         R = _finite(data["R_w2c"], p, "R_w2c", (None, 3, 3))
-        t = _finite(data["t_w2c"], p, "t_w2c", (None, 3))
+        t = _finite(data["t_w2c"], p, "t_w2c", (None, 3), limit=MAX_TRANSL_M)
         if R.shape[0] != t.shape[0]:
             raise InputError(f"{p}: fields 'R_w2c'/'t_w2c' have {R.shape[0]}/{t.shape[0]} frames")
         _check_rotations(R, p, "R_w2c")

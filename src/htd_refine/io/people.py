@@ -141,6 +141,10 @@ def load_people(path: Union[str, Path]) -> list[MotionSequence]:
             return raw if dtype is None else raw.astype(dtype)
 
         ids = field("person_ids", np.int64).reshape(-1)
+        uniq, counts = np.unique(ids, return_counts=True)
+        if (counts > 1).any():  # one id per person: exports name their files by it (OUT_track<id>)
+            raise InputError(f"{path}: field 'person_ids' holds id {int(uniq[counts > 1][0])} {int(counts.max())} times; "
+                             "each person needs its own id")
         cf = field("camera_frames", np.int64).reshape(-1)
         R, t, K = (field(n) for n in ("camera_R_w2c", "camera_t_w2c", "camera_K"))
         if not (R.ndim == 3 and R.shape[1:] == (3, 3) and t.shape == (R.shape[0], 3) and len(K) == len(R) == cf.size):

@@ -406,34 +406,79 @@ def load_torch(path, what: str = "torch file"):
         raise InputError(f"{path}: not a readable {what} ({e.__class__.__name__}: {msg})") from None
 
 
+#: boxes an MP4 header walk visits at most (real files have tens; a file of tiny boxes stops here)
+MP4_MAX_BOXES = 4096
+
+
 def mp4_size(path) -> Optional[tuple[int, int]]:
     """Display (width, height) of an MP4/MOV from its first video ``tkhd`` box, no decoding; None if unreadable.
 
-    A 90°/270° rotation matrix (phone portrait videos) swaps the two.
+    The boxes ``moov`` > ``trak`` > ``tkhd`` are found by seeking from box header to box header (a few
+    hundred bytes read whatever the file's size, at most :data:`MP4_MAX_BOXES` boxes); anything but a regular
+    file (a FIFO, a device) is not opened. A 90°/270° rotation matrix (phone portrait videos) swaps the two.
     """
+    import os
+    import stat
+
     try:
-        data = Path(path).read_bytes()
-    except OSError:
+        st = os.stat(path)
+        if not stat.S_ISREG(st.st_mode):
+            return None
+        with open(path, "rb") as f:
+            return _tkhd_size(f, st.st_size)
+    except (OSError, struct.error):
         return None
-    start = 0
-    while True:
-        i = data.find(b"tkhd", start)
-        if i < 0 or i + 96 > len(data):
-            return None
-        start = i + 4
-        box = data[i + 4:]
-        ver = box[0]
-        o = 4 + (32 if ver == 1 else 20) + 16
-        try:
-            m = struct.unpack(">9i", box[o:o + 36])
-            w, h = struct.unpack(">II", box[o + 36:o + 44])
-        except struct.error:
-            return None
-        w, h = w / 65536.0, h / 65536.0
-        if w >= 1 and h >= 1:
-            if m[0] == 0 and abs(m[1]) == 65536:
-                w, h = h, w
-            return int(round(w)), int(round(h))
+
+
+def _mp4_boxes(f, start: int, end: int, budget: list):
+    """(type, content start, end) of the boxes in ``[start, end)``, read by seeking."""
+    pos = start
+    while pos + 8 <= end and budget[0] > 0:
+        budget[0] -= 1
+        f.seek(pos)
+        hdr = f.read(8)
+        if len(hdr) < 8:
+            return
+        size, typ = struct.unpack(">I4s", hdr)
+        head = 8
+        if size == 1:  # 64-bit size
+            ext = f.read(8)
+            if len(ext) < 8:
+                return
+            size, head = struct.unpack(">Q", ext)[0], 16
+        elif size == 0:  # to the end of the file (or the parent)
+            size = end - pos
+        if size < head or pos + size > end:
+            return
+        yield typ, pos + head, pos + size
+        pos += size
+
+
+def _tkhd_size(f, file_size: int) -> Optional[tuple[int, int]]:
+    budget = [MP4_MAX_BOXES]
+    for typ, a, b in _mp4_boxes(f, 0, file_size, budget):
+        if typ != b"moov":
+            continue
+        for t2, a2, b2 in _mp4_boxes(f, a, b, budget):
+            if t2 != b"trak":
+                continue
+            for t3, a3, b3 in _mp4_boxes(f, a2, b2, budget):
+                if t3 != b"tkhd":
+                    continue
+                f.seek(a3)
+                box = f.read(min(b3 - a3, 104))
+                if not box:
+                    continue
+                o = 4 + (32 if box[0] == 1 else 20) + 16  # version/flags, times and ids, reserved/layer/volume
+                if len(box) < o + 44:
+                    continue
+                m = struct.unpack(">9i", box[o:o + 36])
+                w, h = (v / 65536.0 for v in struct.unpack(">II", box[o + 36:o + 44]))
+                if w >= 1 and h >= 1:  # the first video track (audio tracks have no size)
+                    if m[0] == 0 and abs(m[1]) == 65536:
+                        w, h = h, w
+                    return int(round(w)), int(round(h))
+    return None
 
 
 def image_size_near(folder: Union[str, Path]) -> Optional[tuple[tuple[int, int], str]]:
@@ -594,10 +639,6 @@ def check_device(spec: str, flag: str = "--device") -> str:
 
 def check_pva_model(path, flag: str = "--pva-model") -> None:
     """A PVA-Net checkpoint that loads with ``weights_only=True`` and has its format tag; else :class:`InputError` naming it."""
-    ck = load_torch(path, f"PVA-Net model ({flag})")
-    try:
-        from ..cues.pva.checkpoint import FORMAT
-    except ImportError:  # pragma: no cover - the cues package is part of the install
-        FORMAT = None
-    if not isinstance(ck, dict) or "state_dict" not in ck or (FORMAT is not None and ck.get("format") != FORMAT):
-        raise InputError(f"{path}: not a PVA-Net checkpoint ({flag}; expected a dict with format {FORMAT!r} and 'state_dict')")
+    from ..cues.pva.checkpoint import check_model_file  # builds the network it describes (on the meta device first)
+
+    check_model_file(path, flag)

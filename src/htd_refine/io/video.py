@@ -70,6 +70,8 @@ class VideoReader:
             raise InputError(f"{self.path}: no such file")
         if self.path.is_dir():
             raise InputError(f"{self.path}: is a folder, not a video")
+        if not self.path.is_file():  # a FIFO or a device would block or never end
+            raise InputError(f"{self.path}: not a regular file (a pipe or a device); give a video file")
         try:
             with av.open(str(self.path)) as c:
                 if not c.streams.video:
@@ -212,10 +214,7 @@ class VideoWriter:
         """Append one HxWx3 uint8 RGB frame of the writer's size (a NumPy array or an RGB PIL image)."""
         av = _av()
         if getattr(image, "mode", None) == "RGB" and tuple(image.size) == self.size == self.encoded_size:
-            frame = av.VideoFrame.from_image(image)  # PIL → frame without an intermediate array
-            for packet in self._stream.encode(frame):
-                self._container.mux(packet)
-            self.frames_written += 1
+            self._encode(av.VideoFrame.from_image(image))  # PIL → frame without an intermediate array
             return
         img = np.asarray(image)
         w, h = self.size
@@ -226,9 +225,14 @@ class VideoWriter:
         W, H = self.encoded_size
         if (W, H) != (w, h):
             img = np.pad(img, ((0, H - h), (0, W - w), (0, 0)), mode="edge")
-        frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(img), format="rgb24")
-        for packet in self._stream.encode(frame):
-            self._container.mux(packet)
+        self._encode(av.VideoFrame.from_ndarray(np.ascontiguousarray(img), format="rgb24"))
+
+    def _encode(self, frame) -> None:
+        try:
+            for packet in self._stream.encode(frame):
+                self._container.mux(packet)
+        except OSError as e:  # a full disk: the message names the target, never the temporary
+            raise OutputError(f"{self.path}: cannot write output ({e.strerror or e.__class__.__name__})") from None
         self.frames_written += 1
 
     def _abort(self) -> None:
@@ -257,7 +261,7 @@ class VideoWriter:
             atomic.__exit__(None, None, None)  # chmod + rename onto the target
         except OSError as e:
             self._abort()
-            raise OutputError(f"{self.path}: cannot write output ({e.strerror or e})") from None
+            raise OutputError(f"{self.path}: cannot write output ({e.strerror or e.__class__.__name__})") from None
         except Exception:
             self._abort()
             raise

@@ -42,6 +42,7 @@ from typing import Optional, Union
 import numpy as np
 import torch
 
+from ..core.errors import InputError
 from ..cues.cues import Cues
 from ..sequence import MotionSequence
 from .refine import PARAMS, RefineConfig, RefineResult, refine
@@ -103,9 +104,12 @@ class StreamingRefiner:
         if cues not in ("pva", "given", "none"):
             raise ValueError(f"cues must be 'pva', 'given' or 'none', got {cues!r}")
         self.body, self.fps = body, float(fps)
-        self.D = int(round(latency_s * self.fps))
-        if self.D < 3:
-            raise ValueError(f"latency {latency_s} s at {fps} fps is {self.D} frames; streaming needs at least 3")
+        lat = float(latency_s)
+        if not (np.isfinite(lat) and round(lat * self.fps) >= 3):  # InputError: exit 2 on the command line
+            raise InputError(f"--latency {latency_s:g} s at {self.fps:g} fps is "
+                             + (f"{int(round(lat * self.fps))} frames" if np.isfinite(lat) else "not a number of seconds")
+                             + f"; streaming needs at least 3 frames ({3 / self.fps:.3g} s or more)")
+        self.D = int(round(lat * self.fps))
         self.hop = int(hop) if hop else max(1, self.D // 2)
         if not 1 <= self.hop <= self.D:
             raise ValueError(f"hop must be in 1..{self.D} frames, got {self.hop}")

@@ -97,10 +97,17 @@ def _inline(text: str, what: str) -> str:
     return text
 
 
+def embed_json(text: str) -> str:
+    """JSON text safe inside ``<script type="application/json">``: every ``<``, ``>`` and ``&`` becomes its
+    ``\\u`` escape (the same JSON value), so no label or file name can reach a script-state hazard
+    (``<!--``, ``<script``, ``</script``) and the page reads it back with ``JSON.parse(textContent)``."""
+    return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+
+
 def viewer_html(motions: Sequence[Motion], title: str = "htd-refine", joint: str = "left_ankle") -> str:
     """The whole ``view.html`` text."""
     data = json.dumps(viewer_data(motions, title, joint), separators=(",", ":"), allow_nan=False)
-    data = data.replace("</", "<\\/")  # a label cannot close the script block
+    data = embed_json(data)
     parts = {
         "TITLE": html.escape(title),
         "DATA": data,

@@ -149,6 +149,27 @@ class Layout:
         self.size = (width, h + self.trace[1] + self.bar)
 
 
+#: the largest output frame rendered (pixels; the frames are held as RGB images in a short queue): 64 Mpx ≈ 190 MB
+MAX_RENDER_PIXELS = 64_000_000
+
+
+def check_output_size(image_size, scale: float, trace: bool, where) -> tuple[int, int]:
+    """The output frame size for a motion of ``image_size`` at ``scale``; an ``InputError`` naming ``where`` and
+    the field when it is not a sane size, before anything is allocated."""
+    try:
+        w, h = (float(v) for v in image_size)
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: field 'image_size' is {image_size!r}, expected (width, height) px") from None
+    if not (1 <= w * scale < 1e6 and 1 <= h * scale < 1e6):
+        raise InputError(f"{where}: field 'image_size' {w:g}x{h:g} px at --scale {scale:g} is not a drawable size")
+    size = Layout((_even(w * scale), _even(h * scale)), trace).size
+    if size[0] * size[1] > MAX_RENDER_PIXELS:
+        raise InputError(f"{where}: field 'image_size' {int(w)}x{int(h)} px makes {size[0]}x{size[1]} px output frames "
+                         f"(at most {MAX_RENDER_PIXELS / 1e6:g} Mpx); pass --scale {max(0.01, scale * (MAX_RENDER_PIXELS / (size[0] * size[1])) ** 0.5 * 0.95):.2f} "
+                         "or less")
+    return size
+
+
 def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReader] = None, video_start: int = 0,
                  options: RenderOptions = RenderOptions(), explicit_mapping: bool = False) -> RenderStats:
     """Render ``motions`` (drawn in order; the refinement last) into ``out_path`` (H.264 MP4, atomic).

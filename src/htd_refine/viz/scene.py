@@ -160,6 +160,25 @@ def timeline(motions: Sequence[Motion]) -> tuple[int, int]:
     return int(min(m.frames[0] for m in motions)), int(max(m.frames[-1] for m in motions)) + 1
 
 
+#: a timeline may span this many video frames beyond 4x the frames its motions hold (tracks far apart), no more:
+#: the viewer and the renderer allocate per timeline frame
+MAX_TIMELINE_GAP = 100_000
+
+
+def check_timeline(motions: Sequence[Motion], where) -> None:
+    """Refuse (``InputError`` naming ``where`` and the field) motions whose video frames lie so far apart that the
+    timeline would need memory out of proportion to the data (frames 10^8 apart), before anything is allocated."""
+    if not motions:
+        return
+    start, stop = timeline(motions)
+    held = sum(m.num_frames for m in motions)
+    if stop - start > 4 * held + MAX_TIMELINE_GAP:
+        from ..core.errors import InputError
+
+        raise InputError(f"{where}: field 'frames' spans video frames {start}..{stop - 1} ({stop - start} frames) for "
+                         f"{held} frames of motion; at most {4 * held + MAX_TIMELINE_GAP} are drawn")
+
+
 def frame_lookup(m: Motion, start: int, stop: int) -> np.ndarray:
     """For each video frame in ``[start, stop)``: the motion's frame index there, or -1 (not covered)."""
     idx = np.full(stop - start, -1, np.int64)

@@ -82,3 +82,91 @@ def load_model(path: str | os.PathLike[str], map_location: str | torch.device = 
     model.to(map_location if not isinstance(map_location, dict) else "cpu")
     model.eval()
     return model, dict(ckpt.get("extra", {}))
+
+
+def _check_weights(path, flag: str, config, state, what: str) -> None:
+    """``config`` builds a PVA-Net whose every parameter/buffer ``state`` holds, with the same shape, finite.
+
+    The network is first built on the ``meta`` device (no memory), so a config asking for a huge network
+    costs nothing; the real one is then no larger than the file's own tensors."""
+    from ...core.errors import InputError
+
+    try:
+        cfg = PVANetConfig.from_dict(config)
+        with torch.device("meta"):
+            shapes = {k: tuple(v.shape) for k, v in PVANet(cfg).state_dict().items()}
+    except Exception as e:  # a config that is not a dict, unknown keys, impossible sizes
+        raise InputError(f"{path}: not a usable {what} ({flag}): field 'config': {_why(e)}") from None
+    if not isinstance(state, dict):
+        raise InputError(f"{path}: not a usable {what} ({flag}): its weights are not a dict of tensors")
+    for k, shape in shapes.items():
+        v = state.get(k)
+        if not isinstance(v, torch.Tensor) or tuple(v.shape) != shape:
+            got = "missing" if v is None else (f"shape {tuple(v.shape)}" if isinstance(v, torch.Tensor) else type(v).__name__)
+            raise InputError(f"{path}: not a usable {what} ({flag}): weight {k!r} is {got}, the config needs {shape}")
+        if v.is_floating_point() and not bool(torch.isfinite(v).all()):
+            raise InputError(f"{path}: not a usable {what} ({flag}): weight {k!r} holds NaN or Inf")
+    extra_keys = sorted(set(state) - set(shapes))
+    if extra_keys:
+        raise InputError(f"{path}: not a usable {what} ({flag}): unexpected weight {extra_keys[0]!r}")
+
+
+def _why(e: BaseException) -> str:
+    return " ".join((str(e) or e.__class__.__name__).split())[:200]
+
+
+def check_model_file(path, flag: str = "--pva-model", need_ranges: bool = False) -> None:
+    """A PVA-Net model file that loads safely and builds the network it describes; else an ``InputError`` naming
+    the file, the option and the field (``need_ranges``: also the PCE reference ranges ``eval-pva`` needs)."""
+    from ...core.errors import InputError
+    from ...io.validate import load_torch
+
+    ck = load_torch(path, f"PVA-Net model ({flag})")
+    if not isinstance(ck, dict) or ck.get("format") != FORMAT:
+        train_fmt = isinstance(ck, dict) and str(ck.get("format", "")).startswith("htd_refine.pva-train")
+        raise InputError(f"{path}: not a PVA-Net model ({flag}; expected field 'format' {FORMAT!r})"
+                         + ("; this is a training checkpoint: finish the run with train-pva --resume" if train_fmt else ""))
+    _check_weights(path, flag, ck.get("config"), ck.get("state_dict"), "PVA-Net model")
+    if need_ranges:
+        extra = ck.get("extra") if isinstance(ck.get("extra"), dict) else {}
+        for k in ("vel_range", "acc_range"):
+            try:
+                r = torch.as_tensor(extra.get(k), dtype=torch.float64)
+                ok = r.shape == (2,) and bool(torch.isfinite(r).all()) and bool(r[0] < r[1])  # (low, high)
+            except Exception:
+                ok = False
+            if not ok:
+                raise InputError(f"{path}: PVA-Net model ({flag}) has no usable PCE reference range (field 'extra.{k}')")
+
+
+def check_training_checkpoint(path, flag: str = "--resume") -> dict:
+    """A ``train-pva`` checkpoint that loads safely and is complete (model, optimizer, scheduler, step, RNG, config);
+    returns it. Else an ``InputError`` naming the file, the option and the field."""
+    from ...core.errors import InputError
+    from ...io.validate import load_torch
+
+    from ..train import CKPT_FORMAT, TrainConfig
+
+    ck = load_torch(path, f"training checkpoint ({flag})")
+    what = "PVA-Net training checkpoint"
+    if not isinstance(ck, dict) or ck.get("format") != CKPT_FORMAT:
+        shipped = isinstance(ck, dict) and ck.get("format") == FORMAT
+        raise InputError(f"{path}: not a {what} ({flag}; expected field 'format' {CKPT_FORMAT!r})"
+                         + ("; a shipped model file cannot be resumed" if shipped else ""))
+    _check_weights(path, flag, ck.get("model_config"), ck.get("model"), what)
+    try:
+        TrainConfig(**ck["config"])
+    except Exception as e:
+        raise InputError(f"{path}: not a usable {what} ({flag}): field 'config': {_why(e)}") from None
+    step = ck.get("step")
+    if isinstance(step, bool) or not isinstance(step, int) or step < 0:
+        raise InputError(f"{path}: not a usable {what} ({flag}): field 'step' is {step!r}, expected a count >= 0")
+    rng = ck.get("torch_rng")
+    if not isinstance(rng, torch.Tensor) or rng.dtype != torch.uint8 or rng.ndim != 1:
+        raise InputError(f"{path}: not a usable {what} ({flag}): field 'torch_rng' is not a torch RNG state")
+    for k in ("optimizer", "scheduler"):
+        if not isinstance(ck.get(k), dict) or (k == "optimizer" and not {"state", "param_groups"} <= set(ck[k])):
+            raise InputError(f"{path}: not a usable {what} ({flag}): field {k!r} is not a saved {k} state")
+    if not isinstance(ck.get("extra", {}), dict):
+        raise InputError(f"{path}: not a usable {what} ({flag}): field 'extra' is not a dict")
+    return ck

@@ -67,7 +67,8 @@ def gvhmr_dict(seq, template=None, *, body=None, update_incam: bool = True) -> d
         d = dict(ref)
         for k in GVHMR_KEYS:
             like = ref.get(k)
-            dtype = like.dtype if isinstance(like, torch.Tensor) else torch.float32
+            # the template's float precision is kept; an integer or bool field would zero or binarize the values
+            dtype = like.dtype if isinstance(like, torch.Tensor) and like.is_floating_point() else torch.float32
             v = torch.as_tensor(np.ascontiguousarray(vals[k], dtype=np.float64)).to(dtype)
             if isinstance(like, torch.Tensor) and k == "betas" and like.shape[-1] != v.shape[-1]:
                 v = like.clone()  # keep the original shape space if ours differs
@@ -104,6 +105,9 @@ def wham_dict(seq, template=None, *, track=None, body=None) -> dict:
     if track is None:
         track = seq.meta.get("track", 0) if seq.meta.get("format") == "wham" else 0
     key = next((k for k in out if str(k) == str(track)), track)
+    if key in out and not isinstance(out[key], dict):
+        raise InputError(f"{template}: track {key!r} is a {type(out[key]).__name__}, expected a dict of arrays "
+                         "(not a WHAM output)")
     T = seq.num_frames
     frames = np.asarray(seq.meta.get("frames", np.arange(T))).reshape(-1)
     if frames.size != T:

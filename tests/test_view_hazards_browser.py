@@ -1,0 +1,40 @@
+"""The viewer in Chromium with every script-state hazard in its title, labels and file names (issue 26, item 11).
+
+Each page must still work: as many script elements as the template has, data that parses and carries the
+hazard text back, the viewer started, no console error, the canvas not blank. Skips like
+tests/test_view_browser.py where chromium, chromedriver or selenium is missing.
+"""
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_hardening_inputs import HAZARDS, _page, _template_scripts  # noqa: E402
+from test_view_browser import _canvas, _settle, driver  # noqa: E402,F401  (driver: the Chromium fixture)
+
+
+@pytest.mark.parametrize("i", range(len(HAZARDS)))
+def test_viewer_with_a_hazard_in_chromium(driver, tmp_path, i):  # noqa: F811
+    d = driver
+    for page in _page(tmp_path, HAZARDS[i], i)[:2]:
+        d.get(page.as_uri())
+        for _ in range(150):
+            if d.execute_script("return document.body.dataset.ready") == "1":
+                break
+            time.sleep(0.1)
+        logs = d.get_log("browser")
+        assert d.execute_script("return document.body.dataset.ready") == "1", f"viewer did not start: {logs}"
+        assert not [e for e in logs if e.get("level") == "SEVERE"], logs
+        # the parser saw the template's script elements (a module script is added by the loader), no more
+        n = d.execute_script("return document.querySelectorAll('script:not([type=module]):not([type=importmap])').length")
+        assert n == _template_scripts(), n
+        data = d.execute_script("return JSON.parse(document.getElementById('htd-data').textContent)")
+        texts = [m["label"] for m in data["motions"]] + [data["title"]]
+        assert any(HAZARDS[i] in t for t in texts), texts
+        assert d.execute_script("return viewer.numFrames") == 20
+        _settle(d)
+        a = _canvas(d)
+        assert a.std() > 8 and len(np.unique(a.reshape(-1, 3), axis=0)) > 50, "canvas is blank"
