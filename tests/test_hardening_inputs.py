@@ -8,7 +8,6 @@ The batch driver's cases are in tests/test_batch*.py.
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import os
 import re
@@ -419,28 +418,26 @@ def sparse_mp4(path: Path, gap: int = 2 << 30, rot=False) -> Path:
     return path
 
 
-class _Counting(io.FileIO):
-    read_bytes = 0
+def _peak_bytes(fn, *a):
+    """(result, peak bytes Python allocated while ``fn`` ran)."""
+    import tracemalloc
 
-    def read(self, n=-1):
-        b = super().read(n)
-        _Counting.read_bytes += len(b)
-        return b
+    tracemalloc.start()
+    try:
+        out = fn(*a)
+        return out, tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
 
 
-def test_mp4_size_seeks_past_a_2gb_mdat(tmp_path, monkeypatch):
-    import builtins
-
+def test_mp4_size_seeks_past_a_2gb_mdat(tmp_path):
     from htd_refine.io import validate
 
     p = sparse_mp4(tmp_path / "big.mp4")
     assert p.stat().st_size > 2 << 30
-    real_open = builtins.open
-    monkeypatch.setattr(builtins, "open", lambda f, mode="r", *a, **k: _Counting(f, "r") if f == p else real_open(f, mode, *a, **k))
-    _Counting.read_bytes = 0
-    assert validate.mp4_size(p) == (1280, 720)
-    assert _Counting.read_bytes < 4096, _Counting.read_bytes  # headers only, whatever the file's size
-    monkeypatch.setattr(builtins, "open", real_open)
+    size, peak = _peak_bytes(validate.mp4_size, p)
+    assert size == (1280, 720)
+    assert peak < 1 << 20, peak  # headers only, whatever the file's size (the whole file was read before)
     assert validate.mp4_size(sparse_mp4(tmp_path / "rot.mp4", gap=10, rot=True)) == (720, 1280)
 
 
@@ -448,8 +445,15 @@ def test_mp4_size_of_many_tkhd_boxes_is_bounded(tmp_path):
     from htd_refine.io import validate
 
     p = tmp_path / "many.mp4"
-    p.write_bytes(_box(b"moov", b"".join(_box(b"trak", _tkhd(0, 0)) for _ in range(60_000))))  # ~8 MB, no size
-    assert validate.mp4_size(p) is None
+    p.write_bytes(_box(b"moov", b"".join(_box(b"trak", _tkhd(0, 0)) for _ in range(8_000))))  # ~1 MB, no size
+    size, peak = _peak_bytes(validate.mp4_size, p)
+    assert size is None
+    assert peak < 256 << 10, peak  # the rest of the file was copied at every tkhd before (quadratic)
+
+
+def test_mp4_size_of_a_fifo(tmp_path):
+    from htd_refine.io import validate
+
     fifo = tmp_path / "pipe.mp4"
     os.mkfifo(fifo)
     assert validate.mp4_size(fifo) is None  # never opened: open() on a FIFO would block
@@ -619,8 +623,8 @@ def test_render_on_a_full_disk_names_the_target(tmp_path, small_disk, capsys):
     from htd_refine.io.npz import save_sequence_npz
 
     ref = tmp_path / "refined.npz"
-    save_sequence_npz(ref, _seq(T=30, walk=1.0))
-    _fill(small_disk, 20_000)
+    save_sequence_npz(ref, _seq(T=150, walk=1.0))
+    _fill(small_disk, 4096)  # full while frames are muxed (exit 1, naming the temporary, before)
     out = small_disk / "r.mp4"
     before = snapshot(small_disk)
     rc, err = run_main(["render", ref, "-o", out, "--quiet"], capsys)

@@ -123,7 +123,7 @@ def test_unreadable_video_and_unwritable_output(tmp_path, capsys):
     assert main(["render", str(tmp_path / "refined.npz"), "-o", str(bad_out), "--quiet"]) == 2
     assert "afile/r.mp4" in capsys.readouterr().err
     assert main(["render", str(tmp_path / "refined.npz"), "-o", str(tmp_path / "refined.npz"), "--quiet"]) == 2
-    assert "overwrite an input" in capsys.readouterr().err
+    assert "is an input of this command" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "junk.mp4", "refined.npz"]
 
 

@@ -79,8 +79,7 @@ def main(argv=None) -> int:
         parser, handlers = build_parser()
         args = parser.parse_args(argv)
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+        return _interrupted()
     if not args.command:
         parser.print_help()
         return 0
@@ -94,14 +93,29 @@ def main(argv=None) -> int:
         print(f"htd-refine {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+        return _interrupted()
     except Exception as e:  # a bug: say so in one line; --debug shows where
         if debug:
             traceback.print_exc()
         print(f"htd-refine {args.command}: internal error ({e.__class__.__name__}: {_one_line(e)})"
               + ("" if debug else "; rerun with --debug for the traceback"), file=sys.stderr)
         return 1
+
+
+def _interrupted() -> int:
+    """Exit code 130 for a Ctrl-C, with one line.
+
+    A Ctrl-C that lands while C code runs Python source (``PyRun_String``, as torch's import does) sets
+    CPython's "unhandled KeyboardInterrupt" flag even though we handle it here, and the interpreter then
+    kills itself with SIGINT at exit (code -2, not 130). Running an empty string the same way resets it."""
+    print("interrupted", file=sys.stderr)
+    try:
+        import ctypes
+
+        ctypes.pythonapi.PyRun_SimpleString(b"")
+    except Exception:  # not CPython: nothing to reset
+        pass
+    return 130
 
 
 def _one_line(e: BaseException) -> str:
