@@ -177,8 +177,9 @@ def run(args) -> int:
     from ..io.atomic import check_outputs, save_json
     from .train_pva import retarget_config
 
-    check_outputs(args, [("--json", args.json)])  # before any work: never the --model file
-    check_model_file(resolve_model_path(args.model), "--model", need_ranges=True)
+    model = resolve_model_path(args.model)
+    check_outputs(args, [("--json", args.json)], extra_inputs=[model])  # before any work: never the model file
+    check_model_file(model, "--model", need_ranges=True)
     torch.set_num_threads(max(1, args.threads))
     recipe = _model_recipe(args.model)
     pool = load_gt_pool(args.mocap, args.subsets, args.max_clips, cache_dir=args.cache_dir, cfg=retarget_config(args, recipe),

@@ -190,7 +190,12 @@ def precheck_outputs(args) -> None:
     from ..io.atomic import check_outputs
     from ..io.validate import check_device, check_pva_model
 
-    check_outputs(args, [("-o", args.out), ("--report", getattr(args, "report", None))])
+    shipped = []
+    if getattr(args, "cues", None) in ("auto", "pva") and not getattr(args, "pva_model", None):
+        from ..cues.predict import shipped_model_path
+
+        shipped = [shipped_model_path()]  # the default PVA-Net is an input too
+    check_outputs(args, [("-o", args.out), ("--report", getattr(args, "report", None))], extra_inputs=shipped)
     lat = getattr(args, "latency", 1.0)
     if getattr(args, "stream", False) and not (lat > 0 and lat < float("inf")):  # NaN fails both
         from ..core.errors import InputError
