@@ -273,7 +273,7 @@ def check_output_path(path: Union[str, Path], *, flag: str = "-o", inputs: Itera
 #: the argparse destinations through which a command reads files: an output equal to any of them is refused
 #: (:func:`check_outputs`). Keywords that are not paths (``--cues auto``, ``--video auto``) are skipped.
 INPUT_OPTIONS = ("input", "inputs", "refined", "init", "gt", "pred", "template", "model", "pva_model", "resume", "cues",
-                 "camera", "video", "boxes", "body_model", "coco_regressor", "manifest", "lists")
+                 "camera", "video", "boxes", "body_model", "coco_regressor", "manifest", "lists", "blender")
 _KEYWORDS = ("", "auto", "pva", "none", "all")
 
 
