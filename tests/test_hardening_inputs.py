@@ -331,42 +331,47 @@ def _page(tmp_path, hazard, i=0):
     return out, title_page, ref
 
 
-def _template_scripts() -> int:
-    from htd_refine.viz.html import _asset
+def _script_elements(text: str) -> tuple[int, dict]:
+    """(number of script elements an HTML parser sees, text of each one with an id)."""
+    from html.parser import HTMLParser
 
-    return _asset("viewer", "viewer.html").lower().count("<script")
+    class Scripts(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.n, self.data, self._in = 0, {}, None
+
+        def handle_starttag(self, tag, attrs):
+            if tag == "script":
+                self.n += 1
+                self._in = dict(attrs).get("id")
+
+        def handle_endtag(self, tag):
+            if tag == "script":
+                self._in = None
+
+        def handle_data(self, data):
+            if self._in:
+                self.data[self._in] = self.data.get(self._in, "") + data
+
+    s = Scripts()
+    s.feed(text)
+    return s.n, s.data
+
+
+def plain_pages(tmp_path):
+    """The same two pages without a hazard: the script elements every page must have."""
+    return _page(tmp_path, "plain", "plain")[:2]
 
 
 @pytest.mark.parametrize("i", range(len(HAZARDS)))
 def test_viewer_embeds_every_hazard_as_data(tmp_path, i):
-    from html.parser import HTMLParser
-
     hazard = HAZARDS[i]
-    for page in _page(tmp_path, hazard, i)[:2]:
+    plain = [_script_elements(p.read_text(encoding="utf-8"))[0] for p in plain_pages(tmp_path)]
+    for page, n_plain in zip(_page(tmp_path, hazard, i)[:2], plain):
         text = page.read_text(encoding="utf-8")
-
-        class Scripts(HTMLParser):
-            def __init__(self):
-                super().__init__()
-                self.n, self.data, self._in = 0, {}, None
-
-            def handle_starttag(self, tag, attrs):
-                if tag == "script":
-                    self.n += 1
-                    self._in = dict(attrs).get("id")
-
-            def handle_endtag(self, tag):
-                if tag == "script":
-                    self._in = None
-
-            def handle_data(self, data):
-                if self._in:
-                    self.data[self._in] = self.data.get(self._in, "") + data
-
-        s = Scripts()
-        s.feed(text)
-        assert s.n == _template_scripts(), "a hazard opened or closed a script element"
-        data = json.loads(s.data["htd-data"])
+        n, blocks = _script_elements(text)
+        assert n == n_plain, "a hazard opened or closed a script element"
+        data = json.loads(blocks["htd-data"])
         labels = [m["label"] for m in data["motions"]] + [data["title"]]
         assert any(hazard in x for x in labels), labels  # the text itself comes back, unescaped, through JSON
         body = text.split('id="htd-data">', 1)[1].split("</script>", 1)[0]

@@ -12,14 +12,19 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_hardening_inputs import HAZARDS, _page, _template_scripts  # noqa: E402
+from test_hardening_inputs import HAZARDS, _page, plain_pages  # noqa: E402
 from test_view_browser import _canvas, _settle, driver  # noqa: E402,F401  (driver: the Chromium fixture)
 
 
 @pytest.mark.parametrize("i", range(len(HAZARDS)))
 def test_viewer_with_a_hazard_in_chromium(driver, tmp_path, i):  # noqa: F811
     d = driver
-    for page in _page(tmp_path, HAZARDS[i], i)[:2]:
+    count = "return document.querySelectorAll('script:not([type=module]):not([type=importmap])').length"
+    plain = []
+    for page in plain_pages(tmp_path):
+        d.get(page.as_uri())
+        plain.append(d.execute_script(count))
+    for page, n_plain in zip(_page(tmp_path, HAZARDS[i], i)[:2], plain):
         d.get(page.as_uri())
         for _ in range(150):
             if d.execute_script("return document.body.dataset.ready") == "1":
@@ -28,9 +33,8 @@ def test_viewer_with_a_hazard_in_chromium(driver, tmp_path, i):  # noqa: F811
         logs = d.get_log("browser")
         assert d.execute_script("return document.body.dataset.ready") == "1", f"viewer did not start: {logs}"
         assert not [e for e in logs if e.get("level") == "SEVERE"], logs
-        # the parser saw the template's script elements (a module script is added by the loader), no more
-        n = d.execute_script("return document.querySelectorAll('script:not([type=module]):not([type=importmap])').length")
-        assert n == _template_scripts(), n
+        # the parser saw the script elements of the same page without the hazard (the loaders add module scripts)
+        assert d.execute_script(count) == n_plain
         data = d.execute_script("return JSON.parse(document.getElementById('htd-data').textContent)")
         texts = [m["label"] for m in data["motions"]] + [data["title"]]
         assert any(HAZARDS[i] in t for t in texts), texts
