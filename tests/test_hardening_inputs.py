@@ -636,3 +636,15 @@ def test_render_on_a_full_disk_names_the_target(tmp_path, small_disk, capsys):
     assert rc == 2 and "Traceback" not in err, err
     assert str(out) in err and ".htd-" not in err and len(err.strip().splitlines()) == 1, err
     assert snapshot(small_disk) == before
+
+
+def test_an_output_that_is_a_device_or_fifo_is_refused(tmp_path):
+    """An atomic write renames over its target: as root, ``-o /dev/null`` would replace the device node."""
+    from htd_refine.core.errors import OutputError
+    from htd_refine.io.atomic import check_output_path
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    for target in (Path("/dev/null"), fifo):
+        with pytest.raises(OutputError, match="not a regular file"):
+            check_output_path(target)
+    assert Path("/dev/null").is_char_device() and fifo.is_fifo()

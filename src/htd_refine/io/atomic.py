@@ -292,6 +292,10 @@ def check_output_path(path: Union[str, Path], *, flag: str = "-o", inputs: Itera
                           f"a file name may have at most {NAME_MAX}")
     if p.is_dir():
         raise OutputError(f"{flag} {p}: is a folder; give a file name")
+    if p.exists() and not p.is_file():
+        # an atomic write renames over its target: as root that would replace a device node
+        # such as /dev/null with a regular file, or a FIFO someone reads
+        raise OutputError(f"{flag} {p}: is not a regular file (a device, FIFO or socket); give a file name")
     for other_flag, other in outputs:
         if other is not None and _same_file(p, Path(other)):
             raise OutputError(f"{flag} {p}: is also the {other_flag} output of this command; give two different files")
