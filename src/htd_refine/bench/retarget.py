@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
 import numpy as np
-import roma
+from ..core import rotations as roma  # roma's two conversions without torch._dynamo
 import torch
 
 from ..body.base import BodyModel

@@ -18,11 +18,18 @@ def make_body(kind: str = "skeleton", family: str = "smpl", model_path=None, **k
     raise ValueError(f"unknown body {kind!r}; expected skeleton, smpl, smplh or smplx")
 
 
-def pose_sequence(body: BodyModel, seq, device=None) -> BodyOutput:
+def pose_sequence(body: BodyModel, seq, device=None, chunk: int = 4096) -> BodyOutput:
     """Forward kinematics of a :class:`~htd_refine.sequence.MotionSequence`'s world parameters (no grad)."""
+    from dataclasses import fields
+
     import torch
 
     d = seq.torch(device=device or body.device, dtype=body.dtype)
     betas = d["betas"] if body.num_betas and d["betas"] is not None and d["betas"].shape[-1] <= body.num_betas else None
-    with torch.no_grad():
-        return body(d["global_orient"], d["body_pose"], d["transl"], betas)
+    T = int(d["global_orient"].shape[0])
+    with torch.no_grad():  # in chunks: the forward's intermediates of an hour would be GBs
+        if T <= chunk:
+            return body(d["global_orient"], d["body_pose"], d["transl"], betas)
+        parts = [body(d["global_orient"][s:s + chunk], d["body_pose"][s:s + chunk], d["transl"][s:s + chunk], betas)
+                 for s in range(0, T, chunk)]
+    return BodyOutput(**{f.name: torch.cat([getattr(o, f.name) for o in parts]) for f in fields(BodyOutput)})

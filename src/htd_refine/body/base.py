@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from typing import Optional
 
-import roma
+from ..core import rotations as roma  # roma's two conversions without torch._dynamo
 import torch
 from torch import nn
 

@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Optional, Sequence, Union
 
 import numpy as np
-import roma
+from ..core import rotations as roma  # roma's two conversions without torch._dynamo
 import torch
 
 from ..conventions import SMPL_FOOT_VERTEX_IDS, SMPL_PARENTS, check_family, tree_levels

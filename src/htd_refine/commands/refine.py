@@ -75,6 +75,10 @@ def add_arguments(p) -> None:
     p.add_argument("--stream", action="store_true",
                    help="replay the input through the bounded-latency streaming refiner (sliding windows, the lm solver; "
                         "docs/batch.md)")
+    p.add_argument("--window", type=_window_arg, default="auto", metavar="auto|off|N",
+                   help="offline refinement in overlapping windows of N frames solved in turn, memory bounded by one "
+                        "window: auto (default) solves up to 1,500 frames as one piece and longer inputs in windows of "
+                        "1,000; off: one piece (refused before any work when it cannot fit in memory)")
     p.add_argument("--latency", type=float, default=1.0, metavar="SECONDS",
                    help="--stream: seconds between a frame's arrival and its refined output (default 1.0)")
     try:  # ``batch`` reuses these options and has its own --force
@@ -95,6 +99,15 @@ def _camera_smoothing(value):
 
     try:
         return parse_camera_smoothing(value)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def _window_arg(value):
+    from ..optim.windowed import parse_window
+
+    try:
+        return parse_window(value)
     except ValueError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
 
@@ -211,8 +224,6 @@ def run(args, summary: "dict | None" = None) -> int:
     from ..body import pose_sequence
     from ..io.atomic import save_json
     from ..io.npz import save_sequence_npz
-    from ..optim import RefineConfig, refine
-
     precheck_outputs(args)
     if all_tracks(args):  # every person in one world: htd_refine.optim.multi
         from .refine_people import run_all_tracks
@@ -220,6 +231,11 @@ def run(args, summary: "dict | None" = None) -> int:
         return run_all_tracks(args, summary)
     apply_runtime(args)
     seq = read_any(args)
+    window = getattr(args, "window", "auto")
+    if not getattr(args, "stream", False):  # a one-piece solve that cannot fit is refused before any work
+        from ..optim.windowed import check_fits
+
+        check_fits(seq.num_frames, window, getattr(args, "solver", "lm"), str(args.input))
     body = make_body_from_args(args, seq.family)
     if getattr(args, "camera", None):
         from ..io.camera_file import load_camera_file, rebase_on_camera
@@ -239,7 +255,9 @@ def run(args, summary: "dict | None" = None) -> int:
         result = replay_result(seq, body, "pva" if cue_kind == "pva" else cues, _replace(cfg, solver="lm", progress=False),
                                latency_s=args.latency, pva_model=getattr(args, "pva_model", None))
     else:
-        result = refine(seq, body, cues, cfg)
+        from ..optim.windowed import refine_windowed
+
+        result = refine_windowed(seq, body, cues, cfg, window=window)  # one piece (refine()) up to 1,500 frames
     out = pose_sequence(body, result.sequence)
     from ..io.validate import check_finite_output
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-import roma
+from . import rotations as roma  # roma's two conversions without torch._dynamo
 import torch
 
 __all__ = [

@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import Optional, Sequence, Union
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 # One implementation of the root transforms serves readers, writers, simulators and the optimizer.
 from ..core.geometry import extrinsics_from_roots, incam_to_world, invert_rigid, world_to_incam  # noqa: F401
@@ -283,6 +282,8 @@ def fill_gaps(path, frames, rot: dict, lin: dict, notes: list, *, max_gap: int =
     n_filled = int(missing.sum())
     warn_note(notes, f"{path}: filled {n_filled} missing frame(s) in {int((missing > 0).sum())} short gap(s) "
                      f"by interpolation (slerp for rotations, linear for translations)")
+    from scipy.spatial.transform import Rotation, Slerp  # lazy: scipy.spatial costs start-up time
+
     out_rot = {}
     for k, v in rot.items():
         shp = v.shape
@@ -353,11 +354,15 @@ def centimetre_scale(path, notes: list, transl_world=None, transl_cam=None, fps:
 # go' = R·go and transl' = R (transl + J0) + t − J0.
 # ---------------------------------------------------------------------------------------
 def rotmat(rotvec) -> np.ndarray:
+    from scipy.spatial.transform import Rotation  # lazy (start-up)
+
     rv = np.asarray(rotvec, np.float64)
     return Rotation.from_rotvec(rv.reshape(-1, 3)).as_matrix().reshape(rv.shape[:-1] + (3, 3))
 
 
 def rotvec(matrix) -> np.ndarray:
+    from scipy.spatial.transform import Rotation  # lazy (start-up)
+
     m = np.asarray(matrix, np.float64)
     return Rotation.from_matrix(m.reshape(-1, 3, 3)).as_rotvec().reshape(m.shape[:-2] + (3,))
 

@@ -27,8 +27,6 @@ FS 5.5 → 20.1 mm, WA-MPJPE 44.9 → 66.0 mm, issue #10). A number forces σ (0
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
-from scipy.spatial.transform import Rotation
 
 from ..conventions import CAMERA_FROM_ROOTS, CAMERA_GIVEN, CAMERA_STATIC, camera_centres
 from ..sequence import MotionSequence
@@ -135,6 +133,9 @@ def smooth_camera(seq: MotionSequence, sigma_frames: float = 3.0) -> MotionSeque
         return seq
     R = np.asarray(seq.R_w2c, np.float64)
     C = camera_centres(R, np.asarray(seq.t_w2c, np.float64))
+    from scipy.ndimage import gaussian_filter1d  # lazy: scipy.spatial costs ~0.4 s of start-up, only smoothing needs it
+    from scipy.spatial.transform import Rotation
+
     q = Rotation.from_matrix(R).as_quat()
     for i in range(1, len(q)):  # one hemisphere, so that averaging neighbours is meaningful
         if np.dot(q[i], q[i - 1]) < 0:

@@ -31,7 +31,6 @@ from typing import Optional, Sequence
 
 import numpy as np
 import torch
-from scipy.spatial.transform import Rotation
 
 from ..conventions import camera_centres
 from ..cues.cues import Cues
@@ -87,6 +86,8 @@ def sample_frames(seq: MotionSequence) -> np.ndarray:
 
 def shared_camera(seqs: Sequence[MotionSequence]) -> SharedCamera:
     """One camera over the union of the sequences' video frames (see the module docstring)."""
+    from scipy.spatial.transform import Rotation  # lazy: scipy.spatial costs start-up time
+
     frames = np.unique(np.concatenate([sample_frames(s) for s in seqs]))
     F = frames.size
     sources = {camera_source(s) for s in seqs}
