@@ -208,3 +208,24 @@ def test_video_fps_differing_from_the_motion_is_noted(tmp_path, capsys):
     assert main(["render", str(tmp_path / "refined.npz"), "--video", str(vid), "-o", str(out), "--quiet", "--no-trace"]) == 0
     assert "50 fps" in capsys.readouterr().err
     assert open_video(out).fps == pytest.approx(50)
+
+
+def test_world_trails_are_bounded_in_time(monkeypatch):
+    """Trajectories, camera path and footprints are drawn within ``TRAIL_S`` of the frame: a clip shorter
+    than that renders exactly as with no bound, and a frame's cost does not grow with the motion's length."""
+    from htd_refine.viz import world
+    from htd_refine.viz.scene import frame_lookup, ground_height, motion_from_sequence
+
+    m = motion_from_sequence(_seq(T=60, walk=1.0), "refined")
+    lk = [frame_lookup(m, 0, 60)]
+
+    def frame(f):
+        return np.asarray(world.WorldPanel([m], lk, (160, 120), ground_height([m])).render(f))
+
+    a = [frame(f) for f in (0, 30, 59)]
+    monkeypatch.setattr(world, "TRAIL_S", 1e9)
+    b = [frame(f) for f in (0, 30, 59)]
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    monkeypatch.setattr(world, "TRAIL_S", 0.4)  # 10 frames at 25 fps: the far trail disappears
+    c = frame(59)
+    assert not np.array_equal(c, a[2])

@@ -62,3 +62,24 @@ def test_bad_inputs(tmp_path, capsys):
     assert main(["view", str(tmp_path / "refined.npz"), "-o", str(tmp_path / "v.html"), "--joint", "elbow"]) == 2
     assert "elbow" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "bad.npz", "refined.npz"]
+
+
+def test_long_motion_is_decimated_or_paged(tmp_path, capsys):
+    """An hour cannot be one page of full-rate data: above ``--max-frames`` every k-th frame is kept
+    (real time preserved: fps / k); ``--range A:B`` shows a section at the full rate."""
+    save_sequence_npz(tmp_path / "refined.npz", _seq(T=100, walk=1.0, kp=True))
+    out = tmp_path / "v.html"
+    assert main(["view", str(tmp_path / "refined.npz"), "-o", str(out), "--max-frames", "30"]) == 0
+    assert "1 frame in 4" in capsys.readouterr().out
+    d = _data(out)
+    full = motion_from_sequence(_seq(T=100, walk=1.0, kp=True), "refined")
+    assert d["frameStride"] == 4 and d["numFrames"] == 25 and d["fps"] == 25.0 / 4 and d["startFrame"] == 0
+    assert np.allclose(np.reshape(d["motions"][0]["joints"], (25, 24, 3)), full.joints[::4], atol=1e-4)
+    assert len(d["kp2d"]["points"]) == 25 * 34
+    assert main(["view", str(tmp_path / "refined.npz"), "-o", str(out), "--range", "40:60"]) == 0
+    d = _data(out)
+    assert d["frameStride"] == 1 and d["numFrames"] == 20 and d["startFrame"] == 40 and d["fps"] == 25.0
+    assert np.allclose(np.reshape(d["motions"][0]["joints"], (20, 24, 3)), full.joints[40:60], atol=1e-4)
+    assert main(["view", str(tmp_path / "refined.npz"), "-o", str(out), "--range", "200:"]) == 2
+    assert main(["view", str(tmp_path / "refined.npz"), "-o", str(out), "--range", "x"]) == 2
+    assert "--range" in capsys.readouterr().err

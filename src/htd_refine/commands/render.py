@@ -30,6 +30,8 @@ def add_arguments(p) -> None:
     p.add_argument("--crf", type=int, default=20, help="x264 quality, lower = better (default 20)")
     p.add_argument("--preset", default="veryfast", help="x264 speed preset (default veryfast)")
     p.add_argument("--init-label", default=None, help="legend text of the initialization (default: its format)")
+    p.add_argument("--range", default=None, metavar="A:B",
+                   help="only the input's frames A..B-1 (either may be left out): render a long motion in pages")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -105,10 +107,20 @@ def run(args) -> int:
     # A reader that knows the video frame of each motion frame (a track that starts late) lets the video be longer.
     explicit = bool(init) and args.input is not None and init[0].frames.tolist() != list(range(len(init[0].frames)))
     refined = align_frames(refined, init)
+    motions = gt + init + refined
+    if getattr(args, "range", None):
+        from ..viz.scene import frame_range
+        from .view import _range
+
+        try:
+            motions = frame_range(motions, *_range(args.range))
+        except ValueError as e:
+            raise InputError(f"{args.refined}: {e}") from None
+        explicit = True
     video = open_video(args.video) if args.video else None
     opts = RenderOptions(joint=None if args.no_trace else args.joint, scale=args.scale, crf=args.crf, preset=args.preset,
                          keypoints=not args.no_keypoints, progress=not args.quiet)
-    stats = render_video(out, gt + init + refined, video=video, video_start=args.video_start or 0, options=opts,
+    stats = render_video(out, motions, video=video, video_start=args.video_start or 0, options=opts,
                          explicit_mapping=explicit)
     print(f"wrote {out}: {stats.summary()}", file=sys.stdout)
     return 0

@@ -12,6 +12,10 @@ def add_arguments(p) -> None:
     p.add_argument("--joint", default="left_ankle", help="joint plotted first (default left_ankle; any SMPL joint can be picked in the page)")
     p.add_argument("--title", default=None, help="page title (default: the refined file's name)")
     p.add_argument("--init-label", default=None, help="legend text of the initialization")
+    p.add_argument("--range", default=None, metavar="A:B",
+                   help="only video frames A..B-1 (either may be left out), to page through a long motion at full rate")
+    p.add_argument("--max-frames", type=int, default=None, metavar="N",
+                   help="decimate to every k-th frame when more than N frames are shown (default 9000: 5 min at 30 fps)")
 
 
 def run(args) -> int:
@@ -36,8 +40,16 @@ def run(args) -> int:
         init = load_init(args, people=len(refined))
         gt = load_motions(args.gt, "gt", "ground truth") if args.gt else []
     refined = align_frames(refined, init)
-    write_viewer(out, gt + init + refined, title=args.title or Path(args.refined).name, joint=args.joint)
-    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB; open it in a browser, works offline)")
+    from ..viz.html import MAX_VIEW_FRAMES, page_motions
+
+    page = {"max_frames": args.max_frames or MAX_VIEW_FRAMES, "frame_range": _range(getattr(args, "range", None))}
+    try:
+        stride = page_motions(gt + init + refined, **page)[2]
+    except ValueError as e:
+        raise InputError(f"{args.refined}: {e}") from None
+    write_viewer(out, gt + init + refined, title=args.title or Path(args.refined).name, joint=args.joint, **page)
+    note = f"; 1 frame in {stride} shown (--range A:B pages at the full rate)" if stride > 1 else ""
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB{note}; open it in a browser, works offline)")
     return 0
 
 
@@ -48,3 +60,16 @@ def align_frames(refined, init):
     if init and len(refined) == 1 and len(init[0].frames) == refined[0].num_frames:
         return [dataclasses.replace(refined[0], frames=init[0].frames)]
     return refined
+
+
+def _range(text):
+    """``--range A:B`` → (A or None, B or None)."""
+    from ..io.npz import InputError
+
+    if text is None:
+        return None
+    try:
+        a, b = str(text).split(":")
+        return (int(a) if a.strip() else None, int(b) if b.strip() else None)
+    except ValueError:
+        raise InputError(f"--range {text!r}: expected A:B video frames (e.g. 0:9000 or 9000:)") from None

@@ -7,7 +7,8 @@ serves it to the module loader from ``blob:`` URLs through an import map (see
 
 Data block (JSON, ``#htd-data``), world frame of :mod:`htd_refine.conventions` (y up, metres):
 
-* ``fps``, ``numFrames`` F (timeline length), ``startFrame`` (video frame of timeline frame 0);
+* ``fps``, ``numFrames`` F (timeline length), ``startFrame`` (video frame of timeline frame 0),
+  ``frameStride`` (video frames per timeline frame: > 1 when a long motion was decimated, :data:`MAX_VIEW_FRAMES`);
 * ``groundY``; ``parents``/``jointNames`` (SMPL 24); ``bones`` [[a, b, radius_m]]; ``headJoint``,
   ``neckJoint``, ``headRadius``; ``defaultJoint`` (plot);
 * ``motions``: per motion ``label``, ``kind``, ``colour`` (#rrggbb), ``lookup`` (F: motion frame
@@ -29,7 +30,8 @@ import numpy as np
 
 from ..conventions import SMPL_JOINT_NAMES, SMPL_PARENTS
 from ..io.atomic import atomic_path
-from .scene import BONES, HEAD_JOINT, HEAD_RADIUS, NECK_JOINT, Motion, frame_lookup, ground_height, timeline
+from .scene import BONES, HEAD_JOINT, HEAD_RADIUS, NECK_JOINT, Motion, frame_lookup, ground_height, take_rows, timeline
+from .scene import frame_range as frame_range_of
 
 THREE_VERSION = "0.170.0"
 
@@ -62,12 +64,40 @@ def frustum_points(m: Motion, depth: float = 0.4) -> np.ndarray:
     return np.concatenate((C[:, None], corners), axis=1)
 
 
-def viewer_data(motions: Sequence[Motion], title: str = "htd-refine", joint: str = "left_ankle") -> dict:
-    """The JSON-able data block of the viewer (schema in the module docstring)."""
+#: ``view`` keeps at most this many timeline frames (5 minutes at 30 fps, about 30 MB of HTML with
+#: the initialization); a longer motion is decimated to every k-th frame (``frameStride``), and
+#: ``view --range A:B`` pages through it at the full frame rate.
+MAX_VIEW_FRAMES = 9000
+
+
+def page_motions(motions: Sequence[Motion], max_frames: int = MAX_VIEW_FRAMES, frame_range=None):
+    """(motions, base, stride): the video frames ``[a, b)`` of ``frame_range`` (None = all), decimated to
+    every ``stride``-th frame when more than ``max_frames`` remain; a returned motion's frame ``i`` is
+    video frame ``base + i · stride``, and its ``fps`` is divided by the stride (real time kept)."""
+    if frame_range is not None:
+        motions = frame_range_of(motions, *frame_range)
+    start, stop = timeline(motions)
+    k = max(1, -(-(stop - start) // max(1, int(max_frames))))
+    if k == 1:
+        return list(motions), 0, 1
+    out = []
+    for m in motions:
+        rows = np.flatnonzero((m.frames >= start) & (m.frames < stop) & ((m.frames - start) % k == 0))
+        if rows.size:
+            out.append(take_rows(m, rows, (m.frames[rows] - start) // k, m.fps / k))
+    return out, start, k
+
+
+def viewer_data(motions: Sequence[Motion], title: str = "htd-refine", joint: str = "left_ankle",
+                max_frames: int = MAX_VIEW_FRAMES, frame_range=None) -> dict:
+    """The JSON-able data block of the viewer (schema in the module docstring; ``frameStride``: see
+    :func:`page_motions`)."""
+    motions, first, stride = page_motions(motions, max_frames, frame_range)
     start, stop = timeline(motions)
     lead = motions[-1]
     out = {
-        "title": title, "fps": float(lead.fps), "numFrames": int(stop - start), "startFrame": int(start),
+        "title": title, "fps": float(lead.fps), "numFrames": int(stop - start),
+        "startFrame": int(first + start * stride), "frameStride": int(stride),
         "groundY": ground_height(motions), "parents": [max(p, 0) for p in SMPL_PARENTS],
         "jointNames": list(SMPL_JOINT_NAMES), "bones": [[a, b, r] for a, b, r in BONES],
         "headJoint": HEAD_JOINT, "neckJoint": NECK_JOINT, "headRadius": HEAD_RADIUS,
@@ -97,9 +127,9 @@ def _inline(text: str, what: str) -> str:
     return text
 
 
-def viewer_html(motions: Sequence[Motion], title: str = "htd-refine", joint: str = "left_ankle") -> str:
-    """The whole ``view.html`` text."""
-    data = json.dumps(viewer_data(motions, title, joint), separators=(",", ":"), allow_nan=False)
+def viewer_html(motions: Sequence[Motion], title: str = "htd-refine", joint: str = "left_ankle", **page) -> str:
+    """The whole ``view.html`` text (``page``: ``max_frames``, ``frame_range`` of :func:`viewer_data`)."""
+    data = json.dumps(viewer_data(motions, title, joint, **page), separators=(",", ":"), allow_nan=False)
     data = data.replace("</", "<\\/")  # a label cannot close the script block
     parts = {
         "TITLE": html.escape(title),
@@ -112,9 +142,10 @@ def viewer_html(motions: Sequence[Motion], title: str = "htd-refine", joint: str
     return re.sub(r"__(TITLE|DATA|THREE|ORBIT|MAIN)__", lambda mt: parts[mt.group(1)], template)
 
 
-def write_viewer(path: Union[str, Path], motions: Sequence[Motion], title: str = "htd-refine", joint: str = "left_ankle") -> Path:
+def write_viewer(path: Union[str, Path], motions: Sequence[Motion], title: str = "htd-refine", joint: str = "left_ankle",
+                 **page) -> Path:
     """Write ``view.html`` atomically."""
-    text = viewer_html(motions, title, joint)
+    text = viewer_html(motions, title, joint, **page)
     with atomic_path(path, suffix=".html") as tmp:
         tmp.write_text(text, encoding="utf-8")
     return Path(path)

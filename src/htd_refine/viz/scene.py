@@ -166,3 +166,30 @@ def frame_lookup(m: Motion, start: int, stop: int) -> np.ndarray:
     ok = (m.frames >= start) & (m.frames < stop)
     idx[m.frames[ok] - start] = np.nonzero(ok)[0]
     return idx
+
+
+def take_rows(m: Motion, rows: np.ndarray, frames: Optional[np.ndarray] = None, fps: Optional[float] = None) -> Motion:
+    """The motion at the given rows (frame indices of ``m``); ``frames``/``fps`` replace its own."""
+    import dataclasses
+
+    pick = lambda a: None if a is None else np.asarray(a)[rows]  # noqa: E731
+    return dataclasses.replace(m, joints=m.joints[rows], coco17=m.coco17[rows], feet=m.feet[rows],
+                               contact_points=m.contact_points[rows], contact=m.contact[rows], R_w2c=m.R_w2c[rows],
+                               t_w2c=m.t_w2c[rows], K=m.K[rows], kp2d=pick(m.kp2d), kp2d_conf=pick(m.kp2d_conf),
+                               frames=m.frames[rows] if frames is None else frames, fps=m.fps if fps is None else fps)
+
+
+def frame_range(motions: Sequence[Motion], a: Optional[int], b: Optional[int]) -> list:
+    """The motions' frames whose video frame is in ``[a, b)`` (None: open end), frame numbers kept.
+
+    Pages through a long motion (``render --range``, ``view --range``); ValueError if nothing is left."""
+    lo, hi = timeline(motions)
+    a, b = (lo if a is None else int(a)), (hi if b is None else int(b))
+    out = []
+    for m in motions:
+        rows = np.flatnonzero((m.frames >= a) & (m.frames < b))
+        if rows.size:
+            out.append(take_rows(m, rows))
+    if not out:
+        raise ValueError(f"--range {a}:{b} holds none of the motion's frames ({lo}..{hi - 1})")
+    return out

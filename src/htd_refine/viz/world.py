@@ -22,6 +22,9 @@ GROUND = (58, 62, 70)
 GRID = (120, 128, 140)
 CAMERA = (225, 225, 230)
 GRID_STEP, GRID_HALF, GRID_PIECE = 1.0, 8, 2  # m, lines each side, segments of 2 m (fog per piece)
+#: root trajectories, the camera path and footprints are drawn this many seconds before and after the
+#: current frame (a clip up to 2 minutes shows all of them; an hour costs the same per frame as 2 minutes)
+TRAIL_S = 120.0
 FOOT_CONTACTS = (4, 5, 6, 7)  # toes and heels in CONTACT_NAMES order
 
 
@@ -84,8 +87,12 @@ class WorldPanel:
                 a.append((x, 0, z0)); b.append((x, 0, z1))  # noqa: E702
                 a.append((z0, 0, x)); b.append((z1, 0, x))  # noqa: E702
         self.grid_a, self.grid_b = np.array(a, float), np.array(b, float)
-        self.runs = [contact_runs(m.contact[:, list(FOOT_CONTACTS)], m.contact_points[:, list(FOOT_CONTACTS)])
-                     if m.kind == "refined" else [] for m in self.motions]
+        runs = [contact_runs(m.contact[:, list(FOOT_CONTACTS)], m.contact_points[:, list(FOOT_CONTACTS)])
+                if m.kind == "refined" else [] for m in self.motions]
+        # (first, last, mean position) arrays of the runs, in drawing order
+        self.runs = [(np.array([r[1] for r in rs], np.int64), np.array([r[2] for r in rs], np.int64),
+                      np.array([r[3] for r in rs], float).reshape(-1, 3)) for rs in runs]
+        self.trail = [max(2, int(round(TRAIL_S * m.fps))) for m in self.motions]
         self.cam_path = lead.camera_centres()
         self._hud = None  # legend and title, drawn once
         ang = np.linspace(0, 2 * np.pi, 12, endpoint=False)
@@ -136,13 +143,14 @@ class WorldPanel:
             t = self.lookups[k][f]
             if t < 0:
                 continue
-            runs = [(a <= t <= b, pos) for p, a, b, pos in self.runs[k] if a <= t]
-            if not runs:
+            A, B, P = self.runs[k]
+            sel = (A <= t) & (B >= t - self.trail[k])
+            if not sel.any():
                 continue
             # all footprints in one transform: rings (R,12,3) on the ground; a ring that crosses
             # the near plane is skipped (footprints lie around the person, in front of the camera)
-            now = np.array([r[0] for r in runs])
-            pos = np.array([r[1] for r in runs])
+            now = B[sel] >= t
+            pos = P[sel]
             rad = np.where(now, 0.05, 0.035)
             rings = pos[:, None] + rad[:, None, None] * self._ring
             rings[..., 1] = gy + 0.003
@@ -155,12 +163,13 @@ class WorldPanel:
         # root trajectories on the ground: past solid, future faint
         for k, m in enumerate(self.motions):
             t = self.lookups[k][f]
-            root = m.joints[:, 0].copy()
+            tt, n = max(t, 0), self.trail[k]
+            lo = max(0, t - n) if t > 0 else 0
+            root = m.joints[lo:tt + n + 1, 0].copy()  # the trail around the current frame only
             root[:, 1] = gy + 0.002
-            tt = max(t, 0)
-            self._polyline(d, f, root[tt:], mix(m.colour, GROUND, 0.55), max(int(u), 1))
+            self._polyline(d, f, root[tt - lo:], mix(m.colour, GROUND, 0.55), max(int(u), 1))
             if t > 0:
-                self._polyline(d, f, root[: t + 1], m.colour, max(int(u * 2), 2))
+                self._polyline(d, f, root[: t + 1 - lo], m.colour, max(int(u * 2), 2))
         # blob shadows of the bodies
         shadow = mix(GROUND, (0, 0, 0), 0.45)
         for k, m in enumerate(self.motions):
@@ -177,7 +186,8 @@ class WorldPanel:
         # the video camera: its path and its frustum now
         lk = self.lookups[-1]
         tc = lk[f] if lk[f] >= 0 else int(np.clip(f, 0, len(self.cam_path) - 1))
-        self._polyline(d, f, self.cam_path, mix(CAMERA, GROUND, 0.5), max(int(u), 1))
+        n = self.trail[-1]
+        self._polyline(d, f, self.cam_path[max(0, tc - n): tc + n + 1], mix(CAMERA, GROUND, 0.5), max(int(u), 1))
         self._frustum(d, f, self.motions[-1], tc)
         # bodies: every capsule of every motion in one depth order
         prims = []

@@ -203,7 +203,8 @@ function setFrame(f) {
   state.frame = Math.max(0, Math.min(F - 1, Math.round(f)));
   slider.value = String(state.frame);
   const sec = state.frame / D.fps;
-  label.textContent = `frame ${state.frame + D.startFrame} / ${F + D.startFrame - 1} · ${sec.toFixed(2)} s`;
+  const S = D.frameStride || 1;  // > 1: a long motion decimated to every S-th video frame
+  label.textContent = `frame ${state.frame * S + D.startFrame} / ${(F - 1) * S + D.startFrame} · ${sec.toFixed(2)} s`;
   for (const m of motions) {
     const t = m.data.lookup[state.frame];
     const on = m.visible && t >= 0;
