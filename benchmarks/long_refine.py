@@ -22,12 +22,21 @@ against the clean motion, their relative differences, and the jitter at window s
 jitter inside windows (a seam sample is a third difference that straddles a window's first
 committed frame), for the windowed and the whole-sequence output at the same frames.
 
+``--startup`` times the refine path's imports after ``import torch`` in fresh interpreters (the
+minimum of three), and again with ``import roma`` added (what the library imported before).
+
 ``--first-run`` copies ``src/`` to a fresh folder (no bytecode) and times a 1,000-frame refine
 there twice: the first run compiles every module (as the first run after ``pip install`` does),
 the second is warm.
 
-``--pipeline DIR`` runs ``render``, ``view``, ``export --to bvh`` on ``DIR/refined.npz`` (what
-``--e2e N --keep DIR`` left in ``DIR/N/``) and times each.
+``--batch N`` writes three N-frame inputs and runs ``htd-refine batch`` on them straight, then again
+interrupted by SIGINT (Ctrl-C) while its second item runs and resumed with the same command, and
+checks that every array of every output equals the straight run's.
+
+``--pipeline DIR`` runs ``view`` and ``export --to bvh`` on ``DIR/refined.npz`` (what ``--e2e N --keep
+DIR`` left in ``DIR/N/``) and ``render`` on its last 300 frames (``--range``; rendering all of an hour
+takes hours at ~90 ms of CPU per frame), and with ``--reference DIR2`` the same render page of a short
+clip, for the per-frame cost.
 """
 from __future__ import annotations
 
@@ -223,22 +232,103 @@ def run_first(threads: int) -> dict:
         return {"first": rows[0], "second": rows[1]}
 
 
-def run_pipeline(folder: Path) -> dict:
+def run_pipeline(folder: Path, render_frames: int = 300, reference: Path | None = None) -> dict:
+    """view, export --to bvh and a page of render (the last ``render_frames`` frames) on DIR/refined.npz;
+    with ``reference`` (a short clip's folder), the same render page there for the per-frame cost."""
     ref = folder / "refined.npz"
+    with np.load(ref) as z:
+        T = int(z["transl"].shape[0])
     steps = {
-        "view": [sys.executable, "-m", "htd_refine", "view", str(ref), "-o", str(folder / "view.html")],
+        "view": [sys.executable, "-m", "htd_refine", "view", str(ref), "--input", str(folder / "input.npz"), "-o",
+                 str(folder / "view.html")],
         "export --to bvh": [sys.executable, "-m", "htd_refine", "export", str(ref), "--to", "bvh", "-o",
                             str(folder / "out.bvh")],
-        "render": [sys.executable, "-m", "htd_refine", "render", str(ref), "--input", str(folder / "input.npz"),
-                   "-o", str(folder / "render.mp4"), "--quiet"],
+        f"render --range {T - render_frames}: ({render_frames} frames)": [
+            sys.executable, "-m", "htd_refine", "render", str(ref), "--input", str(folder / "input.npz"), "-o",
+            str(folder / "render.mp4"), "--range", f"{T - render_frames}:", "--quiet"],
     }
+    if reference is not None:
+        with np.load(reference / "refined.npz") as z:
+            Tr = int(z["transl"].shape[0])
+        steps[f"reference clip ({Tr} frames): render --range {Tr - render_frames}:"] = [
+            sys.executable, "-m", "htd_refine", "render", str(reference / "refined.npz"), "--input",
+            str(reference / "input.npz"), "-o", str(reference / "render.mp4"), "--range", f"{Tr - render_frames}:", "--quiet"]
     out = {}
     for name, cmd in steps.items():
         r = timed(cmd)
-        r.pop("stdout")
+        line = r.pop("stdout").strip().splitlines()
+        r["says"] = line[-1] if line else ""
         out[name] = r
-        print(f"{name}: {r['wall_s']} s wall, {r['cpu_s']} s CPU, peak RSS {r['peak_rss_mb']} MB; load "
-              f"{r['load_before']} -> {r['load_after']}", flush=True)
+        print(f"{name} on {T:,} frames: {r['wall_s']} s wall, {r['cpu_s']} s CPU, peak RSS {r['peak_rss_mb']} MB; load "
+              f"{r['load_before']} -> {r['load_after']}\n    {r['says']}", flush=True)
+    return out
+
+
+def _same_npz(a: Path, b: Path) -> bool:
+    with np.load(a) as x, np.load(b) as y:
+        return sorted(x.files) == sorted(y.files) and all(np.array_equal(x[k], y[k]) for k in x.files)
+
+
+def run_batch(T: int, threads: int, interrupt_after_s: float = 0.0) -> dict:
+    """Three T-frame inputs through `htd-refine batch`: once straight, once interrupted (SIGINT while the
+    second item runs) and resumed; every output array must be identical."""
+    import signal
+
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        srcs = []
+        for i in range(3):
+            src, _ = write_inputs(T, folder / f"in{i}", seed=i)
+            srcs.append(str(src))
+        env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "OMP_NUM_THREADS": "1"}
+        base = [sys.executable, "-m", "htd_refine", "batch", *srcs, "--workers", "1", "--threads", str(threads)]
+        ref = timed(base + ["-o", str(folder / "ref")])
+        print(f"batch, 3 x {T:,} frames, straight: {ref['wall_s']} s wall, {ref['cpu_s']} s CPU, peak RSS "
+              f"{ref['peak_rss_mb']} MB; load {ref['load_before']} -> {ref['load_after']}", flush=True)
+        out = folder / "res"
+        proc = subprocess.Popen(base + ["-o", str(out)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        t0 = time.perf_counter()
+        while proc.poll() is None and len(list(out.glob("*.npz"))) < 1:
+            time.sleep(0.5)
+        time.sleep(interrupt_after_s)  # into the second item
+        done_before = sorted(p.name for p in out.glob("*.npz"))
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate()
+        t_int = time.perf_counter() - t0
+        print(f"interrupted after {t_int:.1f} s (exit {proc.returncode}) with {len(done_before)} of 3 outputs: "
+              f"{done_before}; temporaries left: {sorted(p.name for p in out.iterdir() if '.tmp' in p.name)}", flush=True)
+        res = timed(base + ["-o", str(out)])
+        names = sorted(p.name for p in (folder / "ref").glob("*.npz"))
+        same = [n for n in names if _same_npz(folder / "ref" / n, out / n)]
+        print(f"resumed: {res['wall_s']} s wall; outputs identical to the straight run: {len(same)} of {len(names)} "
+              f"({'every array equal' if len(same) == len(names) == 3 else 'DIFFERENT'})", flush=True)
+        return {"frames": T, "straight": {k: v for k, v in ref.items() if k != "stdout"}, "interrupt_s": t_int,
+                "exit_on_interrupt": proc.returncode, "done_before_interrupt": done_before,
+                "resume": {k: v for k, v in res.items() if k != "stdout"}, "identical": len(same) == len(names) == 3}
+
+
+STARTUP_MODULES = "htd_refine.commands.refine, htd_refine.optim.windowed, htd_refine.cues.predict, htd_refine.io.readers"
+
+
+def run_startup(repeats: int = 3) -> dict:
+    """Import time of the refine path (min of ``repeats`` fresh interpreters), with and without ``import roma``."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "OMP_NUM_THREADS": "1"}
+    probe = ("import sys, time; t = time.perf_counter(); import torch; t1 = time.perf_counter(); {extra}import {mods}; "
+             "t2 = time.perf_counter(); print(t1 - t, t2 - t1, int('torch._dynamo' in sys.modules), "
+             "int('roma' in sys.modules), int('scipy.spatial' in sys.modules))")
+    out = {}
+    for name, extra in (("refine path", ""), ("refine path + import roma", "import roma; ")):
+        best = None
+        for _ in range(repeats):
+            r = subprocess.run([sys.executable, "-c", probe.format(extra=extra, mods=STARTUP_MODULES)], env=env,
+                               capture_output=True, text=True, check=True).stdout.split()
+            v = (float(r[0]), float(r[1]), bool(int(r[2])), bool(int(r[3])), bool(int(r[4])))
+            best = v if best is None or v[1] < best[1] else best
+        out[name] = {"torch_s": round(best[0], 3), "after_torch_s": round(best[1], 3), "dynamo": best[2], "roma": best[3],
+                     "scipy_spatial": best[4]}
+        print(f"{name}: import torch {best[0]:.2f} s, then htd-refine's refine path {best[1]:.2f} s; torch._dynamo "
+              f"{'imported' if best[2] else 'not imported'}, scipy.spatial {'imported' if best[4] else 'not imported'} "
+              f"(min of {repeats}; load {os.getloadavg()[0]:.1f})", flush=True)
     return out
 
 
@@ -248,7 +338,10 @@ def main(argv=None) -> int:
     p.add_argument("--window", default="auto")
     p.add_argument("--compare", type=int, metavar="FRAMES")
     p.add_argument("--first-run", action="store_true")
+    p.add_argument("--startup", action="store_true", help="import time of the refine path, with and without roma")
     p.add_argument("--pipeline", type=Path, metavar="DIR")
+    p.add_argument("--reference", type=Path, metavar="DIR", help="--pipeline: a short clip's folder for the render cost")
+    p.add_argument("--batch", type=int, metavar="FRAMES", help="three FRAMES-frame inputs: batch interrupted and resumed")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--keep", type=Path, metavar="DIR", help="--e2e: keep inputs and outputs in DIR/FRAMES/")
     p.add_argument("--json", metavar="PATH")
@@ -259,10 +352,14 @@ def main(argv=None) -> int:
         results["e2e"] = run_e2e(args.e2e, args.window, args.threads, args.keep)
     if args.compare:
         results["compare"] = run_compare(args.compare, args.threads)
+    if args.startup:
+        results["startup"] = run_startup()
     if args.first_run:
         results["first_run"] = run_first(args.threads)
+    if args.batch:
+        results["batch"] = run_batch(args.batch, args.threads, interrupt_after_s=5.0)
     if args.pipeline:
-        results["pipeline"] = run_pipeline(args.pipeline)
+        results["pipeline"] = run_pipeline(args.pipeline, reference=args.reference)
     if args.json:
         from htd_refine.io.atomic import save_json
 

@@ -40,7 +40,7 @@ def run_all_tracks(args, summary: "dict | None" = None) -> int:
     resolved = [resolve_cues(args.cues, s, args, body) for s in seqs]
     cues, kinds = [c for c, _ in resolved], [k for _, k in resolved]
     log(f"{len(seqs)} people: tracks {[s.meta.get('track') for s in seqs]}")
-    res = refine_people(seqs, body, cues, config_from_args(args), log=log)
+    res = refine_people(seqs, body, cues, config_from_args(args), log=log, window=getattr(args, "window", "auto"))
     outs = [r.sequence for r in res.people]
     extras = []
     for s in outs:

@@ -36,7 +36,7 @@ from ..conventions import camera_centres
 from ..cues.cues import Cues
 from ..sequence import MotionSequence
 from .camera import FROM_ROOTS, GIVEN, camera_smoothing_sigma, camera_source, parse_camera_smoothing, smooth_camera
-from .refine import RefineConfig, refine
+from .refine import RefineConfig
 from .scale import ScaleResult, estimate_scale
 
 
@@ -220,8 +220,12 @@ def apply_shared_scale(seqs: Sequence[MotionSequence], cam: SharedCamera, s: flo
 
 
 def refine_people(seqs: Sequence[MotionSequence], body, cues: Optional[Sequence[Optional[Cues]]] = None,
-                  config: Optional[RefineConfig] = None, log=lambda s: None) -> MultiRefineResult:
-    """Refine every person of one video together (see the module docstring). ``body`` is shared (betas per person)."""
+                  config: Optional[RefineConfig] = None, log=lambda s: None, window="auto") -> MultiRefineResult:
+    """Refine every person of one video together (see the module docstring). ``body`` is shared (betas per person).
+
+    ``window``: each person's solve in windows (:func:`htd_refine.optim.windowed.refine_windowed`)."""
+    from .windowed import refine_windowed
+
     config = config or RefineConfig()
     t0 = time.perf_counter()
     seqs = list(seqs)
@@ -267,7 +271,7 @@ def refine_people(seqs: Sequence[MotionSequence], body, cues: Optional[Sequence[
     results = []
     for i, (s, c) in enumerate(zip(seqs, cues)):
         log(f"person {s.meta.get('track', i)}: {s.num_frames} frames")
-        r = refine(s, body, c, per)
+        r = refine_windowed(s, body, c, per, window=window)
         r.camera = {**camera_info, "person_camera": r.camera}
         r.scale, r.scale_info = scale.scale, {**scale.as_dict(), "pooled_over": len(seqs)}
         results.append(r)

@@ -60,12 +60,15 @@ DEFAULT_CONTEXT = 8
 AUTO_MAX_WHOLE = 1500
 #: frames posed at once when the whole sequence is posed without a graph (scale calibration)
 CHUNK = 4096
-#: memory of the whole-sequence solve, measured (``python benchmarks/long_refine.py --memory``,
-#: peak RSS over the imported, input-holding process, LM solver with post-processing, 1,000–5,000
-#: frames on the 2-core container): bytes per frame, and for the Adam solver (autograd graph)
-BYTES_PER_FRAME = {"lm": 0.53e6, "adam": 0.53e6}
-#: what a process holds before the solve (imports, torch, the shipped PVA-Net), bytes
-BASE_BYTES = 0.45e9
+#: memory of the whole-sequence solve, bytes per frame, measured on the 2-core container (torch 2.13.0
+#: CPU): "lm" from ``htd-refine refine`` peak RSS at 1,000 and 10,000 frames (1.04 / 5.57 GB,
+#: ``python benchmarks/long_refine.py --compare 10000``) and refine()'s peak over imports at
+#: 1,000-20,000 frames (0.73 / 2.6 / 10.6 GB, ``benchmarks/refine_speed.py``); "adam" (one autograd
+#: graph at a time) from ``benchmarks/refine_speed.py --one N adam --iters 3`` at 1,000 / 3,000 frames
+#: (117 / 193 MB over imports, contact IK included)
+BYTES_PER_FRAME = {"lm": 0.53e6, "adam": 0.04e6}
+#: what a process holds besides the solve (imports, torch, the shipped PVA-Net, inputs), bytes
+BASE_BYTES = 0.5e9
 
 CAMERA = ("R_w2c", "t_w2c", "K")
 
@@ -286,6 +289,7 @@ def refine_windowed(seq: MotionSequence, body, cues: Optional[Cues] = None, conf
                 if hi > lo:
                     warm[key][lo - a:hi - a] = arr[lo - s0:hi - s0]
         cfg = replace(cfg0, fixed_frames=k, warm_start=warm if sol else None)
+        c0 = time.process_time()
         res = refine(w, body, _slice_cues(cues, a, b), cfg)
         rs = res.sequence
         for key in PARAMS + ("t_w2c",):
@@ -296,6 +300,7 @@ def refine_windowed(seq: MotionSequence, body, cues: Optional[Cues] = None, conf
             for key, v in src.items():
                 acc[key] = acc.get(key, 0.0) + m * float(v)
         windows.append({"frames": [a, b], "commit": [t, e], "iters": res.iters, "seconds": round(res.wall_time_s, 3),
+                        "cpu_s": round(time.process_time() - c0, 3),
                         "stop": res.solver.get("stop"), "ik_iters": res.contact.get("ik_iters")})
         del res, rs, w
         bar.update(i, lambda: {"frames done": e}, refresh=True)
