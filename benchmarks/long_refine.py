@@ -264,6 +264,35 @@ def run_pipeline(folder: Path, render_frames: int = 300, reference: Path | None 
     return out
 
 
+def run_browser(html: Path) -> dict:
+    """Open a view.html in headless Chromium (as tests/test_view_browser.py does): seconds to ready, frames, last label."""
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    opts = webdriver.ChromeOptions()
+    for f in ("--headless=new", "--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+              "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1000,760"):
+        opts.add_argument(f)
+    opts.binary_location = shutil.which("chromium") or shutil.which("chromium-browser")
+    d = webdriver.Chrome(service=Service(shutil.which("chromedriver")), options=opts)
+    try:
+        t0 = time.perf_counter()
+        d.get(Path(html).resolve().as_uri())
+        while d.execute_script("return document.body.dataset.ready") != "1" and time.perf_counter() - t0 < 300:
+            time.sleep(0.2)
+        ready = time.perf_counter() - t0
+        n = d.execute_script("return viewer.numFrames")
+        d.execute_script("viewer.setFrame(viewer.numFrames - 1)")
+        time.sleep(1.0)
+        label = d.find_element("id", "frameLabel").text
+        severe = [e for e in d.get_log("browser") if e.get("level") == "SEVERE"]
+    finally:
+        d.quit()
+    print(f"{html} in headless Chromium: ready after {ready:.1f} s, {n} timeline frames, last frame label '{label}', "
+          f"{len(severe)} console errors; load {os.getloadavg()[0]:.1f}", flush=True)
+    return {"ready_s": ready, "frames": n, "label": label, "errors": len(severe)}
+
+
 def _same_npz(a: Path, b: Path) -> bool:
     with np.load(a) as x, np.load(b) as y:
         return sorted(x.files) == sorted(y.files) and all(np.array_equal(x[k], y[k]) for k in x.files)
@@ -338,6 +367,7 @@ def main(argv=None) -> int:
     p.add_argument("--window", default="auto")
     p.add_argument("--compare", type=int, metavar="FRAMES")
     p.add_argument("--first-run", action="store_true")
+    p.add_argument("--browser", type=Path, metavar="HTML", help="open a view.html in headless Chromium")
     p.add_argument("--startup", action="store_true", help="import time of the refine path, with and without roma")
     p.add_argument("--pipeline", type=Path, metavar="DIR")
     p.add_argument("--reference", type=Path, metavar="DIR", help="--pipeline: a short clip's folder for the render cost")
@@ -354,6 +384,8 @@ def main(argv=None) -> int:
         results["compare"] = run_compare(args.compare, args.threads)
     if args.startup:
         results["startup"] = run_startup()
+    if args.browser:
+        results["browser"] = run_browser(args.browser)
     if args.first_run:
         results["first_run"] = run_first(args.threads)
     if args.batch:

@@ -101,3 +101,28 @@ def test_viewer_in_chromium(driver, tmp_path):
     d.save_screenshot(str(shot))
     assert shot.stat().st_size > 10_000
     assert not [e for e in d.get_log("browser") if e.get("level") == "SEVERE"]
+
+
+def _wait_ready(d, tries=300):
+    for _ in range(tries):
+        if d.execute_script("return document.body.dataset.ready") == "1":
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def test_decimated_viewer_labels_video_frames(driver, tmp_path):
+    """A motion longer than --max-frames is decimated: the timeline has fewer frames, the label video frames."""
+    save_sequence_npz(tmp_path / "refined.npz", _seq(T=100, walk=1.0, kp=True))
+    out = tmp_path / "view.html"
+    assert main(["view", str(tmp_path / "refined.npz"), "-o", str(out), "--max-frames", "30"]) == 0
+    d = driver
+    d.get(out.as_uri())
+    assert _wait_ready(d), d.get_log("browser")
+    assert d.execute_script("return viewer.numFrames") == 25
+    slider = d.find_element("id", "slider")
+    d.execute_script("arguments[0].value = 10; arguments[0].dispatchEvent(new Event('input'))", slider)
+    _settle(d)
+    label = d.find_element("id", "frameLabel").text
+    assert "frame 40 / 96" in label and "1.60 s" in label, label
+    assert not [e for e in d.get_log("browser") if e.get("level") == "SEVERE"]
