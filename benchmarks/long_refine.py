@@ -315,15 +315,20 @@ def run_batch(T: int, threads: int, interrupt_after_s: float = 0.0) -> dict:
         print(f"batch, 3 x {T:,} frames, straight: {ref['wall_s']} s wall, {ref['cpu_s']} s CPU, peak RSS "
               f"{ref['peak_rss_mb']} MB; load {ref['load_before']} -> {ref['load_after']}", flush=True)
         out = folder / "res"
-        proc = subprocess.Popen(base + ["-o", str(out)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        # SIGINT back to its default in the child: a job started in the background (nohup ... &) ignores
+        # it, and Python then installs no KeyboardInterrupt handler
+        proc = subprocess.Popen(base + ["-o", str(out)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         t0 = time.perf_counter()
         while proc.poll() is None and len(list(out.glob("*.npz"))) < 1:
             time.sleep(0.5)
         time.sleep(interrupt_after_s)  # into the second item
-        done_before = sorted(p.name for p in out.glob("*.npz"))
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate()
+        done_before = sorted(p.name for p in out.glob("*.npz"))
         t_int = time.perf_counter() - t0
+        if proc.returncode == 0 or len(done_before) >= 3:
+            raise SystemExit(f"the batch was not interrupted (exit {proc.returncode}, {len(done_before)} outputs)")
         print(f"interrupted after {t_int:.1f} s (exit {proc.returncode}) with {len(done_before)} of 3 outputs: "
               f"{done_before}; temporaries left: {sorted(p.name for p in out.iterdir() if '.tmp' in p.name)}", flush=True)
         res = timed(base + ["-o", str(out)])
