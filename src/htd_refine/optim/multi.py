@@ -169,9 +169,9 @@ def pooled_scale(seqs: Sequence[MotionSequence], cues: Sequence[Cues], body, con
     chunks = []
     for s, c in zip(seqs, cues):
         d = s.torch(dtype=body.dtype, device=body.device)
-        betas = d["betas"] if body.num_betas and d["betas"] is not None and d["betas"].shape[-1] <= body.num_betas else None
-        with torch.no_grad():
-            o = body(d["global_orient"], d["body_pose"], d["transl"], betas)
+        from ..body import pose_sequence
+
+        o = pose_sequence(body, s)  # no graph, in chunks (pose_sequence's betas rule is the one used here before)
         V = torch.as_tensor(c.vel, **f64)
         vc = torch.ones(V.shape[:2], **f64) if c.vel_conf is None else torch.as_tensor(c.vel_conf, **f64).clone()
         vc[0] = 0.0  # frame 0 has no velocity
