@@ -162,3 +162,14 @@ def test_cli_window(tmp_path):
     with pytest.raises(SystemExit) as e:
         main(["refine", str(src), "-o", str(out), "--window", "5"])
     assert e.value.code == 2
+
+
+def test_windowed_iters0_no_postproc_is_the_input():
+    """``--iters 0 --no-postproc`` writes the initialization itself, windowed or not (a camera recovered
+    from roots is not smoothed either)."""
+    body = SkeletonBody("smpl")
+    noisy = make_walk(200, pose_noise=0.03, root_noise=0.015, orient_noise=0.02).replace(meta={"camera": FROM_ROOTS})
+    cfg = RefineConfig(progress=False, iters=0, postproc=False, scale_calibration=False)
+    out = refine_windowed(noisy, body, None, cfg, window=60).sequence
+    for k in ("global_orient", "body_pose", "transl", "R_w2c", "t_w2c"):
+        np.testing.assert_array_equal(getattr(out, k), getattr(noisy, k))

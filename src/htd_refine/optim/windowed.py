@@ -257,7 +257,10 @@ def refine_windowed(seq: MotionSequence, body, cues: Optional[Cues] = None, conf
 
     seq, scale_res = calibrate_scale(seq, body, cues, config, device, dtype)
     t_scale = time.perf_counter() - t0
-    seq, camera_info = apply_camera_policy(seq, config.camera_smoothing)
+    if config.iters > 0 or config.postproc:
+        seq, camera_info = apply_camera_policy(seq, config.camera_smoothing)
+    else:  # nothing runs: the (calibrated) input comes back as it is, as refine() does
+        camera_info = apply_camera_policy(seq, 0.0)[1]
     refine_cam, skipped = (camera_refine_decision(config.camera_refine, seq, config.camera_refine_min_travel_m)
                            if config.iters > 0 else (False, None))
     if skipped:
