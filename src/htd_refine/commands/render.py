@@ -33,6 +33,8 @@ def add_arguments(p) -> None:
     p.add_argument("--range", default=None, metavar="A:B",
                    help="only the input's frames A..B-1 (either may be left out): render a long motion in pages")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--body", default="mesh", choices=("mesh", "capsules"),
+                   help="world view: the skinned body (default) or capsules")
 
 
 def load_motions(path, kind: str, label: str):
@@ -119,7 +121,7 @@ def run(args) -> int:
         explicit = True
     video = open_video(args.video) if args.video else None
     opts = RenderOptions(joint=None if args.no_trace else args.joint, scale=args.scale, crf=args.crf, preset=args.preset,
-                         keypoints=not args.no_keypoints, progress=not args.quiet)
+                         keypoints=not args.no_keypoints, progress=not args.quiet, body=args.body)
     stats = render_video(out, motions, video=video, video_start=args.video_start or 0, options=opts,
                          explicit_mapping=explicit)
     print(f"wrote {out}: {stats.summary()}", file=sys.stdout)

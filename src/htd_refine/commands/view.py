@@ -16,6 +16,8 @@ def add_arguments(p) -> None:
                    help="only video frames A..B-1 (either may be left out), to page through a long motion at full rate")
     p.add_argument("--max-frames", type=int, default=None, metavar="N",
                    help="decimate to every k-th frame when more than N frames are shown (default 9000: 5 min at 30 fps)")
+    p.add_argument("--body", default="mesh", choices=("mesh", "capsules"),
+                   help="draw the skinned body (default; a toggle in the page switches to capsules) or capsules only")
 
 
 def run(args) -> int:
@@ -44,10 +46,11 @@ def run(args) -> int:
 
     page = {"max_frames": args.max_frames or MAX_VIEW_FRAMES, "frame_range": _range(getattr(args, "range", None))}
     try:
-        stride = page_motions(gt + init + refined, **page)[2]
+        stride = page_motions(gt + init + refined, **page)[1]
     except ValueError as e:
         raise InputError(f"{args.refined}: {e}") from None
-    write_viewer(out, gt + init + refined, title=args.title or Path(args.refined).name, joint=args.joint, **page)
+    write_viewer(out, gt + init + refined, title=args.title or Path(args.refined).name, joint=args.joint,
+                 body=args.body, **page)
     note = f"; 1 frame in {stride} shown (--range A:B pages at the full rate)" if stride > 1 else ""
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB{note}; open it in a browser, works offline)")
     return 0

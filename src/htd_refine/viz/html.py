@@ -71,33 +71,35 @@ MAX_VIEW_FRAMES = 9000
 
 
 def page_motions(motions: Sequence[Motion], max_frames: int = MAX_VIEW_FRAMES, frame_range=None):
-    """(motions, base, stride): the video frames ``[a, b)`` of ``frame_range`` (None = all), decimated to
-    every ``stride``-th frame when more than ``max_frames`` remain; a returned motion's frame ``i`` is
-    video frame ``base + i · stride``, and its ``fps`` is divided by the stride (real time kept)."""
+    """(motions, stride): the video frames ``[a, b)`` of ``frame_range`` (None = all), decimated to every
+    ``stride``-th frame when more than ``max_frames`` remain. The first frame shown keeps its number
+    ``s``; the one ``i`` shown frames later is video frame ``s + i · stride`` and carries the number
+    ``s + i``, and ``fps`` is divided by the stride (real time kept; the skinned body's key times,
+    frame / fps, follow)."""
     if frame_range is not None:
         motions = frame_range_of(motions, *frame_range)
     start, stop = timeline(motions)
     k = max(1, -(-(stop - start) // max(1, int(max_frames))))
     if k == 1:
-        return list(motions), 0, 1
+        return list(motions), 1
     out = []
     for m in motions:
         rows = np.flatnonzero((m.frames >= start) & (m.frames < stop) & ((m.frames - start) % k == 0))
         if rows.size:
-            out.append(take_rows(m, rows, (m.frames[rows] - start) // k, m.fps / k))
-    return out, start, k
+            out.append(take_rows(m, rows, start + (m.frames[rows] - start) // k, m.fps / k))
+    return out, k
 
 
 def viewer_data(motions: Sequence[Motion], title: str = "htd-refine", joint: str = "left_ankle",
                 max_frames: int = MAX_VIEW_FRAMES, frame_range=None) -> dict:
     """The JSON-able data block of the viewer (schema in the module docstring; ``frameStride``: see
     :func:`page_motions`)."""
-    motions, first, stride = page_motions(motions, max_frames, frame_range)
+    motions, stride = page_motions(motions, max_frames, frame_range)
     start, stop = timeline(motions)
     lead = motions[-1]
     out = {
         "title": title, "fps": float(lead.fps), "numFrames": int(stop - start),
-        "startFrame": int(first + start * stride), "frameStride": int(stride),
+        "startFrame": int(start), "frameStride": int(stride),
         "groundY": ground_height(motions), "parents": [max(p, 0) for p in SMPL_PARENTS],
         "jointNames": list(SMPL_JOINT_NAMES), "bones": [[a, b, r] for a, b, r in BONES],
         "headJoint": HEAD_JOINT, "neckJoint": NECK_JOINT, "headRadius": HEAD_RADIUS,
@@ -143,9 +145,17 @@ def viewer_html(motions: Sequence[Motion], title: str = "htd-refine", joint: str
 
 
 def write_viewer(path: Union[str, Path], motions: Sequence[Motion], title: str = "htd-refine", joint: str = "left_ankle",
-                 **page) -> Path:
-    """Write ``view.html`` atomically."""
+                 body: str = "mesh", **page) -> Path:
+    """Write ``view.html`` atomically; ``body="mesh"`` adds the skinned bodies (:mod:`.skinned`), "capsules" not.
+
+    ``page``: ``max_frames`` / ``frame_range`` of :func:`page_motions` (the capsules and the skinned bodies
+    show the same frames)."""
     text = viewer_html(motions, title, joint, **page)
+    if body == "mesh":
+        shown = page_motions(motions, **page)[0]  # the frames viewer_html kept
+        from .skinned import add_skinned_body
+
+        text = add_skinned_body(text, shown)
     with atomic_path(path, suffix=".html") as tmp:
         tmp.write_text(text, encoding="utf-8")
     return Path(path)

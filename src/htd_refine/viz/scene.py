@@ -76,6 +76,7 @@ class Motion:
     kp2d_conf: Optional[np.ndarray] = None
     person: int = 0
     colour: tuple[int, int, int] = field(default=(255, 255, 255))
+    sequence: Optional[object] = None  # the MotionSequence it was posed from (the skinned body needs its parameters)
 
     @property
     def num_frames(self) -> int:
@@ -139,7 +140,7 @@ def motion_from_sequence(seq, kind: str, label: Optional[str] = None, body=None,
         image_size=size, fps=float(seq.fps), frames=np.asarray(frames, np.int64),
         kp2d=None if seq.kp2d is None else np.asarray(seq.kp2d, np.float64),
         kp2d_conf=None if seq.kp2d_conf is None else np.asarray(seq.kp2d_conf, np.float64),
-        person=person, colour=tuple(colour or COLOURS.get(kind, (255, 255, 255))),
+        person=person, colour=tuple(colour or COLOURS.get(kind, (255, 255, 255))), sequence=seq,
     )
 
 
@@ -176,7 +177,17 @@ def take_rows(m: Motion, rows: np.ndarray, frames: Optional[np.ndarray] = None, 
     return dataclasses.replace(m, joints=m.joints[rows], coco17=m.coco17[rows], feet=m.feet[rows],
                                contact_points=m.contact_points[rows], contact=m.contact[rows], R_w2c=m.R_w2c[rows],
                                t_w2c=m.t_w2c[rows], K=m.K[rows], kp2d=pick(m.kp2d), kp2d_conf=pick(m.kp2d_conf),
-                               frames=m.frames[rows] if frames is None else frames, fps=m.fps if fps is None else fps)
+                               frames=m.frames[rows] if frames is None else frames, fps=m.fps if fps is None else fps,
+                               sequence=_seq_rows(getattr(m, "sequence", None), rows, fps))
+
+
+def _seq_rows(seq, rows, fps=None):
+    if seq is None:
+        return None
+    pick = lambda a: None if a is None else np.asarray(a)[rows]  # noqa: E731
+    return seq.replace(global_orient=pick(seq.global_orient), body_pose=pick(seq.body_pose), transl=pick(seq.transl),
+                       R_w2c=pick(seq.R_w2c), t_w2c=pick(seq.t_w2c), K=pick(seq.K), kp2d=pick(seq.kp2d),
+                       kp2d_conf=pick(seq.kp2d_conf), fps=seq.fps if fps is None else fps)
 
 
 def frame_range(motions: Sequence[Motion], a: Optional[int], b: Optional[int]) -> list:
