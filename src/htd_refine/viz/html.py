@@ -64,7 +64,7 @@ def frustum_points(m: Motion, depth: float = 0.4) -> np.ndarray:
     return np.concatenate((C[:, None], corners), axis=1)
 
 
-#: ``view`` keeps at most this many timeline frames (5 minutes at 30 fps, about 30 MB of HTML with
+#: ``view`` keeps at most this many timeline frames (5 minutes at 30 fps, 30-41 MB of HTML with
 #: the initialization); a longer motion is decimated to every k-th frame (``frameStride``), and
 #: ``view --range A:B`` pages through it at the full frame rate.
 MAX_VIEW_FRAMES = 9000
