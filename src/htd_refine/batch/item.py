@@ -6,6 +6,8 @@ input: the error becomes the row's one-line ``error``. Output validation for res
 Test hook: with ``HTD_REFINE_BATCH_CRASH=<substring>`` in the environment, the worker handling an
 input whose path contains the substring dies (``os._exit(70)``) on its first attempt, exactly as a
 killed worker would; a marker file ``.<name>.crashed`` in the output folder remembers the attempt.
+With ``HTD_REFINE_BATCH_STARTED=<folder>``, a worker writes ``<folder>/<name>`` (its PID) as it
+starts an item (tests that signal a batch mid-solve).
 """
 from __future__ import annotations
 
@@ -21,6 +23,7 @@ import numpy as np
 #: Arrays a finished output must hold (``refine`` writes them all).
 REQUIRED_OUTPUT = ("global_orient", "body_pose", "transl", "joints_world")
 CRASH_ENV = "HTD_REFINE_BATCH_CRASH"
+STARTED_ENV = "HTD_REFINE_BATCH_STARTED"
 
 
 def output_is_valid(path) -> bool:
@@ -32,7 +35,7 @@ def output_is_valid(path) -> bool:
     if not p.is_file():
         return False
     try:
-        with np.load(p, allow_pickle=False) as z:
+        with open(p, "rb") as f, np.load(f, allow_pickle=False) as z:
             if not all(k in z.files for k in REQUIRED_OUTPUT):
                 return False
             j = z["joints_world"]
@@ -42,6 +45,9 @@ def output_is_valid(path) -> bool:
 
 
 def _crash_hook(task: dict) -> None:
+    started = os.environ.get(STARTED_ENV)
+    if started:
+        Path(started, Path(task["output"]).stem).write_text(str(os.getpid()))
     needle = os.environ.get(CRASH_ENV)
     if not needle or needle not in task["input"]:
         return
@@ -55,8 +61,9 @@ def _crash_hook(task: dict) -> None:
 
 
 def _one_line(e: BaseException) -> str:
-    msg = " ".join(str(e).split()) or e.__class__.__name__
-    return msg if len(msg) < 500 else msg[:497] + "..."
+    from ..core.errors import short_reason
+
+    return short_reason(str(e), 500) or e.__class__.__name__
 
 
 def key_figures(summary: dict) -> dict:
@@ -69,6 +76,8 @@ def key_figures(summary: dict) -> dict:
         "energy_initial": (rep.get("energy_initial") or {}).get("total"),
         "energy_final": (rep.get("energy_final") or {}).get("total"),
         "contact_frames": int(sum(cf)) if cf else None, "refine_s": rep.get("wall_time_s"),
+        # refine's own verdict on the item (issue 25 puts it in the summary as "status"); null until then
+        "refine_status": summary.get("status") if isinstance(summary.get("status"), str) else None,
     }
 
 
