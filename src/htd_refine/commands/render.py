@@ -30,6 +30,8 @@ def add_arguments(p) -> None:
     p.add_argument("--crf", type=int, default=20, help="x264 quality, lower = better (default 20)")
     p.add_argument("--preset", default="veryfast", help="x264 speed preset (default veryfast)")
     p.add_argument("--init-label", default=None, help="legend text of the initialization (default: its format)")
+    p.add_argument("--range", default=None, metavar="A:B",
+                   help="only the input's frames A..B-1 (either may be left out): render a long motion in pages")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--body", default="mesh", choices=("mesh", "capsules"),
                    help="world view: the skinned body (default) or capsules")
@@ -110,10 +112,20 @@ def run(args) -> int:
     # the first motion drawn sets the frame size: refused before anything is allocated
     path, first = next((p, ms[0]) for p, ms in ((args.gt, gt), (args.init or args.input, init), (args.refined, refined)) if ms)
     check_output_size(first.image_size, args.scale, not args.no_trace, path)
+    motions = gt + init + refined
+    if getattr(args, "range", None):
+        from ..viz.scene import frame_range
+        from .view import _range
+
+        try:
+            motions = frame_range(motions, *_range(args.range))
+        except ValueError as e:
+            raise InputError(f"{args.refined}: {e}") from None
+        explicit = True
     video = open_video(args.video) if args.video else None
     opts = RenderOptions(joint=None if args.no_trace else args.joint, scale=args.scale, crf=args.crf, preset=args.preset,
                          keypoints=not args.no_keypoints, progress=not args.quiet, body=args.body)
-    stats = render_video(out, gt + init + refined, video=video, video_start=args.video_start or 0, options=opts,
+    stats = render_video(out, motions, video=video, video_start=args.video_start or 0, options=opts,
                          explicit_mapping=explicit)
     print(f"wrote {out}: {stats.summary()}", file=sys.stdout)
     return 0

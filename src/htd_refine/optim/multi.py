@@ -31,13 +31,12 @@ from typing import Optional, Sequence
 
 import numpy as np
 import torch
-from scipy.spatial.transform import Rotation
 
 from ..conventions import camera_centres
 from ..cues.cues import Cues
 from ..sequence import MotionSequence
 from .camera import FROM_ROOTS, GIVEN, camera_smoothing_sigma, camera_source, parse_camera_smoothing, smooth_camera
-from .refine import RefineConfig, refine
+from .refine import RefineConfig
 from .scale import ScaleResult, estimate_scale
 
 
@@ -87,6 +86,8 @@ def sample_frames(seq: MotionSequence) -> np.ndarray:
 
 def shared_camera(seqs: Sequence[MotionSequence]) -> SharedCamera:
     """One camera over the union of the sequences' video frames (see the module docstring)."""
+    from scipy.spatial.transform import Rotation  # lazy: scipy.spatial costs start-up time
+
     frames = np.unique(np.concatenate([sample_frames(s) for s in seqs]))
     F = frames.size
     sources = {camera_source(s) for s in seqs}
@@ -168,9 +169,9 @@ def pooled_scale(seqs: Sequence[MotionSequence], cues: Sequence[Cues], body, con
     chunks = []
     for s, c in zip(seqs, cues):
         d = s.torch(dtype=body.dtype, device=body.device)
-        betas = d["betas"] if body.num_betas and d["betas"] is not None and d["betas"].shape[-1] <= body.num_betas else None
-        with torch.no_grad():
-            o = body(d["global_orient"], d["body_pose"], d["transl"], betas)
+        from ..body import pose_sequence
+
+        o = pose_sequence(body, s)  # no graph, in chunks (pose_sequence's betas rule is the one used here before)
         V = torch.as_tensor(c.vel, **f64)
         vc = torch.ones(V.shape[:2], **f64) if c.vel_conf is None else torch.as_tensor(c.vel_conf, **f64).clone()
         vc[0] = 0.0  # frame 0 has no velocity
@@ -219,8 +220,12 @@ def apply_shared_scale(seqs: Sequence[MotionSequence], cam: SharedCamera, s: flo
 
 
 def refine_people(seqs: Sequence[MotionSequence], body, cues: Optional[Sequence[Optional[Cues]]] = None,
-                  config: Optional[RefineConfig] = None, log=lambda s: None) -> MultiRefineResult:
-    """Refine every person of one video together (see the module docstring). ``body`` is shared (betas per person)."""
+                  config: Optional[RefineConfig] = None, log=lambda s: None, window="auto") -> MultiRefineResult:
+    """Refine every person of one video together (see the module docstring). ``body`` is shared (betas per person).
+
+    ``window``: each person's solve in windows (:func:`htd_refine.optim.windowed.refine_windowed`)."""
+    from .windowed import refine_windowed
+
     config = config or RefineConfig()
     t0 = time.perf_counter()
     seqs = list(seqs)
@@ -266,7 +271,7 @@ def refine_people(seqs: Sequence[MotionSequence], body, cues: Optional[Sequence[
     results = []
     for i, (s, c) in enumerate(zip(seqs, cues)):
         log(f"person {s.meta.get('track', i)}: {s.num_frames} frames")
-        r = refine(s, body, c, per)
+        r = refine_windowed(s, body, c, per, window=window)
         r.camera = {**camera_info, "person_camera": r.camera}
         r.scale, r.scale_info = scale.scale, {**scale.as_dict(), "pooled_over": len(seqs)}
         results.append(r)
