@@ -87,6 +87,14 @@ class RefineConfig:
     #: TRAM-like static/roots benchmark cell FS 9.5 → 10.4 mm with it, docs/benchmark.md)
     camera_refine_min_travel_m: float = 0.02
     scale_mode: str = "layout"
+    #: Robust start (:mod:`.robust_start`): "auto" (default) moves the init onto its keypoints in camera
+    #: space when it projects more than ``START_GATE`` of the box height from them, then approaches the
+    #: optimum through a Geman–McClure E_K (LM); "on" always does both; "off" never. A start within the gate
+    #: is left bit for bit as it was.
+    robust_start: str = "auto"
+    #: Result guard (:mod:`.guard`): compare the result with the input on what the input can judge; retry
+    #: with the robust settings, else fall back to the input, and say so (``RefineResult.guard``). False: off.
+    guard: bool = True
     device: Optional[Union[str, torch.device]] = None
     dtype: Optional[torch.dtype] = None  # None: the body's dtype (float32 for the shipped bodies)
     progress: bool = True
@@ -144,6 +152,10 @@ class RefineResult:
     camera: dict = field(default_factory=dict)
     #: The solver's own summary ("lm": iterations, stop reason, seconds); empty for "adam".
     solver: dict = field(default_factory=dict)
+    #: The robust start (:func:`~htd_refine.optim.robust_start.align_to_keypoints`): applied or not, and why.
+    start: dict = field(default_factory=dict)
+    #: The result guard (:mod:`htd_refine.optim.guard`): ``status`` ("ok", "retried", "fallback_init") and the checks.
+    guard: dict = field(default_factory=dict)
 
     def report(self) -> dict:
         """A JSON-able summary (energies, history, scale, contacts, timings, config)."""
@@ -162,6 +174,8 @@ class RefineResult:
             "contact": self.contact,
             "camera": self.camera,
             "solver": self.solver,
+            "start": self.start,
+            "guard": self.guard,
             "config": self.config,
         }
 
@@ -231,6 +245,10 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     """Refine a world-space motion with the HTD-Refine energy; see the module docstring."""
     config = config or RefineConfig()
     cues = cues if cues is not None else Cues(fps=seq.fps)
+    if config.guard and config.iters > 0:  # judged against the input, retried or fallen back (optim/guard.py)
+        from .guard import guarded_refine
+
+        return guarded_refine(seq, body, cues, config)
     t_start = time.perf_counter()
     T, fps = seq.num_frames, float(seq.fps)
     cues.check_against(T, fps, cues.meta.get("source"))
@@ -270,6 +288,15 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     camera_info["camera_refine"] = str(config.camera_refine)
     camera_info["camera_refined"] = bool(refine_cam)
 
+    start_info: dict = {"applied": False, "reason": "off"}
+    if (config.robust_start != "off" and config.iters > 0 and config.use_kp2d and not config.fixed_frames
+            and config.warm_start is None):  # optim/robust_start.py (not in streaming windows)
+        from .robust_start import align_to_keypoints
+
+        d = seq.torch(device=device, dtype=dtype)
+        with torch.no_grad():
+            o = body(d["global_orient"], d["body_pose"], d["transl"], betas)
+        seq, start_info = align_to_keypoints(seq, o.coco17, cues, force=config.robust_start == "on")
     d = seq.torch(device=device, dtype=dtype)
     R_w2c, t_w2c, K = d["R_w2c"], d["t_w2c"], d["K"]
     targets = CueTensors.from_cues(cues, device, dtype, config.use_kp2d, config.use_vel, config.use_acc)
@@ -302,9 +329,12 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     solver_info: dict = {}
     cam_eps = None  # joint camera refinement: per-frame translation corrections (T,3), camera frame
     if config.iters > 0 and config.solver == "lm":
+        lm_start = params if config.warm_start is not None else None
+        if targets.kp2d is not None and (start_info.get("applied") or config.robust_start == "on"):
+            lm_start, start_info["gm_rounds"] = _gm_start(body, betas, init, R_w2c, t_w2c, K, fps, targets, weights,
+                                                          config, names, dtype, evaluate, lm_start, cam_weight)
         params, hist, solver_info = _run_lm(body, betas, init, R_w2c, t_w2c, K, fps, targets, weights, config, names,
-                                            dtype, evaluate, start=params if config.warm_start is not None else None,
-                                            cam_weight=cam_weight)
+                                            dtype, evaluate, start=lm_start, cam_weight=cam_weight)
         cam_eps = params.pop("cam_eps", None)
     elif config.iters > 0:
         cam_p = [torch.zeros(T, 3, dtype=dtype, device=device, requires_grad=True)] if refine_cam else []
@@ -402,5 +432,31 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     return RefineResult(
         sequence=out, history=history, final=final, initial=initial, final_before_postproc=final_before,
         wall_time_s=wall, scale=scale_res.scale, iters=solver_info.get("iters", config.iters), solver=solver_info, scale_info=scale_res.as_dict(), camera=camera_info,
-        contact=contact, config=config.as_dict(), timings_s=timings,
+        contact=contact, config=config.as_dict(), timings_s=timings, start=start_info,
     )
+
+
+def _gm_start(body, betas, init, R_w2c, t_w2c, K, fps, targets, weights, config, names, dtype, evaluate, start, cam_weight):
+    """The robust approach (:func:`~htd_refine.optim.robust_start.gm_start`) with the LM solver: a start for the final solve."""
+    from dataclasses import replace as _rep
+
+    from ..conventions import project, world_to_camera
+    from .energy import REF_FOCAL_PX
+    from .robust_start import gm_start
+
+    Kt = K.expand(init["transl"].shape[0], 3, 3) if K.dim() == 2 else K
+    scale = REF_FOCAL_PX / (0.5 * (Kt[:, 0, 0] + Kt[:, 1, 1]))
+
+    def project_params(p):
+        p = init if p is None else p
+        with torch.no_grad():
+            o = body(p["global_orient"], p["body_pose"], p["transl"], betas)
+            return project(world_to_camera(o.coco17, R_w2c, t_w2c), K), scale
+
+    def run_lm(t2, st, max_iters):
+        cfg = _rep(config, lm=_rep(config.lm, max_iters=max_iters), progress=False)
+        p, _, _ = _run_lm(body, betas, init, R_w2c, t_w2c, K, fps, t2, weights, cfg, names, dtype, evaluate, start=st,
+                          cam_weight=cam_weight)
+        return {k: p[k] for k in PARAMS}
+
+    return gm_start(run_lm, targets, project_params)

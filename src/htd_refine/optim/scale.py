@@ -60,7 +60,7 @@ first camera moves frames 5 m away by centimetres.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Optional
 
 import numpy as np
@@ -85,6 +85,9 @@ class ScaleResult:
     cost_at_1: float = float("nan")
     cost_at_scale: float = float("nan")
     reason: str = ""
+    #: what the decision was based on (keypoint-size guard: halves, velocity and reprojection
+    #: residuals at 1 and at the candidate, the velocity estimate; see :func:`guard_keypoint_scale`)
+    evidence: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -114,6 +117,91 @@ def _box(x: torch.Tensor, h: int) -> torch.Tensor:
     return (c[2 * h + 1:] - c[:-2 * h - 1]) / (2 * h + 1)
 
 
+def _velocity_terms(joints_world, pelvis_world, R_w2c, t_w2c, vel_hat, fps, vel_conf, mode, window_s, centroid, smooth_s):
+    """Windowed displacements of the velocity estimate: ``(d_hat_vec, a_d, b_d, weight, n)`` or a reason (str).
+
+    The cost of a scale s is ``Σ weight ‖a_d + s b_d − d_hat_vec‖²`` (:func:`velocity_cost`).
+    """
+    f64 = dict(dtype=torch.float64, device="cpu")
+    Jw, p = joints_world.detach().to(**f64), pelvis_world.detach().to(**f64)
+    R, t = R_w2c.detach().to(**f64), t_w2c.detach().to(**f64)
+    V = vel_hat.detach().to(**f64).clone()
+    V[0] = 0.0
+    T = Jw.shape[0]
+    w = int(max(1, min(round(window_s * fps), (T - 1) // 2)))
+    if T < 3:
+        return "too few frames"
+    a, b = affine_camera_joints(Jw, p, R, t, mode)
+    if centroid:
+        # The body centroid carries the root motion that s scales; averaging the joints
+        # cancels most of the initial pose jitter, which would otherwise inflate the
+        # induced speeds (|D + noise| is biased upwards) and bias s low.
+        a, b, V = a.mean(1, keepdim=True), b.mean(1, keepdim=True), V.mean(1, keepdim=True)
+        if vel_conf is not None:
+            vel_conf = vel_conf.mean(1, keepdim=True)
+    # Windowed displacements: D^t = J_c^t − J_c^{t−w} (each in its own camera), t = w..T−1,
+    # and the same from the predicted velocities, Σ_{k=t−w+1..t} V̂^k / fps.
+    S = torch.cumsum(V / fps, dim=0)
+    # Endpoints are averaged over ±h frames (the same linear filter on both sides keeps
+    # exact cues exact), which divides the initial jitter in a and b by √(2h+1).
+    h = int(max(0, min(round(smooth_s * fps), (T - 1 - w) // 2 - 1)))
+    S, a, b = _box(S, h), _box(a, h), _box(b, h)
+    d_hat_vec = S[w:] - S[:-w]  # (T−w−2h, J, 3)
+    a_d, b_d = a[w:] - a[:-w], b[w:] - b[:-w]
+    if vel_conf is None:
+        weight = torch.ones_like(d_hat_vec[..., 0])
+    else:
+        c = vel_conf.detach().to(**f64).clone()
+        c[0] = 0.0
+        c = torch.nan_to_num(c)
+        Sc = _box(torch.cumsum(c, 0), h)
+        weight = (Sc[w:] - Sc[:-w]) / w
+    d_hat_vec = torch.nan_to_num(d_hat_vec)
+    n = int((weight > 0).sum())
+    if n == 0:
+        return "no confident velocity cues"
+    return d_hat_vec, a_d, b_d, weight, n
+
+
+def velocity_cost(terms, s: float) -> float:
+    """Velocity residual (m²) of scale s, in the estimator's regression form (terms of :func:`_velocity_terms`).
+
+    ``Σ w ‖b_d − (D̂ − a_d)/s‖² / Σ w``: the predicted root displacement brought back to the init's
+    scale against the init's own. Its minimiser is the velocity estimate of :func:`estimate_scale`;
+    the forward form ``‖a_d + s b_d − D̂‖²`` is biased towards small s by the init's jitter (it rose
+    by 37 % at the right scale on a simulated ×0.8 SLAM layout).
+    """
+    d_hat_vec, a_d, b_d, weight, _ = terms
+    return float((weight[..., None] * (b_d - (d_hat_vec - a_d) / s).square()).sum() / weight.sum().clamp_min(1e-12))
+
+
+def reprojection_px(joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, s: float = 1.0, mode: str = "layout",
+                    min_conf: float = 0.3) -> float:
+    """Median over frames of the confidence-weighted mean pixel distance to the keypoints after a rescale by s.
+
+    Camera-space joints after the rescale are ``a + s b`` (:func:`affine_camera_joints`); points at
+    less than 0.1 m depth count as 10⁴ px (behind the camera). NaN without a usable frame.
+    """
+    f64 = dict(dtype=torch.float64, device="cpu")
+    a, b = affine_camera_joints(joints_world.detach().to(**f64), pelvis_world.detach().to(**f64),
+                                R_w2c.detach().to(**f64), t_w2c.detach().to(**f64), mode)
+    Jc = (a + s * b).numpy()
+    Km = np.asarray(K.detach().cpu().double().numpy() if torch.is_tensor(K) else K, np.float64)
+    Km = np.broadcast_to(Km, (Jc.shape[0], 3, 3)) if Km.ndim == 2 else Km
+    kp = np.asarray(kp2d.detach().cpu().numpy() if torch.is_tensor(kp2d) else kp2d, np.float64)
+    conf = np.ones(kp.shape[:2]) if kp2d_conf is None else np.asarray(
+        kp2d_conf.detach().cpu().numpy() if torch.is_tensor(kp2d_conf) else kp2d_conf, np.float64)
+    z = Jc[..., 2]
+    uv = np.einsum("tij,tnj->tni", Km, Jc / np.where(z > 0.1, z, 1.0)[..., None])[..., :2]
+    ok = np.isfinite(kp).all(-1) & np.isfinite(conf) & (conf >= min_conf)
+    err = np.where(z > 0.1, np.linalg.norm(np.nan_to_num(uv - kp), axis=-1), 1e4)
+    w = np.where(ok, np.nan_to_num(conf), 0.0)
+    good = w.sum(1) > 0
+    if not good.any():
+        return float("nan")
+    return float(np.median((err * w).sum(1)[good] / w.sum(1)[good]))
+
+
 def estimate_scale(
     joints_world: torch.Tensor,
     pelvis_world: torch.Tensor,
@@ -135,6 +223,7 @@ def estimate_scale(
     kp2d_conf: Optional[torch.Tensor] = None,
     K: Optional[torch.Tensor] = None,
     kp_deadband: float = 0.07,
+    guard: bool = True,
 ) -> ScaleResult:
     """Scale s that matches induced to predicted camera-space speeds (see the module docstring).
 
@@ -146,45 +235,19 @@ def estimate_scale(
     lowers the cost by at least this fraction; ``deadband``: keep s = 1 when |log s| is below it.
     """
     if kp2d is not None and K is not None and mode == "layout":
-        return scale_from_keypoint_size(joints_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, bounds=bounds,
-                                        deadband=kp_deadband, parts=parts, max_part_disagreement=max_part_disagreement)
-    f64 = dict(dtype=torch.float64, device="cpu")
-    Jw, p = joints_world.detach().to(**f64), pelvis_world.detach().to(**f64)
-    R, t = R_w2c.detach().to(**f64), t_w2c.detach().to(**f64)
-    V = vel_hat.detach().to(**f64).clone()
-    V[0] = 0.0
-    T = Jw.shape[0]
-    w = int(max(1, min(round(window_s * fps), (T - 1) // 2)))
-    if T < 3:
-        return ScaleResult(mode=mode, reason="too few frames")
-    a, b = affine_camera_joints(Jw, p, R, t, mode)
-    if centroid:
-        # The body centroid carries the root motion that s scales; averaging the joints
-        # cancels most of the initial pose jitter, which would otherwise inflate the
-        # induced speeds (|D + noise| is biased upwards) and bias s low.
-        a, b, V = a.mean(1, keepdim=True), b.mean(1, keepdim=True), V.mean(1, keepdim=True)
-        if vel_conf is not None:
-            vel_conf = vel_conf.mean(1, keepdim=True)
-    # Windowed displacements: D^t = J_c^t − J_c^{t−w} (each in its own camera), t = w..T−1,
-    # and the same from the predicted velocities, Σ_{k=t−w+1..t} V̂^k / fps.
-    S = torch.cumsum(V / fps, dim=0)
-    # Endpoints are averaged over ±h frames (the same linear filter on both sides keeps
-    # exact cues exact), which divides the initial jitter in a and b by √(2h+1).
-    h = int(max(0, min(round(smooth_s * fps), (T - 1 - w) // 2 - 1)))
-    S, a, b = _box(S, h), _box(a, h), _box(b, h)
-    d_hat_vec = S[w:] - S[:-w]  # (T−w−2h, J, 3)
-    d_hat = d_hat_vec.norm(dim=-1)
-    a_d, b_d = a[w:] - a[:-w], b[w:] - b[:-w]
-    if vel_conf is None:
-        weight = torch.ones_like(d_hat)
-    else:
-        c = vel_conf.detach().to(**f64).clone()
-        c[0] = 0.0
-        Sc = _box(torch.cumsum(c, 0), h)
-        weight = (Sc[w:] - Sc[:-w]) / w
-    n = int((weight > 0).sum())
-    if n == 0:
-        return ScaleResult(mode=mode, reason="no confident velocity cues")
+        res = scale_from_keypoint_size(joints_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, bounds=bounds,
+                                       deadband=kp_deadband, parts=parts, max_part_disagreement=max_part_disagreement)
+        if res.scale == 1.0 or not guard:
+            return res
+        terms = _velocity_terms(joints_world, pelvis_world, R_w2c, t_w2c, vel_hat, fps, vel_conf, mode, window_s,
+                                centroid, smooth_s)
+        return guard_keypoint_scale(res, terms, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, fps,
+                                    window_s=window_s, bounds=bounds)
+    terms = _velocity_terms(joints_world, pelvis_world, R_w2c, t_w2c, vel_hat, fps, vel_conf, mode, window_s, centroid,
+                            smooth_s)
+    if isinstance(terms, str):
+        return ScaleResult(mode=mode, reason=terms)
+    d_hat_vec, a_d, b_d, weight, n = terms
     # Vector least squares on displacements, written as the regression of the *initial*
     # root displacement b_d on the predicted one (D̂ − a_d):  b_d ≈ (1/s)(D̂ − a_d).
     # The initial motion is the noisy side (HMR jitter and slowly varying depth errors), so it
@@ -283,6 +346,8 @@ def scale_from_keypoint_size(
     s_raw = float(np.median(r))
     pieces = [float(np.median(p)) for p in np.array_split(r, parts) if p.size]
     res.raw_scale = s_raw
+    res.evidence = {"keypoint_size_parts": pieces,
+                    "keypoint_size_halves": [float(np.median(p)) for p in np.array_split(r, 2) if p.size]}
     logs = np.log(pieces)
     if float(logs.max() - logs.min()) > max_part_disagreement:
         res.reason = "unstable estimate: parts of the clip give " + ", ".join(f"{p:.3f}" for p in pieces)
@@ -294,6 +359,77 @@ def scale_from_keypoint_size(
         return res
     res.scale = s_best
     res.reason = f"optimum at the bound {bounds}" if res.clamped else ""
+    return res
+
+
+#: Guard of the keypoint-size scale (:func:`guard_keypoint_scale`): clips shorter than this (s)
+#: are not calibrated; shorter than ``SCALE_LONG_CLIP_S`` they need the velocity cue to confirm.
+SCALE_MIN_CLIP_S = 1.5
+SCALE_LONG_CLIP_S = 4.0
+
+
+def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf,
+                         fps: float, window_s: float = 1.0, bounds=(0.5, 2.0), min_clip_s: float = SCALE_MIN_CLIP_S,
+                         long_clip_s: float = SCALE_LONG_CLIP_S, min_reproj_gain: float = 0.02,
+                         min_vel_gain_short: float = 0.1, max_cue_disagreement: float = 0.1,
+                         static_camera_m: float = 0.05) -> ScaleResult:
+    """Accept a keypoint-size scale only on evidence that it cannot make a given camera worse.
+
+    Keypoint size alone cannot tell a layout with the wrong metric scale (which rescaling fixes)
+    from a body whose camera-space depth is off while the camera is right (which rescaling the
+    layout would break: a ×1.75 was applied to an exact hand-held camera on 35 frames, WA-MPJPE
+    78 → 183 mm). A constant depth error leaves the camera-space *velocities* as they are, a layout
+    scale scales them, so the velocity cue tells the two apart. The candidate s is kept only if
+
+    * the clip lasts at least ``min_clip_s`` seconds;
+    * it lowers the reprojection error against the keypoints (median over frames) by ``min_reproj_gain``;
+    * for a camera that moves (its centre travels ``static_camera_m`` or more; about a tripod a layout
+      rescale moves only the body along its rays, which is what keypoint size measures):
+      it lowers the velocity cue's residual (:func:`velocity_cost`): at all on clips of ``long_clip_s``
+      or more, by ``min_vel_gain_short`` on shorter ones; and the velocity estimate of s (the closed
+      form of :func:`estimate_scale`) agrees with it within ``max_cue_disagreement`` in log scale.
+
+    Otherwise s = 1 and ``reason`` says which test failed; ``evidence`` records every figure.
+    """
+    T = int(joints_world.shape[0])
+    s = float(res.scale)
+    ev = dict(res.evidence)
+    ev.update(candidate=s, frames=T, seconds=T / float(fps))
+    rep1 = reprojection_px(joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, 1.0)
+    reps = reprojection_px(joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, s)
+    ev.update(reprojection_px_at_1=rep1, reprojection_px_at_scale=reps)
+    fails = []
+    if T / float(fps) < min_clip_s:
+        fails.append(f"clip too short for a scale ({T} frames < {min_clip_s:g} s)")
+    if not (np.isfinite(rep1) and np.isfinite(reps) and reps < (1.0 - min_reproj_gain) * rep1):
+        fails.append(f"does not lower the reprojection error ({rep1:.1f} -> {reps:.1f} px)")
+    C = camera_centres(R_w2c.detach().cpu().double(), t_w2c.detach().cpu().double())
+    travel = float((C - C[:1]).norm(dim=-1).max())
+    ev["camera_travel_m"] = travel
+    if travel < static_camera_m:
+        # A tripod: rescaling the layout about it moves no camera, only the body along its rays,
+        # which is what the keypoint size measures; the given camera cannot be made worse.
+        ev["velocity_check"] = "not needed (static camera)"
+    elif isinstance(terms, str):
+        fails.append(f"no velocity evidence ({terms})")
+    else:
+        c1, cs = velocity_cost(terms, 1.0), velocity_cost(terms, s)
+        gain = 1.0 - cs / c1 if c1 > 0 else 0.0
+        need = 0.0 if T / float(fps) >= long_clip_s else min_vel_gain_short
+        ev.update(velocity_cost_at_1=c1, velocity_cost_at_scale=cs, velocity_gain=gain, velocity_gain_needed=need)
+        if not gain > need:
+            fails.append(f"the velocity cue does not confirm it (residual {c1:.4g} -> {cs:.4g} m^2, gain {gain:.1%} <= {need:.0%})")
+        d_hat_vec, a_d, b_d, weight, _ = terms
+        wr = weight[..., None] * (d_hat_vec - a_d)
+        num, den = float((wr * (d_hat_vec - a_d)).sum()), float((wr * b_d).sum())
+        sv = num / den if num > 0 and den > 0 else float("nan")
+        ev["velocity_scale"] = sv
+        if not (np.isfinite(sv) and abs(np.log(sv / s)) <= max_cue_disagreement):
+            fails.append(f"keypoint size ({s:.3f}) and velocity ({sv:.3f}) disagree")
+    res.evidence = ev
+    if fails:
+        res.reason = "declined: " + "; ".join(fails)
+        res.scale = 1.0
     return res
 
 

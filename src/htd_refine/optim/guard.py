@@ -1,0 +1,192 @@
+"""The result guard: never hand back a motion that is worse than its input as a plain success.
+
+After refinement, the result is compared with the input on what the input itself can judge
+(:func:`judge`; no ground truth):
+
+* **finite**: every parameter and joint of the result is finite;
+* **reprojection**: the confidence-weighted mean pixel distance of the projected COCO-17 joints
+  to the input's 2D keypoints, each motion through the camera it carries (median and mean over
+  frames; a joint behind the camera counts 10⁴ px); the result's must not exceed the input's by
+  more than ``REPROJ_TOL`` (2 %);
+* **cue agreement**: the mean confidence-weighted residual of the camera-space joint velocities
+  against the velocity cue, ``VEL_TOL`` (2 %) likewise;
+* **jitter**: the world jitter (10 m/s³) must stay below ``JITTER_FACTOR`` × the input's plus
+  ``JITTER_SLACK`` (an over-smoothed input, as GVHMR's, may get some of its dynamics back; an
+  exploded one, 67 → 5,200, may not);
+* **root displacement**: the path length of the (5-frame box-smoothed) pelvis must stay below
+  ``TRAVEL_FACTOR`` × the input's (× the applied scale when it is larger) plus ``TRAVEL_SLACK_M``.
+
+:func:`guarded_refine` (what :func:`~htd_refine.optim.refine.refine` runs by default): refine; if
+a check fails, retry with the robust settings (robust start forced: camera-space alignment and the
+Geman–McClure approach; a scale calibration that was applied is dropped); if the retry fails too,
+**fall back to the input** (unchanged, bit for bit) with ``status = "fallback_init"``.
+``RefineResult.guard`` holds ``status`` ("ok", "retried", "fallback_init"), the checks of every
+attempt and the reasons. ``refine`` writes the status into the output npz (``guard_status``) and
+the report, ``batch`` into its manifest (``guard``), and prints one ``warning:`` line on stderr for
+anything but "ok" (the exit code stays 0: the written file is the input's motion, which is valid).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from typing import Optional
+
+import numpy as np
+
+from ..sequence import MotionSequence
+
+REPROJ_TOL = 0.02
+VEL_TOL = 0.02
+JITTER_FACTOR = 2.0
+JITTER_SLACK = 5.0  # 10 m/s³
+TRAVEL_FACTOR = 2.0
+TRAVEL_SLACK_M = 0.5
+STATUSES = ("ok", "retried", "fallback_init")
+
+
+def _coco_cam(body, seq: MotionSequence):
+    from ..body import pose_sequence
+
+    o = pose_sequence(body, seq)
+    R, t = np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64)
+    coco = o.coco17.detach().cpu().double().numpy()
+    joints = o.joints.detach().cpu().double().numpy()
+    return np.einsum("tij,tnj->tni", R, coco) + t[:, None], joints
+
+
+def figures(seq: MotionSequence, body, cues) -> dict:
+    """What the input can judge of one motion (module docstring); NaN where a cue is missing."""
+    from ..metrics import jitter
+    from .robust_start import keypoint_misfit
+
+    out: dict = {}
+    arrays = [np.asarray(getattr(seq, k), np.float64) for k in ("global_orient", "body_pose", "transl", "R_w2c", "t_w2c")]
+    finite = all(np.isfinite(a).all() for a in arrays)
+    Jc, joints = _coco_cam(body, seq) if finite else (None, None)
+    finite = finite and bool(np.isfinite(Jc).all() and np.isfinite(joints).all())
+    out["finite"] = finite
+    if not finite:
+        return out
+    if cues is not None and cues.kp2d is not None:
+        kp = np.asarray(cues.kp2d, np.float64)
+        conf = np.ones(kp.shape[:2]) if cues.kp2d_conf is None else np.asarray(cues.kp2d_conf, np.float64)
+        e, _, good = keypoint_misfit(Jc, np.asarray(seq.K, np.float64), kp, conf)
+        if good.any():
+            out["reprojection_px_median"] = float(np.nanmedian(e))
+            out["reprojection_px_mean"] = float(np.nanmean(e))
+    if cues is not None and cues.vel is not None:
+        v = np.diff(Jc, axis=0) * float(seq.fps)
+        vh = np.asarray(cues.vel, np.float64)[1:]
+        c = np.ones(vh.shape[:2]) if cues.vel_conf is None else np.asarray(cues.vel_conf, np.float64)[1:]
+        ok = np.isfinite(vh).all(-1) & np.isfinite(c)
+        w = np.where(ok, c, 0.0)
+        if w.sum() > 0:
+            r = np.linalg.norm(np.nan_to_num(v - vh), axis=-1)
+            out["velocity_residual_mps"] = float((r * w).sum() / w.sum())
+    if joints.shape[0] >= 4:
+        out["jitter"] = float(jitter(joints, float(seq.fps)))
+    pel = joints[:, 0]
+    k = min(5, pel.shape[0])
+    sm = np.stack([np.convolve(pel[:, i], np.ones(k) / k, mode="valid") for i in range(3)], -1)
+    out["root_travel_m"] = float(np.linalg.norm(np.diff(sm, axis=0), axis=-1).sum())
+    return out
+
+
+def compare(before: dict, after: dict, scale: float = 1.0) -> list[str]:
+    """The checks ``after`` fails against ``before`` (empty: no worse); see the module docstring."""
+    fails = []
+    if not after.get("finite", False):
+        return ["non-finite values"]
+    for key, tol, what in (("reprojection_px_median", REPROJ_TOL, "reprojection (median)"),
+                           ("reprojection_px_mean", REPROJ_TOL, "reprojection (mean)"),
+                           ("velocity_residual_mps", VEL_TOL, "velocity-cue residual")):
+        b, a = before.get(key), after.get(key)
+        if b is not None and a is not None and np.isfinite(b) and a > b * (1 + tol) + 1e-9:
+            fails.append(f"{what} {b:.3g} -> {a:.3g}")
+    b, a = before.get("jitter"), after.get("jitter")
+    if b is not None and a is not None and a > JITTER_FACTOR * b + JITTER_SLACK:
+        fails.append(f"jitter {b:.3g} -> {a:.3g}")
+    b, a = before.get("root_travel_m"), after.get("root_travel_m")
+    if b is not None and a is not None and a > TRAVEL_FACTOR * max(1.0, scale) * b + TRAVEL_SLACK_M:
+        fails.append(f"root travel {b:.3g} -> {a:.3g} m")
+    return fails
+
+
+def _attempt(name: str, res, fig: dict, fails: list) -> dict:
+    return {"attempt": name, "figures": fig, "failed": fails, "scale": float(res.scale) if res is not None else 1.0,
+            "start_applied": bool((res.start if res is not None else {}).get("applied", False))}
+
+
+def fallback_result(seq: MotionSequence, body, cues, config, t0: float):
+    """The input as the result (no optimisation, no post-processing, no scale): the same motion, bit for bit."""
+    from .refine import refine
+
+    res = refine(seq, body, cues, replace(config, guard=False, iters=0, postproc=False, scale_calibration=False))
+    res.wall_time_s = time.perf_counter() - t0
+    return res
+
+
+def guarded_refine(seq: MotionSequence, body, cues, config):
+    """:func:`~htd_refine.optim.refine.refine` with the result guard (module docstring)."""
+    from .refine import refine
+
+    t0 = time.perf_counter()
+    base = replace(config, guard=False)
+    if config.fixed_frames > 0 or config.warm_start is not None:  # a streaming window: judged as a whole stream
+        return refine(seq, body, cues, base)
+    before = figures(seq, body, cues)
+    res = refine(seq, body, cues, base)
+    fig = figures(res.sequence, body, cues)
+    fails = compare(before, fig, res.scale)
+    attempts = [_attempt("default", res, fig, fails)]
+    if not fails:
+        res.guard = {"status": "ok", "input": before, "attempts": attempts}
+        return res
+    retry_cfg = replace(base, robust_start="on", scale_calibration=base.scale_calibration and res.scale == 1.0)
+    res2 = refine(seq, body, cues, retry_cfg)
+    fig2 = figures(res2.sequence, body, cues)
+    fails2 = compare(before, fig2, res2.scale)
+    attempts.append(_attempt("robust", res2, fig2, fails2))
+    if not fails2:
+        res2.guard = {"status": "retried", "input": before, "attempts": attempts,
+                      "reason": "default refinement was worse than the input: " + "; ".join(fails)}
+        res2.wall_time_s = time.perf_counter() - t0
+        return res2
+    fb = fallback_result(seq, body, cues, config, t0)
+    fb.guard = {"status": "fallback_init", "input": before, "attempts": attempts,
+                "reason": "refinement could not improve on the input (default: " + "; ".join(fails)
+                          + "; robust: " + "; ".join(fails2) + "); the input is returned unchanged"}
+    fb.sequence = fb.sequence.replace(meta={**fb.sequence.meta, "guard_status": "fallback_init"})
+    return fb
+
+
+def guard_result(seq: MotionSequence, body, cues, res, config=None):
+    """Judge an already computed result (``refine --stream``): keep it, or fall back to the input.
+
+    No retry (a stream cannot be re-run); ``res.guard`` is set, and a fallback replaces ``res``.
+    """
+    t0 = time.perf_counter()
+    before = figures(seq, body, cues)
+    fig = figures(res.sequence, body, cues)
+    fails = compare(before, fig, getattr(res, "scale", 1.0))
+    attempts = [_attempt("stream", res, fig, fails)]
+    if not fails:
+        res.guard = {"status": "ok", "input": before, "attempts": attempts}
+        return res
+    from .refine import RefineConfig
+
+    fb = fallback_result(seq, body, cues, config or RefineConfig(progress=False), t0)
+    fb.guard = {"status": "fallback_init", "input": before, "attempts": attempts,
+                "reason": "refinement could not improve on the input (" + "; ".join(fails) + "); the input is returned unchanged"}
+    return fb
+
+
+def warning_line(guard: Optional[dict], what: str = "") -> Optional[str]:
+    """One ``warning:`` line for a status other than "ok" (None for "ok" or no guard)."""
+    if not guard or guard.get("status", "ok") == "ok":
+        return None
+    st = guard["status"]
+    head = f"warning: {what}: " if what else "warning: "
+    if st == "retried":
+        return head + f"refinement retried with the robust start ({guard.get('reason', '')})"
+    return head + f"refinement fell back to the input (guard status {st}): {guard.get('reason', '')}"
