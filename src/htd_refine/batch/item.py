@@ -69,7 +69,15 @@ def key_figures(summary: dict) -> dict:
         "energy_initial": (rep.get("energy_initial") or {}).get("total"),
         "energy_final": (rep.get("energy_final") or {}).get("total"),
         "contact_frames": int(sum(cf)) if cf else None, "refine_s": rep.get("wall_time_s"),
+        "guard": guard_status(rep),
     }
+
+
+def guard_status(rep: dict):
+    """The result guard's status (optim/guard.py): "ok", "retried", "fallback_init"; one per person with --track all."""
+    if "people" in rep:
+        return ",".join(str((p or {}).get("guard", {}).get("status", "off")) for p in rep["people"])
+    return (rep.get("guard") or {}).get("status")
 
 
 def run_item(task: dict) -> dict:

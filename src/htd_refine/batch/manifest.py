@@ -17,7 +17,7 @@ from typing import Optional
 from ..io.atomic import save_text
 
 ROW_KEYS = ("input", "output", "status", "seconds", "attempts", "frames", "fps", "cues", "iters", "scale",
-            "energy_initial", "energy_final", "contact_frames", "refine_s", "error", "notes")
+            "energy_initial", "energy_final", "contact_frames", "refine_s", "error", "notes", "guard")
 
 
 def read_manifest(path) -> list[dict]:

@@ -49,8 +49,9 @@ CAMERA_SOURCES = ("roots", "exact", "slam")
 BASE_METHODS = ("init", "traj_filter", "savgol", "one_euro", "htd_refine")
 ABLATION_METHODS = ("htd_wo_vel", "htd_wo_acc", "htd_wo_vel_acc", "htd_wo_postproc")
 ALL_METHODS = BASE_METHODS + ABLATION_METHODS
-#: Diagnostics run only when named: ``htd_wo_scale`` = HTD-Refine without the scale calibration.
-DIAGNOSTIC_METHODS = ("htd_wo_scale",)
+#: Diagnostics run only when named: ``htd_wo_scale`` = HTD-Refine without the scale calibration;
+#: ``htd_wo_guard`` = without issue 25's robust start, scale guard and result guard (the code before it).
+DIAGNOSTIC_METHODS = ("htd_wo_scale", "htd_wo_guard")
 #: Solver comparison (H2, issue 12), run only when named, for every init and scene:
 #: ``htd_refine_lm`` = HTD-Refine with the converged LM solver (``htd_refine`` uses ``BenchConfig.solver``).
 SOLVER_METHODS = ("htd_refine_lm",)
@@ -66,7 +67,7 @@ PLOT_JOINT_NAMES = ("left ankle", "right wrist")
 
 _SCENE_CODE = {"static": 0, "moving": 1}
 _INIT_CODE = {"tram": 0, "gvhmr": 1, "human3r": 2}
-_PURPOSE = {"scene": 0, "init": 1, "cues": 2, "camera": 3}
+_PURPOSE = {"scene": 0, "init": 1, "cues": 2, "camera": 3, "offset": 4, "slam_scale": 5}
 #: Clip indices of the training pool are offset so they never share a stream with test clips.
 TRAIN_INDEX_OFFSET = 100_000
 
@@ -111,6 +112,10 @@ class BenchConfig:
     plot_clips: int = 2
     filter_params: Optional[dict] = None
     progress: bool = True
+    #: stress scenarios (:mod:`htd_refine.bench.stress`): camera-space offset |δ| range (m) between
+    #: init and keypoints, and the SLAM layout-scale range (log-uniform); None = off / the default U(0.7, 1.3)
+    offset_m: Optional[Sequence[float]] = None
+    slam_scales: Optional[Sequence[float]] = None
 
     def validate(self) -> None:
         for name, vals, known in (("scenes", self.scenes, SCENES), ("camera sources", self.camera_sources, CAMERA_SOURCES),
@@ -171,12 +176,19 @@ def scene_key(kind: str, source: str) -> str:
     return f"{kind}/{source}"
 
 
-def simulate_init(gt: GroundTruth, scene, init: str, seed: int, clip: int, body, source: str = "roots"):
+def simulate_init(gt: GroundTruth, scene, init: str, seed: int, clip: int, body, source: str = "roots",
+                  offset_m=None, slam_scales=None):
     from .simulate import MODELS, _rest_pelvis, apply_camera_source, simulate
+    from .stress import camera_space_offset, draw_offset, slam_errors
 
     seq = simulate(gt, scene, MODELS[init](), rng_for(seed, clip, scene.kind, init, "init"), body=body)
-    return apply_camera_source(seq, scene, source, rng_for(seed, clip, scene.kind, None, "camera"),
-                               _rest_pelvis(gt.family, body))
+    J0 = _rest_pelvis(gt.family, body)
+    slam, forced = slam_errors(slam_scales, rng_for(seed, clip, scene.kind, None, "slam_scale"))
+    seq = apply_camera_source(seq, scene, source, rng_for(seed, clip, scene.kind, None, "camera"), J0, slam=slam,
+                              scale=forced)
+    if offset_m:  # the same offset for every init and source of a (clip, scene)
+        seq = camera_space_offset(seq, draw_offset(rng_for(seed, clip, scene.kind, None, "offset"), seq, J0, tuple(offset_m)))
+    return seq
 
 
 # ---------------------------------------------------------------------------------------
@@ -218,7 +230,8 @@ def _refine_config(method: str, iters: int, solver: str = "lm"):
 
     return RefineConfig(iters=iters, solver="lm" if method == "htd_refine_lm" else solver, use_vel=method not in ("htd_wo_vel", "htd_wo_vel_acc"),
                         use_acc=method not in ("htd_wo_acc", "htd_wo_vel_acc"),
-                        postproc=method != "htd_wo_postproc", scale_calibration=method != "htd_wo_scale", progress=False)
+                        postproc=method != "htd_wo_postproc", scale_calibration=method != "htd_wo_scale", progress=False,
+                        **({"guard": False, "robust_start": "off", "scale_guard": False} if method == "htd_wo_guard" else {}))
 
 
 def make_cues(gt: GroundTruth, scene, init_seq, cfg: BenchConfig, clip: int, ranges: Optional[dict]):
@@ -272,7 +285,7 @@ def run_task(gt: GroundTruth, clip: int, scene_kind: str, init: str, cfg: BenchC
     from ..optim import refine
 
     scene = make_scene_for(gt, scene_kind, cfg.seed, clip)
-    init_seq = simulate_init(gt, scene, init, cfg.seed, clip, body, source)
+    init_seq = simulate_init(gt, scene, init, cfg.seed, clip, body, source, cfg.offset_m, cfg.slam_scales)
     g = _gt_dict(gt, scene)
     methods = cfg.methods_for(init, scene_kind)
     cues = make_cues(gt, scene, init_seq, cfg, clip, ranges) if any(m in HTD_METHODS for m in methods) else None
@@ -297,7 +310,8 @@ def run_task(gt: GroundTruth, clip: int, scene_kind: str, init: str, cfg: BenchC
             pred = _pred(*_fk(body, res.sequence), res.sequence)
             info[m] = {"scale": float(res.scale), "scale_reason": res.scale_info.get("reason", ""),
                        "scale_method": res.scale_info.get("method", ""), "wall_time_s": float(res.wall_time_s),
-                       "camera_scale_true": float(init_seq.meta.get("camera_scale", 1.0)), **res.camera}
+                       "camera_scale_true": float(init_seq.meta.get("camera_scale", 1.0)), **res.camera,
+                       **guard_info(res)}
         ev = evaluate_motion(pred, g, fps=fps)
         seconds[m] = time.perf_counter() - t0
         per_frame[m] = {k: np.asarray(ev.per_frame[k], np.float64) for k in METRIC_KEYS}
@@ -314,6 +328,16 @@ def run_task(gt: GroundTruth, clip: int, scene_kind: str, init: str, cfg: BenchC
         plot_dynamics(os.path.join(cfg.plots_dir, f"dynamics_{clip:03d}_{safe}_{init}_{scene_kind}_{source}.png"), motions, fps,
                       PLOT_JOINTS, PLOT_JOINT_NAMES, title=f"{gt.name}: {init} init, {scene_kind} camera, {source} (camera frame)")
     return TaskResult(clip, scene_kind, init, per_frame, metrics, seconds, info, source)
+
+
+def guard_info(res) -> dict:
+    """The result guard's verdict and the input-judged figures of one refinement (per-clip worst-case report)."""
+    g = res.guard or {}
+    last = (g.get("attempts") or [{}])[-1].get("figures", {}) if g.get("status") != "fallback_init" else g.get("input", {})
+    return {"guard": g.get("status", "off"), "start_applied": bool((res.start or {}).get("applied")),
+            "reprojection_px_init": (g.get("input") or {}).get("reprojection_px_mean"),
+            "reprojection_px_refined": last.get("reprojection_px_mean"),
+            "pose_change_m": (g.get("attempts") or [{}])[-1].get("figures", {}).get("pose_change_m")}
 
 
 def _worker(args):

@@ -19,7 +19,7 @@ METHOD_TITLES = {
     "init": "", "traj_filter": "Traj-Filter (σ=3)", "savgol": "Savitzky–Golay", "one_euro": "One-Euro",
     "htd_refine": "HTD-Refine", "htd_wo_vel": "HTD-Refine (w/o vel)", "htd_wo_acc": "HTD-Refine (w/o acc)",
     "htd_wo_vel_acc": "HTD-Refine (w/o vel, w/o acc)", "htd_wo_postproc": "HTD-Refine (w/o post-proc)",
-    "htd_wo_scale": "HTD-Refine (w/o scale calib.)",
+    "htd_wo_scale": "HTD-Refine (w/o scale calib.)", "htd_wo_guard": "HTD-Refine (w/o issue-25 guards)",
 }
 SCENE_TITLES = {"moving": "moving camera (EMDB-like)", "static": "static camera (RICH-like)"}
 SOURCE_TITLES = {"roots": "camera recovered from the init's roots", "exact": "exact camera (true, hand shake included)",

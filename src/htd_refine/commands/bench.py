@@ -74,6 +74,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cache", type=Path, default=None, metavar="DIR",
                         help="ground-truth cache root (default $HTD_REFINE_CACHE or ~/.cache/htd-refine)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("--offsets", default=None, metavar="LO,HI",
+                        help="stress: move each init by a camera-space offset of LO-HI m (random direction) away from "
+                             "its keypoints, e.g. 0.3,1.5 (htd_refine.bench.stress)")
+    parser.add_argument("--slam-scales", default=None, metavar="LO,HI",
+                        help="stress: SLAM layout scale drawn log-uniformly from LO-HI (default U(0.7,1.3)), e.g. 0.5,2")
+
+
+def _range(value, flag: str):
+    """``LO,HI`` → (lo, hi) floats, or None."""
+    from ..io.npz import InputError
+
+    if value is None:
+        return None
+    try:
+        lo, hi = (float(x) for x in value.split(","))
+    except ValueError:
+        raise InputError(f"{flag} must be LO,HI (two numbers), got {value!r}") from None
+    if not (0 <= lo <= hi):
+        raise InputError(f"{flag} must satisfy 0 <= LO <= HI, got {value!r}")
+    return (lo, hi)
 
 
 def _spread(pools: list[list], n: int) -> list:
@@ -142,7 +162,8 @@ def run(args) -> int:
                       ablation_scenes=None if args.ablation_scenes == "all" else _csv(args.ablation_scenes),
                       seed=args.seed, iters=iters, solver=args.solver, max_frames=max_frames, cues=args.cues, pva_model=args.pva_model,
                       workers=max(1, args.workers), plots_dir=str(args.plots) if args.plots else None,
-                      plot_clips=args.plot_clips, filter_params=fparams, progress=not args.no_progress)
+                      plot_clips=args.plot_clips, filter_params=fparams, progress=not args.no_progress,
+                      offset_m=_range(args.offsets, "--offsets"), slam_scales=_range(args.slam_scales, "--slam-scales"))
     try:
         cfg.validate()
     except ValueError as e:
@@ -167,6 +188,12 @@ def run(args) -> int:
     res["_meta"]["wall_time_s_with_data"] = time.perf_counter() - t0
     text = paper_tables(res, markdown=False, inits=[i for i in INITS if i in cfg.inits])
     print(text)
+    from ..bench.worst import summary, worst_case_text
+
+    for meth in ("htd_refine", "htd_wo_guard"):  # per clip, not pooled (issue 25)
+        if meth in cfg.methods:
+            print("\n" + worst_case_text(res, meth))
+            res["_meta"].setdefault("worst_case", {})[meth] = summary(res, meth)
     m = res["_meta"]
     print(f"\n{len(test)} clips ({sum(c['frames'] for c in m['clips'])} frames), seed {cfg.seed}, "
           f"wall time {m['wall_time_s_with_data']:.0f} s (data {t_data:.0f} s, filter tuning {m['timings_s']['filter_tuning_s']:.0f} s)")

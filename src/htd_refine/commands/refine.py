@@ -238,6 +238,10 @@ def run(args, summary: "dict | None" = None) -> int:
 
         result = replay_result(seq, body, "pva" if cue_kind == "pva" else cues, _replace(cfg, solver="lm", progress=False),
                                latency_s=args.latency, pva_model=getattr(args, "pva_model", None))
+        if cfg.guard:  # the whole stream judged against the input (optim/guard.py)
+            from ..optim.guard import guard_result
+
+            result = guard_result(seq, body, cues, result, _replace(cfg, progress=False))
     else:
         result = refine(seq, body, cues, cfg)
     out = pose_sequence(body, result.sequence)
@@ -251,8 +255,14 @@ def run(args, summary: "dict | None" = None) -> int:
                       coco17_world=out.coco17.cpu().numpy(), feet_world=out.feet.cpu().numpy(),
                       camera_source=np.str_(result.camera.get("camera_source", "")),
                       camera_smoothing_sigma_frames=np.float64(result.camera.get("camera_smoothing_sigma_frames", 0.0)),
+                      guard_status=np.str_(result.guard.get("status", "off")),
                       **({"camera_file": np.str_(result.camera["camera_file"])} if result.camera.get("camera_file") else {}))
     print(f"wrote {args.out} ({seq.num_frames} frames, cues: {cue_kind}, {result.wall_time_s:.1f} s)")
+    from ..optim.guard import warning_line
+
+    warn = warning_line(result.guard, str(args.input))
+    if warn:  # the exit code stays 0: what was written is valid (docs/optimizer.md, "Result guard")
+        print(warn, file=sys.stderr)
     print(describe(kp_info))
     cam = result.camera
     print(f"camera: {cam.get('camera_source', '?')}" + (f" from {cam['camera_file']}" if cam.get("camera_file") else "")

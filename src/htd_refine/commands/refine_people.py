@@ -56,11 +56,17 @@ def run_all_tracks(args, summary: "dict | None" = None) -> int:
                             joints_world=ex["joints_world"], feet_world=ex["feet_world"])
     save_people_npz(args.out, outs, cam.frames, cam.R_w2c, cam.t_w2c, cam.K, extras,
                     camera_source=np.str_(res.camera_info.get("camera_source", "")),
-                    camera_smoothing_sigma_frames=np.float64(res.camera_info.get("camera_smoothing_sigma_frames", 0.0)))
+                    camera_smoothing_sigma_frames=np.float64(res.camera_info.get("camera_smoothing_sigma_frames", 0.0)),
+                    guard_status=np.array([r.guard.get("status", "off") for r in res.people]))
     print(f"wrote {args.out} ({len(outs)} people, {cam.frames.size} camera frames, one shared camera, "
           f"scale {res.scale:.4f}, {res.wall_time_s:.1f} s)")
-    for s, k, info in zip(outs, kinds, kp_infos):
+    from ..optim.guard import warning_line
+
+    for s, k, info, r in zip(outs, kinds, kp_infos, res.people):
         print(f"  track {s.meta.get('track')}: {s.num_frames} frames, cues: {k}; {describe(info)}")
+        warn = warning_line(r.guard, f"{args.input} track {s.meta.get('track')}")
+        if warn:
+            print(warn, file=sys.stderr)
     rep = res.report()
     rep.update(input=str(args.input), cues=kinds, body=args.body, keypoints=kp_infos, layout="htd-refine/people-v1")
     if args.report:

@@ -13,6 +13,9 @@ After refinement, the result is compared with the input on what the input itself
 * **jitter**: the world jitter (10 m/s³) must stay below ``JITTER_FACTOR`` × the input's plus
   ``JITTER_SLACK`` (an over-smoothed input, as GVHMR's, may get some of its dynamics back; an
   exploded one, 67 → 5,200, may not);
+* **pose change**: the mean change of the COCO-17 joints about their centroid (camera space, m) from the
+  input to the result must stay below ``POSE_CHANGE_M`` (0.12 m; a refinement corrects a pose by a few
+  centimetres, fitting the keypoints of another person changed it by 0.14 m);
 * **root displacement**: the path length of the (5-frame box-smoothed) pelvis must stay below
   ``TRAVEL_FACTOR`` × the input's (× the applied scale when it is larger) plus ``TRAVEL_SLACK_M``.
 
@@ -41,6 +44,7 @@ JITTER_FACTOR = 2.0
 JITTER_SLACK = 5.0  # 10 m/s³
 TRAVEL_FACTOR = 2.0
 TRAVEL_SLACK_M = 0.5
+POSE_CHANGE_M = 0.12
 STATUSES = ("ok", "retried", "fallback_init")
 
 
@@ -92,6 +96,24 @@ def figures(seq: MotionSequence, body, cues) -> dict:
     return out
 
 
+def pose_change(a: MotionSequence, b: MotionSequence, body) -> float:
+    """Mean distance (m) between the centroid-relative camera-space COCO-17 joints of two motions."""
+    Ja, Jb = _coco_cam(body, a)[0], _coco_cam(body, b)[0]
+    d = (Ja - Ja.mean(1, keepdims=True)) - (Jb - Jb.mean(1, keepdims=True))
+    v = float(np.linalg.norm(d, axis=-1).mean())
+    return v if np.isfinite(v) else float("inf")
+
+
+def _judge(seq, before, res, body, cues) -> tuple[dict, list]:
+    fig = figures(res.sequence, body, cues)
+    fails = compare(before, fig, res.scale)
+    if fig.get("finite"):
+        fig["pose_change_m"] = pose_change(seq, res.sequence, body)
+        if fig["pose_change_m"] > POSE_CHANGE_M:
+            fails.append(f"pose changed by {fig['pose_change_m']:.3f} m (another body?)")
+    return fig, fails
+
+
 def compare(before: dict, after: dict, scale: float = 1.0) -> list[str]:
     """The checks ``after`` fails against ``before`` (empty: no worse); see the module docstring."""
     fails = []
@@ -136,16 +158,14 @@ def guarded_refine(seq: MotionSequence, body, cues, config):
         return refine(seq, body, cues, base)
     before = figures(seq, body, cues)
     res = refine(seq, body, cues, base)
-    fig = figures(res.sequence, body, cues)
-    fails = compare(before, fig, res.scale)
+    fig, fails = _judge(seq, before, res, body, cues)
     attempts = [_attempt("default", res, fig, fails)]
     if not fails:
         res.guard = {"status": "ok", "input": before, "attempts": attempts}
         return res
     retry_cfg = replace(base, robust_start="on", scale_calibration=base.scale_calibration and res.scale == 1.0)
     res2 = refine(seq, body, cues, retry_cfg)
-    fig2 = figures(res2.sequence, body, cues)
-    fails2 = compare(before, fig2, res2.scale)
+    fig2, fails2 = _judge(seq, before, res2, body, cues)
     attempts.append(_attempt("robust", res2, fig2, fails2))
     if not fails2:
         res2.guard = {"status": "retried", "input": before, "attempts": attempts,
@@ -167,8 +187,7 @@ def guard_result(seq: MotionSequence, body, cues, res, config=None):
     """
     t0 = time.perf_counter()
     before = figures(seq, body, cues)
-    fig = figures(res.sequence, body, cues)
-    fails = compare(before, fig, getattr(res, "scale", 1.0))
+    fig, fails = _judge(seq, before, res, body, cues)
     attempts = [_attempt("stream", res, fig, fails)]
     if not fails:
         res.guard = {"status": "ok", "input": before, "attempts": attempts}

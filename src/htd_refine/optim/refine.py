@@ -95,6 +95,8 @@ class RefineConfig:
     #: Result guard (:mod:`.guard`): compare the result with the input on what the input can judge; retry
     #: with the robust settings, else fall back to the input, and say so (``RefineResult.guard``). False: off.
     guard: bool = True
+    #: the keypoint-size scale's guard (:func:`~htd_refine.optim.scale.guard_keypoint_scale`); False = the gate before issue 25
+    scale_guard: bool = True
     device: Optional[Union[str, torch.device]] = None
     dtype: Optional[torch.dtype] = None  # None: the body's dtype (float32 for the shipped bodies)
     progress: bool = True
@@ -245,15 +247,15 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     """Refine a world-space motion with the HTD-Refine energy; see the module docstring."""
     config = config or RefineConfig()
     cues = cues if cues is not None else Cues(fps=seq.fps)
-    if config.guard and config.iters > 0:  # judged against the input, retried or fallen back (optim/guard.py)
-        from .guard import guarded_refine
-
-        return guarded_refine(seq, body, cues, config)
     t_start = time.perf_counter()
     T, fps = seq.num_frames, float(seq.fps)
     cues.check_against(T, fps, cues.meta.get("source"))
     if T < 4:
         raise ValueError(f"{seq.meta.get('source', 'sequence')}: refinement needs at least 4 frames, got {T}")
+    if config.guard and config.iters > 0:  # judged against the input, retried or fallen back (optim/guard.py)
+        from .guard import guarded_refine
+
+        return guarded_refine(seq, body, cues, config)
     device = torch.device(config.device) if config.device is not None else body.device
     dtype = config.dtype or body.dtype
     body = body.to(device=device, dtype=dtype)
@@ -268,7 +270,8 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
             o = body(d["global_orient"], d["body_pose"], d["transl"], betas)
         vc = None if cues.vel_conf is None else torch.as_tensor(cues.vel_conf)
         scale_res = estimate_scale(o.coco17, o.joints[:, 0], d["R_w2c"], d["t_w2c"], torch.as_tensor(cues.vel), fps,
-                                   vc, mode=config.scale_mode, kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf, K=d["K"])
+                                   vc, mode=config.scale_mode, kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf, K=d["K"],
+                                   guard=config.scale_guard)
         J0 = body.rest_pelvis(betas).detach().cpu().numpy()
         seq = apply_scale(seq, J0, scale_res.scale, config.scale_mode)
     timings["scale_s"] = time.perf_counter() - t_start
