@@ -21,7 +21,8 @@ After refinement, the result is compared with the input on what the input itself
 
 :func:`guarded_refine` (what :func:`~htd_refine.optim.refine.refine` runs by default): refine; if
 a check fails, retry with the robust settings (robust start forced: camera-space alignment and the
-Geman–McClure approach; a scale calibration that was applied is dropped); if the retry fails too,
+Geman–McClure approach, and a scale calibration that was applied dropped; or, when the start had been
+moved, without the move); if the retry fails too,
 **fall back to the input** (unchanged, bit for bit) with ``status = "fallback_init"``.
 ``RefineResult.guard`` holds ``status`` ("ok", "retried", "fallback_init"), the checks of every
 attempt and the reasons. ``refine`` writes the status into the output npz (``guard_status``) and
@@ -136,6 +137,7 @@ def compare(before: dict, after: dict, scale: float = 1.0) -> list[str]:
 
 def _attempt(name: str, res, fig: dict, fails: list) -> dict:
     return {"attempt": name, "figures": fig, "failed": fails, "scale": float(res.scale) if res is not None else 1.0,
+            "scale_reason": (res.scale_info or {}).get("reason", "") if res is not None else "",
             "start_applied": bool((res.start if res is not None else {}).get("applied", False))}
 
 
@@ -163,7 +165,12 @@ def guarded_refine(seq: MotionSequence, body, cues, config):
     if not fails:
         res.guard = {"status": "ok", "input": before, "attempts": attempts}
         return res
-    retry_cfg = replace(base, robust_start="on", scale_calibration=base.scale_calibration and res.scale == 1.0)
+    if res.scale != 1.0:  # a rescaled layout may be the culprit: drop it, force the robust start
+        retry_cfg = replace(base, robust_start="on", scale_calibration=False)
+    elif res.start.get("applied"):  # the start was moved: try without the move
+        retry_cfg = replace(base, robust_start="off")
+    else:
+        retry_cfg = replace(base, robust_start="on")
     res2 = refine(seq, body, cues, retry_cfg)
     fig2, fails2 = _judge(seq, before, res2, body, cues)
     attempts.append(_attempt("robust", res2, fig2, fails2))

@@ -177,10 +177,14 @@ def velocity_cost(terms, s: float) -> float:
 
 def reprojection_px(joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, s: float = 1.0, mode: str = "layout",
                     min_conf: float = 0.3) -> float:
-    """Median over frames of the confidence-weighted mean pixel distance to the keypoints after a rescale by s.
+    """Median over frames of the confidence-weighted mean pixel distance to the keypoints after a rescale by s,
+    each frame's 2D centroid offset removed.
 
-    Camera-space joints after the rescale are ``a + s b`` (:func:`affine_camera_joints`); points at
-    less than 0.1 m depth count as 10⁴ px (behind the camera). NaN without a usable frame.
+    A layout rescale keeps every pelvis on its camera ray and changes the projected *size*; what it can
+    fix is therefore measured about the centroids (a camera-space offset of the whole body, which no
+    scale fixes, is the robust start's, :mod:`.robust_start`). Camera-space joints after the rescale
+    are ``a + s b`` (:func:`affine_camera_joints`); frames with a joint less than 0.1 m deep are
+    skipped. NaN without a usable frame.
     """
     f64 = dict(dtype=torch.float64, device="cpu")
     a, b = affine_camera_joints(joints_world.detach().to(**f64), pelvis_world.detach().to(**f64),
@@ -194,13 +198,16 @@ def reprojection_px(joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf
     z = Jc[..., 2]
     uv = np.einsum("tij,tnj->tni", Km, Jc / np.where(z > 0.1, z, 1.0)[..., None])[..., :2]
     ok = np.isfinite(kp).all(-1) & np.isfinite(conf) & (conf >= min_conf)
-    err = np.where(z > 0.1, np.linalg.norm(np.nan_to_num(uv - kp), axis=-1), 1e4)
     w = np.where(ok, np.nan_to_num(conf), 0.0)
-    good = w.sum(1) > 0
+    ws = w.sum(1)
+    good = (ws > 0) & (z > 0.1).all(1)
     if not good.any():
         return float("nan")
-    return float(np.median((err * w).sum(1)[good] / w.sum(1)[good]))
-
+    kp0 = np.nan_to_num(kp)
+    cu = (uv * w[..., None]).sum(1) / np.maximum(ws, 1e-9)[:, None]
+    ck = (kp0 * w[..., None]).sum(1) / np.maximum(ws, 1e-9)[:, None]
+    err = np.linalg.norm((uv - cu[:, None]) - (kp0 - ck[:, None]), axis=-1)
+    return float(np.median((err * w).sum(1)[good] / ws[good]))
 
 def estimate_scale(
     joints_world: torch.Tensor,
@@ -371,7 +378,7 @@ SCALE_LONG_CLIP_S = 4.0
 def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf,
                          fps: float, window_s: float = 1.0, bounds=(0.5, 2.0), min_clip_s: float = SCALE_MIN_CLIP_S,
                          long_clip_s: float = SCALE_LONG_CLIP_S, min_reproj_gain: float = 0.02,
-                         min_vel_gain_short: float = 0.1, max_cue_disagreement: float = 0.1,
+                         min_vel_gain_short: float = 0.1, max_cue_disagreement: float = 0.2,
                          static_camera_m: float = 0.05) -> ScaleResult:
     """Accept a keypoint-size scale only on evidence that it cannot make a given camera worse.
 
@@ -382,7 +389,8 @@ def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_
     scale scales them, so the velocity cue tells the two apart. The candidate s is kept only if
 
     * the clip lasts at least ``min_clip_s`` seconds;
-    * it lowers the reprojection error against the keypoints (median over frames) by ``min_reproj_gain``;
+    * it lowers the reprojection error against the keypoints about their centroids (:func:`reprojection_px`,
+      median over frames) by ``min_reproj_gain``;
     * for a camera that moves (its centre travels ``static_camera_m`` or more; about a tripod a layout
       rescale moves only the body along its rays, which is what keypoint size measures):
       it lowers the velocity cue's residual (:func:`velocity_cost`): at all on clips of ``long_clip_s``
