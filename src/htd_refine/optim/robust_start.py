@@ -8,7 +8,7 @@ whose init projected 520 px from its keypoints) and stops far from every keypoin
 
 :func:`align_to_keypoints` is a pre-processing step, like the scale calibration: a camera-space
 translation δ_t of the whole body per frame, fitted to the keypoints as SMPLify initialises its
-camera, smoothed over time (a per-window estimate), and applied only when the init projects far
+camera, one per sequence (clips under 10 s) or smoothed over 5 s windows, and applied only when the init projects far
 from its keypoints (``gate``). Per frame, with normalised keypoint coordinates ``x̂ = K⁻¹[u, v, 1]``
 and camera-space joints ``X``, the projection of ``X + δ`` meets ``x̂`` when
 ``(X + δ)_xy − x̂ (X + δ)_z = 0``: two linear equations per joint in δ (3 unknowns), solved in
@@ -33,8 +33,8 @@ import numpy as np
 
 from ..sequence import MotionSequence
 
-#: the init's median reprojection error, as a fraction of the keypoints' median box height,
-#: above which the start is aligned (real GVHMR demos: ≈ 0.03; a 0.3 m camera-space offset at 4 m ≈ 0.2)
+#: the init's median 2D-centroid error, as a fraction of the keypoints' median box height, above which
+#: the start is aligned (real GVHMR demos: ≈ 0.03 total error; a 0.3 m lateral camera-space offset at 4 m ≈ 0.2)
 START_GATE = 0.1
 #: Geman–McClure σ (px of the frame's own camera, relative to the box height) of the alignment
 GM_SIGMA_FRAC = 0.1
@@ -48,10 +48,12 @@ def _np(x):
     return x.detach().cpu().double().numpy() if torch.is_tensor(x) else np.asarray(x, np.float64)
 
 
-def keypoint_misfit(joints_cam: np.ndarray, K: np.ndarray, kp2d: np.ndarray, conf: np.ndarray, min_conf: float = 0.3):
+def keypoint_misfit(joints_cam: np.ndarray, K: np.ndarray, kp2d: np.ndarray, conf: np.ndarray, min_conf: float = 0.3,
+                    centroid: bool = False):
     """(per-frame confidence-weighted mean px error (T,), per-frame keypoint box height px (T,), usable frames (T,)).
 
-    Joints at less than 0.1 m depth count as 10⁴ px (behind the camera)."""
+    Joints at less than 0.1 m depth count as 10⁴ px (behind the camera). ``centroid``: the error of the
+    weighted 2D centroids only (where the body is in the image, not its size or pose)."""
     K = np.broadcast_to(K, (joints_cam.shape[0], 3, 3)) if K.ndim == 2 else K
     z = joints_cam[..., 2]
     uv = np.einsum("tij,tnj->tni", K, joints_cam / np.where(z > 0.1, z, 1.0)[..., None])[..., :2]
@@ -60,7 +62,12 @@ def keypoint_misfit(joints_cam: np.ndarray, K: np.ndarray, kp2d: np.ndarray, con
     err = np.where(z > 0.1, np.linalg.norm(np.nan_to_num(uv - kp2d), axis=-1), 1e4)
     ws = w.sum(1)
     good = (ok.sum(1) >= 4) & (ws > 0)
-    e = np.where(good, (err * w).sum(1) / np.maximum(ws, 1e-9), np.nan)
+    if centroid:
+        d = ((np.nan_to_num(uv - kp2d)) * w[..., None]).sum(1) / np.maximum(ws, 1e-9)[:, None]
+        err_c = np.where((z > 0.1).all(1), np.linalg.norm(d, axis=-1), 1e4)
+        e = np.where(good, err_c, np.nan)
+    else:
+        e = np.where(good, (err * w).sum(1) / np.maximum(ws, 1e-9), np.nan)
     kpv = np.where(ok[..., None], kp2d, np.nan)
     with np.errstate(all="ignore"):
         h = np.nanmax(kpv[..., 1], 1) - np.nanmin(kpv[..., 1], 1)
@@ -70,11 +77,13 @@ def keypoint_misfit(joints_cam: np.ndarray, K: np.ndarray, kp2d: np.ndarray, con
 
 
 def fit_translation(joints_cam: np.ndarray, K: np.ndarray, kp2d: np.ndarray, conf: np.ndarray, sigma_px: np.ndarray,
-                    iters: int = 10, min_conf: float = 0.3, min_depth: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+                    iters: int = 10, min_conf: float = 0.3, min_depth: float = 0.3,
+                    dz: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray]:
     """Per-frame camera-space translation δ (T,3) that moves the projected joints onto the keypoints.
 
     Closed-form weighted least squares on the linearised projection, reweighted by depth and a
-    Geman–McClure kernel of scale ``sigma_px`` (T,) px (module docstring). Returns (δ, weight (T,)):
+    Geman–McClure kernel of scale ``sigma_px`` (T,) px (module docstring). ``dz`` (T,): the depth
+    component held at these values (only x, y solved). Returns (δ, weight (T,)):
     the weight is the sum of the final per-joint weights (0 on a frame without usable keypoints).
     """
     T = joints_cam.shape[0]
@@ -103,8 +112,13 @@ def fit_translation(joints_cam: np.ndarray, K: np.ndarray, kp2d: np.ndarray, con
             rhs = hat * Z - P
             A += np.einsum("tj,tja,tjb->tab", w, row, row)
             b += np.einsum("tj,tja,tj->ta", w, row, rhs)
-        A += np.eye(3) * 1e-9 * np.maximum(np.trace(A, axis1=1, axis2=2), 1e-12)[:, None, None]
-        new = np.linalg.solve(A, b[..., None])[..., 0]
+        if dz is not None:  # depth held: the x and y rows alone, ``δ_xy = Σ w (x̂ (Z + dz) − X) / Σ w``
+            ws = np.maximum(w.sum(1), 1e-12)
+            new = np.stack(((w * (xh * (Z + dz[:, None]) - X)).sum(1) / ws,
+                            (w * (yh * (Z + dz[:, None]) - Y)).sum(1) / ws, dz), -1)
+        else:
+            A += np.eye(3) * 1e-9 * np.maximum(np.trace(A, axis1=1, axis2=2), 1e-12)[:, None, None]
+            new = np.linalg.solve(A, b[..., None])[..., 0]
         usable = ok.sum(1) >= 4
         delta = np.where(usable[:, None] & np.isfinite(new).all(-1, keepdims=True), new, 0.0)
         # image residuals after the move (px), for the Geman–McClure weights
@@ -119,11 +133,14 @@ def fit_translation(joints_cam: np.ndarray, K: np.ndarray, kp2d: np.ndarray, con
 
 
 def _smooth(delta: np.ndarray, weight: np.ndarray, sigma_frames: float) -> np.ndarray:
-    """Weighted Gaussian smoothing of δ over time (frames without weight take their neighbours')."""
+    """Weighted Gaussian smoothing of δ over time (frames without weight take their neighbours');
+    a clip shorter than two σ gets one δ, the weighted mean."""
     from scipy.ndimage import gaussian_filter1d
 
     if weight.sum() <= 0:
         return np.zeros_like(delta)
+    if delta.shape[0] < 2 * sigma_frames:
+        return np.broadcast_to((delta * weight[:, None]).sum(0) / weight.sum(), delta.shape).copy()
     num = gaussian_filter1d(delta * weight[:, None], sigma_frames, axis=0, mode="nearest")
     den = gaussian_filter1d(weight, sigma_frames, mode="nearest")
     out = num / np.maximum(den, 1e-12)[:, None]
@@ -132,8 +149,8 @@ def _smooth(delta: np.ndarray, weight: np.ndarray, sigma_frames: float) -> np.nd
     return out
 
 
-def align_to_keypoints(seq: MotionSequence, joints_world, cues, gate: float = START_GATE, window_s: float = 1.0,
-                       min_gain: float = 0.3, force: bool = False) -> tuple[MotionSequence, dict]:
+def align_to_keypoints(seq: MotionSequence, joints_world, cues, gate: float = START_GATE, window_s: float = 5.0,
+                       min_gain: float = 0.3, force: bool = False, depth_deadband: float = 0.3) -> tuple[MotionSequence, dict]:
     """The sequence with its camera-space root moved onto the keypoints, and what was done (module docstring).
 
     joints_world (T,17,3): COCO-17 of ``seq`` (world, m). Returns ``(seq, info)``; ``seq`` is returned
@@ -152,14 +169,27 @@ def align_to_keypoints(seq: MotionSequence, joints_world, cues, gate: float = ST
     if good.sum() < 2:
         info["reason"] = "too few frames with confident keypoints"
         return seq, info
-    med0, hmed = float(np.nanmedian(e0)), float(np.nanmedian(h))
-    info.update(misfit_px=med0, box_height_px=hmed, misfit_rel=med0 / max(hmed, 1e-9))
-    if not force and not med0 > gate * hmed:
-        info["reason"] = f"init within {gate:.0%} of the keypoint box height of its keypoints"
+    c0, _, _ = keypoint_misfit(Jc, K, kp, conf, centroid=True)
+    med0, hmed, cmed = float(np.nanmedian(e0)), float(np.nanmedian(h)), float(np.nanmedian(c0))
+    info.update(misfit_px=med0, box_height_px=hmed, misfit_rel=cmed / max(hmed, 1e-9), centroid_misfit_px=cmed)
+    # the gate is where the body is (its 2D centroid), not its size: a size mismatch alone is what a
+    # layout scale or the init's pose causes (scale.py decides), not an offset
+    if not force and not cmed > gate * hmed:
+        info["reason"] = f"init centred within {gate:.0%} of the keypoint box height of its keypoints"
         return seq, info
     sigma = np.full(Jc.shape[0], max(GM_SIGMA_FRAC * hmed, 5.0))
     delta, w = fit_translation(Jc, K, kp, conf, sigma)
-    delta = _smooth(delta, w, max(1.0, window_s * float(seq.fps)))
+    sig_t = max(1.0, window_s * float(seq.fps))
+    delta = _smooth(delta, w, sig_t)
+    # Depth from the projected size is biased by the init's pose errors (a Human3R-like init projected
+    # 13 % small at the right depth) and cannot be told from a layout scale the calibration declined
+    # (moving the body in depth then bends the world path): only the part beyond ``depth_deadband`` of
+    # the depth is applied (soft threshold), and x, y are solved again with that depth held.
+    Z = np.median(Jc[..., 2], axis=1)
+    rel = delta[:, 2] / np.maximum(Z, 0.1)
+    dz = np.sign(rel) * np.maximum(np.abs(rel) - depth_deadband, 0.0) * np.maximum(Z, 0.1)
+    delta, w = fit_translation(Jc, K, kp, conf, sigma, dz=dz)
+    delta = _smooth(delta, w, sig_t)
     e1, _, _ = keypoint_misfit(Jc + delta[:, None], K, kp, conf)
     med1 = float(np.nanmedian(e1))
     info.update(misfit_px_after=med1, offset_mean_m=delta.mean(0).tolist(),
