@@ -294,12 +294,14 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     start_info: dict = {"applied": False, "reason": "off"}
     if (config.robust_start != "off" and config.iters > 0 and config.use_kp2d and not config.fixed_frames
             and config.warm_start is None):  # optim/robust_start.py (not in streaming windows)
-        from .robust_start import align_to_keypoints
+        from .robust_start import align_to_keypoints, depth_deadband_for
 
         d = seq.torch(device=device, dtype=dtype)
         with torch.no_grad():
             o = body(d["global_orient"], d["body_pose"], d["transl"], betas)
-        seq, start_info = align_to_keypoints(seq, o.coco17, cues, force=config.robust_start == "on")
+        ddb = depth_deadband_for(scale_res.evidence)  # 0.15: a declined scale was the body's depth
+        seq, start_info = align_to_keypoints(seq, o.coco17, cues, force=config.robust_start == "on" or ddb < 0.3,
+                                             depth_deadband=ddb)
     d = seq.torch(device=device, dtype=dtype)
     R_w2c, t_w2c, K = d["R_w2c"], d["t_w2c"], d["K"]
     targets = CueTensors.from_cues(cues, device, dtype, config.use_kp2d, config.use_vel, config.use_acc)

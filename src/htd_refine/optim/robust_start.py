@@ -203,6 +203,18 @@ def align_to_keypoints(seq: MotionSequence, joints_world, cues, gate: float = ST
     return seq.replace(transl=moved.astype(np.asarray(seq.transl).dtype)), info
 
 
+def depth_deadband_for(scale_evidence: Optional[dict]) -> float:
+    """The depth dead band of :func:`align_to_keypoints` given the scale calibration's evidence.
+
+    0.15 when a clip of 4 s or more had a keypoint-size scale declined because the velocity cue
+    contradicts it (the camera-space motion is metric, so the size mismatch is the body's depth); 0.3
+    otherwise (on short clips the velocity cue decides nothing, and a declined layout scale and a
+    depth error look the same)."""
+    ev = scale_evidence or {}
+    g = ev.get("velocity_gain")
+    return 0.15 if ev.get("seconds", 0.0) >= 4.0 and g is not None and g <= 0 else 0.3
+
+
 def gm_weights(kp_proj, kp2d, conf, scale, sigma_ref: float):
     """E_K confidences × Geman–McClure IRLS weights ``(σ² / (σ² + r²))²`` at residuals r (reference px)."""
     import torch
