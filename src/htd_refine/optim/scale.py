@@ -370,7 +370,7 @@ def scale_from_keypoint_size(
 
 
 #: Guard of the keypoint-size scale (:func:`guard_keypoint_scale`): clips shorter than this (s)
-#: are not calibrated; shorter than ``SCALE_LONG_CLIP_S`` they need the velocity cue to confirm.
+#: are not calibrated; shorter than ``SCALE_LONG_CLIP_S`` they need a larger scale and no contrary velocity cue.
 SCALE_MIN_CLIP_S = 1.5
 SCALE_LONG_CLIP_S = 4.0
 
@@ -378,7 +378,7 @@ SCALE_LONG_CLIP_S = 4.0
 def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf,
                          fps: float, window_s: float = 1.0, bounds=(0.5, 2.0), min_clip_s: float = SCALE_MIN_CLIP_S,
                          long_clip_s: float = SCALE_LONG_CLIP_S, min_reproj_gain: float = 0.02,
-                         min_vel_gain_short: float = 0.1, max_cue_disagreement: float = 0.2,
+                         short_deadband: float = 0.15, max_cue_disagreement: float = 0.2,
                          static_camera_m: float = 0.05) -> ScaleResult:
     """Accept a keypoint-size scale only on evidence that it cannot make a given camera worse.
 
@@ -391,11 +391,13 @@ def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_
     * the clip lasts at least ``min_clip_s`` seconds;
     * it lowers the reprojection error against the keypoints about their centroids (:func:`reprojection_px`,
       median over frames) by ``min_reproj_gain``;
+    * on clips shorter than ``long_clip_s``, |log s| exceeds ``short_deadband`` (15 %: more evidence);
     * for a camera that moves (its centre travels ``static_camera_m`` or more; about a tripod a layout
-      rescale moves only the body along its rays, which is what keypoint size measures):
-      it lowers the velocity cue's residual (:func:`velocity_cost`): at all on clips of ``long_clip_s``
-      or more, by ``min_vel_gain_short`` on shorter ones; and the velocity estimate of s (the closed
-      form of :func:`estimate_scale`) agrees with it within ``max_cue_disagreement`` in log scale.
+      rescale moves only the body along its rays, which is what keypoint size measures), on clips of
+      ``long_clip_s`` or more: it lowers the velocity cue's residual (:func:`velocity_cost`) and the
+      velocity estimate of s (the closed form of :func:`estimate_scale`) agrees with it within
+      ``max_cue_disagreement`` in log scale; on shorter clips (where the velocity residual is noise:
+      a true ×0.55 raised it 4×) the velocity estimate must not point the other way (s < 1 vs > 1).
 
     Otherwise s = 1 and ``reason`` says which test failed; ``evidence`` records every figure.
     """
@@ -414,6 +416,9 @@ def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_
     C = camera_centres(R_w2c.detach().cpu().double(), t_w2c.detach().cpu().double())
     travel = float((C - C[:1]).norm(dim=-1).max())
     ev["camera_travel_m"] = travel
+    long_clip = T / float(fps) >= long_clip_s
+    if not long_clip and abs(np.log(s)) < short_deadband:
+        fails.append(f"within the ±{short_deadband:.0%} dead band of a clip under {long_clip_s:g} s")
     if travel < static_camera_m:
         # A tripod: rescaling the layout about it moves no camera, only the body along its rays,
         # which is what the keypoint size measures; the given camera cannot be made worse.
@@ -423,17 +428,20 @@ def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_
     else:
         c1, cs = velocity_cost(terms, 1.0), velocity_cost(terms, s)
         gain = 1.0 - cs / c1 if c1 > 0 else 0.0
-        need = 0.0 if T / float(fps) >= long_clip_s else min_vel_gain_short
-        ev.update(velocity_cost_at_1=c1, velocity_cost_at_scale=cs, velocity_gain=gain, velocity_gain_needed=need)
-        if not gain > need:
-            fails.append(f"the velocity cue does not confirm it (residual {c1:.4g} -> {cs:.4g} m^2, gain {gain:.1%} <= {need:.0%})")
         d_hat_vec, a_d, b_d, weight, _ = terms
         wr = weight[..., None] * (d_hat_vec - a_d)
         num, den = float((wr * (d_hat_vec - a_d)).sum()), float((wr * b_d).sum())
         sv = num / den if num > 0 and den > 0 else float("nan")
-        ev["velocity_scale"] = sv
-        if not (np.isfinite(sv) and abs(np.log(sv / s)) <= max_cue_disagreement):
-            fails.append(f"keypoint size ({s:.3f}) and velocity ({sv:.3f}) disagree")
+        ev.update(velocity_cost_at_1=c1, velocity_cost_at_scale=cs, velocity_gain=gain, velocity_scale=sv)
+        if long_clip:
+            if not gain > 0:
+                fails.append(f"the velocity cue does not confirm it (residual {c1:.4g} -> {cs:.4g} m^2, gain {gain:.1%})")
+            if not (np.isfinite(sv) and abs(np.log(sv / s)) <= max_cue_disagreement):
+                fails.append(f"keypoint size ({s:.3f}) and velocity ({sv:.3f}) disagree")
+        elif np.isfinite(sv) and abs(np.log(sv)) > 0.05 and np.sign(np.log(sv)) != np.sign(np.log(s)):
+            # on a short clip the velocity residual is noise (7 windows of 45 frames), its estimate's
+            # direction still says something: a layout too large for one cue and too small for the other
+            fails.append(f"keypoint size ({s:.3f}) and velocity ({sv:.3f}) point opposite ways")
     res.evidence = ev
     if fails:
         res.reason = "declined: " + "; ".join(fails)
