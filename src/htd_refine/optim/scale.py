@@ -432,13 +432,15 @@ def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_
         wr = weight[..., None] * (d_hat_vec - a_d)
         num, den = float((wr * (d_hat_vec - a_d)).sum()), float((wr * b_d).sum())
         sv = num / den if num > 0 and den > 0 else float("nan")
+        if not 0.25 < sv < 4.0:  # a root that hardly moves in camera space: the estimate says nothing
+            sv = float("nan")
         ev.update(velocity_cost_at_1=c1, velocity_cost_at_scale=cs, velocity_gain=gain, velocity_scale=sv)
         if long_clip:
             if not gain > 0:
                 fails.append(f"the velocity cue does not confirm it (residual {c1:.4g} -> {cs:.4g} m^2, gain {gain:.1%})")
             if not (np.isfinite(sv) and abs(np.log(sv / s)) <= max_cue_disagreement):
                 fails.append(f"keypoint size ({s:.3f}) and velocity ({sv:.3f}) disagree")
-        elif np.isfinite(sv) and abs(np.log(sv)) > 0.05 and np.sign(np.log(sv)) != np.sign(np.log(s)):
+        elif np.isfinite(sv) and abs(np.log(sv)) > 0.15 and np.sign(np.log(sv)) != np.sign(np.log(s)):
             # on a short clip the velocity residual is noise (7 windows of 45 frames), its estimate's
             # direction still says something: a layout too large for one cue and too small for the other
             fails.append(f"keypoint size ({s:.3f}) and velocity ({sv:.3f}) point opposite ways")
