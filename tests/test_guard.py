@@ -26,8 +26,12 @@ def body():
 
 
 def _impossible_cues(body, seq):
-    """Keypoints of another person (the walk mirrored in the image, 300 px aside) and velocities of another clip."""
-    other = exact_cues(body, make_walk(seq.num_frames, seed=3))
+    """Keypoints of another person (arms raised, mirrored in the image, 300 px aside) and velocities of another clip."""
+    T = seq.num_frames
+    walker = make_walk(T, seed=3)
+    bp = np.asarray(walker.body_pose, np.float64).reshape(T, -1, 3).copy()
+    bp[:, 15, 2], bp[:, 16, 2] = 1.2, -1.2  # arms up instead of down
+    other = exact_cues(body, walker.replace(body_pose=bp.reshape(T, -1).astype(np.float32)))
     kp = np.asarray(other.kp2d).copy()
     kp[..., 0] = 2 * float(seq.K[0, 0, 2]) - kp[..., 0] + 300.0
     return other.replace(kp2d=kp, vel=np.asarray(other.vel)[::-1].copy(), acc=np.asarray(other.acc)[::-1].copy())
