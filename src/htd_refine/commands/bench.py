@@ -198,7 +198,9 @@ def run(args) -> int:
     print(f"\n{len(test)} clips ({sum(c['frames'] for c in m['clips'])} frames), seed {cfg.seed}, "
           f"wall time {m['wall_time_s_with_data']:.0f} s (data {t_data:.0f} s, filter tuning {m['timings_s']['filter_tuning_s']:.0f} s)")
     if args.markdown:
-        save_text(args.markdown, paper_tables(res, markdown=True, inits=[i for i in INITS if i in cfg.inits]) + "\n")
+        worst = "".join(f"\n\n#### Worst case per clip ({m} / init)\n\n" + worst_case_text(res, m, markdown=True)
+                        for m in ("htd_refine", "htd_wo_guard") if m in cfg.methods)
+        save_text(args.markdown, paper_tables(res, markdown=True, inits=[i for i in INITS if i in cfg.inits]) + worst + "\n")
     if args.json:
         save_json(args.json, res)
         print(f"wrote {args.json}", file=sys.stderr)
