@@ -391,7 +391,7 @@ def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_
     * the clip lasts at least ``min_clip_s`` seconds;
     * it lowers the reprojection error against the keypoints about their centroids (:func:`reprojection_px`,
       median over frames) by ``min_reproj_gain``;
-    * on clips shorter than ``long_clip_s``, |log s| exceeds ``short_deadband`` (15 %: more evidence);
+    * on a moving camera's clips shorter than ``long_clip_s``, |log s| exceeds ``short_deadband`` (15 %: more evidence);
     * for a camera that moves (its centre travels ``static_camera_m`` or more; about a tripod a layout
       rescale moves only the body along its rays, which is what keypoint size measures), on clips of
       ``long_clip_s`` or more: it lowers the velocity cue's residual (:func:`velocity_cost`) and the
@@ -417,8 +417,8 @@ def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_
     travel = float((C - C[:1]).norm(dim=-1).max())
     ev["camera_travel_m"] = travel
     long_clip = T / float(fps) >= long_clip_s
-    if not long_clip and abs(np.log(s)) < short_deadband:
-        fails.append(f"within the ±{short_deadband:.0%} dead band of a clip under {long_clip_s:g} s")
+    if not long_clip and travel >= static_camera_m and abs(np.log(s)) < short_deadband:
+        fails.append(f"within the ±{short_deadband:.0%} dead band of a moving camera's clip under {long_clip_s:g} s")
     if travel < static_camera_m:
         # A tripod: rescaling the layout about it moves no camera, only the body along its rays,
         # which is what the keypoint size measures; the given camera cannot be made worse.
