@@ -66,7 +66,8 @@ def test_compare_flags_each_check():
     assert compare(before, dict(before)) == []
     assert compare(before, {"finite": False}) == ["non-finite values"]
     assert any("reprojection" in f for f in compare(before, {**before, "reprojection_px_mean": 12.5}))
-    assert any("velocity" in f for f in compare(before, {**before, "velocity_residual_mps": 0.4}))
+    assert compare(before, {**before, "velocity_residual_mps": 0.4}) == []  # within 25 % + 0.05 m/s
+    assert any("velocity" in f for f in compare(before, {**before, "velocity_residual_mps": 0.5}))
     assert any("jitter" in f for f in compare(before, {**before, "jitter": 5200.0}))
     assert any("travel" in f for f in compare(before, {**before, "root_travel_m": 30.0}))
     assert compare(before, {**before, "root_travel_m": 4.0}, scale=2.0) == []  # an applied ×2 layout scale

@@ -210,9 +210,7 @@ def depth_deadband_for(scale_evidence: Optional[dict]) -> float:
     contradicts it (the camera-space motion is metric, so the size mismatch is the body's depth); 0.3
     otherwise (on short clips the velocity cue decides nothing, and a declined layout scale and a
     depth error look the same)."""
-    ev = scale_evidence or {}
-    g = ev.get("velocity_gain")
-    return 0.15 if ev.get("seconds", 0.0) >= 4.0 and g is not None and g <= 0 else 0.3
+    return 0.15 if (scale_evidence or {}).get("velocity_contradicts") else 0.3
 
 
 def gm_weights(kp_proj, kp2d, conf, scale, sigma_ref: float):

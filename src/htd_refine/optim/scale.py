@@ -378,7 +378,7 @@ SCALE_LONG_CLIP_S = 4.0
 def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf,
                          fps: float, window_s: float = 1.0, bounds=(0.5, 2.0), min_clip_s: float = SCALE_MIN_CLIP_S,
                          long_clip_s: float = SCALE_LONG_CLIP_S, min_reproj_gain: float = 0.02,
-                         short_deadband: float = 0.15, max_cue_disagreement: float = 0.2,
+                         short_deadband: float = 0.15, max_vel_loss: float = 0.15,
                          static_camera_m: float = 0.05) -> ScaleResult:
     """Accept a keypoint-size scale only on evidence that it cannot make a given camera worse.
 
@@ -394,10 +394,12 @@ def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_
     * on a moving camera's clips shorter than ``long_clip_s``, |log s| exceeds ``short_deadband`` (15 %: more evidence);
     * for a camera that moves (its centre travels ``static_camera_m`` or more; about a tripod a layout
       rescale moves only the body along its rays, which is what keypoint size measures), on clips of
-      ``long_clip_s`` or more: it lowers the velocity cue's residual (:func:`velocity_cost`) and the
-      velocity estimate of s (the closed form of :func:`estimate_scale`) agrees with it within
-      ``max_cue_disagreement`` in log scale; on shorter clips (where the velocity residual is noise:
-      a true ×0.55 raised it 4×) the velocity estimate must not point the other way (s < 1 vs > 1).
+      ``long_clip_s`` or more, the velocity cue must not contradict it: its residual (:func:`velocity_cost`)
+      may not rise by more than ``max_vel_loss`` (15 %; a 1 m depth offset under an exact camera raised
+      it 35 %, true SLAM scales under GVHMR-like inits by up to 11 %), and the velocity estimate of s (the
+      closed form of :func:`estimate_scale`) may not call the layout metric (within 5 %) where keypoint
+      size asks for 15 % or more; on shorter clips (where the velocity residual is noise: a true ×0.55
+      raised it 4×) the velocity estimate must not point the other way (s < 1 vs > 1).
 
     Otherwise s = 1 and ``reason`` says which test failed; ``evidence`` records every figure.
     """
@@ -436,10 +438,16 @@ def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_
             sv = float("nan")
         ev.update(velocity_cost_at_1=c1, velocity_cost_at_scale=cs, velocity_gain=gain, velocity_scale=sv)
         if long_clip:
-            if not gain > 0:
-                fails.append(f"the velocity cue does not confirm it (residual {c1:.4g} -> {cs:.4g} m^2, gain {gain:.1%})")
-            if not (np.isfinite(sv) and abs(np.log(sv / s)) <= max_cue_disagreement):
-                fails.append(f"keypoint size ({s:.3f}) and velocity ({sv:.3f}) disagree")
+            # The velocity estimate is biased by the init's own speed errors (a GVHMR-like init's
+            # lag and speed error put it 0.2-0.45 in log scale off true SLAM scales), so only a clear
+            # contradiction declines: the residual rising by more than ``max_vel_loss``, or the
+            # velocity estimate saying "metric" (within 5 %) while keypoint size asks for 15 % or more.
+            if gain < -max_vel_loss:
+                ev["velocity_contradicts"] = True
+                fails.append(f"the velocity cue contradicts it (residual {c1:.4g} -> {cs:.4g} m^2, {-gain:.1%} worse)")
+            elif np.isfinite(sv) and abs(np.log(sv)) < 0.05 and abs(np.log(s)) > 0.15:
+                ev["velocity_contradicts"] = True
+                fails.append(f"the velocity cue finds the layout metric ({sv:.3f}) where keypoint size asks for {s:.3f}")
         elif np.isfinite(sv) and abs(np.log(sv)) > 0.15 and np.sign(np.log(sv)) != np.sign(np.log(s)):
             # on a short clip the velocity residual is noise (7 windows of 45 frames), its estimate's
             # direction still says something: a layout too large for one cue and too small for the other
