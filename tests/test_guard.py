@@ -147,7 +147,7 @@ def test_batch_manifest_carries_the_guard_status(impossible_files, tmp_path):
     assert main(["batch", str(d / "in.npz"), "-o", str(out), "--cues", str(d / "cues.npz"), "--quiet"]) == 0
     rows = [json.loads(line) for line in (out / "manifest.jsonl").read_text().splitlines() if line.strip()]
     row = [r for r in rows if r.get("input", "").endswith("in.npz")][-1]
-    assert row["status"] == "ok" and row["guard"] == "fallback_init", row
+    assert row["status"] == "ok" and row["refine_status"] == "fallback_init", row
 
 
 def test_track_all_marks_each_person(body, tmp_path, capsys):

@@ -274,5 +274,6 @@ def run(args, summary: "dict | None" = None) -> int:
         save_json(args.report, rep)
         print(f"wrote {args.report}")
     if summary is not None:
-        summary.update(report=result.report(), cues=cue_kind, frames=seq.num_frames, keypoints=kp_info)
+        summary.update(report=result.report(), cues=cue_kind, frames=seq.num_frames, keypoints=kp_info,
+                       status=result.guard.get("status", "off"))  # the result guard's verdict (batch: refine_status)
     return 0

@@ -74,5 +74,5 @@ def run_all_tracks(args, summary: "dict | None" = None) -> int:
         print(f"wrote {args.report}")
     if summary is not None:
         summary.update(report=rep, cues=",".join(kinds), frames=int(sum(s.num_frames for s in outs)), keypoints=kp_infos,
-                       people=len(outs))
+                       people=len(outs), status=",".join(r.guard.get("status", "off") for r in res.people))
     return 0
