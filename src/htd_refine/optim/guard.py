@@ -30,7 +30,7 @@ moved, without the move); if the retry fails too,
 **fall back to the input** (unchanged, bit for bit) with ``status = "fallback_init"``.
 ``RefineResult.guard`` holds ``status`` ("ok", "retried", "fallback_init"), the checks of every
 attempt and the reasons. ``refine`` writes the status into the output npz (``guard_status``) and
-the report, ``batch`` into its manifest (``guard``), and prints one ``warning:`` line on stderr for
+the report, ``batch`` into its manifest (``refine_status``), and prints one ``warning:`` line on stderr for
 anything but "ok" (the exit code stays 0: the written file is the input's motion, which is valid).
 """
 from __future__ import annotations
