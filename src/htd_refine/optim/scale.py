@@ -378,7 +378,7 @@ SCALE_LONG_CLIP_S = 4.0
 def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf,
                          fps: float, window_s: float = 1.0, bounds=(0.5, 2.0), min_clip_s: float = SCALE_MIN_CLIP_S,
                          long_clip_s: float = SCALE_LONG_CLIP_S, min_reproj_gain: float = 0.02,
-                         short_deadband: float = 0.15, max_vel_loss: float = 0.15,
+                         short_deadband: float = 0.07, max_vel_loss: float = 0.15,
                          static_camera_m: float = 0.05) -> ScaleResult:
     """Accept a keypoint-size scale only on evidence that it cannot make a given camera worse.
 
@@ -391,7 +391,8 @@ def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_
     * the clip lasts at least ``min_clip_s`` seconds;
     * it lowers the reprojection error against the keypoints about their centroids (:func:`reprojection_px`,
       median over frames) by ``min_reproj_gain``;
-    * on a moving camera's clips shorter than ``long_clip_s``, |log s| exceeds ``short_deadband`` (15 %: more evidence);
+    * on a moving camera's clips shorter than ``long_clip_s``, |log s| exceeds ``short_deadband`` (7 %, as
+      the keypoint-size dead band: 15 % declined true SLAM scales of ×0.86 and ×1.17 and doubled WA-MPJPE);
     * for a camera that moves (its centre travels ``static_camera_m`` or more; about a tripod a layout
       rescale moves only the body along its rays, which is what keypoint size measures), on clips of
       ``long_clip_s`` or more, the velocity cue must not contradict it: its residual (:func:`velocity_cost`)
