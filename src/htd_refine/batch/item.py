@@ -76,7 +76,7 @@ def key_figures(summary: dict) -> dict:
         "energy_initial": (rep.get("energy_initial") or {}).get("total"),
         "energy_final": (rep.get("energy_final") or {}).get("total"),
         "contact_frames": int(sum(cf)) if cf else None, "refine_s": rep.get("wall_time_s"),
-        # refine's own verdict on the item (issue 25 puts it in the summary as "status"); null until then
+        # refine's own verdict on the item: the result guard's status (optim/guard.py)
         "refine_status": summary.get("status") if isinstance(summary.get("status"), str) else None,
     }
 

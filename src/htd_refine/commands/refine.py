@@ -263,6 +263,10 @@ def run(args, summary: "dict | None" = None) -> int:
 
         result = replay_result(seq, body, "pva" if cue_kind == "pva" else cues, _replace(cfg, solver="lm", progress=False),
                                latency_s=args.latency, pva_model=getattr(args, "pva_model", None))
+        if cfg.guard:  # the whole stream judged against the input (optim/guard.py)
+            from ..optim.guard import guard_result
+
+            result = guard_result(seq, body, cues, result, _replace(cfg, progress=False))
     else:
         from ..optim.windowed import refine_windowed
 
@@ -283,10 +287,16 @@ def run(args, summary: "dict | None" = None) -> int:
                           camera_source=np.str_(result.camera.get("camera_source", "")),
                           camera_smoothing_sigma_frames=np.float64(result.camera.get("camera_smoothing_sigma_frames", 0.0)),
                           **shape_fields(seq),
+                          guard_status=np.str_(result.guard.get("status", "off")),
                           **({"camera_file": np.str_(result.camera["camera_file"])} if result.camera.get("camera_file") else {}))
         if args.report:
             save_json(args.report, rep)
     print(f"wrote {args.out} ({seq.num_frames} frames, cues: {cue_kind}, {result.wall_time_s:.1f} s)")
+    from ..optim.guard import warning_line
+
+    warn = warning_line(result.guard, str(args.input))
+    if warn:  # the exit code stays 0: what was written is valid (docs/optimizer.md, "Result guard")
+        print(warn, file=sys.stderr)
     print(describe(kp_info))
     if shape_msg:
         print(shape_msg)
@@ -298,5 +308,6 @@ def run(args, summary: "dict | None" = None) -> int:
         print(f"wrote {args.report}")
     if summary is not None:
         summary.update(report=result.report(), cues=cue_kind, frames=seq.num_frames, keypoints=kp_info,
-                       shape=seq.meta.get("shape"))
+                       shape=seq.meta.get("shape"),
+                       status=result.guard.get("status", "off"))  # the result guard's verdict (batch: refine_status)
     return 0

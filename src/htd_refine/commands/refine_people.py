@@ -66,16 +66,22 @@ def run_all_tracks(args, summary: "dict | None" = None) -> int:
     with atomic_group():  # -o and --report together, or neither (a full disk)
         save_people_npz(args.out, outs, cam.frames, cam.R_w2c, cam.t_w2c, cam.K, extras,
                         camera_source=np.str_(res.camera_info.get("camera_source", "")),
-                        camera_smoothing_sigma_frames=np.float64(res.camera_info.get("camera_smoothing_sigma_frames", 0.0)))
+                        camera_smoothing_sigma_frames=np.float64(res.camera_info.get("camera_smoothing_sigma_frames", 0.0)),
+                        guard_status=np.array([r.guard.get("status", "off") for r in res.people]))
         if args.report:
             save_json(args.report, rep)
     print(f"wrote {args.out} ({len(outs)} people, {cam.frames.size} camera frames, one shared camera, "
           f"scale {res.scale:.4f}, {res.wall_time_s:.1f} s)")
-    for s, k, info in zip(outs, kinds, kp_infos):
+    from ..optim.guard import warning_line
+
+    for s, k, info, r in zip(outs, kinds, kp_infos, res.people):
         print(f"  track {s.meta.get('track')}: {s.num_frames} frames, cues: {k}; {describe(info)}")
+        warn = warning_line(r.guard, f"{args.input} track {s.meta.get('track')}")
+        if warn:
+            print(warn, file=sys.stderr)
     if args.report:
         print(f"wrote {args.report}")
     if summary is not None:
         summary.update(report=rep, cues=",".join(kinds), frames=int(sum(s.num_frames for s in outs)), keypoints=kp_infos,
-                       people=len(outs))
+                       people=len(outs), status=",".join(r.guard.get("status", "off") for r in res.people))
     return 0

@@ -271,8 +271,10 @@ def refine_windowed(seq: MotionSequence, body, cues: Optional[Cues] = None, conf
     plan = plan_windows(T, n, lookahead, context)
     out = {k: np.array(getattr(seq, k)) for k in PARAMS + ("t_w2c",)}  # committed output, filled window by window
     sol: dict = {}  # the previous window's solution of the frames after its commit range (warm start)
+    # per window: no result guard (the assembled motion is judged once below) and no robust start (a
+    # per-window start would move each window's init differently; not applied to windowed solves yet)
     cfg0 = replace(config, scale_calibration=False, camera_smoothing=0.0, camera_refine="on" if refine_cam else "off",
-                   progress=False)
+                   progress=False, guard=False, robust_start="off")
     windows, initial, final = [], {}, {}
     from ..core.progress import Progress
 
@@ -321,10 +323,15 @@ def refine_windowed(seq: MotionSequence, body, cues: Optional[Cues] = None, conf
         "solver": config.solver, "iters": info["iters"], "scale": scale_res.scale, "postproc": config.postproc,
         "energy_final": final, "camera": camera_info, "window": {k: info[k] for k in ("window", "lookahead", "context", "windows")},
     }})
-    return RefineResult(sequence=outseq, history={}, final=final, initial=initial, final_before_postproc={},
-                        wall_time_s=wall, scale=scale_res.scale, iters=info["iters"], scale_info=scale_res.as_dict(),
-                        contact={}, config={**config.as_dict(), "window": info["window"]},
-                        timings_s={"scale_s": t_scale, "windows_s": wall - t_scale}, camera=camera_info, solver=info)
+    result = RefineResult(sequence=outseq, history={}, final=final, initial=initial, final_before_postproc={},
+                          wall_time_s=wall, scale=scale_res.scale, iters=info["iters"], scale_info=scale_res.as_dict(),
+                          contact={}, config={**config.as_dict(), "window": info["window"]},
+                          timings_s={"scale_s": t_scale, "windows_s": wall - t_scale}, camera=camera_info, solver=info)
+    if config.guard and config.iters > 0:  # the whole assembled motion judged against the input (optim/guard.py)
+        from .guard import guard_result
+
+        result = guard_result(seq, body, cues, result, replace(config, progress=False))
+    return result
 
 
 __all__ = ["refine_windowed", "plan_windows", "window_size", "parse_window", "check_fits", "estimate_whole_bytes",
