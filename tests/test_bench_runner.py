@@ -52,7 +52,7 @@ def test_json_structure_and_finite(result):
             want = set(ALL_METHODS) if init == "tram" else {"init", "traj_filter", "savgol", "one_euro", "htd_refine"}
             assert set(block) == want
             for m, vals in block.items():
-                assert set(vals) == set(METRIC_KEYS)
+                assert set(METRIC_KEYS) <= set(vals)
                 for k, v in vals.items():
                     if k == "fs" and v is None:  # a walk with no GT contact at all
                         continue

@@ -40,7 +40,11 @@ from typing import Optional, Sequence
 import numpy as np
 
 from ..metrics import METRIC_KEYS, aggregate, evaluate_motion
+from .feet import FEET_KEYS, feet_per_frame, gt_ground, gt_reference
 from .retarget import GroundTruth
+
+#: every pooled column: the paper's metrics, then the feet and amplitude ones (:mod:`.feet`, issue 21)
+ALL_KEYS = METRIC_KEYS + tuple(k for k in FEET_KEYS if k not in METRIC_KEYS)
 
 INITS = ("tram", "gvhmr", "human3r")
 SCENES = ("static", "moving")
@@ -278,6 +282,7 @@ def run_task(gt: GroundTruth, clip: int, scene_kind: str, init: str, cfg: BenchC
     cues = make_cues(gt, scene, init_seq, cfg, clip, ranges) if any(m in HTD_METHODS for m in methods) else None
     fps = gt.fps
     j0, f0 = _fk(body, init_seq)
+    ground = gt_ground(gt)
     per_frame, metrics, seconds, info, plotted = {}, {}, {}, {}, {}
     for m in methods:
         t0 = time.perf_counter()
@@ -301,7 +306,8 @@ def run_task(gt: GroundTruth, clip: int, scene_kind: str, init: str, cfg: BenchC
         ev = evaluate_motion(pred, g, fps=fps)
         seconds[m] = time.perf_counter() - t0
         per_frame[m] = {k: np.asarray(ev.per_frame[k], np.float64) for k in METRIC_KEYS}
-        metrics[m] = {k: float(ev.metrics[k]) for k in METRIC_KEYS}
+        per_frame[m].update(feet_per_frame(pred["joints_world"], pred["feet_world"], gt, ground))
+        metrics[m] = {k: float(aggregate([per_frame[m][k]])) for k in ALL_KEYS}
         if plot and m in ("init", "htd_refine"):
             plotted[m] = _to_cam(pred["joints_world"], pred["R_w2c"], pred["t_w2c"])
     if plot and cfg.plots_dir and "init" in plotted:
@@ -499,7 +505,7 @@ def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg
                 key = scene_key(kind, source)
                 out[init][key] = {}
                 for m in cfg.methods_for(init, kind):
-                    out[init][key][m] = {k: _finite_or_none(aggregate([r.per_frame[m][k] for r in rs])) for k in METRIC_KEYS}
+                    out[init][key][m] = {k: _finite_or_none(aggregate([r.per_frame[m][k] for r in rs])) for k in ALL_KEYS}
     for r in results:
         per_clip.append({"clip": test[r.clip].name, "scene": r.scene, "camera_source": r.source, "init": r.init,
                          "metrics": {m: {k: _finite_or_none(v) for k, v in d.items()} for m, d in r.metrics.items()},
@@ -515,7 +521,7 @@ def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg
     out["_meta"] = {
         "seed": cfg.seed, "config": cfg_meta, "clips": [_clip_meta(g) for g in test],
         "train_clips": [_clip_meta(g) for g in train], "filter_params": fparams, "traj_filter_sigma_frames": TRAJ_FILTER_SIGMA,
-        "gt_jitter": gt_jitter, "cue_ranges": ranges, "machine": machine_info(), "wall_time_s": timings["total_s"], "timings_s": timings,
+        "gt_jitter": gt_jitter, "gt_feet": gt_reference(test), "cue_ranges": ranges, "machine": machine_info(), "wall_time_s": timings["total_s"], "timings_s": timings,
         "method_seconds_mean": {m: float(np.mean(v)) for m, v in method_seconds.items()},
         "pooling": "per-frame values of all clips concatenated, then mean (GVHMR style)",
         "per_clip": per_clip, **(extra_meta or {}),

@@ -134,6 +134,11 @@ def paper_tables(results: dict, markdown: bool = False, inits: Optional[Sequence
                                  f"Table 4-style ablation: {INIT_TITLES.get(init, init)}, {key_title(key)}"))
     if gt_jit is not None:
         parts.append(f"GT jitter (the floor of a faithful motion): {gt_jit:.1f} (10 m/s^3)")
+    from .feet import feet_table
+
+    for key in keys:  # issue 21: feet on the ground and amplitude kept, beside FS
+        if any("pops" in results.get(i, {}).get(key, {}).get(m, {}) for i in inits for m in MAIN_METHODS):
+            parts.append(feet_table(results, key, inits, MAIN_METHODS, markdown, f"Feet and amplitude: {key_title(key)}"))
     return "\n\n".join(parts)
 
 
