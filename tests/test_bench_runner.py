@@ -54,7 +54,7 @@ def test_json_structure_and_finite(result):
             for m, vals in block.items():
                 assert set(METRIC_KEYS) <= set(vals)
                 for k, v in vals.items():
-                    if k == "fs" and v is None:  # a walk with no GT contact at all
+                    if k in ("fs", "float_freq", "contact_height") and v is None:  # a walk with no GT contact at all
                         continue
                     assert v is not None and math.isfinite(v), (init, scene, m, k)
     meta = result["_meta"]
