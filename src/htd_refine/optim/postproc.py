@@ -43,7 +43,7 @@ over points and averaged over frames (m², rad²):
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Optional
+from typing import Optional, Union
 
 import numpy as np
 import torch
@@ -119,6 +119,17 @@ class PostprocConfig:
     #: share of the way to the run's median the target goes (1 = planted; less keeps part of the
     #: refined motion, which follows the 2D detections)
     run_strength: float = 1.0
+    #: issue 21 (:mod:`.ground`): the recursive lock lets go at most this fast (m/s): a held foot returns
+    #: to the refined motion over several frames instead of jumping back in one (a pop). None = the paper's
+    release_speed: Optional[float] = 0.07
+    #: ground for the feet: "auto" (robust plane fit to the planted feet), None (off), or a level height (m)
+    ground: Union[str, float, None] = "auto"
+    #: planted feet within ``ground_band`` (m) of the ground are brought onto it beyond ``ground_snap_tol``,
+    #: the shift eased over ``ground_blend_sigma`` frames; ``ground_clamp``: no foot point below the ground
+    ground_band: float = 0.05
+    ground_snap_tol: float = 0.01
+    ground_blend_sigma: float = 3.0
+    ground_clamp: bool = True
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -333,6 +344,18 @@ def _contact_ik_gn(body, ref: dict, betas, X_ref, targets, w_c, config: Postproc
     return new, stats
 
 
+def _apply_ground(P_np: np.ndarray, p_np: np.ndarray, targets: torch.Tensor, fps: float, config: PostprocConfig) -> dict:
+    """Ground of the contacts and, when it is used, targets with the feet on it (:mod:`.ground`)."""
+    from .ground import ground_targets, resolve_ground
+
+    ground, info = resolve_ground(config.ground, P_np[:, 4:8], p_np[:, 4:8], fps)
+    if ground is not None and info["used"]:
+        tg, st = ground_targets(targets.cpu().double().numpy(), p_np, ground, config.ground_band, config.ground_snap_tol,
+                                config.ground_blend_sigma, config.ground_clamp)
+        info.update(st, _targets=tg)
+    return info
+
+
 def postprocess(
     body, params: dict, betas, fps: float, R_w2c: torch.Tensor, t_w2c: torch.Tensor,
     vel_hat: Optional[torch.Tensor] = None, config: PostprocConfig = PostprocConfig(),
@@ -369,22 +392,32 @@ def postprocess(
         p = torch.as_tensor(p_np, dtype=P.dtype, device=P.device)
         targets = torch.as_tensor(tg, dtype=P.dtype, device=P.device)
     elif config.lock == "recursive":
-        tg = contact_targets(P_np, p_np)
+        from .ground import blended_lock
+
+        tg = blended_lock(P_np, p_np, fps, config.release_speed)
         if pd is not p:
             pd_np = pd.cpu().double().numpy()
             Cw = camera_centres(R_w2c.detach().cpu().double().numpy(), t_w2c.detach().cpu().double().numpy())
-            tg = split_targets(P_np, tg, contact_targets(P_np, pd_np), Cw)
+            tg = split_targets(P_np, tg, blended_lock(P_np, pd_np, fps, config.release_speed), Cw)
             p_np = np.maximum(p_np, pd_np)
             p = torch.as_tensor(p_np, dtype=P.dtype, device=P.device)
         targets = torch.as_tensor(tg, dtype=P.dtype, device=P.device)
     else:
         raise ValueError(f"contact lock must be 'recursive' or 'run', got {config.lock!r}")
+    ground_stats = _apply_ground(P_np, p_np, targets, fps, config)
+    if ground_stats.get("used"):
+        tg = ground_stats.pop("_targets")
+        changed = (np.abs(tg - P_np) > 1e-7).any(-1) & (p_np <= 0)  # the IK pins a point only where it is a contact
+        p_np = np.where(changed, 1e-3, p_np)
+        p = torch.as_tensor(p_np, dtype=P.dtype, device=P.device)
+        targets = torch.as_tensor(tg, dtype=P.dtype, device=P.device)
     stats = {
         "contact_points": list(CONTACT_NAMES),
         "speed_source": config.speed_source if vel_hat is not None else "refined motion",
         "speed_frame": config.speed_frame if vel_hat is not None else "world",
         "contact_frames": (p_np > 0.5).sum(0).astype(int).tolist(),
         "sliding_before_m": sliding(P_np, p_np).tolist(),
+        "ground": ground_stats,
     }
     if not (p_np > 0).any() or config.iters <= 0:
         stats.update(sliding_after_m=stats["sliding_before_m"], ik_iters=0)

@@ -1,0 +1,119 @@
+"""Feet on the ground (issue 21): the ground plane, a lock that lets go smoothly, planted feet at ground height.
+
+Used by :func:`htd_refine.optim.postproc.postprocess` on the contact targets before the IK; all NumPy.
+Contact points are :data:`~htd_refine.optim.postproc.CONTACT_NAMES` (COCO ankles, wrists, then the four
+foot points: left toe, left heel, right toe, right heel).
+
+* **Ground** (:func:`resolve_ground`): ``"auto"`` fits a plane robustly to the planted foot points
+  (:func:`htd_refine.metrics.feet.fit_ground`; planted = the lock weight of the foot ≥ 0.5); a number is
+  a level ground at that height; None switches the ground off. A motion without contact (a jump, a
+  swimmer: fewer than 10 planted foot-frames) gets the fit's fallback (a level plane at the lowest foot
+  points), which is **reported but not used**: nothing is snapped or clamped.
+* **Blended lock** (:func:`blended_lock`): the paper's forward lock written on the correction
+  ``δ = Ĵ − J``: ``δ^t = p^t (δ^{t−1} − ΔJ^t) + (1 − p^t) D(δ^{t−1})``. The paper's lock has ``D = 0``:
+  a foot held at its anchor while the refined motion drifts away from it jumps back in one frame when
+  ``p`` drops (a pop). Here ``D`` shrinks ``|δ|`` by at most ``release_speed / fps`` per frame, so the
+  release adds at most ``release_speed`` (default 0.07 m/s) to the foot's speed, over as many frames as
+  the correction needs; a foot that plants again during the release is re-anchored where it is.
+* **Planted feet at ground height** (:func:`ground_targets`): per foot, the lowest of its toe/heel
+  targets is brought to the ground (both points and the ankle move by the same vertical shift, the
+  foot's shape is kept), weighted by the lock weight, beyond a dead zone of ``snap_tol`` (1 cm: a clean
+  motion's rolling contact stays as it is) and only within ``band`` (5 cm: a foot far from the plane is
+  on something else); the shift is low-passed over time (Gaussian ``blend_sigma`` frames) so it eases in
+  and out. **No foot point below the ground**: every foot-point target is raised to at least
+  ``−max(2 mm, 2 × the fit's rms)`` (the ankle follows its foot).
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from ..metrics.feet import UP, Ground, fit_ground
+
+FOOT = (4, 5, 6, 7)  # indices of the foot points among the 8 contact points
+SIDES = ((4, 5, 0), (6, 7, 1))  # (toe, heel, COCO ankle) of the left and right foot
+
+
+def blended_lock(points: np.ndarray, p: np.ndarray, fps: float, release_speed: Optional[float]) -> np.ndarray:
+    """Lock targets (T,N,3) with a rate-limited release (module docstring); ``release_speed`` None = the paper's."""
+    T = points.shape[0]
+    out = np.empty_like(points)
+    out[0] = points[0]
+    if release_speed is None:
+        for t in range(1, T):
+            out[t] = p[t, :, None] * out[t - 1] + (1.0 - p[t, :, None]) * points[t]
+        return out
+    r = float(release_speed) / float(fps)
+    d = np.zeros(points.shape[1:])
+    for t in range(1, T):
+        hold = d - (points[t] - points[t - 1])
+        n = np.linalg.norm(d, axis=-1, keepdims=True)
+        rel = d * np.clip(1.0 - r / np.maximum(n, 1e-12), 0.0, 1.0)
+        d = p[t, :, None] * hold + (1.0 - p[t, :, None]) * rel
+        out[t] = points[t] + d
+    return out
+
+
+def resolve_ground(spec, feet: np.ndarray, p_feet: np.ndarray, fps: float) -> tuple[Optional[Ground], dict]:
+    """(ground or None, info). ``spec``: "auto", None / "none", a number (level height, m) or a :class:`Ground`."""
+    if spec is None or (isinstance(spec, str) and spec.lower() == "none"):
+        return None, {"method": "none", "used": False}
+    if isinstance(spec, Ground):
+        g = spec
+    elif isinstance(spec, str) and spec.lower() == "auto":
+        planted = np.stack((p_feet[:, 0] >= 0.5, p_feet[:, 2] >= 0.5), 1)  # foot points take their ankle's speed
+        g = fit_ground(feet, fps, planted=planted)
+    else:
+        try:
+            h = float(spec)
+        except (TypeError, ValueError):
+            raise ValueError(f"ground must be 'auto', 'none' or a height in metres, got {spec!r}") from None
+        g = Ground(h, UP, "given")  # raises on NaN / Inf
+    used = not g.method.startswith("lowest foot points")
+    return g, {**g.as_dict(), "used": used}
+
+
+def _gauss(x: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian low-pass over axis 0 (edges held)."""
+    if sigma <= 0 or x.shape[0] < 2:
+        return x
+    r = int(np.ceil(3 * sigma))
+    k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
+    k /= k.sum()
+    pad = np.concatenate((np.repeat(x[:1], r, 0), x, np.repeat(x[-1:], r, 0)), 0)
+    out = np.zeros_like(x)
+    for i, w in enumerate(k):
+        out += w * pad[i:i + x.shape[0]]
+    return out
+
+
+def ground_targets(targets: np.ndarray, p: np.ndarray, ground: Ground, band: float = 0.05, snap_tol: float = 0.01,
+                   blend_sigma: float = 3.0, clamp: bool = True) -> tuple[np.ndarray, dict]:
+    """Targets (T,8,3) with planted feet on the ground and no foot point below it; (targets, stats)."""
+    n = ground.normal
+    tg = targets.copy()
+    h = ground.heights(tg)  # (T, 8)
+    T = tg.shape[0]
+    shift = np.zeros((T, 2))
+    for s, (a, b, _) in enumerate(SIDES):
+        low = np.minimum(h[:, a], h[:, b])
+        w = np.maximum(p[:, a], p[:, b]) * np.clip((band - np.abs(low)) / (0.5 * band), 0.0, 1.0)
+        shift[:, s] = -w * (low - np.clip(low, -snap_tol, snap_tol))  # only beyond the dead zone
+    shift = _gauss(shift, blend_sigma)
+    for s, (a, b, c) in enumerate(SIDES):
+        for k in (a, b, c):
+            tg[:, k] += shift[:, s, None] * n
+    floor = -max(0.002, 2.0 * (ground.rms_m if np.isfinite(ground.rms_m) else 0.0))
+    raised = np.zeros((T, 2))
+    if clamp:
+        h = ground.heights(tg)
+        for s, (a, b, c) in enumerate(SIDES):
+            up = np.maximum(0.0, floor - np.minimum(h[:, a], h[:, b]))
+            raised[:, s] = up
+            for k in (a, b, c):
+                tg[:, k] += up[:, None] * n
+    stats = {"snap_mean_mm": float(np.abs(shift).mean() * 1000), "snap_max_mm": float(np.abs(shift).max() * 1000),
+             "raised_frames": int((raised > 0).any(1).sum()), "raised_max_mm": float(raised.max() * 1000),
+             "clamp_floor_mm": floor * 1000}
+    return tg, stats
