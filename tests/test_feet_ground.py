@@ -82,7 +82,7 @@ def standing(T=90):
     pose[:, 16, 2] = 1.0 + 0.5 * np.sin(2 * math.pi * 1.0 * t)
     pose[:, 18, 1] = 0.4 + 0.3 * np.sin(2 * math.pi * 1.0 * t + 0.5)
     transl = np.tile([0.0, 0.9, 0.0], (T, 1))
-    R = np.tile(np.array([[-1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]]), (T, 1, 1))  # looks along -z, y down
+    R = np.tile(np.diag([1.0, -1.0, -1.0]), (T, 1, 1))  # looks along -z, y down (OpenCV)
     C = np.array([0.0, 1.2, 4.0])
     tc = -np.einsum("tij,j->ti", R, C)
     K = np.tile(np.array([[1000.0, 0, 960], [0, 1000.0, 540], [0, 0, 1]]), (T, 1, 1))
@@ -108,3 +108,27 @@ def test_clean_input_stays_clean_and_its_ground_is_found():
     # --ground none leaves the ground out; a given level ground is reported as given
     off = refine(seq, body, cues, RefineConfig(solver="lm", progress=False, postproc_config=PostprocConfig(ground=None)))
     assert off.contact["ground"] == {"method": "none", "used": False}
+
+
+def test_cli_ground_option_and_npz_fields(tmp_path, capsys):
+    from htd_refine.cli import main
+    from htd_refine.io.npz import save_sequence_npz
+
+    src = tmp_path / "in.npz"
+    save_sequence_npz(src, standing(60))
+    out = tmp_path / "out.npz"
+    assert main(["refine", str(src), "-o", str(out), "--cues", "none", "--quiet"]) == 0
+    with np.load(out) as z:
+        assert z["ground_normal"].shape == (3,) and np.isfinite(z["ground_height"]) and bool(z["ground_used"])
+        assert str(z["ground_method"]) == "plane fit to planted feet"
+    assert main(["refine", str(src), "-o", str(out), "--cues", "none", "--quiet", "--ground", "y=0.01"]) == 0
+    with np.load(out) as z:
+        assert float(z["ground_height"]) == pytest.approx(0.01) and str(z["ground_method"]) == "given"
+    assert main(["refine", str(src), "-o", str(out), "--cues", "none", "--quiet", "--ground", "none"]) == 0
+    with np.load(out) as z:
+        assert "ground_height" not in z.files and str(z["ground_method"]) == "none"
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as e:
+        main(["refine", str(src), "-o", str(tmp_path / "bad.npz"), "--ground", "y=nan"])
+    assert e.value.code == 2 and "--ground" in capsys.readouterr().err
+    assert not (tmp_path / "bad.npz").exists()

@@ -71,6 +71,10 @@ def add_arguments(p) -> None:
                    help="take the camera trajectory from another method (a TRAM camera.npy, or an npz with R_w2c/t_w2c[/K]) "
                         "and re-express the world motion in its world through the input's in-camera motion "
                         "(as the paper evaluates GVHMR with TRAM's camera); scale calibration then reconciles the layouts")
+    p.add_argument("--ground", type=_ground_arg, default="auto", metavar="auto|none|y=H",
+                   help="ground for the feet: auto (default: a robust plane fit to the planted feet; a motion without "
+                        "contact keeps its feet as they are), none, or y=H (a level ground at H metres); planted feet are "
+                        "put on it and no foot point goes below it (docs/optimizer.md)")
     p.add_argument("--report", metavar="JSON", help="write energies, history, timings")
     p.add_argument("--stream", action="store_true",
                    help="replay the input through the bounded-latency streaming refiner (sliding windows, the lm solver; "
@@ -97,6 +101,19 @@ def _camera_smoothing(value):
         return parse_camera_smoothing(value)
     except ValueError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def _ground_arg(value):
+    """``--ground``: "auto", None (none) or a level height in metres (y=H)."""
+    import argparse
+
+    from ..metrics.feet import parse_ground
+
+    try:
+        g = parse_ground(value)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return g if g is None or g == "auto" else g.height
 
 
 def track_arg(value):
@@ -166,8 +183,10 @@ def config_from_args(args):
     import torch
 
     from ..optim import RefineConfig
+    from ..optim.postproc import PostprocConfig
 
     return RefineConfig(
+        postproc_config=PostprocConfig(ground=getattr(args, "ground", "auto")),
         iters=args.iters,
         solver=getattr(args, "solver", "lm"),
         postproc=not args.no_postproc,
@@ -179,6 +198,21 @@ def config_from_args(args):
         device=torch.device(args.device),
         progress=not args.quiet,
     )
+
+
+def ground_fields(ground: "dict | None", feet, fps: float) -> dict:
+    """npz fields of the ground (``ground_height`` m, ``ground_normal`` (3,), ``ground_method``, ``ground_used``):
+    the post-processing's; without one (``--no-postproc``) a fit to the output's feet, not used; none with ``--ground none``."""
+    import numpy as np
+
+    if not ground:
+        from ..metrics.feet import fit_ground
+
+        ground = {**fit_ground(np.asarray(feet, np.float64), fps).as_dict(), "used": False}
+    if ground.get("method") == "none":
+        return {"ground_method": np.str_("none"), "ground_used": np.bool_(False)}
+    return {"ground_height": np.float64(ground["height_m"]), "ground_normal": np.asarray(ground["normal"], np.float64),
+            "ground_method": np.str_(ground["method"]), "ground_used": np.bool_(ground.get("used", False))}
 
 
 def precheck_outputs(args) -> None:
@@ -251,9 +285,14 @@ def run(args, summary: "dict | None" = None) -> int:
                       coco17_world=out.coco17.cpu().numpy(), feet_world=out.feet.cpu().numpy(),
                       camera_source=np.str_(result.camera.get("camera_source", "")),
                       camera_smoothing_sigma_frames=np.float64(result.camera.get("camera_smoothing_sigma_frames", 0.0)),
+                      **ground_fields(result.contact.get("ground"), out.feet.cpu().numpy(), seq.fps),
                       **({"camera_file": np.str_(result.camera["camera_file"])} if result.camera.get("camera_file") else {}))
     print(f"wrote {args.out} ({seq.num_frames} frames, cues: {cue_kind}, {result.wall_time_s:.1f} s)")
     print(describe(kp_info))
+    g = result.contact.get("ground") or {}
+    if g.get("method") not in (None, "none"):
+        print(f"ground: {g['method']}, height {g['height_m']:.3f} m, tilt {g['tilt_deg']:.1f} deg"
+              + ("" if g.get("used") else " (not used: no planted foot)"))
     cam = result.camera
     print(f"camera: {cam.get('camera_source', '?')}" + (f" from {cam['camera_file']}" if cam.get("camera_file") else "")
           + f"; smoothing {cam.get('camera_smoothing', '?')}: "
