@@ -121,6 +121,12 @@ def test_cli_ground_option_and_npz_fields(tmp_path, capsys):
     with np.load(out) as z:
         assert z["ground_normal"].shape == (3,) and np.isfinite(z["ground_height"]) and bool(z["ground_used"])
         assert str(z["ground_method"]) == "plane fit to planted feet"
+    rep = tmp_path / "rep.json"
+    assert main(["refine", str(src), "-o", str(out), "--cues", "none", "--quiet", "--report", str(rep)]) == 0
+    import json
+
+    feet = json.loads(rep.read_text())["feet"]
+    assert feet["refined"]["pops"] == 0.0 and feet["input"]["pen_freq"] == 0.0 and feet["ground"]["method"]
     assert main(["refine", str(src), "-o", str(out), "--cues", "none", "--quiet", "--ground", "y=0.01"]) == 0
     with np.load(out) as z:
         assert float(z["ground_height"]) == pytest.approx(0.01) and str(z["ground_method"]) == "given"

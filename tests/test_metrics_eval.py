@@ -39,8 +39,9 @@ def test_eval_prints_table_and_writes_json(files, capsys):
     for title in ("Jitter", "FS [mm]", "MPJVE [m/s]", "MPJAE [m/s^2]", "WA-MPJPE [mm]", "W-MPJPE", "RTE [%]", "PA-MPJPE"):
         assert title in stdout
     data = json.loads(out.read_text())
-    assert list(data) == list(METRIC_KEYS)
-    assert all(isinstance(v, float) for v in data.values())
+    assert list(data)[:len(METRIC_KEYS)] == list(METRIC_KEYS)
+    assert {"pen_freq", "pen_depth", "float_freq", "contact_height", "skate_ratio", "pops", "gt_fs"} <= set(data)
+    assert all(isinstance(data[k], float) for k in METRIC_KEYS)
     assert [p.name for p in files.iterdir() if p.name.startswith(".")] == []  # no temp file left
 
 
@@ -105,3 +106,22 @@ def test_eval_fps_disagreement_and_missing_file(tmp_path, capsys):
     assert "fps" in capsys.readouterr().err
     assert _run(["--pred", str(tmp_path / "nope.npz"), "--gt", str(tmp_path / "gt.npz")]) == 2
     assert "not found" in capsys.readouterr().err
+
+
+def test_eval_feet_metrics_sunk_prediction(tmp_path, capsys):
+    from test_metrics_feet import walk
+
+    gt = walk()
+    sunk = gt.copy()
+    sunk[..., 1] -= 0.03  # the whole prediction 3 cm under the floor
+    np.savez(tmp_path / "gt.npz", joints_world=gt, feet_world=gt)
+    np.savez(tmp_path / "pred.npz", joints_world=sunk, feet_world=sunk)
+    out = tmp_path / "m.json"
+    assert _run(["--pred", str(tmp_path / "pred.npz"), "--gt", str(tmp_path / "gt.npz"), "--json", str(out)]) == 0
+    assert "pen_freq [%]" in capsys.readouterr().out
+    d = json.loads(out.read_text())
+    assert d["pen_freq"] == 100.0 and abs(d["pen_depth"] - 30.0) < 2.0 and d["gt_pen_freq"] == 0.0
+    assert d["float_freq"] == 0.0 and abs(d["contact_height"] - 30.0) < 2.0 and d["pops"] == 0.0
+    assert _run(["--pred", str(tmp_path / "pred.npz"), "--gt", str(tmp_path / "gt.npz"), "--ground", "y=-0.03"]) == 0
+    assert _run(["--pred", str(tmp_path / "pred.npz"), "--gt", str(tmp_path / "gt.npz"), "--ground", "y=nan"]) == 2
+    assert "--ground" in capsys.readouterr().err

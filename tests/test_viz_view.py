@@ -34,6 +34,8 @@ def test_data_block_has_every_motion(tmp_path):
     assert np.allclose(np.reshape(d["motions"][2]["joints"], (12, 24, 3)), ref.joints, atol=1e-4)
     assert d["kp2d"] is not None and len(d["kp2d"]["points"]) == 12 * 34
     assert "a &lt;/script&gt; title" in out.read_text(encoding="utf-8")
+    feet = d["motions"][2]["feet"]  # the strip's feet line (issue 21): against the GT shown
+    assert feet.startswith("below ground ") and "skate" in feet and feet.endswith("/1000 vs gt")
 
 
 def test_frustum_apex_is_camera_and_corners_project_to_image_corners():

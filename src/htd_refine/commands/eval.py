@@ -51,6 +51,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the metrics to this JSON file")
     parser.add_argument("--force", action="store_true", help="allow --json to replace one of the input files")
+    parser.add_argument("--ground", default="auto", metavar="auto|y=H",
+                        help="ground of the feet metrics: auto (default: a robust plane fit to the GT's planted feet) "
+                             "or y=H (a level ground at H metres)")
 
 
 def _load(path: Path, label: str) -> dict[str, np.ndarray]:
@@ -161,10 +164,61 @@ def format_table(metrics: dict[str, float]) -> str:
 
 
 def write_json_atomic(path: Path, metrics: dict[str, float]) -> None:
-    """Write ``metrics`` atomically (:func:`htd_refine.io.atomic.save_json`); NaN/Inf as null, never a non-finite number."""
+    """Write ``metrics`` atomically (:func:`htd_refine.io.atomic.save_json`); NaN/Inf as null, never a non-finite number.
+
+    Keys: :data:`METRIC_KEYS`, then the feet metrics (:data:`FEET_JSON_KEYS`) when both files have ``feet_world``."""
     from htd_refine.io.atomic import save_json
 
-    save_json(path, {k: (float(metrics[k]) if math.isfinite(metrics[k]) else None) for k in METRIC_KEYS})
+    keys = list(METRIC_KEYS) + [k for k in FEET_JSON_KEYS if k in metrics]
+    save_json(path, {k: (float(metrics[k]) if math.isfinite(metrics[k]) else None) for k in keys})
+
+
+#: feet metrics of ``eval`` (htd_refine.metrics.feet; planted feet and still points from the GT), then the GT's own
+#: values of the same (``gt_``), and the peak speed / range of motion kept (% of the GT's) of the wrists and ankles
+FEET_JSON_KEYS = ("pen_freq", "pen_depth", "float_freq", "contact_height", "skate_ratio", "pops", "gt_fs", "gt_pen_freq",
+                  "gt_pen_depth", "gt_float_freq", "gt_contact_height", "gt_skate_ratio", "ground_height",
+                  "wrist_speed_kept", "ankle_speed_kept", "wrist_rom_kept", "ankle_rom_kept")
+FEET_UNITS = {"pen_freq": "%", "pen_depth": "mm", "float_freq": "%", "contact_height": "mm", "skate_ratio": "%",
+              "pops": "/1000 frames", "wrist_speed_kept": "% of GT", "ankle_speed_kept": "% of GT"}
+
+
+def feet_summary(pred: dict, gt: dict, fps: float, ground_spec="auto") -> dict[str, float]:
+    """Feet and amplitude metrics (empty when a file lacks ``feet_world``); docs/metrics.md "Feet and ground"."""
+    from htd_refine.metrics import foot_sliding
+    from htd_refine.metrics.feet import amplitude_kept, feet_metrics, fit_ground, parse_ground
+
+    if "feet_world" not in pred or "feet_world" not in gt:
+        return {}
+    g = parse_ground(ground_spec)
+    if g is None:
+        return {}
+    ground = fit_ground(gt["feet_world"], fps) if g == "auto" else g
+    out = feet_metrics(pred["feet_world"], gt["feet_world"], ground, fps)
+    mine = feet_metrics(gt["feet_world"], gt["feet_world"], ground, fps)
+    out.update({f"gt_{k}": v for k, v in mine.items() if k != "pops"})
+    out["gt_fs"] = foot_sliding(gt["feet_world"], gt["feet_world"])
+    out["ground_height"] = ground.height
+    J = pred["joints_world"].shape[1]
+    if J >= 22:  # SMPL order: wrists 20/21, ankles 7/8
+        k = amplitude_kept(pred["joints_world"], gt["joints_world"], fps, (20, 21, 7, 8))
+        out.update(wrist_speed_kept=float(np.nanmean(k["peak_speed"][:2])), ankle_speed_kept=float(np.nanmean(k["peak_speed"][2:])),
+                   wrist_rom_kept=float(np.nanmean(k["rom"][:2])), ankle_rom_kept=float(np.nanmean(k["rom"][2:])))
+    return out
+
+
+def format_feet_table(feet: dict[str, float]) -> str:
+    """Feet metrics of the prediction and, below them, the GT's own."""
+    keys = [k for k in FEET_UNITS if k in feet]
+    heads = [f"{k} [{FEET_UNITS[k]}]" for k in keys]
+    cells = ["nan" if math.isnan(feet[k]) else f"{feet[k]:.2f}" for k in keys]
+    gt = [("nan" if math.isnan(feet.get(f"gt_{k}", float("nan"))) else f"{feet[f'gt_{k}']:.2f}") if f"gt_{k}" in feet
+          else ("0.00" if k == "pops" else "100.00") for k in keys]
+    widths = [max(len(h), len(c), len(g)) for h, c, g in zip(heads, cells, gt)]
+    rows = [heads, cells, gt]
+    lines = ["  ".join(s.rjust(w) for s, w in zip(r, widths)) for r in rows]
+    lines[1] += "  (pred)"
+    lines[2] += f"  (GT itself; GT FS {feet.get('gt_fs', float('nan')):.2f} mm; ground y = {feet['ground_height']:.3f} m)"
+    return "\n".join(lines)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -184,10 +238,19 @@ def run(args: argparse.Namespace) -> int:
     print(format_table(result.metrics))
     for note in result.notes:
         print(f"note: {note}", file=sys.stderr)
+    metrics = dict(result.metrics)
+    try:
+        feet = feet_summary(pred, gt, fps, getattr(args, "ground", "auto"))
+    except ValueError as exc:
+        print(f"htd-refine eval: error: {exc}", file=sys.stderr)
+        return 2
+    if feet:
+        print(format_feet_table(feet))
+        metrics.update(feet)
 
     if args.json is not None:
         try:
-            write_json_atomic(args.json, result.metrics)
+            write_json_atomic(args.json, metrics)
         except InputError as exc:  # OutputError names args.json, not the temporary file
             print(f"htd-refine eval: error: {exc}", file=sys.stderr)
             return 2

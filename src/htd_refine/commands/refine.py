@@ -215,6 +215,21 @@ def ground_fields(ground: "dict | None", feet, fps: float) -> dict:
             "ground_method": np.str_(ground["method"]), "ground_used": np.bool_(ground.get("used", False))}
 
 
+def feet_report(init_feet, refined_feet, fps: float) -> dict:
+    """Feet metrics (htd_refine.metrics.feet) of the input and of the result, against the input (no GT here):
+    the ground is a fit to the input's planted feet, pops count refined foot points faster than 0.2 m/s where the
+    input's are slower than 0.1 m/s."""
+    import numpy as np
+
+    from ..metrics.feet import feet_metrics, fit_ground
+
+    f0, f1 = np.asarray(init_feet, np.float64), np.asarray(refined_feet, np.float64)
+    g = fit_ground(f0, fps)
+    clean = lambda d: {k: (float(v) if np.isfinite(v) else None) for k, v in d.items()}  # noqa: E731
+    return {"reference": "input", "ground": g.as_dict(), "input": clean(feet_metrics(f0, f0, g, fps)),
+            "refined": clean(feet_metrics(f1, f0, g, fps))}
+
+
 def precheck_outputs(args) -> None:
     """Refuse unusable ``-o``/``--report`` paths and a bad ``--device``/``--pva-model`` before any reading or refining.
 
@@ -299,7 +314,8 @@ def run(args, summary: "dict | None" = None) -> int:
           + (f"sigma {cam['camera_smoothing_sigma_frames']:g} frames" if cam.get("camera_smoothing_sigma_frames") else "untouched"))
     if args.report:
         rep = result.report()
-        rep.update(input=str(args.input), cues=cue_kind, body=args.body, keypoints=kp_info)
+        rep.update(input=str(args.input), cues=cue_kind, body=args.body, keypoints=kp_info,
+                   feet=feet_report(pose_sequence(body, seq).feet.cpu().numpy(), out.feet.cpu().numpy(), seq.fps))
         save_json(args.report, rep)
         print(f"wrote {args.report}")
     if summary is not None:

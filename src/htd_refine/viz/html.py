@@ -81,6 +81,7 @@ def viewer_data(motions: Sequence[Motion], title: str = "htd-refine", joint: str
             "lookup": frame_lookup(m, start, stop).tolist(),
             "joints": _r(m.joints), "coco": _r(m.coco17), "contact": m.contact.astype(int).ravel().tolist(),
             "contactPts": _r(m.contact_points), "uv": _r(np.clip(uv, -1e4, 1e4), 1),
+            "feet": feet_line(m, motions),
         })
     out["camera"] = {"lookup": frame_lookup(lead, start, stop).tolist(), "centres": _r(lead.camera_centres()),
                      "frustum": _r(frustum_points(lead))}
@@ -89,6 +90,24 @@ def viewer_data(motions: Sequence[Motion], title: str = "htd-refine", joint: str
         "lookup": frame_lookup(kp, start, stop).tolist(), "points": _r(kp.kp2d, 1),
         "conf": _r(kp.kp2d_conf if kp.kp2d_conf is not None else np.ones(kp.kp2d.shape[:2]), 3)}
     return out
+
+
+def feet_line(m: Motion, motions: Sequence[Motion]) -> str:
+    """One line of feet metrics for the strip (issue 21): against the GT if shown, else the initialization."""
+    from ..metrics.feet import feet_metrics, fit_ground
+
+    ref = next((r for r in motions if r.kind == "gt" and r.person == m.person), None) or \
+        next((r for r in motions if r.kind == "init" and r.person == m.person), m)
+    if ref.num_frames != m.num_frames:
+        ref = m
+    try:
+        g = fit_ground(ref.feet, ref.fps)
+        f = feet_metrics(m.feet, ref.feet, g, m.fps)
+    except ValueError:
+        return ""
+    num = lambda v, d=1: "–" if not np.isfinite(v) else f"{v:.{d}f}"  # noqa: E731
+    return (f"below ground {num(f['pen_freq'])} % · contact {num(f['contact_height'])} mm · skate {num(f['skate_ratio'])} %"
+            + ("" if ref is m else f" · pops {num(f['pops'], 0)}/1000 vs {ref.kind}"))
 
 
 def _inline(text: str, what: str) -> str:

@@ -344,6 +344,10 @@ function drawPlot() {
       g.stroke();
     });
   });
+  g.textAlign = "right"; g.font = "10px system-ui, sans-serif";  // feet metrics per motion (issue 21)
+  motions.filter(m => m.visible && m.data.feet).forEach((m, k) => {
+    g.fillStyle = m.data.colour; g.fillText(m.data.label + ": " + m.data.feet, W - R - 2, 12 + 12 * k);
+  });
   g.strokeStyle = "#f0f0f0"; g.lineWidth = 1;
   g.beginPath(); g.moveTo(x(state.frame), 0); g.lineTo(x(state.frame), H); g.stroke();
 }
