@@ -4,7 +4,8 @@ No ground truth: the reference is GVHMR's own output (the init). A **pop** is a 
 heel) faster than 0.2 m/s on a frame where the init's same point is slower than 0.1 m/s
 (:func:`htd_refine.metrics.feet.pops`); the target is zero pop frames. Also printed: jitter,
 reprojection against ViTPose (conf > 0.5), slow-foot drift (as ``benchmarks/gvhmr_real.py``),
-penetration / contact height / skating against the init's ground (a robust fit to its planted feet),
+penetration / contact height / skating against each motion's own ground (a robust fit to its feet at the
+init's planted frames),
 the ground the refinement found, and the wrists' / ankles' peak speed kept (% of the init's).
 
     python benchmarks/feet_real.py [--data DIR] [--solver lm|adam] [--before] [--json OUT] [--check]
@@ -78,7 +79,7 @@ def main() -> int:
         for label, (s, secs, ground) in rows.items():
             j, f = feet_of(body, s)
             m = measure(body, s)
-            fm = feet_metrics(f, f0, g0, seq.fps)
+            fm = feet_metrics(f, f0, None, seq.fps)  # its own ground at the init's planted frames
             per = pops(f, f0, seq.fps, per_frame=True)
             k = amplitude_kept(j, j0, seq.fps, (20, 21, 7, 8))
             row = {**m, **fm, "pop_frames": int((per > 0).sum()), "seconds": secs, "ground": ground,

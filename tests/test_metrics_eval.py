@@ -119,9 +119,11 @@ def test_eval_feet_metrics_sunk_prediction(tmp_path, capsys):
     out = tmp_path / "m.json"
     assert _run(["--pred", str(tmp_path / "pred.npz"), "--gt", str(tmp_path / "gt.npz"), "--json", str(out)]) == 0
     assert "pen_freq [%]" in capsys.readouterr().out
-    d = json.loads(out.read_text())
+    d = json.loads(out.read_text())  # auto: against its own ground, a uniform world offset is no penetration
+    assert d["pen_freq"] == 0.0 and d["contact_height"] < 2.0 and abs(d["ground_height"] + 0.03) < 0.003
+    assert _run(["--pred", str(tmp_path / "pred.npz"), "--gt", str(tmp_path / "gt.npz"), "--ground", "y=0", "--json", str(out)]) == 0
+    d = json.loads(out.read_text())  # against the floor at y = 0 it is 3 cm under
     assert d["pen_freq"] == 100.0 and abs(d["pen_depth"] - 30.0) < 2.0 and d["gt_pen_freq"] == 0.0
     assert d["float_freq"] == 0.0 and abs(d["contact_height"] - 30.0) < 2.0 and d["pops"] == 0.0
-    assert _run(["--pred", str(tmp_path / "pred.npz"), "--gt", str(tmp_path / "gt.npz"), "--ground", "y=-0.03"]) == 0
     assert _run(["--pred", str(tmp_path / "pred.npz"), "--gt", str(tmp_path / "gt.npz"), "--ground", "y=nan"]) == 2
     assert "--ground" in capsys.readouterr().err

@@ -1,7 +1,7 @@
 """Feet and amplitude columns of the benchmark (issue 21): per method, against the GT of the clip.
 
-* the ground is the GT's (:func:`htd_refine.metrics.feet.fit_ground` on the GT's foot points; the
-  retargeted clips stand on y ≈ 0);
+* the ground of each motion is its own (:func:`htd_refine.metrics.feet.own_ground`: a fit to its foot points
+  at the GT's planted frames), so the init's world offset from the GT's is not counted as penetration;
 * penetration, floating, contact height, skating ratio (:func:`~htd_refine.metrics.feet.feet_metrics`,
   planted feet and still points from the GT);
 * amplitude kept: each clip's peak speed / range of motion of the wrists and ankles (SMPL 20/21, 7/8)
@@ -33,8 +33,8 @@ def gt_ground(gt):
 
 
 def feet_per_frame(pred_joints, pred_feet, gt, ground=None) -> dict:
-    """Per-frame arrays of :data:`FEET_KEYS` but ``fs`` (the runner's own) for one prediction."""
-    ground = gt_ground(gt) if ground is None else ground
+    """Per-frame arrays of :data:`FEET_KEYS` but ``fs`` (the runner's own) for one prediction (ground None:
+    the prediction's own)."""
     out = feet_metrics(pred_feet, gt.feet, ground, gt.fps, per_frame=True)
     k = amplitude_kept(pred_joints, gt.joints, gt.fps, WRISTS + ANKLES)
     out["wrist_speed_kept"] = np.array([np.nanmean(k["peak_speed"][:2])])

@@ -40,7 +40,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from ..metrics import METRIC_KEYS, aggregate, evaluate_motion
-from .feet import FEET_KEYS, feet_per_frame, gt_ground, gt_reference
+from .feet import FEET_KEYS, feet_per_frame, gt_reference
 from .retarget import GroundTruth
 
 #: every pooled column: the paper's metrics, then the feet and amplitude ones (:mod:`.feet`, issue 21)
@@ -53,8 +53,9 @@ CAMERA_SOURCES = ("roots", "exact", "slam")
 BASE_METHODS = ("init", "traj_filter", "savgol", "one_euro", "htd_refine")
 ABLATION_METHODS = ("htd_wo_vel", "htd_wo_acc", "htd_wo_vel_acc", "htd_wo_postproc")
 ALL_METHODS = BASE_METHODS + ABLATION_METHODS
-#: Diagnostics run only when named: ``htd_wo_scale`` = HTD-Refine without the scale calibration.
-DIAGNOSTIC_METHODS = ("htd_wo_scale",)
+#: Diagnostics run only when named: ``htd_wo_scale`` = HTD-Refine without the scale calibration;
+#: ``htd_wo_ground`` = with the post-processing before issue 21 (the paper's lock release, no ground).
+DIAGNOSTIC_METHODS = ("htd_wo_scale", "htd_wo_ground")
 #: Solver comparison (H2, issue 12), run only when named, for every init and scene:
 #: ``htd_refine_lm`` = HTD-Refine with the converged LM solver (``htd_refine`` uses ``BenchConfig.solver``).
 SOLVER_METHODS = ("htd_refine_lm",)
@@ -219,8 +220,10 @@ def _strip_cues(cues, method: str):
 
 def _refine_config(method: str, iters: int, solver: str = "lm"):
     from ..optim import RefineConfig
+    from ..optim.postproc import PostprocConfig
 
-    return RefineConfig(iters=iters, solver="lm" if method == "htd_refine_lm" else solver, use_vel=method not in ("htd_wo_vel", "htd_wo_vel_acc"),
+    pp = PostprocConfig(release_speed=None, ground=None) if method == "htd_wo_ground" else PostprocConfig()
+    return RefineConfig(postproc_config=pp, iters=iters, solver="lm" if method == "htd_refine_lm" else solver, use_vel=method not in ("htd_wo_vel", "htd_wo_vel_acc"),
                         use_acc=method not in ("htd_wo_acc", "htd_wo_vel_acc"),
                         postproc=method != "htd_wo_postproc", scale_calibration=method != "htd_wo_scale", progress=False)
 
@@ -282,7 +285,6 @@ def run_task(gt: GroundTruth, clip: int, scene_kind: str, init: str, cfg: BenchC
     cues = make_cues(gt, scene, init_seq, cfg, clip, ranges) if any(m in HTD_METHODS for m in methods) else None
     fps = gt.fps
     j0, f0 = _fk(body, init_seq)
-    ground = gt_ground(gt)
     per_frame, metrics, seconds, info, plotted = {}, {}, {}, {}, {}
     for m in methods:
         t0 = time.perf_counter()
@@ -306,7 +308,7 @@ def run_task(gt: GroundTruth, clip: int, scene_kind: str, init: str, cfg: BenchC
         ev = evaluate_motion(pred, g, fps=fps)
         seconds[m] = time.perf_counter() - t0
         per_frame[m] = {k: np.asarray(ev.per_frame[k], np.float64) for k in METRIC_KEYS}
-        per_frame[m].update(feet_per_frame(pred["joints_world"], pred["feet_world"], gt, ground))
+        per_frame[m].update(feet_per_frame(pred["joints_world"], pred["feet_world"], gt))
         metrics[m] = {k: float(aggregate([per_frame[m][k]])) for k in ALL_KEYS}
         if plot and m in ("init", "htd_refine"):
             plotted[m] = _to_cam(pred["joints_world"], pred["R_w2c"], pred["t_w2c"])

@@ -52,8 +52,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the metrics to this JSON file")
     parser.add_argument("--force", action="store_true", help="allow --json to replace one of the input files")
     parser.add_argument("--ground", default="auto", metavar="auto|y=H",
-                        help="ground of the feet metrics: auto (default: a robust plane fit to the GT's planted feet) "
-                             "or y=H (a level ground at H metres)")
+                        help="ground of the feet metrics: auto (default: each motion's own, a robust plane fit to its feet where "
+                             "the GT's are planted) or y=H (a level ground at H metres for both)")
 
 
 def _load(path: Path, label: str) -> dict[str, np.ndarray]:
@@ -185,16 +185,17 @@ FEET_UNITS = {"pen_freq": "%", "pen_depth": "mm", "float_freq": "%", "contact_he
 def feet_summary(pred: dict, gt: dict, fps: float, ground_spec="auto") -> dict[str, float]:
     """Feet and amplitude metrics (empty when a file lacks ``feet_world``); docs/metrics.md "Feet and ground"."""
     from htd_refine.metrics import foot_sliding
-    from htd_refine.metrics.feet import amplitude_kept, feet_metrics, fit_ground, parse_ground
+    from htd_refine.metrics.feet import amplitude_kept, feet_metrics, own_ground, parse_ground
 
     if "feet_world" not in pred or "feet_world" not in gt:
         return {}
     g = parse_ground(ground_spec)
     if g is None:
         return {}
-    ground = fit_ground(gt["feet_world"], fps) if g == "auto" else g
+    # auto: each motion against its own ground (a plane fitted to its feet where the GT's are planted)
+    ground = own_ground(pred["feet_world"], gt["feet_world"], fps) if g == "auto" else g
     out = feet_metrics(pred["feet_world"], gt["feet_world"], ground, fps)
-    mine = feet_metrics(gt["feet_world"], gt["feet_world"], ground, fps)
+    mine = feet_metrics(gt["feet_world"], gt["feet_world"], None if g == "auto" else g, fps)
     out.update({f"gt_{k}": v for k, v in mine.items() if k != "pops"})
     out["gt_fs"] = foot_sliding(gt["feet_world"], gt["feet_world"])
     out["ground_height"] = ground.height

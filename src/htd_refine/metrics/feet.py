@@ -21,7 +21,7 @@ from typing import Optional
 import numpy as np
 
 __all__ = ["UP", "Ground", "fit_ground", "parse_ground", "planted_feet", "foot_heights", "ground_penetration",
-           "floating", "contact_height", "skating_ratio", "pops", "amplitude", "amplitude_kept", "feet_metrics",
+           "floating", "contact_height", "skating_ratio", "pops", "own_ground", "amplitude", "amplitude_kept", "feet_metrics",
            "FEET_METRIC_KEYS", "FEET_METRIC_UNITS"]
 
 UP = np.array([0.0, 1.0, 0.0])
@@ -299,16 +299,24 @@ FEET_METRIC_UNITS = {"pen_freq": "%", "pen_depth": "mm", "float_freq": "%", "con
                      "pops": "/1000 frames"}
 
 
-def feet_metrics(feet: np.ndarray, ref_feet: np.ndarray, ground, fps: float = 30.0, per_frame: bool = False) -> dict:
+def own_ground(feet: np.ndarray, ref_feet: np.ndarray, fps: float = 30.0) -> Ground:
+    """The motion's own ground: :func:`fit_ground` on ``feet`` at the frames where the reference's feet are
+    planted (the reference gives the timing, the motion the positions)."""
+    return fit_ground(feet, fps, planted=planted_feet(ref_feet, fps))
+
+
+def feet_metrics(feet: np.ndarray, ref_feet: np.ndarray, ground=None, fps: float = 30.0, per_frame: bool = False) -> dict:
     """Every feet metric of ``feet`` against a reference (the GT, or the input where there is none).
 
-    The reference gives the planted feet (floating, contact height) and the still points (pops);
-    ``ground`` is the reference's (:func:`fit_ground` on ``ref_feet``, or a given one). ``per_frame``:
+    The reference gives the planted feet (floating, contact height) and the still points (pops).
+    ``ground`` None (default): the motion's **own** ground (:func:`own_ground`), so that a world offset
+    between the motion and the reference (an HMR's world is not the GT's) does not count as penetration or
+    floating, while feet that do not stay on one plane do; or a :class:`Ground` / level height. ``per_frame``:
     arrays whose concatenate-then-mean over clips (:func:`htd_refine.metrics.aggregate`) gives the
     pooled value in the units of :data:`FEET_METRIC_UNITS`.
     """
     f, r = _check_feet(feet), _check_feet(ref_feet, "ref_feet")
-    g = _ground(ground)
+    g = own_ground(f, r, fps) if ground is None else _ground(ground)
     pl = planted_feet(r, fps)
     d = ground_penetration(f, g, per_frame=True)
     pf = {
