@@ -99,9 +99,11 @@ def _ray_drift_mm(body, seq, cues, ppc, a=10, b=91):
 def test_depth_gain_holds_the_foot_along_the_camera_ray_only():
     body, seq, _ = sliding_foot_case()  # 0.036 m/s: p = 0.64 at gain 1, 1 at gain 3
     cues = exact_cues(body, seq)
-    iso = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=None))
-    split = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=3.0))
-    same = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=1.0))
+    # the split lock alone (ground=None): with the ground on, the split target of this abducting foot goes up to
+    # 5 cm under the fitted floor and the no-penetration clamp lifts it (along / across 23.9 / 18.1 mm; issue 21)
+    iso = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=None, ground=None))
+    split = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=3.0, ground=None))
+    same = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=1.0, ground=None))
     # measured (along / across the ray, mm over 80 frames): 83.6 / 47.2 isotropic, 1.6 / 46.7 split
     assert iso[0] > 40.0 and split[0] < 0.1 * iso[0], (iso, split)
     assert split[1] == pytest.approx(iso[1], rel=0.1)  # across the ray: as the lateral lock says
