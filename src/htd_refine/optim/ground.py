@@ -117,3 +117,24 @@ def ground_targets(targets: np.ndarray, p: np.ndarray, ground: Ground, band: flo
              "raised_frames": int((raised > 0).any(1).sum()), "raised_max_mm": float(raised.max() * 1000),
              "clamp_floor_mm": floor * 1000}
     return tg, stats
+
+
+def ground_contact(points: np.ndarray, fps: float, ground: Ground, speed: float, height: float = 0.02,
+                   gain: float = 1.0) -> np.ndarray:
+    """(T,8) lock weights from the ground (an option, ``PostprocConfig.ground_contact_speed``): per foot, the
+    lower toe/heel within ``height`` of the ground (fading to 0 at 2 × height) and its own speed v give
+    ``clamp(gain·(1 − v/speed), 0, 1)`` for the toe, heel and ankle; 0 for the wrists."""
+    T = points.shape[0]
+    out = np.zeros((T, 8))
+    if T < 2:
+        return out
+    step = np.linalg.norm(np.diff(points, axis=0), axis=-1) * fps
+    v = np.concatenate((step[:1], step), 0)  # speed into the frame, as contact_speeds
+    h = ground.heights(points)
+    for a, b, c in SIDES:
+        low = np.minimum(h[:, a], h[:, b])
+        near = np.clip((2 * height - low) / height, 0.0, 1.0)
+        vv = np.minimum(v[:, a], v[:, b])
+        w = near * np.clip(gain * (1.0 - vv / speed), 0.0, 1.0)
+        out[:, a] = out[:, b] = out[:, c] = w
+    return out

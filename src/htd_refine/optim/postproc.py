@@ -130,6 +130,11 @@ class PostprocConfig:
     ground_snap_tol: float = 0.01
     ground_blend_sigma: float = 3.0
     ground_clamp: bool = True
+    #: contact from the ground (an option, off by default): a foot whose lowest point is within
+    #: ``ground_contact_height`` (m) of the ground also locks with weight ``clamp(g (1 − v / speed))``, v its
+    #: own refined speed, so a foot on the floor that the (noisy) cue speed misses is still held
+    ground_contact_speed: Optional[float] = None
+    ground_contact_height: float = 0.02
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -344,11 +349,13 @@ def _contact_ik_gn(body, ref: dict, betas, X_ref, targets, w_c, config: Postproc
     return new, stats
 
 
-def _apply_ground(P_np: np.ndarray, p_np: np.ndarray, targets: torch.Tensor, fps: float, config: PostprocConfig) -> dict:
+def _apply_ground(P_np: np.ndarray, p_np: np.ndarray, targets: torch.Tensor, fps: float, config: PostprocConfig,
+                  resolved=None) -> dict:
     """Ground of the contacts and, when it is used, targets with the feet on it (:mod:`.ground`)."""
     from .ground import ground_targets, resolve_ground
 
-    ground, info = resolve_ground(config.ground, P_np[:, 4:8], p_np[:, 4:8], fps)
+    ground, info = resolved if resolved is not None else resolve_ground(config.ground, P_np[:, 4:8], p_np[:, 4:8], fps)
+    info = dict(info)
     if ground is not None and info["used"]:
         tg, st = ground_targets(targets.cpu().double().numpy(), p_np, ground, config.ground_band, config.ground_snap_tol,
                                 config.ground_blend_sigma, config.ground_clamp)
@@ -381,6 +388,19 @@ def postprocess(
             if not config.ankles:
                 q[:, 0:2] = 0.0
     P_np, p_np = P.cpu().double().numpy(), p.cpu().double().numpy()
+    resolved = None
+    if config.ground_contact_speed is not None and config.ground is not None:
+        from .ground import ground_contact, resolve_ground
+
+        resolved = \
+            resolve_ground(config.ground, P_np[:, 4:8], p_np[:, 4:8], fps)
+        if resolved[0] is not None and resolved[1]["used"]:
+            pg = torch.as_tensor(ground_contact(P_np, fps, resolved[0], config.ground_contact_speed,
+                                                config.ground_contact_height, config.lock_gain), dtype=p.dtype, device=p.device)
+            same = pd is p
+            p = torch.maximum(p, pg)
+            pd = p if same else torch.maximum(pd, pg)
+            p_np = p.cpu().double().numpy()
     if config.lock == "run":
         runs = contact_runs(speed.cpu().double().numpy(), config.xi_v, config.run_enter, config.run_min_frames)
         if not config.hands:
@@ -404,7 +424,7 @@ def postprocess(
         targets = torch.as_tensor(tg, dtype=P.dtype, device=P.device)
     else:
         raise ValueError(f"contact lock must be 'recursive' or 'run', got {config.lock!r}")
-    ground_stats = _apply_ground(P_np, p_np, targets, fps, config)
+    ground_stats = _apply_ground(P_np, p_np, targets, fps, config, resolved)
     if ground_stats.get("used"):
         tg = ground_stats.pop("_targets")
         changed = (np.abs(tg - P_np) > 1e-7).any(-1) & (p_np <= 0)  # the IK pins a point only where it is a contact
