@@ -138,3 +138,17 @@ def test_cli_ground_option_and_npz_fields(tmp_path, capsys):
         main(["refine", str(src), "-o", str(tmp_path / "bad.npz"), "--ground", "y=nan"])
     assert e.value.code == 2 and "--ground" in capsys.readouterr().err
     assert not (tmp_path / "bad.npz").exists()
+
+
+def test_ground_contact_weights():
+    from htd_refine.optim.ground import ground_contact
+
+    T = 30
+    P = np.zeros((T, 8, 3))
+    P[:, :4, 1] = 0.5
+    P[:, 6:8, 1] = 0.1  # the right foot 10 cm up: no ground contact
+    P[:, 4:6, 0] = 0.003 * np.arange(T)[:, None]  # the left foot on the floor sliding 0.09 m/s
+    w = ground_contact(P, FPS, Ground(0.0), speed=0.3, height=0.02)
+    assert np.allclose(w[1:, [4, 5, 0]], 0.7) and (w[:, [6, 7, 1, 2, 3]] == 0).all()
+    P[:, 4:6, 1] = 0.03  # 3 cm up: halfway out of the contact band
+    assert np.allclose(ground_contact(P, FPS, Ground(0.0), 0.3, 0.02)[1:, 4], 0.35)
