@@ -17,7 +17,6 @@ import json
 import sys
 from types import SimpleNamespace
 
-import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
 from htd_refine.bench.feet import feet_per_frame

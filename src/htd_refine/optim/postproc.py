@@ -392,11 +392,12 @@ def postprocess(
     if config.ground_contact_speed is not None and config.ground is not None:
         from .ground import ground_contact, resolve_ground
 
-        resolved = \
-            resolve_ground(config.ground, P_np[:, 4:8], p_np[:, 4:8], fps)
+        resolved = resolve_ground(config.ground, P_np[:, 4:8], p_np[:, 4:8], fps)
         if resolved[0] is not None and resolved[1]["used"]:
             pg = torch.as_tensor(ground_contact(P_np, fps, resolved[0], config.ground_contact_speed,
                                                 config.ground_contact_height, config.lock_gain), dtype=p.dtype, device=p.device)
+            if not config.ankles:
+                pg[:, 0:2] = 0.0
             same = pd is p
             p = torch.maximum(p, pg)
             pd = p if same else torch.maximum(pd, pg)
