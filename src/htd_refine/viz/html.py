@@ -12,7 +12,8 @@ Data block (JSON, ``#htd-data``), world frame of :mod:`htd_refine.conventions` (
   ``neckJoint``, ``headRadius``; ``defaultJoint`` (plot);
 * ``motions``: per motion ``label``, ``kind``, ``colour`` (#rrggbb), ``lookup`` (F: motion frame
   or -1), ``joints`` (T·24·3), ``coco`` (T·17·3), ``contact`` (T·8 of 0/1, locked),
-  ``contactPts`` (T·8·3), ``uv`` (T·24·2, pixels in its video camera);
+  ``contactPts`` (T·8·3), ``uv`` (T·24·2, pixels in its video camera), ``feet`` (one line of feet
+  metrics for the strip, :func:`feet_line`);
 * ``camera``: ``lookup`` (F), ``centres`` (T·3), ``frustum`` (T·5·3: apex + 4 image corners at 0.4 m);
 * ``imageSize`` (w, h), ``hasImage``; ``kp2d``: ``lookup``, ``points`` (T·17·2 px), ``conf`` (T·17) or null.
 """
