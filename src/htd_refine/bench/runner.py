@@ -55,8 +55,9 @@ ABLATION_METHODS = ("htd_wo_vel", "htd_wo_acc", "htd_wo_vel_acc", "htd_wo_postpr
 ALL_METHODS = BASE_METHODS + ABLATION_METHODS
 #: Diagnostics run only when named: ``htd_wo_scale`` = HTD-Refine without the scale calibration;
 #: ``htd_wo_ground`` = with the post-processing before issue 21 (the paper's lock release, no ground);
-#: ``htd_ground_contact`` = with contacts also from the ground (``PostprocConfig.ground_contact_speed`` 0.3 m/s).
-DIAGNOSTIC_METHODS = ("htd_wo_scale", "htd_wo_ground", "htd_ground_contact")
+#: ``htd_ground_contact`` = with contacts also from the ground (``PostprocConfig.ground_contact_speed`` 0.3 m/s);
+#: ``htd_ground_contact_depth`` = the same on the lock along the camera ray only.
+DIAGNOSTIC_METHODS = ("htd_wo_scale", "htd_wo_ground", "htd_ground_contact", "htd_ground_contact_depth")
 #: Solver comparison (H2, issue 12), run only when named, for every init and scene:
 #: ``htd_refine_lm`` = HTD-Refine with the converged LM solver (``htd_refine`` uses ``BenchConfig.solver``).
 SOLVER_METHODS = ("htd_refine_lm",)
@@ -224,7 +225,9 @@ def _refine_config(method: str, iters: int, solver: str = "lm"):
     from ..optim.postproc import PostprocConfig
 
     pp = {"htd_wo_ground": PostprocConfig(release_speed=None, ground=None),
-          "htd_ground_contact": PostprocConfig(ground_contact_speed=0.3)}.get(method, PostprocConfig())
+          "htd_ground_contact": PostprocConfig(ground_contact_speed=0.3),
+          "htd_ground_contact_depth": PostprocConfig(ground_contact_speed=0.3, ground_contact_depth_only=True)}.get(
+        method, PostprocConfig())
     return RefineConfig(postproc_config=pp, iters=iters, solver="lm" if method == "htd_refine_lm" else solver, use_vel=method not in ("htd_wo_vel", "htd_wo_vel_acc"),
                         use_acc=method not in ("htd_wo_acc", "htd_wo_vel_acc"),
                         postproc=method != "htd_wo_postproc", scale_calibration=method != "htd_wo_scale", progress=False)

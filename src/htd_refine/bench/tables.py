@@ -22,6 +22,7 @@ METHOD_TITLES = {
     "htd_wo_scale": "HTD-Refine (w/o scale calib.)",
     "htd_wo_ground": "HTD-Refine (lock before #21, no ground)",
     "htd_ground_contact": "HTD-Refine (+ ground contacts)",
+    "htd_ground_contact_depth": "HTD-Refine (+ ground contacts, depth only)",
 }
 SCENE_TITLES = {"moving": "moving camera (EMDB-like)", "static": "static camera (RICH-like)"}
 SOURCE_TITLES = {"roots": "camera recovered from the init's roots", "exact": "exact camera (true, hand shake included)",
@@ -140,7 +141,7 @@ def paper_tables(results: dict, markdown: bool = False, inits: Optional[Sequence
 
     for key in keys:  # issue 21: feet on the ground and amplitude kept, beside FS
         if any("pops" in results.get(i, {}).get(key, {}).get(m, {}) for i in inits for m in MAIN_METHODS):
-            parts.append(feet_table(results, key, inits, MAIN_METHODS + ("htd_wo_ground", "htd_ground_contact"), markdown,
+            parts.append(feet_table(results, key, inits, MAIN_METHODS + ("htd_wo_ground", "htd_ground_contact", "htd_ground_contact_depth"), markdown,
                                     f"Feet and amplitude: {key_title(key)}"))
     return "\n\n".join(parts)
 

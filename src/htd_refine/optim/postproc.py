@@ -135,6 +135,8 @@ class PostprocConfig:
     #: own refined speed, so a foot on the floor that the (noisy) cue speed misses is still held
     ground_contact_speed: Optional[float] = None
     ground_contact_height: float = 0.02
+    #: the ground contacts raise only the lock along the camera ray (depth: no reprojection cost)
+    ground_contact_depth_only: bool = False
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -398,9 +400,12 @@ def postprocess(
                                                 config.ground_contact_height, config.lock_gain), dtype=p.dtype, device=p.device)
             if not config.ankles:
                 pg[:, 0:2] = 0.0
-            same = pd is p
-            p = torch.maximum(p, pg)
-            pd = p if same else torch.maximum(pd, pg)
+            if config.ground_contact_depth_only:
+                pd = torch.maximum(pd if pd is not p else p.clone(), pg)
+            else:
+                same = pd is p
+                p = torch.maximum(p, pg)
+                pd = p if same else torch.maximum(pd, pg)
             p_np = p.cpu().double().numpy()
     if config.lock == "run":
         runs = contact_runs(speed.cpu().double().numpy(), config.xi_v, config.run_enter, config.run_min_frames)
