@@ -225,7 +225,7 @@ def _refine_config(method: str, iters: int, solver: str = "lm"):
     from ..optim.postproc import PostprocConfig
 
     pp = {"htd_wo_ground": PostprocConfig(release_speed=None, ground=None),
-          "htd_ground_contact": PostprocConfig(ground_contact_speed=0.3),
+          "htd_ground_contact": PostprocConfig(ground_contact_speed=0.3, ground_contact_depth_only=False),
           "htd_ground_contact_depth": PostprocConfig(ground_contact_speed=0.3, ground_contact_depth_only=True)}.get(
         method, PostprocConfig())
     return RefineConfig(postproc_config=pp, iters=iters, solver="lm" if method == "htd_refine_lm" else solver, use_vel=method not in ("htd_wo_vel", "htd_wo_vel_acc"),

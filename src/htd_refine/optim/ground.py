@@ -22,6 +22,9 @@ foot points: left toe, left heel, right toe, right heel).
   on something else); the shift is low-passed over time (Gaussian ``blend_sigma`` frames) so it eases in
   and out. **No foot point below the ground**: every foot-point target is raised to at least
   ``−max(2 mm, 2 × the fit's rms)`` (the ankle follows its foot).
+* **Contacts from the ground** (:func:`ground_contact`, ``PostprocConfig.ground_contact_speed`` = 0.3 m/s): a
+  foot within 2 cm of the ground also locks, ``clamp(g (1 − v/0.3))`` of its own refined speed, by default
+  on the lock along the camera ray only (``ground_contact_depth_only``), where holding costs no reprojection.
 """
 from __future__ import annotations
 

@@ -130,13 +130,15 @@ class PostprocConfig:
     ground_snap_tol: float = 0.01
     ground_blend_sigma: float = 3.0
     ground_clamp: bool = True
-    #: contact from the ground (an option, off by default): a foot whose lowest point is within
-    #: ``ground_contact_height`` (m) of the ground also locks with weight ``clamp(g (1 − v / speed))``, v its
-    #: own refined speed, so a foot on the floor that the (noisy) cue speed misses is still held
-    ground_contact_speed: Optional[float] = None
+    #: contact from the ground: a foot whose lowest point is within ``ground_contact_height`` (m) of the
+    #: ground also locks with weight ``clamp(g (1 − v / speed))``, v its own refined speed, so a foot on the
+    #: floor that the (noisy) cue speed misses is still held; None = off. Default 0.3 m/s on the lock along
+    #: the camera ray only (``ground_contact_depth_only``: depth costs no reprojection; on both components
+    #: real GVHMR demo 2's reprojection rose 8 %). Dev-pool bench (LM, 2 seeds): FS and pops lower in every
+    #: cell, nothing worse beyond seed noise (docs/benchmark.md)
+    ground_contact_speed: Optional[float] = 0.3
     ground_contact_height: float = 0.02
-    #: the ground contacts raise only the lock along the camera ray (depth: no reprojection cost)
-    ground_contact_depth_only: bool = False
+    ground_contact_depth_only: bool = True
 
     def as_dict(self) -> dict:
         return asdict(self)
