@@ -48,7 +48,8 @@ def test_run_lock_plants_a_slowly_drifting_foot():
     body, seq, _ = sliding_foot_case()  # left ankle slides 1.2 mm/frame (0.036 m/s < ξ_v)
     cues = exact_cues(body, seq)
     run = _spread_mm(body, seq, cues, PostprocConfig(lock="run"))
-    rec = _spread_mm(body, seq, cues, PostprocConfig(lock="recursive", lock_gain=1.0, depth_gain=None))
+    # the paper's forward lock alone (ground=None: no ground contacts, issue 21)
+    rec = _spread_mm(body, seq, cues, PostprocConfig(lock="recursive", lock_gain=1.0, depth_gain=None, ground=None))
     # measured: 1.1 mm with the run lock; the paper's forward lock follows the steady drift (48 mm)
     assert run < 5.0, run
     assert rec > 30.0, rec
@@ -62,7 +63,7 @@ def test_lock_gain_holds_a_slow_drift_the_paper_lock_follows():
     pose[:, 0, 2] = np.linspace(0.0, 0.05, seq.num_frames)  # ≈ 0.4 mm/frame = 0.012 m/s
     seq = seq.replace(body_pose=pose.reshape(seq.num_frames, 69))
     cues = exact_cues(body, seq)
-    g1 = _spread_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=None))
+    g1 = _spread_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=None, ground=None))
     default = _spread_mm(body, seq, cues, PostprocConfig())
     assert PostprocConfig().lock_gain == pytest.approx(1.4) and PostprocConfig().depth_gain == pytest.approx(2.0)
     assert default < 0.5 * g1, (default, g1)
