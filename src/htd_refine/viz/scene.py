@@ -76,6 +76,7 @@ class Motion:
     kp2d_conf: Optional[np.ndarray] = None
     person: int = 0
     colour: tuple[int, int, int] = field(default=(255, 255, 255))
+    sequence: Optional[object] = None  # the MotionSequence it was posed from (the skinned body needs its parameters)
 
     @property
     def num_frames(self) -> int:
@@ -139,7 +140,7 @@ def motion_from_sequence(seq, kind: str, label: Optional[str] = None, body=None,
         image_size=size, fps=float(seq.fps), frames=np.asarray(frames, np.int64),
         kp2d=None if seq.kp2d is None else np.asarray(seq.kp2d, np.float64),
         kp2d_conf=None if seq.kp2d_conf is None else np.asarray(seq.kp2d_conf, np.float64),
-        person=person, colour=tuple(colour or COLOURS.get(kind, (255, 255, 255))),
+        person=person, colour=tuple(colour or COLOURS.get(kind, (255, 255, 255))), sequence=seq,
     )
 
 
@@ -158,6 +159,25 @@ def ground_height(motions: Sequence[Motion]) -> float:
 def timeline(motions: Sequence[Motion]) -> tuple[int, int]:
     """First and one-past-last video frame that any motion covers."""
     return int(min(m.frames[0] for m in motions)), int(max(m.frames[-1] for m in motions)) + 1
+
+
+#: a timeline may span this many video frames beyond 4x the frames its motions hold (tracks far apart), no more:
+#: the viewer and the renderer allocate per timeline frame
+MAX_TIMELINE_GAP = 100_000
+
+
+def check_timeline(motions: Sequence[Motion], where) -> None:
+    """Refuse (``InputError`` naming ``where`` and the field) motions whose video frames lie so far apart that the
+    timeline would need memory out of proportion to the data (frames 10^8 apart), before anything is allocated."""
+    if not motions:
+        return
+    start, stop = timeline(motions)
+    held = sum(m.num_frames for m in motions)
+    if stop - start > 4 * held + MAX_TIMELINE_GAP:
+        from ..core.errors import InputError
+
+        raise InputError(f"{where}: field 'frames' spans video frames {start}..{stop - 1} ({stop - start} frames) for "
+                         f"{held} frames of motion; at most {4 * held + MAX_TIMELINE_GAP} are drawn")
 
 
 def frame_lookup(m: Motion, start: int, stop: int) -> np.ndarray:
