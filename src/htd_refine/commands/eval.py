@@ -188,6 +188,8 @@ FEET_UNITS = {"pen_freq": "%", "pen_depth": "mm", "float_freq": "%", "contact_he
 
 def feet_summary(pred: dict, gt: dict, fps: float, ground_spec="auto") -> dict[str, float]:
     """Feet and amplitude metrics (empty when a file lacks ``feet_world``); docs/metrics.md "Feet and ground"."""
+    import numpy as np
+
     from htd_refine.metrics import foot_sliding
     from htd_refine.metrics.feet import amplitude_kept, feet_metrics, own_ground, parse_ground
 
