@@ -44,6 +44,8 @@ def main(argv=None) -> int:
     ap.add_argument("--latency", type=float, default=1.0)
     ap.add_argument("--hop", type=int, default=None)
     ap.add_argument("--context", type=int, default=8)
+    ap.add_argument("--window-ftol", type=float, default=None,
+                    help="each window's LM stopping tolerance (default: StreamingRefiner's WINDOW_FTOL)")
     ap.add_argument("--offline-solver", default="lm", choices=("lm", "adam"))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--camera-source", default="roots", choices=("roots", "exact", "slam"),
@@ -56,10 +58,9 @@ def main(argv=None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from htd_refine.bench.runner import (BenchConfig, _fk, _gt_dict, _pred, cue_ranges, make_cues, make_scene_for,
-                                         prepare_clips, simulate_init)
+    from htd_refine.bench.runner import BenchConfig, _fk, _gt_dict, _pred, cue_ranges, make_cues, make_scene_for, simulate_init
     from htd_refine.body.skeleton import SkeletonBody
-    from htd_refine.commands.bench import DEFAULT_TEST, DEFAULT_TRAIN, load_pools
+    from htd_refine.commands.bench import dev_pools
     from htd_refine.data import data_dir
     from htd_refine.metrics import METRIC_KEYS, aggregate, evaluate_motion, jitter
     from htd_refine.optim import RefineConfig, refine
@@ -69,12 +70,8 @@ def main(argv=None) -> int:
     if not mocap.is_dir():
         print(f"no motion capture under {mocap} (set HTD_REFINE_DATA or --mocap)", file=sys.stderr)
         return 2
-    ns = argparse.Namespace(mocap=mocap, test_subsets=DEFAULT_TEST, train_subsets=DEFAULT_TRAIN, cache=None,
-                            no_progress=True)
     t_load = time.perf_counter()
-    test, train = load_pools(ns, a.max_clips, a.train_clips, 30)
-    test = prepare_clips(test, a.max_frames, 30)
-    train = prepare_clips(train, a.max_frames, 30)
+    test, train = dev_pools(mocap, a.max_clips, a.train_clips, a.max_frames)
     print(f"{len(test)} test clips, {len(train)} training clips ({time.perf_counter() - t_load:.0f} s to load)", flush=True)
     inits, scenes = a.inits.split(","), a.scenes.split(",")
     cfg = BenchConfig(scenes=scenes, inits=inits, seed=a.seed, cues="sim", progress=False)
@@ -82,6 +79,7 @@ def main(argv=None) -> int:
     with torch.no_grad():
         ranges = cue_ranges(train, cfg) if train else None
     scfg = RefineConfig(solver="lm", progress=False)
+    wkw = {} if a.window_ftol is None else {"window_ftol": a.window_ftol}
     ocfg = RefineConfig(solver=a.offline_solver, progress=False)
     per = {}  # (init, scene) -> method -> metric -> list of per-frame arrays
     seam = {}  # (init, scene) -> {"seam": [...], "interior": [...], "offline_seam": [...], "offline_interior": [...]}
@@ -99,7 +97,7 @@ def main(argv=None) -> int:
                 off = refine(init_seq, body, cues, ocfg)
                 offline_cost["wall_s"] += time.perf_counter() - t0
                 offline_cost["frames"] += gt.num_frames
-                stream, sr = replay(init_seq, body, cues, scfg, a.latency, hop=a.hop, context=a.context)
+                stream, sr = replay(init_seq, body, cues, scfg, a.latency, hop=a.hop, context=a.context, **wkw)
                 D = sr.latency_frames
                 T = gt.num_frames
                 delays = np.asarray(sr.stats.emitted_after[:T - D]) - 1 - np.arange(T - D)
@@ -168,7 +166,7 @@ def main(argv=None) -> int:
             cues = make_cues(gt, scene, init_seq, cfg, 0, ranges)
             s = init_seq.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf)
             c0, w0 = time.thread_time(), time.perf_counter()
-            _, sr2 = replay(s, body, "pva", scfg, a.latency, hop=a.hop, context=a.context)
+            _, sr2 = replay(s, body, "pva", scfg, a.latency, hop=a.hop, context=a.context, **wkw)
             pva[kind] = {"cpu_ms_per_frame": 1e3 * (time.thread_time() - c0) / s.num_frames,
                          "wall_ms_per_frame": 1e3 * (time.perf_counter() - w0) / s.num_frames,
                          "pva_wall_ms_per_frame": 1e3 * sr2.stats.pva_wall_s / s.num_frames}

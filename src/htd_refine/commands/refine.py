@@ -17,8 +17,9 @@ def add_body_arguments(p) -> None:
 def add_runtime_arguments(p) -> None:
     p.add_argument("--device", default="cpu", help="torch device (cpu, cuda, cuda:1, ...)")
     p.add_argument("--threads", type=int, default=1,
-                   help="CPU threads for torch (default 1: on our 2-core machine two threads were 15%% faster "
-                        "when idle, 35.7 vs 41.3 s for 1,000 frames, but up to 10x slower when other jobs ran)")
+                   help="CPU threads for torch (default 1: the lm solver runs its many small steps on one thread; "
+                        "on our 2-core machine 1,000 frames took 3.3 s with 1 thread and 3.35 s with 2, and more threads "
+                        "were several times slower when other jobs ran; benchmarks/refine_speed.py)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -172,8 +173,10 @@ def resolve_cues(spec: str, seq, args, body=None):
             from ..io.npz import InputError
 
             raise InputError(f"{seq.meta.get('source', 'input')}: --cues pva needs 2D keypoints in the input (field 'kp2d')")
+        hint = ("the person was not found in --video" if getattr(args, "video", None)
+                else "pass --video VIDEO to detect keypoints in the input's video")
         print("note: the input has no 2D keypoints and no cues were given; refining with smoothness terms only "
-              "(pass --video VIDEO to detect keypoints in the input's video)", file=sys.stderr)
+              f"({hint})", file=sys.stderr)
         return Cues(fps=seq.fps), "none"
     return load_cues_npz(spec), "file"
 
@@ -281,6 +284,9 @@ def run(args, summary: "dict | None" = None) -> int:
     from .keypoints import describe, video_keypoints
 
     seq, kp_info = video_keypoints(seq, args, body)
+    from ..optim.shape import shape_fields, shape_for_input
+
+    seq, shape_msg = shape_for_input(seq, body)  # betas the body cannot use: the subject's shape from the keypoints
     cues, cue_kind = resolve_cues(args.cues, seq, args, body)
     cfg = config_from_args(args)
     if getattr(args, "stream", False):  # bounded latency: htd_refine.optim.streaming (PVA-Net per window)
@@ -301,7 +307,7 @@ def run(args, summary: "dict | None" = None) -> int:
                         joints_world=out.joints, feet_world=out.feet)
     if args.report:
         rep = result.report()
-        rep.update(input=str(args.input), cues=cue_kind, body=args.body, keypoints=kp_info,
+        rep.update(input=str(args.input), cues=cue_kind, body=args.body, keypoints=kp_info, shape=seq.meta.get("shape"),
                    feet=feet_report(pose_sequence(body, seq).feet.cpu().numpy(), out.feet.cpu().numpy(), seq.fps))
     with atomic_group():  # -o and --report replace their targets together, or neither does (a full disk)
         save_sequence_npz(args.out, result.sequence, joints_world=out.joints.cpu().numpy(),
@@ -309,11 +315,14 @@ def run(args, summary: "dict | None" = None) -> int:
                           camera_source=np.str_(result.camera.get("camera_source", "")),
                           camera_smoothing_sigma_frames=np.float64(result.camera.get("camera_smoothing_sigma_frames", 0.0)),
                           **ground_fields(result.contact.get("ground"), out.feet.cpu().numpy(), seq.fps),
+                          **shape_fields(seq),
                           **({"camera_file": np.str_(result.camera["camera_file"])} if result.camera.get("camera_file") else {}))
         if args.report:
             save_json(args.report, rep)
     print(f"wrote {args.out} ({seq.num_frames} frames, cues: {cue_kind}, {result.wall_time_s:.1f} s)")
     print(describe(kp_info))
+    if shape_msg:
+        print(shape_msg)
     g = result.contact.get("ground") or {}
     if g.get("method") not in (None, "none"):
         print(f"ground: {g['method']}, height {g['height_m']:.3f} m, tilt {g['tilt_deg']:.1f} deg"
@@ -325,5 +334,6 @@ def run(args, summary: "dict | None" = None) -> int:
     if args.report:
         print(f"wrote {args.report}")
     if summary is not None:
-        summary.update(report=result.report(), cues=cue_kind, frames=seq.num_frames, keypoints=kp_info)
+        summary.update(report=result.report(), cues=cue_kind, frames=seq.num_frames, keypoints=kp_info,
+                       shape=seq.meta.get("shape"))
     return 0

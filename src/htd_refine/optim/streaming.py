@@ -7,7 +7,7 @@ seconds (:meth:`~StreamingRefiner.flush` emits the last ``D`` frames at the end 
 
 How (all through :func:`htd_refine.optim.refine.refine` and :class:`RefineConfig`):
 
-* Every ``hop`` frames (default ``D // 2``) a **window** is refined: the last ``context`` frames
+* Every ``hop`` frames (default ``2D/3``, :func:`default_hop`) a **window** is refined: the last ``context`` frames
   already emitted (default 8), then every frame up to the newest. The emitted frames are
   **pinned** (``RefineConfig.fixed_frames``: held exactly, used as context by E_V, E_A and
   E_jerk), so the first new frame continues the emitted motion and a window seam adds no jitter.
@@ -50,7 +50,7 @@ from .refine import PARAMS, RefineConfig, RefineResult, refine
 CAMERA = ("R_w2c", "t_w2c", "K")
 FRAME_KEYS = PARAMS + CAMERA
 CUE_KEYS = ("kp2d", "kp2d_conf", "vel", "acc", "vel_conf", "acc_conf")
-#: relative-decrease stopping tolerance of each window's LM (at least; the config's own if larger)
+#: relative-decrease stopping tolerance of each window's LM, at least (the config's ``lm.ftol`` if larger)
 WINDOW_FTOL = 1e-5
 
 
@@ -83,6 +83,16 @@ class StreamStats:
                 "pva_wall_s_total": self.pva_wall_s, "seams": list(self.seams), "scale": self.scale, "frames": self.frames_in}
 
 
+def default_hop(D: int) -> int:
+    """Frames between window solves for a latency of D frames: 2D/3 (20 at 1 s and 30 fps).
+
+    Against D/2 with window_ftol 1e-6 (the earlier defaults), on the dev pool with PVA-Net per window
+    (2 clips x 2 scenes x TRAM-/GVHMR-like, one thread, interleaved): 9.6 vs 14.0 ms CPU per frame,
+    WA-MPJPE 57.63 vs 57.57 mm, FS 9.13 vs 9.14 mm, MPJAE and jitter equal to 0.01.
+    """
+    return max(1, int(round(2 * D / 3)))
+
+
 def default_stream_config() -> RefineConfig:
     return RefineConfig(solver="lm", progress=False)
 
@@ -92,13 +102,13 @@ class StreamingRefiner:
 
     body: the body model (its family's parameter conventions). fps: frame rate (Hz).
     latency_s: seconds between a frame's arrival and its refined output (``round(latency_s·fps)`` frames).
-    hop: frames between window solves (default ``D // 2``); context: pinned frames per window.
+    hop: frames between window solves (default ``2D/3``, :func:`default_hop`); context: pinned frames per window.
     config: :class:`RefineConfig` of each window (default: the "lm" solver, no progress bar);
         ``fixed_frames``, ``warm_start``, ``scale_calibration`` and ``camera_smoothing`` are set per window.
     cues: "pva" | "given" | "none" (see the module docstring); pva_model: checkpoint (default shipped).
-    window_ftol: each window's LM stops once a step lowers the energy by less than this fraction
-        (the config's ``lm.ftol`` if larger); windows are warm-started, so 1e-5 (offline: 1e-6)
-        costs little accuracy and about a fifth of the solves' time.
+    window_ftol: each window's LM stops once a step lowers its energy by less than this fraction
+        (or the config's ``lm.ftol`` if larger; offline refinement stops at 1e-6): windows are
+        warm-started, so 1e-5 costs no accuracy measurable on the dev pool and ~7 % of the time.
     betas: (S,) shape, fixed; family: parameter convention of the frames; meta: the input's meta
         (camera source for the camera policy). image_size: (w, h) px.
     """
@@ -116,7 +126,7 @@ class StreamingRefiner:
                              + (f"{int(round(lat * self.fps))} frames" if np.isfinite(lat) else "not a number of seconds")
                              + f"; streaming needs at least 3 frames ({3 / self.fps:.3g} s or more)")
         self.D = int(round(lat * self.fps))
-        self.hop = int(hop) if hop else max(1, self.D // 2)
+        self.hop = int(hop) if hop else default_hop(self.D)
         if not 1 <= self.hop <= self.D:
             raise ValueError(f"hop must be in 1..{self.D} frames, got {self.hop}")
         self.context = max(3, int(context))  # E_jerk spans 4 frames: 3 pinned frames of context at least
@@ -138,6 +148,7 @@ class StreamingRefiner:
         self._C0 = None
         self._sigma: Optional[float] = None
         self._pva_window = None
+        self._needs_init = False
 
     # -- public ------------------------------------------------------------------------
     @property
@@ -156,8 +167,8 @@ class StreamingRefiner:
         for k in ("kp2d", "kp2d_conf") + tuple(f"cue_{c}" for c in ("kp2d", "kp2d_conf")) + ("vel", "acc", "vel_conf", "acc_conf"):
             if frame.get(k) is not None:
                 f[k] = np.asarray(frame[k], np.float64)
-        if self._scale is not None:
-            f = self._scale_frame(f)
+        if self._scale is not None and self._scale != 1.0:
+            f = self._scale_frame(dict(f, _transl0=f["transl"], _t_w2c0=f["t_w2c"]))
         self._raw.append(f)
         self._n += 1
         self.stats.frames_in = self._n
@@ -257,7 +268,9 @@ class StreamingRefiner:
         from ..cues.predict import _load, predict_from_keypoints, resolve_model_path
 
         if self._pva_window is None:
-            self._pva_window = int(_load(resolve_model_path(self.pva_model), "cpu")[1].get("window", 120))
+            model, extra = _load(resolve_model_path(self.pva_model), "cpu")
+            self._pva_window = int(extra.get("window", 120))
+            self._needs_init = model.config.init_feat_dim > 0
         lo = max(self._base, b + 1 - max(self._pva_window, T))
         fr = [self._frame(i) for i in range(lo, b + 1)]
         if not all("kp2d" in r for r in fr):
@@ -266,11 +279,30 @@ class StreamingRefiner:
         conf = np.stack([r.get("kp2d_conf", np.ones(17)) for r in fr]).astype(np.float32)
         K = np.stack([r["K"] for r in fr]).astype(np.float32)
         t0 = time.perf_counter()
-        c = predict_from_keypoints(kp, conf, K, self.fps, model_path=self.pva_model, source="stream")
+        c = predict_from_keypoints(kp, conf, K, self.fps, model_path=self.pva_model, source="stream",
+                                   init_joints_cam=self._init_joints(lo, b) if self._needs_init else None)
         self.stats.pva_wall_s += time.perf_counter() - t0
         s = a - lo
         pick = {k: (None if getattr(c, k) is None else np.asarray(getattr(c, k))[s:s + T]) for k in CUE_KEYS}
         return Cues(fps=self.fps, meta={"source": "PVA-Net on the stream", "kind": "pva"}, **pick)
+
+    def _init_joints(self, lo: int, b: int) -> np.ndarray:
+        """The window's own initialisation in camera space, (b−lo+1, 17, 3) m: PVA-Net's second input.
+
+        As :func:`htd_refine.cues.predict.init_joints_from_sequence` on the whole input: forward
+        kinematics of each pushed frame's (unscaled) world parameters, then its raw camera. Each
+        frame is posed once (when it is first needed) and kept with the frame.
+        """
+        todo = [i for i in range(lo, b + 1) if "_init_cam" not in self._frame(i)]
+        if todo:
+            from ..cues.predict import init_joints_from_sequence
+
+            rows = [self._frame(i) for i in todo]
+            arr = {k: np.stack([r.get("_" + k + "0", r[k]) for r in rows]) for k in FRAME_KEYS}
+            cam = init_joints_from_sequence(self._seq(arr), self.body)
+            for r, c in zip(rows, cam):
+                r["_init_cam"] = c
+        return np.stack([self._frame(i)["_init_cam"] for i in range(lo, b + 1)])
 
     def _calibrate(self, b: int) -> None:
         """Scale (once, on frames 0..b) and the camera-smoothing σ; rescales the buffered frames."""
@@ -291,8 +323,8 @@ class StreamingRefiner:
                                                               fixed_frames=0, warm_start=None, progress=False))
                 self._scale = float(probe.scale)
         self.stats.scale = self._scale
-        if self._scale != 1.0:
-            self._raw = [self._scale_frame(f) for f in self._raw]
+        if self._scale != 1.0:  # the unscaled input is kept for PVA-Net's init stream (as offline: cues before scale)
+            self._raw = [self._scale_frame(dict(f, _transl0=f["transl"], _t_w2c0=f["t_w2c"])) for f in self._raw]
 
     def _solve(self, t: int, b: int) -> None:
         """Refine the window [t−k, b] with its k = min(context, t) emitted frames pinned."""
@@ -308,7 +340,7 @@ class StreamingRefiner:
         # camera_refine off: a window's camera corrections would not carry over to the pinned
         # context frames of the next window (solved with the corrected camera, held with the raw one)
         # a warm-started window starts near its optimum: its LM stops at a relative decrease of
-        # window_ftol (default 1e-5 instead of 1e-6; benchmarks/streaming.py)
+        # window_ftol (benchmarks/streaming.py --window-ftol)
         lm = replace(self.config.lm, ftol=max(self.config.lm.ftol, self.window_ftol))
         cfg = replace(self.config, fixed_frames=k, warm_start=warm, scale_calibration=False, camera_smoothing=0.0,
                       camera_refine="off", progress=False, lm=lm)
@@ -383,4 +415,5 @@ def _camera_info(seq: MotionSequence, cfg: RefineConfig, sr: StreamingRefiner) -
             "camera_smoothing_sigma_frames": float(sr._sigma or 0.0)}
 
 
-__all__ = ["StreamingRefiner", "StreamStats", "replay", "replay_result", "sequence_frames", "default_stream_config"]
+__all__ = ["StreamingRefiner", "StreamStats", "replay", "replay_result", "sequence_frames", "default_stream_config",
+           "default_hop", "WINDOW_FTOL"]
