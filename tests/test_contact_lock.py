@@ -48,7 +48,8 @@ def test_run_lock_plants_a_slowly_drifting_foot():
     body, seq, _ = sliding_foot_case()  # left ankle slides 1.2 mm/frame (0.036 m/s < ξ_v)
     cues = exact_cues(body, seq)
     run = _spread_mm(body, seq, cues, PostprocConfig(lock="run"))
-    rec = _spread_mm(body, seq, cues, PostprocConfig(lock="recursive", lock_gain=1.0, depth_gain=None))
+    # the paper's forward lock alone (ground=None: no ground contacts, issue 21)
+    rec = _spread_mm(body, seq, cues, PostprocConfig(lock="recursive", lock_gain=1.0, depth_gain=None, ground=None))
     # measured: 1.1 mm with the run lock; the paper's forward lock follows the steady drift (48 mm)
     assert run < 5.0, run
     assert rec > 30.0, rec
@@ -62,7 +63,7 @@ def test_lock_gain_holds_a_slow_drift_the_paper_lock_follows():
     pose[:, 0, 2] = np.linspace(0.0, 0.05, seq.num_frames)  # ≈ 0.4 mm/frame = 0.012 m/s
     seq = seq.replace(body_pose=pose.reshape(seq.num_frames, 69))
     cues = exact_cues(body, seq)
-    g1 = _spread_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=None))
+    g1 = _spread_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=None, ground=None))
     default = _spread_mm(body, seq, cues, PostprocConfig())
     assert PostprocConfig().lock_gain == pytest.approx(1.4) and PostprocConfig().depth_gain == pytest.approx(2.0)
     assert default < 0.5 * g1, (default, g1)
@@ -99,9 +100,11 @@ def _ray_drift_mm(body, seq, cues, ppc, a=10, b=91):
 def test_depth_gain_holds_the_foot_along_the_camera_ray_only():
     body, seq, _ = sliding_foot_case()  # 0.036 m/s: p = 0.64 at gain 1, 1 at gain 3
     cues = exact_cues(body, seq)
-    iso = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=None))
-    split = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=3.0))
-    same = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=1.0))
+    # the split lock alone (ground=None): with the ground on, the split target of this abducting foot goes up to
+    # 5 cm under the fitted floor and the no-penetration clamp lifts it (along / across 23.9 / 18.1 mm; issue 21)
+    iso = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=None, ground=None))
+    split = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=3.0, ground=None))
+    same = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=1.0, ground=None))
     # measured (along / across the ray, mm over 80 frames): 83.6 / 47.2 isotropic, 1.6 / 46.7 split
     assert iso[0] > 40.0 and split[0] < 0.1 * iso[0], (iso, split)
     assert split[1] == pytest.approx(iso[1], rel=0.1)  # across the ray: as the lateral lock says

@@ -40,7 +40,11 @@ from typing import Optional, Sequence
 import numpy as np
 
 from ..metrics import METRIC_KEYS, aggregate, evaluate_motion
+from .feet import FEET_KEYS, feet_per_frame, gt_reference
 from .retarget import GroundTruth
+
+#: every pooled column: the paper's metrics, then the feet and amplitude ones (:mod:`.feet`, issue 21)
+ALL_KEYS = METRIC_KEYS + tuple(k for k in FEET_KEYS if k not in METRIC_KEYS)
 
 INITS = ("tram", "gvhmr", "human3r")
 SCENES = ("static", "moving")
@@ -50,8 +54,11 @@ BASE_METHODS = ("init", "traj_filter", "savgol", "one_euro", "htd_refine")
 ABLATION_METHODS = ("htd_wo_vel", "htd_wo_acc", "htd_wo_vel_acc", "htd_wo_postproc")
 ALL_METHODS = BASE_METHODS + ABLATION_METHODS
 #: Diagnostics run only when named: ``htd_wo_scale`` = HTD-Refine without the scale calibration;
-#: ``htd_wo_guard`` = without issue 25's robust start, scale guard and result guard (the code before it).
-DIAGNOSTIC_METHODS = ("htd_wo_scale", "htd_wo_guard")
+#: ``htd_wo_guard`` = without issue 25's robust start, scale guard and result guard (the code before it);
+#: ``htd_wo_ground`` = with the post-processing before issue 21 (the paper's lock release, no ground);
+#: ``htd_ground_contact`` = with contacts also from the ground (``PostprocConfig.ground_contact_speed`` 0.3 m/s);
+#: ``htd_ground_contact_depth`` = the same on the lock along the camera ray only.
+DIAGNOSTIC_METHODS = ("htd_wo_scale", "htd_wo_guard", "htd_wo_ground", "htd_ground_contact", "htd_ground_contact_depth")
 #: Solver comparison (H2, issue 12), run only when named, for every init and scene:
 #: ``htd_refine_lm`` = HTD-Refine with the converged LM solver (``htd_refine`` uses ``BenchConfig.solver``).
 SOLVER_METHODS = ("htd_refine_lm",)
@@ -227,8 +234,13 @@ def _strip_cues(cues, method: str):
 
 def _refine_config(method: str, iters: int, solver: str = "lm"):
     from ..optim import RefineConfig
+    from ..optim.postproc import PostprocConfig
 
-    return RefineConfig(iters=iters, solver="lm" if method == "htd_refine_lm" else solver, use_vel=method not in ("htd_wo_vel", "htd_wo_vel_acc"),
+    pp = {"htd_wo_ground": PostprocConfig(release_speed=None, ground=None),
+          "htd_ground_contact": PostprocConfig(ground_contact_speed=0.3, ground_contact_depth_only=False),
+          "htd_ground_contact_depth": PostprocConfig(ground_contact_speed=0.3, ground_contact_depth_only=True)}.get(
+        method, PostprocConfig())
+    return RefineConfig(postproc_config=pp, iters=iters, solver="lm" if method == "htd_refine_lm" else solver, use_vel=method not in ("htd_wo_vel", "htd_wo_vel_acc"),
                         use_acc=method not in ("htd_wo_acc", "htd_wo_vel_acc"),
                         postproc=method != "htd_wo_postproc", scale_calibration=method != "htd_wo_scale", progress=False,
                         **({"guard": False, "robust_start": "off", "scale_guard": False} if method == "htd_wo_guard" else {}))
@@ -315,7 +327,8 @@ def run_task(gt: GroundTruth, clip: int, scene_kind: str, init: str, cfg: BenchC
         ev = evaluate_motion(pred, g, fps=fps)
         seconds[m] = time.perf_counter() - t0
         per_frame[m] = {k: np.asarray(ev.per_frame[k], np.float64) for k in METRIC_KEYS}
-        metrics[m] = {k: float(ev.metrics[k]) for k in METRIC_KEYS}
+        per_frame[m].update(feet_per_frame(pred["joints_world"], pred["feet_world"], gt))
+        metrics[m] = {k: float(aggregate([per_frame[m][k]])) for k in ALL_KEYS}
         if plot and m in ("init", "htd_refine"):
             plotted[m] = _to_cam(pred["joints_world"], pred["R_w2c"], pred["t_w2c"])
     if plot and cfg.plots_dir and "init" in plotted:
@@ -523,7 +536,7 @@ def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg
                 key = scene_key(kind, source)
                 out[init][key] = {}
                 for m in cfg.methods_for(init, kind):
-                    out[init][key][m] = {k: _finite_or_none(aggregate([r.per_frame[m][k] for r in rs])) for k in METRIC_KEYS}
+                    out[init][key][m] = {k: _finite_or_none(aggregate([r.per_frame[m][k] for r in rs])) for k in ALL_KEYS}
     for r in results:
         per_clip.append({"clip": test[r.clip].name, "scene": r.scene, "camera_source": r.source, "init": r.init,
                          "metrics": {m: {k: _finite_or_none(v) for k, v in d.items()} for m, d in r.metrics.items()},
@@ -539,7 +552,7 @@ def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg
     out["_meta"] = {
         "seed": cfg.seed, "config": cfg_meta, "clips": [_clip_meta(g) for g in test],
         "train_clips": [_clip_meta(g) for g in train], "filter_params": fparams, "traj_filter_sigma_frames": TRAJ_FILTER_SIGMA,
-        "gt_jitter": gt_jitter, "cue_ranges": ranges, "machine": machine_info(), "wall_time_s": timings["total_s"], "timings_s": timings,
+        "gt_jitter": gt_jitter, "gt_feet": gt_reference(test), "cue_ranges": ranges, "machine": machine_info(), "wall_time_s": timings["total_s"], "timings_s": timings,
         "method_seconds_mean": {m: float(np.mean(v)) for m, v in method_seconds.items()},
         "pooling": "per-frame values of all clips concatenated, then mean (GVHMR style)",
         "per_clip": per_clip, **(extra_meta or {}),

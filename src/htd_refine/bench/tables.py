@@ -20,6 +20,9 @@ METHOD_TITLES = {
     "htd_refine": "HTD-Refine", "htd_wo_vel": "HTD-Refine (w/o vel)", "htd_wo_acc": "HTD-Refine (w/o acc)",
     "htd_wo_vel_acc": "HTD-Refine (w/o vel, w/o acc)", "htd_wo_postproc": "HTD-Refine (w/o post-proc)",
     "htd_wo_scale": "HTD-Refine (w/o scale calib.)", "htd_wo_guard": "HTD-Refine (w/o issue-25 guards)",
+    "htd_wo_ground": "HTD-Refine (lock before #21, no ground)",
+    "htd_ground_contact": "HTD-Refine (+ ground contacts)",
+    "htd_ground_contact_depth": "HTD-Refine (+ ground contacts, depth only)",
 }
 SCENE_TITLES = {"moving": "moving camera (EMDB-like)", "static": "static camera (RICH-like)"}
 SOURCE_TITLES = {"roots": "camera recovered from the init's roots", "exact": "exact camera (true, hand shake included)",
@@ -134,6 +137,12 @@ def paper_tables(results: dict, markdown: bool = False, inits: Optional[Sequence
                                  f"Table 4-style ablation: {INIT_TITLES.get(init, init)}, {key_title(key)}"))
     if gt_jit is not None:
         parts.append(f"GT jitter (the floor of a faithful motion): {gt_jit:.1f} (10 m/s^3)")
+    from .feet import feet_table
+
+    for key in keys:  # issue 21: feet on the ground and amplitude kept, beside FS
+        if any("pops" in results.get(i, {}).get(key, {}).get(m, {}) for i in inits for m in MAIN_METHODS):
+            parts.append(feet_table(results, key, inits, MAIN_METHODS + ("htd_wo_ground", "htd_ground_contact", "htd_ground_contact_depth"), markdown,
+                                    f"Feet and amplitude: {key_title(key)}"))
     return "\n\n".join(parts)
 
 

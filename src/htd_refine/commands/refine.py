@@ -72,6 +72,10 @@ def add_arguments(p) -> None:
                    help="take the camera trajectory from another method (a TRAM camera.npy, or an npz with R_w2c/t_w2c[/K]) "
                         "and re-express the world motion in its world through the input's in-camera motion "
                         "(as the paper evaluates GVHMR with TRAM's camera); scale calibration then reconciles the layouts")
+    p.add_argument("--ground", type=_ground_arg, default="auto", metavar="auto|none|y=H",
+                   help="ground for the feet: auto (default: a robust plane fit to the planted feet; a motion without "
+                        "contact keeps its feet as they are), none, or y=H (a level ground at H metres); planted feet are "
+                        "put on it and no foot point goes below it (docs/optimizer.md)")
     p.add_argument("--report", metavar="JSON", help="write energies, history, timings")
     p.add_argument("--stream", action="store_true",
                    help="replay the input through the bounded-latency streaming refiner (sliding windows, the lm solver; "
@@ -111,6 +115,19 @@ def _window_arg(value):
         return parse_window(value)
     except ValueError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def _ground_arg(value):
+    """``--ground``: "auto", None (none) or a level height in metres (y=H)."""
+    import argparse
+
+    from ..metrics.feet import parse_ground
+
+    try:
+        g = parse_ground(value)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return g if g is None or g == "auto" else g.height
 
 
 def track_arg(value):
@@ -182,8 +199,10 @@ def config_from_args(args):
     import torch
 
     from ..optim import RefineConfig
+    from ..optim.postproc import PostprocConfig
 
     return RefineConfig(
+        postproc_config=PostprocConfig(ground=getattr(args, "ground", "auto")),
         iters=args.iters,
         solver=getattr(args, "solver", "lm"),
         postproc=not args.no_postproc,
@@ -195,6 +214,36 @@ def config_from_args(args):
         device=torch.device(args.device),
         progress=not args.quiet,
     )
+
+
+def ground_fields(ground: "dict | None", feet, fps: float) -> dict:
+    """npz fields of the ground (``ground_height`` m, ``ground_normal`` (3,), ``ground_method``, ``ground_used``):
+    the post-processing's; without one (``--no-postproc``) a fit to the output's feet, not used; none with ``--ground none``."""
+    import numpy as np
+
+    if not ground:
+        from ..metrics.feet import fit_ground
+
+        ground = {**fit_ground(np.asarray(feet, np.float64), fps).as_dict(), "used": False}
+    if ground.get("method") == "none":
+        return {"ground_method": np.str_("none"), "ground_used": np.bool_(False)}
+    return {"ground_height": np.float64(ground["height_m"]), "ground_normal": np.asarray(ground["normal"], np.float64),
+            "ground_method": np.str_(ground["method"]), "ground_used": np.bool_(ground.get("used", False))}
+
+
+def feet_report(init_feet, refined_feet, fps: float) -> dict:
+    """Feet metrics (htd_refine.metrics.feet) of the input and of the result, against the input (no GT here):
+    the ground is a fit to the input's planted feet, pops count refined foot points faster than 0.2 m/s where the
+    input's are slower than 0.1 m/s."""
+    import numpy as np
+
+    from ..metrics.feet import feet_metrics, fit_ground
+
+    f0, f1 = np.asarray(init_feet, np.float64), np.asarray(refined_feet, np.float64)
+    g = fit_ground(f0, fps)
+    clean = lambda d: {k: (float(v) if np.isfinite(v) else None) for k, v in d.items()}  # noqa: E731
+    return {"reference": "input", "ground": g.as_dict(), "input": clean(feet_metrics(f0, f0, g, fps)),
+            "refined": clean(feet_metrics(f1, f0, g, fps))}
 
 
 def precheck_outputs(args) -> None:
@@ -280,12 +329,14 @@ def run(args, summary: "dict | None" = None) -> int:
                         joints_world=out.joints, feet_world=out.feet)
     if args.report:
         rep = result.report()
-        rep.update(input=str(args.input), cues=cue_kind, body=args.body, keypoints=kp_info, shape=seq.meta.get("shape"))
+        rep.update(input=str(args.input), cues=cue_kind, body=args.body, keypoints=kp_info, shape=seq.meta.get("shape"),
+                   feet=feet_report(pose_sequence(body, seq).feet.cpu().numpy(), out.feet.cpu().numpy(), seq.fps))
     with atomic_group():  # -o and --report replace their targets together, or neither does (a full disk)
         save_sequence_npz(args.out, result.sequence, joints_world=out.joints.cpu().numpy(),
                           coco17_world=out.coco17.cpu().numpy(), feet_world=out.feet.cpu().numpy(),
                           camera_source=np.str_(result.camera.get("camera_source", "")),
                           camera_smoothing_sigma_frames=np.float64(result.camera.get("camera_smoothing_sigma_frames", 0.0)),
+                          **ground_fields(result.contact.get("ground"), out.feet.cpu().numpy(), seq.fps),
                           **shape_fields(seq),
                           guard_status=np.str_(result.guard.get("status", "off")),
                           **({"camera_file": np.str_(result.camera["camera_file"])} if result.camera.get("camera_file") else {}))
@@ -300,6 +351,10 @@ def run(args, summary: "dict | None" = None) -> int:
     print(describe(kp_info))
     if shape_msg:
         print(shape_msg)
+    g = result.contact.get("ground") or {}
+    if g.get("method") not in (None, "none"):
+        print(f"ground: {g['method']}, height {g['height_m']:.3f} m, tilt {g['tilt_deg']:.1f} deg"
+              + ("" if g.get("used") else " (not used: no planted foot)"))
     cam = result.camera
     print(f"camera: {cam.get('camera_source', '?')}" + (f" from {cam['camera_file']}" if cam.get("camera_file") else "")
           + f"; smoothing {cam.get('camera_smoothing', '?')}: "
