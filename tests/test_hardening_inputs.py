@@ -561,19 +561,20 @@ def test_keypoints_command_with_a_nan_cache_entry(tmp_path, cache_env, capsys):
 
     from htd_refine.cli import main
 
+    # a video with nobody in it: exit 2 (issue 24), but its (empty) detections are cached
     v = write_video(tmp_path / "empty.mp4", n=6, size=(96, 64))
-    assert main(["keypoints", str(v), "-o", str(tmp_path / "kp.npz"), "--quiet"]) == 0
+    assert main(["keypoints", str(v), "-o", str(tmp_path / "kp.npz"), "--quiet"]) == 2
     (entry,) = (tmp_path / ".htd_refine_cache").glob("empty.mp4.*.npz")
     for kind in ("nan", "landmark-count"):
-        _damage(entry, kind)
+        _damage(entry, kind)  # "nan" marks every frame detected: trusted, it would come out as 6 NaN detections
         capsys.readouterr()
         out = tmp_path / f"kp_{kind}.npz"
         rc = main(["keypoints", str(v), "-o", str(out), "--quiet"])
         cap = capsys.readouterr()
-        assert rc == 0, cap.err
-        with np.load(out) as z:
-            assert np.isfinite(z["kp2d"]).all() and not z["detected"].any()
-        assert "cached" not in cap.out
+        assert rc == 2 and "no person detected" in cap.err, cap.err  # recomputed: nobody, as the video shows
+        assert not out.exists() and "cached" not in cap.out
+        with np.load(entry) as z:  # the damaged entry was replaced by a sound one
+            assert np.isfinite(z["landmarks"]).all() and not z["detected"].any()
 
 
 def test_video_that_is_a_fifo_is_refused(tmp_path, capsys):

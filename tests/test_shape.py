@@ -64,3 +64,11 @@ def test_usable_or_absent_betas_are_left_alone_and_no_keypoints_says_so():
         assert msg is None and s.betas is b
     s, msg = shape_for_input(init.replace(kp2d=None, kp2d_conf=None), body)
     assert s.betas is None and "no 2D keypoints" in msg
+
+
+def test_degenerate_keypoints_give_the_mean_shape_not_nan():
+    """Keypoints that sit on one point (or far off the body) measure no bone: the mean shape, never NaN betas."""
+    init, body, _ = _walk(1.7)
+    for kp in (np.full_like(init.kp2d, 500.0), init.kp2d * 50.0):
+        est = estimate_shape(init.replace(kp2d=kp), body)
+        assert est.betas is None and "bones" in est.reason, est.reason

@@ -117,8 +117,9 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
         lp = np.linalg.norm(uv[:, i] - uv[:, j], axis=-1)
         ld = np.linalg.norm(np.where(ok[:, i, None], kp[:, i], 0) - np.where(ok[:, j, None], kp[:, j], 0), axis=-1)
         m = ok[:, i] & ok[:, j] & (lp > min_px)
-        if m.sum() >= min_frames:
-            factors[f"{i}-{j}"] = float(np.median(ld[m] / lp[m]))
+        f = float(np.median(ld[m] / lp[m])) if m.any() else float("nan")
+        if m.sum() >= min_frames and 0.25 < f < 4.0:  # a factor outside is not this body's bone (degenerate keypoints)
+            factors[f"{i}-{j}"] = f
             used.append(bi)
         res.frames = max(res.frames, int(m.sum()))
     res.bone_factors = factors
@@ -146,6 +147,9 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
 
     opt.step(closure)
     b = beta.detach()
+    if not bool(torch.isfinite(b).all()):
+        res.reason = "the shape fit did not converge"
+        return res
     with torch.no_grad():
         def stature(bb):
             return float((_bone_lengths(_rest_coco(body, bb.to(body.dtype))).to(f64) / L0).mean())
@@ -160,6 +164,9 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
                 (a, c) = (mid, c) if (stature(b * mid) - goal) * (st - goal) < 0 else (a, mid)
             b, st = b * a, stature(b * a)
             res.reason = f"stature factor bounded to {bounds}"
+    if not np.isfinite(st):
+        res.reason = "the shape fit did not converge"
+        return res
     res.stature = st
     if abs(st - 1.0) < deadband:
         res.reason = f"x{st:.3f} is within the ±{deadband:.0%} dead band of the estimate"
