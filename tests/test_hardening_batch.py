@@ -461,9 +461,11 @@ def _assert_consistent_and_resumable(inputs, out: Path, done: set):
     """Every manifest line whole, the rows of ``done`` (input names) kept, no half-written output; a rerun
     skips exactly what was finished, refines the rest and leaves no temporary."""
     man = out / "manifest.jsonl"
-    for ln in man.read_text().splitlines():
+    if not man.exists():  # interrupted before any item finished (e.g. a Ctrl-C during start-up): nothing to keep
+        assert not done
+    for ln in (man.read_text().splitlines() if man.exists() else []):
         json.loads(ln)
-    rows = read_manifest(man)
+    rows = read_manifest(man) if man.exists() else []
     assert done <= {Path(r["input"]).name for r in rows}
     for r in rows:
         assert r["status"] == "ok" and output_is_valid(r["output"]), r

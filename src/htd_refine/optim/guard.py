@@ -7,7 +7,7 @@ After refinement, the result is compared with the input on what the input itself
 * **reprojection**: the confidence-weighted mean pixel distance of the projected COCO-17 joints
   to the input's 2D keypoints, each motion through the camera it carries (median and mean over
   frames; a joint behind the camera counts 10⁴ px); the result's must not exceed the input's by
-  more than ``REPROJ_TOL`` (2 %);
+  more than ``REPROJ_TOL`` (2 %) plus ``REPROJ_SLACK_PX`` (0.1 px);
 * **cue agreement**: the mean confidence-weighted residual of the camera-space joint velocities
   against the velocity cue must not exceed the input's by more than ``VEL_TOL`` (25 %) plus
   ``VEL_SLACK_MPS`` (0.05 m/s): PVA-Net reads the init's own dynamics, so the init agrees with its cues
@@ -44,6 +44,9 @@ import numpy as np
 from ..sequence import MotionSequence
 
 REPROJ_TOL = 0.02
+#: px: a reprojection change below this is numerical noise, not a worse fit (an exact input at 2e-5 px that
+#: came back at 0.0015 px fell back to its input; keypoint detectors err by pixels)
+REPROJ_SLACK_PX = 0.1
 VEL_TOL = 0.25
 VEL_SLACK_MPS = 0.05
 JITTER_FACTOR = 2.0
@@ -125,8 +128,8 @@ def compare(before: dict, after: dict, scale: float = 1.0) -> list[str]:
     fails = []
     if not after.get("finite", False):
         return ["non-finite values"]
-    for key, tol, slack, what in (("reprojection_px_median", REPROJ_TOL, 1e-9, "reprojection (median)"),
-                                  ("reprojection_px_mean", REPROJ_TOL, 1e-9, "reprojection (mean)"),
+    for key, tol, slack, what in (("reprojection_px_median", REPROJ_TOL, REPROJ_SLACK_PX, "reprojection (median)"),
+                                  ("reprojection_px_mean", REPROJ_TOL, REPROJ_SLACK_PX, "reprojection (mean)"),
                                   ("velocity_residual_mps", VEL_TOL, VEL_SLACK_MPS, "velocity-cue residual")):
         b, a = before.get(key), after.get(key)
         if b is not None and a is not None and np.isfinite(b) and a > b * (1 + tol) + slack:
