@@ -1,0 +1,52 @@
+"""The benchmark's worst-case report (bench/worst.py) and stress scenarios (bench/stress.py), issue 25."""
+import numpy as np
+import pytest
+
+from htd_refine.bench.stress import camera_space_offset, draw_offset, slam_errors
+from htd_refine.bench.worst import summary, worst_case, worst_case_text
+from tests.helpers.walks import make_walk
+
+
+def _clip(name, init_wa, ref_wa, init_rte, ref_rte, guard="ok", rp=(100.0, 10.0)):
+    m = {"init": {"wa_mpjpe": init_wa, "rte": init_rte, "fs": 10.0},
+         "htd_refine": {"wa_mpjpe": ref_wa, "rte": ref_rte, "fs": 5.0}}
+    return {"clip": name, "scene": "moving", "camera_source": "exact", "init": "tram", "metrics": m,
+            "refine": {"htd_refine": {"guard": guard, "reprojection_px_init": rp[0], "reprojection_px_refined": rp[1]}}}
+
+
+def test_worst_case_counts_per_clip_not_pooled():
+    res = {"_meta": {"per_clip": [_clip("a", 100, 50, 2, 1), _clip("b", 100, 120, 2, 3.5),
+                                  _clip("c", 40, 30, 1, 0.9, guard="fallback_init", rp=(50, 60)),
+                                  _clip("d", 40, 39, 1, 1.2, rp=(50, 60))]}}
+    (row,) = worst_case(res)
+    assert row["clips"] == 4 and row["fallback"] == 1
+    assert row["worst"]["wa_mpjpe"]["clip"] == "b" and row["worst"]["wa_mpjpe"]["ratio"] == pytest.approx(1.2)
+    assert row["worst"]["rte"]["ratio"] == pytest.approx(1.75)
+    assert row["worse"] == {"wa_mpjpe": 1, "rte": 2, "fs": 0}
+    assert row["over_limit"] == {"wa_mpjpe": 1, "rte": 1}
+    assert row["reproj_worse_unmarked"] == 1  # "c" is marked a fallback, "d" is not
+    s = summary(res)
+    assert s["over_limit"] == {"wa_mpjpe": 1, "rte": 1} and s["worst"]["wa_mpjpe"] == pytest.approx(1.2)
+    text = worst_case_text(res, markdown=True)
+    assert "1.20 (b)" in text and text.startswith("| init |")
+
+
+def test_camera_space_offset_moves_every_frame_by_the_offset_in_its_camera():
+    seq = make_walk(20)
+    d = np.array([0.3, -0.2, 0.5])
+    out = camera_space_offset(seq, d)
+    R = np.asarray(seq.R_w2c, np.float64)
+    cam = lambda s: np.einsum("tij,tj->ti", R, np.asarray(s.transl, np.float64))  # noqa: E731
+    np.testing.assert_allclose(cam(out) - cam(seq), np.broadcast_to(d, (20, 3)), atol=1e-5)
+    assert out.meta["camera_space_offset_m"] == pytest.approx(d.tolist())
+
+
+def test_drawn_offsets_stay_in_range_and_in_front_of_the_camera():
+    seq = make_walk(20)
+    J0 = np.zeros(3)
+    for k in range(20):
+        d = draw_offset(np.random.default_rng(k), seq, J0, (0.3, 1.5))
+        assert np.linalg.norm(d) <= 1.5 + 1e-9
+    errs, s = slam_errors((0.5, 2.0), np.random.default_rng(0))
+    assert errs.scale_range == (0.5, 2.0) and 0.5 <= s <= 2.0
+    assert slam_errors(None, np.random.default_rng(0))[1] is None
