@@ -23,8 +23,13 @@ UPWARD = "htd_refine.core is not allowed to import htd_refine.cli"
 CORE_CYCLE = "No cycles are allowed in htd_refine.core."
 
 
+def _lint_imports():
+    """The lint-imports script next to this Python (a venv's bin/), else on PATH."""
+    return shutil.which("lint-imports", path=os.pathsep.join([str(Path(sys.executable).parent), os.environ["PATH"]]))
+
+
 def _lint(src: Path, config: Path) -> subprocess.CompletedProcess:
-    exe = shutil.which("lint-imports", path=os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")]))
+    exe = _lint_imports()
     env = dict(os.environ, PYTHONPATH=str(src), COLUMNS="200")
     return subprocess.run([exe, "--config", str(config), "--no-cache"], capture_output=True, text=True, env=env,
                           cwd=src.parent, timeout=300)
@@ -32,8 +37,8 @@ def _lint(src: Path, config: Path) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def package_copy(tmp_path_factory):
-    if shutil.which("lint-imports", path=os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")])) is None:
-        pytest.skip("the import contracts need import-linter (pip install import-linter, or pip install -e \".[test]\")")
+    if _lint_imports() is None:
+        pytest.skip("the import contracts need import-linter (pip install import-linter; .[test] has it)")
     root = tmp_path_factory.mktemp("layers")
     src = root / "src"
     shutil.copytree(PKG, src / "htd_refine", ignore=lambda d, names: [n for n in names if not (
@@ -61,9 +66,10 @@ def test_an_upward_import_and_a_cycle_break_the_contracts(package_copy):
     assert "Contracts:" in before.stdout, before.stdout + before.stderr  # the contracts ran
     assert UPWARD not in before.stdout and CORE_CYCLE not in before.stdout
     try:
-        errors.write_text(original[0] + "\nfrom htd_refine.cli import main  # noqa: E402,F401  (upward: a test)\n")
-        progress.write_text(original[1] + "\nfrom htd_refine.core import errors  # noqa: E402,F401  (a cycle: a test)\n")
-        errors.write_text(errors.read_text() + "from htd_refine.core import progress  # noqa: E402,F401\n")
+        upward = "from htd_refine.cli import main\n"  # the lowest layer importing the highest
+        cycle = "from htd_refine.core import errors\n", "from htd_refine.core import progress\n"  # errors <-> progress
+        errors.write_text(original[0] + upward + cycle[1])
+        progress.write_text(original[1] + cycle[0])
         after = _lint(src, config)
     finally:
         errors.write_text(original[0])

@@ -34,10 +34,10 @@ def layout_problems(tests: Path = TESTS, pkg: Path = PKG) -> list[str]:
         if rel.parts[0] == HELPERS:
             continue
         if not (pkg / rel / "__init__.py").exists():
-            problems.append(f"tests/{rel}/: no package htd_refine.{'.'.join(rel.parts)} (move its tests to the folder of "
-                            "the package they test, or builders to tests/helpers/)")
+            problems.append(f"tests/{rel}/: no package htd_refine.{'.'.join(rel.parts)} (move its tests to the folder "
+                            "of the package they test, or builders to tests/helpers/)")
         if not (d / "__init__.py").exists():
-            problems.append(f"tests/{rel}/: no __init__.py (test folders are packages: basenames repeat across folders)")
+            problems.append(f"tests/{rel}/: no __init__.py (test folders are packages: basenames repeat)")
     if not (tests / "__init__.py").exists():
         problems.append("tests/: no __init__.py")
     for f in sorted(tests.rglob("*.py")):
@@ -85,8 +85,9 @@ def test_the_layout_check_can_fail(tmp_path):
         (tests / f).parent.mkdir(parents=True, exist_ok=True)
         (tests / f).write_text("")
     assert layout_problems(tests, pkg) == []
-    bad = {"test_io_npz.py": "test_io_npz.py", "io/test_gvhmr.py": "io/test_gvhmr.py", "io/builders.py": "io/builders.py",
-           "optim/__init__.py": "tests/optim/", "io/readers/nested/test_x.py": "nested/: no package"}
+    bad = {"test_io_npz.py": "test_io_npz.py", "io/test_gvhmr.py": "io/test_gvhmr.py",
+           "io/builders.py": "io/builders.py", "optim/__init__.py": "tests/optim/",
+           "io/readers/nested/test_x.py": "nested/: no package"}
     for f in bad:
         (tests / f).parent.mkdir(parents=True, exist_ok=True)
         (tests / f).write_text("")
