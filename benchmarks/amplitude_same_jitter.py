@@ -60,7 +60,8 @@ def main() -> int:
         return 2
     body = SkeletonBody(family=test[0].family)
     seed = meta["seed"]
-    lines = ["| init | scene/source | method | setting | Jitter | Wrist speed (% GT) | Ankle speed (% GT) | Wrist ROM | Ankle ROM |",
+    lines = ["| init | scene/source | method | setting | Jitter | Wrist speed (% GT) | Ankle speed (% GT) | Wrist ROM "
+             "| Ankle ROM |",
              "|---|---|---|---|---:|---:|---:|---:|---:|"]
     for init in [k for k in res if not k.startswith("_")]:
         for key, block in res[init].items():
@@ -84,7 +85,10 @@ def main() -> int:
                         best = (v, jit, js)
                 v, jit, js = best
                 per = [feet_per_frame(x, apply(name, f, gt.fps, v), gt) for x, (gt, _, f) in zip(js, inits)]
-                k = {m: aggregate([p[m] for p in per]) for m in ("wrist_speed_kept", "ankle_speed_kept", "wrist_rom_kept", "ankle_rom_kept")}
+                k = {
+                    m: aggregate([p[m] for p in per])
+                    for m in ("wrist_speed_kept", "ankle_speed_kept", "wrist_rom_kept", "ankle_rom_kept")
+                }
                 lines.append(f"| {init} | {key} | {TITLES[name]} | {v:g} | {jit:.1f} | {k['wrist_speed_kept']:.0f} | "
                              f"{k['ankle_speed_kept']:.0f} | {k['wrist_rom_kept']:.0f} | {k['ankle_rom_kept']:.0f} |")
             print("\n".join(lines[-4:]), flush=True)

@@ -94,10 +94,15 @@ def main(argv=None) -> int:
         t1 = time.perf_counter()
         r2 = run_batch(inputs, out, opts, workers=w, progress=False)
         skip = time.perf_counter() - t1
-        res["runs"][str(w)] = {"wall_s": wall, "items_per_min": ok / wall * 60, "ok": ok,
-                               "children_cpu_s": (c1.children_user + c1.children_system) - (c0.children_user + c0.children_system),
-                               "item_seconds_mean": float(np.mean([x["seconds"] for x in r.rows if x.get("seconds")])),
-                               "resume_skip_s": skip, "resume_skipped": r2.counts.get("skipped", 0)}
+        res["runs"][str(w)] = {
+            "wall_s": wall,
+            "items_per_min": ok / wall * 60,
+            "ok": ok,
+            "children_cpu_s": (c1.children_user + c1.children_system) - (c0.children_user + c0.children_system),
+            "item_seconds_mean": float(np.mean([x["seconds"] for x in r.rows if x.get("seconds")])),
+            "resume_skip_s": skip,
+            "resume_skipped": r2.counts.get("skipped", 0),
+        }
         print(f"workers={w}: {ok}/{a.items} ok in {wall:.1f} s = {ok / wall * 60:.2f} items/min; "
               f"resume check {skip:.3f} s for {r2.counts.get('skipped', 0)} items", flush=True)
     if "1" in res["runs"] and "2" in res["runs"]:

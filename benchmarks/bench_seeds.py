@@ -63,7 +63,9 @@ def checks(c, gt):
         h, i = mean["htd_refine"], mean["init"]
         others = [m for m in ms if m in ("init",) + FILTERS]
         best_other = min(mean[m]["mpjae"] for m in others)
-        jit_ok = ("traj_filter" in mean and h["jitter"] < mean["traj_filter"]["jitter"]) or abs(h["jitter"] - gt) <= 0.15 * gt
+        jit_ok = ("traj_filter" in mean and h["jitter"] < mean["traj_filter"]["jitter"]) or abs(
+            h["jitter"] - gt
+        ) <= 0.15 * gt
         tf = f"traj filter {mean['traj_filter']['jitter']:.1f}; " if "traj_filter" in mean else ""
         yes = lambda ok: "yes" if ok else "NO"  # noqa: E731
         rows.append((init, key, [
@@ -89,18 +91,25 @@ def main() -> None:
     runs = load(args.runs)
     c = cells(runs)
     gt = gt_jitter(runs)
-    out = [f"seeds {[r['_meta']['seed'] for r in runs]}, GT jitter {gt:.1f}", "",
-           "| init | scene/source | FS ≤ init | WA-MPJPE ≤ init | MPJAE < init and every filter | Jitter < traj filter or within 15 % of GT |",
-           "|---|---|---|---|---|---|"]
+    out = [
+        f"seeds {[r['_meta']['seed'] for r in runs]}, GT jitter {gt:.1f}",
+        "",
+        "| init | scene/source | FS ≤ init | WA-MPJPE ≤ init | MPJAE < init and every filter | Jitter < traj filter or "
+        "within 15 % of GT |",
+        "|---|---|---|---|---|---|",
+    ]
     rows = checks(c, gt)
     out += [f"| {init} | {key} | " + " | ".join(r) + " |" for init, key, r in rows]
     fails = sum(any(x.startswith("NO") for x in r) for _, _, r in rows)
     out += ["", f"{len(rows) - fails} of {len(rows)} cells pass.", ""]
     if args.before:
         old = cells(load(args.before))
-        out += ["HTD-Refine before → after (seed mean; worse = beyond seed noise, the larger |s_a − s_b| of the two rows):", "",
-                "| init | scene/source | " + " | ".join(f"{k} before → after" for k in JUDGED) + " | worse |",
-                "|---|---|" + "---|" * (len(JUDGED) + 1)]
+        out += [
+            "HTD-Refine before → after (seed mean; worse = beyond seed noise, the larger |s_a − s_b| of the two rows):",
+            "",
+            "| init | scene/source | " + " | ".join(f"{k} before → after" for k in JUDGED) + " | worse |",
+            "|---|---|" + "---|" * (len(JUDGED) + 1),
+        ]
         for (init, key), ms in c.items():
             if (init, key) not in old or "htd_refine" not in ms or "htd_refine" not in old[(init, key)]:
                 continue
@@ -121,7 +130,11 @@ def main() -> None:
             if k2 != key:
                 continue
             for m, d in ms.items():
-                label = INIT_TITLES.get(init, init) if m == "init" else f"{INIT_TITLES.get(init, init)} + {METHOD_TITLES.get(m, m)}"
+                label = (
+                    INIT_TITLES.get(init, init)
+                    if m == "init"
+                    else f"{INIT_TITLES.get(init, init)} + {METHOD_TITLES.get(m, m)}"
+                )
                 out.append(f"| {label} | " + " | ".join(fmt(d[k], k) for k in METRICS) + " |")
         out.append("")
     text = "\n".join(out)

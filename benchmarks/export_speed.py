@@ -81,21 +81,53 @@ def main(argv=None) -> int:
         base = statistics.median(timed([sys.executable, "-m", "htd_refine", "inspect", str(npz)], env)
                                  for _ in range(args.repeats))
         print(f"{args.frames} frames at {args.fps:g} fps, one person, open body")
-        print(f"GLB: {size / 1e6:.2f} MB; writer in-process {statistics.median(times):.3f} s (median of {args.repeats}); "
-              f"`htd-refine export --to glb` end to end {e2e:.2f} s (`htd-refine inspect` of the same npz, i.e. process "
-              f"start and reading: {base:.2f} s)")
+        print(
+            f"GLB: {size / 1e6:.2f} MB; writer in-process {statistics.median(times):.3f} s (median of {args.repeats}); "
+            f"`htd-refine export --to glb` end to end {e2e:.2f} s (`htd-refine inspect` of the same npz, i.e. process "
+            f"start and reading: {base:.2f} s)"
+        )
         if args.bpy_python:
             start = timed([args.bpy_python, "-c", "import bpy"])
             for to in ("fbx", "blend"):
-                dt = timed([sys.executable, "-m", "htd_refine", "export", str(npz), "--to", to, "-o", str(td / f"m.{to}"),
-                            "--blender", args.bpy_python, "--force"], env)
+                dt = timed(
+                    [
+                        sys.executable,
+                        "-m",
+                        "htd_refine",
+                        "export",
+                        str(npz),
+                        "--to",
+                        to,
+                        "-o",
+                        str(td / f"m.{to}"),
+                        "--blender",
+                        args.bpy_python,
+                        "--force",
+                    ],
+                    env,
+                )
                 print(f"{to.upper()} via bpy ({args.bpy_python}): end to end {dt:.2f} s, of which `import bpy` alone "
                       f"{start:.2f} s; file {(td / f'm.{to}').stat().st_size / 1e6:.2f} MB")
         if args.blender:
             start = timed([args.blender, "-b", "--factory-startup", "--python-expr", "pass"], _env("exe"))
             for to in ("fbx", "blend"):
-                dt = timed([sys.executable, "-m", "htd_refine", "export", str(npz), "--to", to, "-o", str(td / f"b.{to}"),
-                            "--blender", args.blender, "--force"], env)
+                dt = timed(
+                    [
+                        sys.executable,
+                        "-m",
+                        "htd_refine",
+                        "export",
+                        str(npz),
+                        "--to",
+                        to,
+                        "-o",
+                        str(td / f"b.{to}"),
+                        "--blender",
+                        args.blender,
+                        "--force",
+                    ],
+                    env,
+                )
                 print(f"{to.upper()} via {args.blender}: end to end {dt:.2f} s, of which Blender's start-up alone "
                       f"{start:.2f} s; file {(td / f'b.{to}').stat().st_size / 1e6:.2f} MB")
     return 0

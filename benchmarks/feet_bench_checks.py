@@ -58,10 +58,15 @@ def main() -> int:
     inits = [k for k in runs[0] if not k.startswith("_")]
     keys = ordered_keys(runs[0], inits)
     g = {k: gt_ref(runs, k) for k in ("fs", "pen_depth", "contact_height", "float_freq", "pen_freq")}
-    out = [f"GT's own: FS {g['fs']:.2f} mm, pen. depth {g['pen_depth']:.2f} mm, pen. freq {g['pen_freq']:.1f} %, "
-           f"contact height {g['contact_height']:.2f} mm, floating {g['float_freq']:.1f} % ({len(runs)} seed(s))", "",
-           "| init | scene/source | FS (GT ±10 % or < init) | pen. depth ≤ GT + 1 mm | contact h ≤ GT + 1 mm | float % (GT) "
-           "| pops ≤ 10 /1000 | wrist / ankle speed ≥ 95 % |", "|---|---|---|---|---|---|---|---|"]
+    out = [
+        f"GT's own: FS {g['fs']:.2f} mm, pen. depth {g['pen_depth']:.2f} mm, pen. freq {g['pen_freq']:.1f} %, "
+        f"contact height {g['contact_height']:.2f} mm, floating {g['float_freq']:.1f} % ({len(runs)} seed(s))",
+        "",
+        "| init | scene/source | FS (GT ±10 % or < init) | pen. depth ≤ GT + 1 mm | contact h ≤ GT + 1 mm | float % "
+        "(GT) "
+        "| pops ≤ 10 /1000 | wrist / ankle speed ≥ 95 % |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     yn = lambda b: "**yes**" if b else "no"  # noqa: E731
     for init in inits:
         for key in keys:
@@ -70,13 +75,17 @@ def main() -> int:
             if h["fs"] is None:
                 continue
             fs_ok = abs(h["fs"] - g["fs"]) <= 0.1 * g["fs"] or h["fs"] < i["fs"]
-            out.append(f"| {init} | {key} | {yn(fs_ok)} ({h['fs']:.1f}; init {i['fs']:.1f}) "
-                       f"| {yn(h['pen_depth'] <= g['pen_depth'] + 1)} ({h['pen_depth']:.1f}; init {i['pen_depth']:.1f}) "
-                       f"| {yn(h['contact_height'] <= g['contact_height'] + 1)} ({h['contact_height']:.1f}; init {i['contact_height']:.1f}) "
-                       f"| {h['float_freq']:.1f} (init {i['float_freq']:.1f}) "
-                       f"| {yn(h['pops'] <= 10)} ({h['pops']:.0f}; init {i['pops']:.0f}) "
-                       f"| {yn(h['wrist_speed_kept'] >= 95 and h['ankle_speed_kept'] >= 95)} "
-                       f"({h['wrist_speed_kept']:.0f} / {h['ankle_speed_kept']:.0f}; init {i['wrist_speed_kept']:.0f} / {i['ankle_speed_kept']:.0f}) |")
+            out.append(
+                f"| {init} | {key} | {yn(fs_ok)} ({h['fs']:.1f}; init {i['fs']:.1f}) "
+                f"| {yn(h['pen_depth'] <= g['pen_depth'] + 1)} ({h['pen_depth']:.1f}; init {i['pen_depth']:.1f}) "
+                f"| {yn(h['contact_height'] <= g['contact_height'] + 1)} ({h['contact_height']:.1f}; init "
+                f"{i['contact_height']:.1f}) "
+                f"| {h['float_freq']:.1f} (init {i['float_freq']:.1f}) "
+                f"| {yn(h['pops'] <= 10)} ({h['pops']:.0f}; init {i['pops']:.0f}) "
+                f"| {yn(h['wrist_speed_kept'] >= 95 and h['ankle_speed_kept'] >= 95)} "
+                f"({h['wrist_speed_kept']:.0f} / {h['ankle_speed_kept']:.0f}; init {i['wrist_speed_kept']:.0f} / "
+                f"{i['ankle_speed_kept']:.0f}) |"
+            )
     if a.before:
         before = load(a.before)
         out += ["", "HTD-Refine row before → after (mean of seeds; worse = beyond seed noise):", "",

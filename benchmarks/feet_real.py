@@ -58,7 +58,8 @@ def main() -> int:
     variants = {"refined": PostprocConfig()}
     if args.before:
         variants = {"before #21": PostprocConfig(release_speed=None, ground=None), **variants}
-    print(f"machine: {platform.machine()} {platform.processor() or ''}, torch {torch.__version__}, 1 thread, solver {args.solver}, PVA-Net cues")
+    print(f"machine: {platform.machine()} {platform.processor() or ''}, torch {torch.__version__}, 1 thread, solver "
+          f"{args.solver}, PVA-Net cues")
     head = (f"{'demo':<12}{'row':<12}{'jitter':>8}{'reproj':>8}{'drift':>7}{'pop fr':>7}{'pops/1k':>8}{'pen %':>7}"
             f"{'pen mm':>7}{'cont mm':>8}{'skate %':>8}{'wrist %':>8}{'ankle %':>8}{'s':>6}")
     print(head)
@@ -82,8 +83,15 @@ def main() -> int:
             fm = feet_metrics(f, f0, None, seq.fps)  # its own ground at the init's planted frames
             per = pops(f, f0, seq.fps, per_frame=True)
             k = amplitude_kept(j, j0, seq.fps, (20, 21, 7, 8))
-            row = {**m, **fm, "pop_frames": int((per > 0).sum()), "seconds": secs, "ground": ground,
-                   "wrist_speed_kept": float(np.mean(k["peak_speed"][:2])), "ankle_speed_kept": float(np.mean(k["peak_speed"][2:]))}
+            row = {
+                **m,
+                **fm,
+                "pop_frames": int((per > 0).sum()),
+                "seconds": secs,
+                "ground": ground,
+                "wrist_speed_kept": float(np.mean(k["peak_speed"][:2])),
+                "ankle_speed_kept": float(np.mean(k["peak_speed"][2:])),
+            }
             results[name][label] = row
             if label == "refined" and row["pop_frames"]:
                 bad += 1
@@ -92,8 +100,10 @@ def main() -> int:
                   f"{fm['contact_height']:>8.2f}{fm['skate_ratio']:>8.1f}{row['wrist_speed_kept']:>8.1f}"
                   f"{row['ankle_speed_kept']:>8.1f}{secs:>6.1f}")
         g = rows["refined"][2] or {}
-        print(f"{name}: init ground y = {g0.height:.3f} m (tilt {g0.tilt_deg():.1f} deg, {g0.points} planted points); "
-              f"refined ground {g.get('method', '?')}: y = {g.get('height_m', float('nan')):.3f} m, used {g.get('used')}")
+        print(
+            f"{name}: init ground y = {g0.height:.3f} m (tilt {g0.tilt_deg():.1f} deg, {g0.points} planted points); "
+            f"refined ground {g.get('method', '?')}: y = {g.get('height_m', float('nan')):.3f} m, used {g.get('used')}"
+        )
     if args.json:
         save_json(args.json, results)
     return 1 if (args.check and bad) else 0

@@ -56,9 +56,13 @@ def main() -> None:
                     help="joint camera refinement (auto: cameras recovered from roots, as GVHMR's)")
     ap.add_argument("--lock", default=None, choices=("recursive", "run"),
                     help="contact lock of the post-processing (default: PostprocConfig's)")
-    ap.add_argument("--shape", default="estimated", choices=("estimated", "mean"),
-                    help="body shape: estimated from the keypoints as `htd-refine refine` does (default; GVHMR's SMPL-X "
-                         "betas do not fit the open body), or the body's mean shape")
+    ap.add_argument(
+        "--shape",
+        default="estimated",
+        choices=("estimated", "mean"),
+        help="body shape: estimated from the keypoints as `htd-refine refine` does (default; GVHMR's SMPL-X "
+        "betas do not fit the open body), or the body's mean shape",
+    )
     ap.add_argument("--json")
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -88,9 +92,15 @@ def main() -> None:
             rows[name] = (measure(body, res.sequence), time.perf_counter() - t0)
             cam = res.camera
         name = path.parent.name
-        print(f"{name}: camera {cam['camera_source']}, smoothing sigma {cam['camera_smoothing_sigma_frames']:g} frames, "
-              f"refined {cam.get('camera_refined', False)}"
-              + (f" (correction rms {cam['camera_correction_rms_mm']:.1f} mm)" if "camera_correction_rms_mm" in cam else ""))
+        print(
+            f"{name}: camera {cam['camera_source']}, smoothing sigma {cam['camera_smoothing_sigma_frames']:g} frames, "
+            f"refined {cam.get('camera_refined', False)}"
+            + (
+                f" (correction rms {cam['camera_correction_rms_mm']:.1f} mm)"
+                if "camera_correction_rms_mm" in cam
+                else ""
+            )
+        )
         results[name] = {k: {**m, "seconds": s} for k, (m, s) in rows.items()}
         results[name]["camera"] = cam
         for k, (m, s) in rows.items():

@@ -2,7 +2,7 @@
 
     PYTHONPATH=src python benchmarks/jerk_points.py [--frames 120] [--seeds 0 1 2]
 
-The synthetic walk of tests/test_optim_refine.py (HMR-like per-frame jitter, exact cues from
+The synthetic walk of tests/optim/test_refine.py (HMR-like per-frame jitter, exact cues from
 the clean motion, camera smoothing and scale calibration off, no post-processing), solved to
 convergence (the LM solver when it is available, else L-BFGS, in float64) for each
 ``RefineConfig.jerk_points`` choice. Prints 24-joint Jitter (10 m/s³), FS (mm, the four foot
@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT))  # tests.helpers
 
 
 def solve(seq, body, cues, which, solver):
@@ -60,11 +60,10 @@ def _lbfgs(seq, body, cues, which):
 
 
 def main(argv=None) -> int:
-    from test_optim_refine import exact_cues, make_walk
-
     from htd_refine.body import pose_sequence
     from htd_refine.body.skeleton import SkeletonBody
     from htd_refine.metrics.motion import foot_sliding, jitter
+    from tests.helpers.walks import exact_cues, make_walk
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--frames", type=int, default=120)

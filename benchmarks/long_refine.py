@@ -5,7 +5,7 @@
     PYTHONPATH=src python benchmarks/long_refine.py --first-run                          # after a fresh install
     PYTHONPATH=src python benchmarks/long_refine.py --pipeline /tmp/hour/108000          # render/view/export
 
-Input: a synthetic walk on a circle (radius 12 m, 1.1 m/s, the gait of tests/test_optim_refine.py's
+Input: a synthetic walk on a circle (radius 12 m, 1.1 m/s, the gait of tests/optim/test_refine.py's
 walk) filmed by a camera moving with the person 4 m outside the circle, so an hour stays within
 16 m of the origin (float32 positions keep their 0.1 mm). The initialization has HMR-like white
 noise (0.03 rad pose, 0.02 rad orientation, 1.5 cm root); the 2D keypoints are the clean
@@ -55,7 +55,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
-sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT))  # tests.helpers
 
 
 def _look_at(C, target):
@@ -70,9 +70,8 @@ def _look_at(C, target):
 
 def circle_walk(T: int, fps: float = 30.0, seed: int = 0, noise: bool = False):
     """(MotionSequence) the walk on a circle; ``noise``: HMR-like white noise on pose, orientation, root."""
-    from test_optim_refine import make_walk  # the gait
-
     from htd_refine.sequence import MotionSequence
+    from tests.helpers.walks import make_walk  # the gait
 
     base = make_walk(T, fps, seed=seed, pose_noise=0.03 if noise else 0.0)
     t = np.arange(T) / fps
@@ -124,11 +123,19 @@ def timed(cmd: list, env_extra: dict | None = None) -> dict:
     if proc.returncode:
         raise SystemExit(f"{' '.join(map(str, cmd))} failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
     user, sys_, maxrss = proc.stderr.strip().splitlines()[-1].split()
-    return {"wall_s": round(wall, 2), "cpu_s": round(float(user) + float(sys_), 2), "peak_rss_mb": round(int(maxrss) / 1024, 1),
-            "load_before": round(load0, 2), "load_after": round(os.getloadavg()[0], 2), "stdout": proc.stdout}
+    return {
+        "wall_s": round(wall, 2),
+        "cpu_s": round(float(user) + float(sys_), 2),
+        "peak_rss_mb": round(int(maxrss) / 1024, 1),
+        "load_before": round(load0, 2),
+        "load_after": round(os.getloadavg()[0], 2),
+        "stdout": proc.stdout,
+    }
 
 
-def refine_cmd(src: Path, out: Path, window: str, threads: int, report: Path | None = None, python: str = sys.executable):
+def refine_cmd(
+    src: Path, out: Path, window: str, threads: int, report: Path | None = None, python: str = sys.executable
+):
     cmd = [python, "-m", "htd_refine", "refine", str(src), "-o", str(out), "--threads", str(threads), "--quiet",
            "--window", window]
     return cmd + (["--report", str(report)] if report else [])
@@ -155,13 +162,15 @@ def run_e2e(frames: list, window: str, threads: int, keep: Path | None) -> list:
                      ms_per_frame_cpu=round(1e3 * r["cpu_s"] / T, 3), windows=rep.get("solver", {}).get("windows", 1))
             r.pop("stdout")
             rows.append(r)
-            print(f"htd-refine refine, {T:,} frames (--window {window}, {r['windows']} window(s), {threads} thread(s)): "
+            print(f"htd-refine refine, {T:,} frames (--window {window}, {r['windows']} window(s), {threads} "
+                  "thread(s)): "
                   f"{r['wall_s']} s wall, {r['cpu_s']} s CPU, {r['ms_per_frame_wall']} ms/frame wall, "
                   f"{r['ms_per_frame_cpu']} ms/frame CPU, peak RSS {r['peak_rss_mb']} MB; load {r['load_before']} -> "
                   f"{r['load_after']}", flush=True)
     if len(rows) > 1:
         a, b = rows[0], rows[-1]
-        print(f"ms/frame {b['frames']:,} / {a['frames']:,}: wall {b['ms_per_frame_wall'] / a['ms_per_frame_wall']:.3f}, "
+        print(f"ms/frame {b['frames']:,} / {a['frames']:,}: wall "
+              f"{b['ms_per_frame_wall'] / a['ms_per_frame_wall']:.3f}, "
               f"CPU {b['ms_per_frame_cpu'] / a['ms_per_frame_cpu']:.3f}", flush=True)
     return rows
 
@@ -226,9 +235,13 @@ def run_first(threads: int) -> dict:
             r = timed(refine_cmd(src, folder / f"o{i}.npz", "auto", threads), {"PYTHONPATH": str(fresh)})
             r.pop("stdout")
             rows.append(r)
-        print(f"htd-refine refine, 1,000 frames, {threads} thread(s), fresh copy of src/ (no bytecode): first run "
-              f"{rows[0]['wall_s']} s wall / {rows[0]['cpu_s']} s CPU, second {rows[1]['wall_s']} s / {rows[1]['cpu_s']} s; "
-              f"peak RSS {rows[1]['peak_rss_mb']} MB; load {rows[0]['load_before']} -> {rows[1]['load_after']}", flush=True)
+        print(
+            f"htd-refine refine, 1,000 frames, {threads} thread(s), fresh copy of src/ (no bytecode): first run "
+            f"{rows[0]['wall_s']} s wall / {rows[0]['cpu_s']} s CPU, second {rows[1]['wall_s']} s / {rows[1]['cpu_s']} "
+            "s; "
+            f"peak RSS {rows[1]['peak_rss_mb']} MB; load {rows[0]['load_before']} -> {rows[1]['load_after']}",
+            flush=True,
+        )
         return {"first": rows[0], "second": rows[1]}
 
 
@@ -251,8 +264,19 @@ def run_pipeline(folder: Path, render_frames: int = 300, reference: Path | None 
         with np.load(reference / "refined.npz") as z:
             Tr = int(z["transl"].shape[0])
         steps[f"reference clip ({Tr} frames): render --range {Tr - render_frames}:"] = [
-            sys.executable, "-m", "htd_refine", "render", str(reference / "refined.npz"), "--input",
-            str(reference / "input.npz"), "-o", str(reference / "render.mp4"), "--range", f"{Tr - render_frames}:", "--quiet"]
+            sys.executable,
+            "-m",
+            "htd_refine",
+            "render",
+            str(reference / "refined.npz"),
+            "--input",
+            str(reference / "input.npz"),
+            "-o",
+            str(reference / "render.mp4"),
+            "--range",
+            f"{Tr - render_frames}:",
+            "--quiet",
+        ]
     out = {}
     for name, cmd in steps.items():
         r = timed(cmd)
@@ -265,7 +289,8 @@ def run_pipeline(folder: Path, render_frames: int = 300, reference: Path | None 
 
 
 def run_browser(html: Path) -> dict:
-    """Open a view.html in headless Chromium (as tests/test_view_browser.py does): seconds to ready, frames, last label."""
+    """Open a view.html in headless Chromium (as tests/viz/test_html_browser.py does): seconds to ready, frames,
+    last label."""
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
 
@@ -317,8 +342,14 @@ def run_batch(T: int, threads: int, interrupt_after_s: float = 0.0) -> dict:
         out = folder / "res"
         # SIGINT back to its default in the child: a job started in the background (nohup ... &) ignores
         # it, and Python then installs no KeyboardInterrupt handler
-        proc = subprocess.Popen(base + ["-o", str(out)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+        proc = subprocess.Popen(
+            base + ["-o", str(out)],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        )
         t0 = time.perf_counter()
         while proc.poll() is None and len(list(out.glob("*.npz"))) < 1:
             time.sleep(0.5)
@@ -329,8 +360,11 @@ def run_batch(T: int, threads: int, interrupt_after_s: float = 0.0) -> dict:
         t_int = time.perf_counter() - t0
         if proc.returncode == 0 or len(done_before) >= 3:
             raise SystemExit(f"the batch was not interrupted (exit {proc.returncode}, {len(done_before)} outputs)")
-        print(f"interrupted after {t_int:.1f} s (exit {proc.returncode}) with {len(done_before)} of 3 outputs: "
-              f"{done_before}; temporaries left: {sorted(p.name for p in out.iterdir() if '.tmp' in p.name)}", flush=True)
+        print(
+            f"interrupted after {t_int:.1f} s (exit {proc.returncode}) with {len(done_before)} of 3 outputs: "
+            f"{done_before}; temporaries left: {sorted(p.name for p in out.iterdir() if '.tmp' in p.name)}",
+            flush=True,
+        )
         res = timed(base + ["-o", str(out)])
         names = sorted(p.name for p in (folder / "ref").glob("*.npz"))
         same = [n for n in names if _same_npz(folder / "ref" / n, out / n)]
@@ -341,7 +375,9 @@ def run_batch(T: int, threads: int, interrupt_after_s: float = 0.0) -> dict:
                 "resume": {k: v for k, v in res.items() if k != "stdout"}, "identical": len(same) == len(names) == 3}
 
 
-STARTUP_MODULES = "htd_refine.commands.refine, htd_refine.optim.windowed, htd_refine.cues.predict, htd_refine.io.readers"
+STARTUP_MODULES = (
+    "htd_refine.commands.refine, htd_refine.optim.windowed, htd_refine.cues.predict, htd_refine.io.readers"
+)
 
 
 def run_startup(repeats: int = 3) -> dict:
@@ -358,8 +394,13 @@ def run_startup(repeats: int = 3) -> dict:
                                capture_output=True, text=True, check=True).stdout.split()
             v = (float(r[0]), float(r[1]), bool(int(r[2])), bool(int(r[3])), bool(int(r[4])))
             best = v if best is None or v[1] < best[1] else best
-        out[name] = {"torch_s": round(best[0], 3), "after_torch_s": round(best[1], 3), "dynamo": best[2], "roma": best[3],
-                     "scipy_spatial": best[4]}
+        out[name] = {
+            "torch_s": round(best[0], 3),
+            "after_torch_s": round(best[1], 3),
+            "dynamo": best[2],
+            "roma": best[3],
+            "scipy_spatial": best[4],
+        }
         print(f"{name}: import torch {best[0]:.2f} s, then htd-refine's refine path {best[1]:.2f} s; torch._dynamo "
               f"{'imported' if best[2] else 'not imported'}, scipy.spatial {'imported' if best[4] else 'not imported'} "
               f"(min of {repeats}; load {os.getloadavg()[0]:.1f})", flush=True)
@@ -375,8 +416,11 @@ def main(argv=None) -> int:
     p.add_argument("--browser", type=Path, metavar="HTML", help="open a view.html in headless Chromium")
     p.add_argument("--startup", action="store_true", help="import time of the refine path, with and without roma")
     p.add_argument("--pipeline", type=Path, metavar="DIR")
-    p.add_argument("--reference", type=Path, metavar="DIR", help="--pipeline: a short clip's folder for the render cost")
-    p.add_argument("--batch", type=int, metavar="FRAMES", help="three FRAMES-frame inputs: batch interrupted and resumed")
+    p.add_argument(
+        "--reference", type=Path, metavar="DIR", help="--pipeline: a short clip's folder for the render cost"
+    )
+    p.add_argument("--batch", type=int, metavar="FRAMES", help="three FRAMES-frame inputs: batch interrupted and "
+                                                               "resumed")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--keep", type=Path, metavar="DIR", help="--e2e: keep inputs and outputs in DIR/FRAMES/")
     p.add_argument("--json", metavar="PATH")

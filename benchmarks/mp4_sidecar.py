@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -22,7 +21,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT))  # tests.helpers
 sys.path.insert(0, str(ROOT / "src"))
 
 
@@ -45,10 +44,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--gb", type=float, default=2.0)
     args = ap.parse_args(argv)
-    from test_bad_inputs import write_gvhmr
-    from test_hardening_inputs import _box, _tkhd, sparse_mp4
-
     from htd_refine.io.validate import mp4_size
+    from tests.helpers.bad_inputs import write_gvhmr
+    from tests.helpers.mp4 import _box, _tkhd, sparse_mp4
 
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)

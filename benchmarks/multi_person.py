@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Two people, one camera: refining them together (``optim.multi.refine_people``) against one by one.
 
-The scene of ``tests/test_multi.py``: two synthetic walkers, one static or hand-held camera,
+The scene of ``tests/optim/test_multi.py``: two synthetic walkers, one static or hand-held camera,
 the second person entering at frame 20, TRAM-like inits on one estimated camera, simulated
 PVA-Net cues. ``--layout-scale S`` multiplies the init's world layout (camera centres and
 pelvises about the first camera) by S, so the scale calibration has work to do.
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.helpers
 
 
 def main(argv=None) -> int:
@@ -28,14 +28,12 @@ def main(argv=None) -> int:
     ap.add_argument("--layout-scale", type=float, default=1.3)
     ap.add_argument("--iters", type=int, default=300)
     args = ap.parse_args(argv)
-    import test_multi as tm  # the scene builder of the test
-
     from htd_refine.body import pose_sequence
     from htd_refine.optim import RefineConfig, refine
     from htd_refine.optim.multi import apply_shared_scale, refine_people, shared_camera
+    from tests.helpers import multi as tm  # the scene builder of tests/optim/test_multi.py
 
-    tm.KIND = args.scene
-    gts, seqs, cues, _ = tm.scene_two.__wrapped__()
+    gts, seqs, cues, _ = tm.two_walkers(args.scene)
     if args.layout_scale != 1.0:
         seqs, _ = apply_shared_scale(seqs, shared_camera(seqs), args.layout_scale, tm.BODY)
     cfg = RefineConfig(iters=args.iters, progress=False)
@@ -51,10 +49,13 @@ def main(argv=None) -> int:
     print(f"scene {args.scene}, layout scale x{args.layout_scale:g}, {args.iters} iterations")
     for i, (gt, a, b, s) in enumerate(zip(gts, alone, res.people, seqs)):
         (e0, j0), (ea, ja), (eb, jb) = tm._metrics(gt, s), tm._metrics(gt, a.sequence), tm._metrics(gt, b.sequence)
-        print(f"person {i}: WA-MPJPE init {e0:.1f} / alone {ea:.1f} / together {eb:.1f} mm; jitter {j0:.1f} / {ja:.1f} / "
+        print(f"person {i}: WA-MPJPE init {e0:.1f} / alone {ea:.1f} / together {eb:.1f} mm; jitter {j0:.1f} / {ja:.1f} "
+              "/ "
               f"{jb:.1f} m/s^3; scale alone {a.scale:.4f}")
-    print(f"pooled scale {res.scale:.4f} (true correction {1 / args.layout_scale:.4f}) {res.scale_info.get('reason', '')}")
-    print(f"inter-person distance error: init {gap(*seqs):.1f} / alone {gap(alone[0].sequence, alone[1].sequence):.1f} / "
+    print(f"pooled scale {res.scale:.4f} (true correction {1 / args.layout_scale:.4f}) "
+          f"{res.scale_info.get('reason', '')}")
+    print(f"inter-person distance error: init {gap(*seqs):.1f} / alone {gap(alone[0].sequence, alone[1].sequence):.1f} "
+          "/ "
           f"together {gap(res.people[0].sequence, res.people[1].sequence):.1f} mm")
     return 0
 

@@ -78,7 +78,7 @@ def main() -> None:
         for size, n in sizes:
             mi = PVANet(PVANetConfig.vitpose(size)).to(dev).eval()
             bi = {"images": torch.randn(1, n, 3, 256, 192, device=dev)}
-            t = _time(lambda: mi(bi), 1 if size == "vit-l" else args.repeats)
+            t = _time(lambda m=mi: m(bi), 1 if size == "vit-l" else args.repeats)
             rows.append((f"image {size} 256x192", count_parameters(mi), f"1x{n}", t, n / t))
             del mi
 

@@ -5,7 +5,7 @@
 
 Each (size, solver) runs in a fresh subprocess so that its peak RSS (``ru_maxrss``) is its own;
 "peak Δ" is that peak minus the RSS after imports and building the inputs (the solver's own
-footprint). Inputs: the synthetic walk of tests/test_optim_refine.py with HMR-like per-frame
+footprint). Inputs: the synthetic walk of tests/optim/test_refine.py with HMR-like per-frame
 jitter (0.03 rad pose, 0.02 rad orientation, 1.5 cm root), exact cues from the clean motion,
 the default energy (E_jerk on all joints + feet) and the default post-processing (contact lock
 + IK: L-BFGS ≤ 100 iterations with Adam, banded GN with LM). Times are of the whole refine()
@@ -45,10 +45,9 @@ def current_rss_mb() -> float:
 
 
 def make_inputs(frames: int):
-    sys.path.insert(0, str(ROOT / "tests"))
-    from test_optim_refine import exact_cues, make_walk  # the synthetic walk used by the tests
-
+    sys.path.insert(0, str(ROOT))  # tests.helpers
     from htd_refine.body.skeleton import SkeletonBody
+    from tests.helpers.walks import exact_cues, make_walk  # the synthetic walk used by the tests
 
     body = SkeletonBody("smpl")
     clean = make_walk(frames)
@@ -88,9 +87,9 @@ def run_one(frames: int, solver: str, threads: int, postproc: bool, device: str,
 
 
 def run_e2e(frames: int, threads: int) -> dict:
-    from htd_refine.io.npz import save_sequence_npz
-
     import numpy as np
+
+    from htd_refine.io.npz import save_sequence_npz
 
     _, clean, noisy, cues = make_inputs(frames)
     with tempfile.TemporaryDirectory() as tmp:
@@ -109,8 +108,14 @@ def run_e2e(frames: int, threads: int) -> dict:
         if not out.exists():
             raise SystemExit(f"{out} was not written")
         user, sys_, maxrss = proc.stderr.strip().splitlines()[-1].split()
-        return {"frames": frames, "threads": threads, "wall_s": round(wall, 2), "cpu_s": round(float(user) + float(sys_), 2),
-                "peak_rss_mb": round(int(maxrss) / 1024, 1), "load_avg_1min": os.getloadavg()[0]}
+        return {
+            "frames": frames,
+            "threads": threads,
+            "wall_s": round(wall, 2),
+            "cpu_s": round(float(user) + float(sys_), 2),
+            "peak_rss_mb": round(int(maxrss) / 1024, 1),
+            "load_avg_1min": os.getloadavg()[0],
+        }
 
 
 def main(argv=None) -> int:
@@ -159,7 +164,8 @@ def main(argv=None) -> int:
                 r["energy_ratio_to_adam"] = None if adam_E is None else E / adam_E
                 results.append(r)
                 ratio = "" if adam_E is None else f"{E / adam_E:.5f}"
-                print(f"{n:>6} {solver:>6} {r['wall_s']:8.2f} {r['cpu_s']:8.2f} {r['ms_per_frame']:9.3f} {r['iters']:>6} "
+                print(f"{n:>6} {solver:>6} {r['wall_s']:8.2f} {r['cpu_s']:8.2f} {r['ms_per_frame']:9.3f} "
+                      f"{r['iters']:>6} "
                       f"{E:12.4f} {ratio:>9} {r['timings_s']['postproc_s']:10.2f} {r['peak_delta_mb']:10.1f} "
                       f"{r['load_avg_1min']:5.1f}", flush=True)
         print("E = energy of the optimised motion before post-processing (the quantity both solvers minimise); "

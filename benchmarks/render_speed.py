@@ -59,15 +59,33 @@ def main() -> int:
             for preset in args.presets:
                 for scale in args.scales:
                     out = Path(tmp) / f"r{k}_{preset}_{scale}.mp4"
-                    st = render_video(out, motions, video=video, options=RenderOptions(preset=preset, scale=scale, progress=False))
+                    st = render_video(
+                        out, motions, video=video, options=RenderOptions(preset=preset, scale=scale, progress=False)
+                    )
                     per = {n: 1e3 * v / st.frames for n, v in st.draw_s.items() if n != "setup"}
-                    rows.append((f"demo{k}", st.frames, f"{video.size[0]}x{video.size[1]}", scale, f"{st.size[0]}x{st.size[1]}", preset,
-                                 st.frames_per_s, 1e3 * st.cpu_s / st.frames, per, 1e3 * st.encode_s / st.frames,
-                                 out.stat().st_size / 1e6))
+                    rows.append(
+                        (
+                            f"demo{k}",
+                            st.frames,
+                            f"{video.size[0]}x{video.size[1]}",
+                            scale,
+                            f"{st.size[0]}x{st.size[1]}",
+                            preset,
+                            st.frames_per_s,
+                            1e3 * st.cpu_s / st.frames,
+                            per,
+                            1e3 * st.encode_s / st.frames,
+                            out.stat().st_size / 1e6,
+                        )
+                    )
                     r = rows[-1]
-                    print(f"{r[0]} {r[1]} frames {r[2]} scale {r[3]:g} -> {r[4]} {r[5]}: {r[6]:.1f} frames/s wall, "
-                          f"CPU {r[7]:.0f} ms/frame (all threads); drawing-thread CPU ms/frame " + ", ".join(f"{n} {v:.1f}" for n, v in r[8].items())
-                          + f"; encoder feed {r[9]:.1f}; {r[10]:.1f} MB", flush=True)
+                    print(
+                        f"{r[0]} {r[1]} frames {r[2]} scale {r[3]:g} -> {r[4]} {r[5]}: {r[6]:.1f} frames/s wall, "
+                        f"CPU {r[7]:.0f} ms/frame (all threads); drawing-thread CPU ms/frame "
+                        + ", ".join(f"{n} {v:.1f}" for n, v in r[8].items())
+                        + f"; encoder feed {r[9]:.1f}; {r[10]:.1f} MB",
+                        flush=True,
+                    )
     if not rows:
         return 0
     print("\n| clip | frames | input | scale | output | x264 preset | frames/s (wall) | CPU ms/frame, all threads | "
@@ -75,7 +93,8 @@ def main() -> int:
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         p = r[8]
-        print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]:g} | {r[4]} | {r[5]} | {r[6]:.1f} | {r[7]:.0f} | {p['overlay']:.1f} | "
+        print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]:g} | {r[4]} | {r[5]} | {r[6]:.1f} | {r[7]:.0f} | {p['overlay']:.1f} "
+              "| "
               f"{p['world']:.1f} | {p['trace']:.1f} | {p['compose']:.1f} | {r[9]:.1f} |")
     print(f"\nload average after: {os.getloadavg()[0]:.1f}")
     return 0

@@ -90,7 +90,16 @@ def main(argv=None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from htd_refine.bench.runner import BenchConfig, _fk, _gt_dict, _pred, cue_ranges, make_cues, make_scene_for, simulate_init
+    from htd_refine.bench.runner import (
+        BenchConfig,
+        _fk,
+        _gt_dict,
+        _pred,
+        cue_ranges,
+        make_cues,
+        make_scene_for,
+        simulate_init,
+    )
     from htd_refine.body.skeleton import SkeletonBody
     from htd_refine.commands.bench import dev_pools
     from htd_refine.data import data_dir
@@ -99,7 +108,10 @@ def main(argv=None) -> int:
     from htd_refine.optim.shape import estimate_shape
 
     if not (a.mocap or data_dir() / "mocap").is_dir():
-        print(f"no motion capture under {a.mocap or data_dir() / 'mocap'} (set HTD_REFINE_DATA or --mocap)", file=sys.stderr)
+        print(
+            f"no motion capture under {a.mocap or data_dir() / 'mocap'} (set HTD_REFINE_DATA or --mocap)",
+            file=sys.stderr,
+        )
         return 2
     test, train = dev_pools(a.mocap, a.max_clips, a.train_clips, a.max_frames)
     print(f"{len(test)} test clips, {len(train)} training clips", flush=True)
@@ -133,10 +145,19 @@ def main(argv=None) -> int:
                         ev = evaluate_motion(_pred(j, ft, res.sequence), g, fps=gt.fps)
                         for k in ("wa_mpjpe", "mpjae", "fs"):
                             d.setdefault(m, {}).setdefault(k, []).append(np.asarray(ev.per_frame[k], np.float64))
-                    rows.append({"stature": f, "clip": gt.name, "scene": kind, "init": init,
-                                 "estimated_stature": est.stature, "bone_err_mean": float(rel.mean()),
-                                 "bone_err_max": float(rel.max()), "mean_shape_bone_err_mean": float(np.abs(L_mean / L_true - 1).mean()),
-                                 "reason": est.reason})
+                    rows.append(
+                        {
+                            "stature": f,
+                            "clip": gt.name,
+                            "scene": kind,
+                            "init": init,
+                            "estimated_stature": est.stature,
+                            "bone_err_mean": float(rel.mean()),
+                            "bone_err_max": float(rel.max()),
+                            "mean_shape_bone_err_mean": float(np.abs(L_mean / L_true - 1).mean()),
+                            "reason": est.reason,
+                        }
+                    )
                     print(f"x{f:g} {gt.name} {kind} {init}: estimated x{est.stature:.3f}, bone error mean "
                           f"{100 * rel.mean():.1f} % max {100 * rel.max():.1f} %", flush=True)
     out = {"rows": rows, "groups": {}, "seconds": time.perf_counter() - t0}

@@ -38,7 +38,8 @@ def main(paths) -> int:
             mean = {m: {k: sum(v[k] for v in vals) / len(vals) for k in KEYS} for m, vals in rows.items()}
             noise = {k: max((abs(rows[m][0][k] - rows[m][1][k]) for m in ("htd_refine", "htd_refine_lm")
                              if len(rows[m]) > 1), default=0.0) for k in KEYS}
-            for m, label in (("init", "init"), ("htd_refine", "HTD-Refine, Adam-1500"), ("htd_refine_lm", "HTD-Refine, LM")):
+            for m, label in (("init", "init"), ("htd_refine", "HTD-Refine, Adam-1500"), ("htd_refine_lm", "HTD-Refine, "
+                                                                                                          "LM")):
                 if m in mean:
                     print(f"| {label} | " + " | ".join(f"{mean[m][k]:.2f}" for k in KEYS) + " |")
             if len(rows["htd_refine"]) > 1:

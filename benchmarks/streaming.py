@@ -58,7 +58,16 @@ def main(argv=None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from htd_refine.bench.runner import BenchConfig, _fk, _gt_dict, _pred, cue_ranges, make_cues, make_scene_for, simulate_init
+    from htd_refine.bench.runner import (
+        BenchConfig,
+        _fk,
+        _gt_dict,
+        _pred,
+        cue_ranges,
+        make_cues,
+        make_scene_for,
+        simulate_init,
+    )
     from htd_refine.body.skeleton import SkeletonBody
     from htd_refine.commands.bench import dev_pools
     from htd_refine.data import data_dir
@@ -72,7 +81,10 @@ def main(argv=None) -> int:
         return 2
     t_load = time.perf_counter()
     test, train = dev_pools(mocap, a.max_clips, a.train_clips, a.max_frames)
-    print(f"{len(test)} test clips, {len(train)} training clips ({time.perf_counter() - t_load:.0f} s to load)", flush=True)
+    print(
+        f"{len(test)} test clips, {len(train)} training clips ({time.perf_counter() - t_load:.0f} s to load)",
+        flush=True,
+    )
     inits, scenes = a.inits.split(","), a.scenes.split(",")
     cfg = BenchConfig(scenes=scenes, inits=inits, seed=a.seed, cues="sim", progress=False)
     body = SkeletonBody(family=test[0].family)
@@ -123,19 +135,35 @@ def main(argv=None) -> int:
                 for s0 in sr.stats.seams[1:]:
                     mask[max(0, s0 - 3):s0] = True
                 e = seam.setdefault(key, {"seam": [], "interior": [], "offline_seam": [], "offline_interior": []})
-                e["seam"].append(pj[mask]); e["interior"].append(pj[~mask])
-                e["offline_seam"].append(po[mask]); e["offline_interior"].append(po[~mask])
+                e["seam"].append(pj[mask])
+                e["interior"].append(pj[~mask])
+                e["offline_seam"].append(po[mask])
+                e["offline_interior"].append(po[~mask])
                 rows.append({"clip": gt.name, "init": init, "scene": kind, "frames": T, "solves": st["solves"],
                              "ms_per_frame_cpu": st["compute_ms_per_frame_cpu"], "scale_stream": st["scale"],
                              "scale_offline": float(off.scale), "latency_error_frames": lat_err[-1]})
-                print(f"{gt.name} {kind} {init}: {T} frames, {st['solves']} windows, "
-                      f"{st['compute_ms_per_frame_cpu']:.1f} ms/frame CPU, scale {st['scale']:.3f} (offline {off.scale:.3f})",
-                      flush=True)
+                print(
+                    f"{gt.name} {kind} {init}: {T} frames, {st['solves']} windows, "
+                    f"{st['compute_ms_per_frame_cpu']:.1f} ms/frame CPU, scale {st['scale']:.3f} (offline "
+                    f"{off.scale:.3f})",
+                    flush=True,
+                )
 
-    out = {"camera_source": a.camera_source, "latency_s": a.latency, "latency_frames": D, "hop": sr.hop, "context": sr.context,
-           "offline_solver": a.offline_solver, "clips": [g.name for g in test], "per_task": rows, "groups": {}}
+    out = {
+        "camera_source": a.camera_source,
+        "latency_s": a.latency,
+        "latency_frames": D,
+        "hop": sr.hop,
+        "context": sr.context,
+        "offline_solver": a.offline_solver,
+        "clips": [g.name for g in test],
+        "per_task": rows,
+        "groups": {},
+    }
     print(f"\nlatency {a.latency} s = {D} frames; max |delay - {D}| over every streamed frame: {max(lat_err)} frames")
-    hdr = f"{'init/scene':<16} {'method':<8} " + " ".join(f"{k:>9}" for k in ("mpjae", "wa_mpjpe", "fs", "jitter", "pa_mpjpe"))
+    hdr = f"{'init/scene':<16} {'method':<8} " + " ".join(
+        f"{k:>9}" for k in ("mpjae", "wa_mpjpe", "fs", "jitter", "pa_mpjpe")
+    )
     print(hdr)
     for key, d in per.items():
         grp = {m: {k: float(aggregate(v[k])) for k in METRIC_KEYS} for m, v in d.items()}
@@ -147,7 +175,10 @@ def main(argv=None) -> int:
                                       for k in ("mpjae", "wa_mpjpe", "fs", "jitter")}
         out["groups"][key] = grp
         for m in ("init", "offline", "stream"):
-            print(f"{key:<16} {m:<8} " + " ".join(f"{grp[m][k]:9.3f}" for k in ("mpjae", "wa_mpjpe", "fs", "jitter", "pa_mpjpe")))
+            print(
+                f"{key:<16} {m:<8} "
+                + " ".join(f"{grp[m][k]:9.3f}" for k in ("mpjae", "wa_mpjpe", "fs", "jitter", "pa_mpjpe"))
+            )
         r = grp["stream_over_offline"]
         print(f"{key:<16} ratio    " + " ".join(f"{r[k]:9.3f}" for k in ("mpjae", "wa_mpjpe", "fs", "jitter"))
               + f"   seams/interior: stream {grp['seams']['stream_seam_over_interior']:.3f}, "
@@ -156,7 +187,8 @@ def main(argv=None) -> int:
     ms_wall = 1e3 * compute["wall_s"] / compute["frames"]
     out["compute_ms_per_frame"] = {"cpu": ms_cpu, "wall": ms_wall, "budget_30fps": 1e3 / 30,
                                    "offline_wall_ms_per_frame": 1e3 * offline_cost["wall_s"] / offline_cost["frames"]}
-    print(f"compute per frame (sim cues, window solves): {ms_cpu:.1f} ms CPU, {ms_wall:.1f} ms wall; budget 33.3 ms at 30 fps")
+    print(f"compute per frame (sim cues, window solves): {ms_cpu:.1f} ms CPU, {ms_wall:.1f} ms wall; budget 33.3 ms at "
+          "30 fps")
     if not a.no_pva_timing:
         gt = test[0]
         pva = {}

@@ -7,7 +7,8 @@ For each demo: ``refine`` three ways through the CLI (``htd-refine refine``), al
 * ``vitpose``: GVHMR's own ``preprocess_vitpose.pt`` (the reference);
 * ``video``: ``--video auto --keypoints-from video`` (BlazePose on crops around ``bbx_xys``,
   calibrated COCO map), ViTPose ignored;
-* ``tram`` (and ``tram_s3`` with ``--camera-smoothing 3``, the policy GVHMR's camera gets): a TRAM-format copy of the demo (``camera.npy`` + ``hps/hps_track_0.npy``, no
+* ``tram`` (and ``tram_s3`` with ``--camera-smoothing 3``, the policy GVHMR's camera gets): a TRAM-format copy of the
+demo (``camera.npy`` + ``hps/hps_track_0.npy``, no
   keypoints) refined with ``--video`` (its boxes come from the projected motion).
 
 Prints, against the ViTPose-H keypoints (conf > 0.5): mean reprojection error (px) of the
@@ -49,7 +50,8 @@ def jit(body, seq) -> float:
 
 
 def write_tram(seq, folder: Path) -> Path:
-    """A TRAM-format copy of a sequence: camera.npy (camera-to-world, world_cam_R/T) + hps/hps_track_0.npy (camera frame)."""
+    """A TRAM-format copy of a sequence: camera.npy (camera-to-world, world_cam_R/T) + hps/hps_track_0.npy
+    (camera frame)."""
     from scipy.spatial.transform import Rotation
 
     from htd_refine.io.validate import rest_pelvis
@@ -74,9 +76,16 @@ def write_tram(seq, folder: Path) -> Path:
     rot[:, 0] = Rcam
     rot[:, 1:1 + bp.shape[1]] = Rotation.from_rotvec(bp.reshape(-1, 3)).as_matrix().reshape(T, -1, 3, 3)
     rot[:, 1 + bp.shape[1]:] = np.eye(3)
-    np.save(folder / "hps" / "hps_track_0.npy", {"pred_rotmat": rot.astype(np.float32), "pred_shape": np.zeros((T, 10), np.float32),
-                                                 "pred_trans": tr_c[:, None].astype(np.float32), "frame": np.arange(T)},
-            allow_pickle=True)
+    np.save(
+        folder / "hps" / "hps_track_0.npy",
+        {
+            "pred_rotmat": rot.astype(np.float32),
+            "pred_shape": np.zeros((T, 10), np.float32),
+            "pred_trans": tr_c[:, None].astype(np.float32),
+            "frame": np.arange(T),
+        },
+        allow_pickle=True,
+    )
     return folder
 
 
@@ -104,14 +113,20 @@ def main(argv=None) -> int:
         seq = read_input(folder)
         body = SkeletonBody(seq.family)
         kp, conf = seq.kp2d, seq.kp2d_conf
-        row = {"frames": seq.num_frames, "init": {"reproj_px": reproj_px(body, seq, kp, conf), "jitter": jit(body, seq)}}
+        row = {
+            "frames": seq.num_frames,
+            "init": {"reproj_px": reproj_px(body, seq, kp, conf), "jitter": jit(body, seq)},
+        }
         runs = {
             "vitpose": (folder, ()),
             "video": (folder, ("--video", "auto", "--keypoints-from", "video")),
             "tram": (write_tram(seq, tmp / f"{name}_tram"), ("--video", str(folder / "0_input_video.mp4"))),
             # TRAM's camera counts as given, so `auto` leaves it unsmoothed; this one is GVHMR's
             # root-recovered camera, which `auto` smooths in the two runs above: same policy here.
-            "tram_s3": (tmp / f"{name}_tram", ("--video", str(folder / "0_input_video.mp4"), "--camera-smoothing", "3")),
+            "tram_s3": (
+                tmp / f"{name}_tram",
+                ("--video", str(folder / "0_input_video.mp4"), "--camera-smoothing", "3"),
+            ),
         }
         for label, (inp, extra) in runs.items():
             rep, wall, stdout = refine_cli(inp, tmp / f"{name}_{label}.npz", args.iters, extra)
@@ -119,16 +134,20 @@ def main(argv=None) -> int:
             b = SkeletonBody(out.family)
             row[label] = {"reproj_px": reproj_px(b, out, kp, conf), "jitter": jit(b, out), "cues": rep["cues"],
                           "keypoints": rep.get("keypoints", {}).get("keypoints"), "wall_s": wall,
-                          "stdout": [l for l in stdout.splitlines() if l.startswith(("keypoints", "wrote", "camera"))]}
+                          "stdout": [s for s in stdout.splitlines() if s.startswith(("keypoints", "wrote", "camera"))]}
         results[name] = row
         print(f"\n== {name} ({seq.num_frames} frames, {args.iters} iterations)")
         print(f"{'':10s} {'cues':6s} {'keypoints':10s} {'reproj vs ViTPose px':>22s} {'jitter m/s^3':>14s}")
         for label in ("init", "vitpose", "video", "tram", "tram_s3"):
             r = row[label]
-            print(f"{label:10s} {r.get('cues', '-'):6s} {str(r.get('keypoints', '-')):10s} {r['reproj_px']:22.2f} {r['jitter']:14.1f}")
-        print("video jitter / ViTPose-driven jitter: "
-              f"{row['video']['jitter'] / row['vitpose']['jitter']:.3f}; tram-format: {row['tram']['jitter'] / row['vitpose']['jitter']:.3f}"
-              f" (camera smoothed as GVHMR's: {row['tram_s3']['jitter'] / row['vitpose']['jitter']:.3f})")
+            print(f"{label:10s} {r.get('cues', '-'):6s} {str(r.get('keypoints', '-')):10s} {r['reproj_px']:22.2f} "
+                  f"{r['jitter']:14.1f}")
+        print(
+            "video jitter / ViTPose-driven jitter: "
+            f"{row['video']['jitter'] / row['vitpose']['jitter']:.3f}; tram-format: "
+            f"{row['tram']['jitter'] / row['vitpose']['jitter']:.3f}"
+            f" (camera smoothed as GVHMR's: {row['tram_s3']['jitter'] / row['vitpose']['jitter']:.3f})"
+        )
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))
     return 0

@@ -39,6 +39,7 @@ sys.path.insert(0, str(REPO / "scripts"))
 sys.path.insert(0, str(REPO / "src"))
 
 import build_skeleton_asset as sk  # noqa: E402
+
 from htd_refine.conventions import SMPL_JOINT_NAMES, SMPL_PARENTS  # noqa: E402
 from htd_refine.io.atomic import atomic_path  # noqa: E402
 
@@ -103,8 +104,10 @@ def t_pose_transforms(joints: torch.Tensor) -> torch.Tensor:
 
     for (pivot, jj, cc, ff, tip, side), collar in zip(sk.ARMS, (sk.J["left_collar"], sk.J["right_collar"])):
         ang = torch.tensor(side * sk.CLAVICLE_ELEVATION_DEG * torch.pi / 180, dtype=joints.dtype)
-        Rc = torch.tensor([[torch.cos(ang), -torch.sin(ang), 0.0], [torch.sin(ang), torch.cos(ang), 0.0], [0.0, 0.0, 1.0]],
-                          dtype=joints.dtype).expand(B, 3, 3)
+        Rc = torch.tensor(
+            [[torch.cos(ang), -torch.sin(ang), 0.0], [torch.sin(ang), torch.cos(ang), 0.0], [0.0, 0.0, 1.0]],
+            dtype=joints.dtype,
+        ).expand(B, 3, 3)
         apply(rigid(Rc, cur[:, collar].clone()), descendants(collar))
         p = cur[:, pivot].clone()
         target = torch.tensor([side, 0.0, 0.0], dtype=joints.dtype).expand(B, 3)
@@ -134,7 +137,8 @@ def top_k_weights(W: np.ndarray, k: int = MAX_INFLUENCES):
 
 
 def body_rows(model, regressor, ph, labels, body_idx):
-    """T-posed geometry of a batch of phenotypes: (asset rows, A-pose joints, T transforms, T-posed verts rel. pelvis)."""
+    """T-posed geometry of a batch of phenotypes: (asset rows, A-pose joints, T transforms, T-posed verts rel.
+    pelvis)."""
     geo = sk.rest_geometry(model, regressor, ph)
     rows, _, _, pts = sk.t_pose_asset_rows(geo, labels, regressor.labels)
     joints_a = sk.smpl_joints(geo["heads"], labels)
@@ -231,24 +235,37 @@ def main(argv=None) -> int:
         ff = ff[:, ::-1]
     mesh = trimesh.Trimesh(verts, ff, process=False)
 
-    source = (f"Anny {anny_mod.__version__} (Apache-2.0 code, CC0 MakeHuman data), rig {sk.ANNY_RIG!r}, body part of "
-              f"its mesh ({len(V0)} vertices) decimated to {len(verts)}; skinning weights = Anny's summed per SMPL "
-              f"segment, {MAX_INFLUENCES} largest kept; rest = the skeleton's T-pose; shape directions regressed on the "
-              f"skeleton's beta over {args.samples} adults (seed {args.seed}); built by scripts/build_body_mesh.py.")
+    source = (
+        f"Anny {anny_mod.__version__} (Apache-2.0 code, CC0 MakeHuman data), rig {sk.ANNY_RIG!r}, body part of "
+        f"its mesh ({len(V0)} vertices) decimated to {len(verts)}; skinning weights = Anny's summed per SMPL "
+        f"segment, {MAX_INFLUENCES} largest kept; rest = the skeleton's T-pose; shape directions regressed on the "
+        f"skeleton's beta over {args.samples} adults (seed {args.seed}); built by scripts/build_body_mesh.py."
+    )
     buf = io.BytesIO()
-    np.savez_compressed(buf, vertices=verts.astype(np.float32), faces=ff.astype(np.uint16 if len(verts) < 65536 else np.uint32),
-                        joint_indices=jidx.astype(np.uint8), joint_weights=jw.astype(np.float32),
-                        shape_dirs=vd.astype(np.float32), source=np.array(source),
-                        a_to_t_with_4_weights_max_dev_m=np.array(dev_full))
+    np.savez_compressed(
+        buf,
+        vertices=verts.astype(np.float32),
+        faces=ff.astype(np.uint16 if len(verts) < 65536 else np.uint32),
+        joint_indices=jidx.astype(np.uint8),
+        joint_weights=jw.astype(np.float32),
+        shape_dirs=vd.astype(np.float32),
+        source=np.array(source),
+        a_to_t_with_4_weights_max_dev_m=np.array(dev_full),
+    )
     with atomic_path(args.out, suffix=".npz") as tmp:
         tmp.write_bytes(buf.getvalue())
 
     print(f"wrote {args.out} ({args.out.stat().st_size / 1e3:.0f} kB)")
     print(f"full body mesh {len(V0)} vertices, {len(faces)} faces; decimated {len(verts)} vertices, {len(ff)} faces; "
           f"watertight {mesh.is_watertight}, volume {mesh.volume * 1000:.1f} L (full {fullt.volume * 1000:.1f} L)")
-    print(f"rest mesh = Anny's under the T-pose rotations (0 mm); the same A→T pose with 4 influences: max {dev_full * 1000:.3f} mm; weights > 4 segments on "
-          f"{int(((W_full > 1e-6).sum(1) > 4).sum())} vertices; weight mass dropped max {float((1 - np.sort(W_full, 1)[:, -4:].sum(1)).max()):.4f}")
-    print(f"shape regression residual per vertex: mean {resid.mean() * 1000:.1f} mm, p99 {np.percentile(resid, 99) * 1000:.1f} mm, "
+    print(
+        "rest mesh = Anny's under the T-pose rotations (0 mm); the same A→T pose with 4 influences: max "
+        f"{dev_full * 1000:.3f} mm; weights > 4 segments on "
+        f"{int(((W_full > 1e-6).sum(1) > 4).sum())} vertices; weight mass dropped max "
+        f"{float((1 - np.sort(W_full, 1)[:, -4:].sum(1)).max()):.4f}"
+    )
+    print(f"shape regression residual per vertex: mean {resid.mean() * 1000:.1f} mm, p99 "
+          f"{np.percentile(resid, 99) * 1000:.1f} mm, "
           f"max {resid.max() * 1000:.1f} mm; sample beta std {' '.join(f'{s:.2f}' for s in betas.std(0))}")
     dj = np.asarray(asset["joints_rest"]) - joints0[0].numpy() + pelvis0[0].numpy()
     print(f"mesh neutral vs skeleton asset joints: max {np.abs(dj).max() * 1000:.3f} mm")

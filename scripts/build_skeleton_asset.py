@@ -15,7 +15,8 @@ What it does:
 3. Turns Anny's rest A-pose into SMPL's rest T-pose by rigid rotations of whole limbs, which
    keep every Anny bone length and the arm's own elbow bend and twist exactly:
    each shoulder girdle (shoulder and arm) about its collar joint by CLAVICLE_ELEVATION_DEG, as
-   the clavicle rises when the arm is raised; then each arm about its shoulder joint so that shoulder→wrist points along ±x (horizontal,
+   the clavicle rises when the arm is raised; then each arm about its shoulder joint so that shoulder→wrist points
+   along ±x (horizontal,
    lateral, as in SMPL's T-pose); each leg about its hip joint, about the forward axis, so
    that hip→ankle has no sideways component (SMPL's legs hang nearly vertical; Anny's rest
    legs are ~5° abducted, which would put the feet of a standing SMPL pose ~7 cm too wide).
@@ -58,7 +59,7 @@ SMPL_FROM_ANNY: dict[str, tuple[str, ...]] = {
     # the mean of the root and spine04 heads (PELVIS_HEIGHT_BONES). SMPL's pelvis sits above
     # its hips, in line with them front to back; Anny's root head is at hip height and its
     # spine04 head ~8 cm above and 3 cm behind. Their mean was checked against real GVHMR
-    # SMPL-X output (tests/test_body_skeleton.py): with spine04 alone the legs' COCO points
+    # SMPL-X output (tests/body/test_skeleton.py): with spine04 alone the legs' COCO points
     # project ~25 px (~5 cm) below ViTPose's, with the root alone ~20 px above, with the mean
     # within ~8 px.
     "pelvis": ("upperleg01.L", "upperleg01.R"),
@@ -102,11 +103,25 @@ J = {n: i for i, n in enumerate(SMPL_JOINT_NAMES)}
 #: moved foot points, joint whose direction from the pivot is straightened).
 ARMS = (
     (J["left_shoulder"], (J["left_elbow"], J["left_wrist"], J["left_hand"]), (5, 7, 9), (), J["left_wrist"], 1.0),
-    (J["right_shoulder"], (J["right_elbow"], J["right_wrist"], J["right_hand"]), (6, 8, 10), (), J["right_wrist"], -1.0),
+    (
+        J["right_shoulder"],
+        (J["right_elbow"], J["right_wrist"], J["right_hand"]),
+        (6, 8, 10),
+        (),
+        J["right_wrist"],
+        -1.0,
+    ),
 )
 LEGS = (
     (J["left_hip"], (J["left_knee"], J["left_ankle"], J["left_foot"]), (11, 13, 15), (0, 1), J["left_ankle"], 1.0),
-    (J["right_hip"], (J["right_knee"], J["right_ankle"], J["right_foot"]), (12, 14, 16), (2, 3), J["right_ankle"], -1.0),
+    (
+        J["right_hip"],
+        (J["right_knee"], J["right_ankle"], J["right_foot"]),
+        (12, 14, 16),
+        (2, 3),
+        J["right_ankle"],
+        -1.0,
+    ),
 )
 #: Clavicle elevation added in the T-pose (degrees, about the forward axis through the collar
 #: joint): the clavicle rises roughly 4° per 10° of arm abduction (Inman et al. 1944), i.e.
@@ -183,8 +198,10 @@ def a_to_t_pose(joints, coco, feet, verts):
         # Shoulder girdle: raising the arm from Anny's ~45° to 90° also elevates the clavicle.
         c = joints[:, collar]
         ang = torch.tensor(side * CLAVICLE_ELEVATION_DEG * torch.pi / 180, dtype=joints.dtype)
-        Rc = torch.tensor([[torch.cos(ang), -torch.sin(ang), 0.0], [torch.sin(ang), torch.cos(ang), 0.0], [0.0, 0.0, 1.0]],
-                          dtype=joints.dtype).expand(B, 3, 3)
+        Rc = torch.tensor(
+            [[torch.cos(ang), -torch.sin(ang), 0.0], [torch.sin(ang), torch.cos(ang), 0.0], [0.0, 0.0, 1.0]],
+            dtype=joints.dtype,
+        ).expand(B, 3, 3)
         joints[:, [pivot, *jj]] = rotate_about(joints[:, [pivot, *jj]], Rc, c)
         coco[:, list(cc)] = rotate_about(coco[:, list(cc)], Rc, c)
         p = joints[:, pivot]
@@ -253,7 +270,10 @@ def neutral_phenotype(anny_mod, model) -> dict[str, torch.Tensor]:
     )
     ph = {"gender": torch.tensor([NEUTRAL_GENDER], dtype=model.dtype), "age": age}
     for key in ("height", "weight", "muscle", "proportions"):
-        means = [getattr(dist, f"{sex}_conditional_{key}_distribution").get_torch_distribution(age).mean for sex in ("boys", "girls")]
+        means = [
+            getattr(dist, f"{sex}_conditional_{key}_distribution").get_torch_distribution(age).mean
+            for sex in ("boys", "girls")
+        ]
         ph[key] = 0.5 * (means[0] + means[1])
     return ph
 
@@ -325,7 +345,9 @@ def main(argv=None) -> int:
 
     labels = list(model.bone_labels)
     neutral = neutral_phenotype(anny_mod, model)
-    mean_rows, mean_p2g, mean_stature, mean_pts = t_pose_asset_rows(rest_geometry(model, regressor, neutral), labels, regressor.labels)
+    mean_rows, mean_p2g, mean_stature, mean_pts = t_pose_asset_rows(
+        rest_geometry(model, regressor, neutral), labels, regressor.labels
+    )
     # Anny's mesh is mirror-symmetric to round-off; symmetrising removes that round-off exactly.
     asym = float((mean_rows - mirror_rows(mean_rows)).abs().max())
     mean_rows = 0.5 * (mean_rows + mirror_rows(mean_rows))
@@ -333,12 +355,16 @@ def main(argv=None) -> int:
     ph = sample_adults(anny_mod, model, args.samples, args.seed)
     rows, p2g, stature = [], [], []
     for i in range(0, args.samples, 100):
-        r, g, s, _ = t_pose_asset_rows(rest_geometry(model, regressor, {k: v[i:i + 100] for k, v in ph.items()}), labels, regressor.labels)
+        r, g, s, _ = t_pose_asset_rows(
+            rest_geometry(model, regressor, {k: v[i : i + 100] for k, v in ph.items()}), labels, regressor.labels
+        )
         rows.append(r), p2g.append(g), stature.append(s)
     rows, p2g, stature = torch.cat(rows), torch.cat(p2g), torch.cat(stature)
     # Symmetric population: each sampled body and its mirror image.
     rows_sym = torch.cat((rows, mirror_rows(rows)))
-    dirs, var_stature, var_pca, stature_std = fit_shape_space(rows_sym, mean_rows[0], torch.cat((stature, stature)), args.pca)
+    dirs, var_stature, var_pca, stature_std = fit_shape_space(
+        rows_sym, mean_rows[0], torch.cat((stature, stature)), args.pca
+    )
     dirs = 0.5 * (dirs + mirror_rows(dirs))
 
     # β of the sample under the fitted space (least squares), to check N(0,1).
@@ -389,23 +415,34 @@ def main(argv=None) -> int:
     print(f"neutral: stature {float(mean_stature[0]):.3f} m, pelvis above ground {-ground:.3f} m, "
           f"ankle-to-head {float(jt[15, 1] - jt[7:9, 1].mean()):.3f} m, pelvis-to-head {float(jt[15, 1]):.3f} m, "
           f"left/right round-off before symmetrising {asym:.1e} m")
-    print(f"hips x ±{float(jt[1, 0]):.3f} m, {float(jt[1, 1]):+.3f} m below/above pelvis; knees y {float(jt[4, 1]):+.3f}; "
+    print(f"hips x ±{float(jt[1, 0]):.3f} m, {float(jt[1, 1]):+.3f} m below/above pelvis; knees y "
+          f"{float(jt[4, 1]):+.3f}; "
           f"ankles y {float(jt[7, 1]):+.3f}; feet (balls) y {float(jt[10, 1]):+.3f}, z {float(jt[10, 2]):+.3f}")
-    print(f"shoulders x ±{float(jt[16, 0]):.3f}, y {float(jt[16, 1]):+.3f}; wrist span {float(jt[20, 0] - jt[21, 0]):.3f} m; "
+    print(f"shoulders x ±{float(jt[16, 0]):.3f}, y {float(jt[16, 1]):+.3f}; wrist span "
+          f"{float(jt[20, 0] - jt[21, 0]):.3f} m; "
           f"hand-joint span {float(jt[22, 0] - jt[23, 0]):.3f} m")
     print("foot points above ground (toe, heel, toe, heel): "
           + ", ".join(f"{float(y - ground):.3f}" for y in feet_abs[:, 1]) + " m")
-    print("COCO above ground: " + ", ".join(f"{n}={float(y - ground):.2f}" for n, y in zip(COCO17_NAMES, coco_abs[:, 1])))
-    print(f"sample ({args.samples}): stature {float(stature.mean()):.3f} ± {stature_std:.3f} m "
-          f"[{float(stature.min()):.2f}, {float(stature.max()):.2f}]; pelvis height {float(-p2g.mean()):.3f} ± {float(p2g.std()):.3f} m")
+    print(
+        "COCO above ground: " + ", ".join(f"{n}={float(y - ground):.2f}" for n, y in zip(COCO17_NAMES, coco_abs[:, 1]))
+    )
+    print(
+        f"sample ({args.samples}): stature {float(stature.mean()):.3f} ± {stature_std:.3f} m "
+        f"[{float(stature.min()):.2f}, {float(stature.max()):.2f}]; pelvis height {float(-p2g.mean()):.3f} ± "
+        f"{float(p2g.std()):.3f} m"
+    )
     print(f"variance explained: stature {var_stature:.1%}, +{args.pca} PCA {var_pca:.1%} "
           f"(total {var_stature + var_pca:.1%})")
     print("sample beta mean " + " ".join(f"{float(v):+.2f}" for v in beta.mean(0))
           + " | std " + " ".join(f"{float(v):.2f}" for v in beta.std(0)))
     resid = (rows - mean_rows - beta @ dirs).reshape(len(rows), -1, 3).norm(dim=-1)
-    print(f"shape-space residual per point: mean {float(resid.mean()) * 1000:.1f} mm, max {float(resid.max()) * 1000:.1f} mm")
-    print(f"beta_0 = +1: ankle-to-head {float(dj[0, 15, 1] - dj[0, 7, 1]) * 100:+.1f} cm, "
-          f"ankle-to-pelvis {float(-dj[0, 7, 1]) * 100:+.1f} cm, wrist span {float(dj[0, 20, 0] - dj[0, 21, 0]) * 100:+.1f} cm")
+    print(f"shape-space residual per point: mean {float(resid.mean()) * 1000:.1f} mm, max "
+          f"{float(resid.max()) * 1000:.1f} mm")
+    print(
+        f"beta_0 = +1: ankle-to-head {float(dj[0, 15, 1] - dj[0, 7, 1]) * 100:+.1f} cm, "
+        f"ankle-to-pelvis {float(-dj[0, 7, 1]) * 100:+.1f} cm, wrist span "
+        f"{float(dj[0, 20, 0] - dj[0, 21, 0]) * 100:+.1f} cm"
+    )
     return 0
 
 

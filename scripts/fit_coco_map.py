@@ -98,8 +98,12 @@ def main(argv=None) -> int:
         from htd_refine.detect.keypoints import smooth_landmarks
 
         Ls = smooth_landmarks(test["L"][None], test["det"][None], 30.0)[0]
-        for label, m, L in (("same-name", ident, test["L"]), ("offset only", off, test["L"]), ("calibrated map", full, test["L"]),
-                            ("map + 1-frame smoothing", full, Ls)):
+        for label, m, L in (
+            ("same-name", ident, test["L"]),
+            ("offset only", off, test["L"]),
+            ("calibrated map", full, test["L"]),
+            ("map + 1-frame smoothing", full, Ls),
+        ):
             pred, _ = m.apply(L, test["det"])
             out[label] = pck_table(pred, test["vit"], test["valid"]).tolist()
             out[label + " @10px-at-400px"] = scaled_pck(pred, test["vit"], test["valid"], test["height"])
@@ -112,7 +116,10 @@ def main(argv=None) -> int:
         print(f"{'joint':16s}" + "".join(f"{lab[:14]:>26s}" for lab in tabs))
         print(f"{'':16s}" + "".join(f"{'@5 @10 @20  med px':>26s}" for _ in tabs))
         for j, n in enumerate(names):
-            print(f"{n:16s}" + "".join("{:>8.1f}{:>6.1f}{:>6.1f}{:>6.1f}".format(*np.array(t)[:, j]) for t in tabs.values()))
+            print(
+                f"{n:16s}"
+                + "".join("{:>8.1f}{:>6.1f}{:>6.1f}{:>6.1f}".format(*np.array(t)[:, j]) for t in tabs.values())
+            )
         th = 10.0 * test["height"] / 400.0
         print(f"PCK at 10 px scaled to a 400-px person (= {th:.1f} px here): " +
               ", ".join(f"{k[:-15]} {v:.1f} %" for k, v in out.items() if k.endswith("400px")))

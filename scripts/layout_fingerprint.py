@@ -152,7 +152,16 @@ def run_all(inputs: Path, out: Path) -> dict:
         cli("bench", "--mocap", mocap, "--quick", "--seed", "0", "--json", out / "bench_quick.json")
     else:
         print(f"note: {mocap} missing, bench not fingerprinted", flush=True)
-    cli("batch", inputs / "batch" / "a.npz", inputs / "batch" / "b.npz", "-o", out / "batch", "--workers", "1", "--quiet")
+    cli(
+        "batch",
+        inputs / "batch" / "a.npz",
+        inputs / "batch" / "b.npz",
+        "-o",
+        out / "batch",
+        "--workers",
+        "1",
+        "--quiet",
+    )
     cli("refine", inputs / "people", "--track", "all", "-o", out / "people.npz", "--report", out / "people.report.json",
         "--quiet")
     return {str(p.relative_to(out)): file_hash(p) for p in sorted(out.rglob("*")) if p.is_file()}

@@ -47,9 +47,23 @@ def test_refine_npz_writes_fields_and_report(tmp_path):
     src = tmp_path / "in.npz"
     _walk_npz(src)
     out, rep = tmp_path / "out.npz", tmp_path / "rep.json"
-    assert main(["refine", str(src), "-o", str(out), "--solver", "adam", "--iters", "40", "--report", str(rep), "--quiet"]) == 0
+    assert (
+        main(["refine", str(src), "-o", str(out), "--solver", "adam", "--iters", "40", "--report", str(rep), "--quiet"])
+        == 0
+    )
     with np.load(out) as z:
-        for key in ("global_orient", "body_pose", "transl", "R_w2c", "t_w2c", "K", "fps", "joints_world", "coco17_world", "feet_world"):
+        for key in (
+            "global_orient",
+            "body_pose",
+            "transl",
+            "R_w2c",
+            "t_w2c",
+            "K",
+            "fps",
+            "joints_world",
+            "coco17_world",
+            "feet_world",
+        ):
             assert key in z.files, key
         assert z["joints_world"].shape == (60, 24, 3) and np.isfinite(z["joints_world"]).all()
     report = json.loads(rep.read_text())

@@ -1,9 +1,9 @@
 """Hardening, round 3 (issue 26): the newer surfaces (outputs, cache, checkpoints, camera files, viewer, render).
 
-Refused cases assert, as tests/test_bad_inputs.py does: exit code 2, no traceback, one line naming the file
-(or option) and the field, inputs unchanged, no output or temporary left. Cases where the right answer is to
-go on (a damaged cache entry is recomputed) assert the output is sound and the damage is named.
-The batch driver's cases are in tests/test_batch*.py.
+Refused cases assert, as the bad-input tables do (tests/helpers/bad_inputs.py): exit code 2, no traceback, one
+line naming the file (or option) and the field, inputs unchanged, no output or temporary left. Cases where the
+right answer is to go on (a damaged cache entry is recomputed) assert the output is sound and the damage is named.
+The batch driver's cases are in tests/commands/test_batch.py and tests/batch/test_run_hardening.py.
 """
 from __future__ import annotations
 
@@ -62,26 +62,42 @@ def _model(tmp):
 
 OUTPUT_IS_INPUT = {
     # item 2: eval-pva --json onto the --model file (used to be overwritten, exit 0)
-    "eval-pva-json-is-model": lambda tmp: (lambda m: (["eval-pva", "--mocap", tmp, "--model", m, "--json", m], m))(_model(tmp)),
+    "eval-pva-json-is-model": lambda tmp: (lambda m: (["eval-pva", "--mocap", tmp, "--model", m, "--json", m], m))(
+        _model(tmp)
+    ),
     "predict-pva-out-is-model": lambda tmp: (lambda k, m: (["predict-pva", k, "--model", m, "-o", m], m))(
-        write_keypoints(tmp), _model(tmp)),
+        write_keypoints(tmp), _model(tmp)
+    ),
     "refine-out-is-camera": lambda tmp: (lambda p, c: (["refine", p, "--camera", c, "-o", c, *FAST], c))(
-        write_npz(tmp), write_npz(tmp, name="cam.npz")),
-    "refine-report-is-pva-model": lambda tmp: (lambda p, m: (["refine", p, "--pva-model", m, "--report", m, "-o",
-                                                             tmp / "o.npz", *FAST], m))(write_npz(tmp), _model(tmp)),
+        write_npz(tmp), write_npz(tmp, name="cam.npz")
+    ),
+    "refine-report-is-pva-model": lambda tmp: (
+        lambda p, m: (["refine", p, "--pva-model", m, "--report", m, "-o", tmp / "o.npz", *FAST], m)
+    )(write_npz(tmp), _model(tmp)),
     "refine-out-is-body-model": lambda tmp: (lambda p, b: (["refine", p, "--body-model", b, "-o", b, *FAST], b))(
-        write_npz(tmp), write_npz(tmp, name="SMPL_NEUTRAL.npz")),
-    "refine-out-is-gvhmr-video": lambda tmp: (lambda g: (["refine", g, "--video", "auto", "-o", g.parent / "0_input_video.mp4",
-                                                         *FAST], g.parent / "0_input_video.mp4"))(_gvhmr_with_video(tmp)),
-    "view-out-is-gt": lambda tmp: (lambda p, g: (["view", p, "--gt", g, "-o", g], g))(write_npz(tmp), write_npz(tmp, name="gt.npz")),
-    "render-out-is-video": lambda tmp: (lambda p, v: (["render", p, "--video", v, "-o", v], v))(write_npz(tmp), _video(tmp)),
-    "keypoints-out-is-boxes-side-file": lambda tmp: (lambda v, g: (["keypoints", v, "--boxes", g, "-o",
-                                                                   g / "side.npz"], g / "side.npz"))(
-        _video(tmp), _gvhmr_with_side_npz(tmp)),
+        write_npz(tmp), write_npz(tmp, name="SMPL_NEUTRAL.npz")
+    ),
+    "refine-out-is-gvhmr-video": lambda tmp: (
+        lambda g: (
+            ["refine", g, "--video", "auto", "-o", g.parent / "0_input_video.mp4", *FAST],
+            g.parent / "0_input_video.mp4",
+        )
+    )(_gvhmr_with_video(tmp)),
+    "view-out-is-gt": lambda tmp: (lambda p, g: (["view", p, "--gt", g, "-o", g], g))(
+        write_npz(tmp), write_npz(tmp, name="gt.npz")
+    ),
+    "render-out-is-video": lambda tmp: (lambda p, v: (["render", p, "--video", v, "-o", v], v))(
+        write_npz(tmp), _video(tmp)
+    ),
+    "keypoints-out-is-boxes-side-file": lambda tmp: (
+        lambda v, g: (["keypoints", v, "--boxes", g, "-o", g / "side.npz"], g / "side.npz")
+    )(_video(tmp), _gvhmr_with_side_npz(tmp)),
     "train-pva-out-is-resume": lambda tmp: (lambda c: (["train-pva", "--mocap", tmp, "--resume", c, "--out", c], c))(
-        _train_ckpt(tmp)),
+        _train_ckpt(tmp)
+    ),
     "eval-json-is-gt": lambda tmp: (lambda p, g: (["eval", "--pred", p, "--gt", g, "--json", g], g))(
-        write_eval(tmp, "pred.npz"), write_eval(tmp, "gt.npz")),
+        write_eval(tmp, "pred.npz"), write_eval(tmp, "gt.npz")
+    ),
 }
 
 
@@ -192,7 +208,9 @@ def test_export_template_with_a_wham_track_that_is_a_list(tmp_path, capsys):
     w = tmp_path / "w" / "wham_output.pkl"
     w.parent.mkdir()
     w.write_bytes(pickle.dumps({0: [1, 2, 3]}, protocol=4))
-    refused(["export", src, "--to", "wham", "--template", w, "-o", tmp_path / "o.pkl"], capsys, tmp_path, [w, "track 0"])
+    refused(
+        ["export", src, "--to", "wham", "--template", w, "-o", tmp_path / "o.pkl"], capsys, tmp_path, [w, "track 0"]
+    )
 
 
 # ---------------------------------------------------------------------------------------

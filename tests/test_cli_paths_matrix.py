@@ -144,7 +144,9 @@ def test_gvhmr_input_gets_its_shape_estimated_in_one_line_and_streams(gvhmr_tall
         so, se, w, z = _refined(capsys, gvhmr_tall / "hmr4d_results.pt", tmp_path / "o.npz", *extra)
         assert not any("shape coefficients" in m for m in w) and "UserWarning" not in se
         line = [s for s in so.splitlines() if s.startswith("shape:")]
-        assert len(line) == 1 and "10 SMPLX shape coefficients" in line[0] and "estimated from the 2D keypoints" in line[0]
+        assert (
+            len(line) == 1 and "10 SMPLX shape coefficients" in line[0] and "estimated from the 2D keypoints" in line[0]
+        )
         factor = float(line[0].split("bone lengths x")[1].split()[0])
         assert 1.07 < factor < 1.17, line  # the subject is 1.12 times the mean size
         assert z["betas"].shape == (6,) and str(z["shape_source"]) == "estimated from 2D keypoints"
@@ -204,9 +206,14 @@ def two_people(demo, tmp_path_factory):
     A = load_sequence_npz(demo / "init.npz")
     A = A.replace(meta={**A.meta, "frames": np.arange(60)})
     sl = slice(20, 60)
-    B = A.replace(**{k: np.asarray(getattr(A, k))[sl] for k in ("global_orient", "body_pose", "R_w2c", "t_w2c")},
-                  transl=(A.transl[sl] + np.array([1.0, 0, 0], np.float32)), K=np.asarray(A.K)[sl] if np.ndim(A.K) == 3 else A.K,
-                  kp2d=None, kp2d_conf=None, meta={**A.meta, "frames": np.arange(20, 60)})
+    B = A.replace(
+        **{k: np.asarray(getattr(A, k))[sl] for k in ("global_orient", "body_pose", "R_w2c", "t_w2c")},
+        transl=(A.transl[sl] + np.array([1.0, 0, 0], np.float32)),
+        K=np.asarray(A.K)[sl] if np.ndim(A.K) == 3 else A.K,
+        kp2d=None,
+        kp2d_conf=None,
+        meta={**A.meta, "frames": np.arange(20, 60)},
+    )
     _write_tram(d, [A.replace(kp2d=None, kp2d_conf=None), B])
     return d
 
@@ -237,8 +244,10 @@ def test_nobody_in_the_video_is_exit_2_naming_it(demo, nobody_video, tmp_path, c
     # an input without keypoints refined against that video: the same error, for offline and streamed refinement
     _without_keypoints(demo, tmp_path / "nokp.npz")
     for extra in ([], ["--stream"]):
-        rc, _, se, _ = run(["refine", tmp_path / "nokp.npz", "--video", nobody_video, "-o", tmp_path / "o.npz", "--quiet",
-                            *extra], capsys)
+        rc, _, se, _ = run(
+            ["refine", tmp_path / "nokp.npz", "--video", nobody_video, "-o", tmp_path / "o.npz", "--quiet", *extra],
+            capsys,
+        )
         assert rc == 2 and str(nobody_video) in se and "no person" in se and not (tmp_path / "o.npz").exists()
         assert "pass --video" not in se
 
@@ -281,7 +290,9 @@ def test_real_gvhmr_default_paths(tmp_path, capsys):
     _refined(capsys, REAL / "hmr4d_results.pt", tmp_path / "o.npz")
     rc, so, _, _ = run(["inspect", tmp_path / "o.npz"], capsys)
     assert rc == 0 and "camera source: from roots" in so
-    rc, _, se, _ = run(["view", tmp_path / "o.npz", "--input", REAL / "hmr4d_results.pt", "-o", tmp_path / "v.html"], capsys)
+    rc, _, se, _ = run(
+        ["view", tmp_path / "o.npz", "--input", REAL / "hmr4d_results.pt", "-o", tmp_path / "v.html"], capsys
+    )
     assert rc == 0, se
     rc, _, se, _ = run(["export", tmp_path / "o.npz", "--to", "gvhmr", "--template", REAL / "hmr4d_results.pt",
                         "-o", tmp_path / "refined" / "hmr4d_results.pt"], capsys)

@@ -38,8 +38,16 @@ def main() -> int:
     from selenium.webdriver.chrome.service import Service
 
     opts = webdriver.ChromeOptions()
-    for f in ("--headless=new", "--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox",
-              "--disable-dev-shm-usage", "--window-size=1280,900", "--hide-scrollbars"):
+    for f in (
+        "--headless=new",
+        "--use-gl=angle",
+        "--use-angle=swiftshader",
+        "--enable-unsafe-swiftshader",
+        "--no-sandbox",
+        "--disable-dev-shm-usage",
+        "--window-size=1280,900",
+        "--hide-scrollbars",
+    ):
         opts.add_argument(f)
     opts.binary_location = shutil.which("chromium") or shutil.which("chromium-browser")
     d = webdriver.Chrome(service=Service(shutil.which("chromedriver")), options=opts)

@@ -62,7 +62,10 @@ def test_param_filters_return_sequences(pair):
 
 def test_tune_filters_small_grid(pair):
     body, gt, seq = pair
-    grids = {"gaussian_traj": [{"sigma": 1.0}, {"sigma": 3.0}], "savgol_joints": [{"window": 5, "polyorder": 2}, {"window": 11, "polyorder": 2}]}
+    grids = {
+        "gaussian_traj": [{"sigma": 1.0}, {"sigma": 3.0}],
+        "savgol_joints": [{"window": 5, "polyorder": 2}, {"window": 11, "polyorder": 2}],
+    }
     res = F.tune_filters([(seq, gt)], body=body, grids=grids)
     assert set(res) == set(grids)
     for name, r in res.items():

@@ -95,7 +95,16 @@ def test_tables_layout(result):
     lines = txt.splitlines()
     assert lines[0] == "Table 1"
     header = lines[2]
-    for col in ("Jitter (10 m/s^3)", "FS (mm)", "MPJVE (m/s)", "MPJAE (m/s^2)", "WA-MPJPE (mm)", "W-MPJPE (mm)", "RTE (%)", "PA-MPJPE (mm)"):
+    for col in (
+        "Jitter (10 m/s^3)",
+        "FS (mm)",
+        "MPJVE (m/s)",
+        "MPJAE (m/s^2)",
+        "WA-MPJPE (mm)",
+        "W-MPJPE (mm)",
+        "RTE (%)",
+        "PA-MPJPE (mm)",
+    ):
         assert col in header
     assert header.index("Jitter") < header.index("FS") < header.index("PA-MPJPE")
     rows = [ln for ln in lines if ln.startswith(("TRAM", "GVHMR"))]
@@ -123,16 +132,45 @@ def test_command_end_to_end(body, pools, tmp_path, monkeypatch, capsys):
                               "--plots", str(tmp_path / "plots"), "--plot-clips", "1"])
     assert handlers["bench"].run(args) == 0
     printed = capsys.readouterr().out
-    assert "Table 1-style: moving camera" in printed and "exact camera" in printed and "SLAM camera" in printed and "TRAM-like + HTD-Refine" in printed
+    assert (
+        "Table 1-style: moving camera" in printed
+        and "exact camera" in printed
+        and "SLAM camera" in printed
+        and "TRAM-like + HTD-Refine" in printed
+    )
     res = json.loads(out.read_text())
     assert set(res["tram"]) == {"moving/roots", "moving/exact", "moving/slam"}
-    assert set(res["tram"]["moving/exact"]) == {"init", "traj_filter", "savgol", "one_euro", "htd_refine"}  # quick: no ablations
+    assert set(res["tram"]["moving/exact"]) == {
+        "init",
+        "traj_filter",
+        "savgol",
+        "one_euro",
+        "htd_refine",
+    }  # quick: no ablations
     assert res["_meta"]["config"]["iters"] == 3 and res["_meta"]["seed"] == 3
     assert len(list((tmp_path / "plots").glob("*.png"))) == 3  # one clip, three camera sources
     # Reusing the tuned filter parameters gives the same numbers without tuning.
-    args2 = parser.parse_args(["bench", "--mocap", str(tmp_path), "--quick", "--iters", "3", "--init", "tram",
-                               "--scenes", "moving", "--json", str(tmp_path / "b2.json"), "--no-progress", "--seed", "3",
-                               "--filter-params", str(out)])
+    args2 = parser.parse_args(
+        [
+            "bench",
+            "--mocap",
+            str(tmp_path),
+            "--quick",
+            "--iters",
+            "3",
+            "--init",
+            "tram",
+            "--scenes",
+            "moving",
+            "--json",
+            str(tmp_path / "b2.json"),
+            "--no-progress",
+            "--seed",
+            "3",
+            "--filter-params",
+            str(out),
+        ]
+    )
     assert handlers["bench"].run(args2) == 0
     res2 = json.loads((tmp_path / "b2.json").read_text())
     assert res2["tram"] == res["tram"]

@@ -56,7 +56,10 @@ def test_jitter_ordering(setup):
     gt, sc = setup
     jit = {}
     for name in ("gvhmr", "tram", "tram_filter", "human3r"):
-        vals = [jitter(_joints(sim.simulate(gt, sc, sim.MODELS[name](), np.random.default_rng(s))), gt.fps) for s in range(3)]
+        vals = [
+            jitter(_joints(sim.simulate(gt, sc, sim.MODELS[name](), np.random.default_rng(s))), gt.fps)
+            for s in range(3)
+        ]
         jit[name] = float(np.mean(vals))
     assert jit["human3r"] > 2 * jit["tram"] > 2 * jit["gvhmr"], jit
     assert jit["tram_filter"] < jit["tram"], jit

@@ -84,7 +84,11 @@ def test_shape_moves_mesh_with_joints():
         near = np.argsort(np.linalg.norm(m0.vertices - m0.rest_joints[j], axis=1))[:20]
         shift_v = (m1.vertices[near] - m0.vertices[near]).mean(0)
         shift_j = m1.rest_joints[j] - m0.rest_joints[j]
-        assert np.linalg.norm(shift_v - shift_j) < 0.03, (SMPL_JOINT_NAMES[j], shift_v, shift_j)  # at +2 std: ~14 cm taller
+        assert np.linalg.norm(shift_v - shift_j) < 0.03, (
+            SMPL_JOINT_NAMES[j],
+            shift_v,
+            shift_j,
+        )  # at +2 std: ~14 cm taller
 
 
 def _walk(T=60, fps=30.0):

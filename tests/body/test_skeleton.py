@@ -68,7 +68,9 @@ def test_forward_kinematics_per_frame_rest_joints():
     rotvecs = torch.zeros(2, 2, 3, dtype=torch.float64)
     rotvecs[:, 0, 0] = math.pi / 2  # root 90° about x: +y goes to +z
     _, x = forward_kinematics(rotvecs, rest, (-1, 0), torch.zeros(2, 3, dtype=torch.float64))
-    torch.testing.assert_close(x[:, 1], torch.tensor([[0.0, 0, 1], [0.0, 0, 2]], dtype=torch.float64), atol=1e-12, rtol=0)
+    torch.testing.assert_close(
+        x[:, 1], torch.tensor([[0.0, 0, 1], [0.0, 0, 2]], dtype=torch.float64), atol=1e-12, rtol=0
+    )
 
 
 def test_gradcheck_through_skeleton_body():
@@ -145,7 +147,9 @@ def test_rest_body_is_left_right_symmetric():
     for betas in (None, torch.tensor([1.0, -0.5, 0.3], dtype=torch.float64)):
         z = torch.zeros(1, 3, dtype=torch.float64)
         out = body(z, torch.zeros(1, 69, dtype=torch.float64), z, betas)
-        torch.testing.assert_close(out.joints[0, _mirror_index(SMPL_JOINT_NAMES)] * flip, out.joints[0], atol=1e-9, rtol=0)
+        torch.testing.assert_close(
+            out.joints[0, _mirror_index(SMPL_JOINT_NAMES)] * flip, out.joints[0], atol=1e-9, rtol=0
+        )
         torch.testing.assert_close(out.coco17[0, _mirror_index(COCO17_NAMES)] * flip, out.coco17[0], atol=1e-9, rtol=0)
         torch.testing.assert_close(out.feet[0, [2, 3, 0, 1]] * flip, out.feet[0], atol=1e-9, rtol=0)
     # Feet at one height: left and right foot points and ankles level.
@@ -188,7 +192,9 @@ def test_family_pelvis_and_transl():
         torch.testing.assert_close(out.joints[:, 0], expected, atol=1e-12, rtol=0)
         torch.testing.assert_close(body.rest_pelvis(), torch.tensor(FAMILY_REST_PELVIS[family], dtype=torch.float64))
         # with a shape too, the pelvis stays at the family's origin offset
-        out_b = body(zero, torch.zeros(2, 63, dtype=torch.float64), transl, torch.ones(body.num_betas, dtype=torch.float64))
+        out_b = body(
+            zero, torch.zeros(2, 63, dtype=torch.float64), transl, torch.ones(body.num_betas, dtype=torch.float64)
+        )
         torch.testing.assert_close(out_b.joints[:, 0], expected, atol=1e-12, rtol=0)
 
 
@@ -226,7 +232,9 @@ def test_script_helpers():
     gen = torch.Generator().manual_seed(3)
     a, b = torch.randn(5, 3, generator=gen, dtype=torch.float64), torch.randn(5, 3, generator=gen, dtype=torch.float64)
     R = m.rotation_between(a, b)
-    torch.testing.assert_close(R @ R.transpose(1, 2), torch.eye(3, dtype=torch.float64).expand(5, 3, 3), atol=1e-12, rtol=0)
+    torch.testing.assert_close(
+        R @ R.transpose(1, 2), torch.eye(3, dtype=torch.float64).expand(5, 3, 3), atol=1e-12, rtol=0
+    )
     torch.testing.assert_close(torch.linalg.det(R), torch.ones(5, dtype=torch.float64))
     Ra = (R @ a[..., None])[..., 0]
     torch.testing.assert_close(Ra / Ra.norm(dim=-1, keepdim=True), b / b.norm(dim=-1, keepdim=True))

@@ -150,7 +150,9 @@ def check_against_reference(body, arr, family, go, bp, tr, betas, mapping=None, 
     b = betas.detach().numpy() if betas is not None else np.zeros(0)
     for t in range(go.shape[0]):
         bt = b if b.ndim == 1 else b[t]
-        verts, joints, rots = reference_lbs(arr, n, go[t].detach().numpy(), bp[t].detach().numpy(), tr[t].detach().numpy(), bt)
+        verts, joints, rots = reference_lbs(
+            arr, n, go[t].detach().numpy(), bp[t].detach().numpy(), tr[t].detach().numpy(), bt
+        )
         coco, feet = reference_keypoints(verts, joints, coco_reg=coco_reg, mapping=mapping)
         np.testing.assert_allclose(out.joints[t].detach().numpy(), joints, atol=tol)
         np.testing.assert_allclose(out.rotmats[t].detach().numpy(), rots, atol=tol)
@@ -256,7 +258,9 @@ def test_zero_pose_zero_betas_gives_regressed_template(tmp_path):
     expect = arr["J_regressor"][:22] @ arr["v_template"]
     np.testing.assert_allclose(out.joints.numpy(), expect[None] + tr.numpy()[:, None], atol=1e-10)
     np.testing.assert_allclose(out.rotmats.numpy(), np.broadcast_to(np.eye(3), (T, 22, 3, 3)), atol=1e-12)
-    np.testing.assert_allclose(out.feet.numpy(), arr["v_template"][list(FOOT_IDS)][None] + tr.numpy()[:, None], atol=1e-10)
+    np.testing.assert_allclose(
+        out.feet.numpy(), arr["v_template"][list(FOOT_IDS)][None] + tr.numpy()[:, None], atol=1e-10
+    )
     np.testing.assert_allclose(body.rest_joints().numpy(), expect, atol=1e-10)
     np.testing.assert_allclose(body.rest_pelvis().numpy(), expect[0], atol=1e-10)
 

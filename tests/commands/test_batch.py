@@ -32,7 +32,9 @@ def local_run(inputs, tmp_path_factory):
     mp = pytest.MonkeyPatch()
     mp.setenv(CRASH_ENV, "/c1/")
     try:
-        rc = main(["batch", str(inputs / "*" / "clip.npz"), str(inputs / "bad.npz"), "-o", str(out), "--workers", "2", *FAST])
+        rc = main(
+            ["batch", str(inputs / "*" / "clip.npz"), str(inputs / "bad.npz"), "-o", str(out), "--workers", "2", *FAST]
+        )
     finally:
         mp.undo()
     return rc, out
@@ -132,14 +134,17 @@ def test_ray_missing_says_how_to_install(monkeypatch, tmp_path, capsys):
 
 
 def test_ray_local_instance_matches_local_pool(local_run, inputs, tmp_path, monkeypatch):
-    ray = pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]'); the Ray backend is untested here")
+    ray = pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]'); the Ray backend is "
+                                            "untested here")
     _, local_out = local_run
     monkeypatch.setenv(CRASH_ENV, "/c2/")  # set before ray.init: the local Ray workers inherit it
     ray.init(address="local", num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1",
              log_to_driver=False, configure_logging=False)
     try:
         opts = _defaults() | {"solver": "adam", "iters": int(ITERS), "cues": "none"}
-        res = run_batch([str(inputs / "*" / "clip.npz")], tmp_path, opts, ray_address="local", retries=2, progress=False)
+        res = run_batch(
+            [str(inputs / "*" / "clip.npz")], tmp_path, opts, ray_address="local", retries=2, progress=False
+        )
     finally:
         ray.shutdown()
     assert res.counts == {"ok": 3}, res.rows

@@ -36,7 +36,16 @@ def test_eval_prints_table_and_writes_json(files, capsys):
     out = files / "m.json"
     assert _run(["--pred", str(files / "pred.npz"), "--gt", str(files / "gt.npz"), "--json", str(out)]) == 0
     stdout = capsys.readouterr().out
-    for title in ("Jitter", "FS [mm]", "MPJVE [m/s]", "MPJAE [m/s^2]", "WA-MPJPE [mm]", "W-MPJPE", "RTE [%]", "PA-MPJPE"):
+    for title in (
+        "Jitter",
+        "FS [mm]",
+        "MPJVE [m/s]",
+        "MPJAE [m/s^2]",
+        "WA-MPJPE [mm]",
+        "W-MPJPE",
+        "RTE [%]",
+        "PA-MPJPE",
+    ):
         assert title in stdout
     data = json.loads(out.read_text())
     assert list(data)[:len(METRIC_KEYS)] == list(METRIC_KEYS)
@@ -93,7 +102,10 @@ def test_eval_length_mismatch_and_fps_from_file(tmp_path, capsys):
     results = {}
     for name, extra in (("file", []), ("cli", ["--fps", "30"])):
         out = tmp_path / f"{name}.json"
-        assert _run(["--pred", str(tmp_path / "p60.npz"), "--gt", str(tmp_path / "gt.npz"), "--json", str(out)] + extra) == 0
+        assert (
+            _run(["--pred", str(tmp_path / "p60.npz"), "--gt", str(tmp_path / "gt.npz"), "--json", str(out)] + extra)
+            == 0
+        )
         results[name] = json.loads(out.read_text())
     assert results["file"]["mpjve"] == pytest.approx(2 * results["cli"]["mpjve"])
 
@@ -121,7 +133,21 @@ def test_eval_feet_metrics_sunk_prediction(tmp_path, capsys):
     assert "pen_freq [%]" in capsys.readouterr().out
     d = json.loads(out.read_text())  # auto: against its own ground, a uniform world offset is no penetration
     assert d["pen_freq"] == 0.0 and d["contact_height"] < 2.0 and abs(d["ground_height"] + 0.03) < 0.003
-    assert _run(["--pred", str(tmp_path / "pred.npz"), "--gt", str(tmp_path / "gt.npz"), "--ground", "y=0", "--json", str(out)]) == 0
+    assert (
+        _run(
+            [
+                "--pred",
+                str(tmp_path / "pred.npz"),
+                "--gt",
+                str(tmp_path / "gt.npz"),
+                "--ground",
+                "y=0",
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
     d = json.loads(out.read_text())  # against the floor at y = 0 it is 3 cm under
     assert d["pen_freq"] == 100.0 and abs(d["pen_depth"] - 30.0) < 2.0 and d["gt_pen_freq"] == 0.0
     assert d["float_freq"] == 0.0 and abs(d["contact_height"] - 30.0) < 2.0 and d["pops"] == 0.0

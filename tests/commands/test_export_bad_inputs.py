@@ -69,7 +69,11 @@ def _(tmp, m):
     p = tmp / "in.npz"
     np.savez(p, **f)
     g = write_gvhmr(tmp / "g", n=T + 3)
-    return ["export", p, "--to", "gvhmr", "--template", g, "-o", tmp / "o.pt"], [g, "smpl_params_global.transl"], tmp / "o.pt"
+    return (
+        ["export", p, "--to", "gvhmr", "--template", g, "-o", tmp / "o.pt"],
+        [g, "smpl_params_global.transl"],
+        tmp / "o.pt",
+    )
 
 
 @case("export-bvh-unwritable")

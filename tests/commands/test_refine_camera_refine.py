@@ -5,7 +5,9 @@ from htd_refine.cli import build_parser
 from htd_refine.commands.refine import config_from_args
 
 
-@pytest.mark.parametrize("flag, want", [([], "auto"), (["--camera-refine", "off"], "off"), (["--camera-refine", "on"], "on")])
+@pytest.mark.parametrize(
+    "flag, want", [([], "auto"), (["--camera-refine", "off"], "off"), (["--camera-refine", "on"], "on")]
+)
 def test_camera_refine_flag(flag, want):
     parser, _ = build_parser()
     args = parser.parse_args(["refine", "in.npz", "-o", "out.npz", *flag])

@@ -125,8 +125,14 @@ def _mini_joblib_dump(path, obj, *, protocol=4, align=16, wrap_objects=True, for
         def save(self, o, save_persistent_id=True):
             if isinstance(o, np.ndarray) and (wrap_objects or not o.dtype.hasobject):
                 w = NumpyArrayWrapper()
-                w.__dict__.update(subclass=np.ndarray, shape=forge_shape or o.shape, order="C", dtype=o.dtype, allow_mmap=True,
-                                  numpy_array_alignment_bytes=align)
+                w.__dict__.update(
+                    subclass=np.ndarray,
+                    shape=forge_shape or o.shape,
+                    order="C",
+                    dtype=o.dtype,
+                    allow_mmap=True,
+                    numpy_array_alignment_bytes=align,
+                )
                 super().save(w)
                 if self.proto >= 4:
                     self.framer.commit_frame(force=True)

@@ -71,7 +71,11 @@ for _vk, _make in BAD_VALUES.items():
             def build(tmp, m):
                 src = write_npz(tmp)
                 c = write_cues(tmp, **{field: make(shape)})
-                return ["refine", src, "-o", tmp / "o.npz", "--cues", c, "--iters", "1", "--quiet"], [c, field], tmp / "o.npz"
+                return (
+                    ["refine", src, "-o", tmp / "o.npz", "--cues", c, "--iters", "1", "--quiet"],
+                    [c, field],
+                    tmp / "o.npz",
+                )
             return build
         CASES[f"cues-{_field}-{_vk}"] = _mk(_field, _shape, _make)
 

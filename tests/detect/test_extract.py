@@ -35,7 +35,9 @@ def test_identity_map_takes_same_named_landmarks():
 def test_fit_recovers_a_known_map_and_round_trips_json(tmp_path):
     rng = np.random.default_rng(1)
     L = rng.uniform(0, 500, size=(400, 33, 4))
-    truth = CocoMap(weights=[rng.uniform(-0.2, 0.2, len(n)) for n in NEIGHBOURS], offsets=rng.uniform(-0.01, 0.01, (17, 2)))
+    truth = CocoMap(
+        weights=[rng.uniform(-0.2, 0.2, len(n)) for n in NEIGHBOURS], offsets=rng.uniform(-0.01, 0.01, (17, 2))
+    )
     target, _ = truth.apply(L)
     fit = fit_coco_map(L, target, np.ones((400, 17)), ridge=1e-9)
     pred, _ = fit.apply(L)
@@ -118,8 +120,16 @@ def test_truncated_and_unreadable_video_are_clear_errors_and_cache_nothing(tmp_p
         with pytest.raises(InputError, match=p.name):
             extract_landmarks(p, [PersonBoxes(0, np.tile([48.0, 32.0, 50.0], (30, 1)))], progress=False,
                               detector_factory=FakeDetector)
-    assert not list((tmp_path / ".htd_refine_cache").glob("cut.mp4.*")) if (tmp_path / ".htd_refine_cache").exists() else True
-    assert not list(Path(os.environ["HTD_REFINE_CACHE"]).glob("*cut*")) if Path(os.environ["HTD_REFINE_CACHE"]).exists() else True
+    assert (
+        not list((tmp_path / ".htd_refine_cache").glob("cut.mp4.*"))
+        if (tmp_path / ".htd_refine_cache").exists()
+        else True
+    )
+    assert (
+        not list(Path(os.environ["HTD_REFINE_CACHE"]).glob("*cut*"))
+        if Path(os.environ["HTD_REFINE_CACHE"]).exists()
+        else True
+    )
 
 
 def test_video_shorter_than_the_boxes_is_a_clear_error(tmp_path, cache_env):
@@ -172,10 +182,20 @@ def test_wham_tracking_boxes_are_used(tmp_path):
     bbox = np.stack([np.full(T, 300.0), np.arange(T) + 400.0, np.full(T, 4.5)], -1)  # side 900 px
     torch.save({0: {"frame_id": np.arange(10, 10 + T), "bbox": bbox}}, tmp_path / "tracking_results.pth")
     z = np.zeros((T, 3))
-    seq = MotionSequence(global_orient=z, body_pose=np.zeros((T, 69)), transl=z + [0, 0, 5], R_w2c=np.tile(np.eye(3), (T, 1, 1)),
-                         t_w2c=z.copy(), K=np.diag([1000.0, 1000.0, 1.0]),
-                         meta={"format": "wham", "source": str(tmp_path / "wham_output.pkl"), "track": 0,
-                               "frames": np.arange(10, 10 + T)})
+    seq = MotionSequence(
+        global_orient=z,
+        body_pose=np.zeros((T, 69)),
+        transl=z + [0, 0, 5],
+        R_w2c=np.tile(np.eye(3), (T, 1, 1)),
+        t_w2c=z.copy(),
+        K=np.diag([1000.0, 1000.0, 1.0]),
+        meta={
+            "format": "wham",
+            "source": str(tmp_path / "wham_output.pkl"),
+            "track": 0,
+            "frames": np.arange(10, 10 + T),
+        },
+    )
     b, src = boxes_for_sequence(seq)
     assert src.startswith("WHAM") and np.allclose(b[:, 2], 900.0) and np.allclose(b[:, 1], bbox[:, 1])
     seq.meta["track"] = 3  # no such track: the projected motion

@@ -69,11 +69,19 @@ def write_npz(folder: Path, n=T, name="in.npz", **changes):
 
 def write_gvhmr(folder: Path, n=T, K=None, **changes):
     go, bp, tr = motion(n, 21)
-    params = {"global_orient": torch.tensor(go, dtype=torch.float32), "body_pose": torch.tensor(bp, dtype=torch.float32),
-              "transl": torch.tensor(tr, dtype=torch.float32), "betas": torch.zeros(n, 10)}
+    params = {
+        "global_orient": torch.tensor(go, dtype=torch.float32),
+        "body_pose": torch.tensor(bp, dtype=torch.float32),
+        "transl": torch.tensor(tr, dtype=torch.float32),
+        "betas": torch.zeros(n, 10),
+    }
     Kf = np.array([[1000.0, 0, 640], [0, 1000.0, 360], [0, 0, 1]]) if K is None else K
-    data = {"smpl_params_global": dict(params), "smpl_params_incam": dict(params),
-            "K_fullimg": torch.tensor(np.tile(Kf, (n, 1, 1)), dtype=torch.float32), "net_outputs": {"x": torch.zeros(2)}}
+    data = {
+        "smpl_params_global": dict(params),
+        "smpl_params_incam": dict(params),
+        "K_fullimg": torch.tensor(np.tile(Kf, (n, 1, 1)), dtype=torch.float32),
+        "net_outputs": {"x": torch.zeros(2)},
+    }
     for k, v in changes.items():
         sect, _, field = k.partition(".")
         if field:
@@ -92,8 +100,12 @@ def write_tram(folder: Path, n=T, cam_changes=None, hps_changes=None):
            "img_focal": np.float32(900.0), "img_center": np.array([640.0, 360.0], np.float32)}
     cam.update(cam_changes or {})
     np.save(folder / "camera.npy", np.array(cam, dtype=object), allow_pickle=True)
-    hps = {"pred_rotmat": rotmat(np.concatenate([go[:, None], bp.reshape(n, 23, 3)], 1)).astype(np.float32),
-           "pred_shape": np.zeros((n, 10), np.float32), "pred_trans": tr[:, None].astype(np.float32), "frame": np.arange(n)}
+    hps = {
+        "pred_rotmat": rotmat(np.concatenate([go[:, None], bp.reshape(n, 23, 3)], 1)).astype(np.float32),
+        "pred_shape": np.zeros((n, 10), np.float32),
+        "pred_trans": tr[:, None].astype(np.float32),
+        "frame": np.arange(n),
+    }
     hps.update(hps_changes or {})
     np.save(folder / "hps" / "hps_track_0.npy", np.array(hps, dtype=object), allow_pickle=True)
     return folder
@@ -102,8 +114,14 @@ def write_tram(folder: Path, n=T, cam_changes=None, hps_changes=None):
 def wham_track(n=T):
     go, bp, tr = motion(n)
     pose = np.concatenate([go, bp], 1).astype(np.float32)
-    return {"pose": pose, "trans": tr.astype(np.float32), "pose_world": pose.copy(), "trans_world": tr.astype(np.float32),
-            "betas": np.zeros((n, 10), np.float32), "frame_ids": np.arange(n)}
+    return {
+        "pose": pose,
+        "trans": tr.astype(np.float32),
+        "pose_world": pose.copy(),
+        "trans_world": tr.astype(np.float32),
+        "betas": np.zeros((n, 10), np.float32),
+        "frame_ids": np.arange(n),
+    }
 
 
 def write_wham(folder: Path, n=T, **changes):

@@ -24,9 +24,20 @@ def _walk_npz(path, T=24, seed=0):
     K = np.array([[1500.0, 0, 960], [0, 1500, 540], [0, 0, 1]])
     cam = world_to_camera(torch.as_tensor(gt.coco17), torch.as_tensor(R), torch.as_tensor(t))
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(path, global_orient=gt.global_orient + rng.normal(0, 0.02, (T, 3)), body_pose=gt.body_pose,
-             transl=gt.transl + rng.normal(0, 0.01, (T, 3)), R_w2c=R, t_w2c=t, K=K, fps=30.0, family="smplx",
-             image_size=np.array([1920, 1080]), kp2d=project(cam, torch.as_tensor(K)).numpy(), kp2d_conf=np.ones((T, 17)))
+    np.savez(
+        path,
+        global_orient=gt.global_orient + rng.normal(0, 0.02, (T, 3)),
+        body_pose=gt.body_pose,
+        transl=gt.transl + rng.normal(0, 0.01, (T, 3)),
+        R_w2c=R,
+        t_w2c=t,
+        K=K,
+        fps=30.0,
+        family="smplx",
+        image_size=np.array([1920, 1080]),
+        kp2d=project(cam, torch.as_tensor(K)).numpy(),
+        kp2d_conf=np.ones((T, 17)),
+    )
 
 
 def _defaults() -> dict:

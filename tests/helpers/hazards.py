@@ -20,7 +20,9 @@ def _page(tmp_path, hazard, i=0):
     out = d / "view.html"
     from htd_refine.cli import main
 
-    assert main(["view", str(ref), "--init", str(d / "init.npz"), "--init-label", f"init {hazard}", "-o", str(out)]) == 0
+    assert (
+        main(["view", str(ref), "--init", str(d / "init.npz"), "--init-label", f"init {hazard}", "-o", str(out)]) == 0
+    )
     title_page = d / "view_title.html"
     assert main(["view", str(ref), "--title", f"title {hazard}", "-o", str(title_page)]) == 0
     return out, title_page, ref

@@ -17,7 +17,9 @@ def _tkhd(w, h, rot=False):
     import struct
 
     m = [0, 65536, 0, -65536, 0, 0, 0, 0, 1 << 30] if rot else [65536, 0, 0, 0, 65536, 0, 0, 0, 1 << 30]
-    return _box(b"tkhd", bytes(4) + bytes(20) + bytes(16) + struct.pack(">9i", *m) + struct.pack(">II", w << 16, h << 16))
+    return _box(
+        b"tkhd", bytes(4) + bytes(20) + bytes(16) + struct.pack(">9i", *m) + struct.pack(">II", w << 16, h << 16)
+    )
 
 
 def sparse_mp4(path: Path, gap: int = 2 << 30, rot=False) -> Path:

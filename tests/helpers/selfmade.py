@@ -27,9 +27,18 @@ def gvhmr_folder(folder: Path, n: int = 40, seed: int = 0) -> Path:
     C = np.stack([0.2 * t, 1.2 + 0 * t, 4.0 + 0.1 * t], -1)
     tw = -np.einsum("tij,tj->ti", R, C)
     K = np.array([[1000.0, 0, 360], [0, 1000.0, 640], [0, 0, 1]])
-    seq = MotionSequence(global_orient=go.astype(np.float32), body_pose=bp.astype(np.float32), transl=tr.astype(np.float32),
-                         R_w2c=R.astype(np.float32), t_w2c=tw.astype(np.float32), K=np.tile(K, (n, 1, 1)).astype(np.float32),
-                         fps=30.0, family="smplx", betas=np.zeros(10, np.float32), meta={"source": "self-made"})
+    seq = MotionSequence(
+        global_orient=go.astype(np.float32),
+        body_pose=bp.astype(np.float32),
+        transl=tr.astype(np.float32),
+        R_w2c=R.astype(np.float32),
+        t_w2c=tw.astype(np.float32),
+        K=np.tile(K, (n, 1, 1)).astype(np.float32),
+        fps=30.0,
+        family="smplx",
+        betas=np.zeros(10, np.float32),
+        meta={"source": "self-made"},
+    )
     folder.mkdir(parents=True, exist_ok=True)
     path = write_gvhmr(folder / "hmr4d_results.pt", seq)
     body = SkeletonBody("smplx", dtype=torch.float64)

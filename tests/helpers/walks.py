@@ -1,4 +1,5 @@
-"""Synthetic walks seen by a moving camera (the open SkeletonBody), and their exact cues: shared by the optim tests and benchmarks/."""
+"""Synthetic walks seen by a moving camera (the open SkeletonBody), and their exact cues: shared by the optim tests
+and by benchmarks/ (refine_speed, long_refine, jerk_points)."""
 import math
 
 import numpy as np
@@ -49,7 +50,9 @@ def make_walk(T=120, fps=30.0, seed=0, pose_noise=0.0, root_noise=0.0, orient_no
     go = go + orient_noise * rng.normal(size=go.shape)
     transl = transl + root_noise * rng.normal(size=transl.shape)
     # Camera moves alongside, 4 m to the side, with a slow bob, looking at the person.
-    C = np.stack((4.0 + 0.3 * np.sin(2 * math.pi * 0.2 * t), 1.4 + 0.1 * np.sin(2 * math.pi * 0.3 * t), 0.8 * 1.1 * t - 0.5), -1)
+    C = np.stack(
+        (4.0 + 0.3 * np.sin(2 * math.pi * 0.2 * t), 1.4 + 0.1 * np.sin(2 * math.pi * 0.3 * t), 0.8 * 1.1 * t - 0.5), -1
+    )
     target = np.stack((0.3 * np.sin(2 * math.pi * 0.1 * t), np.full(T, 0.9), 1.1 * t), -1)
     R = np.stack([look_at(C[i], target[i]) for i in range(T)])
     tc = -np.einsum("tij,tj->ti", R, C)

@@ -46,7 +46,9 @@ def test_non_finite_results_never_written(tmp_path):
             write_output(tmp_path / name, seq, to=to)
         assert not (tmp_path / name).exists()
     with pytest.raises(OutputError, match=r"'joints_world' at indices \[2\]"):
-        check_finite_output(tmp_path / "o.npz", "refined motion", joints_world=torch.tensor([[0.0]] * 2 + [[float("inf")]]))
+        check_finite_output(
+            tmp_path / "o.npz", "refined motion", joints_world=torch.tensor([[0.0]] * 2 + [[float("inf")]])
+        )
 
 
 def test_sigkill_mid_write_keeps_the_old_output_and_the_next_write_cleans_up(tmp_path):

@@ -102,10 +102,16 @@ def test_cli_refine_with_camera_file(tmp_path, capsys):
     save_sequence_npz(src, seq)
     R2, t2 = _other_world_camera(seq, scale=1.2)
     np.savez(cam, R_w2c=R2, t_w2c=t2)
-    assert main(["refine", str(src), "-o", str(out), "--camera", str(cam), "--iters", "5", "--cues", "none", "--quiet"]) == 0
+    assert (
+        main(["refine", str(src), "-o", str(out), "--camera", str(cam), "--iters", "5", "--cues", "none", "--quiet"])
+        == 0
+    )
     assert "camera: given from" in capsys.readouterr().out
     with np.load(out) as z:
         assert str(z["camera_source"]) == GIVEN and float(z["camera_smoothing_sigma_frames"]) == 0.0
         assert str(z["camera_file"]) == str(cam)
         np.testing.assert_allclose(z["R_w2c"], R2, atol=1e-5)
-    assert main(["refine", str(src), "-o", str(tmp_path / "o2.npz"), "--camera", str(tmp_path / "none.npz"), "--quiet"]) == 2
+    assert (
+        main(["refine", str(src), "-o", str(tmp_path / "o2.npz"), "--camera", str(tmp_path / "none.npz"), "--quiet"])
+        == 2
+    )

@@ -27,7 +27,9 @@ from htd_refine.io.validate import (
 )
 
 DATA = data_dir()
-GVHMR_DEMOS = sorted((DATA / "hmr_outputs").glob("gvhmr_demo*/hmr4d_results.pt")) if (DATA / "hmr_outputs").is_dir() else []
+GVHMR_DEMOS = (
+    sorted((DATA / "hmr_outputs").glob("gvhmr_demo*/hmr4d_results.pt")) if (DATA / "hmr_outputs").is_dir() else []
+)
 
 
 # ---------------------------------------------------------------------------------------
@@ -179,7 +181,8 @@ def test_gvhmr_nan(tmp_path):
     d = torch.load(path, weights_only=True)
     d["smpl_params_global"]["global_orient"][3, 1] = float("nan")
     torch.save(d, path)
-    with pytest.raises(InputError, match=r"hmr4d_results.pt: field 'smpl_params_global.global_orient' has NaN/Inf at indices \[3\]"):
+    with pytest.raises(InputError, match=r"hmr4d_results.pt: field 'smpl_params_global.global_orient' has NaN/Inf at "
+                                         r"indices \[3\]"):
         read_input(path)
 
 
@@ -224,9 +227,15 @@ def write_tram(folder: Path, g, tracks: dict, cam=True, world=True, cm=False):
     rot = rotmat(np.concatenate([g["go_c"][:, None], g["body_pose"].reshape(T, 23, 3)], 1))
     for k, fr in tracks.items():
         fr = np.asarray(fr, np.int64)
-        np.save(folder / "hps" / f"hps_track_{k}.npy", {
-            "pred_rotmat": rot[fr].astype(np.float32), "pred_shape": np.tile(g["betas"], (fr.size, 1)).astype(np.float32),
-            "pred_trans": (g["transl_c"][fr, None] * s).astype(np.float32), "frame": fr})
+        np.save(
+            folder / "hps" / f"hps_track_{k}.npy",
+            {
+                "pred_rotmat": rot[fr].astype(np.float32),
+                "pred_shape": np.tile(g["betas"], (fr.size, 1)).astype(np.float32),
+                "pred_trans": (g["transl_c"][fr, None] * s).astype(np.float32),
+                "frame": fr,
+            },
+        )
 
 
 def test_tram_reader_longest_track(tmp_path):
@@ -424,7 +433,7 @@ def test_detect_format_errors(tmp_path):
 # ---------------------------------------------------------------------------------------
 @pytest.fixture(params=GVHMR_DEMOS or ["self-made"], ids=lambda p: getattr(getattr(p, "parent", None), "name", p))
 def gvhmr_path(request, tmp_path):
-    """Each real GVHMR demo output, or (fresh clone, no ../shared) a self-made one (tests/selfmade.py)."""
+    """Each real GVHMR demo output, or (fresh clone, no ../shared) a self-made one (tests/helpers/selfmade.py)."""
     if request.param == "self-made":
         from tests.helpers.selfmade import gvhmr_folder
 

@@ -158,7 +158,9 @@ def test_truncated_after_header(tmp_path):
     s.width, s.height, s.pix_fmt = 64, 64, "yuv420p"
     rng = np.random.default_rng(0)
     for _ in range(40):
-        for p in s.encode(av.VideoFrame.from_ndarray(rng.integers(0, 255, (64, 64, 3), dtype=np.uint8), format="rgb24")):
+        for p in s.encode(
+            av.VideoFrame.from_ndarray(rng.integers(0, 255, (64, 64, 3), dtype=np.uint8), format="rgb24")
+        ):
             c.mux(p)
     for p in s.encode():
         c.mux(p)

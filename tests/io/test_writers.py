@@ -18,7 +18,9 @@ from htd_refine.mocap.bvh import load_bvh
 from htd_refine.sequence import MotionSequence
 
 DATA = data_dir()
-GVHMR_DEMOS = sorted((DATA / "hmr_outputs").glob("gvhmr_demo*/hmr4d_results.pt")) if (DATA / "hmr_outputs").is_dir() else []
+GVHMR_DEMOS = (
+    sorted((DATA / "hmr_outputs").glob("gvhmr_demo*/hmr4d_results.pt")) if (DATA / "hmr_outputs").is_dir() else []
+)
 
 
 def make_seq(family="smplx", T=30, seed=0) -> MotionSequence:
@@ -119,7 +121,7 @@ def test_write_output_dispatch(tmp_path):
 
 @pytest.fixture(params=GVHMR_DEMOS or ["self-made"], ids=lambda p: getattr(getattr(p, "parent", None), "name", p))
 def gvhmr_path(request, tmp_path):
-    """Each real GVHMR demo output, or (fresh clone, no ../shared) a self-made one (tests/selfmade.py)."""
+    """Each real GVHMR demo output, or (fresh clone, no ../shared) a self-made one (tests/helpers/selfmade.py)."""
     if request.param == "self-made":
         from tests.helpers.selfmade import gvhmr_folder
 

@@ -39,7 +39,10 @@ def test_parse_and_sigma_rules():
     assert camera_smoothing_sigma("auto", seq) == 0.0
     assert camera_smoothing_sigma("auto", seq.replace(meta={"camera": FROM_ROOTS})) == 3.0
     assert camera_smoothing_sigma("auto", seq.replace(meta={"camera": STATIC})) == 0.0
-    assert camera_smoothing_sigma(1.5, seq) == 1.5 and camera_smoothing_sigma(0, seq.replace(meta={"camera": FROM_ROOTS})) == 0.0
+    assert (
+        camera_smoothing_sigma(1.5, seq) == 1.5
+        and camera_smoothing_sigma(0, seq.replace(meta={"camera": FROM_ROOTS})) == 0.0
+    )
 
 
 def test_given_camera_is_bit_identical_under_auto(scene):
@@ -73,7 +76,9 @@ def test_exact_shaky_camera_metrics_not_worse_under_auto(scene):
     Jgt = coco(body, clean)
     errs = {}
     for setting in ("auto", 0.0, 3.0):
-        res = refine(noisy, body, cues, RefineConfig(iters=200, progress=False, postproc=False, camera_smoothing=setting))
+        res = refine(
+            noisy, body, cues, RefineConfig(iters=200, progress=False, postproc=False, camera_smoothing=setting)
+        )
         errs[setting] = np.linalg.norm(coco(body, res.sequence) - Jgt, axis=-1).mean()
     init = np.linalg.norm(coco(body, noisy) - Jgt, axis=-1).mean()
     assert errs["auto"] < init

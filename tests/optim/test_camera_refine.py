@@ -74,7 +74,8 @@ def test_recovered_camera_refined_jointly_lowers_world_error(recovered, solver, 
             assert np.array_equal(res.sequence.R_w2c, init.R_w2c)
             assert not np.allclose(res.sequence.t_w2c, init.t_w2c, atol=1e-4)
             assert 1.0 < res.camera["camera_correction_rms_mm"] < 50.0
-    # measured (lm / adam): world joint error 6.9 / 8.0 mm vs 16.4 without; frame-to-frame foot error 4.5 / 5.2 vs 10.2 mm
+    # measured (lm / adam): world joint error 6.9 / 8.0 mm vs 16.4 without; frame-to-frame foot error
+    # 4.5 / 5.2 vs 10.2 mm
     assert errs["auto"][0] < 0.7 * errs["off"][0], errs
     assert errs["auto"][1] < 0.7 * errs["off"][1], errs
 
@@ -111,10 +112,15 @@ def test_recovered_tripod_camera_is_not_refined(recovered):
     still = init.replace(R_w2c=np.repeat(init.R_w2c[:1], T, 0), t_w2c=np.repeat(init.t_w2c[:1], T, 0))
     outs = {}
     for setting in ("auto", "off"):
-        res = refine(still, body, cues, RefineConfig(iters=30, progress=False, camera_refine=setting, camera_smoothing=0))
+        res = refine(
+            still, body, cues, RefineConfig(iters=30, progress=False, camera_refine=setting, camera_smoothing=0)
+        )
         assert not res.camera["camera_refined"]
         outs[setting] = res.sequence
-    assert "static camera" in refine(still, body, cues, RefineConfig(iters=2, progress=False)).camera["camera_refine_skipped"]
+    assert (
+        "static camera"
+        in refine(still, body, cues, RefineConfig(iters=2, progress=False)).camera["camera_refine_skipped"]
+    )
     for k in ("body_pose", "global_orient", "transl", "t_w2c"):
         assert np.array_equal(getattr(outs["auto"], k), getattr(outs["off"], k)), k
     # "on" forces it

@@ -19,7 +19,9 @@ t = torch.arange(T, dtype=torch.float64)[:, None, None] / FPS
 
 
 def const_velocity(v=(0.5, -0.2, 0.1)):
-    return torch.tensor([[0.0, 0.0, 3.0], [0.1, 0.2, 3.5], [-0.3, 0.1, 4.0]], dtype=torch.float64)[None] + t * torch.tensor(v, dtype=torch.float64)
+    return torch.tensor([[0.0, 0.0, 3.0], [0.1, 0.2, 3.5], [-0.3, 0.1, 4.0]], dtype=torch.float64)[
+        None
+    ] + t * torch.tensor(v, dtype=torch.float64)
 
 
 def test_velocity_term_zero_on_matching_and_known_offset():

@@ -56,7 +56,9 @@ def test_ground_targets_snap_planted_and_clamp_below():
     assert np.allclose(out[:, 5, 1] - out[:, 4, 1], tg[:, 5, 1] - tg[:, 4, 1])  # foot shape kept
     assert np.allclose(out[:, 0, 1], 0.5 - 0.015)  # the ankle follows its foot
     assert out[:, 4:8, 1].min() >= -0.002 - 1e-12  # no foot point below the ground
-    assert out[25, 6, 1] == pytest.approx(-0.002) and out[25, 1, 1] == pytest.approx(0.5 + 0.038) and out[25, 2, 1] == 0.5
+    assert (
+        out[25, 6, 1] == pytest.approx(-0.002) and out[25, 1, 1] == pytest.approx(0.5 + 0.038) and out[25, 2, 1] == 0.5
+    )
     clean = _targets()
     same, _ = ground_targets(clean, p, g)
     assert np.abs(same - clean).max() < 1e-12  # feet already on the ground are left alone
@@ -106,7 +108,9 @@ def test_clean_input_stays_clean_and_its_ground_is_found():
     assert g["used"] and abs(g["height_m"] - true_h) < 0.005, (g, true_h)
     assert (o2.feet - o.feet).norm(dim=-1).max().item() < 0.001
     # --ground none leaves the ground out; a given level ground is reported as given
-    off = refine(seq, body, cues, RefineConfig(solver="lm", progress=False, postproc_config=PostprocConfig(ground=None)))
+    off = refine(
+        seq, body, cues, RefineConfig(solver="lm", progress=False, postproc_config=PostprocConfig(ground=None))
+    )
     assert off.contact["ground"] == {"method": "none", "used": False}
 
 

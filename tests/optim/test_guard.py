@@ -60,8 +60,14 @@ def test_impossible_input_is_a_marked_fallback_to_the_input(body):
 
 
 def test_compare_flags_each_check():
-    before = {"finite": True, "reprojection_px_median": 10.0, "reprojection_px_mean": 12.0, "velocity_residual_mps": 0.3,
-              "jitter": 50.0, "root_travel_m": 2.0}
+    before = {
+        "finite": True,
+        "reprojection_px_median": 10.0,
+        "reprojection_px_mean": 12.0,
+        "velocity_residual_mps": 0.3,
+        "jitter": 50.0,
+        "root_travel_m": 2.0,
+    }
     assert compare(before, dict(before)) == []
     assert compare(before, {"finite": False}) == ["non-finite values"]
     assert any("reprojection" in f for f in compare(before, {**before, "reprojection_px_mean": 12.5}))
@@ -79,7 +85,8 @@ def _offset(seq, delta):
 
 
 def test_robust_start_brings_a_far_init_onto_its_keypoints(body):
-    """35 frames, init 1.0 m from its keypoints in camera space (mostly across the image): aligned, refined close to the truth."""
+    """35 frames, init 1.0 m from its keypoints in camera space (mostly across the image): aligned, refined close
+    to the truth."""
     clean = make_walk(35)
     cues = exact_cues(body, clean)
     far = _offset(make_walk(35, pose_noise=0.02, root_noise=0.01, orient_noise=0.01), [0.7, -0.6, -0.3])

@@ -2,60 +2,17 @@
 import numpy as np
 import pytest
 
-from htd_refine.bench.cues_sim import simulate_cues
-from htd_refine.bench.retarget import gt_from_params, synthetic_walk_params
-from htd_refine.bench.scenes import Scene, make_scene
-from htd_refine.bench.simulate import simulate, tram_like
-from htd_refine.body import SkeletonBody, pose_sequence
+from htd_refine.body import pose_sequence
 from htd_refine.io.people import LAYOUT, load_people, save_people_npz
-from htd_refine.metrics import jitter, wa_mpjpe
 from htd_refine.optim import RefineConfig, refine
 from htd_refine.optim.multi import refine_people, shared_camera
-from tests.helpers.multi import _write_tram
-
-BODY = SkeletonBody(family="smpl")
-T, START_B, FPS = 90, 20, 30.0
-KIND = "static"
-
-
-def _crop_gt(gt, a):
-    from dataclasses import fields, replace
-
-    ch = {}
-    for f in fields(gt):
-        v = getattr(gt, f.name)
-        if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == gt.num_frames and f.name != "betas":
-            ch[f.name] = v[a:]
-    return replace(gt, **ch)
+from tests.helpers.multi import BODY, START_B, T, _metrics, _write_tram, two_walkers
 
 
 @pytest.fixture(scope="module")
 def scene_two():
     """Two walkers filmed by one static camera; B enters at frame 20. Both inits share one estimated camera."""
-    from htd_refine.io.camera_file import CameraTrajectory, rebase_on_camera
-    from htd_refine.io.validate import rest_pelvis
-
-    gtA = gt_from_params(BODY, *synthetic_walk_params(T, FPS, np.random.default_rng(11)), FPS)
-    go, bp, tr = synthetic_walk_params(T, FPS, np.random.default_rng(12), speed_m_s=0.9)
-    gtB = _crop_gt(gt_from_params(BODY, go, bp, tr + np.array([1.5, 0.0, 0.5]), FPS), START_B)
-    pts = np.concatenate((gtA.coco17, np.concatenate((gtB.coco17[:1].repeat(START_B, 0), gtB.coco17))), 1)
-    sc = make_scene(KIND, gtA.joints[:, 0], pts, FPS, np.random.default_rng(3))
-    scB = Scene(sc.R_w2c[START_B:], sc.t_w2c[START_B:], sc.K[START_B:], sc.image_size, sc.kind)
-    sA = simulate(gtA, sc, tram_like(), np.random.default_rng(21), body=BODY)
-    sB = simulate(gtB, scB, tram_like(), np.random.default_rng(22), body=BODY)
-    sA.meta.update(frames=np.arange(T), track=0)
-    sB.meta.update(frames=np.arange(START_B, T), track=1)
-    # one camera for the video (as TRAM writes it): B re-expressed on A's estimated camera
-    cam = CameraTrajectory(sA.R_w2c.astype(np.float64), sA.t_w2c.astype(np.float64), None, "A's", "A's camera", "test")
-    sB = rebase_on_camera(sB, cam, rest_pelvis(BODY, sB.betas))
-    cA, _ = simulate_cues(gtA, sc, np.random.default_rng(31))
-    cB, _ = simulate_cues(gtB, scB, np.random.default_rng(32))
-    return (gtA, gtB), (sA, sB), (cA, cB), sc
-
-
-def _metrics(gt, seq):
-    j = pose_sequence(BODY, seq).joints.double().numpy()
-    return wa_mpjpe(j, gt.joints), jitter(j, fps=FPS)  # mm, m/s³
+    return two_walkers()
 
 
 CFG = RefineConfig(iters=120, progress=False)

@@ -24,8 +24,13 @@ def test_sliding_foot_is_pinned():
     body, seq, cues = sliding_foot_case()
     # the paper's rule (the cue alone) and the IK's smoothness weight before issue 10's lock change
     # (w_smooth 1e2): how tightly the IK can pin a slide that starts and stops abruptly
-    cfg = RefineConfig(iters=0, postproc=True, scale_calibration=False, progress=False,
-                       postproc_config=PostprocConfig(speed_source="cues", w_smooth=1e2, ground=None))  # cue contacts only
+    cfg = RefineConfig(
+        iters=0,
+        postproc=True,
+        scale_calibration=False,
+        progress=False,
+        postproc_config=PostprocConfig(speed_source="cues", w_smooth=1e2, ground=None),
+    )  # cue contacts only
     res = refine(seq, body, cues, cfg)
     j0, c0 = posed(body, seq)
     j1, c1 = posed(body, res.sequence)
@@ -55,7 +60,9 @@ def test_cues_plus_motion_locks_a_slow_point_the_cue_calls_moving():
     body, seq, cues = sliding_foot_case()
     base = dict(iters=0, postproc=True, scale_calibration=False, progress=False)
     # the speed rule alone (ground=None: no contacts from the ground, issue 21, which would add the rest)
-    only_cue = refine(seq, body, cues, RefineConfig(**base, postproc_config=PostprocConfig(speed_source="cues", ground=None))).contact
+    only_cue = refine(
+        seq, body, cues, RefineConfig(**base, postproc_config=PostprocConfig(speed_source="cues", ground=None))
+    ).contact
     both = refine(seq, body, cues, RefineConfig(**base, postproc_config=PostprocConfig(ground=None))).contact
     assert both["speed_source"] == "cues+motion"
     assert only_cue["contact_frames"][0] <= B - A + 2 < both["contact_frames"][0]
@@ -69,8 +76,13 @@ def test_sliding_foot_is_pinned_by_each_ik_solver(optimizer):
     from htd_refine.optim.ik_gn import IKProblem  # noqa: F401  (the GN path's module)
 
     body, seq, cues = sliding_foot_case()
-    cfg = RefineConfig(iters=0, postproc=True, scale_calibration=False, progress=False,
-                       postproc_config=PostprocConfig(speed_source="cues", optimizer=optimizer, w_smooth=1e2, ground=None))
+    cfg = RefineConfig(
+        iters=0,
+        postproc=True,
+        scale_calibration=False,
+        progress=False,
+        postproc_config=PostprocConfig(speed_source="cues", optimizer=optimizer, w_smooth=1e2, ground=None),
+    )
     res = refine(seq, body, cues, cfg)
     _, c0 = posed(body, seq)
     _, c1 = posed(body, res.sequence)

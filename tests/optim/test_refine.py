@@ -15,7 +15,7 @@ def jitter3(J):
     return np.linalg.norm(J[3:] - 3 * J[2:-1] + 3 * J[1:-2] - J[:-3], axis=-1).mean()
 
 
-FAST = dict(iters=300, solver="adam", progress=False)  # the paper's schedule (LM: tests/test_optim_solver.py)
+FAST = dict(iters=300, solver="adam", progress=False)  # the paper's schedule (LM: tests/optim/test_solver_lm.py)
 
 
 @pytest.fixture(scope="module")

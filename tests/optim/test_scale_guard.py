@@ -1,6 +1,6 @@
 """The guarded scale calibration (optim/scale.py, issue 25): it cannot make a given camera worse.
 
-On the SLAM test set-up of tests/test_bench_slam_scale.py (a hand-held camera, a TRAM-like init,
+On the SLAM test set-up of tests/optim/test_scale_slam.py (a hand-held camera, a TRAM-like init,
 simulated PVA-like cues): exact cameras keep their scale within 2 %; SLAM layouts scaled by
 ×0.5, ×0.7, ×1.3 and ×2 are recovered within 5 % or declined with a reason; an exact camera whose
 init sits 1 m too near the camera (keypoint size says ×1.3–1.4, the velocity cue says ×1) is not
@@ -42,7 +42,9 @@ def test_slam_scales_recovered_or_declined(slam_setup, layout_scale):
     else:
         assert res.scale * layout_scale == pytest.approx(1.0, abs=0.05), res
     ev = res.evidence
-    assert {"candidate", "reprojection_px_at_1", "reprojection_px_at_scale", "velocity_gain", "velocity_scale"} <= set(ev)
+    assert {"candidate", "reprojection_px_at_1", "reprojection_px_at_scale", "velocity_gain", "velocity_scale"} <= set(
+        ev
+    )
     # on this clip every one of them is recovered
     assert res.scale != 1.0, res
 
@@ -63,8 +65,9 @@ def test_short_clip_is_not_calibrated(slam_setup):
     body, gt, scene, base, cues = slam_setup
     init = apply_camera_source(base, scene, "slam", np.random.default_rng(40), body.rest_pelvis().numpy(), scale=1.75)
     sl = slice(0, 35)
-    short = init.replace(**{k: np.asarray(getattr(init, k))[sl] for k in ("global_orient", "body_pose", "transl", "R_w2c",
-                                                                            "t_w2c", "K")})
+    short = init.replace(
+        **{k: np.asarray(getattr(init, k))[sl] for k in ("global_orient", "body_pose", "transl", "R_w2c", "t_w2c", "K")}
+    )
     c = cues.replace(**{k: np.asarray(getattr(cues, k))[sl] for k in ("kp2d", "kp2d_conf", "vel", "acc")
                         if getattr(cues, k) is not None})
     res = _estimate(body, short, c)
@@ -81,7 +84,9 @@ def test_depth_offset_end_to_end_is_fixed_by_the_start_not_by_a_scale(slam_setup
     init = apply_camera_source(base, scene, "exact", np.random.default_rng(40), body.rest_pelvis().numpy())
     off = camera_space_offset(init, np.array(offset))
     new = refine(off, body, cues, RefineConfig(iters=60, progress=False))
-    old = refine(off, body, cues, RefineConfig(iters=60, progress=False, guard=False, robust_start="off", scale_guard=False))
+    old = refine(
+        off, body, cues, RefineConfig(iters=60, progress=False, guard=False, robust_start="off", scale_guard=False)
+    )
     assert old.scale != 1.0 and new.scale == 1.0 and new.start["applied"], (old.scale, new.scale_info, new.start)
     wa0, wa_new, wa_old = (_wa(body, gt, scene, s) for s in (off, new.sequence, old.sequence))
     assert wa_new < 0.6 * wa0 and wa_new < 0.5 * wa_old, (wa0, wa_new, wa_old)

@@ -29,14 +29,27 @@ def _walk(stature_beta: float, seed=0):
     R = np.tile(np.diag([1.0, -1.0, -1.0]), (T, 1, 1)).astype(np.float32)
     t = (-np.einsum("tij,j->ti", R, np.array([0.0, 1.0, 5.0]))).astype(np.float32)
     K = np.array([[1200.0, 0, 540], [0, 1200, 960], [0, 0, 1]], np.float32)
-    true = MotionSequence(global_orient=go.astype(np.float32), body_pose=bp.astype(np.float32), transl=tr.astype(np.float32),
-                          R_w2c=R, t_w2c=t, K=K, fps=30.0, family="smplx", betas=b)
+    true = MotionSequence(
+        global_orient=go.astype(np.float32),
+        body_pose=bp.astype(np.float32),
+        transl=tr.astype(np.float32),
+        R_w2c=R,
+        t_w2c=t,
+        K=K,
+        fps=30.0,
+        family="smplx",
+        betas=b,
+    )
     cw = pose_sequence(body, true).coco17.double()
     uv = project(world_to_camera(cw, torch.as_tensor(R, dtype=torch.float64), torch.as_tensor(t, dtype=torch.float64)),
                  torch.as_tensor(K, dtype=torch.float64)).numpy()
     kp = (uv + rng.normal(0, 1.5, uv.shape)).astype(np.float32)
-    init = true.replace(betas=np.linspace(-1, 1, 10).astype(np.float32), kp2d=kp, kp2d_conf=np.full((T, 17), 0.9, np.float32),
-                        meta={"source": "walk"})
+    init = true.replace(
+        betas=np.linspace(-1, 1, 10).astype(np.float32),
+        kp2d=kp,
+        kp2d_conf=np.full((T, 17), 0.9, np.float32),
+        meta={"source": "walk"},
+    )
     return init, body, b
 
 

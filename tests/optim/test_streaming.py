@@ -83,9 +83,15 @@ def test_latency_is_exactly_the_configured_one(walk):
 
 def test_fixed_frames_are_held_exactly_by_each_solver(walk):
     seq, cues, body, _ = walk
-    s, c = seq.replace(**{k: getattr(seq, k)[:40] for k in ("global_orient", "body_pose", "transl", "R_w2c", "t_w2c", "K",
-                                                               "kp2d", "kp2d_conf")}), \
-        Cues(**{k: getattr(cues, k)[:40] for k in ("kp2d", "kp2d_conf", "vel", "acc")}, fps=FPS)
+    s, c = (
+        seq.replace(
+            **{
+                k: getattr(seq, k)[:40]
+                for k in ("global_orient", "body_pose", "transl", "R_w2c", "t_w2c", "K", "kp2d", "kp2d_conf")
+            }
+        ),
+        Cues(**{k: getattr(cues, k)[:40] for k in ("kp2d", "kp2d_conf", "vel", "acc")}, fps=FPS),
+    )
     for solver, iters in (("adam", 30), ("lm", 1)):
         res = refine(s, body, c, RefineConfig(solver=solver, iters=iters, fixed_frames=6, progress=False))
         for k in ("global_orient", "body_pose", "transl"):
@@ -119,8 +125,15 @@ def test_refine_stream_cli(tmp_path, walk, capsys):
 
     seq, _, _, _ = walk
     src = tmp_path / "walk.npz"
-    save_sequence_npz(src, seq.replace(**{k: getattr(seq, k)[:50] for k in ("global_orient", "body_pose", "transl",
-                                                                             "R_w2c", "t_w2c", "K", "kp2d", "kp2d_conf")}))
+    save_sequence_npz(
+        src,
+        seq.replace(
+            **{
+                k: getattr(seq, k)[:50]
+                for k in ("global_orient", "body_pose", "transl", "R_w2c", "t_w2c", "K", "kp2d", "kp2d_conf")
+            }
+        ),
+    )
     out, rep = tmp_path / "out.npz", tmp_path / "rep.json"
     assert main(["refine", str(src), "-o", str(out), "--stream", "--latency", "0.5", "--cues", "none",
                  "--report", str(rep), "--quiet"]) == 0
@@ -138,10 +151,19 @@ def test_refine_stream_cli_default_cues_runs_the_shipped_pva_net(tmp_path, walk,
     seq, _, _, _ = walk
     n = 60
     src = tmp_path / "walk.npz"
-    save_sequence_npz(src, seq.replace(**{k: getattr(seq, k)[:n] for k in ("global_orient", "body_pose", "transl",
-                                                                            "R_w2c", "t_w2c", "K", "kp2d", "kp2d_conf")}))
+    save_sequence_npz(
+        src,
+        seq.replace(
+            **{
+                k: getattr(seq, k)[:n]
+                for k in ("global_orient", "body_pose", "transl", "R_w2c", "t_w2c", "K", "kp2d", "kp2d_conf")
+            }
+        ),
+    )
     out, rep = tmp_path / "out.npz", tmp_path / "rep.json"
-    assert main(["refine", str(src), "-o", str(out), "--stream", "--latency", "0.5", "--report", str(rep), "--quiet"]) == 0
+    assert (
+        main(["refine", str(src), "-o", str(out), "--stream", "--latency", "0.5", "--report", str(rep), "--quiet"]) == 0
+    )
     assert "cues: pva" in capsys.readouterr().out
     r = json.loads(rep.read_text())
     assert r["solver"]["latency_frames"] == 15 and r["solver"]["pva_wall_s_total"] > 0

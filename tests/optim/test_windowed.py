@@ -112,7 +112,9 @@ def test_windows_refine_a_recovered_camera():
     d = clean.torch()
     Jc = world_to_camera(torch.as_tensor(world_coco(body, clean)), d["R_w2c"].double(), d["t_w2c"].double())
     cues = cues_from_joints_cam(Jc.numpy(), clean.K, clean.fps)
-    init = smooth_camera(clean, 3.0).replace(body_pose=shaky_walk(T=180, noise=0.01).body_pose, meta={"camera": FROM_ROOTS})
+    init = smooth_camera(clean, 3.0).replace(
+        body_pose=shaky_walk(T=180, noise=0.01).body_pose, meta={"camera": FROM_ROOTS}
+    )
     cfg = RefineConfig(progress=False, camera_smoothing=0.0)
     whole = refine(init, body, cues, cfg)
     win = refine_windowed(init, body, cues, cfg, window=60, lookahead=30)

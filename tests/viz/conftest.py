@@ -7,7 +7,8 @@ from tests.helpers.browser import CHROMIUM, DRIVER, FLAGS
 @pytest.fixture(scope="module")
 def driver():
     if CHROMIUM is None or DRIVER is None:
-        pytest.skip("headless browser test needs Debian's chromium and chromium-driver (apt-get install chromium chromium-driver)")
+        pytest.skip("headless browser test needs Debian's chromium and chromium-driver (apt-get install chromium "
+                    "chromium-driver)")
     webdriver = pytest.importorskip("selenium.webdriver", reason="browser test needs selenium (pip install selenium)")
     from selenium.webdriver.chrome.service import Service
 

@@ -21,8 +21,25 @@ def test_data_block_has_every_motion(tmp_path):
     for name, dx in (("refined", 0.0), ("init", 0.4), ("gt", -0.4)):
         save_sequence_npz(tmp_path / f"{name}.npz", _seq(T=12, walk=1.0, dx=dx, kp=name == "refined"))
     out = tmp_path / "v.html"
-    assert main(["view", str(tmp_path / "refined.npz"), "--init", str(tmp_path / "init.npz"), "--gt", str(tmp_path / "gt.npz"),
-                 "-o", str(out), "--joint", "right_wrist", "--title", "a </script> title"]) == 0
+    assert (
+        main(
+            [
+                "view",
+                str(tmp_path / "refined.npz"),
+                "--init",
+                str(tmp_path / "init.npz"),
+                "--gt",
+                str(tmp_path / "gt.npz"),
+                "-o",
+                str(out),
+                "--joint",
+                "right_wrist",
+                "--title",
+                "a </script> title",
+            ]
+        )
+        == 0
+    )
     d = _data(out)
     assert [m["kind"] for m in d["motions"]] == ["gt", "init", "refined"]
     assert d["numFrames"] == 12 and d["fps"] == 25.0 and d["jointNames"][d["defaultJoint"]] == "right_wrist"

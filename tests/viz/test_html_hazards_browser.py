@@ -2,7 +2,7 @@
 
 Each page must still work: as many script elements as the template has, data that parses and carries the
 hazard text back, the viewer started, no console error, the canvas not blank. Skips like
-tests/test_view_browser.py where chromium, chromedriver or selenium is missing.
+tests/viz/test_html_browser.py where chromium, chromedriver or selenium is missing.
 """
 import time
 

@@ -94,7 +94,10 @@ def test_unreadable_video_and_unwritable_output(tmp_path, capsys):
     save_sequence_npz(tmp_path / "refined.npz", _seq())
     junk = tmp_path / "junk.mp4"
     junk.write_bytes(b"\x00" * 1000)
-    assert main(["render", str(tmp_path / "refined.npz"), "--video", str(junk), "-o", str(tmp_path / "r.mp4"), "--quiet"]) == 2
+    assert (
+        main(["render", str(tmp_path / "refined.npz"), "--video", str(junk), "-o", str(tmp_path / "r.mp4"), "--quiet"])
+        == 2
+    )
     assert "junk.mp4" in capsys.readouterr().err
     (tmp_path / "afile").write_text("x")
     bad_out = tmp_path / "afile" / "r.mp4"
@@ -107,17 +110,23 @@ def test_unreadable_video_and_unwritable_output(tmp_path, capsys):
 
 def test_bad_joint_name(tmp_path, capsys):
     save_sequence_npz(tmp_path / "refined.npz", _seq())
-    assert main(["render", str(tmp_path / "refined.npz"), "-o", str(tmp_path / "x.mp4"), "--joint", "elbow", "--quiet"]) == 2
+    assert (
+        main(["render", str(tmp_path / "refined.npz"), "-o", str(tmp_path / "x.mp4"), "--joint", "elbow", "--quiet"])
+        == 2
+    )
     assert "elbow" in capsys.readouterr().err
     with pytest.raises(ValueError, match="unknown joint"):
         from htd_refine.viz.render import RenderOptions, render_video
 
-        render_video(tmp_path / "x.mp4", [motion_from_sequence(_seq(), "refined")], options=RenderOptions(joint="elbow"))
+        render_video(
+            tmp_path / "x.mp4", [motion_from_sequence(_seq(), "refined")], options=RenderOptions(joint="elbow")
+        )
     assert not (tmp_path / "x.mp4").exists()
 
 
 def test_several_people_all_drawn(tmp_path):
-    people = pytest.importorskip("htd_refine.io.people", reason="multi-person layout (htd_refine.io.people) not in this tree")
+    people = pytest.importorskip("htd_refine.io.people", reason="multi-person layout (htd_refine.io.people) not in "
+                                                                "this tree")
     a, b = _seq(dx=-0.7), _seq(dx=0.7)
     path = tmp_path / "two.npz"
     people.save_people_npz(path, [a, b], np.arange(T), a.R_w2c, a.t_w2c, a.K)
@@ -151,7 +160,10 @@ def test_rotated_phone_video_is_upright_under_the_overlay(tmp_path):
         c.mux(p)
     c.close()
     out = tmp_path / "r.mp4"
-    assert main(["render", str(tmp_path / "refined.npz"), "--video", str(path), "-o", str(out), "--quiet", "--no-trace"]) == 0
+    assert (
+        main(["render", str(tmp_path / "refined.npz"), "--video", str(path), "-o", str(out), "--quiet", "--no-trace"])
+        == 0
+    )
     fr = open_video(out).read_all()[0]
     assert fr[H - 10, W // 2, 0] < 120  # bottom of the camera view: grey
     assert fr[25, W // 2, 0] > 180 and fr[25, W // 2, 1] < 100  # top: the red band, upright
@@ -167,15 +179,32 @@ def test_track_starting_late_lands_on_its_video_frames(tmp_path):
     save_npz(tmp_path / "late.npz", **sequence_arrays(seq), frames=np.arange(T) + 3)
     vid = _video(tmp_path / "long.mp4", n=T + 5)
     out = tmp_path / "r.mp4"
-    assert main(["render", str(tmp_path / "late.npz"), "--video", str(vid), "-o", str(out), "--quiet", "--no-trace"]) == 0
+    assert (
+        main(["render", str(tmp_path / "late.npz"), "--video", str(vid), "-o", str(out), "--quiet", "--no-trace"]) == 0
+    )
     fr = open_video(out).read_all()
     assert len(fr) == T
     assert abs(int(fr[0, H - 5, 5, 1]) - (30 + 10 * 3)) < 12  # output frame 0 shows video frame 3
     # the same motion without frame indices must match the video's length
     save_sequence_npz(tmp_path / "plain.npz", seq)
     assert main(["render", str(tmp_path / "plain.npz"), "--video", str(vid), "-o", str(out), "--quiet"]) == 2
-    assert main(["render", str(tmp_path / "plain.npz"), "--video", str(vid), "--video-start", "3", "-o", str(tmp_path / "s.mp4"),
-                 "--quiet", "--no-trace"]) == 0
+    assert (
+        main(
+            [
+                "render",
+                str(tmp_path / "plain.npz"),
+                "--video",
+                str(vid),
+                "--video-start",
+                "3",
+                "-o",
+                str(tmp_path / "s.mp4"),
+                "--quiet",
+                "--no-trace",
+            ]
+        )
+        == 0
+    )
     assert abs(int(open_video(tmp_path / "s.mp4").read_all()[0, H - 5, 5, 1]) - 60) < 12
 
 
@@ -183,7 +212,10 @@ def test_video_fps_differing_from_the_motion_is_noted(tmp_path, capsys):
     save_sequence_npz(tmp_path / "refined.npz", _seq())
     vid = _video(tmp_path / "v50.mp4", fps=50)
     out = tmp_path / "r.mp4"
-    assert main(["render", str(tmp_path / "refined.npz"), "--video", str(vid), "-o", str(out), "--quiet", "--no-trace"]) == 0
+    assert (
+        main(["render", str(tmp_path / "refined.npz"), "--video", str(vid), "-o", str(out), "--quiet", "--no-trace"])
+        == 0
+    )
     assert "50 fps" in capsys.readouterr().err
     assert open_video(out).fps == pytest.approx(50)
 

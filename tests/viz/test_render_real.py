@@ -23,11 +23,31 @@ def _render_and_view(tmp_path, demo):
     tmp_path.mkdir()
     res, vid = demo / "hmr4d_results.pt", demo / "0_input_video.mp4"
     refined = tmp_path / "refined.npz"
-    assert main(["refine", str(res), "-o", str(refined), "--iters", "10", "--cues", "none", "--no-postproc", "--quiet"]) == 0
+    assert (
+        main(["refine", str(res), "-o", str(refined), "--iters", "10", "--cues", "none", "--no-postproc", "--quiet"])
+        == 0
+    )
     src = open_video(vid)
     out = tmp_path / "render.mp4"
     # a quarter of the 720x1280 resolution keeps the test fast; benchmarks/render_speed.py times full size
-    assert main(["render", str(refined), "--input", str(res), "--video", str(vid), "-o", str(out), "--scale", "0.25", "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "render",
+                str(refined),
+                "--input",
+                str(res),
+                "--video",
+                str(vid),
+                "-o",
+                str(out),
+                "--scale",
+                "0.25",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     v = open_video(out)
     assert v.num_frames == src.num_frames and v.fps == pytest.approx(src.fps)
     assert v.size[1] > src.size[1] * 0.25  # overlay + strip below

@@ -1,5 +1,5 @@
 """The skinned body in headless Chromium: three.js's GLTFLoader loads the exported GLB and the viewer's
-embedded one, and the canvas changes as the animation plays. Skips like tests/test_view_browser.py."""
+embedded one, and the canvas changes as the animation plays. Skips like tests/viz/test_html_browser.py."""
 import base64
 import io
 import time
@@ -36,7 +36,9 @@ PAGE = """<!DOCTYPE html><html><head><meta charset="utf-8"><link rel="icon" href
 <script>
 (function () {{
   var map = document.createElement("script"); map.type = "importmap";
-  map.textContent = JSON.stringify({{ imports: {{ three: URL.createObjectURL(new Blob([document.getElementById("three-src").textContent], {{ type: "text/javascript" }})) }} }});
+  var src = document.getElementById("three-src").textContent;
+  var url = URL.createObjectURL(new Blob([src], {{ type: "text/javascript" }}));
+  map.textContent = JSON.stringify({{ imports: {{ three: url }} }});
   document.head.appendChild(map);
 }})();
 </script>
@@ -57,10 +59,15 @@ scene.updateMatrixWorld(true);
 const renderer = new THREE.WebGLRenderer({ canvas: document.getElementById("c"), antialias: true });
 const camera = gltf.cameras[0];  // the video camera, animated with the motion: the body is in its view
 const mixer = new THREE.AnimationMixer(gltf.scene);
-for (const c of gltf.animations) { const a = mixer.clipAction(c); a.setLoop(THREE.LoopOnce); a.clampWhenFinished = true; a.play(); }
+for (const c of gltf.animations) {
+  const a = mixer.clipAction(c); a.setLoop(THREE.LoopOnce); a.clampWhenFinished = true; a.play();
+}
 let skinned = 0, bones = 0;
 gltf.scene.traverse(o => { if (o.isSkinnedMesh) skinned++; if (o.isBone) bones++; });
-window.show = t => { mixer.setTime(t); scene.updateMatrixWorld(true); renderer.render(scene, camera); return renderer.info.render.triangles; };
+window.show = t => {
+  mixer.setTime(t); scene.updateMatrixWorld(true); renderer.render(scene, camera);
+  return renderer.info.render.triangles;
+};
 (function loop() { renderer.render(scene, camera); requestAnimationFrame(loop); })();  // screenshots see a fresh frame
 window.show(0);
 document.body.dataset.info = JSON.stringify({ skinned, bones, clips: gltf.animations.length,
@@ -80,7 +87,9 @@ def test_gltfloader_loads_the_exported_glb(driver, tmp_path):
               + _block("text/plain", "three-gltf-src", _asset("vendor", "three", "GLTFLoader.js"))
               + _block("text/plain", "skinned-src", MAIN) + BOOT)
     page = tmp_path / "page.html"
-    page.write_text(PAGE.format(three=_asset("vendor", "three", "three.module.min.js"), blocks=blocks), encoding="utf-8")
+    page.write_text(
+        PAGE.format(three=_asset("vendor", "three", "three.module.min.js"), blocks=blocks), encoding="utf-8"
+    )
     d.get(page.as_uri())
     info = None
     for _ in range(200):

@@ -224,7 +224,9 @@ def test_argmax_decoding_constructed_heatmap() -> None:
     assert (kp_a - kp_t).abs().max() <= 0.5 / h + 1e-6
     kp_s, _ = soft_argmax_decode(hm_g, beta=50.0)
     assert (kp_s - kp_t).abs().max() < 0.5 / h
-    assert torch.allclose(norm_to_heatmap(heatmap_to_norm(torch.tensor([3.0, 7.0]), h, w), h, w), torch.tensor([3.0, 7.0]))
+    assert torch.allclose(
+        norm_to_heatmap(heatmap_to_norm(torch.tensor([3.0, 7.0]), h, w), h, w), torch.tensor([3.0, 7.0])
+    )
 
 
 # ------------------------------------------------------------------------------ losses

@@ -55,7 +55,11 @@ def _(tmp, m):
     ["smpl_params_global", "smpl_params_incam"]), value=_array((T, 3)), K=_array((T, 3, 3)))
 def test_fuzz_gvhmr_reader(tmp_path_factory, field, sect, value, K):
     d = tmp_path_factory.mktemp("fz")
-    ch = {} if value is None else {f"{sect}.{field}": torch.from_numpy(value) if value.dtype.kind in "fi" else value.tolist()}
+    ch = (
+        {}
+        if value is None
+        else {f"{sect}.{field}": torch.from_numpy(value) if value.dtype.kind in "fi" else value.tolist()}
+    )
     if K is not None:
         ch["K_fullimg"] = torch.from_numpy(K) if K.dtype.kind in "fi" else K.tolist()
     write_gvhmr(d, **ch)

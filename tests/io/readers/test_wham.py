@@ -87,7 +87,11 @@ def _(tmp, m):
        cut=st.one_of(st.none(), st.integers(0, 2000)), flip=st.one_of(st.none(), st.integers(0, 2000)))
 def test_fuzz_wham_reader(tmp_path_factory, pose, trans, pose_w, frames, cut, flip):
     d = tmp_path_factory.mktemp("fz")
-    ch = {k: v for k, v in (("pose", pose), ("trans", trans), ("pose_world", pose_w), ("frame_ids", frames)) if v is not None}
+    ch = {
+        k: v
+        for k, v in (("pose", pose), ("trans", trans), ("pose_world", pose_w), ("frame_ids", frames))
+        if v is not None
+    }
     p = write_wham(d, **ch)
     data = bytearray(p.read_bytes())
     if flip is not None and flip < len(data):
