@@ -26,7 +26,7 @@ from htd_refine.batch.item import STARTED_ENV, output_is_valid, run_item
 from htd_refine.cli import main
 from tests.helpers.batch import FAST, _defaults, _walk_npz
 
-SRC = Path(__file__).resolve().parents[1] / "src"
+SRC = Path(__file__).resolve().parents[2] / "src"
 
 
 def sha(p: Path) -> str:
@@ -369,7 +369,7 @@ def test_exit_codes_are_documented(capsys):
         main(["batch", "--help"])
     h = " ".join(capsys.readouterr().out.split())
     assert "exit codes: 0" in h and "1 some input failed" in h and "2 a bad command line" in h
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     for doc in (root / "README.md", root / "docs" / "batch.md"):
         assert "exit code 1" in doc.read_text(), doc
 

@@ -17,7 +17,7 @@ from htd_refine.body.skeleton import load_asset
 from htd_refine.conventions import COCO17_NAMES, FAMILY_REST_PELVIS, SMPL_JOINT_NAMES, project
 from htd_refine.data import data_dir
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 DATA = data_dir()
 DEMO = DATA / "hmr_outputs" / "gvhmr_demo1"
 needs_demo = pytest.mark.skipif(

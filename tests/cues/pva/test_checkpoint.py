@@ -7,7 +7,7 @@ import torch
 from htd_refine.cues.pva.checkpoint import load_checkpoint, load_model, save_model
 from htd_refine.cues.pva.model import PVANet, PVANetConfig
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def _package_module():
