@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import given
 
-from htd_refine.io.npz import InputError
+from htd_refine.core.errors import InputError
 from tests.helpers.bad_inputs import (
     BAD_VALUES,
     FUZZ,

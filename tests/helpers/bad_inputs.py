@@ -21,7 +21,7 @@ from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 
 from htd_refine.cli import main
-from htd_refine.io.npz import InputError
+from htd_refine.core.errors import InputError
 from htd_refine.io.validate import rotmat
 
 T = 8

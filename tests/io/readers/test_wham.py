@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from htd_refine.io.npz import InputError
+from htd_refine.core.errors import InputError
 from tests.helpers.bad_inputs import (
     FAST,
     FUZZ,
