@@ -7,9 +7,8 @@ HAZARDS = ["<!--<script>", "</script><img src=x onerror=alert(1)>", "<script>", 
 
 
 def _page(tmp_path, hazard, i=0):
-    from test_viz_render import _seq
-
     from htd_refine.io.npz import save_sequence_npz
+    from tests.helpers.scenes import _seq
 
     d = tmp_path / f"h{i}"
     d.mkdir()
