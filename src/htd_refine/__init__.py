@@ -1,8 +1,57 @@
 """htd-refine: refine monocular human motion with high-order temporal dynamics (HTD-Refine, CVPR 2026).
 
+The library in four calls (docs/api.md)::
+
+    import htd_refine as htd
+    res = htd.refine_file(htd.RefineJob("run/hmr4d_results.pt", "refined.npz"))  # GVHMR, TRAM, WHAM, Human3R, npz
+    print(res.metrics)                                    # energies, scale, feet metrics, guard verdict
+    htd.write_output("refined.bvh", res.sequence)         # BVH, GLB, AMASS npz, GVHMR/WHAM-style files
+
 Pipeline, one subpackage per stage: ``body`` (body models), ``io`` (readers, writers),
 ``cues`` (PVA-Net and cue files), ``optim`` (initialization, energy, optimizer,
-post-processing), ``metrics``, ``mocap`` and ``bench`` (benchmark on motion capture),
-``viz`` (plots), ``cli``. Conventions are stated once in :mod:`htd_refine.conventions`.
+post-processing), ``pipeline`` (a refine job, typed: what the CLI and ``batch`` run),
+``metrics``, ``mocap`` and ``bench`` (benchmark on motion capture), ``viz`` (plots), ``cli``.
+Conventions are stated once in :mod:`htd_refine.conventions`. Names below resolve lazily:
+``import htd_refine`` loads no torch.
 """
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 __version__ = "0.1.0"
+
+#: public name -> module that defines it
+_NAMES = {
+    "RefineJob": "pipeline.options", "RefineOptions": "pipeline.options", "ReadOptions": "pipeline.options",
+    "BodyOptions": "pipeline.options", "CueOptions": "pipeline.options", "SolveOptions": "pipeline.options",
+    "RuntimeOptions": "pipeline.options", "refine_file": "pipeline.run", "RefineFileResult": "pipeline.results",
+    "PersonResult": "pipeline.results", "CameraFacts": "pipeline.results",
+    "read_input": "io.readers", "read_all_tracks": "io.readers", "write_output": "io.writers",
+    "MotionSequence": "sequence", "plot_dynamics": "viz.plots",
+}
+
+__all__ = ["__version__", *sorted(_NAMES)]
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .io.readers import read_all_tracks, read_input  # noqa: F401
+    from .io.writers import write_output  # noqa: F401
+    from .pipeline.options import (BodyOptions, CueOptions, ReadOptions, RefineJob, RefineOptions,  # noqa: F401
+                                   RuntimeOptions, SolveOptions)
+    from .pipeline.results import CameraFacts, PersonResult, RefineFileResult  # noqa: F401
+    from .pipeline.run import refine_file  # noqa: F401
+    from .sequence import MotionSequence  # noqa: F401
+    from .viz.plots import plot_dynamics  # noqa: F401
+
+
+def __getattr__(name: str) -> Any:
+    mod = _NAMES.get(name)
+    if mod is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{mod}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -8,7 +8,7 @@
 * :mod:`.ray_backend`: one Ray task per input.
 * :mod:`.run`: the driver (resume, progress, summary) behind ``htd-refine batch``.
 
-This package sits beside ``commands``: it drives ``htd_refine.commands.refine.run`` once per
+This package sits below ``commands``: it calls :func:`htd_refine.pipeline.refine_file` once per
 input, so the per-input pipeline (readers, cues, solver options, checks) is the one ``refine``
 uses.
 """

@@ -1,7 +1,8 @@
-"""Refining one batch item: ``htd_refine.commands.refine.run`` on a Namespace built from the batch's options.
+"""Refining one batch item: :func:`htd_refine.pipeline.refine_file` on a job built from the batch's options.
 
 Runs in a worker (process pool or Ray task); returns a manifest row and never raises for a bad
-input: the error becomes the row's one-line ``error``. Output validation for resume lives here too.
+input: the error becomes the row's one-line ``error``. The job's notes and Python warnings become
+the row's ``notes``. Output validation for resume lives here too.
 
 Test hook: with ``HTD_REFINE_BATCH_CRASH=<substring>`` in the environment, the worker handling an
 input whose path contains the substring dies (``os._exit(70)``) on its first attempt, exactly as a
@@ -11,9 +12,6 @@ starts an item (tests that signal a batch mid-solve).
 """
 from __future__ import annotations
 
-import argparse
-import contextlib
-import io
 import os
 import time
 from pathlib import Path
@@ -66,58 +64,78 @@ def _one_line(e: BaseException) -> str:
     return short_reason(str(e), 500) or e.__class__.__name__
 
 
-def key_figures(summary: dict) -> dict:
-    """The manifest's figures from ``refine``'s report."""
-    rep = summary.get("report") or {}
+def key_figures(res) -> dict:
+    """The manifest's figures from a :class:`~htd_refine.pipeline.RefineFileResult`."""
+    if res.all_tracks:  # the people report; frames, cues and status over every person
+        rep = res.report
+        frames = int(sum(p.sequence.num_frames for p in res.people))
+        cues = ",".join(p.cues for p in res.people)
+        status = ",".join(p.guard_status for p in res.people)
+    else:  # the optimiser's own report (the feet metrics of ``--report`` are not needed here)
+        p = res.people[0]
+        rep, frames, cues, status = p.refine.report(), p.input.num_frames, p.cues, p.guard_status
     cf = (rep.get("contact") or {}).get("contact_frames")
     return {
-        "frames": rep.get("frames", summary.get("frames")), "fps": rep.get("fps"), "cues": summary.get("cues"),
+        "frames": rep.get("frames", frames), "fps": rep.get("fps"), "cues": cues,
         "iters": rep.get("iters"), "scale": rep.get("scale"),
         "energy_initial": (rep.get("energy_initial") or {}).get("total"),
         "energy_final": (rep.get("energy_final") or {}).get("total"),
         "contact_frames": int(sum(cf)) if cf else None, "refine_s": rep.get("wall_time_s"),
         # refine's own verdict on the item: the result guard's status (optim/guard.py)
-        "refine_status": summary.get("status") if isinstance(summary.get("status"), str) else None,
+        "refine_status": status if isinstance(status, str) else None,
     }
 
 
-def run_item(task: dict) -> dict:
-    """Refine ``task['input']`` into ``task['output']`` with ``task['options']`` (refine's parsed options).
+def job_for(task: dict):
+    """The :class:`~htd_refine.pipeline.RefineJob` of a task: its input and output, refine's options (quiet, no report).
 
-    Returns a manifest row (``status`` ok or error). Output and notes of ``refine`` are captured
-    (``notes``: up to 5 of its stderr lines) so many workers do not interleave on the terminal.
+    ``task['options']``: a :class:`~htd_refine.pipeline.RefineOptions`, or refine's parsed options as a dict.
     """
-    from ..commands import refine as refine_cmd
-    from ..io.npz import InputError
+    from dataclasses import replace
+
+    from ..pipeline.options import RefineJob, RefineOptions, options_from_cli
+
+    opts = task.get("options")
+    if not isinstance(opts, RefineOptions):
+        opts = options_from_cli(dict(opts or {}))
+    opts = replace(opts, runtime=replace(opts.runtime, progress=False))
+    return RefineJob(input=task["input"], output=task["output"], report=None, options=opts)
+
+
+def run_item(task: dict) -> dict:
+    """Refine ``task['input']`` into ``task['output']`` with ``task['options']`` (see :func:`job_for`).
+
+    Returns a manifest row (``status`` ok or error). The job's notes and warnings are kept
+    (``notes``: up to 5 lines) so many workers do not interleave on the terminal.
+    """
+    import warnings
+
+    from ..core.errors import InputError
+    from ..pipeline.run import refine_file
 
     _crash_hook(task)
     t0 = time.perf_counter()
     row = {"input": task["input"], "output": task["output"], "attempts": task.get("attempt", 1)}
-    opts = dict(task.get("options") or {})
-    opts.update(input=task["input"], out=task["output"], report=None, quiet=True)
-    ns = argparse.Namespace(**opts)
-    summary: dict = {}
-    err = io.StringIO()
+    lines: list = []
     try:
         if os.path.realpath(task["input"]) == os.path.realpath(task["output"]):
             raise InputError(f"{task['input']}: the output would overwrite the input")
-        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
-            import warnings
-
-            with warnings.catch_warnings():
-                warnings.simplefilter("always")
-                rc = refine_cmd.run(ns, summary)
-        if rc:
-            raise RuntimeError(f"refine exited with status {rc}")
+        job = job_for(task)
+        with warnings.catch_warnings():
+            warnings.simplefilter("always")
+            warnings.showwarning = lambda m, c, f, n, file=None, line=None: lines.extend(  # noqa: E731
+                warnings.formatwarning(m, c, f, n, line).splitlines())
+            res = refine_file(job, log=lambda s: lines.extend(s.splitlines()))
+        lines.extend(ln for w in res.warnings for ln in w.splitlines())
         if not output_is_valid(task["output"]):
             raise RuntimeError(f"{task['output']}: refine finished but the output does not validate")
-        row.update(status="ok", error=None, **key_figures(summary))
+        row.update(status="ok", error=None, **key_figures(res))
     except (InputError, FileNotFoundError) as e:
         row.update(status="error", error=_one_line(e))
     except Exception as e:  # a bug or a numerical failure on this input: record it, keep the batch going
         row.update(status="error", error=f"{e.__class__.__name__}: {_one_line(e)}")
     row["seconds"] = time.perf_counter() - t0
-    notes = [ln for ln in err.getvalue().splitlines() if ln.strip()]
+    notes = [ln for ln in lines if ln.strip()]
     if notes:
         row["notes"] = notes[:5]
     return row

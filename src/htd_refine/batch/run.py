@@ -30,6 +30,7 @@ from typing import Callable, Optional
 
 from ..core.errors import OutputError
 from ..io.atomic import check_output_path, remove_stale_temporaries_in
+from ..pipeline.options import RefineOptions
 from .inputs import expand, plan_items
 from .item import output_is_valid
 from .manifest import Manifest, looks_like_manifest, read_manifest
@@ -173,13 +174,14 @@ class BatchSignal(KeyboardInterrupt):
         self.signum = int(signum)
 
 
-def run_batch(specs, out_dir, options: Optional[dict] = None, *, workers: int = 1, ray_address: Optional[str] = None,
+def run_batch(specs, out_dir, options: "RefineOptions | dict | None" = None, *, workers: int = 1, ray_address: Optional[str] = None,
               cpus_per_task: float = 1.0, gpus_per_task: float = 0.0, retries: int = 2, force: bool = False,
               manifest: Optional[str] = None, progress: bool = True, glob: bool = True,
               on_note: Optional[Callable[[str], None]] = None) -> BatchResult:
     """Refine every input of ``specs`` into ``out_dir`` (see the package and module docstrings).
 
-    options: ``refine``'s parsed options (``vars(args)`` minus input/out/report), passed to each item.
+    options: a :class:`~htd_refine.pipeline.RefineOptions` for every item, or ``refine``'s parsed options as a
+    dict (``vars(args)`` minus input/out/report; :func:`htd_refine.pipeline.options_from_cli` reads it).
     ray_address: None = the local process pool; "local" = a local Ray instance; else a cluster address.
     glob: expand patterns (a spec that names an existing path is always that path); False: every spec is literal.
     on_note: called with each of the driver's notes (duplicate inputs, skipped manifest lines), one line each.
@@ -223,7 +225,8 @@ def run_batch(specs, out_dir, options: Optional[dict] = None, *, workers: int = 
                        "seconds": prev.get("seconds"), "error": None}
                 record(row)
             else:
-                todo.append({"input": it.input, "output": it.output, "options": dict(options or {})})
+                todo.append({"input": it.input, "output": it.output,
+                             "options": options if isinstance(options, RefineOptions) else dict(options or {})})
         if todo:
             if ray_address is not None:
                 from .ray_backend import run_ray

@@ -72,7 +72,9 @@ def run(args) -> int:
     if args.workers < 1 or args.retries < 0:
         print("htd-refine batch: error: --workers must be >= 1 and --retries >= 0", file=sys.stderr)
         return 2
-    options = {d: getattr(args, d) for d in args._refine_dests}
+    from ..pipeline.options import options_from_cli
+
+    options = options_from_cli({d: getattr(args, d) for d in args._refine_dests})  # typed, once for every item
     try:
         with signals_interrupt():
             res = run_batch(args.inputs, args.out_dir, options, workers=args.workers, ray_address=args.ray,

@@ -13,6 +13,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ..pipeline.keypoints import VIDEO_SUFFIXES, describe, find_video, keypoints_from_video  # noqa: F401 (used by refine)
+
 
 def add_arguments(p) -> None:
     p.add_argument("video", help="the video (any container/codec FFmpeg reads; rotation metadata is honoured)")
@@ -97,9 +99,6 @@ def run(args) -> int:
 
 # --- used by `htd-refine refine --video` ---------------------------------------------------
 
-VIDEO_SUFFIXES = (".mp4", ".mov", ".m4v", ".mkv", ".avi", ".webm")
-
-
 def add_video_arguments(p) -> None:
     """``--video`` and ``--keypoints-from`` for ``refine`` (and anything else that reads one input)."""
     p.add_argument("--video", metavar="VIDEO|auto", default=None,
@@ -111,80 +110,11 @@ def add_video_arguments(p) -> None:
                         "video: detect in --video even if the input has keypoints; input: never detect")
 
 
-def find_video(inp) -> Path:
-    """The video beside an HMR output (a file or folder), for ``--video auto``; else :class:`InputError`."""
-    from ..io.npz import InputError
-
-    p = Path(inp)
-    folders = [p] if p.is_dir() else [p.parent]
-    folders.append(folders[0].parent)
-    for d in folders:
-        vids = sorted(f for f in d.iterdir() if f.is_file() and f.suffix.lower() in VIDEO_SUFFIXES) if d.is_dir() else []
-        if vids:
-            pref = [f for f in vids if f.stem.endswith("input_video")]  # GVHMR's name
-            return (pref or vids)[0]
-    raise InputError(f"{inp}: --video auto found no video ({', '.join(VIDEO_SUFFIXES)}) beside the input; pass --video PATH")
-
-
 def video_keypoints(seqs, args, body=None, log=None):
-    """Apply ``--video`` / ``--keypoints-from`` to sequences of one input: (sequences, report dict).
+    """Apply ``--video`` / ``--keypoints-from`` of parsed ``args`` to sequences of one input: (sequences, report dict).
 
-    Inputs keep their own keypoints unless ``--keypoints-from video``; the others get them
-    from the video (all people in one decoding pass). The report says where they came from.
+    A command-line front of :func:`htd_refine.pipeline.keypoints.keypoints_from_video`.
     """
-    from ..io.npz import InputError
-
     log = log or (lambda s: print(s, file=sys.stderr))
-    spec = getattr(args, "video", None)
-    mode = getattr(args, "keypoints_from", "auto") or "auto"
-    single = not isinstance(seqs, (list, tuple))
-    seqs = [seqs] if single else list(seqs)
-
-    def own(seq):
-        return {"keypoints": "input", "file": seq.meta.get("kp2d_source")} if seq.kp2d is not None else {"keypoints": "none"}
-
-    if mode == "video" and not spec:
-        raise InputError(f"{args.input}: --keypoints-from video needs --video VIDEO (or --video auto)")
-    need = [i for i, s in enumerate(seqs) if spec and mode != "input" and (mode == "video" or s.kp2d is None)]
-    infos = [own(s) for s in seqs]
-    if need:
-        video = find_video(args.input) if str(spec).lower() == "auto" else Path(spec)
-        from ..detect.keypoints import keypoints_for_sequences
-
-        try:
-            res = keypoints_for_sequences([seqs[i] for i in need], video, body, progress=not getattr(args, "quiet", False),
-                                          log=log)
-        except ImportError as e:
-            raise InputError(f"{video}: cannot detect keypoints: {e}") from None
-        for i, r in zip(need, res):
-            s = seqs[i]
-            if r.info["detected_frames"] == 0:
-                if s.kp2d is None and len(seqs) == 1:  # nothing to refine against: an error naming the video
-                    raise InputError(f"{video}: no person detected in any of the {r.info['frames']} frames of "
-                                     f"{args.input}'s motion; check that --video is this input's video (without "
-                                     "--video the motion is refined with smoothness terms only)")
-                log(f"warning: {video.name}: person {s.meta.get('track', i)} not found in any of its {r.info['frames']} "
-                    "frames; it keeps " + ("its own keypoints" if s.kp2d is not None else "no keypoints"))
-                infos[i] = {**own(s), "video": str(video), "video_detected_frames": 0}
-                continue
-            if r.info["detected_frames"] < 0.5 * r.info["frames"]:
-                log(f"warning: {video.name}: person {s.meta.get('track', i)} found in only {r.info['detected_frames']}/"
-                    f"{r.info['frames']} frames; the others have confidence 0")
-            meta = {**s.meta, "kp2d_source": f"video {video} ({r.info['detector']}, map {r.info['map']})"}
-            seqs[i] = s.replace(kp2d=r.kp2d, kp2d_conf=r.kp2d_conf, meta=meta)
-            infos[i] = {"keypoints": "video", **r.info}
-    elif spec and mode != "input":
-        log(f"note: the input has its own 2D keypoints ({seqs[0].meta.get('kp2d_source', 'input')}); "
-            "pass --keypoints-from video to detect them in the video instead")
-    return (seqs[0], infos[0]) if single else (seqs, infos)
-
-
-def describe(info: dict) -> str:
-    """One line for the refine output: where the keypoints came from."""
-    k = info.get("keypoints")
-    if k == "video":
-        return (f"keypoints: from the video {Path(info['video']).name} ({info['detector']}; boxes from {info['boxes']}; "
-                f"person found in {info['detected_frames']}/{info['frames']} frames{'; cached' if info.get('cached') else ''})")
-    if k == "input":
-        return f"keypoints: the input's own ({info.get('file') or 'input'})"
-    return "keypoints: none"
+    return keypoints_from_video(seqs, args.input, getattr(args, "video", None), getattr(args, "keypoints_from", "auto"),
+                                body, progress=not getattr(args, "quiet", False), log=log)

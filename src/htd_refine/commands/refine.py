@@ -24,13 +24,11 @@ def add_runtime_arguments(p) -> None:
 
 
 def apply_runtime(args) -> None:
-    import torch
+    """``--device`` checked and ``--threads`` set (:func:`htd_refine.pipeline.steps.apply_runtime`)."""
+    from ..pipeline.options import RuntimeOptions
+    from ..pipeline.steps import apply_runtime as _apply
 
-    from ..io.validate import check_device
-
-    check_device(args.device)  # a clean error for --device cudaX / cuda without CUDA, before any work
-    if args.threads and args.threads > 0:
-        torch.set_num_threads(args.threads)
+    _apply(RuntimeOptions(device=args.device, threads=args.threads))
 
 
 def add_input_arguments(p) -> None:
@@ -148,221 +146,69 @@ def all_tracks(args) -> bool:
 
 def read_any(args):
     """Read the input named by the parsed ``args`` (see :func:`add_input_arguments`) into a MotionSequence."""
-    from ..io.readers import read_input
+    from ..pipeline.options import options_from_cli
+    from ..pipeline.steps import read_sequence
 
-    return read_input(args.input, format=args.format, track=args.track, fps=args.fps,
-                      image_size=tuple(args.orig_size) if args.orig_size else None, long_gaps=args.long_gaps)
-
-
-def make_body_from_args(args, family: str):
-    from ..body import make_body
-
-    kw = {}
-    if args.body != "skeleton" and args.coco_regressor:
-        kw["coco_regressor"] = args.coco_regressor
-    body = make_body(args.body, family=family if args.body == "skeleton" else args.body, model_path=args.body_model, **kw)
-    return body.to(args.device)
-
-
-def resolve_cues(spec: str, seq, args, body=None):
-    """Cues for a sequence from ``--cues``: auto | pva | none | path of a cues npz."""
-    from ..cues.cues import Cues, cues_from_sequence, load_cues_npz
-
-    if spec == "none":
-        return Cues(fps=seq.fps), "none"
-    if spec in ("auto", "pva"):
-        if seq.kp2d is not None:
-            try:
-                from ..cues.predict import predict_cues
-
-                return predict_cues(seq, model_path=getattr(args, "pva_model", None), device=args.device,
-                                    body=body), "pva"
-            except (ImportError, FileNotFoundError) as e:
-                if spec == "pva":
-                    raise
-                print(f"note: PVA-Net unavailable ({e}); using the input's 2D keypoints without vel/acc", file=sys.stderr)
-            return cues_from_sequence(seq), "kp2d"
-        if spec == "pva":
-            from ..io.npz import InputError
-
-            raise InputError(f"{seq.meta.get('source', 'input')}: --cues pva needs 2D keypoints in the input (field 'kp2d')")
-        hint = ("the person was not found in --video" if getattr(args, "video", None)
-                else "pass --video VIDEO to detect keypoints in the input's video")
-        print("note: the input has no 2D keypoints and no cues were given; refining with smoothness terms only "
-              f"({hint})", file=sys.stderr)
-        return Cues(fps=seq.fps), "none"
-    return load_cues_npz(spec), "file"
+    return read_sequence(args.input, options_from_cli(vars(args)).read)
 
 
 def config_from_args(args):
-    """The :class:`~htd_refine.optim.RefineConfig` the parsed ``args`` ask for (one person or ``--track all``)."""
-    import torch
+    """The :class:`~htd_refine.optim.RefineConfig` the parsed ``args`` ask for (built by
+    :func:`htd_refine.pipeline.steps.refine_config`)."""
+    from ..pipeline.options import options_from_cli
+    from ..pipeline.steps import refine_config
 
-    from ..optim import RefineConfig
-    from ..optim.postproc import PostprocConfig
-
-    return RefineConfig(
-        postproc_config=PostprocConfig(ground=getattr(args, "ground", "auto")),
-        iters=args.iters,
-        solver=getattr(args, "solver", "lm"),
-        postproc=not args.no_postproc,
-        use_vel=not (args.wo_vel or args.wo_vel_acc),
-        use_acc=not (args.wo_acc or args.wo_vel_acc),
-        scale_calibration=not args.no_scale_calibration,
-        camera_smoothing=getattr(args, "camera_smoothing", "auto"),
-        camera_refine=getattr(args, "camera_refine", "auto"),
-        device=torch.device(args.device),
-        progress=not args.quiet,
-    )
+    return refine_config(options_from_cli(vars(args)))
 
 
-def ground_fields(ground: "dict | None", feet, fps: float) -> dict:
-    """npz fields of the ground (``ground_height`` m, ``ground_normal`` (3,), ``ground_method``, ``ground_used``):
-    the post-processing's; without one (``--no-postproc``) a fit to the output's feet, not used; none with ``--ground none``."""
-    import numpy as np
-
-    if not ground:
-        from ..metrics.feet import fit_ground
-
-        ground = {**fit_ground(np.asarray(feet, np.float64), fps).as_dict(), "used": False}
-    if ground.get("method") == "none":
-        return {"ground_method": np.str_("none"), "ground_used": np.bool_(False)}
-    return {"ground_height": np.float64(ground["height_m"]), "ground_normal": np.asarray(ground["normal"], np.float64),
-            "ground_method": np.str_(ground["method"]), "ground_used": np.bool_(ground.get("used", False))}
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr)
 
 
-def feet_report(init_feet, refined_feet, fps: float) -> dict:
-    """Feet metrics (htd_refine.metrics.feet) of the input and of the result, against the input (no GT here):
-    the ground is a fit to the input's planted feet, pops count refined foot points faster than 0.2 m/s where the
-    input's are slower than 0.1 m/s."""
-    import numpy as np
+def run(args) -> int:
+    """Refine ``args.input`` into ``args.out``: parsed options -> :class:`~htd_refine.pipeline.RefineJob` ->
+    :func:`~htd_refine.pipeline.refine_file` -> the lines below."""
+    from ..pipeline.options import job_from_cli
+    from ..pipeline.run import refine_file
 
-    from ..metrics.feet import feet_metrics, fit_ground
-
-    f0, f1 = np.asarray(init_feet, np.float64), np.asarray(refined_feet, np.float64)
-    g = fit_ground(f0, fps)
-    clean = lambda d: {k: (float(v) if np.isfinite(v) else None) for k, v in d.items()}  # noqa: E731
-    return {"reference": "input", "ground": g.as_dict(), "input": clean(feet_metrics(f0, f0, g, fps)),
-            "refined": clean(feet_metrics(f1, f0, g, fps))}
-
-
-def precheck_outputs(args) -> None:
-    """Refuse unusable ``-o``/``--report`` paths and a bad ``--device``/``--pva-model`` before any reading or refining.
-
-    ``-o`` and ``--report`` must be writable files, different from each other and (unless
-    ``--force``) from every input of the command (:func:`htd_refine.io.atomic.check_outputs`).
-    """
-    from ..io.atomic import check_outputs
-    from ..io.validate import check_device, check_pva_model
-
-    shipped = []
-    if getattr(args, "cues", None) in ("auto", "pva") and not getattr(args, "pva_model", None):
-        from ..cues.predict import shipped_model_path
-
-        shipped = [shipped_model_path()]  # the default PVA-Net is an input too
-    check_outputs(args, [("-o", args.out), ("--report", getattr(args, "report", None))], extra_inputs=shipped)
-    lat = getattr(args, "latency", 1.0)
-    if getattr(args, "stream", False) and not (lat > 0 and lat < float("inf")):  # NaN fails both
-        from ..core.errors import InputError
-
-        raise InputError(f"--latency {lat}: must be a positive number of seconds")
-    check_device(args.device)
-    if getattr(args, "pva_model", None):
-        check_pva_model(args.pva_model)
-
-
-def run(args, summary: "dict | None" = None) -> int:
-    """Refine ``args.input`` into ``args.out``; ``summary`` (if given) receives the report (``htd-refine batch`` reuses this)."""
-    import numpy as np
-    import torch
-
-    from ..body import pose_sequence
-    from ..io.atomic import atomic_group, save_json
-    from ..io.npz import save_sequence_npz
-    precheck_outputs(args)
-    if all_tracks(args):  # every person in one world: htd_refine.optim.multi
-        from .refine_people import run_all_tracks
-
-        return run_all_tracks(args, summary)
-    apply_runtime(args)
-    seq = read_any(args)
-    window = getattr(args, "window", "auto")
-    if not getattr(args, "stream", False):  # a one-piece solve that cannot fit is refused before any work
-        from ..optim.windowed import check_fits
-
-        check_fits(seq.num_frames, window, getattr(args, "solver", "lm"), str(args.input))
-    body = make_body_from_args(args, seq.family)
-    if getattr(args, "camera", None):
-        from ..io.camera_file import load_camera_file, rebase_on_camera
-        from ..io.validate import rest_pelvis
-
-        seq = rebase_on_camera(seq, load_camera_file(args.camera), rest_pelvis(body, seq.betas))
-    from .keypoints import describe, video_keypoints
-
-    seq, kp_info = video_keypoints(seq, args, body)
-    from ..optim.shape import shape_fields, shape_for_input
-
-    seq, shape_msg = shape_for_input(seq, body)  # betas the body cannot use: the subject's shape from the keypoints
-    cues, cue_kind = resolve_cues(args.cues, seq, args, body)
-    cfg = config_from_args(args)
-    if getattr(args, "stream", False):  # bounded latency: htd_refine.optim.streaming (PVA-Net per window)
-        from dataclasses import replace as _replace
-
-        from ..optim.streaming import replay_result
-
-        result = replay_result(seq, body, "pva" if cue_kind == "pva" else cues, _replace(cfg, solver="lm", progress=False),
-                               latency_s=args.latency, pva_model=getattr(args, "pva_model", None))
-        if cfg.guard:  # the whole stream judged against the input (optim/guard.py)
-            from ..optim.guard import guard_result
-
-            result = guard_result(seq, body, cues, result, _replace(cfg, progress=False))
+    res = refine_file(job_from_cli(vars(args)), log=_stderr)
+    if res.all_tracks:
+        print_tracks(res, args.out)
     else:
-        from ..optim.windowed import refine_windowed
-
-        result = refine_windowed(seq, body, cues, cfg, window=window)  # one piece (refine()) up to 1,500 frames
-    out = pose_sequence(body, result.sequence)
-    from ..io.validate import check_finite_output
-
-    rs = result.sequence  # nothing non-finite is ever written (exit 2 instead, naming -o and the field)
-    check_finite_output(args.out, "refined motion", global_orient=rs.global_orient, body_pose=rs.body_pose,
-                        transl=rs.transl, R_w2c=rs.R_w2c, t_w2c=rs.t_w2c, K=rs.K, betas=rs.betas,
-                        joints_world=out.joints, feet_world=out.feet)
+        print_one(res, args.out)
     if args.report:
-        rep = result.report()
-        rep.update(input=str(args.input), cues=cue_kind, body=args.body, keypoints=kp_info, shape=seq.meta.get("shape"),
-                   feet=feet_report(pose_sequence(body, seq).feet.cpu().numpy(), out.feet.cpu().numpy(), seq.fps))
-    with atomic_group():  # -o and --report replace their targets together, or neither does (a full disk)
-        save_sequence_npz(args.out, result.sequence, joints_world=out.joints.cpu().numpy(),
-                          coco17_world=out.coco17.cpu().numpy(), feet_world=out.feet.cpu().numpy(),
-                          camera_source=np.str_(result.camera.get("camera_source", "")),
-                          camera_smoothing_sigma_frames=np.float64(result.camera.get("camera_smoothing_sigma_frames", 0.0)),
-                          **ground_fields(result.contact.get("ground"), out.feet.cpu().numpy(), seq.fps),
-                          **shape_fields(seq),
-                          guard_status=np.str_(result.guard.get("status", "off")),
-                          **({"camera_file": np.str_(result.camera["camera_file"])} if result.camera.get("camera_file") else {}))
-        if args.report:
-            save_json(args.report, rep)
-    print(f"wrote {args.out} ({seq.num_frames} frames, cues: {cue_kind}, {result.wall_time_s:.1f} s)")
-    from ..optim.guard import warning_line
+        print(f"wrote {args.report}")
+    return 0
 
-    warn = warning_line(result.guard, str(args.input))
-    if warn:  # the exit code stays 0: what was written is valid (docs/optimizer.md, "Result guard")
-        print(warn, file=sys.stderr)
-    print(describe(kp_info))
-    if shape_msg:
-        print(shape_msg)
-    g = result.contact.get("ground") or {}
+
+def print_one(res, out) -> None:
+    """What ``refine`` prints for one person (stdout; the guard's warning on stderr)."""
+    from .keypoints import describe
+
+    p = res.people[0]
+    print(f"wrote {out} ({p.input.num_frames} frames, cues: {p.cues}, {res.wall_time_s:.1f} s)")
+    if p.warning:  # the exit code stays 0: what was written is valid (docs/optimizer.md, "Result guard")
+        print(p.warning, file=sys.stderr)
+    print(describe(p.keypoints))
+    if p.shape_note:
+        print(p.shape_note)
+    g = p.ground or {}
     if g.get("method") not in (None, "none"):
         print(f"ground: {g['method']}, height {g['height_m']:.3f} m, tilt {g['tilt_deg']:.1f} deg"
               + ("" if g.get("used") else " (not used: no planted foot)"))
-    cam = result.camera
-    print(f"camera: {cam.get('camera_source', '?')}" + (f" from {cam['camera_file']}" if cam.get("camera_file") else "")
-          + f"; smoothing {cam.get('camera_smoothing', '?')}: "
-          + (f"sigma {cam['camera_smoothing_sigma_frames']:g} frames" if cam.get("camera_smoothing_sigma_frames") else "untouched"))
-    if args.report:
-        print(f"wrote {args.report}")
-    if summary is not None:
-        summary.update(report=result.report(), cues=cue_kind, frames=seq.num_frames, keypoints=kp_info,
-                       shape=seq.meta.get("shape"),
-                       status=result.guard.get("status", "off"))  # the result guard's verdict (batch: refine_status)
-    return 0
+    print(res.camera.describe())
+
+
+def print_tracks(res, out) -> None:
+    """What ``refine --track all`` prints (stdout; the guard's warnings on stderr)."""
+    from .keypoints import describe
+
+    for p in res.people:
+        if p.shape_note:
+            print(f"  track {p.input.meta.get('track')}: {p.shape_note}")
+    print(f"wrote {out} ({len(res.people)} people, {res.camera.frames} camera frames, one shared camera, "
+          f"scale {res.scale:.4f}, {res.wall_time_s:.1f} s)")
+    for p in res.people:
+        print(f"  track {p.track}: {p.sequence.num_frames} frames, cues: {p.cues}; {describe(p.keypoints)}")
+        if p.warning:
+            print(p.warning, file=sys.stderr)

@@ -1,0 +1,156 @@
+"""The steps of a refine job, each on typed options: check, run-time set-up, read, body, cues, solver config.
+
+Notes for the user (a missing PVA-Net, an input without keypoints) go to a ``log`` callable, one
+line each; nothing here prints.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+from .options import BodyOptions, CueOptions, PathLike, ReadOptions, RefineJob, RefineOptions, RuntimeOptions
+
+Log = Callable[[str], None]
+
+
+def _quiet(_line: str) -> None:
+    return None
+
+
+@dataclass(frozen=True)
+class _JobFiles:
+    """The files a job reads, under the attribute names :func:`htd_refine.io.atomic.check_outputs` looks for."""
+
+    input: PathLike
+    cues: Optional[str]
+    camera: Optional[PathLike]
+    video: Optional[PathLike]
+    body_model: Optional[PathLike]
+    coco_regressor: Optional[PathLike]
+    pva_model: Optional[PathLike]
+    force: bool
+
+
+def precheck(job: RefineJob) -> None:
+    """Refuse unusable output/report paths and a bad device/PVA-Net model/latency before any reading or refining.
+
+    The output and the report must be writable files, different from each other and (unless
+    ``job.force``) from every input of the job (:func:`htd_refine.io.atomic.check_outputs`).
+    """
+    from ..io.atomic import check_outputs
+    from ..io.validate import check_device, check_pva_model
+
+    o = job.options
+    shipped = []
+    if o.cues.spec in ("auto", "pva") and not o.cues.pva_model:
+        from ..cues.predict import shipped_model_path
+
+        shipped = [shipped_model_path()]  # the default PVA-Net is an input too
+    files = _JobFiles(input=job.input, cues=o.cues.spec, camera=o.read.camera, video=o.read.video,
+                      body_model=o.body.model, coco_regressor=o.body.coco_regressor, pva_model=o.cues.pva_model,
+                      force=job.force)
+    check_outputs(files, [("-o", job.output), ("--report", job.report)], extra_inputs=shipped)
+    lat = o.solve.latency
+    if o.solve.stream and not (lat > 0 and lat < float("inf")):  # NaN fails both
+        from ..core.errors import InputError
+
+        raise InputError(f"--latency {lat}: must be a positive number of seconds")
+    check_device(o.runtime.device)
+    if o.cues.pva_model:
+        check_pva_model(o.cues.pva_model)
+
+
+def apply_runtime(runtime: RuntimeOptions) -> None:
+    """Check the device (a clean error for cudaX, or cuda without CUDA, before any work) and set torch's threads."""
+    import torch
+
+    from ..io.validate import check_device
+
+    check_device(runtime.device)
+    if runtime.threads and runtime.threads > 0:
+        torch.set_num_threads(runtime.threads)
+
+
+def read_sequence(path: PathLike, read: ReadOptions):
+    """Read one person of the input at ``path`` into a :class:`~htd_refine.sequence.MotionSequence`."""
+    from ..io.readers import read_input
+
+    return read_input(path, format=read.format, track=read.track, fps=read.fps,
+                      image_size=tuple(read.orig_size) if read.orig_size else None, long_gaps=read.long_gaps)
+
+
+def read_tracks(path: PathLike, read: ReadOptions) -> list:
+    """Every track of the input at ``path`` (longest first)."""
+    from ..io.readers import read_all_tracks
+
+    return read_all_tracks(path, format=read.format, fps=read.fps,
+                           image_size=tuple(read.orig_size) if read.orig_size else None, long_gaps=read.long_gaps)
+
+
+def make_body(body: BodyOptions, family: str, device: str = "cpu"):
+    """The body model ``body`` asks for (the open skeleton takes the input's ``family``), on ``device``."""
+    from ..body import make_body as _make_body
+
+    kw = {}
+    if body.kind != "skeleton" and body.coco_regressor:
+        kw["coco_regressor"] = body.coco_regressor
+    b = _make_body(body.kind, family=family if body.kind == "skeleton" else body.kind, model_path=body.model, **kw)
+    return b.to(device)
+
+
+def resolve_cues(cues: CueOptions, seq, device: str = "cpu", body=None, video: Optional[PathLike] = None,
+                 log: Log = _quiet):
+    """``(Cues, kind)`` for a sequence from ``cues.spec``: auto | pva | none | path of a cues npz.
+
+    kind: "pva" (PVA-Net on the input's keypoints), "kp2d" (the keypoints alone), "none" or "file".
+    video: the job's video option (only to word the note for an input without keypoints).
+    """
+    from ..cues.cues import Cues, cues_from_sequence, load_cues_npz
+
+    spec = cues.spec
+    if spec == "none":
+        return Cues(fps=seq.fps), "none"
+    if spec in ("auto", "pva"):
+        if seq.kp2d is not None:
+            try:
+                from ..cues.predict import predict_cues
+
+                return predict_cues(seq, model_path=cues.pva_model, device=device, body=body), "pva"
+            except (ImportError, FileNotFoundError) as e:
+                if spec == "pva":
+                    raise
+                log(f"note: PVA-Net unavailable ({e}); using the input's 2D keypoints without vel/acc")
+            return cues_from_sequence(seq), "kp2d"
+        if spec == "pva":
+            from ..core.errors import InputError
+
+            raise InputError(f"{seq.meta.get('source', 'input')}: --cues pva needs 2D keypoints in the input (field 'kp2d')")
+        hint = ("the person was not found in --video" if video
+                else "pass --video VIDEO to detect keypoints in the input's video")
+        log("note: the input has no 2D keypoints and no cues were given; refining with smoothness terms only "
+            f"({hint})")
+        return Cues(fps=seq.fps), "none"
+    return load_cues_npz(spec), "file"
+
+
+def refine_config(options: RefineOptions):
+    """The :class:`~htd_refine.optim.RefineConfig` of a job (one person or every track): the one place it is built."""
+    import torch
+
+    from ..optim import RefineConfig
+    from ..optim.postproc import PostprocConfig
+
+    s = options.solve
+    return RefineConfig(
+        postproc_config=PostprocConfig(ground=s.ground),
+        iters=s.iters,
+        solver=s.solver,
+        postproc=s.postproc,
+        use_vel=s.use_vel,
+        use_acc=s.use_acc,
+        scale_calibration=s.scale_calibration,
+        camera_smoothing=s.camera_smoothing,
+        camera_refine=s.camera_refine,
+        device=torch.device(options.runtime.device),
+        progress=options.runtime.progress,
+    )
