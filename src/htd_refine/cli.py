@@ -2,7 +2,8 @@
 
 Each command lives in ``htd_refine.commands.<module>`` with ``add_arguments(parser)`` and
 ``run(args) -> int``. Command modules keep heavy imports (torch) inside ``run`` so that
-``htd-refine --help`` answers at once.
+``htd-refine --help`` answers at once. ``refine`` (and ``batch``, per input) is parse -> a typed
+:class:`~htd_refine.pipeline.RefineJob` -> :func:`~htd_refine.pipeline.refine_file` -> print.
 """
 from __future__ import annotations
 

@@ -1,4 +1,8 @@
-"""``htd-refine refine INPUT -o OUT.npz``: the main job."""
+"""``htd-refine refine INPUT -o OUT.npz``: the main job.
+
+This module holds the options (shared with ``batch``, ``export``, ``inspect``, ...) and the
+printing; the work is :func:`htd_refine.pipeline.refine_file` on the job the options describe.
+"""
 from __future__ import annotations
 
 import argparse
