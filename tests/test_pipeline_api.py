@@ -19,6 +19,11 @@ from selfmade import gvhmr_folder
 SRC = Path(__file__).resolve().parents[1] / "src"
 
 
+@pytest.fixture(scope="module")
+def gvhmr_pt(tmp_path_factory):
+    return gvhmr_folder(tmp_path_factory.mktemp("gvhmr") / "run", n=30)
+
+
 def _parse(*argv):
     parser, _ = build_parser()
     return parser.parse_args(["refine", *argv])
@@ -51,8 +56,8 @@ def test_options_are_frozen_values():
     assert dataclasses.replace(o, solve=SolveOptions(iters=3)).solve.iters == 3 and o.solve.iters == 1500
 
 
-def test_refine_file_matches_the_cli_bit_for_bit(tmp_path, capsys):
-    pt = gvhmr_folder(tmp_path / "run", n=30)
+def test_refine_file_matches_the_cli_bit_for_bit(gvhmr_pt, tmp_path, capsys):
+    pt = gvhmr_pt
     fast = ["--cues", "none", "--quiet"]
     assert main(["refine", str(pt), "-o", str(tmp_path / "cli.npz"), *fast]) == 0
     printed = capsys.readouterr().out
@@ -72,12 +77,12 @@ def test_refine_file_matches_the_cli_bit_for_bit(tmp_path, capsys):
     assert res.people[0].cues == "none" and res.report["cues"] == "none" and res.report["feet"]["reference"] == "input"
 
 
-def test_in_memory_job_writes_nothing(tmp_path):
-    pt = gvhmr_folder(tmp_path / "run", n=30)
-    before = sorted(p.name for p in tmp_path.rglob("*"))
+def test_in_memory_job_writes_nothing(gvhmr_pt):
+    pt = gvhmr_pt
+    before = sorted(p.name for p in pt.parent.parent.rglob("*"))
     res = refine_file(RefineJob(pt, options=RefineOptions(cues=dataclasses.replace(RefineOptions().cues, spec="none"),
                                                           runtime=RuntimeOptions(progress=False))))
-    assert sorted(p.name for p in tmp_path.rglob("*")) == before
+    assert sorted(p.name for p in pt.parent.parent.rglob("*")) == before
     assert res.sequence.num_frames == 30 and np.isfinite(res.people[0].feet_world).all()
     assert res.metrics["frames"] == 30 and res.metrics["guard"] in ("ok", "fallback_init", "off")
 
