@@ -9,7 +9,6 @@ import re
 from pathlib import Path
 
 import pytest
-
 from selfmade import gvhmr_folder
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -9,12 +9,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from selfmade import gvhmr_folder
 
 from htd_refine.cli import build_parser, main
-from htd_refine.pipeline import (CameraFacts, RefineJob, RefineOptions, RuntimeOptions, SolveOptions, job_from_cli,
-                                 options_from_cli, refine_config, refine_file)
 from htd_refine.core.errors import InputError
-from selfmade import gvhmr_folder
+from htd_refine.pipeline import (
+    CameraFacts,
+    RefineJob,
+    RefineOptions,
+    RuntimeOptions,
+    SolveOptions,
+    job_from_cli,
+    options_from_cli,
+    refine_config,
+    refine_file,
+)
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
@@ -41,10 +50,11 @@ def test_cli_flags_reach_typed_options_and_the_config():
                "--solver", "adam", "--iters", "7", "--track", "all", "--quiet", "--window", "off", "--cues", "none")
     o = options_from_cli(vars(a))
     assert (o.solve.use_vel, o.solve.use_acc, o.solve.postproc, o.solve.ground) == (False, True, False, 0.1)
-    assert (o.solve.solver, o.solve.iters, o.solve.window, o.read.track, o.runtime.progress) == ("adam", 7, "off", "all", False)
+    got = (o.solve.solver, o.solve.iters, o.solve.window, o.read.track, o.runtime.progress)
+    assert got == ("adam", 7, "off", "all", False)
     cfg = refine_config(o)
-    assert (cfg.use_vel, cfg.postproc, cfg.solver, cfg.iters, cfg.camera_smoothing, cfg.progress) == (False, False, "adam", 7,
-                                                                                                      2.0, False)
+    got = (cfg.use_vel, cfg.postproc, cfg.solver, cfg.iters, cfg.camera_smoothing, cfg.progress)
+    assert got == (False, False, "adam", 7, 2.0, False)
     assert cfg.postproc_config.ground == 0.1
     assert not refine_config(options_from_cli(vars(_parse("i", "-o", "o", "--wo-vel-acc")))).use_acc
 
@@ -89,7 +99,8 @@ def test_in_memory_job_writes_nothing(gvhmr_pt):
 
 def test_bad_job_raises_input_error_before_reading(tmp_path):
     with pytest.raises(InputError, match="latency"):
-        refine_file(RefineJob(tmp_path / "nothing.npz", options=RefineOptions(solve=SolveOptions(stream=True, latency=0.0))))
+        opts = RefineOptions(solve=SolveOptions(stream=True, latency=0.0))
+        refine_file(RefineJob(tmp_path / "nothing.npz", options=opts))
     with pytest.raises(InputError, match="--stream refines one track"):
         refine_file(RefineJob(tmp_path / "nothing", options=RefineOptions(
             read=dataclasses.replace(RefineOptions().read, track="all"), solve=SolveOptions(stream=True))))

@@ -36,8 +36,15 @@ __all__ = ["__version__", *sorted(_NAMES)]
 if TYPE_CHECKING:  # pragma: no cover
     from .io.readers import read_all_tracks, read_input  # noqa: F401
     from .io.writers import write_output  # noqa: F401
-    from .pipeline.options import (BodyOptions, CueOptions, ReadOptions, RefineJob, RefineOptions,  # noqa: F401
-                                   RuntimeOptions, SolveOptions)
+    from .pipeline.options import (  # noqa: F401
+        BodyOptions,
+        CueOptions,
+        ReadOptions,
+        RefineJob,
+        RefineOptions,
+        RuntimeOptions,
+        SolveOptions,
+    )
     from .pipeline.results import CameraFacts, PersonResult, RefineFileResult  # noqa: F401
     from .pipeline.run import refine_file  # noqa: F401
     from .sequence import MotionSequence  # noqa: F401

@@ -174,7 +174,8 @@ class BatchSignal(KeyboardInterrupt):
         self.signum = int(signum)
 
 
-def run_batch(specs, out_dir, options: "RefineOptions | dict | None" = None, *, workers: int = 1, ray_address: Optional[str] = None,
+def run_batch(specs, out_dir, options: "RefineOptions | dict | None" = None, *, workers: int = 1,
+              ray_address: Optional[str] = None,
               cpus_per_task: float = 1.0, gpus_per_task: float = 0.0, retries: int = 2, force: bool = False,
               manifest: Optional[str] = None, progress: bool = True, glob: bool = True,
               on_note: Optional[Callable[[str], None]] = None) -> BatchResult:

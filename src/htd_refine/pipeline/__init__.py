@@ -34,12 +34,20 @@ _NAMES = {
 __all__ = sorted(_NAMES)
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .options import (BodyOptions, CueOptions, ReadOptions, RefineJob, RefineOptions, RuntimeOptions,  # noqa: F401
-                          SolveOptions, job_from_cli, options_from_cli)
+    from .options import (  # noqa: F401
+        BodyOptions,
+        CueOptions,
+        ReadOptions,
+        RefineJob,
+        RefineOptions,
+        RuntimeOptions,
+        SolveOptions,
+        job_from_cli,
+        options_from_cli,
+    )
     from .results import CameraFacts, PersonResult, RefineFileResult  # noqa: F401
     from .run import refine_file  # noqa: F401
-    from .steps import (apply_runtime, make_body, precheck, read_sequence, read_tracks, refine_config,  # noqa: F401
-                        resolve_cues)
+    from .steps import apply_runtime, make_body, precheck, read_sequence, read_tracks, refine_config, resolve_cues  # noqa: F401
 
 
 def __getattr__(name: str) -> Any:

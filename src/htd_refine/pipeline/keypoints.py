@@ -21,15 +21,20 @@ def find_video(inp) -> Path:
     folders = [p] if p.is_dir() else [p.parent]
     folders.append(folders[0].parent)
     for d in folders:
-        vids = sorted(f for f in d.iterdir() if f.is_file() and f.suffix.lower() in VIDEO_SUFFIXES) if d.is_dir() else []
+        if not d.is_dir():
+            continue
+        vids = sorted(f for f in d.iterdir() if f.is_file() and f.suffix.lower() in VIDEO_SUFFIXES)
         if vids:
             pref = [f for f in vids if f.stem.endswith("input_video")]  # GVHMR's name
             return (pref or vids)[0]
-    raise InputError(f"{inp}: --video auto found no video ({', '.join(VIDEO_SUFFIXES)}) beside the input; pass --video PATH")
+    raise InputError(f"{inp}: --video auto found no video ({', '.join(VIDEO_SUFFIXES)}) beside the input; "
+                     "pass --video PATH")
 
 
 def _own(seq) -> dict:
-    return {"keypoints": "input", "file": seq.meta.get("kp2d_source")} if seq.kp2d is not None else {"keypoints": "none"}
+    if seq.kp2d is None:
+        return {"keypoints": "none"}
+    return {"keypoints": "input", "file": seq.meta.get("kp2d_source")}
 
 
 def keypoints_from_video(seqs, inp: PathLike, video: Optional[PathLike] = None, mode: str = "auto", body=None,
@@ -63,7 +68,8 @@ def keypoints_from_video(seqs, inp: PathLike, video: Optional[PathLike] = None, 
                     raise InputError(f"{video}: no person detected in any of the {r.info['frames']} frames of "
                                      f"{inp}'s motion; check that --video is this input's video (without "
                                      "--video the motion is refined with smoothness terms only)")
-                log(f"warning: {video.name}: person {s.meta.get('track', i)} not found in any of its {r.info['frames']} "
+                log(f"warning: {video.name}: person {s.meta.get('track', i)} not found in any of its "
+                    f"{r.info['frames']} "
                     "frames; it keeps " + ("its own keypoints" if s.kp2d is not None else "no keypoints"))
                 infos[i] = {**_own(s), "video": str(video), "video_detected_frames": 0}
                 continue
@@ -83,8 +89,10 @@ def describe(info: dict) -> str:
     """One line for the refine output: where the keypoints came from."""
     k = info.get("keypoints")
     if k == "video":
-        return (f"keypoints: from the video {Path(info['video']).name} ({info['detector']}; boxes from {info['boxes']}; "
-                f"person found in {info['detected_frames']}/{info['frames']} frames{'; cached' if info.get('cached') else ''})")
+        cached = "; cached" if info.get("cached") else ""
+        return (f"keypoints: from the video {Path(info['video']).name} ({info['detector']}; "
+                f"boxes from {info['boxes']}; person found in {info['detected_frames']}/{info['frames']} frames"
+                f"{cached})")
     if k == "input":
         return f"keypoints: the input's own ({info.get('file') or 'input'})"
     return "keypoints: none"

@@ -134,6 +134,6 @@ def options_from_cli(o: Mapping[str, Any]) -> RefineOptions:
 
 
 def job_from_cli(o: Mapping[str, Any]) -> RefineJob:
-    """A :class:`RefineJob` from ``refine``'s parsed options (``input``, ``out``, ``report``, ``force`` and the rest)."""
+    """A :class:`RefineJob` from ``refine``'s parsed options (``input``, ``out``, ``report``, ``force``, the rest)."""
     return RefineJob(input=o["input"], output=o.get("out"), report=o.get("report"), options=options_from_cli(o),
                      force=bool(o.get("force", False)))

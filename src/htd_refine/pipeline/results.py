@@ -1,4 +1,4 @@
-"""What a refine job returns: per person, the refined motion and where its cues came from; the camera facts; the report."""
+"""What a refine job returns: per person, the refined motion and its cues; the camera facts; the report."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -12,7 +12,8 @@ class CameraFacts:
     ``info`` keeps the optimiser's dict as it reported it: the report's ``"camera"`` entry.
     """
 
-    source: Optional[str] = None                   #: e.g. "given", "from roots" (:func:`htd_refine.optim.camera.camera_source`)
+    #: e.g. "given", "from roots" (:func:`htd_refine.optim.camera.camera_source`)
+    source: Optional[str] = None
     smoothing: Optional[str] = None                #: the smoothing setting ("auto" or a sigma)
     smoothing_sigma_frames: float = 0.0            #: Gaussian sigma actually applied, in frames (0: untouched)
     file: Optional[str] = None                     #: the camera file the motion was re-expressed in (``--camera``)
@@ -32,7 +33,8 @@ class CameraFacts:
 
     def describe(self) -> str:
         """The one line ``refine`` prints about the camera."""
-        return (f"camera: {self.source if self.source is not None else '?'}" + (f" from {self.file}" if self.file else "")
+        source = self.source if self.source is not None else "?"
+        return (f"camera: {source}" + (f" from {self.file}" if self.file else "")
                 + f"; smoothing {self.smoothing if self.smoothing is not None else '?'}: "
                 + (f"sigma {self.smoothing_sigma_frames:g} frames" if self.smoothing_sigma_frames else "untouched"))
 
@@ -116,13 +118,15 @@ class RefineFileResult:
         return {"frames": rep.get("frames"), "iters": rep.get("iters"), "scale": rep.get("scale"),
                 "energy_initial": (rep.get("energy_initial") or {}).get("total"),
                 "energy_final": (rep.get("energy_final") or {}).get("total"),
-                "feet_input": (rep.get("feet") or {}).get("input"), "feet_refined": (rep.get("feet") or {}).get("refined"),
+                "feet_input": (rep.get("feet") or {}).get("input"),
+                "feet_refined": (rep.get("feet") or {}).get("refined"),
                 "guard": self.people[0].guard_status}
 
 
 def ground_fields(ground: "dict | None", feet, fps: float) -> dict:
     """npz fields of the ground (``ground_height`` m, ``ground_normal`` (3,), ``ground_method``, ``ground_used``):
-    the post-processing's; without one (``--no-postproc``) a fit to the output's feet, not used; none with ``--ground none``."""
+    the post-processing's; without one (``--no-postproc``) a fit to the output's feet, not used; none with
+    ``--ground none``."""
     import numpy as np
 
     if not ground:

@@ -76,8 +76,9 @@ def _solve_one(job: RefineJob, seq, body, cues, cue_kind: str):
 
         from ..optim.streaming import replay_result
 
-        result = replay_result(seq, body, "pva" if cue_kind == "pva" else cues, _replace(cfg, solver="lm", progress=False),
-                               latency_s=s.latency, pva_model=job.options.cues.pva_model)
+        result = replay_result(seq, body, "pva" if cue_kind == "pva" else cues,
+                               _replace(cfg, solver="lm", progress=False), latency_s=s.latency,
+                               pva_model=job.options.cues.pva_model)
         if cfg.guard:  # the whole stream judged against the input (optim/guard.py)
             from ..optim.guard import guard_result
 
@@ -119,7 +120,8 @@ def _refine_one(job: RefineJob, notes: _Log) -> RefineFileResult:
 
     def report() -> dict:
         rep = result.report()
-        rep.update(input=str(job.input), cues=cue_kind, body=o.body.kind, keypoints=kp_info, shape=seq.meta.get("shape"),
+        rep.update(input=str(job.input), cues=cue_kind, body=o.body.kind, keypoints=kp_info,
+                   shape=seq.meta.get("shape"),
                    feet=feet_report(pose_sequence(body, seq).feet.cpu().numpy(), person.feet_world, seq.fps))
         return rep
 
@@ -158,7 +160,8 @@ def _refine_tracks(job: RefineJob, notes: _Log) -> RefineFileResult:
     if o.solve.stream:
         from ..core.errors import InputError
 
-        raise InputError(f"{job.input}: --stream refines one track; with --track all pass a --track id, or drop --stream")
+        raise InputError(f"{job.input}: --stream refines one track; with --track all pass a --track id, "
+                         "or drop --stream")
     apply_runtime(o.runtime)
     seqs = read_tracks(job.input, o.read)
     body, seqs, kp_infos, shape_msgs = _prepare(job, seqs, notes)
@@ -181,7 +184,8 @@ def _refine_tracks(job: RefineJob, notes: _Log) -> RefineFileResult:
 
     def report() -> dict:
         rep = res.report()
-        rep.update(input=str(job.input), cues=kinds, body=o.body.kind, keypoints=kp_infos, layout="htd-refine/people-v1")
+        rep.update(input=str(job.input), cues=kinds, body=o.body.kind, keypoints=kp_infos,
+                   layout="htd-refine/people-v1")
         return rep
 
     cam = res.camera
@@ -194,7 +198,8 @@ def _refine_tracks(job: RefineJob, notes: _Log) -> RefineFileResult:
                       for p in people]
             save_people_npz(job.output, [p.sequence for p in people], cam.frames, cam.R_w2c, cam.t_w2c, cam.K, extras,
                             camera_source=np.str_(res.camera_info.get("camera_source", "")),
-                            camera_smoothing_sigma_frames=np.float64(res.camera_info.get("camera_smoothing_sigma_frames", 0.0)),
+                            camera_smoothing_sigma_frames=np.float64(
+                                res.camera_info.get("camera_smoothing_sigma_frames", 0.0)),
                             guard_status=np.array([p.guard_status for p in people]))
         if job.report:
             save_json(job.report, out.report)

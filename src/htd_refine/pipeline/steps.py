@@ -124,7 +124,8 @@ def resolve_cues(cues: CueOptions, seq, device: str = "cpu", body=None, video: O
         if spec == "pva":
             from ..core.errors import InputError
 
-            raise InputError(f"{seq.meta.get('source', 'input')}: --cues pva needs 2D keypoints in the input (field 'kp2d')")
+            raise InputError(f"{seq.meta.get('source', 'input')}: --cues pva needs 2D keypoints in the input "
+                             "(field 'kp2d')")
         hint = ("the person was not found in --video" if video
                 else "pass --video VIDEO to detect keypoints in the input's video")
         log("note: the input has no 2D keypoints and no cues were given; refining with smoothness terms only "
