@@ -17,11 +17,12 @@ Conventions are stated once in :mod:`htd_refine.conventions`. Names below resolv
 from __future__ import annotations
 
 import importlib
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 __version__ = "0.1.0"
 
-#: public name -> module that defines it
+#: public name -> module that defines it (no import here, not even under TYPE_CHECKING: every module that
+#: reads ``htd_refine.__version__`` would otherwise depend on the top layer, for import-linter too)
 _NAMES = {
     "RefineJob": "pipeline.options", "RefineOptions": "pipeline.options", "ReadOptions": "pipeline.options",
     "BodyOptions": "pipeline.options", "CueOptions": "pipeline.options", "SolveOptions": "pipeline.options",
@@ -32,23 +33,6 @@ _NAMES = {
 }
 
 __all__ = ["__version__", *sorted(_NAMES)]
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .io.readers import read_all_tracks, read_input  # noqa: F401
-    from .io.writers import write_output  # noqa: F401
-    from .pipeline.options import (  # noqa: F401
-        BodyOptions,
-        CueOptions,
-        ReadOptions,
-        RefineJob,
-        RefineOptions,
-        RuntimeOptions,
-        SolveOptions,
-    )
-    from .pipeline.results import CameraFacts, PersonResult, RefineFileResult  # noqa: F401
-    from .pipeline.run import refine_file  # noqa: F401
-    from .sequence import MotionSequence  # noqa: F401
-    from .viz.plots import plot_dynamics  # noqa: F401
 
 
 def __getattr__(name: str) -> Any:
