@@ -9,9 +9,9 @@ import re
 from pathlib import Path
 
 import pytest
-from selfmade import gvhmr_folder
+from tests.helpers.selfmade import gvhmr_folder
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def python_blocks(md: Path) -> list:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from selfmade import gvhmr_folder
+from tests.helpers.selfmade import gvhmr_folder
 
 from htd_refine.cli import build_parser, main
 from htd_refine.core.errors import InputError
@@ -25,7 +25,7 @@ from htd_refine.pipeline import (
     refine_file,
 )
 
-SRC = Path(__file__).resolve().parents[1] / "src"
+SRC = Path(__file__).resolve().parents[2] / "src"
 
 
 @pytest.fixture(scope="module")
