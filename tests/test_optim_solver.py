@@ -9,7 +9,8 @@ from htd_refine.conventions import SMPL_PARENTS
 from htd_refine.optim import RefineConfig, refine
 from htd_refine.optim.energy import CueTensors, EnergyWeights
 from htd_refine.optim.jacobian import point_jacobians
-from htd_refine.optim.solver_lm import LMSettings, Problem, gn_system, lm_solve, solve_damped
+from htd_refine.optim.banded import solve_damped
+from htd_refine.optim.solver_lm import LMSettings, Problem, gn_system, lm_solve
 
 from test_optim_refine import exact_cues, make_walk
 

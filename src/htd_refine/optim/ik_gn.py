@@ -4,7 +4,8 @@ The IK objective ``w_c E_contact + w_keep E_keep + w_smooth E_smooth + w_param E
 sum of squares with the same structure as the refinement energy: E_contact (8 contact points)
 and E_keep (skeleton joints + COCO-17) per frame, E_smooth a third difference over 4 frames of
 the correction on the same points, E_param the identity. So the Gauss–Newton matrix is
-block-banded (half-bandwidth 3) and :func:`~htd_refine.optim.solver_lm.lm_solve` solves it in
+block-banded (half-bandwidth 3; assembled with :mod:`.banded`) and
+:func:`~htd_refine.optim.solver_lm.lm_solve` solves it in
 a few iterations; the problem is nearly quadratic (small corrections), so one full iteration
 and a chord step or two usually reach the optimum.
 """
@@ -16,7 +17,8 @@ from typing import Optional
 import torch
 
 from .jacobian import point_jacobians
-from .solver_lm import CHUNK_FRAMES, _stencil, zeros_buffer
+from .banded import add_jt, diag_products, scalar_band_products, stencil, zeros_buffer
+from .solver_lm import CHUNK_FRAMES
 
 #: COCO-17 indices of the contact joints among the points of point_jacobians (COCO first)
 _COCO_CONTACT = (15, 16, 9, 10)
@@ -94,20 +96,16 @@ class IKProblem:
             if self.w_smooth and u_hi > s:
                 U = u_hi - s
                 res = dX[3:U + 3] - 3 * dX[2:U + 2] + 3 * dX[1:U + 1] - dX[:U]
-                E = E + _stencil(M, adj, 0, (-1.0, 3.0, -3.0, 1.0), x.new_full((U, 1), self.w_smooth / (T - 3)), res)
-            Bm, Mm = B.to(mdt), M.to(mdt)
-            for d in range(4):
-                if F - d > 0:
-                    Hb[s:s + F - d, d] += Mm[:F - d, d, 0, None, None] * (Bm[:F - d].transpose(1, 2) @ Bm[d:])
-            g[s:f] += (B.transpose(1, 2) @ adj[..., None])[..., 0]
+                E = E + stencil(M, adj, 0, (-1.0, 3.0, -3.0, 1.0), x.new_full((U, 1), self.w_smooth / (T - 3)), res)
+            scalar_band_products(Hb, s, B, M)
+            add_jt(g, s, B, adj)
             # contact, per frame
             Bc = A[:Fk, ci].reshape(Fk, -1, n)
             rc = (P[:Fk, ci] - self.targets[s:e]).reshape(Fk, -1)
             wc = (self.w_contact / T) * self.w_c.repeat_interleave(3).to(x)[None].expand(Fk, -1)
             E = E + (wc * rc * rc).sum()
-            g[s:e] += (Bc.transpose(1, 2) @ (wc * rc)[..., None])[..., 0]
-            Bcm = Bc.to(mdt)
-            Hb[s:e, 0] += (Bcm * wc[..., None].to(mdt)).transpose(1, 2) @ Bcm
+            add_jt(g, s, Bc, wc * rc)
+            diag_products(Hb, s, Bc, wc)
         wp = self.w_param / T
         dx = x - self.x_init
         E = E + wp * (dx * dx).sum()

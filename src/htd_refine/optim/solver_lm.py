@@ -15,7 +15,7 @@ point Jacobians ``A_t = ∂P_t/∂x_t`` (:mod:`htd_refine.optim.jacobian`) the G
 * E_reg: ``H_tt += λ_reg / T · I``, which makes H positive definite whatever the cues.
 
 The system ``(H + μI) δ = −g`` (g = JᵀWr, half the energy gradient) is assembled in float64 and
-solved with a banded Cholesky: LAPACK's ``pbtrf`` via :func:`scipy.linalg.cholesky_banded` on
+solved with a banded Cholesky (:mod:`.banded`, shared with the contact IK of :mod:`.ik_gn`): LAPACK's ``pbtrf`` via :func:`scipy.linalg.cholesky_banded` on
 the CPU, or a block-tridiagonal Cholesky in torch (3-frame super-blocks) on any device.
 Cost per iteration ∝ T: Jacobians, assembly ≈ T·n²·(rows·offsets), factorisation ≈ T·n·(4n)².
 
@@ -33,10 +33,11 @@ import time
 from dataclasses import asdict, dataclass
 from typing import Callable, Optional
 
-import numpy as np
 import torch
 
 from ..core.progress import Progress
+from .banded import (Damping, add_jt, band_products, damped_step, diag_products, make_factor, pin_frames,
+                     scalar_band_products, stencil, zeros_buffer)
 from .energy import REF_FOCAL_PX, CueTensors, EnergyWeights, total_energy
 from .jacobian import point_jacobians
 
@@ -161,56 +162,18 @@ class Problem:
 # ---------------------------------------------------------------------------------------
 # Gauss–Newton system
 # ---------------------------------------------------------------------------------------
-def _stencil(M: torch.Tensor, adj: torch.Tensor, u0: int, a, w: torch.Tensor, res: torch.Tensor) -> torch.Tensor:
-    """Accumulate one finite-difference term into the per-row weights M (F,4,R) and adjoints adj (F,R).
-
-    Residual k (local index, frames u0+k .. u0+k+L−1 of the chunk) is ``res_k = Σ_m a_m Y_{u0+k+m} − ŷ``
-    (res (U,R), given), weight w (U,R) or (U,1). Returns Σ w res².
-    """
-    U, L = res.shape[0], len(a)
-    wr = w * res
-    for m1 in range(L):
-        adj[u0 + m1:u0 + m1 + U] += a[m1] * wr
-        for m2 in range(m1, L):
-            M[u0 + m1:u0 + m1 + U, m2 - m1] += (a[m1] * a[m2]) * w
-    return (wr * res).sum()
-
-
-def zeros_buffer(owner, name: str, shape, dtype, device) -> torch.Tensor:
-    """A zeroed tensor kept on ``owner`` between iterations: refilling mapped memory is much
-    cheaper than faulting in a fresh 100 MB–1 GB allocation every iteration."""
-    buf = owner.__dict__.get(name)
-    if buf is None or tuple(buf.shape) != tuple(shape) or buf.dtype != dtype or buf.device != torch.device(device):
-        buf = torch.zeros(shape, dtype=dtype, device=device)
-        owner.__dict__[name] = buf
-    else:
-        buf.zero_()
-    return buf
-
-
-def _band_products(Hb: torch.Tensor, s: int, B: torch.Tensor, M: torch.Tensor, offsets: int) -> None:
-    """Hb[s+i, d] += B_iᵀ diag(M[i,d]) B_{i+d} for the chunk's frames i (B (F,R,n), M (F,4,R))."""
-    F = B.shape[0]
-    for d in range(offsets):
-        if F - d <= 0:
-            break
-        Bw = B[:F - d] * M[:F - d, d, :, None]
-        Hb[s:s + F - d, d] += Bw.transpose(1, 2) @ B[d:]
-
-
 def gn_system(prob: Problem, x: torch.Tensor, chunk: int = CHUNK_FRAMES, jacobian: str = "auto",
               matrix_dtype: Optional[torch.dtype] = None):
     """(E, g, Hb) at x: energy from the residuals (equals :meth:`Problem.energy`), g = JᵀWr (T,n)
     (half the gradient), Hb (T,4,n,n) with ``Hb[t,d] = H_{t,t+d}`` (zero past the end).
 
     E and g are computed in x's dtype; the matrix products (most of the cost) in
-    ``matrix_dtype`` (default: x's).
+    ``matrix_dtype`` (default: x's). Frames are processed in chunks of ``chunk`` (peak memory);
+    each term adds to E in the same order whatever the chunking.
     """
     mdt = matrix_dtype or x.dtype
     T, n = x.shape
-    D, w, c = prob.D, prob.weights, prob.cues
-    dev, dt = x.device, x.dtype
-    K = prob.K.expand(T, 3, 3) if prob.K.dim() == 2 else prob.K
+    w, c = prob.weights, prob.cues
     g = x.new_zeros(T, n)
     Hb = zeros_buffer(prob, "_Hb", (T, 4, n, n), mdt, x.device)
     E = x.new_zeros(())
@@ -218,86 +181,121 @@ def gn_system(prob: Problem, x: torch.Tensor, chunk: int = CHUNK_FRAMES, jacobia
     use_a = c.acc is not None and bool(w.acc)
     use_k = c.kp2d is not None and bool(w.kp2d)
     use_j = bool(w.jerk)
+    nb = prob.n_body
     for s in range(0, T, chunk):
         e = min(T, s + chunk)
         f = min(T, e + 3)  # residuals starting in [s, e) reach up to frame e+2
-        F = f - s
-        nb = prob.n_body
-        P, A = point_jacobians(prob.body, x[s:f, :nb], D, prob.betas, jacobian)
+        P, A = point_jacobians(prob.body, x[s:f, :nb], prob.D, prob.betas, jacobian)
         if n > nb:  # camera columns: no world point depends on them
             A = torch.cat((A, A.new_zeros(*A.shape[:-1], n - nb)), -1)
-        J = P.shape[1] - 21
-        # -- camera-space terms on COCO-17 ---------------------------------------------
         if use_v or use_a or use_k:
-            R, tt = prob.R_w2c[s:f], prob.t_eff(x)[s:f]
-            Xc = torch.einsum("tij,tnj->tni", R, P[:, :17]) + tt[:, None]
-            C = torch.einsum("tij,tnjk->tnik", R, A[:, :17])  # (F,17,3,n)
-            if n > nb:  # ∂(R P + t + ε)/∂ε = I
-                C[..., nb:nb + 3] = torch.eye(3, dtype=dt, device=dev)
+            Xc, C = _camera_points(prob, x, s, f, P, A)
         if use_v or use_a:
-            Y = Xc.reshape(F, 51)
-            M = x.new_zeros(F, 4, 51)
-            adj = x.new_zeros(F, 51)
-            if use_v:  # residual u = 1..T−1 on frames (u−1, u); local starts s..e−1 (≤ T−2)
-                u_hi = min(e, T - 1)
-                if u_hi > s:
-                    fps = prob.fps
-                    res = (Y[1:u_hi - s + 1] - Y[:u_hi - s]) * fps - c.vel[s + 1:u_hi + 1].reshape(-1, 51)
-                    cw = None if c.vel_conf is None else c.vel_conf[s + 1:u_hi + 1].repeat_interleave(3, -1)
-                    wt = (w.vel / (T - 1)) * (torch.ones_like(res) if cw is None else cw)
-                    E = E + _stencil(M, adj, 0, (-fps, fps), wt, res)
-            if use_a:  # residual u = 1..T−2 on frames (u−1, u, u+1); starts s..min(e, T−2)−1
-                u_hi = min(e, T - 2)
-                if u_hi > s:
-                    f2 = prob.fps ** 2
-                    U = u_hi - s
-                    res = (Y[2:U + 2] - 2 * Y[1:U + 1] + Y[:U]) * f2 - c.acc[s + 1:u_hi + 1].reshape(-1, 51)
-                    cw = None if c.acc_conf is None else c.acc_conf[s + 1:u_hi + 1].repeat_interleave(3, -1)
-                    wt = (w.acc / (T - 2)) * (torch.ones_like(res) if cw is None else cw)
-                    E = E + _stencil(M, adj, 0, (f2, -2 * f2, f2), wt, res)
-            Cf = C.reshape(F, 51, n)
-            _band_products(Hb, s, Cf.to(mdt), M.to(mdt), 3)
-            g[s:f] += (Cf.transpose(1, 2) @ adj[..., None])[..., 0]
-        if use_k:  # per frame, frames s..e−1
-            Fk = e - s
-            Z = Xc[:Fk, :, 2]
-            z = Z.clamp(min=MIN_DEPTH)
-            live = (Z >= MIN_DEPTH).to(dt)
-            fx, fy, cx, cy = K[s:e, 0, 0, None], K[s:e, 1, 1, None], K[s:e, 0, 2, None], K[s:e, 1, 2, None]
-            sc = (REF_FOCAL_PX / (0.5 * (K[s:e, 0, 0] + K[s:e, 1, 1])))[:, None]
-            X, Yy = Xc[:Fk, :, 0], Xc[:Fk, :, 1]
-            res = torch.stack(((X / z * fx + cx - c.kp2d[s:e, :, 0]) * sc, (Yy / z * fy + cy - c.kp2d[s:e, :, 1]) * sc), -1)
-            dpi = x.new_zeros(Fk, 17, 2, 3)
-            dpi[:, :, 0, 0] = fx / z * sc
-            dpi[:, :, 0, 2] = -fx * X / z**2 * sc * live
-            dpi[:, :, 1, 1] = fy / z * sc
-            dpi[:, :, 1, 2] = -fy * Yy / z**2 * sc * live
-            Pi = (dpi @ C[:Fk]).reshape(Fk, 34, n)
-            cw = None if c.kp2d_conf is None else c.kp2d_conf[s:e].repeat_interleave(2, -1)
-            wt = (w.kp2d / T) * (torch.ones(Fk, 34, dtype=dt, device=dev) if cw is None else cw)
-            r2 = res.reshape(Fk, 34)
-            E = E + (wt * r2 * r2).sum()
-            g[s:e] += (Pi.transpose(1, 2) @ (wt * r2)[..., None])[..., 0]
-            Pm = Pi.to(mdt)
-            Hb[s:e, 0] += (Pm * wt[..., None].to(mdt)).transpose(1, 2) @ Pm
-        if use_j and T > 3:  # residual u = 0..T−4 on frames u..u+3 (world points)
-            idx = prob.jerk_index(J)
-            B = A[:, idx].reshape(F, -1, n)
-            Yj = P[:, idx].reshape(F, -1)
-            u_hi = min(e, T - 3)
-            if u_hi > s:
-                U = u_hi - s
-                res = Yj[3:U + 3] - 3 * Yj[2:U + 2] + 3 * Yj[1:U + 1] - Yj[:U]
-                M = x.new_zeros(F, 4, 1)
-                adj = x.new_zeros(F, Yj.shape[1])
-                wt = x.new_full((U, 1), w.jerk / (T - 3))
-                E = E + _stencil(M, adj, 0, (-1.0, 3.0, -3.0, 1.0), wt, res)
-                Bm, Mm = B.to(mdt), M.to(mdt)
-                for d in range(4):
-                    if F - d > 0:
-                        Hb[s:s + F - d, d] += Mm[:F - d, d, 0, None, None] * (Bm[:F - d].transpose(1, 2) @ Bm[d:])
-                g[s:f] += (B.transpose(1, 2) @ adj[..., None])[..., 0]
-    nb = prob.n_body
+            E = _camera_differences(prob, x, E, g, Hb, s, e, Xc, C, use_v, use_a)
+        if use_k:
+            E = _keypoint_term(prob, x, E, g, Hb, s, e, Xc, C)
+        if use_j and T > 3:
+            E = _jerk_term(prob, x, E, g, Hb, s, e, P, A)
+    return _priors(prob, x, E, g, Hb)
+
+
+def _camera_points(prob: Problem, x: torch.Tensor, s: int, f: int, P: torch.Tensor, A: torch.Tensor):
+    """COCO-17 in camera t (Xc (F,17,3), m) and their Jacobians C (F,17,3,n) for frames s..f−1."""
+    n, nb = x.shape[1], prob.n_body
+    R, tt = prob.R_w2c[s:f], prob.t_eff(x)[s:f]
+    Xc = torch.einsum("tij,tnj->tni", R, P[:, :17]) + tt[:, None]
+    C = torch.einsum("tij,tnjk->tnik", R, A[:, :17])  # (F,17,3,n)
+    if n > nb:  # ∂(R P + t + ε)/∂ε = I
+        C[..., nb:nb + 3] = torch.eye(3, dtype=x.dtype, device=x.device)
+    return Xc, C
+
+
+def _camera_differences(prob: Problem, x, E, g, Hb, s: int, e: int, Xc, C, use_v: bool, use_a: bool):
+    """E_V and E_A (camera-space velocity / acceleration of COCO-17) of the chunk's residuals; returns E."""
+    T, n = x.shape
+    w, c = prob.weights, prob.cues
+    F = Xc.shape[0]
+    Y = Xc.reshape(F, 51)
+    M = x.new_zeros(F, 4, 51)
+    adj = x.new_zeros(F, 51)
+    if use_v:  # residual u = 1..T−1 on frames (u−1, u); local starts s..e−1 (≤ T−2)
+        u_hi = min(e, T - 1)
+        if u_hi > s:
+            fps = prob.fps
+            res = (Y[1:u_hi - s + 1] - Y[:u_hi - s]) * fps - c.vel[s + 1:u_hi + 1].reshape(-1, 51)
+            cw = None if c.vel_conf is None else c.vel_conf[s + 1:u_hi + 1].repeat_interleave(3, -1)
+            wt = (w.vel / (T - 1)) * (torch.ones_like(res) if cw is None else cw)
+            E = E + stencil(M, adj, 0, (-fps, fps), wt, res)
+    if use_a:  # residual u = 1..T−2 on frames (u−1, u, u+1); starts s..min(e, T−2)−1
+        u_hi = min(e, T - 2)
+        if u_hi > s:
+            f2 = prob.fps ** 2
+            U = u_hi - s
+            res = (Y[2:U + 2] - 2 * Y[1:U + 1] + Y[:U]) * f2 - c.acc[s + 1:u_hi + 1].reshape(-1, 51)
+            cw = None if c.acc_conf is None else c.acc_conf[s + 1:u_hi + 1].repeat_interleave(3, -1)
+            wt = (w.acc / (T - 2)) * (torch.ones_like(res) if cw is None else cw)
+            E = E + stencil(M, adj, 0, (f2, -2 * f2, f2), wt, res)
+    Cf = C.reshape(F, 51, n)
+    band_products(Hb, s, Cf, M, 3)
+    add_jt(g, s, Cf, adj)
+    return E
+
+
+def _keypoint_term(prob: Problem, x, E, g, Hb, s: int, e: int, Xc, C):
+    """E_K (reprojection of COCO-17, f_ref / f_t scaled px) of frames s..e−1; returns E."""
+    T, n = x.shape
+    w, c = prob.weights, prob.cues
+    dt, dev = x.dtype, x.device
+    K = prob.K.expand(T, 3, 3) if prob.K.dim() == 2 else prob.K
+    Fk = e - s
+    Z = Xc[:Fk, :, 2]
+    z = Z.clamp(min=MIN_DEPTH)
+    live = (Z >= MIN_DEPTH).to(dt)
+    fx, fy, cx, cy = K[s:e, 0, 0, None], K[s:e, 1, 1, None], K[s:e, 0, 2, None], K[s:e, 1, 2, None]
+    sc = (REF_FOCAL_PX / (0.5 * (K[s:e, 0, 0] + K[s:e, 1, 1])))[:, None]
+    X, Yy = Xc[:Fk, :, 0], Xc[:Fk, :, 1]
+    res = torch.stack(((X / z * fx + cx - c.kp2d[s:e, :, 0]) * sc, (Yy / z * fy + cy - c.kp2d[s:e, :, 1]) * sc), -1)
+    dpi = x.new_zeros(Fk, 17, 2, 3)
+    dpi[:, :, 0, 0] = fx / z * sc
+    dpi[:, :, 0, 2] = -fx * X / z**2 * sc * live
+    dpi[:, :, 1, 1] = fy / z * sc
+    dpi[:, :, 1, 2] = -fy * Yy / z**2 * sc * live
+    Pi = (dpi @ C[:Fk]).reshape(Fk, 34, n)
+    cw = None if c.kp2d_conf is None else c.kp2d_conf[s:e].repeat_interleave(2, -1)
+    wt = (w.kp2d / T) * (torch.ones(Fk, 34, dtype=dt, device=dev) if cw is None else cw)
+    r2 = res.reshape(Fk, 34)
+    E = E + (wt * r2 * r2).sum()
+    add_jt(g, s, Pi, wt * r2)
+    diag_products(Hb, s, Pi, wt)
+    return E
+
+
+def _jerk_term(prob: Problem, x, E, g, Hb, s: int, e: int, P, A):
+    """E_jerk (third difference of the world points) of residuals u = s..min(e, T−3)−1 on frames u..u+3; returns E."""
+    T, n = x.shape
+    F = P.shape[0]
+    idx = prob.jerk_index(P.shape[1] - 21)
+    B = A[:, idx].reshape(F, -1, n)
+    Yj = P[:, idx].reshape(F, -1)
+    u_hi = min(e, T - 3)
+    if u_hi > s:
+        U = u_hi - s
+        res = Yj[3:U + 3] - 3 * Yj[2:U + 2] + 3 * Yj[1:U + 1] - Yj[:U]
+        M = x.new_zeros(F, 4, 1)
+        adj = x.new_zeros(F, Yj.shape[1])
+        wt = x.new_full((U, 1), prob.weights.jerk / (T - 3))
+        E = E + stencil(M, adj, 0, (-1.0, 3.0, -3.0, 1.0), wt, res)
+        scalar_band_products(Hb, s, B, M)
+        add_jt(g, s, B, adj)
+    return E
+
+
+def _priors(prob: Problem, x, E, g, Hb):
+    """E_reg (the pull to x_init) and the camera-correction prior, which make H positive definite; (E, g, Hb)."""
+    T = x.shape[0]
+    n, nb = x.shape[1], prob.n_body
+    mdt, dt, dev = Hb.dtype, x.dtype, x.device
+    w = prob.weights
     if w.reg:
         wr = w.reg / T
         dx = x[:, :nb] - prob.x_init[:, :nb]
@@ -311,118 +309,6 @@ def gn_system(prob: Problem, x: torch.Tensor, chunk: int = CHUNK_FRAMES, jacobia
         g[:, nb:] += wc * eps
         Hb[:, 0, nb:, nb:] += torch.diag(wc).to(mdt)
     return E, g, Hb
-
-
-# ---------------------------------------------------------------------------------------
-# Linear solvers for (H + μI) δ = −g
-# ---------------------------------------------------------------------------------------
-class BandedFactor:
-    """LAPACK banded Cholesky of ``H + μI`` (upper storage, kd = 4n − 1), CPU, float64, via SciPy."""
-
-    def __init__(self, Hb: torch.Tensor):
-        T, _, n, _ = Hb.shape
-        self.T, self.n, self.N, self.kd = T, n, T * n, 4 * n - 1
-        H = Hb.detach().cpu().numpy()
-        # Column b of block column c holds, from the top of the band down, H_{c−3,c}, H_{c−2,c},
-        # H_{c−1,c} and the upper part of H_{c,c}, shifted down by n − 1 − b: with Q_c the 4n×n
-        # stack of those blocks, ab[n − 1 − b + k, c·n + b] = Q_c[k, b] (ab[kd + i − j, j] = H[i, j]).
-        Q = np.zeros((T, 4 * n, n))
-        for d in (1, 2, 3):
-            if T - d > 0:
-                Q[d:, (3 - d) * n:(4 - d) * n] = H[:T - d, d]
-        Q[:, 3 * n:] = np.triu(H[:, 0])
-        Z = np.zeros((T, n, 5 * n))
-        Qt = Q.transpose(0, 2, 1)  # (T, b, k)
-        for b in range(n):
-            Z[:, b, n - 1 - b:n - 1 - b + 4 * n] = Qt[:, b]
-        self.ab = Z[:, :, :4 * n].reshape(self.N, 4 * n).T.copy()
-        self.dtype = Hb.dtype
-        self.cb = None
-
-    def factor(self, mu: float) -> None:
-        from scipy.linalg import cholesky_banded
-
-        ab = self.ab.copy()
-        ab[self.kd] += mu
-        self.cb = cholesky_banded(ab, lower=False, overwrite_ab=True, check_finite=False)
-
-    def solve(self, rhs: torch.Tensor) -> torch.Tensor:
-        from scipy.linalg import cho_solve_banded
-
-        sol = cho_solve_banded((self.cb, False), rhs.detach().cpu().numpy().reshape(self.N), check_finite=False)
-        return torch.as_tensor(sol.reshape(self.T, self.n), dtype=rhs.dtype, device=rhs.device)
-
-
-class BlockTriFactor:
-    """Block-tridiagonal Cholesky of ``H + μI`` over super-blocks of ``group`` ≥ 3 frames, in torch.
-
-    With 3-frame super-blocks (b = 3n) the block half-bandwidth of 3 frames becomes 1 super-block:
-    ``S_i`` on the diagonal, ``U_i = H[block i, block i+1]`` above it; ``L_i L_iᵀ = S_i + μI − W_{i−1} W_{i−1}ᵀ``,
-    ``W_i = U_iᵀ L_i^{−T}``. Any device; the flops are those of a banded Cholesky.
-    """
-
-    def __init__(self, Hb: torch.Tensor, group: int = 3, reuse: Optional["BlockTriFactor"] = None):
-        T, _, n, _ = Hb.shape
-        self.T, self.n, self.group = T, n, group
-        G = -(-T // group)
-        self.G, b = G, group * n
-        pad = G * group - T
-        eye = torch.eye(n, dtype=Hb.dtype, device=Hb.device)
-        if pad:  # padding frames: identity blocks, decoupled from the rest
-            Hp = Hb.new_zeros(pad, 4, n, n)
-            Hp[:, 0] = eye
-            Hb = torch.cat((Hb, Hp))
-        owner = reuse if reuse is not None else self
-        S = zeros_buffer(owner, "_S", (G, b, b), Hb.dtype, Hb.device)
-        U = zeros_buffer(owner, "_U", (G, b, b), Hb.dtype, Hb.device)
-        self._S, self._U = S, U
-        for i in range(group):
-            for d in range(4):
-                j = i + d
-                blk = Hb[i::group, d]  # frame g·group+i with frame g·group+j
-                if j < group:
-                    S[:, i * n:(i + 1) * n, j * n:(j + 1) * n] = blk
-                    if d:
-                        S[:, j * n:(j + 1) * n, i * n:(i + 1) * n] = blk.transpose(1, 2)
-                else:
-                    U[:, i * n:(i + 1) * n, (j - group) * n:(j - group + 1) * n] = blk
-        self.S, self.U, self.dtype = S, U, Hb.dtype
-        self.eye_b = torch.eye(b, dtype=Hb.dtype, device=Hb.device)
-
-    def factor(self, mu: float) -> None:
-        self._factor(mu)
-
-    def _factor(self, mu: float) -> None:
-        Ls, Ws = [], []
-        W = None
-        for i in range(self.G):
-            Si = self.S[i] + mu * self.eye_b
-            if W is not None:
-                Si = Si - W @ W.transpose(0, 1)
-            L = torch.linalg.cholesky(Si)
-            Ls.append(L)
-            if i + 1 < self.G:
-                W = torch.linalg.solve_triangular(L, self.U[i], upper=False).transpose(0, 1)
-                Ws.append(W)
-        self.Ls, self.Ws = Ls, Ws
-
-    def solve(self, rhs: torch.Tensor) -> torch.Tensor:
-        return self._solve(rhs)
-
-    def _solve(self, rhs: torch.Tensor) -> torch.Tensor:
-        G, n, T = self.G, self.n, self.T
-        r = rhs.new_zeros(G * self.group, n)
-        r[:T] = rhs
-        r = r.reshape(G, -1, 1)
-        y = []
-        for i in range(G):
-            ri = r[i] if i == 0 else r[i] - self.Ws[i - 1] @ y[i - 1]
-            y.append(torch.linalg.solve_triangular(self.Ls[i], ri, upper=False))
-        xs = [None] * G
-        for i in reversed(range(G)):
-            yi = y[i] if i == G - 1 else y[i] - self.Ws[i].transpose(0, 1) @ xs[i + 1]
-            xs[i] = torch.linalg.solve_triangular(self.Ls[i].transpose(0, 1), yi, upper=True)
-        return torch.cat(xs).reshape(-1, n)[:T]
 
 
 class _one_thread:
@@ -445,24 +331,8 @@ class _one_thread:
             torch.set_num_threads(self.n)
 
 
-def make_factor(Hb: torch.Tensor, method: str = "blocktri", reuse=None):
-    """The factorisation object for Hb; ``reuse``: a previous one whose buffers may be recycled."""
-    if method == "banded":
-        return BandedFactor(Hb)
-    if method == "blocktri":
-        return BlockTriFactor(Hb, reuse=reuse if isinstance(reuse, BlockTriFactor) else None)
-    raise ValueError(f"linear solver must be banded or blocktri, got {method!r}")
-
-
-def solve_damped(Hb: torch.Tensor, mu: float, rhs: torch.Tensor, method: str = "blocktri") -> torch.Tensor:
-    """Solve ``(H + μI) δ = rhs`` for the block-banded H of :func:`gn_system`."""
-    f = make_factor(Hb, method)
-    f.factor(mu)
-    return f.solve(rhs)
-
-
 # ---------------------------------------------------------------------------------------
-# Progress and the LM loop
+# The LM loop
 # ---------------------------------------------------------------------------------------
 def lm_solve(prob: Problem, settings: LMSettings = LMSettings(), progress: bool = False,
              on_accept: Optional[Callable[[torch.Tensor], None]] = None) -> tuple[torch.Tensor, dict]:
@@ -471,15 +341,29 @@ def lm_solve(prob: Problem, settings: LMSettings = LMSettings(), progress: bool 
         return _lm_solve(prob, settings, progress, on_accept)
 
 
+class _Accepted:
+    """The record of accepted steps: history rows, the progress bar, the ``on_accept`` callback."""
+
+    def __init__(self, bar: Progress, damping: Damping, on_accept):
+        self.hist: list[dict] = []
+        self.bar, self.damping, self.on_accept = bar, damping, on_accept
+
+    def __call__(self, x_new, E_new, gmax, kind, rejects, t_it):
+        mu = self.damping.mu  # the damping after this step's update
+        self.hist.append({"energy": E_new, "grad_max": gmax, "mu": mu, "kind": kind, "rejected": rejects,
+                          "seconds": time.perf_counter() - t_it})
+        self.bar.update(len(self.hist), {"E": E_new, "|g|": gmax, "lambda": mu})
+        if self.on_accept is not None:
+            self.on_accept(x_new)
+
+
 def _lm_solve(prob: Problem, settings: LMSettings, progress: bool,
               on_accept: Optional[Callable[[torch.Tensor], None]]) -> tuple[torch.Tensor, dict]:
     """Minimise ``prob.energy`` from ``prob.x_init``; returns (x (T,n), info).
 
     Each *full* iteration builds the Gauss–Newton system at x, factors ``H + μI`` and takes
     the damped step (refactoring with a larger μ after a rejected step). It is followed by up
-    to ``chord_steps`` *chord* steps, which reuse that factorisation with the exact gradient at
-    the new x (one forward + backward of the body, no new Jacobian or factorisation); a chord
-    step is kept only if the true energy goes down. Stops when the predicted decrease of the
+    to ``chord_steps`` *chord* steps (:func:`_chord_steps`). Stops when the predicted decrease of the
     next step, or the decrease of an accepted step, is below ``ftol·E`` (relative), when
     ``‖∂E/∂x‖∞ < gtol``, or after ``max_iters`` full iterations.
 
@@ -492,74 +376,27 @@ def _lm_solve(prob: Problem, settings: LMSettings, progress: bool,
     x = (prob.x_init if prob.x_start is None else prob.x_start).clone()
     E = float(prob.energy(x)[0])
     E0 = E
-    hist: list[dict] = []
     stop = "max_iters"
-    mu, nu = None, 2.0
+    damping = Damping(settings.mu0)
     bar = Progress(progress, settings.max_iters, f"refine (lm) {prob.T} frames")
+    accept = _Accepted(bar, damping, on_accept)
     t0 = time.perf_counter()
     full = 0
     fac = None
-
-    def accept(x_new, E_new, gmax, kind, rejects, t_it):
-        rec = {"energy": E_new, "grad_max": gmax, "mu": mu, "kind": kind, "rejected": rejects,
-               "seconds": time.perf_counter() - t_it}
-        hist.append(rec)
-        bar.update(len(hist), {"E": E_new, "|g|": gmax, "lambda": mu})
-        if on_accept is not None:
-            on_accept(x_new)
-
-    def true_grad(x):
-        with torch.enable_grad():
-            xr = x.detach().clone().requires_grad_(True)
-            Et = prob.energy(xr)[0]
-            (gr,) = torch.autograd.grad(Et, xr)
-        return gr
-
     while full < settings.max_iters:
         full += 1
         t_it = time.perf_counter()
         _, g, Hb = prob.system(x, jacobian=settings.jacobian, matrix_dtype=getattr(torch, settings.matrix_dtype))
         if prob.fixed_frames:  # pinned frames: identity rows, no coupling, zero gradient -> zero step
-            g[:prob.fixed_frames] = 0
-            Hb[:prob.fixed_frames] = 0
-            Hb[:prob.fixed_frames, 0] = torch.eye(Hb.shape[-1], dtype=Hb.dtype, device=Hb.device)
+            pin_frames(g, Hb, prob.fixed_frames)
         gmax = 2.0 * float(g.abs().max())  # ∂E/∂x = 2 JᵀWr
         if gmax < settings.gtol:
             stop = "gtol"
             break
-        if mu is None:
-            mu = settings.mu0 * float(torch.diagonal(Hb[:, 0], dim1=-2, dim2=-1).mean())
+        damping.start(Hb)
         fac = make_factor(Hb, settings.linear_solver, reuse=fac)
         del Hb
-        rejects = 0
-        while True:
-            try:
-                fac.factor(mu)
-            except (torch.linalg.LinAlgError, np.linalg.LinAlgError):
-                fac_ok = False  # not positive definite in this precision: damp more
-            else:
-                fac_ok = True
-            if not fac_ok:
-                mu *= nu
-                nu *= 2.0
-                rejects += 1
-                if rejects >= settings.max_rejects:
-                    break
-                continue
-            delta = fac.solve(-g.to(fac.dtype)).to(x.dtype)
-            x_new = x + delta
-            E_new = float(prob.energy(x_new)[0])
-            pred = float(-(g * delta).sum() + mu * (delta * delta).sum())
-            rho = (E - E_new) / pred if pred > 0 else -1.0
-            if math.isfinite(E_new) and E_new < E and rho > 0:
-                mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
-                nu = 2.0
-                break
-            mu *= nu
-            nu *= 2.0
-            rejects += 1
-            if rejects >= settings.max_rejects:
-                break
+        x_new, E_new, rejects = damped_step(fac, g, x, E, lambda z: prob.energy(z)[0], damping, settings.max_rejects)
         if rejects >= settings.max_rejects:
             stop = "no_decrease"
             break
@@ -569,40 +406,52 @@ def _lm_solve(prob: Problem, settings: LMSettings, progress: bool,
         if rel < settings.ftol:
             stop = "ftol"
             break
-        # -- chord steps: the same factorisation (and μ), the exact gradient at the new x ----
-        done = False
-        # Far from the optimum (a large relative decrease) the Jacobian changes too much for
-        # the old factorisation to be a good model: go straight to the next full iteration.
-        for _ in range(settings.chord_steps if rel < settings.chord_below else 0):
-            t_it = time.perf_counter()
-            gh = 0.5 * true_grad(x)
-            if prob.fixed_frames:
-                gh[:prob.fixed_frames] = 0
-            gmax = 2.0 * float(gh.abs().max())
-            if gmax < settings.gtol:
-                stop, done = "gtol", True
-                break
-            delta = fac.solve(-gh.to(fac.dtype)).to(x.dtype)
-            pred = float(-(gh * delta).sum() + mu * (delta * delta).sum())
-            if pred < settings.ftol * abs(E):
-                stop, done = "ftol", True
-                break
-            x_new = x + delta
-            E_new = float(prob.energy(x_new)[0])
-            if not (math.isfinite(E_new) and E_new < E):
-                break  # the old model no longer fits: a full iteration
-            rel = (E - E_new) / max(abs(E), 1e-300)
-            x, E = x_new, E_new
-            accept(x, E, gmax, "chord", 0, t_it)
-            if rel < settings.ftol:
-                stop, done = "ftol", True
-                break
-        if done:
+        x, E, chord_stop = _chord_steps(prob, settings, fac, damping, x, E, rel, accept)
+        if chord_stop:
+            stop = chord_stop
             break
     bar.close()
-    info = {"history": hist, "iters": len(hist), "full_iters": full, "stop": stop, "energy_initial": E0,
-            "energy_final": E, "seconds": time.perf_counter() - t0}
+    info = {"history": accept.hist, "iters": len(accept.hist), "full_iters": full, "stop": stop,
+            "energy_initial": E0, "energy_final": E, "seconds": time.perf_counter() - t0}
     return x, info
+
+
+def _true_grad(prob, x: torch.Tensor) -> torch.Tensor:
+    with torch.enable_grad():
+        xr = x.detach().clone().requires_grad_(True)
+        Et = prob.energy(xr)[0]
+        (gr,) = torch.autograd.grad(Et, xr)
+    return gr
+
+
+def _chord_steps(prob, settings: LMSettings, fac, damping: Damping, x, E: float, rel: float, accept):
+    """Up to ``chord_steps`` steps that reuse the last factorisation (and μ) with the exact gradient at the
+    new x (one forward + backward of the body, no new Jacobian or factorisation); a step is kept only if
+    the true energy goes down. Returns (x, E, stop reason or None to go on with a full iteration)."""
+    # Far from the optimum (a large relative decrease) the Jacobian changes too much for
+    # the old factorisation to be a good model: go straight to the next full iteration.
+    for _ in range(settings.chord_steps if rel < settings.chord_below else 0):
+        t_it = time.perf_counter()
+        gh = 0.5 * _true_grad(prob, x)
+        if prob.fixed_frames:
+            gh[:prob.fixed_frames] = 0
+        gmax = 2.0 * float(gh.abs().max())
+        if gmax < settings.gtol:
+            return x, E, "gtol"
+        delta = fac.solve(-gh.to(fac.dtype)).to(x.dtype)
+        pred = damping.predicted(gh, delta)
+        if pred < settings.ftol * abs(E):
+            return x, E, "ftol"
+        x_new = x + delta
+        E_new = float(prob.energy(x_new)[0])
+        if not (math.isfinite(E_new) and E_new < E):
+            break  # the old model no longer fits: a full iteration
+        rel = (E - E_new) / max(abs(E), 1e-300)
+        x, E = x_new, E_new
+        accept(x, E, gmax, "chord", 0, t_it)
+        if rel < settings.ftol:
+            return x, E, "ftol"
+    return x, E, None
 
 
 def as_float64_body(body):
