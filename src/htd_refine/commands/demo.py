@@ -60,7 +60,7 @@ def run(args) -> int:
     from ..io.atomic import save_json
     from ..io.npz import save_sequence_npz
     from ..metrics import compute_motion_metrics
-    from ..optim import RefineConfig, refine
+    from ..optim import RefineConfig, SolverConfig, refine
     from ..viz import plot_dynamics
 
     apply_runtime(args)
@@ -79,7 +79,8 @@ def run(args) -> int:
     print(f"demo: {args.frames} frames of a walk, {args.scene} camera, {args.init}-like initialization, "
           f"simulated cues; refining with "
           + (f"{args.iters} Adam iterations" if args.solver == "adam" else "the converged LM solver") + f" on {args.device}")
-    result = refine(init, body, cues, RefineConfig(iters=args.iters, solver=args.solver, device=torch.device(args.device), progress=not args.quiet))
+    result = refine(init, body, cues, RefineConfig(solver=SolverConfig(method=args.solver, iters=args.iters),
+                                                  device=torch.device(args.device), progress=not args.quiet))
 
     gt_m = metrics_inputs(cpu_body, gt_seq)
     rows = {"init": compute_motion_metrics(metrics_inputs(cpu_body, init), gt_m, fps=fps),

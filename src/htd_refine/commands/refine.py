@@ -198,19 +198,16 @@ def config_from_args(args):
     """The :class:`~htd_refine.optim.RefineConfig` the parsed ``args`` ask for (one person or ``--track all``)."""
     import torch
 
-    from ..optim import RefineConfig
+    from ..optim import CameraConfig, EnergyConfig, RefineConfig, ScaleConfig, SolverConfig
     from ..optim.postproc import PostprocConfig
 
     return RefineConfig(
         postproc_config=PostprocConfig(ground=getattr(args, "ground", "auto")),
-        iters=args.iters,
-        solver=getattr(args, "solver", "lm"),
+        solver=SolverConfig(method=getattr(args, "solver", "lm"), iters=args.iters),
         postproc=not args.no_postproc,
-        use_vel=not (args.wo_vel or args.wo_vel_acc),
-        use_acc=not (args.wo_acc or args.wo_vel_acc),
-        scale_calibration=not args.no_scale_calibration,
-        camera_smoothing=getattr(args, "camera_smoothing", "auto"),
-        camera_refine=getattr(args, "camera_refine", "auto"),
+        energy=EnergyConfig(use_vel=not (args.wo_vel or args.wo_vel_acc), use_acc=not (args.wo_acc or args.wo_vel_acc)),
+        scale=ScaleConfig(calibration=not args.no_scale_calibration),
+        camera=CameraConfig(smoothing=getattr(args, "camera_smoothing", "auto"), refine=getattr(args, "camera_refine", "auto")),
         device=torch.device(args.device),
         progress=not args.quiet,
     )
@@ -310,7 +307,8 @@ def run(args, summary: "dict | None" = None) -> int:
 
         from ..optim.streaming import replay_result
 
-        result = replay_result(seq, body, "pva" if cue_kind == "pva" else cues, _replace(cfg, solver="lm", progress=False),
+        lm_cfg = _replace(cfg, solver=_replace(cfg.solver, method="lm"), progress=False)
+        result = replay_result(seq, body, "pva" if cue_kind == "pva" else cues, lm_cfg,
                                latency_s=args.latency, pva_model=getattr(args, "pva_model", None))
         if cfg.guard:  # the whole stream judged against the input (optim/guard.py)
             from ..optim.guard import guard_result

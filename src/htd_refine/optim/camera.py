@@ -69,7 +69,7 @@ def camera_smoothing_sigma(setting, seq: MotionSequence) -> float:
     return float(setting)
 
 
-#: Settings of ``RefineConfig.camera_refine`` / ``refine --camera-refine``.
+#: Settings of ``RefineConfig.camera.refine`` / ``refine --camera-refine``.
 CAMERA_REFINE_SETTINGS = ("auto", "on", "off")
 
 
@@ -79,7 +79,7 @@ def camera_refine_active(setting, seq: MotionSequence) -> bool:
     "auto": only for a camera recovered from the HMR's roots (:data:`FROM_ROOTS`): such a camera is
     as smooth as the network's in-camera root and lacks the real hand shake that the camera-space
     cues (2D keypoints, PVA velocities) still hold, so the refinement may move it by a small
-    per-frame translation ε_t (``RefineConfig.camera_refine_weight``). A given camera is trusted and
+    per-frame translation ε_t (``RefineConfig.camera.refine_weight``). A given camera is trusted and
     comes back bit-identical. "on": any camera (not a static one's meaning: ε may make it shake);
     "off": never.
     """
@@ -91,7 +91,7 @@ def camera_refine_decision(setting, seq: MotionSequence, min_travel_m: float = 0
 
     Under "auto" a recovered camera whose centre stays within ``min_travel_m`` of its mean is a
     tripod: there is no hand shake to recover, so it is left alone and the second item says so
-    (``RefineConfig.camera_refine_min_travel_m``). "on" refines every camera.
+    (``RefineConfig.camera.min_travel_m``). "on" refines every camera.
     """
     key = str(setting).strip().lower() if setting is not None else "auto"
     if key in ("true", "1", "yes"):

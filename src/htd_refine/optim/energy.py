@@ -52,7 +52,7 @@ REF_FOCAL_PX = 1000.0
 
 TERMS = ("vel", "acc", "kp2d", "jerk", "reg")
 
-#: Point sets E_jerk can be taken on (``RefineConfig.jerk_points``):
+#: Point sets E_jerk can be taken on (``RefineConfig.energy.jerk_points``):
 #: ``"all"`` (default): the body's skeleton joints (24 for SMPL / the open body, 22 for
 #: SMPL-H / SMPL-X) and its four foot points (toes, heels) — what is shown and exported;
 #: ``"all+coco17"``: those and the COCO-17 keypoints; ``"coco17"``: the 17 cue joints only

@@ -153,7 +153,8 @@ def fallback_result(seq: MotionSequence, body, cues, config, t0: float):
     """The input as the result (no optimisation, no post-processing, no scale): the same motion, bit for bit."""
     from .refine import refine
 
-    res = refine(seq, body, cues, replace(config, guard=False, iters=0, postproc=False, scale_calibration=False))
+    res = refine(seq, body, cues, replace(config, guard=False, postproc=False, solver=replace(config.solver, iters=0),
+                                         scale=replace(config.scale, calibration=False)))
     res.wall_time_s = time.perf_counter() - t0
     return res
 
@@ -164,7 +165,7 @@ def guarded_refine(seq: MotionSequence, body, cues, config):
 
     t0 = time.perf_counter()
     base = replace(config, guard=False)
-    if config.fixed_frames > 0 or config.warm_start is not None:  # a streaming window: judged as a whole stream
+    if config.streaming.fixed_frames > 0 or config.streaming.warm_start is not None:  # a streaming window: judged as a whole stream
         return refine(seq, body, cues, base)
     before = figures(seq, body, cues)
     res = refine(seq, body, cues, base)
@@ -174,7 +175,7 @@ def guarded_refine(seq: MotionSequence, body, cues, config):
         res.guard = {"status": "ok", "input": before, "attempts": attempts}
         return res
     if res.scale != 1.0:  # a rescaled layout may be the culprit: drop it, force the robust start
-        retry_cfg = replace(base, robust_start="on", scale_calibration=False)
+        retry_cfg = replace(base, robust_start="on", scale=replace(base.scale, calibration=False))
     elif res.start.get("applied"):  # the start was moved: try without the move
         retry_cfg = replace(base, robust_start="off")
     else:

@@ -194,7 +194,7 @@ def pooled_scale(seqs: Sequence[MotionSequence], cues: Sequence[Cues], body, con
         parts += [hold(prev, -1), hold(nxt, 0), nxt]
     cat = {k: torch.cat([p[k] for p in parts]) for k in chunks[0]}
     kw = dict(kp2d=cat["kp"], kp2d_conf=cat["kc"], K=cat["K"]) if use_kp else {}
-    return estimate_scale(cat["J"], cat["p"], cat["R"], cat["t"], cat["V"], fps, cat["vc"], mode=config.scale_mode, **kw)
+    return estimate_scale(cat["J"], cat["p"], cat["R"], cat["t"], cat["V"], fps, cat["vc"], mode=config.scale.mode, **kw)
 
 
 def apply_shared_scale(seqs: Sequence[MotionSequence], cam: SharedCamera, s: float, body, mode: str = "layout"):
@@ -244,8 +244,8 @@ def refine_people(seqs: Sequence[MotionSequence], body, cues: Optional[Sequence[
     seqs = [on_shared_camera(s, cam, body) for s in seqs]
     # 2. one camera policy
     carrier = _carrier(cam, fps, cam.source)
-    sigma = camera_smoothing_sigma(config.camera_smoothing, carrier) if (config.iters > 0 or config.postproc) else 0.0
-    camera_info = {"camera_source": cam.source, "camera_smoothing": str(parse_camera_smoothing(config.camera_smoothing)),
+    sigma = camera_smoothing_sigma(config.camera.smoothing, carrier) if (config.solver.iters > 0 or config.postproc) else 0.0
+    camera_info = {"camera_source": cam.source, "camera_smoothing": str(parse_camera_smoothing(config.camera.smoothing)),
                    "camera_smoothing_sigma_frames": float(sigma), "shared": cam.info, "frames": int(cam.frames.size)}
     if sigma > 0:
         sm = smooth_camera(carrier, sigma)
@@ -256,18 +256,19 @@ def refine_people(seqs: Sequence[MotionSequence], body, cues: Optional[Sequence[
             new.append(s.replace(R_w2c=R.astype(s.R_w2c.dtype), t_w2c=t.astype(s.t_w2c.dtype)))
         seqs = new
     # 3. one scale, pooled over people
-    scale = ScaleResult(mode=config.scale_mode, reason="disabled")
-    if config.scale_calibration:
+    scale = ScaleResult(mode=config.scale.mode, reason="disabled")
+    if config.scale.calibration:
         if all(c.vel is not None for c in cues):
             scale = pooled_scale(seqs, cues, body, config)
-            seqs, cam = apply_shared_scale(seqs, cam, scale.scale, body, config.scale_mode)
+            seqs, cam = apply_shared_scale(seqs, cam, scale.scale, body, config.scale.mode)
         else:
             scale.reason = "not every person has velocity cues"
     log(f"shared camera ({cam.info.get('how')}), camera smoothing sigma {sigma:g} frames, scale {scale.scale:.4f}"
         + (f" ({scale.reason})" if scale.reason else ""))
     # 4. each person's own energy, on the shared camera and scale
     # camera_refine off: the people share one camera; per-person corrections would split it
-    per = replace(config, scale_calibration=False, camera_smoothing=0.0, camera_refine="off")
+    per = replace(config, scale=replace(config.scale, calibration=False),
+                  camera=replace(config.camera, smoothing=0.0, refine="off"))
     results = []
     for i, (s, c) in enumerate(zip(seqs, cues)):
         log(f"person {s.meta.get('track', i)}: {s.num_frames} frames")

@@ -9,11 +9,11 @@ How (all through :func:`htd_refine.optim.refine.refine` and :class:`RefineConfig
 
 * Every ``hop`` frames (default ``2D/3``, :func:`default_hop`) a **window** is refined: the last ``context`` frames
   already emitted (default 8), then every frame up to the newest. The emitted frames are
-  **pinned** (``RefineConfig.fixed_frames``: held exactly, used as context by E_V, E_A and
+  **pinned** (``RefineConfig.streaming.fixed_frames``: held exactly, used as context by E_V, E_A and
   E_jerk), so the first new frame continues the emitted motion and a window seam adds no jitter.
   The frames emitted until the next solve come from this window's solution; each had between
   ``D − hop + 1`` and ``D`` frames of look-ahead when it was solved.
-* **Warm start** (``RefineConfig.warm_start``): frames the previous window solved start there,
+* **Warm start** (``RefineConfig.streaming.warm_start``): frames the previous window solved start there,
   new frames at their input; the energy's prior stays on the input.
 * **Cues**: ``"pva"`` runs PVA-Net (:func:`htd_refine.cues.predict.predict_from_keypoints`) on
   the frames the latency allows (the newest ``model window`` frames, up to the newest frame) at
@@ -30,7 +30,7 @@ How (all through :func:`htd_refine.optim.refine.refine` and :class:`RefineConfig
   fixed when the frame is emitted.
 
 Cost: one window solve (about ``context + D + 1`` frames) per ``hop`` frames; ``stats`` holds
-wall and CPU seconds. With the converged solver (``RefineConfig(solver="lm")``, the default
+wall and CPU seconds. With the converged solver (``SolverConfig(method="lm")``, the default
 here) a 39-frame window takes a few tenths of a second on one core.
 """
 from __future__ import annotations
@@ -45,6 +45,7 @@ import torch
 from ..core.errors import InputError
 from ..cues.cues import Cues
 from ..sequence import MotionSequence
+from .config import SolverConfig, StreamingConfig
 from .refine import PARAMS, RefineConfig, RefineResult, refine
 
 CAMERA = ("R_w2c", "t_w2c", "K")
@@ -94,7 +95,7 @@ def default_hop(D: int) -> int:
 
 
 def default_stream_config() -> RefineConfig:
-    return RefineConfig(solver="lm", progress=False)
+    return RefineConfig(solver=SolverConfig(method="lm"), progress=False)
 
 
 class StreamingRefiner:
@@ -104,10 +105,10 @@ class StreamingRefiner:
     latency_s: seconds between a frame's arrival and its refined output (``round(latency_s·fps)`` frames).
     hop: frames between window solves (default ``2D/3``, :func:`default_hop`); context: pinned frames per window.
     config: :class:`RefineConfig` of each window (default: the "lm" solver, no progress bar);
-        ``fixed_frames``, ``warm_start``, ``scale_calibration`` and ``camera_smoothing`` are set per window.
+        ``streaming``, ``scale.calibration`` and ``camera.smoothing`` are set per window.
     cues: "pva" | "given" | "none" (see the module docstring); pva_model: checkpoint (default shipped).
     window_ftol: each window's LM stops once a step lowers its energy by less than this fraction
-        (or the config's ``lm.ftol`` if larger; offline refinement stops at 1e-6): windows are
+        (or the config's ``solver.lm.ftol`` if larger; offline refinement stops at 1e-6): windows are
         warm-started, so 1e-5 costs no accuracy measurable on the dev pool and ~7 % of the time.
     betas: (S,) shape, fixed; family: parameter convention of the frames; meta: the input's meta
         (camera source for the camera policy). image_size: (w, h) px.
@@ -226,7 +227,7 @@ class StreamingRefiner:
         R = f["R_w2c"]
         C = -R.T @ f["t_w2c"]
         f = dict(f, t_w2c=-R @ (self._C0 + s * (C - self._C0)))
-        if self.config.scale_mode == "layout":
+        if self.config.scale.mode == "layout":
             pel = f["transl"] + self._J0
             f["transl"] = self._C0 + s * (pel - self._C0) - self._J0
         return f
@@ -309,18 +310,20 @@ class StreamingRefiner:
         from .camera import camera_smoothing_sigma
 
         base = self._seq({key: np.stack([self._frame(i)[key] for i in range(0, b + 1)]) for key in FRAME_KEYS})
-        self._sigma = camera_smoothing_sigma(self.config.camera_smoothing, base)
+        self._sigma = camera_smoothing_sigma(self.config.camera.smoothing, base)
         self._C0 = -self._frame(0)["R_w2c"].T @ self._frame(0)["t_w2c"]
         betas = None  # same rule as refine(): more coefficients than the body has -> its mean shape
         if self.betas is not None and self.body.num_betas and np.asarray(self.betas).size <= self.body.num_betas:
             betas = torch.as_tensor(self.betas, dtype=self.body.dtype).reshape(-1)
         self._J0 = self.body.rest_pelvis(betas).detach().cpu().double().numpy()
         self._scale = 1.0
-        if self.config.scale_calibration and self.cue_mode != "none":
+        if self.config.scale.calibration and self.cue_mode != "none":
             cues = self._window_cues(0, b)
             if cues.vel is not None:
-                probe = refine(base, self.body, cues, replace(self.config, iters=0, postproc=False, camera_smoothing=0.0,
-                                                              fixed_frames=0, warm_start=None, progress=False))
+                probe_cfg = replace(self.config, solver=replace(self.config.solver, iters=0), postproc=False,
+                                    camera=replace(self.config.camera, smoothing=0.0), streaming=StreamingConfig(),
+                                    progress=False)
+                probe = refine(base, self.body, cues, probe_cfg)
                 self._scale = float(probe.scale)
         self.stats.scale = self._scale
         if self._scale != 1.0:  # the unscaled input is kept for PVA-Net's init stream (as offline: cues before scale)
@@ -341,9 +344,12 @@ class StreamingRefiner:
         # context frames of the next window (solved with the corrected camera, held with the raw one)
         # a warm-started window starts near its optimum: its LM stops at a relative decrease of
         # window_ftol (benchmarks/streaming.py --window-ftol)
-        lm = replace(self.config.lm, ftol=max(self.config.lm.ftol, self.window_ftol))
-        cfg = replace(self.config, fixed_frames=k, warm_start=warm, scale_calibration=False, camera_smoothing=0.0,
-                      camera_refine="off", progress=False, lm=lm)
+        sc = self.config.solver
+        lm = replace(sc.lm, ftol=max(sc.lm.ftol, self.window_ftol))
+        cfg = replace(self.config, streaming=StreamingConfig(fixed_frames=k, warm_start=warm),
+                      scale=replace(self.config.scale, calibration=False),
+                      camera=replace(self.config.camera, smoothing=0.0, refine="off"), progress=False,
+                      solver=replace(sc, lm=lm))
         res = refine(seq, self.body, cues, cfg)
         rs = res.sequence
         self._sol = {i: {key: np.asarray(getattr(rs, key))[i - a].astype(np.float64) for key in FRAME_KEYS}
@@ -401,17 +407,17 @@ def replay_result(seq: MotionSequence, body, cues, config: RefineConfig, latency
     refined, sr = replay(seq, body, cues, cfg, latency_s, **kw)
     st = sr.stats.as_dict()
     return RefineResult(sequence=refined, history={}, final={}, initial={}, final_before_postproc={},
-                        wall_time_s=time.perf_counter() - t0, scale=sr.stats.scale, iters=cfg.iters,
+                        wall_time_s=time.perf_counter() - t0, scale=sr.stats.scale, iters=cfg.solver.iters,
                         config={**cfg.as_dict(), "stream": {"latency_s": latency_s}},
                         timings_s={"solve_s": st["solve_wall_s_total"], "pva_s": st["pva_wall_s_total"]},
                         camera=_camera_info(seq, cfg, sr),
-                        solver={"name": f"streaming ({cfg.solver})", **st})
+                        solver={"name": f"streaming ({cfg.solver.method})", **st})
 
 
 def _camera_info(seq: MotionSequence, cfg: RefineConfig, sr: StreamingRefiner) -> dict:
     from .camera import camera_source, parse_camera_smoothing
 
-    return {"camera_source": camera_source(seq), "camera_smoothing": str(parse_camera_smoothing(cfg.camera_smoothing)),
+    return {"camera_source": camera_source(seq), "camera_smoothing": str(parse_camera_smoothing(cfg.camera.smoothing)),
             "camera_smoothing_sigma_frames": float(sr._sigma or 0.0)}
 
 

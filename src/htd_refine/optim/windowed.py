@@ -16,11 +16,11 @@ How (the streaming refiner's seam rule, :mod:`htd_refine.optim.streaming`, offli
 * The frames are cut into consecutive **commit ranges** of ``window`` frames (the last range
   takes a remainder shorter than half a window). Range ``[t, e)`` is solved in the window
   ``[t − context, e + lookahead)``: its first ``context`` frames are the previous range's
-  committed output, **pinned** (``RefineConfig.fixed_frames``: held exactly, context for E_V, E_A
+  committed output, **pinned** (``RefineConfig.streaming.fixed_frames``: held exactly, context for E_V, E_A
   and E_jerk, untouched by the solver and the contact IK), so the first new frame continues the
   committed motion and the seam adds no jitter; the ``lookahead`` frames after ``e`` give the
   range's last frames the future their whole-sequence solution sees, and are then dropped.
-* **Warm start** (``RefineConfig.warm_start``): the look-ahead frames the previous window solved
+* **Warm start** (``RefineConfig.streaming.warm_start``): the look-ahead frames the previous window solved
   start there, the others at the input; the energy's prior stays on the input.
 * **Contacts**: the contact lock runs forward from the window's first (pinned) frame, so a foot
   planted before the seam stays planted after it.
@@ -46,7 +46,8 @@ import torch
 from ..core.errors import InputError
 from ..cues.cues import Cues
 from ..sequence import MotionSequence
-from .camera import apply_camera_policy, camera_refine_decision
+from .config import StreamingConfig
+from .preprocess import camera_step
 from .refine import PARAMS, RefineConfig, RefineResult, _betas, refine
 from .scale import ScaleResult, apply_scale, estimate_scale
 
@@ -198,8 +199,8 @@ def _posed_chunks(body, seq: MotionSequence, betas, device, dtype):
 
 def calibrate_scale(seq: MotionSequence, body, cues: Cues, config: RefineConfig, device, dtype):
     """(scaled sequence, ScaleResult): :func:`refine`'s scale calibration over the whole sequence, posed in chunks."""
-    res = ScaleResult(mode=config.scale_mode, reason="no velocity cues" if cues.vel is None else "disabled")
-    if not (config.scale_calibration and cues.vel is not None):
+    res = ScaleResult(mode=config.scale.mode, reason="no velocity cues" if cues.vel is None else "disabled")
+    if not (config.scale.calibration and cues.vel is not None):
         return seq, res
     betas = _betas(body, seq, device, dtype)
     coco, pel = _posed_chunks(body, seq, betas, device, dtype)
@@ -207,10 +208,10 @@ def calibrate_scale(seq: MotionSequence, body, cues: Cues, config: RefineConfig,
     t = torch.as_tensor(np.asarray(seq.t_w2c), dtype=dtype, device=device)
     K = torch.as_tensor(np.asarray(seq.K), dtype=dtype, device=device)
     vc = None if cues.vel_conf is None else torch.as_tensor(cues.vel_conf)
-    res = estimate_scale(coco, pel, R, t, torch.as_tensor(cues.vel), float(seq.fps), vc, mode=config.scale_mode,
+    res = estimate_scale(coco, pel, R, t, torch.as_tensor(cues.vel), float(seq.fps), vc, mode=config.scale.mode,
                          kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf, K=K)
     J0 = body.rest_pelvis(betas).detach().cpu().numpy()
-    return apply_scale(seq, J0, res.scale, config.scale_mode), res
+    return apply_scale(seq, J0, res.scale, config.scale.mode), res
 
 
 def _slice_seq(seq: MotionSequence, a: int, b: int) -> MotionSequence:
@@ -230,55 +231,15 @@ def _slice_cues(cues: Cues, a: int, b: int) -> Cues:
 # ---------------------------------------------------------------------------------------
 # the windowed solve
 # ---------------------------------------------------------------------------------------
-def refine_windowed(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optional[RefineConfig] = None,
-                    window: Union[str, int] = "auto", lookahead: int = DEFAULT_LOOKAHEAD,
-                    context: int = DEFAULT_CONTEXT) -> RefineResult:
-    """Refine ``seq`` in overlapping windows (see the module docstring); one piece when ``window`` says so.
-
-    Returns a :class:`RefineResult` like :func:`refine`'s: the refined sequence; ``solver`` holds
-    the plan and one summary per window; ``initial`` / ``final`` are the energies' means over
-    windows, weighted by committed frames (each window's energy is itself per frame).
-    """
-    config = config or RefineConfig()
-    cues = cues if cues is not None else Cues(fps=seq.fps)
-    T = seq.num_frames
-    n = window_size(T, window)
-    if n is None:
-        return refine(seq, body, cues, config)
-    if config.fixed_frames or config.warm_start is not None:
-        raise ValueError("refine_windowed: fixed_frames / warm_start are set per window")
-    context = max(3, int(context))
-    lookahead = max(0, int(lookahead))
-    t0 = time.perf_counter()
-    cues.check_against(T, float(seq.fps), cues.meta.get("source"))
-    device = torch.device(config.device) if config.device is not None else body.device
-    dtype = config.dtype or body.dtype
-    body = body.to(device=device, dtype=dtype)
-
-    seq, scale_res = calibrate_scale(seq, body, cues, config, device, dtype)
-    t_scale = time.perf_counter() - t0
-    if config.iters > 0 or config.postproc:
-        seq, camera_info = apply_camera_policy(seq, config.camera_smoothing)
-    else:  # nothing runs: the (calibrated) input comes back as it is, as refine() does
-        camera_info = apply_camera_policy(seq, 0.0)[1]
-    refine_cam, skipped = (camera_refine_decision(config.camera_refine, seq, config.camera_refine_min_travel_m)
-                           if config.iters > 0 else (False, None))
-    if skipped:
-        camera_info["camera_refine_skipped"] = skipped
-    camera_info["camera_refine"] = str(config.camera_refine)
-    camera_info["camera_refined"] = bool(refine_cam)
-
-    plan = plan_windows(T, n, lookahead, context)
-    out = {k: np.array(getattr(seq, k)) for k in PARAMS + ("t_w2c",)}  # committed output, filled window by window
-    sol: dict = {}  # the previous window's solution of the frames after its commit range (warm start)
-    # per window: no result guard (the assembled motion is judged once below) and no robust start (a
-    # per-window start would move each window's init differently; not applied to windowed solves yet)
-    cfg0 = replace(config, scale_calibration=False, camera_smoothing=0.0, camera_refine="on" if refine_cam else "off",
-                   progress=False, guard=False, robust_start="off")
-    windows, initial, final = [], {}, {}
+def _solve_windows(seq: MotionSequence, body, cues: Cues, cfg0: RefineConfig, plan: WindowPlan, out: dict,
+                   progress: bool, label: str):
+    """Refine every window of ``plan`` in turn, committing into ``out`` (arrays of PARAMS and t_w2c, in place);
+    returns (per-window summaries, committed-frame-weighted sums of the initial and final energy terms)."""
     from ..core.progress import Progress
 
-    bar = Progress(config.progress, len(plan), f"refine ({config.solver}, {len(plan)} windows of {n}) {T} frames")
+    windows, initial, final = [], {}, {}
+    sol: dict = {}  # the previous window's solution of the frames after its commit range (warm start)
+    bar = Progress(progress, len(plan), label)
     for i in range(len(plan)):
         a, t, e, b = plan.start[i], plan.commit[i], plan.commit_end[i], plan.stop[i]
         k = t - a
@@ -293,7 +254,7 @@ def refine_windowed(seq: MotionSequence, body, cues: Optional[Cues] = None, conf
                 lo, hi = max(t, s0), min(b, s0 + len(arr))
                 if hi > lo:
                     warm[key][lo - a:hi - a] = arr[lo - s0:hi - s0]
-        cfg = replace(cfg0, fixed_frames=k, warm_start=warm if sol else None)
+        cfg = replace(cfg0, streaming=StreamingConfig(fixed_frames=k, warm_start=warm if sol else None))
         c0 = time.process_time()
         res = refine(w, body, _slice_cues(cues, a, b), cfg)
         rs = res.sequence
@@ -310,6 +271,47 @@ def refine_windowed(seq: MotionSequence, body, cues: Optional[Cues] = None, conf
         del res, rs, w
         bar.update(i, lambda: {"frames done": e}, refresh=True)
     bar.close()
+    return windows, initial, final
+
+
+def refine_windowed(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optional[RefineConfig] = None,
+                    window: Union[str, int] = "auto", lookahead: int = DEFAULT_LOOKAHEAD,
+                    context: int = DEFAULT_CONTEXT) -> RefineResult:
+    """Refine ``seq`` in overlapping windows (see the module docstring); one piece when ``window`` says so.
+
+    Returns a :class:`RefineResult` like :func:`refine`'s: the refined sequence; ``solver`` holds
+    the plan and one summary per window; ``initial`` / ``final`` are the energies' means over
+    windows, weighted by committed frames (each window's energy is itself per frame).
+    """
+    config = config or RefineConfig()
+    cues = cues if cues is not None else Cues(fps=seq.fps)
+    T = seq.num_frames
+    n = window_size(T, window)
+    if n is None:
+        return refine(seq, body, cues, config)
+    if config.streaming.fixed_frames or config.streaming.warm_start is not None:
+        raise ValueError("refine_windowed: fixed_frames / warm_start are set per window")
+    context = max(3, int(context))
+    lookahead = max(0, int(lookahead))
+    t0 = time.perf_counter()
+    cues.check_against(T, float(seq.fps), cues.meta.get("source"))
+    device = torch.device(config.device) if config.device is not None else body.device
+    dtype = config.dtype or body.dtype
+    body = body.to(device=device, dtype=dtype)
+
+    seq, scale_res = calibrate_scale(seq, body, cues, config, device, dtype)
+    t_scale = time.perf_counter() - t0
+    seq, camera_info, refine_cam, _ = camera_step(seq, config)  # as refine() does; nothing runs with iters=0
+
+    plan = plan_windows(T, n, lookahead, context)
+    out = {k: np.array(getattr(seq, k)) for k in PARAMS + ("t_w2c",)}  # committed output, filled window by window
+    # per window: no result guard (the assembled motion is judged once below) and no robust start (a
+    # per-window start would move each window's init differently; not applied to windowed solves yet)
+    cfg0 = replace(config, scale=replace(config.scale, calibration=False),
+                   camera=replace(config.camera, smoothing=0.0, refine="on" if refine_cam else "off"),
+                   progress=False, guard=False, robust_start="off")
+    label = f"refine ({config.solver.method}, {len(plan)} windows of {n}) {T} frames"
+    windows, initial, final = _solve_windows(seq, body, cues, cfg0, plan, out, config.progress, label)
     initial = {key: v / T for key, v in initial.items()}
     final = {key: v / T for key, v in final.items()}
     changes = {key: out[key].astype(np.asarray(getattr(seq, key)).dtype) for key in PARAMS + ("t_w2c",)}
@@ -317,17 +319,17 @@ def refine_windowed(seq: MotionSequence, body, cues: Optional[Cues] = None, conf
         changes.pop("t_w2c")  # the input camera, bit for bit
     outseq = seq.replace(**changes)
     wall = time.perf_counter() - t0
-    info = {"name": f"windowed ({config.solver})", "window": n, "lookahead": lookahead, "context": context,
+    info = {"name": f"windowed ({config.solver.method})", "window": n, "lookahead": lookahead, "context": context,
             "windows": len(plan), "iters": int(sum(x["iters"] for x in windows)), "per_window": windows}
     outseq = outseq.replace(meta={**seq.meta, "refined": {
-        "solver": config.solver, "iters": info["iters"], "scale": scale_res.scale, "postproc": config.postproc,
+        "solver": config.solver.method, "iters": info["iters"], "scale": scale_res.scale, "postproc": config.postproc,
         "energy_final": final, "camera": camera_info, "window": {k: info[k] for k in ("window", "lookahead", "context", "windows")},
     }})
     result = RefineResult(sequence=outseq, history={}, final=final, initial=initial, final_before_postproc={},
                           wall_time_s=wall, scale=scale_res.scale, iters=info["iters"], scale_info=scale_res.as_dict(),
                           contact={}, config={**config.as_dict(), "window": info["window"]},
                           timings_s={"scale_s": t_scale, "windows_s": wall - t_scale}, camera=camera_info, solver=info)
-    if config.guard and config.iters > 0:  # the whole assembled motion judged against the input (optim/guard.py)
+    if config.guard and config.solver.iters > 0:  # the whole assembled motion judged against the input (optim/guard.py)
         from .guard import guard_result
 
         result = guard_result(seq, body, cues, result, replace(config, progress=False))

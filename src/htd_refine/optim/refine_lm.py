@@ -1,0 +1,91 @@
+"""The LM loop of :func:`~htd_refine.optim.refine.refine` (``solver.method="lm"``): the energy of a
+:class:`~htd_refine.optim.preprocess.Stage` minimised to convergence by :func:`~.solver_lm.lm_solve`
+in float64, after the robust approach when the start was moved onto the keypoints."""
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Optional
+
+import torch
+
+from .energy import CueTensors
+from .preprocess import PARAMS, Stage
+from .solver_lm import LMSettings, Problem, as_float64_body, lm_solve
+
+
+def solve_lm(st: Stage):
+    """(params in ``st.dtype``, history rows, solver info, camera corrections ε (T,3) float64 or None)."""
+    config = st.config
+    lm_start = st.params if config.streaming.warm_start is not None else None
+    if st.targets.kp2d is not None and (st.start_info.get("applied") or config.robust_start == "on"):
+        lm_start, st.start_info["gm_rounds"] = gm_approach(st, lm_start)
+    params, hist, solver_info = run_lm(st, st.targets, config.solver.lm, config.progress, lm_start)
+    return params, hist, solver_info, params.pop("cam_eps", None)
+
+
+def run_lm(st: Stage, targets: CueTensors, lm: LMSettings, progress: bool, start: Optional[dict] = None):
+    """The "lm" solver in float64 from ``st.init`` (or ``start``); returns (params in ``st.dtype``, history
+    rows, info).
+
+    With ``st.cam_weight > 0`` the camera corrections ε (T,3) are solved too and returned as
+    ``params["cam_eps"]`` (float64)."""
+    f64 = torch.float64
+    init, cam_weight, config = st.init, st.cam_weight, st.config
+    c64 = CueTensors(**{k: None if v is None else v.to(f64) for k, v in vars(targets).items()})
+    T = init["body_pose"].shape[0]
+    extra = [torch.zeros(T, 3, dtype=f64, device=init["transl"].device)] if cam_weight > 0 else []
+    x0 = torch.cat([init[k].to(f64) for k in PARAMS] + extra, dim=1)
+    depth_w = config.camera.refine_depth_weight
+    prob = Problem(as_float64_body(st.body), init["body_pose"].shape[1], None if st.betas is None else st.betas.to(f64),
+                   x0, st.R_w2c.to(f64), st.t_w2c.to(f64), st.K.to(f64), st.fps, c64, config.energy.weights,
+                   config.energy.jerk_points, cam_weight=float(cam_weight),
+                   cam_weight_depth=None if depth_w is None or not cam_weight else float(depth_w))
+    prob.fixed_frames = int(config.streaming.fixed_frames)
+    if start is not None:
+        prob.x_start = torch.cat([start[k].detach().to(f64) for k in PARAMS] + extra, dim=1)
+    rows: list[torch.Tensor] = []
+
+    def record(x):
+        total, terms = prob.energy(x)
+        rows.append(torch.stack([total.detach()] + [terms[k].detach() for k in st.names]))
+
+    with torch.no_grad():
+        record(x0)
+        x, info = lm_solve(prob, lm, progress=progress, on_accept=record)
+    xg = x.clone().requires_grad_(True)
+    prob.energy(xg)[0].backward()  # the final gradient, for the report
+    h = info.pop("history")
+    info["grad_max"] = [r["grad_max"] for r in h] + [float(xg.grad.abs().max())]
+    info["lambda"] = [None] + [r["mu"] for r in h]
+    info["seconds"] = [0.0] + [r["seconds"] for r in h]
+    info["rejected_steps"] = sum(r["rejected"] for r in h)
+    info["name"] = "lm"
+    info["settings"] = lm.as_dict()
+    params = {k: v.detach().to(st.dtype) for k, v in prob.split(x).items()}
+    if cam_weight > 0:
+        params["cam_eps"] = prob.camera_correction(x).detach().clone()
+    return params, rows, info
+
+
+def gm_approach(st: Stage, start: Optional[dict]):
+    """The robust approach (:func:`~htd_refine.optim.robust_start.gm_start`) with the LM solver: a start for
+    the final solve, and its rounds."""
+    from ..conventions import project, world_to_camera
+    from .energy import REF_FOCAL_PX
+    from .robust_start import gm_start
+
+    init, K = st.init, st.K
+    Kt = K.expand(init["transl"].shape[0], 3, 3) if K.dim() == 2 else K
+    scale = REF_FOCAL_PX / (0.5 * (Kt[:, 0, 0] + Kt[:, 1, 1]))
+
+    def project_params(p):
+        p = init if p is None else p
+        with torch.no_grad():
+            o = st.body(p["global_orient"], p["body_pose"], p["transl"], st.betas)
+            return project(world_to_camera(o.coco17, st.R_w2c, st.t_w2c), K), scale
+
+    def run(t2, s, max_iters):
+        p, _, _ = run_lm(st, t2, replace(st.config.solver.lm, max_iters=max_iters), False, start=s)
+        return {k: p[k] for k in PARAMS}
+
+    return gm_start(run, st.targets, project_params)
