@@ -33,7 +33,7 @@ from htd_refine.data import data_dir  # noqa: E402
 from htd_refine.io.atomic import save_json  # noqa: E402
 from htd_refine.io.readers import read_input  # noqa: E402
 from htd_refine.metrics.feet import amplitude_kept, feet_metrics, fit_ground, pops  # noqa: E402
-from htd_refine.optim import RefineConfig, refine  # noqa: E402
+from htd_refine.optim import RefineConfig, SolverConfig, refine  # noqa: E402
 from htd_refine.optim.postproc import PostprocConfig  # noqa: E402
 
 
@@ -74,7 +74,8 @@ def main() -> int:
         rows = {"init": (seq, 0.0, None)}
         for label, ppc in variants.items():
             t0 = time.perf_counter()
-            res = refine(seq, body, cues, RefineConfig(progress=False, solver=args.solver, postproc_config=ppc))
+            res = refine(seq, body, cues, RefineConfig(progress=False, solver=SolverConfig(method=args.solver),
+                                                       postproc_config=ppc))
             rows[label] = (res.sequence, time.perf_counter() - t0, res.contact.get("ground"))
         for label, (s, secs, ground) in rows.items():
             j, f = feet_of(body, s)

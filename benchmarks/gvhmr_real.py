@@ -28,7 +28,7 @@ from htd_refine.data import data_dir
 from htd_refine.io.atomic import save_json
 from htd_refine.io.readers import read_input
 from htd_refine.metrics import jitter
-from htd_refine.optim import RefineConfig, refine
+from htd_refine.optim import CameraConfig, RefineConfig, SolverConfig, refine
 from htd_refine.optim.camera import parse_camera_smoothing
 from htd_refine.optim.postproc import PostprocConfig
 
@@ -82,9 +82,11 @@ def main() -> None:
             print(f"{path.parent.name}: {msg}")
         for name, cues in (("kp2d", cues_from_sequence(seq)), ("pva", predict_cues(seq))):
             t0 = time.perf_counter()
-            res = refine(seq, body, cues, RefineConfig(iters=args.iters, progress=False, solver=args.solver,
-                                                       camera_smoothing=parse_camera_smoothing(args.camera_smoothing),
-                                                       camera_refine=args.camera_refine, postproc_config=ppc))
+            res = refine(seq, body, cues, RefineConfig(solver=SolverConfig(iters=args.iters, method=args.solver),
+                                                       progress=False,
+                                                       camera=CameraConfig(smoothing=parse_camera_smoothing(args.camera_smoothing),
+                                                                           refine=args.camera_refine),
+                                                       postproc_config=ppc))
             rows[name] = (measure(body, res.sequence), time.perf_counter() - t0)
             cam = res.camera
         name = path.parent.name

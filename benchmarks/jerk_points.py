@@ -5,7 +5,7 @@
 The synthetic walk of tests/test_optim_refine.py (HMR-like per-frame jitter, exact cues from
 the clean motion, camera smoothing and scale calibration off, no post-processing), solved to
 convergence (the LM solver when it is available, else L-BFGS, in float64) for each
-``RefineConfig.jerk_points`` choice. Prints 24-joint Jitter (10 m/s³), FS (mm, the four foot
+``RefineConfig.energy.jerk_points`` choice. Prints 24-joint Jitter (10 m/s³), FS (mm, the four foot
 points against the clean motion's contacts) and per-joint error (mm, 24 joints and COCO-17).
 """
 from __future__ import annotations
@@ -22,13 +22,13 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 
 def solve(seq, body, cues, which, solver):
-    from htd_refine.optim import RefineConfig, refine
+    from htd_refine.optim import CameraConfig, EnergyConfig, RefineConfig, ScaleConfig, SolverConfig, refine
 
-    kw = dict(postproc=False, progress=False, camera_smoothing=0.0, scale_calibration=False,
-              jerk_points=which, dtype=torch.float64)
+    kw = dict(postproc=False, progress=False, camera=CameraConfig(smoothing=0.0), scale=ScaleConfig(calibration=False),
+              energy=EnergyConfig(jerk_points=which), dtype=torch.float64)
     if solver == "lbfgs":
         return _lbfgs(seq, body, cues, which)
-    return refine(seq, body, cues, RefineConfig(solver=solver, **kw)).sequence
+    return refine(seq, body, cues, RefineConfig(solver=SolverConfig(method=solver), **kw)).sequence
 
 
 def _lbfgs(seq, body, cues, which):
@@ -69,7 +69,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--frames", type=int, default=120)
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
-    p.add_argument("--solver", default="lbfgs", help="lbfgs (here) or a RefineConfig.solver name")
+    p.add_argument("--solver", default="lbfgs", help="lbfgs (here) or a SolverConfig.method name")
     p.add_argument("--sets", nargs="+", default=["coco17", "all", "all+coco17"])
     args = p.parse_args(argv)
     torch.set_num_threads(1)

@@ -31,14 +31,14 @@ def main(argv=None) -> int:
     import test_multi as tm  # the scene builder of the test
 
     from htd_refine.body import pose_sequence
-    from htd_refine.optim import RefineConfig, refine
+    from htd_refine.optim import RefineConfig, SolverConfig, refine
     from htd_refine.optim.multi import apply_shared_scale, refine_people, shared_camera
 
     tm.KIND = args.scene
     gts, seqs, cues, _ = tm.scene_two.__wrapped__()
     if args.layout_scale != 1.0:
         seqs, _ = apply_shared_scale(seqs, shared_camera(seqs), args.layout_scale, tm.BODY)
-    cfg = RefineConfig(iters=args.iters, progress=False)
+    cfg = RefineConfig(solver=SolverConfig(iters=args.iters), progress=False)
     alone = [refine(s, tm.BODY, c, cfg) for s, c in zip(seqs, cues)]
     res = refine_people(seqs, tm.BODY, cues, cfg)
 

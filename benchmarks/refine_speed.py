@@ -59,15 +59,15 @@ def make_inputs(frames: int):
 def run_one(frames: int, solver: str, threads: int, postproc: bool, device: str, iters: int) -> dict:
     import torch
 
-    from htd_refine.optim import RefineConfig, refine
+    from htd_refine.optim import RefineConfig, SolverConfig, refine
 
     torch.set_num_threads(threads)
     body, _, noisy, cues = make_inputs(frames)
     body = body.to(device)
     base_rss = current_rss_mb()
     c0, t0 = time.process_time(), time.perf_counter()
-    res = refine(noisy, body, cues, RefineConfig(solver=solver, iters=iters, postproc=postproc, progress=False,
-                                                 device=device))
+    res = refine(noisy, body, cues, RefineConfig(solver=SolverConfig(method=solver, iters=iters), postproc=postproc,
+                                                 progress=False, device=device))
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     out = {
         "frames": frames, "solver": solver, "threads": threads, "device": device, "postproc": postproc,

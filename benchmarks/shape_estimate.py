@@ -95,7 +95,7 @@ def main(argv=None) -> int:
     from htd_refine.commands.bench import dev_pools
     from htd_refine.data import data_dir
     from htd_refine.metrics import aggregate, evaluate_motion
-    from htd_refine.optim import RefineConfig, refine
+    from htd_refine.optim import RefineConfig, SolverConfig, refine
     from htd_refine.optim.shape import estimate_shape
 
     if not (a.mocap or data_dir() / "mocap").is_dir():
@@ -107,7 +107,7 @@ def main(argv=None) -> int:
     body = SkeletonBody(family=test[0].family)
     with torch.no_grad():
         ranges = cue_ranges(train, cfg) if train else None
-    rcfg = RefineConfig(solver="lm", progress=False)
+    rcfg = RefineConfig(solver=SolverConfig(method="lm"), progress=False)
     L_mean = bone_lengths(body, None)
     rows, per = [], {}
     t0 = time.perf_counter()

@@ -63,7 +63,7 @@ def main(argv=None) -> int:
     from htd_refine.commands.bench import dev_pools
     from htd_refine.data import data_dir
     from htd_refine.metrics import METRIC_KEYS, aggregate, evaluate_motion, jitter
-    from htd_refine.optim import RefineConfig, refine
+    from htd_refine.optim import RefineConfig, SolverConfig, refine
     from htd_refine.optim.streaming import replay
 
     mocap = a.mocap or data_dir() / "mocap"
@@ -78,9 +78,9 @@ def main(argv=None) -> int:
     body = SkeletonBody(family=test[0].family)
     with torch.no_grad():
         ranges = cue_ranges(train, cfg) if train else None
-    scfg = RefineConfig(solver="lm", progress=False)
+    scfg = RefineConfig(solver=SolverConfig(method="lm"), progress=False)
     wkw = {} if a.window_ftol is None else {"window_ftol": a.window_ftol}
-    ocfg = RefineConfig(solver=a.offline_solver, progress=False)
+    ocfg = RefineConfig(solver=SolverConfig(method=a.offline_solver), progress=False)
     per = {}  # (init, scene) -> method -> metric -> list of per-frame arrays
     seam = {}  # (init, scene) -> {"seam": [...], "interior": [...], "offline_seam": [...], "offline_interior": [...]}
     lat_err, compute, rows = [], {"cpu_s": 0.0, "wall_s": 0.0, "frames": 0}, []

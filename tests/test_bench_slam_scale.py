@@ -15,7 +15,7 @@ from htd_refine.bench.scenes import make_scene
 from htd_refine.bench.simulate import MODELS, apply_camera_source, simulate
 from htd_refine.body.skeleton import SkeletonBody
 from htd_refine.metrics import evaluate_motion
-from htd_refine.optim import RefineConfig, refine
+from htd_refine.optim import RefineConfig, ScaleConfig, SolverConfig, refine
 
 T, ITERS = 150, 60
 
@@ -40,8 +40,9 @@ def test_slam_layout_scale_is_recovered_end_to_end(setup, layout_scale):
     J0 = body.rest_pelvis().detach().double().numpy()
     init = apply_camera_source(base, scene, "slam", np.random.default_rng(40), J0, scale=layout_scale)
     assert init.meta["camera_scale"] == layout_scale
-    on = refine(init, body, cues, RefineConfig(iters=ITERS, progress=False))
-    off = refine(init, body, cues, RefineConfig(iters=ITERS, progress=False, scale_calibration=False))
+    on = refine(init, body, cues, RefineConfig(solver=SolverConfig(iters=ITERS), progress=False))
+    off = refine(init, body, cues, RefineConfig(solver=SolverConfig(iters=ITERS), progress=False,
+                                                scale=ScaleConfig(calibration=False)))
     assert on.scale * layout_scale == pytest.approx(1.0, abs=0.05), on.scale_info
     assert on.scale_info["method"] == "keypoint size"
     wa_on, wa_off = _wa(body, gt, scene, on.sequence), _wa(body, gt, scene, off.sequence)
@@ -52,5 +53,5 @@ def test_exact_camera_keeps_scale_one(setup):
     body, gt, scene, base, cues = setup
     J0 = body.rest_pelvis().detach().double().numpy()
     init = apply_camera_source(base, scene, "exact", np.random.default_rng(40), J0)
-    res = refine(init, body, cues, RefineConfig(iters=0, postproc=False, progress=False))
+    res = refine(init, body, cues, RefineConfig(solver=SolverConfig(iters=0), postproc=False, progress=False))
     assert res.scale == 1.0, res.scale_info

@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 from htd_refine.body.skeleton import SkeletonBody
 from htd_refine.conventions import world_to_camera
 from htd_refine.cues.cues import cues_from_joints_cam
-from htd_refine.optim import RefineConfig, refine
+from htd_refine.optim import CameraConfig, RefineConfig, SolverConfig, refine
 from htd_refine.optim.camera import (FROM_ROOTS, GIVEN, STATIC, apply_camera_policy, camera_smoothing_sigma,
                                      camera_source, parse_camera_smoothing)
 from htd_refine.sequence import MotionSequence
@@ -87,7 +87,8 @@ def test_given_camera_is_bit_identical_under_auto(scene):
     noisy = shaky_walk(noise=0.02, meta={"camera": GIVEN})
     out, info = apply_camera_policy(noisy, "auto")
     assert out is noisy and info["camera_smoothing_sigma_frames"] == 0.0 and info["camera_source"] == GIVEN
-    res = refine(noisy, body, cues.replace(vel=None, acc=None), RefineConfig(iters=5, progress=False))
+    res = refine(noisy, body, cues.replace(vel=None, acc=None), RefineConfig(solver=SolverConfig(iters=5),
+                                                                             progress=False))
     assert np.array_equal(res.sequence.R_w2c, noisy.R_w2c) and np.array_equal(res.sequence.t_w2c, noisy.t_w2c)
     assert res.camera == {"camera_source": GIVEN, "camera_smoothing": "auto", "camera_smoothing_sigma_frames": 0.0,
                           "camera_refine": "auto", "camera_refined": False}
@@ -97,7 +98,8 @@ def test_given_camera_is_bit_identical_under_auto(scene):
 def test_recovered_camera_is_smoothed_under_auto(scene):
     body, clean, cues = scene
     noisy = shaky_walk(noise=0.02, meta={"camera": FROM_ROOTS})
-    res = refine(noisy, body, cues.replace(vel=None, acc=None), RefineConfig(iters=5, progress=False))
+    res = refine(noisy, body, cues.replace(vel=None, acc=None), RefineConfig(solver=SolverConfig(iters=5),
+                                                                             progress=False))
     assert res.camera["camera_smoothing_sigma_frames"] == 3.0 and res.camera["camera_source"] == FROM_ROOTS
     R0, R1 = noisy.R_w2c.astype(np.float64), res.sequence.R_w2c.astype(np.float64)
     assert not np.allclose(R0, R1, atol=1e-5)
@@ -113,7 +115,8 @@ def test_exact_shaky_camera_metrics_not_worse_under_auto(scene):
     Jgt = coco(body, clean)
     errs = {}
     for setting in ("auto", 0.0, 3.0):
-        res = refine(noisy, body, cues, RefineConfig(iters=200, progress=False, postproc=False, camera_smoothing=setting))
+        res = refine(noisy, body, cues, RefineConfig(solver=SolverConfig(iters=200), progress=False, postproc=False,
+                                                     camera=CameraConfig(smoothing=setting)))
         errs[setting] = np.linalg.norm(coco(body, res.sequence) - Jgt, axis=-1).mean()
     init = np.linalg.norm(coco(body, noisy) - Jgt, axis=-1).mean()
     assert errs["auto"] < init

@@ -1,4 +1,4 @@
-"""Joint camera refinement (``RefineConfig.camera_refine``): per-frame camera corrections ε_t solved
+"""Joint camera refinement (``RefineConfig.camera.refine``): per-frame camera corrections ε_t solved
 with the body, only for a camera recovered from the HMR's roots."""
 import numpy as np
 import pytest
@@ -8,7 +8,7 @@ from htd_refine.body import pose_sequence
 from htd_refine.body.skeleton import SkeletonBody
 from htd_refine.conventions import world_to_camera
 from htd_refine.cues.cues import cues_from_joints_cam
-from htd_refine.optim import RefineConfig, refine
+from htd_refine.optim import CameraConfig, RefineConfig, SolverConfig, refine
 from htd_refine.optim.camera import FROM_ROOTS, GIVEN, STATIC, camera_refine_active, smooth_camera
 from htd_refine.optim.solver_lm import gn_system
 
@@ -64,8 +64,8 @@ def test_recovered_camera_refined_jointly_lowers_world_error(recovered, solver, 
     g = pose_sequence(body, clean)
     errs = {}
     for setting in ("auto", "off"):
-        res = refine(init, body, cues, RefineConfig(solver=solver, iters=iters, progress=False, camera_refine=setting,
-                                                    camera_smoothing=0))
+        res = refine(init, body, cues, RefineConfig(solver=SolverConfig(method=solver, iters=iters), progress=False,
+                                                    camera=CameraConfig(refine=setting, smoothing=0)))
         o = pose_sequence(body, res.sequence)
         world = np.linalg.norm(o.joints.double().numpy() - g.joints.double().numpy(), axis=-1).mean()
         feet = np.linalg.norm(np.diff(o.feet.double().numpy() - g.feet.double().numpy(), axis=0), axis=-1).mean()
@@ -90,7 +90,8 @@ def test_given_camera_comes_back_bit_identical(solver):
     noisy = shaky_walk(noise=0.02, meta={"camera": GIVEN})
     outs = {}
     for setting in ("auto", "off"):
-        res = refine(noisy, body, cues, RefineConfig(solver=solver, iters=30, progress=False, camera_refine=setting))
+        res = refine(noisy, body, cues, RefineConfig(solver=SolverConfig(method=solver, iters=30), progress=False,
+                                                     camera=CameraConfig(refine=setting)))
         assert not res.camera["camera_refined"]
         assert np.array_equal(res.sequence.R_w2c, noisy.R_w2c) and np.array_equal(res.sequence.t_w2c, noisy.t_w2c)
         outs[setting] = res.sequence
@@ -101,7 +102,8 @@ def test_given_camera_comes_back_bit_identical(solver):
 def test_bad_weight_is_refused(recovered):
     body, clean, init, cues = recovered
     with pytest.raises(ValueError, match="camera_refine_weight"):
-        refine(init, body, cues, RefineConfig(iters=2, progress=False, camera_refine_weight=0.0))
+        refine(init, body, cues, RefineConfig(solver=SolverConfig(iters=2), progress=False,
+                                              camera=CameraConfig(refine_weight=0.0)))
 
 
 def test_recovered_tripod_camera_is_not_refined(recovered):
@@ -112,11 +114,13 @@ def test_recovered_tripod_camera_is_not_refined(recovered):
     still = init.replace(R_w2c=np.repeat(init.R_w2c[:1], T, 0), t_w2c=np.repeat(init.t_w2c[:1], T, 0))
     outs = {}
     for setting in ("auto", "off"):
-        res = refine(still, body, cues, RefineConfig(iters=30, progress=False, camera_refine=setting, camera_smoothing=0))
+        res = refine(still, body, cues, RefineConfig(solver=SolverConfig(iters=30), progress=False,
+                                                     camera=CameraConfig(refine=setting, smoothing=0)))
         assert not res.camera["camera_refined"]
         outs[setting] = res.sequence
-    assert "static camera" in refine(still, body, cues, RefineConfig(iters=2, progress=False)).camera["camera_refine_skipped"]
+    assert "static camera" in refine(still, body, cues, RefineConfig(solver=SolverConfig(iters=2), progress=False)).camera["camera_refine_skipped"]
     for k in ("body_pose", "global_orient", "transl", "t_w2c"):
         assert np.array_equal(getattr(outs["auto"], k), getattr(outs["off"], k)), k
     # "on" forces it
-    assert refine(still, body, cues, RefineConfig(iters=2, progress=False, camera_refine="on")).camera["camera_refined"]
+    assert refine(still, body, cues, RefineConfig(solver=SolverConfig(iters=2), progress=False,
+                                                  camera=CameraConfig(refine="on"))).camera["camera_refined"]

@@ -9,7 +9,7 @@ from htd_refine.commands.refine import config_from_args
 def test_camera_refine_flag(flag, want):
     parser, _ = build_parser()
     args = parser.parse_args(["refine", "in.npz", "-o", "out.npz", *flag])
-    assert config_from_args(args).camera_refine == want
+    assert config_from_args(args).camera.refine == want
 
 
 def test_camera_refine_rejects_other_values(capsys):

@@ -3,7 +3,7 @@ ray, 2 along it) and the run lock (``PostprocConfig(lock="run")``: hysteresis ru
 import numpy as np
 import pytest
 
-from htd_refine.optim import RefineConfig, refine
+from htd_refine.optim import RefineConfig, ScaleConfig, SolverConfig, refine
 from htd_refine.optim.postproc import PostprocConfig, contact_runs, run_targets, split_targets
 
 from test_optim_postproc import posed, sliding_foot_case
@@ -37,7 +37,8 @@ def test_run_targets_plant_at_the_median_and_blend():
 
 
 def _spread_mm(body, seq, cues, ppc, a=10, b=91):
-    res = refine(seq, body, cues, RefineConfig(iters=0, postproc=True, scale_calibration=False, progress=False,
+    res = refine(seq, body, cues, RefineConfig(solver=SolverConfig(iters=0), postproc=True,
+                                               scale=ScaleConfig(calibration=False), progress=False,
                                                postproc_config=ppc))
     _, c = posed(body, res.sequence)
     ank = c[a:b, 15]  # left ankle over the drifting stretch
@@ -84,7 +85,8 @@ def test_split_targets_take_depth_and_lateral_from_their_locks():
 
 
 def _ray_drift_mm(body, seq, cues, ppc, a=10, b=91):
-    res = refine(seq, body, cues, RefineConfig(iters=0, postproc=True, scale_calibration=False, progress=False,
+    res = refine(seq, body, cues, RefineConfig(solver=SolverConfig(iters=0), postproc=True,
+                                               scale=ScaleConfig(calibration=False), progress=False,
                                                postproc_config=ppc))
     _, c = posed(body, res.sequence)
     C = -np.einsum("tji,tj->ti", seq.R_w2c.astype(np.float64), seq.t_w2c.astype(np.float64))

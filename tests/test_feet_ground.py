@@ -10,7 +10,7 @@ from htd_refine.body import SkeletonBody, pose_sequence
 from htd_refine.conventions import world_to_camera
 from htd_refine.cues.cues import cues_from_joints_cam
 from htd_refine.metrics.feet import Ground, parse_ground
-from htd_refine.optim import RefineConfig, refine
+from htd_refine.optim import RefineConfig, SolverConfig, refine
 from htd_refine.optim.ground import blended_lock, ground_targets, resolve_ground
 from htd_refine.optim.postproc import PostprocConfig
 from htd_refine.sequence import MotionSequence
@@ -97,7 +97,7 @@ def test_clean_input_stays_clean_and_its_ground_is_found():
     o = pose_sequence(body, seq)
     d = seq.torch(dtype=torch.float64)
     cues = cues_from_joints_cam(world_to_camera(o.coco17.double(), d["R_w2c"], d["t_w2c"]).numpy(), seq.K, seq.fps)
-    res = refine(seq, body, cues, RefineConfig(solver="lm", progress=False))
+    res = refine(seq, body, cues, RefineConfig(solver=SolverConfig(method="lm"), progress=False))
     o2 = pose_sequence(body, res.sequence)
     err = (o2.joints - o.joints).norm(dim=-1).max().item()
     assert err < 0.001, err  # exact motion + exact cues come back within 1 mm (every joint, every frame)
@@ -106,7 +106,8 @@ def test_clean_input_stays_clean_and_its_ground_is_found():
     assert g["used"] and abs(g["height_m"] - true_h) < 0.005, (g, true_h)
     assert (o2.feet - o.feet).norm(dim=-1).max().item() < 0.001
     # --ground none leaves the ground out; a given level ground is reported as given
-    off = refine(seq, body, cues, RefineConfig(solver="lm", progress=False, postproc_config=PostprocConfig(ground=None)))
+    off = refine(seq, body, cues, RefineConfig(solver=SolverConfig(method="lm"), progress=False,
+                                               postproc_config=PostprocConfig(ground=None)))
     assert off.contact["ground"] == {"method": "none", "used": False}
 
 

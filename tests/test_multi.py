@@ -9,7 +9,7 @@ from htd_refine.bench.simulate import simulate, tram_like
 from htd_refine.body import SkeletonBody, pose_sequence
 from htd_refine.io.people import LAYOUT, load_people, save_people_npz
 from htd_refine.metrics import jitter, wa_mpjpe
-from htd_refine.optim import RefineConfig, refine
+from htd_refine.optim import RefineConfig, SolverConfig, refine
 from htd_refine.optim.multi import refine_people, shared_camera
 
 BODY = SkeletonBody(family="smpl")
@@ -57,7 +57,7 @@ def _metrics(gt, seq):
     return wa_mpjpe(j, gt.joints), jitter(j, fps=FPS)  # mm, m/s³
 
 
-CFG = RefineConfig(iters=120, progress=False)
+CFG = RefineConfig(solver=SolverConfig(iters=120), progress=False)
 
 
 def test_two_people_together_no_worse_than_alone_and_one_camera(scene_two, tmp_path):
@@ -94,7 +94,7 @@ def test_two_people_together_no_worse_than_alone_and_one_camera(scene_two, tmp_p
 
 def test_one_person_is_plain_refine(scene_two):
     _, seqs, cues, _ = scene_two
-    cfg = RefineConfig(iters=30, progress=False)
+    cfg = RefineConfig(solver=SolverConfig(iters=30), progress=False)
     a = refine(seqs[0], BODY, cues[0], cfg)
     b = refine_people([seqs[0]], BODY, [cues[0]], cfg).people[0]
     assert abs(a.scale - b.scale) < 1e-9

@@ -4,7 +4,7 @@ import numpy as np
 import torch
 
 from htd_refine.body.skeleton import SkeletonBody
-from htd_refine.optim import RefineConfig, refine
+from htd_refine.optim import RefineConfig, ScaleConfig, SolverConfig, refine
 from htd_refine.optim.postproc import PostprocConfig, contact_targets, stationary_probability
 
 from test_optim_refine import exact_cues, make_walk
@@ -52,8 +52,8 @@ def test_sliding_foot_is_pinned():
     body, seq, cues = sliding_foot_case()
     # the paper's rule (the cue alone) and the IK's smoothness weight before issue 10's lock change
     # (w_smooth 1e2): how tightly the IK can pin a slide that starts and stops abruptly
-    cfg = RefineConfig(iters=0, postproc=True, scale_calibration=False, progress=False,
-                       postproc_config=PostprocConfig(speed_source="cues", w_smooth=1e2, ground=None))  # cue contacts only
+    cfg = RefineConfig(solver=SolverConfig(iters=0), postproc=True, scale=ScaleConfig(calibration=False),
+                       progress=False, postproc_config=PostprocConfig(speed_source="cues", w_smooth=1e2, ground=None))  # cue contacts only
     res = refine(seq, body, cues, cfg)
     j0, c0 = posed(body, seq)
     j1, c1 = posed(body, res.sequence)
@@ -71,7 +71,7 @@ def test_sliding_foot_is_pinned():
 
 def test_no_velocity_cues_use_own_speeds():
     body, seq, _ = sliding_foot_case()
-    res = refine(seq, body, None, RefineConfig(iters=0, postproc=True, progress=False))
+    res = refine(seq, body, None, RefineConfig(solver=SolverConfig(iters=0), postproc=True, progress=False))
     assert res.contact["speed_source"] == "refined motion"
     # a 3.6 cm/s slide is below ξ_v: partly stationary, so the lock slows it
     assert res.contact["sliding_after_m"][0] < res.contact["sliding_before_m"][0]
@@ -81,7 +81,7 @@ def test_cues_plus_motion_locks_a_slow_point_the_cue_calls_moving():
     # Outside [A, B) the cue says the left ankle moves at 0.3 m/s, but the motion itself slides
     # at ~0.04 m/s (< ξ_v): the default "cues+motion" treats it as planted over the whole clip.
     body, seq, cues = sliding_foot_case()
-    base = dict(iters=0, postproc=True, scale_calibration=False, progress=False)
+    base = dict(solver=SolverConfig(iters=0), postproc=True, scale=ScaleConfig(calibration=False), progress=False)
     # the speed rule alone (ground=None: no contacts from the ground, issue 21, which would add the rest)
     only_cue = refine(seq, body, cues, RefineConfig(**base, postproc_config=PostprocConfig(speed_source="cues", ground=None))).contact
     both = refine(seq, body, cues, RefineConfig(**base, postproc_config=PostprocConfig(ground=None))).contact
@@ -97,7 +97,8 @@ def test_sliding_foot_is_pinned_by_each_ik_solver(optimizer):
     from htd_refine.optim.ik_gn import IKProblem  # noqa: F401  (the GN path's module)
 
     body, seq, cues = sliding_foot_case()
-    cfg = RefineConfig(iters=0, postproc=True, scale_calibration=False, progress=False,
+    cfg = RefineConfig(solver=SolverConfig(iters=0), postproc=True, scale=ScaleConfig(calibration=False),
+                       progress=False,
                        postproc_config=PostprocConfig(speed_source="cues", optimizer=optimizer, w_smooth=1e2, ground=None))
     res = refine(seq, body, cues, cfg)
     _, c0 = posed(body, seq)
@@ -109,7 +110,8 @@ def test_sliding_foot_is_pinned_by_each_ik_solver(optimizer):
     assert st["sliding_after_m"][0] < 0.2 * st["sliding_before_m"][0]
     if optimizer == "gn":
         assert st["ik_optimizer"] == "gn" and st["ik_iters"] <= 10
-        ref = refine(seq, body, cues, RefineConfig(iters=0, postproc=True, scale_calibration=False, progress=False,
+        ref = refine(seq, body, cues, RefineConfig(solver=SolverConfig(iters=0), postproc=True,
+                                                   scale=ScaleConfig(calibration=False), progress=False,
                                                    postproc_config=PostprocConfig(speed_source="cues", w_smooth=1e2,
                                                                                   optimizer="lbfgs"))).contact
         w = PostprocConfig()
@@ -121,7 +123,8 @@ def test_default_smoothness_still_pins_an_abrupt_slide():
     """With the default w_smooth (1e3: smoother corrections, less jitter on the benchmark) the abrupt
     slide is pinned less tightly at its ends: measured 27 % of the slide kept (GN; 12 % at 1e2)."""
     body, seq, cues = sliding_foot_case()
-    res = refine(seq, body, cues, RefineConfig(iters=0, postproc=True, scale_calibration=False, progress=False,
+    res = refine(seq, body, cues, RefineConfig(solver=SolverConfig(iters=0), postproc=True,
+                                               scale=ScaleConfig(calibration=False), progress=False,
                                                postproc_config=PostprocConfig(speed_source="cues")))
     _, c0 = posed(body, seq)
     _, c1 = posed(body, res.sequence)

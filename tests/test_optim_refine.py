@@ -8,7 +8,7 @@ import torch
 from htd_refine.body.skeleton import SkeletonBody
 from htd_refine.conventions import world_to_camera
 from htd_refine.cues.cues import Cues, cues_from_joints_cam
-from htd_refine.optim import RefineConfig, refine
+from htd_refine.optim import EnergyConfig, RefineConfig, ScaleConfig, SolverConfig, refine
 from htd_refine.sequence import MotionSequence
 
 
@@ -81,7 +81,7 @@ def per_joint_error(J, J_ref):
     return np.linalg.norm(J - J_ref, axis=-1).mean()
 
 
-FAST = dict(iters=300, solver="adam", progress=False)  # the paper's schedule (LM: tests/test_optim_solver.py)
+FAST = dict(solver=SolverConfig(method="adam", iters=300), progress=False)  # the paper's schedule (LM: tests/test_optim_solver.py)
 
 
 
@@ -119,16 +119,16 @@ def test_kp2d_only_does_not_hurt(walk):
 
 def test_ablation_flags_drop_terms(walk):
     body, clean, noisy, cues = walk
-    cfg = dict(iters=5, progress=False, postproc=False)
-    assert "vel" not in refine(noisy, body, cues, RefineConfig(use_vel=False, **cfg)).final
-    assert "acc" not in refine(noisy, body, cues, RefineConfig(use_acc=False, **cfg)).final
-    r = refine(noisy, body, cues, RefineConfig(use_vel=False, use_acc=False, use_kp2d=False, **cfg))
+    cfg = dict(solver=SolverConfig(iters=5), progress=False, postproc=False)
+    assert "vel" not in refine(noisy, body, cues, RefineConfig(energy=EnergyConfig(use_vel=False), **cfg)).final
+    assert "acc" not in refine(noisy, body, cues, RefineConfig(energy=EnergyConfig(use_acc=False), **cfg)).final
+    r = refine(noisy, body, cues, RefineConfig(energy=EnergyConfig(use_vel=False, use_acc=False, use_kp2d=False), **cfg))
     assert set(r.final) == {"jerk", "reg", "total"}
 
 
 def test_iters_zero_returns_input(walk):
     body, clean, noisy, cues = walk
-    res = refine(noisy, body, cues, RefineConfig(iters=0, postproc=False, progress=False))
+    res = refine(noisy, body, cues, RefineConfig(solver=SolverConfig(iters=0), postproc=False, progress=False))
     for name in ("global_orient", "body_pose", "transl", "t_w2c", "R_w2c"):
         assert np.array_equal(getattr(res.sequence, name), getattr(noisy, name)), name
     assert res.history["total"] == [] and res.final == res.initial
@@ -139,10 +139,11 @@ def test_scale_error_is_calibrated_and_reported(walk):
 
     body, clean, noisy, cues = walk
     wrong = apply_scale(clean, body.rest_pelvis().numpy(), 1.3)
-    res = refine(wrong, body, cues, RefineConfig(iters=0, postproc=False, progress=False))
+    res = refine(wrong, body, cues, RefineConfig(solver=SolverConfig(iters=0), postproc=False, progress=False))
     assert res.scale == pytest.approx(1 / 1.3, rel=5e-3)
     np.testing.assert_allclose(res.sequence.t_w2c, clean.t_w2c, atol=0.02)
-    off = refine(wrong, body, cues, RefineConfig(iters=0, postproc=False, progress=False, scale_calibration=False))
+    off = refine(wrong, body, cues, RefineConfig(solver=SolverConfig(iters=0), postproc=False, progress=False,
+                                                 scale=ScaleConfig(calibration=False)))
     assert off.scale == 1.0
 
 
@@ -150,14 +151,15 @@ def test_report_is_json_and_schedule(walk):
     import json
 
     body, clean, noisy, cues = walk
-    res = refine(noisy, body, cues, RefineConfig(iters=12, solver="adam", progress=True, postproc=True))
+    res = refine(noisy, body, cues, RefineConfig(solver=SolverConfig(iters=12, method="adam"), progress=True,
+                                                 postproc=True))
     rep = json.loads(json.dumps(res.report()))
     assert rep["iters"] == 12 and rep["frames"] == 120 and "contact" in rep and rep["config"]["iters"] == 12
-    cfg = RefineConfig()
+    cfg = RefineConfig().solver
     assert cfg.decay_iteration() == 1000
     assert cfg.lr_at(0) == pytest.approx(1e-4) and cfg.lr_at(9) == pytest.approx(1e-3)
     assert cfg.lr_at(999) == pytest.approx(1e-3) and cfg.lr_at(1000) == pytest.approx(1e-4)
-    assert RefineConfig(iters=300).decay_iteration() == 200
+    assert SolverConfig(iters=300).decay_iteration() == 200
 
 
 def test_mismatched_cues_are_an_input_error(walk):
@@ -166,9 +168,9 @@ def test_mismatched_cues_are_an_input_error(walk):
     body, clean, noisy, cues = walk
     short = Cues(kp2d=cues.kp2d[:50], fps=30.0)
     with pytest.raises(InputError, match="50 frames, the sequence has 120"):
-        refine(noisy, body, short, RefineConfig(iters=1, progress=False))
+        refine(noisy, body, short, RefineConfig(solver=SolverConfig(iters=1), progress=False))
     with pytest.raises(InputError, match="fps"):
-        refine(noisy, body, cues.replace(fps=25.0), RefineConfig(iters=1, progress=False))
+        refine(noisy, body, cues.replace(fps=25.0), RefineConfig(solver=SolverConfig(iters=1), progress=False))
 
 
 def test_smplx_family_and_float64_device_cpu():
@@ -176,7 +178,8 @@ def test_smplx_family_and_float64_device_cpu():
     clean = make_walk(40, family="smplx")
     noisy = make_walk(40, family="smplx", root_noise=0.01)
     cues = exact_cues(body, clean)
-    res = refine(noisy, body, cues, RefineConfig(iters=20, progress=False, device="cpu", dtype=torch.float64))
+    res = refine(noisy, body, cues, RefineConfig(solver=SolverConfig(iters=20), progress=False, device="cpu",
+                                                 dtype=torch.float64))
     assert res.sequence.body_pose.shape == (40, 69) and res.sequence.transl.dtype == np.float32
 
 

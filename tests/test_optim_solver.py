@@ -6,7 +6,7 @@ import torch
 from htd_refine.body.base import BodyModel, BodyOutput
 from htd_refine.body.skeleton import SkeletonBody
 from htd_refine.conventions import SMPL_PARENTS
-from htd_refine.optim import RefineConfig, refine
+from htd_refine.optim import RefineConfig, SolverConfig, refine
 from htd_refine.optim.energy import CueTensors, EnergyWeights
 from htd_refine.optim.jacobian import point_jacobians
 from htd_refine.optim.banded import solve_damped
@@ -138,8 +138,8 @@ def test_refine_lm_matches_or_beats_adam_energy():
     clean = make_walk(40)
     noisy = make_walk(40, pose_noise=0.03, root_noise=0.015, orient_noise=0.02)
     cues = exact_cues(body, clean)
-    lm = refine(noisy, body, cues, RefineConfig(solver="lm", postproc=False, progress=False))
-    adam = refine(noisy, body, cues, RefineConfig(iters=300, postproc=False, progress=False))
+    lm = refine(noisy, body, cues, RefineConfig(solver=SolverConfig(method="lm"), postproc=False, progress=False))
+    adam = refine(noisy, body, cues, RefineConfig(solver=SolverConfig(iters=300), postproc=False, progress=False))
     assert lm.final_before_postproc["total"] <= adam.final_before_postproc["total"] * (1 + 1e-4)
     assert lm.solver["stop"] in ("ftol", "gtol") and 1 <= lm.iters <= 10
     h = lm.history
@@ -163,7 +163,7 @@ def test_lm_on_an_smpl_body_uses_torch_func_and_converges(tmp_path, family):
     noisy = make_walk(T, family=family, root_noise=0.01, pose_noise=0.02)
     noisy = noisy.replace(body_pose=noisy.body_pose[:, :D])
     cues = exact_cues(body, clean)
-    res = refine(noisy, body, cues, RefineConfig(solver="lm", postproc=True, progress=False))
+    res = refine(noisy, body, cues, RefineConfig(solver=SolverConfig(method="lm"), postproc=True, progress=False))
     assert res.solver["stop"] in ("ftol", "gtol") and res.sequence.body_pose.shape == (T, D)
     assert res.final_before_postproc["total"] < 0.2 * res.initial["total"]
     # at the optimum: the gradient (autograd, float64) is small against the initial one

@@ -24,12 +24,12 @@ def _keypoints_only_lowers_reprojection():
     from htd_refine.body import SkeletonBody
     from htd_refine.cues.cues import cues_from_sequence
     from htd_refine.io.readers import read_input
-    from htd_refine.optim import RefineConfig, refine
+    from htd_refine.optim import RefineConfig, SolverConfig, refine
 
     seq = read_input(DEMO)
     body = SkeletonBody(seq.family)
     before = _reprojection_px(body, seq)
-    res = refine(seq, body, cues_from_sequence(seq), RefineConfig(iters=300, progress=False))
+    res = refine(seq, body, cues_from_sequence(seq), RefineConfig(solver=SolverConfig(iters=300), progress=False))
     out = res.sequence
     for name in ("global_orient", "body_pose", "transl", "R_w2c", "t_w2c"):
         assert np.isfinite(getattr(out, name)).all(), name
@@ -43,11 +43,11 @@ def _pva_cues_lower_jitter_and_keep_reprojection():
     from htd_refine.cues.predict import predict_cues
     from htd_refine.io.readers import read_input
     from htd_refine.metrics import jitter
-    from htd_refine.optim import RefineConfig, refine
+    from htd_refine.optim import RefineConfig, SolverConfig, refine
 
     seq = read_input(DEMO)
     body = SkeletonBody(seq.family)
-    cfg = RefineConfig(iters=300, progress=False)
+    cfg = RefineConfig(solver=SolverConfig(iters=300), progress=False)
     with_pva = refine(seq, body, predict_cues(seq), cfg).sequence
     with_kp = refine(seq, body, cues_from_sequence(seq), cfg).sequence
     jit = lambda s: jitter(pose_sequence(body, s).joints.double().numpy(), fps=s.fps)  # noqa: E731
@@ -62,11 +62,11 @@ def _read_refine_write_keeps_layout_and_bvh_round_trips(tmp_path):
     from htd_refine.cues.cues import cues_from_sequence
     from htd_refine.io.readers import read_input
     from htd_refine.io.writers import export_bvh, read_smpl_bvh, write_gvhmr
-    from htd_refine.optim import RefineConfig, refine
+    from htd_refine.optim import RefineConfig, SolverConfig, refine
 
     seq = read_input(DEMO)
     body = SkeletonBody(seq.family)
-    refined = refine(seq, body, cues_from_sequence(seq), RefineConfig(iters=100, progress=False)).sequence
+    refined = refine(seq, body, cues_from_sequence(seq), RefineConfig(solver=SolverConfig(iters=100), progress=False)).sequence
     out = write_gvhmr(tmp_path / "hmr4d_results.pt", refined, DEMO)
     orig = torch.load(DEMO, weights_only=True, map_location="cpu")
     new = torch.load(out, weights_only=True, map_location="cpu")

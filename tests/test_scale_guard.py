@@ -76,15 +76,16 @@ def test_short_clip_is_not_calibrated(setup):  # noqa: F811
 @pytest.mark.parametrize("offset", [[0.0, 0.0, -1.0], [0.0, 0.0, 1.0]], ids=["near", "far"])
 def test_depth_offset_end_to_end_is_fixed_by_the_start_not_by_a_scale(setup, offset):  # noqa: F811
     """The issue's failure mode: keypoint size rescaled an exact hand-held camera (WA-MPJPE 77 -> 163 mm here)."""
-    from htd_refine.optim import RefineConfig, refine
+    from htd_refine.optim import RefineConfig, ScaleConfig, SolverConfig, refine
 
     from test_bench_slam_scale import _wa
 
     body, gt, scene, base, cues = setup
     init = apply_camera_source(base, scene, "exact", np.random.default_rng(40), body.rest_pelvis().numpy())
     off = camera_space_offset(init, np.array(offset))
-    new = refine(off, body, cues, RefineConfig(iters=60, progress=False))
-    old = refine(off, body, cues, RefineConfig(iters=60, progress=False, guard=False, robust_start="off", scale_guard=False))
+    new = refine(off, body, cues, RefineConfig(solver=SolverConfig(iters=60), progress=False))
+    old = refine(off, body, cues, RefineConfig(solver=SolverConfig(iters=60), progress=False, guard=False,
+                                               robust_start="off", scale=ScaleConfig(guard=False)))
     assert old.scale != 1.0 and new.scale == 1.0 and new.start["applied"], (old.scale, new.scale_info, new.start)
     wa0, wa_new, wa_old = (_wa(body, gt, scene, s) for s in (off, new.sequence, old.sequence))
     assert wa_new < 0.6 * wa0 and wa_new < 0.5 * wa_old, (wa0, wa_new, wa_old)

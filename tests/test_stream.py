@@ -8,7 +8,7 @@ import torch
 from htd_refine.body import SkeletonBody, pose_sequence
 from htd_refine.cues.cues import Cues
 from htd_refine.metrics import jitter
-from htd_refine.optim import RefineConfig, refine
+from htd_refine.optim import RefineConfig, SolverConfig, StreamingConfig, refine
 from htd_refine.optim.streaming import StreamingRefiner, replay, sequence_frames
 from htd_refine.sequence import MotionSequence
 
@@ -56,14 +56,15 @@ def streamed(walk):
     torch.set_num_threads(1)
     try:
         seq, cues, body, _ = walk
-        return replay(seq, body, cues, RefineConfig(solver="lm", progress=False), latency_s=0.5)
+        return replay(seq, body, cues, RefineConfig(solver=SolverConfig(method="lm"), progress=False), latency_s=0.5)
     finally:
         torch.set_num_threads(n)
 
 
 def test_latency_is_exactly_the_configured_one(walk):
     seq, cues, body, _ = walk
-    sr = StreamingRefiner(body, FPS, latency_s=0.5, config=RefineConfig(solver="lm", progress=False, postproc=False),
+    sr = StreamingRefiner(body, FPS, latency_s=0.5, config=RefineConfig(solver=SolverConfig(method="lm"),
+                                                                        progress=False, postproc=False),
                           cues="given", betas=seq.betas, family=seq.family)
     D = sr.latency_frames
     assert D == 15
@@ -87,7 +88,8 @@ def test_fixed_frames_are_held_exactly_by_each_solver(walk):
                                                                "kp2d", "kp2d_conf")}), \
         Cues(**{k: getattr(cues, k)[:40] for k in ("kp2d", "kp2d_conf", "vel", "acc")}, fps=FPS)
     for solver, iters in (("adam", 30), ("lm", 1)):
-        res = refine(s, body, c, RefineConfig(solver=solver, iters=iters, fixed_frames=6, progress=False))
+        res = refine(s, body, c, RefineConfig(solver=SolverConfig(method=solver, iters=iters),
+                                              streaming=StreamingConfig(fixed_frames=6), progress=False))
         for k in ("global_orient", "body_pose", "transl"):
             a, b = getattr(res.sequence, k), getattr(s, k)
             assert np.array_equal(a[:6], b[:6]), (solver, k)
@@ -97,7 +99,7 @@ def test_fixed_frames_are_held_exactly_by_each_solver(walk):
 def test_stream_is_close_to_offline_and_seams_add_no_jitter(walk, streamed):
     seq, cues, body, gt = walk
     out, sr = streamed
-    off = refine(seq, body, cues, RefineConfig(solver="lm", progress=False))
+    off = refine(seq, body, cues, RefineConfig(solver=SolverConfig(method="lm"), progress=False))
     js = pose_sequence(body, out).joints.double().numpy()
     jo = pose_sequence(body, off.sequence).joints.double().numpy()
     ji = pose_sequence(body, seq).joints.double().numpy()
@@ -156,7 +158,8 @@ def test_stream_pva_init_stream_is_each_frames_unscaled_initialisation(walk):
     seq, _, body, _ = walk
     s = seq.replace(**{k: getattr(seq, k)[:40] for k in ("global_orient", "body_pose", "transl", "R_w2c", "t_w2c", "K",
                                                             "kp2d", "kp2d_conf")})
-    sr = StreamingRefiner(body, FPS, latency_s=0.5, config=RefineConfig(solver="lm", progress=False, postproc=False),
+    sr = StreamingRefiner(body, FPS, latency_s=0.5, config=RefineConfig(solver=SolverConfig(method="lm"),
+                                                                        progress=False, postproc=False),
                           cues="pva", betas=s.betas, family=s.family)
     for f in sequence_frames(s):
         sr.push(f)

@@ -9,7 +9,7 @@ from htd_refine.body.skeleton import SkeletonBody
 from htd_refine.cli import main
 from htd_refine.core.errors import InputError
 from htd_refine.metrics.motion import jitter
-from htd_refine.optim import RefineConfig, refine
+from htd_refine.optim import CameraConfig, RefineConfig, ScaleConfig, SolverConfig, refine
 from htd_refine.optim.camera import FROM_ROOTS, smooth_camera
 from htd_refine.optim.windowed import (AUTO_MAX_WHOLE, DEFAULT_WINDOW, check_fits, estimate_whole_bytes, parse_window,
                                        plan_windows, refine_windowed, window_size)
@@ -107,7 +107,7 @@ def test_windows_refine_a_recovered_camera():
     Jc = world_to_camera(torch.as_tensor(world_coco(body, clean)), d["R_w2c"].double(), d["t_w2c"].double())
     cues = cues_from_joints_cam(Jc.numpy(), clean.K, clean.fps)
     init = smooth_camera(clean, 3.0).replace(body_pose=shaky_walk(T=180, noise=0.01).body_pose, meta={"camera": FROM_ROOTS})
-    cfg = RefineConfig(progress=False, camera_smoothing=0.0)
+    cfg = RefineConfig(progress=False, camera=CameraConfig(smoothing=0.0))
     whole = refine(init, body, cues, cfg)
     win = refine_windowed(init, body, cues, cfg, window=60, lookahead=30)
     assert whole.camera["camera_refined"] and win.camera["camera_refined"]
@@ -169,7 +169,8 @@ def test_windowed_iters0_no_postproc_is_the_input():
     from roots is not smoothed either)."""
     body = SkeletonBody("smpl")
     noisy = make_walk(200, pose_noise=0.03, root_noise=0.015, orient_noise=0.02).replace(meta={"camera": FROM_ROOTS})
-    cfg = RefineConfig(progress=False, iters=0, postproc=False, scale_calibration=False)
+    cfg = RefineConfig(progress=False, solver=SolverConfig(iters=0), postproc=False,
+                       scale=ScaleConfig(calibration=False))
     out = refine_windowed(noisy, body, None, cfg, window=60).sequence
     for k in ("global_orient", "body_pose", "transl", "R_w2c", "t_w2c"):
         np.testing.assert_array_equal(getattr(out, k), getattr(noisy, k))

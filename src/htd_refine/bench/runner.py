@@ -14,6 +14,8 @@ and simulated initialization (``tram``, ``gvhmr``, ``human3r``) the runner score
   ``htd_wo_vel_acc`` (the cue field is removed, so e.g. scale calibration, which needs the
   velocity cue, is off without it) and ``htd_wo_postproc``.
 
+The methods are a table of objects (:data:`htd_refine.bench.methods.METHODS`).
+
 Metrics are :func:`htd_refine.metrics.evaluate_motion` per clip; each method's number is the
 GVHMR-style pool over clips (concatenate per-frame values, then mean). Camera-frame metrics
 use each side's own camera: the GT the true camera, a prediction the camera it carries (the
@@ -34,47 +36,34 @@ import os
 import platform
 import sys
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from typing import Optional, Sequence
 
 import numpy as np
 
-from ..metrics import METRIC_KEYS, aggregate, evaluate_motion
-from .feet import FEET_KEYS, feet_per_frame, gt_reference
+from ..metrics import aggregate
+from .feet import gt_reference
+from .methods import METHOD, METHODS, RESTRICTED_KINDS, TRAJ_FILTER_SIGMA, fk, names, pred_dict
 from .retarget import GroundTruth
+from .task import (ALL_KEYS, BenchTask, TaskResult, _gt_dict, _worker, load_pva_predictor,  # noqa: F401 (re-exported)
+                   make_cues, make_scene_for, rng_for, run_task, scene_key, simulate_init)
 
-#: every pooled column: the paper's metrics, then the feet and amplitude ones (:mod:`.feet`, issue 21)
-ALL_KEYS = METRIC_KEYS + tuple(k for k in FEET_KEYS if k not in METRIC_KEYS)
 
 INITS = ("tram", "gvhmr", "human3r")
 SCENES = ("static", "moving")
 #: Camera sources (:data:`htd_refine.bench.simulate.CAMERA_SOURCES`).
 CAMERA_SOURCES = ("roots", "exact", "slam")
-BASE_METHODS = ("init", "traj_filter", "savgol", "one_euro", "htd_refine")
-ABLATION_METHODS = ("htd_wo_vel", "htd_wo_acc", "htd_wo_vel_acc", "htd_wo_postproc")
+#: Method names by kind (:data:`~htd_refine.bench.methods.METHODS`): the comparison and Table 4 run by default;
+#: diagnostics and the solver comparison (H2, issue 12: for every init and scene) only when named.
+BASE_METHODS = names("base")
+ABLATION_METHODS = names("ablation")
 ALL_METHODS = BASE_METHODS + ABLATION_METHODS
-#: Diagnostics run only when named: ``htd_wo_scale`` = HTD-Refine without the scale calibration;
-#: ``htd_wo_guard`` = without issue 25's robust start, scale guard and result guard (the code before it);
-#: ``htd_wo_ground`` = with the post-processing before issue 21 (the paper's lock release, no ground);
-#: ``htd_ground_contact`` = with contacts also from the ground (``PostprocConfig.ground_contact_speed`` 0.3 m/s);
-#: ``htd_ground_contact_depth`` = the same on the lock along the camera ray only.
-DIAGNOSTIC_METHODS = ("htd_wo_scale", "htd_wo_guard", "htd_wo_ground", "htd_ground_contact", "htd_ground_contact_depth")
-#: Solver comparison (H2, issue 12), run only when named, for every init and scene:
-#: ``htd_refine_lm`` = HTD-Refine with the converged LM solver (``htd_refine`` uses ``BenchConfig.solver``).
-SOLVER_METHODS = ("htd_refine_lm",)
+DIAGNOSTIC_METHODS = names("diagnostic")
+SOLVER_METHODS = names("solver")
 KNOWN_METHODS = ALL_METHODS + DIAGNOSTIC_METHODS + SOLVER_METHODS
-HTD_METHODS = ("htd_refine",) + ABLATION_METHODS + DIAGNOSTIC_METHODS + SOLVER_METHODS
 #: Filter names of :func:`~htd_refine.bench.filters.tune_filters` behind each baseline key.
-TUNED_FILTERS = {"savgol": "savgol_joints", "one_euro": "one_euro_joints"}
-#: TRAM's trajectory filter: Gaussian σ in frames (fixed, as in TRAM; not tuned).
-TRAJ_FILTER_SIGMA = 3.0
-#: Joints drawn in the dynamics plots (SMPL indices): left ankle and right wrist.
-PLOT_JOINTS = (7, 21)
-PLOT_JOINT_NAMES = ("left ankle", "right wrist")
+TUNED_FILTERS = {m.name: m.tuned_filter for m in METHODS if m.tuned_filter}
 
-_SCENE_CODE = {"static": 0, "moving": 1}
-_INIT_CODE = {"tram": 0, "gvhmr": 1, "human3r": 2}
-_PURPOSE = {"scene": 0, "init": 1, "cues": 2, "camera": 3, "offset": 4, "slam_scale": 5}
 #: Clip indices of the training pool are offset so they never share a stream with test clips.
 TRAIN_INDEX_OFFSET = 100_000
 
@@ -141,7 +130,11 @@ class BenchConfig:
         ok_scene = scene is None or self.ablation_scenes is None or scene in self.ablation_scenes
         if ok_init and ok_scene:
             return list(self.methods)
-        return [m for m in self.methods if m not in ABLATION_METHODS + DIAGNOSTIC_METHODS]
+        return [m for m in self.methods if METHOD[m].kind not in RESTRICTED_KINDS]
+
+
+#: names benchmarks/ and tests import from here (they live in :mod:`.methods` and :mod:`.task`)
+_fk, _pred = fk, pred_dict
 
 
 # ---------------------------------------------------------------------------------------
@@ -164,200 +157,6 @@ def crop_gt(gt: GroundTruth, max_frames: int) -> GroundTruth:
 
 def prepare_clips(gts: Sequence[GroundTruth], max_frames: int, min_frames: int) -> list[GroundTruth]:
     return [crop_gt(g, max_frames) for g in gts if g.num_frames >= min_frames]
-
-
-def rng_for(seed: int, clip: int, scene: str, init: Optional[str], purpose: str) -> np.random.Generator:
-    """The generator of one draw; ``init`` None for draws shared by all inits (scene, cues)."""
-    ic = 9 if init is None else _INIT_CODE[init]
-    return np.random.default_rng(np.random.SeedSequence([int(seed), int(clip), _SCENE_CODE[scene], ic, _PURPOSE[purpose]]))
-
-
-def make_scene_for(gt: GroundTruth, kind: str, seed: int, clip: int):
-    from .scenes import make_scene
-
-    return make_scene(kind, gt.joints[:, 0], gt.coco17, gt.fps, rng_for(seed, clip, kind, None, "scene"))
-
-
-def scene_key(kind: str, source: str) -> str:
-    """Result key of a scene kind seen through a camera source, e.g. ``"moving/exact"``."""
-    return f"{kind}/{source}"
-
-
-def simulate_init(gt: GroundTruth, scene, init: str, seed: int, clip: int, body, source: str = "roots",
-                  offset_m=None, slam_scales=None):
-    from .simulate import MODELS, _rest_pelvis, apply_camera_source, simulate
-    from .stress import camera_space_offset, draw_offset, slam_errors
-
-    seq = simulate(gt, scene, MODELS[init](), rng_for(seed, clip, scene.kind, init, "init"), body=body)
-    J0 = _rest_pelvis(gt.family, body)
-    slam, forced = slam_errors(slam_scales, rng_for(seed, clip, scene.kind, None, "slam_scale"))
-    seq = apply_camera_source(seq, scene, source, rng_for(seed, clip, scene.kind, None, "camera"), J0, slam=slam,
-                              scale=forced)
-    if offset_m:  # the same offset for every init and source of a (clip, scene)
-        seq = camera_space_offset(seq, draw_offset(rng_for(seed, clip, scene.kind, None, "offset"), seq, J0, tuple(offset_m)))
-    return seq
-
-
-# ---------------------------------------------------------------------------------------
-# evaluation helpers
-# ---------------------------------------------------------------------------------------
-
-
-def _fk(body, seq) -> tuple[np.ndarray, np.ndarray]:
-    from ..body import pose_sequence
-
-    o = pose_sequence(body, seq)
-    return o.joints.double().cpu().numpy(), o.feet.double().cpu().numpy()
-
-
-def _pred(joints, feet, seq) -> dict:
-    return {"joints_world": joints, "feet_world": feet, "R_w2c": seq.R_w2c, "t_w2c": seq.t_w2c}
-
-
-def _gt_dict(gt: GroundTruth, scene) -> dict:
-    return {"joints_world": gt.joints, "feet_world": gt.feet, "R_w2c": scene.R_w2c, "t_w2c": scene.t_w2c}
-
-
-def _to_cam(joints, R, t) -> np.ndarray:
-    return np.einsum("tij,tnj->tni", np.asarray(R, np.float64), joints) + np.asarray(t, np.float64)[:, None]
-
-
-def _strip_cues(cues, method: str):
-    if method == "htd_wo_vel":
-        return cues.replace(vel=None, vel_conf=None)
-    if method == "htd_wo_acc":
-        return cues.replace(acc=None, acc_conf=None)
-    if method == "htd_wo_vel_acc":
-        return cues.replace(vel=None, vel_conf=None, acc=None, acc_conf=None)
-    return cues
-
-
-def _refine_config(method: str, iters: int, solver: str = "lm"):
-    from ..optim import RefineConfig
-    from ..optim.postproc import PostprocConfig
-
-    pp = {"htd_wo_ground": PostprocConfig(release_speed=None, ground=None),
-          "htd_ground_contact": PostprocConfig(ground_contact_speed=0.3, ground_contact_depth_only=False),
-          "htd_ground_contact_depth": PostprocConfig(ground_contact_speed=0.3, ground_contact_depth_only=True)}.get(
-        method, PostprocConfig())
-    return RefineConfig(postproc_config=pp, iters=iters, solver="lm" if method == "htd_refine_lm" else solver, use_vel=method not in ("htd_wo_vel", "htd_wo_vel_acc"),
-                        use_acc=method not in ("htd_wo_acc", "htd_wo_vel_acc"),
-                        postproc=method != "htd_wo_postproc", scale_calibration=method != "htd_wo_scale", progress=False,
-                        **({"guard": False, "robust_start": "off", "scale_guard": False} if method == "htd_wo_guard" else {}))
-
-
-def make_cues(gt: GroundTruth, scene, init_seq, cfg: BenchConfig, clip: int, ranges: Optional[dict]):
-    """Cues of one (clip, scene): simulated, or PVA-Net run on the simulated 2D keypoints."""
-    from .cues_sim import simulate_cues
-
-    r = (ranges or {}).get(scene.kind, {})
-    cues, _ = simulate_cues(gt, scene, rng_for(cfg.seed, clip, scene.kind, None, "cues"),
-                            vel_range=tuple(r["vel"]) if "vel" in r else None,
-                            acc_range=tuple(r["acc"]) if "acc" in r else None)
-    if cfg.cues == "sim":
-        return cues
-    predict_cues = load_pva_predictor()
-    seq = init_seq.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf)
-    return predict_cues(seq, cfg.pva_model)
-
-
-def load_pva_predictor():
-    """``htd_refine.cues.predict.predict_cues`` or a clear error if this install lacks it."""
-    from ..io.npz import InputError
-
-    try:
-        from ..cues.predict import predict_cues
-    except ImportError as e:
-        raise InputError(f"--cues pva needs htd_refine.cues.predict.predict_cues, which this install lacks ({e}); "
-                         "use --cues sim") from None
-    return predict_cues
-
-
-# ---------------------------------------------------------------------------------------
-# one task: (clip, scene, init)
-# ---------------------------------------------------------------------------------------
-
-
-@dataclass
-class TaskResult:
-    clip: int
-    scene: str
-    init: str
-    per_frame: dict  # method -> metric -> per-frame array
-    metrics: dict  # method -> metric -> clip mean
-    seconds: dict  # method -> wall seconds
-    refine_info: dict = field(default_factory=dict)
-    source: str = "roots"
-
-
-def run_task(gt: GroundTruth, clip: int, scene_kind: str, init: str, cfg: BenchConfig, filter_params: dict,
-             ranges: Optional[dict], body, plot: bool = False, source: str = "roots") -> TaskResult:
-    """All requested methods of one (clip, scene, camera source, init)."""
-    from .filters import gaussian_traj_filter, one_euro_joints, savgol_joints
-    from ..optim import refine
-
-    scene = make_scene_for(gt, scene_kind, cfg.seed, clip)
-    init_seq = simulate_init(gt, scene, init, cfg.seed, clip, body, source, cfg.offset_m, cfg.slam_scales)
-    g = _gt_dict(gt, scene)
-    methods = cfg.methods_for(init, scene_kind)
-    cues = make_cues(gt, scene, init_seq, cfg, clip, ranges) if any(m in HTD_METHODS for m in methods) else None
-    fps = gt.fps
-    j0, f0 = _fk(body, init_seq)
-    per_frame, metrics, seconds, info, plotted = {}, {}, {}, {}, {}
-    for m in methods:
-        t0 = time.perf_counter()
-        if m == "init":
-            pred = _pred(j0, f0, init_seq)
-        elif m == "traj_filter":
-            s = gaussian_traj_filter(init_seq, TRAJ_FILTER_SIGMA)
-            pred = _pred(*_fk(body, s), s)
-        elif m == "savgol":
-            p = filter_params["savgol"]
-            pred = _pred(savgol_joints(j0, **p), savgol_joints(f0, **p), init_seq)
-        elif m == "one_euro":
-            p = filter_params["one_euro"]
-            pred = _pred(one_euro_joints(j0, fps, **p), one_euro_joints(f0, fps, **p), init_seq)
-        else:
-            res = refine(init_seq, body, _strip_cues(cues, m), _refine_config(m, cfg.iters, cfg.solver))
-            pred = _pred(*_fk(body, res.sequence), res.sequence)
-            info[m] = {"scale": float(res.scale), "scale_reason": res.scale_info.get("reason", ""),
-                       "scale_method": res.scale_info.get("method", ""), "wall_time_s": float(res.wall_time_s),
-                       "camera_scale_true": float(init_seq.meta.get("camera_scale", 1.0)), **res.camera,
-                       **guard_info(res)}
-        ev = evaluate_motion(pred, g, fps=fps)
-        seconds[m] = time.perf_counter() - t0
-        per_frame[m] = {k: np.asarray(ev.per_frame[k], np.float64) for k in METRIC_KEYS}
-        per_frame[m].update(feet_per_frame(pred["joints_world"], pred["feet_world"], gt))
-        metrics[m] = {k: float(aggregate([per_frame[m][k]])) for k in ALL_KEYS}
-        if plot and m in ("init", "htd_refine"):
-            plotted[m] = _to_cam(pred["joints_world"], pred["R_w2c"], pred["t_w2c"])
-    if plot and cfg.plots_dir and "init" in plotted:
-        from ..viz import plot_dynamics
-
-        motions = {"GT": _to_cam(gt.joints, scene.R_w2c, scene.t_w2c), f"init ({init})": plotted["init"]}
-        if "htd_refine" in plotted:
-            motions["refined (HTD-Refine)"] = plotted["htd_refine"]
-        safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in gt.name)
-        plot_dynamics(os.path.join(cfg.plots_dir, f"dynamics_{clip:03d}_{safe}_{init}_{scene_kind}_{source}.png"), motions, fps,
-                      PLOT_JOINTS, PLOT_JOINT_NAMES, title=f"{gt.name}: {init} init, {scene_kind} camera, {source} (camera frame)")
-    return TaskResult(clip, scene_kind, init, per_frame, metrics, seconds, info, source)
-
-
-def guard_info(res) -> dict:
-    """The result guard's verdict and the input-judged figures of one refinement (per-clip worst-case report)."""
-    g = res.guard or {}
-    last = (g.get("attempts") or [{}])[-1].get("figures", {}) if g.get("status") != "fallback_init" else g.get("input", {})
-    return {"guard": g.get("status", "off"), "start_applied": bool((res.start or {}).get("applied")),
-            "reprojection_px_init": (g.get("input") or {}).get("reprojection_px_mean"),
-            "reprojection_px_refined": last.get("reprojection_px_mean"),
-            "pose_change_m": (g.get("attempts") or [{}])[-1].get("figures", {}).get("pose_change_m")}
-
-
-def _worker(args):
-    import torch
-
-    torch.set_num_threads(1)
-    return run_task(*args)
 
 
 # ---------------------------------------------------------------------------------------
@@ -454,14 +253,7 @@ def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg
         from ..body.skeleton import SkeletonBody
 
         body = SkeletonBody(family=(test[0].family if test else "smplx"))
-    test = prepare_clips(test, cfg.max_frames, cfg.min_frames)
-    train = prepare_clips(train, cfg.max_frames, cfg.min_frames)
-    if not test:
-        raise ValueError(f"no test clip has at least {cfg.min_frames} frames")
-    test_sources = {g.source for g in test if g.source}
-    leaked = [g.name for g in train if g.source and g.source in test_sources]
-    if leaked:
-        raise ValueError(f"training and test pools share clips {leaked[:5]}: filters must be tuned on other clips")
+    test, train = _check_pools(test, train, cfg)
     if cfg.cues == "pva":
         from ..cues.predict import resolve_model_path
 
@@ -483,6 +275,32 @@ def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg
         timings["filter_tuning_s"] = time.perf_counter() - t0
         ranges = cue_ranges(train, cfg) if train else None
 
+    tasks = make_tasks(test, cfg, fparams, ranges, body, need_filters)
+    t0 = time.perf_counter()
+    results = run_tasks(tasks, cfg)
+    timings["tasks_s"] = time.perf_counter() - t0
+    results.sort(key=lambda r: (r.clip, cfg.scenes.index(r.scene) if r.scene in cfg.scenes else 0,
+                                CAMERA_SOURCES.index(r.source), INITS.index(r.init)))
+    out = pool_results(results, cfg)
+    out["_meta"] = _meta(test, train, cfg, results, fparams, ranges, timings, t_start, extra_meta)
+    return out
+
+
+def _check_pools(test, train, cfg: BenchConfig):
+    """The cropped test and training pools; no clip in both (filters are tuned on other clips)."""
+    test = prepare_clips(test, cfg.max_frames, cfg.min_frames)
+    train = prepare_clips(train, cfg.max_frames, cfg.min_frames)
+    if not test:
+        raise ValueError(f"no test clip has at least {cfg.min_frames} frames")
+    test_sources = {g.source for g in test if g.source}
+    leaked = [g.name for g in train if g.source and g.source in test_sources]
+    if leaked:
+        raise ValueError(f"training and test pools share clips {leaked[:5]}: filters must be tuned on other clips")
+    return test, train
+
+
+def make_tasks(test, cfg: BenchConfig, fparams: dict, ranges, body, need_filters: bool) -> list[BenchTask]:
+    """One :class:`BenchTask` per (test clip, scene, camera source, init)."""
     tasks = []
     for ci, gt in enumerate(test):
         for kind in cfg.scenes:
@@ -493,41 +311,43 @@ def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg
                         missing = [k for k in TUNED_FILTERS if k in cfg.methods and k not in fp]
                         if missing:
                             raise ValueError(f"no tuned parameters for {missing} ({init}, {scene_key(kind, source)})")
-                    tasks.append((gt, ci, kind, init, cfg, fp, ranges, body, ci < cfg.plot_clips and bool(cfg.plots_dir),
-                                  source))
+                    tasks.append(BenchTask(gt, ci, kind, init, cfg, fp, ranges, body,
+                                           ci < cfg.plot_clips and bool(cfg.plots_dir), source))
+    return tasks
 
+
+def run_tasks(tasks: list[BenchTask], cfg: BenchConfig) -> list[TaskResult]:
+    """Every task, in ``cfg.workers`` processes (one torch thread each), in completion order."""
     from ..core.progress import Progress
+    from .retarget import few_threads
 
     # A bar on a terminal; in logs and batch workers a short line every few seconds.
     bar = Progress(cfg.progress, len(tasks), "bench (clip, scene, init)", unit="task")
     results: list[TaskResult] = []
-    t0 = time.perf_counter()
     if cfg.workers > 1 and len(tasks) > 1:
         import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures import ProcessPoolExecutor, as_completed
 
         # Longest tasks first (they hold the HTD ablations) keeps the workers busy to the end.
-        order = sorted(range(len(tasks)), key=lambda i: -(tasks[i][0].num_frames * len(cfg.methods_for(tasks[i][3], tasks[i][2]))))
+        order = sorted(range(len(tasks)),
+                       key=lambda i: -(tasks[i].gt.num_frames * len(cfg.methods_for(tasks[i].init, tasks[i].scene))))
         with ProcessPoolExecutor(max_workers=cfg.workers, mp_context=mp.get_context("spawn")) as ex:
             futs = {ex.submit(_worker, tasks[i]): i for i in order}
-            from concurrent.futures import as_completed
-
             for fut in as_completed(futs):
                 results.append(fut.result())
                 bar.advance()
     else:
         with few_threads(1):
             for t in tasks:
-                results.append(run_task(*t))
+                results.append(run_task(t))
                 bar.advance()
     bar.close()
-    timings["tasks_s"] = time.perf_counter() - t0
-    results.sort(key=lambda r: (r.clip, cfg.scenes.index(r.scene) if r.scene in cfg.scenes else 0,
-                                CAMERA_SOURCES.index(r.source), INITS.index(r.init)))
+    return results
 
+
+def pool_results(results: list[TaskResult], cfg: BenchConfig) -> dict:
+    """``{init: {"<scene>/<source>": {method: {metric: pooled value}}}}`` (per-frame values concatenated, then mean)."""
     out: dict = {}
-    per_clip = []
-    method_seconds: dict = {}
     for init in cfg.inits:
         out[init] = {}
         for kind in cfg.scenes:
@@ -537,27 +357,35 @@ def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg
                 out[init][key] = {}
                 for m in cfg.methods_for(init, kind):
                     out[init][key][m] = {k: _finite_or_none(aggregate([r.per_frame[m][k] for r in rs])) for k in ALL_KEYS}
+    return out
+
+
+def _meta(test, train, cfg: BenchConfig, results, fparams, ranges, timings: dict, t_start: float,
+          extra_meta: Optional[dict]) -> dict:
+    """The result's ``_meta``: configuration, clips, tuned filters, per-clip metrics, machine and timings."""
+    from ..metrics import jitter
+
+    per_clip = []
+    method_seconds: dict = {}
     for r in results:
         per_clip.append({"clip": test[r.clip].name, "scene": r.scene, "camera_source": r.source, "init": r.init,
                          "metrics": {m: {k: _finite_or_none(v) for k, v in d.items()} for m, d in r.metrics.items()},
                          "refine": r.refine_info})
         for m, s in r.seconds.items():
             method_seconds.setdefault(m, []).append(s)
-    from ..metrics import jitter
-
     # The GT's own jitter: the floor a faithful motion sits at (retargeted mocap is not jerk-free).
     gt_jitter = _finite_or_none(aggregate([jitter(g.joints, g.fps, per_frame=True) for g in test]))
     timings["total_s"] = time.perf_counter() - t_start
     cfg_meta = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items() if k != "filter_params"}
-    out["_meta"] = {
+    return {
         "seed": cfg.seed, "config": cfg_meta, "clips": [_clip_meta(g) for g in test],
-        "train_clips": [_clip_meta(g) for g in train], "filter_params": fparams, "traj_filter_sigma_frames": TRAJ_FILTER_SIGMA,
-        "gt_jitter": gt_jitter, "gt_feet": gt_reference(test), "cue_ranges": ranges, "machine": machine_info(), "wall_time_s": timings["total_s"], "timings_s": timings,
+        "train_clips": [_clip_meta(g) for g in train], "filter_params": fparams,
+        "traj_filter_sigma_frames": TRAJ_FILTER_SIGMA, "gt_jitter": gt_jitter, "gt_feet": gt_reference(test),
+        "cue_ranges": ranges, "machine": machine_info(), "wall_time_s": timings["total_s"], "timings_s": timings,
         "method_seconds_mean": {m: float(np.mean(v)) for m, v in method_seconds.items()},
         "pooling": "per-frame values of all clips concatenated, then mean (GVHMR style)",
         "per_clip": per_clip, **(extra_meta or {}),
     }
-    return out
 
 
 def _finite_or_none(x: float):
@@ -566,4 +394,4 @@ def _finite_or_none(x: float):
 
 
 __all__ = ["CAMERA_SOURCES", "scene_key", "ALL_METHODS", "KNOWN_METHODS", "DIAGNOSTIC_METHODS", "BASE_METHODS", "ABLATION_METHODS", "INITS", "SCENES", "BenchConfig", "TaskResult", "crop_gt",
-           "prepare_clips", "rng_for", "run_task", "run_benchmark", "tune_on_training", "cue_ranges", "machine_info"]
+           "prepare_clips", "rng_for", "BenchTask", "run_task", "run_benchmark", "tune_on_training", "cue_ranges", "machine_info"]

@@ -12,7 +12,7 @@ drift apart in the world. :func:`refine_people` instead:
    the centres). Each person is then re-expressed in that camera's world through their own
    in-camera motion (:func:`~htd_refine.io.camera_file.rebase_on_camera`); the 2D evidence is
    untouched. A person whose camera already is the shared one is left bit-identical;
-2. applies **one camera policy** (``config.camera_smoothing``) to the shared camera;
+2. applies **one camera policy** (``config.camera.smoothing``) to the shared camera;
 3. calibrates **one scale** pooled over everyone (:func:`pooled_scale`): the people's
    sequences are laid end to end with hold-padding between them, so the robust estimator of
    :mod:`htd_refine.optim.scale` sees every person's windows and never a window spanning two
