@@ -68,11 +68,8 @@ class PostprocConfig:
     ankles: bool = True
     speed_frame: str = "world"  # "world" (camera motion removed) or "camera" (paper literal)
     #: "cues+motion" (default): a point is as stationary as the *lower* of its cue speed and the
-    #: refined motion's own world speed says; "cues": the cue alone (the paper). PVA-Net's speed
-    #: error (RMSE 0.45 m/s) exceeds ξ_v, so on real GVHMR demo 1 the cue alone found contacts in
-    #: 0–3 of 132 frames for a person standing still, and refinement raised the slow-foot drift
-    #: from 0.73 to 1.07 mm/frame; with both, 87–99 frames and 0.85 mm/frame (training clips of
-    #: the benchmark: FS unchanged or lower).
+    #: refined motion's own world speed says; "cues": the cue alone (the paper). Why: PVA-Net's speed
+    #: error exceeds ξ_v, so the cue alone misses a standing person's contacts (docs/optimizer.md §6).
     speed_source: str = "cues+motion"
     #: "lbfgs" (strong Wolfe), "adam", or "gn": banded Gauss–Newton/LM (:mod:`.ik_gn`), what
     #: refine() uses with ``solver="lm"``; "auto" = "gn" there and "lbfgs" with Adam
@@ -82,21 +79,14 @@ class PostprocConfig:
     decay_at: Optional[int] = None  # Adam only; default: 3/4 of iters
     w_contact: float = 1e4
     w_keep: float = 1e2
-    #: 1e3 (was 1e2): the stronger foot lock below made the correction's release steps show as jitter
-    #: (dev-pool benchmark, exact cameras, seed 0: jitter 19.09 → 19.39 at 1e2, 18.91 at 1e3; MPJAE
-    #: 2.67 → 2.72 / 2.65; FS unchanged; docs/benchmark.md)
+    #: 1e3 (was 1e2): with the stronger foot lock the correction's release steps showed as jitter at 1e2
+    #: (figures: docs/optimizer.md §6, "IK")
     w_smooth: float = 1e3
     w_param: float = 10.0
     #: gain g of a saturating lock ``p_s = clamp(g·(1 − v/ξ_v), 0, 1)`` of the feet (ankles, toes,
-    #: heels); 1 = the paper's p_s. g > 1 holds slowly drifting feet harder (at g = 1 a foot at
-    #: v = 0.025 m/s gets p = 0.75 and the forward lock follows a steady drift) at some cost in
-    #: reprojection (the 2D detections of a planted foot drift too). Default 1.4 across the camera
-    #: ray and ``depth_gain`` = 2 along it (depth costs no reprojection). Measured on the real GVHMR
-    #: demos with the shipped PVA-Net (docs/pva.md; joint camera refinement; jitter / reprojection
-    #: px / slow-foot drift mm/frame, GVHMR's own drift 0.73 / 0.48): LM, g = 1.2 → 1.4: demo 1
-    #: 2.54 / 8.30 / 0.54 → 2.54 / 8.25 / 0.45, demo 2 2.38 / 11.13 / 0.47 → 2.38 / 11.18 / 0.37;
-    #: Adam 1,500: 2.68 / 8.23 / 0.60 → 2.70 / 8.17 / 0.54, 2.54 / 11.06 / 0.52 → 2.51 / 11.09 / 0.43.
-    #: On the simulated dev pool (bench, LM, 2 seeds) 1.2 and 1.4 agree to 0.01 in every cell.
+    #: heels); 1 = the paper's p_s. g > 1 holds slowly drifting feet harder (at g = 1 the forward lock
+    #: follows a steady drift) at some cost in reprojection. 1.4: the smallest gain whose drift is below
+    #: GVHMR's on both real demos with both solvers (tables: docs/optimizer.md §6, "Lock gain").
     lock_gain: float = 1.4
     #: gain of the lock *along the camera ray* (depth); None = ``lock_gain`` (an isotropic lock).
     #: Otherwise the target's component along the ray from the camera centre to the point comes
@@ -132,10 +122,8 @@ class PostprocConfig:
     ground_clamp: bool = True
     #: contact from the ground: a foot whose lowest point is within ``ground_contact_height`` (m) of the
     #: ground also locks with weight ``clamp(g (1 − v / speed))``, v its own refined speed, so a foot on the
-    #: floor that the (noisy) cue speed misses is still held; None = off. Default 0.3 m/s on the lock along
-    #: the camera ray only (``ground_contact_depth_only``: depth costs no reprojection; on both components
-    #: real GVHMR demo 2's reprojection rose 8 %). Dev-pool bench (LM, 2 seeds): FS and pops lower in every
-    #: cell, nothing worse beyond seed noise (docs/benchmark.md)
+    #: floor that the (noisy) cue speed misses is still held; None = off. On the lock along the camera ray only
+    #: (``ground_contact_depth_only``): depth costs no reprojection (figures: docs/optimizer.md, "Feet on the ground")
     ground_contact_speed: Optional[float] = 0.3
     ground_contact_height: float = 0.02
     ground_contact_depth_only: bool = True
