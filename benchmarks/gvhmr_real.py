@@ -82,11 +82,9 @@ def main() -> None:
             print(f"{path.parent.name}: {msg}")
         for name, cues in (("kp2d", cues_from_sequence(seq)), ("pva", predict_cues(seq))):
             t0 = time.perf_counter()
+            cam = CameraConfig(smoothing=parse_camera_smoothing(args.camera_smoothing), refine=args.camera_refine)
             res = refine(seq, body, cues, RefineConfig(solver=SolverConfig(iters=args.iters, method=args.solver),
-                                                       progress=False,
-                                                       camera=CameraConfig(smoothing=parse_camera_smoothing(args.camera_smoothing),
-                                                                           refine=args.camera_refine),
-                                                       postproc_config=ppc))
+                                                       progress=False, camera=cam, postproc_config=ppc))
             rows[name] = (measure(body, res.sequence), time.perf_counter() - t0)
             cam = res.camera
         name = path.parent.name

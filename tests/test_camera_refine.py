@@ -118,7 +118,8 @@ def test_recovered_tripod_camera_is_not_refined(recovered):
                                                      camera=CameraConfig(refine=setting, smoothing=0)))
         assert not res.camera["camera_refined"]
         outs[setting] = res.sequence
-    assert "static camera" in refine(still, body, cues, RefineConfig(solver=SolverConfig(iters=2), progress=False)).camera["camera_refine_skipped"]
+    short = RefineConfig(solver=SolverConfig(iters=2), progress=False)
+    assert "static camera" in refine(still, body, cues, short).camera["camera_refine_skipped"]
     for k in ("body_pose", "global_orient", "transl", "t_w2c"):
         assert np.array_equal(getattr(outs["auto"], k), getattr(outs["off"], k)), k
     # "on" forces it

@@ -53,7 +53,8 @@ def test_sliding_foot_is_pinned():
     # the paper's rule (the cue alone) and the IK's smoothness weight before issue 10's lock change
     # (w_smooth 1e2): how tightly the IK can pin a slide that starts and stops abruptly
     cfg = RefineConfig(solver=SolverConfig(iters=0), postproc=True, scale=ScaleConfig(calibration=False),
-                       progress=False, postproc_config=PostprocConfig(speed_source="cues", w_smooth=1e2, ground=None))  # cue contacts only
+                       progress=False,  # cue contacts only
+                       postproc_config=PostprocConfig(speed_source="cues", w_smooth=1e2, ground=None))
     res = refine(seq, body, cues, cfg)
     j0, c0 = posed(body, seq)
     j1, c1 = posed(body, res.sequence)

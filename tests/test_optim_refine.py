@@ -81,7 +81,8 @@ def per_joint_error(J, J_ref):
     return np.linalg.norm(J - J_ref, axis=-1).mean()
 
 
-FAST = dict(solver=SolverConfig(method="adam", iters=300), progress=False)  # the paper's schedule (LM: tests/test_optim_solver.py)
+# the paper's schedule (LM: tests/test_optim_solver.py)
+FAST = dict(solver=SolverConfig(method="adam", iters=300), progress=False)
 
 
 
@@ -122,7 +123,8 @@ def test_ablation_flags_drop_terms(walk):
     cfg = dict(solver=SolverConfig(iters=5), progress=False, postproc=False)
     assert "vel" not in refine(noisy, body, cues, RefineConfig(energy=EnergyConfig(use_vel=False), **cfg)).final
     assert "acc" not in refine(noisy, body, cues, RefineConfig(energy=EnergyConfig(use_acc=False), **cfg)).final
-    r = refine(noisy, body, cues, RefineConfig(energy=EnergyConfig(use_vel=False, use_acc=False, use_kp2d=False), **cfg))
+    none = EnergyConfig(use_vel=False, use_acc=False, use_kp2d=False)
+    r = refine(noisy, body, cues, RefineConfig(energy=none, **cfg))
     assert set(r.final) == {"jerk", "reg", "total"}
 
 

@@ -66,7 +66,8 @@ def _read_refine_write_keeps_layout_and_bvh_round_trips(tmp_path):
 
     seq = read_input(DEMO)
     body = SkeletonBody(seq.family)
-    refined = refine(seq, body, cues_from_sequence(seq), RefineConfig(solver=SolverConfig(iters=100), progress=False)).sequence
+    cfg = RefineConfig(solver=SolverConfig(iters=100), progress=False)
+    refined = refine(seq, body, cues_from_sequence(seq), cfg).sequence
     out = write_gvhmr(tmp_path / "hmr4d_results.pt", refined, DEMO)
     orig = torch.load(DEMO, weights_only=True, map_location="cpu")
     new = torch.load(out, weights_only=True, map_location="cpu")

@@ -117,7 +117,8 @@ def run_htd(m: BenchMethod, ctx: MethodContext) -> MethodOutput:
 def guard_info(res) -> dict:
     """The result guard's verdict and the input-judged figures of one refinement (per-clip worst-case report)."""
     g = res.guard or {}
-    last = (g.get("attempts") or [{}])[-1].get("figures", {}) if g.get("status") != "fallback_init" else g.get("input", {})
+    attempts = g.get("attempts") or [{}]
+    last = attempts[-1].get("figures", {}) if g.get("status") != "fallback_init" else g.get("input", {})
     return {"guard": g.get("status", "off"), "start_applied": bool((res.start or {}).get("applied")),
             "reprojection_px_init": (g.get("input") or {}).get("reprojection_px_mean"),
             "reprojection_px_refined": last.get("reprojection_px_mean"),
@@ -160,7 +161,8 @@ METHODS: tuple[BenchMethod, ...] = (
     BenchMethod("htd_wo_vel_acc", "ablation", run_htd, drop_cues=VEL + ACC,
                 configure=_energy(use_vel=False, use_acc=False)),
     BenchMethod("htd_wo_postproc", "ablation", run_htd, configure=lambda c: replace(c, postproc=False)),
-    BenchMethod("htd_wo_scale", "diagnostic", run_htd, configure=lambda c: replace(c, scale=replace(c.scale, calibration=False))),
+    BenchMethod("htd_wo_scale", "diagnostic", run_htd,
+                configure=lambda c: replace(c, scale=replace(c.scale, calibration=False))),
     BenchMethod("htd_wo_guard", "diagnostic", run_htd, configure=_wo_guard),
     BenchMethod("htd_wo_ground", "diagnostic", run_htd, configure=_postproc(release_speed=None, ground=None)),
     BenchMethod("htd_ground_contact", "diagnostic", run_htd,

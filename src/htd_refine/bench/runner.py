@@ -393,5 +393,6 @@ def _finite_or_none(x: float):
     return x if math.isfinite(x) else None
 
 
-__all__ = ["CAMERA_SOURCES", "scene_key", "ALL_METHODS", "KNOWN_METHODS", "DIAGNOSTIC_METHODS", "BASE_METHODS", "ABLATION_METHODS", "INITS", "SCENES", "BenchConfig", "TaskResult", "crop_gt",
-           "prepare_clips", "rng_for", "BenchTask", "run_task", "run_benchmark", "tune_on_training", "cue_ranges", "machine_info"]
+__all__ = ["CAMERA_SOURCES", "scene_key", "ALL_METHODS", "KNOWN_METHODS", "DIAGNOSTIC_METHODS", "BASE_METHODS",
+           "ABLATION_METHODS", "INITS", "SCENES", "BenchConfig", "TaskResult", "crop_gt", "prepare_clips", "rng_for",
+           "BenchTask", "run_task", "run_benchmark", "tune_on_training", "cue_ranges", "machine_info"]

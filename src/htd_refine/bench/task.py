@@ -35,7 +35,8 @@ _PURPOSE = {"scene": 0, "init": 1, "cues": 2, "camera": 3, "offset": 4, "slam_sc
 def rng_for(seed: int, clip: int, scene: str, init: Optional[str], purpose: str) -> np.random.Generator:
     """The generator of one draw; ``init`` None for draws shared by all inits (scene, cues)."""
     ic = 9 if init is None else _INIT_CODE[init]
-    return np.random.default_rng(np.random.SeedSequence([int(seed), int(clip), _SCENE_CODE[scene], ic, _PURPOSE[purpose]]))
+    return np.random.default_rng(np.random.SeedSequence([int(seed), int(clip), _SCENE_CODE[scene], ic,
+                                                         _PURPOSE[purpose]]))
 
 
 def make_scene_for(gt: GroundTruth, kind: str, seed: int, clip: int):
@@ -60,7 +61,8 @@ def simulate_init(gt: GroundTruth, scene, init: str, seed: int, clip: int, body,
     seq = apply_camera_source(seq, scene, source, rng_for(seed, clip, scene.kind, None, "camera"), J0, slam=slam,
                               scale=forced)
     if offset_m:  # the same offset for every init and source of a (clip, scene)
-        seq = camera_space_offset(seq, draw_offset(rng_for(seed, clip, scene.kind, None, "offset"), seq, J0, tuple(offset_m)))
+        offset = draw_offset(rng_for(seed, clip, scene.kind, None, "offset"), seq, J0, tuple(offset_m))
+        seq = camera_space_offset(seq, offset)
     return seq
 
 

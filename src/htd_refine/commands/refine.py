@@ -205,9 +205,11 @@ def config_from_args(args):
         postproc_config=PostprocConfig(ground=getattr(args, "ground", "auto")),
         solver=SolverConfig(method=getattr(args, "solver", "lm"), iters=args.iters),
         postproc=not args.no_postproc,
-        energy=EnergyConfig(use_vel=not (args.wo_vel or args.wo_vel_acc), use_acc=not (args.wo_acc or args.wo_vel_acc)),
+        energy=EnergyConfig(use_vel=not (args.wo_vel or args.wo_vel_acc),
+                            use_acc=not (args.wo_acc or args.wo_vel_acc)),
         scale=ScaleConfig(calibration=not args.no_scale_calibration),
-        camera=CameraConfig(smoothing=getattr(args, "camera_smoothing", "auto"), refine=getattr(args, "camera_refine", "auto")),
+        camera=CameraConfig(smoothing=getattr(args, "camera_smoothing", "auto"),
+                            refine=getattr(args, "camera_refine", "auto")),
         device=torch.device(args.device),
         progress=not args.quiet,
     )

@@ -8,6 +8,7 @@ from .solver_lm import LMSettings
 from .transforms import extrinsics_from_roots, incam_to_world, world_to_incam
 
 __all__ = [
-    "CameraConfig", "EnergyConfig", "EnergyWeights", "LMSettings", "ScaleConfig", "SolverConfig", "StreamingConfig", "PostprocConfig", "RefineConfig", "RefineResult", "ScaleResult", "apply_scale",
+    "CameraConfig", "EnergyConfig", "EnergyWeights", "LMSettings", "ScaleConfig", "SolverConfig", "StreamingConfig",
+    "PostprocConfig", "RefineConfig", "RefineResult", "ScaleResult", "apply_scale",
     "estimate_scale", "extrinsics_from_roots", "incam_to_world", "refine", "total_energy", "world_to_incam",
 ]

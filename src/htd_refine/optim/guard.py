@@ -165,7 +165,8 @@ def guarded_refine(seq: MotionSequence, body, cues, config):
 
     t0 = time.perf_counter()
     base = replace(config, guard=False)
-    if config.streaming.fixed_frames > 0 or config.streaming.warm_start is not None:  # a streaming window: judged as a whole stream
+    st = config.streaming
+    if st.fixed_frames > 0 or st.warm_start is not None:  # a streaming window: judged as a whole stream
         return refine(seq, body, cues, base)
     before = figures(seq, body, cues)
     res = refine(seq, body, cues, base)

@@ -194,7 +194,8 @@ def pooled_scale(seqs: Sequence[MotionSequence], cues: Sequence[Cues], body, con
         parts += [hold(prev, -1), hold(nxt, 0), nxt]
     cat = {k: torch.cat([p[k] for p in parts]) for k in chunks[0]}
     kw = dict(kp2d=cat["kp"], kp2d_conf=cat["kc"], K=cat["K"]) if use_kp else {}
-    return estimate_scale(cat["J"], cat["p"], cat["R"], cat["t"], cat["V"], fps, cat["vc"], mode=config.scale.mode, **kw)
+    return estimate_scale(cat["J"], cat["p"], cat["R"], cat["t"], cat["V"], fps, cat["vc"], mode=config.scale.mode,
+                          **kw)
 
 
 def apply_shared_scale(seqs: Sequence[MotionSequence], cam: SharedCamera, s: float, body, mode: str = "layout"):
@@ -244,8 +245,10 @@ def refine_people(seqs: Sequence[MotionSequence], body, cues: Optional[Sequence[
     seqs = [on_shared_camera(s, cam, body) for s in seqs]
     # 2. one camera policy
     carrier = _carrier(cam, fps, cam.source)
-    sigma = camera_smoothing_sigma(config.camera.smoothing, carrier) if (config.solver.iters > 0 or config.postproc) else 0.0
-    camera_info = {"camera_source": cam.source, "camera_smoothing": str(parse_camera_smoothing(config.camera.smoothing)),
+    runs = config.solver.iters > 0 or config.postproc
+    sigma = camera_smoothing_sigma(config.camera.smoothing, carrier) if runs else 0.0
+    camera_info = {"camera_source": cam.source,
+                   "camera_smoothing": str(parse_camera_smoothing(config.camera.smoothing)),
                    "camera_smoothing_sigma_frames": float(sigma), "shared": cam.info, "frames": int(cam.frames.size)}
     if sigma > 0:
         sm = smooth_camera(carrier, sigma)

@@ -355,48 +355,56 @@ def _apply_ground(P_np: np.ndarray, p_np: np.ndarray, targets: torch.Tensor, fps
     return info
 
 
-def postprocess(
-    body, params: dict, betas, fps: float, R_w2c: torch.Tensor, t_w2c: torch.Tensor,
-    vel_hat: Optional[torch.Tensor] = None, config: PostprocConfig = PostprocConfig(),
-) -> tuple[dict, dict]:
-    """Contact lock + IK on refined parameters; returns (new params, contact stats)."""
-    with torch.no_grad():
-        o = body(params["global_orient"], params["body_pose"], params["transl"], betas)
-        P = contact_points(o)
-        speed = contact_speeds(o.coco17, P, fps, vel_hat, R_w2c, t_w2c, config.speed_frame)
-        if vel_hat is not None and config.speed_source == "cues+motion":
-            speed = torch.minimum(speed, contact_speeds(o.coco17, P, fps))
-        p0 = stationary_probability(speed, config.xi_v)
-        # saturating lock p_s = clamp(g (1 − v/ξ_v), 0, 1): the feet take lock_gain (across the ray)
-        # and depth_gain (along it), the wrists hand_gain
-        dg = config.lock_gain if config.depth_gain is None else config.depth_gain
-        g_lat = torch.tensor([config.lock_gain] * 2 + [config.hand_gain] * 2 + [config.lock_gain] * 4, dtype=p0.dtype, device=p0.device)
-        g_dep = torch.tensor([dg] * 2 + [config.hand_gain] * 2 + [dg] * 4, dtype=p0.dtype, device=p0.device)
-        p = p0 if bool((g_lat == 1.0).all()) else (g_lat * p0).clamp(max=1.0)
-        pd = p if bool((g_dep == g_lat).all()) else (g_dep * p0).clamp(max=1.0)
-        for q in (p, pd) if pd is not p else (p,):
-            if not config.hands:
-                q[:, 2:4] = 0.0
-            if not config.ankles:
-                q[:, 0:2] = 0.0
-    P_np, p_np = P.cpu().double().numpy(), p.cpu().double().numpy()
-    resolved = None
-    if config.ground_contact_speed is not None and config.ground is not None:
-        from .ground import ground_contact, resolve_ground
+def _lock_weights(o, fps: float, R_w2c, t_w2c, vel_hat, config: PostprocConfig):
+    """(contact points P (T,8,3), speeds (T,8) m/s, lock weights p across the ray, pd along it; pd is p when
+    the lock is isotropic)."""
+    P = contact_points(o)
+    speed = contact_speeds(o.coco17, P, fps, vel_hat, R_w2c, t_w2c, config.speed_frame)
+    if vel_hat is not None and config.speed_source == "cues+motion":
+        speed = torch.minimum(speed, contact_speeds(o.coco17, P, fps))
+    p0 = stationary_probability(speed, config.xi_v)
+    # saturating lock p_s = clamp(g (1 − v/ξ_v), 0, 1): the feet take lock_gain (across the ray)
+    # and depth_gain (along it), the wrists hand_gain
+    dg = config.lock_gain if config.depth_gain is None else config.depth_gain
+    g_lat = torch.tensor([config.lock_gain] * 2 + [config.hand_gain] * 2 + [config.lock_gain] * 4, dtype=p0.dtype,
+                         device=p0.device)
+    g_dep = torch.tensor([dg] * 2 + [config.hand_gain] * 2 + [dg] * 4, dtype=p0.dtype, device=p0.device)
+    p = p0 if bool((g_lat == 1.0).all()) else (g_lat * p0).clamp(max=1.0)
+    pd = p if bool((g_dep == g_lat).all()) else (g_dep * p0).clamp(max=1.0)
+    for q in (p, pd) if pd is not p else (p,):
+        if not config.hands:
+            q[:, 2:4] = 0.0
+        if not config.ankles:
+            q[:, 0:2] = 0.0
+    return P, speed, p, pd
 
-        resolved = resolve_ground(config.ground, P_np[:, 4:8], p_np[:, 4:8], fps)
-        if resolved[0] is not None and resolved[1]["used"]:
-            pg = torch.as_tensor(ground_contact(P_np, fps, resolved[0], config.ground_contact_speed,
-                                                config.ground_contact_height, config.lock_gain), dtype=p.dtype, device=p.device)
-            if not config.ankles:
-                pg[:, 0:2] = 0.0
-            if config.ground_contact_depth_only:
-                pd = torch.maximum(pd if pd is not p else p.clone(), pg)
-            else:
-                same = pd is p
-                p = torch.maximum(p, pg)
-                pd = p if same else torch.maximum(pd, pg)
-            p_np = p.cpu().double().numpy()
+
+def _ground_contacts(P_np: np.ndarray, p, pd, fps: float, config: PostprocConfig):
+    """Contacts from the ground (``ground_contact_speed``): (p, pd, p_np, the resolved ground or None)."""
+    p_np = p.cpu().double().numpy()
+    if config.ground_contact_speed is None or config.ground is None:
+        return p, pd, p_np, None
+    from .ground import ground_contact, resolve_ground
+
+    resolved = resolve_ground(config.ground, P_np[:, 4:8], p_np[:, 4:8], fps)
+    if resolved[0] is not None and resolved[1]["used"]:
+        pg = torch.as_tensor(ground_contact(P_np, fps, resolved[0], config.ground_contact_speed,
+                                            config.ground_contact_height, config.lock_gain), dtype=p.dtype, device=p.device)
+        if not config.ankles:
+            pg[:, 0:2] = 0.0
+        if config.ground_contact_depth_only:
+            pd = torch.maximum(pd if pd is not p else p.clone(), pg)
+        else:
+            same = pd is p
+            p = torch.maximum(p, pg)
+            pd = p if same else torch.maximum(pd, pg)
+        p_np = p.cpu().double().numpy()
+    return p, pd, p_np, resolved
+
+
+def _lock_targets(P, P_np: np.ndarray, p, pd, p_np: np.ndarray, speed, fps: float, R_w2c, t_w2c,
+                  config: PostprocConfig):
+    """The contact lock's targets (T,8,3) and the weights the IK pins them with: (p, p_np, targets)."""
     if config.lock == "run":
         runs = contact_runs(speed.cpu().double().numpy(), config.xi_v, config.run_enter, config.run_min_frames)
         if not config.hands:
@@ -406,8 +414,8 @@ def postprocess(
         tg, w_run = run_targets(P_np, runs, config.run_blend, config.run_strength)
         p_np = np.maximum(w_run, 0.0)  # the lock's weight: what the IK pins and what sliding() weighs
         p = torch.as_tensor(p_np, dtype=P.dtype, device=P.device)
-        targets = torch.as_tensor(tg, dtype=P.dtype, device=P.device)
-    elif config.lock == "recursive":
+        return p, p_np, torch.as_tensor(tg, dtype=P.dtype, device=P.device)
+    if config.lock == "recursive":
         from .ground import blended_lock
 
         tg = blended_lock(P_np, p_np, fps, config.release_speed)
@@ -417,9 +425,21 @@ def postprocess(
             tg = split_targets(P_np, tg, blended_lock(P_np, pd_np, fps, config.release_speed), Cw)
             p_np = np.maximum(p_np, pd_np)
             p = torch.as_tensor(p_np, dtype=P.dtype, device=P.device)
-        targets = torch.as_tensor(tg, dtype=P.dtype, device=P.device)
-    else:
-        raise ValueError(f"contact lock must be 'recursive' or 'run', got {config.lock!r}")
+        return p, p_np, torch.as_tensor(tg, dtype=P.dtype, device=P.device)
+    raise ValueError(f"contact lock must be 'recursive' or 'run', got {config.lock!r}")
+
+
+def postprocess(
+    body, params: dict, betas, fps: float, R_w2c: torch.Tensor, t_w2c: torch.Tensor,
+    vel_hat: Optional[torch.Tensor] = None, config: PostprocConfig = PostprocConfig(),
+) -> tuple[dict, dict]:
+    """Contact lock + IK on refined parameters; returns (new params, contact stats)."""
+    with torch.no_grad():
+        o = body(params["global_orient"], params["body_pose"], params["transl"], betas)
+        P, speed, p, pd = _lock_weights(o, fps, R_w2c, t_w2c, vel_hat, config)
+    P_np = P.cpu().double().numpy()
+    p, pd, p_np, resolved = _ground_contacts(P_np, p, pd, fps, config)
+    p, p_np, targets = _lock_targets(P, P_np, p, pd, p_np, speed, fps, R_w2c, t_w2c, config)
     ground_stats = _apply_ground(P_np, p_np, targets, fps, config, resolved)
     if ground_stats.get("used"):
         tg = ground_stats.pop("_targets")

@@ -158,9 +158,8 @@ def make_stage(seq: MotionSequence, body, betas, cues: Cues, config: RefineConfi
     nfix = max(0, min(int(config.streaming.fixed_frames), T))
     warm = config.streaming.warm_start
     if warm is not None:  # start elsewhere; pinned frames still start (and stay) at the sequence
-        params = {k: torch.cat((d[k][:nfix], torch.as_tensor(np.asarray(warm[k]), dtype=dtype,
-                                                              device=device)[nfix:])).detach().clone().requires_grad_(True)
-                  for k in PARAMS}
+        params = {k: torch.cat((d[k][:nfix], torch.as_tensor(np.asarray(warm[k]), dtype=dtype, device=device)[nfix:]))
+                  .detach().clone().requires_grad_(True) for k in PARAMS}
     if e.jerk_points not in JERK_POINT_SETS:
         raise ValueError(f"jerk_points must be one of {JERK_POINT_SETS}, got {e.jerk_points!r}")
     if config.solver.method not in SOLVERS:

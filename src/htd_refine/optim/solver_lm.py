@@ -15,7 +15,8 @@ point Jacobians ``A_t = ∂P_t/∂x_t`` (:mod:`htd_refine.optim.jacobian`) the G
 * E_reg: ``H_tt += λ_reg / T · I``, which makes H positive definite whatever the cues.
 
 The system ``(H + μI) δ = −g`` (g = JᵀWr, half the energy gradient) is assembled in float64 and
-solved with a banded Cholesky (:mod:`.banded`, shared with the contact IK of :mod:`.ik_gn`): LAPACK's ``pbtrf`` via :func:`scipy.linalg.cholesky_banded` on
+solved with a banded Cholesky (:mod:`.banded`, shared with the contact IK of :mod:`.ik_gn`): LAPACK's
+``pbtrf`` via :func:`scipy.linalg.cholesky_banded` on
 the CPU, or a block-tridiagonal Cholesky in torch (3-frame super-blocks) on any device.
 Cost per iteration ∝ T: Jacobians, assembly ≈ T·n²·(rows·offsets), factorisation ≈ T·n·(4n)².
 
