@@ -215,6 +215,24 @@ def retarget_positions(
         return _retarget(positions, joint_names, correspondence, body, fps, cfg, name, source, skeleton)
 
 
+def _initial_root(tgt0: torch.Tensor, smpl_idx: list, body):
+    """Initial root (rotation vector, transl) of a clip's targets (T,M,3): orientation from the hips (left-right)
+    and the hips->neck axis, pelvis on the clip's."""
+    T = tgt0.shape[0]
+    pos = {j: k for k, j in enumerate(smpl_idx)}
+    left = tgt0[:, pos[1]] - tgt0[:, pos[2]] if (1 in pos and 2 in pos) else torch.tensor([[1.0, 0, 0]]).expand(T, 3)
+    if 12 in pos:
+        hip_mid = 0.5 * (tgt0[:, pos[1]] + tgt0[:, pos[2]]) if (1 in pos and 2 in pos) else tgt0[:, pos[0]]
+        up = tgt0[:, pos[12]] - hip_mid
+    else:
+        up = torch.tensor([[0.0, 1, 0]]).expand(T, 3)
+    R0 = _frame_from_axes(left, up)
+    go0 = roma.rotmat_to_rotvec(R0)
+    J0 = body.rest_pelvis().to(torch.float32)
+    pelvis0 = tgt0[:, pos[0]] if 0 in pos else 0.5 * (tgt0[:, pos[1]] + tgt0[:, pos[2]])
+    return go0, pelvis0 - J0
+
+
 def _retarget(positions, joint_names, correspondence, body, fps, cfg, name, source, skeleton) -> GroundTruth:
     t0 = time.perf_counter()
     names = list(joint_names)
@@ -236,21 +254,8 @@ def _retarget(positions, joint_names, correspondence, body, fps, cfg, name, sour
     tgt_c = torch.tensor(tgt_raw - centre, **dt)
     log_s = torch.tensor(np.log(s0), **dt, requires_grad=cfg.fit_scale)
 
-    # Initial root: orientation from the hips (left-right) and the hips->neck axis.
     with torch.no_grad():
-        tgt0 = tgt_c * s0
-        pos = {j: k for k, j in enumerate(smpl_idx)}
-        left = tgt0[:, pos[1]] - tgt0[:, pos[2]] if (1 in pos and 2 in pos) else torch.tensor([[1.0, 0, 0]]).expand(T, 3)
-        if 12 in pos:
-            hip_mid = 0.5 * (tgt0[:, pos[1]] + tgt0[:, pos[2]]) if (1 in pos and 2 in pos) else tgt0[:, pos[0]]
-            up = tgt0[:, pos[12]] - hip_mid
-        else:
-            up = torch.tensor([[0.0, 1, 0]]).expand(T, 3)
-        R0 = _frame_from_axes(left, up)
-        go0 = roma.rotmat_to_rotvec(R0)
-        J0 = body.rest_pelvis().to(torch.float32)
-        pelvis0 = tgt0[:, pos[0]] if 0 in pos else 0.5 * (tgt0[:, pos[1]] + tgt0[:, pos[2]])
-        tr0 = pelvis0 - J0
+        go0, tr0 = _initial_root(tgt_c * s0, smpl_idx, body)
     go = go0.clone().requires_grad_(True)
     tr = tr0.clone().requires_grad_(True)
     pose = torch.zeros(T, 21, 3, **dt, requires_grad=True)
