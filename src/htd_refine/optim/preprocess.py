@@ -84,9 +84,9 @@ def preprocess(seq: MotionSequence, body, betas, cues: Cues, config: RefineConfi
     timings = {"scale_s": time.perf_counter() - t_start}
     seq, camera_info, refine_cam, cam_weight = camera_step(seq, config)
     seq, start_info = robust_start(seq, body, betas, cues, config, scale_res, device, dtype)
-    st = make_stage(seq, body, betas, cues, config, device, dtype)
-    st.refine_cam, st.cam_weight = refine_cam, cam_weight
-    st.scale_res, st.camera_info, st.start_info, st.timings = scale_res, camera_info, start_info, timings
+    st = make_stage(seq, body, betas, cues, config, device, dtype, refine_cam=refine_cam, cam_weight=cam_weight,
+                    scale_res=scale_res, camera_info=camera_info, start_info=start_info)
+    st.timings = timings
     with torch.no_grad():
         total0, terms0 = st.evaluate(st.params)
     st.initial = terms_float(total0, terms0)
@@ -147,8 +147,11 @@ def robust_start(seq: MotionSequence, body, betas, cues: Cues, config: RefineCon
     return seq, start_info
 
 
-def make_stage(seq: MotionSequence, body, betas, cues: Cues, config: RefineConfig, device, dtype) -> Stage:
-    """The energy's tensors of the pre-processed sequence; checks the jerk point set and the solver name."""
+def make_stage(seq: MotionSequence, body, betas, cues: Cues, config: RefineConfig, device, dtype, *,
+               refine_cam: bool = False, cam_weight: float = 0.0, scale_res: Optional[ScaleResult] = None,
+               camera_info: Optional[dict] = None, start_info: Optional[dict] = None) -> Stage:
+    """The energy's tensors of the pre-processed sequence (and what pre-processing found); checks the jerk point
+    set and the solver name."""
     T = seq.num_frames
     e = config.energy
     d = seq.torch(device=device, dtype=dtype)
@@ -165,4 +168,5 @@ def make_stage(seq: MotionSequence, body, betas, cues: Cues, config: RefineConfi
     if config.solver.method not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {config.solver.method!r}")
     return Stage(seq, body, betas, config, device, dtype, float(seq.fps), d, d["R_w2c"], d["t_w2c"], d["K"], targets,
-                 init, params, nfix, False, 0.0, ScaleResult(mode=config.scale.mode), {}, {})
+                 init, params, nfix, refine_cam, cam_weight, scale_res or ScaleResult(mode=config.scale.mode),
+                 {} if camera_info is None else camera_info, {} if start_info is None else start_info)
