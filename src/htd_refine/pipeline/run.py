@@ -77,7 +77,7 @@ def _solve_one(job: RefineJob, seq, body, cues, cue_kind: str):
         from ..optim.streaming import replay_result
 
         result = replay_result(seq, body, "pva" if cue_kind == "pva" else cues,
-                               _replace(cfg, solver="lm", progress=False), latency_s=s.latency,
+                               _replace(cfg, solver=_replace(cfg.solver, method="lm"), progress=False), latency_s=s.latency,
                                pva_model=job.options.cues.pva_model)
         if cfg.guard:  # the whole stream judged against the input (optim/guard.py)
             from ..optim.guard import guard_result

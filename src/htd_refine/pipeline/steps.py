@@ -138,20 +138,17 @@ def refine_config(options: RefineOptions):
     """The :class:`~htd_refine.optim.RefineConfig` of a job (one person or every track): the one place it is built."""
     import torch
 
-    from ..optim import RefineConfig
+    from ..optim import CameraConfig, EnergyConfig, RefineConfig, ScaleConfig, SolverConfig
     from ..optim.postproc import PostprocConfig
 
     s = options.solve
     return RefineConfig(
         postproc_config=PostprocConfig(ground=s.ground),
-        iters=s.iters,
-        solver=s.solver,
+        solver=SolverConfig(method=s.solver, iters=s.iters),
         postproc=s.postproc,
-        use_vel=s.use_vel,
-        use_acc=s.use_acc,
-        scale_calibration=s.scale_calibration,
-        camera_smoothing=s.camera_smoothing,
-        camera_refine=s.camera_refine,
+        energy=EnergyConfig(use_vel=s.use_vel, use_acc=s.use_acc),
+        scale=ScaleConfig(calibration=s.scale_calibration),
+        camera=CameraConfig(smoothing=s.camera_smoothing, refine=s.camera_refine),
         device=torch.device(options.runtime.device),
         progress=options.runtime.progress,
     )
