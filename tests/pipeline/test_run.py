@@ -53,10 +53,10 @@ def test_cli_flags_reach_typed_options_and_the_config():
     got = (o.solve.solver, o.solve.iters, o.solve.window, o.read.track, o.runtime.progress)
     assert got == ("adam", 7, "off", "all", False)
     cfg = refine_config(o)
-    got = (cfg.use_vel, cfg.postproc, cfg.solver, cfg.iters, cfg.camera_smoothing, cfg.progress)
+    got = (cfg.energy.use_vel, cfg.postproc, cfg.solver.method, cfg.solver.iters, cfg.camera.smoothing, cfg.progress)
     assert got == (False, False, "adam", 7, 2.0, False)
     assert cfg.postproc_config.ground == 0.1
-    assert not refine_config(options_from_cli(vars(_parse("i", "-o", "o", "--wo-vel-acc")))).use_acc
+    assert not refine_config(options_from_cli(vars(_parse("i", "-o", "o", "--wo-vel-acc")))).energy.use_acc
 
 
 def test_options_are_frozen_values():
