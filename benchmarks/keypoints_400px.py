@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'scripts'))
 import fit_coco_map as F
 
 from htd_refine.io.video import open_video, VideoWriter
-from htd_refine.io.validate import load_torch
+from htd_refine.io.probe import load_torch
 from htd_refine.detect.extract import extract_landmarks, PersonBoxes
 from htd_refine.detect.coco_map import fit_coco_map, CocoMap
 from htd_refine.detect.keypoints import smooth_landmarks

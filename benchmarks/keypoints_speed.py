@@ -38,7 +38,7 @@ def main(argv=None) -> int:
     boxes = None
     if "crop" in args.modes:
         try:
-            from htd_refine.io.validate import load_torch
+            from htd_refine.io.probe import load_torch
 
             boxes = np.asarray(load_torch(demo / "preprocess_bbx.pt", "boxes")["bbx_xys"], np.float64)[:n]
         except Exception:

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """``inspect`` of a GVHMR input beside a 2 GB video (issue 26, item 9): wall time and peak memory.
 
-The GVHMR reader reads the image size from the ``.mp4`` beside its input (``io.validate.mp4_size``).
+The GVHMR reader reads the image size from the ``.mp4`` beside its input (``io.probe.mp4_size``).
 This makes, in a temporary folder, a small ``hmr4d_results.pt`` and a sparse ``0_input_video.mp4``
 of ``--gb`` GB (ftyp, a huge ``mdat`` that uses no disk, then ``moov``), runs
 ``python -m htd_refine inspect`` on it as a fresh process, and prints its wall time and peak RSS
@@ -48,7 +48,7 @@ def main(argv=None) -> int:
     from test_bad_inputs import write_gvhmr
     from test_hardening_inputs import _box, _tkhd, sparse_mp4
 
-    from htd_refine.io.validate import mp4_size
+    from htd_refine.io.probe import mp4_size
 
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)

@@ -52,7 +52,7 @@ def write_tram(seq, folder: Path) -> Path:
     """A TRAM-format copy of a sequence: camera.npy (camera-to-world, world_cam_R/T) + hps/hps_track_0.npy (camera frame)."""
     from scipy.spatial.transform import Rotation
 
-    from htd_refine.io.validate import rest_pelvis
+    from htd_refine.body.betas import rest_pelvis
 
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "hps").mkdir(exist_ok=True)

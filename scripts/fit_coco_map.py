@@ -26,7 +26,7 @@ from htd_refine.conventions import COCO17_NAMES
 from htd_refine.data import data_dir
 from htd_refine.detect.coco_map import CocoMap, fit_coco_map
 from htd_refine.detect.extract import PersonBoxes, extract_landmarks
-from htd_refine.io.validate import load_torch
+from htd_refine.io.probe import load_torch
 
 MIN_VITPOSE_CONF = 0.5
 THRESHOLDS = (5, 10, 20)

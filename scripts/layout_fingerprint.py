@@ -55,7 +55,7 @@ def make_two_people(init_npz: Path, folder: Path) -> None:
     from htd_refine.body import make_body
     from htd_refine.io.npz import load_sequence_npz
     try:
-        from htd_refine.io.validate import rest_pelvis
+        from htd_refine.body.betas import rest_pelvis
     except ImportError:  # after issue 23's move
         from htd_refine.body.rules import rest_pelvis  # type: ignore
 

@@ -22,8 +22,8 @@ import pytest
 import torch
 
 from htd_refine.cli import main
-from htd_refine.io.npz import InputError
-from htd_refine.io.validate import rotmat
+from htd_refine.core.errors import InputError
+from htd_refine.core.geometry import rotmat
 
 T = 8
 

@@ -78,7 +78,7 @@ def test_expand_globs_lists_and_duplicates(inputs, tmp_path):
     lst.write_text(f"# inputs\n{inputs / 'c0' / 'clip.npz'}\n\n{inputs / 'bad.npz'}\n")
     got = expand_inputs([str(inputs / "*" / "clip.npz"), f"@{lst}", str(inputs / "c0" / "clip.npz")])
     assert [p.parent.name for p in got] == ["c0", "c1", "c2", inputs.name]
-    from htd_refine.io.npz import InputError
+    from htd_refine.core.errors import InputError
 
     with pytest.raises(InputError, match="matches no file"):
         expand_inputs([str(tmp_path / "nothing-*.npz")])

@@ -140,7 +140,7 @@ def test_command_end_to_end(body, pools, tmp_path, monkeypatch, capsys):
 
 def test_command_bad_input(tmp_path):
     from htd_refine.cli import build_parser
-    from htd_refine.io.npz import InputError
+    from htd_refine.core.errors import InputError
 
     parser, handlers = build_parser()
     args = parser.parse_args(["bench", "--mocap", str(tmp_path / "nope"), "--quick", "--no-progress"])

@@ -10,7 +10,7 @@ import torch
 
 from htd_refine.body import make_body
 from htd_refine.body.smpl import SMPLBody, synthetic_model_arrays
-from htd_refine.io.npz import InputError
+from htd_refine.core.errors import InputError
 
 FACE_IDS = (11, 22, 33, 44, 55)
 FOOT_IDS = (66, 77, 88, 99)

@@ -63,7 +63,7 @@ def _tram_format_from_a_gvhmr_demo_with_video_gets_pva_cues(tmp_path):
     from htd_refine.body import SkeletonBody
     from htd_refine.cli import main
     from htd_refine.io.readers import read_input
-    from htd_refine.io.validate import rest_pelvis
+    from htd_refine.body.betas import rest_pelvis
 
     seq = read_input(DEMO1)
     n = 45
@@ -94,7 +94,7 @@ def _blazepose_on_real_demo_frames_near_vitpose():
     """BlazePose on the first 3 video frames, mapped to COCO-17, lands near GVHMR's ViTPose."""
     from htd_refine.detect.coco_map import load_coco_map
     from htd_refine.detect.extract import PersonBoxes, extract_landmarks
-    from htd_refine.io.validate import load_torch
+    from htd_refine.io.probe import load_torch
 
     n = 3
     kp = np.asarray(load_torch(DEMO1 / "preprocess_vitpose.pt", "vitpose"))[:n]

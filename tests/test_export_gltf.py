@@ -388,7 +388,7 @@ def test_glb_with_smpl_files_carries_their_mesh(tmp_path, capsys):
 
 def test_body_without_a_surface_is_refused(tmp_path):
     from htd_refine.body.base import BodyModel
-    from htd_refine.io.npz import InputError
+    from htd_refine.core.errors import InputError
     from htd_refine.io.writers import write_scene
 
     class Sticks(BodyModel):  # a body with joints and no surface

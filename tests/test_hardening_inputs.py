@@ -436,32 +436,32 @@ def _peak_bytes(fn, *a):
 
 
 def test_mp4_size_seeks_past_a_2gb_mdat(tmp_path):
-    from htd_refine.io import validate
+    from htd_refine.io import probe
 
     p = sparse_mp4(tmp_path / "big.mp4")
     assert p.stat().st_size > 2 << 30
-    size, peak = _peak_bytes(validate.mp4_size, p)
+    size, peak = _peak_bytes(probe.mp4_size, p)
     assert size == (1280, 720)
     assert peak < 1 << 20, peak  # headers only, whatever the file's size (the whole file was read before)
-    assert validate.mp4_size(sparse_mp4(tmp_path / "rot.mp4", gap=10, rot=True)) == (720, 1280)
+    assert probe.mp4_size(sparse_mp4(tmp_path / "rot.mp4", gap=10, rot=True)) == (720, 1280)
 
 
 def test_mp4_size_of_many_tkhd_boxes_is_bounded(tmp_path):
-    from htd_refine.io import validate
+    from htd_refine.io import probe
 
     p = tmp_path / "many.mp4"
     p.write_bytes(_box(b"moov", b"".join(_box(b"trak", _tkhd(0, 0)) for _ in range(8_000))))  # ~1 MB, no size
-    size, peak = _peak_bytes(validate.mp4_size, p)
+    size, peak = _peak_bytes(probe.mp4_size, p)
     assert size is None
     assert peak < 256 << 10, peak  # the rest of the file was copied at every tkhd before (quadratic)
 
 
 def test_mp4_size_of_a_fifo(tmp_path):
-    from htd_refine.io import validate
+    from htd_refine.io import probe
 
     fifo = tmp_path / "pipe.mp4"
     os.mkfifo(fifo)
-    assert validate.mp4_size(fifo) is None  # never opened: open() on a FIFO would block
+    assert probe.mp4_size(fifo) is None  # never opened: open() on a FIFO would block
 
 
 def test_inspect_with_a_2gb_video_sidecar(tmp_path, capsys):

@@ -15,10 +15,11 @@ import torch
 from htd_refine.body import SkeletonBody
 from htd_refine.conventions import world_to_camera
 from htd_refine.io.inspect import describe
-from htd_refine.io.npz import InputError
+from htd_refine.core.errors import InputError
 from htd_refine.io.readers import detect_format, read_input
-from htd_refine.io.validate import (extrinsics_from_roots, fill_gaps, incam_to_world, invert_rigid, rest_pelvis, rotmat,
-                                    world_to_incam)
+from htd_refine.body.betas import rest_pelvis
+from htd_refine.core.geometry import extrinsics_from_roots, incam_to_world, invert_rigid, rotmat, world_to_incam
+from htd_refine.io.gaps import fill_gaps
 
 DATA = data_dir()
 GVHMR_DEMOS = sorted((DATA / "hmr_outputs").glob("gvhmr_demo*/hmr4d_results.pt")) if (DATA / "hmr_outputs").is_dir() else []

@@ -339,7 +339,7 @@ def test_ase_zup_to_yup_and_props(tmp_path):
 
 
 def test_ase_refuses_unsafe_payload(tmp_path):
-    from htd_refine.io.safe_pickle import UnsafePickleError
+    from htd_refine.core.safe_pickle import UnsafePickleError
 
     class Evil:
         def __reduce__(self):

@@ -32,7 +32,7 @@ def _crop_gt(gt, a):
 def scene_two():
     """Two walkers filmed by one static camera; B enters at frame 20. Both inits share one estimated camera."""
     from htd_refine.io.camera_file import CameraTrajectory, rebase_on_camera
-    from htd_refine.io.validate import rest_pelvis
+    from htd_refine.body.betas import rest_pelvis
 
     gtA = gt_from_params(BODY, *synthetic_walk_params(T, FPS, np.random.default_rng(11)), FPS)
     go, bp, tr = synthetic_walk_params(T, FPS, np.random.default_rng(12), speed_m_s=0.9)
@@ -130,7 +130,7 @@ def _write_tram(folder, seqs):
     """A TRAM-format folder (camera.npy + hps/hps_track_<k>.npy) holding ``seqs`` on one camera."""
     from scipy.spatial.transform import Rotation
 
-    from htd_refine.io.validate import rest_pelvis
+    from htd_refine.body.betas import rest_pelvis
 
     (folder / "hps").mkdir(parents=True)
     A = seqs[0]
@@ -187,7 +187,7 @@ def test_cli_track_all_writes_every_person_with_one_camera_and_export_handles_th
     ("camera_frames", lambda v: np.array([object()] * v.size, dtype=object), "camera_frames"),
 ])
 def test_people_file_goes_through_the_validation_layer(scene_two, tmp_path, field, bad, says):
-    from htd_refine.io.npz import InputError
+    from htd_refine.core.errors import InputError
 
     _, (sA, sB), _, _ = scene_two
     p = save_people_npz(tmp_path / "people.npz", [sA, sB], np.arange(T), sA.R_w2c, sA.t_w2c, sA.K)

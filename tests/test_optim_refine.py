@@ -161,7 +161,7 @@ def test_report_is_json_and_schedule(walk):
 
 
 def test_mismatched_cues_are_an_input_error(walk):
-    from htd_refine.io.npz import InputError
+    from htd_refine.core.errors import InputError
 
     body, clean, noisy, cues = walk
     short = Cues(kp2d=cues.kp2d[:50], fps=30.0)

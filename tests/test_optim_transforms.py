@@ -4,7 +4,7 @@ import torch
 
 from htd_refine.body.skeleton import SkeletonBody
 from htd_refine.conventions import world_to_camera
-from htd_refine.optim.transforms import extrinsics_from_roots, incam_to_world, invert_rigid, world_to_incam
+from htd_refine.core.geometry import extrinsics_from_roots, incam_to_world, invert_rigid, world_to_incam
 
 torch.manual_seed(0)
 T = 16

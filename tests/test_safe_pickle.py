@@ -1,4 +1,4 @@
-"""Tests for the restricted unpickler (htd_refine.io.safe_pickle)."""
+"""Tests for the restricted unpickler (htd_refine.core.safe_pickle)."""
 
 import collections
 import os
@@ -7,7 +7,7 @@ import pickle
 import numpy as np
 import pytest
 
-from htd_refine.io.safe_pickle import (
+from htd_refine.core.safe_pickle import (
     ChumpyStandIn,
     UnsafePickleError,
     load_npy_pickled,

@@ -7,7 +7,7 @@ import pytest
 
 av = pytest.importorskip("av")
 
-from htd_refine.io.npz import InputError
+from htd_refine.core.errors import InputError
 from htd_refine.io.video import VideoWriter, open_video, upright
 
 

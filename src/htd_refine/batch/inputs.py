@@ -37,9 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Optional, Sequence
 
-from ..io.npz import InputError
-
-#: File stems that say nothing about the clip (each method writes them in every output folder).
+from ..core.errors import InputError
 GENERIC_STEMS = {"hmr4d_results", "wham_output", "camera", "results", "output", "smpl", "refined"}
 _UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")
 #: The largest ``@list`` file read (about 100,000 paths of 160 characters).

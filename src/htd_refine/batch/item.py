@@ -88,7 +88,7 @@ def run_item(task: dict) -> dict:
     (``notes``: up to 5 of its stderr lines) so many workers do not interleave on the terminal.
     """
     from ..commands import refine as refine_cmd
-    from ..io.npz import InputError
+    from ..core.errors import InputError
 
     _crash_hook(task)
     t0 = time.perf_counter()

@@ -263,7 +263,7 @@ def make_cues(gt: GroundTruth, scene, init_seq, cfg: BenchConfig, clip: int, ran
 
 def load_pva_predictor():
     """``htd_refine.cues.predict.predict_cues`` or a clear error if this install lacks it."""
-    from ..io.npz import InputError
+    from ..core.errors import InputError
 
     try:
         from ..cues.predict import predict_cues

@@ -1,8 +1,10 @@
 """Body models: the open default skeleton and the SMPL family (user-supplied model files)."""
 from .base import BodyModel, BodyOutput, forward_kinematics
+from .betas import betas_apply, rest_pelvis
 from .skeleton import SkeletonBody
 
-__all__ = ["BodyModel", "BodyOutput", "SkeletonBody", "forward_kinematics", "make_body"]
+__all__ = ["BodyModel", "BodyOutput", "SkeletonBody", "betas_apply", "default_body", "forward_kinematics", "make_body",
+           "rest_pelvis"]
 
 
 def make_body(kind: str = "skeleton", family: str = "smpl", model_path=None, **kw) -> BodyModel:
@@ -18,6 +20,11 @@ def make_body(kind: str = "skeleton", family: str = "smpl", model_path=None, **k
     raise ValueError(f"unknown body {kind!r}; expected skeleton, smpl, smplh or smplx")
 
 
+def default_body(family: str, body=None) -> BodyModel:
+    """``body`` if given, else the open :class:`SkeletonBody` of ``family`` (readers and writers)."""
+    return body if body is not None else SkeletonBody(family)
+
+
 def pose_sequence(body: BodyModel, seq, device=None, chunk: int = 4096) -> BodyOutput:
     """Forward kinematics of a :class:`~htd_refine.sequence.MotionSequence`'s world parameters (no grad)."""
     from dataclasses import fields
@@ -25,7 +32,7 @@ def pose_sequence(body: BodyModel, seq, device=None, chunk: int = 4096) -> BodyO
     import torch
 
     d = seq.torch(device=device or body.device, dtype=body.dtype)
-    betas = d["betas"] if body.num_betas and d["betas"] is not None and d["betas"].shape[-1] <= body.num_betas else None
+    betas = d["betas"] if betas_apply(body, d["betas"]) else None
     T = int(d["global_orient"].shape[0])
     with torch.no_grad():  # in chunks: the forward's intermediates of an hour would be GBs
         if T <= chunk:

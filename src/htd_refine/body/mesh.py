@@ -19,6 +19,8 @@ from typing import Optional
 
 import numpy as np
 
+from .betas import betas_apply
+
 DEFAULT_MESH = "body_mesh_default.npz"
 MAX_INFLUENCES = 4
 
@@ -61,11 +63,12 @@ def _top_k(W: np.ndarray, k: int = MAX_INFLUENCES):
 
 
 def _betas_for(body, betas) -> Optional[np.ndarray]:
-    """The rule of :func:`htd_refine.body.pose_sequence`: betas of more coefficients than the body has are ignored."""
+    """The betas of :func:`~htd_refine.body.betas.betas_apply` (the rule of :func:`htd_refine.body.pose_sequence`)
+    as (S,) float64 (the first row of (T, S)), else None: betas of more coefficients than the body has are ignored."""
     if betas is None or not getattr(body, "num_betas", 0):
         return None
     b = np.asarray(betas, np.float64).reshape(-1, np.shape(betas)[-1])[0]
-    return b if b.shape[0] <= body.num_betas else None
+    return b if betas_apply(body, b) else None
 
 
 def has_mesh(body) -> bool:

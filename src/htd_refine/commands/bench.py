@@ -83,7 +83,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _range(value, flag: str):
     """``LO,HI`` → (lo, hi) floats, or None."""
-    from ..io.npz import InputError
+    from ..core.errors import InputError
 
     if value is None:
         return None
@@ -125,7 +125,7 @@ def dev_pools(mocap, max_clips: int, train_clips: int, max_frames: int, fps: flo
 def load_pools(args, max_clips: int, train_clips: int, min_frames: int):
     """(test GTs, train GTs) from ``args.mocap``; InputError for a bad folder or subset."""
     from ..bench.gt_cache import load_gt_pool
-    from ..io.npz import InputError
+    from ..core.errors import InputError
 
     root = args.mocap
     if not root.is_dir():
@@ -153,7 +153,7 @@ def run(args) -> int:
     from ..bench.runner import ABLATION_METHODS, ALL_METHODS, BASE_METHODS, INITS, BenchConfig, run_benchmark
     from ..bench.tables import paper_tables
     from ..io.atomic import save_json, save_text
-    from ..io.npz import InputError
+    from ..core.errors import InputError
 
     preset = QUICK if args.quick else FULL
     max_clips = args.max_clips or preset["max_clips"]

@@ -54,7 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _load(path: Path, label: str) -> dict[str, np.ndarray]:
     import numpy as np
 
-    from htd_refine.io.validate import MAX_TRANSL_M, check_fps, check_max_abs, check_rotations, looks_like_centimetres
+    from htd_refine.io.units import looks_like_centimetres
+    from htd_refine.io.validate import MAX_TRANSL_M, check_fps, check_max_abs, check_rotations
 
     try:
         with np.load(path, allow_pickle=False) as data:

@@ -40,7 +40,7 @@ def _people(args):
     if getattr(args, "track", None) not in (None, "all"):
         people = [p for p in people if p.meta.get("track") == args.track]
         if not people:
-            from ..io.npz import InputError
+            from ..core.errors import InputError
 
             raise InputError(f"{args.input}: no person with track {args.track}")
     return people
@@ -51,7 +51,7 @@ def _scene_body(args):
     if getattr(args, "body", "skeleton") == "skeleton":
         return None
     from ..body import make_body
-    from ..io.npz import InputError
+    from ..core.errors import InputError
 
     if not args.body_model:
         raise InputError(f"--body {args.body} needs --body-model PATH (SMPL files are licence-gated and not shipped)")

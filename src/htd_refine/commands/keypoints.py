@@ -28,7 +28,7 @@ def add_arguments(p) -> None:
 
 def _check_out(args) -> None:
     from ..io.atomic import check_outputs
-    from ..io.npz import InputError
+    from ..core.errors import InputError
 
     out = Path(args.out)
     if out.suffix.lower() != ".npz":
@@ -54,7 +54,7 @@ def people_for_video(video, inp, fmt: str = "auto", track="all", fps=None, log=p
     for i, seq in enumerate(seqs):
         fr = sample_frames(seq)
         if fr.max() >= reader.num_frames:
-            from ..io.npz import InputError
+            from ..core.errors import InputError
 
             raise InputError(f"{video}: the video has {reader.num_frames} frames, {inp} has motion up to frame {int(fr.max())}")
         b, why = boxes_for_sequence(seq)
@@ -84,7 +84,7 @@ def run(args) -> int:
     n = res.detected.sum(1)
     T = res.landmarks.shape[1]
     if not n.any():  # nobody in the video: an error, not an empty success (nothing is written)
-        from ..io.npz import InputError
+        from ..core.errors import InputError
 
         raise InputError(f"{args.video}: no person detected in any of its {T} frames"
                          + (f" (within the boxes of {args.boxes})" if args.boxes else "") + "; nothing written")
@@ -113,7 +113,7 @@ def add_video_arguments(p) -> None:
 
 def find_video(inp) -> Path:
     """The video beside an HMR output (a file or folder), for ``--video auto``; else :class:`InputError`."""
-    from ..io.npz import InputError
+    from ..core.errors import InputError
 
     p = Path(inp)
     folders = [p] if p.is_dir() else [p.parent]
@@ -132,7 +132,7 @@ def video_keypoints(seqs, args, body=None, log=None):
     Inputs keep their own keypoints unless ``--keypoints-from video``; the others get them
     from the video (all people in one decoding pass). The report says where they came from.
     """
-    from ..io.npz import InputError
+    from ..core.errors import InputError
 
     log = log or (lambda s: print(s, file=sys.stderr))
     spec = getattr(args, "video", None)

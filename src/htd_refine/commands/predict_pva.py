@@ -26,7 +26,8 @@ def read_keypoints_npz(path: Path, fps_override=None) -> dict:
     """Read a keypoints npz (see module doc) → dict(kp2d, kp2d_conf, K, fps, bbx_xys); InputError on bad fields."""
     import numpy as np
 
-    from ..io.npz import InputError, npz_get
+    from ..core.errors import InputError
+    from ..io.npz import npz_get
     from ..io.validate import as_array, check_fps, check_intrinsics, check_min_frames
 
     try:
@@ -79,11 +80,12 @@ def run(args) -> int:
 
     from ..cues.cues import save_cues_npz
     from ..cues.predict import predict_cues, predict_from_keypoints
-    from ..io.npz import InputError
+    from ..core.errors import InputError
     from .refine import read_any
 
     from ..io.atomic import check_outputs
-    from ..io.validate import check_device, check_pva_model
+    from ..core.device import check_device
+    from ..cues.pva.checkpoint import check_model_file as check_pva_model
 
     torch.set_num_threads(max(1, args.threads))
     path = Path(args.input)

@@ -26,7 +26,7 @@ def add_runtime_arguments(p) -> None:
 def apply_runtime(args) -> None:
     import torch
 
-    from ..io.validate import check_device
+    from ..core.device import check_device
 
     check_device(args.device)  # a clean error for --device cudaX / cuda without CUDA, before any work
     if args.threads and args.threads > 0:
@@ -183,7 +183,7 @@ def resolve_cues(spec: str, seq, args, body=None):
                 print(f"note: PVA-Net unavailable ({e}); using the input's 2D keypoints without vel/acc", file=sys.stderr)
             return cues_from_sequence(seq), "kp2d"
         if spec == "pva":
-            from ..io.npz import InputError
+            from ..core.errors import InputError
 
             raise InputError(f"{seq.meta.get('source', 'input')}: --cues pva needs 2D keypoints in the input (field 'kp2d')")
         hint = ("the person was not found in --video" if getattr(args, "video", None)
@@ -253,7 +253,8 @@ def precheck_outputs(args) -> None:
     ``--force``) from every input of the command (:func:`htd_refine.io.atomic.check_outputs`).
     """
     from ..io.atomic import check_outputs
-    from ..io.validate import check_device, check_pva_model
+    from ..core.device import check_device
+    from ..cues.pva.checkpoint import check_model_file as check_pva_model
 
     shipped = []
     if getattr(args, "cues", None) in ("auto", "pva") and not getattr(args, "pva_model", None):
@@ -294,7 +295,7 @@ def run(args, summary: "dict | None" = None) -> int:
     body = make_body_from_args(args, seq.family)
     if getattr(args, "camera", None):
         from ..io.camera_file import load_camera_file, rebase_on_camera
-        from ..io.validate import rest_pelvis
+        from ..body.betas import rest_pelvis
 
         seq = rebase_on_camera(seq, load_camera_file(args.camera), rest_pelvis(body, seq.betas))
     from .keypoints import describe, video_keypoints

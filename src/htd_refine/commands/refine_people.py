@@ -22,7 +22,7 @@ def run_all_tracks(args, summary: "dict | None" = None) -> int:
     from .refine import apply_runtime, config_from_args, make_body_from_args, resolve_cues
 
     if getattr(args, "stream", False):
-        from ..io.npz import InputError
+        from ..core.errors import InputError
 
         raise InputError(f"{args.input}: --stream refines one track; with --track all pass a --track id, or drop --stream")
     apply_runtime(args)
@@ -32,7 +32,7 @@ def run_all_tracks(args, summary: "dict | None" = None) -> int:
     log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr))
     if getattr(args, "camera", None):
         from ..io.camera_file import load_camera_file, rebase_on_camera
-        from ..io.validate import rest_pelvis
+        from ..body.betas import rest_pelvis
 
         cam = load_camera_file(args.camera)
         seqs = [rebase_on_camera(s, cam, rest_pelvis(body, s.betas)) for s in seqs]

@@ -84,7 +84,7 @@ def load_init(args, people: int = 1) -> list:
 def run(args) -> int:
     import warnings
 
-    from ..io.npz import InputError
+    from ..core.errors import InputError
     from ..io.video import open_video
     from ..viz.render import RenderOptions, render_video
     from .view import align_frames, check_timeline_of

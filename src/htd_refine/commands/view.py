@@ -24,7 +24,7 @@ def run(args) -> int:
     import warnings
 
     from ..conventions import SMPL_JOINT_NAMES
-    from ..io.npz import InputError
+    from ..core.errors import InputError
     from ..viz.html import write_viewer
     from .render import load_init, load_motions
 
@@ -81,7 +81,7 @@ def align_frames(refined, init):
 
 def _range(text):
     """``--range A:B`` → (A or None, B or None)."""
-    from ..io.npz import InputError
+    from ..core.errors import InputError
 
     if text is None:
         return None

@@ -2,8 +2,9 @@
 
 * :mod:`htd_refine.core.errors` — :class:`InputError` / :class:`OutputError` (bad input / unusable output path);
 * :mod:`htd_refine.core.geometry` — rotation and root/camera transform maths (torch or NumPy);
-* :mod:`htd_refine.core.safe_pickle` — the restricted unpickler and the joblib container parser.
+* :mod:`htd_refine.core.safe_pickle` — the restricted unpickler and the joblib container parser;
+* :mod:`htd_refine.core.device` — the ``--device`` check.
 
-Layers above (conventions/sequence < body < io < cues < optim < ... < commands) import these;
-the old paths ``htd_refine.optim.transforms`` and ``htd_refine.io.safe_pickle`` re-export them.
+Layers above (conventions/sequence < body < io < cues < optim < ... < commands) import these from here
+(one address each: there are no re-exports elsewhere).
 """

@@ -30,6 +30,8 @@ __all__ = [
     "world_to_incam",
     "extrinsics_from_roots",
     "invert_rigid",
+    "rotmat",
+    "rotvec",
 ]
 
 
@@ -101,3 +103,19 @@ def extrinsics_from_roots(
     R_w2c = R_c @ R_w.transpose(-1, -2)
     t_w2c = J0 + transl_c - (R_w2c @ (J0 + transl_w)[..., None])[..., 0]
     return R_w2c, t_w2c
+
+
+def rotmat(rotvec) -> np.ndarray:
+    """(...,3) axis-angle (rad) → (...,3,3) float64 rotation matrices (scipy; NumPy in, NumPy out)."""
+    from scipy.spatial.transform import Rotation  # lazy (start-up)
+
+    rv = np.asarray(rotvec, np.float64)
+    return Rotation.from_rotvec(rv.reshape(-1, 3)).as_matrix().reshape(rv.shape[:-1] + (3, 3))
+
+
+def rotvec(matrix) -> np.ndarray:
+    """(...,3,3) rotation matrices → (...,3) float64 axis-angle (rad) (scipy; NumPy in, NumPy out)."""
+    from scipy.spatial.transform import Rotation  # lazy (start-up)
+
+    m = np.asarray(matrix, np.float64)
+    return Rotation.from_matrix(m.reshape(-1, 3, 3)).as_rotvec().reshape(m.shape[:-2] + (3,))

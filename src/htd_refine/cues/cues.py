@@ -23,7 +23,8 @@ from typing import Optional, Union
 import numpy as np
 
 from ..io.atomic import save_npz
-from ..io.npz import InputError, open_npz
+from ..core.errors import InputError
+from ..io.npz import open_npz
 
 NUM_KP = 17
 ARRAY_FIELDS = ("kp2d", "kp2d_conf", "vel", "vel_conf", "acc", "acc_conf")

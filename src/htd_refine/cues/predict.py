@@ -45,7 +45,7 @@ from typing import Optional
 import numpy as np
 import torch
 
-from ..io.npz import InputError
+from ..core.errors import InputError
 from .cues import Cues
 from .boxes import bbox_from_keypoints
 from .features import init_features

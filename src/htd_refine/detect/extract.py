@@ -27,7 +27,7 @@ from typing import Callable, Optional, Sequence
 import numpy as np
 
 from ..core.progress import Progress
-from ..io.npz import InputError
+from ..core.errors import InputError
 from .blazepose import CROP_PX, CROP_SCALE, NUM_LANDMARKS, BlazePose, mediapipe_version
 
 #: Bump whenever what the detector writes changes (crop rule, model, landmark fields).

@@ -37,7 +37,7 @@ from typing import Callable, Optional, Sequence
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from ..io.npz import InputError
+from ..core.errors import InputError
 from .coco_map import CocoMap, load_coco_map
 from .extract import PersonBoxes, VideoLandmarks, extract_landmarks
 
@@ -103,7 +103,7 @@ def _tram_boxes(seq) -> Optional[np.ndarray]:
     if not f.exists():
         return None
     try:
-        from ..io.safe_pickle import load_npy_pickled
+        from ..core.safe_pickle import load_npy_pickled
 
         tracks = load_npy_pickled(f)
         trks = sorted(tracks.values(), key=len, reverse=True)  # TRAM: hps_track_k = k-th longest
@@ -130,7 +130,7 @@ def _wham_boxes(seq) -> Optional[np.ndarray]:
     if not f.exists():
         return None
     try:
-        from ..io.validate import load_torch
+        from ..io.probe import load_torch
 
         tr = load_torch(f, "WHAM tracking results")
         k = seq.meta.get("track")

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..core.geometry import incam_to_world, invert_rigid, world_to_incam
 from ..sequence import MotionSequence
-from .npz import InputError
+from ..core.errors import InputError
 
 
 @dataclass

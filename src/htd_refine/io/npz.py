@@ -29,13 +29,11 @@ from typing import Union
 import numpy as np
 
 from ..conventions import DEFAULT_FPS
+from ..core.errors import InputError
 from ..sequence import MotionSequence
 from .atomic import save_npz
 
 REQUIRED = ("global_orient", "body_pose", "transl")
-
-
-from ..core.errors import InputError, OutputError  # noqa: F401  (defined in the lowest layer; re-exported here)
 
 
 def npz_get(data, path, name):
@@ -101,10 +99,10 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
     """Read and validate a generic npz input (errors name the file and field).
 
     Goes through the same checks as every HMR reader (:func:`htd_refine.io.validate.check_sequence`)
-    and the same centimetre rule (:func:`htd_refine.io.validate.centimetre_scale`).
+    and the same centimetre rule (:func:`htd_refine.io.units.centimetre_scale`).
     """
-    from .validate import (as_array, centimetre_scale, check_fps, check_image_size, check_min_frames, check_rotations,
-                           check_sequence)
+    from .units import centimetre_scale
+    from .validate import as_array, check_fps, check_image_size, check_min_frames, check_rotations, check_sequence
 
     path = Path(path)
     notes: list[str] = []

@@ -31,7 +31,8 @@ from typing import Optional, Sequence, Union
 import numpy as np
 
 from ..sequence import MotionSequence
-from .npz import InputError, npz_get, open_npz, sequence_arrays
+from ..core.errors import InputError
+from .npz import npz_get, open_npz, sequence_arrays
 from .validate import as_array, check_fps, check_sequence
 
 LAYOUT = "htd-refine/people-v1"

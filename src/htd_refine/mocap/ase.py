@@ -11,7 +11,7 @@ from poselib's ``SkeletonMotion.to_dict()``:
 * ``fps``.
 
 We never ``np.load(allow_pickle=True)``: the payload goes through the
-restricted unpickler (:func:`htd_refine.io.safe_pickle.load_npy_pickled`).
+restricted unpickler (:func:`htd_refine.core.safe_pickle.load_npy_pickled`).
 
 The files are **Z-up**.  We rotate the world by -90 deg about +x,
 ``R = [[1,0,0],[0,0,1],[0,-1,0]]``: (x, y, z) -> (x, z, -y).  It is a proper
@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from htd_refine.io.safe_pickle import load_npy_pickled
+from htd_refine.core.safe_pickle import load_npy_pickled
 
 from ._rot import forward_kinematics, quat_wxyz_to_matrix
 from .bvh import _snap_fps

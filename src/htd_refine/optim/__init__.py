@@ -1,12 +1,11 @@
-"""HTD-Refine optimizer: initialization transforms, energy, scale calibration, Adam refinement, contact post-processing."""
+"""HTD-Refine optimizer: energy, scale calibration, Adam refinement, contact post-processing."""
 from .energy import EnergyWeights, total_energy
 from .postproc import PostprocConfig
 from .refine import RefineConfig, RefineResult, refine
 from .scale import ScaleResult, apply_scale, estimate_scale
 from .solver_lm import LMSettings
-from .transforms import extrinsics_from_roots, incam_to_world, world_to_incam
 
 __all__ = [
     "EnergyWeights", "LMSettings", "PostprocConfig", "RefineConfig", "RefineResult", "ScaleResult", "apply_scale",
-    "estimate_scale", "extrinsics_from_roots", "incam_to_world", "refine", "total_energy", "world_to_incam",
+    "estimate_scale", "refine", "total_energy",
 ]

@@ -135,7 +135,7 @@ def _camera_track(cam: SharedCamera):
 def on_shared_camera(seq: MotionSequence, cam: SharedCamera, body) -> MotionSequence:
     """``seq`` re-expressed in the shared camera's world (bit-identical if its camera already is that one)."""
     from ..io.camera_file import rebase_on_camera
-    from ..io.validate import rest_pelvis
+    from ..body.betas import rest_pelvis
 
     R, t, _ = cam.at(sample_frames(seq))
     if np.array_equal(R, np.asarray(seq.R_w2c, np.float64)) and np.array_equal(t, np.asarray(seq.t_w2c, np.float64)):
@@ -199,7 +199,7 @@ def pooled_scale(seqs: Sequence[MotionSequence], cues: Sequence[Cues], body, con
 
 def apply_shared_scale(seqs: Sequence[MotionSequence], cam: SharedCamera, s: float, body, mode: str = "layout"):
     """Rescale the shared world by ``s`` about the first camera centre: cameras and (layout) every pelvis."""
-    from ..io.validate import rest_pelvis
+    from ..body.betas import rest_pelvis
 
     if s == 1.0:
         return list(seqs), cam

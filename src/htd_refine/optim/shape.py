@@ -31,6 +31,8 @@ from typing import Optional
 import numpy as np
 import torch
 
+from ..body.betas import betas_apply
+
 #: COCO-17 index pairs measured (both ends must be confident).
 BONES = (
     (5, 7), (7, 9), (6, 8), (8, 10),        # upper arms, forearms
@@ -56,8 +58,8 @@ class ShapeEstimate:
 
 
 def betas_usable(body, betas) -> bool:
-    """The rule of :func:`htd_refine.body.pose_sequence`: at most as many coefficients as the body has."""
-    return betas is not None and bool(body.num_betas) and np.asarray(betas).size <= body.num_betas
+    """The rule of :func:`htd_refine.body.pose_sequence` (:func:`~htd_refine.body.betas.betas_apply`)."""
+    return betas_apply(body, None if betas is None else np.asarray(betas))
 
 
 def _rest_coco(body, betas: Optional[torch.Tensor]) -> torch.Tensor:

@@ -42,6 +42,7 @@ from typing import Optional, Union
 import numpy as np
 import torch
 
+from ..body.betas import betas_apply
 from ..core.errors import InputError
 from ..cues.cues import Cues
 from ..sequence import MotionSequence
@@ -312,7 +313,7 @@ class StreamingRefiner:
         self._sigma = camera_smoothing_sigma(self.config.camera_smoothing, base)
         self._C0 = -self._frame(0)["R_w2c"].T @ self._frame(0)["t_w2c"]
         betas = None  # same rule as refine(): more coefficients than the body has -> its mean shape
-        if self.betas is not None and self.body.num_betas and np.asarray(self.betas).size <= self.body.num_betas:
+        if betas_apply(self.body, None if self.betas is None else np.asarray(self.betas)):
             betas = torch.as_tensor(self.betas, dtype=self.body.dtype).reshape(-1)
         self._J0 = self.body.rest_pelvis(betas).detach().cpu().double().numpy()
         self._scale = 1.0

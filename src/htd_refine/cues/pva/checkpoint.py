@@ -119,7 +119,7 @@ def check_model_file(path, flag: str = "--pva-model", need_ranges: bool = False)
     """A PVA-Net model file that loads safely and builds the network it describes; else an ``InputError`` naming
     the file, the option and the field (``need_ranges``: also the PCE reference ranges ``eval-pva`` needs)."""
     from ...core.errors import InputError
-    from ...io.validate import load_torch
+    from ...io.probe import load_torch
 
     ck = load_torch(path, f"PVA-Net model ({flag})")
     if not isinstance(ck, dict) or ck.get("format") != FORMAT:
@@ -143,7 +143,7 @@ def check_training_checkpoint(path, flag: str = "--resume") -> dict:
     """A ``train-pva`` checkpoint that loads safely and is complete (model, optimizer, scheduler, step, RNG, config);
     returns it. Else an ``InputError`` naming the file, the option and the field."""
     from ...core.errors import InputError
-    from ...io.validate import load_torch
+    from ...io.probe import load_torch
 
     from ..train import CKPT_FORMAT, TrainConfig
 

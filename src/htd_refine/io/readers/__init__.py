@@ -24,7 +24,7 @@ from typing import Optional
 
 import numpy as np
 
-from ..npz import InputError
+from ...core.errors import InputError
 
 FORMATS = ("gvhmr", "tram", "wham", "human3r", "npz")
 

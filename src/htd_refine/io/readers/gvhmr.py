@@ -29,10 +29,15 @@ from typing import Optional
 
 import numpy as np
 
-from ..npz import InputError
+from ...body import default_body
+from ...body.betas import rest_pelvis
 from ...conventions import CAMERA_FROM_ROOTS as FROM_ROOTS
-from ..validate import (as_array, centimetre_scale, check_intrinsics, check_lengths, check_min_frames, default_body, extrinsics_from_roots, image_size_near, load_torch,
-                        make_sequence, rest_pelvis, static_camera, warn_note)
+from ...core.errors import InputError
+from ...core.geometry import extrinsics_from_roots
+from ..probe import image_size_near, load_torch
+from ..tracks import make_sequence, static_camera
+from ..units import centimetre_scale
+from ..validate import as_array, check_intrinsics, check_lengths, check_min_frames, warn_note
 
 FPS = 30.0
 FAMILY = "smplx"

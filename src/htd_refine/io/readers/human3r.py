@@ -37,10 +37,16 @@ from pathlib import Path
 
 import numpy as np
 
+from ...body import default_body
+from ...body.betas import rest_pelvis
 from ...conventions import CAMERA_GIVEN as GIVEN
-from ..npz import InputError
-from ..validate import (as_array, as_vectors, centimetre_scale, check_intrinsics, check_min_frames, check_rotations, default_body, fill_gaps, image_size_near, incam_to_world, invert_rigid,
-                        make_sequence, rest_pelvis, rotvec, rotmat, select_track, warn_note)
+from ...core.errors import InputError
+from ...core.geometry import incam_to_world, invert_rigid, rotmat, rotvec
+from ..gaps import fill_gaps
+from ..probe import image_size_near
+from ..tracks import make_sequence, select_track
+from ..units import centimetre_scale
+from ..validate import as_array, as_vectors, check_intrinsics, check_min_frames, check_rotations, warn_note
 
 FPS = 30.0
 FAMILY = "smplx"

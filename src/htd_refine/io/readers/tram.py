@@ -31,12 +31,27 @@ from pathlib import Path
 
 import numpy as np
 
+from ...body import default_body
+from ...body.betas import rest_pelvis
 from ...conventions import CAMERA_GIVEN as GIVEN
 from ...conventions import CAMERA_STATIC as STATIC
-from ..npz import InputError
+from ...core.errors import InputError
+from ...core.geometry import incam_to_world, invert_rigid, rotvec
 from ...core.safe_pickle import UnsafePickleError, load_npy_pickled
-from ..validate import (as_array, as_scalar, as_vectors, centimetre_scale, frame_ids_or_none, check_intrinsics, check_lengths, check_min_frames, check_rotations, default_body, fill_gaps, incam_to_world, invert_rigid, make_sequence,
-                        rest_pelvis, rotvec, select_track, static_camera, warn_note)
+from ..gaps import fill_gaps
+from ..tracks import make_sequence, select_track, static_camera
+from ..units import centimetre_scale
+from ..validate import (
+    as_array,
+    as_scalar,
+    as_vectors,
+    check_intrinsics,
+    check_lengths,
+    check_min_frames,
+    check_rotations,
+    frame_ids_or_none,
+    warn_note,
+)
 
 FPS = 30.0
 FAMILY = "smpl"

@@ -24,11 +24,18 @@ from pathlib import Path
 
 import numpy as np
 
-from ..npz import InputError, default_camera
-from ...core.safe_pickle import UnsafePickleError, safe_joblib_load
+from ...body import default_body
+from ...body.betas import rest_pelvis
 from ...conventions import CAMERA_FROM_ROOTS as FROM_ROOTS
-from ..validate import (as_array, centimetre_scale, check_lengths, check_min_frames, default_body, frame_ids_or_none, extrinsics_from_roots, fill_gaps, image_size_near,
-                        load_torch, make_sequence, rest_pelvis, select_track, warn_note)
+from ...core.errors import InputError
+from ...core.geometry import extrinsics_from_roots
+from ...core.safe_pickle import UnsafePickleError, safe_joblib_load
+from ..gaps import fill_gaps
+from ..npz import default_camera
+from ..probe import image_size_near, load_torch
+from ..tracks import make_sequence, select_track
+from ..units import centimetre_scale
+from ..validate import as_array, check_lengths, check_min_frames, frame_ids_or_none, warn_note
 
 FPS = 30.0
 FAMILY = "smpl"

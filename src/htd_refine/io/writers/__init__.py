@@ -37,8 +37,8 @@ def write_output(path, seq, to: str = "auto", *, template=None, body=None, units
     template: the original GVHMR/WHAM file whose other keys are copied.
     units: BVH length unit, "cm" (default) or "m".
     """
-    from ..npz import InputError
-    from ..validate import check_fps, check_finite_output
+    from ...core.errors import InputError
+    from ..validate import check_finite_output, check_fps
 
     p = Path(path)
     check_fps(seq.fps, seq.meta.get("source", "input"), "fps")
@@ -75,8 +75,8 @@ def output_format(path, to: str = "auto") -> str:
 def write_scene(path, people, to: str, *, body=None, rig: str = "smpl", video=None, blender=None, **kw) -> Path:
     """Write every person of ``people`` into one GLB / FBX / .blend file (formats of :data:`MULTI_PERSON_FORMATS`)."""
     from ...body.mesh import has_mesh
-    from ..npz import InputError
-    from ..validate import check_fps, check_finite_output
+    from ...core.errors import InputError
+    from ..validate import check_finite_output, check_fps
 
     if body is not None and not has_mesh(body):
         raise InputError(f"{path}: {type(body).__name__} has no surface mesh; --to {to} needs the open body or an SMPL-family model")

@@ -26,9 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ...body import default_body
+from ...body.betas import rest_pelvis
+from ...core.errors import InputError
+from ...core.geometry import rigid_transform_root as rigid_params
 from ..atomic import save_npz
-from ..npz import InputError
-from ..validate import default_body, rest_pelvis, rigid_params
 
 R_YUP_TO_ZUP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 POSE_DIMS = {"smpl": 72, "smplh": 156, "smplx": 165}

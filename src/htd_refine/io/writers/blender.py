@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..npz import InputError
+from ...core.errors import InputError
 
 SCRIPT = Path(__file__).with_name("blender_scene.py")
 EXTRA_HINT = "pip install -e '.[blender]' (bpy 5.0, ~370 MB, CPython 3.11) or pass --blender PATH to a Blender executable"

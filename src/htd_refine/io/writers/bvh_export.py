@@ -24,18 +24,18 @@ from pathlib import Path
 
 import numpy as np
 
+from ...body import default_body
+from ...body.betas import betas_apply
 from ...conventions import SMPL_JOINT_NAMES, SMPL_PARENTS
-from ..npz import InputError
-from ..validate import default_body, rotmat, rotvec
+from ...core.errors import InputError
+from ...core.geometry import rotmat, rotvec
 
 UNITS = {"cm": 100.0, "m": 1.0}
 
 
 def _rest_joints(body, betas) -> np.ndarray:
-    from ...body.skeleton import SkeletonBody
-
     b = None
-    if betas is not None and not isinstance(body, SkeletonBody) and getattr(body, "num_betas", 0) >= np.size(betas):
+    if betas_apply(body, betas, open_shape_space=False):
         import torch
 
         b = torch.as_tensor(np.asarray(betas, np.float32).reshape(-1), dtype=body.dtype)
@@ -56,7 +56,6 @@ def bvh_skeleton(seq, body=None):
 def export_bvh(path, seq, *, body=None, units: str = "cm", order: str = "ZXY") -> Path:
     """Write ``seq``'s world motion as a BVH file (atomically)."""
     from ...mocap.bvh import write_bvh
-
     from ..validate import check_fps
 
     if units not in UNITS:

@@ -125,8 +125,8 @@ def person_rig(seq, body):
 
 def glb_document(people: Sequence, *, body=None, rig: str = "smpl", camera: bool = True):
     """(glTF JSON dict, binary chunk bytes) for ``people`` (MotionSequence list)."""
+    from ...body import default_body
     from ...body.mesh import vertex_normals
-    from ..validate import default_body
 
     fps = float(people[0].fps)
     buf = _Bin()

@@ -24,9 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ...body import default_body
+from ...body.betas import rest_pelvis
+from ...core.errors import InputError
+from ...core.geometry import world_to_incam
 from ..atomic import atomic_path
-from ..npz import InputError
-from ..validate import default_body, rest_pelvis, world_to_incam
 
 GVHMR_KEYS = ("body_pose", "betas", "global_orient", "transl")
 
@@ -47,7 +49,7 @@ def gvhmr_dict(seq, template=None, *, body=None, update_incam: bool = True) -> d
     """The dict that :func:`write_gvhmr` saves (tensors)."""
     import torch
 
-    from ..validate import load_torch
+    from ..probe import load_torch
 
     if seq.family != "smplx" or seq.body_pose.shape[1] != 63:
         raise InputError(f"{seq.meta.get('source', 'input')}: field 'family' is {seq.family} (body_pose "
