@@ -32,6 +32,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
+import numpy as np
 import torch
 
 DEFAULT_FPS = 30.0
@@ -104,13 +105,25 @@ def tree_levels(parents: Sequence[int]) -> list[list[int]]:
 # ---------------------------------------------------------------------------------------
 # Camera maths, used by the optimizer, metrics, benchmarks and I/O alike.
 # ---------------------------------------------------------------------------------------
-def world_to_camera(points_world: torch.Tensor, R_w2c: torch.Tensor, t_w2c: torch.Tensor) -> torch.Tensor:
-    """Map world points (T, N, 3) to each frame's camera frame with ``R_w2c (T,3,3)``, ``t_w2c (T,3)``."""
-    return torch.einsum("tij,tnj->tni", R_w2c, points_world) + t_w2c[:, None, :]
+def world_to_camera(points_world, R_w2c, t_w2c):
+    """World points to each frame's camera frame, ``X_cam = R_w2c X_world + t_w2c`` (metres).
+
+    ``points_world`` (T, N, 3), or one point per frame (T, 3); ``R_w2c (T,3,3)``, ``t_w2c (T,3)``.
+    Torch tensors give a tensor, NumPy arrays an array (dtype as NumPy's promotion gives it: cast
+    to float64 before the call for float64 maths). Each path is one ``einsum`` (``tij,tnj->tni``;
+    ``tij,tj->ti`` for (T, 3)), so every caller rounds the same way.
+    """
+    if isinstance(points_world, torch.Tensor):
+        if points_world.dim() == 2:
+            return torch.einsum("tij,tj->ti", R_w2c, points_world) + t_w2c
+        return torch.einsum("tij,tnj->tni", R_w2c, points_world) + t_w2c[:, None, :]
+    if np.ndim(points_world) == 2:
+        return np.einsum("tij,tj->ti", R_w2c, points_world) + t_w2c
+    return np.einsum("tij,tnj->tni", R_w2c, points_world) + t_w2c[:, None]
 
 
 def camera_to_world(points_cam: torch.Tensor, R_w2c: torch.Tensor, t_w2c: torch.Tensor) -> torch.Tensor:
-    """Inverse of :func:`world_to_camera`."""
+    """Inverse of :func:`world_to_camera` (torch, (T, N, 3))."""
     return torch.einsum("tji,tnj->tni", R_w2c, points_cam - t_w2c[:, None, :])
 
 
@@ -119,24 +132,52 @@ def camera_centres(R_w2c, t_w2c):
     and ``t_w2c (...,3)``: a torch tensor for torch inputs, else a numpy array (dtype kept)."""
     if isinstance(R_w2c, torch.Tensor):
         return -(R_w2c.transpose(-1, -2) @ t_w2c[..., None])[..., 0]
-    import numpy as np
-
     return -np.einsum("...ji,...j->...i", R_w2c, t_w2c)
 
 
-def project(points_cam: torch.Tensor, K: torch.Tensor, min_depth: float = 1e-3) -> torch.Tensor:
-    """Perspective projection of camera-frame points (T, N, 3) with intrinsics (T,3,3) or (3,3) → pixels (T, N, 2).
+#: what :func:`project` does with a depth at or below ``min_depth``
+NEAR_MODES = ("clamp", "unit")
 
-    Depth is clamped at ``min_depth`` metres so that a point behind the camera cannot
-    produce an infinite gradient during optimization.
+
+def project(points_cam, K, min_depth: float = 1e-3, *, near: str = "clamp", full_k: bool = False):
+    """Perspective projection of camera-frame points (T, N, 3) m with intrinsics (T,3,3) or (3,3) → pixels (T, N, 2).
+
+    Torch tensors give a tensor, NumPy arrays an array. The one depth rule: a depth ``z`` at or below
+    ``min_depth`` metres is not divided by as it is:
+
+    * ``near="clamp"`` (default): ``z`` becomes ``min_depth`` (torch ``clamp``, NumPy ``maximum``), so that
+      a point behind the camera cannot produce an infinite gradient during optimization (``min_depth``
+      1e-3 m there; the benchmark's in-view test uses 1e-6 m);
+    * ``near="unit"``: ``z`` becomes 1.0 when not above ``min_depth`` (the measurements of the scale, the
+      body shape and the robust start use ``min_depth=0.1`` and mask those points out themselves: their
+      pixels only need to stay finite). A NaN depth becomes 1.0 here, and stays NaN with "clamp".
+
+    The pixel formula: by default ``u = (x/z)·fx + cx``, ``v = (y/z)·fy + cy`` (K's skew is not read);
+    ``full_k=True`` applies the whole matrix, ``K·(X/z)`` as one ``einsum`` (skew included), as the NumPy
+    measurements and the benchmark's simulated detections do. The two round differently in the last
+    bit, which is why the choice is explicit.
     """
-    if K.dim() == 2:
-        K = K.expand(points_cam.shape[0], 3, 3)
-    z = points_cam[..., 2:3].clamp(min=min_depth)
-    xy = points_cam[..., :2] / z
-    fx, fy = K[:, 0, 0, None], K[:, 1, 1, None]
-    cx, cy = K[:, 0, 2, None], K[:, 1, 2, None]
-    return torch.stack((xy[..., 0] * fx + cx, xy[..., 1] * fy + cy), dim=-1)
+    if near not in NEAR_MODES:
+        raise ValueError(f"near must be one of {NEAR_MODES}, got {near!r}")
+    if isinstance(points_cam, torch.Tensor):
+        if K.dim() == 2:
+            K = K.expand(points_cam.shape[0], 3, 3)
+        z = points_cam[..., 2:3]
+        z = z.clamp(min=min_depth) if near == "clamp" else torch.where(z > min_depth, z, torch.ones_like(z))
+        if full_k:
+            return torch.einsum("tij,tnj->tni", K, points_cam / z)[..., :2]
+        xy = points_cam[..., :2] / z
+        fx, fy = K[:, 0, 0, None], K[:, 1, 1, None]
+        cx, cy = K[:, 0, 2, None], K[:, 1, 2, None]
+        return torch.stack((xy[..., 0] * fx + cx, xy[..., 1] * fy + cy), dim=-1)
+    K = np.broadcast_to(K, (points_cam.shape[0], 3, 3)) if np.ndim(K) == 2 else K
+    z = points_cam[..., 2]
+    z = np.maximum(z, min_depth) if near == "clamp" else np.where(z > min_depth, z, 1.0)
+    if full_k:
+        return np.einsum("tij,tnj->tni", K, points_cam / z[..., None])[..., :2]
+    u = points_cam[..., 0] / z * K[:, None, 0, 0] + K[:, None, 0, 2]
+    v = points_cam[..., 1] / z * K[:, None, 1, 1] + K[:, None, 1, 2]
+    return np.stack((u, v), -1)
 
 
 def velocity(points: torch.Tensor, fps: float) -> torch.Tensor:

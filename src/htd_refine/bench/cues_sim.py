@@ -20,6 +20,8 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.special import erf
 
+from ..conventions import project, world_to_camera
+
 try:  # the metric lives in htd_refine.metrics; this fallback keeps the module usable alone
     from ..metrics.pce import pce, pce_range
 except ImportError:  # pragma: no cover
@@ -170,8 +172,8 @@ def simulate_kp2d(coco_world: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray, 
     detector is simulated at any frame rate (see :class:`Kp2dNoise`).
     """
     T = coco_world.shape[0]
-    pc = np.einsum("tij,tnj->tni", R_w2c, coco_world) + t_w2c[:, None]
-    uv = np.einsum("tij,tnj->tni", K, pc / np.maximum(pc[..., 2:3], 1e-3))[..., :2]
+    pc = world_to_camera(coco_world, R_w2c, t_w2c)
+    uv = project(pc, K, 1e-3, full_k=True)
     err = ar1_noise(rng, (T, 17, 2), cfg.corr_px, cfg.corr_s, fps) + rng.standard_normal((T, 17, 2)) * cfg.inlier_px
     starts = np.argwhere(rng.random((T, 17)) < cfg.outlier_prob)
     for t, j in starts:
@@ -218,7 +220,7 @@ def simulate_cues(gt, scene, rng: np.random.Generator, kp_cfg: Kp2dNoise = Kp2dN
     and T-1), ``fps``; ``truth`` a dict ``kp2d_gt``, ``vel_gt``, ``acc_gt``, ``vel_range``, ``acc_range``.
     """
     kp, conf, uv = simulate_kp2d(gt.coco17, scene.R_w2c, scene.t_w2c, scene.K, scene.image_size, gt.fps, rng, kp_cfg)
-    coco_cam = np.einsum("tij,tnj->tni", scene.R_w2c, gt.coco17) + scene.t_w2c[:, None]
+    coco_cam = world_to_camera(gt.coco17, scene.R_w2c, scene.t_w2c)
     vel_gt, acc_gt = camera_dynamics(coco_cam, gt.fps)
     vel_range = vel_range or pce_range(vel_gt)
     acc_range = acc_range or pce_range(acc_gt)
@@ -241,7 +243,7 @@ def reference_ranges(gts: Sequence, scenes: Sequence) -> tuple[tuple[float, floa
     """PCE ranges (vel m/s, acc m/s²) pooled over a training set of (GT, scene) pairs."""
     vs, as_ = [], []
     for gt, sc in zip(gts, scenes):
-        cc = np.einsum("tij,tnj->tni", sc.R_w2c, gt.coco17) + sc.t_w2c[:, None]
+        cc = world_to_camera(gt.coco17, sc.R_w2c, sc.t_w2c)
         v, a = camera_dynamics(cc, gt.fps)
         vs.append(v.ravel())
         as_.append(a.ravel())

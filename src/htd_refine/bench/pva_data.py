@@ -45,6 +45,7 @@ from typing import Callable, Optional, Sequence
 import numpy as np
 import torch
 
+from ..conventions import world_to_camera
 from ..cues.boxes import bbox_from_keypoints
 from ..cues.features import init_features
 from ..cues.pva.encoders import make_keypoint_features
@@ -123,7 +124,7 @@ def init_joints_cam(gt, scene, model_name: str, rng: np.random.Generator) -> np.
     body = _body(gt.family)
     seq = simulate(gt, scene, MODELS[model_name](), rng, body)
     cw = pose_sequence(body, seq).coco17.detach().cpu().double().numpy()
-    return np.einsum("tij,tnj->tni", seq.R_w2c.astype(np.float64), cw) + seq.t_w2c.astype(np.float64)[:, None]
+    return world_to_camera(cw, seq.R_w2c.astype(np.float64), seq.t_w2c.astype(np.float64))
 
 
 def film_clip(gt, rng: np.random.Generator, cfg: WindowConfig = WindowConfig(), kind: Optional[str] = None,
@@ -148,7 +149,7 @@ def film_clip(gt, rng: np.random.Generator, cfg: WindowConfig = WindowConfig(), 
     kp, conf, uv = simulate_kp2d(coco, scene.R_w2c, scene.t_w2c, scene.K, scene.image_size, gt.fps, rng, noise)
     center, side = bbox_from_keypoints(kp, conf, gt.fps)
     R, t = scene.R_w2c.astype(np.float64), scene.t_w2c.astype(np.float64)
-    coco_cam = np.einsum("tij,tnj->tni", R, coco) + t[:, None]
+    coco_cam = world_to_camera(coco, R, t)
     vel, acc = camera_dynamics(coco_cam, gt.fps)
     K = scene.K.astype(np.float32)
     feat = make_keypoint_features(torch.from_numpy(kp)[None], torch.from_numpy(center)[None],
@@ -165,7 +166,7 @@ def film_clip(gt, rng: np.random.Generator, cfg: WindowConfig = WindowConfig(), 
         p = np.array([w for _, w in cfg.init_models], np.float64)
         name = names[int(rng.choice(len(names), p=p / p.sum()))]
         init_gt = init_joints_cam(gt, scene, name, rng)
-        coco_cam_gt = np.einsum("tij,tnj->tni", R, coco_gt) + t[:, None]
+        coco_cam_gt = world_to_camera(coco_gt, R, t)
         init_cam = coco_cam + (init_gt - coco_cam_gt)  # the init's error, on the augmented body
         out["init_cam"] = init_cam.astype(np.float32)
         out["init_feat"] = init_features(init_cam, gt.fps)

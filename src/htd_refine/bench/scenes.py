@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from ..conventions import camera_centres
+from ..conventions import camera_centres, project, world_to_camera
 
 WORLD_UP = np.array([0.0, 1.0, 0.0])
 
@@ -92,9 +92,9 @@ def look_at(centers: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.nd
 
 def in_view_fraction(points_world: np.ndarray, scene: Scene, margin_px: float = 0.0) -> float:
     """Share of (frame, point) pairs in front of the camera and inside the image (points (T,N,3))."""
-    pc = np.einsum("tij,tnj->tni", scene.R_w2c, points_world) + scene.t_w2c[:, None]
+    pc = world_to_camera(points_world, scene.R_w2c, scene.t_w2c)
     z = pc[..., 2]
-    uv = np.einsum("tij,tnj->tni", scene.K, pc / np.maximum(z[..., None], 1e-6))[..., :2]
+    uv = project(pc, scene.K, 1e-6, full_k=True)
     w, h = scene.image_size
     ok = (z > 0.1) & (uv[..., 0] >= margin_px) & (uv[..., 0] < w - margin_px) & (uv[..., 1] >= margin_px) & (uv[..., 1] < h - margin_px)
     return float(ok.mean())

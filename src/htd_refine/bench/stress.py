@@ -15,6 +15,7 @@ from typing import Optional
 
 import numpy as np
 
+from ..conventions import world_to_camera
 from ..sequence import MotionSequence
 
 MIN_DEPTH_M = 1.0
@@ -26,7 +27,7 @@ def draw_offset(rng: np.random.Generator, seq: MotionSequence, J0, offset_range:
     d /= np.linalg.norm(d)
     m = float(rng.uniform(*offset_range))
     R, t = np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64)
-    pel = np.einsum("tij,tj->ti", R, np.asarray(seq.transl, np.float64) + np.asarray(J0, np.float64)) + t
+    pel = world_to_camera(np.asarray(seq.transl, np.float64) + np.asarray(J0, np.float64), R, t)
     zmin = float(pel[:, 2].min())
     if d[2] < 0 and zmin + m * d[2] < MIN_DEPTH_M:  # keep the body in front of the camera
         m = max(0.0, (zmin - MIN_DEPTH_M) / -d[2])

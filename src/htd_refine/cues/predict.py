@@ -45,6 +45,7 @@ from typing import Optional
 import numpy as np
 import torch
 
+from ..conventions import world_to_camera
 from ..core.errors import InputError
 from .cues import Cues
 from .boxes import bbox_from_keypoints
@@ -247,7 +248,7 @@ def init_joints_from_sequence(seq, body=None) -> np.ndarray:
     body = body if body is not None else make_body("skeleton", family=seq.family)
     cw = pose_sequence(body, seq).coco17.detach().cpu().double().numpy()
     R, t = np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64)
-    return np.einsum("tij,tnj->tni", R, cw) + t[:, None]
+    return world_to_camera(cw, R, t)
 
 
 def predict_cues(seq, model_path=None, device: str = "cpu", body=None) -> Cues:

@@ -28,7 +28,7 @@ from typing import Union
 
 import numpy as np
 
-from ..conventions import DEFAULT_FPS
+from ..conventions import DEFAULT_FPS, world_to_camera
 from ..core.errors import InputError
 from ..sequence import MotionSequence
 from .atomic import save_npz
@@ -152,7 +152,7 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
             b = _field(data, path, "betas")
             betas = b.mean(0) if b.ndim == 2 else b.reshape(-1)
     # the one centimetre rule: world translations and the camera-frame root
-    cam_tr = np.einsum("tij,tj->ti", np.asarray(R, np.float64), tr) + np.asarray(t, np.float64)
+    cam_tr = world_to_camera(tr, np.asarray(R, np.float64), np.asarray(t, np.float64))
     s = centimetre_scale(path, notes, tr, cam_tr, fps)
     tr, t = tr * s, np.asarray(t) * s
     try:

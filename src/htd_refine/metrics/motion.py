@@ -14,6 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ..conventions import world_to_camera
 from .alignment import align, apply_similarity, umeyama
 
 __all__ = [
@@ -74,7 +75,7 @@ def to_camera(points_world: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray) ->
     pts = np.asarray(points_world, dtype=np.float64)
     R = np.asarray(R_w2c, dtype=np.float64)
     t = np.asarray(t_w2c, dtype=np.float64)
-    return np.einsum("tij,tnj->tni", R, pts) + t[:, None, :]
+    return world_to_camera(pts, R, t)
 
 
 def jitter(joints: np.ndarray, fps: float = 30.0, per_frame: bool = False):

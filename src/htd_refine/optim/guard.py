@@ -41,6 +41,7 @@ from typing import Optional
 
 import numpy as np
 
+from ..conventions import world_to_camera
 from ..sequence import MotionSequence
 
 REPROJ_TOL = 0.02
@@ -64,7 +65,7 @@ def _coco_cam(body, seq: MotionSequence):
     R, t = np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64)
     coco = o.coco17.detach().cpu().double().numpy()
     joints = o.joints.detach().cpu().double().numpy()
-    return np.einsum("tij,tnj->tni", R, coco) + t[:, None], joints
+    return world_to_camera(coco, R, t), joints
 
 
 def figures(seq: MotionSequence, body, cues) -> dict:

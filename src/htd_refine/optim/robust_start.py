@@ -31,6 +31,7 @@ from typing import Optional
 
 import numpy as np
 
+from ..conventions import project, world_to_camera
 from ..sequence import MotionSequence
 
 #: the init's median 2D-centroid error, as a fraction of the keypoints' median box height, above which
@@ -54,9 +55,8 @@ def keypoint_misfit(joints_cam: np.ndarray, K: np.ndarray, kp2d: np.ndarray, con
 
     Joints at less than 0.1 m depth count as 10⁴ px (behind the camera). ``centroid``: the error of the
     weighted 2D centroids only (where the body is in the image, not its size or pose)."""
-    K = np.broadcast_to(K, (joints_cam.shape[0], 3, 3)) if K.ndim == 2 else K
     z = joints_cam[..., 2]
-    uv = np.einsum("tij,tnj->tni", K, joints_cam / np.where(z > 0.1, z, 1.0)[..., None])[..., :2]
+    uv = project(joints_cam, K, 0.1, near="unit", full_k=True)
     ok = np.isfinite(kp2d).all(-1) & np.isfinite(conf) & (conf >= min_conf)
     w = np.where(ok, np.nan_to_num(conf), 0.0)
     err = np.where(z > 0.1, np.linalg.norm(np.nan_to_num(uv - kp2d), axis=-1), 1e4)
@@ -162,7 +162,7 @@ def align_to_keypoints(seq: MotionSequence, joints_world, cues, gate: float = ST
         info["reason"] = "no 2D keypoints"
         return seq, info
     R, t, K = _np(seq.R_w2c), _np(seq.t_w2c), _np(seq.K)
-    Jc = np.einsum("tij,tnj->tni", R, _np(joints_world)) + t[:, None]
+    Jc = world_to_camera(_np(joints_world), R, t)
     kp = np.asarray(cues.kp2d, np.float64)
     conf = np.ones(kp.shape[:2]) if cues.kp2d_conf is None else np.asarray(cues.kp2d_conf, np.float64)
     e0, h, good = keypoint_misfit(Jc, K, kp, conf)

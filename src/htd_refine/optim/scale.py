@@ -66,7 +66,7 @@ from typing import Optional
 import numpy as np
 import torch
 
-from ..conventions import camera_centres, world_to_camera
+from ..conventions import camera_centres, project, world_to_camera
 from ..sequence import MotionSequence
 
 MODES = ("layout", "camera")
@@ -196,7 +196,7 @@ def reprojection_px(joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf
     conf = np.ones(kp.shape[:2]) if kp2d_conf is None else np.asarray(
         kp2d_conf.detach().cpu().numpy() if torch.is_tensor(kp2d_conf) else kp2d_conf, np.float64)
     z = Jc[..., 2]
-    uv = np.einsum("tij,tnj->tni", Km, Jc / np.where(z > 0.1, z, 1.0)[..., None])[..., :2]
+    uv = project(Jc, Km, 0.1, near="unit", full_k=True)
     ok = np.isfinite(kp).all(-1) & np.isfinite(conf) & (conf >= min_conf)
     w = np.where(ok, np.nan_to_num(conf), 0.0)
     ws = w.sum(1)
@@ -334,10 +334,10 @@ def scale_from_keypoint_size(
     kp = np.asarray(kp2d.detach().cpu().numpy() if torch.is_tensor(kp2d) else kp2d, f64)
     conf = np.ones(kp.shape[:2]) if kp2d_conf is None else np.asarray(
         kp2d_conf.detach().cpu().numpy() if torch.is_tensor(kp2d_conf) else kp2d_conf, f64)
-    Jc = np.einsum("tij,tnj->tni", R, Jw) + t[:, None]
+    Jc = world_to_camera(Jw, R, t)
     z = Jc[..., 2]
     ok = np.isfinite(kp).all(-1) & np.isfinite(conf) & (conf >= min_conf) & (z > 0.1)
-    uv = np.einsum("tij,tnj->tni", Km, Jc / np.where(z > 0.1, z, 1.0)[..., None])[..., :2]
+    uv = project(Jc, Km, 0.1, near="unit", full_k=True)
     w = np.where(ok, np.nan_to_num(conf), 0.0)
     good = ok.sum(1) >= min_points
     res = ScaleResult(mode="layout", method="keypoint size", samples=int(good.sum()))

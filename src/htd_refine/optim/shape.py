@@ -32,6 +32,7 @@ import numpy as np
 import torch
 
 from ..body.betas import betas_apply
+from ..conventions import project, world_to_camera
 
 #: COCO-17 index pairs measured (both ends must be confident).
 BONES = (
@@ -106,11 +107,11 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
                       K=np.asarray(seq.K)[idx] if np.ndim(seq.K) == 3 else seq.K, betas=None)
     cw = pose_sequence(body, sub).coco17.detach().cpu().double().numpy()
     R, t = np.asarray(sub.R_w2c, np.float64), np.asarray(sub.t_w2c, np.float64)
-    Jc = np.einsum("tij,tnj->tni", R, cw) + t[:, None]
+    Jc = world_to_camera(cw, R, t)
     K = np.asarray(sub.K, np.float64)
     K = np.broadcast_to(K, (len(idx), 3, 3)) if K.ndim == 2 else K
     z = Jc[..., 2]
-    uv = np.einsum("tij,tnj->tni", K, Jc / np.where(z > 0.1, z, 1.0)[..., None])[..., :2]
+    uv = project(Jc, K, 0.1, near="unit", full_k=True)
     kp = np.asarray(sub.kp2d, np.float64)
     conf = np.ones(kp.shape[:2]) if sub.kp2d_conf is None else np.asarray(sub.kp2d_conf, np.float64)
     ok = np.isfinite(kp).all(-1) & np.isfinite(conf) & (conf >= min_conf) & (z > 0.1)

@@ -12,7 +12,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from ..conventions import SMPL_PARENTS, camera_centres
+from ..conventions import SMPL_PARENTS, camera_centres, project, world_to_camera
 
 #: Default colours (RGB): clearly different hues that stay apart for colour-blind viewers
 #: (orange vs. blue) and on top of most video.
@@ -88,12 +88,8 @@ class Motion:
 
     def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World points (T,N,3) → pixels (T,N,2) in the video camera and depth (T,N) in metres."""
-        cam = np.einsum("tij,tnj->tni", self.R_w2c, points) + self.t_w2c[:, None]
-        z = cam[..., 2]
-        zc = np.maximum(z, 1e-3)
-        u = cam[..., 0] / zc * self.K[:, None, 0, 0] + self.K[:, None, 0, 2]
-        v = cam[..., 1] / zc * self.K[:, None, 1, 1] + self.K[:, None, 1, 2]
-        return np.stack((u, v), -1), z
+        cam = world_to_camera(points, self.R_w2c, self.t_w2c)
+        return project(cam, self.K, 1e-3), cam[..., 2]
 
 
 def contact_flags(coco17: np.ndarray, feet: np.ndarray, fps: float, xi_v: Optional[float] = None) -> tuple[np.ndarray, np.ndarray]:
