@@ -26,7 +26,10 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from htd_refine.body import SkeletonBody  # noqa: E402
-from htd_refine.body.smpl import COCO17_FROM_JOINTS, SMPLBody, synthetic_model_arrays  # noqa: E402
+from htd_refine.body.smpl import COCO17_FROM_JOINTS, SMPLBody  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from smpl_makers import synthetic_model_arrays  # noqa: E402  (test-only model maker)
 
 
 def timed(fn, repeats: int) -> tuple[float, float]:

@@ -134,7 +134,8 @@ def test_limbs_keep_volume_when_walking():
 
 
 def test_smpl_family_uses_its_own_mesh():
-    from htd_refine.body.smpl import SMPLBody, synthetic_model_arrays
+    from htd_refine.body.smpl import SMPLBody
+    from smpl_makers import synthetic_model_arrays
 
     import inspect
     import tempfile

@@ -9,8 +9,9 @@ import scipy.sparse as sp
 import torch
 
 from htd_refine.body import make_body
-from htd_refine.body.smpl import SMPLBody, synthetic_model_arrays
+from htd_refine.body.smpl import SMPLBody
 from htd_refine.core.errors import InputError
+from smpl_makers import synthetic_model_arrays
 
 FACE_IDS = (11, 22, 33, 44, 55)
 FOOT_IDS = (66, 77, 88, 99)
@@ -343,14 +344,14 @@ def test_fk_from_rotmats_matches_base_and_vertices_chunking(tmp_path):
     import roma
 
     from htd_refine.body.base import forward_kinematics
-    from htd_refine.body.smpl import _fk_levels, _fk_rotmats
+    from htd_refine.body.lbs import fk_levels, fk_rotmats
     from htd_refine.conventions import SMPL_PARENTS
 
     rv = torch.randn(5, 24, 3, dtype=torch.float64)
     rest = torch.randn(5, 24, 3, dtype=torch.float64)
     root = torch.randn(5, 3, dtype=torch.float64)
     R0, x0 = forward_kinematics(rv, rest, SMPL_PARENTS, root)
-    R1, x1 = _fk_rotmats(roma.rotvec_to_rotmat(rv), rest, _fk_levels(SMPL_PARENTS), root)
+    R1, x1 = fk_rotmats(roma.rotvec_to_rotmat(rv), rest, fk_levels(SMPL_PARENTS), root)
     assert torch.allclose(R0, R1) and torch.allclose(x0, x1)
 
     arr = synthetic_model_arrays("smplh", num_vertices=100, seed=12)

@@ -367,7 +367,8 @@ def test_blend_camera_view_lies_on_the_video(tmp_path):
 
 
 def test_glb_with_smpl_files_carries_their_mesh(tmp_path, capsys):
-    from htd_refine.body.smpl import SMPLBody, synthetic_model_arrays
+    from htd_refine.body.smpl import SMPLBody
+    from smpl_makers import synthetic_model_arrays
 
     model = tmp_path / "SMPL_TEST.npz"
     np.savez(model, **synthetic_model_arrays("smpl", num_vertices=7000))

@@ -151,7 +151,8 @@ def test_refine_lm_matches_or_beats_adam_energy():
 @pytest.mark.parametrize("family", ["smpl", "smplx"])
 def test_lm_on_an_smpl_body_uses_torch_func_and_converges(tmp_path, family):
     """The SMPL family goes through the torch.func Jacobians; SMPL-X has 22 joints and a 63-wide pose."""
-    from htd_refine.body.smpl import SMPLBody, synthetic_model_arrays
+    from htd_refine.body.smpl import SMPLBody
+    from smpl_makers import synthetic_model_arrays
 
     arr = synthetic_model_arrays(family, num_vertices=120, num_shape=10, seed=2)
     np.savez(tmp_path / "m.npz", **arr)
