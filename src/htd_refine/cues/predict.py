@@ -148,19 +148,9 @@ def _resample_missing(missing: np.ndarray, t_src: np.ndarray, t_dst: np.ndarray)
     return np.where(exact, missing[i], missing[i] | missing[i + 1])
 
 
-def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, device: str = "cpu", bbx_xys=None,
-                           source: str = "keypoints", use_kp_head: Optional[bool] = None,
-                           init_joints_cam=None) -> Cues:
-    """PVA-Net cues from detections kp2d (T,17,2) px, conf (T,17), K (3,3)|(T,3,3) px at ``fps``; see the module doc.
-
-    ``init_joints_cam`` (T,17,3) m: the initialization's camera-space joints, required by a
-    model with the second input stream (ignored by a keypoints-only model).
-    ``bbx_xys`` is accepted for compatibility and ignored (one box rule, see the module doc).
-    ``use_kp_head``: output the network's refined keypoints (True) or pass the detections
-    through (False); None = the model's ``extra['use_kp_head']`` (default True).
-    """
-    path = resolve_model_path(model_path)
-    model, extra = _load(path, device)
+def _checked_inputs(kp2d, kp2d_conf, K, fps, init_joints_cam, needs_init: bool, source: str, path: Path):
+    """The inputs of :func:`predict_from_keypoints` checked (an :class:`InputError` naming ``source`` and the
+    field): kp (T,17,2) and conf (T,17) float32, the missing mask (T,17), K (T,3,3) float32, fps, init or None."""
     kp = np.asarray(kp2d, np.float32)
     T = kp.shape[0]
     if kp.ndim != 3 or kp.shape[1:] != (17, 2):
@@ -178,7 +168,6 @@ def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, devi
     K = np.broadcast_to(K, (T, 3, 3)).copy() if K.shape == (3, 3) else K
     if K.shape != (T, 3, 3):
         raise InputError(f"{source}: field 'K' has shape {K.shape}, expected (3,3) or ({T},3,3)")
-    needs_init = model.config.init_feat_dim > 0
     init = None
     if needs_init:
         if init_joints_cam is None:
@@ -188,6 +177,26 @@ def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, devi
         init = np.asarray(init_joints_cam, np.float64)
         if init.shape != (T, 17, 3):
             raise InputError(f"{source}: init joints have shape {init.shape}, expected ({T},17,3)")
+    return kp, conf, missing, K, fps, init
+
+
+def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, device: str = "cpu", bbx_xys=None,
+                           source: str = "keypoints", use_kp_head: Optional[bool] = None,
+                           init_joints_cam=None) -> Cues:
+    """PVA-Net cues from detections kp2d (T,17,2) px, conf (T,17), K (3,3)|(T,3,3) px at ``fps``; see the module doc.
+
+    ``init_joints_cam`` (T,17,3) m: the initialization's camera-space joints, required by a
+    model with the second input stream (ignored by a keypoints-only model).
+    ``bbx_xys`` is accepted for compatibility and ignored (one box rule, see the module doc).
+    ``use_kp_head``: output the network's refined keypoints (True) or pass the detections
+    through (False); None = the model's ``extra['use_kp_head']`` (default True).
+    """
+    path = resolve_model_path(model_path)
+    model, extra = _load(path, device)
+    needs_init = model.config.init_feat_dim > 0
+    kp, conf, missing, K, fps, init = _checked_inputs(kp2d, kp2d_conf, K, fps, init_joints_cam, needs_init, source,
+                                                      path)
+    T = kp.shape[0]
     # -- resample to the network's rate --------------------------------------------------
     net_fps = float(extra.get("fps", 30.0))
     resampled = abs(fps - net_fps) > 1e-3 * net_fps

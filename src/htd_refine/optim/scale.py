@@ -209,49 +209,9 @@ def reprojection_px(joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf
     err = np.linalg.norm((uv - cu[:, None]) - (kp0 - ck[:, None]), axis=-1)
     return float(np.median((err * w).sum(1)[good] / ws[good]))
 
-def estimate_scale(
-    joints_world: torch.Tensor,
-    pelvis_world: torch.Tensor,
-    R_w2c: torch.Tensor,
-    t_w2c: torch.Tensor,
-    vel_hat: torch.Tensor,
-    fps: float,
-    vel_conf: Optional[torch.Tensor] = None,
-    mode: str = "layout",
-    window_s: float = 1.0,
-    bounds: tuple[float, float] = (0.5, 2.0),
-    min_gain: float = 1e-3,
-    centroid: bool = True,
-    smooth_s: float = 0.25,
-    deadband: float = 0.02,
-    parts: int = 4,
-    max_part_disagreement: float = 0.1,
-    kp2d: Optional[torch.Tensor] = None,
-    kp2d_conf: Optional[torch.Tensor] = None,
-    K: Optional[torch.Tensor] = None,
-    kp_deadband: float = 0.07,
-    guard: bool = True,
-) -> ScaleResult:
-    """Scale s that matches induced to predicted camera-space speeds (see the module docstring).
-
-    kp2d (T,17,2) px, kp2d_conf (T,17), K (T,3,3) px: with them (layout mode) the keypoint-size
-    estimate (:func:`scale_from_keypoint_size`) decides; without them the velocity estimate does.
-
-    joints_world (T,J,3) m and pelvis_world (T,3) m of the initial motion; vel_hat (T,J,3) m/s
-    with frame 0 ignored; vel_conf (T,J) or None. ``min_gain``: keep s = 1 unless the best s
-    lowers the cost by at least this fraction; ``deadband``: keep s = 1 when |log s| is below it.
-    """
-    if kp2d is not None and K is not None and mode == "layout":
-        res = scale_from_keypoint_size(joints_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, bounds=bounds,
-                                       deadband=kp_deadband, parts=parts, max_part_disagreement=max_part_disagreement)
-        if res.scale == 1.0 or not guard:
-            return res
-        terms = _velocity_terms(joints_world, pelvis_world, R_w2c, t_w2c, vel_hat, fps, vel_conf, mode, window_s,
-                                centroid, smooth_s)
-        return guard_keypoint_scale(res, terms, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, fps,
-                                    window_s=window_s, bounds=bounds)
-    terms = _velocity_terms(joints_world, pelvis_world, R_w2c, t_w2c, vel_hat, fps, vel_conf, mode, window_s, centroid,
-                            smooth_s)
+def _velocity_scale(terms, mode: str, bounds: tuple[float, float], min_gain: float, deadband: float, parts: int,
+                    max_part_disagreement: float) -> ScaleResult:
+    """The velocity estimate of :func:`estimate_scale` from :func:`_velocity_terms` (or its reason, a string)."""
     if isinstance(terms, str):
         return ScaleResult(mode=mode, reason=terms)
     d_hat_vec, a_d, b_d, weight, n = terms
@@ -299,6 +259,52 @@ def estimate_scale(
     elif res.clamped:
         res.reason = f"optimum at the bound {bounds}"
     return res
+
+
+def estimate_scale(
+    joints_world: torch.Tensor,
+    pelvis_world: torch.Tensor,
+    R_w2c: torch.Tensor,
+    t_w2c: torch.Tensor,
+    vel_hat: torch.Tensor,
+    fps: float,
+    vel_conf: Optional[torch.Tensor] = None,
+    mode: str = "layout",
+    window_s: float = 1.0,
+    bounds: tuple[float, float] = (0.5, 2.0),
+    min_gain: float = 1e-3,
+    centroid: bool = True,
+    smooth_s: float = 0.25,
+    deadband: float = 0.02,
+    parts: int = 4,
+    max_part_disagreement: float = 0.1,
+    kp2d: Optional[torch.Tensor] = None,
+    kp2d_conf: Optional[torch.Tensor] = None,
+    K: Optional[torch.Tensor] = None,
+    kp_deadband: float = 0.07,
+    guard: bool = True,
+) -> ScaleResult:
+    """Scale s that matches induced to predicted camera-space speeds (see the module docstring).
+
+    kp2d (T,17,2) px, kp2d_conf (T,17), K (T,3,3) px: with them (layout mode) the keypoint-size
+    estimate (:func:`scale_from_keypoint_size`) decides; without them the velocity estimate does.
+
+    joints_world (T,J,3) m and pelvis_world (T,3) m of the initial motion; vel_hat (T,J,3) m/s
+    with frame 0 ignored; vel_conf (T,J) or None. ``min_gain``: keep s = 1 unless the best s
+    lowers the cost by at least this fraction; ``deadband``: keep s = 1 when |log s| is below it.
+    """
+    if kp2d is not None and K is not None and mode == "layout":
+        res = scale_from_keypoint_size(joints_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, bounds=bounds,
+                                       deadband=kp_deadband, parts=parts, max_part_disagreement=max_part_disagreement)
+        if res.scale == 1.0 or not guard:
+            return res
+        terms = _velocity_terms(joints_world, pelvis_world, R_w2c, t_w2c, vel_hat, fps, vel_conf, mode, window_s,
+                                centroid, smooth_s)
+        return guard_keypoint_scale(res, terms, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, fps,
+                                    window_s=window_s, bounds=bounds)
+    terms = _velocity_terms(joints_world, pelvis_world, R_w2c, t_w2c, vel_hat, fps, vel_conf, mode, window_s, centroid,
+                            smooth_s)
+    return _velocity_scale(terms, mode, bounds, min_gain, deadband, parts, max_part_disagreement)
 
 
 def _spread(uv: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -375,6 +381,35 @@ SCALE_MIN_CLIP_S = 1.5
 SCALE_LONG_CLIP_S = 4.0
 
 
+def _velocity_check(terms, s: float, long_clip: bool, max_vel_loss: float, ev: dict, fails: list) -> None:
+    """The velocity test of :func:`guard_keypoint_scale` for a moving camera: records its figures in ``ev``
+    and appends a reason to ``fails`` where the velocity cue contradicts the keypoint-size scale ``s``."""
+    c1, cs = velocity_cost(terms, 1.0), velocity_cost(terms, s)
+    gain = 1.0 - cs / c1 if c1 > 0 else 0.0
+    d_hat_vec, a_d, b_d, weight, _ = terms
+    wr = weight[..., None] * (d_hat_vec - a_d)
+    num, den = float((wr * (d_hat_vec - a_d)).sum()), float((wr * b_d).sum())
+    sv = num / den if num > 0 and den > 0 else float("nan")
+    if not 0.25 < sv < 4.0:  # a root that hardly moves in camera space: the estimate says nothing
+        sv = float("nan")
+    ev.update(velocity_cost_at_1=c1, velocity_cost_at_scale=cs, velocity_gain=gain, velocity_scale=sv)
+    if long_clip:
+        # The velocity estimate is biased by the init's own speed errors (a GVHMR-like init's
+        # lag and speed error put it 0.2-0.45 in log scale off true SLAM scales), so only a clear
+        # contradiction declines: the residual rising by more than ``max_vel_loss``, or the
+        # velocity estimate saying "metric" (within 5 %) while keypoint size asks for 15 % or more.
+        if gain < -max_vel_loss:
+            ev["velocity_contradicts"] = True
+            fails.append(f"the velocity cue contradicts it (residual {c1:.4g} -> {cs:.4g} m^2, {-gain:.1%} worse)")
+        elif np.isfinite(sv) and abs(np.log(sv)) < 0.05 and abs(np.log(s)) > 0.15:
+            ev["velocity_contradicts"] = True
+            fails.append(f"the velocity cue finds the layout metric ({sv:.3f}) where keypoint size asks for {s:.3f}")
+    elif np.isfinite(sv) and abs(np.log(sv)) > 0.15 and np.sign(np.log(sv)) != np.sign(np.log(s)):
+        # on a short clip the velocity residual is noise (7 windows of 45 frames), its estimate's
+        # direction still says something: a layout too large for one cue and too small for the other
+        fails.append(f"keypoint size ({s:.3f}) and velocity ({sv:.3f}) point opposite ways")
+
+
 def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf,
                          fps: float, window_s: float = 1.0, bounds=(0.5, 2.0), min_clip_s: float = SCALE_MIN_CLIP_S,
                          long_clip_s: float = SCALE_LONG_CLIP_S, min_reproj_gain: float = 0.02,
@@ -429,30 +464,7 @@ def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_
     elif isinstance(terms, str):
         fails.append(f"no velocity evidence ({terms})")
     else:
-        c1, cs = velocity_cost(terms, 1.0), velocity_cost(terms, s)
-        gain = 1.0 - cs / c1 if c1 > 0 else 0.0
-        d_hat_vec, a_d, b_d, weight, _ = terms
-        wr = weight[..., None] * (d_hat_vec - a_d)
-        num, den = float((wr * (d_hat_vec - a_d)).sum()), float((wr * b_d).sum())
-        sv = num / den if num > 0 and den > 0 else float("nan")
-        if not 0.25 < sv < 4.0:  # a root that hardly moves in camera space: the estimate says nothing
-            sv = float("nan")
-        ev.update(velocity_cost_at_1=c1, velocity_cost_at_scale=cs, velocity_gain=gain, velocity_scale=sv)
-        if long_clip:
-            # The velocity estimate is biased by the init's own speed errors (a GVHMR-like init's
-            # lag and speed error put it 0.2-0.45 in log scale off true SLAM scales), so only a clear
-            # contradiction declines: the residual rising by more than ``max_vel_loss``, or the
-            # velocity estimate saying "metric" (within 5 %) while keypoint size asks for 15 % or more.
-            if gain < -max_vel_loss:
-                ev["velocity_contradicts"] = True
-                fails.append(f"the velocity cue contradicts it (residual {c1:.4g} -> {cs:.4g} m^2, {-gain:.1%} worse)")
-            elif np.isfinite(sv) and abs(np.log(sv)) < 0.05 and abs(np.log(s)) > 0.15:
-                ev["velocity_contradicts"] = True
-                fails.append(f"the velocity cue finds the layout metric ({sv:.3f}) where keypoint size asks for {s:.3f}")
-        elif np.isfinite(sv) and abs(np.log(sv)) > 0.15 and np.sign(np.log(sv)) != np.sign(np.log(s)):
-            # on a short clip the velocity residual is noise (7 windows of 45 frames), its estimate's
-            # direction still says something: a layout too large for one cue and too small for the other
-            fails.append(f"keypoint size ({s:.3f}) and velocity ({sv:.3f}) point opposite ways")
+        _velocity_check(terms, s, long_clip, max_vel_loss, ev, fails)
     res.evidence = ev
     if fails:
         res.reason = "declined: " + "; ".join(fails)

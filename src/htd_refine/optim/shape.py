@@ -77,29 +77,13 @@ def _bone_lengths(coco: torch.Tensor) -> torch.Tensor:
     return (coco[..., i, :] - coco[..., j, :]).norm(dim=-1)
 
 
-def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, min_frames: int = 10,
-                   min_bones: int = 6, bounds: tuple[float, float] = (0.8, 1.2), prior: float = 0.05,
-                   max_frames: int = 600, deadband: float = 0.04) -> ShapeEstimate:
-    """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
-
-    seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``;
-    its world parameters and camera give the projected mean-shape body. min_conf: keypoint
-    confidence for a bone end; min_px: shortest projected bone used (px); min_frames: frames a
-    bone needs; min_bones: bones needed; bounds: of the stature factor; prior: ridge weight on the
-    non-stature coefficients; max_frames: frames used (evenly spaced); deadband: a fitted body whose
-    mean bone-length factor is within ±deadband of 1 keeps the mean shape (``betas`` None): on the dev
-    pool, subjects of the mean stature were estimated at 0.966–1.020 (benchmarks/shape_estimate.py),
-    and on real GVHMR demo 1 an estimate of 1.034 refined slightly worse than the mean shape.
-    """
+def _bone_factors(seq, body, res: ShapeEstimate, min_conf: float, min_px: float, min_frames: int,
+                  max_frames: int) -> tuple[dict, list]:
+    """Per bone, the median detected/projected length factor of the mean-shape body (bones seen in
+    ≥ ``min_frames`` frames, factor in (0.25, 4)), and the indices of those bones in :data:`BONES`;
+    sets ``res.frames``."""
     from ..body import pose_sequence
 
-    res = ShapeEstimate()
-    if not getattr(body, "num_betas", 0):
-        res.reason = "the body has no shape space"
-        return res
-    if seq.kp2d is None:
-        res.reason = "no 2D keypoints to measure the subject from"
-        return res
     T = seq.num_frames
     idx = np.unique(np.linspace(0, T - 1, min(T, max_frames)).round().astype(int))
     sub = seq.replace(**{k: np.asarray(getattr(seq, k))[idx] for k in ("global_orient", "body_pose", "transl", "R_w2c",
@@ -125,11 +109,12 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
             factors[f"{i}-{j}"] = f
             used.append(bi)
         res.frames = max(res.frames, int(m.sum()))
-    res.bone_factors = factors
-    if len(used) < min_bones:
-        res.reason = (f"only {len(used)} of {len(BONES)} bones seen confidently in ≥ {min_frames} frames "
-                      f"(need {min_bones})")
-        return res
+    return factors, used
+
+
+def _fit_betas(body, factors: dict, used: list, prior: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Shape coefficients (S,) float64 whose rest bone lengths are the mean shape's (``L0``, returned too)
+    times ``factors``, with a ridge ``prior`` on the non-stature coefficients (LBFGS)."""
     f64 = torch.float64
     with torch.no_grad():
         L0 = _bone_lengths(_rest_coco(body, None)).to(f64)
@@ -149,7 +134,38 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
         return loss
 
     opt.step(closure)
-    b = beta.detach()
+    return beta.detach(), L0
+
+
+def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, min_frames: int = 10,
+                   min_bones: int = 6, bounds: tuple[float, float] = (0.8, 1.2), prior: float = 0.05,
+                   max_frames: int = 600, deadband: float = 0.04) -> ShapeEstimate:
+    """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
+
+    seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``;
+    its world parameters and camera give the projected mean-shape body. min_conf: keypoint
+    confidence for a bone end; min_px: shortest projected bone used (px); min_frames: frames a
+    bone needs; min_bones: bones needed; bounds: of the stature factor; prior: ridge weight on the
+    non-stature coefficients; max_frames: frames used (evenly spaced); deadband: a fitted body whose
+    mean bone-length factor is within ±deadband of 1 keeps the mean shape (``betas`` None): on the dev
+    pool, subjects of the mean stature were estimated at 0.966–1.020 (benchmarks/shape_estimate.py),
+    and on real GVHMR demo 1 an estimate of 1.034 refined slightly worse than the mean shape.
+    """
+    res = ShapeEstimate()
+    if not getattr(body, "num_betas", 0):
+        res.reason = "the body has no shape space"
+        return res
+    if seq.kp2d is None:
+        res.reason = "no 2D keypoints to measure the subject from"
+        return res
+    factors, used = _bone_factors(seq, body, res, min_conf, min_px, min_frames, max_frames)
+    res.bone_factors = factors
+    if len(used) < min_bones:
+        res.reason = (f"only {len(used)} of {len(BONES)} bones seen confidently in ≥ {min_frames} frames "
+                      f"(need {min_bones})")
+        return res
+    f64 = torch.float64
+    b, L0 = _fit_betas(body, factors, used, prior)
     if not bool(torch.isfinite(b).all()):
         res.reason = "the shape fit did not converge"
         return res

@@ -71,6 +71,27 @@ def _params(path, data, key: str, T: Optional[int] = None) -> dict:
     return out
 
 
+def _sidecars(folder: Path, path: Path, T: int, meta: dict):
+    """ViTPose keypoints (T,17,2) px and confidences (T,17) beside a GVHMR result (or None, None); boxes go
+    into ``meta`` (``bbx_xyxy``, ``bbx_xys``), as does the keypoint file's name."""
+    kp2d = conf = None
+    vp = find_sidecar(folder, ("preprocess_vitpose.pt", "preprocess/vitpose.pt"))
+    if vp is not None:
+        kp = as_array(load_torch(vp, "ViTPose keypoint file"), vp, "keypoints", (None, 17, 3))
+        if kp.shape[0] != T:
+            raise InputError(f"{vp}: keypoints have {kp.shape[0]} frames, {path} has {T}")
+        kp2d, conf = kp[..., :2], np.clip(kp[..., 2], 0.0, 1.0)
+        meta["kp2d_source"] = str(vp)
+    bx = find_sidecar(folder, ("preprocess_bbx.pt", "preprocess/bbx.pt"))
+    if bx is not None:
+        b = load_torch(bx, "bounding-box file")
+        if isinstance(b, dict) and "bbx_xyxy" in b:
+            meta["bbx_xyxy"] = as_array(b["bbx_xyxy"], bx, "bbx_xyxy", (T, 4)).astype(np.float32)
+            if "bbx_xys" in b:
+                meta["bbx_xys"] = as_array(b["bbx_xys"], bx, "bbx_xys", (T, 3)).astype(np.float32)
+    return kp2d, conf
+
+
 def read_gvhmr(path, *, body=None, fps: float = FPS, image_size=None) -> "MotionSequence":  # noqa: F821
     """Read GVHMR output (``hmr4d_results.pt`` or the folder holding it) as a MotionSequence.
 
@@ -135,24 +156,10 @@ def read_gvhmr(path, *, body=None, fps: float = FPS, image_size=None) -> "Motion
         K = default_camera(T, image_size or (1920, 1080))[2]
         warn_note(notes, f"{path}: no 'K_fullimg'; using a default focal length (image diagonal)")
 
-    # 2D keypoints and boxes beside the results.
-    kp2d = conf = None
-    meta = {"format": "gvhmr", "camera": FROM_ROOTS if c is not None else "static", "track": 0, "tracks": {0: {"frames": T, "first": 0, "last": T - 1}}, "frames": np.arange(T),
+    meta = {"format": "gvhmr", "camera": FROM_ROOTS if c is not None else "static", "track": 0,
+            "tracks": {0: {"frames": T, "first": 0, "last": T - 1}}, "frames": np.arange(T),
             "world": "gravity-aligned, y up (GVHMR)"}
-    vp = find_sidecar(folder, ("preprocess_vitpose.pt", "preprocess/vitpose.pt"))
-    if vp is not None:
-        kp = as_array(load_torch(vp, "ViTPose keypoint file"), vp, "keypoints", (None, 17, 3))
-        if kp.shape[0] != T:
-            raise InputError(f"{vp}: keypoints have {kp.shape[0]} frames, {path} has {T}")
-        kp2d, conf = kp[..., :2], np.clip(kp[..., 2], 0.0, 1.0)
-        meta["kp2d_source"] = str(vp)
-    bx = find_sidecar(folder, ("preprocess_bbx.pt", "preprocess/bbx.pt"))
-    if bx is not None:
-        b = load_torch(bx, "bounding-box file")
-        if isinstance(b, dict) and "bbx_xyxy" in b:
-            meta["bbx_xyxy"] = as_array(b["bbx_xyxy"], bx, "bbx_xyxy", (T, 4)).astype(np.float32)
-            if "bbx_xys" in b:
-                meta["bbx_xys"] = as_array(b["bbx_xys"], bx, "bbx_xys", (T, 3)).astype(np.float32)
+    kp2d, conf = _sidecars(folder, path, T, meta)  # 2D keypoints and boxes beside the results
     return make_sequence(
         path, go_w=g["global_orient"], body_pose=g["body_pose"], transl_w=g["transl"], R_w2c=R, t_w2c=t, K=K,
         fps=fps, family=FAMILY, betas=betas, image_size=image_size, kp2d=kp2d, kp2d_conf=conf, incam=incam,

@@ -123,7 +123,37 @@ def read_tram(path, *, track=None, body=None, fps: float = FPS, image_size=None,
     pose_c = rotvec(rotmat_c)  # (N,24,3), joint 0 = camera-frame global orientation
     betas = shape.mean(0)
 
-    # Cameras.
+    cam, Rc2w, tc2w, world = _cameras(cam_path, hfile, frames, s, notes)
+    # Fill short gaps in camera-frame parameters, then transform (cameras exist for every frame).
+    frames, rot, lin = fill_gaps(hfile, frames, {"pose": pose_c}, {"transl": trans}, notes, long_gaps=long_gaps)
+    pose_c, trans = rot["pose"], lin["transl"]
+    T = frames.size
+    body = default_body(FAMILY, body)
+    J0 = rest_pelvis(body, betas)
+    if cam is not None:
+        Rc, tc = Rc2w[frames], tc2w[frames]
+        go_w, tr_w = incam_to_world(pose_c[:, 0], trans, Rc, tc, J0)
+        R_w2c, t_w2c = invert_rigid(Rc, tc)
+    else:
+        R_w2c, t_w2c, _ = static_camera(cam_path, T, notes, image_size)
+        go_w, tr_w = pose_c[:, 0], trans
+    K, image_size = _intrinsics(cam, cam_path, image_size, T, notes)
+    meta = {
+        "format": "tram", "track": k, "frames": frames, "world": world, "track_file": str(hfile),
+        "camera": GIVEN if cam is not None else STATIC,  # camera.npy is a given (SLAM) camera: never smoothed under auto
+        "tracks": {kk: _track_info(h) for kk, h in hps_all.items()},
+    }
+    return make_sequence(
+        folder, go_w=go_w, body_pose=pose_c[:, 1:].reshape(T, 69), transl_w=tr_w, R_w2c=R_w2c, t_w2c=t_w2c,
+        K=K, fps=fps, family=FAMILY, betas=betas, image_size=image_size,
+        incam={"global_orient": pose_c[:, 0], "transl": trans}, meta=meta, notes=notes,
+    )
+
+
+def _cameras(cam_path: Path, hfile, frames: np.ndarray, s: float, notes: list):
+    """(camera.npy dict or None, camera-to-world R (F,3,3), t (F,3) in the people's units (×``s``), world
+    description) of a TRAM folder; every track frame must have a camera."""
+    Rc2w = tc2w = None
     cam = load_npy_dict(cam_path, "TRAM camera file") if cam_path.exists() else None
     if cam is not None:
         if cam.get("world_cam_R") is not None:
@@ -143,20 +173,11 @@ def read_tram(path, *, track=None, body=None, fps: float = FPS, image_size=None,
                              f"{cam_path} has {Rc2w.shape[0]} cameras")
     else:
         world = "camera frame (no camera.npy)"
-    # Fill short gaps in camera-frame parameters, then transform (cameras exist for every frame).
-    frames, rot, lin = fill_gaps(hfile, frames, {"pose": pose_c}, {"transl": trans}, notes, long_gaps=long_gaps)
-    pose_c, trans = rot["pose"], lin["transl"]
-    T = frames.size
-    body = default_body(FAMILY, body)
-    J0 = rest_pelvis(body, betas)
-    if cam is not None:
-        Rc, tc = Rc2w[frames], tc2w[frames]
-        go_w, tr_w = incam_to_world(pose_c[:, 0], trans, Rc, tc, J0)
-        R_w2c, t_w2c = invert_rigid(Rc, tc)
-    else:
-        R_w2c, t_w2c, _ = static_camera(cam_path, T, notes, image_size)
-        go_w, tr_w = pose_c[:, 0], trans
-    # Intrinsics.
+    return cam, Rc2w, tc2w, world
+
+
+def _intrinsics(cam, cam_path: Path, image_size, T: int, notes: list):
+    """(K (3,3) or (T,3,3) px, image size) from camera.npy's ``img_focal``/``img_center``, else a default focal length."""
     if cam is not None and cam.get("img_focal") is not None:
         f = as_scalar(cam["img_focal"], cam_path, "img_focal")
         if cam.get("img_center") is not None:
@@ -175,16 +196,7 @@ def read_tram(path, *, track=None, body=None, fps: float = FPS, image_size=None,
         K = default_camera(T, image_size or (1920, 1080))[2]
         why = "no 'img_focal'" if cam is not None else "no camera.npy"
         warn_note(notes, f"{cam_path}: {why}; using a default focal length (image diagonal)")
-    meta = {
-        "format": "tram", "track": k, "frames": frames, "world": world, "track_file": str(hfile),
-        "camera": GIVEN if cam is not None else STATIC,  # camera.npy is a given (SLAM) camera: never smoothed under auto
-        "tracks": {kk: _track_info(h) for kk, h in hps_all.items()},
-    }
-    return make_sequence(
-        folder, go_w=go_w, body_pose=pose_c[:, 1:].reshape(T, 69), transl_w=tr_w, R_w2c=R_w2c, t_w2c=t_w2c,
-        K=K, fps=fps, family=FAMILY, betas=betas, image_size=image_size,
-        incam={"global_orient": pose_c[:, 0], "transl": trans}, meta=meta, notes=notes,
-    )
+    return K, image_size
 
 
 def _track_info(h: dict) -> dict:

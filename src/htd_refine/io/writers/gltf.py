@@ -123,6 +123,31 @@ def person_rig(seq, body):
     return mesh, J, mesh.rest_joints
 
 
+def _video_camera(lead, buf, nodes: list, samplers: list, channels: list, scene_nodes: list, t0: np.ndarray,
+                  fps: float) -> list:
+    """The video camera of ``lead`` as a glTF camera node animated over times ``t0`` (s), appended to the
+    document's lists; returns the ``cameras`` entries (none without extrinsics or intrinsics)."""
+    cams = []
+    if lead.R_w2c is not None and lead.K is not None:
+        K, (w_px, h_px) = camera_intrinsics(lead)
+        C, q = camera_pose_gl(lead.R_w2c, lead.t_w2c)
+        cams.append({"name": "video_camera", "type": "perspective", "perspective": {
+            "yfov": float(2 * np.arctan(h_px / (2 * K[0, 1, 1]))), "aspectRatio": float(w_px / h_px),
+            "znear": 0.01, "zfar": 1000.0}})
+        nodes.append({"name": "video_camera", "camera": 0, "translation": [float(v) for v in C[0]],
+                      "rotation": [float(v) for v in q[0]],
+                      "extras": {"K": np.round(K, 4).tolist() if len(K) < 20000 else np.round(K[0], 4).tolist(),
+                                 "image_size": [w_px, h_px], "fps": fps, "opencv_axes": "x right, y down, z forward"}})
+        cam_node = len(nodes) - 1
+        scene_nodes.append(cam_node)
+        t_acc = buf.add(t0[:, None], FLOAT, "SCALAR", minmax=True)
+        samplers.append({"input": t_acc, "output": buf.add(C.astype(np.float32), FLOAT, "VEC3"), "interpolation": "LINEAR"})
+        channels.append({"sampler": len(samplers) - 1, "target": {"node": cam_node, "path": "translation"}})
+        samplers.append({"input": t_acc, "output": buf.add(q.astype(np.float32), FLOAT, "VEC4"), "interpolation": "LINEAR"})
+        channels.append({"sampler": len(samplers) - 1, "target": {"node": cam_node, "path": "rotation"}})
+    return cams
+
+
 def glb_document(people: Sequence, *, body=None, rig: str = "smpl", camera: bool = True):
     """(glTF JSON dict, binary chunk bytes) for ``people`` (MotionSequence list)."""
     from ...body import default_body
@@ -186,25 +211,7 @@ def glb_document(people: Sequence, *, body=None, rig: str = "smpl", camera: bool
             channels.append({"sampler": len(samplers) - 1, "target": {"node": base + 1 + j, "path": "rotation"}})
 
     doc = {"asset": {"version": "2.0", "generator": "htd-refine"}, "scene": 0}
-    cams = []
-    lead = people[0]
-    if camera and lead.R_w2c is not None and lead.K is not None:
-        K, (w_px, h_px) = camera_intrinsics(lead)
-        C, q = camera_pose_gl(lead.R_w2c, lead.t_w2c)
-        cams.append({"name": "video_camera", "type": "perspective", "perspective": {
-            "yfov": float(2 * np.arctan(h_px / (2 * K[0, 1, 1]))), "aspectRatio": float(w_px / h_px),
-            "znear": 0.01, "zfar": 1000.0}})
-        nodes.append({"name": "video_camera", "camera": 0, "translation": [float(v) for v in C[0]],
-                      "rotation": [float(v) for v in q[0]],
-                      "extras": {"K": np.round(K, 4).tolist() if len(K) < 20000 else np.round(K[0], 4).tolist(),
-                                 "image_size": [w_px, h_px], "fps": fps, "opencv_axes": "x right, y down, z forward"}})
-        cam_node = len(nodes) - 1
-        scene_nodes.append(cam_node)
-        t_acc = buf.add(t_all[0][:, None], FLOAT, "SCALAR", minmax=True)
-        samplers.append({"input": t_acc, "output": buf.add(C.astype(np.float32), FLOAT, "VEC3"), "interpolation": "LINEAR"})
-        channels.append({"sampler": len(samplers) - 1, "target": {"node": cam_node, "path": "translation"}})
-        samplers.append({"input": t_acc, "output": buf.add(q.astype(np.float32), FLOAT, "VEC4"), "interpolation": "LINEAR"})
-        channels.append({"sampler": len(samplers) - 1, "target": {"node": cam_node, "path": "rotation"}})
+    cams = _video_camera(people[0], buf, nodes, samplers, channels, scene_nodes, t_all[0], fps) if camera else []
     n_frames = max(len(t) for t in t_all)
     doc.update({
         "scenes": [{"name": "htd-refine", "nodes": scene_nodes,
