@@ -111,7 +111,7 @@ def load_model_arrays(path: Union[str, Path]) -> dict[str, np.ndarray]:
 
     Chumpy arrays and scipy sparse matrices in ``.pkl`` files become dense numpy arrays.
     Other fields (``lmk_*``, hand PCA, priors) are left unread.
-    Raises :class:`~htd_refine.io.npz.InputError` naming the file and the field.
+    Raises :class:`~htd_refine.core.errors.InputError` naming the file and the field.
     """
     path = Path(path)
     if not path.is_file():
