@@ -6,7 +6,6 @@ import pytest
 pytest.importorskip("av")
 
 from htd_refine.cli import main
-from htd_refine.core.errors import InputError
 from htd_refine.io.npz import save_sequence_npz
 from htd_refine.io.video import VideoWriter, open_video
 from htd_refine.sequence import MotionSequence

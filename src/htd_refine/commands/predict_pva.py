@@ -83,9 +83,8 @@ def run(args) -> int:
     from ..core.errors import InputError
     from .refine import read_any
 
-    from ..io.atomic import check_outputs
     from ..core.device import check_device
-    from ..cues.pva.checkpoint import check_model_file as check_pva_model
+    from ..io.atomic import check_outputs
 
     torch.set_num_threads(max(1, args.threads))
     path = Path(args.input)
@@ -93,7 +92,9 @@ def run(args) -> int:
     check_outputs(args, [("-o", args.out)])
     check_device(args.device)
     if args.model:
-        check_pva_model(args.model, "--model")
+        from ..cues.pva.checkpoint import check_model_file  # builds the network it describes (meta device first)
+
+        check_model_file(args.model, "--model")
     if _is_keypoints_npz(path):
         d = read_keypoints_npz(path, args.fps)
         cues = predict_from_keypoints(d["kp2d"], d["kp2d_conf"], d["K"], d["fps"], model_path=args.model,

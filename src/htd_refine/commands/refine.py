@@ -252,9 +252,8 @@ def precheck_outputs(args) -> None:
     ``-o`` and ``--report`` must be writable files, different from each other and (unless
     ``--force``) from every input of the command (:func:`htd_refine.io.atomic.check_outputs`).
     """
-    from ..io.atomic import check_outputs
     from ..core.device import check_device
-    from ..cues.pva.checkpoint import check_model_file as check_pva_model
+    from ..io.atomic import check_outputs
 
     shipped = []
     if getattr(args, "cues", None) in ("auto", "pva") and not getattr(args, "pva_model", None):
@@ -269,7 +268,9 @@ def precheck_outputs(args) -> None:
         raise InputError(f"--latency {lat}: must be a positive number of seconds")
     check_device(args.device)
     if getattr(args, "pva_model", None):
-        check_pva_model(args.pva_model)
+        from ..cues.pva.checkpoint import check_model_file  # builds the network it describes (meta device first)
+
+        check_model_file(args.pva_model)
 
 
 def run(args, summary: "dict | None" = None) -> int:
