@@ -54,10 +54,10 @@ def make_two_people(init_npz: Path, folder: Path) -> None:
 
     from htd_refine.body import make_body
     from htd_refine.io.npz import load_sequence_npz
-    try:
+    try:  # issue 23 moved it from io.validate to body.betas; the script runs before and after
         from htd_refine.body.betas import rest_pelvis
-    except ImportError:  # after issue 23's move
-        from htd_refine.body.rules import rest_pelvis  # type: ignore
+    except ImportError:
+        from htd_refine.io.validate import rest_pelvis  # type: ignore
 
     A = load_sequence_npz(init_npz)
     T = min(60, A.num_frames)
