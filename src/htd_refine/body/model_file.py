@@ -279,7 +279,8 @@ def _shape_components(family: str, total: int, has_exprdirs: bool) -> int:
 
 
 def check_model_arrays(arrs: dict, family: str, where: str) -> dict:
-    """The arrays of a ``family`` model file checked (shapes, joint count, tree) and in one layout; ``where`` names it."""
+    """The arrays of a ``family`` model file checked (shapes, joint count, tree) and in one layout; ``where``
+    names the file in errors."""
     v = np.asarray(arrs["v_template"], np.float64)
     if v.ndim != 2 or v.shape[1] != 3:
         raise InputError(f"{where}: field 'v_template' must be (V,3), got {v.shape}")

@@ -31,8 +31,15 @@ from ..core import rotations as roma  # roma's two conversions without torch._dy
 from ..core.errors import InputError
 from .base import BodyModel, BodyOutput, broadcast_betas, split_pose
 from .lbs import fk_levels, skin_vertices, skinning_transforms
-from .model_file import FAMILY_NUM_JOINTS, FAMILY_OUTPUT_JOINTS, check_model_arrays, fold_weights, ids_matrix, \
-    load_matrix, load_model_arrays
+from .model_file import (
+    FAMILY_NUM_JOINTS,
+    FAMILY_OUTPUT_JOINTS,
+    check_model_arrays,
+    fold_weights,
+    ids_matrix,
+    load_matrix,
+    load_model_arrays,
+)
 
 __all__ = [
     "SMPLBody",
