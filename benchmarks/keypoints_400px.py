@@ -21,7 +21,7 @@ import fit_coco_map as F
 from htd_refine.detect.coco_map import CocoMap, fit_coco_map
 from htd_refine.detect.extract import PersonBoxes, extract_landmarks
 from htd_refine.detect.keypoints import smooth_landmarks
-from htd_refine.io.validate import load_torch
+from htd_refine.io.probe import load_torch
 from htd_refine.io.video import VideoWriter, open_video
 
 root = data_dir() / 'hmr_outputs'

@@ -54,7 +54,7 @@ def write_tram(seq, folder: Path) -> Path:
     (camera frame)."""
     from scipy.spatial.transform import Rotation
 
-    from htd_refine.io.validate import rest_pelvis
+    from htd_refine.body.betas import rest_pelvis
 
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "hps").mkdir(exist_ok=True)

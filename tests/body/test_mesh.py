@@ -142,7 +142,8 @@ def test_smpl_family_uses_its_own_mesh():
     import tempfile
     from pathlib import Path
 
-    from htd_refine.body.smpl import SMPLBody, synthetic_model_arrays
+    from htd_refine.body.smpl import SMPLBody
+    from tests.helpers.smpl_makers import synthetic_model_arrays
 
     sig = inspect.signature(synthetic_model_arrays)
     arrs = synthetic_model_arrays(**({"family": "smpl"} if "family" in sig.parameters else {}))

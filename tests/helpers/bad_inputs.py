@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 
 from htd_refine.cli import main
 from htd_refine.core.errors import InputError
-from htd_refine.io.validate import rotmat
+from htd_refine.core.geometry import rotmat
 
 T = 8
 

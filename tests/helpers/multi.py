@@ -29,7 +29,7 @@ def two_walkers(kind=KIND):
     """Two walkers filmed by one camera (``kind``: static by default); B enters at frame 20. Both inits share one
     estimated camera. Returns (gtA, gtB), (initA, initB), (cuesA, cuesB), the scene."""
     from htd_refine.io.camera_file import CameraTrajectory, rebase_on_camera
-    from htd_refine.io.validate import rest_pelvis
+    from htd_refine.body.betas import rest_pelvis
 
     gtA = gt_from_params(BODY, *synthetic_walk_params(T, FPS, np.random.default_rng(11)), FPS)
     go, bp, tr = synthetic_walk_params(T, FPS, np.random.default_rng(12), speed_m_s=0.9)
@@ -58,7 +58,7 @@ def _write_tram(folder, seqs):
     """A TRAM-format folder (camera.npy + hps/hps_track_<k>.npy) holding ``seqs`` on one camera."""
     from scipy.spatial.transform import Rotation
 
-    from htd_refine.io.validate import rest_pelvis
+    from htd_refine.body.betas import rest_pelvis
 
     (folder / "hps").mkdir(parents=True)
     A = seqs[0]

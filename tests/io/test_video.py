@@ -6,7 +6,7 @@ import pytest
 
 av = pytest.importorskip("av")
 
-from htd_refine.io.npz import InputError  # noqa: E402  (after the skip: PyAV is needed)
+from htd_refine.core.errors import InputError  # noqa: E402  (after the skip: PyAV is needed)
 from htd_refine.io.video import VideoWriter, open_video, upright  # noqa: E402
 
 

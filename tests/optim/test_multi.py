@@ -118,7 +118,7 @@ def test_cli_track_all_writes_every_person_with_one_camera_and_export_handles_th
     ("camera_frames", lambda v: np.array([object()] * v.size, dtype=object), "camera_frames"),
 ])
 def test_people_file_goes_through_the_validation_layer(scene_two, tmp_path, field, bad, says):
-    from htd_refine.io.npz import InputError
+    from htd_refine.core.errors import InputError
 
     _, (sA, sB), _, _ = scene_two
     p = save_people_npz(tmp_path / "people.npz", [sA, sB], np.arange(T), sA.R_w2c, sA.t_w2c, sA.K)

@@ -30,7 +30,7 @@ def add_arguments(p) -> None:
 
 def _check_out(args) -> None:
     from ..io.atomic import check_outputs
-    from ..io.npz import InputError
+    from ..core.errors import InputError
 
     out = Path(args.out)
     if out.suffix.lower() != ".npz":
@@ -56,7 +56,7 @@ def people_for_video(video, inp, fmt: str = "auto", track="all", fps=None, log=p
     for i, seq in enumerate(seqs):
         fr = sample_frames(seq)
         if fr.max() >= reader.num_frames:
-            from ..io.npz import InputError
+            from ..core.errors import InputError
 
             raise InputError(f"{video}: the video has {reader.num_frames} frames, {inp} has motion up to frame {int(fr.max())}")
         b, why = boxes_for_sequence(seq)
@@ -86,7 +86,7 @@ def run(args) -> int:
     n = res.detected.sum(1)
     T = res.landmarks.shape[1]
     if not n.any():  # nobody in the video: an error, not an empty success (nothing is written)
-        from ..io.npz import InputError
+        from ..core.errors import InputError
 
         raise InputError(f"{args.video}: no person detected in any of its {T} frames"
                          + (f" (within the boxes of {args.boxes})" if args.boxes else "") + "; nothing written")

@@ -57,7 +57,7 @@ def _prepare(job: RefineJob, seqs, notes: _Log):
     body = make_body(o.body, seqs[0].family, o.runtime.device)
     if o.read.camera:
         from ..io.camera_file import load_camera_file, rebase_on_camera
-        from ..io.validate import rest_pelvis
+        from ..body.betas import rest_pelvis
 
         cam = load_camera_file(o.read.camera)
         seqs = [rebase_on_camera(s, cam, rest_pelvis(body, s.betas)) for s in seqs]

@@ -37,8 +37,8 @@ def precheck(job: RefineJob) -> None:
     The output and the report must be writable files, different from each other and (unless
     ``job.force``) from every input of the job (:func:`htd_refine.io.atomic.check_outputs`).
     """
+    from ..core.device import check_device
     from ..io.atomic import check_outputs
-    from ..io.validate import check_device, check_pva_model
 
     o = job.options
     shipped = []
@@ -57,14 +57,16 @@ def precheck(job: RefineJob) -> None:
         raise InputError(f"--latency {lat}: must be a positive number of seconds")
     check_device(o.runtime.device)
     if o.cues.pva_model:
-        check_pva_model(o.cues.pva_model)
+        from ..cues.pva.checkpoint import check_model_file  # builds the network it describes (meta device first)
+
+        check_model_file(o.cues.pva_model)
 
 
 def apply_runtime(runtime: RuntimeOptions) -> None:
     """Check the device (a clean error for cudaX, or cuda without CUDA, before any work) and set torch's threads."""
     import torch
 
-    from ..io.validate import check_device
+    from ..core.device import check_device
 
     check_device(runtime.device)
     if runtime.threads and runtime.threads > 0:

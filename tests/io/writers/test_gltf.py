@@ -367,7 +367,8 @@ def test_blend_camera_view_lies_on_the_video(tmp_path):
 
 
 def test_glb_with_smpl_files_carries_their_mesh(tmp_path, capsys):
-    from htd_refine.body.smpl import SMPLBody, synthetic_model_arrays
+    from htd_refine.body.smpl import SMPLBody
+    from tests.helpers.smpl_makers import synthetic_model_arrays
 
     model = tmp_path / "SMPL_TEST.npz"
     np.savez(model, **synthetic_model_arrays("smpl", num_vertices=7000))
@@ -388,7 +389,7 @@ def test_glb_with_smpl_files_carries_their_mesh(tmp_path, capsys):
 
 def test_body_without_a_surface_is_refused(tmp_path):
     from htd_refine.body.base import BodyModel
-    from htd_refine.io.npz import InputError
+    from htd_refine.core.errors import InputError
     from htd_refine.io.writers import write_scene
 
     class Sticks(BodyModel):  # a body with joints and no surface
