@@ -304,7 +304,8 @@ def test_eval_pva_model_bad_checkpoint(kind, tmp_path, capsys):
 
 
 def test_the_shipped_model_and_its_checkpoint_pass_the_checks():
-    from htd_refine.cues.pva.checkpoint import check_model_file, check_training_checkpoint
+    from htd_refine.cues.pva.checkpoint import check_model_file
+    from htd_refine.cues.train import check_training_checkpoint
 
     check_model_file(shipped_model_path(), need_ranges=True)
     if TRAIN_CKPT.exists():

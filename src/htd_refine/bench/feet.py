@@ -71,10 +71,12 @@ def _fmt(v, key):
     return f"{float(v):.0f}" if key.endswith("_kept") or key == "pops" else f"{float(v):.1f}"
 
 
-def feet_table(results: dict, key: str, inits, methods, markdown: bool = False, title: str = "") -> str:
-    """Feet and amplitude columns of one (scene/source) key, with the GT's own row first."""
-    from .tables import row_label
+def feet_table(results: dict, key: str, inits, methods, row_label, markdown: bool = False, title: str = "") -> str:
+    """Feet and amplitude columns of one (scene/source) key, with the GT's own row first.
 
+    ``row_label(init, method)`` names a row (:func:`htd_refine.bench.tables.row_label`; passed in, as
+    the tables module imports this one).
+    """
     ref = (results.get("_meta") or {}).get("gt_feet") or {}
     head = ["Model"] + [f"{TITLES[k]} ({UNITS[k]})" for k in FEET_KEYS]
     rows = [["ground truth"] + [_fmt(ref.get(k), k) if k in ref else ("100" if k.endswith("_kept") else "–") for k in FEET_KEYS]]

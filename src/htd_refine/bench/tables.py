@@ -141,7 +141,7 @@ def paper_tables(results: dict, markdown: bool = False, inits: Optional[Sequence
 
     for key in keys:  # issue 21: feet on the ground and amplitude kept, beside FS
         if any("pops" in results.get(i, {}).get(key, {}).get(m, {}) for i in inits for m in MAIN_METHODS):
-            parts.append(feet_table(results, key, inits, MAIN_METHODS + ("htd_wo_ground", "htd_ground_contact", "htd_ground_contact_depth"), markdown,
+            parts.append(feet_table(results, key, inits, MAIN_METHODS + ("htd_wo_ground", "htd_ground_contact", "htd_ground_contact_depth"), row_label, markdown,
                                     f"Feet and amplitude: {key_title(key)}"))
     return "\n\n".join(parts)
 

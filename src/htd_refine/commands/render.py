@@ -81,13 +81,43 @@ def load_init(args, people: int = 1) -> list:
     return []
 
 
+def check_timeline_of(args, gt, init, refined) -> None:
+    """Each file's motions, then all together, span a timeline of sane length (before any allocation)."""
+    from ..viz.scene import check_timeline
+
+    for path, ms in ((args.refined, refined), (args.init or args.input, init), (args.gt, gt)):
+        check_timeline(ms, path)
+    check_timeline(gt + init + refined, ", ".join(str(p) for p in (args.refined, args.init or args.input, args.gt) if p))
+
+
+def align_frames(refined, init):
+    """Give a single refined motion the video frame indices the HMR reader found (tracks that start late)."""
+    import dataclasses
+
+    if init and len(refined) == 1 and len(init[0].frames) == refined[0].num_frames:
+        return [dataclasses.replace(refined[0], frames=init[0].frames)]
+    return refined
+
+
+def _range(text):
+    """``--range A:B`` → (A or None, B or None)."""
+    from ..core.errors import InputError
+
+    if text is None:
+        return None
+    try:
+        a, b = str(text).split(":")
+        return (int(a) if a.strip() else None, int(b) if b.strip() else None)
+    except ValueError:
+        raise InputError(f"--range {text!r}: expected A:B video frames (e.g. 0:9000 or 9000:)") from None
+
+
 def run(args) -> int:
     import warnings
 
     from ..core.errors import InputError
     from ..io.video import open_video
     from ..viz.render import RenderOptions, render_video
-    from .view import align_frames, check_timeline_of
 
     from ..io.atomic import check_outputs
 
@@ -115,7 +145,6 @@ def run(args) -> int:
     motions = gt + init + refined
     if getattr(args, "range", None):
         from ..viz.scene import frame_range
-        from .view import _range
 
         try:
             motions = frame_range(motions, *_range(args.range))

@@ -107,7 +107,7 @@ def run(args) -> int:
     out = check_outputs(args, [("--out", args.out)])[0]
     check_output_path(args.ckpt or out.with_name(out.stem + ".ckpt.pt"), flag="--ckpt", outputs=[("--out", out)])
     if args.resume:
-        from ..cues.pva.checkpoint import check_training_checkpoint
+        from ..cues.train import check_training_checkpoint
 
         check_training_checkpoint(args.resume, "--resume")
     torch.set_num_threads(max(1, args.threads))

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .render import add_motion_arguments
+from .render import _range, add_motion_arguments, align_frames, check_timeline_of
 
 
 def add_arguments(p) -> None:
@@ -59,34 +59,3 @@ def run(args) -> int:
     note = f"; 1 frame in {stride} shown (--range A:B pages at the full rate)" if stride > 1 else ""
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB{note}; open it in a browser, works offline)")
     return 0
-
-
-def check_timeline_of(args, gt, init, refined) -> None:
-    """Each file's motions, then all together, span a timeline of sane length (before any allocation)."""
-    from ..viz.scene import check_timeline
-
-    for path, ms in ((args.refined, refined), (args.init or args.input, init), (args.gt, gt)):
-        check_timeline(ms, path)
-    check_timeline(gt + init + refined, ", ".join(str(p) for p in (args.refined, args.init or args.input, args.gt) if p))
-
-
-def align_frames(refined, init):
-    """Give a single refined motion the video frame indices the HMR reader found (tracks that start late)."""
-    import dataclasses
-
-    if init and len(refined) == 1 and len(init[0].frames) == refined[0].num_frames:
-        return [dataclasses.replace(refined[0], frames=init[0].frames)]
-    return refined
-
-
-def _range(text):
-    """``--range A:B`` → (A or None, B or None)."""
-    from ..core.errors import InputError
-
-    if text is None:
-        return None
-    try:
-        a, b = str(text).split(":")
-        return (int(a) if a.strip() else None, int(b) if b.strip() else None)
-    except ValueError:
-        raise InputError(f"--range {text!r}: expected A:B video frames (e.g. 0:9000 or 9000:)") from None

@@ -150,20 +150,20 @@ def _attempt(name: str, res, fig: dict, fails: list) -> dict:
             "start_applied": bool((res.start if res is not None else {}).get("applied", False))}
 
 
-def fallback_result(seq: MotionSequence, body, cues, config, t0: float):
-    """The input as the result (no optimisation, no post-processing, no scale): the same motion, bit for bit."""
-    from .refine import refine
+def fallback_result(seq: MotionSequence, body, cues, config, t0: float, refine):
+    """The input as the result (no optimisation, no post-processing, no scale): the same motion, bit for bit.
 
+    ``refine`` is :func:`htd_refine.optim.refine.refine`, passed in: it calls this module (the guard is its
+    default), so importing it here would make a cycle.
+    """
     res = refine(seq, body, cues, replace(config, guard=False, postproc=False, solver=replace(config.solver, iters=0),
                                          scale=replace(config.scale, calibration=False)))
     res.wall_time_s = time.perf_counter() - t0
     return res
 
 
-def guarded_refine(seq: MotionSequence, body, cues, config):
-    """:func:`~htd_refine.optim.refine.refine` with the result guard (module docstring)."""
-    from .refine import refine
-
+def guarded_refine(seq: MotionSequence, body, cues, config, refine):
+    """:func:`~htd_refine.optim.refine.refine` (passed as ``refine``) with the result guard (module docstring)."""
     t0 = time.perf_counter()
     base = replace(config, guard=False)
     st = config.streaming
@@ -190,7 +190,7 @@ def guarded_refine(seq: MotionSequence, body, cues, config):
                       "reason": "default refinement was worse than the input: " + "; ".join(fails)}
         res2.wall_time_s = time.perf_counter() - t0
         return res2
-    fb = fallback_result(seq, body, cues, config, t0)
+    fb = fallback_result(seq, body, cues, config, t0, refine)
     fb.guard = {"status": "fallback_init", "input": before, "attempts": attempts,
                 "reason": "refinement could not improve on the input (default: " + "; ".join(fails)
                           + "; robust: " + "; ".join(fails2) + "); the input is returned unchanged"}
@@ -198,8 +198,11 @@ def guarded_refine(seq: MotionSequence, body, cues, config):
     return fb
 
 
-def guard_result(seq: MotionSequence, body, cues, res, config=None):
+def guard_result(seq: MotionSequence, body, cues, res, config=None, *, refine):
     """Judge an already computed result (``refine --stream``): keep it, or fall back to the input.
+
+    ``refine`` is :func:`htd_refine.optim.refine.refine` (it makes the fallback; passed in, see
+    :func:`fallback_result`).
 
     No retry (a stream cannot be re-run); ``res.guard`` is set, and a fallback replaces ``res``.
     """
@@ -210,9 +213,9 @@ def guard_result(seq: MotionSequence, body, cues, res, config=None):
     if not fails:
         res.guard = {"status": "ok", "input": before, "attempts": attempts}
         return res
-    from .refine import RefineConfig
+    from .config import RefineConfig
 
-    fb = fallback_result(seq, body, cues, config or RefineConfig(progress=False), t0)
+    fb = fallback_result(seq, body, cues, config or RefineConfig(progress=False), t0, refine)
     fb.guard = {"status": "fallback_init", "input": before, "attempts": attempts,
                 "reason": "refinement could not improve on the input (" + "; ".join(fails) + "); the input is returned unchanged"}
     return fb

@@ -117,7 +117,7 @@ def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optio
     if config.guard and config.solver.iters > 0:  # judged against the input, retried or fallen back (optim/guard.py)
         from .guard import guarded_refine
 
-        return guarded_refine(seq, body, cues, config)
+        return guarded_refine(seq, body, cues, config, refine)
     device = torch.device(config.device) if config.device is not None else body.device
     dtype = config.dtype or body.dtype
     body = body.to(device=device, dtype=dtype)

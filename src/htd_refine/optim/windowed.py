@@ -332,7 +332,7 @@ def refine_windowed(seq: MotionSequence, body, cues: Optional[Cues] = None, conf
     if config.guard and config.solver.iters > 0:  # the whole assembled motion judged against the input (optim/guard.py)
         from .guard import guard_result
 
-        result = guard_result(seq, body, cues, result, replace(config, progress=False))
+        result = guard_result(seq, body, cues, result, replace(config, progress=False), refine=refine)
     return result
 
 

@@ -80,9 +80,10 @@ def _solve_one(job: RefineJob, seq, body, cues, cue_kind: str):
                                _replace(cfg, solver=_replace(cfg.solver, method="lm"), progress=False), latency_s=s.latency,
                                pva_model=job.options.cues.pva_model)
         if cfg.guard:  # the whole stream judged against the input (optim/guard.py)
+            from ..optim import refine
             from ..optim.guard import guard_result
 
-            result = guard_result(seq, body, cues, result, _replace(cfg, progress=False))
+            result = guard_result(seq, body, cues, result, _replace(cfg, progress=False), refine=refine)
         return result
     from ..optim.windowed import refine_windowed
 

@@ -137,36 +137,3 @@ def check_model_file(path, flag: str = "--pva-model", need_ranges: bool = False)
                 ok = False
             if not ok:
                 raise InputError(f"{path}: PVA-Net model ({flag}) has no usable PCE reference range (field 'extra.{k}')")
-
-
-def check_training_checkpoint(path, flag: str = "--resume") -> dict:
-    """A ``train-pva`` checkpoint that loads safely and is complete (model, optimizer, scheduler, step, RNG, config);
-    returns it. Else an ``InputError`` naming the file, the option and the field."""
-    from ...core.errors import InputError
-    from ...io.probe import load_torch
-
-    from ..train import CKPT_FORMAT, TrainConfig
-
-    ck = load_torch(path, f"training checkpoint ({flag})")
-    what = "PVA-Net training checkpoint"
-    if not isinstance(ck, dict) or ck.get("format") != CKPT_FORMAT:
-        shipped = isinstance(ck, dict) and ck.get("format") == FORMAT
-        raise InputError(f"{path}: not a {what} ({flag}; expected field 'format' {CKPT_FORMAT!r})"
-                         + ("; a shipped model file cannot be resumed" if shipped else ""))
-    _check_weights(path, flag, ck.get("model_config"), ck.get("model"), what)
-    try:
-        TrainConfig(**ck["config"])
-    except Exception as e:
-        raise InputError(f"{path}: not a usable {what} ({flag}): field 'config': {_why(e)}") from None
-    step = ck.get("step")
-    if isinstance(step, bool) or not isinstance(step, int) or step < 0:
-        raise InputError(f"{path}: not a usable {what} ({flag}): field 'step' is {step!r}, expected a count >= 0")
-    rng = ck.get("torch_rng")
-    if not isinstance(rng, torch.Tensor) or rng.dtype != torch.uint8 or rng.ndim != 1:
-        raise InputError(f"{path}: not a usable {what} ({flag}): field 'torch_rng' is not a torch RNG state")
-    for k in ("optimizer", "scheduler"):
-        if not isinstance(ck.get(k), dict) or (k == "optimizer" and not {"state", "param_groups"} <= set(ck[k])):
-            raise InputError(f"{path}: not a usable {what} ({flag}): field {k!r} is not a saved {k} state")
-    if not isinstance(ck.get("extra", {}), dict):
-        raise InputError(f"{path}: not a usable {what} ({flag}): field 'extra' is not a dict")
-    return ck
