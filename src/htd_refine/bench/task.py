@@ -71,7 +71,9 @@ def _gt_dict(gt: GroundTruth, scene) -> dict:
 
 
 def _to_cam(joints, R, t) -> np.ndarray:
-    return np.einsum("tij,tnj->tni", np.asarray(R, np.float64), joints) + np.asarray(t, np.float64)[:, None]
+    from ..conventions import world_to_camera
+
+    return world_to_camera(joints, np.asarray(R, np.float64), np.asarray(t, np.float64))
 
 
 def make_cues(gt: GroundTruth, scene, init_seq, cfg: BenchConfig, clip: int, ranges: Optional[dict]):

@@ -94,11 +94,13 @@ class RefineResult:
 
 
 def _betas(body, seq: MotionSequence, device, dtype):
-    # Same rule as htd_refine.body.pose_sequence, so the refined and the written joints agree.
+    # The rule of htd_refine.body.pose_sequence (body.betas.betas_apply), so the refined and the written joints agree.
+    from ..body.betas import betas_apply
+
     if seq.betas is None or not body.num_betas:
         return None
     b = torch.as_tensor(np.asarray(seq.betas), dtype=dtype, device=device).reshape(-1)
-    if b.shape[0] > body.num_betas:
+    if not betas_apply(body, b):
         warnings.warn(f"{seq.meta.get('source', 'sequence')}: {b.shape[0]} shape coefficients for a body with "
                       f"{body.num_betas}; using the body's mean shape")
         return None
