@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """``inspect`` of a GVHMR input beside a 2 GB video (issue 26, item 9): wall time and peak memory.
 
-The GVHMR reader reads the image size from the ``.mp4`` beside its input (``io.validate.mp4_size``).
+The GVHMR reader reads the image size from the ``.mp4`` beside its input (``io.probe.mp4_size``).
 This makes, in a temporary folder, a small ``hmr4d_results.pt`` and a sparse ``0_input_video.mp4``
 of ``--gb`` GB (ftyp, a huge ``mdat`` that uses no disk, then ``moov``), runs
 ``python -m htd_refine inspect`` on it as a fresh process, and prints its wall time and peak RSS
@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -22,7 +21,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT))  # tests.helpers
 sys.path.insert(0, str(ROOT / "src"))
 
 
@@ -45,10 +44,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--gb", type=float, default=2.0)
     args = ap.parse_args(argv)
-    from test_bad_inputs import write_gvhmr
-    from test_hardening_inputs import _box, _tkhd, sparse_mp4
-
-    from htd_refine.io.validate import mp4_size
+    from htd_refine.io.probe import mp4_size
+    from tests.helpers.bad_inputs import write_gvhmr
+    from tests.helpers.mp4 import _box, _tkhd, sparse_mp4
 
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)

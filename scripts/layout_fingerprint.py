@@ -54,10 +54,10 @@ def make_two_people(init_npz: Path, folder: Path) -> None:
 
     from htd_refine.body import make_body
     from htd_refine.io.npz import load_sequence_npz
-    try:
-        from htd_refine.io.validate import rest_pelvis
-    except ImportError:  # after issue 23's move
-        from htd_refine.body.rules import rest_pelvis  # type: ignore
+    try:  # issue 23 moved it from io.validate to body.betas; the script runs before and after
+        from htd_refine.body.betas import rest_pelvis
+    except ImportError:
+        from htd_refine.io.validate import rest_pelvis  # type: ignore
 
     A = load_sequence_npz(init_npz)
     T = min(60, A.num_frames)
@@ -158,7 +158,16 @@ def run_all(inputs: Path, out: Path) -> dict:
         cli("bench", "--mocap", mocap, "--quick", "--seed", "0", "--json", out / "bench_quick.json")
     else:
         print(f"note: {mocap} missing, bench not fingerprinted", flush=True)
-    cli("batch", inputs / "batch" / "a.npz", inputs / "batch" / "b.npz", "-o", out / "batch", "--workers", "1", "--quiet")
+    cli(
+        "batch",
+        inputs / "batch" / "a.npz",
+        inputs / "batch" / "b.npz",
+        "-o",
+        out / "batch",
+        "--workers",
+        "1",
+        "--quiet",
+    )
     cli("refine", inputs / "people", "--track", "all", "-o", out / "people.npz", "--report", out / "people.report.json",
         "--quiet")
     return hash_all(out)

@@ -28,14 +28,12 @@ from typing import Union
 
 import numpy as np
 
-from ..conventions import DEFAULT_FPS
+from ..conventions import DEFAULT_FPS, world_to_camera
+from ..core.errors import InputError
 from ..sequence import MotionSequence
 from .atomic import save_npz
 
 REQUIRED = ("global_orient", "body_pose", "transl")
-
-
-from ..core.errors import InputError, OutputError  # noqa: F401  (defined in the lowest layer; re-exported here)
 
 
 def npz_get(data, path, name):
@@ -101,10 +99,10 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
     """Read and validate a generic npz input (errors name the file and field).
 
     Goes through the same checks as every HMR reader (:func:`htd_refine.io.validate.check_sequence`)
-    and the same centimetre rule (:func:`htd_refine.io.validate.centimetre_scale`).
+    and the same centimetre rule (:func:`htd_refine.io.units.centimetre_scale`).
     """
-    from .validate import (as_array, centimetre_scale, check_fps, check_image_size, check_min_frames, check_rotations,
-                           check_sequence)
+    from .units import centimetre_scale
+    from .validate import as_array, check_fps, check_image_size, check_min_frames, check_rotations, check_sequence
 
     path = Path(path)
     notes: list[str] = []
@@ -154,7 +152,7 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
             b = _field(data, path, "betas")
             betas = b.mean(0) if b.ndim == 2 else b.reshape(-1)
     # the one centimetre rule: world translations and the camera-frame root
-    cam_tr = np.einsum("tij,tj->ti", np.asarray(R, np.float64), tr) + np.asarray(t, np.float64)
+    cam_tr = world_to_camera(tr, np.asarray(R, np.float64), np.asarray(t, np.float64))
     s = centimetre_scale(path, notes, tr, cam_tr, fps)
     tr, t = tr * s, np.asarray(t) * s
     try:

@@ -12,7 +12,7 @@ drift apart in the world. :func:`refine_people` instead:
    the centres). Each person is then re-expressed in that camera's world through their own
    in-camera motion (:func:`~htd_refine.io.camera_file.rebase_on_camera`); the 2D evidence is
    untouched. A person whose camera already is the shared one is left bit-identical;
-2. applies **one camera policy** (``config.camera_smoothing``) to the shared camera;
+2. applies **one camera policy** (``config.camera.smoothing``) to the shared camera;
 3. calibrates **one scale** pooled over everyone (:func:`pooled_scale`): the people's
    sequences are laid end to end with hold-padding between them, so the robust estimator of
    :mod:`htd_refine.optim.scale` sees every person's windows and never a window spanning two
@@ -135,7 +135,7 @@ def _camera_track(cam: SharedCamera):
 def on_shared_camera(seq: MotionSequence, cam: SharedCamera, body) -> MotionSequence:
     """``seq`` re-expressed in the shared camera's world (bit-identical if its camera already is that one)."""
     from ..io.camera_file import rebase_on_camera
-    from ..io.validate import rest_pelvis
+    from ..body.betas import rest_pelvis
 
     R, t, _ = cam.at(sample_frames(seq))
     if np.array_equal(R, np.asarray(seq.R_w2c, np.float64)) and np.array_equal(t, np.asarray(seq.t_w2c, np.float64)):
@@ -194,12 +194,13 @@ def pooled_scale(seqs: Sequence[MotionSequence], cues: Sequence[Cues], body, con
         parts += [hold(prev, -1), hold(nxt, 0), nxt]
     cat = {k: torch.cat([p[k] for p in parts]) for k in chunks[0]}
     kw = dict(kp2d=cat["kp"], kp2d_conf=cat["kc"], K=cat["K"]) if use_kp else {}
-    return estimate_scale(cat["J"], cat["p"], cat["R"], cat["t"], cat["V"], fps, cat["vc"], mode=config.scale_mode, **kw)
+    return estimate_scale(cat["J"], cat["p"], cat["R"], cat["t"], cat["V"], fps, cat["vc"], mode=config.scale.mode,
+                          **kw)
 
 
 def apply_shared_scale(seqs: Sequence[MotionSequence], cam: SharedCamera, s: float, body, mode: str = "layout"):
     """Rescale the shared world by ``s`` about the first camera centre: cameras and (layout) every pelvis."""
-    from ..io.validate import rest_pelvis
+    from ..body.betas import rest_pelvis
 
     if s == 1.0:
         return list(seqs), cam
@@ -244,8 +245,10 @@ def refine_people(seqs: Sequence[MotionSequence], body, cues: Optional[Sequence[
     seqs = [on_shared_camera(s, cam, body) for s in seqs]
     # 2. one camera policy
     carrier = _carrier(cam, fps, cam.source)
-    sigma = camera_smoothing_sigma(config.camera_smoothing, carrier) if (config.iters > 0 or config.postproc) else 0.0
-    camera_info = {"camera_source": cam.source, "camera_smoothing": str(parse_camera_smoothing(config.camera_smoothing)),
+    runs = config.solver.iters > 0 or config.postproc
+    sigma = camera_smoothing_sigma(config.camera.smoothing, carrier) if runs else 0.0
+    camera_info = {"camera_source": cam.source,
+                   "camera_smoothing": str(parse_camera_smoothing(config.camera.smoothing)),
                    "camera_smoothing_sigma_frames": float(sigma), "shared": cam.info, "frames": int(cam.frames.size)}
     if sigma > 0:
         sm = smooth_camera(carrier, sigma)
@@ -256,18 +259,19 @@ def refine_people(seqs: Sequence[MotionSequence], body, cues: Optional[Sequence[
             new.append(s.replace(R_w2c=R.astype(s.R_w2c.dtype), t_w2c=t.astype(s.t_w2c.dtype)))
         seqs = new
     # 3. one scale, pooled over people
-    scale = ScaleResult(mode=config.scale_mode, reason="disabled")
-    if config.scale_calibration:
+    scale = ScaleResult(mode=config.scale.mode, reason="disabled")
+    if config.scale.calibration:
         if all(c.vel is not None for c in cues):
             scale = pooled_scale(seqs, cues, body, config)
-            seqs, cam = apply_shared_scale(seqs, cam, scale.scale, body, config.scale_mode)
+            seqs, cam = apply_shared_scale(seqs, cam, scale.scale, body, config.scale.mode)
         else:
             scale.reason = "not every person has velocity cues"
     log(f"shared camera ({cam.info.get('how')}), camera smoothing sigma {sigma:g} frames, scale {scale.scale:.4f}"
         + (f" ({scale.reason})" if scale.reason else ""))
     # 4. each person's own energy, on the shared camera and scale
     # camera_refine off: the people share one camera; per-person corrections would split it
-    per = replace(config, scale_calibration=False, camera_smoothing=0.0, camera_refine="off")
+    per = replace(config, scale=replace(config.scale, calibration=False),
+                  camera=replace(config.camera, smoothing=0.0, refine="off"))
     results = []
     for i, (s, c) in enumerate(zip(seqs, cues)):
         log(f"person {s.meta.get('track', i)}: {s.num_frames} frames")
