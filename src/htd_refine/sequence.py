@@ -57,12 +57,20 @@ class MotionSequence:
         for name, shape in expect.items():
             arr = getattr(self, name)
             if arr.shape != shape:
-                raise ValueError(f"{self.meta.get('source', 'sequence')}: field {name!r} has shape {arr.shape}, expected {shape}")
+                raise ValueError(
+                    f"{self.meta.get('source', 'sequence')}: field {name!r} has shape {arr.shape}, expected {shape}"
+                )
         if self.body_pose.ndim != 2 or self.body_pose.shape[0] != T or self.body_pose.shape[1] not in (63, 69):
-            raise ValueError(f"{self.meta.get('source', 'sequence')}: field 'body_pose' has shape {self.body_pose.shape}, expected ({T},63) or ({T},69)")
+            raise ValueError(
+                f"{self.meta.get('source', 'sequence')}: field 'body_pose' has shape {self.body_pose.shape}, "
+                f"expected ({T},63) or ({T},69)"
+            )
         if self.kp2d is not None:
             if self.kp2d.shape != (T, 17, 2):
-                raise ValueError(f"{self.meta.get('source', 'sequence')}: field 'kp2d' has shape {self.kp2d.shape}, expected ({T},17,2)")
+                raise ValueError(
+                    f"{self.meta.get('source', 'sequence')}: field 'kp2d' has shape {self.kp2d.shape}, "
+                    f"expected ({T},17,2)"
+                )
             if self.kp2d_conf is None:
                 self.kp2d_conf = np.ones((T, 17), np.float32)
 

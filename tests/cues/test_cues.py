@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from htd_refine.cues.cues import Cues, cues_from_joints_cam, cues_from_sequence, load_cues_npz, save_cues_npz
 from htd_refine.core.errors import InputError
+from htd_refine.cues.cues import Cues, cues_from_joints_cam, cues_from_sequence, load_cues_npz, save_cues_npz
 from htd_refine.sequence import MotionSequence
 
 K = np.array([[1000.0, 0, 960], [0, 1000.0, 540], [0, 0, 1]])

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from htd_refine.core.errors import InputError
 from htd_refine.detect.coco_map import BASE, NEIGHBOURS, CocoMap, fit_coco_map, load_coco_map
 from htd_refine.detect.extract import PersonBoxes, cache_dirs, extract_landmarks
-from htd_refine.core.errors import InputError
 from tests.helpers.video import FakeDetector, write_video
 
 HAS_MP = importlib.util.find_spec("mediapipe") is not None

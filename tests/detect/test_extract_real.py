@@ -65,9 +65,9 @@ def _tram_format_from_a_gvhmr_demo_with_video_gets_pva_cues(tmp_path):
     from scipy.spatial.transform import Rotation
 
     from htd_refine.body import SkeletonBody
+    from htd_refine.body.betas import rest_pelvis
     from htd_refine.cli import main
     from htd_refine.io.readers import read_input
-    from htd_refine.body.betas import rest_pelvis
 
     seq = read_input(DEMO1)
     n = 45

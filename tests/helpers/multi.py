@@ -28,8 +28,8 @@ def _crop_gt(gt, a):
 def two_walkers(kind=KIND):
     """Two walkers filmed by one camera (``kind``: static by default); B enters at frame 20. Both inits share one
     estimated camera. Returns (gtA, gtB), (initA, initB), (cuesA, cuesB), the scene."""
-    from htd_refine.io.camera_file import CameraTrajectory, rebase_on_camera
     from htd_refine.body.betas import rest_pelvis
+    from htd_refine.io.camera_file import CameraTrajectory, rebase_on_camera
 
     gtA = gt_from_params(BODY, *synthetic_walk_params(T, FPS, np.random.default_rng(11)), FPS)
     go, bp, tr = synthetic_walk_params(T, FPS, np.random.default_rng(12), speed_m_s=0.9)

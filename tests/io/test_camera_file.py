@@ -6,8 +6,8 @@ from scipy.spatial.transform import Rotation
 
 from htd_refine.body.skeleton import SkeletonBody
 from htd_refine.conventions import world_to_camera
-from htd_refine.io.camera_file import load_camera_file, rebase_on_camera
 from htd_refine.core.errors import InputError
+from htd_refine.io.camera_file import load_camera_file, rebase_on_camera
 from htd_refine.optim.camera import GIVEN, camera_smoothing_sigma
 from tests.helpers.walks import coco, shaky_walk
 

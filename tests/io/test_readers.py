@@ -11,14 +11,14 @@ import pytest
 import torch
 
 from htd_refine.body import SkeletonBody
-from htd_refine.conventions import world_to_camera
-from htd_refine.data import data_dir
-from htd_refine.io.inspect import describe
-from htd_refine.core.errors import InputError
-from htd_refine.io.readers import detect_format, read_input
 from htd_refine.body.betas import rest_pelvis
+from htd_refine.conventions import world_to_camera
+from htd_refine.core.errors import InputError
 from htd_refine.core.geometry import extrinsics_from_roots, incam_to_world, invert_rigid, rotmat, world_to_incam
+from htd_refine.data import data_dir
 from htd_refine.io.gaps import fill_gaps
+from htd_refine.io.inspect import describe
+from htd_refine.io.readers import detect_format, read_input
 
 DATA = data_dir()
 GVHMR_DEMOS = (

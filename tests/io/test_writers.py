@@ -9,9 +9,9 @@ import torch
 
 from htd_refine.body import SkeletonBody
 from htd_refine.conventions import SMPL_JOINT_NAMES
+from htd_refine.core.geometry import invert_rigid, rotmat
 from htd_refine.data import data_dir
 from htd_refine.io.readers import read_input
-from htd_refine.core.geometry import invert_rigid, rotmat
 from htd_refine.io.writers import export_bvh, read_smpl_bvh, write_amass, write_gvhmr, write_output, write_wham
 from htd_refine.io.writers.amass import R_YUP_TO_ZUP
 from htd_refine.mocap.bvh import load_bvh

@@ -3,8 +3,18 @@ import numpy as np
 import pytest
 import torch
 
-from htd_refine.optim.banded import (Damping, add_jt, band_products, damped_step, diag_products, make_factor,
-                                     pin_frames, scalar_band_products, solve_damped, stencil)
+from htd_refine.optim.banded import (
+    Damping,
+    add_jt,
+    band_products,
+    damped_step,
+    diag_products,
+    make_factor,
+    pin_frames,
+    scalar_band_products,
+    solve_damped,
+    stencil,
+)
 
 F64 = torch.float64
 

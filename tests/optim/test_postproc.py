@@ -72,9 +72,13 @@ def test_sliding_foot_is_pinned_by_each_ik_solver(optimizer):
     from htd_refine.optim.ik_gn import IKProblem  # noqa: F401  (the GN path's module)
 
     body, seq, cues = sliding_foot_case()
-    cfg = RefineConfig(solver=SolverConfig(iters=0), postproc=True, scale=ScaleConfig(calibration=False),
-                       progress=False,
-                       postproc_config=PostprocConfig(speed_source="cues", optimizer=optimizer, w_smooth=1e2, ground=None))
+    cfg = RefineConfig(
+        solver=SolverConfig(iters=0),
+        postproc=True,
+        scale=ScaleConfig(calibration=False),
+        progress=False,
+        postproc_config=PostprocConfig(speed_source="cues", optimizer=optimizer, w_smooth=1e2, ground=None),
+    )
     res = refine(seq, body, cues, cfg)
     _, c0 = posed(body, seq)
     _, c1 = posed(body, res.sequence)
@@ -85,10 +89,18 @@ def test_sliding_foot_is_pinned_by_each_ik_solver(optimizer):
     assert st["sliding_after_m"][0] < 0.2 * st["sliding_before_m"][0]
     if optimizer == "gn":
         assert st["ik_optimizer"] == "gn" and st["ik_iters"] <= 10
-        ref = refine(seq, body, cues, RefineConfig(solver=SolverConfig(iters=0), postproc=True,
-                                                   scale=ScaleConfig(calibration=False), progress=False,
-                                                   postproc_config=PostprocConfig(speed_source="cues", w_smooth=1e2,
-                                                                                  optimizer="lbfgs"))).contact
+        ref = refine(
+            seq,
+            body,
+            cues,
+            RefineConfig(
+                solver=SolverConfig(iters=0),
+                postproc=True,
+                scale=ScaleConfig(calibration=False),
+                progress=False,
+                postproc_config=PostprocConfig(speed_source="cues", w_smooth=1e2, optimizer="lbfgs"),
+            ),
+        ).contact
         w = PostprocConfig()
         obj = lambda s: w.w_contact * s["ik_contact_m2"] + w.w_keep * s["ik_keep_m2"]  # noqa: E731
         assert obj(st) <= 1.05 * obj(ref)
@@ -98,9 +110,18 @@ def test_default_smoothness_still_pins_an_abrupt_slide():
     """With the default w_smooth (1e3: smoother corrections, less jitter on the benchmark) the abrupt
     slide is pinned less tightly at its ends: measured 27 % of the slide kept (GN; 12 % at 1e2)."""
     body, seq, cues = sliding_foot_case()
-    res = refine(seq, body, cues, RefineConfig(solver=SolverConfig(iters=0), postproc=True,
-                                               scale=ScaleConfig(calibration=False), progress=False,
-                                               postproc_config=PostprocConfig(speed_source="cues")))
+    res = refine(
+        seq,
+        body,
+        cues,
+        RefineConfig(
+            solver=SolverConfig(iters=0),
+            postproc=True,
+            scale=ScaleConfig(calibration=False),
+            progress=False,
+            postproc_config=PostprocConfig(speed_source="cues"),
+        ),
+    )
     _, c0 = posed(body, seq)
     _, c1 = posed(body, res.sequence)
     before = np.linalg.norm(c0[B - 1, 15] - c0[A, 15])

@@ -15,8 +15,9 @@ def jitter3(J):
     return np.linalg.norm(J[3:] - 3 * J[2:-1] + 3 * J[1:-2] - J[:-3], axis=-1).mean()
 
 
-FAST = dict(solver=SolverConfig(method="adam", iters=300), progress=False)  # the paper's schedule (LM: tests/optim/test_solver_lm.py)
-
+FAST = dict(
+    solver=SolverConfig(method="adam", iters=300), progress=False
+)  # the paper's schedule (LM: tests/optim/test_solver_lm.py)
 
 
 @pytest.fixture(scope="module")
@@ -77,8 +78,14 @@ def test_scale_error_is_calibrated_and_reported(walk):
     res = refine(wrong, body, cues, RefineConfig(solver=SolverConfig(iters=0), postproc=False, progress=False))
     assert res.scale == pytest.approx(1 / 1.3, rel=5e-3)
     np.testing.assert_allclose(res.sequence.t_w2c, clean.t_w2c, atol=0.02)
-    off = refine(wrong, body, cues, RefineConfig(solver=SolverConfig(iters=0), postproc=False, progress=False,
-                                                 scale=ScaleConfig(calibration=False)))
+    off = refine(
+        wrong,
+        body,
+        cues,
+        RefineConfig(
+            solver=SolverConfig(iters=0), postproc=False, progress=False, scale=ScaleConfig(calibration=False)
+        ),
+    )
     assert off.scale == 1.0
 
 
@@ -86,8 +93,9 @@ def test_report_is_json_and_schedule(walk):
     import json
 
     body, clean, noisy, cues = walk
-    res = refine(noisy, body, cues, RefineConfig(solver=SolverConfig(iters=12, method="adam"), progress=True,
-                                                 postproc=True))
+    res = refine(
+        noisy, body, cues, RefineConfig(solver=SolverConfig(iters=12, method="adam"), progress=True, postproc=True)
+    )
     rep = json.loads(json.dumps(res.report()))
     assert rep["iters"] == 12 and rep["frames"] == 120 and "contact" in rep and rep["config"]["iters"] == 12
     cfg = RefineConfig().solver
@@ -113,8 +121,12 @@ def test_smplx_family_and_float64_device_cpu():
     clean = make_walk(40, family="smplx")
     noisy = make_walk(40, family="smplx", root_noise=0.01)
     cues = exact_cues(body, clean)
-    res = refine(noisy, body, cues, RefineConfig(solver=SolverConfig(iters=20), progress=False, device="cpu",
-                                                 dtype=torch.float64))
+    res = refine(
+        noisy,
+        body,
+        cues,
+        RefineConfig(solver=SolverConfig(iters=20), progress=False, device="cpu", dtype=torch.float64),
+    )
     assert res.sequence.body_pose.shape == (40, 69) and res.sequence.transl.dtype == np.float32
 
 
@@ -131,8 +143,15 @@ def test_smooth_camera_lowers_camera_jitter_and_keeps_a_smooth_camera():
     R = np.stack([np.array([[np.cos(a), 0, -np.sin(a)], [0, 1, 0], [np.sin(a), 0, np.cos(a)]]) for a in yaw])
     tw = -np.einsum("tij,tj->ti", R, C)
     noisy_C = C + rng.normal(0, 0.01, C.shape)
-    seq = MotionSequence(global_orient=np.zeros((T, 3)), body_pose=np.zeros((T, 63)), transl=np.zeros((T, 3)),
-                         R_w2c=R, t_w2c=-np.einsum("tij,tj->ti", R, noisy_C), K=np.eye(3), family="smplx")
+    seq = MotionSequence(
+        global_orient=np.zeros((T, 3)),
+        body_pose=np.zeros((T, 63)),
+        transl=np.zeros((T, 3)),
+        R_w2c=R,
+        t_w2c=-np.einsum("tij,tj->ti", R, noisy_C),
+        K=np.eye(3),
+        family="smplx",
+    )
     out = smooth_camera(seq, 3.0)
     centre = lambda s: -np.einsum("tji,tj->ti", s.R_w2c, s.t_w2c)  # noqa: E731
     third = lambda x: np.linalg.norm(x[3:] - 3 * x[2:-1] + 3 * x[1:-2] - x[:-3], axis=-1).mean()  # noqa: E731

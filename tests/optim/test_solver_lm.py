@@ -7,9 +7,9 @@ from htd_refine.body.base import BodyModel, BodyOutput
 from htd_refine.body.skeleton import SkeletonBody
 from htd_refine.conventions import SMPL_PARENTS
 from htd_refine.optim import RefineConfig, SolverConfig, refine
+from htd_refine.optim.banded import solve_damped
 from htd_refine.optim.energy import CueTensors, EnergyWeights
 from htd_refine.optim.jacobian import point_jacobians
-from htd_refine.optim.banded import solve_damped
 from htd_refine.optim.solver_lm import LMSettings, Problem, gn_system, lm_solve
 from tests.helpers.solver import _problem
 from tests.helpers.walks import exact_cues, make_walk

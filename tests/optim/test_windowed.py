@@ -112,7 +112,9 @@ def test_windows_refine_a_recovered_camera():
     d = clean.torch()
     Jc = world_to_camera(torch.as_tensor(world_coco(body, clean)), d["R_w2c"].double(), d["t_w2c"].double())
     cues = cues_from_joints_cam(Jc.numpy(), clean.K, clean.fps)
-    init = smooth_camera(clean, 3.0).replace(body_pose=shaky_walk(T=180, noise=0.01).body_pose, meta={"camera": FROM_ROOTS})
+    init = smooth_camera(clean, 3.0).replace(
+        body_pose=shaky_walk(T=180, noise=0.01).body_pose, meta={"camera": FROM_ROOTS}
+    )
     cfg = RefineConfig(progress=False, camera=CameraConfig(smoothing=0.0))
     whole = refine(init, body, cues, cfg)
     win = refine_windowed(init, body, cues, cfg, window=60, lookahead=30)
@@ -128,7 +130,7 @@ def test_windows_refine_a_recovered_camera():
 
 def test_memory_check(monkeypatch):
     monkeypatch.setenv("HTD_REFINE_MEMORY_LIMIT_GB", "2")
-    check_fits(10 ** 6, "auto")  # windows: always fits
+    check_fits(10**6, "auto")  # windows: always fits
     check_fits(1000, "off")  # ~1 GB: fits in 2
     with pytest.raises(InputError, match=r"needs about 5\.[78] GB.*--window auto"):
         check_fits(10_000, "off", source="clip.npz")
@@ -175,8 +177,9 @@ def test_windowed_iters0_no_postproc_is_the_input():
     from roots is not smoothed either)."""
     body = SkeletonBody("smpl")
     noisy = make_walk(200, pose_noise=0.03, root_noise=0.015, orient_noise=0.02).replace(meta={"camera": FROM_ROOTS})
-    cfg = RefineConfig(progress=False, solver=SolverConfig(iters=0), postproc=False,
-                       scale=ScaleConfig(calibration=False))
+    cfg = RefineConfig(
+        progress=False, solver=SolverConfig(iters=0), postproc=False, scale=ScaleConfig(calibration=False)
+    )
     out = refine_windowed(noisy, body, None, cfg, window=60).sequence
     for k in ("global_orient", "body_pose", "transl", "R_w2c", "t_w2c"):
         np.testing.assert_array_equal(getattr(out, k), getattr(noisy, k))

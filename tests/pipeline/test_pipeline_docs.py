@@ -9,6 +9,7 @@ import re
 from pathlib import Path
 
 import pytest
+
 from tests.helpers.selfmade import gvhmr_folder
 
 ROOT = Path(__file__).resolve().parents[2]

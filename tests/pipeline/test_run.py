@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from tests.helpers.selfmade import gvhmr_folder
 
 from htd_refine.cli import build_parser, main
 from htd_refine.core.errors import InputError
@@ -24,6 +23,7 @@ from htd_refine.pipeline import (
     refine_config,
     refine_file,
 )
+from tests.helpers.selfmade import gvhmr_folder
 
 SRC = Path(__file__).resolve().parents[2] / "src"
 

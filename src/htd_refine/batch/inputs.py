@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Iterable, Optional, Sequence
 
 from ..core.errors import InputError
+
 GENERIC_STEMS = {"hmr4d_results", "wham_output", "camera", "results", "output", "smpl", "refined"}
 _UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")
 #: The largest ``@list`` file read (about 100,000 paths of 160 characters).
@@ -230,8 +231,12 @@ def output_names(paths: Sequence[Path]) -> list[str]:
     for n in names:
         counts[n.lower()] = counts.get(n.lower(), 0) + 1
     # Still equal (e.g. a.pkl and a.npz in one folder): add a short hash of the full path.
-    return [n if counts[n.lower()] == 1 else f"{_fit(n, p)[:MAX_STEM_BYTES - 9]}-{hashlib.sha1(str(p).encode()).hexdigest()[:8]}"
-            for n, p in zip(names, paths)]
+    return [
+        n
+        if counts[n.lower()] == 1
+        else f"{_fit(n, p)[: MAX_STEM_BYTES - 9]}-{hashlib.sha1(str(p).encode()).hexdigest()[:8]}"
+        for n, p in zip(names, paths)
+    ]
 
 
 def input_identities(paths: Sequence[Path], lists: Sequence[Path] = ()) -> dict:
@@ -249,7 +254,9 @@ def input_identities(paths: Sequence[Path], lists: Sequence[Path] = ()) -> dict:
     return ids
 
 
-def plan_items(specs: Iterable[str], out_dir, glob: bool = True, expanded: Optional[Expanded] = None) -> list[BatchItem]:
+def plan_items(
+    specs: Iterable[str], out_dir, glob: bool = True, expanded: Optional[Expanded] = None
+) -> list[BatchItem]:
     """Inputs of ``specs`` with their outputs ``out_dir/<name>.npz``.
 
     :class:`~htd_refine.core.errors.OutputError` when an output would replace a file the batch
@@ -270,6 +277,8 @@ def plan_items(specs: Iterable[str], out_dir, glob: bool = True, expanded: Optio
             continue  # an output that does not exist yet replaces nothing
         hit = ex.identities().get((st.st_dev, st.st_ino))
         if hit is not None:
-            raise OutputError(f"-o {out_dir}: the output {it.output} of input {it.input} is also a file this batch "
-                              f"reads ({hit}) and would be overwritten; give another output folder")
+            raise OutputError(
+                f"-o {out_dir}: the output {it.output} of input {it.input} is also a file this batch "
+                f"reads ({hit}) and would be overwritten; give another output folder"
+            )
     return items

@@ -149,15 +149,22 @@ class Manifest:
         self.previous = dict(previous or {})  # input -> its last row before this batch
 
     def set(self, row: dict, write: bool = True) -> None:
-        """Record a row and append it (``write``; a ``skipped`` row only when the manifest does not already say done)."""
-        row = {k: (row.get(k) if k == "notes" or not isinstance(row.get(k), float) else _scalar(row.get(k)))
-               for k in ROW_KEYS}
+        """Record a row and append it (``write``; a ``skipped`` row only when the manifest does not already say
+        done)."""
+        row = {
+            k: (row.get(k) if k == "notes" or not isinstance(row.get(k), float) else _scalar(row.get(k)))
+            for k in ROW_KEYS
+        }
         self.rows[row["input"]] = row
         if not write:
             return
         prev = self.previous.get(row["input"])
-        if row["status"] == "skipped" and prev and prev.get("status") in ("ok", "skipped") \
-                and prev.get("output") == row["output"]:
+        if (
+            row["status"] == "skipped"
+            and prev
+            and prev.get("status") in ("ok", "skipped")
+            and prev.get("output") == row["output"]
+        ):
             return
         _append(self.path, json.dumps(row, allow_nan=False, default=str) + "\n")
 

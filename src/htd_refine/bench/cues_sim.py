@@ -44,7 +44,17 @@ PCE_TARGETS = {
 }
 
 #: COCO-17 groups an occlusion hides together.
-OCCLUSION_GROUPS = ((0, 1, 2, 3, 4), (5, 7, 9), (6, 8, 10), (11, 13, 15), (12, 14, 16), (9,), (10,), (15, 16), (11, 12, 13, 14, 15, 16))
+OCCLUSION_GROUPS = (
+    (0, 1, 2, 3, 4),
+    (5, 7, 9),
+    (6, 8, 10),
+    (11, 13, 15),
+    (12, 14, 16),
+    (9,),
+    (10,),
+    (15, 16),
+    (11, 12, 13, 14, 15, 16),
+)
 
 
 @dataclass
@@ -163,8 +173,16 @@ def camera_dynamics(coco_cam: np.ndarray, fps: float) -> tuple[np.ndarray, np.nd
     return vel, acc
 
 
-def simulate_kp2d(coco_world: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray, K: np.ndarray, image_size,
-                  fps: float, rng: np.random.Generator, cfg: Kp2dNoise = Kp2dNoise()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def simulate_kp2d(
+    coco_world: np.ndarray,
+    R_w2c: np.ndarray,
+    t_w2c: np.ndarray,
+    K: np.ndarray,
+    image_size,
+    fps: float,
+    rng: np.random.Generator,
+    cfg: Kp2dNoise = Kp2dNoise(),
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Noisy detections. Returns kp2d (T,17,2) px, conf (T,17) in [0,1], and the GT projection (T,17,2) px.
 
     Error = AR(1) correlated part + white part + outlier runs (fixed offset) + occlusion drift,
@@ -178,13 +196,13 @@ def simulate_kp2d(coco_world: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray, 
     starts = np.argwhere(rng.random((T, 17)) < cfg.outlier_prob)
     for t, j in starts:
         L = max(1, int(round(rng.uniform(*cfg.outlier_len_s) * fps)))
-        err[t:t + L, j] += rng.standard_normal(2) * cfg.outlier_px
+        err[t : t + L, j] += rng.standard_normal(2) * cfg.outlier_px
     occ = np.zeros((T, 17), bool)
     for _ in range(rng.poisson(cfg.occlusions_per_s * T / fps)):
         g = OCCLUSION_GROUPS[rng.integers(len(OCCLUSION_GROUPS))]
         L = max(1, int(rng.uniform(*cfg.occlusion_len_s) * fps))
         s = int(rng.integers(0, max(1, T - L)))
-        occ[s:s + L, list(g)] = True
+        occ[s : s + L, list(g)] = True
     # An occluded keypoint drifts smoothly (detectors guess coherently), not white.
     if occ.any():
         drift = ar1_noise(rng, (T, 17, 2), cfg.occlusion_px, 0.5, fps)
@@ -195,9 +213,9 @@ def simulate_kp2d(coco_world: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray, 
         limb = SWAP_LIMBS[rng.integers(len(SWAP_LIMBS))]
         L = max(1, int(rng.uniform(*cfg.swap_len_s) * fps))
         s = int(rng.integers(0, max(1, T - L)))
-        for l, r in limb:
-            kp[s:s + L, [l, r]] = kp[s:s + L, [r, l]]
-            swapped[s:s + L, [l, r]] = True
+        for lf, rt in limb:
+            kp[s : s + L, [lf, rt]] = kp[s : s + L, [rt, lf]]
+            swapped[s : s + L, [lf, rt]] = True
     e = np.linalg.norm(kp - uv, axis=-1)
     conf = cfg.conf_max * np.exp(-(e**2) / (2 * cfg.conf_err_px**2)) + rng.standard_normal((T, 17)) * cfg.conf_noise
     conf[swapped] *= cfg.swap_conf  # a detector is less sure where left and right look alike
@@ -208,8 +226,15 @@ def simulate_kp2d(coco_world: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray, 
     return kp.astype(np.float32), np.clip(conf, 0, 1).astype(np.float32), uv.astype(np.float32)
 
 
-def simulate_cues(gt, scene, rng: np.random.Generator, kp_cfg: Kp2dNoise = Kp2dNoise(), dyn_cfg: DynamicsNoise = DynamicsNoise(),
-                  vel_range: Optional[tuple[float, float]] = None, acc_range: Optional[tuple[float, float]] = None):
+def simulate_cues(
+    gt,
+    scene,
+    rng: np.random.Generator,
+    kp_cfg: Kp2dNoise = Kp2dNoise(),
+    dyn_cfg: DynamicsNoise = DynamicsNoise(),
+    vel_range: Optional[tuple[float, float]] = None,
+    acc_range: Optional[tuple[float, float]] = None,
+):
     """All cues for GT ``gt`` (:class:`~htd_refine.bench.retarget.GroundTruth`) seen by ``scene``.
 
     vel_range / acc_range: the reference PCE ranges (r_min, r_max) in m/s and m/s²; use the

@@ -79,15 +79,20 @@ def feet_table(results: dict, key: str, inits, methods, row_label, markdown: boo
     """
     ref = (results.get("_meta") or {}).get("gt_feet") or {}
     head = ["Model"] + [f"{TITLES[k]} ({UNITS[k]})" for k in FEET_KEYS]
-    rows = [["ground truth"] + [_fmt(ref.get(k), k) if k in ref else ("100" if k.endswith("_kept") else "–") for k in FEET_KEYS]]
+    rows = [
+        ["ground truth"]
+        + [_fmt(ref.get(k), k) if k in ref else ("100" if k.endswith("_kept") else "–") for k in FEET_KEYS]
+    ]
     for init in inits:
         block = results.get(init, {}).get(key, {})
         for m in methods:
             if m in block:
                 rows.append([row_label(init, m)] + [_fmt(block[m].get(k), k) for k in FEET_KEYS])
     if markdown:
-        out = ([f"**{title}**", ""] if title else []) + ["| " + " | ".join(head) + " |",
-                                                        "|" + "|".join(["---"] + ["---:"] * len(FEET_KEYS)) + "|"]
+        out = ([f"**{title}**", ""] if title else []) + [
+            "| " + " | ".join(head) + " |",
+            "|" + "|".join(["---"] + ["---:"] * len(FEET_KEYS)) + "|",
+        ]
         out += ["| " + " | ".join(r) + " |" for r in rows]
         return "\n".join(out)
     widths = [max(len(r[i]) for r in [head] + rows) for i in range(len(head))]

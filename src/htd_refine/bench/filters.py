@@ -95,7 +95,9 @@ def _alpha(cutoff, fps):
     return 1.0 / (1.0 + tau * fps)
 
 
-def one_euro(x: np.ndarray, fps: float, min_cutoff: float = 1.0, beta: float = 0.0, d_cutoff: float = 1.0) -> np.ndarray:
+def one_euro(
+    x: np.ndarray, fps: float, min_cutoff: float = 1.0, beta: float = 0.0, d_cutoff: float = 1.0
+) -> np.ndarray:
     """One-Euro filter along axis 0 (causal). min_cutoff Hz, beta s/m (speed coefficient), d_cutoff Hz."""
     x = np.asarray(x, np.float64)
     out = np.empty_like(x)
@@ -110,12 +112,16 @@ def one_euro(x: np.ndarray, fps: float, min_cutoff: float = 1.0, beta: float = 0
     return out
 
 
-def one_euro_joints(joints: np.ndarray, fps: float, min_cutoff: float = 1.0, beta: float = 0.0, d_cutoff: float = 1.0) -> np.ndarray:
+def one_euro_joints(
+    joints: np.ndarray, fps: float, min_cutoff: float = 1.0, beta: float = 0.0, d_cutoff: float = 1.0
+) -> np.ndarray:
     """One-Euro on (T,J,3) world joints (metres); returns filtered joints."""
     return one_euro(joints, fps, min_cutoff, beta, d_cutoff)
 
 
-def one_euro_params(seq: MotionSequence, min_cutoff: float = 1.0, beta: float = 0.0, d_cutoff: float = 1.0) -> MotionSequence:
+def one_euro_params(
+    seq: MotionSequence, min_cutoff: float = 1.0, beta: float = 0.0, d_cutoff: float = 1.0
+) -> MotionSequence:
     f = lambda x: one_euro(x, seq.fps, min_cutoff, beta, d_cutoff)  # noqa: E731
     return _filter_params(seq, f, f"one_euro(min_cutoff={min_cutoff}, beta={beta}, d_cutoff={d_cutoff})")
 
@@ -123,11 +129,17 @@ def one_euro_params(seq: MotionSequence, min_cutoff: float = 1.0, beta: float = 
 def _filter_params(seq: MotionSequence, fn, tag: str) -> MotionSequence:
     T = seq.num_frames
     tr = fn(np.asarray(seq.transl, np.float64))
-    rots = np.concatenate((np.asarray(seq.global_orient, np.float64)[:, None], np.asarray(seq.body_pose, np.float64).reshape(T, -1, 3)), 1)
+    rots = np.concatenate(
+        (np.asarray(seq.global_orient, np.float64)[:, None], np.asarray(seq.body_pose, np.float64).reshape(T, -1, 3)), 1
+    )
     rots = smooth_rotvecs(rots, fn)
     dt = seq.transl.dtype
-    return seq.replace(transl=tr.astype(dt), global_orient=rots[:, 0].astype(dt), body_pose=rots[:, 1:].reshape(T, -1).astype(dt),
-                       meta={**seq.meta, "filter": tag})
+    return seq.replace(
+        transl=tr.astype(dt),
+        global_orient=rots[:, 0].astype(dt),
+        body_pose=rots[:, 1:].reshape(T, -1).astype(dt),
+        meta={**seq.meta, "filter": tag},
+    )
 
 
 # ---------------------------------------------------------------------------------------
@@ -150,8 +162,13 @@ def objective(m: dict, m_raw: dict, jitter_weight: float = 0.1, wa_tolerance: fl
     return m["mpjae"] + jitter_weight * m["jitter"]
 
 
-def tune_filters(train_pairs: Sequence, body=None, grids: Optional[dict] = None, jitter_weight: float = 0.1,
-                 wa_tolerance: float = 1.05) -> dict:
+def tune_filters(
+    train_pairs: Sequence,
+    body=None,
+    grids: Optional[dict] = None,
+    jitter_weight: float = 0.1,
+    wa_tolerance: float = 1.05,
+) -> dict:
     """Grid-search each filter's hyper-parameters on training pairs; never pass test clips here.
 
     train_pairs: iterable of ``(pred: MotionSequence, gt)`` with ``gt`` a
@@ -211,5 +228,9 @@ def tune_filters(train_pairs: Sequence, body=None, grids: Optional[dict] = None,
             if v < best[0]:
                 best = (v, params)
         raw_obj = float(np.mean([objective(m, m, jitter_weight, wa_tolerance) for m in raw]))
-        result[name] = {"params": best[1] if best[1] is not None else {}, "objective": best[0], "raw_objective": raw_obj}
+        result[name] = {
+            "params": best[1] if best[1] is not None else {},
+            "objective": best[0],
+            "raw_objective": raw_obj,
+        }
     return result

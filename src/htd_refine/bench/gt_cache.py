@@ -27,8 +27,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .retarget import GroundTruth, RetargetConfig, retarget_clip
 from ..io.atomic import save_npz
+from .retarget import GroundTruth, RetargetConfig, retarget_clip
 
 CACHE_VERSION = 1
 #: Loader settings (as in :func:`htd_refine.mocap.load_pool`) that are part of the cache hash.
@@ -214,4 +214,7 @@ def fit_error_lines(pool: Sequence[GroundTruth], per_clip: bool = False) -> list
             for s, v in by.items()]
 
 
-__all__ = ["load_gt_pool", "fit_error_lines", "list_sources", "config_hash", "default_cache_root", "retarget_file", "CACHE_VERSION"]
+__all__ = [
+    "load_gt_pool", "fit_error_lines", "list_sources", "config_hash", "default_cache_root", "retarget_file",
+    "CACHE_VERSION",
+]

@@ -25,11 +25,11 @@ from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
 import numpy as np
-from ..core import rotations as roma  # roma's two conversions without torch._dynamo
 import torch
 
 from ..body.base import BodyModel
 from ..conventions import SMPL_JOINT_NAMES
+from ..core import rotations as roma  # roma's two conversions without torch._dynamo
 from ..sequence import MotionSequence
 
 #: SMPL joint index -> (clip joint name, weight), per skeleton tag. Only joints whose
@@ -150,10 +150,17 @@ class GroundTruth:
     def to_sequence(self, R_w2c, t_w2c, K, image_size=None, **meta) -> MotionSequence:
         """GT as a :class:`MotionSequence` seen by the given camera."""
         return MotionSequence(
-            global_orient=self.global_orient.astype(np.float32), body_pose=self.body_pose.astype(np.float32),
-            transl=self.transl.astype(np.float32), R_w2c=np.asarray(R_w2c, np.float32),
-            t_w2c=np.asarray(t_w2c, np.float32), K=np.asarray(K, np.float32), fps=self.fps, family=self.family,
-            betas=self.betas, image_size=image_size, meta={"source": self.source, "kind": "gt", "clip": self.name, **meta},
+            global_orient=self.global_orient.astype(np.float32),
+            body_pose=self.body_pose.astype(np.float32),
+            transl=self.transl.astype(np.float32),
+            R_w2c=np.asarray(R_w2c, np.float32),
+            t_w2c=np.asarray(t_w2c, np.float32),
+            K=np.asarray(K, np.float32),
+            fps=self.fps,
+            family=self.family,
+            betas=self.betas,
+            image_size=image_size,
+            meta={"source": self.source, "kind": "gt", "clip": self.name, **meta},
         )
 
 
@@ -180,7 +187,8 @@ def resample(positions: np.ndarray, times: np.ndarray, fps: float) -> np.ndarray
 
 
 def _frame_from_axes(left: torch.Tensor, up: torch.Tensor) -> torch.Tensor:
-    """Rotation (T,3,3) mapping the body rest axes (x = subject's left, y = up, z = forward) onto the given world directions."""
+    """Rotation (T,3,3) mapping the body rest axes (x = subject's left, y = up, z = forward) onto the given world
+    directions."""
     x = left / left.norm(dim=-1, keepdim=True).clamp(min=1e-8)
     y = up - (up * x).sum(-1, keepdim=True) * x
     y = y / y.norm(dim=-1, keepdim=True).clamp(min=1e-8)
@@ -298,17 +306,31 @@ def _retarget(positions, joint_names, correspondence, body, fps, cfg, name, sour
         out = body(go, pose.reshape(T, 63), tr_w)
     wmask = w.numpy() > 0
     return GroundTruth(
-        name=name, global_orient=go.detach().numpy().astype(np.float64), body_pose=pose.detach().reshape(T, 63).numpy().astype(np.float64),
-        transl=tr_w.detach().numpy().astype(np.float64), joints=out.joints.numpy().astype(np.float64),
-        coco17=out.coco17.numpy().astype(np.float64), feet=out.feet.numpy().astype(np.float64), fps=float(fps),
-        scale=s, family=body.family, fit_error_mm_mean=float(err[:, wmask].mean()), fit_error_mm_max=float(err[:, wmask].max()),
+        name=name,
+        global_orient=go.detach().numpy().astype(np.float64),
+        body_pose=pose.detach().reshape(T, 63).numpy().astype(np.float64),
+        transl=tr_w.detach().numpy().astype(np.float64),
+        joints=out.joints.numpy().astype(np.float64),
+        coco17=out.coco17.numpy().astype(np.float64),
+        feet=out.feet.numpy().astype(np.float64),
+        fps=float(fps),
+        scale=s,
+        family=body.family,
+        fit_error_mm_mean=float(err[:, wmask].mean()),
+        fit_error_mm_max=float(err[:, wmask].max()),
         fit_error_mm_per_joint={SMPL_JOINT_NAMES[j]: float(err[:, k].mean()) for k, j in enumerate(smpl_idx)},
-        source=source, skeleton=skeleton, seconds=time.perf_counter() - t0,
+        source=source,
+        skeleton=skeleton,
+        seconds=time.perf_counter() - t0,
     )
 
 
-def retarget_clip(clip, body: Optional[BodyModel] = None, cfg: RetargetConfig = RetargetConfig(),
-                  correspondence: Optional[dict] = None) -> GroundTruth:
+def retarget_clip(
+    clip,
+    body: Optional[BodyModel] = None,
+    cfg: RetargetConfig = RetargetConfig(),
+    correspondence: Optional[dict] = None,
+) -> GroundTruth:
     """Retarget a :class:`~htd_refine.mocap.clip.MocapClip` (table chosen by ``clip.skeleton``)."""
     if body is None:
         from ..body.skeleton import SkeletonBody
@@ -323,20 +345,32 @@ def retarget_clip(clip, body: Optional[BodyModel] = None, cfg: RetargetConfig = 
             tag = next((t for t, tab in CORRESPONDENCE.items() if {n for n, _ in tab.values()} <= names), tag)
         clip = clip.replace(skeleton=tag) if tag != clip.skeleton else clip
         if clip.skeleton not in CORRESPONDENCE:
-            raise ValueError(f"{clip.source}: no joint correspondence for skeleton {clip.skeleton!r} "
-                             f"(known: {sorted(CORRESPONDENCE)}); pass one explicitly")
+            raise ValueError(
+                f"{clip.source}: no joint correspondence for skeleton {clip.skeleton!r} "
+                f"(known: {sorted(CORRESPONDENCE)}); pass one explicitly"
+            )
         correspondence = CORRESPONDENCE[clip.skeleton]
     positions, fps = clip.positions, float(clip.fps)
     if cfg.fps is not None and (abs(fps - cfg.fps) > 1e-6 or clip.times is not None):
         positions, fps = resample(positions, clip.frame_times(), cfg.fps), float(cfg.fps)
     if positions.shape[0] < 4:
         raise ValueError(f"{clip.source}: clip {clip.name!r} has {positions.shape[0]} frames at {fps} fps; need >= 4")
-    return retarget_positions(positions, clip.joint_names, correspondence, body, fps, cfg,
-                              name=clip.name, source=clip.source, skeleton=clip.skeleton)
+    return retarget_positions(
+        positions,
+        clip.joint_names,
+        correspondence,
+        body,
+        fps,
+        cfg,
+        name=clip.name,
+        source=clip.source,
+        skeleton=clip.skeleton,
+    )
 
 
-def gt_from_params(body: BodyModel, global_orient, body_pose, transl, fps: float, name: str = "synthetic",
-                   floor: bool = True) -> GroundTruth:
+def gt_from_params(
+    body: BodyModel, global_orient, body_pose, transl, fps: float, name: str = "synthetic", floor: bool = True
+) -> GroundTruth:
     """A :class:`GroundTruth` straight from parameters (FK; optional ground shift to y = 0); fit error 0."""
     dt = dict(dtype=torch.float32)
     go, bp, tr = (torch.as_tensor(np.asarray(x), **dt) for x in (global_orient, body_pose, transl))
@@ -345,13 +379,27 @@ def gt_from_params(body: BodyModel, global_orient, body_pose, transl, fps: float
         if floor:
             tr = tr - torch.tensor([0.0, float(out.feet[..., 1].min()), 0.0])
             out = body(go, bp, tr)
-    return GroundTruth(name=name, global_orient=go.double().numpy(), body_pose=bp.double().numpy(), transl=tr.double().numpy(),
-                       joints=out.joints.double().numpy(), coco17=out.coco17.double().numpy(), feet=out.feet.double().numpy(),
-                       fps=float(fps), scale=1.0, family=body.family, fit_error_mm_mean=0.0, fit_error_mm_max=0.0,
-                       source="synthetic", skeleton="synthetic")
+    return GroundTruth(
+        name=name,
+        global_orient=go.double().numpy(),
+        body_pose=bp.double().numpy(),
+        transl=tr.double().numpy(),
+        joints=out.joints.double().numpy(),
+        coco17=out.coco17.double().numpy(),
+        feet=out.feet.double().numpy(),
+        fps=float(fps),
+        scale=1.0,
+        family=body.family,
+        fit_error_mm_mean=0.0,
+        fit_error_mm_max=0.0,
+        source="synthetic",
+        skeleton="synthetic",
+    )
 
 
-def synthetic_walk_params(T: int, fps: float, rng: np.random.Generator, speed_m_s: float = 1.2, turn_deg_s: float = 10.0):
+def synthetic_walk_params(
+    T: int, fps: float, rng: np.random.Generator, speed_m_s: float = 1.2, turn_deg_s: float = 10.0
+):
     """Walking-like SMPL-style parameters (global_orient (T,3), body_pose (T,63), transl (T,3)) for tests and demos.
 
     Legs and arms swing at ~0.9 Hz strides, the heading turns at ``turn_deg_s`` (± a random

@@ -45,9 +45,20 @@ from ..metrics import aggregate
 from .feet import gt_reference
 from .methods import METHOD, METHODS, RESTRICTED_KINDS, TRAJ_FILTER_SIGMA, fk, names, pred_dict
 from .retarget import GroundTruth
-from .task import (ALL_KEYS, BenchTask, TaskResult, _gt_dict, _worker, load_pva_predictor,  # noqa: F401 (re-exported)
-                   make_cues, make_scene_for, rng_for, run_task, scene_key, simulate_init)
-
+from .task import (  # noqa: F401 (re-exported)
+    ALL_KEYS,
+    BenchTask,
+    TaskResult,
+    _gt_dict,
+    _worker,
+    load_pva_predictor,
+    make_cues,
+    make_scene_for,
+    rng_for,
+    run_task,
+    scene_key,
+    simulate_init,
+)
 
 INITS = ("tram", "gvhmr", "human3r")
 SCENES = ("static", "moving")

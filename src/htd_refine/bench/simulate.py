@@ -44,8 +44,8 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
 from ..conventions import FAMILY_REST_PELVIS
-from ..optim.camera import FROM_ROOTS
 from ..core.geometry import extrinsics_from_roots, incam_to_world, invert_rigid, world_to_incam
+from ..optim.camera import FROM_ROOTS
 from ..sequence import MotionSequence
 from .filters import gaussian_traj_filter, smooth_rotvecs
 from .scenes import Scene, _ema
@@ -86,7 +86,8 @@ def to_camera_params(go_w, tr_w, R_w2c, t_w2c, J0):
 
 
 def to_world_params(go_c, tr_c, R_w2c, t_w2c, J0):
-    """Paper eq. (1)-(2): ``Γ_w = R_c Γ_c``, ``τ_w = t_c + R_c(τ_c + J0) − J0`` (R_c, t_c = inverse of world-to-camera)."""
+    """Paper eq. (1)-(2): ``Γ_w = R_c Γ_c``, ``τ_w = t_c + R_c(τ_c + J0) − J0`` (R_c, t_c = inverse of
+    world-to-camera)."""
     return incam_to_world(go_c, tr_c, *invert_rigid(R_w2c, t_w2c), J0)
 
 
@@ -188,33 +189,68 @@ class GvhmrLikeErrors:
 
 def tram_like(traj_filter: bool = False, **kw) -> CameraSpaceErrors:
     """TRAM-like preset (calibrated on EMDB Table 1 / 4 rows; see docs/benchmark_models.md)."""
-    p = dict(pose_white_deg=1.5, pose_bias_deg=3.3, orient_white_deg=0.7, orient_bias_deg=2.0, depth_white_m=0.035,
-             depth_bias_rel=0.02, lateral_white_m=0.002, white_frames=1.0, pose_white_frames=2.5, bias_frames=15.0,
-             camera=CameraEstimateErrors(scale_range=(0.85, 1.15), rot_drift_deg=2.0, rot_white_deg=0.02, trans_white_m=0.001),
-             traj_filter=traj_filter, name="tram_like" + ("+filter" if traj_filter else ""))
+    p = dict(
+        pose_white_deg=1.5,
+        pose_bias_deg=3.3,
+        orient_white_deg=0.7,
+        orient_bias_deg=2.0,
+        depth_white_m=0.035,
+        depth_bias_rel=0.02,
+        lateral_white_m=0.002,
+        white_frames=1.0,
+        pose_white_frames=2.5,
+        bias_frames=15.0,
+        camera=CameraEstimateErrors(
+            scale_range=(0.85, 1.15), rot_drift_deg=2.0, rot_white_deg=0.02, trans_white_m=0.001
+        ),
+        traj_filter=traj_filter,
+        name="tram_like" + ("+filter" if traj_filter else ""),
+    )
     p.update(kw)
     return CameraSpaceErrors(**p)
 
 
 def gvhmr_like(**kw) -> GvhmrLikeErrors:
     """GVHMR-like preset (calibrated on EMDB Table 1 / RICH Table 2 rows)."""
-    p = dict(pose_white_deg=0.1, pose_bias_deg=4.0, heading_rate_deg_s=8.0, speed_scale_std=0.1,
-             camera=CameraEstimateErrors(scale_range=(0.85, 1.15), rot_drift_deg=2.0, rot_white_deg=0.02, trans_white_m=0.001))
+    p = dict(
+        pose_white_deg=0.1,
+        pose_bias_deg=4.0,
+        heading_rate_deg_s=8.0,
+        speed_scale_std=0.1,
+        camera=CameraEstimateErrors(
+            scale_range=(0.85, 1.15), rot_drift_deg=2.0, rot_white_deg=0.02, trans_white_m=0.001
+        ),
+    )
     p.update(kw)
     return GvhmrLikeErrors(**p)
 
 
 def human3r_like(**kw) -> CameraSpaceErrors:
     """Human3R-like preset: large per-frame noise everywhere, noisy per-frame camera."""
-    p = dict(pose_white_deg=3.5, pose_bias_deg=6.0, orient_white_deg=2.0, orient_bias_deg=3.0, depth_white_m=0.08,
-             depth_bias_rel=0.05, lateral_white_m=0.008, white_frames=0.7, pose_white_frames=1.0, bias_frames=15.0,
-             camera=CameraEstimateErrors(scale_range=(0.8, 1.2), rot_drift_deg=2.0, rot_white_deg=0.2, trans_white_m=0.004),
-             name="human3r_like")
+    p = dict(
+        pose_white_deg=3.5,
+        pose_bias_deg=6.0,
+        orient_white_deg=2.0,
+        orient_bias_deg=3.0,
+        depth_white_m=0.08,
+        depth_bias_rel=0.05,
+        lateral_white_m=0.008,
+        white_frames=0.7,
+        pose_white_frames=1.0,
+        bias_frames=15.0,
+        camera=CameraEstimateErrors(scale_range=(0.8, 1.2), rot_drift_deg=2.0, rot_white_deg=0.2, trans_white_m=0.004),
+        name="human3r_like",
+    )
     p.update(kw)
     return CameraSpaceErrors(**p)
 
 
-MODELS = {"tram": tram_like, "tram_filter": lambda **kw: tram_like(True, **kw), "gvhmr": gvhmr_like, "human3r": human3r_like}
+MODELS = {
+    "tram": tram_like,
+    "tram_filter": lambda **kw: tram_like(True, **kw),
+    "gvhmr": gvhmr_like,
+    "human3r": human3r_like,
+}
 
 ErrorModel = Union[CameraSpaceErrors, GvhmrLikeErrors]
 
@@ -223,7 +259,9 @@ ErrorModel = Union[CameraSpaceErrors, GvhmrLikeErrors]
 # ---------------------------------------------------------------------------------------
 
 
-def estimate_camera(scene: Scene, rng: np.random.Generator, err: CameraEstimateErrors, fps: float) -> tuple[np.ndarray, np.ndarray, float]:
+def estimate_camera(
+    scene: Scene, rng: np.random.Generator, err: CameraEstimateErrors, fps: float
+) -> tuple[np.ndarray, np.ndarray, float]:
     """A corrupted copy (R_w2c, t_w2c) of the scene's camera and the scale factor used."""
     T = scene.R_w2c.shape[0]
     R_c = np.transpose(scene.R_w2c, (0, 2, 1))
@@ -245,7 +283,8 @@ def _rest_pelvis(family: str, body=None) -> np.ndarray:
 
 
 def simulate(gt, scene: Scene, model: ErrorModel, rng: np.random.Generator, body=None) -> MotionSequence:
-    """Simulate one method's output for GT ``gt`` (:class:`~htd_refine.bench.retarget.GroundTruth`) seen by ``scene``."""
+    """Simulate one method's output for GT ``gt`` (:class:`~htd_refine.bench.retarget.GroundTruth`) seen by
+    ``scene``."""
     if isinstance(model, GvhmrLikeErrors):
         return _simulate_gvhmr(gt, scene, model, rng, body)
     if isinstance(model, CameraSpaceErrors):
@@ -256,16 +295,30 @@ def simulate(gt, scene: Scene, model: ErrorModel, rng: np.random.Generator, body
 def _pack(gt, scene, go_w, pose, tr_w, R_est, t_est, model, extra) -> MotionSequence:
     f32 = np.float32
     return MotionSequence(
-        global_orient=go_w.astype(f32), body_pose=pose.astype(f32), transl=tr_w.astype(f32), R_w2c=R_est.astype(f32),
-        t_w2c=t_est.astype(f32), K=scene.K.astype(f32), fps=gt.fps, family=gt.family, betas=gt.betas,
+        global_orient=go_w.astype(f32),
+        body_pose=pose.astype(f32),
+        transl=tr_w.astype(f32),
+        R_w2c=R_est.astype(f32),
+        t_w2c=t_est.astype(f32),
+        K=scene.K.astype(f32),
+        fps=gt.fps,
+        family=gt.family,
+        betas=gt.betas,
         image_size=tuple(scene.image_size),
-        meta={"source": f"simulated:{model.name}:{gt.name}", "kind": "simulated", "model": model.name,
-              "model_params": _jsonable(asdict(model)), **extra},
+        meta={
+            "source": f"simulated:{model.name}:{gt.name}",
+            "kind": "simulated",
+            "model": model.name,
+            "model_params": _jsonable(asdict(model)),
+            **extra,
+        },
     )
 
 
 def _jsonable(d):
-    return {k: (_jsonable(v) if isinstance(v, dict) else (list(v) if isinstance(v, tuple) else v)) for k, v in d.items()}
+    return {
+        k: (_jsonable(v) if isinstance(v, dict) else (list(v) if isinstance(v, tuple) else v)) for k, v in d.items()
+    }
 
 
 def _simulate_camera_space(gt, scene, m: CameraSpaceErrors, rng, body) -> MotionSequence:
@@ -274,19 +327,34 @@ def _simulate_camera_space(gt, scene, m: CameraSpaceErrors, rng, body) -> Motion
     d2r = np.deg2rad
     go_c, tr_c = to_camera_params(gt.global_orient, gt.transl, scene.R_w2c, scene.t_w2c, J0)
     nb = gt.body_pose.shape[1] // 3
-    pose_noise = colored_noise(rng, (T, nb, 3), d2r(m.pose_white_deg), m.pose_white_frames) + colored_noise(rng, (T, nb, 3), d2r(m.pose_bias_deg), m.bias_frames)
+    pose_noise = colored_noise(rng, (T, nb, 3), d2r(m.pose_white_deg), m.pose_white_frames) + colored_noise(
+        rng, (T, nb, 3), d2r(m.pose_bias_deg), m.bias_frames
+    )
     pose = perturb(gt.body_pose.reshape(T, nb, 3), pose_noise).reshape(T, -1)
-    go_noise = colored_noise(rng, (T, 3), d2r(m.orient_white_deg), m.pose_white_frames) + colored_noise(rng, (T, 3), d2r(m.orient_bias_deg), m.bias_frames)
+    go_noise = colored_noise(rng, (T, 3), d2r(m.orient_white_deg), m.pose_white_frames) + colored_noise(
+        rng, (T, 3), d2r(m.orient_bias_deg), m.bias_frames
+    )
     go_c = perturb(go_c, go_noise)
     pel_c = tr_c + J0
     z = pel_c[:, 2:3]
-    z_new = z * (1 + colored_noise(rng, (T, 1), m.depth_bias_rel, m.bias_frames)) + colored_noise(rng, (T, 1), m.depth_white_m, m.white_frames)
+    z_new = z * (1 + colored_noise(rng, (T, 1), m.depth_bias_rel, m.bias_frames)) + colored_noise(
+        rng, (T, 1), m.depth_white_m, m.white_frames
+    )
     pel_c = pel_c * (z_new / z)  # along the viewing ray: the 2D position is kept
     pel_c[:, :2] += colored_noise(rng, (T, 2), m.lateral_white_m, m.white_frames)
     R_est, t_est, s = estimate_camera(scene, rng, m.camera, gt.fps)
     go_w, tr_w = to_world_params(go_c, pel_c - J0, R_est, t_est, J0)
-    seq = _pack(gt, scene, go_w, pose, tr_w, R_est, t_est, m,
-                {"camera_scale": s, "incam": {"global_orient": go_c, "transl": pel_c - J0}})
+    seq = _pack(
+        gt,
+        scene,
+        go_w,
+        pose,
+        tr_w,
+        R_est,
+        t_est,
+        m,
+        {"camera_scale": s, "incam": {"global_orient": go_c, "transl": pel_c - J0}},
+    )
     if m.traj_filter:
         seq = gaussian_traj_filter(seq, m.traj_filter_sigma)
     return seq
@@ -301,9 +369,11 @@ def _simulate_gvhmr(gt, scene, m: GvhmrLikeErrors, rng, body) -> MotionSequence:
     J0 = _rest_pelvis(gt.family, body)
     d2r = np.deg2rad
     nb = gt.body_pose.shape[1] // 3
-    lp = lambda s: (lambda x: gaussian_filter1d(x, s, axis=0, mode="nearest") if s > 0 else x)  # noqa: E731
+    lp = lambda s: lambda x: gaussian_filter1d(x, s, axis=0, mode="nearest") if s > 0 else x  # noqa: E731
     pose = smooth_rotvecs(gt.body_pose.reshape(T, nb, 3), lp(m.pose_lowpass_frames))
-    pose_noise = colored_noise(rng, (T, nb, 3), d2r(m.pose_bias_deg), m.bias_frames) + colored_noise(rng, (T, nb, 3), d2r(m.pose_white_deg), 0)
+    pose_noise = colored_noise(rng, (T, nb, 3), d2r(m.pose_bias_deg), m.bias_frames) + colored_noise(
+        rng, (T, nb, 3), d2r(m.pose_white_deg), 0
+    )
     pose = perturb(pose, pose_noise).reshape(T, -1)
     # Heading drift: integral of a smooth random rate, zero at frame 0.
     rate = colored_noise(rng, (T,), d2r(m.heading_rate_deg_s), 2.0 * fps)
@@ -326,8 +396,17 @@ def _simulate_gvhmr(gt, scene, m: GvhmrLikeErrors, rng, body) -> MotionSequence:
     pel_c = _ema(lp(m.traj_lowpass_frames)(tr_c + J0), fps, m.lag_s)
     pel_c = pel_c * (1 + colored_noise(rng, (T, 1), m.incam_depth_rel, m.bias_frames))  # along the viewing ray
     R_est, t_est = extrinsics_from_roots(go, pel_new - J0, go_c, pel_c - J0, J0)
-    return _pack(gt, scene, go, pose, pel_new - J0, R_est, t_est, m,
-                 {"camera_scale": 1.0, "camera": FROM_ROOTS, "incam": {"global_orient": go_c, "transl": pel_c - J0}})
+    return _pack(
+        gt,
+        scene,
+        go,
+        pose,
+        pel_new - J0,
+        R_est,
+        t_est,
+        m,
+        {"camera_scale": 1.0, "camera": FROM_ROOTS, "incam": {"global_orient": go_c, "transl": pel_c - J0}},
+    )
 
 
 # ---------------------------------------------------------------------------------------
@@ -354,7 +433,9 @@ class SlamCameraErrors:
     drift_frames: float = 90.0
 
 
-def slam_camera(scene: Scene, rng: np.random.Generator, err: SlamCameraErrors = SlamCameraErrors()) -> tuple[np.ndarray, np.ndarray, float]:
+def slam_camera(
+    scene: Scene, rng: np.random.Generator, err: SlamCameraErrors = SlamCameraErrors()
+) -> tuple[np.ndarray, np.ndarray, float]:
     """(R_w2c, t_w2c) of the drifted true camera (before the scale) and the scale factor drawn."""
     T = scene.R_w2c.shape[0]
     s = float(rng.uniform(*err.scale_range))
@@ -367,8 +448,15 @@ def slam_camera(scene: Scene, rng: np.random.Generator, err: SlamCameraErrors = 
     return R_w2c, -np.einsum("tij,tj->ti", R_w2c, scene.centers + dc), s
 
 
-def apply_camera_source(seq: MotionSequence, scene: Scene, source: str, rng: np.random.Generator, J0,
-                        slam: SlamCameraErrors = SlamCameraErrors(), scale: "float | None" = None) -> MotionSequence:
+def apply_camera_source(
+    seq: MotionSequence,
+    scene: Scene,
+    source: str,
+    rng: np.random.Generator,
+    J0,
+    slam: SlamCameraErrors = SlamCameraErrors(),
+    scale: "float | None" = None,
+) -> MotionSequence:
     """The init as the chosen camera source delivers it (see the module docstring).
 
     ``rng`` draws the SLAM errors (use one stream per clip and scene, shared by every init);
@@ -390,10 +478,17 @@ def apply_camera_source(seq: MotionSequence, scene: Scene, source: str, rng: np.
     else:
         R, t, s = slam_camera(scene, rng, slam)
         s = float(scale) if scale is not None else s
-    go_w, tr_w = to_world_params(np.asarray(inc["global_orient"], np.float64), np.asarray(inc["transl"], np.float64), R, t, J0)
+    go_w, tr_w = to_world_params(
+        np.asarray(inc["global_orient"], np.float64), np.asarray(inc["transl"], np.float64), R, t, J0
+    )
     f32 = np.float32
-    out = seq.replace(global_orient=go_w.astype(f32), transl=tr_w.astype(f32), R_w2c=R.astype(f32), t_w2c=t.astype(f32),
-                      meta={**seq.meta, "camera": GIVEN, "camera_source": source, "camera_scale": s})
+    out = seq.replace(
+        global_orient=go_w.astype(f32),
+        transl=tr_w.astype(f32),
+        R_w2c=R.astype(f32),
+        t_w2c=t.astype(f32),
+        meta={**seq.meta, "camera": GIVEN, "camera_source": source, "camera_scale": s},
+    )
     if source == "slam":
         out = apply_scale(out, J0, s, "layout")
     return out

@@ -22,7 +22,8 @@ MIN_DEPTH_M = 1.0
 
 
 def draw_offset(rng: np.random.Generator, seq: MotionSequence, J0, offset_range: tuple[float, float]) -> np.ndarray:
-    """A camera-space offset (3,) m: magnitude U(offset_range), random direction, shortened so the pelvis stays ≥ 1 m deep."""
+    """A camera-space offset (3,) m: magnitude U(offset_range), random direction, shortened so the pelvis stays ≥ 1 m
+    deep."""
     d = rng.standard_normal(3)
     d /= np.linalg.norm(d)
     m = float(rng.uniform(*offset_range))
@@ -38,12 +39,15 @@ def camera_space_offset(seq: MotionSequence, offset: np.ndarray) -> MotionSequen
     """The sequence with every point moved by ``offset`` (3,) m in each frame's camera (its own camera kept)."""
     R = np.asarray(seq.R_w2c, np.float64)
     moved = np.asarray(seq.transl, np.float64) + np.einsum("tji,j->ti", R, np.asarray(offset, np.float64))
-    return seq.replace(transl=moved.astype(np.asarray(seq.transl).dtype),
-                       meta={**seq.meta, "camera_space_offset_m": [float(x) for x in offset]})
+    return seq.replace(
+        transl=moved.astype(np.asarray(seq.transl).dtype),
+        meta={**seq.meta, "camera_space_offset_m": [float(x) for x in offset]},
+    )
 
 
 def slam_errors(scale_range: Optional[tuple[float, float]], rng: Optional[np.random.Generator] = None):
-    """SLAM camera errors with the layout scale range given (None: the default), and the scale to force (log-uniform draw)."""
+    """SLAM camera errors with the layout scale range given (None: the default), and the scale to force (log-uniform
+    draw)."""
     from .simulate import SlamCameraErrors
 
     if scale_range is None:

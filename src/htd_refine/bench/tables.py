@@ -141,10 +141,31 @@ def paper_tables(results: dict, markdown: bool = False, inits: Optional[Sequence
 
     for key in keys:  # issue 21: feet on the ground and amplitude kept, beside FS
         if any("pops" in results.get(i, {}).get(key, {}).get(m, {}) for i in inits for m in MAIN_METHODS):
-            parts.append(feet_table(results, key, inits, MAIN_METHODS + ("htd_wo_ground", "htd_ground_contact", "htd_ground_contact_depth"), row_label, markdown,
-                                    f"Feet and amplitude: {key_title(key)}"))
+            parts.append(
+                feet_table(
+                    results,
+                    key,
+                    inits,
+                    MAIN_METHODS + ("htd_wo_ground", "htd_ground_contact", "htd_ground_contact_depth"),
+                    row_label,
+                    markdown,
+                    f"Feet and amplitude: {key_title(key)}",
+                )
+            )
     return "\n\n".join(parts)
 
 
-__all__ = ["split_key", "key_title", "ordered_keys", "SOURCE_TITLES", "format_text", "format_markdown", "paper_tables", "table_rows", "row_label", "column_header",
-           "MAIN_METHODS", "ABLATION_ROWS"]
+__all__ = [
+    "split_key",
+    "key_title",
+    "ordered_keys",
+    "SOURCE_TITLES",
+    "format_text",
+    "format_markdown",
+    "paper_tables",
+    "table_rows",
+    "row_label",
+    "column_header",
+    "MAIN_METHODS",
+    "ABLATION_ROWS",
+]

@@ -83,9 +83,14 @@ def worst_case_text(res: dict, method: str = "htd_refine", markdown: bool = Fals
 def summary(res: dict, method: str = "htd_refine") -> dict:
     """Totals over every cell: clips, clips over each limit, unmarked reprojection regressions, fallbacks."""
     rows = worst_case(res, method)
-    return {"clips": sum(r["clips"] for r in rows),
-            "over_limit": {k: sum(r["over_limit"][k] for r in rows) for k in LIMITS},
-            "worse": {k: sum(r["worse"][k] for r in rows) for k in RATIO_METRICS},
-            "reproj_worse_unmarked": sum(r["reproj_worse_unmarked"] for r in rows),
-            "retried": sum(r["retried"] for r in rows), "fallback": sum(r["fallback"] for r in rows),
-            "worst": {k: max((r["worst"][k]["ratio"] for r in rows if k in r["worst"]), default=None) for k in RATIO_METRICS}}
+    return {
+        "clips": sum(r["clips"] for r in rows),
+        "over_limit": {k: sum(r["over_limit"][k] for r in rows) for k in LIMITS},
+        "worse": {k: sum(r["worse"][k] for r in rows) for k in RATIO_METRICS},
+        "reproj_worse_unmarked": sum(r["reproj_worse_unmarked"] for r in rows),
+        "retried": sum(r["retried"] for r in rows),
+        "fallback": sum(r["fallback"] for r in rows),
+        "worst": {
+            k: max((r["worst"][k]["ratio"] for r in rows if k in r["worst"]), default=None) for k in RATIO_METRICS
+        },
+    }

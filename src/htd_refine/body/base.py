@@ -17,11 +17,11 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from typing import Optional
 
-from ..core import rotations as roma  # roma's two conversions without torch._dynamo
 import torch
 from torch import nn
 
 from ..conventions import tree_levels
+from ..core import rotations as roma  # roma's two conversions without torch._dynamo
 
 
 @dataclass
@@ -102,7 +102,9 @@ def forward_kinematics(
     return torch.stack(rots, dim=1), torch.stack(pos, dim=1)
 
 
-def attached_points(rotmats: torch.Tensor, joints: torch.Tensor, parent: torch.Tensor, offset: torch.Tensor) -> torch.Tensor:
+def attached_points(
+    rotmats: torch.Tensor, joints: torch.Tensor, parent: torch.Tensor, offset: torch.Tensor
+) -> torch.Tensor:
     """Points rigidly attached to joints: ``x = R_parent · offset + J_parent``.
 
     rotmats (T,J,3,3), joints (T,J,3), parent (N,) long, offset (N,3) or (T,N,3) in the rest frame.

@@ -197,14 +197,17 @@ def load_matrix(src, what: str = "matrix", sparse: bool = False):
             elif suffix == ".npz":
                 with np.load(path, allow_pickle=False) as data:
                     keys = list(data.files)
-                    if {"format", "shape", "data", "indices", "indptr"} <= set(keys) or {"format", "row", "col"} <= set(keys):
+                    sparse_keys = {"format", "shape", "data", "indices", "indptr"} <= set(keys)
+                    if sparse_keys or {"format", "row", "col"} <= set(keys):
                         mat = _sparse_from_npz(data, where)
                     elif len(keys) == 1:
                         mat = data[keys[0]]
                     else:
                         named = [k for k in ("J_regressor", "regressor", "matrix") if k in keys]
                         if not named:
-                            raise InputError(f"{path}: expected one array (or J_regressor/regressor/matrix), found {keys}")
+                            raise InputError(
+                                f"{path}: expected one array (or J_regressor/regressor/matrix), found {keys}"
+                            )
                         mat = data[named[0]]
             elif suffix in (".pt", ".pth"):
                 obj = torch.load(path, map_location="cpu", weights_only=True)
@@ -228,7 +231,11 @@ def load_matrix(src, what: str = "matrix", sparse: bool = False):
         mat = src
     if isinstance(mat, torch.Tensor):
         if mat.layout != torch.strided:
-            m = mat.detach().cpu().coalesce() if mat.layout == torch.sparse_coo else mat.detach().cpu().to_sparse_coo().coalesce()
+            m = (
+                mat.detach().cpu().coalesce()
+                if mat.layout == torch.sparse_coo
+                else mat.detach().cpu().to_sparse_coo().coalesce()
+            )
             idx, val = m.indices().numpy(), m.values().double().numpy()
             if m.dim() != 2:
                 raise InputError(f"{where}: {what} must be 2-D, got shape {tuple(m.shape)}")
@@ -318,8 +325,16 @@ def check_model_arrays(arrs: dict, family: str, where: str) -> dict:
     if tuple(parents[:n_out]) != SMPL_PARENTS[:n_out]:
         raise InputError(f"{where}: field 'kintree_table' does not start with SMPL's {n_out}-joint body tree")
     n_shape = _shape_components(family, sd.shape[2], "exprdirs" in arrs)
-    return dict(v_template=v, J_regressor=jreg, weights=w, shapedirs=sd[:, :, :n_shape], posedirs=pd,
-                faces=f, parents=parents, num_shape=n_shape)
+    return dict(
+        v_template=v,
+        J_regressor=jreg,
+        weights=w,
+        shapedirs=sd[:, :, :n_shape],
+        posedirs=pd,
+        faces=f,
+        parents=parents,
+        num_shape=n_shape,
+    )
 
 
 def fold_weights(weights: np.ndarray, parents: Sequence[int], n_keep: int) -> np.ndarray:

@@ -214,7 +214,8 @@ class SMPLBody(BodyModel):
                 coco_v = np.asarray((mapping.T @ reg.T).T)  # (17,6890)·(6890,V)
             else:
                 need = f"{V}" + (f" or {target_V}" if mapping is not None else "")
-                hint = "" if mapping is not None or family != "smplx" else " (an SMPL regressor on SMPL-X needs smplx2smpl)"
+                hint = ("" if mapping is not None or family != "smplx"
+                        else " (an SMPL regressor on SMPL-X needs smplx2smpl)")
                 raise InputError(f"{coco_regressor}: COCO-17 regressor must be (17,{need}), got {reg.shape}{hint}")
         else:
             if face_ids is None:
@@ -229,7 +230,9 @@ class SMPLBody(BodyModel):
         if foot_ids is None:
             foot_ids = SMPL_FOOT_VERTEX_IDS if smpl_topology else SMPLX_FOOT_VERTEX_IDS
         if len(foot_ids) != 4:
-            raise ValueError(f"foot_vertex_ids must be 4 ids (left toe, left heel, right toe, right heel), got {len(foot_ids)}")
+            raise ValueError(
+                f"foot_vertex_ids must be 4 ids (left toe, left heel, right toe, right heel), got {len(foot_ids)}"
+            )
         feet = ids_matrix(foot_ids, target_V, "foot vertex ids", where)
         feet_v = feet if mapping is None else np.asarray((mapping.T @ feet.T).T)
         return coco_v, coco_j, feet_v
@@ -277,8 +280,13 @@ class SMPLBody(BodyModel):
         # One (T,c,3)·(T,3,3) product per joint over its c pairs; unbind keeps autograd cheap.
         Rs, ts, qs = rotmats.unbind(1), A[..., 9:].unbind(1), q.split([c for _, c in self._pair_groups], dim=1)
         ms = self.pair_m.split([c for _, c in self._pair_groups])
-        x = torch.cat([qj @ Rs[j].transpose(1, 2) + mj[:, None] * ts[j][:, None]
-                       for (j, _), qj, mj in zip(self._pair_groups, qs, ms)], dim=1)
+        x = torch.cat(
+            [
+                qj @ Rs[j].transpose(1, 2) + mj[:, None] * ts[j][:, None]
+                for (j, _), qj, mj in zip(self._pair_groups, qs, ms)
+            ],
+            dim=1,
+        )
         kp = torch.einsum("ki,tic->tkc", self.pair_sum, x)
         coco, feet = kp[:, :17], kp[:, 17:]
         if self._coco_uses_joints:
@@ -297,6 +305,7 @@ class SMPLBody(BodyModel):
             e = min(T, s + chunk)
             b = b_all if b_all is None or b_all.shape[0] == 1 else b_all[s:e]
             _, _, pose_feature, A = self._pose(global_orient[s:e], body_pose[s:e], transl[s:e], b)
-            out.append(skin_vertices(self.v_template, self.shapedirs, self.posedirs, self.lbs_weights,
-                                     b, pose_feature, A))
+            out.append(
+                skin_vertices(self.v_template, self.shapedirs, self.posedirs, self.lbs_weights, b, pose_feature, A)
+            )
         return torch.cat(out, dim=0)

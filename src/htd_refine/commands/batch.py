@@ -46,13 +46,28 @@ def add_arguments(p) -> None:
     p.add_argument("-o", "--out-dir", required=True, metavar="DIR",
                    help="output folder: one <name>.npz per input (named from the input) and manifest.jsonl")
     p.add_argument("--workers", type=int, default=1, help="local worker processes (one torch thread each; default 1)")
-    p.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
-                   help="run on Ray: a local instance (--ray) or an existing cluster (--ray auto | HOST:PORT | ray://HOST:10001); "
-                        "inputs and DIR must be at the same paths on every node")
+    p.add_argument(
+        "--ray",
+        nargs="?",
+        const="local",
+        default=None,
+        metavar="ADDRESS",
+        help="run on Ray: a local instance (--ray) or an existing cluster (--ray auto | HOST:PORT | ray://HOST:10001); "
+        "inputs and DIR must be at the same paths on every node",
+    )
     p.add_argument("--cpus-per-task", type=float, default=1.0, help="Ray: CPUs each task asks for (default 1)")
-    p.add_argument("--gpus-per-task", type=float, default=0.0, help="Ray: GPUs each task asks for (default 0; use with --device cuda)")
-    p.add_argument("--retries", type=int, default=2,
-                   help="re-runs of an item whose worker died (killed, out of memory); a bad input is not retried (default 2)")
+    p.add_argument(
+        "--gpus-per-task",
+        type=float,
+        default=0.0,
+        help="Ray: GPUs each task asks for (default 0; use with --device cuda)",
+    )
+    p.add_argument(
+        "--retries",
+        type=int,
+        default=2,
+        help="re-runs of an item whose worker died (killed, out of memory); a bad input is not retried (default 2)",
+    )
     p.add_argument("--force", action="store_true", help="refine again inputs whose output exists and validates")
     p.add_argument("--manifest", metavar="JSONL", help="manifest path (default DIR/manifest.jsonl)")
     g = _RefineOptions(p.add_argument_group("refine options (passed to every input)"))
@@ -77,10 +92,21 @@ def run(args) -> int:
     options = options_from_cli({d: getattr(args, d) for d in args._refine_dests})  # typed, once for every item
     try:
         with signals_interrupt():
-            res = run_batch(args.inputs, args.out_dir, options, workers=args.workers, ray_address=args.ray,
-                            cpus_per_task=args.cpus_per_task, gpus_per_task=args.gpus_per_task, retries=args.retries,
-                            force=args.force, manifest=args.manifest, progress=not args.quiet,
-                            glob=getattr(args, "glob", True), on_note=_notes_printer())
+            res = run_batch(
+                args.inputs,
+                args.out_dir,
+                options,
+                workers=args.workers,
+                ray_address=args.ray,
+                cpus_per_task=args.cpus_per_task,
+                gpus_per_task=args.gpus_per_task,
+                retries=args.retries,
+                force=args.force,
+                manifest=args.manifest,
+                progress=not args.quiet,
+                glob=getattr(args, "glob", True),
+                on_note=_notes_printer(),
+            )
     except _Interrupted as e:
         print(summary_table(e.result), file=sys.stderr)
         how = "interrupted" if e.result.signum in (None, 2) else f"stopped by {signal_name(e.result.signum)}"

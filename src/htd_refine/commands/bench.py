@@ -152,8 +152,8 @@ def load_pools(args, max_clips: int, train_clips: int, min_frames: int):
 def run(args) -> int:
     from ..bench.runner import ABLATION_METHODS, ALL_METHODS, BASE_METHODS, INITS, BenchConfig, run_benchmark
     from ..bench.tables import paper_tables
-    from ..io.atomic import save_json, save_text
     from ..core.errors import InputError
+    from ..io.atomic import save_json, save_text
 
     preset = QUICK if args.quick else FULL
     max_clips = args.max_clips or preset["max_clips"]

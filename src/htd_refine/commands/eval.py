@@ -12,6 +12,12 @@ import argparse
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+from htd_refine.core.errors import InputError
+
+if TYPE_CHECKING:
+    import numpy as np
 
 # numpy, io and metrics load inside the functions: the parser must build without them (issue 26).
 DEFAULT_FPS = 30.0
@@ -29,8 +35,6 @@ COLUMN_TITLES = {
 FIELD_SHAPES = {"joints_world": (None, 3), "feet_world": (4, 3), "R_w2c": (3, 3), "t_w2c": (3,)}
 
 
-from htd_refine.core.errors import InputError
-
 
 class EvalInputError(InputError):
     """A user-facing input problem; the message names the file and field."""
@@ -46,9 +50,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the metrics to this JSON file")
     parser.add_argument("--force", action="store_true", help="allow --json to replace one of the input files")
-    parser.add_argument("--ground", default="auto", metavar="auto|y=H",
-                        help="ground of the feet metrics: auto (default: each motion's own, a robust plane fit to its feet where "
-                             "the GT's are planted) or y=H (a level ground at H metres for both)")
+    parser.add_argument(
+        "--ground",
+        default="auto",
+        metavar="auto|y=H",
+        help="ground of the feet metrics: auto (default: each motion's own, a robust plane fit to its feet where "
+        "the GT's are planted) or y=H (a level ground at H metres for both)",
+    )
 
 
 def _load(path: Path, label: str) -> dict[str, np.ndarray]:
@@ -109,16 +117,21 @@ def _load(path: Path, label: str) -> dict[str, np.ndarray]:
     if "fps" in raw:
         fps = np.asarray(raw["fps"])
         if fps.size != 1 or not np.issubdtype(fps.dtype, np.number):
-            raise EvalInputError(f"{label} file {path}: field 'fps' must be one positive number "
-                                 f"(got dtype {fps.dtype}, shape {tuple(fps.shape)})")
+            raise EvalInputError(
+                f"{label} file {path}: field 'fps' must be one positive number "
+                f"(got dtype {fps.dtype}, shape {tuple(fps.shape)})"
+            )
         try:
             out["fps"] = np.float64(check_fps(fps, f"{label} file {path}", "fps"))
         except InputError as e:
             raise EvalInputError(str(e)) from None
     # the one centimetre rule of the readers, on the root joint
     if looks_like_centimetres(transl_world=out["joints_world"][:, 0], fps=float(out.get("fps", DEFAULT_FPS))):
-        print(f"note: {label} file {path}: 'joints_world' looks like centimetres (body far beyond any plausible "
-              "distance in metres); divided lengths by 100", file=sys.stderr)
+        print(
+            f"note: {label} file {path}: 'joints_world' looks like centimetres (body far beyond any plausible "
+            "distance in metres); divided lengths by 100",
+            file=sys.stderr,
+        )
         for k in ("joints_world", "feet_world", "t_w2c"):
             if k in out:
                 out[k] = out[k] * 0.01
@@ -144,13 +157,9 @@ def _resolve_fps(cli_fps: float | None, pred: dict, gt: dict, args) -> float:
 def _check_pair(pred: dict, gt: dict, args) -> None:
     pj, gj = pred["joints_world"], gt["joints_world"]
     if pj.shape[0] != gj.shape[0]:
-        raise EvalInputError(
-            f"length mismatch: {args.pred} has {pj.shape[0]} frames, {args.gt} has {gj.shape[0]}"
-        )
+        raise EvalInputError(f"length mismatch: {args.pred} has {pj.shape[0]} frames, {args.gt} has {gj.shape[0]}")
     if pj.shape[1] != gj.shape[1]:
-        raise EvalInputError(
-            f"joint count mismatch: {args.pred} has {pj.shape[1]} joints, {args.gt} has {gj.shape[1]}"
-        )
+        raise EvalInputError(f"joint count mismatch: {args.pred} has {pj.shape[1]} joints, {args.gt} has {gj.shape[1]}")
     if pj.shape[1] < 3:
         raise EvalInputError(f"'joints_world' needs at least 3 joints (root and two hips), got {pj.shape[1]}")
 
@@ -162,13 +171,12 @@ def format_table(metrics: dict[str, float]) -> str:
     heads = [f"{COLUMN_TITLES[k]} [{METRIC_UNITS[k]}]" for k in METRIC_KEYS]
     cells = ["nan" if math.isnan(metrics[k]) else f"{metrics[k]:.2f}" for k in METRIC_KEYS]
     widths = [max(len(h), len(c)) for h, c in zip(heads, cells)]
-    return "\n".join(
-        "  ".join(s.rjust(w) for s, w in zip(row, widths)) for row in (heads, cells)
-    )
+    return "\n".join("  ".join(s.rjust(w) for s, w in zip(row, widths)) for row in (heads, cells))
 
 
 def write_json_atomic(path: Path, metrics: dict[str, float]) -> None:
-    """Write ``metrics`` atomically (:func:`htd_refine.io.atomic.save_json`); NaN/Inf as null, never a non-finite number.
+    """Write ``metrics`` atomically (:func:`htd_refine.io.atomic.save_json`); NaN/Inf as null, never a non-finite
+    number.
 
     Keys: :data:`METRIC_KEYS`, then the feet metrics (:data:`FEET_JSON_KEYS`) when both files have ``feet_world``."""
     from htd_refine.io.atomic import save_json
@@ -180,11 +188,35 @@ def write_json_atomic(path: Path, metrics: dict[str, float]) -> None:
 
 #: feet metrics of ``eval`` (htd_refine.metrics.feet; planted feet and still points from the GT), then the GT's own
 #: values of the same (``gt_``), and the peak speed / range of motion kept (% of the GT's) of the wrists and ankles
-FEET_JSON_KEYS = ("pen_freq", "pen_depth", "float_freq", "contact_height", "skate_ratio", "pops", "gt_fs", "gt_pen_freq",
-                  "gt_pen_depth", "gt_float_freq", "gt_contact_height", "gt_skate_ratio", "ground_height",
-                  "wrist_speed_kept", "ankle_speed_kept", "wrist_rom_kept", "ankle_rom_kept")
-FEET_UNITS = {"pen_freq": "%", "pen_depth": "mm", "float_freq": "%", "contact_height": "mm", "skate_ratio": "%",
-              "pops": "/1000 frames", "wrist_speed_kept": "% of GT", "ankle_speed_kept": "% of GT"}
+FEET_JSON_KEYS = (
+    "pen_freq",
+    "pen_depth",
+    "float_freq",
+    "contact_height",
+    "skate_ratio",
+    "pops",
+    "gt_fs",
+    "gt_pen_freq",
+    "gt_pen_depth",
+    "gt_float_freq",
+    "gt_contact_height",
+    "gt_skate_ratio",
+    "ground_height",
+    "wrist_speed_kept",
+    "ankle_speed_kept",
+    "wrist_rom_kept",
+    "ankle_rom_kept",
+)
+FEET_UNITS = {
+    "pen_freq": "%",
+    "pen_depth": "mm",
+    "float_freq": "%",
+    "contact_height": "mm",
+    "skate_ratio": "%",
+    "pops": "/1000 frames",
+    "wrist_speed_kept": "% of GT",
+    "ankle_speed_kept": "% of GT",
+}
 
 
 def feet_summary(pred: dict, gt: dict, fps: float, ground_spec="auto") -> dict[str, float]:
@@ -209,8 +241,12 @@ def feet_summary(pred: dict, gt: dict, fps: float, ground_spec="auto") -> dict[s
     J = pred["joints_world"].shape[1]
     if J >= 22:  # SMPL order: wrists 20/21, ankles 7/8
         k = amplitude_kept(pred["joints_world"], gt["joints_world"], fps, (20, 21, 7, 8))
-        out.update(wrist_speed_kept=float(np.nanmean(k["peak_speed"][:2])), ankle_speed_kept=float(np.nanmean(k["peak_speed"][2:])),
-                   wrist_rom_kept=float(np.nanmean(k["rom"][:2])), ankle_rom_kept=float(np.nanmean(k["rom"][2:])))
+        out.update(
+            wrist_speed_kept=float(np.nanmean(k["peak_speed"][:2])),
+            ankle_speed_kept=float(np.nanmean(k["peak_speed"][2:])),
+            wrist_rom_kept=float(np.nanmean(k["rom"][:2])),
+            ankle_rom_kept=float(np.nanmean(k["rom"][2:])),
+        )
     return out
 
 
@@ -219,13 +255,19 @@ def format_feet_table(feet: dict[str, float]) -> str:
     keys = [k for k in FEET_UNITS if k in feet]
     heads = [f"{k} [{FEET_UNITS[k]}]" for k in keys]
     cells = ["nan" if math.isnan(feet[k]) else f"{feet[k]:.2f}" for k in keys]
-    gt = [("nan" if math.isnan(feet.get(f"gt_{k}", float("nan"))) else f"{feet[f'gt_{k}']:.2f}") if f"gt_{k}" in feet
-          else ("0.00" if k == "pops" else "100.00") for k in keys]
+    gt = [
+        ("nan" if math.isnan(feet.get(f"gt_{k}", float("nan"))) else f"{feet[f'gt_{k}']:.2f}")
+        if f"gt_{k}" in feet
+        else ("0.00" if k == "pops" else "100.00")
+        for k in keys
+    ]
     widths = [max(len(h), len(c), len(g)) for h, c, g in zip(heads, cells, gt)]
     rows = [heads, cells, gt]
     lines = ["  ".join(s.rjust(w) for s, w in zip(r, widths)) for r in rows]
     lines[1] += "  (pred)"
-    lines[2] += f"  (GT itself; GT FS {feet.get('gt_fs', float('nan')):.2f} mm; ground y = {feet['ground_height']:.3f} m)"
+    lines[2] += (
+        f"  (GT itself; GT FS {feet.get('gt_fs', float('nan')):.2f} mm; ground y = {feet['ground_height']:.3f} m)"
+    )
     return "\n".join(lines)
 
 

@@ -7,23 +7,45 @@ from .refine import add_body_arguments, add_input_arguments, read_any
 def add_arguments(p) -> None:
     add_input_arguments(p)
     add_body_arguments(p)  # glb/fbx/blend: whose surface (the open body's, or your SMPL-family model's)
-    p.add_argument("--to", default="auto", choices=("auto", "glb", "fbx", "blend", "bvh", "amass", "gvhmr", "wham", "npz"),
-                   help="output format (default: from the output's suffix)")
+    p.add_argument(
+        "--to",
+        default="auto",
+        choices=("auto", "glb", "fbx", "blend", "bvh", "amass", "gvhmr", "wham", "npz"),
+        help="output format (default: from the output's suffix)",
+    )
     p.add_argument("-o", "--out", required=True, help="output file")
-    p.add_argument("--template", metavar="PATH",
-                   help="original hmr4d_results.pt / wham_output.pkl whose other keys are kept (gvhmr, wham)")
-    p.add_argument("--units", default="cm", choices=("cm", "m"), help="BVH length unit (default cm, as Blender expects)")
-    p.add_argument("--rig", default="smpl", choices=("smpl", "mixamo"),
-                   help="bone names of glb/fbx/blend: SMPL's, or Mixamo's (Unity humanoid, Unreal, Mixamo retargeters)")
-    p.add_argument("--video", metavar="VIDEO", help="blend: the input video, shown behind the camera view (default: "
-                   "GVHMR's 0_input_video.mp4 beside the input, if there)")
-    p.add_argument("--blender", metavar="EXE", help="fbx/blend: run this Blender executable instead of the bpy module "
-                   "(default: bpy if installed, pip install -e '.[blender]', else `blender` on PATH)")
+    p.add_argument(
+        "--template",
+        metavar="PATH",
+        help="original hmr4d_results.pt / wham_output.pkl whose other keys are kept (gvhmr, wham)",
+    )
+    p.add_argument(
+        "--units", default="cm", choices=("cm", "m"), help="BVH length unit (default cm, as Blender expects)"
+    )
+    p.add_argument(
+        "--rig",
+        default="smpl",
+        choices=("smpl", "mixamo"),
+        help="bone names of glb/fbx/blend: SMPL's, or Mixamo's (Unity humanoid, Unreal, Mixamo retargeters)",
+    )
+    p.add_argument(
+        "--video",
+        metavar="VIDEO",
+        help="blend: the input video, shown behind the camera view (default: "
+        "GVHMR's 0_input_video.mp4 beside the input, if there)",
+    )
+    p.add_argument(
+        "--blender",
+        metavar="EXE",
+        help="fbx/blend: run this Blender executable instead of the bpy module "
+        "(default: bpy if installed, pip install -e '.[blender]', else `blender` on PATH)",
+    )
     p.add_argument("--force", action="store_true", help="allow -o to replace the input or the --template file")
 
 
 def _people(args):
-    """Every person to export when the input holds several (a ``refine --track all`` output, or ``--track all``), else None."""
+    """Every person to export when the input holds several (a ``refine --track all`` output, or ``--track all``),
+    else None."""
     from pathlib import Path
 
     from ..io.people import is_people_file, load_people
@@ -79,8 +101,10 @@ def run(args) -> int:
         body = _scene_body(args)
         people = _people(args) or [read_any(args)]
         out = write_scene(args.out, people, to, body=body, rig=args.rig, video=video, blender=args.blender)
-        print(f"wrote {out} ({len(people)} {'person' if len(people) == 1 else 'people'}, "
-              f"{max(p.num_frames for p in people)} frames at {people[0].fps:g} fps)")
+        print(
+            f"wrote {out} ({len(people)} {'person' if len(people) == 1 else 'people'}, "
+            f"{max(p.num_frames for p in people)} frames at {people[0].fps:g} fps)"
+        )
         return 0
     people = _people(args)
     if people is not None and len(people) > 1:  # several people: one file each, OUT_track<id>.<ext>

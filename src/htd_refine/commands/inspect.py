@@ -14,7 +14,9 @@ def run(args) -> int:
 
     def policy(seq) -> str:  # what refine's default camera policy would do (the optimizer's rule, not io's)
         sig = camera_smoothing_sigma("auto", seq)
-        return "refine --camera-smoothing auto: " + (f"Gaussian low-pass, sigma {sig:g} frames" if sig > 0 else "left untouched")
+        return "refine --camera-smoothing auto: " + (
+            f"Gaussian low-pass, sigma {sig:g} frames" if sig > 0 else "left untouched"
+        )
 
     print(describe(read_any(args), track=args.track, camera_policy=policy))
     return 0

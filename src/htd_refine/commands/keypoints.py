@@ -19,8 +19,12 @@ from ..pipeline.keypoints import VIDEO_SUFFIXES, describe, find_video, keypoints
 def add_arguments(p) -> None:
     p.add_argument("video", help="the video (any container/codec FFmpeg reads; rotation metadata is honoured)")
     p.add_argument("-o", "--out", required=True, help="output keypoints npz (person axis first)")
-    p.add_argument("--boxes", metavar="INPUT", default=None,
-                   help="HMR output whose person boxes/tracks to use (default: BlazePose's own person detection, one person)")
+    p.add_argument(
+        "--boxes",
+        metavar="INPUT",
+        default=None,
+        help="HMR output whose person boxes/tracks to use (default: BlazePose's own person detection, one person)",
+    )
     p.add_argument("--format", default="auto", help="format of --boxes INPUT (default: detect)")
     p.add_argument("--track", default="all", help="track id of --boxes INPUT, or 'all' (default)")
     p.add_argument("--fps", type=float, default=None, help="override the input's frame rate")
@@ -29,8 +33,8 @@ def add_arguments(p) -> None:
 
 
 def _check_out(args) -> None:
-    from ..io.atomic import check_outputs
     from ..core.errors import InputError
+    from ..io.atomic import check_outputs
 
     out = Path(args.out)
     if out.suffix.lower() != ".npz":
@@ -58,12 +62,16 @@ def people_for_video(video, inp, fmt: str = "auto", track="all", fps=None, log=p
         if fr.max() >= reader.num_frames:
             from ..core.errors import InputError
 
-            raise InputError(f"{video}: the video has {reader.num_frames} frames, {inp} has motion up to frame {int(fr.max())}")
+            raise InputError(
+                f"{video}: the video has {reader.num_frames} frames, {inp} has motion up to frame {int(fr.max())}"
+            )
         b, why = boxes_for_sequence(seq)
         full = np.full((reader.num_frames, 3), np.nan)
         full[fr] = b
         tid = seq.meta.get("track", i)
-        people.append(PersonBoxes(int(tid) if isinstance(tid, (int, np.integer)) or str(tid).isdigit() else i, full, why))
+        people.append(
+            PersonBoxes(int(tid) if isinstance(tid, (int, np.integer)) or str(tid).isdigit() else i, full, why)
+        )
         log(f"person {people[-1].person_id}: {len(fr)} frames, boxes from {why}")
     return people, seqs
 
@@ -88,26 +96,41 @@ def run(args) -> int:
     if not n.any():  # nobody in the video: an error, not an empty success (nothing is written)
         from ..core.errors import InputError
 
-        raise InputError(f"{args.video}: no person detected in any of its {T} frames"
-                         + (f" (within the boxes of {args.boxes})" if args.boxes else "") + "; nothing written")
+        raise InputError(
+            f"{args.video}: no person detected in any of its {T} frames"
+            + (f" (within the boxes of {args.boxes})" if args.boxes else "")
+            + "; nothing written"
+        )
     save_keypoints_npz(out, res)
     speed = "cached" if res.cached else f"{res.landmarks.shape[1] / max(res.seconds, 1e-9):.1f} frames/s"
-    print(f"wrote {out} ({len(res.person_ids)} person(s), {res.landmarks.shape[1]} frames, detected in "
-          + ", ".join(f"{int(k)}/{res.landmarks.shape[1]}" for k in n) + f"; {speed})")
+    print(
+        f"wrote {out} ({len(res.person_ids)} person(s), {res.landmarks.shape[1]} frames, detected in "
+        + ", ".join(f"{int(k)}/{res.landmarks.shape[1]}" for k in n)
+        + f"; {speed})"
+    )
     return 0
 
 
 # --- used by `htd-refine refine --video` ---------------------------------------------------
 
+
 def add_video_arguments(p) -> None:
     """``--video`` and ``--keypoints-from`` for ``refine`` (and anything else that reads one input)."""
-    p.add_argument("--video", metavar="VIDEO|auto", default=None,
-                   help="the input's video: inputs without 2D keypoints (TRAM, Human3R) get them from it (BlazePose on "
-                        "each person's crop, cached beside the video); 'auto' finds a video beside the input "
-                        "(GVHMR's 0_input_video.mp4)")
-    p.add_argument("--keypoints-from", default="auto", choices=("auto", "input", "video"),
-                   help="auto (default): the input's own keypoints where it has them, else the video's; "
-                        "video: detect in --video even if the input has keypoints; input: never detect")
+    p.add_argument(
+        "--video",
+        metavar="VIDEO|auto",
+        default=None,
+        help="the input's video: inputs without 2D keypoints (TRAM, Human3R) get them from it (BlazePose on "
+        "each person's crop, cached beside the video); 'auto' finds a video beside the input "
+        "(GVHMR's 0_input_video.mp4)",
+    )
+    p.add_argument(
+        "--keypoints-from",
+        default="auto",
+        choices=("auto", "input", "video"),
+        help="auto (default): the input's own keypoints where it has them, else the video's; "
+        "video: detect in --video even if the input has keypoints; input: never detect",
+    )
 
 
 def video_keypoints(seqs, args, body=None, log=None):
@@ -116,5 +139,12 @@ def video_keypoints(seqs, args, body=None, log=None):
     A command-line front of :func:`htd_refine.pipeline.keypoints.keypoints_from_video`.
     """
     log = log or (lambda s: print(s, file=sys.stderr))
-    return keypoints_from_video(seqs, args.input, getattr(args, "video", None), getattr(args, "keypoints_from", "auto"),
-                                body, progress=not getattr(args, "quiet", False), log=log)
+    return keypoints_from_video(
+        seqs,
+        args.input,
+        getattr(args, "video", None),
+        getattr(args, "keypoints_from", "auto"),
+        body,
+        progress=not getattr(args, "quiet", False),
+        log=log,
+    )

@@ -78,13 +78,12 @@ def _is_keypoints_npz(path: Path) -> bool:
 def run(args) -> int:
     import torch
 
+    from ..core.device import check_device
+    from ..core.errors import InputError
     from ..cues.cues import save_cues_npz
     from ..cues.predict import predict_cues, predict_from_keypoints
-    from ..core.errors import InputError
-    from .refine import read_any
-
-    from ..core.device import check_device
     from ..io.atomic import check_outputs
+    from .refine import read_any
 
     torch.set_num_threads(max(1, args.threads))
     path = Path(args.input)

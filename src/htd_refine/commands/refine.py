@@ -20,10 +20,14 @@ def add_body_arguments(p) -> None:
 
 def add_runtime_arguments(p) -> None:
     p.add_argument("--device", default="cpu", help="torch device (cpu, cuda, cuda:1, ...)")
-    p.add_argument("--threads", type=int, default=1,
-                   help="CPU threads for torch (default 1: the lm solver runs its many small steps on one thread; "
-                        "on our 2-core machine 1,000 frames took 3.3 s with 1 thread and 3.35 s with 2, and more threads "
-                        "were several times slower when other jobs ran; benchmarks/refine_speed.py)")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="CPU threads for torch (default 1: the lm solver runs its many small steps on one thread; "
+        "on our 2-core machine 1,000 frames took 3.3 s with 1 thread and 3.35 s with 2, and more threads "
+        "were several times slower when other jobs ran; benchmarks/refine_speed.py)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -38,58 +42,116 @@ def apply_runtime(args) -> None:
 def add_input_arguments(p) -> None:
     p.add_argument("input", help="HMR output (GVHMR hmr4d_results.pt, TRAM folder, WHAM pkl, Human3R folder) or npz")
     p.add_argument("--format", default="auto", choices=FORMATS, help="input format (default: detect)")
-    p.add_argument("--track", type=track_arg, default=None,
-                   help="person/track id (default: the longest track); 'all' (refine, export): every track, in one world")
+    p.add_argument(
+        "--track",
+        type=track_arg,
+        default=None,
+        help="person/track id (default: the longest track); 'all' (refine, export): every track, in one world",
+    )
     p.add_argument("--fps", type=float, default=None, help="override the input's frame rate")
-    p.add_argument("--orig-size", type=int, nargs=2, metavar=("W", "H"), default=None,
-                   help="original video size in pixels (Human3R writes intrinsics at its resized input)")
-    p.add_argument("--long-gaps", default="longest", choices=("longest", "refuse"),
-                   help="frame gaps > 5 frames: keep the longest gap-free segment (default) or refuse")
+    p.add_argument(
+        "--orig-size",
+        type=int,
+        nargs=2,
+        metavar=("W", "H"),
+        default=None,
+        help="original video size in pixels (Human3R writes intrinsics at its resized input)",
+    )
+    p.add_argument(
+        "--long-gaps",
+        default="longest",
+        choices=("longest", "refuse"),
+        help="frame gaps > 5 frames: keep the longest gap-free segment (default) or refuse",
+    )
 
 
 def add_arguments(p) -> None:
     add_input_arguments(p)
     p.add_argument("-o", "--out", required=True, help="output npz (refined parameters + world joints)")
-    p.add_argument("--cues", default="auto",
-                   help="auto (PVA-Net on the input's 2D keypoints, else the keypoints alone), pva, none, or a cues npz")
+    p.add_argument(
+        "--cues",
+        default="auto",
+        help="auto (PVA-Net on the input's 2D keypoints, else the keypoints alone), pva, none, or a cues npz",
+    )
     p.add_argument("--pva-model", metavar="PATH", help="PVA-Net checkpoint (default: the shipped model)")
-    p.add_argument("--iters", type=int, default=1500,
-                   help="Adam iterations with --solver adam (paper: 1500); 0 = no optimisation (either solver)")
-    p.add_argument("--solver", default="lm", choices=("adam", "lm"),
-                   help="lm (default): banded Gauss-Newton/Levenberg-Marquardt run to convergence, same energy, "
-                        "~15x faster (docs/optimizer.md); adam: the paper's 1,500-step schedule")
+    p.add_argument(
+        "--iters",
+        type=int,
+        default=1500,
+        help="Adam iterations with --solver adam (paper: 1500); 0 = no optimisation (either solver)",
+    )
+    p.add_argument(
+        "--solver",
+        default="lm",
+        choices=("adam", "lm"),
+        help="lm (default): banded Gauss-Newton/Levenberg-Marquardt run to convergence, same energy, "
+        "~15x faster (docs/optimizer.md); adam: the paper's 1,500-step schedule",
+    )
     p.add_argument("--no-postproc", action="store_true", help="skip the contact post-processing and IK")
     p.add_argument("--wo-vel", action="store_true", help="ablation: drop the velocity term E_V")
     p.add_argument("--wo-acc", action="store_true", help="ablation: drop the acceleration term E_A")
     p.add_argument("--wo-vel-acc", action="store_true", help="ablation: drop E_V and E_A (2D keypoints only)")
     p.add_argument("--no-scale-calibration", action="store_true", help="skip the camera scale calibration")
-    p.add_argument("--camera-smoothing", type=_camera_smoothing, default="auto", metavar="auto|SIGMA",
-                   help="low-pass the input camera over time: auto (default) smooths only a camera recovered from the "
-                        "HMR's roots (GVHMR, WHAM; sigma 3 frames) and leaves a given one (TRAM, Human3R, npz, --camera) "
-                        "untouched; a number forces that Gaussian sigma in frames, 0 = off")
-    p.add_argument("--camera-refine", choices=("auto", "on", "off"), default="auto",
-                   help="refine the camera's per-frame translation jointly with the body: auto (default) only for a "
-                        "camera recovered from the HMR's roots that moves (a given or tripod camera is kept bit for bit)")
-    p.add_argument("--camera", metavar="FILE", default=None,
-                   help="take the camera trajectory from another method (a TRAM camera.npy, or an npz with R_w2c/t_w2c[/K]) "
-                        "and re-express the world motion in its world through the input's in-camera motion "
-                        "(as the paper evaluates GVHMR with TRAM's camera); scale calibration then reconciles the layouts")
-    p.add_argument("--ground", type=_ground_arg, default="auto", metavar="auto|none|y=H",
-                   help="ground for the feet: auto (default: a robust plane fit to the planted feet; a motion without "
-                        "contact keeps its feet as they are), none, or y=H (a level ground at H metres); planted feet are "
-                        "put on it and no foot point goes below it (docs/optimizer.md)")
+    p.add_argument(
+        "--camera-smoothing",
+        type=_camera_smoothing,
+        default="auto",
+        metavar="auto|SIGMA",
+        help="low-pass the input camera over time: auto (default) smooths only a camera recovered from the "
+        "HMR's roots (GVHMR, WHAM; sigma 3 frames) and leaves a given one (TRAM, Human3R, npz, --camera) "
+        "untouched; a number forces that Gaussian sigma in frames, 0 = off",
+    )
+    p.add_argument(
+        "--camera-refine",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="refine the camera's per-frame translation jointly with the body: auto (default) only for a "
+        "camera recovered from the HMR's roots that moves (a given or tripod camera is kept bit for bit)",
+    )
+    p.add_argument(
+        "--camera",
+        metavar="FILE",
+        default=None,
+        help="take the camera trajectory from another method (a TRAM camera.npy, or an npz with R_w2c/t_w2c[/K]) "
+        "and re-express the world motion in its world through the input's in-camera motion "
+        "(as the paper evaluates GVHMR with TRAM's camera); scale calibration then reconciles the layouts",
+    )
+    p.add_argument(
+        "--ground",
+        type=_ground_arg,
+        default="auto",
+        metavar="auto|none|y=H",
+        help="ground for the feet: auto (default: a robust plane fit to the planted feet; a motion without "
+        "contact keeps its feet as they are), none, or y=H (a level ground at H metres); planted feet are "
+        "put on it and no foot point goes below it (docs/optimizer.md)",
+    )
     p.add_argument("--report", metavar="JSON", help="write energies, history, timings")
-    p.add_argument("--stream", action="store_true",
-                   help="replay the input through the bounded-latency streaming refiner (sliding windows, the lm solver; "
-                        "docs/batch.md)")
-    p.add_argument("--window", type=_window_arg, default="auto", metavar="auto|off|N",
-                   help="offline refinement in overlapping windows of N frames solved in turn, memory bounded by one "
-                        "window: auto (default) solves up to 1,500 frames as one piece and longer inputs in windows of "
-                        "1,000; off: one piece (refused before any work when it cannot fit in memory)")
-    p.add_argument("--latency", type=float, default=1.0, metavar="SECONDS",
-                   help="--stream: seconds between a frame's arrival and its refined output (default 1.0)")
+    p.add_argument(
+        "--stream",
+        action="store_true",
+        help="replay the input through the bounded-latency streaming refiner (sliding windows, the lm solver; "
+        "docs/batch.md)",
+    )
+    p.add_argument(
+        "--window",
+        type=_window_arg,
+        default="auto",
+        metavar="auto|off|N",
+        help="offline refinement in overlapping windows of N frames solved in turn, memory bounded by one "
+        "window: auto (default) solves up to 1,500 frames as one piece and longer inputs in windows of "
+        "1,000; off: one piece (refused before any work when it cannot fit in memory)",
+    )
+    p.add_argument(
+        "--latency",
+        type=float,
+        default=1.0,
+        metavar="SECONDS",
+        help="--stream: seconds between a frame's arrival and its refined output (default 1.0)",
+    )
     try:  # ``batch`` reuses these options and has its own --force
-        p.add_argument("--force", action="store_true", help="allow -o/--report to replace an input file of this command")
+        p.add_argument(
+            "--force", action="store_true", help="allow -o/--report to replace an input file of this command"
+        )
     except argparse.ArgumentError:
         pass
     from .keypoints import add_video_arguments
@@ -198,8 +260,10 @@ def print_one(res, out) -> None:
         print(p.shape_note)
     g = p.ground or {}
     if g.get("method") not in (None, "none"):
-        print(f"ground: {g['method']}, height {g['height_m']:.3f} m, tilt {g['tilt_deg']:.1f} deg"
-              + ("" if g.get("used") else " (not used: no planted foot)"))
+        print(
+            f"ground: {g['method']}, height {g['height_m']:.3f} m, tilt {g['tilt_deg']:.1f} deg"
+            + ("" if g.get("used") else " (not used: no planted foot)")
+        )
     print(res.camera.describe())
 
 
@@ -210,8 +274,10 @@ def print_tracks(res, out) -> None:
     for p in res.people:
         if p.shape_note:
             print(f"  track {p.input.meta.get('track')}: {p.shape_note}")
-    print(f"wrote {out} ({len(res.people)} people, {res.camera.frames} camera frames, one shared camera, "
-          f"scale {res.scale:.4f}, {res.wall_time_s:.1f} s)")
+    print(
+        f"wrote {out} ({len(res.people)} people, {res.camera.frames} camera frames, one shared camera, "
+        f"scale {res.scale:.4f}, {res.wall_time_s:.1f} s)"
+    )
     for p in res.people:
         print(f"  track {p.track}: {p.sequence.num_frames} frames, cues: {p.cues}; {describe(p.keypoints)}")
         if p.warning:

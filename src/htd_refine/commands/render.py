@@ -2,39 +2,65 @@
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 from .refine import FORMATS
 
 
 def add_motion_arguments(p) -> None:
     """The motions ``render`` and ``view`` show: the refined file, its initialization, ground truth."""
-    p.add_argument("refined", help="refined motion (npz written by `htd-refine refine`; several people where the file holds them)")
+    p.add_argument(
+        "refined", help="refined motion (npz written by `htd-refine refine`; several people where the file holds them)"
+    )
     src = p.add_mutually_exclusive_group()
     src.add_argument("--init", metavar="NPZ", help="the initialization as an npz, drawn in a second colour")
-    src.add_argument("--input", metavar="HMR_OUTPUT", help="the HMR output that was refined (GVHMR, TRAM, WHAM, Human3R), drawn as the initialization")
+    src.add_argument(
+        "--input",
+        metavar="HMR_OUTPUT",
+        help="the HMR output that was refined (GVHMR, TRAM, WHAM, Human3R), drawn as the initialization",
+    )
     p.add_argument("--format", default="auto", choices=FORMATS, help="format of --input (default: detect)")
     p.add_argument("--gt", metavar="NPZ", help="ground truth as an npz (e.g. the demo's gt.npz), drawn in green")
 
 
 def add_arguments(p) -> None:
     add_motion_arguments(p)
-    p.add_argument("--video", metavar="VIDEO", help="the input video (default: a neutral background at the input's resolution)")
-    p.add_argument("--video-start", type=int, default=None, metavar="N",
-                   help="video frame of the motion's first frame (default: the reader's frame indices, else 0 with equal lengths)")
+    p.add_argument(
+        "--video", metavar="VIDEO", help="the input video (default: a neutral background at the input's resolution)"
+    )
+    p.add_argument(
+        "--video-start",
+        type=int,
+        default=None,
+        metavar="N",
+        help="video frame of the motion's first frame (default: the reader's frame indices, else 0 with equal lengths)",
+    )
     p.add_argument("-o", "--out", required=True, help="output MP4 (H.264)")
-    p.add_argument("--joint", default="left_ankle", help="SMPL joint whose speed/acceleration is traced under the frames (default left_ankle)")
+    p.add_argument(
+        "--joint",
+        default="left_ankle",
+        help="SMPL joint whose speed/acceleration is traced under the frames (default left_ankle)",
+    )
     p.add_argument("--no-trace", action="store_true", help="no speed/acceleration strip")
     p.add_argument("--no-keypoints", action="store_true", help="do not draw the 2D keypoints")
-    p.add_argument("--scale", type=float, default=1.0, help="output scale relative to the input video (e.g. 0.5 for a quick look)")
+    p.add_argument(
+        "--scale", type=float, default=1.0, help="output scale relative to the input video (e.g. 0.5 for a quick look)"
+    )
     p.add_argument("--crf", type=int, default=20, help="x264 quality, lower = better (default 20)")
     p.add_argument("--preset", default="veryfast", help="x264 speed preset (default veryfast)")
     p.add_argument("--init-label", default=None, help="legend text of the initialization (default: its format)")
-    p.add_argument("--range", default=None, metavar="A:B",
-                   help="only the input's frames A..B-1 (either may be left out): render a long motion in pages")
+    p.add_argument(
+        "--range",
+        default=None,
+        metavar="A:B",
+        help="only the input's frames A..B-1 (either may be left out): render a long motion in pages",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--body", default="mesh", choices=("mesh", "capsules"),
-                   help="world view: the skinned body (default) or capsules")
+    p.add_argument(
+        "--body",
+        default="mesh",
+        choices=("mesh", "capsules"),
+        help="world view: the skinned body (default) or capsules",
+    )
 
 
 def load_motions(path, kind: str, label: str):
@@ -87,7 +113,9 @@ def check_timeline_of(args, gt, init, refined) -> None:
 
     for path, ms in ((args.refined, refined), (args.init or args.input, init), (args.gt, gt)):
         check_timeline(ms, path)
-    check_timeline(gt + init + refined, ", ".join(str(p) for p in (args.refined, args.init or args.input, args.gt) if p))
+    check_timeline(
+        gt + init + refined, ", ".join(str(p) for p in (args.refined, args.init or args.input, args.gt) if p)
+    )
 
 
 def align_frames(refined, init):
@@ -116,10 +144,9 @@ def run(args) -> int:
     import warnings
 
     from ..core.errors import InputError
+    from ..io.atomic import check_outputs
     from ..io.video import open_video
     from ..viz.render import RenderOptions, render_video
-
-    from ..io.atomic import check_outputs
 
     out = check_outputs(args, [("-o", args.out)])[0]
     from ..conventions import SMPL_JOINT_NAMES
@@ -140,7 +167,9 @@ def run(args) -> int:
     from ..viz.render import check_output_size
 
     # the first motion drawn sets the frame size: refused before anything is allocated
-    path, first = next((p, ms[0]) for p, ms in ((args.gt, gt), (args.init or args.input, init), (args.refined, refined)) if ms)
+    path, first = next(
+        (p, ms[0]) for p, ms in ((args.gt, gt), (args.init or args.input, init), (args.refined, refined)) if ms
+    )
     check_output_size(first.image_size, args.scale, not args.no_trace, path)
     motions = gt + init + refined
     if getattr(args, "range", None):
@@ -152,9 +181,17 @@ def run(args) -> int:
             raise InputError(f"{args.refined}: {e}") from None
         explicit = True
     video = open_video(args.video) if args.video else None
-    opts = RenderOptions(joint=None if args.no_trace else args.joint, scale=args.scale, crf=args.crf, preset=args.preset,
-                         keypoints=not args.no_keypoints, progress=not args.quiet, body=args.body)
-    stats = render_video(out, motions, video=video, video_start=args.video_start or 0, options=opts,
-                         explicit_mapping=explicit)
+    opts = RenderOptions(
+        joint=None if args.no_trace else args.joint,
+        scale=args.scale,
+        crf=args.crf,
+        preset=args.preset,
+        keypoints=not args.no_keypoints,
+        progress=not args.quiet,
+        body=args.body,
+    )
+    stats = render_video(
+        out, motions, video=video, video_start=args.video_start or 0, options=opts, explicit_mapping=explicit
+    )
     print(f"wrote {out}: {stats.summary()}", file=sys.stdout)
     return 0

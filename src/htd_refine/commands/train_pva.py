@@ -100,7 +100,6 @@ def run(args) -> int:
     from ..bench.pva_data import FilmBank, WindowConfig
     from ..cues.features import INIT_FEAT_DIM
     from ..cues.train import DEFAULT_TRAIN_SUBSETS, DEFAULT_VAL_SUBSETS, VAL_STREAM, TrainConfig, train
-
     from ..io.atomic import check_output_path, check_outputs
 
     # before any work: the model and checkpoint paths are writable and never the --resume file's model

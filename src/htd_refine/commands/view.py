@@ -9,15 +9,32 @@ from .render import _range, add_motion_arguments, align_frames, check_timeline_o
 def add_arguments(p) -> None:
     add_motion_arguments(p)
     p.add_argument("-o", "--out", required=True, help="output HTML file (self-contained, opens offline)")
-    p.add_argument("--joint", default="left_ankle", help="joint plotted first (default left_ankle; any SMPL joint can be picked in the page)")
+    p.add_argument(
+        "--joint",
+        default="left_ankle",
+        help="joint plotted first (default left_ankle; any SMPL joint can be picked in the page)",
+    )
     p.add_argument("--title", default=None, help="page title (default: the refined file's name)")
     p.add_argument("--init-label", default=None, help="legend text of the initialization")
-    p.add_argument("--range", default=None, metavar="A:B",
-                   help="only video frames A..B-1 (either may be left out), to page through a long motion at full rate")
-    p.add_argument("--max-frames", type=int, default=None, metavar="N",
-                   help="decimate to every k-th frame when more than N frames are shown (default 9000: 5 min at 30 fps)")
-    p.add_argument("--body", default="mesh", choices=("mesh", "capsules"),
-                   help="draw the skinned body (default; a toggle in the page switches to capsules) or capsules only")
+    p.add_argument(
+        "--range",
+        default=None,
+        metavar="A:B",
+        help="only video frames A..B-1 (either may be left out), to page through a long motion at full rate",
+    )
+    p.add_argument(
+        "--max-frames",
+        type=int,
+        default=None,
+        metavar="N",
+        help="decimate to every k-th frame when more than N frames are shown (default 9000: 5 min at 30 fps)",
+    )
+    p.add_argument(
+        "--body",
+        default="mesh",
+        choices=("mesh", "capsules"),
+        help="draw the skinned body (default; a toggle in the page switches to capsules) or capsules only",
+    )
 
 
 def run(args) -> int:
@@ -25,18 +42,19 @@ def run(args) -> int:
 
     from ..conventions import SMPL_JOINT_NAMES
     from ..core.errors import InputError
+    from ..io.atomic import check_outputs
     from ..viz.html import write_viewer
     from .render import load_init, load_motions
-
-    from ..io.atomic import check_outputs
 
     out = check_outputs(args, [("-o", args.out)])[0]
     for flag, text in (("--title", args.title), ("--init-label", args.init_label)):
         try:
             (text or "").encode("utf-8")
         except UnicodeEncodeError as e:  # a byte that is not UTF-8 (the shell passed it through as a surrogate)
-            raise InputError(f"{flag}: not valid UTF-8 text (byte 0x{ord(text[e.start]) & 0xFF:02x} at character "
-                             f"{e.start}); give the text in UTF-8") from None
+            raise InputError(
+                f"{flag}: not valid UTF-8 text (byte 0x{ord(text[e.start]) & 0xFF:02x} at character "
+                f"{e.start}); give the text in UTF-8"
+            ) from None
     if args.joint not in SMPL_JOINT_NAMES:
         raise InputError(f"--joint {args.joint!r}: unknown joint; expected one of {', '.join(SMPL_JOINT_NAMES)}")
     with warnings.catch_warnings():

@@ -21,8 +21,9 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-from . import rotations as roma  # roma's two conversions without torch._dynamo
 import torch
+
+from . import rotations as roma  # roma's two conversions without torch._dynamo
 
 __all__ = [
     "rigid_transform_root",

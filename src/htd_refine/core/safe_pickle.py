@@ -388,7 +388,8 @@ class _JoblibUnpickler(_AllowList, pickle._Unpickler):  # type: ignore[name-defi
 
     def find_class(self, module: str, name: str) -> Any:
         if (module, name) in _OLD_JOBLIB:
-            raise UnsafePickleError(f"{self._label}: pre-0.10 joblib format (arrays in companion files) is not supported")
+            raise UnsafePickleError(
+                f"{self._label}: pre-0.10 joblib format (arrays in companion files) is not supported")
         return super().find_class(module, name)
 
     def load_build(self) -> None:
@@ -414,8 +415,7 @@ def _no_records(obj: Any, label: str, depth: int = 0) -> Any:
     return obj
 
 
-def safe_joblib_load(path: str | os.PathLike, *,
-                     extra_classes: dict[tuple[str, str], Callable] | None = None) -> Any:
+def safe_joblib_load(path: str | os.PathLike, *, extra_classes: dict[tuple[str, str], Callable] | None = None) -> Any:
     """Load a ``joblib.dump`` file (or a plain pickle) without joblib and without running code.
 
     joblib's container (format >= 0.10, the only one joblib has written since 2016) is a
@@ -450,8 +450,7 @@ def safe_joblib_load(path: str | os.PathLike, *,
     return _no_records(obj, label)
 
 
-def load_npy_pickled(path: str | os.PathLike, *,
-                     extra_classes: dict[tuple[str, str], Callable] | None = None) -> Any:
+def load_npy_pickled(path: str | os.PathLike, *, extra_classes: dict[tuple[str, str], Callable] | None = None) -> Any:
     """Read an object ``.npy`` (pickled payload after the npy header) safely.
 
     ``np.save`` of an object array writes the header then ``pickle.dump`` of

@@ -28,8 +28,14 @@ BBOX_ENLARGE = 1.2
 BBOX_SMOOTH_S = 0.1
 
 
-def bbox_from_keypoints(kp: np.ndarray, conf: np.ndarray, fps: float = 30.0, min_conf: float = BBOX_MIN_CONF,
-                        enlarge: float = BBOX_ENLARGE, smooth_s: float = BBOX_SMOOTH_S) -> tuple[np.ndarray, np.ndarray]:
+def bbox_from_keypoints(
+    kp: np.ndarray,
+    conf: np.ndarray,
+    fps: float = 30.0,
+    min_conf: float = BBOX_MIN_CONF,
+    enlarge: float = BBOX_ENLARGE,
+    smooth_s: float = BBOX_SMOOTH_S,
+) -> tuple[np.ndarray, np.ndarray]:
     """Per-frame square box from 2D keypoints (T,17,2) px, conf (T,17): centre (T,2) px, side (T,) px.
 
     See the module docstring for the rule. ``fps`` converts ``smooth_s`` to frames.

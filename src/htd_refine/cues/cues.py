@@ -22,8 +22,8 @@ from typing import Optional, Union
 
 import numpy as np
 
-from ..io.atomic import save_npz
 from ..core.errors import InputError
+from ..io.atomic import save_npz
 from ..io.npz import open_npz
 
 NUM_KP = 17
@@ -67,10 +67,17 @@ class Cues:
         return replace(self, **changes)
 
     def validate(self, where: str = "cues") -> None:
-        """Check shapes and values, zero the invalid frames; raise :class:`InputError` naming ``where`` and the field."""
+        """Check shapes and values, zero the invalid frames; raise :class:`InputError` naming ``where`` and the
+        field."""
         T = self.num_frames
-        shapes = {"kp2d": (NUM_KP, 2), "kp2d_conf": (NUM_KP,), "vel": (NUM_KP, 3), "vel_conf": (NUM_KP,),
-                  "acc": (NUM_KP, 3), "acc_conf": (NUM_KP,)}
+        shapes = {
+            "kp2d": (NUM_KP, 2),
+            "kp2d_conf": (NUM_KP,),
+            "vel": (NUM_KP, 3),
+            "vel_conf": (NUM_KP,),
+            "acc": (NUM_KP, 3),
+            "acc_conf": (NUM_KP,),
+        }
         for name, tail in shapes.items():
             v = getattr(self, name)
             if v is None:
@@ -109,8 +116,10 @@ class Cues:
         if T is not None and T != num_frames:
             raise InputError(f"{where}: cues have {T} frames, the sequence has {num_frames}")
         if self.fps is not None and abs(self.fps - fps) > 1e-3 * fps:
-            raise InputError(f"{where}: field 'fps' is {self.fps:g}, the sequence runs at {fps:g} fps "
-                             "(velocities and accelerations are per second of that frame rate)")
+            raise InputError(
+                f"{where}: field 'fps' is {self.fps:g}, the sequence runs at {fps:g} fps "
+                "(velocities and accelerations are per second of that frame rate)"
+            )
 
 
 def load_cues_npz(path: Union[str, Path]) -> Cues:
@@ -130,8 +139,11 @@ def load_cues_npz(path: Union[str, Path]) -> Cues:
                     raise InputError(f"{path}: field {name!r} is not numeric (dtype {raw.dtype})")
                 # vel/acc may be NaN at their undefined first/last frames: Cues.validate checks the rest
                 with np.errstate(over="ignore", invalid="ignore"):  # float64 beyond float32 -> inf, refused below
-                    arr = raw.astype(np.float32) if name in ("vel", "acc", "vel_conf", "acc_conf") else \
-                        as_array(raw, path, name, dtype=np.float32)
+                    arr = (
+                        raw.astype(np.float32)
+                        if name in ("vel", "acc", "vel_conf", "acc_conf")
+                        else as_array(raw, path, name, dtype=np.float32)
+                    )
                 if arr.ndim == 0:
                     raise InputError(f"{path}: field {name!r} is a scalar, expected per-frame values")
                 limit, unit = (MAX_PIXELS, "px") if name == "kp2d" else (MAX_TRANSL_M, "m/s or m/s^2")
@@ -162,8 +174,12 @@ def cues_from_sequence(seq) -> Cues:
     """The HMR's own 2D keypoints as the only cue (the paper's "w/o vel & acc" variant)."""
     kp = None if seq.kp2d is None else np.asarray(seq.kp2d, np.float32)
     conf = None if seq.kp2d_conf is None or kp is None else np.asarray(seq.kp2d_conf, np.float32)
-    return Cues(kp2d=kp, kp2d_conf=conf, fps=float(seq.fps),
-                meta={"source": f"{seq.meta.get('source', 'sequence')} (kp2d)", "kind": "kp2d"})
+    return Cues(
+        kp2d=kp,
+        kp2d_conf=conf,
+        fps=float(seq.fps),
+        meta={"source": f"{seq.meta.get('source', 'sequence')} (kp2d)", "kind": "kp2d"},
+    )
 
 
 def cues_from_joints_cam(coco17_cam, K, fps: float) -> Cues:
@@ -190,5 +206,11 @@ def cues_from_joints_cam(coco17_cam, K, fps: float) -> Cues:
     if T >= 3:
         acc[1:-1] = acceleration(J, fps)
     f32 = lambda x: x.numpy().astype(np.float32)  # noqa: E731
-    return Cues(kp2d=f32(kp), kp2d_conf=np.ones((T, NUM_KP), np.float32), vel=f32(vel), acc=f32(acc),
-                fps=float(fps), meta={"source": "exact cues from camera-space joints", "kind": "exact"})
+    return Cues(
+        kp2d=f32(kp),
+        kp2d_conf=np.ones((T, NUM_KP), np.float32),
+        vel=f32(vel),
+        acc=f32(acc),
+        fps=float(fps),
+        meta={"source": "exact cues from camera-space joints", "kind": "exact"},
+    )

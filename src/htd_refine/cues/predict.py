@@ -47,8 +47,8 @@ import torch
 
 from ..conventions import world_to_camera
 from ..core.errors import InputError
-from .cues import Cues
 from .boxes import bbox_from_keypoints
+from .cues import Cues
 from .features import init_features
 from .pva import keypoints_to_pixels, load_model, make_keypoint_features
 

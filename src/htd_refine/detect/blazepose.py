@@ -33,7 +33,6 @@ from typing import Optional
 
 import numpy as np
 
-
 #: BlazePose's 33 landmarks, in its order.
 LANDMARK_NAMES: tuple[str, ...] = (
     "nose", "left_eye_inner", "left_eye", "left_eye_outer", "right_eye_inner", "right_eye", "right_eye_outer",
@@ -134,8 +133,13 @@ class _NativeStderrMute:
             cls.saved_fd = saved
             if real:
                 cls.py_stderr = sys.stderr
-                sys.stderr = open(os.dup(saved), "w", buffering=1, encoding=getattr(sys.stderr, "encoding", None) or "utf-8",
-                                  errors="backslashreplace")
+                sys.stderr = open(
+                    os.dup(saved),
+                    "w",
+                    buffering=1,
+                    encoding=getattr(sys.stderr, "encoding", None) or "utf-8",
+                    errors="backslashreplace",
+                )
         cls.depth += 1
         return True
 
@@ -158,7 +162,9 @@ class _NativeStderrMute:
             cls.saved_fd = None
 
 
-def crop_square(image: np.ndarray, cx: float, cy: float, side: float, out_px: int) -> tuple[np.ndarray, float, float, float]:
+def crop_square(
+    image: np.ndarray, cx: float, cy: float, side: float, out_px: int
+) -> tuple[np.ndarray, float, float, float]:
     """Square crop of ``side`` px centred at (cx, cy), zero-padded, resized to ``out_px``.
 
     Returns (crop, x0, y0, scale) with full-image ``x = x0 + u · scale`` for crop pixel u.
@@ -171,7 +177,7 @@ def crop_square(image: np.ndarray, cx: float, cy: float, side: float, out_px: in
     xa, ya, xb, yb = max(x0, 0), max(y0, 0), min(x0 + S, W), min(y0 + S, H)
     crop = np.zeros((S, S, 3), np.uint8)
     if xb > xa and yb > ya:
-        crop[ya - y0:yb - y0, xa - x0:xb - x0] = image[ya:yb, xa:xb]
+        crop[ya - y0 : yb - y0, xa - x0 : xb - x0] = image[ya:yb, xa:xb]
     interp = cv2.INTER_AREA if S > out_px else cv2.INTER_LINEAR
     return cv2.resize(crop, (out_px, out_px), interpolation=interp), float(x0), float(y0), S / out_px
 
@@ -179,16 +185,26 @@ def crop_square(image: np.ndarray, cx: float, cy: float, side: float, out_px: in
 class BlazePose:
     """One person's BlazePose (see the module docstring); ``close()`` or use as a context manager."""
 
-    def __init__(self, crop_scale: float = CROP_SCALE, crop_px: int = CROP_PX, min_detection_confidence: float = 0.5,
-                 tracking: bool = False):
+    def __init__(
+        self,
+        crop_scale: float = CROP_SCALE,
+        crop_px: int = CROP_PX,
+        min_detection_confidence: float = 0.5,
+        tracking: bool = False,
+    ):
         pose, dl = _mediapipe()
         self.crop_scale, self.crop_px = float(crop_scale), int(crop_px)
         self._pose = None
         self._muted = _NativeStderrMute.on()
         try:
             with _no_download(dl):
-                self._pose = pose.Pose(static_image_mode=not tracking, model_complexity=1, smooth_landmarks=tracking,
-                                       enable_segmentation=False, min_detection_confidence=min_detection_confidence)
+                self._pose = pose.Pose(
+                    static_image_mode=not tracking,
+                    model_complexity=1,
+                    smooth_landmarks=tracking,
+                    enable_segmentation=False,
+                    min_detection_confidence=min_detection_confidence,
+                )
         except BaseException:
             if self._muted:
                 _NativeStderrMute.off()

@@ -89,7 +89,9 @@ class CocoMap:
         for j, (b, nb) in enumerate(zip(BASE, NEIGHBOURS)):
             base = xy[..., b, :]
             d = xy[..., list(nb), :] - base[..., None, :]
-            out[..., j, :] = base + np.einsum("...kc,k->...c", d, np.asarray(self.weights[j], np.float64)) + s * self.offsets[j]
+            out[..., j, :] = (
+                base + np.einsum("...kc,k->...c", d, np.asarray(self.weights[j], np.float64)) + s * self.offsets[j]
+            )
         conf = L[..., list(BASE), 2]
         if detected is not None:
             det = np.asarray(detected, bool)
@@ -99,12 +101,19 @@ class CocoMap:
 
     def to_json(self) -> dict:
         return {
-            "version": self.version, "info": self.info,
+            "version": self.version,
+            "info": self.info,
             "scale": "larger side of the bounding box of the 33 landmarks, px",
-            "joints": [{"name": COCO17_NAMES[j], "base": LANDMARK_NAMES[BASE[j]],
-                        "neighbours": [LANDMARK_NAMES[k] for k in NEIGHBOURS[j]],
-                        "weights": [round(float(w), 6) for w in self.weights[j]],
-                        "offset": [round(float(v), 6) for v in self.offsets[j]]} for j in range(17)],
+            "joints": [
+                {
+                    "name": COCO17_NAMES[j],
+                    "base": LANDMARK_NAMES[BASE[j]],
+                    "neighbours": [LANDMARK_NAMES[k] for k in NEIGHBOURS[j]],
+                    "weights": [round(float(w), 6) for w in self.weights[j]],
+                    "offset": [round(float(v), 6) for v in self.offsets[j]],
+                }
+                for j in range(17)
+            ],
         }
 
     @classmethod
@@ -114,7 +123,9 @@ class CocoMap:
             raise ValueError("coco map: joints are not COCO-17 in order")
         w, o = [], np.zeros((17, 2))
         for j, jd in enumerate(joints):
-            if [LANDMARK_NAMES.index(n) for n in jd["neighbours"]] != list(NEIGHBOURS[j]) or jd["base"] != LANDMARK_NAMES[BASE[j]]:
+            if [LANDMARK_NAMES.index(n) for n in jd["neighbours"]] != list(NEIGHBOURS[j]) or jd[
+                "base"
+            ] != LANDMARK_NAMES[BASE[j]]:
                 raise ValueError(f"coco map: joint {jd['name']} uses other landmarks than this code")
             w.append(np.asarray(jd["weights"], np.float64))
             o[j] = jd["offset"]
@@ -136,8 +147,15 @@ def load_coco_map(path=None) -> CocoMap:
     return CocoMap.from_json(json.loads(Path(path).read_text()))
 
 
-def fit_coco_map(landmarks: np.ndarray, target: np.ndarray, weight: np.ndarray, ridge: float = 1.0,
-                 huber_px: float = 8.0, iters: int = 5, version: str = "fitted") -> CocoMap:
+def fit_coco_map(
+    landmarks: np.ndarray,
+    target: np.ndarray,
+    weight: np.ndarray,
+    ridge: float = 1.0,
+    huber_px: float = 8.0,
+    iters: int = 5,
+    version: str = "fitted",
+) -> CocoMap:
     """Fit the map: landmarks (N,33,≥2) px, ViTPose targets (N,17,2) px, weight (N,17) ≥ 0 (0 = unused).
 
     Per joint, least squares on x and y with shared weights (IRLS with a Huber loss of
@@ -167,7 +185,7 @@ def fit_coco_map(landmarks: np.ndarray, target: np.ndarray, weight: np.ndarray, 
         A[:n, k], A[n:, k + 1] = s[ok], s[ok]
         y = np.concatenate((r[:, 0], r[:, 1]))
         w = np.tile(W0[ok, j], 2)
-        lam = ridge * float((A ** 2).sum(0).mean())
+        lam = ridge * float((A**2).sum(0).mean())
         irls = np.ones(2 * n)
         for _ in range(iters):
             ww = w * irls

@@ -26,8 +26,8 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from ..core.progress import Progress
 from ..core.errors import InputError
+from ..core.progress import Progress
 from .blazepose import CROP_PX, CROP_SCALE, NUM_LANDMARKS, BlazePose, mediapipe_version
 
 #: Bump whenever what the detector writes changes (crop rule, model, landmark fields).
@@ -121,7 +121,11 @@ def _writable(folder: Path) -> bool:
 
 def cache_dirs(video: Path) -> list[Path]:
     """Candidate cache folders, best first: beside the video (if its folder is writable), then the user cache."""
-    user = Path(os.environ[CACHE_ENV]) if os.environ.get(CACHE_ENV) else Path.home() / ".cache" / "htd_refine" / "keypoints"
+    user = (
+        Path(os.environ[CACHE_ENV])
+        if os.environ.get(CACHE_ENV)
+        else Path.home() / ".cache" / "htd_refine" / "keypoints"
+    )
     here = video.resolve().parent
     return ([here / ".htd_refine_cache"] if _writable(here) else []) + [user]
 
@@ -166,10 +170,19 @@ def _load_cached(path: Path, people: Sequence[PersonBoxes], start: int, stop: in
     try:
         with np.load(path, allow_pickle=False) as z:
             res = VideoLandmarks(
-                landmarks=z["landmarks"], detected=z["detected"], boxes=z["boxes"], person_ids=z["person_ids"],
-                frames=z["frames"], fps=float(z["fps"]), image_size=tuple(int(v) for v in z["image_size"]),
-                video=str(z["video"]), detector=str(z["detector"]),
-                box_sources=[str(s) for s in z["box_sources"]], seconds=float(z["seconds"]), cached=True)
+                landmarks=z["landmarks"],
+                detected=z["detected"],
+                boxes=z["boxes"],
+                person_ids=z["person_ids"],
+                frames=z["frames"],
+                fps=float(z["fps"]),
+                image_size=tuple(int(v) for v in z["image_size"]),
+                video=str(z["video"]),
+                detector=str(z["detector"]),
+                box_sources=[str(s) for s in z["box_sources"]],
+                seconds=float(z["seconds"]),
+                cached=True,
+            )
     except Exception as e:  # not an npz, a missing field, objects, text where numbers belong
         return None, f"unreadable ({e.__class__.__name__})"
     L, det, bx = res.landmarks, res.detected, res.boxes
@@ -195,9 +208,16 @@ def _load_cached(path: Path, people: Sequence[PersonBoxes], start: int, stop: in
     return res, None
 
 
-def extract_landmarks(video, people: Optional[Sequence[PersonBoxes]] = None, start: int = 0, stop: Optional[int] = None,
-                      progress: bool = True, cache: bool = True, detector_factory: Optional[Callable] = None,
-                      log: Callable[[str], None] = lambda s: None) -> VideoLandmarks:
+def extract_landmarks(
+    video,
+    people: Optional[Sequence[PersonBoxes]] = None,
+    start: int = 0,
+    stop: Optional[int] = None,
+    progress: bool = True,
+    cache: bool = True,
+    detector_factory: Optional[Callable] = None,
+    log: Callable[[str], None] = lambda s: None,
+) -> VideoLandmarks:
     """BlazePose landmarks for ``people`` (None: one person, BlazePose's own detection) in frames [start, stop).
 
     Each person's ``boxes`` must have ``stop - start`` rows. Raises :class:`InputError` for an
@@ -210,16 +230,20 @@ def extract_landmarks(video, people: Optional[Sequence[PersonBoxes]] = None, sta
     n = reader.num_frames
     stop = n if stop is None else int(stop)
     if stop > n:
-        raise InputError(f"{video}: the video has {n} frames, frames up to {stop - 1} are needed "
-                         "(is it the video this motion came from?)")
+        raise InputError(
+            f"{video}: the video has {n} frames, frames up to {stop - 1} are needed "
+            "(is it the video this motion came from?)"
+        )
     if not 0 <= start < stop:
         raise InputError(f"{video}: empty frame range [{start}, {stop})")
     T = stop - start
     people = list(people) if people else [PersonBoxes(0, None, "BlazePose person detection")]
     for p in people:
         if p.boxes is not None and np.asarray(p.boxes).shape != (T, 3):
-            raise InputError(f"{video}: person {p.person_id}: boxes have shape {np.asarray(p.boxes).shape}, "
-                             f"expected ({T},3) for frames [{start}, {stop})")
+            raise InputError(
+                f"{video}: person {p.person_id}: boxes have shape {np.asarray(p.boxes).shape}, "
+                f"expected ({T},3) for frames [{start}, {stop})"
+            )
     key = cache_key(video, people, start, stop) if cache else None  # hashing the content: only when caching
     if cache:
         hit = _find_cached(video, key)
@@ -254,9 +278,18 @@ def extract_landmarks(video, people: Optional[Sequence[PersonBoxes]] = None, sta
         bar.close()
         for d in dets:
             d.close()
-    res = VideoLandmarks(landmarks=L, detected=found, boxes=boxes, person_ids=np.array([p.person_id for p in people], np.int64),
-                         frames=np.arange(start, stop, dtype=np.int64), fps=reader.fps, image_size=tuple(reader.size),
-                         video=str(video), box_sources=[p.source for p in people], seconds=time.perf_counter() - t0)
+    res = VideoLandmarks(
+        landmarks=L,
+        detected=found,
+        boxes=boxes,
+        person_ids=np.array([p.person_id for p in people], np.int64),
+        frames=np.arange(start, stop, dtype=np.int64),
+        fps=reader.fps,
+        image_size=tuple(reader.size),
+        video=str(video),
+        box_sources=[p.source for p in people],
+        seconds=time.perf_counter() - t0,
+    )
     if cache:
         where = _write_cache(video, key, res)
         if where is not None:

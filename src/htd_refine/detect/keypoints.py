@@ -51,7 +51,9 @@ BOX_SMOOTH_S = 0.1
 LANDMARK_SMOOTH_S = 1.0 / 30.0
 
 
-def smooth_landmarks(landmarks: np.ndarray, detected: np.ndarray, fps: float, sigma_s: float = LANDMARK_SMOOTH_S) -> np.ndarray:
+def smooth_landmarks(
+    landmarks: np.ndarray, detected: np.ndarray, fps: float, sigma_s: float = LANDMARK_SMOOTH_S
+) -> np.ndarray:
     """Landmarks (P,T,33,4) with x, y low-passed over time within each run of detected frames (gaps stay gaps)."""
     out = np.array(landmarks, np.float32, copy=True)
     sig = float(sigma_s) * float(fps)
@@ -62,7 +64,9 @@ def smooth_landmarks(landmarks: np.ndarray, detected: np.ndarray, fps: float, si
         edges = np.flatnonzero(np.diff(np.concatenate(([0], det.astype(np.int8), [0]))))
         for a, b in zip(edges[::2], edges[1::2]):
             if b - a >= 3:
-                out[p, a:b, :, :2] = gaussian_filter1d(out[p, a:b, :, :2].astype(np.float64), sig, axis=0, mode="nearest")
+                out[p, a:b, :, :2] = gaussian_filter1d(
+                    out[p, a:b, :, :2].astype(np.float64), sig, axis=0, mode="nearest"
+                )
     return out
 
 
@@ -81,7 +85,9 @@ def project_coco17(seq, body=None) -> np.ndarray:
         return project(Jc, d["K"]).cpu().numpy().astype(np.float64)
 
 
-def boxes_from_points(pts: np.ndarray, fps: float, enlarge: float = PROJECTED_ENLARGE, smooth_s: float = BOX_SMOOTH_S) -> np.ndarray:
+def boxes_from_points(
+    pts: np.ndarray, fps: float, enlarge: float = PROJECTED_ENLARGE, smooth_s: float = BOX_SMOOTH_S
+) -> np.ndarray:
     """(T,3) square boxes (cx, cy, side px) around points (T,N,2), smoothed over ``smooth_s`` seconds."""
     lo, hi = pts.min(1), pts.max(1)
     c = 0.5 * (lo + hi)
@@ -156,7 +162,9 @@ def boxes_for_sequence(seq, body=None) -> tuple[np.ndarray, str]:
     b = seq.meta.get("bbx_xyxy")
     if b is not None and np.asarray(b).shape == (T, 4):
         b = np.asarray(b, np.float64)
-        return np.concatenate((0.5 * (b[:, :2] + b[:, 2:]), 1.2 * (b[:, 2:] - b[:, :2]).max(-1, keepdims=True)), -1), "bbx_xyxy"
+        return np.concatenate(
+            (0.5 * (b[:, :2] + b[:, 2:]), 1.2 * (b[:, 2:] - b[:, :2]).max(-1, keepdims=True)), -1
+        ), "bbx_xyxy"
     tb = _tram_boxes(seq)
     if tb is not None:
         return tb, "TRAM tracks.npy det_box"
@@ -165,8 +173,10 @@ def boxes_for_sequence(seq, body=None) -> tuple[np.ndarray, str]:
         return wb, "WHAM tracking_results.pth bbox"
     pts = project_coco17(seq, body)
     if not np.isfinite(pts).all():
-        raise InputError(f"{seq.meta.get('source', 'input')}: the motion projects behind the camera; "
-                         "cannot place a crop box (pass a keypoints file instead)")
+        raise InputError(
+            f"{seq.meta.get('source', 'input')}: the motion projects behind the camera; "
+            "cannot place a crop box (pass a keypoints file instead)"
+        )
     return boxes_from_points(pts, seq.fps), "the input's motion projected through its camera"
 
 
@@ -189,9 +199,16 @@ class SequenceKeypoints:
     info: dict = field(default_factory=dict)
 
 
-def keypoints_for_sequences(seqs: Sequence, video, body=None, progress: bool = True, cache: bool = True,
-                            coco_map: Optional[CocoMap] = None, log: Callable[[str], None] = lambda s: None,
-                            detector_factory=None) -> list[SequenceKeypoints]:
+def keypoints_for_sequences(
+    seqs: Sequence,
+    video,
+    body=None,
+    progress: bool = True,
+    cache: bool = True,
+    coco_map: Optional[CocoMap] = None,
+    log: Callable[[str], None] = lambda s: None,
+    detector_factory=None,
+) -> list[SequenceKeypoints]:
     """Detect every sequence's person in ``video`` (one decoding pass for all) and map to COCO-17.
 
     Each sequence's ``meta['frames']`` (video frame of each sample) says where to look; a video
@@ -207,11 +224,15 @@ def keypoints_for_sequences(seqs: Sequence, video, body=None, progress: bool = T
         fr = sample_frames(seq)
         src = seq.meta.get("source", "input")
         if fr.max() >= reader.num_frames:
-            raise InputError(f"{video}: the video has {reader.num_frames} frames but {src} has motion up to frame "
-                             f"{int(fr.max())}; is it the video this motion came from?")
+            raise InputError(
+                f"{video}: the video has {reader.num_frames} frames but {src} has motion up to frame "
+                f"{int(fr.max())}; is it the video this motion came from?"
+            )
         if abs(reader.fps - float(seq.fps)) > 0.01 * float(seq.fps):
-            raise InputError(f"{video}: the video runs at {reader.fps:g} fps, {src} at {float(seq.fps):g} fps; "
-                             "pass --fps to the input or the matching video")
+            raise InputError(
+                f"{video}: the video runs at {reader.fps:g} fps, {src} at {float(seq.fps):g} fps; "
+                "pass --fps to the input or the matching video"
+            )
         frame_lists.append(fr)
     start = int(min(f.min() for f in frame_lists))
     stop = int(max(f.max() for f in frame_lists)) + 1
@@ -219,20 +240,43 @@ def keypoints_for_sequences(seqs: Sequence, video, body=None, progress: bool = T
         b, why = boxes_for_sequence(seq, body)
         full = np.full((stop - start, 3), np.nan)
         full[fr - start] = b
-        people.append(PersonBoxes(int(seq.meta.get("track", i) if not isinstance(seq.meta.get("track"), str) else i), full, why))
+        people.append(
+            PersonBoxes(int(seq.meta.get("track", i) if not isinstance(seq.meta.get("track"), str) else i), full, why)
+        )
         sources.append(why)
-    res = extract_landmarks(video, people, start=start, stop=stop, progress=progress, cache=cache, log=log,
-                            detector_factory=detector_factory)
+    res = extract_landmarks(
+        video,
+        people,
+        start=start,
+        stop=stop,
+        progress=progress,
+        cache=cache,
+        log=log,
+        detector_factory=detector_factory,
+    )
     kp, conf = coco_map.apply(smooth_landmarks(res.landmarks, res.detected, res.fps), res.detected)
     out = []
     for i, fr in enumerate(frame_lists):
         rows = fr - start
         det = res.detected[i, rows]
-        out.append(SequenceKeypoints(
-            kp2d=kp[i, rows], kp2d_conf=conf[i, rows], detected=det, boxes=res.boxes[i, rows],
-            info={"video": str(video), "detector": res.detector, "map": coco_map.version, "boxes": sources[i],
-                  "detected_frames": int(det.sum()), "frames": int(len(rows)), "cached": res.cached,
-                  "seconds": res.seconds}))
+        out.append(
+            SequenceKeypoints(
+                kp2d=kp[i, rows],
+                kp2d_conf=conf[i, rows],
+                detected=det,
+                boxes=res.boxes[i, rows],
+                info={
+                    "video": str(video),
+                    "detector": res.detector,
+                    "map": coco_map.version,
+                    "boxes": sources[i],
+                    "detected_frames": int(det.sum()),
+                    "frames": int(len(rows)),
+                    "cached": res.cached,
+                    "seconds": res.seconds,
+                },
+            )
+        )
     return out
 
 

@@ -122,7 +122,8 @@ def remove_stale_temporaries_in(folder: Union[str, Path], names: Iterable[str],
         try:
             if not e.is_file(follow_symlinks=False):
                 continue
-            gone = only is not None or not _pid_alive(pid) or now - e.stat(follow_symlinks=False).st_mtime > STALE_AFTER_S
+            old = now - e.stat(follow_symlinks=False).st_mtime > STALE_AFTER_S
+            gone = only is not None or not _pid_alive(pid) or old
             if gone:
                 os.unlink(e.path)
                 removed.append(Path(e.path))
@@ -274,8 +275,9 @@ def _same_file(a: Path, b: Path) -> bool:
     return os.path.abspath(a) == os.path.abspath(b)
 
 
-def check_output_path(path: Union[str, Path], *, flag: str = "-o", inputs: Iterable = (),
-                      outputs: Iterable = (), force: bool = False) -> Path:
+def check_output_path(
+    path: Union[str, Path], *, flag: str = "-o", inputs: Iterable = (), outputs: Iterable = (), force: bool = False
+) -> Path:
     """Refuse an output path before any work is done; returns it as a :class:`Path`.
 
     Refused (:class:`~htd_refine.core.errors.OutputError` naming ``flag`` and the path): an
@@ -288,8 +290,10 @@ def check_output_path(path: Union[str, Path], *, flag: str = "-o", inputs: Itera
     if str(path) == "":
         raise OutputError(f"{flag}: empty output path")
     if len(p.name.encode("utf-8", "surrogateescape")) > NAME_MAX:
-        raise OutputError(f"{flag} {p}: the file name is {len(p.name.encode('utf-8', 'surrogateescape'))} bytes; "
-                          f"a file name may have at most {NAME_MAX}")
+        raise OutputError(
+            f"{flag} {p}: the file name is {len(p.name.encode('utf-8', 'surrogateescape'))} bytes; "
+            f"a file name may have at most {NAME_MAX}"
+        )
     if p.is_dir():
         raise OutputError(f"{flag} {p}: is a folder; give a file name")
     if p.exists() and not p.is_file():
@@ -302,8 +306,9 @@ def check_output_path(path: Union[str, Path], *, flag: str = "-o", inputs: Itera
     if not force:
         for q in inputs:
             if q is not None and _same_file(p, Path(q)):
-                raise OutputError(f"{flag} {p}: is an input of this command and would be overwritten "
-                                  "(pass --force to replace it)")
+                raise OutputError(
+                    f"{flag} {p}: is an input of this command and would be overwritten (pass --force to replace it)"
+                )
     # the nearest existing ancestor must be a folder we can write into (we create the rest)
     anc = p.parent if str(p.parent) else Path(".")
     while not anc.exists():
@@ -327,8 +332,27 @@ def check_output_path(path: Union[str, Path], *, flag: str = "-o", inputs: Itera
 
 #: the argparse destinations through which a command reads files: an output equal to any of them is refused
 #: (:func:`check_outputs`). Keywords that are not paths (``--cues auto``, ``--video auto``) are skipped.
-INPUT_OPTIONS = ("input", "inputs", "refined", "init", "gt", "pred", "template", "model", "pva_model", "resume", "cues",
-                 "camera", "video", "boxes", "body_model", "coco_regressor", "manifest", "lists", "blender")
+INPUT_OPTIONS = (
+    "input",
+    "inputs",
+    "refined",
+    "init",
+    "gt",
+    "pred",
+    "template",
+    "model",
+    "pva_model",
+    "resume",
+    "cues",
+    "camera",
+    "video",
+    "boxes",
+    "body_model",
+    "coco_regressor",
+    "manifest",
+    "lists",
+    "blender",
+)
 _KEYWORDS = ("", "auto", "pva", "none", "all")
 
 
@@ -340,7 +364,7 @@ def command_inputs(args, extra: Iterable = ()) -> list[Path]:
     out: list[Path] = []
     for name in INPUT_OPTIONS:
         v = getattr(args, name, None)
-        for item in (v if isinstance(v, (list, tuple)) else [v]):
+        for item in v if isinstance(v, (list, tuple)) else [v]:
             if item is None or not isinstance(item, (str, os.PathLike)) or str(item).strip().lower() in _KEYWORDS:
                 continue
             out += input_files(item) if name in ("input", "inputs", "boxes") else [Path(item)]
@@ -373,8 +397,17 @@ def input_files(path: Union[str, Path, None]) -> list[Path]:
         return []
     p = Path(path)
     folder = p if p.is_dir() else p.parent
-    names = ["hmr4d_results.pt", "0_input_video.mp4", "wham_output.pkl", "tracking_results.pth", "camera.npy", "preprocess_vitpose.pt",
-             "preprocess_bbx.pt", "preprocess/vitpose.pt", "preprocess/bbx.pt"]
+    names = [
+        "hmr4d_results.pt",
+        "0_input_video.mp4",
+        "wham_output.pkl",
+        "tracking_results.pth",
+        "camera.npy",
+        "preprocess_vitpose.pt",
+        "preprocess_bbx.pt",
+        "preprocess/vitpose.pt",
+        "preprocess/bbx.pt",
+    ]
     out = [p] + [folder / n for n in names]
     for sub in ("hps", "smpl"):
         if (folder / sub).is_dir():
@@ -384,6 +417,20 @@ def input_files(path: Union[str, Path, None]) -> list[Path]:
     return out
 
 
-__all__ = ["atomic_path", "atomic_group", "save_npz", "save_json", "save_text", "remove_stale_temporaries",
-           "remove_stale_temporaries_in", "check_output_path", "check_outputs", "command_inputs", "input_files",
-           "temp_name", "INPUT_OPTIONS", "STALE_AFTER_S", "NAME_MAX"]
+__all__ = [
+    "atomic_path",
+    "atomic_group",
+    "save_npz",
+    "save_json",
+    "save_text",
+    "remove_stale_temporaries",
+    "remove_stale_temporaries_in",
+    "check_output_path",
+    "check_outputs",
+    "command_inputs",
+    "input_files",
+    "temp_name",
+    "INPUT_OPTIONS",
+    "STALE_AFTER_S",
+    "NAME_MAX",
+]

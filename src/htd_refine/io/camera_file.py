@@ -31,9 +31,9 @@ from typing import Optional
 
 import numpy as np
 
+from ..core.errors import InputError
 from ..core.geometry import incam_to_world, invert_rigid, world_to_incam
 from ..sequence import MotionSequence
-from ..core.errors import InputError
 
 
 @dataclass
@@ -61,7 +61,9 @@ def _finite(arr, path, name, shape, limit=None):
     if a.ndim == 3 and len(shape) == 2 and a.shape[1:] in ((3, 1), (1, 3)):  # TRAM writes (N,3,1) or (N,1,3) too
         a = a.reshape(a.shape[0], 3)
     if a.ndim != len(shape) or any(s is not None and a.shape[i] != s for i, s in enumerate(shape)):
-        raise InputError(f"{path}: field {name!r} must have shape {tuple('N' if s is None else s for s in shape)}, got {a.shape}")
+        raise InputError(
+            f"{path}: field {name!r} must have shape {tuple('N' if s is None else s for s in shape)}, got {a.shape}"
+        )
     if limit is not None:
         check_max_abs(a, path, name, limit, "m", per_row=True)
     return a
@@ -109,9 +111,13 @@ def load_camera_file(path) -> CameraTrajectory:
 
             f, c = (as_array(cam[k], p, k).reshape(-1) for k in ("img_focal", "img_center"))
             if f.size < 1 or not 0 < f[0] < MAX_PIXELS:
-                raise InputError(f"{p}: field 'img_focal' must be one focal length in (0, {MAX_PIXELS:g}) px, got {f[:3].tolist()}")
+                raise InputError(
+                    f"{p}: field 'img_focal' must be one focal length in (0, {MAX_PIXELS:g}) px, got {f[:3].tolist()}"
+                )
             if c.size < 2 or (np.abs(c[:2]) >= MAX_PIXELS).any():
-                raise InputError(f"{p}: field 'img_center' must hold two pixel coordinates (cx, cy), got {c[:3].tolist()}")
+                raise InputError(
+                    f"{p}: field 'img_center' must hold two pixel coordinates (cx, cy), got {c[:3].tolist()}"
+                )
             K = np.array([[f[0], 0, c[0]], [0, f[0], c[1]], [0, 0, 1]], np.float64)
         return CameraTrajectory(R, t, K, world, str(p), "tram")
     if suf == ".npz":
@@ -122,7 +128,9 @@ def load_camera_file(path) -> CameraTrajectory:
             raise InputError(f"{p}: not a readable npz file ({e.__class__.__name__}: {e})") from None
         for k in ("R_w2c", "t_w2c"):
             if k not in data:
-                raise InputError(f"{p}: missing field {k!r} (a camera npz holds world-to-camera R_w2c, t_w2c, optional K)")
+                raise InputError(
+                    f"{p}: missing field {k!r} (a camera npz holds world-to-camera R_w2c, t_w2c, optional K)"
+                )
         from .validate import MAX_TRANSL_M
 
         R = _finite(data["R_w2c"], p, "R_w2c", (None, 3, 3))
@@ -136,7 +144,9 @@ def load_camera_file(path) -> CameraTrajectory:
             K = K[0] if K.ndim == 3 else K
             K = _finite(K, p, "K", (3, 3))
         return CameraTrajectory(R, t, K, "as written in the camera file", str(p), "npz")
-    raise InputError(f"{p}: a camera file is a TRAM camera.npy or an npz with R_w2c/t_w2c, got {p.suffix or 'no suffix'!r}")
+    raise InputError(
+        f"{p}: a camera file is a TRAM camera.npy or an npz with R_w2c/t_w2c, got {p.suffix or 'no suffix'!r}"
+    )
 
 
 def align_frames(cam: CameraTrajectory, seq: MotionSequence) -> tuple[np.ndarray, np.ndarray, str]:
@@ -149,8 +159,10 @@ def align_frames(cam: CameraTrajectory, seq: MotionSequence) -> tuple[np.ndarray
         fr = np.asarray(frames, np.int64)
         if fr.min() >= 0 and fr.max() < cam.num_frames:
             return cam.R_w2c[fr], cam.t_w2c[fr], f"video frames {int(fr[0])}..{int(fr[-1])}"
-    raise InputError(f"{cam.source}: {cam.num_frames} cameras for an input of {T} frames"
-                     + ("" if frames is None else f" (video frames {int(np.min(frames))}..{int(np.max(frames))})"))
+    raise InputError(
+        f"{cam.source}: {cam.num_frames} cameras for an input of {T} frames"
+        + ("" if frames is None else f" (video frames {int(np.min(frames))}..{int(np.max(frames))})")
+    )
 
 
 def rebase_on_camera(seq: MotionSequence, cam: CameraTrajectory, J0) -> MotionSequence:
@@ -163,17 +175,38 @@ def rebase_on_camera(seq: MotionSequence, cam: CameraTrajectory, J0) -> MotionSe
     from ..conventions import CAMERA_GIVEN as GIVEN
 
     R_new, t_new, how = align_frames(cam, seq)
-    go_c, tr_c = world_to_incam(np.asarray(seq.global_orient, np.float64), np.asarray(seq.transl, np.float64),
-                                np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64), np.asarray(J0, np.float64))
+    go_c, tr_c = world_to_incam(
+        np.asarray(seq.global_orient, np.float64),
+        np.asarray(seq.transl, np.float64),
+        np.asarray(seq.R_w2c, np.float64),
+        np.asarray(seq.t_w2c, np.float64),
+        np.asarray(J0, np.float64),
+    )
     go_w, tr_w = incam_to_world(go_c, tr_c, *invert_rigid(R_new, t_new), np.asarray(J0, np.float64))
     notes = list(seq.meta.get("notes") or [])
-    notes.append(f"camera trajectory from {cam.source} ({cam.kind}, {how}); world motion re-expressed in its world "
-                 f"({cam.world}) through the input's in-camera motion")
+    notes.append(
+        f"camera trajectory from {cam.source} ({cam.kind}, {how}); world motion re-expressed in its world "
+        f"({cam.world}) through the input's in-camera motion"
+    )
     if cam.K is not None and not np.allclose(cam.K, np.asarray(seq.K)[0], rtol=1e-3, atol=0.5):
-        notes.append(f"{cam.source}: its intrinsics (fx {cam.K[0, 0]:.1f} px) differ from the input's "
-                     f"(fx {float(np.asarray(seq.K)[0, 0, 0]):.1f} px); the input's are kept (its in-camera motion and keypoints use them)")
-    meta = {**seq.meta, "camera": GIVEN, "camera_file": cam.source, "world": cam.world, "notes": notes,
-            "camera_replaced": {"file": cam.source, "kind": cam.kind, "frames": how}}
+        notes.append(
+            f"{cam.source}: its intrinsics (fx {cam.K[0, 0]:.1f} px) differ from the input's "
+            f"(fx {float(np.asarray(seq.K)[0, 0, 0]):.1f} px); the input's are kept "
+            "(its in-camera motion and keypoints use them)"
+        )
+    meta = {
+        **seq.meta,
+        "camera": GIVEN,
+        "camera_file": cam.source,
+        "world": cam.world,
+        "notes": notes,
+        "camera_replaced": {"file": cam.source, "kind": cam.kind, "frames": how},
+    }
     dt = seq.transl.dtype
-    return seq.replace(global_orient=go_w.astype(seq.global_orient.dtype), transl=tr_w.astype(dt),
-                       R_w2c=R_new.astype(seq.R_w2c.dtype), t_w2c=t_new.astype(seq.t_w2c.dtype), meta=meta)
+    return seq.replace(
+        global_orient=go_w.astype(seq.global_orient.dtype),
+        transl=tr_w.astype(dt),
+        R_w2c=R_new.astype(seq.R_w2c.dtype),
+        t_w2c=t_new.astype(seq.t_w2c.dtype),
+        meta=meta,
+    )

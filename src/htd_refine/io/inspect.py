@@ -58,18 +58,26 @@ def describe(path_or_seq: Union[str, Path, "MotionSequence"], track=None, camera
     cam_c = camera_centres(seq.R_w2c, seq.t_w2c)
     moving = float(np.ptp(cam_c, axis=0).max()) if T else 0.0
     static = np.allclose(seq.R_w2c, seq.R_w2c[:1], atol=1e-6) and moving < 1e-6
-    lines.append(f"  camera: world-to-camera R_w2c/t_w2c, {'static' if static else f'moving (centre spans {moving:.2f} m)'}; "
-                 f"fx {float(seq.K[0, 0, 0]):.1f} px, principal point ({float(seq.K[0, 0, 2]):.1f}, {float(seq.K[0, 1, 2]):.1f})")
+    lines.append(
+        f"  camera: world-to-camera R_w2c/t_w2c, {'static' if static else f'moving (centre spans {moving:.2f} m)'}; "
+        f"fx {float(seq.K[0, 0, 0]):.1f} px, principal point ({float(seq.K[0, 0, 2]):.1f}, {float(seq.K[0, 1, 2]):.1f})"
+    )
     from ..conventions import CAMERA_FROM_ROOTS, CAMERA_GIVEN, CAMERA_STATIC
 
     src = m.get("camera") if m.get("camera") in (CAMERA_FROM_ROOTS, CAMERA_GIVEN, CAMERA_STATIC) else CAMERA_GIVEN
-    what = {CAMERA_FROM_ROOTS: "recovered in closed form from the world and in-camera roots",
-            CAMERA_GIVEN: "given by the method or file", CAMERA_STATIC: "none in the input (static placeholder)"}[src]
+    what = {
+        CAMERA_FROM_ROOTS: "recovered in closed form from the world and in-camera roots",
+        CAMERA_GIVEN: "given by the method or file",
+        CAMERA_STATIC: "none in the input (static placeholder)",
+    }[src]
     rec = m.get("camera_recorded") or {}
     if rec.get("camera_source"):  # an htd-refine output: say what the file records, then how it is read now
         sig = rec.get("camera_smoothing_sigma_frames") or 0.0
-        what = ("recorded in the file's camera_source" + (f"; low-passed with sigma {sig:g} frames" if sig else "")
-                + f" when it was refined; read back as {src}: a later refine keeps this camera as it is")
+        what = (
+            "recorded in the file's camera_source"
+            + (f"; low-passed with sigma {sig:g} frames" if sig else "")
+            + f" when it was refined; read back as {src}: a later refine keeps this camera as it is"
+        )
         src = rec["camera_source"]
     line = f"  camera source: {src} ({what})"
     if camera_policy is not None:
@@ -78,13 +86,17 @@ def describe(path_or_seq: Union[str, Path, "MotionSequence"], track=None, camera
     lines.append(f"  image size: {'unknown' if seq.image_size is None else '%dx%d px' % tuple(seq.image_size)}")
     if seq.kp2d is not None:
         conf = np.asarray(seq.kp2d_conf)
-        lines.append(f"  2D keypoints: COCO-17, mean confidence {float(conf.mean()):.2f}"
-                     + (f" (from {Path(m['kp2d_source']).name})" if m.get("kp2d_source") else ""))
+        lines.append(
+            f"  2D keypoints: COCO-17, mean confidence {float(conf.mean()):.2f}"
+            + (f" (from {Path(m['kp2d_source']).name})" if m.get("kp2d_source") else "")
+        )
     else:
         lines.append("  2D keypoints: none")
     extra = [k for k in ("incam", "bbx_xyxy") if k in m]
     if extra:
-        lines.append(f"  also: {', '.join('in-camera parameters' if k == 'incam' else 'bounding boxes' for k in extra)}")
+        lines.append(
+            f"  also: {', '.join('in-camera parameters' if k == 'incam' else 'bounding boxes' for k in extra)}"
+        )
     notes = m.get("notes") or []
     if notes:
         lines.append("  notes:")

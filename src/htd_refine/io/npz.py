@@ -37,12 +37,16 @@ REQUIRED = ("global_orient", "body_pose", "transl")
 
 
 def npz_get(data, path, name):
-    """``data[name]`` of an open npz as an array; an unreadable member (object array, truncated) is an :class:`InputError`."""
+    """``data[name]`` of an open npz as an array; an unreadable member (object array, truncated) is an
+    :class:`InputError`."""
     try:
         return np.asarray(data[name])
     except Exception as e:  # object arrays need pickles (refused), a corrupt member, ...
-        why = "it holds Python objects (pickles are refused)" if "allow_pickle" in str(e) else \
-            f"{e.__class__.__name__}: {str(e).splitlines()[0][:80] if str(e) else ''}"
+        why = (
+            "it holds Python objects (pickles are refused)"
+            if "allow_pickle" in str(e)
+            else f"{e.__class__.__name__}: {str(e).splitlines()[0][:80] if str(e) else ''}"
+        )
         raise InputError(f"{path}: field {name!r} cannot be read ({why})") from None
 
 
@@ -120,14 +124,19 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
         else:
             warnings.warn(f"{path}: no 'fps' field, assuming {DEFAULT_FPS}")
             fps = DEFAULT_FPS
-        image_size = check_image_size(as_array(npz_get(data, path, "image_size"), path, "image_size"), path) \
-            if "image_size" in data else None
+        image_size = (
+            check_image_size(as_array(npz_get(data, path, "image_size"), path, "image_size"), path)
+            if "image_size" in data
+            else None
+        )
         if "R_w2c" in data:
             R = check_rotations(_field(data, path, "R_w2c", 3), path, "R_w2c")
             t = _field(data, path, "t_w2c", 2, (3,))
             K = _field(data, path, "K")
             if R.shape[0] != T or t.shape[0] != T:
-                raise InputError(f"{path}: camera fields 'R_w2c'/'t_w2c' have {R.shape[0]}/{t.shape[0]} frames, expected {T}")
+                raise InputError(
+                    f"{path}: camera fields 'R_w2c'/'t_w2c' have {R.shape[0]}/{t.shape[0]} frames, expected {T}"
+                )
         else:
             warnings.warn(f"{path}: no camera ('R_w2c', 't_w2c'); using a static identity camera")
             R, t, K = default_camera(T, image_size or (1920, 1080))
@@ -145,8 +154,12 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
         if "camera_source" in data:
             recorded["camera_source"] = _text(data, path, "camera_source", "")
             if "camera_smoothing_sigma_frames" in data:
-                sig = as_array(npz_get(data, path, "camera_smoothing_sigma_frames"), path, "camera_smoothing_sigma_frames")
-                recorded["camera_smoothing_sigma_frames"] = float(np.asarray(sig).reshape(-1)[0]) if np.size(sig) else 0.0
+                sig = as_array(
+                    npz_get(data, path, "camera_smoothing_sigma_frames"), path, "camera_smoothing_sigma_frames"
+                )
+                recorded["camera_smoothing_sigma_frames"] = (
+                    float(np.asarray(sig).reshape(-1)[0]) if np.size(sig) else 0.0
+                )
         betas = None
         if "betas" in data:
             b = _field(data, path, "betas")
@@ -157,10 +170,25 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
     tr, t = tr * s, np.asarray(t) * s
     try:
         seq = MotionSequence(
-            global_orient=go, body_pose=bp, transl=tr, R_w2c=R, t_w2c=t, K=K, fps=fps, family=family,
-            betas=betas, image_size=image_size, kp2d=kp2d, kp2d_conf=conf,
-            meta={"source": str(path), "format": "npz", "notes": notes, **({"camera_recorded": recorded} if recorded else {}),
-                  **({"source_betas": source_betas} if source_betas is not None else {})},
+            global_orient=go,
+            body_pose=bp,
+            transl=tr,
+            R_w2c=R,
+            t_w2c=t,
+            K=K,
+            fps=fps,
+            family=family,
+            betas=betas,
+            image_size=image_size,
+            kp2d=kp2d,
+            kp2d_conf=conf,
+            meta={
+                "source": str(path),
+                "format": "npz",
+                "notes": notes,
+                **({"camera_recorded": recorded} if recorded else {}),
+                **({"source_betas": source_betas} if source_betas is not None else {}),
+            },
         )
     except ValueError as e:
         raise InputError(f"{path}: {e}" if str(path) not in str(e) else str(e)) from None
@@ -170,8 +198,14 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
 def sequence_arrays(seq: MotionSequence) -> dict:
     """The npz fields of a sequence (no derived joints)."""
     out = dict(
-        global_orient=seq.global_orient, body_pose=seq.body_pose, transl=seq.transl,
-        R_w2c=seq.R_w2c, t_w2c=seq.t_w2c, K=seq.K, fps=np.float64(seq.fps), family=np.str_(seq.family),
+        global_orient=seq.global_orient,
+        body_pose=seq.body_pose,
+        transl=seq.transl,
+        R_w2c=seq.R_w2c,
+        t_w2c=seq.t_w2c,
+        K=seq.K,
+        fps=np.float64(seq.fps),
+        family=np.str_(seq.family),
     )
     if seq.betas is not None:
         out["betas"] = seq.betas

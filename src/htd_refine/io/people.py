@@ -30,8 +30,8 @@ from typing import Optional, Sequence, Union
 
 import numpy as np
 
-from ..sequence import MotionSequence
 from ..core.errors import InputError
+from ..sequence import MotionSequence
 from .npz import npz_get, open_npz, sequence_arrays
 from .validate import as_array, check_fps, check_sequence
 
@@ -43,28 +43,46 @@ _PERSON_FIELDS = ("global_orient", "body_pose", "transl", "betas", "family", "fr
 
 def _frames(seq: MotionSequence) -> np.ndarray:
     fr = seq.meta.get("frames")
-    return np.arange(seq.num_frames, dtype=np.int64) if fr is None or len(fr) != seq.num_frames else np.asarray(fr, np.int64)
+    return (
+        np.arange(seq.num_frames, dtype=np.int64)
+        if fr is None or len(fr) != seq.num_frames
+        else np.asarray(fr, np.int64)
+    )
 
 
-def people_arrays(seqs: Sequence[MotionSequence], camera_frames, R_w2c, t_w2c, K,
-                  extras: Optional[Sequence[dict]] = None) -> dict:
+def people_arrays(
+    seqs: Sequence[MotionSequence], camera_frames, R_w2c, t_w2c, K, extras: Optional[Sequence[dict]] = None
+) -> dict:
     """The npz fields for people sharing one camera (``extras[k]``: person k's derived arrays)."""
     if not seqs:
         raise ValueError("no people to write")
     camera_frames = np.asarray(camera_frames, np.int64)
-    out = {"people_layout": np.str_(LAYOUT), "person_ids": np.array([_track_id(s, k) for k, s in enumerate(seqs)], np.int64),
-           "camera_frames": camera_frames, "camera_R_w2c": np.asarray(R_w2c), "camera_t_w2c": np.asarray(t_w2c),
-           "camera_K": np.asarray(K), "fps": np.float64(seqs[0].fps)}
+    out = {
+        "people_layout": np.str_(LAYOUT),
+        "person_ids": np.array([_track_id(s, k) for k, s in enumerate(seqs)], np.int64),
+        "camera_frames": camera_frames,
+        "camera_R_w2c": np.asarray(R_w2c),
+        "camera_t_w2c": np.asarray(t_w2c),
+        "camera_K": np.asarray(K),
+        "fps": np.float64(seqs[0].fps),
+    }
     if seqs[0].image_size is not None:
         out["image_size"] = np.asarray(seqs[0].image_size, np.int64)
     extras = list(extras or [{}] * len(seqs))
     for k, (s, ex) in enumerate(zip(seqs, extras)):
         fr = _frames(s)
         idx = np.searchsorted(camera_frames, fr)
-        if (idx >= camera_frames.size).any() or not np.array_equal(camera_frames[np.minimum(idx, camera_frames.size - 1)], fr):
+        if (idx >= camera_frames.size).any() or not np.array_equal(
+            camera_frames[np.minimum(idx, camera_frames.size - 1)], fr
+        ):
             raise ValueError(f"person {k}: frames outside the shared camera's frames")
-        d = {"global_orient": s.global_orient, "body_pose": s.body_pose, "transl": s.transl, "family": np.str_(s.family),
-             "frames": fr}
+        d = {
+            "global_orient": s.global_orient,
+            "body_pose": s.body_pose,
+            "transl": s.transl,
+            "family": np.str_(s.family),
+            "frames": fr,
+        }
         if s.betas is not None:
             d["betas"] = s.betas
         if s.kp2d is not None:
@@ -136,7 +154,10 @@ def load_people(path: Union[str, Path]) -> list[MotionSequence]:
         layout = str(npz_get(z, path, "people_layout"))
         if layout != LAYOUT:
             raise InputError(f"{path}: field 'people_layout' is {layout!r}, this version reads {LAYOUT!r}")
-        def field(name, dtype=None):  # numeric, finite, no objects/text (else an InputError naming it); stored dtype kept
+
+        def field(
+            name, dtype=None
+        ):  # numeric, finite, no objects/text (else an InputError naming it); stored dtype kept
             raw = npz_get(z, path, name)
             as_array(raw, path, name)
             return raw if dtype is None else raw.astype(dtype)
@@ -144,13 +165,17 @@ def load_people(path: Union[str, Path]) -> list[MotionSequence]:
         ids = field("person_ids", np.int64).reshape(-1)
         uniq, counts = np.unique(ids, return_counts=True)
         if (counts > 1).any():  # one id per person: exports name their files by it (OUT_track<id>)
-            raise InputError(f"{path}: field 'person_ids' holds id {int(uniq[counts > 1][0])} {int(counts.max())} times; "
-                             "each person needs its own id")
+            raise InputError(
+                f"{path}: field 'person_ids' holds id {int(uniq[counts > 1][0])} {int(counts.max())} times; "
+                "each person needs its own id"
+            )
         cf = field("camera_frames", np.int64).reshape(-1)
         R, t, K = (field(n) for n in ("camera_R_w2c", "camera_t_w2c", "camera_K"))
         if not (R.ndim == 3 and R.shape[1:] == (3, 3) and t.shape == (R.shape[0], 3) and len(K) == len(R) == cf.size):
-            raise InputError(f"{path}: fields 'camera_R_w2c' {tuple(R.shape)}, 'camera_t_w2c' {tuple(t.shape)}, "
-                             f"'camera_K' {tuple(K.shape)} and 'camera_frames' ({cf.size}) do not match")
+            raise InputError(
+                f"{path}: fields 'camera_R_w2c' {tuple(R.shape)}, 'camera_t_w2c' {tuple(t.shape)}, "
+                f"'camera_K' {tuple(K.shape)} and 'camera_frames' ({cf.size}) do not match"
+            )
         fps = check_fps(field("fps"), path)
         size = tuple(int(v) for v in field("image_size").reshape(-1)) if "image_size" in files else None
         out = []
@@ -163,6 +188,7 @@ def load_people(path: Union[str, Path]) -> list[MotionSequence]:
             idx = np.searchsorted(cf, fr)
             if (idx >= cf.size).any() or not np.array_equal(cf[np.minimum(idx, cf.size - 1)], fr):
                 raise InputError(f"{path}: field {pre + 'frames'!r} has frames the shared camera does not cover")
+
             def g(n):
                 if pre + n not in files:
                     return None
@@ -172,12 +198,29 @@ def load_people(path: Union[str, Path]) -> list[MotionSequence]:
 
             try:
                 seq = MotionSequence(
-                    global_orient=g("global_orient"), body_pose=g("body_pose"), transl=g("transl"), R_w2c=R[idx],
-                    t_w2c=t[idx], K=K[idx], fps=fps, family=str(g("family")) if g("family") is not None else "smpl",
-                    betas=g("betas"), image_size=size, kp2d=g("kp2d"), kp2d_conf=g("kp2d_conf"),
-                    meta={"source": str(path), "format": "people", "track": int(tid), "person": k, "frames": fr,
-                          "people": len(ids), "shared_camera": True,
-                          "arrays": {n: g(n) for n in DERIVED if g(n) is not None}})
+                    global_orient=g("global_orient"),
+                    body_pose=g("body_pose"),
+                    transl=g("transl"),
+                    R_w2c=R[idx],
+                    t_w2c=t[idx],
+                    K=K[idx],
+                    fps=fps,
+                    family=str(g("family")) if g("family") is not None else "smpl",
+                    betas=g("betas"),
+                    image_size=size,
+                    kp2d=g("kp2d"),
+                    kp2d_conf=g("kp2d_conf"),
+                    meta={
+                        "source": str(path),
+                        "format": "people",
+                        "track": int(tid),
+                        "person": k,
+                        "frames": fr,
+                        "people": len(ids),
+                        "shared_camera": True,
+                        "arrays": {n: g(n) for n in DERIVED if g(n) is not None},
+                    },
+                )
             except ValueError as e:
                 raise InputError(f"{path}: person {k}: {e}") from None
             out.append(check_sequence(seq, f"{path}: person {k}"))

@@ -31,7 +31,9 @@ def load_torch(path, what: str = "torch file"):
             return torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
         msg = str(e).split("WeightsUnpickler error:")[-1].strip().splitlines()[0]
-        raise InputError(f"{path}: refusing to load {what}: it needs objects beyond tensors and arrays ({msg})") from None
+        raise InputError(
+            f"{path}: refusing to load {what}: it needs objects beyond tensors and arrays ({msg})"
+        ) from None
     except Exception as e:  # truncated zip, not a torch file, empty file
         from ..core.errors import short_reason
 
@@ -105,8 +107,8 @@ def _tkhd_size(f, file_size: int) -> Optional[tuple[int, int]]:
                 o = 4 + (32 if box[0] == 1 else 20) + 16  # version/flags, times and ids, reserved/layer/volume
                 if len(box) < o + 44:
                     continue
-                m = struct.unpack(">9i", box[o:o + 36])
-                w, h = (v / 65536.0 for v in struct.unpack(">II", box[o + 36:o + 44]))
+                m = struct.unpack(">9i", box[o : o + 36])
+                w, h = (v / 65536.0 for v in struct.unpack(">II", box[o + 36 : o + 44]))
                 if w >= 1 and h >= 1:  # the first video track (audio tracks have no size)
                     if m[0] == 0 and abs(m[1]) == 65536:
                         w, h = h, w

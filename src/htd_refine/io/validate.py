@@ -86,7 +86,8 @@ def as_scalar(value, path, name: str) -> float:
 
 
 def as_vectors(value, path, name: str, n: int = 3) -> np.ndarray:
-    """:func:`as_array` reshaped to ``(N, n)`` (e.g. TRAM's ``(N,1,3)`` translations); a size not divisible by n is an error."""
+    """:func:`as_array` reshaped to ``(N, n)`` (e.g. TRAM's ``(N,1,3)`` translations); a size not divisible by n is
+    an error."""
     arr = as_array(value, path, name)
     if arr.size % n or (arr.ndim and arr.shape[-1] != n):
         raise InputError(f"{path}: field {name!r} has shape {tuple(arr.shape)}, expected (N,{n})")
@@ -123,8 +124,10 @@ def check_max_abs(arr, path, name: str, limit: float, unit: str, per_row: bool =
     bad = mag >= limit
     if bad.any():
         frames = _rows_bad(bad)
-        raise InputError(f"{path}: field {name!r} has implausible values (up to {float(mag.max()):.3g} {unit}; "
-                         f"limit {limit:g} {unit}) at indices {_ints(frames)}")
+        raise InputError(
+            f"{path}: field {name!r} has implausible values (up to {float(mag.max()):.3g} {unit}; "
+            f"limit {limit:g} {unit}) at indices {_ints(frames)}"
+        )
 
 
 def check_min_frames(n: int, path, name: str) -> None:
@@ -171,8 +174,10 @@ def check_intrinsics(K, path, name: str = "K") -> np.ndarray:
     Kf = K.reshape(-1, 3, 3)
     bad = np.flatnonzero((Kf[:, 0, 0] <= 0) | (Kf[:, 1, 1] <= 0))
     if bad.size:
-        raise InputError(f"{path}: field {name!r} has a focal length <= 0 (fx {float(Kf[bad[0], 0, 0]):g}, "
-                         f"fy {float(Kf[bad[0], 1, 1]):g}) at indices {_ints(bad)}")
+        raise InputError(
+            f"{path}: field {name!r} has a focal length <= 0 (fx {float(Kf[bad[0], 0, 0]):g}, "
+            f"fy {float(Kf[bad[0], 1, 1]):g}) at indices {_ints(bad)}"
+        )
     check_max_abs(Kf, path, name, MAX_PIXELS, "px")
     return K
 
@@ -196,8 +201,10 @@ def check_rotations(R, path, name: str, tol: float = ROTATION_TOL) -> np.ndarray
         lead = R.shape[:-2]
         where = np.unravel_index(np.flatnonzero(bad), lead) if lead else ()
         frames = np.unique(where[0]) if lead else np.array([0])
-        raise InputError(f"{path}: field {name!r} is not a rotation (max |RᵀR − I| = {float(orth[i]):.3g}, "
-                         f"det = {float(det[i]):.3g}; tolerance {tol:g}) at indices {_ints(frames)}")
+        raise InputError(
+            f"{path}: field {name!r} is not a rotation (max |RᵀR − I| = {float(orth[i]):.3g}, "
+            f"det = {float(det[i]):.3g}; tolerance {tol:g}) at indices {_ints(frames)}"
+        )
     return R
 
 
@@ -216,6 +223,7 @@ def check_lengths(path, **arrays) -> int:
 def warn_note(notes: list, message: str) -> None:
     warnings.warn(message, stacklevel=3)
     notes.append(message)
+
 
 def check_sequence(seq, path=None):
     """The one validation every reader's result goes through (and ``export``/``refine`` inputs with it).
@@ -272,5 +280,6 @@ def check_finite_output(out_path, what: str = "result", **arrays) -> None:
         a = np.asarray(v)
         if a.dtype.kind in "fc" and not np.isfinite(a).all():
             bad = _rows_bad(~np.isfinite(a))
-            raise OutputError(f"{out_path}: not written: the {what} has NaN/Inf in field {name!r} "
-                              f"at indices {_ints(bad)}")
+            raise OutputError(
+                f"{out_path}: not written: the {what} has NaN/Inf in field {name!r} at indices {_ints(bad)}"
+            )

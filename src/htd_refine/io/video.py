@@ -30,13 +30,15 @@ def _av():
 
 
 def upright(image: np.ndarray, rotation: int) -> np.ndarray:
-    """Turn a decoded frame upright: ``rotation`` is the counter-clockwise display rotation in degrees (a multiple of 90)."""
+    """Turn a decoded frame upright: ``rotation`` is the counter-clockwise display rotation in degrees (a multiple of
+    90)."""
     k = (int(round(rotation / 90.0))) % 4
     return np.ascontiguousarray(np.rot90(image, k=k)) if k else image
 
 
 def _rotation_of(stream, first_frame) -> int:
-    """Counter-clockwise display rotation (degrees, multiple of 90) from the frame's display matrix or the stream's 'rotate' tag."""
+    """Counter-clockwise display rotation (degrees, multiple of 90) from the frame's display matrix or the stream's
+    'rotate' tag."""
     rot = None
     if first_frame is not None:
         try:
@@ -102,10 +104,14 @@ class VideoReader:
         self.size = (h, w) if self.rotation in (90, 270) else (w, h)
 
     def __repr__(self) -> str:
-        return (f"VideoReader({str(self.path)!r}, fps={self.fps:g}, num_frames={self.num_frames}, "
-                f"size={self.size}, rotation={self.rotation})")
+        return (
+            f"VideoReader({str(self.path)!r}, fps={self.fps:g}, num_frames={self.num_frames}, "
+            f"size={self.size}, rotation={self.rotation})"
+        )
 
-    def frames(self, start: int = 0, stop: Optional[int] = None, size: Optional[tuple[int, int]] = None) -> Iterator[np.ndarray]:
+    def frames(
+        self, start: int = 0, stop: Optional[int] = None, size: Optional[tuple[int, int]] = None
+    ) -> Iterator[np.ndarray]:
         """Yield upright HxWx3 uint8 RGB frames ``start <= i < stop`` (``stop=None``: to the end).
 
         size: optional upright (width, height) to scale to (FFmpeg's swscale, bilinear).
@@ -171,8 +177,15 @@ class VideoWriter:
     preset: x264 speed preset ("veryfast" keeps encoding well ahead of real time at 720p).
     """
 
-    def __init__(self, path: Union[str, Path], fps: float, size: tuple[int, int], crf: int = 20,
-                 preset: str = "veryfast", codec: Optional[str] = None):
+    def __init__(
+        self,
+        path: Union[str, Path],
+        fps: float,
+        size: tuple[int, int],
+        crf: int = 20,
+        preset: str = "veryfast",
+        codec: Optional[str] = None,
+    ):
         self.path = Path(path)
         self.fps = float(fps)
         if not np.isfinite(self.fps) or self.fps <= 0:

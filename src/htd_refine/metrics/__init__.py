@@ -11,8 +11,8 @@ from .pce import DEFAULT_TAUS, pce, pce_range
 from .summary import (
     METRIC_KEYS,
     METRIC_UNITS,
-    MotionEvaluation,
     EvalMotion,
+    MotionEvaluation,
     compute_motion_metrics,
     evaluate_motion,
 )

@@ -20,9 +20,25 @@ from typing import Optional
 
 import numpy as np
 
-__all__ = ["UP", "Ground", "fit_ground", "parse_ground", "planted_feet", "foot_heights", "ground_penetration",
-           "floating", "contact_height", "skating_ratio", "pops", "own_ground", "amplitude", "amplitude_kept", "feet_metrics",
-           "FEET_METRIC_KEYS", "FEET_METRIC_UNITS"]
+__all__ = [
+    "UP",
+    "Ground",
+    "fit_ground",
+    "parse_ground",
+    "planted_feet",
+    "foot_heights",
+    "ground_penetration",
+    "floating",
+    "contact_height",
+    "skating_ratio",
+    "pops",
+    "own_ground",
+    "amplitude",
+    "amplitude_kept",
+    "feet_metrics",
+    "FEET_METRIC_KEYS",
+    "FEET_METRIC_UNITS",
+]
 
 UP = np.array([0.0, 1.0, 0.0])
 #: a foot point slower than this (m/s) is planted (the post-processing's ξ_v)
@@ -65,8 +81,14 @@ class Ground:
         return float(np.degrees(np.arccos(np.clip(self.normal @ UP, -1.0, 1.0))))
 
     def as_dict(self) -> dict:
-        return {"height_m": self.height, "normal": self.normal.tolist(), "method": self.method, "points": int(self.points),
-                "rms_m": None if not np.isfinite(self.rms_m) else float(self.rms_m), "tilt_deg": self.tilt_deg()}
+        return {
+            "height_m": self.height,
+            "normal": self.normal.tolist(),
+            "method": self.method,
+            "points": int(self.points),
+            "rms_m": None if not np.isfinite(self.rms_m) else float(self.rms_m),
+            "tilt_deg": self.tilt_deg(),
+        }
 
 
 def parse_ground(spec) -> Optional[object]:
@@ -115,8 +137,15 @@ def planted_feet(feet: np.ndarray, fps: float = 30.0, speed: float = PLANTED_SPE
     return out
 
 
-def fit_ground(feet: np.ndarray, fps: float = 30.0, planted: Optional[np.ndarray] = None, speed: float = PLANTED_SPEED,
-               min_points: int = 10, max_tilt_deg: float = 10.0, level: bool = False) -> Ground:
+def fit_ground(
+    feet: np.ndarray,
+    fps: float = 30.0,
+    planted: Optional[np.ndarray] = None,
+    speed: float = PLANTED_SPEED,
+    min_points: int = 10,
+    max_tilt_deg: float = 10.0,
+    level: bool = False,
+) -> Ground:
     """A robust plane fit to the planted foot points.
 
     Per frame and foot, the lower of toe and heel is a candidate when the foot is planted (``planted``
@@ -148,7 +177,7 @@ def fit_ground(feet: np.ndarray, fps: float = 30.0, planted: Optional[np.ndarray
         r = y - A @ coef
         sigma = max(1.4826 * np.median(np.abs(r - np.median(r))), 0.005)
         u = r / (4.685 * sigma)
-        w = np.where(np.abs(u) < 1, (1 - u ** 2) ** 2, 0.0)
+        w = np.where(np.abs(u) < 1, (1 - u**2) ** 2, 0.0)
         Aw = A * w[:, None]
         new = np.linalg.solve(Aw.T @ A + (0.0 if level else 1.0) * ridge + 1e-12 * np.eye(3), Aw.T @ y)
         if level:
@@ -163,12 +192,20 @@ def fit_ground(feet: np.ndarray, fps: float = 30.0, planted: Optional[np.ndarray
     s = np.linalg.norm(n)
     # c is the height at the centroid (x, z centred): back to world coordinates
     height = (c - a * P[:, 0].mean() - b * P[:, 2].mean()) / s
-    g = Ground(height, n / s, "plane fit to planted feet" if not level else "level fit to planted feet", int(P.shape[0]))
+    g = Ground(
+        height, n / s, "plane fit to planted feet" if not level else "level fit to planted feet", int(P.shape[0])
+    )
     if not level and g.tilt_deg() > max_tilt_deg:
         return fit_ground(f, fps, pl, speed, min_points, max_tilt_deg, level=True)
     r = g.heights(P)
     inl = w > 0
-    return Ground(g.height, g.normal, g.method, int(P.shape[0]), float(np.sqrt(np.mean(r[inl] ** 2))) if inl.any() else float("nan"))
+    return Ground(
+        g.height,
+        g.normal,
+        g.method,
+        int(P.shape[0]),
+        float(np.sqrt(np.mean(r[inl] ** 2))) if inl.any() else float("nan"),
+    )
 
 
 def _ground(ground) -> Ground:
@@ -204,7 +241,9 @@ def _planted_heights(feet, ground, planted) -> tuple[np.ndarray, np.ndarray]:
     return low, np.asarray(planted, bool).reshape(low.shape)
 
 
-def floating(feet: np.ndarray, ground, planted: np.ndarray, threshold: float = FLOAT_THRESHOLD, per_frame: bool = False):
+def floating(
+    feet: np.ndarray, ground, planted: np.ndarray, threshold: float = FLOAT_THRESHOLD, per_frame: bool = False
+):
     """Share (%) of planted foot-frames whose lowest point is more than ``threshold`` above the ground.
 
     ``planted`` (T, 2): left / right foot planted (the reference's, :func:`planted_feet`). ``per_frame``:
@@ -229,8 +268,15 @@ def contact_height(feet: np.ndarray, ground, planted: np.ndarray, per_frame: boo
     return float(np.nanmean(v) * 1000.0) if pl.any() else float("nan")
 
 
-def skating_ratio(feet: np.ndarray, ground, fps: float = 30.0, height: float = SKATE_HEIGHT, speed: float = SKATE_SPEED,
-                  window: int = SKATE_WINDOW, per_frame: bool = False):
+def skating_ratio(
+    feet: np.ndarray,
+    ground,
+    fps: float = 30.0,
+    height: float = SKATE_HEIGHT,
+    speed: float = SKATE_SPEED,
+    window: int = SKATE_WINDOW,
+    per_frame: bool = False,
+):
     """GMD's foot-skating ratio (%): frames where a foot point near the ground slides.
 
     A point skates on step t → t+1 when it is below ``height`` above the ground on both frames and
@@ -255,8 +301,14 @@ def skating_ratio(feet: np.ndarray, ground, fps: float = 30.0, height: float = S
     return sk if per_frame else float(sk.mean() * 100.0)
 
 
-def pops(feet: np.ndarray, ref_feet: np.ndarray, fps: float = 30.0, fast: float = POP_FAST, slow: float = POP_SLOW,
-         per_frame: bool = False):
+def pops(
+    feet: np.ndarray,
+    ref_feet: np.ndarray,
+    fps: float = 30.0,
+    fast: float = POP_FAST,
+    slow: float = POP_SLOW,
+    per_frame: bool = False,
+):
     """Pops per 1,000 frames: (step, foot point) pairs moving faster than ``fast`` where the reference's
     same point moves slower than ``slow`` (m/s; speed of the step t−1 → t).
 
@@ -279,7 +331,7 @@ def amplitude(joints: np.ndarray, fps: float = 30.0, root: int = 0, percentile: 
     j = np.asarray(joints, np.float64)
     if j.ndim != 3 or j.shape[-1] != 3 or j.shape[0] < 3:
         raise ValueError(f"joints must be shaped (T>=3, J, 3), got {j.shape}")
-    rel = j - j[:, root:root + 1]
+    rel = j - j[:, root : root + 1]
     rom = np.linalg.norm(np.percentile(rel, 98.0, axis=0) - np.percentile(rel, 2.0, axis=0), axis=-1)
     v = np.linalg.norm(np.diff(j, axis=0), axis=-1) * fps
     return {"rom": rom, "peak_speed": np.percentile(v, percentile, axis=0)}
@@ -295,8 +347,14 @@ def amplitude_kept(pred: np.ndarray, ref: np.ndarray, fps: float = 30.0, joints=
 
 #: Keys of :func:`feet_metrics` (units in :data:`FEET_METRIC_UNITS`).
 FEET_METRIC_KEYS = ("pen_freq", "pen_depth", "float_freq", "contact_height", "skate_ratio", "pops")
-FEET_METRIC_UNITS = {"pen_freq": "%", "pen_depth": "mm", "float_freq": "%", "contact_height": "mm", "skate_ratio": "%",
-                     "pops": "/1000 frames"}
+FEET_METRIC_UNITS = {
+    "pen_freq": "%",
+    "pen_depth": "mm",
+    "float_freq": "%",
+    "contact_height": "mm",
+    "skate_ratio": "%",
+    "pops": "/1000 frames",
+}
 
 
 def own_ground(feet: np.ndarray, ref_feet: np.ndarray, fps: float = 30.0) -> Ground:
@@ -305,7 +363,9 @@ def own_ground(feet: np.ndarray, ref_feet: np.ndarray, fps: float = 30.0) -> Gro
     return fit_ground(feet, fps, planted=planted_feet(ref_feet, fps))
 
 
-def feet_metrics(feet: np.ndarray, ref_feet: np.ndarray, ground=None, fps: float = 30.0, per_frame: bool = False) -> dict:
+def feet_metrics(
+    feet: np.ndarray, ref_feet: np.ndarray, ground=None, fps: float = 30.0, per_frame: bool = False
+) -> dict:
     """Every feet metric of ``feet`` against a reference (the GT, or the input where there is none).
 
     The reference gives the planted feet (floating, contact height) and the still points (pops).

@@ -126,6 +126,7 @@ def evaluate_motion(pred: Any, gt: Any, fps: float = 30.0, hip_indices: Sequence
     return MotionEvaluation(metrics=metrics, per_frame=per_frame, notes=tuple(notes))
 
 
-def compute_motion_metrics(pred: Any, gt: Any, fps: float = 30.0, hip_indices: Sequence[int] = (1, 2)) -> dict[str, float]:
+def compute_motion_metrics(pred: Any, gt: Any, fps: float = 30.0,
+                           hip_indices: Sequence[int] = (1, 2)) -> dict[str, float]:
     """Scalar metrics dict with exactly the keys :data:`METRIC_KEYS` (see :func:`evaluate_motion`)."""
     return evaluate_motion(pred, gt, fps=fps, hip_indices=hip_indices).metrics

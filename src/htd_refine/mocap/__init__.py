@@ -4,8 +4,8 @@ All clips are global joint positions (T, J, 3) in metres, world y-up, with
 their fps.
 """
 
-from .asf_amc import asf_unit_to_m, load_asf_amc, parse_amc, parse_asf
 from .ase import ZUP_TO_YUP, load_ase
+from .asf_amc import asf_unit_to_m, load_asf_amc, parse_amc, parse_asf
 from .bvh import CMU_UNIT_TO_M, UNIT_SCALE, guess_unit_scale, load_bvh, parse_bvh, write_bvh
 from .clip import SKELETON_TAGS, MocapClip
 from .deepmimic import DEEPMIMIC_JOINTS, DEEPMIMIC_OFFSETS, DEEPMIMIC_PARENTS, load_deepmimic

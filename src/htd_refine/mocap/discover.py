@@ -5,8 +5,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .asf_amc import load_asf_amc
 from .ase import is_ase_file, load_ase
+from .asf_amc import load_asf_amc
 from .bvh import load_bvh
 from .clip import MocapClip
 from .deepmimic import is_deepmimic_file, load_deepmimic

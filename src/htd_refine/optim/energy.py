@@ -99,7 +99,9 @@ def _mean_frames(per_frame: torch.Tensor) -> torch.Tensor:
     return per_frame.mean()
 
 
-def energy_vel(joints_cam: torch.Tensor, vel_hat: torch.Tensor, fps: float, conf: Optional[torch.Tensor] = None) -> torch.Tensor:
+def energy_vel(
+    joints_cam: torch.Tensor, vel_hat: torch.Tensor, fps: float, conf: Optional[torch.Tensor] = None
+) -> torch.Tensor:
     """E_V, (m/s)²: ``1/(T−1) Σ_{t≥1} Σ_j c ‖V_c^t − V̂_c^t‖²``.
 
     joints_cam (T,J,3) m, each frame in its own camera; vel_hat (T,J,3) m/s with frame 0
@@ -109,14 +111,19 @@ def energy_vel(joints_cam: torch.Tensor, vel_hat: torch.Tensor, fps: float, conf
     return _mean_frames(_weighted_sq(v - vel_hat[1:], None if conf is None else conf[1:]))
 
 
-def energy_acc(joints_cam: torch.Tensor, acc_hat: torch.Tensor, fps: float, conf: Optional[torch.Tensor] = None) -> torch.Tensor:
+def energy_acc(
+    joints_cam: torch.Tensor, acc_hat: torch.Tensor, fps: float, conf: Optional[torch.Tensor] = None
+) -> torch.Tensor:
     """E_A, (m/s²)²: ``1/(T−2) Σ_{t=1}^{T−2} Σ_j c ‖A_c^t − Â_c^t‖²``; frames 0 and T−1 of acc_hat ignored."""
     a = acceleration(joints_cam, fps)
     return _mean_frames(_weighted_sq(a - acc_hat[1:-1], None if conf is None else conf[1:-1]))
 
 
 def energy_kp2d(
-    joints_cam: torch.Tensor, K: torch.Tensor, kp2d: torch.Tensor, conf: Optional[torch.Tensor] = None,
+    joints_cam: torch.Tensor,
+    K: torch.Tensor,
+    kp2d: torch.Tensor,
+    conf: Optional[torch.Tensor] = None,
     ref_focal_px: float = REF_FOCAL_PX,
 ) -> torch.Tensor:
     """E_K, reference px²: ``1/T Σ_t Σ_j c ‖(π_t(J_c^t) − K̂^t) · f_ref / f_t‖²``.
@@ -160,7 +167,9 @@ class CueTensors:
     acc_conf: Optional[torch.Tensor] = None
 
     @classmethod
-    def from_cues(cls, cues, device=None, dtype=torch.float32, use_kp2d=True, use_vel=True, use_acc=True) -> "CueTensors":
+    def from_cues(
+        cls, cues, device=None, dtype=torch.float32, use_kp2d=True, use_vel=True, use_acc=True
+    ) -> "CueTensors":
         def t(x):
             return None if x is None else torch.as_tensor(np.asarray(x), dtype=dtype, device=device)
 

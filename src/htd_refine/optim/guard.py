@@ -74,7 +74,9 @@ def figures(seq: MotionSequence, body, cues) -> dict:
     from .robust_start import keypoint_misfit
 
     out: dict = {}
-    arrays = [np.asarray(getattr(seq, k), np.float64) for k in ("global_orient", "body_pose", "transl", "R_w2c", "t_w2c")]
+    arrays = [
+        np.asarray(getattr(seq, k), np.float64) for k in ("global_orient", "body_pose", "transl", "R_w2c", "t_w2c")
+    ]
     finite = all(np.isfinite(a).all() for a in arrays)
     Jc, joints = _coco_cam(body, seq) if finite else (None, None)
     finite = finite and bool(np.isfinite(Jc).all() and np.isfinite(joints).all())
@@ -129,9 +131,11 @@ def compare(before: dict, after: dict, scale: float = 1.0) -> list[str]:
     fails = []
     if not after.get("finite", False):
         return ["non-finite values"]
-    for key, tol, slack, what in (("reprojection_px_median", REPROJ_TOL, REPROJ_SLACK_PX, "reprojection (median)"),
-                                  ("reprojection_px_mean", REPROJ_TOL, REPROJ_SLACK_PX, "reprojection (mean)"),
-                                  ("velocity_residual_mps", VEL_TOL, VEL_SLACK_MPS, "velocity-cue residual")):
+    for key, tol, slack, what in (
+        ("reprojection_px_median", REPROJ_TOL, REPROJ_SLACK_PX, "reprojection (median)"),
+        ("reprojection_px_mean", REPROJ_TOL, REPROJ_SLACK_PX, "reprojection (mean)"),
+        ("velocity_residual_mps", VEL_TOL, VEL_SLACK_MPS, "velocity-cue residual"),
+    ):
         b, a = before.get(key), after.get(key)
         if b is not None and a is not None and np.isfinite(b) and a > b * (1 + tol) + slack:
             fails.append(f"{what} {b:.3g} -> {a:.3g}")
@@ -145,9 +149,14 @@ def compare(before: dict, after: dict, scale: float = 1.0) -> list[str]:
 
 
 def _attempt(name: str, res, fig: dict, fails: list) -> dict:
-    return {"attempt": name, "figures": fig, "failed": fails, "scale": float(res.scale) if res is not None else 1.0,
-            "scale_reason": (res.scale_info or {}).get("reason", "") if res is not None else "",
-            "start_applied": bool((res.start if res is not None else {}).get("applied", False))}
+    return {
+        "attempt": name,
+        "figures": fig,
+        "failed": fails,
+        "scale": float(res.scale) if res is not None else 1.0,
+        "scale_reason": (res.scale_info or {}).get("reason", "") if res is not None else "",
+        "start_applied": bool((res.start if res is not None else {}).get("applied", False)),
+    }
 
 
 def fallback_result(seq: MotionSequence, body, cues, config, t0: float, refine):
@@ -156,8 +165,18 @@ def fallback_result(seq: MotionSequence, body, cues, config, t0: float, refine):
     ``refine`` is :func:`htd_refine.optim.refine.refine`, passed in: it calls this module (the guard is its
     default), so importing it here would make a cycle.
     """
-    res = refine(seq, body, cues, replace(config, guard=False, postproc=False, solver=replace(config.solver, iters=0),
-                                         scale=replace(config.scale, calibration=False)))
+    res = refine(
+        seq,
+        body,
+        cues,
+        replace(
+            config,
+            guard=False,
+            postproc=False,
+            solver=replace(config.solver, iters=0),
+            scale=replace(config.scale, calibration=False),
+        ),
+    )
     res.wall_time_s = time.perf_counter() - t0
     return res
 
@@ -186,14 +205,25 @@ def guarded_refine(seq: MotionSequence, body, cues, config, refine):
     fig2, fails2 = _judge(seq, before, res2, body, cues)
     attempts.append(_attempt("robust", res2, fig2, fails2))
     if not fails2:
-        res2.guard = {"status": "retried", "input": before, "attempts": attempts,
-                      "reason": "default refinement was worse than the input: " + "; ".join(fails)}
+        res2.guard = {
+            "status": "retried",
+            "input": before,
+            "attempts": attempts,
+            "reason": "default refinement was worse than the input: " + "; ".join(fails),
+        }
         res2.wall_time_s = time.perf_counter() - t0
         return res2
     fb = fallback_result(seq, body, cues, config, t0, refine)
-    fb.guard = {"status": "fallback_init", "input": before, "attempts": attempts,
-                "reason": "refinement could not improve on the input (default: " + "; ".join(fails)
-                          + "; robust: " + "; ".join(fails2) + "); the input is returned unchanged"}
+    fb.guard = {
+        "status": "fallback_init",
+        "input": before,
+        "attempts": attempts,
+        "reason": "refinement could not improve on the input (default: "
+        + "; ".join(fails)
+        + "; robust: "
+        + "; ".join(fails2)
+        + "); the input is returned unchanged",
+    }
     fb.sequence = fb.sequence.replace(meta={**fb.sequence.meta, "guard_status": "fallback_init"})
     return fb
 
@@ -216,8 +246,14 @@ def guard_result(seq: MotionSequence, body, cues, res, config=None, *, refine):
     from .config import RefineConfig
 
     fb = fallback_result(seq, body, cues, config or RefineConfig(progress=False), t0, refine)
-    fb.guard = {"status": "fallback_init", "input": before, "attempts": attempts,
-                "reason": "refinement could not improve on the input (" + "; ".join(fails) + "); the input is returned unchanged"}
+    fb.guard = {
+        "status": "fallback_init",
+        "input": before,
+        "attempts": attempts,
+        "reason": "refinement could not improve on the input ("
+        + "; ".join(fails)
+        + "); the input is returned unchanged",
+    }
     return fb
 
 

@@ -16,8 +16,8 @@ from typing import Optional
 
 import torch
 
-from .jacobian import point_jacobians
 from .banded import add_jt, diag_products, scalar_band_products, stencil, zeros_buffer
+from .jacobian import point_jacobians
 from .solver_lm import CHUNK_FRAMES
 
 #: COCO-17 indices of the contact joints among the points of point_jacobians (COCO first)

@@ -117,7 +117,9 @@ def _func_jacobians(body, x: torch.Tensor, D: int, betas) -> tuple[torch.Tensor,
     return torch.cat(pts), torch.cat(jac)
 
 
-def point_jacobians(body, x: torch.Tensor, D: int, betas=None, method: str = "auto") -> tuple[torch.Tensor, torch.Tensor]:
+def point_jacobians(
+    body, x: torch.Tensor, D: int, betas=None, method: str = "auto"
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Points (T,N,3) and their per-frame Jacobians (T,N,3,n), N = 17 + J + 4, n = D + 6.
 
     x (T,n) = ``[body_pose (D), global_orient (3), transl (3)]`` per frame, in the body's

@@ -72,9 +72,13 @@ class MultiRefineResult:
     wall_time_s: float
 
     def report(self) -> dict:
-        return {"people": [dict(track=r.sequence.meta.get("track", i), **r.report()) for i, r in enumerate(self.people)],
-                "scale": self.scale, "scale_info": self.scale_info, "camera": self.camera_info,
-                "wall_time_s": self.wall_time_s}
+        return {
+            "people": [dict(track=r.sequence.meta.get("track", i), **r.report()) for i, r in enumerate(self.people)],
+            "scale": self.scale,
+            "scale_info": self.scale_info,
+            "camera": self.camera_info,
+            "wall_time_s": self.wall_time_s,
+        }
 
 
 def sample_frames(seq: MotionSequence) -> np.ndarray:
@@ -129,13 +133,15 @@ def _camera_track(cam: SharedCamera):
 
     full = np.arange(int(cam.frames.max()) + 1)
     idx = np.clip(np.searchsorted(cam.frames, full), 0, cam.frames.size - 1)
-    return CameraTrajectory(cam.R_w2c[idx], cam.t_w2c[idx], None, "shared camera of all tracks", "shared camera", "shared")
+    return CameraTrajectory(
+        cam.R_w2c[idx], cam.t_w2c[idx], None, "shared camera of all tracks", "shared camera", "shared"
+    )
 
 
 def on_shared_camera(seq: MotionSequence, cam: SharedCamera, body) -> MotionSequence:
     """``seq`` re-expressed in the shared camera's world (bit-identical if its camera already is that one)."""
-    from ..io.camera_file import rebase_on_camera
     from ..body.betas import rest_pelvis
+    from ..io.camera_file import rebase_on_camera
 
     R, t, _ = cam.at(sample_frames(seq))
     if np.array_equal(R, np.asarray(seq.R_w2c, np.float64)) and np.array_equal(t, np.asarray(seq.t_w2c, np.float64)):
@@ -148,8 +154,16 @@ def on_shared_camera(seq: MotionSequence, cam: SharedCamera, body) -> MotionSequ
 def _carrier(cam: SharedCamera, fps: float, source: str) -> MotionSequence:
     F = cam.frames.size
     z = np.zeros((F, 3))
-    return MotionSequence(global_orient=z, body_pose=np.zeros((F, 63)), transl=z.copy(), R_w2c=cam.R_w2c, t_w2c=cam.t_w2c,
-                          K=cam.K, fps=fps, meta={"camera": source, "frames": cam.frames})
+    return MotionSequence(
+        global_orient=z,
+        body_pose=np.zeros((F, 63)),
+        transl=z.copy(),
+        R_w2c=cam.R_w2c,
+        t_w2c=cam.t_w2c,
+        K=cam.K,
+        fps=fps,
+        meta={"camera": source, "frames": cam.frames},
+    )
 
 
 def pooled_scale(seqs: Sequence[MotionSequence], cues: Sequence[Cues], body, config: RefineConfig) -> ScaleResult:
@@ -175,8 +189,15 @@ def pooled_scale(seqs: Sequence[MotionSequence], cues: Sequence[Cues], body, con
         V = torch.as_tensor(c.vel, **f64)
         vc = torch.ones(V.shape[:2], **f64) if c.vel_conf is None else torch.as_tensor(c.vel_conf, **f64).clone()
         vc[0] = 0.0  # frame 0 has no velocity
-        ch = {"J": o.coco17.cpu().to(**f64), "p": o.joints[:, 0].cpu().to(**f64), "R": d["R_w2c"].cpu().to(**f64),
-              "t": d["t_w2c"].cpu().to(**f64), "K": d["K"].cpu().to(**f64), "V": V, "vc": vc}
+        ch = {
+            "J": o.coco17.cpu().to(**f64),
+            "p": o.joints[:, 0].cpu().to(**f64),
+            "R": d["R_w2c"].cpu().to(**f64),
+            "t": d["t_w2c"].cpu().to(**f64),
+            "K": d["K"].cpu().to(**f64),
+            "V": V,
+            "vc": vc,
+        }
         if use_kp:
             ch["kp"] = torch.as_tensor(c.kp2d, **f64)
             ch["kc"] = torch.as_tensor(c.kp2d_conf if c.kp2d_conf is not None else np.ones(c.kp2d.shape[:2]), **f64)
@@ -194,8 +215,9 @@ def pooled_scale(seqs: Sequence[MotionSequence], cues: Sequence[Cues], body, con
         parts += [hold(prev, -1), hold(nxt, 0), nxt]
     cat = {k: torch.cat([p[k] for p in parts]) for k in chunks[0]}
     kw = dict(kp2d=cat["kp"], kp2d_conf=cat["kc"], K=cat["K"]) if use_kp else {}
-    return estimate_scale(cat["J"], cat["p"], cat["R"], cat["t"], cat["V"], fps, cat["vc"], mode=config.scale.mode,
-                          **kw)
+    return estimate_scale(
+        cat["J"], cat["p"], cat["R"], cat["t"], cat["V"], fps, cat["vc"], mode=config.scale.mode, **kw
+    )
 
 
 def apply_shared_scale(seqs: Sequence[MotionSequence], cam: SharedCamera, s: float, body, mode: str = "layout"):
@@ -220,8 +242,14 @@ def apply_shared_scale(seqs: Sequence[MotionSequence], cam: SharedCamera, s: flo
     return out, cam2
 
 
-def refine_people(seqs: Sequence[MotionSequence], body, cues: Optional[Sequence[Optional[Cues]]] = None,
-                  config: Optional[RefineConfig] = None, log=lambda s: None, window="auto") -> MultiRefineResult:
+def refine_people(
+    seqs: Sequence[MotionSequence],
+    body,
+    cues: Optional[Sequence[Optional[Cues]]] = None,
+    config: Optional[RefineConfig] = None,
+    log=lambda s: None,
+    window="auto",
+) -> MultiRefineResult:
     """Refine every person of one video together (see the module docstring). ``body`` is shared (betas per person).
 
     ``window``: each person's solve in windows (:func:`htd_refine.optim.windowed.refine_windowed`)."""
@@ -237,8 +265,10 @@ def refine_people(seqs: Sequence[MotionSequence], body, cues: Optional[Sequence[
         if abs(float(s.fps) - fps) > 1e-6 * fps:
             raise ValueError(f"{s.meta.get('source', 'sequence')}: {s.fps} fps, the first track has {fps}")
     cues = [c if c is not None else Cues(fps=s.fps) for s, c in zip(seqs, cues or [None] * len(seqs))]
-    body = body.to(device=torch.device(config.device) if config.device is not None else body.device,
-                   dtype=config.dtype or body.dtype)
+    body = body.to(
+        device=torch.device(config.device) if config.device is not None else body.device,
+        dtype=config.dtype or body.dtype,
+    )
 
     # 1. one camera
     cam = shared_camera(seqs)
@@ -247,9 +277,13 @@ def refine_people(seqs: Sequence[MotionSequence], body, cues: Optional[Sequence[
     carrier = _carrier(cam, fps, cam.source)
     runs = config.solver.iters > 0 or config.postproc
     sigma = camera_smoothing_sigma(config.camera.smoothing, carrier) if runs else 0.0
-    camera_info = {"camera_source": cam.source,
-                   "camera_smoothing": str(parse_camera_smoothing(config.camera.smoothing)),
-                   "camera_smoothing_sigma_frames": float(sigma), "shared": cam.info, "frames": int(cam.frames.size)}
+    camera_info = {
+        "camera_source": cam.source,
+        "camera_smoothing": str(parse_camera_smoothing(config.camera.smoothing)),
+        "camera_smoothing_sigma_frames": float(sigma),
+        "shared": cam.info,
+        "frames": int(cam.frames.size),
+    }
     if sigma > 0:
         sm = smooth_camera(carrier, sigma)
         cam = replace(cam, R_w2c=np.asarray(sm.R_w2c, np.float64), t_w2c=np.asarray(sm.t_w2c, np.float64))
@@ -266,12 +300,17 @@ def refine_people(seqs: Sequence[MotionSequence], body, cues: Optional[Sequence[
             seqs, cam = apply_shared_scale(seqs, cam, scale.scale, body, config.scale.mode)
         else:
             scale.reason = "not every person has velocity cues"
-    log(f"shared camera ({cam.info.get('how')}), camera smoothing sigma {sigma:g} frames, scale {scale.scale:.4f}"
-        + (f" ({scale.reason})" if scale.reason else ""))
+    log(
+        f"shared camera ({cam.info.get('how')}), camera smoothing sigma {sigma:g} frames, scale {scale.scale:.4f}"
+        + (f" ({scale.reason})" if scale.reason else "")
+    )
     # 4. each person's own energy, on the shared camera and scale
     # camera_refine off: the people share one camera; per-person corrections would split it
-    per = replace(config, scale=replace(config.scale, calibration=False),
-                  camera=replace(config.camera, smoothing=0.0, refine="off"))
+    per = replace(
+        config,
+        scale=replace(config.scale, calibration=False),
+        camera=replace(config.camera, smoothing=0.0, refine="off"),
+    )
     results = []
     for i, (s, c) in enumerate(zip(seqs, cues)):
         log(f"person {s.meta.get('track', i)}: {s.num_frames} frames")
@@ -279,5 +318,11 @@ def refine_people(seqs: Sequence[MotionSequence], body, cues: Optional[Sequence[
         r.camera = {**camera_info, "person_camera": r.camera}
         r.scale, r.scale_info = scale.scale, {**scale.as_dict(), "pooled_over": len(seqs)}
         results.append(r)
-    return MultiRefineResult(people=results, camera=cam, scale=scale.scale, scale_info=scale.as_dict(),
-                             camera_info=camera_info, wall_time_s=time.perf_counter() - t0)
+    return MultiRefineResult(
+        people=results,
+        camera=cam,
+        scale=scale.scale,
+        scale_info=scale.as_dict(),
+        camera_info=camera_info,
+        wall_time_s=time.perf_counter() - t0,
+    )

@@ -54,7 +54,16 @@ XI_V = 0.1  # m/s
 #: COCO-17 indices of the contact joints and the cue joint whose speed each contact point uses.
 COCO_CONTACTS = {"left_ankle": 15, "right_ankle": 16, "left_wrist": 9, "right_wrist": 10}
 FOOT_POINT_SPEED_FROM = (15, 15, 16, 16)  # left toe, left heel, right toe, right heel
-CONTACT_NAMES = ("left_ankle", "right_ankle", "left_wrist", "right_wrist", "left_toe", "left_heel", "right_toe", "right_heel")
+CONTACT_NAMES = (
+    "left_ankle",
+    "right_ankle",
+    "left_wrist",
+    "right_wrist",
+    "left_toe",
+    "left_heel",
+    "right_toe",
+    "right_heel",
+)
 
 
 @dataclass
@@ -174,7 +183,9 @@ def contact_runs(speed: np.ndarray, xi_v: float = XI_V, enter: float = 0.5, min_
     return out
 
 
-def run_targets(points: np.ndarray, runs: np.ndarray, blend: int = 3, strength: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def run_targets(
+    points: np.ndarray, runs: np.ndarray, blend: int = 3, strength: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
     """(targets (T,N,3), weight (T,N) in [0,1]) of the run lock.
 
     Inside each run of ``runs`` (T,N) the target is ``P + w (M − P)`` with M the run's median
@@ -216,8 +227,13 @@ def contact_points(out) -> torch.Tensor:
 
 
 def contact_speeds(
-    coco_world: torch.Tensor, contacts_world: torch.Tensor, fps: float, vel_hat: Optional[torch.Tensor] = None,
-    R_w2c: Optional[torch.Tensor] = None, t_w2c: Optional[torch.Tensor] = None, speed_frame: str = "world",
+    coco_world: torch.Tensor,
+    contacts_world: torch.Tensor,
+    fps: float,
+    vel_hat: Optional[torch.Tensor] = None,
+    R_w2c: Optional[torch.Tensor] = None,
+    t_w2c: Optional[torch.Tensor] = None,
+    speed_frame: str = "world",
 ) -> torch.Tensor:
     """Speeds (T,8) m/s of the contact points; frame 0 copies frame 1 (no velocity there)."""
     T = coco_world.shape[0]
@@ -238,7 +254,8 @@ def contact_speeds(
 
 
 def sliding(points: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Contact-weighted mean displacement per frame (N,) m: ``Σ_t w^t ‖P^t − P^{t−1}‖ / Σ_t w^t``, ``w^t = min(p^t, p^{t−1})``."""
+    """Contact-weighted mean displacement per frame (N,) m: ``Σ_t w^t ‖P^t − P^{t−1}‖ / Σ_t w^t``, ``w^t = min(p^t,
+    p^{t−1})``."""
     d = np.linalg.norm(points[1:] - points[:-1], axis=-1)
     w = np.minimum(p[1:], p[:-1])
     return (d * w).sum(0) / np.maximum(w.sum(0), 1e-9)
@@ -280,7 +297,12 @@ def contact_ik(
         else:
             e_smooth = X.new_zeros(())
         e_param = sum((q[k] - ref[k]).square().sum(-1).mean() for k in q)
-        loss = config.w_contact * e_contact + config.w_keep * e_keep + config.w_smooth * e_smooth + config.w_param * e_param
+        loss = (
+            config.w_contact * e_contact
+            + config.w_keep * e_keep
+            + config.w_smooth * e_smooth
+            + config.w_param * e_param
+        )
         return loss, e_contact, e_keep
 
     optimizer = "lbfgs" if config.optimizer == "auto" else config.optimizer
@@ -289,8 +311,15 @@ def contact_ik(
     if optimizer == "lbfgs":
         # The IK problem is smooth and nearly quadratic: L-BFGS reaches its optimum in a
         # few dozen steps, where Adam's per-parameter steps also drag the root along.
-        opt = torch.optim.LBFGS(list(q.values()), lr=1.0, max_iter=config.iters, history_size=20,
-                                tolerance_grad=1e-9, tolerance_change=1e-12, line_search_fn="strong_wolfe")
+        opt = torch.optim.LBFGS(
+            list(q.values()),
+            lr=1.0,
+            max_iter=config.iters,
+            history_size=20,
+            tolerance_grad=1e-9,
+            tolerance_change=1e-12,
+            line_search_fn="strong_wolfe",
+        )
 
         def closure():
             opt.zero_grad(set_to_none=True)
@@ -327,30 +356,55 @@ def _contact_ik_gn(body, ref: dict, betas, X_ref, targets, w_c, config: Postproc
     f64 = torch.float64
     D = ref["body_pose"].shape[1]
     x0 = torch.cat([ref[k].to(f64) for k in ("body_pose", "global_orient", "transl")], dim=1)
-    prob = IKProblem(as_float64_body(body), D, None if betas is None else betas.to(f64), x0, X_ref.to(f64),
-                     targets.to(f64), w_c.to(f64), config.w_contact, config.w_keep, config.w_smooth, config.w_param,
-                     fixed_frames=int(config.fixed_frames))
+    prob = IKProblem(
+        as_float64_body(body),
+        D,
+        None if betas is None else betas.to(f64),
+        x0,
+        X_ref.to(f64),
+        targets.to(f64),
+        w_c.to(f64),
+        config.w_contact,
+        config.w_keep,
+        config.w_smooth,
+        config.w_param,
+        fixed_frames=int(config.fixed_frames),
+    )
     # Nearly quadratic (small corrections): chord steps from the first factorisation on.
     x, info = lm_solve(prob, LMSettings(max_iters=max(1, min(config.iters, 5)), ftol=1e-6, chord_below=2.0))
     with torch.no_grad():
         _, terms = prob.energy(x)
     dt = ref["transl"].dtype
-    new = {"body_pose": x[:, :D].to(dt), "global_orient": x[:, D:D + 3].to(dt), "transl": x[:, D + 3:].to(dt)}
-    stats = {"ik_iters": info["iters"], "ik_full_iters": info["full_iters"], "ik_optimizer": "gn", "ik_stop": info["stop"],
-             "ik_contact_m2": float(terms["contact"]), "ik_keep_m2": float(terms["keep"])}
+    new = {"body_pose": x[:, :D].to(dt), "global_orient": x[:, D : D + 3].to(dt), "transl": x[:, D + 3 :].to(dt)}
+    stats = {
+        "ik_iters": info["iters"],
+        "ik_full_iters": info["full_iters"],
+        "ik_optimizer": "gn",
+        "ik_stop": info["stop"],
+        "ik_contact_m2": float(terms["contact"]),
+        "ik_keep_m2": float(terms["keep"]),
+    }
     return new, stats
 
 
-def _apply_ground(P_np: np.ndarray, p_np: np.ndarray, targets: torch.Tensor, fps: float, config: PostprocConfig,
-                  resolved=None) -> dict:
+def _apply_ground(
+    P_np: np.ndarray, p_np: np.ndarray, targets: torch.Tensor, fps: float, config: PostprocConfig, resolved=None
+) -> dict:
     """Ground of the contacts and, when it is used, targets with the feet on it (:mod:`.ground`)."""
     from .ground import ground_targets, resolve_ground
 
     ground, info = resolved if resolved is not None else resolve_ground(config.ground, P_np[:, 4:8], p_np[:, 4:8], fps)
     info = dict(info)
     if ground is not None and info["used"]:
-        tg, st = ground_targets(targets.cpu().double().numpy(), p_np, ground, config.ground_band, config.ground_snap_tol,
-                                config.ground_blend_sigma, config.ground_clamp)
+        tg, st = ground_targets(
+            targets.cpu().double().numpy(),
+            p_np,
+            ground,
+            config.ground_band,
+            config.ground_snap_tol,
+            config.ground_blend_sigma,
+            config.ground_clamp,
+        )
         info.update(st, _targets=tg)
     return info
 
@@ -366,8 +420,9 @@ def _lock_weights(o, fps: float, R_w2c, t_w2c, vel_hat, config: PostprocConfig):
     # saturating lock p_s = clamp(g (1 − v/ξ_v), 0, 1): the feet take lock_gain (across the ray)
     # and depth_gain (along it), the wrists hand_gain
     dg = config.lock_gain if config.depth_gain is None else config.depth_gain
-    g_lat = torch.tensor([config.lock_gain] * 2 + [config.hand_gain] * 2 + [config.lock_gain] * 4, dtype=p0.dtype,
-                         device=p0.device)
+    g_lat = torch.tensor(
+        [config.lock_gain] * 2 + [config.hand_gain] * 2 + [config.lock_gain] * 4, dtype=p0.dtype, device=p0.device
+    )
     g_dep = torch.tensor([dg] * 2 + [config.hand_gain] * 2 + [dg] * 4, dtype=p0.dtype, device=p0.device)
     p = p0 if bool((g_lat == 1.0).all()) else (g_lat * p0).clamp(max=1.0)
     pd = p if bool((g_dep == g_lat).all()) else (g_dep * p0).clamp(max=1.0)
@@ -388,8 +443,13 @@ def _ground_contacts(P_np: np.ndarray, p, pd, fps: float, config: PostprocConfig
 
     resolved = resolve_ground(config.ground, P_np[:, 4:8], p_np[:, 4:8], fps)
     if resolved[0] is not None and resolved[1]["used"]:
-        pg = torch.as_tensor(ground_contact(P_np, fps, resolved[0], config.ground_contact_speed,
-                                            config.ground_contact_height, config.lock_gain), dtype=p.dtype, device=p.device)
+        pg = torch.as_tensor(
+            ground_contact(
+                P_np, fps, resolved[0], config.ground_contact_speed, config.ground_contact_height, config.lock_gain
+            ),
+            dtype=p.dtype,
+            device=p.device,
+        )
         if not config.ankles:
             pg[:, 0:2] = 0.0
         if config.ground_contact_depth_only:
@@ -402,8 +462,9 @@ def _ground_contacts(P_np: np.ndarray, p, pd, fps: float, config: PostprocConfig
     return p, pd, p_np, resolved
 
 
-def _lock_targets(P, P_np: np.ndarray, p, pd, p_np: np.ndarray, speed, fps: float, R_w2c, t_w2c,
-                  config: PostprocConfig):
+def _lock_targets(
+    P, P_np: np.ndarray, p, pd, p_np: np.ndarray, speed, fps: float, R_w2c, t_w2c, config: PostprocConfig
+):
     """The contact lock's targets (T,8,3) and the weights the IK pins them with: (p, p_np, targets)."""
     if config.lock == "run":
         runs = contact_runs(speed.cpu().double().numpy(), config.xi_v, config.run_enter, config.run_min_frames)
@@ -430,8 +491,14 @@ def _lock_targets(P, P_np: np.ndarray, p, pd, p_np: np.ndarray, speed, fps: floa
 
 
 def postprocess(
-    body, params: dict, betas, fps: float, R_w2c: torch.Tensor, t_w2c: torch.Tensor,
-    vel_hat: Optional[torch.Tensor] = None, config: PostprocConfig = PostprocConfig(),
+    body,
+    params: dict,
+    betas,
+    fps: float,
+    R_w2c: torch.Tensor,
+    t_w2c: torch.Tensor,
+    vel_hat: Optional[torch.Tensor] = None,
+    config: PostprocConfig = PostprocConfig(),
 ) -> tuple[dict, dict]:
     """Contact lock + IK on refined parameters; returns (new params, contact stats)."""
     with torch.no_grad():
@@ -464,6 +531,9 @@ def postprocess(
         P2 = contact_points(o2).cpu().double().numpy()
         moved = (torch.cat((o2.joints, o2.coco17), 1) - torch.cat((o.joints, o.coco17), 1)).norm(dim=-1)
     stats.update(ik_stats)
-    stats.update(sliding_after_m=sliding(P2, p_np).tolist(), mean_joint_change_m=float(moved.mean()),
-                 max_joint_change_m=float(moved.max()))
+    stats.update(
+        sliding_after_m=sliding(P2, p_np).tolist(),
+        mean_joint_change_m=float(moved.mean()),
+        max_joint_change_m=float(moved.max()),
+    )
     return new, stats

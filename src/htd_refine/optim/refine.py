@@ -26,8 +26,16 @@ import torch
 
 from ..cues.cues import Cues
 from ..sequence import MotionSequence
-from .config import (FLAT_FIELDS, SOLVERS, CameraConfig, EnergyConfig, RefineConfig, ScaleConfig, SolverConfig,
-                     StreamingConfig)
+from .config import (
+    FLAT_FIELDS,
+    SOLVERS,
+    CameraConfig,
+    EnergyConfig,
+    RefineConfig,
+    ScaleConfig,
+    SolverConfig,
+    StreamingConfig,
+)
 from .postproc import postprocess
 from .preprocess import PARAMS, Stage, preprocess, terms_float
 
@@ -107,7 +115,9 @@ def _betas(body, seq: MotionSequence, device, dtype):
     return b
 
 
-def refine(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optional[RefineConfig] = None) -> RefineResult:
+def refine(
+    seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optional[RefineConfig] = None
+) -> RefineResult:
     """Refine a world-space motion with the HTD-Refine energy; see the module docstring."""
     config = config or RefineConfig()
     cues = cues if cues is not None else Cues(fps=seq.fps)
@@ -156,7 +166,7 @@ def apply_camera_correction(st: Stage, cam_eps: torch.Tensor) -> torch.Tensor:
     """Move the stage's camera by the solved ε (T,3) (zero on pinned frames); returns ε in float64."""
     cam_eps = cam_eps.to(device=st.device, dtype=torch.float64)
     if st.nfix:
-        cam_eps[:st.nfix] = 0
+        cam_eps[: st.nfix] = 0
     st.t_w2c = (st.t_w2c.to(torch.float64) + cam_eps).to(st.dtype)
     st.camera_info["camera_correction_rms_mm"] = float(cam_eps.square().sum(-1).mean().sqrt()) * 1000.0
     st.camera_info["camera_correction_max_mm"] = float(cam_eps.norm(dim=-1).max()) * 1000.0
@@ -175,8 +185,9 @@ def postprocess_stage(st: Stage, params: dict, cues: Cues, final_before: dict):
             ppc = replace(ppc, fixed_frames=st.nfix)
         if ppc.optimizer == "auto":  # the IK solver follows the refinement's: GN with "lm", L-BFGS with Adam
             ppc = replace(ppc, optimizer="gn" if config.solver.method == "lm" else "lbfgs")
-        params, contact = postprocess(st.body, {k: v.detach() for k, v in params.items()}, st.betas, st.fps,
-                                      st.R_w2c, st.t_w2c, vel_hat, ppc)
+        params, contact = postprocess(
+            st.body, {k: v.detach() for k, v in params.items()}, st.betas, st.fps, st.R_w2c, st.t_w2c, vel_hat, ppc
+        )
         with torch.no_grad():
             total2, terms2 = st.evaluate(params)
         final = terms_float(total2, terms2)
@@ -186,8 +197,17 @@ def postprocess_stage(st: Stage, params: dict, cues: Cues, final_before: dict):
     return params, contact, final
 
 
-def make_result(st: Stage, params: dict, cam_eps, history: dict, solver_info: dict, final_before: dict,
-                final: dict, contact: dict, t_start: float) -> RefineResult:
+def make_result(
+    st: Stage,
+    params: dict,
+    cam_eps,
+    history: dict,
+    solver_info: dict,
+    final_before: dict,
+    final: dict,
+    contact: dict,
+    t_start: float,
+) -> RefineResult:
     """The refined sequence (pinned frames exactly as given) and its :class:`RefineResult`."""
     config, seq, nfix = st.config, st.seq, st.nfix
     iters = config.solver.iters
@@ -201,15 +221,36 @@ def make_result(st: Stage, params: dict, cam_eps, history: dict, solver_info: di
     else:
         out = seq  # nothing to do: hand back the (calibrated) input exactly
     wall = time.perf_counter() - t_start
-    out = out.replace(meta={**seq.meta, "refined": {
-        "solver": config.solver.method, "iters": solver_info.get("iters", iters), "scale": st.scale_res.scale,
-        "postproc": config.postproc, "terms": st.names, "energy_final": final, "camera": st.camera_info,
-    }})
+    out = out.replace(
+        meta={
+            **seq.meta,
+            "refined": {
+                "solver": config.solver.method,
+                "iters": solver_info.get("iters", iters),
+                "scale": st.scale_res.scale,
+                "postproc": config.postproc,
+                "terms": st.names,
+                "energy_final": final,
+                "camera": st.camera_info,
+            },
+        }
+    )
     if solver_info:  # LM: per-iteration gradient norm, damping, time; iterations done
         history.update({k: solver_info.pop(k) for k in ("grad_max", "lambda", "seconds")})
     return RefineResult(
-        sequence=out, history=history, final=final, initial=st.initial, final_before_postproc=final_before,
-        wall_time_s=wall, scale=st.scale_res.scale, iters=solver_info.get("iters", iters), solver=solver_info,
-        scale_info=st.scale_res.as_dict(), camera=st.camera_info, contact=contact, config=config.as_dict(),
-        timings_s=st.timings, start=st.start_info,
+        sequence=out,
+        history=history,
+        final=final,
+        initial=st.initial,
+        final_before_postproc=final_before,
+        wall_time_s=wall,
+        scale=st.scale_res.scale,
+        iters=solver_info.get("iters", iters),
+        solver=solver_info,
+        scale_info=st.scale_res.as_dict(),
+        camera=st.camera_info,
+        contact=contact,
+        config=config.as_dict(),
+        timings_s=st.timings,
+        start=st.start_info,
     )

@@ -150,7 +150,8 @@ def _smooth(delta: np.ndarray, weight: np.ndarray, sigma_frames: float) -> np.nd
 
 
 def align_to_keypoints(seq: MotionSequence, joints_world, cues, gate: float = START_GATE, window_s: float = 5.0,
-                       min_gain: float = 0.3, force: bool = False, depth_deadband: float = 0.3) -> tuple[MotionSequence, dict]:
+                       min_gain: float = 0.3, force: bool = False,
+                       depth_deadband: float = 0.3) -> tuple[MotionSequence, dict]:
     """The sequence with its camera-space root moved onto the keypoints, and what was done (module docstring).
 
     joints_world (T,17,3): COCO-17 of ``seq`` (world, m). Returns ``(seq, info)``; ``seq`` is returned
@@ -192,8 +193,11 @@ def align_to_keypoints(seq: MotionSequence, joints_world, cues, gate: float = ST
     delta = _smooth(delta, w, sig_t)
     e1, _, _ = keypoint_misfit(Jc + delta[:, None], K, kp, conf)
     med1 = float(np.nanmedian(e1))
-    info.update(misfit_px_after=med1, offset_mean_m=delta.mean(0).tolist(),
-                offset_rms_m=float(np.sqrt(np.square(delta).sum(-1).mean())))
+    info.update(
+        misfit_px_after=med1,
+        offset_mean_m=delta.mean(0).tolist(),
+        offset_rms_m=float(np.sqrt(np.square(delta).sum(-1).mean())),
+    )
     if not (np.isfinite(med1) and med1 < (1.0 - min_gain) * med0):
         info["reason"] = f"alignment does not lower the misfit enough ({med0:.1f} -> {med1:.1f} px)"
         return seq, info

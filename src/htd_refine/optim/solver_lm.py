@@ -37,8 +37,18 @@ from typing import Callable, Optional
 import torch
 
 from ..core.progress import Progress
-from .banded import (Damping, add_jt, band_products, damped_step, diag_products, make_factor, pin_frames,
-                     scalar_band_products, stencil, zeros_buffer)
+from .banded import (
+    Damping,
+    add_jt,
+    band_products,
+    damped_step,
+    diag_products,
+    make_factor,
+    pin_frames,
+    scalar_band_products,
+    stencil,
+    zeros_buffer,
+)
 from .energy import REF_FOCAL_PX, CueTensors, EnergyWeights, total_energy
 from .jacobian import point_jacobians
 

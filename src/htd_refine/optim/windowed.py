@@ -143,8 +143,9 @@ def available_bytes() -> Optional[float]:
                     break
     except OSError:
         pass
+    v1 = "/sys/fs/cgroup/memory/memory."
     for lim_p, use_p in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
-                         ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+                         (v1 + "limit_in_bytes", v1 + "usage_in_bytes")):
         try:
             with open(lim_p) as f:
                 lim = f.read().strip()
@@ -152,7 +153,7 @@ def available_bytes() -> Optional[float]:
                 use = float(f.read().strip())
         except (OSError, ValueError):
             continue
-        if lim.isdigit() and float(lim) < 2 ** 60:
+        if lim.isdigit() and float(lim) < 2**60:
             room = float(lim) - use
             avail = room if avail is None else min(avail, room)
         break
@@ -176,7 +177,8 @@ def check_fits(T: int, window="auto", solver: str = "lm", source: str = "input")
             f"{source}: --window off would refine {T:,} frames as one piece, which needs about {need / 1e9:.1f} GB "
             f"of memory ({BYTES_PER_FRAME.get(solver, BYTES_PER_FRAME['lm']) / 1e6:.2f} MB per frame with the "
             f"{solver} solver); {have / 1e9:.1f} GB are available. Use --window auto (windows of {DEFAULT_WINDOW} "
-            f"frames, bounded memory) or a shorter input")
+            f"frames, bounded memory) or a shorter input"
+        )
 
 
 # ---------------------------------------------------------------------------------------
@@ -208,31 +210,51 @@ def calibrate_scale(seq: MotionSequence, body, cues: Cues, config: RefineConfig,
     t = torch.as_tensor(np.asarray(seq.t_w2c), dtype=dtype, device=device)
     K = torch.as_tensor(np.asarray(seq.K), dtype=dtype, device=device)
     vc = None if cues.vel_conf is None else torch.as_tensor(cues.vel_conf)
-    res = estimate_scale(coco, pel, R, t, torch.as_tensor(cues.vel), float(seq.fps), vc, mode=config.scale.mode,
-                         kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf, K=K)
+    res = estimate_scale(
+        coco,
+        pel,
+        R,
+        t,
+        torch.as_tensor(cues.vel),
+        float(seq.fps),
+        vc,
+        mode=config.scale.mode,
+        kp2d=cues.kp2d,
+        kp2d_conf=cues.kp2d_conf,
+        K=K,
+    )
     J0 = body.rest_pelvis(betas).detach().cpu().numpy()
     return apply_scale(seq, J0, res.scale, config.scale.mode), res
 
 
 def _slice_seq(seq: MotionSequence, a: int, b: int) -> MotionSequence:
     sl = slice(a, b)
-    return seq.replace(global_orient=seq.global_orient[sl], body_pose=seq.body_pose[sl], transl=seq.transl[sl],
-                       R_w2c=seq.R_w2c[sl], t_w2c=seq.t_w2c[sl], K=seq.K[sl],
-                       kp2d=None if seq.kp2d is None else seq.kp2d[sl],
-                       kp2d_conf=None if seq.kp2d_conf is None else seq.kp2d_conf[sl])
+    return seq.replace(
+        global_orient=seq.global_orient[sl],
+        body_pose=seq.body_pose[sl],
+        transl=seq.transl[sl],
+        R_w2c=seq.R_w2c[sl],
+        t_w2c=seq.t_w2c[sl],
+        K=seq.K[sl],
+        kp2d=None if seq.kp2d is None else seq.kp2d[sl],
+        kp2d_conf=None if seq.kp2d_conf is None else seq.kp2d_conf[sl],
+    )
 
 
 def _slice_cues(cues: Cues, a: int, b: int) -> Cues:
-    kw = {k: (None if getattr(cues, k) is None else np.asarray(getattr(cues, k))[a:b])
-          for k in ("kp2d", "kp2d_conf", "vel", "acc", "vel_conf", "acc_conf")}
+    kw = {
+        k: (None if getattr(cues, k) is None else np.asarray(getattr(cues, k))[a:b])
+        for k in ("kp2d", "kp2d_conf", "vel", "acc", "vel_conf", "acc_conf")
+    }
     return Cues(fps=cues.fps, meta=dict(cues.meta), **kw)
 
 
 # ---------------------------------------------------------------------------------------
 # the windowed solve
 # ---------------------------------------------------------------------------------------
-def _solve_windows(seq: MotionSequence, body, cues: Cues, cfg0: RefineConfig, plan: WindowPlan, out: dict,
-                   progress: bool, label: str):
+def _solve_windows(
+    seq: MotionSequence, body, cues: Cues, cfg0: RefineConfig, plan: WindowPlan, out: dict, progress: bool, label: str
+):
     """Refine every window of ``plan`` in turn, committing into ``out`` (arrays of PARAMS and t_w2c, in place);
     returns (per-window summaries, committed-frame-weighted sums of the initial and final energy terms)."""
     from ..core.progress import Progress
@@ -245,38 +267,58 @@ def _solve_windows(seq: MotionSequence, body, cues: Cues, cfg0: RefineConfig, pl
         k = t - a
         w = _slice_seq(seq, a, b)
         if k:  # pinned frames: the committed output (and its camera)
-            w = w.replace(**{key: np.concatenate((out[key][a:t], np.asarray(getattr(w, key))[k:])).astype(
-                np.asarray(getattr(w, key)).dtype) for key in PARAMS + ("t_w2c",)})
+            w = w.replace(
+                **{
+                    key: np.concatenate((out[key][a:t], np.asarray(getattr(w, key))[k:])).astype(
+                        np.asarray(getattr(w, key)).dtype
+                    )
+                    for key in PARAMS + ("t_w2c",)
+                }
+            )
         warm = {key: np.array(getattr(w, key)) for key in PARAMS}
         for key in PARAMS:
             if key in sol:
                 s0, arr = sol[key]
                 lo, hi = max(t, s0), min(b, s0 + len(arr))
                 if hi > lo:
-                    warm[key][lo - a:hi - a] = arr[lo - s0:hi - s0]
+                    warm[key][lo - a : hi - a] = arr[lo - s0 : hi - s0]
         cfg = replace(cfg0, streaming=StreamingConfig(fixed_frames=k, warm_start=warm if sol else None))
         c0 = time.process_time()
         res = refine(w, body, _slice_cues(cues, a, b), cfg)
         rs = res.sequence
         for key in PARAMS + ("t_w2c",):
-            out[key][t:e] = np.asarray(getattr(rs, key))[k:k + e - t]
-        sol = {key: (e, np.array(np.asarray(getattr(rs, key))[k + e - t:])) for key in PARAMS}
+            out[key][t:e] = np.asarray(getattr(rs, key))[k : k + e - t]
+        sol = {key: (e, np.array(np.asarray(getattr(rs, key))[k + e - t :])) for key in PARAMS}
         m = e - t
         for acc, src in ((initial, res.initial), (final, res.final)):
             for key, v in src.items():
                 acc[key] = acc.get(key, 0.0) + m * float(v)
-        windows.append({"frames": [a, b], "commit": [t, e], "iters": res.iters, "seconds": round(res.wall_time_s, 3),
-                        "cpu_s": round(time.process_time() - c0, 3),
-                        "stop": res.solver.get("stop"), "ik_iters": res.contact.get("ik_iters")})
+        windows.append(
+            {
+                "frames": [a, b],
+                "commit": [t, e],
+                "iters": res.iters,
+                "seconds": round(res.wall_time_s, 3),
+                "cpu_s": round(time.process_time() - c0, 3),
+                "stop": res.solver.get("stop"),
+                "ik_iters": res.contact.get("ik_iters"),
+            }
+        )
         del res, rs, w
         bar.update(i, lambda: {"frames done": e}, refresh=True)
     bar.close()
     return windows, initial, final
 
 
-def refine_windowed(seq: MotionSequence, body, cues: Optional[Cues] = None, config: Optional[RefineConfig] = None,
-                    window: Union[str, int] = "auto", lookahead: int = DEFAULT_LOOKAHEAD,
-                    context: int = DEFAULT_CONTEXT) -> RefineResult:
+def refine_windowed(
+    seq: MotionSequence,
+    body,
+    cues: Optional[Cues] = None,
+    config: Optional[RefineConfig] = None,
+    window: Union[str, int] = "auto",
+    lookahead: int = DEFAULT_LOOKAHEAD,
+    context: int = DEFAULT_CONTEXT,
+) -> RefineResult:
     """Refine ``seq`` in overlapping windows (see the module docstring); one piece when ``window`` says so.
 
     Returns a :class:`RefineResult` like :func:`refine`'s: the refined sequence; ``solver`` holds
@@ -307,9 +349,14 @@ def refine_windowed(seq: MotionSequence, body, cues: Optional[Cues] = None, conf
     out = {k: np.array(getattr(seq, k)) for k in PARAMS + ("t_w2c",)}  # committed output, filled window by window
     # per window: no result guard (the assembled motion is judged once below) and no robust start (a
     # per-window start would move each window's init differently; not applied to windowed solves yet)
-    cfg0 = replace(config, scale=replace(config.scale, calibration=False),
-                   camera=replace(config.camera, smoothing=0.0, refine="on" if refine_cam else "off"),
-                   progress=False, guard=False, robust_start="off")
+    cfg0 = replace(
+        config,
+        scale=replace(config.scale, calibration=False),
+        camera=replace(config.camera, smoothing=0.0, refine="on" if refine_cam else "off"),
+        progress=False,
+        guard=False,
+        robust_start="off",
+    )
     label = f"refine ({config.solver.method}, {len(plan)} windows of {n}) {T} frames"
     windows, initial, final = _solve_windows(seq, body, cues, cfg0, plan, out, config.progress, label)
     initial = {key: v / T for key, v in initial.items()}
@@ -319,16 +366,45 @@ def refine_windowed(seq: MotionSequence, body, cues: Optional[Cues] = None, conf
         changes.pop("t_w2c")  # the input camera, bit for bit
     outseq = seq.replace(**changes)
     wall = time.perf_counter() - t0
-    info = {"name": f"windowed ({config.solver.method})", "window": n, "lookahead": lookahead, "context": context,
-            "windows": len(plan), "iters": int(sum(x["iters"] for x in windows)), "per_window": windows}
-    outseq = outseq.replace(meta={**seq.meta, "refined": {
-        "solver": config.solver.method, "iters": info["iters"], "scale": scale_res.scale, "postproc": config.postproc,
-        "energy_final": final, "camera": camera_info, "window": {k: info[k] for k in ("window", "lookahead", "context", "windows")},
-    }})
-    result = RefineResult(sequence=outseq, history={}, final=final, initial=initial, final_before_postproc={},
-                          wall_time_s=wall, scale=scale_res.scale, iters=info["iters"], scale_info=scale_res.as_dict(),
-                          contact={}, config={**config.as_dict(), "window": info["window"]},
-                          timings_s={"scale_s": t_scale, "windows_s": wall - t_scale}, camera=camera_info, solver=info)
+    info = {
+        "name": f"windowed ({config.solver.method})",
+        "window": n,
+        "lookahead": lookahead,
+        "context": context,
+        "windows": len(plan),
+        "iters": int(sum(x["iters"] for x in windows)),
+        "per_window": windows,
+    }
+    outseq = outseq.replace(
+        meta={
+            **seq.meta,
+            "refined": {
+                "solver": config.solver.method,
+                "iters": info["iters"],
+                "scale": scale_res.scale,
+                "postproc": config.postproc,
+                "energy_final": final,
+                "camera": camera_info,
+                "window": {k: info[k] for k in ("window", "lookahead", "context", "windows")},
+            },
+        }
+    )
+    result = RefineResult(
+        sequence=outseq,
+        history={},
+        final=final,
+        initial=initial,
+        final_before_postproc={},
+        wall_time_s=wall,
+        scale=scale_res.scale,
+        iters=info["iters"],
+        scale_info=scale_res.as_dict(),
+        contact={},
+        config={**config.as_dict(), "window": info["window"]},
+        timings_s={"scale_s": t_scale, "windows_s": wall - t_scale},
+        camera=camera_info,
+        solver=info,
+    )
     if config.guard and config.solver.iters > 0:  # the whole assembled motion judged against the input (optim/guard.py)
         from .guard import guard_result
 
@@ -336,5 +412,16 @@ def refine_windowed(seq: MotionSequence, body, cues: Optional[Cues] = None, conf
     return result
 
 
-__all__ = ["refine_windowed", "plan_windows", "window_size", "parse_window", "check_fits", "estimate_whole_bytes",
-           "available_bytes", "calibrate_scale", "WindowPlan", "DEFAULT_WINDOW", "AUTO_MAX_WHOLE"]
+__all__ = [
+    "refine_windowed",
+    "plan_windows",
+    "window_size",
+    "parse_window",
+    "check_fits",
+    "estimate_whole_bytes",
+    "available_bytes",
+    "calibrate_scale",
+    "WindowPlan",
+    "DEFAULT_WINDOW",
+    "AUTO_MAX_WHOLE",
+]

@@ -56,8 +56,8 @@ def _prepare(job: RefineJob, seqs, notes: _Log):
     o = job.options
     body = make_body(o.body, seqs[0].family, o.runtime.device)
     if o.read.camera:
-        from ..io.camera_file import load_camera_file, rebase_on_camera
         from ..body.betas import rest_pelvis
+        from ..io.camera_file import load_camera_file, rebase_on_camera
 
         cam = load_camera_file(o.read.camera)
         seqs = [rebase_on_camera(s, cam, rest_pelvis(body, s.betas)) for s in seqs]
@@ -76,9 +76,14 @@ def _solve_one(job: RefineJob, seq, body, cues, cue_kind: str):
 
         from ..optim.streaming import replay_result
 
-        result = replay_result(seq, body, "pva" if cue_kind == "pva" else cues,
-                               _replace(cfg, solver=_replace(cfg.solver, method="lm"), progress=False), latency_s=s.latency,
-                               pva_model=job.options.cues.pva_model)
+        result = replay_result(
+            seq,
+            body,
+            "pva" if cue_kind == "pva" else cues,
+            _replace(cfg, solver=_replace(cfg.solver, method="lm"), progress=False),
+            latency_s=s.latency,
+            pva_model=job.options.cues.pva_model,
+        )
         if cfg.guard:  # the whole stream judged against the input (optim/guard.py)
             from ..optim import refine
             from ..optim.guard import guard_result
@@ -112,33 +117,72 @@ def _refine_one(job: RefineJob, notes: _Log) -> RefineFileResult:
     result = _solve_one(job, seq, body, cues, cue_kind)
     out = pose_sequence(body, result.sequence)
     rs = result.sequence  # nothing non-finite is ever written (exit 2 instead, naming -o and the field)
-    check_finite_output(_named(job), "refined motion", global_orient=rs.global_orient, body_pose=rs.body_pose,
-                        transl=rs.transl, R_w2c=rs.R_w2c, t_w2c=rs.t_w2c, K=rs.K, betas=rs.betas,
-                        joints_world=out.joints, feet_world=out.feet)
-    person = PersonResult(sequence=rs, input=seq, cues=cue_kind, keypoints=kp_info, refine=result,
-                          joints_world=out.joints.cpu().numpy(), coco17_world=out.coco17.cpu().numpy(),
-                          feet_world=out.feet.cpu().numpy(), shape_note=shape_msg, track=seq.meta.get("track"))
+    check_finite_output(
+        _named(job),
+        "refined motion",
+        global_orient=rs.global_orient,
+        body_pose=rs.body_pose,
+        transl=rs.transl,
+        R_w2c=rs.R_w2c,
+        t_w2c=rs.t_w2c,
+        K=rs.K,
+        betas=rs.betas,
+        joints_world=out.joints,
+        feet_world=out.feet,
+    )
+    person = PersonResult(
+        sequence=rs,
+        input=seq,
+        cues=cue_kind,
+        keypoints=kp_info,
+        refine=result,
+        joints_world=out.joints.cpu().numpy(),
+        coco17_world=out.coco17.cpu().numpy(),
+        feet_world=out.feet.cpu().numpy(),
+        shape_note=shape_msg,
+        track=seq.meta.get("track"),
+    )
 
     def report() -> dict:
         rep = result.report()
-        rep.update(input=str(job.input), cues=cue_kind, body=o.body.kind, keypoints=kp_info,
-                   shape=seq.meta.get("shape"),
-                   feet=feet_report(pose_sequence(body, seq).feet.cpu().numpy(), person.feet_world, seq.fps))
+        rep.update(
+            input=str(job.input),
+            cues=cue_kind,
+            body=o.body.kind,
+            keypoints=kp_info,
+            shape=seq.meta.get("shape"),
+            feet=feet_report(pose_sequence(body, seq).feet.cpu().numpy(), person.feet_world, seq.fps),
+        )
         return rep
 
     camera = CameraFacts.from_info(result.camera)
-    res = RefineFileResult(people=[person], camera=camera, scale=result.scale, wall_time_s=result.wall_time_s,
-                           notes=notes.lines, output=job.output, report_path=job.report, _report_builder=report)
+    res = RefineFileResult(
+        people=[person],
+        camera=camera,
+        scale=result.scale,
+        wall_time_s=result.wall_time_s,
+        notes=notes.lines,
+        output=job.output,
+        report_path=job.report,
+        _report_builder=report,
+    )
     if job.report:
         res.report  # noqa: B018 (built before the write: -o and --report are written together)
     with atomic_group():  # -o and --report replace their targets together, or neither does (a full disk)
         if job.output is not None:
-            save_sequence_npz(job.output, rs, joints_world=person.joints_world, coco17_world=person.coco17_world,
-                              feet_world=person.feet_world, camera_source=np.str_(camera.source or ""),
-                              camera_smoothing_sigma_frames=np.float64(camera.smoothing_sigma_frames),
-                              **ground_fields(person.ground, person.feet_world, seq.fps), **shape_fields(seq),
-                              guard_status=np.str_(result.guard.get("status", "off")),
-                              **({"camera_file": np.str_(camera.file)} if camera.file else {}))
+            save_sequence_npz(
+                job.output,
+                rs,
+                joints_world=person.joints_world,
+                coco17_world=person.coco17_world,
+                feet_world=person.feet_world,
+                camera_source=np.str_(camera.source or ""),
+                camera_smoothing_sigma_frames=np.float64(camera.smoothing_sigma_frames),
+                **ground_fields(person.ground, person.feet_world, seq.fps),
+                **shape_fields(seq),
+                guard_status=np.str_(result.guard.get("status", "off")),
+                **({"camera_file": np.str_(camera.file)} if camera.file else {}),
+            )
         if job.report:
             save_json(job.report, res.report)
     # a guard fallback leaves a valid result (docs/optimizer.md, "Result guard"): a warning, not an error
@@ -161,8 +205,9 @@ def _refine_tracks(job: RefineJob, notes: _Log) -> RefineFileResult:
     if o.solve.stream:
         from ..core.errors import InputError
 
-        raise InputError(f"{job.input}: --stream refines one track; with --track all pass a --track id, "
-                         "or drop --stream")
+        raise InputError(
+            f"{job.input}: --stream refines one track; with --track all pass a --track id, or drop --stream"
+        )
     apply_runtime(o.runtime)
     seqs = read_tracks(job.input, o.read)
     body, seqs, kp_infos, shape_msgs = _prepare(job, seqs, notes)
@@ -174,34 +219,73 @@ def _refine_tracks(job: RefineJob, notes: _Log) -> RefineFileResult:
     people = []
     for s, r, k, info, msg in zip(seqs, res.people, kinds, kp_infos, shape_msgs):
         p = pose_sequence(body, r.sequence)
-        people.append(PersonResult(sequence=r.sequence, input=s, cues=k, keypoints=info, refine=r,
-                                   joints_world=p.joints.cpu().numpy(), coco17_world=p.coco17.cpu().numpy(),
-                                   feet_world=p.feet.cpu().numpy(), shape_note=msg, track=r.sequence.meta.get("track")))
+        people.append(
+            PersonResult(
+                sequence=r.sequence,
+                input=s,
+                cues=k,
+                keypoints=info,
+                refine=r,
+                joints_world=p.joints.cpu().numpy(),
+                coco17_world=p.coco17.cpu().numpy(),
+                feet_world=p.feet.cpu().numpy(),
+                shape_note=msg,
+                track=r.sequence.meta.get("track"),
+            )
+        )
     for p in people:  # nothing non-finite is ever written (exit 2 instead)
         s = p.sequence
-        check_finite_output(_named(job), f"refined motion of track {p.track}", global_orient=s.global_orient,
-                            body_pose=s.body_pose, transl=s.transl, R_w2c=s.R_w2c, t_w2c=s.t_w2c, K=s.K,
-                            joints_world=p.joints_world, feet_world=p.feet_world)
+        check_finite_output(
+            _named(job),
+            f"refined motion of track {p.track}",
+            global_orient=s.global_orient,
+            body_pose=s.body_pose,
+            transl=s.transl,
+            R_w2c=s.R_w2c,
+            t_w2c=s.t_w2c,
+            K=s.K,
+            joints_world=p.joints_world,
+            feet_world=p.feet_world,
+        )
 
     def report() -> dict:
         rep = res.report()
-        rep.update(input=str(job.input), cues=kinds, body=o.body.kind, keypoints=kp_infos,
-                   layout="htd-refine/people-v1")
+        rep.update(
+            input=str(job.input), cues=kinds, body=o.body.kind, keypoints=kp_infos, layout="htd-refine/people-v1"
+        )
         return rep
 
     cam = res.camera
     camera = CameraFacts.from_info(res.camera_info, frames=int(cam.frames.size))
-    out = RefineFileResult(people=people, camera=camera, scale=res.scale, wall_time_s=res.wall_time_s, all_tracks=True,
-                           notes=notes.lines, output=job.output, report_path=job.report, _report_builder=report)
+    out = RefineFileResult(
+        people=people,
+        camera=camera,
+        scale=res.scale,
+        wall_time_s=res.wall_time_s,
+        all_tracks=True,
+        notes=notes.lines,
+        output=job.output,
+        report_path=job.report,
+        _report_builder=report,
+    )
     with atomic_group():  # -o and --report together, or neither (a full disk)
         if job.output is not None:
-            extras = [{"joints_world": p.joints_world, "coco17_world": p.coco17_world, "feet_world": p.feet_world}
-                      for p in people]
-            save_people_npz(job.output, [p.sequence for p in people], cam.frames, cam.R_w2c, cam.t_w2c, cam.K, extras,
-                            camera_source=np.str_(res.camera_info.get("camera_source", "")),
-                            camera_smoothing_sigma_frames=np.float64(
-                                res.camera_info.get("camera_smoothing_sigma_frames", 0.0)),
-                            guard_status=np.array([p.guard_status for p in people]))
+            extras = [
+                {"joints_world": p.joints_world, "coco17_world": p.coco17_world, "feet_world": p.feet_world}
+                for p in people
+            ]
+            save_people_npz(
+                job.output,
+                [p.sequence for p in people],
+                cam.frames,
+                cam.R_w2c,
+                cam.t_w2c,
+                cam.K,
+                extras,
+                camera_source=np.str_(res.camera_info.get("camera_source", "")),
+                camera_smoothing_sigma_frames=np.float64(res.camera_info.get("camera_smoothing_sigma_frames", 0.0)),
+                guard_status=np.array([p.guard_status for p in people]),
+            )
         if job.report:
             save_json(job.report, out.report)
     for p in people:

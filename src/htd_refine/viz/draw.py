@@ -92,7 +92,9 @@ def legend(d: ImageDraw.ImageDraw, x: float, y: float, items, size: int, box=Tru
         d.rounded_rectangle((x, y, x + w, y + h), radius=size * 0.4, fill=(18, 20, 26))
     yy = y + pad
     for label, colour in items:
-        d.rounded_rectangle((x + pad, yy + size * 0.1, x + pad + size * 1.1, yy + size * 0.9), radius=size * 0.2, fill=colour)
+        d.rounded_rectangle(
+            (x + pad, yy + size * 0.1, x + pad + size * 1.1, yy + size * 0.9), radius=size * 0.2, fill=colour
+        )
         d.text((x + pad + size * 1.5, yy), label, font=f, fill=(235, 235, 235))
         yy += size * 1.35
 

@@ -139,8 +139,10 @@ def feet_line(m: Motion, motions: Sequence[Motion]) -> str:
     except ValueError:
         return ""
     num = lambda v, d=1: "–" if not np.isfinite(v) else f"{v:.{d}f}"  # noqa: E731
-    return (f"below ground {num(f['pen_freq'])} % · contact {num(f['contact_height'])} mm · skate {num(f['skate_ratio'])} %"
-            + ("" if ref is m else f" · pops {num(f['pops'], 0)}/1000 vs {ref.kind}"))
+    return (
+        f"below ground {num(f['pen_freq'])} % · contact {num(f['contact_height'])} mm · skate {num(f['skate_ratio'])} %"
+        + ("" if ref is m else f" · pops {num(f['pops'], 0)}/1000 vs {ref.kind}")
+    )
 
 
 def _inline(text: str, what: str) -> str:
@@ -171,8 +173,14 @@ def viewer_html(motions: Sequence[Motion], title: str = "htd-refine", joint: str
     return re.sub(r"__(TITLE|DATA|THREE|ORBIT|MAIN)__", lambda mt: parts[mt.group(1)], template)
 
 
-def write_viewer(path: Union[str, Path], motions: Sequence[Motion], title: str = "htd-refine", joint: str = "left_ankle",
-                 body: str = "mesh", **page) -> Path:
+def write_viewer(
+    path: Union[str, Path],
+    motions: Sequence[Motion],
+    title: str = "htd-refine",
+    joint: str = "left_ankle",
+    body: str = "mesh",
+    **page,
+) -> Path:
     """Write ``view.html`` atomically; ``body="mesh"`` adds the skinned bodies (:mod:`.skinned`), "capsules" not.
 
     ``page``: ``max_frames`` / ``frame_range`` of :func:`page_motions` (the capsules and the skinned bodies

@@ -20,7 +20,13 @@ class OverlayPanel:
     size: (w, h) of the video / image, pixels.
     """
 
-    def __init__(self, motions: Sequence[Motion], lookups: Sequence[np.ndarray], size: tuple[int, int], show_keypoints: bool = True):
+    def __init__(
+        self,
+        motions: Sequence[Motion],
+        lookups: Sequence[np.ndarray],
+        size: tuple[int, int],
+        show_keypoints: bool = True,
+    ):
         self.motions, self.lookups, self.size = list(motions), list(lookups), size
         w, h = size
         self.unit = max(min(w, h) / 240.0, 1.0)  # line width in px: 3 px at 720 px

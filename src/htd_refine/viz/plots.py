@@ -14,14 +14,21 @@ _STYLE = {"gt": dict(color="k", lw=1.6), "init": dict(color="tab:red", lw=0.9, a
 
 
 def speed_and_accel(joints: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per-joint speed (T-1, J) in m/s and acceleration magnitude (T-2, J) in m/s² from positions (T, J, 3) in metres."""
+    """Per-joint speed (T-1, J) in m/s and acceleration magnitude (T-2, J) in m/s² from positions (T, J, 3) in
+    metres."""
     v = np.linalg.norm(np.diff(joints, axis=0), axis=-1) * fps
     a = np.linalg.norm(joints[2:] - 2 * joints[1:-1] + joints[:-2], axis=-1) * fps**2
     return v, a
 
 
-def plot_dynamics(path: Union[str, Path], motions: Mapping[str, np.ndarray], fps: float,
-                  joint_indices: Sequence[int], joint_names: Sequence[str], title: str = "") -> Path:
+def plot_dynamics(
+    path: Union[str, Path],
+    motions: Mapping[str, np.ndarray],
+    fps: float,
+    joint_indices: Sequence[int],
+    joint_names: Sequence[str],
+    title: str = "",
+) -> Path:
     """Write a PNG with one row per joint: speed (left) and acceleration (right) over time.
 
     motions: label → joints (T, J, 3), metres, any frame (speed is frame-invariant up to

@@ -64,10 +64,14 @@ class RenderStats:
     def summary(self) -> str:
         per = {k: 1e3 * v / max(self.frames, 1) for k, v in self.draw_s.items()}
         parts = ", ".join(f"{k} {v:.1f}" for k, v in per.items() if k != "setup")
-        return (f"{self.frames} frames {self.size[0]}x{self.size[1]} in {self.wall_s:.1f} s = {self.frames_per_s:.1f} frames/s, "
-                f"CPU {1e3 * self.cpu_s / max(self.frames, 1):.0f} ms/frame in all threads "
-                f"(drawing thread CPU ms/frame: {parts}; encoder feed thread {1e3 * self.encode_s / max(self.frames, 1):.1f}; "
-                f"wall ms/frame waiting for the decoder {1e3 * self.decode_wait_s / max(self.frames, 1):.1f})")
+        return (
+            f"{self.frames} frames {self.size[0]}x{self.size[1]} in {self.wall_s:.1f} s = "
+            f"{self.frames_per_s:.1f} frames/s, "
+            f"CPU {1e3 * self.cpu_s / max(self.frames, 1):.0f} ms/frame in all threads "
+            f"(drawing thread CPU ms/frame: {parts}; "
+            f"encoder feed thread {1e3 * self.encode_s / max(self.frames, 1):.1f}; "
+            f"wall ms/frame waiting for the decoder {1e3 * self.decode_wait_s / max(self.frames, 1):.1f})"
+        )
 
 
 def _meshes(motions):
@@ -88,24 +92,31 @@ def scale_motion(m: Motion, s: float) -> Motion:
     K = m.K.copy()
     K[:, :2] *= s
     w, h = m.image_size
-    return dataclasses.replace(m, K=K, image_size=(int(round(w * s)), int(round(h * s))),
-                               kp2d=None if m.kp2d is None else m.kp2d * s)
+    return dataclasses.replace(
+        m, K=K, image_size=(int(round(w * s)), int(round(h * s))), kp2d=None if m.kp2d is None else m.kp2d * s
+    )
 
 
 def check_video(video: VideoReader, motions: Sequence[Motion], start: int, stop: int, explicit_mapping: bool) -> None:
     """The video must cover the motion's frames and have its image size (errors name the video)."""
     need = stop
     if video.num_frames < need or (not explicit_mapping and video.num_frames != stop - start):
-        raise InputError(f"{video.path}: video has {video.num_frames} frames, the motion has {stop - start} "
-                         f"(frames {start}..{stop - 1}); pass the video the motion was made from, or --video-start")
+        raise InputError(
+            f"{video.path}: video has {video.num_frames} frames, the motion has {stop - start} "
+            f"(frames {start}..{stop - 1}); pass the video the motion was made from, or --video-start"
+        )
     fps = motions[-1].fps
     if abs(video.fps - fps) > 0.01 * fps:  # frames are matched one to one; only the timing labels differ
-        print(f"note: {video.path} runs at {video.fps:g} fps, the motion says {fps:g} fps; "
-              f"the MP4 uses the video's rate", file=sys.stderr)
+        print(
+            f"note: {video.path} runs at {video.fps:g} fps, the motion says {fps:g} fps; the MP4 uses the video's rate",
+            file=sys.stderr,
+        )
     size = motions[0].image_size
     if tuple(video.size) != tuple(size):
-        raise InputError(f"{video.path}: video is {video.size[0]}x{video.size[1]} px (after rotation {video.rotation}°), "
-                         f"the motion's camera is for {size[0]}x{size[1]}")
+        raise InputError(
+            f"{video.path}: video is {video.size[0]}x{video.size[1]} px (after rotation {video.rotation}°), "
+            f"the motion's camera is for {size[0]}x{size[1]}"
+        )
 
 
 def _prefetch(it, depth: int = 6):
@@ -171,14 +182,22 @@ def check_output_size(image_size, scale: float, trace: bool, where) -> tuple[int
         raise InputError(f"{where}: field 'image_size' {w:g}x{h:g} px at --scale {scale:g} is not a drawable size")
     size = Layout((_even(w * scale), _even(h * scale)), trace).size
     if size[0] * size[1] > MAX_RENDER_PIXELS:
-        raise InputError(f"{where}: field 'image_size' {int(w)}x{int(h)} px makes {size[0]}x{size[1]} px output frames "
-                         f"(at most {MAX_RENDER_PIXELS / 1e6:g} Mpx); pass --scale {max(0.01, scale * (MAX_RENDER_PIXELS / (size[0] * size[1])) ** 0.5 * 0.95):.2f} "
-                         "or less")
+        fit = max(0.01, scale * (MAX_RENDER_PIXELS / (size[0] * size[1])) ** 0.5 * 0.95)
+        raise InputError(
+            f"{where}: field 'image_size' {int(w)}x{int(h)} px makes {size[0]}x{size[1]} px output frames "
+            f"(at most {MAX_RENDER_PIXELS / 1e6:g} Mpx); pass --scale {fit:.2f} or less"
+        )
     return size
 
 
-def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReader] = None, video_start: int = 0,
-                 options: RenderOptions = RenderOptions(), explicit_mapping: bool = False) -> RenderStats:
+def render_video(
+    out_path,
+    motions: Sequence[Motion],
+    video: Optional[VideoReader] = None,
+    video_start: int = 0,
+    options: RenderOptions = RenderOptions(),
+    explicit_mapping: bool = False,
+) -> RenderStats:
     """Render ``motions`` (drawn in order; the refinement last) into ``out_path`` (H.264 MP4, atomic).
 
     video: the input video (frames drawn under the overlay), or None for a neutral background.
@@ -208,9 +227,16 @@ def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReade
 
     t0 = time.perf_counter()
     overlay = OverlayPanel(motions, lookups, size, show_keypoints=options.keypoints)
-    world = WorldPanel(motions, lookups, lay.world, ground_height(motions), distance=options.world_distance_m,
-                       elevation_deg=options.world_elevation_deg, azimuth_deg=options.world_azimuth_deg,
-                       meshes=_meshes(motions) if options.body == "mesh" else None)
+    world = WorldPanel(
+        motions,
+        lookups,
+        lay.world,
+        ground_height(motions),
+        distance=options.world_distance_m,
+        elevation_deg=options.world_elevation_deg,
+        azimuth_deg=options.world_azimuth_deg,
+        meshes=_meshes(motions) if options.body == "mesh" else None,
+    )
     trace = None
     if options.joint is not None:
         if options.joint not in SMPL_JOINT_NAMES:
@@ -292,5 +318,13 @@ def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReade
         if failure:
             raise failure[0]
     wall = time.perf_counter() - t_start
-    return RenderStats(frames=F, size=lay.size, fps=fps, wall_s=wall, draw_s=timers, encode_s=enc["s"], decode_wait_s=wait,
-                       cpu_s=time.process_time() - c_start)
+    return RenderStats(
+        frames=F,
+        size=lay.size,
+        fps=fps,
+        wall_s=wall,
+        draw_s=timers,
+        encode_s=enc["s"],
+        decode_wait_s=wait,
+        cpu_s=time.process_time() - c_start,
+    )

@@ -92,7 +92,9 @@ class Motion:
         return project(cam, self.K, 1e-3), cam[..., 2]
 
 
-def contact_flags(coco17: np.ndarray, feet: np.ndarray, fps: float, xi_v: Optional[float] = None) -> tuple[np.ndarray, np.ndarray]:
+def contact_flags(
+    coco17: np.ndarray, feet: np.ndarray, fps: float, xi_v: Optional[float] = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Contact points (T,8,3) and locked flags (T,8) from a motion's own world speeds.
 
     The refinement's post-processing pins a point whose stationary probability
@@ -113,8 +115,15 @@ def contact_flags(coco17: np.ndarray, feet: np.ndarray, fps: float, xi_v: Option
     return pts, p > 0.5
 
 
-def motion_from_sequence(seq, kind: str, label: Optional[str] = None, body=None, frames: Optional[np.ndarray] = None,
-                         colour: Optional[tuple] = None, person: int = 0) -> Motion:
+def motion_from_sequence(
+    seq,
+    kind: str,
+    label: Optional[str] = None,
+    body=None,
+    frames: Optional[np.ndarray] = None,
+    colour: Optional[tuple] = None,
+    person: int = 0,
+) -> Motion:
     """Pose a :class:`~htd_refine.sequence.MotionSequence` with ``body`` (default: the open skeleton of its family)."""
     from ..body import SkeletonBody, pose_sequence
 
@@ -131,12 +140,24 @@ def motion_from_sequence(seq, kind: str, label: Optional[str] = None, body=None,
         frames = np.asarray(f, np.int64) if f is not None and len(f) == T else np.arange(T)
     size = tuple(int(v) for v in seq.image_size) if seq.image_size is not None else _size_from_K(seq.K)
     return Motion(
-        label=label or kind, kind=kind, joints=joints, coco17=coco, feet=feet, contact_points=pts, contact=locked,
-        R_w2c=np.asarray(seq.R_w2c, np.float64), t_w2c=np.asarray(seq.t_w2c, np.float64), K=np.asarray(seq.K, np.float64),
-        image_size=size, fps=float(seq.fps), frames=np.asarray(frames, np.int64),
+        label=label or kind,
+        kind=kind,
+        joints=joints,
+        coco17=coco,
+        feet=feet,
+        contact_points=pts,
+        contact=locked,
+        R_w2c=np.asarray(seq.R_w2c, np.float64),
+        t_w2c=np.asarray(seq.t_w2c, np.float64),
+        K=np.asarray(seq.K, np.float64),
+        image_size=size,
+        fps=float(seq.fps),
+        frames=np.asarray(frames, np.int64),
         kp2d=None if seq.kp2d is None else np.asarray(seq.kp2d, np.float64),
         kp2d_conf=None if seq.kp2d_conf is None else np.asarray(seq.kp2d_conf, np.float64),
-        person=person, colour=tuple(colour or COLOURS.get(kind, (255, 255, 255))), sequence=seq,
+        person=person,
+        colour=tuple(colour or COLOURS.get(kind, (255, 255, 255))),
+        sequence=seq,
     )
 
 
@@ -172,8 +193,10 @@ def check_timeline(motions: Sequence[Motion], where) -> None:
     if stop - start > 4 * held + MAX_TIMELINE_GAP:
         from ..core.errors import InputError
 
-        raise InputError(f"{where}: field 'frames' spans video frames {start}..{stop - 1} ({stop - start} frames) for "
-                         f"{held} frames of motion; at most {4 * held + MAX_TIMELINE_GAP} are drawn")
+        raise InputError(
+            f"{where}: field 'frames' spans video frames {start}..{stop - 1} ({stop - start} frames) for "
+            f"{held} frames of motion; at most {4 * held + MAX_TIMELINE_GAP} are drawn"
+        )
 
 
 def frame_lookup(m: Motion, start: int, stop: int) -> np.ndarray:
@@ -189,20 +212,39 @@ def take_rows(m: Motion, rows: np.ndarray, frames: Optional[np.ndarray] = None, 
     import dataclasses
 
     pick = lambda a: None if a is None else np.asarray(a)[rows]  # noqa: E731
-    return dataclasses.replace(m, joints=m.joints[rows], coco17=m.coco17[rows], feet=m.feet[rows],
-                               contact_points=m.contact_points[rows], contact=m.contact[rows], R_w2c=m.R_w2c[rows],
-                               t_w2c=m.t_w2c[rows], K=m.K[rows], kp2d=pick(m.kp2d), kp2d_conf=pick(m.kp2d_conf),
-                               frames=m.frames[rows] if frames is None else frames, fps=m.fps if fps is None else fps,
-                               sequence=_seq_rows(getattr(m, "sequence", None), rows, fps))
+    return dataclasses.replace(
+        m,
+        joints=m.joints[rows],
+        coco17=m.coco17[rows],
+        feet=m.feet[rows],
+        contact_points=m.contact_points[rows],
+        contact=m.contact[rows],
+        R_w2c=m.R_w2c[rows],
+        t_w2c=m.t_w2c[rows],
+        K=m.K[rows],
+        kp2d=pick(m.kp2d),
+        kp2d_conf=pick(m.kp2d_conf),
+        frames=m.frames[rows] if frames is None else frames,
+        fps=m.fps if fps is None else fps,
+        sequence=_seq_rows(getattr(m, "sequence", None), rows, fps),
+    )
 
 
 def _seq_rows(seq, rows, fps=None):
     if seq is None:
         return None
     pick = lambda a: None if a is None else np.asarray(a)[rows]  # noqa: E731
-    return seq.replace(global_orient=pick(seq.global_orient), body_pose=pick(seq.body_pose), transl=pick(seq.transl),
-                       R_w2c=pick(seq.R_w2c), t_w2c=pick(seq.t_w2c), K=pick(seq.K), kp2d=pick(seq.kp2d),
-                       kp2d_conf=pick(seq.kp2d_conf), fps=seq.fps if fps is None else fps)
+    return seq.replace(
+        global_orient=pick(seq.global_orient),
+        body_pose=pick(seq.body_pose),
+        transl=pick(seq.transl),
+        R_w2c=pick(seq.R_w2c),
+        t_w2c=pick(seq.t_w2c),
+        K=pick(seq.K),
+        kp2d=pick(seq.kp2d),
+        kp2d_conf=pick(seq.kp2d_conf),
+        fps=seq.fps if fps is None else fps,
+    )
 
 
 def frame_range(motions: Sequence[Motion], a: Optional[int], b: Optional[int]) -> list:

@@ -20,7 +20,14 @@ BG, AXIS, LABEL = (22, 24, 30), (90, 95, 105), (200, 204, 212)
 class TracePanel:
     """Speed (m/s, left) and acceleration magnitude (m/s², right) of ``joint`` for each motion, world frame."""
 
-    def __init__(self, motions: Sequence[Motion], lookups: Sequence[np.ndarray], size: tuple[int, int], joint: int, joint_name: str):
+    def __init__(
+        self,
+        motions: Sequence[Motion],
+        lookups: Sequence[np.ndarray],
+        size: tuple[int, int],
+        joint: int,
+        joint_name: str,
+    ):
         self.size, self.lookups, self.motions = size, list(lookups), list(motions)
         w, h = size
         F = len(lookups[0])
@@ -96,7 +103,9 @@ class TracePanel:
                 if np.isfinite(v):
                     _, yy = self._xy(i, np.array(f), np.array(v))
                     r = self.s * 0.3
-                    d.ellipse((float(x) - r, float(yy) - r, float(x) + r, float(yy) + r), fill=m.colour, outline=(0, 0, 0))
+                    d.ellipse(
+                        (float(x) - r, float(yy) - r, float(x) + r, float(yy) + r), fill=m.colour, outline=(0, 0, 0)
+                    )
         t = f / self.motions[0].fps
         text(d, (self.size[0] - self.s * 0.5, self.s * 0.4), f"t = {t:5.2f} s", self.s, fill=LABEL, anchor="ra")
         return img

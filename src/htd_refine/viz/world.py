@@ -6,9 +6,8 @@ Every primitive of the bodies is depth-sorted (painter's algorithm) so near limb
 """
 from __future__ import annotations
 
-from typing import Sequence
-
 import warnings
+from typing import Sequence
 
 import numpy as np
 from PIL import Image, ImageDraw

@@ -52,7 +52,9 @@ def save_model(path: str | os.PathLike[str], model: PVANet, extra: dict[str, Any
         "format": FORMAT,
         "config": model.config.to_dict(),
         "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
-        "target_stats": {k: getattr(s, k).detach().cpu().clone() for k in ("vel_mean", "vel_std", "acc_mean", "acc_std")},
+        "target_stats": {
+            k: getattr(s, k).detach().cpu().clone() for k in ("vel_mean", "vel_std", "acc_mean", "acc_std")
+        },
         "extra": extra,
     }
     with atomic_path(path, suffix=".pt") as tmp:  # the project's temporaries: mode kept, stale ones cleaned
@@ -102,7 +104,11 @@ def _check_weights(path, flag: str, config, state, what: str) -> None:
     for k, shape in shapes.items():
         v = state.get(k)
         if not isinstance(v, torch.Tensor) or tuple(v.shape) != shape:
-            got = "missing" if v is None else (f"shape {tuple(v.shape)}" if isinstance(v, torch.Tensor) else type(v).__name__)
+            got = (
+                "missing"
+                if v is None
+                else (f"shape {tuple(v.shape)}" if isinstance(v, torch.Tensor) else type(v).__name__)
+            )
             raise InputError(f"{path}: not a usable {what} ({flag}): weight {k!r} is {got}, the config needs {shape}")
         if v.is_floating_point() and not bool(torch.isfinite(v).all()):
             raise InputError(f"{path}: not a usable {what} ({flag}): weight {k!r} holds NaN or Inf")
@@ -124,8 +130,10 @@ def check_model_file(path, flag: str = "--pva-model", need_ranges: bool = False)
     ck = load_torch(path, f"PVA-Net model ({flag})")
     if not isinstance(ck, dict) or ck.get("format") != FORMAT:
         train_fmt = isinstance(ck, dict) and str(ck.get("format", "")).startswith("htd_refine.pva-train")
-        raise InputError(f"{path}: not a PVA-Net model ({flag}; expected field 'format' {FORMAT!r})"
-                         + ("; this is a training checkpoint: finish the run with train-pva --resume" if train_fmt else ""))
+        raise InputError(
+            f"{path}: not a PVA-Net model ({flag}; expected field 'format' {FORMAT!r})"
+            + ("; this is a training checkpoint: finish the run with train-pva --resume" if train_fmt else "")
+        )
     _check_weights(path, flag, ck.get("config"), ck.get("state_dict"), "PVA-Net model")
     if need_ranges:
         extra = ck.get("extra") if isinstance(ck.get("extra"), dict) else {}
@@ -136,4 +144,6 @@ def check_model_file(path, flag: str = "--pva-model", need_ranges: bool = False)
             except Exception:
                 ok = False
             if not ok:
-                raise InputError(f"{path}: PVA-Net model ({flag}) has no usable PCE reference range (field 'extra.{k}')")
+                raise InputError(
+                    f"{path}: PVA-Net model ({flag}) has no usable PCE reference range (field 'extra.{k}')"
+                )

@@ -18,7 +18,9 @@ from __future__ import annotations
 import torch
 
 
-def heatmap_grid(h: int, w: int, device: torch.device | None = None, dtype: torch.dtype = torch.float32) -> tuple[torch.Tensor, torch.Tensor]:
+def heatmap_grid(
+    h: int, w: int, device: torch.device | None = None, dtype: torch.dtype = torch.float32
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Normalized coordinates of heatmap cell centres: u (w,), v (h,)."""
     j = torch.arange(w, device=device, dtype=dtype)
     i = torch.arange(h, device=device, dtype=dtype)

@@ -20,7 +20,9 @@ from .model import PVANet
 MILESTONES = (0.4, 0.6, 0.8)
 
 
-def step_lr_factor(step: int, total_steps: int, milestones: tuple[float, ...] = MILESTONES, gamma: float = 0.5) -> float:
+def step_lr_factor(
+    step: int, total_steps: int, milestones: tuple[float, ...] = MILESTONES, gamma: float = 0.5
+) -> float:
     """LR multiplier at ``step``: gamma ** (number of milestones passed)."""
     passed = sum(step >= int(round(m * total_steps)) for m in milestones)
     return gamma**passed

@@ -139,14 +139,31 @@ def read_tram(path, *, track=None, body=None, fps: float = FPS, image_size=None,
         go_w, tr_w = pose_c[:, 0], trans
     K, image_size = _intrinsics(cam, cam_path, image_size, T, notes)
     meta = {
-        "format": "tram", "track": k, "frames": frames, "world": world, "track_file": str(hfile),
-        "camera": GIVEN if cam is not None else STATIC,  # camera.npy is a given (SLAM) camera: never smoothed under auto
+        "format": "tram",
+        "track": k,
+        "frames": frames,
+        "world": world,
+        "track_file": str(hfile),
+        "camera": GIVEN
+        if cam is not None
+        else STATIC,  # camera.npy is a given (SLAM) camera: never smoothed under auto
         "tracks": {kk: _track_info(h) for kk, h in hps_all.items()},
     }
     return make_sequence(
-        folder, go_w=go_w, body_pose=pose_c[:, 1:].reshape(T, 69), transl_w=tr_w, R_w2c=R_w2c, t_w2c=t_w2c,
-        K=K, fps=fps, family=FAMILY, betas=betas, image_size=image_size,
-        incam={"global_orient": pose_c[:, 0], "transl": trans}, meta=meta, notes=notes,
+        folder,
+        go_w=go_w,
+        body_pose=pose_c[:, 1:].reshape(T, 69),
+        transl_w=tr_w,
+        R_w2c=R_w2c,
+        t_w2c=t_w2c,
+        K=K,
+        fps=fps,
+        family=FAMILY,
+        betas=betas,
+        image_size=image_size,
+        incam={"global_orient": pose_c[:, 0], "transl": trans},
+        meta=meta,
+        notes=notes,
     )
 
 
@@ -169,15 +186,17 @@ def _cameras(cam_path: Path, hfile, frames: np.ndarray, s: float, notes: list):
         check_rotations(Rc2w, cam_path, "world_cam_R" if cam.get("world_cam_R") is not None else "pred_cam_R")
         tc2w = tc2w * s  # same units as the people
         if frames.max() >= Rc2w.shape[0] or frames.min() < 0:
-            raise InputError(f"{hfile}: field 'frame' indexes frame {int(frames.max())}, "
-                             f"{cam_path} has {Rc2w.shape[0]} cameras")
+            raise InputError(
+                f"{hfile}: field 'frame' indexes frame {int(frames.max())}, {cam_path} has {Rc2w.shape[0]} cameras"
+            )
     else:
         world = "camera frame (no camera.npy)"
     return cam, Rc2w, tc2w, world
 
 
 def _intrinsics(cam, cam_path: Path, image_size, T: int, notes: list):
-    """(K (3,3) or (T,3,3) px, image size) from camera.npy's ``img_focal``/``img_center``, else a default focal length."""
+    """(K (3,3) or (T,3,3) px, image size) from camera.npy's ``img_focal``/``img_center``, else a default focal
+    length."""
     if cam is not None and cam.get("img_focal") is not None:
         f = as_scalar(cam["img_focal"], cam_path, "img_focal")
         if cam.get("img_center") is not None:

@@ -83,10 +83,20 @@ def read_wham(path, *, track=None, body=None, fps: float = FPS, image_size=None,
     pose_c, trans_c = f("pose", (None, 72)), f("trans", (None, 3))
     pose_w, trans_w = f("pose_world", (None, 72)), f("trans_world", (None, 3))
     betas = f("betas", (None, None)) if d.get("betas") is not None else None
-    frames = (f("frame_ids", (None,)) if d.get("frame_ids") is not None else np.arange(pose_w.shape[0])).astype(np.int64)
-    check_lengths(path, **{f"[{k}].pose": pose_c, f"[{k}].trans": trans_c, f"[{k}].pose_world": pose_w,
-                           f"[{k}].trans_world": trans_w, f"[{k}].frame_ids": frames,
-                           **({f"[{k}].betas": betas} if betas is not None and betas.shape[0] > 1 else {})})
+    frames = (f("frame_ids", (None,)) if d.get("frame_ids") is not None else np.arange(pose_w.shape[0])).astype(
+        np.int64
+    )
+    check_lengths(
+        path,
+        **{
+            f"[{k}].pose": pose_c,
+            f"[{k}].trans": trans_c,
+            f"[{k}].pose_world": pose_w,
+            f"[{k}].trans_world": trans_w,
+            f"[{k}].frame_ids": frames,
+            **({f"[{k}].betas": betas} if betas is not None and betas.shape[0] > 1 else {}),
+        },
+    )
     check_min_frames(pose_w.shape[0], path, f"[{k}].pose_world")
 
     s = centimetre_scale(path, notes, trans_w, trans_c, fps)
@@ -100,7 +110,9 @@ def read_wham(path, *, track=None, body=None, fps: float = FPS, image_size=None,
         t = tr.get(k, tr.get(str(k))) if isinstance(tr, dict) else None
         if isinstance(t, dict) and t.get("keypoints") is not None:
             kps = as_array(t["keypoints"], tr_file, f"[{k}].keypoints", (None, 17, 3))
-            fid = as_array(t.get("frame_id", np.arange(kps.shape[0])), tr_file, f"[{k}].frame_id", (None,)).astype(np.int64)
+            fid = as_array(t.get("frame_id", np.arange(kps.shape[0])), tr_file, f"[{k}].frame_id", (None,)).astype(
+                np.int64
+            )
             check_lengths(tr_file, keypoints=kps, frame_id=fid)
             lut = {int(v): i for i, v in enumerate(fid)}
             kp = np.zeros((frames.size, 17, 3))
@@ -111,8 +123,14 @@ def read_wham(path, *, track=None, body=None, fps: float = FPS, image_size=None,
     lin = {"trans_c": trans_c, "trans_w": trans_w}
     if kp is not None:
         lin["kp"] = kp
-    frames, rot, lin = fill_gaps(path, frames, {"pose_c": pose_c.reshape(-1, 24, 3), "pose_w": pose_w.reshape(-1, 24, 3)},
-                                 lin, notes, long_gaps=long_gaps)
+    frames, rot, lin = fill_gaps(
+        path,
+        frames,
+        {"pose_c": pose_c.reshape(-1, 24, 3), "pose_w": pose_w.reshape(-1, 24, 3)},
+        lin,
+        notes,
+        long_gaps=long_gaps,
+    )
     T = frames.size
     pose_c, pose_w = rot["pose_c"], rot["pose_w"]
     trans_c, trans_w = lin["trans_c"], lin["trans_w"]
@@ -129,18 +147,39 @@ def read_wham(path, *, track=None, body=None, fps: float = FPS, image_size=None,
             image_size = found[0]
             notes.append(f"image size {image_size[0]}x{image_size[1]} from {Path(found[1]).name}")
         else:
-            warn_note(notes, f"{path}: WHAM saves no intrinsics or image size; assuming 1920x1080 "
-                             "and WHAM's default focal length (image diagonal); pass image_size")
+            warn_note(
+                notes,
+                f"{path}: WHAM saves no intrinsics or image size; assuming 1920x1080 "
+                "and WHAM's default focal length (image diagonal); pass image_size",
+            )
     K = default_camera(T, image_size or (1920, 1080))[2]
-    meta = {"format": "wham", "camera": FROM_ROOTS, "track": k, "frames": frames, "world": "gravity-aligned, y up (WHAM)",
-            "tracks": {kk: _info(v) for kk, v in data.items()}}
+    meta = {
+        "format": "wham",
+        "camera": FROM_ROOTS,
+        "track": k,
+        "frames": frames,
+        "world": "gravity-aligned, y up (WHAM)",
+        "tracks": {kk: _info(v) for kk, v in data.items()},
+    }
     if kp is not None:
         meta["kp2d_source"] = str(tr_file)
     return make_sequence(
-        path, go_w=pose_w[:, 0], body_pose=pose_w[:, 1:].reshape(T, 69), transl_w=trans_w, R_w2c=R, t_w2c=t, K=K,
-        fps=fps, family=FAMILY, betas=betas, image_size=image_size,
-        kp2d=None if kp is None else lin["kp"][..., :2], kp2d_conf=None if kp is None else np.clip(lin["kp"][..., 2], 0, 1),
-        incam={"global_orient": pose_c[:, 0], "transl": trans_c}, meta=meta, notes=notes,
+        path,
+        go_w=pose_w[:, 0],
+        body_pose=pose_w[:, 1:].reshape(T, 69),
+        transl_w=trans_w,
+        R_w2c=R,
+        t_w2c=t,
+        K=K,
+        fps=fps,
+        family=FAMILY,
+        betas=betas,
+        image_size=image_size,
+        kp2d=None if kp is None else lin["kp"][..., :2],
+        kp2d_conf=None if kp is None else np.clip(lin["kp"][..., 2], 0, 1),
+        incam={"global_orient": pose_c[:, 0], "transl": trans_c},
+        meta=meta,
+        notes=notes,
     )
 
 

@@ -28,7 +28,18 @@ EXPORT_FORMATS = ("npz", "gvhmr", "wham", "amass", "bvh", "glb", "fbx", "blend")
 #: Formats that hold every person of a several-person file in one file.
 MULTI_PERSON_FORMATS = ("glb", "fbx", "blend")
 
-__all__ = ["EXPORT_FORMATS", "MULTI_PERSON_FORMATS", "export_glb", "output_format", "write_output", "write_gvhmr", "write_wham", "write_amass", "export_bvh", "read_smpl_bvh"]
+__all__ = [
+    "EXPORT_FORMATS",
+    "MULTI_PERSON_FORMATS",
+    "export_glb",
+    "output_format",
+    "write_output",
+    "write_gvhmr",
+    "write_wham",
+    "write_amass",
+    "export_bvh",
+    "read_smpl_bvh",
+]
 
 
 def write_output(path, seq, to: str = "auto", *, template=None, body=None, units: str = "cm", **kw) -> Path:
@@ -42,8 +53,17 @@ def write_output(path, seq, to: str = "auto", *, template=None, body=None, units
 
     p = Path(path)
     check_fps(seq.fps, seq.meta.get("source", "input"), "fps")
-    check_finite_output(p, "motion", global_orient=seq.global_orient, body_pose=seq.body_pose, transl=seq.transl,
-                        R_w2c=seq.R_w2c, t_w2c=seq.t_w2c, K=seq.K, betas=seq.betas)
+    check_finite_output(
+        p,
+        "motion",
+        global_orient=seq.global_orient,
+        body_pose=seq.body_pose,
+        transl=seq.transl,
+        R_w2c=seq.R_w2c,
+        t_w2c=seq.t_w2c,
+        K=seq.K,
+        betas=seq.betas,
+    )
     to = output_format(p, to)
     if to == "gvhmr":
         return write_gvhmr(p, seq, template, body=body, **kw)
@@ -68,7 +88,15 @@ def output_format(path, to: str = "auto") -> str:
         return to
     p = Path(path)
     suf = p.suffix.lower()
-    to = {".bvh": "bvh", ".pt": "gvhmr", ".pth": "gvhmr", ".pkl": "wham", ".glb": "glb", ".fbx": "fbx", ".blend": "blend"}.get(suf)
+    to = {
+        ".bvh": "bvh",
+        ".pt": "gvhmr",
+        ".pth": "gvhmr",
+        ".pkl": "wham",
+        ".glb": "glb",
+        ".fbx": "fbx",
+        ".blend": "blend",
+    }.get(suf)
     return to or ("amass" if "amass" in p.name.lower() else "npz")
 
 
@@ -79,11 +107,22 @@ def write_scene(path, people, to: str, *, body=None, rig: str = "smpl", video=No
     from ..validate import check_finite_output, check_fps
 
     if body is not None and not has_mesh(body):
-        raise InputError(f"{path}: {type(body).__name__} has no surface mesh; --to {to} needs the open body or an SMPL-family model")
+        raise InputError(
+            f"{path}: {type(body).__name__} has no surface mesh; --to {to} needs the open body or an SMPL-family model"
+        )
     for seq in people:
         check_fps(seq.fps, seq.meta.get("source", "input"), "fps")
-        check_finite_output(Path(path), "motion", global_orient=seq.global_orient, body_pose=seq.body_pose,
-                            transl=seq.transl, R_w2c=seq.R_w2c, t_w2c=seq.t_w2c, K=seq.K, betas=seq.betas)
+        check_finite_output(
+            Path(path),
+            "motion",
+            global_orient=seq.global_orient,
+            body_pose=seq.body_pose,
+            transl=seq.transl,
+            R_w2c=seq.R_w2c,
+            t_w2c=seq.t_w2c,
+            K=seq.K,
+            betas=seq.betas,
+        )
     if to == "glb":
         return export_glb(path, people, body=body, rig=rig)
     from .blender import export_with_blender

@@ -43,9 +43,13 @@ def amass_arrays(seq, *, body=None, model_type=None, z_up: bool = True) -> dict:
         raise InputError(f"unknown AMASS model type {model!r}; expected one of {tuple(POSE_DIMS)}")
     src = seq.meta.get("source", "input")
     if model == "smpl" and seq.body_pose.shape[1] != 69 and seq.family != "smpl":
-        raise InputError(f"{src}: field 'family' is {seq.family}: cannot be written as SMPL (transl conventions differ)")
+        raise InputError(
+            f"{src}: field 'family' is {seq.family}: cannot be written as SMPL (transl conventions differ)"
+        )
     if model != "smpl" and seq.family == "smpl":
-        raise InputError(f"{src}: field 'family' is smpl: cannot be written as SMPL-H/SMPL-X (transl conventions differ)")
+        raise InputError(
+            f"{src}: field 'family' is smpl: cannot be written as SMPL-H/SMPL-X (transl conventions differ)"
+        )
     T = seq.num_frames
     go, tr = np.asarray(seq.global_orient, np.float64), np.asarray(seq.transl, np.float64)
     if z_up:
@@ -54,14 +58,18 @@ def amass_arrays(seq, *, body=None, model_type=None, z_up: bool = True) -> dict:
     poses = np.zeros((T, POSE_DIMS[model]), np.float64)
     poses[:, :3] = go
     n = min(seq.body_pose.shape[1], POSE_DIMS[model] - 3, 69 if model == "smpl" else 63)
-    poses[:, 3:3 + n] = seq.body_pose[:, :n]
+    poses[:, 3 : 3 + n] = seq.body_pose[:, :n]
     from .gvhmr import model_betas
 
     betas = model_betas(seq).astype(np.float64)
     return dict(
-        poses=poses.astype(np.float32), trans=tr.astype(np.float32), betas=betas.astype(np.float32),
-        mocap_framerate=np.float64(seq.fps), mocap_frame_rate=np.float64(seq.fps),
-        gender=np.str_("neutral"), surface_model_type=np.str_(model),
+        poses=poses.astype(np.float32),
+        trans=tr.astype(np.float32),
+        betas=betas.astype(np.float32),
+        mocap_framerate=np.float64(seq.fps),
+        mocap_frame_rate=np.float64(seq.fps),
+        gender=np.str_("neutral"),
+        surface_model_type=np.str_(model),
     )
 
 

@@ -29,7 +29,9 @@ import numpy as np
 from ...core.errors import InputError
 
 SCRIPT = Path(__file__).with_name("blender_scene.py")
-EXTRA_HINT = "pip install -e '.[blender]' (bpy 5.0, ~370 MB, CPython 3.11) or pass --blender PATH to a Blender executable"
+EXTRA_HINT = (
+    "pip install -e '.[blender]' (bpy 5.0, ~370 MB, CPython 3.11) or pass --blender PATH to a Blender executable"
+)
 
 
 def find_blender(blender=None):
@@ -82,8 +84,11 @@ def _env(kind: str) -> dict:
     if kind != "exe":
         return env
     here = {str(Path(p).resolve()) for p in (sys.prefix, sys.base_prefix, sys.exec_prefix)}
-    keep = [d for d in env.get("PATH", "").split(os.pathsep)
-            if d and not any(str(Path(d).resolve()).startswith(h) for h in here) and ".pyenv" not in d]
+    keep = [
+        d
+        for d in env.get("PATH", "").split(os.pathsep)
+        if d and not any(str(Path(d).resolve()).startswith(h) for h in here) and ".pyenv" not in d
+    ]
     env["PATH"] = os.pathsep.join(keep)
     for k in list(env):
         if k.startswith(("PYTHON", "PYENV", "VIRTUAL_ENV")):
@@ -91,8 +96,9 @@ def _env(kind: str) -> dict:
     return env
 
 
-def export_with_blender(path, people, to: str, *, body=None, rig: str = "smpl", video=None, blender=None,
-                        timeout: float = 1800.0) -> Path:
+def export_with_blender(
+    path, people, to: str, *, body=None, rig: str = "smpl", video=None, blender=None, timeout: float = 1800.0
+) -> Path:
     """Write FBX or .blend of every person in ``people`` (atomically)."""
     from ..atomic import atomic_path
     from .gltf import camera_intrinsics, export_glb, frame_times
@@ -111,14 +117,26 @@ def export_with_blender(path, people, to: str, *, body=None, rig: str = "smpl", 
         glb = Path(td) / "scene.glb"
         export_glb(glb, people, body=body, rig=rig)
         made = Path(td) / f"out.{to}"
-        job = {"glb": str(glb), "out": str(made), "format": to, "fps": fps, "frame_start": first,
-               "frame_end": last, "K": np.round(Ks, 6).tolist(), "image_size": list(size),
-               "video": str(video) if video else None, "video_start": 0}
+        job = {
+            "glb": str(glb),
+            "out": str(made),
+            "format": to,
+            "fps": fps,
+            "frame_start": first,
+            "frame_end": last,
+            "K": np.round(Ks, 6).tolist(),
+            "image_size": list(size),
+            "video": str(video) if video else None,
+            "video_start": 0,
+        }
         jp = Path(td) / "job.json"
         jp.write_text(json.dumps(job))
         kind, exe = backend
-        cmd = ([exe, str(SCRIPT), str(jp)] if kind == "bpy"
-               else [exe, "-b", "--factory-startup", "--python-exit-code", "1", "--python", str(SCRIPT), "--", str(jp)])
+        cmd = (
+            [exe, str(SCRIPT), str(jp)]
+            if kind == "bpy"
+            else [exe, "-b", "--factory-startup", "--python-exit-code", "1", "--python", str(SCRIPT), "--", str(jp)]
+        )
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=_env(kind))
         if r.returncode != 0 or not made.is_file() or made.stat().st_size == 0:
             tail = (r.stderr or r.stdout or "").strip().splitlines()[-5:]

@@ -108,15 +108,18 @@ def wham_dict(seq, template=None, *, track=None, body=None) -> dict:
     from ..readers.wham import load_wham_pickle
 
     if seq.body_pose.shape[1] != 69:
-        raise InputError(f"{seq.meta.get('source', 'input')}: field 'body_pose' has {seq.body_pose.shape[1]} values/frame "
-                         f"(family {seq.family}); WHAM files hold SMPL parameters (69)")
+        raise InputError(
+            f"{seq.meta.get('source', 'input')}: field 'body_pose' has {seq.body_pose.shape[1]} values/frame "
+            f"(family {seq.family}); WHAM files hold SMPL parameters (69)"
+        )
     out = {} if template is None else dict(load_wham_pickle(template))
     if track is None:
         track = seq.meta.get("track", 0) if seq.meta.get("format") == "wham" else 0
     key = next((k for k in out if str(k) == str(track)), track)
     if key in out and not isinstance(out[key], dict):
-        raise InputError(f"{template}: track {key!r} is a {type(out[key]).__name__}, expected a dict of arrays "
-                         "(not a WHAM output)")
+        raise InputError(
+            f"{template}: track {key!r} is a {type(out[key]).__name__}, expected a dict of arrays (not a WHAM output)"
+        )
     T = seq.num_frames
     frames = np.asarray(seq.meta.get("frames", np.arange(T))).reshape(-1)
     if frames.size != T:
@@ -130,9 +133,12 @@ def wham_dict(seq, template=None, *, track=None, body=None) -> dict:
     f32 = lambda a: np.ascontiguousarray(np.asarray(a, np.float32))  # noqa: E731
     betas = model_betas(seq)
     d.update(
-        pose=f32(np.concatenate([go_c, seq.body_pose], 1)), trans=f32(tr_c),
-        pose_world=f32(np.concatenate([seq.global_orient, seq.body_pose], 1)), trans_world=f32(seq.transl),
-        betas=f32(np.broadcast_to(betas, (T, betas.size))), frame_ids=frames.astype(np.int64),
+        pose=f32(np.concatenate([go_c, seq.body_pose], 1)),
+        trans=f32(tr_c),
+        pose_world=f32(np.concatenate([seq.global_orient, seq.body_pose], 1)),
+        trans_world=f32(seq.transl),
+        betas=f32(np.broadcast_to(betas, (T, betas.size))),
+        frame_ids=frames.astype(np.int64),
     )
     out[key] = d
     return out
