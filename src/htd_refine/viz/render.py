@@ -190,6 +190,107 @@ def check_output_size(image_size, scale: float, trace: bool, where) -> tuple[int
     return size
 
 
+def _panels(motions, lookups, size, lay, options: RenderOptions):
+    """The overlay, world and (with ``options.joint``) trace panels of a render."""
+    overlay = OverlayPanel(motions, lookups, size, show_keypoints=options.keypoints)
+    world = WorldPanel(
+        motions,
+        lookups,
+        lay.world,
+        ground_height(motions),
+        distance=options.world_distance_m,
+        elevation_deg=options.world_elevation_deg,
+        azimuth_deg=options.world_azimuth_deg,
+        meshes=_meshes(motions) if options.body == "mesh" else None,
+    )
+    trace = None
+    if options.joint is not None:
+        if options.joint not in SMPL_JOINT_NAMES:
+            raise ValueError(f"unknown joint {options.joint!r}; expected one of {', '.join(SMPL_JOINT_NAMES)}")
+        trace = TracePanel(motions, lookups, lay.trace, SMPL_JOINT_NAMES.index(options.joint), options.joint)
+    return overlay, world, trace
+
+
+def _draw_frame(canvas, frame, f: int, F: int, panels, lay, timers: dict):
+    """Frame ``f`` of ``F`` composed on ``canvas`` (video, overlay, world view, trace, progress strip); a copy.
+
+    ``timers`` (seconds of this thread's CPU per panel) are accumulated.
+    """
+    overlay, world, trace = panels
+    ta = time.thread_time()
+    # The overlay draws straight onto the canvas; whatever spills past its panel is
+    # covered by the world view and the strip pasted after it.
+    canvas.paste(Image.fromarray(frame), (0, 0))
+    overlay.draw(canvas, f)
+    tb = time.thread_time()
+    wimg = world.render(f)
+    tc = time.thread_time()
+    canvas.paste(wimg, (lay.overlay[0], 0))
+    y = lay.overlay[1]
+    td = time.thread_time()
+    if trace is not None:
+        canvas.paste(trace.render(f), (0, y))
+        y += lay.trace[1]
+    te = time.thread_time()
+    d = ImageDraw.Draw(canvas)
+    d.rectangle((0, y, lay.size[0], lay.size[1]), fill=(30, 32, 38))
+    d.rectangle((0, y, int(round(lay.size[0] * (f + 1) / F)), lay.size[1]), fill=(40, 160, 255))
+    arr = canvas.copy()  # a memcpy; the encoder thread converts it to YUV
+    tf = time.thread_time()
+    timers["overlay"] += tb - ta
+    timers["world"] += tc - tb
+    timers["trace"] += te - td
+    timers["compose"] += (td - tc) + (tf - te)
+    return arr
+
+
+def _encode_frames(out_path, fps, size, options: RenderOptions, src, F: int, prog, where: str, start: int, draw):
+    """Draw ``F`` frames (``draw(f, video_frame)``) and encode them on a second thread; (encode CPU s, decode wait s).
+
+    The encoder thread overlaps the H.264 encode with the next frame's drawing; an error in it stops the loop.
+    """
+    enc, wait = {"s": 0.0}, 0.0
+    with VideoWriter(out_path, fps=fps, size=size, crf=options.crf, preset=options.preset) as writer:
+        jobs: queue.Queue = queue.Queue(maxsize=4)
+        failure: list = []
+
+        def encode():
+            while True:
+                item = jobs.get()
+                if item is None:
+                    return
+                if failure:
+                    continue
+                try:
+                    te = time.thread_time()
+                    writer.write(item)
+                    enc["s"] += time.thread_time() - te
+                except BaseException as e:
+                    failure.append(e)
+
+        th = threading.Thread(target=encode, daemon=True)
+        th.start()
+        try:
+            for f in range(F):
+                tw = time.perf_counter()
+                frame = next(src, None)
+                wait += time.perf_counter() - tw
+                if frame is None:
+                    raise InputError(f"{where}: ended early at frame {start + f}")
+                arr = draw(f, frame)
+                if failure:
+                    raise failure[0]
+                jobs.put(arr)
+                prog.advance()
+        finally:
+            jobs.put(None)
+            th.join()
+            prog.close()
+        if failure:
+            raise failure[0]
+    return enc["s"], wait
+
+
 def render_video(
     out_path,
     motions: Sequence[Motion],
@@ -226,22 +327,7 @@ def render_video(
     fps = video.fps if video is not None else motions[0].fps
 
     t0 = time.perf_counter()
-    overlay = OverlayPanel(motions, lookups, size, show_keypoints=options.keypoints)
-    world = WorldPanel(
-        motions,
-        lookups,
-        lay.world,
-        ground_height(motions),
-        distance=options.world_distance_m,
-        elevation_deg=options.world_elevation_deg,
-        azimuth_deg=options.world_azimuth_deg,
-        meshes=_meshes(motions) if options.body == "mesh" else None,
-    )
-    trace = None
-    if options.joint is not None:
-        if options.joint not in SMPL_JOINT_NAMES:
-            raise ValueError(f"unknown joint {options.joint!r}; expected one of {', '.join(SMPL_JOINT_NAMES)}")
-        trace = TracePanel(motions, lookups, lay.trace, SMPL_JOINT_NAMES.index(options.joint), options.joint)
+    overlay, world, trace = _panels(motions, lookups, size, lay, options)
     setup_s = time.perf_counter() - t0
 
     if video is not None:
@@ -253,70 +339,12 @@ def render_video(
     timers = {"setup": setup_s, "overlay": 0.0, "world": 0.0, "trace": 0.0, "compose": 0.0}
     enc = {"s": 0.0}
     prog = Progress(options.progress, F, "render", every_s=5.0, unit="frame")
-    wait = 0.0
     t_start = time.perf_counter()
     c_start = time.process_time()
-    with VideoWriter(out_path, fps=fps, size=lay.size, crf=options.crf, preset=options.preset) as writer:
-        jobs: queue.Queue = queue.Queue(maxsize=4)
-        failure: list = []
-
-        def encode():
-            while True:
-                item = jobs.get()
-                if item is None:
-                    return
-                if failure:
-                    continue
-                try:
-                    te = time.thread_time()
-                    writer.write(item)
-                    enc["s"] += time.thread_time() - te
-                except BaseException as e:
-                    failure.append(e)
-
-        th = threading.Thread(target=encode, daemon=True)
-        th.start()
-        try:
-            for f in range(F):
-                tw = time.perf_counter()
-                frame = next(src, None)
-                wait += time.perf_counter() - tw
-                if frame is None:
-                    raise InputError(f"{getattr(video, 'path', 'video')}: ended early at frame {start + f}")
-                ta = time.thread_time()
-                # The overlay draws straight onto the canvas; whatever spills past its panel is
-                # covered by the world view and the strip pasted after it.
-                canvas.paste(Image.fromarray(frame), (0, 0))
-                overlay.draw(canvas, f)
-                tb = time.thread_time()
-                wimg = world.render(f)
-                tc = time.thread_time()
-                canvas.paste(wimg, (lay.overlay[0], 0))
-                y = lay.overlay[1]
-                td = time.thread_time()
-                if trace is not None:
-                    canvas.paste(trace.render(f), (0, y))
-                    y += lay.trace[1]
-                te = time.thread_time()
-                d = ImageDraw.Draw(canvas)
-                d.rectangle((0, y, lay.size[0], lay.size[1]), fill=(30, 32, 38))
-                d.rectangle((0, y, int(round(lay.size[0] * (f + 1) / F)), lay.size[1]), fill=(40, 160, 255))
-                arr = canvas.copy()  # a memcpy; the encoder thread converts it to YUV
-                tf = time.thread_time()
-                timers["overlay"] += tb - ta
-                timers["world"] += tc - tb
-                timers["trace"] += te - td
-                timers["compose"] += (td - tc) + (tf - te)
-                if failure:
-                    raise failure[0]
-                jobs.put(arr)
-                prog.advance()
-        finally:
-            jobs.put(None)
-            th.join()
-            prog.close()
-        if failure:
-            raise failure[0]
+    where = f"{getattr(video, 'path', 'video')}"
+    panels = (overlay, world, trace)
+    enc["s"], wait = _encode_frames(out_path, fps, lay.size, options, src, F, prog, where, start,
+                                    lambda f, frame: _draw_frame(canvas, frame, f, F, panels, lay, timers))
     wall = time.perf_counter() - t_start
     return RenderStats(
         frames=F,
