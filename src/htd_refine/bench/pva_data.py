@@ -46,7 +46,7 @@ import numpy as np
 import torch
 
 from ..cues.boxes import bbox_from_keypoints
-from ..cues.features import init_features
+from ..cues.features import camera_features, init_features, stabilised_dynamics
 from ..cues.pva.encoders import make_keypoint_features
 from .cues_sim import Kp2dNoise, camera_dynamics, simulate_kp2d
 from .scenes import make_scene
@@ -75,6 +75,14 @@ class WindowConfig:
     #: simulated initializations and their shares (keys of :data:`htd_refine.bench.simulate.MODELS`)
     init_models: tuple[tuple[str, float], ...] = (("tram", 0.45), ("gvhmr", 0.45), ("human3r", 0.10))
     with_init: bool = True
+    #: camera regimes of :mod:`htd_refine.bench.scenes` and their shares; empty = the historic
+    #: static / moving draw (``static_prob``), which the shipped model was trained on
+    regimes: tuple[tuple[str, float], ...] = ()
+    #: the camera stream (``cam_feat``, :func:`htd_refine.cues.features.camera_features`) from the
+    #: camera the simulated initialization carries (the one the optimiser refines with)
+    camera_stream: bool = False
+    #: "camera" targets (the paper's) or "stabilised" ones (camera motion removed; cues.features)
+    dyn_frame: str = "camera"
 
     def to_dict(self) -> dict:
         def plain(v):
@@ -115,15 +123,18 @@ def _body(family: str):
     return _BODIES[family]
 
 
-def init_joints_cam(gt, scene, model_name: str, rng: np.random.Generator) -> np.ndarray:
-    """Camera-space COCO-17 joints (T,17,3) m of a simulated ``model_name`` initialization of ``gt``."""
+def init_joints_cam(gt, scene, model_name: str, rng: np.random.Generator, with_camera: bool = False):
+    """Camera-space COCO-17 joints (T,17,3) m of a simulated ``model_name`` initialization of ``gt``
+    (and, with ``with_camera``, the camera it carries: R_w2c (T,3,3), t_w2c (T,3) m)."""
     from ..body import pose_sequence
     from .simulate import MODELS, simulate
 
     body = _body(gt.family)
     seq = simulate(gt, scene, MODELS[model_name](), rng, body)
     cw = pose_sequence(body, seq).coco17.detach().cpu().double().numpy()
-    return np.einsum("tij,tnj->tni", seq.R_w2c.astype(np.float64), cw) + seq.t_w2c.astype(np.float64)[:, None]
+    R, t = seq.R_w2c.astype(np.float64), seq.t_w2c.astype(np.float64)
+    j = np.einsum("tij,tnj->tni", R, cw) + t[:, None]
+    return (j, R, t) if with_camera else j
 
 
 def film_clip(gt, rng: np.random.Generator, cfg: WindowConfig = WindowConfig(), kind: Optional[str] = None,
@@ -138,6 +149,10 @@ def film_clip(gt, rng: np.random.Generator, cfg: WindowConfig = WindowConfig(), 
     coco_gt = np.asarray(gt.coco17, np.float64)
     coco = augment_bones(coco_gt, rng, cfg) if cfg.augment else coco_gt
     pelvis = 0.5 * (coco[:, 11] + coco[:, 12])
+    if kind is None and cfg.regimes:
+        names = [k for k, _ in cfg.regimes]
+        pr = np.array([w for _, w in cfg.regimes], np.float64)
+        kind = names[int(rng.choice(len(names), p=pr / pr.sum()))]
     kind = kind or ("static" if rng.random() < cfg.static_prob else "moving")
     scene = make_scene(kind, pelvis, coco, gt.fps, rng)
     noise = noise or Kp2dNoise()
@@ -164,20 +179,28 @@ def film_clip(gt, rng: np.random.Generator, cfg: WindowConfig = WindowConfig(), 
         names = [m for m, _ in cfg.init_models]
         p = np.array([w for _, w in cfg.init_models], np.float64)
         name = names[int(rng.choice(len(names), p=p / p.sum()))]
-        init_gt = init_joints_cam(gt, scene, name, rng)
+        init_gt, Rb, tb = init_joints_cam(gt, scene, name, rng, with_camera=True)
         coco_cam_gt = np.einsum("tij,tnj->tni", R, coco_gt) + t[:, None]
         init_cam = coco_cam + (init_gt - coco_cam_gt)  # the init's error, on the augmented body
         out["init_cam"] = init_cam.astype(np.float32)
-        out["init_feat"] = init_features(init_cam, gt.fps)
+        stab = cfg.dyn_frame == "stabilised"
+        out["init_feat"] = init_features(init_cam, gt.fps, Rb, tb) if stab else init_features(init_cam, gt.fps)
         out["init_model"] = name
+        out["R_est"], out["t_est"] = Rb.astype(np.float32), tb.astype(np.float32)
+        if cfg.camera_stream:
+            out["cam_feat"] = camera_features(Rb, tb, init_cam, gt.fps)
+        if stab:  # targets: the true motion, the true camera's own motion removed
+            vs, as_ = stabilised_dynamics(coco_cam, R, t, gt.fps)
+            out["vel_cam"], out["acc_cam"] = out["vel"], out["acc"]
+            out["vel"], out["acc"] = vs.astype(np.float32), as_.astype(np.float32)
     return out
 
 
 #: Per-frame arrays of a film / window.
-FRAME_KEYS = ("kp_feat", "kp_conf", "kp2d", "kp2d_weight", "vel", "acc", "init_feat", "kp_px", "kp_gt_px",
-              "bbox_center", "bbox_scale", "K", "joints_cam", "init_cam")
+FRAME_KEYS = ("kp_feat", "kp_conf", "kp2d", "kp2d_weight", "vel", "acc", "init_feat", "cam_feat", "kp_px", "kp_gt_px",
+              "bbox_center", "bbox_scale", "K", "joints_cam", "init_cam", "R_est", "t_est", "vel_cam", "acc_cam")
 TRAIN_KEYS = ("kp_feat", "kp_conf", "valid", "kp2d", "kp2d_weight", "vel", "acc")
-_FILL = {"vel": np.nan, "acc": np.nan, "kp_px": np.nan, "kp_gt_px": np.nan, "joints_cam": np.nan, "init_cam": np.nan,
+_FILL = {"vel": np.nan, "acc": np.nan, "vel_cam": np.nan, "acc_cam": np.nan, "kp_px": np.nan, "kp_gt_px": np.nan, "joints_cam": np.nan, "init_cam": np.nan,
          "bbox_scale": 1.0}
 
 
@@ -266,7 +289,8 @@ class FilmBank:
         A clip's films are seeded by (seed, CRC-32 of its source and name, filming), so a clip is
         filmed alike whatever else is in the bank and in whichever order clips arrive.
         """
-        keys = ("kp_feat", "kp_conf", "kp2d", "kp2d_weight", "vel", "acc") + (("init_feat",) if self.cfg.with_init else ())
+        keys = (("kp_feat", "kp_conf", "kp2d", "kp2d_weight", "vel", "acc") + (("init_feat",) if self.cfg.with_init else ())
+                + (("cam_feat",) if self.cfg.camera_stream else ()))
         new = [g for g in pool if g.num_frames >= self.cfg.min_frames and self._key(g) not in self._names]
         t0, cpu0 = time.perf_counter(), time.process_time()
         last = t0
@@ -307,7 +331,7 @@ class FilmBank:
         return out
 
     def batch(self, step: int) -> dict[str, torch.Tensor]:
-        keys = TRAIN_KEYS + (("init_feat",) if self.cfg.with_init else ())
+        keys = TRAIN_KEYS + (("init_feat",) if self.cfg.with_init else ()) + (("cam_feat",) if self.cfg.camera_stream else ())
         return collate(self._draw(np.random.default_rng([self.seed, int(step)]), self.batch_size), keys)
 
     def windows(self, n: int, stream: int = 0) -> list[dict]:

@@ -42,12 +42,16 @@ import numpy as np
 from ..metrics import METRIC_KEYS, aggregate, evaluate_motion
 from .feet import FEET_KEYS, feet_per_frame, gt_reference
 from .retarget import GroundTruth
+from .scenes import CAMERA_REGIMES, HELD_OUT_REGIMES
 
 #: every pooled column: the paper's metrics, then the feet and amplitude ones (:mod:`.feet`, issue 21)
 ALL_KEYS = METRIC_KEYS + tuple(k for k in FEET_KEYS if k not in METRIC_KEYS)
 
 INITS = ("tram", "gvhmr", "human3r")
 SCENES = ("static", "moving")
+#: Camera regimes (issue 27, :data:`htd_refine.bench.scenes.CAMERA_REGIMES`; ``bench --camera-regime``); the
+#: default benchmark keeps :data:`SCENES`. ``orbit`` is held out of PVA-Net's training.
+KNOWN_SCENES = SCENES + CAMERA_REGIMES
 #: Camera sources (:data:`htd_refine.bench.simulate.CAMERA_SOURCES`).
 CAMERA_SOURCES = ("roots", "exact", "slam")
 BASE_METHODS = ("init", "traj_filter", "savgol", "one_euro", "htd_refine")
@@ -72,7 +76,7 @@ TRAJ_FILTER_SIGMA = 3.0
 PLOT_JOINTS = (7, 21)
 PLOT_JOINT_NAMES = ("left ankle", "right wrist")
 
-_SCENE_CODE = {"static": 0, "moving": 1}
+_SCENE_CODE = {"static": 0, "moving": 1, **{r: 2 + i for i, r in enumerate(CAMERA_REGIMES)}}
 _INIT_CODE = {"tram": 0, "gvhmr": 1, "human3r": 2}
 _PURPOSE = {"scene": 0, "init": 1, "cues": 2, "camera": 3, "offset": 4, "slam_scale": 5}
 #: Clip indices of the training pool are offset so they never share a stream with test clips.
@@ -125,7 +129,7 @@ class BenchConfig:
     slam_scales: Optional[Sequence[float]] = None
 
     def validate(self) -> None:
-        for name, vals, known in (("scenes", self.scenes, SCENES), ("camera sources", self.camera_sources, CAMERA_SOURCES),
+        for name, vals, known in (("scenes", self.scenes, KNOWN_SCENES), ("camera sources", self.camera_sources, CAMERA_SOURCES),
                                   ("inits", self.inits, INITS),
                                   ("methods", self.methods, KNOWN_METHODS)):
             bad = [v for v in vals if v not in known]
@@ -565,5 +569,5 @@ def _finite_or_none(x: float):
     return x if math.isfinite(x) else None
 
 
-__all__ = ["CAMERA_SOURCES", "scene_key", "ALL_METHODS", "KNOWN_METHODS", "DIAGNOSTIC_METHODS", "BASE_METHODS", "ABLATION_METHODS", "INITS", "SCENES", "BenchConfig", "TaskResult", "crop_gt",
+__all__ = ["KNOWN_SCENES", "CAMERA_REGIMES", "HELD_OUT_REGIMES", "CAMERA_SOURCES", "scene_key", "ALL_METHODS", "KNOWN_METHODS", "DIAGNOSTIC_METHODS", "BASE_METHODS", "ABLATION_METHODS", "INITS", "SCENES", "BenchConfig", "TaskResult", "crop_gt",
            "prepare_clips", "rng_for", "run_task", "run_benchmark", "tune_on_training", "cue_ranges", "machine_info"]

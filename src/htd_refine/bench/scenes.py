@@ -191,10 +191,114 @@ def moving_camera(pelvis: np.ndarray, points: np.ndarray, fps: float, rng: np.ra
     return _first_in_view(candidates(), points, cfg.min_in_view)
 
 
+# ---------------------------------------------------------------------------------------
+# Camera regimes as users film (issue 27): tripod, gentle / strong hand-held, a walking
+# operator, pan / follow from a fixed point, a slow drone-like orbit. ``static`` and
+# ``moving`` above are the benchmark's historic scenes and stay exactly as they were.
+# ---------------------------------------------------------------------------------------
+
+#: Regimes PVA-Net is fine-tuned on (``bench.pva_data``) and the held-out one (never in training).
+TRAIN_REGIMES = ("tripod", "handheld_gentle", "handheld_strong", "walking", "pan")
+HELD_OUT_REGIMES = ("orbit",)
+CAMERA_REGIMES = TRAIN_REGIMES + HELD_OUT_REGIMES
+
+
+@dataclass
+class HandheldConfig:
+    """A phone held by a standing (``walk_m`` 0) or walking operator: shake drawn per scene.
+
+    shake_deg / shake_m: U(range) std of the rotation (deg, per axis) and translation (m) shake;
+    shake_hz: U(range) band centre of the shake (a Gaussian low-pass of σ = fps / (2π·hz) frames);
+    bob_m / bob_hz: vertical walking bob; follow: the operator walks with the person (lagged path).
+    """
+
+    shake_deg: tuple[float, float] = (0.3, 0.8)
+    shake_m: tuple[float, float] = (0.003, 0.01)
+    shake_hz: tuple[float, float] = (2.0, 5.0)
+    bob_m: tuple[float, float] = (0.0, 0.0)
+    bob_hz: tuple[float, float] = (1.6, 2.0)
+    orbit_deg_per_s: float = 5.0
+    distance_m: tuple[float, float] = (2.5, 4.5)
+
+
+#: The hand-held regimes (the issue: up to about 2° and 3 cm of shake at 1-5 Hz; a bob of ~1.5 cm at ~1.8 Hz).
+HANDHELD = {
+    "handheld_gentle": HandheldConfig(),
+    "handheld_strong": HandheldConfig(shake_deg=(0.8, 2.0), shake_m=(0.01, 0.03), shake_hz=(1.0, 5.0)),
+    "walking": HandheldConfig(shake_deg=(0.4, 1.5), shake_m=(0.005, 0.02), shake_hz=(1.0, 4.0), bob_m=(0.01, 0.02),
+                              orbit_deg_per_s=10.0),
+}
+
+
+def handheld_camera(regime: str, pelvis: np.ndarray, points: np.ndarray, fps: float, rng: np.random.Generator) -> Scene:
+    """A hand-held regime of :data:`HANDHELD`: :func:`moving_camera` with the shake drawn from its ranges."""
+    h = HANDHELD[regime]
+    hz = rng.uniform(*h.shake_hz)
+    cfg = MovingCameraConfig(distance_m=h.distance_m, shake_deg=rng.uniform(*h.shake_deg), shake_m=rng.uniform(*h.shake_m),
+                             shake_frames=float(fps / (2 * np.pi * hz)), bob_m=rng.uniform(*h.bob_m),
+                             bob_hz=rng.uniform(*h.bob_hz), orbit_deg_per_s=h.orbit_deg_per_s)
+    scene = moving_camera(pelvis, points, fps, rng, cfg)
+    scene.kind = regime
+    return scene
+
+
+def pan_camera(pelvis: np.ndarray, points: np.ndarray, fps: float, rng: np.random.Generator,
+               distance_m=(3.0, 6.0), height_m=(1.2, 1.8), look_lag_s=(0.2, 0.6), shake_deg=0.1) -> Scene:
+    """A camera on a fixed head panning / tilting to follow the person (lagged pelvis), slight operator shake."""
+    T = pelvis.shape[0]
+    K, size = phone_intrinsics(bool(rng.random() < 0.5))
+    mean = pelvis.mean(0)
+
+    def candidates():
+        for k in range(20):
+            d = rng.uniform(*distance_m) * (1.0 + 0.15 * k)
+            az = rng.uniform(0, 2 * np.pi)
+            c = mean + d * np.array([np.sin(az), 0.0, np.cos(az)])
+            c[1] = rng.uniform(*height_m)
+            target = _ema(pelvis, fps, rng.uniform(*look_lag_s))
+            R, _ = look_at(np.repeat(c[None], T, 0), target)
+            R = _rotvec_to_rotmat(_smooth_noise(rng, (T, 3), np.deg2rad(shake_deg), fps / (2 * np.pi * 2.0))) @ R
+            yield Scene(R, -np.einsum("tij,j->ti", R, c), np.repeat(K[None], T, 0), size, "pan")
+
+    return _first_in_view(candidates(), points, 0.9)
+
+
+def orbit_camera(pelvis: np.ndarray, points: np.ndarray, fps: float, rng: np.random.Generator,
+                 distance_m=(4.0, 7.0), height_m=(2.5, 4.5), deg_per_s=(8.0, 20.0)) -> Scene:
+    """A slow drone-like orbit: constant angular rate about the lagged pelvis, high, looking down; smooth drift."""
+    T = pelvis.shape[0]
+    K, size = phone_intrinsics(False)
+
+    def candidates():
+        for k in range(20):
+            d = rng.uniform(*distance_m) * (1.0 + 0.1 * k)
+            rate = np.deg2rad(rng.uniform(*deg_per_s)) * rng.choice((-1.0, 1.0))
+            az = rng.uniform(0, 2 * np.pi) + rate * np.arange(T) / fps
+            follow = _ema(pelvis, fps, 1.0)
+            c = follow + d * np.stack((np.sin(az), np.zeros(T), np.cos(az)), -1)
+            c[:, 1] = rng.uniform(*height_m)
+            c = c + _smooth_noise(rng, (T, 3), 0.02, fps * 0.5)  # wind drift, slow
+            R, _ = look_at(c, _ema(pelvis, fps, 0.5))
+            R = _rotvec_to_rotmat(_smooth_noise(rng, (T, 3), np.deg2rad(0.2), fps / (2 * np.pi * 1.0))) @ R  # gimbal
+            yield Scene(R, -np.einsum("tij,tj->ti", R, c), np.repeat(K[None], T, 0), size, "orbit")
+
+    return _first_in_view(candidates(), points, 0.9)
+
+
 def make_scene(kind: str, pelvis: np.ndarray, points: np.ndarray, fps: float, rng: np.random.Generator, cfg=None) -> Scene:
-    """``kind`` = "static" (RICH-like) or "moving" (EMDB-like)."""
+    """``kind`` = "static" (RICH-like), "moving" (EMDB-like) or a camera regime of :data:`CAMERA_REGIMES`."""
     if kind == "static":
         return static_camera(pelvis, points, rng, cfg or StaticCameraConfig())
     if kind == "moving":
         return moving_camera(pelvis, points, fps, rng, cfg or MovingCameraConfig())
-    raise ValueError(f"unknown scene kind {kind!r}; expected 'static' or 'moving'")
+    if kind == "tripod":
+        scene = static_camera(pelvis, points, rng, cfg or StaticCameraConfig(portrait_prob=0.5))
+        scene.kind = "tripod"
+        return scene
+    if kind in HANDHELD:
+        return handheld_camera(kind, pelvis, points, fps, rng)
+    if kind == "pan":
+        return pan_camera(pelvis, points, fps, rng)
+    if kind == "orbit":
+        return orbit_camera(pelvis, points, fps, rng)
+    raise ValueError(f"unknown scene kind {kind!r}; expected 'static', 'moving' or one of {', '.join(CAMERA_REGIMES)}")

@@ -30,6 +30,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mocap", required=True, type=Path, metavar="DIR",
                         help="folder of motion-capture clips (BVH, ASF/AMC, DeepMimic, ASE), searched recursively")
     parser.add_argument("--scenes", default="static,moving", help="camera kinds: static (RICH-like), moving (EMDB-like)")
+    parser.add_argument("--camera-regime", default=None, metavar="LIST",
+                        help="camera regimes as users film (issue 27) instead of --scenes: 'all' or a comma list of "
+                             "tripod, handheld_gentle, handheld_strong, walking, pan, orbit (orbit is held out of "
+                             "PVA-Net's training)")
     parser.add_argument("--camera-source", default="roots,exact,slam",
                         help="camera each init carries (comma list, default all): roots = recovered from the init's world "
                              "and in-camera roots (as GVHMR users do), exact = the true camera with its shake, slam = the "
@@ -173,7 +177,12 @@ def run(args) -> int:
             fparams = json.loads(args.filter_params.read_text())["_meta"]["filter_params"]
         except (OSError, ValueError, KeyError, TypeError) as e:
             raise InputError(f"{args.filter_params}: no usable '_meta.filter_params' ({e.__class__.__name__}: {e})") from None
-    cfg = BenchConfig(scenes=_csv(args.scenes), camera_sources=_csv(args.camera_source), inits=_csv(args.init), methods=methods, ablation_inits=abl_inits,
+    scenes = _csv(args.scenes)
+    if getattr(args, "camera_regime", None):
+        from ..bench.scenes import CAMERA_REGIMES
+
+        scenes = list(CAMERA_REGIMES) if args.camera_regime == "all" else _csv(args.camera_regime)
+    cfg = BenchConfig(scenes=scenes, camera_sources=_csv(args.camera_source), inits=_csv(args.init), methods=methods, ablation_inits=abl_inits,
                       ablation_scenes=None if args.ablation_scenes == "all" else _csv(args.ablation_scenes),
                       seed=args.seed, iters=iters, solver=args.solver, max_frames=max_frames, cues=args.cues, pva_model=args.pva_model,
                       workers=max(1, args.workers), plots_dir=str(args.plots) if args.plots else None,

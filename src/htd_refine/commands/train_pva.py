@@ -34,6 +34,17 @@ def add_arguments(p) -> None:
     p.add_argument("--dyn-base", choices=("init", "none"), default="init",
                    help="with --stream init: the velocity/acceleration heads predict a correction of the init's "
                         "smoothed dynamics (init) or the dynamics alone (none)")
+    p.add_argument("--camera-regimes", default=None, metavar="LIST",
+                   help="camera regimes to film with (htd_refine.bench.scenes.TRAIN_REGIMES, comma-separated, or 'train' "
+                        "for all of them; default: the historic static/moving draw)")
+    p.add_argument("--camera-stream", action="store_true",
+                   help="the camera's per-frame motion is an input (beyond the paper; needs --stream init)")
+    p.add_argument("--dyn-frame", choices=("camera", "stabilised"), default="camera",
+                   help="targets in each frame's camera (the paper's) or stabilised (camera motion removed; "
+                        "needs --camera-stream)")
+    p.add_argument("--uncertainty", action="store_true", help="per joint-frame uncertainty heads (vel_conf / acc_conf)")
+    p.add_argument("--init-from", default=None, metavar="MODEL.pt",
+                   help="start from this model's weights (fine-tune; e.g. the shipped model); new inputs/heads start neutral")
     p.add_argument("--films", type=int, default=8, metavar="N", help="times every clip is filmed for the film bank")
     p.add_argument("--grow", action="store_true",
                    help="start from the training clips already in the ground-truth cache and add the others at "
@@ -98,7 +109,7 @@ def run(args) -> int:
 
     from ..bench.gt_cache import load_gt_pool
     from ..bench.pva_data import FilmBank, WindowConfig
-    from ..cues.features import INIT_FEAT_DIM
+    from ..cues.features import CAM_FEAT_DIM, INIT_FEAT_DIM
     from ..cues.train import DEFAULT_TRAIN_SUBSETS, DEFAULT_VAL_SUBSETS, VAL_STREAM, TrainConfig, train
 
     from ..io.atomic import check_output_path, check_outputs
@@ -136,8 +147,26 @@ def run(args) -> int:
                       heads=args.heads, seed=args.seed, lr=args.lr, alpha_h=args.alpha_kp, alpha_tgm=args.alpha_kp,
                       stats_windows=args.stats_windows, init_feat_dim=INIT_FEAT_DIM if with_init else 0,
                       dyn_base=args.dyn_base if with_init else "none",
-                      schedule=args.schedule)
-    wcfg = WindowConfig(window=args.window, with_init=with_init)
+                      schedule=args.schedule, cam_feat_dim=CAM_FEAT_DIM if args.camera_stream else 0,
+                      dyn_frame=args.dyn_frame, uncertainty=bool(args.uncertainty), init_from=args.init_from or "")
+    if (args.camera_stream or args.dyn_frame == "stabilised") and not with_init:
+        print("train-pva: --camera-stream / --dyn-frame stabilised need --stream init", file=sys.stderr)
+        return 2
+    if args.dyn_frame == "stabilised" and not args.camera_stream:
+        print("train-pva: --dyn-frame stabilised needs --camera-stream", file=sys.stderr)
+        return 2
+    regimes: tuple = ()
+    if args.camera_regimes:
+        from ..bench.scenes import CAMERA_REGIMES, TRAIN_REGIMES
+
+        names = list(TRAIN_REGIMES) if args.camera_regimes == "train" else [r.strip() for r in args.camera_regimes.split(",") if r.strip()]
+        unknown = [r for r in names if r not in CAMERA_REGIMES + ("static", "moving")]
+        if unknown:
+            print(f"train-pva: unknown camera regime(s) {unknown}; known: {', '.join(CAMERA_REGIMES)}", file=sys.stderr)
+            return 2
+        regimes = tuple((r, 1.0) for r in names)
+    wcfg = WindowConfig(window=args.window, with_init=with_init, regimes=regimes, camera_stream=bool(args.camera_stream),
+                        dyn_frame=args.dyn_frame)
     print(f"train-pva: {len(train_pool)} training clips ({sum(g.num_frames for g in train_pool)} frames) from "
           f"{train_sub}; {len(val_pool)} validation clips from {val_sub}; filming each {args.films}x", file=sys.stderr)
     source = FilmBank(train_pool, args.batch, args.seed, wcfg, films=args.films, progress=not args.quiet,

@@ -48,7 +48,7 @@ import torch
 from ..io.npz import InputError
 from .cues import Cues
 from .boxes import bbox_from_keypoints
-from .features import init_features
+from .features import camera_features, camera_induced_dynamics, init_features
 from .pva import keypoints_to_pixels, load_model, make_keypoint_features
 
 SHIPPED_MODEL = "pva_keypoint.pt"
@@ -101,14 +101,19 @@ def _blend_weights(n: int) -> np.ndarray:
 
 @torch.no_grad()
 def run_model(model, kp_feat: np.ndarray, kp_conf: np.ndarray, window: int, stride: Optional[int] = None,
-              device: str = "cpu", init_feat: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Sliding-window inference. kp_feat (T,17,F), kp_conf (T,17) [, init_feat (T,17,F2)] ->
-    kp2d_norm (T,17,2), vel, acc (T,17,3) physical."""
+              device: str = "cpu", init_feat: Optional[np.ndarray] = None, cam_feat: Optional[np.ndarray] = None,
+              return_logstd: bool = False):
+    """Sliding-window inference. kp_feat (T,17,F), kp_conf (T,17) [, init_feat (T,17,F2), cam_feat (T,F3)] ->
+    kp2d_norm (T,17,2), vel, acc (T,17,3) physical [, vel_logstd, acc_logstd (T,17) normalized units, or
+    None without uncertainty heads]. Velocity / acceleration are in the model's ``dyn_frame``."""
     T = kp_feat.shape[0]
     stride = stride or max(1, window // 2)
     acc_kp = np.zeros((T, 17, 2))
     acc_v = np.zeros((T, 17, 3))
     acc_a = np.zeros((T, 17, 3))
+    acc_lv = np.zeros((T, 17))
+    acc_la = np.zeros((T, 17))
+    has_unc = False
     wsum = np.zeros((3, T))  # blend weights of kp / vel / acc
     model.eval()
     for s in window_starts(T, window, stride):
@@ -117,6 +122,8 @@ def run_model(model, kp_feat: np.ndarray, kp_conf: np.ndarray, window: int, stri
              "kp_conf": torch.from_numpy(kp_conf[None, s:e]).float().to(device)}
         if init_feat is not None:
             b["init_feat"] = torch.from_numpy(init_feat[None, s:e]).float().to(device)
+        if cam_feat is not None:
+            b["cam_feat"] = torch.from_numpy(cam_feat[None, s:e]).float().to(device)
         out = model.denormalize(model(b))
         w = _blend_weights(e - s)
         # A window's first frame has no velocity, its first/last no acceleration: let a
@@ -129,9 +136,43 @@ def run_model(model, kp_feat: np.ndarray, kp_conf: np.ndarray, window: int, stri
         acc_kp[s:e] += out.kp2d[0].double().cpu().numpy() * w[:, None, None]
         acc_v[s:e] += out.vel[0].double().cpu().numpy() * wv[:, None, None]
         acc_a[s:e] += out.acc[0].double().cpu().numpy() * wa[:, None, None]
+        if out.vel_logstd is not None and out.acc_logstd is not None:
+            has_unc = True
+            acc_lv[s:e] += out.vel_logstd[0].double().cpu().numpy() * wv[:, None]
+            acc_la[s:e] += out.acc_logstd[0].double().cpu().numpy() * wa[:, None]
         wsum[:, s:e] += np.stack((w, wv, wa))
-    return ((acc_kp / wsum[0, :, None, None]).astype(np.float32), (acc_v / wsum[1, :, None, None]).astype(np.float32),
-            (acc_a / wsum[2, :, None, None]).astype(np.float32))
+    res = ((acc_kp / wsum[0, :, None, None]).astype(np.float32), (acc_v / wsum[1, :, None, None]).astype(np.float32),
+           (acc_a / wsum[2, :, None, None]).astype(np.float32))
+    if not return_logstd:
+        return res
+    if not has_unc:
+        return res + (None, None)
+    return res + ((acc_lv / wsum[1, :, None]).astype(np.float32), (acc_la / wsum[2, :, None]).astype(np.float32))
+
+
+#: Floor of the cue confidences from the uncertainty heads (a cue is down-weighted, never switched off).
+MIN_CUE_CONF = 0.05
+
+
+def conf_from_logstd(logstd: np.ndarray, ref: Optional[np.ndarray]) -> np.ndarray:
+    """Cue weights (T,17) in [MIN_CUE_CONF, 1] from the predicted log std (T,17): inverse variance
+    relative to ``ref`` (17,) (the model's typical log std on tripod training windows, ``extra``), so a
+    joint-frame the network expects to get wrong weighs less, and a typical one keeps E_V / E_A's
+    tuned weight. ``ref`` None: the sequence's own per-joint median."""
+    ls = np.asarray(logstd, np.float64)
+    r = np.median(ls, axis=0) if ref is None else np.asarray(ref, np.float64)
+    return np.clip(np.exp(2.0 * (r[None] - ls)), MIN_CUE_CONF, 1.0).astype(np.float32)
+
+
+def _resample_rotations(R: np.ndarray, t_src: np.ndarray, t_dst: np.ndarray) -> np.ndarray:
+    """Rotation matrices (T,3,3) at t_src → t_dst: linear blend projected back onto SO(3)."""
+    from scipy.spatial.transform import Rotation
+
+    M = _resample(np.asarray(R, np.float64), t_src, t_dst)
+    u, _, vt = np.linalg.svd(M)
+    d = np.sign(np.linalg.det(u @ vt))
+    u[..., -1] *= d[..., None]
+    return Rotation.from_matrix(u @ vt).as_matrix()
 
 
 def _resample(x: np.ndarray, t_src: np.ndarray, t_dst: np.ndarray) -> np.ndarray:
@@ -149,11 +190,16 @@ def _resample_missing(missing: np.ndarray, t_src: np.ndarray, t_dst: np.ndarray)
 
 def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, device: str = "cpu", bbx_xys=None,
                            source: str = "keypoints", use_kp_head: Optional[bool] = None,
-                           init_joints_cam=None) -> Cues:
+                           init_joints_cam=None, R_w2c=None, t_w2c=None, return_std: bool = False):
     """PVA-Net cues from detections kp2d (T,17,2) px, conf (T,17), K (3,3)|(T,3,3) px at ``fps``; see the module doc.
 
     ``init_joints_cam`` (T,17,3) m: the initialization's camera-space joints, required by a
     model with the second input stream (ignored by a keypoints-only model).
+    ``R_w2c`` (T,3,3), ``t_w2c`` (T,3) m: the camera the motion is refined with (world-to-camera,
+    OpenCV), required by a model with the camera stream (``config.cam_feat_dim > 0``, issue 27).
+    A model with uncertainty heads also fills ``vel_conf`` / ``acc_conf`` (:func:`conf_from_logstd`);
+    ``return_std`` then returns ``(cues, {"vel_std": (T,17,3) m/s, "acc_std": (T,17,3) m/s²})``, the
+    predicted error std per joint-frame and axis (None values without uncertainty heads).
     ``bbx_xys`` is accepted for compatibility and ignored (one box rule, see the module doc).
     ``use_kp_head``: output the network's refined keypoints (True) or pass the detections
     through (False); None = the model's ``extra['use_kp_head']`` (default True).
@@ -187,6 +233,19 @@ def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, devi
         init = np.asarray(init_joints_cam, np.float64)
         if init.shape != (T, 17, 3):
             raise InputError(f"{source}: init joints have shape {init.shape}, expected ({T},17,3)")
+    needs_cam = getattr(model.config, "cam_feat_dim", 0) > 0
+    stabilised = getattr(model.config, "dyn_frame", "camera") == "stabilised"
+    Rc = tc = None
+    if needs_cam:
+        if R_w2c is None or t_w2c is None:
+            raise InputError(f"{source}: this PVA-Net model ({path.name}) takes the camera's motion as an input; "
+                             "give the sequence's camera (R_w2c, t_w2c), e.g. run it on the whole HMR sequence")
+        Rc = np.broadcast_to(np.asarray(R_w2c, np.float64), (T, 3, 3)).copy() if np.ndim(R_w2c) == 2 else np.asarray(R_w2c, np.float64)
+        tc = np.broadcast_to(np.asarray(t_w2c, np.float64), (T, 3)).copy() if np.ndim(t_w2c) == 1 else np.asarray(t_w2c, np.float64)
+        if Rc.shape != (T, 3, 3) or tc.shape != (T, 3):
+            raise InputError(f"{source}: fields 'R_w2c' / 't_w2c' have shapes {Rc.shape} / {tc.shape}, expected ({T},3,3) / ({T},3)")
+        if not (np.isfinite(Rc).all() and np.isfinite(tc).all()):
+            raise InputError(f"{source}: fields 'R_w2c' / 't_w2c' hold NaN/Inf")
     # -- resample to the network's rate --------------------------------------------------
     net_fps = float(extra.get("fps", 30.0))
     resampled = abs(fps - net_fps) > 1e-3 * net_fps
@@ -202,8 +261,11 @@ def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, devi
         conf_net = np.where(miss_n, 0.0, _resample(np.where(missing, 0.0, conf), t_in, t_net)).astype(np.float32)
         K_net = _resample(K.astype(np.float64), t_in, t_net).astype(np.float32)
         init_net = None if init is None else _resample(init, t_in, t_net)
+        R_net = None if Rc is None else _resample_rotations(Rc, t_in, t_net)
+        t_cam_net = None if tc is None else _resample(tc, t_in, t_net)
     else:
         t_net, miss_n, kp_net, K_net, init_net = t_in, missing, kp0, K, init
+        R_net, t_cam_net = Rc, tc
         conf_net = np.where(missing, 0.0, conf).astype(np.float32)
     try:
         center, side = bbox_from_keypoints(np.where(miss_n[..., None], np.nan, kp_net), conf_net, net_fps)
@@ -211,9 +273,27 @@ def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, devi
         raise InputError(f"{source}: field 'kp2d': {e}") from None
     feat = make_keypoint_features(torch.from_numpy(kp_net)[None], torch.from_numpy(center)[None],
                                   torch.from_numpy(side)[None], torch.from_numpy(K_net)[None])[0].numpy()
-    ifeat = None if init_net is None else init_features(init_net, net_fps)
+    if init_net is None:
+        ifeat = None
+    elif stabilised:
+        ifeat = init_features(init_net, net_fps, R_net, t_cam_net)
+    else:
+        ifeat = init_features(init_net, net_fps)
+    cfeat = camera_features(R_net, t_cam_net, init_net, net_fps) if needs_cam else None
     window = int(extra.get("window", 120))
-    kp_n, vel, acc = run_model(model, feat, conf_net, window, device=device, init_feat=ifeat)
+    kp_n, vel, acc, lsv, lsa = run_model(model, feat, conf_net, window, device=device, init_feat=ifeat, cam_feat=cfeat,
+                                         return_logstd=True)
+    if stabilised:  # back to each frame's camera: add the camera's own share (cues.features)
+        vi, ai = camera_induced_dynamics(init_net, R_net, t_cam_net, net_fps)
+        vel = (vel + vi).astype(np.float32)
+        acc = (acc + ai).astype(np.float32)
+    vconf = aconf = vstd = astd = None
+    if lsv is not None:
+        vconf = conf_from_logstd(lsv, extra.get("logstd_ref_vel"))
+        aconf = conf_from_logstd(lsa, extra.get("logstd_ref_acc"))
+        if return_std:
+            vstd = np.exp(lsv.astype(np.float64))[..., None] * model.stats.vel_std.double().cpu().numpy()[None]
+            astd = np.exp(lsa.astype(np.float64))[..., None] * model.stats.acc_std.double().cpu().numpy()[None]
     use_head = bool(extra.get("use_kp_head", True)) if use_kp_head is None else bool(use_kp_head)
     kp_px = keypoints_to_pixels(torch.from_numpy(kp_n), torch.from_numpy(center), torch.from_numpy(side)).numpy()
     if resampled:  # back to the input frames (see the module doc for the half-frame shift of vel)
@@ -222,6 +302,12 @@ def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, devi
         acc = _resample(acc[1:-1].astype(np.float64), np.arange(1, Tn - 1) / net_fps, t_in)
         kp_px = _resample(kp_px.astype(np.float64), t_net, t_in)
         vel, acc = vel.astype(np.float32), acc.astype(np.float32)
+        if vconf is not None:
+            vconf = _resample(vconf[1:].astype(np.float64), (np.arange(1, Tn) - 0.5) / net_fps, (np.arange(T) - 0.5) / fps).astype(np.float32)
+            aconf = _resample(aconf[1:-1].astype(np.float64), np.arange(1, Tn - 1) / net_fps, t_in).astype(np.float32)
+        if vstd is not None:
+            vstd = _resample(vstd[1:], (np.arange(1, Tn) - 0.5) / net_fps, (np.arange(T) - 0.5) / fps)
+            astd = _resample(astd[1:-1], np.arange(1, Tn - 1) / net_fps, t_in)
     if use_head:
         filled = conf < model.config.kp_conf_threshold
         conf_out = np.where(filled | missing, FILLED_CONF, conf).astype(np.float32)
@@ -229,6 +315,9 @@ def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, devi
         kp_px, conf_out = kp0, np.where(missing, 0.0, conf).astype(np.float32)
     vel[0] = 0.0
     acc[0] = acc[-1] = 0.0
+    if vconf is not None:
+        vconf[0] = 0.0
+        aconf[0] = aconf[-1] = 0.0
     meta = {
         "source": f"PVA-Net on {source}", "kind": "pva", "model": str(path), "model_config": model.config.to_dict(),
         "window": window, "stride": max(1, window // 2), "bbox": "keypoints (htd_refine.cues.boxes)",
@@ -236,8 +325,12 @@ def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, devi
         "init_stream": bool(needs_init), "input_fps": fps, "network_fps": net_fps, "resampled": bool(resampled),
         "vel_range": extra.get("vel_range"), "acc_range": extra.get("acc_range"),
         "frame": "camera (OpenCV), per frame", "units": {"kp2d": "px", "vel": "m/s", "acc": "m/s^2"},
+        "camera_stream": bool(needs_cam), "dyn_frame": "stabilised" if stabilised else "camera",
+        "cue_conf": "uncertainty heads (inverse variance)" if vconf is not None else None,
     }
-    return Cues(kp2d=kp_px.astype(np.float32), kp2d_conf=conf_out, vel=vel, acc=acc, fps=fps, meta=meta)
+    cues = Cues(kp2d=kp_px.astype(np.float32), kp2d_conf=conf_out, vel=vel, acc=acc, vel_conf=vconf, acc_conf=aconf,
+                fps=fps, meta=meta)
+    return (cues, {"vel_std": vstd, "acc_std": astd}) if return_std else cues
 
 
 def init_joints_from_sequence(seq, body=None) -> np.ndarray:
@@ -263,8 +356,8 @@ def predict_cues(seq, model_path=None, device: str = "cpu", body=None) -> Cues:
     model, _ = _load(resolve_model_path(model_path), device)
     init = init_joints_from_sequence(seq, body) if model.config.init_feat_dim > 0 else None
     return predict_from_keypoints(seq.kp2d, seq.kp2d_conf, seq.K, seq.fps, model_path=model_path, device=device,
-                                  source=src, init_joints_cam=init)
+                                  source=src, init_joints_cam=init, R_w2c=seq.R_w2c, t_w2c=seq.t_w2c)
 
 
-__all__ = ["predict_cues", "predict_from_keypoints", "init_joints_from_sequence", "run_model", "window_starts", "shipped_model_path",
+__all__ = ["predict_cues", "predict_from_keypoints", "conf_from_logstd", "MIN_CUE_CONF", "init_joints_from_sequence", "run_model", "window_starts", "shipped_model_path",
            "resolve_model_path", "FILLED_CONF"]

@@ -77,12 +77,17 @@ class TrainConfig:
     dyn_base: str = "none"  # "init": vel/acc heads correct the init's smoothed dynamics
     schedule: str = "cosine"  # "cosine" (warm-up + cosine to 2 %) or "step" (halve at 40/60/80 %)
     fps: float = 30.0  # the rate the windows are sampled at (inference resamples to it)
+    cam_feat_dim: int = 0  # > 0: the camera stream (issue 27)
+    dyn_frame: str = "camera"  # "stabilised": targets with the camera's own motion removed
+    uncertainty: bool = False  # per joint-frame log-std heads (Gaussian NLL, detached mean)
+    init_from: str = ""  # a model file whose weights start this run (fine-tuning); new modules start neutral
 
     def model_config(self) -> PVANetConfig:
         return PVANetConfig(encoder="keypoint", d_model=self.width, n_blocks=self.blocks, n_heads=self.heads,
                             dropout=self.dropout, kp_hidden=2 * self.width, dyn_dim=self.width,
                             dyn_heads=self.heads, dyn_blocks=2, init_feat_dim=self.init_feat_dim,
-                            dyn_base=self.dyn_base)
+                            dyn_base=self.dyn_base, cam_feat_dim=self.cam_feat_dim, dyn_frame=self.dyn_frame,
+                            uncertainty=self.uncertainty)
 
     def loss_config(self) -> PVALossConfig:
         return PVALossConfig(alpha_h=self.alpha_h, alpha_v=self.alpha_v, alpha_a=self.alpha_a, alpha_tgm=self.alpha_tgm)
@@ -101,7 +106,32 @@ def _collate(windows: Sequence[dict], keys: Sequence[str]) -> dict[str, torch.Te
     return {k: torch.from_numpy(np.stack([w[k] for w in windows])) for k in keys if k in windows[0]}
 
 
-TRAIN_KEYS = ("kp_feat", "kp_conf", "valid", "kp2d", "kp2d_weight", "vel", "acc", "init_feat")
+TRAIN_KEYS = ("kp_feat", "kp_conf", "valid", "kp2d", "kp2d_weight", "vel", "acc", "init_feat", "cam_feat")
+#: Modules a fine-tune may add to its parent model (they start neutral: zero last layers).
+NEW_MODULE_PREFIXES = ("encoder.cam_mlp.", "vel_head.unc.", "acc_head.unc.")
+
+
+def init_from_parent(model: PVANet, path) -> dict:
+    """Load the weights (and target statistics) of the model file ``path`` into ``model``.
+
+    Every parameter of the parent must fit; the only ones allowed to be missing from it are the
+    new modules of :data:`NEW_MODULE_PREFIXES`, which start neutral, so ``model`` computes exactly
+    the parent's function at step 0. Returns the parent's ``extra``."""
+    from .pva import load_model
+
+    parent, pextra = load_model(path)
+    pc, mc = parent.config.to_dict(), model.config.to_dict()
+    for k in ("cam_feat_dim", "dyn_frame", "uncertainty"):
+        pc.pop(k, None), mc.pop(k, None)
+    pc.pop("dropout", None), mc.pop("dropout", None)
+    if pc != mc:
+        raise InputError(f"{path}: --init-from model's architecture differs: "
+                         + ", ".join(f"{k} {pc.get(k)} vs {mc.get(k)}" for k in sorted(set(pc) | set(mc)) if pc.get(k) != mc.get(k)))
+    res = model.load_state_dict(parent.state_dict(), strict=False)
+    bad = [k for k in res.missing_keys if not k.startswith(NEW_MODULE_PREFIXES)] + list(res.unexpected_keys)
+    if bad:
+        raise InputError(f"{path}: --init-from weights do not fit: {bad[:5]}")
+    return pextra
 
 
 def fit_statistics(model: PVANet, source, n: int) -> dict:
@@ -198,12 +228,19 @@ def train(source, val_windows: Sequence[dict], cfg: TrainConfig, out: Path, ckpt
     else:
         torch.manual_seed(cfg.seed)
         model = PVANet(cfg.model_config())
-        # Start the keypoint head at "output = input detection" (its residual MLP ends at zero):
-        # a randomly initialized residual adds pixels of per-frame noise that takes thousands
-        # of steps to unlearn (measured: PCK@10 81 vs 95 for the input after 1000 steps).
-        torch.nn.init.zeros_(model.kp_head.mlp[-1].weight)
-        torch.nn.init.zeros_(model.kp_head.mlp[-1].bias)
-        ranges = fit_statistics(model, source, cfg.stats_windows)
+        if cfg.init_from:
+            # Fine-tune: the parent's weights and target statistics (so its normalized outputs keep their meaning)
+            pextra = init_from_parent(model, cfg.init_from)
+            ranges = {k: pextra[k] for k in ("vel_range", "acc_range") if k in pextra}
+            extra = {**(extra or {}), "parent": {"path": str(cfg.init_from), "steps": pextra.get("steps"),
+                                                 "train_command": pextra.get("train_command")}}
+        else:
+            # Start the keypoint head at "output = input detection" (its residual MLP ends at zero):
+            # a randomly initialized residual adds pixels of per-frame noise that takes thousands
+            # of steps to unlearn (measured: PCK@10 81 vs 95 for the input after 1000 steps).
+            torch.nn.init.zeros_(model.kp_head.mlp[-1].weight)
+            torch.nn.init.zeros_(model.kp_head.mlp[-1].bias)
+            ranges = fit_statistics(model, source, cfg.stats_windows)
         model.to(device)
         opt, sched = make_optimizer(model, cfg.steps, lr=cfg.lr, schedule=cfg.schedule)
         step = 0

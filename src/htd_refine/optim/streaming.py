@@ -149,6 +149,7 @@ class StreamingRefiner:
         self._sigma: Optional[float] = None
         self._pva_window = None
         self._needs_init = False
+        self._needs_cam = False
 
     # -- public ------------------------------------------------------------------------
     @property
@@ -271,6 +272,7 @@ class StreamingRefiner:
             model, extra = _load(resolve_model_path(self.pva_model), "cpu")
             self._pva_window = int(extra.get("window", 120))
             self._needs_init = model.config.init_feat_dim > 0
+            self._needs_cam = getattr(model.config, "cam_feat_dim", 0) > 0
         lo = max(self._base, b + 1 - max(self._pva_window, T))
         fr = [self._frame(i) for i in range(lo, b + 1)]
         if not all("kp2d" in r for r in fr):
@@ -279,8 +281,12 @@ class StreamingRefiner:
         conf = np.stack([r.get("kp2d_conf", np.ones(17)) for r in fr]).astype(np.float32)
         K = np.stack([r["K"] for r in fr]).astype(np.float32)
         t0 = time.perf_counter()
+        cam = {}
+        if self._needs_cam:  # the raw (unscaled) camera, as the init joints use (issue 27's camera stream)
+            cam = {"R_w2c": np.stack([r.get("_R_w2c0", r["R_w2c"]) for r in fr]).astype(np.float64),
+                   "t_w2c": np.stack([r.get("_t_w2c0", r["t_w2c"]) for r in fr]).astype(np.float64)}
         c = predict_from_keypoints(kp, conf, K, self.fps, model_path=self.pva_model, source="stream",
-                                   init_joints_cam=self._init_joints(lo, b) if self._needs_init else None)
+                                   init_joints_cam=self._init_joints(lo, b) if self._needs_init else None, **cam)
         self.stats.pva_wall_s += time.perf_counter() - t0
         s = a - lo
         pick = {k: (None if getattr(c, k) is None else np.asarray(getattr(c, k))[s:s + T]) for k in CUE_KEYS}

@@ -12,6 +12,8 @@ Batch convention (a ``Mapping[str, Tensor]``):
 * ``"init_feat"`` (B, L, 17, F2) float (only for a model with ``init_feat_dim = F2 > 0``):
   the HMR initialization's camera-space joints as features
   (:func:`htd_refine.cues.features.init_features`), a second input stream.
+* ``"cam_feat"`` (B, L, F3) float (only for a model with ``cam_feat_dim = F3 > 0``): the
+  camera's per-frame motion (:func:`htd_refine.cues.features.camera_features`).
 * ``"images"``   (B, L, 3, H, W) float: ImageNet-normalized crops for
   :class:`ViTPoseEncoder`.
 * ``"valid"``    (B, L) bool (optional): True for real frames, False for padding.
@@ -125,9 +127,11 @@ class KeypointEncoder(FrameEncoder):
         conf_threshold: float = 0.1,
         dropout: float = 0.0,
         init_feat_dim: int = 0,
+        cam_feat_dim: int = 0,
     ) -> None:
         super().__init__()
         self.init_feat_dim = int(init_feat_dim)
+        self.cam_feat_dim = int(cam_feat_dim)
         self.out_dim = dim
         self.has_spatial = False
         self.num_joints = num_joints
@@ -141,6 +145,12 @@ class KeypointEncoder(FrameEncoder):
             nn.Linear(hidden, dim),
             nn.LayerNorm(dim),
         )
+        if self.cam_feat_dim:
+            # The camera stream is added to the token through an MLP whose last layer starts at zero, so
+            # a model fine-tuned from one without it starts from exactly that model's function.
+            self.cam_mlp = nn.Sequential(nn.Linear(self.cam_feat_dim, hidden), nn.GELU(), nn.Linear(hidden, dim))
+            nn.init.zeros_(self.cam_mlp[-1].weight)
+            nn.init.zeros_(self.cam_mlp[-1].bias)
 
     def masked_features(self, feat: torch.Tensor, conf: torch.Tensor) -> torch.Tensor:
         """(B, L, J, F), (B, L, J) -> (B, L, J, F) with low-confidence joints replaced."""
@@ -163,7 +173,15 @@ class KeypointEncoder(FrameEncoder):
                 raise ValueError(f"init_feat must be {(B, L, J, self.init_feat_dim)}, got {tuple(init.shape)}")
             parts.append(torch.nan_to_num(init))
         x = torch.cat(parts, dim=-1)
-        return EncoderOutput(tokens=self.mlp(x.reshape(B, L, -1)))
+        tokens = self.mlp(x.reshape(B, L, -1))
+        if self.cam_feat_dim:
+            if "cam_feat" not in batch:
+                raise ValueError(f"this PVA-Net takes the camera's motion: batch needs 'cam_feat' (B, L, {self.cam_feat_dim})")
+            cam = batch["cam_feat"].to(tokens.dtype)
+            if cam.shape != (B, L, self.cam_feat_dim):
+                raise ValueError(f"cam_feat must be {(B, L, self.cam_feat_dim)}, got {tuple(cam.shape)}")
+            tokens = tokens + self.cam_mlp(torch.nan_to_num(cam))
+        return EncoderOutput(tokens=tokens)
 
 
 # --------------------------------------------------------------------------------------

@@ -46,6 +46,21 @@ class PVALossConfig:
     # Heatmap MSE values are ~1e-3 (mostly-zero maps); this rescales L_H / L_tgm on
     # heatmaps so default alphas of 1 give comparable magnitudes (ViTPose uses 1).
     heatmap_scale: float = 1.0
+    # Gaussian NLL of the uncertainty heads (model.uncertainty): the mean is detached there, so this
+    # weight only sets how fast the heads learn, never what the mean learns
+    alpha_unc: float = 1.0
+
+
+def _gauss_nll(pred: torch.Tensor, logstd: torch.Tensor, target: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+    """Mean Gaussian NLL (up to a constant) of the detached mean ``pred`` (..., J, 3) with one std
+    ``exp(logstd)`` (..., J) per joint for the 3 axes, over entries with weight ``w`` (..., J) > 0."""
+    m = w > 0
+    tgt = torch.where(m[..., None], target.to(pred.dtype), pred.detach())
+    sq = ((pred.detach() - tgt) ** 2).mean(-1)
+    ls = logstd.float()
+    nll = 0.5 * torch.nan_to_num(sq, nan=0.0, posinf=0.0) * torch.exp(-2 * ls) + ls
+    wf = w.to(nll.dtype)
+    return (nll * wf).sum() / wf.sum().clamp_min(1e-8)
 
 
 def _weighted_mean(sq: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
@@ -132,4 +147,15 @@ def pva_losses(
     total = (
         cfg.alpha_h * terms["L_H"] + cfg.alpha_v * terms["L_V"] + cfg.alpha_a * terms["L_A"] + cfg.alpha_tgm * terms["L_tgm"]
     )
+    # --- uncertainty heads (optional): Gaussian NLL of the detached mean --------------------
+    if out.vel_logstd is not None and "vel" in targets and L >= 2:
+        fv = valid[:, 1:] & valid[:, :-1]
+        w = fv[..., None].float().expand(B, L - 1, J)
+        terms["L_Vu"] = _gauss_nll(out.vel[:, 1:].float(), out.vel_logstd[:, 1:], targets["vel"].to(dev).float()[:, 1:], w)
+        total = total + cfg.alpha_unc * terms["L_Vu"]
+    if out.acc_logstd is not None and "acc" in targets and L >= 3:
+        fa = valid[:, 2:] & valid[:, 1:-1] & valid[:, :-2]
+        w = fa[..., None].float().expand(B, L - 2, J)
+        terms["L_Au"] = _gauss_nll(out.acc[:, 1:-1].float(), out.acc_logstd[:, 1:-1], targets["acc"].to(dev).float()[:, 1:-1], w)
+        total = total + cfg.alpha_unc * terms["L_Au"]
     return total, terms

@@ -73,6 +73,15 @@ class PVANetConfig:
     # "init": the vel / acc heads predict a correction added to the init's smoothed dynamics
     # (htd_refine.cues.features VEL_BASE / ACC_BASE); "none": they predict the dynamics alone
     dyn_base: str = "none"
+    # camera stream (issue 27): per-frame camera-motion features (htd_refine.cues.features.camera_features,
+    # 0 = none) added to the frame tokens through a zero-initialised MLP (a fine-tune starts as its parent)
+    cam_feat_dim: int = 0
+    # "camera": vel / acc in each frame's camera frame (the paper's); "stabilised": the world motion in the
+    # camera's orientation, camera motion removed (inference adds the camera's share back; cues.features)
+    dyn_frame: str = "camera"
+    # per joint-frame uncertainty heads (log std of vel / acc, normalized units), trained by a Gaussian NLL
+    # on the detached mean: the mean's function is untouched by them
+    uncertainty: bool = False
     # ViTPose encoder / heatmap head
     vit_size: str = "vit-l"
     image_size: tuple[int, int] = (256, 192)
@@ -130,6 +139,10 @@ class PVAOutput:
     heatmaps: torch.Tensor | None = None
     kp_score: torch.Tensor | None = None
     normalized: bool = True
+    #: (B, L, J) log std of the velocity / acceleration error per joint (same for the 3 axes), normalized
+    #: units; None without uncertainty heads. :meth:`PVANet.denormalize` leaves them normalized.
+    vel_logstd: torch.Tensor | None = None
+    acc_logstd: torch.Tensor | None = None
 
 
 class TargetStats(nn.Module):
@@ -258,6 +271,8 @@ class DynamicsHead(nn.Module):
         kernel: int = 3,
         rope_base: float = 10000.0,
         attn_dropout: float = 0.0,
+        uncertainty: bool = False,
+        logstd_init: float = 0.0,
     ) -> None:
         super().__init__()
         self.spatial = spatial
@@ -272,6 +287,13 @@ class DynamicsHead(nn.Module):
         # Start at the target mean (0 in normalized units): stable first steps.
         nn.init.zeros_(self.mlp[-1].weight)
         nn.init.zeros_(self.mlp[-1].bias)
+        self.unc: nn.Module | None = None
+        if uncertainty:
+            # On the *detached* head features: the uncertainty never changes the mean's function.
+            self.unc = nn.Sequential(nn.Linear(dim, dim), nn.GELU(), nn.Linear(dim, num_joints))
+            nn.init.zeros_(self.unc[-1].weight)
+            nn.init.constant_(self.unc[-1].bias, logstd_init)
+        self.last_logstd: torch.Tensor | None = None
 
     def forward(self, x: torch.Tensor, valid: torch.Tensor | None, positions: torch.Tensor | None) -> torch.Tensor:
         B, L = x.shape[:2]
@@ -282,6 +304,7 @@ class DynamicsHead(nn.Module):
                 x = x * valid[..., None].to(x.dtype)
             y = self.act(self.conv(x.transpose(1, 2))).transpose(1, 2)
         y = self.temporal(y, valid, positions)
+        self.last_logstd = None if self.unc is None else self.unc(y.detach()).view(B, L, self.num_joints)
         return self.mlp(y).view(B, L, self.num_joints, 3)
 
 
@@ -300,7 +323,7 @@ class PVANet(nn.Module):
         if cfg.encoder == "keypoint":
             d = cfg.d_model or 128
             self.encoder: FrameEncoder = KeypointEncoder(d, J, cfg.kp_feat_dim, cfg.kp_hidden, cfg.kp_conf_threshold, cfg.dropout,
-                                                         cfg.init_feat_dim)
+                                                         cfg.init_feat_dim, cfg.cam_feat_dim)
             self.in_proj: nn.Module = nn.Identity()
             spatial = False
         elif cfg.encoder == "vitpose":
@@ -325,8 +348,13 @@ class PVANet(nn.Module):
             mlp_ratio=cfg.mlp_ratio, dropout=cfg.dropout, kernel=cfg.dyn_kernel, rope_base=cfg.rope_base,
             attn_dropout=cfg.attn_dropout,
         )
-        self.vel_head = DynamicsHead(d, **dyn)  # type: ignore[arg-type]
-        self.acc_head = DynamicsHead(d, **dyn)  # type: ignore[arg-type]
+        # log std init ≈ the shipped model's validation RMSE in normalized units (L_V 0.077, L_A 0.21)
+        self.vel_head = DynamicsHead(d, **dyn, uncertainty=cfg.uncertainty, logstd_init=-1.3)  # type: ignore[arg-type]
+        self.acc_head = DynamicsHead(d, **dyn, uncertainty=cfg.uncertainty, logstd_init=-0.8)  # type: ignore[arg-type]
+        if cfg.dyn_frame not in ("camera", "stabilised"):
+            raise ValueError(f"dyn_frame must be 'camera' or 'stabilised', got {cfg.dyn_frame!r}")
+        if cfg.dyn_frame == "stabilised" and cfg.cam_feat_dim <= 0:
+            raise ValueError("dyn_frame='stabilised' needs the camera stream (cam_feat_dim > 0)")
         self.stats = TargetStats(J)
         if cfg.dyn_base not in ("none", "init"):
             raise ValueError(f"dyn_base must be 'none' or 'init', got {cfg.dyn_base!r}")
@@ -368,7 +396,8 @@ class PVANet(nn.Module):
                 # 0, measured: adding it whole made validation L_A worse than the mean), its velocity is good.
                 vel = vel + self.base_gain_v * bv
                 acc = acc + self.base_gain_a * ba
-            return PVAOutput(kp2d=kp2d, vel=vel, acc=acc)
+            return PVAOutput(kp2d=kp2d, vel=vel, acc=acc, vel_logstd=self.vel_head.last_logstd,
+                             acc_logstd=self.acc_head.last_logstd)
 
         fmap = enc.feature_map
         assert fmap is not None
