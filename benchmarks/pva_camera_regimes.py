@@ -35,10 +35,10 @@ TITLES = {"init": "init", "htd_wo_vel_acc": "kp only", "htd_wo_vel": "w/o vel", 
 INIT_TITLES = {"tram": "TRAM-like", "gvhmr": "GVHMR-like", "human3r": "Human3R-like"}
 
 
-def run_one(test, model: str, seed: int, regimes, inits, iters: int, max_frames: int, source: str) -> dict:
+def run_one(test, model: str, seed: int, regimes, inits, iters: int, max_frames: int, source: str, methods=METHODS) -> dict:
     from htd_refine.bench.runner import BenchConfig, run_benchmark
 
-    cfg = BenchConfig(scenes=tuple(regimes), camera_sources=(source,), inits=tuple(inits), methods=list(METHODS),
+    cfg = BenchConfig(scenes=tuple(regimes), camera_sources=(source,), inits=tuple(inits), methods=list(methods),
                       ablation_inits=None, ablation_scenes=None, seed=seed, iters=iters, solver="lm", max_frames=max_frames,
                       cues="pva", pva_model=None if model == "shipped" else model, workers=1, progress=False)
     return run_benchmark(test, [], cfg)
@@ -58,8 +58,9 @@ def gt_fs(res: dict) -> float:
     return float("nan") if v is None else float(v)
 
 
-def summarize(runs: list[dict], regimes, inits, source: str, held_out) -> tuple[list[str], dict]:
+def summarize(runs: list[dict], regimes, inits, source: str, held_out, methods=METHODS) -> tuple[list[str], dict]:
     """Markdown lines and the check results for the runs (seeds) of one model."""
+    METHODS = tuple(methods)  # noqa: N806 (the columns shown)
     lines = ["| init | regime | " + " | ".join(f"{TITLES[m]} MPJAE / FS" for m in METHODS) + " |",
              "|---|---|" + "---|" * len(METHODS)]
     checks = {"full_vs_kp": [], "gvhmr_mpjae": [], "gvhmr_fs": [], "held_out": []}
@@ -124,6 +125,9 @@ def main(argv=None) -> int:
     ap.add_argument("--max-clips", type=int, default=3)
     ap.add_argument("--max-frames", type=int, default=150)
     ap.add_argument("--iters", type=int, default=300)
+    ap.add_argument("--methods", default=",".join(METHODS),
+                    help="columns (init and htd_wo_vel_acc, htd_refine are needed for the checks); "
+                         "default: init, keypoints only, w/o vel, w/o acc, full")
     ap.add_argument("--json", default=None)
     ap.add_argument("--markdown", default=None)
     args = ap.parse_args(argv)
@@ -138,6 +142,11 @@ def main(argv=None) -> int:
         return 2
     regimes = list(CAMERA_REGIMES) if args.regimes == "all" else [r for r in args.regimes.split(",") if r]
     inits = [i for i in args.inits.split(",") if i]
+    methods = [m for m in args.methods.split(",") if m]
+    missing = [m for m in ("init", "htd_wo_vel_acc", "htd_refine") if m not in methods]
+    if missing:
+        print(f"--methods must include {missing} (the checks compare them)", file=sys.stderr)
+        return 2
     test = load_gt_pool(args.mocap, ["cmu_131_bvh"], args.max_clips, progress=False)
     command = "python benchmarks/pva_camera_regimes.py " + shlex.join(sys.argv[1:] if argv is None else argv)
     machine = f"{platform.machine()} {os.cpu_count()} CPU cores, torch {torch.__version__}, 1 thread, load {os.getloadavg()[0]:.1f}"
@@ -147,9 +156,9 @@ def main(argv=None) -> int:
         runs = []
         for seed in args.seeds:
             t0 = time.perf_counter()
-            runs.append(run_one(test, model, seed, regimes, inits, args.iters, args.max_frames, args.camera_source))
+            runs.append(run_one(test, model, seed, regimes, inits, args.iters, args.max_frames, args.camera_source, methods))
             print(f"{model} seed {seed}: {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
-        lines, checks = summarize(runs, regimes, inits, args.camera_source, HELD_OUT_REGIMES)
+        lines, checks = summarize(runs, regimes, inits, args.camera_source, HELD_OUT_REGIMES, methods)
         md += [f"### model: {model} (seeds {args.seeds}; MPJAE m/s², FS mm, seed mean)", ""] + lines + [""] + \
               [f"- {c}" for c in check_lines(checks)] + [""]
         out["models"][model] = {"runs": [{k: v for k, v in r.items() if k != "_meta"} | {"_meta": {"gt_feet": r["_meta"].get("gt_feet"),

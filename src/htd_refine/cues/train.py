@@ -162,6 +162,25 @@ def validate(model: PVANet, windows: Sequence[dict], loss_cfg: PVALossConfig, ch
     return {k: v / len(windows) for k, v in sums.items()}
 
 
+@torch.no_grad()
+def uncertainty_reference(model: PVANet, windows: Sequence[dict], chunk: int = 16) -> dict:
+    """Per-joint median predicted log std (normalized units) of velocity and acceleration over ``windows``
+    (a training stream: the regime mix). :func:`htd_refine.cues.predict.conf_from_logstd` weighs a joint-frame
+    by its inverse variance relative to it: a typical joint-frame keeps E_V / E_A's tuned weight (1), one the
+    network expects to get wrong less."""
+    model.eval()
+    lv, la = [], []
+    for i in range(0, len(windows), chunk):
+        b = _collate(windows[i:i + chunk], TRAIN_KEYS)
+        out = model(b)
+        if out.vel_logstd is None:
+            return {}
+        valid = b["valid"].bool()
+        lv.append(out.vel_logstd[:, 1:][valid[:, 1:] & valid[:, :-1]])
+        la.append(out.acc_logstd[:, 1:-1][valid[:, 2:] & valid[:, 1:-1] & valid[:, :-2]])
+    return {"logstd_ref_vel": torch.cat(lv).median(0).values.tolist(), "logstd_ref_acc": torch.cat(la).median(0).values.tolist()}
+
+
 def _atomic_torch_save(obj, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -310,6 +329,8 @@ def train(source, val_windows: Sequence[dict], cfg: TrainConfig, out: Path, ckpt
         return TrainResult(step=step, model_path=out, ckpt_path=ckpt, last_terms=ema, val=val)
     info["steps"] = step
     info["train_seconds"] = round(time.perf_counter() - t0, 1)
+    if model.config.uncertainty:
+        info.update(uncertainty_reference(model, source.windows(min(cfg.stats_windows, 128), STATS_STREAM)))
     model.eval()
     save_model(out, model.cpu(), extra=info)
     return TrainResult(step=step, model_path=out, ckpt_path=ckpt, last_terms=ema, val=val)
@@ -329,5 +350,5 @@ def export_checkpoint(ckpt_path, out) -> Path:
     return save_model(out, model, extra=extra)
 
 
-__all__ = ["TrainConfig", "export_checkpoint", "TrainResult", "train", "fit_statistics", "validate", "TRAIN_KEYS",
+__all__ = ["TrainConfig", "export_checkpoint", "uncertainty_reference", "init_from_parent", "TrainResult", "train", "fit_statistics", "validate", "TRAIN_KEYS",
            "load_training_checkpoint", "save_training_checkpoint", "DEFAULT_TRAIN_SUBSETS", "DEFAULT_VAL_SUBSETS"]

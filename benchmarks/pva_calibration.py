@@ -1,0 +1,173 @@
+"""Issue 27: is PVA-Net's predicted uncertainty calibrated on held-out clips?
+
+    PYTHONPATH=src python benchmarks/pva_calibration.py --model MODEL.pt [--mocap ../shared/data/mocap]
+        [--draws 2] [--plot docs/images/pva_calibration.png] [--json OUT.json]
+
+Held-out data: the CMU 131 clips (no PVA-Net saw them), filmed as in training without augmentation
+(:func:`htd_refine.bench.pva_data.film_clip`, the model's IK recipe) under every camera regime of
+:data:`htd_refine.bench.scenes.CAMERA_REGIMES` (the held-out ``orbit`` included), ``--draws`` times each;
+PVA-Net runs on the whole clip through :func:`htd_refine.cues.predict.predict_from_keypoints` with the
+camera the simulated initialization carries. Per joint-frame and axis, error ``e`` = cue − truth
+(camera frame) and predicted std ``σ``.
+
+Printed and plotted:
+
+* **coverage**: for nominal probabilities p, the share of |e| ≤ z_p·σ (z_p the Gaussian two-sided
+  quantile) — calibrated means the curve lies on the diagonal;
+* **error quantiles by predicted σ**: joint-frames binned by σ (deciles); in each bin the median and
+  90th percentile of |e| against those the prediction implies (0.674 σ and 1.645 σ);
+* the rank correlation of σ with |e| (does a low weight fall where the error is large?).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shlex
+import sys
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+P_NOMINAL = (0.2, 0.4, 0.5, 0.6, 0.8, 0.9, 0.95, 0.99)
+
+
+def collect(model: str, mocap: str, draws: int, regimes) -> dict:
+    from htd_refine.bench.gt_cache import load_gt_pool
+    from htd_refine.bench.pva_data import WindowConfig, film_clip
+    from htd_refine.commands.train_pva import retarget_config
+    from htd_refine.cues.predict import _load, predict_from_keypoints, resolve_model_path
+
+    path = resolve_model_path(None if model == "shipped" else model)
+    net, extra = _load(path, "cpu")
+    if not getattr(net.config, "uncertainty", False):
+        raise SystemExit(f"{path}: this model has no uncertainty heads")
+    rcfg = retarget_config(argparse.Namespace(), extra)
+    pool = load_gt_pool(mocap, ["cmu_131_bvh"], None, cfg=rcfg, progress=False)
+    cfg = WindowConfig(augment=False, camera_stream=True)
+    out = {k: {"err": [], "std": [], "regime": []} for k in ("vel", "acc")}
+    for ci, g in enumerate(pool):
+        for ri, regime in enumerate(regimes):
+            for d in range(draws):
+                film = film_clip(g, np.random.default_rng([7, ci, ri, d]), cfg, kind=regime)
+                cues, std = predict_from_keypoints(film["kp_px"], film["kp_conf"], film["K"], g.fps, model_path=path,
+                                                   init_joints_cam=film["init_cam"], R_w2c=film["R_est"],
+                                                   t_w2c=film["t_est"], return_std=True)
+                T = film["frames"]
+                truth = {"vel": film.get("vel_cam", film["vel"]), "acc": film.get("acc_cam", film["acc"])}
+                rows = {"vel": slice(1, T), "acc": slice(1, T - 1)}
+                for k in ("vel", "acc"):
+                    e = (getattr(cues, k) - truth[k])[rows[k]]
+                    s = std[f"{k}_std"][rows[k]]
+                    ok = np.isfinite(e) & np.isfinite(s)
+                    out[k]["err"].append(e[ok])
+                    out[k]["std"].append(s[ok])
+                    out[k]["regime"] += [regime] * int(ok.sum())
+    return {k: {"err": np.concatenate(v["err"]), "std": np.concatenate(v["std"]), "regime": np.array(v["regime"])}
+            for k, v in out.items()} | {"_path": str(path)}
+
+
+def calibration(err: np.ndarray, std: np.ndarray) -> dict:
+    from scipy.stats import norm, spearmanr
+
+    a = np.abs(err)
+    z = a / np.maximum(std, 1e-9)
+    cover = {p: float(np.mean(z <= norm.ppf(0.5 + p / 2))) for p in P_NOMINAL}
+    edges = np.quantile(std, np.linspace(0, 1, 11))
+    bins = []
+    for i in range(10):
+        m = (std >= edges[i]) & (std <= edges[i + 1])
+        if m.sum() < 10:
+            continue
+        s = float(np.median(std[m]))
+        bins.append({"std": s, "pred_median": 0.674 * s, "actual_median": float(np.median(a[m])),
+                     "pred_p90": 1.645 * s, "actual_p90": float(np.quantile(a[m], 0.9)), "n": int(m.sum())})
+    rho = float(spearmanr(std, a).statistic)
+    return {"coverage": cover, "bins": bins, "spearman": rho, "n": int(a.size)}
+
+
+def plot(res: dict, path: str, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 3, figsize=(13, 4))
+    for k, c, unit in (("vel", "C0", "m/s"), ("acc", "C3", "m/s²")):
+        r = res[k]
+        p = list(r["coverage"])
+        ax[0].plot(p, [r["coverage"][q] for q in p], "o-", color=c, label=f"{k} (ρ = {r['spearman']:.2f})")
+        axi = ax[1] if k == "vel" else ax[2]
+        s = [b["std"] for b in r["bins"]]
+        axi.plot([b["pred_median"] for b in r["bins"]], [b["actual_median"] for b in r["bins"]], "o-", color=c, label="median |e|")
+        axi.plot([b["pred_p90"] for b in r["bins"]], [b["actual_p90"] for b in r["bins"]], "s--", color=c, alpha=0.6,
+                 label="90th pct |e|")
+        lim = max(max(b["actual_p90"] for b in r["bins"]), max(b["pred_p90"] for b in r["bins"])) * 1.05
+        axi.plot([0, lim], [0, lim], "k:", lw=1)
+        axi.set_xlabel(f"predicted |e| quantile ({unit})")
+        axi.set_ylabel(f"actual |e| quantile ({unit})")
+        axi.set_title(f"{k}: deciles of predicted σ ({len(s)} bins)")
+        axi.legend(fontsize=8)
+    ax[0].plot([0, 1], [0, 1], "k:", lw=1)
+    ax[0].set_xlabel("nominal probability (Gaussian)")
+    ax[0].set_ylabel("observed share |e| ≤ z·σ")
+    ax[0].set_title("coverage")
+    ax[0].legend(fontsize=8)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+    fig.savefig(path, dpi=110)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--model", required=True)
+    ap.add_argument("--mocap", default="../shared/data/mocap")
+    ap.add_argument("--draws", type=int, default=2)
+    ap.add_argument("--regimes", default="all")
+    ap.add_argument("--plot", default=None)
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    from htd_refine.bench.scenes import CAMERA_REGIMES
+
+    if not os.path.isdir(os.path.join(args.mocap, "cmu_131_bvh")):
+        print(f"{args.mocap}: needs the cmu_131_bvh folder", file=sys.stderr)
+        return 2
+    regimes = list(CAMERA_REGIMES) if args.regimes == "all" else args.regimes.split(",")
+    data = collect(args.model, args.mocap, args.draws, regimes)
+    command = "python benchmarks/pva_calibration.py " + shlex.join(sys.argv[1:] if argv is None else argv)
+    machine = f"{platform.machine()} {os.cpu_count()} CPU cores, torch {torch.__version__}, 1 thread"
+    res = {"command": command, "machine": machine, "model": data["_path"]}
+    for k in ("vel", "acc"):
+        res[k] = calibration(data[k]["err"], data[k]["std"])
+        res[k]["by_regime"] = {g: calibration(data[k]["err"][data[k]["regime"] == g], data[k]["std"][data[k]["regime"] == g])["coverage"]
+                               for g in regimes}
+    print(f"`{command}`\n{machine}\n")
+    for k in ("vel", "acc"):
+        r = res[k]
+        print(f"{k}: {r['n']} joint-frame-axes; Spearman(σ, |e|) = {r['spearman']:.3f}")
+        print("  coverage (nominal -> observed): " + ", ".join(f"{p:.2f}->{v:.3f}" for p, v in r["coverage"].items()))
+        for g, c in r["by_regime"].items():
+            print(f"    {g:16s} 0.50->{c[0.5]:.3f} 0.90->{c[0.9]:.3f}")
+        for b in r["bins"]:
+            print(f"  σ {b['std']:.3f}: median |e| predicted {b['pred_median']:.3f} actual {b['actual_median']:.3f}; "
+                  f"p90 predicted {b['pred_p90']:.3f} actual {b['actual_p90']:.3f} (n {b['n']})")
+    if args.plot:
+        plot(res, args.plot, f"PVA-Net uncertainty on held-out CMU 131, regimes {', '.join(regimes)}, {args.draws} draws")
+    if args.json:
+        from htd_refine.io.atomic import save_json
+
+        save_json(args.json, {**res, "vel": {**res["vel"], "coverage": {str(k): v for k, v in res["vel"]["coverage"].items()},
+                                             "by_regime": {g: {str(k): v for k, v in c.items()} for g, c in res["vel"]["by_regime"].items()}},
+                              "acc": {**res["acc"], "coverage": {str(k): v for k, v in res["acc"]["coverage"].items()},
+                                      "by_regime": {g: {str(k): v for k, v in c.items()} for g, c in res["acc"]["by_regime"].items()}}})
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
