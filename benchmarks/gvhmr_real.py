@@ -59,6 +59,7 @@ def main() -> None:
     ap.add_argument("--shape", default="estimated", choices=("estimated", "mean"),
                     help="body shape: estimated from the keypoints as `htd-refine refine` does (default; GVHMR's SMPL-X "
                          "betas do not fit the open body), or the body's mean shape")
+    ap.add_argument("--pva-model", default=None, help="PVA-Net model file (default: the shipped one)")
     ap.add_argument("--json")
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -80,7 +81,7 @@ def main() -> None:
 
             seq, msg = shape_for_input(seq, body)
             print(f"{path.parent.name}: {msg}")
-        for name, cues in (("kp2d", cues_from_sequence(seq)), ("pva", predict_cues(seq))):
+        for name, cues in (("kp2d", cues_from_sequence(seq)), ("pva", predict_cues(seq, args.pva_model))):
             t0 = time.perf_counter()
             res = refine(seq, body, cues, RefineConfig(iters=args.iters, progress=False, solver=args.solver,
                                                        camera_smoothing=parse_camera_smoothing(args.camera_smoothing),

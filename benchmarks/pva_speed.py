@@ -37,6 +37,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--skip-vitl", action="store_true")
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--model", default=None, help="a PVA-Net model file to time instead of the shipped one")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     dev = torch.device(args.device)
@@ -50,16 +51,19 @@ def main() -> None:
         rows.append(("keypoint (default cfg)", count_parameters(m), f"1x{L}", t, L / t))
         from htd_refine.cues.predict import shipped_model_path
 
-        if shipped_model_path().exists():
+        mpath = args.model or shipped_model_path()
+        if __import__("pathlib").Path(mpath).exists():
             from htd_refine.cues.pva import load_model
 
-            ms, _ = load_model(shipped_model_path(), map_location=dev)
+            ms, _ = load_model(mpath, map_location=dev)
             ms.eval()
             bs = dict(b)
             if ms.config.init_feat_dim:
                 bs["init_feat"] = torch.randn(1, L, 17, ms.config.init_feat_dim, device=dev)
+            if getattr(ms.config, "cam_feat_dim", 0):
+                bs["cam_feat"] = torch.randn(1, L, ms.config.cam_feat_dim, device=dev)
             t = _time(lambda: ms(bs), args.repeats)
-            rows.append(("keypoint (shipped)", count_parameters(ms), f"1x{L}", t, L / t))
+            rows.append(("keypoint (shipped)" if args.model is None else "keypoint (--model)", count_parameters(ms), f"1x{L}", t, L / t))
             import numpy as np
 
             from htd_refine.cues.predict import predict_from_keypoints
@@ -69,10 +73,14 @@ def main() -> None:
             init = np.concatenate([rng.normal(0, 0.3, (L, 17, 2)), 4 + rng.normal(0, 0.1, (L, 17, 1))], -1)
             K = np.array([[1500, 0, 540], [0, 1500, 960], [0, 0, 1.0]])
             conf = np.full((L, 17), 0.9, np.float32)
+            from scipy.spatial.transform import Rotation
+
+            R = Rotation.from_rotvec(np.cumsum(rng.normal(0, 0.005, (L, 3)), 0)).as_matrix()  # a hand-held camera
+            tc = np.cumsum(rng.normal(0, 0.003, (L, 3)), 0)
             for fps in (30.0, 60.0):
-                t = _time(lambda: predict_from_keypoints(kp, conf, K, fps, device=str(dev), init_joints_cam=init),
-                          args.repeats)
-                rows.append((f"shipped, predict @{fps:g}fps", count_parameters(ms), f"1x{L}", t, L / t))
+                t = _time(lambda: predict_from_keypoints(kp, conf, K, fps, model_path=mpath, device=str(dev),
+                                                         init_joints_cam=init, R_w2c=R, t_w2c=tc), args.repeats)
+                rows.append((f"{'shipped' if args.model is None else 'model'}, predict @{fps:g}fps", count_parameters(ms), f"1x{L}", t, L / t))
 
         sizes = [("tiny", args.image_frames)] + ([] if args.skip_vitl else [("vit-l", args.vitl_frames)])
         for size, n in sizes:
