@@ -36,7 +36,16 @@ INIT_TITLES = {"tram": "TRAM-like", "gvhmr": "GVHMR-like", "human3r": "Human3R-l
 
 
 def run_one(test, model: str, seed: int, regimes, inits, iters: int, max_frames: int, source: str, methods=METHODS) -> dict:
+    """One seed of one model; ``MODEL#noconf`` = that model with its vel_conf / acc_conf dropped (all ones)."""
+    import htd_refine.bench.runner as runner
     from htd_refine.bench.runner import BenchConfig, run_benchmark
+    from htd_refine.cues.predict import predict_cues
+
+    model, _, flag = model.partition("#")
+    if flag == "noconf":
+        runner.load_pva_predictor = lambda: (lambda seq, path: predict_cues(seq, path).replace(vel_conf=None, acc_conf=None))
+    else:
+        runner.load_pva_predictor = lambda: predict_cues
 
     cfg = BenchConfig(scenes=tuple(regimes), camera_sources=(source,), inits=tuple(inits), methods=list(methods),
                       ablation_inits=None, ablation_scenes=None, seed=seed, iters=iters, solver="lm", max_frames=max_frames,
@@ -130,6 +139,8 @@ def main(argv=None) -> int:
                          "default: init, keypoints only, w/o vel, w/o acc, full")
     ap.add_argument("--json", default=None)
     ap.add_argument("--markdown", default=None)
+    ap.add_argument("--combine", nargs="+", default=None, metavar="JSON",
+                    help="no runs: pool the --json outputs of earlier runs (e.g. one seed per process) per model and print")
     args = ap.parse_args(argv)
     import torch
 
@@ -141,6 +152,21 @@ def main(argv=None) -> int:
         print(f"{args.mocap}: no mocap folder (needs ../shared/data/mocap/cmu_131_bvh)", file=sys.stderr)
         return 2
     regimes = list(CAMERA_REGIMES) if args.regimes == "all" else [r for r in args.regimes.split(",") if r]
+    if args.combine:
+        pooled: dict = {}
+        for path in args.combine:
+            with open(path) as f:
+                d = json.load(f)
+            for model, v in d["models"].items():
+                pooled.setdefault(model, []).extend(v["runs"])
+            print(f"{path}: `{d['command']}` ({d['machine']})")
+        methods = [m for m in args.methods.split(",") if m]
+        for model, runs in pooled.items():
+            lines, checks = summarize(runs, regimes, [i for i in args.inits.split(",") if i], args.camera_source,
+                                      HELD_OUT_REGIMES, methods)
+            print("\n".join([f"\n### model: {model} ({len(runs)} runs pooled; MPJAE m/s², FS mm, mean)", ""] + lines + [""]
+                            + [f"- {c}" for c in check_lines(checks)]))
+        return 0
     inits = [i for i in args.inits.split(",") if i]
     methods = [m for m in args.methods.split(",") if m]
     missing = [m for m in ("init", "htd_wo_vel_acc", "htd_refine") if m not in methods]
