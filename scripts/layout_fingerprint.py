@@ -120,12 +120,14 @@ def npz_arrays_hash(path: Path) -> str:
     return h.hexdigest()[:16]
 
 
-def file_hash(path: Path) -> dict:
+def file_hash(path: Path, out_dir: Path) -> dict:
     raw = path.read_bytes()
     out = {"bytes": hashlib.sha256(raw).hexdigest()[:16]}
     if path.suffix == ".npz" and zipfile.is_zipfile(path):
         out["arrays"] = npz_arrays_hash(path)
     elif path.suffix in (".json", ".jsonl"):
+        # Output paths (the batch manifest, the bench command line) name the output folder: not a result.
+        raw = raw.replace(str(out_dir.resolve()).encode(), b"OUT").replace(str(out_dir).encode(), b"OUT")
         if path.suffix == ".json":
             docs = [json.loads(raw)]
         else:
@@ -134,6 +136,10 @@ def file_hash(path: Path) -> dict:
         norm = json.dumps([strip_volatile(d) for d in docs], sort_keys=True).encode()
         out["content"] = hashlib.sha256(norm).hexdigest()[:16]
     return out
+
+
+def hash_all(out: Path) -> dict:
+    return {str(p.relative_to(out)): file_hash(p, out) for p in sorted(out.rglob("*")) if p.is_file()}
 
 
 def run_all(inputs: Path, out: Path) -> dict:
@@ -155,7 +161,7 @@ def run_all(inputs: Path, out: Path) -> dict:
     cli("batch", inputs / "batch" / "a.npz", inputs / "batch" / "b.npz", "-o", out / "batch", "--workers", "1", "--quiet")
     cli("refine", inputs / "people", "--track", "all", "-o", out / "people.npz", "--report", out / "people.report.json",
         "--quiet")
-    return {str(p.relative_to(out)): file_hash(p) for p in sorted(out.rglob("*")) if p.is_file()}
+    return hash_all(out)
 
 
 def main(argv=None) -> int:
@@ -164,9 +170,13 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, required=True, help="folder for the outputs (emptied first)")
     ap.add_argument("--json", type=Path, required=True, help="where to write the fingerprint")
     ap.add_argument("--compare", type=Path, default=None, help="an earlier fingerprint to compare with")
+    ap.add_argument("--hash-only", action="store_true", help="hash an existing --out folder, run nothing")
     args = ap.parse_args(argv)
-    make_inputs(args.inputs)
-    fp = run_all(args.inputs, args.out)
+    if args.hash_only:
+        fp = hash_all(args.out)
+    else:
+        make_inputs(args.inputs)
+        fp = run_all(args.inputs, args.out)
     args.json.write_text(json.dumps(fp, indent=1, sort_keys=True) + "\n")
     for k, v in fp.items():
         print(f"{k:40s} " + " ".join(f"{a}={b}" for a, b in v.items()))

@@ -210,3 +210,11 @@ def test_train_cli_finetunes_with_camera_regimes(tmp_path):
     m, extra = load_model(res.model_path)
     assert m.config.cam_feat_dim == CAM_FEAT_DIM and m.config.uncertainty and extra["parent"]["path"] == str(path)
     assert "L_Vu" in extra["val_loss"] and len(extra["logstd_ref_vel"]) == 17
+
+
+def test_bench_unknown_camera_regime_is_a_clear_error(tmp_path, capsys):
+    from htd_refine.cli import main
+
+    assert main(["bench", "--mocap", str(tmp_path), "--camera-regime", "shaky", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "shaky" in err and "orbit" in err and "Traceback" not in err

@@ -78,7 +78,8 @@ def evaluate_pva(pool, model_path=None, seed: int = 0, repeats: int = 3, device:
         rng = np.random.default_rng([seed, k])
         w = film_clip(g, rng, WindowConfig(window=g.num_frames, augment=False), kind=kind)
         cues = predict_from_keypoints(w["kp_px"], w["kp_conf"], w["K"], g.fps, model_path=path, device=device,
-                                      source=g.name, use_kp_head=True, init_joints_cam=w["init_cam"])
+                                      source=g.name, use_kp_head=True, init_joints_cam=w["init_cam"],
+                                      R_w2c=w["R_est"], t_w2c=w["t_est"])  # the camera the init carries (issue 27)
         mask = _in_image(w["kp_gt_px"], w["K"]) & (w["kp2d_weight"] > 0)
         d = acc_by.setdefault(kind, {k2: [] for k2 in ("vp", "vg", "ap", "ag", "kp", "ki", "kg", "m")})
         d["vp"].append(cues.vel[1:]); d["vg"].append(w["vel"][1:])
