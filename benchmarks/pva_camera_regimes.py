@@ -37,15 +37,15 @@ INIT_TITLES = {"tram": "TRAM-like", "gvhmr": "GVHMR-like", "human3r": "Human3R-l
 
 def run_one(test, model: str, seed: int, regimes, inits, iters: int, max_frames: int, source: str, methods=METHODS) -> dict:
     """One seed of one model; ``MODEL#noconf`` = that model with its vel_conf / acc_conf dropped (all ones)."""
-    import htd_refine.bench.runner as runner
+    import htd_refine.bench.task as task
     from htd_refine.bench.runner import BenchConfig, run_benchmark
     from htd_refine.cues.predict import predict_cues
 
     model, _, flag = model.partition("#")
     if flag == "noconf":
-        runner.load_pva_predictor = lambda: (lambda seq, path: predict_cues(seq, path).replace(vel_conf=None, acc_conf=None))
+        task.load_pva_predictor = lambda: (lambda seq, path: predict_cues(seq, path).replace(vel_conf=None, acc_conf=None))
     else:
-        runner.load_pva_predictor = lambda: predict_cues
+        task.load_pva_predictor = lambda: predict_cues
 
     cfg = BenchConfig(scenes=tuple(regimes), camera_sources=(source,), inits=tuple(inits), methods=list(methods),
                       ablation_inits=None, ablation_scenes=None, seed=seed, iters=iters, solver="lm", max_frames=max_frames,

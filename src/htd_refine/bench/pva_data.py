@@ -45,6 +45,7 @@ from typing import Callable, Optional, Sequence
 import numpy as np
 import torch
 
+from ..conventions import world_to_camera
 from ..cues.boxes import bbox_from_keypoints
 from ..cues.features import camera_features, init_features, stabilised_dynamics
 from ..cues.pva.encoders import make_keypoint_features
@@ -133,7 +134,7 @@ def init_joints_cam(gt, scene, model_name: str, rng: np.random.Generator, with_c
     seq = simulate(gt, scene, MODELS[model_name](), rng, body)
     cw = pose_sequence(body, seq).coco17.detach().cpu().double().numpy()
     R, t = seq.R_w2c.astype(np.float64), seq.t_w2c.astype(np.float64)
-    j = np.einsum("tij,tnj->tni", R, cw) + t[:, None]
+    j = world_to_camera(cw, R, t)
     return (j, R, t) if with_camera else j
 
 
@@ -163,7 +164,7 @@ def film_clip(gt, rng: np.random.Generator, cfg: WindowConfig = WindowConfig(), 
     kp, conf, uv = simulate_kp2d(coco, scene.R_w2c, scene.t_w2c, scene.K, scene.image_size, gt.fps, rng, noise)
     center, side = bbox_from_keypoints(kp, conf, gt.fps)
     R, t = scene.R_w2c.astype(np.float64), scene.t_w2c.astype(np.float64)
-    coco_cam = np.einsum("tij,tnj->tni", R, coco) + t[:, None]
+    coco_cam = world_to_camera(coco, R, t)
     vel, acc = camera_dynamics(coco_cam, gt.fps)
     K = scene.K.astype(np.float32)
     feat = make_keypoint_features(torch.from_numpy(kp)[None], torch.from_numpy(center)[None],
@@ -180,7 +181,7 @@ def film_clip(gt, rng: np.random.Generator, cfg: WindowConfig = WindowConfig(), 
         p = np.array([w for _, w in cfg.init_models], np.float64)
         name = names[int(rng.choice(len(names), p=p / p.sum()))]
         init_gt, Rb, tb = init_joints_cam(gt, scene, name, rng, with_camera=True)
-        coco_cam_gt = np.einsum("tij,tnj->tni", R, coco_gt) + t[:, None]
+        coco_cam_gt = world_to_camera(coco_gt, R, t)
         init_cam = coco_cam + (init_gt - coco_cam_gt)  # the init's error, on the augmented body
         out["init_cam"] = init_cam.astype(np.float32)
         stab = cfg.dyn_frame == "stabilised"

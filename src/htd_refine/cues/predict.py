@@ -45,7 +45,8 @@ from typing import Optional
 import numpy as np
 import torch
 
-from ..io.npz import InputError
+from ..conventions import world_to_camera
+from ..core.errors import InputError
 from .cues import Cues
 from .boxes import bbox_from_keypoints
 from .features import camera_features, camera_induced_dynamics, init_features
@@ -188,6 +189,53 @@ def _resample_missing(missing: np.ndarray, t_src: np.ndarray, t_dst: np.ndarray)
     return np.where(exact, missing[i], missing[i] | missing[i + 1])
 
 
+def _checked_inputs(kp2d, kp2d_conf, K, fps, init_joints_cam, needs_init: bool, source: str, path: Path):
+    """The inputs of :func:`predict_from_keypoints` checked (an :class:`InputError` naming ``source`` and the
+    field): kp (T,17,2) and conf (T,17) float32, the missing mask (T,17), K (T,3,3) float32, fps, init or None."""
+    kp = np.asarray(kp2d, np.float32)
+    T = kp.shape[0]
+    if kp.ndim != 3 or kp.shape[1:] != (17, 2):
+        raise InputError(f"{source}: field 'kp2d' has shape {kp.shape}, expected (T,17,2)")
+    if T < 3:
+        raise InputError(f"{source}: PVA-Net needs at least 3 frames, got {T}")
+    fps = float(fps)
+    if not np.isfinite(fps) or fps <= 0:
+        raise InputError(f"{source}: field 'fps' must be a positive number, got {fps}")
+    conf = np.ones((T, 17), np.float32) if kp2d_conf is None else np.asarray(kp2d_conf, np.float32).copy()
+    if conf.shape != (T, 17):
+        raise InputError(f"{source}: field 'kp2d_conf' has shape {conf.shape}, expected ({T},17)")
+    missing = ~np.isfinite(kp).all(-1) | ~np.isfinite(conf)
+    K = np.asarray(K, np.float32)
+    K = np.broadcast_to(K, (T, 3, 3)).copy() if K.shape == (3, 3) else K
+    if K.shape != (T, 3, 3):
+        raise InputError(f"{source}: field 'K' has shape {K.shape}, expected (3,3) or ({T},3,3)")
+    init = None
+    if needs_init:
+        if init_joints_cam is None:
+            raise InputError(f"{source}: this PVA-Net model ({path.name}) takes the initialization's camera-space "
+                             "joints as a second input; give the whole HMR sequence (refine / predict-pva on the "
+                             "HMR output), not keypoints alone")
+        init = np.asarray(init_joints_cam, np.float64)
+        if init.shape != (T, 17, 3):
+            raise InputError(f"{source}: init joints have shape {init.shape}, expected ({T},17,3)")
+    return kp, conf, missing, K, fps, init
+
+
+def _checked_camera(R_w2c, t_w2c, T: int, source: str, path: Path):
+    """The camera of a camera-stream model checked: R (T,3,3), t (T,3) float64 (an :class:`InputError` naming
+    ``source`` and the field when missing, mis-shaped or not finite)."""
+    if R_w2c is None or t_w2c is None:
+        raise InputError(f"{source}: this PVA-Net model ({path.name}) takes the camera's motion as an input; "
+                         "give the sequence's camera (R_w2c, t_w2c), e.g. run it on the whole HMR sequence")
+    Rc = np.broadcast_to(np.asarray(R_w2c, np.float64), (T, 3, 3)).copy() if np.ndim(R_w2c) == 2 else np.asarray(R_w2c, np.float64)
+    tc = np.broadcast_to(np.asarray(t_w2c, np.float64), (T, 3)).copy() if np.ndim(t_w2c) == 1 else np.asarray(t_w2c, np.float64)
+    if Rc.shape != (T, 3, 3) or tc.shape != (T, 3):
+        raise InputError(f"{source}: fields 'R_w2c' / 't_w2c' have shapes {Rc.shape} / {tc.shape}, expected ({T},3,3) / ({T},3)")
+    if not (np.isfinite(Rc).all() and np.isfinite(tc).all()):
+        raise InputError(f"{source}: fields 'R_w2c' / 't_w2c' hold NaN/Inf")
+    return Rc, tc
+
+
 def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, device: str = "cpu", bbx_xys=None,
                            source: str = "keypoints", use_kp_head: Optional[bool] = None,
                            init_joints_cam=None, R_w2c=None, t_w2c=None, return_std: bool = False):
@@ -206,46 +254,13 @@ def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, devi
     """
     path = resolve_model_path(model_path)
     model, extra = _load(path, device)
-    kp = np.asarray(kp2d, np.float32)
-    T = kp.shape[0]
-    if kp.ndim != 3 or kp.shape[1:] != (17, 2):
-        raise InputError(f"{source}: field 'kp2d' has shape {kp.shape}, expected (T,17,2)")
-    if T < 3:
-        raise InputError(f"{source}: PVA-Net needs at least 3 frames, got {T}")
-    fps = float(fps)
-    if not np.isfinite(fps) or fps <= 0:
-        raise InputError(f"{source}: field 'fps' must be a positive number, got {fps}")
-    conf = np.ones((T, 17), np.float32) if kp2d_conf is None else np.asarray(kp2d_conf, np.float32).copy()
-    if conf.shape != (T, 17):
-        raise InputError(f"{source}: field 'kp2d_conf' has shape {conf.shape}, expected ({T},17)")
-    missing = ~np.isfinite(kp).all(-1) | ~np.isfinite(conf)
-    K = np.asarray(K, np.float32)
-    K = np.broadcast_to(K, (T, 3, 3)).copy() if K.shape == (3, 3) else K
-    if K.shape != (T, 3, 3):
-        raise InputError(f"{source}: field 'K' has shape {K.shape}, expected (3,3) or ({T},3,3)")
     needs_init = model.config.init_feat_dim > 0
-    init = None
-    if needs_init:
-        if init_joints_cam is None:
-            raise InputError(f"{source}: this PVA-Net model ({path.name}) takes the initialization's camera-space "
-                             "joints as a second input; give the whole HMR sequence (refine / predict-pva on the "
-                             "HMR output), not keypoints alone")
-        init = np.asarray(init_joints_cam, np.float64)
-        if init.shape != (T, 17, 3):
-            raise InputError(f"{source}: init joints have shape {init.shape}, expected ({T},17,3)")
+    kp, conf, missing, K, fps, init = _checked_inputs(kp2d, kp2d_conf, K, fps, init_joints_cam, needs_init, source,
+                                                      path)
+    T = kp.shape[0]
     needs_cam = getattr(model.config, "cam_feat_dim", 0) > 0
     stabilised = getattr(model.config, "dyn_frame", "camera") == "stabilised"
-    Rc = tc = None
-    if needs_cam:
-        if R_w2c is None or t_w2c is None:
-            raise InputError(f"{source}: this PVA-Net model ({path.name}) takes the camera's motion as an input; "
-                             "give the sequence's camera (R_w2c, t_w2c), e.g. run it on the whole HMR sequence")
-        Rc = np.broadcast_to(np.asarray(R_w2c, np.float64), (T, 3, 3)).copy() if np.ndim(R_w2c) == 2 else np.asarray(R_w2c, np.float64)
-        tc = np.broadcast_to(np.asarray(t_w2c, np.float64), (T, 3)).copy() if np.ndim(t_w2c) == 1 else np.asarray(t_w2c, np.float64)
-        if Rc.shape != (T, 3, 3) or tc.shape != (T, 3):
-            raise InputError(f"{source}: fields 'R_w2c' / 't_w2c' have shapes {Rc.shape} / {tc.shape}, expected ({T},3,3) / ({T},3)")
-        if not (np.isfinite(Rc).all() and np.isfinite(tc).all()):
-            raise InputError(f"{source}: fields 'R_w2c' / 't_w2c' hold NaN/Inf")
+    Rc, tc = _checked_camera(R_w2c, t_w2c, T, source, path) if needs_cam else (None, None)
     # -- resample to the network's rate --------------------------------------------------
     net_fps = float(extra.get("fps", 30.0))
     resampled = abs(fps - net_fps) > 1e-3 * net_fps
@@ -340,7 +355,7 @@ def init_joints_from_sequence(seq, body=None) -> np.ndarray:
     body = body if body is not None else make_body("skeleton", family=seq.family)
     cw = pose_sequence(body, seq).coco17.detach().cpu().double().numpy()
     R, t = np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64)
-    return np.einsum("tij,tnj->tni", R, cw) + t[:, None]
+    return world_to_camera(cw, R, t)
 
 
 def predict_cues(seq, model_path=None, device: str = "cpu", body=None) -> Cues:

@@ -41,6 +41,7 @@ from typing import Optional
 
 import numpy as np
 
+from ..conventions import world_to_camera
 from ..sequence import MotionSequence
 
 REPROJ_TOL = 0.02
@@ -64,7 +65,7 @@ def _coco_cam(body, seq: MotionSequence):
     R, t = np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64)
     coco = o.coco17.detach().cpu().double().numpy()
     joints = o.joints.detach().cpu().double().numpy()
-    return np.einsum("tij,tnj->tni", R, coco) + t[:, None], joints
+    return world_to_camera(coco, R, t), joints
 
 
 def figures(seq: MotionSequence, body, cues) -> dict:
@@ -149,22 +150,24 @@ def _attempt(name: str, res, fig: dict, fails: list) -> dict:
             "start_applied": bool((res.start if res is not None else {}).get("applied", False))}
 
 
-def fallback_result(seq: MotionSequence, body, cues, config, t0: float):
-    """The input as the result (no optimisation, no post-processing, no scale): the same motion, bit for bit."""
-    from .refine import refine
+def fallback_result(seq: MotionSequence, body, cues, config, t0: float, refine):
+    """The input as the result (no optimisation, no post-processing, no scale): the same motion, bit for bit.
 
-    res = refine(seq, body, cues, replace(config, guard=False, iters=0, postproc=False, scale_calibration=False))
+    ``refine`` is :func:`htd_refine.optim.refine.refine`, passed in: it calls this module (the guard is its
+    default), so importing it here would make a cycle.
+    """
+    res = refine(seq, body, cues, replace(config, guard=False, postproc=False, solver=replace(config.solver, iters=0),
+                                         scale=replace(config.scale, calibration=False)))
     res.wall_time_s = time.perf_counter() - t0
     return res
 
 
-def guarded_refine(seq: MotionSequence, body, cues, config):
-    """:func:`~htd_refine.optim.refine.refine` with the result guard (module docstring)."""
-    from .refine import refine
-
+def guarded_refine(seq: MotionSequence, body, cues, config, refine):
+    """:func:`~htd_refine.optim.refine.refine` (passed as ``refine``) with the result guard (module docstring)."""
     t0 = time.perf_counter()
     base = replace(config, guard=False)
-    if config.fixed_frames > 0 or config.warm_start is not None:  # a streaming window: judged as a whole stream
+    st = config.streaming
+    if st.fixed_frames > 0 or st.warm_start is not None:  # a streaming window: judged as a whole stream
         return refine(seq, body, cues, base)
     before = figures(seq, body, cues)
     res = refine(seq, body, cues, base)
@@ -174,7 +177,7 @@ def guarded_refine(seq: MotionSequence, body, cues, config):
         res.guard = {"status": "ok", "input": before, "attempts": attempts}
         return res
     if res.scale != 1.0:  # a rescaled layout may be the culprit: drop it, force the robust start
-        retry_cfg = replace(base, robust_start="on", scale_calibration=False)
+        retry_cfg = replace(base, robust_start="on", scale=replace(base.scale, calibration=False))
     elif res.start.get("applied"):  # the start was moved: try without the move
         retry_cfg = replace(base, robust_start="off")
     else:
@@ -187,7 +190,7 @@ def guarded_refine(seq: MotionSequence, body, cues, config):
                       "reason": "default refinement was worse than the input: " + "; ".join(fails)}
         res2.wall_time_s = time.perf_counter() - t0
         return res2
-    fb = fallback_result(seq, body, cues, config, t0)
+    fb = fallback_result(seq, body, cues, config, t0, refine)
     fb.guard = {"status": "fallback_init", "input": before, "attempts": attempts,
                 "reason": "refinement could not improve on the input (default: " + "; ".join(fails)
                           + "; robust: " + "; ".join(fails2) + "); the input is returned unchanged"}
@@ -195,8 +198,11 @@ def guarded_refine(seq: MotionSequence, body, cues, config):
     return fb
 
 
-def guard_result(seq: MotionSequence, body, cues, res, config=None):
+def guard_result(seq: MotionSequence, body, cues, res, config=None, *, refine):
     """Judge an already computed result (``refine --stream``): keep it, or fall back to the input.
+
+    ``refine`` is :func:`htd_refine.optim.refine.refine` (it makes the fallback; passed in, see
+    :func:`fallback_result`).
 
     No retry (a stream cannot be re-run); ``res.guard`` is set, and a fallback replaces ``res``.
     """
@@ -207,9 +213,9 @@ def guard_result(seq: MotionSequence, body, cues, res, config=None):
     if not fails:
         res.guard = {"status": "ok", "input": before, "attempts": attempts}
         return res
-    from .refine import RefineConfig
+    from .config import RefineConfig
 
-    fb = fallback_result(seq, body, cues, config or RefineConfig(progress=False), t0)
+    fb = fallback_result(seq, body, cues, config or RefineConfig(progress=False), t0, refine)
     fb.guard = {"status": "fallback_init", "input": before, "attempts": attempts,
                 "reason": "refinement could not improve on the input (" + "; ".join(fails) + "); the input is returned unchanged"}
     return fb
