@@ -45,6 +45,7 @@ from ..metrics import aggregate
 from .feet import gt_reference
 from .methods import METHOD, METHODS, RESTRICTED_KINDS, TRAJ_FILTER_SIGMA, fk, names, pred_dict
 from .retarget import GroundTruth
+from .scenes import CAMERA_REGIMES, HELD_OUT_REGIMES
 from .task import (  # noqa: F401 (re-exported)
     ALL_KEYS,
     BenchTask,
@@ -62,6 +63,9 @@ from .task import (  # noqa: F401 (re-exported)
 
 INITS = ("tram", "gvhmr", "human3r")
 SCENES = ("static", "moving")
+#: Camera regimes (issue 27, :data:`htd_refine.bench.scenes.CAMERA_REGIMES`; ``bench --camera-regime``); the
+#: default benchmark keeps :data:`SCENES`. ``orbit`` is held out of PVA-Net's training.
+KNOWN_SCENES = SCENES + CAMERA_REGIMES
 #: Camera sources (:data:`htd_refine.bench.simulate.CAMERA_SOURCES`).
 CAMERA_SOURCES = ("roots", "exact", "slam")
 #: Method names by kind (:data:`~htd_refine.bench.methods.METHODS`): the comparison and Table 4 run by default;
@@ -125,7 +129,7 @@ class BenchConfig:
     slam_scales: Optional[Sequence[float]] = None
 
     def validate(self) -> None:
-        for name, vals, known in (("scenes", self.scenes, SCENES), ("camera sources", self.camera_sources, CAMERA_SOURCES),
+        for name, vals, known in (("scenes", self.scenes, KNOWN_SCENES), ("camera sources", self.camera_sources, CAMERA_SOURCES),
                                   ("inits", self.inits, INITS),
                                   ("methods", self.methods, KNOWN_METHODS)):
             bad = [v for v in vals if v not in known]
@@ -404,6 +408,7 @@ def _finite_or_none(x: float):
     return x if math.isfinite(x) else None
 
 
-__all__ = ["CAMERA_SOURCES", "scene_key", "ALL_METHODS", "KNOWN_METHODS", "DIAGNOSTIC_METHODS", "BASE_METHODS",
-           "ABLATION_METHODS", "INITS", "SCENES", "BenchConfig", "TaskResult", "crop_gt", "prepare_clips", "rng_for",
-           "BenchTask", "run_task", "run_benchmark", "tune_on_training", "cue_ranges", "machine_info"]
+__all__ = ["KNOWN_SCENES", "CAMERA_REGIMES", "HELD_OUT_REGIMES", "CAMERA_SOURCES", "scene_key", "ALL_METHODS",
+           "KNOWN_METHODS", "DIAGNOSTIC_METHODS", "BASE_METHODS", "ABLATION_METHODS", "INITS", "SCENES", "BenchConfig",
+           "TaskResult", "crop_gt", "prepare_clips", "rng_for", "BenchTask", "run_task", "run_benchmark",
+           "tune_on_training", "cue_ranges", "machine_info"]

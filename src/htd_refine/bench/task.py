@@ -17,6 +17,7 @@ from ..metrics import METRIC_KEYS, aggregate, evaluate_motion
 from .feet import FEET_KEYS, feet_per_frame
 from .methods import METHOD, MethodContext, fk
 from .retarget import GroundTruth
+from .scenes import CAMERA_REGIMES
 
 if TYPE_CHECKING:
     from .runner import BenchConfig
@@ -27,7 +28,8 @@ ALL_KEYS = METRIC_KEYS + tuple(k for k in FEET_KEYS if k not in METRIC_KEYS)
 PLOT_JOINTS = (7, 21)
 PLOT_JOINT_NAMES = ("left ankle", "right wrist")
 
-_SCENE_CODE = {"static": 0, "moving": 1}
+#: historic scenes 0/1 (their draws unchanged); the camera regimes of issue 27 (bench.scenes) after them
+_SCENE_CODE = {"static": 0, "moving": 1, **{r: 2 + i for i, r in enumerate(CAMERA_REGIMES)}}
 _INIT_CODE = {"tram": 0, "gvhmr": 1, "human3r": 2}
 _PURPOSE = {"scene": 0, "init": 1, "cues": 2, "camera": 3, "offset": 4, "slam_scale": 5}
 
