@@ -241,6 +241,85 @@ def load_training_checkpoint(path) -> dict:
     return check_training_checkpoint(path, "--resume")
 
 
+def _resumed_state(resume, cfg: TrainConfig, device: str):
+    """(model, optimizer, scheduler, step, info) of a checkpoint to resume, checked against ``cfg``."""
+    ck = load_training_checkpoint(resume)
+    saved = TrainConfig(**ck["config"])
+    if dataclasses.asdict(saved) != dataclasses.asdict(dataclasses.replace(cfg, steps=saved.steps)):
+        raise InputError(f"{resume}: checkpoint was trained with {saved}, not {cfg}; "
+                         "resume with the same settings (only --steps may change)")
+    if saved.steps != cfg.steps:
+        raise InputError(f"{resume}: checkpoint plans {saved.steps} steps (the LR schedule depends on it), got {cfg.steps}")
+    model = PVANet(PVANetConfig.from_dict(ck["model_config"]))
+    model.load_state_dict(ck["model"])
+    model.to(device)
+    opt, sched = make_optimizer(model, cfg.steps, lr=cfg.lr, schedule=cfg.schedule)
+    opt.load_state_dict(ck["optimizer"])
+    sched.load_state_dict(ck["scheduler"])
+    torch.set_rng_state(ck["torch_rng"])
+    step = int(ck["step"])
+    info = dict(ck["extra"])
+    return model, opt, sched, step, info
+
+
+def _fresh_state(source, cfg: TrainConfig, extra: Optional[dict], device: str):
+    """(model, optimizer, scheduler, step 0, info) of a new run (or a fine-tune of ``cfg.init_from``)."""
+    torch.manual_seed(cfg.seed)
+    model = PVANet(cfg.model_config())
+    if cfg.init_from:
+        # Fine-tune: the parent's weights and target statistics (so its normalized outputs keep their meaning)
+        pextra = init_from_parent(model, cfg.init_from)
+        ranges = {k: pextra[k] for k in ("vel_range", "acc_range") if k in pextra}
+        extra = {**(extra or {}), "parent": {"path": str(cfg.init_from), "steps": pextra.get("steps"),
+                                             "train_command": pextra.get("train_command")}}
+    else:
+        # Start the keypoint head at "output = input detection" (its residual MLP ends at zero):
+        # a randomly initialized residual adds pixels of per-frame noise that takes thousands
+        # of steps to unlearn (measured: PCK@10 81 vs 95 for the input after 1000 steps).
+        torch.nn.init.zeros_(model.kp_head.mlp[-1].weight)
+        torch.nn.init.zeros_(model.kp_head.mlp[-1].bias)
+        ranges = fit_statistics(model, source, cfg.stats_windows)
+    model.to(device)
+    opt, sched = make_optimizer(model, cfg.steps, lr=cfg.lr, schedule=cfg.schedule)
+    step = 0
+    desc = source.describe() if hasattr(source, "describe") else {}
+    info = {**(extra or {}), **ranges, "window": cfg.window, "fps": cfg.fps, "train_config": dataclasses.asdict(cfg),
+            "data": desc, "throughput": {}}
+    return model, opt, sched, step, info
+
+
+def _checkpoint(model, opt, sched, source, val_windows, loss_cfg, cfg: TrainConfig, info: dict, step: int,
+                ckpt: Path, timing: tuple, ema: dict, bar, log, on_checkpoint) -> dict:
+    """Validate, write the resumable checkpoint and print one line; returns the validation losses."""
+    t0, t_data, t_net, n_steps = timing
+    if hasattr(source, "refresh") and step < cfg.steps and source.refresh():  # e.g. clips a cache job finished
+        info["data"] = source.describe() if hasattr(source, "describe") else info.get("data")
+    val = validate(model, val_windows, loss_cfg)
+    info["val_loss"] = val
+    info.setdefault("val_history", []).append({"step": step, **{k: round(v, 5) for k, v in val.items()}})
+    nw = n_steps * cfg.batch
+    info["throughput"] = {"windows_per_s_network": round(nw / max(t_net, 1e-9), 1),
+                          "windows_per_s_total": round(nw / max(t_net + t_data, 1e-9), 1),
+                          "batch_seconds_data": round(t_data / n_steps, 5),
+                          "batch_seconds_network": round(t_net / n_steps, 5),
+                          "steps_measured": n_steps, "threads": torch.get_num_threads()}
+    save_training_checkpoint(ckpt, model, opt, sched, step, cfg, info)
+    tp = info["throughput"]
+    msg = (f"step {step}/{cfg.steps} {time.perf_counter() - t0:.0f}s lr {sched.get_last_lr()[0]:.2e} "
+           f"{tp['windows_per_s_network']} win/s net ({tp['batch_seconds_data'] * 1e3:.1f} ms data/batch) train "
+           + " ".join(f"{k}={v:.4g}" for k, v in ema.items())
+           + (" | val " + " ".join(f"{k}={v:.4g}" for k, v in val.items()) if val else ""))
+    if bar is None:
+        print(msg, flush=True)
+    else:
+        bar.write(msg)
+    if log is not None:
+        log(msg)
+    if on_checkpoint is not None:
+        on_checkpoint(step, ckpt)
+    return val
+
+
 def train(source, val_windows: Sequence[dict], cfg: TrainConfig, out: Path, ckpt: Optional[Path] = None,
           resume: Optional[Path] = None, ckpt_every: int = 200, extra: Optional[dict] = None, progress: bool = True,
           log=None, device: str = "cpu", stop_after: Optional[int] = None, on_checkpoint=None) -> TrainResult:
@@ -258,44 +337,9 @@ def train(source, val_windows: Sequence[dict], cfg: TrainConfig, out: Path, ckpt
         raise ValueError(f"the window source gives init features of width {source.init_feat_dim}, the config wants {cfg.init_feat_dim}")
 
     if resume is not None:
-        ck = load_training_checkpoint(resume)
-        saved = TrainConfig(**ck["config"])
-        if dataclasses.asdict(saved) != dataclasses.asdict(dataclasses.replace(cfg, steps=saved.steps)):
-            raise InputError(f"{resume}: checkpoint was trained with {saved}, not {cfg}; "
-                             "resume with the same settings (only --steps may change)")
-        if saved.steps != cfg.steps:
-            raise InputError(f"{resume}: checkpoint plans {saved.steps} steps (the LR schedule depends on it), got {cfg.steps}")
-        model = PVANet(PVANetConfig.from_dict(ck["model_config"]))
-        model.load_state_dict(ck["model"])
-        model.to(device)
-        opt, sched = make_optimizer(model, cfg.steps, lr=cfg.lr, schedule=cfg.schedule)
-        opt.load_state_dict(ck["optimizer"])
-        sched.load_state_dict(ck["scheduler"])
-        torch.set_rng_state(ck["torch_rng"])
-        step = int(ck["step"])
-        info = dict(ck["extra"])
+        model, opt, sched, step, info = _resumed_state(resume, cfg, device)
     else:
-        torch.manual_seed(cfg.seed)
-        model = PVANet(cfg.model_config())
-        if cfg.init_from:
-            # Fine-tune: the parent's weights and target statistics (so its normalized outputs keep their meaning)
-            pextra = init_from_parent(model, cfg.init_from)
-            ranges = {k: pextra[k] for k in ("vel_range", "acc_range") if k in pextra}
-            extra = {**(extra or {}), "parent": {"path": str(cfg.init_from), "steps": pextra.get("steps"),
-                                                 "train_command": pextra.get("train_command")}}
-        else:
-            # Start the keypoint head at "output = input detection" (its residual MLP ends at zero):
-            # a randomly initialized residual adds pixels of per-frame noise that takes thousands
-            # of steps to unlearn (measured: PCK@10 81 vs 95 for the input after 1000 steps).
-            torch.nn.init.zeros_(model.kp_head.mlp[-1].weight)
-            torch.nn.init.zeros_(model.kp_head.mlp[-1].bias)
-            ranges = fit_statistics(model, source, cfg.stats_windows)
-        model.to(device)
-        opt, sched = make_optimizer(model, cfg.steps, lr=cfg.lr, schedule=cfg.schedule)
-        step = 0
-        desc = source.describe() if hasattr(source, "describe") else {}
-        info = {**(extra or {}), **ranges, "window": cfg.window, "fps": cfg.fps, "train_config": dataclasses.asdict(cfg),
-                "data": desc, "throughput": {}}
+        model, opt, sched, step, info = _fresh_state(source, cfg, extra, device)
 
     bar = None
     progress_lines, last_line = log is None, time.perf_counter()
@@ -328,31 +372,8 @@ def train(source, val_windows: Sequence[dict], cfg: TrainConfig, out: Path, ckpt
             last_line = time.perf_counter()
             print(f"train-pva: step {step}/{cfg.steps} loss {ema.get('loss', float('nan')):.4g}", flush=True)
         if step % ckpt_every == 0 or step == end:
-            if hasattr(source, "refresh") and step < cfg.steps and source.refresh():  # e.g. clips a cache job finished
-                info["data"] = source.describe() if hasattr(source, "describe") else info.get("data")
-            val = validate(model, val_windows, loss_cfg)
-            info["val_loss"] = val
-            info.setdefault("val_history", []).append({"step": step, **{k: round(v, 5) for k, v in val.items()}})
-            nw = n_steps * cfg.batch
-            info["throughput"] = {"windows_per_s_network": round(nw / max(t_net, 1e-9), 1),
-                                  "windows_per_s_total": round(nw / max(t_net + t_data, 1e-9), 1),
-                                  "batch_seconds_data": round(t_data / n_steps, 5),
-                                  "batch_seconds_network": round(t_net / n_steps, 5),
-                                  "steps_measured": n_steps, "threads": torch.get_num_threads()}
-            save_training_checkpoint(ckpt, model, opt, sched, step, cfg, info)
-            tp = info["throughput"]
-            msg = (f"step {step}/{cfg.steps} {time.perf_counter() - t0:.0f}s lr {sched.get_last_lr()[0]:.2e} "
-                   f"{tp['windows_per_s_network']} win/s net ({tp['batch_seconds_data'] * 1e3:.1f} ms data/batch) train "
-                   + " ".join(f"{k}={v:.4g}" for k, v in ema.items())
-                   + (" | val " + " ".join(f"{k}={v:.4g}" for k, v in val.items()) if val else ""))
-            if bar is None:
-                print(msg, flush=True)
-            else:
-                bar.write(msg)
-            if log is not None:
-                log(msg)
-            if on_checkpoint is not None:
-                on_checkpoint(step, ckpt)
+            val = _checkpoint(model, opt, sched, source, val_windows, loss_cfg, cfg, info, step, ckpt,
+                              (t0, t_data, t_net, n_steps), ema, bar, log, on_checkpoint)
     if bar is not None:
         bar.close()
     if step < cfg.steps:
