@@ -84,6 +84,10 @@ def main(argv=None) -> int:
     ap.add_argument("--inits", default="tram,gvhmr")
     ap.add_argument("--scenes", default="static,moving")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--methods", default="mean,true,estimated",
+                    help="refinements to run (a subset of mean,true,estimated; bone errors need none)")
+    ap.add_argument("--robust", type=float, default=None,
+                    help="estimate_shape's robust (Cauchy scale of the bone residuals; default: the function's; 0 = least squares)")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
 
@@ -121,12 +125,15 @@ def main(argv=None) -> int:
                 for init in cfg.inits:
                     init_seq = simulate_init(gt, scene, init, cfg.seed, ci, body)
                     cues = make_cues(gt, scene, init_seq, cfg, ci, ranges)
-                    est = estimate_shape(init_seq.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf, betas=None), body)
+                    est = estimate_shape(init_seq.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf, betas=None), body,
+                                         **({} if a.robust is None else {"robust": a.robust}))
                     L_est = bone_lengths(body, est.betas)
                     rel = np.abs(L_est / L_true - 1)
                     g = _gt_dict(gt, scene)
                     d = per.setdefault(f"x{f:g}", {})
                     for m, betas in (("mean", None), ("true", b_true), ("estimated", est.betas)):
+                        if m not in a.methods.split(","):
+                            continue
                         s = init_seq.replace(betas=betas)
                         res = refine(s, body, cues, rcfg)
                         j, ft = _fk(body, res.sequence)
@@ -146,12 +153,16 @@ def main(argv=None) -> int:
         sub = [r for r in rows if f"x{r['stature']:g}" == key]
         grp["bone_err_mean"] = float(np.mean([r["bone_err_mean"] for r in sub]))
         grp["bone_err_max"] = float(np.max([r["bone_err_max"] for r in sub]))
-        grp["wa_mpjpe_estimated_over_true"] = grp["estimated"]["wa_mpjpe"] / grp["true"]["wa_mpjpe"]
+        grp["worst_task_bone_err_mean"] = float(np.max([r["bone_err_mean"] for r in sub]))
+        if "estimated" in grp and "true" in grp:
+            grp["wa_mpjpe_estimated_over_true"] = grp["estimated"]["wa_mpjpe"] / grp["true"]["wa_mpjpe"]
         out["groups"][key] = grp
-        for m in ("mean", "true", "estimated"):
+        for m in [m for m in ("mean", "true", "estimated") if m in grp]:
             print(f"{key:<8} {m:<10} {grp[m]['wa_mpjpe']:9.2f} {grp[m]['mpjae']:7.3f} {grp[m]['fs']:7.2f}")
-        print(f"{key:<8} bone lengths: mean error {100 * grp['bone_err_mean']:.2f} %, worst bone of any task "
-              f"{100 * grp['bone_err_max']:.2f} %; WA-MPJPE estimated / true {grp['wa_mpjpe_estimated_over_true']:.3f}")
+        print(f"{key:<8} bone lengths: mean error {100 * grp['bone_err_mean']:.2f} % (worst task "
+              f"{100 * grp['worst_task_bone_err_mean']:.2f} %), worst bone of any task "
+              f"{100 * grp['bone_err_max']:.2f} %" + (f"; WA-MPJPE estimated / true {grp['wa_mpjpe_estimated_over_true']:.3f}"
+                                                     if "wa_mpjpe_estimated_over_true" in grp else ""))
     worst = max(r["bone_err_mean"] for r in rows)
     print(f"worst task's mean bone error {100 * worst:.2f} % (target 3 %)")
     out["machine"] = {"loadavg": os.getloadavg(), "cpus": os.cpu_count(), "torch": torch.__version__, "threads": 1}

@@ -72,3 +72,19 @@ def test_degenerate_keypoints_give_the_mean_shape_not_nan():
     for kp in (np.full_like(init.kp2d, 500.0), init.kp2d * 50.0):
         est = estimate_shape(init.replace(kp2d=kp), body)
         assert est.betas is None and "bones" in est.reason, est.reason
+
+
+def test_one_bone_the_init_cannot_measure_does_not_pull_the_stature():
+    """Shoulder keypoints 25 % too close together (what a lagging yaw does to a GVHMR-like init's shoulder
+    width): the Cauchy-weighted fit keeps the subject's size, plain least squares is pulled down."""
+    init, body, b_true = _walk(1.7)
+    kp = init.kp2d.copy()
+    mid = 0.5 * (kp[:, 5] + kp[:, 6])
+    kp[:, 5], kp[:, 6] = mid + 0.75 * (kp[:, 5] - mid), mid + 0.75 * (kp[:, 6] - mid)
+    L_true = _bones(body, b_true)
+    err = {}
+    for robust in (0.0, 0.03):
+        est = estimate_shape(init.replace(kp2d=kp), body, robust=robust)
+        assert est.betas is not None, est.reason
+        err[robust] = float(np.abs(_bones(body, est.betas) / L_true - 1).mean())
+    assert err[0.03] < 0.02 and err[0.03] < 0.7 * err[0.0], err

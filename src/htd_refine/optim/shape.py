@@ -74,9 +74,73 @@ def _bone_lengths(coco: torch.Tensor) -> torch.Tensor:
     return (coco[..., i, :] - coco[..., j, :]).norm(dim=-1)
 
 
+def _measure(sub, body, kp, ok, *, min_px: float, min_frames: int):
+    """Per-bone median ratio detected / projected 2D length of ``sub`` posed with the mean shape.
+
+    Returns ``(ratios, frames)``: ``ratios[b]`` is NaN where bone b has fewer than ``min_frames``
+    usable frames; ``frames`` the most frames any bone used.
+    """
+    from ..body import pose_sequence
+
+    with torch.no_grad():
+        cw = pose_sequence(body, sub.replace(betas=None)).coco17.detach().cpu().double().numpy()
+    R, t = np.asarray(sub.R_w2c, np.float64), np.asarray(sub.t_w2c, np.float64)
+    Jc = np.einsum("tij,tnj->tni", R, cw) + t[:, None]
+    K = np.asarray(sub.K, np.float64)
+    K = np.broadcast_to(K, (len(Jc), 3, 3)) if K.ndim == 2 else K
+    z = Jc[..., 2]
+    uv = np.einsum("tij,tnj->tni", K, Jc / np.where(z > 0.1, z, 1.0)[..., None])[..., :2]
+    ok = ok & (z > 0.1)
+    ratios, frames = np.full(len(BONES), np.nan), 0
+    for bi, (i, j) in enumerate(BONES):
+        lp = np.linalg.norm(uv[:, i] - uv[:, j], axis=-1)
+        ld = np.linalg.norm(np.where(ok[:, i, None], kp[:, i], 0) - np.where(ok[:, j, None], kp[:, j], 0), axis=-1)
+        m = ok[:, i] & ok[:, j] & (lp > min_px)
+        frames = max(frames, int(m.sum()))
+        if m.sum() >= min_frames:
+            ratios[bi] = float(np.median(ld[m] / lp[m]))
+    return ratios, frames
+
+
+def _fit_betas(body, target_lengths: torch.Tensor, used: list, prior: float, robust: float = 0.0,
+               reweights: int = 3) -> tuple[torch.Tensor, torch.Tensor]:
+    """Shape coefficients whose rest COCO bone lengths ``used`` match ``target_lengths`` (ridge on the
+    non-stature ones), and the bones' final weights.
+
+    robust > 0: iteratively reweighted with the Cauchy weight 1 / (1 + (e / robust)²) of each bone's
+    relative residual e, so one bone the init's pose cannot measure (a shoulder width under a lagging
+    yaw: 0.82 against 0.94–1.06 for the other bones of one GVHMR-like clip) does not pull the stature.
+    """
+    f64 = torch.float64
+    S = int(body.num_betas)
+    reg = torch.full((S,), float(prior), dtype=f64)
+    reg[0] = 0.0
+    w = torch.ones(len(used), dtype=f64)
+    beta0 = torch.zeros(S, dtype=f64)
+    for _ in range(1 + (reweights if robust > 0 else 0)):
+        beta = beta0.clone().requires_grad_(True)
+        opt = torch.optim.LBFGS([beta], lr=1.0, max_iter=100, tolerance_grad=1e-10, tolerance_change=1e-12,
+                                line_search_fn="strong_wolfe")
+
+        def closure():
+            opt.zero_grad()
+            L = _bone_lengths(_rest_coco(body, beta.to(body.dtype))).to(f64)[used]
+            loss = (w * (L / target_lengths - 1.0) ** 2).sum() / w.sum() + (reg * beta**2).sum()
+            loss.backward()
+            return loss
+
+        opt.step(closure)
+        beta0 = beta.detach()
+        if robust > 0:
+            with torch.no_grad():
+                e = _bone_lengths(_rest_coco(body, beta0.to(body.dtype))).to(f64)[used] / target_lengths - 1.0
+            w = 1.0 / (1.0 + (e / robust) ** 2)
+    return beta0, w
+
+
 def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, min_frames: int = 10,
                    min_bones: int = 6, bounds: tuple[float, float] = (0.8, 1.2), prior: float = 0.05,
-                   max_frames: int = 600, deadband: float = 0.04) -> ShapeEstimate:
+                   max_frames: int = 600, deadband: float = 0.04, robust: float = 0.03) -> ShapeEstimate:
     """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
 
     seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``;
@@ -87,9 +151,11 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     mean bone-length factor is within ±deadband of 1 keeps the mean shape (``betas`` None): on the dev
     pool, subjects of the mean stature were estimated at 0.966–1.020 (benchmarks/shape_estimate.py),
     and on real GVHMR demo 1 an estimate of 1.034 refined slightly worse than the mean shape.
+    robust: Cauchy scale of the bones' relative residuals in the shape fit (:func:`_fit_betas`; 0 =
+    plain least squares, as before): tuned on the dev pool's seed 0, where it cut the mean bone error
+    of ×0.9 / ×1.1 subjects from 1.34 to 1.21 %; on the held-out seed 1 from 1.27 to 0.70 % and the
+    worst task's from 4.6 to 2.1 % (benchmarks/shape_estimate.py).
     """
-    from ..body import pose_sequence
-
     res = ShapeEstimate()
     if not getattr(body, "num_betas", 0):
         res.reason = "the body has no shape space"
@@ -102,27 +168,13 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     sub = seq.replace(**{k: np.asarray(getattr(seq, k))[idx] for k in ("global_orient", "body_pose", "transl", "R_w2c",
                                                                       "t_w2c", "kp2d", "kp2d_conf")},
                       K=np.asarray(seq.K)[idx] if np.ndim(seq.K) == 3 else seq.K, betas=None)
-    cw = pose_sequence(body, sub).coco17.detach().cpu().double().numpy()
-    R, t = np.asarray(sub.R_w2c, np.float64), np.asarray(sub.t_w2c, np.float64)
-    Jc = np.einsum("tij,tnj->tni", R, cw) + t[:, None]
-    K = np.asarray(sub.K, np.float64)
-    K = np.broadcast_to(K, (len(idx), 3, 3)) if K.ndim == 2 else K
-    z = Jc[..., 2]
-    uv = np.einsum("tij,tnj->tni", K, Jc / np.where(z > 0.1, z, 1.0)[..., None])[..., :2]
     kp = np.asarray(sub.kp2d, np.float64)
     conf = np.ones(kp.shape[:2]) if sub.kp2d_conf is None else np.asarray(sub.kp2d_conf, np.float64)
-    ok = np.isfinite(kp).all(-1) & np.isfinite(conf) & (conf >= min_conf) & (z > 0.1)
-    factors, used = {}, []
-    for bi, (i, j) in enumerate(BONES):
-        lp = np.linalg.norm(uv[:, i] - uv[:, j], axis=-1)
-        ld = np.linalg.norm(np.where(ok[:, i, None], kp[:, i], 0) - np.where(ok[:, j, None], kp[:, j], 0), axis=-1)
-        m = ok[:, i] & ok[:, j] & (lp > min_px)
-        f = float(np.median(ld[m] / lp[m])) if m.any() else float("nan")
-        if m.sum() >= min_frames and 0.25 < f < 4.0:  # a factor outside is not this body's bone (degenerate keypoints)
-            factors[f"{i}-{j}"] = f
-            used.append(bi)
-        res.frames = max(res.frames, int(m.sum()))
-    res.bone_factors = factors
+    ok = np.isfinite(kp).all(-1) & np.isfinite(conf) & (conf >= min_conf)
+    ratios, res.frames = _measure(sub, body, kp, ok, min_px=min_px, min_frames=min_frames)
+    # a factor outside 0.25-4 is not this body's bone (degenerate keypoints)
+    used = [b for b in range(len(BONES)) if np.isfinite(ratios[b]) and 0.25 < ratios[b] < 4.0]
+    res.bone_factors = {f"{BONES[b][0]}-{BONES[b][1]}": float(ratios[b]) for b in used}
     if len(used) < min_bones:
         res.reason = (f"only {len(used)} of {len(BONES)} bones seen confidently in ≥ {min_frames} frames "
                       f"(need {min_bones})")
@@ -130,23 +182,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     f64 = torch.float64
     with torch.no_grad():
         L0 = _bone_lengths(_rest_coco(body, None)).to(f64)
-    target = torch.tensor([factors[f"{BONES[b][0]}-{BONES[b][1]}"] for b in used], dtype=f64) * L0[used]
-    S = int(body.num_betas)
-    beta = torch.zeros(S, dtype=f64, requires_grad=True)
-    reg = torch.full((S,), float(prior), dtype=f64)
-    reg[0] = 0.0
-    opt = torch.optim.LBFGS([beta], lr=1.0, max_iter=100, tolerance_grad=1e-10, tolerance_change=1e-12,
-                            line_search_fn="strong_wolfe")
-
-    def closure():
-        opt.zero_grad()
-        L = _bone_lengths(_rest_coco(body, beta.to(body.dtype))).to(f64)[used]
-        loss = ((L / target - 1.0) ** 2).mean() + (reg * beta**2).sum()
-        loss.backward()
-        return loss
-
-    opt.step(closure)
-    b = beta.detach()
+    target = torch.tensor(ratios[used], dtype=f64) * L0[used]
+    b, _w = _fit_betas(body, target, used, prior, robust)
     if not bool(torch.isfinite(b).all()):
         res.reason = "the shape fit did not converge"
         return res
