@@ -350,7 +350,9 @@ def guard_info(res) -> dict:
     return {"guard": g.get("status", "off"), "start_applied": bool((res.start or {}).get("applied")),
             "reprojection_px_init": (g.get("input") or {}).get("reprojection_px_mean"),
             "reprojection_px_refined": last.get("reprojection_px_mean"),
-            "pose_change_m": (g.get("attempts") or [{}])[-1].get("figures", {}).get("pose_change_m")}
+            "pose_change_m": (g.get("attempts") or [{}])[-1].get("figures", {}).get("pose_change_m"),
+            **{f"{k}_{w}": d.get(k) for k in ("root_travel_m", "jitter", "velocity_residual_mps")
+               for w, d in (("init", g.get("input") or {}), ("refined", last))}}
 
 
 def _worker(args):

@@ -68,6 +68,7 @@ import torch
 
 from ..conventions import camera_centres, world_to_camera
 from ..sequence import MotionSequence
+from .robust_start import START_GATE, keypoint_misfit
 
 MODES = ("layout", "camera")
 
@@ -375,11 +376,16 @@ SCALE_MIN_CLIP_S = 1.5
 SCALE_LONG_CLIP_S = 4.0
 
 
+def _np64(x) -> np.ndarray:
+    return x.detach().cpu().double().numpy() if torch.is_tensor(x) else np.asarray(x, np.float64)
+
+
 def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf,
                          fps: float, window_s: float = 1.0, bounds=(0.5, 2.0), min_clip_s: float = SCALE_MIN_CLIP_S,
                          long_clip_s: float = SCALE_LONG_CLIP_S, min_reproj_gain: float = 0.02,
                          short_deadband: float = 0.07, max_vel_loss: float = 0.15,
-                         static_camera_m: float = 0.05) -> ScaleResult:
+                         static_camera_m: float = 0.05, offset_gate: Optional[float] = None,
+                         min_vel_gain_off_centre: float = 0.5) -> ScaleResult:
     """Accept a keypoint-size scale only on evidence that it cannot make a given camera worse.
 
     Keypoint size alone cannot tell a layout with the wrong metric scale (which rescaling fixes)
@@ -402,6 +408,19 @@ def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_
       size asks for 15 % or more; on shorter clips (where the velocity residual is noise: a true ×0.55
       raised it 4×) the velocity estimate must not point the other way (s < 1 vs > 1).
 
+    * on a moving camera's clips shorter than ``long_clip_s`` whose init is off its keypoints (median
+      2D-centroid error above ``offset_gate``, default the robust start's gate
+      :data:`~htd_refine.optim.robust_start.START_GATE`, × the keypoint box height), the velocity
+      residual must fall by ``min_vel_gain_off_centre`` (50 %) at s. A layout scale about the first
+      camera moves the body along its rays and leaves its 2D centroid where it was, and scales the
+      camera-space velocities; an init off its keypoints has a camera-space offset, whose depth part
+      alone makes the body look too near or too far and leaves the velocities as they are. In the
+      stress benchmark (45 frames, 0.3–1.5 m offsets, SLAM ×0.5–2; seeds 0 and 1) keypoint size
+      asked for ×0.76–1.47 under exact cameras, where the residual at the candidate was 0.51–10.6×
+      that at 1 but for one clip, and the rescaled layouts broke WA-MPJPE / RTE of 8 clips, while
+      15 of 25 SLAM layouts lowered it by 56–94 % (the others are declined). About a tripod the
+      rescale is what keypoint size measures (the body moved along its rays) and is kept.
+
     Otherwise s = 1 and ``reason`` says which test failed; ``evidence`` records every figure.
     """
     T = int(joints_world.shape[0])
@@ -420,6 +439,15 @@ def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_
     travel = float((C - C[:1]).norm(dim=-1).max())
     ev["camera_travel_m"] = travel
     long_clip = T / float(fps) >= long_clip_s
+    off_centre, off, gate = False, 0.0, START_GATE if offset_gate is None else float(offset_gate)
+    if not long_clip and kp2d is not None:
+        Jc = np.einsum("tij,tnj->tni", _np64(R_w2c), _np64(joints_world)) + _np64(t_w2c)[:, None]
+        kp = _np64(kp2d)
+        cf = np.ones(kp.shape[:2]) if kp2d_conf is None else _np64(kp2d_conf)
+        c0, h, good = keypoint_misfit(Jc, _np64(K), kp, cf, centroid=True)
+        off = float(np.nanmedian(c0)) / max(float(np.nanmedian(h)), 1e-9) if good.any() else 0.0
+        ev["centroid_misfit_rel"] = off
+        off_centre = off > gate
     if not long_clip and travel >= static_camera_m and abs(np.log(s)) < short_deadband:
         fails.append(f"within the ±{short_deadband:.0%} dead band of a moving camera's clip under {long_clip_s:g} s")
     if travel < static_camera_m:
@@ -449,6 +477,13 @@ def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_
             elif np.isfinite(sv) and abs(np.log(sv)) < 0.05 and abs(np.log(s)) > 0.15:
                 ev["velocity_contradicts"] = True
                 fails.append(f"the velocity cue finds the layout metric ({sv:.3f}) where keypoint size asks for {s:.3f}")
+        elif off_centre and gain < min_vel_gain_off_centre:
+            # off its keypoints: the size mismatch may be the offset's depth, which leaves the camera-space
+            # velocities as they are; only a layout scale that the velocity cue clearly confirms is kept
+            fails.append(f"the init is off its keypoints (2D centroid {off:.0%} of the box height > {gate:.0%}) and "
+                         f"the velocity cue does not confirm the scale (residual {gain:+.0%} < "
+                         f"{min_vel_gain_off_centre:+.0%}): on a clip under {long_clip_s:g} s its size mismatch may be "
+                         f"a camera-space offset's depth")
         elif np.isfinite(sv) and abs(np.log(sv)) > 0.15 and np.sign(np.log(sv)) != np.sign(np.log(s)):
             # on a short clip the velocity residual is noise (7 windows of 45 frames), its estimate's
             # direction still says something: a layout too large for one cue and too small for the other
