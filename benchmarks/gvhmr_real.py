@@ -28,7 +28,7 @@ from htd_refine.data import data_dir
 from htd_refine.io.atomic import save_json
 from htd_refine.io.readers import read_input
 from htd_refine.metrics import jitter
-from htd_refine.optim import RefineConfig, refine
+from htd_refine.optim import CameraConfig, RefineConfig, SolverConfig, refine
 from htd_refine.optim.camera import parse_camera_smoothing
 from htd_refine.optim.postproc import PostprocConfig
 
@@ -56,9 +56,13 @@ def main() -> None:
                     help="joint camera refinement (auto: cameras recovered from roots, as GVHMR's)")
     ap.add_argument("--lock", default=None, choices=("recursive", "run"),
                     help="contact lock of the post-processing (default: PostprocConfig's)")
-    ap.add_argument("--shape", default="estimated", choices=("estimated", "mean"),
-                    help="body shape: estimated from the keypoints as `htd-refine refine` does (default; GVHMR's SMPL-X "
-                         "betas do not fit the open body), or the body's mean shape")
+    ap.add_argument(
+        "--shape",
+        default="estimated",
+        choices=("estimated", "mean"),
+        help="body shape: estimated from the keypoints as `htd-refine refine` does (default; GVHMR's SMPL-X "
+        "betas do not fit the open body), or the body's mean shape",
+    )
     ap.add_argument("--json")
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -82,15 +86,21 @@ def main() -> None:
             print(f"{path.parent.name}: {msg}")
         for name, cues in (("kp2d", cues_from_sequence(seq)), ("pva", predict_cues(seq))):
             t0 = time.perf_counter()
-            res = refine(seq, body, cues, RefineConfig(iters=args.iters, progress=False, solver=args.solver,
-                                                       camera_smoothing=parse_camera_smoothing(args.camera_smoothing),
-                                                       camera_refine=args.camera_refine, postproc_config=ppc))
+            cam = CameraConfig(smoothing=parse_camera_smoothing(args.camera_smoothing), refine=args.camera_refine)
+            res = refine(seq, body, cues, RefineConfig(solver=SolverConfig(iters=args.iters, method=args.solver),
+                                                       progress=False, camera=cam, postproc_config=ppc))
             rows[name] = (measure(body, res.sequence), time.perf_counter() - t0)
             cam = res.camera
         name = path.parent.name
-        print(f"{name}: camera {cam['camera_source']}, smoothing sigma {cam['camera_smoothing_sigma_frames']:g} frames, "
-              f"refined {cam.get('camera_refined', False)}"
-              + (f" (correction rms {cam['camera_correction_rms_mm']:.1f} mm)" if "camera_correction_rms_mm" in cam else ""))
+        print(
+            f"{name}: camera {cam['camera_source']}, smoothing sigma {cam['camera_smoothing_sigma_frames']:g} frames, "
+            f"refined {cam.get('camera_refined', False)}"
+            + (
+                f" (correction rms {cam['camera_correction_rms_mm']:.1f} mm)"
+                if "camera_correction_rms_mm" in cam
+                else ""
+            )
+        )
         results[name] = {k: {**m, "seconds": s} for k, (m, s) in rows.items()}
         results[name]["camera"] = cam
         for k, (m, s) in rows.items():

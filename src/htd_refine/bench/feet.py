@@ -71,21 +71,28 @@ def _fmt(v, key):
     return f"{float(v):.0f}" if key.endswith("_kept") or key == "pops" else f"{float(v):.1f}"
 
 
-def feet_table(results: dict, key: str, inits, methods, markdown: bool = False, title: str = "") -> str:
-    """Feet and amplitude columns of one (scene/source) key, with the GT's own row first."""
-    from .tables import row_label
+def feet_table(results: dict, key: str, inits, methods, row_label, markdown: bool = False, title: str = "") -> str:
+    """Feet and amplitude columns of one (scene/source) key, with the GT's own row first.
 
+    ``row_label(init, method)`` names a row (:func:`htd_refine.bench.tables.row_label`; passed in, as
+    the tables module imports this one).
+    """
     ref = (results.get("_meta") or {}).get("gt_feet") or {}
     head = ["Model"] + [f"{TITLES[k]} ({UNITS[k]})" for k in FEET_KEYS]
-    rows = [["ground truth"] + [_fmt(ref.get(k), k) if k in ref else ("100" if k.endswith("_kept") else "–") for k in FEET_KEYS]]
+    rows = [
+        ["ground truth"]
+        + [_fmt(ref.get(k), k) if k in ref else ("100" if k.endswith("_kept") else "–") for k in FEET_KEYS]
+    ]
     for init in inits:
         block = results.get(init, {}).get(key, {})
         for m in methods:
             if m in block:
                 rows.append([row_label(init, m)] + [_fmt(block[m].get(k), k) for k in FEET_KEYS])
     if markdown:
-        out = ([f"**{title}**", ""] if title else []) + ["| " + " | ".join(head) + " |",
-                                                        "|" + "|".join(["---"] + ["---:"] * len(FEET_KEYS)) + "|"]
+        out = ([f"**{title}**", ""] if title else []) + [
+            "| " + " | ".join(head) + " |",
+            "|" + "|".join(["---"] + ["---:"] * len(FEET_KEYS)) + "|",
+        ]
         out += ["| " + " | ".join(r) + " |" for r in rows]
         return "\n".join(out)
     widths = [max(len(r[i]) for r in [head] + rows) for i in range(len(head))]

@@ -3,40 +3,58 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .render import add_motion_arguments
+from .render import _range, add_motion_arguments, align_frames, check_timeline_of
 
 
 def add_arguments(p) -> None:
     add_motion_arguments(p)
     p.add_argument("-o", "--out", required=True, help="output HTML file (self-contained, opens offline)")
-    p.add_argument("--joint", default="left_ankle", help="joint plotted first (default left_ankle; any SMPL joint can be picked in the page)")
+    p.add_argument(
+        "--joint",
+        default="left_ankle",
+        help="joint plotted first (default left_ankle; any SMPL joint can be picked in the page)",
+    )
     p.add_argument("--title", default=None, help="page title (default: the refined file's name)")
     p.add_argument("--init-label", default=None, help="legend text of the initialization")
-    p.add_argument("--range", default=None, metavar="A:B",
-                   help="only video frames A..B-1 (either may be left out), to page through a long motion at full rate")
-    p.add_argument("--max-frames", type=int, default=None, metavar="N",
-                   help="decimate to every k-th frame when more than N frames are shown (default 9000: 5 min at 30 fps)")
-    p.add_argument("--body", default="mesh", choices=("mesh", "capsules"),
-                   help="draw the skinned body (default; a toggle in the page switches to capsules) or capsules only")
+    p.add_argument(
+        "--range",
+        default=None,
+        metavar="A:B",
+        help="only video frames A..B-1 (either may be left out), to page through a long motion at full rate",
+    )
+    p.add_argument(
+        "--max-frames",
+        type=int,
+        default=None,
+        metavar="N",
+        help="decimate to every k-th frame when more than N frames are shown (default 9000: 5 min at 30 fps)",
+    )
+    p.add_argument(
+        "--body",
+        default="mesh",
+        choices=("mesh", "capsules"),
+        help="draw the skinned body (default; a toggle in the page switches to capsules) or capsules only",
+    )
 
 
 def run(args) -> int:
     import warnings
 
     from ..conventions import SMPL_JOINT_NAMES
-    from ..io.npz import InputError
+    from ..core.errors import InputError
+    from ..io.atomic import check_outputs
     from ..viz.html import write_viewer
     from .render import load_init, load_motions
-
-    from ..io.atomic import check_outputs
 
     out = check_outputs(args, [("-o", args.out)])[0]
     for flag, text in (("--title", args.title), ("--init-label", args.init_label)):
         try:
             (text or "").encode("utf-8")
         except UnicodeEncodeError as e:  # a byte that is not UTF-8 (the shell passed it through as a surrogate)
-            raise InputError(f"{flag}: not valid UTF-8 text (byte 0x{ord(text[e.start]) & 0xFF:02x} at character "
-                             f"{e.start}); give the text in UTF-8") from None
+            raise InputError(
+                f"{flag}: not valid UTF-8 text (byte 0x{ord(text[e.start]) & 0xFF:02x} at character "
+                f"{e.start}); give the text in UTF-8"
+            ) from None
     if args.joint not in SMPL_JOINT_NAMES:
         raise InputError(f"--joint {args.joint!r}: unknown joint; expected one of {', '.join(SMPL_JOINT_NAMES)}")
     with warnings.catch_warnings():
@@ -59,34 +77,3 @@ def run(args) -> int:
     note = f"; 1 frame in {stride} shown (--range A:B pages at the full rate)" if stride > 1 else ""
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB{note}; open it in a browser, works offline)")
     return 0
-
-
-def check_timeline_of(args, gt, init, refined) -> None:
-    """Each file's motions, then all together, span a timeline of sane length (before any allocation)."""
-    from ..viz.scene import check_timeline
-
-    for path, ms in ((args.refined, refined), (args.init or args.input, init), (args.gt, gt)):
-        check_timeline(ms, path)
-    check_timeline(gt + init + refined, ", ".join(str(p) for p in (args.refined, args.init or args.input, args.gt) if p))
-
-
-def align_frames(refined, init):
-    """Give a single refined motion the video frame indices the HMR reader found (tracks that start late)."""
-    import dataclasses
-
-    if init and len(refined) == 1 and len(init[0].frames) == refined[0].num_frames:
-        return [dataclasses.replace(refined[0], frames=init[0].frames)]
-    return refined
-
-
-def _range(text):
-    """``--range A:B`` → (A or None, B or None)."""
-    from ..io.npz import InputError
-
-    if text is None:
-        return None
-    try:
-        a, b = str(text).split(":")
-        return (int(a) if a.strip() else None, int(b) if b.strip() else None)
-    except ValueError:
-        raise InputError(f"--range {text!r}: expected A:B video frames (e.g. 0:9000 or 9000:)") from None

@@ -28,23 +28,25 @@ from typing import Union
 
 import numpy as np
 
-from ..conventions import DEFAULT_FPS
+from ..conventions import DEFAULT_FPS, world_to_camera
+from ..core.errors import InputError
 from ..sequence import MotionSequence
 from .atomic import save_npz
 
 REQUIRED = ("global_orient", "body_pose", "transl")
 
 
-from ..core.errors import InputError, OutputError  # noqa: F401  (defined in the lowest layer; re-exported here)
-
-
 def npz_get(data, path, name):
-    """``data[name]`` of an open npz as an array; an unreadable member (object array, truncated) is an :class:`InputError`."""
+    """``data[name]`` of an open npz as an array; an unreadable member (object array, truncated) is an
+    :class:`InputError`."""
     try:
         return np.asarray(data[name])
     except Exception as e:  # object arrays need pickles (refused), a corrupt member, ...
-        why = "it holds Python objects (pickles are refused)" if "allow_pickle" in str(e) else \
-            f"{e.__class__.__name__}: {str(e).splitlines()[0][:80] if str(e) else ''}"
+        why = (
+            "it holds Python objects (pickles are refused)"
+            if "allow_pickle" in str(e)
+            else f"{e.__class__.__name__}: {str(e).splitlines()[0][:80] if str(e) else ''}"
+        )
         raise InputError(f"{path}: field {name!r} cannot be read ({why})") from None
 
 
@@ -101,10 +103,10 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
     """Read and validate a generic npz input (errors name the file and field).
 
     Goes through the same checks as every HMR reader (:func:`htd_refine.io.validate.check_sequence`)
-    and the same centimetre rule (:func:`htd_refine.io.validate.centimetre_scale`).
+    and the same centimetre rule (:func:`htd_refine.io.units.centimetre_scale`).
     """
-    from .validate import (as_array, centimetre_scale, check_fps, check_image_size, check_min_frames, check_rotations,
-                           check_sequence)
+    from .units import centimetre_scale
+    from .validate import as_array, check_fps, check_image_size, check_min_frames, check_rotations, check_sequence
 
     path = Path(path)
     notes: list[str] = []
@@ -122,14 +124,19 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
         else:
             warnings.warn(f"{path}: no 'fps' field, assuming {DEFAULT_FPS}")
             fps = DEFAULT_FPS
-        image_size = check_image_size(as_array(npz_get(data, path, "image_size"), path, "image_size"), path) \
-            if "image_size" in data else None
+        image_size = (
+            check_image_size(as_array(npz_get(data, path, "image_size"), path, "image_size"), path)
+            if "image_size" in data
+            else None
+        )
         if "R_w2c" in data:
             R = check_rotations(_field(data, path, "R_w2c", 3), path, "R_w2c")
             t = _field(data, path, "t_w2c", 2, (3,))
             K = _field(data, path, "K")
             if R.shape[0] != T or t.shape[0] != T:
-                raise InputError(f"{path}: camera fields 'R_w2c'/'t_w2c' have {R.shape[0]}/{t.shape[0]} frames, expected {T}")
+                raise InputError(
+                    f"{path}: camera fields 'R_w2c'/'t_w2c' have {R.shape[0]}/{t.shape[0]} frames, expected {T}"
+                )
         else:
             warnings.warn(f"{path}: no camera ('R_w2c', 't_w2c'); using a static identity camera")
             R, t, K = default_camera(T, image_size or (1920, 1080))
@@ -147,22 +154,41 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
         if "camera_source" in data:
             recorded["camera_source"] = _text(data, path, "camera_source", "")
             if "camera_smoothing_sigma_frames" in data:
-                sig = as_array(npz_get(data, path, "camera_smoothing_sigma_frames"), path, "camera_smoothing_sigma_frames")
-                recorded["camera_smoothing_sigma_frames"] = float(np.asarray(sig).reshape(-1)[0]) if np.size(sig) else 0.0
+                sig = as_array(
+                    npz_get(data, path, "camera_smoothing_sigma_frames"), path, "camera_smoothing_sigma_frames"
+                )
+                recorded["camera_smoothing_sigma_frames"] = (
+                    float(np.asarray(sig).reshape(-1)[0]) if np.size(sig) else 0.0
+                )
         betas = None
         if "betas" in data:
             b = _field(data, path, "betas")
             betas = b.mean(0) if b.ndim == 2 else b.reshape(-1)
     # the one centimetre rule: world translations and the camera-frame root
-    cam_tr = np.einsum("tij,tj->ti", np.asarray(R, np.float64), tr) + np.asarray(t, np.float64)
+    cam_tr = world_to_camera(tr, np.asarray(R, np.float64), np.asarray(t, np.float64))
     s = centimetre_scale(path, notes, tr, cam_tr, fps)
     tr, t = tr * s, np.asarray(t) * s
     try:
         seq = MotionSequence(
-            global_orient=go, body_pose=bp, transl=tr, R_w2c=R, t_w2c=t, K=K, fps=fps, family=family,
-            betas=betas, image_size=image_size, kp2d=kp2d, kp2d_conf=conf,
-            meta={"source": str(path), "format": "npz", "notes": notes, **({"camera_recorded": recorded} if recorded else {}),
-                  **({"source_betas": source_betas} if source_betas is not None else {})},
+            global_orient=go,
+            body_pose=bp,
+            transl=tr,
+            R_w2c=R,
+            t_w2c=t,
+            K=K,
+            fps=fps,
+            family=family,
+            betas=betas,
+            image_size=image_size,
+            kp2d=kp2d,
+            kp2d_conf=conf,
+            meta={
+                "source": str(path),
+                "format": "npz",
+                "notes": notes,
+                **({"camera_recorded": recorded} if recorded else {}),
+                **({"source_betas": source_betas} if source_betas is not None else {}),
+            },
         )
     except ValueError as e:
         raise InputError(f"{path}: {e}" if str(path) not in str(e) else str(e)) from None
@@ -172,8 +198,14 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
 def sequence_arrays(seq: MotionSequence) -> dict:
     """The npz fields of a sequence (no derived joints)."""
     out = dict(
-        global_orient=seq.global_orient, body_pose=seq.body_pose, transl=seq.transl,
-        R_w2c=seq.R_w2c, t_w2c=seq.t_w2c, K=seq.K, fps=np.float64(seq.fps), family=np.str_(seq.family),
+        global_orient=seq.global_orient,
+        body_pose=seq.body_pose,
+        transl=seq.transl,
+        R_w2c=seq.R_w2c,
+        t_w2c=seq.t_w2c,
+        K=seq.K,
+        fps=np.float64(seq.fps),
+        family=np.str_(seq.family),
     )
     if seq.betas is not None:
         out["betas"] = seq.betas

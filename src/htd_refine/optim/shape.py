@@ -31,6 +31,9 @@ from typing import Optional
 import numpy as np
 import torch
 
+from ..body.betas import betas_apply
+from ..conventions import project, world_to_camera
+
 #: COCO-17 index pairs measured (both ends must be confident).
 BONES = (
     (5, 7), (7, 9), (6, 8), (8, 10),        # upper arms, forearms
@@ -56,8 +59,8 @@ class ShapeEstimate:
 
 
 def betas_usable(body, betas) -> bool:
-    """The rule of :func:`htd_refine.body.pose_sequence`: at most as many coefficients as the body has."""
-    return betas is not None and bool(body.num_betas) and np.asarray(betas).size <= body.num_betas
+    """The rule of :func:`htd_refine.body.pose_sequence` (:func:`~htd_refine.body.betas.betas_apply`)."""
+    return betas_apply(body, None if betas is None else np.asarray(betas))
 
 
 def _rest_coco(body, betas: Optional[torch.Tensor]) -> torch.Tensor:
@@ -74,44 +77,54 @@ def _bone_lengths(coco: torch.Tensor) -> torch.Tensor:
     return (coco[..., i, :] - coco[..., j, :]).norm(dim=-1)
 
 
-def _measure(sub, body, kp, ok, *, min_px: float, min_frames: int):
-    """Per-bone median ratio detected / projected 2D length of ``sub`` posed with the mean shape.
-
-    Returns ``(ratios, frames)``: ``ratios[b]`` is NaN where bone b has fewer than ``min_frames``
-    usable frames; ``frames`` the most frames any bone used.
-    """
+def _bone_factors(seq, body, res: ShapeEstimate, min_conf: float, min_px: float, min_frames: int,
+                  max_frames: int) -> tuple[dict, list]:
+    """Per bone, the median detected/projected length factor of the mean-shape body (bones seen in
+    ≥ ``min_frames`` frames, factor in (0.25, 4)), and the indices of those bones in :data:`BONES`;
+    sets ``res.frames``."""
     from ..body import pose_sequence
 
-    with torch.no_grad():
-        cw = pose_sequence(body, sub.replace(betas=None)).coco17.detach().cpu().double().numpy()
+    T = seq.num_frames
+    idx = np.unique(np.linspace(0, T - 1, min(T, max_frames)).round().astype(int))
+    sub = seq.replace(**{k: np.asarray(getattr(seq, k))[idx] for k in ("global_orient", "body_pose", "transl", "R_w2c",
+                                                                      "t_w2c", "kp2d", "kp2d_conf")},
+                      K=np.asarray(seq.K)[idx] if np.ndim(seq.K) == 3 else seq.K, betas=None)
+    cw = pose_sequence(body, sub).coco17.detach().cpu().double().numpy()
     R, t = np.asarray(sub.R_w2c, np.float64), np.asarray(sub.t_w2c, np.float64)
-    Jc = np.einsum("tij,tnj->tni", R, cw) + t[:, None]
+    Jc = world_to_camera(cw, R, t)
     K = np.asarray(sub.K, np.float64)
-    K = np.broadcast_to(K, (len(Jc), 3, 3)) if K.ndim == 2 else K
+    K = np.broadcast_to(K, (len(idx), 3, 3)) if K.ndim == 2 else K
     z = Jc[..., 2]
-    uv = np.einsum("tij,tnj->tni", K, Jc / np.where(z > 0.1, z, 1.0)[..., None])[..., :2]
-    ok = ok & (z > 0.1)
-    ratios, frames = np.full(len(BONES), np.nan), 0
+    uv = project(Jc, K, 0.1, near="unit", full_k=True)
+    kp = np.asarray(sub.kp2d, np.float64)
+    conf = np.ones(kp.shape[:2]) if sub.kp2d_conf is None else np.asarray(sub.kp2d_conf, np.float64)
+    ok = np.isfinite(kp).all(-1) & np.isfinite(conf) & (conf >= min_conf) & (z > 0.1)
+    factors, used = {}, []
     for bi, (i, j) in enumerate(BONES):
         lp = np.linalg.norm(uv[:, i] - uv[:, j], axis=-1)
         ld = np.linalg.norm(np.where(ok[:, i, None], kp[:, i], 0) - np.where(ok[:, j, None], kp[:, j], 0), axis=-1)
         m = ok[:, i] & ok[:, j] & (lp > min_px)
-        frames = max(frames, int(m.sum()))
-        if m.sum() >= min_frames:
-            ratios[bi] = float(np.median(ld[m] / lp[m]))
-    return ratios, frames
+        f = float(np.median(ld[m] / lp[m])) if m.any() else float("nan")
+        if m.sum() >= min_frames and 0.25 < f < 4.0:  # a factor outside is not this body's bone (degenerate keypoints)
+            factors[f"{i}-{j}"] = f
+            used.append(bi)
+        res.frames = max(res.frames, int(m.sum()))
+    return factors, used
 
 
-def _fit_betas(body, target_lengths: torch.Tensor, used: list, prior: float, robust: float = 0.0,
+def _fit_betas(body, factors: dict, used: list, prior: float, robust: float = 0.0,
                reweights: int = 3) -> tuple[torch.Tensor, torch.Tensor]:
-    """Shape coefficients whose rest COCO bone lengths ``used`` match ``target_lengths`` (ridge on the
-    non-stature ones), and the bones' final weights.
+    """Shape coefficients (S,) float64 whose rest bone lengths are the mean shape's (``L0``, returned too)
+    times ``factors``, with a ridge ``prior`` on the non-stature coefficients (LBFGS).
 
     robust > 0: iteratively reweighted with the Cauchy weight 1 / (1 + (e / robust)²) of each bone's
     relative residual e, so one bone the init's pose cannot measure (a shoulder width under a lagging
     yaw: 0.82 against 0.94–1.06 for the other bones of one GVHMR-like clip) does not pull the stature.
     """
     f64 = torch.float64
+    with torch.no_grad():
+        L0 = _bone_lengths(_rest_coco(body, None)).to(f64)
+    target = torch.tensor([factors[f"{BONES[b][0]}-{BONES[b][1]}"] for b in used], dtype=f64) * L0[used]
     S = int(body.num_betas)
     reg = torch.full((S,), float(prior), dtype=f64)
     reg[0] = 0.0
@@ -125,7 +138,7 @@ def _fit_betas(body, target_lengths: torch.Tensor, used: list, prior: float, rob
         def closure():
             opt.zero_grad()
             L = _bone_lengths(_rest_coco(body, beta.to(body.dtype))).to(f64)[used]
-            loss = (w * (L / target_lengths - 1.0) ** 2).sum() / w.sum() + (reg * beta**2).sum()
+            loss = (w * (L / target - 1.0) ** 2).sum() / w.sum() + (reg * beta**2).sum()
             loss.backward()
             return loss
 
@@ -133,9 +146,9 @@ def _fit_betas(body, target_lengths: torch.Tensor, used: list, prior: float, rob
         beta0 = beta.detach()
         if robust > 0:
             with torch.no_grad():
-                e = _bone_lengths(_rest_coco(body, beta0.to(body.dtype))).to(f64)[used] / target_lengths - 1.0
+                e = _bone_lengths(_rest_coco(body, beta0.to(body.dtype))).to(f64)[used] / target - 1.0
             w = 1.0 / (1.0 + (e / robust) ** 2)
-    return beta0, w
+    return beta0, L0
 
 
 def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, min_frames: int = 10,
@@ -163,27 +176,14 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     if seq.kp2d is None:
         res.reason = "no 2D keypoints to measure the subject from"
         return res
-    T = seq.num_frames
-    idx = np.unique(np.linspace(0, T - 1, min(T, max_frames)).round().astype(int))
-    sub = seq.replace(**{k: np.asarray(getattr(seq, k))[idx] for k in ("global_orient", "body_pose", "transl", "R_w2c",
-                                                                      "t_w2c", "kp2d", "kp2d_conf")},
-                      K=np.asarray(seq.K)[idx] if np.ndim(seq.K) == 3 else seq.K, betas=None)
-    kp = np.asarray(sub.kp2d, np.float64)
-    conf = np.ones(kp.shape[:2]) if sub.kp2d_conf is None else np.asarray(sub.kp2d_conf, np.float64)
-    ok = np.isfinite(kp).all(-1) & np.isfinite(conf) & (conf >= min_conf)
-    ratios, res.frames = _measure(sub, body, kp, ok, min_px=min_px, min_frames=min_frames)
-    # a factor outside 0.25-4 is not this body's bone (degenerate keypoints)
-    used = [b for b in range(len(BONES)) if np.isfinite(ratios[b]) and 0.25 < ratios[b] < 4.0]
-    res.bone_factors = {f"{BONES[b][0]}-{BONES[b][1]}": float(ratios[b]) for b in used}
+    factors, used = _bone_factors(seq, body, res, min_conf, min_px, min_frames, max_frames)
+    res.bone_factors = factors
     if len(used) < min_bones:
         res.reason = (f"only {len(used)} of {len(BONES)} bones seen confidently in ≥ {min_frames} frames "
                       f"(need {min_bones})")
         return res
     f64 = torch.float64
-    with torch.no_grad():
-        L0 = _bone_lengths(_rest_coco(body, None)).to(f64)
-    target = torch.tensor(ratios[used], dtype=f64) * L0[used]
-    b, _w = _fit_betas(body, target, used, prior, robust)
+    b, L0 = _fit_betas(body, factors, used, prior, robust)
     if not bool(torch.isfinite(b).all()):
         res.reason = "the shape fit did not converge"
         return res

@@ -64,10 +64,14 @@ class RenderStats:
     def summary(self) -> str:
         per = {k: 1e3 * v / max(self.frames, 1) for k, v in self.draw_s.items()}
         parts = ", ".join(f"{k} {v:.1f}" for k, v in per.items() if k != "setup")
-        return (f"{self.frames} frames {self.size[0]}x{self.size[1]} in {self.wall_s:.1f} s = {self.frames_per_s:.1f} frames/s, "
-                f"CPU {1e3 * self.cpu_s / max(self.frames, 1):.0f} ms/frame in all threads "
-                f"(drawing thread CPU ms/frame: {parts}; encoder feed thread {1e3 * self.encode_s / max(self.frames, 1):.1f}; "
-                f"wall ms/frame waiting for the decoder {1e3 * self.decode_wait_s / max(self.frames, 1):.1f})")
+        return (
+            f"{self.frames} frames {self.size[0]}x{self.size[1]} in {self.wall_s:.1f} s = "
+            f"{self.frames_per_s:.1f} frames/s, "
+            f"CPU {1e3 * self.cpu_s / max(self.frames, 1):.0f} ms/frame in all threads "
+            f"(drawing thread CPU ms/frame: {parts}; "
+            f"encoder feed thread {1e3 * self.encode_s / max(self.frames, 1):.1f}; "
+            f"wall ms/frame waiting for the decoder {1e3 * self.decode_wait_s / max(self.frames, 1):.1f})"
+        )
 
 
 def _meshes(motions):
@@ -88,24 +92,31 @@ def scale_motion(m: Motion, s: float) -> Motion:
     K = m.K.copy()
     K[:, :2] *= s
     w, h = m.image_size
-    return dataclasses.replace(m, K=K, image_size=(int(round(w * s)), int(round(h * s))),
-                               kp2d=None if m.kp2d is None else m.kp2d * s)
+    return dataclasses.replace(
+        m, K=K, image_size=(int(round(w * s)), int(round(h * s))), kp2d=None if m.kp2d is None else m.kp2d * s
+    )
 
 
 def check_video(video: VideoReader, motions: Sequence[Motion], start: int, stop: int, explicit_mapping: bool) -> None:
     """The video must cover the motion's frames and have its image size (errors name the video)."""
     need = stop
     if video.num_frames < need or (not explicit_mapping and video.num_frames != stop - start):
-        raise InputError(f"{video.path}: video has {video.num_frames} frames, the motion has {stop - start} "
-                         f"(frames {start}..{stop - 1}); pass the video the motion was made from, or --video-start")
+        raise InputError(
+            f"{video.path}: video has {video.num_frames} frames, the motion has {stop - start} "
+            f"(frames {start}..{stop - 1}); pass the video the motion was made from, or --video-start"
+        )
     fps = motions[-1].fps
     if abs(video.fps - fps) > 0.01 * fps:  # frames are matched one to one; only the timing labels differ
-        print(f"note: {video.path} runs at {video.fps:g} fps, the motion says {fps:g} fps; "
-              f"the MP4 uses the video's rate", file=sys.stderr)
+        print(
+            f"note: {video.path} runs at {video.fps:g} fps, the motion says {fps:g} fps; the MP4 uses the video's rate",
+            file=sys.stderr,
+        )
     size = motions[0].image_size
     if tuple(video.size) != tuple(size):
-        raise InputError(f"{video.path}: video is {video.size[0]}x{video.size[1]} px (after rotation {video.rotation}°), "
-                         f"the motion's camera is for {size[0]}x{size[1]}")
+        raise InputError(
+            f"{video.path}: video is {video.size[0]}x{video.size[1]} px (after rotation {video.rotation}°), "
+            f"the motion's camera is for {size[0]}x{size[1]}"
+        )
 
 
 def _prefetch(it, depth: int = 6):
@@ -171,14 +182,123 @@ def check_output_size(image_size, scale: float, trace: bool, where) -> tuple[int
         raise InputError(f"{where}: field 'image_size' {w:g}x{h:g} px at --scale {scale:g} is not a drawable size")
     size = Layout((_even(w * scale), _even(h * scale)), trace).size
     if size[0] * size[1] > MAX_RENDER_PIXELS:
-        raise InputError(f"{where}: field 'image_size' {int(w)}x{int(h)} px makes {size[0]}x{size[1]} px output frames "
-                         f"(at most {MAX_RENDER_PIXELS / 1e6:g} Mpx); pass --scale {max(0.01, scale * (MAX_RENDER_PIXELS / (size[0] * size[1])) ** 0.5 * 0.95):.2f} "
-                         "or less")
+        fit = max(0.01, scale * (MAX_RENDER_PIXELS / (size[0] * size[1])) ** 0.5 * 0.95)
+        raise InputError(
+            f"{where}: field 'image_size' {int(w)}x{int(h)} px makes {size[0]}x{size[1]} px output frames "
+            f"(at most {MAX_RENDER_PIXELS / 1e6:g} Mpx); pass --scale {fit:.2f} or less"
+        )
     return size
 
 
-def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReader] = None, video_start: int = 0,
-                 options: RenderOptions = RenderOptions(), explicit_mapping: bool = False) -> RenderStats:
+def _panels(motions, lookups, size, lay, options: RenderOptions):
+    """The overlay, world and (with ``options.joint``) trace panels of a render."""
+    overlay = OverlayPanel(motions, lookups, size, show_keypoints=options.keypoints)
+    world = WorldPanel(
+        motions,
+        lookups,
+        lay.world,
+        ground_height(motions),
+        distance=options.world_distance_m,
+        elevation_deg=options.world_elevation_deg,
+        azimuth_deg=options.world_azimuth_deg,
+        meshes=_meshes(motions) if options.body == "mesh" else None,
+    )
+    trace = None
+    if options.joint is not None:
+        if options.joint not in SMPL_JOINT_NAMES:
+            raise ValueError(f"unknown joint {options.joint!r}; expected one of {', '.join(SMPL_JOINT_NAMES)}")
+        trace = TracePanel(motions, lookups, lay.trace, SMPL_JOINT_NAMES.index(options.joint), options.joint)
+    return overlay, world, trace
+
+
+def _draw_frame(canvas, frame, f: int, F: int, panels, lay, timers: dict):
+    """Frame ``f`` of ``F`` composed on ``canvas`` (video, overlay, world view, trace, progress strip); a copy.
+
+    ``timers`` (seconds of this thread's CPU per panel) are accumulated.
+    """
+    overlay, world, trace = panels
+    ta = time.thread_time()
+    # The overlay draws straight onto the canvas; whatever spills past its panel is
+    # covered by the world view and the strip pasted after it.
+    canvas.paste(Image.fromarray(frame), (0, 0))
+    overlay.draw(canvas, f)
+    tb = time.thread_time()
+    wimg = world.render(f)
+    tc = time.thread_time()
+    canvas.paste(wimg, (lay.overlay[0], 0))
+    y = lay.overlay[1]
+    td = time.thread_time()
+    if trace is not None:
+        canvas.paste(trace.render(f), (0, y))
+        y += lay.trace[1]
+    te = time.thread_time()
+    d = ImageDraw.Draw(canvas)
+    d.rectangle((0, y, lay.size[0], lay.size[1]), fill=(30, 32, 38))
+    d.rectangle((0, y, int(round(lay.size[0] * (f + 1) / F)), lay.size[1]), fill=(40, 160, 255))
+    arr = canvas.copy()  # a memcpy; the encoder thread converts it to YUV
+    tf = time.thread_time()
+    timers["overlay"] += tb - ta
+    timers["world"] += tc - tb
+    timers["trace"] += te - td
+    timers["compose"] += (td - tc) + (tf - te)
+    return arr
+
+
+def _encode_frames(out_path, fps, size, options: RenderOptions, src, F: int, prog, where: str, start: int, draw):
+    """Draw ``F`` frames (``draw(f, video_frame)``) and encode them on a second thread; (encode CPU s, decode wait s).
+
+    The encoder thread overlaps the H.264 encode with the next frame's drawing; an error in it stops the loop.
+    """
+    enc, wait = {"s": 0.0}, 0.0
+    with VideoWriter(out_path, fps=fps, size=size, crf=options.crf, preset=options.preset) as writer:
+        jobs: queue.Queue = queue.Queue(maxsize=4)
+        failure: list = []
+
+        def encode():
+            while True:
+                item = jobs.get()
+                if item is None:
+                    return
+                if failure:
+                    continue
+                try:
+                    te = time.thread_time()
+                    writer.write(item)
+                    enc["s"] += time.thread_time() - te
+                except BaseException as e:
+                    failure.append(e)
+
+        th = threading.Thread(target=encode, daemon=True)
+        th.start()
+        try:
+            for f in range(F):
+                tw = time.perf_counter()
+                frame = next(src, None)
+                wait += time.perf_counter() - tw
+                if frame is None:
+                    raise InputError(f"{where}: ended early at frame {start + f}")
+                arr = draw(f, frame)
+                if failure:
+                    raise failure[0]
+                jobs.put(arr)
+                prog.advance()
+        finally:
+            jobs.put(None)
+            th.join()
+            prog.close()
+        if failure:
+            raise failure[0]
+    return enc["s"], wait
+
+
+def render_video(
+    out_path,
+    motions: Sequence[Motion],
+    video: Optional[VideoReader] = None,
+    video_start: int = 0,
+    options: RenderOptions = RenderOptions(),
+    explicit_mapping: bool = False,
+) -> RenderStats:
     """Render ``motions`` (drawn in order; the refinement last) into ``out_path`` (H.264 MP4, atomic).
 
     video: the input video (frames drawn under the overlay), or None for a neutral background.
@@ -207,15 +327,7 @@ def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReade
     fps = video.fps if video is not None else motions[0].fps
 
     t0 = time.perf_counter()
-    overlay = OverlayPanel(motions, lookups, size, show_keypoints=options.keypoints)
-    world = WorldPanel(motions, lookups, lay.world, ground_height(motions), distance=options.world_distance_m,
-                       elevation_deg=options.world_elevation_deg, azimuth_deg=options.world_azimuth_deg,
-                       meshes=_meshes(motions) if options.body == "mesh" else None)
-    trace = None
-    if options.joint is not None:
-        if options.joint not in SMPL_JOINT_NAMES:
-            raise ValueError(f"unknown joint {options.joint!r}; expected one of {', '.join(SMPL_JOINT_NAMES)}")
-        trace = TracePanel(motions, lookups, lay.trace, SMPL_JOINT_NAMES.index(options.joint), options.joint)
+    overlay, world, trace = _panels(motions, lookups, size, lay, options)
     setup_s = time.perf_counter() - t0
 
     if video is not None:
@@ -227,70 +339,20 @@ def render_video(out_path, motions: Sequence[Motion], video: Optional[VideoReade
     timers = {"setup": setup_s, "overlay": 0.0, "world": 0.0, "trace": 0.0, "compose": 0.0}
     enc = {"s": 0.0}
     prog = Progress(options.progress, F, "render", every_s=5.0, unit="frame")
-    wait = 0.0
     t_start = time.perf_counter()
     c_start = time.process_time()
-    with VideoWriter(out_path, fps=fps, size=lay.size, crf=options.crf, preset=options.preset) as writer:
-        jobs: queue.Queue = queue.Queue(maxsize=4)
-        failure: list = []
-
-        def encode():
-            while True:
-                item = jobs.get()
-                if item is None:
-                    return
-                if failure:
-                    continue
-                try:
-                    te = time.thread_time()
-                    writer.write(item)
-                    enc["s"] += time.thread_time() - te
-                except BaseException as e:
-                    failure.append(e)
-
-        th = threading.Thread(target=encode, daemon=True)
-        th.start()
-        try:
-            for f in range(F):
-                tw = time.perf_counter()
-                frame = next(src, None)
-                wait += time.perf_counter() - tw
-                if frame is None:
-                    raise InputError(f"{getattr(video, 'path', 'video')}: ended early at frame {start + f}")
-                ta = time.thread_time()
-                # The overlay draws straight onto the canvas; whatever spills past its panel is
-                # covered by the world view and the strip pasted after it.
-                canvas.paste(Image.fromarray(frame), (0, 0))
-                overlay.draw(canvas, f)
-                tb = time.thread_time()
-                wimg = world.render(f)
-                tc = time.thread_time()
-                canvas.paste(wimg, (lay.overlay[0], 0))
-                y = lay.overlay[1]
-                td = time.thread_time()
-                if trace is not None:
-                    canvas.paste(trace.render(f), (0, y))
-                    y += lay.trace[1]
-                te = time.thread_time()
-                d = ImageDraw.Draw(canvas)
-                d.rectangle((0, y, lay.size[0], lay.size[1]), fill=(30, 32, 38))
-                d.rectangle((0, y, int(round(lay.size[0] * (f + 1) / F)), lay.size[1]), fill=(40, 160, 255))
-                arr = canvas.copy()  # a memcpy; the encoder thread converts it to YUV
-                tf = time.thread_time()
-                timers["overlay"] += tb - ta
-                timers["world"] += tc - tb
-                timers["trace"] += te - td
-                timers["compose"] += (td - tc) + (tf - te)
-                if failure:
-                    raise failure[0]
-                jobs.put(arr)
-                prog.advance()
-        finally:
-            jobs.put(None)
-            th.join()
-            prog.close()
-        if failure:
-            raise failure[0]
+    where = f"{getattr(video, 'path', 'video')}"
+    panels = (overlay, world, trace)
+    enc["s"], wait = _encode_frames(out_path, fps, lay.size, options, src, F, prog, where, start,
+                                    lambda f, frame: _draw_frame(canvas, frame, f, F, panels, lay, timers))
     wall = time.perf_counter() - t_start
-    return RenderStats(frames=F, size=lay.size, fps=fps, wall_s=wall, draw_s=timers, encode_s=enc["s"], decode_wait_s=wait,
-                       cpu_s=time.process_time() - c_start)
+    return RenderStats(
+        frames=F,
+        size=lay.size,
+        fps=fps,
+        wall_s=wall,
+        draw_s=timers,
+        encode_s=enc["s"],
+        decode_wait_s=wait,
+        cpu_s=time.process_time() - c_start,
+    )

@@ -52,7 +52,9 @@ def save_model(path: str | os.PathLike[str], model: PVANet, extra: dict[str, Any
         "format": FORMAT,
         "config": model.config.to_dict(),
         "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
-        "target_stats": {k: getattr(s, k).detach().cpu().clone() for k in ("vel_mean", "vel_std", "acc_mean", "acc_std")},
+        "target_stats": {
+            k: getattr(s, k).detach().cpu().clone() for k in ("vel_mean", "vel_std", "acc_mean", "acc_std")
+        },
         "extra": extra,
     }
     with atomic_path(path, suffix=".pt") as tmp:  # the project's temporaries: mode kept, stale ones cleaned
@@ -102,7 +104,11 @@ def _check_weights(path, flag: str, config, state, what: str) -> None:
     for k, shape in shapes.items():
         v = state.get(k)
         if not isinstance(v, torch.Tensor) or tuple(v.shape) != shape:
-            got = "missing" if v is None else (f"shape {tuple(v.shape)}" if isinstance(v, torch.Tensor) else type(v).__name__)
+            got = (
+                "missing"
+                if v is None
+                else (f"shape {tuple(v.shape)}" if isinstance(v, torch.Tensor) else type(v).__name__)
+            )
             raise InputError(f"{path}: not a usable {what} ({flag}): weight {k!r} is {got}, the config needs {shape}")
         if v.is_floating_point() and not bool(torch.isfinite(v).all()):
             raise InputError(f"{path}: not a usable {what} ({flag}): weight {k!r} holds NaN or Inf")
@@ -119,13 +125,15 @@ def check_model_file(path, flag: str = "--pva-model", need_ranges: bool = False)
     """A PVA-Net model file that loads safely and builds the network it describes; else an ``InputError`` naming
     the file, the option and the field (``need_ranges``: also the PCE reference ranges ``eval-pva`` needs)."""
     from ...core.errors import InputError
-    from ...io.validate import load_torch
+    from ...io.probe import load_torch
 
     ck = load_torch(path, f"PVA-Net model ({flag})")
     if not isinstance(ck, dict) or ck.get("format") != FORMAT:
         train_fmt = isinstance(ck, dict) and str(ck.get("format", "")).startswith("htd_refine.pva-train")
-        raise InputError(f"{path}: not a PVA-Net model ({flag}; expected field 'format' {FORMAT!r})"
-                         + ("; this is a training checkpoint: finish the run with train-pva --resume" if train_fmt else ""))
+        raise InputError(
+            f"{path}: not a PVA-Net model ({flag}; expected field 'format' {FORMAT!r})"
+            + ("; this is a training checkpoint: finish the run with train-pva --resume" if train_fmt else "")
+        )
     _check_weights(path, flag, ck.get("config"), ck.get("state_dict"), "PVA-Net model")
     if need_ranges:
         extra = ck.get("extra") if isinstance(ck.get("extra"), dict) else {}
@@ -136,37 +144,6 @@ def check_model_file(path, flag: str = "--pva-model", need_ranges: bool = False)
             except Exception:
                 ok = False
             if not ok:
-                raise InputError(f"{path}: PVA-Net model ({flag}) has no usable PCE reference range (field 'extra.{k}')")
-
-
-def check_training_checkpoint(path, flag: str = "--resume") -> dict:
-    """A ``train-pva`` checkpoint that loads safely and is complete (model, optimizer, scheduler, step, RNG, config);
-    returns it. Else an ``InputError`` naming the file, the option and the field."""
-    from ...core.errors import InputError
-    from ...io.validate import load_torch
-
-    from ..train import CKPT_FORMAT, TrainConfig
-
-    ck = load_torch(path, f"training checkpoint ({flag})")
-    what = "PVA-Net training checkpoint"
-    if not isinstance(ck, dict) or ck.get("format") != CKPT_FORMAT:
-        shipped = isinstance(ck, dict) and ck.get("format") == FORMAT
-        raise InputError(f"{path}: not a {what} ({flag}; expected field 'format' {CKPT_FORMAT!r})"
-                         + ("; a shipped model file cannot be resumed" if shipped else ""))
-    _check_weights(path, flag, ck.get("model_config"), ck.get("model"), what)
-    try:
-        TrainConfig(**ck["config"])
-    except Exception as e:
-        raise InputError(f"{path}: not a usable {what} ({flag}): field 'config': {_why(e)}") from None
-    step = ck.get("step")
-    if isinstance(step, bool) or not isinstance(step, int) or step < 0:
-        raise InputError(f"{path}: not a usable {what} ({flag}): field 'step' is {step!r}, expected a count >= 0")
-    rng = ck.get("torch_rng")
-    if not isinstance(rng, torch.Tensor) or rng.dtype != torch.uint8 or rng.ndim != 1:
-        raise InputError(f"{path}: not a usable {what} ({flag}): field 'torch_rng' is not a torch RNG state")
-    for k in ("optimizer", "scheduler"):
-        if not isinstance(ck.get(k), dict) or (k == "optimizer" and not {"state", "param_groups"} <= set(ck[k])):
-            raise InputError(f"{path}: not a usable {what} ({flag}): field {k!r} is not a saved {k} state")
-    if not isinstance(ck.get("extra", {}), dict):
-        raise InputError(f"{path}: not a usable {what} ({flag}): field 'extra' is not a dict")
-    return ck
+                raise InputError(
+                    f"{path}: PVA-Net model ({flag}) has no usable PCE reference range (field 'extra.{k}')"
+                )
