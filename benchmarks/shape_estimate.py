@@ -87,7 +87,8 @@ def main(argv=None) -> int:
     ap.add_argument("--methods", default="mean,true,estimated",
                     help="refinements to run (a subset of mean,true,estimated; bone errors need none)")
     ap.add_argument("--robust", type=float, default=None,
-                    help="estimate_shape's robust (Cauchy scale of the bone residuals; default: the function's; 0 = least squares)")
+                    help="estimate_shape's robust (Cauchy scale of the bone residuals; default: the function's; "
+                         "0 = least squares)")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
 
@@ -182,7 +183,8 @@ def main(argv=None) -> int:
             print(f"{key:<8} {m:<10} {grp[m]['wa_mpjpe']:9.2f} {grp[m]['mpjae']:7.3f} {grp[m]['fs']:7.2f}")
         print(f"{key:<8} bone lengths: mean error {100 * grp['bone_err_mean']:.2f} % (worst task "
               f"{100 * grp['worst_task_bone_err_mean']:.2f} %), worst bone of any task "
-              f"{100 * grp['bone_err_max']:.2f} %" + (f"; WA-MPJPE estimated / true {grp['wa_mpjpe_estimated_over_true']:.3f}"
+              f"{100 * grp['bone_err_max']:.2f} %"
+              + (f"; WA-MPJPE estimated / true {grp['wa_mpjpe_estimated_over_true']:.3f}"
                                                      if "wa_mpjpe_estimated_over_true" in grp else ""))
     worst = max(r["bone_err_mean"] for r in rows)
     print(f"worst task's mean bone error {100 * worst:.2f} % (target 3 %)")

@@ -5,7 +5,7 @@ where it was; an init off its keypoints has a camera-space offset, whose depth p
 the body look too near or too far but leaves the camera-space velocities as they are. On a moving
 camera's clip under 4 s an off-centre init keeps its scale unless the velocity cue confirms it (the
 robust start removes the offset). Set-up of
-tests/test_bench_slam_scale.py, cut to 45 frames (the stress benchmark's short clips).
+tests/optim/conftest.py (slam_setup), cut to 45 frames (the stress benchmark's short clips).
 """
 import numpy as np
 import pytest
@@ -16,16 +16,15 @@ from htd_refine.bench.stress import camera_space_offset
 from htd_refine.optim.robust_start import START_GATE
 from htd_refine.optim.scale import estimate_scale
 
-from test_bench_slam_scale import setup  # noqa: F401  (the module fixture)
-
 SL = slice(20, 65)  # 45 frames = 1.5 s: long enough to be calibrated at all
 
 
 def _cut(seq, cues):
-    s = seq.replace(**{k: np.asarray(getattr(seq, k))[SL] for k in ("global_orient", "body_pose", "transl", "R_w2c",
-                                                                     "t_w2c", "K") if np.ndim(getattr(seq, k)) == 3 or k != "K"})
-    c = cues.replace(**{k: np.asarray(getattr(cues, k))[SL] for k in ("kp2d", "kp2d_conf", "vel", "vel_conf", "acc", "acc_conf")
-                        if getattr(cues, k) is not None})
+    keys = [k for k in ("global_orient", "body_pose", "transl", "R_w2c", "t_w2c", "K")
+            if k != "K" or np.ndim(seq.K) == 3]
+    s = seq.replace(**{k: np.asarray(getattr(seq, k))[SL] for k in keys})
+    ckeys = [k for k in ("kp2d", "kp2d_conf", "vel", "vel_conf", "acc", "acc_conf") if getattr(cues, k) is not None]
+    c = cues.replace(**{k: np.asarray(getattr(cues, k))[SL] for k in ckeys})
     return s, c
 
 
@@ -39,8 +38,8 @@ def _estimate(body, seq, cues, **kw):
 
 
 @pytest.mark.parametrize("offset", [[0.5, 0.2, -0.8], [-0.4, 0.3, 0.9]], ids=["near", "far"])
-def test_off_centre_short_clip_under_an_exact_camera_keeps_its_scale(setup, offset):  # noqa: F811
-    body, gt, scene, base, cues = setup
+def test_off_centre_short_clip_under_an_exact_camera_keeps_its_scale(slam_setup, offset):
+    body, gt, scene, base, cues = slam_setup
     init = apply_camera_source(base, scene, "exact", np.random.default_rng(40), body.rest_pelvis().numpy())
     s, c = _cut(camera_space_offset(init, np.array(offset)), cues)
     unguarded = _estimate(body, s, c, guard=False)
@@ -50,9 +49,9 @@ def test_off_centre_short_clip_under_an_exact_camera_keeps_its_scale(setup, offs
     assert res.evidence["centroid_misfit_rel"] > START_GATE and res.evidence["velocity_gain"] < 0.5
 
 
-def test_a_pure_layout_scale_keeps_the_init_centred(setup):  # noqa: F811
+def test_a_pure_layout_scale_keeps_the_init_centred(slam_setup):
     """A SLAM layout ×1.3 without offset: the centroid test does not decline it (the other tests decide)."""
-    body, gt, scene, base, cues = setup
+    body, gt, scene, base, cues = slam_setup
     init = apply_camera_source(base, scene, "slam", np.random.default_rng(40), body.rest_pelvis().numpy(), scale=1.3)
     s, c = _cut(init, cues)
     res = _estimate(body, s, c)
