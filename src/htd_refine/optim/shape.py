@@ -112,34 +112,48 @@ def _bone_factors(seq, body, res: ShapeEstimate, min_conf: float, min_px: float,
     return factors, used
 
 
-def _fit_betas(body, factors: dict, used: list, prior: float) -> tuple[torch.Tensor, torch.Tensor]:
+def _fit_betas(body, factors: dict, used: list, prior: float, robust: float = 0.0,
+               reweights: int = 3) -> tuple[torch.Tensor, torch.Tensor]:
     """Shape coefficients (S,) float64 whose rest bone lengths are the mean shape's (``L0``, returned too)
-    times ``factors``, with a ridge ``prior`` on the non-stature coefficients (LBFGS)."""
+    times ``factors``, with a ridge ``prior`` on the non-stature coefficients (LBFGS).
+
+    robust > 0: iteratively reweighted with the Cauchy weight 1 / (1 + (e / robust)²) of each bone's
+    relative residual e, so one bone the init's pose cannot measure (a shoulder width under a lagging
+    yaw: 0.82 against 0.94–1.06 for the other bones of one GVHMR-like clip) does not pull the stature.
+    """
     f64 = torch.float64
     with torch.no_grad():
         L0 = _bone_lengths(_rest_coco(body, None)).to(f64)
     target = torch.tensor([factors[f"{BONES[b][0]}-{BONES[b][1]}"] for b in used], dtype=f64) * L0[used]
     S = int(body.num_betas)
-    beta = torch.zeros(S, dtype=f64, requires_grad=True)
     reg = torch.full((S,), float(prior), dtype=f64)
     reg[0] = 0.0
-    opt = torch.optim.LBFGS([beta], lr=1.0, max_iter=100, tolerance_grad=1e-10, tolerance_change=1e-12,
-                            line_search_fn="strong_wolfe")
+    w = torch.ones(len(used), dtype=f64)
+    beta0 = torch.zeros(S, dtype=f64)
+    for _ in range(1 + (reweights if robust > 0 else 0)):
+        beta = beta0.clone().requires_grad_(True)
+        opt = torch.optim.LBFGS([beta], lr=1.0, max_iter=100, tolerance_grad=1e-10, tolerance_change=1e-12,
+                                line_search_fn="strong_wolfe")
 
-    def closure():
-        opt.zero_grad()
-        L = _bone_lengths(_rest_coco(body, beta.to(body.dtype))).to(f64)[used]
-        loss = ((L / target - 1.0) ** 2).mean() + (reg * beta**2).sum()
-        loss.backward()
-        return loss
+        def closure():
+            opt.zero_grad()
+            L = _bone_lengths(_rest_coco(body, beta.to(body.dtype))).to(f64)[used]
+            loss = (w * (L / target - 1.0) ** 2).sum() / w.sum() + (reg * beta**2).sum()
+            loss.backward()
+            return loss
 
-    opt.step(closure)
-    return beta.detach(), L0
+        opt.step(closure)
+        beta0 = beta.detach()
+        if robust > 0:
+            with torch.no_grad():
+                e = _bone_lengths(_rest_coco(body, beta0.to(body.dtype))).to(f64)[used] / target - 1.0
+            w = 1.0 / (1.0 + (e / robust) ** 2)
+    return beta0, L0
 
 
 def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, min_frames: int = 10,
                    min_bones: int = 6, bounds: tuple[float, float] = (0.8, 1.2), prior: float = 0.05,
-                   max_frames: int = 600, deadband: float = 0.04) -> ShapeEstimate:
+                   max_frames: int = 600, deadband: float = 0.04, robust: float = 0.03) -> ShapeEstimate:
     """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
 
     seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``;
@@ -150,6 +164,10 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     mean bone-length factor is within ±deadband of 1 keeps the mean shape (``betas`` None): on the dev
     pool, subjects of the mean stature were estimated at 0.966–1.020 (benchmarks/shape_estimate.py),
     and on real GVHMR demo 1 an estimate of 1.034 refined slightly worse than the mean shape.
+    robust: Cauchy scale of the bones' relative residuals in the shape fit (:func:`_fit_betas`; 0 =
+    plain least squares, as before): tuned on the dev pool's seed 0, where it cut the mean bone error
+    of ×0.9 / ×1.1 subjects from 1.34 to 1.21 %; on the held-out seed 1 from 1.27 to 0.70 % and the
+    worst task's from 4.6 to 2.1 % (benchmarks/shape_estimate.py).
     """
     res = ShapeEstimate()
     if not getattr(body, "num_betas", 0):
@@ -165,7 +183,7 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
                       f"(need {min_bones})")
         return res
     f64 = torch.float64
-    b, L0 = _fit_betas(body, factors, used, prior)
+    b, L0 = _fit_betas(body, factors, used, prior, robust)
     if not bool(torch.isfinite(b).all()):
         res.reason = "the shape fit did not converge"
         return res
