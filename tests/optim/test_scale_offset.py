@@ -44,7 +44,8 @@ def test_off_centre_short_clip_under_an_exact_camera_keeps_its_scale(slam_setup,
     s, c = _cut(camera_space_offset(init, np.array(offset)), cues)
     unguarded = _estimate(body, s, c, guard=False)
     assert abs(np.log(unguarded.scale)) > 0.1, unguarded  # keypoint size alone would rescale the exact layout
-    res = _estimate(body, s, c)
+    assert "off its keypoints" not in _estimate(body, s, c).reason  # off by default (docs/benchmark.md)
+    res = _estimate(body, s, c, off_centre_check=True)
     assert res.scale == 1.0 and "off its keypoints" in res.reason, res
     assert res.evidence["centroid_misfit_rel"] > START_GATE and res.evidence["velocity_gain"] < 0.5
 
@@ -54,6 +55,6 @@ def test_a_pure_layout_scale_keeps_the_init_centred(slam_setup):
     body, gt, scene, base, cues = slam_setup
     init = apply_camera_source(base, scene, "slam", np.random.default_rng(40), body.rest_pelvis().numpy(), scale=1.3)
     s, c = _cut(init, cues)
-    res = _estimate(body, s, c)
+    res = _estimate(body, s, c, off_centre_check=True)
     assert res.evidence["centroid_misfit_rel"] < START_GATE, res
     assert "off its keypoints" not in res.reason, res

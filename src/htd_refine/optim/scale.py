@@ -284,6 +284,7 @@ def estimate_scale(
     K: Optional[torch.Tensor] = None,
     kp_deadband: float = 0.07,
     guard: bool = True,
+    off_centre_check: bool = False,
 ) -> ScaleResult:
     """Scale s that matches induced to predicted camera-space speeds (see the module docstring).
 
@@ -302,7 +303,7 @@ def estimate_scale(
         terms = _velocity_terms(joints_world, pelvis_world, R_w2c, t_w2c, vel_hat, fps, vel_conf, mode, window_s,
                                 centroid, smooth_s)
         return guard_keypoint_scale(res, terms, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, fps,
-                                    window_s=window_s, bounds=bounds)
+                                    window_s=window_s, bounds=bounds, off_centre_check=off_centre_check)
     terms = _velocity_terms(joints_world, pelvis_world, R_w2c, t_w2c, vel_hat, fps, vel_conf, mode, window_s, centroid,
                             smooth_s)
     return _velocity_scale(terms, mode, bounds, min_gain, deadband, parts, max_part_disagreement)
@@ -430,7 +431,7 @@ def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_
                          long_clip_s: float = SCALE_LONG_CLIP_S, min_reproj_gain: float = 0.02,
                          short_deadband: float = 0.07, max_vel_loss: float = 0.15,
                          static_camera_m: float = 0.05, offset_gate: Optional[float] = None,
-                         min_vel_gain_off_centre: float = 0.5) -> ScaleResult:
+                         min_vel_gain_off_centre: float = 0.5, off_centre_check: bool = False) -> ScaleResult:
     """Accept a keypoint-size scale only on evidence that it cannot make a given camera worse.
 
     Keypoint size alone cannot tell a layout with the wrong metric scale (which rescaling fixes)
@@ -453,7 +454,9 @@ def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_
       size asks for 15 % or more; on shorter clips (where the velocity residual is noise: a true ×0.55
       raised it 4×) the velocity estimate must not point the other way (s < 1 vs > 1).
 
-    * on a moving camera's clips shorter than ``long_clip_s`` whose init is off its keypoints (median
+    * with ``off_centre_check`` (off by default: on the held-out stress seed it made the worst clip worse,
+      WA-MPJPE ratio 1.37 -> 1.76, by declining a true SLAM scale; docs/benchmark.md), on a moving
+      camera's clips shorter than ``long_clip_s`` whose init is off its keypoints (median
       2D-centroid error above ``offset_gate``, default the robust start's gate
       :data:`~htd_refine.optim.robust_start.START_GATE`, × the keypoint box height), the velocity
       residual must fall by ``min_vel_gain_off_centre`` (50 %) at s. A layout scale about the first
@@ -485,7 +488,7 @@ def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_
     ev["camera_travel_m"] = travel
     long_clip = T / float(fps) >= long_clip_s
     off_centre, off, gate = False, 0.0, START_GATE if offset_gate is None else float(offset_gate)
-    if not long_clip and kp2d is not None:
+    if off_centre_check and not long_clip and kp2d is not None:
         Jc = world_to_camera(_np64(joints_world), _np64(R_w2c), _np64(t_w2c))
         kp = _np64(kp2d)
         cf = np.ones(kp.shape[:2]) if kp2d_conf is None else _np64(kp2d_conf)
