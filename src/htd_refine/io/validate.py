@@ -265,6 +265,15 @@ def check_sequence(seq, path=None):
     return seq
 
 
+#: the fields of a :class:`~htd_refine.sequence.MotionSequence` an output is written from
+MOTION_FIELDS = ("global_orient", "body_pose", "transl", "R_w2c", "t_w2c", "K", "betas")
+
+
+def check_finite_motion(out_path, what: str, seq, **arrays) -> None:
+    """:func:`check_finite_output` on ``seq``'s :data:`MOTION_FIELDS` and any further ``arrays``."""
+    check_finite_output(out_path, what, **{k: getattr(seq, k) for k in MOTION_FIELDS}, **arrays)
+
+
 def check_finite_output(out_path, what: str = "result", **arrays) -> None:
     """Every array finite, else :class:`~htd_refine.core.errors.OutputError` naming the output and the field.
 

@@ -101,7 +101,7 @@ def _refine_one(job: RefineJob, notes: _Log) -> RefineFileResult:
     from ..body import pose_sequence
     from ..io.atomic import atomic_group, save_json
     from ..io.npz import save_sequence_npz
-    from ..io.validate import check_finite_output
+    from ..io.validate import check_finite_motion
     from ..optim.guard import warning_line
     from ..optim.shape import shape_fields
 
@@ -117,16 +117,10 @@ def _refine_one(job: RefineJob, notes: _Log) -> RefineFileResult:
     result = _solve_one(job, seq, body, cues, cue_kind)
     out = pose_sequence(body, result.sequence)
     rs = result.sequence  # nothing non-finite is ever written (exit 2 instead, naming -o and the field)
-    check_finite_output(
+    check_finite_motion(
         _named(job),
         "refined motion",
-        global_orient=rs.global_orient,
-        body_pose=rs.body_pose,
-        transl=rs.transl,
-        R_w2c=rs.R_w2c,
-        t_w2c=rs.t_w2c,
-        K=rs.K,
-        betas=rs.betas,
+        rs,
         joints_world=out.joints,
         feet_world=out.feet,
     )
@@ -197,7 +191,7 @@ def _refine_tracks(job: RefineJob, notes: _Log) -> RefineFileResult:
     from ..body import pose_sequence
     from ..io.atomic import atomic_group, save_json
     from ..io.people import save_people_npz
-    from ..io.validate import check_finite_output
+    from ..io.validate import check_finite_motion
     from ..optim.guard import warning_line
     from ..optim.multi import refine_people
 
@@ -235,15 +229,10 @@ def _refine_tracks(job: RefineJob, notes: _Log) -> RefineFileResult:
         )
     for p in people:  # nothing non-finite is ever written (exit 2 instead)
         s = p.sequence
-        check_finite_output(
+        check_finite_motion(
             _named(job),
             f"refined motion of track {p.track}",
-            global_orient=s.global_orient,
-            body_pose=s.body_pose,
-            transl=s.transl,
-            R_w2c=s.R_w2c,
-            t_w2c=s.t_w2c,
-            K=s.K,
+            s,
             joints_world=p.joints_world,
             feet_world=p.feet_world,
         )

@@ -49,20 +49,14 @@ def write_output(path, seq, to: str = "auto", *, template=None, body=None, units
     units: BVH length unit, "cm" (default) or "m".
     """
     from ...core.errors import InputError
-    from ..validate import check_finite_output, check_fps
+    from ..validate import check_finite_motion, check_fps
 
     p = Path(path)
     check_fps(seq.fps, seq.meta.get("source", "input"), "fps")
-    check_finite_output(
+    check_finite_motion(
         p,
         "motion",
-        global_orient=seq.global_orient,
-        body_pose=seq.body_pose,
-        transl=seq.transl,
-        R_w2c=seq.R_w2c,
-        t_w2c=seq.t_w2c,
-        K=seq.K,
-        betas=seq.betas,
+        seq,
     )
     to = output_format(p, to)
     if to == "gvhmr":
@@ -104,7 +98,7 @@ def write_scene(path, people, to: str, *, body=None, rig: str = "smpl", video=No
     """Write every person of ``people`` into one GLB / FBX / .blend file (formats of :data:`MULTI_PERSON_FORMATS`)."""
     from ...body.mesh import has_mesh
     from ...core.errors import InputError
-    from ..validate import check_finite_output, check_fps
+    from ..validate import check_finite_motion, check_fps
 
     if body is not None and not has_mesh(body):
         raise InputError(
@@ -112,16 +106,10 @@ def write_scene(path, people, to: str, *, body=None, rig: str = "smpl", video=No
         )
     for seq in people:
         check_fps(seq.fps, seq.meta.get("source", "input"), "fps")
-        check_finite_output(
+        check_finite_motion(
             Path(path),
             "motion",
-            global_orient=seq.global_orient,
-            body_pose=seq.body_pose,
-            transl=seq.transl,
-            R_w2c=seq.R_w2c,
-            t_w2c=seq.t_w2c,
-            K=seq.K,
-            betas=seq.betas,
+            seq,
         )
     if to == "glb":
         return export_glb(path, people, body=body, rig=rig)
