@@ -32,7 +32,8 @@ from __future__ import annotations
 
 from typing import Sequence
 
-import torch
+# torch is imported inside the functions that need it: readers, writers and `export --to glb|bvh` use
+# these constants without paying torch's start-up (seconds).
 
 DEFAULT_FPS = 30.0
 
@@ -106,18 +107,22 @@ def tree_levels(parents: Sequence[int]) -> list[list[int]]:
 # ---------------------------------------------------------------------------------------
 def world_to_camera(points_world: torch.Tensor, R_w2c: torch.Tensor, t_w2c: torch.Tensor) -> torch.Tensor:
     """Map world points (T, N, 3) to each frame's camera frame with ``R_w2c (T,3,3)``, ``t_w2c (T,3)``."""
+    import torch
+
     return torch.einsum("tij,tnj->tni", R_w2c, points_world) + t_w2c[:, None, :]
 
 
 def camera_to_world(points_cam: torch.Tensor, R_w2c: torch.Tensor, t_w2c: torch.Tensor) -> torch.Tensor:
     """Inverse of :func:`world_to_camera`."""
+    import torch
+
     return torch.einsum("tji,tnj->tni", R_w2c, points_cam - t_w2c[:, None, :])
 
 
 def camera_centres(R_w2c, t_w2c):
     """World positions (..., 3) m of the camera centres, ``C = −R_w2cᵀ t_w2c``, from ``R_w2c (...,3,3)``
     and ``t_w2c (...,3)``: a torch tensor for torch inputs, else a numpy array (dtype kept)."""
-    if isinstance(R_w2c, torch.Tensor):
+    if hasattr(R_w2c, "detach"):  # a torch tensor (checked without importing torch)
         return -(R_w2c.transpose(-1, -2) @ t_w2c[..., None])[..., 0]
     import numpy as np
 
@@ -136,6 +141,8 @@ def project(points_cam: torch.Tensor, K: torch.Tensor, min_depth: float = 1e-3) 
     xy = points_cam[..., :2] / z
     fx, fy = K[:, 0, 0, None], K[:, 1, 1, None]
     cx, cy = K[:, 0, 2, None], K[:, 1, 2, None]
+    import torch
+
     return torch.stack((xy[..., 0] * fx + cx, xy[..., 1] * fy + cy), dim=-1)
 
 

@@ -1,13 +1,28 @@
 """Body models: the open default skeleton and the SMPL family (user-supplied model files)."""
-from .base import BodyModel, BodyOutput, forward_kinematics
-from .skeleton import SkeletonBody
+from __future__ import annotations
+
+import importlib
 
 __all__ = ["BodyModel", "BodyOutput", "SkeletonBody", "forward_kinematics", "make_body"]
+
+#: Re-exported on first use (PEP 562): importing this package (e.g. for the numpy-only :mod:`.mesh` of
+#: ``export --to glb``) must not import torch, which the body models need.
+_LAZY = {"BodyModel": "base", "BodyOutput": "base", "forward_kinematics": "base", "SkeletonBody": "skeleton"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def make_body(kind: str = "skeleton", family: str = "smpl", model_path=None, **kw) -> BodyModel:
     """Build a body by name: ``"skeleton"`` (default, open) or ``"smpl"``/``"smplh"``/``"smplx"`` from ``model_path``."""
     if kind == "skeleton":
+        from .skeleton import SkeletonBody
+
         return SkeletonBody(family=family, **kw)
     if kind in ("smpl", "smplh", "smplx"):
         if model_path is None:
@@ -23,6 +38,8 @@ def pose_sequence(body: BodyModel, seq, device=None, chunk: int = 4096) -> BodyO
     from dataclasses import fields
 
     import torch
+
+    from .base import BodyOutput
 
     d = seq.torch(device=device or body.device, dtype=body.dtype)
     betas = d["betas"] if body.num_betas and d["betas"] is not None and d["betas"].shape[-1] <= body.num_betas else None

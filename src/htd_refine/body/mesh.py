@@ -15,11 +15,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from importlib import resources
+from types import SimpleNamespace
 from typing import Optional
 
 import numpy as np
 
 DEFAULT_MESH = "body_mesh_default.npz"
+SKELETON_ASSET = "skeleton_default.json"  # the open skeleton's (body/skeleton.py's DEFAULT_ASSET)
 MAX_INFLUENCES = 4
 
 
@@ -76,6 +78,42 @@ def has_mesh(body) -> bool:
     return isinstance(body, (SkeletonBody, SMPLBody))
 
 
+def open_rest_joints(family: str = "smpl", betas=None) -> np.ndarray:
+    """(24,3) float64 rest joints (m, model origin) of the shipped open skeleton for ``family`` and shape
+    ``betas``: :meth:`SkeletonBody(family).rest_joints(betas) <htd_refine.body.skeleton.SkeletonBody.rest_joints>`
+    in numpy, so that ``export --to glb`` needs no torch (tests/test_export_no_torch.py compares the two)."""
+    import json
+
+    from ..conventions import FAMILY_REST_PELVIS, check_family
+
+    a = json.loads(resources.files("htd_refine.body").joinpath("assets", SKELETON_ASSET).read_text())
+    joints = np.asarray(a["joints_rest"], np.float64).reshape(24, 3)
+    dirs = np.asarray(a.get("shape", {}).get("joints_dirs", []), np.float64).reshape(-1, 24, 3)
+    b = _betas_for(SimpleNamespace(num_betas=len(dirs)), betas)
+    if b is not None:
+        joints = joints + np.einsum("s,sjc->jc", b, dirs[:len(b)])
+    return joints - joints[0] + np.asarray(FAMILY_REST_PELVIS[check_family(family)], np.float64)
+
+
+def _open_mesh(rest: np.ndarray, b: Optional[np.ndarray], parents, a: dict) -> SkinnedMesh:
+    """The open mesh asset ``a`` (:func:`load_mesh_asset`) for rest joints ``rest`` and applicable betas ``b``."""
+    v = a["vertices"].astype(np.float64)
+    if b is not None:
+        v = v + np.einsum("s,svc->vc", b, a["shape_dirs"][:len(b)].astype(np.float64))
+    v = v + rest[0]  # asset vertices are relative to the pelvis, as the skeleton's rest joints
+    return SkinnedMesh(v, a["faces"].astype(np.int64), a["joint_indices"].astype(np.int64),
+                       a["joint_weights"].astype(np.float64), rest, tuple(parents), str(a["source"]))
+
+
+def open_skinned_mesh(family: str = "smpl", betas=None) -> SkinnedMesh:
+    """:func:`skinned_mesh` of the shipped open body (``SkeletonBody(family)``) without torch (float64)."""
+    from ..conventions import SMPL_PARENTS
+
+    a = load_mesh_asset()
+    b = _betas_for(SimpleNamespace(num_betas=len(a["shape_dirs"])), betas)
+    return _open_mesh(open_rest_joints(family, betas), b, SMPL_PARENTS, a)
+
+
 def skinned_mesh(body, betas=None, asset=None) -> SkinnedMesh:
     """Rest mesh of ``body`` for shape ``betas`` (the sequence's; ignored where the body has fewer coefficients)."""
     import torch
@@ -87,13 +125,7 @@ def skinned_mesh(body, betas=None, asset=None) -> SkinnedMesh:
     bt = None if b is None else torch.as_tensor(b, dtype=body.dtype)
     rest = body.rest_joints(bt).detach().cpu().double().numpy()
     if isinstance(body, SkeletonBody):
-        a = load_mesh_asset(asset)
-        v = a["vertices"].astype(np.float64)
-        if b is not None:
-            v = v + np.einsum("s,svc->vc", b, a["shape_dirs"][:len(b)].astype(np.float64))
-        v = v + rest[0]  # asset vertices are relative to the pelvis, as the skeleton's rest joints
-        return SkinnedMesh(v, a["faces"].astype(np.int64), a["joint_indices"].astype(np.int64),
-                           a["joint_weights"].astype(np.float64), rest, tuple(body.parents), str(a["source"]))
+        return _open_mesh(rest, b, body.parents, load_mesh_asset(asset))
     if isinstance(body, SMPLBody):
         v = body.v_template.detach().cpu().double().numpy()
         if b is not None:

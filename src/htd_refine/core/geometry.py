@@ -21,8 +21,9 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-from . import rotations as roma  # roma's two conversions without torch._dynamo
-import torch
+
+# torch (and .rotations, roma's two conversions without torch._dynamo) are imported inside the functions:
+# io.validate re-exports these, and readers/writers that never call them must not pay torch's start-up.
 
 __all__ = [
     "rigid_transform_root",
@@ -40,6 +41,8 @@ def _numpy_in_numpy_out(fn):
     def wrapper(*args):
         if not any(isinstance(a, np.ndarray) for a in args):
             return fn(*args)
+        import torch
+
         out = fn(*(torch.from_numpy(np.array(a, np.float64)) for a in args))
         return tuple(o.numpy() for o in out)
 
@@ -62,6 +65,10 @@ def rigid_transform_root(
     global_orient (T,3) axis-angle, transl (T,3) m, R (T,3,3), t (T,3) m, J0 (3,)|(T,3) m.
     Returns (global_orient', transl') in the new frame.
     """
+    import torch
+
+    from . import rotations as roma
+
     J0 = torch.as_tensor(J0, dtype=transl.dtype, device=transl.device).expand_as(transl)
     R_root = roma.rotvec_to_rotmat(global_orient)
     go_new = roma.rotmat_to_rotvec(R @ R_root)
@@ -95,6 +102,10 @@ def extrinsics_from_roots(
     ``R_w2c = R_camroot R_worldroot^T`` and, from ``J0 + τ_c = R_w2c (J0 + τ_w) + t_w2c``,
     ``t_w2c = (I − R_w2c) J0 + τ_c − R_w2c τ_w``. Returns R_w2c (T,3,3), t_w2c (T,3) m.
     """
+    import torch
+
+    from . import rotations as roma
+
     J0 = torch.as_tensor(J0, dtype=transl_w.dtype, device=transl_w.device).expand_as(transl_w)
     R_w = roma.rotvec_to_rotmat(go_w)
     R_c = roma.rotvec_to_rotmat(go_c)

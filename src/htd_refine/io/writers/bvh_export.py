@@ -44,9 +44,13 @@ def _rest_joints(body, betas) -> np.ndarray:
 
 def bvh_skeleton(seq, body=None):
     """(names, parents, offsets (J,3) metres, J0 (3,)) of the exported skeleton."""
-    body = default_body(seq.family, body)
     J = 24 if seq.body_pose.shape[1] == 69 else 22
-    rest = _rest_joints(body, seq.betas)[:J]
+    if body is None:  # the open skeleton, mean shape (an HMR file's betas are not its coefficients); no torch
+        from ...body.mesh import open_rest_joints
+
+        rest = open_rest_joints(seq.family)[:J]
+    else:
+        rest = _rest_joints(body, seq.betas)[:J]
     parents = np.array(SMPL_PARENTS[:J])
     offsets = rest - rest[np.maximum(parents, 0)]
     offsets[0] = 0.0

@@ -64,28 +64,53 @@ class _Bin:
         return len(self.accessors) - 1
 
 
-def _quats(R: np.ndarray) -> np.ndarray:
-    """(T,3,3) rotations → (T,4) unit quaternions x, y, z, w, sign-continuous in time."""
-    from scipy.spatial.transform import Rotation
-
-    q = Rotation.from_matrix(np.asarray(R, np.float64).reshape(-1, 3, 3)).as_quat()
+def _continuous(q: np.ndarray) -> np.ndarray:
+    """(T,4) quaternions with each one's sign chosen nearest the previous one (LINEAR keys take the short way)."""
+    q = q.copy()
     for t in range(1, len(q)):
         if np.dot(q[t], q[t - 1]) < 0:
             q[t] = -q[t]
     return q
 
 
+def _quats(R: np.ndarray) -> np.ndarray:
+    """(T,3,3) rotations → (T,4) unit quaternions x, y, z, w, sign-continuous in time.
+
+    Numpy (the largest-component method, as scipy's ``Rotation.from_matrix``): scipy's import alone costs
+    about a second, most of ``export --to glb``'s start-up."""
+    R = np.asarray(R, np.float64).reshape(-1, 3, 3)
+    tr = np.trace(R, axis1=1, axis2=2)
+    choice = np.argmax(np.stack((R[:, 0, 0], R[:, 1, 1], R[:, 2, 2], tr), 1), 1)
+    q = np.empty((len(R), 4))
+    for i in range(3):
+        s = choice == i
+        j, k = (i + 1) % 3, (i + 2) % 3
+        q[s, i] = 1 - tr[s] + 2 * R[s, i, i]
+        q[s, j] = R[s, j, i] + R[s, i, j]
+        q[s, k] = R[s, k, i] + R[s, i, k]
+        q[s, 3] = R[s, k, j] - R[s, j, k]
+    s = choice == 3
+    q[s] = np.stack((R[s, 2, 1] - R[s, 1, 2], R[s, 0, 2] - R[s, 2, 0], R[s, 1, 0] - R[s, 0, 1], 1 + tr[s]), 1)
+    return _continuous(q / np.linalg.norm(q, axis=1, keepdims=True))
+
+
+def _quats_from_rotvec(rv: np.ndarray) -> np.ndarray:
+    """(T,3) axis-angle (rad) → (T,4) unit quaternions x, y, z, w, sign-continuous in time."""
+    rv = np.asarray(rv, np.float64).reshape(-1, 3)
+    theta = np.linalg.norm(rv, axis=1)
+    small = theta < 1e-6
+    scale = np.where(small, 0.5 - theta ** 2 / 48, np.sin(theta / 2) / np.where(small, 1.0, theta))
+    return _continuous(np.concatenate((rv * scale[:, None], np.cos(theta / 2)[:, None]), 1))
+
+
 def local_rotations(seq, num_joints: int) -> np.ndarray:
     """(T,J,4) local joint quaternions (x, y, z, w) of a sequence (root = global orientation)."""
-    from scipy.spatial.transform import Rotation
-
     T = seq.num_frames
     pose = np.zeros((T, num_joints, 3))
     pose[:, 0] = seq.global_orient
     bp = np.asarray(seq.body_pose, np.float64).reshape(T, -1, 3)[:, :num_joints - 1]
     pose[:, 1:1 + bp.shape[1]] = bp
-    R = Rotation.from_rotvec(pose.reshape(-1, 3)).as_matrix().reshape(T, num_joints, 3, 3)
-    return np.stack([_quats(R[:, j]) for j in range(num_joints)], axis=1)
+    return np.stack([_quats_from_rotvec(pose[:, j]) for j in range(num_joints)], axis=1)
 
 
 def frame_times(seq) -> np.ndarray:
@@ -114,11 +139,12 @@ def camera_intrinsics(seq):
     return K, (w, h)
 
 
-def person_rig(seq, body):
-    """(mesh, number of joints, rest joints (J,3)) of one person."""
-    from ...body.mesh import skinned_mesh
+def person_rig(seq, body=None):
+    """(mesh, number of joints, rest joints (J,3)) of one person: ``body``'s surface, or with None the open
+    body of the sequence's family (computed without torch: ``export --to glb`` never imports it)."""
+    from ...body.mesh import open_skinned_mesh, skinned_mesh
 
-    mesh = skinned_mesh(body, seq.betas)
+    mesh = open_skinned_mesh(seq.family, seq.betas) if body is None else skinned_mesh(body, seq.betas)
     J = mesh.rest_joints.shape[0]
     return mesh, J, mesh.rest_joints
 
@@ -126,7 +152,6 @@ def person_rig(seq, body):
 def glb_document(people: Sequence, *, body=None, rig: str = "smpl", camera: bool = True):
     """(glTF JSON dict, binary chunk bytes) for ``people`` (MotionSequence list)."""
     from ...body.mesh import vertex_normals
-    from ..validate import default_body
 
     fps = float(people[0].fps)
     buf = _Bin()
@@ -135,8 +160,7 @@ def glb_document(people: Sequence, *, body=None, rig: str = "smpl", camera: bool
     scene_nodes: list[int] = []
     t_all = [frame_times(p) for p in people]
     for k, seq in enumerate(people):
-        b = default_body(seq.family, body)
-        mesh, J, rest = person_rig(seq, b)
+        mesh, J, rest = person_rig(seq, body)
         names = bone_names(rig, J)
         parents = SMPL_PARENTS[:J]
         track = seq.meta.get("track", k) if isinstance(seq.meta, dict) else k
