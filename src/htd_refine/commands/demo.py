@@ -122,7 +122,7 @@ def write_visuals(out_dir: Path, gt_seq, init, refined, args) -> None:
     h = m_ref.image_size[1]
     scale = min(1.0, args.render_height / h) if args.render_height > 0 else 1.0
     stats = render_video(out_dir / "demo.mp4", [m_init, m_ref],
-                         # capsules: the skinned body costs ~6x the world view's drawing (docs/export.md); view.html has it
-                         options=RenderOptions(scale=scale, progress=not args.quiet, joint="left_ankle", body="capsules"))
+                         # the skinned body (z-buffered in NumPy: ~2.5x the capsules' world-view drawing, docs/export.md)
+                         options=RenderOptions(scale=scale, progress=not args.quiet, joint="left_ankle", body="mesh"))
     write_viewer(out_dir / "view.html", [m_gt, m_init, m_ref], title="htd-refine demo", joint="left_ankle")
     print(f"wrote {out_dir}/demo.mp4 ({stats.summary()}) and {out_dir}/view.html")

@@ -190,19 +190,27 @@ class WorldPanel:
         n = self.trail[-1]
         self._polyline(d, f, self.cam_path[max(0, tc - n): tc + n + 1], mix(CAMERA, GROUND, 0.5), max(int(u), 1))
         self._frustum(d, f, self.motions[-1], tc)
-        # bodies: every capsule of every motion in one depth order
-        prims = []
+        # bodies: every capsule of every motion in one depth order; skinned bodies in one z-buffer when every
+        # body drawn is one (else their triangles join the capsules' painter order)
+        prims, bodies = [], []
         for k, m in enumerate(self.motions):
             t = self.lookups[k][f]
             if t < 0:
                 continue
-            J = m.joints[t]
             verts = self.meshes.vertices(k, t) if self.meshes is not None else None
             if verts is not None:
-                from .mesh_draw import mesh_prims
+                bodies.append((self.cam.to_camera(f, verts), self.meshes.faces(k), m.colour))
+        mixed = len(bodies) != sum(self.lookups[k][f] >= 0 for k in range(len(self.motions)))
+        if bodies and mixed:
+            from .mesh_draw import mesh_prims
 
-                prims += mesh_prims(self.cam.to_camera(f, verts), self.meshes.faces(k), m.colour, self.cam.project_cam)
+            for v, faces, colour in bodies:
+                prims += mesh_prims(v, faces, colour, self.cam.project_cam)
+        for k, m in enumerate(self.motions):
+            t = self.lookups[k][f]
+            if t < 0 or (self.meshes is not None and self.meshes.has(k)):
                 continue
+            J = m.joints[t]
             cam = self.cam.to_camera(f, J)
             for a, b, r in BONES:
                 za, zb = cam[a, 2], cam[b, 2]
@@ -223,6 +231,10 @@ class WorldPanel:
             else:
                 rad = self.cam.f * r / (0.5 * (ca[2] + cb[2]))
                 shaded_capsule(d, pa, pb, rad, colour)
+        if bodies and not mixed:
+            from .mesh_draw import draw_meshes
+
+            draw_meshes(img, bodies, self.cam.project_cam)
         s = ui_size(self.size[1])
         if self._hud is None or self._hud[0] != title:
             items = [(m.label, m.colour) for m in _unique_labels(self.motions)]
