@@ -2,7 +2,8 @@
 """Size and speed of ``export --to glb|fbx|blend`` on a long motion (default 1,000 frames at 30 fps).
 
 Prints: the GLB's size; the GLB writer's time in-process (median of --repeats) and ``htd-refine export``
-end to end (process start included); with a bpy Python (``--bpy-python``, default $HTD_REFINE_BPY_PYTHON)
+end to end (process start included), wall and CPU; ``python -X importtime`` of that export (the slowest top-level
+imports, and whether torch or scipy were imported: ``--to glb`` needs neither); with a bpy Python (``--bpy-python``, default $HTD_REFINE_BPY_PYTHON)
 and/or a Blender executable (``--blender``, default ``blender`` on PATH): their start-up alone
 (``import bpy`` / ``blender -b --python-expr pass``) and the FBX / .blend export end to end, start-up included.
 The targets of issue 20: GLB ≤ 5 MB and ≤ 5 s for 1,000 frames.
@@ -49,6 +50,30 @@ def timed(cmd, env=None) -> float:
     return dt
 
 
+def timed_cpu(cmd, env=None) -> tuple[float, float]:
+    """(wall s, CPU s of the child) of a command."""
+    before = os.times()
+    wall = timed(cmd, env)
+    after = os.times()
+    return wall, (after.children_user - before.children_user) + (after.children_system - before.children_system)
+
+
+def import_profile(cmd, env) -> tuple[float, list, bool, bool]:
+    """``-X importtime`` of ``cmd`` (a ``python -m ...`` list): (total s of top-level imports, the 5 slowest
+    [(module, s)], torch imported, scipy imported)."""
+    r = subprocess.run([cmd[0], "-X", "importtime", *cmd[1:]], capture_output=True, text=True, env=env)
+    top, names = [], set()
+    for line in r.stderr.splitlines():
+        if not line.startswith("import time:") or "|" not in line:
+            continue
+        _, cum, name = line.split("|")
+        if cum.strip().isdigit():
+            names.add(name.strip().split(".")[0])
+            if not name.startswith("  "):  # a top-level import (nested ones are indented)
+                top.append((name.strip(), int(cum) / 1e6))
+    return sum(t for _, t in top), sorted(top, key=lambda x: -x[1])[:5], "torch" in names, "scipy" in names
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=1000)
@@ -77,13 +102,20 @@ def main(argv=None) -> int:
         size = glb.stat().st_size
         env = dict(os.environ, PYTHONPATH=str(REPO / "src"))
         cli = [sys.executable, "-m", "htd_refine", "export", str(npz), "-o", str(td / "cli.glb"), "--force"]
-        e2e = statistics.median(timed(cli, env) for _ in range(args.repeats))
+        runs = [timed_cpu(cli, env) for _ in range(args.repeats)]
+        e2e, e2e_cpu = statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs)
         base = statistics.median(timed([sys.executable, "-m", "htd_refine", "inspect", str(npz)], env)
                                  for _ in range(args.repeats))
-        print(f"{args.frames} frames at {args.fps:g} fps, one person, open body")
+        imp, slowest, torch_in, scipy_in = import_profile(cli, env)
+        load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+        print(f"{args.frames} frames at {args.fps:g} fps, one person, open body; load average {load:.1f} on "
+              f"{os.cpu_count()} CPUs")
         print(f"GLB: {size / 1e6:.2f} MB; writer in-process {statistics.median(times):.3f} s (median of {args.repeats}); "
-              f"`htd-refine export --to glb` end to end {e2e:.2f} s (`htd-refine inspect` of the same npz, i.e. process "
-              f"start and reading: {base:.2f} s)")
+              f"`htd-refine export --to glb` end to end {e2e:.2f} s wall, {e2e_cpu:.2f} s CPU (median of {args.repeats}; "
+              f"`htd-refine inspect` of the same npz, which imports torch: {base:.2f} s)")
+        print(f"-X importtime of that export: top-level imports {imp:.2f} s; slowest "
+              + ", ".join(f"{n} {t:.2f} s" for n, t in slowest)
+              + f"; torch imported: {'yes' if torch_in else 'no'}; scipy imported: {'yes' if scipy_in else 'no'}")
         if args.bpy_python:
             start = timed([args.bpy_python, "-c", "import bpy"])
             for to in ("fbx", "blend"):
