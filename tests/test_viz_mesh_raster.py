@@ -81,3 +81,37 @@ def test_body_matches_the_painter_path():
     assert np.mean(np.abs(A[both] - B[both]).sum(-1) == 0) > 0.9  # same flat shades
     tris, cols = _front_faces(v, m.faces, colour)
     assert len(tris) < len(m.faces) * 0.6  # back faces culled
+
+
+def test_world_view_bodies_and_mixed_capsules():
+    """The world view draws skinned bodies (z-buffer) and, where a motion has no parameters, capsules with the
+    bodies' triangles in the capsules' painter order: both colours show in both cases."""
+    import dataclasses
+
+    from htd_refine.bench.retarget import synthetic_walk_params
+    from htd_refine.sequence import MotionSequence
+    from htd_refine.viz.render import _meshes
+    from htd_refine.viz.scene import frame_lookup, ground_height, motion_from_sequence, timeline
+    from htd_refine.viz.world import WorldPanel
+
+    T = 4
+    go, bp, tr = synthetic_walk_params(T, 30.0, np.random.default_rng(0))
+    R = np.tile(np.diag([1.0, -1.0, -1.0]), (T, 1, 1))
+    seq = MotionSequence(global_orient=go, body_pose=bp, transl=tr, R_w2c=R, t_w2c=np.tile([0.0, 1.0, 4.0], (T, 1)),
+                         K=np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]]), fps=30.0, family="smpl",
+                         image_size=(640, 480))
+    other = seq.replace(transl=seq.transl + [0.8, 0.0, 0.0])
+    a = motion_from_sequence(seq, "init", colour=(250, 120, 20))
+    b = motion_from_sequence(other, "refined", colour=(20, 140, 250))
+
+    def colours(ms):
+        start, stop = timeline(ms)
+        w = WorldPanel(ms, [frame_lookup(m, start, stop) for m in ms], (400, 400), ground_height(ms), meshes=_meshes(ms))
+        px = np.asarray(w.render(1)).reshape(-1, 3).astype(float)
+        return [int((np.abs(px / np.maximum(px.sum(1, keepdims=True), 1) - np.array(c) / sum(c)).sum(1) < 0.05).sum())
+                for c in (a.colour, b.colour)]
+
+    both = colours([a, b])
+    assert min(both) > 1000, both  # two skinned bodies (the legend swatches alone: ~100-170 px)
+    mixed = colours([dataclasses.replace(a, sequence=None), b])  # the first has no parameters: capsules
+    assert min(mixed) > 1000, mixed
