@@ -125,8 +125,9 @@ def test_limbs_keep_volume_when_walking():
     vol = np.array([_segment_volumes(posed[t], m.faces, owner, J[t]) for t in range(seq.num_frames)]) / rest - 1
     worst = float(np.abs(vol[:, limbs]).max())
     assert worst < 0.10, f"a limb segment's volume changes by {worst:.1%}"
-    # Known limit (docs/export.md): arms lowered from the T-pose rest lose up to ~25 % of the upper-arm
-    # segment's cone volume at the armpit with plain 4-weight LBS; this bound guards against worse.
+    # Known limit (docs/export.md, scripts/limb_volume_study.py): arms lowered from the T-pose rest lose up to ~25 %
+    # of the upper-arm segment's cone volume at the armpit with plain 4-weight LBS (Anny's own rig bound in its
+    # A-pose: ~17 % against the same rest); this bound guards against worse.
     assert float(np.abs(vol[:, upper_arms]).max()) < 0.30
     # and the skinned surface follows the skeleton: the posed mesh still encloses every joint
     for t in (0, 15, 30, 45):
