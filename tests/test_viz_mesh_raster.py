@@ -115,3 +115,17 @@ def test_world_view_bodies_and_mixed_capsules():
     assert min(both) > 1000, both  # two skinned bodies (the legend swatches alone: ~100-170 px)
     mixed = colours([dataclasses.replace(a, sequence=None), b])  # the first has no parameters: capsules
     assert min(mixed) > 1000, mixed
+
+
+def test_batches_of_bounded_size_give_the_same_picture(monkeypatch):
+    import htd_refine.viz.mesh_draw as md
+
+    rng = np.random.default_rng(0)
+    tris = rng.uniform(-20, 220, (60, 3, 2))
+    z = rng.uniform(1, 5, (60, 3))
+    cols = rng.integers(1, 255, (60, 3)).astype(np.uint8)
+    ref = md.rasterise((200, 200), tris, z, cols)
+    monkeypatch.setattr(md, "MAX_SAMPLES", 64)  # many small batches, and single big triangles over the limit
+    out = md.rasterise((200, 200), tris, z, cols)
+    assert out[2] == ref[2] and np.array_equal(out[0], ref[0]) and np.array_equal(out[1], ref[1])
+    assert ref[1].sum() > 5000

@@ -85,6 +85,10 @@ def _front_faces(cam_vertices: np.ndarray, faces: np.ndarray, colour):
     return tri, table[inv.ravel()]
 
 
+#: pixel samples evaluated at once by :func:`rasterise` (each costs ~50 bytes of temporaries)
+MAX_SAMPLES = 1 << 21
+
+
 def rasterise(size: tuple[int, int], tris_px: np.ndarray, tris_z: np.ndarray, colours: np.ndarray):
     """Z-buffered flat triangles on a (W,H) image: ``(rgb (h,w,3) uint8, mask (h,w) bool, (x0, y0))``, the colours and
     covered pixels of the box ``x0 <= x < x0 + w, y0 <= y < y0 + h`` around them (None where nothing is covered).
@@ -115,9 +119,13 @@ def rasterise(size: tuple[int, int], tris_px: np.ndarray, tris_z: np.ndarray, co
     key = key[:, 0] * 64 + key[:, 1]
     iz = 1.0 / np.asarray(tris_z, np.float64)
     samples_idx, samples_inv, samples_tri = [], [], []
+    batches = []
     for kk in np.unique(key[ok]):
         sel = np.flatnonzero(ok & (key == kk))
         sx, sy = 1 << int(kk // 64), 1 << int(kk % 64)
+        step = max(1, MAX_SAMPLES // (sx * sy))  # bounded memory for big triangles (a body close to the camera)
+        batches += [(sel[i:i + step], sx, sy) for i in range(0, len(sel), step)]
+    for sel, sx, sy in batches:
         ox, oy = np.meshgrid(np.arange(sx), np.arange(sy))
         X = lo[sel, 0, None] + ox.ravel()[None]
         Y = lo[sel, 1, None] + oy.ravel()[None]
