@@ -119,15 +119,45 @@ def main(argv=None) -> int:
         if args.bpy_python:
             start = timed([args.bpy_python, "-c", "import bpy"])
             for to in ("fbx", "blend"):
-                dt = timed([sys.executable, "-m", "htd_refine", "export", str(npz), "--to", to, "-o", str(td / f"m.{to}"),
-                            "--blender", args.bpy_python, "--force"], env)
+                dt = timed(
+                    [
+                        sys.executable,
+                        "-m",
+                        "htd_refine",
+                        "export",
+                        str(npz),
+                        "--to",
+                        to,
+                        "-o",
+                        str(td / f"m.{to}"),
+                        "--blender",
+                        args.bpy_python,
+                        "--force",
+                    ],
+                    env,
+                )
                 print(f"{to.upper()} via bpy ({args.bpy_python}): end to end {dt:.2f} s, of which `import bpy` alone "
                       f"{start:.2f} s; file {(td / f'm.{to}').stat().st_size / 1e6:.2f} MB")
         if args.blender:
             start = timed([args.blender, "-b", "--factory-startup", "--python-expr", "pass"], _env("exe"))
             for to in ("fbx", "blend"):
-                dt = timed([sys.executable, "-m", "htd_refine", "export", str(npz), "--to", to, "-o", str(td / f"b.{to}"),
-                            "--blender", args.blender, "--force"], env)
+                dt = timed(
+                    [
+                        sys.executable,
+                        "-m",
+                        "htd_refine",
+                        "export",
+                        str(npz),
+                        "--to",
+                        to,
+                        "-o",
+                        str(td / f"b.{to}"),
+                        "--blender",
+                        args.blender,
+                        "--force",
+                    ],
+                    env,
+                )
                 print(f"{to.upper()} via {args.blender}: end to end {dt:.2f} s, of which Blender's start-up alone "
                       f"{start:.2f} s; file {(td / f'b.{to}').stat().st_size / 1e6:.2f} MB")
     return 0

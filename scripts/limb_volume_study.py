@@ -2,7 +2,7 @@
 """How much each limb segment of the open skinned body changes volume on the walk of the mesh test, and why
 the upper arm is the exception (docs/export.md, "The open skinned body").
 
-The measure (as tests/test_body_mesh.py's volume test): each face belongs to the joint that most of its
+The measure (as tests/body/test_mesh.py's volume test): each face belongs to the joint that most of its
 vertices are weighted on first; a segment's volume is the signed volume of the cones from its joint to its faces,
 which a rigid motion of the segment leaves unchanged, so only skinning changes it. Figures are the worst frame's
 |volume / reference - 1| on a 60-frame walk (knees to 63°, elbows to 46°, arms lowered ~70° from the T-pose).
@@ -33,7 +33,7 @@ LIMBS = ("left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "righ
 
 
 def walk(T=60, fps=30.0):
-    """The walk of tests/test_body_mesh.py (the same numbers)."""
+    """The walk of tests/body/test_mesh.py (the same numbers)."""
     from htd_refine.bench.retarget import synthetic_walk_params
     from htd_refine.sequence import MotionSequence
 

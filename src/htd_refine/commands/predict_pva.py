@@ -26,7 +26,8 @@ def read_keypoints_npz(path: Path, fps_override=None) -> dict:
     """Read a keypoints npz (see module doc) → dict(kp2d, kp2d_conf, K, fps, bbx_xys); InputError on bad fields."""
     import numpy as np
 
-    from ..io.npz import InputError, npz_get
+    from ..core.errors import InputError
+    from ..io.npz import npz_get
     from ..io.validate import as_array, check_fps, check_intrinsics, check_min_frames
 
     try:
@@ -77,13 +78,12 @@ def _is_keypoints_npz(path: Path) -> bool:
 def run(args) -> int:
     import torch
 
+    from ..core.device import check_device
+    from ..core.errors import InputError
     from ..cues.cues import save_cues_npz
     from ..cues.predict import predict_cues, predict_from_keypoints
-    from ..io.npz import InputError
-    from .refine import read_any
-
     from ..io.atomic import check_outputs
-    from ..io.validate import check_device, check_pva_model
+    from .refine import read_any
 
     torch.set_num_threads(max(1, args.threads))
     path = Path(args.input)
@@ -91,7 +91,9 @@ def run(args) -> int:
     check_outputs(args, [("-o", args.out)])
     check_device(args.device)
     if args.model:
-        check_pva_model(args.model, "--model")
+        from ..cues.pva.checkpoint import check_model_file  # builds the network it describes (meta device first)
+
+        check_model_file(args.model, "--model")
     if _is_keypoints_npz(path):
         d = read_keypoints_npz(path, args.fps)
         cues = predict_from_keypoints(d["kp2d"], d["kp2d_conf"], d["K"], d["fps"], model_path=args.model,

@@ -77,12 +77,17 @@ class TrainConfig:
     dyn_base: str = "none"  # "init": vel/acc heads correct the init's smoothed dynamics
     schedule: str = "cosine"  # "cosine" (warm-up + cosine to 2 %) or "step" (halve at 40/60/80 %)
     fps: float = 30.0  # the rate the windows are sampled at (inference resamples to it)
+    cam_feat_dim: int = 0  # > 0: the camera stream (issue 27)
+    dyn_frame: str = "camera"  # "stabilised": targets with the camera's own motion removed
+    uncertainty: bool = False  # per joint-frame log-std heads (Gaussian NLL, detached mean)
+    init_from: str = ""  # a model file whose weights start this run (fine-tuning); new modules start neutral
 
     def model_config(self) -> PVANetConfig:
         return PVANetConfig(encoder="keypoint", d_model=self.width, n_blocks=self.blocks, n_heads=self.heads,
                             dropout=self.dropout, kp_hidden=2 * self.width, dyn_dim=self.width,
                             dyn_heads=self.heads, dyn_blocks=2, init_feat_dim=self.init_feat_dim,
-                            dyn_base=self.dyn_base)
+                            dyn_base=self.dyn_base, cam_feat_dim=self.cam_feat_dim, dyn_frame=self.dyn_frame,
+                            uncertainty=self.uncertainty)
 
     def loss_config(self) -> PVALossConfig:
         return PVALossConfig(alpha_h=self.alpha_h, alpha_v=self.alpha_v, alpha_a=self.alpha_a, alpha_tgm=self.alpha_tgm)
@@ -101,7 +106,32 @@ def _collate(windows: Sequence[dict], keys: Sequence[str]) -> dict[str, torch.Te
     return {k: torch.from_numpy(np.stack([w[k] for w in windows])) for k in keys if k in windows[0]}
 
 
-TRAIN_KEYS = ("kp_feat", "kp_conf", "valid", "kp2d", "kp2d_weight", "vel", "acc", "init_feat")
+TRAIN_KEYS = ("kp_feat", "kp_conf", "valid", "kp2d", "kp2d_weight", "vel", "acc", "init_feat", "cam_feat")
+#: Modules a fine-tune may add to its parent model (they start neutral: zero last layers).
+NEW_MODULE_PREFIXES = ("encoder.cam_mlp.", "vel_head.unc.", "acc_head.unc.")
+
+
+def init_from_parent(model: PVANet, path) -> dict:
+    """Load the weights (and target statistics) of the model file ``path`` into ``model``.
+
+    Every parameter of the parent must fit; the only ones allowed to be missing from it are the
+    new modules of :data:`NEW_MODULE_PREFIXES`, which start neutral, so ``model`` computes exactly
+    the parent's function at step 0. Returns the parent's ``extra``."""
+    from .pva import load_model
+
+    parent, pextra = load_model(path)
+    pc, mc = parent.config.to_dict(), model.config.to_dict()
+    for k in ("cam_feat_dim", "dyn_frame", "uncertainty"):
+        pc.pop(k, None), mc.pop(k, None)
+    pc.pop("dropout", None), mc.pop("dropout", None)
+    if pc != mc:
+        raise InputError(f"{path}: --init-from model's architecture differs: "
+                         + ", ".join(f"{k} {pc.get(k)} vs {mc.get(k)}" for k in sorted(set(pc) | set(mc)) if pc.get(k) != mc.get(k)))
+    res = model.load_state_dict(parent.state_dict(), strict=False)
+    bad = [k for k in res.missing_keys if not k.startswith(NEW_MODULE_PREFIXES)] + list(res.unexpected_keys)
+    if bad:
+        raise InputError(f"{path}: --init-from weights do not fit: {bad[:5]}")
+    return pextra
 
 
 def fit_statistics(model: PVANet, source, n: int) -> dict:
@@ -132,6 +162,25 @@ def validate(model: PVANet, windows: Sequence[dict], loss_cfg: PVALossConfig, ch
     return {k: v / len(windows) for k, v in sums.items()}
 
 
+@torch.no_grad()
+def uncertainty_reference(model: PVANet, windows: Sequence[dict], chunk: int = 16) -> dict:
+    """Per-joint median predicted log std (normalized units) of velocity and acceleration over ``windows``
+    (a training stream: the regime mix). :func:`htd_refine.cues.predict.conf_from_logstd` weighs a joint-frame
+    by its inverse variance relative to it: a typical joint-frame keeps E_V / E_A's tuned weight (1), one the
+    network expects to get wrong less."""
+    model.eval()
+    lv, la = [], []
+    for i in range(0, len(windows), chunk):
+        b = _collate(windows[i:i + chunk], TRAIN_KEYS)
+        out = model(b)
+        if out.vel_logstd is None:
+            return {}
+        valid = b["valid"].bool()
+        lv.append(out.vel_logstd[:, 1:][valid[:, 1:] & valid[:, :-1]])
+        la.append(out.acc_logstd[:, 1:-1][valid[:, 2:] & valid[:, 1:-1] & valid[:, :-2]])
+    return {"logstd_ref_vel": torch.cat(lv).median(0).values.tolist(), "logstd_ref_acc": torch.cat(la).median(0).values.tolist()}
+
+
 def _atomic_torch_save(obj, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -154,12 +203,121 @@ def save_training_checkpoint(path: Path, model, opt, sched, step: int, cfg: Trai
     }, path)
 
 
-def load_training_checkpoint(path) -> dict:
-    """The checkpoint, checked (:func:`htd_refine.cues.pva.checkpoint.check_training_checkpoint`: ``InputError``
-    naming the file and the field when it is not a complete training checkpoint)."""
-    from .pva.checkpoint import check_training_checkpoint
+def check_training_checkpoint(path, flag: str = "--resume") -> dict:
+    """A ``train-pva`` checkpoint that loads safely and is complete (model, optimizer, scheduler, step, RNG, config);
+    returns it. Else an ``InputError`` naming the file, the option and the field."""
+    from ..core.errors import InputError
+    from ..io.probe import load_torch
+    from .pva.checkpoint import FORMAT, _check_weights, _why
 
+    ck = load_torch(path, f"training checkpoint ({flag})")
+    what = "PVA-Net training checkpoint"
+    if not isinstance(ck, dict) or ck.get("format") != CKPT_FORMAT:
+        shipped = isinstance(ck, dict) and ck.get("format") == FORMAT
+        raise InputError(f"{path}: not a {what} ({flag}; expected field 'format' {CKPT_FORMAT!r})"
+                         + ("; a shipped model file cannot be resumed" if shipped else ""))
+    _check_weights(path, flag, ck.get("model_config"), ck.get("model"), what)
+    try:
+        TrainConfig(**ck["config"])
+    except Exception as e:
+        raise InputError(f"{path}: not a usable {what} ({flag}): field 'config': {_why(e)}") from None
+    step = ck.get("step")
+    if isinstance(step, bool) or not isinstance(step, int) or step < 0:
+        raise InputError(f"{path}: not a usable {what} ({flag}): field 'step' is {step!r}, expected a count >= 0")
+    rng = ck.get("torch_rng")
+    if not isinstance(rng, torch.Tensor) or rng.dtype != torch.uint8 or rng.ndim != 1:
+        raise InputError(f"{path}: not a usable {what} ({flag}): field 'torch_rng' is not a torch RNG state")
+    for k in ("optimizer", "scheduler"):
+        if not isinstance(ck.get(k), dict) or (k == "optimizer" and not {"state", "param_groups"} <= set(ck[k])):
+            raise InputError(f"{path}: not a usable {what} ({flag}): field {k!r} is not a saved {k} state")
+    if not isinstance(ck.get("extra", {}), dict):
+        raise InputError(f"{path}: not a usable {what} ({flag}): field 'extra' is not a dict")
+    return ck
+
+
+def load_training_checkpoint(path) -> dict:
+    """The checkpoint, checked (:func:`check_training_checkpoint`: ``InputError``
+    naming the file and the field when it is not a complete training checkpoint)."""
     return check_training_checkpoint(path, "--resume")
+
+
+def _resumed_state(resume, cfg: TrainConfig, device: str):
+    """(model, optimizer, scheduler, step, info) of a checkpoint to resume, checked against ``cfg``."""
+    ck = load_training_checkpoint(resume)
+    saved = TrainConfig(**ck["config"])
+    if dataclasses.asdict(saved) != dataclasses.asdict(dataclasses.replace(cfg, steps=saved.steps)):
+        raise InputError(f"{resume}: checkpoint was trained with {saved}, not {cfg}; "
+                         "resume with the same settings (only --steps may change)")
+    if saved.steps != cfg.steps:
+        raise InputError(f"{resume}: checkpoint plans {saved.steps} steps (the LR schedule depends on it), got {cfg.steps}")
+    model = PVANet(PVANetConfig.from_dict(ck["model_config"]))
+    model.load_state_dict(ck["model"])
+    model.to(device)
+    opt, sched = make_optimizer(model, cfg.steps, lr=cfg.lr, schedule=cfg.schedule)
+    opt.load_state_dict(ck["optimizer"])
+    sched.load_state_dict(ck["scheduler"])
+    torch.set_rng_state(ck["torch_rng"])
+    step = int(ck["step"])
+    info = dict(ck["extra"])
+    return model, opt, sched, step, info
+
+
+def _fresh_state(source, cfg: TrainConfig, extra: Optional[dict], device: str):
+    """(model, optimizer, scheduler, step 0, info) of a new run (or a fine-tune of ``cfg.init_from``)."""
+    torch.manual_seed(cfg.seed)
+    model = PVANet(cfg.model_config())
+    if cfg.init_from:
+        # Fine-tune: the parent's weights and target statistics (so its normalized outputs keep their meaning)
+        pextra = init_from_parent(model, cfg.init_from)
+        ranges = {k: pextra[k] for k in ("vel_range", "acc_range") if k in pextra}
+        extra = {**(extra or {}), "parent": {"path": str(cfg.init_from), "steps": pextra.get("steps"),
+                                             "train_command": pextra.get("train_command")}}
+    else:
+        # Start the keypoint head at "output = input detection" (its residual MLP ends at zero):
+        # a randomly initialized residual adds pixels of per-frame noise that takes thousands
+        # of steps to unlearn (measured: PCK@10 81 vs 95 for the input after 1000 steps).
+        torch.nn.init.zeros_(model.kp_head.mlp[-1].weight)
+        torch.nn.init.zeros_(model.kp_head.mlp[-1].bias)
+        ranges = fit_statistics(model, source, cfg.stats_windows)
+    model.to(device)
+    opt, sched = make_optimizer(model, cfg.steps, lr=cfg.lr, schedule=cfg.schedule)
+    step = 0
+    desc = source.describe() if hasattr(source, "describe") else {}
+    info = {**(extra or {}), **ranges, "window": cfg.window, "fps": cfg.fps, "train_config": dataclasses.asdict(cfg),
+            "data": desc, "throughput": {}}
+    return model, opt, sched, step, info
+
+
+def _checkpoint(model, opt, sched, source, val_windows, loss_cfg, cfg: TrainConfig, info: dict, step: int,
+                ckpt: Path, timing: tuple, ema: dict, bar, log, on_checkpoint) -> dict:
+    """Validate, write the resumable checkpoint and print one line; returns the validation losses."""
+    t0, t_data, t_net, n_steps = timing
+    if hasattr(source, "refresh") and step < cfg.steps and source.refresh():  # e.g. clips a cache job finished
+        info["data"] = source.describe() if hasattr(source, "describe") else info.get("data")
+    val = validate(model, val_windows, loss_cfg)
+    info["val_loss"] = val
+    info.setdefault("val_history", []).append({"step": step, **{k: round(v, 5) for k, v in val.items()}})
+    nw = n_steps * cfg.batch
+    info["throughput"] = {"windows_per_s_network": round(nw / max(t_net, 1e-9), 1),
+                          "windows_per_s_total": round(nw / max(t_net + t_data, 1e-9), 1),
+                          "batch_seconds_data": round(t_data / n_steps, 5),
+                          "batch_seconds_network": round(t_net / n_steps, 5),
+                          "steps_measured": n_steps, "threads": torch.get_num_threads()}
+    save_training_checkpoint(ckpt, model, opt, sched, step, cfg, info)
+    tp = info["throughput"]
+    msg = (f"step {step}/{cfg.steps} {time.perf_counter() - t0:.0f}s lr {sched.get_last_lr()[0]:.2e} "
+           f"{tp['windows_per_s_network']} win/s net ({tp['batch_seconds_data'] * 1e3:.1f} ms data/batch) train "
+           + " ".join(f"{k}={v:.4g}" for k, v in ema.items())
+           + (" | val " + " ".join(f"{k}={v:.4g}" for k, v in val.items()) if val else ""))
+    if bar is None:
+        print(msg, flush=True)
+    else:
+        bar.write(msg)
+    if log is not None:
+        log(msg)
+    if on_checkpoint is not None:
+        on_checkpoint(step, ckpt)
+    return val
 
 
 def train(source, val_windows: Sequence[dict], cfg: TrainConfig, out: Path, ckpt: Optional[Path] = None,
@@ -179,37 +337,9 @@ def train(source, val_windows: Sequence[dict], cfg: TrainConfig, out: Path, ckpt
         raise ValueError(f"the window source gives init features of width {source.init_feat_dim}, the config wants {cfg.init_feat_dim}")
 
     if resume is not None:
-        ck = load_training_checkpoint(resume)
-        saved = TrainConfig(**ck["config"])
-        if dataclasses.asdict(saved) != dataclasses.asdict(dataclasses.replace(cfg, steps=saved.steps)):
-            raise InputError(f"{resume}: checkpoint was trained with {saved}, not {cfg}; "
-                             "resume with the same settings (only --steps may change)")
-        if saved.steps != cfg.steps:
-            raise InputError(f"{resume}: checkpoint plans {saved.steps} steps (the LR schedule depends on it), got {cfg.steps}")
-        model = PVANet(PVANetConfig.from_dict(ck["model_config"]))
-        model.load_state_dict(ck["model"])
-        model.to(device)
-        opt, sched = make_optimizer(model, cfg.steps, lr=cfg.lr, schedule=cfg.schedule)
-        opt.load_state_dict(ck["optimizer"])
-        sched.load_state_dict(ck["scheduler"])
-        torch.set_rng_state(ck["torch_rng"])
-        step = int(ck["step"])
-        info = dict(ck["extra"])
+        model, opt, sched, step, info = _resumed_state(resume, cfg, device)
     else:
-        torch.manual_seed(cfg.seed)
-        model = PVANet(cfg.model_config())
-        # Start the keypoint head at "output = input detection" (its residual MLP ends at zero):
-        # a randomly initialized residual adds pixels of per-frame noise that takes thousands
-        # of steps to unlearn (measured: PCK@10 81 vs 95 for the input after 1000 steps).
-        torch.nn.init.zeros_(model.kp_head.mlp[-1].weight)
-        torch.nn.init.zeros_(model.kp_head.mlp[-1].bias)
-        ranges = fit_statistics(model, source, cfg.stats_windows)
-        model.to(device)
-        opt, sched = make_optimizer(model, cfg.steps, lr=cfg.lr, schedule=cfg.schedule)
-        step = 0
-        desc = source.describe() if hasattr(source, "describe") else {}
-        info = {**(extra or {}), **ranges, "window": cfg.window, "fps": cfg.fps, "train_config": dataclasses.asdict(cfg),
-                "data": desc, "throughput": {}}
+        model, opt, sched, step, info = _fresh_state(source, cfg, extra, device)
 
     bar = None
     progress_lines, last_line = log is None, time.perf_counter()
@@ -242,37 +372,16 @@ def train(source, val_windows: Sequence[dict], cfg: TrainConfig, out: Path, ckpt
             last_line = time.perf_counter()
             print(f"train-pva: step {step}/{cfg.steps} loss {ema.get('loss', float('nan')):.4g}", flush=True)
         if step % ckpt_every == 0 or step == end:
-            if hasattr(source, "refresh") and step < cfg.steps and source.refresh():  # e.g. clips a cache job finished
-                info["data"] = source.describe() if hasattr(source, "describe") else info.get("data")
-            val = validate(model, val_windows, loss_cfg)
-            info["val_loss"] = val
-            info.setdefault("val_history", []).append({"step": step, **{k: round(v, 5) for k, v in val.items()}})
-            nw = n_steps * cfg.batch
-            info["throughput"] = {"windows_per_s_network": round(nw / max(t_net, 1e-9), 1),
-                                  "windows_per_s_total": round(nw / max(t_net + t_data, 1e-9), 1),
-                                  "batch_seconds_data": round(t_data / n_steps, 5),
-                                  "batch_seconds_network": round(t_net / n_steps, 5),
-                                  "steps_measured": n_steps, "threads": torch.get_num_threads()}
-            save_training_checkpoint(ckpt, model, opt, sched, step, cfg, info)
-            tp = info["throughput"]
-            msg = (f"step {step}/{cfg.steps} {time.perf_counter() - t0:.0f}s lr {sched.get_last_lr()[0]:.2e} "
-                   f"{tp['windows_per_s_network']} win/s net ({tp['batch_seconds_data'] * 1e3:.1f} ms data/batch) train "
-                   + " ".join(f"{k}={v:.4g}" for k, v in ema.items())
-                   + (" | val " + " ".join(f"{k}={v:.4g}" for k, v in val.items()) if val else ""))
-            if bar is None:
-                print(msg, flush=True)
-            else:
-                bar.write(msg)
-            if log is not None:
-                log(msg)
-            if on_checkpoint is not None:
-                on_checkpoint(step, ckpt)
+            val = _checkpoint(model, opt, sched, source, val_windows, loss_cfg, cfg, info, step, ckpt,
+                              (t0, t_data, t_net, n_steps), ema, bar, log, on_checkpoint)
     if bar is not None:
         bar.close()
     if step < cfg.steps:
         return TrainResult(step=step, model_path=out, ckpt_path=ckpt, last_terms=ema, val=val)
     info["steps"] = step
     info["train_seconds"] = round(time.perf_counter() - t0, 1)
+    if model.config.uncertainty:
+        info.update(uncertainty_reference(model, source.windows(min(cfg.stats_windows, 128), STATS_STREAM)))
     model.eval()
     save_model(out, model.cpu(), extra=info)
     return TrainResult(step=step, model_path=out, ckpt_path=ckpt, last_terms=ema, val=val)
@@ -292,5 +401,5 @@ def export_checkpoint(ckpt_path, out) -> Path:
     return save_model(out, model, extra=extra)
 
 
-__all__ = ["TrainConfig", "export_checkpoint", "TrainResult", "train", "fit_statistics", "validate", "TRAIN_KEYS",
+__all__ = ["TrainConfig", "export_checkpoint", "uncertainty_reference", "init_from_parent", "TrainResult", "train", "fit_statistics", "validate", "TRAIN_KEYS",
            "load_training_checkpoint", "save_training_checkpoint", "DEFAULT_TRAIN_SUBSETS", "DEFAULT_VAL_SUBSETS"]

@@ -54,7 +54,16 @@ XI_V = 0.1  # m/s
 #: COCO-17 indices of the contact joints and the cue joint whose speed each contact point uses.
 COCO_CONTACTS = {"left_ankle": 15, "right_ankle": 16, "left_wrist": 9, "right_wrist": 10}
 FOOT_POINT_SPEED_FROM = (15, 15, 16, 16)  # left toe, left heel, right toe, right heel
-CONTACT_NAMES = ("left_ankle", "right_ankle", "left_wrist", "right_wrist", "left_toe", "left_heel", "right_toe", "right_heel")
+CONTACT_NAMES = (
+    "left_ankle",
+    "right_ankle",
+    "left_wrist",
+    "right_wrist",
+    "left_toe",
+    "left_heel",
+    "right_toe",
+    "right_heel",
+)
 
 
 @dataclass
@@ -68,11 +77,8 @@ class PostprocConfig:
     ankles: bool = True
     speed_frame: str = "world"  # "world" (camera motion removed) or "camera" (paper literal)
     #: "cues+motion" (default): a point is as stationary as the *lower* of its cue speed and the
-    #: refined motion's own world speed says; "cues": the cue alone (the paper). PVA-Net's speed
-    #: error (RMSE 0.45 m/s) exceeds ξ_v, so on real GVHMR demo 1 the cue alone found contacts in
-    #: 0–3 of 132 frames for a person standing still, and refinement raised the slow-foot drift
-    #: from 0.73 to 1.07 mm/frame; with both, 87–99 frames and 0.85 mm/frame (training clips of
-    #: the benchmark: FS unchanged or lower).
+    #: refined motion's own world speed says; "cues": the cue alone (the paper). Why: PVA-Net's speed
+    #: error exceeds ξ_v, so the cue alone misses a standing person's contacts (docs/optimizer.md §6).
     speed_source: str = "cues+motion"
     #: "lbfgs" (strong Wolfe), "adam", or "gn": banded Gauss–Newton/LM (:mod:`.ik_gn`), what
     #: refine() uses with ``solver="lm"``; "auto" = "gn" there and "lbfgs" with Adam
@@ -82,21 +88,14 @@ class PostprocConfig:
     decay_at: Optional[int] = None  # Adam only; default: 3/4 of iters
     w_contact: float = 1e4
     w_keep: float = 1e2
-    #: 1e3 (was 1e2): the stronger foot lock below made the correction's release steps show as jitter
-    #: (dev-pool benchmark, exact cameras, seed 0: jitter 19.09 → 19.39 at 1e2, 18.91 at 1e3; MPJAE
-    #: 2.67 → 2.72 / 2.65; FS unchanged; docs/benchmark.md)
+    #: 1e3 (was 1e2): with the stronger foot lock the correction's release steps showed as jitter at 1e2
+    #: (figures: docs/optimizer.md §6, "IK")
     w_smooth: float = 1e3
     w_param: float = 10.0
     #: gain g of a saturating lock ``p_s = clamp(g·(1 − v/ξ_v), 0, 1)`` of the feet (ankles, toes,
-    #: heels); 1 = the paper's p_s. g > 1 holds slowly drifting feet harder (at g = 1 a foot at
-    #: v = 0.025 m/s gets p = 0.75 and the forward lock follows a steady drift) at some cost in
-    #: reprojection (the 2D detections of a planted foot drift too). Default 1.4 across the camera
-    #: ray and ``depth_gain`` = 2 along it (depth costs no reprojection). Measured on the real GVHMR
-    #: demos with the shipped PVA-Net (docs/pva.md; joint camera refinement; jitter / reprojection
-    #: px / slow-foot drift mm/frame, GVHMR's own drift 0.73 / 0.48): LM, g = 1.2 → 1.4: demo 1
-    #: 2.54 / 8.30 / 0.54 → 2.54 / 8.25 / 0.45, demo 2 2.38 / 11.13 / 0.47 → 2.38 / 11.18 / 0.37;
-    #: Adam 1,500: 2.68 / 8.23 / 0.60 → 2.70 / 8.17 / 0.54, 2.54 / 11.06 / 0.52 → 2.51 / 11.09 / 0.43.
-    #: On the simulated dev pool (bench, LM, 2 seeds) 1.2 and 1.4 agree to 0.01 in every cell.
+    #: heels); 1 = the paper's p_s. g > 1 holds slowly drifting feet harder (at g = 1 the forward lock
+    #: follows a steady drift) at some cost in reprojection. 1.4: the smallest gain whose drift is below
+    #: GVHMR's on both real demos with both solvers (tables: docs/optimizer.md §6, "Lock gain").
     lock_gain: float = 1.4
     #: gain of the lock *along the camera ray* (depth); None = ``lock_gain`` (an isotropic lock).
     #: Otherwise the target's component along the ray from the camera centre to the point comes
@@ -132,10 +131,8 @@ class PostprocConfig:
     ground_clamp: bool = True
     #: contact from the ground: a foot whose lowest point is within ``ground_contact_height`` (m) of the
     #: ground also locks with weight ``clamp(g (1 − v / speed))``, v its own refined speed, so a foot on the
-    #: floor that the (noisy) cue speed misses is still held; None = off. Default 0.3 m/s on the lock along
-    #: the camera ray only (``ground_contact_depth_only``: depth costs no reprojection; on both components
-    #: real GVHMR demo 2's reprojection rose 8 %). Dev-pool bench (LM, 2 seeds): FS and pops lower in every
-    #: cell, nothing worse beyond seed noise (docs/benchmark.md)
+    #: floor that the (noisy) cue speed misses is still held; None = off. On the lock along the camera ray only
+    #: (``ground_contact_depth_only``): depth costs no reprojection (figures: docs/optimizer.md, "Feet on the ground")
     ground_contact_speed: Optional[float] = 0.3
     ground_contact_height: float = 0.02
     ground_contact_depth_only: bool = True
@@ -186,7 +183,9 @@ def contact_runs(speed: np.ndarray, xi_v: float = XI_V, enter: float = 0.5, min_
     return out
 
 
-def run_targets(points: np.ndarray, runs: np.ndarray, blend: int = 3, strength: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def run_targets(
+    points: np.ndarray, runs: np.ndarray, blend: int = 3, strength: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
     """(targets (T,N,3), weight (T,N) in [0,1]) of the run lock.
 
     Inside each run of ``runs`` (T,N) the target is ``P + w (M − P)`` with M the run's median
@@ -228,8 +227,13 @@ def contact_points(out) -> torch.Tensor:
 
 
 def contact_speeds(
-    coco_world: torch.Tensor, contacts_world: torch.Tensor, fps: float, vel_hat: Optional[torch.Tensor] = None,
-    R_w2c: Optional[torch.Tensor] = None, t_w2c: Optional[torch.Tensor] = None, speed_frame: str = "world",
+    coco_world: torch.Tensor,
+    contacts_world: torch.Tensor,
+    fps: float,
+    vel_hat: Optional[torch.Tensor] = None,
+    R_w2c: Optional[torch.Tensor] = None,
+    t_w2c: Optional[torch.Tensor] = None,
+    speed_frame: str = "world",
 ) -> torch.Tensor:
     """Speeds (T,8) m/s of the contact points; frame 0 copies frame 1 (no velocity there)."""
     T = coco_world.shape[0]
@@ -250,7 +254,8 @@ def contact_speeds(
 
 
 def sliding(points: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Contact-weighted mean displacement per frame (N,) m: ``Σ_t w^t ‖P^t − P^{t−1}‖ / Σ_t w^t``, ``w^t = min(p^t, p^{t−1})``."""
+    """Contact-weighted mean displacement per frame (N,) m: ``Σ_t w^t ‖P^t − P^{t−1}‖ / Σ_t w^t``, ``w^t = min(p^t,
+    p^{t−1})``."""
     d = np.linalg.norm(points[1:] - points[:-1], axis=-1)
     w = np.minimum(p[1:], p[:-1])
     return (d * w).sum(0) / np.maximum(w.sum(0), 1e-9)
@@ -292,7 +297,12 @@ def contact_ik(
         else:
             e_smooth = X.new_zeros(())
         e_param = sum((q[k] - ref[k]).square().sum(-1).mean() for k in q)
-        loss = config.w_contact * e_contact + config.w_keep * e_keep + config.w_smooth * e_smooth + config.w_param * e_param
+        loss = (
+            config.w_contact * e_contact
+            + config.w_keep * e_keep
+            + config.w_smooth * e_smooth
+            + config.w_param * e_param
+        )
         return loss, e_contact, e_keep
 
     optimizer = "lbfgs" if config.optimizer == "auto" else config.optimizer
@@ -301,8 +311,15 @@ def contact_ik(
     if optimizer == "lbfgs":
         # The IK problem is smooth and nearly quadratic: L-BFGS reaches its optimum in a
         # few dozen steps, where Adam's per-parameter steps also drag the root along.
-        opt = torch.optim.LBFGS(list(q.values()), lr=1.0, max_iter=config.iters, history_size=20,
-                                tolerance_grad=1e-9, tolerance_change=1e-12, line_search_fn="strong_wolfe")
+        opt = torch.optim.LBFGS(
+            list(q.values()),
+            lr=1.0,
+            max_iter=config.iters,
+            history_size=20,
+            tolerance_grad=1e-9,
+            tolerance_change=1e-12,
+            line_search_fn="strong_wolfe",
+        )
 
         def closure():
             opt.zero_grad(set_to_none=True)
@@ -339,76 +356,116 @@ def _contact_ik_gn(body, ref: dict, betas, X_ref, targets, w_c, config: Postproc
     f64 = torch.float64
     D = ref["body_pose"].shape[1]
     x0 = torch.cat([ref[k].to(f64) for k in ("body_pose", "global_orient", "transl")], dim=1)
-    prob = IKProblem(as_float64_body(body), D, None if betas is None else betas.to(f64), x0, X_ref.to(f64),
-                     targets.to(f64), w_c.to(f64), config.w_contact, config.w_keep, config.w_smooth, config.w_param,
-                     fixed_frames=int(config.fixed_frames))
+    prob = IKProblem(
+        as_float64_body(body),
+        D,
+        None if betas is None else betas.to(f64),
+        x0,
+        X_ref.to(f64),
+        targets.to(f64),
+        w_c.to(f64),
+        config.w_contact,
+        config.w_keep,
+        config.w_smooth,
+        config.w_param,
+        fixed_frames=int(config.fixed_frames),
+    )
     # Nearly quadratic (small corrections): chord steps from the first factorisation on.
     x, info = lm_solve(prob, LMSettings(max_iters=max(1, min(config.iters, 5)), ftol=1e-6, chord_below=2.0))
     with torch.no_grad():
         _, terms = prob.energy(x)
     dt = ref["transl"].dtype
-    new = {"body_pose": x[:, :D].to(dt), "global_orient": x[:, D:D + 3].to(dt), "transl": x[:, D + 3:].to(dt)}
-    stats = {"ik_iters": info["iters"], "ik_full_iters": info["full_iters"], "ik_optimizer": "gn", "ik_stop": info["stop"],
-             "ik_contact_m2": float(terms["contact"]), "ik_keep_m2": float(terms["keep"])}
+    new = {"body_pose": x[:, :D].to(dt), "global_orient": x[:, D : D + 3].to(dt), "transl": x[:, D + 3 :].to(dt)}
+    stats = {
+        "ik_iters": info["iters"],
+        "ik_full_iters": info["full_iters"],
+        "ik_optimizer": "gn",
+        "ik_stop": info["stop"],
+        "ik_contact_m2": float(terms["contact"]),
+        "ik_keep_m2": float(terms["keep"]),
+    }
     return new, stats
 
 
-def _apply_ground(P_np: np.ndarray, p_np: np.ndarray, targets: torch.Tensor, fps: float, config: PostprocConfig,
-                  resolved=None) -> dict:
+def _apply_ground(
+    P_np: np.ndarray, p_np: np.ndarray, targets: torch.Tensor, fps: float, config: PostprocConfig, resolved=None
+) -> dict:
     """Ground of the contacts and, when it is used, targets with the feet on it (:mod:`.ground`)."""
     from .ground import ground_targets, resolve_ground
 
     ground, info = resolved if resolved is not None else resolve_ground(config.ground, P_np[:, 4:8], p_np[:, 4:8], fps)
     info = dict(info)
     if ground is not None and info["used"]:
-        tg, st = ground_targets(targets.cpu().double().numpy(), p_np, ground, config.ground_band, config.ground_snap_tol,
-                                config.ground_blend_sigma, config.ground_clamp)
+        tg, st = ground_targets(
+            targets.cpu().double().numpy(),
+            p_np,
+            ground,
+            config.ground_band,
+            config.ground_snap_tol,
+            config.ground_blend_sigma,
+            config.ground_clamp,
+        )
         info.update(st, _targets=tg)
     return info
 
 
-def postprocess(
-    body, params: dict, betas, fps: float, R_w2c: torch.Tensor, t_w2c: torch.Tensor,
-    vel_hat: Optional[torch.Tensor] = None, config: PostprocConfig = PostprocConfig(),
-) -> tuple[dict, dict]:
-    """Contact lock + IK on refined parameters; returns (new params, contact stats)."""
-    with torch.no_grad():
-        o = body(params["global_orient"], params["body_pose"], params["transl"], betas)
-        P = contact_points(o)
-        speed = contact_speeds(o.coco17, P, fps, vel_hat, R_w2c, t_w2c, config.speed_frame)
-        if vel_hat is not None and config.speed_source == "cues+motion":
-            speed = torch.minimum(speed, contact_speeds(o.coco17, P, fps))
-        p0 = stationary_probability(speed, config.xi_v)
-        # saturating lock p_s = clamp(g (1 − v/ξ_v), 0, 1): the feet take lock_gain (across the ray)
-        # and depth_gain (along it), the wrists hand_gain
-        dg = config.lock_gain if config.depth_gain is None else config.depth_gain
-        g_lat = torch.tensor([config.lock_gain] * 2 + [config.hand_gain] * 2 + [config.lock_gain] * 4, dtype=p0.dtype, device=p0.device)
-        g_dep = torch.tensor([dg] * 2 + [config.hand_gain] * 2 + [dg] * 4, dtype=p0.dtype, device=p0.device)
-        p = p0 if bool((g_lat == 1.0).all()) else (g_lat * p0).clamp(max=1.0)
-        pd = p if bool((g_dep == g_lat).all()) else (g_dep * p0).clamp(max=1.0)
-        for q in (p, pd) if pd is not p else (p,):
-            if not config.hands:
-                q[:, 2:4] = 0.0
-            if not config.ankles:
-                q[:, 0:2] = 0.0
-    P_np, p_np = P.cpu().double().numpy(), p.cpu().double().numpy()
-    resolved = None
-    if config.ground_contact_speed is not None and config.ground is not None:
-        from .ground import ground_contact, resolve_ground
+def _lock_weights(o, fps: float, R_w2c, t_w2c, vel_hat, config: PostprocConfig):
+    """(contact points P (T,8,3), speeds (T,8) m/s, lock weights p across the ray, pd along it; pd is p when
+    the lock is isotropic)."""
+    P = contact_points(o)
+    speed = contact_speeds(o.coco17, P, fps, vel_hat, R_w2c, t_w2c, config.speed_frame)
+    if vel_hat is not None and config.speed_source == "cues+motion":
+        speed = torch.minimum(speed, contact_speeds(o.coco17, P, fps))
+    p0 = stationary_probability(speed, config.xi_v)
+    # saturating lock p_s = clamp(g (1 − v/ξ_v), 0, 1): the feet take lock_gain (across the ray)
+    # and depth_gain (along it), the wrists hand_gain
+    dg = config.lock_gain if config.depth_gain is None else config.depth_gain
+    g_lat = torch.tensor(
+        [config.lock_gain] * 2 + [config.hand_gain] * 2 + [config.lock_gain] * 4, dtype=p0.dtype, device=p0.device
+    )
+    g_dep = torch.tensor([dg] * 2 + [config.hand_gain] * 2 + [dg] * 4, dtype=p0.dtype, device=p0.device)
+    p = p0 if bool((g_lat == 1.0).all()) else (g_lat * p0).clamp(max=1.0)
+    pd = p if bool((g_dep == g_lat).all()) else (g_dep * p0).clamp(max=1.0)
+    for q in (p, pd) if pd is not p else (p,):
+        if not config.hands:
+            q[:, 2:4] = 0.0
+        if not config.ankles:
+            q[:, 0:2] = 0.0
+    return P, speed, p, pd
 
-        resolved = resolve_ground(config.ground, P_np[:, 4:8], p_np[:, 4:8], fps)
-        if resolved[0] is not None and resolved[1]["used"]:
-            pg = torch.as_tensor(ground_contact(P_np, fps, resolved[0], config.ground_contact_speed,
-                                                config.ground_contact_height, config.lock_gain), dtype=p.dtype, device=p.device)
-            if not config.ankles:
-                pg[:, 0:2] = 0.0
-            if config.ground_contact_depth_only:
-                pd = torch.maximum(pd if pd is not p else p.clone(), pg)
-            else:
-                same = pd is p
-                p = torch.maximum(p, pg)
-                pd = p if same else torch.maximum(pd, pg)
-            p_np = p.cpu().double().numpy()
+
+def _ground_contacts(P_np: np.ndarray, p, pd, fps: float, config: PostprocConfig):
+    """Contacts from the ground (``ground_contact_speed``): (p, pd, p_np, the resolved ground or None)."""
+    p_np = p.cpu().double().numpy()
+    if config.ground_contact_speed is None or config.ground is None:
+        return p, pd, p_np, None
+    from .ground import ground_contact, resolve_ground
+
+    resolved = resolve_ground(config.ground, P_np[:, 4:8], p_np[:, 4:8], fps)
+    if resolved[0] is not None and resolved[1]["used"]:
+        pg = torch.as_tensor(
+            ground_contact(
+                P_np, fps, resolved[0], config.ground_contact_speed, config.ground_contact_height, config.lock_gain
+            ),
+            dtype=p.dtype,
+            device=p.device,
+        )
+        if not config.ankles:
+            pg[:, 0:2] = 0.0
+        if config.ground_contact_depth_only:
+            pd = torch.maximum(pd if pd is not p else p.clone(), pg)
+        else:
+            same = pd is p
+            p = torch.maximum(p, pg)
+            pd = p if same else torch.maximum(pd, pg)
+        p_np = p.cpu().double().numpy()
+    return p, pd, p_np, resolved
+
+
+def _lock_targets(
+    P, P_np: np.ndarray, p, pd, p_np: np.ndarray, speed, fps: float, R_w2c, t_w2c, config: PostprocConfig
+):
+    """The contact lock's targets (T,8,3) and the weights the IK pins them with: (p, p_np, targets)."""
     if config.lock == "run":
         runs = contact_runs(speed.cpu().double().numpy(), config.xi_v, config.run_enter, config.run_min_frames)
         if not config.hands:
@@ -418,8 +475,8 @@ def postprocess(
         tg, w_run = run_targets(P_np, runs, config.run_blend, config.run_strength)
         p_np = np.maximum(w_run, 0.0)  # the lock's weight: what the IK pins and what sliding() weighs
         p = torch.as_tensor(p_np, dtype=P.dtype, device=P.device)
-        targets = torch.as_tensor(tg, dtype=P.dtype, device=P.device)
-    elif config.lock == "recursive":
+        return p, p_np, torch.as_tensor(tg, dtype=P.dtype, device=P.device)
+    if config.lock == "recursive":
         from .ground import blended_lock
 
         tg = blended_lock(P_np, p_np, fps, config.release_speed)
@@ -429,9 +486,27 @@ def postprocess(
             tg = split_targets(P_np, tg, blended_lock(P_np, pd_np, fps, config.release_speed), Cw)
             p_np = np.maximum(p_np, pd_np)
             p = torch.as_tensor(p_np, dtype=P.dtype, device=P.device)
-        targets = torch.as_tensor(tg, dtype=P.dtype, device=P.device)
-    else:
-        raise ValueError(f"contact lock must be 'recursive' or 'run', got {config.lock!r}")
+        return p, p_np, torch.as_tensor(tg, dtype=P.dtype, device=P.device)
+    raise ValueError(f"contact lock must be 'recursive' or 'run', got {config.lock!r}")
+
+
+def postprocess(
+    body,
+    params: dict,
+    betas,
+    fps: float,
+    R_w2c: torch.Tensor,
+    t_w2c: torch.Tensor,
+    vel_hat: Optional[torch.Tensor] = None,
+    config: PostprocConfig = PostprocConfig(),
+) -> tuple[dict, dict]:
+    """Contact lock + IK on refined parameters; returns (new params, contact stats)."""
+    with torch.no_grad():
+        o = body(params["global_orient"], params["body_pose"], params["transl"], betas)
+        P, speed, p, pd = _lock_weights(o, fps, R_w2c, t_w2c, vel_hat, config)
+    P_np = P.cpu().double().numpy()
+    p, pd, p_np, resolved = _ground_contacts(P_np, p, pd, fps, config)
+    p, p_np, targets = _lock_targets(P, P_np, p, pd, p_np, speed, fps, R_w2c, t_w2c, config)
     ground_stats = _apply_ground(P_np, p_np, targets, fps, config, resolved)
     if ground_stats.get("used"):
         tg = ground_stats.pop("_targets")
@@ -456,6 +531,9 @@ def postprocess(
         P2 = contact_points(o2).cpu().double().numpy()
         moved = (torch.cat((o2.joints, o2.coco17), 1) - torch.cat((o.joints, o.coco17), 1)).norm(dim=-1)
     stats.update(ik_stats)
-    stats.update(sliding_after_m=sliding(P2, p_np).tolist(), mean_joint_change_m=float(moved.mean()),
-                 max_joint_change_m=float(moved.max()))
+    stats.update(
+        sliding_after_m=sliding(P2, p_np).tolist(),
+        mean_joint_change_m=float(moved.mean()),
+        max_joint_change_m=float(moved.max()),
+    )
     return new, stats

@@ -24,9 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ...body import default_body
+from ...body.betas import rest_pelvis
+from ...core.errors import InputError
+from ...core.geometry import world_to_incam
 from ..atomic import atomic_path
-from ..npz import InputError
-from ..validate import default_body, rest_pelvis, world_to_incam
 
 GVHMR_KEYS = ("body_pose", "betas", "global_orient", "transl")
 
@@ -47,7 +49,7 @@ def gvhmr_dict(seq, template=None, *, body=None, update_incam: bool = True) -> d
     """The dict that :func:`write_gvhmr` saves (tensors)."""
     import torch
 
-    from ..validate import load_torch
+    from ..probe import load_torch
 
     if seq.family != "smplx" or seq.body_pose.shape[1] != 63:
         raise InputError(f"{seq.meta.get('source', 'input')}: field 'family' is {seq.family} (body_pose "
@@ -106,15 +108,18 @@ def wham_dict(seq, template=None, *, track=None, body=None) -> dict:
     from ..readers.wham import load_wham_pickle
 
     if seq.body_pose.shape[1] != 69:
-        raise InputError(f"{seq.meta.get('source', 'input')}: field 'body_pose' has {seq.body_pose.shape[1]} values/frame "
-                         f"(family {seq.family}); WHAM files hold SMPL parameters (69)")
+        raise InputError(
+            f"{seq.meta.get('source', 'input')}: field 'body_pose' has {seq.body_pose.shape[1]} values/frame "
+            f"(family {seq.family}); WHAM files hold SMPL parameters (69)"
+        )
     out = {} if template is None else dict(load_wham_pickle(template))
     if track is None:
         track = seq.meta.get("track", 0) if seq.meta.get("format") == "wham" else 0
     key = next((k for k in out if str(k) == str(track)), track)
     if key in out and not isinstance(out[key], dict):
-        raise InputError(f"{template}: track {key!r} is a {type(out[key]).__name__}, expected a dict of arrays "
-                         "(not a WHAM output)")
+        raise InputError(
+            f"{template}: track {key!r} is a {type(out[key]).__name__}, expected a dict of arrays (not a WHAM output)"
+        )
     T = seq.num_frames
     frames = np.asarray(seq.meta.get("frames", np.arange(T))).reshape(-1)
     if frames.size != T:
@@ -128,9 +133,12 @@ def wham_dict(seq, template=None, *, track=None, body=None) -> dict:
     f32 = lambda a: np.ascontiguousarray(np.asarray(a, np.float32))  # noqa: E731
     betas = model_betas(seq)
     d.update(
-        pose=f32(np.concatenate([go_c, seq.body_pose], 1)), trans=f32(tr_c),
-        pose_world=f32(np.concatenate([seq.global_orient, seq.body_pose], 1)), trans_world=f32(seq.transl),
-        betas=f32(np.broadcast_to(betas, (T, betas.size))), frame_ids=frames.astype(np.int64),
+        pose=f32(np.concatenate([go_c, seq.body_pose], 1)),
+        trans=f32(tr_c),
+        pose_world=f32(np.concatenate([seq.global_orient, seq.body_pose], 1)),
+        trans_world=f32(seq.transl),
+        betas=f32(np.broadcast_to(betas, (T, betas.size))),
+        frame_ids=frames.astype(np.int64),
     )
     out[key] = d
     return out
