@@ -30,10 +30,19 @@ accelerations m/s².
 """
 from __future__ import annotations
 
+import sys
 from typing import Sequence
 
 import numpy as np
-import torch
+
+# torch is imported inside the functions that need it: readers, writers and `export --to glb|bvh` use
+# these constants without paying torch's start-up (seconds).
+
+
+def _is_tensor(x) -> bool:
+    """Whether ``x`` is a torch tensor, without importing torch (no tensor exists before torch is imported)."""
+    torch = sys.modules.get("torch")
+    return torch is not None and isinstance(x, torch.Tensor)
 
 DEFAULT_FPS = 30.0
 
@@ -113,7 +122,9 @@ def world_to_camera(points_world, R_w2c, t_w2c):
     to float64 before the call for float64 maths). Each path is one ``einsum`` (``tij,tnj->tni``;
     ``tij,tj->ti`` for (T, 3)), so every caller rounds the same way.
     """
-    if isinstance(points_world, torch.Tensor):
+    if _is_tensor(points_world):
+        import torch
+
         if points_world.dim() == 2:
             return torch.einsum("tij,tj->ti", R_w2c, points_world) + t_w2c
         return torch.einsum("tij,tnj->tni", R_w2c, points_world) + t_w2c[:, None, :]
@@ -124,13 +135,15 @@ def world_to_camera(points_world, R_w2c, t_w2c):
 
 def camera_to_world(points_cam: torch.Tensor, R_w2c: torch.Tensor, t_w2c: torch.Tensor) -> torch.Tensor:
     """Inverse of :func:`world_to_camera` (torch, (T, N, 3))."""
+    import torch
+
     return torch.einsum("tji,tnj->tni", R_w2c, points_cam - t_w2c[:, None, :])
 
 
 def camera_centres(R_w2c, t_w2c):
     """World positions (..., 3) m of the camera centres, ``C = −R_w2cᵀ t_w2c``, from ``R_w2c (...,3,3)``
     and ``t_w2c (...,3)``: a torch tensor for torch inputs, else a numpy array (dtype kept)."""
-    if isinstance(R_w2c, torch.Tensor):
+    if _is_tensor(R_w2c):
         return -(R_w2c.transpose(-1, -2) @ t_w2c[..., None])[..., 0]
     return -np.einsum("...ji,...j->...i", R_w2c, t_w2c)
 
@@ -159,7 +172,9 @@ def project(points_cam, K, min_depth: float = 1e-3, *, near: str = "clamp", full
     """
     if near not in NEAR_MODES:
         raise ValueError(f"near must be one of {NEAR_MODES}, got {near!r}")
-    if isinstance(points_cam, torch.Tensor):
+    if _is_tensor(points_cam):
+        import torch
+
         if K.dim() == 2:
             K = K.expand(points_cam.shape[0], 3, 3)
         z = points_cam[..., 2:3]

@@ -1,15 +1,31 @@
 """Body models: the open default skeleton and the SMPL family (user-supplied model files)."""
-from .base import BodyModel, BodyOutput, forward_kinematics
+from __future__ import annotations
+
+import importlib
+
 from .betas import betas_apply, rest_pelvis
-from .skeleton import SkeletonBody
 
 __all__ = ["BodyModel", "BodyOutput", "SkeletonBody", "betas_apply", "default_body", "forward_kinematics", "make_body",
            "rest_pelvis"]
+
+#: Re-exported on first use (PEP 562): importing this package (e.g. for the numpy-only :mod:`.mesh` of
+#: ``export --to glb``) must not import torch, which the body models need.
+_LAZY = {"BodyModel": "base", "BodyOutput": "base", "forward_kinematics": "base", "SkeletonBody": "skeleton"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def make_body(kind: str = "skeleton", family: str = "smpl", model_path=None, **kw) -> BodyModel:
     """Build a body by name: ``"skeleton"`` (default, open) or ``"smpl"``/``"smplh"``/``"smplx"`` from ``model_path``."""
     if kind == "skeleton":
+        from .skeleton import SkeletonBody
+
         return SkeletonBody(family=family, **kw)
     if kind in ("smpl", "smplh", "smplx"):
         if model_path is None:
@@ -22,6 +38,8 @@ def make_body(kind: str = "skeleton", family: str = "smpl", model_path=None, **k
 
 def default_body(family: str, body=None) -> BodyModel:
     """``body`` if given, else the open :class:`SkeletonBody` of ``family`` (readers and writers)."""
+    from .skeleton import SkeletonBody
+
     return body if body is not None else SkeletonBody(family)
 
 
@@ -30,6 +48,8 @@ def pose_sequence(body: BodyModel, seq, device=None, chunk: int = 4096) -> BodyO
     from dataclasses import fields
 
     import torch
+
+    from .base import BodyOutput
 
     d = seq.torch(device=device or body.device, dtype=body.dtype)
     betas = d["betas"] if betas_apply(body, d["betas"]) else None
