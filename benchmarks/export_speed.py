@@ -3,13 +3,15 @@
 
 Prints: the GLB's size; the GLB writer's time in-process (median of --repeats) and ``htd-refine export``
 end to end (process start included), wall and CPU; ``python -X importtime`` of that export (the slowest top-level
-imports, and whether torch or scipy were imported: ``--to glb`` needs neither); with a bpy Python (``--bpy-python``, default $HTD_REFINE_BPY_PYTHON)
+imports, and whether torch or scipy were imported: ``--to glb`` needs neither); with a bpy Python
+(``--bpy-python``, default $HTD_REFINE_BPY_PYTHON)
 and/or a Blender executable (``--blender``, default ``blender`` on PATH): their start-up alone
 (``import bpy`` / ``blender -b --python-expr pass``) and the FBX / .blend export end to end, start-up included.
 The targets of issue 20: GLB ≤ 5 MB and ≤ 5 s for 1,000 frames.
 
 Run: ``OMP_NUM_THREADS=1 python benchmarks/export_speed.py [--frames 1000] [--repeats 3]``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -36,9 +38,17 @@ def walk(T: int, fps: float):
     t = np.arange(T) / fps
     C = np.stack((tr[:, 0] + 0.05 * np.sin(3 * t), np.full(T, 1.5), tr[:, 2] + 4.0), 1)
     R = np.tile(np.diag([1.0, -1.0, -1.0]), (T, 1, 1))
-    return MotionSequence(global_orient=go, body_pose=bp, transl=tr, R_w2c=R, t_w2c=-np.einsum("tij,tj->ti", R, C),
-                          K=np.array([[1000.0, 0, 640], [0, 1000.0, 360], [0, 0, 1]]), fps=fps, family="smplx",
-                          image_size=(1280, 720))
+    return MotionSequence(
+        global_orient=go,
+        body_pose=bp,
+        transl=tr,
+        R_w2c=R,
+        t_w2c=-np.einsum("tij,tj->ti", R, C),
+        K=np.array([[1000.0, 0, 640], [0, 1000.0, 360], [0, 0, 1]]),
+        fps=fps,
+        family="smplx",
+        image_size=(1280, 720),
+    )
 
 
 def timed(cmd, env=None) -> float:
@@ -104,18 +114,25 @@ def main(argv=None) -> int:
         cli = [sys.executable, "-m", "htd_refine", "export", str(npz), "-o", str(td / "cli.glb"), "--force"]
         runs = [timed_cpu(cli, env) for _ in range(args.repeats)]
         e2e, e2e_cpu = statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs)
-        base = statistics.median(timed([sys.executable, "-m", "htd_refine", "inspect", str(npz)], env)
-                                 for _ in range(args.repeats))
+        base = statistics.median(
+            timed([sys.executable, "-m", "htd_refine", "inspect", str(npz)], env) for _ in range(args.repeats)
+        )
         imp, slowest, torch_in, scipy_in = import_profile(cli, env)
         load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-        print(f"{args.frames} frames at {args.fps:g} fps, one person, open body; load average {load:.1f} on "
-              f"{os.cpu_count()} CPUs")
-        print(f"GLB: {size / 1e6:.2f} MB; writer in-process {statistics.median(times):.3f} s (median of {args.repeats}); "
-              f"`htd-refine export --to glb` end to end {e2e:.2f} s wall, {e2e_cpu:.2f} s CPU (median of {args.repeats}; "
-              f"`htd-refine inspect` of the same npz, which imports torch: {base:.2f} s)")
-        print(f"-X importtime of that export: top-level imports {imp:.2f} s; slowest "
-              + ", ".join(f"{n} {t:.2f} s" for n, t in slowest)
-              + f"; torch imported: {'yes' if torch_in else 'no'}; scipy imported: {'yes' if scipy_in else 'no'}")
+        print(
+            f"{args.frames} frames at {args.fps:g} fps, one person, open body; load average {load:.1f} on "
+            f"{os.cpu_count()} CPUs"
+        )
+        print(
+            f"GLB: {size / 1e6:.2f} MB; writer in-process {statistics.median(times):.3f} s (median of {args.repeats}); "
+            f"`htd-refine export --to glb` end to end {e2e:.2f} s wall, {e2e_cpu:.2f} s CPU (median of {args.repeats}; "
+            f"`htd-refine inspect` of the same npz, which imports torch: {base:.2f} s)"
+        )
+        print(
+            f"-X importtime of that export: top-level imports {imp:.2f} s; slowest "
+            + ", ".join(f"{n} {t:.2f} s" for n, t in slowest)
+            + f"; torch imported: {'yes' if torch_in else 'no'}; scipy imported: {'yes' if scipy_in else 'no'}"
+        )
         if args.bpy_python:
             start = timed([args.bpy_python, "-c", "import bpy"])
             for to in ("fbx", "blend"):
@@ -136,8 +153,10 @@ def main(argv=None) -> int:
                     ],
                     env,
                 )
-                print(f"{to.upper()} via bpy ({args.bpy_python}): end to end {dt:.2f} s, of which `import bpy` alone "
-                      f"{start:.2f} s; file {(td / f'm.{to}').stat().st_size / 1e6:.2f} MB")
+                print(
+                    f"{to.upper()} via bpy ({args.bpy_python}): end to end {dt:.2f} s, of which `import bpy` alone "
+                    f"{start:.2f} s; file {(td / f'm.{to}').stat().st_size / 1e6:.2f} MB"
+                )
         if args.blender:
             start = timed([args.blender, "-b", "--factory-startup", "--python-expr", "pass"], _env("exe"))
             for to in ("fbx", "blend"):
@@ -158,8 +177,10 @@ def main(argv=None) -> int:
                     ],
                     env,
                 )
-                print(f"{to.upper()} via {args.blender}: end to end {dt:.2f} s, of which Blender's start-up alone "
-                      f"{start:.2f} s; file {(td / f'b.{to}').stat().st_size / 1e6:.2f} MB")
+                print(
+                    f"{to.upper()} via {args.blender}: end to end {dt:.2f} s, of which Blender's start-up alone "
+                    f"{start:.2f} s; file {(td / f'b.{to}').stat().st_size / 1e6:.2f} MB"
+                )
     return 0
 
 

@@ -21,7 +21,6 @@ Printed and plotted:
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import shlex
@@ -101,9 +100,21 @@ def plot(res: dict, path: str, title: str) -> None:
         ax[0].plot(p, [r["coverage"][q] for q in p], "o-", color=c, label=f"{k} (ρ = {r['spearman']:.2f})")
         axi = ax[1] if k == "vel" else ax[2]
         s = [b["std"] for b in r["bins"]]
-        axi.plot([b["pred_median"] for b in r["bins"]], [b["actual_median"] for b in r["bins"]], "o-", color=c, label="median |e|")
-        axi.plot([b["pred_p90"] for b in r["bins"]], [b["actual_p90"] for b in r["bins"]], "s--", color=c, alpha=0.6,
-                 label="90th pct |e|")
+        axi.plot(
+            [b["pred_median"] for b in r["bins"]],
+            [b["actual_median"] for b in r["bins"]],
+            "o-",
+            color=c,
+            label="median |e|",
+        )
+        axi.plot(
+            [b["pred_p90"] for b in r["bins"]],
+            [b["actual_p90"] for b in r["bins"]],
+            "s--",
+            color=c,
+            alpha=0.6,
+            label="90th pct |e|",
+        )
         lim = max(max(b["actual_p90"] for b in r["bins"]), max(b["pred_p90"] for b in r["bins"])) * 1.05
         axi.plot([0, lim], [0, lim], "k:", lw=1)
         axi.set_xlabel(f"predicted |e| quantile ({unit})")
@@ -145,8 +156,10 @@ def main(argv=None) -> int:
     res = {"command": command, "machine": machine, "model": data["_path"]}
     for k in ("vel", "acc"):
         res[k] = calibration(data[k]["err"], data[k]["std"])
-        res[k]["by_regime"] = {g: calibration(data[k]["err"][data[k]["regime"] == g], data[k]["std"][data[k]["regime"] == g])["coverage"]
-                               for g in regimes}
+        res[k]["by_regime"] = {
+            g: calibration(data[k]["err"][data[k]["regime"] == g], data[k]["std"][data[k]["regime"] == g])["coverage"]
+            for g in regimes
+        }
     print(f"`{command}`\n{machine}\n")
     for k in ("vel", "acc"):
         r = res[k]
@@ -155,17 +168,33 @@ def main(argv=None) -> int:
         for g, c in r["by_regime"].items():
             print(f"    {g:16s} 0.50->{c[0.5]:.3f} 0.90->{c[0.9]:.3f}")
         for b in r["bins"]:
-            print(f"  σ {b['std']:.3f}: median |e| predicted {b['pred_median']:.3f} actual {b['actual_median']:.3f}; "
-                  f"p90 predicted {b['pred_p90']:.3f} actual {b['actual_p90']:.3f} (n {b['n']})")
+            print(
+                f"  σ {b['std']:.3f}: median |e| predicted {b['pred_median']:.3f} actual {b['actual_median']:.3f}; "
+                f"p90 predicted {b['pred_p90']:.3f} actual {b['actual_p90']:.3f} (n {b['n']})"
+            )
     if args.plot:
-        plot(res, args.plot, f"PVA-Net uncertainty on held-out CMU 131, regimes {', '.join(regimes)}, {args.draws} draws")
+        plot(
+            res, args.plot, f"PVA-Net uncertainty on held-out CMU 131, regimes {', '.join(regimes)}, {args.draws} draws"
+        )
     if args.json:
         from htd_refine.io.atomic import save_json
 
-        save_json(args.json, {**res, "vel": {**res["vel"], "coverage": {str(k): v for k, v in res["vel"]["coverage"].items()},
-                                             "by_regime": {g: {str(k): v for k, v in c.items()} for g, c in res["vel"]["by_regime"].items()}},
-                              "acc": {**res["acc"], "coverage": {str(k): v for k, v in res["acc"]["coverage"].items()},
-                                      "by_regime": {g: {str(k): v for k, v in c.items()} for g, c in res["acc"]["by_regime"].items()}}})
+        save_json(
+            args.json,
+            {
+                **res,
+                "vel": {
+                    **res["vel"],
+                    "coverage": {str(k): v for k, v in res["vel"]["coverage"].items()},
+                    "by_regime": {g: {str(k): v for k, v in c.items()} for g, c in res["vel"]["by_regime"].items()},
+                },
+                "acc": {
+                    **res["acc"],
+                    "coverage": {str(k): v for k, v in res["acc"]["coverage"].items()},
+                    "by_regime": {g: {str(k): v for k, v in c.items()} for g, c in res["acc"]["by_regime"].items()},
+                },
+            },
+        )
     return 0
 
 

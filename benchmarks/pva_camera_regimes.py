@@ -31,11 +31,19 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 METHODS = ("init", "htd_wo_vel_acc", "htd_wo_vel", "htd_wo_acc", "htd_refine")
-TITLES = {"init": "init", "htd_wo_vel_acc": "kp only", "htd_wo_vel": "w/o vel", "htd_wo_acc": "w/o acc", "htd_refine": "full"}
+TITLES = {
+    "init": "init",
+    "htd_wo_vel_acc": "kp only",
+    "htd_wo_vel": "w/o vel",
+    "htd_wo_acc": "w/o acc",
+    "htd_refine": "full",
+}
 INIT_TITLES = {"tram": "TRAM-like", "gvhmr": "GVHMR-like", "human3r": "Human3R-like"}
 
 
-def run_one(test, model: str, seed: int, regimes, inits, iters: int, max_frames: int, source: str, methods=METHODS) -> dict:
+def run_one(
+    test, model: str, seed: int, regimes, inits, iters: int, max_frames: int, source: str, methods=METHODS
+) -> dict:
     """One seed of one model; ``MODEL#noconf`` = that model with its vel_conf / acc_conf dropped (all ones)."""
     import htd_refine.bench.task as task
     from htd_refine.bench.runner import BenchConfig, run_benchmark
@@ -43,13 +51,28 @@ def run_one(test, model: str, seed: int, regimes, inits, iters: int, max_frames:
 
     model, _, flag = model.partition("#")
     if flag == "noconf":
-        task.load_pva_predictor = lambda: (lambda seq, path: predict_cues(seq, path).replace(vel_conf=None, acc_conf=None))
+        task.load_pva_predictor = lambda: (
+            lambda seq, path: predict_cues(seq, path).replace(vel_conf=None, acc_conf=None)
+        )
     else:
         task.load_pva_predictor = lambda: predict_cues
 
-    cfg = BenchConfig(scenes=tuple(regimes), camera_sources=(source,), inits=tuple(inits), methods=list(methods),
-                      ablation_inits=None, ablation_scenes=None, seed=seed, iters=iters, solver="lm", max_frames=max_frames,
-                      cues="pva", pva_model=None if model == "shipped" else model, workers=1, progress=False)
+    cfg = BenchConfig(
+        scenes=tuple(regimes),
+        camera_sources=(source,),
+        inits=tuple(inits),
+        methods=list(methods),
+        ablation_inits=None,
+        ablation_scenes=None,
+        seed=seed,
+        iters=iters,
+        solver="lm",
+        max_frames=max_frames,
+        cues="pva",
+        pva_model=None if model == "shipped" else model,
+        workers=1,
+        progress=False,
+    )
     return run_benchmark(test, [], cfg)
 
 
@@ -70,13 +93,18 @@ def gt_fs(res: dict) -> float:
 def summarize(runs: list[dict], regimes, inits, source: str, held_out, methods=METHODS) -> tuple[list[str], dict]:
     """Markdown lines and the check results for the runs (seeds) of one model."""
     METHODS = tuple(methods)  # noqa: N806 (the columns shown)
-    lines = ["| init | regime | " + " | ".join(f"{TITLES[m]} MPJAE / FS" for m in METHODS) + " |",
-             "|---|---|" + "---|" * len(METHODS)]
+    lines = [
+        "| init | regime | " + " | ".join(f"{TITLES[m]} MPJAE / FS" for m in METHODS) + " |",
+        "|---|---|" + "---|" * len(METHODS),
+    ]
     checks = {"full_vs_kp": [], "gvhmr_mpjae": [], "gvhmr_fs": [], "held_out": []}
     fs_truth = float(np.nanmean([gt_fs(r) for r in runs]))
     for init in inits:
         for regime in regimes:
-            vals = {m: {k: np.array([cell(r, init, regime, source, m, k) for r in runs]) for k in ("mpjae", "fs")} for m in METHODS}
+            vals = {
+                m: {k: np.array([cell(r, init, regime, source, m, k) for r in runs]) for k in ("mpjae", "fs")}
+                for m in METHODS
+            }
             row = [INIT_TITLES.get(init, init), regime + (" (held out)" if regime in held_out else "")]
             for m in METHODS:
                 row.append(f"{np.nanmean(vals[m]['mpjae']):.2f} / {np.nanmean(vals[m]['fs']):.1f}")
@@ -85,22 +113,57 @@ def summarize(runs: list[dict], regimes, inits, source: str, held_out, methods=M
                 full, kp = vals["htd_refine"][k], vals["htd_wo_vel_acc"][k]
                 noise = float(max(np.ptp(full), np.ptp(kp))) if len(runs) > 1 else 0.0
                 ok = bool(np.nanmean(full) <= np.nanmean(kp) + noise)
-                checks["full_vs_kp"].append({"init": init, "regime": regime, "metric": k, "full": float(np.nanmean(full)),
-                                             "kp_only": float(np.nanmean(kp)), "noise": noise, "ok": ok})
+                checks["full_vs_kp"].append(
+                    {
+                        "init": init,
+                        "regime": regime,
+                        "metric": k,
+                        "full": float(np.nanmean(full)),
+                        "kp_only": float(np.nanmean(kp)),
+                        "noise": noise,
+                        "ok": ok,
+                    }
+                )
             if init == "gvhmr":
                 f, i0 = np.nanmean(vals["htd_refine"]["mpjae"]), np.nanmean(vals["init"]["mpjae"])
-                checks["gvhmr_mpjae"].append({"regime": regime, "full": float(f), "init": float(i0),
-                                              "reduction": float(1 - f / i0), "ok": bool(f <= 0.8 * i0)})
+                checks["gvhmr_mpjae"].append(
+                    {
+                        "regime": regime,
+                        "full": float(f),
+                        "init": float(i0),
+                        "reduction": float(1 - f / i0),
+                        "ok": bool(f <= 0.8 * i0),
+                    }
+                )
                 ff, fi = np.nanmean(vals["htd_refine"]["fs"]), np.nanmean(vals["init"]["fs"])
-                checks["gvhmr_fs"].append({"regime": regime, "full": float(ff), "init": float(fi), "truth": fs_truth,
-                                           "ok": bool(ff <= fi or ff <= 1.1 * fs_truth)})
-        trained = [np.nanmean([cell(r, init, g, source, "htd_refine", "mpjae") for r in runs]) for g in regimes if g not in held_out]
+                checks["gvhmr_fs"].append(
+                    {
+                        "regime": regime,
+                        "full": float(ff),
+                        "init": float(fi),
+                        "truth": fs_truth,
+                        "ok": bool(ff <= fi or ff <= 1.1 * fs_truth),
+                    }
+                )
+        trained = [
+            np.nanmean([cell(r, init, g, source, "htd_refine", "mpjae") for r in runs])
+            for g in regimes
+            if g not in held_out
+        ]
         for g in held_out:
             if g in regimes and trained:
                 h = float(np.nanmean([cell(r, init, g, source, "htd_refine", "mpjae") for r in runs]))
                 ref = float(np.mean(trained))
-                checks["held_out"].append({"init": init, "regime": g, "mpjae": h, "trained_mean": ref,
-                                           "ratio": h / ref, "ok": bool(h <= 1.1 * ref)})
+                checks["held_out"].append(
+                    {
+                        "init": init,
+                        "regime": g,
+                        "mpjae": h,
+                        "trained_mean": ref,
+                        "ratio": h / ref,
+                        "ok": bool(h <= 1.1 * ref),
+                    }
+                )
     lines.append(f"\nFS of the truth: {fs_truth:.1f} mm")
     return lines, checks
 
@@ -108,18 +171,35 @@ def summarize(runs: list[dict], regimes, inits, source: str, held_out, methods=M
 def check_lines(checks: dict) -> list[str]:
     out = []
     bad = [c for c in checks["full_vs_kp"] if not c["ok"]]
-    out.append(f"full <= keypoints only (beyond seed noise): {len(checks['full_vs_kp']) - len(bad)}/{len(checks['full_vs_kp'])} cells"
-               + ("" if not bad else "; fails: " + ", ".join(f"{c['init']}/{c['regime']} {c['metric']} {c['full']:.2f} vs "
-                                                            f"{c['kp_only']:.2f} (noise {c['noise']:.2f})" for c in bad)))
+    out.append(
+        f"full <= keypoints only (beyond seed noise): "
+        f"{len(checks['full_vs_kp']) - len(bad)}/{len(checks['full_vs_kp'])} cells"
+        + (
+            ""
+            if not bad
+            else "; fails: "
+            + ", ".join(
+                f"{c['init']}/{c['regime']} {c['metric']} {c['full']:.2f} vs "
+                f"{c['kp_only']:.2f} (noise {c['noise']:.2f})"
+                for c in bad
+            )
+        )
+    )
     for c in checks["gvhmr_mpjae"]:
-        out.append(f"GVHMR-like {c['regime']}: MPJAE {c['init']:.2f} -> {c['full']:.2f} ({100 * c['reduction']:.0f} % below; "
-                   f"needs >= 20 %) {'ok' if c['ok'] else 'FAIL'}")
+        out.append(
+            f"GVHMR-like {c['regime']}: MPJAE {c['init']:.2f} -> {c['full']:.2f} ({100 * c['reduction']:.0f} % below; "
+            f"needs >= 20 %) {'ok' if c['ok'] else 'FAIL'}"
+        )
     for c in checks["gvhmr_fs"]:
-        out.append(f"GVHMR-like {c['regime']}: FS {c['init']:.1f} -> {c['full']:.1f} mm (truth {c['truth']:.1f}) "
-                   f"{'ok' if c['ok'] else 'FAIL'}")
+        out.append(
+            f"GVHMR-like {c['regime']}: FS {c['init']:.1f} -> {c['full']:.1f} mm (truth {c['truth']:.1f}) "
+            f"{'ok' if c['ok'] else 'FAIL'}"
+        )
     for c in checks["held_out"]:
-        out.append(f"held out {c['regime']} ({c['init']}): MPJAE {c['mpjae']:.2f} vs trained regimes {c['trained_mean']:.2f} "
-                   f"(x{c['ratio']:.2f}; needs <= 1.10) {'ok' if c['ok'] else 'FAIL'}")
+        out.append(
+            f"held out {c['regime']} ({c['init']}): MPJAE {c['mpjae']:.2f} vs trained regimes {c['trained_mean']:.2f} "
+            f"(x{c['ratio']:.2f}; needs <= 1.10) {'ok' if c['ok'] else 'FAIL'}"
+        )
     return out
 
 
@@ -134,13 +214,21 @@ def main(argv=None) -> int:
     ap.add_argument("--max-clips", type=int, default=3)
     ap.add_argument("--max-frames", type=int, default=150)
     ap.add_argument("--iters", type=int, default=300)
-    ap.add_argument("--methods", default=",".join(METHODS),
-                    help="columns (init and htd_wo_vel_acc, htd_refine are needed for the checks); "
-                         "default: init, keypoints only, w/o vel, w/o acc, full")
+    ap.add_argument(
+        "--methods",
+        default=",".join(METHODS),
+        help="columns (init and htd_wo_vel_acc, htd_refine are needed for the checks); "
+        "default: init, keypoints only, w/o vel, w/o acc, full",
+    )
     ap.add_argument("--json", default=None)
     ap.add_argument("--markdown", default=None)
-    ap.add_argument("--combine", nargs="+", default=None, metavar="JSON",
-                    help="no runs: pool the --json outputs of earlier runs (e.g. one seed per process) per model and print")
+    ap.add_argument(
+        "--combine",
+        nargs="+",
+        default=None,
+        metavar="JSON",
+        help="no runs: pool the --json outputs of earlier runs (e.g. one seed per process) per model and print",
+    )
     args = ap.parse_args(argv)
     import torch
 
@@ -162,10 +250,17 @@ def main(argv=None) -> int:
             print(f"{path}: `{d['command']}` ({d['machine']})")
         methods = [m for m in args.methods.split(",") if m]
         for model, runs in pooled.items():
-            lines, checks = summarize(runs, regimes, [i for i in args.inits.split(",") if i], args.camera_source,
-                                      HELD_OUT_REGIMES, methods)
-            print("\n".join([f"\n### model: {model} ({len(runs)} runs pooled; MPJAE m/s², FS mm, mean)", ""] + lines + [""]
-                            + [f"- {c}" for c in check_lines(checks)]))
+            lines, checks = summarize(
+                runs, regimes, [i for i in args.inits.split(",") if i], args.camera_source, HELD_OUT_REGIMES, methods
+            )
+            print(
+                "\n".join(
+                    [f"\n### model: {model} ({len(runs)} runs pooled; MPJAE m/s², FS mm, mean)", ""]
+                    + lines
+                    + [""]
+                    + [f"- {c}" for c in check_lines(checks)]
+                )
+            )
         return 0
     inits = [i for i in args.inits.split(",") if i]
     methods = [m for m in args.methods.split(",") if m]
@@ -175,20 +270,34 @@ def main(argv=None) -> int:
         return 2
     test = load_gt_pool(args.mocap, ["cmu_131_bvh"], args.max_clips, progress=False)
     command = "python benchmarks/pva_camera_regimes.py " + shlex.join(sys.argv[1:] if argv is None else argv)
-    machine = f"{platform.machine()} {os.cpu_count()} CPU cores, torch {torch.__version__}, 1 thread, load {os.getloadavg()[0]:.1f}"
+    machine = (f"{platform.machine()} {os.cpu_count()} CPU cores, torch {torch.__version__}, 1 thread, "
+               f"load {os.getloadavg()[0]:.1f}")
     out = {"command": command, "machine": machine, "models": {}}
     md = [f"`{command}`", "", f"Machine: {machine}", ""]
     for model in args.models:
         runs = []
         for seed in args.seeds:
             t0 = time.perf_counter()
-            runs.append(run_one(test, model, seed, regimes, inits, args.iters, args.max_frames, args.camera_source, methods))
+            runs.append(
+                run_one(test, model, seed, regimes, inits, args.iters, args.max_frames, args.camera_source, methods)
+            )
             print(f"{model} seed {seed}: {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
         lines, checks = summarize(runs, regimes, inits, args.camera_source, HELD_OUT_REGIMES, methods)
-        md += [f"### model: {model} (seeds {args.seeds}; MPJAE m/s², FS mm, seed mean)", ""] + lines + [""] + \
-              [f"- {c}" for c in check_lines(checks)] + [""]
-        out["models"][model] = {"runs": [{k: v for k, v in r.items() if k != "_meta"} | {"_meta": {"gt_feet": r["_meta"].get("gt_feet"),
-                                "wall_time_s": r["_meta"].get("wall_time_s")}} for r in runs], "checks": checks}
+        md += (
+            [f"### model: {model} (seeds {args.seeds}; MPJAE m/s², FS mm, seed mean)", ""]
+            + lines
+            + [""]
+            + [f"- {c}" for c in check_lines(checks)]
+            + [""]
+        )
+        out["models"][model] = {
+            "runs": [
+                {k: v for k, v in r.items() if k != "_meta"}
+                | {"_meta": {"gt_feet": r["_meta"].get("gt_feet"), "wall_time_s": r["_meta"].get("wall_time_s")}}
+                for r in runs
+            ],
+            "checks": checks,
+        }
     text = "\n".join(md)
     print(text)
     if args.json:

@@ -63,7 +63,15 @@ def main() -> None:
             if getattr(ms.config, "cam_feat_dim", 0):
                 bs["cam_feat"] = torch.randn(1, L, ms.config.cam_feat_dim, device=dev)
             t = _time(lambda: ms(bs), args.repeats)
-            rows.append(("keypoint (shipped)" if args.model is None else "keypoint (--model)", count_parameters(ms), f"1x{L}", t, L / t))
+            rows.append(
+                (
+                    "keypoint (shipped)" if args.model is None else "keypoint (--model)",
+                    count_parameters(ms),
+                    f"1x{L}",
+                    t,
+                    L / t,
+                )
+            )
             import numpy as np
 
             from htd_refine.cues.predict import predict_from_keypoints
@@ -78,9 +86,21 @@ def main() -> None:
             R = Rotation.from_rotvec(np.cumsum(rng.normal(0, 0.005, (L, 3)), 0)).as_matrix()  # a hand-held camera
             tc = np.cumsum(rng.normal(0, 0.003, (L, 3)), 0)
             for fps in (30.0, 60.0):
-                t = _time(lambda: predict_from_keypoints(kp, conf, K, fps, model_path=mpath, device=str(dev),
-                                                         init_joints_cam=init, R_w2c=R, t_w2c=tc), args.repeats)
-                rows.append((f"{'shipped' if args.model is None else 'model'}, predict @{fps:g}fps", count_parameters(ms), f"1x{L}", t, L / t))
+                t = _time(
+                    lambda: predict_from_keypoints(
+                        kp, conf, K, fps, model_path=mpath, device=str(dev), init_joints_cam=init, R_w2c=R, t_w2c=tc
+                    ),
+                    args.repeats,
+                )
+                rows.append(
+                    (
+                        f"{'shipped' if args.model is None else 'model'}, predict @{fps:g}fps",
+                        count_parameters(ms),
+                        f"1x{L}",
+                        t,
+                        L / t,
+                    )
+                )
 
         sizes = [("tiny", args.image_frames)] + ([] if args.skip_vitl else [("vit-l", args.vitl_frames)])
         for size, n in sizes:

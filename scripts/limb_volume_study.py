@@ -45,9 +45,17 @@ def walk(T=60, fps=30.0):
     bp[:, 17, 1] = -0.8 * (0.5 + 0.5 * np.sin(2 * np.pi * t))
     bp[:, 18, 1] = 0.8 * (0.5 + 0.5 * np.cos(2 * np.pi * t))
     R = np.tile(np.diag([1.0, -1.0, -1.0]), (T, 1, 1))
-    return MotionSequence(global_orient=go, body_pose=bp.reshape(T, 63), transl=tr, R_w2c=R,
-                          t_w2c=np.tile([0.0, 1.0, 5.0], (T, 1)), K=np.array([[800.0, 0, 480], [0, 800.0, 270], [0, 0, 1]]),
-                          fps=fps, family="smpl", image_size=(960, 540))
+    return MotionSequence(
+        global_orient=go,
+        body_pose=bp.reshape(T, 63),
+        transl=tr,
+        R_w2c=R,
+        t_w2c=np.tile([0.0, 1.0, 5.0], (T, 1)),
+        K=np.array([[800.0, 0, 480], [0, 800.0, 270], [0, 0, 1]]),
+        fps=fps,
+        family="smpl",
+        image_size=(960, 540),
+    )
 
 
 def segment_volumes(v, faces, owner, centres):
@@ -101,8 +109,9 @@ def main() -> int:
 
     m = skinned_mesh(body)
     owner = np.array([np.bincount(f, minlength=24).argmax() for f in m.joint_indices[m.faces, 0]])
-    rows["shipped asset (T-bind), vs T rest"] = worst(skin(m, R, X), X, m.faces, owner,
-                                                      segment_volumes(m.vertices, m.faces, owner, m.rest_joints))
+    rows["shipped asset (T-bind), vs T rest"] = worst(
+        skin(m, R, X), X, m.faces, owner, segment_volumes(m.vertices, m.faces, owner, m.rest_joints)
+    )
 
     labels = list(model.bone_labels)
     body_idx, faces, W = bm.body_part(model)
@@ -127,7 +136,10 @@ def main() -> int:
     rows["T rest itself vs A mesh"] = np.abs(ref_T / ref_A - 1)
 
     cols = [SMPL_JOINT_NAMES.index(n) for n in LIMBS]
-    print(f"{'worst |volume change|':38s}" + "".join(f"{n.replace('left_', 'L ').replace('right_', 'R '):>12s}" for n in LIMBS))
+    print(
+        f"{'worst |volume change|':38s}"
+        + "".join(f"{n.replace('left_', 'L ').replace('right_', 'R '):>12s}" for n in LIMBS)
+    )
     for name, v in rows.items():
         print(f"{name:38s}" + "".join(f"{100 * v[j]:11.1f}%" for j in cols))
     return 0

@@ -2,8 +2,10 @@
 ``dyn_frame="stabilised"`` and a camera stream whose MLP is zero, so the network's output is read as
 stabilised dynamics and the camera's own share is added back at inference. No training.
 
-    PYTHONPATH=src python scripts/make_stabilised_model.py src/htd_refine/cues/weights/pva_keypoint.pt runs/i27/pva_stab0.pt
+    PYTHONPATH=src python scripts/make_stabilised_model.py \
+        src/htd_refine/cues/weights/pva_keypoint.pt runs/i27/pva_stab0.pt
 """
+
 from __future__ import annotations
 
 import argparse
@@ -22,7 +24,9 @@ def main(argv=None) -> int:
     parent, _ = load_model(args.src)
     model = PVANet(dataclasses.replace(parent.config, cam_feat_dim=CAM_FEAT_DIM, dyn_frame="stabilised"))
     extra = dict(init_from_parent(model, args.src))
-    extra["note"] = f"{args.src} with dyn_frame='stabilised' and a zero camera stream (scripts/make_stabilised_model.py)"
+    extra["note"] = (
+        f"{args.src} with dyn_frame='stabilised' and a zero camera stream (scripts/make_stabilised_model.py)"
+    )
     save_model(args.dst, model.eval(), extra=extra)
     print(f"wrote {args.dst}")
     return 0

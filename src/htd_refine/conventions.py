@@ -31,9 +31,12 @@ accelerations m/s².
 from __future__ import annotations
 
 import sys
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
+
+if TYPE_CHECKING:  # torch is imported only where a tensor is handled (export runs without it)
+    import torch
 
 # torch is imported inside the functions that need it: readers, writers and `export --to glb|bvh` use
 # these constants without paying torch's start-up (seconds).

@@ -46,8 +46,14 @@ def test_regimes_are_deterministic_visible_and_ordered_by_shake():
         R = a.R_w2c
         assert np.allclose(np.einsum("tij,tkj->tik", R, R), np.eye(3), atol=1e-9)
         # high-frequency angular speed (shake): second difference of the rotation vectors about the mean
-        speed[r] = float(np.median([np.median(_angular_speed(make_scene(r, pel, pts, FPS, np.random.default_rng(k)).R_w2c))
-                                    for k in range(4)]))
+        speed[r] = float(
+            np.median(
+                [
+                    np.median(_angular_speed(make_scene(r, pel, pts, FPS, np.random.default_rng(k)).R_w2c))
+                    for k in range(4)
+                ]
+            )
+        )
     assert speed["tripod"] == 0.0
     assert speed["handheld_strong"] > speed["handheld_gentle"] > 0
     with pytest.raises(ValueError, match="unknown scene kind"):

@@ -1,8 +1,6 @@
 """Issue 27: `bench --camera-regime` (fast)."""
 from __future__ import annotations
 
-
-
 FPS = 30.0
 
 

@@ -34,8 +34,13 @@ def test_export_does_not_import_torch(tmp_path, to):
     code = ("import sys\nfrom htd_refine.cli import main\n"
             f"rc = main(['export', {str(npz)!r}, '-o', {str(out)!r}])\n"
             "print('RC', rc, 'TORCH', 'torch' in sys.modules, 'SCIPY', 'scipy' in sys.modules)\n")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
-                       env={"PYTHONPATH": str(SRC), "PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1", "HOME": str(tmp_path)})
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={"PYTHONPATH": str(SRC), "PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1", "HOME": str(tmp_path)},
+    )
     assert "RC 0" in r.stdout, r.stdout + r.stderr
     assert "TORCH False" in r.stdout, f"export --to {to} imported torch"
     if to == "glb":

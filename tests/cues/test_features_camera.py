@@ -4,8 +4,13 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from htd_refine.cues.features import (CAM_FEAT_DIM, camera_features, camera_induced_dynamics, init_features,
-                                      stabilised_dynamics)
+from htd_refine.cues.features import (
+    CAM_FEAT_DIM,
+    camera_features,
+    camera_induced_dynamics,
+    init_features,
+    stabilised_dynamics,
+)
 
 FPS = 30.0
 

@@ -106,10 +106,14 @@ def test_world_view_bodies_and_mixed_capsules():
 
     def colours(ms):
         start, stop = timeline(ms)
-        w = WorldPanel(ms, [frame_lookup(m, start, stop) for m in ms], (400, 400), ground_height(ms), meshes=_meshes(ms))
+        w = WorldPanel(
+            ms, [frame_lookup(m, start, stop) for m in ms], (400, 400), ground_height(ms), meshes=_meshes(ms)
+        )
         px = np.asarray(w.render(1)).reshape(-1, 3).astype(float)
-        return [int((np.abs(px / np.maximum(px.sum(1, keepdims=True), 1) - np.array(c) / sum(c)).sum(1) < 0.05).sum())
-                for c in (a.colour, b.colour)]
+        return [
+            int((np.abs(px / np.maximum(px.sum(1, keepdims=True), 1) - np.array(c) / sum(c)).sum(1) < 0.05).sum())
+            for c in (a.colour, b.colour)
+        ]
 
     both = colours([a, b])
     assert min(both) > 1000, both  # two skinned bodies (the legend swatches alone: ~100-170 px)

@@ -170,10 +170,21 @@ def film_clip(gt, rng: np.random.Generator, cfg: WindowConfig = WindowConfig(), 
     feat = make_keypoint_features(torch.from_numpy(kp)[None], torch.from_numpy(center)[None],
                                   torch.from_numpy(side)[None], torch.from_numpy(K)[None])[0].numpy()
     out = {
-        "kp_feat": feat.astype(np.float32), "kp_conf": conf, "kp2d": ((uv - center[:, None]) / side[:, None, None]).astype(np.float32),
-        "kp2d_weight": (coco_cam[..., 2] > 0.1).astype(np.float32), "vel": vel.astype(np.float32), "acc": acc.astype(np.float32),
-        "kp_px": kp, "kp_gt_px": uv, "bbox_center": center, "bbox_scale": side, "K": K,
-        "joints_cam": coco_cam.astype(np.float32), "kind": kind, "fps": float(gt.fps), "frames": int(gt.num_frames),
+        "kp_feat": feat.astype(np.float32),
+        "kp_conf": conf,
+        "kp2d": ((uv - center[:, None]) / side[:, None, None]).astype(np.float32),
+        "kp2d_weight": (coco_cam[..., 2] > 0.1).astype(np.float32),
+        "vel": vel.astype(np.float32),
+        "acc": acc.astype(np.float32),
+        "kp_px": kp,
+        "kp_gt_px": uv,
+        "bbox_center": center,
+        "bbox_scale": side,
+        "K": K,
+        "joints_cam": coco_cam.astype(np.float32),
+        "kind": kind,
+        "fps": float(gt.fps),
+        "frames": int(gt.num_frames),
         "image_size": tuple(scene.image_size),
     }
     if cfg.with_init:
@@ -198,11 +209,39 @@ def film_clip(gt, rng: np.random.Generator, cfg: WindowConfig = WindowConfig(), 
 
 
 #: Per-frame arrays of a film / window.
-FRAME_KEYS = ("kp_feat", "kp_conf", "kp2d", "kp2d_weight", "vel", "acc", "init_feat", "cam_feat", "kp_px", "kp_gt_px",
-              "bbox_center", "bbox_scale", "K", "joints_cam", "init_cam", "R_est", "t_est", "vel_cam", "acc_cam")
+FRAME_KEYS = (
+    "kp_feat",
+    "kp_conf",
+    "kp2d",
+    "kp2d_weight",
+    "vel",
+    "acc",
+    "init_feat",
+    "cam_feat",
+    "kp_px",
+    "kp_gt_px",
+    "bbox_center",
+    "bbox_scale",
+    "K",
+    "joints_cam",
+    "init_cam",
+    "R_est",
+    "t_est",
+    "vel_cam",
+    "acc_cam",
+)
 TRAIN_KEYS = ("kp_feat", "kp_conf", "valid", "kp2d", "kp2d_weight", "vel", "acc")
-_FILL = {"vel": np.nan, "acc": np.nan, "vel_cam": np.nan, "acc_cam": np.nan, "kp_px": np.nan, "kp_gt_px": np.nan, "joints_cam": np.nan, "init_cam": np.nan,
-         "bbox_scale": 1.0}
+_FILL = {
+    "vel": np.nan,
+    "acc": np.nan,
+    "vel_cam": np.nan,
+    "acc_cam": np.nan,
+    "kp_px": np.nan,
+    "kp_gt_px": np.nan,
+    "joints_cam": np.nan,
+    "init_cam": np.nan,
+    "bbox_scale": 1.0,
+}
 
 
 def crop(film: dict, start: int, L: int, keys: Sequence[str] = FRAME_KEYS) -> dict:
@@ -213,7 +252,7 @@ def crop(film: dict, start: int, L: int, keys: Sequence[str] = FRAME_KEYS) -> di
     for k in keys:
         if k not in film:
             continue
-        x = film[k][start:start + n]
+        x = film[k][start : start + n]
         if n < L:
             pad = np.full((L, *x.shape[1:]), _FILL.get(k, 0.0), dtype=x.dtype)
             pad[:n] = x
@@ -232,8 +271,14 @@ def crop(film: dict, start: int, L: int, keys: Sequence[str] = FRAME_KEYS) -> di
     return out
 
 
-def synthesize_window(gt, rng: np.random.Generator, cfg: WindowConfig = WindowConfig(), start: Optional[int] = None,
-                      kind: Optional[str] = None, noise: Optional[Kp2dNoise] = None) -> dict:
+def synthesize_window(
+    gt,
+    rng: np.random.Generator,
+    cfg: WindowConfig = WindowConfig(),
+    start: Optional[int] = None,
+    kind: Optional[str] = None,
+    noise: Optional[Kp2dNoise] = None,
+) -> dict:
     """One window of ``cfg.window`` frames of ``gt`` filmed once (``start`` None = random)."""
     film = film_clip(gt, rng, cfg, kind, noise)
     n = min(cfg.window, gt.num_frames)
@@ -290,8 +335,11 @@ class FilmBank:
         A clip's films are seeded by (seed, CRC-32 of its source and name, filming), so a clip is
         filmed alike whatever else is in the bank and in whichever order clips arrive.
         """
-        keys = (("kp_feat", "kp_conf", "kp2d", "kp2d_weight", "vel", "acc") + (("init_feat",) if self.cfg.with_init else ())
-                + (("cam_feat",) if self.cfg.camera_stream else ()))
+        keys = (
+            ("kp_feat", "kp_conf", "kp2d", "kp2d_weight", "vel", "acc")
+            + (("init_feat",) if self.cfg.with_init else ())
+            + (("cam_feat",) if self.cfg.camera_stream else ())
+        )
         new = [g for g in pool if g.num_frames >= self.cfg.min_frames and self._key(g) not in self._names]
         t0, cpu0 = time.perf_counter(), time.process_time()
         last = t0
@@ -319,7 +367,11 @@ class FilmBank:
             return 0
         n = self.extend(self.refresh_pool())
         if n and self.progress:
-            print(f"film bank: +{n} clips, now {len(self.pool)} clips / {self.frames} filmed frames", file=sys.stderr, flush=True)
+            print(
+                f"film bank: +{n} clips, now {len(self.pool)} clips / {self.frames} filmed frames",
+                file=sys.stderr,
+                flush=True,
+            )
         return n
 
     def _draw(self, rng: np.random.Generator, n: int) -> list[dict]:
@@ -332,17 +384,39 @@ class FilmBank:
         return out
 
     def batch(self, step: int) -> dict[str, torch.Tensor]:
-        keys = TRAIN_KEYS + (("init_feat",) if self.cfg.with_init else ()) + (("cam_feat",) if self.cfg.camera_stream else ())
+        keys = (
+            TRAIN_KEYS
+            + (("init_feat",) if self.cfg.with_init else ())
+            + (("cam_feat",) if self.cfg.camera_stream else ())
+        )
         return collate(self._draw(np.random.default_rng([self.seed, int(step)]), self.batch_size), keys)
 
     def windows(self, n: int, stream: int = 0) -> list[dict]:
         return self._draw(np.random.default_rng([self.seed, 1 << 40, int(stream)]), n)
 
     def describe(self) -> dict:
-        return {"clips": len(self.pool), "clip_frames": int(sum(g.num_frames for g in self.pool)), "films_per_clip": self.films, "filmed_frames": self.frames,
-                "synth_seconds": round(self.synth_seconds, 1), "synth_cpu_seconds": round(self.synth_cpu_seconds, 1),
-                "window_config": self.cfg.to_dict()}
+        return {
+            "clips": len(self.pool),
+            "clip_frames": int(sum(g.num_frames for g in self.pool)),
+            "films_per_clip": self.films,
+            "filmed_frames": self.frames,
+            "synth_seconds": round(self.synth_seconds, 1),
+            "synth_cpu_seconds": round(self.synth_cpu_seconds, 1),
+            "window_config": self.cfg.to_dict(),
+        }
 
 
-__all__ = ["WindowConfig", "FilmBank", "film_clip", "crop", "synthesize_window", "augment_bones", "init_joints_cam",
-           "collate", "pooled_targets", "COCO_PARENTS", "TRAIN_KEYS", "FRAME_KEYS"]
+__all__ = [
+    "WindowConfig",
+    "FilmBank",
+    "film_clip",
+    "crop",
+    "synthesize_window",
+    "augment_bones",
+    "init_joints_cam",
+    "collate",
+    "pooled_targets",
+    "COCO_PARENTS",
+    "TRAIN_KEYS",
+    "FRAME_KEYS",
+]

@@ -129,9 +129,12 @@ class BenchConfig:
     slam_scales: Optional[Sequence[float]] = None
 
     def validate(self) -> None:
-        for name, vals, known in (("scenes", self.scenes, KNOWN_SCENES), ("camera sources", self.camera_sources, CAMERA_SOURCES),
-                                  ("inits", self.inits, INITS),
-                                  ("methods", self.methods, KNOWN_METHODS)):
+        for name, vals, known in (
+            ("scenes", self.scenes, KNOWN_SCENES),
+            ("camera sources", self.camera_sources, CAMERA_SOURCES),
+            ("inits", self.inits, INITS),
+            ("methods", self.methods, KNOWN_METHODS),
+        ):
             bad = [v for v in vals if v not in known]
             if bad or not vals:
                 raise ValueError(f"{name}: unknown or empty {bad or list(vals)}; choose from {', '.join(known)}")
@@ -163,7 +166,10 @@ def crop_gt(gt: GroundTruth, max_frames: int) -> GroundTruth:
     if T <= max_frames:
         return gt
     s = (T - max_frames) // 2
-    kw = {k: np.asarray(getattr(gt, k))[s:s + max_frames] for k in ("global_orient", "body_pose", "transl", "joints", "coco17", "feet")}
+    kw = {
+        k: np.asarray(getattr(gt, k))[s : s + max_frames]
+        for k in ("global_orient", "body_pose", "transl", "joints", "coco17", "feet")
+    }
     out = replace(gt, name=f"{gt.name}[{s}:{s + max_frames}]", **kw)
     if hasattr(gt, "subset"):
         out.subset = gt.subset  # type: ignore[attr-defined]
@@ -202,9 +208,13 @@ def tune_on_training(train: Sequence[GroundTruth], cfg: BenchConfig, body) -> di
                 res = tune_filters(pairs, body=body, grids=grids)
                 key_ = scene_key(kind, source)
                 out[init][key_] = {key: dict(res[name]["params"]) for key, name in TUNED_FILTERS.items()}
-                out[init][key_]["_tuning"] = {key: {"objective": _finite_or_none(res[name]["objective"]),
-                                                     "raw_objective": _finite_or_none(res[name]["raw_objective"])}
-                                              for key, name in TUNED_FILTERS.items()}
+                out[init][key_]["_tuning"] = {
+                    key: {
+                        "objective": _finite_or_none(res[name]["objective"]),
+                        "raw_objective": _finite_or_none(res[name]["raw_objective"]),
+                    }
+                    for key, name in TUNED_FILTERS.items()
+                }
     return out
 
 
@@ -239,18 +249,36 @@ def machine_info() -> dict:
 
     from .. import __version__
 
-    return {"platform": platform.platform(), "cpu_model": model or platform.processor(), "nproc": os.cpu_count(),
-            "python": sys.version.split()[0], "numpy": np.__version__, "torch": torch.__version__,
-            "htd_refine": __version__, "device": "cpu"}
+    return {
+        "platform": platform.platform(),
+        "cpu_model": model or platform.processor(),
+        "nproc": os.cpu_count(),
+        "python": sys.version.split()[0],
+        "numpy": np.__version__,
+        "torch": torch.__version__,
+        "htd_refine": __version__,
+        "device": "cpu",
+    }
 
 
 def _clip_meta(g: GroundTruth) -> dict:
-    return {"name": g.name, "subset": getattr(g, "subset", ""), "source": g.source, "frames": g.num_frames, "fps": g.fps,
-            "fit_error_mm_mean": float(g.fit_error_mm_mean)}
+    return {
+        "name": g.name,
+        "subset": getattr(g, "subset", ""),
+        "source": g.source,
+        "frames": g.num_frames,
+        "fps": g.fps,
+        "fit_error_mm_mean": float(g.fit_error_mm_mean),
+    }
 
 
-def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg: BenchConfig = BenchConfig(),
-                  body=None, extra_meta: Optional[dict] = None) -> dict:
+def run_benchmark(
+    test: Sequence[GroundTruth],
+    train: Sequence[GroundTruth],
+    cfg: BenchConfig = BenchConfig(),
+    body=None,
+    extra_meta: Optional[dict] = None,
+) -> dict:
     """Run everything and return the JSON-able result.
 
     test: evaluation clips (:class:`GroundTruth`, already cropped or not: they are cropped here).
@@ -294,8 +322,14 @@ def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg
     t0 = time.perf_counter()
     results = run_tasks(tasks, cfg)
     timings["tasks_s"] = time.perf_counter() - t0
-    results.sort(key=lambda r: (r.clip, cfg.scenes.index(r.scene) if r.scene in cfg.scenes else 0,
-                                CAMERA_SOURCES.index(r.source), INITS.index(r.init)))
+    results.sort(
+        key=lambda r: (
+            r.clip,
+            cfg.scenes.index(r.scene) if r.scene in cfg.scenes else 0,
+            CAMERA_SOURCES.index(r.source),
+            INITS.index(r.init),
+        )
+    )
     out = pool_results(results, cfg)
     out["_meta"] = _meta(test, train, cfg, results, fparams, ranges, timings, t_start, extra_meta)
     return out
@@ -326,8 +360,20 @@ def make_tasks(test, cfg: BenchConfig, fparams: dict, ranges, body, need_filters
                         missing = [k for k in TUNED_FILTERS if k in cfg.methods and k not in fp]
                         if missing:
                             raise ValueError(f"no tuned parameters for {missing} ({init}, {scene_key(kind, source)})")
-                    tasks.append(BenchTask(gt, ci, kind, init, cfg, fp, ranges, body,
-                                           ci < cfg.plot_clips and bool(cfg.plots_dir), source))
+                    tasks.append(
+                        BenchTask(
+                            gt,
+                            ci,
+                            kind,
+                            init,
+                            cfg,
+                            fp,
+                            ranges,
+                            body,
+                            ci < cfg.plot_clips and bool(cfg.plots_dir),
+                            source,
+                        )
+                    )
     return tasks
 
 
@@ -344,8 +390,10 @@ def run_tasks(tasks: list[BenchTask], cfg: BenchConfig) -> list[TaskResult]:
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         # Longest tasks first (they hold the HTD ablations) keeps the workers busy to the end.
-        order = sorted(range(len(tasks)),
-                       key=lambda i: -(tasks[i].gt.num_frames * len(cfg.methods_for(tasks[i].init, tasks[i].scene))))
+        order = sorted(
+            range(len(tasks)),
+            key=lambda i: -(tasks[i].gt.num_frames * len(cfg.methods_for(tasks[i].init, tasks[i].scene))),
+        )
         with ProcessPoolExecutor(max_workers=cfg.workers, mp_context=mp.get_context("spawn")) as ex:
             futs = {ex.submit(_worker, tasks[i]): i for i in order}
             for fut in as_completed(futs):
@@ -371,21 +419,31 @@ def pool_results(results: list[TaskResult], cfg: BenchConfig) -> dict:
                 key = scene_key(kind, source)
                 out[init][key] = {}
                 for m in cfg.methods_for(init, kind):
-                    out[init][key][m] = {k: _finite_or_none(aggregate([r.per_frame[m][k] for r in rs])) for k in ALL_KEYS}
+                    out[init][key][m] = {
+                        k: _finite_or_none(aggregate([r.per_frame[m][k] for r in rs])) for k in ALL_KEYS
+                    }
     return out
 
 
-def _meta(test, train, cfg: BenchConfig, results, fparams, ranges, timings: dict, t_start: float,
-          extra_meta: Optional[dict]) -> dict:
+def _meta(
+    test, train, cfg: BenchConfig, results, fparams, ranges, timings: dict, t_start: float, extra_meta: Optional[dict]
+) -> dict:
     """The result's ``_meta``: configuration, clips, tuned filters, per-clip metrics, machine and timings."""
     from ..metrics import jitter
 
     per_clip = []
     method_seconds: dict = {}
     for r in results:
-        per_clip.append({"clip": test[r.clip].name, "scene": r.scene, "camera_source": r.source, "init": r.init,
-                         "metrics": {m: {k: _finite_or_none(v) for k, v in d.items()} for m, d in r.metrics.items()},
-                         "refine": r.refine_info})
+        per_clip.append(
+            {
+                "clip": test[r.clip].name,
+                "scene": r.scene,
+                "camera_source": r.source,
+                "init": r.init,
+                "metrics": {m: {k: _finite_or_none(v) for k, v in d.items()} for m, d in r.metrics.items()},
+                "refine": r.refine_info,
+            }
+        )
         for m, s in r.seconds.items():
             method_seconds.setdefault(m, []).append(s)
     # The GT's own jitter: the floor a faithful motion sits at (retargeted mocap is not jerk-free).
@@ -393,13 +451,22 @@ def _meta(test, train, cfg: BenchConfig, results, fparams, ranges, timings: dict
     timings["total_s"] = time.perf_counter() - t_start
     cfg_meta = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items() if k != "filter_params"}
     return {
-        "seed": cfg.seed, "config": cfg_meta, "clips": [_clip_meta(g) for g in test],
-        "train_clips": [_clip_meta(g) for g in train], "filter_params": fparams,
-        "traj_filter_sigma_frames": TRAJ_FILTER_SIGMA, "gt_jitter": gt_jitter, "gt_feet": gt_reference(test),
-        "cue_ranges": ranges, "machine": machine_info(), "wall_time_s": timings["total_s"], "timings_s": timings,
+        "seed": cfg.seed,
+        "config": cfg_meta,
+        "clips": [_clip_meta(g) for g in test],
+        "train_clips": [_clip_meta(g) for g in train],
+        "filter_params": fparams,
+        "traj_filter_sigma_frames": TRAJ_FILTER_SIGMA,
+        "gt_jitter": gt_jitter,
+        "gt_feet": gt_reference(test),
+        "cue_ranges": ranges,
+        "machine": machine_info(),
+        "wall_time_s": timings["total_s"],
+        "timings_s": timings,
         "method_seconds_mean": {m: float(np.mean(v)) for m, v in method_seconds.items()},
         "pooling": "per-frame values of all clips concatenated, then mean (GVHMR style)",
-        "per_clip": per_clip, **(extra_meta or {}),
+        "per_clip": per_clip,
+        **(extra_meta or {}),
     }
 
 
@@ -408,7 +475,28 @@ def _finite_or_none(x: float):
     return x if math.isfinite(x) else None
 
 
-__all__ = ["KNOWN_SCENES", "CAMERA_REGIMES", "HELD_OUT_REGIMES", "CAMERA_SOURCES", "scene_key", "ALL_METHODS",
-           "KNOWN_METHODS", "DIAGNOSTIC_METHODS", "BASE_METHODS", "ABLATION_METHODS", "INITS", "SCENES", "BenchConfig",
-           "TaskResult", "crop_gt", "prepare_clips", "rng_for", "BenchTask", "run_task", "run_benchmark",
-           "tune_on_training", "cue_ranges", "machine_info"]
+__all__ = [
+    "KNOWN_SCENES",
+    "CAMERA_REGIMES",
+    "HELD_OUT_REGIMES",
+    "CAMERA_SOURCES",
+    "scene_key",
+    "ALL_METHODS",
+    "KNOWN_METHODS",
+    "DIAGNOSTIC_METHODS",
+    "BASE_METHODS",
+    "ABLATION_METHODS",
+    "INITS",
+    "SCENES",
+    "BenchConfig",
+    "TaskResult",
+    "crop_gt",
+    "prepare_clips",
+    "rng_for",
+    "BenchTask",
+    "run_task",
+    "run_benchmark",
+    "tune_on_training",
+    "cue_ranges",
+    "machine_info",
+]

@@ -96,7 +96,13 @@ def in_view_fraction(points_world: np.ndarray, scene: Scene, margin_px: float = 
     z = pc[..., 2]
     uv = project(pc, scene.K, 1e-6, full_k=True)
     w, h = scene.image_size
-    ok = (z > 0.1) & (uv[..., 0] >= margin_px) & (uv[..., 0] < w - margin_px) & (uv[..., 1] >= margin_px) & (uv[..., 1] < h - margin_px)
+    ok = (
+        (z > 0.1)
+        & (uv[..., 0] >= margin_px)
+        & (uv[..., 0] < w - margin_px)
+        & (uv[..., 1] >= margin_px)
+        & (uv[..., 1] < h - margin_px)
+    )
     return float(ok.mean())
 
 
@@ -115,8 +121,11 @@ def _smooth_noise(rng: np.random.Generator, shape, std: float, frames: float) ->
     return n * std
 
 
-def static_camera(pelvis: np.ndarray, points: np.ndarray, rng: np.random.Generator, cfg: StaticCameraConfig = StaticCameraConfig()) -> Scene:
-    """A tripod looking at the clip's mean pelvis; retried (farther each time) until ``min_in_view`` of ``points`` are visible.
+def static_camera(
+    pelvis: np.ndarray, points: np.ndarray, rng: np.random.Generator, cfg: StaticCameraConfig = StaticCameraConfig()
+) -> Scene:
+    """A tripod looking at the clip's mean pelvis; retried (farther each time) until ``min_in_view`` of ``points``
+    are visible.
 
     pelvis (T,3), points (T,N,3) (e.g. COCO-17) world metres.
     """
@@ -161,9 +170,15 @@ def _ema(x: np.ndarray, fps: float, tau_s: float) -> np.ndarray:
     return out
 
 
-def moving_camera(pelvis: np.ndarray, points: np.ndarray, fps: float, rng: np.random.Generator,
-                  cfg: MovingCameraConfig = MovingCameraConfig()) -> Scene:
-    """A hand-held camera following the person (lagged path, slow orbit, bob, hand shake); see :class:`MovingCameraConfig`."""
+def moving_camera(
+    pelvis: np.ndarray,
+    points: np.ndarray,
+    fps: float,
+    rng: np.random.Generator,
+    cfg: MovingCameraConfig = MovingCameraConfig(),
+) -> Scene:
+    """A hand-held camera following the person (lagged path, slow orbit, bob, hand shake); see
+    :class:`MovingCameraConfig`."""
     T = pelvis.shape[0]
     portrait = bool(rng.random() < cfg.portrait_prob)
     K, size = phone_intrinsics(portrait)
@@ -225,8 +240,9 @@ class HandheldConfig:
 HANDHELD = {
     "handheld_gentle": HandheldConfig(),
     "handheld_strong": HandheldConfig(shake_deg=(0.8, 2.0), shake_m=(0.01, 0.03), shake_hz=(1.0, 5.0)),
-    "walking": HandheldConfig(shake_deg=(0.4, 1.5), shake_m=(0.005, 0.02), shake_hz=(1.0, 4.0), bob_m=(0.01, 0.02),
-                              orbit_deg_per_s=10.0),
+    "walking": HandheldConfig(
+        shake_deg=(0.4, 1.5), shake_m=(0.005, 0.02), shake_hz=(1.0, 4.0), bob_m=(0.01, 0.02), orbit_deg_per_s=10.0
+    ),
 }
 
 
@@ -234,16 +250,30 @@ def handheld_camera(regime: str, pelvis: np.ndarray, points: np.ndarray, fps: fl
     """A hand-held regime of :data:`HANDHELD`: :func:`moving_camera` with the shake drawn from its ranges."""
     h = HANDHELD[regime]
     hz = rng.uniform(*h.shake_hz)
-    cfg = MovingCameraConfig(distance_m=h.distance_m, shake_deg=rng.uniform(*h.shake_deg), shake_m=rng.uniform(*h.shake_m),
-                             shake_frames=float(fps / (2 * np.pi * hz)), bob_m=rng.uniform(*h.bob_m),
-                             bob_hz=rng.uniform(*h.bob_hz), orbit_deg_per_s=h.orbit_deg_per_s)
+    cfg = MovingCameraConfig(
+        distance_m=h.distance_m,
+        shake_deg=rng.uniform(*h.shake_deg),
+        shake_m=rng.uniform(*h.shake_m),
+        shake_frames=float(fps / (2 * np.pi * hz)),
+        bob_m=rng.uniform(*h.bob_m),
+        bob_hz=rng.uniform(*h.bob_hz),
+        orbit_deg_per_s=h.orbit_deg_per_s,
+    )
     scene = moving_camera(pelvis, points, fps, rng, cfg)
     scene.kind = regime
     return scene
 
 
-def pan_camera(pelvis: np.ndarray, points: np.ndarray, fps: float, rng: np.random.Generator,
-               distance_m=(3.0, 6.0), height_m=(1.2, 1.8), look_lag_s=(0.2, 0.6), shake_deg=0.1) -> Scene:
+def pan_camera(
+    pelvis: np.ndarray,
+    points: np.ndarray,
+    fps: float,
+    rng: np.random.Generator,
+    distance_m=(3.0, 6.0),
+    height_m=(1.2, 1.8),
+    look_lag_s=(0.2, 0.6),
+    shake_deg=0.1,
+) -> Scene:
     """A camera on a fixed head panning / tilting to follow the person (lagged pelvis), slight operator shake."""
     T = pelvis.shape[0]
     K, size = phone_intrinsics(bool(rng.random() < 0.5))
@@ -263,8 +293,15 @@ def pan_camera(pelvis: np.ndarray, points: np.ndarray, fps: float, rng: np.rando
     return _first_in_view(candidates(), points, 0.9)
 
 
-def orbit_camera(pelvis: np.ndarray, points: np.ndarray, fps: float, rng: np.random.Generator,
-                 distance_m=(4.0, 7.0), height_m=(2.5, 4.5), deg_per_s=(8.0, 20.0)) -> Scene:
+def orbit_camera(
+    pelvis: np.ndarray,
+    points: np.ndarray,
+    fps: float,
+    rng: np.random.Generator,
+    distance_m=(4.0, 7.0),
+    height_m=(2.5, 4.5),
+    deg_per_s=(8.0, 20.0),
+) -> Scene:
     """A slow drone-like orbit: constant angular rate about the lagged pelvis, high, looking down; smooth drift."""
     T = pelvis.shape[0]
     K, size = phone_intrinsics(False)
@@ -285,7 +322,9 @@ def orbit_camera(pelvis: np.ndarray, points: np.ndarray, fps: float, rng: np.ran
     return _first_in_view(candidates(), points, 0.9)
 
 
-def make_scene(kind: str, pelvis: np.ndarray, points: np.ndarray, fps: float, rng: np.random.Generator, cfg=None) -> Scene:
+def make_scene(
+    kind: str, pelvis: np.ndarray, points: np.ndarray, fps: float, rng: np.random.Generator, cfg=None
+) -> Scene:
     """``kind`` = "static" (RICH-like), "moving" (EMDB-like) or a camera regime of :data:`CAMERA_REGIMES`."""
     if kind == "static":
         return static_camera(pelvis, points, rng, cfg or StaticCameraConfig())

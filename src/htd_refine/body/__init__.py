@@ -2,8 +2,12 @@
 from __future__ import annotations
 
 import importlib
+from typing import TYPE_CHECKING
 
 from .betas import betas_apply, rest_pelvis
+
+if TYPE_CHECKING:  # loaded on first use (export runs without torch)
+    from .base import BodyModel, BodyOutput
 
 __all__ = ["BodyModel", "BodyOutput", "SkeletonBody", "betas_apply", "default_body", "forward_kinematics", "make_body",
            "rest_pelvis"]
@@ -22,14 +26,17 @@ def __getattr__(name: str):
 
 
 def make_body(kind: str = "skeleton", family: str = "smpl", model_path=None, **kw) -> BodyModel:
-    """Build a body by name: ``"skeleton"`` (default, open) or ``"smpl"``/``"smplh"``/``"smplx"`` from ``model_path``."""
+    """Build a body by name: ``"skeleton"`` (default, open) or ``"smpl"``/``"smplh"``/``"smplx"`` from
+    ``model_path``."""
     if kind == "skeleton":
         from .skeleton import SkeletonBody
 
         return SkeletonBody(family=family, **kw)
     if kind in ("smpl", "smplh", "smplx"):
         if model_path is None:
-            raise ValueError(f"body {kind!r} needs a model file (--body-model PATH); SMPL files are licence-gated and not shipped")
+            raise ValueError(
+                f"body {kind!r} needs a model file (--body-model PATH); SMPL files are licence-gated and not shipped"
+            )
         from .smpl import SMPLBody
 
         return SMPLBody(model_path, family=kind, **kw)
@@ -57,6 +64,8 @@ def pose_sequence(body: BodyModel, seq, device=None, chunk: int = 4096) -> BodyO
     with torch.no_grad():  # in chunks: the forward's intermediates of an hour would be GBs
         if T <= chunk:
             return body(d["global_orient"], d["body_pose"], d["transl"], betas)
-        parts = [body(d["global_orient"][s:s + chunk], d["body_pose"][s:s + chunk], d["transl"][s:s + chunk], betas)
-                 for s in range(0, T, chunk)]
+        parts = [
+            body(d["global_orient"][s : s + chunk], d["body_pose"][s : s + chunk], d["transl"][s : s + chunk], betas)
+            for s in range(0, T, chunk)
+        ]
     return BodyOutput(**{f.name: torch.cat([getattr(o, f.name) for o in parts]) for f in fields(BodyOutput)})

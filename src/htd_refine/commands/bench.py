@@ -29,60 +29,139 @@ def _csv(s: str) -> list[str]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mocap", required=True, type=Path, metavar="DIR",
                         help="folder of motion-capture clips (BVH, ASF/AMC, DeepMimic, ASE), searched recursively")
-    parser.add_argument("--scenes", default="static,moving", help="camera kinds: static (RICH-like), moving (EMDB-like)")
-    parser.add_argument("--camera-regime", default=None, metavar="LIST",
-                        help="camera regimes as users film (issue 27) instead of --scenes: 'all' or a comma list of "
-                             "tripod, handheld_gentle, handheld_strong, walking, pan, orbit (orbit is held out of "
-                             "PVA-Net's training)")
-    parser.add_argument("--camera-source", default="roots,exact,slam",
-                        help="camera each init carries (comma list, default all): roots = recovered from the init's world "
-                             "and in-camera roots (as GVHMR users do), exact = the true camera with its shake, slam = the "
-                             "true camera with slow drift and a layout scale error x0.7-1.3")
+    parser.add_argument(
+        "--scenes", default="static,moving", help="camera kinds: static (RICH-like), moving (EMDB-like)"
+    )
+    parser.add_argument(
+        "--camera-regime",
+        default=None,
+        metavar="LIST",
+        help="camera regimes as users film (issue 27) instead of --scenes: 'all' or a comma list of "
+        "tripod, handheld_gentle, handheld_strong, walking, pan, orbit (orbit is held out of "
+        "PVA-Net's training)",
+    )
+    parser.add_argument(
+        "--camera-source",
+        default="roots,exact,slam",
+        help="camera each init carries (comma list, default all): roots = recovered from the init's world "
+        "and in-camera roots (as GVHMR users do), exact = the true camera with its shake, slam = the "
+        "true camera with slow drift and a layout scale error x0.7-1.3",
+    )
     parser.add_argument("--init", default="tram,gvhmr,human3r", help="simulated initializations: tram, gvhmr, human3r")
-    parser.add_argument("--methods", default=None,
-                        help="comma list of init, traj_filter, savgol, one_euro, htd_refine, htd_wo_vel, htd_wo_acc, "
-                             "htd_wo_vel_acc, htd_wo_postproc, htd_wo_scale (diagnostic), or 'all' (default: all but the "
-                             "diagnostic; with --quick: no ablations)")
+    parser.add_argument(
+        "--methods",
+        default=None,
+        help="comma list of init, traj_filter, savgol, one_euro, htd_refine, htd_wo_vel, htd_wo_acc, "
+        "htd_wo_vel_acc, htd_wo_postproc, htd_wo_scale (diagnostic), or 'all' (default: all but the "
+        "diagnostic; with --quick: no ablations)",
+    )
     parser.add_argument("--ablations", action="store_true", help="add the Table 4 ablations (also with --quick)")
-    parser.add_argument("--ablation-inits", default="tram",
-                        help="inits the ablations run for ('all' for every init; default tram, as Table 4)")
-    parser.add_argument("--ablation-scenes", default="all",
-                        help="scenes the ablations run for ('all' or e.g. 'moving', as Table 4 on EMDB)")
-    parser.add_argument("--max-clips", type=int, default=None,
-                        help=f"test clips in all, spread over the test subsets (default {FULL['max_clips']}, quick {QUICK['max_clips']})")
-    parser.add_argument("--train-clips", type=int, default=None,
-                        help=f"training clips per training subset (default {FULL['train_clips']}, quick {QUICK['train_clips']})")
-    parser.add_argument("--max-frames", type=int, default=None,
-                        help=f"crop clips to their central N frames at 30 fps (default {FULL['max_frames']}, quick {QUICK['max_frames']})")
-    parser.add_argument("--test-subsets", default=DEFAULT_TEST, help="top-level folders of --mocap holding the test clips")
+    parser.add_argument(
+        "--ablation-inits",
+        default="tram",
+        help="inits the ablations run for ('all' for every init; default tram, as Table 4)",
+    )
+    parser.add_argument(
+        "--ablation-scenes",
+        default="all",
+        help="scenes the ablations run for ('all' or e.g. 'moving', as Table 4 on EMDB)",
+    )
+    parser.add_argument(
+        "--max-clips",
+        type=int,
+        default=None,
+        help=f"test clips in all, spread over the test subsets (default {FULL['max_clips']}, "
+        f"quick {QUICK['max_clips']})",
+    )
+    parser.add_argument(
+        "--train-clips",
+        type=int,
+        default=None,
+        help=f"training clips per training subset (default {FULL['train_clips']}, quick {QUICK['train_clips']})",
+    )
+    parser.add_argument(
+        "--max-frames",
+        type=int,
+        default=None,
+        help=f"crop clips to their central N frames at 30 fps (default {FULL['max_frames']}, "
+        f"quick {QUICK['max_frames']})",
+    )
+    parser.add_argument(
+        "--test-subsets", default=DEFAULT_TEST, help="top-level folders of --mocap holding the test clips"
+    )
     parser.add_argument("--train-subsets", default=DEFAULT_TRAIN, help="top-level folders holding the training clips")
     parser.add_argument("--seed", type=int, default=0, help="root seed of every random draw")
-    parser.add_argument("--iters", type=int, default=None,
-                        help=f"optimizer iterations (default {FULL['iters']} as the paper, quick {QUICK['iters']})")
-    parser.add_argument("--solver", choices=("adam", "lm"), default="lm",
-                        help="solver of the HTD-Refine rows: lm (converged Gauss-Newton/LM, default, as refine) or adam "
-                             "(the paper's 1,500-step schedule; see docs/optimizer.md)")
-    parser.add_argument("--cues", choices=("sim", "pva"), default="sim",
-                        help="sim: simulated PVA-like cues; pva: PVA-Net on the simulated 2D keypoints (--pva-model)")
-    parser.add_argument("--pva-model", default=None, metavar="PATH", help="PVA-Net checkpoint for --cues pva (default: the shipped model)")
-    parser.add_argument("--quick", action="store_true",
-                        help="small preset: 3 test clips of <= 150 frames, 300 iterations, all inits, both scenes, no ablations")
-    parser.add_argument("--workers", type=int, default=1, help="processes over (clip, scene, init) tasks (one torch thread each)")
+    parser.add_argument(
+        "--iters",
+        type=int,
+        default=None,
+        help=f"optimizer iterations (default {FULL['iters']} as the paper, quick {QUICK['iters']})",
+    )
+    parser.add_argument(
+        "--solver",
+        choices=("adam", "lm"),
+        default="lm",
+        help="solver of the HTD-Refine rows: lm (converged Gauss-Newton/LM, default, as refine) or adam "
+        "(the paper's 1,500-step schedule; see docs/optimizer.md)",
+    )
+    parser.add_argument(
+        "--cues",
+        choices=("sim", "pva"),
+        default="sim",
+        help="sim: simulated PVA-like cues; pva: PVA-Net on the simulated 2D keypoints (--pva-model)",
+    )
+    parser.add_argument(
+        "--pva-model",
+        default=None,
+        metavar="PATH",
+        help="PVA-Net checkpoint for --cues pva (default: the shipped model)",
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="small preset: 3 test clips of <= 150 frames, 300 iterations, all inits, both scenes, no ablations",
+    )
+    parser.add_argument(
+        "--workers", type=int, default=1, help="processes over (clip, scene, init) tasks (one torch thread each)"
+    )
     parser.add_argument("--json", type=Path, default=None, metavar="OUT", help="write results + _meta as JSON")
     parser.add_argument("--markdown", type=Path, default=None, metavar="OUT", help="write the tables as Markdown")
-    parser.add_argument("--plots", type=Path, default=None, metavar="DIR",
-                        help="write speed/acceleration plots (GT, init, refined) of the first clips here")
+    parser.add_argument(
+        "--plots",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="write speed/acceleration plots (GT, init, refined) of the first clips here",
+    )
     parser.add_argument("--plot-clips", type=int, default=2, help="how many test clips get plots (default 2)")
-    parser.add_argument("--filter-params", type=Path, default=None, metavar="JSON",
-                        help="reuse the tuned filter parameters of a previous --json output instead of tuning again")
-    parser.add_argument("--cache", type=Path, default=None, metavar="DIR",
-                        help="ground-truth cache root (default $HTD_REFINE_CACHE or ~/.cache/htd-refine)")
+    parser.add_argument(
+        "--filter-params",
+        type=Path,
+        default=None,
+        metavar="JSON",
+        help="reuse the tuned filter parameters of a previous --json output instead of tuning again",
+    )
+    parser.add_argument(
+        "--cache",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="ground-truth cache root (default $HTD_REFINE_CACHE or ~/.cache/htd-refine)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
-    parser.add_argument("--offsets", default=None, metavar="LO,HI",
-                        help="stress: move each init by a camera-space offset of LO-HI m (random direction) away from "
-                             "its keypoints, e.g. 0.3,1.5 (htd_refine.bench.stress)")
-    parser.add_argument("--slam-scales", default=None, metavar="LO,HI",
-                        help="stress: SLAM layout scale drawn log-uniformly from LO-HI (default U(0.7,1.3)), e.g. 0.5,2")
+    parser.add_argument(
+        "--offsets",
+        default=None,
+        metavar="LO,HI",
+        help="stress: move each init by a camera-space offset of LO-HI m (random direction) away from "
+        "its keypoints, e.g. 0.3,1.5 (htd_refine.bench.stress)",
+    )
+    parser.add_argument(
+        "--slam-scales",
+        default=None,
+        metavar="LO,HI",
+        help="stress: SLAM layout scale drawn log-uniformly from LO-HI (default U(0.7,1.3)), e.g. 0.5,2",
+    )
 
 
 def _range(value, flag: str):
@@ -120,8 +199,13 @@ def dev_pools(mocap, max_clips: int, train_clips: int, max_frames: int, fps: flo
     from ..bench.runner import prepare_clips
     from ..data import data_dir
 
-    ns = argparse.Namespace(mocap=Path(mocap) if mocap else data_dir() / "mocap", test_subsets=DEFAULT_TEST,
-                            train_subsets=DEFAULT_TRAIN, cache=None, no_progress=True)
+    ns = argparse.Namespace(
+        mocap=Path(mocap) if mocap else data_dir() / "mocap",
+        test_subsets=DEFAULT_TEST,
+        train_subsets=DEFAULT_TRAIN,
+        cache=None,
+        no_progress=True,
+    )
     test, train = load_pools(ns, max_clips, train_clips, int(fps))
     return prepare_clips(test, max_frames, int(fps)), prepare_clips(train, max_frames, int(fps))
 
@@ -137,17 +221,32 @@ def load_pools(args, max_clips: int, train_clips: int, min_frames: int):
     test_subsets, train_subsets = _csv(args.test_subsets), _csv(args.train_subsets)
     overlap = set(test_subsets) & set(train_subsets)
     if overlap:
-        raise InputError(f"--test-subsets and --train-subsets share {sorted(overlap)}: filters must be tuned on other clips")
+        raise InputError(
+            f"--test-subsets and --train-subsets share {sorted(overlap)}: filters must be tuned on other clips"
+        )
     progress = not args.no_progress
     try:
         per = -(-max_clips // max(len(test_subsets), 1))
         pools = []
         for s in test_subsets:
-            gts = [g for g in load_gt_pool(root, [s], max_clips=per, cache_dir=args.cache, progress=progress) if g.num_frames >= min_frames]
+            gts = [
+                g
+                for g in load_gt_pool(root, [s], max_clips=per, cache_dir=args.cache, progress=progress)
+                if g.num_frames >= min_frames
+            ]
             pools.append(gts)
         test = _spread(pools, max_clips)
-        train = [g for g in load_gt_pool(root, train_subsets, max_clips=train_clips, cache_dir=args.cache, progress=progress)
-                 if g.num_frames >= min_frames] if train_subsets else []
+        train = (
+            [
+                g
+                for g in load_gt_pool(
+                    root, train_subsets, max_clips=train_clips, cache_dir=args.cache, progress=progress
+                )
+                if g.num_frames >= min_frames
+            ]
+            if train_subsets
+            else []
+        )
     except FileNotFoundError as e:
         raise InputError(str(e)) from None
     return test, train
@@ -176,18 +275,35 @@ def run(args) -> int:
         try:
             fparams = json.loads(args.filter_params.read_text())["_meta"]["filter_params"]
         except (OSError, ValueError, KeyError, TypeError) as e:
-            raise InputError(f"{args.filter_params}: no usable '_meta.filter_params' ({e.__class__.__name__}: {e})") from None
+            raise InputError(
+                f"{args.filter_params}: no usable '_meta.filter_params' ({e.__class__.__name__}: {e})"
+            ) from None
     scenes = _csv(args.scenes)
     if getattr(args, "camera_regime", None):
         from ..bench.scenes import CAMERA_REGIMES
 
         scenes = list(CAMERA_REGIMES) if args.camera_regime == "all" else _csv(args.camera_regime)
-    cfg = BenchConfig(scenes=scenes, camera_sources=_csv(args.camera_source), inits=_csv(args.init), methods=methods, ablation_inits=abl_inits,
-                      ablation_scenes=None if args.ablation_scenes == "all" else _csv(args.ablation_scenes),
-                      seed=args.seed, iters=iters, solver=args.solver, max_frames=max_frames, cues=args.cues, pva_model=args.pva_model,
-                      workers=max(1, args.workers), plots_dir=str(args.plots) if args.plots else None,
-                      plot_clips=args.plot_clips, filter_params=fparams, progress=not args.no_progress,
-                      offset_m=_range(args.offsets, "--offsets"), slam_scales=_range(args.slam_scales, "--slam-scales"))
+    cfg = BenchConfig(
+        scenes=scenes,
+        camera_sources=_csv(args.camera_source),
+        inits=_csv(args.init),
+        methods=methods,
+        ablation_inits=abl_inits,
+        ablation_scenes=None if args.ablation_scenes == "all" else _csv(args.ablation_scenes),
+        seed=args.seed,
+        iters=iters,
+        solver=args.solver,
+        max_frames=max_frames,
+        cues=args.cues,
+        pva_model=args.pva_model,
+        workers=max(1, args.workers),
+        plots_dir=str(args.plots) if args.plots else None,
+        plot_clips=args.plot_clips,
+        filter_params=fparams,
+        progress=not args.no_progress,
+        offset_m=_range(args.offsets, "--offsets"),
+        slam_scales=_range(args.slam_scales, "--slam-scales"),
+    )
     try:
         cfg.validate()
     except ValueError as e:
@@ -199,12 +315,22 @@ def run(args) -> int:
     t_data = time.perf_counter() - t0
     for pool, what in ((test, "test"), (train, "train")):
         for g in pool:
-            print(f"bench: {what} clip {g.name} ({getattr(g, 'subset', '')}, {g.skeleton}): {g.num_frames} frames, "
-                  f"retarget fit error {g.fit_error_mm_mean:.1f} mm mean, {g.fit_error_mm_max:.0f} mm max", file=sys.stderr)
-    print(f"bench: {len(test)} test clips, {len(train)} training clips, scenes {cfg.scenes}, camera sources "
-          f"{list(cfg.camera_sources)}, inits {cfg.inits}, solver {cfg.solver}, "
-          f"{iters} iterations, clips cropped to <= {max_frames} frames", file=sys.stderr)
-    command = "htd-refine bench " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 1 and sys.argv[1] == "bench" else None
+            print(
+                f"bench: {what} clip {g.name} ({getattr(g, 'subset', '')}, {g.skeleton}): {g.num_frames} frames, "
+                f"retarget fit error {g.fit_error_mm_mean:.1f} mm mean, {g.fit_error_mm_max:.0f} mm max",
+                file=sys.stderr,
+            )
+    print(
+        f"bench: {len(test)} test clips, {len(train)} training clips, scenes {cfg.scenes}, camera sources "
+        f"{list(cfg.camera_sources)}, inits {cfg.inits}, solver {cfg.solver}, "
+        f"{iters} iterations, clips cropped to <= {max_frames} frames",
+        file=sys.stderr,
+    )
+    command = (
+        "htd-refine bench " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+        if len(sys.argv) > 1 and sys.argv[1] == "bench"
+        else None
+    )
     try:
         res = run_benchmark(test, train, cfg, extra_meta={"command": command, "data_s": t_data})
     except ValueError as e:
@@ -219,12 +345,20 @@ def run(args) -> int:
             print("\n" + worst_case_text(res, meth))
             res["_meta"].setdefault("worst_case", {})[meth] = summary(res, meth)
     m = res["_meta"]
-    print(f"\n{len(test)} clips ({sum(c['frames'] for c in m['clips'])} frames), seed {cfg.seed}, "
-          f"wall time {m['wall_time_s_with_data']:.0f} s (data {t_data:.0f} s, filter tuning {m['timings_s']['filter_tuning_s']:.0f} s)")
+    print(
+        f"\n{len(test)} clips ({sum(c['frames'] for c in m['clips'])} frames), seed {cfg.seed}, "
+        f"wall time {m['wall_time_s_with_data']:.0f} s (data {t_data:.0f} s, "
+        f"filter tuning {m['timings_s']['filter_tuning_s']:.0f} s)"
+    )
     if args.markdown:
-        worst = "".join(f"\n\n#### Worst case per clip ({m} / init)\n\n" + worst_case_text(res, m, markdown=True)
-                        for m in ("htd_refine", "htd_wo_guard") if m in cfg.methods)
-        save_text(args.markdown, paper_tables(res, markdown=True, inits=[i for i in INITS if i in cfg.inits]) + worst + "\n")
+        worst = "".join(
+            f"\n\n#### Worst case per clip ({m} / init)\n\n" + worst_case_text(res, m, markdown=True)
+            for m in ("htd_refine", "htd_wo_guard")
+            if m in cfg.methods
+        )
+        save_text(
+            args.markdown, paper_tables(res, markdown=True, inits=[i for i in INITS if i in cfg.inits]) + worst + "\n"
+        )
     if args.json:
         save_json(args.json, res)
         print(f"wrote {args.json}", file=sys.stderr)

@@ -18,11 +18,17 @@ def add_arguments(p) -> None:
     p.add_argument("--solver", default="lm", choices=("adam", "lm"),
                    help="lm (default): converged Gauss-Newton/LM; adam: the paper's 1,500-step schedule")
     p.add_argument("--iters", type=int, default=1500, help="Adam iterations with --solver adam (paper: 1500)")
-    p.add_argument("--init", default="tram", choices=("tram", "gvhmr", "human3r"), help="which HMR error model to simulate")
+    p.add_argument(
+        "--init", default="tram", choices=("tram", "gvhmr", "human3r"), help="which HMR error model to simulate"
+    )
     p.add_argument("--scene", default="moving", choices=("moving", "static"), help="camera: hand-held or tripod")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-render", action="store_true", help="skip demo.mp4 and view.html (the video render and the browser viewer)")
-    p.add_argument("--render-height", type=int, default=720, help="height of the rendered video's panels in pixels (default 720)")
+    p.add_argument(
+        "--no-render", action="store_true", help="skip demo.mp4 and view.html (the video render and the browser viewer)"
+    )
+    p.add_argument(
+        "--render-height", type=int, default=720, help="height of the rendered video's panels in pixels (default 720)"
+    )
     add_runtime_arguments(p)
 
 
@@ -31,8 +37,12 @@ def metrics_inputs(body, seq) -> dict:
     from ..body import pose_sequence
 
     out = pose_sequence(body, seq)
-    return dict(joints_world=out.joints.cpu().double().numpy(), feet_world=out.feet.cpu().double().numpy(),
-                R_w2c=seq.R_w2c.astype(float), t_w2c=seq.t_w2c.astype(float))
+    return dict(
+        joints_world=out.joints.cpu().double().numpy(),
+        feet_world=out.feet.cpu().double().numpy(),
+        R_w2c=seq.R_w2c.astype(float),
+        t_w2c=seq.t_w2c.astype(float),
+    )
 
 
 def format_table(rows: dict) -> str:
@@ -76,20 +86,38 @@ def run(args) -> int:
     cues, _ = simulate_cues(gt, scene, rng)
     init = init.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf)
 
-    print(f"demo: {args.frames} frames of a walk, {args.scene} camera, {args.init}-like initialization, "
-          f"simulated cues; refining with "
-          + (f"{args.iters} Adam iterations" if args.solver == "adam" else "the converged LM solver") + f" on {args.device}")
-    result = refine(init, body, cues, RefineConfig(solver=SolverConfig(method=args.solver, iters=args.iters),
-                                                  device=torch.device(args.device), progress=not args.quiet))
+    print(
+        f"demo: {args.frames} frames of a walk, {args.scene} camera, {args.init}-like initialization, "
+        f"simulated cues; refining with "
+        + (f"{args.iters} Adam iterations" if args.solver == "adam" else "the converged LM solver")
+        + f" on {args.device}"
+    )
+    result = refine(
+        init,
+        body,
+        cues,
+        RefineConfig(
+            solver=SolverConfig(method=args.solver, iters=args.iters),
+            device=torch.device(args.device),
+            progress=not args.quiet,
+        ),
+    )
 
     gt_m = metrics_inputs(cpu_body, gt_seq)
-    rows = {"init": compute_motion_metrics(metrics_inputs(cpu_body, init), gt_m, fps=fps),
-            "HTD-Refine": compute_motion_metrics(metrics_inputs(cpu_body, result.sequence), gt_m, fps=fps)}
+    rows = {
+        "init": compute_motion_metrics(metrics_inputs(cpu_body, init), gt_m, fps=fps),
+        "HTD-Refine": compute_motion_metrics(metrics_inputs(cpu_body, result.sequence), gt_m, fps=fps),
+    }
     print(format_table(rows))
 
     refined_out = pose_sequence(cpu_body, result.sequence)
-    save_sequence_npz(out_dir / "refined.npz", result.sequence, joints_world=refined_out.joints.numpy(),
-                      coco17_world=refined_out.coco17.numpy(), feet_world=refined_out.feet.numpy())
+    save_sequence_npz(
+        out_dir / "refined.npz",
+        result.sequence,
+        joints_world=refined_out.joints.numpy(),
+        coco17_world=refined_out.coco17.numpy(),
+        feet_world=refined_out.feet.numpy(),
+    )
     save_sequence_npz(out_dir / "init.npz", init, joints_world=metrics_inputs(cpu_body, init)["joints_world"])
     save_sequence_npz(out_dir / "gt.npz", gt_seq, joints_world=gt_m["joints_world"], feet_world=gt_m["feet_world"])
     save_cues_npz(out_dir / "cues.npz", cues)
@@ -97,13 +125,23 @@ def run(args) -> int:
 
     def cam(seq_m):  # speeds are compared in the true camera frame, as the cues are
         j = torch.as_tensor(seq_m["joints_world"])
-        return world_to_camera(j, torch.as_tensor(scene.R_w2c, dtype=j.dtype), torch.as_tensor(scene.t_w2c, dtype=j.dtype)).numpy()
+        return world_to_camera(
+            j, torch.as_tensor(scene.R_w2c, dtype=j.dtype), torch.as_tensor(scene.t_w2c, dtype=j.dtype)
+        ).numpy()
 
     joints = [SMPL_JOINT_NAMES.index(n) for n in ("left_ankle", "right_wrist")]
-    plot = plot_dynamics(out_dir / "dynamics.png",
-                         {"GT": cam(gt_m), "init": cam(metrics_inputs(cpu_body, init)),
-                          "refined": cam(metrics_inputs(cpu_body, result.sequence))},
-                         fps, joints, [SMPL_JOINT_NAMES[j] for j in joints], title="HTD-Refine demo (camera frame)")
+    plot = plot_dynamics(
+        out_dir / "dynamics.png",
+        {
+            "GT": cam(gt_m),
+            "init": cam(metrics_inputs(cpu_body, init)),
+            "refined": cam(metrics_inputs(cpu_body, result.sequence)),
+        },
+        fps,
+        joints,
+        [SMPL_JOINT_NAMES[j] for j in joints],
+        title="HTD-Refine demo (camera frame)",
+    )
     print(f"wrote {out_dir}/refined.npz, init.npz, gt.npz, cues.npz, metrics.json and {plot}")
     if not args.no_render:
         write_visuals(out_dir, gt_seq, init, result.sequence, args)
@@ -122,8 +160,11 @@ def write_visuals(out_dir: Path, gt_seq, init, refined, args) -> None:
     m_gt = motion_from_sequence(gt_seq, "gt", label="ground truth")
     h = m_ref.image_size[1]
     scale = min(1.0, args.render_height / h) if args.render_height > 0 else 1.0
-    stats = render_video(out_dir / "demo.mp4", [m_init, m_ref],
-                         # the skinned body (z-buffered in NumPy: ~2.5x the capsules' world-view drawing, docs/export.md)
-                         options=RenderOptions(scale=scale, progress=not args.quiet, joint="left_ankle", body="mesh"))
+    stats = render_video(
+        out_dir / "demo.mp4",
+        [m_init, m_ref],
+        # the skinned body (z-buffered in NumPy: ~2.5x the capsules' world-view drawing, docs/export.md)
+        options=RenderOptions(scale=scale, progress=not args.quiet, joint="left_ankle", body="mesh"),
+    )
     write_viewer(out_dir / "view.html", [m_gt, m_init, m_ref], title="htd-refine demo", joint="left_ankle")
     print(f"wrote {out_dir}/demo.mp4 ({stats.summary()}) and {out_dir}/view.html")

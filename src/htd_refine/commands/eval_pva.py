@@ -53,7 +53,9 @@ def _in_image(uv, K, image_wh=None):
     return ok & (uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)
 
 
-def evaluate_pva(pool, model_path=None, seed: int = 0, repeats: int = 3, device: str = "cpu", progress: bool = True) -> dict:
+def evaluate_pva(
+    pool, model_path=None, seed: int = 0, repeats: int = 3, device: str = "cpu", progress: bool = True
+) -> dict:
     """Metrics over ``pool`` (GroundTruth list) × {static, moving} × ``repeats``; see module doc."""
     import numpy as np
 
@@ -77,14 +79,29 @@ def evaluate_pva(pool, model_path=None, seed: int = 0, repeats: int = 3, device:
     for k, (g, kind, r) in enumerate(jobs):
         rng = np.random.default_rng([seed, k])
         w = film_clip(g, rng, WindowConfig(window=g.num_frames, augment=False), kind=kind)
-        cues = predict_from_keypoints(w["kp_px"], w["kp_conf"], w["K"], g.fps, model_path=path, device=device,
-                                      source=g.name, use_kp_head=True, init_joints_cam=w["init_cam"],
-                                      R_w2c=w["R_est"], t_w2c=w["t_est"])  # the camera the init carries (issue 27)
+        cues = predict_from_keypoints(
+            w["kp_px"],
+            w["kp_conf"],
+            w["K"],
+            g.fps,
+            model_path=path,
+            device=device,
+            source=g.name,
+            use_kp_head=True,
+            init_joints_cam=w["init_cam"],
+            R_w2c=w["R_est"],
+            t_w2c=w["t_est"],
+        )  # the camera the init carries (issue 27)
         mask = _in_image(w["kp_gt_px"], w["K"]) & (w["kp2d_weight"] > 0)
         d = acc_by.setdefault(kind, {k2: [] for k2 in ("vp", "vg", "ap", "ag", "kp", "ki", "kg", "m")})
-        d["vp"].append(cues.vel[1:]); d["vg"].append(w["vel"][1:])
-        d["ap"].append(cues.acc[1:-1]); d["ag"].append(w["acc"][1:-1])
-        d["kp"].append(cues.kp2d); d["ki"].append(w["kp_px"]); d["kg"].append(w["kp_gt_px"]); d["m"].append(mask)
+        d["vp"].append(cues.vel[1:])
+        d["vg"].append(w["vel"][1:])
+        d["ap"].append(cues.acc[1:-1])
+        d["ag"].append(w["acc"][1:-1])
+        d["kp"].append(cues.kp2d)
+        d["ki"].append(w["kp_px"])
+        d["kg"].append(w["kp_gt_px"])
+        d["m"].append(mask)
         bar.advance()
     bar.close()
 
@@ -98,21 +115,29 @@ def evaluate_pva(pool, model_path=None, seed: int = 0, repeats: int = 3, device:
 
         def kpm(key):
             # per clip for ACCEL (second differences must not straddle clips), pooled for PCK
-            pk = np.concatenate(cat[key]); gk = np.concatenate(cat["kg"]); mk = np.concatenate(cat["m"])
+            pk = np.concatenate(cat[key])
+            gk = np.concatenate(cat["kg"])
+            mk = np.concatenate(cat["m"])
             acc2 = [accel_2d(p, g_, mask=m) for p, g_, m in zip(cat[key], cat["kg"], cat["m"])]
             n = [max(1, int(m[2:].sum())) for m in cat["m"]]
-            return {"pck@10": pck(pk, gk, 10.0, mask=mk), "pck@5": pck(pk, gk, 5.0, mask=mk),
-                    "accel_2d": float(np.nansum(np.array(acc2) * n) / sum(n))}
+            return {
+                "pck@10": pck(pk, gk, 10.0, mask=mk),
+                "pck@5": pck(pk, gk, 5.0, mask=mk),
+                "accel_2d": float(np.nansum(np.array(acc2) * n) / sum(n)),
+            }
 
         out = {"velocity": {f"pce@{t:.2f}": pv[t] for t in TAUS}, "acceleration": {f"pce@{t:.2f}": pa[t] for t in TAUS}}
+
         def rmse(p, g):
             ok = np.isfinite(g)
             return float(np.sqrt(np.mean((p[ok] - g[ok]) ** 2)))
 
-        out["mean_baseline"] = {"velocity": {f"pce@{t:.2f}": bv[t] for t in TAUS},
-                                "acceleration": {f"pce@{t:.2f}": ba[t] for t in TAUS},
-                                "rmse_vel_m_s": rmse(np.broadcast_to(v_mean, vg.shape), vg),
-                                "rmse_acc_m_s2": rmse(np.broadcast_to(a_mean, ag.shape), ag)}
+        out["mean_baseline"] = {
+            "velocity": {f"pce@{t:.2f}": bv[t] for t in TAUS},
+            "acceleration": {f"pce@{t:.2f}": ba[t] for t in TAUS},
+            "rmse_vel_m_s": rmse(np.broadcast_to(v_mean, vg.shape), vg),
+            "rmse_acc_m_s2": rmse(np.broadcast_to(a_mean, ag.shape), ag),
+        }
         out["rmse_vel_m_s"], out["rmse_acc_m_s2"] = rmse(vp, vg), rmse(ap, ag)
         out.update(kpm("kp"))
         out["input"] = kpm("ki")
@@ -129,8 +154,10 @@ def evaluate_pva(pool, model_path=None, seed: int = 0, repeats: int = 3, device:
 
 
 def format_table(res: dict) -> str:
-    lines = ["PVA-Net on held-out mocap (synthetic cameras + ViTPose-like noise) vs paper (EMDB / RICH)",
-             f"{'':<22}{'PCE@0.10':>10}{'PCE@0.05':>10}{'PCE@0.01':>10}"]
+    lines = [
+        "PVA-Net on held-out mocap (synthetic cameras + ViTPose-like noise) vs paper (EMDB / RICH)",
+        f"{'':<22}{'PCE@0.10':>10}{'PCE@0.05':>10}{'PCE@0.01':>10}",
+    ]
     for name in ("velocity", "acceleration"):
         r = res[name]
         lines.append(f"{name + ' (ours)':<22}" + "".join(f"{r[f'pce@{t:.2f}']:>10.1f}" for t in TAUS))
@@ -141,13 +168,21 @@ def format_table(res: dict) -> str:
         lines.append(f"{name + ' (EMDB)':<22}" + "".join(f"{v:>10.1f}" for v in PAPER_EMDB[name]))
         lines.append(f"{name + ' (RICH)':<22}" + "".join(f"{v:>10.1f}" for v in PAPER_RICH[name]))
     mb = res["mean_baseline"]
-    lines.append(f"per-component RMSE: velocity {res['rmse_vel_m_s']:.3f} m/s (mean predictor {mb['rmse_vel_m_s']:.3f}), "
-                 f"acceleration {res['rmse_acc_m_s2']:.2f} m/s^2 (mean predictor {mb['rmse_acc_m_s2']:.2f})")
+    lines.append(
+        f"per-component RMSE: velocity {res['rmse_vel_m_s']:.3f} m/s (mean predictor {mb['rmse_vel_m_s']:.3f}), "
+        f"acceleration {res['rmse_acc_m_s2']:.2f} m/s^2 (mean predictor {mb['rmse_acc_m_s2']:.2f})"
+    )
     lines += ["", f"{'':<22}{'PCK@10':>10}{'PCK@5':>10}{'ACCEL':>10}  (px, px/frame^2)"]
-    lines.append(f"{'input (simulated)':<22}{res['input']['pck@10']:>10.1f}{res['input']['pck@5']:>10.1f}{res['input']['accel_2d']:>10.2f}")
+    lines.append(
+        f"{'input (simulated)':<22}{res['input']['pck@10']:>10.1f}{res['input']['pck@5']:>10.1f}"
+        f"{res['input']['accel_2d']:>10.2f}"
+    )
     lines.append(f"{'PVA-Net (ours)':<22}{res['pck@10']:>10.1f}{res['pck@5']:>10.1f}{res['accel_2d']:>10.2f}")
     for k, s in res.get("by_scene", {}).items():
-        lines.append(f"{'  ' + k + ' input':<22}{s['input']['pck@10']:>10.1f}{s['input']['pck@5']:>10.1f}{s['input']['accel_2d']:>10.2f}")
+        lines.append(
+            f"{'  ' + k + ' input':<22}{s['input']['pck@10']:>10.1f}{s['input']['pck@5']:>10.1f}"
+            f"{s['input']['accel_2d']:>10.2f}"
+        )
         lines.append(f"{'  ' + k + ' PVA-Net':<22}{s['pck@10']:>10.1f}{s['pck@5']:>10.1f}{s['accel_2d']:>10.2f}")
     for ds, P in (("EMDB", PAPER_EMDB), ("RICH", PAPER_RICH)):
         lines.append(f"{'ViTPose-L (' + ds + ')':<22}" + "".join(f"{v:>10.1f}" for v in P["kp_vitpose"]))
@@ -183,8 +218,14 @@ def run(args) -> int:
     check_model_file(model, "--model", need_ranges=True)
     torch.set_num_threads(max(1, args.threads))
     recipe = _model_recipe(args.model)
-    pool = load_gt_pool(args.mocap, args.subsets, args.max_clips, cache_dir=args.cache_dir, cfg=retarget_config(args, recipe),
-                        progress=not args.quiet)
+    pool = load_gt_pool(
+        args.mocap,
+        args.subsets,
+        args.max_clips,
+        cache_dir=args.cache_dir,
+        cfg=retarget_config(args, recipe),
+        progress=not args.quiet,
+    )
     if not pool:
         print(f"eval-pva: no clips in {args.subsets} under {args.mocap}", file=sys.stderr)
         return 2
@@ -192,7 +233,9 @@ def run(args) -> int:
 
     for line in fit_error_lines(pool, per_clip=True):
         print(line, file=sys.stderr)
-    res = evaluate_pva(pool, args.model, seed=args.seed, repeats=args.repeats, device=args.device, progress=not args.quiet)
+    res = evaluate_pva(
+        pool, args.model, seed=args.seed, repeats=args.repeats, device=args.device, progress=not args.quiet
+    )
     res["subsets"] = list(args.subsets)
     print(format_table(res))
     if args.json:

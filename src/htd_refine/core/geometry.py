@@ -19,8 +19,12 @@ see :mod:`htd_refine.conventions`).
 from __future__ import annotations
 
 import functools
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # torch is imported only where a tensor is handled (export runs without it)
+    import torch
 
 # torch (and .rotations, roma's two conversions without torch._dynamo) are imported inside the functions:
 # io.validate re-exports these, and readers/writers that never call them must not pay torch's start-up.

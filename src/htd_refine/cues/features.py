@@ -53,7 +53,8 @@ VEL_BASE = slice(7, 10)
 ACC_BASE = slice(10, 13)
 
 
-#: Per-frame camera features: angular velocity (3), centre velocity (3), induced joint velocity (51) and acceleration (51).
+#: Per-frame camera features: angular velocity (3), centre velocity (3), induced joint velocity (51) and acceleration
+# (51).
 CAM_FEAT_DIM = 6 + 17 * 3 * 2
 
 
@@ -63,7 +64,8 @@ def _world_joints(joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray) 
 
 
 def stabilised_dynamics(joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray, fps: float):
-    """Stabilised velocity (T,J,3) m/s and acceleration (T,J,3) m/s² (module doc); frame 0 (vel), 0 and T−1 (acc) NaN."""
+    """Stabilised velocity (T,J,3) m/s and acceleration (T,J,3) m/s² (module doc); frame 0 (vel), 0 and T−1 (acc)
+    NaN."""
     jc = np.asarray(joints_cam, np.float64)
     R, t = np.asarray(R_w2c, np.float64), np.asarray(t_w2c, np.float64)
     jw = _world_joints(jc, R, t)
@@ -72,7 +74,7 @@ def stabilised_dynamics(joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np.nda
     if len(jw) > 1:
         v[1:] = np.einsum("tij,tnj->tni", R[1:], jw[1:] - jw[:-1]) * fps
     if len(jw) > 2:
-        a[1:-1] = np.einsum("tij,tnj->tni", R[1:-1], jw[2:] - 2 * jw[1:-1] + jw[:-2]) * fps ** 2
+        a[1:-1] = np.einsum("tij,tnj->tni", R[1:-1], jw[2:] - 2 * jw[1:-1] + jw[:-2]) * fps**2
     return v, a
 
 
@@ -86,7 +88,7 @@ def camera_induced_dynamics(joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np
     if len(jc) > 1:
         vc[1:] = (jc[1:] - jc[:-1]) * fps
     if len(jc) > 2:
-        ac[1:-1] = (jc[2:] - 2 * jc[1:-1] + jc[:-2]) * fps ** 2
+        ac[1:-1] = (jc[2:] - 2 * jc[1:-1] + jc[:-2]) * fps**2
     return np.nan_to_num(vc - vs), np.nan_to_num(ac - as_)
 
 
@@ -153,4 +155,16 @@ def init_features(joints_cam: np.ndarray, fps: float, R_w2c=None, t_w2c=None) ->
     return np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
 
 
-__all__ = ["init_features", "camera_features", "camera_induced_dynamics", "stabilised_dynamics", "CAM_FEAT_DIM", "INIT_FEAT_DIM", "VEL_SCALE", "ACC_SCALE", "SMOOTH_S", "VEL_BASE", "ACC_BASE"]
+__all__ = [
+    "init_features",
+    "camera_features",
+    "camera_induced_dynamics",
+    "stabilised_dynamics",
+    "CAM_FEAT_DIM",
+    "INIT_FEAT_DIM",
+    "VEL_SCALE",
+    "ACC_SCALE",
+    "SMOOTH_S",
+    "VEL_BASE",
+    "ACC_BASE",
+]

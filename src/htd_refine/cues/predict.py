@@ -227,18 +227,37 @@ def _checked_camera(R_w2c, t_w2c, T: int, source: str, path: Path):
     if R_w2c is None or t_w2c is None:
         raise InputError(f"{source}: this PVA-Net model ({path.name}) takes the camera's motion as an input; "
                          "give the sequence's camera (R_w2c, t_w2c), e.g. run it on the whole HMR sequence")
-    Rc = np.broadcast_to(np.asarray(R_w2c, np.float64), (T, 3, 3)).copy() if np.ndim(R_w2c) == 2 else np.asarray(R_w2c, np.float64)
-    tc = np.broadcast_to(np.asarray(t_w2c, np.float64), (T, 3)).copy() if np.ndim(t_w2c) == 1 else np.asarray(t_w2c, np.float64)
+    R64 = np.asarray(R_w2c, np.float64)
+    Rc = np.broadcast_to(R64, (T, 3, 3)).copy() if R64.ndim == 2 else R64
+    tc = (
+        np.broadcast_to(np.asarray(t_w2c, np.float64), (T, 3)).copy()
+        if np.ndim(t_w2c) == 1
+        else np.asarray(t_w2c, np.float64)
+    )
     if Rc.shape != (T, 3, 3) or tc.shape != (T, 3):
-        raise InputError(f"{source}: fields 'R_w2c' / 't_w2c' have shapes {Rc.shape} / {tc.shape}, expected ({T},3,3) / ({T},3)")
+        raise InputError(
+            f"{source}: fields 'R_w2c' / 't_w2c' have shapes {Rc.shape} / {tc.shape}, expected ({T},3,3) / ({T},3)"
+        )
     if not (np.isfinite(Rc).all() and np.isfinite(tc).all()):
         raise InputError(f"{source}: fields 'R_w2c' / 't_w2c' hold NaN/Inf")
     return Rc, tc
 
 
-def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, device: str = "cpu", bbx_xys=None,
-                           source: str = "keypoints", use_kp_head: Optional[bool] = None,
-                           init_joints_cam=None, R_w2c=None, t_w2c=None, return_std: bool = False):
+def predict_from_keypoints(
+    kp2d,
+    kp2d_conf,
+    K,
+    fps: float,
+    model_path=None,
+    device: str = "cpu",
+    bbx_xys=None,
+    source: str = "keypoints",
+    use_kp_head: Optional[bool] = None,
+    init_joints_cam=None,
+    R_w2c=None,
+    t_w2c=None,
+    return_std: bool = False,
+):
     """PVA-Net cues from detections kp2d (T,17,2) px, conf (T,17), K (3,3)|(T,3,3) px at ``fps``; see the module doc.
 
     ``init_joints_cam`` (T,17,3) m: the initialization's camera-space joints, required by a
@@ -255,8 +274,9 @@ def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, devi
     path = resolve_model_path(model_path)
     model, extra = _load(path, device)
     needs_init = model.config.init_feat_dim > 0
-    kp, conf, missing, K, fps, init = _checked_inputs(kp2d, kp2d_conf, K, fps, init_joints_cam, needs_init, source,
-                                                      path)
+    kp, conf, missing, K, fps, init = _checked_inputs(
+        kp2d, kp2d_conf, K, fps, init_joints_cam, needs_init, source, path
+    )
     T = kp.shape[0]
     needs_cam = getattr(model.config, "cam_feat_dim", 0) > 0
     stabilised = getattr(model.config, "dyn_frame", "camera") == "stabilised"
@@ -286,8 +306,12 @@ def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, devi
         center, side = bbox_from_keypoints(np.where(miss_n[..., None], np.nan, kp_net), conf_net, net_fps)
     except ValueError as e:
         raise InputError(f"{source}: field 'kp2d': {e}") from None
-    feat = make_keypoint_features(torch.from_numpy(kp_net)[None], torch.from_numpy(center)[None],
-                                  torch.from_numpy(side)[None], torch.from_numpy(K_net)[None])[0].numpy()
+    feat = make_keypoint_features(
+        torch.from_numpy(kp_net)[None],
+        torch.from_numpy(center)[None],
+        torch.from_numpy(side)[None],
+        torch.from_numpy(K_net)[None],
+    )[0].numpy()
     if init_net is None:
         ifeat = None
     elif stabilised:
@@ -296,8 +320,9 @@ def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, devi
         ifeat = init_features(init_net, net_fps)
     cfeat = camera_features(R_net, t_cam_net, init_net, net_fps) if needs_cam else None
     window = int(extra.get("window", 120))
-    kp_n, vel, acc, lsv, lsa = run_model(model, feat, conf_net, window, device=device, init_feat=ifeat, cam_feat=cfeat,
-                                         return_logstd=True)
+    kp_n, vel, acc, lsv, lsa = run_model(
+        model, feat, conf_net, window, device=device, init_feat=ifeat, cam_feat=cfeat, return_logstd=True
+    )
     if stabilised:  # back to each frame's camera: add the camera's own share (cues.features)
         vi, ai = camera_induced_dynamics(init_net, R_net, t_cam_net, net_fps)
         vel = (vel + vi).astype(np.float32)
@@ -318,7 +343,9 @@ def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, devi
         kp_px = _resample(kp_px.astype(np.float64), t_net, t_in)
         vel, acc = vel.astype(np.float32), acc.astype(np.float32)
         if vconf is not None:
-            vconf = _resample(vconf[1:].astype(np.float64), (np.arange(1, Tn) - 0.5) / net_fps, (np.arange(T) - 0.5) / fps).astype(np.float32)
+            vconf = _resample(
+                vconf[1:].astype(np.float64), (np.arange(1, Tn) - 0.5) / net_fps, (np.arange(T) - 0.5) / fps
+            ).astype(np.float32)
             aconf = _resample(aconf[1:-1].astype(np.float64), np.arange(1, Tn - 1) / net_fps, t_in).astype(np.float32)
         if vstd is not None:
             vstd = _resample(vstd[1:], (np.arange(1, Tn) - 0.5) / net_fps, (np.arange(T) - 0.5) / fps)
@@ -334,17 +361,37 @@ def predict_from_keypoints(kp2d, kp2d_conf, K, fps: float, model_path=None, devi
         vconf[0] = 0.0
         aconf[0] = aconf[-1] = 0.0
     meta = {
-        "source": f"PVA-Net on {source}", "kind": "pva", "model": str(path), "model_config": model.config.to_dict(),
-        "window": window, "stride": max(1, window // 2), "bbox": "keypoints (htd_refine.cues.boxes)",
-        "filled_conf": FILLED_CONF, "kp2d_from": "pva-net" if use_head else "input detections",
-        "init_stream": bool(needs_init), "input_fps": fps, "network_fps": net_fps, "resampled": bool(resampled),
-        "vel_range": extra.get("vel_range"), "acc_range": extra.get("acc_range"),
-        "frame": "camera (OpenCV), per frame", "units": {"kp2d": "px", "vel": "m/s", "acc": "m/s^2"},
-        "camera_stream": bool(needs_cam), "dyn_frame": "stabilised" if stabilised else "camera",
+        "source": f"PVA-Net on {source}",
+        "kind": "pva",
+        "model": str(path),
+        "model_config": model.config.to_dict(),
+        "window": window,
+        "stride": max(1, window // 2),
+        "bbox": "keypoints (htd_refine.cues.boxes)",
+        "filled_conf": FILLED_CONF,
+        "kp2d_from": "pva-net" if use_head else "input detections",
+        "init_stream": bool(needs_init),
+        "input_fps": fps,
+        "network_fps": net_fps,
+        "resampled": bool(resampled),
+        "vel_range": extra.get("vel_range"),
+        "acc_range": extra.get("acc_range"),
+        "frame": "camera (OpenCV), per frame",
+        "units": {"kp2d": "px", "vel": "m/s", "acc": "m/s^2"},
+        "camera_stream": bool(needs_cam),
+        "dyn_frame": "stabilised" if stabilised else "camera",
         "cue_conf": "uncertainty heads (inverse variance)" if vconf is not None else None,
     }
-    cues = Cues(kp2d=kp_px.astype(np.float32), kp2d_conf=conf_out, vel=vel, acc=acc, vel_conf=vconf, acc_conf=aconf,
-                fps=fps, meta=meta)
+    cues = Cues(
+        kp2d=kp_px.astype(np.float32),
+        kp2d_conf=conf_out,
+        vel=vel,
+        acc=acc,
+        vel_conf=vconf,
+        acc_conf=aconf,
+        fps=fps,
+        meta=meta,
+    )
     return (cues, {"vel_std": vstd, "acc_std": astd}) if return_std else cues
 
 
@@ -370,9 +417,29 @@ def predict_cues(seq, model_path=None, device: str = "cpu", body=None) -> Cues:
         raise InputError(f"{src}: no 2D keypoints (field 'kp2d'); PVA-Net needs COCO-17 detections")
     model, _ = _load(resolve_model_path(model_path), device)
     init = init_joints_from_sequence(seq, body) if model.config.init_feat_dim > 0 else None
-    return predict_from_keypoints(seq.kp2d, seq.kp2d_conf, seq.K, seq.fps, model_path=model_path, device=device,
-                                  source=src, init_joints_cam=init, R_w2c=seq.R_w2c, t_w2c=seq.t_w2c)
+    return predict_from_keypoints(
+        seq.kp2d,
+        seq.kp2d_conf,
+        seq.K,
+        seq.fps,
+        model_path=model_path,
+        device=device,
+        source=src,
+        init_joints_cam=init,
+        R_w2c=seq.R_w2c,
+        t_w2c=seq.t_w2c,
+    )
 
 
-__all__ = ["predict_cues", "predict_from_keypoints", "conf_from_logstd", "MIN_CUE_CONF", "init_joints_from_sequence", "run_model", "window_starts", "shipped_model_path",
-           "resolve_model_path", "FILLED_CONF"]
+__all__ = [
+    "predict_cues",
+    "predict_from_keypoints",
+    "conf_from_logstd",
+    "MIN_CUE_CONF",
+    "init_joints_from_sequence",
+    "run_model",
+    "window_starts",
+    "shipped_model_path",
+    "resolve_model_path",
+    "FILLED_CONF",
+]

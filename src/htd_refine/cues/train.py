@@ -125,8 +125,10 @@ def init_from_parent(model: PVANet, path) -> dict:
         pc.pop(k, None), mc.pop(k, None)
     pc.pop("dropout", None), mc.pop("dropout", None)
     if pc != mc:
-        raise InputError(f"{path}: --init-from model's architecture differs: "
-                         + ", ".join(f"{k} {pc.get(k)} vs {mc.get(k)}" for k in sorted(set(pc) | set(mc)) if pc.get(k) != mc.get(k)))
+        raise InputError(
+            f"{path}: --init-from model's architecture differs: "
+            + ", ".join(f"{k} {pc.get(k)} vs {mc.get(k)}" for k in sorted(set(pc) | set(mc)) if pc.get(k) != mc.get(k))
+        )
     res = model.load_state_dict(parent.state_dict(), strict=False)
     bad = [k for k in res.missing_keys if not k.startswith(NEW_MODULE_PREFIXES)] + list(res.unexpected_keys)
     if bad:
@@ -151,12 +153,12 @@ def validate(model: PVANet, windows: Sequence[dict], loss_cfg: PVALossConfig, ch
     model.eval()
     sums: dict[str, float] = {}
     for i in range(0, len(windows), chunk):
-        b = _collate(windows[i:i + chunk], TRAIN_KEYS)
+        b = _collate(windows[i : i + chunk], TRAIN_KEYS)
         t = dict(b)
         t["vel"], t["acc"] = model.normalize_targets(b["vel"], b["acc"])
         out = model(b)
         loss, terms = pva_losses(out, t, loss_cfg)
-        n = len(windows[i:i + chunk])
+        n = len(windows[i : i + chunk])
         for k, v in {"loss": loss, **terms}.items():
             sums[k] = sums.get(k, 0.0) + float(v) * n
     return {k: v / len(windows) for k, v in sums.items()}
@@ -171,14 +173,17 @@ def uncertainty_reference(model: PVANet, windows: Sequence[dict], chunk: int = 1
     model.eval()
     lv, la = [], []
     for i in range(0, len(windows), chunk):
-        b = _collate(windows[i:i + chunk], TRAIN_KEYS)
+        b = _collate(windows[i : i + chunk], TRAIN_KEYS)
         out = model(b)
         if out.vel_logstd is None:
             return {}
         valid = b["valid"].bool()
         lv.append(out.vel_logstd[:, 1:][valid[:, 1:] & valid[:, :-1]])
         la.append(out.acc_logstd[:, 1:-1][valid[:, 2:] & valid[:, 1:-1] & valid[:, :-2]])
-    return {"logstd_ref_vel": torch.cat(lv).median(0).values.tolist(), "logstd_ref_acc": torch.cat(la).median(0).values.tolist()}
+    return {
+        "logstd_ref_vel": torch.cat(lv).median(0).values.tolist(),
+        "logstd_ref_acc": torch.cat(la).median(0).values.tolist(),
+    }
 
 
 def _atomic_torch_save(obj, path: Path) -> None:
@@ -196,11 +201,20 @@ def _atomic_torch_save(obj, path: Path) -> None:
 
 
 def save_training_checkpoint(path: Path, model, opt, sched, step: int, cfg: TrainConfig, extra: dict) -> None:
-    _atomic_torch_save({
-        "format": CKPT_FORMAT, "model_config": model.config.to_dict(), "model": model.state_dict(),
-        "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "step": int(step),
-        "torch_rng": torch.get_rng_state(), "config": dataclasses.asdict(cfg), "extra": extra,
-    }, path)
+    _atomic_torch_save(
+        {
+            "format": CKPT_FORMAT,
+            "model_config": model.config.to_dict(),
+            "model": model.state_dict(),
+            "optimizer": opt.state_dict(),
+            "scheduler": sched.state_dict(),
+            "step": int(step),
+            "torch_rng": torch.get_rng_state(),
+            "config": dataclasses.asdict(cfg),
+            "extra": extra,
+        },
+        path,
+    )
 
 
 def check_training_checkpoint(path, flag: str = "--resume") -> dict:
@@ -214,8 +228,10 @@ def check_training_checkpoint(path, flag: str = "--resume") -> dict:
     what = "PVA-Net training checkpoint"
     if not isinstance(ck, dict) or ck.get("format") != CKPT_FORMAT:
         shipped = isinstance(ck, dict) and ck.get("format") == FORMAT
-        raise InputError(f"{path}: not a {what} ({flag}; expected field 'format' {CKPT_FORMAT!r})"
-                         + ("; a shipped model file cannot be resumed" if shipped else ""))
+        raise InputError(
+            f"{path}: not a {what} ({flag}; expected field 'format' {CKPT_FORMAT!r})"
+            + ("; a shipped model file cannot be resumed" if shipped else "")
+        )
     _check_weights(path, flag, ck.get("model_config"), ck.get("model"), what)
     try:
         TrainConfig(**ck["config"])
@@ -246,10 +262,14 @@ def _resumed_state(resume, cfg: TrainConfig, device: str):
     ck = load_training_checkpoint(resume)
     saved = TrainConfig(**ck["config"])
     if dataclasses.asdict(saved) != dataclasses.asdict(dataclasses.replace(cfg, steps=saved.steps)):
-        raise InputError(f"{resume}: checkpoint was trained with {saved}, not {cfg}; "
-                         "resume with the same settings (only --steps may change)")
+        raise InputError(
+            f"{resume}: checkpoint was trained with {saved}, not {cfg}; "
+            "resume with the same settings (only --steps may change)"
+        )
     if saved.steps != cfg.steps:
-        raise InputError(f"{resume}: checkpoint plans {saved.steps} steps (the LR schedule depends on it), got {cfg.steps}")
+        raise InputError(
+            f"{resume}: checkpoint plans {saved.steps} steps (the LR schedule depends on it), got {cfg.steps}"
+        )
     model = PVANet(PVANetConfig.from_dict(ck["model_config"]))
     model.load_state_dict(ck["model"])
     model.to(device)
@@ -270,8 +290,14 @@ def _fresh_state(source, cfg: TrainConfig, extra: Optional[dict], device: str):
         # Fine-tune: the parent's weights and target statistics (so its normalized outputs keep their meaning)
         pextra = init_from_parent(model, cfg.init_from)
         ranges = {k: pextra[k] for k in ("vel_range", "acc_range") if k in pextra}
-        extra = {**(extra or {}), "parent": {"path": str(cfg.init_from), "steps": pextra.get("steps"),
-                                             "train_command": pextra.get("train_command")}}
+        extra = {
+            **(extra or {}),
+            "parent": {
+                "path": str(cfg.init_from),
+                "steps": pextra.get("steps"),
+                "train_command": pextra.get("train_command"),
+            },
+        }
     else:
         # Start the keypoint head at "output = input detection" (its residual MLP ends at zero):
         # a randomly initialized residual adds pixels of per-frame noise that takes thousands
@@ -283,13 +309,35 @@ def _fresh_state(source, cfg: TrainConfig, extra: Optional[dict], device: str):
     opt, sched = make_optimizer(model, cfg.steps, lr=cfg.lr, schedule=cfg.schedule)
     step = 0
     desc = source.describe() if hasattr(source, "describe") else {}
-    info = {**(extra or {}), **ranges, "window": cfg.window, "fps": cfg.fps, "train_config": dataclasses.asdict(cfg),
-            "data": desc, "throughput": {}}
+    info = {
+        **(extra or {}),
+        **ranges,
+        "window": cfg.window,
+        "fps": cfg.fps,
+        "train_config": dataclasses.asdict(cfg),
+        "data": desc,
+        "throughput": {},
+    }
     return model, opt, sched, step, info
 
 
-def _checkpoint(model, opt, sched, source, val_windows, loss_cfg, cfg: TrainConfig, info: dict, step: int,
-                ckpt: Path, timing: tuple, ema: dict, bar, log, on_checkpoint) -> dict:
+def _checkpoint(
+    model,
+    opt,
+    sched,
+    source,
+    val_windows,
+    loss_cfg,
+    cfg: TrainConfig,
+    info: dict,
+    step: int,
+    ckpt: Path,
+    timing: tuple,
+    ema: dict,
+    bar,
+    log,
+    on_checkpoint,
+) -> dict:
     """Validate, write the resumable checkpoint and print one line; returns the validation losses."""
     t0, t_data, t_net, n_steps = timing
     if hasattr(source, "refresh") and step < cfg.steps and source.refresh():  # e.g. clips a cache job finished
@@ -298,17 +346,22 @@ def _checkpoint(model, opt, sched, source, val_windows, loss_cfg, cfg: TrainConf
     info["val_loss"] = val
     info.setdefault("val_history", []).append({"step": step, **{k: round(v, 5) for k, v in val.items()}})
     nw = n_steps * cfg.batch
-    info["throughput"] = {"windows_per_s_network": round(nw / max(t_net, 1e-9), 1),
-                          "windows_per_s_total": round(nw / max(t_net + t_data, 1e-9), 1),
-                          "batch_seconds_data": round(t_data / n_steps, 5),
-                          "batch_seconds_network": round(t_net / n_steps, 5),
-                          "steps_measured": n_steps, "threads": torch.get_num_threads()}
+    info["throughput"] = {
+        "windows_per_s_network": round(nw / max(t_net, 1e-9), 1),
+        "windows_per_s_total": round(nw / max(t_net + t_data, 1e-9), 1),
+        "batch_seconds_data": round(t_data / n_steps, 5),
+        "batch_seconds_network": round(t_net / n_steps, 5),
+        "steps_measured": n_steps,
+        "threads": torch.get_num_threads(),
+    }
     save_training_checkpoint(ckpt, model, opt, sched, step, cfg, info)
     tp = info["throughput"]
-    msg = (f"step {step}/{cfg.steps} {time.perf_counter() - t0:.0f}s lr {sched.get_last_lr()[0]:.2e} "
-           f"{tp['windows_per_s_network']} win/s net ({tp['batch_seconds_data'] * 1e3:.1f} ms data/batch) train "
-           + " ".join(f"{k}={v:.4g}" for k, v in ema.items())
-           + (" | val " + " ".join(f"{k}={v:.4g}" for k, v in val.items()) if val else ""))
+    msg = (
+        f"step {step}/{cfg.steps} {time.perf_counter() - t0:.0f}s lr {sched.get_last_lr()[0]:.2e} "
+        f"{tp['windows_per_s_network']} win/s net ({tp['batch_seconds_data'] * 1e3:.1f} ms data/batch) train "
+        + " ".join(f"{k}={v:.4g}" for k, v in ema.items())
+        + (" | val " + " ".join(f"{k}={v:.4g}" for k, v in val.items()) if val else "")
+    )
     if bar is None:
         print(msg, flush=True)
     else:
@@ -320,9 +373,21 @@ def _checkpoint(model, opt, sched, source, val_windows, loss_cfg, cfg: TrainConf
     return val
 
 
-def train(source, val_windows: Sequence[dict], cfg: TrainConfig, out: Path, ckpt: Optional[Path] = None,
-          resume: Optional[Path] = None, ckpt_every: int = 200, extra: Optional[dict] = None, progress: bool = True,
-          log=None, device: str = "cpu", stop_after: Optional[int] = None, on_checkpoint=None) -> TrainResult:
+def train(
+    source,
+    val_windows: Sequence[dict],
+    cfg: TrainConfig,
+    out: Path,
+    ckpt: Optional[Path] = None,
+    resume: Optional[Path] = None,
+    ckpt_every: int = 200,
+    extra: Optional[dict] = None,
+    progress: bool = True,
+    log=None,
+    device: str = "cpu",
+    stop_after: Optional[int] = None,
+    on_checkpoint=None,
+) -> TrainResult:
     """Train (or resume) on ``source`` (see the module docstring) and write the model to ``out``.
 
     ``val_windows``: NumPy windows scored every ``ckpt_every`` steps (may be empty).
@@ -334,7 +399,10 @@ def train(source, val_windows: Sequence[dict], cfg: TrainConfig, out: Path, ckpt
     ckpt = Path(ckpt) if ckpt else out.with_name(out.stem + ".ckpt.pt")
     loss_cfg = cfg.loss_config()
     if cfg.init_feat_dim and getattr(source, "init_feat_dim", cfg.init_feat_dim) != cfg.init_feat_dim:
-        raise ValueError(f"the window source gives init features of width {source.init_feat_dim}, the config wants {cfg.init_feat_dim}")
+        raise ValueError(
+            f"the window source gives init features of width {source.init_feat_dim}, "
+            f"the config wants {cfg.init_feat_dim}"
+        )
 
     if resume is not None:
         model, opt, sched, step, info = _resumed_state(resume, cfg, device)
@@ -372,8 +440,23 @@ def train(source, val_windows: Sequence[dict], cfg: TrainConfig, out: Path, ckpt
             last_line = time.perf_counter()
             print(f"train-pva: step {step}/{cfg.steps} loss {ema.get('loss', float('nan')):.4g}", flush=True)
         if step % ckpt_every == 0 or step == end:
-            val = _checkpoint(model, opt, sched, source, val_windows, loss_cfg, cfg, info, step, ckpt,
-                              (t0, t_data, t_net, n_steps), ema, bar, log, on_checkpoint)
+            val = _checkpoint(
+                model,
+                opt,
+                sched,
+                source,
+                val_windows,
+                loss_cfg,
+                cfg,
+                info,
+                step,
+                ckpt,
+                (t0, t_data, t_net, n_steps),
+                ema,
+                bar,
+                log,
+                on_checkpoint,
+            )
     if bar is not None:
         bar.close()
     if step < cfg.steps:
@@ -401,5 +484,18 @@ def export_checkpoint(ckpt_path, out) -> Path:
     return save_model(out, model, extra=extra)
 
 
-__all__ = ["TrainConfig", "export_checkpoint", "uncertainty_reference", "init_from_parent", "TrainResult", "train", "fit_statistics", "validate", "TRAIN_KEYS",
-           "load_training_checkpoint", "save_training_checkpoint", "DEFAULT_TRAIN_SUBSETS", "DEFAULT_VAL_SUBSETS"]
+__all__ = [
+    "TrainConfig",
+    "export_checkpoint",
+    "uncertainty_reference",
+    "init_from_parent",
+    "TrainResult",
+    "train",
+    "fit_statistics",
+    "validate",
+    "TRAIN_KEYS",
+    "load_training_checkpoint",
+    "save_training_checkpoint",
+    "DEFAULT_TRAIN_SUBSETS",
+    "DEFAULT_VAL_SUBSETS",
+]

@@ -53,11 +53,13 @@ estimate 1.28–1.85 / 1.02–1.48 / 0.82–1.18 (a camera that tracks its subje
 camera-space root motion), and the velocity estimate was rejected as unstable in every case.
 The velocity estimate below is the fallback when there are no keypoints (or in camera mode).
 
-s stays 1 (with the reason recorded) when it is not stable, without velocity cues, when the cost does not depend on s (static camera and
+s stays 1 (with the reason recorded) when it is not stable, without velocity cues, when the cost does
+not depend on s (static camera and
 static person), or when |log s| < ``deadband`` = 2 %: with 1.5 cm of per-frame root jitter
 on a tracking shot the estimate scatters by about 0.5 %, and a needless rescale about the
 first camera moves frames 5 m away by centimetres.
 """
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
@@ -95,7 +97,11 @@ class ScaleResult:
 
 
 def affine_camera_joints(
-    joints_world: torch.Tensor, pelvis_world: torch.Tensor, R_w2c: torch.Tensor, t_w2c: torch.Tensor, mode: str = "layout"
+    joints_world: torch.Tensor,
+    pelvis_world: torch.Tensor,
+    R_w2c: torch.Tensor,
+    t_w2c: torch.Tensor,
+    mode: str = "layout",
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(a, b) with camera-space joints ``J_c(s) = a + s b`` (T,J,3) after rescaling by s."""
     if mode not in MODES:
@@ -105,7 +111,10 @@ def affine_camera_joints(
         a = torch.einsum("tij,tnj->tni", R_w2c, joints_world - pelvis_world[:, None])
         b = torch.einsum("tij,tj->ti", R_w2c, pelvis_world - C)[:, None].expand_as(a)
     else:
-        a = world_to_camera(joints_world, R_w2c, R_w2c.new_zeros(t_w2c.shape)) - torch.einsum("tij,j->ti", R_w2c, C[0])[:, None]
+        a = (
+            world_to_camera(joints_world, R_w2c, R_w2c.new_zeros(t_w2c.shape))
+            - torch.einsum("tij,j->ti", R_w2c, C[0])[:, None]
+        )
         b = -torch.einsum("tij,tj->ti", R_w2c, C - C[0])[:, None].expand_as(a)
     return a, b
 
@@ -115,10 +124,12 @@ def _box(x: torch.Tensor, h: int) -> torch.Tensor:
     if h <= 0:
         return x
     c = torch.cumsum(torch.cat((x.new_zeros(1, *x.shape[1:]), x)), 0)
-    return (c[2 * h + 1:] - c[:-2 * h - 1]) / (2 * h + 1)
+    return (c[2 * h + 1 :] - c[: -2 * h - 1]) / (2 * h + 1)
 
 
-def _velocity_terms(joints_world, pelvis_world, R_w2c, t_w2c, vel_hat, fps, vel_conf, mode, window_s, centroid, smooth_s):
+def _velocity_terms(
+    joints_world, pelvis_world, R_w2c, t_w2c, vel_hat, fps, vel_conf, mode, window_s, centroid, smooth_s
+):
     """Windowed displacements of the velocity estimate: ``(d_hat_vec, a_d, b_d, weight, n)`` or a reason (str).
 
     The cost of a scale s is ``Σ weight ‖a_d + s b_d − d_hat_vec‖²`` (:func:`velocity_cost`).
@@ -176,8 +187,18 @@ def velocity_cost(terms, s: float) -> float:
     return float((weight[..., None] * (b_d - (d_hat_vec - a_d) / s).square()).sum() / weight.sum().clamp_min(1e-12))
 
 
-def reprojection_px(joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, s: float = 1.0, mode: str = "layout",
-                    min_conf: float = 0.3) -> float:
+def reprojection_px(
+    joints_world,
+    pelvis_world,
+    R_w2c,
+    t_w2c,
+    K,
+    kp2d,
+    kp2d_conf,
+    s: float = 1.0,
+    mode: str = "layout",
+    min_conf: float = 0.3,
+) -> float:
     """Median over frames of the confidence-weighted mean pixel distance to the keypoints after a rescale by s,
     each frame's 2D centroid offset removed.
 
@@ -188,14 +209,22 @@ def reprojection_px(joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf
     skipped. NaN without a usable frame.
     """
     f64 = dict(dtype=torch.float64, device="cpu")
-    a, b = affine_camera_joints(joints_world.detach().to(**f64), pelvis_world.detach().to(**f64),
-                                R_w2c.detach().to(**f64), t_w2c.detach().to(**f64), mode)
+    a, b = affine_camera_joints(
+        joints_world.detach().to(**f64),
+        pelvis_world.detach().to(**f64),
+        R_w2c.detach().to(**f64),
+        t_w2c.detach().to(**f64),
+        mode,
+    )
     Jc = (a + s * b).numpy()
     Km = np.asarray(K.detach().cpu().double().numpy() if torch.is_tensor(K) else K, np.float64)
     Km = np.broadcast_to(Km, (Jc.shape[0], 3, 3)) if Km.ndim == 2 else Km
     kp = np.asarray(kp2d.detach().cpu().numpy() if torch.is_tensor(kp2d) else kp2d, np.float64)
-    conf = np.ones(kp.shape[:2]) if kp2d_conf is None else np.asarray(
-        kp2d_conf.detach().cpu().numpy() if torch.is_tensor(kp2d_conf) else kp2d_conf, np.float64)
+    conf = (
+        np.ones(kp.shape[:2])
+        if kp2d_conf is None
+        else np.asarray(kp2d_conf.detach().cpu().numpy() if torch.is_tensor(kp2d_conf) else kp2d_conf, np.float64)
+    )
     z = Jc[..., 2]
     uv = project(Jc, Km, 0.1, near="unit", full_k=True)
     ok = np.isfinite(kp).all(-1) & np.isfinite(conf) & (conf >= min_conf)
@@ -210,8 +239,16 @@ def reprojection_px(joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf
     err = np.linalg.norm((uv - cu[:, None]) - (kp0 - ck[:, None]), axis=-1)
     return float(np.median((err * w).sum(1)[good] / ws[good]))
 
-def _velocity_scale(terms, mode: str, bounds: tuple[float, float], min_gain: float, deadband: float, parts: int,
-                    max_part_disagreement: float) -> ScaleResult:
+
+def _velocity_scale(
+    terms,
+    mode: str,
+    bounds: tuple[float, float],
+    min_gain: float,
+    deadband: float,
+    parts: int,
+    max_part_disagreement: float,
+) -> ScaleResult:
     """The velocity estimate of :func:`estimate_scale` from :func:`_velocity_terms` (or its reason, a string)."""
     if isinstance(terms, str):
         return ScaleResult(mode=mode, reason=terms)
@@ -230,8 +267,15 @@ def _velocity_scale(terms, mode: str, bounds: tuple[float, float], min_gain: flo
     den = float((wr * b_d).sum())
     c1 = float((weight[..., None] * (a_d + b_d - d_hat_vec).square()).sum() / wsum)
     if den <= 0 or num <= 0:
-        return ScaleResult(scale=1.0, raw_scale=float("nan"), mode=mode, samples=n, cost_at_1=c1, cost_at_scale=c1,
-                           reason="scale not observable (initial and predicted root motion do not correlate)")
+        return ScaleResult(
+            scale=1.0,
+            raw_scale=float("nan"),
+            mode=mode,
+            samples=n,
+            cost_at_1=c1,
+            cost_at_scale=c1,
+            reason="scale not observable (initial and predicted root motion do not correlate)",
+        )
     s_raw = num / den
     # Split check: with little camera-space root motion (a camera that tracks the subject)
     # or slowly varying depth errors, the estimate is dominated by noise and wanders along the
@@ -245,12 +289,20 @@ def _velocity_scale(terms, mode: str, bounds: tuple[float, float], min_gain: flo
         pieces.append(float((wr[sl] * r[sl]).sum()) / dh if dh > 0 else float("nan"))
     logs = np.log(np.clip(pieces, 1e-6, None)) if all(np.isfinite(pieces)) else None
     if logs is None or float(logs.max() - logs.min()) > max_part_disagreement:
-        return ScaleResult(scale=1.0, raw_scale=s_raw, mode=mode, samples=n, cost_at_1=c1, cost_at_scale=c1,
-                           reason="unstable estimate: parts of the clip give " + ", ".join(f"{p:.3f}" for p in pieces))
+        return ScaleResult(
+            scale=1.0,
+            raw_scale=s_raw,
+            mode=mode,
+            samples=n,
+            cost_at_1=c1,
+            cost_at_scale=c1,
+            reason="unstable estimate: parts of the clip give " + ", ".join(f"{p:.3f}" for p in pieces),
+        )
     s_best = float(np.clip(s_raw, *bounds))
     c_best = float((weight[..., None] * (a_d + s_best * b_d - d_hat_vec).square()).sum() / wsum)
-    res = ScaleResult(scale=s_best, raw_scale=s_raw, clamped=s_best != s_raw, mode=mode, samples=n,
-                      cost_at_1=c1, cost_at_scale=c_best)
+    res = ScaleResult(
+        scale=s_best, raw_scale=s_raw, clamped=s_best != s_raw, mode=mode, samples=n, cost_at_1=c1, cost_at_scale=c_best
+    )
     if not (c1 - c_best > min_gain * max(c1, 1e-12)):
         res.scale, res.cost_at_scale, res.reason = 1.0, c1, "cost does not depend on the scale"
     elif abs(np.log(s_best)) < deadband:
@@ -296,16 +348,41 @@ def estimate_scale(
     lowers the cost by at least this fraction; ``deadband``: keep s = 1 when |log s| is below it.
     """
     if kp2d is not None and K is not None and mode == "layout":
-        res = scale_from_keypoint_size(joints_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, bounds=bounds,
-                                       deadband=kp_deadband, parts=parts, max_part_disagreement=max_part_disagreement)
+        res = scale_from_keypoint_size(
+            joints_world,
+            R_w2c,
+            t_w2c,
+            K,
+            kp2d,
+            kp2d_conf,
+            bounds=bounds,
+            deadband=kp_deadband,
+            parts=parts,
+            max_part_disagreement=max_part_disagreement,
+        )
         if res.scale == 1.0 or not guard:
             return res
-        terms = _velocity_terms(joints_world, pelvis_world, R_w2c, t_w2c, vel_hat, fps, vel_conf, mode, window_s,
-                                centroid, smooth_s)
-        return guard_keypoint_scale(res, terms, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, fps,
-                                    window_s=window_s, bounds=bounds, off_centre_check=off_centre_check)
-    terms = _velocity_terms(joints_world, pelvis_world, R_w2c, t_w2c, vel_hat, fps, vel_conf, mode, window_s, centroid,
-                            smooth_s)
+        terms = _velocity_terms(
+            joints_world, pelvis_world, R_w2c, t_w2c, vel_hat, fps, vel_conf, mode, window_s, centroid, smooth_s
+        )
+        return guard_keypoint_scale(
+            res,
+            terms,
+            joints_world,
+            pelvis_world,
+            R_w2c,
+            t_w2c,
+            K,
+            kp2d,
+            kp2d_conf,
+            fps,
+            window_s=window_s,
+            bounds=bounds,
+            off_centre_check=off_centre_check,
+        )
+    terms = _velocity_terms(
+        joints_world, pelvis_world, R_w2c, t_w2c, vel_hat, fps, vel_conf, mode, window_s, centroid, smooth_s
+    )
     return _velocity_scale(terms, mode, bounds, min_gain, deadband, parts, max_part_disagreement)
 
 
@@ -340,8 +417,11 @@ def scale_from_keypoint_size(
     Km = np.asarray(K.detach().cpu().double().numpy() if torch.is_tensor(K) else K, f64)
     Km = np.broadcast_to(Km, (Jw.shape[0], 3, 3)) if Km.ndim == 2 else Km
     kp = np.asarray(kp2d.detach().cpu().numpy() if torch.is_tensor(kp2d) else kp2d, f64)
-    conf = np.ones(kp.shape[:2]) if kp2d_conf is None else np.asarray(
-        kp2d_conf.detach().cpu().numpy() if torch.is_tensor(kp2d_conf) else kp2d_conf, f64)
+    conf = (
+        np.ones(kp.shape[:2])
+        if kp2d_conf is None
+        else np.asarray(kp2d_conf.detach().cpu().numpy() if torch.is_tensor(kp2d_conf) else kp2d_conf, f64)
+    )
     Jc = world_to_camera(Jw, R, t)
     z = Jc[..., 2]
     ok = np.isfinite(kp).all(-1) & np.isfinite(conf) & (conf >= min_conf) & (z > 0.1)
@@ -361,8 +441,10 @@ def scale_from_keypoint_size(
     s_raw = float(np.median(r))
     pieces = [float(np.median(p)) for p in np.array_split(r, parts) if p.size]
     res.raw_scale = s_raw
-    res.evidence = {"keypoint_size_parts": pieces,
-                    "keypoint_size_halves": [float(np.median(p)) for p in np.array_split(r, 2) if p.size]}
+    res.evidence = {
+        "keypoint_size_parts": pieces,
+        "keypoint_size_halves": [float(np.median(p)) for p in np.array_split(r, 2) if p.size],
+    }
     logs = np.log(pieces)
     if float(logs.max() - logs.min()) > max_part_disagreement:
         res.reason = "unstable estimate: parts of the clip give " + ", ".join(f"{p:.3f}" for p in pieces)
@@ -387,8 +469,9 @@ def _np64(x) -> np.ndarray:
     return x.detach().cpu().double().numpy() if torch.is_tensor(x) else np.asarray(x, np.float64)
 
 
-def _velocity_check(terms, s: float, long_clip: bool, max_vel_loss: float, ev: dict, fails: list,
-                    off_centre: Optional[tuple] = None) -> None:
+def _velocity_check(
+    terms, s: float, long_clip: bool, max_vel_loss: float, ev: dict, fails: list, off_centre: Optional[tuple] = None
+) -> None:
     """The velocity test of :func:`guard_keypoint_scale` for a moving camera: records its figures in ``ev``
     and appends a reason to ``fails`` where the velocity cue contradicts the keypoint-size scale ``s``.
     ``off_centre``: ``(misfit, gate, min_gain, long_clip_s)`` for a short clip's init off its keypoints,
@@ -417,21 +500,40 @@ def _velocity_check(terms, s: float, long_clip: bool, max_vel_loss: float, ev: d
         # off its keypoints: the size mismatch may be the offset's depth, which leaves the camera-space
         # velocities as they are; only a layout scale that the velocity cue clearly confirms is kept
         off, gate, min_gain, long_clip_s = off_centre
-        fails.append(f"the init is off its keypoints (2D centroid {off:.0%} of the box height > {gate:.0%}) and "
-                     f"the velocity cue does not confirm the scale (residual {gain:+.0%} < {min_gain:+.0%}): on a "
-                     f"clip under {long_clip_s:g} s its size mismatch may be a camera-space offset's depth")
+        fails.append(
+            f"the init is off its keypoints (2D centroid {off:.0%} of the box height > {gate:.0%}) and "
+            f"the velocity cue does not confirm the scale (residual {gain:+.0%} < {min_gain:+.0%}): on a "
+            f"clip under {long_clip_s:g} s its size mismatch may be a camera-space offset's depth"
+        )
     elif np.isfinite(sv) and abs(np.log(sv)) > 0.15 and np.sign(np.log(sv)) != np.sign(np.log(s)):
         # on a short clip the velocity residual is noise (7 windows of 45 frames), its estimate's
         # direction still says something: a layout too large for one cue and too small for the other
         fails.append(f"keypoint size ({s:.3f}) and velocity ({sv:.3f}) point opposite ways")
 
 
-def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf,
-                         fps: float, window_s: float = 1.0, bounds=(0.5, 2.0), min_clip_s: float = SCALE_MIN_CLIP_S,
-                         long_clip_s: float = SCALE_LONG_CLIP_S, min_reproj_gain: float = 0.02,
-                         short_deadband: float = 0.07, max_vel_loss: float = 0.15,
-                         static_camera_m: float = 0.05, offset_gate: Optional[float] = None,
-                         min_vel_gain_off_centre: float = 0.5, off_centre_check: bool = False) -> ScaleResult:
+def guard_keypoint_scale(
+    res: ScaleResult,
+    terms,
+    joints_world,
+    pelvis_world,
+    R_w2c,
+    t_w2c,
+    K,
+    kp2d,
+    kp2d_conf,
+    fps: float,
+    window_s: float = 1.0,
+    bounds=(0.5, 2.0),
+    min_clip_s: float = SCALE_MIN_CLIP_S,
+    long_clip_s: float = SCALE_LONG_CLIP_S,
+    min_reproj_gain: float = 0.02,
+    short_deadband: float = 0.07,
+    max_vel_loss: float = 0.15,
+    static_camera_m: float = 0.05,
+    offset_gate: Optional[float] = None,
+    min_vel_gain_off_centre: float = 0.5,
+    off_centre_check: bool = False,
+) -> ScaleResult:
     """Accept a keypoint-size scale only on evidence that it cannot make a given camera worse.
 
     Keypoint size alone cannot tell a layout with the wrong metric scale (which rescaling fixes)
@@ -505,8 +607,15 @@ def guard_keypoint_scale(res: ScaleResult, terms, joints_world, pelvis_world, R_
     elif isinstance(terms, str):
         fails.append(f"no velocity evidence ({terms})")
     else:
-        _velocity_check(terms, s, long_clip, max_vel_loss, ev, fails,
-                        (off, gate, min_vel_gain_off_centre, long_clip_s) if off_centre else None)
+        _velocity_check(
+            terms,
+            s,
+            long_clip,
+            max_vel_loss,
+            ev,
+            fails,
+            (off, gate, min_vel_gain_off_centre, long_clip_s) if off_centre else None,
+        )
     res.evidence = ev
     if fails:
         res.reason = "declined: " + "; ".join(fails)

@@ -232,7 +232,8 @@ def shape_for_input(seq, body):
     if est.betas is None:
         return seq, f"shape: {src}; the body's mean shape ({est.reason})"
     return seq, (f"shape: {src}; estimated from the 2D keypoints ({len(est.bone_factors)} bones over "
-                 f"{est.frames} frames): bone lengths x{est.stature:.3f} the mean" + (f", {est.reason}" if est.reason else ""))
+                 f"{est.frames} frames): bone lengths x{est.stature:.3f} the mean"
+                 + (f", {est.reason}" if est.reason else ""))
 
 
 def shape_fields(seq) -> dict:

@@ -77,12 +77,21 @@ class StreamStats:
 
     def as_dict(self) -> dict:
         n = max(self.frames_in, 1)
-        return {"latency_frames": self.latency_frames, "hop": self.hop, "context": self.context,
-                "solves": self.solves, "window_frames_mean": float(np.mean(self.window_frames)) if self.window_frames else 0.0,
-                "solve_wall_s_total": float(sum(self.solve_wall_s)), "solve_cpu_s_total": float(sum(self.solve_cpu_s)),
-                "compute_ms_per_frame_wall": 1e3 * float(sum(self.solve_wall_s)) / n,
-                "compute_ms_per_frame_cpu": 1e3 * float(sum(self.solve_cpu_s)) / n,
-                "pva_wall_s_total": self.pva_wall_s, "seams": list(self.seams), "scale": self.scale, "frames": self.frames_in}
+        return {
+            "latency_frames": self.latency_frames,
+            "hop": self.hop,
+            "context": self.context,
+            "solves": self.solves,
+            "window_frames_mean": float(np.mean(self.window_frames)) if self.window_frames else 0.0,
+            "solve_wall_s_total": float(sum(self.solve_wall_s)),
+            "solve_cpu_s_total": float(sum(self.solve_cpu_s)),
+            "compute_ms_per_frame_wall": 1e3 * float(sum(self.solve_wall_s)) / n,
+            "compute_ms_per_frame_cpu": 1e3 * float(sum(self.solve_cpu_s)) / n,
+            "pva_wall_s_total": self.pva_wall_s,
+            "seams": list(self.seams),
+            "scale": self.scale,
+            "frames": self.frames_in,
+        }
 
 
 def default_hop(D: int) -> int:
@@ -115,18 +124,33 @@ class StreamingRefiner:
         (camera source for the camera policy). image_size: (w, h) px.
     """
 
-    def __init__(self, body, fps: float, latency_s: float = 1.0, *, hop: Optional[int] = None, context: int = 8,
-                 config: Optional[RefineConfig] = None, cues: str = "pva", pva_model=None, betas=None,
-                 family: Optional[str] = None, meta: Optional[dict] = None, image_size=None,
-                 window_ftol: float = WINDOW_FTOL):
+    def __init__(
+        self,
+        body,
+        fps: float,
+        latency_s: float = 1.0,
+        *,
+        hop: Optional[int] = None,
+        context: int = 8,
+        config: Optional[RefineConfig] = None,
+        cues: str = "pva",
+        pva_model=None,
+        betas=None,
+        family: Optional[str] = None,
+        meta: Optional[dict] = None,
+        image_size=None,
+        window_ftol: float = WINDOW_FTOL,
+    ):
         if cues not in ("pva", "given", "none"):
             raise ValueError(f"cues must be 'pva', 'given' or 'none', got {cues!r}")
         self.body, self.fps = body, float(fps)
         lat = float(latency_s)
         if not (np.isfinite(lat) and round(lat * self.fps) >= 3):  # InputError: exit 2 on the command line
-            raise InputError(f"--latency {latency_s:g} s at {self.fps:g} fps is "
-                             + (f"{int(round(lat * self.fps))} frames" if np.isfinite(lat) else "not a number of seconds")
-                             + f"; streaming needs at least 3 frames ({3 / self.fps:.3g} s or more)")
+            raise InputError(
+                f"--latency {latency_s:g} s at {self.fps:g} fps is "
+                + (f"{int(round(lat * self.fps))} frames" if np.isfinite(lat) else "not a number of seconds")
+                + f"; streaming needs at least 3 frames ({3 / self.fps:.3g} s or more)"
+            )
         self.D = int(round(lat * self.fps))
         self.hop = int(hop) if hop else default_hop(self.D)
         if not 1 <= self.hop <= self.D:
@@ -167,7 +191,11 @@ class StreamingRefiner:
         Returned frames: the same keys (refined parameters, the camera used) and ``frame`` (index).
         """
         f = {k: np.asarray(frame[k], np.float64) for k in FRAME_KEYS}
-        for k in ("kp2d", "kp2d_conf") + tuple(f"cue_{c}" for c in ("kp2d", "kp2d_conf")) + ("vel", "acc", "vel_conf", "acc_conf"):
+        for k in (
+            ("kp2d", "kp2d_conf")
+            + tuple(f"cue_{c}" for c in ("kp2d", "kp2d_conf"))
+            + ("vel", "acc", "vel_conf", "acc_conf")
+        ):
             if frame.get(k) is not None:
                 f[k] = np.asarray(frame[k], np.float64)
         if self._scale is not None and self._scale != 1.0:
@@ -246,15 +274,24 @@ class StreamingRefiner:
             hs = self._seq({key: np.stack([r[key] for r in hist]) for key in FRAME_KEYS})
             sm = smooth_camera(hs, self._sigma)
             for key in ("R_w2c", "t_w2c"):
-                v = np.asarray(getattr(sm, key))[a - lo:]
+                v = np.asarray(getattr(sm, key))[a - lo :]
                 arr[key] = np.concatenate((arr[key][:k], v[k:]))
         return self._seq(arr)
 
     def _seq(self, arr: dict) -> MotionSequence:
-        return MotionSequence(global_orient=arr["global_orient"].astype(np.float32), body_pose=arr["body_pose"].astype(np.float32),
-                              transl=arr["transl"].astype(np.float32), R_w2c=arr["R_w2c"].astype(np.float32),
-                              t_w2c=arr["t_w2c"].astype(np.float32), K=arr["K"].astype(np.float32), fps=self.fps,
-                              family=self.family, betas=self.betas, image_size=self.image_size, meta=dict(self.meta))
+        return MotionSequence(
+            global_orient=arr["global_orient"].astype(np.float32),
+            body_pose=arr["body_pose"].astype(np.float32),
+            transl=arr["transl"].astype(np.float32),
+            R_w2c=arr["R_w2c"].astype(np.float32),
+            t_w2c=arr["t_w2c"].astype(np.float32),
+            K=arr["K"].astype(np.float32),
+            fps=self.fps,
+            family=self.family,
+            betas=self.betas,
+            image_size=self.image_size,
+            meta=dict(self.meta),
+        )
 
     def _window_cues(self, a: int, b: int) -> Cues:
         T = b - a + 1
@@ -262,8 +299,14 @@ class StreamingRefiner:
             return Cues(fps=self.fps)
         if self.cue_mode == "given":
             kw = {}
-            for name, key in (("kp2d", "cue_kp2d"), ("kp2d_conf", "cue_kp2d_conf"), ("vel", "vel"), ("acc", "acc"),
-                              ("vel_conf", "vel_conf"), ("acc_conf", "acc_conf")):
+            for name, key in (
+                ("kp2d", "cue_kp2d"),
+                ("kp2d_conf", "cue_kp2d_conf"),
+                ("vel", "vel"),
+                ("acc", "acc"),
+                ("vel_conf", "vel_conf"),
+                ("acc_conf", "acc_conf"),
+            ):
                 if all(key in self._frame(i) for i in range(a, b + 1)):
                     kw[name] = np.stack([self._frame(i)[key] for i in range(a, b + 1)]).astype(np.float32)
             return Cues(fps=self.fps, **kw, meta={"source": "streamed cues"})
@@ -285,13 +328,23 @@ class StreamingRefiner:
         t0 = time.perf_counter()
         cam = {}
         if self._needs_cam:  # the raw (unscaled) camera, as the init joints use (issue 27's camera stream)
-            cam = {"R_w2c": np.stack([r.get("_R_w2c0", r["R_w2c"]) for r in fr]).astype(np.float64),
-                   "t_w2c": np.stack([r.get("_t_w2c0", r["t_w2c"]) for r in fr]).astype(np.float64)}
-        c = predict_from_keypoints(kp, conf, K, self.fps, model_path=self.pva_model, source="stream",
-                                   init_joints_cam=self._init_joints(lo, b) if self._needs_init else None, **cam)
+            cam = {
+                "R_w2c": np.stack([r.get("_R_w2c0", r["R_w2c"]) for r in fr]).astype(np.float64),
+                "t_w2c": np.stack([r.get("_t_w2c0", r["t_w2c"]) for r in fr]).astype(np.float64),
+            }
+        c = predict_from_keypoints(
+            kp,
+            conf,
+            K,
+            self.fps,
+            model_path=self.pva_model,
+            source="stream",
+            init_joints_cam=self._init_joints(lo, b) if self._needs_init else None,
+            **cam,
+        )
         self.stats.pva_wall_s += time.perf_counter() - t0
         s = a - lo
-        pick = {k: (None if getattr(c, k) is None else np.asarray(getattr(c, k))[s:s + T]) for k in CUE_KEYS}
+        pick = {k: (None if getattr(c, k) is None else np.asarray(getattr(c, k))[s : s + T]) for k in CUE_KEYS}
         return Cues(fps=self.fps, meta={"source": "PVA-Net on the stream", "kind": "pva"}, **pick)
 
     def _init_joints(self, lo: int, b: int) -> np.ndarray:
@@ -327,9 +380,14 @@ class StreamingRefiner:
         if self.config.scale.calibration and self.cue_mode != "none":
             cues = self._window_cues(0, b)
             if cues.vel is not None:
-                probe_cfg = replace(self.config, solver=replace(self.config.solver, iters=0), postproc=False,
-                                    camera=replace(self.config.camera, smoothing=0.0), streaming=StreamingConfig(),
-                                    progress=False)
+                probe_cfg = replace(
+                    self.config,
+                    solver=replace(self.config.solver, iters=0),
+                    postproc=False,
+                    camera=replace(self.config.camera, smoothing=0.0),
+                    streaming=StreamingConfig(),
+                    progress=False,
+                )
                 probe = refine(base, self.body, cues, probe_cfg)
                 self._scale = float(probe.scale)
         self.stats.scale = self._scale
@@ -345,22 +403,32 @@ class StreamingRefiner:
         a = t - k
         seq = self._window_seq(a, b, k)
         cues = self._window_cues(a, b)
-        warm = {key: np.stack([(self._out[i] if i < t else self._sol.get(i) or self._frame(i))[key]
-                               for i in range(a, b + 1)]) for key in PARAMS}
+        warm = {
+            key: np.stack(
+                [(self._out[i] if i < t else self._sol.get(i) or self._frame(i))[key] for i in range(a, b + 1)]
+            )
+            for key in PARAMS
+        }
         # camera_refine off: a window's camera corrections would not carry over to the pinned
         # context frames of the next window (solved with the corrected camera, held with the raw one)
         # a warm-started window starts near its optimum: its LM stops at a relative decrease of
         # window_ftol (benchmarks/streaming.py --window-ftol)
         sc = self.config.solver
         lm = replace(sc.lm, ftol=max(sc.lm.ftol, self.window_ftol))
-        cfg = replace(self.config, streaming=StreamingConfig(fixed_frames=k, warm_start=warm),
-                      scale=replace(self.config.scale, calibration=False),
-                      camera=replace(self.config.camera, smoothing=0.0, refine="off"), progress=False,
-                      solver=replace(sc, lm=lm))
+        cfg = replace(
+            self.config,
+            streaming=StreamingConfig(fixed_frames=k, warm_start=warm),
+            scale=replace(self.config.scale, calibration=False),
+            camera=replace(self.config.camera, smoothing=0.0, refine="off"),
+            progress=False,
+            solver=replace(sc, lm=lm),
+        )
         res = refine(seq, self.body, cues, cfg)
         rs = res.sequence
-        self._sol = {i: {key: np.asarray(getattr(rs, key))[i - a].astype(np.float64) for key in FRAME_KEYS}
-                     for i in range(t, b + 1)}
+        self._sol = {
+            i: {key: np.asarray(getattr(rs, key))[i - a].astype(np.float64) for key in FRAME_KEYS}
+            for i in range(t, b + 1)
+        }
         self.stats.solves += 1
         self.stats.seams.append(t)
         self.stats.window_frames.append(b - a + 1)
@@ -379,31 +447,55 @@ def sequence_frames(seq: MotionSequence, cues: Optional[Cues] = None):
         if seq.kp2d is not None:
             f["kp2d"], f["kp2d_conf"] = seq.kp2d[i], seq.kp2d_conf[i]
         if cues is not None:
-            for name, key in (("kp2d", "cue_kp2d"), ("kp2d_conf", "cue_kp2d_conf"), ("vel", "vel"), ("acc", "acc"),
-                              ("vel_conf", "vel_conf"), ("acc_conf", "acc_conf")):
+            for name, key in (
+                ("kp2d", "cue_kp2d"),
+                ("kp2d_conf", "cue_kp2d_conf"),
+                ("vel", "vel"),
+                ("acc", "acc"),
+                ("vel_conf", "vel_conf"),
+                ("acc_conf", "acc_conf"),
+            ):
                 v = getattr(cues, name)
                 if v is not None:
                     f[key] = np.asarray(v)[i]
         yield f
 
 
-def replay(seq: MotionSequence, body, cues: Union[Cues, str, None] = "pva", config: Optional[RefineConfig] = None,
-           latency_s: float = 1.0, **kw) -> tuple[MotionSequence, StreamingRefiner]:
+def replay(
+    seq: MotionSequence,
+    body,
+    cues: Union[Cues, str, None] = "pva",
+    config: Optional[RefineConfig] = None,
+    latency_s: float = 1.0,
+    **kw,
+) -> tuple[MotionSequence, StreamingRefiner]:
     """Stream ``seq`` through a :class:`StreamingRefiner`; returns (refined sequence, the refiner with its stats).
 
     cues: a :class:`Cues` (streamed per frame as "given"), "pva", or "none"/None.
     """
     mode = "given" if isinstance(cues, Cues) else ("none" if cues in (None, "none") else cues)
-    sr = StreamingRefiner(body, seq.fps, latency_s, config=config, cues=mode, betas=seq.betas, family=seq.family,
-                          meta=seq.meta, image_size=seq.image_size, **kw)
+    sr = StreamingRefiner(
+        body,
+        seq.fps,
+        latency_s,
+        config=config,
+        cues=mode,
+        betas=seq.betas,
+        family=seq.family,
+        meta=seq.meta,
+        image_size=seq.image_size,
+        **kw,
+    )
     out = []
     for f in sequence_frames(seq, cues if isinstance(cues, Cues) else None):
         out += sr.push(f)
     out += sr.flush()
     assert [f["frame"] for f in out] == list(range(seq.num_frames))
     arr = {k: np.stack([f[k] for f in out]) for k in FRAME_KEYS}
-    refined = seq.replace(**{k: arr[k].astype(np.asarray(getattr(seq, k)).dtype) for k in FRAME_KEYS},
-                          meta={**seq.meta, "refined": {"streaming": sr.stats.as_dict()}})
+    refined = seq.replace(
+        **{k: arr[k].astype(np.asarray(getattr(seq, k)).dtype) for k in FRAME_KEYS},
+        meta={**seq.meta, "refined": {"streaming": sr.stats.as_dict()}},
+    )
     return refined, sr
 
 
@@ -413,20 +505,39 @@ def replay_result(seq: MotionSequence, body, cues, config: RefineConfig, latency
     cfg = config
     refined, sr = replay(seq, body, cues, cfg, latency_s, **kw)
     st = sr.stats.as_dict()
-    return RefineResult(sequence=refined, history={}, final={}, initial={}, final_before_postproc={},
-                        wall_time_s=time.perf_counter() - t0, scale=sr.stats.scale, iters=cfg.solver.iters,
-                        config={**cfg.as_dict(), "stream": {"latency_s": latency_s}},
-                        timings_s={"solve_s": st["solve_wall_s_total"], "pva_s": st["pva_wall_s_total"]},
-                        camera=_camera_info(seq, cfg, sr),
-                        solver={"name": f"streaming ({cfg.solver.method})", **st})
+    return RefineResult(
+        sequence=refined,
+        history={},
+        final={},
+        initial={},
+        final_before_postproc={},
+        wall_time_s=time.perf_counter() - t0,
+        scale=sr.stats.scale,
+        iters=cfg.solver.iters,
+        config={**cfg.as_dict(), "stream": {"latency_s": latency_s}},
+        timings_s={"solve_s": st["solve_wall_s_total"], "pva_s": st["pva_wall_s_total"]},
+        camera=_camera_info(seq, cfg, sr),
+        solver={"name": f"streaming ({cfg.solver.method})", **st},
+    )
 
 
 def _camera_info(seq: MotionSequence, cfg: RefineConfig, sr: StreamingRefiner) -> dict:
     from .camera import camera_source, parse_camera_smoothing
 
-    return {"camera_source": camera_source(seq), "camera_smoothing": str(parse_camera_smoothing(cfg.camera.smoothing)),
-            "camera_smoothing_sigma_frames": float(sr._sigma or 0.0)}
+    return {
+        "camera_source": camera_source(seq),
+        "camera_smoothing": str(parse_camera_smoothing(cfg.camera.smoothing)),
+        "camera_smoothing_sigma_frames": float(sr._sigma or 0.0),
+    }
 
 
-__all__ = ["StreamingRefiner", "StreamStats", "replay", "replay_result", "sequence_frames", "default_stream_config",
-           "default_hop", "WINDOW_FTOL"]
+__all__ = [
+    "StreamingRefiner",
+    "StreamStats",
+    "replay",
+    "replay_result",
+    "sequence_frames",
+    "default_stream_config",
+    "default_hop",
+    "WINDOW_FTOL",
+]

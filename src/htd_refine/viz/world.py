@@ -70,8 +70,9 @@ class WorldPanel:
         fwd = np.einsum("tji,j->ti", lead.R_w2c, [0.0, 0.0, 1.0]).mean(0)  # video camera forward (world)
         # Aim between the person and the video camera so the camera and its frustum stay in view.
         look = tgt + camera_weight * (cam_f - tgt) * np.array([1.0, 0.0, 1.0])
-        self.cam = follow_camera(look, size, fwd, distance=distance, elevation_deg=elevation_deg, azimuth_deg=azimuth_deg,
-                                 fov_deg=fov_deg)
+        self.cam = follow_camera(
+            look, size, fwd, distance=distance, elevation_deg=elevation_deg, azimuth_deg=azimuth_deg, fov_deg=fov_deg
+        )
         self.target = tgt
         w, h = size
         g = np.linspace(0, 1, h)[:, None, None]
@@ -84,14 +85,26 @@ class WorldPanel:
         for x in r:
             for z0 in r[:-1:GRID_PIECE]:
                 z1 = z0 + GRID_STEP * GRID_PIECE
-                a.append((x, 0, z0)); b.append((x, 0, z1))  # noqa: E702
-                a.append((z0, 0, x)); b.append((z1, 0, x))  # noqa: E702
+                a.append((x, 0, z0))
+                b.append((x, 0, z1))  # noqa: E702
+                a.append((z0, 0, x))
+                b.append((z1, 0, x))  # noqa: E702
         self.grid_a, self.grid_b = np.array(a, float), np.array(b, float)
-        runs = [contact_runs(m.contact[:, list(FOOT_CONTACTS)], m.contact_points[:, list(FOOT_CONTACTS)])
-                if m.kind == "refined" else [] for m in self.motions]
+        runs = [
+            contact_runs(m.contact[:, list(FOOT_CONTACTS)], m.contact_points[:, list(FOOT_CONTACTS)])
+            if m.kind == "refined"
+            else []
+            for m in self.motions
+        ]
         # (first, last, mean position) arrays of the runs, in drawing order
-        self.runs = [(np.array([r[1] for r in rs], np.int64), np.array([r[2] for r in rs], np.int64),
-                      np.array([r[3] for r in rs], float).reshape(-1, 3)) for rs in runs]
+        self.runs = [
+            (
+                np.array([r[1] for r in rs], np.int64),
+                np.array([r[2] for r in rs], np.int64),
+                np.array([r[3] for r in rs], float).reshape(-1, 3),
+            )
+            for rs in runs
+        ]
         self.trail = [max(2, int(round(TRAIL_S * m.fps))) for m in self.motions]
         self.cam_path = lead.camera_centres()
         self._hud = None  # legend and title, drawn once
@@ -117,7 +130,7 @@ class WorldPanel:
             while b < len(keep) and keep[b] and not start[b]:
                 b += 1
             # flat [x0, y0, x1, y1, ...]; no joint="curve" (Pillow draws a pie slice per vertex for it)
-            d.line(np.vstack((pa[a:a + 1], pb[a:b])).ravel().tolist(), fill=fill, width=width)
+            d.line(np.vstack((pa[a : a + 1], pb[a:b])).ravel().tolist(), fill=fill, width=width)
 
     # -- the frame ---------------------------------------------------------------------------
     def render(self, f: int, title: str = "world view") -> Image.Image:
@@ -134,7 +147,12 @@ class WorldPanel:
         off = np.array([centre[0], gy, centre[2]])
         pa, pb, _, keep = self._segments(f, self.grid_a + off, self.grid_b + off)
         mid = 0.5 * (self.grid_a + self.grid_b)
-        fade = np.clip(np.hypot(mid[:, 0] + off[0] - self.target[f, 0], mid[:, 2] + off[2] - self.target[f, 2]) / (GRID_HALF * GRID_STEP), 0, 1)
+        fade = np.clip(
+            np.hypot(mid[:, 0] + off[0] - self.target[f, 0], mid[:, 2] + off[2] - self.target[f, 2])
+            / (GRID_HALF * GRID_STEP),
+            0,
+            1,
+        )
         cols = np.round(np.array(GRID) + (np.array(GROUND) - np.array(GRID)) * fade[:, None] ** 0.7).astype(int)
         for i in np.nonzero(keep)[0]:
             d.line((*pa[i], *pb[i]), fill=tuple(cols[i]), width=1)
@@ -165,9 +183,9 @@ class WorldPanel:
             t = self.lookups[k][f]
             tt, n = max(t, 0), self.trail[k]
             lo = max(0, t - n) if t > 0 else 0
-            root = m.joints[lo:tt + n + 1, 0].copy()  # the trail around the current frame only
+            root = m.joints[lo : tt + n + 1, 0].copy()  # the trail around the current frame only
             root[:, 1] = gy + 0.002
-            self._polyline(d, f, root[tt - lo:], mix(m.colour, GROUND, 0.55), max(int(u), 1))
+            self._polyline(d, f, root[tt - lo :], mix(m.colour, GROUND, 0.55), max(int(u), 1))
             if t > 0:
                 self._polyline(d, f, root[: t + 1 - lo], m.colour, max(int(u * 2), 2))
         # blob shadows of the bodies
@@ -187,7 +205,7 @@ class WorldPanel:
         lk = self.lookups[-1]
         tc = lk[f] if lk[f] >= 0 else int(np.clip(f, 0, len(self.cam_path) - 1))
         n = self.trail[-1]
-        self._polyline(d, f, self.cam_path[max(0, tc - n): tc + n + 1], mix(CAMERA, GROUND, 0.5), max(int(u), 1))
+        self._polyline(d, f, self.cam_path[max(0, tc - n) : tc + n + 1], mix(CAMERA, GROUND, 0.5), max(int(u), 1))
         self._frustum(d, f, self.motions[-1], tc)
         # bodies: every capsule of every motion in one depth order; skinned bodies in one z-buffer when every
         # body drawn is one (else their triangles join the capsules' painter order)
@@ -237,7 +255,11 @@ class WorldPanel:
         s = ui_size(self.size[1])
         if self._hud is None or self._hud[0] != title:
             items = [(m.label, m.colour) for m in _unique_labels(self.motions)]
-            items += [("root trajectory", mix(CAMERA, GROUND, 0.2)), ("foot contact", COLOURS["contact"]), ("video camera", CAMERA)]
+            items += [
+                ("root trajectory", mix(CAMERA, GROUND, 0.2)),
+                ("foot contact", COLOURS["contact"]),
+                ("video camera", CAMERA),
+            ]
             self._hud = (title, legend_image(items, s), text_image(title, s))
         _, leg, ttl = self._hud
         img.paste(leg, (int(s * 0.6), int(s * 0.6)), leg)
@@ -249,7 +271,9 @@ class WorldPanel:
         w, h = m.image_size
         C = -R.T @ tr
         corners_px = np.array([[0, 0], [w, 0], [w, h], [0, h]], float)
-        rays = np.stack(((corners_px[:, 0] - K[0, 2]) / K[0, 0], (corners_px[:, 1] - K[1, 2]) / K[1, 1], np.ones(4)), -1)
+        rays = np.stack(
+            ((corners_px[:, 0] - K[0, 2]) / K[0, 0], (corners_px[:, 1] - K[1, 2]) / K[1, 1], np.ones(4)), -1
+        )
         corners = C + (rays * depth) @ R  # camera → world: R^T x, written as x @ R
         a = np.vstack((np.repeat(C[None], 4, 0), corners))
         b = np.vstack((corners, np.roll(corners, -1, 0)))

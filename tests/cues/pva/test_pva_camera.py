@@ -6,7 +6,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from htd_refine.cues.features import (CAM_FEAT_DIM)
+from htd_refine.cues.features import CAM_FEAT_DIM
 
 FPS = 30.0
 
@@ -68,7 +68,11 @@ def test_uncertainty_loss_never_moves_the_mean(tmp_path):
     path, cfg = _parent(tmp_path)
     child = _child(path, cfg, uncertainty=True).train()
     out = child(_batch(with_cam=False))
-    tgt = {"vel": torch.randn(2, 32, 17, 3), "acc": torch.randn(2, 32, 17, 3), "valid": torch.ones(2, 32, dtype=torch.bool)}
+    tgt = {
+        "vel": torch.randn(2, 32, 17, 3),
+        "acc": torch.randn(2, 32, 17, 3),
+        "valid": torch.ones(2, 32, dtype=torch.bool),
+    }
     _, terms = pva_losses(out, tgt, PVALossConfig())
     child.zero_grad()
     (terms["L_Vu"] + terms["L_Au"]).backward()
@@ -76,12 +80,13 @@ def test_uncertainty_loss_never_moves_the_mean(tmp_path):
     assert child.vel_head.mlp[-1].weight.grad is None or child.vel_head.mlp[-1].weight.grad.abs().sum() == 0
     assert child.encoder.mlp[0].weight.grad is None or child.encoder.mlp[0].weight.grad.abs().sum() == 0
 
+
 def test_predict_with_the_camera_stream(tmp_path):
     """A camera-stream model needs the camera (clear error), gives conf in [0.05, 1] and, before any
     training (its new parts neutral), on a tripod exactly its parent's cues; the parent runs as before."""
     from htd_refine.core.errors import InputError
-    from htd_refine.cues.pva import save_model
     from htd_refine.cues.predict import MIN_CUE_CONF, predict_from_keypoints
+    from htd_refine.cues.pva import save_model
 
     path, cfg = _parent(tmp_path)
     child = _child(path, cfg, cam_feat_dim=CAM_FEAT_DIM, dyn_frame="stabilised", uncertainty=True)
@@ -103,23 +108,38 @@ def test_predict_with_the_camera_stream(tmp_path):
     c = predict_from_keypoints(kp, None, K, 25.0, model_path=cpath, init_joints_cam=jc, R_w2c=R, t_w2c=t)
     assert c.vel.shape == (T, 17, 3) and np.isfinite(c.vel).all() and np.isfinite(c.acc_conf).all()
 
+
 def test_train_cli_finetunes_with_camera_regimes(tmp_path):
     """`train-pva --init-from PARENT --camera-stream --dyn-frame stabilised --uncertainty --camera-regimes ...` runs
     (2 steps, tiny synthetic mocap) and writes a model that predicts with vel_conf / acc_conf."""
+    from htd_refine.bench.pva_data import FilmBank, WindowConfig
     from htd_refine.bench.retarget import gt_from_params, synthetic_walk_params
     from htd_refine.body.skeleton import SkeletonBody
-    from htd_refine.bench.pva_data import FilmBank, WindowConfig
     from htd_refine.cues.train import TrainConfig, train
 
     body = SkeletonBody(family="smplx")
     gt = gt_from_params(body, *synthetic_walk_params(60, FPS, np.random.default_rng(0)), fps=FPS)
     path, pcfg = _parent(tmp_path)
-    wcfg = WindowConfig(window=32, regimes=(("handheld_strong", 1.0), ("pan", 1.0)), camera_stream=True, dyn_frame="stabilised")
+    wcfg = WindowConfig(
+        window=32, regimes=(("handheld_strong", 1.0), ("pan", 1.0)), camera_stream=True, dyn_frame="stabilised"
+    )
     bank = FilmBank([gt], 2, seed=1, cfg=wcfg, films=1, progress=False)
     b = bank.batch(0)
     assert b["cam_feat"].shape == (2, 32, CAM_FEAT_DIM)
-    cfg = TrainConfig(steps=2, batch=2, window=32, width=32, blocks=1, heads=1, init_feat_dim=13, dyn_base="init",
-                      cam_feat_dim=CAM_FEAT_DIM, dyn_frame="stabilised", uncertainty=True, init_from=str(path))
+    cfg = TrainConfig(
+        steps=2,
+        batch=2,
+        window=32,
+        width=32,
+        blocks=1,
+        heads=1,
+        init_feat_dim=13,
+        dyn_base="init",
+        cam_feat_dim=CAM_FEAT_DIM,
+        dyn_frame="stabilised",
+        uncertainty=True,
+        init_from=str(path),
+    )
     res = train(bank, bank.windows(2, 9), cfg, tmp_path / "ft.pt", ckpt_every=1, progress=False)
     from htd_refine.cues.pva import load_model
 

@@ -176,7 +176,8 @@ class KeypointEncoder(FrameEncoder):
         tokens = self.mlp(x.reshape(B, L, -1))
         if self.cam_feat_dim:
             if "cam_feat" not in batch:
-                raise ValueError(f"this PVA-Net takes the camera's motion: batch needs 'cam_feat' (B, L, {self.cam_feat_dim})")
+                raise ValueError("this PVA-Net takes the camera's motion: batch needs 'cam_feat' "
+                                 f"(B, L, {self.cam_feat_dim})")
             cam = batch["cam_feat"].to(tokens.dtype)
             if cam.shape != (B, L, self.cam_feat_dim):
                 raise ValueError(f"cam_feat must be {(B, L, self.cam_feat_dim)}, got {tuple(cam.shape)}")

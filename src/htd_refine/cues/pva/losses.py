@@ -145,17 +145,24 @@ def pva_losses(
         terms["L_A"] = zero
 
     total = (
-        cfg.alpha_h * terms["L_H"] + cfg.alpha_v * terms["L_V"] + cfg.alpha_a * terms["L_A"] + cfg.alpha_tgm * terms["L_tgm"]
+        cfg.alpha_h * terms["L_H"]
+        + cfg.alpha_v * terms["L_V"]
+        + cfg.alpha_a * terms["L_A"]
+        + cfg.alpha_tgm * terms["L_tgm"]
     )
     # --- uncertainty heads (optional): Gaussian NLL of the detached mean --------------------
     if out.vel_logstd is not None and "vel" in targets and L >= 2:
         fv = valid[:, 1:] & valid[:, :-1]
         w = fv[..., None].float().expand(B, L - 1, J)
-        terms["L_Vu"] = _gauss_nll(out.vel[:, 1:].float(), out.vel_logstd[:, 1:], targets["vel"].to(dev).float()[:, 1:], w)
+        terms["L_Vu"] = _gauss_nll(
+            out.vel[:, 1:].float(), out.vel_logstd[:, 1:], targets["vel"].to(dev).float()[:, 1:], w
+        )
         total = total + cfg.alpha_unc * terms["L_Vu"]
     if out.acc_logstd is not None and "acc" in targets and L >= 3:
         fa = valid[:, 2:] & valid[:, 1:-1] & valid[:, :-2]
         w = fa[..., None].float().expand(B, L - 2, J)
-        terms["L_Au"] = _gauss_nll(out.acc[:, 1:-1].float(), out.acc_logstd[:, 1:-1], targets["acc"].to(dev).float()[:, 1:-1], w)
+        terms["L_Au"] = _gauss_nll(
+            out.acc[:, 1:-1].float(), out.acc_logstd[:, 1:-1], targets["acc"].to(dev).float()[:, 1:-1], w
+        )
         total = total + cfg.alpha_unc * terms["L_Au"]
     return total, terms

@@ -178,7 +178,8 @@ class TargetStats(nn.Module):
         return mean.expand(1, *shape)[0].float(), var.sqrt().clamp_min(eps).expand(1, *shape)[0].float()
 
     @torch.no_grad()
-    def fit(self, vel: torch.Tensor, acc: torch.Tensor, mode: str = "per_joint_axis", eps: float = 1e-3) -> "TargetStats":
+    def fit(self, vel: torch.Tensor, acc: torch.Tensor, mode: str = "per_joint_axis",
+            eps: float = 1e-3) -> "TargetStats":
         """Fit from samples (..., J, 3); non-finite entries (undefined frames) are ignored."""
         vm, vs = self._moments(vel, mode, eps)
         am, as_ = self._moments(acc, mode, eps)
@@ -192,7 +193,9 @@ class TargetStats(nn.Module):
             buf = getattr(self, name)
             buf.copy_(torch.as_tensor(v, dtype=buf.dtype).expand_as(buf))
 
-    def normalize(self, vel: torch.Tensor | None, acc: torch.Tensor | None) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+    def normalize(
+        self, vel: torch.Tensor | None, acc: torch.Tensor | None
+    ) -> tuple[torch.Tensor | None, torch.Tensor | None]:
         """Physical (..., J, 3) -> normalized."""
         nv = None if vel is None else (vel - self.vel_mean.to(vel)) / self.vel_std.to(vel)
         na = None if acc is None else (acc - self.acc_mean.to(acc)) / self.acc_std.to(acc)
@@ -322,8 +325,16 @@ class PVANet(nn.Module):
         J = cfg.num_joints
         if cfg.encoder == "keypoint":
             d = cfg.d_model or 128
-            self.encoder: FrameEncoder = KeypointEncoder(d, J, cfg.kp_feat_dim, cfg.kp_hidden, cfg.kp_conf_threshold, cfg.dropout,
-                                                         cfg.init_feat_dim, cfg.cam_feat_dim)
+            self.encoder: FrameEncoder = KeypointEncoder(
+                d,
+                J,
+                cfg.kp_feat_dim,
+                cfg.kp_hidden,
+                cfg.kp_conf_threshold,
+                cfg.dropout,
+                cfg.init_feat_dim,
+                cfg.cam_feat_dim,
+            )
             self.in_proj: nn.Module = nn.Identity()
             spatial = False
         elif cfg.encoder == "vitpose":
@@ -344,8 +355,15 @@ class PVANet(nn.Module):
         else:
             self.kp_head = KeypointRegressionHead(d, J, cfg.kp_hidden)
         dyn = dict(
-            dim=cfg.dyn_dim, num_joints=J, spatial=spatial, n_blocks=cfg.dyn_blocks, n_heads=cfg.dyn_heads,
-            mlp_ratio=cfg.mlp_ratio, dropout=cfg.dropout, kernel=cfg.dyn_kernel, rope_base=cfg.rope_base,
+            dim=cfg.dyn_dim,
+            num_joints=J,
+            spatial=spatial,
+            n_blocks=cfg.dyn_blocks,
+            n_heads=cfg.dyn_heads,
+            mlp_ratio=cfg.mlp_ratio,
+            dropout=cfg.dropout,
+            kernel=cfg.dyn_kernel,
+            rope_base=cfg.rope_base,
             attn_dropout=cfg.attn_dropout,
         )
         # log std init ≈ the shipped model's validation RMSE in normalized units (L_V 0.077, L_A 0.21)
@@ -396,8 +414,9 @@ class PVANet(nn.Module):
                 # 0, measured: adding it whole made validation L_A worse than the mean), its velocity is good.
                 vel = vel + self.base_gain_v * bv
                 acc = acc + self.base_gain_a * ba
-            return PVAOutput(kp2d=kp2d, vel=vel, acc=acc, vel_logstd=self.vel_head.last_logstd,
-                             acc_logstd=self.acc_head.last_logstd)
+            return PVAOutput(
+                kp2d=kp2d, vel=vel, acc=acc, vel_logstd=self.vel_head.last_logstd, acc_logstd=self.acc_head.last_logstd
+            )
 
         fmap = enc.feature_map
         assert fmap is not None
@@ -420,8 +439,11 @@ class PVANet(nn.Module):
         else:
             kp2d, score = argmax_decode(heatmaps)
         return PVAOutput(
-            kp2d=kp2d, kp_score=score, heatmaps=heatmaps,
-            vel=self.vel_head(y, valid, positions), acc=self.acc_head(y, valid, positions),
+            kp2d=kp2d,
+            kp_score=score,
+            heatmaps=heatmaps,
+            vel=self.vel_head(y, valid, positions),
+            acc=self.acc_head(y, valid, positions),
         )
 
     def denormalize(self, out: PVAOutput) -> PVAOutput:
@@ -431,7 +453,9 @@ class PVANet(nn.Module):
         vel, acc = self.stats.denormalize(out.vel, out.acc)
         return dataclasses.replace(out, vel=vel, acc=acc, normalized=False)
 
-    def normalize_targets(self, vel: torch.Tensor | None, acc: torch.Tensor | None) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+    def normalize_targets(
+        self, vel: torch.Tensor | None, acc: torch.Tensor | None
+    ) -> tuple[torch.Tensor | None, torch.Tensor | None]:
         """Physical targets (m/s, m/s^2) -> the network's normalized units."""
         return self.stats.normalize(vel, acc)
 
@@ -442,7 +466,12 @@ def count_parameters(model: nn.Module, trainable_only: bool = False) -> int:
 
 
 __all__ = [
-    "PVANetConfig", "PVAOutput", "TargetStats", "HeatmapHead", "KeypointRegressionHead",
-    "DynamicsHead", "PVANet", "count_parameters",
+    "PVANetConfig",
+    "PVAOutput",
+    "TargetStats",
+    "HeatmapHead",
+    "KeypointRegressionHead",
+    "DynamicsHead",
+    "PVANet",
+    "count_parameters",
 ]
-

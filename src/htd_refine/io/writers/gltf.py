@@ -116,7 +116,11 @@ def local_rotations(seq, num_joints: int) -> np.ndarray:
 def frame_times(seq) -> np.ndarray:
     """Key times (s): video frame index / fps (tracks that start late keep their place)."""
     frames = seq.meta.get("frames") if isinstance(seq.meta, dict) else None
-    f = np.asarray(frames, np.float64) if frames is not None and len(frames) == seq.num_frames else np.arange(seq.num_frames)
+    f = (
+        np.asarray(frames, np.float64)
+        if frames is not None and len(frames) == seq.num_frames
+        else np.arange(seq.num_frames)
+    )
     return (f / float(seq.fps)).astype(np.float32)
 
 
@@ -149,34 +153,57 @@ def person_rig(seq, body=None):
     return mesh, J, mesh.rest_joints
 
 
-def _video_camera(lead, buf, nodes: list, samplers: list, channels: list, scene_nodes: list, t0: np.ndarray,
-                  fps: float) -> list:
+def _video_camera(
+    lead, buf, nodes: list, samplers: list, channels: list, scene_nodes: list, t0: np.ndarray, fps: float
+) -> list:
     """The video camera of ``lead`` as a glTF camera node animated over times ``t0`` (s), appended to the
     document's lists; returns the ``cameras`` entries (none without extrinsics or intrinsics)."""
     cams = []
     if lead.R_w2c is not None and lead.K is not None:
         K, (w_px, h_px) = camera_intrinsics(lead)
         C, q = camera_pose_gl(lead.R_w2c, lead.t_w2c)
-        cams.append({"name": "video_camera", "type": "perspective", "perspective": {
-            "yfov": float(2 * np.arctan(h_px / (2 * K[0, 1, 1]))), "aspectRatio": float(w_px / h_px),
-            "znear": 0.01, "zfar": 1000.0}})
-        nodes.append({"name": "video_camera", "camera": 0, "translation": [float(v) for v in C[0]],
-                      "rotation": [float(v) for v in q[0]],
-                      "extras": {"K": np.round(K, 4).tolist() if len(K) < 20000 else np.round(K[0], 4).tolist(),
-                                 "image_size": [w_px, h_px], "fps": fps, "opencv_axes": "x right, y down, z forward"}})
+        cams.append(
+            {
+                "name": "video_camera",
+                "type": "perspective",
+                "perspective": {
+                    "yfov": float(2 * np.arctan(h_px / (2 * K[0, 1, 1]))),
+                    "aspectRatio": float(w_px / h_px),
+                    "znear": 0.01,
+                    "zfar": 1000.0,
+                },
+            }
+        )
+        nodes.append(
+            {
+                "name": "video_camera",
+                "camera": 0,
+                "translation": [float(v) for v in C[0]],
+                "rotation": [float(v) for v in q[0]],
+                "extras": {
+                    "K": np.round(K, 4).tolist() if len(K) < 20000 else np.round(K[0], 4).tolist(),
+                    "image_size": [w_px, h_px],
+                    "fps": fps,
+                    "opencv_axes": "x right, y down, z forward",
+                },
+            }
+        )
         cam_node = len(nodes) - 1
         scene_nodes.append(cam_node)
         t_acc = buf.add(t0[:, None], FLOAT, "SCALAR", minmax=True)
-        samplers.append({"input": t_acc, "output": buf.add(C.astype(np.float32), FLOAT, "VEC3"), "interpolation": "LINEAR"})
+        samplers.append(
+            {"input": t_acc, "output": buf.add(C.astype(np.float32), FLOAT, "VEC3"), "interpolation": "LINEAR"}
+        )
         channels.append({"sampler": len(samplers) - 1, "target": {"node": cam_node, "path": "translation"}})
-        samplers.append({"input": t_acc, "output": buf.add(q.astype(np.float32), FLOAT, "VEC4"), "interpolation": "LINEAR"})
+        samplers.append(
+            {"input": t_acc, "output": buf.add(q.astype(np.float32), FLOAT, "VEC4"), "interpolation": "LINEAR"}
+        )
         channels.append({"sampler": len(samplers) - 1, "target": {"node": cam_node, "path": "rotation"}})
     return cams
 
 
 def glb_document(people: Sequence, *, body=None, rig: str = "smpl", camera: bool = True):
     """(glTF JSON dict, binary chunk bytes) for ``people`` (MotionSequence list)."""
-    from ...body import default_body
     from ...body.mesh import vertex_normals
 
     fps = float(people[0].fps)
@@ -204,7 +231,9 @@ def glb_document(people: Sequence, *, body=None, rig: str = "smpl", camera: bool
         ibm = np.tile(np.eye(4, dtype=np.float32), (J, 1, 1))
         ibm[:, :3, 3] = -rest
         ibm_acc = buf.add(ibm.transpose(0, 2, 1).reshape(J, 16), FLOAT, "MAT4")  # column-major
-        skins.append({"name": f"person{track}_skin", "joints": joint_nodes, "skeleton": base + 1, "inverseBindMatrices": ibm_acc})
+        skins.append(
+            {"name": f"person{track}_skin", "joints": joint_nodes, "skeleton": base + 1, "inverseBindMatrices": ibm_acc}
+        )
         v = mesh.vertices.astype(np.float32)
         w = mesh.joint_weights.astype(np.float32)
         w[:, 0] += 1.0 - w.sum(1)  # exact float32 normalisation (the validator checks it)
@@ -213,14 +242,28 @@ def glb_document(people: Sequence, *, body=None, rig: str = "smpl", camera: bool
         attrs = {
             "POSITION": buf.add(v, FLOAT, "VEC3", 34962, minmax=True),
             "NORMAL": buf.add(vertex_normals(mesh.vertices, mesh.faces).astype(np.float32), FLOAT, "VEC3", 34962),
-            "JOINTS_0": buf.add(jidx.astype(np.uint8 if J < 256 else np.uint16), UBYTE if J < 256 else USHORT, "VEC4", 34962),
+            "JOINTS_0": buf.add(
+                jidx.astype(np.uint8 if J < 256 else np.uint16), UBYTE if J < 256 else USHORT, "VEC4", 34962
+            ),
             "WEIGHTS_0": buf.add(w, FLOAT, "VEC4", 34962),
         }
         big = mesh.num_vertices >= 65535
-        ind = buf.add(mesh.faces.astype(np.uint32 if big else np.uint16).ravel(), UINT if big else USHORT, "SCALAR", 34963)
-        materials.append({"name": f"person{track}_skin_material", "pbrMetallicRoughness": {
-            "baseColorFactor": [*COLOURS[k % len(COLOURS)], 1.0], "metallicFactor": 0.0, "roughnessFactor": 0.7}})
-        meshes.append({"name": f"person{track}_body", "primitives": [{"attributes": attrs, "indices": ind, "material": k}]})
+        ind = buf.add(
+            mesh.faces.astype(np.uint32 if big else np.uint16).ravel(), UINT if big else USHORT, "SCALAR", 34963
+        )
+        materials.append(
+            {
+                "name": f"person{track}_skin_material",
+                "pbrMetallicRoughness": {
+                    "baseColorFactor": [*COLOURS[k % len(COLOURS)], 1.0],
+                    "metallicFactor": 0.0,
+                    "roughnessFactor": 0.7,
+                },
+            }
+        )
+        meshes.append(
+            {"name": f"person{track}_body", "primitives": [{"attributes": attrs, "indices": ind, "material": k}]}
+        )
         nodes.append({"name": f"person{track}_body", "mesh": k, "skin": k})
         scene_nodes += [base, len(nodes) - 1]
 
@@ -228,7 +271,9 @@ def glb_document(people: Sequence, *, body=None, rig: str = "smpl", camera: bool
         t_acc = buf.add(t_all[k][:, None], FLOAT, "SCALAR", minmax=True)
         buf.accessors[t_acc]["type"] = "SCALAR"
         root = np.asarray(seq.transl, np.float64) + rest[0]
-        samplers.append({"input": t_acc, "output": buf.add(root.astype(np.float32), FLOAT, "VEC3"), "interpolation": "LINEAR"})
+        samplers.append(
+            {"input": t_acc, "output": buf.add(root.astype(np.float32), FLOAT, "VEC3"), "interpolation": "LINEAR"}
+        )
         channels.append({"sampler": len(samplers) - 1, "target": {"node": base + 1, "path": "translation"}})
         q = local_rotations(seq, J).astype(np.float32)
         for j in range(J):
@@ -238,13 +283,25 @@ def glb_document(people: Sequence, *, body=None, rig: str = "smpl", camera: bool
     doc = {"asset": {"version": "2.0", "generator": "htd-refine"}, "scene": 0}
     cams = _video_camera(people[0], buf, nodes, samplers, channels, scene_nodes, t_all[0], fps) if camera else []
     n_frames = max(len(t) for t in t_all)
-    doc.update({
-        "scenes": [{"name": "htd-refine", "nodes": scene_nodes,
-                    "extras": {"fps": fps, "frames": int(n_frames), "units": "metres, y up"}}],
-        "nodes": nodes, "meshes": meshes, "skins": skins, "materials": materials,
-        "animations": [{"name": "motion", "samplers": samplers, "channels": channels}],
-        "accessors": buf.accessors, "bufferViews": buf.views, "buffers": [{"byteLength": buf.size}],
-    })
+    doc.update(
+        {
+            "scenes": [
+                {
+                    "name": "htd-refine",
+                    "nodes": scene_nodes,
+                    "extras": {"fps": fps, "frames": int(n_frames), "units": "metres, y up"},
+                }
+            ],
+            "nodes": nodes,
+            "meshes": meshes,
+            "skins": skins,
+            "materials": materials,
+            "animations": [{"name": "motion", "samplers": samplers, "channels": channels}],
+            "accessors": buf.accessors,
+            "bufferViews": buf.views,
+            "buffers": [{"byteLength": buf.size}],
+        }
+    )
     if cams:
         doc["cameras"] = cams
     return doc, b"".join(buf.chunks)
@@ -256,8 +313,13 @@ def glb_bytes(doc: dict, binary: bytes) -> bytes:
     js += b" " * ((-len(js)) % 4)
     binary = binary + b"\0" * ((-len(binary)) % 4)
     total = 12 + 8 + len(js) + 8 + len(binary)
-    return (struct.pack("<4sII", b"glTF", 2, total) + struct.pack("<I4s", len(js), b"JSON") + js
-            + struct.pack("<I4s", len(binary), b"BIN\0") + binary)
+    return (
+        struct.pack("<4sII", b"glTF", 2, total)
+        + struct.pack("<I4s", len(js), b"JSON")
+        + js
+        + struct.pack("<I4s", len(binary), b"BIN\0")
+        + binary
+    )
 
 
 def read_glb(path) -> tuple[dict, bytes]:
@@ -267,12 +329,12 @@ def read_glb(path) -> tuple[dict, bytes]:
     if magic != b"glTF" or version != 2:
         raise ValueError(f"{path}: not a glTF 2.0 binary")
     n, kind = struct.unpack_from("<I4s", data, 12)
-    doc = json.loads(data[20:20 + n])
+    doc = json.loads(data[20 : 20 + n])
     off = 20 + n
     binary = b""
     if off < len(data):
         m, kind = struct.unpack_from("<I4s", data, off)
-        binary = data[off + 8:off + 8 + m]
+        binary = data[off + 8 : off + 8 + m]
     return doc, binary
 
 
