@@ -136,7 +136,16 @@ class WorldPanel:
     def render(self, f: int, title: str = "world view") -> Image.Image:
         img = self.sky.copy()
         d = ImageDraw.Draw(img)
-        u = self.unit
+        self._draw_ground(d, f)
+        self._draw_footprints(d, f)
+        self._draw_trails(d, f)
+        self._draw_shadows(d, f)
+        self._draw_video_camera(d, f)
+        self._draw_bodies(img, d, f)
+        self._draw_hud(img, title)
+        return img
+
+    def _draw_ground(self, d, f: int) -> None:
         gy = self.ground_y
         centre = np.round(self.target[f] / GRID_STEP) * GRID_STEP
         # ground plane and grid, fading with distance
@@ -156,6 +165,9 @@ class WorldPanel:
         cols = np.round(np.array(GRID) + (np.array(GROUND) - np.array(GRID)) * fade[:, None] ** 0.7).astype(int)
         for i in np.nonzero(keep)[0]:
             d.line((*pa[i], *pb[i]), fill=tuple(cols[i]), width=1)
+
+    def _draw_footprints(self, d, f: int) -> None:
+        gy = self.ground_y
         # footprints of locked feet (refinement): past ones faint, current ones bright
         for k, m in enumerate(self.motions):
             t = self.lookups[k][f]
@@ -178,6 +190,10 @@ class WorldPanel:
             past, bright = mix(COLOURS["contact"], GROUND, 0.55), COLOURS["contact"]
             for i in np.nonzero(ok)[0]:
                 d.polygon(px[i].ravel().tolist(), fill=bright if now[i] else past)
+
+    def _draw_trails(self, d, f: int) -> None:
+        u = self.unit
+        gy = self.ground_y
         # root trajectories on the ground: past solid, future faint
         for k, m in enumerate(self.motions):
             t = self.lookups[k][f]
@@ -188,6 +204,9 @@ class WorldPanel:
             self._polyline(d, f, root[tt - lo :], mix(m.colour, GROUND, 0.55), max(int(u), 1))
             if t > 0:
                 self._polyline(d, f, root[: t + 1 - lo], m.colour, max(int(u * 2), 2))
+
+    def _draw_shadows(self, d, f: int) -> None:
+        gy = self.ground_y
         # blob shadows of the bodies
         shadow = mix(GROUND, (0, 0, 0), 0.45)
         for k, m in enumerate(self.motions):
@@ -201,12 +220,17 @@ class WorldPanel:
             pa, pb, z, keep = self._segments(f, ja, jb)
             for i in np.nonzero(keep)[0]:
                 capsule(d, pa[i], pb[i], self.cam.f * BONES[i][2] / max(z[i], 0.05), shadow)
+
+    def _draw_video_camera(self, d, f: int) -> None:
+        u = self.unit
         # the video camera: its path and its frustum now
         lk = self.lookups[-1]
         tc = lk[f] if lk[f] >= 0 else int(np.clip(f, 0, len(self.cam_path) - 1))
         n = self.trail[-1]
         self._polyline(d, f, self.cam_path[max(0, tc - n) : tc + n + 1], mix(CAMERA, GROUND, 0.5), max(int(u), 1))
         self._frustum(d, f, self.motions[-1], tc)
+
+    def _draw_bodies(self, img: Image.Image, d, f: int) -> None:
         # bodies: every capsule of every motion in one depth order; skinned bodies in one z-buffer when every
         # body drawn is one (else their triangles join the capsules' painter order)
         prims, bodies = [], []
@@ -252,6 +276,8 @@ class WorldPanel:
             from .mesh_draw import draw_meshes
 
             draw_meshes(img, bodies, self.cam.project_cam)
+
+    def _draw_hud(self, img: Image.Image, title: str) -> None:
         s = ui_size(self.size[1])
         if self._hud is None or self._hud[0] != title:
             items = [(m.label, m.colour) for m in _unique_labels(self.motions)]
@@ -264,7 +290,6 @@ class WorldPanel:
         _, leg, ttl = self._hud
         img.paste(leg, (int(s * 0.6), int(s * 0.6)), leg)
         img.paste(ttl, (int(self.size[0] - s * 0.6 - ttl.size[0]), int(s * 0.6)), ttl)
-        return img
 
     def _frustum(self, d, f, m: Motion, t: int, depth: float = 0.45) -> None:
         R, tr, K = m.R_w2c[t], m.t_w2c[t], m.K[t]
