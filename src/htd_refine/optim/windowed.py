@@ -310,6 +310,65 @@ def _solve_windows(
     return windows, initial, final
 
 
+def _windowed_result(
+    seq: MotionSequence,
+    outseq: MotionSequence,
+    config: RefineConfig,
+    plan,
+    windows: list,
+    initial: dict,
+    final: dict,
+    scale_res,
+    camera_info,
+    t0: float,
+    t_scale: float,
+    n: int,
+    lookahead: int,
+    context: int,
+) -> RefineResult:
+    """The assembled windows as a :class:`RefineResult` (before the guard): plan, summaries, meta."""
+    wall = time.perf_counter() - t0
+    info = {
+        "name": f"windowed ({config.solver.method})",
+        "window": n,
+        "lookahead": lookahead,
+        "context": context,
+        "windows": len(plan),
+        "iters": int(sum(x["iters"] for x in windows)),
+        "per_window": windows,
+    }
+    outseq = outseq.replace(
+        meta={
+            **seq.meta,
+            "refined": {
+                "solver": config.solver.method,
+                "iters": info["iters"],
+                "scale": scale_res.scale,
+                "postproc": config.postproc,
+                "energy_final": final,
+                "camera": camera_info,
+                "window": {k: info[k] for k in ("window", "lookahead", "context", "windows")},
+            },
+        }
+    )
+    return RefineResult(
+        sequence=outseq,
+        history={},
+        final=final,
+        initial=initial,
+        final_before_postproc={},
+        wall_time_s=wall,
+        scale=scale_res.scale,
+        iters=info["iters"],
+        scale_info=scale_res.as_dict(),
+        contact={},
+        config={**config.as_dict(), "window": info["window"]},
+        timings_s={"scale_s": t_scale, "windows_s": wall - t_scale},
+        camera=camera_info,
+        solver=info,
+    )
+
+
 def refine_windowed(
     seq: MotionSequence,
     body,
@@ -365,45 +424,8 @@ def refine_windowed(
     if not refine_cam:
         changes.pop("t_w2c")  # the input camera, bit for bit
     outseq = seq.replace(**changes)
-    wall = time.perf_counter() - t0
-    info = {
-        "name": f"windowed ({config.solver.method})",
-        "window": n,
-        "lookahead": lookahead,
-        "context": context,
-        "windows": len(plan),
-        "iters": int(sum(x["iters"] for x in windows)),
-        "per_window": windows,
-    }
-    outseq = outseq.replace(
-        meta={
-            **seq.meta,
-            "refined": {
-                "solver": config.solver.method,
-                "iters": info["iters"],
-                "scale": scale_res.scale,
-                "postproc": config.postproc,
-                "energy_final": final,
-                "camera": camera_info,
-                "window": {k: info[k] for k in ("window", "lookahead", "context", "windows")},
-            },
-        }
-    )
-    result = RefineResult(
-        sequence=outseq,
-        history={},
-        final=final,
-        initial=initial,
-        final_before_postproc={},
-        wall_time_s=wall,
-        scale=scale_res.scale,
-        iters=info["iters"],
-        scale_info=scale_res.as_dict(),
-        contact={},
-        config={**config.as_dict(), "window": info["window"]},
-        timings_s={"scale_s": t_scale, "windows_s": wall - t_scale},
-        camera=camera_info,
-        solver=info,
+    result = _windowed_result(
+        seq, outseq, config, plan, windows, initial, final, scale_res, camera_info, t0, t_scale, n, lookahead, context
     )
     if config.guard and config.solver.iters > 0:  # the whole assembled motion judged against the input (optim/guard.py)
         from .guard import guard_result
