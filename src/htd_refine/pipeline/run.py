@@ -96,14 +96,9 @@ def _solve_one(job: RefineJob, seq, body, cues, cue_kind: str):
 
 
 def _refine_one(job: RefineJob, notes: _Log) -> RefineFileResult:
-    import numpy as np
-
     from ..body import pose_sequence
-    from ..io.atomic import atomic_group, save_json
-    from ..io.npz import save_sequence_npz
     from ..io.validate import check_finite_motion
     from ..optim.guard import warning_line
-    from ..optim.shape import shape_fields
 
     o = job.options
     apply_runtime(o.runtime)
@@ -160,6 +155,20 @@ def _refine_one(job: RefineJob, notes: _Log) -> RefineFileResult:
         report_path=job.report,
         _report_builder=report,
     )
+    _write_one(job, res, person, result, camera, rs, seq)
+    # a guard fallback leaves a valid result (docs/optimizer.md, "Result guard"): a warning, not an error
+    person.warning = warning_line(result.guard, str(job.input))
+    return res
+
+
+def _write_one(job: RefineJob, res: RefineFileResult, person: PersonResult, result, camera: CameraFacts, rs, seq):
+    """The one-person npz and report, written together (a full disk leaves the old files)."""
+    import numpy as np
+
+    from ..io.atomic import atomic_group, save_json
+    from ..io.npz import save_sequence_npz
+    from ..optim.shape import shape_fields
+
     if job.report:
         res.report  # noqa: B018 (built before the write: -o and --report are written together)
     with atomic_group():  # -o and --report replace their targets together, or neither does (a full disk)
@@ -179,18 +188,40 @@ def _refine_one(job: RefineJob, notes: _Log) -> RefineFileResult:
             )
         if job.report:
             save_json(job.report, res.report)
-    # a guard fallback leaves a valid result (docs/optimizer.md, "Result guard"): a warning, not an error
-    person.warning = warning_line(result.guard, str(job.input))
-    return res
+
+
+def _write_tracks(job: RefineJob, out: RefineFileResult, res, cam, people: list) -> None:
+    """The people npz (``cam``: the one shared camera) and report of every track, written together."""
+    import numpy as np
+
+    from ..io.atomic import atomic_group, save_json
+    from ..io.people import save_people_npz
+
+    with atomic_group():  # -o and --report together, or neither (a full disk)
+        if job.output is not None:
+            extras = [
+                {"joints_world": p.joints_world, "coco17_world": p.coco17_world, "feet_world": p.feet_world}
+                for p in people
+            ]
+            save_people_npz(
+                job.output,
+                [p.sequence for p in people],
+                cam.frames,
+                cam.R_w2c,
+                cam.t_w2c,
+                cam.K,
+                extras,
+                camera_source=np.str_(res.camera_info.get("camera_source", "")),
+                camera_smoothing_sigma_frames=np.float64(res.camera_info.get("camera_smoothing_sigma_frames", 0.0)),
+                guard_status=np.array([p.guard_status for p in people]),
+            )
+        if job.report:
+            save_json(job.report, out.report)
 
 
 def _refine_tracks(job: RefineJob, notes: _Log) -> RefineFileResult:
     """Every track of the input refined together in one world (one camera, one scale; :mod:`htd_refine.optim.multi`)."""
-    import numpy as np
-
     from ..body import pose_sequence
-    from ..io.atomic import atomic_group, save_json
-    from ..io.people import save_people_npz
     from ..io.validate import check_finite_motion
     from ..optim.guard import warning_line
     from ..optim.multi import refine_people
@@ -257,26 +288,7 @@ def _refine_tracks(job: RefineJob, notes: _Log) -> RefineFileResult:
         report_path=job.report,
         _report_builder=report,
     )
-    with atomic_group():  # -o and --report together, or neither (a full disk)
-        if job.output is not None:
-            extras = [
-                {"joints_world": p.joints_world, "coco17_world": p.coco17_world, "feet_world": p.feet_world}
-                for p in people
-            ]
-            save_people_npz(
-                job.output,
-                [p.sequence for p in people],
-                cam.frames,
-                cam.R_w2c,
-                cam.t_w2c,
-                cam.K,
-                extras,
-                camera_source=np.str_(res.camera_info.get("camera_source", "")),
-                camera_smoothing_sigma_frames=np.float64(res.camera_info.get("camera_smoothing_sigma_frames", 0.0)),
-                guard_status=np.array([p.guard_status for p in people]),
-            )
-        if job.report:
-            save_json(job.report, out.report)
+    _write_tracks(job, out, res, cam, people)
     for p in people:
         p.warning = warning_line(p.refine.guard, f"{job.input} track {p.track}")
     return out
