@@ -242,6 +242,31 @@ def apply_shared_scale(seqs: Sequence[MotionSequence], cam: SharedCamera, s: flo
     return out, cam2
 
 
+def _camera_policy(seqs: list, cam: SharedCamera, fps: float, config: RefineConfig):
+    """Step 2 of :func:`refine_people`: the shared camera smoothed once for everyone.
+
+    Returns ``(seqs, cam, sigma, camera_info)`` (sigma in frames; seqs and cam resampled when it is > 0)."""
+    carrier = _carrier(cam, fps, cam.source)
+    runs = config.solver.iters > 0 or config.postproc
+    sigma = camera_smoothing_sigma(config.camera.smoothing, carrier) if runs else 0.0
+    camera_info = {
+        "camera_source": cam.source,
+        "camera_smoothing": str(parse_camera_smoothing(config.camera.smoothing)),
+        "camera_smoothing_sigma_frames": float(sigma),
+        "shared": cam.info,
+        "frames": int(cam.frames.size),
+    }
+    if sigma > 0:
+        sm = smooth_camera(carrier, sigma)
+        cam = replace(cam, R_w2c=np.asarray(sm.R_w2c, np.float64), t_w2c=np.asarray(sm.t_w2c, np.float64))
+        new = []
+        for s in seqs:
+            R, t, _ = cam.at(sample_frames(s))
+            new.append(s.replace(R_w2c=R.astype(s.R_w2c.dtype), t_w2c=t.astype(s.t_w2c.dtype)))
+        seqs = new
+    return seqs, cam, sigma, camera_info
+
+
 def refine_people(
     seqs: Sequence[MotionSequence],
     body,
@@ -274,24 +299,7 @@ def refine_people(
     cam = shared_camera(seqs)
     seqs = [on_shared_camera(s, cam, body) for s in seqs]
     # 2. one camera policy
-    carrier = _carrier(cam, fps, cam.source)
-    runs = config.solver.iters > 0 or config.postproc
-    sigma = camera_smoothing_sigma(config.camera.smoothing, carrier) if runs else 0.0
-    camera_info = {
-        "camera_source": cam.source,
-        "camera_smoothing": str(parse_camera_smoothing(config.camera.smoothing)),
-        "camera_smoothing_sigma_frames": float(sigma),
-        "shared": cam.info,
-        "frames": int(cam.frames.size),
-    }
-    if sigma > 0:
-        sm = smooth_camera(carrier, sigma)
-        cam = replace(cam, R_w2c=np.asarray(sm.R_w2c, np.float64), t_w2c=np.asarray(sm.t_w2c, np.float64))
-        new = []
-        for s in seqs:
-            R, t, _ = cam.at(sample_frames(s))
-            new.append(s.replace(R_w2c=R.astype(s.R_w2c.dtype), t_w2c=t.astype(s.t_w2c.dtype)))
-        seqs = new
+    seqs, cam, sigma, camera_info = _camera_policy(seqs, cam, fps, config)
     # 3. one scale, pooled over people
     scale = ScaleResult(mode=config.scale.mode, reason="disabled")
     if config.scale.calibration:
