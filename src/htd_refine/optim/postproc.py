@@ -48,22 +48,21 @@ from typing import Optional, Union
 import numpy as np
 import torch
 
-from ..conventions import camera_centres, camera_to_world, world_to_camera
-
-XI_V = 0.1  # m/s
-#: COCO-17 indices of the contact joints and the cue joint whose speed each contact point uses.
-COCO_CONTACTS = {"left_ankle": 15, "right_ankle": 16, "left_wrist": 9, "right_wrist": 10}
-FOOT_POINT_SPEED_FROM = (15, 15, 16, 16)  # left toe, left heel, right toe, right heel
-CONTACT_NAMES = (
-    "left_ankle",
-    "right_ankle",
-    "left_wrist",
-    "right_wrist",
-    "left_toe",
-    "left_heel",
-    "right_toe",
-    "right_heel",
+from ..conventions import camera_centres
+from .contacts import COCO_CONTACTS as COCO_CONTACTS  # re-exported: postproc names the contact points
+from .contacts import (
+    CONTACT_NAMES,
+    XI_V,
+    contact_points,
+    contact_runs,
+    contact_speeds,
+    run_targets,
+    sliding,
+    split_targets,
+    stationary_probability,
 )
+from .contacts import FOOT_POINT_SPEED_FROM as FOOT_POINT_SPEED_FROM
+from .contacts import contact_targets as contact_targets
 
 
 @dataclass
@@ -139,126 +138,6 @@ class PostprocConfig:
 
     def as_dict(self) -> dict:
         return asdict(self)
-
-
-def stationary_probability(speed: torch.Tensor, xi_v: float = XI_V) -> torch.Tensor:
-    """``p_s = max(0, 1 − speed / ξ_v)``; speed in m/s, any shape."""
-    return (1.0 - speed / xi_v).clamp(min=0.0)
-
-
-def contact_targets(points: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Contact-lock targets ``Ĵ^t = p^t Ĵ^{t−1} + (1 − p^t) J^t``, ``Ĵ^0 = J^0``.
-
-    points (T,N,3) m, p (T,N) in [0,1]. Runs forward in time (see the module docstring).
-    """
-    T = points.shape[0]
-    out = np.empty_like(points)
-    out[0] = points[0]
-    for t in range(1, T):
-        out[t] = p[t, :, None] * out[t - 1] + (1.0 - p[t, :, None]) * points[t]
-    return out
-
-
-def contact_runs(speed: np.ndarray, xi_v: float = XI_V, enter: float = 0.5, min_frames: int = 4) -> np.ndarray:
-    """(T,N) bool: frames inside a contact run, per point, from speeds (T,N) m/s.
-
-    Hysteresis: a run starts at a frame slower than ``enter·ξ_v`` and goes on while the speed stays
-    ≤ ξ_v (so one noisy frame between the two thresholds neither starts nor ends a contact);
-    runs shorter than ``min_frames`` are dropped.
-    """
-    T, N = speed.shape
-    out = np.zeros((T, N), bool)
-    for n in range(N):
-        t = 0
-        while t < T:
-            if speed[t, n] < enter * xi_v:
-                e = t
-                while e < T and speed[e, n] <= xi_v:
-                    e += 1
-                if e - t >= min_frames:
-                    out[t:e, n] = True
-                t = e
-            else:
-                t += 1
-    return out
-
-
-def run_targets(
-    points: np.ndarray, runs: np.ndarray, blend: int = 3, strength: float = 1.0
-) -> tuple[np.ndarray, np.ndarray]:
-    """(targets (T,N,3), weight (T,N) in [0,1]) of the run lock.
-
-    Inside each run of ``runs`` (T,N) the target is ``P + w (M − P)`` with M the run's median
-    position and ``w`` rising linearly from ``1/(blend+1)`` at the run's ends to 1 ``blend`` frames
-    in (so the foot is carried onto its planted position instead of jumping), times ``strength``;
-    outside runs the target is the point itself and the weight 0.
-    """
-    T, N = runs.shape
-    targets = points.copy()
-    weight = np.zeros((T, N))
-    for n in range(N):
-        r = runs[:, n].astype(np.int8)
-        edges = np.flatnonzero(np.diff(np.concatenate(([0], r, [0]))))
-        for a, b in zip(edges[::2], edges[1::2]):
-            M = np.median(points[a:b, n], axis=0)
-            k = np.arange(a, b)
-            w = np.minimum(1.0, np.minimum(k - a + 1, b - k) / (blend + 1.0)) if blend > 0 else np.ones(b - a)
-            targets[a:b, n] = points[a:b, n] + (strength * w[:, None]) * (M - points[a:b, n])
-            weight[a:b, n] = w
-    return targets, weight
-
-
-def split_targets(points: np.ndarray, lateral: np.ndarray, depth: np.ndarray, centers: np.ndarray) -> np.ndarray:
-    """Targets (T,N,3) whose component along each point's camera ray comes from ``depth`` and whose
-    components across it from ``lateral`` (both (T,N,3) targets of ``points``; ``centers`` (T,3)
-    the camera centres in the world)."""
-    ray = points - centers[:, None]
-    ray /= np.maximum(np.linalg.norm(ray, axis=-1, keepdims=True), 1e-9)
-    dl, dd = lateral - points, depth - points
-    along = (dd * ray).sum(-1, keepdims=True) * ray
-    across = dl - (dl * ray).sum(-1, keepdims=True) * ray
-    return points + along + across
-
-
-def contact_points(out) -> torch.Tensor:
-    """(T,8,3) contact points of a BodyOutput, in :data:`CONTACT_NAMES` order."""
-    idx = list(COCO_CONTACTS.values())
-    return torch.cat((out.coco17[:, idx], out.feet), dim=1)
-
-
-def contact_speeds(
-    coco_world: torch.Tensor,
-    contacts_world: torch.Tensor,
-    fps: float,
-    vel_hat: Optional[torch.Tensor] = None,
-    R_w2c: Optional[torch.Tensor] = None,
-    t_w2c: Optional[torch.Tensor] = None,
-    speed_frame: str = "world",
-) -> torch.Tensor:
-    """Speeds (T,8) m/s of the contact points; frame 0 copies frame 1 (no velocity there)."""
-    T = coco_world.shape[0]
-    if vel_hat is None:
-        v = (contacts_world[1:] - contacts_world[:-1]).norm(dim=-1) * fps
-    else:
-        idx = list(COCO_CONTACTS.values()) + list(FOOT_POINT_SPEED_FROM)
-        if speed_frame == "camera":
-            v = vel_hat[1:, idx].norm(dim=-1)
-        elif speed_frame == "world":
-            cam = world_to_camera(coco_world, R_w2c, t_w2c)  # each frame in its own camera
-            pred_cam = cam[:-1] + vel_hat[1:] / fps  # frame t's joints in camera t, t = 1..T-1
-            pred_world = camera_to_world(pred_cam, R_w2c[1:], t_w2c[1:])
-            v = ((pred_world - coco_world[:-1]).norm(dim=-1) * fps)[:, idx]
-        else:
-            raise ValueError(f"speed_frame must be 'world' or 'camera', got {speed_frame!r}")
-    return torch.cat((v[:1], v), dim=0) if T > 1 else v.new_zeros(T, 8)
-
-
-def sliding(points: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Contact-weighted mean displacement per frame (N,) m: ``Σ_t w^t ‖P^t − P^{t−1}‖ / Σ_t w^t``, ``w^t = min(p^t,
-    p^{t−1})``."""
-    d = np.linalg.norm(points[1:] - points[:-1], axis=-1)
-    w = np.minimum(p[1:], p[:-1])
-    return (d * w).sum(0) / np.maximum(w.sum(0), 1e-9)
 
 
 def _hold(q: dict, n: int) -> None:
