@@ -243,6 +243,129 @@ def _checked_camera(R_w2c, t_w2c, T: int, source: str, path: Path):
     return Rc, tc
 
 
+def _to_network_rate(kp, conf, missing, K, fps, init, Rc, tc, T, net_fps, resampled, source):
+    """Inputs at ``fps`` resampled to the network's ``net_fps`` (or passed through); missing keypoints zeroed."""
+    kp0 = np.where(missing[..., None], 0.0, kp).astype(np.float32)
+    t_in = np.arange(T) / fps
+    if resampled:
+        t_net = np.arange(int(np.floor((T - 1) * net_fps / fps + 1e-6)) + 1) / net_fps
+        if len(t_net) < 3:
+            raise InputError(f"{source}: {T} frames at {fps:g} fps are too short for PVA-Net at {net_fps:g} fps")
+        kp_n_in = _resample(np.where(missing[..., None], np.nan, kp0).astype(np.float64), t_in, t_net)
+        miss_n = _resample_missing(missing, t_in, t_net) | ~np.isfinite(kp_n_in).all(-1)
+        kp_net = np.where(miss_n[..., None], 0.0, kp_n_in).astype(np.float32)
+        conf_net = np.where(miss_n, 0.0, _resample(np.where(missing, 0.0, conf), t_in, t_net)).astype(np.float32)
+        K_net = _resample(K.astype(np.float64), t_in, t_net).astype(np.float32)
+        init_net = None if init is None else _resample(init, t_in, t_net)
+        R_net = None if Rc is None else _resample_rotations(Rc, t_in, t_net)
+        t_cam_net = None if tc is None else _resample(tc, t_in, t_net)
+    else:
+        t_net, miss_n, kp_net, K_net, init_net = t_in, missing, kp0, K, init
+        R_net, t_cam_net = Rc, tc
+        conf_net = np.where(missing, 0.0, conf).astype(np.float32)
+    return t_in, t_net, kp0, miss_n, kp_net, conf_net, K_net, init_net, R_net, t_cam_net
+
+
+def _network_features(kp_net, miss_n, conf_net, K_net, init_net, R_net, t_cam_net, net_fps, stabilised, needs_cam,
+                      source):
+    """Keypoint box (centre, side px), keypoint features and the init / camera stream features at the network rate."""
+    try:
+        center, side = bbox_from_keypoints(np.where(miss_n[..., None], np.nan, kp_net), conf_net, net_fps)
+    except ValueError as e:
+        raise InputError(f"{source}: field 'kp2d': {e}") from None
+    feat = make_keypoint_features(
+        torch.from_numpy(kp_net)[None],
+        torch.from_numpy(center)[None],
+        torch.from_numpy(side)[None],
+        torch.from_numpy(K_net)[None],
+    )[0].numpy()
+    if init_net is None:
+        ifeat = None
+    elif stabilised:
+        ifeat = init_features(init_net, net_fps, R_net, t_cam_net)
+    else:
+        ifeat = init_features(init_net, net_fps)
+    cfeat = camera_features(R_net, t_cam_net, init_net, net_fps) if needs_cam else None
+    return center, side, feat, ifeat, cfeat
+
+
+def _to_input_rate(vel, acc, kp_px, vconf, aconf, vstd, astd, t_in, t_net, T, fps, net_fps):
+    """Network outputs back at the input frames (vel at half-frame times: see the module doc)."""
+    Tn = len(t_net)
+    vel = _resample(vel[1:].astype(np.float64), (np.arange(1, Tn) - 0.5) / net_fps, (np.arange(T) - 0.5) / fps)
+    acc = _resample(acc[1:-1].astype(np.float64), np.arange(1, Tn - 1) / net_fps, t_in)
+    kp_px = _resample(kp_px.astype(np.float64), t_net, t_in)
+    vel, acc = vel.astype(np.float32), acc.astype(np.float32)
+    if vconf is not None:
+        vconf = _resample(
+            vconf[1:].astype(np.float64), (np.arange(1, Tn) - 0.5) / net_fps, (np.arange(T) - 0.5) / fps
+        ).astype(np.float32)
+        aconf = _resample(aconf[1:-1].astype(np.float64), np.arange(1, Tn - 1) / net_fps, t_in).astype(np.float32)
+    if vstd is not None:
+        vstd = _resample(vstd[1:], (np.arange(1, Tn) - 0.5) / net_fps, (np.arange(T) - 0.5) / fps)
+        astd = _resample(astd[1:-1], np.arange(1, Tn - 1) / net_fps, t_in)
+    return vel, acc, kp_px, vconf, aconf, vstd, astd
+
+
+def _cues_meta(source, path, model, extra, window, use_head, needs_init, fps, net_fps, resampled, needs_cam,
+               stabilised, vconf) -> dict:
+    """The ``meta`` of PVA-Net cues: model, window, rates, frames and units."""
+    meta = {
+        "source": f"PVA-Net on {source}",
+        "kind": "pva",
+        "model": str(path),
+        "model_config": model.config.to_dict(),
+        "window": window,
+        "stride": max(1, window // 2),
+        "bbox": "keypoints (htd_refine.cues.boxes)",
+        "filled_conf": FILLED_CONF,
+        "kp2d_from": "pva-net" if use_head else "input detections",
+        "init_stream": bool(needs_init),
+        "input_fps": fps,
+        "network_fps": net_fps,
+        "resampled": bool(resampled),
+        "vel_range": extra.get("vel_range"),
+        "acc_range": extra.get("acc_range"),
+        "frame": "camera (OpenCV), per frame",
+        "units": {"kp2d": "px", "vel": "m/s", "acc": "m/s^2"},
+        "camera_stream": bool(needs_cam),
+        "dyn_frame": "stabilised" if stabilised else "camera",
+        "cue_conf": "uncertainty heads (inverse variance)" if vconf is not None else None,
+    }
+    return meta
+
+
+def _uncertainty(lsv, lsa, extra, model, return_std):
+    """Cue confidences from the uncertainty heads' log-std (None without them) and, on request, the std itself."""
+    vconf = aconf = vstd = astd = None
+    if lsv is not None:
+        vconf = conf_from_logstd(lsv, extra.get("logstd_ref_vel"))
+        aconf = conf_from_logstd(lsa, extra.get("logstd_ref_acc"))
+        if return_std:
+            vstd = np.exp(lsv.astype(np.float64))[..., None] * model.stats.vel_std.double().cpu().numpy()[None]
+            astd = np.exp(lsa.astype(np.float64))[..., None] * model.stats.acc_std.double().cpu().numpy()[None]
+    return vconf, aconf, vstd, astd
+
+
+def _output_keypoints(use_head, kp_px, kp0, conf, missing, model):
+    """The output keypoints (px) and confidences: the network's refined ones, or the detections passed through."""
+    if use_head:
+        filled = conf < model.config.kp_conf_threshold
+        conf_out = np.where(filled | missing, FILLED_CONF, conf).astype(np.float32)
+    else:  # the model's keypoint head did not beat its input on validation: pass detections through
+        kp_px, conf_out = kp0, np.where(missing, 0.0, conf).astype(np.float32)
+    return kp_px, conf_out
+
+
+def _zero_edges(vel, acc, vconf, aconf) -> None:
+    """Zero (in place) the frames where a finite difference has no neighbour: vel[0], acc[0] and acc[-1]."""
+    vel[0] = 0.0
+    acc[0] = acc[-1] = 0.0
+    if vconf is not None:
+        vconf[0] = 0.0
+        aconf[0] = aconf[-1] = 0.0
+
+
 def predict_from_keypoints(
     kp2d,
     kp2d_conf,
@@ -284,41 +407,12 @@ def predict_from_keypoints(
     # -- resample to the network's rate --------------------------------------------------
     net_fps = float(extra.get("fps", 30.0))
     resampled = abs(fps - net_fps) > 1e-3 * net_fps
-    kp0 = np.where(missing[..., None], 0.0, kp).astype(np.float32)
-    t_in = np.arange(T) / fps
-    if resampled:
-        t_net = np.arange(int(np.floor((T - 1) * net_fps / fps + 1e-6)) + 1) / net_fps
-        if len(t_net) < 3:
-            raise InputError(f"{source}: {T} frames at {fps:g} fps are too short for PVA-Net at {net_fps:g} fps")
-        kp_n_in = _resample(np.where(missing[..., None], np.nan, kp0).astype(np.float64), t_in, t_net)
-        miss_n = _resample_missing(missing, t_in, t_net) | ~np.isfinite(kp_n_in).all(-1)
-        kp_net = np.where(miss_n[..., None], 0.0, kp_n_in).astype(np.float32)
-        conf_net = np.where(miss_n, 0.0, _resample(np.where(missing, 0.0, conf), t_in, t_net)).astype(np.float32)
-        K_net = _resample(K.astype(np.float64), t_in, t_net).astype(np.float32)
-        init_net = None if init is None else _resample(init, t_in, t_net)
-        R_net = None if Rc is None else _resample_rotations(Rc, t_in, t_net)
-        t_cam_net = None if tc is None else _resample(tc, t_in, t_net)
-    else:
-        t_net, miss_n, kp_net, K_net, init_net = t_in, missing, kp0, K, init
-        R_net, t_cam_net = Rc, tc
-        conf_net = np.where(missing, 0.0, conf).astype(np.float32)
-    try:
-        center, side = bbox_from_keypoints(np.where(miss_n[..., None], np.nan, kp_net), conf_net, net_fps)
-    except ValueError as e:
-        raise InputError(f"{source}: field 'kp2d': {e}") from None
-    feat = make_keypoint_features(
-        torch.from_numpy(kp_net)[None],
-        torch.from_numpy(center)[None],
-        torch.from_numpy(side)[None],
-        torch.from_numpy(K_net)[None],
-    )[0].numpy()
-    if init_net is None:
-        ifeat = None
-    elif stabilised:
-        ifeat = init_features(init_net, net_fps, R_net, t_cam_net)
-    else:
-        ifeat = init_features(init_net, net_fps)
-    cfeat = camera_features(R_net, t_cam_net, init_net, net_fps) if needs_cam else None
+    t_in, t_net, kp0, miss_n, kp_net, conf_net, K_net, init_net, R_net, t_cam_net = _to_network_rate(
+        kp, conf, missing, K, fps, init, Rc, tc, T, net_fps, resampled, source
+    )
+    center, side, feat, ifeat, cfeat = _network_features(
+        kp_net, miss_n, conf_net, K_net, init_net, R_net, t_cam_net, net_fps, stabilised, needs_cam, source
+    )
     window = int(extra.get("window", 120))
     kp_n, vel, acc, lsv, lsa = run_model(
         model, feat, conf_net, window, device=device, init_feat=ifeat, cam_feat=cfeat, return_logstd=True
@@ -327,61 +421,19 @@ def predict_from_keypoints(
         vi, ai = camera_induced_dynamics(init_net, R_net, t_cam_net, net_fps)
         vel = (vel + vi).astype(np.float32)
         acc = (acc + ai).astype(np.float32)
-    vconf = aconf = vstd = astd = None
-    if lsv is not None:
-        vconf = conf_from_logstd(lsv, extra.get("logstd_ref_vel"))
-        aconf = conf_from_logstd(lsa, extra.get("logstd_ref_acc"))
-        if return_std:
-            vstd = np.exp(lsv.astype(np.float64))[..., None] * model.stats.vel_std.double().cpu().numpy()[None]
-            astd = np.exp(lsa.astype(np.float64))[..., None] * model.stats.acc_std.double().cpu().numpy()[None]
+    vconf, aconf, vstd, astd = _uncertainty(lsv, lsa, extra, model, return_std)
     use_head = bool(extra.get("use_kp_head", True)) if use_kp_head is None else bool(use_kp_head)
     kp_px = keypoints_to_pixels(torch.from_numpy(kp_n), torch.from_numpy(center), torch.from_numpy(side)).numpy()
     if resampled:  # back to the input frames (see the module doc for the half-frame shift of vel)
-        Tn = len(t_net)
-        vel = _resample(vel[1:].astype(np.float64), (np.arange(1, Tn) - 0.5) / net_fps, (np.arange(T) - 0.5) / fps)
-        acc = _resample(acc[1:-1].astype(np.float64), np.arange(1, Tn - 1) / net_fps, t_in)
-        kp_px = _resample(kp_px.astype(np.float64), t_net, t_in)
-        vel, acc = vel.astype(np.float32), acc.astype(np.float32)
-        if vconf is not None:
-            vconf = _resample(
-                vconf[1:].astype(np.float64), (np.arange(1, Tn) - 0.5) / net_fps, (np.arange(T) - 0.5) / fps
-            ).astype(np.float32)
-            aconf = _resample(aconf[1:-1].astype(np.float64), np.arange(1, Tn - 1) / net_fps, t_in).astype(np.float32)
-        if vstd is not None:
-            vstd = _resample(vstd[1:], (np.arange(1, Tn) - 0.5) / net_fps, (np.arange(T) - 0.5) / fps)
-            astd = _resample(astd[1:-1], np.arange(1, Tn - 1) / net_fps, t_in)
-    if use_head:
-        filled = conf < model.config.kp_conf_threshold
-        conf_out = np.where(filled | missing, FILLED_CONF, conf).astype(np.float32)
-    else:  # the model's keypoint head did not beat its input on validation: pass detections through
-        kp_px, conf_out = kp0, np.where(missing, 0.0, conf).astype(np.float32)
-    vel[0] = 0.0
-    acc[0] = acc[-1] = 0.0
-    if vconf is not None:
-        vconf[0] = 0.0
-        aconf[0] = aconf[-1] = 0.0
-    meta = {
-        "source": f"PVA-Net on {source}",
-        "kind": "pva",
-        "model": str(path),
-        "model_config": model.config.to_dict(),
-        "window": window,
-        "stride": max(1, window // 2),
-        "bbox": "keypoints (htd_refine.cues.boxes)",
-        "filled_conf": FILLED_CONF,
-        "kp2d_from": "pva-net" if use_head else "input detections",
-        "init_stream": bool(needs_init),
-        "input_fps": fps,
-        "network_fps": net_fps,
-        "resampled": bool(resampled),
-        "vel_range": extra.get("vel_range"),
-        "acc_range": extra.get("acc_range"),
-        "frame": "camera (OpenCV), per frame",
-        "units": {"kp2d": "px", "vel": "m/s", "acc": "m/s^2"},
-        "camera_stream": bool(needs_cam),
-        "dyn_frame": "stabilised" if stabilised else "camera",
-        "cue_conf": "uncertainty heads (inverse variance)" if vconf is not None else None,
-    }
+        vel, acc, kp_px, vconf, aconf, vstd, astd = _to_input_rate(
+            vel, acc, kp_px, vconf, aconf, vstd, astd, t_in, t_net, T, fps, net_fps
+        )
+    kp_px, conf_out = _output_keypoints(use_head, kp_px, kp0, conf, missing, model)
+    _zero_edges(vel, acc, vconf, aconf)
+    meta = _cues_meta(
+        source, path, model, extra, window, use_head, needs_init, fps, net_fps, resampled, needs_cam, stabilised,
+        vconf,
+    )
     cues = Cues(
         kp2d=kp_px.astype(np.float32),
         kp2d_conf=conf_out,

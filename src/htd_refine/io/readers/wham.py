@@ -79,47 +79,12 @@ def read_wham(path, *, track=None, body=None, fps: float = FPS, image_size=None,
         raise InputError(f"{path}: track {k!r} is a {type(d).__name__}, expected a dict")
     if lengths[k] == 0:
         raise InputError(f"{path}: empty track {k!r} (field '[{k}].frame_ids' is missing, empty or not numeric)")
-    f = lambda name, shape: as_array(d.get(name), path, f"[{k}].{name}", shape)  # noqa: E731
-    pose_c, trans_c = f("pose", (None, 72)), f("trans", (None, 3))
-    pose_w, trans_w = f("pose_world", (None, 72)), f("trans_world", (None, 3))
-    betas = f("betas", (None, None)) if d.get("betas") is not None else None
-    frames = (f("frame_ids", (None,)) if d.get("frame_ids") is not None else np.arange(pose_w.shape[0])).astype(
-        np.int64
-    )
-    check_lengths(
-        path,
-        **{
-            f"[{k}].pose": pose_c,
-            f"[{k}].trans": trans_c,
-            f"[{k}].pose_world": pose_w,
-            f"[{k}].trans_world": trans_w,
-            f"[{k}].frame_ids": frames,
-            **({f"[{k}].betas": betas} if betas is not None and betas.shape[0] > 1 else {}),
-        },
-    )
-    check_min_frames(pose_w.shape[0], path, f"[{k}].pose_world")
+    pose_c, trans_c, pose_w, trans_w, betas, frames = _track_arrays(path, k, d)
 
     s = centimetre_scale(path, notes, trans_w, trans_c, fps)
     trans_c, trans_w = trans_c * s, trans_w * s
 
-    # 2D keypoints from the tracker, matched by frame index.
-    kp = None
-    tr_file = path.parent / "tracking_results.pth"
-    if tr_file.exists():
-        tr = load_torch(tr_file, "WHAM tracking results")
-        t = tr.get(k, tr.get(str(k))) if isinstance(tr, dict) else None
-        if isinstance(t, dict) and t.get("keypoints") is not None:
-            kps = as_array(t["keypoints"], tr_file, f"[{k}].keypoints", (None, 17, 3))
-            fid = as_array(t.get("frame_id", np.arange(kps.shape[0])), tr_file, f"[{k}].frame_id", (None,)).astype(
-                np.int64
-            )
-            check_lengths(tr_file, keypoints=kps, frame_id=fid)
-            lut = {int(v): i for i, v in enumerate(fid)}
-            kp = np.zeros((frames.size, 17, 3))
-            hit = np.array([int(v) in lut for v in frames])
-            kp[hit] = kps[[lut[int(v)] for v in frames[hit]]]
-            if not hit.all():
-                notes.append(f"{tr_file.name}: no keypoints for {int((~hit).sum())} frame(s); confidence 0 there")
+    kp, tr_file = _tracker_keypoints(path, k, frames, notes)
     lin = {"trans_c": trans_c, "trans_w": trans_w}
     if kp is not None:
         lin["kp"] = kp
@@ -141,17 +106,7 @@ def read_wham(path, *, track=None, body=None, fps: float = FPS, image_size=None,
     J0 = rest_pelvis(body, betas)
     R, t = extrinsics_from_roots(pose_w[:, 0], trans_w, pose_c[:, 0], trans_c, J0)
     notes.append("extrinsics recovered in closed form from world vs camera root parameters")
-    if image_size is None:
-        found = image_size_near(path.parent)
-        if found:
-            image_size = found[0]
-            notes.append(f"image size {image_size[0]}x{image_size[1]} from {Path(found[1]).name}")
-        else:
-            warn_note(
-                notes,
-                f"{path}: WHAM saves no intrinsics or image size; assuming 1920x1080 "
-                "and WHAM's default focal length (image diagonal); pass image_size",
-            )
+    image_size = _image_size(path, image_size, notes)
     K = default_camera(T, image_size or (1920, 1080))[2]
     meta = {
         "format": "wham",
@@ -181,6 +136,69 @@ def read_wham(path, *, track=None, body=None, fps: float = FPS, image_size=None,
         meta=meta,
         notes=notes,
     )
+
+
+def _track_arrays(path, k, d):
+    """Track ``k``'s camera/world pose and translation, betas and frame ids, checked for length and frames."""
+    f = lambda name, shape: as_array(d.get(name), path, f"[{k}].{name}", shape)  # noqa: E731
+    pose_c, trans_c = f("pose", (None, 72)), f("trans", (None, 3))
+    pose_w, trans_w = f("pose_world", (None, 72)), f("trans_world", (None, 3))
+    betas = f("betas", (None, None)) if d.get("betas") is not None else None
+    frames = (f("frame_ids", (None,)) if d.get("frame_ids") is not None else np.arange(pose_w.shape[0])).astype(
+        np.int64
+    )
+    check_lengths(
+        path,
+        **{
+            f"[{k}].pose": pose_c,
+            f"[{k}].trans": trans_c,
+            f"[{k}].pose_world": pose_w,
+            f"[{k}].trans_world": trans_w,
+            f"[{k}].frame_ids": frames,
+            **({f"[{k}].betas": betas} if betas is not None and betas.shape[0] > 1 else {}),
+        },
+    )
+    check_min_frames(pose_w.shape[0], path, f"[{k}].pose_world")
+    return pose_c, trans_c, pose_w, trans_w, betas, frames
+
+
+def _tracker_keypoints(path, k, frames, notes):
+    """COCO-17 keypoints ``(T,17,3)`` from ``tracking_results.pth`` beside ``path`` (or None) and that file's path."""
+    # 2D keypoints from the tracker, matched by frame index.
+    kp = None
+    tr_file = path.parent / "tracking_results.pth"
+    if tr_file.exists():
+        tr = load_torch(tr_file, "WHAM tracking results")
+        t = tr.get(k, tr.get(str(k))) if isinstance(tr, dict) else None
+        if isinstance(t, dict) and t.get("keypoints") is not None:
+            kps = as_array(t["keypoints"], tr_file, f"[{k}].keypoints", (None, 17, 3))
+            fid = as_array(t.get("frame_id", np.arange(kps.shape[0])), tr_file, f"[{k}].frame_id", (None,)).astype(
+                np.int64
+            )
+            check_lengths(tr_file, keypoints=kps, frame_id=fid)
+            lut = {int(v): i for i, v in enumerate(fid)}
+            kp = np.zeros((frames.size, 17, 3))
+            hit = np.array([int(v) in lut for v in frames])
+            kp[hit] = kps[[lut[int(v)] for v in frames[hit]]]
+            if not hit.all():
+                notes.append(f"{tr_file.name}: no keypoints for {int((~hit).sum())} frame(s); confidence 0 there")
+    return kp, tr_file
+
+
+def _image_size(path, image_size, notes):
+    """The given image size, else the size of a video beside the output, else None (with a warning note)."""
+    if image_size is None:
+        found = image_size_near(path.parent)
+        if found:
+            image_size = found[0]
+            notes.append(f"image size {image_size[0]}x{image_size[1]} from {Path(found[1]).name}")
+        else:
+            warn_note(
+                notes,
+                f"{path}: WHAM saves no intrinsics or image size; assuming 1920x1080 "
+                "and WHAM's default focal length (image diagonal); pass image_size",
+            )
+    return image_size
 
 
 def _info(v) -> dict:
