@@ -128,6 +128,84 @@ def is_people_file(path) -> bool:
         return False
 
 
+def _single_person(path, z, files) -> list[MotionSequence]:
+    """A single-person npz (no ``people_layout``) as a list of one sequence, with its derived arrays and frames."""
+    from .npz import load_sequence_npz
+
+    seq = load_sequence_npz(path)
+    seq.meta.update(track=0, person=0, arrays={n: np.asarray(z[n]) for n in DERIVED if n in files})
+    if "frames" in files:
+        seq.meta["frames"] = np.asarray(z["frames"], np.int64)
+    return [seq]
+
+
+def _shared_camera(path, field):
+    """Person ids (checked unique) and the shared camera: frames, R_w2c (F,3,3), t_w2c (F,3) m, K (F,3,3) px."""
+    ids = field("person_ids", np.int64).reshape(-1)
+    uniq, counts = np.unique(ids, return_counts=True)
+    if (counts > 1).any():  # one id per person: exports name their files by it (OUT_track<id>)
+        raise InputError(
+            f"{path}: field 'person_ids' holds id {int(uniq[counts > 1][0])} {int(counts.max())} times; "
+            "each person needs its own id"
+        )
+    cf = field("camera_frames", np.int64).reshape(-1)
+    R, t, K = (field(n) for n in ("camera_R_w2c", "camera_t_w2c", "camera_K"))
+    if not (R.ndim == 3 and R.shape[1:] == (3, 3) and t.shape == (R.shape[0], 3) and len(K) == len(R) == cf.size):
+        raise InputError(
+            f"{path}: fields 'camera_R_w2c' {tuple(R.shape)}, 'camera_t_w2c' {tuple(t.shape)}, "
+            f"'camera_K' {tuple(K.shape)} and 'camera_frames' ({cf.size}) do not match"
+        )
+    return ids, cf, R, t, K
+
+
+def _person(path, z, files, field, k, tid, n_people, cf, R, t, K, fps, size) -> MotionSequence:
+    """Person ``k`` (track id ``tid``) of a people file, on the shared camera's frames it covers; checked."""
+    pre = f"person{k}."
+    missing = [n for n in ("global_orient", "body_pose", "transl", "frames") if pre + n not in files]
+    if missing:
+        raise InputError(f"{path}: missing field {pre + missing[0]!r}")
+    fr = field(pre + "frames", np.int64).reshape(-1)
+    idx = np.searchsorted(cf, fr)
+    if (idx >= cf.size).any() or not np.array_equal(cf[np.minimum(idx, cf.size - 1)], fr):
+        raise InputError(f"{path}: field {pre + 'frames'!r} has frames the shared camera does not cover")
+
+    def g(n):
+        if pre + n not in files:
+            return None
+        if n == "family":
+            return npz_get(z, path, pre + n)
+        return field(pre + n)
+
+    try:
+        seq = MotionSequence(
+            global_orient=g("global_orient"),
+            body_pose=g("body_pose"),
+            transl=g("transl"),
+            R_w2c=R[idx],
+            t_w2c=t[idx],
+            K=K[idx],
+            fps=fps,
+            family=str(g("family")) if g("family") is not None else "smpl",
+            betas=g("betas"),
+            image_size=size,
+            kp2d=g("kp2d"),
+            kp2d_conf=g("kp2d_conf"),
+            meta={
+                "source": str(path),
+                "format": "people",
+                "track": int(tid),
+                "person": k,
+                "frames": fr,
+                "people": n_people,
+                "shared_camera": True,
+                "arrays": {n: g(n) for n in DERIVED if g(n) is not None},
+            },
+        )
+    except ValueError as e:
+        raise InputError(f"{path}: person {k}: {e}") from None
+    return check_sequence(seq, f"{path}: person {k}")
+
+
 def load_people(path: Union[str, Path]) -> list[MotionSequence]:
     """Every person of an output: a multi-person npz gives P sequences, a single-person npz a list of one.
 
@@ -144,13 +222,7 @@ def load_people(path: Union[str, Path]) -> list[MotionSequence]:
     with open_npz(path) as z:
         files = set(z.files)
         if "people_layout" not in files:
-            from .npz import load_sequence_npz
-
-            seq = load_sequence_npz(path)
-            seq.meta.update(track=0, person=0, arrays={n: np.asarray(z[n]) for n in DERIVED if n in files})
-            if "frames" in files:
-                seq.meta["frames"] = np.asarray(z["frames"], np.int64)
-            return [seq]
+            return _single_person(path, z, files)
         layout = str(npz_get(z, path, "people_layout"))
         if layout != LAYOUT:
             raise InputError(f"{path}: field 'people_layout' is {layout!r}, this version reads {LAYOUT!r}")
@@ -162,66 +234,10 @@ def load_people(path: Union[str, Path]) -> list[MotionSequence]:
             as_array(raw, path, name)
             return raw if dtype is None else raw.astype(dtype)
 
-        ids = field("person_ids", np.int64).reshape(-1)
-        uniq, counts = np.unique(ids, return_counts=True)
-        if (counts > 1).any():  # one id per person: exports name their files by it (OUT_track<id>)
-            raise InputError(
-                f"{path}: field 'person_ids' holds id {int(uniq[counts > 1][0])} {int(counts.max())} times; "
-                "each person needs its own id"
-            )
-        cf = field("camera_frames", np.int64).reshape(-1)
-        R, t, K = (field(n) for n in ("camera_R_w2c", "camera_t_w2c", "camera_K"))
-        if not (R.ndim == 3 and R.shape[1:] == (3, 3) and t.shape == (R.shape[0], 3) and len(K) == len(R) == cf.size):
-            raise InputError(
-                f"{path}: fields 'camera_R_w2c' {tuple(R.shape)}, 'camera_t_w2c' {tuple(t.shape)}, "
-                f"'camera_K' {tuple(K.shape)} and 'camera_frames' ({cf.size}) do not match"
-            )
+        ids, cf, R, t, K = _shared_camera(path, field)
         fps = check_fps(field("fps"), path)
         size = tuple(int(v) for v in field("image_size").reshape(-1)) if "image_size" in files else None
         out = []
         for k, tid in enumerate(ids):
-            pre = f"person{k}."
-            missing = [n for n in ("global_orient", "body_pose", "transl", "frames") if pre + n not in files]
-            if missing:
-                raise InputError(f"{path}: missing field {pre + missing[0]!r}")
-            fr = field(pre + "frames", np.int64).reshape(-1)
-            idx = np.searchsorted(cf, fr)
-            if (idx >= cf.size).any() or not np.array_equal(cf[np.minimum(idx, cf.size - 1)], fr):
-                raise InputError(f"{path}: field {pre + 'frames'!r} has frames the shared camera does not cover")
-
-            def g(n):
-                if pre + n not in files:
-                    return None
-                if n == "family":
-                    return npz_get(z, path, pre + n)
-                return field(pre + n)
-
-            try:
-                seq = MotionSequence(
-                    global_orient=g("global_orient"),
-                    body_pose=g("body_pose"),
-                    transl=g("transl"),
-                    R_w2c=R[idx],
-                    t_w2c=t[idx],
-                    K=K[idx],
-                    fps=fps,
-                    family=str(g("family")) if g("family") is not None else "smpl",
-                    betas=g("betas"),
-                    image_size=size,
-                    kp2d=g("kp2d"),
-                    kp2d_conf=g("kp2d_conf"),
-                    meta={
-                        "source": str(path),
-                        "format": "people",
-                        "track": int(tid),
-                        "person": k,
-                        "frames": fr,
-                        "people": len(ids),
-                        "shared_camera": True,
-                        "arrays": {n: g(n) for n in DERIVED if g(n) is not None},
-                    },
-                )
-            except ValueError as e:
-                raise InputError(f"{path}: person {k}: {e}") from None
-            out.append(check_sequence(seq, f"{path}: person {k}"))
+            out.append(_person(path, z, files, field, k, tid, len(ids), cf, R, t, K, fps, size))
         return out
