@@ -99,6 +99,45 @@ def open_npz(path: Union[str, Path]):
         raise InputError(f"{path}: not a readable npz file ({e.__class__.__name__}: {e})") from None
 
 
+def _camera(data, path: Path, T: int, image_size):
+    """The npz's camera R_w2c (T,3,3), t_w2c (T,3), K (3,3)|(T,3,3) px, else a static identity one (with a warning)."""
+    from .validate import check_rotations
+
+    if "R_w2c" in data:
+        R = check_rotations(_field(data, path, "R_w2c", 3), path, "R_w2c")
+        t = _field(data, path, "t_w2c", 2, (3,))
+        K = _field(data, path, "K")
+        if R.shape[0] != T or t.shape[0] != T:
+            raise InputError(
+                f"{path}: camera fields 'R_w2c'/'t_w2c' have {R.shape[0]}/{t.shape[0]} frames, expected {T}"
+            )
+    else:
+        warnings.warn(f"{path}: no camera ('R_w2c', 't_w2c'); using a static identity camera")
+        R, t, K = default_camera(T, image_size or (1920, 1080))
+        if "K" in data:
+            K = _field(data, path, "K")
+    if K.shape not in ((3, 3), (T, 3, 3)):
+        raise InputError(f"{path}: field 'K' has shape {tuple(K.shape)}, expected (3,3) or ({T},3,3)")
+    return R, t, K
+
+
+def _recorded_camera(data, path: Path) -> dict:
+    """Where an htd-refine output's camera came from (``camera_source``, smoothing); empty for other files."""
+    from .validate import as_array
+
+    recorded = {}  # an htd-refine output says where its camera came from (camera_source, smoothing)
+    if "camera_source" in data:
+        recorded["camera_source"] = _text(data, path, "camera_source", "")
+        if "camera_smoothing_sigma_frames" in data:
+            sig = as_array(
+                npz_get(data, path, "camera_smoothing_sigma_frames"), path, "camera_smoothing_sigma_frames"
+            )
+            recorded["camera_smoothing_sigma_frames"] = (
+                float(np.asarray(sig).reshape(-1)[0]) if np.size(sig) else 0.0
+            )
+    return recorded
+
+
 def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
     """Read and validate a generic npz input (errors name the file and field).
 
@@ -106,7 +145,7 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
     and the same centimetre rule (:func:`htd_refine.io.units.centimetre_scale`).
     """
     from .units import centimetre_scale
-    from .validate import as_array, check_fps, check_image_size, check_min_frames, check_rotations, check_sequence
+    from .validate import as_array, check_fps, check_image_size, check_min_frames, check_sequence
 
     path = Path(path)
     notes: list[str] = []
@@ -129,37 +168,14 @@ def load_sequence_npz(path: Union[str, Path]) -> MotionSequence:
             if "image_size" in data
             else None
         )
-        if "R_w2c" in data:
-            R = check_rotations(_field(data, path, "R_w2c", 3), path, "R_w2c")
-            t = _field(data, path, "t_w2c", 2, (3,))
-            K = _field(data, path, "K")
-            if R.shape[0] != T or t.shape[0] != T:
-                raise InputError(
-                    f"{path}: camera fields 'R_w2c'/'t_w2c' have {R.shape[0]}/{t.shape[0]} frames, expected {T}"
-                )
-        else:
-            warnings.warn(f"{path}: no camera ('R_w2c', 't_w2c'); using a static identity camera")
-            R, t, K = default_camera(T, image_size or (1920, 1080))
-            if "K" in data:
-                K = _field(data, path, "K")
-        if K.shape not in ((3, 3), (T, 3, 3)):
-            raise InputError(f"{path}: field 'K' has shape {tuple(K.shape)}, expected (3,3) or ({T},3,3)")
+        R, t, K = _camera(data, path, T, image_size)
         kp2d = _field(data, path, "kp2d", 3) if "kp2d" in data else None
         conf = _field(data, path, "kp2d_conf", 2) if "kp2d_conf" in data else None
         family = _text(data, path, "family", "smpl")
         source_betas = None  # an htd-refine output whose body shape was estimated keeps the input's own betas
         if "source_betas" in data:
             source_betas = _field(data, path, "source_betas").reshape(-1)
-        recorded = {}  # an htd-refine output says where its camera came from (camera_source, smoothing)
-        if "camera_source" in data:
-            recorded["camera_source"] = _text(data, path, "camera_source", "")
-            if "camera_smoothing_sigma_frames" in data:
-                sig = as_array(
-                    npz_get(data, path, "camera_smoothing_sigma_frames"), path, "camera_smoothing_sigma_frames"
-                )
-                recorded["camera_smoothing_sigma_frames"] = (
-                    float(np.asarray(sig).reshape(-1)[0]) if np.size(sig) else 0.0
-                )
+        recorded = _recorded_camera(data, path)
         betas = None
         if "betas" in data:
             b = _field(data, path, "betas")
