@@ -170,36 +170,32 @@ def resolve_subsets(root, requested, default, exclude=()) -> list[str]:
     return chosen or [s for s in present if s not in exclude]
 
 
-def run(args) -> int:
-    import os
-    from pathlib import Path
-
-    import torch
-
-    from ..bench.gt_cache import load_gt_pool
-    from ..bench.pva_data import FilmBank, WindowConfig
-    from ..cues.features import CAM_FEAT_DIM, INIT_FEAT_DIM
-    from ..cues.train import DEFAULT_TRAIN_SUBSETS, DEFAULT_VAL_SUBSETS, VAL_STREAM, TrainConfig, train
+def _check_paths(args) -> None:
+    """Before any work: the model and checkpoint paths are writable and never the --resume file's model."""
     from ..io.atomic import check_output_path, check_outputs
 
-    # before any work: the model and checkpoint paths are writable and never the --resume file's model
     out = check_outputs(args, [("--out", args.out)])[0]
     check_output_path(args.ckpt or out.with_name(out.stem + ".ckpt.pt"), flag="--ckpt", outputs=[("--out", out)])
     if args.resume:
         from ..cues.train import check_training_checkpoint
 
         check_training_checkpoint(args.resume, "--resume")
-    torch.set_num_threads(max(1, args.threads))
-    root = Path(args.mocap)
+
+
+def _subsets(root, args):
+    """The validation and training mocap subsets under ``root`` (``--val-subsets`` / ``--train-subsets``)."""
+    from ..cues.train import DEFAULT_TRAIN_SUBSETS, DEFAULT_VAL_SUBSETS
+
     val_sub = resolve_subsets(root, args.val_subsets, DEFAULT_VAL_SUBSETS)
     if args.val_subsets is None and not any(s in DEFAULT_VAL_SUBSETS for s in val_sub):
         val_sub = []
     train_sub = resolve_subsets(root, args.train_subsets, DEFAULT_TRAIN_SUBSETS, exclude=val_sub)
-    if not train_sub:
-        print(f"train-pva: no training subsets under {root}", file=sys.stderr)
-        return 2
-    rcfg = retarget_config(args)
-    prog = not args.quiet and sys.stderr.isatty()
+    return val_sub, train_sub
+
+
+def _pools(root, args, train_sub, val_sub, rcfg, prog):
+    """The retargeted ground truth (cached): a loader of the training pool, the training and validation pools."""
+    from ..bench.gt_cache import load_gt_pool
 
     def train_gt(cached_only: bool, progress: bool):
         return load_gt_pool(
@@ -222,8 +218,15 @@ def run(args) -> int:
 
     for line in fit_error_lines(train_pool) + fit_error_lines(val_pool, per_clip=True):
         print(line, file=sys.stderr)
-    with_init = args.stream == "init"
-    cfg = TrainConfig(
+    return train_gt, train_pool, val_pool
+
+
+def _train_config(args, with_init: bool):
+    """The network and optimizer settings of the run, from the flags."""
+    from ..cues.features import CAM_FEAT_DIM, INIT_FEAT_DIM
+    from ..cues.train import TrainConfig
+
+    return TrainConfig(
         steps=args.steps,
         batch=args.batch,
         window=args.window,
@@ -243,12 +246,19 @@ def run(args) -> int:
         uncertainty=bool(args.uncertainty),
         init_from=args.init_from or "",
     )
+
+
+def _stream_flags_error(args, with_init: bool):
+    """The message for a --camera-stream / --dyn-frame combination that cannot train, else None."""
     if (args.camera_stream or args.dyn_frame == "stabilised") and not with_init:
-        print("train-pva: --camera-stream / --dyn-frame stabilised need --stream init", file=sys.stderr)
-        return 2
+        return "train-pva: --camera-stream / --dyn-frame stabilised need --stream init"
     if args.dyn_frame == "stabilised" and not args.camera_stream:
-        print("train-pva: --dyn-frame stabilised needs --camera-stream", file=sys.stderr)
-        return 2
+        return "train-pva: --dyn-frame stabilised needs --camera-stream"
+    return None
+
+
+def _regimes(args):
+    """``--camera-regimes`` as ``((name, weight), ...)`` (empty: the historic draw), or None (printed) if unknown."""
     regimes: tuple = ()
     if args.camera_regimes:
         from ..bench.scenes import CAMERA_REGIMES, TRAIN_REGIMES
@@ -261,20 +271,16 @@ def run(args) -> int:
         unknown = [r for r in names if r not in CAMERA_REGIMES + ("static", "moving")]
         if unknown:
             print(f"train-pva: unknown camera regime(s) {unknown}; known: {', '.join(CAMERA_REGIMES)}", file=sys.stderr)
-            return 2
+            return None
         regimes = tuple((r, 1.0) for r in names)
-    wcfg = WindowConfig(
-        window=args.window,
-        with_init=with_init,
-        regimes=regimes,
-        camera_stream=bool(args.camera_stream),
-        dyn_frame=args.dyn_frame,
-    )
-    print(
-        f"train-pva: {len(train_pool)} training clips ({sum(g.num_frames for g in train_pool)} frames) from "
-        f"{train_sub}; {len(val_pool)} validation clips from {val_sub}; filming each {args.films}x",
-        file=sys.stderr,
-    )
+    return regimes
+
+
+def _film_banks(args, train_pool, val_pool, wcfg, train_gt):
+    """The training film bank and the fixed validation windows (empty without validation clips)."""
+    from ..bench.pva_data import FilmBank
+    from ..cues.train import VAL_STREAM
+
     source = FilmBank(
         train_pool,
         args.batch,
@@ -292,13 +298,16 @@ def run(args) -> int:
             val_pool, args.batch, args.seed + VAL_STREAM, replace(wcfg, augment=False), films=2, progress=False
         )
         val_w = vbank.windows(48, 0)
-    d = source.describe()
-    print(
-        f"train-pva: film bank {d['filmed_frames']} frames in {d['synth_seconds']} s wall "
-        f"({d['synth_cpu_seconds']} s CPU); windows are then slices (no synthesis per step)",
-        file=sys.stderr,
-    )
-    extra = {
+    return source, val_w
+
+
+def _model_extra(args, train_sub, val_sub, train_pool, val_pool, rcfg) -> dict:
+    """What the model file records about its training run (command, data, IK settings, machine)."""
+    import os
+
+    import torch
+
+    return {
         "train_command": "htd-refine train-pva " + shlex.join(sys.argv[2:] if len(sys.argv) > 2 else []),
         "train_subsets": train_sub,
         "val_subsets": val_sub,
@@ -315,6 +324,56 @@ def run(args) -> int:
         "machine": f"{os.cpu_count()} CPU cores, torch {torch.__version__}, {args.threads} thread(s), "
         f"device {args.device}",
     }
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    import torch
+
+    from ..bench.pva_data import WindowConfig
+    from ..cues.train import train
+
+    _check_paths(args)
+    torch.set_num_threads(max(1, args.threads))
+    root = Path(args.mocap)
+    val_sub, train_sub = _subsets(root, args)
+    if not train_sub:
+        print(f"train-pva: no training subsets under {root}", file=sys.stderr)
+        return 2
+    rcfg = retarget_config(args)
+    prog = not args.quiet and sys.stderr.isatty()
+
+    train_gt, train_pool, val_pool = _pools(root, args, train_sub, val_sub, rcfg, prog)
+    with_init = args.stream == "init"
+    cfg = _train_config(args, with_init)
+    err = _stream_flags_error(args, with_init)
+    if err:
+        print(err, file=sys.stderr)
+        return 2
+    regimes = _regimes(args)
+    if regimes is None:
+        return 2
+    wcfg = WindowConfig(
+        window=args.window,
+        with_init=with_init,
+        regimes=regimes,
+        camera_stream=bool(args.camera_stream),
+        dyn_frame=args.dyn_frame,
+    )
+    print(
+        f"train-pva: {len(train_pool)} training clips ({sum(g.num_frames for g in train_pool)} frames) from "
+        f"{train_sub}; {len(val_pool)} validation clips from {val_sub}; filming each {args.films}x",
+        file=sys.stderr,
+    )
+    source, val_w = _film_banks(args, train_pool, val_pool, wcfg, train_gt)
+    d = source.describe()
+    print(
+        f"train-pva: film bank {d['filmed_frames']} frames in {d['synth_seconds']} s wall "
+        f"({d['synth_cpu_seconds']} s CPU); windows are then slices (no synthesis per step)",
+        file=sys.stderr,
+    )
+    extra = _model_extra(args, train_sub, val_sub, train_pool, val_pool, rcfg)
     res = train(
         source,
         val_w,
