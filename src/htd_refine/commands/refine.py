@@ -65,15 +65,8 @@ def add_input_arguments(p) -> None:
     )
 
 
-def add_arguments(p) -> None:
-    add_input_arguments(p)
-    p.add_argument("-o", "--out", required=True, help="output npz (refined parameters + world joints)")
-    p.add_argument(
-        "--cues",
-        default="auto",
-        help="auto (PVA-Net on the input's 2D keypoints, else the keypoints alone), pva, none, or a cues npz",
-    )
-    p.add_argument("--pva-model", metavar="PATH", help="PVA-Net checkpoint (default: the shipped model)")
+def _add_solver_arguments(p) -> None:
+    """The optimiser, its iterations and the ablation / skip switches."""
     p.add_argument(
         "--iters",
         type=int,
@@ -92,6 +85,10 @@ def add_arguments(p) -> None:
     p.add_argument("--wo-acc", action="store_true", help="ablation: drop the acceleration term E_A")
     p.add_argument("--wo-vel-acc", action="store_true", help="ablation: drop E_V and E_A (2D keypoints only)")
     p.add_argument("--no-scale-calibration", action="store_true", help="skip the camera scale calibration")
+
+
+def _add_camera_and_ground_arguments(p) -> None:
+    """How the input camera is smoothed, refined or replaced, and the ground for the feet."""
     p.add_argument(
         "--camera-smoothing",
         type=_camera_smoothing,
@@ -125,7 +122,10 @@ def add_arguments(p) -> None:
         "contact keeps its feet as they are), none, or y=H (a level ground at H metres); planted feet are "
         "put on it and no foot point goes below it (docs/optimizer.md)",
     )
-    p.add_argument("--report", metavar="JSON", help="write energies, history, timings")
+
+
+def _add_window_arguments(p) -> None:
+    """Streaming and windowed refinement (--stream, --window, --latency)."""
     p.add_argument(
         "--stream",
         action="store_true",
@@ -148,6 +148,21 @@ def add_arguments(p) -> None:
         metavar="SECONDS",
         help="--stream: seconds between a frame's arrival and its refined output (default 1.0)",
     )
+
+
+def add_arguments(p) -> None:
+    add_input_arguments(p)
+    p.add_argument("-o", "--out", required=True, help="output npz (refined parameters + world joints)")
+    p.add_argument(
+        "--cues",
+        default="auto",
+        help="auto (PVA-Net on the input's 2D keypoints, else the keypoints alone), pva, none, or a cues npz",
+    )
+    p.add_argument("--pva-model", metavar="PATH", help="PVA-Net checkpoint (default: the shipped model)")
+    _add_solver_arguments(p)
+    _add_camera_and_ground_arguments(p)
+    p.add_argument("--report", metavar="JSON", help="write energies, history, timings")
+    _add_window_arguments(p)
     try:  # ``batch`` reuses these options and has its own --force
         p.add_argument(
             "--force", action="store_true", help="allow -o/--report to replace an input file of this command"
