@@ -53,6 +53,31 @@ def describe(path_or_seq: Union[str, Path, "MotionSequence"], track=None, camera
     tr = np.asarray(seq.transl)
     lines.append(f"  root travel: {float(np.linalg.norm(tr[-1] - tr[0])):.2f} m end to end, "
                  f"path {float(np.linalg.norm(np.diff(tr, axis=0), axis=-1).sum()):.2f} m")
+    lines += _camera_lines(seq, m, T, camera_policy)
+    lines.append(f"  image size: {'unknown' if seq.image_size is None else '%dx%d px' % tuple(seq.image_size)}")
+    if seq.kp2d is not None:
+        conf = np.asarray(seq.kp2d_conf)
+        lines.append(
+            f"  2D keypoints: COCO-17, mean confidence {float(conf.mean()):.2f}"
+            + (f" (from {Path(m['kp2d_source']).name})" if m.get("kp2d_source") else "")
+        )
+    else:
+        lines.append("  2D keypoints: none")
+    extra = [k for k in ("incam", "bbx_xyxy") if k in m]
+    if extra:
+        lines.append(
+            f"  also: {', '.join('in-camera parameters' if k == 'incam' else 'bounding boxes' for k in extra)}"
+        )
+    notes = m.get("notes") or []
+    if notes:
+        lines.append("  notes:")
+        lines += [f"    - {n}" for n in notes]
+    return "\n".join(lines)
+
+
+def _camera_lines(seq, m: dict, T: int, camera_policy) -> list[str]:
+    """The ``camera:`` line (static or moving, intrinsics) and the ``camera source:`` line of :func:`describe`."""
+    lines: list[str] = []
     from ..conventions import camera_centres
 
     cam_c = camera_centres(seq.R_w2c, seq.t_w2c)
@@ -83,22 +108,4 @@ def describe(path_or_seq: Union[str, Path, "MotionSequence"], track=None, camera
     if camera_policy is not None:
         line += f"; {camera_policy(seq)}"
     lines.append(line)
-    lines.append(f"  image size: {'unknown' if seq.image_size is None else '%dx%d px' % tuple(seq.image_size)}")
-    if seq.kp2d is not None:
-        conf = np.asarray(seq.kp2d_conf)
-        lines.append(
-            f"  2D keypoints: COCO-17, mean confidence {float(conf.mean()):.2f}"
-            + (f" (from {Path(m['kp2d_source']).name})" if m.get("kp2d_source") else "")
-        )
-    else:
-        lines.append("  2D keypoints: none")
-    extra = [k for k in ("incam", "bbx_xyxy") if k in m]
-    if extra:
-        lines.append(
-            f"  also: {', '.join('in-camera parameters' if k == 'incam' else 'bounding boxes' for k in extra)}"
-        )
-    notes = m.get("notes") or []
-    if notes:
-        lines.append("  notes:")
-        lines += [f"    - {n}" for n in notes]
-    return "\n".join(lines)
+    return lines
