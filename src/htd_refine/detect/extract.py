@@ -208,25 +208,8 @@ def _load_cached(path: Path, people: Sequence[PersonBoxes], start: int, stop: in
     return res, None
 
 
-def extract_landmarks(
-    video,
-    people: Optional[Sequence[PersonBoxes]] = None,
-    start: int = 0,
-    stop: Optional[int] = None,
-    progress: bool = True,
-    cache: bool = True,
-    detector_factory: Optional[Callable] = None,
-    log: Callable[[str], None] = lambda s: None,
-) -> VideoLandmarks:
-    """BlazePose landmarks for ``people`` (None: one person, BlazePose's own detection) in frames [start, stop).
-
-    Each person's ``boxes`` must have ``stop - start`` rows. Raises :class:`InputError` for an
-    unreadable or truncated video, or boxes that do not fit the frame range.
-    """
-    from ..io.video import open_video
-
-    video = Path(video)
-    reader = open_video(video)
+def _checked_stop(video: Path, reader, start: int, stop: Optional[int]) -> int:
+    """``stop`` (None: the video's end), refused if past the video's end or if [start, stop) is empty."""
     n = reader.num_frames
     stop = n if stop is None else int(stop)
     if stop > n:
@@ -236,25 +219,21 @@ def extract_landmarks(
         )
     if not 0 <= start < stop:
         raise InputError(f"{video}: empty frame range [{start}, {stop})")
-    T = stop - start
-    people = list(people) if people else [PersonBoxes(0, None, "BlazePose person detection")]
+    return stop
+
+
+def _check_boxes(video: Path, people, T: int, start: int, stop: int) -> None:
+    """Each person's boxes, if given, have one (cx, cy, side) row per frame of [start, stop)."""
     for p in people:
         if p.boxes is not None and np.asarray(p.boxes).shape != (T, 3):
             raise InputError(
                 f"{video}: person {p.person_id}: boxes have shape {np.asarray(p.boxes).shape}, "
                 f"expected ({T},3) for frames [{start}, {stop})"
             )
-    key = cache_key(video, people, start, stop) if cache else None  # hashing the content: only when caching
-    if cache:
-        hit = _find_cached(video, key)
-        if hit is not None:
-            res, why = _load_cached(hit, people, start, stop, reader)
-            if res is not None:
-                log(f"keypoints from cache {hit}")
-                return res
-            log(f"cache entry {hit}: {why}; recomputing")  # and replaced below
-    factory = detector_factory or (lambda tracking: BlazePose(tracking=tracking))
-    dets = [factory(p.boxes is None) for p in people]
+
+
+def _run_detectors(video: Path, reader, people, dets, start: int, stop: int, T: int, progress: bool):
+    """Landmarks (P,T,33,4), detected (P,T), boxes (P,T,3) px of every person on every frame, and the start time."""
     P = len(people)
     L = np.zeros((P, T, NUM_LANDMARKS, 4), np.float32)
     found = np.zeros((P, T), bool)
@@ -278,6 +257,44 @@ def extract_landmarks(
         bar.close()
         for d in dets:
             d.close()
+    return L, found, boxes, t0
+
+
+def extract_landmarks(
+    video,
+    people: Optional[Sequence[PersonBoxes]] = None,
+    start: int = 0,
+    stop: Optional[int] = None,
+    progress: bool = True,
+    cache: bool = True,
+    detector_factory: Optional[Callable] = None,
+    log: Callable[[str], None] = lambda s: None,
+) -> VideoLandmarks:
+    """BlazePose landmarks for ``people`` (None: one person, BlazePose's own detection) in frames [start, stop).
+
+    Each person's ``boxes`` must have ``stop - start`` rows. Raises :class:`InputError` for an
+    unreadable or truncated video, or boxes that do not fit the frame range.
+    """
+    from ..io.video import open_video
+
+    video = Path(video)
+    reader = open_video(video)
+    stop = _checked_stop(video, reader, start, stop)
+    T = stop - start
+    people = list(people) if people else [PersonBoxes(0, None, "BlazePose person detection")]
+    _check_boxes(video, people, T, start, stop)
+    key = cache_key(video, people, start, stop) if cache else None  # hashing the content: only when caching
+    if cache:
+        hit = _find_cached(video, key)
+        if hit is not None:
+            res, why = _load_cached(hit, people, start, stop, reader)
+            if res is not None:
+                log(f"keypoints from cache {hit}")
+                return res
+            log(f"cache entry {hit}: {why}; recomputing")  # and replaced below
+    factory = detector_factory or (lambda tracking: BlazePose(tracking=tracking))
+    dets = [factory(p.boxes is None) for p in people]
+    L, found, boxes, t0 = _run_detectors(video, reader, people, dets, start, stop, T, progress)
     res = VideoLandmarks(
         landmarks=L,
         detected=found,
