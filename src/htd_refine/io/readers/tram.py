@@ -81,14 +81,8 @@ def find_tracks(folder: Path) -> dict:
     return {int(_TRACK_RE.search(f.name).group(1)): f for f in files if _TRACK_RE.search(f.name)}
 
 
-def read_tram(path, *, track=None, body=None, fps: float = FPS, image_size=None, long_gaps: str = "longest"):
-    """Read a TRAM output folder (or its ``camera.npy``, or one ``hps_track_<k>.npy``) as a MotionSequence.
-
-    track: person track id (``k`` in ``hps_track_<k>.npy``); None = the longest track.
-    long_gaps: what to do with frame gaps > 5 frames: "longest" segment or "refuse".
-    """
-    path = Path(path)
-    notes: list[str] = []
+def _folder_and_track(path: Path, track):
+    """The TRAM output folder of ``path`` and the track to read (a ``hps_track_<k>.npy`` path names it)."""
     if path.is_dir():
         folder = path
     elif path.name.startswith("hps_track_"):
@@ -97,6 +91,18 @@ def read_tram(path, *, track=None, body=None, fps: float = FPS, image_size=None,
         track = int(m.group(1)) if (m and track is None) else track
     else:
         folder = path.parent
+    return folder, track
+
+
+def read_tram(path, *, track=None, body=None, fps: float = FPS, image_size=None, long_gaps: str = "longest"):
+    """Read a TRAM output folder (or its ``camera.npy``, or one ``hps_track_<k>.npy``) as a MotionSequence.
+
+    track: person track id (``k`` in ``hps_track_<k>.npy``); None = the longest track.
+    long_gaps: what to do with frame gaps > 5 frames: "longest" segment or "refuse".
+    """
+    path = Path(path)
+    notes: list[str] = []
+    folder, track = _folder_and_track(path, track)
     cam_path = folder / "camera.npy"
     files = find_tracks(folder)
     if not files:
