@@ -241,6 +241,24 @@ def _initial_root(tgt0: torch.Tensor, smpl_idx: list, body):
     return go0, pelvis0 - J0
 
 
+def _fit(go, tr, pose, log_s, loss_fn, cfg) -> None:
+    """Adam on the IK energy ``loss_fn(with_pose)``, in place: the root first, then everything (and the scale)."""
+    # Phase 1: root only (pose is held at 0), so that limbs start from a sane global frame.
+    opt = torch.optim.Adam([go, tr], lr=cfg.lr)
+    for _ in range(cfg.root_iters):
+        opt.zero_grad()
+        loss_fn(False).backward()
+        opt.step()
+    params = [go, tr, pose] + ([log_s] if cfg.fit_scale else [])
+    opt = torch.optim.Adam(params, lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=[int(cfg.iters * 0.7)], gamma=0.2)
+    for _ in range(cfg.iters):
+        opt.zero_grad()
+        loss_fn(True).backward()
+        opt.step()
+        sched.step()
+
+
 def _retarget(positions, joint_names, correspondence, body, fps, cfg, name, source, skeleton) -> GroundTruth:
     t0 = time.perf_counter()
     names = list(joint_names)
@@ -279,20 +297,7 @@ def _retarget(positions, joint_names, correspondence, body, fps, cfg, name, sour
         prior = (pose**2).sum(-1).mean()
         return data + cfg.w_smooth * smooth + cfg.w_pose_prior * prior
 
-    # Phase 1: root only (pose is held at 0), so that limbs start from a sane global frame.
-    opt = torch.optim.Adam([go, tr], lr=cfg.lr)
-    for _ in range(cfg.root_iters):
-        opt.zero_grad()
-        loss_fn(False).backward()
-        opt.step()
-    params = [go, tr, pose] + ([log_s] if cfg.fit_scale else [])
-    opt = torch.optim.Adam(params, lr=cfg.lr)
-    sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=[int(cfg.iters * 0.7)], gamma=0.2)
-    for _ in range(cfg.iters):
-        opt.zero_grad()
-        loss_fn(True).backward()
-        opt.step()
-        sched.step()
+    _fit(go, tr, pose, log_s, loss_fn, cfg)
 
     with torch.no_grad():
         s = float(log_s.exp())
