@@ -14,7 +14,8 @@ import shlex
 import sys
 
 
-def add_arguments(p) -> None:
+def _add_file_arguments(p) -> None:
+    """The mocap root, the model file and the training checkpoints."""
     p.add_argument(
         "--mocap", required=True, metavar="DIR", help="mocap root (folders bandai_namco_1, ..., cmu_131_bvh)"
     )
@@ -22,6 +23,10 @@ def add_arguments(p) -> None:
     p.add_argument("--ckpt", default=None, metavar="CKPT", help="training checkpoint (default: <out stem>.ckpt.pt)")
     p.add_argument("--resume", default=None, metavar="CKPT", help="continue a run from its training checkpoint")
     p.add_argument("--ckpt-every", type=int, default=200, metavar="K", help="checkpoint + validate every K steps")
+
+
+def _add_network_arguments(p) -> None:
+    """Steps, LR schedule, batch and window, and the transformer's size."""
     p.add_argument("--steps", type=int, default=4500, help="optimizer steps (the LR schedule ends at the last one)")
     p.add_argument(
         "--schedule",
@@ -34,6 +39,10 @@ def add_arguments(p) -> None:
     p.add_argument("--width", type=int, default=64, help="transformer width C")
     p.add_argument("--blocks", type=int, default=6, help="temporal transformer blocks (paper: 8)")
     p.add_argument("--heads", type=int, default=4, help="attention heads (width/heads should be a multiple of 16)")
+
+
+def _add_stream_arguments(p) -> None:
+    """The network's inputs and heads beyond the paper's (init and camera streams, uncertainty, fine-tuning)."""
     p.add_argument(
         "--stream",
         choices=("init", "keypoints"),
@@ -74,27 +83,10 @@ def add_arguments(p) -> None:
         metavar="MODEL.pt",
         help="start from this model's weights (fine-tune; e.g. the shipped model); new inputs/heads start neutral",
     )
-    p.add_argument("--films", type=int, default=8, metavar="N", help="times every clip is filmed for the film bank")
-    p.add_argument(
-        "--grow",
-        action="store_true",
-        help="start from the training clips already in the ground-truth cache and add the others at "
-        "each checkpoint as a separate cache job retargets them (exact --resume needs a full cache)",
-    )
-    p.add_argument(
-        "--lr",
-        type=float,
-        default=1e-3,
-        help="AdamW peak learning rate (paper: 2e-4 for 100 epochs; higher suits a few thousand steps)",
-    )
-    p.add_argument(
-        "--alpha-kp",
-        type=float,
-        default=300.0,
-        help="weight of the keypoint and temporal-gradient losses (box-normalized units)",
-    )
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+
+
+def _add_data_arguments(p) -> None:
+    """Which mocap clips train and validate, the ground-truth cache and its retargeting IK settings."""
     p.add_argument(
         "--max-clips", type=int, default=None, metavar="N", help="at most N files per subset (spread evenly)"
     )
@@ -130,6 +122,34 @@ def add_arguments(p) -> None:
         help="retargeting IK temporal weight on rotations (default 1e-3; the shipped model: 1e-2, "
         "which removes the IK's own frame-to-frame jitter from the acceleration targets)",
     )
+
+
+def add_arguments(p) -> None:
+    _add_file_arguments(p)
+    _add_network_arguments(p)
+    _add_stream_arguments(p)
+    p.add_argument("--films", type=int, default=8, metavar="N", help="times every clip is filmed for the film bank")
+    p.add_argument(
+        "--grow",
+        action="store_true",
+        help="start from the training clips already in the ground-truth cache and add the others at "
+        "each checkpoint as a separate cache job retargets them (exact --resume needs a full cache)",
+    )
+    p.add_argument(
+        "--lr",
+        type=float,
+        default=1e-3,
+        help="AdamW peak learning rate (paper: 2e-4 for 100 epochs; higher suits a few thousand steps)",
+    )
+    p.add_argument(
+        "--alpha-kp",
+        type=float,
+        default=300.0,
+        help="weight of the keypoint and temporal-gradient losses (box-normalized units)",
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    _add_data_arguments(p)
     p.add_argument("--stats-windows", type=int, default=256, help="windows to fit target statistics and PCE ranges on")
     p.add_argument(
         "--stop-after",
