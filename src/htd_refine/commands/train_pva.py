@@ -14,7 +14,8 @@ import shlex
 import sys
 
 
-def add_arguments(p) -> None:
+def _add_file_arguments(p) -> None:
+    """The mocap root, the model file and the training checkpoints."""
     p.add_argument(
         "--mocap", required=True, metavar="DIR", help="mocap root (folders bandai_namco_1, ..., cmu_131_bvh)"
     )
@@ -22,6 +23,10 @@ def add_arguments(p) -> None:
     p.add_argument("--ckpt", default=None, metavar="CKPT", help="training checkpoint (default: <out stem>.ckpt.pt)")
     p.add_argument("--resume", default=None, metavar="CKPT", help="continue a run from its training checkpoint")
     p.add_argument("--ckpt-every", type=int, default=200, metavar="K", help="checkpoint + validate every K steps")
+
+
+def _add_network_arguments(p) -> None:
+    """Steps, LR schedule, batch and window, and the transformer's size."""
     p.add_argument("--steps", type=int, default=4500, help="optimizer steps (the LR schedule ends at the last one)")
     p.add_argument(
         "--schedule",
@@ -34,6 +39,10 @@ def add_arguments(p) -> None:
     p.add_argument("--width", type=int, default=64, help="transformer width C")
     p.add_argument("--blocks", type=int, default=6, help="temporal transformer blocks (paper: 8)")
     p.add_argument("--heads", type=int, default=4, help="attention heads (width/heads should be a multiple of 16)")
+
+
+def _add_stream_arguments(p) -> None:
+    """The network's inputs and heads beyond the paper's (init and camera streams, uncertainty, fine-tuning)."""
     p.add_argument(
         "--stream",
         choices=("init", "keypoints"),
@@ -74,27 +83,10 @@ def add_arguments(p) -> None:
         metavar="MODEL.pt",
         help="start from this model's weights (fine-tune; e.g. the shipped model); new inputs/heads start neutral",
     )
-    p.add_argument("--films", type=int, default=8, metavar="N", help="times every clip is filmed for the film bank")
-    p.add_argument(
-        "--grow",
-        action="store_true",
-        help="start from the training clips already in the ground-truth cache and add the others at "
-        "each checkpoint as a separate cache job retargets them (exact --resume needs a full cache)",
-    )
-    p.add_argument(
-        "--lr",
-        type=float,
-        default=1e-3,
-        help="AdamW peak learning rate (paper: 2e-4 for 100 epochs; higher suits a few thousand steps)",
-    )
-    p.add_argument(
-        "--alpha-kp",
-        type=float,
-        default=300.0,
-        help="weight of the keypoint and temporal-gradient losses (box-normalized units)",
-    )
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+
+
+def _add_data_arguments(p) -> None:
+    """Which mocap clips train and validate, the ground-truth cache and its retargeting IK settings."""
     p.add_argument(
         "--max-clips", type=int, default=None, metavar="N", help="at most N files per subset (spread evenly)"
     )
@@ -130,6 +122,34 @@ def add_arguments(p) -> None:
         help="retargeting IK temporal weight on rotations (default 1e-3; the shipped model: 1e-2, "
         "which removes the IK's own frame-to-frame jitter from the acceleration targets)",
     )
+
+
+def add_arguments(p) -> None:
+    _add_file_arguments(p)
+    _add_network_arguments(p)
+    _add_stream_arguments(p)
+    p.add_argument("--films", type=int, default=8, metavar="N", help="times every clip is filmed for the film bank")
+    p.add_argument(
+        "--grow",
+        action="store_true",
+        help="start from the training clips already in the ground-truth cache and add the others at "
+        "each checkpoint as a separate cache job retargets them (exact --resume needs a full cache)",
+    )
+    p.add_argument(
+        "--lr",
+        type=float,
+        default=1e-3,
+        help="AdamW peak learning rate (paper: 2e-4 for 100 epochs; higher suits a few thousand steps)",
+    )
+    p.add_argument(
+        "--alpha-kp",
+        type=float,
+        default=300.0,
+        help="weight of the keypoint and temporal-gradient losses (box-normalized units)",
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    _add_data_arguments(p)
     p.add_argument("--stats-windows", type=int, default=256, help="windows to fit target statistics and PCE ranges on")
     p.add_argument(
         "--stop-after",
@@ -170,36 +190,32 @@ def resolve_subsets(root, requested, default, exclude=()) -> list[str]:
     return chosen or [s for s in present if s not in exclude]
 
 
-def run(args) -> int:
-    import os
-    from pathlib import Path
-
-    import torch
-
-    from ..bench.gt_cache import load_gt_pool
-    from ..bench.pva_data import FilmBank, WindowConfig
-    from ..cues.features import CAM_FEAT_DIM, INIT_FEAT_DIM
-    from ..cues.train import DEFAULT_TRAIN_SUBSETS, DEFAULT_VAL_SUBSETS, VAL_STREAM, TrainConfig, train
+def _check_paths(args) -> None:
+    """Before any work: the model and checkpoint paths are writable and never the --resume file's model."""
     from ..io.atomic import check_output_path, check_outputs
 
-    # before any work: the model and checkpoint paths are writable and never the --resume file's model
     out = check_outputs(args, [("--out", args.out)])[0]
     check_output_path(args.ckpt or out.with_name(out.stem + ".ckpt.pt"), flag="--ckpt", outputs=[("--out", out)])
     if args.resume:
         from ..cues.train import check_training_checkpoint
 
         check_training_checkpoint(args.resume, "--resume")
-    torch.set_num_threads(max(1, args.threads))
-    root = Path(args.mocap)
+
+
+def _subsets(root, args):
+    """The validation and training mocap subsets under ``root`` (``--val-subsets`` / ``--train-subsets``)."""
+    from ..cues.train import DEFAULT_TRAIN_SUBSETS, DEFAULT_VAL_SUBSETS
+
     val_sub = resolve_subsets(root, args.val_subsets, DEFAULT_VAL_SUBSETS)
     if args.val_subsets is None and not any(s in DEFAULT_VAL_SUBSETS for s in val_sub):
         val_sub = []
     train_sub = resolve_subsets(root, args.train_subsets, DEFAULT_TRAIN_SUBSETS, exclude=val_sub)
-    if not train_sub:
-        print(f"train-pva: no training subsets under {root}", file=sys.stderr)
-        return 2
-    rcfg = retarget_config(args)
-    prog = not args.quiet and sys.stderr.isatty()
+    return val_sub, train_sub
+
+
+def _pools(root, args, train_sub, val_sub, rcfg, prog):
+    """The retargeted ground truth (cached): a loader of the training pool, the training and validation pools."""
+    from ..bench.gt_cache import load_gt_pool
 
     def train_gt(cached_only: bool, progress: bool):
         return load_gt_pool(
@@ -222,8 +238,15 @@ def run(args) -> int:
 
     for line in fit_error_lines(train_pool) + fit_error_lines(val_pool, per_clip=True):
         print(line, file=sys.stderr)
-    with_init = args.stream == "init"
-    cfg = TrainConfig(
+    return train_gt, train_pool, val_pool
+
+
+def _train_config(args, with_init: bool):
+    """The network and optimizer settings of the run, from the flags."""
+    from ..cues.features import CAM_FEAT_DIM, INIT_FEAT_DIM
+    from ..cues.train import TrainConfig
+
+    return TrainConfig(
         steps=args.steps,
         batch=args.batch,
         window=args.window,
@@ -243,12 +266,19 @@ def run(args) -> int:
         uncertainty=bool(args.uncertainty),
         init_from=args.init_from or "",
     )
+
+
+def _stream_flags_error(args, with_init: bool):
+    """The message for a --camera-stream / --dyn-frame combination that cannot train, else None."""
     if (args.camera_stream or args.dyn_frame == "stabilised") and not with_init:
-        print("train-pva: --camera-stream / --dyn-frame stabilised need --stream init", file=sys.stderr)
-        return 2
+        return "train-pva: --camera-stream / --dyn-frame stabilised need --stream init"
     if args.dyn_frame == "stabilised" and not args.camera_stream:
-        print("train-pva: --dyn-frame stabilised needs --camera-stream", file=sys.stderr)
-        return 2
+        return "train-pva: --dyn-frame stabilised needs --camera-stream"
+    return None
+
+
+def _regimes(args):
+    """``--camera-regimes`` as ``((name, weight), ...)`` (empty: the historic draw), or None (printed) if unknown."""
     regimes: tuple = ()
     if args.camera_regimes:
         from ..bench.scenes import CAMERA_REGIMES, TRAIN_REGIMES
@@ -261,20 +291,16 @@ def run(args) -> int:
         unknown = [r for r in names if r not in CAMERA_REGIMES + ("static", "moving")]
         if unknown:
             print(f"train-pva: unknown camera regime(s) {unknown}; known: {', '.join(CAMERA_REGIMES)}", file=sys.stderr)
-            return 2
+            return None
         regimes = tuple((r, 1.0) for r in names)
-    wcfg = WindowConfig(
-        window=args.window,
-        with_init=with_init,
-        regimes=regimes,
-        camera_stream=bool(args.camera_stream),
-        dyn_frame=args.dyn_frame,
-    )
-    print(
-        f"train-pva: {len(train_pool)} training clips ({sum(g.num_frames for g in train_pool)} frames) from "
-        f"{train_sub}; {len(val_pool)} validation clips from {val_sub}; filming each {args.films}x",
-        file=sys.stderr,
-    )
+    return regimes
+
+
+def _film_banks(args, train_pool, val_pool, wcfg, train_gt):
+    """The training film bank and the fixed validation windows (empty without validation clips)."""
+    from ..bench.pva_data import FilmBank
+    from ..cues.train import VAL_STREAM
+
     source = FilmBank(
         train_pool,
         args.batch,
@@ -292,13 +318,16 @@ def run(args) -> int:
             val_pool, args.batch, args.seed + VAL_STREAM, replace(wcfg, augment=False), films=2, progress=False
         )
         val_w = vbank.windows(48, 0)
-    d = source.describe()
-    print(
-        f"train-pva: film bank {d['filmed_frames']} frames in {d['synth_seconds']} s wall "
-        f"({d['synth_cpu_seconds']} s CPU); windows are then slices (no synthesis per step)",
-        file=sys.stderr,
-    )
-    extra = {
+    return source, val_w
+
+
+def _model_extra(args, train_sub, val_sub, train_pool, val_pool, rcfg) -> dict:
+    """What the model file records about its training run (command, data, IK settings, machine)."""
+    import os
+
+    import torch
+
+    return {
         "train_command": "htd-refine train-pva " + shlex.join(sys.argv[2:] if len(sys.argv) > 2 else []),
         "train_subsets": train_sub,
         "val_subsets": val_sub,
@@ -315,6 +344,56 @@ def run(args) -> int:
         "machine": f"{os.cpu_count()} CPU cores, torch {torch.__version__}, {args.threads} thread(s), "
         f"device {args.device}",
     }
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    import torch
+
+    from ..bench.pva_data import WindowConfig
+    from ..cues.train import train
+
+    _check_paths(args)
+    torch.set_num_threads(max(1, args.threads))
+    root = Path(args.mocap)
+    val_sub, train_sub = _subsets(root, args)
+    if not train_sub:
+        print(f"train-pva: no training subsets under {root}", file=sys.stderr)
+        return 2
+    rcfg = retarget_config(args)
+    prog = not args.quiet and sys.stderr.isatty()
+
+    train_gt, train_pool, val_pool = _pools(root, args, train_sub, val_sub, rcfg, prog)
+    with_init = args.stream == "init"
+    cfg = _train_config(args, with_init)
+    err = _stream_flags_error(args, with_init)
+    if err:
+        print(err, file=sys.stderr)
+        return 2
+    regimes = _regimes(args)
+    if regimes is None:
+        return 2
+    wcfg = WindowConfig(
+        window=args.window,
+        with_init=with_init,
+        regimes=regimes,
+        camera_stream=bool(args.camera_stream),
+        dyn_frame=args.dyn_frame,
+    )
+    print(
+        f"train-pva: {len(train_pool)} training clips ({sum(g.num_frames for g in train_pool)} frames) from "
+        f"{train_sub}; {len(val_pool)} validation clips from {val_sub}; filming each {args.films}x",
+        file=sys.stderr,
+    )
+    source, val_w = _film_banks(args, train_pool, val_pool, wcfg, train_gt)
+    d = source.describe()
+    print(
+        f"train-pva: film bank {d['filmed_frames']} frames in {d['synth_seconds']} s wall "
+        f"({d['synth_cpu_seconds']} s CPU); windows are then slices (no synthesis per step)",
+        file=sys.stderr,
+    )
+    extra = _model_extra(args, train_sub, val_sub, train_pool, val_pool, rcfg)
     res = train(
         source,
         val_w,
