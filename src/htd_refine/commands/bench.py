@@ -90,6 +90,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--test-subsets", default=DEFAULT_TEST, help="top-level folders of --mocap holding the test clips"
     )
     parser.add_argument("--train-subsets", default=DEFAULT_TRAIN, help="top-level folders holding the training clips")
+    _add_run_arguments(parser)
+    _add_output_arguments(parser)
+
+
+def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    """Seed, iterations, solver, cues and the other knobs of a run (after the data options)."""
     parser.add_argument("--seed", type=int, default=0, help="root seed of every random draw")
     parser.add_argument(
         "--iters",
@@ -124,6 +130,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers", type=int, default=1, help="processes over (clip, scene, init) tasks (one torch thread each)"
     )
+
+
+def _add_output_arguments(parser: argparse.ArgumentParser) -> None:
+    """Outputs (JSON, Markdown, plots), progress and the stress options (after the run options)."""
     parser.add_argument("--json", type=Path, default=None, metavar="OUT", help="write results + _meta as JSON")
     parser.add_argument("--markdown", type=Path, default=None, metavar="OUT", help="write the tables as Markdown")
     parser.add_argument(
@@ -252,11 +262,10 @@ def load_pools(args, max_clips: int, train_clips: int, min_frames: int):
     return test, train
 
 
-def run(args) -> int:
-    from ..bench.runner import ABLATION_METHODS, ALL_METHODS, BASE_METHODS, INITS, BenchConfig, run_benchmark
-    from ..bench.tables import paper_tables
+def _bench_config(args):
+    """The :class:`BenchConfig` of the command line, and (max clips, training clips, max frames, iterations)."""
+    from ..bench.runner import ABLATION_METHODS, ALL_METHODS, BASE_METHODS, BenchConfig
     from ..core.errors import InputError
-    from ..io.atomic import save_json, save_text
 
     preset = QUICK if args.quick else FULL
     max_clips = args.max_clips or preset["max_clips"]
@@ -308,33 +317,15 @@ def run(args) -> int:
         cfg.validate()
     except ValueError as e:
         raise InputError(f"bench: {e}") from None
-    t0 = time.perf_counter()
-    test, train = load_pools(args, max_clips, train_clips, cfg.min_frames)
-    if not test:
-        raise InputError(f"{args.mocap}: no test clips found in subsets {args.test_subsets}")
-    t_data = time.perf_counter() - t0
-    for pool, what in ((test, "test"), (train, "train")):
-        for g in pool:
-            print(
-                f"bench: {what} clip {g.name} ({getattr(g, 'subset', '')}, {g.skeleton}): {g.num_frames} frames, "
-                f"retarget fit error {g.fit_error_mm_mean:.1f} mm mean, {g.fit_error_mm_max:.0f} mm max",
-                file=sys.stderr,
-            )
-    print(
-        f"bench: {len(test)} test clips, {len(train)} training clips, scenes {cfg.scenes}, camera sources "
-        f"{list(cfg.camera_sources)}, inits {cfg.inits}, solver {cfg.solver}, "
-        f"{iters} iterations, clips cropped to <= {max_frames} frames",
-        file=sys.stderr,
-    )
-    command = (
-        "htd-refine bench " + " ".join(shlex.quote(a) for a in sys.argv[2:])
-        if len(sys.argv) > 1 and sys.argv[1] == "bench"
-        else None
-    )
-    try:
-        res = run_benchmark(test, train, cfg, extra_meta={"command": command, "data_s": t_data})
-    except ValueError as e:
-        raise InputError(f"bench: {e}") from None
+    return cfg, (max_clips, train_clips, max_frames, iters)
+
+
+def _report(args, res: dict, cfg, test, t0: float, t_data: float) -> None:
+    """Print the tables and the worst case per clip; write --markdown and --json."""
+    from ..bench.runner import INITS
+    from ..bench.tables import paper_tables
+    from ..io.atomic import save_json, save_text
+
     res["_meta"]["wall_time_s_with_data"] = time.perf_counter() - t0
     text = paper_tables(res, markdown=False, inits=[i for i in INITS if i in cfg.inits])
     print(text)
@@ -362,4 +353,39 @@ def run(args) -> int:
     if args.json:
         save_json(args.json, res)
         print(f"wrote {args.json}", file=sys.stderr)
+
+
+def run(args) -> int:
+    from ..bench.runner import run_benchmark
+    from ..core.errors import InputError
+
+    cfg, (max_clips, train_clips, max_frames, iters) = _bench_config(args)
+    t0 = time.perf_counter()
+    test, train = load_pools(args, max_clips, train_clips, cfg.min_frames)
+    if not test:
+        raise InputError(f"{args.mocap}: no test clips found in subsets {args.test_subsets}")
+    t_data = time.perf_counter() - t0
+    for pool, what in ((test, "test"), (train, "train")):
+        for g in pool:
+            print(
+                f"bench: {what} clip {g.name} ({getattr(g, 'subset', '')}, {g.skeleton}): {g.num_frames} frames, "
+                f"retarget fit error {g.fit_error_mm_mean:.1f} mm mean, {g.fit_error_mm_max:.0f} mm max",
+                file=sys.stderr,
+            )
+    print(
+        f"bench: {len(test)} test clips, {len(train)} training clips, scenes {cfg.scenes}, camera sources "
+        f"{list(cfg.camera_sources)}, inits {cfg.inits}, solver {cfg.solver}, "
+        f"{iters} iterations, clips cropped to <= {max_frames} frames",
+        file=sys.stderr,
+    )
+    command = (
+        "htd-refine bench " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+        if len(sys.argv) > 1 and sys.argv[1] == "bench"
+        else None
+    )
+    try:
+        res = run_benchmark(test, train, cfg, extra_meta={"command": command, "data_s": t_data})
+    except ValueError as e:
+        raise InputError(f"bench: {e}") from None
+    _report(args, res, cfg, test, t0, t_data)
     return 0
