@@ -56,6 +56,52 @@ def format_table(rows: dict) -> str:
     return "\n".join(lines)
 
 
+def _write_outputs(out_dir: Path, cpu_body, scene, gt_seq, gt_m, init, result, cues, rows: dict, fps: float) -> None:
+    """refined.npz, init.npz, gt.npz, cues.npz, metrics.json and dynamics.png of the demo."""
+    import torch
+
+    from ..body import pose_sequence
+    from ..conventions import SMPL_JOINT_NAMES, world_to_camera
+    from ..cues.cues import save_cues_npz
+    from ..io.atomic import save_json
+    from ..io.npz import save_sequence_npz
+    from ..viz import plot_dynamics
+
+    refined_out = pose_sequence(cpu_body, result.sequence)
+    save_sequence_npz(
+        out_dir / "refined.npz",
+        result.sequence,
+        joints_world=refined_out.joints.numpy(),
+        coco17_world=refined_out.coco17.numpy(),
+        feet_world=refined_out.feet.numpy(),
+    )
+    save_sequence_npz(out_dir / "init.npz", init, joints_world=metrics_inputs(cpu_body, init)["joints_world"])
+    save_sequence_npz(out_dir / "gt.npz", gt_seq, joints_world=gt_m["joints_world"], feet_world=gt_m["feet_world"])
+    save_cues_npz(out_dir / "cues.npz", cues)
+    save_json(out_dir / "metrics.json", {"metrics": rows, "refine": result.report()})
+
+    def cam(seq_m):  # speeds are compared in the true camera frame, as the cues are
+        j = torch.as_tensor(seq_m["joints_world"])
+        return world_to_camera(
+            j, torch.as_tensor(scene.R_w2c, dtype=j.dtype), torch.as_tensor(scene.t_w2c, dtype=j.dtype)
+        ).numpy()
+
+    joints = [SMPL_JOINT_NAMES.index(n) for n in ("left_ankle", "right_wrist")]
+    plot = plot_dynamics(
+        out_dir / "dynamics.png",
+        {
+            "GT": cam(gt_m),
+            "init": cam(metrics_inputs(cpu_body, init)),
+            "refined": cam(metrics_inputs(cpu_body, result.sequence)),
+        },
+        fps,
+        joints,
+        [SMPL_JOINT_NAMES[j] for j in joints],
+        title="HTD-Refine demo (camera frame)",
+    )
+    print(f"wrote {out_dir}/refined.npz, init.npz, gt.npz, cues.npz, metrics.json and {plot}")
+
+
 def run(args) -> int:
     import numpy as np
     import torch
@@ -64,14 +110,9 @@ def run(args) -> int:
     from ..bench.retarget import gt_from_params, synthetic_walk_params
     from ..bench.scenes import make_scene
     from ..bench.simulate import MODELS, simulate
-    from ..body import SkeletonBody, pose_sequence
-    from ..conventions import SMPL_JOINT_NAMES, world_to_camera
-    from ..cues.cues import save_cues_npz
-    from ..io.atomic import save_json
-    from ..io.npz import save_sequence_npz
+    from ..body import SkeletonBody
     from ..metrics import compute_motion_metrics
     from ..optim import RefineConfig, SolverConfig, refine
-    from ..viz import plot_dynamics
 
     apply_runtime(args)
     out_dir = Path(args.out)
@@ -110,39 +151,7 @@ def run(args) -> int:
     }
     print(format_table(rows))
 
-    refined_out = pose_sequence(cpu_body, result.sequence)
-    save_sequence_npz(
-        out_dir / "refined.npz",
-        result.sequence,
-        joints_world=refined_out.joints.numpy(),
-        coco17_world=refined_out.coco17.numpy(),
-        feet_world=refined_out.feet.numpy(),
-    )
-    save_sequence_npz(out_dir / "init.npz", init, joints_world=metrics_inputs(cpu_body, init)["joints_world"])
-    save_sequence_npz(out_dir / "gt.npz", gt_seq, joints_world=gt_m["joints_world"], feet_world=gt_m["feet_world"])
-    save_cues_npz(out_dir / "cues.npz", cues)
-    save_json(out_dir / "metrics.json", {"metrics": rows, "refine": result.report()})
-
-    def cam(seq_m):  # speeds are compared in the true camera frame, as the cues are
-        j = torch.as_tensor(seq_m["joints_world"])
-        return world_to_camera(
-            j, torch.as_tensor(scene.R_w2c, dtype=j.dtype), torch.as_tensor(scene.t_w2c, dtype=j.dtype)
-        ).numpy()
-
-    joints = [SMPL_JOINT_NAMES.index(n) for n in ("left_ankle", "right_wrist")]
-    plot = plot_dynamics(
-        out_dir / "dynamics.png",
-        {
-            "GT": cam(gt_m),
-            "init": cam(metrics_inputs(cpu_body, init)),
-            "refined": cam(metrics_inputs(cpu_body, result.sequence)),
-        },
-        fps,
-        joints,
-        [SMPL_JOINT_NAMES[j] for j in joints],
-        title="HTD-Refine demo (camera frame)",
-    )
-    print(f"wrote {out_dir}/refined.npz, init.npz, gt.npz, cues.npz, metrics.json and {plot}")
+    _write_outputs(out_dir, cpu_body, scene, gt_seq, gt_m, init, result, cues, rows, fps)
     if not args.no_render:
         write_visuals(out_dir, gt_seq, init, result.sequence, args)
     return 0
