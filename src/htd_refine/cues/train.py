@@ -373,21 +373,9 @@ def _checkpoint(
     return val
 
 
-def train(
-    source,
-    val_windows: Sequence[dict],
-    cfg: TrainConfig,
-    out: Path,
-    ckpt: Optional[Path] = None,
-    resume: Optional[Path] = None,
-    ckpt_every: int = 200,
-    extra: Optional[dict] = None,
-    progress: bool = True,
-    log=None,
-    device: str = "cpu",
-    stop_after: Optional[int] = None,
-    on_checkpoint=None,
-) -> TrainResult:
+def train(source, val_windows: Sequence[dict], cfg: TrainConfig, out: Path, ckpt: Optional[Path] = None,
+          resume: Optional[Path] = None, ckpt_every: int = 200, extra: Optional[dict] = None, progress: bool = True,
+          log=None, device: str = "cpu", stop_after: Optional[int] = None, on_checkpoint=None) -> TrainResult:
     """Train (or resume) on ``source`` (see the module docstring) and write the model to ``out``.
 
     ``val_windows``: NumPy windows scored every ``ckpt_every`` steps (may be empty).
@@ -440,23 +428,8 @@ def train(
             last_line = time.perf_counter()
             print(f"train-pva: step {step}/{cfg.steps} loss {ema.get('loss', float('nan')):.4g}", flush=True)
         if step % ckpt_every == 0 or step == end:
-            val = _checkpoint(
-                model,
-                opt,
-                sched,
-                source,
-                val_windows,
-                loss_cfg,
-                cfg,
-                info,
-                step,
-                ckpt,
-                (t0, t_data, t_net, n_steps),
-                ema,
-                bar,
-                log,
-                on_checkpoint,
-            )
+            val = _checkpoint(model, opt, sched, source, val_windows, loss_cfg, cfg, info, step, ckpt,
+                              (t0, t_data, t_net, n_steps), ema, bar, log, on_checkpoint)
     if bar is not None:
         bar.close()
     if step < cfg.steps:
