@@ -202,9 +202,44 @@ def _video_camera(
     return cams
 
 
+def _mesh_accessors(buf, mesh, J: int):
+    """(attributes, index accessor) of one skinned mesh: positions, normals, 4 joints and weights, faces."""
+    from ...body.mesh import vertex_normals
+
+    v = mesh.vertices.astype(np.float32)
+    w = mesh.joint_weights.astype(np.float32)
+    w[:, 0] += 1.0 - w.sum(1)  # exact float32 normalisation (the validator checks it)
+    w = np.where(w > 0, w, 0.0).astype(np.float32)
+    jidx = np.where(w > 0, mesh.joint_indices, 0)  # glTF: unused influences point at joint 0
+    attrs = {
+        "POSITION": buf.add(v, FLOAT, "VEC3", 34962, minmax=True),
+        "NORMAL": buf.add(vertex_normals(mesh.vertices, mesh.faces).astype(np.float32), FLOAT, "VEC3", 34962),
+        "JOINTS_0": buf.add(
+            jidx.astype(np.uint8 if J < 256 else np.uint16), UBYTE if J < 256 else USHORT, "VEC4", 34962
+        ),
+        "WEIGHTS_0": buf.add(w, FLOAT, "VEC4", 34962),
+    }
+    big = mesh.num_vertices >= 65535
+    ind = buf.add(
+        mesh.faces.astype(np.uint32 if big else np.uint16).ravel(), UINT if big else USHORT, "SCALAR", 34963
+    )
+    return attrs, ind
+
+
+def _material(track, k: int) -> dict:
+    """The body material of person ``k`` (its colour)."""
+    return {
+        "name": f"person{track}_skin_material",
+        "pbrMetallicRoughness": {
+            "baseColorFactor": [*COLOURS[k % len(COLOURS)], 1.0],
+            "metallicFactor": 0.0,
+            "roughnessFactor": 0.7,
+        },
+    }
+
+
 def glb_document(people: Sequence, *, body=None, rig: str = "smpl", camera: bool = True):
     """(glTF JSON dict, binary chunk bytes) for ``people`` (MotionSequence list)."""
-    from ...body.mesh import vertex_normals
 
     fps = float(people[0].fps)
     buf = _Bin()
@@ -234,33 +269,8 @@ def glb_document(people: Sequence, *, body=None, rig: str = "smpl", camera: bool
         skins.append(
             {"name": f"person{track}_skin", "joints": joint_nodes, "skeleton": base + 1, "inverseBindMatrices": ibm_acc}
         )
-        v = mesh.vertices.astype(np.float32)
-        w = mesh.joint_weights.astype(np.float32)
-        w[:, 0] += 1.0 - w.sum(1)  # exact float32 normalisation (the validator checks it)
-        w = np.where(w > 0, w, 0.0).astype(np.float32)
-        jidx = np.where(w > 0, mesh.joint_indices, 0)  # glTF: unused influences point at joint 0
-        attrs = {
-            "POSITION": buf.add(v, FLOAT, "VEC3", 34962, minmax=True),
-            "NORMAL": buf.add(vertex_normals(mesh.vertices, mesh.faces).astype(np.float32), FLOAT, "VEC3", 34962),
-            "JOINTS_0": buf.add(
-                jidx.astype(np.uint8 if J < 256 else np.uint16), UBYTE if J < 256 else USHORT, "VEC4", 34962
-            ),
-            "WEIGHTS_0": buf.add(w, FLOAT, "VEC4", 34962),
-        }
-        big = mesh.num_vertices >= 65535
-        ind = buf.add(
-            mesh.faces.astype(np.uint32 if big else np.uint16).ravel(), UINT if big else USHORT, "SCALAR", 34963
-        )
-        materials.append(
-            {
-                "name": f"person{track}_skin_material",
-                "pbrMetallicRoughness": {
-                    "baseColorFactor": [*COLOURS[k % len(COLOURS)], 1.0],
-                    "metallicFactor": 0.0,
-                    "roughnessFactor": 0.7,
-                },
-            }
-        )
+        attrs, ind = _mesh_accessors(buf, mesh, J)
+        materials.append(_material(track, k))
         meshes.append(
             {"name": f"person{track}_body", "primitives": [{"attributes": attrs, "indices": ind, "material": k}]}
         )
