@@ -53,6 +53,51 @@ def _in_image(uv, K, image_wh=None):
     return ok & (uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)
 
 
+def _block(parts: list[dict], vr, ar, v_mean, a_mean) -> dict:
+    """PCE, RMSE, PCK and ACCEL of the pooled ``parts`` (and the mean predictor's, as a baseline)."""
+    import numpy as np
+
+    from ..metrics import accel_2d, pce, pck
+
+    cat = {k: [x for p in parts for x in p[k]] for k in parts[0]}
+    vp, vg = np.concatenate(cat["vp"]), np.concatenate(cat["vg"])
+    ap, ag = np.concatenate(cat["ap"]), np.concatenate(cat["ag"])
+    pv, pa = pce(vp, vg, *vr, TAUS), pce(ap, ag, *ar, TAUS)
+    bv = pce(np.broadcast_to(v_mean, vg.shape), vg, *vr, TAUS)
+    ba = pce(np.broadcast_to(a_mean, ag.shape), ag, *ar, TAUS)
+
+    def kpm(key):
+        # per clip for ACCEL (second differences must not straddle clips), pooled for PCK
+        pk = np.concatenate(cat[key])
+        gk = np.concatenate(cat["kg"])
+        mk = np.concatenate(cat["m"])
+        acc2 = [accel_2d(p, g_, mask=m) for p, g_, m in zip(cat[key], cat["kg"], cat["m"])]
+        n = [max(1, int(m[2:].sum())) for m in cat["m"]]
+        return {
+            "pck@10": pck(pk, gk, 10.0, mask=mk),
+            "pck@5": pck(pk, gk, 5.0, mask=mk),
+            "accel_2d": float(np.nansum(np.array(acc2) * n) / sum(n)),
+        }
+
+    out = {"velocity": {f"pce@{t:.2f}": pv[t] for t in TAUS}, "acceleration": {f"pce@{t:.2f}": pa[t] for t in TAUS}}
+
+    def rmse(p, g):
+        ok = np.isfinite(g)
+        return float(np.sqrt(np.mean((p[ok] - g[ok]) ** 2)))
+
+    out["mean_baseline"] = {
+        "velocity": {f"pce@{t:.2f}": bv[t] for t in TAUS},
+        "acceleration": {f"pce@{t:.2f}": ba[t] for t in TAUS},
+        "rmse_vel_m_s": rmse(np.broadcast_to(v_mean, vg.shape), vg),
+        "rmse_acc_m_s2": rmse(np.broadcast_to(a_mean, ag.shape), ag),
+    }
+    out["rmse_vel_m_s"], out["rmse_acc_m_s2"] = rmse(vp, vg), rmse(ap, ag)
+    out.update(kpm("kp"))
+    out["input"] = kpm("ki")
+    out["clips"] = len(cat["vp"])
+    return out
+
+
 def evaluate_pva(
     pool, model_path=None, seed: int = 0, repeats: int = 3, device: str = "cpu", progress: bool = True
 ) -> dict:
@@ -61,7 +106,6 @@ def evaluate_pva(
 
     from ..bench.pva_data import WindowConfig, film_clip
     from ..cues.predict import _load, predict_from_keypoints, resolve_model_path
-    from ..metrics import accel_2d, pce, pck
 
     path = resolve_model_path(model_path)
     model, extra = _load(path, device)
@@ -106,43 +150,7 @@ def evaluate_pva(
     bar.close()
 
     def block(parts: list[dict]) -> dict:
-        cat = {k: [x for p in parts for x in p[k]] for k in parts[0]}
-        vp, vg = np.concatenate(cat["vp"]), np.concatenate(cat["vg"])
-        ap, ag = np.concatenate(cat["ap"]), np.concatenate(cat["ag"])
-        pv, pa = pce(vp, vg, *vr, TAUS), pce(ap, ag, *ar, TAUS)
-        bv = pce(np.broadcast_to(v_mean, vg.shape), vg, *vr, TAUS)
-        ba = pce(np.broadcast_to(a_mean, ag.shape), ag, *ar, TAUS)
-
-        def kpm(key):
-            # per clip for ACCEL (second differences must not straddle clips), pooled for PCK
-            pk = np.concatenate(cat[key])
-            gk = np.concatenate(cat["kg"])
-            mk = np.concatenate(cat["m"])
-            acc2 = [accel_2d(p, g_, mask=m) for p, g_, m in zip(cat[key], cat["kg"], cat["m"])]
-            n = [max(1, int(m[2:].sum())) for m in cat["m"]]
-            return {
-                "pck@10": pck(pk, gk, 10.0, mask=mk),
-                "pck@5": pck(pk, gk, 5.0, mask=mk),
-                "accel_2d": float(np.nansum(np.array(acc2) * n) / sum(n)),
-            }
-
-        out = {"velocity": {f"pce@{t:.2f}": pv[t] for t in TAUS}, "acceleration": {f"pce@{t:.2f}": pa[t] for t in TAUS}}
-
-        def rmse(p, g):
-            ok = np.isfinite(g)
-            return float(np.sqrt(np.mean((p[ok] - g[ok]) ** 2)))
-
-        out["mean_baseline"] = {
-            "velocity": {f"pce@{t:.2f}": bv[t] for t in TAUS},
-            "acceleration": {f"pce@{t:.2f}": ba[t] for t in TAUS},
-            "rmse_vel_m_s": rmse(np.broadcast_to(v_mean, vg.shape), vg),
-            "rmse_acc_m_s2": rmse(np.broadcast_to(a_mean, ag.shape), ag),
-        }
-        out["rmse_vel_m_s"], out["rmse_acc_m_s2"] = rmse(vp, vg), rmse(ap, ag)
-        out.update(kpm("kp"))
-        out["input"] = kpm("ki")
-        out["clips"] = len(cat["vp"])
-        return out
+        return _block(parts, vr, ar, v_mean, a_mean)
 
     res = block(list(acc_by.values()))
     res["by_scene"] = {k: block([v]) for k, v in acc_by.items()}
