@@ -10,7 +10,7 @@ benchmark's simulated cues (:func:`htd_refine.bench.runner.make_cues`, PCE range
 training pool):
 
 * ``offline``: :func:`htd_refine.optim.refine` on the whole clip (``--offline-solver``, default lm);
-* ``stream``: :func:`htd_refine.optim.streaming.replay` with ``--latency`` (default 1 s), the lm solver.
+* ``stream``: :func:`htd_refine.optim.stream_replay.replay` with ``--latency`` (default 1 s), the lm solver.
 
 Printed and written: MPJAE, WA-MPJPE, FS (and the other metrics) pooled over clips as the
 benchmark does, stream / offline ratios (target: within 10 %), jitter at window seams vs window
@@ -73,7 +73,7 @@ def main(argv=None) -> int:
     from htd_refine.data import data_dir
     from htd_refine.metrics import METRIC_KEYS, aggregate, evaluate_motion, jitter
     from htd_refine.optim import RefineConfig, SolverConfig, refine
-    from htd_refine.optim.streaming import replay
+    from htd_refine.optim.stream_replay import replay
 
     mocap = a.mocap or data_dir() / "mocap"
     if not mocap.is_dir():

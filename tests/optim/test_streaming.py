@@ -9,7 +9,8 @@ from htd_refine.body import SkeletonBody, pose_sequence
 from htd_refine.cues.cues import Cues
 from htd_refine.metrics import jitter
 from htd_refine.optim import RefineConfig, SolverConfig, StreamingConfig, refine
-from htd_refine.optim.streaming import StreamingRefiner, replay, sequence_frames
+from htd_refine.optim.stream_replay import replay, sequence_frames
+from htd_refine.optim.streaming import StreamingRefiner
 from htd_refine.sequence import MotionSequence
 
 FPS = 30.0

@@ -272,13 +272,8 @@ def _clip_meta(g: GroundTruth) -> dict:
     }
 
 
-def run_benchmark(
-    test: Sequence[GroundTruth],
-    train: Sequence[GroundTruth],
-    cfg: BenchConfig = BenchConfig(),
-    body=None,
-    extra_meta: Optional[dict] = None,
-) -> dict:
+def run_benchmark(test: Sequence[GroundTruth], train: Sequence[GroundTruth], cfg: BenchConfig = BenchConfig(),
+                  body=None, extra_meta: Optional[dict] = None) -> dict:
     """Run everything and return the JSON-able result.
 
     test: evaluation clips (:class:`GroundTruth`, already cropped or not: they are cropped here).

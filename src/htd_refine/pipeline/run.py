@@ -74,7 +74,7 @@ def _solve_one(job: RefineJob, seq, body, cues, cue_kind: str):
     if s.stream:  # bounded latency: htd_refine.optim.streaming (PVA-Net per window)
         from dataclasses import replace as _replace
 
-        from ..optim.streaming import replay_result
+        from ..optim.stream_replay import replay_result
 
         result = replay_result(
             seq,
