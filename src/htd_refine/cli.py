@@ -72,6 +72,32 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
     return parser, handlers
 
 
+#: commands whose work needs torch (export, inspect, view... stay torch-free where they can: issue 20)
+TORCH_COMMANDS = frozenset({"demo", "refine", "batch", "bench", "train-pva", "predict-pva", "eval-pva"})
+
+
+def _import_torch_holding_ctrl_c() -> None:
+    """Import torch with SIGINT held until the import is done, then raise KeyboardInterrupt if one came.
+
+    A KeyboardInterrupt raised inside torch's C++ start-up is not catchable: pybind11 calls terminate and the
+    process aborts (exit -6, no message) instead of reaching :func:`main`'s handler (exit 130).
+    """
+    import signal
+    import threading
+
+    if "torch" in sys.modules or threading.current_thread() is not threading.main_thread():
+        import torch  # noqa: F401
+        return
+    got: list = []
+    old = signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
+    try:
+        import torch  # noqa: F401
+    finally:
+        signal.signal(signal.SIGINT, old)
+    if got:
+        raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
     """Run one command; exit codes: 0 done, 2 bad input/option/output path (one line naming the file and the
     field), 1 an unexpected internal error (one line; ``--debug`` shows the traceback), 130 interrupted."""
@@ -79,6 +105,11 @@ def main(argv=None) -> int:
         from .core.errors import InputError
 
         parser, handlers = build_parser()
+        given = sys.argv[1:] if argv is None else list(map(str, argv))
+        words = [w for w in given if not w.startswith("-")]
+        # parsing itself imports torch (option types, defaults)
+        if words and words[0] in TORCH_COMMANDS and not {"-h", "--help"} & set(given):
+            _import_torch_holding_ctrl_c()
         args = parser.parse_args(argv)
     except KeyboardInterrupt:
         return _interrupted()
