@@ -9,13 +9,17 @@ init's planted frames),
 the ground the refinement found, and the wrists' / ankles' peak speed kept (% of the init's).
 
     python benchmarks/feet_real.py [--data DIR] [--solver lm|adam] [--before] [--json OUT] [--check]
+                                   [--try LABEL:KEY=VALUE,KEY=VALUE ...]
 
 ``--before`` also runs the post-processing as before issue 21 (``release_speed=None, ground=None``) in
-the same run. ``--check`` exits 1 if a refined row has a pop frame (a test-like gate).
+the same run. ``--check`` exits 1 if a refined row has a pop frame (a test-like gate). ``--try`` adds rows
+with :class:`~htd_refine.optim.postproc.PostprocConfig` fields changed (e.g. ``--try s2:speed_sigma=2``; values
+parsed as Python literals), checked like the default row.
 """
 from __future__ import annotations
 
 import argparse
+import ast
 import platform
 import sys
 import time
@@ -49,6 +53,8 @@ def main() -> int:
     ap.add_argument("--before", action="store_true", help="also run the post-processing as before issue 21")
     ap.add_argument("--json")
     ap.add_argument("--check", action="store_true", help="exit 1 if a refined row has a pop frame")
+    ap.add_argument("--try", dest="tries", action="append", default=[], metavar="LABEL:KEY=VALUE,...",
+                    help="also run PostprocConfig with these fields changed")
     args = ap.parse_args()
     torch.set_num_threads(1)
     demos = sorted(Path(args.data, "hmr_outputs").glob("gvhmr_demo*/hmr4d_results.pt"))
@@ -58,6 +64,9 @@ def main() -> int:
     variants = {"refined": PostprocConfig()}
     if args.before:
         variants = {"before #21": PostprocConfig(release_speed=None, ground=None), **variants}
+    for t in args.tries:
+        label, _, kv = t.partition(":")
+        variants[label] = PostprocConfig(**{k: ast.literal_eval(v) for k, v in (x.split("=", 1) for x in kv.split(","))})
     print(f"machine: {platform.machine()} {platform.processor() or ''}, torch {torch.__version__}, 1 thread, solver "
           f"{args.solver}, PVA-Net cues")
     head = (f"{'demo':<12}{'row':<12}{'jitter':>8}{'reproj':>8}{'drift':>7}{'pop fr':>7}{'pops/1k':>8}{'pen %':>7}"
@@ -94,7 +103,7 @@ def main() -> int:
                 "ankle_speed_kept": float(np.mean(k["peak_speed"][2:])),
             }
             results[name][label] = row
-            if label == "refined" and row["pop_frames"]:
+            if label not in ("init", "before #21") and row["pop_frames"]:
                 bad += 1
             print(f"{name:<12}{label:<12}{m['jitter']:>8.2f}{m['reproj_px']:>8.2f}{m['slow_feet_mm_per_frame']:>7.2f}"
                   f"{row['pop_frames']:>7d}{fm['pops']:>8.1f}{fm['pen_freq']:>7.1f}{fm['pen_depth']:>7.2f}"

@@ -118,23 +118,60 @@ def contact_speeds(
     R_w2c: Optional[torch.Tensor] = None,
     t_w2c: Optional[torch.Tensor] = None,
     speed_frame: str = "world",
+    sigma: float = 0.0,
 ) -> torch.Tensor:
-    """Speeds (T,8) m/s of the contact points; frame 0 copies frame 1 (no velocity there)."""
+    """Speeds (T,8) m/s of the contact points; frame 0 copies frame 1 (no velocity there).
+
+    ``sigma`` > 0 (frames): the feet's (ankles, toes, heels) velocity *vectors* are low-passed over time
+    (Gaussian) before their norm (:func:`smooth_feet`): the cue's per-frame noise averages out while a
+    moving foot's velocity, which keeps its direction, does not.
+    """
     T = coco_world.shape[0]
+    scale = fps  # the vectors are per frame but the camera cue's (already m/s); the norm is scaled after
     if vel_hat is None:
-        v = (contacts_world[1:] - contacts_world[:-1]).norm(dim=-1) * fps
+        v = contacts_world[1:] - contacts_world[:-1]
     else:
         idx = list(COCO_CONTACTS.values()) + list(FOOT_POINT_SPEED_FROM)
         if speed_frame == "camera":
-            v = vel_hat[1:, idx].norm(dim=-1)
+            v, scale = vel_hat[1:, idx], 1.0
         elif speed_frame == "world":
             cam = world_to_camera(coco_world, R_w2c, t_w2c)  # each frame in its own camera
             pred_cam = cam[:-1] + vel_hat[1:] / fps  # frame t's joints in camera t, t = 1..T-1
             pred_world = camera_to_world(pred_cam, R_w2c[1:], t_w2c[1:])
-            v = ((pred_world - coco_world[:-1]).norm(dim=-1) * fps)[:, idx]
+            v = (pred_world - coco_world[:-1])[:, idx]
         else:
             raise ValueError(f"speed_frame must be 'world' or 'camera', got {speed_frame!r}")
-    return torch.cat((v[:1], v), dim=0) if T > 1 else v.new_zeros(T, 8)
+    if T < 2:
+        return v.new_zeros(T, 8)
+    s = smooth_feet(v, sigma).norm(dim=-1) * scale
+    return torch.cat((s[:1], s), dim=0)
+
+
+#: indices of the feet among the contact points (ankles, toes, heels): what ``sigma`` smooths
+FEET_IDX = (0, 1, 4, 5, 6, 7)
+
+
+def smooth_feet(v: torch.Tensor, sigma: float) -> torch.Tensor:
+    """(T',8,3) velocity vectors with the feet's low-passed over axis 0 (Gaussian, ``sigma`` frames, edges
+    renormalised); ``sigma`` ≤ 0 returns ``v`` itself."""
+    if sigma <= 0 or v.shape[0] < 2:
+        return v
+    r = int(np.ceil(3 * sigma))
+    k = torch.exp(-0.5 * (torch.arange(-r, r + 1, dtype=v.dtype, device=v.device) / sigma) ** 2)
+    idx = list(FEET_IDX)
+    x = v[:, idx]  # (T', 6, 3)
+    Tn = x.shape[0]
+    num = torch.zeros_like(x)
+    den = x.new_zeros(Tn, 1, 1)
+    for i, w in enumerate(k):
+        o = i - r
+        lo, hi = max(0, -o), min(Tn, Tn - o)
+        if lo < hi:
+            num[lo:hi] += w * x[lo + o:hi + o]
+            den[lo:hi] += w
+    out = v.clone()
+    out[:, idx] = num / den
+    return out
 
 
 def sliding(points: np.ndarray, p: np.ndarray) -> np.ndarray:

@@ -52,6 +52,7 @@ from ..conventions import camera_centres
 from .contacts import COCO_CONTACTS as COCO_CONTACTS  # re-exported: postproc names the contact points
 from .contacts import (
     CONTACT_NAMES,
+    FEET_IDX,
     XI_V,
     contact_points,
     contact_runs,
@@ -135,6 +136,13 @@ class PostprocConfig:
     ground_contact_speed: Optional[float] = 0.3
     ground_contact_height: float = 0.02
     ground_contact_depth_only: bool = True
+    #: issue 21, round 2: the feet's velocity vectors (cue and motion) are low-passed over ``speed_sigma``
+    #: frames (Gaussian) before their speed is taken (:func:`~.contacts.smooth_feet`; 0 = per frame), and the
+    #: feet's stationary probability uses ``foot_xi_v`` (m/s; None = ``xi_v``)
+    speed_sigma: float = 0.0
+    foot_xi_v: Optional[float] = None
+    #: the feet's ξ of the lock along the camera ray (depth); None = as across it
+    depth_xi_v: Optional[float] = None
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -292,10 +300,18 @@ def _lock_weights(o, fps: float, R_w2c, t_w2c, vel_hat, config: PostprocConfig):
     """(contact points P (T,8,3), speeds (T,8) m/s, lock weights p across the ray, pd along it; pd is p when
     the lock is isotropic)."""
     P = contact_points(o)
-    speed = contact_speeds(o.coco17, P, fps, vel_hat, R_w2c, t_w2c, config.speed_frame)
+    sg = config.speed_sigma
+    speed = contact_speeds(o.coco17, P, fps, vel_hat, R_w2c, t_w2c, config.speed_frame, sigma=sg)
     if vel_hat is not None and config.speed_source == "cues+motion":
-        speed = torch.minimum(speed, contact_speeds(o.coco17, P, fps))
+        speed = torch.minimum(speed, contact_speeds(o.coco17, P, fps, sigma=sg))
     p0 = stationary_probability(speed, config.xi_v)
+    p0d = p0
+    feet = list(FEET_IDX)
+    if config.foot_xi_v is not None:
+        p0[:, feet] = stationary_probability(speed[:, feet], config.foot_xi_v)
+    if config.depth_xi_v is not None:  # the depth lock's own ξ for the feet (it costs no reprojection)
+        p0d = p0.clone()
+        p0d[:, feet] = stationary_probability(speed[:, feet], config.depth_xi_v)
     # saturating lock p_s = clamp(g (1 − v/ξ_v), 0, 1): the feet take lock_gain (across the ray)
     # and depth_gain (along it), the wrists hand_gain
     dg = config.lock_gain if config.depth_gain is None else config.depth_gain
@@ -304,7 +320,10 @@ def _lock_weights(o, fps: float, R_w2c, t_w2c, vel_hat, config: PostprocConfig):
     )
     g_dep = torch.tensor([dg] * 2 + [config.hand_gain] * 2 + [dg] * 4, dtype=p0.dtype, device=p0.device)
     p = p0 if bool((g_lat == 1.0).all()) else (g_lat * p0).clamp(max=1.0)
-    pd = p if bool((g_dep == g_lat).all()) else (g_dep * p0).clamp(max=1.0)
+    if p0d is not p0:
+        pd = (g_dep * p0d).clamp(max=1.0)
+    else:
+        pd = p if bool((g_dep == g_lat).all()) else (g_dep * p0).clamp(max=1.0)
     for q in (p, pd) if pd is not p else (p,):
         if not config.hands:
             q[:, 2:4] = 0.0
