@@ -66,7 +66,8 @@ def main() -> int:
         variants = {"before #21": PostprocConfig(release_speed=None, ground=None), **variants}
     for t in args.tries:
         label, _, kv = t.partition(":")
-        variants[label] = PostprocConfig(**{k: ast.literal_eval(v) for k, v in (x.split("=", 1) for x in kv.split(","))})
+        pairs = (x.split("=", 1) for x in kv.split(","))
+        variants[label] = PostprocConfig(**{k: ast.literal_eval(v) for k, v in pairs})
     print(f"machine: {platform.machine()} {platform.processor() or ''}, torch {torch.__version__}, 1 thread, solver "
           f"{args.solver}, PVA-Net cues")
     head = (f"{'demo':<12}{'row':<12}{'jitter':>8}{'reproj':>8}{'drift':>7}{'pop fr':>7}{'pops/1k':>8}{'pen %':>7}"

@@ -65,7 +65,7 @@ def test_planted_foot_the_noisy_cue_calls_moving_is_held():
     before = _foot_speed(body, seq, a, b)
     assert before > 0.15, before
     old = _foot_speed(body, _pp(body, seq, cues, **OLD), a, b)
-    new = _foot_speed(body, _pp(body, seq, cues, speed_sigma=1.5, depth_xi_v=0.3), a, b)
+    new = _foot_speed(body, _pp(body, seq, cues), a, b)
     assert new < 0.1 < old, (before, old, new)
 
 

@@ -38,8 +38,13 @@ FOOT = (4, 5, 6, 7)  # indices of the foot points among the 8 contact points
 SIDES = ((4, 5, 0), (6, 7, 1))  # (toe, heel, COCO ankle) of the left and right foot
 
 
-def blended_lock(points: np.ndarray, p: np.ndarray, fps: float, release_speed: Optional[float]) -> np.ndarray:
-    """Lock targets (T,N,3) with a rate-limited release (module docstring); ``release_speed`` None = the paper's."""
+def blended_lock(points: np.ndarray, p: np.ndarray, fps: float, release_speed: Optional[float],
+                 hold_max: Optional[float] = None) -> np.ndarray:
+    """Lock targets (T,N,3) with a rate-limited release (module docstring); ``release_speed`` None = the paper's.
+
+    ``hold_max`` (m, with a release speed): the correction ``|δ|`` never exceeds it: a "planted" point the refined
+    motion carries further away than that is not held still but follows the motion at that offset (no pop).
+    """
     T = points.shape[0]
     out = np.empty_like(points)
     out[0] = points[0]
@@ -54,6 +59,8 @@ def blended_lock(points: np.ndarray, p: np.ndarray, fps: float, release_speed: O
         n = np.linalg.norm(d, axis=-1, keepdims=True)
         rel = d * np.clip(1.0 - r / np.maximum(n, 1e-12), 0.0, 1.0)
         d = p[t, :, None] * hold + (1.0 - p[t, :, None]) * rel
+        if hold_max is not None:
+            d *= np.minimum(1.0, hold_max / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12))
         out[t] = points[t] + d
     return out
 

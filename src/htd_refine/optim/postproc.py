@@ -100,7 +100,7 @@ class PostprocConfig:
     #: gain of the lock *along the camera ray* (depth); None = ``lock_gain`` (an isotropic lock).
     #: Otherwise the target's component along the ray from the camera centre to the point comes
     #: from a lock of this gain and the components across it from ``lock_gain`` (:func:`split_targets`).
-    depth_gain: Optional[float] = 2.0
+    depth_gain: Optional[float] = 1.4
     #: gain of the wrists' lock (isotropic). 1 = the paper's: a stronger lock on slowly moving hands
     #: measurably raised the benchmark's jitter and MPJAE; the drift it is for is the feet's
     hand_gain: float = 1.0
@@ -136,13 +136,19 @@ class PostprocConfig:
     ground_contact_speed: Optional[float] = 0.3
     ground_contact_height: float = 0.02
     ground_contact_depth_only: bool = True
-    #: issue 21, round 2: the feet's velocity vectors (cue and motion) are low-passed over ``speed_sigma``
-    #: frames (Gaussian) before their speed is taken (:func:`~.contacts.smooth_feet`; 0 = per frame), and the
-    #: feet's stationary probability uses ``foot_xi_v`` (m/s; None = ``xi_v``)
-    speed_sigma: float = 0.0
+    #: issue 21, round 2 (figures: docs/optimizer.md, "Contact detection"): the feet's velocity vectors (cue
+    #: and motion) are low-passed over ``speed_sigma`` frames (Gaussian) before their speed is taken
+    #: (:func:`~.contacts.smooth_feet`; 0 = per frame: the simulated and real cue noise is per frame, a step's
+    #: velocity is not); the feet's stationary probability uses ``foot_xi_v`` (m/s; None = ``xi_v``)
+    speed_sigma: float = 1.5
     foot_xi_v: Optional[float] = None
-    #: the feet's ξ of the lock along the camera ray (depth); None = as across it
-    depth_xi_v: Optional[float] = None
+    #: the feet's ξ (m/s) of the lock along the camera ray (depth; None = as across it): 0.3 holds the planted
+    #: feet the noisy cues miss, where holding costs no reprojection (across it, 0.15–0.2 cost real demo 2
+    #: +5–8 % reprojection)
+    depth_xi_v: Optional[float] = 0.3
+    #: the depth lock holds a foot at most this far (m) from the refined motion (None = no limit): a foot the
+    #: motion carries further is not standing (without it a bad-camera clip's WA-MPJPE rose 153 → 166 mm)
+    depth_hold_max: Optional[float] = 0.1
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -381,7 +387,8 @@ def _lock_targets(
         if pd is not p:
             pd_np = pd.cpu().double().numpy()
             Cw = camera_centres(R_w2c.detach().cpu().double().numpy(), t_w2c.detach().cpu().double().numpy())
-            tg = split_targets(P_np, tg, blended_lock(P_np, pd_np, fps, config.release_speed), Cw)
+            depth = blended_lock(P_np, pd_np, fps, config.release_speed, config.depth_hold_max)
+            tg = split_targets(P_np, tg, depth, Cw)
             p_np = np.maximum(p_np, pd_np)
             p = torch.as_tensor(p_np, dtype=P.dtype, device=P.device)
         return p, p_np, torch.as_tensor(tg, dtype=P.dtype, device=P.device)
