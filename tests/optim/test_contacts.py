@@ -33,13 +33,14 @@ def test_smooth_feet_averages_noise_and_keeps_a_steady_velocity():
 
 
 def _slide_case(noise: float, seed: int = 0):
-    """Standing, static camera to the side; the left leg abducts on [A, B) so that the left foot slides ≈ 0.2 m/s,
-    mostly along the camera ray, while the (noisy) cue says it is planted there."""
+    """Standing, static camera to the side; on [A, B) the left leg swings in and out (±0.04 rad, 1.7 Hz) so that
+    the left foot slides back and forth at ≈ 0.2 m/s, mostly along the camera ray (the residual sliding of a refined
+    motion), while the (noisy) cue says it is planted there."""
     body, seq, cues = sliding_foot_case()
     T = seq.num_frames
     pose = np.asarray(seq.body_pose).reshape(T, 23, 3).copy()
-    ramp = np.clip((np.arange(T) - A) / (B - A), 0.0, 1.0)
-    pose[:, 0, 2] = 0.5 * ramp  # ≈ 0.2 m/s of the left foot on [A, B)
+    k = np.arange(T)
+    pose[:, 0, 2] = np.where((k >= A) & (k < B), 0.04 * np.sin(10.5 * (k - A) / seq.fps), 0.0)
     seq = seq.replace(body_pose=pose.reshape(T, 69).astype(np.float32))
     cues = exact_cues(body, seq)
     vel = cues.vel.copy()

@@ -1,5 +1,5 @@
 """Contact locks of the post-processing: the saturating lock gain (default 1.4 across the camera
-ray, 2 along it) and the run lock (``PostprocConfig(lock="run")``: hysteresis runs pinned at their median)."""
+ray and along it; along it the feet's ξ is 0.3 m/s, ``depth_xi_v``) and the run lock (``PostprocConfig(lock="run")``: hysteresis runs pinned at their median)."""
 import numpy as np
 import pytest
 
@@ -7,6 +7,9 @@ from htd_refine.optim import RefineConfig, ScaleConfig, SolverConfig, refine
 from htd_refine.optim.postproc import PostprocConfig, contact_runs, run_targets, split_targets
 from tests.helpers.postproc import posed, sliding_foot_case
 from tests.helpers.walks import exact_cues
+
+#: the per-frame detector of one ξ before issue 21's round 2 (no speed low-pass, no depth ξ, no hold limit)
+PER_FRAME = dict(speed_sigma=0.0, depth_xi_v=None, depth_hold_max=None)
 
 
 def test_contact_runs_hysteresis():
@@ -49,7 +52,7 @@ def test_run_lock_plants_a_slowly_drifting_foot():
     cues = exact_cues(body, seq)
     run = _spread_mm(body, seq, cues, PostprocConfig(lock="run"))
     # the paper's forward lock alone (ground=None: no ground contacts, issue 21)
-    rec = _spread_mm(body, seq, cues, PostprocConfig(lock="recursive", lock_gain=1.0, depth_gain=None, ground=None))
+    rec = _spread_mm(body, seq, cues, PostprocConfig(lock="recursive", lock_gain=1.0, depth_gain=None, ground=None, **PER_FRAME))
     # measured: 1.1 mm with the run lock; the paper's forward lock follows the steady drift (48 mm)
     assert run < 5.0, run
     assert rec > 30.0, rec
@@ -63,9 +66,9 @@ def test_lock_gain_holds_a_slow_drift_the_paper_lock_follows():
     pose[:, 0, 2] = np.linspace(0.0, 0.05, seq.num_frames)  # ≈ 0.4 mm/frame = 0.012 m/s
     seq = seq.replace(body_pose=pose.reshape(seq.num_frames, 69))
     cues = exact_cues(body, seq)
-    g1 = _spread_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=None, ground=None))
+    g1 = _spread_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=None, ground=None, **PER_FRAME))
     default = _spread_mm(body, seq, cues, PostprocConfig())
-    assert PostprocConfig().lock_gain == pytest.approx(1.4) and PostprocConfig().depth_gain == pytest.approx(2.0)
+    assert PostprocConfig().lock_gain == pytest.approx(1.4) and PostprocConfig().depth_gain == pytest.approx(1.4)
     assert default < 0.5 * g1, (default, g1)
 
 
@@ -103,9 +106,9 @@ def test_depth_gain_holds_the_foot_along_the_camera_ray_only():
     cues = exact_cues(body, seq)
     # the split lock alone (ground=None): with the ground on, the split target of this abducting foot goes up to
     # 5 cm under the fitted floor and the no-penetration clamp lifts it (along / across 23.9 / 18.1 mm; issue 21)
-    iso = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=None, ground=None))
-    split = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=3.0, ground=None))
-    same = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=1.0, ground=None))
+    iso = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=None, ground=None, **PER_FRAME))
+    split = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=3.0, ground=None, **PER_FRAME))
+    same = _ray_drift_mm(body, seq, cues, PostprocConfig(lock_gain=1.0, depth_gain=1.0, ground=None, **PER_FRAME))
     # measured (along / across the ray, mm over 80 frames): 83.6 / 47.2 isotropic, 1.6 / 46.7 split
     assert iso[0] > 40.0 and split[0] < 0.1 * iso[0], (iso, split)
     assert split[1] == pytest.approx(iso[1], rel=0.1)  # across the ray: as the lateral lock says
