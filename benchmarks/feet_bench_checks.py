@@ -1,6 +1,7 @@
 """The issue-21 checks on `htd-refine bench --json` runs (several seeds), and what changed against earlier runs.
 
     python benchmarks/feet_bench_checks.py s0.json s1.json [--before old_s0.json old_s1.json] [--markdown OUT]
+                                           [--columns fs,pops,...]
 
 Per (init, scene/source) cell, HTD-Refine row, on the seed mean: FS within 10 % of the GT's own FS or below
 the init's; penetration depth and contact height no worse than the GT's + 1 mm; floating frequency against
@@ -53,6 +54,7 @@ def main() -> int:
     ap.add_argument("runs", nargs="+")
     ap.add_argument("--before", nargs="*", default=None)
     ap.add_argument("--markdown")
+    ap.add_argument("--columns", help="metrics shown in the before → after table (default all; 'worse' judges all)")
     a = ap.parse_args()
     runs = load(a.runs)
     inits = [k for k in runs[0] if not k.startswith("_")]
@@ -88,8 +90,9 @@ def main() -> int:
             )
     if a.before:
         before = load(a.before)
+        shown = [c for c in a.columns.split(",") if c in ALL] if a.columns else list(ALL)
         out += ["", "HTD-Refine row before → after (mean of seeds; worse = beyond seed noise):", "",
-                "| init | scene/source | " + " | ".join(ALL) + " | worse |", "|---|---|" + "---|" * (len(ALL) + 1)]
+                "| init | scene/source | " + " | ".join(shown) + " | worse |", "|---|---|" + "---|" * (len(shown) + 1)]
         for init in inits:
             for key in keys:
                 cells, worse = [], []
@@ -97,9 +100,11 @@ def main() -> int:
                     b, nb = mean(before, init, key, "htd_refine", k)
                     n, na = mean(runs, init, key, "htd_refine", k)
                     if b is None or n is None:
-                        cells.append("–")
+                        if k in shown:
+                            cells.append("–")
                         continue
-                    cells.append(f"{b:.2f} → {n:.2f}")
+                    if k in shown:
+                        cells.append(f"{b:.2f} → {n:.2f}")
                     if badness(k, n) - badness(k, b) > max(nb, na, 0.05):
                         worse.append(k)
                 out.append(f"| {init} | {key} | " + " | ".join(cells) + f" | {', '.join(worse) or 'none'} |")
