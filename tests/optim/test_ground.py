@@ -34,6 +34,20 @@ def test_blended_lock_releases_at_bounded_speed():
     assert np.abs(new[-1] - P[-1]).max() < 1e-9  # and it does get back to the motion
 
 
+def test_blended_lock_holds_at_most_hold_max():
+    T = 90
+    P = np.zeros((T, 1, 3))
+    P[:, 0, 0] = 0.005 * np.arange(T)  # the refined point moves 5 mm/frame (0.15 m/s) while "planted"
+    p = np.ones((T, 1))
+    held = blended_lock(P, p, FPS, 0.07, hold_max=0.1)
+    d = np.linalg.norm(held[:, 0] - P[:, 0], axis=-1)
+    assert np.abs(held[:20] - P[0]).max() < 1e-12  # held still for the first 10 cm
+    assert d.max() <= 0.1 + 1e-12 and d[-1] == pytest.approx(0.1)  # then follows the motion 10 cm behind
+    v = np.linalg.norm(np.diff(held[:, 0], axis=0), axis=-1) * FPS
+    assert v.max() <= 0.15 + 1e-9  # never faster than the motion itself: no pop
+    assert np.allclose(blended_lock(P, p, FPS, 0.07), P[:1], atol=1e-12, rtol=0)  # no limit: held throughout
+
+
 def _targets(T=60):
     tg = np.zeros((T, 8, 3))
     tg[:, :, 1] = 0.5  # ankles / wrists up

@@ -14,7 +14,9 @@ foot points: left toe, left heel, right toe, right heel).
   a foot held at its anchor while the refined motion drifts away from it jumps back in one frame when
   ``p`` drops (a pop). Here ``D`` shrinks ``|δ|`` by at most ``release_speed / fps`` per frame, so the
   release adds at most ``release_speed`` (default 0.07 m/s) to the foot's speed, over as many frames as
-  the correction needs; a foot that plants again during the release is re-anchored where it is.
+  the correction needs; a foot that plants again during the release is re-anchored where it is. ``hold_max``
+  (the depth lock's ``PostprocConfig.depth_hold_max`` = 10 cm) caps ``|δ|``: a foot the refined motion carries
+  further is not standing still, and follows the motion at that offset instead of being pinned.
 * **Planted feet at ground height** (:func:`ground_targets`): per foot, the lowest of its toe/heel
   targets is brought to the ground (both points and the ankle move by the same vertical shift, the
   foot's shape is kept), weighted by the lock weight, beyond a dead zone of ``snap_tol`` (1 cm: a clean
