@@ -1,5 +1,6 @@
 """Contact locks of the post-processing: the saturating lock gain (default 1.4 across the camera
-ray and along it; along it the feet's ξ is 0.3 m/s, ``depth_xi_v``) and the run lock (``PostprocConfig(lock="run")``: hysteresis runs pinned at their median)."""
+ray and along it; along it the feet's ξ is 0.3 m/s, ``depth_xi_v``) and the run lock
+(``PostprocConfig(lock="run")``: hysteresis runs pinned at their median)."""
 import numpy as np
 import pytest
 
@@ -52,7 +53,8 @@ def test_run_lock_plants_a_slowly_drifting_foot():
     cues = exact_cues(body, seq)
     run = _spread_mm(body, seq, cues, PostprocConfig(lock="run"))
     # the paper's forward lock alone (ground=None: no ground contacts, issue 21)
-    rec = _spread_mm(body, seq, cues, PostprocConfig(lock="recursive", lock_gain=1.0, depth_gain=None, ground=None, **PER_FRAME))
+    rec = _spread_mm(body, seq, cues,
+                     PostprocConfig(lock="recursive", lock_gain=1.0, depth_gain=None, ground=None, **PER_FRAME))
     # measured: 1.1 mm with the run lock; the paper's forward lock follows the steady drift (48 mm)
     assert run < 5.0, run
     assert rec > 30.0, rec

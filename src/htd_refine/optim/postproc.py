@@ -14,8 +14,8 @@ Defaults beyond the paper (issue 10, real GVHMR demos' slow-foot drift): the fee
 ``clamp(g·p_s, 0, 1)`` with g = ``lock_gain`` = 1.4 across the camera ray and ``depth_gain`` = 1.4
 along it (:func:`split_targets`), so a steady slow drift is held instead of followed; the wrists
 keep the paper's p_s. Issue 21, round 2: the feet's speeds are low-passed (``speed_sigma``) and along the
-ray their ξ is ``depth_xi_v`` = 0.3 m/s, the hold at most ``depth_hold_max`` = 0.1 m. ``lock="run"`` pins hysteresis contact runs at their median instead
-(:func:`contact_runs`, :func:`run_targets`; an option).
+ray their ξ is ``depth_xi_v`` = 0.3 m/s, the hold at most ``depth_hold_max`` = 0.1 m. ``lock="run"`` pins
+hysteresis contact runs at their median instead (:func:`contact_runs`, :func:`run_targets`; an option).
 
 Contact points: COCO ankles and wrists and the body's four foot points (toes, heels; they
 use the speed of the ankle on their side).
