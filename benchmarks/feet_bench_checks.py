@@ -90,7 +90,7 @@ def main() -> int:
             )
     if a.before:
         before = load(a.before)
-        shown = [c for c in a.columns.split(",") if c in ALL] if a.columns else list(ALL)
+        shown = [k for k in ALL if k in a.columns.split(",")] if a.columns else list(ALL)
         out += ["", "HTD-Refine row before → after (mean of seeds; worse = beyond seed noise):", "",
                 "| init | scene/source | " + " | ".join(shown) + " | worse |", "|---|---|" + "---|" * (len(shown) + 1)]
         for init in inits:
