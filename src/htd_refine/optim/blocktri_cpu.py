@@ -1,0 +1,80 @@
+"""The block-tridiagonal Cholesky of :class:`~.banded.BlockTriFactor` on the CPU, through SciPy's BLAS/LAPACK.
+
+Same algorithm as the torch loop (super-blocks of 3 frames: ``L_i L_iᵀ = S_i + μI − X_{i−1}ᵀ X_{i−1}``,
+``X_i = L_i⁻¹ U_i``), two differences, both for speed (issue 22: 1,000 frames end to end in ≤ 3 s):
+
+* **Structure.** ``U_i = H[block i, block i+1]`` couples frame ``3i + p`` with frame ``3i + 3 + q`` only when
+  ``q ≤ p`` (at most 3 frames apart), so U is block lower-triangular in n×n frame blocks and so is
+  ``X = L⁻¹ U`` (L is lower-triangular). Column block q of X is a solve with the trailing
+  ``(3 − q)n`` rows of L only, and ``XᵀX`` is the sum over X's row blocks p of a symmetric rank update
+  of its first ``p + 1`` column blocks. About 18 n³ multiply-adds per super-block instead of 45
+  (a dense triangular solve and a dense product ``W Wᵀ``).
+* **Calls.** SciPy's ``?potrf``/``?trsm``/``?syrk``/``?trsv`` take 0.4–0.6× the time of torch's
+  ``cholesky``/``solve_triangular``/``matmul`` on these 225×225 float32 blocks on this machine (one thread;
+  ``python benchmarks/refine_speed.py --factor``).
+
+The zero blocks are never added, so the factor equals the dense one up to the rounding of a different
+summation order (float noise; tests/optim/test_banded.py checks it against a dense solve).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def _funcs(dtype: np.dtype):
+    from scipy.linalg import blas, lapack
+
+    p = {np.dtype(np.float32): "s", np.dtype(np.float64): "d"}[np.dtype(dtype)]
+    return (getattr(lapack, p + "potrf"), getattr(blas, p + "trsm"), getattr(blas, p + "syrk"),
+            getattr(blas, p + "trsv"))
+
+
+class CPUBlockTri:
+    """Factor and solve over super-blocks ``S (G,b,b)`` (symmetric) and ``U (G,b,b)`` (NumPy, b = group·n)."""
+
+    def __init__(self, S: np.ndarray, U: np.ndarray, n: int, group: int):
+        self.S, self.U, self.n, self.group = S, U, n, group
+        self.G, self.b = S.shape[0], S.shape[1]
+        self.potrf, self.trsm, self.syrk, self.trsv = _funcs(S.dtype)
+        self.Ls: list = []
+        self.Xs: list = []
+
+    def factor(self, mu: float) -> None:
+        """Raises ``np.linalg.LinAlgError`` when a pivot block is not positive definite (in S's precision)."""
+        n, g, b = self.n, self.group, self.b
+        eye_mu = (mu * np.eye(b)).astype(self.S.dtype)
+        Ls, Xs = [], []
+        X = None
+        for i in range(self.G):
+            Si = self.S[i].T + eye_mu  # S_i is symmetric: its transpose view is a Fortran-ordered copy of it
+            if X is not None:  # Si −= XᵀX, lower triangle only (potrf reads no other)
+                Si = self.syrk(-1.0, X[(g - 1) * n:], beta=1.0, c=Si, trans=1, lower=1, overwrite_c=1)
+                for p in range(g - 1):
+                    w = (p + 1) * n
+                    Si[:w, :w] -= self.syrk(1.0, X[p * n:w, :w], trans=1, lower=1)
+            L, info = self.potrf(Si, lower=1, clean=1, overwrite_a=1)
+            if info != 0:
+                raise np.linalg.LinAlgError(f"block {i}: not positive definite (info {info})")
+            Ls.append(L)
+            if i + 1 < self.G:
+                Uf = np.asfortranarray(self.U[i])
+                X = np.zeros((b, b), self.S.dtype, order="F")
+                for q in range(g):  # column block q of U has its rows from block q down
+                    r = q * n
+                    X[r:, r:r + n] = self.trsm(1.0, L[r:, r:], Uf[r:, r:r + n], lower=1)
+                Xs.append(X)
+        self.Ls, self.Xs = Ls, Xs
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """x of ``(H + μI) x = rhs`` for rhs (G·b,) in S's dtype, after :meth:`factor`."""
+        G, b = self.G, self.b
+        r = rhs.reshape(G, b)
+        y = []
+        for i in range(G):
+            ri = r[i] if i == 0 else r[i] - self.Xs[i - 1].T @ y[i - 1]
+            y.append(self.trsv(self.Ls[i], ri, lower=1))
+        xs = [None] * G
+        for i in reversed(range(G)):
+            yi = y[i] if i == G - 1 else y[i] - self.Xs[i] @ xs[i + 1]
+            xs[i] = self.trsv(self.Ls[i], yi, lower=1, trans=1)
+        return np.concatenate(xs)
