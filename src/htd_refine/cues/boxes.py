@@ -18,7 +18,8 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
+
+from ..core.gauss import gaussian_filter1d_nearest  # scipy.ndimage's, bit for bit, without its import
 
 #: Keypoints below this confidence do not shape the bounding box.
 BBOX_MIN_CONF = 0.3
@@ -62,8 +63,8 @@ def bbox_from_keypoints(
     center[~good], side[~good] = center[near[~good]], side[near[~good]]
     sigma = smooth_s * float(fps)
     if sigma > 0 and T > 1:
-        center = gaussian_filter1d(center, sigma, axis=0, mode="nearest")
-        side = gaussian_filter1d(side, sigma, axis=0, mode="nearest")
+        center = gaussian_filter1d_nearest(center, sigma, axis=0)
+        side = gaussian_filter1d_nearest(side, sigma, axis=0)
     return center.astype(np.float32), side.astype(np.float32)
 
 

@@ -132,15 +132,15 @@ def init_features(joints_cam: np.ndarray, fps: float, R_w2c=None, t_w2c=None) ->
         v[1:] = (j[1:] - j[:-1]) * float(fps)
         v[0] = v[1]
     logz = np.log(np.clip(j[..., 2:3], 0.1, None))
-    from scipy.ndimage import gaussian_filter1d
+    from ..core.gauss import gaussian_filter1d_nearest as gauss  # scipy.ndimage's, bit for bit, without its import
 
     stab = R_w2c is not None
     if stab:
         R, t = np.asarray(R_w2c, np.float64), np.asarray(t_w2c, np.float64)
         jw = _world_joints(j, R, t)
-        js = gaussian_filter1d(jw, SMOOTH_S * float(fps), axis=0, mode="nearest") if len(j) > 1 else jw
+        js = gauss(jw, SMOOTH_S * float(fps), axis=0) if len(j) > 1 else jw
     else:
-        js = gaussian_filter1d(j, SMOOTH_S * float(fps), axis=0, mode="nearest") if len(j) > 1 else j
+        js = gauss(j, SMOOTH_S * float(fps), axis=0) if len(j) > 1 else j
     vs = np.zeros_like(j)
     acs = np.zeros_like(j)
     if len(j) > 2:

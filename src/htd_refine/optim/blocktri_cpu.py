@@ -22,8 +22,9 @@ import numpy as np
 
 
 def _funcs(dtype: np.dtype):
-    from scipy.linalg import blas, lapack
+    from ..core.lapack import routines
 
+    blas, lapack = routines()
     p = {np.dtype(np.float32): "s", np.dtype(np.float64): "d"}[np.dtype(dtype)]
     return (getattr(lapack, p + "potrf"), getattr(blas, p + "trsm"), getattr(blas, p + "syrk"),
             getattr(blas, p + "trsv"))
