@@ -239,3 +239,28 @@ def test_world_trails_are_bounded_in_time(monkeypatch):
     monkeypatch.setattr(world, "TRAIL_S", 0.4)  # 10 frames at 25 fps: the far trail disappears
     c = frame(59)
     assert not np.array_equal(c, a[2])
+
+
+def test_long_motion_is_decimated_to_max_frames_in_real_time(tmp_path, capsys):
+    """--max-frames: a timeline longer than N is drawn every k-th frame at fps/k (real time kept), with a note;
+    0 draws every frame; a clip within the cap renders every frame as before."""
+    from htd_refine.viz.render import render_stride
+
+    assert render_stride(6, 0) == 1 and render_stride(6, 6) == 1 and render_stride(7, 6) == 2
+    assert render_stride(108_000, 18_000) == 6 and render_stride(108_001, 18_000) == 7
+    save_sequence_npz(tmp_path / "refined.npz", _seq())
+    video = _video(tmp_path / "in.mp4")
+    out = tmp_path / "r.mp4"
+    args = ["render", str(tmp_path / "refined.npz"), "-o", str(out), "--no-trace", "--quiet", "--video", str(video)]
+    assert main(args + ["--max-frames", "2"]) == 0  # T = 6 frames -> every 3rd: frames 0 and 3
+    v = open_video(out)
+    assert v.num_frames == 2 and v.fps == pytest.approx(FPS / 3)
+    frames = v.read_all()
+    bg = [int(frames[i][5, 5].mean()) for i in range(2)]  # the video's grey level: 30 + 10·(video frame)
+    assert abs(bg[0] - 30) <= 3 and abs(bg[1] - 60) <= 3
+    assert "drawing 1 frame in 3" in capsys.readouterr().err
+    assert main(args + ["--max-frames", "0"]) == 0
+    assert open_video(out).num_frames == T
+    assert main(args) == 0  # the default cap (10 minutes at 30 fps) leaves a short clip whole
+    assert open_video(out).num_frames == T and "frame" not in capsys.readouterr().err
+    assert main(args + ["--max-frames", "-1"]) == 2

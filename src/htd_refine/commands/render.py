@@ -5,6 +5,10 @@ import sys
 
 from .refine import FORMATS
 
+#: ``render --max-frames`` default: 10 minutes at 30 fps, about 20-40 min of CPU at 0.07-0.13 s per frame (issue 22:
+#: an hour, 3-4 h at every frame, finishes); clips up to that length render every frame, as before
+MAX_RENDER_FRAMES = 18_000
+
 
 def add_motion_arguments(p) -> None:
     """The motions ``render`` and ``view`` show: the refined file, its initialization, ground truth."""
@@ -60,6 +64,14 @@ def add_arguments(p) -> None:
         default="mesh",
         choices=("mesh", "capsules"),
         help="world view: the skinned body (default) or capsules",
+    )
+    p.add_argument(
+        "--max-frames",
+        type=int,
+        default=MAX_RENDER_FRAMES,
+        metavar="N",
+        help=f"draw at most N frames (default {MAX_RENDER_FRAMES:,}: 10 minutes at 30 fps); a longer motion is "
+        "decimated to every k-th frame, written at fps/k (real time kept); 0: every frame",
     )
 
 
@@ -153,6 +165,8 @@ def run(args) -> int:
 
     if not args.no_trace and args.joint not in SMPL_JOINT_NAMES:
         raise InputError(f"--joint {args.joint!r}: unknown joint; expected one of {', '.join(SMPL_JOINT_NAMES)}")
+    if args.max_frames < 0:
+        raise InputError(f"--max-frames must be 0 (every frame) or more, got {args.max_frames}")
     if args.scale <= 0 or args.scale > 4:
         raise InputError(f"--scale must be in (0, 4], got {args.scale}")
     with warnings.catch_warnings():
@@ -189,6 +203,7 @@ def run(args) -> int:
         keypoints=not args.no_keypoints,
         progress=not args.quiet,
         body=args.body,
+        max_frames=args.max_frames,
     )
     stats = render_video(
         out, motions, video=video, video_start=args.video_start or 0, options=opts, explicit_mapping=explicit

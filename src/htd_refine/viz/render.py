@@ -7,6 +7,7 @@ usually the Pillow drawing (see ``benchmarks/render_speed.py``).
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import queue
 import sys
 import threading
@@ -44,6 +45,9 @@ class RenderOptions:
     world_elevation_deg: float = 20.0
     world_azimuth_deg: float = 40.0
     body: str = "mesh"  # world view: "mesh" (the skinned body) or "capsules"
+    #: at most this many frames drawn (0: every frame); a longer timeline is decimated to every k-th frame
+    #: and written at fps/k, so it plays in real time (:func:`render_stride`)
+    max_frames: int = 0
 
 
 @dataclass
@@ -244,8 +248,14 @@ def _draw_frame(canvas, frame, f: int, F: int, panels, lay, timers: dict):
     return arr
 
 
-def _encode_frames(out_path, fps, size, options: RenderOptions, src, F: int, prog, where: str, start: int, draw):
-    """Draw ``F`` frames (``draw(f, video_frame)``) and encode them on a second thread; (encode CPU s, decode wait s).
+def render_stride(frames: int, max_frames: int) -> int:
+    """k: draw every k-th of ``frames`` so that at most ``max_frames`` are drawn (0: no limit, k = 1)."""
+    return 1 if max_frames <= 0 or frames <= max_frames else -(-frames // int(max_frames))
+
+
+def _encode_frames(out_path, fps, size, options: RenderOptions, src, F, prog, where: str, start: int, draw):
+    """Draw the timeline frames ``F`` (a range; ``draw(f, video_frame)``) and encode them on a second thread;
+    (encode CPU s, decode wait s). ``src`` yields one video frame per drawn frame.
 
     The encoder thread overlaps the H.264 encode with the next frame's drawing; an error in it stops the loop.
     """
@@ -271,7 +281,7 @@ def _encode_frames(out_path, fps, size, options: RenderOptions, src, F: int, pro
         th = threading.Thread(target=encode, daemon=True)
         th.start()
         try:
-            for f in range(F):
+            for f in F:
                 tw = time.perf_counter()
                 frame = next(src, None)
                 wait += time.perf_counter() - tw
@@ -326,28 +336,37 @@ def render_video(
     lay = Layout(size, options.joint is not None)
     fps = video.fps if video is not None else motions[0].fps
 
+    k = render_stride(F, options.max_frames)
+    drawn = range(0, F, k)
+    if k > 1:
+        fps = fps / k
+        print(f"note: {F:,} frames are more than {options.max_frames:,}: drawing 1 frame in {k} "
+              f"({len(drawn):,} frames at {fps:g} fps, real time kept); --max-frames 0 draws every frame, "
+              "--range A:B renders a page at the full rate", file=sys.stderr)
     t0 = time.perf_counter()
     overlay, world, trace = _panels(motions, lookups, size, lay, options)
     setup_s = time.perf_counter() - t0
 
     if video is not None:
         src = _prefetch(video.frames(start, stop, size=size))
+        if k > 1:  # every frame is decoded (the decoder cannot seek cheaply), every k-th drawn
+            src = itertools.islice(src, 0, None, k)
     else:
         bg = overlay.background()
-        src = (bg for _ in range(F))
+        src = (bg for _ in drawn)
     canvas = Image.new("RGB", lay.size, (0, 0, 0))
     timers = {"setup": setup_s, "overlay": 0.0, "world": 0.0, "trace": 0.0, "compose": 0.0}
     enc = {"s": 0.0}
-    prog = Progress(options.progress, F, "render", every_s=5.0, unit="frame")
+    prog = Progress(options.progress, len(drawn), "render", every_s=5.0, unit="frame")
     t_start = time.perf_counter()
     c_start = time.process_time()
     where = f"{getattr(video, 'path', 'video')}"
     panels = (overlay, world, trace)
-    enc["s"], wait = _encode_frames(out_path, fps, lay.size, options, src, F, prog, where, start,
+    enc["s"], wait = _encode_frames(out_path, fps, lay.size, options, src, drawn, prog, where, start,
                                     lambda f, frame: _draw_frame(canvas, frame, f, F, panels, lay, timers))
     wall = time.perf_counter() - t_start
     return RenderStats(
-        frames=F,
+        frames=len(drawn),
         size=lay.size,
         fps=fps,
         wall_s=wall,
