@@ -5,7 +5,7 @@
 A positive definite block band like the solver's (``H = JᵀJ + I`` of residuals over 4 consecutive frames,
 n = 75 parameters per frame, float32 as ``LMSettings.matrix_dtype``), factored with μ = 1e-3 and solved
 for one right-hand side by :class:`htd_refine.optim.banded.BlockTriFactor` through its torch loop
-(``_factor``/``_solve``, what every device ran before) and through :mod:`htd_refine.optim.blocktri_cpu` (what
+(``backend="torch"``, what every device ran before) and through :mod:`htd_refine.optim.blocktri_cpu` (what
 the CPU runs now), alternately in one process, one thread; the minimum over ``--repeats``. Prints both,
 their ratio and the relative difference of the two solutions (float noise) against the float64 solve.
 """
@@ -57,21 +57,17 @@ def main(argv=None) -> int:
     sol = {}
     for _ in range(a.repeats):
         for kind in ("torch", "scipy"):
-            f = BlockTriFactor(Hb)
             t0 = time.process_time()
-            if kind == "torch":
-                f._factor(1e-3)
-                x = f._solve(rhs.float())
-            else:
-                f.factor(1e-3)
-                x = f.solve(rhs.float())
+            f = BlockTriFactor(Hb, backend="torch" if kind == "torch" else "cpu")
+            f.factor(1e-3)
+            x = f.solve(rhs.float())
             best[kind] = min(best[kind], time.process_time() - t0)
             sol[kind] = x.double()
     err = {k: float((v - x64).norm() / x64.norm()) for k, v in sol.items()}
     print(f"$ python benchmarks/factor_speed.py --frames {a.frames} --n {a.n} --repeats {a.repeats}")
     print(f"machine: {os.cpu_count()}-core {platform.machine()} CPU, torch {torch.__version__}, 1 thread, "
           f"load {os.getloadavg()[0]:.1f}")
-    print(f"factor + one solve, {a.frames} frames x {a.n}, float32 (CPU s, min of {a.repeats}): torch loop "
+    print(f"set-up + factor + one solve, {a.frames} frames x {a.n}, float32 (CPU s, min of {a.repeats}): torch loop "
           f"{best['torch']:.3f} s, scipy {best['scipy']:.3f} s ({best['torch'] / best['scipy']:.2f}x)")
     print(f"relative error vs the float64 solve: torch {err['torch']:.2e}, scipy {err['scipy']:.2e}")
     return 0

@@ -175,3 +175,38 @@ def test_damped_step_damps_more_after_a_rejection_and_gives_up():
     d2.start(Hb)
     never = damped_step(make_factor(Hb), g, x, float(energy(x)), lambda z: torch.tensor(np.inf), d2, 3)
     assert never[0] is None and never[2] == 3 and d2.mu == pytest.approx(mu * 2 * 4 * 8)
+
+
+@pytest.mark.parametrize("T", [3, 10, 11, 12])  # 10, 11: one or two padding frames in the last super-block
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+def test_blocktri_cpu_and_torch_loops_agree_with_the_dense_solve(T, dtype):
+    """The SciPy BLAS/LAPACK factor (optim/blocktri_cpu.py: U's zero blocks skipped, Hb read in place) and the
+    torch loop (any other device) solve the same system; a second μ refactors from the unchanged band."""
+    from htd_refine.optim.banded import BlockTriFactor
+
+    Hb = random_band(T, n=4, seed=T)
+    n = Hb.shape[-1]
+    rhs = torch.randn(T, n, dtype=F64, generator=torch.Generator().manual_seed(3))
+    tol = 1e-10 if dtype == F64 else 2e-4
+    for mu in (0.3, 2.0):
+        want = torch.linalg.solve(dense(Hb) + mu * torch.eye(T * n, dtype=F64), rhs.reshape(-1)).reshape(T, n)
+        for backend in ("cpu", "torch"):
+            f = BlockTriFactor(Hb.to(dtype), backend=backend)
+            assert (f._cpu is not None) == (backend == "cpu")
+            f.factor(mu)
+            got = f.solve(rhs.to(dtype))
+            assert got.dtype == dtype and got.shape == (T, n)
+            assert float((got.double() - want).abs().max() / want.abs().max()) < tol, (backend, mu)
+
+
+def test_blocktri_cpu_not_positive_definite_raises_for_damped_step():
+    """A pivot block that is not positive definite raises the LinAlgError damped_step catches (then damps more)."""
+    from htd_refine.optim.banded import BlockTriFactor
+
+    Hb = random_band(9, n=3)
+    Hb[4, 0] -= 1e3 * torch.eye(3, dtype=F64)
+    f = BlockTriFactor(Hb)
+    with pytest.raises(np.linalg.LinAlgError):
+        f.factor(0.0)
+    f.factor(1e4)  # enough damping: factors
+    assert torch.isfinite(f.solve(torch.ones(9, 3, dtype=F64))).all()

@@ -142,11 +142,23 @@ class BlockTriFactor:
     ``W_i = U_iᵀ L_i^{−T}``. Any device; the flops are those of a banded Cholesky.
     """
 
-    def __init__(self, Hb: torch.Tensor, group: int = 3, reuse: Optional["BlockTriFactor"] = None):
+    def __init__(self, Hb: torch.Tensor, group: int = 3, reuse: Optional["BlockTriFactor"] = None,
+                 backend: str = "auto"):
         T, _, n, _ = Hb.shape
         self.T, self.n, self.group = T, n, group
         G = -(-T // group)
         self.G, b = G, group * n
+        self.dtype = Hb.dtype
+        self._cpu = None
+        if backend == "auto":
+            backend = "cpu" if Hb.device.type == "cpu" and Hb.dtype in (torch.float32, torch.float64) else "torch"
+        if backend == "cpu":
+            # SciPy's BLAS/LAPACK on the zero structure of U, reading Hb in place: the same factor up to
+            # rounding, about 2x faster here and without the (G,b,b) copies (optim/blocktri_cpu.py)
+            from .blocktri_cpu import CPUBlockTri
+
+            self._cpu = CPUBlockTri(Hb.detach().numpy(), group)
+            return
         pad = G * group - T
         eye = torch.eye(n, dtype=Hb.dtype, device=Hb.device)
         if pad:  # padding frames: identity blocks, decoupled from the rest
@@ -167,19 +179,13 @@ class BlockTriFactor:
                         S[:, j * n:(j + 1) * n, i * n:(i + 1) * n] = blk.transpose(1, 2)
                 else:
                     U[:, i * n:(i + 1) * n, (j - group) * n:(j - group + 1) * n] = blk
-        self.S, self.U, self.dtype = S, U, Hb.dtype
-        self._cpu = None
+        self.S, self.U = S, U
         self.eye_b = torch.eye(b, dtype=Hb.dtype, device=Hb.device)
 
     def factor(self, mu: float) -> None:
-        if self.S.device.type == "cpu" and self.S.dtype in (torch.float32, torch.float64):
-            # SciPy's BLAS/LAPACK on the zero structure of U: the same factor up to rounding, 3-4x faster
-            from .blocktri_cpu import CPUBlockTri
-
-            self._cpu = CPUBlockTri(self.S.numpy(), self.U.numpy(), self.n, self.group)
+        if self._cpu is not None:
             self._cpu.factor(mu)
         else:
-            self._cpu = None
             self._factor(mu)
 
     def _factor(self, mu: float) -> None:
@@ -199,10 +205,7 @@ class BlockTriFactor:
     def solve(self, rhs: torch.Tensor) -> torch.Tensor:
         if self._cpu is None:
             return self._solve(rhs)
-        r = np.zeros((self.G * self.group, self.n), self._cpu.S.dtype)
-        r[:self.T] = rhs.detach().numpy()
-        x = self._cpu.solve(r.reshape(-1)).reshape(-1, self.n)[:self.T]
-        return torch.from_numpy(x).to(rhs.dtype)
+        return torch.from_numpy(self._cpu.solve(rhs.detach().numpy())).to(rhs.dtype)
 
     def _solve(self, rhs: torch.Tensor) -> torch.Tensor:
         G, n, T = self.G, self.n, self.T

@@ -31,23 +31,56 @@ def _funcs(dtype: np.dtype):
 
 
 class CPUBlockTri:
-    """Factor and solve over super-blocks ``S (G,b,b)`` (symmetric) and ``U (G,b,b)`` (NumPy, b = group·n)."""
+    """Factor and solve for a block band ``Hb (T,4,n,n)`` (NumPy, ``Hb[t,d] = H_{t,t+d}``, zero past the end).
 
-    def __init__(self, S: np.ndarray, U: np.ndarray, n: int, group: int):
-        self.S, self.U, self.n, self.group = S, U, n, group
-        self.G, self.b = S.shape[0], S.shape[1]
-        self.potrf, self.trsm, self.syrk, self.trsv = _funcs(S.dtype)
+    The super-blocks are read from Hb one at a time as the factorisation reaches them (no (T/3, 3n, 3n)
+    copies of the whole band), so Hb must not change while this object is used; the frames that pad the
+    last super-block are identity rows."""
+
+    def __init__(self, Hb: np.ndarray, group: int = 3):
+        self.H, self.group = Hb, group
+        self.T, self.n = Hb.shape[0], Hb.shape[2]
+        self.G, self.b = -(-self.T // group), group * self.n
+        self.dtype = Hb.dtype
+        self.potrf, self.trsm, self.syrk, self.trsv = _funcs(Hb.dtype)
         self.Ls: list = []
         self.Xs: list = []
 
+    def _diag_block(self, i: int, mu: float) -> np.ndarray:
+        """S_i + μI, its lower triangle (what potrf reads), Fortran order."""
+        n, g, H = self.n, self.group, self.H
+        S = np.zeros((self.b, self.b), self.dtype, order="F")
+        for q in range(g):
+            t = i * g + q
+            if t >= self.T:
+                S[q * n:(q + 1) * n, q * n:(q + 1) * n] = np.eye(n, dtype=self.dtype)
+                continue
+            for p in range(q, min(g, q + 4)):  # frame block p ≥ q: H_{t+p−q, t} = H_{t, t+p−q}ᵀ
+                S[p * n:(p + 1) * n, q * n:(q + 1) * n] = H[t, p - q].T
+        S.flat[::self.b + 1] += self.dtype.type(mu)  # the diagonal (every (b+1)-th element in either order)
+        return S
+
+    def _coupling(self, i: int) -> np.ndarray:
+        """U_i = H[block i, block i+1], Fortran order: frame 3i+p with frame 3i+3+q, nonzero for q ≤ p."""
+        n, g, H = self.n, self.group, self.H
+        U = np.zeros((self.b, self.b), self.dtype, order="F")
+        for p in range(g):
+            t = i * g + p
+            if t >= self.T:
+                break
+            for q in range(g):
+                d = g + q - p
+                if d <= 3:
+                    U[p * n:(p + 1) * n, q * n:(q + 1) * n] = H[t, d]
+        return U
+
     def factor(self, mu: float) -> None:
-        """Raises ``np.linalg.LinAlgError`` when a pivot block is not positive definite (in S's precision)."""
+        """Raises ``np.linalg.LinAlgError`` when a pivot block is not positive definite (in Hb's precision)."""
         n, g, b = self.n, self.group, self.b
-        eye_mu = (mu * np.eye(b)).astype(self.S.dtype)
         Ls, Xs = [], []
         X = None
         for i in range(self.G):
-            Si = self.S[i].T + eye_mu  # S_i is symmetric: its transpose view is a Fortran-ordered copy of it
+            Si = self._diag_block(i, mu)
             if X is not None:  # Si −= XᵀX, lower triangle only (potrf reads no other)
                 Si = self.syrk(-1.0, X[(g - 1) * n:], beta=1.0, c=Si, trans=1, lower=1, overwrite_c=1)
                 for p in range(g - 1):
@@ -58,8 +91,8 @@ class CPUBlockTri:
                 raise np.linalg.LinAlgError(f"block {i}: not positive definite (info {info})")
             Ls.append(L)
             if i + 1 < self.G:
-                Uf = np.asfortranarray(self.U[i])
-                X = np.zeros((b, b), self.S.dtype, order="F")
+                Uf = self._coupling(i)
+                X = np.zeros((b, b), self.dtype, order="F")
                 for q in range(g):  # column block q of U has its rows from block q down
                     r = q * n
                     X[r:, r:r + n] = self.trsm(1.0, L[r:, r:], Uf[r:, r:r + n], lower=1)
@@ -67,9 +100,11 @@ class CPUBlockTri:
         self.Ls, self.Xs = Ls, Xs
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """x of ``(H + μI) x = rhs`` for rhs (G·b,) in S's dtype, after :meth:`factor`."""
+        """x (T, n) of ``(H + μI) x = rhs`` for rhs (T, n) in Hb's dtype, after :meth:`factor`."""
         G, b = self.G, self.b
-        r = rhs.reshape(G, b)
+        r = np.zeros((G * self.group, self.n), self.dtype)
+        r[:self.T] = rhs
+        r = r.reshape(G, b)
         y = []
         for i in range(G):
             ri = r[i] if i == 0 else r[i] - self.Xs[i - 1].T @ y[i - 1]
@@ -78,4 +113,4 @@ class CPUBlockTri:
         for i in reversed(range(G)):
             yi = y[i] if i == G - 1 else y[i] - self.Xs[i] @ xs[i + 1]
             xs[i] = self.trsv(self.Ls[i], yi, lower=1, trans=1)
-        return np.concatenate(xs)
+        return np.concatenate(xs).reshape(-1, self.n)[:self.T]
