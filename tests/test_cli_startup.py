@@ -97,3 +97,26 @@ def test_sigint_at_any_time_exits_130_without_traceback(tmp_path, when):
         assert err.strip().splitlines()[-1] == "interrupted", err
     assert src.read_bytes() == before
     assert sorted(f.name for f in tmp_path.iterdir()) == ["in.npz"], list(tmp_path.iterdir())
+
+
+def test_refine_run_imports_neither_scipy_ndimage_nor_scipy_linalg(tmp_path):
+    """Start-up (issue 22): a whole `refine` run (PVA-Net cues from the keypoints, the LM solve, the contact IK,
+    writing) loads neither scipy.ndimage (core.gauss smooths in NumPy) nor scipy.linalg's __init__ (core.lapack
+    loads the BLAS/LAPACK wrappers alone), nor torch._dynamo."""
+    from htd_refine.body import SkeletonBody
+    from htd_refine.detect.keypoints import project_coco17
+    from htd_refine.io.npz import save_sequence_npz
+    from tests.helpers.walks import make_walk
+
+    seq = make_walk(90, pose_noise=0.03)  # HMR-like jitter; the keypoints are the clean walk's (+ 2 px)
+    kp = project_coco17(make_walk(90), SkeletonBody("smpl"))
+    kp = (kp + 2.0 * np.random.default_rng(0).normal(size=kp.shape)).astype(np.float32)
+    src = tmp_path / "walk.npz"
+    save_sequence_npz(src, seq.replace(kp2d=kp, kp2d_conf=np.full(kp.shape[:2], 0.9, np.float32)))
+    code = ("import sys\nfrom htd_refine.cli import main\n"
+            f"rc = main(['refine', {str(src)!r}, '-o', {str(tmp_path / 'out.npz')!r}, '--quiet', '--report', {str(tmp_path / 'r.json')!r}])\n"
+            "bad = [m for m in ('scipy.ndimage', 'scipy.linalg', 'torch._dynamo') if m in sys.modules]\n"
+            "print(rc, 'fblas' if 'scipy.linalg._fblas' in sys.modules else 'nofblas', ','.join(bad) or 'none')\n")
+    out = subprocess.run([sys.executable, "-c", code], env=_env(), capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split()[-3:] == ["0", "fblas", "none"], out.stdout[-2000:]
