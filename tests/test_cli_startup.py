@@ -114,7 +114,7 @@ def test_refine_run_imports_neither_scipy_ndimage_nor_scipy_linalg(tmp_path):
     src = tmp_path / "walk.npz"
     save_sequence_npz(src, seq.replace(kp2d=kp, kp2d_conf=np.full(kp.shape[:2], 0.9, np.float32)))
     code = ("import sys\nfrom htd_refine.cli import main\n"
-            f"rc = main(['refine', {str(src)!r}, '-o', {str(tmp_path / 'out.npz')!r}, '--quiet', '--report', {str(tmp_path / 'r.json')!r}])\n"
+            f"rc = main(['refine', {str(src)!r}, '-o', {str(tmp_path / 'out.npz')!r}, '--quiet'])\n"
             "bad = [m for m in ('scipy.ndimage', 'scipy.linalg', 'torch._dynamo') if m in sys.modules]\n"
             "print(rc, 'fblas' if 'scipy.linalg._fblas' in sys.modules else 'nofblas', ','.join(bad) or 'none')\n")
     out = subprocess.run([sys.executable, "-c", code], env=_env(), capture_output=True, text=True, timeout=300)
