@@ -210,3 +210,37 @@ def test_blocktri_cpu_not_positive_definite_raises_for_damped_step():
         f.factor(0.0)
     f.factor(1e4)  # enough damping: factors
     assert torch.isfinite(f.solve(torch.ones(9, 3, dtype=F64))).all()
+
+
+def test_cpu_factor_runs_scipy_openblas_with_torchs_thread_count():
+    """OpenBLAS defaults to one thread per core, 10x the CPU time on these small blocks: the factor and the
+    solve run with torch's thread count and restore OpenBLAS's own afterwards."""
+    from htd_refine.core import lapack
+    from htd_refine.optim.banded import BlockTriFactor
+
+    api = lapack._openblas_threads_api()
+    if api is None:
+        pytest.skip("SciPy's BLAS is not a bundled OpenBLAS here (no thread-count API found)")
+    get, put = api
+    before = get()
+    put(2)
+    seen = []
+    real = lapack.blas_threads.__enter__
+
+    def spy(self):
+        out = real(self)
+        seen.append(get())
+        return out
+
+    try:
+        lapack.blas_threads.__enter__ = spy
+        n0 = torch.get_num_threads()
+        torch.set_num_threads(1)
+        f = BlockTriFactor(random_band(9, n=3))
+        f.factor(0.5)
+        f.solve(torch.ones(9, 3, dtype=F64))
+        assert seen == [1, 1] and get() == 2
+    finally:
+        lapack.blas_threads.__enter__ = real
+        torch.set_num_threads(n0)
+        put(before)

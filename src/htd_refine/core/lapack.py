@@ -46,3 +46,50 @@ def routines():
         from scipy.linalg import blas, lapack
 
         return blas, lapack
+
+
+@functools.lru_cache(maxsize=None)
+def _openblas_threads_api():
+    """(get, set) of the thread count of the OpenBLAS SciPy's wrappers call, or None where it is not found.
+
+    Its default is one thread per core, and on 225×225 blocks every call then synchronises them: 10× the CPU
+    time of one thread on this 2-core machine (``python benchmarks/factor_speed.py`` without OMP_NUM_THREADS)."""
+    import ctypes
+    import glob
+    import os
+
+    import scipy
+
+    routines()  # the wrappers load the library
+    libs = glob.glob(os.path.join(os.path.dirname(scipy.__file__), os.pardir, "scipy.libs", "*openblas*.so*"))
+    for path in libs:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for prefix in ("scipy_openblas", "openblas"):
+            get, put = getattr(lib, f"{prefix}_get_num_threads", None), getattr(lib, f"{prefix}_set_num_threads", None)
+            if get is not None and put is not None:
+                get.restype, put.argtypes = ctypes.c_int, (ctypes.c_int,)
+                return get, put
+    return None
+
+
+class blas_threads:
+    """Run a block with ``n`` OpenBLAS threads in SciPy's BLAS/LAPACK (None or an unknown BLAS: unchanged)."""
+
+    def __init__(self, n):
+        self.n, self.prev = n, None
+
+    def __enter__(self):
+        api = _openblas_threads_api() if self.n is not None else None
+        if api is not None:
+            self.prev = api[0]()
+            if self.prev != self.n:
+                api[1](int(self.n))
+        return self
+
+    def __exit__(self, *exc):
+        api = _openblas_threads_api() if self.prev is not None else None
+        if api is not None and self.prev != self.n:
+            api[1](self.prev)

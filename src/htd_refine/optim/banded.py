@@ -157,7 +157,7 @@ class BlockTriFactor:
             # rounding, about 2x faster here and without the (G,b,b) copies (optim/blocktri_cpu.py)
             from .blocktri_cpu import CPUBlockTri
 
-            self._cpu = CPUBlockTri(Hb.detach().numpy(), group)
+            self._cpu = CPUBlockTri(Hb.detach().numpy(), group, threads=torch.get_num_threads())
             return
         pad = G * group - T
         eye = torch.eye(n, dtype=Hb.dtype, device=Hb.device)

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.lapack import blas_threads
+
 
 def _funcs(dtype: np.dtype):
     from ..core.lapack import routines
@@ -37,8 +39,8 @@ class CPUBlockTri:
     copies of the whole band), so Hb must not change while this object is used; the frames that pad the
     last super-block are identity rows."""
 
-    def __init__(self, Hb: np.ndarray, group: int = 3):
-        self.H, self.group = Hb, group
+    def __init__(self, Hb: np.ndarray, group: int = 3, threads: int = 1):
+        self.H, self.group, self.threads = Hb, group, threads
         self.T, self.n = Hb.shape[0], Hb.shape[2]
         self.G, self.b = -(-self.T // group), group * self.n
         self.dtype = Hb.dtype
@@ -76,6 +78,10 @@ class CPUBlockTri:
 
     def factor(self, mu: float) -> None:
         """Raises ``np.linalg.LinAlgError`` when a pivot block is not positive definite (in Hb's precision)."""
+        with blas_threads(self.threads):  # OpenBLAS's default, one thread per core, costs 10x here
+            self._factor(mu)
+
+    def _factor(self, mu: float) -> None:
         n, g, b = self.n, self.group, self.b
         Ls, Xs = [], []
         X = None
@@ -101,6 +107,10 @@ class CPUBlockTri:
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """x (T, n) of ``(H + μI) x = rhs`` for rhs (T, n) in Hb's dtype, after :meth:`factor`."""
+        with blas_threads(self.threads):
+            return self._solve(rhs)
+
+    def _solve(self, rhs: np.ndarray) -> np.ndarray:
         G, b = self.G, self.b
         r = np.zeros((G * self.group, self.n), self.dtype)
         r[:self.T] = rhs
