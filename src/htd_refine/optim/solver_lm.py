@@ -69,7 +69,8 @@ class LMSettings:
     max_rejects: int = 12  # consecutive rejected steps before giving up
     chord_steps: int = 4  # steps reusing a factorisation after each full iteration (0 = plain LM)
     chord_below: float = 0.5  # ... only once a full step lowered E by less than this fraction
-    #: "blocktri" (default): block-tridiagonal Cholesky in torch, any device, torch's threads;
+    #: "blocktri" (default): block-tridiagonal Cholesky, any device, torch's threads (on the CPU through
+    #: SciPy's BLAS/LAPACK, optim/blocktri_cpu.py; elsewhere in torch);
     #: "banded": LAPACK pbtrf through SciPy (CPU; uses OpenBLAS's own thread count)
     linear_solver: str = "blocktri"
     jacobian: str = "auto"  # "auto", "analytic" (SkeletonBody), "func" (torch.func)
