@@ -67,3 +67,25 @@ def test_resample_roundtrip_is_exact_on_lines():
     x = 3.0 * t_src[:, None] + 1.0
     t_dst = np.arange(19) / 60.0
     np.testing.assert_allclose(_resample(x, t_src, t_dst), 3.0 * t_dst[:, None] + 1.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("T", [250, 40])  # 250: 7 windows of 64 (two batches of WINDOW_BATCH=4); 40: one short
+def test_windows_batched_equal_windows_run_one_by_one(monkeypatch, T):
+    """run_model sends equal-length windows through the network in batches (speed, issue 22); the blended
+    cues equal those of one window per forward to float32 rounding."""
+    import htd_refine.cues.predict as P
+    from htd_refine.cues.pva.checkpoint import load_model
+
+    model, _ = load_model(shipped_model_path(), map_location="cpu")
+    rng = np.random.default_rng(0)
+    kp_feat = rng.normal(size=(T, 17, 4)).astype(np.float32)
+    kp_conf = rng.uniform(0.5, 1.0, size=(T, 17)).astype(np.float32)
+    d = model.config.init_feat_dim
+    init = rng.normal(size=(T, 17, d)).astype(np.float32) if d else None
+    monkeypatch.setattr(P, "WINDOW_BATCH", 4)
+    batched = P.run_model(model, kp_feat, kp_conf, 64, init_feat=init)
+    monkeypatch.setattr(P, "WINDOW_BATCH", 1)
+    single = P.run_model(model, kp_feat, kp_conf, 64, init_feat=init)
+    for a, b in zip(batched, single):
+        assert a.shape == b.shape and np.isfinite(a).all()
+        assert np.abs(a - b).max() <= 1e-5 * max(1.0, np.abs(b).max())
