@@ -20,6 +20,10 @@ functions it imports), so the mesh sits on the shipped skeleton:
    gives its joints, so β moves the mesh with the joints.
 5. Decimation to ``--vertices`` (quadric edge collapse); each kept vertex takes position, weights
    and shape directions from the closest point of the full mesh (barycentric).
+6. The weights of the vertices weighted on a collar or a shoulder are refitted so that linear blend skinning
+   keeps each segment's volume as the arms come down from the T-pose (``scripts/body_mesh_weights.py``; Anny's
+   summed weights fold the armpit in: the upper arm lost up to 25 % of its volume on the tests' walk). The rest
+   mesh, the joints and the shape directions do not change.
 
 Run: ``python scripts/build_body_mesh.py [--vertices 3500] [--samples 400] [--seed 0]``.
 """
@@ -38,6 +42,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "scripts"))
 sys.path.insert(0, str(REPO / "src"))
 
+import body_mesh_weights as bw  # noqa: E402
 import build_skeleton_asset as sk  # noqa: E402
 
 from htd_refine.conventions import SMPL_JOINT_NAMES, SMPL_PARENTS  # noqa: E402
@@ -169,6 +174,24 @@ def body_part(model):
     return body_idx, faces, W / W.sum(1, keepdims=True)
 
 
+def refit_arm_weights(verts, faces, jidx, jw):
+    """Step 6: (joint indices, weights, a summary line) after :func:`body_mesh_weights.refit_weights` on the arm
+    sweeps of the open body (its rest joints; ``verts`` relative to the pelvis, as stored)."""
+    from htd_refine.body import SkeletonBody
+
+    body = SkeletonBody()
+    rest = body.rest_joints().double().numpy()
+    v = verts.astype(np.float64) + rest[0]
+    R, X = bw.training_poses(body)
+    before = bw.worst_volume_change(v, faces, jidx, jw, rest, R, X)
+    jidx, jw = bw.refit_weights(v, faces, jidx, jw, rest, R, X)
+    after = bw.worst_volume_change(v, faces, jidx, jw, rest, R, X)
+    held = list(bw.HELD_SEGMENTS)
+    note = (f"weight refit on {len(R)} arm-sweep frames: worst segment volume change {before[held].max():.1%} -> "
+            f"{after[held].max():.1%} (upper arms {before[[16, 17]].max():.1%} -> {after[[16, 17]].max():.1%})")
+    return jidx, jw, note
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--vertices", type=int, default=3500, help="vertices after decimation")
@@ -234,11 +257,13 @@ def main(argv=None) -> int:
     if mesh.volume < 0:
         ff = ff[:, ::-1]
     mesh = trimesh.Trimesh(verts, ff, process=False)
+    jidx, jw, refit_note = refit_arm_weights(verts, ff, jidx, jw)
 
     source = (
         f"Anny {anny_mod.__version__} (Apache-2.0 code, CC0 MakeHuman data), rig {sk.ANNY_RIG!r}, body part of "
         f"its mesh ({len(V0)} vertices) decimated to {len(verts)}; skinning weights = Anny's summed per SMPL "
-        f"segment, {MAX_INFLUENCES} largest kept; rest = the skeleton's T-pose; shape directions regressed on the "
+        f"segment, {MAX_INFLUENCES} largest kept, refitted around the shoulders to keep the segments' volume "
+        f"(scripts/body_mesh_weights.py); rest = the skeleton's T-pose; shape directions regressed on the "
         f"skeleton's beta over {args.samples} adults (seed {args.seed}); built by scripts/build_body_mesh.py."
     )
     buf = io.BytesIO()
@@ -267,6 +292,7 @@ def main(argv=None) -> int:
     print(f"shape regression residual per vertex: mean {resid.mean() * 1000:.1f} mm, p99 "
           f"{np.percentile(resid, 99) * 1000:.1f} mm, "
           f"max {resid.max() * 1000:.1f} mm; sample beta std {' '.join(f'{s:.2f}' for s in betas.std(0))}")
+    print(refit_note)
     dj = np.asarray(asset["joints_rest"]) - joints0[0].numpy() + pelvis0[0].numpy()
     print(f"mesh neutral vs skeleton asset joints: max {np.abs(dj).max() * 1000:.3f} mm")
     return 0

@@ -114,27 +114,47 @@ def _segment_volumes(v, faces, owner, centres):
     return out
 
 
-def test_limbs_keep_volume_when_walking():
+def _arms_down(T=24, fps=30.0):
+    """Arms lowered from the T-pose to 80° below it, swinging forward and back with the elbows bent (not one of the
+    arm sweeps that scripts/body_mesh_weights.py fits the shoulder weights on)."""
+    bp = np.zeros((T, 21, 3))
+    a = np.linspace(0.0, 1.4, T)
+    s = 0.4 * np.sin(np.linspace(0, 2 * np.pi, T) + 0.5)
+    bp[:, 15, 2], bp[:, 16, 2] = -a, a  # shoulders (16, 17): about z lowers the T-pose arms
+    bp[:, 15, 0], bp[:, 16, 0] = s, -s
+    bp[:, 17, 1], bp[:, 18, 1] = -0.5, 0.5  # elbows
+    R = np.tile(np.diag([1.0, -1.0, -1.0]), (T, 1, 1))
+    K = np.array([[800.0, 0, 480], [0, 800.0, 270], [0, 0, 1]])
+    return MotionSequence(global_orient=np.zeros((T, 3)), body_pose=bp.reshape(T, 63), transl=np.zeros((T, 3)),
+                          R_w2c=R, t_w2c=np.tile([0.0, 1.0, 5.0], (T, 1)), K=K, fps=fps, family="smpl",
+                          image_size=(960, 540))
+
+
+LIMBS = ("left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle", "left_shoulder",
+         "right_shoulder", "left_elbow", "right_elbow")
+
+
+@pytest.mark.parametrize("motion", [_walk, _arms_down])
+def test_limbs_keep_volume(motion):
+    """No limb collapses: every limb segment (thigh, shank, foot, upper arm, forearm) keeps its volume within 10 %
+    of the rest (figures per segment: scripts/limb_volume_study.py)."""
     body = SkeletonBody()
-    seq = _walk()
+    seq = motion()
     m = skinned_mesh(body)
     out = pose_sequence(body, seq)
     posed = skin(m, out.rotmats, out.joints)
     owner = np.array([np.bincount(m.joint_indices[f, 0], minlength=24).argmax() for f in m.faces])
     rest = _segment_volumes(m.vertices, m.faces, owner, m.rest_joints)
-    limbs = [SMPL_JOINT_NAMES.index(n) for n in ("left_hip", "right_hip", "left_knee", "right_knee", "left_elbow",
-                                                 "right_elbow", "left_ankle", "right_ankle")]
-    upper_arms = [SMPL_JOINT_NAMES.index(n) for n in ("left_shoulder", "right_shoulder")]
     J = out.joints.numpy()
     vol = np.array([_segment_volumes(posed[t], m.faces, owner, J[t]) for t in range(seq.num_frames)]) / rest - 1
-    worst = float(np.abs(vol[:, limbs]).max())
-    assert worst < 0.10, f"a limb segment's volume changes by {worst:.1%}"
-    # Known limit (docs/export.md, scripts/limb_volume_study.py): arms lowered from the T-pose rest lose up to ~25 %
-    # of the upper-arm segment's cone volume at the armpit with plain 4-weight LBS (Anny's own rig bound in its
-    # A-pose: ~17 % against the same rest); this bound guards against worse.
-    assert float(np.abs(vol[:, upper_arms]).max()) < 0.30
+    worst = np.abs(vol).max(0)
+    bad = {n: f"{worst[SMPL_JOINT_NAMES.index(n)]:.1%}" for n in LIMBS if worst[SMPL_JOINT_NAMES.index(n)] >= 0.10}
+    assert not bad, f"limb segments whose volume changes by 10 % or more: {bad}"
+    # the torso segments the shoulders blend into do not take the loss instead
+    torso = [SMPL_JOINT_NAMES.index(n) for n in ("left_collar", "right_collar", "spine3", "spine2")]
+    assert worst[torso].max() < 0.15, {SMPL_JOINT_NAMES[j]: f"{worst[j]:.1%}" for j in torso}
     # and the skinned surface follows the skeleton: the posed mesh still encloses every joint
-    for t in (0, 15, 30, 45):
+    for t in range(0, seq.num_frames, max(1, seq.num_frames // 4)):
         assert np.all(winding_numbers(J[t], posed[t], m.faces) > 0.5)
 
 
