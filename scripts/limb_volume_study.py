@@ -127,6 +127,24 @@ def motion_rows(m, ref, R, X, rest):
     return rows
 
 
+def surface_cost(m, pre, R, X) -> str:
+    """What the refit costs the surface on one motion: edge stretch (posed / rest length) of both weightings and
+    how far apart their posed vertices are."""
+    from htd_refine.body.mesh import SkinnedMesh, skin
+
+    e = np.unique(np.sort(np.concatenate((m.faces[:, [0, 1]], m.faces[:, [1, 2]], m.faces[:, [2, 0]])), 1), axis=0)
+    l0 = np.linalg.norm(m.vertices[e[:, 0]] - m.vertices[e[:, 1]], axis=1)
+    posed = {"refitted": skin(m, R, X),
+             "before": skin(SkinnedMesh(m.vertices, m.faces, pre[0], pre[1], m.rest_joints, m.parents), R, X)}
+    parts = []
+    for name, p in posed.items():
+        st = np.linalg.norm(p[:, e[:, 0]] - p[:, e[:, 1]], axis=-1) / l0
+        parts.append(f"{name}: edge stretch {st.min():.2f}-{st.max():.2f}, p99.9 |log| "
+                     f"{np.percentile(np.abs(np.log(st)), 99.9):.2f}")
+    d = np.linalg.norm(posed["refitted"] - posed["before"], axis=-1)
+    return "; ".join(parts) + f"; vertices apart max {d.max() * 1000:.0f} mm, p99 {np.percentile(d, 99) * 1000:.0f} mm"
+
+
 def main() -> int:
     import torch
 
@@ -149,11 +167,13 @@ def main() -> int:
     cols = [SMPL_JOINT_NAMES.index(n) for n in names]
     for label, motion in (("walk", _walk), ("arms down", _arms_down)):
         out = pose_sequence(body, motion())
-        rows = motion_rows(m, ref, out.rotmats.double().numpy(), out.joints.double().numpy(), rest)
+        R, X = out.rotmats.double().numpy(), out.joints.double().numpy()
+        rows = motion_rows(m, ref, R, X, rest)
         print(f"{'worst |volume change|, ' + label:38s}"
               + "".join(f"{n.replace('left_', 'L ').replace('right_', 'R '):>11s}" for n in names))
         for name, v in rows.items():
             print(f"{name:38s}" + "".join(f"{100 * v[j]:10.1f}%" for j in cols))
+        print("  surface, " + surface_cost(m, ref[-1], R, X))
     return 0
 
 
