@@ -52,7 +52,7 @@ def run_one(
     model, _, flag = model.partition("#")
     if flag == "noconf":
         task.load_pva_predictor = lambda: (
-            lambda seq, path: predict_cues(seq, path).replace(vel_conf=None, acc_conf=None)
+            lambda seq, path, **kw: predict_cues(seq, path, **kw).replace(vel_conf=None, acc_conf=None)
         )
     else:
         task.load_pva_predictor = lambda: predict_cues

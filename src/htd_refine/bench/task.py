@@ -90,7 +90,15 @@ def make_cues(gt: GroundTruth, scene, init_seq, cfg: BenchConfig, clip: int, ran
         return cues
     predict_cues = load_pva_predictor()
     seq = init_seq.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf)
-    return predict_cues(seq, cfg.pva_model)
+    return predict_cues(seq, cfg.pva_model, camera=refine_camera(seq))
+
+
+def refine_camera(seq):
+    """(R_w2c, t_w2c) the benchmark's refinement uses (the default camera policy smooths a camera recovered
+    from the roots), or None where it keeps ``seq``'s: a camera-aware PVA-Net predicts in that camera."""
+    from ..optim.camera import policy_camera
+
+    return policy_camera(seq, "auto")
 
 
 def load_pva_predictor():

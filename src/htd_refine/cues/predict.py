@@ -51,6 +51,7 @@ from .boxes import bbox_from_keypoints
 from .cues import Cues
 from .features import camera_features, camera_induced_dynamics, init_features
 from .pva import keypoints_to_pixels, load_model, make_keypoint_features
+from .resample import _resample, _resample_missing, _resample_rotations  # noqa: F401 (re-exported)
 
 SHIPPED_MODEL = "pva_keypoint.pt"
 #: Confidence given to keypoints the network filled in (see module docstring).
@@ -163,30 +164,6 @@ def conf_from_logstd(logstd: np.ndarray, ref: Optional[np.ndarray]) -> np.ndarra
     ls = np.asarray(logstd, np.float64)
     r = np.median(ls, axis=0) if ref is None else np.asarray(ref, np.float64)
     return np.clip(np.exp(2.0 * (r[None] - ls)), MIN_CUE_CONF, 1.0).astype(np.float32)
-
-
-def _resample_rotations(R: np.ndarray, t_src: np.ndarray, t_dst: np.ndarray) -> np.ndarray:
-    """Rotation matrices (T,3,3) at t_src → t_dst: linear blend projected back onto SO(3)."""
-    from scipy.spatial.transform import Rotation
-
-    M = _resample(np.asarray(R, np.float64), t_src, t_dst)
-    u, _, vt = np.linalg.svd(M)
-    d = np.sign(np.linalg.det(u @ vt))
-    u[..., -1] *= d[..., None]
-    return Rotation.from_matrix(u @ vt).as_matrix()
-
-
-def _resample(x: np.ndarray, t_src: np.ndarray, t_dst: np.ndarray) -> np.ndarray:
-    """Linear interpolation along axis 0 from times t_src to t_dst (clamped at the ends)."""
-    i = np.clip(np.searchsorted(t_src, t_dst, side="right") - 1, 0, len(t_src) - 2)
-    w = np.clip((t_dst - t_src[i]) / (t_src[i + 1] - t_src[i]), 0.0, 1.0).reshape(-1, *([1] * (x.ndim - 1)))
-    return (1 - w) * x[i] + w * x[i + 1]
-
-
-def _resample_missing(missing: np.ndarray, t_src: np.ndarray, t_dst: np.ndarray) -> np.ndarray:
-    i = np.clip(np.searchsorted(t_src, t_dst, side="right") - 1, 0, len(t_src) - 2)
-    exact = np.isclose(t_dst, t_src[i])[:, None]
-    return np.where(exact, missing[i], missing[i] | missing[i + 1])
 
 
 def _checked_inputs(kp2d, kp2d_conf, K, fps, init_joints_cam, needs_init: bool, source: str, path: Path):
@@ -457,17 +434,34 @@ def init_joints_from_sequence(seq, body=None) -> np.ndarray:
     return world_to_camera(cw, R, t)
 
 
-def predict_cues(seq, model_path=None, device: str = "cpu", body=None) -> Cues:
+def uses_camera(config) -> bool:
+    """Whether a model reads the camera beyond the init stream's camera-space joints: a camera stream or
+    stabilised dynamics (issue 27). Only such a model takes :func:`predict_cues`'s ``camera``."""
+    return getattr(config, "cam_feat_dim", 0) > 0 or getattr(config, "dyn_frame", "camera") == "stabilised"
+
+
+def predict_cues(seq, model_path=None, device: str = "cpu", body=None, camera=None) -> Cues:
     """PVA-Net cues for a :class:`~htd_refine.sequence.MotionSequence` with 2D keypoints.
 
     ``model_path`` None = the shipped model (:class:`FileNotFoundError` if none is shipped).
     ``body``: the body model that poses ``seq`` (for the second input stream; default the
     skeleton body of ``seq.family``).
+    ``camera``: ``(R_w2c (T,3,3), t_w2c (T,3))``, world→OpenCV camera, metres — the camera the optimiser
+    refines with (after its smoothing policy), or None for ``seq``'s own. Only a camera-aware model
+    (:func:`uses_camera`) takes it, for its camera features, the camera share it adds back to stabilised
+    dynamics and its init joints, so that the cues are camera-space in the very camera E_V / E_A use; a
+    camera-frame model (the shipped one) reads ``seq``'s camera as it was trained to.
     """
     src = str(seq.meta.get("source", "sequence"))
     if seq.kp2d is None:
         raise InputError(f"{src}: no 2D keypoints (field 'kp2d'); PVA-Net needs COCO-17 detections")
     model, _ = _load(resolve_model_path(model_path), device)
+    if camera is not None and uses_camera(model.config):
+        R, t = (np.asarray(a, np.float64) for a in camera)
+        if R.shape != (seq.num_frames, 3, 3) or t.shape != (seq.num_frames, 3):
+            raise ValueError(f"{src}: camera for the cues must be (T,3,3), (T,3) with T = {seq.num_frames}, "
+                             f"got {R.shape}, {t.shape}")
+        seq = seq.replace(R_w2c=R.astype(seq.R_w2c.dtype), t_w2c=t.astype(seq.t_w2c.dtype))
     init = init_joints_from_sequence(seq, body) if model.config.init_feat_dim > 0 else None
     return predict_from_keypoints(
         seq.kp2d,
@@ -485,6 +479,7 @@ def predict_cues(seq, model_path=None, device: str = "cpu", body=None) -> Cues:
 
 __all__ = [
     "predict_cues",
+    "uses_camera",
     "predict_from_keypoints",
     "conf_from_logstd",
     "MIN_CUE_CONF",

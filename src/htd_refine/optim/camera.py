@@ -127,6 +127,16 @@ def apply_camera_policy(seq: MotionSequence, setting="auto") -> tuple[MotionSequ
     return smooth_camera(seq, sigma), info
 
 
+def policy_camera(seq: MotionSequence, setting="auto"):
+    """``(R_w2c, t_w2c)`` the camera policy gives ``seq`` (world→OpenCV camera, m), or None where it leaves the
+    camera as it is — the camera a camera-aware PVA-Net predicts its cues in (issue 27)."""
+    sigma = camera_smoothing_sigma(setting, seq)
+    if sigma <= 0 or seq.num_frames < 3:
+        return None
+    s = smooth_camera(seq, sigma)
+    return s.R_w2c, s.t_w2c
+
+
 def smooth_camera(seq: MotionSequence, sigma_frames: float = 3.0) -> MotionSequence:
     """The sequence with its world-to-camera extrinsics low-passed over time (σ in frames)."""
     if sigma_frames <= 0 or seq.num_frames < 3:

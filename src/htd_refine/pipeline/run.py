@@ -95,6 +95,11 @@ def _solve_one(job: RefineJob, seq, body, cues, cue_kind: str):
     return refine_windowed(seq, body, cues, cfg, window=s.window)  # one piece (refine()) up to 1,500 frames
 
 
+def _smooths(solve) -> bool:
+    """Whether the solve applies its camera policy (the optimiser's camera_step: iterations or post-processing)."""
+    return bool(solve.iters is None or solve.iters > 0 or solve.postproc)
+
+
 def _refine_one(job: RefineJob, notes: _Log) -> RefineFileResult:
     from ..body import pose_sequence
     from ..io.validate import check_finite_motion
@@ -108,7 +113,8 @@ def _refine_one(job: RefineJob, notes: _Log) -> RefineFileResult:
 
         check_fits(seq.num_frames, o.solve.window, o.solve.solver, str(job.input))
     body, (seq,), (kp_info,), (shape_msg,) = _prepare(job, [seq], notes)
-    cues, cue_kind = resolve_cues(o.cues, seq, o.runtime.device, body, o.read.video, log=notes)
+    cues, cue_kind = resolve_cues(o.cues, seq, o.runtime.device, body, o.read.video, log=notes,
+                                  camera_smoothing=o.solve.camera_smoothing if _smooths(o.solve) else None)
     result = _solve_one(job, seq, body, cues, cue_kind)
     out = pose_sequence(body, result.sequence)
     rs = result.sequence  # nothing non-finite is ever written (exit 2 instead, naming -o and the field)

@@ -100,12 +100,24 @@ def make_body(body: BodyOptions, family: str, device: str = "cpu"):
     return b.to(device)
 
 
+def cue_camera(seq, camera_smoothing):
+    """``(R_w2c, t_w2c)`` the optimiser will refine ``seq`` with (its camera policy, :mod:`htd_refine.optim.camera`),
+    or None when the policy leaves the camera as it is. A camera-aware PVA-Net predicts its cues in this camera."""
+    if camera_smoothing is None:
+        return None
+    from ..optim.camera import policy_camera
+
+    return policy_camera(seq, camera_smoothing)
+
+
 def resolve_cues(cues: CueOptions, seq, device: str = "cpu", body=None, video: Optional[PathLike] = None,
-                 log: Log = _quiet):
+                 log: Log = _quiet, camera_smoothing=None):
     """``(Cues, kind)`` for a sequence from ``cues.spec``: auto | pva | none | path of a cues npz.
 
     kind: "pva" (PVA-Net on the input's keypoints), "kp2d" (the keypoints alone), "none" or "file".
     video: the job's video option (only to word the note for an input without keypoints).
+    camera_smoothing: the job's camera policy (None = the input's camera): a camera-aware PVA-Net then
+    predicts in the camera the optimiser refines with (:func:`cue_camera`).
     """
     from ..cues.cues import Cues, cues_from_sequence, load_cues_npz
 
@@ -117,7 +129,8 @@ def resolve_cues(cues: CueOptions, seq, device: str = "cpu", body=None, video: O
             try:
                 from ..cues.predict import predict_cues
 
-                return predict_cues(seq, model_path=cues.pva_model, device=device, body=body), "pva"
+                cam = cue_camera(seq, camera_smoothing)
+                return predict_cues(seq, model_path=cues.pva_model, device=device, body=body, camera=cam), "pva"
             except (ImportError, FileNotFoundError) as e:
                 if spec == "pva":
                     raise

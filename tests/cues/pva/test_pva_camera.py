@@ -146,3 +146,32 @@ def test_train_cli_finetunes_with_camera_regimes(tmp_path):
     m, extra = load_model(res.model_path)
     assert m.config.cam_feat_dim == CAM_FEAT_DIM and m.config.uncertainty and extra["parent"]["path"] == str(path)
     assert "L_Vu" in extra["val_loss"] and len(extra["logstd_ref_vel"]) == 17
+
+
+def test_predict_cues_takes_the_optimisers_camera_only_for_a_camera_aware_model(tmp_path):
+    """``predict_cues(camera=...)``: a camera-aware model predicts in the given camera (the one E_V / E_A use
+    after the camera policy), exactly as if the sequence carried it; a camera-frame model ignores it."""
+    from htd_refine.conventions import CAMERA_FROM_ROOTS
+    from htd_refine.cues.predict import predict_cues
+    from htd_refine.cues.pva import save_model
+    from htd_refine.optim.camera import policy_camera
+    from tests.helpers.walks import shaky_walk
+
+    path, cfg = _parent(tmp_path)
+    child = _child(path, cfg, cam_feat_dim=CAM_FEAT_DIM, dyn_frame="stabilised", uncertainty=True)
+    with torch.no_grad():  # a camera stream that does something
+        for p in child.encoder.cam_mlp.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    cpath = save_model(tmp_path / "child.pt", child.eval(), extra={"window": 32, "fps": FPS})
+    seq = shaky_walk(T=70, shake_deg=1.5, shake_m=0.02, meta={"camera": CAMERA_FROM_ROOTS})
+    kp = np.einsum("tij,tnj->tni", seq.K, np.random.default_rng(0).normal(0, 0.2, (70, 17, 3)) + [0, 0, 4])
+    seq = seq.replace(kp2d=(kp[..., :2] / kp[..., 2:]).astype(np.float32), kp2d_conf=np.ones((70, 17), np.float32))
+    cam = policy_camera(seq, "auto")
+    assert cam is not None and not np.allclose(cam[0], seq.R_w2c, atol=1e-4)  # smoothing moved it
+    a = predict_cues(seq, cpath, camera=cam)
+    b = predict_cues(seq.replace(R_w2c=cam[0].astype(np.float32), t_w2c=cam[1].astype(np.float32)), cpath)
+    c = predict_cues(seq, cpath)
+    assert np.allclose(a.vel, b.vel, atol=1e-5) and np.allclose(a.acc, b.acc, atol=1e-4)
+    assert not np.allclose(a.acc, c.acc, atol=1e-2)  # the camera share differs with the camera
+    p0, p1 = predict_cues(seq, path), predict_cues(seq, path, camera=cam)
+    assert np.array_equal(p0.vel, p1.vel) and np.array_equal(p0.acc, p1.acc)
