@@ -34,9 +34,12 @@ P_NOMINAL = (0.2, 0.4, 0.5, 0.6, 0.8, 0.9, 0.95, 0.99)
 
 
 def collect(model: str, mocap: str, draws: int, regimes) -> dict:
+    """Per joint-frame-axis errors, predicted scales and camera-induced shares of ``model`` on CMU 131, flat
+    arrays with their regime, clip index and joint (``{"vel": {...}, "acc": {...}}``)."""
     from htd_refine.bench.gt_cache import load_gt_pool
     from htd_refine.bench.pva_data import WindowConfig, film_clip
     from htd_refine.commands.train_pva import retarget_config
+    from htd_refine.cues.features import camera_induced_dynamics
     from htd_refine.cues.predict import _load, predict_from_keypoints, resolve_model_path
 
     path = resolve_model_path(None if model == "shipped" else model)
@@ -46,7 +49,8 @@ def collect(model: str, mocap: str, draws: int, regimes) -> dict:
     rcfg = retarget_config(argparse.Namespace(), extra)
     pool = load_gt_pool(mocap, ["cmu_131_bvh"], None, cfg=rcfg, progress=False)
     cfg = WindowConfig(augment=False, camera_stream=True)
-    out = {k: {"err": [], "std": [], "regime": []} for k in ("vel", "acc")}
+    keys = ("err", "std", "ind", "regime", "clip", "joint")
+    out = {k: {n: [] for n in keys} for k in ("vel", "acc")}
     for ci, g in enumerate(pool):
         for ri, regime in enumerate(regimes):
             for d in range(draws):
@@ -55,25 +59,36 @@ def collect(model: str, mocap: str, draws: int, regimes) -> dict:
                                                    init_joints_cam=film["init_cam"], R_w2c=film["R_est"],
                                                    t_w2c=film["t_est"], return_std=True)
                 T = film["frames"]
+                cam = [np.asarray(film[n], np.float64) for n in ("init_cam", "R_est", "t_est")]
+                ind = dict(zip(("vel", "acc"), camera_induced_dynamics(*cam, g.fps)))
                 truth = {"vel": film.get("vel_cam", film["vel"]), "acc": film.get("acc_cam", film["acc"])}
                 rows = {"vel": slice(1, T), "acc": slice(1, T - 1)}
                 for k in ("vel", "acc"):
                     e = (getattr(cues, k) - truth[k])[rows[k]]
                     s = std[f"{k}_std"][rows[k]]
                     ok = np.isfinite(e) & np.isfinite(s)
-                    out[k]["err"].append(e[ok])
-                    out[k]["std"].append(s[ok])
-                    out[k]["regime"] += [regime] * int(ok.sum())
-    return {k: {"err": np.concatenate(v["err"]), "std": np.concatenate(v["std"]), "regime": np.array(v["regime"])}
-            for k, v in out.items()} | {"_path": str(path)}
+                    o = out[k]
+                    o["err"].append(e[ok])
+                    o["std"].append(s[ok])
+                    o["ind"].append(ind[k][rows[k]][ok])
+                    o["joint"].append(np.broadcast_to(np.arange(17)[None, :, None], e.shape)[ok])
+                    o["regime"].append(np.full(int(ok.sum()), regime))
+                    o["clip"].append(np.full(int(ok.sum()), ci))
+    res = {k: {n: np.concatenate(v[n]) for n in keys} for k, v in out.items()}
+    return res | {"_path": str(path), "_nu": {k: (extra.get("calibration") or {}).get(k, {}).get("nu")
+                                             for k in ("vel", "acc")}}
 
 
-def calibration(err: np.ndarray, std: np.ndarray) -> dict:
+def calibration(err: np.ndarray, std: np.ndarray, nu=None) -> dict:
+    """Coverage, σ-decile quantiles and rank correlation; ``nu`` None: Gaussian ``std``, else Student-t scale."""
     from scipy.stats import norm, spearmanr
 
+    from htd_refine.cues.calibration import t_quantile
+
+    q = (lambda p: norm.ppf(0.5 + p / 2)) if nu is None else (lambda p: t_quantile(p, nu))
     a = np.abs(err)
     z = a / np.maximum(std, 1e-9)
-    cover = {p: float(np.mean(z <= norm.ppf(0.5 + p / 2))) for p in P_NOMINAL}
+    cover = {p: float(np.mean(z <= q(p))) for p in P_NOMINAL}
     edges = np.quantile(std, np.linspace(0, 1, 11))
     bins = []
     for i in range(10):
@@ -81,10 +96,45 @@ def calibration(err: np.ndarray, std: np.ndarray) -> dict:
         if m.sum() < 10:
             continue
         s = float(np.median(std[m]))
-        bins.append({"std": s, "pred_median": 0.674 * s, "actual_median": float(np.median(a[m])),
-                     "pred_p90": 1.645 * s, "actual_p90": float(np.quantile(a[m], 0.9)), "n": int(m.sum())})
+        bins.append({"std": s, "pred_median": q(0.5) * s, "actual_median": float(np.median(a[m])),
+                     "pred_p90": q(0.9) * s, "actual_p90": float(np.quantile(a[m], 0.9)), "n": int(m.sum())})
     rho = float(spearmanr(std, a).statistic)
     return {"coverage": cover, "bins": bins, "spearman": rho, "n": int(a.size)}
+
+
+def fit_and_write(data: dict, model: str, out: str, fit_clips, fit_regimes) -> dict:
+    """Fit :func:`htd_refine.cues.calibration.fit_calibration` on (fit_clips × fit_regimes) and write ``model``
+    with ``extra['calibration']`` to ``out``; returns the calibration."""
+    import torch
+
+    from htd_refine.cues.calibration import calibrated_scale, t_variance_factor
+    from htd_refine.cues.calibration import fit_calibration as fit
+    from htd_refine.cues.predict import resolve_model_path
+    from htd_refine.io.atomic import atomic_path
+
+    cal = {}
+    for k in ("vel", "acc"):
+        d = data[k]
+        m = np.isin(d["clip"], fit_clips) & np.isin(d["regime"], fit_regimes)
+        p = fit(d["err"][m], d["std"][m], d["ind"][m])
+        tri = m & (d["regime"] == "tripod")
+        var = calibrated_scale(d["std"][tri], d["ind"][tri], p) ** 2 * t_variance_factor(p["nu"])
+        p["ref"] = [float(np.median(var[d["joint"][tri] == j])) for j in range(17)]
+        p["fit_on"] = {"clips": [int(c) for c in fit_clips], "regimes": list(fit_regimes)}
+        cal[k] = p
+    path = resolve_model_path(None if model == "shipped" else model)
+    payload = torch.load(path, map_location="cpu", weights_only=True)
+    payload["extra"] = {**payload.get("extra", {}), "calibration": cal}
+    with atomic_path(out) as tmp:
+        torch.save(payload, tmp)
+    return cal
+
+
+def apply_calibration(data: dict, cal: dict) -> dict:
+    """``data`` with its raw std replaced by the calibrated Student-t scale (what the written model predicts)."""
+    from htd_refine.cues.calibration import calibrated_scale
+
+    return {k: {**data[k], "std": calibrated_scale(data[k]["std"], data[k]["ind"], cal[k])} for k in ("vel", "acc")}
 
 
 def plot(res: dict, path: str, title: str) -> None:
@@ -132,35 +182,20 @@ def plot(res: dict, path: str, title: str) -> None:
     fig.savefig(path, dpi=110)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--model", required=True)
-    ap.add_argument("--mocap", default="../shared/data/mocap")
-    ap.add_argument("--draws", type=int, default=2)
-    ap.add_argument("--regimes", default="all")
-    ap.add_argument("--plot", default=None)
-    ap.add_argument("--json", default=None)
-    args = ap.parse_args(argv)
-    import torch
-
-    torch.set_num_threads(1)
-    from htd_refine.bench.scenes import CAMERA_REGIMES
-
-    if not os.path.isdir(os.path.join(args.mocap, "cmu_131_bvh")):
-        print(f"{args.mocap}: needs the cmu_131_bvh folder", file=sys.stderr)
-        return 2
-    regimes = list(CAMERA_REGIMES) if args.regimes == "all" else args.regimes.split(",")
-    data = collect(args.model, args.mocap, args.draws, regimes)
-    command = "python benchmarks/pva_calibration.py " + shlex.join(sys.argv[1:] if argv is None else argv)
-    machine = f"{platform.machine()} {os.cpu_count()} CPU cores, torch {torch.__version__}, 1 thread"
-    res = {"command": command, "machine": machine, "model": data["_path"]}
+def summarize(data: dict, regimes, nu: dict, mask: dict | None = None) -> dict:
+    """Calibration figures per kind (pooled and per regime) over the joint-frames in ``mask`` (all if None)."""
+    res = {}
     for k in ("vel", "acc"):
-        res[k] = calibration(data[k]["err"], data[k]["std"])
-        res[k]["by_regime"] = {
-            g: calibration(data[k]["err"][data[k]["regime"] == g], data[k]["std"][data[k]["regime"] == g])["coverage"]
-            for g in regimes
-        }
-    print(f"`{command}`\n{machine}\n")
+        d = data[k]
+        m = np.ones(len(d["err"]), bool) if mask is None else mask[k]
+        res[k] = calibration(d["err"][m], d["std"][m], nu.get(k))
+        res[k]["by_regime"] = {g: calibration(d["err"][m & (d["regime"] == g)], d["std"][m & (d["regime"] == g)],
+                                              nu.get(k))["coverage"] for g in regimes if (m & (d["regime"] == g)).any()}
+    return res
+
+
+def print_summary(res: dict, title: str) -> None:
+    print(f"\n## {title}")
     for k in ("vel", "acc"):
         r = res[k]
         print(f"{k}: {r['n']} joint-frame-axes; Spearman(σ, |e|) = {r['spearman']:.3f}")
@@ -172,29 +207,67 @@ def main(argv=None) -> int:
                 f"  σ {b['std']:.3f}: median |e| predicted {b['pred_median']:.3f} actual {b['actual_median']:.3f}; "
                 f"p90 predicted {b['pred_p90']:.3f} actual {b['actual_p90']:.3f} (n {b['n']})"
             )
+
+
+def _jsonable(res: dict) -> dict:
+    return {k: {**r, "coverage": {str(p): v for p, v in r["coverage"].items()},
+                "by_regime": {g: {str(p): v for p, v in c.items()} for g, c in r["by_regime"].items()}}
+            for k, r in res.items()}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--model", required=True)
+    ap.add_argument("--mocap", default="../shared/data/mocap")
+    ap.add_argument("--draws", type=int, default=2)
+    ap.add_argument("--regimes", default="all")
+    ap.add_argument("--plot", default=None)
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--fit", default=None, metavar="OUT.pt",
+                    help="fit the post-hoc calibration (htd_refine.cues.calibration) on CMU 131_01/02 under the "
+                         "training regimes, write the model with it to OUT.pt and report on the rest (131_03, orbit)")
+    args = ap.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    from htd_refine.bench.scenes import CAMERA_REGIMES, TRAIN_REGIMES
+
+    if not os.path.isdir(os.path.join(args.mocap, "cmu_131_bvh")):
+        print(f"{args.mocap}: needs the cmu_131_bvh folder", file=sys.stderr)
+        return 2
+    regimes = list(CAMERA_REGIMES) if args.regimes == "all" else args.regimes.split(",")
+    data = collect(args.model, args.mocap, args.draws, regimes)
+    command = "python benchmarks/pva_calibration.py " + shlex.join(sys.argv[1:] if argv is None else argv)
+    machine = (f"{platform.machine()} {os.cpu_count()} CPU cores, torch {torch.__version__}, 1 thread, "
+               f"load {os.getloadavg()[0]:.1f}")
+    print(f"`{command}`\n{machine}")
+    out = {"command": command, "machine": machine, "model": data["_path"]}
+    nu = {k: v for k, v in data["_nu"].items() if v}
+    title = "held-out CMU 131"
+    if args.fit:
+        fit_clips, fit_regimes = (0, 1), [r for r in TRAIN_REGIMES if r in regimes]
+        held = {k: ~(np.isin(data[k]["clip"], fit_clips) & np.isin(data[k]["regime"], fit_regimes))
+                for k in ("vel", "acc")}
+        raw = summarize(data, regimes, {}, held)
+        print_summary(raw, "raw heads (Gaussian), held out of the fit: 131_03 every regime, orbit every clip")
+        cal = fit_and_write(data, args.model, args.fit, fit_clips, fit_regimes)
+        for k in ("vel", "acc"):
+            print(f"{k} calibration: " + ", ".join(f"{n} {cal[k][n]:.4g}" for n in ("a", "b", "c", "nu")))
+        data = {**data, **apply_calibration(data, cal)}
+        nu = {k: cal[k]["nu"] for k in ("vel", "acc")}
+        res = summarize(data, regimes, nu, held)
+        title = "calibrated (Student-t), held out of the fit: 131_03 every regime, orbit every clip"
+        out |= {"raw": _jsonable(raw), "calibration": cal, "written": args.fit}
+    else:
+        res = summarize(data, regimes, nu)
+    print_summary(res, title)
+    out |= _jsonable(res)
     if args.plot:
-        plot(
-            res, args.plot, f"PVA-Net uncertainty on held-out CMU 131, regimes {', '.join(regimes)}, {args.draws} draws"
-        )
+        plot(res, args.plot, f"PVA-Net uncertainty, {title}; regimes {', '.join(regimes)}, {args.draws} draws")
     if args.json:
         from htd_refine.io.atomic import save_json
 
-        save_json(
-            args.json,
-            {
-                **res,
-                "vel": {
-                    **res["vel"],
-                    "coverage": {str(k): v for k, v in res["vel"]["coverage"].items()},
-                    "by_regime": {g: {str(k): v for k, v in c.items()} for g, c in res["vel"]["by_regime"].items()},
-                },
-                "acc": {
-                    **res["acc"],
-                    "coverage": {str(k): v for k, v in res["acc"]["coverage"].items()},
-                    "by_regime": {g: {str(k): v for k, v in c.items()} for g, c in res["acc"]["by_regime"].items()},
-                },
-            },
-        )
+        save_json(args.json, out)
     return 0
 
 

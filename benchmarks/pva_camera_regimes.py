@@ -44,7 +44,8 @@ INIT_TITLES = {"tram": "TRAM-like", "gvhmr": "GVHMR-like", "human3r": "Human3R-l
 def run_one(
     test, model: str, seed: int, regimes, inits, iters: int, max_frames: int, source: str, methods=METHODS
 ) -> dict:
-    """One seed of one model; ``MODEL#noconf`` = that model with its vel_conf / acc_conf dropped (all ones)."""
+    """One seed of one model; ``MODEL#noconf`` = that model with its vel_conf / acc_conf dropped (all ones),
+    ``MODEL#gate`` / ``MODEL#gateall`` = with ``predict_cues(gate="camera" | "all")`` (htd_refine.cues.gate)."""
     import htd_refine.bench.task as task
     from htd_refine.bench.runner import BenchConfig, run_benchmark
     from htd_refine.cues.predict import predict_cues
@@ -54,6 +55,11 @@ def run_one(
         task.load_pva_predictor = lambda: (
             lambda seq, path, **kw: predict_cues(seq, path, **kw).replace(vel_conf=None, acc_conf=None)
         )
+    elif flag in ("gate", "gateall"):  # the cue gates of htd_refine.cues.gate ("camera" / "all")
+        how = "camera" if flag == "gate" else "all"
+        task.load_pva_predictor = lambda: (lambda seq, path, **kw: predict_cues(seq, path, gate=how, **kw))
+    elif flag:
+        raise SystemExit(f"unknown model flag #{flag} (known: #noconf, #gate, #gateall)")
     else:
         task.load_pva_predictor = lambda: predict_cues
 

@@ -48,6 +48,8 @@ import torch
 from ..conventions import world_to_camera
 from ..core.errors import InputError
 from .boxes import bbox_from_keypoints
+from .calibration import MIN_CUE_CONF, conf_from_logstd  # noqa: F401 (re-exported)
+from .calibration import uncertainty_outputs as _uncertainty
 from .cues import Cues
 from .features import camera_features, camera_induced_dynamics, init_features
 from .pva import keypoints_to_pixels, load_model, make_keypoint_features
@@ -151,19 +153,6 @@ def run_model(model, kp_feat: np.ndarray, kp_conf: np.ndarray, window: int, stri
         return res + (None, None)
     return res + ((acc_lv / wsum[1, :, None]).astype(np.float32), (acc_la / wsum[2, :, None]).astype(np.float32))
 
-
-#: Floor of the cue confidences from the uncertainty heads (a cue is down-weighted, never switched off).
-MIN_CUE_CONF = 0.05
-
-
-def conf_from_logstd(logstd: np.ndarray, ref: Optional[np.ndarray]) -> np.ndarray:
-    """Cue weights (T,17) in [MIN_CUE_CONF, 1] from the predicted log std (T,17): inverse variance
-    relative to ``ref`` (17,) (the model's typical log std on tripod training windows, ``extra``), so a
-    joint-frame the network expects to get wrong weighs less, and a typical one keeps E_V / E_A's
-    tuned weight. ``ref`` None: the sequence's own per-joint median."""
-    ls = np.asarray(logstd, np.float64)
-    r = np.median(ls, axis=0) if ref is None else np.asarray(ref, np.float64)
-    return np.clip(np.exp(2.0 * (r[None] - ls)), MIN_CUE_CONF, 1.0).astype(np.float32)
 
 
 def _checked_inputs(kp2d, kp2d_conf, K, fps, init_joints_cam, needs_init: bool, source: str, path: Path):
@@ -312,18 +301,6 @@ def _cues_meta(source, path, model, extra, window, use_head, needs_init, fps, ne
     return meta
 
 
-def _uncertainty(lsv, lsa, extra, model, return_std):
-    """Cue confidences from the uncertainty heads' log-std (None without them) and, on request, the std itself."""
-    vconf = aconf = vstd = astd = None
-    if lsv is not None:
-        vconf = conf_from_logstd(lsv, extra.get("logstd_ref_vel"))
-        aconf = conf_from_logstd(lsa, extra.get("logstd_ref_acc"))
-        if return_std:
-            vstd = np.exp(lsv.astype(np.float64))[..., None] * model.stats.vel_std.double().cpu().numpy()[None]
-            astd = np.exp(lsa.astype(np.float64))[..., None] * model.stats.acc_std.double().cpu().numpy()[None]
-    return vconf, aconf, vstd, astd
-
-
 def _output_keypoints(use_head, kp_px, kp0, conf, missing, model):
     """The output keypoints (px) and confidences: the network's refined ones, or the detections passed through."""
     if use_head:
@@ -394,11 +371,13 @@ def predict_from_keypoints(
     kp_n, vel, acc, lsv, lsa = run_model(
         model, feat, conf_net, window, device=device, init_feat=ifeat, cam_feat=cfeat, return_logstd=True
     )
-    if stabilised:  # back to each frame's camera: add the camera's own share (cues.features)
+    vi = ai = None
+    if needs_cam or stabilised:
         vi, ai = camera_induced_dynamics(init_net, R_net, t_cam_net, net_fps)
+    if stabilised:  # back to each frame's camera: add the camera's own share (cues.features)
         vel = (vel + vi).astype(np.float32)
         acc = (acc + ai).astype(np.float32)
-    vconf, aconf, vstd, astd = _uncertainty(lsv, lsa, extra, model, return_std)
+    vconf, aconf, vstd, astd = _uncertainty(lsv, lsa, extra, model, return_std, (vi, ai))
     use_head = bool(extra.get("use_kp_head", True)) if use_kp_head is None else bool(use_kp_head)
     kp_px = keypoints_to_pixels(torch.from_numpy(kp_n), torch.from_numpy(center), torch.from_numpy(side)).numpy()
     if resampled:  # back to the input frames (see the module doc for the half-frame shift of vel)
@@ -434,13 +413,17 @@ def init_joints_from_sequence(seq, body=None) -> np.ndarray:
     return world_to_camera(cw, R, t)
 
 
+#: Settings of :func:`predict_cues`'s ``gate``.
+GATES = ("off", "camera", "all")
+
+
 def uses_camera(config) -> bool:
     """Whether a model reads the camera beyond the init stream's camera-space joints: a camera stream or
     stabilised dynamics (issue 27). Only such a model takes :func:`predict_cues`'s ``camera``."""
     return getattr(config, "cam_feat_dim", 0) > 0 or getattr(config, "dyn_frame", "camera") == "stabilised"
 
 
-def predict_cues(seq, model_path=None, device: str = "cpu", body=None, camera=None) -> Cues:
+def predict_cues(seq, model_path=None, device: str = "cpu", body=None, camera=None, gate: str = "off") -> Cues:
     """PVA-Net cues for a :class:`~htd_refine.sequence.MotionSequence` with 2D keypoints.
 
     ``model_path`` None = the shipped model (:class:`FileNotFoundError` if none is shipped).
@@ -451,6 +434,10 @@ def predict_cues(seq, model_path=None, device: str = "cpu", body=None, camera=No
     (:func:`uses_camera`) takes it, for its camera features, the camera share it adds back to stabilised
     dynamics and its init joints, so that the cues are camera-space in the very camera E_V / E_A use; a
     camera-frame model (the shipped one) reads ``seq``'s camera as it was trained to.
+    ``gate`` (:mod:`htd_refine.cues.gate`): "off"; "camera": a camera-frame model's ``acc_conf`` times
+    :func:`~htd_refine.cues.gate.camera_share_gate` (1 on a tripod: bit-identical cues; a camera-aware model is
+    left alone); "all": also ``vel_conf`` / ``acc_conf`` times :func:`~htd_refine.cues.gate.keypoint_gate`
+    (cues that explain the detections' motion worse than the init does weigh less), in the camera E_V / E_A use.
     """
     src = str(seq.meta.get("source", "sequence"))
     if seq.kp2d is None:
@@ -463,7 +450,7 @@ def predict_cues(seq, model_path=None, device: str = "cpu", body=None, camera=No
                              f"got {R.shape}, {t.shape}")
         seq = seq.replace(R_w2c=R.astype(seq.R_w2c.dtype), t_w2c=t.astype(seq.t_w2c.dtype))
     init = init_joints_from_sequence(seq, body) if model.config.init_feat_dim > 0 else None
-    return predict_from_keypoints(
+    cues = predict_from_keypoints(
         seq.kp2d,
         seq.kp2d_conf,
         seq.K,
@@ -475,6 +462,22 @@ def predict_cues(seq, model_path=None, device: str = "cpu", body=None, camera=No
         R_w2c=seq.R_w2c,
         t_w2c=seq.t_w2c,
     )
+    if gate not in GATES:
+        raise ValueError(f"gate must be one of {GATES}, got {gate!r}")
+    if gate == "off" or init is None:
+        return cues
+    from .gate import apply_gate, camera_share_gate, keypoint_gate
+
+    X = init
+    if camera is not None and not uses_camera(model.config):  # the init joints in the optimiser's camera
+        X = world_to_camera(np.einsum("tji,tnj->tni", np.asarray(seq.R_w2c, np.float64),
+                                      init - np.asarray(seq.t_w2c, np.float64)[:, None]), *camera)
+    g, info = keypoint_gate(seq.kp2d, seq.kp2d_conf, seq.K, X, cues.vel, seq.fps) if gate == "all" else (1.0, {})
+    g_acc = 1.0
+    if not uses_camera(model.config):  # a camera-frame model guesses the camera's share of the acceleration
+        g_acc, ia = camera_share_gate(X, *(camera if camera is not None else (seq.R_w2c, seq.t_w2c)), seq.fps)
+        info = {**info, **ia}
+    return apply_gate(cues, g, info, g_acc)
 
 
 __all__ = [

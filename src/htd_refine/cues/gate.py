@@ -1,0 +1,120 @@
+"""A per-sequence gate on PVA-Net's velocity / acceleration cues: do they explain the keypoints' motion?
+
+Why (issue 27): for a smooth, accurate initialization (GVHMR-like) the cues only help if they are better
+than the init's own dynamics; under a camera the network misreads they are worse, and E_V / E_A then pull
+a good motion away from the truth (full method worse than keypoints only). Neither the cues' truth nor the
+init's is known at inference, but the 2D detections are an independent witness of the camera-space motion:
+
+* observed image velocity of each joint, ``u̇_obs = Δkp2d · fps`` (px/s);
+* what a camera-space velocity ``V`` (m/s) predicts for it through the projection's Jacobian at the init's
+  camera-space joints ``X``: ``u̇ = f (V_xy − x̂ V_z) / Z`` with ``x̂ = X_xy / Z``;
+* the residual of the cue's prediction ``e_cue`` and of the init's own velocity ``e_init`` (backward
+  difference of ``X``), both low-passed alike (Gaussian σ = :data:`SMOOTH_FRAMES`, so that the detector's
+  white noise does not swamp the comparison), confidence-weighted mean squares over joint-frames.
+
+Gate ``g = clip((e_init² + ε) / (e_cue² + ε), 0.05, 1)``: 1 when the cues explain the keypoints at least as well as
+the init does (a noisy TRAM-like init, a good cue — nothing changes), below 1 by the square of how much worse
+they are. ``vel_conf`` and ``acc_conf`` are multiplied by ``g`` (one factor for both: an acceleration cue
+whose velocities disagree with the image is not trusted either). Detector noise enters both residuals alike,
+so it pulls ``g`` towards 1 (never gates on noise alone).
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+#: Temporal low-pass (Gaussian σ, frames at the input rate) of both residuals.
+SMOOTH_FRAMES = 2.0
+#: Keypoints below this confidence (in either frame of a difference) do not vote.
+MIN_CONF = 0.3
+#: Floor of the gate (as the uncertainty weights': a cue is down-weighted, never switched off).
+MIN_GATE = 0.05
+#: (px/s)²: keeps the ratio finite on a still person.
+EPS_PX2 = 25.0
+
+
+def image_velocity(X: np.ndarray, V: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """(T,J,2) px/s: the image velocity that camera-space velocity ``V`` (T,J,3) m/s gives at camera-space
+    points ``X`` (T,J,3) m under intrinsics ``K`` (T,3,3) or (3,3)."""
+    K = np.broadcast_to(np.asarray(K, np.float64), (len(X), 3, 3))
+    Z = np.maximum(X[..., 2:3], 0.1)
+    f = np.stack((K[:, 0, 0], K[:, 1, 1]), -1)[:, None]
+    return f * (V[..., :2] - X[..., :2] / Z * V[..., 2:3]) / Z
+
+
+def keypoint_gate(kp2d: np.ndarray, kp2d_conf: Optional[np.ndarray], K: np.ndarray, joints_cam: np.ndarray,
+                  vel: np.ndarray, fps: float) -> tuple[float, dict]:
+    """(g in (0, 1], info) for cue velocities ``vel`` (T,17,3) m/s against the detections ``kp2d`` (T,17,2) px
+    (``kp2d_conf`` (T,17) or None) and the init's camera-space joints ``joints_cam`` (T,17,3) m, ``fps`` Hz.
+    info: the two residuals (px/s RMS) and the number of joint-frames that voted."""
+    from scipy.ndimage import gaussian_filter1d
+
+    X = np.asarray(joints_cam, np.float64)
+    T = len(X)
+    if T < 8:
+        return 1.0, {"reason": "too short"}
+    kp = np.asarray(kp2d, np.float64)[..., :2]
+    conf = np.ones(kp.shape[:2]) if kp2d_conf is None else np.asarray(kp2d_conf, np.float64)
+    obs = np.diff(kp, axis=0) * fps
+    v_init = np.diff(X, axis=0) * fps
+    p_cue = image_velocity(X[1:], np.asarray(vel, np.float64)[1:], np.asarray(K, np.float64)[1:]
+                           if np.ndim(K) == 3 else K)
+    p_init = image_velocity(X[1:], v_init, np.asarray(K, np.float64)[1:] if np.ndim(K) == 3 else K)
+    w = np.minimum(conf[1:], conf[:-1])
+    ok = (w >= MIN_CONF) & np.isfinite(obs).all(-1) & np.isfinite(p_cue).all(-1)
+    if ok.sum() < 10 * 17:
+        return 1.0, {"reason": "too few confident keypoints"}
+
+    def res2(p):
+        r = np.where(ok[..., None], obs - p, 0.0)
+        r = gaussian_filter1d(r, SMOOTH_FRAMES, axis=0, mode="nearest")
+        return float(np.sum(w[ok] * np.sum(r[ok] ** 2, -1)) / np.sum(w[ok]))
+
+    e_cue, e_init = res2(p_cue), res2(p_init)
+    g = float(np.clip((e_init + EPS_PX2) / (e_cue + EPS_PX2), MIN_GATE, 1.0))
+    return g, {"gate": g, "res_cue_px_s": e_cue ** 0.5, "res_init_px_s": e_init ** 0.5, "n": int(ok.sum())}
+
+
+#: m/s²: the typical acceleration error of a camera-frame PVA-Net (the shipped model: RMSE 3.70 on CMU 131).
+ACC_SIGMA = 4.0
+
+
+def camera_share_gate(joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray, fps: float,
+                      sigma: float = ACC_SIGMA) -> tuple[float, dict]:
+    """(g_acc in [0.05, 1], info): the weight of a *camera-frame* model's acceleration cue under a moving camera.
+
+    Such a model (``dyn_frame="camera"``, the shipped one) must guess the camera's own share of the
+    camera-space acceleration, which no keypoint shows it; measured (benchmarks/pva_camera_regimes.py,
+    GVHMR-like): its acceleration cue is what hurts under hand-held shake (w/o acc ≈ keypoints only, w/o vel
+    ≈ full). The camera the optimiser refines with gives that share exactly (``camera_induced_dynamics``),
+    so the cue's error variance is taken as σ² + ‖A_cam‖² (sequence RMS) and its weight as the ratio
+    σ² / (σ² + ‖A_cam‖²): 1 on a tripod (bit-identical cues), small under strong shake."""
+    from .features import camera_induced_dynamics
+
+    X, R, t = (np.asarray(a, np.float64) for a in (joints_cam, R_w2c, t_w2c))
+    if len(X) < 3:
+        return 1.0, {"reason": "too short"}
+    _, a_cam = camera_induced_dynamics(X, R, t, fps)
+    ms = float(np.mean(np.sum(a_cam[1:-1] ** 2, -1)))  # (m/s²)² per joint vector
+    g = float(np.clip(3 * sigma**2 / (3 * sigma**2 + ms), MIN_GATE, 1.0))
+    if ms < 1e-8:
+        g = 1.0
+    return g, {"acc_gate": g, "camera_acc_rms": ms**0.5}
+
+
+def apply_gate(cues, g: float, info: dict, g_acc: float = 1.0):
+    """``cues`` with ``vel_conf`` / ``acc_conf`` multiplied by ``g`` (None = ones) and ``acc_conf`` also by
+    ``g_acc``, ``meta['gate']`` = info;
+    at ``g`` = 1 the arrays are the very same (a cue the gate trusts comes back bit-identical)."""
+    if g >= 1.0 and g_acc >= 1.0:
+        return cues.replace(meta={**cues.meta, "gate": info})
+    T = cues.num_frames
+    vc = np.ones((T, 17), np.float32) if cues.vel_conf is None else np.asarray(cues.vel_conf, np.float32)
+    ac = np.ones((T, 17), np.float32) if cues.acc_conf is None else np.asarray(cues.acc_conf, np.float32)
+    vc = vc if g >= 1.0 else (vc * g).astype(np.float32)
+    return cues.replace(vel_conf=None if cues.vel_conf is None and g >= 1.0 else vc,
+                        acc_conf=(ac * (g * g_acc)).astype(np.float32), meta={**cues.meta, "gate": info})
+
+
+__all__ = ["keypoint_gate", "camera_share_gate", "apply_gate", "image_velocity", "SMOOTH_FRAMES"]

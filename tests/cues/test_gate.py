@@ -1,0 +1,61 @@
+"""Issue 27: the keypoint-consistency gate on PVA-Net's velocity cues (cues.gate; fast, synthetic)."""
+from __future__ import annotations
+
+import numpy as np
+
+from htd_refine.cues.cues import Cues
+from htd_refine.cues.gate import apply_gate, image_velocity, keypoint_gate
+
+FPS = 30.0
+K = np.array([[1000.0, 0, 960], [0, 1000, 540], [0, 0, 1]])
+
+
+def _scene(T=90, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.arange(T) / FPS
+    X = rng.normal(0, 0.3, (1, 17, 3)) + np.stack((0.5 * np.sin(2 * t), 0.1 * np.cos(3 * t), 4 + 0.3 * t), -1)[:, None]
+    kp = np.einsum("ij,tnj->tni", K, X)
+    kp = kp[..., :2] / kp[..., 2:]
+    V = np.zeros_like(X)
+    V[1:] = np.diff(X, axis=0) * FPS
+    return X, kp, V, rng
+
+
+def test_image_velocity_is_the_projection_derivative():
+    X, kp, V, _ = _scene()
+    u = image_velocity(X[1:], V[1:], K)
+    assert np.allclose(u, np.diff(kp, axis=0) * FPS, rtol=0.05, atol=2.0)
+
+
+def test_gate_trusts_good_cues_and_lowers_wrong_ones():
+    X, kp, V, rng = _scene()
+    noisy_init = X + rng.normal(0, 0.01, X.shape)  # a jittery init: good cues explain the image better
+    g, info = keypoint_gate(kp, None, K, noisy_init, V, FPS)
+    assert g == 1.0 and info["res_cue_px_s"] < info["res_init_px_s"]
+    wrong = V + np.cumsum(rng.normal(0, 0.3, V.shape), 0) * 0.2  # cues that drift away from the motion
+    g2, info2 = keypoint_gate(kp, None, K, X, wrong, FPS)
+    assert 0.05 <= g2 < 0.5 and info2["res_cue_px_s"] > info2["res_init_px_s"]
+    c = Cues(vel=V.astype(np.float32), acc=np.zeros_like(V, np.float32), fps=FPS)
+    same = apply_gate(c, 1.0, info)
+    assert same.vel_conf is None and same.meta["gate"] is info  # trusted: the arrays come back as they were
+    low = apply_gate(c, g2, info2)
+    assert np.allclose(low.vel_conf[1:], g2) and np.allclose(low.acc_conf[1:-1], g2)
+
+
+def test_camera_share_gate_is_one_on_a_tripod_and_small_under_strong_shake():
+    from scipy.spatial.transform import Rotation
+
+    from htd_refine.cues.gate import camera_share_gate
+
+    X, _, _, rng = _scene()
+    T = len(X)
+    R0, t0 = np.tile(np.eye(3), (T, 1, 1)), np.zeros((T, 3))
+    assert camera_share_gate(X, R0, t0, FPS)[0] == 1.0
+    from scipy.ndimage import gaussian_filter1d
+
+    shake = gaussian_filter1d(rng.normal(size=(T, 3)), 1.5, axis=0)
+    R = Rotation.from_rotvec(np.deg2rad(2.0) * shake / shake.std()).as_matrix()
+    g, info = camera_share_gate(X, R, t0, FPS)
+    assert g < 0.2 and info["camera_acc_rms"] > 20.0
+    gentle = Rotation.from_rotvec(np.deg2rad(0.1) * shake / shake.std()).as_matrix()
+    assert camera_share_gate(X, gentle, t0, FPS)[0] > g
