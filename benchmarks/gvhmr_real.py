@@ -6,7 +6,8 @@ with confidence > 0.5 (px), and foot-point speed while the predicted foot speed 
 ξ_v (a sliding proxy, mm/frame). Usage:
 
     python benchmarks/gvhmr_real.py [--data DIR] [--iters 1500] [--solver adam|lm] [--camera-smoothing auto|SIGMA]
-        [--camera-refine auto|on|off] [--lock recursive|run] [--json OUT]
+        [--camera-refine auto|on|off] [--lock recursive|run] [--pva-model M] [--cue-gate off|camera|all]
+        [--skip-kp] [--json OUT]
 
 GVHMR saves no camera: the readers recover it from the world and in-camera roots
 (``meta['camera'] = "from roots"``), so ``--camera-smoothing auto`` (the default) low-passes it.
@@ -29,7 +30,7 @@ from htd_refine.io.atomic import save_json
 from htd_refine.io.readers import read_input
 from htd_refine.metrics import jitter
 from htd_refine.optim import CameraConfig, RefineConfig, SolverConfig, refine
-from htd_refine.optim.camera import parse_camera_smoothing
+from htd_refine.optim.camera import parse_camera_smoothing, policy_camera
 from htd_refine.optim.postproc import PostprocConfig
 
 
@@ -64,6 +65,9 @@ def main() -> None:
         "betas do not fit the open body), or the body's mean shape",
     )
     ap.add_argument("--pva-model", default=None, help="PVA-Net model file (default: the shipped one)")
+    ap.add_argument("--cue-gate", default="off", choices=("off", "camera", "all"),
+                    help="per-sequence gates on the PVA-Net cues (htd_refine.cues.gate; refine --cue-gate)")
+    ap.add_argument("--skip-kp", action="store_true", help="only the PVA-Net row (not the keypoints-only one)")
     ap.add_argument("--json")
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -85,7 +89,11 @@ def main() -> None:
 
             seq, msg = shape_for_input(seq, body)
             print(f"{path.parent.name}: {msg}")
-        for name, cues in (("kp2d", cues_from_sequence(seq)), ("pva", predict_cues(seq, args.pva_model))):
+        # the camera refine will use (its policy), as `refine` passes it to a camera-aware PVA-Net
+        pcam = policy_camera(seq, parse_camera_smoothing(args.camera_smoothing))
+        rows_cues = [] if args.skip_kp else [("kp2d", cues_from_sequence(seq))]
+        rows_cues.append(("pva", predict_cues(seq, args.pva_model, camera=pcam, gate=args.cue_gate)))
+        for name, cues in rows_cues:
             t0 = time.perf_counter()
             cam = CameraConfig(smoothing=parse_camera_smoothing(args.camera_smoothing), refine=args.camera_refine)
             res = refine(seq, body, cues, RefineConfig(solver=SolverConfig(iters=args.iters, method=args.solver),

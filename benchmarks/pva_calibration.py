@@ -137,7 +137,7 @@ def apply_calibration(data: dict, cal: dict) -> dict:
     return {k: {**data[k], "std": calibrated_scale(data[k]["std"], data[k]["ind"], cal[k])} for k in ("vel", "acc")}
 
 
-def plot(res: dict, path: str, title: str) -> None:
+def plot(res: dict, path: str, title: str, raw: dict | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -148,6 +148,8 @@ def plot(res: dict, path: str, title: str) -> None:
         r = res[k]
         p = list(r["coverage"])
         ax[0].plot(p, [r["coverage"][q] for q in p], "o-", color=c, label=f"{k} (ρ = {r['spearman']:.2f})")
+        if raw is not None:
+            ax[0].plot(p, [raw[k]["coverage"][q] for q in p], "x--", color=c, alpha=0.5, label=f"{k}, raw heads")
         axi = ax[1] if k == "vel" else ax[2]
         s = [b["std"] for b in r["bins"]]
         axi.plot(
@@ -172,7 +174,7 @@ def plot(res: dict, path: str, title: str) -> None:
         axi.set_title(f"{k}: deciles of predicted σ ({len(s)} bins)")
         axi.legend(fontsize=8)
     ax[0].plot([0, 1], [0, 1], "k:", lw=1)
-    ax[0].set_xlabel("nominal probability (Gaussian)")
+    ax[0].set_xlabel("nominal probability (the predicted distribution)")
     ax[0].set_ylabel("observed share |e| ≤ z·σ")
     ax[0].set_title("coverage")
     ax[0].legend(fontsize=8)
@@ -243,7 +245,7 @@ def main(argv=None) -> int:
     print(f"`{command}`\n{machine}")
     out = {"command": command, "machine": machine, "model": data["_path"]}
     nu = {k: v for k, v in data["_nu"].items() if v}
-    title = "held-out CMU 131"
+    title, raw = "held-out CMU 131", None
     if args.fit:
         fit_clips, fit_regimes = (0, 1), [r for r in TRAIN_REGIMES if r in regimes]
         held = {k: ~(np.isin(data[k]["clip"], fit_clips) & np.isin(data[k]["regime"], fit_regimes))
@@ -263,7 +265,8 @@ def main(argv=None) -> int:
     print_summary(res, title)
     out |= _jsonable(res)
     if args.plot:
-        plot(res, args.plot, f"PVA-Net uncertainty, {title}; regimes {', '.join(regimes)}, {args.draws} draws")
+        plot(res, args.plot, f"PVA-Net uncertainty, {title}; regimes {', '.join(regimes)}, {args.draws} draws",
+             raw=raw)
     if args.json:
         from htd_refine.io.atomic import save_json
 

@@ -57,7 +57,9 @@ def run_one(
         )
     elif flag in ("gate", "gateall"):  # the cue gates of htd_refine.cues.gate ("camera" / "all")
         how = "camera" if flag == "gate" else "all"
-        task.load_pva_predictor = lambda: (lambda seq, path, **kw: predict_cues(seq, path, gate=how, **kw))
+        task.load_pva_predictor = lambda: (
+            lambda seq, path, **kw: predict_cues(seq, path, **{**kw, "gate": how})
+        )
     elif flag:
         raise SystemExit(f"unknown model flag #{flag} (known: #noconf, #gate, #gateall)")
     else:

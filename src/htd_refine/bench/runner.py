@@ -96,7 +96,7 @@ class BenchConfig:
     max_frames: clips longer than this are cropped to their central ``max_frames`` frames.
     min_frames: shorter clips (or glitch-split segments) are skipped.
     cues: ``"sim"`` (simulated PVA-like cues) or ``"pva"`` (PVA-Net on the simulated 2D keypoints).
-    pva_model: checkpoint for ``cues="pva"``.
+    pva_model: checkpoint for ``cues="pva"``; cue_gate: its gates, as ``refine --cue-gate`` (htd_refine.cues.gate).
     workers: processes over (clip, scene, init) tasks (each one torch thread).
     plots_dir / plot_clips: write dynamics plots of the first ``plot_clips`` test clips here.
     filter_params: tuned filter parameters to reuse (``{init: {scene: {key: params}}}``), else tuned.
@@ -118,6 +118,7 @@ class BenchConfig:
     min_frames: int = 30
     cues: str = "sim"
     pva_model: Optional[str] = None
+    cue_gate: str = "off"
     workers: int = 1
     plots_dir: Optional[str] = None
     plot_clips: int = 2

@@ -90,7 +90,7 @@ def make_cues(gt: GroundTruth, scene, init_seq, cfg: BenchConfig, clip: int, ran
         return cues
     predict_cues = load_pva_predictor()
     seq = init_seq.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf)
-    return predict_cues(seq, cfg.pva_model, camera=refine_camera(seq))
+    return predict_cues(seq, cfg.pva_model, camera=refine_camera(seq), gate=cfg.cue_gate)
 
 
 def refine_camera(seq):

@@ -123,6 +123,12 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
         help="PVA-Net checkpoint for --cues pva (default: the shipped model)",
     )
     parser.add_argument(
+        "--cue-gate",
+        choices=("off", "camera", "all"),
+        default="off",
+        help="gates on the PVA-Net cues for --cues pva, as refine --cue-gate (default off)",
+    )
+    parser.add_argument(
         "--quick",
         action="store_true",
         help="small preset: 3 test clips of <= 150 frames, 300 iterations, all inits, both scenes, no ablations",
@@ -305,6 +311,7 @@ def _bench_config(args):
         max_frames=max_frames,
         cues=args.cues,
         pva_model=args.pva_model,
+        cue_gate=args.cue_gate,
         workers=max(1, args.workers),
         plots_dir=str(args.plots) if args.plots else None,
         plot_clips=args.plot_clips,

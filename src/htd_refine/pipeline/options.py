@@ -46,6 +46,7 @@ class CueOptions:
 
     spec: str = "auto"                         #: auto (PVA-Net, else the keypoints) | pva | none | a cues npz path
     pva_model: Optional[PathLike] = None       #: PVA-Net checkpoint (default: the shipped model)
+    gate: str = "off"                          #: off | camera | all: per-sequence cue gates (htd_refine.cues.gate)
 
 
 @dataclass(frozen=True)
@@ -119,7 +120,7 @@ def options_from_cli(o: Mapping[str, Any]) -> RefineOptions:
                        camera=g("camera"), video=g("video"),
                        keypoints_from=g("keypoints_from", d.read.keypoints_from) or "auto")
     body = BodyOptions(kind=g("body", d.body.kind), model=g("body_model"), coco_regressor=g("coco_regressor"))
-    cues = CueOptions(spec=g("cues", d.cues.spec), pva_model=g("pva_model"))
+    cues = CueOptions(spec=g("cues", d.cues.spec), pva_model=g("pva_model"), gate=g("cue_gate", d.cues.gate))
     wo_both = bool(g("wo_vel_acc", False))
     solve = SolveOptions(solver=g("solver", d.solve.solver), iters=g("iters", d.solve.iters),
                          postproc=not g("no_postproc", False), use_vel=not (g("wo_vel", False) or wo_both),

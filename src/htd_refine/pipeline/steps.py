@@ -130,7 +130,8 @@ def resolve_cues(cues: CueOptions, seq, device: str = "cpu", body=None, video: O
                 from ..cues.predict import predict_cues
 
                 cam = cue_camera(seq, camera_smoothing)
-                return predict_cues(seq, model_path=cues.pva_model, device=device, body=body, camera=cam), "pva"
+                c = predict_cues(seq, model_path=cues.pva_model, device=device, body=body, camera=cam, gate=cues.gate)
+                return c, "pva"
             except (ImportError, FileNotFoundError) as e:
                 if spec == "pva":
                     raise
