@@ -119,7 +119,9 @@ def summarize(runs: list[dict], regimes, inits, source: str, held_out, methods=M
             lines.append("| " + " | ".join(row) + " |")
             for k in ("mpjae", "fs"):
                 full, kp = vals["htd_refine"][k], vals["htd_wo_vel_acc"][k]
-                noise = float(max(np.ptp(full), np.ptp(kp))) if len(runs) > 1 else 0.0
+                # a run pooled by --combine may lack this init (NaN): the spread of the runs that have it
+                spread = [float(np.nanmax(x) - np.nanmin(x)) for x in (full, kp) if np.isfinite(x).sum() > 1]
+                noise = max(spread, default=0.0)
                 ok = bool(np.nanmean(full) <= np.nanmean(kp) + noise)
                 checks["full_vs_kp"].append(
                     {
