@@ -102,6 +102,17 @@ def main() -> None:
                     )
                 )
 
+            from htd_refine.cues.gate import camera_share_gate  # refine --cue-gate camera: its extra cost
+
+            t_gate = _time(lambda: camera_share_gate(init, R, tc, 30.0), args.repeats)
+            t = _time(
+                lambda: predict_from_keypoints(
+                    kp, conf, K, 30.0, model_path=mpath, device=str(dev), init_joints_cam=init, R_w2c=R, t_w2c=tc
+                ),
+                args.repeats,
+            )
+            rows.append(("  + camera-share gate", 0, f"1x{L}", t + t_gate, L / (t + t_gate)))
+
         sizes = [("tiny", args.image_frames)] + ([] if args.skip_vitl else [("vit-l", args.vitl_frames)])
         for size, n in sizes:
             mi = PVANet(PVANetConfig.vitpose(size)).to(dev).eval()
