@@ -1,6 +1,6 @@
 """PVA-Net inference speed (frames per second), CPU by default.
 
-    PYTHONPATH=src python benchmarks/pva_speed.py [--threads 2] [--frames 1000] [--skip-vitl]
+    PYTHONPATH=src python benchmarks/pva_speed.py [--threads 2] [--frames 1000] [--skip-vitl] [--clock wall|cpu]
 
 Rows: the default keypoint model on one 1,000-frame sequence, the shipped model (network
 forward on the whole sequence, and end to end through ``predict_from_keypoints``: box,
@@ -17,14 +17,18 @@ import torch
 
 from htd_refine.cues.pva import PVANet, PVANetConfig, count_parameters
 
+#: the clock of :func:`_time` (``--clock cpu``: process CPU seconds, for a loaded machine)
+CLOCK = {"fn": time.perf_counter}
+
 
 def _time(fn, repeats: int) -> float:
     fn()  # warm-up (allocations, kernel selection)
     best = float("inf")
+    clock = CLOCK["fn"]
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return best
 
 
@@ -38,7 +42,11 @@ def main() -> None:
     ap.add_argument("--skip-vitl", action="store_true")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--model", default=None, help="a PVA-Net model file to time instead of the shipped one")
+    ap.add_argument("--clock", default="wall", choices=("wall", "cpu"),
+                    help="cpu: process CPU seconds (frames per CPU-second) when other jobs share the machine")
     args = ap.parse_args()
+    if args.clock == "cpu":
+        CLOCK["fn"] = time.process_time
     torch.set_num_threads(args.threads)
     dev = torch.device(args.device)
     rows = []
@@ -121,7 +129,10 @@ def main() -> None:
             rows.append((f"image {size} 256x192", count_parameters(mi), f"1x{n}", t, n / t))
             del mi
 
-    print(f"PVA-Net speed, device={dev}, threads={args.threads}, torch {torch.__version__}")
+    import os
+
+    print(f"PVA-Net speed, device={dev}, threads={args.threads}, torch {torch.__version__}, clock {args.clock}, "
+          f"load {os.getloadavg()[0]:.1f}")
     print(f"{'model':<24}{'params':>14}{'input':>10}{'seconds':>10}{'fps':>12}")
     for name, p, inp, t, fps in rows:
         print(f"{name:<24}{p:>14,}{inp:>10}{t:>10.3f}{fps:>12.1f}")
