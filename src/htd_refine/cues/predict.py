@@ -440,6 +440,8 @@ def predict_cues(seq, model_path=None, device: str = "cpu", body=None, camera=No
     (cues that explain the detections' motion worse than the init does weigh less), in the camera E_V / E_A use.
     """
     src = str(seq.meta.get("source", "sequence"))
+    if gate not in GATES:
+        raise ValueError(f"gate must be one of {GATES}, got {gate!r}")
     if seq.kp2d is None:
         raise InputError(f"{src}: no 2D keypoints (field 'kp2d'); PVA-Net needs COCO-17 detections")
     model, _ = _load(resolve_model_path(model_path), device)
@@ -462,8 +464,6 @@ def predict_cues(seq, model_path=None, device: str = "cpu", body=None, camera=No
         R_w2c=seq.R_w2c,
         t_w2c=seq.t_w2c,
     )
-    if gate not in GATES:
-        raise ValueError(f"gate must be one of {GATES}, got {gate!r}")
     if gate == "off" or init is None:
         return cues
     from .gate import apply_gate, camera_share_gate, keypoint_gate
