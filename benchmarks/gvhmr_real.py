@@ -93,6 +93,8 @@ def main() -> None:
         pcam = policy_camera(seq, parse_camera_smoothing(args.camera_smoothing))
         rows_cues = [] if args.skip_kp else [("kp2d", cues_from_sequence(seq))]
         rows_cues.append(("pva", predict_cues(seq, args.pva_model, camera=pcam, gate=args.cue_gate)))
+        if "gate" in rows_cues[-1][1].meta:
+            print(f"{path.parent.name}: cue gate {rows_cues[-1][1].meta['gate']}")
         for name, cues in rows_cues:
             t0 = time.perf_counter()
             cam = CameraConfig(smoothing=parse_camera_smoothing(args.camera_smoothing), refine=args.camera_refine)
