@@ -3,8 +3,9 @@
     PYTHONPATH=src python benchmarks/pva_gate_values.py [--init gvhmr] [--seed 0] [--mocap ../shared/data/mocap]
 
 The benchmark's own clips (CMU 131 × 3, 150 frames), scenes, simulated init and 2D keypoints
-(``htd_refine.bench.task``), the shipped PVA-Net, ``predict_cues(gate="camera")``; prints
-``meta["gate"]["acc_gate"]`` (1 = the cue untouched) for every regime and the historic scenes.
+(``htd_refine.bench.task``), the shipped PVA-Net, ``predict_cues(gate="all")``; prints
+(``meta["gate"]["acc_gate"]``, ``meta["gate"]["gate"]``) per clip — the camera-share gate on the acceleration
+and the keypoint-consistency gate (1 = the cue untouched) — for every regime and the historic scenes.
 """
 from __future__ import annotations
 
@@ -39,8 +40,8 @@ def main(argv=None) -> int:
             scene = T.make_scene_for(gt, kind, args.seed, ci)
             seq = T.simulate_init(gt, scene, args.init, args.seed, ci, body, "exact")
             c = T.make_cues(gt, scene, seq, cfg, ci, None)  # the simulated detections the bench feeds PVA-Net
-            p = predict_cues(seq.replace(kp2d=c.kp2d, kp2d_conf=c.kp2d_conf), gate="camera")
-            out.append(round(p.meta["gate"]["acc_gate"], 3))
+            p = predict_cues(seq.replace(kp2d=c.kp2d, kp2d_conf=c.kp2d_conf), gate="all")
+            out.append((round(p.meta["gate"]["acc_gate"], 3), round(p.meta["gate"].get("gate", 1.0), 3)))
         print(f"{kind:16s} {out}", flush=True)
     return 0
 
