@@ -44,7 +44,8 @@ INIT_TITLES = {"tram": "TRAM-like", "gvhmr": "GVHMR-like", "human3r": "Human3R-l
 def run_one(
     test, model: str, seed: int, regimes, inits, iters: int, max_frames: int, source: str, methods=METHODS
 ) -> dict:
-    """One seed of one model; ``MODEL#noconf`` = that model with its vel_conf / acc_conf dropped (all ones)."""
+    """One seed of one model; ``MODEL#noconf`` = that model with its vel_conf / acc_conf dropped (all ones),
+    ``MODEL#gate`` / ``MODEL#gateall`` = with ``predict_cues(gate="camera" | "all")`` (htd_refine.cues.gate)."""
     import htd_refine.bench.task as task
     from htd_refine.bench.runner import BenchConfig, run_benchmark
     from htd_refine.cues.predict import predict_cues
@@ -52,8 +53,15 @@ def run_one(
     model, _, flag = model.partition("#")
     if flag == "noconf":
         task.load_pva_predictor = lambda: (
-            lambda seq, path: predict_cues(seq, path).replace(vel_conf=None, acc_conf=None)
+            lambda seq, path, **kw: predict_cues(seq, path, **kw).replace(vel_conf=None, acc_conf=None)
         )
+    elif flag in ("gate", "gateall"):  # the cue gates of htd_refine.cues.gate ("camera" / "all")
+        how = "camera" if flag == "gate" else "all"
+        task.load_pva_predictor = lambda: (
+            lambda seq, path, **kw: predict_cues(seq, path, **{**kw, "gate": how})
+        )
+    elif flag:
+        raise SystemExit(f"unknown model flag #{flag} (known: #noconf, #gate, #gateall)")
     else:
         task.load_pva_predictor = lambda: predict_cues
 
@@ -111,7 +119,9 @@ def summarize(runs: list[dict], regimes, inits, source: str, held_out, methods=M
             lines.append("| " + " | ".join(row) + " |")
             for k in ("mpjae", "fs"):
                 full, kp = vals["htd_refine"][k], vals["htd_wo_vel_acc"][k]
-                noise = float(max(np.ptp(full), np.ptp(kp))) if len(runs) > 1 else 0.0
+                # a run pooled by --combine may lack this init (NaN): the spread of the runs that have it
+                spread = [float(np.nanmax(x) - np.nanmin(x)) for x in (full, kp) if np.isfinite(x).sum() > 1]
+                noise = max(spread, default=0.0)
                 ok = bool(np.nanmean(full) <= np.nanmean(kp) + noise)
                 checks["full_vs_kp"].append(
                     {
