@@ -11,10 +11,11 @@ motion; in between the two blend, which releases the lock smoothly. (Read litera
 p_s = 1 the target would just be the current position, and nothing would be pinned.)
 
 Defaults beyond the paper (issue 10, real GVHMR demos' slow-foot drift): the feet's p_s saturates,
-``clamp(g·p_s, 0, 1)`` with g = ``lock_gain`` = 1.4 across the camera ray and ``depth_gain`` = 2
+``clamp(g·p_s, 0, 1)`` with g = ``lock_gain`` = 1.4 across the camera ray and ``depth_gain`` = 1.4
 along it (:func:`split_targets`), so a steady slow drift is held instead of followed; the wrists
-keep the paper's p_s. ``lock="run"`` pins hysteresis contact runs at their median instead
-(:func:`contact_runs`, :func:`run_targets`; an option).
+keep the paper's p_s. Issue 21, round 2: the feet's speeds are low-passed (``speed_sigma``) and along the
+ray their ξ is ``depth_xi_v`` = 0.3 m/s, the hold at most ``depth_hold_max`` = 0.1 m. ``lock="run"`` pins
+hysteresis contact runs at their median instead (:func:`contact_runs`, :func:`run_targets`; an option).
 
 Contact points: COCO ankles and wrists and the body's four foot points (toes, heels; they
 use the speed of the ankle on their side).
@@ -52,6 +53,7 @@ from ..conventions import camera_centres
 from .contacts import COCO_CONTACTS as COCO_CONTACTS  # re-exported: postproc names the contact points
 from .contacts import (
     CONTACT_NAMES,
+    FEET_IDX,
     XI_V,
     contact_points,
     contact_runs,
@@ -99,7 +101,7 @@ class PostprocConfig:
     #: gain of the lock *along the camera ray* (depth); None = ``lock_gain`` (an isotropic lock).
     #: Otherwise the target's component along the ray from the camera centre to the point comes
     #: from a lock of this gain and the components across it from ``lock_gain`` (:func:`split_targets`).
-    depth_gain: Optional[float] = 2.0
+    depth_gain: Optional[float] = 1.4
     #: gain of the wrists' lock (isotropic). 1 = the paper's: a stronger lock on slowly moving hands
     #: measurably raised the benchmark's jitter and MPJAE; the drift it is for is the feet's
     hand_gain: float = 1.0
@@ -135,6 +137,19 @@ class PostprocConfig:
     ground_contact_speed: Optional[float] = 0.3
     ground_contact_height: float = 0.02
     ground_contact_depth_only: bool = True
+    #: issue 21, round 2 (figures: docs/optimizer.md, "Contact detection"): the feet's velocity vectors (cue
+    #: and motion) are low-passed over ``speed_sigma`` frames (Gaussian) before their speed is taken
+    #: (:func:`~.contacts.smooth_feet`; 0 = per frame: the simulated and real cue noise is per frame, a step's
+    #: velocity is not); the feet's stationary probability uses ``foot_xi_v`` (m/s; None = ``xi_v``)
+    speed_sigma: float = 1.5
+    foot_xi_v: Optional[float] = None
+    #: the feet's ξ (m/s) of the lock along the camera ray (depth; None = as across it): 0.3 holds the planted
+    #: feet the noisy cues miss, where holding costs no reprojection (across it, 0.15–0.2 cost real demo 2
+    #: +5–8 % reprojection)
+    depth_xi_v: Optional[float] = 0.3
+    #: the depth lock holds a foot at most this far (m) from the refined motion (None = no limit): a foot the
+    #: motion carries further is not standing (without it a bad-camera clip's WA-MPJPE rose 153 → 166 mm)
+    depth_hold_max: Optional[float] = 0.1
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -292,10 +307,18 @@ def _lock_weights(o, fps: float, R_w2c, t_w2c, vel_hat, config: PostprocConfig):
     """(contact points P (T,8,3), speeds (T,8) m/s, lock weights p across the ray, pd along it; pd is p when
     the lock is isotropic)."""
     P = contact_points(o)
-    speed = contact_speeds(o.coco17, P, fps, vel_hat, R_w2c, t_w2c, config.speed_frame)
+    sg = config.speed_sigma
+    speed = contact_speeds(o.coco17, P, fps, vel_hat, R_w2c, t_w2c, config.speed_frame, sigma=sg)
     if vel_hat is not None and config.speed_source == "cues+motion":
-        speed = torch.minimum(speed, contact_speeds(o.coco17, P, fps))
+        speed = torch.minimum(speed, contact_speeds(o.coco17, P, fps, sigma=sg))
     p0 = stationary_probability(speed, config.xi_v)
+    p0d = p0
+    feet = list(FEET_IDX)
+    if config.foot_xi_v is not None:
+        p0[:, feet] = stationary_probability(speed[:, feet], config.foot_xi_v)
+    if config.depth_xi_v is not None:  # the depth lock's own ξ for the feet (it costs no reprojection)
+        p0d = p0.clone()
+        p0d[:, feet] = stationary_probability(speed[:, feet], config.depth_xi_v)
     # saturating lock p_s = clamp(g (1 − v/ξ_v), 0, 1): the feet take lock_gain (across the ray)
     # and depth_gain (along it), the wrists hand_gain
     dg = config.lock_gain if config.depth_gain is None else config.depth_gain
@@ -304,7 +327,10 @@ def _lock_weights(o, fps: float, R_w2c, t_w2c, vel_hat, config: PostprocConfig):
     )
     g_dep = torch.tensor([dg] * 2 + [config.hand_gain] * 2 + [dg] * 4, dtype=p0.dtype, device=p0.device)
     p = p0 if bool((g_lat == 1.0).all()) else (g_lat * p0).clamp(max=1.0)
-    pd = p if bool((g_dep == g_lat).all()) else (g_dep * p0).clamp(max=1.0)
+    if p0d is not p0:
+        pd = (g_dep * p0d).clamp(max=1.0)
+    else:
+        pd = p if bool((g_dep == g_lat).all()) else (g_dep * p0).clamp(max=1.0)
     for q in (p, pd) if pd is not p else (p,):
         if not config.hands:
             q[:, 2:4] = 0.0
@@ -362,7 +388,8 @@ def _lock_targets(
         if pd is not p:
             pd_np = pd.cpu().double().numpy()
             Cw = camera_centres(R_w2c.detach().cpu().double().numpy(), t_w2c.detach().cpu().double().numpy())
-            tg = split_targets(P_np, tg, blended_lock(P_np, pd_np, fps, config.release_speed), Cw)
+            depth = blended_lock(P_np, pd_np, fps, config.release_speed, config.depth_hold_max)
+            tg = split_targets(P_np, tg, depth, Cw)
             p_np = np.maximum(p_np, pd_np)
             p = torch.as_tensor(p_np, dtype=P.dtype, device=P.device)
         return p, p_np, torch.as_tensor(tg, dtype=P.dtype, device=P.device)
