@@ -90,6 +90,23 @@ def test_resolve_ground_bad_and_no_contact():
         parse_ground("y=nan")
 
 
+def test_resolve_ground_needs_one_percent_of_a_long_motion_planted():
+    """Fifteen slow frames in a long walk do not define its floor (they sat 4 cm above it in a 10,000-frame run)."""
+    def feet_and_lock(T):
+        rng = np.random.default_rng(0)
+        feet = rng.normal(0.0, 1.0, (T, 4, 3))
+        feet[..., 1] = 0.0
+        p = np.zeros((T, 4))
+        feet[100:115, :, 1] = 0.04  # the only "planted" frames, above the floor every other frame stands on
+        p[100:115] = 1.0
+        return feet, p
+
+    g_long, info_long = resolve_ground("auto", *feet_and_lock(3000), FPS)  # 30 of 6,000 foot-frames: 0.5 %
+    assert info_long["used"] is False and info_long["method"].startswith("lowest foot points")
+    g_short, info_short = resolve_ground("auto", *feet_and_lock(300), FPS)  # 30 of 600: 5 %
+    assert info_short["used"] is True and abs(g_short.height - 0.04) < 1e-6
+
+
 def standing(T=90):
     """A person standing still (feet planted) and waving the right arm, a tripod camera 4 m in front."""
     t = np.arange(T) / FPS

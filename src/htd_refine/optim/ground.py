@@ -7,8 +7,9 @@ foot points: left toe, left heel, right toe, right heel).
 * **Ground** (:func:`resolve_ground`): ``"auto"`` fits a plane robustly to the planted foot points
   (:func:`htd_refine.metrics.feet.fit_ground`; planted = the lock weight of the foot ≥ 0.5); a number is
   a level ground at that height; None switches the ground off. A motion without contact (a jump, a
-  swimmer: fewer than 10 planted foot-frames) gets the fit's fallback (a level plane at the lowest foot
-  points), which is **reported but not used**: nothing is snapped or clamped.
+  swimmer: fewer than 10 planted foot-frames, or than 1 % of them in a long motion) gets the fit's
+  fallback (a level plane at the lowest foot points), which is **reported but not used**: nothing is
+  snapped or clamped.
 * **Blended lock** (:func:`blended_lock`): the paper's forward lock written on the correction
   ``δ = Ĵ − J``: ``δ^t = p^t (δ^{t−1} − ΔJ^t) + (1 − p^t) D(δ^{t−1})``. The paper's lock has ``D = 0``:
   a foot held at its anchor while the refined motion drifts away from it jumps back in one frame when
@@ -36,6 +37,8 @@ import numpy as np
 
 from ..metrics.feet import UP, Ground, fit_ground
 
+#: least share of the foot-frames (T x 2) that must be planted for ``ground="auto"`` to fit a plane
+MIN_PLANTED_SHARE = 0.01
 FOOT = (4, 5, 6, 7)  # indices of the foot points among the 8 contact points
 SIDES = ((4, 5, 0), (6, 7, 1))  # (toe, heel, COCO ankle) of the left and right foot
 
@@ -75,7 +78,11 @@ def resolve_ground(spec, feet: np.ndarray, p_feet: np.ndarray, fps: float) -> tu
         g = spec
     elif isinstance(spec, str) and spec.lower() == "auto":
         planted = np.stack((p_feet[:, 0] >= 0.5, p_feet[:, 2] >= 0.5), 1)  # foot points take their ankle's speed
-        g = fit_ground(feet, fps, planted=planted)
+        # A plane from a handful of planted foot-frames is applied (snapped, clamped) to every frame: in a long
+        # motion it must rest on at least 1 % of the foot-frames, not on ten slow moments of a swing (a 10,000-
+        # frame walk with 21 such frames got a ground 4 cm above its true floor and a third of its frames raised).
+        least = max(10, int(np.ceil(MIN_PLANTED_SHARE * planted.size)))
+        g = fit_ground(feet, fps, planted=planted, min_points=least)
     else:
         try:
             h = float(spec)
