@@ -101,3 +101,22 @@ def test_one_bone_the_init_cannot_measure_does_not_pull_the_stature():
         assert est.betas is not None, est.reason
         err[robust] = float(np.abs(_bones(body, est.betas) / L_true - 1).mean())
     assert err[0.03] < 0.02 and err[0.03] < 0.7 * err[0.0], err
+
+
+def test_a_too_near_init_is_not_taken_for_a_small_subject():
+    """The init 4 % too near along its rays (an HMR depth bias; the projection kept): the 2D bone factors of
+    every bone shrink by 4 %, which a uniform size cannot tell from a smaller subject, but the shape space's
+    proportions (shins grow faster than thighs with stature) can. The fit with a free depth factor under its
+    prior (``depth_prior``, the default) lands nearer the truth than the fit that takes the init's depth as
+    exact (``depth_prior=0``)."""
+    init, body, b_true = _walk(1.7)
+    pel = pose_sequence(body, init.replace(betas=None)).joints[:, 0].double().numpy()
+    c = np.array([0.0, 1.0, 5.0])  # the camera centre of _walk
+    near = init.replace(transl=(init.transl + (c + 0.96 * (pel - c)) - pel).astype(np.float32))
+    L_true = _bones(body, b_true)
+    err = {}
+    for dp in (0.0, 0.1):
+        est = estimate_shape(near, body, depth_prior=dp)
+        assert est.betas is not None, est.reason
+        err[dp] = float(np.abs(_bones(body, est.betas) / L_true - 1).mean())
+    assert err[0.1] < 0.8 * err[0.0], err

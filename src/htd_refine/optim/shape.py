@@ -21,7 +21,10 @@ This is the measurement the keypoint-size scale calibration
 it: once the body has the subject's size, the calibration finds the projected and detected sizes
 equal and keeps the layout scale at 1 unless the layout is wrong by more than the shape can
 explain. From 2D keypoints alone a wrong metric layout (a body placed too far) and a small subject
-look the same; the HMR's own depth decides, as it did when the HMR fitted its body.
+look the same for a body scaled uniformly; the HMR's own depth decides, as it did when the HMR fitted its
+body, except for what the shape space's proportions say (a free depth factor under a prior,
+``depth_prior``: a subject ×1.1 the mean stature has shins ×1.15 and thighs ×1.08, which no depth error
+does).
 """
 from __future__ import annotations
 
@@ -113,13 +116,18 @@ def _bone_factors(seq, body, res: ShapeEstimate, min_conf: float, min_px: float,
 
 
 def _fit_betas(body, factors: dict, used: list, prior: float, robust: float = 0.0,
-               reweights: int = 3) -> tuple[torch.Tensor, torch.Tensor]:
+               reweights: int = 3, depth_prior: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
     """Shape coefficients (S,) float64 whose rest bone lengths are the mean shape's (``L0``, returned too)
     times ``factors``, with a ridge ``prior`` on the non-stature coefficients (LBFGS).
 
     robust > 0: iteratively reweighted with the Cauchy weight 1 / (1 + (e / robust)²) of each bone's
     relative residual e, so one bone the init's pose cannot measure (a shoulder width under a lagging
     yaw: 0.82 against 0.94–1.06 for the other bones of one GVHMR-like clip) does not pull the stature.
+
+    depth_prior > 0: the fitted lengths are multiplied by a free factor exp(u), one per sequence, with the
+    prior ``depth_prior · u²``: the init's depth error along its rays (an HMR's few per cent) scales every
+    bone factor alike, so a uniform part of the factors is shared between the subject's size and that
+    error, and the shape space's proportions (shins grow faster than thighs with stature) decide the split.
     """
     f64 = torch.float64
     with torch.no_grad():
@@ -130,30 +138,37 @@ def _fit_betas(body, factors: dict, used: list, prior: float, robust: float = 0.
     reg[0] = 0.0
     w = torch.ones(len(used), dtype=f64)
     beta0 = torch.zeros(S, dtype=f64)
+    u0 = torch.zeros(1, dtype=f64)
     for _ in range(1 + (reweights if robust > 0 else 0)):
         beta = beta0.clone().requires_grad_(True)
-        opt = torch.optim.LBFGS([beta], lr=1.0, max_iter=100, tolerance_grad=1e-10, tolerance_change=1e-12,
-                                line_search_fn="strong_wolfe")
+        u = u0.clone().requires_grad_(depth_prior > 0)
+        opt = torch.optim.LBFGS([beta, u] if depth_prior > 0 else [beta], lr=1.0, max_iter=100,
+                                tolerance_grad=1e-10, tolerance_change=1e-12, line_search_fn="strong_wolfe")
 
         def closure():
             opt.zero_grad()
             L = _bone_lengths(_rest_coco(body, beta.to(body.dtype))).to(f64)[used]
+            if depth_prior > 0:
+                L = L * torch.exp(u)
             loss = (w * (L / target - 1.0) ** 2).sum() / w.sum() + (reg * beta**2).sum()
+            if depth_prior > 0:
+                loss = loss + depth_prior * u.square().sum()
             loss.backward()
             return loss
 
         opt.step(closure)
-        beta0 = beta.detach()
+        beta0, u0 = beta.detach(), u.detach()
         if robust > 0:
             with torch.no_grad():
-                e = _bone_lengths(_rest_coco(body, beta0.to(body.dtype))).to(f64)[used] / target - 1.0
+                e = _bone_lengths(_rest_coco(body, beta0.to(body.dtype))).to(f64)[used] * torch.exp(u0) / target - 1.0
             w = 1.0 / (1.0 + (e / robust) ** 2)
     return beta0, L0
 
 
 def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, min_frames: int = 10,
                    min_bones: int = 6, bounds: tuple[float, float] = (0.8, 1.2), prior: float = 0.05,
-                   max_frames: int = 600, deadband: float = 0.04, robust: float = 0.03) -> ShapeEstimate:
+                   max_frames: int = 600, deadband: float = 0.04, robust: float = 0.03,
+                   depth_prior: float = 0.1) -> ShapeEstimate:
     """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
 
     seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``;
@@ -168,6 +183,11 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     plain least squares, as before): tuned on the dev pool's seed 0, where it cut the mean bone error
     of ×0.9 / ×1.1 subjects from 1.34 to 1.21 %; on the held-out seed 1 from 1.27 to 0.70 % and the
     worst task's from 4.6 to 2.1 % (benchmarks/shape_estimate.py).
+    depth_prior: weight of the prior on the log depth factor of the init (:func:`_fit_betas`; 0 = the
+    init's depth is exact, as before). Tuned on the dev pool's seed 0 (0.01–1 tried; 0.05–0.1 best): worst
+    task's mean bone error of ×0.9 / ×1.0 / ×1.1 subjects 3.82 → 2.69 %; held out, seed 1 2.14 → 2.47 %,
+    seed 2 5.13 → 3.81 % (mean 0.47 → 0.50 % and 0.90 → 0.54 %); mean-stature subjects stay in the dead
+    band (×0.977–1.030 over the three seeds).
     """
     res = ShapeEstimate()
     if not getattr(body, "num_betas", 0):
@@ -183,7 +203,7 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
                       f"(need {min_bones})")
         return res
     f64 = torch.float64
-    b, L0 = _fit_betas(body, factors, used, prior, robust)
+    b, L0 = _fit_betas(body, factors, used, prior, robust, depth_prior=depth_prior)
     if not bool(torch.isfinite(b).all()):
         res.reason = "the shape fit did not converge"
         return res
