@@ -89,6 +89,9 @@ def main(argv=None) -> int:
     ap.add_argument("--robust", type=float, default=None,
                     help="estimate_shape's robust (Cauchy scale of the bone residuals; default: the function's; "
                          "0 = least squares)")
+    ap.add_argument("--depth-prior", type=float, default=None,
+                    help="estimate_shape's depth_prior (prior weight on the init's log depth factor; default: the "
+                         "function's; 0 = the init's depth taken as exact, as before)")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
 
@@ -139,7 +142,8 @@ def main(argv=None) -> int:
                     init_seq = simulate_init(gt, scene, init, cfg.seed, ci, body)
                     cues = make_cues(gt, scene, init_seq, cfg, ci, ranges)
                     est = estimate_shape(init_seq.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf, betas=None), body,
-                                         **({} if a.robust is None else {"robust": a.robust}))
+                                         **({} if a.robust is None else {"robust": a.robust}),
+                                         **({} if a.depth_prior is None else {"depth_prior": a.depth_prior}))
                     L_est = bone_lengths(body, est.betas)
                     rel = np.abs(L_est / L_true - 1)
                     g = _gt_dict(gt, scene)

@@ -26,6 +26,7 @@ def test_slam_layout_scale_is_recovered_end_to_end(slam_setup, layout_scale):
                                                 scale=ScaleConfig(calibration=False)))
     assert on.scale * layout_scale == pytest.approx(1.0, abs=0.05), on.scale_info
     assert on.scale_info["method"] == "keypoint size"
+    assert on.guard["scale_check"]["kept"], on.guard["scale_check"]  # the true scale lowers the solve's energy
     wa_on, wa_off = _wa(body, gt, scene, on.sequence), _wa(body, gt, scene, off.sequence)
     assert wa_on < wa_off, (wa_on, wa_off)  # measured 39-40 against 89-117 mm (100 iterations)
 

@@ -23,10 +23,11 @@ After refinement, the result is compared with the input on what the input itself
 * **root displacement**: the path length of the (5-frame box-smoothed) pelvis must stay below
   ``TRAVEL_FACTOR`` × the input's (× the applied scale when it is larger) plus ``TRAVEL_SLACK_M``.
 
-:func:`guarded_refine` (what :func:`~htd_refine.optim.refine.refine` runs by default): refine; if
-a check fails, retry with the robust settings (robust start forced: camera-space alignment and the
-Geman–McClure approach, and a scale calibration that was applied dropped; or, when the start had been
-moved, without the move); if the retry fails too,
+:func:`guarded_refine` (what :func:`~htd_refine.optim.refine.refine` runs by default): refine; when a
+layout scale was applied, refine once more without it and keep the rescaled result only if the solve's
+energy is clearly lower (:mod:`.scale_check`); if a check fails, retry with the robust settings (robust
+start forced: camera-space alignment and the Geman–McClure approach, and a scale calibration that was
+applied dropped; or, when the start had been moved, without the move); if the retry fails too,
 **fall back to the input** (unchanged, bit for bit) with ``status = "fallback_init"``.
 ``RefineResult.guard`` holds ``status`` ("ok", "retried", "fallback_init"), the checks of every
 attempt and the reasons. ``refine`` writes the status into the output npz (``guard_status``) and
@@ -43,6 +44,7 @@ import numpy as np
 
 from ..conventions import world_to_camera
 from ..sequence import MotionSequence
+from .scale_check import check_scale
 
 REPROJ_TOL = 0.02
 #: px: a reprojection change below this is numerical noise, not a worse fit (an exact input at 2e-5 px that
@@ -190,10 +192,12 @@ def guarded_refine(seq: MotionSequence, body, cues, config, refine):
         return refine(seq, body, cues, base)
     before = figures(seq, body, cues)
     res = refine(seq, body, cues, base)
+    res, scale_check = check_scale(seq, body, cues, base, res, refine)  # a scale must lower the solve's energy
     fig, fails = _judge(seq, before, res, body, cues)
     attempts = [_attempt("default", res, fig, fails)]
     if not fails:
-        res.guard = {"status": "ok", "input": before, "attempts": attempts}
+        res.guard = {"status": "ok", "input": before, "attempts": attempts,
+                     **({"scale_check": scale_check} if scale_check else {})}
         return res
     if res.scale != 1.0:  # a rescaled layout may be the culprit: drop it, force the robust start
         retry_cfg = replace(base, robust_start="on", scale=replace(base.scale, calibration=False))

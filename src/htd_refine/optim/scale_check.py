@@ -1,0 +1,45 @@
+"""After the solve, a calibrated layout scale must have earned its place: the solve's own energy decides.
+
+The scale calibration (:mod:`.scale`, :mod:`.scale_guard`) accepts a scale s ≠ 1 from evidence taken
+*before* the solve (keypoint size, the velocity cue). On short moving clips whose init is off its
+keypoints that evidence is ambiguous: a depth offset looks like a layout scale, and a wrong s bends the
+world path while the camera-space fit stays good. The solve itself is a judge the input provides: the
+paper's energy (reprojection, cue agreement, priors) at the optimum. :func:`check_scale` refines once more
+with the calibration off and keeps the rescaled result only when its energy (before post-processing) is
+lower than the unscaled one's by more than ``SCALE_MIN_ENERGY_GAIN``. A true SLAM scale leaves the
+unscaled layout unable to fit (energies 2–80× higher on the stress clips of benchmarks/scale_candidates.py,
+seed 0); a false one gains a few per cent. Runs only when a scale was applied, so inputs whose scale stays
+at 1 (the real GVHMR demos, exact cameras within the dead band) are untouched, bit for bit.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+#: The rescaled result is kept when E(s) < (1 − gain) · E(1) (chosen on the stress scenarios' seed 0:
+#: false scales gained 2–6 %, true ones ≥ 25 % but one; seed 1 held out).
+SCALE_MIN_ENERGY_GAIN = 0.10
+
+
+def solve_energy(res) -> float:
+    """The weighted total energy of a result before post-processing (NaN when missing)."""
+    return float((res.final_before_postproc or {}).get("total", float("nan")))
+
+
+def check_scale(seq, body, cues, base_config, res, refine):
+    """``(result, info)``: ``res`` or the refinement without the scale calibration (module docstring).
+
+    ``base_config`` is the guard-free configuration ``res`` was made with; ``refine`` is
+    :func:`htd_refine.optim.refine.refine` (passed in: it imports the guard, which imports this).
+    ``info`` is None when no scale was applied, else the two energies and the choice.
+    """
+    if res.scale == 1.0 or not base_config.scale.calibration:
+        return res, None
+    alt = refine(seq, body, cues, replace(base_config, scale=replace(base_config.scale, calibration=False)))
+    e_s, e_1 = solve_energy(res), solve_energy(alt)
+    keep = not (e_1 == e_1) or e_s < (1.0 - SCALE_MIN_ENERGY_GAIN) * e_1  # NaN unscaled energy: keep the scale
+    info = {"scale": float(res.scale), "energy_scaled": e_s, "energy_unscaled": e_1,
+            "kept": bool(keep), "min_gain": SCALE_MIN_ENERGY_GAIN}
+    return (res if keep else alt), info
+
+
+__all__ = ["SCALE_MIN_ENERGY_GAIN", "check_scale", "solve_energy"]
