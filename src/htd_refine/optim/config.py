@@ -104,6 +104,9 @@ class ScaleConfig:
     #: the keypoint-size scale's guard (:func:`~htd_refine.optim.scale.guard_keypoint_scale`); False = the gate
     #: before issue 25
     guard: bool = True
+    #: after the solve, keep an applied scale only when it lowers the solve's energy clearly
+    #: (:mod:`~htd_refine.optim.scale_check`; one more solve when a scale was applied)
+    energy_check: bool = True
 
 
 @dataclass

@@ -32,7 +32,8 @@ def check_scale(seq, body, cues, base_config, res, refine):
     :func:`htd_refine.optim.refine.refine` (passed in: it imports the guard, which imports this).
     ``info`` is None when no scale was applied, else the two energies and the choice.
     """
-    if res.scale == 1.0 or not base_config.scale.calibration:
+    sc = base_config.scale
+    if res.scale == 1.0 or not sc.calibration or not getattr(sc, "energy_check", True):
         return res, None
     alt = refine(seq, body, cues, replace(base_config, scale=replace(base_config.scale, calibration=False)))
     e_s, e_1 = solve_energy(res), solve_energy(alt)
