@@ -107,8 +107,8 @@ def test_a_too_near_init_is_not_taken_for_a_small_subject():
     """The init 4 % too near along its rays (an HMR depth bias; the projection kept): the 2D bone factors of
     every bone shrink by 4 %, which a uniform size cannot tell from a smaller subject, but the shape space's
     proportions (shins grow faster than thighs with stature) can. The fit with a free depth factor under its
-    prior (``depth_prior``, the default) lands nearer the truth than the fit that takes the init's depth as
-    exact (``depth_prior=0``)."""
+    prior (``depth_prior=0.1``, opt-in) lands nearer the truth than the fit that takes the init's depth as
+    exact (``depth_prior=0``, the default)."""
     init, body, b_true = _walk(1.7)
     pel = pose_sequence(body, init.replace(betas=None)).joints[:, 0].double().numpy()
     c = np.array([0.0, 1.0, 5.0])  # the camera centre of _walk

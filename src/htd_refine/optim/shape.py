@@ -22,9 +22,9 @@ it: once the body has the subject's size, the calibration finds the projected an
 equal and keeps the layout scale at 1 unless the layout is wrong by more than the shape can
 explain. From 2D keypoints alone a wrong metric layout (a body placed too far) and a small subject
 look the same for a body scaled uniformly; the HMR's own depth decides, as it did when the HMR fitted its
-body, except for what the shape space's proportions say (a free depth factor under a prior,
-``depth_prior``: a subject ×1.1 the mean stature has shins ×1.15 and thighs ×1.08, which no depth error
-does).
+body. Opt-in (``depth_prior`` > 0): a free depth factor under a prior, so that the shape space's
+proportions (a subject ×1.1 the mean stature has shins ×1.15 and thighs ×1.08, which no depth error
+does) decide part of the split.
 """
 from __future__ import annotations
 
@@ -168,7 +168,7 @@ def _fit_betas(body, factors: dict, used: list, prior: float, robust: float = 0.
 def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, min_frames: int = 10,
                    min_bones: int = 6, bounds: tuple[float, float] = (0.8, 1.2), prior: float = 0.05,
                    max_frames: int = 600, deadband: float = 0.04, robust: float = 0.03,
-                   depth_prior: float = 0.1) -> ShapeEstimate:
+                   depth_prior: float = 0.0) -> ShapeEstimate:
     """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
 
     seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``;
@@ -184,10 +184,13 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     of ×0.9 / ×1.1 subjects from 1.34 to 1.21 %; on the held-out seed 1 from 1.27 to 0.70 % and the
     worst task's from 4.6 to 2.1 % (benchmarks/shape_estimate.py).
     depth_prior: weight of the prior on the log depth factor of the init (:func:`_fit_betas`; 0 = the
-    init's depth is exact, as before). Tuned on the dev pool's seed 0 (0.01–1 tried; 0.05–0.1 best): worst
-    task's mean bone error of ×0.9 / ×1.0 / ×1.1 subjects 3.82 → 2.69 %; held out, seed 1 2.14 → 2.47 %,
-    seed 2 5.13 → 3.81 % (mean 0.47 → 0.50 % and 0.90 → 0.54 %); mean-stature subjects stay in the dead
-    band (×0.977–1.030 over the three seeds).
+    init's depth is exact: the default). **Opt-in.** 0.1, tuned on the dev pool's seed 0 (0.01–1 tried;
+    0.05–0.1 best), cut the worst task's mean bone error of ×0.9 / ×1.0 / ×1.1 subjects from 3.82 to
+    2.69 %; held out, seed 1 2.14 → 2.47 %, seed 2 5.13 → 3.81 % (benchmarks/shape_estimate.py
+    --depth-prior 0.1). It is not the default because the benchmark's subjects follow the shape space's
+    stature direction exactly, so their proportions are informative by construction; a subject whose
+    keypoints are uniformly 1.12× the mean body's (tests/test_cli_paths_matrix.py) was estimated ×1.063
+    with it (×1.12 without): a uniform size is taken half for a depth error.
     """
     res = ShapeEstimate()
     if not getattr(body, "num_betas", 0):
