@@ -14,7 +14,9 @@ foot points: left toe, left heel, right toe, right heel).
   a foot held at its anchor while the refined motion drifts away from it jumps back in one frame when
   ``p`` drops (a pop). Here ``D`` shrinks ``|δ|`` by at most ``release_speed / fps`` per frame, so the
   release adds at most ``release_speed`` (default 0.07 m/s) to the foot's speed, over as many frames as
-  the correction needs; a foot that plants again during the release is re-anchored where it is.
+  the correction needs; a foot that plants again during the release is re-anchored where it is. ``hold_max``
+  (the depth lock's ``PostprocConfig.depth_hold_max`` = 10 cm) caps ``|δ|``: a foot the refined motion carries
+  further is not standing still, and follows the motion at that offset instead of being pinned.
 * **Planted feet at ground height** (:func:`ground_targets`): per foot, the lowest of its toe/heel
   targets is brought to the ground (both points and the ankle move by the same vertical shift, the
   foot's shape is kept), weighted by the lock weight, beyond a dead zone of ``snap_tol`` (1 cm: a clean
@@ -38,8 +40,13 @@ FOOT = (4, 5, 6, 7)  # indices of the foot points among the 8 contact points
 SIDES = ((4, 5, 0), (6, 7, 1))  # (toe, heel, COCO ankle) of the left and right foot
 
 
-def blended_lock(points: np.ndarray, p: np.ndarray, fps: float, release_speed: Optional[float]) -> np.ndarray:
-    """Lock targets (T,N,3) with a rate-limited release (module docstring); ``release_speed`` None = the paper's."""
+def blended_lock(points: np.ndarray, p: np.ndarray, fps: float, release_speed: Optional[float],
+                 hold_max: Optional[float] = None) -> np.ndarray:
+    """Lock targets (T,N,3) with a rate-limited release (module docstring); ``release_speed`` None = the paper's.
+
+    ``hold_max`` (m, with a release speed): the correction ``|δ|`` never exceeds it: a "planted" point the refined
+    motion carries further away than that is not held still but follows the motion at that offset (no pop).
+    """
     T = points.shape[0]
     out = np.empty_like(points)
     out[0] = points[0]
@@ -54,6 +61,8 @@ def blended_lock(points: np.ndarray, p: np.ndarray, fps: float, release_speed: O
         n = np.linalg.norm(d, axis=-1, keepdims=True)
         rel = d * np.clip(1.0 - r / np.maximum(n, 1e-12), 0.0, 1.0)
         d = p[t, :, None] * hold + (1.0 - p[t, :, None]) * rel
+        if hold_max is not None:
+            d *= np.minimum(1.0, hold_max / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12))
         out[t] = points[t] + d
     return out
 
