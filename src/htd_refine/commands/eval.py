@@ -207,16 +207,13 @@ FEET_JSON_KEYS = (
     "wrist_rom_kept",
     "ankle_rom_kept",
 )
-FEET_UNITS = {
-    "pen_freq": "%",
-    "pen_depth": "mm",
-    "float_freq": "%",
-    "contact_height": "mm",
-    "skate_ratio": "%",
-    "pops": "/1000 frames",
-    "wrist_speed_kept": "% of GT",
-    "ankle_speed_kept": "% of GT",
-}
+
+
+def _feet_units() -> dict[str, str]:
+    """Units of the printed feet columns: :data:`~htd_refine.metrics.feet.FEET_METRIC_UNITS` and the amplitude kept."""
+    from htd_refine.metrics.feet import FEET_METRIC_UNITS  # numpy: not at import (the parser stays light)
+
+    return {**FEET_METRIC_UNITS, "wrist_speed_kept": "% of GT", "ankle_speed_kept": "% of GT"}
 
 
 def feet_summary(pred: dict, gt: dict, fps: float, ground_spec="auto") -> dict[str, float]:
@@ -252,8 +249,9 @@ def feet_summary(pred: dict, gt: dict, fps: float, ground_spec="auto") -> dict[s
 
 def format_feet_table(feet: dict[str, float]) -> str:
     """Feet metrics of the prediction and, below them, the GT's own."""
-    keys = [k for k in FEET_UNITS if k in feet]
-    heads = [f"{k} [{FEET_UNITS[k]}]" for k in keys]
+    units = _feet_units()
+    keys = [k for k in units if k in feet]
+    heads = [f"{k} [{units[k]}]" for k in keys]
     cells = ["nan" if math.isnan(feet[k]) else f"{feet[k]:.2f}" for k in keys]
     gt = [
         ("nan" if math.isnan(feet.get(f"gt_{k}", float("nan"))) else f"{feet[f'gt_{k}']:.2f}")

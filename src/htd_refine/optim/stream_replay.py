@@ -14,7 +14,7 @@ import numpy as np
 from ..cues.cues import Cues
 from ..sequence import MotionSequence
 from .refine import RefineConfig, RefineResult
-from .streaming import FRAME_KEYS, StreamingRefiner
+from .streaming import CUE_FRAME_FIELDS, FRAME_KEYS, StreamingRefiner
 
 
 def sequence_frames(seq: MotionSequence, cues: Optional[Cues] = None):
@@ -25,14 +25,7 @@ def sequence_frames(seq: MotionSequence, cues: Optional[Cues] = None):
         if seq.kp2d is not None:
             f["kp2d"], f["kp2d_conf"] = seq.kp2d[i], seq.kp2d_conf[i]
         if cues is not None:
-            for name, key in (
-                ("kp2d", "cue_kp2d"),
-                ("kp2d_conf", "cue_kp2d_conf"),
-                ("vel", "vel"),
-                ("acc", "acc"),
-                ("vel_conf", "vel_conf"),
-                ("acc_conf", "acc_conf"),
-            ):
+            for name, key in CUE_FRAME_FIELDS:
                 v = getattr(cues, name)
                 if v is not None:
                     f[key] = np.asarray(v)[i]

@@ -52,6 +52,8 @@ from .refine import PARAMS, RefineConfig, refine
 CAMERA = ("R_w2c", "t_w2c", "K")
 FRAME_KEYS = PARAMS + CAMERA
 CUE_KEYS = ("kp2d", "kp2d_conf", "vel", "acc", "vel_conf", "acc_conf")
+#: (Cues field, key of a pushed frame): a frame's own cue values; its 2D keypoints are the input's ``kp2d``
+CUE_FRAME_FIELDS = tuple((k, "cue_" + k if k.startswith("kp2d") else k) for k in CUE_KEYS)
 #: relative-decrease stopping tolerance of each window's LM, at least (the config's ``lm.ftol`` if larger)
 WINDOW_FTOL = 1e-5
 
@@ -299,14 +301,7 @@ class StreamingRefiner:
             return Cues(fps=self.fps)
         if self.cue_mode == "given":
             kw = {}
-            for name, key in (
-                ("kp2d", "cue_kp2d"),
-                ("kp2d_conf", "cue_kp2d_conf"),
-                ("vel", "vel"),
-                ("acc", "acc"),
-                ("vel_conf", "vel_conf"),
-                ("acc_conf", "acc_conf"),
-            ):
+            for name, key in CUE_FRAME_FIELDS:
                 if all(key in self._frame(i) for i in range(a, b + 1)):
                     kw[name] = np.stack([self._frame(i)[key] for i in range(a, b + 1)]).astype(np.float32)
             return Cues(fps=self.fps, **kw, meta={"source": "streamed cues"})
