@@ -197,6 +197,7 @@ def estimate_scale(
     kp_deadband: float = 0.07,
     guard: bool = True,
     off_centre_check: bool = False,
+    motion: bool = True,
 ) -> ScaleResult:
     """Scale s that matches induced to predicted camera-space speeds (see the module docstring).
 
@@ -206,6 +207,8 @@ def estimate_scale(
     joints_world (T,J,3) m and pelvis_world (T,3) m of the initial motion; vel_hat (T,J,3) m/s
     with frame 0 ignored; vel_conf (T,J) or None. ``min_gain``: keep s = 1 unless the best s
     lowers the cost by at least this fraction; ``deadband``: keep s = 1 when |log s| is below it.
+    ``motion`` (with ``guard``): on clips under ``SCALE_LONG_CLIP_S`` a keypoint-size candidate is replaced by
+    the scale fitted to the body's image motion where that is determined (:mod:`.scale_motion`).
     """
     if kp2d is not None and K is not None and mode == "layout":
         res = scale_from_keypoint_size(
@@ -220,6 +223,8 @@ def estimate_scale(
             parts=parts,
             max_part_disagreement=max_part_disagreement,
         )
+        if guard and motion and joints_world.shape[0] / float(fps) < SCALE_LONG_CLIP_S and res.samples:
+            res = _motion_scale(res, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, bounds, kp_deadband)
         if res.scale == 1.0 or not guard:
             return res
         terms = _velocity_terms(
@@ -244,6 +249,20 @@ def estimate_scale(
         joints_world, pelvis_world, R_w2c, t_w2c, vel_hat, fps, vel_conf, mode, window_s, centroid, smooth_s
     )
     return _velocity_scale(terms, mode, bounds, min_gain, deadband, parts, max_part_disagreement)
+
+
+def _motion_scale(res, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, bounds, deadband):
+    """:func:`~htd_refine.optim.scale_motion.motion_scale` on the init's camera-space COCO-17 and pelvis."""
+    from .scale_motion import motion_scale
+
+    def np64(x):
+        return x.detach().cpu().double().numpy() if torch.is_tensor(x) else np.asarray(x, np.float64)
+
+    R, t = np64(R_w2c), np64(t_w2c)
+    Jc = world_to_camera(np64(joints_world), R, t)
+    P = world_to_camera(np64(pelvis_world), R, t)
+    conf = None if kp2d_conf is None else np64(kp2d_conf)
+    return motion_scale(res, Jc, P, np64(K), np64(kp2d), conf, bounds=bounds, deadband=deadband)
 
 
 def _spread(uv: np.ndarray, w: np.ndarray) -> np.ndarray:

@@ -1,0 +1,128 @@
+"""Why do stress clips end over the limits? Each task solved with the default and with each safety step off.
+
+    PYTHONPATH=src python benchmarks/stress_variants.py --seed 0 --from base_s0.json [--all] --json /tmp/var0.json
+
+For the tasks of the stress benchmark (``htd-refine bench --max-frames 45 --offsets 0.3,1.5 --slam-scales
+0.5,2``, 6 clips x static/moving x roots/exact/slam x TRAM-/GVHMR-/Human3R-like) that a bench JSON (``--from``)
+lists over a limit (WA-MPJPE > init x1.10 or RTE > init x1.50; ``--all``: every task), the refinement with the
+default configuration and with the scale calibration, the robust start or both off. Printed per task and
+variant: WA-MPJPE (mm) and RTE (%) as ratios to the init's, and what the input can judge (the result guard's
+figures: reprojection px, velocity-cue residual m/s, root travel m; the energy before post-processing; the
+applied scale and whether the start moved). A diagnosis tool: it does not change what ``refine`` does.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from dataclasses import replace
+
+VARIANTS = ("default", "no_scale", "kp_scale", "start_off", "no_scale_start_off")
+
+
+def _configs(base):
+    off = replace(base.scale, calibration=False)
+    kp = replace(base.scale, guard=False, energy_check=False)  # the keypoint-size candidate, unguarded
+    return {"default": base, "no_scale": replace(base, scale=off), "kp_scale": replace(base, scale=kp),
+            "start_off": replace(base, robust_start="off"),
+            "no_scale_start_off": replace(base, scale=off, robust_start="off")}
+
+
+def _over(pc) -> bool:
+    m = pc["metrics"]
+    a, i = m.get("htd_refine", {}), m.get("init", {})
+    wa = (a.get("wa_mpjpe") or 0) > 1.10 * (i.get("wa_mpjpe") or float("inf"))
+    rte = (a.get("rte") or 0) > 1.50 * (i.get("rte") or float("inf"))
+    return wa or rte
+
+
+def _score(res, g, fps, body):
+    from htd_refine.bench.methods import fk, pred_dict
+    from htd_refine.metrics import aggregate, evaluate_motion
+
+    ev = evaluate_motion(pred_dict(*fk(body, res.sequence), res.sequence), g, fps=fps)
+    g_att = (res.guard or {}).get("attempts") or [{}]
+    fig = g_att[-1].get("figures", {})
+    return {"wa": float(aggregate([ev.per_frame["wa_mpjpe"]])), "rte": float(aggregate([ev.per_frame["rte"]])),
+            "s": float(res.scale), "start": bool((res.start or {}).get("applied")),
+            "guard": (res.guard or {}).get("status", "off"),
+            "energy": float((res.final_before_postproc or {}).get("total", float("nan"))),
+            "reproj": fig.get("reprojection_px_mean"), "vel": fig.get("velocity_residual_mps"),
+            "travel": fig.get("root_travel_m"), "input": (res.guard or {}).get("input", {}),
+            "scale_reason": (res.scale_info or {}).get("reason", "")[:90],
+            "start_info": {k: v for k, v in (res.start or {}).items() if isinstance(v, (int, float, bool))}}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--from", dest="src", help="bench JSON of the same seed: its over-limit tasks are solved")
+    ap.add_argument("--all", action="store_true", help="every task, not only the over-limit ones")
+    ap.add_argument("--variants", default=",".join(VARIANTS))
+    ap.add_argument("--json")
+    a = ap.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    from htd_refine.bench.methods import METHOD, fk, pred_dict, refine_config
+    from htd_refine.bench.runner import BenchConfig, cue_ranges
+    from htd_refine.bench.task import _gt_dict, make_cues, make_scene_for, simulate_init
+    from htd_refine.body.skeleton import SkeletonBody
+    from htd_refine.commands.bench import dev_pools
+    from htd_refine.data import data_dir
+    from htd_refine.metrics import aggregate, evaluate_motion
+    from htd_refine.optim import refine
+
+    if not (data_dir() / "mocap").is_dir():
+        print(f"no motion capture under {data_dir() / 'mocap'} (set HTD_REFINE_DATA)", file=sys.stderr)
+        return 2
+    want = None
+    if a.src and not a.all:
+        with open(a.src) as f:
+            pcs = json.load(f)["_meta"]["per_clip"]
+        want = {(p["clip"], p["scene"], p["camera_source"], p["init"]) for p in pcs if _over(p)}
+    test, train = dev_pools(None, 6, 3, 45)
+    cfg = BenchConfig(scenes=["static", "moving"], inits=["tram", "gvhmr", "human3r"], seed=a.seed, cues="sim",
+                      progress=False, max_frames=45, offset_m=(0.3, 1.5), slam_scales=(0.5, 2.0))
+    body = SkeletonBody(family=test[0].family)
+    with torch.no_grad():
+        ranges = cue_ranges(train, cfg)
+    configs = _configs(refine_config(METHOD["htd_refine"], 1500, "lm"))
+    rows = []
+    for ci, gt in enumerate(test):
+        for kind in cfg.scenes:
+            scene = make_scene_for(gt, kind, a.seed, ci)
+            for source in ("roots", "exact", "slam"):
+                for init in cfg.inits:
+                    if want is not None and (gt.name, kind, source, init) not in want:
+                        continue
+                    seq = simulate_init(gt, scene, init, a.seed, ci, body, source, cfg.offset_m, cfg.slam_scales)
+                    cues = make_cues(gt, scene, seq, cfg, ci, ranges)
+                    g = _gt_dict(gt, scene)
+                    ev0 = evaluate_motion(pred_dict(*fk(body, seq), seq), g, fps=gt.fps)
+                    r = {"clip": gt.name, "scene": kind, "source": source, "init": init,
+                         "right_scale": 1.0 / float(seq.meta.get("camera_scale", 1.0)),
+                         "offset_m": seq.meta.get("camera_space_offset_m"),
+                         "init_wa": float(aggregate([ev0.per_frame["wa_mpjpe"]])),
+                         "init_rte": float(aggregate([ev0.per_frame["rte"]]))}
+                    for v in a.variants.split(","):
+                        r[v] = _score(refine(seq, body, cues, configs[v]), g, gt.fps, body)
+                    rows.append(r)
+                    print(f"{init:7s} {kind}/{source:5s} {gt.name[:18]:18s} right s {r['right_scale']:.2f} "
+                          f"init WA {r['init_wa']:.0f} RTE {r['init_rte']:.2f}", flush=True)
+                    for v in a.variants.split(","):
+                        x = r[v]
+                        print(f"    {v:18s} WA x{x['wa'] / r['init_wa']:.2f} RTE x{x['rte'] / r['init_rte']:.2f} "
+                              f"s {x['s']:.2f} start {int(x['start'])} {x['guard']:8s} E {x['energy']:.4g} "
+                              f"rep {x['reproj'] or float('nan'):.1f} vel {x['vel'] or float('nan'):.3f} "
+                              f"travel {x['travel'] or float('nan'):.2f} | {x['scale_reason'][:60]}", flush=True)
+    print(f"machine: loadavg {os.getloadavg()}, {os.cpu_count()} CPUs, torch {torch.__version__}, 1 thread")
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(rows, f)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,129 @@
+"""The layout scale on short clips from where the body moves in the image, not only how large it looks.
+
+Keypoint size (:func:`~htd_refine.optim.scale.scale_from_keypoint_size`) cannot tell a layout with the
+wrong metric scale from a camera-space offset of the body: both make it look too near or too far. Over
+a clip they differ in how the body *moves* in the image. A layout scaled about the camera puts every
+pelvis ``a`` times as far along its own ray (camera-space pelvis ``P' = a P``, limbs metric): its
+projected path is unchanged, only its size. A constant camera-space offset ``δ`` (``P' = P + δ``)
+shrinks or grows the projected path with its size and shifts it. With the init's camera-space joints
+``X = P + L`` (pelvis ``P``, limbs ``L``), :func:`fit_layout_and_offset` finds the ``σ`` and ``δ`` that
+bring ``σ P + δ + L`` onto the keypoints, in closed form: per joint the projection meets the
+normalised keypoint ``x̂`` when ``(σ P + δ + L)_xy − x̂ (σ P + δ + L)_z = 0``, two equations linear in
+``(σ, δ)``, weighted by the confidence / depth² (image errors) and a Geman–McClure kernel (a few
+wrong keypoints cannot pull the fit; IRLS). ``σ`` is the layout scale to apply (the meaning of
+:func:`~htd_refine.optim.scale.apply_scale`'s ``s``: camera-space pelvis × s), ``δ`` what is left to the
+robust start (:mod:`.robust_start`).
+
+σ is determined only when the pelvis moves in camera space relative to its depth (a person walking
+past a camera; not a camera that tracks its subject): its standard error ``se`` (from the normal
+equations and the residual) says so. In the stress benchmark (45 frames, camera-space offsets of
+0.3–1.5 m, SLAM ×0.5–2; ``benchmarks/stress_variants.py``), keypoint size asked for ×2.4–3.5 where the
+right layout scale was ×1.6–1.9 (the offset's depth adds) and for ×0.76–1.24 under exact cameras,
+where σ gave ×1.4–2.1 and ×0.95–1.19.
+
+:func:`motion_scale` is how :func:`~htd_refine.optim.scale.estimate_scale` uses it: on clips shorter than
+``SCALE_LONG_CLIP_S`` (where the velocity cue, which also tells the two apart, is noise), a determined
+σ replaces the keypoint-size candidate (σ within the ±7 % dead band: no scale); the scale guard
+(:mod:`.scale_guard`) then judges it like any candidate, and the post-solve check (:mod:`.scale_check`)
+keeps it only when it lowers the energy. Longer clips, and short ones where σ is not determined, are
+calibrated as before, bit for bit.
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Optional
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from .scale import ScaleResult
+
+#: σ is used when its relative standard error is below this
+MOTION_MAX_REL_SE = 0.05
+#: Geman–McClure σ of the fit, as a fraction of the keypoints' median box height (px)
+MOTION_GM_FRAC = 0.1
+
+
+def _rows(P: np.ndarray, L: np.ndarray, xh: np.ndarray, yh: np.ndarray):
+    """The linear system of the module docstring: A (T, 2J, 4) over (σ, δx, δy, δz), b (T, 2J)."""
+    rows, rhs = [], []
+    for hat, ax in ((xh, 0), (yh, 1)):
+        A = np.zeros(hat.shape + (4,))
+        A[..., 0] = P[:, None, ax] - hat * P[:, None, 2]
+        A[..., 1 + ax] = 1.0
+        A[..., 3] = -hat
+        rows.append(A)
+        rhs.append(hat * L[..., 2] - L[..., ax])
+    return np.concatenate(rows, 1), np.concatenate(rhs, 1)
+
+
+def fit_layout_and_offset(joints_cam: np.ndarray, pelvis_cam: np.ndarray, K: np.ndarray, kp2d: np.ndarray,
+                          conf: Optional[np.ndarray], iters: int = 8, min_conf: float = 0.3,
+                          min_depth: float = 0.3) -> Optional[dict]:
+    """``{"sigma", "se", "delta_m"}`` (module docstring), or None without enough usable keypoints.
+
+    joints_cam (T,J,3) m and pelvis_cam (T,3) m: the init in its own camera; K (T,3,3) or (3,3) px;
+    kp2d (T,J,2) px, conf (T,J) or None.
+    """
+    T = joints_cam.shape[0]
+    K = np.broadcast_to(K, (T, 3, 3)) if K.ndim == 2 else K
+    conf = np.ones(kp2d.shape[:2]) if conf is None else conf
+    ok = np.isfinite(kp2d).all(-1) & np.isfinite(conf) & (conf >= min_conf)
+    if ok.sum() < 8 or (ok.sum(1) >= 4).sum() < 3:
+        return None
+    c = np.where(ok, np.nan_to_num(conf), 0.0)
+    kp = np.nan_to_num(kp2d)
+    xh = (kp[..., 0] - K[:, 0, 2, None]) / K[:, 0, 0, None]
+    yh = (kp[..., 1] - K[:, 1, 2, None]) / K[:, 1, 1, None]
+    f2 = np.square(0.5 * (K[:, 0, 0] + K[:, 1, 1]))[:, None]
+    L = joints_cam - pelvis_cam[:, None]
+    A, b = _rows(pelvis_cam, L, xh, yh)
+    kpv = np.where(ok[..., None], kp, np.nan)
+    with np.errstate(all="ignore"):
+        h = float(np.nanmedian(np.nanmax(kpv[..., 1], 1) - np.nanmin(kpv[..., 1], 1)))
+    s2 = max(MOTION_GM_FRAC * (h if np.isfinite(h) else 0.0), 5.0) ** 2
+    x, gm = np.array([1.0, 0.0, 0.0, 0.0]), np.ones_like(c)
+    for _ in range(iters):
+        Z = np.maximum(x[0] * pelvis_cam[:, None, 2] + x[3] + L[..., 2], min_depth)
+        w = np.tile(c * gm * f2 / Z**2, (1, 2))
+        N = np.einsum("tk,tka,tkb->ab", w, A, A)
+        N += np.eye(4) * 1e-12 * max(float(np.trace(N)), 1e-12)
+        x = np.linalg.solve(N, np.einsum("tk,tka,tk->a", w, A, b))
+        r = np.einsum("tka,a->tk", A, x) - b
+        Zn = np.maximum(x[0] * pelvis_cam[:, None, 2] + x[3] + L[..., 2], min_depth)
+        e2 = (np.square(r[:, : L.shape[1]]) + np.square(r[:, L.shape[1]:])) * f2 / Zn**2
+        gm = (s2 / (s2 + e2)) ** 2
+    dof = max(1.0, float((w > 0).sum()) - 4.0)
+    var = float((w * r**2).sum()) / dof
+    try:
+        se = float(np.sqrt(max(np.linalg.inv(N)[0, 0] * var, 0.0)))
+    except np.linalg.LinAlgError:
+        se = float("inf")
+    if not (np.isfinite(x).all() and x[0] > 0):
+        return None
+    return {"sigma": float(x[0]), "se": se, "delta_m": [float(v) for v in x[1:]]}
+
+
+def motion_scale(res: ScaleResult, joints_cam: np.ndarray, pelvis_cam: np.ndarray, K: np.ndarray, kp2d: np.ndarray,
+                 conf: Optional[np.ndarray], bounds=(0.5, 2.0), deadband: float = 0.07,
+                 max_rel_se: float = MOTION_MAX_REL_SE) -> ScaleResult:
+    """The keypoint-size result ``res`` with its candidate replaced by a determined σ (module docstring).
+
+    Returns ``res`` itself, unchanged, when σ is not determined (its evidence gains the fit)."""
+    fit = fit_layout_and_offset(joints_cam, pelvis_cam, K, kp2d, conf)
+    if fit is None:
+        return res
+    res.evidence = {**res.evidence, "motion_fit": fit, "keypoint_size_scale": float(res.raw_scale)}
+    if not fit["se"] <= max_rel_se * fit["sigma"]:
+        return res
+    s = float(np.clip(fit["sigma"], *bounds))
+    res.method, res.raw_scale, res.clamped = "keypoint motion", fit["sigma"], s != fit["sigma"]
+    if abs(np.log(s)) < deadband:
+        kps = res.evidence["keypoint_size_scale"]
+        res.scale, res.reason = 1.0, (f"within the ±{deadband:.0%} dead band of the motion-fitted scale "
+                                      f"({fit['sigma']:.3f}; keypoint size alone: {kps:.3f})")
+    else:
+        res.scale, res.reason = s, f"optimum at the bound {bounds}" if res.clamped else ""
+    return res
+
+
+__all__ = ["MOTION_MAX_REL_SE", "fit_layout_and_offset", "motion_scale"]
