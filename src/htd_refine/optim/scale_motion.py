@@ -19,11 +19,16 @@ past a camera; not a camera that tracks its subject): its standard error ``se`` 
 equations and the residual) says so. In the stress benchmark (45 frames, camera-space offsets of
 0.3–1.5 m, SLAM ×0.5–2; ``benchmarks/stress_variants.py``), keypoint size asked for ×2.4–3.5 where the
 right layout scale was ×1.6–1.9 (the offset's depth adds) and for ×0.76–1.24 under exact cameras,
-where σ gave ×1.4–2.1 and ×0.95–1.19.
+where σ gave ×1.4–2.1 and ×0.95–1.19. σ alone is biased on GVHMR-/Human3R-like inits under a moving
+camera (their depth errors vary along the clip): over the 216 stress tasks of seeds 0 and 1 the mean
+|log| error of the candidate against the right scale (1 or the simulated SLAM scale) was, moving /
+static cameras, 0.122 / 0.102 for keypoint size, 0.119 / 0.070 for σ and 0.084 / 0.065 for the rule below
+(none: 0.152 / 0.137).
 
 :func:`motion_scale` is how :func:`~htd_refine.optim.scale.estimate_scale` uses it: on clips shorter than
-``SCALE_LONG_CLIP_S`` (where the velocity cue, which also tells the two apart, is noise), a determined
-σ replaces the keypoint-size candidate (σ within the ±7 % dead band: no scale); the scale guard
+``SCALE_LONG_CLIP_S`` (where the velocity cue, which also tells the two apart, is noise), where σ is
+determined, a scale needs both cues to agree: keypoint size ``k`` and σ on the same side of 1 give the
+candidate ``√(k σ)`` (within the ±7 % dead band: none), opposite sides give none; the scale guard
 (:mod:`.scale_guard`) then judges it like any candidate, and the post-solve check (:mod:`.scale_check`)
 keeps it only when it lowers the energy. Longer clips, and short ones where σ is not determined, are
 calibrated as before, bit for bit.
@@ -106,21 +111,31 @@ def fit_layout_and_offset(joints_cam: np.ndarray, pelvis_cam: np.ndarray, K: np.
 def motion_scale(res: ScaleResult, joints_cam: np.ndarray, pelvis_cam: np.ndarray, K: np.ndarray, kp2d: np.ndarray,
                  conf: Optional[np.ndarray], bounds=(0.5, 2.0), deadband: float = 0.07,
                  max_rel_se: float = MOTION_MAX_REL_SE) -> ScaleResult:
-    """The keypoint-size result ``res`` with its candidate replaced by a determined σ (module docstring).
+    """The keypoint-size result ``res`` with its candidate decided by both cues (module docstring).
 
-    Returns ``res`` itself, unchanged, when σ is not determined (its evidence gains the fit)."""
+    Where σ is determined, the two cues must agree: keypoint size ``k`` (``res.raw_scale``, stable or not)
+    and σ pointing the same way give ``√(k σ)`` (clamped to ``bounds``; within ``deadband``: none), opposite
+    ways give no scale. Returns ``res`` itself, its decision unchanged, when σ is not determined (its
+    evidence gains the fit)."""
     fit = fit_layout_and_offset(joints_cam, pelvis_cam, K, kp2d, conf)
     if fit is None:
         return res
-    res.evidence = {**res.evidence, "motion_fit": fit, "keypoint_size_scale": float(res.raw_scale)}
-    if not fit["se"] <= max_rel_se * fit["sigma"]:
+    k, sig = float(res.raw_scale), fit["sigma"]
+    res.evidence = {**res.evidence, "motion_fit": fit, "keypoint_size_scale": k}
+    if not (fit["se"] <= max_rel_se * sig and np.isfinite(k) and k > 0):
         return res
-    s = float(np.clip(fit["sigma"], *bounds))
-    res.method, res.raw_scale, res.clamped = "keypoint motion", fit["sigma"], s != fit["sigma"]
+    res.method = "keypoint size and motion"
+    if np.sign(np.log(k)) != np.sign(np.log(sig)):
+        res.scale, res.raw_scale, res.clamped = 1.0, sig, False
+        res.reason = f"keypoint size ({k:.3f}) and image motion ({sig:.3f}) disagree on the layout scale"
+        return res
+    raw = float(np.sqrt(k * sig))
+    s = float(np.clip(raw, *bounds))
+    res.raw_scale, res.clamped = raw, s != raw
     if abs(np.log(s)) < deadband:
-        kps = res.evidence["keypoint_size_scale"]
-        res.scale, res.reason = 1.0, (f"within the ±{deadband:.0%} dead band of the motion-fitted scale "
-                                      f"({fit['sigma']:.3f}; keypoint size alone: {kps:.3f})")
+        res.scale = 1.0
+        res.reason = (f"within the ±{deadband:.0%} dead band of the scale of keypoint size ({k:.3f}) and image "
+                      f"motion ({sig:.3f})")
     else:
         res.scale, res.reason = s, f"optimum at the bound {bounds}" if res.clamped else ""
     return res
