@@ -22,13 +22,13 @@ right layout scale was ×1.6–1.9 (the offset's depth adds) and for ×0.76–1.
 where σ gave ×1.4–2.1 and ×0.95–1.19. σ alone is biased on GVHMR-/Human3R-like inits under a moving
 camera (their depth errors vary along the clip): over the 216 stress tasks of seeds 0 and 1 the mean
 |log| error of the candidate against the right scale (1 or the simulated SLAM scale) was, moving /
-static cameras, 0.122 / 0.102 for keypoint size, 0.119 / 0.070 for σ and 0.084 / 0.065 for the rule below
+static cameras, 0.122 / 0.102 for keypoint size, 0.119 / 0.070 for σ and 0.077 / 0.058 for the rule below
 (none: 0.152 / 0.137).
 
 :func:`motion_scale` is how :func:`~htd_refine.optim.scale.estimate_scale` uses it: on clips shorter than
 ``SCALE_LONG_CLIP_S`` (where the velocity cue, which also tells the two apart, is noise), where σ is
-determined, a scale needs both cues to agree: keypoint size ``k`` and σ on the same side of 1 give the
-candidate ``√(k σ)`` (within the ±7 % dead band: none), opposite sides give none; the scale guard
+determined, a scale needs both cues to agree: keypoint size ``k`` and σ both beyond the ±7 % dead band on
+the same side of 1 give the candidate ``√(k σ)``, anything else gives none; the scale guard
 (:mod:`.scale_guard`) then judges it like any candidate, and the post-solve check (:mod:`.scale_check`)
 keeps it only when it lowers the energy. Longer clips, and short ones where σ is not determined, are
 calibrated as before, bit for bit.
@@ -114,8 +114,8 @@ def motion_scale(res: ScaleResult, joints_cam: np.ndarray, pelvis_cam: np.ndarra
     """The keypoint-size result ``res`` with its candidate decided by both cues (module docstring).
 
     Where σ is determined, the two cues must agree: keypoint size ``k`` (``res.raw_scale``, stable or not)
-    and σ pointing the same way give ``√(k σ)`` (clamped to ``bounds``; within ``deadband``: none), opposite
-    ways give no scale. Returns ``res`` itself, its decision unchanged, when σ is not determined (its
+    and σ both beyond ``deadband`` on the same side of 1 give ``√(k σ)`` (clamped to ``bounds``), anything
+    else gives no scale. Returns ``res`` itself, its decision unchanged, when σ is not determined (its
     evidence gains the fit)."""
     fit = fit_layout_and_offset(joints_cam, pelvis_cam, K, kp2d, conf)
     if fit is None:
@@ -125,9 +125,10 @@ def motion_scale(res: ScaleResult, joints_cam: np.ndarray, pelvis_cam: np.ndarra
     if not (fit["se"] <= max_rel_se * sig and np.isfinite(k) and k > 0):
         return res
     res.method = "keypoint size and motion"
-    if np.sign(np.log(k)) != np.sign(np.log(sig)):
+    if np.sign(np.log(k)) != np.sign(np.log(sig)) or min(abs(np.log(k)), abs(np.log(sig))) < deadband:
         res.scale, res.raw_scale, res.clamped = 1.0, sig, False
-        res.reason = f"keypoint size ({k:.3f}) and image motion ({sig:.3f}) disagree on the layout scale"
+        res.reason = (f"keypoint size ({k:.3f}) and image motion ({sig:.3f}) do not agree on a layout scale "
+                      f"beyond ±{deadband:.0%}")
         return res
     raw = float(np.sqrt(k * sig))
     s = float(np.clip(raw, *bounds))

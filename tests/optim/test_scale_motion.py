@@ -1,0 +1,86 @@
+"""optim/scale_motion: on short clips a layout scale keeps the body's projected path, a camera-space offset
+shrinks it; the fit tells them apart, and a scale needs keypoint size and image motion to agree."""
+import numpy as np
+import pytest
+
+from htd_refine.conventions import project
+from htd_refine.optim.scale import ScaleResult
+from htd_refine.optim.scale_motion import fit_layout_and_offset, motion_scale
+
+T, FPS = 45, 30.0
+K = np.array([[1000.0, 0.0, 640.0], [0.0, 1000.0, 360.0], [0.0, 0.0, 1.0]])
+
+
+def _walk(lateral_mps=1.2, depth_mps=0.3, seed=0):
+    """(camera-space COCO-17-like joints (T,17,3) m, pelvis (T,3) m): a body walking past a static camera."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(T) / FPS
+    P = np.stack([-0.8 + lateral_mps * t, 0.1 + 0.0 * t, 4.0 + depth_mps * t], -1)
+    limbs = rng.uniform(-0.25, 0.25, (17, 3)) * np.array([1.0, 3.0, 0.5])
+    return P[:, None] + limbs[None], P
+
+
+def _kp(J):
+    return project(J, np.broadcast_to(K, (T, 3, 3)), 0.1, near="unit", full_k=True)
+
+
+def _init(J, P, a=1.0, delta=(0.0, 0.0, 0.0)):
+    """The init's joints and pelvis when its layout is ``a`` times the truth plus a camera-space offset."""
+    Pi = a * P + np.asarray(delta)
+    return J - P[:, None] + Pi[:, None], Pi
+
+
+@pytest.mark.parametrize("a,delta", [(1.0, (0.4, -0.2, 0.8)), (1.4, (0.0, 0.0, 0.0)), (0.7, (0.3, 0.1, -0.3))])
+def test_the_fit_recovers_layout_scale_and_offset(a, delta):
+    J, P = _walk()
+    Ji, Pi = _init(J, P, a, delta)
+    fit = fit_layout_and_offset(Ji, Pi, K, _kp(J), None)
+    assert fit is not None
+    assert fit["sigma"] == pytest.approx(1.0 / a, rel=0.01), fit
+    np.testing.assert_allclose(fit["delta_m"], -np.asarray(delta) / a, atol=0.02)
+    assert fit["se"] < 0.01
+
+
+def _res(k):
+    return ScaleResult(scale=k, raw_scale=k, mode="layout", method="keypoint size", samples=T)
+
+
+def test_a_depth_offset_that_looks_like_a_scale_is_declined():
+    J, P = _walk()
+    Ji, Pi = _init(J, P, 1.0, (0.0, 0.0, 0.9))  # 0.9 m too far: keypoint size alone asks for about x0.8
+    out = motion_scale(_res(0.82), Ji, Pi, K, _kp(J), None)
+    assert out.scale == 1.0 and "do not agree" in out.reason, out.reason
+    assert out.evidence["motion_fit"]["sigma"] == pytest.approx(1.0, abs=0.01)
+
+
+def test_a_layout_scale_is_kept_when_both_cues_agree():
+    J, P = _walk()
+    Ji, Pi = _init(J, P, 1.6, (0.3, 0.0, 0.6))  # a SLAM layout x1.6 plus an offset: keypoint size overshoots
+    out = motion_scale(_res(0.5), Ji, Pi, K, _kp(J), None)
+    assert out.scale == pytest.approx(np.sqrt(0.5 / 1.6), rel=0.02), out
+    assert out.method == "keypoint size and motion"
+
+
+def test_cues_that_point_opposite_ways_give_no_scale():
+    J, P = _walk()
+    Ji, Pi = _init(J, P, 0.8)
+    out = motion_scale(_res(0.85), Ji, Pi, K, _kp(J), None)
+    assert out.scale == 1.0 and "do not agree" in out.reason, out.reason
+
+
+def test_a_body_that_does_not_move_in_camera_space_leaves_the_decision_alone():
+    J, P = _walk(lateral_mps=0.0, depth_mps=0.0)  # a camera that tracks its subject: sigma not determined
+    rng = np.random.default_rng(1)
+    kp = _kp(J) + rng.normal(0, 2.0, (T, 17, 2))
+    Ji, Pi = _init(J, P, 1.3)
+    r = _res(0.77)
+    out = motion_scale(r, Ji, Pi, K, kp, None)
+    assert out is r and out.scale == 0.77 and out.method == "keypoint size"
+    assert out.evidence["motion_fit"]["se"] > 0.05 * out.evidence["motion_fit"]["sigma"]
+
+
+def test_too_few_keypoints_change_nothing():
+    J, P = _walk()
+    kp = np.full((T, 17, 2), np.nan)
+    r = _res(1.3)
+    assert motion_scale(r, J, P, K, kp, None) is r and r.scale == 1.3 and not r.evidence
