@@ -84,3 +84,17 @@ def test_too_few_keypoints_change_nothing():
     kp = np.full((T, 17, 2), np.nan)
     r = _res(1.3)
     assert motion_scale(r, J, P, K, kp, None) is r and r.scale == 1.3 and not r.evidence
+
+
+def test_a_metric_layout_with_a_depth_offset_hands_all_the_depth_to_the_robust_start():
+    from htd_refine.optim.robust_start import depth_deadband_for
+
+    J, P = _walk()
+    Ji, Pi = _init(J, P, 1.0, (0.0, 0.0, 0.9))
+    out = motion_scale(_res(0.82), Ji, Pi, K, _kp(J), None)
+    assert out.evidence.get("motion_metric") is True
+    assert depth_deadband_for(out.evidence) == 0.0
+    assert depth_deadband_for({}) == 0.3 and depth_deadband_for({"velocity_contradicts": True}) == 0.15
+    # both cues calling for a scale: no such flag
+    Ji, Pi = _init(J, P, 1.6)
+    assert "motion_metric" not in motion_scale(_res(0.6), Ji, Pi, K, _kp(J), None).evidence

@@ -30,8 +30,12 @@ static cameras, 0.122 / 0.102 for keypoint size, 0.119 / 0.070 for σ and 0.077 
 determined, a scale needs both cues to agree: keypoint size ``k`` and σ both beyond the ±7 % dead band on
 the same side of 1 give the candidate ``√(k σ)``, anything else gives none; the scale guard
 (:mod:`.scale_guard`) then judges it like any candidate, and the post-solve check (:mod:`.scale_check`)
-keeps it only when it lowers the energy. Longer clips, and short ones where σ is not determined, are
-calibrated as before, bit for bit.
+keeps it only when it lowers the energy. Where σ calls the layout metric and keypoint size does not
+(``evidence["motion_metric"]``), the size mismatch is the body's depth, and the robust start removes all of
+it (:func:`~htd_refine.optim.robust_start.depth_deadband_for`: no dead band): declining the scale alone
+left the depth to the solve, which bent the world path (stress seed 0, TRAM-like static/exact
+run_feminine: WA-MPJPE ratio 0.70 with the false ×1.19, 1.34 with it declined). Longer clips, and short
+ones where σ is not determined, are calibrated as before, bit for bit.
 """
 from __future__ import annotations
 
@@ -127,6 +131,8 @@ def motion_scale(res: ScaleResult, joints_cam: np.ndarray, pelvis_cam: np.ndarra
     res.method = "keypoint size and motion"
     if np.sign(np.log(k)) != np.sign(np.log(sig)) or min(abs(np.log(k)), abs(np.log(sig))) < deadband:
         res.scale, res.raw_scale, res.clamped = 1.0, sig, False
+        if abs(np.log(sig)) < deadband <= abs(np.log(k)):  # the layout is metric: the size mismatch is depth
+            res.evidence["motion_metric"] = True
         res.reason = (f"keypoint size ({k:.3f}) and image motion ({sig:.3f}) do not agree on a layout scale "
                       f"beyond ±{deadband:.0%}")
         return res
