@@ -5,7 +5,9 @@
 For the tasks of the stress benchmark (``htd-refine bench --max-frames 45 --offsets 0.3,1.5 --slam-scales
 0.5,2``, 6 clips x static/moving x roots/exact/slam x TRAM-/GVHMR-/Human3R-like) that a bench JSON (``--from``)
 lists over a limit (WA-MPJPE > init x1.10 or RTE > init x1.50; ``--all``: every task), the refinement with the
-default configuration and with the scale calibration, the robust start or both off. Printed per task and
+default configuration and with the scale calibration, its guard and post-solve check (``kp_scale``), the
+post-solve check alone (``no_check``), the robust start or both off (``--reason TEXT``: the tasks whose scale
+reason contains TEXT instead, e.g. ``disabled`` for a scale the post-solve check dropped). Printed per task and
 variant: WA-MPJPE (mm) and RTE (%) as ratios to the init's, and what the input can judge (the result guard's
 figures: reprojection px, velocity-cue residual m/s, root travel m; the energy before post-processing; the
 applied scale and whether the start moved). A diagnosis tool: it does not change what ``refine`` does.
@@ -18,13 +20,14 @@ import os
 import sys
 from dataclasses import replace
 
-VARIANTS = ("default", "no_scale", "kp_scale", "start_off", "no_scale_start_off")
+VARIANTS = ("default", "no_scale", "kp_scale", "no_check", "start_off", "no_scale_start_off")
 
 
 def _configs(base):
     off = replace(base.scale, calibration=False)
     kp = replace(base.scale, guard=False, energy_check=False)  # the keypoint-size candidate, unguarded
     return {"default": base, "no_scale": replace(base, scale=off), "kp_scale": replace(base, scale=kp),
+            "no_check": replace(base, scale=replace(base.scale, energy_check=False)),
             "start_off": replace(base, robust_start="off"),
             "no_scale_start_off": replace(base, scale=off, robust_start="off")}
 
@@ -60,6 +63,7 @@ def main(argv=None) -> int:
     ap.add_argument("--from", dest="src", help="bench JSON of the same seed: its over-limit tasks are solved")
     ap.add_argument("--all", action="store_true", help="every task, not only the over-limit ones")
     ap.add_argument("--variants", default=",".join(VARIANTS))
+    ap.add_argument("--reason", help="select the tasks whose scale reason in --from contains this")
     ap.add_argument("--json")
     a = ap.parse_args(argv)
     import torch
@@ -81,7 +85,9 @@ def main(argv=None) -> int:
     if a.src and not a.all:
         with open(a.src) as f:
             pcs = json.load(f)["_meta"]["per_clip"]
-        want = {(p["clip"], p["scene"], p["camera_source"], p["init"]) for p in pcs if _over(p)}
+        pick = (lambda p: a.reason in str(p["refine"].get("htd_refine", {}).get("scale_reason", ""))) if a.reason \
+            else _over
+        want = {(p["clip"], p["scene"], p["camera_source"], p["init"]) for p in pcs if pick(p)}
     test, train = dev_pools(None, 6, 3, 45)
     cfg = BenchConfig(scenes=["static", "moving"], inits=["tram", "gvhmr", "human3r"], seed=a.seed, cues="sim",
                       progress=False, max_frames=45, offset_m=(0.3, 1.5), slam_scales=(0.5, 2.0))
