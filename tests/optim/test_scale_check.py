@@ -48,3 +48,17 @@ def test_no_scale_or_no_calibration_runs_nothing():
     r2 = _Res(1.3, 5.0)
     assert check_scale(None, None, None, off, r2, refine) == (r2, None)
     assert not calls
+
+
+def test_a_scale_both_short_clip_cues_agreed_on_is_kept_without_a_second_solve():
+    from htd_refine.optim.scale_check import AGREED_METHOD
+
+    refine, calls = _refine_giving(1.0)  # the unscaled solve would win on energy by far
+    agreed = _Res(2.0, 500.0)
+    agreed.scale_info = {"method": AGREED_METHOD}
+    res, info = check_scale(None, None, None, RefineConfig(progress=False), agreed, refine)
+    assert res is agreed and info["kept"] and info["skipped"] and not calls
+    alone = _Res(2.0, 500.0)
+    alone.scale_info = {"method": "keypoint size"}
+    res, info = check_scale(None, None, None, RefineConfig(progress=False), alone, refine)
+    assert res.scale == 1.0 and not info["kept"] and len(calls) == 1

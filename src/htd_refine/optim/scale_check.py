@@ -8,13 +8,21 @@ paper's energy (reprojection, cue agreement, priors) at the optimum. :func:`chec
 with the calibration off and keeps the rescaled result only when its energy (before post-processing) is
 lower than the unscaled one's by more than ``SCALE_MIN_ENERGY_GAIN``. A true SLAM scale leaves the
 unscaled layout unable to fit (energies 2–80× higher on the stress clips of benchmarks/scale_candidates.py,
-seed 0); a false one gains a few per cent. Runs only when a scale was applied, so inputs whose scale stays
+seed 0); a false one gains a few per cent. Not for a short clip's scale that keypoint size and the image
+motion agreed on (:mod:`.scale_motion`): there the energy prefers the unscaled layout even for true SLAM
+scales (stress seed 0, ×0.54–0.62 layouts on moving cameras: E 776–2,420 unscaled against 1,637–4,406
+scaled, WA-MPJPE ratio 1.06–1.34 unscaled against 0.65–1.13 scaled; ``benchmarks/stress_variants.py
+--reason disabled --variants default,no_check``), because the offset left after the scale still costs
+E_reg; the two cues are independent of that. Runs only when a scale was applied, so inputs whose scale stays
 at 1 (the real GVHMR demos, exact cameras within the dead band) are untouched, bit for bit.
 """
 from __future__ import annotations
 
 from dataclasses import replace
 
+#: :attr:`~htd_refine.optim.scale.ScaleResult.method` of a short clip's scale that keypoint size and image motion
+#: agreed on (:mod:`.scale_motion`): kept without this check
+AGREED_METHOD = "keypoint size and motion"
 #: The rescaled result is kept when E(s) < (1 − gain) · E(1) (chosen on the stress scenarios' seed 0:
 #: false scales gained 2–6 %, true ones ≥ 25 % but one; seed 1 held out).
 SCALE_MIN_ENERGY_GAIN = 0.10
@@ -35,6 +43,8 @@ def check_scale(seq, body, cues, base_config, res, refine):
     sc = base_config.scale
     if res.scale == 1.0 or not sc.calibration or not getattr(sc, "energy_check", True):
         return res, None
+    if (getattr(res, "scale_info", None) or {}).get("method") == AGREED_METHOD:  # two pre-solve cues agreed (module docstring)
+        return res, {"scale": float(res.scale), "kept": True, "skipped": "keypoint size and image motion agree"}
     alt = refine(seq, body, cues, replace(base_config, scale=replace(base_config.scale, calibration=False)))
     e_s, e_1 = solve_energy(res), solve_energy(alt)
     keep = not (e_1 == e_1) or e_s < (1.0 - SCALE_MIN_ENERGY_GAIN) * e_1  # NaN unscaled energy: keep the scale
@@ -43,4 +53,4 @@ def check_scale(seq, body, cues, base_config, res, refine):
     return (res if keep else alt), info
 
 
-__all__ = ["SCALE_MIN_ENERGY_GAIN", "check_scale", "solve_energy"]
+__all__ = ["AGREED_METHOD", "SCALE_MIN_ENERGY_GAIN", "check_scale", "solve_energy"]

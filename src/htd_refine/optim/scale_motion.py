@@ -30,7 +30,8 @@ static cameras, 0.122 / 0.102 for keypoint size, 0.119 / 0.070 for σ and 0.077 
 determined, a scale needs both cues to agree: keypoint size ``k`` and σ both beyond the ±7 % dead band on
 the same side of 1 give the candidate ``√(k σ)``, anything else gives none; the scale guard
 (:mod:`.scale_guard`) then judges it like any candidate, and the post-solve check (:mod:`.scale_check`)
-keeps it only when it lowers the energy. Where σ calls the layout metric and keypoint size does not
+does not second-guess it (the energy prefers the unscaled layout even for true SLAM scales there,
+:mod:`.scale_check`). Where σ calls the layout metric and keypoint size does not
 (``evidence["motion_metric"]``), the size mismatch is the body's depth, and the robust start removes all of
 it (:func:`~htd_refine.optim.robust_start.depth_deadband_for`: no dead band): declining the scale alone
 left the depth to the solve, which bent the world path (stress seed 0, TRAM-like static/exact
