@@ -43,7 +43,7 @@ def check_scale(seq, body, cues, base_config, res, refine):
     sc = base_config.scale
     if res.scale == 1.0 or not sc.calibration or not getattr(sc, "energy_check", True):
         return res, None
-    if (getattr(res, "scale_info", None) or {}).get("method") == AGREED_METHOD:  # two pre-solve cues agreed (module docstring)
+    if (getattr(res, "scale_info", None) or {}).get("method") == AGREED_METHOD:  # two pre-solve cues agreed
         return res, {"scale": float(res.scale), "kept": True, "skipped": "keypoint size and image motion agree"}
     alt = refine(seq, body, cues, replace(base_config, scale=replace(base_config.scale, calibration=False)))
     e_s, e_1 = solve_energy(res), solve_energy(alt)
