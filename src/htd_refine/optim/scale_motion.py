@@ -22,7 +22,7 @@ right layout scale was ×1.6–1.9 (the offset's depth adds) and for ×0.76–1.
 where σ gave ×1.4–2.1 and ×0.95–1.19. σ alone is biased on GVHMR-/Human3R-like inits under a moving
 camera (their depth errors vary along the clip): over the 216 stress tasks of seeds 0 and 1 the mean
 |log| error of the candidate against the right scale (1 or the simulated SLAM scale) was, moving /
-static cameras, 0.122 / 0.102 for keypoint size, 0.119 / 0.070 for σ and 0.077 / 0.058 for the rule below
+static cameras, 0.122 / 0.102 for keypoint size, 0.119 / 0.070 for σ and 0.077 / 0.059 for the rule below
 (none: 0.152 / 0.137).
 
 :func:`motion_scale` is how :func:`~htd_refine.optim.scale.estimate_scale` uses it: on clips shorter than
