@@ -72,15 +72,14 @@ def _skeleton_jacobians(body, x: torch.Tensor, D: int, betas) -> tuple[torch.Ten
     # Only the (point, joint) pairs where the joint moves the point (≈ 1/5 of all pairs).
     npose = min(D, 3 * (J - 1))  # pose columns beyond the body's joints do not move it
     key = (J, D, str(x.device))
-    cache = body.__dict__.setdefault("_htd_jacobian_pairs", {})
+    cache = body.__dict__.setdefault("_htd_jacobian_map", {})
     if key not in cache:
         dep = _skeleton_dependency(body)
         pp, kk = torch.nonzero(dep, as_tuple=True)
         keep = (kk == 0) | (3 * kk <= npose)
         pp, kk = pp[keep], kk[keep]
-        col0 = torch.where(kk == 0, torch.full_like(kk, D), 3 * (kk - 1))
-        cache[key] = (pp.to(x.device), kk.to(x.device), (col0[:, None] + torch.arange(3)).to(x.device))
-    pp, kk, cols = cache[key]
+        cache[key] = (pp.to(x.device), kk.to(x.device), _gather_map(pp, kk, pts.shape[1], D).to(x.device))
+    pp, kk, amap = cache[key]
     r = pts[:, pp] - o.joints[:, kk]  # (T,P,3) lever arm from the pivot joint
     Mk = M[:, kk]  # (T,P,3,3)
     # ∂p/∂θ_k = −[r]× M_k (column c: M_k[:,c] × r)
@@ -88,11 +87,31 @@ def _skeleton_jacobians(body, x: torch.Tensor, D: int, betas) -> tuple[torch.Ten
     zero = torch.zeros_like(rx)
     negskew = torch.stack((zero, rz, -ry, -rz, zero, rx, ry, -rx, zero), -1).reshape(*r.shape[:-1], 3, 3)
     block = negskew @ Mk  # (T,P,3xyz,3c)
-    A = x.new_zeros(T, pts.shape[1], 3, n)
-    xyz = torch.arange(3, device=x.device)
-    A[:, pp[:, None, None], xyz[None, :, None], cols[:, None, :]] = block
-    A[..., D + 3:] = torch.eye(3, dtype=x.dtype, device=x.device)
+    # A is one gather of 3-value rows from the blocks plus a zero and an identity block (∂p/∂τ = I): the
+    # same values as zero-filling A and scattering the blocks into it (bit-identical), in one pass over A
+    eye = torch.eye(3, dtype=x.dtype, device=x.device).expand(T, 1, 3, 3)
+    src = torch.cat((block, block.new_zeros(T, 1, 3, 3), eye), dim=1).reshape(T, -1, 3)
+    A = x.new_empty(T, pts.shape[1], 3, n)
+    torch.index_select(src, 1, amap, out=A.view(T, -1, 3))
     return pts, A
+
+
+def _gather_map(pp: torch.Tensor, kk: torch.Tensor, N: int, D: int) -> torch.Tensor:
+    """(N·3·n/3,) long: the row of the blocks ``[block_0 .. block_{P−1}, 0, I]`` (P+2 blocks of 3 rows xyz ×
+    3 columns) that each 3 columns of A[t] (N points × 3 xyz × n/3 column blocks) copy, in
+    :func:`_skeleton_jacobians`.
+
+    Column block of pair (p, k): ``θ_k`` (columns 3(k−1)..) for k ≥ 1, ``Γ`` (D..D+2) for the root; ``τ``
+    (D+3..D+5) is I for every point; the rest are zero."""
+    n = D + 6
+    if n % 3:
+        raise ValueError(f"body_pose width must be a multiple of 3, got {D}")
+    P = pp.shape[0]
+    slot = torch.full((N, n // 3), P, dtype=torch.long)  # the zero block
+    slot[pp, torch.where(kk == 0, torch.full_like(kk, D // 3), kk - 1)] = torch.arange(P)
+    slot[:, (D + 3) // 3] = P + 1  # the identity block
+    # A[p, i, 3j:3j+3] = blocks[slot[p, j], i, :], row slot·3 + i of the (·, 3) view
+    return (slot[:, None, :] * 3 + torch.arange(3)[None, :, None]).reshape(-1)
 
 
 def _func_jacobians(body, x: torch.Tensor, D: int, betas) -> tuple[torch.Tensor, torch.Tensor]:
