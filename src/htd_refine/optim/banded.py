@@ -54,8 +54,14 @@ def stencil(M: torch.Tensor, adj: torch.Tensor, u0: int, a, w: torch.Tensor, res
     return (wr * res).sum()
 
 
-def band_products(Hb: torch.Tensor, s: int, B: torch.Tensor, M: torch.Tensor, offsets: int) -> None:
-    """Hb[s+i, d] += B_iᵀ diag(M[i,d]) B_{i+d} for the chunk's frames i (B (F,R,n), M (F,4,R)), in Hb's dtype."""
+def band_products(Hb: torch.Tensor, s: int, B: torch.Tensor, M: torch.Tensor, offsets: int, groups=None) -> None:
+    """Hb[s+i, d] += B_iᵀ diag(M[i,d]) B_{i+d} for the chunk's frames i (B (F,R,n), M (F,4,R)), in Hb's dtype.
+
+    ``groups`` (:class:`.band_sparse.RowGroups` of B's zero structure): the same products by groups of rows."""
+    if groups is not None:
+        from .band_sparse import band_products as by_groups
+
+        return by_groups(Hb, s, B, M, offsets, groups)
     B, M = B.to(Hb.dtype), M.to(Hb.dtype)
     F = B.shape[0]
     for d in range(offsets):
@@ -65,10 +71,15 @@ def band_products(Hb: torch.Tensor, s: int, B: torch.Tensor, M: torch.Tensor, of
         Hb[s:s + F - d, d] += Bw.transpose(1, 2) @ B[d:]
 
 
-def scalar_band_products(Hb: torch.Tensor, s: int, B: torch.Tensor, M: torch.Tensor) -> None:
+def scalar_band_products(Hb: torch.Tensor, s: int, B: torch.Tensor, M: torch.Tensor, groups=None) -> None:
     """Hb[s+i, d] += M[i,d] · B_iᵀ B_{i+d}, d = 0..3, for one weight per row pair (M (F,4,1)), in Hb's dtype.
 
-    The weight multiplies the product (not B first, as in :func:`band_products`): another rounding."""
+    The weight multiplies the product (not B first, as in :func:`band_products`): another rounding.
+    ``groups``: by groups of rows (:mod:`.band_sparse`)."""
+    if groups is not None:
+        from .band_sparse import scalar_band_products as by_groups
+
+        return by_groups(Hb, s, B, M, groups)
     Bm, Mm = B.to(Hb.dtype), M.to(Hb.dtype)
     F = B.shape[0]
     for d in range(4):
@@ -76,8 +87,14 @@ def scalar_band_products(Hb: torch.Tensor, s: int, B: torch.Tensor, M: torch.Ten
             Hb[s:s + F - d, d] += Mm[:F - d, d, 0, None, None] * (Bm[:F - d].transpose(1, 2) @ Bm[d:])
 
 
-def diag_products(Hb: torch.Tensor, s: int, B: torch.Tensor, w: torch.Tensor) -> None:
-    """Hb[s+i, 0] += B_iᵀ diag(w_i) B_i for per-frame residuals (B (F,R,n), w (F,R)), in Hb's dtype."""
+def diag_products(Hb: torch.Tensor, s: int, B: torch.Tensor, w: torch.Tensor, groups=None) -> None:
+    """Hb[s+i, 0] += B_iᵀ diag(w_i) B_i for per-frame residuals (B (F,R,n), w (F,R)), in Hb's dtype.
+
+    ``groups``: by groups of rows (:mod:`.band_sparse`)."""
+    if groups is not None:
+        from .band_sparse import diag_products as by_groups
+
+        return by_groups(Hb, s, B, w, groups)
     Bm = B.to(Hb.dtype)
     Hb[s:s + B.shape[0], 0] += (Bm * w[..., None].to(Hb.dtype)).transpose(1, 2) @ Bm
 

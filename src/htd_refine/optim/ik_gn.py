@@ -17,7 +17,8 @@ from typing import Optional
 import torch
 
 from .banded import add_jt, diag_products, scalar_band_products, stencil, zeros_buffer
-from .jacobian import point_jacobians
+from .band_sparse import groups_for
+from .jacobian import point_jacobians, point_support
 from .solver_lm import CHUNK_FRAMES
 
 #: COCO-17 indices of the contact joints among the points of point_jacobians (COCO first)
@@ -74,6 +75,7 @@ class IKProblem:
         g = x.new_zeros(T, n)
         Hb = zeros_buffer(self, "_Hb", (T, 4, n, n), mdt, x.device)
         E = x.new_zeros(())
+        sup = point_support(self.body, D, jacobian, x.device)  # A's zero structure (None: dense products)
         for s in range(0, T, chunk):
             e = min(T, s + chunk)
             f = min(T, e + 3)
@@ -97,7 +99,7 @@ class IKProblem:
                 U = u_hi - s
                 res = dX[3:U + 3] - 3 * dX[2:U + 2] + 3 * dX[1:U + 1] - dX[:U]
                 E = E + stencil(M, adj, 0, (-1.0, 3.0, -3.0, 1.0), x.new_full((U, 1), self.w_smooth / (T - 3)), res)
-            scalar_band_products(Hb, s, B, M)
+            scalar_band_products(Hb, s, B, M, groups=groups_for(sup, xi, 3, n))
             add_jt(g, s, B, adj)
             # contact, per frame
             Bc = A[:Fk, ci].reshape(Fk, -1, n)
@@ -105,7 +107,7 @@ class IKProblem:
             wc = (self.w_contact / T) * self.w_c.repeat_interleave(3).to(x)[None].expand(Fk, -1)
             E = E + (wc * rc * rc).sum()
             add_jt(g, s, Bc, wc * rc)
-            diag_products(Hb, s, Bc, wc)
+            diag_products(Hb, s, Bc, wc, groups=groups_for(sup, ci, 3, n))
         wp = self.w_param / T
         dx = x - self.x_init
         E = E + wp * (dx * dx).sum()

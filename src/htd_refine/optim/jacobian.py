@@ -16,6 +16,8 @@ the four foot points.
 """
 from __future__ import annotations
 
+from typing import Optional
+
 import torch
 
 from ..body.base import split_pose
@@ -69,17 +71,7 @@ def _skeleton_jacobians(body, x: torch.Tensor, D: int, betas) -> tuple[torch.Ten
     Gpar = o.rotmats[:, par].clone()
     Gpar[:, 0] = torch.eye(3, dtype=x.dtype, device=x.device)
     M = Gpar @ skew_left_jacobian(rotvecs)  # (T,J,3,3): column c = world axis of dθ_k,c
-    # Only the (point, joint) pairs where the joint moves the point (≈ 1/5 of all pairs).
-    npose = min(D, 3 * (J - 1))  # pose columns beyond the body's joints do not move it
-    key = (J, D, str(x.device))
-    cache = body.__dict__.setdefault("_htd_jacobian_map", {})
-    if key not in cache:
-        dep = _skeleton_dependency(body)
-        pp, kk = torch.nonzero(dep, as_tuple=True)
-        keep = (kk == 0) | (3 * kk <= npose)
-        pp, kk = pp[keep], kk[keep]
-        cache[key] = (pp.to(x.device), kk.to(x.device), _gather_map(pp, kk, pts.shape[1], D).to(x.device))
-    pp, kk, amap = cache[key]
+    pp, kk, amap, _ = _pairs(body, D, x.device)
     r = pts[:, pp] - o.joints[:, kk]  # (T,P,3) lever arm from the pivot joint
     Mk = M[:, kk]  # (T,P,3,3)
     # ∂p/∂θ_k = −[r]× M_k (column c: M_k[:,c] × r)
@@ -94,6 +86,37 @@ def _skeleton_jacobians(body, x: torch.Tensor, D: int, betas) -> tuple[torch.Ten
     A = x.new_empty(T, pts.shape[1], 3, n)
     torch.index_select(src, 1, amap, out=A.view(T, -1, 3))
     return pts, A
+
+
+def _pairs(body, D: int, device) -> tuple:
+    """(pp, kk, gather map, support) of a SkeletonBody, cached on it: the (point, joint) pairs where the joint
+    moves the point (≈ 1/5 of all pairs), where A's columns read from (:func:`_gather_map`), and the
+    (N, D+6) bool structure of A: the columns each point's rows can be nonzero in."""
+    J = len(body.parents)
+    key = (J, D, str(device))
+    cache = body.__dict__.setdefault("_htd_jacobian_map", {})
+    if key not in cache:
+        npose = min(D, 3 * (J - 1))  # pose columns beyond the body's joints do not move it
+        dep = _skeleton_dependency(body)
+        pp, kk = torch.nonzero(dep, as_tuple=True)
+        keep = (kk == 0) | (3 * kk <= npose)
+        pp, kk = pp[keep], kk[keep]
+        amap = _gather_map(pp, kk, dep.shape[0], D)
+        # a column block is structurally nonzero unless it reads the zero block (slot P, rows 3P..3P+2)
+        support = (amap.reshape(dep.shape[0], 3, -1)[:, 0] // 3 != pp.shape[0]).repeat_interleave(3, -1)
+        cache[key] = (pp.to(device), kk.to(device), amap.to(device), support.to(device))
+    return cache[key]
+
+
+def point_support(body, D: int, method: str = "auto", device=None) -> Optional[torch.Tensor]:
+    """(N, D+6) bool: the columns where the rows of :func:`point_jacobians` can be nonzero (the joints a point
+    hangs from, Γ and τ), from the skeleton, not from values; None where the Jacobian is taken as dense
+    (torch.func: any body other than a SkeletonBody)."""
+    from ..body.skeleton import SkeletonBody
+
+    if method == "func" or (method == "auto" and not isinstance(body, SkeletonBody)):
+        return None
+    return _pairs(body, D, device if device is not None else body.device)[3]
 
 
 def _gather_map(pp: torch.Tensor, kk: torch.Tensor, N: int, D: int) -> torch.Tensor:

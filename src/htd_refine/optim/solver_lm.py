@@ -49,8 +49,9 @@ from .banded import (
     stencil,
     zeros_buffer,
 )
+from .band_sparse import groups_for
 from .energy import REF_FOCAL_PX, CueTensors, EnergyWeights, total_energy
-from .jacobian import point_jacobians
+from .jacobian import point_jacobians, point_support
 
 #: frames per chunk of the Jacobian / assembly pass (bounds the peak memory; ≈ 110 MB per
 #: 1,000 frames of float64 Jacobians)
@@ -194,6 +195,7 @@ def gn_system(prob: Problem, x: torch.Tensor, chunk: int = CHUNK_FRAMES, jacobia
     use_k = c.kp2d is not None and bool(w.kp2d)
     use_j = bool(w.jerk)
     nb = prob.n_body
+    sup = point_support(prob.body, prob.D, jacobian, x.device)  # A's zero structure (None: dense products)
     for s in range(0, T, chunk):
         e = min(T, s + chunk)
         f = min(T, e + 3)  # residuals starting in [s, e) reach up to frame e+2
@@ -203,11 +205,11 @@ def gn_system(prob: Problem, x: torch.Tensor, chunk: int = CHUNK_FRAMES, jacobia
         if use_v or use_a or use_k:
             Xc, C = _camera_points(prob, x, s, f, P, A)
         if use_v or use_a:
-            E = _camera_differences(prob, x, E, g, Hb, s, e, Xc, C, use_v, use_a)
+            E = _camera_differences(prob, x, E, g, Hb, s, e, Xc, C, use_v, use_a, support=sup)
         if use_k:
-            E = _keypoint_term(prob, x, E, g, Hb, s, e, Xc, C)
+            E = _keypoint_term(prob, x, E, g, Hb, s, e, Xc, C, support=sup)
         if use_j and T > 3:
-            E = _jerk_term(prob, x, E, g, Hb, s, e, P, A)
+            E = _jerk_term(prob, x, E, g, Hb, s, e, P, A, support=sup)
     return _priors(prob, x, E, g, Hb)
 
 
@@ -222,7 +224,7 @@ def _camera_points(prob: Problem, x: torch.Tensor, s: int, f: int, P: torch.Tens
     return Xc, C
 
 
-def _camera_differences(prob: Problem, x, E, g, Hb, s: int, e: int, Xc, C, use_v: bool, use_a: bool):
+def _camera_differences(prob: Problem, x, E, g, Hb, s: int, e: int, Xc, C, use_v: bool, use_a: bool, support=None):
     """E_V and E_A (camera-space velocity / acceleration of COCO-17) of the chunk's residuals; returns E."""
     T, n = x.shape
     w, c = prob.weights, prob.cues
@@ -248,12 +250,12 @@ def _camera_differences(prob: Problem, x, E, g, Hb, s: int, e: int, Xc, C, use_v
             wt = (w.acc / (T - 2)) * (torch.ones_like(res) if cw is None else cw)
             E = E + stencil(M, adj, 0, (f2, -2 * f2, f2), wt, res)
     Cf = C.reshape(F, 51, n)
-    band_products(Hb, s, Cf, M, 3)
+    band_products(Hb, s, Cf, M, 3, groups=groups_for(support, range(17), 3, n))
     add_jt(g, s, Cf, adj)
     return E
 
 
-def _keypoint_term(prob: Problem, x, E, g, Hb, s: int, e: int, Xc, C):
+def _keypoint_term(prob: Problem, x, E, g, Hb, s: int, e: int, Xc, C, support=None):
     """E_K (reprojection of COCO-17, f_ref / f_t scaled px) of frames s..e−1; returns E."""
     T, n = x.shape
     w, c = prob.weights, prob.cues
@@ -278,11 +280,11 @@ def _keypoint_term(prob: Problem, x, E, g, Hb, s: int, e: int, Xc, C):
     r2 = res.reshape(Fk, 34)
     E = E + (wt * r2 * r2).sum()
     add_jt(g, s, Pi, wt * r2)
-    diag_products(Hb, s, Pi, wt)
+    diag_products(Hb, s, Pi, wt, groups=groups_for(support, range(17), 2, n))
     return E
 
 
-def _jerk_term(prob: Problem, x, E, g, Hb, s: int, e: int, P, A):
+def _jerk_term(prob: Problem, x, E, g, Hb, s: int, e: int, P, A, support=None):
     """E_jerk (third difference of the world points) of residuals u = s..min(e, T−3)−1 on frames u..u+3; returns E."""
     T, n = x.shape
     F = P.shape[0]
@@ -297,7 +299,7 @@ def _jerk_term(prob: Problem, x, E, g, Hb, s: int, e: int, P, A):
         adj = x.new_zeros(F, Yj.shape[1])
         wt = x.new_full((U, 1), prob.weights.jerk / (T - 3))
         E = E + stencil(M, adj, 0, (-1.0, 3.0, -3.0, 1.0), wt, res)
-        scalar_band_products(Hb, s, B, M)
+        scalar_band_products(Hb, s, B, M, groups=groups_for(support, idx.tolist(), 3, n, extra=False))
         add_jt(g, s, B, adj)
     return E
 
