@@ -16,8 +16,8 @@ from typing import Optional
 
 import torch
 
-from .banded import add_jt, diag_products, scalar_band_products, stencil, zeros_buffer
 from .band_sparse import groups_for
+from .banded import add_jt, diag_products, scalar_band_products, stencil, zeros_buffer
 from .jacobian import point_jacobians, point_support
 from .solver_lm import CHUNK_FRAMES
 

@@ -37,6 +37,7 @@ from typing import Callable, Optional
 import torch
 
 from ..core.progress import Progress
+from .band_sparse import groups_for
 from .banded import (
     Damping,
     add_jt,
@@ -49,7 +50,6 @@ from .banded import (
     stencil,
     zeros_buffer,
 )
-from .band_sparse import groups_for
 from .energy import REF_FOCAL_PX, CueTensors, EnergyWeights, total_energy
 from .jacobian import point_jacobians, point_support
 
