@@ -30,6 +30,7 @@ class RowGroups:
     rows: tuple  # (LongTensor, ...) row indices into B
     cols: tuple  # (LongTensor, ...) column indices into n
     flat: torch.Tensor  # concatenated ``cols[:, None] * n + cols[None, :]`` of every group (entries of Hb[t, d])
+    entries: torch.Tensor  # concatenated ``rows[:, None] * n + cols[None, :]`` of every group (entries of B[t])
     flop_share: float  # Σ rows·cols² over R·n²
 
 
@@ -62,7 +63,8 @@ def row_groups(support: torch.Tensor) -> Optional[RowGroups]:
     cols = tuple(torch.nonzero(c)[:, 0].to(support.device) for c in sets)
     share = sum(len(m) * int(c.sum()) ** 2 for m, c in zip(members, sets)) / max(1, R * n * n)
     flat = torch.cat([(c[:, None] * n + c[None, :]).reshape(-1) for c in cols])
-    out = RowGroups(rows, cols, flat, share) if share <= MAX_FLOP_SHARE else None
+    entries = torch.cat([(r[:, None] * n + c[None, :]).reshape(-1) for r, c in zip(rows, cols)])
+    out = RowGroups(rows, cols, flat, entries, share) if share <= MAX_FLOP_SHARE else None
     if len(_CACHE) > 64:
         _CACHE.clear()
     _CACHE[key] = out
@@ -70,9 +72,16 @@ def row_groups(support: torch.Tensor) -> Optional[RowGroups]:
 
 
 def _gathered(B: torch.Tensor, groups: RowGroups, dtype) -> list:
-    """Each group's (F, rows, cols) block of B, in ``dtype``."""
-    Bm = B.to(dtype)
-    return [Bm.index_select(1, r).index_select(2, c) for r, c in zip(groups.rows, groups.cols)]
+    """Each group's (F, rows, cols) block of B, in ``dtype``: one gather in B's dtype, then the conversion
+    of the gathered values only (elementwise, so the same values as converting B first)."""
+    F, R, n = B.shape
+    G = B.reshape(F, R * n).index_select(1, groups.entries).to(dtype)
+    out, o = [], 0
+    for r, c in zip(groups.rows, groups.cols):
+        k = len(r) * len(c)
+        out.append(G[:, o:o + k].view(F, len(r), len(c)))
+        o += k
+    return out
 
 
 def _add(Hb: torch.Tensor, s: int, d: int, F: int, parts: list, groups: RowGroups) -> None:
