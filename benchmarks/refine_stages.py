@@ -1,0 +1,120 @@
+"""Where the CPU of a 1,000-frame `htd-refine refine` goes: per-stage CPU time, in process (issue 22).
+
+    PYTHONPATH=src python benchmarks/refine_stages.py                 # the long_refine.py walk, 1,000 frames
+    PYTHONPATH=src python benchmarks/refine_stages.py --frames 300 --repeats 3
+
+Writes the synthetic walk of ``benchmarks/long_refine.py`` (HMR-like noise, keypoints, so the default
+options run the shipped PVA-Net, the LM solver and the contact post-processing), then in this one
+process: ``import torch``, the rest of the library's imports, and ``pipeline.refine_file`` (read, cues,
+solve, post-processing, write) with default options and one torch thread. Each listed function is
+wrapped with a ``time.process_time`` timer (inclusive: a function's time holds its callees'; a function
+called from two places is counted once per call); the minimum over ``--repeats`` runs of the whole
+``refine_file`` is printed with the stages of that run. CPU time, not wall: on a shared machine it is the
+figure that does not grow with other jobs (much).
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import functools
+import importlib
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+#: (module, qualified name, label): the stages timed, in the order printed
+STAGES = [
+    ("htd_refine.pipeline.run", "read_sequence", "read the input"),
+    ("htd_refine.pipeline.run", "resolve_cues", "PVA-Net cues"),
+    ("htd_refine.optim.refine", "optimise", "LM solve (optimise)"),
+    ("htd_refine.optim.refine", "postprocess_stage", "contact post-processing"),
+    ("htd_refine.optim.solver_lm", "gn_system", "  Gauss-Newton assembly, refinement"),
+    ("htd_refine.optim.ik_gn", "IKProblem.system", "  Gauss-Newton assembly, contact IK"),
+    ("htd_refine.optim.jacobian", "_skeleton_jacobians", "    of which: point Jacobians"),
+    ("htd_refine.optim.banded", "scalar_band_products", "    of which: band products (scalar weights)"),
+    ("htd_refine.optim.banded", "band_products", "    of which: band products (per-row weights)"),
+    ("htd_refine.optim.blocktri_cpu", "CPUBlockTri.factor", "  block-tridiagonal factorisation"),
+    ("htd_refine.optim.blocktri_cpu", "CPUBlockTri.solve", "  triangular solves"),
+    ("htd_refine.optim.solver_lm", "Problem.energy", "  energies, refinement (body forward)"),
+    ("htd_refine.optim.ik_gn", "IKProblem.energy", "  energies, contact IK"),
+    ("htd_refine.optim.solver_lm", "_true_grad", "  chord steps' autograd gradients"),
+    ("htd_refine.body.base", "forward_kinematics", "  forward kinematics (inside the above)"),
+]
+
+
+def _wrap(acc, cnt, module: str, qual: str):
+    owner = importlib.import_module(module)
+    *path, name = qual.split(".")
+    for p in path:
+        owner = getattr(owner, p)
+    f = getattr(owner, name)
+
+    @functools.wraps(f)
+    def timed(*a, **k):
+        t = time.process_time()
+        try:
+            return f(*a, **k)
+        finally:
+            acc[qual, module] += time.process_time() - t
+            cnt[qual, module] += 1
+
+    setattr(owner, name, timed)
+    # modules that imported the function by name call their own reference: patch those too
+    for m in list(sys.modules.values()):
+        if getattr(m, "__name__", "").startswith("htd_refine") and m is not owner and getattr(m, name, None) is f:
+            setattr(m, name, timed)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=1000)
+    ap.add_argument("--repeats", type=int, default=1)
+    a = ap.parse_args(argv)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    t0 = time.process_time()
+    import torch
+
+    t_torch = time.process_time() - t0
+    torch.set_num_threads(1)
+    t1 = time.process_time()
+    import htd_refine.commands.refine  # noqa: F401  (what the CLI imports for refine)
+    from htd_refine.pipeline import RefineJob, refine_file
+
+    t_lib = time.process_time() - t1
+    from long_refine import write_inputs
+
+    acc, cnt = collections.defaultdict(float), collections.Counter()
+    for module, qual, _ in STAGES:
+        _wrap(acc, cnt, module, qual)
+    best = None
+    with tempfile.TemporaryDirectory() as tmp:
+        src, _ = write_inputs(a.frames, Path(tmp))
+        for _ in range(a.repeats):
+            acc.clear()
+            cnt.clear()
+            t = time.process_time()
+            refine_file(RefineJob(input=src, output=Path(tmp) / "out.npz"))
+            total = time.process_time() - t
+            if best is None or total < best[0]:
+                best = (total, dict(acc), dict(cnt))
+    total, acc_b, cnt_b = best
+    print(f"refine_file, {a.frames:,} frames, default options, 1 thread; {os.cpu_count()}-core CPU, torch "
+          f"{torch.__version__}; load {os.getloadavg()[0]:.2f}")
+    print(f"{'import torch':48s} {t_torch:7.3f} s CPU")
+    print(f"{'the rest of the imports (refine command)':48s} {t_lib:7.3f} s")
+    print(f"{'refine_file (read .. write)':48s} {total:7.3f} s")
+    for module, qual, label in STAGES:
+        k = (qual, module)
+        if cnt_b.get(k):
+            print(f"{label:48s} {acc_b[k]:7.3f} s  ({cnt_b[k]} calls)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
