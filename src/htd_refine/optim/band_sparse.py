@@ -141,6 +141,8 @@ def rows_support(point_support: Optional[torch.Tensor], points, per_point: int, 
 
 def groups_for(point_support: Optional[torch.Tensor], points, per_point: int, n: int,
                extra: bool = True) -> Optional[RowGroups]:
-    """:func:`row_groups` of :func:`rows_support` (None: the dense products)."""
-    sup = rows_support(point_support, points, per_point, n, extra)
-    return None if sup is None else row_groups(sup)
+    """:func:`row_groups` of :func:`rows_support` (None: the dense products). CPU only: on a GPU the dense
+    batched product is fast and deterministic, where ``index_add_`` adds atomically, in no fixed order."""
+    if point_support is None or point_support.device.type != "cpu":
+        return None
+    return row_groups(rows_support(point_support, points, per_point, n, extra))
