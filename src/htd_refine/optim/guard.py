@@ -25,7 +25,8 @@ After refinement, the result is compared with the input on what the input itself
 
 :func:`guarded_refine` (what :func:`~htd_refine.optim.refine.refine` runs by default): refine; when a
 layout scale was applied, refine once more without it and keep the rescaled result only if the solve's
-energy is clearly lower (:mod:`.scale_check`); if a check fails, retry with the robust settings (robust
+energy is clearly lower (:mod:`.scale_check`; not for a short clip's scale that keypoint size and image
+motion agreed on, :mod:`.scale_motion`); if a check fails, retry with the robust settings (robust
 start forced: camera-space alignment and the Geman–McClure approach, and a scale calibration that was
 applied dropped; or, when the start had been moved, without the move); if the retry fails too,
 **fall back to the input** (unchanged, bit for bit) with ``status = "fallback_init"``.
