@@ -45,7 +45,8 @@ def run_one(
     test, model: str, seed: int, regimes, inits, iters: int, max_frames: int, source: str, methods=METHODS
 ) -> dict:
     """One seed of one model; ``MODEL#noconf`` = that model with its vel_conf / acc_conf dropped (all ones),
-    ``MODEL#gate`` / ``MODEL#gateall`` = with ``predict_cues(gate="camera" | "all")`` (htd_refine.cues.gate)."""
+    ``MODEL#gate`` / ``MODEL#gate1`` / ``MODEL#gateall`` = with ``predict_cues(gate="camera" | "full-share" | "all")``
+    (htd_refine.cues.gate; ``#gate1`` is round 2's gate)."""
     import htd_refine.bench.task as task
     from htd_refine.bench.runner import BenchConfig, run_benchmark
     from htd_refine.cues.predict import predict_cues
@@ -55,13 +56,13 @@ def run_one(
         task.load_pva_predictor = lambda: (
             lambda seq, path, **kw: predict_cues(seq, path, **kw).replace(vel_conf=None, acc_conf=None)
         )
-    elif flag in ("gate", "gateall"):  # the cue gates of htd_refine.cues.gate ("camera" / "all")
-        how = "camera" if flag == "gate" else "all"
+    elif flag in ("gate", "gate1", "gateall"):  # the cue gates of htd_refine.cues.gate
+        how = {"gate": "camera", "gate1": "full-share", "gateall": "all"}[flag]
         task.load_pva_predictor = lambda: (
             lambda seq, path, **kw: predict_cues(seq, path, **{**kw, "gate": how})
         )
     elif flag:
-        raise SystemExit(f"unknown model flag #{flag} (known: #noconf, #gate, #gateall)")
+        raise SystemExit(f"unknown model flag #{flag} (known: #noconf, #gate, #gate1, #gateall)")
     else:
         task.load_pva_predictor = lambda: predict_cues
 

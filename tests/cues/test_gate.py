@@ -59,3 +59,30 @@ def test_camera_share_gate_is_one_on_a_tripod_and_small_under_strong_shake():
     assert g < 0.2 and info["camera_acc_rms"] > 20.0
     gentle = Rotation.from_rotvec(np.deg2rad(0.1) * shake / shake.std()).as_matrix()
     assert camera_share_gate(X, gentle, t0, FPS)[0] > g
+
+
+def test_camera_share_gate_discounts_the_share_the_cue_already_carries():
+    """Round 3: a cue that carries the camera's own acceleration keeps its weight; one that carries none gets round
+    2's weight; half of it, in between (and never below round 2's)."""
+    from scipy.ndimage import gaussian_filter1d
+    from scipy.spatial.transform import Rotation
+
+    from htd_refine.cues.features import camera_induced_dynamics
+    from htd_refine.cues.gate import camera_share_gate, carried_share
+
+    X, _, _, rng = _scene()
+    T = len(X)
+    t0 = np.zeros((T, 3))
+    shake = gaussian_filter1d(rng.normal(size=(T, 3)), 1.5, axis=0)
+    R = Rotation.from_rotvec(np.deg2rad(1.0) * shake / shake.std()).as_matrix()
+    _, a_cam = camera_induced_dynamics(X, R, t0, FPS)
+    body = rng.normal(0, 5.0, X.shape)  # the person's own acceleration: uncorrelated with the shake
+    body[0] = body[-1] = 0.0
+    g_none, _ = camera_share_gate(X, R, t0, FPS)
+    g_blind, i_blind = camera_share_gate(X, R, t0, FPS, acc_cue=body)
+    g_half, i_half = camera_share_gate(X, R, t0, FPS, acc_cue=body + 0.5 * a_cam)
+    g_full, i_full = camera_share_gate(X, R, t0, FPS, acc_cue=body + a_cam)
+    assert g_none < 0.3 and abs(g_blind - g_none) < 0.1 and i_blind["captured_share"] < 0.1
+    assert abs(i_half["captured_share"] - 0.5) < 0.1 and g_blind < g_half < g_full
+    assert g_full > 0.9 and i_full["captured_share"] > 0.9
+    assert carried_share(np.zeros_like(a_cam), a_cam) == 0.0  # an undefined cue (zeroed frames) carries nothing

@@ -81,26 +81,49 @@ ACC_SIGMA = 4.0
 
 
 def camera_share_gate(joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray, fps: float,
-                      sigma: float = ACC_SIGMA) -> tuple[float, dict]:
+                      sigma: float = ACC_SIGMA, acc_cue: Optional[np.ndarray] = None) -> tuple[float, dict]:
     """(g_acc in [0.05, 1], info): the weight of a *camera-frame* model's acceleration cue under a moving camera.
 
-    Such a model (``dyn_frame="camera"``, the shipped one) must guess the camera's own share of the
-    camera-space acceleration, which no keypoint shows it; measured (benchmarks/pva_camera_regimes.py,
-    GVHMR-like): its acceleration cue is what hurts under hand-held shake (w/o acc ≈ keypoints only, w/o vel
-    ≈ full). The camera the optimiser refines with gives that share exactly (``camera_induced_dynamics``),
-    so the cue's error variance is taken as σ² + ‖A_cam‖² (sequence RMS) and its weight as the ratio
-    σ² / (σ² + ‖A_cam‖²): 1 on a tripod (bit-identical cues), small under strong shake."""
+    Such a model (``dyn_frame="camera"``, the shipped one) has to infer the camera's own share of the
+    camera-space acceleration from the keypoints' coherent image motion. The camera the optimiser refines with
+    gives that share ``A_cam`` exactly (``camera_induced_dynamics``), so the cue's error variance is taken as
+    σ² + m (sequence mean square per joint vector) and its weight as the ratio 3σ² / (3σ² + m): 1 on a tripod
+    (bit-identical cues), small under strong shake.
+
+    ``acc_cue`` None (round 2): m = ‖A_cam‖², i.e. the model is assumed to miss the whole share. Given the cue
+    (T,J,3) m/s² (round 3, what ``predict_cues`` passes): m = (1 − ĉ)² ‖A_cam‖², ĉ = clip(⟨A_cue, A_cam⟩ /
+    ‖A_cam‖², 0, 1) the part of the share the cue already carries. Why: measured on the benchmark's clips
+    (benchmarks/pva_gate_values.py), the shipped model carries 55–95 % of the share under every hand-held
+    regime (it was trained on the historic ``moving`` shake), and gating its cue as if it carried none is what
+    cost the noisy (Human3R-like) inits on the ``moving`` scene. ĉ ≤ 1 keeps this gate ≥ the round-2 one."""
     from .features import camera_induced_dynamics
 
     X, R, t = (np.asarray(a, np.float64) for a in (joints_cam, R_w2c, t_w2c))
     if len(X) < 3:
         return 1.0, {"reason": "too short"}
     _, a_cam = camera_induced_dynamics(X, R, t, fps)
-    ms = float(np.mean(np.sum(a_cam[1:-1] ** 2, -1)))  # (m/s²)² per joint vector
-    g = float(np.clip(3 * sigma**2 / (3 * sigma**2 + ms), MIN_GATE, 1.0))
+    a_cam = a_cam[1:-1]
+    ms = float(np.mean(np.sum(a_cam**2, -1)))  # (m/s²)² per joint vector
+    info = {"camera_acc_rms": ms**0.5}
     if ms < 1e-8:
-        g = 1.0
-    return g, {"acc_gate": g, "camera_acc_rms": ms**0.5}
+        return 1.0, {**info, "acc_gate": 1.0}
+    if acc_cue is not None:
+        captured = carried_share(np.asarray(acc_cue, np.float64)[1:-1], a_cam)
+        info["captured_share"] = captured
+        ms *= (1.0 - captured) ** 2
+    g = float(np.clip(3 * sigma**2 / (3 * sigma**2 + ms), MIN_GATE, 1.0))
+    return g, {**info, "acc_gate": g}
+
+
+def carried_share(acc_cue: np.ndarray, a_cam: np.ndarray) -> float:
+    """ĉ in [0, 1]: the least-squares share of the camera-induced acceleration ``a_cam`` (N,J,3) m/s² that the
+    cue ``acc_cue`` (N,J,3) m/s² carries, over the frames where the cue is defined (non-zero, finite). The
+    person's own acceleration is uncorrelated with hand shake, so it averages out of the numerator."""
+    ok = np.isfinite(acc_cue).all(-1) & (np.abs(acc_cue).sum(-1) > 0)
+    den = float(np.sum(a_cam[ok] ** 2))
+    if den <= 1e-12:
+        return 0.0
+    return float(np.clip(np.sum(acc_cue[ok] * a_cam[ok]) / den, 0.0, 1.0))
 
 
 def apply_gate(cues, g: float, info: dict, g_acc: float = 1.0):
@@ -117,4 +140,24 @@ def apply_gate(cues, g: float, info: dict, g_acc: float = 1.0):
                         acc_conf=(ac * (g * g_acc)).astype(np.float32), meta={**cues.meta, "gate": info})
 
 
-__all__ = ["keypoint_gate", "camera_share_gate", "apply_gate", "image_velocity", "SMOOTH_FRAMES"]
+def gate_cues(cues, gate: str, joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray, fps: float, *,
+              kp2d=None, kp2d_conf=None, K=None, camera_aware: bool = False):
+    """``cues`` with the gates of ``gate`` applied (``predict_cues(gate=...)`` and the stream, one rule):
+    "off" (unchanged); "camera" / "full-share": a camera-frame model's ``acc_conf`` times
+    :func:`camera_share_gate` (with / without the share its cue carries), a camera-aware model
+    (``camera_aware``) left alone; "all": "camera" and both confidences times :func:`keypoint_gate` (needs
+    ``kp2d`` (T,17,2) px, ``K``). ``joints_cam`` (T,17,3) m: the init's joints in the camera ``R_w2c`` (T,3,3),
+    ``t_w2c`` (T,3) m the optimiser refines with."""
+    if gate == "off":
+        return cues
+    g, info = keypoint_gate(kp2d, kp2d_conf, K, joints_cam, cues.vel, fps) if gate == "all" else (1.0, {})
+    g_acc = 1.0
+    if not camera_aware:  # a camera-frame model guesses the camera's share of the acceleration
+        g_acc, ia = camera_share_gate(joints_cam, R_w2c, t_w2c, fps,
+                                      acc_cue=None if gate == "full-share" else cues.acc)
+        info = {**info, **ia}
+    return apply_gate(cues, g, info, g_acc)
+
+
+__all__ = ["keypoint_gate", "camera_share_gate", "carried_share", "apply_gate", "gate_cues", "image_velocity",
+           "SMOOTH_FRAMES"]

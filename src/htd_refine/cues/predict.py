@@ -438,7 +438,7 @@ def init_joints_from_sequence(seq, body=None) -> np.ndarray:
 
 
 #: Settings of :func:`predict_cues`'s ``gate``.
-GATES = ("off", "camera", "all")
+GATES = ("off", "camera", "full-share", "all")
 
 
 def uses_camera(config) -> bool:
@@ -459,8 +459,9 @@ def predict_cues(seq, model_path=None, device: str = "cpu", body=None, camera=No
     dynamics and its init joints, so that the cues are camera-space in the very camera E_V / E_A use; a
     camera-frame model (the shipped one) reads ``seq``'s camera as it was trained to.
     ``gate`` (:mod:`htd_refine.cues.gate`): "off"; "camera": a camera-frame model's ``acc_conf`` times
-    :func:`~htd_refine.cues.gate.camera_share_gate` (1 on a tripod: bit-identical cues; a camera-aware model is
-    left alone); "all": also ``vel_conf`` / ``acc_conf`` times :func:`~htd_refine.cues.gate.keypoint_gate`
+    :func:`~htd_refine.cues.gate.camera_share_gate` of the share of the camera's acceleration its cue misses (1 on
+    a tripod: bit-identical cues; a camera-aware model is left alone); "full-share": the same assuming it misses
+    all of it (round 2); "all": also ``vel_conf`` / ``acc_conf`` times :func:`~htd_refine.cues.gate.keypoint_gate`
     (cues that explain the detections' motion worse than the init does weigh less), in the camera E_V / E_A use.
     """
     src = str(seq.meta.get("source", "sequence"))
@@ -490,18 +491,15 @@ def predict_cues(seq, model_path=None, device: str = "cpu", body=None, camera=No
     )
     if gate == "off" or init is None:
         return cues
-    from .gate import apply_gate, camera_share_gate, keypoint_gate
+    from .gate import gate_cues
 
-    X = init
+    X, cam = init, (seq.R_w2c, seq.t_w2c)
     if camera is not None and not uses_camera(model.config):  # the init joints in the optimiser's camera
         X = world_to_camera(np.einsum("tji,tnj->tni", np.asarray(seq.R_w2c, np.float64),
                                       init - np.asarray(seq.t_w2c, np.float64)[:, None]), *camera)
-    g, info = keypoint_gate(seq.kp2d, seq.kp2d_conf, seq.K, X, cues.vel, seq.fps) if gate == "all" else (1.0, {})
-    g_acc = 1.0
-    if not uses_camera(model.config):  # a camera-frame model guesses the camera's share of the acceleration
-        g_acc, ia = camera_share_gate(X, *(camera if camera is not None else (seq.R_w2c, seq.t_w2c)), seq.fps)
-        info = {**info, **ia}
-    return apply_gate(cues, g, info, g_acc)
+        cam = camera
+    return gate_cues(cues, gate, X, *cam, seq.fps, kp2d=seq.kp2d, kp2d_conf=seq.kp2d_conf, K=seq.K,
+                     camera_aware=uses_camera(model.config))
 
 
 __all__ = [

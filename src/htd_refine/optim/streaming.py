@@ -119,6 +119,8 @@ class StreamingRefiner:
     config: :class:`RefineConfig` of each window (default: the "lm" solver, no progress bar);
         ``streaming``, ``scale.calibration`` and ``camera.smoothing`` are set per window.
     cues: "pva" | "given" | "none" (see the module docstring); pva_model: checkpoint (default shipped).
+    cue_gate: the gates on the window's PVA-Net cues, as ``refine --cue-gate`` (:func:`htd_refine.cues.gate.gate_cues`
+        on each PVA-Net window, the window's init joints and raw camera).
     window_ftol: each window's LM stops once a step lowers its energy by less than this fraction
         (or the config's ``solver.lm.ftol`` if larger; offline refinement stops at 1e-6): windows are
         warm-started, so 1e-5 costs no accuracy measurable on the dev pool and ~7 % of the time.
@@ -142,6 +144,7 @@ class StreamingRefiner:
         meta: Optional[dict] = None,
         image_size=None,
         window_ftol: float = WINDOW_FTOL,
+        cue_gate: str = "off",
     ):
         if cues not in ("pva", "given", "none"):
             raise ValueError(f"cues must be 'pva', 'given' or 'none', got {cues!r}")
@@ -159,7 +162,7 @@ class StreamingRefiner:
             raise ValueError(f"hop must be in 1..{self.D} frames, got {self.hop}")
         self.context = max(3, int(context))  # E_jerk spans 4 frames: 3 pinned frames of context at least
         self.config = config or default_stream_config()
-        self.cue_mode, self.pva_model = cues, pva_model
+        self.cue_mode, self.pva_model, self.cue_gate = cues, pva_model, cue_gate
         self.window_ftol = float(window_ftol)
         self.betas = None if betas is None else np.asarray(betas)
         self.family = family or getattr(body, "family", "smpl")
@@ -178,6 +181,7 @@ class StreamingRefiner:
         self._pva_window = None
         self._needs_init = False
         self._needs_cam = False
+        self._cam_aware = False
 
     # -- public ------------------------------------------------------------------------
     @property
@@ -306,13 +310,14 @@ class StreamingRefiner:
                     kw[name] = np.stack([self._frame(i)[key] for i in range(a, b + 1)]).astype(np.float32)
             return Cues(fps=self.fps, **kw, meta={"source": "streamed cues"})
         # PVA-Net on the newest frames the latency allows (up to frame b)
-        from ..cues.predict import _load, predict_from_keypoints, resolve_model_path
+        from ..cues.predict import _load, predict_from_keypoints, resolve_model_path, uses_camera
 
         if self._pva_window is None:
             model, extra = _load(resolve_model_path(self.pva_model), "cpu")
             self._pva_window = int(extra.get("window", 120))
             self._needs_init = model.config.init_feat_dim > 0
             self._needs_cam = getattr(model.config, "cam_feat_dim", 0) > 0
+            self._cam_aware = uses_camera(model.config)
         lo = max(self._base, b + 1 - max(self._pva_window, T))
         fr = [self._frame(i) for i in range(lo, b + 1)]
         if not all("kp2d" in r for r in fr):
@@ -337,10 +342,31 @@ class StreamingRefiner:
             init_joints_cam=self._init_joints(lo, b) if self._needs_init else None,
             **cam,
         )
+        if self.cue_gate != "off" and self._needs_init:  # the same gates as offline (predict_cues), on this window
+            c = self._gate(c, self._init_joints(lo, b), fr, kp, conf, K)
         self.stats.pva_wall_s += time.perf_counter() - t0
         s = a - lo
         pick = {k: (None if getattr(c, k) is None else np.asarray(getattr(c, k))[s : s + T]) for k in CUE_KEYS}
         return Cues(fps=self.fps, meta={"source": "PVA-Net on the stream", "kind": "pva"}, **pick)
+
+    def _gate(self, c: Cues, init: np.ndarray, fr: list, kp, conf, K) -> Cues:
+        """PVA-Net cues ``c`` of frames ``fr`` with ``cue_gate`` applied as offline (``predict_cues``): the init
+        joints in the camera the solve uses (the raw, unscaled one, low-passed by the camera policy's σ)."""
+        from ..conventions import world_to_camera
+        from ..cues.gate import gate_cues
+        from .camera import smooth_camera
+
+        R = np.stack([r.get("_R_w2c0", r["R_w2c"]) for r in fr]).astype(np.float64)
+        t = np.stack([r.get("_t_w2c0", r["t_w2c"]) for r in fr]).astype(np.float64)
+        X = init
+        if self._sigma and self._sigma > 0 and len(fr) >= 3:
+            sm = smooth_camera(self._seq({**{k: np.stack([r[k] for r in fr]) for k in FRAME_KEYS}, "R_w2c": R,
+                                          "t_w2c": t}), self._sigma)
+            Rs, ts = np.asarray(sm.R_w2c, np.float64), np.asarray(sm.t_w2c, np.float64)
+            X = world_to_camera(np.einsum("tji,tnj->tni", R, init - t[:, None]), Rs, ts)
+            R, t = Rs, ts
+        return gate_cues(c, self.cue_gate, X, R, t, self.fps, kp2d=kp, kp2d_conf=conf, K=K,
+                         camera_aware=self._cam_aware)
 
     def _init_joints(self, lo: int, b: int) -> np.ndarray:
         """The window's own initialisation in camera space, (b−lo+1, 17, 3) m: PVA-Net's second input.

@@ -83,6 +83,7 @@ def _solve_one(job: RefineJob, seq, body, cues, cue_kind: str):
             _replace(cfg, solver=_replace(cfg.solver, method="lm"), progress=False),
             latency_s=s.latency,
             pva_model=job.options.cues.pva_model,
+            cue_gate=job.options.cues.gate,  # PVA-Net per window: the same gates as offline
         )
         if cfg.guard:  # the whole stream judged against the input (optim/guard.py)
             from ..optim import refine
@@ -242,7 +243,9 @@ def _refine_tracks(job: RefineJob, notes: _Log) -> RefineFileResult:
     apply_runtime(o.runtime)
     seqs = read_tracks(job.input, o.read)
     body, seqs, kp_infos, shape_msgs = _prepare(job, seqs, notes)
-    resolved = [resolve_cues(o.cues, s, o.runtime.device, body, o.read.video, log=notes) for s in seqs]
+    cam_policy = o.solve.camera_smoothing if _smooths(o.solve) else None  # as one person: the solve's camera
+    resolved = [resolve_cues(o.cues, s, o.runtime.device, body, o.read.video, log=notes, camera_smoothing=cam_policy)
+                for s in seqs]
     cues, kinds = [c for c, _ in resolved], [k for _, k in resolved]
     progress = notes if o.runtime.progress else (lambda s: None)
     progress(f"{len(seqs)} people: tracks {[s.meta.get('track') for s in seqs]}")
