@@ -45,3 +45,36 @@ def test_calibrated_conf_is_one_at_the_reference_and_lower_under_shake():
     shake[5] = 1.0
     c = calibrated_conf(std, shake, p)
     assert np.allclose(c[np.arange(10) != 5], 1.0) and (c[5] < 0.05 + 1e-6).all() and c.min() >= MIN_CUE_CONF
+
+
+def test_rotation_rate_term_covers_fast_turning_cameras_that_the_share_misses():
+    """Round 3: errors that grow with the camera's rotation rate (ω × the init's depth error), regime-independent:
+    the fit recovers ``e``; without it the fast-turning joint-frames are under-covered, with it they are not."""
+    rng = np.random.default_rng(2)
+    n = 60_000
+    s, d = rng.uniform(0.05, 0.3, n), rng.exponential(0.3, n)
+    r = rng.exponential(1.0, n)  # |ω| rad/s
+    e = rng.standard_t(4.0, n) * np.sqrt(0.6 * s**2 + 0.1 * d**2 + 0.01 + 0.04 * r**2)
+    p = fit_calibration(e, s, d, rate=r)
+    p0 = fit_calibration(e, s, d)
+    assert abs(p["e"] - 0.04) < 0.01 and "e" not in p0
+    fast = r > np.quantile(r, 0.9)
+    q = 0.9
+
+    def cover(pp, rate):
+        z = np.abs(e[fast]) / calibrated_scale(s[fast][:, None], d[fast][:, None], pp, rate)[:, 0]
+        return np.mean(z <= t_quantile(q, pp["nu"]))
+
+    assert cover(p0, None) < q - 0.05 and abs(cover(p, r[fast]) - q) < 0.03
+
+
+def test_camera_rotation_rates_of_a_steady_pan():
+    from scipy.spatial.transform import Rotation
+
+    from htd_refine.cues.calibration import camera_rotation_rates
+
+    fps, w = 30.0, 0.5  # rad/s about y
+    R = Rotation.from_rotvec(np.outer(np.arange(20) * w / fps, [0, 1, 0])).as_matrix()
+    om, al = camera_rotation_rates(R, fps)
+    assert np.allclose(om, w, atol=1e-9) and np.allclose(al, 0.0, atol=1e-6)
+    assert camera_rotation_rates(np.tile(np.eye(3), (5, 1, 1)), fps)[0].max() == 0.0
