@@ -46,7 +46,7 @@ def run_one(
 ) -> dict:
     """One seed of one model; ``MODEL#noconf`` = that model with its vel_conf / acc_conf dropped (all ones),
     ``MODEL#gate`` / ``MODEL#gate1`` / ``MODEL#gateall`` = with ``predict_cues(gate="camera" | "full-share" | "all")``
-    (htd_refine.cues.gate; ``#gate1`` is round 2's gate)."""
+    (htd_refine.cues.gate; ``#gate1`` is round 2's gate, ``#gate0`` round 3's without its tolerance)."""
     import htd_refine.bench.task as task
     from htd_refine.bench.runner import BenchConfig, run_benchmark
     from htd_refine.cues.predict import predict_cues
@@ -56,13 +56,17 @@ def run_one(
         task.load_pva_predictor = lambda: (
             lambda seq, path, **kw: predict_cues(seq, path, **kw).replace(vel_conf=None, acc_conf=None)
         )
-    elif flag in ("gate", "gate1", "gateall"):  # the cue gates of htd_refine.cues.gate
-        how = {"gate": "camera", "gate1": "full-share", "gateall": "all"}[flag]
+    elif flag in ("gate", "gate0", "gate1", "gateall"):  # the cue gates of htd_refine.cues.gate
+        how = {"gate": "camera", "gate0": "camera", "gate1": "full-share", "gateall": "all"}[flag]
+        if flag == "gate0":  # round 3's carried-share gate without its tolerance (measured on the way)
+            import htd_refine.cues.gate as gate_module
+
+            gate_module.TOLERATED_MS = 0.0
         task.load_pva_predictor = lambda: (
             lambda seq, path, **kw: predict_cues(seq, path, **{**kw, "gate": how})
         )
     elif flag:
-        raise SystemExit(f"unknown model flag #{flag} (known: #noconf, #gate, #gate1, #gateall)")
+        raise SystemExit(f"unknown model flag #{flag} (known: #noconf, #gate, #gate0, #gate1, #gateall)")
     else:
         task.load_pva_predictor = lambda: predict_cues
 

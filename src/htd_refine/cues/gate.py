@@ -78,10 +78,15 @@ def keypoint_gate(kp2d: np.ndarray, kp2d_conf: Optional[np.ndarray], K: np.ndarr
 
 #: m/s²: the typical acceleration error of a camera-frame PVA-Net (the shipped model: RMSE 3.70 on CMU 131).
 ACC_SIGMA = 4.0
+#: (m/s²)² per joint vector: the missed camera share the "camera" gate tolerates before it lowers the weight — the
+#: cue's own error variance 3σ². Why: E_A's weight was tuned with cues that already carry that much error, and on
+#: the historic ``moving`` scene (missed share 3-14) even a small cut cost the noisy Human3R-like inits.
+TOLERATED_MS = 3 * ACC_SIGMA**2
 
 
 def camera_share_gate(joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray, fps: float,
-                      sigma: float = ACC_SIGMA, acc_cue: Optional[np.ndarray] = None) -> tuple[float, dict]:
+                      sigma: float = ACC_SIGMA, acc_cue: Optional[np.ndarray] = None,
+                      tolerated: Optional[float] = None) -> tuple[float, dict]:
     """(g_acc in [0.05, 1], info): the weight of a *camera-frame* model's acceleration cue under a moving camera.
 
     Such a model (``dyn_frame="camera"``, the shipped one) has to infer the camera's own share of the
@@ -90,12 +95,13 @@ def camera_share_gate(joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarr
     σ² + m (sequence mean square per joint vector) and its weight as the ratio 3σ² / (3σ² + m): 1 on a tripod
     (bit-identical cues), small under strong shake.
 
-    ``acc_cue`` None (round 2): m = ‖A_cam‖², i.e. the model is assumed to miss the whole share. Given the cue
-    (T,J,3) m/s² (round 3, what ``predict_cues`` passes): m = (1 − ĉ)² ‖A_cam‖², ĉ = clip(⟨A_cue, A_cam⟩ /
-    ‖A_cam‖², 0, 1) the part of the share the cue already carries. Why: measured on the benchmark's clips
-    (benchmarks/pva_gate_values.py), the shipped model carries 55–95 % of the share under every hand-held
-    regime (it was trained on the historic ``moving`` shake), and gating its cue as if it carried none is what
-    cost the noisy (Human3R-like) inits on the ``moving`` scene. ĉ ≤ 1 keeps this gate ≥ the round-2 one."""
+    ``acc_cue`` None (round 2, ``gate="full-share"``): m = ‖A_cam‖², i.e. the model is assumed to miss the whole
+    share. Given the cue (T,J,3) m/s² (round 3, ``gate="camera"``): m = (1 − ĉ)² ‖A_cam‖², ĉ = clip(⟨A_cue, A_cam⟩
+    / ‖A_cam‖², 0, 1) the part of the share the cue already carries, and ``tolerated`` (default
+    :data:`TOLERATED_MS`) of it is forgiven: g = (3σ² + tolerated) / (3σ² + m), at most 1. Why: measured on the
+    benchmark's clips (benchmarks/pva_gate_values.py), the shipped model carries 55–95 % of the share under every
+    hand-held regime (it was trained on the historic ``moving`` shake), and gating its cue as if it carried none
+    is what cost the noisy (Human3R-like) inits on the ``moving`` scene. ĉ ≤ 1 keeps this gate ≥ round 2's."""
     from .features import camera_induced_dynamics
 
     X, R, t = (np.asarray(a, np.float64) for a in (joints_cam, R_w2c, t_w2c))
@@ -107,11 +113,13 @@ def camera_share_gate(joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarr
     info = {"camera_acc_rms": ms**0.5}
     if ms < 1e-8:
         return 1.0, {**info, "acc_gate": 1.0}
+    tol = 0.0
     if acc_cue is not None:
         captured = carried_share(np.asarray(acc_cue, np.float64)[1:-1], a_cam)
         info["captured_share"] = captured
         ms *= (1.0 - captured) ** 2
-    g = float(np.clip(3 * sigma**2 / (3 * sigma**2 + ms), MIN_GATE, 1.0))
+        tol = TOLERATED_MS if tolerated is None else float(tolerated)
+    g = float(np.clip((3 * sigma**2 + tol) / (3 * sigma**2 + ms), MIN_GATE, 1.0))
     return g, {**info, "acc_gate": g}
 
 
