@@ -39,7 +39,7 @@ def collect(model: str, mocap: str, draws: int, regimes) -> dict:
     from htd_refine.bench.gt_cache import load_gt_pool
     from htd_refine.bench.pva_data import WindowConfig, film_clip
     from htd_refine.commands.train_pva import retarget_config
-    from htd_refine.cues.calibration import camera_rotation_rates
+    from htd_refine.cues.calibration import camera_centre_rates, camera_rotation_rates
     from htd_refine.cues.features import camera_induced_dynamics
     from htd_refine.cues.predict import _load, predict_from_keypoints, resolve_model_path
 
@@ -50,7 +50,7 @@ def collect(model: str, mocap: str, draws: int, regimes) -> dict:
     rcfg = retarget_config(argparse.Namespace(), extra)
     pool = load_gt_pool(mocap, ["cmu_131_bvh"], None, cfg=rcfg, progress=False)
     cfg = WindowConfig(augment=False, camera_stream=True)
-    keys = ("err", "std", "ind", "rate", "regime", "clip", "joint")
+    keys = ("err", "std", "ind", "rate", "centre", "regime", "clip", "joint")
     out = {k: {n: [] for n in keys} for k in ("vel", "acc")}
     for ci, g in enumerate(pool):
         for ri, regime in enumerate(regimes):
@@ -63,6 +63,7 @@ def collect(model: str, mocap: str, draws: int, regimes) -> dict:
                 cam = [np.asarray(film[n], np.float64) for n in ("init_cam", "R_est", "t_est")]
                 ind = dict(zip(("vel", "acc"), camera_induced_dynamics(*cam, g.fps)))
                 rate = dict(zip(("vel", "acc"), camera_rotation_rates(cam[1], g.fps)))  # |ω|, |α| per frame
+                centre = dict(zip(("vel", "acc"), camera_centre_rates(cam[1], cam[2], g.fps)))  # |Ċ|, |C̈|
                 truth = {"vel": film.get("vel_cam", film["vel"]), "acc": film.get("acc_cam", film["acc"])}
                 rows = {"vel": slice(1, T), "acc": slice(1, T - 1)}
                 for k in ("vel", "acc"):
@@ -74,6 +75,7 @@ def collect(model: str, mocap: str, draws: int, regimes) -> dict:
                     o["std"].append(s[ok])
                     o["ind"].append(ind[k][rows[k]][ok])
                     o["rate"].append(np.broadcast_to(rate[k][rows[k]][:, None, None], e.shape)[ok])
+                    o["centre"].append(np.broadcast_to(centre[k][rows[k]][:, None, None], e.shape)[ok])
                     o["joint"].append(np.broadcast_to(np.arange(17)[None, :, None], e.shape)[ok])
                     o["regime"].append(np.full(int(ok.sum()), regime))
                     o["clip"].append(np.full(int(ok.sum()), ci))
@@ -119,9 +121,10 @@ def fit_and_write(data: dict, model: str, out: str, fit_clips, fit_regimes, use_
     for k in ("vel", "acc"):
         d = data[k]
         m = np.isin(d["clip"], fit_clips) & np.isin(d["regime"], fit_regimes)
-        p = fit(d["err"][m], d["std"][m], d["ind"][m], rate=d["rate"][m] if use_rate else None)
+        p = fit(d["err"][m], d["std"][m], d["ind"][m], rate=d["rate"][m] if use_rate else None,
+                centre=d["centre"][m] if use_rate else None)
         tri = m & (d["regime"] == "tripod")
-        var = calibrated_scale(d["std"][tri][:, None], d["ind"][tri][:, None], p, d["rate"][tri] if use_rate else None
+        var = calibrated_scale(d["std"][tri][:, None], d["ind"][tri][:, None], p, d["rate"][tri], d["centre"][tri]
                                )[:, 0] ** 2 * t_variance_factor(p["nu"])
         p["ref"] = [float(np.median(var[d["joint"][tri] == j])) for j in range(17)]
         p["fit_on"] = {"clips": [int(c) for c in fit_clips], "regimes": list(fit_regimes)}
@@ -139,7 +142,7 @@ def apply_calibration(data: dict, cal: dict) -> dict:
     from htd_refine.cues.calibration import calibrated_scale
 
     return {k: {**data[k], "std": calibrated_scale(data[k]["std"][:, None], data[k]["ind"][:, None], cal[k],
-                                                   data[k]["rate"])[:, 0]} for k in ("vel", "acc")}
+                                                   data[k]["rate"], data[k]["centre"])[:, 0]} for k in ("vel", "acc")}
 
 
 def plot(res: dict, path: str, title: str, raw: dict | None = None) -> None:
@@ -234,7 +237,8 @@ def main(argv=None) -> int:
                     help="fit the post-hoc calibration (htd_refine.cues.calibration) on CMU 131_01/02 under the "
                          "training regimes, write the model with it to OUT.pt and report on the rest (131_03, orbit)")
     ap.add_argument("--no-rate", action="store_true",
-                    help="fit round 2's calibration (no camera rotation-rate term, htd_refine.cues.calibration)")
+                    help="fit round 2's calibration (no camera rotation / centre rate terms; htd_refine.cues."
+                         "calibration)")
     args = ap.parse_args(argv)
     import torch
 
@@ -261,7 +265,7 @@ def main(argv=None) -> int:
         print_summary(raw, "raw heads (Gaussian), held out of the fit: 131_03 every regime, orbit every clip")
         cal = fit_and_write(data, args.model, args.fit, fit_clips, fit_regimes, use_rate=not args.no_rate)
         for k in ("vel", "acc"):
-            print(f"{k} calibration: " + ", ".join(f"{n} {cal[k][n]:.4g}" for n in ("a", "b", "c", "e", "nu")
+            print(f"{k} calibration: " + ", ".join(f"{n} {cal[k][n]:.4g}" for n in ("a", "b", "c", "e", "f", "nu")
                                                     if n in cal[k]))
         data = {**data, **apply_calibration(data, cal)}
         nu = {k: cal[k]["nu"] for k in ("vel", "acc")}

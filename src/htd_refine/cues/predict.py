@@ -401,7 +401,7 @@ def predict_from_keypoints(
     if stabilised:  # back to each frame's camera: add the camera's own share (cues.features)
         vel = (vel + vi).astype(np.float32)
         acc = (acc + ai).astype(np.float32)
-    vconf, aconf, vstd, astd = _uncertainty(lsv, lsa, extra, model, return_std, (vi, ai), (R_net, net_fps))
+    vconf, aconf, vstd, astd = _uncertainty(lsv, lsa, extra, model, return_std, (vi, ai), (R_net, t_cam_net, net_fps))
     use_head = bool(extra.get("use_kp_head", True)) if use_kp_head is None else bool(use_kp_head)
     kp_px = keypoints_to_pixels(torch.from_numpy(kp_n), torch.from_numpy(center), torch.from_numpy(side)).numpy()
     if resampled:  # back to the input frames (see the module doc for the half-frame shift of vel)
