@@ -79,10 +79,33 @@ def test_camera_share_gate_discounts_the_share_the_cue_already_carries():
     body = rng.normal(0, 5.0, X.shape)  # the person's own acceleration: uncorrelated with the shake
     body[0] = body[-1] = 0.0
     g_none, _ = camera_share_gate(X, R, t0, FPS)
-    g_blind, i_blind = camera_share_gate(X, R, t0, FPS, acc_cue=body)
-    g_half, i_half = camera_share_gate(X, R, t0, FPS, acc_cue=body + 0.5 * a_cam)
-    g_full, i_full = camera_share_gate(X, R, t0, FPS, acc_cue=body + a_cam)
+    g_blind, i_blind = camera_share_gate(X, R, t0, FPS, acc_cue=body, tolerated=0.0)
+    g_half, i_half = camera_share_gate(X, R, t0, FPS, acc_cue=body + 0.5 * a_cam, tolerated=0.0)
+    g_full, i_full = camera_share_gate(X, R, t0, FPS, acc_cue=body + a_cam, tolerated=0.0)
     assert g_none < 0.3 and abs(g_blind - g_none) < 0.1 and i_blind["captured_share"] < 0.1
     assert abs(i_half["captured_share"] - 0.5) < 0.1 and g_blind < g_half < g_full
     assert g_full > 0.9 and i_full["captured_share"] > 0.9
     assert carried_share(np.zeros_like(a_cam), a_cam) == 0.0  # an undefined cue (zeroed frames) carries nothing
+
+
+def test_camera_gate_tolerates_a_missed_share_up_to_the_cues_own_error():
+    """The default tolerance (TOLERATED_MS = 3σ²): a missed share below it leaves the weight at exactly 1 (the
+    cues come back bit-identical), a larger one lowers it, a camera-blind cue under strong shake most."""
+    from scipy.ndimage import gaussian_filter1d
+    from scipy.spatial.transform import Rotation
+
+    from htd_refine.cues.features import camera_induced_dynamics
+    from htd_refine.cues.gate import TOLERATED_MS, camera_share_gate
+
+    X, _, _, rng = _scene()
+    T = len(X)
+    t0 = np.zeros((T, 3))
+    shake = gaussian_filter1d(rng.normal(size=(T, 3)), 1.5, axis=0)
+    for deg, want_one in ((0.1, True), (2.0, False)):
+        R = Rotation.from_rotvec(np.deg2rad(deg) * shake / shake.std()).as_matrix()
+        _, a_cam = camera_induced_dynamics(X, R, t0, FPS)
+        ms = float(np.mean(np.sum(a_cam[1:-1] ** 2, -1)))
+        g, _ = camera_share_gate(X, R, t0, FPS, acc_cue=np.zeros_like(a_cam) + 1e-3)
+        assert (g == 1.0) == want_one and (ms < TOLERATED_MS) == want_one
+        if not want_one:
+            assert g < 0.5 and g >= camera_share_gate(X, R, t0, FPS)[0]  # never below round 2's
