@@ -6,7 +6,7 @@ with confidence > 0.5 (px), and foot-point speed while the predicted foot speed 
 ξ_v (a sliding proxy, mm/frame). Usage:
 
     python benchmarks/gvhmr_real.py [--data DIR] [--iters 1500] [--solver adam|lm] [--camera-smoothing auto|SIGMA]
-        [--camera-refine auto|on|off] [--lock recursive|run] [--pva-model M] [--cue-gate off|camera|all]
+        [--camera-refine auto|on|off] [--lock recursive|run] [--pva-model M] [--cue-gate camera|off|full-share|all]
         [--skip-kp] [--json OUT]
 
 GVHMR saves no camera: the readers recover it from the world and in-camera roots
@@ -65,7 +65,7 @@ def main() -> None:
         "betas do not fit the open body), or the body's mean shape",
     )
     ap.add_argument("--pva-model", default=None, help="PVA-Net model file (default: the shipped one)")
-    ap.add_argument("--cue-gate", default="off", choices=("off", "camera", "full-share", "all"),
+    ap.add_argument("--cue-gate", default="camera", choices=("off", "camera", "full-share", "all"),
                     help="per-sequence gates on the PVA-Net cues (htd_refine.cues.gate; refine --cue-gate)")
     ap.add_argument("--skip-kp", action="store_true", help="only the PVA-Net row (not the keypoints-only one)")
     ap.add_argument("--json")

@@ -83,6 +83,7 @@ def run_one(
         max_frames=max_frames,
         cues="pva",
         pva_model=None if model == "shipped" else model,
+        cue_gate="off",  # a plain model: its own cue weights; the #gate flags set theirs
         workers=1,
         progress=False,
     )

@@ -112,7 +112,9 @@ def main() -> None:
 
             from htd_refine.cues.gate import camera_share_gate  # refine --cue-gate camera: its extra cost
 
-            t_gate = _time(lambda: camera_share_gate(init, R, tc, 30.0), args.repeats)
+            acc = predict_from_keypoints(kp, conf, K, 30.0, model_path=mpath, device=str(dev), init_joints_cam=init,
+                                         R_w2c=R, t_w2c=tc).acc  # round 3's gate reads the share the cue carries
+            t_gate = _time(lambda: camera_share_gate(init, R, tc, 30.0, acc_cue=acc), args.repeats)
             t = _time(
                 lambda: predict_from_keypoints(
                     kp, conf, K, 30.0, model_path=mpath, device=str(dev), init_joints_cam=init, R_w2c=R, t_w2c=tc

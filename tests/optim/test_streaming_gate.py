@@ -48,8 +48,18 @@ def test_streamed_window_gets_the_offline_gated_confidences(gate):
     got = sr._window_cues(0, T - 1)
     np.testing.assert_allclose(got.acc_conf, offline.acc_conf, atol=2e-3)
     np.testing.assert_allclose(got.acc, offline.acc, atol=2e-3)
-    ungated = StreamingRefiner(body, FPS, latency_s=0.5, config=cfg, cues="pva", betas=seq.betas, family=seq.family)
+    ungated = StreamingRefiner(body, FPS, latency_s=0.5, config=cfg, cues="pva", betas=seq.betas, family=seq.family,
+                               cue_gate="off")
     for f in sequence_frames(seq):
         ungated.push(dict(f))
     ungated._sigma = 0.0
-    assert ungated._window_cues(0, T - 1).acc_conf is None  # the default (off): PVA-Net's own weights, untouched
+    assert ungated._window_cues(0, T - 1).acc_conf is None  # off: PVA-Net's own weights, untouched
+
+
+def test_stream_default_gate_is_the_offline_default():
+    """``refine --stream`` and the library's StreamingRefiner default to the offline default gate ("camera")."""
+    import inspect
+
+    from htd_refine.pipeline.options import CueOptions
+
+    assert inspect.signature(StreamingRefiner).parameters["cue_gate"].default == CueOptions().gate == "camera"
