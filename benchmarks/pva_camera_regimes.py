@@ -56,8 +56,9 @@ def run_one(
         task.load_pva_predictor = lambda: (
             lambda seq, path, **kw: predict_cues(seq, path, **kw).replace(vel_conf=None, acc_conf=None)
         )
-    elif flag in ("gate", "gate0", "gate1", "gateall"):  # the cue gates of htd_refine.cues.gate
-        how = {"gate": "camera", "gate0": "camera", "gate1": "full-share", "gateall": "all"}[flag]
+    elif flag in ("gate", "gate0", "gate1", "gateadapt", "gateall"):  # the cue gates of htd_refine.cues.gate
+        how = {"gate": "camera", "gate0": "camera", "gate1": "full-share", "gateadapt": "adaptive",
+               "gateall": "all"}[flag]
         if flag == "gate0":  # round 3's carried-share gate without its tolerance (measured on the way)
             import htd_refine.cues.gate as gate_module
 
@@ -66,7 +67,7 @@ def run_one(
             lambda seq, path, **kw: predict_cues(seq, path, **{**kw, "gate": how})
         )
     elif flag:
-        raise SystemExit(f"unknown model flag #{flag} (known: #noconf, #gate, #gate0, #gate1, #gateall)")
+        raise SystemExit(f"unknown model flag #{flag} (known: #noconf, #gate, #gate0, #gate1, #gateadapt, #gateall)")
     else:
         task.load_pva_predictor = lambda: predict_cues
 

@@ -30,7 +30,7 @@ def test_predict_cues_refuses_an_unknown_gate_before_any_work():
     from htd_refine.cues.predict import GATES, predict_cues
     from tests.helpers.walks import shaky_walk
 
-    assert GATES == ("off", "camera", "full-share", "all")
+    assert GATES == ("off", "camera", "full-share", "adaptive", "all")
     seq = shaky_walk(T=40)
     seq = seq.replace(kp2d=np.zeros((40, 17, 2), np.float32), kp2d_conf=np.ones((40, 17), np.float32))
     with pytest.raises(ValueError, match="gate must be one of"):

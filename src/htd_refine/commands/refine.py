@@ -159,7 +159,7 @@ def add_arguments(p) -> None:
         help="auto (PVA-Net on the input's 2D keypoints, else the keypoints alone), pva, none, or a cues npz",
     )
     p.add_argument("--pva-model", metavar="PATH", help="PVA-Net checkpoint (default: the shipped model)")
-    p.add_argument("--cue-gate", choices=("off", "camera", "full-share", "all"), default="camera",
+    p.add_argument("--cue-gate", choices=("off", "camera", "full-share", "adaptive", "all"), default="camera",
                    help="per-sequence gates on PVA-Net's vel/acc weights (docs/pva.md): camera = a camera-frame "
                         "model's acceleration weighted down by the share of the camera's own acceleration its cue "
                         "misses beyond the cue's own error (1 on a tripod and under gentle shake: the cues untouched); "

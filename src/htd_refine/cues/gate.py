@@ -123,6 +123,30 @@ def camera_share_gate(joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarr
     return g, {**info, "acc_gate": g}
 
 
+#: m/s²: an init whose high-passed acceleration is above this is "rough" (the simulated Human3R-like inits: 80-112;
+#: TRAM-like 20-32, GVHMR-like 3-15 on the benchmark's clips): E_A is its main smoother.
+ROUGH_INIT = 50.0
+
+
+def init_roughness(joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray, fps: float) -> float:
+    """m/s² RMS per joint vector of the init's high-passed acceleration (second difference minus its Gaussian
+    low-pass, σ = 2 frames), the smaller of camera space and world space (so the camera's own shake, which leaks
+    into one or the other, does not count)."""
+    from scipy.ndimage import gaussian_filter1d
+
+    X, R, t = (np.asarray(a, np.float64) for a in (joints_cam, R_w2c, t_w2c))
+    if len(X) < 5:
+        return 0.0
+    Jw = np.einsum("tji,tnj->tni", R, X - t[:, None])
+
+    def hp(x):
+        a = (x[2:] - 2 * x[1:-1] + x[:-2]) * fps**2
+        r = a - gaussian_filter1d(a, 2.0, axis=0, mode="nearest")
+        return float(np.sqrt(np.mean(np.sum(r**2, -1))))
+
+    return min(hp(X), hp(Jw))
+
+
 def carried_share(acc_cue: np.ndarray, a_cam: np.ndarray) -> float:
     """ĉ in [0, 1]: the least-squares share of the camera-induced acceleration ``a_cam`` (N,J,3) m/s² that the
     cue ``acc_cue`` (N,J,3) m/s² carries, over the frames where the cue is defined (non-zero, finite). The
@@ -152,7 +176,8 @@ def gate_cues(cues, gate: str, joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c:
               kp2d=None, kp2d_conf=None, K=None, camera_aware: bool = False):
     """``cues`` with the gates of ``gate`` applied (``predict_cues(gate=...)`` and the stream, one rule):
     "off" (unchanged); "camera" / "full-share": a camera-frame model's ``acc_conf`` times
-    :func:`camera_share_gate` (with / without the share its cue carries), a camera-aware model
+    :func:`camera_share_gate` (with / without the share its cue carries); "adaptive": "full-share" for an init
+    whose :func:`init_roughness` is at most :data:`ROUGH_INIT`, else "camera"; a camera-aware model
     (``camera_aware``) left alone; "all": "camera" and both confidences times :func:`keypoint_gate` (needs
     ``kp2d`` (T,17,2) px, ``K``). ``joints_cam`` (T,17,3) m: the init's joints in the camera ``R_w2c`` (T,3,3),
     ``t_w2c`` (T,3) m the optimiser refines with."""
@@ -161,8 +186,12 @@ def gate_cues(cues, gate: str, joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c:
     g, info = keypoint_gate(kp2d, kp2d_conf, K, joints_cam, cues.vel, fps) if gate == "all" else (1.0, {})
     g_acc = 1.0
     if not camera_aware:  # a camera-frame model guesses the camera's share of the acceleration
-        g_acc, ia = camera_share_gate(joints_cam, R_w2c, t_w2c, fps,
-                                      acc_cue=None if gate == "full-share" else cues.acc)
+        full = gate == "full-share"
+        if gate == "adaptive":  # round 2's gate for a smooth init, the tolerant one for a rough one
+            r = init_roughness(joints_cam, R_w2c, t_w2c, fps)
+            info = {**info, "init_roughness": r}
+            full = r <= ROUGH_INIT
+        g_acc, ia = camera_share_gate(joints_cam, R_w2c, t_w2c, fps, acc_cue=None if full else cues.acc)
         info = {**info, **ia}
     return apply_gate(cues, g, info, g_acc)
 

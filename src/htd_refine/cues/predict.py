@@ -438,7 +438,7 @@ def init_joints_from_sequence(seq, body=None) -> np.ndarray:
 
 
 #: Settings of :func:`predict_cues`'s ``gate``.
-GATES = ("off", "camera", "full-share", "all")
+GATES = ("off", "camera", "full-share", "adaptive", "all")
 
 
 def uses_camera(config) -> bool:
