@@ -109,3 +109,24 @@ def test_camera_gate_tolerates_a_missed_share_up_to_the_cues_own_error():
         assert (g == 1.0) == want_one and (ms < TOLERATED_MS) == want_one
         if not want_one:
             assert g < 0.5 and g >= camera_share_gate(X, R, t0, FPS)[0]  # never below round 2's
+
+
+def test_adaptive_gate_uses_round_2s_gate_for_a_smooth_init_and_the_tolerant_one_for_a_rough_init():
+    from scipy.ndimage import gaussian_filter1d
+    from scipy.spatial.transform import Rotation
+
+    from htd_refine.cues.gate import ROUGH_INIT, camera_share_gate, gate_cues, init_roughness
+
+    X, _, _, rng = _scene()
+    T = len(X)
+    t0 = np.zeros((T, 3))
+    I3 = np.tile(np.eye(3), (T, 1, 1))
+    rough = X + rng.normal(0, 0.05, X.shape)  # 5 cm of white noise per frame: ~100 m/s² of acceleration
+    assert init_roughness(X, I3, t0, FPS) < 1.0 < ROUGH_INIT < init_roughness(rough, I3, t0, FPS)
+    shake = gaussian_filter1d(rng.normal(size=(T, 3)), 1.5, axis=0)
+    R = Rotation.from_rotvec(np.deg2rad(0.4) * shake / shake.std()).as_matrix()
+    cues = Cues(fps=FPS, acc=np.zeros((T, 17, 3), np.float32) + 1e-3)
+    smooth_g = gate_cues(cues, "adaptive", X, R, t0, FPS).meta["gate"]
+    rough_g = gate_cues(cues, "adaptive", rough, R, t0, FPS).meta["gate"]
+    assert smooth_g["acc_gate"] == camera_share_gate(X, R, t0, FPS)[0] < 1.0  # round 2's, no tolerance
+    assert "captured_share" in rough_g and rough_g["acc_gate"] >= smooth_g["acc_gate"]
