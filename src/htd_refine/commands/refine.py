@@ -163,8 +163,8 @@ def add_arguments(p) -> None:
                    help="per-sequence gates on PVA-Net's vel/acc weights (docs/pva.md): camera = a camera-frame "
                         "model's acceleration weighted down by the share of the camera's own acceleration its cue "
                         "misses beyond the cue's own error (1 on a tripod and under gentle shake: the cues untouched); "
-                        "full-share = as if it missed all of it, no tolerance (round 2); adaptive = full-share for a smooth "
-                        "init, camera for a rough one; all = camera and also by how "
+                        "full-share = as if it missed all of it, no tolerance (round 2); adaptive = full-share for a "
+                        "smooth init, camera for a rough one; all = camera and also by how "
                         "well the cues explain the keypoints' motion (default camera)")
     _add_solver_arguments(p)
     _add_camera_and_ground_arguments(p)
