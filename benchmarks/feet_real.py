@@ -9,7 +9,7 @@ init's planted frames),
 the ground the refinement found, and the wrists' / ankles' peak speed kept (% of the init's).
 
     python benchmarks/feet_real.py [--data DIR] [--solver lm|adam] [--before] [--json OUT] [--check]
-                                   [--try LABEL:KEY=VALUE,KEY=VALUE ...]
+                                   [--try LABEL:KEY=VALUE,KEY=VALUE ...] [--try-contact LABEL=SPEC ...]
 
 ``--before`` also runs the post-processing as before issue 21 (``release_speed=None, ground=None``) in
 the same run. ``--check`` exits 1 if a refined row has a pop frame (a test-like gate). ``--try`` adds rows
@@ -23,12 +23,14 @@ import ast
 import platform
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from feet_contact_energy import setting  # noqa: E402
 from gvhmr_real import measure  # noqa: E402
 
 from htd_refine.body import SkeletonBody, pose_sequence  # noqa: E402
@@ -55,19 +57,25 @@ def main() -> int:
     ap.add_argument("--check", action="store_true", help="exit 1 if a refined row has a pop frame")
     ap.add_argument("--try", dest="tries", action="append", default=[], metavar="LABEL:KEY=VALUE,...",
                     help="also run PostprocConfig with these fields changed")
+    ap.add_argument("--try-contact", dest="contact_tries", action="append", default=[], metavar="LABEL=SPEC",
+                    help="also run with the LM energy's contact term set to SPEC (benchmarks/feet_contact_energy.py's "
+                         "W_C:W_G:V0:H0[:SIGMA[:ERODE]] or off)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     demos = sorted(Path(args.data, "hmr_outputs").glob("gvhmr_demo*/hmr4d_results.pt"))
     if not demos:
         print(f"no GVHMR outputs under {args.data}/hmr_outputs: nothing to measure", file=sys.stderr)
         return 0
-    variants = {"refined": PostprocConfig()}
+    variants = {"refined": (PostprocConfig(), None)}
     if args.before:
-        variants = {"before #21": PostprocConfig(release_speed=None, ground=None), **variants}
+        variants = {"before #21": (PostprocConfig(release_speed=None, ground=None), None), **variants}
     for t in args.tries:
         label, _, kv = t.partition(":")
         pairs = (x.split("=", 1) for x in kv.split(","))
-        variants[label] = PostprocConfig(**{k: ast.literal_eval(v) for k, v in pairs})
+        variants[label] = (PostprocConfig(**{k: ast.literal_eval(v) for k, v in pairs}), None)
+    for t in args.contact_tries:
+        label, _, spec = t.partition("=")
+        variants[label] = (PostprocConfig(), setting(spec))
     print(f"machine: {platform.machine()} {platform.processor() or ''}, torch {torch.__version__}, 1 thread, solver "
           f"{args.solver}, PVA-Net cues")
     head = (f"{'demo':<12}{'row':<12}{'jitter':>8}{'reproj':>8}{'drift':>7}{'pop fr':>7}{'pops/1k':>8}{'pen %':>7}"
@@ -83,10 +91,12 @@ def main() -> int:
         name = path.parent.name
         results[name] = {"init_ground": g0.as_dict()}
         rows = {"init": (seq, 0.0, None)}
-        for label, ppc in variants.items():
+        for label, (ppc, contact) in variants.items():
             t0 = time.perf_counter()
-            res = refine(seq, body, cues, RefineConfig(progress=False, solver=SolverConfig(method=args.solver),
-                                                       postproc_config=ppc))
+            rc = RefineConfig(progress=False, solver=SolverConfig(method=args.solver), postproc_config=ppc)
+            if contact is not None:
+                rc = replace(rc, energy=replace(rc.energy, contact=contact))
+            res = refine(seq, body, cues, rc)
             rows[label] = (res.sequence, time.perf_counter() - t0, res.contact.get("ground"))
         for label, (s, secs, ground) in rows.items():
             j, f = feet_of(body, s)

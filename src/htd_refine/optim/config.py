@@ -18,6 +18,7 @@ from typing import Optional, Union
 import torch
 
 from .energy import EnergyWeights
+from .energy_contact import ContactEnergyConfig
 from .postproc import PostprocConfig
 from .solver_lm import LMSettings
 
@@ -68,6 +69,8 @@ class EnergyConfig:
     use_vel: bool = True
     use_acc: bool = True
     use_kp2d: bool = True
+    #: issue 21, round 3: the soft contact / ground term of the LM energy (:mod:`.energy_contact`; weight 0: off)
+    contact: ContactEnergyConfig = field(default_factory=ContactEnergyConfig)
 
 
 @dataclass
@@ -137,7 +140,7 @@ FLAT_FIELDS: dict[str, tuple[str, ...]] = {
     "scale_mode": ("scale", "mode"), "robust_start": ("robust_start",), "guard": ("guard",),
     "scale_guard": ("scale", "guard"), "device": ("device",), "dtype": ("dtype",), "progress": ("progress",),
     "log_every": ("solver", "log_every"), "fixed_frames": ("streaming", "fixed_frames"),
-    "warm_start": ("streaming", "warm_start"),
+    "warm_start": ("streaming", "warm_start"), "contact_energy": ("energy", "contact"),
 }
 
 

@@ -41,6 +41,7 @@ def run_lm(st: Stage, targets: CueTensors, lm: LMSettings, progress: bool, start
                    config.energy.jerk_points, cam_weight=float(cam_weight),
                    cam_weight_depth=None if depth_w is None or not cam_weight else float(depth_w))
     prob.fixed_frames = int(config.streaming.fixed_frames)
+    prob.contact = contact_term(st)
     if start is not None:
         prob.x_start = torch.cat([start[k].detach().to(f64) for k in PARAMS] + extra, dim=1)
     rows: list[torch.Tensor] = []
@@ -60,11 +61,31 @@ def run_lm(st: Stage, targets: CueTensors, lm: LMSettings, progress: bool, start
     info["seconds"] = [0.0] + [r["seconds"] for r in h]
     info["rejected_steps"] = sum(r["rejected"] for r in h)
     info["name"] = "lm"
+    if prob.contact is not None:
+        info["contact_energy"] = prob.contact.info
     info["settings"] = lm.as_dict()
     params = {k: v.detach().to(st.dtype) for k, v in prob.split(x).items()}
     if cam_weight > 0:
         params["cam_eps"] = prob.camera_correction(x).detach().clone()
     return params, rows, info
+
+
+def contact_term(st: Stage):
+    """The soft contact term of the stage's init (:mod:`.energy_contact`; computed once per stage), or None."""
+    cfg = st.config.energy.contact
+    if not cfg.on:
+        return None
+    if "_contact_term" not in st.__dict__:
+        from .energy_contact import make_contact_term
+
+        f64 = torch.float64
+        init = {k: v.to(f64) for k, v in st.init.items()}
+        vel = None if st.targets.vel is None else st.targets.vel.to(f64)
+        ground = st.config.postproc_config.ground
+        st.__dict__["_contact_term"] = make_contact_term(
+            as_float64_body(st.body), init, None if st.betas is None else st.betas.to(f64), st.fps,
+            st.R_w2c.to(f64), st.t_w2c.to(f64), vel, cfg, ground)
+    return st.__dict__["_contact_term"]
 
 
 def gm_approach(st: Stage, start: Optional[dict]):

@@ -120,6 +120,8 @@ class Problem:
     cam_weight: float = 0.0
     #: its weight on ε's depth component (camera z); None = ``cam_weight``
     cam_weight_depth: Optional[float] = None
+    #: the soft contact term (:class:`~htd_refine.optim.energy_contact.ContactTerm`; None = off)
+    contact: Optional[object] = None
 
     @property
     def T(self) -> int:
@@ -150,6 +152,12 @@ class Problem:
         o = self.body(p["global_orient"], p["body_pose"], p["transl"], self.betas)
         total, terms = total_energy(o.coco17, p, self.split(self.x_init), self.R_w2c, self.t_eff(x), self.K, self.fps,
                                     self.cues, self.weights, jerk_world=jerk_points(o, self.jerk))
+        if self.contact is not None:
+            from .energy_contact import contact_energy
+
+            tc, cterms = contact_energy(self.contact, o.feet, self.fps)
+            total = total + tc
+            terms.update(cterms)
         eps = self.camera_correction(x)
         if eps is not None:
             terms["cam"] = (eps * eps).sum() / self.T
@@ -208,6 +216,10 @@ def gn_system(prob: Problem, x: torch.Tensor, chunk: int = CHUNK_FRAMES, jacobia
             E = _keypoint_term(prob, x, E, g, Hb, s, e, Xc, C)
         if use_j and T > 3:
             E = _jerk_term(prob, x, E, g, Hb, s, e, P, A)
+        if prob.contact is not None:
+            from .energy_contact import add_contact_system
+
+            E = add_contact_system(prob.contact, x, E, g, Hb, s, e, P, A, prob.fps)
     return _priors(prob, x, E, g, Hb)
 
 

@@ -1,0 +1,94 @@
+"""The soft contact term of the LM energy (issue 21, round 3) on a few dev-pool clips: settings side by side.
+
+For each (clip, init, scene/source) of ``htd-refine bench``'s simulation (same seeds, cues and inits), refine with
+each setting and print the feet and accuracy figures against the GT: pops (per 1,000 frames), FS (mm),
+penetration depth and contact height (mm), MPJAE (m/s²), WA-MPJPE (mm), jitter, and the refine time (s).
+A setting is ``W_C:W_G:V0:H0[:SIGMA[:ERODE]]`` (:class:`~htd_refine.optim.energy_contact.ContactEnergyConfig`
+weight, ground_weight, speed, height, robust_speed or ``none``, erode), ``default`` or ``off`` (the term
+off: the energy before this round).
+
+    python benchmarks/feet_contact_energy.py [--clips 0,1] [--inits tram,gvhmr] [--keys moving/exact,static/roots]
+        [--seed 0] [--settings off,10:1e4:0.15:0.04]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+import torch
+
+from htd_refine.bench.feet import feet_per_frame
+from htd_refine.bench.methods import fk, pred_dict
+from htd_refine.bench.runner import BenchConfig, cue_ranges
+from htd_refine.bench.task import _gt_dict, make_cues, make_scene_for, simulate_init
+from htd_refine.body.skeleton import SkeletonBody
+from htd_refine.commands.bench import dev_pools
+from htd_refine.metrics import evaluate_motion
+from htd_refine.optim import RefineConfig, SolverConfig, refine
+from htd_refine.optim.energy_contact import ContactEnergyConfig
+
+COLS = ("pops", "fs", "pen_depth", "contact_height", "mpjae", "wa_mpjpe", "jitter")
+
+
+def setting(spec: str) -> ContactEnergyConfig:
+    if spec == "off":
+        return ContactEnergyConfig.off()
+    if spec == "default":
+        return ContactEnergyConfig()
+    f = spec.split(":")
+    w, wg, v0, h0 = (float(s) for s in f[:4])
+    robust = ContactEnergyConfig.robust_speed if len(f) < 5 else (None if f[4] == "none" else float(f[4]))
+    erode = ContactEnergyConfig.erode if len(f) < 6 else int(f[5])
+    return ContactEnergyConfig(weight=w, ground_weight=wg, speed=v0, height=h0, robust_speed=robust, erode=erode)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--clips", default="0,1")
+    ap.add_argument("--inits", default="tram,gvhmr")
+    ap.add_argument("--keys", default="moving/exact,static/roots")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--settings", default="off,10:1e4:0.15:0.04")
+    a = ap.parse_args()
+    torch.set_num_threads(1)
+    test, train = dev_pools(None, 6, 6, 240)
+    cfg = BenchConfig(scenes=("static", "moving"), seed=a.seed, cues="sim")
+    ranges = cue_ranges(train, cfg)
+    body = SkeletonBody(family=test[0].family)
+    specs = a.settings.split(",")
+    sums = {s: {k: [] for k in COLS} for s in specs}
+    print("clip init key setting | " + " ".join(f"{c:>8s}" for c in COLS) + " | s")
+    for ci in [int(c) for c in a.clips.split(",")]:
+        gt = test[ci]
+        for key in a.keys.split(","):
+            kind, source = key.split("/")
+            scene = make_scene_for(gt, kind, a.seed, ci)
+            for init in a.inits.split(","):
+                seq = simulate_init(gt, scene, init, a.seed, ci, body, source)
+                cues = make_cues(gt, scene, seq, cfg, ci, ranges)
+                for spec in specs:
+                    rc = RefineConfig(solver=SolverConfig(method="lm"), progress=False)
+                    rc = replace(rc, energy=replace(rc.energy, contact=setting(spec)))
+                    t0 = time.perf_counter()
+                    out = refine(seq, body, cues, rc).sequence
+                    dt = time.perf_counter() - t0
+                    pred = pred_dict(*fk(body, out), out)
+                    ev = evaluate_motion(pred, _gt_dict(gt, scene), fps=gt.fps)
+                    ft = feet_per_frame(pred["joints_world"], pred["feet_world"], gt)
+                    row = {**{k: float(np.nanmean(ev.per_frame[k])) for k in ("fs", "mpjae", "wa_mpjpe", "jitter")},
+                           **{k: float(np.nanmean(ft[k])) for k in ("pops", "pen_depth", "contact_height")}}
+                    for k in COLS:
+                        sums[spec][k].append(row[k])
+                    print(f"{ci} {init:5s} {key:13s} {spec:22s} | " + " ".join(f"{row[c]:8.2f}" for c in COLS)
+                          + f" | {dt:5.1f}", flush=True)
+    print("mean")
+    for spec in specs:
+        print(f"{spec:22s} | " + " ".join(f"{np.mean(sums[spec][c]):8.2f}" for c in COLS))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,248 @@
+"""A soft contact term in the LM energy (issue 21, round 3): planted foot points stay still and on the ground.
+
+Why in the energy and not only in the post-processing: the post-processing's lock fires from speeds below
+ξ_v = 0.1 m/s, and the cue's per-frame noise is of that size, so the lock misses many planted foot-frames,
+which then slide at 0.2–0.4 m/s (a pop against the ground truth). Inside the energy a *soft* weight can be
+wide (a foot at 0.2 m/s near the ground is still mostly "planted"), because the term competes with the cues
+instead of overriding them: where the 2D keypoints really move the foot, the foot moves.
+
+For the four foot points k (left toe, left heel, right toe, right heel) and frame t, a contact probability
+``p_{t,k} ∈ [0, 1]`` is computed **once, before the solve, from the init** (:func:`contact_probability`):
+
+* a speed factor ``S(v; v₀)`` of the foot's speed v (:func:`soft_below`: 1 below v₀/2, 0 above 1.5 v₀, a
+  smoothstep between), the lower of the cue's (the ankle's velocity
+  cue, camera motion removed) and the init's own world speed, low-passed as the post-processing does
+  (:func:`~.contacts.contact_speeds`, σ = 1.5 frames); v₀ = ``ContactEnergyConfig.speed`` (m/s);
+* times a height factor ``S(h; h₀)`` of the point's signed height above the ground fitted to the init's
+  planted feet (:func:`~.ground.resolve_ground`, the post-processing's ``ground`` setting); h₀ =
+  ``ContactEnergyConfig.height`` (m). Without a usable ground (a jump, a swimmer, ``--ground none``) the
+  height factor is 1 and no ground term runs.
+
+The energy gains, in the LM's residual form (so the Gauss–Newton matrix stays banded: a velocity residual
+couples frames t−1 and t, a ground residual one frame):
+
+* ``E_C = w_c/(T−1) Σ_{t≥1} Σ_k m_{t,k} ρ(‖(F_k^t − F_k^{t−1})·fps‖²)``, (m/s)², ``m = min(p^{t−1}, p^t)``,
+  ρ Cauchy's ``σ² log(1 + v²/σ²)`` (σ = ``robust_speed``; the Gauss–Newton matrix takes the IRLS weight
+  ρ'(v²), which keeps it positive semi-definite and the gradient exact);
+* ``E_G = w_g/T Σ_t Σ_k [q_{t,k} (h − clip(h, ±d))² + min(0, h + tol)²]``, m²: planted points at the ground
+  (q: the foot's larger p of toe and heel, on whichever of the two is lower, 0 on the other; beyond a dead zone
+  d = 1 cm, so a clean motion's rolling contact stays as it is), and no foot point more than ``tol`` below it
+  (tol = max(2 mm, 2 × the fit's rms), the post-processing's clamp floor); ``h = n·F − height`` the signed height
+  above the plane.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Optional
+
+import numpy as np
+import torch
+
+from .banded import add_jt, band_products, diag_products, stencil
+
+
+@dataclass
+class ContactEnergyConfig:
+    """Weights and widths of the soft contact term (module docstring); ``weight`` and ``ground_weight`` 0 switch it
+    off (``ContactEnergyConfig.off()``). Defaults: docs/benchmark.md, "Round 3"."""
+
+    #: w_c, per (m/s)² of a planted foot point's world speed (E_V's weight is 1 per joint)
+    weight: float = 3000.0
+    #: w_g, per m² of a foot point's height (planted: to the ground; any: below it by more than tol)
+    ground_weight: float = 3e5
+    #: v₀ (m/s): the speed at which the speed factor is one half
+    speed: float = 0.3
+    #: h₀ (m): the height above the ground at which the height factor is one half
+    height: float = 0.05
+    #: the feet's velocity low-pass (frames) before their speed is taken (as the post-processing's)
+    speed_sigma: float = 1.5
+    #: p is eroded: the least of itself and its ``erode`` neighbours on each side (frames; 0 = off): a one-frame
+    #: dip of a noisy speed is not a contact, and a contact's first and last frames, where a real foot still
+    #: decelerates or already lifts, are held less
+    erode: int = 1
+    #: a planted point within this distance (m) of the ground is not pulled to it (the post-processing's
+    #: ``ground_snap_tol``: a clean motion's rolling contact stays as it is)
+    dead_zone: float = 0.01
+    #: σ (m/s) of a robust (Cauchy) penalty on the planted points' speed, ``σ² log(1 + v²/σ²)`` instead of v²
+    #: (None: quadratic): a slow drift is penalised in full, but a foot the cues clearly move (v ≫ σ) costs
+    #: little, so a wrongly planted swing foot is not held (that cost MPJAE)
+    robust_speed: Optional[float] = None
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def off(cls) -> "ContactEnergyConfig":
+        """The term switched off (the energy before issue 21, round 3)."""
+        return cls(weight=0.0, ground_weight=0.0)
+
+    @property
+    def on(self) -> bool:
+        return bool(self.weight) or bool(self.ground_weight)
+
+
+@dataclass
+class ContactTerm:
+    """What the solver needs (float64, on the solver's device): p (T,4), the ground or None."""
+
+    p: torch.Tensor
+    weight: float
+    ground_weight: float
+    normal: Optional[torch.Tensor] = None  # (3,)
+    height: float = 0.0
+    tol: float = 0.002
+    #: (T,2) weight of "planted at the ground" of the left / right foot: the larger p of its toe and heel
+    p_foot: Optional[torch.Tensor] = None
+    #: dead zone (m) of "planted at the ground": a planted point within it of the plane is left where it is
+    dead_zone: float = 0.01
+    robust_speed: Optional[float] = None
+    info: Optional[dict] = None
+
+
+def soft_below(x: np.ndarray, half: float) -> np.ndarray:
+    """1 below ``half/2``, 0 above ``1.5·half``, ½ at ``half``, a smoothstep (C¹) between: soft, but a fast foot or a
+    foot far above the ground gets exactly nothing (a long tail, e.g. ``1/(1 + (x/half)⁴)``, gave a swinging foot at
+    1 m/s a weight of 80 × the velocity cue's at w_c = 10⁴)."""
+    u = np.clip((1.5 * half - x) / half, 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+def contact_probability(feet: np.ndarray, speed: np.ndarray, fps: float, ground_spec, cfg: ContactEnergyConfig):
+    """(p (T,4), ground or None, info) from the init's foot points (T,4,3) m and their speeds (T,4) m/s."""
+    from .ground import resolve_ground
+
+    ps = soft_below(np.asarray(speed, np.float64), cfg.speed)
+    ground, info = None, {"method": "none", "used": False}
+    if ground_spec is not None and cfg.ground_weight:
+        left, right = np.maximum(ps[:, 0], ps[:, 1]), np.maximum(ps[:, 2], ps[:, 3])
+        per_foot = np.stack((left, left, right, right), 1)  # resolve_ground reads columns 0 and 2 (≥ 0.5: planted)
+        ground, info = resolve_ground(ground_spec, feet, per_foot, fps)
+        if not info["used"]:
+            ground = None
+    ph = np.ones_like(ps)
+    if ground is not None:
+        ph = soft_below(ground.heights(feet), cfg.height)
+    return _erode(ps * ph, cfg.erode), ground, info
+
+
+def _erode(p: np.ndarray, k: int) -> np.ndarray:
+    """The least of p over frames t−k..t+k (edges: the frames there are), per column."""
+    if k <= 0 or p.shape[0] < 2:
+        return p
+    out = p.copy()
+    for o in range(1, k + 1):
+        out[o:] = np.minimum(out[o:], p[:-o])
+        out[:-o] = np.minimum(out[:-o], p[o:])
+    return out
+
+
+def make_contact_term(body, init: dict, betas, fps: float, R_w2c, t_w2c, vel_hat, cfg: ContactEnergyConfig,
+                      ground_spec, dtype=torch.float64) -> Optional[ContactTerm]:
+    """The :class:`ContactTerm` of an init (params dict of tensors), or None when the term is off / T < 2."""
+    from .contacts import contact_points, contact_speeds
+
+    T = init["transl"].shape[0]
+    if not cfg.on or T < 2:
+        return None
+    with torch.no_grad():
+        o = body(init["global_orient"], init["body_pose"], init["transl"], betas)
+        P = contact_points(o)
+        sp = contact_speeds(o.coco17, P, fps, sigma=cfg.speed_sigma)
+        if vel_hat is not None:
+            vh = vel_hat.to(o.coco17.dtype)
+            sp = torch.minimum(sp, contact_speeds(o.coco17, P, fps, vh, R_w2c.to(vh.dtype), t_w2c.to(vh.dtype),
+                                                  "world", sigma=cfg.speed_sigma))
+    feet = o.feet.detach().cpu().double().numpy()
+    p, ground, info = contact_probability(feet, sp[:, 4:8].cpu().double().numpy(), fps, ground_spec, cfg)
+    dev = init["transl"].device
+    term = ContactTerm(torch.as_tensor(p, dtype=dtype, device=dev), float(cfg.weight), float(cfg.ground_weight),
+                       robust_speed=None if cfg.robust_speed is None else float(cfg.robust_speed))
+    info = {**info, "mean_p": float(p.mean()), "planted_share": float((p >= 0.5).mean())}
+    if ground is not None:
+        pf = np.stack((np.maximum(p[:, 0], p[:, 1]), np.maximum(p[:, 2], p[:, 3])), 1)
+        term.p_foot = torch.as_tensor(pf, dtype=dtype, device=dev)
+        term.dead_zone = float(cfg.dead_zone)
+        term.normal = torch.as_tensor(ground.normal, dtype=dtype, device=dev)
+        term.height = float(ground.height)
+        term.tol = max(0.002, 2.0 * (ground.rms_m if np.isfinite(ground.rms_m) else 0.0))
+    else:
+        term.ground_weight = 0.0
+    term.info = info
+    return term
+
+
+def contact_energy(term: ContactTerm, feet: torch.Tensor, fps: float) -> tuple[torch.Tensor, dict]:
+    """(weighted E_C + E_G, {"contact": E_C, "ground": E_G} unweighted) of world foot points (T,4,3)."""
+    T = feet.shape[0]
+    terms = {}
+    total = feet.new_zeros(())
+    if term.weight and T > 1:
+        m = torch.minimum(term.p[1:], term.p[:-1])
+        v2 = ((feet[1:] - feet[:-1]) * fps).square().sum(-1)
+        terms["contact"] = (m * _rho(v2, term.robust_speed)).sum() / (T - 1)
+        total = total + term.weight * terms["contact"]
+    if term.ground_weight and term.normal is not None:
+        h = feet @ term.normal - term.height
+        below = torch.clamp(h + term.tol, max=0.0)
+        off = h - h.clamp(-term.dead_zone, term.dead_zone)
+        terms["ground"] = (_planted(term.p_foot, h) * off * off + below * below).sum() / T
+        total = total + term.ground_weight * terms["ground"]
+    return total, terms
+
+
+def _planted(p_foot: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+    """(F,4) weight of "planted at the ground": each foot's weight (F,2) on whichever of its toe / heel is lower now
+    (heights h (F,4); the other point of a foot may be up: a heel lifting, a toe pointing)."""
+    toe_low = (h[:, 0::2] <= h[:, 1::2]).to(h.dtype)  # (F,2): left toe ≤ left heel, right toe ≤ right heel
+    w = torch.stack((toe_low, 1.0 - toe_low), -1) * p_foot[..., None]  # (F,2,2)
+    return w.reshape(-1, 4)
+
+
+def _rho(v2: torch.Tensor, sigma: Optional[float]) -> torch.Tensor:
+    """Penalty of a squared speed v² ((m/s)²): v² itself, or Cauchy's ``σ² log(1 + v²/σ²)``."""
+    return v2 if sigma is None else sigma * sigma * torch.log1p(v2 / (sigma * sigma))
+
+
+def _drho(v2: torch.Tensor, sigma: Optional[float]) -> torch.Tensor:
+    """dρ/d(v²): 1, or ``1 / (1 + v²/σ²)``."""
+    return torch.ones_like(v2) if sigma is None else 1.0 / (1.0 + v2 / (sigma * sigma))
+
+
+def add_contact_system(term: ContactTerm, x, E, g, Hb, s: int, e: int, P, A, fps: float):
+    """E_C and E_G of the chunk's residuals into (E, g, Hb) (:mod:`.solver_lm`'s layout); returns E.
+
+    P (F,N,3), A (F,N,3,n): the chunk's points and Jacobians (frames s..s+F−1), the foot points last."""
+    T, n = x.shape
+    F = P.shape[0]
+    B = A[:, -4:]  # (F,4,3,n)
+    Y = P[:, -4:].reshape(F, 12)
+    if term.weight:
+        u_hi = min(e, T - 1)  # residual u = 1..T−1 on frames (u−1, u); local starts s..u_hi−1
+        if u_hi > s:
+            U = u_hi - s
+            res = (Y[1:U + 1] - Y[:U]) * fps
+            m = torch.minimum(term.p[s + 1:u_hi + 1], term.p[s:u_hi]).repeat_interleave(3, -1)
+            M = x.new_zeros(F, 4, 12)
+            adj = x.new_zeros(F, 12)
+            v2 = res.reshape(U, 4, 3).square().sum(-1)
+            wc = term.weight / (T - 1)
+            # IRLS: the weight ρ'(v²) makes Jᵀ(w r) the exact (half) gradient; JᵀWJ is the Gauss–Newton matrix
+            stencil(M, adj, 0, (-fps, fps), wc * m * _drho(v2, term.robust_speed).repeat_interleave(3, -1), res)
+            E = E + wc * (m[:, ::3] * _rho(v2, term.robust_speed)).sum()
+            Bf = B.reshape(F, 12, n)
+            band_products(Hb, s, Bf, M, 2)
+            add_jt(g, s, Bf, adj)
+    if term.ground_weight and term.normal is not None:
+        Fk = e - s
+        nrm = term.normal.to(x.dtype)
+        h = P[:Fk, -4:] @ nrm - term.height  # (Fk,4)
+        Bg = torch.einsum("i,tkin->tkn", nrm, B[:Fk])  # (Fk,4,n): ∂h/∂x
+        pk = _planted(term.p_foot[s:e], h)
+        r_b = torch.clamp(h + term.tol, max=0.0)  # below the floor
+        r_p = h - h.clamp(-term.dead_zone, term.dead_zone)  # planted, beyond the dead zone
+        wg = term.ground_weight / T
+        E = E + wg * (pk * r_p * r_p + r_b * r_b).sum()
+        add_jt(g, s, Bg, wg * (pk * r_p + r_b))
+        active = pk * (r_p != 0).to(x.dtype) + (r_b < 0).to(x.dtype)
+        diag_products(Hb, s, Bg, wg * active)
+    return E

@@ -1,0 +1,136 @@
+"""The soft contact / ground term of the LM energy (issue 21, round 3): residual form, a sliding planted foot held,
+a jump untouched, a clean input clean, feet kept above the ground."""
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from htd_refine.body import pose_sequence
+from htd_refine.body.skeleton import SkeletonBody
+from htd_refine.metrics.feet import Ground
+from htd_refine.optim import RefineConfig, SolverConfig, refine
+from htd_refine.optim.energy import CueTensors, EnergyWeights
+from htd_refine.optim.energy_contact import ContactEnergyConfig, contact_probability, make_contact_term
+from htd_refine.optim.solver_lm import Problem, as_float64_body, gn_system
+from tests.helpers.feet import sliding_planted_foot
+from tests.helpers.walks import exact_cues, make_walk
+
+ON = ContactEnergyConfig()  # the default
+OFF = ContactEnergyConfig.off()
+F64 = torch.float64
+PARAMS = ("body_pose", "global_orient", "transl")
+
+
+def _config(contact=ON, **kw):
+    rc = RefineConfig(solver=SolverConfig(method="lm"), progress=False, **kw)
+    return replace(rc, energy=replace(rc.energy, contact=contact))
+
+
+def _speeds(body, seq):
+    f = pose_sequence(body, seq).feet.double().numpy()
+    return np.linalg.norm(np.diff(f, axis=0), axis=-1) * seq.fps  # (T-1, 4) m/s
+
+
+def test_residual_form_gives_the_energy_and_its_gradient():
+    """The banded system's E and g (half the gradient) equal the true energy's, chunked or not."""
+    body = as_float64_body(SkeletonBody("smpl"))
+    seq = make_walk(40, pose_noise=0.02)
+    cues = exact_cues(SkeletonBody("smpl"), seq)
+    d = seq.torch(dtype=F64)
+    init = {k: d[k] for k in PARAMS}
+    with torch.no_grad():
+        low = float(body(init["global_orient"], init["body_pose"], init["transl"]).feet[..., 1].min())
+    cfg = replace(ON, erode=0, speed=0.6)  # some contact on this noisy walk
+    term = make_contact_term(body, init, None, seq.fps, d["R_w2c"], d["t_w2c"], torch.as_tensor(cues.vel, dtype=F64),
+                             cfg, Ground(low + 0.01))  # 1 cm above the lowest point: the one-sided part is active
+    assert term is not None and term.normal is not None
+    x0 = torch.cat([init[k] for k in PARAMS], 1)
+    prob = Problem(body, 69, None, x0, d["R_w2c"], d["t_w2c"], d["K"], seq.fps, CueTensors.from_cues(cues, dtype=F64),
+                   EnergyWeights(), "all", contact=term)
+    x = x0 + 0.01 * torch.randn(x0.shape, generator=torch.Generator().manual_seed(0), dtype=F64)
+    E, terms = prob.energy(x)
+    assert terms["contact"] > 0 and terms["ground"] > 0
+    xr = x.clone().requires_grad_(True)
+    prob.energy(xr)[0].backward()
+    for chunk in (7, 1000):
+        Es, g, _ = gn_system(prob, x, chunk=chunk)
+        assert float(Es) == pytest.approx(float(E), rel=1e-10)
+        assert float((2 * g - xr.grad).abs().max()) < 1e-8 * float(xr.grad.abs().max())
+
+
+def test_contact_probability_is_soft_in_speed_and_height():
+    T = 20
+    feet = np.zeros((T, 4, 3))
+    feet[:, 2:, 1] = 0.2  # the right foot 20 cm up
+    speed = np.tile([0.0, 0.3, 0.0, 0.0], (T, 1))
+    p, ground, info = contact_probability(feet, speed, 30.0, Ground(0.0), ContactEnergyConfig(1.0, 1.0, 0.3, 0.05))
+    assert ground is not None and info["used"]
+    assert np.allclose(p[:, 0], 1.0) and np.allclose(p[:, 1], 0.5)  # half at v = v0
+    assert (p[:, 2:] < 0.01).all()  # far above the ground: no contact
+    _, g_none, _ = contact_probability(feet, speed, 30.0, None, ContactEnergyConfig(1.0, 1.0))
+    assert g_none is None
+
+
+def test_sliding_planted_foot_is_held():
+    """The init slides a planted foot at 0.2 m/s (its keypoints too); the velocity cue says still: the term stops it."""
+    body, seq, cues = sliding_planted_foot(truth_keypoints=False)
+    v0 = _speeds(body, seq)[22:48, :2]
+    assert v0.mean() > 0.18
+    off = _speeds(body, refine(seq, body, cues, _config(OFF, postproc=False, guard=False)).sequence)
+    on = _speeds(body, refine(seq, body, cues, _config(postproc=False, guard=False)).sequence)
+    assert off[22:48, :2].mean() > 0.18  # without the term the keypoints carry the foot along
+    assert on[22:48, :2].mean() < 0.1 and on[22:48, :2].max() < 0.1, on[22:48, :2].max()
+    assert on[:, 2:].max() < 0.02  # the still right foot stays still
+
+
+def test_jump_without_contact_is_untouched():
+    """Hops forward (feet never slower than 1 m/s, never on a floor): no contact, no usable ground, so the term
+    changes nothing (within 1 mm)."""
+    from tests.optim.test_ground import standing
+
+    body = SkeletonBody("smpl")
+    seq = standing(60)
+    t = np.arange(60) / seq.fps
+    tr = seq.transl.copy()
+    tr[:, 0] += 1.2 * t
+    tr[:, 1] += 0.3 + 0.4 * np.abs(np.sin(np.pi * t / 0.6))
+    seq = seq.replace(transl=tr.astype(np.float32))
+    cues = exact_cues(body, seq)
+    a = refine(seq, body, cues, _config(OFF, postproc=False, guard=False))
+    b = refine(seq, body, cues, _config(postproc=False, guard=False))
+    assert b.solver["contact_energy"]["mean_p"] == 0.0
+    ja, jb = pose_sequence(body, a.sequence).joints, pose_sequence(body, b.sequence).joints
+    assert float((ja - jb).norm(dim=-1).max()) < 0.001
+
+
+def test_clean_input_stays_clean_with_the_term():
+    """Exact motion, exact cues: back within 1 mm, the ground within 5 mm of the feet's floor."""
+    from tests.optim.test_ground import standing
+
+    body = SkeletonBody("smpl")
+    seq = standing()
+    o = pose_sequence(body, seq)
+    cues = exact_cues(body, seq)
+    res = refine(seq, body, cues, _config())
+    o2 = pose_sequence(body, res.sequence)
+    assert float((o2.joints - o.joints).norm(dim=-1).max()) < 0.001
+    info = res.solver["contact_energy"]
+    assert info["used"] and abs(info["height_m"] - float(o.feet[..., 1].min())) < 0.005, info
+
+
+def test_feet_below_the_ground_are_raised():
+    """An init whose feet sink 3 cm below the floor the other frames stand on comes up to the floor."""
+    from tests.optim.test_ground import standing
+
+    body = SkeletonBody("smpl")
+    gt = standing()
+    cues = exact_cues(body, gt)
+    tr = gt.transl.copy()
+    tr[30:60, 1] -= 0.03  # the init sinks on frames 30..59
+    seq = gt.replace(transl=tr)
+    floor = float(pose_sequence(body, gt).feet[..., 1].min())
+    off = pose_sequence(body, refine(seq, body, cues, _config(OFF, postproc=False)).sequence)
+    on = pose_sequence(body, refine(seq, body, cues, _config(postproc=False)).sequence)
+    depth = lambda o: floor - float(o.feet[35:55, :, 1].min())  # noqa: E731
+    assert depth(on) < 0.006 and depth(on) < 0.5 * depth(off), (depth(on), depth(off))
