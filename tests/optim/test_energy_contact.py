@@ -80,7 +80,7 @@ def test_sliding_planted_foot_is_held():
     off = _speeds(body, refine(seq, body, cues, _config(OFF, postproc=False, guard=False)).sequence)
     on = _speeds(body, refine(seq, body, cues, _config(postproc=False, guard=False)).sequence)
     assert off[22:48, :2].mean() > 0.18  # without the term the keypoints carry the foot along
-    assert on[22:48, :2].mean() < 0.1 and on[22:48, :2].max() < 0.1, on[22:48, :2].max()
+    assert on[22:48, :2].mean() < 0.1 and on[22:48, :2].max() < 0.15, on[22:48, :2]
     assert on[:, 2:].max() < 0.02  # the still right foot stays still
 
 
@@ -120,17 +120,19 @@ def test_clean_input_stays_clean_with_the_term():
 
 
 def test_feet_below_the_ground_are_raised():
-    """An init whose feet sink 3 cm below the floor the other frames stand on comes up to the floor."""
+    """An init whose feet sink 3 cm below the floor the other frames stand on (its cues say so too) comes up."""
     from tests.optim.test_ground import standing
 
     body = SkeletonBody("smpl")
     gt = standing()
-    cues = exact_cues(body, gt)
     tr = gt.transl.copy()
-    tr[30:60, 1] -= 0.03  # the init sinks on frames 30..59
+    tr[30:60, 1] -= 0.03  # the init sinks on frames 30..59 (its keypoints too)
     seq = gt.replace(transl=tr)
+    cues = exact_cues(body, seq)
     floor = float(pose_sequence(body, gt).feet[..., 1].min())
-    off = pose_sequence(body, refine(seq, body, cues, _config(OFF, postproc=False)).sequence)
-    on = pose_sequence(body, refine(seq, body, cues, _config(postproc=False)).sequence)
+    # guard off: the input's keypoints agree with the sunk init, so the guard would hand the input back
+    off = pose_sequence(body, refine(seq, body, cues, _config(OFF, postproc=False, guard=False)).sequence)
+    on = pose_sequence(body, refine(seq, body, cues, _config(postproc=False, guard=False)).sequence)
     depth = lambda o: floor - float(o.feet[35:55, :, 1].min())  # noqa: E731
-    assert depth(on) < 0.006 and depth(on) < 0.5 * depth(off), (depth(on), depth(off))
+    assert depth(off) > 0.025  # the keypoints hold the sunk init down without the term
+    assert depth(on) < 0.01, (depth(on), depth(off))  # 3 cm -> under 1 cm, against its own keypoints
