@@ -4,8 +4,8 @@ For each (clip, init, scene/source) of ``htd-refine bench``'s simulation (same s
 each setting and print the feet and accuracy figures against the GT: pops (per 1,000 frames), FS (mm),
 penetration depth and contact height (mm), MPJAE (m/s²), WA-MPJPE (mm), jitter, and the refine time (s).
 A setting is ``W_C:W_G:V0:H0[:SIGMA[:ERODE]]`` (:class:`~htd_refine.optim.energy_contact.ContactEnergyConfig`
-weight, ground_weight, speed, height, robust_speed or ``none``, erode), ``default`` or ``off`` (the term
-off: the energy before this round).
+weight, ground_weight, speed, height, robust_speed or ``none``, erode), ``on`` (:meth:`ContactEnergyConfig.on`)
+or ``off`` (the default: the energy before this round).
 
     python benchmarks/feet_contact_energy.py [--clips 0,1] [--inits tram,gvhmr] [--keys moving/exact,static/roots]
         [--seed 0] [--settings off,10:1e4:0.15:0.04]
@@ -36,8 +36,8 @@ COLS = ("pops", "fs", "pen_depth", "contact_height", "mpjae", "wa_mpjpe", "jitte
 def setting(spec: str) -> ContactEnergyConfig:
     if spec == "off":
         return ContactEnergyConfig.off()
-    if spec == "default":
-        return ContactEnergyConfig()
+    if spec == "on":
+        return ContactEnergyConfig.on()
     f = spec.split(":")
     w, wg, v0, h0 = (float(s) for s in f[:4])
     robust = ContactEnergyConfig.robust_speed if len(f) < 5 else (None if f[4] == "none" else float(f[4]))

@@ -16,10 +16,14 @@ from htd_refine.optim.solver_lm import Problem, as_float64_body, gn_system
 from tests.helpers.feet import sliding_planted_foot
 from tests.helpers.walks import exact_cues, make_walk
 
-ON = ContactEnergyConfig()  # the default
-OFF = ContactEnergyConfig.off()
+ON = ContactEnergyConfig.on()  # the tuned (opt-in) setting
+OFF = ContactEnergyConfig()  # the default: off
 F64 = torch.float64
 PARAMS = ("body_pose", "global_orient", "transl")
+
+
+def test_the_term_is_off_by_default():
+    assert not ContactEnergyConfig().active and not RefineConfig().energy.contact.active and ON.active
 
 
 def _config(contact=ON, **kw):

@@ -138,6 +138,12 @@ def _postproc(**kw):
     return lambda c: replace(c, postproc_config=PostprocConfig(**kw))
 
 
+def _contact_on():
+    from ..optim.energy_contact import ContactEnergyConfig
+
+    return ContactEnergyConfig.on()
+
+
 def _wo_guard(c):
     return replace(c, guard=False, robust_start="off", scale=replace(c.scale, guard=False))
 
@@ -148,8 +154,9 @@ VEL, ACC = ("vel", "vel_conf"), ("acc", "acc_conf")
 #: scale calibration; ``htd_wo_guard`` = without issue 25's robust start, scale guard and result guard (the
 #: code before it); ``htd_wo_ground`` = with the post-processing before issue 21 (the paper's lock release, no
 #: ground); ``htd_ground_contact`` = with contacts also from the ground (``PostprocConfig.ground_contact_speed``
-#: 0.3 m/s); ``htd_ground_contact_depth`` = the same on the lock along the camera ray only. Solver comparison
-#: (H2, issue 12): ``htd_refine_lm`` = HTD-Refine with the converged LM solver (``htd_refine`` uses
+#: 0.3 m/s); ``htd_ground_contact_depth`` = the same on the lock along the camera ray only; ``htd_contact_energy`` =
+#: with the soft contact / ground term in the LM energy (``ContactEnergyConfig.on()``, issue 21 round 3, opt-in).
+#: Solver comparison (H2, issue 12): ``htd_refine_lm`` = HTD-Refine with the converged LM solver (``htd_refine`` uses
 #: ``BenchConfig.solver``). The ablations remove the cue field, so e.g. scale calibration, which needs the
 #: velocity cue, is off without it.
 METHODS: tuple[BenchMethod, ...] = (
@@ -171,6 +178,8 @@ METHODS: tuple[BenchMethod, ...] = (
                 configure=_postproc(ground_contact_speed=0.3, ground_contact_depth_only=False)),
     BenchMethod("htd_ground_contact_depth", "diagnostic", run_htd,
                 configure=_postproc(ground_contact_speed=0.3, ground_contact_depth_only=True)),
+    BenchMethod("htd_contact_energy", "diagnostic", run_htd, configure=lambda c: replace(
+        c, energy=replace(c.energy, contact=_contact_on()))),
     BenchMethod("htd_refine_lm", "solver", run_htd,
                 configure=lambda c: replace(c, solver=replace(c.solver, method="lm"))),
 )

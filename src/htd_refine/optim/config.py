@@ -183,7 +183,10 @@ class RefineConfig:
         """The flat JSON-able dictionary of every setting (:data:`FLAT_FIELDS`), as reports hold it."""
         special = {"device": None if self.device is None else str(self.device), "dtype": str(self.dtype),
                    "warm_start": None if self.streaming.warm_start is None else "given"}
-        return {k: special[k] if k in special else _plain(self.get_flat(k)) for k in FLAT_FIELDS}
+        out = {k: special[k] if k in special else _plain(self.get_flat(k)) for k in FLAT_FIELDS}
+        if not self.energy.contact.active:  # off (the default): reports stay as they were before the term existed
+            del out["contact_energy"]
+        return out
 
 
 def _plain(v):

@@ -43,13 +43,14 @@ from .banded import add_jt, band_products, diag_products, stencil
 
 @dataclass
 class ContactEnergyConfig:
-    """Weights and widths of the soft contact term (module docstring); ``weight`` and ``ground_weight`` 0 switch it
-    off (``ContactEnergyConfig.off()``). Defaults: docs/benchmark.md, "Round 3"."""
+    """Weights and widths of the soft contact term (module docstring). **Off by default** (``weight`` and
+    ``ground_weight`` 0): on the real GVHMR demo 2 it raises the reprojection 11.32 → 12.35 px (+9 %) and on the
+    benchmark MPJAE by 0.04–0.28 m/s² (docs/benchmark.md, "Round 3"). :meth:`on` is the tuned setting (opt-in)."""
 
-    #: w_c, per (m/s)² of a planted foot point's world speed (E_V's weight is 1 per joint)
-    weight: float = 3000.0
-    #: w_g, per m² of a foot point's height (planted: to the ground; any: below it by more than tol)
-    ground_weight: float = 3e5
+    #: w_c, per (m/s)² of a planted foot point's world speed (E_V's weight is 1 per joint); :meth:`on`: 3000
+    weight: float = 0.0
+    #: w_g, per m² of a foot point's height (planted: to the ground; any: below it by more than tol); :meth:`on`: 3e5
+    ground_weight: float = 0.0
     #: v₀ (m/s): the speed at which the speed factor is one half
     speed: float = 0.3
     #: h₀ (m): the height above the ground at which the height factor is one half
@@ -73,11 +74,16 @@ class ContactEnergyConfig:
 
     @classmethod
     def off(cls) -> "ContactEnergyConfig":
-        """The term switched off (the energy before issue 21, round 3)."""
+        """The term switched off (the default: the energy before issue 21, round 3)."""
         return cls(weight=0.0, ground_weight=0.0)
 
+    @classmethod
+    def on(cls, **kw) -> "ContactEnergyConfig":
+        """The tuned setting (issue 21, round 3; dev-pool sweep in docs/optimizer.md): w_c 3000, w_g 3e5."""
+        return cls(**{"weight": 3000.0, "ground_weight": 3e5, **kw})
+
     @property
-    def on(self) -> bool:
+    def active(self) -> bool:
         return bool(self.weight) or bool(self.ground_weight)
 
 
@@ -142,7 +148,7 @@ def make_contact_term(body, init: dict, betas, fps: float, R_w2c, t_w2c, vel_hat
     from .contacts import contact_points, contact_speeds
 
     T = init["transl"].shape[0]
-    if not cfg.on or T < 2:
+    if not cfg.active or T < 2:
         return None
     with torch.no_grad():
         o = body(init["global_orient"], init["body_pose"], init["transl"], betas)

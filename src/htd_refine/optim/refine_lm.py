@@ -73,7 +73,7 @@ def run_lm(st: Stage, targets: CueTensors, lm: LMSettings, progress: bool, start
 def contact_term(st: Stage):
     """The soft contact term of the stage's init (:mod:`.energy_contact`; computed once per stage), or None."""
     cfg = st.config.energy.contact
-    if not cfg.on:
+    if not cfg.active:
         return None
     if "_contact_term" not in st.__dict__:
         from .energy_contact import make_contact_term
