@@ -9,6 +9,11 @@ or ``off`` (the default: the energy before this round).
 
     python benchmarks/feet_contact_energy.py [--clips 0,1] [--inits tram,gvhmr] [--keys moving/exact,static/roots]
         [--seed 0] [--settings off,10:1e4:0.15:0.04]
+    python benchmarks/feet_contact_energy.py --speed 1000 [--settings off,on]
+
+``--speed N``: the solve time (``RefineResult.timings_s["optim_s"]``, LM) and the whole refine of an N-frame
+synthetic walk (tests/helpers/walks.py, HMR-like noise, exact cues, a moving camera) with each setting, twice each,
+interleaved; the minimum is printed, with the machine's 1-minute load.
 """
 from __future__ import annotations
 
@@ -16,6 +21,7 @@ import argparse
 import sys
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -45,6 +51,34 @@ def setting(spec: str) -> ContactEnergyConfig:
     return ContactEnergyConfig(weight=w, ground_weight=wg, speed=v0, height=h0, robust_speed=robust, erode=erode)
 
 
+def speed(T: int, specs) -> int:
+    import os
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from tests.helpers.walks import exact_cues, make_walk
+
+    body = SkeletonBody("smpl")
+    clean = make_walk(T)
+    cues = exact_cues(body, clean)
+    seq = make_walk(T, pose_noise=0.03, orient_noise=0.02, root_noise=0.015)
+    best: dict = {}
+    for _ in range(2):
+        for spec in specs:
+            rc = RefineConfig(solver=SolverConfig(method="lm"), progress=False)
+            rc = replace(rc, energy=replace(rc.energy, contact=setting(spec)))
+            t0 = time.perf_counter()
+            r = refine(seq, body, cues, rc)
+            wall = time.perf_counter() - t0
+            solve = r.timings_s.get("optim_s", float("nan"))
+            b = best.setdefault(spec, [float("inf"), float("inf"), r.iters])
+            b[0], b[1] = min(b[0], solve), min(b[1], wall)
+    load = os.getloadavg()[0]
+    for spec, (solve, wall, iters) in best.items():
+        print(f"{T} frames, contact {spec}: solve {solve:.2f} s, refine {wall:.2f} s, {iters} LM steps "
+              f"(load {load:.1f})")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clips", default="0,1")
@@ -52,8 +86,11 @@ def main() -> int:
     ap.add_argument("--keys", default="moving/exact,static/roots")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--settings", default="off,10:1e4:0.15:0.04")
+    ap.add_argument("--speed", type=int, metavar="FRAMES")
     a = ap.parse_args()
     torch.set_num_threads(1)
+    if a.speed:
+        return speed(a.speed, a.settings.split(","))
     test, train = dev_pools(None, 6, 6, 240)
     cfg = BenchConfig(scenes=("static", "moving"), seed=a.seed, cues="sim")
     ranges = cue_ranges(train, cfg)
