@@ -3,8 +3,9 @@
 For each (clip, init, scene/source) of ``htd-refine bench``'s simulation (same seeds, cues and inits), refine with
 each setting and print the feet and accuracy figures against the GT: pops (per 1,000 frames), FS (mm),
 penetration depth and contact height (mm), MPJAE (m/s²), WA-MPJPE (mm), jitter, and the refine time (s).
-A setting is ``W_C:W_G:V0:H0[:SIGMA[:ERODE]]`` (:class:`~htd_refine.optim.energy_contact.ContactEnergyConfig`
-weight, ground_weight, speed, height, robust_speed or ``none``, erode), ``on`` (:meth:`ContactEnergyConfig.on`)
+A setting is ``W_C:W_G:V0:H0[:SIGMA[:ERODE[:LATERAL]]]`` (:class:`~htd_refine.optim.energy_contact.ContactEnergyConfig`
+weight, ground_weight, speed, height, robust_speed or ``none``,
+erode, lateral), ``on`` (:meth:`ContactEnergyConfig.on`)
 or ``off`` (the default: the energy before this round).
 
     python benchmarks/feet_contact_energy.py [--clips 0,1] [--inits tram,gvhmr] [--keys moving/exact,static/roots]
@@ -48,7 +49,9 @@ def setting(spec: str) -> ContactEnergyConfig:
     w, wg, v0, h0 = (float(s) for s in f[:4])
     robust = ContactEnergyConfig.robust_speed if len(f) < 5 else (None if f[4] == "none" else float(f[4]))
     erode = ContactEnergyConfig.erode if len(f) < 6 else int(f[5])
-    return ContactEnergyConfig(weight=w, ground_weight=wg, speed=v0, height=h0, robust_speed=robust, erode=erode)
+    lateral = ContactEnergyConfig.lateral if len(f) < 7 else float(f[6])
+    return ContactEnergyConfig(weight=w, ground_weight=wg, speed=v0, height=h0, robust_speed=robust, erode=erode,
+                               lateral=lateral)
 
 
 def speed(T: int, specs) -> int:

@@ -61,6 +61,20 @@ def test_residual_form_gives_the_energy_and_its_gradient():
         Es, g, _ = gn_system(prob, x, chunk=chunk)
         assert float(Es) == pytest.approx(float(E), rel=1e-10)
         assert float((2 * g - xr.grad).abs().max()) < 1e-8 * float(xr.grad.abs().max())
+    # the same with most of w_c along the camera ray only
+    vel = torch.as_tensor(cues.vel, dtype=F64)
+    prob.contact = make_contact_term(body, init, None, seq.fps, d["R_w2c"], d["t_w2c"], vel, replace(cfg, lateral=0.2),
+                                     Ground(low + 0.01))
+    E = prob.energy(x)[0]
+    xr = x.clone().requires_grad_(True)
+    prob.energy(xr)[0].backward()
+    H_fd = []
+    for chunk in (7, 1000):
+        Es, g, Hb = gn_system(prob, x, chunk=chunk)
+        H_fd.append(Hb)
+        assert float(Es) == pytest.approx(float(E), rel=1e-10)
+        assert float((2 * g - xr.grad).abs().max()) < 1e-8 * float(xr.grad.abs().max())
+    assert float((H_fd[0] - H_fd[1]).abs().max()) < 1e-8 * float(H_fd[1].abs().max())
 
 
 def test_contact_probability_is_soft_in_speed_and_height():

@@ -68,6 +68,10 @@ class ContactEnergyConfig:
     #: (None: quadratic): a slow drift is penalised in full, but a foot the cues clearly move (v ≫ σ) costs
     #: little, so a wrongly planted swing foot is not held (that cost MPJAE)
     robust_speed: Optional[float] = None
+    #: share of w_c on the speed *across* the camera ray (1: isotropic); the rest of w_c is only along the ray
+    #: (depth), where holding a foot costs no reprojection (the post-processing's depth lock, issue 10). Below 1 the
+    #: penalty is quadratic (``robust_speed`` applies to the isotropic share only)
+    lateral: float = 1.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -102,6 +106,9 @@ class ContactTerm:
     #: dead zone (m) of "planted at the ground": a planted point within it of the plane is left where it is
     dead_zone: float = 0.01
     robust_speed: Optional[float] = None
+    lateral: float = 1.0
+    #: (T,4,3) unit rays from the camera centre to the init's foot points (world), when ``lateral`` < 1
+    ray: Optional[torch.Tensor] = None
     info: Optional[dict] = None
 
 
@@ -162,7 +169,12 @@ def make_contact_term(body, init: dict, betas, fps: float, R_w2c, t_w2c, vel_hat
     p, ground, info = contact_probability(feet, sp[:, 4:8].cpu().double().numpy(), fps, ground_spec, cfg)
     dev = init["transl"].device
     term = ContactTerm(torch.as_tensor(p, dtype=dtype, device=dev), float(cfg.weight), float(cfg.ground_weight),
-                       robust_speed=None if cfg.robust_speed is None else float(cfg.robust_speed))
+                       robust_speed=None if cfg.robust_speed is None else float(cfg.robust_speed),
+                       lateral=float(cfg.lateral))
+    if term.lateral < 1.0:
+        C = -torch.einsum("tji,tj->ti", R_w2c.to(dtype), t_w2c.to(dtype))  # camera centres (T,3)
+        ray = o.feet.detach().to(dtype) - C[:, None]
+        term.ray = (ray / ray.norm(dim=-1, keepdim=True).clamp(min=1e-9)).to(dev)
     info = {**info, "mean_p": float(p.mean()), "planted_share": float((p >= 0.5).mean())}
     if ground is not None:
         pf = np.stack((np.maximum(p[:, 0], p[:, 1]), np.maximum(p[:, 2], p[:, 3])), 1)
@@ -184,8 +196,12 @@ def contact_energy(term: ContactTerm, feet: torch.Tensor, fps: float) -> tuple[t
     total = feet.new_zeros(())
     if term.weight and T > 1:
         m = torch.minimum(term.p[1:], term.p[:-1])
-        v2 = ((feet[1:] - feet[:-1]) * fps).square().sum(-1)
-        terms["contact"] = (m * _rho(v2, term.robust_speed)).sum() / (T - 1)
+        v = (feet[1:] - feet[:-1]) * fps
+        lat = term.lateral
+        e = m * (lat * _rho(v.square().sum(-1), term.robust_speed) if lat > 0 else 0.0)
+        if term.ray is not None:
+            e = e + (1.0 - lat) * m * (v * term.ray[1:]).sum(-1).square()
+        terms["contact"] = e.sum() / (T - 1)
         total = total + term.weight * terms["contact"]
     if term.ground_weight and term.normal is not None:
         h = feet @ term.normal - term.height
@@ -194,6 +210,28 @@ def contact_energy(term: ContactTerm, feet: torch.Tensor, fps: float) -> tuple[t
         terms["ground"] = (_planted(term.p_foot, h) * off * off + below * below).sum() / T
         total = total + term.ground_weight * terms["ground"]
     return total, terms
+
+
+def _ray_velocity(term: ContactTerm, x, E, g, Hb, s: int, u_hi: int, P, B, fps: float, w: torch.Tensor):
+    """The along-the-ray share of E_C: residual u = fps·r̂_u·(F_u − F_{u−1}) (r̂ of frame u), weight w (U,4), for the
+    residuals whose first frame is s..u_hi−1; into (E, g, Hb); returns E."""
+    U = u_hi - s
+    r_hat = term.ray[s + 1:u_hi + 1]  # (U,4,3)
+    Pf = P[:, -4:]
+    res = fps * (r_hat * (Pf[1:U + 1] - Pf[:U])).sum(-1)  # (U,4)
+    Ja = torch.einsum("uki,ukin->ukn", r_hat, B[:U])  # ∂(r̂·F_{u−1})
+    Jb = torch.einsum("uki,ukin->ukn", r_hat, B[1:U + 1])  # ∂(r̂·F_u)
+    E = E + (w * res * res).sum()
+    wr = w * res
+    g[s:s + U] -= fps * torch.einsum("ukn,uk->un", Ja, wr)
+    g[s + 1:s + U + 1] += fps * torch.einsum("ukn,uk->un", Jb, wr)
+    dt = Hb.dtype
+    Jaw, Jbw = (Ja * w[..., None]).to(dt), (Jb * w[..., None]).to(dt)
+    f2 = fps * fps
+    Hb[s:s + U, 0] += f2 * Jaw.transpose(1, 2) @ Ja.to(dt)
+    Hb[s + 1:s + U + 1, 0] += f2 * Jbw.transpose(1, 2) @ Jb.to(dt)
+    Hb[s:s + U, 1] -= f2 * Jaw.transpose(1, 2) @ Jb.to(dt)
+    return E
 
 
 def _planted(p_foot: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
@@ -232,12 +270,16 @@ def add_contact_system(term: ContactTerm, x, E, g, Hb, s: int, e: int, P, A, fps
             adj = x.new_zeros(F, 12)
             v2 = res.reshape(U, 4, 3).square().sum(-1)
             wc = term.weight / (T - 1)
-            # IRLS: the weight ρ'(v²) makes Jᵀ(w r) the exact (half) gradient; JᵀWJ is the Gauss–Newton matrix
-            stencil(M, adj, 0, (-fps, fps), wc * m * _drho(v2, term.robust_speed).repeat_interleave(3, -1), res)
-            E = E + wc * (m[:, ::3] * _rho(v2, term.robust_speed)).sum()
-            Bf = B.reshape(F, 12, n)
-            band_products(Hb, s, Bf, M, 2)
-            add_jt(g, s, Bf, adj)
+            if term.lateral > 0:
+                wl = wc * term.lateral
+                # IRLS: the weight ρ'(v²) makes Jᵀ(w r) the exact (half) gradient; JᵀWJ is the Gauss–Newton matrix
+                stencil(M, adj, 0, (-fps, fps), wl * m * _drho(v2, term.robust_speed).repeat_interleave(3, -1), res)
+                E = E + wl * (m[:, ::3] * _rho(v2, term.robust_speed)).sum()
+                Bf = B.reshape(F, 12, n)
+                band_products(Hb, s, Bf, M, 2)
+                add_jt(g, s, Bf, adj)
+            if term.ray is not None:
+                E = _ray_velocity(term, x, E, g, Hb, s, u_hi, P, B, fps, wc * (1.0 - term.lateral) * m[:, ::3])
     if term.ground_weight and term.normal is not None:
         Fk = e - s
         nrm = term.normal.to(x.dtype)
