@@ -84,6 +84,9 @@ def main(argv=None) -> int:
     ap.add_argument("--inits", default="tram,gvhmr")
     ap.add_argument("--scenes", default="static,moving")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--camera-source", default="roots", choices=("roots", "exact", "slam"),
+                    help="the init's camera (htd_refine.bench.simulate.apply_camera_source): recovered from the roots "
+                         "(default, as GVHMR users do), the scene's exact camera, or a SLAM-like one")
     ap.add_argument("--methods", default="mean,true,estimated",
                     help="refinements to run (a subset of mean,true,estimated; bone errors need none)")
     ap.add_argument("--robust", type=float, default=None,
@@ -92,6 +95,9 @@ def main(argv=None) -> int:
     ap.add_argument("--depth-prior", type=float, default=None,
                     help="estimate_shape's depth_prior (prior weight on the init's log depth factor; default: the "
                          "function's; 0 = the init's depth taken as exact, as before)")
+    ap.add_argument("--floor", choices=("on", "off"), default=None,
+                    help="estimate_shape's floor evidence (planted-foot rays meeting y = 0 correct the init's depth "
+                         "where the camera is not recovered from the roots; default: the function's, off)")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
 
@@ -139,11 +145,12 @@ def main(argv=None) -> int:
             for kind in cfg.scenes:
                 scene = make_scene_for(gt, kind, cfg.seed, ci)
                 for init in cfg.inits:
-                    init_seq = simulate_init(gt, scene, init, cfg.seed, ci, body)
+                    init_seq = simulate_init(gt, scene, init, cfg.seed, ci, body, source=a.camera_source)
                     cues = make_cues(gt, scene, init_seq, cfg, ci, ranges)
                     est = estimate_shape(init_seq.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf, betas=None), body,
                                          **({} if a.robust is None else {"robust": a.robust}),
-                                         **({} if a.depth_prior is None else {"depth_prior": a.depth_prior}))
+                                         **({} if a.depth_prior is None else {"depth_prior": a.depth_prior}),
+                                         **({} if a.floor is None else {"floor": a.floor == "on"}))
                     L_est = bone_lengths(body, est.betas)
                     rel = np.abs(L_est / L_true - 1)
                     g = _gt_dict(gt, scene)
@@ -168,10 +175,12 @@ def main(argv=None) -> int:
                             "bone_err_max": float(rel.max()),
                             "mean_shape_bone_err_mean": float(np.abs(L_mean / L_true - 1).mean()),
                             "reason": est.reason,
+                            "depth_factor": est.depth_factor,
+                            "floor": est.floor,
                         }
                     )
                     print(f"x{f:g} {gt.name} {kind} {init}: estimated x{est.stature:.3f}, bone error mean "
-                          f"{100 * rel.mean():.1f} % max {100 * rel.max():.1f} %", flush=True)
+                          f"{100 * rel.mean():.1f} % max {100 * rel.max():.1f} %; floor: {est.floor}", flush=True)
     out = {"rows": rows, "groups": {}, "seconds": time.perf_counter() - t0}
     print(f"\n{'subject':<8} {'method':<10} {'wa_mpjpe':>9} {'mpjae':>7} {'fs':>7}")
     for key, d in per.items():

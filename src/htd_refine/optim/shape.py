@@ -54,9 +54,13 @@ class ShapeEstimate:
     bone_factors: dict = field(default_factory=dict)  # "i-j": median detected / projected length
     frames: int = 0
     reason: str = ""
+    depth_factor: float = 1.0  # the init's depth error the floor evidence found (2D factors divided by it)
+    floor: str = ""  # what the floor evidence did (htd_refine.optim.shape_floor)
 
     def as_dict(self) -> dict:
         d = asdict(self)
+        if not self.floor:  # the floor evidence was not asked for: the record as before it existed
+            d.pop("floor"), d.pop("depth_factor")
         d["betas"] = None if self.betas is None else [float(v) for v in np.asarray(self.betas).reshape(-1)]
         return d
 
@@ -165,10 +169,41 @@ def _fit_betas(body, factors: dict, used: list, prior: float, robust: float = 0.
     return beta0, L0
 
 
+def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: dict, used: list, prior: float,
+                     robust: float, depth_prior: float, max_frames: int, max_depth_error: float) -> torch.Tensor:
+    """The shape refitted to the 2D factors divided by the init's depth error that planted-foot rays meeting
+    the floor y = 0 give (:mod:`.shape_floor`); ``b`` itself without that evidence (a camera recovered from
+    the roots, no planted foot) or when it exceeds ``max_depth_error``. Sets ``res.depth_factor``, ``res.floor``."""
+    from .camera import FROM_ROOTS, camera_source
+    from .shape_floor import floor_depth
+
+    T = seq.num_frames
+    idx = np.unique(np.linspace(0, T - 1, min(T, max_frames)).round().astype(int))
+    b0, rd = b, None
+    for _ in range(2):  # the ray's ankle height and leg swing are the posed body's: measure again with the refit
+        rd = floor_depth(seq, body, idx, from_roots=camera_source(seq) == FROM_ROOTS, betas=b)
+        if rd is None:
+            res.floor = "no floor evidence: the camera is recovered from the roots (it moves with the init's depth)"
+            return b0
+        if rd.reason:
+            res.floor = f"no floor evidence: {rd.reason}"
+            return b0
+        k = rd.factor
+        if not (np.isfinite(k) and abs(k - 1.0) <= max_depth_error):
+            res.floor = (f"floor evidence not used: the rays of {rd.frames} planted feet put the init's depth "
+                         f"x{k:.3f} off, more than an init's depth error (±{max_depth_error:.0%})")
+            return b0
+        b = _fit_betas(body, {key: v / k for key, v in factors.items()}, used, prior, robust,
+                       depth_prior=depth_prior)[0]
+    res.depth_factor = float(k)
+    res.floor = f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}"
+    return b
+
+
 def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, min_frames: int = 10,
                    min_bones: int = 6, bounds: tuple[float, float] = (0.8, 1.2), prior: float = 0.05,
                    max_frames: int = 600, deadband: float = 0.04, robust: float = 0.03,
-                   depth_prior: float = 0.0) -> ShapeEstimate:
+                   depth_prior: float = 0.0, floor: bool = False, max_depth_error: float = 0.1) -> ShapeEstimate:
     """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
 
     seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``;
@@ -207,6 +242,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
         return res
     f64 = torch.float64
     b, L0 = _fit_betas(body, factors, used, prior, robust, depth_prior=depth_prior)
+    if floor and bool(torch.isfinite(b).all()):
+        b = _floor_corrected(seq, body, res, b, factors, used, prior, robust, depth_prior, max_frames, max_depth_error)
     if not bool(torch.isfinite(b).all()):
         res.reason = "the shape fit did not converge"
         return res

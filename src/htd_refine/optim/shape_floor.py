@@ -1,0 +1,118 @@
+"""Floor evidence for the body-shape estimate: the ray of a planted foot meets the floor at a metric depth.
+
+:func:`htd_refine.optim.shape.estimate_shape` measures bone lengths in the image against the mean body placed
+at the init's depth. An HMR's depth is off by a few per cent (the dev pool's worst clip of seed 2: 5.4 % too
+far), and every 2D bone factor is off by the same ratio: from the image alone a far init and a tall subject
+look the same. Where the camera is metric and placed in a world whose floor is y = 0, the ray through a
+planted ankle keypoint meets the plane at the ankle's height above the floor at a metric point; its depth
+against the init's ankle depth is the init's depth error (:func:`ray_depth_factor`), independent of it.
+
+**Opt-in** (``estimate_shape(floor=True)``, ``benchmarks/shape_estimate.py --floor on``), and only for a camera
+that is not recovered from the roots: such a camera (GVHMR's) moves with the init's own depth error and
+world-root drift (on the dev pool's GVHMR-like inits the world pelvis stands 0.03–0.17 m off the floor on
+planted frames), so it is no independent measure; the estimate then stays the 2D one. The depth from the ray
+is as good as the camera's pitch: at a ray 19° below the horizon 1° of pitch error is 5.6 % of depth, so a
+SLAM camera with a degree of drift misleads it (docs/results.md, "Body shape").
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+import torch
+
+from ..conventions import world_to_camera
+
+ANKLES = (15, 16)  # COCO-17 left, right ankle
+
+
+@dataclass
+class RayDepth:
+    """Outcome of :func:`ray_depth_factor`: the init's depth / the floor's (median over planted frames)."""
+
+    factor: float = 1.0
+    frames: int = 0
+    spread: float = float("nan")  # interquartile range of the per-frame factors
+    reason: str = ""
+
+
+def _lowest_foot_y(feet: torch.Tensor) -> torch.Tensor:
+    """(T,2) y (m) of each foot's lowest point; ``feet`` (T,4,3): left toe, left heel, right toe, right heel."""
+    y = feet[..., 1]
+    return torch.stack((torch.minimum(y[:, 0], y[:, 1]), torch.minimum(y[:, 2], y[:, 3])), -1)
+
+
+def _rows(seq, body, rows: np.ndarray, betas: Optional[torch.Tensor] = None):
+    dt, dev = body.dtype, body.device
+
+    def arr(k):
+        return torch.as_tensor(np.asarray(getattr(seq, k))[rows], dtype=dt, device=dev)
+
+    b = None if betas is None else torch.as_tensor(betas).reshape(1, -1).to(dt).expand(len(rows), -1)
+    with torch.no_grad():
+        return body(arr("global_orient"), arr("body_pose"), arr("transl"), b)
+
+
+def ray_depth_factor(seq, body, idx: np.ndarray, betas: Optional[torch.Tensor] = None, min_conf: float = 0.5,
+                     speed: float = 0.25, min_frames: int = 10, min_share: float = 0.1,
+                     min_down_deg: float = 5.0) -> RayDepth:
+    """The init's depth error from planted-foot rays meeting the floor y = 0 (module docstring).
+
+    ``betas``: the body posed with the init (None: the mean shape; the caller passes its 2D estimate, whose
+    ankle height and leg swing are nearer the subject's). A frame of ``idx`` counts where its lower foot is planted: its
+    ankle keypoint (confidence ≥ ``min_conf``) moves slower than ``speed`` m/s in the image (pixels to
+    metres at the init's ankle depth; the 2D keypoints are steadier than an init's depth) and its ray points
+    at least ``min_down_deg`` below the horizon. The ray meets the plane at the mean body's ankle height
+    above its lowest foot point; the factor is the median of init ankle depth / that depth. ``factor`` 1
+    and a ``reason`` where there are fewer than ``min_frames`` such frames or ``min_share`` of ``idx``.
+    """
+    res = RayDepth()
+    T = seq.num_frames
+    if seq.kp2d is None or T < 2:
+        res.reason = "no 2D keypoints"
+        return res
+    nxt = np.minimum(idx + 1, T - 1)
+    out = _rows(seq, body, idx, betas)
+    low = _lowest_foot_y(out.feet).double().cpu().numpy()  # (n,2)
+    foot = np.argmin(low, axis=1)
+    n = len(idx)
+    ar = np.arange(n)
+    ank = out.coco17[:, list(ANKLES)].double().cpu().numpy()[ar, foot]  # (n,3) world, the lower foot's ankle
+    ank_h = ank[:, 1] - low[ar, foot]  # ankle above the foot's lowest point (m)
+    R = np.asarray(seq.R_w2c, np.float64)[idx]
+    t = np.asarray(seq.t_w2c, np.float64)[idx]
+    K = np.asarray(seq.K, np.float64)
+    K = K[idx] if K.ndim == 3 else np.broadcast_to(K, (n, 3, 3))
+    z_init = world_to_camera(ank, R, t)[:, 2]
+    kp = np.asarray(seq.kp2d, np.float64)
+    conf = np.ones(kp.shape[:2]) if seq.kp2d_conf is None else np.asarray(seq.kp2d_conf, np.float64)
+    j = np.asarray(ANKLES)[foot]
+    uv, uv1 = kp[idx, j], kp[nxt, j]
+    ok = (conf[idx, j] >= min_conf) & (conf[nxt, j] >= min_conf) & (nxt > idx) & np.isfinite(uv).all(-1)
+    ok &= np.isfinite(uv1).all(-1) & (z_init > 0.1)
+    v = np.linalg.norm(uv1 - uv, axis=-1) / np.maximum(nxt - idx, 1) * float(seq.fps) * z_init / K[:, 0, 0]
+    d_cam = np.einsum("tij,tj->ti", np.linalg.inv(K), np.concatenate((uv, np.ones((n, 1))), -1))  # z = 1
+    d_w = np.einsum("tji,tj->ti", R, d_cam)  # world direction of the ray (R_w2c^T d)
+    c = -np.einsum("tji,tj->ti", R, t)  # camera centres
+    down = -d_w[:, 1] / np.linalg.norm(d_w, axis=-1)
+    ok &= (v < speed) & (down > np.sin(np.deg2rad(min_down_deg)))
+    lam = (ank_h - c[:, 1]) / np.where(ok, d_w[:, 1], -1.0)  # the camera-space depth where the ray meets it
+    ok &= lam > 0.1
+    need = int(max(min_frames, np.ceil(min_share * n)))
+    if ok.sum() < need:
+        res.reason = f"{int(ok.sum())} frames with a planted foot whose ray meets the floor (need {need})"
+        return res
+    f = z_init[ok] / lam[ok]
+    res.factor, res.frames = float(np.median(f)), int(ok.sum())
+    q1, q3 = np.percentile(f, [25, 75])
+    res.spread = float(q3 - q1)
+    return res
+
+
+def floor_depth(seq, body, idx: np.ndarray, from_roots: bool, betas=None) -> Optional[RayDepth]:
+    """:func:`ray_depth_factor` for a camera that is not recovered from the roots; None for one that is."""
+    return None if from_roots else ray_depth_factor(seq, body, idx, betas)
+
+
+__all__ = ["RayDepth", "ray_depth_factor", "floor_depth", "ANKLES"]
