@@ -180,7 +180,8 @@ def main(argv=None) -> int:
                         }
                     )
                     print(f"x{f:g} {gt.name} {kind} {init}: estimated x{est.stature:.3f}, bone error mean "
-                          f"{100 * rel.mean():.1f} % max {100 * rel.max():.1f} %; floor: {est.floor}", flush=True)
+                          f"{100 * rel.mean():.1f} % max {100 * rel.max():.1f} %" + (f"; floor: {est.floor}" if est.floor else ""),
+                          flush=True)
     out = {"rows": rows, "groups": {}, "seconds": time.perf_counter() - t0}
     print(f"\n{'subject':<8} {'method':<10} {'wa_mpjpe':>9} {'mpjae':>7} {'fs':>7}")
     for key, d in per.items():

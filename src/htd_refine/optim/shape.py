@@ -226,6 +226,12 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     stature direction exactly, so their proportions are informative by construction; a subject whose
     keypoints are uniformly 1.12× the mean body's (tests/test_cli_paths_matrix.py) was estimated ×1.063
     with it (×1.12 without): a uniform size is taken half for a depth error.
+    floor: **opt-in** floor evidence (:mod:`.shape_floor`, :func:`_floor_corrected`): where the camera is not
+    recovered from the roots, planted-foot rays meeting the floor y = 0 measure the init's depth error and the
+    2D factors are divided by it (within ±``max_depth_error``; beyond, the 2D estimate is kept and ``floor``
+    says so). Not the default: it is only as good as the camera's pitch and the world's y = 0 being the floor
+    the feet stand on, and with the camera recovered from the roots (GVHMR, the benchmark's default) it has
+    no independent evidence (docs/results.md, "Body shape").
     """
     res = ShapeEstimate()
     if not getattr(body, "num_betas", 0):
