@@ -9,8 +9,8 @@ against the init's ankle depth is the init's depth error (:func:`ray_depth_facto
 
 **Opt-in** (``estimate_shape(floor=True)``, ``benchmarks/shape_estimate.py --floor on``), and only for a camera
 that is not recovered from the roots: such a camera (GVHMR's) moves with the init's own depth error and
-world-root drift (on the dev pool's GVHMR-like inits the world pelvis stands 0.03–0.17 m off the floor on
-planted frames), so it is no independent measure; the estimate then stays the 2D one. The depth from the ray
+world-root drift (the true body posed in the dev pool's GVHMR-like inits' worlds has its planted foot −0.03 to
++0.17 m off y = 0), so it is no independent measure; the estimate then stays the 2D one. The depth from the ray
 is as good as the camera's pitch: at a ray 19° below the horizon 1° of pitch error is 5.6 % of depth, so a
 SLAM camera with a degree of drift misleads it (docs/results.md, "Body shape").
 """
