@@ -98,6 +98,8 @@ def main(argv=None) -> int:
     ap.add_argument("--floor", choices=("on", "off"), default=None,
                     help="estimate_shape's floor evidence (planted-foot rays meeting y = 0 correct the init's depth "
                          "where the camera is not recovered from the roots; default: the function's, off)")
+    ap.add_argument("--floor-weight", type=float, default=None,
+                    help="estimate_shape's floor_weight (share, in log, of the floor's depth error applied; default 1)")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
 
@@ -150,7 +152,8 @@ def main(argv=None) -> int:
                     est = estimate_shape(init_seq.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf, betas=None), body,
                                          **({} if a.robust is None else {"robust": a.robust}),
                                          **({} if a.depth_prior is None else {"depth_prior": a.depth_prior}),
-                                         **({} if a.floor is None else {"floor": a.floor == "on"}))
+                                         **({} if a.floor is None else {"floor": a.floor == "on"}),
+                                         **({} if a.floor_weight is None else {"floor_weight": a.floor_weight}))
                     L_est = bone_lengths(body, est.betas)
                     rel = np.abs(L_est / L_true - 1)
                     g = _gt_dict(gt, scene)
@@ -179,9 +182,9 @@ def main(argv=None) -> int:
                             "floor": est.floor,
                         }
                     )
+                    note = f"; floor: {est.floor}" if est.floor else ""
                     print(f"x{f:g} {gt.name} {kind} {init}: estimated x{est.stature:.3f}, bone error mean "
-                          f"{100 * rel.mean():.1f} % max {100 * rel.max():.1f} %" + (f"; floor: {est.floor}" if est.floor else ""),
-                          flush=True)
+                          f"{100 * rel.mean():.1f} % max {100 * rel.max():.1f} %{note}", flush=True)
     out = {"rows": rows, "groups": {}, "seconds": time.perf_counter() - t0}
     print(f"\n{'subject':<8} {'method':<10} {'wa_mpjpe':>9} {'mpjae':>7} {'fs':>7}")
     for key, d in per.items():

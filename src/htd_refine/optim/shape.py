@@ -170,10 +170,13 @@ def _fit_betas(body, factors: dict, used: list, prior: float, robust: float = 0.
 
 
 def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: dict, used: list, prior: float,
-                     robust: float, depth_prior: float, max_frames: int, max_depth_error: float) -> torch.Tensor:
+                     robust: float, depth_prior: float, max_frames: int, max_depth_error: float,
+                     weight: float = 1.0) -> torch.Tensor:
     """The shape refitted to the 2D factors divided by the init's depth error that planted-foot rays meeting
     the floor y = 0 give (:mod:`.shape_floor`); ``b`` itself without that evidence (a camera recovered from
-    the roots, no planted foot) or when it exceeds ``max_depth_error``. Sets ``res.depth_factor``, ``res.floor``."""
+    the roots, no planted foot) or when it exceeds ``max_depth_error``. ``weight`` < 1 takes the factor to that
+    power: the geometric mean of the init's depth and the floor's for 0.5, two measures of one depth with
+    errors of a size (docs/results.md). Sets ``res.depth_factor``, ``res.floor``."""
     from .camera import FROM_ROOTS, camera_source
     from .shape_floor import floor_depth
 
@@ -193,9 +196,9 @@ def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: di
             res.floor = (f"floor evidence not used: the rays of {rd.frames} planted feet put the init's depth "
                          f"x{k:.3f} off, more than an init's depth error (±{max_depth_error:.0%})")
             return b0
-        b = _fit_betas(body, {key: v / k for key, v in factors.items()}, used, prior, robust,
+        b = _fit_betas(body, {key: v / k**weight for key, v in factors.items()}, used, prior, robust,
                        depth_prior=depth_prior)[0]
-    res.depth_factor = float(k)
+    res.depth_factor = float(k**weight)
     res.floor = f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}"
     return b
 
@@ -203,7 +206,8 @@ def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: di
 def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, min_frames: int = 10,
                    min_bones: int = 6, bounds: tuple[float, float] = (0.8, 1.2), prior: float = 0.05,
                    max_frames: int = 600, deadband: float = 0.04, robust: float = 0.03,
-                   depth_prior: float = 0.0, floor: bool = False, max_depth_error: float = 0.1) -> ShapeEstimate:
+                   depth_prior: float = 0.0, floor: bool = False, max_depth_error: float = 0.1,
+                   floor_weight: float = 1.0) -> ShapeEstimate:
     """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
 
     seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``;
@@ -229,9 +233,10 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     floor: **opt-in** floor evidence (:mod:`.shape_floor`, :func:`_floor_corrected`): where the camera is not
     recovered from the roots, planted-foot rays meeting the floor y = 0 measure the init's depth error and the
     2D factors are divided by it (within ±``max_depth_error``; beyond, the 2D estimate is kept and ``floor``
-    says so). Not the default: it is only as good as the camera's pitch and the world's y = 0 being the floor
-    the feet stand on, and with the camera recovered from the roots (GVHMR, the benchmark's default) it has
-    no independent evidence (docs/results.md, "Body shape").
+    says so); ``floor_weight``: the share of that depth error applied (in log). Not the default: it is only as
+    good as the camera's pitch and the world's y = 0 being the floor the feet stand on, and with the camera
+    recovered from the roots (GVHMR, the benchmark's default) it has no independent evidence (docs/results.md,
+    "Body shape").
     """
     res = ShapeEstimate()
     if not getattr(body, "num_betas", 0):
@@ -249,7 +254,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     f64 = torch.float64
     b, L0 = _fit_betas(body, factors, used, prior, robust, depth_prior=depth_prior)
     if floor and bool(torch.isfinite(b).all()):
-        b = _floor_corrected(seq, body, res, b, factors, used, prior, robust, depth_prior, max_frames, max_depth_error)
+        b = _floor_corrected(seq, body, res, b, factors, used, prior, robust, depth_prior, max_frames, max_depth_error,
+                             floor_weight)
     if not bool(torch.isfinite(b).all()):
         res.reason = "the shape fit did not converge"
         return res
