@@ -73,7 +73,7 @@ def test_resample_roundtrip_is_exact_on_lines():
 def test_windows_batched_equal_windows_run_one_by_one(monkeypatch, T):
     """run_model sends equal-length windows through the network in batches (speed, issue 22); the blended
     cues equal those of one window per forward to float32 rounding."""
-    import htd_refine.cues.predict as P
+    import htd_refine.cues.windows as P
     from htd_refine.cues.pva.checkpoint import load_model
 
     model, _ = load_model(shipped_model_path(), map_location="cpu")

@@ -11,7 +11,7 @@ How (the streaming refiner's seam rule, :mod:`htd_refine.optim.streaming`, offli
 * Once, over the whole sequence, as the whole-sequence solve does them: **scale calibration**
   (the body posed in chunks of :data:`CHUNK` frames, no graph), the **camera policy** and the
   **joint-camera-refinement decision** (the tripod rule looks at the whole trajectory). The cues
-  (PVA-Net runs in its own 120-frame windows, :func:`htd_refine.cues.predict.run_model`) are
+  (PVA-Net runs in its own 120-frame windows, :func:`htd_refine.cues.windows.run_model`) are
   computed once and sliced per window.
 * The frames are cut into consecutive **commit ranges** of ``window`` frames (the last range
   takes a remainder shorter than half a window). Range ``[t, e)`` is solved in the window
