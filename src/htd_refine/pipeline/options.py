@@ -57,6 +57,7 @@ class SolveOptions:
     solver: str = "lm"                         #: lm (converged banded LM) | adam (the paper's schedule)
     iters: int = 1500                          #: Adam iterations; 0 = no optimisation (either solver)
     postproc: bool = True                      #: contact post-processing and IK
+    contact_energy: bool = False               #: the opt-in soft contact / ground term of the LM energy (issue 21)
     use_vel: bool = True                       #: the velocity term E_V
     use_acc: bool = True                       #: the acceleration term E_A
     scale_calibration: bool = True             #: camera scale calibration
@@ -123,7 +124,8 @@ def options_from_cli(o: Mapping[str, Any]) -> RefineOptions:
     cues = CueOptions(spec=g("cues", d.cues.spec), pva_model=g("pva_model"), gate=g("cue_gate", d.cues.gate))
     wo_both = bool(g("wo_vel_acc", False))
     solve = SolveOptions(solver=g("solver", d.solve.solver), iters=g("iters", d.solve.iters),
-                         postproc=not g("no_postproc", False), use_vel=not (g("wo_vel", False) or wo_both),
+                         postproc=not g("no_postproc", False), contact_energy=bool(g("contact_energy", False)),
+                         use_vel=not (g("wo_vel", False) or wo_both),
                          use_acc=not (g("wo_acc", False) or wo_both),
                          scale_calibration=not g("no_scale_calibration", False),
                          camera_smoothing=g("camera_smoothing", d.solve.camera_smoothing),

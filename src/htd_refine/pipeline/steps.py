@@ -155,14 +155,20 @@ def refine_config(options: RefineOptions):
     import torch
 
     from ..optim import CameraConfig, EnergyConfig, RefineConfig, ScaleConfig, SolverConfig
+    from ..optim.energy_contact import ContactEnergyConfig
     from ..optim.postproc import PostprocConfig
 
     s = options.solve
+    if s.contact_energy and s.solver != "lm":
+        from ..core.errors import InputError
+
+        raise InputError("--contact-energy: the soft contact term is in the LM energy only; use --solver lm")
     return RefineConfig(
         postproc_config=PostprocConfig(ground=s.ground),
         solver=SolverConfig(method=s.solver, iters=s.iters),
         postproc=s.postproc,
-        energy=EnergyConfig(use_vel=s.use_vel, use_acc=s.use_acc),
+        energy=EnergyConfig(use_vel=s.use_vel, use_acc=s.use_acc,
+                            contact=ContactEnergyConfig.on() if s.contact_energy else ContactEnergyConfig()),
         scale=ScaleConfig(calibration=s.scale_calibration),
         camera=CameraConfig(smoothing=s.camera_smoothing, refine=s.camera_refine),
         device=torch.device(options.runtime.device),
