@@ -29,13 +29,14 @@ import torch
 
 from htd_refine.bench.feet import feet_per_frame
 from htd_refine.bench.methods import fk, pred_dict
-from htd_refine.bench.runner import BenchConfig, cue_ranges
-from htd_refine.bench.task import _gt_dict, make_cues, make_scene_for, simulate_init
+from htd_refine.bench.task import _gt_dict
 from htd_refine.body.skeleton import SkeletonBody
-from htd_refine.commands.bench import dev_pools
 from htd_refine.metrics import evaluate_motion
 from htd_refine.optim import RefineConfig, SolverConfig, refine
 from htd_refine.optim.energy_contact import ContactEnergyConfig
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from feet_contacts_diag import dev_case_arguments, dev_cases  # noqa: E402
 
 COLS = ("pops", "fs", "pen_depth", "contact_height", "mpjae", "wa_mpjpe", "jitter")
 
@@ -84,46 +85,32 @@ def speed(T: int, specs) -> int:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--clips", default="0,1")
-    ap.add_argument("--inits", default="tram,gvhmr")
-    ap.add_argument("--keys", default="moving/exact,static/roots")
-    ap.add_argument("--seed", type=int, default=0)
+    dev_case_arguments(ap, "moving/exact,static/roots")
     ap.add_argument("--settings", default="off,10:1e4:0.15:0.04")
     ap.add_argument("--speed", type=int, metavar="FRAMES")
     a = ap.parse_args()
     torch.set_num_threads(1)
     if a.speed:
         return speed(a.speed, a.settings.split(","))
-    test, train = dev_pools(None, 6, 6, 240)
-    cfg = BenchConfig(scenes=("static", "moving"), seed=a.seed, cues="sim")
-    ranges = cue_ranges(train, cfg)
-    body = SkeletonBody(family=test[0].family)
     specs = a.settings.split(",")
     sums = {s: {k: [] for k in COLS} for s in specs}
     print("clip init key setting | " + " ".join(f"{c:>8s}" for c in COLS) + " | s")
-    for ci in [int(c) for c in a.clips.split(",")]:
-        gt = test[ci]
-        for key in a.keys.split(","):
-            kind, source = key.split("/")
-            scene = make_scene_for(gt, kind, a.seed, ci)
-            for init in a.inits.split(","):
-                seq = simulate_init(gt, scene, init, a.seed, ci, body, source)
-                cues = make_cues(gt, scene, seq, cfg, ci, ranges)
-                for spec in specs:
-                    rc = RefineConfig(solver=SolverConfig(method="lm"), progress=False)
-                    rc = replace(rc, energy=replace(rc.energy, contact=setting(spec)))
-                    t0 = time.perf_counter()
-                    out = refine(seq, body, cues, rc).sequence
-                    dt = time.perf_counter() - t0
-                    pred = pred_dict(*fk(body, out), out)
-                    ev = evaluate_motion(pred, _gt_dict(gt, scene), fps=gt.fps)
-                    ft = feet_per_frame(pred["joints_world"], pred["feet_world"], gt)
-                    row = {**{k: float(np.nanmean(ev.per_frame[k])) for k in ("fs", "mpjae", "wa_mpjpe", "jitter")},
-                           **{k: float(np.nanmean(ft[k])) for k in ("pops", "pen_depth", "contact_height")}}
-                    for k in COLS:
-                        sums[spec][k].append(row[k])
-                    print(f"{ci} {init:5s} {key:13s} {spec:22s} | " + " ".join(f"{row[c]:8.2f}" for c in COLS)
-                          + f" | {dt:5.1f}", flush=True)
+    for ci, init, key, gt, scene, seq, cues, body in dev_cases(a):
+        for spec in specs:
+            rc = RefineConfig(solver=SolverConfig(method="lm"), progress=False)
+            rc = replace(rc, energy=replace(rc.energy, contact=setting(spec)))
+            t0 = time.perf_counter()
+            out = refine(seq, body, cues, rc).sequence
+            dt = time.perf_counter() - t0
+            pred = pred_dict(*fk(body, out), out)
+            ev = evaluate_motion(pred, _gt_dict(gt, scene), fps=gt.fps)
+            ft = feet_per_frame(pred["joints_world"], pred["feet_world"], gt)
+            row = {**{k: float(np.nanmean(ev.per_frame[k])) for k in ("fs", "mpjae", "wa_mpjpe", "jitter")},
+                   **{k: float(np.nanmean(ft[k])) for k in ("pops", "pen_depth", "contact_height")}}
+            for k in COLS:
+                sums[spec][k].append(row[k])
+            print(f"{ci} {init:5s} {key:13s} {spec:22s} | " + " ".join(f"{row[c]:8.2f}" for c in COLS)
+                  + f" | {dt:5.1f}", flush=True)
     print("mean")
     for spec in specs:
         print(f"{spec:22s} | " + " ".join(f"{np.mean(sums[spec][c]):8.2f}" for c in COLS))

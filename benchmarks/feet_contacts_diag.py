@@ -47,20 +47,21 @@ def speeds(feet: np.ndarray, fps: float) -> np.ndarray:
     return np.concatenate((v[:1], v), 0)
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def dev_case_arguments(ap, keys: str) -> None:
+    """The dev-pool case options shared by the feet benchmarks (clips, inits, scene/camera keys, seed)."""
     ap.add_argument("--clips", default="0,1")
     ap.add_argument("--inits", default="tram,gvhmr")
-    ap.add_argument("--keys", default="moving/exact,static/exact")
+    ap.add_argument("--keys", default=keys)
     ap.add_argument("--seed", type=int, default=0)
-    a = ap.parse_args()
-    torch.set_num_threads(1)
+
+
+def dev_cases(a):
+    """(clip index, init, key, gt, scene, seq, cues, body) of the dev pool (6 clips x 240 frames, simulated cues)
+    for the options of :func:`dev_case_arguments`, in the order clip, key, init."""
     test, train = dev_pools(None, 6, 6, 240)
     cfg = BenchConfig(scenes=("static", "moving"), seed=a.seed, cues="sim")
     ranges = cue_ranges(train, cfg)
     body = SkeletonBody(family=test[0].family)
-    ppc = PostprocConfig()
-    print("clip init key | recall prec | v_missed v_held (no pp) | v_missed v_held (pp) | pops nopp pp | GT-still %")
     for ci in [int(c) for c in a.clips.split(",")]:
         gt = test[ci]
         for key in a.keys.split(","):
@@ -68,22 +69,32 @@ def main() -> int:
             scene = make_scene_for(gt, kind, a.seed, ci)
             for init in a.inits.split(","):
                 seq = simulate_init(gt, scene, init, a.seed, ci, body, source)
-                cues = make_cues(gt, scene, seq, cfg, ci, ranges)
-                rc = RefineConfig(solver=SolverConfig(method="lm", iters=1500), progress=False)
-                r0 = refine(seq, body, cues, replace(rc, postproc=False)).sequence
-                r1 = refine(seq, body, cues, rc).sequence
-                f0, f1 = fk(body, r0)[1], fk(body, r1)[1]
-                still = speeds(gt.feet, gt.fps) < 0.1
-                w = detector(body, r0, cues, ppc)
-                held = w >= 0.5
-                v0, v1 = speeds(f0, gt.fps), speeds(f1, gt.fps)
-                miss, hit = still & ~held, still & held
-                rec = hit.sum() / max(still.sum(), 1)
-                prec = (held & still).sum() / max(held.sum(), 1)
-                med = lambda v, m: float(np.median(v[m])) if m.any() else float("nan")  # noqa: E731
-                print(f"{ci} {init:5s} {key:13s} | {rec:5.2f} {prec:5.2f} | {med(v0, miss):.3f} {med(v0, hit):.3f} | "
-                      f"{med(v1, miss):.3f} {med(v1, hit):.3f} | {pops(f0, gt.feet, gt.fps):5.0f} "
-                      f"{pops(f1, gt.feet, gt.fps):5.0f} | {100 * still.mean():4.1f}  [{gt.name}]", flush=True)
+                yield ci, init, key, gt, scene, seq, make_cues(gt, scene, seq, cfg, ci, ranges), body
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    dev_case_arguments(ap, "moving/exact,static/exact")
+    a = ap.parse_args()
+    torch.set_num_threads(1)
+    ppc = PostprocConfig()
+    print("clip init key | recall prec | v_missed v_held (no pp) | v_missed v_held (pp) | pops nopp pp | GT-still %")
+    for ci, init, key, gt, _, seq, cues, body in dev_cases(a):
+        rc = RefineConfig(solver=SolverConfig(method="lm", iters=1500), progress=False)
+        r0 = refine(seq, body, cues, replace(rc, postproc=False)).sequence
+        r1 = refine(seq, body, cues, rc).sequence
+        f0, f1 = fk(body, r0)[1], fk(body, r1)[1]
+        still = speeds(gt.feet, gt.fps) < 0.1
+        w = detector(body, r0, cues, ppc)
+        held = w >= 0.5
+        v0, v1 = speeds(f0, gt.fps), speeds(f1, gt.fps)
+        miss, hit = still & ~held, still & held
+        rec = hit.sum() / max(still.sum(), 1)
+        prec = (held & still).sum() / max(held.sum(), 1)
+        med = lambda v, m: float(np.median(v[m])) if m.any() else float("nan")  # noqa: E731
+        print(f"{ci} {init:5s} {key:13s} | {rec:5.2f} {prec:5.2f} | {med(v0, miss):.3f} {med(v0, hit):.3f} | "
+              f"{med(v1, miss):.3f} {med(v1, hit):.3f} | {pops(f0, gt.feet, gt.fps):5.0f} "
+              f"{pops(f1, gt.feet, gt.fps):5.0f} | {100 * still.mean():4.1f}  [{gt.name}]", flush=True)
     return 0
 
 
