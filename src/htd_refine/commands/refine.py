@@ -81,6 +81,10 @@ def _add_solver_arguments(p) -> None:
         "~15x faster (docs/optimizer.md); adam: the paper's 1,500-step schedule",
     )
     p.add_argument("--no-postproc", action="store_true", help="skip the contact post-processing and IK")
+    p.add_argument("--contact-energy", action="store_true",
+                   help="opt-in: a soft contact / ground term in the LM energy (planted feet held, none below the "
+                        "ground; halves pops on the benchmark but costs reprojection on some real inputs: "
+                        "docs/optimizer.md). LM solver only")
     p.add_argument("--wo-vel", action="store_true", help="ablation: drop the velocity term E_V")
     p.add_argument("--wo-acc", action="store_true", help="ablation: drop the acceleration term E_A")
     p.add_argument("--wo-vel-acc", action="store_true", help="ablation: drop E_V and E_A (2D keypoints only)")
@@ -159,10 +163,13 @@ def add_arguments(p) -> None:
         help="auto (PVA-Net on the input's 2D keypoints, else the keypoints alone), pva, none, or a cues npz",
     )
     p.add_argument("--pva-model", metavar="PATH", help="PVA-Net checkpoint (default: the shipped model)")
-    p.add_argument("--cue-gate", choices=("off", "camera", "all"), default="off",
+    p.add_argument("--cue-gate", choices=("off", "camera", "full-share", "adaptive", "all"), default="camera",
                    help="per-sequence gates on PVA-Net's vel/acc weights (docs/pva.md): camera = a camera-frame "
-                        "model's acceleration weighted down by the camera's own share; all = also by how well the "
-                        "cues explain the keypoints' motion (default off)")
+                        "model's acceleration weighted down by the share of the camera's own acceleration its cue "
+                        "misses beyond the cue's own error (1 on a tripod and under gentle shake: the cues untouched); "
+                        "full-share = as if it missed all of it, no tolerance (round 2); adaptive = full-share for a "
+                        "smooth init, camera for a rough one; all = camera and also by how "
+                        "well the cues explain the keypoints' motion (default camera)")
     _add_solver_arguments(p)
     _add_camera_and_ground_arguments(p)
     p.add_argument("--report", metavar="JSON", help="write energies, history, timings")

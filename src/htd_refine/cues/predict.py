@@ -54,6 +54,7 @@ from .cues import Cues
 from .features import camera_features, camera_induced_dynamics, init_features
 from .pva import keypoints_to_pixels, load_model, make_keypoint_features
 from .resample import _resample, _resample_missing, _resample_rotations  # noqa: F401 (re-exported)
+from .windows import WINDOW_BATCH, run_model, window_starts  # noqa: F401 (re-exported)
 
 SHIPPED_MODEL = "pva_keypoint.pt"
 #: Confidence given to keypoints the network filled in (see module docstring).
@@ -87,95 +88,6 @@ def _load(path: Path, device: str):
         _CACHE.clear()
         _CACHE[key] = (model, extra)
     return _CACHE[key]
-
-
-def window_starts(T: int, window: int, stride: int) -> list[int]:
-    """Start frames of overlapping windows covering 0..T-1 (the last one ends at T)."""
-    if T <= window:
-        return [0]
-    starts = list(range(0, T - window + 1, stride))
-    if starts[-1] != T - window:
-        starts.append(T - window)
-    return starts
-
-
-def _blend_weights(n: int) -> np.ndarray:
-    return np.minimum(np.arange(1, n + 1), np.arange(n, 0, -1)).astype(np.float64)
-
-
-#: windows of equal length run through the network together, this many at a time (one forward per window
-#: cost 0.32 s of CPU at 1,000 frames, batches of them 0.14 s; the batch bounds the activations' memory)
-WINDOW_BATCH = 32
-
-
-def _batched_windows(model, feats: dict, T: int, starts, window: int, device: str):
-    """(s, e, one window's denormalised output) for every start in order; full-length windows in batches."""
-    starts = list(starts)
-    length = [min(T, s + window) - s for s in starts]
-    i = 0
-    while i < len(starts):
-        k = i + 1
-        while k < len(starts) and k - i < WINDOW_BATCH and length[k] == length[i]:
-            k += 1
-        group, L = starts[i:k], length[i]
-        b = {k: torch.from_numpy(np.stack([v[s:s + L] for s in group])).float().to(device)
-             for k, v in feats.items() if v is not None}
-        out = model.denormalize(model(b))
-        for j, s in enumerate(group):
-            yield s, s + L, _one(out, j)
-        i = k
-
-
-def _one(out, j: int):
-    """Item j of a batched network output, as a batch of one (every tensor field sliced, None kept)."""
-    import dataclasses
-
-    return dataclasses.replace(out, **{f.name: getattr(out, f.name)[j:j + 1] for f in dataclasses.fields(out)
-                                       if isinstance(getattr(out, f.name), torch.Tensor)})
-
-
-@torch.no_grad()
-def run_model(model, kp_feat: np.ndarray, kp_conf: np.ndarray, window: int, stride: Optional[int] = None,
-              device: str = "cpu", init_feat: Optional[np.ndarray] = None, cam_feat: Optional[np.ndarray] = None,
-              return_logstd: bool = False):
-    """Sliding-window inference. kp_feat (T,17,F), kp_conf (T,17) [, init_feat (T,17,F2), cam_feat (T,F3)] ->
-    kp2d_norm (T,17,2), vel, acc (T,17,3) physical [, vel_logstd, acc_logstd (T,17) normalized units, or
-    None without uncertainty heads]. Velocity / acceleration are in the model's ``dyn_frame``."""
-    T = kp_feat.shape[0]
-    stride = stride or max(1, window // 2)
-    acc_kp = np.zeros((T, 17, 2))
-    acc_v = np.zeros((T, 17, 3))
-    acc_a = np.zeros((T, 17, 3))
-    acc_lv = np.zeros((T, 17))
-    acc_la = np.zeros((T, 17))
-    has_unc = False
-    wsum = np.zeros((3, T))  # blend weights of kp / vel / acc
-    model.eval()
-    feats = {"kp_feat": kp_feat, "kp_conf": kp_conf, "init_feat": init_feat, "cam_feat": cam_feat}
-    for s, e, out in _batched_windows(model, feats, T, window_starts(T, window, stride), window, device):
-        w = _blend_weights(e - s)
-        # A window's first frame has no velocity, its first/last no acceleration: let a
-        # neighbouring window that covers those frames decide them.
-        wv, wa = w.copy(), w.copy()
-        if s > 0:
-            wv[0] = wa[0] = 1e-6
-        if e < T:
-            wa[-1] = 1e-6
-        acc_kp[s:e] += out.kp2d[0].double().cpu().numpy() * w[:, None, None]
-        acc_v[s:e] += out.vel[0].double().cpu().numpy() * wv[:, None, None]
-        acc_a[s:e] += out.acc[0].double().cpu().numpy() * wa[:, None, None]
-        if out.vel_logstd is not None and out.acc_logstd is not None:
-            has_unc = True
-            acc_lv[s:e] += out.vel_logstd[0].double().cpu().numpy() * wv[:, None]
-            acc_la[s:e] += out.acc_logstd[0].double().cpu().numpy() * wa[:, None]
-        wsum[:, s:e] += np.stack((w, wv, wa))
-    res = ((acc_kp / wsum[0, :, None, None]).astype(np.float32), (acc_v / wsum[1, :, None, None]).astype(np.float32),
-           (acc_a / wsum[2, :, None, None]).astype(np.float32))
-    if not return_logstd:
-        return res
-    if not has_unc:
-        return res + (None, None)
-    return res + ((acc_lv / wsum[1, :, None]).astype(np.float32), (acc_la / wsum[2, :, None]).astype(np.float32))
 
 
 
@@ -401,7 +313,7 @@ def predict_from_keypoints(
     if stabilised:  # back to each frame's camera: add the camera's own share (cues.features)
         vel = (vel + vi).astype(np.float32)
         acc = (acc + ai).astype(np.float32)
-    vconf, aconf, vstd, astd = _uncertainty(lsv, lsa, extra, model, return_std, (vi, ai))
+    vconf, aconf, vstd, astd = _uncertainty(lsv, lsa, extra, model, return_std, (vi, ai), (R_net, t_cam_net, net_fps))
     use_head = bool(extra.get("use_kp_head", True)) if use_kp_head is None else bool(use_kp_head)
     kp_px = keypoints_to_pixels(torch.from_numpy(kp_n), torch.from_numpy(center), torch.from_numpy(side)).numpy()
     if resampled:  # back to the input frames (see the module doc for the half-frame shift of vel)
@@ -414,16 +326,8 @@ def predict_from_keypoints(
         source, path, model, extra, window, use_head, needs_init, fps, net_fps, resampled, needs_cam, stabilised,
         vconf,
     )
-    cues = Cues(
-        kp2d=kp_px.astype(np.float32),
-        kp2d_conf=conf_out,
-        vel=vel,
-        acc=acc,
-        vel_conf=vconf,
-        acc_conf=aconf,
-        fps=fps,
-        meta=meta,
-    )
+    cues = Cues(kp2d=kp_px.astype(np.float32), kp2d_conf=conf_out, vel=vel, acc=acc, vel_conf=vconf, acc_conf=aconf,
+                fps=fps, meta=meta)
     return (cues, {"vel_std": vstd, "acc_std": astd}) if return_std else cues
 
 
@@ -438,7 +342,7 @@ def init_joints_from_sequence(seq, body=None) -> np.ndarray:
 
 
 #: Settings of :func:`predict_cues`'s ``gate``.
-GATES = ("off", "camera", "all")
+GATES = ("off", "camera", "full-share", "adaptive", "all")
 
 
 def uses_camera(config) -> bool:
@@ -459,8 +363,9 @@ def predict_cues(seq, model_path=None, device: str = "cpu", body=None, camera=No
     dynamics and its init joints, so that the cues are camera-space in the very camera E_V / E_A use; a
     camera-frame model (the shipped one) reads ``seq``'s camera as it was trained to.
     ``gate`` (:mod:`htd_refine.cues.gate`): "off"; "camera": a camera-frame model's ``acc_conf`` times
-    :func:`~htd_refine.cues.gate.camera_share_gate` (1 on a tripod: bit-identical cues; a camera-aware model is
-    left alone); "all": also ``vel_conf`` / ``acc_conf`` times :func:`~htd_refine.cues.gate.keypoint_gate`
+    :func:`~htd_refine.cues.gate.camera_share_gate` of the share of the camera's acceleration its cue misses (1 on
+    a tripod: bit-identical cues; a camera-aware model is left alone); "full-share": the same assuming it misses
+    all of it (round 2); "all": also ``vel_conf`` / ``acc_conf`` times :func:`~htd_refine.cues.gate.keypoint_gate`
     (cues that explain the detections' motion worse than the init does weigh less), in the camera E_V / E_A use.
     """
     src = str(seq.meta.get("source", "sequence"))
@@ -490,18 +395,15 @@ def predict_cues(seq, model_path=None, device: str = "cpu", body=None, camera=No
     )
     if gate == "off" or init is None:
         return cues
-    from .gate import apply_gate, camera_share_gate, keypoint_gate
+    from .gate import gate_cues
 
-    X = init
+    X, cam = init, (seq.R_w2c, seq.t_w2c)
     if camera is not None and not uses_camera(model.config):  # the init joints in the optimiser's camera
         X = world_to_camera(np.einsum("tji,tnj->tni", np.asarray(seq.R_w2c, np.float64),
                                       init - np.asarray(seq.t_w2c, np.float64)[:, None]), *camera)
-    g, info = keypoint_gate(seq.kp2d, seq.kp2d_conf, seq.K, X, cues.vel, seq.fps) if gate == "all" else (1.0, {})
-    g_acc = 1.0
-    if not uses_camera(model.config):  # a camera-frame model guesses the camera's share of the acceleration
-        g_acc, ia = camera_share_gate(X, *(camera if camera is not None else (seq.R_w2c, seq.t_w2c)), seq.fps)
-        info = {**info, **ia}
-    return apply_gate(cues, g, info, g_acc)
+        cam = camera
+    return gate_cues(cues, gate, X, *cam, seq.fps, kp2d=seq.kp2d, kp2d_conf=seq.kp2d_conf, K=seq.K,
+                     camera_aware=uses_camera(model.config))
 
 
 __all__ = [
