@@ -20,6 +20,46 @@ import os
 import sys
 from dataclasses import replace
 
+#: the stress benchmark's tasks (``htd-refine bench --max-frames 45 --offsets 0.3,1.5 --slam-scales 0.5,2``)
+STRESS = dict(scenes=["static", "moving"], inits=["tram", "gvhmr", "human3r"], cues="sim", progress=False,
+              max_frames=45, offset_m=(0.3, 1.5), slam_scales=(0.5, 2.0))
+STRESS_SOURCES = ("roots", "exact", "slam")
+
+
+def stress_pools(max_clips: int = 6):
+    """(test, train) dev pools of 45-frame clips, or None (and a message) without motion capture."""
+    from htd_refine.commands.bench import dev_pools
+    from htd_refine.data import data_dir
+
+    if not (data_dir() / "mocap").is_dir():
+        print(f"no motion capture under {data_dir() / 'mocap'} (set HTD_REFINE_DATA)", file=sys.stderr)
+        return None
+    return dev_pools(None, max_clips, 3, 45)
+
+
+def stress_cases(seed: int, pools, want=None):
+    """(clip index, gt, scene kind, scene, camera source, init, seq, cues, body) of every stress task of one seed,
+    in the benchmark's order (clip, scene, source, init); ``want``: only these (clip, scene, source, init)."""
+    import torch
+
+    from htd_refine.bench.runner import BenchConfig, cue_ranges
+    from htd_refine.bench.task import make_cues, make_scene_for, simulate_init
+    from htd_refine.body.skeleton import SkeletonBody
+
+    test, train = pools
+    cfg = BenchConfig(seed=seed, **STRESS)
+    body = SkeletonBody(family=test[0].family)
+    with torch.no_grad():
+        ranges = cue_ranges(train, cfg)
+    for ci, gt in enumerate(test):
+        for kind in cfg.scenes:
+            scene = make_scene_for(gt, kind, seed, ci)
+            for source in STRESS_SOURCES:
+                for init in cfg.inits:
+                    if want is not None and (gt.name, kind, source, init) not in want:
+                        continue
+                    seq = simulate_init(gt, scene, init, seed, ci, body, source, cfg.offset_m, cfg.slam_scales)
+                    yield ci, gt, kind, scene, source, init, seq, make_cues(gt, scene, seq, cfg, ci, ranges), body
 
 def _run(refine, seq, body, cues, cfg, g, fps, fk, pred_dict, evaluate_motion, aggregate):
     res = refine(seq, body, cues, cfg)
@@ -40,50 +80,34 @@ def main(argv=None) -> int:
 
     torch.set_num_threads(1)
     from htd_refine.bench.methods import fk, pred_dict
-    from htd_refine.bench.runner import BenchConfig, cue_ranges
-    from htd_refine.bench.task import _gt_dict, make_cues, make_scene_for, simulate_init
-    from htd_refine.body.skeleton import SkeletonBody
-    from htd_refine.commands.bench import dev_pools
-    from htd_refine.data import data_dir
+    from htd_refine.bench.task import _gt_dict
     from htd_refine.metrics import aggregate, evaluate_motion
     from htd_refine.optim import RefineConfig, SolverConfig, refine
     from htd_refine.optim.scale_check import SCALE_MIN_ENERGY_GAIN
 
-    if not (data_dir() / "mocap").is_dir():
-        print(f"no motion capture under {data_dir() / 'mocap'} (set HTD_REFINE_DATA)", file=sys.stderr)
+    pools = stress_pools(a.max_clips)
+    if pools is None:
         return 2
-    test, train = dev_pools(None, a.max_clips, 3, 45)
-    cfg = BenchConfig(scenes=["static", "moving"], inits=["tram", "gvhmr", "human3r"], seed=a.seed, cues="sim",
-                      progress=False, max_frames=45, offset_m=(0.3, 1.5), slam_scales=(0.5, 2.0))
-    body = SkeletonBody(family=test[0].family)
-    with torch.no_grad():
-        ranges = cue_ranges(train, cfg)
     c0 = RefineConfig(solver=SolverConfig(method="lm"), progress=False)
     on = replace(c0, scale=replace(c0.scale, energy_check=False))
     off = replace(c0, scale=replace(c0.scale, calibration=False))
     rows = []
-    for ci, gt in enumerate(test):
-        for kind in cfg.scenes:
-            scene = make_scene_for(gt, kind, a.seed, ci)
-            for source in ("roots", "exact", "slam"):
-                for init in cfg.inits:
-                    seq = simulate_init(gt, scene, init, a.seed, ci, body, source, cfg.offset_m, cfg.slam_scales)
-                    cues = make_cues(gt, scene, seq, cfg, ci, ranges)
-                    g = _gt_dict(gt, scene)
-                    args = (fk, pred_dict, evaluate_motion, aggregate)
-                    w = _run(refine, seq, body, cues, on, g, gt.fps, *args)
-                    if w["s"] == 1.0:
-                        continue
-                    wo = _run(refine, seq, body, cues, off, g, gt.fps, *args)
-                    init_wa = float(aggregate([evaluate_motion(pred_dict(*fk(body, seq), seq), g,
-                                                               fps=gt.fps).per_frame["wa_mpjpe"]]))
-                    r = {"clip": gt.name, "cell": f"{kind}/{source}", "init": init, "init_wa": init_wa,
-                         "right_scale": 1.0 / float(seq.meta.get("camera_scale", 1.0)), "scaled": w, "unscaled": wo}
-                    rows.append(r)
-                    print(f"{init:7s} {kind}/{source:5s} {gt.name[:16]:16s} ok {r['right_scale']:.2f} s {w['s']:.2f} "
-                          f"WA init {init_wa:.0f}: {w['wa']:.0f} vs {wo['wa']:.0f} | E {w['energy']:.4g} vs "
-                          f"{wo['energy']:.4g} | vel {w['vel']:.3f} vs {wo['vel']:.3f} | reproj {w['reproj']:.1f} vs "
-                          f"{wo['reproj']:.1f}", flush=True)
+    for ci, gt, kind, scene, source, init, seq, cues, body in stress_cases(a.seed, pools):
+        g = _gt_dict(gt, scene)
+        args = (fk, pred_dict, evaluate_motion, aggregate)
+        w = _run(refine, seq, body, cues, on, g, gt.fps, *args)
+        if w["s"] == 1.0:
+            continue
+        wo = _run(refine, seq, body, cues, off, g, gt.fps, *args)
+        init_wa = float(aggregate([evaluate_motion(pred_dict(*fk(body, seq), seq), g,
+                                                   fps=gt.fps).per_frame["wa_mpjpe"]]))
+        r = {"clip": gt.name, "cell": f"{kind}/{source}", "init": init, "init_wa": init_wa,
+             "right_scale": 1.0 / float(seq.meta.get("camera_scale", 1.0)), "scaled": w, "unscaled": wo}
+        rows.append(r)
+        print(f"{init:7s} {kind}/{source:5s} {gt.name[:16]:16s} ok {r['right_scale']:.2f} s {w['s']:.2f} "
+              f"WA init {init_wa:.0f}: {w['wa']:.0f} vs {wo['wa']:.0f} | E {w['energy']:.4g} vs "
+              f"{wo['energy']:.4g} | vel {w['vel']:.3f} vs {wo['vel']:.3f} | reproj {w['reproj']:.1f} vs "
+              f"{wo['reproj']:.1f}", flush=True)
     agree = sum((r["scaled"]["energy"] < r["unscaled"]["energy"]) == (r["scaled"]["wa"] < r["unscaled"]["wa"])
                 for r in rows)
     keep = [r["scaled"]["energy"] < (1 - SCALE_MIN_ENERGY_GAIN) * r["unscaled"]["energy"] for r in rows]

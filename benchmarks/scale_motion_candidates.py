@@ -15,8 +15,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from scale_candidates import stress_cases, stress_pools  # noqa: E402
 
 
 def _db(x, d=0.07):
@@ -38,51 +42,34 @@ def main(argv=None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from htd_refine.bench.runner import BenchConfig, cue_ranges
-    from htd_refine.bench.task import make_cues, make_scene_for, simulate_init
-    from htd_refine.body.skeleton import SkeletonBody
-    from htd_refine.commands.bench import dev_pools
     from htd_refine.conventions import world_to_camera
-    from htd_refine.data import data_dir
     from htd_refine.optim.scale import scale_from_keypoint_size
     from htd_refine.optim.scale_motion import fit_layout_and_offset
 
-    if not (data_dir() / "mocap").is_dir():
-        print(f"no motion capture under {data_dir() / 'mocap'} (set HTD_REFINE_DATA)", file=sys.stderr)
+    pools = stress_pools()
+    if pools is None:
         return 2
-    test, train = dev_pools(None, 6, 3, 45)
-    body = SkeletonBody(family=test[0].family)
     rows = []
     for seed in (int(s) for s in a.seeds.split(",")):
-        cfg = BenchConfig(scenes=["static", "moving"], inits=["tram", "gvhmr", "human3r"], seed=seed, cues="sim",
-                          progress=False, max_frames=45, offset_m=(0.3, 1.5), slam_scales=(0.5, 2.0))
-        with torch.no_grad():
-            ranges = cue_ranges(train, cfg)
-        for ci, gt in enumerate(test):
-            for kind in cfg.scenes:
-                scene = make_scene_for(gt, kind, seed, ci)
-                for source in ("roots", "exact", "slam"):
-                    for init in cfg.inits:
-                        seq = simulate_init(gt, scene, init, seed, ci, body, source, cfg.offset_m, cfg.slam_scales)
-                        cues = make_cues(gt, scene, seq, cfg, ci, ranges)
-                        d = seq.torch(dtype=torch.float32)
-                        with torch.no_grad():
-                            o = body(d["global_orient"], d["body_pose"], d["transl"], None)
-                        R, t = np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64)
-                        K = np.broadcast_to(np.asarray(seq.K, np.float64), (len(R), 3, 3)).copy()
-                        kp, conf = np.asarray(cues.kp2d, np.float64), np.asarray(cues.kp2d_conf, np.float64)
-                        k = scale_from_keypoint_size(o.coco17.double(), torch.from_numpy(R), torch.from_numpy(t),
-                                                     torch.from_numpy(K), kp, conf).raw_scale
-                        fit = fit_layout_and_offset(world_to_camera(o.coco17.double().numpy(), R, t),
-                                                    world_to_camera(o.joints[:, 0].double().numpy(), R, t), K, kp, conf)
-                        if fit is None:
-                            continue
-                        right = 1.0 / float(seq.meta.get("camera_scale", 1.0))
-                        off = seq.meta.get("camera_space_offset_m") or [0.0, 0.0, 0.0]
-                        rows.append((init, kind, right, k, fit["sigma"]))
-                        print(f"seed {seed} {init:7s} {kind}/{source:5s} {gt.name[:16]:16s} right {right:.2f} "
-                              f"k {k:.2f} sigma {fit['sigma']:.2f} se {fit['se']:.3f} "
-                              f"offset {off[0]:+.2f} {off[1]:+.2f} {off[2]:+.2f} m", flush=True)
+        for _, gt, kind, _, source, init, seq, cues, body in stress_cases(seed, pools):
+            d = seq.torch(dtype=torch.float32)
+            with torch.no_grad():
+                o = body(d["global_orient"], d["body_pose"], d["transl"], None)
+            R, t = np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64)
+            K = np.broadcast_to(np.asarray(seq.K, np.float64), (len(R), 3, 3)).copy()
+            kp, conf = np.asarray(cues.kp2d, np.float64), np.asarray(cues.kp2d_conf, np.float64)
+            k = scale_from_keypoint_size(o.coco17.double(), torch.from_numpy(R), torch.from_numpy(t),
+                                         torch.from_numpy(K), kp, conf).raw_scale
+            fit = fit_layout_and_offset(world_to_camera(o.coco17.double().numpy(), R, t),
+                                        world_to_camera(o.joints[:, 0].double().numpy(), R, t), K, kp, conf)
+            if fit is None:
+                continue
+            right = 1.0 / float(seq.meta.get("camera_scale", 1.0))
+            off = seq.meta.get("camera_space_offset_m") or [0.0, 0.0, 0.0]
+            rows.append((init, kind, right, k, fit["sigma"]))
+            print(f"seed {seed} {init:7s} {kind}/{source:5s} {gt.name[:16]:16s} right {right:.2f} "
+                  f"k {k:.2f} sigma {fit['sigma']:.2f} se {fit['se']:.3f} "
+                  f"offset {off[0]:+.2f} {off[1]:+.2f} {off[2]:+.2f} m", flush=True)
     print("\nmean |log(candidate / right)| / tasks off by more than 0.15")
     for init in ("tram", "gvhmr", "human3r", "all"):
         for kind in ("static", "moving"):

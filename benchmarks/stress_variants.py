@@ -19,6 +19,10 @@ import json
 import os
 import sys
 from dataclasses import replace
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from scale_candidates import stress_cases, stress_pools  # noqa: E402
 
 VARIANTS = ("default", "no_scale", "kp_scale", "no_check", "start_off", "no_scale_start_off")
 
@@ -70,16 +74,12 @@ def main(argv=None) -> int:
 
     torch.set_num_threads(1)
     from htd_refine.bench.methods import METHOD, fk, pred_dict, refine_config
-    from htd_refine.bench.runner import BenchConfig, cue_ranges
-    from htd_refine.bench.task import _gt_dict, make_cues, make_scene_for, simulate_init
-    from htd_refine.body.skeleton import SkeletonBody
-    from htd_refine.commands.bench import dev_pools
-    from htd_refine.data import data_dir
+    from htd_refine.bench.task import _gt_dict
     from htd_refine.metrics import aggregate, evaluate_motion
     from htd_refine.optim import refine
 
-    if not (data_dir() / "mocap").is_dir():
-        print(f"no motion capture under {data_dir() / 'mocap'} (set HTD_REFINE_DATA)", file=sys.stderr)
+    pools = stress_pools()
+    if pools is None:
         return 2
     want = None
     if a.src and not a.all:
@@ -88,41 +88,27 @@ def main(argv=None) -> int:
         pick = (lambda p: a.reason in str(p["refine"].get("htd_refine", {}).get("scale_reason", ""))) if a.reason \
             else _over
         want = {(p["clip"], p["scene"], p["camera_source"], p["init"]) for p in pcs if pick(p)}
-    test, train = dev_pools(None, 6, 3, 45)
-    cfg = BenchConfig(scenes=["static", "moving"], inits=["tram", "gvhmr", "human3r"], seed=a.seed, cues="sim",
-                      progress=False, max_frames=45, offset_m=(0.3, 1.5), slam_scales=(0.5, 2.0))
-    body = SkeletonBody(family=test[0].family)
-    with torch.no_grad():
-        ranges = cue_ranges(train, cfg)
     configs = _configs(refine_config(METHOD["htd_refine"], 1500, "lm"))
     rows = []
-    for ci, gt in enumerate(test):
-        for kind in cfg.scenes:
-            scene = make_scene_for(gt, kind, a.seed, ci)
-            for source in ("roots", "exact", "slam"):
-                for init in cfg.inits:
-                    if want is not None and (gt.name, kind, source, init) not in want:
-                        continue
-                    seq = simulate_init(gt, scene, init, a.seed, ci, body, source, cfg.offset_m, cfg.slam_scales)
-                    cues = make_cues(gt, scene, seq, cfg, ci, ranges)
-                    g = _gt_dict(gt, scene)
-                    ev0 = evaluate_motion(pred_dict(*fk(body, seq), seq), g, fps=gt.fps)
-                    r = {"clip": gt.name, "scene": kind, "source": source, "init": init,
-                         "right_scale": 1.0 / float(seq.meta.get("camera_scale", 1.0)),
-                         "offset_m": seq.meta.get("camera_space_offset_m"),
-                         "init_wa": float(aggregate([ev0.per_frame["wa_mpjpe"]])),
-                         "init_rte": float(aggregate([ev0.per_frame["rte"]]))}
-                    for v in a.variants.split(","):
-                        r[v] = _score(refine(seq, body, cues, configs[v]), g, gt.fps, body)
-                    rows.append(r)
-                    print(f"{init:7s} {kind}/{source:5s} {gt.name[:18]:18s} right s {r['right_scale']:.2f} "
-                          f"init WA {r['init_wa']:.0f} RTE {r['init_rte']:.2f}", flush=True)
-                    for v in a.variants.split(","):
-                        x = r[v]
-                        print(f"    {v:18s} WA x{x['wa'] / r['init_wa']:.2f} RTE x{x['rte'] / r['init_rte']:.2f} "
-                              f"s {x['s']:.2f} start {int(x['start'])} {x['guard']:8s} E {x['energy']:.4g} "
-                              f"rep {x['reproj'] or float('nan'):.1f} vel {x['vel'] or float('nan'):.3f} "
-                              f"travel {x['travel'] or float('nan'):.2f} | {x['scale_reason'][:60]}", flush=True)
+    for _, gt, kind, scene, source, init, seq, cues, body in stress_cases(a.seed, pools, want):
+        g = _gt_dict(gt, scene)
+        ev0 = evaluate_motion(pred_dict(*fk(body, seq), seq), g, fps=gt.fps)
+        r = {"clip": gt.name, "scene": kind, "source": source, "init": init,
+             "right_scale": 1.0 / float(seq.meta.get("camera_scale", 1.0)),
+             "offset_m": seq.meta.get("camera_space_offset_m"),
+             "init_wa": float(aggregate([ev0.per_frame["wa_mpjpe"]])),
+             "init_rte": float(aggregate([ev0.per_frame["rte"]]))}
+        for v in a.variants.split(","):
+            r[v] = _score(refine(seq, body, cues, configs[v]), g, gt.fps, body)
+        rows.append(r)
+        print(f"{init:7s} {kind}/{source:5s} {gt.name[:18]:18s} right s {r['right_scale']:.2f} "
+              f"init WA {r['init_wa']:.0f} RTE {r['init_rte']:.2f}", flush=True)
+        for v in a.variants.split(","):
+            x = r[v]
+            print(f"    {v:18s} WA x{x['wa'] / r['init_wa']:.2f} RTE x{x['rte'] / r['init_rte']:.2f} "
+                  f"s {x['s']:.2f} start {int(x['start'])} {x['guard']:8s} E {x['energy']:.4g} "
+                  f"rep {x['reproj'] or float('nan'):.1f} vel {x['vel'] or float('nan'):.3f} "
+                  f"travel {x['travel'] or float('nan'):.2f} | {x['scale_reason'][:60]}", flush=True)
     print(f"machine: loadavg {os.getloadavg()}, {os.cpu_count()} CPUs, torch {torch.__version__}, 1 thread")
     if a.json:
         with open(a.json, "w") as f:
