@@ -152,6 +152,7 @@ def _erode(p: np.ndarray, k: int) -> np.ndarray:
 def make_contact_term(body, init: dict, betas, fps: float, R_w2c, t_w2c, vel_hat, cfg: ContactEnergyConfig,
                       ground_spec, dtype=torch.float64) -> Optional[ContactTerm]:
     """The :class:`ContactTerm` of an init (params dict of tensors), or None when the term is off / T < 2."""
+    from ..conventions import camera_centres
     from .contacts import contact_points, contact_speeds
 
     T = init["transl"].shape[0]
@@ -172,7 +173,7 @@ def make_contact_term(body, init: dict, betas, fps: float, R_w2c, t_w2c, vel_hat
                        robust_speed=None if cfg.robust_speed is None else float(cfg.robust_speed),
                        lateral=float(cfg.lateral))
     if term.lateral < 1.0:
-        C = -torch.einsum("tji,tj->ti", R_w2c.to(dtype), t_w2c.to(dtype))  # camera centres (T,3)
+        C = camera_centres(R_w2c.to(dtype), t_w2c.to(dtype))  # (T,3)
         ray = o.feet.detach().to(dtype) - C[:, None]
         term.ray = (ray / ray.norm(dim=-1, keepdim=True).clamp(min=1e-9)).to(dev)
     info = {**info, "mean_p": float(p.mean()), "planted_share": float((p >= 0.5).mean())}

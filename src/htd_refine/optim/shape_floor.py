@@ -22,7 +22,7 @@ from typing import Optional
 import numpy as np
 import torch
 
-from ..conventions import world_to_camera
+from ..conventions import camera_centres, world_to_camera
 
 ANKLES = (15, 16)  # COCO-17 left, right ankle
 
@@ -94,7 +94,7 @@ def ray_depth_factor(seq, body, idx: np.ndarray, betas: Optional[torch.Tensor] =
     v = np.linalg.norm(uv1 - uv, axis=-1) / np.maximum(nxt - idx, 1) * float(seq.fps) * z_init / K[:, 0, 0]
     d_cam = np.einsum("tij,tj->ti", np.linalg.inv(K), np.concatenate((uv, np.ones((n, 1))), -1))  # z = 1
     d_w = np.einsum("tji,tj->ti", R, d_cam)  # world direction of the ray (R_w2c^T d)
-    c = -np.einsum("tji,tj->ti", R, t)  # camera centres
+    c = camera_centres(R, t)
     down = -d_w[:, 1] / np.linalg.norm(d_w, axis=-1)
     ok &= (v < speed) & (down > np.sin(np.deg2rad(min_down_deg)))
     lam = (ank_h - c[:, 1]) / np.where(ok, d_w[:, 1], -1.0)  # the camera-space depth where the ray meets it
