@@ -3,7 +3,7 @@
 For each (clip, init, scene/source) of ``htd-refine bench``'s simulation (same seeds, cues and inits), refine with
 each setting and print the feet and accuracy figures against the GT: pops (per 1,000 frames), FS (mm),
 penetration depth and contact height (mm), MPJAE (m/s²), WA-MPJPE (mm), jitter, and the refine time (s).
-A setting is ``W_C:W_G:V0:H0[:SIGMA[:ERODE[:LATERAL]]]`` (:class:`~htd_refine.optim.energy_contact.ContactEnergyConfig`
+A setting is ``W_C:W_G:V0:H0[:SIGMA[:ERODE[:LATERAL]]][@FIELD=VALUE...]`` (:class:`~htd_refine.optim.energy_contact.ContactEnergyConfig`
 weight, ground_weight, speed, height, robust_speed or ``none``,
 erode, lateral), ``on`` (:meth:`ContactEnergyConfig.on`)
 or ``off`` (the default: the energy before this round).
@@ -42,6 +42,16 @@ COLS = ("pops", "fs", "pen_depth", "contact_height", "mpjae", "wa_mpjpe", "jitte
 
 
 def setting(spec: str) -> ContactEnergyConfig:
+    """A setting of the module docstring, optionally followed by ``@FIELD=VALUE`` overrides of
+    :class:`ContactEnergyConfig` fields (e.g. ``on@evidence=3``; values as Python literals)."""
+    import ast
+
+    base, *over = spec.split("@")
+    cfg = _base_setting(base)
+    return replace(cfg, **{k: ast.literal_eval(v) for k, v in (o.split("=", 1) for o in over)})
+
+
+def _base_setting(spec: str) -> ContactEnergyConfig:
     if spec == "off":
         return ContactEnergyConfig.off()
     if spec == "on":

@@ -72,6 +72,12 @@ class ContactEnergyConfig:
     #: (depth), where holding a foot costs no reprojection (the post-processing's depth lock, issue 10). Below 1 the
     #: penalty is quadratic (``robust_speed`` applies to the isotropic share only)
     lateral: float = 1.0
+    #: z₀ of the keypoints' evidence (:mod:`.contact_evidence`): p times ``soft_below(z; z₀)``, z the ankle
+    #: keypoint's image motion beyond a static world point's, in units of its noise (None: off)
+    evidence: Optional[float] = None
+    #: the evidence's low-pass σ (frames) and noise floor (px)
+    evidence_sigma: float = 1.5
+    evidence_noise_px: float = 0.5
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -150,8 +156,10 @@ def _erode(p: np.ndarray, k: int) -> np.ndarray:
 
 
 def make_contact_term(body, init: dict, betas, fps: float, R_w2c, t_w2c, vel_hat, cfg: ContactEnergyConfig,
-                      ground_spec, dtype=torch.float64) -> Optional[ContactTerm]:
-    """The :class:`ContactTerm` of an init (params dict of tensors), or None when the term is off / T < 2."""
+                      ground_spec, dtype=torch.float64, keypoints=None) -> Optional[ContactTerm]:
+    """The :class:`ContactTerm` of an init (params dict of tensors), or None when the term is off / T < 2.
+
+    ``keypoints``: (kp2d (T,17,2) px, conf (T,17), K) for the keypoints' evidence (``cfg.evidence``), or None."""
     from ..conventions import camera_centres
     from .contacts import contact_points, contact_speeds
 
@@ -168,6 +176,16 @@ def make_contact_term(body, init: dict, betas, fps: float, R_w2c, t_w2c, vel_hat
                                                   "world", sigma=cfg.speed_sigma))
     feet = o.feet.detach().cpu().double().numpy()
     p, ground, info = contact_probability(feet, sp[:, 4:8].cpu().double().numpy(), fps, ground_spec, cfg)
+    if cfg.evidence is not None and keypoints is not None and keypoints[0] is not None:
+        from .contact_evidence import evidence_factor, keypoint_motion_z
+
+        kp, conf, K = (None if k is None else k.detach().cpu().double().numpy() for k in keypoints)
+        z = keypoint_motion_z(kp, conf, o.coco17[:, 15:17].detach().cpu().double().numpy(),
+                              R_w2c.detach().cpu().double().numpy(), t_w2c.detach().cpu().double().numpy(), K,
+                              cfg.evidence_sigma, min_noise_px=cfg.evidence_noise_px)
+        ev = evidence_factor(z, cfg.evidence)
+        p = p * ev
+        info = {**info, "evidence_mean": float(ev.mean())}
     dev = init["transl"].device
     term = ContactTerm(torch.as_tensor(p, dtype=dtype, device=dev), float(cfg.weight), float(cfg.ground_weight),
                        robust_speed=None if cfg.robust_speed is None else float(cfg.robust_speed),

@@ -84,7 +84,8 @@ def contact_term(st: Stage):
         ground = st.config.postproc_config.ground
         st.__dict__["_contact_term"] = make_contact_term(
             as_float64_body(st.body), init, None if st.betas is None else st.betas.to(f64), st.fps,
-            st.R_w2c.to(f64), st.t_w2c.to(f64), vel, cfg, ground)
+            st.R_w2c.to(f64), st.t_w2c.to(f64), vel, cfg, ground,
+            keypoints=(st.targets.kp2d, st.targets.kp2d_conf, st.K) if cfg.evidence is not None else None)
     return st.__dict__["_contact_term"]
 
 
