@@ -2,7 +2,7 @@
 
 For each (clip, init, scene/source) of ``htd-refine bench``'s simulation (same seeds, cues and inits), refine with
 each setting and print the feet and accuracy figures against the GT: pops (per 1,000 frames), FS (mm),
-penetration depth and contact height (mm), MPJAE (m/s²), WA-MPJPE (mm), jitter, and the refine time (s).
+penetration depth and contact height (mm), MPJAE (m/s²), WA-MPJPE and PA-MPJPE (mm), jitter, and the refine time (s).
 A setting is ``W_C:W_G:V0:H0[:SIGMA[:ERODE[:LATERAL]]][@FIELD=VALUE...]`` (:class:`~htd_refine.optim.energy_contact.ContactEnergyConfig`
 weight, ground_weight, speed, height, robust_speed or ``none``,
 erode, lateral), ``on`` (:meth:`ContactEnergyConfig.on`)
@@ -38,7 +38,7 @@ from htd_refine.optim.energy_contact import ContactEnergyConfig
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from feet_contacts_diag import dev_case_arguments, dev_cases  # noqa: E402
 
-COLS = ("pops", "fs", "pen_depth", "contact_height", "mpjae", "wa_mpjpe", "jitter")
+COLS = ("pops", "fs", "pen_depth", "contact_height", "mpjae", "wa_mpjpe", "pa_mpjpe", "jitter")
 
 
 def setting(spec: str) -> ContactEnergyConfig:
@@ -115,7 +115,7 @@ def main() -> int:
             pred = pred_dict(*fk(body, out), out)
             ev = evaluate_motion(pred, _gt_dict(gt, scene), fps=gt.fps)
             ft = feet_per_frame(pred["joints_world"], pred["feet_world"], gt)
-            row = {**{k: float(np.nanmean(ev.per_frame[k])) for k in ("fs", "mpjae", "wa_mpjpe", "jitter")},
+            row = {**{k: float(np.nanmean(ev.per_frame[k])) for k in ("fs", "mpjae", "wa_mpjpe", "pa_mpjpe", "jitter")},
                    **{k: float(np.nanmean(ft[k])) for k in ("pops", "pen_depth", "contact_height")}}
             for k in COLS:
                 sums[spec][k].append(row[k])

@@ -68,3 +68,28 @@ def test_filter_gain_is_the_std_of_filtered_white_noise():
     n = rng.normal(size=(20000, 1))
     r = _gauss(np.diff(n, axis=0), 1.5)[50:-50]
     assert abs(r.std() / _filter_gain(1.5) - 1.0) < 0.05
+
+
+def test_the_term_holds_a_foot_its_keypoints_keep_still_and_frees_one_they_move():
+    """The init slides a planted foot at 0.2 m/s and the velocity cue says still. Keypoints still (the truth's):
+    the evidence keeps p and the term holds the foot. Keypoints moving with the init: the term alone would hold
+    it against them (tests/optim/test_energy_contact.py); with the evidence it follows them."""
+    from dataclasses import replace
+
+    from htd_refine.optim import RefineConfig, SolverConfig, refine
+    from htd_refine.optim.energy_contact import ContactEnergyConfig
+    from tests.helpers.feet import sliding_planted_foot
+    from tests.optim.test_energy_contact import _speeds
+
+    rc = RefineConfig(solver=SolverConfig(method="lm"), progress=False, postproc=False, guard=False)
+    rc = replace(rc, energy=replace(rc.energy, contact=ContactEnergyConfig.on(evidence=3.0)))
+    body, seq, cues = sliding_planted_foot(truth_keypoints=True)
+    res = refine(seq, body, cues, rc)
+    assert res.solver["contact_energy"]["evidence_mean"] > 0.9
+    held = _speeds(body, res.sequence)[22:48, :2]
+    assert held.mean() < 0.1, held
+    body, seq, cues = sliding_planted_foot(truth_keypoints=False)
+    res = refine(seq, body, cues, rc)
+    assert res.solver["contact_energy"]["evidence_mean"] < 0.85
+    freed = _speeds(body, res.sequence)[22:48, :2]
+    assert freed.mean() > 0.15, freed

@@ -154,3 +154,31 @@ def test_feet_below_the_ground_are_raised():
     depth = lambda o: floor - float(o.feet[35:55, :, 1].min())  # noqa: E731
     assert depth(off) > 0.025  # the keypoints hold the sunk init down without the term
     assert depth(on) < 0.01, (depth(on), depth(off))  # 3 cm -> under 1 cm, against its own keypoints
+
+
+def test_dead_zone_residual_gives_the_energy_and_its_gradient():
+    """With a dead zone on the held speed (``dead_speed``) the banded system's E and g still equal the true
+    energy's; speeds below v_d cost nothing."""
+    from htd_refine.optim.energy_contact import _rho
+
+    v2 = torch.tensor([0.0, 0.01**2, 0.05**2, 0.2**2], dtype=F64)
+    assert torch.allclose(_rho(v2, None, 0.05), torch.tensor([0.0, 0.0, 0.0, 0.15**2], dtype=F64))
+    body = as_float64_body(SkeletonBody("smpl"))
+    seq = make_walk(40, pose_noise=0.02)
+    cues = exact_cues(SkeletonBody("smpl"), seq)
+    d = seq.torch(dtype=F64)
+    init = {k: d[k] for k in PARAMS}
+    cfg = replace(ON, erode=0, speed=0.6, dead_speed=0.05, ground_weight=0.0)
+    term = make_contact_term(body, init, None, seq.fps, d["R_w2c"], d["t_w2c"], torch.as_tensor(cues.vel, dtype=F64),
+                             cfg, None)
+    x0 = torch.cat([init[k] for k in PARAMS], 1)
+    prob = Problem(body, 69, None, x0, d["R_w2c"], d["t_w2c"], d["K"], seq.fps, CueTensors.from_cues(cues, dtype=F64),
+                   EnergyWeights(), "all", contact=term)
+    x = x0 + 0.01 * torch.randn(x0.shape, generator=torch.Generator().manual_seed(0), dtype=F64)
+    E, terms = prob.energy(x)
+    assert terms["contact"] > 0
+    xr = x.clone().requires_grad_(True)
+    prob.energy(xr)[0].backward()
+    Es, g, _ = gn_system(prob, x, chunk=7)
+    assert float(Es) == pytest.approx(float(E), rel=1e-10)
+    assert float((2 * g - xr.grad).abs().max()) < 1e-8 * float(xr.grad.abs().max())

@@ -52,12 +52,14 @@ def keypoint_noise_px(kp: np.ndarray, ok: np.ndarray, min_noise_px: float = 0.5)
 
 
 def keypoint_motion_z(kp2d, conf, ankles_world, R_w2c, t_w2c, K, sigma: float = 1.5, min_conf: float = 0.3,
-                      min_noise_px: float = 0.5) -> np.ndarray:
+                      min_noise_px: float = 0.5, planted=None) -> np.ndarray:
     """(T,2) z of the left / right ankle keypoint's image motion against a static world point's (module docstring);
     frame 0 copies frame 1; NaN where there is no evidence (confidence below ``min_conf``).
 
     kp2d (T,17,2) px, conf (T,17), ankles_world (T,2,3) m (the init's), R_w2c (T,3,3), t_w2c (T,3), K (T,3,3) or
-    (3,3)."""
+    (3,3). ``planted`` (T,2) bool (the init's planted frames per foot): the noise scale is then the filtered
+    residual's own robust scale there (Rayleigh: median ‖r̄‖ / 1.1774, confidence-normalised; at least the white
+    model's), which also covers a keypoint's temporally correlated error (a detector's errors are not white)."""
     kp = np.asarray(kp2d, np.float64)[:, ANKLES]
     c = np.asarray(conf, np.float64)[:, ANKLES]
     X = np.asarray(ankles_world, np.float64)
@@ -82,6 +84,11 @@ def keypoint_motion_z(kp2d, conf, ankles_world, R_w2c, t_w2c, K, sigma: float = 
         cw = np.maximum(den, 1e-9) / np.maximum(_gauss(np.ones_like(w), sigma), 1e-9)  # the mean confidence used
         z = rbar / (s * cmed / np.maximum(cw, 1e-3) * _filter_gain(sigma))
     z = np.where(w > 0, z, np.nan)
+    if planted is not None:
+        pl = np.asarray(planted, bool)[1:] & np.isfinite(z)
+        for j in range(2):
+            if pl[:, j].sum() >= 10:
+                z[:, j] /= max(1.0, float(np.median(z[pl[:, j], j])) / 1.1774)
     return np.concatenate((z[:1], z), 0)
 
 
@@ -92,3 +99,20 @@ def evidence_factor(z: np.ndarray, z0: float) -> np.ndarray:
 
     f = np.where(np.isfinite(z), soft_below(np.nan_to_num(z, nan=0.0), z0), 1.0)
     return np.repeat(f, 2, axis=1)
+
+
+def apply_evidence(p: np.ndarray, ankles_world, keypoints, R_w2c, t_w2c, cfg) -> tuple[np.ndarray, dict]:
+    """(p times the evidence factor, info) for the contact term's p (T,4) of an init whose ankles (T,2,3) m are
+    ``ankles_world`` (tensor or array); ``keypoints`` (kp2d, conf, K) tensors or arrays; ``cfg`` a
+    :class:`~.energy_contact.ContactEnergyConfig` (``evidence``, ``evidence_sigma``, ``evidence_noise_px``,
+    ``evidence_scale``)."""
+    kp, conf, K, X, R, t = (None if v is None else _np(v) for v in (*keypoints, ankles_world, R_w2c, t_w2c))
+    planted = np.stack((p[:, :2].max(1), p[:, 2:].max(1)), 1) >= 0.5 if cfg.evidence_scale == "self" else None
+    z = keypoint_motion_z(kp, conf, X, R, t, K, cfg.evidence_sigma, min_noise_px=cfg.evidence_noise_px,
+                          planted=planted)
+    ev = evidence_factor(z, cfg.evidence)
+    return p * ev, {"evidence_mean": float(ev.mean())}
+
+
+def _np(v) -> np.ndarray:
+    return v.detach().cpu().double().numpy() if hasattr(v, "detach") else np.asarray(v, np.float64)

@@ -78,6 +78,12 @@ class ContactEnergyConfig:
     #: the evidence's low-pass σ (frames) and noise floor (px)
     evidence_sigma: float = 1.5
     evidence_noise_px: float = 0.5
+    #: the evidence's noise scale: "white" (from the keypoints' second differences) or "self" (also at least the
+    #: filtered residual's robust scale on the init's planted frames: a detector's error is correlated in time)
+    evidence_scale: str = "white"
+    #: v_d (m/s): a planted point's speed below v_d costs nothing, above it ``(v − v_d)²`` (None: ``v²``). A slow
+    #: drift the keypoints carry (a heel rising over seconds, GVHMR demo 2) is left to them; a pop is still held
+    dead_speed: Optional[float] = None
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -113,6 +119,7 @@ class ContactTerm:
     dead_zone: float = 0.01
     robust_speed: Optional[float] = None
     lateral: float = 1.0
+    dead_speed: Optional[float] = None
     #: (T,4,3) unit rays from the camera centre to the init's foot points (world), when ``lateral`` < 1
     ray: Optional[torch.Tensor] = None
     info: Optional[dict] = None
@@ -177,19 +184,15 @@ def make_contact_term(body, init: dict, betas, fps: float, R_w2c, t_w2c, vel_hat
     feet = o.feet.detach().cpu().double().numpy()
     p, ground, info = contact_probability(feet, sp[:, 4:8].cpu().double().numpy(), fps, ground_spec, cfg)
     if cfg.evidence is not None and keypoints is not None and keypoints[0] is not None:
-        from .contact_evidence import evidence_factor, keypoint_motion_z
+        from .contact_evidence import apply_evidence
 
-        kp, conf, K = (None if k is None else k.detach().cpu().double().numpy() for k in keypoints)
-        z = keypoint_motion_z(kp, conf, o.coco17[:, 15:17].detach().cpu().double().numpy(),
-                              R_w2c.detach().cpu().double().numpy(), t_w2c.detach().cpu().double().numpy(), K,
-                              cfg.evidence_sigma, min_noise_px=cfg.evidence_noise_px)
-        ev = evidence_factor(z, cfg.evidence)
-        p = p * ev
-        info = {**info, "evidence_mean": float(ev.mean())}
+        p, ev_info = apply_evidence(p, o.coco17[:, 15:17], keypoints, R_w2c, t_w2c, cfg)
+        info = {**info, **ev_info}
     dev = init["transl"].device
     term = ContactTerm(torch.as_tensor(p, dtype=dtype, device=dev), float(cfg.weight), float(cfg.ground_weight),
                        robust_speed=None if cfg.robust_speed is None else float(cfg.robust_speed),
-                       lateral=float(cfg.lateral))
+                       lateral=float(cfg.lateral),
+                       dead_speed=None if cfg.dead_speed is None else float(cfg.dead_speed))
     if term.lateral < 1.0:
         C = camera_centres(R_w2c.to(dtype), t_w2c.to(dtype))  # (T,3)
         ray = o.feet.detach().to(dtype) - C[:, None]
@@ -217,7 +220,7 @@ def contact_energy(term: ContactTerm, feet: torch.Tensor, fps: float) -> tuple[t
         m = torch.minimum(term.p[1:], term.p[:-1])
         v = (feet[1:] - feet[:-1]) * fps
         lat = term.lateral
-        e = m * (lat * _rho(v.square().sum(-1), term.robust_speed) if lat > 0 else 0.0)
+        e = m * (lat * _rho(v.square().sum(-1), term.robust_speed, term.dead_speed) if lat > 0 else 0.0)
         if term.ray is not None:
             e = e + (1.0 - lat) * m * (v * term.ray[1:]).sum(-1).square()
         terms["contact"] = e.sum() / (T - 1)
@@ -261,13 +264,18 @@ def _planted(p_foot: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
     return w.reshape(-1, 4)
 
 
-def _rho(v2: torch.Tensor, sigma: Optional[float]) -> torch.Tensor:
-    """Penalty of a squared speed v² ((m/s)²): v² itself, or Cauchy's ``σ² log(1 + v²/σ²)``."""
+def _rho(v2: torch.Tensor, sigma: Optional[float], dead: Optional[float] = None) -> torch.Tensor:
+    """Penalty of a squared speed v² ((m/s)²): v² itself, Cauchy's ``σ² log(1 + v²/σ²)``, or with a dead zone
+    ``max(0, v − v_d)²`` (``dead`` = v_d; it takes precedence)."""
+    if dead is not None:
+        return (v2.clamp(min=0.0).sqrt() - dead).clamp(min=0.0).square()
     return v2 if sigma is None else sigma * sigma * torch.log1p(v2 / (sigma * sigma))
 
 
-def _drho(v2: torch.Tensor, sigma: Optional[float]) -> torch.Tensor:
-    """dρ/d(v²): 1, or ``1 / (1 + v²/σ²)``."""
+def _drho(v2: torch.Tensor, sigma: Optional[float], dead: Optional[float] = None) -> torch.Tensor:
+    """dρ/d(v²): 1, ``1 / (1 + v²/σ²)``, or ``max(0, 1 − v_d/v)``."""
+    if dead is not None:
+        return (1.0 - dead / v2.clamp(min=1e-30).sqrt()).clamp(min=0.0)
     return torch.ones_like(v2) if sigma is None else 1.0 / (1.0 + v2 / (sigma * sigma))
 
 
@@ -292,8 +300,8 @@ def add_contact_system(term: ContactTerm, x, E, g, Hb, s: int, e: int, P, A, fps
             if term.lateral > 0:
                 wl = wc * term.lateral
                 # IRLS: the weight ρ'(v²) makes Jᵀ(w r) the exact (half) gradient; JᵀWJ is the Gauss–Newton matrix
-                stencil(M, adj, 0, (-fps, fps), wl * m * _drho(v2, term.robust_speed).repeat_interleave(3, -1), res)
-                E = E + wl * (m[:, ::3] * _rho(v2, term.robust_speed)).sum()
+                stencil(M, adj, 0, (-fps, fps), wl * m * _drho(v2, term.robust_speed, term.dead_speed).repeat_interleave(3, -1), res)
+                E = E + wl * (m[:, ::3] * _rho(v2, term.robust_speed, term.dead_speed)).sum()
                 Bf = B.reshape(F, 12, n)
                 band_products(Hb, s, Bf, M, 2)
                 add_jt(g, s, Bf, adj)
