@@ -1,13 +1,15 @@
 """The issue-21 checks on `htd-refine bench --json` runs (several seeds), and what changed against earlier runs.
 
     python benchmarks/feet_bench_checks.py s0.json s1.json [--before old_s0.json old_s1.json] [--markdown OUT]
-                                           [--columns fs,pops,...]
+                                           [--columns fs,pops,...] [--method M] [--before-method M]
 
 Per (init, scene/source) cell, HTD-Refine row, on the seed mean: FS within 10 % of the GT's own FS or below
 the init's; penetration depth and contact height no worse than the GT's + 1 mm; floating frequency against
 the GT's; pops ≤ 10 per 1,000 frames; wrist and ankle peak speed ≥ 95 % of the GT's. With ``--before``: every
 metric of the HTD-Refine row before → after, "worse" only beyond seed noise (the larger |seed a − seed b| of
-the two rows, at least 0.05).
+the two rows, at least 0.05). ``--method`` judges another method's row (e.g. ``htd_contact_energy``), and
+``--before-method`` compares it with another row of the ``--before`` runs (e.g. ``htd_refine``: the term off).
+The same run may be given as ``--before`` and as a run: e.g. off → on in one bench run.
 """
 from __future__ import annotations
 
@@ -54,6 +56,8 @@ def main() -> int:
     ap.add_argument("runs", nargs="+")
     ap.add_argument("--before", nargs="*", default=None)
     ap.add_argument("--markdown")
+    ap.add_argument("--method", default="htd_refine", help="the method judged (e.g. htd_contact_energy)")
+    ap.add_argument("--before-method", default=None, help="the --before runs' method (default: --method)")
     ap.add_argument("--columns", help="metrics shown in the before → after table (default all; 'worse' judges all)")
     a = ap.parse_args()
     runs = load(a.runs)
@@ -72,7 +76,7 @@ def main() -> int:
     yn = lambda b: "**yes**" if b else "no"  # noqa: E731
     for init in inits:
         for key in keys:
-            h = {k: mean(runs, init, key, "htd_refine", k)[0] for k in ALL}
+            h = {k: mean(runs, init, key, a.method, k)[0] for k in ALL}
             i = {k: mean(runs, init, key, "init", k)[0] for k in ALL}
             if h["fs"] is None:
                 continue
@@ -91,14 +95,14 @@ def main() -> int:
     if a.before:
         before = load(a.before)
         shown = [k for k in ALL if k in a.columns.split(",")] if a.columns else list(ALL)
-        out += ["", "HTD-Refine row before → after (mean of seeds; worse = beyond seed noise):", "",
+        out += ["", f"{a.before_method or a.method} (before) → {a.method} (after), mean of seeds; worse = beyond seed noise:", "",
                 "| init | scene/source | " + " | ".join(shown) + " | worse |", "|---|---|" + "---|" * (len(shown) + 1)]
         for init in inits:
             for key in keys:
                 cells, worse = [], []
                 for k in ALL:
-                    b, nb = mean(before, init, key, "htd_refine", k)
-                    n, na = mean(runs, init, key, "htd_refine", k)
+                    b, nb = mean(before, init, key, a.before_method or a.method, k)
+                    n, na = mean(runs, init, key, a.method, k)
                     if b is None or n is None:
                         if k in shown:
                             cells.append("–")

@@ -4,6 +4,8 @@ A pop: a foot point (toe/heel) faster than 0.2 m/s on a frame where the GT's is 
 (:func:`htd_refine.metrics.feet.pops`). Each pop foot-frame of the dev pool (``feet_contacts_diag.dev_cases``) goes
 to the first class it fits:
 
+* **brief**: the GT's still run there is shorter than ``--brief`` frames (default 6: a swinging foot's turning
+  point or a toe's roll, where the GT's point dips below 0.1 m/s for a moment; no planted foot);
 * **edge**: within ``--edge`` frames (default 2) of the end of the GT's still run (onset / offset of a contact,
   where the truth's foot already decelerates or lifts);
 * **init**: the init's own point pops there too (faster than 0.2 m/s);
@@ -14,7 +16,7 @@ Printed per (clip, init, key, setting): the pops per 1,000 frames and each class
 the one the setting's term computes (the ``--p-from`` setting's for a setting without a term, e.g. ``off``).
 
     python benchmarks/feet_pops_split.py [--clips 0,1] [--inits tram,gvhmr] [--keys moving/exact,static/roots]
-        [--seed 2] [--settings off,on] [--p-from on]
+        [--seed 2] [--settings off,on] [--p-from on] [--edge 2] [--brief 6]
 """
 from __future__ import annotations
 
@@ -33,7 +35,7 @@ from feet_contacts_diag import dev_case_arguments, dev_cases, speeds  # noqa: E4
 from htd_refine.bench.methods import fk  # noqa: E402
 from htd_refine.optim import RefineConfig, SolverConfig, energy_contact, refine  # noqa: E402
 
-CLASSES = ("edge", "init", "missed", "held")
+CLASSES = ("brief", "edge", "init", "missed", "held")
 
 
 def refine_capture(seq, body, cues, contact):
@@ -55,27 +57,31 @@ def refine_capture(seq, body, cues, contact):
     return out, None if term is None else term.p.double().numpy()
 
 
-def near_edge(still: np.ndarray, k: int) -> np.ndarray:
-    """(T,N) bool: still frames within k frames of their run's first or last frame."""
-    T = still.shape[0]
-    out = np.zeros_like(still)
+def run_masks(still: np.ndarray, k: int, brief: int) -> tuple[np.ndarray, np.ndarray]:
+    """(brief, edge) (T,N) bool: still frames in runs shorter than ``brief`` frames; still frames within k frames
+    of their (longer) run's first or last frame."""
+    short, edge = np.zeros_like(still), np.zeros_like(still)
     for n in range(still.shape[1]):
         r = still[:, n].astype(np.int8)
         edges = np.flatnonzero(np.diff(np.concatenate(([0], r, [0]))))
         for a, b in zip(edges[::2], edges[1::2]):
-            out[a:min(b, a + k), n] = True
-            out[max(a, b - k):b, n] = True
-    return out[:T]
+            if b - a < brief:
+                short[a:b, n] = True
+                continue
+            edge[a:min(b, a + k), n] = True
+            edge[max(a, b - k):b, n] = True
+    return short, edge
 
 
-def split(pred_feet, init_feet, gt_feet, fps, p, edge: int) -> tuple[float, dict]:
+def split(pred_feet, init_feet, gt_feet, fps, p, edge: int, brief: int = 6) -> tuple[float, dict]:
     """(pops per 1,000 frames over the 4 points, {class: share of the pops})."""
     vp, vi, vg = speeds(pred_feet, fps), speeds(init_feet, fps), speeds(gt_feet, fps)
     still = vg < 0.1
     pop = (vp > 0.2) & still
     cls = {}
     left = pop.copy()
-    for name, mask in (("edge", near_edge(still, edge)), ("init", vi > 0.2), ("missed", p < 0.5),
+    short, near = run_masks(still, edge, brief)
+    for name, mask in (("brief", short), ("edge", near), ("init", vi > 0.2), ("missed", p < 0.5),
                        ("held", np.ones_like(pop))):
         cls[name] = left & mask
         left = left & ~mask
@@ -89,6 +95,7 @@ def main() -> int:
     ap.add_argument("--settings", default="off,on")
     ap.add_argument("--p-from", default="on")
     ap.add_argument("--edge", type=int, default=2)
+    ap.add_argument("--brief", type=int, default=6)
     a = ap.parse_args()
     torch.set_num_threads(1)
     specs = a.settings.split(",")
@@ -101,7 +108,8 @@ def main() -> int:
         if p_ref is None:
             p_ref = refine_capture(seq, body, cues, setting(a.p_from))[1]
         for s, (out, p) in runs.items():
-            rate, sh = split(fk(body, out)[1], f_init, gt.feet, gt.fps, p if p is not None else p_ref, a.edge)
+            rate, sh = split(fk(body, out)[1], f_init, gt.feet, gt.fps, p if p is not None else p_ref, a.edge,
+                             a.brief)
             tot[s][0].append(rate)
             for c in CLASSES:
                 tot[s][1][c].append(sh[c] * rate)

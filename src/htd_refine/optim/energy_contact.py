@@ -95,8 +95,10 @@ class ContactEnergyConfig:
 
     @classmethod
     def on(cls, **kw) -> "ContactEnergyConfig":
-        """The tuned setting (issue 21, round 3; dev-pool sweep in docs/optimizer.md): w_c 3000, w_g 3e5."""
-        return cls(**{"weight": 3000.0, "ground_weight": 3e5, **kw})
+        """The tuned setting (dev-pool sweeps in docs/optimizer.md): w_c 3000, w_g 3e5 (round 3), a dead zone of
+        0.1 m/s on the held speed (round 4: on GVHMR demo 2 the reprojection +9 % → +0.8 %). ``dead_speed=None``:
+        round 3's."""
+        return cls(**{"weight": 3000.0, "ground_weight": 3e5, "dead_speed": 0.1, **kw})
 
     @property
     def active(self) -> bool:
