@@ -96,10 +96,16 @@ def test_sliding_planted_foot_is_held():
     v0 = _speeds(body, seq)[22:48, :2]
     assert v0.mean() > 0.18
     off = _speeds(body, refine(seq, body, cues, _config(OFF, postproc=False, guard=False)).sequence)
-    on = _speeds(body, refine(seq, body, cues, _config(postproc=False, guard=False)).sequence)
+    on = _speeds(body, refine(seq, body, cues, _config(replace(ON, dead_speed=None), postproc=False,
+                                                       guard=False)).sequence)
     assert off[22:48, :2].mean() > 0.18  # without the term the keypoints carry the foot along
     assert on[22:48, :2].mean() < 0.1 and on[22:48, :2].max() < 0.15, on[22:48, :2]
     assert on[:, 2:].max() < 0.02  # the still right foot stays still
+    # the default dead zone (0.1 m/s) holds only the speed beyond it: the slide the keypoints carry slows below
+    # the pops' 0.2 m/s, not to a stop
+    dz = _speeds(body, refine(seq, body, cues, _config(postproc=False, guard=False)).sequence)
+    assert 0.1 < dz[22:48, :2].mean() < 0.16 and dz[22:48, :2].max() < 0.2, dz[22:48, :2]
+    assert dz[:, 2:].max() < 0.1  # speeds below the dead zone are free: the still foot moves, but slower than it
 
 
 def test_jump_without_contact_is_untouched():
