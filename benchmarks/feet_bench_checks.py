@@ -95,7 +95,9 @@ def main() -> int:
     if a.before:
         before = load(a.before)
         shown = [k for k in ALL if k in a.columns.split(",")] if a.columns else list(ALL)
-        out += ["", f"{a.before_method or a.method} (before) → {a.method} (after), mean of seeds; worse = beyond seed noise:", "",
+        title = (f"{a.before_method or a.method} (before) → {a.method} (after), mean of seeds; "
+                 "worse = beyond seed noise:")
+        out += ["", title, "",
                 "| init | scene/source | " + " | ".join(shown) + " | worse |", "|---|---|" + "---|" * (len(shown) + 1)]
         for init in inits:
             for key in keys:

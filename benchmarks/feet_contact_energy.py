@@ -3,7 +3,8 @@
 For each (clip, init, scene/source) of ``htd-refine bench``'s simulation (same seeds, cues and inits), refine with
 each setting and print the feet and accuracy figures against the GT: pops (per 1,000 frames), FS (mm),
 penetration depth and contact height (mm), MPJAE (m/s²), WA-MPJPE and PA-MPJPE (mm), jitter, and the refine time (s).
-A setting is ``W_C:W_G:V0:H0[:SIGMA[:ERODE[:LATERAL]]][@FIELD=VALUE...]`` (:class:`~htd_refine.optim.energy_contact.ContactEnergyConfig`
+A setting is ``W_C:W_G:V0:H0[:SIGMA[:ERODE[:LATERAL]]][@FIELD=VALUE...]``
+(:class:`~htd_refine.optim.energy_contact.ContactEnergyConfig`
 weight, ground_weight, speed, height, robust_speed or ``none``,
 erode, lateral), ``on`` (:meth:`ContactEnergyConfig.on`)
 or ``off`` (the default: the energy before this round).

@@ -27,8 +27,7 @@ from htd_refine.conventions import project, world_to_camera  # noqa: E402
 from htd_refine.cues.predict import predict_cues  # noqa: E402
 from htd_refine.data import data_dir  # noqa: E402
 from htd_refine.io.readers import read_input  # noqa: E402
-from htd_refine.optim import RefineConfig, SolverConfig, refine  # noqa: E402
-from htd_refine.optim import energy_contact  # noqa: E402
+from htd_refine.optim import RefineConfig, SolverConfig, energy_contact, refine  # noqa: E402
 from htd_refine.optim.contact_evidence import keypoint_motion_z  # noqa: E402
 
 GROUPS = {"head": range(0, 5), "arms": range(5, 11), "hips": (11, 12), "knees": (13, 14), "ankles": (15, 16)}
@@ -95,7 +94,8 @@ def main() -> int:
         p = term.p.numpy()
         held = p.max(1) >= 0.5
         de = np.nanmean(e1 - e0, axis=1)
-        print(f"  frames with a held foot: {held.mean() * 100:.0f} %; change there {np.nanmean(de[held]):+.2f} px/joint, "
+        print(f"  frames with a held foot: {held.mean() * 100:.0f} %; change there {np.nanmean(de[held]):+.2f} "
+              "px/joint, "
               f"elsewhere {np.nanmean(de[~held]):+.2f}")
         shift = np.linalg.norm(np.nanmean(uv1 - uv0, axis=1), axis=-1)
         foot = np.linalg.norm(uv1[:, 15:17] - uv0[:, 15:17], axis=-1).mean(1)
@@ -110,7 +110,8 @@ def main() -> int:
             hp = p[:, a:b].max(1) >= 0.5
             zz = z[:, 0 if side == "left" else 1]
             print(f"  {side} foot held {hp.mean() * 100:4.0f} % of frames; keypoint z on them: median "
-                  f"{np.median(zz[hp]):.2f}, > 2: {(zz[hp] > 2).mean() * 100:.0f} %, > 3: {(zz[hp] > 3).mean() * 100:.0f} %;"
+                  f"{np.median(zz[hp]):.2f}, > 2: {(zz[hp] > 2).mean() * 100:.0f} %, "
+                  f"> 3: {(zz[hp] > 3).mean() * 100:.0f} %;"
                   f" z where not held: median {np.median(zz[~hp]) if (~hp).any() else float('nan'):.2f}")
         if term.normal is not None:
             n = term.normal.numpy()

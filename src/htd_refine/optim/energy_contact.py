@@ -22,8 +22,10 @@ The energy gains, in the LM's residual form (so the Gauss–Newton matrix stays 
 couples frames t−1 and t, a ground residual one frame):
 
 * ``E_C = w_c/(T−1) Σ_{t≥1} Σ_k m_{t,k} ρ(‖(F_k^t − F_k^{t−1})·fps‖²)``, (m/s)², ``m = min(p^{t−1}, p^t)``,
-  ρ Cauchy's ``σ² log(1 + v²/σ²)`` (σ = ``robust_speed``; the Gauss–Newton matrix takes the IRLS weight
-  ρ'(v²), which keeps it positive semi-definite and the gradient exact);
+  ρ(v²) = v², Cauchy's ``σ² log(1 + v²/σ²)`` (σ = ``robust_speed``) or a dead zone ``max(0, v − v_d)²``
+  (v_d = ``dead_speed``, round 4, in :meth:`ContactEnergyConfig.on`: a slow drift the keypoints carry is theirs,
+  a pop is held); the Gauss–Newton matrix takes the IRLS weight ρ'(v²), which keeps it positive semi-definite and
+  the gradient exact;
 * ``E_G = w_g/T Σ_t Σ_k [q_{t,k} (h − clip(h, ±d))² + min(0, h + tol)²]``, m²: planted points at the ground
   (q: the foot's larger p of toe and heel, on whichever of the two is lower, 0 on the other; beyond a dead zone
   d = 1 cm, so a clean motion's rolling contact stays as it is), and no foot point more than ``tol`` below it
@@ -44,8 +46,9 @@ from .banded import add_jt, band_products, diag_products, stencil
 @dataclass
 class ContactEnergyConfig:
     """Weights and widths of the soft contact term (module docstring). **Off by default** (``weight`` and
-    ``ground_weight`` 0): on the real GVHMR demo 2 it raises the reprojection 11.32 → 12.35 px (+9 %) and on the
-    benchmark MPJAE by 0.04–0.28 m/s² (docs/benchmark.md, "Round 3"). :meth:`on` is the tuned setting (opt-in)."""
+    ``ground_weight`` 0): round 3's setting raised real GVHMR demo 2's reprojection 11.32 → 12.35 px (+9 %; round 4's
+    dead zone: 11.41, +0.8 %) and, on the benchmark, MPJAE by 0.04–0.28 m/s² (docs/benchmark.md, "Round 3" and
+    "Round 4"). :meth:`on` is the tuned setting (opt-in)."""
 
     #: w_c, per (m/s)² of a planted foot point's world speed (E_V's weight is 1 per joint); :meth:`on`: 3000
     weight: float = 0.0
@@ -302,7 +305,8 @@ def add_contact_system(term: ContactTerm, x, E, g, Hb, s: int, e: int, P, A, fps
             if term.lateral > 0:
                 wl = wc * term.lateral
                 # IRLS: the weight ρ'(v²) makes Jᵀ(w r) the exact (half) gradient; JᵀWJ is the Gauss–Newton matrix
-                stencil(M, adj, 0, (-fps, fps), wl * m * _drho(v2, term.robust_speed, term.dead_speed).repeat_interleave(3, -1), res)
+                irls = _drho(v2, term.robust_speed, term.dead_speed).repeat_interleave(3, -1)
+                stencil(M, adj, 0, (-fps, fps), wl * m * irls, res)
                 E = E + wl * (m[:, ::3] * _rho(v2, term.robust_speed, term.dead_speed)).sum()
                 Bf = B.reshape(F, 12, n)
                 band_products(Hb, s, Bf, M, 2)
