@@ -11,7 +11,7 @@ its second differences, at least ``min_noise_px``), c_t its confidence (c̄ the 
 keypoint is noisier, so its motion is weaker evidence) and h the filter ``Gaussian ∘ first difference``.
 
 z ≲ 2 is what a planted foot gives; a foot the keypoint clearly moves has z ≫ 3. The evidence factor of a foot
-is ``soft_below(z; z₀)`` (:func:`~.energy_contact.soft_below`: 1 below z₀/2, 0 above 1.5 z₀), applied to both of its
+is ``soft_below(z; z₀)`` (:func:`soft_below`: 1 below z₀/2, 0 above 1.5 z₀), applied to both of its
 points (toe, heel: COCO-17 has only the ankle). Frames whose keypoint confidence is below ``min_conf`` at t or t−1
 (occluded, out of view) carry no evidence (factor 1: the term is most useful where the keypoints say nothing).
 """
@@ -24,6 +24,14 @@ from .ground import _gauss
 
 #: COCO-17 indices of the left / right ankle keypoints
 ANKLES = (15, 16)
+
+
+def soft_below(x: np.ndarray, half: float) -> np.ndarray:
+    """1 below ``half/2``, 0 above ``1.5·half``, ½ at ``half``, a smoothstep (C¹) between: soft, but a fast foot or a
+    foot far above the ground gets exactly nothing (a long tail, e.g. ``1/(1 + (x/half)⁴)``, gave a swinging foot at
+    1 m/s a weight of 80 × the velocity cue's at w_c = 10⁴)."""
+    u = np.clip((1.5 * half - x) / half, 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u)
 
 
 def _filter_gain(sigma: float) -> float:
@@ -95,8 +103,6 @@ def keypoint_motion_z(kp2d, conf, ankles_world, R_w2c, t_w2c, K, sigma: float = 
 def evidence_factor(z: np.ndarray, z0: float) -> np.ndarray:
     """(T,4) factor of the foot points (left toe, left heel, right toe, right heel) from the ankles' z (T,2):
     ``soft_below(z; z₀)``, 1 where z is NaN (no evidence)."""
-    from .energy_contact import soft_below
-
     f = np.where(np.isfinite(z), soft_below(np.nan_to_num(z, nan=0.0), z0), 1.0)
     return np.repeat(f, 2, axis=1)
 

@@ -41,6 +41,7 @@ import numpy as np
 import torch
 
 from .banded import add_jt, band_products, diag_products, stencil
+from .contact_evidence import soft_below
 
 
 @dataclass
@@ -128,14 +129,6 @@ class ContactTerm:
     #: (T,4,3) unit rays from the camera centre to the init's foot points (world), when ``lateral`` < 1
     ray: Optional[torch.Tensor] = None
     info: Optional[dict] = None
-
-
-def soft_below(x: np.ndarray, half: float) -> np.ndarray:
-    """1 below ``half/2``, 0 above ``1.5·half``, ½ at ``half``, a smoothstep (C¹) between: soft, but a fast foot or a
-    foot far above the ground gets exactly nothing (a long tail, e.g. ``1/(1 + (x/half)⁴)``, gave a swinging foot at
-    1 m/s a weight of 80 × the velocity cue's at w_c = 10⁴)."""
-    u = np.clip((1.5 * half - x) / half, 0.0, 1.0)
-    return u * u * (3.0 - 2.0 * u)
 
 
 def contact_probability(feet: np.ndarray, speed: np.ndarray, fps: float, ground_spec, cfg: ContactEnergyConfig):
