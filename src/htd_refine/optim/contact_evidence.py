@@ -19,9 +19,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..conventions import project, world_to_camera
-from .ground import _gauss
-
 #: COCO-17 indices of the left / right ankle keypoints
 ANKLES = (15, 16)
 
@@ -68,6 +65,10 @@ def keypoint_motion_z(kp2d, conf, ankles_world, R_w2c, t_w2c, K, sigma: float = 
     (3,3). ``planted`` (T,2) bool (the init's planted frames per foot): the noise scale is then the filtered
     residual's own robust scale there (Rayleigh: median ‖r̄‖ / 1.1774, confidence-normalised; at least the white
     model's), which also covers a keypoint's temporally correlated error (a detector's errors are not white)."""
+    # imported here: energy_contact (imported with RefineConfig) imports this module for soft_below
+    from ..conventions import project, world_to_camera
+    from .ground import _gauss
+
     kp = np.asarray(kp2d, np.float64)[:, ANKLES]
     c = np.asarray(conf, np.float64)[:, ANKLES]
     X = np.asarray(ankles_world, np.float64)
