@@ -169,6 +169,9 @@ def test_dead_zone_residual_gives_the_energy_and_its_gradient():
 
     v2 = torch.tensor([0.0, 0.01**2, 0.05**2, 0.2**2], dtype=F64)
     assert torch.allclose(_rho(v2, None, 0.05), torch.tensor([0.0, 0.0, 0.0, 0.15**2], dtype=F64))
+    v = torch.zeros(3, dtype=F64, requires_grad=True)  # a foot at rest: a finite (zero) gradient, not 0·∞
+    _rho(v.square().sum()[None], None, 0.05).sum().backward()
+    assert torch.isfinite(v.grad).all()
     body = as_float64_body(SkeletonBody("smpl"))
     seq = make_walk(40, pose_noise=0.02)
     cues = exact_cues(SkeletonBody("smpl"), seq)

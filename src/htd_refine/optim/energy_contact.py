@@ -266,7 +266,7 @@ def _rho(v2: torch.Tensor, sigma: Optional[float], dead: Optional[float] = None)
     """Penalty of a squared speed v² ((m/s)²): v² itself, Cauchy's ``σ² log(1 + v²/σ²)``, or with a dead zone
     ``max(0, v − v_d)²`` (``dead`` = v_d; it takes precedence)."""
     if dead is not None:
-        return (v2.clamp(min=0.0).sqrt() - dead).clamp(min=0.0).square()
+        return (v2.clamp(min=1e-30).sqrt() - dead).clamp(min=0.0).square()  # 1e-30: no 0·∞ gradient at rest
     return v2 if sigma is None else sigma * sigma * torch.log1p(v2 / (sigma * sigma))
 
 
