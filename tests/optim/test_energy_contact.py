@@ -191,3 +191,16 @@ def test_dead_zone_residual_gives_the_energy_and_its_gradient():
     Es, g, _ = gn_system(prob, x, chunk=7)
     assert float(Es) == pytest.approx(float(E), rel=1e-10)
     assert float((2 * g - xr.grad).abs().max()) < 1e-8 * float(xr.grad.abs().max())
+
+
+def test_ground_tilt_limit_falls_back_to_a_level_plane():
+    """Planted feet on a 5° slope: the default fit keeps the slope, ``ground_tilt_deg=2`` a level plane."""
+    T = 60
+    rng = np.random.default_rng(0)
+    xz = rng.uniform(-1.0, 1.0, (T, 4, 2))
+    feet = np.stack((xz[..., 0], np.tan(np.radians(5.0)) * xz[..., 0], xz[..., 1]), -1)
+    speed = np.zeros((T, 4))
+    cfg = ContactEnergyConfig(1.0, 1.0)
+    _, g, _ = contact_probability(feet, speed, 30.0, "auto", cfg)
+    _, g2, _ = contact_probability(feet, speed, 30.0, "auto", replace(cfg, ground_tilt_deg=2.0))
+    assert abs(g.tilt_deg() - 5.0) < 0.5 and g2.tilt_deg() < 1e-6, (g.tilt_deg(), g2.tilt_deg())

@@ -88,6 +88,9 @@ class ContactEnergyConfig:
     #: v_d (m/s): a planted point's speed below v_d costs nothing, above it ``(v − v_d)²`` (None: ``v²``). A slow
     #: drift the keypoints carry (a heel rising over seconds, GVHMR demo 2) is left to them; a pop is still held
     dead_speed: Optional[float] = None
+    #: the largest tilt (degrees) of the term's fitted ground before it falls back to a level plane (a 7° fit to a
+    #: walk's few planted frames pulled its feet into a slope: docs/optimizer.md, round 4)
+    ground_tilt_deg: float = 10.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -140,7 +143,7 @@ def contact_probability(feet: np.ndarray, speed: np.ndarray, fps: float, ground_
     if ground_spec is not None and cfg.ground_weight:
         left, right = np.maximum(ps[:, 0], ps[:, 1]), np.maximum(ps[:, 2], ps[:, 3])
         per_foot = np.stack((left, left, right, right), 1)  # resolve_ground reads columns 0 and 2 (≥ 0.5: planted)
-        ground, info = resolve_ground(ground_spec, feet, per_foot, fps)
+        ground, info = resolve_ground(ground_spec, feet, per_foot, fps, cfg.ground_tilt_deg)
         if not info["used"]:
             ground = None
     ph = np.ones_like(ps)

@@ -70,8 +70,10 @@ def blended_lock(points: np.ndarray, p: np.ndarray, fps: float, release_speed: O
     return out
 
 
-def resolve_ground(spec, feet: np.ndarray, p_feet: np.ndarray, fps: float) -> tuple[Optional[Ground], dict]:
-    """(ground or None, info). ``spec``: "auto", None / "none", a number (level height, m) or a :class:`Ground`."""
+def resolve_ground(spec, feet: np.ndarray, p_feet: np.ndarray, fps: float,
+                   max_tilt_deg: float = 10.0) -> tuple[Optional[Ground], dict]:
+    """(ground or None, info). ``spec``: "auto", None / "none", a number (level height, m) or a :class:`Ground`;
+    "auto": a fitted plane tilted at most ``max_tilt_deg`` (else level)."""
     if spec is None or (isinstance(spec, str) and spec.lower() == "none"):
         return None, {"method": "none", "used": False}
     if isinstance(spec, Ground):
@@ -82,7 +84,7 @@ def resolve_ground(spec, feet: np.ndarray, p_feet: np.ndarray, fps: float) -> tu
         # motion it must rest on at least 1 % of the foot-frames, not on ten slow moments of a swing (a 10,000-
         # frame walk with 21 such frames got a ground 4 cm above its true floor and a third of its frames raised).
         least = max(10, int(np.ceil(MIN_PLANTED_SHARE * planted.size)))
-        g = fit_ground(feet, fps, planted=planted, min_points=least)
+        g = fit_ground(feet, fps, planted=planted, min_points=least, max_tilt_deg=max_tilt_deg)
     else:
         try:
             h = float(spec)
