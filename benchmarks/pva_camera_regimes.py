@@ -39,14 +39,17 @@ TITLES = {
     "htd_refine": "full",
 }
 INIT_TITLES = {"tram": "TRAM-like", "gvhmr": "GVHMR-like", "human3r": "Human3R-like"}
+#: model flags -> predict_cues(gate=...): #gate the default "camera", #gate0 it without its tolerance, #gate1 round
+#: 2's "full-share", #gateadapt round 3's opt-in "adaptive", #gatecont round 4's "continuous", #gateall "all"
+GATE_FLAGS = {"gate": "camera", "gate0": "camera", "gate1": "full-share", "gateadapt": "adaptive",
+              "gatecont": "continuous", "gateall": "all"}
 
 
 def run_one(
     test, model: str, seed: int, regimes, inits, iters: int, max_frames: int, source: str, methods=METHODS
 ) -> dict:
     """One seed of one model; ``MODEL#noconf`` = that model with its vel_conf / acc_conf dropped (all ones),
-    ``MODEL#gate`` / ``MODEL#gate1`` / ``MODEL#gateall`` = with ``predict_cues(gate="camera" | "full-share" | "all")``
-    (htd_refine.cues.gate; ``#gate1`` is round 2's gate, ``#gate0`` round 3's without its tolerance)."""
+    ``MODEL#<flag>`` of :data:`GATE_FLAGS` = with that ``predict_cues(gate=...)`` (htd_refine.cues.gate)."""
     import htd_refine.bench.task as task
     from htd_refine.bench.runner import BenchConfig, run_benchmark
     from htd_refine.cues.predict import predict_cues
@@ -56,9 +59,8 @@ def run_one(
         task.load_pva_predictor = lambda: (
             lambda seq, path, **kw: predict_cues(seq, path, **kw).replace(vel_conf=None, acc_conf=None)
         )
-    elif flag in ("gate", "gate0", "gate1", "gateadapt", "gateall"):  # the cue gates of htd_refine.cues.gate
-        how = {"gate": "camera", "gate0": "camera", "gate1": "full-share", "gateadapt": "adaptive",
-               "gateall": "all"}[flag]
+    elif flag in GATE_FLAGS:  # the cue gates of htd_refine.cues.gate
+        how = GATE_FLAGS[flag]
         if flag == "gate0":  # round 3's carried-share gate without its tolerance (measured on the way)
             import htd_refine.cues.gate as gate_module
 
@@ -67,7 +69,7 @@ def run_one(
             lambda seq, path, **kw: predict_cues(seq, path, **{**kw, "gate": how})
         )
     elif flag:
-        raise SystemExit(f"unknown model flag #{flag} (known: #noconf, #gate, #gate0, #gate1, #gateadapt, #gateall)")
+        raise SystemExit(f"unknown model flag #{flag} (known: #noconf, #{', #'.join(GATE_FLAGS)})")
     else:
         task.load_pva_predictor = lambda: predict_cues
 
@@ -89,6 +91,37 @@ def run_one(
         progress=False,
     )
     return run_benchmark(test, [], cfg)
+
+
+def test_pool(args) -> list:
+    """The test clips of ``args`` (``--subsets``, ``--max-clips``, ``--cached-only``, ``--min-frames``), uncropped."""
+    from htd_refine.bench.gt_cache import load_gt_pool
+
+    if not args.cached_only:
+        return load_gt_pool(args.mocap, args.subsets, args.max_clips, progress=False)
+    pool = [g for g in load_gt_pool(args.mocap, args.subsets, None, progress=False, cached_only=True)
+            if g.num_frames >= args.min_frames]
+    if len(pool) > args.max_clips:  # spread evenly over the sorted list, as load_gt_pool's max_clips
+        pool = [pool[int(i)] for i in np.linspace(0, len(pool) - 1, args.max_clips).round()]
+    return pool
+
+
+def crop_clip(gt, max_frames: int, where: str):
+    """``max_frames`` frames of a clip: the central ones (the benchmark's own crop), the first or the last."""
+    from dataclasses import replace
+
+    from htd_refine.bench.runner import crop_gt
+
+    T = gt.num_frames
+    if where == "center" or T <= max_frames:
+        return crop_gt(gt, max_frames)
+    s = 0 if where == "head" else T - max_frames
+    keys = ("global_orient", "body_pose", "transl", "joints", "coco17", "feet")
+    out = replace(gt, name=f"{gt.name}[{s}:{s + max_frames}]",
+                  **{k: np.asarray(getattr(gt, k))[s : s + max_frames] for k in keys})
+    if hasattr(gt, "subset"):
+        out.subset = gt.subset
+    return out
 
 
 def cell(res: dict, init: str, regime: str, source: str, method: str, metric: str) -> float:
@@ -226,9 +259,19 @@ def main(argv=None) -> int:
     ap.add_argument("--models", nargs="+", default=["shipped"], help="'shipped' or model files")
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
     ap.add_argument("--regimes", default="all", help="'all' or a comma list of htd_refine.bench.scenes.CAMERA_REGIMES")
-    ap.add_argument("--inits", default="tram,gvhmr,human3r")
+    ap.add_argument("--inits", default="tram,gvhmr,human3r",
+                    help="presets, or 'PRESET*k': its per-frame noise times k (htd_refine.bench.init_variants)")
     ap.add_argument("--camera-source", default="exact")
     ap.add_argument("--max-clips", type=int, default=3)
+    ap.add_argument("--subsets", nargs="+", default=["cmu_131_bvh"],
+                    help="mocap folders of the test clips (cmu_131_bvh: the one no PVA-Net trained on; any other is "
+                    "PVA-Net training data, i.e. clips a gate's constants were not read off, with optimistic cues)")
+    ap.add_argument("--cached-only", action="store_true",
+                    help="only clips whose retargeted ground truth is cached (no retargeting), at least --min-frames "
+                    "long, at most --max-clips of them in all")
+    ap.add_argument("--min-frames", type=int, default=150, help="with --cached-only: the shortest clip taken")
+    ap.add_argument("--crop", choices=("center", "head", "tail"), default="center",
+                    help="which --max-frames frames of a longer clip (center: the regime table's)")
     ap.add_argument("--max-frames", type=int, default=150)
     ap.add_argument("--iters", type=int, default=300)
     ap.add_argument(
@@ -250,7 +293,6 @@ def main(argv=None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from htd_refine.bench.gt_cache import load_gt_pool
     from htd_refine.bench.scenes import CAMERA_REGIMES, HELD_OUT_REGIMES
 
     if not os.path.isdir(args.mocap):
@@ -279,13 +321,15 @@ def main(argv=None) -> int:
                 )
             )
         return 0
-    inits = [i for i in args.inits.split(",") if i]
+    from htd_refine.bench.init_variants import register_init_variants
+
+    inits = register_init_variants([i for i in args.inits.split(",") if i])
     methods = [m for m in args.methods.split(",") if m]
     missing = [m for m in ("init", "htd_wo_vel_acc", "htd_refine") if m not in methods]
     if missing:
         print(f"--methods must include {missing} (the checks compare them)", file=sys.stderr)
         return 2
-    test = load_gt_pool(args.mocap, ["cmu_131_bvh"], args.max_clips, progress=False)
+    test = [crop_clip(g, args.max_frames, args.crop) for g in test_pool(args)]
     command = "python benchmarks/pva_camera_regimes.py " + shlex.join(sys.argv[1:] if argv is None else argv)
     machine = (f"{platform.machine()} {os.cpu_count()} CPU cores, torch {torch.__version__}, 1 thread, "
                f"load {os.getloadavg()[0]:.1f}")
