@@ -94,13 +94,15 @@ def run_one(
 
 
 def test_pool(args) -> list:
-    """The test clips of ``args`` (``--subsets``, ``--max-clips``, ``--cached-only``, ``--min-frames``), uncropped."""
+    """The test clips of ``args`` (``--subsets``, ``--max-clips``, ``--cached-only``, ``--min-frames``, ``--clips``),
+    uncropped."""
     from htd_refine.bench.gt_cache import load_gt_pool
 
+    keep = (lambda g: True) if not getattr(args, "clips", None) else (lambda g: g.name in args.clips)
     if not args.cached_only:
-        return load_gt_pool(args.mocap, args.subsets, args.max_clips, progress=False)
+        return [g for g in load_gt_pool(args.mocap, args.subsets, args.max_clips, progress=False) if keep(g)]
     pool = [g for g in load_gt_pool(args.mocap, args.subsets, None, progress=False, cached_only=True)
-            if g.num_frames >= args.min_frames]
+            if g.num_frames >= args.min_frames and keep(g)]
     if len(pool) > args.max_clips:  # spread evenly over the sorted list, as load_gt_pool's max_clips
         pool = [pool[int(i)] for i in np.linspace(0, len(pool) - 1, args.max_clips).round()]
     return pool
@@ -270,6 +272,8 @@ def main(argv=None) -> int:
                     help="only clips whose retargeted ground truth is cached (no retargeting), at least --min-frames "
                     "long, at most --max-clips of them in all")
     ap.add_argument("--min-frames", type=int, default=150, help="with --cached-only: the shortest clip taken")
+    ap.add_argument("--clips", nargs="+", default=None, metavar="NAME",
+                    help="only these clips (names as printed, without the crop), e.g. to pin a --cached-only pool")
     ap.add_argument("--crop", choices=("center", "head", "tail"), default="center",
                     help="which --max-frames frames of a longer clip (center: the regime table's)")
     ap.add_argument("--max-frames", type=int, default=150)
@@ -354,7 +358,7 @@ def main(argv=None) -> int:
         out["models"][model] = {
             "runs": [
                 {k: v for k, v in r.items() if k != "_meta"}
-                | {"_meta": {"gt_feet": r["_meta"].get("gt_feet"), "wall_time_s": r["_meta"].get("wall_time_s")}}
+                | {"_meta": {k: r["_meta"].get(k) for k in ("gt_feet", "wall_time_s", "per_clip")}}
                 for r in runs
             ],
             "checks": checks,

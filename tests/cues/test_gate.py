@@ -130,3 +130,24 @@ def test_adaptive_gate_uses_round_2s_gate_for_a_smooth_init_and_the_tolerant_one
     rough_g = gate_cues(cues, "adaptive", rough, R, t0, FPS).meta["gate"]
     assert smooth_g["acc_gate"] == camera_share_gate(X, R, t0, FPS)[0] < 1.0  # round 2's, no tolerance
     assert "captured_share" in rough_g and rough_g["acc_gate"] >= smooth_g["acc_gate"]
+
+
+def test_adaptive_gate_leaves_a_barely_accelerating_camera_bit_identical():
+    from scipy.ndimage import gaussian_filter1d
+    from scipy.spatial.transform import Rotation
+
+    from htd_refine.cues.gate import NEGLIGIBLE_CUT, camera_share_gate, gate_cues
+
+    X, _, _, rng = _scene()
+    T = len(X)
+    t0 = np.zeros((T, 3))
+    drift = gaussian_filter1d(rng.normal(size=(T, 3)), 10.0, axis=0)  # a slow, smoothed camera wobble
+    R = Rotation.from_rotvec(np.deg2rad(0.3) * drift / drift.std()).as_matrix()
+    g_full = camera_share_gate(X, R, t0, FPS)[0]
+    assert 1.0 - NEGLIGIBLE_CUT <= g_full < 1.0  # round 2's gate would nudge the weight
+    cues = Cues(fps=FPS, acc=np.zeros((T, 17, 3), np.float32) + 1e-3)
+    out = gate_cues(cues, "adaptive", X, R, t0, FPS)
+    assert out.acc_conf is None and np.array_equal(out.acc, cues.acc) and out.meta["gate"]["acc_gate"] == 1.0
+    shake = gaussian_filter1d(rng.normal(size=(T, 3)), 1.5, axis=0)  # a real shake is still cut
+    Rs = Rotation.from_rotvec(np.deg2rad(0.4) * shake / shake.std()).as_matrix()
+    assert gate_cues(cues, "adaptive", X, Rs, t0, FPS).meta["gate"]["acc_gate"] < 1.0 - NEGLIGIBLE_CUT

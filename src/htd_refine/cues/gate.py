@@ -123,6 +123,11 @@ def camera_share_gate(joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarr
     return g, {**info, "acc_gate": g}
 
 
+#: "adaptive": an acceleration weight this close to 1 is 1. Why: a cut under 1 % moves nothing that matters, and a
+#: camera that barely accelerates (the real GVHMR demos' roots-recovered, smoothed camera: 0.998) then leaves the
+#: cues — and the refined output — bit-identical to a tripod's. Every hand-held, pan and orbit clip of the benchmarks
+#: is cut by more (pan 0.91-0.94, orbit 0.94-0.97 with round 2's gate), so none of their figures moves.
+NEGLIGIBLE_CUT = 0.01
 #: m/s²: an init whose high-passed acceleration is above this is "rough" (the simulated Human3R-like inits: 80-112;
 #: TRAM-like 20-32, GVHMR-like 3-15 on the benchmark's clips): E_A is its main smoother.
 ROUGH_INIT = 50.0
@@ -177,7 +182,8 @@ def gate_cues(cues, gate: str, joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c:
     """``cues`` with the gates of ``gate`` applied (``predict_cues(gate=...)`` and the stream, one rule):
     "off" (unchanged); "camera" / "full-share": a camera-frame model's ``acc_conf`` times
     :func:`camera_share_gate` (with / without the share its cue carries); "adaptive": "full-share" for an init
-    whose :func:`init_roughness` is at most :data:`ROUGH_INIT`, else "camera"; a camera-aware model
+    whose :func:`init_roughness` is at most :data:`ROUGH_INIT`, else "camera", a weight within
+    :data:`NEGLIGIBLE_CUT` of 1 taken as 1; a camera-aware model
     (``camera_aware``) left alone; "all": "camera" and both confidences times :func:`keypoint_gate` (needs
     ``kp2d`` (T,17,2) px, ``K``). ``joints_cam`` (T,17,3) m: the init's joints in the camera ``R_w2c`` (T,3,3),
     ``t_w2c`` (T,3) m the optimiser refines with."""
@@ -192,6 +198,8 @@ def gate_cues(cues, gate: str, joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c:
             info = {**info, "init_roughness": r}
             full = r <= ROUGH_INIT
         g_acc, ia = camera_share_gate(joints_cam, R_w2c, t_w2c, fps, acc_cue=None if full else cues.acc)
+        if gate == "adaptive" and g_acc >= 1.0 - NEGLIGIBLE_CUT:
+            g_acc = ia["acc_gate"] = 1.0
         info = {**info, **ia}
     return apply_gate(cues, g, info, g_acc)
 
