@@ -1,4 +1,4 @@
-"""Issue 27: ``refine --cue-gate`` reaches the cue options (default camera) and a bad value is refused (fast)."""
+"""Issue 27: ``refine --cue-gate`` reaches the cue options (default adaptive) and a bad value is refused (fast)."""
 from __future__ import annotations
 
 import argparse
@@ -15,11 +15,12 @@ def _parse(*argv):
     return vars(p.parse_args(["in.npz", "-o", "out.npz", *argv]))
 
 
-def test_cue_gate_default_camera_and_passed_through():
-    assert options_from_cli(_parse()).cues.gate == "camera"
+def test_cue_gate_default_adaptive_and_passed_through():
+    assert options_from_cli(_parse()).cues.gate == "adaptive"
+    assert options_from_cli(_parse("--cue-gate", "camera")).cues.gate == "camera"
     assert options_from_cli(_parse("--cue-gate", "off")).cues.gate == "off"
     assert options_from_cli(_parse("--cue-gate", "full-share")).cues.gate == "full-share"
-    assert options_from_cli({}).cues.gate == "camera"  # a batch item without the key: the default too
+    assert options_from_cli({}).cues.gate == "adaptive"  # a batch item without the key: the default too
     with pytest.raises(SystemExit):
         _parse("--cue-gate", "sometimes")
 

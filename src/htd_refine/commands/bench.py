@@ -125,8 +125,8 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--cue-gate",
         choices=("off", "camera", "full-share", "adaptive", "all"),
-        default="camera",
-        help="gates on the PVA-Net cues for --cues pva, as refine --cue-gate (default camera)",
+        default="adaptive",
+        help="gates on the PVA-Net cues for --cues pva, as refine --cue-gate (default adaptive)",
     )
     parser.add_argument(
         "--quick",

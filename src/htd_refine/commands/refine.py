@@ -163,13 +163,13 @@ def add_arguments(p) -> None:
         help="auto (PVA-Net on the input's 2D keypoints, else the keypoints alone), pva, none, or a cues npz",
     )
     p.add_argument("--pva-model", metavar="PATH", help="PVA-Net checkpoint (default: the shipped model)")
-    p.add_argument("--cue-gate", choices=("off", "camera", "full-share", "adaptive", "all"), default="camera",
-                   help="per-sequence gates on PVA-Net's vel/acc weights (docs/pva.md): camera = a camera-frame "
-                        "model's acceleration weighted down by the share of the camera's own acceleration its cue "
-                        "misses beyond the cue's own error (1 on a tripod and under gentle shake: the cues untouched); "
-                        "full-share = as if it missed all of it, no tolerance (round 2); adaptive = full-share for a "
-                        "smooth init, camera for a rough one; all = camera and also by how "
-                        "well the cues explain the keypoints' motion (default camera)")
+    p.add_argument("--cue-gate", choices=("off", "camera", "full-share", "adaptive", "all"), default="adaptive",
+                   help="per-sequence gates on PVA-Net's vel/acc weights (docs/pva.md): adaptive (default) = "
+                        "full-share for a smooth init (high-passed acceleration <= 50 m/s^2), camera for a rough one, "
+                        "a cut under 1 %% ignored; camera = a camera-frame model's acceleration weighted down by the "
+                        "share of the camera's own acceleration its cue misses beyond the cue's own error (1 on a "
+                        "tripod and under gentle shake); full-share = as if it missed all of it, no tolerance; "
+                        "all = camera and also by how well the cues explain the keypoints' motion; off = none")
     _add_solver_arguments(p)
     _add_camera_and_ground_arguments(p)
     p.add_argument("--report", metavar="JSON", help="write energies, history, timings")
