@@ -110,18 +110,19 @@ def main() -> None:
                     )
                 )
 
-            from htd_refine.cues.gate import camera_share_gate  # refine --cue-gate camera: its extra cost
+            from htd_refine.cues.gate import gate_cues  # refine --cue-gate: the gates' extra cost
 
-            acc = predict_from_keypoints(kp, conf, K, 30.0, model_path=mpath, device=str(dev), init_joints_cam=init,
-                                         R_w2c=R, t_w2c=tc).acc  # round 3's gate reads the share the cue carries
-            t_gate = _time(lambda: camera_share_gate(init, R, tc, 30.0, acc_cue=acc), args.repeats)
+            cues = predict_from_keypoints(kp, conf, K, 30.0, model_path=mpath, device=str(dev), init_joints_cam=init,
+                                          R_w2c=R, t_w2c=tc)
             t = _time(
                 lambda: predict_from_keypoints(
                     kp, conf, K, 30.0, model_path=mpath, device=str(dev), init_joints_cam=init, R_w2c=R, t_w2c=tc
                 ),
                 args.repeats,
             )
-            rows.append(("  + camera-share gate", 0, f"1x{L}", t + t_gate, L / (t + t_gate)))
+            for gate in ("adaptive", "camera"):  # adaptive: the default since round 4 of issue 27
+                t_gate = _time(lambda g=gate: gate_cues(cues, g, init, R, tc, 30.0), args.repeats)
+                rows.append((f"  + {gate} gate", 0, f"1x{L}", t + t_gate, L / (t + t_gate)))
 
         sizes = [("tiny", args.image_frames)] + ([] if args.skip_vitl else [("vit-l", args.vitl_frames)])
         for size, n in sizes:
