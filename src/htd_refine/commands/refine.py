@@ -166,7 +166,7 @@ def add_arguments(p) -> None:
     p.add_argument("--cue-gate", choices=("off", "camera", "full-share", "adaptive", "all"), default="adaptive",
                    help="per-sequence gates on PVA-Net's vel/acc weights (docs/pva.md): adaptive (default) = "
                         "full-share for a smooth init (high-passed acceleration <= 50 m/s^2), camera for a rough one, "
-                        "a cut under 1 %% ignored; camera = a camera-frame model's acceleration weighted down by the "
+                        "a cut under 2 %% ignored; camera = a camera-frame model's acceleration weighted down by the "
                         "share of the camera's own acceleration its cue misses beyond the cue's own error (1 on a "
                         "tripod and under gentle shake); full-share = as if it missed all of it, no tolerance; "
                         "all = camera and also by how well the cues explain the keypoints' motion; off = none")
