@@ -123,11 +123,11 @@ def camera_share_gate(joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarr
     return g, {**info, "acc_gate": g}
 
 
-#: "adaptive": an acceleration weight this close to 1 is 1. Why: a cut this small moves nothing that matters (a GVHMR-like
-#: demo on a still camera recovered from its roots, weight 0.989: MPJAE 1.352 -> 1.353), and a camera that barely
-#: accelerates (the real GVHMR demos' roots-recovered, smoothed camera: 0.998) then leaves the cues — and the refined
-#: output — bit-identical to a tripod's. Every hand-held, pan and orbit clip of the benchmarks' seeds 0-3 is cut by more
-#: (pan 0.91-0.94, orbit 0.92-0.979 with round 2's gate), so none of their figures moves.
+#: "adaptive": an acceleration weight this close to 1 is 1. Why: a cut this small moves nothing that matters (a
+#: GVHMR-like demo on a still camera recovered from its roots, weight 0.989: MPJAE 1.352 -> 1.353), and a camera
+#: that barely accelerates (the real GVHMR demos' roots-recovered, smoothed camera: 0.998) then leaves the cues —
+#: and the refined output — bit-identical to a tripod's. Every hand-held, pan and orbit clip of the CMU 131 regime
+#: tables (seeds 0-3) is cut by more (pan 0.91-0.94, orbit 0.92-0.979 with round 2's gate): none of them moves.
 NEGLIGIBLE_CUT = 0.02
 #: m/s²: an init whose high-passed acceleration is above this is "rough" (the simulated Human3R-like inits: 80-112;
 #: TRAM-like 20-32, GVHMR-like 3-15 on the benchmark's clips): E_A is its main smoother.
