@@ -54,6 +54,22 @@ def stature_betas(body, factor: float) -> np.ndarray:
     return b
 
 
+def floor_height(kind: str, gt, seq, body) -> float:
+    """The floor (m, world y) given to the floor evidence (``--floor-ground``; module docstring)."""
+    import torch
+
+    from htd_refine.body import pose_sequence
+    from htd_refine.metrics.feet import fit_ground
+
+    if kind == "zero":
+        return 0.0
+    if kind == "gt":  # a level plane through the true planted feet (the exact camera's world is the truth's)
+        return float(fit_ground(np.asarray(gt.feet, np.float64), float(gt.fps), level=True).height)
+    with torch.no_grad():
+        feet = pose_sequence(body, seq).feet.double().cpu().numpy()
+    return float(fit_ground(feet, float(seq.fps), level=True).height)
+
+
 def reshape_gt(gt, body, betas):
     """The GT motion re-posed with ``betas``, lifted so its lowest foot point keeps the original height."""
     import torch
@@ -100,6 +116,14 @@ def main(argv=None) -> int:
                          "where the camera is not recovered from the roots; default: the function's, off)")
     ap.add_argument("--floor-weight", type=float, default=None,
                     help="estimate_shape's floor_weight (share, in log, of the floor's depth error applied; default 1)")
+    ap.add_argument("--floor-ground", choices=("zero", "gt", "init"), default="zero",
+                    help="the floor height the floor evidence is given: zero (y = 0, the benchmark's floor: the clip's "
+                         "lowest foot point), gt (the ground a user would give: a level plane fitted to the true "
+                         "planted feet, what `refine --ground y=H` passes), init (optim/ground's robust plane fitted "
+                         "to the init's own planted feet)")
+    ap.add_argument("--height", choices=("off", "true"), default="off",
+                    help="true: the subject's true standing height given (estimate_shape(height=...), as "
+                         "`refine --height M`)")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
 
@@ -122,6 +146,7 @@ def main(argv=None) -> int:
     from htd_refine.metrics import aggregate, evaluate_motion
     from htd_refine.optim import RefineConfig, SolverConfig, refine
     from htd_refine.optim.shape import estimate_shape
+    from htd_refine.optim.shape_height import standing_height
 
     if not (a.mocap or data_dir() / "mocap").is_dir():
         print(
@@ -149,13 +174,18 @@ def main(argv=None) -> int:
                 for init in cfg.inits:
                     init_seq = simulate_init(gt, scene, init, cfg.seed, ci, body, source=a.camera_source)
                     cues = make_cues(gt, scene, init_seq, cfg, ci, ranges)
-                    est = estimate_shape(init_seq.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf, betas=None), body,
-                                         **({} if a.robust is None else {"robust": a.robust}),
-                                         **({} if a.depth_prior is None else {"depth_prior": a.depth_prior}),
-                                         **({} if a.floor is None else {"floor": a.floor == "on"}),
-                                         **({} if a.floor_weight is None else {"floor_weight": a.floor_weight}))
+                    s_in = init_seq.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf, betas=None)
+                    opts = {**({} if a.robust is None else {"robust": a.robust}),
+                            **({} if a.depth_prior is None else {"depth_prior": a.depth_prior})}
+                    fy = floor_height(a.floor_ground, gt, s_in, body)
+                    est = estimate_shape(s_in, body, **opts,
+                                         **({} if a.floor is None else {"floor": a.floor == "on", "floor_y": fy}),
+                                         **({} if a.floor_weight is None else {"floor_weight": a.floor_weight}),
+                                         **({"height": standing_height(body, b_true)} if a.height == "true" else {}))
                     L_est = bone_lengths(body, est.betas)
                     rel = np.abs(L_est / L_true - 1)
+                    rel2d = rel if a.floor != "on" else np.abs(bone_lengths(body, estimate_shape(s_in, body, **opts)
+                                                                           .betas) / L_true - 1)
                     g = _gt_dict(gt, scene)
                     d = per.setdefault(f"x{f:g}", {})
                     for m, betas in (("mean", None), ("true", b_true), ("estimated", est.betas)):
@@ -180,6 +210,8 @@ def main(argv=None) -> int:
                             "reason": est.reason,
                             "depth_factor": est.depth_factor,
                             "floor": est.floor,
+                            "floor_y": fy,
+                            "bone_err_mean_2d": float(rel2d.mean()),
                         }
                     )
                     note = f"; floor: {est.floor}" if est.floor else ""
@@ -205,6 +237,13 @@ def main(argv=None) -> int:
                                                      if "wa_mpjpe_estimated_over_true" in grp else ""))
     worst = max(r["bone_err_mean"] for r in rows)
     print(f"worst task's mean bone error {100 * worst:.2f} % (target 3 %)")
+    if a.floor == "on":  # tasks the floor evidence moved, against the 2D estimate (0.1 % either way is no change)
+        d = np.array([r["bone_err_mean"] - r["bone_err_mean_2d"] for r in rows])
+        out["floor_worse_better"] = [int((d > 1e-3).sum()), int((d < -1e-3).sum())]
+        print(f"floor evidence (ground {a.floor_ground}): worse / better than the 2D estimate "
+              f"{int((d > 1e-3).sum())} / {int((d < -1e-3).sum())} of {len(d)} tasks; 2D estimate's mean / worst "
+              f"{100 * np.mean([r['bone_err_mean_2d'] for r in rows]):.2f} / "
+              f"{100 * max(r['bone_err_mean_2d'] for r in rows):.2f} %")
     out["machine"] = {"loadavg": os.getloadavg(), "cpus": os.cpu_count(), "torch": torch.__version__, "threads": 1}
     print(f"machine: {out['machine']}")
     if a.json:

@@ -18,6 +18,16 @@ def add_body_arguments(p) -> None:
     p.add_argument("--coco-regressor", metavar="PATH", help="(17,V) COCO-17 joint regressor for SMPL bodies")
 
 
+def add_height_argument(p) -> None:
+    from ..optim.shape_height import HEIGHT_RANGE_M
+
+    lo, hi = HEIGHT_RANGE_M
+    p.add_argument("--height", type=_height_arg, default=None, metavar="M",
+                   help=f"the subject's standing height in metres ({lo}-{hi}): the body's stature is fixed to it, the "
+                        "other shape directions still come from the 2D keypoints (default: the whole shape from "
+                        "the keypoints where the input's shape cannot be used)")
+
+
 def add_runtime_arguments(p) -> None:
     p.add_argument("--device", default="cpu", help="torch device (cpu, cuda, cuda:1, ...)")
     p.add_argument(
@@ -185,6 +195,7 @@ def add_arguments(p) -> None:
     add_video_arguments(p)
     add_runtime_arguments(p)
     add_body_arguments(p)
+    add_height_argument(p)
 
 
 def _camera_smoothing(value):
@@ -194,6 +205,15 @@ def _camera_smoothing(value):
 
     try:
         return parse_camera_smoothing(value)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def _height_arg(value):
+    from ..optim.shape_height import check_height
+
+    try:
+        return check_height(value, "--height")
     except ValueError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
 

@@ -56,11 +56,16 @@ class ShapeEstimate:
     reason: str = ""
     depth_factor: float = 1.0  # the init's depth error the floor evidence found (2D factors divided by it)
     floor: str = ""  # what the floor evidence did (htd_refine.optim.shape_floor)
+    height_m: Optional[float] = None  # the standing height given by the user (htd_refine.optim.shape_height)
 
     def as_dict(self) -> dict:
         d = asdict(self)
         if not self.floor:  # the floor evidence was not asked for: the record as before it existed
-            d.pop("floor"), d.pop("depth_factor")
+            d.pop("floor")
+            if self.height_m is None:
+                d.pop("depth_factor")
+        if self.height_m is None:
+            d.pop("height_m")
         d["betas"] = None if self.betas is None else [float(v) for v in np.asarray(self.betas).reshape(-1)]
         return d
 
@@ -171,7 +176,7 @@ def _fit_betas(body, factors: dict, used: list, prior: float, robust: float = 0.
 
 def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: dict, used: list, prior: float,
                      robust: float, depth_prior: float, max_frames: int, max_depth_error: float,
-                     weight: float = 1.0) -> torch.Tensor:
+                     weight: float = 1.0, ground_y: float = 0.0) -> torch.Tensor:
     """The shape refitted to the 2D factors divided by the init's depth error that planted-foot rays meeting
     the floor y = 0 give (:mod:`.shape_floor`); ``b`` itself without that evidence (a camera recovered from
     the roots, no planted foot) or when it exceeds ``max_depth_error``. ``weight`` < 1 takes the factor to that
@@ -184,7 +189,7 @@ def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: di
     idx = np.unique(np.linspace(0, T - 1, min(T, max_frames)).round().astype(int))
     b0, rd = b, None
     for _ in range(2):  # the ray's ankle height and leg swing are the posed body's: measure again with the refit
-        rd = floor_depth(seq, body, idx, from_roots=camera_source(seq) == FROM_ROOTS, betas=b)
+        rd = floor_depth(seq, body, idx, from_roots=camera_source(seq) == FROM_ROOTS, betas=b, ground_y=ground_y)
         if rd is None:
             res.floor = "no floor evidence: the camera is recovered from the roots (it moves with the init's depth)"
             return b0
@@ -207,7 +212,7 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
                    min_bones: int = 6, bounds: tuple[float, float] = (0.8, 1.2), prior: float = 0.05,
                    max_frames: int = 600, deadband: float = 0.04, robust: float = 0.03,
                    depth_prior: float = 0.0, floor: bool = False, max_depth_error: float = 0.1,
-                   floor_weight: float = 1.0) -> ShapeEstimate:
+                   floor_weight: float = 1.0, floor_y: float = 0.0, height: Optional[float] = None) -> ShapeEstimate:
     """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
 
     seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``;
@@ -242,11 +247,16 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     if not getattr(body, "num_betas", 0):
         res.reason = "the body has no shape space"
         return res
-    if seq.kp2d is None:
+    if seq.kp2d is None and height is None:
         res.reason = "no 2D keypoints to measure the subject from"
         return res
-    factors, used = _bone_factors(seq, body, res, min_conf, min_px, min_frames, max_frames)
+    factors, used = ({}, []) if seq.kp2d is None else _bone_factors(seq, body, res, min_conf, min_px, min_frames,
+                                                                     max_frames)
     res.bone_factors = factors
+    if height is not None:  # the user's standing height fixes the size (htd_refine.optim.shape_height)
+        from .shape_height import estimate_with_height
+
+        return estimate_with_height(seq, body, res, height, factors, used, prior, robust, min_bones)
     if len(used) < min_bones:
         res.reason = (f"only {len(used)} of {len(BONES)} bones seen confidently in ≥ {min_frames} frames "
                       f"(need {min_bones})")
@@ -255,7 +265,7 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     b, L0 = _fit_betas(body, factors, used, prior, robust, depth_prior=depth_prior)
     if floor and bool(torch.isfinite(b).all()):
         b = _floor_corrected(seq, body, res, b, factors, used, prior, robust, depth_prior, max_frames, max_depth_error,
-                             floor_weight)
+                             floor_weight, ground_y=floor_y)
     if not bool(torch.isfinite(b).all()):
         res.reason = "the shape fit did not converge"
         return res
@@ -284,25 +294,31 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     return res
 
 
-def shape_for_input(seq, body):
-    """``(seq, message)``: ``seq`` with the body's own shape where the input's ``betas`` cannot be used.
+def shape_for_input(seq, body, height: Optional[float] = None):
+    """``(seq, message)``: ``seq`` with the body's own shape where the input's ``betas`` cannot be used, or
+    with its stature fixed to a given standing ``height`` (m; :mod:`.shape_height`).
 
     Inputs whose coefficients fit the body (or that carry none) are returned unchanged, with
-    message None. Otherwise the shape is estimated (:func:`estimate_shape`) and ``seq.betas``
-    replaced; the message says so in one line, or that the mean shape is used and why.
+    message None, unless a height is given. Otherwise the shape is estimated (:func:`estimate_shape`) and
+    ``seq.betas`` replaced; the message says so in one line, or that the mean shape is used and why.
     ``seq.meta['shape']`` records the estimate (the report and the output npz carry it).
     """
-    if seq.betas is None or betas_usable(body, seq.betas):
+    if height is None and (seq.betas is None or betas_usable(body, seq.betas)):
         return seq, None
-    n = np.asarray(seq.betas).size
-    src = f"the input's {n} {seq.family.upper()} shape coefficients do not fit the open body ({body.num_betas})"
-    est = estimate_shape(seq, body)
-    info = {"from": "estimated from 2D keypoints" if est.betas is not None else "mean shape", "input_betas": n,
-            **est.as_dict()}
-    seq = seq.replace(betas=est.betas, meta={**seq.meta, "shape": info,
-                                             "source_betas": np.asarray(seq.betas, np.float32).reshape(-1)})
+    n = 0 if seq.betas is None else np.asarray(seq.betas).size
+    src = "" if height is not None else (f"the input's {n} {seq.family.upper()} shape coefficients do not fit the "
+                                         f"open body ({body.num_betas})")
+    est = estimate_shape(seq, body, height=height)
+    how = "estimated from 2D keypoints" if height is None else f"stature from the given height {height:.3f} m"
+    info = {"from": how if est.betas is not None else "mean shape", "input_betas": n, **est.as_dict()}
+    meta = {**seq.meta, "shape": info}
+    if seq.betas is not None:
+        meta["source_betas"] = np.asarray(seq.betas, np.float32).reshape(-1)
+    seq = seq.replace(betas=est.betas, meta=meta)
     if est.betas is None:
         return seq, f"shape: {src}; the body's mean shape ({est.reason})"
+    if height is not None:
+        return seq, f"shape: {est.reason}: bone lengths x{est.stature:.3f} the mean"
     return seq, (f"shape: {src}; estimated from the 2D keypoints ({len(est.bone_factors)} bones over "
                  f"{est.frames} frames): bone lengths x{est.stature:.3f} the mean"
                  + (f", {est.reason}" if est.reason else ""))

@@ -56,8 +56,8 @@ def _rows(seq, body, rows: np.ndarray, betas: Optional[torch.Tensor] = None):
 
 def ray_depth_factor(seq, body, idx: np.ndarray, betas: Optional[torch.Tensor] = None, min_conf: float = 0.5,
                      speed: float = 0.25, min_frames: int = 10, min_share: float = 0.1,
-                     min_down_deg: float = 5.0) -> RayDepth:
-    """The init's depth error from planted-foot rays meeting the floor y = 0 (module docstring).
+                     min_down_deg: float = 5.0, ground_y: float = 0.0) -> RayDepth:
+    """The init's depth error from planted-foot rays meeting the floor y = ``ground_y`` (m, world; module docstring).
 
     ``betas``: the body posed with the init (None: the mean shape; the caller passes its 2D estimate, whose
     ankle height and leg swing are nearer the subject's). A frame of ``idx`` counts where its lower foot is planted: its
@@ -97,7 +97,8 @@ def ray_depth_factor(seq, body, idx: np.ndarray, betas: Optional[torch.Tensor] =
     c = camera_centres(R, t)
     down = -d_w[:, 1] / np.linalg.norm(d_w, axis=-1)
     ok &= (v < speed) & (down > np.sin(np.deg2rad(min_down_deg)))
-    lam = (ank_h - c[:, 1]) / np.where(ok, d_w[:, 1], -1.0)  # the camera-space depth where the ray meets it
+    # the camera-space depth where the ray meets the plane at the ankle's height above the floor
+    lam = (float(ground_y) + ank_h - c[:, 1]) / np.where(ok, d_w[:, 1], -1.0)
     ok &= lam > 0.1
     need = int(max(min_frames, np.ceil(min_share * n)))
     if ok.sum() < need:
@@ -110,9 +111,9 @@ def ray_depth_factor(seq, body, idx: np.ndarray, betas: Optional[torch.Tensor] =
     return res
 
 
-def floor_depth(seq, body, idx: np.ndarray, from_roots: bool, betas=None) -> Optional[RayDepth]:
+def floor_depth(seq, body, idx: np.ndarray, from_roots: bool, betas=None, ground_y: float = 0.0) -> Optional[RayDepth]:
     """:func:`ray_depth_factor` for a camera that is not recovered from the roots; None for one that is."""
-    return None if from_roots else ray_depth_factor(seq, body, idx, betas)
+    return None if from_roots else ray_depth_factor(seq, body, idx, betas, ground_y=ground_y)
 
 
 __all__ = ["RayDepth", "ray_depth_factor", "floor_depth", "ANKLES"]

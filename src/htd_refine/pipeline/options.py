@@ -38,6 +38,7 @@ class BodyOptions:
     kind: str = "skeleton"                     #: skeleton (the open body) | smpl | smplh | smplx
     model: Optional[PathLike] = None           #: SMPL-family model file (.npz/.pkl) for kind != skeleton
     coco_regressor: Optional[PathLike] = None  #: (17, V) COCO-17 joint regressor for SMPL bodies
+    height: Optional[float] = None             #: the subject's standing height (m): fixes the stature
 
 
 @dataclass(frozen=True)
@@ -120,7 +121,8 @@ def options_from_cli(o: Mapping[str, Any]) -> RefineOptions:
                        orig_size=tuple(size) if size else None, long_gaps=g("long_gaps", d.read.long_gaps),
                        camera=g("camera"), video=g("video"),
                        keypoints_from=g("keypoints_from", d.read.keypoints_from) or "auto")
-    body = BodyOptions(kind=g("body", d.body.kind), model=g("body_model"), coco_regressor=g("coco_regressor"))
+    body = BodyOptions(kind=g("body", d.body.kind), model=g("body_model"), coco_regressor=g("coco_regressor"),
+                       height=g("height"))
     cues = CueOptions(spec=g("cues", d.cues.spec), pva_model=g("pva_model"), gate=g("cue_gate", d.cues.gate))
     wo_both = bool(g("wo_vel_acc", False))
     solve = SolveOptions(solver=g("solver", d.solve.solver), iters=g("iters", d.solve.iters),

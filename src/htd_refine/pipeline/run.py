@@ -63,7 +63,7 @@ def _prepare(job: RefineJob, seqs, notes: _Log):
         seqs = [rebase_on_camera(s, cam, rest_pelvis(body, s.betas)) for s in seqs]
     seqs, kp_infos = keypoints_from_video(seqs, job.input, o.read.video, o.read.keypoints_from, body,
                                           progress=o.runtime.progress, log=notes)
-    shaped = [shape_for_input(s, body) for s in seqs]  # betas the body cannot use: the subject's shape from keypoints
+    shaped = [shape_for_input(s, body, height=o.body.height) for s in seqs]  # the subject's shape from keypoints
     return body, [s for s, _ in shaped], kp_infos, [m for _, m in shaped]
 
 

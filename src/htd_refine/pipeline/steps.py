@@ -56,6 +56,14 @@ def precheck(job: RefineJob) -> None:
 
         raise InputError(f"--latency {lat}: must be a positive number of seconds")
     check_device(o.runtime.device)
+    if o.body.height is not None:  # a library caller's RefineJob: the CLI's --height checks it when parsing
+        from ..core.errors import InputError
+        from ..optim.shape_height import check_height
+
+        try:
+            check_height(o.body.height, "height")
+        except ValueError as e:
+            raise InputError(str(e)) from None
     if o.cues.pva_model:
         from ..cues.pva.checkpoint import check_model_file  # builds the network it describes (meta device first)
 
