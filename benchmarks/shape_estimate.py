@@ -70,6 +70,22 @@ def floor_height(kind: str, gt, seq, body) -> float:
     return float(fit_ground(feet, float(seq.fps), level=True).height)
 
 
+def init_depth_error(gt, scene, seq, body) -> float:
+    """Median over frames of the init's in-camera pelvis depth / the truth's (the scene's camera): the depth error
+    the floor evidence should find (1 = exact)."""
+    import torch
+
+    from htd_refine.body import pose_sequence
+    from htd_refine.conventions import world_to_camera
+
+    with torch.no_grad():
+        p = pose_sequence(body, seq).joints[:, 0].double().cpu().numpy()
+    z_i = world_to_camera(p, np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64))[:, 2]
+    z_t = world_to_camera(np.asarray(gt.joints, np.float64)[:, 0], np.asarray(scene.R_w2c, np.float64),
+                          np.asarray(scene.t_w2c, np.float64))[:, 2]
+    return float(np.median(z_i / z_t))
+
+
 def reshape_gt(gt, body, betas):
     """The GT motion re-posed with ``betas``, lifted so its lowest foot point keeps the original height."""
     import torch
@@ -212,6 +228,7 @@ def main(argv=None) -> int:
                             "floor": est.floor,
                             "floor_y": fy,
                             "bone_err_mean_2d": float(rel2d.mean()),
+                            "true_depth_factor": init_depth_error(gt, scene, s_in, body),
                         }
                     )
                     note = f"; floor: {est.floor}" if est.floor else ""

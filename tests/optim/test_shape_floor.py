@@ -4,15 +4,13 @@ import numpy as np
 import pytest
 import torch
 
-from htd_refine.body import SkeletonBody, pose_sequence
-from htd_refine.conventions import SMPL_PARENTS, project, world_to_camera
+from htd_refine.conventions import SMPL_PARENTS
 from htd_refine.optim.camera import FROM_ROOTS
 from htd_refine.optim.shape import estimate_shape
 from htd_refine.optim.shape_floor import ray_depth_factor
-from htd_refine.sequence import MotionSequence
+from tests.helpers.shape_walk import floor_walk, too_far
 
 T = 120
-C = np.array([0.0, 1.5, 6.0])  # camera centre (m, world), looking along -z, 1.5 m above the floor
 
 
 def _bones(body, betas):
@@ -23,33 +21,12 @@ def _bones(body, betas):
 @pytest.fixture(scope="module")
 def walk():
     """A slow walk of a subject with stature coefficient 1.7, its lower foot on y = 0 in every frame, filmed by a
-    given camera; keypoints from the true body (1.5 px noise). Returns (true sequence with keypoints, body, betas)."""
-    from htd_refine.bench.retarget import synthetic_walk_params
-
-    rng = np.random.default_rng(3)
-    body = SkeletonBody("smplx")
-    go, bp, tr = synthetic_walk_params(T, 30.0, rng, speed_m_s=0.5, turn_deg_s=0.0)[:3]
-    b = np.zeros(body.num_betas, np.float32)
-    b[0] = 1.7
-    R = np.tile(np.diag([1.0, -1.0, -1.0]), (T, 1, 1))
-    t = -np.einsum("tij,j->ti", R, C)
-    K = np.array([[1200.0, 0, 540], [0, 1200, 960], [0, 0, 1]])
-    seq = MotionSequence(global_orient=go.astype(np.float32), body_pose=bp.astype(np.float32),
-                         transl=tr.astype(np.float32), R_w2c=R.astype(np.float32), t_w2c=t.astype(np.float32),
-                         K=K.astype(np.float32), fps=30.0, family="smplx", betas=b)
-    out = pose_sequence(body, seq)
-    lift = -out.feet[..., 1].min(dim=1).values.double().numpy()
-    seq = seq.replace(transl=(tr + lift[:, None] * np.array([0.0, 1.0, 0.0])).astype(np.float32))
-    cw = pose_sequence(body, seq).coco17.double().numpy()
-    uv = project(world_to_camera(cw, R, t), K)
-    kp = (uv + rng.normal(0, 1.5, uv.shape)).astype(np.float32)
-    return seq.replace(kp2d=kp, kp2d_conf=np.full((T, 17), 0.9, np.float32), betas=None), body, b
+    given camera (tests/helpers/shape_walk.py). Returns (true sequence with keypoints, body, betas)."""
+    return floor_walk(T)
 
 
 def _far(seq, body, factor):
-    """The init ``factor`` times too far along the camera rays (its 2D projection kept), camera unchanged."""
-    pel = pose_sequence(body, seq).joints[:, 0].double().numpy()
-    return seq.replace(transl=(seq.transl + (C + factor * (pel - C)) - pel).astype(np.float32))
+    return too_far(seq, body, factor)
 
 
 def test_rays_of_planted_feet_recover_a_biased_init_depth(walk):
@@ -100,3 +77,22 @@ def test_an_implausible_floor_depth_is_declined(walk):
     est = estimate_shape(far, body, floor=True)
     assert "not used" in est.floor and est.depth_factor == 1.0, est.floor
     np.testing.assert_array_equal(est.betas, estimate_shape(far, body).betas)
+
+
+def test_a_floor_given_above_y0_is_where_the_rays_meet_it():
+    """The whole scene 0.3 m higher (a world whose floor is y = 0.3, as `--ground y=0.3` says): with that floor the
+    rays give the init's 5 % depth error; taken for y = 0 they do not."""
+    seq, body, _ = floor_walk(T, floor_y=0.3)
+    far = too_far(seq, body, 1.05, floor_y=0.3)
+    right = ray_depth_factor(far, body, np.arange(T), floor_walk_betas(body), ground_y=0.3)
+    wrong = ray_depth_factor(far, body, np.arange(T), floor_walk_betas(body))
+    assert not right.reason and abs(right.factor / 1.05 - 1) < 0.005, right
+    assert wrong.reason or abs(wrong.factor / 1.05 - 1) > 0.05, wrong
+    est = estimate_shape(far, body, floor=True, floor_y=0.3)
+    assert abs(est.depth_factor - 1.05) < 0.02, est.floor
+
+
+def floor_walk_betas(body):
+    b = torch.zeros(body.num_betas)
+    b[0] = 1.7
+    return b
