@@ -64,7 +64,15 @@ def floor_height(kind: str, gt, seq, body) -> float:
     if kind == "zero":
         return 0.0
     if kind == "gt":  # a level plane through the true planted feet (the exact camera's world is the truth's)
-        return float(fit_ground(np.asarray(gt.feet, np.float64), float(gt.fps), level=True).height)
+        h = float(fit_ground(np.asarray(gt.feet, np.float64), float(gt.fps), level=True).height)
+        s = float(seq.meta.get("camera_scale", 1.0))  # a SLAM world: scaled by s about its first camera centre
+        if s != 1.0:
+            from htd_refine.conventions import camera_centres
+
+            c0 = float(camera_centres(np.asarray(seq.R_w2c, np.float64)[:1], np.asarray(seq.t_w2c, np.float64)[:1])
+                       [0, 1])
+            h = c0 + s * (h - c0)
+        return h
     with torch.no_grad():
         feet = pose_sequence(body, seq).feet.double().cpu().numpy()
     return float(fit_ground(feet, float(seq.fps), level=True).height)

@@ -89,6 +89,32 @@ def _bone_lengths(coco: torch.Tensor) -> torch.Tensor:
     return (coco[..., i, :] - coco[..., j, :]).norm(dim=-1)
 
 
+def _incam_rows(seq, idx: np.ndarray) -> Optional[dict]:
+    """``global_orient``/``transl`` of the HMR's camera-frame root (``meta['incam']``) at ``idx``, where the camera
+    is given (not recovered from the roots) and the record covers every frame; else None.
+
+    A given camera's world can be scaled against the subject (a monocular SLAM's metric scale, the benchmark's
+    ``--camera-source slam``: the whole layout ×0.7–1.3): the body placed through that world and camera is then
+    that much too far or near, which the bone factors would take for the subject's size. The camera-frame root
+    is the HMR's own depth. A camera recovered from the roots reproduces that root by construction (GVHMR):
+    the world path is kept there (unchanged results)."""
+    from .camera import FROM_ROOTS, camera_source
+
+    inc = seq.meta.get("incam")
+    if not isinstance(inc, dict) or camera_source(seq) == FROM_ROOTS:
+        return None
+    go, tr = inc.get("global_orient"), inc.get("transl")
+    T = seq.num_frames
+    if go is None or tr is None or np.shape(go) != (T, 3) or np.shape(tr) != (T, 3):
+        return None
+    go, tr = np.asarray(go, np.float32)[idx], np.asarray(tr, np.float32)[idx]
+    if not (np.isfinite(go).all() and np.isfinite(tr).all()):
+        return None
+    n = len(idx)
+    return {"global_orient": go, "transl": tr, "R_w2c": np.tile(np.eye(3, dtype=np.float32), (n, 1, 1)),
+            "t_w2c": np.zeros((n, 3), np.float32)}
+
+
 def _bone_factors(seq, body, res: ShapeEstimate, min_conf: float, min_px: float, min_frames: int,
                   max_frames: int) -> tuple[dict, list]:
     """Per bone, the median detected/projected length factor of the mean-shape body (bones seen in
@@ -101,9 +127,12 @@ def _bone_factors(seq, body, res: ShapeEstimate, min_conf: float, min_px: float,
     sub = seq.replace(**{k: np.asarray(getattr(seq, k))[idx] for k in ("global_orient", "body_pose", "transl", "R_w2c",
                                                                       "t_w2c", "kp2d", "kp2d_conf")},
                       K=np.asarray(seq.K)[idx] if np.ndim(seq.K) == 3 else seq.K, betas=None)
-    cw = pose_sequence(body, sub).coco17.detach().cpu().double().numpy()
-    R, t = np.asarray(sub.R_w2c, np.float64), np.asarray(sub.t_w2c, np.float64)
-    Jc = world_to_camera(cw, R, t)
+    inc = _incam_rows(seq, idx)
+    if inc is not None:  # the HMR's own camera-frame placement: a given camera's world scale does not enter
+        Jc = pose_sequence(body, sub.replace(**inc)).coco17.detach().cpu().double().numpy()
+    else:
+        cw = pose_sequence(body, sub).coco17.detach().cpu().double().numpy()
+        Jc = world_to_camera(cw, np.asarray(sub.R_w2c, np.float64), np.asarray(sub.t_w2c, np.float64))
     K = np.asarray(sub.K, np.float64)
     K = np.broadcast_to(K, (len(idx), 3, 3)) if K.ndim == 2 else K
     z = Jc[..., 2]
