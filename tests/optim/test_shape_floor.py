@@ -96,3 +96,26 @@ def floor_walk_betas(body):
     b = torch.zeros(body.num_betas)
     b[0] = 1.7
     return b
+
+
+def test_a_given_cameras_world_scale_is_not_taken_for_the_subjects_size(walk):
+    """A SLAM-like world 1.2x too large (camera path and the body placed through it scaled about the first camera):
+    with the HMR's camera-frame root in ``meta['incam']`` the estimate is the unscaled one; without it, the body
+    placed 1.2x too far makes the subject look 1.2x larger."""
+    from htd_refine.body.betas import rest_pelvis
+    from htd_refine.core.geometry import world_to_incam
+    from htd_refine.optim.scale import apply_scale
+
+    seq, body, b_true = walk
+    J0 = rest_pelvis(body, None)
+    go_c, tr_c = world_to_incam(seq.global_orient.astype(np.float64), seq.transl.astype(np.float64),
+                                seq.R_w2c.astype(np.float64), seq.t_w2c.astype(np.float64), J0)
+    incam = {"global_orient": np.asarray(go_c, np.float32), "transl": np.asarray(tr_c, np.float32)}
+    L = _bones(body, b_true)
+    ref = estimate_shape(seq, body)
+    big = apply_scale(seq.replace(meta={**seq.meta, "incam": incam}), J0, 1.2, "layout")
+    est = estimate_shape(big, body)
+    assert np.abs(_bones(body, est.betas) / L - 1).mean() < 0.02
+    np.testing.assert_allclose(est.betas, ref.betas, atol=1e-3)
+    bare = estimate_shape(big.replace(meta={k: v for k, v in big.meta.items() if k != "incam"}), body)
+    assert bare.stature > est.stature + 0.08, (bare.stature, est.stature)  # 1.2 x 1.11, bounded to 1.2
