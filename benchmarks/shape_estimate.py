@@ -145,6 +145,9 @@ def main(argv=None) -> int:
                          "lowest foot point), gt (the ground a user would give: a level plane fitted to the true "
                          "planted feet, what `refine --ground y=H` passes), init (optim/ground's robust plane fitted "
                          "to the init's own planted feet)")
+    ap.add_argument("--floor-deadband", type=float, default=None,
+                    help="estimate_shape's floor_deadband (a depth error the floor finds within +-it is not applied; "
+                         "default 0; refine uses optim.shape.FLOOR_DEADBAND with a given ground)")
     ap.add_argument("--height", choices=("off", "true"), default="off",
                     help="true: the subject's true standing height given (estimate_shape(height=...), as "
                          "`refine --height M`)")
@@ -205,6 +208,7 @@ def main(argv=None) -> int:
                     est = estimate_shape(s_in, body, **opts,
                                          **({} if a.floor is None else {"floor": a.floor == "on", "floor_y": fy}),
                                          **({} if a.floor_weight is None else {"floor_weight": a.floor_weight}),
+                                         **({} if a.floor_deadband is None else {"floor_deadband": a.floor_deadband}),
                                          **({"height": standing_height(body, b_true)} if a.height == "true" else {}))
                     L_est = bone_lengths(body, est.betas)
                     rel = np.abs(L_est / L_true - 1)

@@ -6,7 +6,7 @@ import torch
 
 from htd_refine.conventions import SMPL_PARENTS
 from htd_refine.optim.camera import FROM_ROOTS
-from htd_refine.optim.shape import estimate_shape
+from htd_refine.optim.shape import estimate_shape, shape_for_input
 from htd_refine.optim.shape_floor import ray_depth_factor
 from tests.helpers.shape_walk import floor_walk, too_far
 
@@ -119,3 +119,29 @@ def test_a_given_cameras_world_scale_is_not_taken_for_the_subjects_size(walk):
     np.testing.assert_allclose(est.betas, ref.betas, atol=1e-3)
     bare = estimate_shape(big.replace(meta={k: v for k, v in big.meta.items() if k != "incam"}), body)
     assert bare.stature > est.stature + 0.08, (bare.stature, est.stature)  # 1.2 x 1.11, bounded to 1.2
+
+
+def test_a_given_ground_makes_the_floor_evidence_the_default_for_a_given_camera(walk):
+    """shape_for_input (what refine runs) with ``--ground y=H`` and a given camera: an init 6 % too far is corrected
+    and the line says so; 2 % too far is inside the floor's dead band (the 2D estimate, bit for bit); a camera from
+    the roots, or no ground, is the 2D estimate."""
+    from htd_refine.optim.shape import FLOOR_DEADBAND
+
+    seq, body, b_true = walk
+    L = _bones(body, b_true)
+    gv = np.zeros(10, np.float32)  # coefficients of another model: the shape is estimated
+    far = _far(seq, body, 1.06).replace(betas=gv)
+    plain, _ = shape_for_input(far, body)
+    out, msg = shape_for_input(far, body, ground=0.0)
+    e_plain = np.abs(_bones(body, plain.betas) / L - 1).mean()
+    e_floor = np.abs(_bones(body, out.betas) / L - 1).mean()
+    assert e_floor < 0.02 < 0.04 < e_plain, (e_floor, e_plain)
+    assert "planted-foot rays meet the floor" in msg and msg.endswith("corrected"), msg
+    assert abs(out.meta["shape"]["depth_factor"] - 1.06) < 0.02
+    roots = far.replace(meta={**far.meta, "camera": FROM_ROOTS})
+    np.testing.assert_array_equal(shape_for_input(roots, body, ground=0.0)[0].betas,
+                                  shape_for_input(roots, body)[0].betas)
+    near = _far(seq, body, 1.0 + FLOOR_DEADBAND / 2).replace(betas=gv)
+    kept, msg = shape_for_input(near, body, ground=0.0)
+    np.testing.assert_array_equal(kept.betas, shape_for_input(near, body)[0].betas)
+    assert "dead band of the floor evidence" in kept.meta["shape"]["floor"] and "corrected" not in msg

@@ -45,6 +45,11 @@ BONES = (
 )
 
 
+#: the floor evidence's dead band with a given ground (:func:`shape_for_input`): tuned on the dev pool's seeds 0-2
+#: with the true floor and the exact camera (0-5 % tried; 3-5 % alike), seed 3 held out (docs/results.md)
+FLOOR_DEADBAND = 0.04
+
+
 @dataclass
 class ShapeEstimate:
     """Outcome of :func:`estimate_shape`: ``betas`` (None = keep the mean shape) and why."""
@@ -205,7 +210,7 @@ def _fit_betas(body, factors: dict, used: list, prior: float, robust: float = 0.
 
 def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: dict, used: list, prior: float,
                      robust: float, depth_prior: float, max_frames: int, max_depth_error: float,
-                     weight: float = 1.0, ground_y: float = 0.0) -> torch.Tensor:
+                     weight: float = 1.0, ground_y: float = 0.0, deadband: float = 0.0) -> torch.Tensor:
     """The shape refitted to the 2D factors divided by the init's depth error that planted-foot rays meeting
     the floor y = 0 give (:mod:`.shape_floor`); ``b`` itself without that evidence (a camera recovered from
     the roots, no planted foot) or when it exceeds ``max_depth_error``. ``weight`` < 1 takes the factor to that
@@ -232,6 +237,10 @@ def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: di
             return b0
         b = _fit_betas(body, {key: v / k**weight for key, v in factors.items()}, used, prior, robust,
                        depth_prior=depth_prior)[0]
+    if abs(k**weight - 1.0) < deadband:  # an HMR's usual depth error: the floor's own error is as large
+        res.floor = (f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}, within the "
+                     f"±{deadband:.0%} dead band of the floor evidence (the 2D estimate kept)")
+        return b0
     res.depth_factor = float(k**weight)
     res.floor = f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}"
     return b
@@ -241,7 +250,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
                    min_bones: int = 6, bounds: tuple[float, float] = (0.8, 1.2), prior: float = 0.05,
                    max_frames: int = 600, deadband: float = 0.04, robust: float = 0.03,
                    depth_prior: float = 0.0, floor: bool = False, max_depth_error: float = 0.1,
-                   floor_weight: float = 1.0, floor_y: float = 0.0, height: Optional[float] = None) -> ShapeEstimate:
+                   floor_weight: float = 1.0, floor_y: float = 0.0, floor_deadband: float = 0.0,
+                   height: Optional[float] = None) -> ShapeEstimate:
     """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
 
     seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``;
@@ -270,7 +280,13 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     says so); ``floor_weight``: the share of that depth error applied (in log). Not the default: it is only as
     good as the camera's pitch and the world's y = 0 being the floor the feet stand on, and with the camera
     recovered from the roots (GVHMR, the benchmark's default) it has no independent evidence (docs/results.md,
-    "Body shape").
+    "Body shape"). ``floor_y``: the floor's height (m, world y; the benchmark's y = 0 is its clip's lowest foot
+    point, up to 12 cm below where its feet stand). ``floor_deadband``: a depth error the floor finds within ±it is
+    not applied (the 2D estimate kept): with the true floor the rays measure the init's depth to ~1 % rms, an HMR's
+    usual error is ~2 %, so only the outliers are worth correcting (:func:`shape_for_input` uses
+    :data:`FLOOR_DEADBAND` with a given ground).
+    height: the subject's standing height (m), given by the user: the stature is fixed to it, the other shape
+    directions fitted to the keypoints (:mod:`.shape_height`); the floor, bounds and dead band do not apply.
     """
     res = ShapeEstimate()
     if not getattr(body, "num_betas", 0):
@@ -294,7 +310,7 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     b, L0 = _fit_betas(body, factors, used, prior, robust, depth_prior=depth_prior)
     if floor and bool(torch.isfinite(b).all()):
         b = _floor_corrected(seq, body, res, b, factors, used, prior, robust, depth_prior, max_frames, max_depth_error,
-                             floor_weight, ground_y=floor_y)
+                             floor_weight, ground_y=floor_y, deadband=floor_deadband)
     if not bool(torch.isfinite(b).all()):
         res.reason = "the shape fit did not converge"
         return res
@@ -323,9 +339,14 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     return res
 
 
-def shape_for_input(seq, body, height: Optional[float] = None):
+def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[float] = None):
     """``(seq, message)``: ``seq`` with the body's own shape where the input's ``betas`` cannot be used, or
     with its stature fixed to a given standing ``height`` (m; :mod:`.shape_height`).
+
+    ``ground``: a floor height the user gave (m, world y; ``refine --ground y=H``). With it and a camera that is
+    given (not recovered from the roots), the estimate takes the floor evidence (:func:`estimate_shape`
+    ``floor=True``, dead band :data:`FLOOR_DEADBAND`): planted-foot rays meeting that floor correct an init whose
+    depth is off by more than an HMR's usual error. Without either, the 2D estimate (as before).
 
     Inputs whose coefficients fit the body (or that carry none) are returned unchanged, with
     message None, unless a height is given. Otherwise the shape is estimated (:func:`estimate_shape`) and
@@ -337,7 +358,13 @@ def shape_for_input(seq, body, height: Optional[float] = None):
     n = 0 if seq.betas is None else np.asarray(seq.betas).size
     src = "" if height is not None else (f"the input's {n} {seq.family.upper()} shape coefficients do not fit the "
                                          f"open body ({body.num_betas})")
-    est = estimate_shape(seq, body, height=height)
+    floor = {}
+    if height is None and ground is not None and np.isfinite(ground):
+        from .camera import FROM_ROOTS, camera_source
+
+        if camera_source(seq) != FROM_ROOTS:
+            floor = {"floor": True, "floor_y": float(ground), "floor_deadband": FLOOR_DEADBAND}
+    est = estimate_shape(seq, body, height=height, **floor)
     how = "estimated from 2D keypoints" if height is None else f"stature from the given height {height:.3f} m"
     info = {"from": how if est.betas is not None else "mean shape", "input_betas": n, **est.as_dict()}
     meta = {**seq.meta, "shape": info}
@@ -350,7 +377,8 @@ def shape_for_input(seq, body, height: Optional[float] = None):
         return seq, f"shape: {est.reason}: bone lengths x{est.stature:.3f} the mean"
     return seq, (f"shape: {src}; estimated from the 2D keypoints ({len(est.bone_factors)} bones over "
                  f"{est.frames} frames): bone lengths x{est.stature:.3f} the mean"
-                 + (f", {est.reason}" if est.reason else ""))
+                 + (f", {est.reason}" if est.reason else "")
+                 + (f"; {est.floor}, corrected" if est.floor and est.depth_factor != 1.0 else ""))
 
 
 def shape_fields(seq) -> dict:
