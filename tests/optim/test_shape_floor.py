@@ -121,8 +121,8 @@ def test_a_given_cameras_world_scale_is_not_taken_for_the_subjects_size(walk):
     assert bare.stature > est.stature + 0.08, (bare.stature, est.stature)  # 1.2 x 1.11, bounded to 1.2
 
 
-def test_a_given_ground_makes_the_floor_evidence_the_default_for_a_given_camera(walk):
-    """shape_for_input (what refine runs) with ``--ground y=H`` and a given camera: an init 6 % too far is corrected
+def test_a_known_ground_brings_the_floor_evidence_for_a_given_camera(walk):
+    """shape_for_input with a known ground (opt-in) and a given camera: an init 6 % too far is corrected
     and the line says so; 2 % too far is inside the floor's dead band (the 2D estimate, bit for bit); a camera from
     the roots, or no ground, is the 2D estimate."""
     from htd_refine.optim.shape import FLOOR_DEADBAND

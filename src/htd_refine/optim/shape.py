@@ -45,8 +45,8 @@ BONES = (
 )
 
 
-#: the floor evidence's dead band with a given ground (:func:`shape_for_input`): tuned on the dev pool's seeds 0-2
-#: with the true floor and the exact camera (0-5 % tried; 3-5 % alike), seed 3 held out (docs/results.md)
+#: the floor evidence's dead band with a known ground (:func:`shape_for_input`, opt-in): tuned on the dev pool's
+#: seeds 0-2 with the true floor and the exact camera (0-5 % tried; 3-5 % alike), seed 3 held out (docs/results.md)
 FLOOR_DEADBAND = 0.04
 
 
@@ -343,10 +343,13 @@ def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[
     """``(seq, message)``: ``seq`` with the body's own shape where the input's ``betas`` cannot be used, or
     with its stature fixed to a given standing ``height`` (m; :mod:`.shape_height`).
 
-    ``ground``: a floor height the user gave (m, world y; ``refine --ground y=H``). With it and a camera that is
-    given (not recovered from the roots), the estimate takes the floor evidence (:func:`estimate_shape`
-    ``floor=True``, dead band :data:`FLOOR_DEADBAND`): planted-foot rays meeting that floor correct an init whose
-    depth is off by more than an HMR's usual error. Without either, the 2D estimate (as before).
+    ``ground``: **opt-in** (library only; ``refine`` does not pass it): a known floor height (m, world y). With it
+    and a camera that is given (not recovered from the roots), the estimate takes the floor evidence
+    (:func:`estimate_shape` ``floor=True``, dead band :data:`FLOOR_DEADBAND`): planted-foot rays meeting that floor
+    correct an init whose depth is off by more than an HMR's usual error. Not refine's default with
+    ``--ground y=H``: on the dev pool with the true floor it cut every seed's worst clip with the exact camera
+    but not to 3 %, and with a SLAM camera (1° of rotation drift) it made more tasks worse than better
+    (docs/results.md, *Body shape*).
 
     Inputs whose coefficients fit the body (or that carry none) are returned unchanged, with
     message None, unless a height is given. Otherwise the shape is estimated (:func:`estimate_shape`) and
