@@ -4,7 +4,8 @@
 at the init's depth. An HMR's depth is off by a few per cent (the dev pool's worst clip of seed 2: 5.4 % too
 far), and every 2D bone factor is off by the same ratio: from the image alone a far init and a tall subject
 look the same. Where the camera is metric and placed in a world whose floor is y = 0, the ray through a
-planted ankle keypoint meets the plane at the ankle's height above the floor at a metric point; its depth
+planted ankle keypoint meets the plane (or the floor ``ground_y`` a user knows) at the ankle's height above the
+floor at a metric point; its depth
 against the init's ankle depth is the init's depth error (:func:`ray_depth_factor`), independent of it.
 
 **Opt-in** (``estimate_shape(floor=True)``, ``benchmarks/shape_estimate.py --floor on``), and only for a camera
