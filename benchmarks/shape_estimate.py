@@ -2,6 +2,14 @@
 
     PYTHONPATH=src python benchmarks/shape_estimate.py --json /tmp/shape.json
     PYTHONPATH=src python benchmarks/shape_estimate.py --max-clips 2 --statures 0.9,1.1 --inits tram,gvhmr
+    # round 4 (docs/results.md, "Body shape"): the floor evidence at the true floor, a SLAM world, a given height
+    PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S \
+        --camera-source exact|slam --floor on --floor-ground gt [--floor-deadband 0.04]
+    PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S --height true
+
+With ``--floor on`` each task's row also holds the 2D estimate's error (``bone_err_mean_2d``), the floor given
+(``floor_y``) and the init's true in-camera pelvis depth error (``true_depth_factor``), and the tasks the floor
+evidence made worse / better are counted.
 
 For every dev-pool test clip (``htd-refine bench``'s default subsets), each stature factor (the
 subject's bone lengths × 0.9 / × 1.1 the open body's mean: its ``stature`` shape coefficient set so
