@@ -3,7 +3,7 @@
     PYTHONPATH=src python benchmarks/shape_estimate.py --json /tmp/shape.json
     PYTHONPATH=src python benchmarks/shape_estimate.py --max-clips 2 --statures 0.9,1.1 --inits tram,gvhmr
     # round 4 (docs/results.md, "Body shape"): the floor evidence at the true floor, a SLAM world, a given height
-    PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S \
+    PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S
         --camera-source exact|slam --floor on --floor-ground gt [--floor-deadband 0.04]
     PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S --height true
 
