@@ -36,14 +36,7 @@ import torch
 
 from ..body.betas import betas_apply
 from ..conventions import project, world_to_camera
-
-#: COCO-17 index pairs measured (both ends must be confident).
-BONES = (
-    (5, 7), (7, 9), (6, 8), (8, 10),        # upper arms, forearms
-    (11, 13), (13, 15), (12, 14), (14, 16),  # thighs, shins
-    (5, 6), (11, 12), (5, 11), (6, 12),      # shoulder width, hip width, torso sides
-)
-
+from .shape_bones import BONES, _bone_lengths, _rest_coco
 
 #: the floor evidence's dead band with a known ground (:func:`shape_for_input`, opt-in): tuned on the dev pool's
 #: seeds 0-2 with the true floor and the exact camera (0-5 % tried; 3-5 % alike), seed 3 held out (docs/results.md)
@@ -78,20 +71,6 @@ class ShapeEstimate:
 def betas_usable(body, betas) -> bool:
     """The rule of :func:`htd_refine.body.pose_sequence` (:func:`~htd_refine.body.betas.betas_apply`)."""
     return betas_apply(body, None if betas is None else np.asarray(betas))
-
-
-def _rest_coco(body, betas: Optional[torch.Tensor]) -> torch.Tensor:
-    dt, dev = body.dtype, body.device
-    z = torch.zeros(1, 3, dtype=dt, device=dev)
-    out = body(z, torch.zeros(1, 69 if getattr(body, "family", "smpl") == "smpl" else 63, dtype=dt, device=dev), z,
-               None if betas is None else betas.reshape(1, -1).to(dt))
-    return out.coco17[0]
-
-
-def _bone_lengths(coco: torch.Tensor) -> torch.Tensor:
-    i = torch.tensor([b[0] for b in BONES], device=coco.device)
-    j = torch.tensor([b[1] for b in BONES], device=coco.device)
-    return (coco[..., i, :] - coco[..., j, :]).norm(dim=-1)
 
 
 def _incam_rows(seq, idx: np.ndarray) -> Optional[dict]:
@@ -246,6 +225,27 @@ def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: di
     return b
 
 
+def _bounded(body, b: torch.Tensor, L0: torch.Tensor, bounds: tuple[float, float], res: ShapeEstimate):
+    """``(b, stature)``: the coefficients scaled back so the stature factor is within ``bounds`` (the space is
+    linear in them; ``res.reason`` says so), or as they are."""
+    f64 = torch.float64
+    with torch.no_grad():
+        def stature(bb):
+            return float((_bone_lengths(_rest_coco(body, bb.to(body.dtype))).to(f64) / L0).mean())
+
+        st = stature(b)
+        lo, hi = bounds
+        if not (lo <= st <= hi):
+            goal = min(max(st, lo), hi)
+            a, c = 0.0, 1.0
+            for _ in range(40):
+                mid = 0.5 * (a + c)
+                (a, c) = (mid, c) if (stature(b * mid) - goal) * (st - goal) < 0 else (a, mid)
+            b, st = b * a, stature(b * a)
+            res.reason = f"stature factor bounded to {bounds}"
+    return b, st
+
+
 def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, min_frames: int = 10,
                    min_bones: int = 6, bounds: tuple[float, float] = (0.8, 1.2), prior: float = 0.05,
                    max_frames: int = 600, deadband: float = 0.04, robust: float = 0.03,
@@ -306,7 +306,6 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
         res.reason = (f"only {len(used)} of {len(BONES)} bones seen confidently in ≥ {min_frames} frames "
                       f"(need {min_bones})")
         return res
-    f64 = torch.float64
     b, L0 = _fit_betas(body, factors, used, prior, robust, depth_prior=depth_prior)
     if floor and bool(torch.isfinite(b).all()):
         b = _floor_corrected(seq, body, res, b, factors, used, prior, robust, depth_prior, max_frames, max_depth_error,
@@ -314,20 +313,7 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     if not bool(torch.isfinite(b).all()):
         res.reason = "the shape fit did not converge"
         return res
-    with torch.no_grad():
-        def stature(bb):
-            return float((_bone_lengths(_rest_coco(body, bb.to(body.dtype))).to(f64) / L0).mean())
-
-        st = stature(b)
-        lo, hi = bounds
-        if not (lo <= st <= hi):  # scale the coefficients back to the bound (the space is linear in them)
-            goal = min(max(st, lo), hi)
-            a, c = 0.0, 1.0
-            for _ in range(40):
-                mid = 0.5 * (a + c)
-                (a, c) = (mid, c) if (stature(b * mid) - goal) * (st - goal) < 0 else (a, mid)
-            b, st = b * a, stature(b * a)
-            res.reason = f"stature factor bounded to {bounds}"
+    b, st = _bounded(body, b, L0, bounds, res)
     if not np.isfinite(st):
         res.reason = "the shape fit did not converge"
         return res

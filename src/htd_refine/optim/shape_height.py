@@ -71,7 +71,7 @@ def _fit_rest(body, target: torch.Tensor, used: list, beta0: float, prior: float
               reweights: int = 3) -> tuple[torch.Tensor, float]:
     """Non-stature coefficients (S-1,) and the log depth factor fitted to ``target`` bone lengths (m) with the
     stature coefficient held at ``beta0`` (Cauchy-reweighted like :func:`htd_refine.optim.shape._fit_betas`)."""
-    from .shape import _bone_lengths, _rest_coco
+    from .shape_bones import _bone_lengths, _rest_coco
 
     f64 = torch.float64
     S = int(body.num_betas)
@@ -105,7 +105,7 @@ def estimate_with_height(seq, body, res, height_m: float, factors: dict, used: l
                          min_bones: int):
     """Fill ``res`` (:class:`~htd_refine.optim.shape.ShapeEstimate`) for a given standing height (module
     docstring); with fewer than ``min_bones`` bones measured the other directions stay at the mean."""
-    from .shape import BONES, _bone_lengths, _rest_coco
+    from .shape_bones import BONES, _bone_lengths, _rest_coco
 
     h = check_height(height_m)
     res.height_m = h
