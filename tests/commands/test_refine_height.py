@@ -45,6 +45,7 @@ def test_height_fixes_the_stature_and_is_recorded(walk_npz, tmp_path, capsys):
     assert len(line) == 1 and "stature fixed to the given height 1.850 m" in line[0], out
     with np.load(tmp_path / "o.npz", allow_pickle=False) as z:
         betas, source = z["betas"], str(z["shape_source"])
+        assert float(z["height_m"]) == 1.85
         assert np.isfinite(z["joints_world"]).all()
     assert abs(standing_height(SkeletonBody("smplx"), betas) - 1.85) < 2e-3
     assert source == "stature from the given height 1.850 m"

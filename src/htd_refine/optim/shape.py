@@ -372,12 +372,14 @@ def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[
 
 def shape_fields(seq) -> dict:
     """Extra output-npz fields of a sequence whose shape :func:`shape_for_input` replaced: ``shape_source``
-    (how) and ``source_betas`` (the input's own coefficients, which the GVHMR / WHAM / AMASS writers
-    hand back to tools of that model); empty when the shape was not replaced."""
+    (how), ``height_m`` (a given standing height, m) and ``source_betas`` (the input's own coefficients, which the
+    GVHMR / WHAM / AMASS writers hand back to tools of that model); empty when the shape was not replaced."""
     info = seq.meta.get("shape")
     if not info:
         return {}
     out = {"shape_source": np.str_(info["from"])}
+    if info.get("height_m") is not None:  # the standing height the user gave (m): refine --height
+        out["height_m"] = np.float64(info["height_m"])
     if seq.meta.get("source_betas") is not None:
         out["source_betas"] = np.asarray(seq.meta["source_betas"], np.float32)
     return out
