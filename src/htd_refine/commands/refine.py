@@ -24,8 +24,8 @@ def add_height_argument(p) -> None:
     lo, hi = HEIGHT_RANGE_M
     p.add_argument("--height", type=_height_arg, default=None, metavar="M",
                    help=f"the subject's standing height in metres ({lo}-{hi}): the body's stature is fixed to it, the "
-                        "other shape directions still come from the 2D keypoints (default: the whole shape from "
-                        "the keypoints where the input's shape cannot be used)")
+                        "other shape directions still come from the 2D keypoints (with --track all: every track's; "
+                        "default: the whole shape from the keypoints where the input's shape cannot be used)")
 
 
 def add_runtime_arguments(p) -> None:
