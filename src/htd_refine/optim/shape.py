@@ -36,13 +36,11 @@ import torch
 
 from ..body.betas import betas_apply
 from ..conventions import project, world_to_camera
+from .shape_bones import BONES, _bone_lengths, _rest_coco
 
-#: COCO-17 index pairs measured (both ends must be confident).
-BONES = (
-    (5, 7), (7, 9), (6, 8), (8, 10),        # upper arms, forearms
-    (11, 13), (13, 15), (12, 14), (14, 16),  # thighs, shins
-    (5, 6), (11, 12), (5, 11), (6, 12),      # shoulder width, hip width, torso sides
-)
+#: the floor evidence's dead band with a known ground (:func:`shape_for_input`, opt-in): tuned on the dev pool's
+#: seeds 0-2 with the true floor and the exact camera (0-5 % tried; 3-5 % alike), seed 3 held out (docs/results.md)
+FLOOR_DEADBAND = 0.04
 
 
 @dataclass
@@ -56,11 +54,16 @@ class ShapeEstimate:
     reason: str = ""
     depth_factor: float = 1.0  # the init's depth error the floor evidence found (2D factors divided by it)
     floor: str = ""  # what the floor evidence did (htd_refine.optim.shape_floor)
+    height_m: Optional[float] = None  # the standing height given by the user (htd_refine.optim.shape_height)
 
     def as_dict(self) -> dict:
         d = asdict(self)
         if not self.floor:  # the floor evidence was not asked for: the record as before it existed
-            d.pop("floor"), d.pop("depth_factor")
+            d.pop("floor")
+            if self.height_m is None:
+                d.pop("depth_factor")
+        if self.height_m is None:
+            d.pop("height_m")
         d["betas"] = None if self.betas is None else [float(v) for v in np.asarray(self.betas).reshape(-1)]
         return d
 
@@ -70,18 +73,30 @@ def betas_usable(body, betas) -> bool:
     return betas_apply(body, None if betas is None else np.asarray(betas))
 
 
-def _rest_coco(body, betas: Optional[torch.Tensor]) -> torch.Tensor:
-    dt, dev = body.dtype, body.device
-    z = torch.zeros(1, 3, dtype=dt, device=dev)
-    out = body(z, torch.zeros(1, 69 if getattr(body, "family", "smpl") == "smpl" else 63, dtype=dt, device=dev), z,
-               None if betas is None else betas.reshape(1, -1).to(dt))
-    return out.coco17[0]
+def _incam_rows(seq, idx: np.ndarray) -> Optional[dict]:
+    """``global_orient``/``transl`` of the HMR's camera-frame root (``meta['incam']``) at ``idx``, where the camera
+    is given (not recovered from the roots) and the record covers every frame; else None.
 
+    A given camera's world can be scaled against the subject (a monocular SLAM's metric scale, the benchmark's
+    ``--camera-source slam``: the whole layout ×0.7–1.3): the body placed through that world and camera is then
+    that much too far or near, which the bone factors would take for the subject's size. The camera-frame root
+    is the HMR's own depth. A camera recovered from the roots reproduces that root by construction (GVHMR):
+    the world path is kept there (unchanged results)."""
+    from .camera import FROM_ROOTS, camera_source
 
-def _bone_lengths(coco: torch.Tensor) -> torch.Tensor:
-    i = torch.tensor([b[0] for b in BONES], device=coco.device)
-    j = torch.tensor([b[1] for b in BONES], device=coco.device)
-    return (coco[..., i, :] - coco[..., j, :]).norm(dim=-1)
+    inc = seq.meta.get("incam")
+    if not isinstance(inc, dict) or camera_source(seq) == FROM_ROOTS:
+        return None
+    go, tr = inc.get("global_orient"), inc.get("transl")
+    T = seq.num_frames
+    if go is None or tr is None or np.shape(go) != (T, 3) or np.shape(tr) != (T, 3):
+        return None
+    go, tr = np.asarray(go, np.float32)[idx], np.asarray(tr, np.float32)[idx]
+    if not (np.isfinite(go).all() and np.isfinite(tr).all()):
+        return None
+    n = len(idx)
+    return {"global_orient": go, "transl": tr, "R_w2c": np.tile(np.eye(3, dtype=np.float32), (n, 1, 1)),
+            "t_w2c": np.zeros((n, 3), np.float32)}
 
 
 def _bone_factors(seq, body, res: ShapeEstimate, min_conf: float, min_px: float, min_frames: int,
@@ -96,9 +111,12 @@ def _bone_factors(seq, body, res: ShapeEstimate, min_conf: float, min_px: float,
     sub = seq.replace(**{k: np.asarray(getattr(seq, k))[idx] for k in ("global_orient", "body_pose", "transl", "R_w2c",
                                                                       "t_w2c", "kp2d", "kp2d_conf")},
                       K=np.asarray(seq.K)[idx] if np.ndim(seq.K) == 3 else seq.K, betas=None)
-    cw = pose_sequence(body, sub).coco17.detach().cpu().double().numpy()
-    R, t = np.asarray(sub.R_w2c, np.float64), np.asarray(sub.t_w2c, np.float64)
-    Jc = world_to_camera(cw, R, t)
+    inc = _incam_rows(seq, idx)
+    if inc is not None:  # the HMR's own camera-frame placement: a given camera's world scale does not enter
+        Jc = pose_sequence(body, sub.replace(**inc)).coco17.detach().cpu().double().numpy()
+    else:
+        cw = pose_sequence(body, sub).coco17.detach().cpu().double().numpy()
+        Jc = world_to_camera(cw, np.asarray(sub.R_w2c, np.float64), np.asarray(sub.t_w2c, np.float64))
     K = np.asarray(sub.K, np.float64)
     K = np.broadcast_to(K, (len(idx), 3, 3)) if K.ndim == 2 else K
     z = Jc[..., 2]
@@ -171,7 +189,7 @@ def _fit_betas(body, factors: dict, used: list, prior: float, robust: float = 0.
 
 def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: dict, used: list, prior: float,
                      robust: float, depth_prior: float, max_frames: int, max_depth_error: float,
-                     weight: float = 1.0) -> torch.Tensor:
+                     weight: float = 1.0, ground_y: float = 0.0, deadband: float = 0.0) -> torch.Tensor:
     """The shape refitted to the 2D factors divided by the init's depth error that planted-foot rays meeting
     the floor y = 0 give (:mod:`.shape_floor`); ``b`` itself without that evidence (a camera recovered from
     the roots, no planted foot) or when it exceeds ``max_depth_error``. ``weight`` < 1 takes the factor to that
@@ -184,7 +202,7 @@ def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: di
     idx = np.unique(np.linspace(0, T - 1, min(T, max_frames)).round().astype(int))
     b0, rd = b, None
     for _ in range(2):  # the ray's ankle height and leg swing are the posed body's: measure again with the refit
-        rd = floor_depth(seq, body, idx, from_roots=camera_source(seq) == FROM_ROOTS, betas=b)
+        rd = floor_depth(seq, body, idx, from_roots=camera_source(seq) == FROM_ROOTS, betas=b, ground_y=ground_y)
         if rd is None:
             res.floor = "no floor evidence: the camera is recovered from the roots (it moves with the init's depth)"
             return b0
@@ -198,16 +216,42 @@ def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: di
             return b0
         b = _fit_betas(body, {key: v / k**weight for key, v in factors.items()}, used, prior, robust,
                        depth_prior=depth_prior)[0]
+    if abs(k**weight - 1.0) < deadband:  # an HMR's usual depth error: the floor's own error is as large
+        res.floor = (f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}, within the "
+                     f"±{deadband:.0%} dead band of the floor evidence (the 2D estimate kept)")
+        return b0
     res.depth_factor = float(k**weight)
     res.floor = f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}"
     return b
+
+
+def _bounded(body, b: torch.Tensor, L0: torch.Tensor, bounds: tuple[float, float], res: ShapeEstimate):
+    """``(b, stature)``: the coefficients scaled back so the stature factor is within ``bounds`` (the space is
+    linear in them; ``res.reason`` says so), or as they are."""
+    f64 = torch.float64
+    with torch.no_grad():
+        def stature(bb):
+            return float((_bone_lengths(_rest_coco(body, bb.to(body.dtype))).to(f64) / L0).mean())
+
+        st = stature(b)
+        lo, hi = bounds
+        if not (lo <= st <= hi):
+            goal = min(max(st, lo), hi)
+            a, c = 0.0, 1.0
+            for _ in range(40):
+                mid = 0.5 * (a + c)
+                (a, c) = (mid, c) if (stature(b * mid) - goal) * (st - goal) < 0 else (a, mid)
+            b, st = b * a, stature(b * a)
+            res.reason = f"stature factor bounded to {bounds}"
+    return b, st
 
 
 def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, min_frames: int = 10,
                    min_bones: int = 6, bounds: tuple[float, float] = (0.8, 1.2), prior: float = 0.05,
                    max_frames: int = 600, deadband: float = 0.04, robust: float = 0.03,
                    depth_prior: float = 0.0, floor: bool = False, max_depth_error: float = 0.1,
-                   floor_weight: float = 1.0) -> ShapeEstimate:
+                   floor_weight: float = 1.0, floor_y: float = 0.0, floor_deadband: float = 0.0,
+                   height: Optional[float] = None) -> ShapeEstimate:
     """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
 
     seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``;
@@ -236,43 +280,40 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     says so); ``floor_weight``: the share of that depth error applied (in log). Not the default: it is only as
     good as the camera's pitch and the world's y = 0 being the floor the feet stand on, and with the camera
     recovered from the roots (GVHMR, the benchmark's default) it has no independent evidence (docs/results.md,
-    "Body shape").
+    "Body shape"). ``floor_y``: the floor's height (m, world y; the benchmark's y = 0 is its clip's lowest foot
+    point, up to 12 cm below where its feet stand). ``floor_deadband``: a depth error the floor finds within ±it is
+    not applied (the 2D estimate kept): with the true floor the rays measure the init's depth to ~1 % rms, an HMR's
+    usual error is ~2 %, so only the outliers are worth correcting (:func:`shape_for_input` uses
+    :data:`FLOOR_DEADBAND` with a given ground).
+    height: the subject's standing height (m), given by the user: the stature is fixed to it, the other shape
+    directions fitted to the keypoints (:mod:`.shape_height`); the floor, bounds and dead band do not apply.
     """
     res = ShapeEstimate()
     if not getattr(body, "num_betas", 0):
         res.reason = "the body has no shape space"
         return res
-    if seq.kp2d is None:
+    if seq.kp2d is None and height is None:
         res.reason = "no 2D keypoints to measure the subject from"
         return res
-    factors, used = _bone_factors(seq, body, res, min_conf, min_px, min_frames, max_frames)
+    factors, used = ({}, []) if seq.kp2d is None else _bone_factors(seq, body, res, min_conf, min_px, min_frames,
+                                                                     max_frames)
     res.bone_factors = factors
+    if height is not None:  # the user's standing height fixes the size (htd_refine.optim.shape_height)
+        from .shape_height import estimate_with_height
+
+        return estimate_with_height(seq, body, res, height, factors, used, prior, robust, min_bones)
     if len(used) < min_bones:
         res.reason = (f"only {len(used)} of {len(BONES)} bones seen confidently in ≥ {min_frames} frames "
                       f"(need {min_bones})")
         return res
-    f64 = torch.float64
     b, L0 = _fit_betas(body, factors, used, prior, robust, depth_prior=depth_prior)
     if floor and bool(torch.isfinite(b).all()):
         b = _floor_corrected(seq, body, res, b, factors, used, prior, robust, depth_prior, max_frames, max_depth_error,
-                             floor_weight)
+                             floor_weight, ground_y=floor_y, deadband=floor_deadband)
     if not bool(torch.isfinite(b).all()):
         res.reason = "the shape fit did not converge"
         return res
-    with torch.no_grad():
-        def stature(bb):
-            return float((_bone_lengths(_rest_coco(body, bb.to(body.dtype))).to(f64) / L0).mean())
-
-        st = stature(b)
-        lo, hi = bounds
-        if not (lo <= st <= hi):  # scale the coefficients back to the bound (the space is linear in them)
-            goal = min(max(st, lo), hi)
-            a, c = 0.0, 1.0
-            for _ in range(40):
-                mid = 0.5 * (a + c)
-                (a, c) = (mid, c) if (stature(b * mid) - goal) * (st - goal) < 0 else (a, mid)
-            b, st = b * a, stature(b * a)
-            res.reason = f"stature factor bounded to {bounds}"
+    b, st = _bounded(body, b, L0, bounds, res)
     if not np.isfinite(st):
         res.reason = "the shape fit did not converge"
         return res
@@ -284,38 +325,61 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     return res
 
 
-def shape_for_input(seq, body):
-    """``(seq, message)``: ``seq`` with the body's own shape where the input's ``betas`` cannot be used.
+def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[float] = None):
+    """``(seq, message)``: ``seq`` with the body's own shape where the input's ``betas`` cannot be used, or
+    with its stature fixed to a given standing ``height`` (m; :mod:`.shape_height`).
+
+    ``ground``: **opt-in** (library only; ``refine`` does not pass it): a known floor height (m, world y). With it
+    and a camera that is given (not recovered from the roots), the estimate takes the floor evidence
+    (:func:`estimate_shape` ``floor=True``, dead band :data:`FLOOR_DEADBAND`): planted-foot rays meeting that floor
+    correct an init whose depth is off by more than an HMR's usual error. Not refine's default with
+    ``--ground y=H``: on the dev pool with the true floor it cut every seed's worst clip with the exact camera
+    but not to 3 %, and with a SLAM camera (1° of rotation drift) it made more tasks worse than better
+    (docs/results.md, *Body shape*).
 
     Inputs whose coefficients fit the body (or that carry none) are returned unchanged, with
-    message None. Otherwise the shape is estimated (:func:`estimate_shape`) and ``seq.betas``
-    replaced; the message says so in one line, or that the mean shape is used and why.
+    message None, unless a height is given. Otherwise the shape is estimated (:func:`estimate_shape`) and
+    ``seq.betas`` replaced; the message says so in one line, or that the mean shape is used and why.
     ``seq.meta['shape']`` records the estimate (the report and the output npz carry it).
     """
-    if seq.betas is None or betas_usable(body, seq.betas):
+    if height is None and (seq.betas is None or betas_usable(body, seq.betas)):
         return seq, None
-    n = np.asarray(seq.betas).size
-    src = f"the input's {n} {seq.family.upper()} shape coefficients do not fit the open body ({body.num_betas})"
-    est = estimate_shape(seq, body)
-    info = {"from": "estimated from 2D keypoints" if est.betas is not None else "mean shape", "input_betas": n,
-            **est.as_dict()}
-    seq = seq.replace(betas=est.betas, meta={**seq.meta, "shape": info,
-                                             "source_betas": np.asarray(seq.betas, np.float32).reshape(-1)})
+    n = 0 if seq.betas is None else np.asarray(seq.betas).size
+    src = "" if height is not None else (f"the input's {n} {seq.family.upper()} shape coefficients do not fit the "
+                                         f"open body ({body.num_betas})")
+    floor = {}
+    if height is None and ground is not None and np.isfinite(ground):
+        from .camera import FROM_ROOTS, camera_source
+
+        if camera_source(seq) != FROM_ROOTS:
+            floor = {"floor": True, "floor_y": float(ground), "floor_deadband": FLOOR_DEADBAND}
+    est = estimate_shape(seq, body, height=height, **floor)
+    how = "estimated from 2D keypoints" if height is None else f"stature from the given height {height:.3f} m"
+    info = {"from": how if est.betas is not None else "mean shape", "input_betas": n, **est.as_dict()}
+    meta = {**seq.meta, "shape": info}
+    if seq.betas is not None:
+        meta["source_betas"] = np.asarray(seq.betas, np.float32).reshape(-1)
+    seq = seq.replace(betas=est.betas, meta=meta)
     if est.betas is None:
         return seq, f"shape: {src}; the body's mean shape ({est.reason})"
+    if height is not None:
+        return seq, f"shape: {est.reason}: bone lengths x{est.stature:.3f} the mean"
     return seq, (f"shape: {src}; estimated from the 2D keypoints ({len(est.bone_factors)} bones over "
                  f"{est.frames} frames): bone lengths x{est.stature:.3f} the mean"
-                 + (f", {est.reason}" if est.reason else ""))
+                 + (f", {est.reason}" if est.reason else "")
+                 + (f"; {est.floor}, corrected" if est.floor and est.depth_factor != 1.0 else ""))
 
 
 def shape_fields(seq) -> dict:
     """Extra output-npz fields of a sequence whose shape :func:`shape_for_input` replaced: ``shape_source``
-    (how) and ``source_betas`` (the input's own coefficients, which the GVHMR / WHAM / AMASS writers
-    hand back to tools of that model); empty when the shape was not replaced."""
+    (how), ``height_m`` (a given standing height, m) and ``source_betas`` (the input's own coefficients, which the
+    GVHMR / WHAM / AMASS writers hand back to tools of that model); empty when the shape was not replaced."""
     info = seq.meta.get("shape")
     if not info:
         return {}
     out = {"shape_source": np.str_(info["from"])}
+    if info.get("height_m") is not None:  # the standing height the user gave (m): refine --height
+        out["height_m"] = np.float64(info["height_m"])
     if seq.meta.get("source_betas") is not None:
         out["source_betas"] = np.asarray(seq.meta["source_betas"], np.float32)
     return out
