@@ -43,7 +43,7 @@ STAGES = [
     ("htd_refine.optim.blocktri_cpu", "CPUBlockTri.solve", "  triangular solves"),
     ("htd_refine.optim.solver_lm", "Problem.energy", "  energies, refinement (body forward)"),
     ("htd_refine.optim.ik_gn", "IKProblem.energy", "  energies, contact IK"),
-    ("htd_refine.optim.solver_lm", "_true_grad", "  chord steps' autograd gradients"),
+    ("htd_refine.optim.lm_memo", "EnergyMemo.grad", "  chord steps' autograd gradients (backward)"),
     ("htd_refine.body.base", "forward_kinematics", "  forward kinematics (inside the above)"),
 ]
 

@@ -164,16 +164,19 @@ def _hold(q: dict, n: int) -> None:
 
 
 def contact_ik(
-    body, params: dict, betas, targets: torch.Tensor, p: torch.Tensor, config: PostprocConfig = PostprocConfig()
+    body, params: dict, betas, targets: torch.Tensor, p: torch.Tensor, config: PostprocConfig = PostprocConfig(),
+    X_ref: Optional[torch.Tensor] = None,
 ) -> tuple[dict, dict]:
     """IK toward contact targets. params: ``body_pose``, ``global_orient``, ``transl`` tensors (refined).
 
-    targets (T,8,3) m, p (T,8). Returns (new params, stats).
+    targets (T,8,3) m, p (T,8). X_ref: the refined params' joints then COCO-17 (T,J+17,3), if the caller has
+    them (one forward pass fewer). Returns (new params, stats).
     """
     ref = {k: v.detach() for k, v in params.items()}
-    with torch.no_grad():
-        o = body(ref["global_orient"], ref["body_pose"], ref["transl"], betas)
-        X_ref = torch.cat((o.joints, o.coco17), dim=1)
+    if X_ref is None:
+        with torch.no_grad():
+            o = body(ref["global_orient"], ref["body_pose"], ref["transl"], betas)
+            X_ref = torch.cat((o.joints, o.coco17), dim=1)
     q = {k: v.clone().requires_grad_(True) for k, v in ref.items()}
     mask = (p > 0).any(0)  # contact points that are ever stationary
     w_c = torch.where(mask, 1.0, 0.0).to(targets)
@@ -245,6 +248,7 @@ def contact_ik(
 def _contact_ik_gn(body, ref: dict, betas, X_ref, targets, w_c, config: PostprocConfig) -> tuple[dict, dict]:
     """The IK by banded Gauss–Newton/LM in float64 (:mod:`.ik_gn`)."""
     from .ik_gn import IKProblem
+    from .lm_memo import EnergyMemo
     from .solver_lm import LMSettings, as_float64_body, lm_solve
 
     f64 = torch.float64
@@ -265,9 +269,11 @@ def _contact_ik_gn(body, ref: dict, betas, X_ref, targets, w_c, config: Postproc
         fixed_frames=int(config.fixed_frames),
     )
     # Nearly quadratic (small corrections): chord steps from the first factorisation on.
-    x, info = lm_solve(prob, LMSettings(max_iters=max(1, min(config.iters, 5)), ftol=1e-6, chord_below=2.0))
+    memo = EnergyMemo(prob)  # the last point's terms without another forward pass
+    x, info = lm_solve(prob, LMSettings(max_iters=max(1, min(config.iters, 5)), ftol=1e-6, chord_below=2.0), memo=memo)
     with torch.no_grad():
-        _, terms = prob.energy(x)
+        _, terms = memo.terms(x)
+    memo.forget()
     dt = ref["transl"].dtype
     new = {"body_pose": x[:, :D].to(dt), "global_orient": x[:, D : D + 3].to(dt), "transl": x[:, D + 3 :].to(dt)}
     stats = {
@@ -431,7 +437,7 @@ def postprocess(
     if not (p_np > 0).any() or config.iters <= 0:
         stats.update(sliding_after_m=stats["sliding_before_m"], ik_iters=0)
         return {k: v.detach() for k, v in params.items()}, stats
-    new, ik_stats = contact_ik(body, params, betas, targets, p, config)
+    new, ik_stats = contact_ik(body, params, betas, targets, p, config, X_ref=torch.cat((o.joints, o.coco17), 1))
     with torch.no_grad():
         o2 = body(new["global_orient"], new["body_pose"], new["transl"], betas)
         P2 = contact_points(o2).cpu().double().numpy()

@@ -9,6 +9,7 @@ from typing import Optional
 import torch
 
 from .energy import CueTensors
+from .lm_memo import EnergyMemo
 from .preprocess import PARAMS, Stage
 from .solver_lm import LMSettings, Problem, as_float64_body, lm_solve
 
@@ -45,18 +46,19 @@ def run_lm(st: Stage, targets: CueTensors, lm: LMSettings, progress: bool, start
     if start is not None:
         prob.x_start = torch.cat([start[k].detach().to(f64) for k in PARAMS] + extra, dim=1)
     rows: list[torch.Tensor] = []
+    memo = EnergyMemo(prob, lm.chord_steps > 0)  # the accepted points' forward passes, reused (bit-identical)
 
-    def record(x):
-        total, terms = prob.energy(x)
+    def record(out):
+        total, terms = out
         rows.append(torch.stack([total.detach()] + [terms[k].detach() for k in st.names]))
 
     with torch.no_grad():
-        record(x0)
-        x, info = lm_solve(prob, lm, progress=progress, on_accept=record)
-    xg = x.clone().requires_grad_(True)
-    prob.energy(xg)[0].backward()  # the final gradient, for the report
+        record(prob.energy(x0))
+        x, info = lm_solve(prob, lm, progress=progress, on_accept=lambda z: record(memo.terms(z)), memo=memo)
+    g_final = memo.grad(x)  # the final gradient, for the report
+    memo.forget()
     h = info.pop("history")
-    info["grad_max"] = [r["grad_max"] for r in h] + [float(xg.grad.abs().max())]
+    info["grad_max"] = [r["grad_max"] for r in h] + [float(g_final.abs().max())]
     info["lambda"] = [None] + [r["mu"] for r in h]
     info["seconds"] = [0.0] + [r["seconds"] for r in h]
     info["rejected_steps"] = sum(r["rejected"] for r in h)

@@ -52,6 +52,7 @@ from .banded import (
 )
 from .energy import REF_FOCAL_PX, CueTensors, EnergyWeights, total_energy
 from .jacobian import point_jacobians, point_support
+from .lm_memo import EnergyMemo
 
 #: frames per chunk of the Jacobian / assembly pass (bounds the peak memory; ≈ 110 MB per
 #: 1,000 frames of float64 Jacobians)
@@ -361,10 +362,14 @@ class _one_thread:
 # The LM loop
 # ---------------------------------------------------------------------------------------
 def lm_solve(prob: Problem, settings: LMSettings = LMSettings(), progress: bool = False,
-             on_accept: Optional[Callable[[torch.Tensor], None]] = None) -> tuple[torch.Tensor, dict]:
-    """See :func:`_lm_solve`; runs with ``settings.threads`` intra-op threads."""
+             on_accept: Optional[Callable[[torch.Tensor], None]] = None,
+             memo: Optional[EnergyMemo] = None) -> tuple[torch.Tensor, dict]:
+    """See :func:`_lm_solve`; runs with ``settings.threads`` intra-op threads. ``memo``: the
+    :class:`~.lm_memo.EnergyMemo` of the trial points (pass one to read the last point's terms or
+    gradient afterwards without another forward pass)."""
+    memo = memo if memo is not None else EnergyMemo(prob, settings.chord_steps > 0)
     with _one_thread(settings.threads):
-        return _lm_solve(prob, settings, progress, on_accept)
+        return _lm_solve(prob, settings, progress, on_accept, memo)
 
 
 class _Accepted:
@@ -384,7 +389,7 @@ class _Accepted:
 
 
 def _lm_solve(prob: Problem, settings: LMSettings, progress: bool,
-              on_accept: Optional[Callable[[torch.Tensor], None]]) -> tuple[torch.Tensor, dict]:
+              on_accept: Optional[Callable[[torch.Tensor], None]], memo: EnergyMemo) -> tuple[torch.Tensor, dict]:
     """Minimise ``prob.energy`` from ``prob.x_init``; returns (x (T,n), info).
 
     Each *full* iteration builds the Gauss–Newton system at x, factors ``H + μI`` and takes
@@ -400,7 +405,7 @@ def _lm_solve(prob: Problem, settings: LMSettings, progress: bool,
     every accepted state.
     """
     x = (prob.x_init if prob.x_start is None else prob.x_start).clone()
-    E = float(prob.energy(x)[0])
+    E = memo.value(x, graph=False)
     E0 = E
     stop = "max_iters"
     damping = Damping(settings.mu0)
@@ -412,6 +417,7 @@ def _lm_solve(prob: Problem, settings: LMSettings, progress: bool,
     while full < settings.max_iters:
         full += 1
         t_it = time.perf_counter()
+        memo.forget()  # no autograd graph alive beside the Jacobians
         _, g, Hb = prob.system(x, jacobian=settings.jacobian, matrix_dtype=getattr(torch, settings.matrix_dtype))
         if prob.fixed_frames:  # pinned frames: identity rows, no coupling, zero gradient -> zero step
             pin_frames(g, Hb, prob.fixed_frames)
@@ -422,7 +428,7 @@ def _lm_solve(prob: Problem, settings: LMSettings, progress: bool,
         damping.start(Hb)
         fac = make_factor(Hb, settings.linear_solver, reuse=fac)
         del Hb
-        x_new, E_new, rejects = damped_step(fac, g, x, E, lambda z: prob.energy(z)[0], damping, settings.max_rejects)
+        x_new, E_new, rejects = damped_step(fac, g, x, E, memo.value, damping, settings.max_rejects)
         if rejects >= settings.max_rejects:
             stop = "no_decrease"
             break
@@ -432,7 +438,7 @@ def _lm_solve(prob: Problem, settings: LMSettings, progress: bool,
         if rel < settings.ftol:
             stop = "ftol"
             break
-        x, E, chord_stop = _chord_steps(prob, settings, fac, damping, x, E, rel, accept)
+        x, E, chord_stop = _chord_steps(prob, settings, fac, damping, x, E, rel, accept, memo)
         if chord_stop:
             stop = chord_stop
             break
@@ -450,7 +456,8 @@ def _true_grad(prob, x: torch.Tensor) -> torch.Tensor:
     return gr
 
 
-def _chord_steps(prob, settings: LMSettings, fac, damping: Damping, x, E: float, rel: float, accept):
+def _chord_steps(prob, settings: LMSettings, fac, damping: Damping, x, E: float, rel: float, accept,
+                 memo: EnergyMemo):
     """Up to ``chord_steps`` steps that reuse the last factorisation (and μ) with the exact gradient at the
     new x (one forward + backward of the body, no new Jacobian or factorisation); a step is kept only if
     the true energy goes down. Returns (x, E, stop reason or None to go on with a full iteration)."""
@@ -458,7 +465,7 @@ def _chord_steps(prob, settings: LMSettings, fac, damping: Damping, x, E: float,
     # the old factorisation to be a good model: go straight to the next full iteration.
     for _ in range(settings.chord_steps if rel < settings.chord_below else 0):
         t_it = time.perf_counter()
-        gh = 0.5 * _true_grad(prob, x)
+        gh = 0.5 * memo.grad(x)  # from the forward pass that accepted x (bit-identical to _true_grad)
         if prob.fixed_frames:
             gh[:prob.fixed_frames] = 0
         gmax = 2.0 * float(gh.abs().max())
@@ -469,7 +476,7 @@ def _chord_steps(prob, settings: LMSettings, fac, damping: Damping, x, E: float,
         if pred < settings.ftol * abs(E):
             return x, E, "ftol"
         x_new = x + delta
-        E_new = float(prob.energy(x_new)[0])
+        E_new = memo.value(x_new)
         if not (math.isfinite(E_new) and E_new < E):
             break  # the old model no longer fits: a full iteration
         rel = (E - E_new) / max(abs(E), 1e-300)
