@@ -122,6 +122,12 @@ class StreamingConfig:
     #: Optional start of the optimisation (warm start): ``{"body_pose", "global_orient", "transl"}``
     #: arrays (T, ·); the energy's prior stays on the sequence. None = start at the sequence.
     warm_start: Optional[dict] = None
+    #: a stream window (:mod:`.streaming`): the contact IK solves only the first ``ik_frames`` frames (the
+    #: frames the window emits, a margin after them); the later ones keep the refined values, which the
+    #: next window solves again. None = every frame. ``ik_ftol``: the IK's LM stopping tolerance (None: 1e-6).
+    #: Not in the reports (:data:`FLAT_FIELDS`): an offline solve never sets them.
+    ik_frames: Optional[int] = None
+    ik_ftol: Optional[float] = None
 
 
 #: The flat name of every setting (what ``RefineConfig.as_dict`` writes and the reports hold, the

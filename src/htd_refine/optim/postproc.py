@@ -165,12 +165,12 @@ def _hold(q: dict, n: int) -> None:
 
 def contact_ik(
     body, params: dict, betas, targets: torch.Tensor, p: torch.Tensor, config: PostprocConfig = PostprocConfig(),
-    X_ref: Optional[torch.Tensor] = None,
+    X_ref: Optional[torch.Tensor] = None, ftol: Optional[float] = None,
 ) -> tuple[dict, dict]:
     """IK toward contact targets. params: ``body_pose``, ``global_orient``, ``transl`` tensors (refined).
 
     targets (T,8,3) m, p (T,8). X_ref: the refined params' joints then COCO-17 (T,J+17,3), if the caller has
-    them (one forward pass fewer). Returns (new params, stats).
+    them (one forward pass fewer). ftol: the "gn" IK's stopping tolerance (None: 1e-6). Returns (new params, stats).
     """
     ref = {k: v.detach() for k, v in params.items()}
     if X_ref is None:
@@ -204,7 +204,7 @@ def contact_ik(
 
     optimizer = "lbfgs" if config.optimizer == "auto" else config.optimizer
     if optimizer == "gn":
-        return _contact_ik_gn(body, ref, betas, X_ref, targets, w_c, config)
+        return _contact_ik_gn(body, ref, betas, X_ref, targets, w_c, config, 1e-6 if ftol is None else ftol)
     if optimizer == "lbfgs":
         # The IK problem is smooth and nearly quadratic: L-BFGS reaches its optimum in a
         # few dozen steps, where Adam's per-parameter steps also drag the root along.
@@ -245,7 +245,8 @@ def contact_ik(
     return {k: v.detach() for k, v in q.items()}, stats
 
 
-def _contact_ik_gn(body, ref: dict, betas, X_ref, targets, w_c, config: PostprocConfig) -> tuple[dict, dict]:
+def _contact_ik_gn(body, ref: dict, betas, X_ref, targets, w_c, config: PostprocConfig,
+                   ftol: float = 1e-6) -> tuple[dict, dict]:
     """The IK by banded Gauss–Newton/LM in float64 (:mod:`.ik_gn`)."""
     from .ik_gn import IKProblem
     from .lm_memo import EnergyMemo
@@ -270,7 +271,7 @@ def _contact_ik_gn(body, ref: dict, betas, X_ref, targets, w_c, config: Postproc
     )
     # Nearly quadratic (small corrections): chord steps from the first factorisation on.
     memo = EnergyMemo(prob)  # the last point's terms without another forward pass
-    x, info = lm_solve(prob, LMSettings(max_iters=max(1, min(config.iters, 5)), ftol=1e-6, chord_below=2.0), memo=memo)
+    x, info = lm_solve(prob, LMSettings(max_iters=max(1, min(config.iters, 5)), ftol=ftol, chord_below=2.0), memo=memo)
     with torch.no_grad():
         _, terms = memo.terms(x)
     memo.forget()
@@ -402,6 +403,22 @@ def _lock_targets(
     raise ValueError(f"contact lock must be 'recursive' or 'run', got {config.lock!r}")
 
 
+def _ik_head(body, params: dict, betas, targets, p, config: PostprocConfig, X_ref, frames: Optional[int], ftol):
+    """:func:`contact_ik` on the first ``frames`` frames (all: None); the later frames keep ``params``.
+
+    The head's last frames see no future beyond it (E_smooth's stencil ends there): a stream window
+    (:mod:`.streaming`) asks for the frames it emits plus a margin, and solves the rest again next time."""
+    T = targets.shape[0]
+    if frames is None or not 4 <= frames < T:
+        return contact_ik(body, params, betas, targets, p, config, X_ref=X_ref, ftol=ftol)
+    if betas is not None and betas.dim() == 2 and betas.shape[0] == T:  # per-frame shape: its head
+        betas = betas[:frames]
+    head, stats = contact_ik(body, {k: v[:frames] for k, v in params.items()}, betas, targets[:frames], p[:frames],
+                             config, X_ref=X_ref[:frames], ftol=ftol)
+    stats["ik_frames"] = int(frames)
+    return {k: torch.cat((head[k], params[k][frames:].detach())) for k in head}, stats
+
+
 def postprocess(
     body,
     params: dict,
@@ -411,8 +428,13 @@ def postprocess(
     t_w2c: torch.Tensor,
     vel_hat: Optional[torch.Tensor] = None,
     config: PostprocConfig = PostprocConfig(),
+    ik_frames: Optional[int] = None,
+    ik_ftol: Optional[float] = None,
 ) -> tuple[dict, dict]:
-    """Contact lock + IK on refined parameters; returns (new params, contact stats)."""
+    """Contact lock + IK on refined parameters; returns (new params, contact stats).
+
+    ik_frames / ik_ftol: a stream window's (:class:`~htd_refine.optim.config.StreamingConfig`): the lock runs on
+    every frame, the IK on the first ``ik_frames`` only (:func:`_ik_head`)."""
     with torch.no_grad():
         o = body(params["global_orient"], params["body_pose"], params["transl"], betas)
         P, speed, p, pd = _lock_weights(o, fps, R_w2c, t_w2c, vel_hat, config)
@@ -437,7 +459,8 @@ def postprocess(
     if not (p_np > 0).any() or config.iters <= 0:
         stats.update(sliding_after_m=stats["sliding_before_m"], ik_iters=0)
         return {k: v.detach() for k, v in params.items()}, stats
-    new, ik_stats = contact_ik(body, params, betas, targets, p, config, X_ref=torch.cat((o.joints, o.coco17), 1))
+    new, ik_stats = _ik_head(body, params, betas, targets, p, config, torch.cat((o.joints, o.coco17), 1), ik_frames,
+                             ik_ftol)
     with torch.no_grad():
         o2 = body(new["global_orient"], new["body_pose"], new["transl"], betas)
         P2 = contact_points(o2).cpu().double().numpy()

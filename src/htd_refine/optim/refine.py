@@ -186,7 +186,8 @@ def postprocess_stage(st: Stage, params: dict, cues: Cues, final_before: dict):
         if ppc.optimizer == "auto":  # the IK solver follows the refinement's: GN with "lm", L-BFGS with Adam
             ppc = replace(ppc, optimizer="gn" if config.solver.method == "lm" else "lbfgs")
         params, contact = postprocess(
-            st.body, {k: v.detach() for k, v in params.items()}, st.betas, st.fps, st.R_w2c, st.t_w2c, vel_hat, ppc
+            st.body, {k: v.detach() for k, v in params.items()}, st.betas, st.fps, st.R_w2c, st.t_w2c, vel_hat, ppc,
+            ik_frames=config.streaming.ik_frames, ik_ftol=config.streaming.ik_ftol,
         )
         with torch.no_grad():
             total2, terms2 = st.evaluate(params)

@@ -21,7 +21,10 @@ How (all through :func:`htd_refine.optim.refine.refine` and :class:`RefineConfig
   or the benchmark's simulated cues); ``"none"``: smoothness terms only.
 * **Contacts** across windows: the contact lock runs forward from the window's first frame,
   a pinned, already-emitted frame, so a foot planted before the seam stays planted after it,
-  and the IK never moves pinned frames (``PostprocConfig.fixed_frames``).
+  and the IK never moves pinned frames (``PostprocConfig.fixed_frames``). The IK solves only the frames
+  the window emits and :data:`IK_MARGIN` after them (``StreamingConfig.ik_frames``; every frame at the
+  end of the stream): the later frames are solved again by the next window, which starts them at this
+  window's refined values.
 * **Scale calibration** needs velocity cues over a stretch of motion: it runs once, on the
   first window (frames ``0..D``), and the same world scale is applied to every later frame
   (about the first camera centre, as :func:`htd_refine.optim.scale.apply_scale`); a later
@@ -54,8 +57,12 @@ FRAME_KEYS = PARAMS + CAMERA
 CUE_KEYS = ("kp2d", "kp2d_conf", "vel", "acc", "vel_conf", "acc_conf")
 #: (Cues field, key of a pushed frame): a frame's own cue values; its 2D keypoints are the input's ``kp2d``
 CUE_FRAME_FIELDS = tuple((k, "cue_" + k if k.startswith("kp2d") else k) for k in CUE_KEYS)
-#: relative-decrease stopping tolerance of each window's LM, at least (the config's ``lm.ftol`` if larger)
+#: relative-decrease stopping tolerance of each window's LM, at least (the config's ``lm.ftol`` if larger),
+#: and of its contact IK's
 WINDOW_FTOL = 1e-5
+#: frames after the last one a window emits that its contact IK still solves (E_smooth's 4-frame stencil
+#: and the lock's look-ahead; the IK's later frames are solved again by the next window)
+IK_MARGIN = 6
 
 
 @dataclass
@@ -123,7 +130,8 @@ class StreamingRefiner:
         :func:`htd_refine.cues.gate.gate_cues` on each PVA-Net window, its init joints and the solve's camera).
     window_ftol: each window's LM stops once a step lowers its energy by less than this fraction
         (or the config's ``solver.lm.ftol`` if larger; offline refinement stops at 1e-6): windows are
-        warm-started, so 1e-5 costs no accuracy measurable on the dev pool and ~7 % of the time.
+        warm-started, so 1e-5 costs no accuracy measurable on the dev pool and ~7 % of the time. The
+        window's contact IK stops at the same tolerance (1e-6 at least; offline: 1e-6).
     betas: (S,) shape, fixed; family: parameter convention of the frames; meta: the input's meta
         (camera source for the camera policy). image_size: (w, h) px.
     """
@@ -222,7 +230,7 @@ class StreamingRefiner:
             return []
         t = self._n_out
         if self._n >= 4:
-            self._solve(t, self._n - 1)
+            self._solve(t, self._n - 1, final=True)
         out = []
         for i in range(t, self._n):
             if i not in self._sol:  # a stream of < 4 frames cannot be refined: pass it through
@@ -415,8 +423,9 @@ class StreamingRefiner:
         if self._scale != 1.0:  # the unscaled input is kept for PVA-Net's init stream (as offline: cues before scale)
             self._raw = [self._scale_frame(dict(f, _transl0=f["transl"], _t_w2c0=f["t_w2c"])) for f in self._raw]
 
-    def _solve(self, t: int, b: int) -> None:
-        """Refine the window [t−k, b] with its k = min(context, t) emitted frames pinned."""
+    def _solve(self, t: int, b: int, final: bool = False) -> None:
+        """Refine the window [t−k, b] with its k = min(context, t) emitted frames pinned; ``final``: every
+        frame up to b is emitted from this solve (the end of the stream)."""
         c0, w0 = time.thread_time(), time.perf_counter()
         if self._scale is None:
             self._calibrate(b)
@@ -436,9 +445,11 @@ class StreamingRefiner:
         # window_ftol (benchmarks/streaming.py --window-ftol)
         sc = self.config.solver
         lm = replace(sc.lm, ftol=max(sc.lm.ftol, self.window_ftol))
+        ik_end = t + self.hop + IK_MARGIN  # frames the contact IK solves: [a, ik_end)
         cfg = replace(
             self.config,
-            streaming=StreamingConfig(fixed_frames=k, warm_start=warm),
+            streaming=StreamingConfig(fixed_frames=k, warm_start=warm, ik_ftol=max(1e-6, self.window_ftol),
+                                      ik_frames=None if final or ik_end > b else ik_end - a),
             scale=replace(self.config.scale, calibration=False),
             camera=replace(self.config.camera, smoothing=0.0, refine="off"),
             progress=False,
