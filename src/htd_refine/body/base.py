@@ -70,6 +70,19 @@ def broadcast_betas(betas: Optional[torch.Tensor], T: int, num_betas: int, like:
     return betas.expand(T, num_betas)
 
 
+_TREE_INDEX: dict = {}
+
+
+def _tree_index(parents: tuple, device) -> tuple:
+    """(parent index (J,) with the root's as 0, [(level's joints, their index tensor), ...]) of a tree on a
+    device, made once: a body's forward pass is called hundreds of times per solve (issue 22)."""
+    key = (parents, str(device))
+    if key not in _TREE_INDEX:
+        par = torch.tensor([max(p, 0) for p in parents], device=device)
+        _TREE_INDEX[key] = (par, [(lv, torch.tensor(lv, device=device)) for lv in tree_levels(parents)])
+    return _TREE_INDEX[key]
+
+
 def forward_kinematics(
     rotvecs: torch.Tensor, rest_joints: torch.Tensor, parents: tuple[int, ...], root_position: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -84,14 +97,12 @@ def forward_kinematics(
     local = roma.rotvec_to_rotmat(rotvecs.reshape(-1, 3)).reshape(T, J, 3, 3)
     if rest_joints.dim() == 2:
         rest_joints = rest_joints.expand(T, J, 3)
-    par = torch.tensor([max(p, 0) for p in parents], device=rotvecs.device)
+    par, levels = _tree_index(tuple(parents), rotvecs.device)
     bones = rest_joints - rest_joints[:, par]  # (T,J,3); row 0 is unused
     rots: list[Optional[torch.Tensor]] = [None] * J
     pos: list[Optional[torch.Tensor]] = [None] * J
-    levels = tree_levels(parents)
     rots[0], pos[0] = local[:, 0], root_position
-    for level in levels[1:]:
-        idx = torch.tensor(level, device=rotvecs.device)
+    for level, idx in levels[1:]:
         p_idx = [parents[j] for j in level]
         R_par = torch.stack([rots[p] for p in p_idx], dim=1)  # (T,n,3,3)
         x_par = torch.stack([pos[p] for p in p_idx], dim=1)
