@@ -24,6 +24,7 @@ simulated 2D keypoints) gives the per-frame cost including PVA-Net.
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import os
 import sys
@@ -31,6 +32,34 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+#: (module, qualified name, label) of the window-solve stages ``--stages`` times (CPU, inclusive)
+STREAM_STAGES = [
+    ("htd_refine.optim.streaming", "StreamingRefiner._solve", "window solves (all)"),
+    ("htd_refine.optim.refine", "optimise", "  LM solve"),
+    ("htd_refine.optim.refine", "postprocess_stage", "  contact post-processing"),
+    ("htd_refine.optim.postproc", "contact_ik", "    of which the contact IK"),
+    ("htd_refine.optim.preprocess", "Stage.evaluate", "  energy terms for the report (3 per window)"),
+    ("htd_refine.optim.blocktri_cpu", "CPUBlockTri.factor", "  factorisations (LM + IK)"),
+    ("htd_refine.body.skeleton", "SkeletonBody.forward", "  body forward passes (inside the above)"),
+]
+
+
+def _stage_timers():
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from refine_stages import _wrap
+
+    acc, cnt = collections.defaultdict(float), collections.Counter()
+    for module, qual, _ in STREAM_STAGES:
+        _wrap(acc, cnt, module, qual)
+    return acc, cnt
+
+
+def _print_stages(acc, cnt, frames: int) -> None:
+    print(f"window solves by stage (CPU ms per streamed frame, {frames} frames; process time, inclusive):")
+    for module, qual, label in STREAM_STAGES:
+        k = (qual, module)
+        print(f"  {label:52s} {1e3 * acc[k] / max(frames, 1):6.2f}  ({cnt[k]} calls)")
 
 
 def main(argv=None) -> int:
@@ -52,6 +81,8 @@ def main(argv=None) -> int:
                     help="camera the init carries (bench: roots = recovered from the init's roots; slam = drift and a "
                          "layout scale error, which the scale calibration must undo)")
     ap.add_argument("--no-pva-timing", action="store_true")
+    ap.add_argument("--stages", action="store_true",
+                    help="also print the window solves' CPU by stage (ms per streamed frame, inclusive timers)")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
 
@@ -75,6 +106,8 @@ def main(argv=None) -> int:
     from htd_refine.optim import RefineConfig, SolverConfig, refine
     from htd_refine.optim.stream_replay import replay
 
+    stage_acc, stage_cnt = (_stage_timers() if a.stages else (None, None))
+    stream_acc, stream_cnt = collections.defaultdict(float), collections.Counter()
     mocap = a.mocap or data_dir() / "mocap"
     if not mocap.is_dir():
         print(f"no motion capture under {mocap} (set HTD_REFINE_DATA or --mocap)", file=sys.stderr)
@@ -109,7 +142,12 @@ def main(argv=None) -> int:
                 off = refine(init_seq, body, cues, ocfg)
                 offline_cost["wall_s"] += time.perf_counter() - t0
                 offline_cost["frames"] += gt.num_frames
+                before = None if stage_acc is None else (dict(stage_acc), dict(stage_cnt))
                 stream, sr = replay(init_seq, body, cues, scfg, a.latency, hop=a.hop, context=a.context, **wkw)
+                if before is not None:  # the stream's share only (the offline refine above runs the same functions)
+                    for k in list(stage_acc):
+                        stream_acc[k] += stage_acc[k] - before[0].get(k, 0.0)
+                        stream_cnt[k] += stage_cnt[k] - before[1].get(k, 0)
                 D = sr.latency_frames
                 T = gt.num_frames
                 delays = np.asarray(sr.stats.emitted_after[:T - D]) - 1 - np.arange(T - D)
@@ -189,6 +227,8 @@ def main(argv=None) -> int:
                                    "offline_wall_ms_per_frame": 1e3 * offline_cost["wall_s"] / offline_cost["frames"]}
     print(f"compute per frame (sim cues, window solves): {ms_cpu:.1f} ms CPU, {ms_wall:.1f} ms wall; budget 33.3 ms at "
           "30 fps")
+    if stage_acc is not None:
+        _print_stages(stream_acc, stream_cnt, compute["frames"])
     if not a.no_pva_timing:
         gt = test[0]
         pva = {}
