@@ -1,0 +1,86 @@
+"""Streaming cost of two (or more) source trees, measured alternately on the same machine (issue 22).
+
+    PYTHONPATH=src python benchmarks/stream_ab.py --src /tmp/main/src src --repeats 3
+    PYTHONPATH=src python benchmarks/stream_ab.py --src /tmp/main/src src --pva --hop 0 24
+
+On a shared machine one timing says little (CPU time grows with the load too); here every repeat runs each
+tree once, one after the other, in a fresh process (``PYTHONPATH`` = that tree), so the trees meet the same
+load. A run streams the dev pool's first test clip (``htd-refine bench``'s pool, ``--max-frames`` frames)
+through :func:`htd_refine.optim.stream_replay.replay` four times (static and moving camera, TRAM- and
+GVHMR-like inits; simulated cues, or ``--pva``: PVA-Net on every window from the simulated keypoints),
+latency 1 s, one thread, after one warm-up replay, and prints the CPU time of the replays (this thread, the
+whole ``push``/``flush`` path) per streamed frame. Medians over ``--repeats``; ``--hop`` values (0 = the
+tree's default) multiply the variants. Make the other tree with e.g. ``git archive MAIN src | tar -x -C /tmp/main``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+
+CHILD = r"""
+import sys, time
+import torch
+torch.set_num_threads(1)
+from htd_refine.bench.runner import BenchConfig, cue_ranges, make_cues, make_scene_for, simulate_init
+from htd_refine.body.skeleton import SkeletonBody
+from htd_refine.commands.bench import dev_pools
+from htd_refine.data import data_dir
+from htd_refine.optim import RefineConfig, SolverConfig
+from htd_refine.optim.stream_replay import replay
+hop, pva, frames = int(sys.argv[1]) or None, sys.argv[2] == "1", int(sys.argv[3])
+test, train = dev_pools(data_dir() / "mocap", 1, 4, frames)
+cfg = BenchConfig(scenes=["static", "moving"], inits=["tram", "gvhmr"], seed=0, cues="sim", progress=False)
+body = SkeletonBody(family=test[0].family)
+with torch.no_grad():
+    ranges = cue_ranges(train, cfg)
+gt, tasks = test[0], []
+for kind in ("static", "moving"):
+    scene = make_scene_for(gt, kind, 0, 0)
+    for init in ("tram", "gvhmr"):
+        s = simulate_init(gt, scene, init, 0, 0, body, source="roots")
+        c = make_cues(gt, scene, s, cfg, 0, ranges)
+        tasks.append((s.replace(kp2d=c.kp2d, kp2d_conf=c.kp2d_conf), "pva") if pva else (s, c))
+scfg = RefineConfig(solver=SolverConfig(method="lm"), progress=False)
+replay(tasks[0][0], body, tasks[0][1], scfg, 1.0, hop=hop)  # warm-up: lazy imports, first calls
+t, n = time.thread_time(), 0
+for s, c in tasks:
+    replay(s, body, c, scfg, 1.0, hop=hop)
+    n += s.num_frames
+print(f"{1e3 * (time.thread_time() - t) / n:.3f}")
+"""
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--src", nargs="+", required=True, help="source trees (folders holding htd_refine/)")
+    ap.add_argument("--hop", type=int, nargs="+", default=[0])
+    ap.add_argument("--pva", action="store_true")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--max-frames", type=int, default=300)
+    a = ap.parse_args(argv)
+    runs: dict = {}
+    for r in range(a.repeats):
+        for src in a.src:
+            for hop in a.hop:
+                env = {**os.environ, "PYTHONPATH": os.path.abspath(src), "OMP_NUM_THREADS": "1"}
+                out = subprocess.run([sys.executable, "-c", CHILD, str(hop), "1" if a.pva else "0", str(a.max_frames)],
+                                     env=env, capture_output=True, text=True)
+                if out.returncode:
+                    print(out.stderr[-2000:], file=sys.stderr)
+                    return 1
+                ms = float(out.stdout.split()[-1])
+                runs.setdefault((src, hop), []).append(ms)
+                print(f"repeat {r + 1}: {src} hop {hop or 'default'}: {ms:.2f} ms/frame CPU "
+                      f"(load {os.getloadavg()[0]:.1f})", flush=True)
+    print(f"streaming cost, {'PVA-Net per window' if a.pva else 'simulated cues'}, latency 1 s, one thread, "
+          f"{os.cpu_count()}-core CPU; median of {a.repeats}:")
+    for (src, hop), v in runs.items():
+        print(f"  {src} hop {hop or 'default'}: {statistics.median(v):.2f} ms/frame CPU  {[round(x, 2) for x in v]}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
