@@ -2,8 +2,9 @@
 
 For each (clip, init, scene/source) of ``htd-refine bench``'s simulation (same seeds, cues and inits), refine with
 each setting and print the feet and accuracy figures against the GT: pops (per 1,000 frames), FS (mm),
-penetration depth and contact height (mm), MPJAE (m/s²), WA-MPJPE (mm), jitter, and the refine time (s).
-A setting is ``W_C:W_G:V0:H0[:SIGMA[:ERODE[:LATERAL]]]`` (:class:`~htd_refine.optim.energy_contact.ContactEnergyConfig`
+penetration depth and contact height (mm), MPJAE (m/s²), WA-MPJPE and PA-MPJPE (mm), jitter, and the refine time (s).
+A setting is ``W_C:W_G:V0:H0[:SIGMA[:ERODE[:LATERAL]]][@FIELD=VALUE...]``
+(:class:`~htd_refine.optim.energy_contact.ContactEnergyConfig`
 weight, ground_weight, speed, height, robust_speed or ``none``,
 erode, lateral), ``on`` (:meth:`ContactEnergyConfig.on`)
 or ``off`` (the default: the energy before this round).
@@ -38,10 +39,20 @@ from htd_refine.optim.energy_contact import ContactEnergyConfig
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from feet_contacts_diag import dev_case_arguments, dev_cases  # noqa: E402
 
-COLS = ("pops", "fs", "pen_depth", "contact_height", "mpjae", "wa_mpjpe", "jitter")
+COLS = ("pops", "fs", "pen_depth", "contact_height", "mpjae", "wa_mpjpe", "pa_mpjpe", "jitter")
 
 
 def setting(spec: str) -> ContactEnergyConfig:
+    """A setting of the module docstring, optionally followed by ``@FIELD=VALUE`` overrides of
+    :class:`ContactEnergyConfig` fields (e.g. ``on@evidence=3``; values as Python literals)."""
+    import ast
+
+    base, *over = spec.split("@")
+    cfg = _base_setting(base)
+    return replace(cfg, **{k: ast.literal_eval(v) for k, v in (o.split("=", 1) for o in over)})
+
+
+def _base_setting(spec: str) -> ContactEnergyConfig:
     if spec == "off":
         return ContactEnergyConfig.off()
     if spec == "on":
@@ -105,7 +116,7 @@ def main() -> int:
             pred = pred_dict(*fk(body, out), out)
             ev = evaluate_motion(pred, _gt_dict(gt, scene), fps=gt.fps)
             ft = feet_per_frame(pred["joints_world"], pred["feet_world"], gt)
-            row = {**{k: float(np.nanmean(ev.per_frame[k])) for k in ("fs", "mpjae", "wa_mpjpe", "jitter")},
+            row = {**{k: float(np.nanmean(ev.per_frame[k])) for k in ("fs", "mpjae", "wa_mpjpe", "pa_mpjpe", "jitter")},
                    **{k: float(np.nanmean(ft[k])) for k in ("pops", "pen_depth", "contact_height")}}
             for k in COLS:
                 sums[spec][k].append(row[k])

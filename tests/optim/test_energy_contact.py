@@ -96,10 +96,16 @@ def test_sliding_planted_foot_is_held():
     v0 = _speeds(body, seq)[22:48, :2]
     assert v0.mean() > 0.18
     off = _speeds(body, refine(seq, body, cues, _config(OFF, postproc=False, guard=False)).sequence)
-    on = _speeds(body, refine(seq, body, cues, _config(postproc=False, guard=False)).sequence)
+    on = _speeds(body, refine(seq, body, cues, _config(replace(ON, dead_speed=None), postproc=False,
+                                                       guard=False)).sequence)
     assert off[22:48, :2].mean() > 0.18  # without the term the keypoints carry the foot along
     assert on[22:48, :2].mean() < 0.1 and on[22:48, :2].max() < 0.15, on[22:48, :2]
     assert on[:, 2:].max() < 0.02  # the still right foot stays still
+    # the default dead zone (0.1 m/s) holds only the speed beyond it: the slide the keypoints carry slows below
+    # the pops' 0.2 m/s, not to a stop
+    dz = _speeds(body, refine(seq, body, cues, _config(postproc=False, guard=False)).sequence)
+    assert 0.1 < dz[22:48, :2].mean() < 0.16 and dz[22:48, :2].max() < 0.2, dz[22:48, :2]
+    assert dz[:, 2:].max() < 0.1  # speeds below the dead zone are free: the still foot moves, but slower than it
 
 
 def test_jump_without_contact_is_untouched():
@@ -154,3 +160,47 @@ def test_feet_below_the_ground_are_raised():
     depth = lambda o: floor - float(o.feet[35:55, :, 1].min())  # noqa: E731
     assert depth(off) > 0.025  # the keypoints hold the sunk init down without the term
     assert depth(on) < 0.01, (depth(on), depth(off))  # 3 cm -> under 1 cm, against its own keypoints
+
+
+def test_dead_zone_residual_gives_the_energy_and_its_gradient():
+    """With a dead zone on the held speed (``dead_speed``) the banded system's E and g still equal the true
+    energy's; speeds below v_d cost nothing."""
+    from htd_refine.optim.energy_contact import _rho
+
+    v2 = torch.tensor([0.0, 0.01**2, 0.05**2, 0.2**2], dtype=F64)
+    assert torch.allclose(_rho(v2, None, 0.05), torch.tensor([0.0, 0.0, 0.0, 0.15**2], dtype=F64))
+    v = torch.zeros(3, dtype=F64, requires_grad=True)  # a foot at rest: a finite (zero) gradient, not 0·∞
+    _rho(v.square().sum()[None], None, 0.05).sum().backward()
+    assert torch.isfinite(v.grad).all()
+    body = as_float64_body(SkeletonBody("smpl"))
+    seq = make_walk(40, pose_noise=0.02)
+    cues = exact_cues(SkeletonBody("smpl"), seq)
+    d = seq.torch(dtype=F64)
+    init = {k: d[k] for k in PARAMS}
+    cfg = replace(ON, erode=0, speed=0.6, dead_speed=0.05, ground_weight=0.0)
+    term = make_contact_term(body, init, None, seq.fps, d["R_w2c"], d["t_w2c"], torch.as_tensor(cues.vel, dtype=F64),
+                             cfg, None)
+    x0 = torch.cat([init[k] for k in PARAMS], 1)
+    prob = Problem(body, 69, None, x0, d["R_w2c"], d["t_w2c"], d["K"], seq.fps, CueTensors.from_cues(cues, dtype=F64),
+                   EnergyWeights(), "all", contact=term)
+    x = x0 + 0.01 * torch.randn(x0.shape, generator=torch.Generator().manual_seed(0), dtype=F64)
+    E, terms = prob.energy(x)
+    assert terms["contact"] > 0
+    xr = x.clone().requires_grad_(True)
+    prob.energy(xr)[0].backward()
+    Es, g, _ = gn_system(prob, x, chunk=7)
+    assert float(Es) == pytest.approx(float(E), rel=1e-10)
+    assert float((2 * g - xr.grad).abs().max()) < 1e-8 * float(xr.grad.abs().max())
+
+
+def test_ground_tilt_limit_falls_back_to_a_level_plane():
+    """Planted feet on a 5° slope: the default fit keeps the slope, ``ground_tilt_deg=2`` a level plane."""
+    T = 60
+    rng = np.random.default_rng(0)
+    xz = rng.uniform(-1.0, 1.0, (T, 4, 2))
+    feet = np.stack((xz[..., 0], np.tan(np.radians(5.0)) * xz[..., 0], xz[..., 1]), -1)
+    speed = np.zeros((T, 4))
+    cfg = ContactEnergyConfig(1.0, 1.0)
+    _, g, _ = contact_probability(feet, speed, 30.0, "auto", cfg)
+    _, g2, _ = contact_probability(feet, speed, 30.0, "auto", replace(cfg, ground_tilt_deg=2.0))
+    assert abs(g.tilt_deg() - 5.0) < 0.5 and g2.tilt_deg() < 1e-6, (g.tilt_deg(), g2.tilt_deg())

@@ -22,8 +22,10 @@ The energy gains, in the LM's residual form (so the Gauss–Newton matrix stays 
 couples frames t−1 and t, a ground residual one frame):
 
 * ``E_C = w_c/(T−1) Σ_{t≥1} Σ_k m_{t,k} ρ(‖(F_k^t − F_k^{t−1})·fps‖²)``, (m/s)², ``m = min(p^{t−1}, p^t)``,
-  ρ Cauchy's ``σ² log(1 + v²/σ²)`` (σ = ``robust_speed``; the Gauss–Newton matrix takes the IRLS weight
-  ρ'(v²), which keeps it positive semi-definite and the gradient exact);
+  ρ(v²) = v², Cauchy's ``σ² log(1 + v²/σ²)`` (σ = ``robust_speed``) or a dead zone ``max(0, v − v_d)²``
+  (v_d = ``dead_speed``, round 4, in :meth:`ContactEnergyConfig.on`: a slow drift the keypoints carry is theirs,
+  a pop is held); the Gauss–Newton matrix takes the IRLS weight ρ'(v²), which keeps it positive semi-definite and
+  the gradient exact;
 * ``E_G = w_g/T Σ_t Σ_k [q_{t,k} (h − clip(h, ±d))² + min(0, h + tol)²]``, m²: planted points at the ground
   (q: the foot's larger p of toe and heel, on whichever of the two is lower, 0 on the other; beyond a dead zone
   d = 1 cm, so a clean motion's rolling contact stays as it is), and no foot point more than ``tol`` below it
@@ -39,13 +41,15 @@ import numpy as np
 import torch
 
 from .banded import add_jt, band_products, diag_products, stencil
+from .contact_evidence import soft_below
 
 
 @dataclass
 class ContactEnergyConfig:
     """Weights and widths of the soft contact term (module docstring). **Off by default** (``weight`` and
-    ``ground_weight`` 0): on the real GVHMR demo 2 it raises the reprojection 11.32 → 12.35 px (+9 %) and on the
-    benchmark MPJAE by 0.04–0.28 m/s² (docs/benchmark.md, "Round 3"). :meth:`on` is the tuned setting (opt-in)."""
+    ``ground_weight`` 0): round 3's setting raised real GVHMR demo 2's reprojection 11.32 → 12.35 px (+9 %; round 4's
+    dead zone: 11.41, +0.8 %) and, on the benchmark, MPJAE by 0.04–0.28 m/s² (docs/benchmark.md, "Round 3" and
+    "Round 4"). :meth:`on` is the tuned setting (opt-in)."""
 
     #: w_c, per (m/s)² of a planted foot point's world speed (E_V's weight is 1 per joint); :meth:`on`: 3000
     weight: float = 0.0
@@ -72,6 +76,21 @@ class ContactEnergyConfig:
     #: (depth), where holding a foot costs no reprojection (the post-processing's depth lock, issue 10). Below 1 the
     #: penalty is quadratic (``robust_speed`` applies to the isotropic share only)
     lateral: float = 1.0
+    #: z₀ of the keypoints' evidence (:mod:`.contact_evidence`): p times ``soft_below(z; z₀)``, z the ankle
+    #: keypoint's image motion beyond a static world point's, in units of its noise (None: off)
+    evidence: Optional[float] = None
+    #: the evidence's low-pass σ (frames) and noise floor (px)
+    evidence_sigma: float = 1.5
+    evidence_noise_px: float = 0.5
+    #: the evidence's noise scale: "white" (from the keypoints' second differences) or "self" (also at least the
+    #: filtered residual's robust scale on the init's planted frames: a detector's error is correlated in time)
+    evidence_scale: str = "white"
+    #: v_d (m/s): a planted point's speed below v_d costs nothing, above it ``(v − v_d)²`` (None: ``v²``). A slow
+    #: drift the keypoints carry (a heel rising over seconds, GVHMR demo 2) is left to them; a pop is still held
+    dead_speed: Optional[float] = None
+    #: the largest tilt (degrees) of the term's fitted ground before it falls back to a level plane (a 7° fit to a
+    #: walk's few planted frames pulled its feet into a slope: docs/optimizer.md, round 4)
+    ground_tilt_deg: float = 10.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -83,8 +102,10 @@ class ContactEnergyConfig:
 
     @classmethod
     def on(cls, **kw) -> "ContactEnergyConfig":
-        """The tuned setting (issue 21, round 3; dev-pool sweep in docs/optimizer.md): w_c 3000, w_g 3e5."""
-        return cls(**{"weight": 3000.0, "ground_weight": 3e5, **kw})
+        """The tuned setting (dev-pool sweeps in docs/optimizer.md): w_c 3000, w_g 3e5 (round 3), a dead zone of
+        0.1 m/s on the held speed (round 4: on GVHMR demo 2 the reprojection +9 % → +0.8 %). ``dead_speed=None``:
+        round 3's."""
+        return cls(**{"weight": 3000.0, "ground_weight": 3e5, "dead_speed": 0.1, **kw})
 
     @property
     def active(self) -> bool:
@@ -107,17 +128,10 @@ class ContactTerm:
     dead_zone: float = 0.01
     robust_speed: Optional[float] = None
     lateral: float = 1.0
+    dead_speed: Optional[float] = None
     #: (T,4,3) unit rays from the camera centre to the init's foot points (world), when ``lateral`` < 1
     ray: Optional[torch.Tensor] = None
     info: Optional[dict] = None
-
-
-def soft_below(x: np.ndarray, half: float) -> np.ndarray:
-    """1 below ``half/2``, 0 above ``1.5·half``, ½ at ``half``, a smoothstep (C¹) between: soft, but a fast foot or a
-    foot far above the ground gets exactly nothing (a long tail, e.g. ``1/(1 + (x/half)⁴)``, gave a swinging foot at
-    1 m/s a weight of 80 × the velocity cue's at w_c = 10⁴)."""
-    u = np.clip((1.5 * half - x) / half, 0.0, 1.0)
-    return u * u * (3.0 - 2.0 * u)
 
 
 def contact_probability(feet: np.ndarray, speed: np.ndarray, fps: float, ground_spec, cfg: ContactEnergyConfig):
@@ -129,7 +143,7 @@ def contact_probability(feet: np.ndarray, speed: np.ndarray, fps: float, ground_
     if ground_spec is not None and cfg.ground_weight:
         left, right = np.maximum(ps[:, 0], ps[:, 1]), np.maximum(ps[:, 2], ps[:, 3])
         per_foot = np.stack((left, left, right, right), 1)  # resolve_ground reads columns 0 and 2 (≥ 0.5: planted)
-        ground, info = resolve_ground(ground_spec, feet, per_foot, fps)
+        ground, info = resolve_ground(ground_spec, feet, per_foot, fps, cfg.ground_tilt_deg)
         if not info["used"]:
             ground = None
     ph = np.ones_like(ps)
@@ -150,8 +164,10 @@ def _erode(p: np.ndarray, k: int) -> np.ndarray:
 
 
 def make_contact_term(body, init: dict, betas, fps: float, R_w2c, t_w2c, vel_hat, cfg: ContactEnergyConfig,
-                      ground_spec, dtype=torch.float64) -> Optional[ContactTerm]:
-    """The :class:`ContactTerm` of an init (params dict of tensors), or None when the term is off / T < 2."""
+                      ground_spec, dtype=torch.float64, keypoints=None) -> Optional[ContactTerm]:
+    """The :class:`ContactTerm` of an init (params dict of tensors), or None when the term is off / T < 2.
+
+    ``keypoints``: (kp2d (T,17,2) px, conf (T,17), K) for the keypoints' evidence (``cfg.evidence``), or None."""
     from ..conventions import camera_centres
     from .contacts import contact_points, contact_speeds
 
@@ -168,10 +184,16 @@ def make_contact_term(body, init: dict, betas, fps: float, R_w2c, t_w2c, vel_hat
                                                   "world", sigma=cfg.speed_sigma))
     feet = o.feet.detach().cpu().double().numpy()
     p, ground, info = contact_probability(feet, sp[:, 4:8].cpu().double().numpy(), fps, ground_spec, cfg)
+    if cfg.evidence is not None and keypoints is not None and keypoints[0] is not None:
+        from .contact_evidence import apply_evidence
+
+        p, ev_info = apply_evidence(p, o.coco17[:, 15:17], keypoints, R_w2c, t_w2c, cfg)
+        info = {**info, **ev_info}
     dev = init["transl"].device
     term = ContactTerm(torch.as_tensor(p, dtype=dtype, device=dev), float(cfg.weight), float(cfg.ground_weight),
                        robust_speed=None if cfg.robust_speed is None else float(cfg.robust_speed),
-                       lateral=float(cfg.lateral))
+                       lateral=float(cfg.lateral),
+                       dead_speed=None if cfg.dead_speed is None else float(cfg.dead_speed))
     if term.lateral < 1.0:
         C = camera_centres(R_w2c.to(dtype), t_w2c.to(dtype))  # (T,3)
         ray = o.feet.detach().to(dtype) - C[:, None]
@@ -199,7 +221,7 @@ def contact_energy(term: ContactTerm, feet: torch.Tensor, fps: float) -> tuple[t
         m = torch.minimum(term.p[1:], term.p[:-1])
         v = (feet[1:] - feet[:-1]) * fps
         lat = term.lateral
-        e = m * (lat * _rho(v.square().sum(-1), term.robust_speed) if lat > 0 else 0.0)
+        e = m * (lat * _rho(v.square().sum(-1), term.robust_speed, term.dead_speed) if lat > 0 else 0.0)
         if term.ray is not None:
             e = e + (1.0 - lat) * m * (v * term.ray[1:]).sum(-1).square()
         terms["contact"] = e.sum() / (T - 1)
@@ -243,13 +265,18 @@ def _planted(p_foot: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
     return w.reshape(-1, 4)
 
 
-def _rho(v2: torch.Tensor, sigma: Optional[float]) -> torch.Tensor:
-    """Penalty of a squared speed v² ((m/s)²): v² itself, or Cauchy's ``σ² log(1 + v²/σ²)``."""
+def _rho(v2: torch.Tensor, sigma: Optional[float], dead: Optional[float] = None) -> torch.Tensor:
+    """Penalty of a squared speed v² ((m/s)²): v² itself, Cauchy's ``σ² log(1 + v²/σ²)``, or with a dead zone
+    ``max(0, v − v_d)²`` (``dead`` = v_d; it takes precedence)."""
+    if dead is not None:
+        return (v2.clamp(min=1e-30).sqrt() - dead).clamp(min=0.0).square()  # 1e-30: no 0·∞ gradient at rest
     return v2 if sigma is None else sigma * sigma * torch.log1p(v2 / (sigma * sigma))
 
 
-def _drho(v2: torch.Tensor, sigma: Optional[float]) -> torch.Tensor:
-    """dρ/d(v²): 1, or ``1 / (1 + v²/σ²)``."""
+def _drho(v2: torch.Tensor, sigma: Optional[float], dead: Optional[float] = None) -> torch.Tensor:
+    """dρ/d(v²): 1, ``1 / (1 + v²/σ²)``, or ``max(0, 1 − v_d/v)``."""
+    if dead is not None:
+        return (1.0 - dead / v2.clamp(min=1e-30).sqrt()).clamp(min=0.0)
     return torch.ones_like(v2) if sigma is None else 1.0 / (1.0 + v2 / (sigma * sigma))
 
 
@@ -274,8 +301,9 @@ def add_contact_system(term: ContactTerm, x, E, g, Hb, s: int, e: int, P, A, fps
             if term.lateral > 0:
                 wl = wc * term.lateral
                 # IRLS: the weight ρ'(v²) makes Jᵀ(w r) the exact (half) gradient; JᵀWJ is the Gauss–Newton matrix
-                stencil(M, adj, 0, (-fps, fps), wl * m * _drho(v2, term.robust_speed).repeat_interleave(3, -1), res)
-                E = E + wl * (m[:, ::3] * _rho(v2, term.robust_speed)).sum()
+                irls = _drho(v2, term.robust_speed, term.dead_speed).repeat_interleave(3, -1)
+                stencil(M, adj, 0, (-fps, fps), wl * m * irls, res)
+                E = E + wl * (m[:, ::3] * _rho(v2, term.robust_speed, term.dead_speed)).sum()
                 Bf = B.reshape(F, 12, n)
                 band_products(Hb, s, Bf, M, 2)
                 add_jt(g, s, Bf, adj)
