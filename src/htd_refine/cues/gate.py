@@ -48,7 +48,7 @@ def keypoint_gate(kp2d: np.ndarray, kp2d_conf: Optional[np.ndarray], K: np.ndarr
     """(g in (0, 1], info) for cue velocities ``vel`` (T,17,3) m/s against the detections ``kp2d`` (T,17,2) px
     (``kp2d_conf`` (T,17) or None) and the init's camera-space joints ``joints_cam`` (T,17,3) m, ``fps`` Hz.
     info: the two residuals (px/s RMS) and the number of joint-frames that voted."""
-    from scipy.ndimage import gaussian_filter1d
+    from ..core.gauss import gaussian_filter1d_nearest  # scipy.ndimage's, bit for bit, without its import (issue 22)
 
     X = np.asarray(joints_cam, np.float64)
     T = len(X)
@@ -68,7 +68,7 @@ def keypoint_gate(kp2d: np.ndarray, kp2d_conf: Optional[np.ndarray], K: np.ndarr
 
     def res2(p):
         r = np.where(ok[..., None], obs - p, 0.0)
-        r = gaussian_filter1d(r, SMOOTH_FRAMES, axis=0, mode="nearest")
+        r = gaussian_filter1d_nearest(r, SMOOTH_FRAMES, axis=0)
         return float(np.sum(w[ok] * np.sum(r[ok] ** 2, -1)) / np.sum(w[ok]))
 
     e_cue, e_init = res2(p_cue), res2(p_init)
@@ -138,7 +138,7 @@ def init_roughness(joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray,
     """m/s² RMS per joint vector of the init's high-passed acceleration (second difference minus its Gaussian
     low-pass, σ = 2 frames), the smaller of camera space and world space (so the camera's own shake, which leaks
     into one or the other, does not count)."""
-    from scipy.ndimage import gaussian_filter1d
+    from ..core.gauss import gaussian_filter1d_nearest  # scipy.ndimage's, bit for bit, without its import (issue 22)
 
     X, R, t = (np.asarray(a, np.float64) for a in (joints_cam, R_w2c, t_w2c))
     if len(X) < 5:
@@ -147,7 +147,7 @@ def init_roughness(joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray,
 
     def hp(x):
         a = (x[2:] - 2 * x[1:-1] + x[:-2]) * fps**2
-        r = a - gaussian_filter1d(a, 2.0, axis=0, mode="nearest")
+        r = a - gaussian_filter1d_nearest(a, 2.0, axis=0)
         return float(np.sqrt(np.mean(np.sum(r**2, -1))))
 
     return min(hp(X), hp(Jw))
