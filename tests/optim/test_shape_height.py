@@ -6,8 +6,9 @@ import pytest
 import torch
 
 from htd_refine.conventions import SMPL_PARENTS
+from htd_refine.core.stature import HEIGHT_RANGE_M, check_height
 from htd_refine.optim.shape import estimate_shape, shape_for_input
-from htd_refine.optim.shape_height import HEIGHT_RANGE_M, betas_for_height, check_height, standing_height
+from htd_refine.optim.shape_height import betas_for_height, standing_height
 from tests.helpers.shape_walk import floor_walk, too_far
 
 T = 90

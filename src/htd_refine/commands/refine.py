@@ -19,7 +19,7 @@ def add_body_arguments(p) -> None:
 
 
 def add_height_argument(p) -> None:
-    from ..optim.shape_height import HEIGHT_RANGE_M
+    from ..core.stature import HEIGHT_RANGE_M
 
     lo, hi = HEIGHT_RANGE_M
     p.add_argument("--height", type=_height_arg, default=None, metavar="M",
@@ -210,7 +210,7 @@ def _camera_smoothing(value):
 
 
 def _height_arg(value):
-    from ..optim.shape_height import check_height
+    from ..core.stature import check_height
 
     try:
         return check_height(value, "--height")

@@ -10,33 +10,17 @@ through the init's depth. Given the height, :func:`estimate_with_height`
   divided by a free uniform factor, the init's depth error, which the known size now separates from the
   proportions (recorded as ``depth_factor``).
 
-No dead band and no bounds apply: the user's figure is taken as given within :data:`HEIGHT_RANGE_M`.
+No dead band and no bounds apply: the user's figure is taken as given within
+:data:`htd_refine.core.stature.HEIGHT_RANGE_M`.
 """
 from __future__ import annotations
 
-import math
 from typing import Optional
 
 import numpy as np
 import torch
 
-#: standing heights (m) accepted by ``refine --height``: adults and adolescents; the open body's shape space
-#: reaches them (its mean is ~1.7 m) but it is built from adult proportions, so a child's height is refused
-#: rather than given an adult's proportions at a child's size.
-HEIGHT_RANGE_M = (1.2, 2.3)
-
-
-def check_height(value, what: str = "height") -> float:
-    """``value`` as a standing height in metres, or ValueError saying the accepted range."""
-    try:
-        h = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{what}: expected the subject's standing height in metres, got {value!r}") from None
-    lo, hi = HEIGHT_RANGE_M
-    if not math.isfinite(h) or not (lo <= h <= hi):
-        raise ValueError(f"{what}: {value!r} is not a plausible standing height; give metres in [{lo}, {hi}] "
-                         "(e.g. 1.75)")
-    return h
+from ..core.stature import check_height
 
 
 def standing_height(body, betas=None) -> float:
@@ -130,4 +114,4 @@ def estimate_with_height(seq, body, res, height_m: float, factors: dict, used: l
     return res
 
 
-__all__ = ["HEIGHT_RANGE_M", "check_height", "standing_height", "betas_for_height", "estimate_with_height"]
+__all__ = ["standing_height", "betas_for_height", "estimate_with_height"]

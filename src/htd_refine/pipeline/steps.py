@@ -58,7 +58,7 @@ def precheck(job: RefineJob) -> None:
     check_device(o.runtime.device)
     if o.body.height is not None:  # a library caller's RefineJob: the CLI's --height checks it when parsing
         from ..core.errors import InputError
-        from ..optim.shape_height import check_height
+        from ..core.stature import check_height
 
         try:
             check_height(o.body.height, "height")
