@@ -25,7 +25,7 @@ from feet_contact_energy import setting  # noqa: E402
 from htd_refine.body import SkeletonBody, pose_sequence  # noqa: E402
 from htd_refine.conventions import project, world_to_camera  # noqa: E402
 from htd_refine.cues.predict import predict_cues  # noqa: E402
-from htd_refine.data import data_dir  # noqa: E402
+from htd_refine.data import data_dir, gvhmr_demo_outputs  # noqa: E402
 from htd_refine.io.readers import read_input  # noqa: E402
 from htd_refine.optim import RefineConfig, SolverConfig, energy_contact, refine  # noqa: E402
 from htd_refine.optim.contact_evidence import keypoint_motion_z  # noqa: E402
@@ -69,7 +69,7 @@ def main() -> int:
     ap.add_argument("--demos", default="", help="comma-separated demo folder names (default: all)")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    demos = sorted(Path(args.data, "hmr_outputs").glob("gvhmr_demo*/hmr4d_results.pt"))
+    demos = gvhmr_demo_outputs(args.data)
     if not demos:
         print(f"no GVHMR outputs under {args.data}/hmr_outputs: nothing to measure", file=sys.stderr)
         return 0

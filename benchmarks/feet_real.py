@@ -35,7 +35,7 @@ from gvhmr_real import measure  # noqa: E402
 
 from htd_refine.body import SkeletonBody, pose_sequence  # noqa: E402
 from htd_refine.cues.predict import predict_cues  # noqa: E402
-from htd_refine.data import data_dir  # noqa: E402
+from htd_refine.data import data_dir, gvhmr_demo_outputs  # noqa: E402
 from htd_refine.io.atomic import save_json  # noqa: E402
 from htd_refine.io.readers import read_input  # noqa: E402
 from htd_refine.metrics.feet import amplitude_kept, feet_metrics, fit_ground, pops  # noqa: E402
@@ -62,7 +62,7 @@ def main() -> int:
                          "W_C:W_G:V0:H0[:SIGMA[:ERODE]] or off)")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    demos = sorted(Path(args.data, "hmr_outputs").glob("gvhmr_demo*/hmr4d_results.pt"))
+    demos = gvhmr_demo_outputs(args.data)
     if not demos:
         print(f"no GVHMR outputs under {args.data}/hmr_outputs: nothing to measure", file=sys.stderr)
         return 0

@@ -25,7 +25,7 @@ from htd_refine.body import SkeletonBody, pose_sequence
 from htd_refine.conventions import project, world_to_camera
 from htd_refine.cues.cues import cues_from_sequence
 from htd_refine.cues.predict import predict_cues
-from htd_refine.data import data_dir
+from htd_refine.data import data_dir, gvhmr_demo_outputs
 from htd_refine.io.atomic import save_json
 from htd_refine.io.readers import read_input
 from htd_refine.metrics import jitter
@@ -71,7 +71,7 @@ def main() -> None:
     ap.add_argument("--json")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    demos = sorted((__import__("pathlib").Path(args.data) / "hmr_outputs").glob("gvhmr_demo*/hmr4d_results.pt"))
+    demos = gvhmr_demo_outputs(args.data)
     if not demos:
         raise SystemExit(f"no GVHMR outputs under {args.data}/hmr_outputs")
     results = {}

@@ -13,13 +13,12 @@ from __future__ import annotations
 
 import argparse
 import platform
-from pathlib import Path
 
 import numpy as np
 import torch
 
 from htd_refine.cues.predict import init_joints_from_sequence, predict_cues
-from htd_refine.data import data_dir
+from htd_refine.data import data_dir, gvhmr_demo_outputs
 from htd_refine.io.atomic import save_json
 from htd_refine.io.readers import read_input
 
@@ -34,7 +33,7 @@ def main() -> None:
     ap.add_argument("--json")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    demos = sorted((Path(args.data) / "hmr_outputs").glob("gvhmr_demo*/hmr4d_results.pt"))
+    demos = gvhmr_demo_outputs(args.data)
     if not demos:
         raise SystemExit(f"no GVHMR outputs under {args.data}/hmr_outputs")
     print(f"machine: {platform.machine()}, torch {torch.__version__}, 1 thread; xi_v = {XI_V} m/s")

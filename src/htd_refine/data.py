@@ -20,3 +20,9 @@ def data_dir() -> Path:
 
 def missing_message(what: str) -> str:
     return f"{what} not found under {data_dir()} (set {ENV})"
+
+
+def gvhmr_demo_outputs(root=None) -> list:
+    """The real GVHMR outputs ``<root>/hmr_outputs/gvhmr_demo*/hmr4d_results.pt``, sorted (``root``: the data
+    folder, default :func:`data_dir`); empty where there are none."""
+    return sorted(Path(root if root is not None else data_dir(), "hmr_outputs").glob("gvhmr_demo*/hmr4d_results.pt"))
