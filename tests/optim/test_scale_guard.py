@@ -89,3 +89,20 @@ def test_depth_offset_end_to_end_is_fixed_by_the_start_not_by_a_scale(slam_setup
     assert old.scale != 1.0 and new.scale == 1.0 and new.start["applied"], (old.scale, new.scale_info, new.start)
     wa0, wa_new, wa_old = (_wa(body, gt, scene, s) for s in (off, new.sequence, old.sequence))
     assert wa_new < 0.6 * wa0 and wa_new < 0.5 * wa_old, (wa0, wa_new, wa_old)
+
+
+def test_an_agreed_short_clip_scale_is_declined_where_the_velocity_cue_finds_the_layout_metric():
+    import torch
+
+    from htd_refine.optim.scale_guard import _velocity_check
+
+    g = torch.Generator().manual_seed(0)
+    b = torch.randn(30, 1, 3, generator=g, dtype=torch.float64)
+    w = torch.ones(30, 1, dtype=torch.float64)
+    metric = (b.clone(), torch.zeros_like(b), b, w, 30)  # predicted displacements = the init's: estimate 1
+    scaled = (1.25 * b, torch.zeros_like(b), b, w, 30)  # the cue asks for x1.25 too
+    for terms, agreed, declined in ((metric, True, True), (metric, False, False), (scaled, True, False)):
+        ev, fails = {}, []
+        _velocity_check(terms, 1.25, False, 0.15, ev, fails, None, agreed=agreed)
+        assert bool(fails) == declined, (agreed, fails, ev)
+        assert ev.get("velocity_contradicts", False) == declined

@@ -98,3 +98,46 @@ def test_a_metric_layout_with_a_depth_offset_hands_all_the_depth_to_the_robust_s
     # both cues calling for a scale: no such flag
     Ji, Pi = _init(J, P, 1.6)
     assert "motion_metric" not in motion_scale(_res(0.6), Ji, Pi, K, _kp(J), None).evidence
+
+
+def test_cues_that_point_opposite_ways_hand_all_the_depth_to_the_robust_start():
+    from htd_refine.optim.robust_start import depth_deadband_for
+
+    J, P = _walk()
+    Ji, Pi = _init(J, P, 0.8)  # image motion asks for x1.25, keypoint size (the init's depth) for x0.85
+    out = motion_scale(_res(0.85), Ji, Pi, K, _kp(J), None)
+    assert out.scale == 1.0 and out.evidence.get("motion_opposite") is True
+    assert depth_deadband_for(out.evidence) == 0.0
+    # the same side of 1, or keypoint size within the dead band: no such flag
+    Ji, Pi = _init(J, P, 1.6)
+    assert "motion_opposite" not in motion_scale(_res(0.6), Ji, Pi, K, _kp(J), None).evidence
+    Ji, Pi = _init(J, P, 0.8)
+    assert "motion_opposite" not in motion_scale(_res(0.97), Ji, Pi, K, _kp(J), None).evidence
+
+
+def _unstable(parts, method="keypoint size"):
+    r = ScaleResult(raw_scale=float(np.median(parts)), mode="layout", method=method, samples=T,
+                    reason="unstable estimate: parts of the clip give ...")
+    r.evidence = {"keypoint_size_parts": list(parts)}
+    return r
+
+
+@pytest.mark.parametrize("parts,want", [((0.59, 0.62, 0.69, 0.61), 0.69), ((1.45, 1.21, 1.6, 1.3), 1.21),
+                                        ((0.94, 1.01, 1.11, 1.0), 1.0), ((0.8, 0.9, 0.95, 0.85), 1.0),
+                                        ((0.3, 0.35, 0.4, 0.42), 0.5)])
+def test_an_unstable_estimate_whose_parts_agree_on_the_side_gives_the_part_nearest_one(parts, want):
+    from htd_refine.optim.scale_motion import conservative_scale
+
+    out = conservative_scale(_unstable(parts))
+    assert out.scale == pytest.approx(want), out
+    assert (out.evidence.get("conservative_part") is not None) == (want != 1.0)
+
+
+def test_the_part_nearest_one_leaves_other_decisions_alone():
+    from htd_refine.optim.scale_motion import conservative_scale
+
+    r = _unstable((0.59, 0.62, 0.69, 0.61), method="keypoint size and motion")  # sigma decided: not this rule
+    assert conservative_scale(r).scale == 1.0
+    r = _unstable((0.59, 0.62, 0.69, 0.61))
+    r.reason = "within the dead band"
+    assert conservative_scale(r).scale == 1.0

@@ -210,14 +210,15 @@ def align_to_keypoints(seq: MotionSequence, joints_world, cues, gate: float = ST
 def depth_deadband_for(scale_evidence: Optional[dict]) -> float:
     """The depth dead band of :func:`align_to_keypoints` given the scale calibration's evidence.
 
-    0 when a short clip's image motion called the layout metric where keypoint size did not
-    (:mod:`.scale_motion`, ``motion_metric``: the size mismatch is the body's depth, all of it is removed);
+    0 when a short clip's image motion called the layout metric where keypoint size did not, or the two
+    pointed opposite ways (:mod:`.scale_motion`, ``motion_metric`` / ``motion_opposite``: the size mismatch is
+    the body's depth, all of it is removed);
     0.15 when a clip of 4 s or more had a keypoint-size scale declined because the velocity cue
     contradicts it (the camera-space motion is metric, so the size mismatch is the body's depth); 0.3
     otherwise (on short clips the velocity cue decides nothing, and a declined layout scale and a
     depth error look the same)."""
     ev = scale_evidence or {}
-    if ev.get("motion_metric"):
+    if ev.get("motion_metric") or ev.get("motion_opposite"):
         return 0.0
     return 0.15 if ev.get("velocity_contradicts") else 0.3
 

@@ -225,6 +225,9 @@ def estimate_scale(
         )
         if guard and motion and joints_world.shape[0] / float(fps) < SCALE_LONG_CLIP_S and res.samples:
             res = _motion_scale(res, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, bounds, kp_deadband)
+            from .scale_motion import conservative_scale
+
+            res = conservative_scale(res, kp_deadband)
         if res.scale == 1.0 or not guard:
             return res
         terms = _velocity_terms(

@@ -20,7 +20,11 @@ scale scales them, so the velocity cue tells the two apart. The candidate s is k
   it 35 %, true SLAM scales under GVHMR-like inits by up to 11 %), and the velocity estimate of s (the
   closed form of :func:`.scale.estimate_scale`) may not call the layout metric (within 5 %) where keypoint
   size asks for 15 % or more; on shorter clips (where the velocity residual is noise: a true ×0.55
-  raised it 4×) the velocity estimate must not point the other way (s < 1 vs > 1).
+  raised it 4×) the velocity estimate must not point the other way (s < 1 vs > 1), and a scale that keypoint
+  size and image motion agreed on (:mod:`.scale_motion`) is declined where the velocity estimate calls the
+  layout metric (within ``AGREED_METRIC_VEL`` = 5 %, the long-clip rule's threshold): both image cues read a
+  GVHMR-like init's own depth error as a scale (×1.22–1.30 on metric layouts, RTE ×1.55–2.29 on stress seeds
+  0 and 1), which leaves the camera-space velocities as they are, while a layout scale scales them.
 
 * with ``off_centre_check`` (off by default: on the held-out stress seed it made the worst clip worse,
   WA-MPJPE ratio 1.37 -> 1.76, by declining a true SLAM scale; docs/benchmark.md), on a moving
@@ -46,6 +50,7 @@ import torch
 
 from ..conventions import camera_centres, world_to_camera
 from .robust_start import START_GATE, keypoint_misfit
+from .scale_check import AGREED_METHOD
 from .scale_cues import reprojection_px, velocity_cost
 
 if TYPE_CHECKING:
@@ -55,6 +60,9 @@ if TYPE_CHECKING:
 #: are not calibrated; shorter than ``SCALE_LONG_CLIP_S`` they need a larger scale and no contrary velocity cue.
 SCALE_MIN_CLIP_S = 1.5
 SCALE_LONG_CLIP_S = 4.0
+#: a short clip's scale that keypoint size and image motion agreed on is declined on a moving camera when the
+#: velocity estimate is within this (log) of 1: the velocity cue calls the layout metric (the long-clip rule's 5 %)
+AGREED_METRIC_VEL = 0.05
 
 
 def _np64(x) -> np.ndarray:
@@ -62,7 +70,8 @@ def _np64(x) -> np.ndarray:
 
 
 def _velocity_check(
-    terms, s: float, long_clip: bool, max_vel_loss: float, ev: dict, fails: list, off_centre: Optional[tuple] = None
+    terms, s: float, long_clip: bool, max_vel_loss: float, ev: dict, fails: list, off_centre: Optional[tuple] = None,
+    agreed: bool = False,
 ) -> None:
     """The velocity test of :func:`guard_keypoint_scale` for a moving camera: records its figures in ``ev``
     and appends a reason to ``fails`` where the velocity cue contradicts the keypoint-size scale ``s``.
@@ -97,6 +106,13 @@ def _velocity_check(
             f"the velocity cue does not confirm the scale (residual {gain:+.0%} < {min_gain:+.0%}): on a "
             f"clip under {long_clip_s:g} s its size mismatch may be a camera-space offset's depth"
         )
+    elif agreed and np.isfinite(sv) and abs(np.log(sv)) < AGREED_METRIC_VEL:
+        # keypoint size and image motion both read the init's own depth error as a scale (a GVHMR-like init
+        # projected ×1.22-1.30 small on a metric layout); a layout scale would scale the camera-space
+        # velocities too, and the velocity cue finds them metric
+        ev["velocity_contradicts"] = True
+        fails.append(f"the velocity cue finds the layout metric ({sv:.3f}) where keypoint size and image motion "
+                     f"ask for {s:.3f}")
     elif np.isfinite(sv) and abs(np.log(sv)) > 0.15 and np.sign(np.log(sv)) != np.sign(np.log(s)):
         # on a short clip the velocity residual is noise (7 windows of 45 frames), its estimate's
         # direction still says something: a layout too large for one cue and too small for the other
@@ -174,6 +190,7 @@ def guard_keypoint_scale(
             ev,
             fails,
             (off, gate, min_vel_gain_off_centre, long_clip_s) if off_centre else None,
+            agreed=res.method == AGREED_METHOD,
         )
     res.evidence = ev
     if fails:

@@ -35,8 +35,12 @@ does not second-guess it (the energy prefers the unscaled layout even for true S
 (``evidence["motion_metric"]``), the size mismatch is the body's depth, and the robust start removes all of
 it (:func:`~htd_refine.optim.robust_start.depth_deadband_for`: no dead band): declining the scale alone
 left the depth to the solve, which bent the world path (stress seed 0, TRAM-like static/exact
-run_feminine: WA-MPJPE ratio 0.70 with the false ×1.19, 1.34 with it declined). Longer clips, and short
-ones where σ is not determined, are calibrated as before, bit for bit.
+run_feminine: WA-MPJPE ratio 0.70 with the false ×1.19, 1.34 with it declined). The same holds where the
+two cues point opposite ways (``evidence["motion_opposite"]``: no layout scale explains both, the size
+mismatch is the body's depth; stress seed 2, TRAM-like static bow_active: k ×1.42, σ ×0.92, a 1.5 m depth
+offset, WA-MPJPE ratio 1.49 with the 30 % depth dead band). Where σ is not determined and keypoint size is
+unstable only in how much, not whether (every part beyond the dead band on one side),
+:func:`conservative_scale` proposes the part nearest 1. Longer clips are calibrated as before, bit for bit.
 """
 from __future__ import annotations
 
@@ -134,6 +138,10 @@ def motion_scale(res: ScaleResult, joints_cam: np.ndarray, pelvis_cam: np.ndarra
         res.scale, res.raw_scale, res.clamped = 1.0, sig, False
         if abs(np.log(sig)) < deadband <= abs(np.log(k)):  # the layout is metric: the size mismatch is depth
             res.evidence["motion_metric"] = True
+        elif abs(np.log(k)) >= deadband and np.sign(np.log(k)) != np.sign(np.log(sig)):
+            # the cues point opposite ways: no layout scale explains both, the size mismatch is the body's
+            # depth (a camera-space offset); the robust start removes all of it, as for a metric layout
+            res.evidence["motion_opposite"] = True
         res.reason = (f"keypoint size ({k:.3f}) and image motion ({sig:.3f}) do not agree on a layout scale "
                       f"beyond ±{deadband:.0%}")
         return res
@@ -149,4 +157,24 @@ def motion_scale(res: ScaleResult, joints_cam: np.ndarray, pelvis_cam: np.ndarra
     return res
 
 
-__all__ = ["MOTION_MAX_REL_SE", "fit_layout_and_offset", "motion_scale"]
+def conservative_scale(res: ScaleResult, deadband: float = 0.07) -> ScaleResult:
+    """A short clip's unstable keypoint-size estimate whose parts all ask for a scale on the same side.
+
+    Where σ is not determined (``res`` unchanged by :func:`motion_scale`) and every part of the clip lies
+    beyond ``deadband`` on the same side of 1, the instability is how much, not whether: the candidate is the
+    part nearest 1, which every part asks for at least (stress seed 1, Human3R-like moving/slam under a ×0.61
+    layout: parts 0.59-0.69, no scale, WA-MPJPE ratio 2.17). The scale guard judges it like any candidate.
+    Anything else is returned as it is."""
+    parts = res.evidence.get("keypoint_size_parts") or []
+    if res.scale != 1.0 or res.method != "keypoint size" or not res.reason.startswith("unstable") or not parts:
+        return res
+    logs = np.log(np.asarray(parts, np.float64))
+    if not (np.isfinite(logs).all() and (np.all(logs > deadband) or np.all(logs < -deadband))):
+        return res
+    s = float(np.clip(parts[int(np.argmin(np.abs(logs)))], 0.5, 2.0))
+    res.evidence = {**res.evidence, "conservative_part": s}
+    res.scale, res.reason = s, f"the part of an unstable estimate nearest 1 ({s:.3f})"
+    return res
+
+
+__all__ = ["MOTION_MAX_REL_SE", "conservative_scale", "fit_layout_and_offset", "motion_scale"]
