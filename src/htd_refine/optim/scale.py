@@ -265,7 +265,9 @@ def _motion_scale(res, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_c
     Jc = world_to_camera(np64(joints_world), R, t)
     P = world_to_camera(np64(pelvis_world), R, t)
     conf = None if kp2d_conf is None else np64(kp2d_conf)
-    return motion_scale(res, Jc, P, np64(K), np64(kp2d), conf, bounds=bounds, deadband=deadband)
+    C = camera_centres(R, t)
+    moving = float(np.linalg.norm(C - C[:1], axis=-1).max()) >= 0.05  # the scale guard's static-camera bound
+    return motion_scale(res, Jc, P, np64(K), np64(kp2d), conf, bounds=bounds, deadband=deadband, moving=moving)
 
 
 def _spread(uv: np.ndarray, w: np.ndarray) -> np.ndarray:

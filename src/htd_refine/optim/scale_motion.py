@@ -53,6 +53,8 @@ if TYPE_CHECKING:
 
 #: σ is used when its relative standard error is below this
 MOTION_MAX_REL_SE = 0.05
+#: on a moving camera, keypoint size counts at most exp(this) × σ where both ask for more than 1 (None: off)
+MOTION_OVERSHOOT = 0.2
 #: Geman–McClure σ of the fit, as a fraction of the keypoints' median box height (px)
 MOTION_GM_FRAC = 0.1
 
@@ -119,7 +121,7 @@ def fit_layout_and_offset(joints_cam: np.ndarray, pelvis_cam: np.ndarray, K: np.
 
 def motion_scale(res: ScaleResult, joints_cam: np.ndarray, pelvis_cam: np.ndarray, K: np.ndarray, kp2d: np.ndarray,
                  conf: Optional[np.ndarray], bounds=(0.5, 2.0), deadband: float = 0.07,
-                 max_rel_se: float = MOTION_MAX_REL_SE) -> ScaleResult:
+                 max_rel_se: float = MOTION_MAX_REL_SE, moving: bool = False) -> ScaleResult:
     """The keypoint-size result ``res`` with its candidate decided by both cues (module docstring).
 
     Where σ is determined, the two cues must agree: keypoint size ``k`` (``res.raw_scale``, stable or not)
@@ -145,6 +147,11 @@ def motion_scale(res: ScaleResult, joints_cam: np.ndarray, pelvis_cam: np.ndarra
         res.reason = (f"keypoint size ({k:.3f}) and image motion ({sig:.3f}) do not agree on a layout scale "
                       f"beyond ±{deadband:.0%}")
         return res
+    if moving and MOTION_OVERSHOOT is not None and k > sig > 1.0 and np.log(k / sig) > MOTION_OVERSHOOT:
+        # keypoint size far beyond σ: an offset towards the camera inflated the body's size; k counts up to
+        # exp(MOTION_OVERSHOOT) × σ
+        res.evidence["motion_overshoot"] = True
+        k = sig * float(np.exp(MOTION_OVERSHOOT))
     raw = float(np.sqrt(k * sig))
     s = float(np.clip(raw, *bounds))
     res.raw_scale, res.clamped = raw, s != raw
