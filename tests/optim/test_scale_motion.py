@@ -147,12 +147,12 @@ def test_on_a_moving_camera_keypoint_size_counts_at_most_a_bounded_multiple_of_s
     from htd_refine.optim.scale_motion import MOTION_OVERSHOOT
 
     J, P = _walk()
-    Ji, Pi = _init(J, P, 1 / 1.6)  # image motion asks for x1.6; keypoint size, inflated by an offset, for x2.6
-    fixed = motion_scale(_res(2.6), Ji, Pi, K, _kp(J), None)
-    moving = motion_scale(_res(2.6), Ji, Pi, K, _kp(J), None, moving=True)
+    Ji, Pi = _init(J, P, 1 / 1.4)  # image motion asks for x1.4; keypoint size, inflated by an offset, for x2.2
+    fixed = motion_scale(_res(2.2), Ji, Pi, K, _kp(J), None)
+    moving = motion_scale(_res(2.2), Ji, Pi, K, _kp(J), None, moving=True)
     sig = moving.evidence["motion_fit"]["sigma"]
-    assert fixed.scale == pytest.approx(np.sqrt(2.6 * sig), rel=1e-6) and "motion_overshoot" not in fixed.evidence
+    assert fixed.scale == pytest.approx(np.sqrt(2.2 * sig), rel=1e-6) and "motion_overshoot" not in fixed.evidence
     assert moving.scale == pytest.approx(sig * np.exp(MOTION_OVERSHOOT / 2), rel=1e-6)
     assert moving.evidence["motion_overshoot"] is True
     # within the bound, or below 1: the geometric mean as before
-    assert motion_scale(_res(1.8), Ji, Pi, K, _kp(J), None, moving=True).scale == pytest.approx(np.sqrt(1.8 * sig))
+    assert motion_scale(_res(1.6), Ji, Pi, K, _kp(J), None, moving=True).scale == pytest.approx(np.sqrt(1.6 * sig))
