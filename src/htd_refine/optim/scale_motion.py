@@ -40,7 +40,12 @@ two cues point opposite ways (``evidence["motion_opposite"]``: no layout scale e
 mismatch is the body's depth; stress seed 2, TRAM-like static bow_active: k ×1.42, σ ×0.92, a 1.5 m depth
 offset, WA-MPJPE ratio 1.49 with the 30 % depth dead band). Where σ is not determined and keypoint size is
 unstable only in how much, not whether (every part beyond the dead band on one side),
-:func:`conservative_scale` proposes the part nearest 1. Longer clips are calibrated as before, bit for bit.
+:func:`conservative_scale` proposes the part nearest 1. On a moving camera, where both cues ask for more
+than 1 and keypoint size for more than ``exp(MOTION_OVERSHOOT)`` (×1.22) × σ, keypoint size counts only up to
+that bound: an offset towards the camera inflates the body's size more than one away from it shrinks it
+(stress seed 0, moving/slam 131_03 under a ×0.62 layout: k ×2.4–2.6, σ ×1.4–1.55, the right scale ×1.62,
+√(k σ) ×1.9–2.0, WA-MPJPE ratio up to 1.13; below 1 the bound made seed 2's candidates worse, so it is one-sided).
+Longer clips are calibrated as before, bit for bit.
 """
 from __future__ import annotations
 
