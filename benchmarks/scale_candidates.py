@@ -61,6 +61,17 @@ def stress_cases(seed: int, pools, want=None):
                     seq = simulate_init(gt, scene, init, seed, ci, body, source, cfg.offset_m, cfg.slam_scales)
                     yield ci, gt, kind, scene, source, init, seq, make_cues(gt, scene, seq, cfg, ci, ranges), body
 
+def finish(rows, json_path) -> int:
+    """The machine line, and ``rows`` written to ``json_path`` (when given): the end of every stress diagnosis."""
+    import torch
+
+    print(f"machine: loadavg {os.getloadavg()}, {os.cpu_count()} CPUs, torch {torch.__version__}, 1 thread")
+    if json_path:
+        with open(json_path, "w") as f:
+            json.dump(rows, f)
+    return 0
+
+
 def _run(refine, seq, body, cues, cfg, g, fps, fk, pred_dict, evaluate_motion, aggregate):
     res = refine(seq, body, cues, cfg)
     ev = evaluate_motion(pred_dict(*fk(body, res.sequence), res.sequence), g, fps=fps)
@@ -116,11 +127,7 @@ def main(argv=None) -> int:
     after = sum(over((r["scaled"] if k else r["unscaled"])["wa"], r) for r, k in zip(rows, keep))
     print(f"\n{len(rows)} tasks with a scale applied; the lower energy picked the lower WA-MPJPE in {agree}; "
           f"the rule drops {len(rows) - sum(keep)} scales; clips over WA x1.10 among these tasks: {before} -> {after}")
-    print(f"machine: loadavg {os.getloadavg()}, {os.cpu_count()} CPUs, torch {torch.__version__}, 1 thread")
-    if a.json:
-        with open(a.json, "w") as f:
-            json.dump(rows, f)
-    return 0
+    return finish(rows, a.json)
 
 
 if __name__ == "__main__":

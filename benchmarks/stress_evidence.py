@@ -17,13 +17,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scale_candidates import stress_cases, stress_pools  # noqa: E402
+from scale_candidates import finish, stress_cases, stress_pools  # noqa: E402
 
 
 def _row(seq, scale_res, start, pc) -> dict:
@@ -83,11 +82,7 @@ def main(argv=None) -> int:
               f"v {_f(r['velocity_scale'])} dvel {_f(r['velocity_gain'], '{:+.2f}')} cam {_f(r['camera_travel_m'])} "
               f"start {int(r['start_applied'])} misfit {_f(r['start_misfit_rel'])} | WA x{r['wa_ratio']:.2f} "
               f"RTE x{r['rte_ratio']:.2f} | {r['reason'][:70]}", flush=True)
-    print(f"machine: loadavg {os.getloadavg()}, {os.cpu_count()} CPUs, torch {torch.__version__}, 1 thread")
-    if a.json:
-        with open(a.json, "w") as f:
-            json.dump(rows, f)
-    return 0
+    return finish(rows, a.json)
 
 
 if __name__ == "__main__":

@@ -16,13 +16,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scale_candidates import stress_cases, stress_pools  # noqa: E402
+from scale_candidates import finish, stress_cases, stress_pools  # noqa: E402
 
 VARIANTS = ("default", "no_scale", "kp_scale", "no_check", "start_off", "no_scale_start_off")
 
@@ -109,11 +108,7 @@ def main(argv=None) -> int:
                   f"s {x['s']:.2f} start {int(x['start'])} {x['guard']:8s} E {x['energy']:.4g} "
                   f"rep {x['reproj'] or float('nan'):.1f} vel {x['vel'] or float('nan'):.3f} "
                   f"travel {x['travel'] or float('nan'):.2f} | {x['scale_reason'][:60]}", flush=True)
-    print(f"machine: loadavg {os.getloadavg()}, {os.cpu_count()} CPUs, torch {torch.__version__}, 1 thread")
-    if a.json:
-        with open(a.json, "w") as f:
-            json.dump(rows, f)
-    return 0
+    return finish(rows, a.json)
 
 
 if __name__ == "__main__":
