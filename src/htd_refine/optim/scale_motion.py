@@ -131,8 +131,9 @@ def motion_scale(res: ScaleResult, joints_cam: np.ndarray, pelvis_cam: np.ndarra
 
     Where σ is determined, the two cues must agree: keypoint size ``k`` (``res.raw_scale``, stable or not)
     and σ both beyond ``deadband`` on the same side of 1 give ``√(k σ)`` (clamped to ``bounds``), anything
-    else gives no scale. Returns ``res`` itself, its decision unchanged, when σ is not determined (its
-    evidence gains the fit)."""
+    else gives no scale; ``moving`` (the camera travels): k counts at most ``exp(MOTION_OVERSHOOT)`` × σ where
+    both exceed 1. Returns ``res`` itself, its decision unchanged, when σ is not determined (its evidence gains
+    the fit)."""
     fit = fit_layout_and_offset(joints_cam, pelvis_cam, K, kp2d, conf)
     if fit is None:
         return res
