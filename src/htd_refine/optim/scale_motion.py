@@ -35,8 +35,17 @@ does not second-guess it (the energy prefers the unscaled layout even for true S
 (``evidence["motion_metric"]``), the size mismatch is the body's depth, and the robust start removes all of
 it (:func:`~htd_refine.optim.robust_start.depth_deadband_for`: no dead band): declining the scale alone
 left the depth to the solve, which bent the world path (stress seed 0, TRAM-like static/exact
-run_feminine: WA-MPJPE ratio 0.70 with the false ×1.19, 1.34 with it declined). Longer clips, and short
-ones where σ is not determined, are calibrated as before, bit for bit.
+run_feminine: WA-MPJPE ratio 0.70 with the false ×1.19, 1.34 with it declined). The same holds where the
+two cues point opposite ways (``evidence["motion_opposite"]``: no layout scale explains both, the size
+mismatch is the body's depth; stress seed 2, TRAM-like static bow_active: k ×1.42, σ ×0.92, a 1.5 m depth
+offset, WA-MPJPE ratio 1.49 with the 30 % depth dead band). Where σ is not determined and keypoint size is
+unstable only in how much, not whether (every part beyond the dead band on one side),
+:func:`conservative_scale` proposes the part nearest 1. On a moving camera, where both cues ask for more
+than 1 and keypoint size for more than ``exp(MOTION_OVERSHOOT)`` (×1.22) × σ, keypoint size counts only up to
+that bound: an offset towards the camera inflates the body's size more than one away from it shrinks it
+(stress seed 0, moving/slam 131_03 under a ×0.62 layout: k ×2.4–2.6, σ ×1.4–1.55, the right scale ×1.62,
+√(k σ) ×1.9–2.0, WA-MPJPE ratio up to 1.13; below 1 the bound made seed 2's candidates worse, so it is one-sided).
+Longer clips are calibrated as before, bit for bit.
 """
 from __future__ import annotations
 
@@ -49,6 +58,8 @@ if TYPE_CHECKING:
 
 #: σ is used when its relative standard error is below this
 MOTION_MAX_REL_SE = 0.05
+#: on a moving camera, keypoint size counts at most exp(this) × σ where both ask for more than 1 (None: off)
+MOTION_OVERSHOOT = 0.2
 #: Geman–McClure σ of the fit, as a fraction of the keypoints' median box height (px)
 MOTION_GM_FRAC = 0.1
 
@@ -115,13 +126,14 @@ def fit_layout_and_offset(joints_cam: np.ndarray, pelvis_cam: np.ndarray, K: np.
 
 def motion_scale(res: ScaleResult, joints_cam: np.ndarray, pelvis_cam: np.ndarray, K: np.ndarray, kp2d: np.ndarray,
                  conf: Optional[np.ndarray], bounds=(0.5, 2.0), deadband: float = 0.07,
-                 max_rel_se: float = MOTION_MAX_REL_SE) -> ScaleResult:
+                 max_rel_se: float = MOTION_MAX_REL_SE, moving: bool = False) -> ScaleResult:
     """The keypoint-size result ``res`` with its candidate decided by both cues (module docstring).
 
     Where σ is determined, the two cues must agree: keypoint size ``k`` (``res.raw_scale``, stable or not)
     and σ both beyond ``deadband`` on the same side of 1 give ``√(k σ)`` (clamped to ``bounds``), anything
-    else gives no scale. Returns ``res`` itself, its decision unchanged, when σ is not determined (its
-    evidence gains the fit)."""
+    else gives no scale; ``moving`` (the camera travels): k counts at most ``exp(MOTION_OVERSHOOT)`` × σ where
+    both exceed 1. Returns ``res`` itself, its decision unchanged, when σ is not determined (its evidence gains
+    the fit)."""
     fit = fit_layout_and_offset(joints_cam, pelvis_cam, K, kp2d, conf)
     if fit is None:
         return res
@@ -134,9 +146,18 @@ def motion_scale(res: ScaleResult, joints_cam: np.ndarray, pelvis_cam: np.ndarra
         res.scale, res.raw_scale, res.clamped = 1.0, sig, False
         if abs(np.log(sig)) < deadband <= abs(np.log(k)):  # the layout is metric: the size mismatch is depth
             res.evidence["motion_metric"] = True
+        elif abs(np.log(k)) >= deadband and np.sign(np.log(k)) != np.sign(np.log(sig)):
+            # the cues point opposite ways: no layout scale explains both, the size mismatch is the body's
+            # depth (a camera-space offset); the robust start removes all of it, as for a metric layout
+            res.evidence["motion_opposite"] = True
         res.reason = (f"keypoint size ({k:.3f}) and image motion ({sig:.3f}) do not agree on a layout scale "
                       f"beyond ±{deadband:.0%}")
         return res
+    if moving and MOTION_OVERSHOOT is not None and k > sig > 1.0 and np.log(k / sig) > MOTION_OVERSHOOT:
+        # keypoint size far beyond σ: an offset towards the camera inflated the body's size; k counts up to
+        # exp(MOTION_OVERSHOOT) × σ
+        res.evidence["motion_overshoot"] = True
+        k = sig * float(np.exp(MOTION_OVERSHOOT))
     raw = float(np.sqrt(k * sig))
     s = float(np.clip(raw, *bounds))
     res.raw_scale, res.clamped = raw, s != raw
@@ -149,4 +170,24 @@ def motion_scale(res: ScaleResult, joints_cam: np.ndarray, pelvis_cam: np.ndarra
     return res
 
 
-__all__ = ["MOTION_MAX_REL_SE", "fit_layout_and_offset", "motion_scale"]
+def conservative_scale(res: ScaleResult, deadband: float = 0.07) -> ScaleResult:
+    """A short clip's unstable keypoint-size estimate whose parts all ask for a scale on the same side.
+
+    Where σ is not determined (``res`` unchanged by :func:`motion_scale`) and every part of the clip lies
+    beyond ``deadband`` on the same side of 1, the instability is how much, not whether: the candidate is the
+    part nearest 1, which every part asks for at least (stress seed 1, Human3R-like moving/slam under a ×0.61
+    layout: parts 0.59-0.69, no scale, WA-MPJPE ratio 2.17). The scale guard judges it like any candidate.
+    Anything else is returned as it is."""
+    parts = res.evidence.get("keypoint_size_parts") or []
+    if res.scale != 1.0 or res.method != "keypoint size" or not res.reason.startswith("unstable") or not parts:
+        return res
+    logs = np.log(np.asarray(parts, np.float64))
+    if not (np.isfinite(logs).all() and (np.all(logs > deadband) or np.all(logs < -deadband))):
+        return res
+    s = float(np.clip(parts[int(np.argmin(np.abs(logs)))], 0.5, 2.0))
+    res.evidence = {**res.evidence, "conservative_part": s}
+    res.scale, res.reason = s, f"the part of an unstable estimate nearest 1 ({s:.3f})"
+    return res
+
+
+__all__ = ["MOTION_MAX_REL_SE", "conservative_scale", "fit_layout_and_offset", "motion_scale"]
