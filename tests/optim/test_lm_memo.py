@@ -1,8 +1,8 @@
 """The LM loop's energy memo (optim/lm_memo.py): reusing an accepted point's forward pass changes no bit."""
 import torch
 
-from htd_refine.optim.lm_memo import EnergyMemo
-from htd_refine.optim.solver_lm import LMSettings, _true_grad, lm_solve
+from htd_refine.optim.lm_memo import EnergyMemo, true_grad
+from htd_refine.optim.solver_lm import LMSettings, lm_solve
 from tests.helpers.solver import _problem
 
 
@@ -18,10 +18,10 @@ def test_memo_gradient_and_terms_equal_a_new_evaluation_bit_for_bit():
     assert E == float(t_ref) and torch.equal(total, t_ref.detach())
     assert all(torch.equal(terms[k], terms_ref[k].detach()) for k in terms_ref)
     g = memo.grad(x)
-    assert torch.equal(g, _true_grad(prob, x))
+    assert torch.equal(g, true_grad(prob, x))
     assert memo.grad(x) is g  # kept for x: the report's last gradient costs nothing either
     y = x + 0.001
-    assert torch.equal(memo.grad(y), _true_grad(prob, y))  # a point never evaluated: a new pass
+    assert torch.equal(memo.grad(y), true_grad(prob, y))  # a point never evaluated: a new pass
 
 
 def test_memo_forgets_and_reevaluates():
@@ -30,7 +30,7 @@ def test_memo_forgets_and_reevaluates():
     memo = EnergyMemo(prob, keep_graph=False)
     E = memo.value(x)
     assert memo._xr is None  # no graph: grad takes a new forward and backward pass
-    assert torch.equal(memo.grad(x), _true_grad(prob, x))
+    assert torch.equal(memo.grad(x), true_grad(prob, x))
     memo.forget()
     assert memo._x is None and memo.value(x) == E
 

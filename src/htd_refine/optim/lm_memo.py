@@ -58,14 +58,19 @@ class EnergyMemo:
 
     def grad(self, x: torch.Tensor) -> torch.Tensor:
         """∂E/∂x at x (full gradient, not half): from x's recorded graph when there is one, else a new
-        forward and backward pass (as :func:`~.solver_lm._true_grad`); kept for x."""
+        forward and backward pass (:func:`true_grad`); kept for x."""
         if self._x is x and self._g is not None:
             return self._g
         if self._x is x and self._xr is not None:
             (g,) = torch.autograd.grad(self._out[0], self._xr)
             self._xr, self._g = None, g  # the graph's buffers are freed by the backward pass
             return g
-        with torch.enable_grad():
-            xr = x.detach().clone().requires_grad_(True)
-            (g,) = torch.autograd.grad(self.prob.energy(xr)[0], xr)
-        return g
+        return true_grad(self.prob, x)
+
+
+def true_grad(prob, x: torch.Tensor) -> torch.Tensor:
+    """∂E/∂x at x by a new forward and backward pass of ``prob.energy`` (full gradient, not half)."""
+    with torch.enable_grad():
+        xr = x.detach().clone().requires_grad_(True)
+        (g,) = torch.autograd.grad(prob.energy(xr)[0], xr)
+    return g

@@ -448,14 +448,6 @@ def _lm_solve(prob: Problem, settings: LMSettings, progress: bool,
     return x, info
 
 
-def _true_grad(prob, x: torch.Tensor) -> torch.Tensor:
-    with torch.enable_grad():
-        xr = x.detach().clone().requires_grad_(True)
-        Et = prob.energy(xr)[0]
-        (gr,) = torch.autograd.grad(Et, xr)
-    return gr
-
-
 def _chord_steps(prob, settings: LMSettings, fac, damping: Damping, x, E: float, rel: float, accept,
                  memo: EnergyMemo):
     """Up to ``chord_steps`` steps that reuse the last factorisation (and μ) with the exact gradient at the
@@ -465,7 +457,7 @@ def _chord_steps(prob, settings: LMSettings, fac, damping: Damping, x, E: float,
     # the old factorisation to be a good model: go straight to the next full iteration.
     for _ in range(settings.chord_steps if rel < settings.chord_below else 0):
         t_it = time.perf_counter()
-        gh = 0.5 * memo.grad(x)  # from the forward pass that accepted x (bit-identical to _true_grad)
+        gh = 0.5 * memo.grad(x)  # from the forward pass that accepted x (bit-identical to lm_memo.true_grad)
         if prob.fixed_frames:
             gh[:prob.fixed_frames] = 0
         gmax = 2.0 * float(gh.abs().max())
