@@ -36,7 +36,7 @@ import torch
 
 from ..body.betas import betas_apply
 from ..conventions import project, world_to_camera
-from .shape_bones import BONES, _bone_lengths, _rest_coco
+from .shape_bones import BONES, _bone_lengths, _bone_targets, _rest_coco
 
 #: the floor evidence's dead band with a known ground (:func:`shape_for_input`, opt-in): tuned on the dev pool's
 #: seeds 0-2 with the true floor and the exact camera (0-5 % tried; 3-5 % alike), seed 3 held out (docs/results.md)
@@ -152,9 +152,7 @@ def _fit_betas(body, factors: dict, used: list, prior: float, robust: float = 0.
     error, and the shape space's proportions (shins grow faster than thighs with stature) decide the split.
     """
     f64 = torch.float64
-    with torch.no_grad():
-        L0 = _bone_lengths(_rest_coco(body, None)).to(f64)
-    target = torch.tensor([factors[f"{BONES[b][0]}-{BONES[b][1]}"] for b in used], dtype=f64) * L0[used]
+    target, L0 = _bone_targets(body, factors, used)
     S = int(body.num_betas)
     reg = torch.full((S,), float(prior), dtype=f64)
     reg[0] = 0.0

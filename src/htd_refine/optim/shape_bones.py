@@ -28,4 +28,14 @@ def _bone_lengths(coco: torch.Tensor) -> torch.Tensor:
     return (coco[..., i, :] - coco[..., j, :]).norm(dim=-1)
 
 
+def _bone_targets(body, factors: dict, used: list) -> tuple[torch.Tensor, torch.Tensor]:
+    """(target lengths (len(used),) m, the mean body's rest lengths L0 (len(BONES),) m), float64: the 2D
+    factors ``factors["i-j"]`` of the ``used`` bones times the mean body's lengths."""
+    f64 = torch.float64
+    with torch.no_grad():
+        L0 = _bone_lengths(_rest_coco(body, None)).to(f64)
+    target = torch.tensor([factors[f"{BONES[b][0]}-{BONES[b][1]}"] for b in used], dtype=f64) * L0[used]
+    return target, L0
+
+
 __all__ = ["BONES"]

@@ -89,15 +89,13 @@ def estimate_with_height(seq, body, res, height_m: float, factors: dict, used: l
                          min_bones: int):
     """Fill ``res`` (:class:`~htd_refine.optim.shape.ShapeEstimate`) for a given standing height (module
     docstring); with fewer than ``min_bones`` bones measured the other directions stay at the mean."""
-    from .shape_bones import BONES, _bone_lengths, _rest_coco
+    from .shape_bones import _bone_lengths, _bone_targets, _rest_coco
 
     h = check_height(height_m)
     res.height_m = h
     b = betas_for_height(body, h)
+    target, L0 = _bone_targets(body, factors, used)
     if len(used) >= min_bones:
-        with torch.no_grad():
-            L0 = _bone_lengths(_rest_coco(body, None)).to(torch.float64)
-        target = torch.tensor([factors[f"{BONES[i][0]}-{BONES[i][1]}"] for i in used], dtype=torch.float64) * L0[used]
         for _ in range(2):  # the other directions move the height a little: set the stature again, refit
             r, u = _fit_rest(body, target, used, float(b[0]), prior, robust)
             b = betas_for_height(body, h, np.concatenate(([b[0]], r.numpy())))
@@ -106,7 +104,6 @@ def estimate_with_height(seq, body, res, height_m: float, factors: dict, used: l
     else:
         note = f"the other shape directions at the mean ({len(used)} bones measured, need {min_bones})"
     with torch.no_grad():
-        L0 = _bone_lengths(_rest_coco(body, None)).to(torch.float64)
         L = _bone_lengths(_rest_coco(body, torch.as_tensor(b).to(body.dtype))).to(torch.float64)
     res.stature = float((L / L0).mean())
     res.betas = b
