@@ -63,6 +63,8 @@ SCALE_LONG_CLIP_S = 4.0
 #: a short clip's scale that keypoint size and image motion agreed on is declined on a moving camera when the
 #: velocity estimate is within this (log) of 1: the velocity cue calls the layout metric (the long-clip rule's 5 %)
 AGREED_METRIC_VEL = 0.05
+#: m: a camera whose centre travels less than this is static for the scale's tests (``static_camera_m``)
+STATIC_CAMERA_M = 0.05
 
 
 def _np64(x) -> np.ndarray:
@@ -137,7 +139,7 @@ def guard_keypoint_scale(
     min_reproj_gain: float = 0.02,
     short_deadband: float = 0.07,
     max_vel_loss: float = 0.15,
-    static_camera_m: float = 0.05,
+    static_camera_m: float = STATIC_CAMERA_M,
     offset_gate: Optional[float] = None,
     min_vel_gain_off_centre: float = 0.5,
     off_centre_check: bool = False,

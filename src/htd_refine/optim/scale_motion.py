@@ -53,6 +53,8 @@ from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 
+from .scale_check import AGREED_METHOD
+
 if TYPE_CHECKING:
     from .scale import ScaleResult
 
@@ -141,7 +143,7 @@ def motion_scale(res: ScaleResult, joints_cam: np.ndarray, pelvis_cam: np.ndarra
     res.evidence = {**res.evidence, "motion_fit": fit, "keypoint_size_scale": k}
     if not (fit["se"] <= max_rel_se * sig and np.isfinite(k) and k > 0):
         return res
-    res.method = "keypoint size and motion"
+    res.method = AGREED_METHOD
     if np.sign(np.log(k)) != np.sign(np.log(sig)) or min(abs(np.log(k)), abs(np.log(sig))) < deadband:
         res.scale, res.raw_scale, res.clamped = 1.0, sig, False
         if abs(np.log(sig)) < deadband <= abs(np.log(k)):  # the layout is metric: the size mismatch is depth
@@ -170,21 +172,21 @@ def motion_scale(res: ScaleResult, joints_cam: np.ndarray, pelvis_cam: np.ndarra
     return res
 
 
-def conservative_scale(res: ScaleResult, deadband: float = 0.07) -> ScaleResult:
+def conservative_scale(res: ScaleResult, deadband: float = 0.07, bounds=(0.5, 2.0)) -> ScaleResult:
     """A short clip's unstable keypoint-size estimate whose parts all ask for a scale on the same side.
 
     Where σ is not determined (``res`` unchanged by :func:`motion_scale`) and every part of the clip lies
     beyond ``deadband`` on the same side of 1, the instability is how much, not whether: the candidate is the
     part nearest 1, which every part asks for at least (stress seed 1, Human3R-like moving/slam under a ×0.61
     layout: parts 0.59-0.69, no scale, WA-MPJPE ratio 2.17). The scale guard judges it like any candidate.
-    Anything else is returned as it is."""
+    ``bounds``: the calibration's (the part is clamped to them). Anything else is returned as it is."""
     parts = res.evidence.get("keypoint_size_parts") or []
     if res.scale != 1.0 or res.method != "keypoint size" or not res.reason.startswith("unstable") or not parts:
         return res
     logs = np.log(np.asarray(parts, np.float64))
     if not (np.isfinite(logs).all() and (np.all(logs > deadband) or np.all(logs < -deadband))):
         return res
-    s = float(np.clip(parts[int(np.argmin(np.abs(logs)))], 0.5, 2.0))
+    s = float(np.clip(parts[int(np.argmin(np.abs(logs)))], *bounds))
     res.evidence = {**res.evidence, "conservative_part": s}
     res.scale, res.reason = s, f"the part of an unstable estimate nearest 1 ({s:.3f})"
     return res
