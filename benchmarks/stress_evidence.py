@@ -55,6 +55,7 @@ def main(argv=None) -> int:
 
     torch.set_num_threads(1)
     from htd_refine.bench.methods import METHOD, refine_config
+    from htd_refine.bench.worst import clip_ratios, over_limits
     from htd_refine.optim.preprocess import preprocess
     from htd_refine.optim.refine import _betas
 
@@ -74,7 +75,7 @@ def main(argv=None) -> int:
         r = {"clip": gt.name, "scene": kind, "source": source, "init": init,
              **_row(seq, st.scale_res, st.start_info, pc)}
         rows.append(r)
-        if a.over and not (r["wa_ratio"] > 1.10 or r["rte_ratio"] > 1.50):
+        if a.over and not over_limits(clip_ratios(pc)):
             continue
         parts = ",".join(f"{p:.2f}" for p in (r["k_parts"] or []))
         print(f"{init:7s} {kind}/{source:5s} {gt.name[:16]:16s} right {r['right']:.2f} s {r['s']:.2f} k {_f(r['k'])} "

@@ -36,11 +36,9 @@ def _configs(base):
 
 
 def _over(pc) -> bool:
-    m = pc["metrics"]
-    a, i = m.get("htd_refine", {}), m.get("init", {})
-    wa = (a.get("wa_mpjpe") or 0) > 1.10 * (i.get("wa_mpjpe") or float("inf"))
-    rte = (a.get("rte") or 0) > 1.50 * (i.get("rte") or float("inf"))
-    return wa or rte
+    from htd_refine.bench.worst import clip_ratios, over_limits
+
+    return over_limits(clip_ratios(pc))
 
 
 def _score(res, g, fps, body):

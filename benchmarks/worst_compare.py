@@ -37,10 +37,11 @@ def _fmt(r) -> str:
 
 
 def _over(pc, m="htd_refine"):
-    a, i = pc["metrics"][m], pc["metrics"]["init"]
-    qw = a["wa_mpjpe"] / i["wa_mpjpe"] if a.get("wa_mpjpe") and i.get("wa_mpjpe") else 0.0
-    qr = a["rte"] / i["rte"] if a.get("rte") and i.get("rte") else 0.0
-    return qw, qr, qw > 1.10 or qr > 1.50
+    """(WA-MPJPE ratio, RTE ratio (0 where missing), over a limit of bench.worst.LIMITS)."""
+    from htd_refine.bench.worst import clip_ratios, over_limits
+
+    q = clip_ratios(pc, m)
+    return q["wa_mpjpe"] or 0.0, q["rte"] or 0.0, over_limits(q)
 
 
 def _totals(res) -> str:

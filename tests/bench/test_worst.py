@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from htd_refine.bench.stress import camera_space_offset, draw_offset, slam_errors
-from htd_refine.bench.worst import summary, worst_case, worst_case_text
+from htd_refine.bench.worst import clip_ratios, over_limits, summary, worst_case, worst_case_text
 from tests.helpers.walks import make_walk
 
 
@@ -29,6 +29,16 @@ def test_worst_case_counts_per_clip_not_pooled():
     assert s["over_limit"] == {"wa_mpjpe": 1, "rte": 1} and s["worst"]["wa_mpjpe"] == pytest.approx(1.2)
     text = worst_case_text(res, markdown=True)
     assert "1.20 (b)" in text and text.startswith("| init |")
+
+
+def test_one_clip_over_a_limit_by_either_ratio_and_missing_values_are_not():
+    assert clip_ratios(_clip("b", 100, 120, 2, 3.5)) == pytest.approx({"wa_mpjpe": 1.2, "rte": 1.75, "fs": 0.5})
+    assert over_limits(clip_ratios(_clip("wa", 100, 111, 2, 2)))  # WA-MPJPE x1.11 > 1.10
+    assert over_limits(clip_ratios(_clip("rte", 100, 100, 2, 3.1)))  # RTE x1.55 > 1.50
+    assert not over_limits(clip_ratios(_clip("ok", 100, 110, 2, 3.0)))  # at the limits: not over
+    missing = _clip("m", 100, None, 0.0, 5.0)  # no refined WA-MPJPE, an init RTE of 0: no ratio, not over
+    assert clip_ratios(missing)["wa_mpjpe"] is None and clip_ratios(missing)["rte"] is None
+    assert not over_limits(clip_ratios(missing))
 
 
 def test_camera_space_offset_moves_every_frame_by_the_offset_in_its_camera():

@@ -21,6 +21,18 @@ def _ratio(a, b) -> Optional[float]:
     return a / b
 
 
+def clip_ratios(pc: dict, method: str = "htd_refine") -> dict:
+    """One per-clip record's ratios method / init of :data:`RATIO_METRICS` (None where either value is missing,
+    not finite or the init's is not positive)."""
+    m = pc["metrics"]
+    return {k: _ratio(m.get(method, {}).get(k), m.get("init", {}).get(k)) for k in RATIO_METRICS}
+
+
+def over_limits(ratios: dict) -> bool:
+    """Whether ratios (:func:`clip_ratios`) break any of :data:`LIMITS`."""
+    return any(ratios.get(k) is not None and ratios[k] > lim for k, lim in LIMITS.items())
+
+
 def worst_case(res: dict, method: str = "htd_refine") -> list[dict]:
     """One row per (init, cell) with per-metric worst ratios (see the module docstring)."""
     rows: dict = {}
@@ -40,8 +52,7 @@ def worst_case(res: dict, method: str = "htd_refine") -> list[dict]:
         ri, rr = info.get("reprojection_px_init"), info.get("reprojection_px_refined")
         if st != "fallback_init" and ri is not None and rr is not None and rr > ri * 1.02:
             r["reproj_worse_unmarked"] += 1
-        for k in RATIO_METRICS:
-            q = _ratio(m[method].get(k), m["init"].get(k))
+        for k, q in clip_ratios(pc, method).items():
             if q is None:
                 continue
             r["worse"][k] += q > 1.0
