@@ -41,6 +41,10 @@ def _over(pc) -> bool:
     return over_limits(clip_ratios(pc))
 
 
+def _scaled(pc) -> bool:
+    return abs(float(pc["refine"].get("htd_refine", {}).get("scale", 1.0)) - 1.0) > 1e-9
+
+
 def _score(res, g, fps, body):
     from htd_refine.bench.methods import fk, pred_dict
     from htd_refine.metrics import aggregate, evaluate_motion
@@ -65,6 +69,8 @@ def main(argv=None) -> int:
     ap.add_argument("--all", action="store_true", help="every task, not only the over-limit ones")
     ap.add_argument("--variants", default=",".join(VARIANTS))
     ap.add_argument("--reason", help="select the tasks whose scale reason in --from contains this")
+    ap.add_argument("--scaled", action="store_true",
+                    help="the over-limit tasks and every task whose refinement in --from applied a scale")
     ap.add_argument("--json")
     a = ap.parse_args(argv)
     import torch
@@ -83,7 +89,7 @@ def main(argv=None) -> int:
         with open(a.src) as f:
             pcs = json.load(f)["_meta"]["per_clip"]
         pick = (lambda p: a.reason in str(p["refine"].get("htd_refine", {}).get("scale_reason", ""))) if a.reason \
-            else _over
+            else (lambda p: _over(p) or _scaled(p)) if a.scaled else _over
         want = {(p["clip"], p["scene"], p["camera_source"], p["init"]) for p in pcs if pick(p)}
     configs = _configs(refine_config(METHOD["htd_refine"], 1500, "lm"))
     rows = []

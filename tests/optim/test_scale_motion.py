@@ -156,3 +156,26 @@ def test_on_a_moving_camera_keypoint_size_counts_at_most_a_bounded_multiple_of_s
     assert moving.evidence["motion_overshoot"] is True
     # within the bound, or below 1: the geometric mean as before
     assert motion_scale(_res(1.6), Ji, Pi, K, _kp(J), None, moving=True).scale == pytest.approx(np.sqrt(1.6 * sig))
+
+
+@pytest.mark.parametrize("se_rel,bounded", [(0.04, True), (0.01, False)])
+def test_on_a_moving_camera_a_loosely_determined_sigma_counts_at_most_a_bounded_multiple_of_keypoint_size(
+        monkeypatch, se_rel, bounded):
+    from htd_refine.optim import scale_motion
+    from htd_refine.optim.scale_motion import MOTION_OVERSHOOT, MOTION_SIGMA_LOOSE_SE
+
+    assert 0.01 < MOTION_SIGMA_LOOSE_SE < 0.04
+    sig, k = 2.4, 1.3  # stress seed 3's GVHMR-like moving/slam bow_active: σ stretched by a 3.3 m depth offset
+    monkeypatch.setattr(scale_motion, "fit_layout_and_offset",
+                        lambda *a, **kw: {"sigma": sig, "se": se_rel * sig, "delta_m": [0.0, 0.0, -3.3]})
+    J, P = _walk()
+    moving = motion_scale(_res(k), J, P, K, _kp(J), None, moving=True)
+    fixed = motion_scale(_res(k), J, P, K, _kp(J), None)
+    want = k * np.exp(MOTION_OVERSHOOT / 2) if bounded else np.sqrt(k * sig)
+    assert moving.scale == pytest.approx(want, rel=1e-9), moving
+    assert moving.evidence.get("motion_sigma_overshoot", False) is bounded
+    assert fixed.scale == pytest.approx(np.sqrt(k * sig), rel=1e-9)  # a static camera: the geometric mean
+    # σ within the bound of k: the geometric mean, however loose σ is
+    monkeypatch.setattr(scale_motion, "fit_layout_and_offset",
+                        lambda *a, **kw: {"sigma": 1.5, "se": 0.04 * 1.5, "delta_m": [0.0, 0.0, 0.0]})
+    assert motion_scale(_res(k), J, P, K, _kp(J), None, moving=True).scale == pytest.approx(np.sqrt(k * 1.5))

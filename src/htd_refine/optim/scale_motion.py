@@ -45,6 +45,11 @@ than 1 and keypoint size for more than ``exp(MOTION_OVERSHOOT)`` (×1.22) × σ,
 that bound: an offset towards the camera inflates the body's size more than one away from it shrinks it
 (stress seed 0, moving/slam 131_03 under a ×0.62 layout: k ×2.4–2.6, σ ×1.4–1.55, the right scale ×1.62,
 √(k σ) ×1.9–2.0, WA-MPJPE ratio up to 1.13; below 1 the bound made seed 2's candidates worse, so it is one-sided).
+The mirror bound holds for σ where it is loosely determined (relative standard error above
+``MOTION_SIGMA_LOOSE_SE``, 2.5 %, half the limit at which σ is not used at all): a large depth offset of a
+moving init stretches the pelvis path σ reads (stress seeds 2 and 3, GVHMR-like moving/slam: σ ×1.97 ± 3.1 % and
+×2.39 ± 4.1 %, k ×1.34 and ×1.31, right ×1.46 and ×1.48; on the five stress seeds 0–4 no other moving-camera task
+with σ beyond ×1.22 k had σ's error above 1.6 %).
 Longer clips are calibrated as before, bit for bit.
 """
 from __future__ import annotations
@@ -62,6 +67,9 @@ if TYPE_CHECKING:
 MOTION_MAX_REL_SE = 0.05
 #: on a moving camera, keypoint size counts at most exp(this) × σ where both ask for more than 1 (None: off)
 MOTION_OVERSHOOT = 0.2
+#: on a moving camera, where σ's relative standard error exceeds this (σ poorly determined, still used), σ counts
+#: at most exp(MOTION_OVERSHOOT) × keypoint size where both ask for more than 1 (None: off)
+MOTION_SIGMA_LOOSE_SE = 0.025
 #: Geman–McClure σ of the fit, as a fraction of the keypoints' median box height (px)
 MOTION_GM_FRAC = 0.1
 
@@ -134,8 +142,9 @@ def motion_scale(res: ScaleResult, joints_cam: np.ndarray, pelvis_cam: np.ndarra
     Where σ is determined, the two cues must agree: keypoint size ``k`` (``res.raw_scale``, stable or not)
     and σ both beyond ``deadband`` on the same side of 1 give ``√(k σ)`` (clamped to ``bounds``), anything
     else gives no scale; ``moving`` (the camera travels): k counts at most ``exp(MOTION_OVERSHOOT)`` × σ where
-    both exceed 1. Returns ``res`` itself, its decision unchanged, when σ is not determined (its evidence gains
-    the fit)."""
+    both exceed 1, and a loosely determined σ (relative standard error above ``MOTION_SIGMA_LOOSE_SE``) at most
+    ``exp(MOTION_OVERSHOOT)`` × k. Returns ``res`` itself, its decision unchanged, when σ is not determined (its
+    evidence gains the fit)."""
     fit = fit_layout_and_offset(joints_cam, pelvis_cam, K, kp2d, conf)
     if fit is None:
         return res
@@ -160,6 +169,13 @@ def motion_scale(res: ScaleResult, joints_cam: np.ndarray, pelvis_cam: np.ndarra
         # exp(MOTION_OVERSHOOT) × σ
         res.evidence["motion_overshoot"] = True
         k = sig * float(np.exp(MOTION_OVERSHOOT))
+    if (moving and MOTION_OVERSHOOT is not None and MOTION_SIGMA_LOOSE_SE is not None and sig > k > 1.0
+            and fit["se"] > MOTION_SIGMA_LOOSE_SE * sig and np.log(sig / k) > MOTION_OVERSHOOT):
+        # σ loosely determined and far beyond keypoint size: a large depth offset of a moving init lets the
+        # pelvis path stretch σ (stress seed 3, GVHMR-like moving/slam bow_active: σ ×2.39 ± 4 %, k ×1.31, the
+        # right scale ×1.48); σ counts up to exp(MOTION_OVERSHOOT) × k, the mirror of the bound above
+        res.evidence["motion_sigma_overshoot"] = True
+        sig = k * float(np.exp(MOTION_OVERSHOOT))
     raw = float(np.sqrt(k * sig))
     s = float(np.clip(raw, *bounds))
     res.raw_scale, res.clamped = raw, s != raw
@@ -192,4 +208,4 @@ def conservative_scale(res: ScaleResult, deadband: float = 0.07, bounds=(0.5, 2.
     return res
 
 
-__all__ = ["MOTION_MAX_REL_SE", "conservative_scale", "fit_layout_and_offset", "motion_scale"]
+__all__ = ["MOTION_MAX_REL_SE", "MOTION_SIGMA_LOOSE_SE", "conservative_scale", "fit_layout_and_offset", "motion_scale"]
