@@ -60,3 +60,26 @@ def test_drawn_offsets_stay_in_range_and_in_front_of_the_camera():
     errs, s = slam_errors((0.5, 2.0), np.random.default_rng(0))
     assert errs.scale_range == (0.5, 2.0) and 0.5 <= s <= 2.0
     assert slam_errors(None, np.random.default_rng(0))[1] is None
+
+
+@pytest.mark.parametrize("source", ["roots", "slam"])
+def test_the_offset_free_stress_init_is_the_same_draw_without_the_offset(source):
+    """benchmarks/stress_offset.py compares each stress init with ``offset_m=None``: the offset is the only
+    difference (its own random stream), so the two motions differ by R_tᵀ δ on the root and nothing else."""
+    from htd_refine.bench.retarget import gt_from_params, synthetic_walk_params
+    from htd_refine.bench.scenes import make_scene
+    from htd_refine.bench.task import simulate_init
+    from htd_refine.body.skeleton import SkeletonBody
+
+    body = SkeletonBody(family="smplx")
+    gt = gt_from_params(body, *synthetic_walk_params(45, 30.0, np.random.default_rng(2)), 30.0)
+    scene = make_scene("moving", gt.joints[:, 0], gt.coco17, gt.fps, np.random.default_rng(2))
+    off = simulate_init(gt, scene, "tram", 3, 0, body, source, (0.3, 1.5), (0.5, 2.0))
+    free = simulate_init(gt, scene, "tram", 3, 0, body, source, None, (0.5, 2.0))
+    d = np.asarray(off.meta["camera_space_offset_m"])
+    assert 0.0 < np.linalg.norm(d) <= 1.5 and "camera_space_offset_m" not in free.meta
+    for k in ("body_pose", "global_orient", "R_w2c", "t_w2c"):
+        assert np.array_equal(getattr(off, k), getattr(free, k)), k
+    R = np.asarray(off.R_w2c, np.float64)
+    moved = np.asarray(free.transl, np.float64) + np.einsum("tji,j->ti", R, d)
+    np.testing.assert_allclose(np.asarray(off.transl, np.float64), moved, atol=1e-5)
