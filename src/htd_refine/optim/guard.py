@@ -31,7 +31,10 @@ start forced: camera-space alignment and the Geman–McClure approach, and a sca
 applied dropped; or, when the start had been moved, without the move); if the retry fails too,
 **fall back to the input** (unchanged, bit for bit) with ``status = "fallback_init"``.
 ``RefineResult.guard`` holds ``status`` ("ok", "retried", "fallback_init"), the checks of every
-attempt and the reasons. ``refine`` writes the status into the output npz (``guard_status``) and
+attempt and the reasons. A retry of a run that passes, keeping whichever run the input judges better, was measured
+and not built: over the 193 stress tasks with a scale (seeds 0–4) the unscaled run's lower reprojection picked the
+worse world motion 12 times in 15 and took the clips over a limit from 4 to 11 (docs/benchmark.md, sixth pass).
+``refine`` writes the status into the output npz (``guard_status``) and
 the report, ``batch`` into its manifest (``refine_status``), and prints one ``warning:`` line on stderr for
 anything but "ok" (the exit code stays 0: the written file is the input's motion, which is valid).
 """
