@@ -9,7 +9,8 @@ default configuration and with the scale calibration, its guard and post-solve c
 post-solve check alone (``no_check``), the robust start or both off (``--reason TEXT``: the tasks whose scale
 reason contains TEXT instead, e.g. ``disabled`` for a scale the post-solve check dropped). Printed per task and
 variant: WA-MPJPE (mm) and RTE (%) as ratios to the init's, and what the input can judge (the result guard's
-figures: reprojection px, velocity-cue residual m/s, root travel m; the energy before post-processing; the
+figures: reprojection px, velocity-cue residual m/s, root travel m; the 2D-centroid reprojection px, where the
+body's path runs in the image; the energy before post-processing; the
 applied scale and whether the start moved). A diagnosis tool: it does not change what ``refine`` does.
 """
 from __future__ import annotations
@@ -45,7 +46,23 @@ def _scaled(pc) -> bool:
     return abs(float(pc["refine"].get("htd_refine", {}).get("scale", 1.0)) - 1.0) > 1e-9
 
 
-def _score(res, g, fps, body):
+def _centroid_px(seq, body, cues):
+    """Median over frames of the projected joints' weighted 2D centroid's distance to the keypoints' (px): where
+    the body's path runs in the image, not its size or pose."""
+    import numpy as np
+
+    from htd_refine.optim.guard import _coco_cam
+    from htd_refine.optim.robust_start import keypoint_misfit
+
+    if cues is None or cues.kp2d is None:
+        return None
+    kp = np.asarray(cues.kp2d, np.float64)
+    conf = np.ones(kp.shape[:2]) if cues.kp2d_conf is None else np.asarray(cues.kp2d_conf, np.float64)
+    e, _, good = keypoint_misfit(_coco_cam(body, seq)[0], np.asarray(seq.K, np.float64), kp, conf, centroid=True)
+    return float(np.nanmedian(e)) if good.any() else None
+
+
+def _score(res, g, fps, body, cues=None):
     from htd_refine.bench.methods import fk, pred_dict
     from htd_refine.metrics import aggregate, evaluate_motion
 
@@ -53,6 +70,7 @@ def _score(res, g, fps, body):
     g_att = (res.guard or {}).get("attempts") or [{}]
     fig = g_att[-1].get("figures", {})
     return {"wa": float(aggregate([ev.per_frame["wa_mpjpe"]])), "rte": float(aggregate([ev.per_frame["rte"]])),
+            "reproj_centroid": _centroid_px(res.sequence, body, cues),
             "s": float(res.scale), "start": bool((res.start or {}).get("applied")),
             "guard": (res.guard or {}).get("status", "off"),
             "energy": float((res.final_before_postproc or {}).get("total", float("nan"))),
@@ -102,7 +120,7 @@ def main(argv=None) -> int:
              "init_wa": float(aggregate([ev0.per_frame["wa_mpjpe"]])),
              "init_rte": float(aggregate([ev0.per_frame["rte"]]))}
         for v in a.variants.split(","):
-            r[v] = _score(refine(seq, body, cues, configs[v]), g, gt.fps, body)
+            r[v] = _score(refine(seq, body, cues, configs[v]), g, gt.fps, body, cues)
         rows.append(r)
         print(f"{init:7s} {kind}/{source:5s} {gt.name[:18]:18s} right s {r['right_scale']:.2f} "
               f"init WA {r['init_wa']:.0f} RTE {r['init_rte']:.2f}", flush=True)
@@ -111,7 +129,8 @@ def main(argv=None) -> int:
             print(f"    {v:18s} WA x{x['wa'] / r['init_wa']:.2f} RTE x{x['rte'] / r['init_rte']:.2f} "
                   f"s {x['s']:.2f} start {int(x['start'])} {x['guard']:8s} E {x['energy']:.4g} "
                   f"rep {x['reproj'] or float('nan'):.1f} vel {x['vel'] or float('nan'):.3f} "
-                  f"travel {x['travel'] or float('nan'):.2f} | {x['scale_reason'][:60]}", flush=True)
+                  f"centroid {x['reproj_centroid'] or float('nan'):.1f} travel {x['travel'] or float('nan'):.2f} | "
+                  f"{x['scale_reason'][:60]}", flush=True)
     return finish(rows, a.json)
 
 
