@@ -169,6 +169,7 @@ def add_arguments(p) -> None:
     p.add_argument("-o", "--out", required=True, help="output npz (refined parameters + world joints)")
     p.add_argument(
         "--cues",
+        type=_cues_arg,
         default="auto",
         help="auto (PVA-Net on the input's 2D keypoints, else the keypoints alone), pva, none, or a cues npz",
     )
@@ -225,6 +226,16 @@ def _window_arg(value):
         return parse_window(value)
     except ValueError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def _cues_arg(value):
+    """``--cues``: auto, pva, none, or an existing cues npz (a mistyped mode is named as the flag's, not a file's)."""
+    import argparse
+    from pathlib import Path
+
+    if value in ("auto", "pva", "none") or Path(value).is_file():
+        return value
+    raise argparse.ArgumentTypeError(f"--cues {value!r}: expected auto, pva, none or a cues .npz file (no such file)")
 
 
 def _ground_arg(value):

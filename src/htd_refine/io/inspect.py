@@ -63,6 +63,7 @@ def describe(path_or_seq: Union[str, Path, "MotionSequence"], track=None, camera
         )
     else:
         lines.append("  2D keypoints: none")
+    lines += _refined_lines(Path(str(m.get("source", ""))))
     extra = [k for k in ("incam", "bbx_xyxy") if k in m]
     if extra:
         lines.append(
@@ -108,4 +109,27 @@ def _camera_lines(seq, m: dict, T: int, camera_policy) -> list[str]:
     if camera_policy is not None:
         line += f"; {camera_policy(seq)}"
     lines.append(line)
+    return lines
+
+
+def _refined_lines(path: Path) -> list[str]:
+    """What an htd-refine output npz records of its body shape and ground (``shape_source``, ``height_m``,
+    ``ground_method``, ``ground_height`` m): ``refine --height`` / ``--ground`` outputs say so; [] for other files."""
+    if path.suffix.lower() != ".npz" or not path.is_file():  # a sequence made in memory, or another format
+        return []
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            f = {k: z[k] for k in ("shape_source", "height_m", "ground_method", "ground_height", "ground_used")
+                 if k in z.files}
+    except Exception:  # the reader above already accepted the file; an odd field only loses these lines
+        return []
+    lines = []
+    if "shape_source" in f:
+        h = f" (given standing height {float(f['height_m']):.3f} m)" if "height_m" in f else ""
+        h = "" if "height" in str(f["shape_source"]) else h
+        lines.append(f"  body shape: {f['shape_source']}{h}")
+    if "ground_method" in f:
+        at = f", height {float(f['ground_height']):.3f} m" if "ground_height" in f else ""
+        used = "" if "ground_used" not in f else ("; used" if bool(f["ground_used"]) else "; not used")
+        lines.append(f"  ground: {f['ground_method']}{at}{used}")
     return lines

@@ -63,7 +63,9 @@ def _prepare(job: RefineJob, seqs, notes: _Log):
         seqs = [rebase_on_camera(s, cam, rest_pelvis(body, s.betas)) for s in seqs]
     seqs, kp_infos = keypoints_from_video(seqs, job.input, o.read.video, o.read.keypoints_from, body,
                                           progress=o.runtime.progress, log=notes)
-    shaped = [shape_for_input(s, body, height=o.body.height) for s in seqs]  # the subject's shape from keypoints
+    g = o.solve.ground  # a level ground the user gave (--ground y=H): the floor evidence of the shape estimate
+    given = float(g) if isinstance(g, (int, float)) and not isinstance(g, bool) else None
+    shaped = [shape_for_input(s, body, height=o.body.height, ground=given) for s in seqs]  # shape from keypoints
     return body, [s for s, _ in shaped], kp_infos, [m for _, m in shaped]
 
 
