@@ -90,6 +90,14 @@ def run(args) -> int:
     from ..pipeline.options import options_from_cli
 
     options = options_from_cli({d: getattr(args, d) for d in args._refine_dests})  # typed, once for every item
+    from ..core.errors import InputError
+    from ..pipeline.steps import check_options
+
+    try:  # a bad combination of options is the command line's error (exit 2, nothing run), not every item's
+        check_options(options)
+    except InputError as e:
+        print(f"htd-refine batch: error: {e}", file=sys.stderr)
+        return 2
     try:
         with signals_interrupt():
             res = run_batch(

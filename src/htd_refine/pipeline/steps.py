@@ -31,13 +31,27 @@ class _JobFiles:
     force: bool
 
 
+def check_options(o) -> None:
+    """The checks of :class:`RefineOptions` that need no input (latency, --contact-energy's solver, the device):
+    :class:`~htd_refine.core.errors.InputError` naming the flag. ``batch`` runs them once before any item, so a bad
+    command line is exit 2 with nothing run, not one error per item."""
+    from ..core.device import check_device
+    from ..core.errors import InputError
+
+    lat = o.solve.latency
+    if o.solve.stream and not (lat > 0 and lat < float("inf")):  # NaN fails both
+        raise InputError(f"--latency {lat}: must be a positive number of seconds")
+    if o.solve.contact_energy and o.solve.solver != "lm":
+        raise InputError("--contact-energy: the soft contact term is in the LM energy only; use --solver lm")
+    check_device(o.runtime.device)
+
+
 def precheck(job: RefineJob) -> None:
     """Refuse unusable output/report paths and a bad device/PVA-Net model/latency before any reading or refining.
 
     The output and the report must be writable files, different from each other and (unless
     ``job.force``) from every input of the job (:func:`htd_refine.io.atomic.check_outputs`).
     """
-    from ..core.device import check_device
     from ..io.atomic import check_outputs
 
     o = job.options
@@ -50,12 +64,7 @@ def precheck(job: RefineJob) -> None:
                       body_model=o.body.model, coco_regressor=o.body.coco_regressor, pva_model=o.cues.pva_model,
                       force=job.force)
     check_outputs(files, [("-o", job.output), ("--report", job.report)], extra_inputs=shipped)
-    lat = o.solve.latency
-    if o.solve.stream and not (lat > 0 and lat < float("inf")):  # NaN fails both
-        from ..core.errors import InputError
-
-        raise InputError(f"--latency {lat}: must be a positive number of seconds")
-    check_device(o.runtime.device)
+    check_options(o)
     if o.body.height is not None:  # a library caller's RefineJob: the CLI's --height checks it when parsing
         from ..core.errors import InputError
         from ..core.stature import check_height
