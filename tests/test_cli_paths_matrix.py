@@ -196,6 +196,82 @@ def test_batch_with_stream(demo, tmp_path, capsys):
         assert finite_npz(tmp_path / "out" / f"{n}.npz")["joints_world"].shape[0] == 60
 
 
+# -- the options added since the matrix was written: --height, --ground, --cue-gate, --contact-energy ----------
+BAD_VALUES = [
+    (["--height", "5"], "--height"),
+    (["--height", "abc"], "--height"),
+    (["--ground", "y=abc"], "--ground"),
+    (["--ground", "floor"], "--ground"),
+    (["--cue-gate", "bogus"], "--cue-gate"),
+    (["--cues", "bogus"], "--cues"),
+    (["--stream", "--latency", "0"], "--latency"),
+    (["--window", "bogus"], "--window"),
+    (["--track", "bogus"], "--track"),
+    (["--camera-smoothing", "-3"], "--camera-smoothing"),
+    (["--contact-energy", "--solver", "adam"], "--contact-energy"),
+]
+
+
+def run_exit(argv, capsys):
+    """run(), with argparse's SystemExit taken as the exit code."""
+    try:
+        return run(argv, capsys)
+    except SystemExit as e:
+        o = capsys.readouterr()
+        return e.code, o.out, o.err, []
+
+
+@pytest.mark.parametrize("command", ["refine", "batch"])
+@pytest.mark.parametrize("extra,flag", BAD_VALUES, ids=[" ".join(e) for e, _ in BAD_VALUES])
+def test_a_bad_value_of_an_option_is_exit_2_naming_the_flag(demo, tmp_path, capsys, command, extra, flag):
+    """refine and batch alike: exit 2, the last line names the flag, no traceback, nothing written (batch: no
+    manifest either, the command line is wrong for every item)."""
+    out = tmp_path / ("o.npz" if command == "refine" else "out")
+    rc, _, se, _ = run_exit([command, demo / "init.npz", "-o", out, "--quiet", *extra], capsys)
+    assert rc == 2, (extra, se)
+    last = se.strip().splitlines()[-1]
+    assert flag in last and "Traceback" not in se, se
+    assert not out.exists()
+
+
+def test_height_with_stream_batch_and_track_all_then_export_and_inspect(demo, two_people, tmp_path, capsys):
+    """--height H with --stream, in a batch and with --track all: the stature is the given one, the file records
+    it, inspect says it, and the output exports (BVH, GLB)."""
+    so, _, _, z = _refined(capsys, demo / "init.npz", tmp_path / "h.npz", "--height", "1.62", "--stream", "--latency",
+                           "0.5")
+    assert [s for s in so.splitlines() if s.startswith("shape: stature fixed to the given height 1.620 m")]
+    assert float(z["height_m"]) == pytest.approx(1.62) and z["betas"].shape == (6,)
+    rc, so, _, _ = run(["inspect", tmp_path / "h.npz"], capsys)
+    assert rc == 0 and "body shape: stature from the given height 1.620 m" in so, so
+    for to, name in (("bvh", "h.bvh"), ("glb", "h.glb")):
+        rc, _, se, _ = run(["export", tmp_path / "h.npz", "--to", to, "-o", tmp_path / name], capsys)
+        assert rc == 0 and (tmp_path / name).stat().st_size > 1000, (to, se)
+    src = tmp_path / "in" / "a.npz"
+    src.parent.mkdir()
+    shutil.copy(demo / "init.npz", src)
+    rc, _, se, _ = run(["batch", src, "-o", tmp_path / "b", "--height", "1.62", "--quiet"], capsys)
+    assert rc == 0, se
+    assert float(finite_npz(tmp_path / "b" / "a.npz")["height_m"]) == pytest.approx(1.62)
+    rc, so, se, _ = run(["refine", two_people, "--track", "all", "--height", "1.62", "-o", tmp_path / "p.npz",
+                         "--quiet"], capsys)
+    assert rc == 0, se
+    z = finite_npz(tmp_path / "p.npz")
+    assert [float(z[f"person{k}.height_m"]) for k in (0, 1)] == [pytest.approx(1.62)] * 2, list(z)
+    assert all(f"person{k}.ground_method" in z for k in (0, 1)) and "shape_source" in z  # as one person's file
+
+
+def test_a_given_ground_brings_the_floor_evidence_to_the_shape(demo, tmp_path, capsys):
+    """--ground y=H with a given camera (the demo's, TRAM-like) and coefficients the body cannot use: the shape
+    estimate takes the floor evidence (the report's shape.floor says what it did); without --ground it does not."""
+    with np.load(demo / "init.npz") as z:
+        np.savez(tmp_path / "b.npz", **{k: z[k] for k in z.files if k != "betas"}, betas=np.zeros(10, np.float32))
+    floors = {}
+    for extra in ([], ["--ground", "y=0"]):
+        _refined(capsys, tmp_path / "b.npz", tmp_path / "o.npz", "--report", tmp_path / "r.json", *extra)
+        floors[bool(extra)] = json.loads((tmp_path / "r.json").read_text())["shape"].get("floor", "")
+    assert floors[False] == "" and floors[True], floors
+
+
 # -- --track all with render / view / export ------------------------------------------------------------
 @pytest.fixture(scope="module")
 def two_people(demo, tmp_path_factory):

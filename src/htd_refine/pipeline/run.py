@@ -205,11 +205,13 @@ def _write_tracks(job: RefineJob, out: RefineFileResult, res, cam, people: list)
 
     from ..io.atomic import atomic_group, save_json
     from ..io.people import save_people_npz
+    from ..optim.shape import shape_fields
 
     with atomic_group():  # -o and --report together, or neither (a full disk)
         if job.output is not None:
-            extras = [
-                {"joints_world": p.joints_world, "coco17_world": p.coco17_world, "feet_world": p.feet_world}
+            extras = [  # each person's shape and ground fields too, as the one-person npz has them
+                {"joints_world": p.joints_world, "coco17_world": p.coco17_world, "feet_world": p.feet_world,
+                 **ground_fields(p.ground, p.feet_world, p.sequence.fps), **shape_fields(p.input)}
                 for p in people
             ]
             save_people_npz(
