@@ -145,3 +145,15 @@ def test_a_known_ground_brings_the_floor_evidence_for_a_given_camera(walk):
     kept, msg = shape_for_input(near, body, ground=0.0)
     np.testing.assert_array_equal(kept.betas, shape_for_input(near, body)[0].betas)
     assert "dead band of the floor evidence" in kept.meta["shape"]["floor"] and "corrected" not in msg
+
+
+@pytest.mark.parametrize("floor_y", [0.0, 0.3])
+def test_an_exact_input_with_its_ground_given_stays_within_1_percent(floor_y):
+    """refine --ground y=H's default: an exact init (true depth, given camera, the floor where the feet stand) with
+    coefficients of another model: the floor evidence finds nothing to correct and the bones stay within 1 %."""
+    seq, body, b_true = floor_walk(T, floor_y=floor_y)
+    L = _bones(body, b_true)
+    out, msg = shape_for_input(seq.replace(betas=np.zeros(10, np.float32)), body, ground=floor_y)
+    assert out.betas is not None and "planted-foot rays meet the floor" in out.meta["shape"]["floor"], msg
+    assert abs(out.meta["shape"]["depth_factor"] - 1.0) < 0.01
+    assert np.abs(_bones(body, out.betas) / L - 1).mean() < 0.01, msg

@@ -327,13 +327,13 @@ def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[
     """``(seq, message)``: ``seq`` with the body's own shape where the input's ``betas`` cannot be used, or
     with its stature fixed to a given standing ``height`` (m; :mod:`.shape_height`).
 
-    ``ground``: **opt-in** (library only; ``refine`` does not pass it): a known floor height (m, world y). With it
-    and a camera that is given (not recovered from the roots), the estimate takes the floor evidence
-    (:func:`estimate_shape` ``floor=True``, dead band :data:`FLOOR_DEADBAND`): planted-foot rays meeting that floor
-    correct an init whose depth is off by more than an HMR's usual error. Not refine's default with
-    ``--ground y=H``: on the dev pool with the true floor it cut every seed's worst clip with the exact camera
-    but not to 3 %, and with a SLAM camera (1° of rotation drift) it made more tasks worse than better
-    (docs/results.md, *Body shape*).
+    ``ground``: a floor height (m, world y) the user gave (``refine --ground y=H`` passes it: a user who gives
+    the ground knows it). With it and a camera that is given (not recovered from the roots), the estimate takes
+    the floor evidence (:func:`estimate_shape` ``floor=True``, dead band :data:`FLOOR_DEADBAND`): planted-foot
+    rays meeting that floor correct an init whose depth is off by more than an HMR's usual error. A camera
+    recovered from the roots moves with the init's depth: no floor evidence there. With a SLAM camera (1° of
+    rotation drift) the dev pool's floor evidence made more tasks worse than better (docs/results.md, *Body
+    shape*): the floor is only as good as the camera's pitch.
 
     Inputs whose coefficients fit the body (or that carry none) are returned unchanged, with
     message None, unless a height is given. Otherwise the shape is estimated (:func:`estimate_shape`) and
