@@ -3,6 +3,8 @@
     PYTHONPATH=src python benchmarks/shape_estimate.py --json /tmp/shape.json
     PYTHONPATH=src python benchmarks/shape_estimate.py --max-clips 2 --statures 0.9,1.1 --inits tram,gvhmr
     # round 4 (docs/results.md, "Body shape"): the floor evidence at the true floor, a SLAM world, a given height
+    # (round 5: the floor's rays of both planted feet, pitch-weighted, are the default; --floor-feet lower
+    #  --floor-pitch-weight 0 is round 4's rule)
     PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S
         --camera-source exact|slam --floor on --floor-ground gt [--floor-deadband 0.04]
     PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S --height true
@@ -156,6 +158,12 @@ def main(argv=None) -> int:
     ap.add_argument("--floor-deadband", type=float, default=None,
                     help="estimate_shape's floor_deadband (a depth error the floor finds within +-it is not applied; "
                          "default 0; refine uses optim.shape.FLOOR_DEADBAND with a given ground)")
+    ap.add_argument("--floor-feet", choices=("lower", "both"), default=None,
+                    help="estimate_shape's floor_feet: the rays of every planted foot (both, the default since round "
+                         "5) or only each frame's lower foot (lower, round 4)")
+    ap.add_argument("--floor-pitch-weight", type=float, default=None,
+                    help="estimate_shape's floor_pitch_weight: rays weighted by tan(angle below the horizon)^P "
+                         "(default 1 since round 5; 0 = round 4's plain median)")
     ap.add_argument("--height", choices=("off", "true"), default="off",
                     help="true: the subject's true standing height given (estimate_shape(height=...), as "
                          "`refine --height M`)")
@@ -217,6 +225,9 @@ def main(argv=None) -> int:
                                          **({} if a.floor is None else {"floor": a.floor == "on", "floor_y": fy}),
                                          **({} if a.floor_weight is None else {"floor_weight": a.floor_weight}),
                                          **({} if a.floor_deadband is None else {"floor_deadband": a.floor_deadband}),
+                                         **({} if a.floor_feet is None else {"floor_feet": a.floor_feet}),
+                                         **({} if a.floor_pitch_weight is None
+                                            else {"floor_pitch_weight": a.floor_pitch_weight}),
                                          **({"height": standing_height(body, b_true)} if a.height == "true" else {}))
                     L_est = bone_lengths(body, est.betas)
                     rel = np.abs(L_est / L_true - 1)

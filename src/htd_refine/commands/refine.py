@@ -134,7 +134,8 @@ def _add_camera_and_ground_arguments(p) -> None:
         metavar="auto|none|y=H",
         help="ground for the feet: auto (default: a robust plane fit to the planted feet; a motion without "
         "contact keeps its feet as they are), none, or y=H (a level ground at H metres); planted feet are "
-        "put on it and no foot point goes below it (docs/optimizer.md)",
+        "put on it and no foot point goes below it (docs/optimizer.md); with a given camera (not recovered from "
+        "the roots) y=H also measures the subject's size where the body shape is estimated (docs/results.md)",
     )
 
 

@@ -41,6 +41,10 @@ from .shape_bones import BONES, _bone_lengths, _bone_targets, _rest_coco
 #: the floor evidence's dead band with a known ground (:func:`shape_for_input`, opt-in): tuned on the dev pool's
 #: seeds 0-2 with the true floor and the exact camera (0-5 % tried; 3-5 % alike), seed 3 held out (docs/results.md)
 FLOOR_DEADBAND = 0.04
+#: the floor evidence's rays (round 5, tuned on seeds 0-2 with the true floor and the exact camera, seeds 3-4 held
+#: out; docs/results.md): every planted foot of a frame, not only the lower one, weighted by tan(ray angle below the
+#: horizon), whose depth the camera's pitch and the floor's height mislead less
+FLOOR_FEET, FLOOR_PITCH_WEIGHT = "both", 1.0
 
 
 @dataclass
@@ -187,7 +191,8 @@ def _fit_betas(body, factors: dict, used: list, prior: float, robust: float = 0.
 
 def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: dict, used: list, prior: float,
                      robust: float, depth_prior: float, max_frames: int, max_depth_error: float,
-                     weight: float = 1.0, ground_y: float = 0.0, deadband: float = 0.0) -> torch.Tensor:
+                     weight: float = 1.0, ground_y: float = 0.0, deadband: float = 0.0,
+                     rays: Optional[dict] = None) -> torch.Tensor:
     """The shape refitted to the 2D factors divided by the init's depth error that planted-foot rays meeting
     the floor y = 0 give (:mod:`.shape_floor`); ``b`` itself without that evidence (a camera recovered from
     the roots, no planted foot) or when it exceeds ``max_depth_error``. ``weight`` < 1 takes the factor to that
@@ -200,7 +205,8 @@ def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: di
     idx = np.unique(np.linspace(0, T - 1, min(T, max_frames)).round().astype(int))
     b0, rd = b, None
     for _ in range(2):  # the ray's ankle height and leg swing are the posed body's: measure again with the refit
-        rd = floor_depth(seq, body, idx, from_roots=camera_source(seq) == FROM_ROOTS, betas=b, ground_y=ground_y)
+        rd = floor_depth(seq, body, idx, from_roots=camera_source(seq) == FROM_ROOTS, betas=b, ground_y=ground_y,
+                         **(rays or {}))
         if rd is None:
             res.floor = "no floor evidence: the camera is recovered from the roots (it moves with the init's depth)"
             return b0
@@ -249,6 +255,7 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
                    max_frames: int = 600, deadband: float = 0.04, robust: float = 0.03,
                    depth_prior: float = 0.0, floor: bool = False, max_depth_error: float = 0.1,
                    floor_weight: float = 1.0, floor_y: float = 0.0, floor_deadband: float = 0.0,
+                   floor_feet: str = FLOOR_FEET, floor_pitch_weight: float = FLOOR_PITCH_WEIGHT,
                    height: Optional[float] = None) -> ShapeEstimate:
     """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
 
@@ -282,7 +289,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     point, up to 12 cm below where its feet stand). ``floor_deadband``: a depth error the floor finds within ±it is
     not applied (the 2D estimate kept): with the true floor the rays measure the init's depth to ~1 % rms, an HMR's
     usual error is ~2 %, so only the outliers are worth correcting (:func:`shape_for_input` uses
-    :data:`FLOOR_DEADBAND` with a given ground).
+    :data:`FLOOR_DEADBAND` with a given ground). ``floor_feet``, ``floor_pitch_weight``: which planted feet's rays
+    and how they are weighted (:func:`~htd_refine.optim.shape_floor.ray_depth_factor`; "lower", 0 = round 4's rule).
     height: the subject's standing height (m), given by the user: the stature is fixed to it, the other shape
     directions fitted to the keypoints (:mod:`.shape_height`); the floor, bounds and dead band do not apply.
     """
@@ -307,7 +315,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     b, L0 = _fit_betas(body, factors, used, prior, robust, depth_prior=depth_prior)
     if floor and bool(torch.isfinite(b).all()):
         b = _floor_corrected(seq, body, res, b, factors, used, prior, robust, depth_prior, max_frames, max_depth_error,
-                             floor_weight, ground_y=floor_y, deadband=floor_deadband)
+                             floor_weight, ground_y=floor_y, deadband=floor_deadband,
+                             rays={"feet": floor_feet, "pitch_weight": floor_pitch_weight})
     if not bool(torch.isfinite(b).all()):
         res.reason = "the shape fit did not converge"
         return res

@@ -57,64 +57,97 @@ def _rows(seq, body, rows: np.ndarray, betas: Optional[torch.Tensor] = None):
 
 def ray_depth_factor(seq, body, idx: np.ndarray, betas: Optional[torch.Tensor] = None, min_conf: float = 0.5,
                      speed: float = 0.25, min_frames: int = 10, min_share: float = 0.1,
-                     min_down_deg: float = 5.0, ground_y: float = 0.0) -> RayDepth:
+                     min_down_deg: float = 5.0, ground_y: float = 0.0, feet: str = "lower",
+                     pitch_weight: float = 0.0, cauchy: float = 0.0) -> RayDepth:
     """The init's depth error from planted-foot rays meeting the floor y = ``ground_y`` (m, world; module docstring).
 
     ``betas``: the body posed with the init (None: the mean shape; the caller passes its 2D estimate, whose
-    ankle height and leg swing are nearer the subject's). A frame of ``idx`` counts where its lower foot is planted: its
-    ankle keypoint (confidence ≥ ``min_conf``) moves slower than ``speed`` m/s in the image (pixels to
+    ankle height and leg swing are nearer the subject's). A foot of a frame of ``idx`` counts where it is planted:
+    its ankle keypoint (confidence ≥ ``min_conf``) moves slower than ``speed`` m/s in the image (pixels to
     metres at the init's ankle depth; the 2D keypoints are steadier than an init's depth) and its ray points
-    at least ``min_down_deg`` below the horizon. The ray meets the plane at the mean body's ankle height
-    above its lowest foot point; the factor is the median of init ankle depth / that depth. ``factor`` 1
-    and a ``reason`` where there are fewer than ``min_frames`` such frames or ``min_share`` of ``idx``.
+    at least ``min_down_deg`` below the horizon; ``feet="lower"``: only the lower foot of each frame (as before),
+    ``"both"``: every planted foot. The ray meets the plane at the posed body's ankle height above that foot's
+    lowest point (heel or toe); the factor is the median of init ankle depth / that depth, weighted by
+    tan(ray angle below the horizon)^``pitch_weight`` (a steep ray's depth is less sensitive to the camera's pitch
+    and the floor's height), then Cauchy-reweighted with scale ``cauchy`` (0: the weighted median). ``factor`` 1
+    and a ``reason`` where there are fewer than ``min_frames`` such foot-frames or ``min_share`` of ``idx``.
     """
     res = RayDepth()
     T = seq.num_frames
     if seq.kp2d is None or T < 2:
         res.reason = "no 2D keypoints"
         return res
-    nxt = np.minimum(idx + 1, T - 1)
-    out = _rows(seq, body, idx, betas)
-    low = _lowest_foot_y(out.feet).double().cpu().numpy()  # (n,2)
-    foot = np.argmin(low, axis=1)
-    n = len(idx)
-    ar = np.arange(n)
-    ank = out.coco17[:, list(ANKLES)].double().cpu().numpy()[ar, foot]  # (n,3) world, the lower foot's ankle
-    ank_h = ank[:, 1] - low[ar, foot]  # ankle above the foot's lowest point (m)
-    R = np.asarray(seq.R_w2c, np.float64)[idx]
-    t = np.asarray(seq.t_w2c, np.float64)[idx]
-    K = np.asarray(seq.K, np.float64)
-    K = K[idx] if K.ndim == 3 else np.broadcast_to(K, (n, 3, 3))
-    z_init = world_to_camera(ank, R, t)[:, 2]
-    kp = np.asarray(seq.kp2d, np.float64)
-    conf = np.ones(kp.shape[:2]) if seq.kp2d_conf is None else np.asarray(seq.kp2d_conf, np.float64)
-    j = np.asarray(ANKLES)[foot]
-    uv, uv1 = kp[idx, j], kp[nxt, j]
-    ok = (conf[idx, j] >= min_conf) & (conf[nxt, j] >= min_conf) & (nxt > idx) & np.isfinite(uv).all(-1)
-    ok &= np.isfinite(uv1).all(-1) & (z_init > 0.1)
-    v = np.linalg.norm(uv1 - uv, axis=-1) / np.maximum(nxt - idx, 1) * float(seq.fps) * z_init / K[:, 0, 0]
-    d_cam = np.einsum("tij,tj->ti", np.linalg.inv(K), np.concatenate((uv, np.ones((n, 1))), -1))  # z = 1
-    d_w = np.einsum("tji,tj->ti", R, d_cam)  # world direction of the ray (R_w2c^T d)
-    c = camera_centres(R, t)
-    down = -d_w[:, 1] / np.linalg.norm(d_w, axis=-1)
-    ok &= (v < speed) & (down > np.sin(np.deg2rad(min_down_deg)))
-    # the camera-space depth where the ray meets the plane at the ankle's height above the floor
-    lam = (float(ground_y) + ank_h - c[:, 1]) / np.where(ok, d_w[:, 1], -1.0)
-    ok &= lam > 0.1
-    need = int(max(min_frames, np.ceil(min_share * n)))
-    if ok.sum() < need:
-        res.reason = f"{int(ok.sum())} frames with a planted foot whose ray meets the floor (need {need})"
+    f, down = _planted_ray_factors(seq, body, idx, betas, min_conf, speed, min_down_deg, ground_y, feet)
+    need = int(max(min_frames, np.ceil(min_share * len(idx))))
+    if f.size < need:
+        res.reason = f"{int(f.size)} frames with a planted foot whose ray meets the floor (need {need})"
         return res
-    f = z_init[ok] / lam[ok]
-    res.factor, res.frames = float(np.median(f)), int(ok.sum())
+    w = (down / np.sqrt(np.maximum(1.0 - down**2, 1e-12))) ** float(pitch_weight)
+    k = _weighted_median(f, w)
+    for _ in range(10 if cauchy > 0 else 0):
+        ww = w / (1.0 + ((f - k) / cauchy) ** 2)
+        k = float(np.sum(ww * f) / np.sum(ww))
+    res.factor, res.frames = float(k), int(f.size)
     q1, q3 = np.percentile(f, [25, 75])
     res.spread = float(q3 - q1)
     return res
 
 
-def floor_depth(seq, body, idx: np.ndarray, from_roots: bool, betas=None, ground_y: float = 0.0) -> Optional[RayDepth]:
-    """:func:`ray_depth_factor` for a camera that is not recovered from the roots; None for one that is."""
-    return None if from_roots else ray_depth_factor(seq, body, idx, betas, ground_y=ground_y)
+def _weighted_median(x: np.ndarray, w: np.ndarray) -> float:
+    """The median of ``x`` weighted by ``w`` (equal weights: np.median's, as the rule always was)."""
+    if np.allclose(w, w[0]):
+        return float(np.median(x))
+    o = np.argsort(x)
+    c = np.cumsum(w[o])
+    return float(x[o][np.searchsorted(c, 0.5 * c[-1])])
+
+
+def _planted_ray_factors(seq, body, idx, betas, min_conf, speed, min_down_deg, ground_y, feet):
+    """(init ankle depth / the floor's depth, sine of the ray's angle below the horizon), one per planted
+    foot-frame of :func:`ray_depth_factor`."""
+    T = seq.num_frames
+    nxt = np.minimum(idx + 1, T - 1)
+    out = _rows(seq, body, idx, betas)
+    low = _lowest_foot_y(out.feet).double().cpu().numpy()  # (n,2)
+    lower = np.argmin(low, axis=1)
+    n = len(idx)
+    ankles = out.coco17[:, list(ANKLES)].double().cpu().numpy()  # (n,2,3) world
+    R = np.asarray(seq.R_w2c, np.float64)[idx]
+    t = np.asarray(seq.t_w2c, np.float64)[idx]
+    K = np.asarray(seq.K, np.float64)
+    K = K[idx] if K.ndim == 3 else np.broadcast_to(K, (n, 3, 3))
+    kp = np.asarray(seq.kp2d, np.float64)
+    conf = np.ones(kp.shape[:2]) if seq.kp2d_conf is None else np.asarray(seq.kp2d_conf, np.float64)
+    c = camera_centres(R, t)
+    fs, downs = [], []
+    for side in (0, 1):
+        ank = ankles[:, side]
+        ank_h = ank[:, 1] - low[:, side]  # ankle above the foot's lowest point (m)
+        z_init = world_to_camera(ank, R, t)[:, 2]
+        j = ANKLES[side]
+        uv, uv1 = kp[idx, j], kp[nxt, j]
+        ok = (conf[idx, j] >= min_conf) & (conf[nxt, j] >= min_conf) & (nxt > idx) & np.isfinite(uv).all(-1)
+        ok &= np.isfinite(uv1).all(-1) & (z_init > 0.1)
+        if feet != "both":
+            ok &= lower == side
+        v = np.linalg.norm(uv1 - uv, axis=-1) / np.maximum(nxt - idx, 1) * float(seq.fps) * z_init / K[:, 0, 0]
+        d_cam = np.einsum("tij,tj->ti", np.linalg.inv(K), np.concatenate((uv, np.ones((n, 1))), -1))  # z = 1
+        d_w = np.einsum("tji,tj->ti", R, d_cam)  # world direction of the ray (R_w2c^T d)
+        down = -d_w[:, 1] / np.linalg.norm(d_w, axis=-1)
+        ok &= (v < speed) & (down > np.sin(np.deg2rad(min_down_deg)))
+        # the camera-space depth where the ray meets the plane at the ankle's height above the floor
+        lam = (float(ground_y) + ank_h - c[:, 1]) / np.where(ok, d_w[:, 1], -1.0)
+        ok &= lam > 0.1
+        fs.append(z_init[ok] / lam[ok])
+        downs.append(down[ok])
+    return np.concatenate(fs), np.concatenate(downs)
+
+
+def floor_depth(seq, body, idx: np.ndarray, from_roots: bool, betas=None, ground_y: float = 0.0,
+                **rays) -> Optional[RayDepth]:
+    """:func:`ray_depth_factor` for a camera that is not recovered from the roots; None for one that is.
+    ``rays``: its ``feet``, ``pitch_weight``, ``cauchy``."""
+    return None if from_roots else ray_depth_factor(seq, body, idx, betas, ground_y=ground_y, **rays)
 
 
 __all__ = ["RayDepth", "ray_depth_factor", "floor_depth", "ANKLES"]
