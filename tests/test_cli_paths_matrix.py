@@ -5,7 +5,9 @@ a TRAM-like init.npz with 2D keypoints, its cues.npz and gt.npz), a GVHMR-format
 that init by ``export --to gvhmr`` (SMPL-X betas the open body cannot use, ViTPose-style keypoints
 beside it), a two-person TRAM folder, and a video with nobody in it. Real inputs (skip without
 ../shared): the GVHMR demo outputs. Each case exits 0 with finite outputs, or gives the documented
-one-line error (exit 2, naming the file) and writes nothing.
+one-line error (exit 2, naming the file) and writes nothing. Round 5 added the options that came since: a bad
+value of each (refine and batch: exit 2 naming the flag), ``--height`` with ``--stream`` / ``batch`` / ``--track
+all`` then export and inspect, and ``--ground y=H`` reaching the shape estimate's floor evidence.
 """
 from __future__ import annotations
 
