@@ -141,6 +141,7 @@ def test_a_known_ground_brings_the_floor_evidence_for_a_given_camera(walk):
     roots = far.replace(meta={**far.meta, "camera": FROM_ROOTS})
     np.testing.assert_array_equal(shape_for_input(roots, body, ground=0.0)[0].betas,
                                   shape_for_input(roots, body)[0].betas)
+    assert "recovered from the roots" in shape_for_input(roots, body, ground=0.0)[0].meta["shape"]["floor"]
     near = _far(seq, body, 1.0 + FLOOR_DEADBAND / 2).replace(betas=gv)
     kept, msg = shape_for_input(near, body, ground=0.0)
     np.testing.assert_array_equal(kept.betas, shape_for_input(near, body)[0].betas)

@@ -361,6 +361,8 @@ def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[
         if camera_source(seq) != FROM_ROOTS:
             floor = {"floor": True, "floor_y": float(ground), "floor_deadband": FLOOR_DEADBAND}
     est = estimate_shape(seq, body, height=height, **floor)
+    if height is None and ground is not None and np.isfinite(ground) and not floor:  # the record says why: nothing
+        est.floor = "no floor evidence: the camera is recovered from the roots (it moves with the init's depth)"
     how = "estimated from 2D keypoints" if height is None else f"stature from the given height {height:.3f} m"
     info = {"from": how if est.betas is not None else "mean shape", "input_betas": n, **est.as_dict()}
     meta = {**seq.meta, "shape": info}
