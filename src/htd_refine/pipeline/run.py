@@ -63,7 +63,9 @@ def _prepare(job: RefineJob, seqs, notes: _Log):
         seqs = [rebase_on_camera(s, cam, rest_pelvis(body, s.betas)) for s in seqs]
     seqs, kp_infos = keypoints_from_video(seqs, job.input, o.read.video, o.read.keypoints_from, body,
                                           progress=o.runtime.progress, log=notes)
-    shaped = [shape_for_input(s, body, height=o.body.height) for s in seqs]  # the subject's shape from keypoints
+    g = o.solve.ground  # a level ground the user gave (--ground y=H): the floor evidence of the shape estimate
+    given = float(g) if isinstance(g, (int, float)) and not isinstance(g, bool) else None
+    shaped = [shape_for_input(s, body, height=o.body.height, ground=given) for s in seqs]  # shape from keypoints
     return body, [s for s, _ in shaped], kp_infos, [m for _, m in shaped]
 
 
@@ -203,11 +205,13 @@ def _write_tracks(job: RefineJob, out: RefineFileResult, res, cam, people: list)
 
     from ..io.atomic import atomic_group, save_json
     from ..io.people import save_people_npz
+    from ..optim.shape import shape_fields
 
     with atomic_group():  # -o and --report together, or neither (a full disk)
         if job.output is not None:
-            extras = [
-                {"joints_world": p.joints_world, "coco17_world": p.coco17_world, "feet_world": p.feet_world}
+            extras = [  # each person's shape and ground fields too, as the one-person npz has them
+                {"joints_world": p.joints_world, "coco17_world": p.coco17_world, "feet_world": p.feet_world,
+                 **ground_fields(p.ground, p.feet_world, p.sequence.fps), **shape_fields(p.input)}
                 for p in people
             ]
             save_people_npz(
