@@ -10,7 +10,9 @@ solve, post-processing, write) with default options and one torch thread. Each l
 wrapped with a ``time.process_time`` timer (inclusive: a function's time holds its callees'; a function
 called from two places is counted once per call); the minimum over ``--repeats`` runs of the whole
 ``refine_file`` is printed with the stages of that run. CPU time, not wall: on a shared machine it is the
-figure that does not grow with other jobs (much).
+figure that does not grow with other jobs (much). ``--first`` also prints the first run's stages (the
+library's lazy imports, the PVA-Net checkpoint's load and torch's first calls are in it: what every
+``htd-refine refine`` process pays once), beside the fastest repeat.
 """
 from __future__ import annotations
 
@@ -32,8 +34,15 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 STAGES = [
     ("htd_refine.pipeline.run", "read_sequence", "read the input"),
     ("htd_refine.pipeline.run", "resolve_cues", "PVA-Net cues"),
+    ("htd_refine.cues.predict", "run_model", "  of which: the network (sliding windows)"),
+    ("htd_refine.optim.guard", "figures", "guard: the input's figures"),
+    ("htd_refine.optim.guard", "_judge", "guard: the result's figures"),
+    ("htd_refine.optim.preprocess", "preprocess", "scale calibration, camera policy, robust start"),
     ("htd_refine.optim.refine", "optimise", "LM solve (optimise)"),
     ("htd_refine.optim.refine", "postprocess_stage", "contact post-processing"),
+    ("htd_refine.optim.postproc", "_lock_targets", "  of which: contact detection + lock targets"),
+    ("htd_refine.optim.postproc", "contact_ik", "  of which: contact IK (banded LM)"),
+    ("htd_refine.pipeline.run", "_write_one", "write the npz (world joints posed) + report"),
     ("htd_refine.optim.solver_lm", "gn_system", "  Gauss-Newton assembly, refinement"),
     ("htd_refine.optim.ik_gn", "IKProblem.system", "  Gauss-Newton assembly, contact IK"),
     ("htd_refine.optim.jacobian", "_skeleton_jacobians", "    of which: point Jacobians"),
@@ -75,6 +84,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--first", action="store_true", help="also print the first run's stages (lazy imports etc.)")
     a = ap.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     t0 = time.process_time()
@@ -92,7 +102,7 @@ def main(argv=None) -> int:
     acc, cnt = collections.defaultdict(float), collections.Counter()
     for module, qual, _ in STAGES:
         _wrap(acc, cnt, module, qual)
-    best = None
+    best = first = None
     with tempfile.TemporaryDirectory() as tmp:
         src, _ = write_inputs(a.frames, Path(tmp))
         for _ in range(a.repeats):
@@ -101,18 +111,22 @@ def main(argv=None) -> int:
             t = time.process_time()
             refine_file(RefineJob(input=src, output=Path(tmp) / "out.npz"))
             total = time.process_time() - t
+            if first is None:
+                first = (total, dict(acc), dict(cnt))
             if best is None or total < best[0]:
                 best = (total, dict(acc), dict(cnt))
     total, acc_b, cnt_b = best
+    show_first = a.first and a.repeats > 1
     print(f"refine_file, {a.frames:,} frames, default options, 1 thread; {os.cpu_count()}-core CPU, torch "
           f"{torch.__version__}; load {os.getloadavg()[0]:.2f}")
     print(f"{'import torch':48s} {t_torch:7.3f} s CPU")
     print(f"{'the rest of the imports (refine command)':48s} {t_lib:7.3f} s")
-    print(f"{'refine_file (read .. write)':48s} {total:7.3f} s")
+    print(f"{'refine_file (read .. write)':48s} {total:7.3f} s" + (f"   first run {first[0]:7.3f} s" if show_first else ""))
     for module, qual, label in STAGES:
         k = (qual, module)
         if cnt_b.get(k):
-            print(f"{label:48s} {acc_b[k]:7.3f} s  ({cnt_b[k]} calls)")
+            extra = f"   first run {first[1].get(k, 0.0):7.3f} s" if show_first else ""
+            print(f"{label:48s} {acc_b[k]:7.3f} s  ({cnt_b[k]} calls){extra}")
     return 0
 
 

@@ -297,13 +297,21 @@ def _keypoint_term(prob: Problem, x, E, g, Hb, s: int, e: int, Xc, C, support=No
     return E
 
 
+def _rows(X: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """``X[:, idx]`` (points on dim 1); a view where idx is a run of consecutive points (the default jerk set,
+    the skeleton joints and feet): the same values without copying 50 MB of Jacobian per 1,000 frames."""
+    i0, k = int(idx[0]), idx.numel()
+    if bool((idx == torch.arange(i0, i0 + k, device=idx.device)).all()):
+        return X[:, i0:i0 + k]
+    return X[:, idx]
+
+
 def _jerk_term(prob: Problem, x, E, g, Hb, s: int, e: int, P, A, support=None):
     """E_jerk (third difference of the world points) of residuals u = s..min(e, T−3)−1 on frames u..u+3; returns E."""
     T, n = x.shape
     F = P.shape[0]
     idx = prob.jerk_index(P.shape[1] - 21)
-    B = A[:, idx].reshape(F, -1, n)
-    Yj = P[:, idx].reshape(F, -1)
+    B, Yj = _rows(A, idx).reshape(F, -1, n), _rows(P, idx).reshape(F, -1)
     u_hi = min(e, T - 3)
     if u_hi > s:
         U = u_hi - s
