@@ -232,11 +232,16 @@ def run_first(threads: int) -> dict:
         src, _ = write_inputs(1000, folder / "in")
         rows = []
         for i in range(2):
-            r = timed(refine_cmd(src, folder / f"o{i}.npz", "auto", threads), {"PYTHONPATH": str(fresh)})
+            # PYTHONDONTWRITEBYTECODE emptied (this container sets it): the first run writes the bytecode the
+            # second reads, as after an install that did not compile the package
+            r = timed(refine_cmd(src, folder / f"o{i}.npz", "auto", threads),
+                      {"PYTHONPATH": str(fresh), "PYTHONDONTWRITEBYTECODE": ""})
             r.pop("stdout")
             rows.append(r)
+        cached = len(list(fresh.rglob("*.pyc")))
         print(
-            f"htd-refine refine, 1,000 frames, {threads} thread(s), fresh copy of src/ (no bytecode): first run "
+            f"htd-refine refine, 1,000 frames, {threads} thread(s), fresh copy of src/ (no bytecode; the first run "
+            f"wrote {cached} .pyc files): first run "
             f"{rows[0]['wall_s']} s wall / {rows[0]['cpu_s']} s CPU, second {rows[1]['wall_s']} s / {rows[1]['cpu_s']} "
             "s; "
             f"peak RSS {rows[1]['peak_rss_mb']} MB; load {rows[0]['load_before']} -> {rows[1]['load_after']}",

@@ -42,7 +42,7 @@ STAGES = [
     ("htd_refine.optim.refine", "postprocess_stage", "contact post-processing"),
     ("htd_refine.optim.postproc", "_lock_targets", "  of which: contact detection + lock targets"),
     ("htd_refine.optim.postproc", "contact_ik", "  of which: contact IK (banded LM)"),
-    ("htd_refine.pipeline.run", "_write_one", "write the npz (world joints posed) + report"),
+    ("htd_refine.pipeline.run", "_write_one", "write the npz and the report"),
     ("htd_refine.optim.solver_lm", "gn_system", "  Gauss-Newton assembly, refinement"),
     ("htd_refine.optim.ik_gn", "IKProblem.system", "  Gauss-Newton assembly, contact IK"),
     ("htd_refine.optim.jacobian", "_skeleton_jacobians", "    of which: point Jacobians"),

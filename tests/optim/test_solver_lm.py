@@ -154,3 +154,15 @@ def test_lm_on_an_smpl_body_uses_torch_func_and_converges(tmp_path, family):
     assert res.final_before_postproc["total"] < 0.2 * res.initial["total"]
     # at the optimum: the gradient (autograd, float64) is small against the initial one
     assert res.history["grad_max"][-1] < 1e-3 * res.history["grad_max"][0]
+
+
+def test_jerk_rows_are_a_view_for_consecutive_points_and_equal_the_indexed_rows():
+    from htd_refine.optim.solver_lm import _rows
+
+    A = torch.randn(5, 45, 3, 7, dtype=torch.float64)
+    for idx, view in ((list(range(17, 45)), True), (list(range(17)), True), (list(range(17, 45)) + list(range(17)), False)):
+        i = torch.tensor(idx)
+        R = _rows(A, i)
+        assert torch.equal(R, A[:, i])
+        assert (R.data_ptr() == A[:, idx[0]].data_ptr() and R._base is A) == view
+        assert torch.equal(R.reshape(5, -1, 7), A[:, i].reshape(5, -1, 7))
