@@ -121,7 +121,8 @@ def main(argv=None) -> int:
           f"{torch.__version__}; load {os.getloadavg()[0]:.2f}")
     print(f"{'import torch':48s} {t_torch:7.3f} s CPU")
     print(f"{'the rest of the imports (refine command)':48s} {t_lib:7.3f} s")
-    print(f"{'refine_file (read .. write)':48s} {total:7.3f} s" + (f"   first run {first[0]:7.3f} s" if show_first else ""))
+    first_total = f"   first run {first[0]:7.3f} s" if show_first else ""
+    print(f"{'refine_file (read .. write)':48s} {total:7.3f} s" + first_total)
     for module, qual, label in STAGES:
         k = (qual, module)
         if cnt_b.get(k):

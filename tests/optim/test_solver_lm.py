@@ -160,7 +160,8 @@ def test_jerk_rows_are_a_view_for_consecutive_points_and_equal_the_indexed_rows(
     from htd_refine.optim.solver_lm import _rows
 
     A = torch.randn(5, 45, 3, 7, dtype=torch.float64)
-    for idx, view in ((list(range(17, 45)), True), (list(range(17)), True), (list(range(17, 45)) + list(range(17)), False)):
+    cases = ((list(range(17, 45)), True), (list(range(17)), True), (list(range(17, 45)) + list(range(17)), False))
+    for idx, view in cases:
         i = torch.tensor(idx)
         R = _rows(A, i)
         assert torch.equal(R, A[:, i])
