@@ -82,11 +82,6 @@ class CPUBlockTri:
             self._factor(mu)
 
     def _factor(self, mu: float) -> None:
-        from ..core.openblas import routines
-
-        R = routines(self.dtype)
-        if R is not None:  # the same routines in place, through ctypes: no sub-matrix copies (core/openblas.py)
-            return self._factor_in_place(mu, R)
         n, g, b = self.n, self.group, self.b
         Ls, Xs = [], []
         X = None
@@ -107,31 +102,6 @@ class CPUBlockTri:
                 for q in range(g):  # column block q of U has its rows from block q down
                     r = q * n
                     X[r:, r:r + n] = self.trsm(1.0, L[r:, r:], Uf[r:, r:r + n], lower=1)
-                Xs.append(X)
-        self.Ls, self.Xs = Ls, Xs
-
-    def _factor_in_place(self, mu: float, R) -> None:
-        """:meth:`_factor` with each routine called on the sub-matrices in place (bit-identical results)."""
-        n, g, b = self.n, self.group, self.b
-        up = np.triu_indices(n, 1)  # potrf's clean: the diagonal frame blocks' upper triangles (the rest is 0)
-        Ls, Xs = [], []
-        X = None
-        for i in range(self.G):
-            Si = self._diag_block(i, mu)
-            if X is not None:  # Si −= XᵀX, lower triangle only, in the order of _factor
-                R.syrk_lower_t(-1.0, X, (g - 1) * n, n, b, Si)
-                for p in range(g - 1):
-                    R.syrk_lower_t(-1.0, X, p * n, n, (p + 1) * n, Si)
-            info = R.potrf_lower(Si, b)
-            if info != 0:
-                raise np.linalg.LinAlgError(f"block {i}: not positive definite (info {info})")
-            for q in range(g):
-                Si[q * n:(q + 1) * n, q * n:(q + 1) * n][up] = 0
-            Ls.append(Si)
-            if i + 1 < self.G:
-                X = self._coupling(i)  # U_i, solved in place column block by column block: X = L⁻¹U
-                for q in range(g):
-                    R.trsm_lower(Si, q * n, X, q * n, q * n, b - q * n, n)
                 Xs.append(X)
         self.Ls, self.Xs = Ls, Xs
 
