@@ -33,6 +33,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 #: (module, qualified name, label): the stages timed, in the order printed
 STAGES = [
     ("htd_refine.pipeline.run", "read_sequence", "read the input"),
+    ("htd_refine.optim.shape", "shape_for_input", "shape estimate (from the 2D keypoints)"),
     ("htd_refine.pipeline.run", "resolve_cues", "PVA-Net cues"),
     ("htd_refine.cues.predict", "run_model", "  of which: the network (sliding windows)"),
     ("htd_refine.optim.guard", "figures", "guard: the input's figures"),
