@@ -264,3 +264,37 @@ def test_long_motion_is_decimated_to_max_frames_in_real_time(tmp_path, capsys):
     assert main(args) == 0  # the default cap (10 minutes at 30 fps) leaves a short clip whole
     assert open_video(out).num_frames == T and "frame" not in capsys.readouterr().err
     assert main(args + ["--max-frames", "-1"]) == 2
+
+
+def test_world_ground_grid_draws_the_pixels_of_imagedraw_line(monkeypatch):
+    """The grid's segments go to Pillow's draw_ink/draw_lines directly (speed): the same pixels as
+    ``ImageDraw.line`` per segment, which an image with a palette still uses."""
+    from PIL import ImageDraw
+
+    from htd_refine.viz import world
+    from htd_refine.viz.scene import frame_lookup, ground_height, motion_from_sequence
+
+    m = motion_from_sequence(_seq(T=40, walk=1.0), "refined")
+    panel = world.WorldPanel([m], [frame_lookup(m, 0, 40)], (200, 150), ground_height([m]))
+    fast = [np.asarray(panel.render(f)) for f in (0, 20, 39)]
+
+    class SamePalette:  # truthy, maps an RGB colour to itself: the old per-segment path, the same colours
+        def getcolor(self, ink, image=None):
+            return ink
+
+    calls = []
+    init, line = ImageDraw.ImageDraw.__init__, ImageDraw.ImageDraw.line
+
+    def with_palette(self, *a, **k):
+        init(self, *a, **k)
+        self.palette = SamePalette()
+
+    def counted(self, *a, **k):
+        calls.append(1)
+        return line(self, *a, **k)
+
+    monkeypatch.setattr(ImageDraw.ImageDraw, "__init__", with_palette)
+    monkeypatch.setattr(ImageDraw.ImageDraw, "line", counted)
+    slow = [np.asarray(panel.render(f)) for f in (0, 20, 39)]
+    assert len(calls) > 50  # the grid's segments took ImageDraw.line
+    assert all(np.array_equal(a, b) for a, b in zip(fast, slow))

@@ -163,8 +163,15 @@ class WorldPanel:
             1,
         )
         cols = np.round(np.array(GRID) + (np.array(GROUND) - np.array(GRID)) * fade[:, None] ** 0.7).astype(int)
-        for i in np.nonzero(keep)[0]:
-            d.line((*pa[i], *pb[i]), fill=tuple(cols[i]), width=1)
+        # ~400 segments a frame: Pillow's own two calls per segment (what ImageDraw.line makes of an RGB fill),
+        # without its Python layer (≈ 60 µs a call, a fifth of the world view), the same pixels
+        if d.palette:  # (a palette image: Pillow maps the colours first)
+            for i in np.nonzero(keep)[0]:
+                d.line((*pa[i], *pb[i]), fill=tuple(cols[i]), width=1)
+            return
+        ink, lines = d.draw.draw_ink, d.draw.draw_lines
+        for i in np.nonzero(keep)[0].tolist():
+            lines((*pa[i], *pb[i]), ink(tuple(cols[i].tolist())), 1)
 
     def _draw_footprints(self, d, f: int) -> None:
         gy = self.ground_y
