@@ -120,3 +120,27 @@ def test_refine_run_imports_neither_scipy_ndimage_nor_scipy_linalg(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], env=_env(), capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split()[-3:] == ["0", "fblas", "none"], out.stdout[-2000:]
+
+
+@pytest.mark.parametrize("preset,expected", [(None, "PASSIVE"), ("ACTIVE", "ACTIVE")])
+def test_torch_commands_load_openmp_with_passive_waiting_unless_set(tmp_path, preset, expected):
+    """OpenMP's idle threads sleep (OMP_WAIT_POLICY=PASSIVE, set before torch loads its runtime) unless the caller
+    chose a policy; a torch-free command leaves the environment alone."""
+    env = _env()
+    env.pop("OMP_WAIT_POLICY", None)
+    if preset:
+        env["OMP_WAIT_POLICY"] = preset
+    code = ("import os, sys\nfrom htd_refine.cli import main\n"
+            f"rc = main(['refine', {str(tmp_path / 'missing.npz')!r}, '-o', {str(tmp_path / 'o.npz')!r}])\n"
+            "print(rc, os.environ.get('OMP_WAIT_POLICY', 'unset'), 'torch' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split()[-3:] == ["2", expected, "True"], out.stdout
+    bvh = str(tmp_path / "o.bvh")
+    code = ("import os\nfrom htd_refine.cli import main\n"
+            f"rc = main(['export', {str(tmp_path / 'missing.npz')!r}, '--to', 'bvh', '-o', {bvh!r}])\n"
+            "print(rc, os.environ.get('OMP_WAIT_POLICY', 'unset'))\n")
+    out = subprocess.run([sys.executable, "-c", code],
+                         env={k: v for k, v in env.items() if k != "OMP_WAIT_POLICY"}, capture_output=True,
+                         text=True, timeout=120)
+    assert out.stdout.split()[-2:] == ["2", "unset"], out.stdout[-500:] + out.stderr[-500:]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import traceback
 
@@ -76,6 +77,15 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
 TORCH_COMMANDS = frozenset({"demo", "refine", "batch", "bench", "train-pva", "predict-pva", "eval-pva"})
 
 
+def _passive_openmp() -> None:
+    """Idle OpenMP threads sleep instead of spinning (``OMP_WAIT_POLICY=PASSIVE``, unless the caller set it).
+
+    Read once, when torch loads its OpenMP runtime. With ``--threads 2`` on a shared 2-core machine the spinning
+    thread doubled the CPU of a 1,000-frame refine and slowed it (17.5 s of CPU, 37–43 s wall vs 8.4–10.9 s,
+    17–23 s passive; the same output; docs/long.md). One thread (the default) has nothing to spin."""
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+
 def _import_torch_holding_ctrl_c() -> None:
     """Import torch with SIGINT held until the import is done, then raise KeyboardInterrupt if one came.
 
@@ -109,6 +119,7 @@ def main(argv=None) -> int:
         words = [w for w in given if not w.startswith("-")]
         # parsing itself imports torch (option types, defaults)
         if words and words[0] in TORCH_COMMANDS and not {"-h", "--help"} & set(given):
+            _passive_openmp()
             _import_torch_holding_ctrl_c()
         args = parser.parse_args(argv)
     except KeyboardInterrupt:
