@@ -81,7 +81,7 @@ def _passive_openmp() -> None:
     """Idle OpenMP threads sleep instead of spinning (``OMP_WAIT_POLICY=PASSIVE``, unless the caller set it).
 
     Read once, when torch loads its OpenMP runtime. With ``--threads 2`` on a shared 2-core machine the spinning
-    thread doubled the CPU of a 1,000-frame refine and slowed it (17.5 s of CPU, 37–43 s wall vs 8.4–10.9 s,
+    thread doubled the CPU of a 1,000-frame refine and slowed it (17.5–19.7 s of CPU, 37–50 s wall vs 8.4–10.9 s,
     17–23 s passive; the same output; docs/long.md). One thread (the default) has nothing to spin."""
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
