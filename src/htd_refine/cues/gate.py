@@ -184,9 +184,10 @@ def gate_cues(cues, gate: str, joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c:
     "off" (unchanged); "camera" / "full-share": a camera-frame model's ``acc_conf`` times
     :func:`camera_share_gate` (with / without the share its cue carries); "adaptive": "full-share" for an init
     whose :func:`init_roughness` is at most :data:`ROUGH_INIT`, else "camera", a weight within
-    :data:`NEGLIGIBLE_CUT` of 1 taken as 1; a camera-aware model
-    (``camera_aware``) left alone; "all": "camera" and both confidences times :func:`keypoint_gate` (needs
-    ``kp2d`` (T,17,2) px, ``K``). ``joints_cam`` (T,17,3) m: the init's joints in the camera ``R_w2c`` (T,3,3),
+    :data:`NEGLIGIBLE_CUT` of 1 taken as 1; "consistent" (the default, round 5): "adaptive" and ``acc_conf``
+    per joint-frame times :func:`~htd_refine.cues.acc_trust.consistency_weight` (the cue's acceleration against
+    the change of its own velocity); a camera-aware model (``camera_aware``) left alone; "all": "camera" and both
+    confidences times :func:`keypoint_gate` (needs ``kp2d`` (T,17,2) px, ``K``). ``joints_cam`` (T,17,3) m: the init's joints in the camera ``R_w2c`` (T,3,3),
     ``t_w2c`` (T,3) m the optimiser refines with."""
     if gate == "off":
         return cues
@@ -194,15 +195,23 @@ def gate_cues(cues, gate: str, joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c:
     g_acc = 1.0
     if not camera_aware:  # a camera-frame model guesses the camera's share of the acceleration
         full = gate == "full-share"
-        if gate == "adaptive":  # round 2's gate for a smooth init, the tolerant one for a rough one
+        if gate in ("adaptive", "consistent"):  # round 2's gate for a smooth init, the tolerant one for a rough one
             r = init_roughness(joints_cam, R_w2c, t_w2c, fps)
             info = {**info, "init_roughness": r}
             full = r <= ROUGH_INIT
         g_acc, ia = camera_share_gate(joints_cam, R_w2c, t_w2c, fps, acc_cue=None if full else cues.acc)
-        if gate == "adaptive" and g_acc >= 1.0 - NEGLIGIBLE_CUT:
+        if gate in ("adaptive", "consistent") and g_acc >= 1.0 - NEGLIGIBLE_CUT:
             g_acc = ia["acc_gate"] = 1.0
         info = {**info, **ia}
-    return apply_gate(cues, g, info, g_acc)
+    out = apply_gate(cues, g, info, g_acc)
+    if gate == "consistent" and not camera_aware and cues.vel is not None and cues.acc is not None:
+        from .acc_trust import consistency_weight
+
+        w = consistency_weight(cues.vel, cues.acc, cues.fps or fps)
+        ac = np.ones(w.shape, np.float32) if out.acc_conf is None else np.asarray(out.acc_conf, np.float32)
+        info = {**info, "acc_consistency_mean": float(w.mean())}
+        out = out.replace(acc_conf=(ac * w).astype(np.float32), meta={**out.meta, "gate": info})
+    return out
 
 
 __all__ = ["keypoint_gate", "camera_share_gate", "carried_share", "apply_gate", "gate_cues", "image_velocity",

@@ -342,7 +342,7 @@ def init_joints_from_sequence(seq, body=None) -> np.ndarray:
 
 
 #: Settings of :func:`predict_cues`'s ``gate``.
-GATES = ("off", "camera", "full-share", "adaptive", "all")
+GATES = ("off", "camera", "full-share", "adaptive", "consistent", "all")
 
 
 def uses_camera(config) -> bool:

@@ -1,0 +1,245 @@
+"""Issue 27, round 5: where PVA-Net's acceleration cue hurts, what the input shows there, and acc weights tried.
+
+    PYTHONPATH=src python benchmarks/pva_acc_diag.py --seeds 0 1 --inits gvhmr --rules adaptive,consist \
+        [--regimes all] [--json OUT.json] [--kp-cache CACHE.json]
+
+The regime table's tasks (``pva_camera_regimes.py``: CMU 131 x 3 clips of 150 frames, exact camera, LM 300, the
+shipped model's own cues), but the cues are predicted once per task with no gate, and every acc-weight *rule*
+(:data:`RULES`) is applied to the same raw cues; keypoints only runs once per task (``--kp-cache`` keeps it
+across runs). Per task it prints the cue's acceleration error against the truth (camera frame, COCO-17), the
+init's, the camera share and the input-side signals a rule may use:
+
+* ``incons``: the cue's own vel/acc disagreement, RMS of ``A_t − (V_{t+1} − V_t)·fps`` (a network that knows
+  the motion predicts both of one motion);
+* ``img``: the disagreement of the cue's acceleration with the keypoints' smoothed second difference, through
+  the camera's projection at the init's joints (m/s² at the person).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+
+def _acc(x: np.ndarray, fps: float) -> np.ndarray:
+    a = np.full_like(x, np.nan)
+    a[1:-1] = (x[2:] - 2 * x[1:-1] + x[:-2]) * fps**2
+    return a
+
+
+def rms(x) -> float:
+    x = np.asarray(x, np.float64)
+    ok = np.isfinite(x).all(-1)
+    return float(np.sqrt(np.mean(np.sum(x[ok] ** 2, -1)))) if ok.any() else float("nan")
+
+
+def signals(raw, X, cam, seq, fps) -> dict:
+    """Input-side per joint-frame signals (T,17) of the raw cue (see the module doc)."""
+    from htd_refine.cues.acc_trust import image_acc_residual, vel_acc_inconsistency
+
+    Vc = np.zeros_like(X)
+    Vc[1:-1] = (X[2:] - X[:-2]) * fps / 2
+    return {"incons": vel_acc_inconsistency(raw.vel, raw.acc, fps),
+            "img_cue": image_acc_residual(seq.kp2d, seq.kp2d_conf, seq.K, X, Vc, raw.acc, fps),
+            "img_init": image_acc_residual(seq.kp2d, seq.kp2d_conf, seq.K, X, Vc, _acc(X, fps), fps)}
+
+
+def rule_cues(rule: str, raw, X, cam, seq, fps, sig):
+    """The cues one acc-weight rule gives: "adaptive" (the default gate), "off" (none), "incons:C" (adaptive x
+    a per joint-frame 1/(1 + (incons/C)²)), "pow:P" (adaptive's acc weight to the power P for a smooth init)."""
+    from htd_refine.cues.gate import gate_cues
+
+    if rule == "off":
+        return raw
+    if rule in ("consistent", "camera", "full-share", "all"):  # a gate of htd_refine.cues.gate as it is
+        return gate_cues(raw, rule, X, *cam, fps, kp2d=seq.kp2d, kp2d_conf=seq.kp2d_conf, K=seq.K)
+    base = gate_cues(raw, "adaptive", X, *cam, fps, kp2d=seq.kp2d, kp2d_conf=seq.kp2d_conf, K=seq.K)
+    name, _, par = rule.partition(":")
+    if name == "adaptive":
+        return base
+    ac = np.ones((raw.num_frames, 17), np.float32) if base.acc_conf is None else np.asarray(base.acc_conf)
+    if name in ("incons", "both"):
+        x = np.nan_to_num(sig["incons"], nan=0.0)
+        m = 1.0 / (1.0 + (x / float(par)) ** 2)
+        if name == "both":
+            info = base.meta["gate"]
+            g = float(info.get("acc_gate", 1.0))
+            if info.get("init_roughness", 0.0) <= 50.0 and g < 1.0:
+                m = m * g
+    elif name == "pow":
+        info = base.meta["gate"]
+        g = float(info.get("acc_gate", 1.0))
+        smooth = info.get("init_roughness", 0.0) <= 50.0
+        m = np.full(ac.shape, g ** (float(par) - 1.0) if (smooth and g < 1.0) else 1.0)
+    else:
+        raise SystemExit(f"unknown rule {rule}")
+    return base.replace(acc_conf=(ac * m).astype(np.float32))
+
+
+def run(args) -> dict:
+    import torch
+
+    torch.set_num_threads(1)
+    import pva_camera_regimes as pcr
+
+    from htd_refine.bench.methods import METHOD, MethodContext, fk
+    from htd_refine.bench.runner import BenchConfig, make_tasks, prepare_clips
+    from htd_refine.bench.scenes import CAMERA_REGIMES
+    from htd_refine.bench.task import _gt_dict, _to_cam, make_scene_for, refine_camera, rng_for, simulate_init
+    from htd_refine.bench.cues_sim import simulate_cues
+    from htd_refine.bench.feet import feet_per_frame
+    from htd_refine.bench.init_variants import register_init_variants
+    from htd_refine.conventions import world_to_camera
+    from htd_refine.cues.predict import init_joints_from_sequence, predict_cues
+    from htd_refine.metrics import aggregate, evaluate_motion
+
+    regimes = list(CAMERA_REGIMES) if args.regimes == "all" else args.regimes.split(",")
+    inits = register_init_variants(args.inits.split(","))
+    rules = args.rules.split(",")
+    pool_args = argparse.Namespace(mocap=args.mocap, subsets=["cmu_131_bvh"], max_clips=3, cached_only=False,
+                                   min_frames=150, clips=None)
+    test = [pcr.crop_clip(g, 150, "center") for g in pcr.test_pool(pool_args)]
+    kp_cache = {}
+    if args.kp_cache and os.path.exists(args.kp_cache):
+        with open(args.kp_cache) as f:
+            kp_cache = json.load(f)
+    rows = []
+    for seed in args.seeds:
+        cfg = BenchConfig(scenes=tuple(regimes), camera_sources=("exact",), inits=tuple(inits),
+                          methods=["init", "htd_wo_vel_acc", "htd_refine"], ablation_inits=None,
+                          ablation_scenes=None, seed=seed, iters=300, solver="lm", max_frames=150, cues="pva",
+                          cue_gate="off", workers=1, progress=False)
+        clips = prepare_clips(test, cfg.max_frames, cfg.min_frames)
+        from htd_refine.body.skeleton import SkeletonBody
+
+        body = SkeletonBody(family=clips[0].family)
+        for task in make_tasks(clips, cfg, {}, None, body, False):
+            t0 = time.perf_counter()
+            gt, kind, init, clip = task.gt, task.scene, task.init, task.clip
+            scene = make_scene_for(gt, kind, seed, clip)
+            init_seq = simulate_init(gt, scene, init, seed, clip, body, "exact")
+            sim, _ = simulate_cues(gt, scene, rng_for(seed, clip, kind, None, "cues"))
+            seq = init_seq.replace(kp2d=sim.kp2d, kp2d_conf=sim.kp2d_conf)
+            camera = refine_camera(seq)
+            raw = predict_cues(seq, None, camera=camera, gate="off")
+            Xi = init_joints_from_sequence(seq, None)
+            X, cam = Xi, (np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64))
+            if camera is not None:
+                X = world_to_camera(np.einsum("tji,tnj->tni", cam[0], Xi - cam[1][:, None]), *camera)
+                cam = tuple(np.asarray(a, np.float64) for a in camera)
+            fps = gt.fps
+            A_true = _acc(world_to_camera(gt.coco17, scene.R_w2c, scene.t_w2c), fps)
+            A_init = _acc(X, fps)
+            from htd_refine.cues.features import camera_induced_dynamics
+
+            _, a_cam = camera_induced_dynamics(X, *cam, fps)
+            sig = signals(raw, X, cam, seq, fps)
+            err_cue = np.linalg.norm(raw.acc - A_true, axis=-1)
+            err_init = np.linalg.norm(A_init - A_true, axis=-1)
+            g = _gt_dict(gt, scene)
+            j0, f0 = fk(body, init_seq)
+            key = f"{seed}|{clip}|{kind}|{init}"
+            row = {"seed": seed, "clip": clip, "regime": kind, "init": init,
+                   "cue_acc_err": rms(raw.acc - A_true), "init_acc_err": rms(A_init - A_true),
+                   "cam_acc": rms(a_cam[1:-1]), "true_acc": rms(A_true)}
+            ok = np.isfinite(err_cue) & np.isfinite(sig["incons"])
+            row["incons"] = float(np.sqrt(np.mean(sig["incons"][ok] ** 2)))
+            row["corr_incons_err"] = float(np.corrcoef(sig["incons"][ok], err_cue[ok])[0, 1])
+            row["cue_worse_share"] = float(np.mean(err_cue[ok] > err_init[ok]))
+            if args.dump:
+                os.makedirs(args.dump, exist_ok=True)
+                np.savez_compressed(os.path.join(args.dump, key.replace("|", "_").replace("*", "x") + ".npz"),
+                                    err_cue=err_cue, err_init=err_init, acam=np.linalg.norm(a_cam, axis=-1),
+                                    conf=np.asarray(seq.kp2d_conf), **sig)
+            res = {}
+
+            def score(cues, mname, tag=None):
+                ctx = MethodContext(body, seq, j0, f0, fps, cues, {}, cfg.iters, cfg.solver)
+                out = METHOD[mname].run(METHOD[mname], ctx)
+                ev = evaluate_motion(out.pred, g, fps=fps)
+                pf = {k: np.asarray(ev.per_frame[k], np.float64) for k in ("mpjae", "fs")}
+                pf.update(feet_per_frame(out.pred["joints_world"], out.pred["feet_world"], gt))
+                perframe[tag or mname] = pf["mpjae"]
+                return {k: float(aggregate([pf[k]])) for k in ("mpjae", "fs")}
+
+            perframe = {}
+            if key not in kp_cache or args.dump:
+                kp_cache[key] = {"kp": score(raw, "htd_wo_vel_acc"), "init_m": score(raw, "init")}
+            res.update(kp_cache[key])
+            pfs = {}
+            for rule in rules:
+                c = rule_cues(rule, raw, X, cam, seq, fps, sig)
+                w = 1.0 if c.acc_conf is None else float(np.mean(c.acc_conf))
+                res[rule] = {**score(c, "htd_refine", "cur"), "w_acc": w}
+                pfs[rule] = perframe.pop("cur")
+            if args.dump:
+                np.savez_compressed(os.path.join(args.dump, key.replace("|", "_").replace("*", "x") + "_pf.npz"),
+                                    kp=perframe.get("htd_wo_vel_acc"),
+                                    **{r.replace(":", "_").replace(".", "p"): v for r, v in pfs.items()})
+            row.update(res)
+            rows.append(row)
+            print(json.dumps({k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items()}
+                             | {"s": round(time.perf_counter() - t0, 1)}), flush=True)
+            if args.kp_cache:
+                from htd_refine.io.atomic import save_json
+
+                save_json(args.kp_cache, kp_cache)
+    return {"rows": rows, "rules": rules}
+
+
+def table(out: dict) -> None:
+    rows, rules = out["rows"], out["rules"]
+    cells = sorted({(r["init"], r["regime"]) for r in rows})
+    print("| init | regime | kp only | " + " | ".join(rules) + " |")
+    for init, reg in cells:
+        rr = [r for r in rows if r["init"] == init and r["regime"] == reg]
+        kp = np.mean([r["kp"]["mpjae"] for r in rr]), np.mean([r["kp"]["fs"] for r in rr])
+        cols = [f"{np.mean([r[u]['mpjae'] for r in rr]):.2f} / {np.mean([r[u]['fs'] for r in rr]):.1f}"
+                for u in rules]
+        print(f"| {init} | {reg} | {kp[0]:.2f} / {kp[1]:.1f} | " + " | ".join(cols) + " |")
+    for u in rules:
+        nb = sum(np.mean([r[u]["mpjae"] for r in rows if (r["init"], r["regime"]) == c])
+                 <= np.mean([r["kp"]["mpjae"] for r in rows if (r["init"], r["regime"]) == c]) for c in cells)
+        print(f"{u}: full <= kp-only MPJAE in {nb}/{len(cells)} cells")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--mocap", default="../shared/data/mocap")
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
+    ap.add_argument("--inits", default="gvhmr")
+    ap.add_argument("--regimes", default="all")
+    ap.add_argument("--rules", default="adaptive")
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--kp-cache", default=None)
+    ap.add_argument("--dump", default=None, help="a folder: per task, the per joint-frame signals (npz)")
+    ap.add_argument("--table", nargs="+", default=None, help="no runs: the table of earlier --json outputs")
+    args = ap.parse_args(argv)
+    if args.table:
+        out = {"rows": [], "rules": None}
+        for p in args.table:
+            with open(p) as f:
+                d = json.load(f)
+            out["rows"] += d["rows"]
+            out["rules"] = d["rules"]
+        table(out)
+        return 0
+    out = run(args)
+    table(out)
+    if args.json:
+        from htd_refine.io.atomic import save_json
+
+        save_json(args.json, out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
