@@ -81,4 +81,4 @@ def test_consistent_gate_is_adaptive_times_a_per_joint_frame_consistency_weight(
     assert ad.meta["gate"]["acc_gate"] < 1.0
     assert np.allclose(co.acc_conf, ad.acc_conf * consistency_weight(V0, A0, FPS))
     alone = gate_cues(good, "consistent", X, R, t0, FPS, camera_aware=True)  # a camera-aware model: left alone
-    assert alone.acc_conf is None and alone.acc is good.acc
+    assert alone.acc_conf is None and np.array_equal(alone.acc, good.acc)
