@@ -65,7 +65,8 @@ def main() -> None:
         "betas do not fit the open body), or the body's mean shape",
     )
     ap.add_argument("--pva-model", default=None, help="PVA-Net model file (default: the shipped one)")
-    ap.add_argument("--cue-gate", default="camera", choices=("off", "camera", "full-share", "adaptive", "all"),
+    ap.add_argument("--cue-gate", default="camera",
+                    choices=("off", "camera", "full-share", "adaptive", "consistent", "all"),
                     help="per-sequence gates on the PVA-Net cues (htd_refine.cues.gate; refine --cue-gate)")
     ap.add_argument("--skip-kp", action="store_true", help="only the PVA-Net row (not the keypoints-only one)")
     ap.add_argument("--json")

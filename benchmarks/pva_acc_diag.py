@@ -90,13 +90,13 @@ def run(args) -> dict:
     torch.set_num_threads(1)
     import pva_camera_regimes as pcr
 
-    from htd_refine.bench.methods import METHOD, MethodContext, fk
-    from htd_refine.bench.runner import BenchConfig, make_tasks, prepare_clips
-    from htd_refine.bench.scenes import CAMERA_REGIMES
-    from htd_refine.bench.task import _gt_dict, _to_cam, make_scene_for, refine_camera, rng_for, simulate_init
     from htd_refine.bench.cues_sim import simulate_cues
     from htd_refine.bench.feet import feet_per_frame
     from htd_refine.bench.init_variants import register_init_variants
+    from htd_refine.bench.methods import METHOD, MethodContext, fk
+    from htd_refine.bench.runner import BenchConfig, make_tasks, prepare_clips
+    from htd_refine.bench.scenes import CAMERA_REGIMES
+    from htd_refine.bench.task import _gt_dict, make_scene_for, refine_camera, rng_for, simulate_init
     from htd_refine.conventions import world_to_camera
     from htd_refine.cues.predict import init_joints_from_sequence, predict_cues
     from htd_refine.metrics import aggregate, evaluate_motion
