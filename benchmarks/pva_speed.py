@@ -120,7 +120,7 @@ def main() -> None:
                 ),
                 args.repeats,
             )
-            for gate in ("adaptive", "camera"):  # adaptive: the default since round 4 of issue 27
+            for gate in ("consistent", "adaptive", "camera"):  # consistent: the default since round 5 of issue 27
                 t_gate = _time(lambda g=gate: gate_cues(cues, g, init, R, tc, 30.0), args.repeats)
                 rows.append((f"  + {gate} gate", 0, f"1x{L}", t + t_gate, L / (t + t_gate)))
 

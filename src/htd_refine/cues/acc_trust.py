@@ -23,21 +23,30 @@ def vel_acc_inconsistency(vel: np.ndarray, acc: np.ndarray, fps: float) -> np.nd
 
 
 
-#: m/s²: the vel/acc disagreement at which a joint-frame's acceleration weight is halved (:func:`consistency_weight`).
-#: Read off seeds 0/1 of the CMU 131 regime table (benchmarks/pva_acc_diag.py; 2, 3, 4 and 8 tried).
+#: m/s²: the vel/acc disagreement beyond :data:`INCONS_FREE` at which a joint-frame's acceleration weight is halved
+#: (:func:`consistency_weight`). Read off seeds 0/1 of the CMU 131 regime table (benchmarks/pva_acc_diag.py; 2, 3,
+#: 4 and 8 tried: 4 best for the Human3R-like inits, within 0.03 of the best for the others).
 INCONS_SCALE = 4.0
+#: m/s²: the disagreement that costs nothing. Why: the real GVHMR demos' cues disagree by at most ~2 m/s² on 99 % of
+#: their joint-frames (median 0.3; the benchmark's clips: median 1.8, 99 % 20-35), and weighting those frames down
+#: anyway raised their refined jitter by 1-2.5 % (gvhmr_real.py, 2.44 -> 2.50 and 2.14 -> 2.17).
+INCONS_FREE = 2.0
 #: Floor of the weight (as the gates': a cue is down-weighted, never switched off).
 MIN_WEIGHT = 0.05
 
 
-def consistency_weight(vel: np.ndarray, acc: np.ndarray, fps: float, scale: float = INCONS_SCALE) -> np.ndarray:
-    """(T,J) float32 in [:data:`MIN_WEIGHT`, 1]: ``1 / (1 + (d/scale)²)`` of the cue's own vel/acc disagreement
-    ``d`` (:func:`vel_acc_inconsistency`, m/s²), 1 where it is undefined. Why: the network predicts V and A by
-    separate heads; where they describe two different motions at least one is wrong, and the acceleration — a
-    second difference, fps² times the position error — is the one with the larger error (its inverse-variance
-    weight falls with ``d²``)."""
+def consistency_weight(vel: np.ndarray, acc: np.ndarray, fps: float, scale: float = INCONS_SCALE,
+                       free: float = INCONS_FREE) -> np.ndarray:
+    """(T,J) float32 in [:data:`MIN_WEIGHT`, 1]: ``1 / (1 + (max(0, d − free)/scale)²)`` of the cue's own vel/acc
+    disagreement ``d`` (:func:`vel_acc_inconsistency`, m/s²), 1 where it is undefined. Why: the network predicts V
+    and A by separate heads; where they describe two different motions at least one is wrong, and the
+    acceleration — a second difference, fps² times the position error — is the one with the larger error (its
+    inverse-variance weight falls with ``d²``). Measured (docs/pva.md, round 5): the frames where the acceleration
+    cue costs the full method against keypoints only are short high-acceleration events whose cue error is
+    30-60 m/s² and whose ``d`` is 14-21 m/s² (the clip's median 2)."""
     d = np.nan_to_num(vel_acc_inconsistency(vel, acc, fps), nan=0.0)
-    return np.clip(1.0 / (1.0 + (d / float(scale)) ** 2), MIN_WEIGHT, 1.0).astype(np.float32)
+    x = np.maximum(d - float(free), 0.0) / float(scale)
+    return np.clip(1.0 / (1.0 + x**2), MIN_WEIGHT, 1.0).astype(np.float32)
 
 
 def image_acceleration(X: np.ndarray, V: np.ndarray, A: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -80,4 +89,5 @@ def image_acc_residual(kp2d, kp2d_conf, K, X, V, A, fps: float, sigma_frames: fl
     px_per_m = 0.5 * (Kb[:, 0, 0] + Kb[:, 1, 1])[:, None] / np.maximum(X[..., 2], 0.1)
     out = np.linalg.norm(rs / np.maximum(ws, 1e-6), axis=-1) / px_per_m
     return np.where(ok & (ws[..., 0] > 0.3), out, np.nan)
-__all__ = ["vel_acc_inconsistency", "consistency_weight", "image_acceleration", "image_acc_residual", "INCONS_SCALE"]
+__all__ = ["vel_acc_inconsistency", "consistency_weight", "image_acceleration", "image_acc_residual", "INCONS_SCALE",
+           "INCONS_FREE"]
