@@ -196,19 +196,39 @@ def run(args) -> dict:
 
 
 def table(out: dict) -> None:
+    """The regime table of the rows (seed mean per (init, regime)) and the issue's checks per rule."""
     rows, rules = out["rows"], out["rules"]
-    cells = sorted({(r["init"], r["regime"]) for r in rows})
-    print("| init | regime | kp only | " + " | ".join(rules) + " |")
-    for init, reg in cells:
-        rr = [r for r in rows if r["init"] == init and r["regime"] == reg]
-        kp = np.mean([r["kp"]["mpjae"] for r in rr]), np.mean([r["kp"]["fs"] for r in rr])
-        cols = [f"{np.mean([r[u]['mpjae'] for r in rr]):.2f} / {np.mean([r[u]['fs'] for r in rr]):.1f}"
-                for u in rules]
-        print(f"| {init} | {reg} | {kp[0]:.2f} / {kp[1]:.1f} | " + " | ".join(cols) + " |")
+    inits = list(dict.fromkeys(r["init"] for r in rows))
+    regimes = list(dict.fromkeys(r["regime"] for r in rows))
+
+    def mean(rr, m, k):
+        return float(np.mean([r[m][k] for r in rr]))
+
+    print("| init | regime | init | kp only | " + " | ".join(rules) + " |")
+    print("|---|---|---|---|" + "---|" * len(rules))
+    cells = {}
+    for init in inits:
+        for reg in regimes:
+            rr = [r for r in rows if r["init"] == init and r["regime"] == reg]
+            if not rr:
+                continue
+            cells[init, reg] = rr
+            cols = [f"{mean(rr, m, 'mpjae'):.2f} / {mean(rr, m, 'fs'):.1f}" for m in ("init_m", "kp", *rules)]
+            print(f"| {init} | {reg}{' (held out)' if reg == 'orbit' else ''} | " + " | ".join(cols) + " |")
     for u in rules:
-        nb = sum(np.mean([r[u]["mpjae"] for r in rows if (r["init"], r["regime"]) == c])
-                 <= np.mean([r["kp"]["mpjae"] for r in rows if (r["init"], r["regime"]) == c]) for c in cells)
-        print(f"{u}: full <= kp-only MPJAE in {nb}/{len(cells)} cells")
+        n_m = sum(mean(rr, u, "mpjae") <= mean(rr, "kp", "mpjae") for rr in cells.values())
+        n_f = sum(mean(rr, u, "fs") <= mean(rr, "kp", "fs") for rr in cells.values())
+        worst = max(((mean(rr, u, "mpjae") - mean(rr, "kp", "mpjae"), c) for c, rr in cells.items()))
+        gv = [(reg, 1 - mean(rr, u, "mpjae") / mean(rr, "init_m", "mpjae")) for (i, reg), rr in cells.items()
+              if i.startswith("gvhmr")]
+        held = []
+        for init in inits:
+            tr = [mean(rr, u, "mpjae") for (i, reg), rr in cells.items() if i == init and reg != "orbit"]
+            if (init, "orbit") in cells and tr:
+                held.append(f"{init} x{mean(cells[init, 'orbit'], u, 'mpjae') / np.mean(tr):.2f}")
+        print(f"- {u}: full <= kp only in {n_m}/{len(cells)} MPJAE, {n_f}/{len(cells)} FS cells (largest excess "
+              f"{worst[0]:+.2f} at {worst[1][0]}/{worst[1][1]}); GVHMR-like below the init by "
+              + ", ".join(f"{reg} {100 * x:.0f} %" for reg, x in gv) + "; held out orbit / trained: " + ", ".join(held))
 
 
 def main(argv=None) -> int:
