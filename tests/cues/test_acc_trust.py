@@ -67,18 +67,22 @@ def test_consistent_gate_is_adaptive_times_a_per_joint_frame_consistency_weight(
     t0, I3 = np.zeros((T, 3)), np.tile(np.eye(3), (T, 1, 1))
     V0, A0 = np.nan_to_num(V).astype(np.float32), np.nan_to_num(A).astype(np.float32)
     good = Cues(fps=FPS, vel=V0, acc=A0)
-    w = gate_cues(good, "consistent", X, I3, t0, FPS).acc_conf  # one motion, still camera: weights ~1
-    assert w.shape == (T, 17) and w[1:-1].min() > 0.99  # (frames 0, T-1: no acceleration, weight 0 by Cues)
+    same = gate_cues(good, "consistent", X, I3, t0, FPS)  # one motion, still camera: the cues as they were
+    assert same.acc_conf is None and same.meta["gate"]["acc_consistency_mean"] > 0.99
+    few = A0.copy()
+    few[30:32, 5] += 40.0  # one short event in one joint: the sequence's mean weight stays above 0.98 (the snap)
+    assert gate_cues(Cues(fps=FPS, vel=V0, acc=few), "consistent", X, I3, t0, FPS).acc_conf is None
     bad_acc = A0.copy()
-    bad_acc[30:40, 5] += 3 * INCONS_SCALE  # one joint's acceleration disagrees with its velocity
+    bad_acc[30:40, 5:10] += 3 * INCONS_SCALE  # five joints' accelerations disagree with their velocities
     c = gate_cues(Cues(fps=FPS, vel=V0, acc=bad_acc), "consistent", X, I3, t0, FPS)
-    assert np.all(c.acc_conf[31:39, 5] < 0.15) and c.acc_conf[31:39, 4].min() > 0.99  # only where it disagrees
+    assert np.all(c.acc_conf[31:39, 5:10] < 0.15) and c.acc_conf[31:39, 4].min() > 0.99  # only where it disagrees
     assert np.allclose(c.acc_conf[1:-1], consistency_weight(V0, bad_acc, FPS)[1:-1])
     shake = gaussian_filter1d(rng.normal(size=(T, 3)), 1.5, axis=0)  # under shake: times the adaptive gate
     R = Rotation.from_rotvec(np.deg2rad(0.4) * shake / shake.std()).as_matrix()
-    ad = gate_cues(good, "adaptive", X, R, t0, FPS)
-    co = gate_cues(good, "consistent", X, R, t0, FPS)
+    bad = Cues(fps=FPS, vel=V0, acc=bad_acc)
+    ad = gate_cues(bad, "adaptive", X, R, t0, FPS)
+    co = gate_cues(bad, "consistent", X, R, t0, FPS)
     assert ad.meta["gate"]["acc_gate"] < 1.0
-    assert np.allclose(co.acc_conf, ad.acc_conf * consistency_weight(V0, A0, FPS))
+    assert np.allclose(co.acc_conf[1:-1], (ad.acc_conf * consistency_weight(V0, bad_acc, FPS))[1:-1])
     alone = gate_cues(good, "consistent", X, R, t0, FPS, camera_aware=True)  # a camera-aware model: left alone
     assert alone.acc_conf is None and np.array_equal(alone.acc, good.acc)

@@ -186,7 +186,7 @@ def gate_cues(cues, gate: str, joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c:
     whose :func:`init_roughness` is at most :data:`ROUGH_INIT`, else "camera", a weight within
     :data:`NEGLIGIBLE_CUT` of 1 taken as 1; "consistent" (the default, round 5): "adaptive" and ``acc_conf``
     per joint-frame times :func:`~htd_refine.cues.acc_trust.consistency_weight` (the cue's acceleration against
-    the change of its own velocity); a camera-aware model (``camera_aware``) left alone; "all": "camera" and both
+    the change of its own velocity), none where its sequence mean is within :data:`NEGLIGIBLE_CUT` of 1; a camera-aware model (``camera_aware``) left alone; "all": "camera" and both
     confidences times :func:`keypoint_gate` (needs ``kp2d`` (T,17,2) px, ``K``). ``joints_cam`` (T,17,3) m: the
     init's joints in the camera ``R_w2c`` (T,3,3), ``t_w2c`` (T,3) m the optimiser refines with."""
     if gate == "off":
@@ -208,8 +208,10 @@ def gate_cues(cues, gate: str, joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c:
         from .acc_trust import consistency_weight
 
         w = consistency_weight(cues.vel, cues.acc, cues.fps or fps)
-        ac = np.ones(w.shape, np.float32) if out.acc_conf is None else np.asarray(out.acc_conf, np.float32)
         info = {**info, "acc_consistency_mean": float(w.mean())}
+        if w.mean() >= 1.0 - NEGLIGIBLE_CUT:  # as the camera gate's snap: the real demos' cues stay bit-identical
+            return out.replace(meta={**out.meta, "gate": info})
+        ac = np.ones(w.shape, np.float32) if out.acc_conf is None else np.asarray(out.acc_conf, np.float32)
         out = out.replace(acc_conf=(ac * w).astype(np.float32), meta={**out.meta, "gate": info})
     return out
 
