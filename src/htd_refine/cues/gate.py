@@ -186,9 +186,10 @@ def gate_cues(cues, gate: str, joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c:
     whose :func:`init_roughness` is at most :data:`ROUGH_INIT`, else "camera", a weight within
     :data:`NEGLIGIBLE_CUT` of 1 taken as 1; "consistent" (the default, round 5): "adaptive" and ``acc_conf``
     per joint-frame times :func:`~htd_refine.cues.acc_trust.consistency_weight` (the cue's acceleration against
-    the change of its own velocity), none where its sequence mean is within :data:`NEGLIGIBLE_CUT` of 1; a camera-aware model (``camera_aware``) left alone; "all": "camera" and both
-    confidences times :func:`keypoint_gate` (needs ``kp2d`` (T,17,2) px, ``K``). ``joints_cam`` (T,17,3) m: the
-    init's joints in the camera ``R_w2c`` (T,3,3), ``t_w2c`` (T,3) m the optimiser refines with."""
+    the change of its own velocity), none where its sequence mean is within :data:`NEGLIGIBLE_CUT` of 1; a
+    camera-aware model (``camera_aware``) left alone; "all": "camera" and both confidences times
+    :func:`keypoint_gate` (needs ``kp2d`` (T,17,2) px, ``K``). ``joints_cam`` (T,17,3) m: the init's joints in
+    the camera ``R_w2c`` (T,3,3), ``t_w2c`` (T,3) m the optimiser refines with."""
     if gate == "off":
         return cues
     g, info = keypoint_gate(kp2d, kp2d_conf, K, joints_cam, cues.vel, fps) if gate == "all" else (1.0, {})
