@@ -118,7 +118,7 @@ class BenchConfig:
     min_frames: int = 30
     cues: str = "sim"
     pva_model: Optional[str] = None
-    cue_gate: str = "adaptive"
+    cue_gate: str = "consistent"
     workers: int = 1
     plots_dir: Optional[str] = None
     plot_clips: int = 2

@@ -124,9 +124,9 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--cue-gate",
-        choices=("off", "camera", "full-share", "adaptive", "all"),
-        default="adaptive",
-        help="gates on the PVA-Net cues for --cues pva, as refine --cue-gate (default adaptive)",
+        choices=("off", "camera", "full-share", "adaptive", "consistent", "all"),
+        default="consistent",
+        help="gates on the PVA-Net cues for --cues pva, as refine --cue-gate (default consistent)",
     )
     parser.add_argument(
         "--quick",

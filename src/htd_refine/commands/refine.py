@@ -173,8 +173,11 @@ def add_arguments(p) -> None:
         help="auto (PVA-Net on the input's 2D keypoints, else the keypoints alone), pva, none, or a cues npz",
     )
     p.add_argument("--pva-model", metavar="PATH", help="PVA-Net checkpoint (default: the shipped model)")
-    p.add_argument("--cue-gate", choices=("off", "camera", "full-share", "adaptive", "all"), default="adaptive",
-                   help="per-sequence gates on PVA-Net's vel/acc weights (docs/pva.md): adaptive (default) = "
+    p.add_argument("--cue-gate", choices=("off", "camera", "full-share", "adaptive", "consistent", "all"),
+                   default="consistent",
+                   help="gates on PVA-Net's vel/acc weights (docs/pva.md): consistent (default) = adaptive and "
+                        "each joint-frame's acceleration weight lowered where it disagrees with the change of the "
+                        "cue's own velocity; adaptive = "
                         "full-share for a smooth init (high-passed acceleration <= 50 m/s^2), camera for a rough one, "
                         "a cut under 2 %% ignored; camera = a camera-frame model's acceleration weighted down by the "
                         "share of the camera's own acceleration its cue misses beyond the cue's own error (1 on a "

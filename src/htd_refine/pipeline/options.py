@@ -47,7 +47,7 @@ class CueOptions:
 
     spec: str = "auto"                         #: auto (PVA-Net, else the keypoints) | pva | none | a cues npz path
     pva_model: Optional[PathLike] = None       #: PVA-Net checkpoint (default: the shipped model)
-    gate: str = "adaptive"                     #: off | camera | full-share | adaptive | all (htd_refine.cues.gate)
+    gate: str = "consistent"  #: off | camera | full-share | adaptive | consistent | all (htd_refine.cues.gate)
 
 
 @dataclass(frozen=True)
