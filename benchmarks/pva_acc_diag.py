@@ -130,6 +130,13 @@ def run(args) -> dict:
             seq = init_seq.replace(kp2d=sim.kp2d, kp2d_conf=sim.kp2d_conf)
             camera = refine_camera(seq)
             raw = predict_cues(seq, None, camera=camera, gate="off")
+            if args.weights_only:  # the sequence mean of the consistency weight (gate "consistent" snaps >= 0.98)
+                from htd_refine.cues.acc_trust import consistency_weight
+
+                w = float(consistency_weight(raw.vel, raw.acc, gt.fps)[1:-1].mean())
+                rows.append({"seed": seed, "clip": clip, "regime": kind, "init": init, "consistency_mean": w})
+                print(json.dumps(rows[-1]), flush=True)
+                continue
             Xi = init_joints_from_sequence(seq, None)
             X, cam = Xi, (np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64))
             if camera is not None:
@@ -240,6 +247,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rules", default="adaptive")
     ap.add_argument("--json", default=None)
     ap.add_argument("--kp-cache", default=None)
+    ap.add_argument("--weights-only", action="store_true", help="no refinement: each task's mean consistency weight")
     ap.add_argument("--dump", default=None, help="a folder: per task, the per joint-frame signals (npz)")
     ap.add_argument("--table", nargs="+", default=None, help="no runs: the table of earlier --json outputs")
     args = ap.parse_args(argv)
@@ -253,6 +261,11 @@ def main(argv=None) -> int:
         table(out)
         return 0
     out = run(args)
+    if args.weights_only:
+        w = [r["consistency_mean"] for r in out["rows"]]
+        print(f"consistency weight, sequence mean: min {min(w):.3f}, median {np.median(w):.3f}, max {max(w):.3f} "
+              f"over {len(w)} tasks")
+        return 0
     table(out)
     if args.json:
         from htd_refine.io.atomic import save_json

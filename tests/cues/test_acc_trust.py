@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from htd_refine.cues.acc_trust import image_acc_residual, image_acceleration, vel_acc_inconsistency
 
@@ -86,3 +87,29 @@ def test_consistent_gate_is_adaptive_times_a_per_joint_frame_consistency_weight(
     assert np.allclose(co.acc_conf[1:-1], (ad.acc_conf * consistency_weight(V0, bad_acc, FPS))[1:-1])
     alone = gate_cues(good, "consistent", X, R, t0, FPS, camera_aware=True)  # a camera-aware model: left alone
     assert alone.acc_conf is None and np.array_equal(alone.acc, good.acc)
+
+
+def test_consistent_gate_bands_the_roughness_step(monkeypatch):
+    from scipy.ndimage import gaussian_filter1d
+    from scipy.spatial.transform import Rotation
+
+    import htd_refine.cues.gate as gate
+    from htd_refine.cues.cues import Cues
+
+    assert gate._band_gate(0.8, {}, gate.ROUGH_INIT + 1e-9, 0.1)[0] == pytest.approx(0.1)
+    assert gate._band_gate(0.8, {}, gate.ROUGH_BAND_END - 1e-9, 0.1)[0] == pytest.approx(0.8)
+    X, V, A, _, rng = _motion()
+    T = len(X)
+    t0 = np.zeros((T, 3))
+    shake = gaussian_filter1d(rng.normal(size=(T, 3)), 1.5, axis=0)
+    R = Rotation.from_rotvec(np.deg2rad(1.0) * shake / shake.std()).as_matrix()
+    cues = Cues(fps=FPS, vel=np.nan_to_num(V).astype(np.float32), acc=np.nan_to_num(A).astype(np.float32))
+    full = gate.camera_share_gate(X, R, t0, FPS)[0]
+    tol = gate.camera_share_gate(X, R, t0, FPS, acc_cue=cues.acc)[0]
+    assert full < tol
+    for r, lo, hi in ((40.0, full, full), (60.0, full, tol), (90.0, tol, tol)):
+        monkeypatch.setattr(gate, "init_roughness", lambda *a, r=r: r)
+        g = gate.gate_cues(cues, "consistent", X, R, t0, FPS).meta["gate"]["acc_gate"]
+        assert lo - 1e-9 <= g <= hi + 1e-9 and (r != 60.0 or full < g < tol)
+        if r != 60.0:  # outside the band: "adaptive"'s weight
+            assert g == pytest.approx(gate.gate_cues(cues, "adaptive", X, R, t0, FPS).meta["gate"]["acc_gate"])

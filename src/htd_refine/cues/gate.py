@@ -134,6 +134,21 @@ NEGLIGIBLE_CUT = 0.02
 ROUGH_INIT = 50.0
 
 
+#: m/s²: "consistent" goes from round 2's gate at :data:`ROUGH_INIT` to the tolerant one here, geometrically (issue 27,
+#: round 5). Why: an init just above 50 still wanted round 2's cut under shake (human3r×0.5, roughness 51-56:
+#: keypoints only 5.15, the tolerant gate 7.47), the step was a cliff; 75 is below every simulated Human3R-like
+#: init (79-116 m/s², seeds 0-3), which keep the tolerant gate.
+ROUGH_BAND_END = 75.0
+
+
+def _band_gate(g_tolerant: float, info: dict, r: float, g_full: float) -> tuple[float, dict]:
+    """The acceleration weight of an init of roughness ``r`` m/s² inside (:data:`ROUGH_INIT`,
+    :data:`ROUGH_BAND_END`): ``g_full^(1−λ) · g_tolerant^λ``, λ linear in ``r`` across the band."""
+    lam = (r - ROUGH_INIT) / (ROUGH_BAND_END - ROUGH_INIT)
+    g = float(np.clip(g_full ** (1.0 - lam) * g_tolerant**lam, MIN_GATE, 1.0))
+    return g, {**info, "acc_gate": g, "band": lam}
+
+
 def init_roughness(joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray, fps: float) -> float:
     """m/s² RMS per joint vector of the init's high-passed acceleration (second difference minus its Gaussian
     low-pass, σ = 2 frames), the smaller of camera space and world space (so the camera's own shake, which leaks
@@ -184,7 +199,8 @@ def gate_cues(cues, gate: str, joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c:
     "off" (unchanged); "camera" / "full-share": a camera-frame model's ``acc_conf`` times
     :func:`camera_share_gate` (with / without the share its cue carries); "adaptive": "full-share" for an init
     whose :func:`init_roughness` is at most :data:`ROUGH_INIT`, else "camera", a weight within
-    :data:`NEGLIGIBLE_CUT` of 1 taken as 1; "consistent" (the default, round 5): "adaptive" and ``acc_conf``
+    :data:`NEGLIGIBLE_CUT` of 1 taken as 1; "consistent" (the default, round 5): "adaptive" with a band
+    (:func:`_band_gate`) instead of the step at :data:`ROUGH_INIT`, and ``acc_conf``
     per joint-frame times :func:`~htd_refine.cues.acc_trust.consistency_weight` (the cue's acceleration against
     the change of its own velocity), none where its sequence mean is within :data:`NEGLIGIBLE_CUT` of 1; a
     camera-aware model (``camera_aware``) left alone; "all": "camera" and both confidences times
@@ -201,6 +217,8 @@ def gate_cues(cues, gate: str, joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c:
             info = {**info, "init_roughness": r}
             full = r <= ROUGH_INIT
         g_acc, ia = camera_share_gate(joints_cam, R_w2c, t_w2c, fps, acc_cue=None if full else cues.acc)
+        if gate == "consistent" and ROUGH_INIT < r < ROUGH_BAND_END:
+            g_acc, ia = _band_gate(g_acc, ia, r, camera_share_gate(joints_cam, R_w2c, t_w2c, fps)[0])
         if gate in ("adaptive", "consistent") and g_acc >= 1.0 - NEGLIGIBLE_CUT:
             g_acc = ia["acc_gate"] = 1.0
         info = {**info, **ia}
