@@ -40,9 +40,10 @@ TITLES = {
 }
 INIT_TITLES = {"tram": "TRAM-like", "gvhmr": "GVHMR-like", "human3r": "Human3R-like"}
 #: model flags -> predict_cues(gate=...): #gate the default "camera", #gate0 it without its tolerance, #gate1 round
-#: 2's "full-share", #gateadapt round 3's opt-in "adaptive", #gatecont round 4's "continuous", #gateall "all"
+#: 2's "full-share", #gateadapt round 3's opt-in "adaptive", #gatecont round 4's "continuous", #gateall "all",
+#: #gatecons round 5's "consistent" (the default)
 GATE_FLAGS = {"gate": "camera", "gate0": "camera", "gate1": "full-share", "gateadapt": "adaptive",
-              "gatecont": "continuous", "gateall": "all"}
+              "gatecont": "continuous", "gateall": "all", "gatecons": "consistent"}
 
 
 def run_one(
