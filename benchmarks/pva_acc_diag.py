@@ -104,8 +104,8 @@ def run(args) -> dict:
     regimes = list(CAMERA_REGIMES) if args.regimes == "all" else args.regimes.split(",")
     inits = register_init_variants(args.inits.split(","))
     rules = args.rules.split(",")
-    pool_args = argparse.Namespace(mocap=args.mocap, subsets=["cmu_131_bvh"], max_clips=3, cached_only=False,
-                                   min_frames=150, clips=None)
+    pool_args = argparse.Namespace(mocap=args.mocap, subsets=args.subsets, max_clips=3,
+                                   cached_only=args.cached_only, min_frames=150, clips=args.clips)
     test = [pcr.crop_clip(g, 150, "center") for g in pcr.test_pool(pool_args)]
     kp_cache = {}
     if args.kp_cache and os.path.exists(args.kp_cache):
@@ -247,6 +247,9 @@ def main(argv=None) -> int:
     ap.add_argument("--rules", default="adaptive")
     ap.add_argument("--json", default=None)
     ap.add_argument("--kp-cache", default=None)
+    ap.add_argument("--subsets", nargs="+", default=["cmu_131_bvh"], help="as pva_camera_regimes.py")
+    ap.add_argument("--cached-only", action="store_true", help="as pva_camera_regimes.py")
+    ap.add_argument("--clips", nargs="+", default=None, help="as pva_camera_regimes.py")
     ap.add_argument("--weights-only", action="store_true", help="no refinement: each task's mean consistency weight")
     ap.add_argument("--dump", default=None, help="a folder: per task, the per joint-frame signals (npz)")
     ap.add_argument("--table", nargs="+", default=None, help="no runs: the table of earlier --json outputs")
