@@ -134,7 +134,8 @@ def _add_camera_and_ground_arguments(p) -> None:
         metavar="auto|none|y=H",
         help="ground for the feet: auto (default: a robust plane fit to the planted feet; a motion without "
         "contact keeps its feet as they are), none, or y=H (a level ground at H metres); planted feet are "
-        "put on it and no foot point goes below it (docs/optimizer.md)",
+        "put on it and no foot point goes below it (docs/optimizer.md); with a given camera (not recovered from "
+        "the roots) y=H also measures the subject's size where the body shape is estimated (docs/results.md)",
     )
 
 
@@ -169,6 +170,7 @@ def add_arguments(p) -> None:
     p.add_argument("-o", "--out", required=True, help="output npz (refined parameters + world joints)")
     p.add_argument(
         "--cues",
+        type=_cues_arg,
         default="auto",
         help="auto (PVA-Net on the input's 2D keypoints, else the keypoints alone), pva, none, or a cues npz",
     )
@@ -228,6 +230,16 @@ def _window_arg(value):
         return parse_window(value)
     except ValueError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def _cues_arg(value):
+    """``--cues``: auto, pva, none, or an existing cues npz (a mistyped mode is named as the flag's, not a file's)."""
+    import argparse
+    from pathlib import Path
+
+    if value in ("auto", "pva", "none") or Path(value).is_file():
+        return value
+    raise argparse.ArgumentTypeError(f"--cues {value!r}: expected auto, pva, none or a cues .npz file (no such file)")
 
 
 def _ground_arg(value):
