@@ -91,6 +91,9 @@ class ContactEnergyConfig:
     #: the largest tilt (degrees) of the term's fitted ground before it falls back to a level plane (a 7° fit to a
     #: walk's few planted frames pulled its feet into a slope: docs/optimizer.md, round 4)
     ground_tilt_deg: float = 10.0
+    #: refit the term's ground to the feet of a first solve without it, then solve again from there
+    #: (:mod:`.contact_refit`, round 5: the refined body need not stand on the init's plane); "auto" ground only
+    ground_refit: bool = False
 
     def as_dict(self) -> dict:
         return asdict(self)

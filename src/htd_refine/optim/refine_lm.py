@@ -20,16 +20,39 @@ def solve_lm(st: Stage):
     lm_start = st.params if config.streaming.warm_start is not None else None
     if st.targets.kp2d is not None and (st.start_info.get("applied") or config.robust_start == "on"):
         lm_start, st.start_info["gm_rounds"] = gm_approach(st, lm_start)
-    params, hist, solver_info = run_lm(st, st.targets, config.solver.lm, config.progress, lm_start)
+    term = contact_term(st)
+    from .contact_refit import wants_refit
+
+    if wants_refit(term, config.energy.contact, config.postproc_config.ground):
+        params, hist, solver_info = _solve_refit(st, term, lm_start)
+    else:
+        params, hist, solver_info = run_lm(st, st.targets, config.solver.lm, config.progress, lm_start)
     return params, hist, solver_info, params.pop("cam_eps", None)
 
 
-def run_lm(st: Stage, targets: CueTensors, lm: LMSettings, progress: bool, start: Optional[dict] = None):
+def _solve_refit(st: Stage, term, lm_start):
+    """Pass 1 without the contact term's ground, its ground refitted to pass 1's feet, pass 2 from there
+    (:mod:`.contact_refit`)."""
+    from .contact_refit import refit_term, without_ground
+
+    config, f64 = st.config, torch.float64
+    p1, _, info1 = run_lm(st, st.targets, config.solver.lm, False, lm_start, contact=without_ground(term))
+    term2, refit = refit_term(term, as_float64_body(st.body), p1, st.betas, st.fps,
+                              config.energy.contact.ground_tilt_deg)
+    start = {k: v.to(f64) for k, v in p1.items()}
+    params, hist, info = run_lm(st, st.targets, config.solver.lm, config.progress, start, contact=term2)
+    info["contact_refit"] = {**refit, "pass1_iters": info1.get("iters")}
+    return params, hist, info
+
+
+def run_lm(st: Stage, targets: CueTensors, lm: LMSettings, progress: bool, start: Optional[dict] = None,
+           contact=False):
     """The "lm" solver in float64 from ``st.init`` (or ``start``); returns (params in ``st.dtype``, history
     rows, info).
 
     With ``st.cam_weight > 0`` the camera corrections ε (T,3) are solved too and returned as
-    ``params["cam_eps"]`` (float64)."""
+    ``params["cam_eps"]`` (float64). ``contact``: the contact term to use instead of the stage's (False: the
+    stage's, :func:`contact_term`)."""
     f64 = torch.float64
     init, cam_weight, config = st.init, st.cam_weight, st.config
     c64 = CueTensors(**{k: None if v is None else v.to(f64) for k, v in vars(targets).items()})
@@ -42,9 +65,10 @@ def run_lm(st: Stage, targets: CueTensors, lm: LMSettings, progress: bool, start
                    config.energy.jerk_points, cam_weight=float(cam_weight),
                    cam_weight_depth=None if depth_w is None or not cam_weight else float(depth_w))
     prob.fixed_frames = int(config.streaming.fixed_frames)
-    prob.contact = contact_term(st)
+    prob.contact = contact_term(st) if contact is False else contact
     if start is not None:
-        prob.x_start = torch.cat([start[k].detach().to(f64) for k in PARAMS] + extra, dim=1)
+        eps = [start["cam_eps"].detach().to(f64)] if extra and "cam_eps" in start else extra
+        prob.x_start = torch.cat([start[k].detach().to(f64) for k in PARAMS] + eps, dim=1)
     rows: list[torch.Tensor] = []
     memo = EnergyMemo(prob, lm.chord_steps > 0)  # the accepted points' forward passes, reused (bit-identical)
 

@@ -1,0 +1,53 @@
+"""The contact term's ground refitted to the solved feet (issue 21, round 5, ``ContactEnergyConfig.ground_refit``)."""
+from dataclasses import replace
+
+import torch
+
+from htd_refine.body import pose_sequence
+from htd_refine.body.skeleton import SkeletonBody
+from htd_refine.optim import RefineConfig, SolverConfig, refine
+from htd_refine.optim.contact_refit import wants_refit
+from htd_refine.optim.energy_contact import ContactEnergyConfig
+from tests.helpers.walks import exact_cues
+
+ON = ContactEnergyConfig.on()
+
+
+def _config(contact, **kw):
+    rc = RefineConfig(solver=SolverConfig(method="lm"), progress=False, **kw)
+    return replace(rc, energy=replace(rc.energy, contact=contact))
+
+
+def test_refit_only_for_a_fitted_ground():
+    class T:
+        normal = torch.zeros(3)
+        ground_weight = 1.0
+
+    on = replace(ON, ground_refit=True)
+    assert wants_refit(T(), on, "auto") and wants_refit(T(), on, "AUTO")
+    assert not wants_refit(T(), ON, "auto")  # not asked for
+    assert not wants_refit(T(), on, 0.1) and not wants_refit(T(), on, None)  # a given ground is the ground
+    assert not wants_refit(None, on, "auto")
+
+
+def test_the_ground_follows_the_solved_feet_not_the_init():
+    """The init stands 3 cm too low everywhere; the keypoints are the truth's. The init's plane pulls the solved
+    feet down against the keypoints; the refitted plane is the truth's floor and the feet stay on it."""
+    from tests.optim.test_ground import standing
+
+    body = SkeletonBody("smpl")
+    gt = standing(60)
+    tr = gt.transl.copy()
+    tr[:, 1] -= 0.03
+    seq = gt.replace(transl=tr)
+    cues = exact_cues(body, seq).replace(kp2d=exact_cues(body, gt).kp2d)
+    floor = float(pose_sequence(body, gt).feet[..., 1].min())
+    kw = dict(postproc=False, guard=False)
+    fixed = refine(seq, body, cues, _config(ON, **kw))
+    refit = refine(seq, body, cues, _config(replace(ON, ground_refit=True), **kw))
+    low = lambda r: float(pose_sequence(body, r.sequence).feet[..., 1].min())  # noqa: E731
+    info = refit.solver["contact_refit"]
+    assert info["refit"] and abs(info["height_m"] - floor) < 0.005, (info, floor)
+    assert abs(info["before"]["height_m"] - (floor - 0.03)) < 0.005, info  # the init's plane
+    assert abs(low(refit) - floor) < 0.004, (low(refit), floor)
+    assert abs(low(refit) - floor) < abs(low(fixed) - floor) - 0.002, (low(refit), low(fixed), floor)
