@@ -9,7 +9,8 @@ that the solved motion should agree on, not the init's.
 How (two solves, :func:`~.refine_lm.solve_lm`): pass 1 solves with the term's velocity part only (no ground); the
 ground is refitted (:func:`~.ground.resolve_ground`, the same robust fit and tilt limit) to pass 1's foot points at
 the term's planted frames (its contact probability, computed once from the init, is kept); pass 2 starts from pass 1
-with the whole term on the new plane. A given ground (``--ground y=H``) is not refitted. Without a usable refit
+with the whole term on the new plane; its below-the-floor tolerance is the tighter of the two fits' (2 × rms,
+at least 2 mm: the solved feet of an exact init scatter more than the init's). A given ground (``--ground y=H``) is not refitted. Without a usable refit
 (fewer planted points than the fit needs) the init's plane is kept.
 """
 from __future__ import annotations
@@ -49,7 +50,7 @@ def refit_term(term, body, params: dict, betas, fps: float, max_tilt_deg: float)
         return term, {"refit": False, "before": before}
     new = replace(term, normal=torch.as_tensor(ground.normal, dtype=term.normal.dtype, device=term.normal.device),
                   height=float(ground.height),
-                  tol=max(0.002, 2.0 * (ground.rms_m if np.isfinite(ground.rms_m) else 0.0)))
+                  tol=min(term.tol, max(0.002, 2.0 * (ground.rms_m if np.isfinite(ground.rms_m) else 0.0))))
     out = {"refit": True, "before": before, "height_m": float(ground.height),
            "normal": [float(v) for v in ground.normal], "points": int(ground.points), "tilt_deg": ground.tilt_deg()}
     new.info = {**(term.info or {}), "refit": out}
