@@ -204,3 +204,18 @@ def test_ground_tilt_limit_falls_back_to_a_level_plane():
     _, g, _ = contact_probability(feet, speed, 30.0, "auto", cfg)
     _, g2, _ = contact_probability(feet, speed, 30.0, "auto", replace(cfg, ground_tilt_deg=2.0))
     assert abs(g.tilt_deg() - 5.0) < 0.5 and g2.tilt_deg() < 1e-6, (g.tilt_deg(), g2.tilt_deg())
+
+
+def test_onset_ramp_is_linear_and_never_above_p():
+    """``ramp=k``: a contact's held weight rises over 2k + 1 frames inside it and falls the same way; never above p."""
+    from htd_refine.optim.energy_contact import _erode, _ramp
+
+    p = np.zeros((30, 4))
+    p[8:22] = 1.0
+    r = _ramp(p, 2)
+    assert np.all(r <= p + 1e-12) and r.shape == p.shape
+    assert np.allclose(r[8:14, 0], [0.2, 0.4, 0.6, 0.8, 1.0, 1.0]) and np.allclose(r[16:22, 0][::-1], r[8:14, 0])
+    assert np.array_equal(_ramp(p, 0), p)
+    speed = np.where(p > 0, 0.0, 1.0)  # still on frames 8..21, fast elsewhere
+    got, _, _ = contact_probability(np.zeros((30, 4, 3)), speed, 30.0, None, ContactEnergyConfig(1.0, 0.0, ramp=2))
+    assert np.allclose(got, _ramp(_erode(p, 1), 2)) and got[9, 0] == pytest.approx(0.2)  # erosion (1), ramp

@@ -10,8 +10,8 @@ How (two solves, :func:`~.refine_lm.solve_lm`): pass 1 solves with the term's ve
 ground is refitted (:func:`~.ground.resolve_ground`, the same robust fit and tilt limit) to pass 1's foot points at
 the term's planted frames (its contact probability, computed once from the init, is kept); pass 2 starts from pass 1
 with the whole term on the new plane; its below-the-floor tolerance is the tighter of the two fits' (2 × rms,
-at least 2 mm: the solved feet of an exact init scatter more than the init's). A given ground (``--ground y=H``) is not refitted. Without a usable refit
-(fewer planted points than the fit needs) the init's plane is kept.
+at least 2 mm: the solved feet of an exact init scatter more than the init's). A given ground (``--ground y=H``)
+is not refitted. Without a usable refit (fewer planted points than the fit needs) the init's plane is kept.
 """
 from __future__ import annotations
 

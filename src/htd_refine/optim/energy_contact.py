@@ -91,6 +91,10 @@ class ContactEnergyConfig:
     #: the largest tilt (degrees) of the term's fitted ground before it falls back to a level plane (a 7° fit to a
     #: walk's few planted frames pulled its feet into a slope: docs/optimizer.md, round 4)
     ground_tilt_deg: float = 10.0
+    #: onset / offset ramp (frames; 0 = off, round 5): p is eroded by ``ramp`` more frames and then averaged over
+    #: ±``ramp`` frames, so the held weight rises and falls linearly over 2·ramp + 1 frames inside each contact
+    #: (never above p): a foot starting to move is let go over a few frames instead of at once
+    ramp: int = 0
     #: refit the term's ground to the feet of a first solve without it, then solve again from there
     #: (:mod:`.contact_refit`, round 5: the refined body need not stand on the init's plane); "auto" ground only
     ground_refit: bool = False
@@ -153,7 +157,7 @@ def contact_probability(feet: np.ndarray, speed: np.ndarray, fps: float, ground_
     ph = np.ones_like(ps)
     if ground is not None:
         ph = soft_below(ground.heights(feet), cfg.height)
-    return _erode(ps * ph, cfg.erode), ground, info
+    return _ramp(_erode(ps * ph, cfg.erode), cfg.ramp), ground, info
 
 
 def _erode(p: np.ndarray, k: int) -> np.ndarray:
@@ -165,6 +169,17 @@ def _erode(p: np.ndarray, k: int) -> np.ndarray:
         out[o:] = np.minimum(out[o:], p[:-o])
         out[:-o] = np.minimum(out[:-o], p[o:])
     return out
+
+
+def _ramp(p: np.ndarray, k: int) -> np.ndarray:
+    """p eroded by k frames, then its mean over frames t−k..t+k (edges held): a linear ramp over 2k + 1 frames at
+    each onset and offset, never above p."""
+    if k <= 0 or p.shape[0] < 2:
+        return p
+    e = _erode(p, k)
+    pad = np.concatenate((np.repeat(e[:1], k, 0), e, np.repeat(e[-1:], k, 0)), 0)
+    c = np.concatenate((np.zeros((1,) + p.shape[1:]), np.cumsum(pad, 0)), 0)
+    return np.minimum(p, (c[2 * k + 1:] - c[:-(2 * k + 1)]) / (2 * k + 1))
 
 
 def make_contact_term(body, init: dict, betas, fps: float, R_w2c, t_w2c, vel_hat, cfg: ContactEnergyConfig,
