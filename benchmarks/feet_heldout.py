@@ -1,0 +1,138 @@
+"""`htd-refine bench`'s tasks one at a time, each written when done (issue 21, round 5): held-out runs that a loaded
+machine may cut short still leave every finished (clip, scene, camera source, init), and several processes share
+one queue.
+
+Run: the tasks of ``--seeds`` × the dev pool (``--max-clips 6 --train-clips 6 --max-frames 240``, as the bench
+commands of docs/benchmark.md) × static/moving × ``--sources`` × TRAM-/GVHMR-like, in the order clip, source, seed,
+scene, init (so a cut run has whole clips of every cell first); each process claims a task by creating
+``OUT/claims/<task>`` (``O_EXCL``), runs :func:`htd_refine.bench.task.run_task` (the bench's own code: same draws,
+same metrics) and appends ``{"seed", "clip", "scene", "camera_source", "init", "metrics", "seconds"}`` to
+``OUT/s<seed>.jsonl``.
+
+Compare: ``--compare OUT --before A_s2.json A_s3.json`` prints, per (init, scene/source), the mean over the clips done
+(both seeds) of the ``--before-method`` row of the bench JSONs' ``per_clip`` records on the same tasks → the runs'
+``--method`` row, and per metric the number of tasks worse / better by more than ``--tol``.
+
+    python benchmarks/feet_heldout.py --out DIR [--seeds 2,3] [--sources roots,exact,slam]
+                                      [--methods init,htd_contact_energy]
+    python benchmarks/feet_heldout.py --compare DIR --before s2.json s3.json [--before-method htd_refine]
+                                      [--method htd_contact_energy] [--columns pops,fs,...]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from collections import defaultdict
+
+import numpy as np
+
+COLUMNS = "pops,fs,pen_depth,contact_height,mpjae,wa_mpjpe,pa_mpjpe,jitter,ankle_speed_kept"
+
+
+def run(a) -> int:
+    import torch
+
+    from htd_refine.bench.runner import BenchConfig, cue_ranges, make_tasks
+    from htd_refine.bench.task import run_task
+    from htd_refine.body.skeleton import SkeletonBody
+    from htd_refine.commands.bench import dev_pools
+
+    torch.set_num_threads(1)
+    os.makedirs(os.path.join(a.out, "claims"), exist_ok=True)
+    test, train = dev_pools(None, 6, 6, 240)
+    body = SkeletonBody(family=test[0].family)
+    queue = []
+    for seed in (int(s) for s in a.seeds.split(",")):
+        cfg = BenchConfig(scenes=("static", "moving"), camera_sources=tuple(a.sources.split(",")),
+                          inits=("tram", "gvhmr"), methods=tuple(a.methods.split(",")), ablation_inits=None,
+                          ablation_scenes=None, seed=seed, solver="lm", max_frames=240, progress=False)
+        ranges = cue_ranges(train, cfg)
+        queue += [(seed, t) for t in make_tasks(test, cfg, {}, ranges, body, False)]
+    src = a.sources.split(",")
+    queue.sort(key=lambda st: (st[1].clip, src.index(st[1].source), st[0], st[1].scene != "static",
+                               st[1].init != "tram"))
+    for seed, t in queue:
+        name = f"s{seed}_{t.clip}_{t.scene}_{t.source}_{t.init}"
+        try:
+            os.close(os.open(os.path.join(a.out, "claims", name), os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            continue
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            r = run_task(t)
+        rec = {"seed": seed, "clip": t.gt.name, "clip_index": t.clip, "scene": t.scene, "camera_source": t.source,
+               "init": t.init, "metrics": r.metrics, "seconds": r.seconds, "load": os.getloadavg()[0]}
+        with open(os.path.join(a.out, f"s{seed}.jsonl"), "a") as f:
+            f.write(json.dumps(rec) + "\n")
+        print(f"{name}: {time.perf_counter() - t0:.0f} s", flush=True)
+    return 0
+
+
+def _key(rec, seed) -> tuple:
+    return (seed, rec["clip"], rec["scene"], rec["camera_source"], rec["init"])
+
+
+def compare(a) -> int:
+    before = {}
+    for p in a.before:
+        with open(p) as f:
+            d = json.load(f)
+        for rec in d["_meta"]["per_clip"]:
+            before[_key(rec, d["_meta"]["seed"])] = rec["metrics"]
+    after = {}
+    for name in sorted(os.listdir(a.compare)):
+        if name.endswith(".jsonl"):
+            with open(os.path.join(a.compare, name)) as f:
+                for line in f:
+                    rec = json.loads(line)
+                    after[_key(rec, rec["seed"])] = rec["metrics"]
+    cols = a.columns.split(",")
+    cells = defaultdict(list)
+    for k, m in after.items():
+        b = before.get(k, {}).get(a.before_method)
+        if b is not None and a.method in m:
+            cells[(k[4], f"{k[2]}/{k[3]}")].append((k[0], b, m[a.method]))
+    print(f"{a.before_method} -> {a.method}; mean over the tasks done; (worse/better tasks beyond {a.tol} "
+          "relative, ankle_speed_kept by |100 - x|)")
+    print("| init | scene/source | tasks (seeds) | " + " | ".join(cols) + " |")
+    print("|---|---|---|" + "---|" * len(cols))
+    for (init, key), rows in sorted(cells.items(), key=lambda kv: (kv[0][0] != "tram", kv[0][1])):
+        seeds = sorted({r[0] for r in rows})
+        out = []
+        for c in cols:
+            bv = np.array([r[1][c] for r in rows], float)
+            av = np.array([r[2][c] for r in rows], float)
+            bad = (np.abs(100 - bv) if c.endswith("_kept") else bv)
+            new = (np.abs(100 - av) if c.endswith("_kept") else av)
+            worse = int(np.sum(new > bad * (1 + a.tol) + 1e-9))
+            better = int(np.sum(new < bad * (1 - a.tol) - 1e-9))
+            out.append(f"{np.nanmean(bv):.2f} → {np.nanmean(av):.2f} ({worse}/{better})")
+        print(f"| {init} | {key} | {len(rows)} ({','.join(map(str, seeds))}) | " + " | ".join(out) + " |")
+    return 0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out")
+    ap.add_argument("--seeds", default="2,3")
+    ap.add_argument("--sources", default="roots,exact,slam")
+    ap.add_argument("--methods", default="init,htd_contact_energy")
+    ap.add_argument("--compare")
+    ap.add_argument("--before", nargs="*", default=[])
+    ap.add_argument("--before-method", default="htd_refine")
+    ap.add_argument("--method", default="htd_contact_energy")
+    ap.add_argument("--columns", default=COLUMNS)
+    ap.add_argument("--tol", type=float, default=0.02)
+    a = ap.parse_args()
+    if a.compare:
+        return compare(a)
+    if not a.out:
+        ap.error("--out or --compare")
+    return run(a)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
