@@ -10,7 +10,8 @@ from htd_refine.optim.contact_refit import wants_refit
 from htd_refine.optim.energy_contact import ContactEnergyConfig
 from tests.helpers.walks import exact_cues
 
-ON = ContactEnergyConfig.on()
+ON = ContactEnergyConfig.on()  # refits (round 5)
+FIXED = replace(ON, ground_refit=False)  # round 4: the init's plane
 
 
 def _config(contact, **kw):
@@ -23,9 +24,9 @@ def test_refit_only_for_a_fitted_ground():
         normal = torch.zeros(3)
         ground_weight = 1.0
 
-    on = replace(ON, ground_refit=True)
-    assert wants_refit(T(), on, "auto") and wants_refit(T(), on, "AUTO")
-    assert not wants_refit(T(), ON, "auto")  # not asked for
+    on = ON
+    assert ON.ground_refit and wants_refit(T(), on, "auto") and wants_refit(T(), on, "AUTO")
+    assert not wants_refit(T(), FIXED, "auto")  # not asked for
     assert not wants_refit(T(), on, 0.1) and not wants_refit(T(), on, None)  # a given ground is the ground
     assert not wants_refit(None, on, "auto")
 
@@ -43,8 +44,8 @@ def test_the_ground_follows_the_solved_feet_not_the_init():
     cues = exact_cues(body, seq).replace(kp2d=exact_cues(body, gt).kp2d)
     floor = float(pose_sequence(body, gt).feet[..., 1].min())
     kw = dict(postproc=False, guard=False)
-    fixed = refine(seq, body, cues, _config(ON, **kw))
-    refit = refine(seq, body, cues, _config(replace(ON, ground_refit=True), **kw))
+    fixed = refine(seq, body, cues, _config(FIXED, **kw))
+    refit = refine(seq, body, cues, _config(ON, **kw))
     low = lambda r: float(pose_sequence(body, r.sequence).feet[..., 1].min())  # noqa: E731
     info = refit.solver["contact_refit"]
     assert info["refit"] and abs(info["height_m"] - floor) < 0.005, (info, floor)
