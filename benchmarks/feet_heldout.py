@@ -96,12 +96,13 @@ def compare(a) -> int:
         if b is not None and a.method in m:
             cells[(k[4], f"{k[2]}/{k[3]}")].append((k[0], b, m[a.method]))
     print(f"{a.before_method} -> {a.method}; mean over the tasks done; (worse/better tasks beyond {a.tol} "
-          "relative, ankle_speed_kept by |100 - x|)")
-    print("| init | scene/source | tasks (seeds) | " + " | ".join(cols) + " |")
-    print("|---|---|---|" + "---|" * len(cols))
+          "relative, ankle_speed_kept by |100 - x|); **bold**: worse beyond seed noise (the larger |seed 2 - seed 3| "
+          "of the two rows' cell means on these tasks, at least 0.05)")
+    print("| init | scene/source | tasks (seeds) | " + " | ".join(cols) + " | worse |")
+    print("|---|---|---|" + "---|" * (len(cols) + 1))
     for (init, key), rows in sorted(cells.items(), key=lambda kv: (kv[0][0] != "tram", kv[0][1])):
         seeds = sorted({r[0] for r in rows})
-        out = []
+        out, worse_cols = [], []
         for c in cols:
             bv = np.array([r[1][c] for r in rows], float)
             av = np.array([r[2][c] for r in rows], float)
@@ -109,9 +110,25 @@ def compare(a) -> int:
             new = (np.abs(100 - av) if c.endswith("_kept") else av)
             worse = int(np.sum(new > bad * (1 + a.tol) + 1e-9))
             better = int(np.sum(new < bad * (1 - a.tol) - 1e-9))
-            out.append(f"{np.nanmean(bv):.2f} → {np.nanmean(av):.2f} ({worse}/{better})")
-        print(f"| {init} | {key} | {len(rows)} ({','.join(map(str, seeds))}) | " + " | ".join(out) + " |")
+            cell = f"{np.nanmean(bv):.2f} → {np.nanmean(av):.2f} ({worse}/{better})"
+            if _beyond_noise(rows, c, bad, new):
+                cell, _ = f"**{cell}**", worse_cols.append(c)
+            out.append(cell)
+        print(f"| {init} | {key} | {len(rows)} ({','.join(map(str, seeds))}) | " + " | ".join(out)
+              + f" | {', '.join(worse_cols) or 'none'} |")
     return 0
+
+
+def _beyond_noise(rows, c, bad: np.ndarray, new: np.ndarray) -> bool:
+    """Worse on the mean by more than the seed noise: the larger |seed 2 − seed 3| of the two rows' cell means
+    (tasks of both seeds only; at least 0.05); one seed only: never (no noise to judge by)."""
+    seed = np.array([r[0] for r in rows])
+    if len(set(seed.tolist())) < 2:
+        return False
+    s0, s1 = sorted(set(seed.tolist()))[:2]
+    noise = max(abs(np.nanmean(bad[seed == s0]) - np.nanmean(bad[seed == s1])),
+                abs(np.nanmean(new[seed == s0]) - np.nanmean(new[seed == s1])), 0.05)
+    return float(np.nanmean(new) - np.nanmean(bad)) > noise
 
 
 def main() -> int:
