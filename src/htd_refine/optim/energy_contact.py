@@ -91,6 +91,13 @@ class ContactEnergyConfig:
     #: the largest tilt (degrees) of the term's fitted ground before it falls back to a level plane (a 7° fit to a
     #: walk's few planted frames pulled its feet into a slope: docs/optimizer.md, round 4)
     ground_tilt_deg: float = 10.0
+    #: onset / offset ramp (frames; 0 = off, round 5): p is eroded by ``ramp`` more frames and then averaged over
+    #: ±``ramp`` frames, so the held weight rises and falls linearly over 2·ramp + 1 frames inside each contact
+    #: (never above p): a foot starting to move is let go over a few frames instead of at once
+    ramp: int = 0
+    #: refit the term's ground to the feet of a first solve without it, then solve again from there
+    #: (:mod:`.contact_refit`, round 5: the refined body need not stand on the init's plane); "auto" ground only
+    ground_refit: bool = False
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -104,8 +111,9 @@ class ContactEnergyConfig:
     def on(cls, **kw) -> "ContactEnergyConfig":
         """The tuned setting (dev-pool sweeps in docs/optimizer.md): w_c 3000, w_g 3e5 (round 3), a dead zone of
         0.1 m/s on the held speed (round 4: on GVHMR demo 2 the reprojection +9 % → +0.8 %). ``dead_speed=None``:
-        round 3's."""
-        return cls(**{"weight": 3000.0, "ground_weight": 3e5, "dead_speed": 0.1, **kw})
+        round 3's. Round 5: the ground refitted to the solved feet (``ground_refit``: real GVHMR demo 1's
+        reprojection +3.1 % → +0.7 %); ``ground_refit=False``: round 4's."""
+        return cls(**{"weight": 3000.0, "ground_weight": 3e5, "dead_speed": 0.1, "ground_refit": True, **kw})
 
     @property
     def active(self) -> bool:
@@ -149,7 +157,7 @@ def contact_probability(feet: np.ndarray, speed: np.ndarray, fps: float, ground_
     ph = np.ones_like(ps)
     if ground is not None:
         ph = soft_below(ground.heights(feet), cfg.height)
-    return _erode(ps * ph, cfg.erode), ground, info
+    return _ramp(_erode(ps * ph, cfg.erode), cfg.ramp), ground, info
 
 
 def _erode(p: np.ndarray, k: int) -> np.ndarray:
@@ -161,6 +169,17 @@ def _erode(p: np.ndarray, k: int) -> np.ndarray:
         out[o:] = np.minimum(out[o:], p[:-o])
         out[:-o] = np.minimum(out[:-o], p[o:])
     return out
+
+
+def _ramp(p: np.ndarray, k: int) -> np.ndarray:
+    """p eroded by k frames, then its mean over frames t−k..t+k (edges held): a linear ramp over 2k + 1 frames at
+    each onset and offset, never above p."""
+    if k <= 0 or p.shape[0] < 2:
+        return p
+    e = _erode(p, k)
+    pad = np.concatenate((np.repeat(e[:1], k, 0), e, np.repeat(e[-1:], k, 0)), 0)
+    c = np.concatenate((np.zeros((1,) + p.shape[1:]), np.cumsum(pad, 0)), 0)
+    return np.minimum(p, (c[2 * k + 1:] - c[:-(2 * k + 1)]) / (2 * k + 1))
 
 
 def make_contact_term(body, init: dict, betas, fps: float, R_w2c, t_w2c, vel_hat, cfg: ContactEnergyConfig,
