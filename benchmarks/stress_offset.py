@@ -67,7 +67,7 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     from htd_refine.bench.methods import METHOD, refine_config
     from htd_refine.bench.task import _gt_dict
-    from htd_refine.bench.worst import clip_ratios, over_limits
+    from htd_refine.bench.worst import clip_ratios, over_limits, per_clip_by_task
     from htd_refine.optim import refine
     from htd_refine.optim.preprocess import preprocess
     from htd_refine.optim.refine import _betas
@@ -76,7 +76,7 @@ def main(argv=None) -> int:
     if pools is None:
         return 2
     with open(a.src) as f:
-        pcs = {(p["clip"], p["scene"], p["camera_source"], p["init"]): p for p in json.load(f)["_meta"]["per_clip"]}
+        pcs = per_clip_by_task(json.load(f))
     cfg = refine_config(METHOD["htd_refine"], 1500, "lm")
     rows = []
     for gt, kind, scene, source, init, seq, seq0, cues, body in _tasks(a.seed, pools):

@@ -96,6 +96,7 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     from htd_refine.bench.methods import METHOD, fk, pred_dict, refine_config
     from htd_refine.bench.task import _gt_dict
+    from htd_refine.bench.worst import task_key
     from htd_refine.metrics import aggregate, evaluate_motion
     from htd_refine.optim import refine
 
@@ -108,7 +109,7 @@ def main(argv=None) -> int:
             pcs = json.load(f)["_meta"]["per_clip"]
         pick = (lambda p: a.reason in str(p["refine"].get("htd_refine", {}).get("scale_reason", ""))) if a.reason \
             else (lambda p: _over(p) or _scaled(p)) if a.scaled else _over
-        want = {(p["clip"], p["scene"], p["camera_source"], p["init"]) for p in pcs if pick(p)}
+        want = {task_key(p) for p in pcs if pick(p)}
     configs = _configs(refine_config(METHOD["htd_refine"], 1500, "lm"))
     rows = []
     for _, gt, kind, scene, source, init, seq, cues, body in stress_cases(a.seed, pools, want):

@@ -3,7 +3,15 @@ import numpy as np
 import pytest
 
 from htd_refine.bench.stress import camera_space_offset, draw_offset, slam_errors
-from htd_refine.bench.worst import clip_ratios, over_limits, summary, worst_case, worst_case_text
+from htd_refine.bench.worst import (
+    clip_ratios,
+    over_limits,
+    per_clip_by_task,
+    summary,
+    task_key,
+    worst_case,
+    worst_case_text,
+)
 from tests.helpers.walks import make_walk
 
 
@@ -39,6 +47,12 @@ def test_one_clip_over_a_limit_by_either_ratio_and_missing_values_are_not():
     missing = _clip("m", 100, None, 0.0, 5.0)  # no refined WA-MPJPE, an init RTE of 0: no ratio, not over
     assert clip_ratios(missing)["wa_mpjpe"] is None and clip_ratios(missing)["rte"] is None
     assert not over_limits(clip_ratios(missing))
+
+
+def test_per_clip_records_are_keyed_by_their_task():
+    a, b = _clip("a", 100, 50, 2, 1), dict(_clip("a", 100, 60, 2, 1), init="gvhmr")
+    by = per_clip_by_task({"_meta": {"per_clip": [a, b]}})
+    assert task_key(a) == ("a", "moving", "exact", "tram") and by == {task_key(a): a, task_key(b): b}
 
 
 def test_camera_space_offset_moves_every_frame_by_the_offset_in_its_camera():

@@ -28,6 +28,16 @@ def clip_ratios(pc: dict, method: str = "htd_refine") -> dict:
     return {k: _ratio(m.get(method, {}).get(k), m.get("init", {}).get(k)) for k in RATIO_METRICS}
 
 
+def task_key(pc: dict) -> tuple:
+    """A per-clip record's task: ``(clip, scene, camera_source, init)``."""
+    return (pc["clip"], pc["scene"], pc["camera_source"], pc["init"])
+
+
+def per_clip_by_task(res: dict) -> dict:
+    """A bench result's per-clip records keyed by :func:`task_key`."""
+    return {task_key(p): p for p in res["_meta"]["per_clip"]}
+
+
 def over_limits(ratios: dict) -> bool:
     """Whether ratios (:func:`clip_ratios`) break any of :data:`LIMITS`."""
     return any(ratios.get(k) is not None and ratios[k] > lim for k, lim in LIMITS.items())
