@@ -41,6 +41,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from ..core.cue_gates import DEFAULT_CUE_GATE
 from ..metrics import aggregate
 from .feet import gt_reference
 from .methods import METHOD, METHODS, RESTRICTED_KINDS, TRAJ_FILTER_SIGMA, fk, names, pred_dict
@@ -118,7 +119,7 @@ class BenchConfig:
     min_frames: int = 30
     cues: str = "sim"
     pva_model: Optional[str] = None
-    cue_gate: str = "consistent"
+    cue_gate: str = DEFAULT_CUE_GATE
     workers: int = 1
     plots_dir: Optional[str] = None
     plot_clips: int = 2

@@ -15,6 +15,8 @@ import sys
 import time
 from pathlib import Path
 
+from ..core.cue_gates import CUE_GATES, DEFAULT_CUE_GATE
+
 DEFAULT_TEST = "cmu_131_bvh,bandai_namco_1"
 DEFAULT_TRAIN = "bandai_namco_2"
 #: --quick: small enough for < 10 min on 2 busy CPU cores (see docs/benchmark.md).
@@ -124,8 +126,8 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--cue-gate",
-        choices=("off", "camera", "full-share", "adaptive", "consistent", "all"),
-        default="consistent",
+        choices=CUE_GATES,
+        default=DEFAULT_CUE_GATE,
         help="gates on the PVA-Net cues for --cues pva, as refine --cue-gate (default consistent)",
     )
     parser.add_argument(

@@ -175,8 +175,9 @@ def add_arguments(p) -> None:
         help="auto (PVA-Net on the input's 2D keypoints, else the keypoints alone), pva, none, or a cues npz",
     )
     p.add_argument("--pva-model", metavar="PATH", help="PVA-Net checkpoint (default: the shipped model)")
-    p.add_argument("--cue-gate", choices=("off", "camera", "full-share", "adaptive", "consistent", "all"),
-                   default="consistent",
+    from ..core.cue_gates import CUE_GATES, DEFAULT_CUE_GATE
+
+    p.add_argument("--cue-gate", choices=CUE_GATES, default=DEFAULT_CUE_GATE,
                    help="gates on PVA-Net's vel/acc weights (docs/pva.md): consistent (default) = adaptive and "
                         "each joint-frame's acceleration weight lowered where it disagrees with the change of the "
                         "cue's own velocity; adaptive = "

@@ -46,6 +46,7 @@ import numpy as np
 import torch
 
 from ..conventions import world_to_camera
+from ..core.cue_gates import CUE_GATES
 from ..core.errors import InputError
 from .boxes import bbox_from_keypoints
 from .calibration import MIN_CUE_CONF, conf_from_logstd  # noqa: F401 (re-exported)
@@ -342,7 +343,7 @@ def init_joints_from_sequence(seq, body=None) -> np.ndarray:
 
 
 #: Settings of :func:`predict_cues`'s ``gate``.
-GATES = ("off", "camera", "full-share", "adaptive", "consistent", "all")
+GATES = CUE_GATES
 
 
 def uses_camera(config) -> bool:

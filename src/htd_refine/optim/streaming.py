@@ -46,6 +46,7 @@ import numpy as np
 import torch
 
 from ..body.betas import betas_apply
+from ..core.cue_gates import DEFAULT_CUE_GATE
 from ..core.errors import InputError
 from ..cues.cues import Cues
 from ..sequence import MotionSequence
@@ -152,7 +153,7 @@ class StreamingRefiner:
         meta: Optional[dict] = None,
         image_size=None,
         window_ftol: float = WINDOW_FTOL,
-        cue_gate: str = "consistent",
+        cue_gate: str = DEFAULT_CUE_GATE,
     ):
         if cues not in ("pva", "given", "none"):
             raise ValueError(f"cues must be 'pva', 'given' or 'none', got {cues!r}")

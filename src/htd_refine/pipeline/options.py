@@ -11,6 +11,8 @@ import os
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Optional, Tuple, Union
 
+from ..core.cue_gates import DEFAULT_CUE_GATE
+
 #: A path as the caller gave it (kept as given: messages and reports print it unchanged).
 PathLike = Union[str, "os.PathLike[str]"]
 #: ``--track``: None (the longest track), a track id, or "all" (every track, one world).
@@ -47,7 +49,7 @@ class CueOptions:
 
     spec: str = "auto"                         #: auto (PVA-Net, else the keypoints) | pva | none | a cues npz path
     pva_model: Optional[PathLike] = None       #: PVA-Net checkpoint (default: the shipped model)
-    gate: str = "consistent"  #: off | camera | full-share | adaptive | consistent | all (htd_refine.cues.gate)
+    gate: str = DEFAULT_CUE_GATE  #: off | camera | full-share | adaptive | consistent | all (htd_refine.cues.gate)
 
 
 @dataclass(frozen=True)
