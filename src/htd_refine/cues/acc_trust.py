@@ -20,9 +20,6 @@ def vel_acc_inconsistency(vel: np.ndarray, acc: np.ndarray, fps: float) -> np.nd
     return out
 
 
-
-
-
 #: m/s²: the vel/acc disagreement beyond :data:`INCONS_FREE` at which a joint-frame's acceleration weight is halved
 #: (:func:`consistency_weight`). Read off seeds 0/1 of the CMU 131 regime table (benchmarks/pva_acc_diag.py; 2, 3,
 #: 4 and 8 tried: 4 best for the Human3R-like inits, within 0.03 of the best for the others).
@@ -89,5 +86,7 @@ def image_acc_residual(kp2d, kp2d_conf, K, X, V, A, fps: float, sigma_frames: fl
     px_per_m = 0.5 * (Kb[:, 0, 0] + Kb[:, 1, 1])[:, None] / np.maximum(X[..., 2], 0.1)
     out = np.linalg.norm(rs / np.maximum(ws, 1e-6), axis=-1) / px_per_m
     return np.where(ok & (ws[..., 0] > 0.3), out, np.nan)
+
+
 __all__ = ["vel_acc_inconsistency", "consistency_weight", "image_acceleration", "image_acc_residual", "INCONS_SCALE",
            "INCONS_FREE"]
