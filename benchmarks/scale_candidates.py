@@ -61,6 +61,35 @@ def stress_cases(seed: int, pools, want=None):
                     seq = simulate_init(gt, scene, init, seed, ci, body, source, cfg.offset_m, cfg.slam_scales)
                     yield ci, gt, kind, scene, source, init, seq, make_cues(gt, scene, seq, cfg, ci, ranges), body
 
+
+def stress_config():
+    """The refine configuration of the documented stress command: the bench's htd_refine method, 1,500 LM iterations."""
+    from htd_refine.bench.methods import METHOD, refine_config
+
+    return refine_config(METHOD["htd_refine"], 1500, "lm")
+
+
+def presolve(seq, body, cues, cfg):
+    """What refine decides before its solve (the scale, the robust start: optim.preprocess's state), called as
+    :func:`htd_refine.optim.refine.refine` calls it."""
+    import time
+
+    from htd_refine.optim.preprocess import preprocess
+    from htd_refine.optim.refine import _betas
+
+    return preprocess(seq, body, _betas(body, seq, body.device, body.dtype), cues, cfg, body.device, body.dtype,
+                      time.perf_counter())
+
+
+def wa_rte(body, seq, g, fps) -> tuple[float, float]:
+    """(WA-MPJPE mm, RTE %) of ``seq`` against the truth ``g`` (bench.task._gt_dict), as the bench aggregates them."""
+    from htd_refine.bench.methods import fk, pred_dict
+    from htd_refine.metrics import aggregate, evaluate_motion
+
+    ev = evaluate_motion(pred_dict(*fk(body, seq), seq), g, fps=fps)
+    return float(aggregate([ev.per_frame["wa_mpjpe"]])), float(aggregate([ev.per_frame["rte"]]))
+
+
 def finish(rows, json_path) -> int:
     """The machine line, and ``rows`` written to ``json_path`` (when given): the end of every stress diagnosis."""
     import torch

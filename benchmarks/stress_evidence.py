@@ -18,11 +18,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scale_candidates import finish, stress_cases, stress_pools  # noqa: E402
+from scale_candidates import finish, presolve, stress_cases, stress_config, stress_pools  # noqa: E402
 
 
 def _row(seq, scale_res, start, pc) -> dict:
@@ -54,24 +53,20 @@ def main(argv=None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from htd_refine.bench.methods import METHOD, refine_config
     from htd_refine.bench.worst import clip_ratios, over_limits, per_clip_by_task
-    from htd_refine.optim.preprocess import preprocess
-    from htd_refine.optim.refine import _betas
 
     pools = stress_pools()
     if pools is None:
         return 2
     with open(a.src) as f:
         pcs = per_clip_by_task(json.load(f))
-    cfg = refine_config(METHOD["htd_refine"], 1500, "lm")
+    cfg = stress_config()
     rows = []
     for _, gt, kind, _scene, source, init, seq, cues, body in stress_cases(a.seed, pools):
         pc = pcs.get((gt.name, kind, source, init))
         if pc is None:
             continue
-        st = preprocess(seq, body, _betas(body, seq, body.device, body.dtype), cues, cfg, body.device, body.dtype,
-                        time.perf_counter())
+        st = presolve(seq, body, cues, cfg)
         r = {"clip": gt.name, "scene": kind, "source": source, "init": init,
              **_row(seq, st.scale_res, st.start_info, pc)}
         rows.append(r)

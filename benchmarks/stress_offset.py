@@ -16,19 +16,11 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scale_candidates import STRESS, STRESS_SOURCES, finish, stress_pools  # noqa: E402
-
-
-def _metrics(body, seq, g, fps):
-    from htd_refine.bench.methods import fk, pred_dict
-    from htd_refine.metrics import aggregate, evaluate_motion
-
-    ev = evaluate_motion(pred_dict(*fk(body, seq), seq), g, fps=fps)
-    return float(aggregate([ev.per_frame["wa_mpjpe"]])), float(aggregate([ev.per_frame["rte"]]))
+from scale_candidates import STRESS, STRESS_SOURCES, finish, presolve, stress_config, stress_pools  # noqa: E402
+from scale_candidates import wa_rte as _metrics  # noqa: E402
 
 
 def _tasks(seed, pools):
@@ -65,19 +57,16 @@ def main(argv=None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from htd_refine.bench.methods import METHOD, refine_config
     from htd_refine.bench.task import _gt_dict
     from htd_refine.bench.worst import clip_ratios, over_limits, per_clip_by_task
     from htd_refine.optim import refine
-    from htd_refine.optim.preprocess import preprocess
-    from htd_refine.optim.refine import _betas
 
     pools = stress_pools()
     if pools is None:
         return 2
     with open(a.src) as f:
         pcs = per_clip_by_task(json.load(f))
-    cfg = refine_config(METHOD["htd_refine"], 1500, "lm")
+    cfg = stress_config()
     rows = []
     for gt, kind, scene, source, init, seq, seq0, cues, body in _tasks(a.seed, pools):
         pc = pcs.get((gt.name, kind, source, init))
@@ -86,8 +75,7 @@ def main(argv=None) -> int:
         g = _gt_dict(gt, scene)
         wa0, rte0 = _metrics(body, seq0, g, gt.fps)
         m = pc["metrics"]
-        st = preprocess(seq, body, _betas(body, seq, body.device, body.dtype), cues, cfg, body.device, body.dtype,
-                        time.perf_counter())
+        st = presolve(seq, body, cues, cfg)
         r = {"clip": gt.name, "scene": kind, "source": source, "init": init,
              "init_wa": m["init"]["wa_mpjpe"], "init_rte": m["init"]["rte"], "init_wa_no_offset": wa0,
              "init_rte_no_offset": rte0, "wa": m["htd_refine"]["wa_mpjpe"], "rte": m["htd_refine"]["rte"],

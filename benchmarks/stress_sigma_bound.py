@@ -12,19 +12,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scale_candidates import finish, stress_cases, stress_pools  # noqa: E402
-
-
-def _metrics(body, seq, g, fps):
-    from htd_refine.bench.methods import fk, pred_dict
-    from htd_refine.metrics import aggregate, evaluate_motion
-
-    ev = evaluate_motion(pred_dict(*fk(body, seq), seq), g, fps=fps)
-    return float(aggregate([ev.per_frame["wa_mpjpe"]])), float(aggregate([ev.per_frame["rte"]]))
+from scale_candidates import finish, presolve, stress_cases, stress_config, stress_pools  # noqa: E402
+from scale_candidates import wa_rte as _metrics  # noqa: E402
 
 
 def _without_bound(refine, seq, body, cues, cfg):
@@ -46,23 +38,19 @@ def main(argv=None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from htd_refine.bench.methods import METHOD, refine_config
     from htd_refine.bench.task import _gt_dict
     from htd_refine.optim import refine
-    from htd_refine.optim.preprocess import preprocess
-    from htd_refine.optim.refine import _betas
 
     pools = stress_pools()
     if pools is None:
         return 2
-    cfg = refine_config(METHOD["htd_refine"], 1500, "lm")
+    cfg = stress_config()
     rows = []
     for seed in (int(s) for s in a.seeds.split(",")):
         n = 0
         for _, gt, kind, scene, source, init, seq, cues, body in stress_cases(seed, pools):
             n += 1
-            st = preprocess(seq, body, _betas(body, seq, body.device, body.dtype), cues, cfg, body.device,
-                            body.dtype, time.perf_counter())
+            st = presolve(seq, body, cues, cfg)
             ev = st.scale_res.evidence
             if not ev.get("motion_sigma_overshoot"):
                 continue
