@@ -41,9 +41,16 @@ def check_options(o) -> None:
     lat = o.solve.latency
     if o.solve.stream and not (lat > 0 and lat < float("inf")):  # NaN fails both
         raise InputError(f"--latency {lat}: must be a positive number of seconds")
-    if o.solve.contact_energy and o.solve.solver != "lm":
-        raise InputError("--contact-energy: the soft contact term is in the LM energy only; use --solver lm")
+    _check_contact_solver(o.solve)
     check_device(o.runtime.device)
+
+
+def _check_contact_solver(s) -> None:
+    """--contact-energy needs the LM solver (``s``: :class:`SolveOptions`): InputError naming the flag otherwise."""
+    if s.contact_energy and s.solver != "lm":
+        from ..core.errors import InputError
+
+        raise InputError("--contact-energy: the soft contact term is in the LM energy only; use --solver lm")
 
 
 def precheck(job: RefineJob) -> None:
@@ -176,10 +183,7 @@ def refine_config(options: RefineOptions):
     from ..optim.postproc import PostprocConfig
 
     s = options.solve
-    if s.contact_energy and s.solver != "lm":
-        from ..core.errors import InputError
-
-        raise InputError("--contact-energy: the soft contact term is in the LM energy only; use --solver lm")
+    _check_contact_solver(s)
     return RefineConfig(
         postproc_config=PostprocConfig(ground=s.ground),
         solver=SolverConfig(method=s.solver, iters=s.iters),
