@@ -58,7 +58,7 @@ def _rows(seq, body, rows: np.ndarray, betas: Optional[torch.Tensor] = None):
 def ray_depth_factor(seq, body, idx: np.ndarray, betas: Optional[torch.Tensor] = None, min_conf: float = 0.5,
                      speed: float = 0.25, min_frames: int = 10, min_share: float = 0.1,
                      min_down_deg: float = 5.0, ground_y: float = 0.0, feet: str = "lower",
-                     pitch_weight: float = 0.0, cauchy: float = 0.0) -> RayDepth:
+                     pitch_weight: float = 0.0) -> RayDepth:
     """The init's depth error from planted-foot rays meeting the floor y = ``ground_y`` (m, world; module docstring).
 
     ``betas``: the body posed with the init (None: the mean shape; the caller passes its 2D estimate, whose
@@ -69,7 +69,7 @@ def ray_depth_factor(seq, body, idx: np.ndarray, betas: Optional[torch.Tensor] =
     ``"both"``: every planted foot. The ray meets the plane at the posed body's ankle height above that foot's
     lowest point (heel or toe); the factor is the median of init ankle depth / that depth, weighted by
     tan(ray angle below the horizon)^``pitch_weight`` (a steep ray's depth is less sensitive to the camera's pitch
-    and the floor's height), then Cauchy-reweighted with scale ``cauchy`` (0: the weighted median). ``factor`` 1
+    and the floor's height). ``factor`` 1
     and a ``reason`` where there are fewer than ``min_frames`` such foot-frames or ``min_share`` of ``idx``.
     """
     res = RayDepth()
@@ -83,11 +83,7 @@ def ray_depth_factor(seq, body, idx: np.ndarray, betas: Optional[torch.Tensor] =
         res.reason = f"{int(f.size)} frames with a planted foot whose ray meets the floor (need {need})"
         return res
     w = (down / np.sqrt(np.maximum(1.0 - down**2, 1e-12))) ** float(pitch_weight)
-    k = _weighted_median(f, w)
-    for _ in range(10 if cauchy > 0 else 0):
-        ww = w / (1.0 + ((f - k) / cauchy) ** 2)
-        k = float(np.sum(ww * f) / np.sum(ww))
-    res.factor, res.frames = float(k), int(f.size)
+    res.factor, res.frames = _weighted_median(f, w), int(f.size)
     q1, q3 = np.percentile(f, [25, 75])
     res.spread = float(q3 - q1)
     return res
@@ -146,7 +142,7 @@ def _planted_ray_factors(seq, body, idx, betas, min_conf, speed, min_down_deg, g
 def floor_depth(seq, body, idx: np.ndarray, from_roots: bool, betas=None, ground_y: float = 0.0,
                 **rays) -> Optional[RayDepth]:
     """:func:`ray_depth_factor` for a camera that is not recovered from the roots; None for one that is.
-    ``rays``: its ``feet``, ``pitch_weight``, ``cauchy``."""
+    ``rays``: its ``feet``, ``pitch_weight``."""
     return None if from_roots else ray_depth_factor(seq, body, idx, betas, ground_y=ground_y, **rays)
 
 
