@@ -45,6 +45,8 @@ FLOOR_DEADBAND = 0.04
 #: out; docs/results.md): every planted foot of a frame, not only the lower one, weighted by tan(ray angle below the
 #: horizon), whose depth the camera's pitch and the floor's height mislead less
 FLOOR_FEET, FLOOR_PITCH_WEIGHT = "both", 1.0
+#: why a camera recovered from the roots gives the shape estimate no floor evidence (the report's ``shape.floor``)
+NO_FLOOR_FROM_ROOTS = "no floor evidence: the camera is recovered from the roots (it moves with the init's depth)"
 
 
 @dataclass
@@ -208,7 +210,7 @@ def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: di
         rd = floor_depth(seq, body, idx, from_roots=camera_source(seq) == FROM_ROOTS, betas=b, ground_y=ground_y,
                          **(rays or {}))
         if rd is None:
-            res.floor = "no floor evidence: the camera is recovered from the roots (it moves with the init's depth)"
+            res.floor = NO_FLOOR_FROM_ROOTS
             return b0
         if rd.reason:
             res.floor = f"no floor evidence: {rd.reason}"
@@ -362,7 +364,7 @@ def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[
             floor = {"floor": True, "floor_y": float(ground), "floor_deadband": FLOOR_DEADBAND}
     est = estimate_shape(seq, body, height=height, **floor)
     if height is None and ground is not None and np.isfinite(ground) and not floor:  # the record says why: nothing
-        est.floor = "no floor evidence: the camera is recovered from the roots (it moves with the init's depth)"
+        est.floor = NO_FLOOR_FROM_ROOTS
     how = "estimated from 2D keypoints" if height is None else f"stature from the given height {height:.3f} m"
     info = {"from": how if est.betas is not None else "mean shape", "input_betas": n, **est.as_dict()}
     meta = {**seq.meta, "shape": info}
