@@ -4,14 +4,15 @@
     PYTHONPATH=src python benchmarks/ik_schedule.py --input IN.npz     # any input refine reads
 
 The contact IK (``optim/postproc._contact_ik_gn``) is the same LM as the refinement: on the 1,000-frame walk
-it takes a full iteration (Gauss–Newton system + factorisation), four chord steps (the same factorisation,
-fresh gradients) and a second full iteration that meets ``ftol``. The second system and factorisation are
-about a quarter of the IK's CPU; dropping them changes the answer by more than float noise, so the default
-keeps them (issue 22). This script refines the input once with default options (one thread), keeps the IK
-problem the refine solved, solves it again with the default settings and with variants, and prints each one's
-CPU time (``time.process_time``), iterations, stop reason, final energy and the largest / mean change of the
-body's joints (mm) against the default solution. Nothing is timed in the tests; CPU time, not wall: on a shared
-machine it is the figure that grows least with other jobs.
+it takes a full iteration (Gauss–Newton system + factorisation) and four chord steps (the same factorisation,
+fresh gradients); with ``ftol`` 1e-6 (before issue 22 round 6) it built a second system for a 4e-5 relative
+decrease (42 % of the IK's CPU). The default is now ``optim.postproc.IK_FTOL`` = 1e-5, decided on the bench's
+metrics and the real demos (``benchmarks/ik_second_system.py``). This script refines the input once with
+default options (one thread), keeps the IK problem the refine solved, solves it again with the default
+settings and with variants, and prints each one's CPU time (``time.process_time``), iterations, stop reason,
+final energy and the largest / mean change of the body's joints (mm) against the default solution. Nothing
+is timed in the tests; CPU time, not wall: on a shared machine it is the figure that grows least with other
+jobs.
 """
 from __future__ import annotations
 
@@ -31,7 +32,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 VARIANTS = [
     ("default (as refine runs it)", {}),
     ("8 chord steps (one full iteration)", {"chord_steps": 8}),
-    ("ftol 1e-5", {"ftol": 1e-5}),
+    ("ftol 1e-6 (the IK before round 6)", {"ftol": 1e-6}),
     ("one full iteration, 8 chord steps, ftol 1e-7", {"max_iters": 1, "chord_steps": 8, "ftol": 1e-7}),
 ]
 

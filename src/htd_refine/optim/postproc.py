@@ -163,6 +163,13 @@ def _hold(q: dict, n: int) -> None:
                 v.grad[:n] = 0
 
 
+#: the "gn" contact IK's stopping tolerance (relative decrease of its energy), offline as in a stream window.
+#: 1e-5, was 1e-6: on the 1,000-frame walk 1e-6 built a second Gauss–Newton system (42 % of the IK's CPU) for a
+#: 4e-5 relative decrease (joints ≤ 0.13 mm); the bench's metrics and the real demos' figures did not move
+#: beyond float noise (``python benchmarks/ik_second_system.py``, docs/long.md, issue 22 round 6)
+IK_FTOL = 1e-5
+
+
 def contact_ik(
     body, params: dict, betas, targets: torch.Tensor, p: torch.Tensor, config: PostprocConfig = PostprocConfig(),
     X_ref: Optional[torch.Tensor] = None, ftol: Optional[float] = None,
@@ -170,7 +177,8 @@ def contact_ik(
     """IK toward contact targets. params: ``body_pose``, ``global_orient``, ``transl`` tensors (refined).
 
     targets (T,8,3) m, p (T,8). X_ref: the refined params' joints then COCO-17 (T,J+17,3), if the caller has
-    them (one forward pass fewer). ftol: the "gn" IK's stopping tolerance (None: 1e-6). Returns (new params, stats).
+    them (one forward pass fewer). ftol: the "gn" IK's stopping tolerance (None: :data:`IK_FTOL`). Returns (new
+    params, stats).
     """
     ref = {k: v.detach() for k, v in params.items()}
     if X_ref is None:
@@ -204,7 +212,7 @@ def contact_ik(
 
     optimizer = "lbfgs" if config.optimizer == "auto" else config.optimizer
     if optimizer == "gn":
-        return _contact_ik_gn(body, ref, betas, X_ref, targets, w_c, config, 1e-6 if ftol is None else ftol)
+        return _contact_ik_gn(body, ref, betas, X_ref, targets, w_c, config, IK_FTOL if ftol is None else ftol)
     if optimizer == "lbfgs":
         # The IK problem is smooth and nearly quadratic: L-BFGS reaches its optimum in a
         # few dozen steps, where Adam's per-parameter steps also drag the root along.
@@ -246,7 +254,7 @@ def contact_ik(
 
 
 def _contact_ik_gn(body, ref: dict, betas, X_ref, targets, w_c, config: PostprocConfig,
-                   ftol: float = 1e-6) -> tuple[dict, dict]:
+                   ftol: float = IK_FTOL) -> tuple[dict, dict]:
     """The IK by banded Gauss–Newton/LM in float64 (:mod:`.ik_gn`)."""
     from .ik_gn import IKProblem
     from .lm_memo import EnergyMemo
