@@ -8,6 +8,10 @@ for one right-hand side by :class:`htd_refine.optim.banded.BlockTriFactor` throu
 (``backend="torch"``, what every device ran before) and through :mod:`htd_refine.optim.blocktri_cpu` (what
 the CPU runs now), alternately in one process, one thread; the minimum over ``--repeats``. Prints both,
 their ratio and the relative difference of the two solutions (float noise) against the float64 solve.
+
+``--blocks`` also times the three routines of one super-block (225×225 float32, one thread): SciPy's
+``spotrf``/``strsm``/``ssyrk`` against ``torch.linalg.cholesky``/``solve_triangular``/``matmul``, which release
+the GIL (what a two-thread factorisation in torch would run; issue 22 round 6).
 """
 from __future__ import annotations
 
@@ -41,6 +45,7 @@ def main(argv=None) -> int:
     p.add_argument("--frames", type=int, default=1000)
     p.add_argument("--n", type=int, default=75)
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--blocks", action="store_true", help="also time one super-block's routines, SciPy vs torch")
     a = p.parse_args(argv)
     import torch
 
@@ -70,7 +75,43 @@ def main(argv=None) -> int:
     print(f"set-up + factor + one solve, {a.frames} frames x {a.n}, float32 (CPU s, min of {a.repeats}): torch loop "
           f"{best['torch']:.3f} s, scipy {best['scipy']:.3f} s ({best['torch'] / best['scipy']:.2f}x)")
     print(f"relative error vs the float64 solve: torch {err['torch']:.2e}, scipy {err['scipy']:.2e}")
+    if a.blocks:
+        blocks(3 * a.n)
     return 0
+
+
+def blocks(b: int, calls: int = 200) -> None:
+    """CPU ms per call of one super-block's factorisation routines, SciPy (OpenBLAS) vs torch, one thread."""
+    import numpy as np
+    import torch
+
+    from htd_refine.core.lapack import blas_threads, routines
+
+    blas, lapack = routines()
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((b, b)).astype(np.float32)
+    S = np.asfortranarray(A @ A.T + b * np.eye(b, dtype=np.float32))
+    U = np.asfortranarray(rng.standard_normal((b, b)).astype(np.float32))
+    St, Ut = torch.from_numpy(np.ascontiguousarray(S)), torch.from_numpy(np.ascontiguousarray(U))
+
+    def ms(f) -> float:
+        f()
+        t = time.process_time()
+        for _ in range(calls):
+            f()
+        return 1e3 * (time.process_time() - t) / calls
+
+    with blas_threads(1):
+        L, _ = lapack.spotrf(S.copy(order="F"), lower=1, clean=1)
+        Lt = torch.linalg.cholesky(St)
+        rows = [("cholesky", lambda: lapack.spotrf(S, lower=1, clean=1), lambda: torch.linalg.cholesky(St)),
+                ("triangular solve (b columns)", lambda: blas.strsm(1.0, L, U, lower=1),
+                 lambda: torch.linalg.solve_triangular(Lt, Ut, upper=False)),
+                ("UᵀU (syrk / matmul)", lambda: blas.ssyrk(1.0, U, trans=1, lower=1), lambda: Ut.T @ Ut)]
+        for label, f_scipy, f_torch in rows:
+            a, t = ms(f_scipy), ms(f_torch)
+            print(f"{b}x{b} float32 {label}: SciPy {a:.3f} ms, torch {t:.3f} ms ({t / a:.2f}x); "
+                  f"load {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":

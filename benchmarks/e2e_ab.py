@@ -1,0 +1,74 @@
+"""Two source trees' `htd-refine refine` end to end and first run, alternately (issue 22: before / after).
+
+    PYTHONPATH=src python benchmarks/e2e_ab.py --src OLD/src src [--frames 1000] [--repeats 3] [--first-run]
+
+Each repeat runs the 1,000-frame walk of ``benchmarks/long_refine.py`` (``write_inputs``: PVA-Net on the
+keypoints, the LM solver, the contact post-processing, default options) through every tree in turn as a
+subprocess ``python -m htd_refine refine IN -o OUT --threads 1 --quiet`` under ``/usr/bin/time``
+(``long_refine.timed``: wall, CPU = user + system, peak RSS), the trees alternating so both see the same
+load. ``--first-run``: each repeat copies each tree's ``htd_refine`` package to a fresh folder without
+bytecode and times the first run there (it compiles and writes the bytecode, as the first run after a
+``pip install`` that did not compile) and a second, warm one. Prints every run and the medians per tree,
+with the 1-minute load; nothing is asserted (figures of a shared machine).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+
+def _one(tree: Path, src: Path, out: Path, first: bool, tmp: Path) -> list:
+    from long_refine import refine_cmd, timed
+
+    if not first:
+        return [timed(refine_cmd(src, out, "auto", 1), {"PYTHONPATH": str(tree)})]
+    fresh = tmp / "site"
+    shutil.rmtree(fresh, ignore_errors=True)
+    shutil.copytree(tree / "htd_refine", fresh / "htd_refine", ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    env = {"PYTHONPATH": str(fresh), "PYTHONDONTWRITEBYTECODE": ""}
+    return [timed(refine_cmd(src, out, "auto", 1), env) for _ in range(2)]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--src", type=Path, nargs="+", required=True, help="source trees (folders holding htd_refine/)")
+    ap.add_argument("--frames", type=int, default=1000)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--first-run", action="store_true")
+    a = ap.parse_args(argv)
+    from long_refine import _machine, write_inputs
+
+    trees = [p.resolve() for p in a.src]
+    print(f"machine: {_machine()}; load {os.getloadavg()[0]:.1f}; {a.frames:,} frames, 1 thread, "
+          f"{'first run + second run' if a.first_run else 'warm'}", flush=True)
+    rows = {str(t): [] for t in trees}
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        src, _ = write_inputs(a.frames, tmp / "in")
+        for rep in range(a.repeats):
+            for t in trees:
+                rs = _one(t, src, tmp / "out.npz", a.first_run, tmp)
+                rows[str(t)].append(rs)
+                print(f"{rep + 1}. {t}: " + "; ".join(
+                    f"{r['wall_s']} s wall, {r['cpu_s']} s CPU, {r['peak_rss_mb']} MB" for r in rs)
+                    + f"; load {rs[0]['load_before']} -> {rs[-1]['load_after']}", flush=True)
+    for t, rs in rows.items():
+        for k, label in enumerate(("first run", "second run") if a.first_run else ("run",)):
+            w = statistics.median(r[k]["wall_s"] for r in rs)
+            c = statistics.median(r[k]["cpu_s"] for r in rs)
+            m = max(r[k]["peak_rss_mb"] for r in rs)
+            print(f"{t} {label}: median {w:.2f} s wall, {c:.2f} s CPU (of {len(rs)}); peak RSS up to {m} MB")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
