@@ -8,8 +8,11 @@ subprocess ``python -m htd_refine refine IN -o OUT --threads 1 --quiet`` under `
 (``long_refine.timed``: wall, CPU = user + system, peak RSS), the trees alternating so both see the same
 load. ``--first-run``: each repeat copies each tree's ``htd_refine`` package to a fresh folder without
 bytecode and times the first run there (it compiles and writes the bytecode, as the first run after a
-``pip install`` that did not compile) and a second, warm one. Prints every run and the medians per tree,
-with the 1-minute load; nothing is asserted (figures of a shared machine).
+``pip install`` that did not compile) and a second, warm one; with ``--pip`` the package is installed instead
+(``pip install --no-deps --no-build-isolation --target``, from a copy of the tree's ``pyproject.toml``,
+``README.md`` and ``src/``: pip compiles the bytecode at install, as a default ``pip install`` does).
+Prints every run and the medians per tree, with the 1-minute load; nothing is asserted (figures of a shared
+machine).
 """
 from __future__ import annotations
 
@@ -26,14 +29,31 @@ sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 
-def _one(tree: Path, src: Path, out: Path, first: bool, tmp: Path) -> list:
+def _pip_install(tree: Path, tmp: Path, target: Path) -> None:
+    """``pip install`` of the tree (its parent holds pyproject.toml) into ``target``, bytecode compiled by pip."""
+    import subprocess
+
+    build = tmp / "build"
+    shutil.rmtree(build, ignore_errors=True)
+    shutil.copytree(tree, build / "src", ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info"))
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(tree.parent / name, build / name)
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-build-isolation", "--quiet",
+                    "--no-warn-script-location", "--target", str(target), str(build)], check=True)
+
+
+def _one(tree: Path, src: Path, out: Path, first: bool, tmp: Path, pip: bool = False) -> list:
     from long_refine import refine_cmd, timed
 
     if not first:
         return [timed(refine_cmd(src, out, "auto", 1), {"PYTHONPATH": str(tree)})]
     fresh = tmp / "site"
     shutil.rmtree(fresh, ignore_errors=True)
-    shutil.copytree(tree / "htd_refine", fresh / "htd_refine", ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    if pip:
+        _pip_install(tree, tmp, fresh)
+    else:
+        shutil.copytree(tree / "htd_refine", fresh / "htd_refine",
+                        ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     env = {"PYTHONPATH": str(fresh), "PYTHONDONTWRITEBYTECODE": ""}
     return [timed(refine_cmd(src, out, "auto", 1), env) for _ in range(2)]
 
@@ -44,19 +64,21 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--first-run", action="store_true")
+    ap.add_argument("--pip", action="store_true", help="--first-run after pip install (bytecode compiled by pip)")
     a = ap.parse_args(argv)
     from long_refine import _machine, write_inputs
 
     trees = [p.resolve() for p in a.src]
     print(f"machine: {_machine()}; load {os.getloadavg()[0]:.1f}; {a.frames:,} frames, 1 thread, "
-          f"{'first run + second run' if a.first_run else 'warm'}", flush=True)
+          f"{('first run after pip install' if a.pip else 'first run') + ' + second' if a.first_run else 'warm'}",
+          flush=True)
     rows = {str(t): [] for t in trees}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         src, _ = write_inputs(a.frames, tmp / "in")
         for rep in range(a.repeats):
             for t in trees:
-                rs = _one(t, src, tmp / "out.npz", a.first_run, tmp)
+                rs = _one(t, src, tmp / "out.npz", a.first_run, tmp, a.pip)
                 rows[str(t)].append(rs)
                 print(f"{rep + 1}. {t}: " + "; ".join(
                     f"{r['wall_s']} s wall, {r['cpu_s']} s CPU, {r['peak_rss_mb']} MB" for r in rs)
