@@ -179,7 +179,7 @@ def _variant_table(recs, var, cols, tol) -> str:
             b = float(_bad(c, np.array(r["metrics"][BASE][c])))
             n = float(_bad(c, np.array(r["metrics"][var][c])))
             rel[c].append((n - b) / max(abs(b), 1e-9))
-    lines.append("worst task, (variant − default) / default: "
+    lines.append(f"worst task, (variant − {BASE}) / {BASE}: "
                  + ", ".join(f"{c} {100 * max(v):+.3f} %" for c, v in rel.items() if v))
     s = np.array([[r["seconds"][BASE], r["seconds"][var]] for r in recs])
     lines.append(f"refine + scoring wall per task, median: {BASE} {np.median(s[:, 0]):.2f} s, {var} "
