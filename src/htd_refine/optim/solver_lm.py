@@ -28,7 +28,6 @@ true energy (:func:`total_energy` through the body, not the model) goes down; th
 """
 from __future__ import annotations
 
-import copy
 import math
 import time
 from dataclasses import asdict, dataclass
@@ -50,6 +49,7 @@ from .banded import (
     stencil,
     zeros_buffer,
 )
+from .body64 import as_float64_body  # noqa: F401 - the solvers' callers import it from here
 from .energy import REF_FOCAL_PX, CueTensors, EnergyWeights, total_energy
 from .jacobian import point_jacobians, point_support
 from .lm_memo import EnergyMemo
@@ -485,10 +485,3 @@ def _chord_steps(prob, settings: LMSettings, fac, damping: Damping, x, E: float,
         if rel < settings.ftol:
             return x, E, "ftol"
     return x, E, None
-
-
-def as_float64_body(body):
-    """The body itself if already float64, else a float64 copy (the solve needs float64)."""
-    if body.dtype == torch.float64:
-        return body
-    return copy.deepcopy(body).to(dtype=torch.float64)
