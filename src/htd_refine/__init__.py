@@ -16,8 +16,7 @@ Conventions are stated once in :mod:`htd_refine.conventions`. Names below resolv
 """
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from .core.lazy import lazy_names
 
 __version__ = "0.1.0"
 
@@ -35,14 +34,4 @@ _NAMES = {
 __all__ = ["__version__", *sorted(_NAMES)]
 
 
-def __getattr__(name: str) -> Any:
-    mod = _NAMES.get(name)
-    if mod is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{mod}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_names(__name__, _NAMES, globals(), __all__)

@@ -1,9 +1,9 @@
 """Body models: the open default skeleton and the SMPL family (user-supplied model files)."""
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
 
+from ..core.lazy import lazy_names
 from .betas import betas_apply, rest_pelvis
 
 if TYPE_CHECKING:  # loaded on first use (export runs without torch)
@@ -17,12 +17,7 @@ __all__ = ["BodyModel", "BodyOutput", "SkeletonBody", "betas_apply", "default_bo
 _LAZY = {"BodyModel": "base", "BodyOutput": "base", "forward_kinematics": "base", "SkeletonBody": "skeleton"}
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, globals(), __all__)
 
 
 def make_body(kind: str = "skeleton", family: str = "smpl", model_path=None, **kw) -> BodyModel:

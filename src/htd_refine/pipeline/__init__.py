@@ -18,8 +18,9 @@ lazily, so importing this package costs no torch.
 """
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from ..core.lazy import lazy_names
 
 _NAMES = {
     "RefineJob": "options", "RefineOptions": "options", "ReadOptions": "options", "BodyOptions": "options",
@@ -50,14 +51,4 @@ if TYPE_CHECKING:  # pragma: no cover
     from .steps import apply_runtime, make_body, precheck, read_sequence, read_tracks, refine_config, resolve_cues  # noqa: F401
 
 
-def __getattr__(name: str) -> Any:
-    mod = _NAMES.get(name)
-    if mod is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{mod}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_names(__name__, _NAMES, globals(), __all__)
