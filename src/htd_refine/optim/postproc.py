@@ -177,8 +177,7 @@ def contact_ik(
     """IK toward contact targets. params: ``body_pose``, ``global_orient``, ``transl`` tensors (refined).
 
     targets (T,8,3) m, p (T,8). X_ref: the refined params' joints then COCO-17 (T,J+17,3), if the caller has
-    them (one forward pass fewer). ftol: the "gn" IK's stopping tolerance (None: :data:`IK_FTOL`). Returns (new
-    params, stats).
+    them (one forward pass fewer). ftol: the "gn" IK's stop (None: :data:`IK_FTOL`). Returns (new params, stats).
     """
     ref = {k: v.detach() for k, v in params.items()}
     if X_ref is None:
