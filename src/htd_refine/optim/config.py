@@ -110,6 +110,9 @@ class ScaleConfig:
     #: after the solve, keep an applied scale only when it lowers the solve's energy clearly
     #: (:mod:`~htd_refine.optim.scale_check`; one more solve when a scale was applied)
     energy_check: bool = True
+    #: with ``energy_check``, on a short clip's moving camera: drop an applied scale when the planted feet slide
+    #: clearly less without it (:mod:`~htd_refine.optim.scale_skate`)
+    skate_check: bool = True
 
 
 @dataclass

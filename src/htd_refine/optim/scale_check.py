@@ -20,12 +20,17 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
+
 #: :attr:`~htd_refine.optim.scale.ScaleResult.method` of a short clip's scale that keypoint size and image motion
 #: agreed on (:mod:`.scale_motion`): kept without this check
 AGREED_METHOD = "keypoint size and motion"
 #: The rescaled result is kept when E(s) < (1 − gain) · E(1) (chosen on the stress scenarios' seed 0:
 #: false scales gained 2–6 %, true ones ≥ 25 % but one; seed 1 held out).
 SCALE_MIN_ENERGY_GAIN = 0.10
+#: On a short clip's moving camera the unscaled result is kept when its planted feet slide in the world
+#: slower than (1 − gain) × the rescaled result's (:mod:`.scale_skate`; chosen on stress seeds 0–4)
+SKATE_MIN_GAIN = 0.25
 
 
 def solve_energy(res) -> float:
@@ -33,24 +38,50 @@ def solve_energy(res) -> float:
     return float((res.final_before_postproc or {}).get("total", float("nan")))
 
 
+def _skate_applies(seq, base_config) -> bool:
+    """Whether the planted-feet check (:mod:`.scale_skate`) judges this clip's scale: a short clip (under
+    ``SCALE_LONG_CLIP_S``) on a moving camera, with the check on."""
+    if seq is None or not getattr(base_config.scale, "skate_check", True):
+        return False
+    from ..conventions import camera_centres
+    from .scale_guard import SCALE_LONG_CLIP_S, STATIC_CAMERA_M
+
+    if seq.num_frames / float(seq.fps) >= SCALE_LONG_CLIP_S:
+        return False
+    C = camera_centres(np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64))
+    return float(np.linalg.norm(C - C[:1], axis=-1).max()) >= STATIC_CAMERA_M
+
+
 def check_scale(seq, body, cues, base_config, res, refine):
     """``(result, info)``: ``res`` or the refinement without the scale calibration (module docstring).
 
     ``base_config`` is the guard-free configuration ``res`` was made with; ``refine`` is
     :func:`htd_refine.optim.refine.refine` (passed in: it imports the guard, which imports this).
-    ``info`` is None when no scale was applied, else the two energies and the choice.
+    ``info`` is None when no scale was applied, else the figures of the checks and the choice.
     """
     sc = base_config.scale
     if res.scale == 1.0 or not sc.calibration or not getattr(sc, "energy_check", True):
         return res, None
-    if (getattr(res, "scale_info", None) or {}).get("method") == AGREED_METHOD:  # two pre-solve cues agreed
+    agreed = (getattr(res, "scale_info", None) or {}).get("method") == AGREED_METHOD
+    skate = body is not None and _skate_applies(seq, base_config)
+    if agreed and not skate:  # two pre-solve cues agreed
         return res, {"scale": float(res.scale), "kept": True, "skipped": "keypoint size and image motion agree"}
     alt = refine(seq, body, cues, replace(base_config, scale=replace(base_config.scale, calibration=False)))
-    e_s, e_1 = solve_energy(res), solve_energy(alt)
-    keep = not (e_1 == e_1) or e_s < (1.0 - SCALE_MIN_ENERGY_GAIN) * e_1  # NaN unscaled energy: keep the scale
-    info = {"scale": float(res.scale), "energy_scaled": e_s, "energy_unscaled": e_1,
-            "kept": bool(keep), "min_gain": SCALE_MIN_ENERGY_GAIN}
+    info = {"scale": float(res.scale)}
+    keep = True
+    if not agreed:
+        e_s, e_1 = solve_energy(res), solve_energy(alt)
+        keep = not (e_1 == e_1) or e_s < (1.0 - SCALE_MIN_ENERGY_GAIN) * e_1  # NaN unscaled energy: keep the scale
+        info.update(energy_scaled=e_s, energy_unscaled=e_1, min_gain=SCALE_MIN_ENERGY_GAIN)
+    if keep and skate:
+        from .scale_skate import sequence_feet_speed
+
+        v_s, v_1 = sequence_feet_speed(body, res.sequence), sequence_feet_speed(body, alt.sequence)
+        # the unscaled world keeps its planted feet clearly stiller: the scale moved the camera's translation off
+        keep = not (v_s == v_s and v_1 == v_1 and v_1 < (1.0 - SKATE_MIN_GAIN) * v_s)
+        info.update(feet_speed_scaled_mps=v_s, feet_speed_unscaled_mps=v_1, skate_min_gain=SKATE_MIN_GAIN)
+    info["kept"] = bool(keep)
     return (res if keep else alt), info
 
 
-__all__ = ["AGREED_METHOD", "SCALE_MIN_ENERGY_GAIN", "check_scale", "solve_energy"]
+__all__ = ["AGREED_METHOD", "SCALE_MIN_ENERGY_GAIN", "SKATE_MIN_GAIN", "check_scale", "solve_energy"]
