@@ -13,8 +13,16 @@ motion agreed on (:mod:`.scale_motion`): there the energy prefers the unscaled l
 scales (stress seed 0, ×0.54–0.62 layouts on moving cameras: E 776–2,420 unscaled against 1,637–4,406
 scaled, WA-MPJPE ratio 1.06–1.34 unscaled against 0.65–1.13 scaled; ``benchmarks/stress_variants.py
 --reason disabled --variants default,no_check``), because the offset left after the scale still costs
-E_reg; the two cues are independent of that. Runs only when a scale was applied, so inputs whose scale stays
-at 1 (the real GVHMR demos, exact cameras within the dead band) are untouched, bit for bit.
+E_reg; the two cues are independent of that.
+
+On a short clip (under ``SCALE_LONG_CLIP_S``) on a moving camera the check also asks physics
+(:mod:`.scale_skate`), for every applied scale, agreed or not: a wrong layout scale moves the camera's
+translation off, so feet that are planted in the image slide in the world. The unscaled result is kept when its
+planted feet slide slower than ``1 − SKATE_MIN_GAIN`` times the rescaled result's. About a static camera a
+rescale moves no camera and the slide says nothing (on the stress seeds the runs it preferred there were worse).
+Cost: one more solve for each short moving clip with a scale the two cues agreed on (the energy check already
+solved the others). Runs only when a scale was applied, so inputs whose scale stays at 1 (the real GVHMR demos,
+exact cameras within the dead band) are untouched, bit for bit, and clips of 4 s or more are judged as before.
 """
 from __future__ import annotations
 
@@ -29,7 +37,10 @@ AGREED_METHOD = "keypoint size and motion"
 #: false scales gained 2–6 %, true ones ≥ 25 % but one; seed 1 held out).
 SCALE_MIN_ENERGY_GAIN = 0.10
 #: On a short clip's moving camera the unscaled result is kept when its planted feet slide in the world
-#: slower than (1 − gain) × the rescaled result's (:mod:`.scale_skate`; chosen on stress seeds 0–4)
+#: slower than (1 − gain) × the rescaled result's (:mod:`.scale_skate`). Chosen on stress seeds 0–4 (193 tasks
+#: with a scale, 104 on moving cameras; ``benchmarks/stress_skate_solve.py``): the unscaled runs whose feet slid
+#: 10–45 % less than the scaled ones' were better (WA-MPJPE) in 11 of 11 below ×0.75 and in 4 of 6 between ×0.75
+#: and ×0.90; the two worse, at ×0.86–0.87, were true ×1.37 SLAM layouts (WA ratio 0.26–0.31 -> 0.73–0.84).
 SKATE_MIN_GAIN = 0.25
 
 

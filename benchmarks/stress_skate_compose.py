@@ -1,0 +1,73 @@
+"""The stress bench with the planted-feet scale check, composed from runs already made (issue 25, seventh pass).
+
+    python benchmarks/stress_skate_compose.py --bench main_s0.json --skate sk0.json --gain 0.03 --out composed_s0.json
+
+``--bench``: a stress bench JSON made without the check (``htd-refine bench ... --max-frames 45 --offsets 0.3,1.5
+--slam-scales 0.5,2 --json``); ``--skate``: :mod:`stress_skate_solve`'s JSON of the same seed (each task with a
+scale applied, solved with it and without it, with the planted feet's world speed of both). The check of
+:mod:`htd_refine.optim.scale_check` (a short clip on a moving camera keeps the unscaled result where its planted
+feet slide slower than (1 − gain) × the scaled result's) picks one run per task; the written JSON is the bench JSON
+with the picked run's WA-MPJPE and RTE (and scale 1) where the check drops the scale, for
+:mod:`worst_compare`. It equals a bench run with the check when the runs are deterministic (the scaled run is
+the bench's own task, the unscaled one what the check solves); ``benchmarks/worst_compare.py`` against a real
+run of the same seed shows it.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import sys
+
+STATIC_CAMERA_M = 0.05  # as htd_refine.optim.scale_guard.STATIC_CAMERA_M
+
+
+def dropped(row, gain: float) -> bool:
+    """Whether the check drops the scale of one :mod:`stress_skate_solve` row (every stress clip is under 4 s)."""
+    x, y = row["scaled"], row["unscaled"]
+    moving = row.get("camera_travel_m", 0.0) >= STATIC_CAMERA_M
+    return bool(x["s"] != 1.0 and moving and y["skate"] < (1.0 - gain) * x["skate"])
+
+
+def compose(bench: dict, rows: list, gain: float) -> tuple[dict, list]:
+    """(bench JSON with the check applied, the rows it switched)."""
+    out = copy.deepcopy(bench)
+    by_task = {(r["clip"], r["scene"], r["source"], r["init"]): r for r in rows}
+    switched = []
+    for pc in out["_meta"]["per_clip"]:
+        r = by_task.get((pc["clip"], pc["scene"], pc["camera_source"], pc["init"]))
+        if r is None or not dropped(r, gain):
+            continue
+        m = pc["metrics"]["htd_refine"]
+        m["wa_mpjpe"], m["rte"] = r["unscaled"]["wa"], r["unscaled"]["rte"]
+        info = pc.setdefault("refine", {}).setdefault("htd_refine", {})
+        info["scale"], info["scale_reason"] = 1.0, "dropped: the planted feet slide less without it (composed)"
+        switched.append(r)
+    return out, switched
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--bench", required=True)
+    ap.add_argument("--skate", required=True)
+    ap.add_argument("--gain", type=float, required=True)
+    ap.add_argument("--out", required=True)
+    a = ap.parse_args(argv)
+    with open(a.bench) as f:
+        bench = json.load(f)
+    with open(a.skate) as f:
+        rows = json.load(f)
+    out, switched = compose(bench, rows, a.gain)
+    for r in switched:
+        x, y = r["scaled"], r["unscaled"]
+        print(f"dropped: {r['init']} {r['scene']}/{r['source']} {r['clip']} right {r['right']:.2f} s {x['s']:.2f}: "
+              f"feet {x['skate']:.3f} -> {y['skate']:.3f} m/s, WA x{x['wa'] / r['init_wa']:.2f} -> "
+              f"x{y['wa'] / r['init_wa']:.2f}, RTE x{x['rte'] / r['init_rte']:.2f} -> x{y['rte'] / r['init_rte']:.2f}")
+    with open(a.out, "w") as f:
+        json.dump(out, f)
+    print(f"{len(switched)} scales dropped of {sum(r['scaled']['s'] != 1.0 for r in rows)} applied")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
