@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from htd_refine.optim import RefineConfig, ScaleConfig
+from htd_refine.optim.guard import skate_applies
 from htd_refine.optim.scale_check import AGREED_METHOD, SKATE_MIN_GAIN, check_scale
 from htd_refine.optim.scale_skate import planted_feet_speed, planted_windows
 
@@ -114,21 +115,29 @@ CFG = RefineConfig(progress=False)
 
 def test_moving_camera_drops_a_scale_whose_unscaled_feet_slide_clearly_less(speeds):
     refine, calls = _refine_giving(0.3 * (1.0 - SKATE_MIN_GAIN) * 0.9)
-    res, info = check_scale(_Seq(2.0), object(), None, CFG, _Res(1.2, 0.3), refine)
+    res, info = check_scale(_Seq(2.0), object(), None, CFG, _Res(1.2, 0.3), refine, skate=True)
     assert res.scale == 1.0 and not info["kept"] and len(calls) == 1
     assert info["feet_speed_scaled_mps"] == 0.3
 
 
 def test_moving_camera_keeps_a_scale_when_the_feet_slide_about_the_same(speeds):
     refine, calls = _refine_giving(0.3 * (1.0 - SKATE_MIN_GAIN) * 1.1)
-    res, info = check_scale(_Seq(2.0), object(), None, CFG, _Res(1.2, 0.3), refine)
+    res, info = check_scale(_Seq(2.0), object(), None, CFG, _Res(1.2, 0.3), refine, skate=True)
     assert res.scale == 1.2 and info["kept"] and len(calls) == 1
 
 
-def test_static_camera_long_clip_or_check_off_keep_an_agreed_scale_without_a_second_solve(speeds):
+def test_only_a_short_clip_on_a_moving_camera_is_judged_by_its_feet():
+    off = RefineConfig(progress=False, scale=ScaleConfig(skate_check=False))
+    assert skate_applies(_Seq(2.0), CFG)
+    assert not skate_applies(_Seq(0.01), CFG)  # a tripod: a rescale moves no camera
+    assert not skate_applies(_Seq(2.0, T=150), CFG)  # 5 s: judged as before
+    assert not skate_applies(_Seq(2.0), off)
+
+
+def test_without_the_feet_check_an_agreed_scale_is_kept_without_a_second_solve(speeds):
     refine, calls = _refine_giving(0.0)  # the unscaled solve's feet would be perfectly still
     off = RefineConfig(progress=False, scale=ScaleConfig(skate_check=False))
-    for seq, cfg in ((_Seq(0.01), CFG), (_Seq(2.0, T=150), CFG), (_Seq(2.0), off)):
-        res, info = check_scale(seq, object(), None, cfg, _Res(1.2, 0.3), refine)
+    for skate, cfg in ((False, CFG), (True, off)):
+        res, info = check_scale(_Seq(2.0), object(), None, cfg, _Res(1.2, 0.3), refine, skate=skate)
         assert res.scale == 1.2 and info["kept"] and info["skipped"]
     assert not calls

@@ -46,7 +46,7 @@ from typing import Optional
 
 import numpy as np
 
-from ..conventions import world_to_camera
+from ..conventions import camera_centres, world_to_camera
 from ..sequence import MotionSequence
 from .scale_check import check_scale
 
@@ -62,6 +62,17 @@ TRAVEL_FACTOR = 2.0
 TRAVEL_SLACK_M = 0.5
 POSE_CHANGE_M = 0.2
 STATUSES = ("ok", "retried", "fallback_init")
+
+
+def skate_applies(seq: MotionSequence, config) -> bool:
+    """Whether the post-solve check judges an applied scale by the planted feet (:mod:`.scale_skate`): a clip under
+    ``SCALE_LONG_CLIP_S`` whose camera centre travels ``STATIC_CAMERA_M`` or more, with ``scale.skate_check`` on."""
+    from .scale_guard import SCALE_LONG_CLIP_S, STATIC_CAMERA_M
+
+    if not getattr(config.scale, "skate_check", True) or seq.num_frames / float(seq.fps) >= SCALE_LONG_CLIP_S:
+        return False
+    C = camera_centres(np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64))
+    return float(np.linalg.norm(C - C[:1], axis=-1).max()) >= STATIC_CAMERA_M
 
 
 def _coco_cam(body, seq: MotionSequence):
@@ -196,7 +207,8 @@ def guarded_refine(seq: MotionSequence, body, cues, config, refine):
         return refine(seq, body, cues, base)
     before = figures(seq, body, cues)
     res = refine(seq, body, cues, base)
-    res, scale_check = check_scale(seq, body, cues, base, res, refine)  # a scale must lower the solve's energy
+    # a scale must lower the solve's energy, and on a short moving clip keep the planted feet still
+    res, scale_check = check_scale(seq, body, cues, base, res, refine, skate=skate_applies(seq, base))
     fig, fails = _judge(seq, before, res, body, cues)
     attempts = [_attempt("default", res, fig, fails)]
     if not fails:

@@ -28,8 +28,6 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import numpy as np
-
 #: :attr:`~htd_refine.optim.scale.ScaleResult.method` of a short clip's scale that keypoint size and image motion
 #: agreed on (:mod:`.scale_motion`): kept without this check
 AGREED_METHOD = "keypoint size and motion"
@@ -49,32 +47,20 @@ def solve_energy(res) -> float:
     return float((res.final_before_postproc or {}).get("total", float("nan")))
 
 
-def _skate_applies(seq, base_config) -> bool:
-    """Whether the planted-feet check (:mod:`.scale_skate`) judges this clip's scale: a short clip (under
-    ``SCALE_LONG_CLIP_S``) on a moving camera, with the check on."""
-    if seq is None or not getattr(base_config.scale, "skate_check", True):
-        return False
-    from ..conventions import camera_centres
-    from .scale_guard import SCALE_LONG_CLIP_S, STATIC_CAMERA_M
-
-    if seq.num_frames / float(seq.fps) >= SCALE_LONG_CLIP_S:
-        return False
-    C = camera_centres(np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64))
-    return float(np.linalg.norm(C - C[:1], axis=-1).max()) >= STATIC_CAMERA_M
-
-
-def check_scale(seq, body, cues, base_config, res, refine):
+def check_scale(seq, body, cues, base_config, res, refine, skate: bool = False):
     """``(result, info)``: ``res`` or the refinement without the scale calibration (module docstring).
 
     ``base_config`` is the guard-free configuration ``res`` was made with; ``refine`` is
     :func:`htd_refine.optim.refine.refine` (passed in: it imports the guard, which imports this).
-    ``info`` is None when no scale was applied, else the figures of the checks and the choice.
+    ``skate``: judge the scale by the planted feet too (:func:`htd_refine.optim.guard.skate_applies`: a short
+    clip on a moving camera, with ``skate_check`` on). ``info`` is None when no scale was applied, else the
+    figures of the checks and the choice.
     """
     sc = base_config.scale
     if res.scale == 1.0 or not sc.calibration or not getattr(sc, "energy_check", True):
         return res, None
     agreed = (getattr(res, "scale_info", None) or {}).get("method") == AGREED_METHOD
-    skate = body is not None and _skate_applies(seq, base_config)
+    skate = bool(skate) and body is not None and getattr(sc, "skate_check", True)
     if agreed and not skate:  # two pre-solve cues agreed
         return res, {"scale": float(res.scale), "kept": True, "skipped": "keypoint size and image motion agree"}
     alt = refine(seq, body, cues, replace(base_config, scale=replace(base_config.scale, calibration=False)))
