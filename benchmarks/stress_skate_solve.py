@@ -9,8 +9,8 @@ every stress task (``htd-refine bench --max-frames 45 --offsets 0.3,1.5 --slam-s
 limit: the refinement with the default configuration and with the scale calibration off (``--no-postproc``:
 both without the post-processing, whose contact lock hides part of the slide). Of each: WA-MPJPE / RTE (mm,
 %) and, with no ground truth, the planted feet's robust world speed (``skate``, m/s;
-:func:`stress_plausibility.foot_terms`: a toe or heel within 3 cm of the lowest of the four, heights
-relative to the pelvis, planted over a 4-frame window) and the spread of their world height (``h``, m).
+:func:`htd_refine.optim.scale_skate.planted_feet_speed`: a toe or heel within 3 cm of the lowest of the four,
+heights relative to the pelvis, planted over a 4-frame window) and the spread of their world height (``h``, m).
 The summary counts how often the lower skate picks the run with the lower WA-MPJPE, and what keeping the
 lower-skate run does to the clips over a limit among these tasks. A diagnosis tool: it does not change what
 ``refine`` does.
@@ -27,17 +27,19 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scale_candidates import finish, stress_cases, stress_config, stress_pools, wa_rte  # noqa: E402
-from stress_plausibility import foot_terms, height_spread, robust_speed, skate_cost  # noqa: E402
+from stress_plausibility import foot_terms, height_spread  # noqa: E402
 
 
 def refined_physics(seq, body) -> dict:
-    """Planted-feet world speed (m/s, robust mean) and height spread (m) of a refined sequence."""
+    """Planted-feet world speed (m/s, :func:`htd_refine.optim.scale_skate.planted_feet_speed`, what the post-solve
+    check compares) and the planted feet's height spread (m) of a refined sequence."""
     from htd_refine.bench.methods import fk
+    from htd_refine.optim.scale_skate import planted_feet_speed
 
     joints, feet = fk(body, seq)
     C0 = np.zeros(3)
-    dp, dl, w, pc0, rel, stance = foot_terms(joints, feet, C0)
-    return {"skate": float(robust_speed(skate_cost(1.0, dp, dl, w, float(seq.fps)))[0]),
+    _, _, w, pc0, rel, stance = foot_terms(joints, feet, C0)
+    return {"skate": planted_feet_speed(joints[:, 0], feet, float(seq.fps)),
             "h": height_spread(1.0, pc0, rel, stance, C0), "planted_windows": float(w.sum())}
 
 
