@@ -193,20 +193,34 @@ def summary(rows) -> str:
         err = {k: np.median([abs(np.log(r[k] / r["right"])) for r in sel]) for k in ("s", "s_fs", "s_cue")}
         sc = [r for r in sel if r["s"] != 1.0]
         nearer = [abs(np.log(r["s"] / r["right"])) < abs(np.log(r["right"])) for r in sc]
-        picks = {k: sum((r[f"{k}_applied"] < r[f"{k}_one"]) == n for r, n in zip(sc, nearer)) for k in ("skate", "cue")}
+        picks = {k: sum((r[f"{k}_applied"] < r[f"{k}_one"]) == n for r, n in zip(sc, nearer))
+                 for k in ("skate", "cue", "h")}
+        off = [r for r in sel if abs(np.log(r["right"])) > 0.1]
+        right = {k: sum(r[f"{k}_right"] < r[f"{k}_one"] for r in off) for k in ("skate", "cue", "h")}
         lines.append(f"{name}: {len(sel)} tasks; median |log| error to the right scale: applied {err['s']:.3f}, s_fs "
                      f"{err['s_fs']:.3f}, s_cue {err['s_cue']:.3f}; of {len(sc)} with a scale (applied nearer in "
-                     f"{sum(nearer)}), the lower skate picks the nearer of (applied, 1) in {picks['skate']}, the lower "
-                     f"cue misfit in {picks['cue']}")
+                     f"{sum(nearer)}), the lower skate / cue misfit / height spread picks the nearer of (applied, 1) "
+                     f"in {picks['skate']} / {picks['cue']} / {picks['h']}; of {len(off)} with a layout >= 10 % off, "
+                     f"the right scale scores better than 1 in {right['skate']} / {right['cue']} / {right['h']}")
     return "\n".join(lines)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--from", dest="src", required=True, help="bench JSON of the same seed (per-clip ratios)")
+    ap.add_argument("--from", dest="src", help="bench JSON of the same seed (per-clip ratios)")
     ap.add_argument("--json")
+    ap.add_argument("--summary", nargs="+", help="only the summary of these JSONs (of --json), pooled")
     a = ap.parse_args(argv)
+    if a.summary:
+        rows = []
+        for path in a.summary:
+            with open(path) as f:
+                rows += json.load(f)
+        print(summary(rows))
+        return 0
+    if not a.src:
+        ap.error("--from is required")
     import torch
 
     torch.set_num_threads(1)
