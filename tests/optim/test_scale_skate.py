@@ -118,6 +118,7 @@ def test_moving_camera_drops_a_scale_whose_unscaled_feet_slide_clearly_less(spee
     res, info = check_scale(_Seq(2.0), object(), None, CFG, _Res(1.2, 0.3), refine, skate=True)
     assert res.scale == 1.0 and not info["kept"] and len(calls) == 1
     assert info["feet_speed_scaled_mps"] == 0.3
+    assert "planted feet" in res.scale_info["reason"]  # the report says why the scale is gone
 
 
 def test_moving_camera_keeps_a_scale_when_the_feet_slide_about_the_same(speeds):

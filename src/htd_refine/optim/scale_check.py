@@ -77,6 +77,10 @@ def check_scale(seq, body, cues, base_config, res, refine, skate: bool = False):
         # the unscaled world keeps its planted feet clearly stiller: the scale moved the camera's translation off
         keep = not (v_s == v_s and v_1 == v_1 and v_1 < (1.0 - SKATE_MIN_GAIN) * v_s)
         info.update(feet_speed_scaled_mps=v_s, feet_speed_unscaled_mps=v_1, skate_min_gain=SKATE_MIN_GAIN)
+        if not keep:  # the report says why the calibrated scale is gone
+            alt.scale_info = {**(getattr(alt, "scale_info", None) or {}), "reason": (
+                f"dropped after the solve: x{float(res.scale):.3f} made the planted feet slide at {v_s:.3f} m/s, "
+                f"{v_1:.3f} m/s without it (scale_check.SKATE_MIN_GAIN)")}
     info["kept"] = bool(keep)
     return (res if keep else alt), info
 
