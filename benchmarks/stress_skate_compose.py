@@ -1,6 +1,7 @@
 """The stress bench with the planted-feet scale check, composed from runs already made (issue 25, seventh pass).
 
-    python benchmarks/stress_skate_compose.py --bench main_s0.json --skate sk0.json --gain 0.03 --out composed_s0.json
+    python benchmarks/stress_skate_compose.py --bench main_s0.json --skate sk0.json --gain 0.25 --out composed_s0.json
+    python benchmarks/stress_skate_compose.py --skate sk0.json sk1.json ... --sweep 0,0.1,0.15,0.25,0.3
 
 ``--bench``: a stress bench JSON made without the check (``htd-refine bench ... --max-frames 45 --offsets 0.3,1.5
 --slam-scales 0.5,2 --json``); ``--skate``: :mod:`stress_skate_solve`'s JSON of the same seed (each task with a
@@ -46,16 +47,48 @@ def compose(bench: dict, rows: list, gain: float) -> tuple[dict, list]:
     return out, switched
 
 
+def sweep(rows: list, gains) -> str:
+    """Per threshold: the runs the check switches (moving cameras) and, for contrast, what the same rule would do
+    about static cameras; better / worse by WA-MPJPE, and the clips over a limit among the tasks before -> after."""
+    from htd_refine.bench.worst import LIMITS
+
+    def over(r, run):
+        return r[run]["wa"] > LIMITS["wa_mpjpe"] * r["init_wa"] or r[run]["rte"] > LIMITS["rte"] * r["init_rte"]
+
+    lines = []
+    for g in gains:
+        for cams, moving in (("moving", True), ("static", False)):
+            sel = [r for r in rows if r["scaled"]["s"] != 1.0
+                   and (r.get("camera_travel_m", 0.0) >= STATIC_CAMERA_M) == moving]
+            sw = [r for r in sel if r["unscaled"]["skate"] < (1.0 - g) * r["scaled"]["skate"]]
+            better = sum(r["unscaled"]["wa"] < r["scaled"]["wa"] for r in sw)
+            o0 = sum(over(r, "scaled") for r in sel)
+            o1 = o0 - sum(over(r, "scaled") for r in sw) + sum(over(r, "unscaled") for r in sw)
+            lines.append(f"gain {g:.2f} {cams}: {len(sel)} tasks with a scale, {len(sw)} switched ({better} better, "
+                         f"{len(sw) - better} worse), over a limit {o0} -> {o1}")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--bench", required=True)
-    ap.add_argument("--skate", required=True)
-    ap.add_argument("--gain", type=float, required=True)
-    ap.add_argument("--out", required=True)
+    ap.add_argument("--bench")
+    ap.add_argument("--skate", nargs="+", required=True)
+    ap.add_argument("--gain", type=float)
+    ap.add_argument("--out")
+    ap.add_argument("--sweep", help="comma-separated gains: print what each does over all --skate JSONs, and stop")
     a = ap.parse_args(argv)
+    if a.sweep:
+        rows = []
+        for path in a.skate:
+            with open(path) as f:
+                rows += json.load(f)
+        print(sweep(rows, [float(g) for g in a.sweep.split(",")]))
+        return 0
+    if not (a.bench and a.out and a.gain is not None) or len(a.skate) != 1:
+        ap.error("--bench, one --skate, --gain and --out are needed (or --sweep)")
     with open(a.bench) as f:
         bench = json.load(f)
-    with open(a.skate) as f:
+    with open(a.skate[0]) as f:
         rows = json.load(f)
     out, switched = compose(bench, rows, a.gain)
     for r in switched:
