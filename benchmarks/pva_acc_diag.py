@@ -53,14 +53,18 @@ def signals(raw, X, cam, seq, fps) -> dict:
 
 
 def rule_cues(rule: str, raw, X, cam, seq, fps, sig):
-    """The cues one acc-weight rule gives: "adaptive" (the default gate), "off" (none), "incons:C" (adaptive x
+    """The cues one acc-weight rule gives: a gate's name (htd_refine.cues.gate), "calibrated-acc" ("calibrated" on
+    ``acc_conf`` only), "adaptive" (round 4's gate), "off" (none), "incons:C" (adaptive x
     a per joint-frame 1/(1 + (incons/C)²)), "pow:P" (adaptive's acc weight to the power P for a smooth init)."""
     from htd_refine.cues.gate import gate_cues
 
     if rule == "off":
         return raw
-    if rule in ("consistent", "camera", "full-share", "all"):  # a gate of htd_refine.cues.gate as it is
+    if rule in ("consistent", "calibrated", "camera", "full-share", "all"):  # a gate of htd_refine.cues.gate as it is
         return gate_cues(raw, rule, X, *cam, fps, kp2d=seq.kp2d, kp2d_conf=seq.kp2d_conf, K=seq.K)
+    if rule == "calibrated-acc":  # round 6's error model on the acceleration cue only (vel_conf as "consistent")
+        c = gate_cues(raw, "calibrated", X, *cam, fps, kp2d=seq.kp2d, kp2d_conf=seq.kp2d_conf, K=seq.K)
+        return c.replace(vel_conf=raw.vel_conf)
     base = gate_cues(raw, "adaptive", X, *cam, fps, kp2d=seq.kp2d, kp2d_conf=seq.kp2d_conf, K=seq.K)
     name, _, par = rule.partition(":")
     if name == "adaptive":

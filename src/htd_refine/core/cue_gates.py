@@ -7,7 +7,7 @@ gate does is :func:`htd_refine.cues.gate.gate_cues` (docs/pva.md).
 from __future__ import annotations
 
 #: the gates a user can choose, in the order the help lists them
-CUE_GATES = ("off", "camera", "full-share", "adaptive", "consistent", "all")
+CUE_GATES = ("off", "camera", "full-share", "adaptive", "consistent", "calibrated", "all")
 
 #: the default since round 5 of issue 27: "adaptive" with each joint-frame's acceleration weight lowered where
 #: the cue's acceleration disagrees with the change of its own velocity

@@ -202,7 +202,9 @@ def gate_cues(cues, gate: str, joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c:
     :data:`NEGLIGIBLE_CUT` of 1 taken as 1; "consistent" (the default, round 5): "adaptive" with a band
     (:func:`_band_gate`) instead of the step at :data:`ROUGH_INIT`, and ``acc_conf``
     per joint-frame times :func:`~htd_refine.cues.acc_trust.consistency_weight` (the cue's acceleration against
-    the change of its own velocity), none where its sequence mean is within :data:`NEGLIGIBLE_CUT` of 1; a
+    the change of its own velocity), none where its sequence mean is within :data:`NEGLIGIBLE_CUT` of 1;
+    "calibrated" (round 6): as "consistent", with ``vel_conf`` and ``acc_conf`` times the fitted error model's
+    inverse-variance weights (:mod:`htd_refine.cues.error_model`) instead of the consistency weight; a
     camera-aware model (``camera_aware``) left alone; "all": "camera" and both confidences times
     :func:`keypoint_gate` (needs ``kp2d`` (T,17,2) px, ``K``). ``joints_cam`` (T,17,3) m: the init's joints in
     the camera ``R_w2c`` (T,3,3), ``t_w2c`` (T,3) m the optimiser refines with."""
@@ -210,29 +212,54 @@ def gate_cues(cues, gate: str, joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c:
         return cues
     g, info = keypoint_gate(kp2d, kp2d_conf, K, joints_cam, cues.vel, fps) if gate == "all" else (1.0, {})
     g_acc = 1.0
+    per_joint_frame = gate in ("consistent", "calibrated")
     if not camera_aware:  # a camera-frame model guesses the camera's share of the acceleration
         full = gate == "full-share"
-        if gate in ("adaptive", "consistent"):  # round 2's gate for a smooth init, the tolerant one for a rough one
+        if gate in ("adaptive", "consistent", "calibrated"):  # round 2's gate, smooth init; the tolerant one, rough
             r = init_roughness(joints_cam, R_w2c, t_w2c, fps)
             info = {**info, "init_roughness": r}
             full = r <= ROUGH_INIT
         g_acc, ia = camera_share_gate(joints_cam, R_w2c, t_w2c, fps, acc_cue=None if full else cues.acc)
-        if gate == "consistent" and ROUGH_INIT < r < ROUGH_BAND_END:
+        if per_joint_frame and ROUGH_INIT < r < ROUGH_BAND_END:
             g_acc, ia = _band_gate(g_acc, ia, r, camera_share_gate(joints_cam, R_w2c, t_w2c, fps)[0])
-        if gate in ("adaptive", "consistent") and g_acc >= 1.0 - NEGLIGIBLE_CUT:
+        if gate in ("adaptive", "consistent", "calibrated") and g_acc >= 1.0 - NEGLIGIBLE_CUT:
             g_acc = ia["acc_gate"] = 1.0
         info = {**info, **ia}
     out = apply_gate(cues, g, info, g_acc)
-    if gate == "consistent" and not camera_aware and cues.vel is not None and cues.acc is not None:
+    if per_joint_frame and not camera_aware and cues.vel is not None and cues.acc is not None:
+        out = _joint_frame_weights(out, gate, cues, joints_cam, R_w2c, t_w2c, fps, kp2d_conf, info)
+    return out
+
+
+def _times(conf, w: np.ndarray) -> np.ndarray:
+    """``conf`` (None = ones) times the weight ``w`` (T,J), float32."""
+    c = np.ones(w.shape, np.float32) if conf is None else np.asarray(conf, np.float32)
+    return (c * w).astype(np.float32)
+
+
+def _joint_frame_weights(out, gate: str, cues, joints_cam, R_w2c, t_w2c, fps: float, kp2d_conf, info: dict):
+    """``out`` with the per joint-frame weights of ``gate``: "consistent", ``acc_conf`` times
+    :func:`~htd_refine.cues.acc_trust.consistency_weight` (round 5); "calibrated", ``vel_conf`` and ``acc_conf``
+    times :func:`~htd_refine.cues.error_model.error_weights` of the fitted error model (round 6). A weight whose
+    sequence mean is within :data:`NEGLIGIBLE_CUT` of 1 is left out (as the camera gate's snap: the real demos'
+    cues stay bit-identical)."""
+    f = cues.fps or fps
+    if gate == "consistent":
         from .acc_trust import consistency_weight
 
-        w = consistency_weight(cues.vel, cues.acc, cues.fps or fps)
-        info = {**info, "acc_consistency_mean": float(w.mean())}
-        if w.mean() >= 1.0 - NEGLIGIBLE_CUT:  # as the camera gate's snap: the real demos' cues stay bit-identical
-            return out.replace(meta={**out.meta, "gate": info})
-        ac = np.ones(w.shape, np.float32) if out.acc_conf is None else np.asarray(out.acc_conf, np.float32)
-        out = out.replace(acc_conf=(ac * w).astype(np.float32), meta={**out.meta, "gate": info})
-    return out
+        ws = {"acc": consistency_weight(cues.vel, cues.acc, f)}
+        info = {**info, "acc_consistency_mean": float(ws["acc"].mean())}
+    else:
+        from .acc_trust import INCONS_FREE
+        from .error_model import error_features, error_weights, shipped_params
+
+        p = shipped_params()
+        feats = error_features(cues.vel, cues.acc, f, joints_cam, R_w2c, t_w2c, kp2d_conf)
+        ws = {k: error_weights(feats[k], p[k], INCONS_FREE) for k in ("vel", "acc")}
+        info = {**info, **{f"{k}_error_weight_mean": float(w.mean()) for k, w in ws.items()}}
+    rep = {f"{k}_conf": _times(getattr(out, f"{k}_conf"), w) for k, w in ws.items()
+           if w.mean() < 1.0 - NEGLIGIBLE_CUT}
+    return out.replace(**rep, meta={**out.meta, "gate": info})
 
 
 __all__ = ["keypoint_gate", "camera_share_gate", "carried_share", "apply_gate", "gate_cues", "image_velocity",
