@@ -17,7 +17,6 @@ with |e| of the calibrated weight against round 5's consistency weight.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import shlex
@@ -72,9 +71,9 @@ def collect(pool, regimes, draws: int, seed: int) -> dict:
 def held_summary(data: dict, params: dict, regimes) -> dict:
     """Calibration figures (``pva_calibration.calibration``) of the calibrated Student-t scale on ``data``, pooled
     and per regime, plus the rank correlations of each weight with the joint-frame's error norm."""
+    import pva_calibration as pc
     from scipy.stats import spearmanr
 
-    import pva_calibration as pc
     from htd_refine.cues.error_model import TERMS, scale
 
     res = {}
