@@ -51,7 +51,7 @@ def error_features(vel, acc, fps: float, joints_cam, R_w2c, t_w2c, kp_conf=None)
     ``R_w2c`` (T,3,3), ``t_w2c`` (T,3) m, keypoint confidences ``kp_conf`` (T,J) or None (= 1)."""
     from .acc_trust import vel_acc_inconsistency
     from .features import camera_induced_dynamics
-    from .gate import init_roughness
+    from .roughness import init_roughness
 
     V, A = np.nan_to_num(np.asarray(vel, np.float64)), np.nan_to_num(np.asarray(acc, np.float64))
     X, R, t = (np.asarray(a, np.float64) for a in (joints_cam, R_w2c, t_w2c))

@@ -24,6 +24,8 @@ from typing import Optional
 
 import numpy as np
 
+from .roughness import init_roughness  # noqa: F401 (gate_cues reads it; re-exported)
+
 #: Temporal low-pass (Gaussian σ, frames at the input rate) of both residuals.
 SMOOTH_FRAMES = 2.0
 #: Keypoints below this confidence (in either frame of a difference) do not vote.
@@ -147,25 +149,6 @@ def _band_gate(g_tolerant: float, info: dict, r: float, g_full: float) -> tuple[
     lam = (r - ROUGH_INIT) / (ROUGH_BAND_END - ROUGH_INIT)
     g = float(np.clip(g_full ** (1.0 - lam) * g_tolerant**lam, MIN_GATE, 1.0))
     return g, {**info, "acc_gate": g, "band": lam}
-
-
-def init_roughness(joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray, fps: float) -> float:
-    """m/s² RMS per joint vector of the init's high-passed acceleration (second difference minus its Gaussian
-    low-pass, σ = 2 frames), the smaller of camera space and world space (so the camera's own shake, which leaks
-    into one or the other, does not count)."""
-    from ..core.gauss import gaussian_filter1d_nearest  # scipy.ndimage's, bit for bit, without its import (issue 22)
-
-    X, R, t = (np.asarray(a, np.float64) for a in (joints_cam, R_w2c, t_w2c))
-    if len(X) < 5:
-        return 0.0
-    Jw = np.einsum("tji,tnj->tni", R, X - t[:, None])
-
-    def hp(x):
-        a = (x[2:] - 2 * x[1:-1] + x[:-2]) * fps**2
-        r = a - gaussian_filter1d_nearest(a, 2.0, axis=0)
-        return float(np.sqrt(np.mean(np.sum(r**2, -1))))
-
-    return min(hp(X), hp(Jw))
 
 
 def carried_share(acc_cue: np.ndarray, a_cam: np.ndarray) -> float:
