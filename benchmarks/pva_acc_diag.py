@@ -242,6 +242,38 @@ def table(out: dict) -> None:
               + ", ".join(f"{reg} {100 * x:.0f} %" for reg, x in gv) + "; held out orbit / trained: " + ", ".join(held))
 
 
+def _seed_means(rr, m, k) -> list:
+    """The per-seed means of rule ``m``'s metric ``k`` over the rows ``rr`` of one cell."""
+    return [float(np.mean([r[m][k] for r in rr if r["seed"] == s])) for s in sorted({r["seed"] for r in rr})]
+
+
+def noise_checks(out: dict, base: str) -> None:
+    """Per rule, "beyond seed noise" (pva_camera_regimes.py's rule: the noise of a cell is the largest spread of its
+    per-seed means among the rows compared): full <= kp only, and no cell worse than rule ``base``."""
+    rows, rules = out["rows"], out["rules"]
+    cells = {}
+    for r in rows:
+        cells.setdefault((r["init"], r["regime"]), []).append(r)
+
+    def beyond(rr, a, b, k):  # b's seed mean above a's by more than the seed noise: (excess, noise)
+        sa, sb = _seed_means(rr, a, k), _seed_means(rr, b, k)
+        noise = max(max(sa) - min(sa), max(sb) - min(sb))
+        return float(np.mean(sb) - np.mean(sa)), noise
+
+    for u in rules:
+        for k in ("mpjae", "fs"):
+            vs_kp = [(c, *beyond(rr, "kp", u, k)) for c, rr in cells.items()]
+            bad = [f"{c[0]}/{c[1]} {x:+.2f} (noise {n:.2f})" for c, x, n in vs_kp if x > n]
+            print(f"- {u} {k}: above kp only beyond seed noise in {len(bad)}/{len(cells)} cells"
+                  + (": " + "; ".join(bad) if bad else ""))
+            if u != base and base in rules:
+                vs_b = [(c, *beyond(rr, base, u, k)) for c, rr in cells.items()]
+                worse = [f"{c[0]}/{c[1]} {x:+.3f} (noise {n:.3f})" for c, x, n in vs_b if x > n]
+                above = sum(x > 0 for _, x, _ in vs_b)
+                print(f"  vs {base}: above it in {above}/{len(cells)} cells, beyond seed noise in {len(worse)}"
+                      + (": " + "; ".join(worse) if worse else ""))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--mocap", default="../shared/data/mocap")
@@ -257,6 +289,7 @@ def main(argv=None) -> int:
     ap.add_argument("--weights-only", action="store_true", help="no refinement: each task's mean consistency weight")
     ap.add_argument("--dump", default=None, help="a folder: per task, the per joint-frame signals (npz)")
     ap.add_argument("--table", nargs="+", default=None, help="no runs: the table of earlier --json outputs")
+    ap.add_argument("--base", default="consistent", help="with --table: the rule the others are checked against")
     args = ap.parse_args(argv)
     if args.table:
         out = {"rows": [], "rules": None}
@@ -266,6 +299,7 @@ def main(argv=None) -> int:
             out["rows"] += d["rows"]
             out["rules"] = d["rules"]
         table(out)
+        noise_checks(out, args.base)
         return 0
     out = run(args)
     if args.weights_only:

@@ -120,8 +120,8 @@ def main() -> None:
                 ),
                 args.repeats,
             )
-            for gate in ("consistent", "adaptive", "camera"):  # consistent: the default since round 5 of issue 27
-                t_gate = _time(lambda g=gate: gate_cues(cues, g, init, R, tc, 30.0), args.repeats)
+            for gate in ("consistent", "calibrated", "adaptive", "camera"):  # consistent: the default since round 5
+                t_gate = _time(lambda g=gate: gate_cues(cues, g, init, R, tc, 30.0, kp2d_conf=conf), args.repeats)
                 rows.append((f"  + {gate} gate", 0, f"1x{L}", t + t_gate, L / (t + t_gate)))
 
         sizes = [("tiny", args.image_frames)] + ([] if args.skip_vitl else [("vit-l", args.vitl_frames)])

@@ -93,3 +93,24 @@ def test_calibrated_gate_weights_both_cues_and_keeps_a_clean_cue_bit_identical()
     assert np.allclose(c.acc_conf[1:-1], error_weights(f["acc"], p["acc"], 2.0)[1:-1])  # edges: no cue there
     alone = gate_cues(Cues(fps=FPS, vel=V, acc=bad), "calibrated", X, I3, t0, FPS, camera_aware=True)
     assert alone.acc_conf is None and alone.vel_conf is None
+
+
+def test_calibrated_gate_leaves_the_real_gvhmr_demo_cues_bit_identical():
+    """The real demos' cues are clean (mean weights 0.99+): the snap keeps them exactly as "consistent" gives them,
+    so `refine --cue-gate calibrated` on them is today's output."""
+    from htd_refine.data import data_dir, missing_message
+
+    demo = data_dir() / "hmr_outputs" / "gvhmr_demo1" / "hmr4d_results.pt"
+    if not demo.is_file():
+        pytest.skip(missing_message("real GVHMR output gvhmr_demo1"))
+    from htd_refine.cues.predict import predict_cues
+    from htd_refine.io.readers import read_input
+    from htd_refine.optim.camera import policy_camera
+
+    seq = read_input(demo)
+    cam = policy_camera(seq, "auto")
+    a, b = (predict_cues(seq, camera=cam, gate=g) for g in ("consistent", "calibrated"))
+    info = b.meta["gate"]
+    assert 0.98 <= info["acc_error_weight_mean"] < 1.0 and 0.98 <= info["vel_error_weight_mean"] < 1.0
+    assert b.vel_conf is None and b.acc_conf is None and a.acc_conf is None
+    assert np.array_equal(a.vel, b.vel) and np.array_equal(a.acc, b.acc)

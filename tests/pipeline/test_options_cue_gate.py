@@ -20,6 +20,7 @@ def test_cue_gate_default_adaptive_and_passed_through():
     assert options_from_cli(_parse("--cue-gate", "camera")).cues.gate == "camera"
     assert options_from_cli(_parse("--cue-gate", "off")).cues.gate == "off"
     assert options_from_cli(_parse("--cue-gate", "full-share")).cues.gate == "full-share"
+    assert options_from_cli(_parse("--cue-gate", "calibrated")).cues.gate == "calibrated"
     assert options_from_cli({}).cues.gate == "consistent"  # a batch item without the key: the default too
     with pytest.raises(SystemExit):
         _parse("--cue-gate", "sometimes")
@@ -31,7 +32,7 @@ def test_predict_cues_refuses_an_unknown_gate_before_any_work():
     from htd_refine.cues.predict import GATES, predict_cues
     from tests.helpers.walks import shaky_walk
 
-    assert GATES == ("off", "camera", "full-share", "adaptive", "consistent", "all")
+    assert GATES == ("off", "camera", "full-share", "adaptive", "consistent", "calibrated", "all")
     seq = shaky_walk(T=40)
     seq = seq.replace(kp2d=np.zeros((40, 17, 2), np.float32), kp2d_conf=np.ones((40, 17), np.float32))
     with pytest.raises(ValueError, match="gate must be one of"):
