@@ -65,8 +65,18 @@ def rule_cues(rule: str, raw, X, cam, seq, fps, sig):
     if rule == "calibrated-acc":  # round 6's error model on the acceleration cue only (vel_conf as "consistent")
         c = gate_cues(raw, "calibrated", X, *cam, fps, kp2d=seq.kp2d, kp2d_conf=seq.kp2d_conf, K=seq.K)
         return c.replace(vel_conf=raw.vel_conf)
-    base = gate_cues(raw, "adaptive", X, *cam, fps, kp2d=seq.kp2d, kp2d_conf=seq.kp2d_conf, K=seq.K)
     name, _, par = rule.partition(":")
+    if name == "calibrated-no":  # the ablation of one error-model term (its k set to 0), e.g. "calibrated-no:mag"
+        import htd_refine.cues.error_model as em
+
+        keep = em.shipped_params
+        p = keep()
+        em.shipped_params = lambda: {k: {**v, "k": {**v["k"], par: 0.0}} for k, v in p.items()}
+        try:
+            return gate_cues(raw, "calibrated", X, *cam, fps, kp2d=seq.kp2d, kp2d_conf=seq.kp2d_conf, K=seq.K)
+        finally:
+            em.shipped_params = keep
+    base = gate_cues(raw, "adaptive", X, *cam, fps, kp2d=seq.kp2d, kp2d_conf=seq.kp2d_conf, K=seq.K)
     if name == "adaptive":
         return base
     ac = np.ones((raw.num_frames, 17), np.float32) if base.acc_conf is None else np.asarray(base.acc_conf)
