@@ -307,7 +307,7 @@ def main(argv=None) -> int:
             with open(p) as f:
                 d = json.load(f)
             out["rows"] += d["rows"]
-            out["rules"] = d["rules"]
+            out["rules"] = [u for u in (out["rules"] or d["rules"]) if u in d["rules"]]  # the rules every file has
         table(out)
         noise_checks(out, args.base)
         return 0
