@@ -86,6 +86,9 @@ def held_summary(data: dict, params: dict, regimes) -> dict:
         reg3 = np.repeat(d["regime"], 3)
         r["by_regime"] = {g: pc.calibration(flat_e[reg3 == g], flat_s[reg3 == g], p["nu"])["coverage"]
                           for g in regimes if (reg3 == g).any()}
+        ini3 = np.repeat(d["init"], 3)
+        r["by_init"] = {g: pc.calibration(flat_e[ini3 == g], flat_s[ini3 == g], p["nu"])["coverage"]
+                        for g in sorted(set(d["init"].tolist()))}
         en = np.linalg.norm(d["err"], axis=-1)
         r["spearman_norm"] = {"calibrated_scale": float(spearmanr(s, en).statistic),
                               "consistency_weight": float(spearmanr(-d["cons"], en).statistic)}
@@ -154,6 +157,8 @@ def main(argv=None) -> int:
     fit_res = held_summary(fit_data, params, TRAIN_REGIMES)
     pc.print_summary(res, "held out: CMU 131, every regime (orbit included)")
     for k in ("vel", "acc"):
+        print(f"{k} by init, held out: " + "; ".join(f"{g} 0.50->{c[0.5]:.3f} 0.90->{c[0.9]:.3f}"
+                                                    for g, c in res[k]["by_init"].items()))
         print(f"{k}: Spearman with the error norm, held out: {res[k]['spearman_norm']}; on the fit data: "
               f"{fit_res[k]['spearman_norm']}; fit-data coverage at 0.5/0.9: {fit_res[k]['coverage'][0.5]:.3f}/"
               f"{fit_res[k]['coverage'][0.9]:.3f}")
