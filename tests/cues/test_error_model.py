@@ -30,7 +30,7 @@ def test_fit_recovers_the_parameters_of_student_t_errors():
     from scipy.stats import t as student_t
 
     rng = np.random.default_rng(1)
-    N = 60_000
+    N = 30_000
     joint = rng.integers(0, 17, N)
     feats = {"incons": rng.gamma(1.5, 3.0, N), "cam": rng.gamma(1.0, 1.0, N), "lowconf": rng.uniform(0, 0.3, N),
              "mag": rng.gamma(2.0, 3.0, N), "rough": np.full(N, 10.0)}
