@@ -57,9 +57,9 @@ def test_streamed_window_gets_the_offline_gated_confidences(gate):
 
 
 def test_stream_default_gate_is_the_offline_default():
-    """``refine --stream`` and the library's StreamingRefiner default to the offline default gate ("consistent")."""
+    """``refine --stream`` and the library's StreamingRefiner default to the offline default gate ("calibrated")."""
     import inspect
 
     from htd_refine.pipeline.options import CueOptions
 
-    assert inspect.signature(StreamingRefiner).parameters["cue_gate"].default == CueOptions().gate == "consistent"
+    assert inspect.signature(StreamingRefiner).parameters["cue_gate"].default == CueOptions().gate == "calibrated"

@@ -1,4 +1,4 @@
-"""Issue 27: ``refine --cue-gate`` reaches the cue options (default consistent) and a bad value is refused (fast)."""
+"""Issue 27: ``refine --cue-gate`` reaches the cue options (default calibrated) and a bad value is refused (fast)."""
 from __future__ import annotations
 
 import argparse
@@ -15,13 +15,13 @@ def _parse(*argv):
     return vars(p.parse_args(["in.npz", "-o", "out.npz", *argv]))
 
 
-def test_cue_gate_default_adaptive_and_passed_through():
-    assert options_from_cli(_parse()).cues.gate == "consistent"
+def test_cue_gate_default_and_passed_through():
+    assert options_from_cli(_parse()).cues.gate == "calibrated"
     assert options_from_cli(_parse("--cue-gate", "camera")).cues.gate == "camera"
     assert options_from_cli(_parse("--cue-gate", "off")).cues.gate == "off"
     assert options_from_cli(_parse("--cue-gate", "full-share")).cues.gate == "full-share"
     assert options_from_cli(_parse("--cue-gate", "calibrated")).cues.gate == "calibrated"
-    assert options_from_cli({}).cues.gate == "consistent"  # a batch item without the key: the default too
+    assert options_from_cli({}).cues.gate == "calibrated"  # a batch item without the key: the default too
     with pytest.raises(SystemExit):
         _parse("--cue-gate", "sometimes")
 

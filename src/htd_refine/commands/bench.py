@@ -128,7 +128,7 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
         "--cue-gate",
         choices=CUE_GATES,
         default=DEFAULT_CUE_GATE,
-        help="gates on the PVA-Net cues for --cues pva, as refine --cue-gate (default consistent)",
+        help="gates on the PVA-Net cues for --cues pva, as refine --cue-gate (default calibrated)",
     )
     parser.add_argument(
         "--quick",

@@ -178,7 +178,9 @@ def add_arguments(p) -> None:
     from ..core.cue_gates import CUE_GATES, DEFAULT_CUE_GATE
 
     p.add_argument("--cue-gate", choices=CUE_GATES, default=DEFAULT_CUE_GATE,
-                   help="gates on PVA-Net's vel/acc weights (docs/pva.md): consistent (default) = adaptive and "
+                   help="gates on PVA-Net's vel/acc weights (docs/pva.md): calibrated (default) = consistent's "
+                        "camera part times the weights of the cues' error model, fitted and calibrated on clips the "
+                        "benchmark never uses; consistent = adaptive and "
                         "each joint-frame's acceleration weight lowered where it disagrees with the change of the "
                         "cue's own velocity; adaptive = "
                         "full-share for a smooth init (high-passed acceleration <= 50 m/s^2), camera for a rough one, "

@@ -9,6 +9,6 @@ from __future__ import annotations
 #: the gates a user can choose, in the order the help lists them
 CUE_GATES = ("off", "camera", "full-share", "adaptive", "consistent", "calibrated", "all")
 
-#: the default since round 5 of issue 27: "adaptive" with each joint-frame's acceleration weight lowered where
-#: the cue's acceleration disagrees with the change of its own velocity
-DEFAULT_CUE_GATE = "consistent"
+#: the default since round 6 of issue 27: "consistent"'s camera part (round 5) times the fitted error model's
+#: inverse-variance weights on both cues (:mod:`htd_refine.cues.error_model`, calibrated on held-out clips)
+DEFAULT_CUE_GATE = "calibrated"

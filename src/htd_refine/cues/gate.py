@@ -182,12 +182,12 @@ def gate_cues(cues, gate: str, joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c:
     "off" (unchanged); "camera" / "full-share": a camera-frame model's ``acc_conf`` times
     :func:`camera_share_gate` (with / without the share its cue carries); "adaptive": "full-share" for an init
     whose :func:`init_roughness` is at most :data:`ROUGH_INIT`, else "camera", a weight within
-    :data:`NEGLIGIBLE_CUT` of 1 taken as 1; "consistent" (the default, round 5): "adaptive" with a band
+    :data:`NEGLIGIBLE_CUT` of 1 taken as 1; "consistent" (round 5): "adaptive" with a band
     (:func:`_band_gate`) instead of the step at :data:`ROUGH_INIT`, and ``acc_conf``
     per joint-frame times :func:`~htd_refine.cues.acc_trust.consistency_weight` (the cue's acceleration against
     the change of its own velocity), none where its sequence mean is within :data:`NEGLIGIBLE_CUT` of 1;
-    "calibrated" (round 6): as "consistent", with ``vel_conf`` and ``acc_conf`` times the fitted error model's
-    inverse-variance weights (:mod:`htd_refine.cues.error_model`) instead of the consistency weight; a
+    "calibrated" (the default, round 6): as "consistent", with ``vel_conf`` and ``acc_conf`` times the fitted
+    error model's inverse-variance weights (:mod:`htd_refine.cues.error_model`) instead of the consistency weight; a
     camera-aware model (``camera_aware``) left alone; "all": "camera" and both confidences times
     :func:`keypoint_gate` (needs ``kp2d`` (T,17,2) px, ``K``). ``joints_cam`` (T,17,3) m: the init's joints in
     the camera ``R_w2c`` (T,3,3), ``t_w2c`` (T,3) m the optimiser refines with."""

@@ -127,7 +127,7 @@ class StreamingRefiner:
     config: :class:`RefineConfig` of each window (default: the "lm" solver, no progress bar);
         ``streaming``, ``scale.calibration`` and ``camera.smoothing`` are set per window.
     cues: "pva" | "given" | "none" (see the module docstring); pva_model: checkpoint (default shipped).
-    cue_gate: the gates on the window's PVA-Net cues, as ``refine --cue-gate`` (default "consistent", as offline;
+    cue_gate: the gates on the window's PVA-Net cues, as ``refine --cue-gate`` (default "calibrated", as offline;
         :func:`htd_refine.cues.gate.gate_cues` on each PVA-Net window, its init joints and the solve's camera).
     window_ftol: each window's LM stops once a step lowers its energy by less than this fraction
         (or the config's ``solver.lm.ftol`` if larger; offline refinement stops at 1e-6): windows are

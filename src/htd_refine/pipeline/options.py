@@ -49,7 +49,7 @@ class CueOptions:
 
     spec: str = "auto"                         #: auto (PVA-Net, else the keypoints) | pva | none | a cues npz path
     pva_model: Optional[PathLike] = None       #: PVA-Net checkpoint (default: the shipped model)
-    gate: str = DEFAULT_CUE_GATE  #: off | camera | full-share | adaptive | consistent | all (htd_refine.cues.gate)
+    gate: str = DEFAULT_CUE_GATE  #: core.cue_gates.CUE_GATES (htd_refine.cues.gate)
 
 
 @dataclass(frozen=True)
