@@ -4,7 +4,7 @@ seed's fits would hit, without solving anything.
 For each dev-pool case (``feet_contacts_diag.dev_cases``: clip, scene/source, init) the soft contact term is built
 on the init as the refinement builds it (:func:`htd_refine.optim.energy_contact.make_contact_term`, ``on()``, the
 post-processing's "auto" ground, tilt limit off), and its fitted plane's tilt (degrees) and height are printed,
-with the GT floor's own tilt (a fit to the GT's feet) beside it; then the count of fits above 2, 3, 5 and 7 degrees.
+and the fit's rms (mm, its inliers), with the GT floor's own tilt (a fit to the GT's feet) beside it; then the count of fits above 2, 3, 5 and 7 degrees.
 
     python benchmarks/feet_ground_tilt.py [--clips 0,1,2,3,4,5] [--keys static/roots,...] [--seed 0]
 """
@@ -35,7 +35,7 @@ def main() -> int:
     torch.set_num_threads(1)
     cfg = replace(ContactEnergyConfig.on(), ground_tilt_deg=90.0)
     tilts = []
-    print("clip init key | term tilt deg, height m | GT floor tilt deg")
+    print("clip init key | term tilt deg, height m, rms mm | GT floor tilt deg")
     for ci, init, key, gt, _, seq, cues, body in dev_cases(a):
         d = seq.torch(dtype=torch.float64)
         b64 = as_float64_body(body)
@@ -48,7 +48,9 @@ def main() -> int:
             continue
         tilt = float(np.degrees(np.arccos(np.clip(float(term.normal[1]), -1.0, 1.0))))
         tilts.append(tilt)
-        print(f"{ci} {init:5s} {key:13s} | {tilt:6.2f} {term.height:7.3f} | {g.tilt_deg():.2f}", flush=True)
+        rms = (term.info or {}).get("rms_m")
+        rms = float("nan") if rms is None else 1000.0 * rms
+        print(f"{ci} {init:5s} {key:13s} | {tilt:6.2f} {term.height:7.3f} {rms:6.1f} | {g.tilt_deg():.2f}", flush=True)
     t = np.asarray(tilts)
     print(f"{len(t)} fits; max {t.max():.2f} deg; above 2/3/5/7 deg: "
           + " / ".join(str(int((t > x).sum())) for x in (2, 3, 5, 7)))

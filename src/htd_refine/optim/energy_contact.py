@@ -98,6 +98,9 @@ class ContactEnergyConfig:
     #: refit the term's ground to the feet of a first solve without it, then solve again from there
     #: (:mod:`.contact_refit`, round 5: the refined body need not stand on the init's plane); "auto" ground only
     ground_refit: bool = False
+    #: pass 2's LM iterations with ``ground_refit`` (None: the solver's ``max_iters``; round 6): pass 2 starts from
+    #: pass 1's converged motion and only has the ground part to take in, so a few full iterations may do
+    refit_iters: Optional[int] = None
 
     def as_dict(self) -> dict:
         return asdict(self)

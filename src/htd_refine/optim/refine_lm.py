@@ -40,8 +40,11 @@ def _solve_refit(st: Stage, term, lm_start):
     term2, refit = refit_term(term, as_float64_body(st.body), p1, st.betas, st.fps,
                               config.energy.contact.ground_tilt_deg)
     start = {k: v.to(f64) for k, v in p1.items()}
-    params, hist, info = run_lm(st, st.targets, config.solver.lm, config.progress, start, contact=term2)
-    info["contact_refit"] = {**refit, "pass1_iters": info1.get("iters")}
+    lm2 = config.solver.lm
+    if config.energy.contact.refit_iters is not None:
+        lm2 = replace(lm2, max_iters=int(config.energy.contact.refit_iters))
+    params, hist, info = run_lm(st, st.targets, lm2, config.progress, start, contact=term2)
+    info["contact_refit"] = {**refit, "pass1_iters": info1.get("iters"), "pass2_iters": info.get("iters")}
     return params, hist, info
 
 
