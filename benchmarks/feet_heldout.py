@@ -9,7 +9,7 @@ scene, init (so a cut run has whole clips of every cell first); each process cla
 same metrics) and appends ``{"seed", "clip", "scene", "camera_source", "init", "metrics", "seconds"}`` to
 ``OUT/s<seed>.jsonl``.
 
-Compare: ``--compare OUT --before A_s2.json A_s3.json`` prints, per (init, scene/source), the mean over the clips done
+Compare: ``--compare OUT --before A_s2.json A_s3.json`` (or ``--before DIR``, another run's ``--out``) prints, per (init, scene/source), the mean over the clips done
 (both seeds) of the ``--before-method`` row of the bench JSONs' ``per_clip`` records on the same tasks → the runs'
 ``--method`` row, and per metric the number of tasks worse / better by more than ``--tol``.
 
@@ -75,20 +75,29 @@ def _key(rec, seed) -> tuple:
     return (seed, rec["clip"], rec["scene"], rec["camera_source"], rec["init"])
 
 
+def _runs(folder: str) -> dict:
+    """{task key: metrics} of a ``--out`` folder's ``s<seed>.jsonl`` records."""
+    out = {}
+    for name in sorted(os.listdir(folder)):
+        if name.endswith(".jsonl"):
+            with open(os.path.join(folder, name)) as f:
+                for line in f:
+                    rec = json.loads(line)
+                    out[_key(rec, rec["seed"])] = rec["metrics"]
+    return out
+
+
 def compare(a) -> int:
     before = {}
     for p in a.before:
+        if os.path.isdir(p):  # another run's --out folder (round 6: both rows from this script)
+            before.update(_runs(p))
+            continue
         with open(p) as f:
             d = json.load(f)
         for rec in d["_meta"]["per_clip"]:
             before[_key(rec, d["_meta"]["seed"])] = rec["metrics"]
-    after = {}
-    for name in sorted(os.listdir(a.compare)):
-        if name.endswith(".jsonl"):
-            with open(os.path.join(a.compare, name)) as f:
-                for line in f:
-                    rec = json.loads(line)
-                    after[_key(rec, rec["seed"])] = rec["metrics"]
+    after = _runs(a.compare)
     cols = a.columns.split(",")
     cells = defaultdict(list)
     for k, m in after.items():

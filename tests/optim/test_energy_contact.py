@@ -206,6 +206,26 @@ def test_ground_tilt_limit_falls_back_to_a_level_plane():
     assert abs(g.tilt_deg() - 5.0) < 0.5 and g2.tilt_deg() < 1e-6, (g.tilt_deg(), g2.tilt_deg())
 
 
+def test_a_scattered_fit_runs_no_ground_part():
+    """Planted feet scattered by 10 cm (sd) about a level floor: ``ground_max_rms=0.05`` drops the term's ground (and its
+    height factor), a tight floor keeps it; a given ground is always used."""
+    T = 60
+    rng = np.random.default_rng(1)
+    feet = np.zeros((T, 4, 3))
+    feet[..., 0], feet[..., 2] = rng.uniform(-1, 1, (T, 4)), rng.uniform(-1, 1, (T, 4))
+    speed = np.zeros((T, 4))
+    cfg = ContactEnergyConfig(1.0, 1.0, ground_max_rms=0.05)
+    tight = feet.copy()
+    tight[..., 1] = rng.normal(0.0, 0.005, (T, 4))
+    feet[..., 1] = rng.normal(0.0, 0.1, (T, 4))
+    _, g, info = contact_probability(feet, speed, 30.0, "auto", cfg)
+    _, g_any, _ = contact_probability(feet, speed, 30.0, "auto", replace(cfg, ground_max_rms=None))
+    _, g_tight, _ = contact_probability(tight, speed, 30.0, "auto", cfg)
+    _, g_given, _ = contact_probability(feet, speed, 30.0, 0.0, cfg)
+    assert g is None and not info["used"] and "ground_max_rms" in info["why"], info
+    assert g_any is not None and g_any.rms_m > 0.05 and g_tight is not None and g_given is not None
+
+
 def test_onset_ramp_is_linear_and_never_above_p():
     """``ramp=k``: a contact's held weight rises over 2k + 1 frames inside it and falls the same way; never above p."""
     from htd_refine.optim.energy_contact import _erode, _ramp

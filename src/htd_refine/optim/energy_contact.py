@@ -101,6 +101,10 @@ class ContactEnergyConfig:
     #: pass 2's LM iterations with ``ground_refit`` (None: the solver's ``max_iters``; round 6): pass 2 starts from
     #: pass 1's converged motion and only has the ground part to take in, so a few full iterations may do
     refit_iters: Optional[int] = None
+    #: the largest rms (m) of the init fit's inliers for the term's ground part to run (None: any; round 6): planted
+    #: feet scattered by several cm about their plane (a TRAM-like init with a camera from the roots: 6–21 cm on
+    #: the dev pool, against 1–5 cm elsewhere) do not stand on one plane, and pulling them onto it sinks the rest
+    ground_max_rms: Optional[float] = None
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -155,12 +159,21 @@ def contact_probability(feet: np.ndarray, speed: np.ndarray, fps: float, ground_
         left, right = np.maximum(ps[:, 0], ps[:, 1]), np.maximum(ps[:, 2], ps[:, 3])
         per_foot = np.stack((left, left, right, right), 1)  # resolve_ground reads columns 0 and 2 (≥ 0.5: planted)
         ground, info = resolve_ground(ground_spec, feet, per_foot, fps, cfg.ground_tilt_deg)
+        if info["used"] and _too_scattered(ground, ground_spec, cfg.ground_max_rms):
+            info = {**info, "used": False, "why": f"fit rms {ground.rms_m:.3f} m > ground_max_rms"}
         if not info["used"]:
             ground = None
     ph = np.ones_like(ps)
     if ground is not None:
         ph = soft_below(ground.heights(feet), cfg.height)
     return _ramp(_erode(ps * ph, cfg.erode), cfg.ramp), ground, info
+
+
+def _too_scattered(ground, spec, max_rms: Optional[float]) -> bool:
+    """True when a *fitted* ground's inliers scatter beyond ``max_rms`` (m); a given ground is always used."""
+    if max_rms is None or not (isinstance(spec, str) and spec.lower() == "auto"):
+        return False
+    return bool(np.isfinite(ground.rms_m) and ground.rms_m > max_rms)
 
 
 def _erode(p: np.ndarray, k: int) -> np.ndarray:
