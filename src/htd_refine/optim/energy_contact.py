@@ -119,11 +119,9 @@ class ContactEnergyConfig:
         """The tuned setting (dev-pool sweeps in docs/optimizer.md): w_c 3000, w_g 3e5 (round 3), a dead zone of
         0.1 m/s on the held speed (round 4: on GVHMR demo 2 the reprojection +9 % → +0.8 %). ``dead_speed=None``:
         round 3's. Round 5: the ground refitted to the solved feet (``ground_refit``: real GVHMR demo 1's
-        reprojection +3.1 % → +0.7 %); ``ground_refit=False``: round 4's. Round 6: pass 2 takes 3 full LM
-        iterations (``refit_iters``; it ran 56–115 accepted steps to the same figures on the dev pool, seed 0);
-        ``refit_iters=None``: round 5's."""
-        return cls(**{"weight": 3000.0, "ground_weight": 3e5, "dead_speed": 0.1, "ground_refit": True,
-                      "refit_iters": 3, **kw})
+        reprojection +3.1 % → +0.7 %); ``ground_refit=False``: round 4's. Round 6: ``refit_iters=3`` (pass 2
+        capped) matched on the dev pool but not held out (docs/optimizer.md), so pass 2 still runs to convergence."""
+        return cls(**{"weight": 3000.0, "ground_weight": 3e5, "dead_speed": 0.1, "ground_refit": True, **kw})
 
     @property
     def active(self) -> bool:
