@@ -101,6 +101,14 @@ class ContactEnergyConfig:
     #: pass 2's LM iterations with ``ground_refit`` (None: the solver's ``max_iters``; round 6): pass 2 starts from
     #: pass 1's converged motion and only has the ground part to take in, so a few full iterations may do
     refit_iters: Optional[int] = None
+    #: the LM's ``ftol`` while the term is on (None: the solver's, 1e-6; round 6): without the term the LM stops
+    #: after 2–3 steps, with it after 30–100 small ones (the dead zone's and the ground's kinks)
+    lm_ftol: Optional[float] = None
+    #: with ``dead_speed``: the Gauss–Newton matrix takes the dead zone's full curvature along the foot's velocity
+    #: (round 6). The IRLS weight ``1 − v_d/v`` is the penalty's curvature *across* the velocity only; along it the
+    #: curvature is 1, so near v_d the matrix saw almost none and the LM crept (30–100 steps against 2–3 without
+    #: the term). E and its gradient are unchanged
+    radial_curvature: bool = False
     #: the largest rms (m) of the init fit's inliers for the term's ground part to run (None: any; round 6): planted
     #: feet scattered by several cm about their plane (a TRAM-like init with a camera from the roots: 6–21 cm on
     #: the dev pool, against 1–5 cm elsewhere) do not stand on one plane, and pulling them onto it sinks the rest
@@ -120,8 +128,11 @@ class ContactEnergyConfig:
         0.1 m/s on the held speed (round 4: on GVHMR demo 2 the reprojection +9 % → +0.8 %). ``dead_speed=None``:
         round 3's. Round 5: the ground refitted to the solved feet (``ground_refit``: real GVHMR demo 1's
         reprojection +3.1 % → +0.7 %); ``ground_refit=False``: round 4's. Round 6: ``refit_iters=3`` (pass 2
-        capped) matched on the dev pool but not held out (docs/optimizer.md), so pass 2 still runs to convergence."""
-        return cls(**{"weight": 3000.0, "ground_weight": 3e5, "dead_speed": 0.1, "ground_refit": True, **kw})
+        capped) matched on the dev pool but not held out (docs/optimizer.md), so pass 2 still runs to convergence;
+        ``radial_curvature``: the dead zone's full curvature in the Gauss–Newton matrix (dev pool, seed 0: 5+14
+        instead of 62+54 LM steps to a lower energy); ``radial_curvature=False``: round 5's."""
+        return cls(**{"weight": 3000.0, "ground_weight": 3e5, "dead_speed": 0.1, "ground_refit": True,
+                      "radial_curvature": True, **kw})
 
     @property
     def active(self) -> bool:
@@ -145,6 +156,8 @@ class ContactTerm:
     robust_speed: Optional[float] = None
     lateral: float = 1.0
     dead_speed: Optional[float] = None
+    #: the dead zone's curvature along the velocity in the Gauss–Newton matrix (:attr:`ContactEnergyConfig.radial_curvature`)
+    radial: bool = False
     #: (T,4,3) unit rays from the camera centre to the init's foot points (world), when ``lateral`` < 1
     ray: Optional[torch.Tensor] = None
     info: Optional[dict] = None
@@ -229,7 +242,8 @@ def make_contact_term(body, init: dict, betas, fps: float, R_w2c, t_w2c, vel_hat
     term = ContactTerm(torch.as_tensor(p, dtype=dtype, device=dev), float(cfg.weight), float(cfg.ground_weight),
                        robust_speed=None if cfg.robust_speed is None else float(cfg.robust_speed),
                        lateral=float(cfg.lateral),
-                       dead_speed=None if cfg.dead_speed is None else float(cfg.dead_speed))
+                       dead_speed=None if cfg.dead_speed is None else float(cfg.dead_speed),
+                       radial=bool(cfg.radial_curvature))
     if term.lateral < 1.0:
         C = camera_centres(R_w2c.to(dtype), t_w2c.to(dtype))  # (T,3)
         ray = o.feet.detach().to(dtype) - C[:, None]
@@ -284,13 +298,34 @@ def _ray_velocity(term: ContactTerm, x, E, g, Hb, s: int, u_hi: int, P, B, fps: 
     wr = w * res
     g[s:s + U] -= fps * torch.einsum("ukn,uk->un", Ja, wr)
     g[s + 1:s + U + 1] += fps * torch.einsum("ukn,uk->un", Jb, wr)
+    _directional_gn(Hb, s, U, Ja, Jb, fps, w)
+    return E
+
+
+def _directional_gn(Hb, s: int, U: int, Ja: torch.Tensor, Jb: torch.Tensor, fps: float, w: torch.Tensor) -> None:
+    """Gauss–Newton blocks of the scalar residuals ``fps·d̂·(F_u − F_{u−1})`` (Ja, Jb (U,4,n): ∂(d̂·F) at frames
+    u−1 and u), weight w (U,4), into Hb (diagonal and first off-diagonal blocks)."""
     dt = Hb.dtype
     Jaw, Jbw = (Ja * w[..., None]).to(dt), (Jb * w[..., None]).to(dt)
     f2 = fps * fps
     Hb[s:s + U, 0] += f2 * Jaw.transpose(1, 2) @ Ja.to(dt)
     Hb[s + 1:s + U + 1, 0] += f2 * Jbw.transpose(1, 2) @ Jb.to(dt)
     Hb[s:s + U, 1] -= f2 * Jaw.transpose(1, 2) @ Jb.to(dt)
-    return E
+
+
+def _radial_gn(Hb, s: int, u_hi: int, B, res: torch.Tensor, v2: torch.Tensor, w: torch.Tensor, dead: float,
+               fps: float) -> None:
+    """The dead zone's curvature along the velocity that the IRLS weight leaves out (``radial``): the Hessian of
+    ``(v − v_d)²`` in v is ``(1 − v_d/v)(I − v̂v̂ᵀ) + v̂v̂ᵀ``, the IRLS matrix ``(1 − v_d/v) I``; the difference
+    ``(v_d/v) v̂v̂ᵀ`` (v > v_d) is added as a directional block. res (U,12) the speeds, v2 (U,4), w (U,4) the
+    term's weight; E and g are not touched."""
+    U = u_hi - s
+    v = v2.clamp(min=1e-30).sqrt()
+    extra = w * torch.where(v > dead, dead / v, torch.zeros_like(v))
+    v_hat = res.reshape(U, 4, 3) / v[..., None]
+    Ja = torch.einsum("uki,ukin->ukn", v_hat, B[:U])
+    Jb = torch.einsum("uki,ukin->ukn", v_hat, B[1:U + 1])
+    _directional_gn(Hb, s, U, Ja, Jb, fps, extra)
 
 
 def _planted(p_foot: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
@@ -343,6 +378,8 @@ def add_contact_system(term: ContactTerm, x, E, g, Hb, s: int, e: int, P, A, fps
                 Bf = B.reshape(F, 12, n)
                 band_products(Hb, s, Bf, M, 2)
                 add_jt(g, s, Bf, adj)
+                if term.radial and term.dead_speed is not None:
+                    _radial_gn(Hb, s, u_hi, B, res, v2, wl * m[:, ::3], float(term.dead_speed), fps)
             if term.ray is not None:
                 E = _ray_velocity(term, x, E, g, Hb, s, u_hi, P, B, fps, wc * (1.0 - term.lateral) * m[:, ::3])
     if term.ground_weight and term.normal is not None:

@@ -23,24 +23,27 @@ def solve_lm(st: Stage):
     term = contact_term(st)
     from .contact_refit import wants_refit
 
+    lm = config.solver.lm
+    if term is not None and config.energy.contact.lm_ftol is not None:  # round 6: the term's own stopping rule
+        lm = replace(lm, ftol=float(config.energy.contact.lm_ftol))
     if wants_refit(term, config.energy.contact, config.postproc_config.ground):
-        params, hist, solver_info = _solve_refit(st, term, lm_start)
+        params, hist, solver_info = _solve_refit(st, term, lm_start, lm)
     else:
-        params, hist, solver_info = run_lm(st, st.targets, config.solver.lm, config.progress, lm_start)
+        params, hist, solver_info = run_lm(st, st.targets, lm, config.progress, lm_start)
     return params, hist, solver_info, params.pop("cam_eps", None)
 
 
-def _solve_refit(st: Stage, term, lm_start):
+def _solve_refit(st: Stage, term, lm_start, lm: LMSettings):
     """Pass 1 without the contact term's ground, its ground refitted to pass 1's feet, pass 2 from there
     (:mod:`.contact_refit`)."""
     from .contact_refit import refit_term, without_ground
 
     config, f64 = st.config, torch.float64
-    p1, _, info1 = run_lm(st, st.targets, config.solver.lm, False, lm_start, contact=without_ground(term))
+    p1, _, info1 = run_lm(st, st.targets, lm, False, lm_start, contact=without_ground(term))
     term2, refit = refit_term(term, as_float64_body(st.body), p1, st.betas, st.fps,
                               config.energy.contact.ground_tilt_deg)
     start = {k: v.to(f64) for k, v in p1.items()}
-    lm2 = config.solver.lm
+    lm2 = lm
     if config.energy.contact.refit_iters is not None:
         lm2 = replace(lm2, max_iters=int(config.energy.contact.refit_iters))
     params, hist, info = run_lm(st, st.targets, lm2, config.progress, start, contact=term2)
