@@ -188,9 +188,29 @@ def test_dead_zone_residual_gives_the_energy_and_its_gradient():
     assert terms["contact"] > 0
     xr = x.clone().requires_grad_(True)
     prob.energy(xr)[0].backward()
-    Es, g, _ = gn_system(prob, x, chunk=7)
+    Es, g, H = gn_system(prob, x, chunk=7)
+    g, H = g.clone(), H.clone()  # the system may reuse its buffers
     assert float(Es) == pytest.approx(float(E), rel=1e-10)
     assert float((2 * g - xr.grad).abs().max()) < 1e-8 * float(xr.grad.abs().max())
+    # the dead zone's curvature along the velocity (radial_curvature): the same E and g, a larger matrix
+    prob.contact = replace(term, radial=not term.radial)
+    Es2, g2, H2 = gn_system(prob, x, chunk=7)
+    assert float(Es2) == pytest.approx(float(E), rel=1e-10) and torch.allclose(g2, g, rtol=1e-10, atol=1e-12)
+    extra = (H if term.radial else H2) - (H2 if term.radial else H)
+    assert float(extra.abs().max()) > 0 and float(torch.diagonal(extra[:, 0], dim1=-2, dim2=-1).min()) >= -1e-6
+
+
+def test_radial_curvature_converges_in_fewer_steps():
+    """A planted foot sliding at 0.2 m/s with the dead zone: the full curvature along the velocity (``on()``)
+    reaches an energy no higher than the IRLS matrix's in fewer LM steps (dev pool: 5+14 against 62+54)."""
+    body, seq, cues = sliding_planted_foot(truth_keypoints=False)
+    runs = {}
+    for radial in (True, False):
+        cfg = replace(ON, ground_weight=0.0, radial_curvature=radial)  # one solve: the velocity part only
+        r = refine(seq, body, cues, _config(cfg, postproc=False, guard=False))
+        runs[radial] = (float(r.history["total"][-1]), r.iters)
+    (e1, n1), (e0, n0) = runs[True], runs[False]
+    assert ON.radial_curvature and e1 <= e0 * (1 + 1e-6) and n1 < n0, runs
 
 
 def test_ground_tilt_limit_falls_back_to_a_level_plane():
