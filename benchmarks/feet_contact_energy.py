@@ -3,7 +3,7 @@
 For each (clip, init, scene/source) of ``htd-refine bench``'s simulation (same seeds, cues and inits), refine with
 each setting and print the feet and accuracy figures against the GT: pops (per 1,000 frames), FS (mm),
 penetration depth and contact height (mm), MPJAE (m/s²), WA-MPJPE and PA-MPJPE (mm), jitter, and the refine time (s)
-(with ``ground_refit``: the LM steps of pass 1 + pass 2).
+and the LM's accepted steps (pass 1 + pass 2 with ``ground_refit``), its final energy and solve seconds.
 A setting is ``W_C:W_G:V0:H0[:SIGMA[:ERODE[:LATERAL]]][@FIELD=VALUE...]``
 (:class:`~htd_refine.optim.energy_contact.ContactEnergyConfig`
 weight, ground_weight, speed, height, robust_speed or ``none``,
@@ -67,6 +67,13 @@ def _base_setting(spec: str) -> ContactEnergyConfig:
                                lateral=lateral)
 
 
+def _steps(res) -> str:
+    """The LM's accepted steps (pass 1 + pass 2 with the ground refit) and the final energy of the last solve."""
+    cr = res.solver.get("contact_refit") or {}
+    n = f"{cr.get('pass1_iters')}+{cr.get('pass2_iters')}" if cr else f"{res.iters}"
+    return f"({n} LM steps, E {float(res.history['total'][-1]):.2f}, solve {res.timings_s.get('optim_s', 0.0):.1f} s)"
+
+
 def speed(T: int, specs) -> int:
     import os
 
@@ -114,7 +121,6 @@ def main() -> int:
             t0 = time.perf_counter()
             res = refine(seq, body, cues, rc)
             dt, out = time.perf_counter() - t0, res.sequence
-            cr = res.solver.get("contact_refit") or {}
             pred = pred_dict(*fk(body, out), out)
             ev = evaluate_motion(pred, _gt_dict(gt, scene), fps=gt.fps)
             ft = feet_per_frame(pred["joints_world"], pred["feet_world"], gt)
@@ -123,8 +129,7 @@ def main() -> int:
             for k in COLS:
                 sums[spec][k].append(row[k])
             print(f"{ci} {init:5s} {key:13s} {spec:22s} | " + " ".join(f"{row[c]:8.2f}" for c in COLS)
-                  + f" | {dt:5.1f}" + (f" ({cr.get('pass1_iters')}+{cr.get('pass2_iters')} LM steps)" if cr else ""),
-                  flush=True)
+                  + f" | {dt:5.1f} " + _steps(res), flush=True)
     print("mean")
     for spec in specs:
         print(f"{spec:22s} | " + " ".join(f"{np.mean(sums[spec][c]):8.2f}" for c in COLS))
