@@ -4,7 +4,8 @@ seed's fits would hit, without solving anything.
 For each dev-pool case (``feet_contacts_diag.dev_cases``: clip, scene/source, init) the soft contact term is built
 on the init as the refinement builds it (:func:`htd_refine.optim.energy_contact.make_contact_term`, ``on()``, the
 post-processing's "auto" ground, tilt limit off), and its fitted plane's tilt (degrees) and height are printed,
-and the fit's rms (mm, its inliers), with the GT floor's own tilt (a fit to the GT's feet) beside it; then the count of fits above 2, 3, 5 and 7 degrees.
+and the fit's rms (mm, its inliers), with the GT floor's own tilt (a fit to the GT's feet) beside it; then the count
+of fits above 2, 3, 5 and 7 degrees.
 
     python benchmarks/feet_ground_tilt.py [--clips 0,1,2,3,4,5] [--keys static/roots,...] [--seed 0]
 """

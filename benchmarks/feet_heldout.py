@@ -9,7 +9,8 @@ scene, init (so a cut run has whole clips of every cell first); each process cla
 same metrics) and appends ``{"seed", "clip", "scene", "camera_source", "init", "metrics", "seconds"}`` to
 ``OUT/s<seed>.jsonl``.
 
-Compare: ``--compare OUT --before A_s2.json A_s3.json`` (or ``--before DIR``, another run's ``--out``) prints, per (init, scene/source), the mean over the clips done
+Compare: ``--compare OUT --before A_s2.json A_s3.json`` (or ``--before DIR``, another run's ``--out``) prints, per
+(init, scene/source), the mean over the clips done
 (both seeds) of the ``--before-method`` row of the bench JSONs' ``per_clip`` records on the same tasks → the runs'
 ``--method`` row, and per metric the number of tasks worse / better by more than ``--tol``.
 

@@ -227,7 +227,7 @@ def test_ground_tilt_limit_falls_back_to_a_level_plane():
 
 
 def test_a_scattered_fit_runs_no_ground_part():
-    """Planted feet scattered by 10 cm (sd) about a level floor: ``ground_max_rms=0.05`` drops the term's ground (and its
+    """Planted feet scattered by 10 cm (sd) about a level floor: ``ground_max_rms=0.05`` drops the term's ground (its
     height factor), a tight floor keeps it; a given ground is always used."""
     T = 60
     rng = np.random.default_rng(1)

@@ -156,7 +156,7 @@ class ContactTerm:
     robust_speed: Optional[float] = None
     lateral: float = 1.0
     dead_speed: Optional[float] = None
-    #: the dead zone's curvature along the velocity in the Gauss–Newton matrix (:attr:`ContactEnergyConfig.radial_curvature`)
+    #: the dead zone's curvature along the velocity in the GN matrix (:attr:`ContactEnergyConfig.radial_curvature`)
     radial: bool = False
     #: (T,4,3) unit rays from the camera centre to the init's foot points (world), when ``lateral`` < 1
     ray: Optional[torch.Tensor] = None
