@@ -25,7 +25,8 @@ couples frames t−1 and t, a ground residual one frame):
   ρ(v²) = v², Cauchy's ``σ² log(1 + v²/σ²)`` (σ = ``robust_speed``) or a dead zone ``max(0, v − v_d)²``
   (v_d = ``dead_speed``, round 4, in :meth:`ContactEnergyConfig.on`: a slow drift the keypoints carry is theirs,
   a pop is held); the Gauss–Newton matrix takes the IRLS weight ρ'(v²), which keeps it positive semi-definite and
-  the gradient exact;
+  the gradient exact, and with the dead zone (``radial_curvature``, round 6) also the penalty's curvature along
+  the velocity, ``(v_d/v) v̂v̂ᵀ``, that the IRLS weight leaves out (the LM then converges in a few steps);
 * ``E_G = w_g/T Σ_t Σ_k [q_{t,k} (h − clip(h, ±d))² + min(0, h + tol)²]``, m²: planted points at the ground
   (q: the foot's larger p of toe and heel, on whichever of the two is lower, 0 on the other; beyond a dead zone
   d = 1 cm, so a clean motion's rolling contact stays as it is), and no foot point more than ``tol`` below it
