@@ -99,20 +99,20 @@ class ContactEnergyConfig:
     #: refit the term's ground to the feet of a first solve without it, then solve again from there
     #: (:mod:`.contact_refit`, round 5: the refined body need not stand on the init's plane); "auto" ground only
     ground_refit: bool = False
-    #: pass 2's LM iterations with ``ground_refit`` (None: the solver's ``max_iters``; round 6): pass 2 starts from
-    #: pass 1's converged motion and only has the ground part to take in, so a few full iterations may do
+    #: pass 2's LM iterations with ``ground_refit`` (None: the solver's ``max_iters``; round 6, a negative: 3 matched
+    #: on the dev pool but left a held-out clip 29 mm deeper in the floor, docs/optimizer.md)
     refit_iters: Optional[int] = None
-    #: the LM's ``ftol`` while the term is on (None: the solver's, 1e-6; round 6): without the term the LM stops
-    #: after 2–3 steps, with it after 30–100 small ones (the dead zone's and the ground's kinks)
+    #: the LM's ``ftol`` while the term is on (None: the solver's, 1e-6; round 6, a negative: 1e-4 stops sooner at
+    #: other figures; ``radial_curvature`` is the fix for the slow convergence)
     lm_ftol: Optional[float] = None
     #: with ``dead_speed``: the Gauss–Newton matrix takes the dead zone's full curvature along the foot's velocity
     #: (round 6). The IRLS weight ``1 − v_d/v`` is the penalty's curvature *across* the velocity only; along it the
     #: curvature is 1, so near v_d the matrix saw almost none and the LM crept (30–100 steps against 2–3 without
     #: the term). E and its gradient are unchanged
     radial_curvature: bool = False
-    #: the largest rms (m) of the init fit's inliers for the term's ground part to run (None: any; round 6): planted
-    #: feet scattered by several cm about their plane (a TRAM-like init with a camera from the roots: 6–21 cm on
-    #: the dev pool, against 1–5 cm elsewhere) do not stand on one plane, and pulling them onto it sinks the rest
+    #: the largest rms (m) of the init fit's inliers for the term's ground part to run (None: any; round 6, a
+    #: negative): 5 of 143 dev-pool fits scatter by 6–21 cm (TRAM-like, camera from the roots), but dropping their
+    #: ground part let more feet into the floor (docs/optimizer.md)
     ground_max_rms: Optional[float] = None
 
     def as_dict(self) -> dict:
