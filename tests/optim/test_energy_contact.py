@@ -188,9 +188,29 @@ def test_dead_zone_residual_gives_the_energy_and_its_gradient():
     assert terms["contact"] > 0
     xr = x.clone().requires_grad_(True)
     prob.energy(xr)[0].backward()
-    Es, g, _ = gn_system(prob, x, chunk=7)
+    Es, g, H = gn_system(prob, x, chunk=7)
+    g, H = g.clone(), H.clone()  # the system may reuse its buffers
     assert float(Es) == pytest.approx(float(E), rel=1e-10)
     assert float((2 * g - xr.grad).abs().max()) < 1e-8 * float(xr.grad.abs().max())
+    # the dead zone's curvature along the velocity (radial_curvature): the same E and g, a larger matrix
+    prob.contact = replace(term, radial=not term.radial)
+    Es2, g2, H2 = gn_system(prob, x, chunk=7)
+    assert float(Es2) == pytest.approx(float(E), rel=1e-10) and torch.allclose(g2, g, rtol=1e-10, atol=1e-12)
+    extra = (H if term.radial else H2) - (H2 if term.radial else H)
+    assert float(extra.abs().max()) > 0 and float(torch.diagonal(extra[:, 0], dim1=-2, dim2=-1).min()) >= -1e-6
+
+
+def test_radial_curvature_converges_in_fewer_steps():
+    """A planted foot sliding at 0.2 m/s with the dead zone: the full curvature along the velocity (``on()``)
+    reaches an energy no higher than the IRLS matrix's in fewer LM steps (dev pool: 5+14 against 62+54)."""
+    body, seq, cues = sliding_planted_foot(truth_keypoints=False)
+    runs = {}
+    for radial in (True, False):
+        cfg = replace(ON, ground_weight=0.0, radial_curvature=radial)  # one solve: the velocity part only
+        r = refine(seq, body, cues, _config(cfg, postproc=False, guard=False))
+        runs[radial] = (float(r.history["total"][-1]), r.iters)
+    (e1, n1), (e0, n0) = runs[True], runs[False]
+    assert ON.radial_curvature and e1 <= e0 * (1 + 1e-6) and n1 < n0, runs
 
 
 def test_ground_tilt_limit_falls_back_to_a_level_plane():
@@ -204,6 +224,26 @@ def test_ground_tilt_limit_falls_back_to_a_level_plane():
     _, g, _ = contact_probability(feet, speed, 30.0, "auto", cfg)
     _, g2, _ = contact_probability(feet, speed, 30.0, "auto", replace(cfg, ground_tilt_deg=2.0))
     assert abs(g.tilt_deg() - 5.0) < 0.5 and g2.tilt_deg() < 1e-6, (g.tilt_deg(), g2.tilt_deg())
+
+
+def test_a_scattered_fit_runs_no_ground_part():
+    """Planted feet scattered by 10 cm (sd) about a level floor: ``ground_max_rms=0.05`` drops the term's ground (its
+    height factor), a tight floor keeps it; a given ground is always used."""
+    T = 60
+    rng = np.random.default_rng(1)
+    feet = np.zeros((T, 4, 3))
+    feet[..., 0], feet[..., 2] = rng.uniform(-1, 1, (T, 4)), rng.uniform(-1, 1, (T, 4))
+    speed = np.zeros((T, 4))
+    cfg = ContactEnergyConfig(1.0, 1.0, ground_max_rms=0.05)
+    tight = feet.copy()
+    tight[..., 1] = rng.normal(0.0, 0.005, (T, 4))
+    feet[..., 1] = rng.normal(0.0, 0.1, (T, 4))
+    _, g, info = contact_probability(feet, speed, 30.0, "auto", cfg)
+    _, g_any, _ = contact_probability(feet, speed, 30.0, "auto", replace(cfg, ground_max_rms=None))
+    _, g_tight, _ = contact_probability(tight, speed, 30.0, "auto", cfg)
+    _, g_given, _ = contact_probability(feet, speed, 30.0, 0.0, cfg)
+    assert g is None and not info["used"] and "ground_max_rms" in info["why"], info
+    assert g_any is not None and g_any.rms_m > 0.05 and g_tight is not None and g_given is not None
 
 
 def test_onset_ramp_is_linear_and_never_above_p():
