@@ -53,16 +53,30 @@ def signals(raw, X, cam, seq, fps) -> dict:
 
 
 def rule_cues(rule: str, raw, X, cam, seq, fps, sig):
-    """The cues one acc-weight rule gives: "adaptive" (the default gate), "off" (none), "incons:C" (adaptive x
+    """The cues one acc-weight rule gives: a gate's name (htd_refine.cues.gate), "calibrated-acc" ("calibrated" on
+    ``acc_conf`` only), "adaptive" (round 4's gate), "off" (none), "incons:C" (adaptive x
     a per joint-frame 1/(1 + (incons/C)²)), "pow:P" (adaptive's acc weight to the power P for a smooth init)."""
     from htd_refine.cues.gate import gate_cues
 
     if rule == "off":
         return raw
-    if rule in ("consistent", "camera", "full-share", "all"):  # a gate of htd_refine.cues.gate as it is
+    if rule in ("consistent", "calibrated", "camera", "full-share", "all"):  # a gate of htd_refine.cues.gate as it is
         return gate_cues(raw, rule, X, *cam, fps, kp2d=seq.kp2d, kp2d_conf=seq.kp2d_conf, K=seq.K)
-    base = gate_cues(raw, "adaptive", X, *cam, fps, kp2d=seq.kp2d, kp2d_conf=seq.kp2d_conf, K=seq.K)
+    if rule == "calibrated-acc":  # round 6's error model on the acceleration cue only (vel_conf as "consistent")
+        c = gate_cues(raw, "calibrated", X, *cam, fps, kp2d=seq.kp2d, kp2d_conf=seq.kp2d_conf, K=seq.K)
+        return c.replace(vel_conf=raw.vel_conf)
     name, _, par = rule.partition(":")
+    if name == "calibrated-no":  # the ablation of one error-model term (its k set to 0), e.g. "calibrated-no:mag"
+        import htd_refine.cues.error_model as em
+
+        keep = em.shipped_params
+        p = keep()
+        em.shipped_params = lambda: {k: {**v, "k": {**v["k"], par: 0.0}} for k, v in p.items()}
+        try:
+            return gate_cues(raw, "calibrated", X, *cam, fps, kp2d=seq.kp2d, kp2d_conf=seq.kp2d_conf, K=seq.K)
+        finally:
+            em.shipped_params = keep
+    base = gate_cues(raw, "adaptive", X, *cam, fps, kp2d=seq.kp2d, kp2d_conf=seq.kp2d_conf, K=seq.K)
     if name == "adaptive":
         return base
     ac = np.ones((raw.num_frames, 17), np.float32) if base.acc_conf is None else np.asarray(base.acc_conf)
@@ -238,6 +252,38 @@ def table(out: dict) -> None:
               + ", ".join(f"{reg} {100 * x:.0f} %" for reg, x in gv) + "; held out orbit / trained: " + ", ".join(held))
 
 
+def _seed_means(rr, m, k) -> list:
+    """The per-seed means of rule ``m``'s metric ``k`` over the rows ``rr`` of one cell."""
+    return [float(np.mean([r[m][k] for r in rr if r["seed"] == s])) for s in sorted({r["seed"] for r in rr})]
+
+
+def noise_checks(out: dict, base: str) -> None:
+    """Per rule, "beyond seed noise" (pva_camera_regimes.py's rule: the noise of a cell is the largest spread of its
+    per-seed means among the rows compared): full <= kp only, and no cell worse than rule ``base``."""
+    rows, rules = out["rows"], out["rules"]
+    cells = {}
+    for r in rows:
+        cells.setdefault((r["init"], r["regime"]), []).append(r)
+
+    def beyond(rr, a, b, k):  # b's seed mean above a's by more than the seed noise: (excess, noise)
+        sa, sb = _seed_means(rr, a, k), _seed_means(rr, b, k)
+        noise = max(max(sa) - min(sa), max(sb) - min(sb))
+        return float(np.mean(sb) - np.mean(sa)), noise
+
+    for u in rules:
+        for k in ("mpjae", "fs"):
+            vs_kp = [(c, *beyond(rr, "kp", u, k)) for c, rr in cells.items()]
+            bad = [f"{c[0]}/{c[1]} {x:+.2f} (noise {n:.2f})" for c, x, n in vs_kp if x > n]
+            print(f"- {u} {k}: above kp only beyond seed noise in {len(bad)}/{len(cells)} cells"
+                  + (": " + "; ".join(bad) if bad else ""))
+            if u != base and base in rules:
+                vs_b = [(c, *beyond(rr, base, u, k)) for c, rr in cells.items()]
+                worse = [f"{c[0]}/{c[1]} {x:+.3f} (noise {n:.3f})" for c, x, n in vs_b if x > n]
+                above = sum(x > 0 for _, x, _ in vs_b)
+                print(f"  vs {base}: above it in {above}/{len(cells)} cells, beyond seed noise in {len(worse)}"
+                      + (": " + "; ".join(worse) if worse else ""))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--mocap", default="../shared/data/mocap")
@@ -253,6 +299,7 @@ def main(argv=None) -> int:
     ap.add_argument("--weights-only", action="store_true", help="no refinement: each task's mean consistency weight")
     ap.add_argument("--dump", default=None, help="a folder: per task, the per joint-frame signals (npz)")
     ap.add_argument("--table", nargs="+", default=None, help="no runs: the table of earlier --json outputs")
+    ap.add_argument("--base", default="consistent", help="with --table: the rule the others are checked against")
     args = ap.parse_args(argv)
     if args.table:
         out = {"rows": [], "rules": None}
@@ -260,8 +307,9 @@ def main(argv=None) -> int:
             with open(p) as f:
                 d = json.load(f)
             out["rows"] += d["rows"]
-            out["rules"] = d["rules"]
+            out["rules"] = [u for u in (out["rules"] or d["rules"]) if u in d["rules"]]  # the rules every file has
         table(out)
+        noise_checks(out, args.base)
         return 0
     out = run(args)
     if args.weights_only:

@@ -13,8 +13,16 @@ motion agreed on (:mod:`.scale_motion`): there the energy prefers the unscaled l
 scales (stress seed 0, ×0.54–0.62 layouts on moving cameras: E 776–2,420 unscaled against 1,637–4,406
 scaled, WA-MPJPE ratio 1.06–1.34 unscaled against 0.65–1.13 scaled; ``benchmarks/stress_variants.py
 --reason disabled --variants default,no_check``), because the offset left after the scale still costs
-E_reg; the two cues are independent of that. Runs only when a scale was applied, so inputs whose scale stays
-at 1 (the real GVHMR demos, exact cameras within the dead band) are untouched, bit for bit.
+E_reg; the two cues are independent of that.
+
+On a short clip (under ``SCALE_LONG_CLIP_S``) on a moving camera the check also asks physics
+(:mod:`.scale_skate`), for every applied scale, agreed or not: a wrong layout scale moves the camera's
+translation off, so feet that are planted in the image slide in the world. The unscaled result is kept when its
+planted feet slide slower than ``1 − SKATE_MIN_GAIN`` times the rescaled result's. About a static camera a
+rescale moves no camera and the slide says nothing (on the stress seeds the runs it preferred there were worse).
+Cost: one more solve for each short moving clip with a scale the two cues agreed on (the energy check already
+solved the others). Runs only when a scale was applied, so inputs whose scale stays at 1 (the real GVHMR demos,
+exact cameras within the dead band) are untouched, bit for bit, and clips of 4 s or more are judged as before.
 """
 from __future__ import annotations
 
@@ -26,6 +34,12 @@ AGREED_METHOD = "keypoint size and motion"
 #: The rescaled result is kept when E(s) < (1 − gain) · E(1) (chosen on the stress scenarios' seed 0:
 #: false scales gained 2–6 %, true ones ≥ 25 % but one; seed 1 held out).
 SCALE_MIN_ENERGY_GAIN = 0.10
+#: On a short clip's moving camera the unscaled result is kept when its planted feet slide in the world
+#: slower than (1 − gain) × the rescaled result's (:mod:`.scale_skate`). Chosen on stress seeds 0–4 (193 tasks
+#: with a scale, 104 on moving cameras; ``benchmarks/stress_skate_solve.py``): the unscaled runs whose feet slid
+#: 10–45 % less than the scaled ones' were better (WA-MPJPE) in 11 of 11 below ×0.75 and in 4 of 6 between ×0.75
+#: and ×0.90; the two worse, at ×0.86–0.87, were true ×1.37 SLAM layouts (WA ratio 0.26–0.31 -> 0.73–0.84).
+SKATE_MIN_GAIN = 0.25
 
 
 def solve_energy(res) -> float:
@@ -33,24 +47,42 @@ def solve_energy(res) -> float:
     return float((res.final_before_postproc or {}).get("total", float("nan")))
 
 
-def check_scale(seq, body, cues, base_config, res, refine):
+def check_scale(seq, body, cues, base_config, res, refine, skate: bool = False):
     """``(result, info)``: ``res`` or the refinement without the scale calibration (module docstring).
 
     ``base_config`` is the guard-free configuration ``res`` was made with; ``refine`` is
     :func:`htd_refine.optim.refine.refine` (passed in: it imports the guard, which imports this).
-    ``info`` is None when no scale was applied, else the two energies and the choice.
+    ``skate``: judge the scale by the planted feet too (:func:`htd_refine.optim.guard.skate_applies`: a short
+    clip on a moving camera, with ``skate_check`` on). ``info`` is None when no scale was applied, else the
+    figures of the checks and the choice.
     """
     sc = base_config.scale
     if res.scale == 1.0 or not sc.calibration or not getattr(sc, "energy_check", True):
         return res, None
-    if (getattr(res, "scale_info", None) or {}).get("method") == AGREED_METHOD:  # two pre-solve cues agreed
+    agreed = (getattr(res, "scale_info", None) or {}).get("method") == AGREED_METHOD
+    skate = bool(skate) and body is not None and getattr(sc, "skate_check", True)
+    if agreed and not skate:  # two pre-solve cues agreed
         return res, {"scale": float(res.scale), "kept": True, "skipped": "keypoint size and image motion agree"}
     alt = refine(seq, body, cues, replace(base_config, scale=replace(base_config.scale, calibration=False)))
-    e_s, e_1 = solve_energy(res), solve_energy(alt)
-    keep = not (e_1 == e_1) or e_s < (1.0 - SCALE_MIN_ENERGY_GAIN) * e_1  # NaN unscaled energy: keep the scale
-    info = {"scale": float(res.scale), "energy_scaled": e_s, "energy_unscaled": e_1,
-            "kept": bool(keep), "min_gain": SCALE_MIN_ENERGY_GAIN}
+    info = {"scale": float(res.scale)}
+    keep = True
+    if not agreed:
+        e_s, e_1 = solve_energy(res), solve_energy(alt)
+        keep = not (e_1 == e_1) or e_s < (1.0 - SCALE_MIN_ENERGY_GAIN) * e_1  # NaN unscaled energy: keep the scale
+        info.update(energy_scaled=e_s, energy_unscaled=e_1, min_gain=SCALE_MIN_ENERGY_GAIN)
+    if keep and skate:
+        from .scale_skate import sequence_feet_speed
+
+        v_s, v_1 = sequence_feet_speed(body, res.sequence), sequence_feet_speed(body, alt.sequence)
+        # the unscaled world keeps its planted feet clearly stiller: the scale moved the camera's translation off
+        keep = not (v_s == v_s and v_1 == v_1 and v_1 < (1.0 - SKATE_MIN_GAIN) * v_s)
+        info.update(feet_speed_scaled_mps=v_s, feet_speed_unscaled_mps=v_1, skate_min_gain=SKATE_MIN_GAIN)
+        if not keep:  # the report says why the calibrated scale is gone
+            alt.scale_info = {**(getattr(alt, "scale_info", None) or {}), "reason": (
+                f"dropped after the solve: x{float(res.scale):.3f} made the planted feet slide at {v_s:.3f} m/s, "
+                f"{v_1:.3f} m/s without it (scale_check.SKATE_MIN_GAIN)")}
+    info["kept"] = bool(keep)
     return (res if keep else alt), info
 
 
-__all__ = ["AGREED_METHOD", "SCALE_MIN_ENERGY_GAIN", "check_scale", "solve_energy"]
+__all__ = ["AGREED_METHOD", "SCALE_MIN_ENERGY_GAIN", "SKATE_MIN_GAIN", "check_scale", "solve_energy"]
