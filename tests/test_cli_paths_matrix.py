@@ -375,3 +375,23 @@ def test_real_gvhmr_default_paths(tmp_path, capsys):
     rc, _, se, _ = run(["export", tmp_path / "o.npz", "--to", "gvhmr", "--template", REAL / "hmr4d_results.pt",
                         "-o", tmp_path / "refined" / "hmr4d_results.pt"], capsys)
     assert rc == 0, se
+
+
+# -- round 6: what --stream honours (the refusals of what it would ignore: tests/test_cli_paths_modes.py) ----------
+STREAM_HONOURS = [["--contact-energy"], ["--ground", "y=0"], ["--wo-vel-acc"], ["--camera-smoothing", "2"],
+                  ["--no-postproc"], ["--cue-gate", "off"]]
+
+
+def test_stream_honours_each_refine_flag(demo, tmp_path, capsys):
+    """Each refine flag that --stream takes changes the streamed output (it reaches every window's solve), and the
+    report's config says so; --no-scale-calibration reaches the config (the demo's scale is 1 either way)."""
+    base = ["--stream", "--latency", "0.5", "--report", tmp_path / "r.json"]
+    _, _, _, z0 = _refined(capsys, demo / "init.npz", tmp_path / "o.npz", *base)
+    for extra in STREAM_HONOURS:
+        _, _, _, z = _refined(capsys, demo / "init.npz", tmp_path / "o.npz", *base, *extra)
+        assert np.abs(z["joints_world"] - z0["joints_world"]).max() > 1e-5, extra
+    cfg = json.loads((tmp_path / "r.json").read_text())["config"]
+    assert cfg["solver"] == "lm" and cfg["stream"]["latency_s"] == 0.5
+    _refined(capsys, demo / "init.npz", tmp_path / "o.npz", *base, "--no-scale-calibration", "--wo-vel")
+    cfg = json.loads((tmp_path / "r.json").read_text())["config"]
+    assert cfg["scale_calibration"] is False and cfg["use_vel"] is False and cfg["use_acc"] is True

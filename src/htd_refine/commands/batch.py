@@ -87,13 +87,15 @@ def run(args) -> int:
     if args.workers < 1 or args.retries < 0:
         print("htd-refine batch: error: --workers must be >= 1 and --retries >= 0", file=sys.stderr)
         return 2
-    from ..pipeline.options import options_from_cli
-
-    options = options_from_cli({d: getattr(args, d) for d in args._refine_dests})  # typed, once for every item
     from ..core.errors import InputError
+    from ..pipeline.options import options_from_cli
+    from ..pipeline.seams import check_given
     from ..pipeline.steps import check_options
 
+    given = {d: getattr(args, d) for d in args._refine_dests}
+    options = options_from_cli(given)  # typed, once for every item
     try:  # a bad combination of options is the command line's error (exit 2, nothing run), not every item's
+        check_given(given)
         check_options(options)
     except InputError as e:
         print(f"htd-refine batch: error: {e}", file=sys.stderr)

@@ -159,9 +159,10 @@ def _add_window_arguments(p) -> None:
     p.add_argument(
         "--latency",
         type=float,
-        default=1.0,
+        default=None,
         metavar="SECONDS",
-        help="--stream: seconds between a frame's arrival and its refined output (default 1.0)",
+        help="--stream: seconds between a frame's arrival and its refined output (default 1.0; refused without "
+        "--stream)",
     )
 
 
@@ -177,7 +178,7 @@ def add_arguments(p) -> None:
     p.add_argument("--pva-model", metavar="PATH", help="PVA-Net checkpoint (default: the shipped model)")
     from ..core.cue_gates import CUE_GATES, DEFAULT_CUE_GATE
 
-    p.add_argument("--cue-gate", choices=CUE_GATES, default=DEFAULT_CUE_GATE,
+    p.add_argument("--cue-gate", choices=CUE_GATES, default=None,  # None: not given (pipeline.seams.check_given)
                    help="gates on PVA-Net's vel/acc weights (docs/pva.md): consistent (default) = adaptive and "
                         "each joint-frame's acceleration weight lowered where it disagrees with the change of the "
                         "cue's own velocity; adaptive = "
@@ -185,7 +186,8 @@ def add_arguments(p) -> None:
                         "a cut under 2 %% ignored; camera = a camera-frame model's acceleration weighted down by the "
                         "share of the camera's own acceleration its cue misses beyond the cue's own error (1 on a "
                         "tripod and under gentle shake); full-share = as if it missed all of it, no tolerance; "
-                        "all = camera and also by how well the cues explain the keypoints' motion; off = none")
+                        "all = camera and also by how well the cues explain the keypoints' motion; off = none. Refused "
+                        f"with --cues none or a cues file (no PVA-Net cues to gate; default {DEFAULT_CUE_GATE})")
     _add_solver_arguments(p)
     _add_camera_and_ground_arguments(p)
     p.add_argument("--report", metavar="JSON", help="write energies, history, timings")

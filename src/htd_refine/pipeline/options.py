@@ -115,7 +115,8 @@ class RefineJob:
 
 def options_from_cli(o: Mapping[str, Any]) -> RefineOptions:
     """The options ``htd-refine refine`` parsed (argparse destinations: ``vars(args)``, or the dict
-    ``htd-refine batch`` passes to each item) as typed values; a missing key takes the default."""
+    ``htd-refine batch`` passes to each item) as typed values; a missing key takes the default, and so does
+    ``latency`` / ``cue_gate`` None (the command line's "not given": :func:`htd_refine.pipeline.seams.check_given`)."""
     d = RefineOptions()
     g = o.get
     size = g("orig_size")
@@ -125,7 +126,7 @@ def options_from_cli(o: Mapping[str, Any]) -> RefineOptions:
                        keypoints_from=g("keypoints_from", d.read.keypoints_from) or "auto")
     body = BodyOptions(kind=g("body", d.body.kind), model=g("body_model"), coco_regressor=g("coco_regressor"),
                        height=g("height"))
-    cues = CueOptions(spec=g("cues", d.cues.spec), pva_model=g("pva_model"), gate=g("cue_gate", d.cues.gate))
+    cues = CueOptions(spec=g("cues", d.cues.spec), pva_model=g("pva_model"), gate=g("cue_gate") or d.cues.gate)
     wo_both = bool(g("wo_vel_acc", False))
     solve = SolveOptions(solver=g("solver", d.solve.solver), iters=g("iters", d.solve.iters),
                          postproc=not g("no_postproc", False), contact_energy=bool(g("contact_energy", False)),
@@ -135,12 +136,15 @@ def options_from_cli(o: Mapping[str, Any]) -> RefineOptions:
                          camera_smoothing=g("camera_smoothing", d.solve.camera_smoothing),
                          camera_refine=g("camera_refine", d.solve.camera_refine), ground=g("ground", d.solve.ground),
                          window=g("window", d.solve.window), stream=bool(g("stream", False)),
-                         latency=g("latency", d.solve.latency))
+                         latency=d.solve.latency if g("latency") is None else g("latency"))
     runtime = RuntimeOptions(device=g("device", d.runtime.device), threads=g("threads"), progress=not g("quiet", False))
     return RefineOptions(read=read, body=body, cues=cues, solve=solve, runtime=runtime)
 
 
 def job_from_cli(o: Mapping[str, Any]) -> RefineJob:
     """A :class:`RefineJob` from ``refine``'s parsed options (``input``, ``out``, ``report``, ``force``, the rest)."""
+    from .seams import check_given
+
+    check_given(o)  # a flag the options' mode would ignore: refused here, where "not given" is still known
     return RefineJob(input=o["input"], output=o.get("out"), report=o.get("report"), options=options_from_cli(o),
                      force=bool(o.get("force", False)))

@@ -32,7 +32,8 @@ class _JobFiles:
 
 
 def check_options(o) -> None:
-    """The checks of :class:`RefineOptions` that need no input (latency, --contact-energy's solver, the device):
+    """The checks of :class:`RefineOptions` that need no input (latency, --contact-energy's solver, the options a
+    mode would ignore (:func:`htd_refine.pipeline.seams.check_modes`), the device):
     :class:`~htd_refine.core.errors.InputError` naming the flag. ``batch`` runs them once before any item, so a bad
     command line is exit 2 with nothing run, not one error per item."""
     from ..core.device import check_device
@@ -42,6 +43,9 @@ def check_options(o) -> None:
     if o.solve.stream and not (lat > 0 and lat < float("inf")):  # NaN fails both
         raise InputError(f"--latency {lat}: must be a positive number of seconds")
     _check_contact_solver(o.solve)
+    from .seams import check_modes
+
+    check_modes(o)  # an option the mode would silently ignore (--stream --solver adam, ...): refused naming both
     check_device(o.runtime.device)
 
 
