@@ -8,6 +8,8 @@
     PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S
         --camera-source exact|slam --floor on --floor-ground gt [--floor-deadband 0.04]
     PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S --height true
+    # round 6: the check as written, a row per (camera source x ground known x height given)
+    PYTHONPATH=src python benchmarks/shape_estimate.py --table --seeds 3,4,5 --wa-clips 1 --json /tmp/table.json
 
 With ``--floor on`` each task's row also holds the 2D estimate's error (``bone_err_mean_2d``), the floor given
 (``floor_y``) and the init's true in-camera pelvis depth error (``true_depth_factor``), and the tasks the floor
@@ -167,6 +169,13 @@ def main(argv=None) -> int:
     ap.add_argument("--height", choices=("off", "true"), default="off",
                     help="true: the subject's true standing height given (estimate_shape(height=...), as "
                          "`refine --height M`)")
+    ap.add_argument("--table", action="store_true",
+                    help="the issue's shape check as written: one row per (camera source x ground known x height "
+                         "given), through refine's own shape_for_input (benchmarks/shape_table.py)")
+    ap.add_argument("--seeds", default="0", help="--table: seeds pooled in each row")
+    ap.add_argument("--sources", default="roots,exact,slam", help="--table: camera sources")
+    ap.add_argument("--wa-clips", type=int, default=1,
+                    help="--table: WA-MPJPE (estimate over true shape) on the first N clips of each seed (0: none)")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
 
@@ -199,6 +208,21 @@ def main(argv=None) -> int:
         return 2
     test, train = dev_pools(a.mocap, a.max_clips, a.train_clips, a.max_frames)
     print(f"{len(test)} test clips, {len(train)} training clips", flush=True)
+    if a.table:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        import shape_table
+
+        t0 = time.perf_counter()
+        out = {"rows": shape_table.run_table(a, test, train, SkeletonBody(family=test[0].family),
+                                             sys.modules[__name__]),
+               "seconds": time.perf_counter() - t0, "seeds": a.seeds, "statures": a.statures}
+        out["machine"] = {"loadavg": os.getloadavg(), "cpus": os.cpu_count(), "torch": torch.__version__, "threads": 1}
+        print(f"machine: {out['machine']}, {out['seconds']:.0f} s")
+        if a.json:
+            from htd_refine.io.atomic import save_json
+
+            save_json(a.json, out)
+        return 0
     cfg = BenchConfig(scenes=a.scenes.split(","), inits=a.inits.split(","), seed=a.seed, cues="sim", progress=False)
     body = SkeletonBody(family=test[0].family)
     with torch.no_grad():

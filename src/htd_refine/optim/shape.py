@@ -194,21 +194,24 @@ def _fit_betas(body, factors: dict, used: list, prior: float, robust: float = 0.
 def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: dict, used: list, prior: float,
                      robust: float, depth_prior: float, max_frames: int, max_depth_error: float,
                      weight: float = 1.0, ground_y: float = 0.0, deadband: float = 0.0,
-                     rays: Optional[dict] = None) -> torch.Tensor:
+                     rays: Optional[dict] = None, rule=None) -> torch.Tensor:
     """The shape refitted to the 2D factors divided by the init's depth error that planted-foot rays meeting
     the floor y = 0 give (:mod:`.shape_floor`); ``b`` itself without that evidence (a camera recovered from
     the roots, no planted foot) or when it exceeds ``max_depth_error``. ``weight`` < 1 takes the factor to that
     power: the geometric mean of the init's depth and the floor's for 0.5, two measures of one depth with
-    errors of a size (docs/results.md). Sets ``res.depth_factor``, ``res.floor``."""
+    errors of a size (docs/results.md). ``rule``: a :class:`~.shape_floor.FloorRule` (the share of the factor
+    applied from the rays' count and spread; ``weight`` and ``deadband`` then unused). Sets ``res.depth_factor``,
+    ``res.floor``."""
     from .camera import FROM_ROOTS, camera_source
     from .shape_floor import floor_depth
 
     T = seq.num_frames
     idx = np.unique(np.linspace(0, T - 1, min(T, max_frames)).round().astype(int))
     b0, rd = b, None
+    few = {} if rule is None else {"min_frames": rule.min_rays, "min_share": 0.0}  # the rule weighs a few rays
     for _ in range(2):  # the ray's ankle height and leg swing are the posed body's: measure again with the refit
         rd = floor_depth(seq, body, idx, from_roots=camera_source(seq) == FROM_ROOTS, betas=b, ground_y=ground_y,
-                         **(rays or {}))
+                         **(rays or {}), **few)
         if rd is None:
             res.floor = NO_FLOOR_FROM_ROOTS
             return b0
@@ -220,14 +223,22 @@ def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: di
             res.floor = (f"floor evidence not used: the rays of {rd.frames} planted feet put the init's depth "
                          f"x{k:.3f} off, more than an init's depth error (±{max_depth_error:.0%})")
             return b0
-        b = _fit_betas(body, {key: v / k**weight for key, v in factors.items()}, used, prior, robust,
+        ka = k**weight if rule is None else rule.applied(rd)
+        if rule is not None and ka == 1.0:
+            break
+        b = _fit_betas(body, {key: v / ka for key, v in factors.items()}, used, prior, robust,
                        depth_prior=depth_prior)[0]
-    if abs(k**weight - 1.0) < deadband:  # an HMR's usual depth error: the floor's own error is as large
+    if rule is not None and ka == 1.0:  # within the rays' own noise
+        res.floor = (f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}, within the rays' "
+                     f"own noise (±{rule.z * rule.sigma(rd):.1%}; the 2D estimate kept)")
+        return b0
+    if rule is None and abs(ka - 1.0) < deadband:  # an HMR's usual depth error: the floor's own error is as large
         res.floor = (f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}, within the "
                      f"±{deadband:.0%} dead band of the floor evidence (the 2D estimate kept)")
         return b0
-    res.depth_factor = float(k**weight)
-    res.floor = f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}"
+    res.depth_factor = float(ka)
+    res.floor = f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}" + (
+        "" if rule is None else f", x{ka:.3f} applied (±{rule.sigma(rd):.1%})")
     return b
 
 
@@ -258,7 +269,7 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
                    depth_prior: float = 0.0, floor: bool = False, max_depth_error: float = 0.1,
                    floor_weight: float = 1.0, floor_y: float = 0.0, floor_deadband: float = 0.0,
                    floor_feet: str = FLOOR_FEET, floor_pitch_weight: float = FLOOR_PITCH_WEIGHT,
-                   height: Optional[float] = None) -> ShapeEstimate:
+                   floor_rule=None, height: Optional[float] = None) -> ShapeEstimate:
     """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
 
     seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``;
@@ -318,7 +329,7 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     if floor and bool(torch.isfinite(b).all()):
         b = _floor_corrected(seq, body, res, b, factors, used, prior, robust, depth_prior, max_frames, max_depth_error,
                              floor_weight, ground_y=floor_y, deadband=floor_deadband,
-                             rays={"feet": floor_feet, "pitch_weight": floor_pitch_weight})
+                             rays={"feet": floor_feet, "pitch_weight": floor_pitch_weight}, rule=floor_rule)
     if not bool(torch.isfinite(b).all()):
         res.reason = "the shape fit did not converge"
         return res

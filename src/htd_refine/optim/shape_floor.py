@@ -36,6 +36,39 @@ class RayDepth:
     frames: int = 0
     spread: float = float("nan")  # interquartile range of the per-frame factors
     reason: str = ""
+    log_mad: float = float("nan")  # 1.4826 x the median absolute deviation of the log factors (their own noise)
+
+
+@dataclass(frozen=True)
+class FloorRule:
+    """How much of the rays' depth factor the shape estimate applies (round 6): the floor's measure and the init's
+    depth combined by their precisions, instead of a hard count of planted frames and a fixed dead band.
+
+    The floor's log factor has a standard error ``sigma = sqrt(sys_sigma^2 + (pi/2) log_mad^2 / (rays /
+    corr_frames))`` (a median's, of rays in runs of ``corr_frames`` correlated frames, plus the rays' systematic
+    error with the true floor); the init's depth is off by ``init_sigma`` (log) a priori. The applied log factor is
+    the floor's, soft-thresholded by ``z`` of its own standard errors (a factor within the rays' own noise is no
+    evidence), times ``init_sigma^2 / (init_sigma^2 + sigma^2)``: few or scattered rays move the estimate little,
+    many consistent ones most of the way. Tuned on the dev pool's seeds 0-2 (true floor, exact camera), seeds 3-5
+    held out (docs/results.md, "Body shape").
+    """
+
+    init_sigma: float = 0.02
+    sys_sigma: float = 0.01
+    corr_frames: float = 5.0
+    z: float = 0.5
+    min_rays: int = 3
+
+    def sigma(self, rd: "RayDepth") -> float:
+        n_ind = max(rd.frames / self.corr_frames, 1.0)
+        return float(np.sqrt(self.sys_sigma**2 + 0.5 * np.pi * rd.log_mad**2 / n_ind))
+
+    def applied(self, rd: "RayDepth") -> float:
+        """The depth factor to divide the 2D bone factors by (1: nothing applied)."""
+        s = self.sigma(rd)
+        lk = float(np.log(rd.factor))
+        lk = float(np.sign(lk)) * max(abs(lk) - self.z * s, 0.0)
+        return float(np.exp(lk * self.init_sigma**2 / (self.init_sigma**2 + s**2)))
 
 
 def _lowest_foot_y(feet: torch.Tensor) -> torch.Tensor:
@@ -86,6 +119,7 @@ def ray_depth_factor(seq, body, idx: np.ndarray, betas: Optional[torch.Tensor] =
     res.factor, res.frames = _weighted_median(f, w), int(f.size)
     q1, q3 = np.percentile(f, [25, 75])
     res.spread = float(q3 - q1)
+    res.log_mad = float(1.4826 * np.median(np.abs(np.log(f) - np.log(res.factor))))
     return res
 
 
@@ -146,4 +180,4 @@ def floor_depth(seq, body, idx: np.ndarray, from_roots: bool, betas=None, ground
     return None if from_roots else ray_depth_factor(seq, body, idx, betas, ground_y=ground_y, **rays)
 
 
-__all__ = ["RayDepth", "ray_depth_factor", "floor_depth", "ANKLES"]
+__all__ = ["RayDepth", "FloorRule", "ray_depth_factor", "floor_depth", "ANKLES"]
