@@ -75,7 +75,7 @@ def run_table(a, test, train, body, se) -> dict:
                 fy = se.floor_height("gt", t["gt"], t["s_in"], body)
                 h = standing_height(body, t["b_true"])
                 roots = camera_source(t["s_in"]) == FROM_ROOTS
-                done = {}
+                done, true_wa = {}, {}  # the true shape's WA-MPJPE depends on the ground only
                 for known in (False, True):
                     for given in (False, True):
                         key = (source, known, given)
@@ -91,7 +91,9 @@ def run_table(a, test, train, body, se) -> dict:
                         if t["ci"] < a.wa_clips:
                             g = fy if known else None
                             wa = r["wa"].setdefault(t["f"], {"true": [], "est": []})
-                            wa["true"].append(_wa(body, t, t["b_true"], g, se))
+                            if known not in true_wa:
+                                true_wa[known] = _wa(body, t, t["b_true"], g, se)
+                            wa["true"].append(true_wa[known])
                             wa["est"].append(_wa(body, t, est.betas, g, se))
                 print(f"{source} seed {seed} x{t['f']:g} {t['clip']} {t['kind']} {t['init']}: " + ", ".join(
                     f"{'G' if k else '-'}{'H' if g else '-'} {100 * rows[(source, k, g)]['err'][t['f']][-1]:.2f} %"

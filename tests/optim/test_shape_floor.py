@@ -122,11 +122,10 @@ def test_a_given_cameras_world_scale_is_not_taken_for_the_subjects_size(walk):
 
 
 def test_a_known_ground_brings_the_floor_evidence_for_a_given_camera(walk):
-    """shape_for_input with a known ground (opt-in) and a given camera: an init 6 % too far is corrected
-    and the line says so; 2 % too far is inside the floor's dead band (the 2D estimate, bit for bit); a camera from
-    the roots, or no ground, is the 2D estimate."""
-    from htd_refine.optim.shape import FLOOR_DEADBAND
-
+    """shape_for_input with a known ground and a given camera: an init 6 % too far is corrected and the line says
+    so; 2 % too far moves by a small share at most (FloorRule: within ±1 %, never 0.5 points worse); 0.3 % too far is
+    within the rays' own noise (the 2D estimate, bit for bit); a camera from the roots, or no ground, is the 2D
+    estimate."""
     seq, body, b_true = walk
     L = _bones(body, b_true)
     gv = np.zeros(10, np.float32)  # coefficients of another model: the shape is estimated
@@ -135,17 +134,24 @@ def test_a_known_ground_brings_the_floor_evidence_for_a_given_camera(walk):
     out, msg = shape_for_input(far, body, ground=0.0)
     e_plain = np.abs(_bones(body, plain.betas) / L - 1).mean()
     e_floor = np.abs(_bones(body, out.betas) / L - 1).mean()
-    assert e_floor < 0.02 < 0.04 < e_plain, (e_floor, e_plain)
+    # FloorRule takes a share of the rays' x1.048 (37 rays, ±1.6 %): x1.033, 2.6 % (round 5's dead band took all
+    # of it: 1.4 %); within the issue's 3 %, and the 2D estimate's 5.8 % more than halved
+    assert e_floor < 0.03 and e_floor < e_plain / 2 and e_plain > 0.04, (e_floor, e_plain)
     assert "planted-foot rays meet the floor" in msg and msg.endswith("corrected"), msg
-    assert abs(out.meta["shape"]["depth_factor"] - 1.06) < 0.02
+    assert 1.02 < out.meta["shape"]["depth_factor"] <= 1.06
     roots = far.replace(meta={**far.meta, "camera": FROM_ROOTS})
     np.testing.assert_array_equal(shape_for_input(roots, body, ground=0.0)[0].betas,
                                   shape_for_input(roots, body)[0].betas)
     assert "recovered from the roots" in shape_for_input(roots, body, ground=0.0)[0].meta["shape"]["floor"]
-    near = _far(seq, body, 1.0 + FLOOR_DEADBAND / 2).replace(betas=gv)
-    kept, msg = shape_for_input(near, body, ground=0.0)
-    np.testing.assert_array_equal(kept.betas, shape_for_input(near, body)[0].betas)
-    assert "dead band of the floor evidence" in kept.meta["shape"]["floor"] and "corrected" not in msg
+    near = _far(seq, body, 1.02).replace(betas=gv)
+    part, msg = shape_for_input(near, body, ground=0.0)  # the rays (x0.988 here, ±2.1 %) move it by a small share
+    assert abs(part.meta["shape"]["depth_factor"] - 1.0) < 0.01, msg
+    e_part = np.abs(_bones(body, part.betas) / L - 1).mean()
+    assert e_part < np.abs(_bones(body, shape_for_input(near, body)[0].betas) / L - 1).mean() + 0.005
+    same = _far(seq, body, 1.003).replace(betas=gv)
+    kept, msg = shape_for_input(same, body, ground=0.0)
+    np.testing.assert_array_equal(kept.betas, shape_for_input(same, body)[0].betas)
+    assert "within the rays' own noise" in kept.meta["shape"]["floor"] and "corrected" not in msg
 
 
 @pytest.mark.parametrize("floor_y", [0.0, 0.3])
@@ -158,3 +164,19 @@ def test_an_exact_input_with_its_ground_given_stays_within_1_percent(floor_y):
     assert out.betas is not None and "planted-foot rays meet the floor" in out.meta["shape"]["floor"], msg
     assert abs(out.meta["shape"]["depth_factor"] - 1.0) < 0.01
     assert np.abs(_bones(body, out.betas) / L - 1).mean() < 0.01, msg
+
+
+def test_the_floor_rule_weighs_the_rays_by_their_count_and_spread():
+    """Round 6's FloorRule: a factor within the rays' own noise is not applied; few or scattered rays move the
+    estimate less than many consistent ones; the share applied never exceeds the prior's (init vs systematic)."""
+    from htd_refine.optim.shape_floor import FloorRule, RayDepth
+
+    rule = FloorRule()
+    many = RayDepth(factor=0.95, frames=200, log_mad=0.03)
+    few = RayDepth(factor=0.95, frames=12, log_mad=0.03)
+    scattered = RayDepth(factor=0.95, frames=200, log_mad=0.15)
+    lk = {k: np.log(rule.applied(rd)) for k, rd in (("many", many), ("few", few), ("scattered", scattered))}
+    assert np.log(0.95) < lk["many"] < lk["few"] < 0 and lk["many"] < lk["scattered"] < 0, lk
+    assert abs(lk["many"]) < abs(np.log(0.95)), lk  # never beyond the rays' own factor
+    assert rule.applied(RayDepth(factor=1.004, frames=200, log_mad=0.03)) == 1.0  # within its own noise
+    assert rule.applied(RayDepth(factor=1.0, frames=5, log_mad=0.2)) == 1.0

@@ -37,14 +37,19 @@ import torch
 from ..body.betas import betas_apply
 from ..conventions import project, world_to_camera
 from .shape_bones import BONES, _bone_lengths, _bone_targets, _rest_coco
+from .shape_floor import FloorRule
 
-#: the floor evidence's dead band with a known ground (:func:`shape_for_input`, opt-in): tuned on the dev pool's
-#: seeds 0-2 with the true floor and the exact camera (0-5 % tried; 3-5 % alike), seed 3 held out (docs/results.md)
+#: round 5's dead band of the floor evidence with a known ground (``estimate_shape(floor_deadband=...)``; refine uses
+#: :data:`FLOOR_RULE` since round 6): tuned on seeds 0-2 with the true floor and the exact camera (docs/results.md)
 FLOOR_DEADBAND = 0.04
 #: the floor evidence's rays (round 5, tuned on seeds 0-2 with the true floor and the exact camera, seeds 3-4 held
 #: out; docs/results.md): every planted foot of a frame, not only the lower one, weighted by tan(ray angle below the
 #: horizon), whose depth the camera's pitch and the floor's height mislead less
 FLOOR_FEET, FLOOR_PITCH_WEIGHT = "both", 1.0
+#: round 6: how much of the floor's depth factor ``refine --ground y=H`` applies, from the rays' count and spread
+#: (:class:`~.shape_floor.FloorRule`; replaces the ±4 % dead band and the 24 planted frames there; tuned on seeds 0-2,
+#: seeds 3-5 held out, docs/results.md "Body shape")
+FLOOR_RULE = FloorRule()
 #: why a camera recovered from the roots gives the shape estimate no floor evidence (the report's ``shape.floor``)
 NO_FLOOR_FROM_ROOTS = "no floor evidence: the camera is recovered from the roots (it moves with the init's depth)"
 
@@ -304,6 +309,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     usual error is ~2 %, so only the outliers are worth correcting (:func:`shape_for_input` uses
     :data:`FLOOR_DEADBAND` with a given ground). ``floor_feet``, ``floor_pitch_weight``: which planted feet's rays
     and how they are weighted (:func:`~htd_refine.optim.shape_floor.ray_depth_factor`; "lower", 0 = round 4's rule).
+    ``floor_rule``: a :class:`~.shape_floor.FloorRule` (the share applied from the rays' count and spread, no
+    minimum count of planted frames beyond its ``min_rays``; ``floor_weight`` and ``floor_deadband`` unused).
     height: the subject's standing height (m), given by the user: the stature is fixed to it, the other shape
     directions fitted to the keypoints (:mod:`.shape_height`); the floor, bounds and dead band do not apply.
     """
@@ -351,8 +358,8 @@ def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[
 
     ``ground``: a floor height (m, world y) the user gave (``refine --ground y=H`` passes it: a user who gives
     the ground knows it). With it and a camera that is given (not recovered from the roots), the estimate takes
-    the floor evidence (:func:`estimate_shape` ``floor=True``, dead band :data:`FLOOR_DEADBAND`): planted-foot
-    rays meeting that floor correct an init whose depth is off by more than an HMR's usual error. A camera
+    the floor evidence (:func:`estimate_shape` ``floor=True``, its share from :data:`FLOOR_RULE`): planted-foot
+    rays meeting that floor correct the init's depth by as much as their count and spread make them worth. A camera
     recovered from the roots moves with the init's depth: no floor evidence there. With a SLAM camera (1° of
     rotation drift) the dev pool's floor evidence made more tasks worse than better (docs/results.md, *Body
     shape*): the floor is only as good as the camera's pitch.
@@ -372,7 +379,7 @@ def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[
         from .camera import FROM_ROOTS, camera_source
 
         if camera_source(seq) != FROM_ROOTS:
-            floor = {"floor": True, "floor_y": float(ground), "floor_deadband": FLOOR_DEADBAND}
+            floor = {"floor": True, "floor_y": float(ground), "floor_rule": FLOOR_RULE}
     est = estimate_shape(seq, body, height=height, **floor)
     if height is None and ground is not None and np.isfinite(ground) and not floor:  # the record says why: nothing
         est.floor = NO_FLOOR_FROM_ROOTS

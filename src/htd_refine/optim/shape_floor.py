@@ -48,8 +48,10 @@ class FloorRule:
     corr_frames))`` (a median's, of rays in runs of ``corr_frames`` correlated frames, plus the rays' systematic
     error with the true floor); the init's depth is off by ``init_sigma`` (log) a priori. The applied log factor is
     the floor's, soft-thresholded by ``z`` of its own standard errors (a factor within the rays' own noise is no
-    evidence), times ``init_sigma^2 / (init_sigma^2 + sigma^2)``: few or scattered rays move the estimate little,
-    many consistent ones most of the way. Tuned on the dev pool's seeds 0-2 (true floor, exact camera), seeds 3-5
+    evidence), times ``p / (p + sigma^2)`` with ``p = init_sigma^2 + heavy * (that log factor)^2``: few or scattered
+    rays move the estimate little, many consistent ones most of the way, and a large consistent factor nearly all of
+    it (the prior on the init's depth error is heavy-tailed: an HMR's is ~2 % but 5-9 % on some of the dev pool's
+    clips). Tuned on the dev pool's seeds 0-2 (true floor, exact camera), seeds 3-5
     held out (docs/results.md, "Body shape").
     """
 
@@ -57,6 +59,7 @@ class FloorRule:
     sys_sigma: float = 0.01
     corr_frames: float = 5.0
     z: float = 0.5
+    heavy: float = 0.5
     min_rays: int = 3
 
     def sigma(self, rd: "RayDepth") -> float:
@@ -68,7 +71,8 @@ class FloorRule:
         s = self.sigma(rd)
         lk = float(np.log(rd.factor))
         lk = float(np.sign(lk)) * max(abs(lk) - self.z * s, 0.0)
-        return float(np.exp(lk * self.init_sigma**2 / (self.init_sigma**2 + s**2)))
+        p = self.init_sigma**2 + self.heavy * lk**2
+        return float(np.exp(lk * p / (p + s**2)))
 
 
 def _lowest_foot_y(feet: torch.Tensor) -> torch.Tensor:
