@@ -8,7 +8,10 @@
     PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S
         --camera-source exact|slam --floor on --floor-ground gt [--floor-deadband 0.04]
     PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S --height true
-    # round 6: the issue's check as written, a row per (camera source x ground known x height given)
+    # round 6: refine --ground y=H's rule (--floor-rule on), and the issue's check as written, a row per
+    # (camera source x ground known x height given)
+    PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S
+        --camera-source exact --floor on --floor-ground gt --floor-rule on
     PYTHONPATH=src python benchmarks/shape_estimate.py --table --seeds 3,4,5 --wa-clips 1 --json /tmp/table.json
 
 With ``--floor on`` each task's row also holds the 2D estimate's error (``bone_err_mean_2d``), the floor given
@@ -166,6 +169,9 @@ def main(argv=None) -> int:
     ap.add_argument("--floor-pitch-weight", type=float, default=None,
                     help="estimate_shape's floor_pitch_weight: rays weighted by tan(angle below the horizon)^P "
                          "(default 1 since round 5; 0 = round 4's plain median)")
+    ap.add_argument("--floor-rule", choices=("on", "off"), default="off",
+                    help="on: the floor's share from the rays' count and spread (optim.shape.FLOOR_RULE, refine "
+                         "--ground y=H's default since round 6; --floor-deadband then unused); off: the dead band")
     ap.add_argument("--height", choices=("off", "true"), default="off",
                     help="true: the subject's true standing height given (estimate_shape(height=...), as "
                          "`refine --height M`)")
@@ -197,7 +203,7 @@ def main(argv=None) -> int:
     from htd_refine.data import data_dir
     from htd_refine.metrics import aggregate, evaluate_motion
     from htd_refine.optim import RefineConfig, SolverConfig, refine
-    from htd_refine.optim.shape import estimate_shape
+    from htd_refine.optim.shape import FLOOR_RULE, estimate_shape
     from htd_refine.optim.shape_height import standing_height
 
     if not (a.mocap or data_dir() / "mocap").is_dir():
@@ -250,6 +256,7 @@ def main(argv=None) -> int:
                                          **({} if a.floor_weight is None else {"floor_weight": a.floor_weight}),
                                          **({} if a.floor_deadband is None else {"floor_deadband": a.floor_deadband}),
                                          **({} if a.floor_feet is None else {"floor_feet": a.floor_feet}),
+                                         **({"floor_rule": FLOOR_RULE} if a.floor_rule == "on" else {}),
                                          **({} if a.floor_pitch_weight is None
                                             else {"floor_pitch_weight": a.floor_pitch_weight}),
                                          **({"height": standing_height(body, b_true)} if a.height == "true" else {}))
