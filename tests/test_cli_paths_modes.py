@@ -35,7 +35,7 @@ REFUSED = [
     (["--latency", "0.5"], ("--latency", "--stream")),
     (["--cues", "none", "--cue-gate", "all"], ("--cue-gate", "--cues none")),
     (["--cues", "OTHER", "--cue-gate", "off"], ("--cue-gate", "--cues")),
-    (["--cues", "none", "--pva-model", "OTHER"], ("--pva-model", "--cues none")),
+    (["--cues", "none", "--pva-model", "SHIPPED"], ("--pva-model", "--cues none")),
     (["--coco-regressor", "OTHER"], ("--coco-regressor", "--body skeleton")),
     (["--body-model", "OTHER"], ("--body-model", "--body skeleton")),
 ]
@@ -53,7 +53,9 @@ def _exit(argv, capsys):
 @pytest.mark.parametrize("extra,flags", REFUSED, ids=[" ".join(e) for e, _ in REFUSED])
 def test_an_option_the_mode_would_ignore_is_refused_naming_both_flags(files, tmp_path, capsys, command, extra, flags):
     src, other = files
-    extra = [str(other) if a == "OTHER" else a for a in extra]
+    from htd_refine.cues.predict import shipped_model_path  # a good model file (a bad one is named first)
+
+    extra = [str(other) if a == "OTHER" else str(shipped_model_path()) if a == "SHIPPED" else a for a in extra]
     out = tmp_path / ("o.npz" if command == "refine" else "out")
     rc, err = _exit([command, src, "-o", out, "--quiet", *extra], capsys)
     assert rc == 2, (extra, err)
@@ -71,6 +73,7 @@ def test_the_same_flags_alone_are_not_refused_by_the_sweep(files):
     src, other = files
     ok = [["--solver", "adam"], ["--window", "200"], ["--camera-refine", "on"], ["--track", "all"],
           ["--stream", "--latency", "0.5"], ["--cue-gate", "all"], ["--cues", "pva", "--pva-model", str(other)],
+          ["--cues", "none", "--wo-vel-acc"],
           ["--body", "smpl", "--body-model", str(other), "--coco-regressor", str(other)], ["--stream"]]
     for extra in ok:
         p = argparse.ArgumentParser()

@@ -75,6 +75,10 @@ def precheck(job: RefineJob) -> None:
                       body_model=o.body.model, coco_regressor=o.body.coco_regressor, pva_model=o.cues.pva_model,
                       force=job.force)
     check_outputs(files, [("-o", job.output), ("--report", job.report)], extra_inputs=shipped)
+    if o.cues.pva_model:  # a bad model file is named first, even where the cues mode would not run it
+        from ..cues.pva.checkpoint import check_model_file  # builds the network it describes (meta device first)
+
+        check_model_file(o.cues.pva_model)
     check_options(o)
     if o.body.height is not None:  # a library caller's RefineJob: the CLI's --height checks it when parsing
         from ..core.errors import InputError
@@ -84,10 +88,6 @@ def precheck(job: RefineJob) -> None:
             check_height(o.body.height, "height")
         except ValueError as e:
             raise InputError(str(e)) from None
-    if o.cues.pva_model:
-        from ..cues.pva.checkpoint import check_model_file  # builds the network it describes (meta device first)
-
-        check_model_file(o.cues.pva_model)
 
 
 def apply_runtime(runtime: RuntimeOptions) -> None:
