@@ -79,8 +79,8 @@ def run_table(a, test, train, body, se) -> dict:
                 for known in (False, True):
                     for given in (False, True):
                         key = (source, known, given)
-                        if known and roots:  # refine passes the ground, the roots camera gives it nothing
-                            est = done[(False, given)]
+                        if known and (roots or given):  # the ground gives the estimate nothing there: a roots
+                            est = done[(False, given)]   # camera moves with the init's depth; a height fixes the size
                         else:
                             est, _ = shape_for_input(t["s_in"], body, height=h if given else None,
                                                      ground=fy if known else None)
