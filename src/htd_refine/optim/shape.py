@@ -305,12 +305,10 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     recovered from the roots (GVHMR, the benchmark's default) it has no independent evidence (docs/results.md,
     "Body shape"). ``floor_y``: the floor's height (m, world y; the benchmark's y = 0 is its clip's lowest foot
     point, up to 12 cm below where its feet stand). ``floor_deadband``: a depth error the floor finds within ±it is
-    not applied (the 2D estimate kept): with the true floor the rays measure the init's depth to ~1 % rms, an HMR's
-    usual error is ~2 %, so only the outliers are worth correcting (:func:`shape_for_input` uses
-    :data:`FLOOR_DEADBAND` with a given ground). ``floor_feet``, ``floor_pitch_weight``: which planted feet's rays
-    and how they are weighted (:func:`~htd_refine.optim.shape_floor.ray_depth_factor`; "lower", 0 = round 4's rule).
-    ``floor_rule``: a :class:`~.shape_floor.FloorRule` (the share applied from the rays' count and spread, no
-    minimum count of planted frames beyond its ``min_rays``; ``floor_weight`` and ``floor_deadband`` unused).
+    not applied (round 5's :data:`FLOOR_DEADBAND`). ``floor_rule``: a :class:`~.shape_floor.FloorRule` (the share from
+    the rays' count and spread, :func:`shape_for_input`'s since round 6; replaces ``floor_weight`` and the dead band).
+    ``floor_feet``, ``floor_pitch_weight``: which planted feet's rays and how they are weighted
+    (:func:`~htd_refine.optim.shape_floor.ray_depth_factor`; "lower", 0 = round 4's rule).
     height: the subject's standing height (m), given by the user: the stature is fixed to it, the other shape
     directions fitted to the keypoints (:mod:`.shape_height`); the floor, bounds and dead band do not apply.
     """
