@@ -119,5 +119,6 @@ def _summarise(rows: dict, statures) -> dict:
         note = " (floor unused: camera from the roots)" if known and source == "roots" else ""
         print(f"{source:<7} {'known' if known else '-':<6} {'given' if given else '-':<6} " + " ".join(
             f"{'%.2f / %.2f %%' % errs[f]:>17}" for f in statures) + " " + " ".join(
-            f"{('%.3f' % wa[f]) if f in wa else '-':>15}" for f in statures) + f"  {'yes' if ok else 'NO'}{'' if wa else ' (bones; WA not run)'}{note}")
+            f"{('%.3f' % wa[f]) if f in wa else '-':>15}" for f in statures) + f"  {'yes' if ok else 'NO'}{'' if wa else ' (bones; WA not run)'}"
+            + note)
     return out
