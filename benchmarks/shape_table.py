@@ -116,9 +116,9 @@ def _summarise(rows: dict, statures) -> dict:
             "bone_err_worst_mean_pct": {f"x{f:g}": e for f, e in errs.items()},
             "wa_mpjpe_estimated_over_true": {f"x{f:g}": v for f, v in wa.items()}, "pass": ok,
             "tasks": {f"x{f:g}": len(v) for f, v in r["err"].items()}}
-        note = " (floor unused: camera from the roots)" if known and source == "roots" else ""
+        note = ("" if wa else " (bones; WA not run)") + (
+            " (floor unused: camera from the roots)" if known and source == "roots" else "")
         print(f"{source:<7} {'known' if known else '-':<6} {'given' if given else '-':<6} " + " ".join(
             f"{'%.2f / %.2f %%' % errs[f]:>17}" for f in statures) + " " + " ".join(
-            f"{('%.3f' % wa[f]) if f in wa else '-':>15}" for f in statures) + f"  {'yes' if ok else 'NO'}{'' if wa else ' (bones; WA not run)'}"
-            + note)
+            f"{('%.3f' % wa[f]) if f in wa else '-':>15}" for f in statures) + f"  {'yes' if ok else 'NO'}{note}")
     return out
