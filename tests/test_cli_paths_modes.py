@@ -80,4 +80,6 @@ def test_the_same_flags_alone_are_not_refused_by_the_sweep(files):
         add_arguments(p)
         job = job_from_cli(vars(p.parse_args([str(src), "-o", "o.npz", *extra])))
         check_options(job.options)  # raises InputError on a refusal
-    assert job.options.solve.latency == 1.0 and job.options.cues.gate == "consistent"  # the defaults when not given
+    from htd_refine.core.cue_gates import DEFAULT_CUE_GATE
+
+    assert job.options.solve.latency == 1.0 and job.options.cues.gate == DEFAULT_CUE_GATE  # the defaults, not given

@@ -24,6 +24,8 @@ from typing import Optional
 
 import numpy as np
 
+from .roughness import init_roughness  # noqa: F401 (gate_cues reads it; re-exported)
+
 #: Temporal low-pass (Gaussian σ, frames at the input rate) of both residuals.
 SMOOTH_FRAMES = 2.0
 #: Keypoints below this confidence (in either frame of a difference) do not vote.
@@ -149,25 +151,6 @@ def _band_gate(g_tolerant: float, info: dict, r: float, g_full: float) -> tuple[
     return g, {**info, "acc_gate": g, "band": lam}
 
 
-def init_roughness(joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray, fps: float) -> float:
-    """m/s² RMS per joint vector of the init's high-passed acceleration (second difference minus its Gaussian
-    low-pass, σ = 2 frames), the smaller of camera space and world space (so the camera's own shake, which leaks
-    into one or the other, does not count)."""
-    from ..core.gauss import gaussian_filter1d_nearest  # scipy.ndimage's, bit for bit, without its import (issue 22)
-
-    X, R, t = (np.asarray(a, np.float64) for a in (joints_cam, R_w2c, t_w2c))
-    if len(X) < 5:
-        return 0.0
-    Jw = np.einsum("tji,tnj->tni", R, X - t[:, None])
-
-    def hp(x):
-        a = (x[2:] - 2 * x[1:-1] + x[:-2]) * fps**2
-        r = a - gaussian_filter1d_nearest(a, 2.0, axis=0)
-        return float(np.sqrt(np.mean(np.sum(r**2, -1))))
-
-    return min(hp(X), hp(Jw))
-
-
 def carried_share(acc_cue: np.ndarray, a_cam: np.ndarray) -> float:
     """ĉ in [0, 1]: the least-squares share of the camera-induced acceleration ``a_cam`` (N,J,3) m/s² that the
     cue ``acc_cue`` (N,J,3) m/s² carries, over the frames where the cue is defined (non-zero, finite). The
@@ -199,10 +182,12 @@ def gate_cues(cues, gate: str, joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c:
     "off" (unchanged); "camera" / "full-share": a camera-frame model's ``acc_conf`` times
     :func:`camera_share_gate` (with / without the share its cue carries); "adaptive": "full-share" for an init
     whose :func:`init_roughness` is at most :data:`ROUGH_INIT`, else "camera", a weight within
-    :data:`NEGLIGIBLE_CUT` of 1 taken as 1; "consistent" (the default, round 5): "adaptive" with a band
+    :data:`NEGLIGIBLE_CUT` of 1 taken as 1; "consistent" (round 5): "adaptive" with a band
     (:func:`_band_gate`) instead of the step at :data:`ROUGH_INIT`, and ``acc_conf``
     per joint-frame times :func:`~htd_refine.cues.acc_trust.consistency_weight` (the cue's acceleration against
-    the change of its own velocity), none where its sequence mean is within :data:`NEGLIGIBLE_CUT` of 1; a
+    the change of its own velocity), none where its sequence mean is within :data:`NEGLIGIBLE_CUT` of 1;
+    "calibrated" (the default, round 6): as "consistent", with ``vel_conf`` and ``acc_conf`` times the fitted
+    error model's inverse-variance weights (:mod:`htd_refine.cues.error_model`) instead of the consistency weight; a
     camera-aware model (``camera_aware``) left alone; "all": "camera" and both confidences times
     :func:`keypoint_gate` (needs ``kp2d`` (T,17,2) px, ``K``). ``joints_cam`` (T,17,3) m: the init's joints in
     the camera ``R_w2c`` (T,3,3), ``t_w2c`` (T,3) m the optimiser refines with."""
@@ -210,29 +195,54 @@ def gate_cues(cues, gate: str, joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c:
         return cues
     g, info = keypoint_gate(kp2d, kp2d_conf, K, joints_cam, cues.vel, fps) if gate == "all" else (1.0, {})
     g_acc = 1.0
+    per_joint_frame = gate in ("consistent", "calibrated")
     if not camera_aware:  # a camera-frame model guesses the camera's share of the acceleration
         full = gate == "full-share"
-        if gate in ("adaptive", "consistent"):  # round 2's gate for a smooth init, the tolerant one for a rough one
+        if gate in ("adaptive", "consistent", "calibrated"):  # round 2's gate, smooth init; the tolerant one, rough
             r = init_roughness(joints_cam, R_w2c, t_w2c, fps)
             info = {**info, "init_roughness": r}
             full = r <= ROUGH_INIT
         g_acc, ia = camera_share_gate(joints_cam, R_w2c, t_w2c, fps, acc_cue=None if full else cues.acc)
-        if gate == "consistent" and ROUGH_INIT < r < ROUGH_BAND_END:
+        if per_joint_frame and ROUGH_INIT < r < ROUGH_BAND_END:
             g_acc, ia = _band_gate(g_acc, ia, r, camera_share_gate(joints_cam, R_w2c, t_w2c, fps)[0])
-        if gate in ("adaptive", "consistent") and g_acc >= 1.0 - NEGLIGIBLE_CUT:
+        if gate in ("adaptive", "consistent", "calibrated") and g_acc >= 1.0 - NEGLIGIBLE_CUT:
             g_acc = ia["acc_gate"] = 1.0
         info = {**info, **ia}
     out = apply_gate(cues, g, info, g_acc)
-    if gate == "consistent" and not camera_aware and cues.vel is not None and cues.acc is not None:
+    if per_joint_frame and not camera_aware and cues.vel is not None and cues.acc is not None:
+        out = _joint_frame_weights(out, gate, cues, joints_cam, R_w2c, t_w2c, fps, kp2d_conf, info)
+    return out
+
+
+def _times(conf, w: np.ndarray) -> np.ndarray:
+    """``conf`` (None = ones) times the weight ``w`` (T,J), float32."""
+    c = np.ones(w.shape, np.float32) if conf is None else np.asarray(conf, np.float32)
+    return (c * w).astype(np.float32)
+
+
+def _joint_frame_weights(out, gate: str, cues, joints_cam, R_w2c, t_w2c, fps: float, kp2d_conf, info: dict):
+    """``out`` with the per joint-frame weights of ``gate``: "consistent", ``acc_conf`` times
+    :func:`~htd_refine.cues.acc_trust.consistency_weight` (round 5); "calibrated", ``vel_conf`` and ``acc_conf``
+    times :func:`~htd_refine.cues.error_model.error_weights` of the fitted error model (round 6). A weight whose
+    sequence mean is within :data:`NEGLIGIBLE_CUT` of 1 is left out (as the camera gate's snap: the real demos'
+    cues stay bit-identical)."""
+    f = cues.fps or fps
+    if gate == "consistent":
         from .acc_trust import consistency_weight
 
-        w = consistency_weight(cues.vel, cues.acc, cues.fps or fps)
-        info = {**info, "acc_consistency_mean": float(w.mean())}
-        if w.mean() >= 1.0 - NEGLIGIBLE_CUT:  # as the camera gate's snap: the real demos' cues stay bit-identical
-            return out.replace(meta={**out.meta, "gate": info})
-        ac = np.ones(w.shape, np.float32) if out.acc_conf is None else np.asarray(out.acc_conf, np.float32)
-        out = out.replace(acc_conf=(ac * w).astype(np.float32), meta={**out.meta, "gate": info})
-    return out
+        ws = {"acc": consistency_weight(cues.vel, cues.acc, f)}
+        info = {**info, "acc_consistency_mean": float(ws["acc"].mean())}
+    else:
+        from .acc_trust import INCONS_FREE
+        from .error_model import error_features, error_weights, shipped_params
+
+        p = shipped_params()
+        feats = error_features(cues.vel, cues.acc, f, joints_cam, R_w2c, t_w2c, kp2d_conf)
+        ws = {k: error_weights(feats[k], p[k], INCONS_FREE) for k in ("vel", "acc")}
+        info = {**info, **{f"{k}_error_weight_mean": float(w.mean()) for k, w in ws.items()}}
+    rep = {f"{k}_conf": _times(getattr(out, f"{k}_conf"), w) for k, w in ws.items()
+           if w.mean() < 1.0 - NEGLIGIBLE_CUT}
+    return out.replace(**rep, meta={**out.meta, "gate": info})
 
 
 __all__ = ["keypoint_gate", "camera_share_gate", "carried_share", "apply_gate", "gate_cues", "image_velocity",
