@@ -37,14 +37,19 @@ import torch
 from ..body.betas import betas_apply
 from ..conventions import project, world_to_camera
 from .shape_bones import BONES, _bone_lengths, _bone_targets, _rest_coco
+from .shape_floor import FloorRule
 
-#: the floor evidence's dead band with a known ground (:func:`shape_for_input`, opt-in): tuned on the dev pool's
-#: seeds 0-2 with the true floor and the exact camera (0-5 % tried; 3-5 % alike), seed 3 held out (docs/results.md)
+#: round 5's dead band of the floor evidence with a known ground (``estimate_shape(floor_deadband=...)``; refine uses
+#: :data:`FLOOR_RULE` since round 6): tuned on seeds 0-2 with the true floor and the exact camera (docs/results.md)
 FLOOR_DEADBAND = 0.04
 #: the floor evidence's rays (round 5, tuned on seeds 0-2 with the true floor and the exact camera, seeds 3-4 held
 #: out; docs/results.md): every planted foot of a frame, not only the lower one, weighted by tan(ray angle below the
 #: horizon), whose depth the camera's pitch and the floor's height mislead less
 FLOOR_FEET, FLOOR_PITCH_WEIGHT = "both", 1.0
+#: round 6: how much of the floor's depth factor ``refine --ground y=H`` applies, from the rays' count and spread
+#: (:class:`~.shape_floor.FloorRule`; replaces the ±4 % dead band and the 24 planted frames there; tuned on seeds 0-2,
+#: seeds 3-5 held out, docs/results.md "Body shape")
+FLOOR_RULE = FloorRule()
 #: why a camera recovered from the roots gives the shape estimate no floor evidence (the report's ``shape.floor``)
 NO_FLOOR_FROM_ROOTS = "no floor evidence: the camera is recovered from the roots (it moves with the init's depth)"
 
@@ -194,21 +199,24 @@ def _fit_betas(body, factors: dict, used: list, prior: float, robust: float = 0.
 def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: dict, used: list, prior: float,
                      robust: float, depth_prior: float, max_frames: int, max_depth_error: float,
                      weight: float = 1.0, ground_y: float = 0.0, deadband: float = 0.0,
-                     rays: Optional[dict] = None) -> torch.Tensor:
+                     rays: Optional[dict] = None, rule=None) -> torch.Tensor:
     """The shape refitted to the 2D factors divided by the init's depth error that planted-foot rays meeting
     the floor y = 0 give (:mod:`.shape_floor`); ``b`` itself without that evidence (a camera recovered from
     the roots, no planted foot) or when it exceeds ``max_depth_error``. ``weight`` < 1 takes the factor to that
     power: the geometric mean of the init's depth and the floor's for 0.5, two measures of one depth with
-    errors of a size (docs/results.md). Sets ``res.depth_factor``, ``res.floor``."""
+    errors of a size (docs/results.md). ``rule``: a :class:`~.shape_floor.FloorRule` (the share of the factor
+    applied from the rays' count and spread; ``weight`` and ``deadband`` then unused). Sets ``res.depth_factor``,
+    ``res.floor``."""
     from .camera import FROM_ROOTS, camera_source
     from .shape_floor import floor_depth
 
     T = seq.num_frames
     idx = np.unique(np.linspace(0, T - 1, min(T, max_frames)).round().astype(int))
     b0, rd = b, None
+    few = {} if rule is None else {"min_frames": rule.min_rays, "min_share": 0.0}  # the rule weighs a few rays
     for _ in range(2):  # the ray's ankle height and leg swing are the posed body's: measure again with the refit
         rd = floor_depth(seq, body, idx, from_roots=camera_source(seq) == FROM_ROOTS, betas=b, ground_y=ground_y,
-                         **(rays or {}))
+                         **(rays or {}), **few)
         if rd is None:
             res.floor = NO_FLOOR_FROM_ROOTS
             return b0
@@ -220,14 +228,22 @@ def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: di
             res.floor = (f"floor evidence not used: the rays of {rd.frames} planted feet put the init's depth "
                          f"x{k:.3f} off, more than an init's depth error (±{max_depth_error:.0%})")
             return b0
-        b = _fit_betas(body, {key: v / k**weight for key, v in factors.items()}, used, prior, robust,
+        ka = k**weight if rule is None else rule.applied(rd)
+        if rule is not None and ka == 1.0:
+            break
+        b = _fit_betas(body, {key: v / ka for key, v in factors.items()}, used, prior, robust,
                        depth_prior=depth_prior)[0]
-    if abs(k**weight - 1.0) < deadband:  # an HMR's usual depth error: the floor's own error is as large
+    if rule is not None and ka == 1.0:  # within the rays' own noise
+        res.floor = (f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}, within the rays' "
+                     f"own noise (±{rule.z * rule.sigma(rd):.1%}; the 2D estimate kept)")
+        return b0
+    if rule is None and abs(ka - 1.0) < deadband:  # an HMR's usual depth error: the floor's own error is as large
         res.floor = (f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}, within the "
                      f"±{deadband:.0%} dead band of the floor evidence (the 2D estimate kept)")
         return b0
-    res.depth_factor = float(k**weight)
-    res.floor = f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}"
+    res.depth_factor = float(ka)
+    res.floor = f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}" + (
+        "" if rule is None else f", x{ka:.3f} applied (±{rule.sigma(rd):.1%})")
     return b
 
 
@@ -258,7 +274,7 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
                    depth_prior: float = 0.0, floor: bool = False, max_depth_error: float = 0.1,
                    floor_weight: float = 1.0, floor_y: float = 0.0, floor_deadband: float = 0.0,
                    floor_feet: str = FLOOR_FEET, floor_pitch_weight: float = FLOOR_PITCH_WEIGHT,
-                   height: Optional[float] = None) -> ShapeEstimate:
+                   floor_rule=None, height: Optional[float] = None) -> ShapeEstimate:
     """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
 
     seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``;
@@ -289,10 +305,10 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     recovered from the roots (GVHMR, the benchmark's default) it has no independent evidence (docs/results.md,
     "Body shape"). ``floor_y``: the floor's height (m, world y; the benchmark's y = 0 is its clip's lowest foot
     point, up to 12 cm below where its feet stand). ``floor_deadband``: a depth error the floor finds within ±it is
-    not applied (the 2D estimate kept): with the true floor the rays measure the init's depth to ~1 % rms, an HMR's
-    usual error is ~2 %, so only the outliers are worth correcting (:func:`shape_for_input` uses
-    :data:`FLOOR_DEADBAND` with a given ground). ``floor_feet``, ``floor_pitch_weight``: which planted feet's rays
-    and how they are weighted (:func:`~htd_refine.optim.shape_floor.ray_depth_factor`; "lower", 0 = round 4's rule).
+    not applied (round 5's :data:`FLOOR_DEADBAND`). ``floor_rule``: a :class:`~.shape_floor.FloorRule` (the share from
+    the rays' count and spread, :func:`shape_for_input`'s since round 6; replaces ``floor_weight`` and the dead band).
+    ``floor_feet``, ``floor_pitch_weight``: which planted feet's rays and how they are weighted
+    (:func:`~htd_refine.optim.shape_floor.ray_depth_factor`; "lower", 0 = round 4's rule).
     height: the subject's standing height (m), given by the user: the stature is fixed to it, the other shape
     directions fitted to the keypoints (:mod:`.shape_height`); the floor, bounds and dead band do not apply.
     """
@@ -318,7 +334,7 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     if floor and bool(torch.isfinite(b).all()):
         b = _floor_corrected(seq, body, res, b, factors, used, prior, robust, depth_prior, max_frames, max_depth_error,
                              floor_weight, ground_y=floor_y, deadband=floor_deadband,
-                             rays={"feet": floor_feet, "pitch_weight": floor_pitch_weight})
+                             rays={"feet": floor_feet, "pitch_weight": floor_pitch_weight}, rule=floor_rule)
     if not bool(torch.isfinite(b).all()):
         res.reason = "the shape fit did not converge"
         return res
@@ -340,8 +356,8 @@ def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[
 
     ``ground``: a floor height (m, world y) the user gave (``refine --ground y=H`` passes it: a user who gives
     the ground knows it). With it and a camera that is given (not recovered from the roots), the estimate takes
-    the floor evidence (:func:`estimate_shape` ``floor=True``, dead band :data:`FLOOR_DEADBAND`): planted-foot
-    rays meeting that floor correct an init whose depth is off by more than an HMR's usual error. A camera
+    the floor evidence (:func:`estimate_shape` ``floor=True``, its share from :data:`FLOOR_RULE`): planted-foot
+    rays meeting that floor correct the init's depth by as much as their count and spread make them worth. A camera
     recovered from the roots moves with the init's depth: no floor evidence there. With a SLAM camera (1° of
     rotation drift) the dev pool's floor evidence made more tasks worse than better (docs/results.md, *Body
     shape*): the floor is only as good as the camera's pitch.
@@ -361,7 +377,7 @@ def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[
         from .camera import FROM_ROOTS, camera_source
 
         if camera_source(seq) != FROM_ROOTS:
-            floor = {"floor": True, "floor_y": float(ground), "floor_deadband": FLOOR_DEADBAND}
+            floor = {"floor": True, "floor_y": float(ground), "floor_rule": FLOOR_RULE}
     est = estimate_shape(seq, body, height=height, **floor)
     if height is None and ground is not None and np.isfinite(ground) and not floor:  # the record says why: nothing
         est.floor = NO_FLOOR_FROM_ROOTS

@@ -32,7 +32,8 @@ class _JobFiles:
 
 
 def check_options(o) -> None:
-    """The checks of :class:`RefineOptions` that need no input (latency, --contact-energy's solver, the device):
+    """The checks of :class:`RefineOptions` that need no input (latency, --contact-energy's solver, the options a
+    mode would ignore (:func:`htd_refine.pipeline.seams.check_modes`), the device):
     :class:`~htd_refine.core.errors.InputError` naming the flag. ``batch`` runs them once before any item, so a bad
     command line is exit 2 with nothing run, not one error per item."""
     from ..core.device import check_device
@@ -42,6 +43,9 @@ def check_options(o) -> None:
     if o.solve.stream and not (lat > 0 and lat < float("inf")):  # NaN fails both
         raise InputError(f"--latency {lat}: must be a positive number of seconds")
     _check_contact_solver(o.solve)
+    from .seams import check_modes
+
+    check_modes(o)  # an option the mode would silently ignore (--stream --solver adam, ...): refused naming both
     check_device(o.runtime.device)
 
 
@@ -71,6 +75,10 @@ def precheck(job: RefineJob) -> None:
                       body_model=o.body.model, coco_regressor=o.body.coco_regressor, pva_model=o.cues.pva_model,
                       force=job.force)
     check_outputs(files, [("-o", job.output), ("--report", job.report)], extra_inputs=shipped)
+    if o.cues.pva_model:  # a bad model file is named first, even where the cues mode would not run it
+        from ..cues.pva.checkpoint import check_model_file  # builds the network it describes (meta device first)
+
+        check_model_file(o.cues.pva_model)
     check_options(o)
     if o.body.height is not None:  # a library caller's RefineJob: the CLI's --height checks it when parsing
         from ..core.errors import InputError
@@ -80,10 +88,6 @@ def precheck(job: RefineJob) -> None:
             check_height(o.body.height, "height")
         except ValueError as e:
             raise InputError(str(e)) from None
-    if o.cues.pva_model:
-        from ..cues.pva.checkpoint import check_model_file  # builds the network it describes (meta device first)
-
-        check_model_file(o.cues.pva_model)
 
 
 def apply_runtime(runtime: RuntimeOptions) -> None:
