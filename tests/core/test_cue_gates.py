@@ -20,6 +20,12 @@ def test_every_entry_point_defaults_to_the_one_default_gate():
     parser, _ = build_parser()
     for command in ("refine", "bench"):
         action = _cue_gate_action(parser, command)
-        assert action.default == DEFAULT_CUE_GATE and tuple(action.choices) == CUE_GATES
+        assert tuple(action.choices) == CUE_GATES
+        # refine's parser keeps None ("not given", so --cue-gate with --cues none is refused:
+        # pipeline.seams.check_given); the options read it as the default
+        assert action.default == (None if command == "refine" else DEFAULT_CUE_GATE)
+    from htd_refine.pipeline.options import options_from_cli
+
+    assert options_from_cli({"cue_gate": None}).cues.gate == DEFAULT_CUE_GATE
     assert CueOptions().gate == DEFAULT_CUE_GATE and BenchConfig().cue_gate == DEFAULT_CUE_GATE
     assert inspect.signature(StreamingRefiner).parameters["cue_gate"].default == DEFAULT_CUE_GATE
