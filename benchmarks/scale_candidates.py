@@ -62,6 +62,23 @@ def stress_cases(seed: int, pools, want=None):
                     yield ci, gt, kind, scene, source, init, seq, make_cues(gt, scene, seq, cfg, ci, ranges), body
 
 
+def stress_with_records(seed: int, src: str, pools):
+    """Each stress case of ``seed`` (:func:`stress_cases`'s tuple) with its per-clip record in the bench JSON
+    ``src`` of the same seed, as ``(case, record)``; cases ``src`` lacks are skipped. Torch runs one thread."""
+    import torch
+
+    from htd_refine.bench.worst import per_clip_by_task
+
+    torch.set_num_threads(1)
+    with open(src) as f:
+        pcs = per_clip_by_task(json.load(f))
+    for case in stress_cases(seed, pools):
+        _, gt, kind, _scene, source, init = case[:6]
+        pc = pcs.get((gt.name, kind, source, init))
+        if pc is not None:
+            yield case, pc
+
+
 def stress_config():
     """The refine configuration of the documented stress command: the bench's htd_refine method, 1,500 LM iterations."""
     from htd_refine.bench.methods import METHOD, refine_config

@@ -16,12 +16,11 @@ centroid misfit (× the box height), the ratios and the scale reason. ``--over``
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scale_candidates import finish, presolve, stress_cases, stress_config, stress_pools  # noqa: E402
+from scale_candidates import finish, presolve, stress_config, stress_pools, stress_with_records  # noqa: E402
 
 
 def _row(seq, scale_res, start, pc) -> dict:
@@ -50,22 +49,14 @@ def main(argv=None) -> int:
     ap.add_argument("--over", action="store_true", help="only the tasks over a limit")
     ap.add_argument("--json")
     a = ap.parse_args(argv)
-    import torch
-
-    torch.set_num_threads(1)
-    from htd_refine.bench.worst import clip_ratios, over_limits, per_clip_by_task
+    from htd_refine.bench.worst import clip_ratios, over_limits
 
     pools = stress_pools()
     if pools is None:
         return 2
-    with open(a.src) as f:
-        pcs = per_clip_by_task(json.load(f))
     cfg = stress_config()
     rows = []
-    for _, gt, kind, _scene, source, init, seq, cues, body in stress_cases(a.seed, pools):
-        pc = pcs.get((gt.name, kind, source, init))
-        if pc is None:
-            continue
+    for (_, gt, kind, _scene, source, init, seq, cues, body), pc in stress_with_records(a.seed, a.src, pools):
         st = presolve(seq, body, cues, cfg)
         r = {"clip": gt.name, "scene": kind, "source": source, "init": init,
              **_row(seq, st.scale_res, st.start_info, pc)}

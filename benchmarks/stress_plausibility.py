@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scale_candidates import finish, presolve, stress_cases, stress_config, stress_pools  # noqa: E402
+from scale_candidates import finish, presolve, stress_config, stress_pools, stress_with_records  # noqa: E402
 
 GRID = np.exp(np.linspace(np.log(0.5), np.log(2.0), 121))
 WINDOW = 4  # frames
@@ -221,22 +221,14 @@ def main(argv=None) -> int:
         return 0
     if not a.src:
         ap.error("--from is required")
-    import torch
-
-    torch.set_num_threads(1)
-    from htd_refine.bench.worst import clip_ratios, over_limits, per_clip_by_task
+    from htd_refine.bench.worst import clip_ratios, over_limits
 
     pools = stress_pools()
     if pools is None:
         return 2
-    with open(a.src) as f:
-        pcs = per_clip_by_task(json.load(f))
     cfg = stress_config()
     rows = []
-    for _, gt, kind, _scene, source, init, seq, cues, body in stress_cases(a.seed, pools):
-        pc = pcs.get((gt.name, kind, source, init))
-        if pc is None:
-            continue
+    for (_, gt, kind, _scene, source, init, seq, cues, body), pc in stress_with_records(a.seed, a.src, pools):
         st = presolve(seq, body, cues, cfg)
         r = {"clip": gt.name, "scene": kind, "source": source, "init": init, **_row(seq, body, st, pc, cues),
              "over": over_limits(clip_ratios(pc))}
