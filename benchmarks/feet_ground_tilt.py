@@ -23,8 +23,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from feet_contacts_diag import dev_case_arguments, dev_cases  # noqa: E402
 
 from htd_refine.bench.feet import gt_ground  # noqa: E402
+from htd_refine.optim.body64 import as_float64_body  # noqa: E402
 from htd_refine.optim.energy_contact import ContactEnergyConfig, make_contact_term  # noqa: E402
-from htd_refine.optim.solver_lm import as_float64_body  # noqa: E402
 
 KEYS = "static/roots,static/exact,static/slam,moving/roots,moving/exact,moving/slam"
 

@@ -5,7 +5,6 @@ import torch
 
 from htd_refine.body.skeleton import SkeletonBody
 from htd_refine.optim.body64 import as_float64_body
-from htd_refine.optim.solver_lm import as_float64_body as from_solver
 
 
 def _pose(body, T=3):
@@ -23,7 +22,6 @@ def test_the_copy_is_made_once_and_equals_a_fresh_one():
     for (k, t), (k2, t2) in zip(a.state_dict().items(), fresh.state_dict().items()):
         assert k == k2 and torch.equal(t, t2)
     assert torch.equal(_pose(a), _pose(fresh))
-    assert from_solver is as_float64_body  # the solver's name for it
 
 
 def test_a_changed_body_gets_a_new_copy():

@@ -10,9 +10,10 @@ from htd_refine.body import pose_sequence
 from htd_refine.body.skeleton import SkeletonBody
 from htd_refine.metrics.feet import Ground
 from htd_refine.optim import RefineConfig, SolverConfig, refine
+from htd_refine.optim.body64 import as_float64_body
 from htd_refine.optim.energy import CueTensors, EnergyWeights
 from htd_refine.optim.energy_contact import ContactEnergyConfig, contact_probability, make_contact_term
-from htd_refine.optim.solver_lm import Problem, as_float64_body, gn_system
+from htd_refine.optim.solver_lm import Problem, gn_system
 from tests.helpers.feet import sliding_planted_foot
 from tests.helpers.walks import exact_cues, make_walk
 

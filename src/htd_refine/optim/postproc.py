@@ -255,9 +255,10 @@ def contact_ik(
 def _contact_ik_gn(body, ref: dict, betas, X_ref, targets, w_c, config: PostprocConfig,
                    ftol: float = IK_FTOL) -> tuple[dict, dict]:
     """The IK by banded Gauss–Newton/LM in float64 (:mod:`.ik_gn`)."""
+    from .body64 import as_float64_body
     from .ik_gn import IKProblem
     from .lm_memo import EnergyMemo
-    from .solver_lm import LMSettings, as_float64_body, lm_solve
+    from .solver_lm import LMSettings, lm_solve
 
     f64 = torch.float64
     D = ref["body_pose"].shape[1]

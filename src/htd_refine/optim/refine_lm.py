@@ -8,10 +8,11 @@ from typing import Optional
 
 import torch
 
+from .body64 import as_float64_body
 from .energy import CueTensors
 from .lm_memo import EnergyMemo
 from .preprocess import PARAMS, Stage
-from .solver_lm import LMSettings, Problem, as_float64_body, lm_solve
+from .solver_lm import LMSettings, Problem, lm_solve
 
 
 def solve_lm(st: Stage):

@@ -49,7 +49,6 @@ from .banded import (
     stencil,
     zeros_buffer,
 )
-from .body64 import as_float64_body  # noqa: F401 - the solvers' callers import it from here
 from .energy import REF_FOCAL_PX, CueTensors, EnergyWeights, total_energy
 from .jacobian import point_jacobians, point_support
 from .lm_memo import EnergyMemo
