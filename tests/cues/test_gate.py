@@ -115,7 +115,8 @@ def test_adaptive_gate_uses_round_2s_gate_for_a_smooth_init_and_the_tolerant_one
     from scipy.ndimage import gaussian_filter1d
     from scipy.spatial.transform import Rotation
 
-    from htd_refine.cues.gate import ROUGH_INIT, camera_share_gate, gate_cues, init_roughness
+    from htd_refine.cues.gate import ROUGH_INIT, camera_share_gate, gate_cues
+    from htd_refine.cues.roughness import init_roughness
 
     X, _, _, rng = _scene()
     T = len(X)

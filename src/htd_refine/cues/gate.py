@@ -24,7 +24,7 @@ from typing import Optional
 
 import numpy as np
 
-from .roughness import init_roughness  # noqa: F401 (gate_cues reads it; re-exported)
+from .roughness import init_roughness
 
 #: Temporal low-pass (Gaussian σ, frames at the input rate) of both residuals.
 SMOOTH_FRAMES = 2.0
@@ -141,6 +141,8 @@ ROUGH_INIT = 50.0
 #: keypoints only 5.15, the tolerant gate 7.47), the step was a cliff; 75 is below every simulated Human3R-like
 #: init (79-116 m/s², seeds 0-3), which keep the tolerant gate.
 ROUGH_BAND_END = 75.0
+#: the gates that choose round 2's cut or the tolerant one by the init's roughness (:data:`ROUGH_INIT`)
+ROUGHNESS_GATES = ("adaptive", "consistent", "calibrated")
 
 
 def _band_gate(g_tolerant: float, info: dict, r: float, g_full: float) -> tuple[float, dict]:
@@ -198,14 +200,14 @@ def gate_cues(cues, gate: str, joints_cam: np.ndarray, R_w2c: np.ndarray, t_w2c:
     per_joint_frame = gate in ("consistent", "calibrated")
     if not camera_aware:  # a camera-frame model guesses the camera's share of the acceleration
         full = gate == "full-share"
-        if gate in ("adaptive", "consistent", "calibrated"):  # round 2's gate, smooth init; the tolerant one, rough
+        if gate in ROUGHNESS_GATES:  # round 2's gate for a smooth init, the tolerant one for a rough one
             r = init_roughness(joints_cam, R_w2c, t_w2c, fps)
             info = {**info, "init_roughness": r}
             full = r <= ROUGH_INIT
         g_acc, ia = camera_share_gate(joints_cam, R_w2c, t_w2c, fps, acc_cue=None if full else cues.acc)
         if per_joint_frame and ROUGH_INIT < r < ROUGH_BAND_END:
             g_acc, ia = _band_gate(g_acc, ia, r, camera_share_gate(joints_cam, R_w2c, t_w2c, fps)[0])
-        if gate in ("adaptive", "consistent", "calibrated") and g_acc >= 1.0 - NEGLIGIBLE_CUT:
+        if gate in ROUGHNESS_GATES and g_acc >= 1.0 - NEGLIGIBLE_CUT:
             g_acc = ia["acc_gate"] = 1.0
         info = {**info, **ia}
     out = apply_gate(cues, g, info, g_acc)
