@@ -113,6 +113,9 @@ class ScaleConfig:
     #: with ``energy_check``, on a short clip's moving camera: drop an applied scale when the planted feet slide
     #: clearly less without it (:mod:`~htd_refine.optim.scale_skate`)
     skate_check: bool = True
+    #: on a short clip's moving camera: where a declined scale forced the robust start to remove all the depth,
+    #: keep the uncalibrated run when its planted feet slide clearly less (:mod:`~htd_refine.optim.scale_declined`)
+    declined_check: bool = True
 
 
 @dataclass

@@ -26,9 +26,10 @@ After refinement, the result is compared with the input on what the input itself
 :func:`guarded_refine` (what :func:`~htd_refine.optim.refine.refine` runs by default): refine; when a
 layout scale was applied, refine once more without it and keep the rescaled result only if the solve's
 energy is clearly lower (:mod:`.scale_check`; not for a short clip's scale that keypoint size and image
-motion agreed on, :mod:`.scale_motion`); if a check fails, retry with the robust settings (robust
-start forced: camera-space alignment and the Geman–McClure approach, and a scale calibration that was
-applied dropped; or, when the start had been moved, without the move); if the retry fails too,
+motion agreed on, :mod:`.scale_motion`); on a short moving clip whose declined scale forced the start, keep
+the uncalibrated run where its planted feet slide clearly less (:mod:`.scale_declined`); if a check fails, retry
+with the robust settings (robust start forced: camera-space alignment and the Geman–McClure approach, and a
+scale calibration that was applied dropped; or, when the start had been moved, without the move); if the retry fails too,
 **fall back to the input** (unchanged, bit for bit) with ``status = "fallback_init"``.
 ``RefineResult.guard`` holds ``status`` ("ok", "retried", "fallback_init"), the checks of every
 attempt and the reasons. A retry of a run that passes, keeping whichever run the input judges better, was measured
@@ -49,6 +50,7 @@ import numpy as np
 from ..conventions import camera_centres, world_to_camera
 from ..sequence import MotionSequence
 from .scale_check import check_scale
+from .scale_declined import check_declined
 
 REPROJ_TOL = 0.02
 #: px: a reprojection change below this is numerical noise, not a worse fit (an exact input at 2e-5 px that
@@ -67,9 +69,15 @@ STATUSES = ("ok", "retried", "fallback_init")
 def skate_applies(seq: MotionSequence, config) -> bool:
     """Whether the post-solve check judges an applied scale by the planted feet (:mod:`.scale_skate`): a clip under
     ``SCALE_LONG_CLIP_S`` whose camera centre travels ``STATIC_CAMERA_M`` or more, with ``scale.skate_check`` on."""
+    return bool(getattr(config.scale, "skate_check", True)) and short_moving(seq)
+
+
+def short_moving(seq: MotionSequence) -> bool:
+    """A clip under ``SCALE_LONG_CLIP_S`` whose camera centre travels ``STATIC_CAMERA_M`` or more: where the planted
+    feet judge the layout (:mod:`.scale_skate`)."""
     from .scale_guard import SCALE_LONG_CLIP_S, STATIC_CAMERA_M
 
-    if not getattr(config.scale, "skate_check", True) or seq.num_frames / float(seq.fps) >= SCALE_LONG_CLIP_S:
+    if seq.num_frames / float(seq.fps) >= SCALE_LONG_CLIP_S:
         return False
     C = camera_centres(np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64))
     return float(np.linalg.norm(C - C[:1], axis=-1).max()) >= STATIC_CAMERA_M
@@ -208,12 +216,17 @@ def guarded_refine(seq: MotionSequence, body, cues, config, refine):
     before = figures(seq, body, cues)
     res = refine(seq, body, cues, base)
     # a scale must lower the solve's energy, and on a short moving clip keep the planted feet still
-    res, scale_check = check_scale(seq, body, cues, base, res, refine, skate=skate_applies(seq, base))
+    moving = short_moving(seq)
+    res, scale_check = check_scale(seq, body, cues, base, res, refine,
+                                   skate=moving and getattr(base.scale, "skate_check", True))
+    # so must the start a declined scale forced (:mod:`.scale_declined`)
+    res, declined_check = check_declined(seq, body, cues, base, res, refine, skate=moving)
     fig, fails = _judge(seq, before, res, body, cues)
     attempts = [_attempt("default", res, fig, fails)]
     if not fails:
         res.guard = {"status": "ok", "input": before, "attempts": attempts,
-                     **({"scale_check": scale_check} if scale_check else {})}
+                     **({"scale_check": scale_check} if scale_check else {}),
+                     **({"declined_check": declined_check} if declined_check else {})}
         return res
     if res.scale != 1.0:  # a rescaled layout may be the culprit: drop it, force the robust start
         retry_cfg = replace(base, robust_start="on", scale=replace(base.scale, calibration=False))

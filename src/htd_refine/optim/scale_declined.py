@@ -1,0 +1,63 @@
+"""A declined scale's forced start must earn its place too: the planted feet judge it (issue 25, eighth pass).
+
+Where a short clip's keypoint size asks for a layout scale and the body's image motion calls the layout
+metric (``evidence["motion_metric"]``) or points the other way (``"motion_opposite"``; :mod:`.scale_motion`),
+the scale is declined and the size mismatch is taken as the body's depth: the robust start is forced and removes
+all of it (:func:`~htd_refine.optim.robust_start.depth_deadband_for`: no dead band). Without any calibration the
+start keeps its 30 % depth dead band and runs only when the init is off its keypoints. The two runs differ only
+there (a declined scale with a dead band of 0.3 leaves the same pre-processing as no calibration, bit for bit).
+
+On a short clip on a moving camera (:func:`~htd_refine.optim.guard.short_moving`) the depth the start moves
+turns with the camera, and a wrong one bends the world path as a wrong layout scale does: feet planted in the
+image slide in the world (:mod:`.scale_skate`). :func:`check_declined` refines once more without the
+calibration and keeps that run when its planted feet slide slower than ``1 − DECLINED_MIN_GAIN`` times the
+default run's. Seen first on held-out stress seeds 5 and 7 (round 7: three clips over a limit whose
+uncalibrated run slid 11–36 % less and was better); the threshold was chosen on seeds 0–7
+(``benchmarks/stress_declined_solve.py``), then seeds 8 and 9 were run once with and without it
+(docs/benchmark.md, eighth pass). Cost: one more solve for each short moving clip whose declined scale forced the
+start; none elsewhere (the real GVHMR demos, clips of 4 s or more, static cameras: untouched, bit for bit).
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+#: the uncalibrated run is kept when its planted feet slide slower than (1 − gain) × the default run's
+#: (chosen on stress seeds 0–7, ``benchmarks/stress_declined_solve.py --sweep``)
+DECLINED_MIN_GAIN = 0.25
+
+
+def declined_start(scale: float, scale_info: dict | None) -> bool:
+    """Whether a declined scale (``scale`` 1) changed the robust start: its evidence lowered the start's depth dead
+    band below the uncalibrated run's (:func:`~htd_refine.optim.robust_start.depth_deadband_for`)."""
+    from .robust_start import depth_deadband_for
+
+    if scale != 1.0:
+        return False
+    return depth_deadband_for((scale_info or {}).get("evidence")) < depth_deadband_for(None)
+
+
+def check_declined(seq, body, cues, base_config, res, refine, skate: bool = False):
+    """``(result, info)``: ``res`` or the refinement without the scale calibration (module docstring).
+
+    ``base_config``: the guard-free configuration ``res`` was made with; ``refine``:
+    :func:`htd_refine.optim.refine.refine` (passed in, as in :func:`~htd_refine.optim.scale_check.check_scale`);
+    ``skate``: :func:`~htd_refine.optim.guard.short_moving`. ``info`` is None where the check does not run."""
+    sc = base_config.scale
+    if (not skate or body is None or not sc.calibration or not getattr(sc, "declined_check", True)
+            or not declined_start(float(res.scale), getattr(res, "scale_info", None))):
+        return res, None
+    from .scale_skate import sequence_feet_speed
+
+    alt = refine(seq, body, cues, replace(base_config, scale=replace(sc, calibration=False)))
+    v_d, v_1 = sequence_feet_speed(body, res.sequence), sequence_feet_speed(body, alt.sequence)
+    keep = not (v_d == v_d and v_1 == v_1 and v_1 < (1.0 - DECLINED_MIN_GAIN) * v_d)
+    info = {"feet_speed_default_mps": v_d, "feet_speed_uncalibrated_mps": v_1, "min_gain": DECLINED_MIN_GAIN,
+            "kept": bool(keep)}
+    if not keep:  # the report says why the start differs from what the scale evidence asked for
+        alt.scale_info = {**(getattr(alt, "scale_info", None) or {}), "reason": (
+            f"uncalibrated after the solve: the declined scale's start made the planted feet slide at {v_d:.3f} m/s, "
+            f"{v_1:.3f} m/s without the calibration (scale_declined.DECLINED_MIN_GAIN)")}
+    return (res if keep else alt), info
+
+
+__all__ = ["DECLINED_MIN_GAIN", "check_declined", "declined_start"]

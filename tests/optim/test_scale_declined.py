@@ -1,0 +1,75 @@
+"""optim/scale_declined: where a declined scale forced the start, the planted feet choose between it and no calibration."""
+from dataclasses import dataclass, field
+
+import pytest
+
+from htd_refine.optim import RefineConfig, ScaleConfig
+from htd_refine.optim.scale_declined import DECLINED_MIN_GAIN, check_declined, declined_start
+
+METRIC = {"reason": "keypoint size (1.300) and image motion (1.010) do not agree", "evidence": {"motion_metric": True}}
+OPPOSITE = {"evidence": {"motion_opposite": True}}
+
+
+@dataclass
+class _Res:
+    scale: float
+    speed: float
+    scale_info: dict = field(default_factory=lambda: dict(METRIC))
+
+    def __post_init__(self):
+        self.sequence = self  # what sequence_feet_speed is given (patched below)
+
+
+@pytest.fixture
+def speeds(monkeypatch):
+    import htd_refine.optim.scale_skate as sk
+
+    monkeypatch.setattr(sk, "sequence_feet_speed", lambda body, seq: seq.speed)
+
+
+def _refine_giving(speed):
+    calls = []
+
+    def refine(seq, body, cues, cfg):
+        calls.append(cfg)
+        assert not cfg.scale.calibration  # the second solve is the uncalibrated one
+        return _Res(1.0, speed, scale_info={"reason": "disabled", "evidence": {}})
+
+    return refine, calls
+
+
+CFG = RefineConfig(progress=False)
+
+
+def test_only_a_declined_scale_that_moved_the_start_is_judged():
+    assert declined_start(1.0, METRIC) and declined_start(1.0, OPPOSITE)
+    assert not declined_start(1.2, METRIC)  # a scale was applied: scale_check's business
+    assert not declined_start(1.0, {"evidence": {}})  # declined, start as without calibration: the same run
+    assert not declined_start(1.0, None)
+    # a long clip's contrary velocity cue lowers the dead band too (0.15); long clips are not judged by the feet
+    assert declined_start(1.0, {"evidence": {"velocity_contradicts": True}})
+
+
+def test_moving_short_clip_keeps_the_uncalibrated_run_where_its_feet_slide_clearly_less(speeds):
+    refine, calls = _refine_giving(0.3 * (1.0 - DECLINED_MIN_GAIN) * 0.9)
+    res, info = check_declined(None, object(), None, CFG, _Res(1.0, 0.3), refine, skate=True)
+    assert res.scale_info["reason"].startswith("uncalibrated after the solve") and not info["kept"]
+    assert info["feet_speed_default_mps"] == 0.3 and len(calls) == 1
+
+
+def test_about_the_same_slide_keeps_the_default(speeds):
+    refine, calls = _refine_giving(0.3 * (1.0 - DECLINED_MIN_GAIN) * 1.1)
+    default = _Res(1.0, 0.3)
+    res, info = check_declined(None, object(), None, CFG, default, refine, skate=True)
+    assert res is default and info["kept"] and len(calls) == 1
+
+
+def test_no_second_solve_off_a_short_moving_clip_or_with_the_check_off(speeds):
+    refine, calls = _refine_giving(0.0)  # the uncalibrated feet would be perfectly still
+    off = RefineConfig(progress=False, scale=ScaleConfig(declined_check=False))
+    uncal = RefineConfig(progress=False, scale=ScaleConfig(calibration=False))
+    for skate, cfg, res in ((False, CFG, _Res(1.0, 0.3)), (True, off, _Res(1.0, 0.3)), (True, uncal, _Res(1.0, 0.3)),
+                            (True, CFG, _Res(1.0, 0.3, scale_info={"evidence": {}})), (True, CFG, _Res(1.3, 0.3))):
+        out, info = check_declined(None, object(), None, cfg, res, refine, skate=skate)
+        assert out is res and info is None
+    assert not calls
