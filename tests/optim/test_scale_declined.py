@@ -1,4 +1,4 @@
-"""optim/scale_declined: where a declined scale forced the start, the planted feet choose between it and no calibration."""
+"""optim/scale_declined: where a declined scale forced the start, the planted feet choose it or no calibration."""
 from dataclasses import dataclass, field
 
 import pytest

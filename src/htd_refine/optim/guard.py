@@ -29,8 +29,8 @@ energy is clearly lower (:mod:`.scale_check`; not for a short clip's scale that 
 motion agreed on, :mod:`.scale_motion`); on a short moving clip whose declined scale forced the start, keep
 the uncalibrated run where its planted feet slide clearly less (:mod:`.scale_declined`); if a check fails, retry
 with the robust settings (robust start forced: camera-space alignment and the Geman–McClure approach, and a
-scale calibration that was applied dropped; or, when the start had been moved, without the move); if the retry fails too,
-**fall back to the input** (unchanged, bit for bit) with ``status = "fallback_init"``.
+scale calibration that was applied dropped; or, when the start had been moved, without the move); if the retry
+fails too, **fall back to the input** (unchanged, bit for bit) with ``status = "fallback_init"``.
 ``RefineResult.guard`` holds ``status`` ("ok", "retried", "fallback_init"), the checks of every
 attempt and the reasons. A retry of a run that passes, keeping whichever run the input judges better, was measured
 and not built: over the 193 stress tasks with a scale (seeds 0–4) the unscaled run's lower reprojection picked the

@@ -21,9 +21,11 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-#: the uncalibrated run is kept when its planted feet slide slower than (1 − gain) × the default run's
-#: (chosen on stress seeds 0–7, ``benchmarks/stress_declined_solve.py --sweep``)
-DECLINED_MIN_GAIN = 0.25
+#: the uncalibrated run is kept when its planted feet slide slower than (1 − gain) × the default run's. Chosen on
+#: stress seeds 0–7 (``benchmarks/stress_declined_solve.py --sweep``; 181 moving-camera tasks whose declined scale
+#: forced the start): below ×0.80 the uncalibrated run was better in 7 of 8 (the one worse within the limits, WA
+#: ratio 0.50 -> 0.62) and 2 of the 3 clips over a limit came under; between ×0.80 and ×0.85, 2 better and 4 worse.
+DECLINED_MIN_GAIN = 0.20
 
 
 def declined_start(scale: float, scale_info: dict | None) -> bool:
