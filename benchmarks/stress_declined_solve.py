@@ -2,6 +2,7 @@
 
     PYTHONPATH=src python benchmarks/stress_declined_solve.py --seed 0 [--static] [--json dc0.json]
     python benchmarks/stress_declined_solve.py --rows dc0.json dc1.json ... --sweep 0,0.1,0.2,0.25,0.3
+    python benchmarks/stress_declined_solve.py --rows dc0.json --bench main_s0.json --gain 0.2 --out composed_s0.json
 
 For every stress task (``htd-refine bench --max-frames 45 --offsets 0.3,1.5 --slam-scales 0.5,2``;
 :func:`scale_candidates.stress_cases`) whose pre-processing declined the scale in a way that changes the robust
@@ -63,6 +64,28 @@ def sweep(rows: list, gains) -> str:
     return "\n".join(lines)
 
 
+def compose(bench: dict, rows: list, gain: float) -> tuple[dict, list]:
+    """(a stress bench JSON made without the check, with the uncalibrated run's WA-MPJPE and RTE where the check
+    keeps it; the rows it switched): the bench with the check, from runs already made (the default run is the
+    bench's own task, the uncalibrated one what the check solves)."""
+    import copy
+
+    out = copy.deepcopy(bench)
+    by_task = {(r["clip"], r["scene"], r["source"], r["init"]): r for r in rows}
+    switched = []
+    for pc in out["_meta"]["per_clip"]:
+        r = by_task.get((pc["clip"], pc["scene"], pc["camera_source"], pc["init"]))
+        if r is None or not (r["camera_travel_m"] >= STATIC_CAMERA_M
+                             and r["uncal"]["skate"] < (1.0 - gain) * r["default"]["skate"]):
+            continue
+        m = pc["metrics"]["htd_refine"]
+        m["wa_mpjpe"], m["rte"] = r["uncal"]["wa"], r["uncal"]["rte"]
+        info = pc.setdefault("refine", {}).setdefault("htd_refine", {})
+        info["scale_reason"] = "uncalibrated: the planted feet slide less without the declined scale's start (composed)"
+        switched.append(r)
+    return out, switched
+
+
 def line(r) -> str:
     x, y = r["default"], r["uncal"]
     iw, ir = r["init_wa"], r["init_rte"]
@@ -79,7 +102,18 @@ def main(argv=None) -> int:
     ap.add_argument("--json")
     ap.add_argument("--rows", nargs="+", help="JSONs of earlier runs: print them (and --sweep) and stop")
     ap.add_argument("--sweep", help="comma-separated gains")
+    ap.add_argument("--bench", help="with one --rows JSON, --gain and --out: the bench JSON of the same seed composed "
+                    "with the check (compose)")
+    ap.add_argument("--gain", type=float)
+    ap.add_argument("--out")
     a = ap.parse_args(argv)
+    if a.bench:
+        with open(a.bench) as f, open(a.rows[0]) as g:
+            out, switched = compose(json.load(f), json.load(g), a.gain)
+        print("\n".join(line(r) for r in switched) + f"\n{len(switched)} switched")
+        with open(a.out, "w") as f:
+            json.dump(out, f)
+        return 0
     if a.rows:
         rows = []
         for p in a.rows:
