@@ -73,3 +73,36 @@ def test_no_second_solve_off_a_short_moving_clip_or_with_the_check_off(speeds):
         out, info = check_declined(None, object(), None, cfg, res, refine, skate=skate)
         assert out is res and info is None
     assert not calls
+
+
+def test_the_guard_runs_the_check_on_a_real_short_moving_clip(monkeypatch):
+    """Wiring, end to end: a 45-frame walk on a moving camera, every declined scale taken as one that forced the
+    start; the guard solves twice, measures both slides and keeps the run the rule says."""
+    import numpy as np
+
+    import htd_refine.optim.scale_declined as sd
+    from htd_refine.bench.cues_sim import simulate_cues
+    from htd_refine.bench.retarget import gt_from_params, synthetic_walk_params
+    from htd_refine.bench.scenes import make_scene
+    from htd_refine.bench.simulate import MODELS, simulate
+    from htd_refine.body.skeleton import SkeletonBody
+    from htd_refine.optim import SolverConfig, refine
+
+    body = SkeletonBody("smplx")
+    gt = gt_from_params(body, *synthetic_walk_params(45, 30.0, np.random.default_rng(0)), fps=30.0)
+    scene = make_scene("moving", gt.joints[:, 0], gt.coco17, 30.0, np.random.default_rng(10))
+    init = simulate(gt, scene, MODELS["tram"](), np.random.default_rng(20), body=body)
+    cues, _ = simulate_cues(gt, scene, np.random.default_rng(30))
+    monkeypatch.setattr(sd, "declined_start", lambda scale, info: scale == 1.0)
+    cfg = RefineConfig(solver=SolverConfig(iters=15), progress=False)
+    res = refine(init, body, cues, cfg)
+    if res.scale != 1.0:
+        pytest.skip(f"the calibration applied x{res.scale:.3f} here; the check is for declined scales")
+    info = res.guard["declined_check"]
+    v_d, v_1 = info["feet_speed_default_mps"], info["feet_speed_uncalibrated_mps"]
+    assert np.isfinite(v_d) and np.isfinite(v_1) and v_d > 0 and v_1 > 0
+    switched = str(res.scale_info.get("reason", "")).startswith("uncalibrated after the solve")
+    assert switched == (v_1 < (1.0 - DECLINED_MIN_GAIN) * v_d) == (not info["kept"])
+    off = refine(init, body, cues, RefineConfig(solver=SolverConfig(iters=15), progress=False,
+                                                scale=ScaleConfig(declined_check=False)))
+    assert "declined_check" not in off.guard
