@@ -64,7 +64,14 @@ def sweep(rows: list, gains) -> str:
     return "\n".join(lines)
 
 
-def compose(bench: dict, rows: list, gain: float) -> tuple[dict, list]:
+def switches(r, gain: float, min_drop: float = 0.0) -> bool:
+    """Whether the check keeps the uncalibrated run of one row: a moving camera, its feet slower than (1 − gain) ×
+    the default's and, with ``min_drop`` (m/s), slower by at least that much."""
+    x, y = r["default"]["skate"], r["uncal"]["skate"]
+    return r["camera_travel_m"] >= STATIC_CAMERA_M and y < (1.0 - gain) * x and x - y >= min_drop
+
+
+def compose(bench: dict, rows: list, gain: float, min_drop: float = 0.0) -> tuple[dict, list]:
     """(a stress bench JSON made without the check, with the uncalibrated run's WA-MPJPE and RTE where the check
     keeps it; the rows it switched): the bench with the check, from runs already made (the default run is the
     bench's own task, the uncalibrated one what the check solves)."""
@@ -75,8 +82,7 @@ def compose(bench: dict, rows: list, gain: float) -> tuple[dict, list]:
     switched = []
     for pc in out["_meta"]["per_clip"]:
         r = by_task.get((pc["clip"], pc["scene"], pc["camera_source"], pc["init"]))
-        if r is None or not (r["camera_travel_m"] >= STATIC_CAMERA_M
-                             and r["uncal"]["skate"] < (1.0 - gain) * r["default"]["skate"]):
+        if r is None or not switches(r, gain, min_drop):
             continue
         m = pc["metrics"]["htd_refine"]
         m["wa_mpjpe"], m["rte"] = r["uncal"]["wa"], r["uncal"]["rte"]
@@ -105,11 +111,12 @@ def main(argv=None) -> int:
     ap.add_argument("--bench", help="with one --rows JSON, --gain and --out: the bench JSON of the same seed composed "
                     "with the check (compose)")
     ap.add_argument("--gain", type=float)
+    ap.add_argument("--min-drop", type=float, default=0.0, help="m/s: the slide must also fall by this much")
     ap.add_argument("--out")
     a = ap.parse_args(argv)
     if a.bench:
         with open(a.bench) as f, open(a.rows[0]) as g:
-            out, switched = compose(json.load(f), json.load(g), a.gain)
+            out, switched = compose(json.load(f), json.load(g), a.gain, a.min_drop)
         print("\n".join(line(r) for r in switched) + f"\n{len(switched)} switched")
         with open(a.out, "w") as f:
             json.dump(out, f)
