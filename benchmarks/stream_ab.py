@@ -2,6 +2,7 @@
 
     PYTHONPATH=src python benchmarks/stream_ab.py --src /tmp/main/src src --repeats 3
     PYTHONPATH=src python benchmarks/stream_ab.py --src /tmp/main/src src --pva --hop 0 24
+    PYTHONPATH=src python benchmarks/stream_ab.py --src /tmp/main/src src --input ../shared/data/hmr_outputs/gvhmr_demo1/hmr4d_results.pt
 
 On a shared machine one timing says little (CPU time grows with the load too); here every repeat runs each
 tree once, one after the other, in a fresh process (``PYTHONPATH`` = that tree), so the trees meet the same
@@ -10,7 +11,11 @@ through :func:`htd_refine.optim.stream_replay.replay` four times (static and mov
 GVHMR-like inits; simulated cues, or ``--pva``: PVA-Net on every window from the simulated keypoints),
 latency 1 s, one thread, after one warm-up replay, and prints the CPU time of the replays (this thread, the
 whole ``push``/``flush`` path) per streamed frame. Medians over ``--repeats``; ``--hop`` values (0 = the
-tree's default) multiply the variants. Make the other tree with e.g. ``git archive MAIN src | tar -x -C /tmp/main``.
+tree's default) multiply the variants. ``--input FILE`` streams a real HMR output instead: ``refine --stream``'s
+own path (:func:`htd_refine.pipeline.refine_file`: its reader, shape, PVA-Net per window, default options) run
+twice in the process; printed is the report's ``solver.compute_ms_per_frame_cpu`` of the first run (what
+``htd-refine refine --stream --report`` says: the first window's lazy imports and PVA-Net load included) and
+of the second; with ``--save DIR`` each tree's first output is kept (``DIR/<n>.npz``). Make the other tree with e.g. ``git archive MAIN src | tar -x -C /tmp/main``.
 """
 from __future__ import annotations
 
@@ -52,6 +57,45 @@ for s, c in tasks:
 print(f"{1e3 * (time.thread_time() - t) / n:.3f}")
 """
 
+CHILD_INPUT = r"""
+import json, sys
+import torch
+torch.set_num_threads(1)
+from htd_refine.pipeline import RefineJob, refine_file
+from htd_refine.pipeline.options import options_from_cli
+inp, save = sys.argv[1], sys.argv[2]
+opts = options_from_cli({"stream": True, "threads": 1, "quiet": True})
+ms = []
+for r in range(2):
+    res = refine_file(RefineJob(input=inp, output=(save or None) if r == 0 else None, options=opts))
+    ms.append(res.people[0].refine.solver["compute_ms_per_frame_cpu"])
+print(f"{ms[0]:.3f} {ms[1]:.3f}")
+"""
+
+
+def _input_runs(a) -> int:
+    runs: dict = {}
+    for r in range(a.repeats):
+        for n, src in enumerate(a.src):
+            env = {**os.environ, "PYTHONPATH": os.path.abspath(src), "OMP_NUM_THREADS": "1"}
+            save = os.path.join(a.save, f"{n}.npz") if a.save and r == 0 else ""
+            out = subprocess.run([sys.executable, "-c", CHILD_INPUT, a.input, save], env=env, capture_output=True,
+                                 text=True)
+            if out.returncode:
+                print(out.stderr[-2000:], file=sys.stderr)
+                return 1
+            first, second = (float(x) for x in out.stdout.split()[-2:])
+            runs.setdefault(src, []).append((first, second))
+            print(f"repeat {r + 1}: {src}: {first:.2f} ms/frame CPU first run, {second:.2f} second "
+                  f"(load {os.getloadavg()[0]:.1f})", flush=True)
+    print(f"refine --stream {a.input} (the report's solver.compute_ms_per_frame_cpu), latency 1 s, one thread, "
+          f"{os.cpu_count()}-core CPU; median of {a.repeats}:")
+    for src, v in runs.items():
+        print(f"  {src}: first run {statistics.median(x for x, _ in v):.2f} ms/frame CPU "
+              f"{[round(x, 2) for x, _ in v]}, second {statistics.median(y for _, y in v):.2f} "
+              f"{[round(y, 2) for _, y in v]}")
+    return 0
+
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -60,7 +104,13 @@ def main(argv=None) -> int:
     ap.add_argument("--pva", action="store_true")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--max-frames", type=int, default=300)
+    ap.add_argument("--input", help="a real HMR output streamed through refine_file (see above)")
+    ap.add_argument("--save", help="with --input: keep each tree's first output in this folder")
     a = ap.parse_args(argv)
+    if a.input:
+        if a.save:
+            os.makedirs(a.save, exist_ok=True)
+        return _input_runs(a)
     runs: dict = {}
     for r in range(a.repeats):
         for src in a.src:

@@ -14,7 +14,8 @@ How (all through :func:`htd_refine.optim.refine.refine` and :class:`RefineConfig
   The frames emitted until the next solve come from this window's solution; each had between
   ``D − hop + 1`` and ``D`` frames of look-ahead when it was solved.
 * **Warm start** (``RefineConfig.streaming.warm_start``): frames the previous window solved start there,
-  new frames at their input; the energy's prior stays on the input.
+  new frames at their input moved by the correction the previous window made to its last frame
+  (``carry_correction``); the energy's prior stays on the input.
 * **Cues**: ``"pva"`` runs PVA-Net (:func:`htd_refine.cues.predict.predict_from_keypoints`) on
   the frames the latency allows (the newest ``model window`` frames, up to the newest frame) at
   every solve; ``"given"`` uses per-frame cues pushed with the frames (e.g. a cue file replayed,
@@ -52,6 +53,7 @@ from ..cues.cues import Cues
 from ..sequence import MotionSequence
 from .config import SolverConfig, StreamingConfig
 from .refine import PARAMS, RefineConfig, refine
+from .stream_warm import carry_correction
 
 CAMERA = ("R_w2c", "t_w2c", "K")
 FRAME_KEYS = PARAMS + CAMERA
@@ -77,6 +79,8 @@ class StreamStats:
     solve_wall_s: list = field(default_factory=list)
     solve_cpu_s: list = field(default_factory=list)
     window_frames: list = field(default_factory=list)
+    #: accepted LM steps (full + chord) of each solve's refinement
+    lm_steps: list = field(default_factory=list)
     pva_wall_s: float = 0.0
     #: frame index of the first frame each solve emitted (a seam between windows, except the first)
     seams: list = field(default_factory=list)
@@ -133,6 +137,9 @@ class StreamingRefiner:
         (or the config's ``solver.lm.ftol`` if larger; offline refinement stops at 1e-6): windows are
         warm-started, so 1e-5 costs no accuracy measurable on the dev pool and ~7 % of the time. The
         window's contact IK stops at the same tolerance (1e-6 at least; offline: 1e-6).
+    carry_correction: start each window's new frames at their input plus the correction the previous window
+        made to its last frame (the solver's coordinates), not at the bare input: on GVHMR demo 1 the windows
+        after the first take 4-9 LM steps instead of 7-15, ending at the same energies to 0.03 %.
     betas: (S,) shape, fixed; family: parameter convention of the frames; meta: the input's meta
         (camera source for the camera policy). image_size: (w, h) px.
     """
@@ -154,6 +161,7 @@ class StreamingRefiner:
         image_size=None,
         window_ftol: float = WINDOW_FTOL,
         cue_gate: str = DEFAULT_CUE_GATE,
+        carry_correction: bool = True,
     ):
         if cues not in ("pva", "given", "none"):
             raise ValueError(f"cues must be 'pva', 'given' or 'none', got {cues!r}")
@@ -173,6 +181,7 @@ class StreamingRefiner:
         self.config = config or default_stream_config()
         self.cue_mode, self.pva_model, self.cue_gate = cues, pva_model, cue_gate
         self.window_ftol = float(window_ftol)
+        self.carry_correction = bool(carry_correction)
         self.betas = None if betas is None else np.asarray(betas)
         self.family = family or getattr(body, "family", "smpl")
         self.meta = dict(meta or {})
@@ -191,6 +200,7 @@ class StreamingRefiner:
         self._needs_init = False
         self._needs_cam = False
         self._cam_aware = False
+        self._calib_cues = None  # (b, Cues) of the scale calibration's frames 0..b
 
     # -- public ------------------------------------------------------------------------
     @property
@@ -395,6 +405,21 @@ class StreamingRefiner:
                 r["_init_cam"] = c
         return np.stack([self._frame(i)["_init_cam"] for i in range(lo, b + 1)])
 
+    def _warm_start(self, a: int, b: int, t: int) -> dict:
+        """The window's LM start: emitted frames, then the previous solve's frames, then the new frames at
+        their input moved by the correction the previous solve made to its last frame (``carry_correction``;
+        :func:`.stream_warm.carry_correction`)."""
+        warm = {
+            key: np.stack(
+                [(self._out[i] if i < t else self._sol.get(i) or self._frame(i))[key] for i in range(a, b + 1)]
+            )
+            for key in PARAMS
+        }
+        last = max(self._sol) if self._sol else -1
+        if self.carry_correction and a <= last < b:
+            warm = carry_correction(warm, self._frame(last), self._sol[last], last + 1 - a)
+        return warm
+
     def _calibrate(self, b: int) -> None:
         """Scale (once, on frames 0..b) and the camera-smoothing σ; rescales the buffered frames."""
         from .camera import camera_smoothing_sigma
@@ -409,6 +434,7 @@ class StreamingRefiner:
         self._scale = 1.0
         if self.config.scale.calibration and self.cue_mode != "none":
             cues = self._window_cues(0, b)
+            self._calib_cues = (b, cues)  # the first window is frames 0..b too: its solve reuses these cues
             if cues.vel is not None:
                 probe_cfg = replace(
                     self.config,
@@ -433,13 +459,9 @@ class StreamingRefiner:
         k = min(self.context, t)
         a = t - k
         seq = self._window_seq(a, b, k)
-        cues = self._window_cues(a, b)
-        warm = {
-            key: np.stack(
-                [(self._out[i] if i < t else self._sol.get(i) or self._frame(i))[key] for i in range(a, b + 1)]
-            )
-            for key in PARAMS
-        }
+        cached, self._calib_cues = self._calib_cues, None
+        cues = cached[1] if cached is not None and a == 0 and cached[0] == b else self._window_cues(a, b)
+        warm = self._warm_start(a, b, t)
         # camera_refine off: a window's camera corrections would not carry over to the pinned
         # context frames of the next window (solved with the corrected camera, held with the raw one)
         # a warm-started window starts near its optimum: its LM stops at a relative decrease of
@@ -465,6 +487,7 @@ class StreamingRefiner:
         self.stats.solves += 1
         self.stats.seams.append(t)
         self.stats.window_frames.append(b - a + 1)
+        self.stats.lm_steps.append(int((res.solver or {}).get("iters", 0)))
         self.stats.solve_cpu_s.append(time.thread_time() - c0)
         self.stats.solve_wall_s.append(time.perf_counter() - w0)
 
