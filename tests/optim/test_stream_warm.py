@@ -23,23 +23,40 @@ def test_carry_correction_moves_only_the_new_rows_by_the_last_correction():
                                    atol=1e-12)
 
 
-def test_carried_start_takes_fewer_steps_to_the_same_motion():
-    # the walk's init is offset by a steady 8 cm (an HMR method's depth bias): a window's new frames
-    # starting at the bare input must remove it again; carried forward, they start near their optimum
-    seq, cues, body, _ = _walk(T=100, seed=1)
-    seq = seq.replace(transl=(seq.transl + np.array([0.0, 0.0, 0.08], np.float32)))
-    cfg = RefineConfig(solver=SolverConfig(method="lm"), progress=False)
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        runs = {c: replay(seq, body, cues, cfg, latency_s=0.5, carry_correction=c) for c in (False, True)}
-    finally:
-        torch.set_num_threads(n)
-    (bare, s0), (carried, s1) = runs[False], runs[True]
-    assert s1.stats.lm_steps[0] == s0.stats.lm_steps[0]  # the first window has nothing to carry
-    assert sum(s1.stats.lm_steps[1:]) < sum(s0.stats.lm_steps[1:]), (s0.stats.lm_steps, s1.stats.lm_steps)
+def test_carried_start_begins_nearer_the_optimum_and_ends_at_the_same_motion(monkeypatch):
+    # the clean walk offset by a steady 8 cm sideways and 0.1 rad of lean (an HMR method's bias, which the
+    # keypoints see): a window's new frames starting at the bare input must remove it again; carried
+    # forward, they start near their optimum
+    import htd_refine.optim.streaming as streaming
     from htd_refine.body import pose_sequence
 
-    j0 = pose_sequence(body, bare).joints.double().numpy()
-    j1 = pose_sequence(body, carried).joints.double().numpy()
+    seq, cues, body, gt = _walk(T=100, seed=1)
+    seq = seq.replace(transl=(gt.transl + np.array([0.08, 0.0, 0.0])).astype(np.float32),
+                      global_orient=(gt.global_orient + np.array([0.1, 0.0, 0.0])).astype(np.float32),
+                      body_pose=np.asarray(gt.body_pose, np.float32))
+    cfg = RefineConfig(solver=SolverConfig(method="lm"), progress=False)
+    start: list = []
+    solve = streaming.refine
+
+    def recorded(*a, **k):
+        res = solve(*a, **k)
+        if res.solver:  # a window's LM (the scale probe runs none)
+            start.append(res.solver["energy_initial"])
+        return res
+
+    monkeypatch.setattr(streaming, "refine", recorded)
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    runs, starts = {}, {}
+    try:
+        for c in (False, True):
+            start.clear()
+            runs[c] = replay(seq, body, cues, cfg, latency_s=0.5, carry_correction=c)[0]
+            starts[c] = list(start)
+    finally:
+        torch.set_num_threads(n)
+    assert starts[True][0] == starts[False][0]  # the first window has nothing to carry
+    assert sum(starts[True][1:]) < 0.2 * sum(starts[False][1:]), (starts[False], starts[True])
+    j0 = pose_sequence(body, runs[False]).joints.double().numpy()
+    j1 = pose_sequence(body, runs[True]).joints.double().numpy()
     assert np.abs(j1 - j0).max() < 5e-3  # the same optimum, reached from another start (m)
