@@ -12,7 +12,9 @@ called from two places is counted once per call); the minimum over ``--repeats``
 ``refine_file`` is printed with the stages of that run. CPU time, not wall: on a shared machine it is the
 figure that does not grow with other jobs (much). ``--first`` also prints the first run's stages (the
 library's lazy imports, the PVA-Net checkpoint's load and torch's first calls are in it: what every
-``htd-refine refine`` process pays once), beside the fastest repeat.
+``htd-refine refine`` process pays once), beside the fastest repeat. ``--keep-freed``: glibc keeps freed memory
+for reuse, as ``htd-refine`` sets it (:mod:`htd_refine.core.malloc`); the figures are process time (user +
+system), so the page faults it saves show.
 """
 from __future__ import annotations
 
@@ -86,8 +88,14 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--first", action="store_true", help="also print the first run's stages (lazy imports etc.)")
+    ap.add_argument("--keep-freed", action="store_true",
+                    help="keep freed heap memory as the command line does (core/malloc.py; off: glibc's default)")
     a = ap.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    if a.keep_freed:
+        from htd_refine.core.malloc import keep_freed_memory
+
+        keep_freed_memory()
     t0 = time.process_time()
     import torch
 
