@@ -2,7 +2,8 @@
 
     PYTHONPATH=src python benchmarks/stream_ab.py --src /tmp/main/src src --repeats 3
     PYTHONPATH=src python benchmarks/stream_ab.py --src /tmp/main/src src --pva --hop 0 24
-    PYTHONPATH=src python benchmarks/stream_ab.py --src /tmp/main/src src --input ../shared/data/hmr_outputs/gvhmr_demo1/hmr4d_results.pt
+    PYTHONPATH=src python benchmarks/stream_ab.py --src /tmp/main/src src \
+        --input ../shared/data/hmr_outputs/gvhmr_demo1/hmr4d_results.pt
 
 On a shared machine one timing says little (CPU time grows with the load too); here every repeat runs each
 tree once, one after the other, in a fresh process (``PYTHONPATH`` = that tree), so the trees meet the same
@@ -15,7 +16,8 @@ tree's default) multiply the variants. ``--input FILE`` streams a real HMR outpu
 own path (:func:`htd_refine.pipeline.refine_file`: its reader, shape, PVA-Net per window, default options) run
 twice in the process; printed is the report's ``solver.compute_ms_per_frame_cpu`` of the first run (what
 ``htd-refine refine --stream --report`` says: the first window's lazy imports and PVA-Net load included) and
-of the second; with ``--save DIR`` each tree's first output is kept (``DIR/<n>.npz``). Make the other tree with e.g. ``git archive MAIN src | tar -x -C /tmp/main``.
+of the second; with ``--save DIR`` each tree's first output is kept (``DIR/<n>.npz``). Make the other tree
+with e.g. ``git archive MAIN src | tar -x -C /tmp/main``.
 """
 from __future__ import annotations
 

@@ -120,6 +120,9 @@ def main(argv=None) -> int:
         # parsing itself imports torch (option types, defaults)
         if words and words[0] in TORCH_COMMANDS and not {"-h", "--help"} & set(given):
             _passive_openmp()
+            from .core.malloc import keep_freed_memory
+
+            keep_freed_memory()  # freed arrays reused, not unmapped and faulted in again (core/malloc.py)
             _import_torch_holding_ctrl_c()
         args = parser.parse_args(argv)
     except KeyboardInterrupt:

@@ -5,6 +5,14 @@ have no solution yet. Starting them at the bare input leaves the LM to remove, o
 whole offset between the HMR input and the refined motion (on GVHMR demo 1 a window's energy starts 6x
 above its optimum). That offset changes slowly, so the last solved frame's correction is a good guess for
 the frames after it.
+
+Measured (``benchmarks/stream_ab.py --input``, docs/long.md, round 7): on GVHMR demo 1 the windows after the
+first start 1.0-1.5x above their optimum instead of 6x and take 2-9 LM steps instead of 5-15; the streamed
+joints move by 0.18 mm on average (1.4 mm at most; demo 2: 0.19 / 3.0 mm), reprojection and jitter equal to
+0.1 %. On the bench pool (random per-frame init noise, no steady offset) the step counts and the stream /
+offline ratios are unchanged. Not kept: the mean correction of the last 4 or 8 solved frames (better on demo
+1, worse on demo 2) and corrections composed as rotations (the same start away from angles near π, where a
+rotation-vector round trip re-parametrises the input and one window fell into a worse minimum).
 """
 from __future__ import annotations
 

@@ -137,9 +137,8 @@ class StreamingRefiner:
         (or the config's ``solver.lm.ftol`` if larger; offline refinement stops at 1e-6): windows are
         warm-started, so 1e-5 costs no accuracy measurable on the dev pool and ~7 % of the time. The
         window's contact IK stops at the same tolerance (1e-6 at least; offline: 1e-6).
-    carry_correction: start each window's new frames at their input plus the correction the previous window
-        made to its last frame (the solver's coordinates), not at the bare input: on GVHMR demo 1 the windows
-        after the first take 4-9 LM steps instead of 7-15, ending at the same energies to 0.03 %.
+    carry_correction: new frames start at their input plus the previous window's last correction
+        (:mod:`.stream_warm`), not at the bare input.
     betas: (S,) shape, fixed; family: parameter convention of the frames; meta: the input's meta
         (camera source for the camera policy). image_size: (w, h) px.
     """
