@@ -131,6 +131,9 @@ class StreamingConfig:
     #: Not in the reports (:data:`FLAT_FIELDS`): an offline solve never sets them.
     ik_frames: Optional[int] = None
     ik_ftol: Optional[float] = None
+    #: False in a stream window: the result's energies after the solve and after post-processing are not
+    #: evaluated (``final`` / ``final_before_postproc`` empty; the stream reads only the motion). Not in the reports.
+    report_energies: bool = True
 
 
 #: The flat name of every setting (what ``RefineConfig.as_dict`` writes and the reports hold, the

@@ -139,13 +139,21 @@ def refine(
     if cam_eps is not None:  # the refined camera is the one the output carries (and post-processing sees)
         cam_eps = apply_camera_correction(st, cam_eps)
     st.timings["optim_s"] = time.perf_counter() - t_opt
-    with torch.no_grad():
-        total1, terms1 = st.evaluate(params)
-    final_before = terms_float(total1, terms1)
+    final_before = _terms(st, params)
     H = torch.stack(hist).cpu().numpy() if hist else np.zeros((0, len(st.names) + 1))
     history = {k: H[:, i].tolist() for i, k in enumerate(["total"] + st.names)}
     params, contact, final = postprocess_stage(st, params, cues, final_before)
     return make_result(st, params, cam_eps, history, solver_info, final_before, final, contact, t_start)
+
+
+def _terms(st: Stage, params: dict) -> dict:
+    """The energy's term values at ``params`` for the result (floats, plus "total"); {} in a stream window, whose
+    result's energies nobody reads (``streaming.report_energies``: one body pass per evaluation saved)."""
+    if not st.config.streaming.report_energies:
+        return {}
+    with torch.no_grad():
+        total, terms = st.evaluate(params)
+    return terms_float(total, terms)
 
 
 def optimise(st: Stage):
@@ -189,9 +197,7 @@ def postprocess_stage(st: Stage, params: dict, cues: Cues, final_before: dict):
             st.body, {k: v.detach() for k, v in params.items()}, st.betas, st.fps, st.R_w2c, st.t_w2c, vel_hat, ppc,
             ik_frames=config.streaming.ik_frames, ik_ftol=config.streaming.ik_ftol,
         )
-        with torch.no_grad():
-            total2, terms2 = st.evaluate(params)
-        final = terms_float(total2, terms2)
+        final = _terms(st, params)
     else:
         final = final_before
     st.timings["postproc_s"] = time.perf_counter() - t_pp

@@ -471,6 +471,7 @@ class StreamingRefiner:
         cfg = replace(
             self.config,
             streaming=StreamingConfig(fixed_frames=k, warm_start=warm, ik_ftol=max(1e-6, self.window_ftol),
+                                      report_energies=False,
                                       ik_frames=None if final or ik_end > b else ik_end - a),
             scale=replace(self.config.scale, calibration=False),
             camera=replace(self.config.camera, smoothing=0.0, refine="off"),
