@@ -11,3 +11,19 @@ def one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(n)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A skip for missing real data must say what it needs: the path below the data folder and HTD_REFINE_DATA
+    (tests/helpers/data_skips.py); one that points into the data folder without both fails instead."""
+    outcome = yield
+    rep = outcome.get_result()
+    if rep.skipped and isinstance(rep.longrepr, tuple) and len(rep.longrepr) == 3:
+        from tests.helpers.data_skips import reason_problem
+
+        reason = str(rep.longrepr[2])
+        problem = reason_problem(reason)
+        if problem:
+            rep.outcome = "failed"
+            rep.longrepr = f"data skip {problem}: {reason!r} (use tests.helpers.data_skips.needs)"

@@ -98,11 +98,13 @@ def test_calibrated_gate_weights_both_cues_and_keeps_a_clean_cue_bit_identical()
 def test_calibrated_gate_leaves_the_real_gvhmr_demo_cues_bit_identical():
     """The real demos' cues are clean (mean weights 0.99+): the snap keeps them exactly as "consistent" gives them,
     so `refine --cue-gate calibrated` on them is today's output."""
-    from htd_refine.data import data_dir, missing_message
+    from htd_refine.data import data_dir
 
     demo = data_dir() / "hmr_outputs" / "gvhmr_demo1" / "hmr4d_results.pt"
     if not demo.is_file():
-        pytest.skip(missing_message("real GVHMR output gvhmr_demo1"))
+        from tests.helpers.data_skips import needs
+
+        pytest.skip(needs("hmr_outputs/gvhmr_demo1/hmr4d_results.pt", what="the real GVHMR output"))
     from htd_refine.cues.predict import predict_cues
     from htd_refine.io.readers import read_input
     from htd_refine.optim.camera import policy_camera

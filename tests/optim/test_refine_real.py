@@ -3,10 +3,12 @@ import numpy as np
 import pytest
 import torch
 
-from htd_refine.data import data_dir, missing_message
+from htd_refine.data import data_dir
+from tests.helpers.data_skips import needs
 
 DEMO = data_dir() / "hmr_outputs" / "gvhmr_demo1" / "hmr4d_results.pt"
-pytestmark = pytest.mark.skipif(not DEMO.is_file(), reason=missing_message("real GVHMR output gvhmr_demo1"))
+pytestmark = pytest.mark.skipif(not DEMO.is_file(), reason=needs("hmr_outputs/gvhmr_demo1/hmr4d_results.pt",
+                                                                             what="the real GVHMR output"))
 
 
 def _reprojection_px(body, seq, conf_min=0.5):

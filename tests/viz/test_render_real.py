@@ -4,8 +4,9 @@ import pytest
 pytest.importorskip("av")
 
 from htd_refine.cli import main
-from htd_refine.data import data_dir, missing_message
+from htd_refine.data import data_dir
 from htd_refine.io.video import open_video
+from tests.helpers.data_skips import needs
 
 DEMOS = [data_dir() / "hmr_outputs" / f"gvhmr_demo{i}" for i in (1, 2)]
 
@@ -14,7 +15,8 @@ def test_render_and_view_real_gvhmr(tmp_path):
     """Both GVHMR demos (each one found): refine, render with the video, view."""
     demos = [d for d in DEMOS if (d / "hmr4d_results.pt").is_file() and (d / "0_input_video.mp4").is_file()]
     if not demos:
-        pytest.skip(missing_message("real GVHMR outputs and videos gvhmr_demo1/2"))
+        files = [f"hmr_outputs/gvhmr_demo{i}/{f}" for i in (1, 2) for f in ("hmr4d_results.pt", "0_input_video.mp4")]
+        pytest.skip(needs(*files, what="a real GVHMR output with its video (either demo)"))
     for demo in demos:
         _render_and_view(tmp_path / demo.name, demo)
 
