@@ -180,3 +180,26 @@ def test_the_floor_rule_weighs_the_rays_by_their_count_and_spread():
     assert abs(lk["many"]) < abs(np.log(0.95)), lk  # never beyond the rays' own factor
     assert rule.applied(RayDepth(factor=1.004, frames=200, log_mad=0.03)) == 1.0  # within its own noise
     assert rule.applied(RayDepth(factor=1.0, frames=5, log_mad=0.2)) == 1.0
+
+
+def test_the_rays_factor_is_carried_to_every_frame_when_the_depth_error_drifts(walk):
+    """Round 7 (seed 5's worst task): the init's depth error drifts, x1.00 at the clip's ends to x1.09 in its middle,
+    and the feet's rays are seen only at the ends (the ankles unconfident in between, as a moving camera leaves the
+    feet still in the image only there). The rays alone find the ends' error; carried by the 2D size factor's
+    variation (``floor_transport``) they find the error over every frame, which is what the bone factors carry."""
+    seq, body, b_true = walk
+    k = 1.0 + 0.09 * np.sin(np.pi * np.arange(T) / (T - 1)) ** 2
+    far = too_far(seq, body, k[:, None])
+    conf = far.kp2d_conf.copy()
+    conf[T // 4: 3 * T // 4, 15:17] = 0.1
+    far = far.replace(kp2d_conf=conf)
+    L = _bones(body, b_true)
+    found, err = {}, {}
+    for tr in (False, True):
+        est = estimate_shape(far, body, floor=True, floor_transport=tr)
+        found[tr], err[tr] = est.depth_factor, float(np.abs(_bones(body, est.betas) / L - 1).mean())
+    truth = float(np.median(k))  # x1.044; the ends' x1.007, which the rays (posed with the estimate) see as x0.989
+    gap = {tr: abs(found[tr] / truth - 1) for tr in found}
+    assert gap[True] < 0.5 * gap[False] and gap[False] > 0.04, (found, truth)
+    assert err[True] < err[False] - 0.015, err
+    assert "carried from the rays' frames to all" in est.floor, est.floor

@@ -50,6 +50,10 @@ FLOOR_FEET, FLOOR_PITCH_WEIGHT = "both", 1.0
 #: (:class:`~.shape_floor.FloorRule`; replaces the ±4 % dead band and the 24 planted frames there; tuned on seeds 0-2,
 #: seeds 3-5 held out, docs/results.md "Body shape")
 FLOOR_RULE = FloorRule()
+#: round 7: with :data:`FLOOR_RULE`, the rays' depth factor is carried from the frames where a foot is planted to
+#: every frame by the 2D size factor's variation over the sequence (an HMR's depth error drifts; the rays see only
+#: their frames: :func:`~.shape_floor.ray_depth_factor`'s ``frame_size``; docs/results.md "Body shape")
+FLOOR_TRANSPORT = True
 #: why a camera recovered from the roots gives the shape estimate no floor evidence (the report's ``shape.floor``)
 NO_FLOOR_FROM_ROOTS = "no floor evidence: the camera is recovered from the roots (it moves with the init's depth)"
 
@@ -111,10 +115,10 @@ def _incam_rows(seq, idx: np.ndarray) -> Optional[dict]:
 
 
 def _bone_factors(seq, body, res: ShapeEstimate, min_conf: float, min_px: float, min_frames: int,
-                  max_frames: int) -> tuple[dict, list]:
+                  max_frames: int) -> tuple[dict, list, np.ndarray]:
     """Per bone, the median detected/projected length factor of the mean-shape body (bones seen in
-    ≥ ``min_frames`` frames, factor in (0.25, 4)), and the indices of those bones in :data:`BONES`;
-    sets ``res.frames``."""
+    ≥ ``min_frames`` frames, factor in (0.25, 4)), the indices of those bones in :data:`BONES`, and each used
+    frame's 2D size factor (:func:`_frame_size`); sets ``res.frames``."""
     from ..body import pose_sequence
 
     T = seq.num_frames
@@ -135,7 +139,7 @@ def _bone_factors(seq, body, res: ShapeEstimate, min_conf: float, min_px: float,
     kp = np.asarray(sub.kp2d, np.float64)
     conf = np.ones(kp.shape[:2]) if sub.kp2d_conf is None else np.asarray(sub.kp2d_conf, np.float64)
     ok = np.isfinite(kp).all(-1) & np.isfinite(conf) & (conf >= min_conf) & (z > 0.1)
-    factors, used = {}, []
+    factors, used, per = {}, [], []
     for bi, (i, j) in enumerate(BONES):
         lp = np.linalg.norm(uv[:, i] - uv[:, j], axis=-1)
         ld = np.linalg.norm(np.where(ok[:, i, None], kp[:, i], 0) - np.where(ok[:, j, None], kp[:, j], 0), axis=-1)
@@ -144,8 +148,22 @@ def _bone_factors(seq, body, res: ShapeEstimate, min_conf: float, min_px: float,
         if m.sum() >= min_frames and 0.25 < f < 4.0:  # a factor outside is not this body's bone (degenerate keypoints)
             factors[f"{i}-{j}"] = f
             used.append(bi)
+            per.append(np.where(m, ld / np.maximum(lp, 1e-9) / f, np.nan))
         res.frames = max(res.frames, int(m.sum()))
-    return factors, used
+    return factors, used, _frame_size(per, len(idx))
+
+
+def _frame_size(per: list, n: int, min_bones: int = 3) -> np.ndarray:
+    """(n,) each frame's 2D size factor: the median over the bones measured in it (at least ``min_bones``) of their
+    detected / projected length over that bone's own median; NaN elsewhere. The subject's size is constant, so its
+    variation is the init's depth's (:func:`~.shape_floor.ray_depth_factor`'s ``frame_size``)."""
+    if not per:
+        return np.full(n, np.nan)
+    r = np.stack(per, 1)  # (n, bones)
+    ok = np.isfinite(r).sum(1) >= min_bones
+    out = np.full(n, np.nan)
+    out[ok] = np.nanmedian(r[ok], 1)
+    return out
 
 
 def _fit_betas(body, factors: dict, used: list, prior: float, robust: float = 0.0,
@@ -224,6 +242,7 @@ def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: di
             res.floor = f"no floor evidence: {rd.reason}"
             return b0
         k = rd.factor
+        moved = "" if rd.transport == 1.0 else f", x{rd.transport:.3f} of it carried from the rays' frames to all"
         if not (np.isfinite(k) and abs(k - 1.0) <= max_depth_error):
             res.floor = (f"floor evidence not used: the rays of {rd.frames} planted feet put the init's depth "
                          f"x{k:.3f} off, more than an init's depth error (±{max_depth_error:.0%})")
@@ -234,15 +253,15 @@ def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: di
         b = _fit_betas(body, {key: v / ka for key, v in factors.items()}, used, prior, robust,
                        depth_prior=depth_prior)[0]
     if rule is not None and ka == 1.0:  # within the rays' own noise
-        res.floor = (f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}, within the rays' "
-                     f"own noise (±{rule.z * rule.sigma(rd):.1%}; the 2D estimate kept)")
+        res.floor = (f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}{moved}, within the "
+                     f"rays' own noise (±{rule.z * rule.sigma(rd):.1%}; the 2D estimate kept)")
         return b0
     if rule is None and abs(ka - 1.0) < deadband:  # an HMR's usual depth error: the floor's own error is as large
         res.floor = (f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}, within the "
                      f"±{deadband:.0%} dead band of the floor evidence (the 2D estimate kept)")
         return b0
     res.depth_factor = float(ka)
-    res.floor = f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}" + (
+    res.floor = f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}{moved}" + (
         "" if rule is None else f", x{ka:.3f} applied (±{rule.sigma(rd):.1%})")
     return b
 
@@ -274,7 +293,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
                    depth_prior: float = 0.0, floor: bool = False, max_depth_error: float = 0.1,
                    floor_weight: float = 1.0, floor_y: float = 0.0, floor_deadband: float = 0.0,
                    floor_feet: str = FLOOR_FEET, floor_pitch_weight: float = FLOOR_PITCH_WEIGHT,
-                   floor_rule=None, height: Optional[float] = None) -> ShapeEstimate:
+                   floor_rule=None, floor_transport: bool = False,
+                   height: Optional[float] = None) -> ShapeEstimate:
     """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
 
     seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``;
@@ -308,7 +328,9 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     not applied (round 5's :data:`FLOOR_DEADBAND`). ``floor_rule``: a :class:`~.shape_floor.FloorRule` (the share from
     the rays' count and spread, :func:`shape_for_input`'s since round 6; replaces ``floor_weight`` and the dead band).
     ``floor_feet``, ``floor_pitch_weight``: which planted feet's rays and how they are weighted
-    (:func:`~htd_refine.optim.shape_floor.ray_depth_factor`; "lower", 0 = round 4's rule).
+    (:func:`~htd_refine.optim.shape_floor.ray_depth_factor`; "lower", 0 = round 4's rule). ``floor_transport``: the
+    rays' factor carried from their frames to all frames by the 2D size factor's variation (round 7,
+    :data:`FLOOR_TRANSPORT`; ``ray_depth_factor``'s ``frame_size``).
     height: the subject's standing height (m), given by the user: the stature is fixed to it, the other shape
     directions fitted to the keypoints (:mod:`.shape_height`); the floor, bounds and dead band do not apply.
     """
@@ -319,8 +341,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     if seq.kp2d is None and height is None:
         res.reason = "no 2D keypoints to measure the subject from"
         return res
-    factors, used = ({}, []) if seq.kp2d is None else _bone_factors(seq, body, res, min_conf, min_px, min_frames,
-                                                                     max_frames)
+    factors, used, fsize = ({}, [], None) if seq.kp2d is None else _bone_factors(seq, body, res, min_conf, min_px,
+                                                                                 min_frames, max_frames)
     res.bone_factors = factors
     if height is not None:  # the user's standing height fixes the size (htd_refine.optim.shape_height)
         from .shape_height import estimate_with_height
@@ -334,7 +356,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     if floor and bool(torch.isfinite(b).all()):
         b = _floor_corrected(seq, body, res, b, factors, used, prior, robust, depth_prior, max_frames, max_depth_error,
                              floor_weight, ground_y=floor_y, deadband=floor_deadband,
-                             rays={"feet": floor_feet, "pitch_weight": floor_pitch_weight}, rule=floor_rule)
+                             rays={"feet": floor_feet, "pitch_weight": floor_pitch_weight,
+                                   **({"frame_size": fsize} if floor_transport else {})}, rule=floor_rule)
     if not bool(torch.isfinite(b).all()):
         res.reason = "the shape fit did not converge"
         return res
@@ -377,7 +400,8 @@ def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[
         from .camera import FROM_ROOTS, camera_source
 
         if camera_source(seq) != FROM_ROOTS:
-            floor = {"floor": True, "floor_y": float(ground), "floor_rule": FLOOR_RULE}
+            floor = {"floor": True, "floor_y": float(ground), "floor_rule": FLOOR_RULE,
+                     "floor_transport": FLOOR_TRANSPORT}
     est = estimate_shape(seq, body, height=height, **floor)
     if height is None and ground is not None and np.isfinite(ground) and not floor:  # the record says why: nothing
         est.floor = NO_FLOOR_FROM_ROOTS

@@ -37,6 +37,7 @@ class RayDepth:
     spread: float = float("nan")  # interquartile range of the per-frame factors
     reason: str = ""
     log_mad: float = float("nan")  # 1.4826 x the median absolute deviation of the log factors (their own noise)
+    transport: float = 1.0  # the 2D size factor over all frames / at the rays' frames (``frame_size``; 1: none)
 
 
 @dataclass(frozen=True)
@@ -95,7 +96,7 @@ def _rows(seq, body, rows: np.ndarray, betas: Optional[torch.Tensor] = None):
 def ray_depth_factor(seq, body, idx: np.ndarray, betas: Optional[torch.Tensor] = None, min_conf: float = 0.5,
                      speed: float = 0.25, min_frames: int = 10, min_share: float = 0.1,
                      min_down_deg: float = 5.0, ground_y: float = 0.0, feet: str = "lower",
-                     pitch_weight: float = 0.0) -> RayDepth:
+                     pitch_weight: float = 0.0, frame_size: Optional[np.ndarray] = None) -> RayDepth:
     """The init's depth error from planted-foot rays meeting the floor y = ``ground_y`` (m, world; module docstring).
 
     ``betas``: the body posed with the init (None: the mean shape; the caller passes its 2D estimate, whose
@@ -108,13 +109,22 @@ def ray_depth_factor(seq, body, idx: np.ndarray, betas: Optional[torch.Tensor] =
     tan(ray angle below the horizon)^``pitch_weight`` (a steep ray's depth is less sensitive to the camera's pitch
     and the floor's height). ``factor`` 1
     and a ``reason`` where there are fewer than ``min_frames`` such foot-frames or ``min_share`` of ``idx``.
+
+    ``frame_size`` (len(idx),): the 2D size factor of each frame of ``idx`` (the bones' detected / projected
+    lengths, each over its own median; NaN where unmeasured). The rays measure the init's depth only where a foot
+    is planted and still in the image, and an HMR's depth error drifts over the sequence (the GVHMR-like init's:
+    over ~20 frames): where a moving camera lets the feet be still only at the clip's ends, the rays see the ends'
+    depth error, the bone factors every frame's (seed 5's worst task: x1.024 at the rays' frames, x1.049 over all).
+    The subject's size is the same in every frame, so the 2D size factor's variation is the init's depth's: the
+    factor is carried from the rays' frames to all of them by the ratio of its median over all frames to its median
+    at the rays' frames (``transport``; the size factor smoothed over :data:`TRANSPORT_SIGMA_FRAMES`).
     """
     res = RayDepth()
     T = seq.num_frames
     if seq.kp2d is None or T < 2:
         res.reason = "no 2D keypoints"
         return res
-    f, down = _planted_ray_factors(seq, body, idx, betas, min_conf, speed, min_down_deg, ground_y, feet)
+    f, down, rows = _planted_ray_factors(seq, body, idx, betas, min_conf, speed, min_down_deg, ground_y, feet)
     need = int(max(min_frames, np.ceil(min_share * len(idx))))
     if f.size < need:
         res.reason = f"{int(f.size)} frames with a planted foot whose ray meets the floor (need {need})"
@@ -124,7 +134,41 @@ def ray_depth_factor(seq, body, idx: np.ndarray, betas: Optional[torch.Tensor] =
     q1, q3 = np.percentile(f, [25, 75])
     res.spread = float(q3 - q1)
     res.log_mad = float(1.4826 * np.median(np.abs(np.log(f) - np.log(res.factor))))
+    if frame_size is not None:  # after the rays' own scatter: the transport moves them all alike
+        step = float(np.median(np.diff(idx))) if len(idx) > 1 else 1.0  # frames per row of idx
+        res.transport = _transport(np.asarray(frame_size, np.float64), rows, TRANSPORT_SIGMA_FRAMES / max(step, 1.0))
+        res.factor *= res.transport
     return res
+
+
+#: the 2D size factor is smoothed over this many frames (Gaussian σ) before it carries the rays' factor: well under
+#: an HMR's depth drift (the benchmark's GVHMR-like init: ~20 frames), over the per-frame scatter of the bones
+TRANSPORT_SIGMA_FRAMES = 3.0
+
+
+def _smoothed(g: np.ndarray, sigma_rows: float) -> np.ndarray:
+    """``g`` smoothed by a Gaussian of ``sigma_rows`` over its finite entries (normalised convolution); NaN stays
+    NaN."""
+    from scipy.ndimage import gaussian_filter1d
+
+    ok = np.isfinite(g)
+    if sigma_rows <= 0 or not ok.any():
+        return g
+    num = gaussian_filter1d(np.where(ok, g, 0.0), sigma_rows, mode="nearest")
+    den = gaussian_filter1d(ok.astype(np.float64), sigma_rows, mode="nearest")
+    return np.where(ok, num / np.maximum(den, 1e-12), np.nan)
+
+
+def _transport(g: np.ndarray, rows: np.ndarray, sigma_rows: float = 0.0) -> float:
+    """median of the finite ``g`` (smoothed over ``sigma_rows``) / its median over the rays' ``rows`` (one per ray,
+    as the rays are counted); 1 where either is unmeasured."""
+    g = _smoothed(g, sigma_rows)
+    at = g[rows]
+    at, ok = at[np.isfinite(at)], g[np.isfinite(g)]
+    if at.size == 0 or ok.size == 0:
+        return 1.0
+    k = float(np.median(ok) / np.median(at))
+    return k if np.isfinite(k) and k > 0 else 1.0
 
 
 def _weighted_median(x: np.ndarray, w: np.ndarray) -> float:
@@ -137,8 +181,8 @@ def _weighted_median(x: np.ndarray, w: np.ndarray) -> float:
 
 
 def _planted_ray_factors(seq, body, idx, betas, min_conf, speed, min_down_deg, ground_y, feet):
-    """(init ankle depth / the floor's depth, sine of the ray's angle below the horizon), one per planted
-    foot-frame of :func:`ray_depth_factor`."""
+    """(init ankle depth / the floor's depth, sine of the ray's angle below the horizon, the row of ``idx``), one per
+    planted foot-frame of :func:`ray_depth_factor`."""
     T = seq.num_frames
     nxt = np.minimum(idx + 1, T - 1)
     out = _rows(seq, body, idx, betas)
@@ -153,7 +197,7 @@ def _planted_ray_factors(seq, body, idx, betas, min_conf, speed, min_down_deg, g
     kp = np.asarray(seq.kp2d, np.float64)
     conf = np.ones(kp.shape[:2]) if seq.kp2d_conf is None else np.asarray(seq.kp2d_conf, np.float64)
     c = camera_centres(R, t)
-    fs, downs = [], []
+    fs, downs, rows = [], [], []
     for side in (0, 1):
         ank = ankles[:, side]
         ank_h = ank[:, 1] - low[:, side]  # ankle above the foot's lowest point (m)
@@ -174,13 +218,14 @@ def _planted_ray_factors(seq, body, idx, betas, min_conf, speed, min_down_deg, g
         ok &= lam > 0.1
         fs.append(z_init[ok] / lam[ok])
         downs.append(down[ok])
-    return np.concatenate(fs), np.concatenate(downs)
+        rows.append(np.flatnonzero(ok))
+    return np.concatenate(fs), np.concatenate(downs), np.concatenate(rows)
 
 
 def floor_depth(seq, body, idx: np.ndarray, from_roots: bool, betas=None, ground_y: float = 0.0,
                 **rays) -> Optional[RayDepth]:
     """:func:`ray_depth_factor` for a camera that is not recovered from the roots; None for one that is.
-    ``rays``: its ``feet``, ``pitch_weight``."""
+    ``rays``: its ``feet``, ``pitch_weight``, ``frame_size``."""
     return None if from_roots else ray_depth_factor(seq, body, idx, betas, ground_y=ground_y, **rays)
 
 
