@@ -293,22 +293,19 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
                    depth_prior: float = 0.0, floor: bool = False, max_depth_error: float = 0.1,
                    floor_weight: float = 1.0, floor_y: float = 0.0, floor_deadband: float = 0.0,
                    floor_feet: str = FLOOR_FEET, floor_pitch_weight: float = FLOOR_PITCH_WEIGHT,
-                   floor_rule=None, floor_transport: bool = False,
-                   height: Optional[float] = None) -> ShapeEstimate:
+                   floor_rule=None, floor_transport: bool = False, height: Optional[float] = None) -> ShapeEstimate:
     """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
 
-    seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``;
-    its world parameters and camera give the projected mean-shape body. min_conf: keypoint
-    confidence for a bone end; min_px: shortest projected bone used (px); min_frames: frames a
-    bone needs; min_bones: bones needed; bounds: of the stature factor; prior: ridge weight on the
-    non-stature coefficients; max_frames: frames used (evenly spaced); deadband: a fitted body whose
-    mean bone-length factor is within ±deadband of 1 keeps the mean shape (``betas`` None): on the dev
-    pool, subjects of the mean stature were estimated at 0.966–1.020 (benchmarks/shape_estimate.py),
-    and on real GVHMR demo 1 an estimate of 1.034 refined slightly worse than the mean shape.
-    robust: Cauchy scale of the bones' relative residuals in the shape fit (:func:`_fit_betas`; 0 =
-    plain least squares, as before): tuned on the dev pool's seed 0, where it cut the mean bone error
-    of ×0.9 / ×1.1 subjects from 1.34 to 1.21 %; on the held-out seed 1 from 1.27 to 0.70 % and the
-    worst task's from 4.6 to 2.1 % (benchmarks/shape_estimate.py).
+    seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``; its world
+    parameters and camera give the projected mean-shape body. min_conf: keypoint confidence for a bone end; min_px:
+    shortest projected bone used (px); min_frames: frames a bone needs; min_bones: bones needed; bounds: of the
+    stature factor; prior: ridge weight on the non-stature coefficients; max_frames: frames used (evenly spaced);
+    deadband: a fitted body whose mean bone-length factor is within ±deadband of 1 keeps the mean shape (``betas``
+    None): on the dev pool, subjects of the mean stature were estimated at 0.966–1.020
+    (benchmarks/shape_estimate.py), and on real GVHMR demo 1 an estimate of 1.034 refined slightly worse.
+    robust: Cauchy scale of the bones' relative residuals in the shape fit (:func:`_fit_betas`; 0 = plain least
+    squares, as before): tuned on the dev pool's seed 0, where it cut the mean bone error of ×0.9 / ×1.1 subjects
+    from 1.34 to 1.21 %; on the held-out seed 1 from 1.27 to 0.70 % and the worst task's from 4.6 to 2.1 %.
     depth_prior: weight of the prior on the log depth factor of the init (:func:`_fit_betas`; 0 = the
     init's depth is exact: the default). **Opt-in.** 0.1, tuned on the dev pool's seed 0 (0.01–1 tried;
     0.05–0.1 best), cut the worst task's mean bone error of ×0.9 / ×1.0 / ×1.1 subjects from 3.82 to
@@ -328,9 +325,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     not applied (round 5's :data:`FLOOR_DEADBAND`). ``floor_rule``: a :class:`~.shape_floor.FloorRule` (the share from
     the rays' count and spread, :func:`shape_for_input`'s since round 6; replaces ``floor_weight`` and the dead band).
     ``floor_feet``, ``floor_pitch_weight``: which planted feet's rays and how they are weighted
-    (:func:`~htd_refine.optim.shape_floor.ray_depth_factor`; "lower", 0 = round 4's rule). ``floor_transport``: the
-    rays' factor carried from their frames to all frames by the 2D size factor's variation (round 7,
-    :data:`FLOOR_TRANSPORT`; ``ray_depth_factor``'s ``frame_size``).
+    (:func:`~htd_refine.optim.shape_floor.ray_depth_factor`; "lower", 0 = round 4's rule; ``floor_transport``: its
+    ``frame_size``, :data:`FLOOR_TRANSPORT`).
     height: the subject's standing height (m), given by the user: the stature is fixed to it, the other shape
     directions fitted to the keypoints (:mod:`.shape_height`); the floor, bounds and dead band do not apply.
     """
