@@ -11,7 +11,7 @@
     # round 6: refine --ground y=H's rule (--floor-rule on), and the issue's check as written, a row per
     # (camera source x ground known x height given)
     PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S
-        --camera-source exact --floor on --floor-ground gt --floor-rule on
+        --camera-source exact --floor on --floor-ground gt --floor-rule on [--floor-transport on]  # round 7, opt-in
     PYTHONPATH=src python benchmarks/shape_estimate.py --table --seeds 3,4,5 --wa-clips 1 --json /tmp/table.json
 
 With ``--floor on`` each task's row also holds the 2D estimate's error (``bone_err_mean_2d``), the floor given
@@ -174,7 +174,7 @@ def main(argv=None) -> int:
                          "--ground y=H's default since round 6; --floor-deadband then unused); off: the dead band")
     ap.add_argument("--floor-transport", choices=("on", "off"), default=None,
                     help="the rays' factor carried from their frames to all frames by the 2D size factor's variation "
-                         "(optim.shape.FLOOR_TRANSPORT, refine --ground y=H's default since round 7); default: on with "
+                         "(round 7, opt-in); default: optim.shape.FLOOR_TRANSPORT (refine --ground y=H's, off) with "
                          "--floor-rule on, else off")
     ap.add_argument("--height", choices=("off", "true"), default="off",
                     help="true: the subject's true standing height given (estimate_shape(height=...), as "
@@ -207,7 +207,7 @@ def main(argv=None) -> int:
     from htd_refine.data import data_dir
     from htd_refine.metrics import aggregate, evaluate_motion
     from htd_refine.optim import RefineConfig, SolverConfig, refine
-    from htd_refine.optim.shape import FLOOR_RULE, estimate_shape
+    from htd_refine.optim.shape import FLOOR_RULE, FLOOR_TRANSPORT, estimate_shape
     from htd_refine.optim.shape_height import standing_height
 
     if not (a.mocap or data_dir() / "mocap").is_dir():
@@ -261,7 +261,8 @@ def main(argv=None) -> int:
                                          **({} if a.floor_deadband is None else {"floor_deadband": a.floor_deadband}),
                                          **({} if a.floor_feet is None else {"floor_feet": a.floor_feet}),
                                          **({"floor_rule": FLOOR_RULE} if a.floor_rule == "on" else {}),
-                                         floor_transport=(a.floor_transport or a.floor_rule) == "on",
+                                         floor_transport=(a.floor_transport == "on" if a.floor_transport
+                                                          else a.floor_rule == "on" and FLOOR_TRANSPORT),
                                          **({} if a.floor_pitch_weight is None
                                             else {"floor_pitch_weight": a.floor_pitch_weight}),
                                          **({"height": standing_height(body, b_true)} if a.height == "true" else {}))

@@ -50,10 +50,12 @@ FLOOR_FEET, FLOOR_PITCH_WEIGHT = "both", 1.0
 #: (:class:`~.shape_floor.FloorRule`; replaces the ±4 % dead band and the 24 planted frames there; tuned on seeds 0-2,
 #: seeds 3-5 held out, docs/results.md "Body shape")
 FLOOR_RULE = FloorRule()
-#: round 7: with :data:`FLOOR_RULE`, the rays' depth factor is carried from the frames where a foot is planted to
-#: every frame by the 2D size factor's variation over the sequence (an HMR's depth error drifts; the rays see only
-#: their frames: :func:`~.shape_floor.ray_depth_factor`'s ``frame_size``; docs/results.md "Body shape")
-FLOOR_TRANSPORT = True
+#: round 7, **off**: carry the rays' depth factor from the frames where a foot is planted to every frame by the 2D
+#: size factor's variation (an HMR's depth error drifts and the rays see only their frames: seed 5's worst task;
+#: :func:`~.shape_floor.ray_depth_factor`'s ``frame_size``). Not the default: the 2D size factor also varies with the
+#: init's pose error (a bow), which it carries as depth; the tuned seed 0's mean rose 0.49 -> 0.57 %
+#: (docs/results.md "Body shape", round 7)
+FLOOR_TRANSPORT = False
 #: why a camera recovered from the roots gives the shape estimate no floor evidence (the report's ``shape.floor``)
 NO_FLOOR_FROM_ROOTS = "no floor evidence: the camera is recovered from the roots (it moves with the init's depth)"
 
