@@ -470,5 +470,7 @@ def test_real_data_smoke():
         if not (1.0 < h < 1.9 and np.percentile(p[..., 1].min(axis=1), 50) < 0.2 and np.isfinite(p).all()):
             bad.append((rel, float(h)))
     if not seen:
-        pytest.skip(f"none of {[r for r, _, _ in REAL_SMOKE]} under {MOCAP}")
+        from tests.helpers.data_skips import needs
+
+        pytest.skip(needs(*[f"mocap/{r}" for r, _, _ in REAL_SMOKE], what="one real clip of each format (any of)"))
     assert not bad, bad
