@@ -51,7 +51,7 @@ def main(argv=None) -> int:
     from htd_refine.body import pose_sequence
     from htd_refine.conventions import world_to_camera
     from htd_refine.optim import shape_floor as sf
-    from htd_refine.optim.shape import FLOOR_RULE, ShapeEstimate, _bone_factors, estimate_shape
+    from htd_refine.optim.shape import FLOOR_RULE, ShapeEstimate, _bone_factors, _frame_size, estimate_shape
 
     gt, scene, s_in, body, fy = _task(a)
     est2d = estimate_shape(s_in, body)
@@ -71,7 +71,8 @@ def main(argv=None) -> int:
     print(f"{f.size} rays at frames {np.unique(rows).tolist()}")
     print(f"rays' median x{np.median(f):.3f}; the init's true ankle depth error at their frames x{true_at:.3f}, "
           f"over every frame x{np.median(ratio[:, 15:17]):.3f}")
-    _, _, g = _bone_factors(s_in, body, ShapeEstimate(), 0.5, 25.0, 10, 600)
+    _, used, per = _bone_factors(s_in, body, ShapeEstimate(), 0.5, 25.0, 10, 600)
+    g = _frame_size(per, used)
     print(f"2D size factor, every frame / the rays' frames: x{sf._transport(g, rows, sf.TRANSPORT_SIGMA_FRAMES):.3f} "
           f"(the true depth's: x{np.median(ratio[:, 15:17]) / true_at:.3f})")
     return 0

@@ -172,9 +172,10 @@ def main(argv=None) -> int:
     ap.add_argument("--floor-rule", choices=("on", "off"), default="off",
                     help="on: the floor's share from the rays' count and spread (optim.shape.FLOOR_RULE, refine "
                          "--ground y=H's default since round 6; --floor-deadband then unused); off: the dead band")
-    ap.add_argument("--floor-transport", choices=("on", "off"), default=None,
+    ap.add_argument("--floor-transport", choices=("on", "legs", "off"), default=None,
                     help="the rays' factor carried from their frames to all frames by the 2D size factor's variation "
-                         "(round 7, opt-in); default: optim.shape.FLOOR_TRANSPORT (refine --ground y=H's, off) with "
+                         "(round 7, opt-in; legs: the thighs' and shins' only); default: optim.shape.FLOOR_TRANSPORT "
+                         "(refine --ground y=H's, off) with "
                          "--floor-rule on, else off")
     ap.add_argument("--height", choices=("off", "true"), default="off",
                     help="true: the subject's true standing height given (estimate_shape(height=...), as "
@@ -261,7 +262,8 @@ def main(argv=None) -> int:
                                          **({} if a.floor_deadband is None else {"floor_deadband": a.floor_deadband}),
                                          **({} if a.floor_feet is None else {"floor_feet": a.floor_feet}),
                                          **({"floor_rule": FLOOR_RULE} if a.floor_rule == "on" else {}),
-                                         floor_transport=(a.floor_transport == "on" if a.floor_transport
+                                         floor_transport=({"on": True, "legs": "legs"}.get(a.floor_transport, False)
+                                                          if a.floor_transport
                                                           else a.floor_rule == "on" and FLOOR_TRANSPORT),
                                          **({} if a.floor_pitch_weight is None
                                             else {"floor_pitch_weight": a.floor_pitch_weight}),

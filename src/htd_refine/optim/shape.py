@@ -152,16 +152,26 @@ def _bone_factors(seq, body, res: ShapeEstimate, min_conf: float, min_px: float,
             used.append(bi)
             per.append(np.where(m, ld / np.maximum(lp, 1e-9) / f, np.nan))
         res.frames = max(res.frames, int(m.sum()))
-    return factors, used, _frame_size(per, len(idx))
+    return factors, used, (np.stack(per, 1) if per else np.full((len(idx), 0), np.nan))
 
 
-def _frame_size(per: list, n: int, min_bones: int = 3) -> np.ndarray:
-    """(n,) each frame's 2D size factor: the median over the bones measured in it (at least ``min_bones``) of their
-    detected / projected length over that bone's own median; NaN elsewhere. The subject's size is constant, so its
-    variation is the init's depth's (:func:`~.shape_floor.ray_depth_factor`'s ``frame_size``)."""
-    if not per:
+#: the legs (thighs, shins: a standing subject's are near vertical, so an init's pose error foreshortens them least)
+LEG_BONES = ((11, 13), (13, 15), (12, 14), (14, 16))
+
+
+def _frame_size(per: np.ndarray, used: list, which=True, min_bones: int = 3) -> np.ndarray:
+    """(n,) each frame's 2D size factor: the median over the bones measured in it (at least ``min_bones``; of the
+    ``used`` bones, the :data:`LEG_BONES` only for ``which="legs"``, then at least 2) of their detected / projected
+    length over that bone's own median (``per``, (n, len(used)), from :func:`_bone_factors`); NaN elsewhere. The
+    subject's size is constant, so its variation is the init's depth's (:func:`~.shape_floor.ray_depth_factor`'s
+    ``frame_size``)."""
+    if which == "legs":
+        keep = [k for k, b in enumerate(used) if BONES[b] in LEG_BONES]
+        per, min_bones = per[:, keep], 2
+    n = per.shape[0]
+    if per.shape[1] == 0:
         return np.full(n, np.nan)
-    r = np.stack(per, 1)  # (n, bones)
+    r = per
     ok = np.isfinite(r).sum(1) >= min_bones
     out = np.full(n, np.nan)
     out[ok] = np.nanmedian(r[ok], 1)
@@ -295,7 +305,7 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
                    depth_prior: float = 0.0, floor: bool = False, max_depth_error: float = 0.1,
                    floor_weight: float = 1.0, floor_y: float = 0.0, floor_deadband: float = 0.0,
                    floor_feet: str = FLOOR_FEET, floor_pitch_weight: float = FLOOR_PITCH_WEIGHT,
-                   floor_rule=None, floor_transport: bool = False, height: Optional[float] = None) -> ShapeEstimate:
+                   floor_rule=None, floor_transport=False, height: Optional[float] = None) -> ShapeEstimate:
     """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
 
     seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``; its world
@@ -339,8 +349,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     if seq.kp2d is None and height is None:
         res.reason = "no 2D keypoints to measure the subject from"
         return res
-    factors, used, fsize = ({}, [], None) if seq.kp2d is None else _bone_factors(seq, body, res, min_conf, min_px,
-                                                                                 min_frames, max_frames)
+    factors, used, per = ({}, [], None) if seq.kp2d is None else _bone_factors(seq, body, res, min_conf, min_px,
+                                                                               min_frames, max_frames)
     res.bone_factors = factors
     if height is not None:  # the user's standing height fixes the size (htd_refine.optim.shape_height)
         from .shape_height import estimate_with_height
@@ -355,7 +365,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
         b = _floor_corrected(seq, body, res, b, factors, used, prior, robust, depth_prior, max_frames, max_depth_error,
                              floor_weight, ground_y=floor_y, deadband=floor_deadband,
                              rays={"feet": floor_feet, "pitch_weight": floor_pitch_weight,
-                                   **({"frame_size": fsize} if floor_transport else {})}, rule=floor_rule)
+                                   **({"frame_size": _frame_size(per, used, floor_transport)} if floor_transport
+                                      else {})}, rule=floor_rule)
     if not bool(torch.isfinite(b).all()):
         res.reason = "the shape fit did not converge"
         return res
