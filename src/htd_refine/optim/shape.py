@@ -363,10 +363,9 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     b, L0 = _fit_betas(body, factors, used, prior, robust, depth_prior=depth_prior)
     if floor and bool(torch.isfinite(b).all()):
         b = _floor_corrected(seq, body, res, b, factors, used, prior, robust, depth_prior, max_frames, max_depth_error,
-                             floor_weight, ground_y=floor_y, deadband=floor_deadband,
-                             rays={"feet": floor_feet, "pitch_weight": floor_pitch_weight,
-                                   **({"frame_size": _frame_size(per, used, floor_transport)} if floor_transport
-                                      else {})}, rule=floor_rule)
+                             floor_weight, ground_y=floor_y, deadband=floor_deadband, rule=floor_rule,
+                             rays={"feet": floor_feet, "pitch_weight": floor_pitch_weight, "frame_size":
+                                   _frame_size(per, used, floor_transport) if floor_transport else None})
     if not bool(torch.isfinite(b).all()):
         res.reason = "the shape fit did not converge"
         return res
