@@ -71,7 +71,11 @@ def _steps(res) -> str:
     """The LM's accepted steps (pass 1 + pass 2 with the ground refit) and the final energy of the last solve."""
     cr = res.solver.get("contact_refit") or {}
     n = f"{cr.get('pass1_iters')}+{cr.get('pass2_iters')}" if cr else f"{res.iters}"
-    return f"({n} LM steps, E {float(res.history['total'][-1]):.2f}, solve {res.timings_s.get('optim_s', 0.0):.1f} s)"
+    fit = ""
+    if cr.get("refit"):
+        fit = f", refit rms {1000 * cr['rms_m']:.0f} mm tilt {cr['tilt_deg']:.1f}" + (" dropped" if cr.get(
+            "ground_dropped") else "")
+    return f"({n} LM steps, E {float(res.history['total'][-1]):.2f}, solve {res.timings_s.get('optim_s', 0.0):.1f} s{fit})"
 
 
 def speed(T: int, specs) -> int:

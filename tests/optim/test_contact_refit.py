@@ -52,3 +52,39 @@ def test_the_ground_follows_the_solved_feet_not_the_init():
     assert abs(info["before"]["height_m"] - (floor - 0.03)) < 0.005, info  # the init's plane
     assert abs(low(refit) - floor) < 0.004, (low(refit), floor)
     assert abs(low(refit) - floor) < abs(low(fixed) - floor) - 0.002, (low(refit), low(fixed), floor)
+
+
+def test_pass2_keeps_the_ground_only_where_the_refit_fits():
+    """Round 7 (``refit_max_rms``): a refit whose inliers scatter beyond the limit runs pass 2 without the ground
+    part (the velocity part and p are kept); within it, or with no limit, the refitted term is used as it is."""
+    from htd_refine.optim.contact_refit import pass2_term
+    from htd_refine.optim.energy_contact import ContactTerm
+
+    term = ContactTerm(torch.ones(5, 4, dtype=torch.float64), 3000.0, 3e5, normal=torch.tensor([0.0, 1.0, 0.0]))
+    fit = {"refit": True, "rms_m": 0.031}
+    same, dropped = pass2_term(term, fit, None)
+    assert same is term and not dropped
+    same, dropped = pass2_term(term, {**fit, "rms_m": 0.01}, 0.015)
+    assert same is term and not dropped
+    out, dropped = pass2_term(term, fit, 0.015)
+    assert dropped and out.ground_weight == 0.0 and out.weight == term.weight and out.p is term.p
+    assert pass2_term(term, {"refit": False}, 0.015) == (term, False)  # no refit: the init's plane stays
+
+
+def test_pass1_cap_and_the_refit_gate_in_the_solve():
+    """``pass1_iters`` caps pass 1's LM iterations; the refit's rms is reported and, past ``refit_max_rms``,
+    pass 2's ground part is dropped (a limit of 0 m drops it on any fit)."""
+    from tests.optim.test_ground import standing
+
+    body = SkeletonBody("smpl")
+    gt = standing(40)
+    tr = gt.transl.copy()
+    tr[:, 1] -= 0.03
+    seq = gt.replace(transl=tr)
+    cues = exact_cues(body, seq).replace(kp2d=exact_cues(body, gt).kp2d)
+    kw = dict(postproc=False, guard=False)
+    capped = refine(seq, body, cues, _config(replace(ON, pass1_iters=1), **kw)).solver["contact_refit"]
+    assert capped["pass1_iters"] <= 1 + SolverConfig().lm.chord_steps, capped
+    assert capped["rms_m"] >= 0.0 and not capped["ground_dropped"]
+    gated = refine(seq, body, cues, _config(replace(ON, refit_max_rms=0.0), **kw)).solver["contact_refit"]
+    assert gated["ground_dropped"], gated

@@ -52,7 +52,8 @@ def refit_term(term, body, params: dict, betas, fps: float, max_tilt_deg: float)
                   height=float(ground.height),
                   tol=min(term.tol, max(0.002, 2.0 * (ground.rms_m if np.isfinite(ground.rms_m) else 0.0))))
     out = {"refit": True, "before": before, "height_m": float(ground.height),
-           "normal": [float(v) for v in ground.normal], "points": int(ground.points), "tilt_deg": ground.tilt_deg()}
+           "normal": [float(v) for v in ground.normal], "points": int(ground.points), "tilt_deg": ground.tilt_deg(),
+           "rms_m": float(ground.rms_m)}
     new.info = {**(term.info or {}), "refit": out}
     return new, out
 
@@ -62,3 +63,12 @@ def shift_mm(info: Optional[dict]) -> Optional[float]:
     if not info or not info.get("refit"):
         return None
     return 1000.0 * (info["height_m"] - info["before"]["height_m"])
+
+
+def pass2_term(term2, refit: dict, max_rms: Optional[float]):
+    """(pass 2's term, whether its ground part was dropped): the refitted term, or without its ground part when the
+    refit's inliers scatter by more than ``max_rms`` (m; None: never; ``ContactEnergyConfig.refit_max_rms``)."""
+    rms = refit.get("rms_m") if refit.get("refit") else None
+    if max_rms is None or rms is None or not np.isfinite(rms) or rms <= max_rms:
+        return term2, False
+    return without_ground(term2), True

@@ -114,6 +114,17 @@ class ContactEnergyConfig:
     #: negative): 5 of 143 dev-pool fits scatter by 6–21 cm (TRAM-like, camera from the roots), but dropping their
     #: ground part let more feet into the floor (docs/optimizer.md)
     ground_max_rms: Optional[float] = None
+    #: the largest rms (m) of the *refit's* inliers (pass 1's feet, ``ground_refit``) for pass 2's ground part to
+    #: run (None: any; round 7): where the solved planted feet lie on no one plane (TRAM-like, camera from the
+    #: roots: 3–4 cm rms), pulling them onto a tilted best fit sank them by 3 cm on the metric's plane; there
+    #: pass 2 keeps the velocity part only and the post-processing's ground does the rest
+    refit_max_rms: Optional[float] = None
+    #: pass 1's full LM iterations with ``ground_refit`` (None: the solver's ``max_iters``; round 7): pass 1 only
+    #: places the feet for the refit, pass 2 still runs to convergence on the whole energy
+    pass1_iters: Optional[int] = None
+    #: the refit's own tilt limit (degrees; None: ``ground_tilt_deg``; round 7): the refit to pass 1's feet falls
+    #: back to a level plane beyond it, the init's fit (and so p) keeps ``ground_tilt_deg``
+    refit_tilt_deg: Optional[float] = None
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -131,9 +142,11 @@ class ContactEnergyConfig:
         reprojection +3.1 % → +0.7 %); ``ground_refit=False``: round 4's. Round 6: ``refit_iters=3`` (pass 2
         capped) matched on the dev pool but not held out (docs/optimizer.md), so pass 2 still runs to convergence;
         ``radial_curvature``: the dead zone's full curvature in the Gauss–Newton matrix (dev pool, seed 0: 5+14
-        instead of 62+54 LM steps to a lower energy); ``radial_curvature=False``: round 5's."""
+        instead of 62+54 LM steps to a lower energy); ``radial_curvature=False``: round 5's. Round 7: pass 1 capped
+        at 2 full LM iterations (``pass1_iters``; it only places the feet for the refit, pass 2 converges);
+        ``pass1_iters=None``: round 6's."""
         return cls(**{"weight": 3000.0, "ground_weight": 3e5, "dead_speed": 0.1, "ground_refit": True,
-                      "radial_curvature": True, **kw})
+                      "radial_curvature": True, "pass1_iters": 2, **kw})
 
     @property
     def active(self) -> bool:

@@ -37,12 +37,15 @@ def solve_lm(st: Stage):
 def _solve_refit(st: Stage, term, lm_start, lm: LMSettings):
     """Pass 1 without the contact term's ground, its ground refitted to pass 1's feet, pass 2 from there
     (:mod:`.contact_refit`)."""
-    from .contact_refit import refit_term, without_ground
+    from .contact_refit import pass2_term, refit_term, without_ground
 
     config, f64 = st.config, torch.float64
-    p1, _, info1 = run_lm(st, st.targets, lm, False, lm_start, contact=without_ground(term))
-    term2, refit = refit_term(term, as_float64_body(st.body), p1, st.betas, st.fps,
-                              config.energy.contact.ground_tilt_deg)
+    cc = config.energy.contact
+    lm1 = lm if cc.pass1_iters is None else replace(lm, max_iters=int(cc.pass1_iters))
+    p1, _, info1 = run_lm(st, st.targets, lm1, False, lm_start, contact=without_ground(term))
+    tilt = cc.ground_tilt_deg if cc.refit_tilt_deg is None else cc.refit_tilt_deg
+    term2, refit = refit_term(term, as_float64_body(st.body), p1, st.betas, st.fps, tilt)
+    term2, refit["ground_dropped"] = pass2_term(term2, refit, cc.refit_max_rms)
     start = {k: v.to(f64) for k, v in p1.items()}
     lm2 = lm
     if config.energy.contact.refit_iters is not None:
