@@ -75,7 +75,8 @@ def _steps(res) -> str:
     if cr.get("refit"):
         fit = f", refit rms {1000 * cr['rms_m']:.0f} mm tilt {cr['tilt_deg']:.1f}" + (" dropped" if cr.get(
             "ground_dropped") else "")
-    return f"({n} LM steps, E {float(res.history['total'][-1]):.2f}, solve {res.timings_s.get('optim_s', 0.0):.1f} s{fit})"
+    solve = res.timings_s.get("optim_s", 0.0)
+    return f"({n} LM steps, E {float(res.history['total'][-1]):.2f}, solve {solve:.1f} s{fit})"
 
 
 def speed(T: int, specs) -> int:

@@ -15,7 +15,7 @@ Compare: ``--compare OUT --before A_s2.json A_s3.json`` (or ``--before DIR``, an
 ``--method`` row, and per metric the number of tasks worse / better by more than ``--tol``.
 
     python benchmarks/feet_heldout.py --out DIR [--seeds 2,3] [--sources roots,exact,slam]
-                                      [--methods init,htd_contact_energy]
+                                      [--methods init,htd_contact_energy] [--contact-spec SPEC]
     python benchmarks/feet_heldout.py --compare DIR --before s2.json s3.json [--before-method htd_refine]
                                       [--method htd_contact_energy] [--columns pops,fs,...]
 """
@@ -42,6 +42,8 @@ def run(a) -> int:
     from htd_refine.commands.bench import dev_pools
 
     torch.set_num_threads(1)
+    if a.contact_spec:
+        _contact_spec(a.contact_spec)
     os.makedirs(os.path.join(a.out, "claims"), exist_ok=True)
     test, train = dev_pools(None, 6, 6, 240)
     body = SkeletonBody(family=test[0].family)
@@ -70,6 +72,24 @@ def run(a) -> int:
             f.write(json.dumps(rec) + "\n")
         print(f"{name}: {time.perf_counter() - t0:.0f} s", flush=True)
     return 0
+
+
+def _contact_spec(spec: str) -> None:
+    """The ``htd_contact_energy`` row refines with the contact setting ``spec`` (``feet_contact_energy.py``'s
+    syntax, e.g. ``on@refit_tilt_clamp_deg=3.0``) instead of ``ContactEnergyConfig.on()`` (round 7: a candidate
+    held out on the bench's own tasks and metrics)."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from htd_refine.bench import methods
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from feet_contact_energy import setting
+
+    cfg = setting(spec)
+    m = methods.METHOD["htd_contact_energy"]
+    methods.METHOD["htd_contact_energy"] = replace(
+        m, configure=lambda c: replace(c, energy=replace(c.energy, contact=cfg)))
 
 
 def _key(rec, seed) -> tuple:
@@ -147,6 +167,7 @@ def main() -> int:
     ap.add_argument("--seeds", default="2,3")
     ap.add_argument("--sources", default="roots,exact,slam")
     ap.add_argument("--methods", default="init,htd_contact_energy")
+    ap.add_argument("--contact-spec", help="the htd_contact_energy row's contact setting (default: on())")
     ap.add_argument("--compare")
     ap.add_argument("--before", nargs="*", default=[])
     ap.add_argument("--before-method", default="htd_refine")

@@ -88,3 +88,5 @@ def test_pass1_cap_and_the_refit_gate_in_the_solve():
     assert capped["rms_m"] >= 0.0 and not capped["ground_dropped"]
     gated = refine(seq, body, cues, _config(replace(ON, refit_max_rms=0.0), **kw)).solver["contact_refit"]
     assert gated["ground_dropped"], gated
+    clamped = refine(seq, body, cues, _config(replace(ON, refit_tilt_clamp_deg=0.0), **kw)).solver["contact_refit"]
+    assert clamped["refit"] and clamped["tilt_deg"] < 1e-6, clamped

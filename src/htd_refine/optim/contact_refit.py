@@ -33,9 +33,11 @@ def without_ground(term):
     return replace(term, ground_weight=0.0)
 
 
-def refit_term(term, body, params: dict, betas, fps: float, max_tilt_deg: float) -> tuple[object, dict]:
-    """(the term on the ground refitted to the feet of ``params`` (T-frame dict of tensors), info)."""
-    from .ground import resolve_ground
+def refit_term(term, body, params: dict, betas, fps: float, max_tilt_deg: float,
+               clamp_deg: Optional[float] = None) -> tuple[object, dict]:
+    """(the term on the ground refitted to the feet of ``params`` (T-frame dict of tensors), info); ``clamp_deg``:
+    the refit's tilt cut to it (:func:`~.ground.clamp_tilt`)."""
+    from .ground import clamp_tilt, resolve_ground
 
     with torch.no_grad():
         dt = term.p.dtype
@@ -48,6 +50,8 @@ def refit_term(term, body, params: dict, betas, fps: float, max_tilt_deg: float)
     ground, info = resolve_ground("auto", feet, per_foot, fps, max_tilt_deg)
     if not info["used"]:
         return term, {"refit": False, "before": before}
+    if clamp_deg is not None:
+        ground = clamp_tilt(ground, feet, np.stack((pf[:, 0] >= 0.5, pf[:, 1] >= 0.5), 1), clamp_deg)
     new = replace(term, normal=torch.as_tensor(ground.normal, dtype=term.normal.dtype, device=term.normal.device),
                   height=float(ground.height),
                   tol=min(term.tol, max(0.002, 2.0 * (ground.rms_m if np.isfinite(ground.rms_m) else 0.0))))

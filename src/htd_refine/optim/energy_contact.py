@@ -125,6 +125,9 @@ class ContactEnergyConfig:
     #: the refit's own tilt limit (degrees; None: ``ground_tilt_deg``; round 7): the refit to pass 1's feet falls
     #: back to a level plane beyond it, the init's fit (and so p) keeps ``ground_tilt_deg``
     refit_tilt_deg: Optional[float] = None
+    #: the refit's tilt cut to this (degrees; None: not cut; round 7): the normal turned towards up, the height
+    #: the planted feet's median along it (:func:`~.ground.clamp_tilt`)
+    refit_tilt_clamp_deg: Optional[float] = None
 
     def as_dict(self) -> dict:
         return asdict(self)

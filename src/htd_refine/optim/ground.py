@@ -159,3 +159,28 @@ def ground_contact(points: np.ndarray, fps: float, ground: Ground, speed: float,
         w = near * np.clip(gain * (1.0 - vv / speed), 0.0, 1.0)
         out[:, a] = out[:, b] = out[:, c] = w
     return out
+
+
+def clamp_tilt(ground: Ground, feet: np.ndarray, planted: np.ndarray, max_deg: float) -> Ground:
+    """``ground`` with its tilt cut to ``max_deg`` (the normal turned towards up in its own vertical plane) and its
+    height the median of the planted lower foot points' heights along the new normal (feet (T,4,3) m, planted
+    (T,2) bool); unchanged when it tilts less (round 7, ``ContactEnergyConfig.refit_tilt_clamp_deg``)."""
+    tilt = np.radians(ground.tilt_deg())
+    lim = np.radians(float(max_deg))
+    if tilt <= lim or tilt < 1e-9:
+        return ground
+    n = np.asarray(ground.normal, np.float64)
+    side = n - (n @ UP) * UP
+    side /= np.linalg.norm(side)
+    m = np.cos(lim) * UP + np.sin(lim) * side
+    low = []
+    for s, (a, b) in enumerate(((0, 1), (2, 3))):
+        k = np.where(feet[:, a, 1] <= feet[:, b, 1], a, b)
+        low.append(feet[np.arange(feet.shape[0]), k][planted[:, s]])
+    P = np.concatenate(low, 0)
+    h = P @ m
+    med = float(np.median(h))
+    r = h - med
+    inl = np.abs(r) < 4.685 * max(1.4826 * float(np.median(np.abs(r))), 0.005)
+    return Ground(med, tuple(m), ground.method + f" (tilt cut to {max_deg:g} deg)", int(P.shape[0]),
+                  float(np.sqrt(np.mean(r[inl] ** 2))) if inl.any() else float("nan"))

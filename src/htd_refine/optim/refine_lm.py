@@ -44,7 +44,7 @@ def _solve_refit(st: Stage, term, lm_start, lm: LMSettings):
     lm1 = lm if cc.pass1_iters is None else replace(lm, max_iters=int(cc.pass1_iters))
     p1, _, info1 = run_lm(st, st.targets, lm1, False, lm_start, contact=without_ground(term))
     tilt = cc.ground_tilt_deg if cc.refit_tilt_deg is None else cc.refit_tilt_deg
-    term2, refit = refit_term(term, as_float64_body(st.body), p1, st.betas, st.fps, tilt)
+    term2, refit = refit_term(term, as_float64_body(st.body), p1, st.betas, st.fps, tilt, cc.refit_tilt_clamp_deg)
     term2, refit["ground_dropped"] = pass2_term(term2, refit, cc.refit_max_rms)
     start = {k: v.to(f64) for k, v in p1.items()}
     lm2 = lm
