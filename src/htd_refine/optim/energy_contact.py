@@ -147,9 +147,12 @@ class ContactEnergyConfig:
         ``radial_curvature``: the dead zone's full curvature in the Gauss–Newton matrix (dev pool, seed 0: 5+14
         instead of 62+54 LM steps to a lower energy); ``radial_curvature=False``: round 5's. Round 7: pass 1 capped
         at 2 full LM iterations (``pass1_iters``; it only places the feet for the refit, pass 2 converges);
-        ``pass1_iters=None``: round 6's."""
+        ``pass1_iters=None``: round 6's. The refit's tilt cut to 3° (``refit_tilt_clamp_deg``, adopted at merge by
+        the worst clip: held out on seeds 2/3 no cell worse than the term off and the one sinking clip 29.8 → 2.2 mm;
+        on fresh seed 4 its worst clip's WA-MPJPE +6.8 → +0.5 mm; mixed on the dev seeds, docs/benchmark.md
+        "Round 7"); ``refit_tilt_clamp_deg=None``: not cut."""
         return cls(**{"weight": 3000.0, "ground_weight": 3e5, "dead_speed": 0.1, "ground_refit": True,
-                      "radial_curvature": True, "pass1_iters": 2, **kw})
+                      "radial_curvature": True, "pass1_iters": 2, "refit_tilt_clamp_deg": 3.0, **kw})
 
     @property
     def active(self) -> bool:
