@@ -24,9 +24,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scale_candidates import finish, presolve, stress_cases, stress_config, stress_pools, wa_rte  # noqa: E402
+from stress_skate_compose import STATIC_CAMERA_M, compose_runs, sweep_switch  # noqa: E402
 from stress_skate_solve import camera_travel  # noqa: E402
-
-STATIC_CAMERA_M = 0.05  # as htd_refine.optim.scale_guard.STATIC_CAMERA_M
 
 
 def _solve(refine, seq, body, cues, cfg, g, fps) -> dict:
@@ -40,28 +39,10 @@ def _solve(refine, seq, body, cues, cfg, g, fps) -> dict:
             "status": (res.guard or {}).get("status", "ok")}
 
 
-def over(r, run) -> bool:
-    from htd_refine.bench.worst import LIMITS
-
-    return r[run]["wa"] > LIMITS["wa_mpjpe"] * r["init_wa"] or r[run]["rte"] > LIMITS["rte"] * r["init_rte"]
-
-
 def sweep(rows: list, gains) -> str:
     """Per threshold and camera kind: tasks, switched (better / worse by WA-MPJPE), clips over a limit before ->
     after."""
-    lines = []
-    for g in gains:
-        for cams, moving in (("moving", True), ("static", False)):
-            sel = [r for r in rows if (r["camera_travel_m"] >= STATIC_CAMERA_M) == moving]
-            if not sel:
-                continue
-            sw = [r for r in sel if r["uncal"]["skate"] < (1.0 - g) * r["default"]["skate"]]
-            better = sum(r["uncal"]["wa"] < r["default"]["wa"] for r in sw)
-            o0 = sum(over(r, "default") for r in sel)
-            o1 = o0 - sum(over(r, "default") for r in sw) + sum(over(r, "uncal") for r in sw)
-            lines.append(f"gain {g:.2f} {cams}: {len(sel)} tasks, {len(sw)} switched ({better} better, "
-                         f"{len(sw) - better} worse), over a limit {o0} -> {o1}")
-    return "\n".join(lines)
+    return sweep_switch(rows, gains, "default", "uncal")
 
 
 def switches(r, gain: float, min_drop: float = 0.0) -> bool:
@@ -75,21 +56,8 @@ def compose(bench: dict, rows: list, gain: float, min_drop: float = 0.0) -> tupl
     """(a stress bench JSON made without the check, with the uncalibrated run's WA-MPJPE and RTE where the check
     keeps it; the rows it switched): the bench with the check, from runs already made (the default run is the
     bench's own task, the uncalibrated one what the check solves)."""
-    import copy
-
-    out = copy.deepcopy(bench)
-    by_task = {(r["clip"], r["scene"], r["source"], r["init"]): r for r in rows}
-    switched = []
-    for pc in out["_meta"]["per_clip"]:
-        r = by_task.get((pc["clip"], pc["scene"], pc["camera_source"], pc["init"]))
-        if r is None or not switches(r, gain, min_drop):
-            continue
-        m = pc["metrics"]["htd_refine"]
-        m["wa_mpjpe"], m["rte"] = r["uncal"]["wa"], r["uncal"]["rte"]
-        info = pc.setdefault("refine", {}).setdefault("htd_refine", {})
-        info["scale_reason"] = "uncalibrated: the planted feet slide less without the declined scale's start (composed)"
-        switched.append(r)
-    return out, switched
+    return compose_runs(bench, rows, lambda r: switches(r, gain, min_drop), "uncal",
+                        "uncalibrated: the planted feet slide less without the declined scale's start (composed)")
 
 
 def line(r) -> str:

@@ -30,43 +30,58 @@ def dropped(row, gain: float) -> bool:
     return bool(x["s"] != 1.0 and moving and y["skate"] < (1.0 - gain) * x["skate"])
 
 
-def compose(bench: dict, rows: list, gain: float) -> tuple[dict, list]:
-    """(bench JSON with the check applied, the rows it switched)."""
+def over(r, run) -> bool:
+    """Whether one run (a row's key) of a task is over a never-worse limit against the task's init."""
+    from htd_refine.bench.worst import LIMITS
+
+    return r[run]["wa"] > LIMITS["wa_mpjpe"] * r["init_wa"] or r[run]["rte"] > LIMITS["rte"] * r["init_rte"]
+
+
+def compose_runs(bench: dict, rows: list, picks, run: str, reason: str, **info) -> tuple[dict, list]:
+    """(a bench JSON with ``run``'s WA-MPJPE and RTE, its ``reason`` and ``info`` wherever ``picks(row)`` says, the
+    rows it switched): a check's bench composed from runs already made (also :mod:`stress_declined_solve`)."""
     out = copy.deepcopy(bench)
     by_task = {(r["clip"], r["scene"], r["source"], r["init"]): r for r in rows}
     switched = []
     for pc in out["_meta"]["per_clip"]:
         r = by_task.get((pc["clip"], pc["scene"], pc["camera_source"], pc["init"]))
-        if r is None or not dropped(r, gain):
+        if r is None or not picks(r):
             continue
         m = pc["metrics"]["htd_refine"]
-        m["wa_mpjpe"], m["rte"] = r["unscaled"]["wa"], r["unscaled"]["rte"]
-        info = pc.setdefault("refine", {}).setdefault("htd_refine", {})
-        info["scale"], info["scale_reason"] = 1.0, "dropped: the planted feet slide less without it (composed)"
+        m["wa_mpjpe"], m["rte"] = r[run]["wa"], r[run]["rte"]
+        pc.setdefault("refine", {}).setdefault("htd_refine", {}).update(info, scale_reason=reason)
         switched.append(r)
     return out, switched
 
 
-def sweep(rows: list, gains) -> str:
-    """Per threshold: the runs the check switches (moving cameras) and, for contrast, what the same rule would do
-    about static cameras; better / worse by WA-MPJPE, and the clips over a limit among the tasks before -> after."""
-    from htd_refine.bench.worst import LIMITS
+def compose(bench: dict, rows: list, gain: float) -> tuple[dict, list]:
+    """(bench JSON with the check applied, the rows it switched)."""
+    return compose_runs(bench, rows, lambda r: dropped(r, gain), "unscaled",
+                        "dropped: the planted feet slide less without it (composed)", scale=1.0)
 
-    def over(r, run):
-        return r[run]["wa"] > LIMITS["wa_mpjpe"] * r["init_wa"] or r[run]["rte"] > LIMITS["rte"] * r["init_rte"]
 
+def sweep_switch(rows: list, gains, before: str, after: str, keep=lambda r: True, what: str = "tasks") -> str:
+    """Per threshold: the runs a slide check switches from ``before`` to ``after`` (moving cameras) and, for
+    contrast, what the same rule would do about static cameras, among the rows ``keep`` takes; better / worse by
+    WA-MPJPE, and the clips over a limit among the tasks before -> after."""
     lines = []
     for g in gains:
         for cams, moving in (("moving", True), ("static", False)):
-            sel = [r for r in rows if r["scaled"]["s"] != 1.0
-                   and (r.get("camera_travel_m", 0.0) >= STATIC_CAMERA_M) == moving]
-            sw = [r for r in sel if r["unscaled"]["skate"] < (1.0 - g) * r["scaled"]["skate"]]
-            better = sum(r["unscaled"]["wa"] < r["scaled"]["wa"] for r in sw)
-            o0 = sum(over(r, "scaled") for r in sel)
-            o1 = o0 - sum(over(r, "scaled") for r in sw) + sum(over(r, "unscaled") for r in sw)
-            lines.append(f"gain {g:.2f} {cams}: {len(sel)} tasks with a scale, {len(sw)} switched ({better} better, "
+            sel = [r for r in rows if keep(r) and (r.get("camera_travel_m", 0.0) >= STATIC_CAMERA_M) == moving]
+            if not sel:
+                continue
+            sw = [r for r in sel if r[after]["skate"] < (1.0 - g) * r[before]["skate"]]
+            better = sum(r[after]["wa"] < r[before]["wa"] for r in sw)
+            o0 = sum(over(r, before) for r in sel)
+            o1 = o0 - sum(over(r, before) for r in sw) + sum(over(r, after) for r in sw)
+            lines.append(f"gain {g:.2f} {cams}: {len(sel)} {what}, {len(sw)} switched ({better} better, "
                          f"{len(sw) - better} worse), over a limit {o0} -> {o1}")
     return "\n".join(lines)
+
+
+def sweep(rows: list, gains) -> str:
+    """:func:`sweep_switch` of the scale check: the tasks with a scale, scaled -> unscaled."""
+    return sweep_switch(rows, gains, "scaled", "unscaled", lambda r: r["scaled"]["s"] != 1.0, "tasks with a scale")
 
 
 def main(argv=None) -> int:
