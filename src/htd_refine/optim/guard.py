@@ -66,10 +66,13 @@ POSE_CHANGE_M = 0.2
 STATUSES = ("ok", "retried", "fallback_init")
 
 
-def skate_applies(seq: MotionSequence, config) -> bool:
+def skate_applies(seq: MotionSequence, config, moving: Optional[bool] = None) -> bool:
     """Whether the post-solve check judges an applied scale by the planted feet (:mod:`.scale_skate`): a clip under
-    ``SCALE_LONG_CLIP_S`` whose camera centre travels ``STATIC_CAMERA_M`` or more, with ``scale.skate_check`` on."""
-    return bool(getattr(config.scale, "skate_check", True)) and short_moving(seq)
+    ``SCALE_LONG_CLIP_S`` whose camera centre travels ``STATIC_CAMERA_M`` or more, with ``scale.skate_check`` on.
+    ``moving``: :func:`short_moving` of ``seq`` where the caller has it already."""
+    if not getattr(config.scale, "skate_check", True):
+        return False
+    return short_moving(seq) if moving is None else bool(moving)
 
 
 def short_moving(seq: MotionSequence) -> bool:
@@ -217,8 +220,7 @@ def guarded_refine(seq: MotionSequence, body, cues, config, refine):
     res = refine(seq, body, cues, base)
     # a scale must lower the solve's energy, and on a short moving clip keep the planted feet still
     moving = short_moving(seq)
-    res, scale_check = check_scale(seq, body, cues, base, res, refine,
-                                   skate=moving and getattr(base.scale, "skate_check", True))
+    res, scale_check = check_scale(seq, body, cues, base, res, refine, skate=skate_applies(seq, base, moving))
     # so must the start a declined scale forced (:mod:`.scale_declined`)
     res, declined_check = check_declined(seq, body, cues, base, res, refine, skate=moving)
     fig, fails = _judge(seq, before, res, body, cues)
