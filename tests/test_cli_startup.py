@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.helpers.signals import sigint_default
+
 SRC = Path(__file__).resolve().parents[1] / "src"
 HEAVY = ("torch", "roma", "scipy", "numpy", "cv2", "mediapipe")
 
@@ -62,7 +64,7 @@ def _input(tmp_path: Path, n: int) -> Path:
 def _interrupt(argv, when, tmp_path):
     """Start ``python -m htd_refine ARGV``; send SIGINT after ``when`` seconds or once stderr shows ``when``."""
     p = subprocess.Popen([sys.executable, "-m", "htd_refine", *map(str, argv)], env=_env(), cwd=tmp_path,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=sigint_default)
     lines, seen = [], threading.Event()
 
     def read():

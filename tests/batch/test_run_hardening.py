@@ -25,6 +25,7 @@ from htd_refine.batch.inputs import MAX_LIST_BYTES, expand, output_names
 from htd_refine.batch.item import STARTED_ENV, output_is_valid, run_item
 from htd_refine.cli import main
 from tests.helpers.batch import FAST, _defaults, _walk_npz
+from tests.helpers.signals import sigint_default
 
 SRC = Path(__file__).resolve().parents[2] / "src"
 
@@ -405,7 +406,8 @@ def _start_driver(inputs, out: Path, markers: Path, iters: int, workers: int = 2
            "PYTHONPATH": f"{SRC}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
     cmd = [sys.executable, "-m", "htd_refine", "batch", *map(str, inputs), "-o", str(out), "--workers", str(workers),
            "--solver", "adam", "--iters", str(iters), "--cues", "none"]
-    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=sigint_default)
 
 
 def _finish_watching(proc, timeout: float = 120.0):
