@@ -80,6 +80,8 @@ def main(argv=None) -> int:
     ap.add_argument("--camera-source", default="roots", choices=("roots", "exact", "slam"),
                     help="camera the init carries (bench: roots = recovered from the init's roots; slam = drift and a "
                          "layout scale error, which the scale calibration must undo)")
+    ap.add_argument("--no-recalibrate", action="store_true",
+                    help="no second scale calibration at SCALE_LONG_CLIP_S (StreamingRefiner(recalibrate=False))")
     ap.add_argument("--no-pva-timing", action="store_true")
     ap.add_argument("--stages", action="store_true",
                     help="also print the window solves' CPU by stage (ms per streamed frame, inclusive timers)")
@@ -125,6 +127,8 @@ def main(argv=None) -> int:
         ranges = cue_ranges(train, cfg) if train else None
     scfg = RefineConfig(solver=SolverConfig(method="lm"), progress=False)
     wkw = {} if a.window_ftol is None else {"window_ftol": a.window_ftol}
+    if a.no_recalibrate:
+        wkw["recalibrate"] = False
     ocfg = RefineConfig(solver=SolverConfig(method=a.offline_solver), progress=False)
     per = {}  # (init, scene) -> method -> metric -> list of per-frame arrays
     seam = {}  # (init, scene) -> {"seam": [...], "interior": [...], "offline_seam": [...], "offline_interior": [...]}
@@ -172,18 +176,25 @@ def main(argv=None) -> int:
                 mask = np.zeros(len(pj), bool)
                 for s0 in sr.stats.seams[1:]:
                     mask[max(0, s0 - 3):s0] = True
-                e = seam.setdefault(key, {"seam": [], "interior": [], "offline_seam": [], "offline_interior": []})
+                e = seam.setdefault(key, {"seam": [], "interior": [], "offline_seam": [], "offline_interior": [],
+                                          "rescale": [], "offline_rescale": []})
+                rs = st.get("rescale") or {}
+                if rs and rs["scale"] != st["scale_first_window"]:  # third differences from 3 before the switch
+                    r0 = rs["frame"]  # to the ramp's end (the frames whose layout the second calibration moved)
+                    e["rescale"].append(pj[max(0, r0 - 3):r0 + rs["ramp_frames"]])
+                    e["offline_rescale"].append(po[max(0, r0 - 3):r0 + rs["ramp_frames"]])
                 e["seam"].append(pj[mask])
                 e["interior"].append(pj[~mask])
                 e["offline_seam"].append(po[mask])
                 e["offline_interior"].append(po[~mask])
                 rows.append({"clip": gt.name, "init": init, "scene": kind, "frames": T, "solves": st["solves"],
                              "ms_per_frame_cpu": st["compute_ms_per_frame_cpu"], "scale_stream": st["scale"],
-                             "scale_offline": float(off.scale), "latency_error_frames": lat_err[-1]})
+                             "scale_offline": float(off.scale), "latency_error_frames": lat_err[-1],
+                             "scale_first_window": st["scale_first_window"], "rescale": st.get("rescale")})
                 print(
                     f"{gt.name} {kind} {init}: {T} frames, {st['solves']} windows, "
-                    f"{st['compute_ms_per_frame_cpu']:.1f} ms/frame CPU, scale {st['scale']:.3f} (offline "
-                    f"{off.scale:.3f})",
+                    f"{st['compute_ms_per_frame_cpu']:.1f} ms/frame CPU, scale {st['scale_first_window']:.3f} -> "
+                    f"{st['scale']:.3f} from frame {rs.get('frame', '-')} (offline {off.scale:.3f})",
                     flush=True,
                 )
 
@@ -206,9 +217,13 @@ def main(argv=None) -> int:
     for key, d in per.items():
         grp = {m: {k: float(aggregate(v[k])) for k in METRIC_KEYS} for m, v in d.items()}
         e = seam[key]
-        sj = {k: float(np.mean(np.concatenate(v))) for k, v in e.items()}
+        sj = {k: float(np.mean(np.concatenate(v))) if v else None for k, v in e.items()}
         grp["seams"] = {**sj, "stream_seam_over_interior": sj["seam"] / sj["interior"],
-                        "offline_seam_over_interior": sj["offline_seam"] / sj["offline_interior"]}
+                        "offline_seam_over_interior": sj["offline_seam"] / sj["offline_interior"],
+                        "stream_rescale_over_interior": (None if sj["rescale"] is None
+                                                         else sj["rescale"] / sj["interior"]),
+                        "offline_rescale_over_interior": (None if sj["offline_rescale"] is None
+                                                          else sj["offline_rescale"] / sj["offline_interior"])}
         grp["stream_over_offline"] = {k: grp["stream"][k] / grp["offline"][k] if grp["offline"][k] else None
                                       for k in ("mpjae", "wa_mpjpe", "fs", "jitter")}
         out["groups"][key] = grp
@@ -220,7 +235,10 @@ def main(argv=None) -> int:
         r = grp["stream_over_offline"]
         print(f"{key:<16} ratio    " + " ".join(f"{r[k]:9.3f}" for k in ("mpjae", "wa_mpjpe", "fs", "jitter"))
               + f"   seams/interior: stream {grp['seams']['stream_seam_over_interior']:.3f}, "
-              f"offline {grp['seams']['offline_seam_over_interior']:.3f}")
+              f"offline {grp['seams']['offline_seam_over_interior']:.3f}"
+              + ("" if sj["rescale"] is None else f"; rescale ramp/interior: stream "
+                 f"{grp['seams']['stream_rescale_over_interior']:.3f}, offline "
+                 f"{grp['seams']['offline_rescale_over_interior']:.3f}"))
     ms_cpu = 1e3 * compute["cpu_s"] / compute["frames"]
     ms_wall = 1e3 * compute["wall_s"] / compute["frames"]
     out["compute_ms_per_frame"] = {"cpu": ms_cpu, "wall": ms_wall, "budget_30fps": 1e3 / 30,

@@ -26,10 +26,12 @@ How (all through :func:`htd_refine.optim.refine.refine` and :class:`RefineConfig
   the window emits and :data:`IK_MARGIN` after them (``StreamingConfig.ik_frames``; every frame at the
   end of the stream): the later frames are solved again by the next window, which starts them at this
   window's refined values.
-* **Scale calibration** needs velocity cues over a stretch of motion: it runs once, on the
-  first window (frames ``0..D``), and the same world scale is applied to every later frame
-  (about the first camera centre, as :func:`htd_refine.optim.scale.apply_scale`); a later
-  change would move frames already emitted. **Camera smoothing** (when the camera policy asks
+* **Scale calibration** needs velocity cues over a stretch of motion: it runs on the first window
+  (frames ``0..D``), its world scale applied to every later frame (about the first camera centre, as
+  :func:`htd_refine.optim.scale.apply_scale`), and once more (``recalibrate``) when ``SCALE_LONG_CLIP_S`` of
+  frames have arrived, with the offline rules on all of them: the new scale reaches only frames not emitted
+  yet, eased in over the ``D`` buffered frames with the body's path continuous (:mod:`.stream_rescale`).
+  **Camera smoothing** (when the camera policy asks
   for it) is a Gaussian over the raw cameras up to the newest frame; a frame's camera is
   fixed when the frame is emitted.
 
@@ -40,7 +42,7 @@ here) a 39-frame window takes a few tenths of a second on one core.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Optional
 
 import numpy as np
@@ -53,6 +55,8 @@ from ..cues.cues import Cues
 from ..sequence import MotionSequence
 from .config import SolverConfig, StreamingConfig
 from .refine import PARAMS, RefineConfig, refine
+from .stream_rescale import LayoutRamp, probe_scale, recalibration_frames
+from .stream_stats import StreamStats
 from .stream_warm import carry_correction
 
 CAMERA = ("R_w2c", "t_w2c", "K")
@@ -66,46 +70,6 @@ WINDOW_FTOL = 1e-5
 #: frames after the last one a window emits that its contact IK still solves (E_smooth's 4-frame stencil
 #: and the lock's look-ahead; the IK's later frames are solved again by the next window)
 IK_MARGIN = 6
-
-
-@dataclass
-class StreamStats:
-    """What the refiner did: solves, their timings (s; ``cpu_s`` = this thread's CPU time), seams, latency."""
-
-    latency_frames: int
-    hop: int
-    context: int
-    solves: int = 0
-    solve_wall_s: list = field(default_factory=list)
-    solve_cpu_s: list = field(default_factory=list)
-    window_frames: list = field(default_factory=list)
-    #: accepted LM steps (full + chord) of each solve's refinement
-    lm_steps: list = field(default_factory=list)
-    pva_wall_s: float = 0.0
-    #: frame index of the first frame each solve emitted (a seam between windows, except the first)
-    seams: list = field(default_factory=list)
-    #: for each emitted frame, the number of frames pushed when it came out (t + 1 + D while streaming)
-    emitted_after: list = field(default_factory=list)
-    scale: float = 1.0
-    frames_in: int = 0
-
-    def as_dict(self) -> dict:
-        n = max(self.frames_in, 1)
-        return {
-            "latency_frames": self.latency_frames,
-            "hop": self.hop,
-            "context": self.context,
-            "solves": self.solves,
-            "window_frames_mean": float(np.mean(self.window_frames)) if self.window_frames else 0.0,
-            "solve_wall_s_total": float(sum(self.solve_wall_s)),
-            "solve_cpu_s_total": float(sum(self.solve_cpu_s)),
-            "compute_ms_per_frame_wall": 1e3 * float(sum(self.solve_wall_s)) / n,
-            "compute_ms_per_frame_cpu": 1e3 * float(sum(self.solve_cpu_s)) / n,
-            "pva_wall_s_total": self.pva_wall_s,
-            "seams": list(self.seams),
-            "scale": self.scale,
-            "frames": self.frames_in,
-        }
 
 
 def default_hop(D: int) -> int:
@@ -139,6 +103,8 @@ class StreamingRefiner:
         window's contact IK stops at the same tolerance (1e-6 at least; offline: 1e-6).
     carry_correction: new frames start at their input plus the previous window's last correction
         (:mod:`.stream_warm`), not at the bare input.
+    recalibrate: calibrate the scale again once ``SCALE_LONG_CLIP_S`` of frames have arrived (:mod:`.stream_rescale`;
+        the first window's 1 s is too short for the offline rules to accept a scale).
     betas: (S,) shape, fixed; family: parameter convention of the frames; meta: the input's meta
         (camera source for the camera policy). image_size: (w, h) px.
     """
@@ -161,6 +127,7 @@ class StreamingRefiner:
         window_ftol: float = WINDOW_FTOL,
         cue_gate: str = DEFAULT_CUE_GATE,
         carry_correction: bool = True,
+        recalibrate: bool = True,
     ):
         if cues not in ("pva", "given", "none"):
             raise ValueError(f"cues must be 'pva', 'given' or 'none', got {cues!r}")
@@ -200,6 +167,8 @@ class StreamingRefiner:
         self._needs_cam = False
         self._cam_aware = False
         self._calib_cues = None  # (b, Cues) of the scale calibration's frames 0..b
+        self._ramp: Optional[LayoutRamp] = None  # the second calibration's layout map of later frames
+        self._recal_at = recalibration_frames(self.fps) if recalibrate else None  # frames pushed when it runs
 
     # -- public ------------------------------------------------------------------------
     @property
@@ -224,9 +193,13 @@ class StreamingRefiner:
                 f[k] = np.asarray(frame[k], np.float64)
         if self._scale is not None and self._scale != 1.0:
             f = self._scale_frame(dict(f, _transl0=f["transl"], _t_w2c0=f["t_w2c"]))
+        if self._ramp is not None:
+            f = self._ramp.map_frame(dict({"_transl0": f["transl"], "_t_w2c0": f["t_w2c"]}, **f), self._J0)
         self._raw.append(f)
         self._n += 1
         self.stats.frames_in = self._n
+        if self._n == self._recal_at and self._scale is not None:
+            self._recalibrate()
         t = self._n - 1 - self.D  # the frame due now
         if t < 0:
             return []
@@ -263,6 +236,8 @@ class StreamingRefiner:
         for k in [k for k in self._out if k < t + 1 - self.context]:
             del self._out[k]
         keep_from = max(0, min(t + 1 - self.context, self._n - self._history_frames()))
+        if self._recal_at is not None:  # the second calibration needs every frame from 0
+            keep_from = 0
         while self._base < keep_from and self._raw:
             self._raw.pop(0)
             self._base += 1
@@ -431,23 +406,44 @@ class StreamingRefiner:
             betas = torch.as_tensor(self.betas, dtype=self.body.dtype).reshape(-1)
         self._J0 = self.body.rest_pelvis(betas).detach().cpu().double().numpy()
         self._scale = 1.0
+        if not (self.config.scale.calibration and self.cue_mode != "none") or self.config.scale.mode != "layout" or (
+            self._recal_at is not None and b + 1 >= self._recal_at  # the first window is long enough already
+        ):
+            self._recal_at = None
         if self.config.scale.calibration and self.cue_mode != "none":
             cues = self._window_cues(0, b)
             self._calib_cues = (b, cues)  # the first window is frames 0..b too: its solve reuses these cues
             if cues.vel is not None:
-                probe_cfg = replace(
-                    self.config,
-                    solver=replace(self.config.solver, iters=0),
-                    postproc=False,
-                    camera=replace(self.config.camera, smoothing=0.0),
-                    streaming=StreamingConfig(),
-                    progress=False,
-                )
-                probe = refine(base, self.body, cues, probe_cfg)
-                self._scale = float(probe.scale)
-        self.stats.scale = self._scale
+                self._scale = probe_scale(base, self.body, cues, self.config, refine)[0]
+        self.stats.scale = self.stats.scale_first_window = self._scale
         if self._scale != 1.0:  # the unscaled input is kept for PVA-Net's init stream (as offline: cues before scale)
             self._raw = [self._scale_frame(dict(f, _transl0=f["transl"], _t_w2c0=f["t_w2c"])) for f in self._raw]
+
+    def _recalibrate(self) -> None:
+        """The second calibration (:mod:`.stream_rescale`) on the unscaled frames 0..n−1; its scale reaches the
+        frames not emitted yet through a :class:`LayoutRamp`, continuous with the last emitted frame; the frame
+        due now is solved again in the new layout."""
+        b, e = self._n - 1, self._n_out - 1
+        self._recal_at = None
+        rows = [self._frame(i) for i in range(0, b + 1)]
+        cues = self._window_cues(0, b)
+        if cues.vel is None:
+            return
+        arr = {key: np.stack([r.get("_" + key + "0", r[key]) for r in rows]) for key in FRAME_KEYS}
+        s, info = probe_scale(self._seq(arr), self.body, cues, self.config, refine)
+        self.stats.rescale = {"scale": s, "frame": e + 1, "ramp_frames": self.D, "calibrated_on_frames": b + 1,
+                              "reason": str(info.get("reason", ""))}
+        ratio = s / self._scale
+        if abs(ratio - 1.0) < 1e-9:
+            return
+        self._ramp = LayoutRamp.at_switch(e + 1, self.D, ratio, self._frame(e), self._out[e], self._J0)
+        self.stats.rescale["ramp_start_ratio"] = self._ramp.ratio0
+        for i in range(e + 1, b + 1):
+            f = self._frame(i)
+            g = self._ramp.map_frame(dict({"_transl0": f["transl"], "_t_w2c0": f["t_w2c"]}, **f), self._J0)
+            self._raw[i - self._base] = g
+        self._sol = {}  # solved in the old layout: the frame due now is solved again (push)
+        self.stats.scale = s
 
     def _solve(self, t: int, b: int, final: bool = False) -> None:
         """Refine the window [t−k, b] with its k = min(context, t) emitted frames pinned; ``final``: every
