@@ -190,7 +190,8 @@ def main(argv=None) -> int:
                 rows.append({"clip": gt.name, "init": init, "scene": kind, "frames": T, "solves": st["solves"],
                              "ms_per_frame_cpu": st["compute_ms_per_frame_cpu"], "scale_stream": st["scale"],
                              "scale_offline": float(off.scale), "latency_error_frames": lat_err[-1],
-                             "scale_first_window": st["scale_first_window"], "rescale": st.get("rescale")})
+                             "scale_first_window": st["scale_first_window"], "rescale": st.get("rescale"),
+                             "rescale_cpu_s": st["rescale_cpu_s"]})
                 print(
                     f"{gt.name} {kind} {init}: {T} frames, {st['solves']} windows, "
                     f"{st['compute_ms_per_frame_cpu']:.1f} ms/frame CPU, scale {st['scale_first_window']:.3f} -> "
@@ -243,8 +244,11 @@ def main(argv=None) -> int:
     ms_wall = 1e3 * compute["wall_s"] / compute["frames"]
     out["compute_ms_per_frame"] = {"cpu": ms_cpu, "wall": ms_wall, "budget_30fps": 1e3 / 30,
                                    "offline_wall_ms_per_frame": 1e3 * offline_cost["wall_s"] / offline_cost["frames"]}
-    print(f"compute per frame (sim cues, window solves): {ms_cpu:.1f} ms CPU, {ms_wall:.1f} ms wall; budget 33.3 ms at "
-          "30 fps")
+    print(f"compute per frame (sim cues, window solves and the second calibration): {ms_cpu:.1f} ms CPU, {ms_wall:.1f} "
+          "ms wall; budget 33.3 ms at 30 fps")
+    rc = [r["rescale_cpu_s"] for r in rows if r["rescale"]]
+    if rc:
+        print(f"second scale calibration (one push each): {1e3 * np.mean(rc):.0f} ms CPU mean, {1e3 * max(rc):.0f} max")
     if stage_acc is not None:
         _print_stages(stream_acc, stream_cnt, compute["frames"])
     if not a.no_pva_timing:

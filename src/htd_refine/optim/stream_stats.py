@@ -31,20 +31,25 @@ class StreamStats:
     #: the second calibration (:mod:`.stream_rescale`): scale, first frame it reaches ("frame"; the ramp's
     #: start), ramp_frames, calibrated_on_frames, reason; None until it has run
     rescale: Optional[dict] = None
+    #: (CPU, wall) seconds of the second calibration (in the push of frame ``calibrated_on_frames − 1``)
+    rescale_s: tuple = (0.0, 0.0)
     frames_in: int = 0
 
     def as_dict(self) -> dict:
         n = max(self.frames_in, 1)
+        cpu, wall = float(sum(self.solve_cpu_s)) + self.rescale_s[0], float(sum(self.solve_wall_s)) + self.rescale_s[1]
         return {
             "latency_frames": self.latency_frames,
             "hop": self.hop,
             "context": self.context,
             "solves": self.solves,
             "window_frames_mean": float(np.mean(self.window_frames)) if self.window_frames else 0.0,
-            "solve_wall_s_total": float(sum(self.solve_wall_s)),
-            "solve_cpu_s_total": float(sum(self.solve_cpu_s)),
-            "compute_ms_per_frame_wall": 1e3 * float(sum(self.solve_wall_s)) / n,
-            "compute_ms_per_frame_cpu": 1e3 * float(sum(self.solve_cpu_s)) / n,
+            # window solves and the second scale calibration
+            "solve_wall_s_total": wall,
+            "solve_cpu_s_total": cpu,
+            "compute_ms_per_frame_wall": 1e3 * wall / n,
+            "compute_ms_per_frame_cpu": 1e3 * cpu / n,
+            "rescale_cpu_s": self.rescale_s[0],
             "pva_wall_s_total": self.pva_wall_s,
             "seams": list(self.seams),
             "scale": self.scale,

@@ -198,8 +198,10 @@ class StreamingRefiner:
         self._raw.append(f)
         self._n += 1
         self.stats.frames_in = self._n
-        if self._n == self._recal_at and self._scale is not None:
+        if self._n == self._recal_at and self._scale is not None:  # its cost counts as compute (StreamStats)
+            c0, w0 = time.thread_time(), time.perf_counter()
             self._recalibrate()
+            self.stats.rescale_s = (time.thread_time() - c0, time.perf_counter() - w0)
         t = self._n - 1 - self.D  # the frame due now
         if t < 0:
             return []
