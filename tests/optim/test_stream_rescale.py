@@ -52,6 +52,8 @@ def test_layout_scaled_by_0p7_is_corrected_after_the_switch_with_a_continuous_pa
     assert r is not None and r["calibrated_on_frames"] == recalibration_frames(FPS) == 120
     assert abs(r["scale"] * 0.7 - 1.0) < 0.06, r  # the offline rules on 4 s find the 1/0.7
     assert r["frame"] == 120 - 1 - sr.latency_frames  # the frame due at the push of frame 119
+    D = sr.latency_frames
+    assert st.emitted_after[:T - D] == list(range(D + 1, T + 1))  # the latency stays exact through the switch
     ref, _ = _replay(bad, body, cues, recalibrate=False)
     early = slice(0, r["frame"])
     for k in ("global_orient", "body_pose", "transl", "t_w2c"):  # frames emitted before the switch: as they were
