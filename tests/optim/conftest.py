@@ -19,3 +19,11 @@ def slam_setup():
     base = simulate(gt, scene, MODELS["tram"](), np.random.default_rng(20), body=body)
     cues, _ = simulate_cues(gt, scene, np.random.default_rng(30))
     return body, gt, scene, base, cues
+
+
+@pytest.fixture
+def speeds(monkeypatch):
+    """The planted feet's world speed read from the fake result's ``speed`` (the scale checks' unit tests)."""
+    import htd_refine.optim.scale_skate as sk
+
+    monkeypatch.setattr(sk, "sequence_feet_speed", lambda body, seq: seq.speed)

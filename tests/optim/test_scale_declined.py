@@ -20,13 +20,6 @@ class _Res:
         self.sequence = self  # what sequence_feet_speed is given (patched below)
 
 
-@pytest.fixture
-def speeds(monkeypatch):
-    import htd_refine.optim.scale_skate as sk
-
-    monkeypatch.setattr(sk, "sequence_feet_speed", lambda body, seq: seq.speed)
-
-
 def _refine_giving(speed):
     calls = []
 

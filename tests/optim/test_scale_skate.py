@@ -2,7 +2,6 @@
 from dataclasses import dataclass, field
 
 import numpy as np
-import pytest
 
 from htd_refine.optim import RefineConfig, ScaleConfig
 from htd_refine.optim.guard import skate_applies
@@ -90,13 +89,6 @@ class _Res:
     def __post_init__(self):
         self.final_before_postproc = {"total": self.energy}
         self.sequence = self  # what sequence_feet_speed is given (patched below)
-
-
-@pytest.fixture
-def speeds(monkeypatch):
-    import htd_refine.optim.scale_skate as sk
-
-    monkeypatch.setattr(sk, "sequence_feet_speed", lambda body, seq: seq.speed)
 
 
 def _refine_giving(speed):
