@@ -20,7 +20,7 @@ import copy
 import json
 import sys
 
-STATIC_CAMERA_M = 0.05  # as htd_refine.optim.scale_guard.STATIC_CAMERA_M
+from htd_refine.optim.scale_guard import STATIC_CAMERA_M
 
 
 def dropped(row, gain: float) -> bool:

@@ -28,6 +28,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scale_candidates import finish, stress_cases, stress_config, stress_pools, wa_rte  # noqa: E402
 from stress_plausibility import foot_terms, height_spread  # noqa: E402
+from stress_skate_compose import over  # noqa: E402
 
 
 def refined_physics(seq, body) -> dict:
@@ -44,11 +45,10 @@ def refined_physics(seq, body) -> dict:
 
 
 def camera_travel(seq) -> float:
-    """m: how far the input camera's centre travels from its first position."""
-    from htd_refine.conventions import camera_centres
+    """m: how far the input camera's centre travels from its first position (the scale guard's measure)."""
+    from htd_refine.optim.scale_guard import camera_travel_m
 
-    C = camera_centres(np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64))
-    return float(np.linalg.norm(C - C[:1], axis=-1).max())
+    return camera_travel_m(seq.R_w2c, seq.t_w2c)
 
 
 def _solve(refine, seq, body, cues, cfg, g, fps) -> dict:
@@ -63,11 +63,6 @@ def _pick(rows, key):
 
 
 def summary(rows) -> str:
-    from htd_refine.bench.worst import LIMITS
-
-    def over(r, run):
-        return r[run]["wa"] > LIMITS["wa_mpjpe"] * r["init_wa"] or r[run]["rte"] > LIMITS["rte"] * r["init_rte"]
-
     sel = [r for r in rows if r["scaled"]["s"] != 1.0]
     if not sel:
         return "no task with a scale applied"

@@ -47,7 +47,7 @@ from typing import Optional
 
 import numpy as np
 
-from ..conventions import camera_centres, world_to_camera
+from ..conventions import world_to_camera
 from ..sequence import MotionSequence
 from .scale_check import check_scale
 from .scale_declined import check_declined
@@ -78,12 +78,11 @@ def skate_applies(seq: MotionSequence, config, moving: Optional[bool] = None) ->
 def short_moving(seq: MotionSequence) -> bool:
     """A clip under ``SCALE_LONG_CLIP_S`` whose camera centre travels ``STATIC_CAMERA_M`` or more: where the planted
     feet judge the layout (:mod:`.scale_skate`)."""
-    from .scale_guard import SCALE_LONG_CLIP_S, STATIC_CAMERA_M
+    from .scale_guard import SCALE_LONG_CLIP_S, STATIC_CAMERA_M, camera_travel_m
 
     if seq.num_frames / float(seq.fps) >= SCALE_LONG_CLIP_S:
         return False
-    C = camera_centres(np.asarray(seq.R_w2c, np.float64), np.asarray(seq.t_w2c, np.float64))
-    return float(np.linalg.norm(C - C[:1], axis=-1).max()) >= STATIC_CAMERA_M
+    return camera_travel_m(seq.R_w2c, seq.t_w2c) >= STATIC_CAMERA_M
 
 
 def _coco_cam(body, seq: MotionSequence):

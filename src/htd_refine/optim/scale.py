@@ -256,7 +256,7 @@ def estimate_scale(
 
 def _motion_scale(res, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_conf, bounds, deadband):
     """:func:`~htd_refine.optim.scale_motion.motion_scale` on the init's camera-space COCO-17 and pelvis."""
-    from .scale_guard import STATIC_CAMERA_M
+    from .scale_guard import STATIC_CAMERA_M, camera_travel_m
     from .scale_guard import _np64 as np64
     from .scale_motion import motion_scale
 
@@ -264,8 +264,7 @@ def _motion_scale(res, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_c
     Jc = world_to_camera(np64(joints_world), R, t)
     P = world_to_camera(np64(pelvis_world), R, t)
     conf = None if kp2d_conf is None else np64(kp2d_conf)
-    C = camera_centres(R, t)
-    moving = float(np.linalg.norm(C - C[:1], axis=-1).max()) >= STATIC_CAMERA_M  # as the scale guard's
+    moving = camera_travel_m(R, t) >= STATIC_CAMERA_M  # as the scale guard's
     return motion_scale(res, Jc, P, np64(K), np64(kp2d), conf, bounds=bounds, deadband=deadband, moving=moving)
 
 

@@ -67,6 +67,13 @@ AGREED_METRIC_VEL = 0.05
 STATIC_CAMERA_M = 0.05
 
 
+def camera_travel_m(R_w2c, t_w2c) -> float:
+    """m: the farthest the camera centre gets from its first position (float64; what ``STATIC_CAMERA_M`` is
+    compared with)."""
+    C = camera_centres(np.asarray(R_w2c, np.float64), np.asarray(t_w2c, np.float64))
+    return float(np.linalg.norm(C - C[:1], axis=-1).max())
+
+
 def _np64(x) -> np.ndarray:
     return x.detach().cpu().double().numpy() if torch.is_tensor(x) else np.asarray(x, np.float64)
 
