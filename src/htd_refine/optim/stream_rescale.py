@@ -19,6 +19,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..conventions import camera_centres
 from .config import StreamingConfig
 from .scale_guard import SCALE_LONG_CLIP_S
 
@@ -42,8 +43,14 @@ def probe_scale(seq, body, cues, config, refine) -> tuple[float, dict]:
     return float(probe.scale), dict(probe.scale_info or {})
 
 
+def with_input(f: dict) -> dict:
+    """A stream frame ``f`` with its unscaled input's ``transl`` / ``t_w2c`` kept as ``_transl0`` / ``_t_w2c0``
+    (what PVA-Net's init stream and the second calibration read), unless it carries them already."""
+    return {"_transl0": f["transl"], "_t_w2c0": f["t_w2c"], **f}
+
+
 def _centre(f: dict) -> np.ndarray:
-    return -f["R_w2c"].T @ f["t_w2c"]
+    return camera_centres(f["R_w2c"], f["t_w2c"])
 
 
 @dataclass
@@ -95,4 +102,4 @@ class LayoutRamp:
         return dict(f, transl=ps - J0, t_w2c=-f["R_w2c"] @ C)
 
 
-__all__ = ["LayoutRamp", "probe_scale", "recalibration_frames"]
+__all__ = ["LayoutRamp", "probe_scale", "recalibration_frames", "with_input"]

@@ -55,7 +55,7 @@ from ..cues.cues import Cues
 from ..sequence import MotionSequence
 from .config import SolverConfig, StreamingConfig
 from .refine import PARAMS, RefineConfig, refine
-from .stream_rescale import LayoutRamp, probe_scale, recalibration_frames
+from .stream_rescale import LayoutRamp, probe_scale, recalibration_frames, with_input
 from .stream_stats import StreamStats
 from .stream_warm import carry_correction
 
@@ -192,9 +192,9 @@ class StreamingRefiner:
             if frame.get(k) is not None:
                 f[k] = np.asarray(frame[k], np.float64)
         if self._scale is not None and self._scale != 1.0:
-            f = self._scale_frame(dict(f, _transl0=f["transl"], _t_w2c0=f["t_w2c"]))
+            f = self._scale_frame(with_input(f))
         if self._ramp is not None:
-            f = self._ramp.map_frame(dict({"_transl0": f["transl"], "_t_w2c0": f["t_w2c"]}, **f), self._J0)
+            f = self._ramp.map_frame(with_input(f), self._J0)
         self._raw.append(f)
         self._n += 1
         self.stats.frames_in = self._n
@@ -419,7 +419,7 @@ class StreamingRefiner:
                 self._scale = probe_scale(base, self.body, cues, self.config, refine)[0]
         self.stats.scale = self.stats.scale_first_window = self._scale
         if self._scale != 1.0:  # the unscaled input is kept for PVA-Net's init stream (as offline: cues before scale)
-            self._raw = [self._scale_frame(dict(f, _transl0=f["transl"], _t_w2c0=f["t_w2c"])) for f in self._raw]
+            self._raw = [self._scale_frame(with_input(f)) for f in self._raw]
 
     def _recalibrate(self) -> None:
         """The second calibration (:mod:`.stream_rescale`) on the unscaled frames 0..n−1; its scale reaches the
@@ -442,7 +442,7 @@ class StreamingRefiner:
         self.stats.rescale["ramp_start_ratio"] = self._ramp.ratio0
         for i in range(e + 1, b + 1):
             f = self._frame(i)
-            g = self._ramp.map_frame(dict({"_transl0": f["transl"], "_t_w2c0": f["t_w2c"]}, **f), self._J0)
+            g = self._ramp.map_frame(with_input(f), self._J0)
             self._raw[i - self._base] = g
         self._sol = {}  # solved in the old layout: the frame due now is solved again (push)
         self.stats.scale = s
