@@ -71,11 +71,11 @@ def check_scale(seq, body, cues, base_config, res, refine, skate: bool = False):
         keep = not (e_1 == e_1) or e_s < (1.0 - SCALE_MIN_ENERGY_GAIN) * e_1  # NaN unscaled energy: keep the scale
         info.update(energy_scaled=e_s, energy_unscaled=e_1, min_gain=SCALE_MIN_ENERGY_GAIN)
     if keep and skate:
-        from .scale_skate import sequence_feet_speed
+        from .scale_skate import slides_clearly_less
 
-        v_s, v_1 = sequence_feet_speed(body, res.sequence), sequence_feet_speed(body, alt.sequence)
         # the unscaled world keeps its planted feet clearly stiller: the scale moved the camera's translation off
-        keep = not (v_s == v_s and v_1 == v_1 and v_1 < (1.0 - SKATE_MIN_GAIN) * v_s)
+        v_s, v_1, unscaled_wins = slides_clearly_less(body, res, alt, SKATE_MIN_GAIN)
+        keep = not unscaled_wins
         info.update(feet_speed_scaled_mps=v_s, feet_speed_unscaled_mps=v_1, skate_min_gain=SKATE_MIN_GAIN)
         if not keep:  # the report says why the calibrated scale is gone
             alt.scale_info = {**(getattr(alt, "scale_info", None) or {}), "reason": (

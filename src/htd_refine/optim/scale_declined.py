@@ -48,11 +48,11 @@ def check_declined(seq, body, cues, base_config, res, refine, skate: bool = Fals
     if (not skate or body is None or not sc.calibration or not getattr(sc, "declined_check", True)
             or not declined_start(float(res.scale), getattr(res, "scale_info", None))):
         return res, None
-    from .scale_skate import sequence_feet_speed
+    from .scale_skate import slides_clearly_less
 
     alt = refine(seq, body, cues, replace(base_config, scale=replace(sc, calibration=False)))
-    v_d, v_1 = sequence_feet_speed(body, res.sequence), sequence_feet_speed(body, alt.sequence)
-    keep = not (v_d == v_d and v_1 == v_1 and v_1 < (1.0 - DECLINED_MIN_GAIN) * v_d)
+    v_d, v_1, uncalibrated_wins = slides_clearly_less(body, res, alt, DECLINED_MIN_GAIN)
+    keep = not uncalibrated_wins
     info = {"feet_speed_default_mps": v_d, "feet_speed_uncalibrated_mps": v_1, "min_gain": DECLINED_MIN_GAIN,
             "kept": bool(keep)}
     if not keep:  # the report says why the start differs from what the scale evidence asked for

@@ -68,5 +68,13 @@ def sequence_feet_speed(body, seq) -> float:
                               o.feet.detach().cpu().double().numpy(), float(seq.fps))
 
 
+def slides_clearly_less(body, res, alt, gain: float) -> tuple[float, float, bool]:
+    """``(v_res, v_alt, alt_wins)``: the planted feet's world speed (m/s) of two refinements' sequences, and whether
+    ``alt``'s is below ``(1 − gain) × res``'s (False where either is NaN: nothing to judge by). The post-solve checks'
+    rule (:mod:`.scale_check`, :mod:`.scale_declined`)."""
+    v_r, v_a = sequence_feet_speed(body, res.sequence), sequence_feet_speed(body, alt.sequence)
+    return v_r, v_a, bool(v_r == v_r and v_a == v_a and v_a < (1.0 - gain) * v_r)
+
+
 __all__ = ["SKATE_GM_MPS", "STANCE_MARGIN_M", "WINDOW", "planted_feet_speed", "planted_windows",
-           "sequence_feet_speed"]
+           "sequence_feet_speed", "slides_clearly_less"]
