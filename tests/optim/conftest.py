@@ -23,7 +23,10 @@ def slam_setup():
 
 @pytest.fixture
 def speeds(monkeypatch):
-    """The planted feet's world speed read from the fake result's ``speed`` (the scale checks' unit tests)."""
+    """The planted feet's world speed read from the fake result's ``speed`` (the scale checks' unit tests), and the two
+    runs' path disagreement from the alternative's ``path_pct`` (0 without one)."""
+    import htd_refine.optim.guard_uncertain as gu
     import htd_refine.optim.scale_skate as sk
 
     monkeypatch.setattr(sk, "sequence_feet_speed", lambda body, seq: seq.speed)
+    monkeypatch.setattr(gu, "path_disagreement_pct", lambda body, a, b: getattr(b, "path_pct", 0.0))

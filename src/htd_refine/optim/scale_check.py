@@ -65,6 +65,10 @@ def check_scale(seq, body, cues, base_config, res, refine, skate: bool = False):
         return res, {"scale": float(res.scale), "kept": True, "skipped": "keypoint size and image motion agree"}
     alt = refine(seq, body, cues, replace(base_config, scale=replace(base_config.scale, calibration=False)))
     info = {"scale": float(res.scale)}
+    if body is not None:  # how much the choice matters (:mod:`.guard_uncertain`); decides nothing here
+        from .guard_uncertain import path_disagreement_pct
+
+        info["path_disagreement_pct"] = path_disagreement_pct(body, res.sequence, alt.sequence)
     keep = True
     if not agreed:
         e_s, e_1 = solve_energy(res), solve_energy(alt)

@@ -48,13 +48,14 @@ def check_declined(seq, body, cues, base_config, res, refine, skate: bool = Fals
     if (not skate or body is None or not sc.calibration or not getattr(sc, "declined_check", True)
             or not declined_start(float(res.scale), getattr(res, "scale_info", None))):
         return res, None
+    from .guard_uncertain import path_disagreement_pct
     from .scale_skate import slides_clearly_less
 
     alt = refine(seq, body, cues, replace(base_config, scale=replace(sc, calibration=False)))
     v_d, v_1, uncalibrated_wins = slides_clearly_less(body, res, alt, DECLINED_MIN_GAIN)
     keep = not uncalibrated_wins
     info = {"feet_speed_default_mps": v_d, "feet_speed_uncalibrated_mps": v_1, "min_gain": DECLINED_MIN_GAIN,
-            "kept": bool(keep)}
+            "kept": bool(keep), "path_disagreement_pct": path_disagreement_pct(body, res.sequence, alt.sequence)}
     if not keep:  # the report says why the start differs from what the scale evidence asked for
         alt.scale_info = {**(getattr(alt, "scale_info", None) or {}), "reason": (
             f"uncalibrated after the solve: the declined scale's start made the planted feet slide at {v_d:.3f} m/s, "

@@ -1,0 +1,160 @@
+"""Where the input cannot judge the layout or the start, is the init's own root path the safer answer? (issue 25)
+
+    PYTHONPATH=src python benchmarks/stress_anchor.py --seed 0 --json an0.json
+    python benchmarks/stress_anchor.py --rows an0.json an1.json ... [--summary]
+
+For every stress task (``htd-refine bench --max-frames 45 --offsets 0.3,1.5 --slam-scales 0.5,2``;
+:func:`scale_candidates.stress_cases`): the default refinement (the bench's own run) and two candidates made from
+it with no extra solve, the refined pose on the init's root path:
+
+* ``anchor_w``: the refined motion with its world root translation replaced by the init's, shifted by the mean
+  world difference (a constant world offset: the init's path shape and length, the refined body);
+* ``anchor_c``: the same with the shift constant in *camera* space (the robust start's model, ``R_tᵀ δ``).
+
+Of each: WA-MPJPE / RTE (mm, %) and what the input can judge (reprojection px, planted feet's world speed m/s).
+Input-side signals per task: how far the refined root path left the init's (``path_dev``: the rigidly aligned
+mean distance, % of the init's path length; ``len_ratio``: path lengths), the scale evidence (keypoint size
+``k``, image motion ``sigma`` and its relative error, the velocity estimate), the flags (declined, opposite,
+metric), the start (applied, its mean move, the init's centroid misfit in box heights), the post-solve checks'
+slides, and the guard's status. ``--rows``: print the rows and (``--summary``) what each candidate would do to
+the clips over a limit, per signal threshold. A diagnosis tool: it does not change what ``refine`` does.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from scale_candidates import finish, stress_cases, stress_config, stress_pools, wa_rte  # noqa: E402
+from stress_skate_solve import camera_travel  # noqa: E402
+
+
+def _root_path(body, seq) -> np.ndarray:
+    from htd_refine.bench.methods import fk
+
+    return fk(body, seq)[0][:, 0]
+
+
+def path_deviation(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """(mean distance of path ``a`` rigidly aligned onto ``b``, % of ``b``'s length; length(a) / length(b)).
+    a, b (T,3) m, world."""
+    from htd_refine.metrics.motion import align
+
+    la = float(np.linalg.norm(np.diff(a, axis=0), axis=-1).sum())
+    lb = float(np.linalg.norm(np.diff(b, axis=0), axis=-1).sum())
+    if not lb > 0:
+        return float("nan"), float("nan")
+    d = np.linalg.norm(align(a, b, with_scale=False) - b, axis=-1).mean()
+    return float(d / lb * 100.0), la / lb
+
+
+def anchored(init_seq, res_seq, camera: bool):
+    """The refined sequence on the init's root path (module docstring): ``camera`` keeps the mean camera-space shift
+    (world ``R_tᵀ δ``), else the mean world shift."""
+    ti = np.asarray(init_seq.transl, np.float64)
+    tr = np.asarray(res_seq.transl, np.float64)
+    R = np.asarray(res_seq.R_w2c, np.float64)
+    if camera:
+        dc = np.einsum("tij,tj->ti", R, tr - ti).mean(0)  # camera-space shift per frame, averaged
+        t = ti + np.einsum("tji,j->ti", R, dc)
+    else:
+        t = ti + (tr - ti).mean(0)
+    return res_seq.replace(transl=t.astype(np.asarray(res_seq.transl).dtype))
+
+
+def judged(seq, body, cues) -> dict:
+    from htd_refine.optim.guard import figures
+    from htd_refine.optim.scale_skate import sequence_feet_speed
+
+    f = figures(seq, body, cues)
+    return {"reproj": f.get("reprojection_px_mean"), "vel": f.get("velocity_residual_mps"),
+            "skate": sequence_feet_speed(body, seq)}
+
+
+def _signals(res, seq_init, body) -> dict:
+    info = res.scale_info or {}
+    ev = info.get("evidence") or {}
+    fit = ev.get("motion_fit") or {}
+    g = res.guard or {}
+    sc, dc = g.get("scale_check") or {}, g.get("declined_check") or {}
+    st = res.start or {}
+    return {"s": float(res.scale), "method": info.get("method", ""), "reason": str(info.get("reason", ""))[:160],
+            "k": ev.get("keypoint_size_scale"), "sigma": fit.get("sigma"),
+            "sigma_se": (fit.get("se") / fit["sigma"]) if fit.get("sigma") and fit.get("se") is not None else None,
+            "vel_scale": ev.get("velocity_scale"),
+            "flags": [f for f in ("motion_metric", "motion_opposite", "motion_overshoot", "motion_sigma_overshoot",
+                                  "velocity_contradicts") if ev.get(f)],
+            "start": bool(st.get("applied")),
+            "start_move_m": float(np.linalg.norm(st.get("offset_mean_m") or [0, 0, 0])),
+            "start_misfit_rel": st.get("misfit_rel"), "status": g.get("status", "off"),
+            "scale_check": {k: v for k, v in sc.items() if isinstance(v, (int, float, bool, str))},
+            "declined_check": {k: v for k, v in dc.items() if isinstance(v, (int, float, bool, str))}}
+
+
+def row_for(seed, gt, kind, scene, source, init, seq, cues, body, cfg) -> dict:
+    from htd_refine.bench.task import _gt_dict
+    from htd_refine.optim import refine
+
+    g = _gt_dict(gt, scene)
+    res = refine(seq, body, cues, cfg)
+    iw, ir = wa_rte(body, seq, g, gt.fps)
+    runs = {"default": res.sequence, "anchor_w": anchored(seq, res.sequence, False),
+            "anchor_c": anchored(seq, res.sequence, True)}
+    p0 = _root_path(body, seq)
+    r = {"seed": seed, "clip": gt.name, "scene": kind, "source": source, "init": init, "init_wa": iw, "init_rte": ir,
+         "right": 1.0 / float(seq.meta.get("camera_scale", 1.0)), "camera_travel_m": camera_travel(seq),
+         "init_judged": judged(seq, body, cues), **_signals(res, seq, body)}
+    for name, s in runs.items():
+        wa, rte = wa_rte(body, s, g, gt.fps)
+        dev, lr = path_deviation(_root_path(body, s), p0)
+        r[name] = {"wa": wa, "rte": rte, "path_dev": dev, "len_ratio": lr, **judged(s, body, cues)}
+    return r
+
+
+def line(r) -> str:
+    iw, ir = r["init_wa"], r["init_rte"]
+    d, a = r["default"], r["anchor_c"]
+    return (f"s{r['seed']} {r['init']:7s} {r['scene']}/{r['source']:5s} {r['clip'][:14]:14s} right {r['right']:.2f} "
+            f"s {r['s']:.2f} start {int(r['start'])} {r['start_move_m']:.2f}m | WA x{d['wa'] / iw:.2f} "
+            f"RTE x{d['rte'] / ir:.2f} (init {ir:.1f} %) | anchor_c WA x{a['wa'] / iw:.2f} RTE x{a['rte'] / ir:.2f} "
+            f"| anchor_w WA x{r['anchor_w']['wa'] / iw:.2f} RTE x{r['anchor_w']['rte'] / ir:.2f} | dev "
+            f"{d['path_dev']:.1f} % len x{d['len_ratio']:.2f} | reproj {r['init_judged']['reproj']:.1f} -> "
+            f"{d['reproj']:.1f} / {a['reproj']:.1f} | skate {d['skate']:.3f} / {a['skate']:.3f} "
+            f"{','.join(r['flags'])}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json")
+    ap.add_argument("--rows", nargs="+", help="JSONs of earlier runs: print them and stop")
+    a = ap.parse_args(argv)
+    if a.rows:
+        rows = []
+        for p in a.rows:
+            with open(p) as f:
+                rows += json.load(f)
+        print("\n".join(line(r) for r in rows))
+        return 0
+    import torch
+
+    torch.set_num_threads(1)
+    pools = stress_pools()
+    if pools is None:
+        return 2
+    cfg = stress_config()
+    rows = []
+    for _, gt, kind, scene, source, init, seq, cues, body in stress_cases(a.seed, pools):
+        r = row_for(a.seed, gt, kind, scene, source, init, seq, cues, body, cfg)
+        rows.append(r)
+        print(line(r), flush=True)
+    print(f"{len(rows)} tasks")
+    return finish(rows, a.json)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
