@@ -95,15 +95,37 @@ def _signals(res, seq_init, body) -> dict:
             "declined_check": {k: v for k, v in dc.items() if isinstance(v, (int, float, bool, str))}}
 
 
+def capture_alternatives(into: list) -> None:
+    """Fill ``into`` with ``(check, first run's sequence, alternative's sequence)`` each time a post-solve check
+    (:mod:`htd_refine.optim.scale_check`, :mod:`~htd_refine.optim.scale_declined`) compares two runs: their
+    :func:`~htd_refine.optim.guard_uncertain.path_disagreement_pct` is wrapped (same values), no extra solve."""
+    import htd_refine.optim.guard_uncertain as gu
+
+    orig = gu.path_disagreement_pct
+
+    def wrapped(body, a, b):
+        into.append((sys._getframe(1).f_code.co_name, a, b))
+        return orig(body, a, b)
+
+    gu.path_disagreement_pct = wrapped
+
+
+ALTS: list = []
+
+
 def row_for(seed, gt, kind, scene, source, init, seq, cues, body, cfg) -> dict:
     from htd_refine.bench.task import _gt_dict
     from htd_refine.optim import refine
 
     g = _gt_dict(gt, scene)
+    ALTS.clear()
     res = refine(seq, body, cues, cfg)
     iw, ir = wa_rte(body, seq, g, gt.fps)
     runs = {"default": res.sequence, "anchor_w": anchored(seq, res.sequence, False),
             "anchor_c": anchored(seq, res.sequence, True)}
+    for check, first, alt in ALTS:  # both runs each check compared (one of them is the default's)
+        runs.setdefault("pre_" + check, first)
+        runs.setdefault("alt_" + check, alt)
     p0 = _root_path(body, seq)
     r = {"seed": seed, "clip": gt.name, "scene": kind, "source": source, "init": init, "init_wa": iw, "init_rte": ir,
          "right": 1.0 / float(seq.meta.get("camera_scale", 1.0)), "camera_travel_m": camera_travel(seq),
@@ -147,6 +169,7 @@ def main(argv=None) -> int:
     if pools is None:
         return 2
     cfg = stress_config()
+    capture_alternatives(ALTS)
     rows = []
     for _, gt, kind, scene, source, init, seq, cues, body in stress_cases(a.seed, pools):
         r = row_for(a.seed, gt, kind, scene, source, init, seq, cues, body, cfg)
