@@ -31,13 +31,15 @@ the uncalibrated run where its planted feet slide clearly less (:mod:`.scale_dec
 with the robust settings (robust start forced: camera-space alignment and the Geman–McClure approach, and a
 scale calibration that was applied dropped; or, when the start had been moved, without the move); if the retry
 fails too, **fall back to the input** (unchanged, bit for bit) with ``status = "fallback_init"``.
-``RefineResult.guard`` holds ``status`` ("ok", "retried", "fallback_init"), the checks of every
-attempt and the reasons. A retry of a run that passes, keeping whichever run the input judges better, was measured
-and not built: over the 193 stress tasks with a scale (seeds 0–4) the unscaled run's lower reprojection picked the
-worse world motion 12 times in 15 and took the clips over a limit from 4 to 11 (docs/benchmark.md, sixth pass).
-``refine`` writes the status into the output npz (``guard_status``) and
-the report, ``batch`` into its manifest (``refine_status``), and prints one ``warning:`` line on stderr for
-anything but "ok" (the exit code stays 0: the written file is the input's motion, which is valid).
+``RefineResult.guard`` holds ``status`` ("ok", "uncertain", "retried", "fallback_init"), the checks of every
+attempt and the reasons; "uncertain" is a run that passed but whose post-solve checks' two runs disagree where the
+input could not judge them (:mod:`.guard_uncertain`; the refined motion is written). A retry of a run that
+passes, keeping whichever run the input judges better, was measured and not built: over the 193 stress tasks
+with a scale (seeds 0–4) the unscaled run's lower reprojection picked the worse world motion 12 times in 15 and
+took the clips over a limit from 4 to 11 (docs/benchmark.md, sixth pass). ``refine`` writes the status into the
+output npz (``guard_status``) and the report, ``batch`` into its manifest (``refine_status``), and prints one
+``warning:`` line on stderr for anything but "ok" (the exit code stays 0: the written file is the input's motion,
+or for "uncertain" the refined one, both valid).
 """
 from __future__ import annotations
 
@@ -63,7 +65,7 @@ JITTER_SLACK = 5.0  # 10 m/s³
 TRAVEL_FACTOR = 2.0
 TRAVEL_SLACK_M = 0.5
 POSE_CHANGE_M = 0.2
-STATUSES = ("ok", "retried", "fallback_init")
+STATUSES = ("ok", "uncertain", "retried", "fallback_init")
 
 
 def skate_applies(seq: MotionSequence, config, moving: Optional[bool] = None) -> bool:
@@ -228,6 +230,7 @@ def guarded_refine(seq: MotionSequence, body, cues, config, refine):
         res.guard = {"status": "ok", "input": before, "attempts": attempts,
                      **({"scale_check": scale_check} if scale_check else {}),
                      **({"declined_check": declined_check} if declined_check else {})}
+        _mark_uncertain(res.guard)
         return res
     if res.scale != 1.0:  # a rescaled layout may be the culprit: drop it, force the robust start
         retry_cfg = replace(base, robust_start="on", scale=replace(base.scale, calibration=False))
@@ -260,6 +263,16 @@ def guarded_refine(seq: MotionSequence, body, cues, config, refine):
     }
     fb.sequence = fb.sequence.replace(meta={**fb.sequence.meta, "guard_status": "fallback_init"})
     return fb
+
+
+def _mark_uncertain(guard: dict) -> None:
+    """Status "uncertain" (and why) where the post-solve checks' two runs disagree and the input could not judge
+    them (:mod:`.guard_uncertain`); the result is the same."""
+    from .guard_uncertain import uncertain_reason
+
+    why = uncertain_reason(guard)
+    if why:
+        guard.update(status="uncertain", reason=why)
 
 
 def guard_result(seq: MotionSequence, body, cues, res, config=None, *, refine):
@@ -299,4 +312,7 @@ def warning_line(guard: Optional[dict], what: str = "") -> Optional[str]:
     head = f"warning: {what}: " if what else "warning: "
     if st == "retried":
         return head + f"refinement retried with the robust start ({guard.get('reason', '')})"
+    if st == "uncertain":
+        return head + f"the input could not judge the refinement (guard status uncertain; written as refined): " \
+            f"{guard.get('reason', '')}"
     return head + f"refinement fell back to the input (guard status {st}): {guard.get('reason', '')}"

@@ -7,8 +7,16 @@ root-path error the never-worse limit allows, and the judge's margin is thin, th
 right. :func:`path_disagreement_pct` measures the first, with no ground truth: the mean distance between the
 two runs' world pelvis paths after a rigid alignment (as RTE aligns a path, no scale), as a percentage of the
 kept run's path length.
+
+:func:`uncertain_reason` marks such a run (``guard.status = "uncertain"``, with the reason; the motion written is
+the same): the two runs disagree by more than ``UNCERTAIN_PATH_PCT`` and the slide preferred the kept run by less
+than ``UNCERTAIN_SLIDE_MARGIN`` (the other run's planted feet slid less than ``1 + margin`` times the kept run's).
+Only where a check solved two runs, so inputs the checks leave alone (the real GVHMR demos, clips of 4 s or more,
+inputs whose scale stays 1) are never marked.
 """
 from __future__ import annotations
+
+from typing import Optional
 
 import numpy as np
 
@@ -34,4 +42,34 @@ def path_disagreement_pct(body, seq_a, seq_b) -> float:
     return float(d / length * 100.0)
 
 
-__all__ = ["path_disagreement_pct", "root_path_m"]
+#: %: the two runs' paths differ by more than this (of the path's length) for the choice to matter
+UNCERTAIN_PATH_PCT = 3.0
+#: the kept run's feet must slide less than the other's by this factor for the choice to be judged
+UNCERTAIN_SLIDE_MARGIN = 0.25
+
+#: per check: (its info key in ``guard``, the slide of the first run, of the alternative)
+_CHECKS = (("scale_check", "feet_speed_scaled_mps", "feet_speed_unscaled_mps"),
+           ("declined_check", "feet_speed_default_mps", "feet_speed_uncalibrated_mps"))
+
+
+def uncertain_reason(checks: dict, path_pct: float = UNCERTAIN_PATH_PCT,
+                     margin: float = UNCERTAIN_SLIDE_MARGIN) -> Optional[str]:
+    """Why the input could not judge between the post-solve checks' two runs, or None (module docstring).
+
+    ``checks``: ``{"scale_check": info, "declined_check": info}`` as :func:`~htd_refine.optim.guard.guarded_refine`
+    records them (either may be None)."""
+    for key, first, other in _CHECKS:
+        info = checks.get(key) or {}
+        p = info.get("path_disagreement_pct")
+        v1, v2 = info.get(first), info.get(other)
+        if p is None or v1 is None or v2 is None or not (np.isfinite(p) and np.isfinite(v1) and np.isfinite(v2)):
+            continue
+        kept, lost = (v1, v2) if info.get("kept", True) else (v2, v1)
+        if p > path_pct and lost < (1.0 + margin) * kept:
+            return (f"{key}: its two runs' root paths differ by {p:.1f} % of the path and the planted feet slide at "
+                    f"{kept:.3f} m/s against {lost:.3f} m/s: the input does not show which is right")
+    return None
+
+
+__all__ = ["UNCERTAIN_PATH_PCT", "UNCERTAIN_SLIDE_MARGIN", "path_disagreement_pct", "root_path_m",
+           "uncertain_reason"]

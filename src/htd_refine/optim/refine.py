@@ -75,7 +75,8 @@ class RefineResult:
     solver: dict = field(default_factory=dict)
     #: The robust start (:func:`~htd_refine.optim.robust_start.align_to_keypoints`): applied or not, and why.
     start: dict = field(default_factory=dict)
-    #: The result guard (:mod:`htd_refine.optim.guard`): ``status`` ("ok", "retried", "fallback_init") and the checks.
+    #: The result guard (:mod:`htd_refine.optim.guard`): ``status`` ("ok", "uncertain", "retried", "fallback_init")
+    #: and the checks.
     guard: dict = field(default_factory=dict)
 
     def report(self) -> dict:
