@@ -149,18 +149,74 @@ def line(r) -> str:
             f"{','.join(r['flags'])}")
 
 
+#: per check: (the row's key of its info, the two runs' keys, the info's slide of the first run, of the other)
+CHECKS = (("scale_check", "check_scale", "feet_speed_scaled_mps", "feet_speed_unscaled_mps"),
+          ("declined_check", "check_declined", "feet_speed_default_mps", "feet_speed_uncalibrated_mps"))
+
+
+def pair(r):
+    """(kept run, other run, path disagreement %, other's slide / kept's) of the first check of a row that compared
+    two runs by the planted feet, or None."""
+    for key, fn, first, other in CHECKS:
+        info = r.get(key) or {}
+        a, b = r.get("pre_" + fn), r.get("alt_" + fn)
+        v1, v2, p = info.get(first), info.get(other), info.get("path_disagreement_pct")
+        if a is None or b is None or v1 is None or v2 is None or p is None:
+            continue
+        kept = info.get("kept", True)
+        k, o = (a, b) if kept else (b, a)
+        vk, vo = (v1, v2) if kept else (v2, v1)
+        return k, o, p, (vo / vk if vk > 0 else float("nan"))
+    return None
+
+
+def _over(r, run) -> bool:
+    return run["wa"] > 1.10 * r["init_wa"] or run["rte"] > 1.50 * r["init_rte"]
+
+
+def summary(rows, path_pcts=(2.0, 2.5, 3.0, 4.0, 6.0), margins=(0.0, 0.1, 0.25, 0.5)) -> str:
+    """Per (path disagreement, slide margin): how many runs the "uncertain" mark flags (over a limit / within), and
+    what keeping the flagged pair's run nearer the init's root path (smaller ``path_dev``) would do: runs switched
+    (better / worse by WA-MPJPE), clips over a limit, pooled WA-MPJPE over every row. The anchored candidates for
+    contrast: clips over a limit and pooled WA-MPJPE if they were always kept."""
+    n = len(rows)
+    over0 = sum(_over(r, r["default"]) for r in rows)
+    wa0 = sum(r["default"]["wa"] for r in rows) / max(n, 1)
+    out = [f"{n} tasks; default: {over0} over a limit, pooled WA-MPJPE {wa0:.2f} mm"]
+    for name in ("anchor_w", "anchor_c"):
+        out.append(f"always {name}: {sum(_over(r, r[name]) for r in rows)} over a limit, pooled WA-MPJPE "
+                   f"{sum(r[name]['wa'] for r in rows) / max(n, 1):.2f} mm")
+    pairs = [(r, pair(r)) for r in rows]
+    pairs = [(r, q) for r, q in pairs if q is not None]
+    out.append(f"{len(pairs)} tasks with two runs judged by the feet, {sum(_over(r, r['default']) for r, _ in pairs)} "
+               "of them over a limit")
+    for pp in path_pcts:
+        for m in margins:
+            flagged = [(r, q) for r, q in pairs if q[2] > pp and q[3] < 1.0 + m]
+            fo = sum(_over(r, r["default"]) for r, _ in flagged)
+            sw = [(r, q) for r, q in flagged if q[1]["path_dev"] < q[0]["path_dev"]]
+            better = sum(q[1]["wa"] < q[0]["wa"] for _, q in sw)
+            o1 = over0 - sum(_over(r, q[0]) for r, q in sw) + sum(_over(r, q[1]) for r, q in sw)
+            wa1 = wa0 + sum(q[1]["wa"] - q[0]["wa"] for _, q in sw) / max(n, 1)
+            out.append(f"path > {pp:.1f} %, slide ratio < {1 + m:.2f}: flagged {len(flagged)} ({fo} over a limit, "
+                       f"{len(flagged) - fo} within) | nearer-the-init switch: {len(sw)} ({better} better, "
+                       f"{len(sw) - better} worse), over a limit {over0} -> {o1}, pooled WA-MPJPE {wa1:.2f} mm")
+    return "\n".join(out)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json")
     ap.add_argument("--rows", nargs="+", help="JSONs of earlier runs: print them and stop")
+    ap.add_argument("--summary", action="store_true", help="with --rows: the sweep of summary()")
     a = ap.parse_args(argv)
     if a.rows:
         rows = []
         for p in a.rows:
             with open(p) as f:
                 rows += json.load(f)
-        print("\n".join(line(r) for r in rows))
+        print(summary(rows) if a.summary else "\n".join(line(r) for r in rows))
         return 0
     import torch
 
