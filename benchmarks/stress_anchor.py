@@ -204,13 +204,45 @@ def summary(rows, path_pcts=(2.0, 2.5, 3.0, 4.0, 6.0), margins=(0.0, 0.1, 0.25, 
     return "\n".join(out)
 
 
+def nearer_switch(r, path_pct: float, margin: float) -> bool:
+    """Whether the nearer-the-init rule switches a row to its pair's other run (:func:`summary`)."""
+    q = pair(r)
+    return q is not None and q[2] > path_pct and q[3] < 1.0 + margin and q[1]["path_dev"] < q[0]["path_dev"]
+
+
+def compose(bench: dict, rows: list, path_pct: float, margin: float) -> tuple[dict, list]:
+    """(a stress bench JSON with the nearer-the-init rule's run where it switches, the rows it switched), from runs
+    already made (the default run is the bench's own, the other what a post-solve check solved)."""
+    from stress_skate_compose import compose_runs
+
+    for r in rows:
+        q = pair(r)
+        if q is not None:
+            r["_other"] = q[1]
+    return compose_runs(bench, rows, lambda r: nearer_switch(r, path_pct, margin), "_other",
+                        "the post-solve check's other run: nearer the init's root path where the feet barely chose "
+                        "(composed)")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json")
     ap.add_argument("--rows", nargs="+", help="JSONs of earlier runs: print them and stop")
     ap.add_argument("--summary", action="store_true", help="with --rows: the sweep of summary()")
+    ap.add_argument("--bench", help="with one --rows JSON, --path-pct, --margin and --out: the bench JSON of the same "
+                    "seed composed with the nearer-the-init rule")
+    ap.add_argument("--path-pct", type=float)
+    ap.add_argument("--margin", type=float)
+    ap.add_argument("--out")
     a = ap.parse_args(argv)
+    if a.bench:
+        with open(a.bench) as f, open(a.rows[0]) as g:
+            out, switched = compose(json.load(f), json.load(g), a.path_pct, a.margin)
+        print("\n".join(line(r) for r in switched) + f"\n{len(switched)} switched")
+        with open(a.out, "w") as f:
+            json.dump(out, f)
+        return 0
     if a.rows:
         rows = []
         for p in a.rows:
