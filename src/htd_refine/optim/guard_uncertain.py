@@ -42,6 +42,9 @@ def path_disagreement_pct(body, seq_a, seq_b) -> float:
     return float(d / length * 100.0)
 
 
+#: %: where the two runs' paths differ by more than this and the other run's feet slide less, not clearly (the check
+#: kept the first), :func:`nearer_input` takes the run whose root path stays nearer the input's
+NEARER_PATH_PCT = 2.0
 #: %: the two runs' paths differ by more than this (of the path's length) for the choice to matter
 UNCERTAIN_PATH_PCT = 3.0
 #: the kept run's feet must slide less than the other's by this factor for the choice to be judged
@@ -50,6 +53,21 @@ UNCERTAIN_SLIDE_MARGIN = 0.25
 #: per check: (its info key in ``guard``, the slide of the first run, of the alternative)
 _CHECKS = (("scale_check", "feet_speed_scaled_mps", "feet_speed_unscaled_mps"),
            ("declined_check", "feet_speed_default_mps", "feet_speed_uncalibrated_mps"))
+
+
+def nearer_input(body, seq, res, alt, v_res: float, v_alt: float, disagreement_pct: float,
+                 path_pct: float = NEARER_PATH_PCT) -> tuple[bool, dict]:
+    """``(take alt, info)``: where the check kept ``res``, whether ``alt`` is the better answer after all: the two
+    runs disagree by more than ``path_pct`` (% of the path), ``alt``'s planted feet slide less (by less than the
+    check's margin, or it would have switched) and ``alt``'s world root path is nearer the input's (``seq``; each
+    rigidly aligned onto it, % of its path length). Where the feet barely choose, the input's own path decides:
+    the refinement's evidence for moving it that far is thin. ``info`` holds both distances (empty where the rule
+    does not look)."""
+    if not (np.isfinite(disagreement_pct) and disagreement_pct > path_pct and np.isfinite(v_res)
+            and np.isfinite(v_alt) and v_alt < v_res):
+        return False, {}
+    d_res, d_alt = path_disagreement_pct(body, seq, res.sequence), path_disagreement_pct(body, seq, alt.sequence)
+    return bool(d_alt < d_res), {"path_from_input_pct": [d_res, d_alt], "nearer_path_pct": path_pct}
 
 
 def uncertain_reason(checks: dict, path_pct: float = UNCERTAIN_PATH_PCT,
@@ -71,5 +89,5 @@ def uncertain_reason(checks: dict, path_pct: float = UNCERTAIN_PATH_PCT,
     return None
 
 
-__all__ = ["UNCERTAIN_PATH_PCT", "UNCERTAIN_SLIDE_MARGIN", "path_disagreement_pct", "root_path_m",
-           "uncertain_reason"]
+__all__ = ["NEARER_PATH_PCT", "UNCERTAIN_PATH_PCT", "UNCERTAIN_SLIDE_MARGIN", "nearer_input", "path_disagreement_pct",
+           "root_path_m", "uncertain_reason"]

@@ -85,6 +85,17 @@ def check_scale(seq, body, cues, base_config, res, refine, skate: bool = False):
             alt.scale_info = {**(getattr(alt, "scale_info", None) or {}), "reason": (
                 f"dropped after the solve: x{float(res.scale):.3f} made the planted feet slide at {v_s:.3f} m/s, "
                 f"{v_1:.3f} m/s without it (scale_check.SKATE_MIN_GAIN)")}
+        elif getattr(sc, "nearer_check", False):  # the feet barely chose: the input's own root path decides
+            from .guard_uncertain import nearer_input
+
+            take, extra = nearer_input(body, seq, res, alt, v_s, v_1, info.get("path_disagreement_pct", float("nan")))
+            info.update(extra)
+            if take:
+                keep = False
+                alt.scale_info = {**(getattr(alt, "scale_info", None) or {}), "reason": (
+                    f"dropped after the solve: without x{float(res.scale):.3f} the planted feet slide a little less "
+                    f"({v_1:.3f} against {v_s:.3f} m/s) and the root path stays nearer the input's "
+                    "(guard_uncertain.nearer_input)")}
     info["kept"] = bool(keep)
     return (res if keep else alt), info
 
