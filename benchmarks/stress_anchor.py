@@ -154,10 +154,12 @@ CHECKS = (("scale_check", "check_scale", "feet_speed_scaled_mps", "feet_speed_un
           ("declined_check", "check_declined", "feet_speed_default_mps", "feet_speed_uncalibrated_mps"))
 
 
-def pair(r):
+def pair(r, only=None):
     """(kept run, other run, path disagreement %, other's slide / kept's) of the first check of a row that compared
-    two runs by the planted feet, or None."""
+    two runs by the planted feet (``only``: that check's info key), or None."""
     for key, fn, first, other in CHECKS:
+        if only is not None and key != only:
+            continue
         info = r.get(key) or {}
         a, b = r.get("pre_" + fn), r.get("alt_" + fn)
         v1, v2, p = info.get(first), info.get(other), info.get("path_disagreement_pct")
@@ -174,11 +176,12 @@ def _over(r, run) -> bool:
     return run["wa"] > 1.10 * r["init_wa"] or run["rte"] > 1.50 * r["init_rte"]
 
 
-def summary(rows, path_pcts=(2.0, 2.5, 3.0, 4.0, 6.0), margins=(0.0, 0.1, 0.25, 0.5)) -> str:
+def summary(rows, path_pcts=(2.0, 2.5, 3.0, 4.0, 6.0), margins=(0.0, 0.1, 0.25, 0.5), scale_only=False) -> str:
     """Per (path disagreement, slide margin): how many runs the "uncertain" mark flags (over a limit / within), and
     what keeping the flagged pair's run nearer the init's root path (smaller ``path_dev``) would do: runs switched
     (better / worse by WA-MPJPE), clips over a limit, pooled WA-MPJPE over every row. The anchored candidates for
-    contrast: clips over a limit and pooled WA-MPJPE if they were always kept."""
+    contrast: clips over a limit and pooled WA-MPJPE if they were always kept. ``scale_only``: the switch in the scale
+    check only (where :func:`~htd_refine.optim.guard_uncertain.nearer_input` runs)."""
     n = len(rows)
     over0 = sum(_over(r, r["default"]) for r in rows)
     wa0 = sum(r["default"]["wa"] for r in rows) / max(n, 1)
@@ -194,19 +197,23 @@ def summary(rows, path_pcts=(2.0, 2.5, 3.0, 4.0, 6.0), margins=(0.0, 0.1, 0.25, 
         for m in margins:
             flagged = [(r, q) for r, q in pairs if q[2] > pp and q[3] < 1.0 + m]
             fo = sum(_over(r, r["default"]) for r, _ in flagged)
-            sw = [(r, q) for r, q in flagged if q[1]["path_dev"] < q[0]["path_dev"]]
+            sw = [(r, q) for r, q in flagged if q[1]["path_dev"] < q[0]["path_dev"]
+                  and (not scale_only or r.get("scale_check"))]
             better = sum(q[1]["wa"] < q[0]["wa"] for _, q in sw)
             o1 = over0 - sum(_over(r, q[0]) for r, q in sw) + sum(_over(r, q[1]) for r, q in sw)
             wa1 = wa0 + sum(q[1]["wa"] - q[0]["wa"] for _, q in sw) / max(n, 1)
+            fo2 = sum(_over(r, q[1] if nearer_switch(r, 2.0, 0.0) else r["default"]) for r, q in flagged)
             out.append(f"path > {pp:.1f} %, slide ratio < {1 + m:.2f}: flagged {len(flagged)} ({fo} over a limit, "
-                       f"{len(flagged) - fo} within) | nearer-the-init switch: {len(sw)} ({better} better, "
+                       f"{len(flagged) - fo} within; {fo2} over after the 2 % / 1.00 switch) | nearer-the-init "
+                       f"switch: {len(sw)} ({better} better, "
                        f"{len(sw) - better} worse), over a limit {over0} -> {o1}, pooled WA-MPJPE {wa1:.2f} mm")
     return "\n".join(out)
 
 
-def nearer_switch(r, path_pct: float, margin: float) -> bool:
-    """Whether the nearer-the-init rule switches a row to its pair's other run (:func:`summary`)."""
-    q = pair(r)
+def nearer_switch(r, path_pct: float, margin: float, only="scale_check") -> bool:
+    """Whether the nearer-the-init rule switches a row to its pair's other run (:func:`summary`; what
+    :func:`htd_refine.optim.guard_uncertain.nearer_input` does in the scale check, ``only``)."""
+    q = pair(r, only)
     return q is not None and q[2] > path_pct and q[3] < 1.0 + margin and q[1]["path_dev"] < q[0]["path_dev"]
 
 
@@ -232,6 +239,7 @@ def main(argv=None) -> int:
     ap.add_argument("--summary", action="store_true", help="with --rows: the sweep of summary()")
     ap.add_argument("--bench", help="with one --rows JSON, --path-pct, --margin and --out: the bench JSON of the same "
                     "seed composed with the nearer-the-init rule")
+    ap.add_argument("--scale-only", action="store_true", help="--summary: the switch in the scale check only")
     ap.add_argument("--path-pct", type=float)
     ap.add_argument("--margin", type=float)
     ap.add_argument("--out")
@@ -248,7 +256,7 @@ def main(argv=None) -> int:
         for p in a.rows:
             with open(p) as f:
                 rows += json.load(f)
-        print(summary(rows) if a.summary else "\n".join(line(r) for r in rows))
+        print(summary(rows, scale_only=a.scale_only) if a.summary else "\n".join(line(r) for r in rows))
         return 0
     import torch
 

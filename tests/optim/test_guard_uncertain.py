@@ -76,33 +76,35 @@ def test_an_uncertain_run_is_marked_and_written_as_refined(body, monkeypatch):
 class _Run:
     """A fake refinement: the planted feet's speed and the path distance the patched measure reads (``speeds``)."""
 
-    def __init__(self, speed, path_pct, scale=1.0, declined=True):
+    def __init__(self, speed, path_pct, scale=1.0):
+        from htd_refine.optim.scale_check import AGREED_METHOD
+
         self.speed, self.path_pct, self.scale = speed, path_pct, scale
         self.sequence = self
-        self.scale_info = {"evidence": {"motion_metric": True}} if declined else {"reason": "disabled", "evidence": {}}
+        self.scale_info = {"method": AGREED_METHOD} if scale != 1.0 else {"reason": "disabled"}
 
 
-def _declined(default, alt, nearer):
+def _checked(scaled, alt, nearer):
     from dataclasses import replace
 
-    from htd_refine.optim.scale_declined import check_declined
+    from htd_refine.optim.scale_check import check_scale
 
     cfg = RefineConfig(progress=False)
     cfg = replace(cfg, scale=replace(cfg.scale, nearer_check=nearer))
-    return check_declined(None, object(), None, cfg, default, lambda *a: alt, skate=True)
+    return check_scale(None, object(), None, cfg, scaled, lambda *a: alt, skate=True)
 
 
 def test_where_the_feet_barely_choose_the_run_nearer_the_input_is_kept(speeds):
-    # the alternative slides 7 % less (the check's margin is 20 %) and its path is nearer the input's: taken
-    default, alt = _Run(0.30, 8.0), _Run(0.28, 5.0, declined=False)
-    res, info = _declined(default, alt, nearer=True)
+    # the unscaled run slides 7 % less (the check's margin is 25 %) and its path is nearer the input's: taken
+    scaled, alt = _Run(0.30, 8.0, scale=1.2), _Run(0.28, 5.0)
+    res, info = _checked(scaled, alt, nearer=True)
     assert res is alt and not info["kept"] and info["path_from_input_pct"] == [8.0, 5.0]
     assert "nearer the input's" in res.scale_info["reason"]
-    res, info = _declined(default, alt, nearer=False)  # off: the check as before
-    assert res is default and info["kept"] and "path_from_input_pct" not in info
-    # the alternative slides more, or strays farther from the input, or the two hardly differ: the default stays
-    assert _declined(default, _Run(0.32, 5.0, declined=False), nearer=True)[0] is default
-    near = _Run(0.30, 3.0)
-    assert _declined(near, _Run(0.28, 5.0, declined=False), nearer=True)[0] is near
-    small = _Run(0.28, 0.5 * NEARER_PATH_PCT, declined=False)  # the two runs' paths within NEARER_PATH_PCT
-    assert _declined(_Run(0.30, 8.0), small, nearer=True)[1].get("path_from_input_pct") is None
+    res, info = _checked(scaled, alt, nearer=False)  # off: the check as before
+    assert res is scaled and info["kept"] and "path_from_input_pct" not in info
+    # the unscaled run slides more, or strays farther from the input, or the two hardly differ: the scale stays
+    assert _checked(scaled, _Run(0.32, 5.0), nearer=True)[0] is scaled
+    near = _Run(0.30, 3.0, scale=1.2)
+    assert _checked(near, _Run(0.28, 5.0), nearer=True)[0] is near
+    small = _Run(0.28, 0.5 * NEARER_PATH_PCT)  # the two runs' paths within NEARER_PATH_PCT
+    assert _checked(_Run(0.30, 8.0, scale=1.2), small, nearer=True)[1].get("path_from_input_pct") is None

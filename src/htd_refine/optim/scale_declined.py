@@ -56,19 +56,6 @@ def check_declined(seq, body, cues, base_config, res, refine, skate: bool = Fals
     keep = not uncalibrated_wins
     info = {"feet_speed_default_mps": v_d, "feet_speed_uncalibrated_mps": v_1, "min_gain": DECLINED_MIN_GAIN,
             "kept": bool(keep), "path_disagreement_pct": path_disagreement_pct(body, res.sequence, alt.sequence)}
-    if keep and getattr(sc, "nearer_check", False):  # the feet barely chose: the input's own root path decides
-        from .guard_uncertain import nearer_input
-
-        take, extra = nearer_input(body, seq, res, alt, v_d, v_1, info["path_disagreement_pct"])
-        info.update(extra)
-        if take:
-            keep = False
-            info["kept"] = False
-            alt.scale_info = {**(getattr(alt, "scale_info", None) or {}), "reason": (
-                f"uncalibrated after the solve: without the declined scale's start the planted feet slide a little "
-                f"less ({v_1:.3f} against {v_d:.3f} m/s) and the root path stays nearer the input's "
-                "(guard_uncertain.nearer_input)")}
-            return alt, info
     if not keep:  # the report says why the start differs from what the scale evidence asked for
         alt.scale_info = {**(getattr(alt, "scale_info", None) or {}), "reason": (
             f"uncalibrated after the solve: the declined scale's start made the planted feet slide at {v_d:.3f} m/s, "
