@@ -176,7 +176,7 @@ def _over(r, run) -> bool:
     return run["wa"] > 1.10 * r["init_wa"] or run["rte"] > 1.50 * r["init_rte"]
 
 
-def summary(rows, path_pcts=(2.0, 2.5, 3.0, 4.0, 6.0), margins=(0.0, 0.1, 0.25, 0.5), scale_only=False) -> str:
+def summary(rows, path_pcts=(2.0, 2.5, 3.0, 4.0, 6.0), margins=(0.0, 0.05, 0.1, 0.25), scale_only=False) -> str:
     """Per (path disagreement, slide margin): how many runs the "uncertain" mark flags (over a limit / within), and
     what keeping the flagged pair's run nearer the init's root path (smaller ``path_dev``) would do: runs switched
     (better / worse by WA-MPJPE), clips over a limit, pooled WA-MPJPE over every row. The anchored candidates for
@@ -195,9 +195,9 @@ def summary(rows, path_pcts=(2.0, 2.5, 3.0, 4.0, 6.0), margins=(0.0, 0.1, 0.25, 
                "of them over a limit")
     for pp in path_pcts:
         for m in margins:
-            flagged = [(r, q) for r, q in pairs if q[2] > pp and q[3] < 1.0 + m]
+            flagged = [(r, q) for r, q in pairs if q[2] > pp and 1.0 / (1.0 + m) < q[3] < 1.0 + m]
             fo = sum(_over(r, r["default"]) for r, _ in flagged)
-            sw = [(r, q) for r, q in flagged if q[1]["path_dev"] < q[0]["path_dev"]
+            sw = [(r, q) for r, q in pairs if q[2] > pp and q[3] < 1.0 + m and q[1]["path_dev"] < q[0]["path_dev"]
                   and (not scale_only or r.get("scale_check"))]
             better = sum(q[1]["wa"] < q[0]["wa"] for _, q in sw)
             o1 = over0 - sum(_over(r, q[0]) for r, q in sw) + sum(_over(r, q[1]) for r, q in sw)

@@ -10,7 +10,7 @@ kept run's path length.
 
 :func:`uncertain_reason` marks such a run (``guard.status = "uncertain"``, with the reason; the motion written is
 the same): the two runs disagree by more than ``UNCERTAIN_PATH_PCT`` and the slide preferred the kept run by less
-than ``UNCERTAIN_SLIDE_MARGIN`` (the other run's planted feet slid less than ``1 + margin`` times the kept run's).
+than ``UNCERTAIN_SLIDE_MARGIN`` (the two runs' planted feet slid within ``1 + margin`` times each other).
 Only where a check solved two runs, so inputs the checks leave alone (the real GVHMR demos, clips of 4 s or more,
 inputs whose scale stays 1) are never marked.
 """
@@ -46,9 +46,9 @@ def path_disagreement_pct(body, seq_a, seq_b) -> float:
 #: kept the first), :func:`nearer_input` takes the run whose root path stays nearer the input's
 NEARER_PATH_PCT = 2.0
 #: %: the two runs' paths differ by more than this (of the path's length) for the choice to matter
-UNCERTAIN_PATH_PCT = 3.0
-#: the kept run's feet must slide less than the other's by this factor for the choice to be judged
-UNCERTAIN_SLIDE_MARGIN = 0.25
+UNCERTAIN_PATH_PCT = 3.0  # chosen on stress seeds 0-7 (benchmarks/stress_anchor.py --summary)
+#: the two runs' planted feet slide within (1 + margin) × each other: the feet did not choose
+UNCERTAIN_SLIDE_MARGIN = 0.10
 
 #: per check: (its info key in ``guard``, the slide of the first run, of the alternative)
 _CHECKS = (("scale_check", "feet_speed_scaled_mps", "feet_speed_unscaled_mps"),
@@ -83,7 +83,7 @@ def uncertain_reason(checks: dict, path_pct: float = UNCERTAIN_PATH_PCT,
         if p is None or v1 is None or v2 is None or not (np.isfinite(p) and np.isfinite(v1) and np.isfinite(v2)):
             continue
         kept, lost = (v1, v2) if info.get("kept", True) else (v2, v1)
-        if p > path_pct and lost < (1.0 + margin) * kept:
+        if p > path_pct and max(kept, lost) < (1.0 + margin) * min(kept, lost):
             return (f"{key}: its two runs' root paths differ by {p:.1f} % of the path and the planted feet slide at "
                     f"{kept:.3f} m/s against {lost:.3f} m/s: the input does not show which is right")
     return None
