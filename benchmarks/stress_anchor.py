@@ -1,7 +1,8 @@
 """Where the input cannot judge the layout or the start, is the init's own root path the safer answer? (issue 25)
 
     PYTHONPATH=src python benchmarks/stress_anchor.py --seed 0 --json an0.json
-    python benchmarks/stress_anchor.py --rows an0.json an1.json ... [--summary]
+    python benchmarks/stress_anchor.py --rows an0.json an1.json ... [--summary [--scale-only]]
+    python benchmarks/stress_anchor.py --rows an14.json --bench main_s14.json --path-pct 2 --margin 0 --out comp14.json
 
 For every stress task (``htd-refine bench --max-frames 45 --offsets 0.3,1.5 --slam-scales 0.5,2``;
 :func:`scale_candidates.stress_cases`): the default refinement (the bench's own run) and two candidates made from
@@ -16,8 +17,11 @@ Input-side signals per task: how far the refined root path left the init's (``pa
 mean distance, % of the init's path length; ``len_ratio``: path lengths), the scale evidence (keypoint size
 ``k``, image motion ``sigma`` and its relative error, the velocity estimate), the flags (declined, opposite,
 metric), the start (applied, its mean move, the init's centroid misfit in box heights), the post-solve checks'
-slides, and the guard's status. ``--rows``: print the rows and (``--summary``) what each candidate would do to
-the clips over a limit, per signal threshold. A diagnosis tool: it does not change what ``refine`` does.
+slides, and the guard's status; and both runs a post-solve check compared (``pre_check_*`` / ``alt_check_*``, captured
+without an extra solve). ``--rows``: print the rows and (``--summary``) what the "uncertain" mark flags and what the
+nearer-the-init switch (:func:`htd_refine.optim.guard_uncertain.nearer_input`) would do to the clips over a limit,
+per threshold; ``--bench``: a bench JSON composed with that switch. A diagnosis tool: it does not change what
+``refine`` does (docs/benchmark.md, ninth pass).
 """
 from __future__ import annotations
 
