@@ -109,6 +109,17 @@ def _import_torch_holding_ctrl_c() -> None:
 
 
 def main(argv=None) -> int:
+    """:func:`_main`; run as the program (``argv`` None: ``htd-refine``, ``python -m htd_refine``), a command that
+    loaded torch then ends without the interpreter's teardown (≈ 0.4 s of CPU; :mod:`htd_refine.core.fast_exit`)."""
+    rc = _main(argv)
+    if argv is None and "torch" in sys.modules:
+        from .core.fast_exit import exit_now
+
+        exit_now(rc)
+    return rc
+
+
+def _main(argv=None) -> int:
     """Run one command; exit codes: 0 done, 2 bad input/option/output path (one line naming the file and the
     field), 1 an unexpected internal error (one line; ``--debug`` shows the traceback), 130 interrupted."""
     try:  # a Ctrl-C while the parser builds or the options parse meets the same handler as one in run()
