@@ -2,8 +2,9 @@
 
 A process that imported torch spends about 0.4 s of CPU after its work is done, in the interpreter's
 finalisation: every module's objects freed one by one, torch's C++ static destructors, the garbage collector's
-last passes (``python -c "import torch"``: 1.70–1.86 s of CPU, 1.30–1.42 s with ``os._exit(0)`` at its end;
-``python benchmarks/e2e_ab.py``). None of it writes anything: outputs are written and closed atomically before
+last passes (``python -c "import torch"`` under ``/usr/bin/time``: 1.83–1.96 s of CPU, 1.45–1.54 s with
+``os._exit(0)`` at its end; a 1,000-frame refine 0.25–0.63 s less, ``python benchmarks/e2e_ab.py``;
+docs/long.md). None of it writes anything: outputs are written and closed atomically before
 :func:`htd_refine.cli.main` returns (:mod:`htd_refine.io.atomic`).
 
 :func:`exit_now` keeps what a normal exit does that can matter and skips the rest: it flushes ``stdout`` and
