@@ -108,6 +108,18 @@ def _import_torch_holding_ctrl_c() -> None:
         raise KeyboardInterrupt
 
 
+def _import_torch(program: bool) -> None:
+    """:func:`_import_torch_holding_ctrl_c`; as the program, without the garbage collector's passes over torch's
+    objects (:mod:`htd_refine.core.startup_gc`: ≈ 0.2 s of CPU during the import, 0.1 s later)."""
+    if not program:
+        _import_torch_holding_ctrl_c()
+        return
+    from .core.startup_gc import imports_without_gc
+
+    with imports_without_gc():
+        _import_torch_holding_ctrl_c()
+
+
 def main(argv=None) -> int:
     """:func:`_main`; run as the program (``argv`` None: ``htd-refine``, ``python -m htd_refine``), a command that
     loaded torch then ends without the interpreter's teardown (≈ 0.4 s of CPU; :mod:`htd_refine.core.fast_exit`)."""
@@ -134,7 +146,7 @@ def _main(argv=None) -> int:
             from .core.malloc import keep_freed_memory
 
             keep_freed_memory()  # freed arrays reused, not unmapped and faulted in again (core/malloc.py)
-            _import_torch_holding_ctrl_c()
+            _import_torch(program=argv is None)
         args = parser.parse_args(argv)
     except KeyboardInterrupt:
         return _interrupted()
