@@ -14,7 +14,9 @@ figure that does not grow with other jobs (much). ``--first`` also prints the fi
 library's lazy imports, the PVA-Net checkpoint's load and torch's first calls are in it: what every
 ``htd-refine refine`` process pays once), beside the fastest repeat. ``--keep-freed``: glibc keeps freed memory
 for reuse, as ``htd-refine`` sets it (:mod:`htd_refine.core.malloc`); the figures are process time (user +
-system), so the page faults it saves show.
+system), so the page faults it saves show. The garbage collector's passes (young / middle / full) and their CPU are
+printed for ``import torch`` and for the run shown; ``--freeze-gc`` imports torch as the command line does
+(:mod:`htd_refine.core.startup_gc`: the collector off, then what is alive frozen).
 """
 from __future__ import annotations
 
@@ -83,6 +85,29 @@ def _wrap(acc, cnt, module: str, qual: str):
             setattr(m, name, timed)
 
 
+class _GCClock:
+    """CPU time and passes per generation of the cyclic garbage collector (``gc.callbacks``), since :meth:`reset`."""
+
+    def __init__(self):
+        import gc
+
+        self.reset()
+        gc.callbacks.append(self._cb)
+
+    def reset(self):
+        self.cpu, self.passes, self._t = 0.0, [0, 0, 0], 0.0
+
+    def _cb(self, phase, info):
+        if phase == "start":
+            self._t = time.process_time()
+        else:
+            self.cpu += time.process_time() - self._t
+            self.passes[info["generation"]] += 1
+
+    def line(self) -> str:
+        return f"gc {self.cpu:.3f} s, {'/'.join(map(str, self.passes))} passes"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=1000)
@@ -90,16 +115,23 @@ def main(argv=None) -> int:
     ap.add_argument("--first", action="store_true", help="also print the first run's stages (lazy imports etc.)")
     ap.add_argument("--keep-freed", action="store_true",
                     help="keep freed heap memory as the command line does (core/malloc.py; off: glibc's default)")
+    ap.add_argument("--freeze-gc", action="store_true",
+                    help="import torch with the collector off, then freeze, as the CLI does (core/startup_gc.py)")
     a = ap.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     if a.keep_freed:
         from htd_refine.core.malloc import keep_freed_memory
 
         keep_freed_memory()
-    t0 = time.process_time()
-    import torch
+    import contextlib
 
-    t_torch = time.process_time() - t0
+    from htd_refine.core.startup_gc import imports_without_gc
+
+    clock = _GCClock()
+    t0 = time.process_time()
+    with imports_without_gc() if a.freeze_gc else contextlib.nullcontext():
+        import torch
+    t_torch, gc_torch = time.process_time() - t0, clock.line()
     torch.set_num_threads(1)
     t1 = time.process_time()
     import htd_refine.commands.refine  # noqa: F401  (what the CLI imports for refine)
@@ -117,21 +149,22 @@ def main(argv=None) -> int:
         for _ in range(a.repeats):
             acc.clear()
             cnt.clear()
+            clock.reset()
             t = time.process_time()
             refine_file(RefineJob(input=src, output=Path(tmp) / "out.npz"))
             total = time.process_time() - t
             if first is None:
-                first = (total, dict(acc), dict(cnt))
+                first = (total, dict(acc), dict(cnt), clock.line())
             if best is None or total < best[0]:
-                best = (total, dict(acc), dict(cnt))
-    total, acc_b, cnt_b = best
+                best = (total, dict(acc), dict(cnt), clock.line())
+    total, acc_b, cnt_b, gc_run = best
     show_first = a.first and a.repeats > 1
     print(f"refine_file, {a.frames:,} frames, default options, 1 thread; {os.cpu_count()}-core CPU, torch "
           f"{torch.__version__}; load {os.getloadavg()[0]:.2f}")
-    print(f"{'import torch':48s} {t_torch:7.3f} s CPU")
+    print(f"{'import torch':48s} {t_torch:7.3f} s CPU   ({gc_torch}{', frozen after' if a.freeze_gc else ''})")
     print(f"{'the rest of the imports (refine command)':48s} {t_lib:7.3f} s")
     first_total = f"   first run {first[0]:7.3f} s" if show_first else ""
-    print(f"{'refine_file (read .. write)':48s} {total:7.3f} s" + first_total)
+    print(f"{'refine_file (read .. write)':48s} {total:7.3f} s" + first_total + f"   ({gc_run})")
     for module, qual, label in STAGES:
         k = (qual, module)
         if cnt_b.get(k):
