@@ -16,7 +16,8 @@ tree's default) multiply the variants. ``--input FILE`` streams a real HMR outpu
 own path (:func:`htd_refine.pipeline.refine_file`: its reader, shape, PVA-Net per window, default options) run
 twice in the process; printed is the report's ``solver.compute_ms_per_frame_cpu`` of the first run (what
 ``htd-refine refine --stream --report`` says: the first window's lazy imports and PVA-Net load included) and
-of the second; with ``--save DIR`` each tree's first output is kept (``DIR/<n>.npz``). Make the other tree
+of the second; with ``--save DIR`` each tree's first output is kept (``DIR/<n>.npz``); ``--windows`` prints each
+solve's CPU, frames and LM steps. Make the other tree
 with e.g. ``git archive MAIN src | tar -x -C /tmp/main``.
 """
 from __future__ import annotations
@@ -65,12 +66,21 @@ import torch
 torch.set_num_threads(1)
 from htd_refine.pipeline import RefineJob, refine_file
 from htd_refine.pipeline.options import options_from_cli
+import htd_refine.optim.streaming as streaming
+made, init = [], streaming.StreamingRefiner.__init__
+def keep(self, *a, **k):  # the run's refiner, for its per-window stats
+    init(self, *a, **k)
+    made.append(self)
+streaming.StreamingRefiner.__init__ = keep
 inp, save = sys.argv[1], sys.argv[2]
 opts = options_from_cli({"stream": True, "threads": 1, "quiet": True})
 ms = []
 for r in range(2):
     res = refine_file(RefineJob(input=inp, output=(save or None) if r == 0 else None, options=opts))
     ms.append(res.people[0].refine.solver["compute_ms_per_frame_cpu"])
+    st = made[-1].stats
+    print(f"windows run {r + 1}: CPU ms {[round(1e3 * c) for c in st.solve_cpu_s]}, frames {st.window_frames}, "
+          f"LM steps {st.lm_steps}")
 print(f"{ms[0]:.3f} {ms[1]:.3f}")
 """
 
@@ -88,6 +98,8 @@ def _input_runs(a) -> int:
                 return 1
             first, second = (float(x) for x in out.stdout.split()[-2:])
             runs.setdefault(src, []).append((first, second))
+            if a.windows:
+                print("\n".join(f"  {src}: {line}" for line in out.stdout.splitlines() if line.startswith("windows")))
             print(f"repeat {r + 1}: {src}: {first:.2f} ms/frame CPU first run, {second:.2f} second "
                   f"(load {os.getloadavg()[0]:.1f})", flush=True)
     print(f"refine --stream {a.input} (the report's solver.compute_ms_per_frame_cpu), latency 1 s, one thread, "
@@ -108,6 +120,8 @@ def main(argv=None) -> int:
     ap.add_argument("--max-frames", type=int, default=300)
     ap.add_argument("--input", help="a real HMR output streamed through refine_file (see above)")
     ap.add_argument("--save", help="with --input: keep each tree's first output in this folder")
+    ap.add_argument("--windows", action="store_true",
+                    help="with --input: each solve's CPU (ms), frames and LM steps, both runs of every repeat")
     a = ap.parse_args(argv)
     if a.input:
         if a.save:
