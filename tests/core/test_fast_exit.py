@@ -16,6 +16,8 @@ class Teardown:
         _open(_path, "w").write("ran")
 keep = Teardown()
 atexit.register(lambda: open(out + ".atexit", "w").write("ran"))
+import ctypes
+ctypes.CDLL(None).printf(b"from C ")  # buffered by the C runtime (stdout is a pipe here)
 print("buffered line", end="")
 sys.stdout.write(" and more")
 {before}
@@ -36,18 +38,19 @@ def _run(tmp_path, before: str = "", env: dict = None):
 def test_exit_code_output_and_atexit_kept_teardown_skipped(tmp_path):
     r, atexit_ran, teardown_ran = _run(tmp_path)
     assert r.returncode == 3, r.stderr[-2000:]
-    assert r.stdout == "buffered line and more"  # flushed before os._exit
+    assert "from C" in r.stdout, r.stdout  # the C runtime's buffer too
+    assert "buffered line and more" in r.stdout  # flushed before os._exit
     assert atexit_ran
     assert not teardown_ran  # the module's objects were not finalised: the teardown was skipped
 
 
 def test_normal_exit_when_turned_off_or_a_thread_is_alive(tmp_path):
     r, atexit_ran, teardown_ran = _run(tmp_path, env={"HTD_REFINE_FAST_EXIT": "0"})
-    assert (r.returncode, r.stdout, atexit_ran, teardown_ran) == (3, "buffered line and more", True, True)
+    assert (r.returncode, "buffered line and more" in r.stdout, atexit_ran, teardown_ran) == (3, True, True, True)
     alive = "import threading, time\nthreading.Thread(target=time.sleep, args=(0.5,)).start()"
     (tmp_path / "t").mkdir()
     r, atexit_ran, teardown_ran = _run(tmp_path / "t", alive)
-    assert (r.returncode, r.stdout, atexit_ran, teardown_ran) == (3, "buffered line and more", True, True)
+    assert (r.returncode, "buffered line and more" in r.stdout, atexit_ran, teardown_ran) == (3, True, True, True)
 
 
 def test_not_allowed_under_a_profiler():

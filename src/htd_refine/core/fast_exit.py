@@ -8,11 +8,12 @@ docs/long.md). None of it writes anything: outputs are written and closed atomic
 :func:`htd_refine.cli.main` returns (:mod:`htd_refine.io.atomic`).
 
 :func:`exit_now` keeps what a normal exit does that can matter and skips the rest: it flushes ``stdout`` and
-``stderr``, runs the :mod:`atexit` handlers (``logging.shutdown``, ``weakref.finalize`` objects such as
-``tempfile.TemporaryDirectory``, multiprocessing's and Ray's shutdowns, coverage's data file), then calls
-``os._exit``. It falls back to the normal ``sys.exit`` where skipping the teardown could lose something: another
-Python thread still alive (a normal exit joins non-daemon threads), a tracer or profiler installed
-(``python -m cProfile`` writes its report after the program's ``SystemExit``), or ``HTD_REFINE_FAST_EXIT=0``.
+``stderr`` (Python's and the C runtime's), runs the :mod:`atexit` handlers (``logging.shutdown``,
+``weakref.finalize`` objects such as ``tempfile.TemporaryDirectory``, multiprocessing's and Ray's shutdowns,
+coverage's data file), then calls ``os._exit``. It falls back to the normal ``sys.exit`` where skipping the
+teardown could lose something: another Python thread still alive (a normal exit joins non-daemon threads), a
+tracer or profiler installed (``python -m cProfile`` writes its report after the program's ``SystemExit``), or
+``HTD_REFINE_FAST_EXIT=0``.
 Only the command line's own entry points call it (``htd-refine``, ``python -m htd_refine``), never a library
 call or an in-process ``main(argv)``.
 """
@@ -48,6 +49,17 @@ def _flush() -> bool:
     return ok
 
 
+def _flush_c_stdio() -> None:
+    """``fflush(NULL)``: what C code (a native library's ``printf``) buffered in the C runtime's streams, which
+    ``os._exit`` would drop where a normal exit flushes it."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError, TypeError):  # no C runtime reachable this way: nothing to flush
+        pass
+
+
 def exit_now(code: int) -> None:
     """Exit the process with ``code``: the atexit handlers run, the interpreter's teardown is skipped where
     :func:`fast_exit_allowed`; otherwise ``sys.exit(code)``. Does not return."""
@@ -56,6 +68,7 @@ def exit_now(code: int) -> None:
         sys.exit(code)
     atexit._run_exitfuncs()  # what a normal exit runs first; a handler's error is printed, as at exit
     _flush()
+    _flush_c_stdio()
     os._exit(code)
 
 
