@@ -12,6 +12,7 @@
     # (camera source x ground known x height given)
     PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S
         --camera-source exact --floor on --floor-ground gt --floor-rule on [--floor-transport on]  # round 7, opt-in
+        [--floor-still image]  # round 8: the planted test of rounds 4-7 (world, the default, sees moving cameras)
     PYTHONPATH=src python benchmarks/shape_estimate.py --table --seeds 3,4,5 --wa-clips 1 --json /tmp/table.json
 
 With ``--floor on`` each task's row also holds the 2D estimate's error (``bone_err_mean_2d``), the floor given
@@ -177,6 +178,11 @@ def main(argv=None) -> int:
                          "(round 7, opt-in; legs: the thighs' and shins' only); default: optim.shape.FLOOR_TRANSPORT "
                          "(refine --ground y=H's, off) with "
                          "--floor-rule on, else off")
+    ap.add_argument("--floor-still", choices=("image", "world"), default=None,
+                    help="the rays' planted test: the ankle keypoint still in the image (image, rounds 4-7) or still "
+                         "against where its ray's floor point projects in the next frame (world, whatever the camera's "
+                         "motion); default: optim.shape.FLOOR_STILL (refine --ground y=H's, world since round 8) with "
+                         "--floor-rule on, else image")
     ap.add_argument("--height", choices=("off", "true"), default="off",
                     help="true: the subject's true standing height given (estimate_shape(height=...), as "
                          "`refine --height M`)")
@@ -208,7 +214,7 @@ def main(argv=None) -> int:
     from htd_refine.data import data_dir
     from htd_refine.metrics import aggregate, evaluate_motion
     from htd_refine.optim import RefineConfig, SolverConfig, refine
-    from htd_refine.optim.shape import FLOOR_RULE, FLOOR_TRANSPORT, estimate_shape
+    from htd_refine.optim.shape import FLOOR_RULE, FLOOR_STILL, FLOOR_TRANSPORT, estimate_shape
     from htd_refine.optim.shape_height import standing_height
 
     if not (a.mocap or data_dir() / "mocap").is_dir():
@@ -265,6 +271,8 @@ def main(argv=None) -> int:
                                          floor_transport=({"on": True, "legs": "legs"}.get(a.floor_transport, False)
                                                           if a.floor_transport
                                                           else a.floor_rule == "on" and FLOOR_TRANSPORT),
+                                         floor_still=a.floor_still or (FLOOR_STILL if a.floor_rule == "on"
+                                                                       else "image"),
                                          **({} if a.floor_pitch_weight is None
                                             else {"floor_pitch_weight": a.floor_pitch_weight}),
                                          **({"height": standing_height(body, b_true)} if a.height == "true" else {}))

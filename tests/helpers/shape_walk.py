@@ -11,9 +11,16 @@ C = np.array([0.0, 1.5, 6.0])  # camera centre (m, world, floor at y = 0), looki
 UP = np.array([0.0, 1.0, 0.0])
 
 
-def floor_walk(T: int = 120, stature_beta: float = 1.7, seed: int = 3, floor_y: float = 0.0):
+def camera_path(T: int, floor_y: float = 0.0, speed_m_s: float = 0.0, fps: float = 30.0) -> np.ndarray:
+    """(T,3) camera centres (m, world): :data:`C` raised by ``floor_y``, trucking sideways (+x) at ``speed_m_s``."""
+    return C + floor_y * UP + np.outer(np.arange(T) / fps * speed_m_s, [1.0, 0.0, 0.0])
+
+
+def floor_walk(T: int = 120, stature_beta: float = 1.7, seed: int = 3, floor_y: float = 0.0,
+               camera_speed: float = 0.0):
     """(sequence with keypoints and betas None, body, true betas): the subject's shape has stature coefficient
-    ``stature_beta``; the floor, the subject and the camera are all raised by ``floor_y`` (m)."""
+    ``stature_beta``; the floor, the subject and the camera are all raised by ``floor_y`` (m); the camera trucks
+    sideways at ``camera_speed`` m/s (:func:`camera_path`; 0: static)."""
     from htd_refine.bench.retarget import synthetic_walk_params
 
     rng = np.random.default_rng(seed)
@@ -22,7 +29,7 @@ def floor_walk(T: int = 120, stature_beta: float = 1.7, seed: int = 3, floor_y: 
     b = np.zeros(body.num_betas, np.float32)
     b[0] = stature_beta
     R = np.tile(np.diag([1.0, -1.0, -1.0]), (T, 1, 1))
-    t = -np.einsum("tij,j->ti", R, C + floor_y * UP)
+    t = -np.einsum("tij,tj->ti", R, camera_path(T, floor_y, camera_speed))
     K = np.array([[1200.0, 0, 540], [0, 1200, 960], [0, 0, 1]])
     seq = MotionSequence(global_orient=go.astype(np.float32), body_pose=bp.astype(np.float32),
                          transl=tr.astype(np.float32), R_w2c=R.astype(np.float32), t_w2c=t.astype(np.float32),
@@ -36,8 +43,9 @@ def floor_walk(T: int = 120, stature_beta: float = 1.7, seed: int = 3, floor_y: 
     return seq.replace(kp2d=kp, kp2d_conf=np.full((T, 17), 0.9, np.float32), betas=None), body, b
 
 
-def too_far(seq, body, factor: float, floor_y: float = 0.0):
-    """The init ``factor`` times too far along the camera rays (its 2D projection kept), camera unchanged."""
-    c = C + floor_y * UP
+def too_far(seq, body, factor: float, floor_y: float = 0.0, camera_speed: float = 0.0):
+    """The init ``factor`` times too far along the camera rays (its 2D projection kept), camera unchanged
+    (:func:`floor_walk`'s ``floor_y`` and ``camera_speed``)."""
+    c = C + floor_y * UP if camera_speed == 0.0 else camera_path(seq.num_frames, floor_y, camera_speed)
     pel = pose_sequence(body, seq).joints[:, 0].double().numpy()
     return seq.replace(transl=(seq.transl + (c + factor * (pel - c)) - pel).astype(np.float32))

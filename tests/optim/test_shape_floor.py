@@ -154,11 +154,12 @@ def test_a_known_ground_brings_the_floor_evidence_for_a_given_camera(walk):
     assert "within the rays' own noise" in kept.meta["shape"]["floor"] and "corrected" not in msg
 
 
-@pytest.mark.parametrize("floor_y", [0.0, 0.3])
-def test_an_exact_input_with_its_ground_given_stays_within_1_percent(floor_y):
-    """refine --ground y=H's default: an exact init (true depth, given camera, the floor where the feet stand) with
-    coefficients of another model: the floor evidence finds nothing to correct and the bones stay within 1 %."""
-    seq, body, b_true = floor_walk(T, floor_y=floor_y)
+@pytest.mark.parametrize("floor_y,camera_speed", [(0.0, 0.0), (0.3, 0.0), (0.0, 0.5)])
+def test_an_exact_input_with_its_ground_given_stays_within_1_percent(floor_y, camera_speed):
+    """refine --ground y=H's default: an exact init (true depth, given camera, static or trucking at 0.5 m/s, the
+    floor where the feet stand) with coefficients of another model: the floor evidence finds nothing to correct and
+    the bones stay within 1 %."""
+    seq, body, b_true = floor_walk(T, floor_y=floor_y, camera_speed=camera_speed)
     L = _bones(body, b_true)
     out, msg = shape_for_input(seq.replace(betas=np.zeros(10, np.float32)), body, ground=floor_y)
     assert out.betas is not None and "planted-foot rays meet the floor" in out.meta["shape"]["floor"], msg
@@ -203,3 +204,32 @@ def test_the_rays_factor_is_carried_to_every_frame_when_the_depth_error_drifts(w
     assert gap[True] < 0.5 * gap[False] and gap[False] > 0.04, (found, truth)
     assert err[True] < err[False] - 0.015, err
     assert "carried from the rays' frames to all" in est.floor, est.floor
+
+
+def test_a_planted_foot_is_found_under_a_moving_camera_by_its_floor_point():
+    """Round 8: a camera trucking sideways at 0.5 m/s moves a planted foot in the image as fast as a swinging one, so
+    the image test (``still="image"``) finds none of the planted frames; the floor point its ray meets, projected
+    by the next frame's camera (``still="world"``), finds them whatever the camera's speed, and they measure the
+    init's depth error as well. With a static camera the two tests are the same."""
+    idx = np.arange(T)
+    found = {}
+    for speed in (0.0, 0.5):
+        seq, body, b_true = floor_walk(T, camera_speed=speed)
+        far = too_far(seq, body, 1.05, camera_speed=speed)
+        for still in ("image", "world"):
+            found[speed, still] = ray_depth_factor(far, body, idx, torch.as_tensor(b_true), still=still)
+    assert found[0.0, "image"] == found[0.0, "world"], found
+    assert found[0.5, "image"].frames < 0.5 * found[0.5, "world"].frames and found[0.5, "image"].reason, found
+    assert found[0.5, "world"].frames >= 0.8 * found[0.0, "world"].frames, found
+    assert abs(found[0.5, "world"].factor / 1.05 - 1) < 0.005, found[0.5, "world"]
+    with pytest.raises(ValueError, match="still"):
+        ray_depth_factor(far, body, idx, still="moving")
+    # refine --ground y=H's default (optim.shape.FLOOR_STILL): the moving camera's init 6 % too far is corrected
+    L = _bones(body, b_true)
+    far = too_far(seq, body, 1.06, camera_speed=0.5).replace(betas=np.zeros(10, np.float32))
+    out, msg = shape_for_input(far, body, ground=0.0)
+    e_floor = np.abs(_bones(body, out.betas) / L - 1).mean()
+    e_plain = np.abs(_bones(body, shape_for_input(far, body)[0].betas) / L - 1).mean()
+    # both feet's rays (39, x1.037 ±1.9 %), x1.018 applied: 4.0 % against the 2D estimate's 5.8 % (the image test:
+    # no rays, the 2D estimate)
+    assert e_floor < e_plain - 0.015 and msg.endswith("corrected"), (e_floor, e_plain, msg)

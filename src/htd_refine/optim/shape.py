@@ -56,6 +56,11 @@ FLOOR_RULE = FloorRule()
 #: init's pose error (a bow), which it carries as depth; the tuned seed 0's mean rose 0.49 -> 0.57 %
 #: (docs/results.md "Body shape", round 7)
 FLOOR_TRANSPORT = False
+#: round 8: a foot is planted where its ray's floor point, projected by the next frame's camera, stays on its keypoint
+#: ("world"), not where the keypoint stays still in the image ("image", rounds 4-7): a moving camera moved planted
+#: feet in the image, so the rays saw only its slow frames and missed a depth error that drifts (seed 5's worst task).
+#: The same rays with a static camera. Tuned on seeds 0-2, seeds 3-5 and 7 held out (docs/results.md "Body shape")
+FLOOR_STILL = "world"
 #: why a camera recovered from the roots gives the shape estimate no floor evidence (the report's ``shape.floor``)
 NO_FLOOR_FROM_ROOTS = "no floor evidence: the camera is recovered from the roots (it moves with the init's depth)"
 
@@ -305,7 +310,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
                    depth_prior: float = 0.0, floor: bool = False, max_depth_error: float = 0.1,
                    floor_weight: float = 1.0, floor_y: float = 0.0, floor_deadband: float = 0.0,
                    floor_feet: str = FLOOR_FEET, floor_pitch_weight: float = FLOOR_PITCH_WEIGHT,
-                   floor_rule=None, floor_transport=False, height: Optional[float] = None) -> ShapeEstimate:
+                   floor_rule=None, floor_transport=False, floor_still: str = "image",
+                   height: Optional[float] = None) -> ShapeEstimate:
     """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
 
     seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``; its world
@@ -338,7 +344,9 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     the rays' count and spread, :func:`shape_for_input`'s since round 6; replaces ``floor_weight`` and the dead band).
     ``floor_feet``, ``floor_pitch_weight``: which planted feet's rays and how they are weighted
     (:func:`~htd_refine.optim.shape_floor.ray_depth_factor`; "lower", 0 = round 4's rule; ``floor_transport``: its
-    ``frame_size``, :data:`FLOOR_TRANSPORT`).
+    ``frame_size``, :data:`FLOOR_TRANSPORT`); ``floor_still``: its planted test, ``"image"`` (the keypoint still in
+    the image, the function's default) or ``"world"`` (still against the floor point its ray meets, whatever the
+    camera's motion; :data:`FLOOR_STILL`, :func:`shape_for_input`'s).
     height: the subject's standing height (m), given by the user: the stature is fixed to it, the other shape
     directions fitted to the keypoints (:mod:`.shape_height`); the floor, bounds and dead band do not apply.
     """
@@ -364,7 +372,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     if floor and bool(torch.isfinite(b).all()):
         b = _floor_corrected(seq, body, res, b, factors, used, prior, robust, depth_prior, max_frames, max_depth_error,
                              floor_weight, ground_y=floor_y, deadband=floor_deadband, rule=floor_rule,
-                             rays={"feet": floor_feet, "pitch_weight": floor_pitch_weight, "frame_size":
+                             rays={"feet": floor_feet, "pitch_weight": floor_pitch_weight, "still": floor_still,
+                                   "frame_size":
                                    _frame_size(per, used, floor_transport) if floor_transport else None})
     if not bool(torch.isfinite(b).all()):
         res.reason = "the shape fit did not converge"
@@ -409,7 +418,7 @@ def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[
 
         if camera_source(seq) != FROM_ROOTS:
             floor = {"floor": True, "floor_y": float(ground), "floor_rule": FLOOR_RULE,
-                     "floor_transport": FLOOR_TRANSPORT}
+                     "floor_transport": FLOOR_TRANSPORT, "floor_still": FLOOR_STILL}
     est = estimate_shape(seq, body, height=height, **floor)
     if height is None and ground is not None and np.isfinite(ground) and not floor:  # the record says why: nothing
         est.floor = NO_FLOOR_FROM_ROOTS

@@ -96,7 +96,8 @@ def _rows(seq, body, rows: np.ndarray, betas: Optional[torch.Tensor] = None):
 def ray_depth_factor(seq, body, idx: np.ndarray, betas: Optional[torch.Tensor] = None, min_conf: float = 0.5,
                      speed: float = 0.25, min_frames: int = 10, min_share: float = 0.1,
                      min_down_deg: float = 5.0, ground_y: float = 0.0, feet: str = "lower",
-                     pitch_weight: float = 0.0, frame_size: Optional[np.ndarray] = None) -> RayDepth:
+                     pitch_weight: float = 0.0, frame_size: Optional[np.ndarray] = None,
+                     still: str = "image") -> RayDepth:
     """The init's depth error from planted-foot rays meeting the floor y = ``ground_y`` (m, world; module docstring).
 
     ``betas``: the body posed with the init (None: the mean shape; the caller passes its 2D estimate, whose
@@ -124,7 +125,8 @@ def ray_depth_factor(seq, body, idx: np.ndarray, betas: Optional[torch.Tensor] =
     if seq.kp2d is None or T < 2:
         res.reason = "no 2D keypoints"
         return res
-    f, down, rows = _planted_ray_factors(seq, body, idx, betas, min_conf, speed, min_down_deg, ground_y, feet)
+    f, down, rows = _planted_ray_factors(seq, body, idx, betas, min_conf, speed, min_down_deg, ground_y, feet,
+                                         still)
     need = int(max(min_frames, np.ceil(min_share * len(idx))))
     if f.size < need:
         res.reason = f"{int(f.size)} frames with a planted foot whose ray meets the floor (need {need})"
@@ -180,9 +182,9 @@ def _weighted_median(x: np.ndarray, w: np.ndarray) -> float:
     return float(x[o][np.searchsorted(c, 0.5 * c[-1])])
 
 
-def _planted_ray_factors(seq, body, idx, betas, min_conf, speed, min_down_deg, ground_y, feet):
+def _planted_ray_factors(seq, body, idx, betas, min_conf, speed, min_down_deg, ground_y, feet, still="image"):
     """(init ankle depth / the floor's depth, sine of the ray's angle below the horizon, the row of ``idx``), one per
-    planted foot-frame of :func:`ray_depth_factor`."""
+    planted foot-frame of :func:`ray_depth_factor` (``still``: its planted test, :func:`_ankle_speed`)."""
     T = seq.num_frames
     nxt = np.minimum(idx + 1, T - 1)
     out = _rows(seq, body, idx, betas)
@@ -208,18 +210,40 @@ def _planted_ray_factors(seq, body, idx, betas, min_conf, speed, min_down_deg, g
         ok &= np.isfinite(uv1).all(-1) & (z_init > 0.1)
         if feet != "both":
             ok &= lower == side
-        v = np.linalg.norm(uv1 - uv, axis=-1) / np.maximum(nxt - idx, 1) * float(seq.fps) * z_init / K[:, 0, 0]
         d_cam = np.einsum("tij,tj->ti", np.linalg.inv(K), np.concatenate((uv, np.ones((n, 1))), -1))  # z = 1
         d_w = np.einsum("tji,tj->ti", R, d_cam)  # world direction of the ray (R_w2c^T d)
         down = -d_w[:, 1] / np.linalg.norm(d_w, axis=-1)
-        ok &= (v < speed) & (down > np.sin(np.deg2rad(min_down_deg)))
+        ok &= down > np.sin(np.deg2rad(min_down_deg))
         # the camera-space depth where the ray meets the plane at the ankle's height above the floor
         lam = (float(ground_y) + ank_h - c[:, 1]) / np.where(ok, d_w[:, 1], -1.0)
         ok &= lam > 0.1
+        v = _ankle_speed(seq, nxt, uv, uv1, (nxt - idx, z_init, K[:, 0, 0]), c + np.where(ok, lam, 0.0)[:, None] * d_w,
+                         still)
+        ok &= v < speed
         fs.append(z_init[ok] / lam[ok])
         downs.append(down[ok])
         rows.append(np.flatnonzero(ok))
     return np.concatenate(fs), np.concatenate(downs), np.concatenate(rows)
+
+
+def _ankle_speed(seq, nxt, uv, uv1, step, p_floor, still):
+    """(n,) m/s: the ankle keypoint's speed in the image from ``uv`` to ``uv1`` (at frames ``nxt``), in metres at the
+    init's ankle depth (``step``: the frames between them, that depth (m), the focal length (px)).
+
+    ``still="image"``: the keypoint's own motion (a foot still in the world is still in the image only where the
+    camera is); ``"world"``: its motion against where the floor point its ray met (``p_floor`` (n,3), world)
+    projects at ``nxt`` by the camera there, so that a planted foot is still whatever the camera's motion (with a
+    static camera the same test, up to rounding)."""
+    ref = uv
+    if still == "world":
+        pc = world_to_camera(p_floor, np.asarray(seq.R_w2c, np.float64)[nxt], np.asarray(seq.t_w2c, np.float64)[nxt])
+        K = np.asarray(seq.K, np.float64)
+        K1 = K[nxt] if K.ndim == 3 else np.broadcast_to(K, (len(nxt), 3, 3))
+        ref = np.einsum("tij,tj->ti", K1, pc / np.where(pc[:, 2:] > 1e-6, pc[:, 2:], np.nan))[:, :2]
+    elif still != "image":
+        raise ValueError(f"still must be 'image' or 'world', not {still!r}")
+    px = np.linalg.norm(uv1 - ref, axis=-1)
+    return np.where(np.isfinite(px), px, np.inf) / np.maximum(step[0], 1) * float(seq.fps) * step[1] / step[2]
 
 
 def floor_depth(seq, body, idx: np.ndarray, from_roots: bool, betas=None, ground_y: float = 0.0,
