@@ -3,7 +3,8 @@ rays' frames and bias, and what the 2D size factor sees (docs/results.md, "Body 
 
     PYTHONPATH=src python benchmarks/shape_diagnose.py --seed 5 --clip 1 --scene moving --init gvhmr --stature 0.9
 
-Exact camera, floor at the true floor (``--camera-source exact --floor-ground gt``), the round-6 rule.
+Exact camera, floor at the true floor (``--camera-source exact --floor-ground gt``), the round-6 rule, the planted
+test of ``--floor-still`` (default :data:`htd_refine.optim.shape.FLOOR_STILL`; ``image``: rounds 4-7).
 """
 from __future__ import annotations
 
@@ -43,6 +44,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scene", default="moving")
     ap.add_argument("--init", default="gvhmr")
     ap.add_argument("--stature", type=float, default=0.9)
+    ap.add_argument("--floor-still", choices=("image", "world"), default=None,
+                    help="the rays' planted test (default: optim.shape.FLOOR_STILL, refine --ground y=H's)")
     a = ap.parse_args(argv)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import torch
@@ -51,11 +54,20 @@ def main(argv=None) -> int:
     from htd_refine.body import pose_sequence
     from htd_refine.conventions import world_to_camera
     from htd_refine.optim import shape_floor as sf
-    from htd_refine.optim.shape import FLOOR_RULE, ShapeEstimate, _bone_factors, _frame_size, estimate_shape
+    from htd_refine.optim.shape import (
+        FLOOR_RULE,
+        FLOOR_STILL,
+        ShapeEstimate,
+        _bone_factors,
+        _frame_size,
+        estimate_shape,
+    )
+
+    still = a.floor_still or FLOOR_STILL
 
     gt, scene, s_in, body, fy = _task(a)
     est2d = estimate_shape(s_in, body)
-    est = estimate_shape(s_in, body, floor=True, floor_y=fy, floor_rule=FLOOR_RULE)
+    est = estimate_shape(s_in, body, floor=True, floor_y=fy, floor_rule=FLOOR_RULE, floor_still=still)
     print(f"{gt.name} {a.scene} {a.init} x{a.stature}: 2D estimate x{est2d.stature:.3f}, with the floor "
           f"x{est.stature:.3f} ({est.floor})")
     T, idx = s_in.num_frames, np.arange(s_in.num_frames)
@@ -66,7 +78,7 @@ def main(argv=None) -> int:
     print(f"init depth / true depth, hips: median x{np.median(ratio[:, 11:13]):.3f}; per 20 frames "
           f"{np.round([np.median(ratio[i:i + 20, 11:13]) for i in range(0, T, 20)], 3).tolist()}")
     bb = None if est2d.betas is None else torch.as_tensor(est2d.betas)
-    f, _, rows = sf._planted_ray_factors(s_in, body, idx, bb, 0.5, 0.25, 5.0, fy, "both")
+    f, _, rows = sf._planted_ray_factors(s_in, body, idx, bb, 0.5, 0.25, 5.0, fy, "both", still)
     true_at = np.median(np.concatenate([ratio[rows, j] for j in (15, 16)]))  # both ankles at the rays' frames
     print(f"{f.size} rays at frames {np.unique(rows).tolist()}")
     print(f"rays' median x{np.median(f):.3f}; the init's true ankle depth error at their frames x{true_at:.3f}, "
