@@ -13,7 +13,10 @@ that is not recovered from the roots: such a camera (GVHMR's) moves with the ini
 world-root drift (the true body posed in the dev pool's GVHMR-like inits' worlds has its planted foot −0.03 to
 +0.17 m off y = 0), so it is no independent measure; the estimate then stays the 2D one. The depth from the ray
 is as good as the camera's pitch: at a ray 19° below the horizon 1° of pitch error is 5.6 % of depth, so a
-SLAM camera with a degree of drift misleads it (docs/results.md, "Body shape").
+SLAM camera with a degree of drift misleads it (docs/results.md, "Body shape"). A foot is planted where its ankle
+keypoint stays on the floor point its ray met in the frame before, projected by the camera of this one (round 8,
+``still="world"``): under a moving camera a planted foot moves in the image, and the image's own stillness found
+planted feet only on the camera's slow frames.
 """
 from __future__ import annotations
 
@@ -103,7 +106,9 @@ def ray_depth_factor(seq, body, idx: np.ndarray, betas: Optional[torch.Tensor] =
     ``betas``: the body posed with the init (None: the mean shape; the caller passes its 2D estimate, whose
     ankle height and leg swing are nearer the subject's). A foot of a frame of ``idx`` counts where it is planted:
     its ankle keypoint (confidence ≥ ``min_conf``) moves slower than ``speed`` m/s in the image (pixels to
-    metres at the init's ankle depth; the 2D keypoints are steadier than an init's depth) and its ray points
+    metres at the init's ankle depth; the 2D keypoints are steadier than an init's depth; ``still="world"``: against
+    where its ray's floor point projects in the next frame, so that a moving camera's planted feet count,
+    :func:`_ankle_speed`) and its ray points
     at least ``min_down_deg`` below the horizon; ``feet="lower"``: only the lower foot of each frame (as before),
     ``"both"``: every planted foot. The ray meets the plane at the posed body's ankle height above that foot's
     lowest point (heel or toe); the factor is the median of init ankle depth / that depth, weighted by
