@@ -344,9 +344,7 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     the rays' count and spread, :func:`shape_for_input`'s since round 6; replaces ``floor_weight`` and the dead band).
     ``floor_feet``, ``floor_pitch_weight``: which planted feet's rays and how they are weighted
     (:func:`~htd_refine.optim.shape_floor.ray_depth_factor`; "lower", 0 = round 4's rule; ``floor_transport``: its
-    ``frame_size``, :data:`FLOOR_TRANSPORT`); ``floor_still``: its planted test, ``"image"`` (the keypoint still in
-    the image, the function's default) or ``"world"`` (still against the floor point its ray meets, whatever the
-    camera's motion; :data:`FLOOR_STILL`, :func:`shape_for_input`'s).
+    ``frame_size``, :data:`FLOOR_TRANSPORT`; ``floor_still``: its planted test ``still``, :data:`FLOOR_STILL`).
     height: the subject's standing height (m), given by the user: the stature is fixed to it, the other shape
     directions fitted to the keypoints (:mod:`.shape_height`); the floor, bounds and dead band do not apply.
     """
@@ -373,12 +371,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
         b = _floor_corrected(seq, body, res, b, factors, used, prior, robust, depth_prior, max_frames, max_depth_error,
                              floor_weight, ground_y=floor_y, deadband=floor_deadband, rule=floor_rule,
                              rays={"feet": floor_feet, "pitch_weight": floor_pitch_weight, "still": floor_still,
-                                   "frame_size":
-                                   _frame_size(per, used, floor_transport) if floor_transport else None})
-    if not bool(torch.isfinite(b).all()):
-        res.reason = "the shape fit did not converge"
-        return res
-    b, st = _bounded(body, b, L0, bounds, res)
+                                   "frame_size": _frame_size(per, used, floor_transport) if floor_transport else None})
+    b, st = _bounded(body, b, L0, bounds, res) if bool(torch.isfinite(b).all()) else (b, float("nan"))
     if not np.isfinite(st):
         res.reason = "the shape fit did not converge"
         return res
