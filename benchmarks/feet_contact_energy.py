@@ -45,12 +45,18 @@ COLS = ("pops", "fs", "pen_depth", "contact_height", "mpjae", "wa_mpjpe", "pa_mp
 
 def setting(spec: str) -> ContactEnergyConfig:
     """A setting of the module docstring, optionally followed by ``@FIELD=VALUE`` overrides of
-    :class:`ContactEnergyConfig` fields (e.g. ``on@evidence=3``; values as Python literals)."""
+    :class:`ContactEnergyConfig` fields (e.g. ``on@evidence=3``; values as Python literals) or of the rejected
+    opt-ins of :class:`~htd_refine.optim.contact_trials.ContactTrials` (e.g. ``on@refit_max_rms=0.03``)."""
     import ast
+
+    from htd_refine.optim.contact_trials import TRIAL_FIELDS, with_trials
 
     base, *over = spec.split("@")
     cfg = _base_setting(base)
-    return replace(cfg, **{k: ast.literal_eval(v) for k, v in (o.split("=", 1) for o in over)})
+    kw = {k: ast.literal_eval(v) for k, v in (o.split("=", 1) for o in over)}
+    if any(k in TRIAL_FIELDS for k in kw):  # a rejected opt-in (optim/contact_trials.py): the docs' negatives
+        cfg = with_trials(cfg)
+    return replace(cfg, **kw)
 
 
 def _base_setting(spec: str) -> ContactEnergyConfig:

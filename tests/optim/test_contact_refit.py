@@ -74,6 +74,7 @@ def test_pass2_keeps_the_ground_only_where_the_refit_fits():
 def test_pass1_cap_and_the_refit_gate_in_the_solve():
     """``pass1_iters`` caps pass 1's LM iterations; the refit's rms is reported and, past ``refit_max_rms``,
     pass 2's ground part is dropped (a limit of 0 m drops it on any fit)."""
+    from htd_refine.optim.contact_trials import with_trials
     from tests.optim.test_ground import standing
 
     body = SkeletonBody("smpl")
@@ -86,7 +87,29 @@ def test_pass1_cap_and_the_refit_gate_in_the_solve():
     capped = refine(seq, body, cues, _config(replace(ON, pass1_iters=1), **kw)).solver["contact_refit"]
     assert capped["pass1_iters"] <= 1 + SolverConfig().lm.chord_steps, capped
     assert capped["rms_m"] >= 0.0 and not capped["ground_dropped"]
-    gated = refine(seq, body, cues, _config(replace(ON, refit_max_rms=0.0), **kw)).solver["contact_refit"]
+    gated = refine(seq, body, cues, _config(replace(with_trials(ON), refit_max_rms=0.0), **kw)).solver["contact_refit"]
     assert gated["ground_dropped"], gated
     clamped = refine(seq, body, cues, _config(replace(ON, refit_tilt_clamp_deg=0.0), **kw)).solver["contact_refit"]
     assert clamped["refit"] and clamped["tilt_deg"] < 1e-6, clamped
+
+
+def test_the_rejected_opt_ins_are_out_of_the_public_config():
+    """Round 8: the rejected fields live in :class:`ContactTrials` only; a plain config reads as each one off, and
+    a trials config with them None refines bit-identically to the plain one."""
+    from dataclasses import fields
+
+    from htd_refine.optim.contact_trials import TRIAL_FIELDS, ContactTrials, with_trials
+    from tests.optim.test_ground import standing
+
+    assert set(TRIAL_FIELDS) == {"lm_ftol", "ground_max_rms", "refit_max_rms", "refit_tilt_deg"}
+    assert not set(TRIAL_FIELDS) & {f.name for f in fields(ContactEnergyConfig)}
+    assert isinstance(with_trials(ON), ContactTrials) and with_trials(ON).as_dict() == {
+        **ON.as_dict(), **{k: None for k in TRIAL_FIELDS}}
+    body = SkeletonBody("smpl")
+    gt = standing(30)
+    cues = exact_cues(body, gt)
+    kw = dict(postproc=False, guard=False)
+    a = refine(gt, body, cues, _config(ON, **kw)).sequence
+    b = refine(gt, body, cues, _config(with_trials(ON), **kw)).sequence
+    assert torch.equal(torch.as_tensor(a.body_pose), torch.as_tensor(b.body_pose))
+    assert torch.equal(torch.as_tensor(a.transl), torch.as_tensor(b.transl))

@@ -229,13 +229,16 @@ def test_ground_tilt_limit_falls_back_to_a_level_plane():
 
 def test_a_scattered_fit_runs_no_ground_part():
     """Planted feet scattered by 10 cm (sd) about a level floor: ``ground_max_rms=0.05`` drops the term's ground (its
-    height factor), a tight floor keeps it; a given ground is always used."""
+    height factor), a tight floor keeps it; a given ground is always used. (A rejected opt-in: a
+    :class:`~htd_refine.optim.contact_trials.ContactTrials` field.)"""
+    from htd_refine.optim.contact_trials import ContactTrials
+
     T = 60
     rng = np.random.default_rng(1)
     feet = np.zeros((T, 4, 3))
     feet[..., 0], feet[..., 2] = rng.uniform(-1, 1, (T, 4)), rng.uniform(-1, 1, (T, 4))
     speed = np.zeros((T, 4))
-    cfg = ContactEnergyConfig(1.0, 1.0, ground_max_rms=0.05)
+    cfg = ContactTrials(1.0, 1.0, ground_max_rms=0.05)
     tight = feet.copy()
     tight[..., 1] = rng.normal(0.0, 0.005, (T, 4))
     feet[..., 1] = rng.normal(0.0, 0.1, (T, 4))

@@ -102,29 +102,14 @@ class ContactEnergyConfig:
     #: pass 2's LM iterations with ``ground_refit`` (None: the solver's ``max_iters``; round 6, a negative: 3 matched
     #: on the dev pool but left a held-out clip 29 mm deeper in the floor, docs/optimizer.md)
     refit_iters: Optional[int] = None
-    #: the LM's ``ftol`` while the term is on (None: the solver's, 1e-6; round 6, a negative: 1e-4 stops sooner at
-    #: other figures; ``radial_curvature`` is the fix for the slow convergence)
-    lm_ftol: Optional[float] = None
     #: with ``dead_speed``: the Gauss–Newton matrix takes the dead zone's full curvature along the foot's velocity
     #: (round 6). The IRLS weight ``1 − v_d/v`` is the penalty's curvature *across* the velocity only; along it the
     #: curvature is 1, so near v_d the matrix saw almost none and the LM crept (30–100 steps against 2–3 without
     #: the term). E and its gradient are unchanged
     radial_curvature: bool = False
-    #: the largest rms (m) of the init fit's inliers for the term's ground part to run (None: any; round 6, a
-    #: negative): 5 of 143 dev-pool fits scatter by 6–21 cm (TRAM-like, camera from the roots), but dropping their
-    #: ground part let more feet into the floor (docs/optimizer.md)
-    ground_max_rms: Optional[float] = None
-    #: the largest rms (m) of the *refit's* inliers (pass 1's feet, ``ground_refit``) for pass 2's ground part to
-    #: run (None: any; round 7): where the solved planted feet lie on no one plane (TRAM-like, camera from the
-    #: roots: 3–4 cm rms), pulling them onto a tilted best fit sank them by 3 cm on the metric's plane; there
-    #: pass 2 keeps the velocity part only and the post-processing's ground does the rest
-    refit_max_rms: Optional[float] = None
     #: pass 1's full LM iterations with ``ground_refit`` (None: the solver's ``max_iters``; round 7): pass 1 only
     #: places the feet for the refit, pass 2 still runs to convergence on the whole energy
     pass1_iters: Optional[int] = None
-    #: the refit's own tilt limit (degrees; None: ``ground_tilt_deg``; round 7): the refit to pass 1's feet falls
-    #: back to a level plane beyond it, the init's fit (and so p) keeps ``ground_tilt_deg``
-    refit_tilt_deg: Optional[float] = None
     #: the refit's tilt cut to this (degrees; None: not cut; round 7): the normal turned towards up, the height
     #: the planted feet's median along it (:func:`~.ground.clamp_tilt`)
     refit_tilt_clamp_deg: Optional[float] = None
@@ -193,7 +178,7 @@ def contact_probability(feet: np.ndarray, speed: np.ndarray, fps: float, ground_
         left, right = np.maximum(ps[:, 0], ps[:, 1]), np.maximum(ps[:, 2], ps[:, 3])
         per_foot = np.stack((left, left, right, right), 1)  # resolve_ground reads columns 0 and 2 (≥ 0.5: planted)
         ground, info = resolve_ground(ground_spec, feet, per_foot, fps, cfg.ground_tilt_deg)
-        if info["used"] and _too_scattered(ground, ground_spec, cfg.ground_max_rms):
+        if info["used"] and _too_scattered(ground, ground_spec, getattr(cfg, "ground_max_rms", None)):
             info = {**info, "used": False, "why": f"fit rms {ground.rms_m:.3f} m > ground_max_rms"}
         if not info["used"]:
             ground = None

@@ -25,8 +25,9 @@ def solve_lm(st: Stage):
     from .contact_refit import wants_refit
 
     lm = config.solver.lm
-    if term is not None and config.energy.contact.lm_ftol is not None:  # round 6: the term's own stopping rule
-        lm = replace(lm, ftol=float(config.energy.contact.lm_ftol))
+    ftol = getattr(config.energy.contact, "lm_ftol", None)  # round 6's negative (:mod:`.contact_trials`)
+    if term is not None and ftol is not None:
+        lm = replace(lm, ftol=float(ftol))
     if wants_refit(term, config.energy.contact, config.postproc_config.ground):
         params, hist, solver_info = _solve_refit(st, term, lm_start, lm)
     else:
@@ -43,9 +44,10 @@ def _solve_refit(st: Stage, term, lm_start, lm: LMSettings):
     cc = config.energy.contact
     lm1 = lm if cc.pass1_iters is None else replace(lm, max_iters=int(cc.pass1_iters))
     p1, _, info1 = run_lm(st, st.targets, lm1, False, lm_start, contact=without_ground(term))
-    tilt = cc.ground_tilt_deg if cc.refit_tilt_deg is None else cc.refit_tilt_deg
+    tilt = getattr(cc, "refit_tilt_deg", None)  # this and refit_max_rms: round 7's negatives (:mod:`.contact_trials`)
+    tilt = cc.ground_tilt_deg if tilt is None else tilt
     term2, refit = refit_term(term, as_float64_body(st.body), p1, st.betas, st.fps, tilt, cc.refit_tilt_clamp_deg)
-    term2, refit["ground_dropped"] = pass2_term(term2, refit, cc.refit_max_rms)
+    term2, refit["ground_dropped"] = pass2_term(term2, refit, getattr(cc, "refit_max_rms", None))
     start = {k: v.to(f64) for k, v in p1.items()}
     lm2 = lm
     if config.energy.contact.refit_iters is not None:
