@@ -35,7 +35,8 @@ class ContactTrials(ContactEnergyConfig):
 
 
 #: the fields only :class:`ContactTrials` has
-TRIAL_FIELDS = tuple(f.name for f in fields(ContactTrials) if f.name not in {g.name for g in fields(ContactEnergyConfig)})
+_PUBLIC = {f.name for f in fields(ContactEnergyConfig)}
+TRIAL_FIELDS = tuple(f.name for f in fields(ContactTrials) if f.name not in _PUBLIC)
 
 
 def with_trials(cfg: ContactEnergyConfig) -> ContactTrials:
