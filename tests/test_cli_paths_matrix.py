@@ -378,7 +378,7 @@ def test_real_gvhmr_default_paths(tmp_path, capsys):
 
 
 # -- round 6: what --stream honours (the refusals of what it would ignore: tests/test_cli_paths_modes.py) ----------
-STREAM_HONOURS = [["--contact-energy"], ["--ground", "y=0"], ["--wo-vel-acc"], ["--camera-smoothing", "2"],
+STREAM_HONOURS = [["--contact-energy", "on"], ["--ground", "y=0"], ["--wo-vel-acc"], ["--camera-smoothing", "2"],
                   ["--no-postproc"], ["--cue-gate", "off"]]
 
 

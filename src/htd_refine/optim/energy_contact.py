@@ -47,10 +47,10 @@ from .contact_evidence import soft_below
 
 @dataclass
 class ContactEnergyConfig:
-    """Weights and widths of the soft contact term (module docstring). **Off by default** (``weight`` and
-    ``ground_weight`` 0): round 3's setting raised real GVHMR demo 2's reprojection 11.32 → 12.35 px (+9 %; round 4's
-    dead zone: 11.41, +0.8 %) and, on the benchmark, MPJAE by 0.04–0.28 m/s² (docs/benchmark.md, "Round 3" and
-    "Round 4"). :meth:`on` is the tuned setting (opt-in)."""
+    """Weights and widths of the soft contact term (module docstring). The dataclass's defaults are the term **off**
+    (``weight`` and ``ground_weight`` 0; the library's ``RefineConfig`` keeps them); :meth:`on` is the tuned setting,
+    the default of the ``refine`` / ``batch`` / ``demo`` commands with the LM solver since issue 21's round 8
+    (``--contact-energy off`` for the energy before it)."""
 
     #: w_c, per (m/s)² of a planted foot point's world speed (E_V's weight is 1 per joint); :meth:`on`: 3000
     weight: float = 0.0
@@ -99,8 +99,9 @@ class ContactEnergyConfig:
     #: refit the term's ground to the feet of a first solve without it, then solve again from there
     #: (:mod:`.contact_refit`, round 5: the refined body need not stand on the init's plane); "auto" ground only
     ground_refit: bool = False
-    #: pass 2's LM iterations with ``ground_refit`` (None: the solver's ``max_iters``; round 6, a negative: 3 matched
-    #: on the dev pool but left a held-out clip 29 mm deeper in the floor, docs/optimizer.md)
+    #: pass 2's full LM iterations with ``ground_refit`` (None: the solver's ``max_iters``; round 6, a negative: 3
+    #: matched on the dev pool but left a held-out clip 29 mm deeper in the floor; round 8, with the refit's tilt cut:
+    #: 3 in :meth:`on`, held out on all 144 tasks, 2 raised one cell's jitter beyond noise, docs/optimizer.md)
     refit_iters: Optional[int] = None
     #: with ``dead_speed``: the Gauss–Newton matrix takes the dead zone's full curvature along the foot's velocity
     #: (round 6). The IRLS weight ``1 − v_d/v`` is the penalty's curvature *across* the velocity only; along it the
@@ -135,9 +136,15 @@ class ContactEnergyConfig:
         ``pass1_iters=None``: round 6's. The refit's tilt cut to 3° (``refit_tilt_clamp_deg``, adopted at merge by
         the worst clip: held out on seeds 2/3 no cell worse than the term off and the one sinking clip 29.8 → 2.2 mm;
         on fresh seed 4 its worst clip's WA-MPJPE +6.8 → +0.5 mm; mixed on the dev seeds, docs/benchmark.md
-        "Round 7"); ``refit_tilt_clamp_deg=None``: not cut."""
+        "Round 7"); ``refit_tilt_clamp_deg=None``: not cut. Round 8 (the cost): pass 1 one full iteration and pass 2
+        three (``pass1_iters=1, refit_iters=3``: 1 + 3 Gauss–Newton systems instead of 2 + 4–19; the bench's refine
+        1.8× → 1.4× the term off's, held out on seeds 2/3 no cell worse than the term off or round 7's beyond seed
+        noise; docs/optimizer.md, round 8); ``pass1_iters=2, refit_iters=None``: round 7's. The default of
+        ``refine`` / ``batch`` / ``demo`` with the LM solver since round 8 (:mod:`htd_refine.pipeline.steps`); the
+        library's :class:`ContactEnergyConfig` default stays off."""
         return cls(**{"weight": 3000.0, "ground_weight": 3e5, "dead_speed": 0.1, "ground_refit": True,
-                      "radial_curvature": True, "pass1_iters": 2, "refit_tilt_clamp_deg": 3.0, **kw})
+                      "radial_curvature": True, "pass1_iters": 1, "refit_iters": 3, "refit_tilt_clamp_deg": 3.0,
+                      **kw})
 
     @property
     def active(self) -> bool:

@@ -60,7 +60,10 @@ class SolveOptions:
     solver: str = "lm"                         #: lm (converged banded LM) | adam (the paper's schedule)
     iters: int = 1500                          #: Adam iterations; 0 = no optimisation (either solver)
     postproc: bool = True                      #: contact post-processing and IK
-    contact_energy: bool = False               #: the opt-in soft contact / ground term of the LM energy (issue 21)
+    #: the soft contact / ground term of the LM energy (issue 21; round 8: the default with the LM solver):
+    #: None = on with ``solver="lm"`` (not in a stream), off with Adam (the term is in the LM energy only) and in a
+    #: ``stream`` (its latency budget); True / False: as asked
+    contact_energy: Optional[bool] = None
     use_vel: bool = True                       #: the velocity term E_V
     use_acc: bool = True                       #: the acceleration term E_A
     scale_calibration: bool = True             #: camera scale calibration
@@ -129,7 +132,7 @@ def options_from_cli(o: Mapping[str, Any]) -> RefineOptions:
     cues = CueOptions(spec=g("cues", d.cues.spec), pva_model=g("pva_model"), gate=g("cue_gate") or d.cues.gate)
     wo_both = bool(g("wo_vel_acc", False))
     solve = SolveOptions(solver=g("solver", d.solve.solver), iters=g("iters", d.solve.iters),
-                         postproc=not g("no_postproc", False), contact_energy=bool(g("contact_energy", False)),
+                         postproc=not g("no_postproc", False), contact_energy=_on_off(g("contact_energy")),
                          use_vel=not (g("wo_vel", False) or wo_both),
                          use_acc=not (g("wo_acc", False) or wo_both),
                          scale_calibration=not g("no_scale_calibration", False),
@@ -148,3 +151,10 @@ def job_from_cli(o: Mapping[str, Any]) -> RefineJob:
     check_given(o)  # a flag the options' mode would ignore: refused here, where "not given" is still known
     return RefineJob(input=o["input"], output=o.get("out"), report=o.get("report"), options=options_from_cli(o),
                      force=bool(o.get("force", False)))
+
+
+def _on_off(v) -> Optional[bool]:
+    """``--contact-energy``'s value: None (not given), "on" / True, "off" / False."""
+    if v is None or isinstance(v, bool):
+        return v
+    return {"on": True, "off": False}[str(v).lower()]

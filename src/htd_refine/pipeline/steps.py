@@ -51,10 +51,19 @@ def check_options(o) -> None:
 
 def _check_contact_solver(s) -> None:
     """--contact-energy needs the LM solver (``s``: :class:`SolveOptions`): InputError naming the flag otherwise."""
-    if s.contact_energy and s.solver != "lm":
+    if s.contact_energy is True and s.solver != "lm":
         from ..core.errors import InputError
 
         raise InputError("--contact-energy: the soft contact term is in the LM energy only; use --solver lm")
+
+
+def contact_energy_on(s) -> bool:
+    """Whether the job's LM energy has the soft contact term (``s``: :class:`SolveOptions`): as asked, else the
+    default (issue 21, round 8): on with the LM solver, off with Adam (the term is in the LM energy only) and off in
+    a ``--stream`` (its windows keep their latency budget; ``--contact-energy on`` opts in)."""
+    if s.contact_energy is not None:
+        return bool(s.contact_energy)
+    return s.solver == "lm" and not s.stream
 
 
 def precheck(job: RefineJob) -> None:
@@ -193,7 +202,7 @@ def refine_config(options: RefineOptions):
         solver=SolverConfig(method=s.solver, iters=s.iters),
         postproc=s.postproc,
         energy=EnergyConfig(use_vel=s.use_vel, use_acc=s.use_acc,
-                            contact=ContactEnergyConfig.on() if s.contact_energy else ContactEnergyConfig()),
+                            contact=ContactEnergyConfig.on() if contact_energy_on(s) else ContactEnergyConfig()),
         scale=ScaleConfig(calibration=s.scale_calibration),
         camera=CameraConfig(smoothing=s.camera_smoothing, refine=s.camera_refine),
         device=torch.device(options.runtime.device),
