@@ -71,7 +71,8 @@ def shift_mm(info: Optional[dict]) -> Optional[float]:
 
 def pass2_term(term2, refit: dict, max_rms: Optional[float]):
     """(pass 2's term, whether its ground part was dropped): the refitted term, or without its ground part when the
-    refit's inliers scatter by more than ``max_rms`` (m; None: never; ``ContactEnergyConfig.refit_max_rms``)."""
+    refit's inliers scatter by more than ``max_rms`` (m; None: never; ``ContactTrials.refit_max_rms``,
+    :mod:`.contact_trials`)."""
     rms = refit.get("rms_m") if refit.get("refit") else None
     if max_rms is None or rms is None or not np.isfinite(rms) or rms <= max_rms:
         return term2, False
