@@ -47,10 +47,10 @@ from .contact_evidence import soft_below
 
 @dataclass
 class ContactEnergyConfig:
-    """Weights and widths of the soft contact term (module docstring). **Off by default** (``weight`` and
-    ``ground_weight`` 0): round 3's setting raised real GVHMR demo 2's reprojection 11.32 → 12.35 px (+9 %; round 4's
-    dead zone: 11.41, +0.8 %) and, on the benchmark, MPJAE by 0.04–0.28 m/s² (docs/benchmark.md, "Round 3" and
-    "Round 4"). :meth:`on` is the tuned setting (opt-in)."""
+    """Weights and widths of the soft contact term (module docstring). The dataclass's defaults are the term **off**
+    (``weight`` and ``ground_weight`` 0; the library's ``RefineConfig`` keeps them); :meth:`on` is the tuned setting,
+    the default of the ``refine`` / ``batch`` / ``demo`` commands with the LM solver since issue 21's round 8
+    (``--contact-energy off`` for the energy before it)."""
 
     #: w_c, per (m/s)² of a planted foot point's world speed (E_V's weight is 1 per joint); :meth:`on`: 3000
     weight: float = 0.0
@@ -99,32 +99,18 @@ class ContactEnergyConfig:
     #: refit the term's ground to the feet of a first solve without it, then solve again from there
     #: (:mod:`.contact_refit`, round 5: the refined body need not stand on the init's plane); "auto" ground only
     ground_refit: bool = False
-    #: pass 2's LM iterations with ``ground_refit`` (None: the solver's ``max_iters``; round 6, a negative: 3 matched
-    #: on the dev pool but left a held-out clip 29 mm deeper in the floor, docs/optimizer.md)
+    #: pass 2's full LM iterations with ``ground_refit`` (None: the solver's ``max_iters``; round 6, a negative: 3
+    #: matched on the dev pool but left a held-out clip 29 mm deeper in the floor; round 8, with the refit's tilt cut:
+    #: 3 in :meth:`on`, held out on all 144 tasks, 2 raised one cell's jitter beyond noise, docs/optimizer.md)
     refit_iters: Optional[int] = None
-    #: the LM's ``ftol`` while the term is on (None: the solver's, 1e-6; round 6, a negative: 1e-4 stops sooner at
-    #: other figures; ``radial_curvature`` is the fix for the slow convergence)
-    lm_ftol: Optional[float] = None
     #: with ``dead_speed``: the Gauss–Newton matrix takes the dead zone's full curvature along the foot's velocity
     #: (round 6). The IRLS weight ``1 − v_d/v`` is the penalty's curvature *across* the velocity only; along it the
     #: curvature is 1, so near v_d the matrix saw almost none and the LM crept (30–100 steps against 2–3 without
     #: the term). E and its gradient are unchanged
     radial_curvature: bool = False
-    #: the largest rms (m) of the init fit's inliers for the term's ground part to run (None: any; round 6, a
-    #: negative): 5 of 143 dev-pool fits scatter by 6–21 cm (TRAM-like, camera from the roots), but dropping their
-    #: ground part let more feet into the floor (docs/optimizer.md)
-    ground_max_rms: Optional[float] = None
-    #: the largest rms (m) of the *refit's* inliers (pass 1's feet, ``ground_refit``) for pass 2's ground part to
-    #: run (None: any; round 7): where the solved planted feet lie on no one plane (TRAM-like, camera from the
-    #: roots: 3–4 cm rms), pulling them onto a tilted best fit sank them by 3 cm on the metric's plane; there
-    #: pass 2 keeps the velocity part only and the post-processing's ground does the rest
-    refit_max_rms: Optional[float] = None
     #: pass 1's full LM iterations with ``ground_refit`` (None: the solver's ``max_iters``; round 7): pass 1 only
     #: places the feet for the refit, pass 2 still runs to convergence on the whole energy
     pass1_iters: Optional[int] = None
-    #: the refit's own tilt limit (degrees; None: ``ground_tilt_deg``; round 7): the refit to pass 1's feet falls
-    #: back to a level plane beyond it, the init's fit (and so p) keeps ``ground_tilt_deg``
-    refit_tilt_deg: Optional[float] = None
     #: the refit's tilt cut to this (degrees; None: not cut; round 7): the normal turned towards up, the height
     #: the planted feet's median along it (:func:`~.ground.clamp_tilt`)
     refit_tilt_clamp_deg: Optional[float] = None
@@ -150,9 +136,15 @@ class ContactEnergyConfig:
         ``pass1_iters=None``: round 6's. The refit's tilt cut to 3° (``refit_tilt_clamp_deg``, adopted at merge by
         the worst clip: held out on seeds 2/3 no cell worse than the term off and the one sinking clip 29.8 → 2.2 mm;
         on fresh seed 4 its worst clip's WA-MPJPE +6.8 → +0.5 mm; mixed on the dev seeds, docs/benchmark.md
-        "Round 7"); ``refit_tilt_clamp_deg=None``: not cut."""
+        "Round 7"); ``refit_tilt_clamp_deg=None``: not cut. Round 8 (the cost): pass 1 one full iteration and pass 2
+        three (``pass1_iters=1, refit_iters=3``: 1 + 3 Gauss–Newton systems instead of 2 + 4–19; the bench's refine
+        1.8× → 1.4× the term off's, held out on seeds 2/3 no cell worse than the term off or round 7's beyond seed
+        noise; docs/optimizer.md, round 8); ``pass1_iters=2, refit_iters=None``: round 7's. The default of
+        ``refine`` / ``batch`` / ``demo`` with the LM solver since round 8 (:mod:`htd_refine.pipeline.steps`); the
+        library's :class:`ContactEnergyConfig` default stays off."""
         return cls(**{"weight": 3000.0, "ground_weight": 3e5, "dead_speed": 0.1, "ground_refit": True,
-                      "radial_curvature": True, "pass1_iters": 2, "refit_tilt_clamp_deg": 3.0, **kw})
+                      "radial_curvature": True, "pass1_iters": 1, "refit_iters": 3, "refit_tilt_clamp_deg": 3.0,
+                      **kw})
 
     @property
     def active(self) -> bool:
@@ -193,7 +185,7 @@ def contact_probability(feet: np.ndarray, speed: np.ndarray, fps: float, ground_
         left, right = np.maximum(ps[:, 0], ps[:, 1]), np.maximum(ps[:, 2], ps[:, 3])
         per_foot = np.stack((left, left, right, right), 1)  # resolve_ground reads columns 0 and 2 (≥ 0.5: planted)
         ground, info = resolve_ground(ground_spec, feet, per_foot, fps, cfg.ground_tilt_deg)
-        if info["used"] and _too_scattered(ground, ground_spec, cfg.ground_max_rms):
+        if info["used"] and _too_scattered(ground, ground_spec, getattr(cfg, "ground_max_rms", None)):
             info = {**info, "used": False, "why": f"fit rms {ground.rms_m:.3f} m > ground_max_rms"}
         if not info["used"]:
             ground = None
