@@ -112,8 +112,7 @@ def run(args) -> int:
     from ..bench.simulate import MODELS, simulate
     from ..body import SkeletonBody
     from ..metrics import compute_motion_metrics
-    from ..optim import EnergyConfig, RefineConfig, SolverConfig, refine
-    from ..optim.energy_contact import ContactEnergyConfig
+    from ..optim import RefineConfig, SolverConfig, refine
 
     apply_runtime(args)
     out_dir = Path(args.out)
@@ -140,8 +139,6 @@ def run(args) -> int:
         cues,
         RefineConfig(
             solver=SolverConfig(method=args.solver, iters=args.iters),
-            # as refine's default (issue 21, round 8): the soft contact term with the LM solver
-            energy=EnergyConfig(contact=ContactEnergyConfig.on() if args.solver == "lm" else ContactEnergyConfig()),
             device=torch.device(args.device),
             progress=not args.quiet,
         ),

@@ -92,10 +92,9 @@ def _add_solver_arguments(p) -> None:
     )
     p.add_argument("--no-postproc", action="store_true", help="skip the contact post-processing and IK")
     p.add_argument("--contact-energy", nargs="?", const="on", choices=("on", "off"), default=None,
-                   help="the soft contact / ground term in the LM energy (planted feet held, none below the ground; "
-                        "halves pops on the benchmark, real demos' reprojection within 1 %%: docs/optimizer.md). "
-                        "Default: on with --solver lm, off with adam (the term is in the LM energy only) and "
-                        "with --stream")
+                   help="opt-in: the soft contact / ground term in the LM energy (planted feet held, none below "
+                        "the ground; halves pops on the benchmark, real demos' reprojection within 1 %%; 1.4x the "
+                        "refine's time on the benchmark, 1.7x on a walk: docs/optimizer.md). LM solver only")
     p.add_argument("--wo-vel", action="store_true", help="ablation: drop the velocity term E_V")
     p.add_argument("--wo-acc", action="store_true", help="ablation: drop the acceleration term E_A")
     p.add_argument("--wo-vel-acc", action="store_true", help="ablation: drop E_V and E_A (2D keypoints only)")

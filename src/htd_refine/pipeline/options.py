@@ -60,9 +60,8 @@ class SolveOptions:
     solver: str = "lm"                         #: lm (converged banded LM) | adam (the paper's schedule)
     iters: int = 1500                          #: Adam iterations; 0 = no optimisation (either solver)
     postproc: bool = True                      #: contact post-processing and IK
-    #: the soft contact / ground term of the LM energy (issue 21; round 8: the default with the LM solver):
-    #: None = on with ``solver="lm"`` (not in a stream), off with Adam (the term is in the LM energy only) and in a
-    #: ``stream`` (its latency budget); True / False: as asked
+    #: the soft contact / ground term of the LM energy (issue 21): None (not asked) and False = off, True = on
+    #: (opt-in; :func:`htd_refine.pipeline.steps.contact_energy_on`)
     contact_energy: Optional[bool] = None
     use_vel: bool = True                       #: the velocity term E_V
     use_acc: bool = True                       #: the acceleration term E_A

@@ -58,12 +58,11 @@ def _check_contact_solver(s) -> None:
 
 
 def contact_energy_on(s) -> bool:
-    """Whether the job's LM energy has the soft contact term (``s``: :class:`SolveOptions`): as asked, else the
-    default (issue 21, round 8): on with the LM solver, off with Adam (the term is in the LM energy only) and off in
-    a ``--stream`` (its windows keep their latency budget; ``--contact-energy on`` opts in)."""
-    if s.contact_energy is not None:
-        return bool(s.contact_energy)
-    return s.solver == "lm" and not s.stream
+    """Whether the job's LM energy has the soft contact term (``s``: :class:`SolveOptions`): as asked; not asked,
+    off (opt-in, issue 21). Round 8 measured it as the default and did not take it: 1,000 frames of the walk, whose
+    feet are hardly ever planted, cost 1.73x the CPU (the ground part still runs there), and every refine output
+    moves by up to 56 mm on a setting not yet held out on a clean seed (docs/optimizer.md, round 8)."""
+    return bool(s.contact_energy)
 
 
 def precheck(job: RefineJob) -> None:
