@@ -26,7 +26,6 @@ per threshold; ``--bench``: a bench JSON composed with that switch. A diagnosis 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -34,6 +33,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scale_candidates import finish, stress_cases, stress_config, stress_pools, wa_rte  # noqa: E402
+from stress_skate_compose import compose_files, load_rows, over  # noqa: E402
 from stress_skate_solve import camera_travel  # noqa: E402
 
 
@@ -176,10 +176,6 @@ def pair(r, only=None):
     return None
 
 
-def _over(r, run) -> bool:
-    return run["wa"] > 1.10 * r["init_wa"] or run["rte"] > 1.50 * r["init_rte"]
-
-
 def summary(rows, path_pcts=(2.0, 2.5, 3.0, 4.0, 6.0), margins=(0.0, 0.05, 0.1, 0.25), scale_only=False) -> str:
     """Per (path disagreement, slide margin): how many runs the "uncertain" mark flags (over a limit / within), and
     what keeping the flagged pair's run nearer the init's root path (smaller ``path_dev``) would do: runs switched
@@ -187,26 +183,26 @@ def summary(rows, path_pcts=(2.0, 2.5, 3.0, 4.0, 6.0), margins=(0.0, 0.05, 0.1, 
     contrast: clips over a limit and pooled WA-MPJPE if they were always kept. ``scale_only``: the switch in the scale
     check only (where :func:`~htd_refine.optim.guard_uncertain.nearer_input` runs)."""
     n = len(rows)
-    over0 = sum(_over(r, r["default"]) for r in rows)
+    over0 = sum(over(r, r["default"]) for r in rows)
     wa0 = sum(r["default"]["wa"] for r in rows) / max(n, 1)
     out = [f"{n} tasks; default: {over0} over a limit, pooled WA-MPJPE {wa0:.2f} mm"]
     for name in ("anchor_w", "anchor_c"):
-        out.append(f"always {name}: {sum(_over(r, r[name]) for r in rows)} over a limit, pooled WA-MPJPE "
+        out.append(f"always {name}: {sum(over(r, r[name]) for r in rows)} over a limit, pooled WA-MPJPE "
                    f"{sum(r[name]['wa'] for r in rows) / max(n, 1):.2f} mm")
     pairs = [(r, pair(r)) for r in rows]
     pairs = [(r, q) for r, q in pairs if q is not None]
-    out.append(f"{len(pairs)} tasks with two runs judged by the feet, {sum(_over(r, r['default']) for r, _ in pairs)} "
+    out.append(f"{len(pairs)} tasks with two runs judged by the feet, {sum(over(r, r['default']) for r, _ in pairs)} "
                "of them over a limit")
     for pp in path_pcts:
         for m in margins:
             flagged = [(r, q) for r, q in pairs if q[2] > pp and 1.0 / (1.0 + m) < q[3] < 1.0 + m]
-            fo = sum(_over(r, r["default"]) for r, _ in flagged)
+            fo = sum(over(r, r["default"]) for r, _ in flagged)
             sw = [(r, q) for r, q in pairs if q[2] > pp and q[3] < 1.0 + m and q[1]["path_dev"] < q[0]["path_dev"]
                   and (not scale_only or r.get("scale_check"))]
             better = sum(q[1]["wa"] < q[0]["wa"] for _, q in sw)
-            o1 = over0 - sum(_over(r, q[0]) for r, q in sw) + sum(_over(r, q[1]) for r, q in sw)
+            o1 = over0 - sum(over(r, q[0]) for r, q in sw) + sum(over(r, q[1]) for r, q in sw)
             wa1 = wa0 + sum(q[1]["wa"] - q[0]["wa"] for _, q in sw) / max(n, 1)
-            fo2 = sum(_over(r, q[1] if nearer_switch(r, 2.0, 0.0) else r["default"]) for r, q in flagged)
+            fo2 = sum(over(r, q[1] if nearer_switch(r, 2.0, 0.0) else r["default"]) for r, q in flagged)
             out.append(f"path > {pp:.1f} %, slide ratio < {1 + m:.2f}: flagged {len(flagged)} ({fo} over a limit, "
                        f"{len(flagged) - fo} within; {fo2} over after the 2 % / 1.00 switch) | nearer-the-init "
                        f"switch: {len(sw)} ({better} better, "
@@ -249,17 +245,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out")
     a = ap.parse_args(argv)
     if a.bench:
-        with open(a.bench) as f, open(a.rows[0]) as g:
-            out, switched = compose(json.load(f), json.load(g), a.path_pct, a.margin)
-        print("\n".join(line(r) for r in switched) + f"\n{len(switched)} switched")
-        with open(a.out, "w") as f:
-            json.dump(out, f)
-        return 0
+        return compose_files(a.bench, a.rows[0], a.out, compose, a.path_pct, a.margin, line=line)
     if a.rows:
-        rows = []
-        for p in a.rows:
-            with open(p) as f:
-                rows += json.load(f)
+        rows = load_rows(a.rows)
         print(summary(rows, scale_only=a.scale_only) if a.summary else "\n".join(line(r) for r in rows))
         return 0
     import torch

@@ -17,14 +17,13 @@ before -> after. A diagnosis tool: it does not change what ``refine`` does.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scale_candidates import finish, presolve, stress_cases, stress_config, stress_pools, wa_rte  # noqa: E402
-from stress_skate_compose import STATIC_CAMERA_M, compose_runs, sweep_switch  # noqa: E402
+from stress_skate_compose import STATIC_CAMERA_M, compose_files, compose_runs, load_rows, sweep_switch  # noqa: E402
 from stress_skate_solve import camera_travel  # noqa: E402
 
 
@@ -83,17 +82,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out")
     a = ap.parse_args(argv)
     if a.bench:
-        with open(a.bench) as f, open(a.rows[0]) as g:
-            out, switched = compose(json.load(f), json.load(g), a.gain, a.min_drop)
-        print("\n".join(line(r) for r in switched) + f"\n{len(switched)} switched")
-        with open(a.out, "w") as f:
-            json.dump(out, f)
-        return 0
+        return compose_files(a.bench, a.rows[0], a.out, compose, a.gain, a.min_drop, line=line)
     if a.rows:
-        rows = []
-        for p in a.rows:
-            with open(p) as f:
-                rows += json.load(f)
+        rows = load_rows(a.rows)
         print("\n".join(line(r) for r in rows))
         if a.sweep:
             print(sweep(rows, [float(g) for g in a.sweep.split(",")]))

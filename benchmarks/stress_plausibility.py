@@ -23,7 +23,6 @@ lower ``skate`` is the one nearer the right scale. A diagnosis tool: it does not
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -31,6 +30,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scale_candidates import finish, presolve, stress_config, stress_pools, stress_with_records  # noqa: E402
+from stress_skate_compose import load_rows  # noqa: E402
 
 GRID = np.exp(np.linspace(np.log(0.5), np.log(2.0), 121))
 WINDOW = 4  # frames
@@ -213,11 +213,7 @@ def main(argv=None) -> int:
     ap.add_argument("--summary", nargs="+", help="only the summary of these JSONs (of --json), pooled")
     a = ap.parse_args(argv)
     if a.summary:
-        rows = []
-        for path in a.summary:
-            with open(path) as f:
-                rows += json.load(f)
-        print(summary(rows))
+        print(summary(load_rows(a.summary)))
         return 0
     if not a.src:
         ap.error("--from is required")

@@ -31,10 +31,34 @@ def dropped(row, gain: float) -> bool:
 
 
 def over(r, run) -> bool:
-    """Whether one run (a row's key) of a task is over a never-worse limit against the task's init."""
+    """Whether one run of a task (a row's key, or the run's dict itself) is over a never-worse limit against the
+    task's init."""
     from htd_refine.bench.worst import LIMITS
 
-    return r[run]["wa"] > LIMITS["wa_mpjpe"] * r["init_wa"] or r[run]["rte"] > LIMITS["rte"] * r["init_rte"]
+    run = r[run] if isinstance(run, str) else run
+    return run["wa"] > LIMITS["wa_mpjpe"] * r["init_wa"] or run["rte"] > LIMITS["rte"] * r["init_rte"]
+
+
+def load_rows(paths) -> list:
+    """The per-task rows of the stress scripts' ``--json`` files, concatenated in order."""
+    rows = []
+    for path in paths:
+        with open(path) as f:
+            rows += json.load(f)
+    return rows
+
+
+def compose_files(bench_path, rows_path, out_path, compose, *args, line=None) -> int:
+    """``--bench``: the bench JSON at ``bench_path`` composed with one run file's rows by ``compose(bench, rows,
+    *args)`` (which returns the composed bench and the switched rows), written to ``out_path``; each switched row
+    printed by ``line`` (none without), then how many switched. Returns 0 (an exit code)."""
+    with open(bench_path) as f, open(rows_path) as g:
+        out, switched = compose(json.load(f), json.load(g), *args)
+    if line is not None:
+        print("\n".join(line(r) for r in switched) + f"\n{len(switched)} switched")
+    with open(out_path, "w") as f:
+        json.dump(out, f)
+    return 0
 
 
 def compose_runs(bench: dict, rows: list, picks, run: str, reason: str, **info) -> tuple[dict, list]:
@@ -93,10 +117,7 @@ def main(argv=None) -> int:
     ap.add_argument("--sweep", help="comma-separated gains: print what each does over all --skate JSONs, and stop")
     a = ap.parse_args(argv)
     if a.sweep:
-        rows = []
-        for path in a.skate:
-            with open(path) as f:
-                rows += json.load(f)
+        rows = load_rows(a.skate)
         print(sweep(rows, [float(g) for g in a.sweep.split(",")]))
         return 0
     if not (a.bench and a.out and a.gain is not None) or len(a.skate) != 1:
