@@ -12,26 +12,16 @@ amplitude). The last lines give, per row, the mean over all tasks and the share 
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from feet_heldout import runs  # noqa: E402  (a --out folder's records: the one reader of them)
+
 COLUMNS = ("ankle_speed_kept", "wrist_speed_kept")
-
-
-def runs(folder: str) -> dict:
-    """{(seed, clip, scene, source, init): metrics by method} of a ``feet_heldout.py --out`` folder."""
-    out = {}
-    for name in sorted(os.listdir(folder)):
-        if name.endswith(".jsonl"):
-            with open(os.path.join(folder, name)) as f:
-                for line in f:
-                    r = json.loads(line)
-                    out[(r["seed"], r["clip"], r["scene"], r["camera_source"], r["init"])] = r["metrics"]
-    return out
 
 
 def table(rows) -> list[str]:

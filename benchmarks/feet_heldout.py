@@ -96,7 +96,7 @@ def _key(rec, seed) -> tuple:
     return (seed, rec["clip"], rec["scene"], rec["camera_source"], rec["init"])
 
 
-def _runs(folder: str) -> dict:
+def runs(folder: str) -> dict:
     """{task key: metrics} of a ``--out`` folder's ``s<seed>.jsonl`` records."""
     out = {}
     for name in sorted(os.listdir(folder)):
@@ -112,13 +112,13 @@ def compare(a) -> int:
     before = {}
     for p in a.before:
         if os.path.isdir(p):  # another run's --out folder (round 6: both rows from this script)
-            before.update(_runs(p))
+            before.update(runs(p))
             continue
         with open(p) as f:
             d = json.load(f)
         for rec in d["_meta"]["per_clip"]:
             before[_key(rec, d["_meta"]["seed"])] = rec["metrics"]
-    after = _runs(a.compare)
+    after = runs(a.compare)
     cols = a.columns.split(",")
     cells = defaultdict(list)
     for k, m in after.items():
