@@ -44,6 +44,7 @@ def run(a) -> int:
     torch.set_num_threads(1)
     if a.contact_spec:
         _contact_spec(a.contact_spec)
+    seen = _record_contact()
     os.makedirs(os.path.join(a.out, "claims"), exist_ok=True)
     test, train = dev_pools(None, 6, 6, 240)
     body = SkeletonBody(family=test[0].family)
@@ -64,10 +65,12 @@ def run(a) -> int:
         except FileExistsError:
             continue
         t0 = time.perf_counter()
+        seen.clear()
         with torch.no_grad():
             r = run_task(t)
         rec = {"seed": seed, "clip": t.gt.name, "clip_index": t.clip, "scene": t.scene, "camera_source": t.source,
-               "init": t.init, "metrics": r.metrics, "seconds": r.seconds, "load": os.getloadavg()[0]}
+               "init": t.init, "metrics": r.metrics, "seconds": r.seconds, "load": os.getloadavg()[0],
+               "contact": seen[-1] if seen else None}
         with open(os.path.join(a.out, f"s{seed}.jsonl"), "a") as f:
             f.write(json.dumps(rec) + "\n")
         print(f"{name}: {time.perf_counter() - t0:.0f} s", flush=True)
@@ -90,6 +93,24 @@ def _contact_spec(spec: str) -> None:
     m = methods.METHOD["htd_contact_energy"]
     methods.METHOD["htd_contact_energy"] = replace(
         m, configure=lambda c: replace(c, energy=replace(c.energy, contact=cfg)))
+
+
+def _record_contact() -> list:
+    """The term's ground info of each task (round 8b: on which tasks ``ground_min_planted`` drops the ground part):
+    ``energy_contact.contact_probability`` wrapped, its info's summary appended to the returned list."""
+    from htd_refine.optim import energy_contact as ec
+
+    seen, inner = [], ec.contact_probability
+
+    def wrapped(*args, **kw):
+        p, ground, info = inner(*args, **kw)
+        seen.append({"used": bool(info.get("used")), "why": info.get("why"), "points": info.get("points"),
+                     "rms_m": info.get("rms_m"), "planted_foot_frames": info.get("planted_foot_frames"),
+                     "mean_p": float(p.mean())})
+        return p, ground, info
+
+    ec.contact_probability = wrapped
+    return seen
 
 
 def _key(rec, seed) -> tuple:

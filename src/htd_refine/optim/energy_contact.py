@@ -114,6 +114,10 @@ class ContactEnergyConfig:
     #: the refit's tilt cut to this (degrees; None: not cut; round 7): the normal turned towards up, the height
     #: the planted feet's median along it (:func:`~.ground.clamp_tilt`)
     refit_tilt_clamp_deg: Optional[float] = None
+    #: the least share of the foot-frames that p plants (a foot's larger p of toe and heel ≥ 0.5; at least
+    #: ``MIN_PLANTED_FRAMES``) for the ground part to run (None: any; round 8b): on a clip where hardly a frame is
+    #: planted the ground is fitted to a swing's slow moments and its below-the-ground part fights the cues
+    ground_min_planted: Optional[float] = None
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -192,7 +196,28 @@ def contact_probability(feet: np.ndarray, speed: np.ndarray, fps: float, ground_
     ph = np.ones_like(ps)
     if ground is not None:
         ph = soft_below(ground.heights(feet), cfg.height)
-    return _ramp(_erode(ps * ph, cfg.erode), cfg.ramp), ground, info
+    p = _ramp(_erode(ps * ph, cfg.erode), cfg.ramp)
+    if ground is not None and isinstance(ground_spec, str) and ground_spec.lower() == "auto":  # a given one: used
+        ground, info = _enough_planted(p, ground, info, getattr(cfg, "ground_min_planted", None))
+    return p, ground, info
+
+
+#: the fewest planted foot-frames for the ground part to run with ``ground_min_planted`` (the fit's own least)
+MIN_PLANTED_FRAMES = 10
+
+
+def _enough_planted(p: np.ndarray, ground, info: dict, min_share: Optional[float]):
+    """(ground or None, info): the ground part left out (None) when fewer than ``min_share`` of the foot-frames
+    (and fewer than :data:`MIN_PLANTED_FRAMES`) are planted by p (T,4); p itself is kept (why: it is the evidence
+    that nothing stands on the plane, and its tiny weights keep the velocity part as cheap as the term off)."""
+    if min_share is None:
+        return ground, info
+    pf = np.maximum(p[:, 0::2], p[:, 1::2]) >= 0.5  # (T,2): left / right foot planted
+    n, least = int(pf.sum()), max(MIN_PLANTED_FRAMES, int(np.ceil(min_share * pf.size)))
+    info = {**info, "planted_foot_frames": n}
+    if n >= least:
+        return ground, info
+    return None, {**info, "used": False, "why": f"{n} planted foot-frames < {least} (ground_min_planted)"}
 
 
 def _too_scattered(ground, spec, max_rms: Optional[float]) -> bool:
