@@ -70,7 +70,8 @@ def run(a) -> int:
             r = run_task(t)
         rec = {"seed": seed, "clip": t.gt.name, "clip_index": t.clip, "scene": t.scene, "camera_source": t.source,
                "init": t.init, "metrics": r.metrics, "seconds": r.seconds, "load": os.getloadavg()[0],
-               "contact": seen[-1] if seen else None}
+               "contact": seen[-1] if seen else None, "contact_calls": len(seen),
+               "ground_left_out": sum("ground_min_planted" in (c["why"] or "") for c in seen)}
         with open(os.path.join(a.out, f"s{seed}.jsonl"), "a") as f:
             f.write(json.dumps(rec) + "\n")
         print(f"{name}: {time.perf_counter() - t0:.0f} s", flush=True)
@@ -96,8 +97,9 @@ def _contact_spec(spec: str) -> None:
 
 
 def _record_contact() -> list:
-    """The term's ground info of each task (round 8b: on which tasks ``ground_min_planted`` drops the ground part):
-    ``energy_contact.contact_probability`` wrapped, its info's summary appended to the returned list."""
+    """The term's ground info of each task's refines (round 8b: on which tasks ``ground_min_planted`` drops the
+    ground part; a task may refine more than once): ``energy_contact.contact_probability`` wrapped, its info's
+    summary appended to the returned list."""
     from htd_refine.optim import energy_contact as ec
 
     seen, inner = [], ec.contact_probability

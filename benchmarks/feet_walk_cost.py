@@ -118,7 +118,7 @@ def main() -> int:
         demo_walk(specs, a.repeats)
         return 0
     tmp = Path(tempfile.mkdtemp(prefix="walk_cost_"))
-    src, _ = write_inputs(a.frames, tmp / "in")
+    src, gt = write_inputs(a.frames, tmp / "in")
     print(f"load {os.getloadavg()[0]:.1f}; {a.frames:,}-frame walk, 1 thread, {a.repeats} repeats")
     runs = {s: [] for s in specs}
     for r in range(a.repeats):
@@ -140,7 +140,26 @@ def main() -> int:
         w = statistics.median(x["wall_s"] for x in runs[s])
         print(f"| {s} | {c:.2f} | {w:.2f} | {c / base:.2f} |")
     print(f"load after {os.getloadavg()[0]:.1f}")
+    _accuracy(specs, tmp, gt)
     return 0
+
+
+def _accuracy(specs: list, tmp: Path, gt: Path) -> None:
+    """``htd-refine eval`` of each setting's first output against the walk's clean motion."""
+    import subprocess
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "OMP_NUM_THREADS": "1"}
+    cols = ("wa_mpjpe", "jitter", "fs", "pen_depth", "pen_freq", "contact_height", "mpjae")
+    print("| setting | " + " | ".join(cols) + " |")
+    print("|---|" + "---|" * len(cols))
+    for j, s in enumerate(specs):
+        out = tmp / f"eval_{j}.json"
+        subprocess.run([sys.executable, "-m", "htd_refine", "eval", "--pred", str(tmp / f"out_0_{j}.npz"), "--gt",
+                        str(gt), "--json", str(out)], check=True, env=env, capture_output=True)
+        m = json.loads(out.read_text())
+        m = m.get("metrics", m)
+        print(f"| {s} | " + " | ".join(f"{m[c]:.2f}" if isinstance(m.get(c), (int, float)) else "-" for c in cols)
+              + " |")
 
 
 if __name__ == "__main__":

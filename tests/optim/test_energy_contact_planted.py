@@ -10,13 +10,13 @@ from htd_refine.optim.energy_contact import ContactEnergyConfig, contact_probabi
 from tests.helpers.feet import sliding_planted_foot
 
 
-def _walk_feet(T: int = 200, slow_every: int = 25):
-    """Foot points (T,4,3) of a walk 5 cm above a level floor with a swing each frame except one slow frame in
-    ``slow_every`` (a swing's turning point): speeds (T,4) 1 m/s, 0 there."""
+def _walk_feet(T: int = 200, slow_every: int = 25, scatter: float = 0.06):
+    """Foot points (T,4,3) of a walk about a level floor (heights' sd ``scatter``, m) that swings on every frame but
+    one in ``slow_every`` (a swing's turning point): speeds (T,4) 1 m/s, 0 there."""
     rng = np.random.default_rng(0)
     feet = np.zeros((T, 4, 3))
     feet[..., 0] = np.linspace(0, 5, T)[:, None]
-    feet[..., 1] = 0.02 + rng.normal(0.0, 0.03, (T, 4))
+    feet[..., 1] = 0.02 + rng.normal(0.0, scatter, (T, 4))
     speed = np.ones((T, 4))
     speed[::slow_every] = 0.0
     return feet, speed
@@ -36,12 +36,24 @@ def test_no_planted_frame_runs_no_ground_part():
     assert g_given is not None  # a given ground is always used
 
 
+def test_a_tight_fit_keeps_its_ground_part():
+    """``ground_sparse_rms``: few planted frames on a floor they agree on (a run) keep the ground part; the same
+    frames scattered beyond it (a walk's slow swing moments) do not."""
+    cfg = ContactEnergyConfig.on(ground_min_planted=0.01, ground_sparse_rms=0.035)
+    tight, speed = _walk_feet(scatter=0.005)
+    _, g_tight, info_tight = contact_probability(tight, speed, 30.0, "auto", cfg)
+    assert g_tight is not None and info_tight["used"] and info_tight["planted_foot_frames"] < 10, info_tight
+    loose, _ = _walk_feet(scatter=0.06)
+    _, g_loose, info_loose = contact_probability(loose, speed, 30.0, "auto", cfg)
+    assert g_loose is None and info_loose["points"] >= 10 and info_loose["rms_m"] > 0.035, info_loose
+
+
 def test_planted_feet_are_refined_as_before():
     """A person standing with a sliding planted foot: the rule keeps the ground; the refine is bit-identical."""
     body, seq, cues = sliding_planted_foot(T=40, a=10, b=28)
     outs = []
     for rule in (None, 0.01):
-        contact = ContactEnergyConfig.on(ground_min_planted=rule)
+        contact = ContactEnergyConfig.on(ground_min_planted=rule, ground_sparse_rms=None)
         rc = RefineConfig(solver=SolverConfig(method="lm"), progress=False, postproc=False)
         rc = replace(rc, energy=replace(rc.energy, contact=contact))
         res = refine(seq, body, cues, rc)

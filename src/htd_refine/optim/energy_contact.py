@@ -118,6 +118,10 @@ class ContactEnergyConfig:
     #: ``MIN_PLANTED_FRAMES``) for the ground part to run (None: any; round 8b): on a clip where hardly a frame is
     #: planted the ground is fitted to a swing's slow moments and its below-the-ground part fights the cues
     ground_min_planted: Optional[float] = None
+    #: with ``ground_min_planted``: the ground part is left out only where the fit's inliers also scatter by more
+    #: than this (m; None: any rms; round 8b): a run's few planted frames still fit a floor (13–31 mm rms on the
+    #: bench) whose below-the-ground part keeps its feet out of it, a walk's slow swing moments do not (45–64 mm)
+    ground_sparse_rms: Optional[float] = None
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -198,7 +202,8 @@ def contact_probability(feet: np.ndarray, speed: np.ndarray, fps: float, ground_
         ph = soft_below(ground.heights(feet), cfg.height)
     p = _ramp(_erode(ps * ph, cfg.erode), cfg.ramp)
     if ground is not None and isinstance(ground_spec, str) and ground_spec.lower() == "auto":  # a given one: used
-        ground, info = _enough_planted(p, ground, info, getattr(cfg, "ground_min_planted", None))
+        ground, info = _enough_planted(p, ground, info, getattr(cfg, "ground_min_planted", None),
+                                       getattr(cfg, "ground_sparse_rms", None))
     return p, ground, info
 
 
@@ -206,16 +211,18 @@ def contact_probability(feet: np.ndarray, speed: np.ndarray, fps: float, ground_
 MIN_PLANTED_FRAMES = 10
 
 
-def _enough_planted(p: np.ndarray, ground, info: dict, min_share: Optional[float]):
+def _enough_planted(p: np.ndarray, ground, info: dict, min_share: Optional[float], sparse_rms: Optional[float]):
     """(ground or None, info): the ground part left out (None) when fewer than ``min_share`` of the foot-frames
-    (and fewer than :data:`MIN_PLANTED_FRAMES`) are planted by p (T,4); p itself is kept (why: it is the evidence
-    that nothing stands on the plane, and its tiny weights keep the velocity part as cheap as the term off)."""
+    (and fewer than :data:`MIN_PLANTED_FRAMES`) are planted by p (T,4) and the fit's rms exceeds ``sparse_rms`` (m,
+    None: any); p itself is kept (why: it is the evidence that nothing stands on the plane, and its tiny weights
+    keep the velocity part as cheap as the term off)."""
     if min_share is None:
         return ground, info
     pf = np.maximum(p[:, 0::2], p[:, 1::2]) >= 0.5  # (T,2): left / right foot planted
     n, least = int(pf.sum()), max(MIN_PLANTED_FRAMES, int(np.ceil(min_share * pf.size)))
     info = {**info, "planted_foot_frames": n}
-    if n >= least:
+    rms = ground.rms_m if np.isfinite(ground.rms_m) else 0.0
+    if n >= least or (sparse_rms is not None and rms <= sparse_rms):
         return ground, info
     return None, {**info, "used": False, "why": f"{n} planted foot-frames < {least} (ground_min_planted)"}
 
