@@ -24,7 +24,7 @@ def _walk_feet(T: int = 200, slow_every: int = 25, scatter: float = 0.06):
 
 def test_no_planted_frame_runs_no_ground_part():
     feet, speed = _walk_feet()
-    cfg = ContactEnergyConfig.on(ground_min_planted=0.01)
+    cfg = ContactEnergyConfig.on()
     _, g_before, info_before = contact_probability(feet, speed, 30.0, "auto", replace(cfg, ground_min_planted=None))
     assert g_before is not None and info_before["used"]  # without the rule: a ground fitted to the slow frames
     p, g, info = contact_probability(feet, speed, 30.0, "auto", cfg)
@@ -39,7 +39,8 @@ def test_no_planted_frame_runs_no_ground_part():
 def test_a_tight_fit_keeps_its_ground_part():
     """``ground_sparse_rms``: few planted frames on a floor they agree on (a run) keep the ground part; the same
     frames scattered beyond it (a walk's slow swing moments) do not."""
-    cfg = ContactEnergyConfig.on(ground_min_planted=0.01, ground_sparse_rms=0.035)
+    cfg = ContactEnergyConfig.on()
+    assert cfg.ground_min_planted == 0.01 and cfg.ground_sparse_rms == 0.035
     tight, speed = _walk_feet(scatter=0.005)
     _, g_tight, info_tight = contact_probability(tight, speed, 30.0, "auto", cfg)
     assert g_tight is not None and info_tight["used"] and info_tight["planted_foot_frames"] < 10, info_tight
@@ -49,7 +50,8 @@ def test_a_tight_fit_keeps_its_ground_part():
 
 
 def test_planted_feet_are_refined_as_before():
-    """A person standing with a sliding planted foot: the rule keeps the ground; the refine is bit-identical."""
+    """A person standing with a sliding planted foot: ``on()``'s rule (even without its rms condition) keeps the
+    ground; the refine is bit-identical to round 8's ``on()``."""
     body, seq, cues = sliding_planted_foot(T=40, a=10, b=28)
     outs = []
     for rule in (None, 0.01):

@@ -16,7 +16,8 @@ For the four foot points k (left toe, left heel, right toe, right heel) and fram
 * times a height factor ``S(h; h₀)`` of the point's signed height above the ground fitted to the init's
   planted feet (:func:`~.ground.resolve_ground`, the post-processing's ``ground`` setting); h₀ =
   ``ContactEnergyConfig.height`` (m). Without a usable ground (a jump, a swimmer, ``--ground none``) the
-  height factor is 1 and no ground term runs.
+  height factor is 1 and no ground term runs; nor does it (round 8b, ``ground_min_planted``) where p then plants
+  almost no foot-frame and the fit scatters: a plane through a walk's slow swing moments is no floor.
 
 The energy gains, in the LM's residual form (so the Gauss–Newton matrix stays banded: a velocity residual
 couples frames t−1 and t, a ground residual one frame):
@@ -49,8 +50,7 @@ from .contact_evidence import soft_below
 class ContactEnergyConfig:
     """Weights and widths of the soft contact term (module docstring). The dataclass's defaults are the term **off**
     (``weight`` and ``ground_weight`` 0; the library's ``RefineConfig`` keeps them); :meth:`on` is the tuned setting,
-    the default of the ``refine`` / ``batch`` / ``demo`` commands with the LM solver since issue 21's round 8
-    (``--contact-energy off`` for the energy before it)."""
+    opt-in (``refine`` / ``batch`` ``--contact-energy on`` with the LM solver)."""
 
     #: w_c, per (m/s)² of a planted foot point's world speed (E_V's weight is 1 per joint); :meth:`on`: 3000
     weight: float = 0.0
@@ -147,12 +147,14 @@ class ContactEnergyConfig:
         "Round 7"); ``refit_tilt_clamp_deg=None``: not cut. Round 8 (the cost): pass 1 one full iteration and pass 2
         three (``pass1_iters=1, refit_iters=3``: 1 + 3 Gauss–Newton systems instead of 2 + 4–19; the bench's refine
         1.8× → 1.4× the term off's, held out on seeds 2/3 no cell worse than the term off or round 7's beyond seed
-        noise; docs/optimizer.md, round 8); ``pass1_iters=2, refit_iters=None``: round 7's. The default of
-        ``refine`` / ``batch`` / ``demo`` with the LM solver since round 8 (:mod:`htd_refine.pipeline.steps`); the
-        library's :class:`ContactEnergyConfig` default stays off."""
+        noise; docs/optimizer.md, round 8); ``pass1_iters=2, refit_iters=None``: round 7's. Round 8b: no ground
+        part where p plants fewer than 1 % of the foot-frames (and fewer than 10) and the fit scatters by more than
+        35 mm (``ground_min_planted``, ``ground_sparse_rms``: issue 22's 1,000-frame walk 1.85× → 1.00× the term
+        off's CPU; fires on no bench task of seeds 0/2/3/5, docs/optimizer.md "Round 8b"); ``ground_min_planted=None``:
+        round 8's. Opt-in (``--contact-energy on``); the library's :class:`ContactEnergyConfig` default is off."""
         return cls(**{"weight": 3000.0, "ground_weight": 3e5, "dead_speed": 0.1, "ground_refit": True,
                       "radial_curvature": True, "pass1_iters": 1, "refit_iters": 3, "refit_tilt_clamp_deg": 3.0,
-                      **kw})
+                      "ground_min_planted": 0.01, "ground_sparse_rms": 0.035, **kw})
 
     @property
     def active(self) -> bool:
