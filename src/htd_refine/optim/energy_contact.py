@@ -150,8 +150,9 @@ class ContactEnergyConfig:
         noise; docs/optimizer.md, round 8); ``pass1_iters=2, refit_iters=None``: round 7's. Round 8b: no ground
         part where p plants fewer than 1 % of the foot-frames (and fewer than 10) and the fit scatters by more than
         35 mm (``ground_min_planted``, ``ground_sparse_rms``: issue 22's 1,000-frame walk 1.85× → 1.00× the term
-        off's CPU; fires on no bench task of seeds 0/2/3/5, docs/optimizer.md "Round 8b"); ``ground_min_planted=None``:
-        round 8's. Opt-in (``--contact-energy on``); the library's :class:`ContactEnergyConfig` default is off."""
+        off's CPU; fires on no bench task of seeds 0/2/3 and on 1 of 72 of fresh seed 5, docs/optimizer.md
+        "Round 8b"); ``ground_min_planted=None``: round 8's. Opt-in (``--contact-energy on``); the library's
+        :class:`ContactEnergyConfig` default is off."""
         return cls(**{"weight": 3000.0, "ground_weight": 3e5, "dead_speed": 0.1, "ground_refit": True,
                       "radial_curvature": True, "pass1_iters": 1, "refit_iters": 3, "refit_tilt_clamp_deg": 3.0,
                       "ground_min_planted": 0.01, "ground_sparse_rms": 0.035, **kw})
@@ -226,7 +227,8 @@ def _enough_planted(p: np.ndarray, ground, info: dict, min_share: Optional[float
     rms = ground.rms_m if np.isfinite(ground.rms_m) else 0.0
     if n >= least or (sparse_rms is not None and rms <= sparse_rms):
         return ground, info
-    return None, {**info, "used": False, "why": f"{n} planted foot-frames < {least} (ground_min_planted)"}
+    why = f"{n} planted foot-frames < {least} (ground_min_planted), fit rms {1000 * rms:.0f} mm"
+    return None, {**info, "used": False, "why": why}
 
 
 def _too_scattered(ground, spec, max_rms: Optional[float]) -> bool:
