@@ -149,7 +149,7 @@ class ContactEnergyConfig:
         1.8× → 1.4× the term off's, held out on seeds 2/3 no cell worse than the term off or round 7's beyond seed
         noise; docs/optimizer.md, round 8); ``pass1_iters=2, refit_iters=None``: round 7's. Round 8b: no ground
         part where p plants fewer than 1 % of the foot-frames (and fewer than 10) and the fit scatters by more than
-        35 mm (``ground_min_planted``, ``ground_sparse_rms``: issue 22's 1,000-frame walk 1.85× → 1.00× the term
+        35 mm (``ground_min_planted``, ``ground_sparse_rms``: issue 22's 1,000-frame walk 1.62× → 0.94× the term
         off's CPU; fires on no bench task of seeds 0/2/3 and on 1 of 72 of fresh seed 5, docs/optimizer.md
         "Round 8b"); ``ground_min_planted=None``: round 8's. Opt-in (``--contact-energy on``); the library's
         :class:`ContactEnergyConfig` default is off."""
