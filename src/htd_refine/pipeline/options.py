@@ -60,9 +60,10 @@ class SolveOptions:
     solver: str = "lm"                         #: lm (converged banded LM) | adam (the paper's schedule)
     iters: int = 1500                          #: Adam iterations; 0 = no optimisation (either solver)
     postproc: bool = True                      #: contact post-processing and IK
-    #: the soft contact / ground term of the LM energy (issue 21): None (not asked) and False = off, True = on
-    #: (opt-in; :func:`htd_refine.pipeline.steps.contact_energy_on`)
-    contact_energy: Optional[bool] = None
+    #: the opt-in soft contact / ground term of the LM energy (issue 21). Round 8 measured it as the default and did
+    #: not take it: the 1,000-frame walk, whose feet are hardly ever planted, cost 1.73x the CPU, and every refine
+    #: output moved by up to 56 mm on a setting not yet held out on a clean seed (docs/optimizer.md, round 8)
+    contact_energy: bool = False
     use_vel: bool = True                       #: the velocity term E_V
     use_acc: bool = True                       #: the acceleration term E_A
     scale_calibration: bool = True             #: camera scale calibration
@@ -152,8 +153,8 @@ def job_from_cli(o: Mapping[str, Any]) -> RefineJob:
                      force=bool(o.get("force", False)))
 
 
-def _on_off(v) -> Optional[bool]:
-    """``--contact-energy``'s value: None (not given), "on" / True, "off" / False."""
+def _on_off(v) -> bool:
+    """``--contact-energy``'s value: "on" / True; "off" / False / None (not given)."""
     if v is None or isinstance(v, bool):
-        return v
+        return bool(v)
     return {"on": True, "off": False}[str(v).lower()]

@@ -51,18 +51,10 @@ def check_options(o) -> None:
 
 def _check_contact_solver(s) -> None:
     """--contact-energy needs the LM solver (``s``: :class:`SolveOptions`): InputError naming the flag otherwise."""
-    if s.contact_energy is True and s.solver != "lm":
+    if s.contact_energy and s.solver != "lm":
         from ..core.errors import InputError
 
         raise InputError("--contact-energy: the soft contact term is in the LM energy only; use --solver lm")
-
-
-def contact_energy_on(s) -> bool:
-    """Whether the job's LM energy has the soft contact term (``s``: :class:`SolveOptions`): as asked; not asked,
-    off (opt-in, issue 21). Round 8 measured it as the default and did not take it: 1,000 frames of the walk, whose
-    feet are hardly ever planted, cost 1.73x the CPU (the ground part still runs there), and every refine output
-    moves by up to 56 mm on a setting not yet held out on a clean seed (docs/optimizer.md, round 8)."""
-    return bool(s.contact_energy)
 
 
 def precheck(job: RefineJob) -> None:
@@ -201,7 +193,7 @@ def refine_config(options: RefineOptions):
         solver=SolverConfig(method=s.solver, iters=s.iters),
         postproc=s.postproc,
         energy=EnergyConfig(use_vel=s.use_vel, use_acc=s.use_acc,
-                            contact=ContactEnergyConfig.on() if contact_energy_on(s) else ContactEnergyConfig()),
+                            contact=ContactEnergyConfig.on() if s.contact_energy else ContactEnergyConfig()),
         scale=ScaleConfig(calibration=s.scale_calibration),
         camera=CameraConfig(smoothing=s.camera_smoothing, refine=s.camera_refine),
         device=torch.device(options.runtime.device),
