@@ -31,17 +31,23 @@ def test_refit_only_for_a_fitted_ground():
     assert not wants_refit(None, on, "auto")
 
 
-def test_the_ground_follows_the_solved_feet_not_the_init():
-    """The init stands 3 cm too low everywhere; the keypoints are the truth's. The init's plane pulls the solved
-    feet down against the keypoints; the refitted plane is the truth's floor and the feet stay on it."""
+def _standing_3cm_low(frames: int):
+    """(body, truth, init, cues): a person standing, the init 3 cm too low everywhere, the keypoints the truth's and
+    the other cues the init's."""
     from tests.optim.test_ground import standing
 
     body = SkeletonBody("smpl")
-    gt = standing(60)
+    gt = standing(frames)
     tr = gt.transl.copy()
     tr[:, 1] -= 0.03
     seq = gt.replace(transl=tr)
-    cues = exact_cues(body, seq).replace(kp2d=exact_cues(body, gt).kp2d)
+    return body, gt, seq, exact_cues(body, seq).replace(kp2d=exact_cues(body, gt).kp2d)
+
+
+def test_the_ground_follows_the_solved_feet_not_the_init():
+    """The init stands 3 cm too low everywhere; the keypoints are the truth's. The init's plane pulls the solved
+    feet down against the keypoints; the refitted plane is the truth's floor and the feet stay on it."""
+    body, gt, seq, cues = _standing_3cm_low(60)
     floor = float(pose_sequence(body, gt).feet[..., 1].min())
     kw = dict(postproc=False, guard=False)
     fixed = refine(seq, body, cues, _config(FIXED, **kw))
@@ -75,14 +81,8 @@ def test_pass1_cap_and_the_refit_gate_in_the_solve():
     """``pass1_iters`` caps pass 1's LM iterations; the refit's rms is reported and, past ``refit_max_rms``,
     pass 2's ground part is dropped (a limit of 0 m drops it on any fit)."""
     from htd_refine.optim.contact_trials import with_trials
-    from tests.optim.test_ground import standing
 
-    body = SkeletonBody("smpl")
-    gt = standing(40)
-    tr = gt.transl.copy()
-    tr[:, 1] -= 0.03
-    seq = gt.replace(transl=tr)
-    cues = exact_cues(body, seq).replace(kp2d=exact_cues(body, gt).kp2d)
+    body, _, seq, cues = _standing_3cm_low(40)
     kw = dict(postproc=False, guard=False)
     capped = refine(seq, body, cues, _config(replace(ON, pass1_iters=1), **kw)).solver["contact_refit"]
     assert capped["pass1_iters"] <= 1 + SolverConfig().lm.chord_steps, capped
