@@ -395,3 +395,35 @@ def test_stream_honours_each_refine_flag(demo, tmp_path, capsys):
     _refined(capsys, demo / "init.npz", tmp_path / "o.npz", *base, "--no-scale-calibration", "--wo-vel")
     cfg = json.loads((tmp_path / "r.json").read_text())["config"]
     assert cfg["scale_calibration"] is False and cfg["use_vel"] is False and cfg["use_acc"] is True
+
+
+@pytest.mark.parametrize("where", ["before the input", "after the input", "at the end", "with on", "batch"])
+def test_a_bare_contact_energy_takes_no_word_from_the_command_line(demo, tmp_path, capsys, where):
+    """``--contact-energy`` with no value is ``on`` wherever it stands: argparse would give an optional value the
+    next word, so ``refine --contact-energy INPUT -o OUT`` read the input path as the flag's value (exit 2,
+    "invalid choice") in round 8. The report's config holds the term's weights only when it is on."""
+    src, rep = demo / "init.npz", tmp_path / "r.json"
+    out = tmp_path / ("out" if where == "batch" else "o.npz")
+    argv = {"before the input": ["refine", "--contact-energy", src, "-o", out],
+            "after the input": ["refine", src, "--contact-energy", "-o", out],
+            "at the end": ["refine", src, "-o", out, "--contact-energy"],
+            "with on": ["refine", "--contact-energy", "on", src, "-o", out],
+            "batch": ["batch", "--contact-energy", src, "-o", out]}[where]
+    extra = [] if where == "batch" else ["--report", rep]
+    rc, _, se, _ = run([*argv, "--quiet", *extra], capsys)
+    assert rc == 0, se
+    if where == "batch":
+        assert finite_npz(out / "init.npz")["joints_world"].shape[0] == 60
+        return
+    finite_npz(out)
+    assert json.loads(rep.read_text())["config"]["contact_energy"]["weight"] > 0
+
+
+def test_bare_on_off_flags_rewrites_only_a_bare_flag():
+    from htd_refine.cli import bare_on_off_flags
+
+    assert bare_on_off_flags(["refine", "--contact-energy", "a.npz"]) == ["refine", "--contact-energy=on", "a.npz"]
+    assert bare_on_off_flags(["refine", "a.npz", "--contact-energy"]) == ["refine", "a.npz", "--contact-energy=on"]
+    for v in ("on", "off", "OFF"):
+        assert bare_on_off_flags(["refine", "--contact-energy", v, "a"]) == ["refine", "--contact-energy", v, "a"]
+    assert bare_on_off_flags(["refine", "--", "--contact-energy"]) == ["refine", "--", "--contact-energy"]

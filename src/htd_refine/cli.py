@@ -120,6 +120,23 @@ def _import_torch(program: bool) -> None:
         _import_torch_holding_ctrl_c()
 
 
+#: flags that take an optional ``on``/``off`` (``nargs="?"``, ``const="on"``)
+ON_OFF_FLAGS = ("--contact-energy",)
+
+
+def bare_on_off_flags(argv: list) -> list:
+    """``argv`` with each bare on/off flag (:data:`ON_OFF_FLAGS`) not followed by ``on``/``off`` written
+    ``FLAG=on``: argparse gives an optional value the next word whatever it is, so ``refine --contact-energy
+    INPUT`` would read the input path as the flag's value ("invalid choice") and lose the positional."""
+    out = list(argv)
+    for i, w in enumerate(out):
+        if w in ON_OFF_FLAGS and (i + 1 == len(out) or out[i + 1].lower() not in ("on", "off")):
+            out[i] = f"{w}=on"
+        elif w == "--":  # what follows is positional
+            break
+    return out
+
+
 def main(argv=None) -> int:
     """:func:`_main`; run as the program (``argv`` None: ``htd-refine``, ``python -m htd_refine``), a command that
     loaded torch then ends without the interpreter's teardown (≈ 0.4 s of CPU; :mod:`htd_refine.core.fast_exit`)."""
@@ -147,7 +164,7 @@ def _main(argv=None) -> int:
 
             keep_freed_memory()  # freed arrays reused, not unmapped and faulted in again (core/malloc.py)
             _import_torch(program=argv is None)
-        args = parser.parse_args(argv)
+        args = parser.parse_args(bare_on_off_flags(given))
     except KeyboardInterrupt:
         return _interrupted()
     if not args.command:
