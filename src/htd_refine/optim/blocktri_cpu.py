@@ -47,6 +47,10 @@ class CPUBlockTri:
         self.potrf, self.trsm, self.syrk, self.trsv = _funcs(Hb.dtype)
         self.Ls: list = []
         self.Xs: list = []
+        from .blocktri_split import split_factor
+
+        # both ends at once in two threads when the solver may use two (blocktri_split.set_halves); else None
+        self.split = split_factor(Hb, group)
 
     def _diag_block(self, i: int, mu: float) -> np.ndarray:
         """S_i + μI, its lower triangle (what potrf reads), Fortran order."""
@@ -79,7 +83,10 @@ class CPUBlockTri:
     def factor(self, mu: float) -> None:
         """Raises ``np.linalg.LinAlgError`` when a pivot block is not positive definite (in Hb's precision)."""
         with blas_threads(self.threads):  # OpenBLAS's default, one thread per core, costs 10x here
-            self._factor(mu)
+            if self.split is not None:
+                self.split.factor(mu)
+            else:
+                self._factor(mu)
 
     def _factor(self, mu: float) -> None:
         n, g, b = self.n, self.group, self.b
@@ -108,7 +115,7 @@ class CPUBlockTri:
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """x (T, n) of ``(H + μI) x = rhs`` for rhs (T, n) in Hb's dtype, after :meth:`factor`."""
         with blas_threads(self.threads):
-            return self._solve(rhs)
+            return self.split.solve(rhs) if self.split is not None else self._solve(rhs)
 
     def _solve(self, rhs: np.ndarray) -> np.ndarray:
         G, b = self.G, self.b

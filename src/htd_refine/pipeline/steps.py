@@ -91,14 +91,19 @@ def precheck(job: RefineJob) -> None:
 
 
 def apply_runtime(runtime: RuntimeOptions) -> None:
-    """Check the device (a clean error for cudaX, or cuda without CUDA, before any work) and set torch's threads."""
+    """Check the device (a clean error for cudaX, or cuda without CUDA, before any work) and set torch's threads.
+
+    Two or more threads also let the CPU factorisation run from both ends at once (optim/blocktri_split.py:
+    the same solve to float rounding); one keeps the serial factor, bit for bit."""
     import torch
 
     from ..core.device import check_device
+    from ..optim.blocktri_split import set_halves
 
     check_device(runtime.device)
     if runtime.threads and runtime.threads > 0:
         torch.set_num_threads(runtime.threads)
+        set_halves(runtime.threads)
 
 
 def read_sequence(path: PathLike, read: ReadOptions):

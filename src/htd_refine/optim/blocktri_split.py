@@ -1,0 +1,224 @@
+"""The block-tridiagonal Cholesky of :class:`~.blocktri_cpu.CPUBlockTri` from both ends at once, in two threads.
+
+Why (issue 22: 1,000 frames end to end in ≤ 3 s, "say how many threads"): the factorisation and its triangular
+solves are a chain of small BLAS calls, which two BLAS threads only slow down (each 225×225 call synchronises
+them). Split the chain instead: the super-blocks ``0 … m−1`` are eliminated top-down (as the serial factor
+does) while ``G−1 … m+1`` are eliminated bottom-up in a second Python thread, and the two meet at the
+separator block ``m``:
+
+* top: ``L_i L_iᵀ = S_i + μI − X_{i−1}ᵀ X_{i−1}``, ``X_i = L_i⁻¹ U_i`` for ``i < m``;
+* bottom, in reversed frame order (frame ``t`` becomes ``3G−1−t``, so super-block ``k`` is block ``G−1−k`` with
+  its frames reversed and the coupling keeps its block lower-triangular zero structure): the same recursion for
+  ``k < G−1−m``;
+* separator: ``L_m L_mᵀ = S_m + μI − X_{m−1}ᵀX_{m−1} − P X'ᵀX' P`` (P reverses a super-block's frames);
+* solve: forward substitution down the top and up the bottom at once, the separator, then back substitution
+  out of it both ways at once.
+
+The routines are SciPy's OpenBLAS through ctypes (:mod:`htd_refine.core.openblas`), which releases the GIL
+(SciPy's f2py wrappers hold it), and NumPy's matrix-vector products (which release it too). It solves the same
+matrix as the serial factor, rounded in another order: float noise (``tests/optim/test_blocktri_split.py``
+compares it with the serial solve and a float64 dense solve).
+
+Used only when the solver is allowed two threads (:func:`set_halves`, set by the pipeline from ``--threads``);
+one thread keeps the serial factor, bit for bit.
+"""
+from __future__ import annotations
+
+import threading
+from typing import Callable, Optional
+
+import numpy as np
+
+#: below this many super-blocks (3 frames each) a second thread costs more than it saves
+MIN_BLOCKS = 8
+
+_halves = 1
+
+
+def set_halves(n: int) -> int:
+    """Let the CPU factorisation run in ``n`` (1 or 2) threads, process-wide like torch's thread count;
+    returns the previous value."""
+    global _halves
+    prev, _halves = _halves, 2 if int(n) >= 2 else 1
+    return prev
+
+
+def halves() -> int:
+    return _halves
+
+
+def _in_two(top: Callable[[], object], bottom: Callable[[], object]) -> tuple:
+    """``(top(), bottom())`` with ``bottom`` in a second thread (joined before returning, errors re-raised).
+
+    A fresh thread per call, not a pool: a live thread would keep the CLI from its fast exit
+    (``core/fast_exit.py``), and starting one costs ~0.1 ms against the ~0.1 s it runs."""
+    out: dict = {}
+
+    def run():
+        try:
+            out["v"] = bottom()
+        except BaseException as e:  # noqa: BLE001 - re-raised in the caller's thread
+            out["e"] = e
+
+    th = threading.Thread(target=run, name="htd-blocktri-bottom", daemon=True)
+    th.start()
+    try:
+        a = top()
+    finally:
+        th.join()
+    if "e" in out:
+        raise out["e"]
+    return a, out["v"]
+
+
+class SplitBlockTri:
+    """Factor and solve ``(H + μI) x = rhs`` for a block band ``Hb (T,4,n,n)`` (see the module docstring).
+
+    ``R``: the :class:`~htd_refine.core.openblas.Routines` of Hb's dtype. Hb is read in place, so it must not
+    change while this object is used."""
+
+    def __init__(self, Hb: np.ndarray, R, group: int = 3):
+        self.H, self.R, self.g = Hb, R, group
+        self.T, self.n = Hb.shape[0], Hb.shape[2]
+        self.G, self.b = -(-self.T // group), group * self.n
+        if self.G < 3:
+            raise ValueError("the split factorisation needs at least 3 super-blocks")
+        self.dtype = Hb.dtype
+        self.m = self.G // 2  # the separator block
+        self.perm = np.concatenate([np.arange(q * self.n, (q + 1) * self.n) for q in reversed(range(group))])
+
+    # ---- blocks of the matrix, in either frame order -------------------------------------------------
+    def _frames(self, k: int, reverse: bool) -> list:
+        j = self.G - 1 - k if reverse else k
+        fr = [j * self.g + q for q in range(self.g)]
+        return fr[::-1] if reverse else fr
+
+    def _fill(self, out: np.ndarray, rows: list, cols: list, lower: bool) -> None:
+        """out[a, b] (n×n frame blocks) = A_{rows[a], cols[b]}; with ``lower`` only a ≥ b (what potrf reads).
+
+        ``A_{r,c} = H[c, r−c]ᵀ`` for r ≥ c and ``H[r, c−r]`` for r < c, zero beyond 3 frames, so the diagonal
+        frame blocks read the same triangle of ``H[t, 0]`` as the serial factor; padding frames are
+        identity rows."""
+        n, H, T = self.n, self.H, self.T
+        for a, r in enumerate(rows):
+            for b_, c in enumerate(cols):
+                if lower and b_ > a:
+                    continue
+                blk = out[a * n:(a + 1) * n, b_ * n:(b_ + 1) * n]
+                if r >= T or c >= T:
+                    if r == c:
+                        blk[...] = np.eye(n, dtype=self.dtype)
+                    continue
+                d = c - r
+                if 0 <= d <= 3:
+                    blk[...] = H[r, d] if d else H[r, 0].T
+                elif -3 <= d < 0:
+                    blk[...] = H[c, -d].T
+
+    def _diag(self, k: int, reverse: bool, mu: float) -> np.ndarray:
+        S = np.zeros((self.b, self.b), self.dtype, order="F")
+        fr = self._frames(k, reverse)
+        self._fill(S, fr, fr, lower=True)
+        S.flat[::self.b + 1] += self.dtype.type(mu)
+        return S
+
+    def _coupling(self, k: int, reverse: bool) -> np.ndarray:
+        U = np.zeros((self.b, self.b), self.dtype, order="F")
+        self._fill(U, self._frames(k, reverse), self._frames(k + 1, reverse), lower=False)
+        return U
+
+    # ---- factorisation -------------------------------------------------------------------------------
+    def _minus_xtx(self, S: np.ndarray, X: np.ndarray) -> None:
+        """S −= XᵀX (lower triangle) on X's zero structure: row block p is nonzero in column blocks ≤ p."""
+        n, g = self.n, self.g
+        self.R.syrk_lower_t(-1.0, X, (g - 1) * n, n, self.b, S)
+        for p in range(g - 1):
+            self.R.syrk_lower_t(-1.0, X, p * n, n, (p + 1) * n, S)
+
+    def _half(self, count: int, reverse: bool, mu: float) -> tuple[list, list]:
+        """Eliminate ``count`` super-blocks in one frame order: their L blocks and couplings X (the last one
+        into the separator)."""
+        n, g, R = self.n, self.g, self.R
+        Ls, Xs, X = [], [], None
+        for k in range(count):
+            S = self._diag(k, reverse, mu)
+            if X is not None:
+                self._minus_xtx(S, X)
+            info = R.potrf_lower(S, self.b)
+            if info != 0:
+                j = self.G - 1 - k if reverse else k
+                raise np.linalg.LinAlgError(f"block {j}: not positive definite (info {info})")
+            Ls.append(S)
+            X = self._coupling(k, reverse)
+            for q in range(g):  # column block q of the coupling has its rows from block q down
+                R.trsm_lower(S, q * n, X, q * n, q * n, self.b - q * n, n)
+            Xs.append(X)
+        return Ls, Xs
+
+    def factor(self, mu: float) -> None:
+        """Raises ``np.linalg.LinAlgError`` when a pivot block is not positive definite."""
+        m, G = self.m, self.G
+        (self.Lt, self.Xt), (self.Lb, self.Xb) = _in_two(lambda: self._half(m, False, mu),
+                                                         lambda: self._half(G - 1 - m, True, mu))
+        S = self._diag(m, False, mu)
+        self._minus_xtx(S, self.Xt[-1])
+        Xb = self.Xb[-1]
+        S -= (Xb.T @ Xb)[np.ix_(self.perm, self.perm)]  # the bottom's Schur update, back in frame order
+        info = self.R.potrf_lower(S, self.b)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"block {m}: not positive definite (info {info})")
+        self.Lm = S
+
+    # ---- solve ---------------------------------------------------------------------------------------
+    def _forward(self, r: np.ndarray, Ls: list, Xs: list, reverse: bool) -> list:
+        y, prev = [], None
+        for k, L in enumerate(Ls):
+            j = self.G - 1 - k if reverse else k
+            v = r[j][self.perm] if reverse else r[j].copy()
+            if prev is not None:
+                v -= Xs[k - 1].T @ prev
+            self.R.trsv_lower(L, v)
+            y.append(v)
+            prev = v
+        return y
+
+    def _backward(self, y: list, Ls: list, Xs: list, x_sep: np.ndarray) -> list:
+        xs: list = [None] * len(Ls)
+        nxt = x_sep
+        for k in reversed(range(len(Ls))):
+            v = y[k] - Xs[k] @ nxt
+            self.R.trsv_lower(Ls[k], v, trans=True)
+            xs[k] = nxt = v
+        return xs
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """x (T, n) for rhs (T, n) in Hb's dtype, after :meth:`factor`."""
+        G, m, b = self.G, self.m, self.b
+        r = np.zeros((G * self.g, self.n), self.dtype)
+        r[:self.T] = rhs
+        r = r.reshape(G, b)
+        yt, yb = _in_two(lambda: self._forward(r, self.Lt, self.Xt, False),
+                         lambda: self._forward(r, self.Lb, self.Xb, True))
+        v = r[m] - self.Xt[-1].T @ yt[-1]
+        v -= (self.Xb[-1].T @ yb[-1])[self.perm]
+        self.R.trsv_lower(self.Lm, v)
+        self.R.trsv_lower(self.Lm, v, trans=True)
+        xt, xb = _in_two(lambda: self._backward(yt, self.Lt, self.Xt, v),
+                         lambda: self._backward(yb, self.Lb, self.Xb, np.ascontiguousarray(v[self.perm])))
+        x = np.empty((G, b), self.dtype)
+        x[:m] = xt
+        x[m] = v
+        for k, xk in enumerate(xb):
+            x[G - 1 - k] = xk[self.perm]
+        return x.reshape(-1, self.n)[:self.T]
+
+
+def split_factor(Hb: np.ndarray, group: int = 3) -> Optional[SplitBlockTri]:
+    """A :class:`SplitBlockTri` for Hb when two halves are allowed (:func:`set_halves`), Hb is long enough
+    and SciPy's OpenBLAS is reachable through ctypes; None otherwise (the caller keeps the serial factor)."""
+    if _halves < 2 or -(-Hb.shape[0] // group) < MIN_BLOCKS:
+        return None
+    from ..core.openblas import routines
+
+    R = routines(Hb.dtype)
+    return SplitBlockTri(Hb, R, group) if R is not None else None

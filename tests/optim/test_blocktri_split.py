@@ -1,0 +1,87 @@
+"""The two-thread block-tridiagonal factor (optim/blocktri_split.py): the same system as the serial one."""
+import numpy as np
+import pytest
+import torch
+
+from htd_refine.optim import blocktri_split
+from htd_refine.optim.blocktri_cpu import CPUBlockTri
+
+from .test_banded import dense, random_band
+
+F64 = torch.float64
+
+
+@pytest.fixture
+def two_halves():
+    prev = blocktri_split.set_halves(2)
+    yield
+    blocktri_split.set_halves(prev)
+
+
+def _routines(dtype):
+    from htd_refine.core.openblas import routines
+
+    R = routines(dtype)
+    if R is None:
+        pytest.skip("SciPy's OpenBLAS is not reachable through ctypes here")
+    return R
+
+
+@pytest.mark.parametrize("T", [24, 25, 26, 40, 61])  # 25, 26: padding frames in the bottom half's first block
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_split_solve_equals_serial_and_dense_solve(T, dtype, two_halves):
+    """A random SPD band (JᵀJ over 4-frame windows): the split solve meets the serial and the dense float64
+    solves to rounding, for two damping values on one factor object."""
+    _routines(dtype)
+    Hb64 = random_band(T, n=4, seed=T)
+    Hb = Hb64.numpy().astype(dtype)
+    n = Hb.shape[-1]
+    rhs = np.random.default_rng(T).standard_normal((T, n)).astype(dtype)
+    split = CPUBlockTri(Hb)
+    assert split.split is not None and split.split.m == split.G // 2
+    blocktri_split.set_halves(1)
+    serial = CPUBlockTri(Hb)
+    assert serial.split is None
+    tol = 1e-11 if dtype == np.float64 else 3e-5
+    for mu in (0.3, 2.0):
+        want = torch.linalg.solve(dense(Hb64) + mu * torch.eye(T * n, dtype=F64),
+                                  torch.from_numpy(rhs.astype(np.float64)).reshape(-1)).reshape(T, n).numpy()
+        serial.factor(mu)
+        split.factor(mu)
+        a, b = serial.solve(rhs), split.solve(rhs)
+        assert b.dtype == dtype and b.shape == (T, n)
+        scale = np.abs(want).max()
+        assert np.abs(b - want).max() / scale < tol
+        assert np.abs(b - a).max() / scale < tol
+
+
+def test_split_not_positive_definite_raises_and_a_larger_damping_factors(two_halves):
+    _routines(np.float64)
+    for bad in (2, 13, 27):  # a pivot in the top half, at the separator, in the bottom half
+        Hb = random_band(30, n=3).numpy()
+        Hb[bad, 0] -= 1e3 * np.eye(3)
+        f = CPUBlockTri(Hb)
+        assert f.split is not None
+        with pytest.raises(np.linalg.LinAlgError):
+            f.factor(0.0)
+        f.factor(1e4)
+        assert np.isfinite(f.solve(np.ones((30, 3)))).all()
+
+
+def test_split_only_when_allowed_and_long_enough(two_halves):
+    """One thread (the default) or a short band: the serial factor, bit for bit what it was."""
+    _routines(np.float64)
+    short = random_band(3 * blocktri_split.MIN_BLOCKS - 3, n=3).numpy()
+    assert CPUBlockTri(short).split is None
+    assert CPUBlockTri(random_band(3 * blocktri_split.MIN_BLOCKS, n=3).numpy()).split is not None
+    assert blocktri_split.set_halves(1) == 2 and blocktri_split.halves() == 1
+    assert CPUBlockTri(random_band(40, n=3).numpy()).split is None
+
+
+def test_split_error_in_the_second_thread_reaches_the_caller():
+    def boom():
+        raise ValueError("bottom")
+
+    with pytest.raises(ValueError, match="bottom"):
+        blocktri_split._in_two(lambda: 1, boom)
+    assert blocktri_split._in_two(lambda: 1, lambda: 2) == (1, 2)
