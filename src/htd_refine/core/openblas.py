@@ -70,7 +70,8 @@ class Routines:
         self._syrk(ctypes.byref(_C["L"]), ctypes.byref(_C["T"]), ctypes.byref(ctypes.c_int(ncols)),
                    ctypes.byref(ctypes.c_int(k)), ctypes.byref(self.scalar(alpha)),
                    ctypes.c_void_p(self._at(A, ar, 0)), ctypes.byref(ctypes.c_int(A.shape[0])),
-                   ctypes.byref(self.scalar(1.0)), ctypes.c_void_p(C.ctypes.data), ctypes.byref(ctypes.c_int(C.shape[0])))
+                   ctypes.byref(self.scalar(1.0)), ctypes.c_void_p(C.ctypes.data),
+                   ctypes.byref(ctypes.c_int(C.shape[0])))
 
     def trsv_lower(self, L: np.ndarray, x: np.ndarray, trans: bool = False) -> None:
         """``x ← L⁻¹ x`` (or ``L⁻ᵀ x``) in place, L (m, m) lower-triangular Fortran-ordered, x contiguous (m,)."""
