@@ -83,5 +83,5 @@ def test_split_error_in_the_second_thread_reaches_the_caller():
         raise ValueError("bottom")
 
     with pytest.raises(ValueError, match="bottom"):
-        blocktri_split._in_two(lambda: 1, boom)
-    assert blocktri_split._in_two(lambda: 1, lambda: 2) == (1, 2)
+        blocktri_split.in_two(lambda: 1, boom)
+    assert blocktri_split.in_two(lambda: 1, lambda: 2) == (1, 2)

@@ -47,7 +47,7 @@ def halves() -> int:
     return _halves
 
 
-def _in_two(top: Callable[[], object], bottom: Callable[[], object]) -> tuple:
+def in_two(top: Callable[[], object], bottom: Callable[[], object]) -> tuple:
     """``(top(), bottom())`` with ``bottom`` in a second thread (joined before returning, errors re-raised).
 
     A fresh thread per call, not a pool: a live thread would keep the CLI from its fast exit
@@ -158,7 +158,7 @@ class SplitBlockTri:
     def factor(self, mu: float) -> None:
         """Raises ``np.linalg.LinAlgError`` when a pivot block is not positive definite."""
         m, G = self.m, self.G
-        (self.Lt, self.Xt), (self.Lb, self.Xb) = _in_two(lambda: self._half(m, False, mu),
+        (self.Lt, self.Xt), (self.Lb, self.Xb) = in_two(lambda: self._half(m, False, mu),
                                                          lambda: self._half(G - 1 - m, True, mu))
         S = self._diag(m, False, mu)
         self._minus_xtx(S, self.Xt[-1])
@@ -197,13 +197,13 @@ class SplitBlockTri:
         r = np.zeros((G * self.g, self.n), self.dtype)
         r[:self.T] = rhs
         r = r.reshape(G, b)
-        yt, yb = _in_two(lambda: self._forward(r, self.Lt, self.Xt, False),
+        yt, yb = in_two(lambda: self._forward(r, self.Lt, self.Xt, False),
                          lambda: self._forward(r, self.Lb, self.Xb, True))
         v = r[m] - self.Xt[-1].T @ yt[-1]
         v -= (self.Xb[-1].T @ yb[-1])[self.perm]
         self.R.trsv_lower(self.Lm, v)
         self.R.trsv_lower(self.Lm, v, trans=True)
-        xt, xb = _in_two(lambda: self._backward(yt, self.Lt, self.Xt, v),
+        xt, xb = in_two(lambda: self._backward(yt, self.Lt, self.Xt, v),
                          lambda: self._backward(yb, self.Lb, self.Xb, np.ascontiguousarray(v[self.perm])))
         x = np.empty((G, b), self.dtype)
         x[:m] = xt

@@ -18,6 +18,7 @@ import torch
 
 from .band_sparse import groups_for
 from .banded import add_jt, diag_products, scalar_band_products, stencil, zeros_buffer
+from .gn_halves import assemble
 from .jacobian import point_jacobians, point_support
 from .solver_lm import CHUNK_FRAMES
 
@@ -76,8 +77,8 @@ class IKProblem:
         Hb = zeros_buffer(self, "_Hb", (T, 4, n, n), mdt, x.device)
         E = x.new_zeros(())
         sup = point_support(self.body, D, jacobian, x.device)  # A's zero structure (None: dense products)
-        for s in range(0, T, chunk):
-            e = min(T, s + chunk)
+
+        def add(s, e, E, g, Hb):
             f = min(T, e + 3)
             F = f - s
             P, A = point_jacobians(self.body, x[s:f], D, self.betas, jacobian)
@@ -108,6 +109,9 @@ class IKProblem:
             E = E + (wc * rc * rc).sum()
             add_jt(g, s, Bc, wc * rc)
             diag_products(Hb, s, Bc, wc, groups=groups_for(sup, ci, 3, n))
+            return E
+
+        E = assemble(T, chunk, add, E, g, Hb)  # in turn, or two halves in two threads (gn_halves)
         wp = self.w_param / T
         dx = x - self.x_init
         E = E + wp * (dx * dx).sum()

@@ -50,6 +50,7 @@ from .banded import (
     zeros_buffer,
 )
 from .energy import REF_FOCAL_PX, CueTensors, EnergyWeights, total_energy
+from .gn_halves import assemble
 from .jacobian import point_jacobians, point_support
 from .lm_memo import EnergyMemo
 
@@ -204,8 +205,8 @@ def gn_system(prob: Problem, x: torch.Tensor, chunk: int = CHUNK_FRAMES, jacobia
     use_j = bool(w.jerk)
     nb = prob.n_body
     sup = point_support(prob.body, prob.D, jacobian, x.device)  # A's zero structure (None: dense products)
-    for s in range(0, T, chunk):
-        e = min(T, s + chunk)
+
+    def add(s, e, E, g, Hb):
         f = min(T, e + 3)  # residuals starting in [s, e) reach up to frame e+2
         P, A = point_jacobians(prob.body, x[s:f, :nb], prob.D, prob.betas, jacobian)
         if n > nb:  # camera columns: no world point depends on them
@@ -222,6 +223,9 @@ def gn_system(prob: Problem, x: torch.Tensor, chunk: int = CHUNK_FRAMES, jacobia
             from .energy_contact import add_contact_system
 
             E = add_contact_system(prob.contact, x, E, g, Hb, s, e, P, A, prob.fps)
+        return E
+
+    E = assemble(T, chunk, add, E, g, Hb)  # the chunks in turn, or two halves in two threads (gn_halves)
     return _priors(prob, x, E, g, Hb)
 
 
