@@ -16,7 +16,10 @@ library's lazy imports, the PVA-Net checkpoint's load and torch's first calls ar
 for reuse, as ``htd-refine`` sets it (:mod:`htd_refine.core.malloc`); the figures are process time (user +
 system), so the page faults it saves show. The garbage collector's passes (young / middle / full) and their CPU are
 printed for ``import torch`` and for the run shown; ``--freeze-gc`` imports torch as the command line does
-(:mod:`htd_refine.core.startup_gc`: the collector off, then what is alive frozen).
+(:mod:`htd_refine.core.startup_gc`: the collector off, then what is alive frozen). ``--threads 2``: torch's
+threads and the solver's two halves (``optim/blocktri_split.py``, ``gn_halves.py``) as ``--threads 2`` sets them;
+the process CPU then counts both threads, so each stage's **wall** time is printed beside it (the gain of the
+second core, which other jobs on the machine distort).
 """
 from __future__ import annotations
 
@@ -71,11 +74,12 @@ def _wrap(acc, cnt, module: str, qual: str):
 
     @functools.wraps(f)
     def timed(*a, **k):
-        t = time.process_time()
+        t, w = time.process_time(), time.perf_counter()
         try:
             return f(*a, **k)
         finally:
             acc[qual, module] += time.process_time() - t
+            acc["wall", qual, module] += time.perf_counter() - w
             cnt[qual, module] += 1
 
     setattr(owner, name, timed)
@@ -117,8 +121,10 @@ def main(argv=None) -> int:
                     help="keep freed heap memory as the command line does (core/malloc.py; off: glibc's default)")
     ap.add_argument("--freeze-gc", action="store_true",
                     help="import torch with the collector off, then freeze, as the CLI does (core/startup_gc.py)")
+    ap.add_argument("--threads", type=int, default=1, help="torch's threads and the solver's halves (1 or 2)")
     a = ap.parse_args(argv)
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ.setdefault("OMP_NUM_THREADS", str(a.threads))
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as the CLI sets it (cli._passive_openmp)
     if a.keep_freed:
         from htd_refine.core.malloc import keep_freed_memory
 
@@ -132,13 +138,17 @@ def main(argv=None) -> int:
     with imports_without_gc() if a.freeze_gc else contextlib.nullcontext():
         import torch
     t_torch, gc_torch = time.process_time() - t0, clock.line()
-    torch.set_num_threads(1)
+    torch.set_num_threads(a.threads)
     t1 = time.process_time()
     import htd_refine.commands.refine  # noqa: F401  (what the CLI imports for refine)
     from htd_refine.pipeline import RefineJob, refine_file
 
     t_lib = time.process_time() - t1
     from long_refine import write_inputs
+
+    from htd_refine.optim.blocktri_split import set_halves
+
+    set_halves(a.threads)  # as pipeline.steps.apply_runtime does for --threads
 
     acc, cnt = collections.defaultdict(float), collections.Counter()
     for module, qual, _ in STAGES:
@@ -150,26 +160,28 @@ def main(argv=None) -> int:
             acc.clear()
             cnt.clear()
             clock.reset()
-            t = time.process_time()
+            t, w = time.process_time(), time.perf_counter()
             refine_file(RefineJob(input=src, output=Path(tmp) / "out.npz"))
             total = time.process_time() - t
+            acc["wall"] = time.perf_counter() - w
             if first is None:
                 first = (total, dict(acc), dict(cnt), clock.line())
             if best is None or total < best[0]:
                 best = (total, dict(acc), dict(cnt), clock.line())
     total, acc_b, cnt_b, gc_run = best
     show_first = a.first and a.repeats > 1
-    print(f"refine_file, {a.frames:,} frames, default options, 1 thread; {os.cpu_count()}-core CPU, torch "
+    print(f"refine_file, {a.frames:,} frames, default options, {a.threads} thread(s); {os.cpu_count()}-core CPU, torch "
           f"{torch.__version__}; load {os.getloadavg()[0]:.2f}")
     print(f"{'import torch':48s} {t_torch:7.3f} s CPU   ({gc_torch}{', frozen after' if a.freeze_gc else ''})")
     print(f"{'the rest of the imports (refine command)':48s} {t_lib:7.3f} s")
     first_total = f"   first run {first[0]:7.3f} s" if show_first else ""
-    print(f"{'refine_file (read .. write)':48s} {total:7.3f} s" + first_total + f"   ({gc_run})")
+    print(f"{'refine_file (read .. write)':48s} {total:7.3f} s" + first_total + f"   ({gc_run}; "
+          f"{acc_b['wall']:.3f} s wall)")
     for module, qual, label in STAGES:
         k = (qual, module)
         if cnt_b.get(k):
             extra = f"   first run {first[1].get(k, 0.0):7.3f} s" if show_first else ""
-            print(f"{label:48s} {acc_b[k]:7.3f} s  ({cnt_b[k]} calls){extra}")
+            print(f"{label:48s} {acc_b[k]:7.3f} s  ({cnt_b[k]} calls; {acc_b[('wall', *k)]:.3f} s wall){extra}")
     return 0
 
 
