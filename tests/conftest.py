@@ -7,10 +7,13 @@ import torch
 def one_torch_thread():
     # The tests' tensors are small: on a 2-core machine that is busy, one thread is much
     # faster than two (measured up to 10x), and results do not depend on thread count.
-    n = torch.get_num_threads()
+    from htd_refine.optim import blocktri_split
+
+    n, halves = torch.get_num_threads(), blocktri_split.halves()
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(n)
+    blocktri_split.set_halves(halves)  # `--threads 2` in a test lets the solver split in two (process-wide)
 
 
 @pytest.hookimpl(hookwrapper=True)
