@@ -18,8 +18,9 @@ system), so the page faults it saves show. The garbage collector's passes (young
 printed for ``import torch`` and for the run shown; ``--freeze-gc`` imports torch as the command line does
 (:mod:`htd_refine.core.startup_gc`: the collector off, then what is alive frozen). ``--threads 2``: torch's
 threads and the solver's two halves (``optim/blocktri_split.py``, ``gn_halves.py``) as ``--threads 2`` sets them;
-the process CPU then counts both threads, so each stage's **wall** time is printed beside it (the gain of the
-second core, which other jobs on the machine distort).
+each stage's CPU is then the CPU of the threads that ran it (``time.thread_time`` per call, summed; the part in
+the second thread printed), and its **wall** time is printed beside it (the gain of the second core, which other
+jobs on the machine distort).
 """
 from __future__ import annotations
 
@@ -30,6 +31,7 @@ import importlib
 import os
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -65,7 +67,7 @@ STAGES = [
 ]
 
 
-def _wrap(acc, cnt, module: str, qual: str):
+def _wrap(acc, cnt, module: str, qual: str, clock=time.process_time):
     owner = importlib.import_module(module)
     *path, name = qual.split(".")
     for p in path:
@@ -74,12 +76,14 @@ def _wrap(acc, cnt, module: str, qual: str):
 
     @functools.wraps(f)
     def timed(*a, **k):
-        t, w = time.process_time(), time.perf_counter()
+        t, w = clock(), time.perf_counter()
         try:
             return f(*a, **k)
         finally:
-            acc[qual, module] += time.process_time() - t
+            acc[qual, module] += clock() - t
             acc["wall", qual, module] += time.perf_counter() - w
+            if threading.current_thread() is not threading.main_thread():
+                acc["second", qual, module] += clock() - t
             cnt[qual, module] += 1
 
     setattr(owner, name, timed)
@@ -151,8 +155,10 @@ def main(argv=None) -> int:
     set_halves(a.threads)  # as pipeline.steps.apply_runtime does for --threads
 
     acc, cnt = collections.defaultdict(float), collections.Counter()
+    # two threads: each call's own thread's CPU (process CPU would count the other thread's too)
+    cpu = time.process_time if a.threads == 1 else time.thread_time
     for module, qual, _ in STAGES:
-        _wrap(acc, cnt, module, qual)
+        _wrap(acc, cnt, module, qual, cpu)
     best = first = None
     with tempfile.TemporaryDirectory() as tmp:
         src, _ = write_inputs(a.frames, Path(tmp))
@@ -181,7 +187,9 @@ def main(argv=None) -> int:
         k = (qual, module)
         if cnt_b.get(k):
             extra = f"   first run {first[1].get(k, 0.0):7.3f} s" if show_first else ""
-            print(f"{label:48s} {acc_b[k]:7.3f} s  ({cnt_b[k]} calls; {acc_b[('wall', *k)]:.3f} s wall){extra}")
+            second = acc_b.get(("second", *k))
+            second = f"; {second:.3f} s of it in the second thread" if second else ""
+            print(f"{label:48s} {acc_b[k]:7.3f} s  ({cnt_b[k]} calls; {acc_b[('wall', *k)]:.3f} s wall{second}){extra}")
     return 0
 
 
