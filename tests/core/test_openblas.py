@@ -50,6 +50,12 @@ def test_in_place_routines_equal_the_f2py_wrappers(dtype):
         assert np.array_equal(got, want)
     with pytest.raises(ValueError):
         R.trsv_lower(mine, x[:5])
+    A = np.asfortranarray(B[:, :7])  # 12 x 7
+    for trans, (xs, ys) in ((False, (7, 12)), (True, (12, 7))):
+        v, y = x[:xs].copy(), np.arange(ys, dtype=dtype)
+        want = (-2.0 * ((A.T if trans else A).astype(np.float64) @ v) + 0.5 * y).astype(dtype)
+        R.gemv(-2.0, A, v, 0.5, y, trans=trans)
+        assert np.allclose(y, want, rtol=1e-5 if dtype == np.float32 else 1e-12, atol=1e-5)
 
 
 def test_calls_release_the_gil():

@@ -1,4 +1,4 @@
-"""SciPy's OpenBLAS ``?potrf`` / ``?trsm`` / ``?syrk`` / ``?trsv`` called in place on sub-matrices, through ctypes.
+"""SciPy's OpenBLAS ``?potrf`` / ``?trsm`` / ``?syrk`` / ``?trsv`` / ``?gemv`` in place on sub-matrices, via ctypes.
 
 Why: the two-thread factorisation (``optim/blocktri_split.py``, issue 22: the second core) eliminates the
 block-tridiagonal band from both ends at once, one half per Python thread. SciPy's f2py wrappers
@@ -21,67 +21,126 @@ from typing import Optional
 import numpy as np
 
 _C = {c: ctypes.c_char(c.encode()) for c in "LUNT"}
+_CH = {c: ctypes.byref(v) for c, v in _C.items()}
+_V = ctypes.c_void_p
+
+
+class _Args:
+    """Cached ``byref`` integers and scalars: BLAS reads them, never writes them, and building them per call
+    cost more than a 225-row ``trsv`` (each ctypes object ~2 µs, an array's address ~5 µs here)."""
+
+    def __init__(self, scalar):
+        self.scalar, self.ints, self.scalars = scalar, {}, {}
+
+    def i(self, n: int):
+        r = self.ints.get(n)
+        if r is None:
+            c = ctypes.c_int(n)
+            r = self.ints[n] = (c, ctypes.byref(c))
+        return r[1]
+
+    def s(self, v: float):
+        r = self.scalars.get(v)
+        if r is None:
+            c = self.scalar(v)
+            r = self.scalars[v] = (c, ctypes.byref(c))
+        return r[1]
 
 
 class Routines:
-    """``potrf``, ``trsm``, ``syrk`` for one precision ('s' float32, 'd' float64), on Fortran-ordered arrays."""
+    """``potrf``, ``trsm``, ``syrk``, ``trsv``, ``gemv`` for one precision ('s' float32, 'd' float64).
+
+    The array methods check their Fortran-ordered operands; the ``*_at`` methods take element addresses
+    (``addr``) and leading dimensions, for a caller that computed them once (``optim/blocktri_split.py``)."""
 
     def __init__(self, lib, prefix: str, p: str, dtype):
         self.dtype = np.dtype(dtype)
+        self.itemsize = self.dtype.itemsize
         self.scalar = ctypes.c_float if p == "s" else ctypes.c_double
+        self.a = _Args(self.scalar)
         self._potrf = getattr(lib, f"{prefix}{p}potrf_")
         self._trsm = getattr(lib, f"{prefix}{p}trsm_")
         self._syrk = getattr(lib, f"{prefix}{p}syrk_")
         self._trsv = getattr(lib, f"{prefix}{p}trsv_")
-        for f in (self._potrf, self._trsm, self._syrk, self._trsv):
+        self._gemv = getattr(lib, f"{prefix}{p}gemv_")
+        for f in (self._potrf, self._trsm, self._syrk, self._trsv, self._gemv):
             f.restype = None
+
+    @staticmethod
+    def addr(a: np.ndarray) -> int:
+        return a.ctypes.data
 
     def _at(self, a: np.ndarray, r: int, c: int) -> int:
         """Address of element (r, c) of the Fortran-ordered 2-D array a."""
-        return a.ctypes.data + (c * a.shape[0] + r) * self.dtype.itemsize
+        return a.ctypes.data + (c * a.shape[0] + r) * self.itemsize
 
     @staticmethod
     def _check(a: np.ndarray, dtype) -> None:
         if a.dtype != dtype or a.ndim != 2 or not a.flags.f_contiguous:
             raise ValueError("expected a Fortran-ordered 2-D array of the routines' dtype")
 
+    # ---- by address --------------------------------------------------------------------------------
+    def potrf_at(self, n: int, a: int, lda: int) -> int:
+        info = ctypes.c_int(0)
+        self._potrf(_CH["L"], self.a.i(n), _V(a), self.a.i(lda), ctypes.byref(info))
+        return info.value
+
+    def trsm_at(self, m: int, ncols: int, L: int, ldl: int, B: int, ldb: int) -> None:
+        """``B (m×ncols) ← L⁻¹ B``, L lower-triangular non-unit."""
+        self._trsm(_CH["L"], _CH["L"], _CH["N"], _CH["N"], self.a.i(m), self.a.i(ncols), self.a.s(1.0), _V(L),
+                   self.a.i(ldl), _V(B), self.a.i(ldb))
+
+    def syrk_at(self, alpha: float, ncols: int, k: int, A: int, lda: int, C: int, ldc: int) -> None:
+        """``C (ncols²) ← C + alpha · AᵀA`` (lower triangle), A k×ncols."""
+        self._syrk(_CH["L"], _CH["T"], self.a.i(ncols), self.a.i(k), self.a.s(alpha), _V(A), self.a.i(lda),
+                   self.a.s(1.0), _V(C), self.a.i(ldc))
+
+    def trsv_at(self, n: int, L: int, x: int, trans: bool = False) -> None:
+        """``x ← L⁻¹ x`` (``L⁻ᵀ x``), L n×n lower-triangular with leading dimension n, x contiguous."""
+        self._trsv(_CH["L"], _CH["T" if trans else "N"], _CH["N"], self.a.i(n), _V(L), self.a.i(n), _V(x),
+                   self.a.i(1))
+
+    def gemv_at(self, m: int, n: int, alpha: float, A: int, x: int, beta: float, y: int, trans: bool = False):
+        """``y ← alpha·A x + beta·y`` (``Aᵀ x`` with ``trans``), A m×n with leading dimension m."""
+        self._gemv(_CH["T" if trans else "N"], self.a.i(m), self.a.i(n), self.a.s(alpha), _V(A), self.a.i(m),
+                   _V(x), self.a.i(1), self.a.s(beta), _V(y), self.a.i(1))
+
+    # ---- on arrays (checked) -----------------------------------------------------------------------
     def potrf_lower(self, a: np.ndarray, n: int) -> int:
         """Cholesky of the leading n×n block of a in place (lower triangle); LAPACK's info (0: done)."""
         self._check(a, self.dtype)
-        info = ctypes.c_int(0)
-        self._potrf(ctypes.byref(_C["L"]), ctypes.byref(ctypes.c_int(n)), ctypes.c_void_p(a.ctypes.data),
-                    ctypes.byref(ctypes.c_int(a.shape[0])), ctypes.byref(info))
-        return info.value
+        return self.potrf_at(n, a.ctypes.data, a.shape[0])
 
     def trsm_lower(self, L: np.ndarray, r0: int, B: np.ndarray, br: int, bc: int, m: int, ncols: int) -> None:
         """``B[br:br+m, bc:bc+ncols] ← L[r0:r0+m, r0:r0+m]⁻¹ B[...]`` in place (L lower-triangular, non-unit)."""
         self._check(L, self.dtype)
         self._check(B, self.dtype)
-        one = self.scalar(1.0)
-        self._trsm(ctypes.byref(_C["L"]), ctypes.byref(_C["L"]), ctypes.byref(_C["N"]), ctypes.byref(_C["N"]),
-                   ctypes.byref(ctypes.c_int(m)), ctypes.byref(ctypes.c_int(ncols)), ctypes.byref(one),
-                   ctypes.c_void_p(self._at(L, r0, r0)), ctypes.byref(ctypes.c_int(L.shape[0])),
-                   ctypes.c_void_p(self._at(B, br, bc)), ctypes.byref(ctypes.c_int(B.shape[0])))
+        self.trsm_at(m, ncols, self._at(L, r0, r0), L.shape[0], self._at(B, br, bc), B.shape[0])
 
     def syrk_lower_t(self, alpha: float, A: np.ndarray, ar: int, k: int, ncols: int, C: np.ndarray) -> None:
         """``C[:ncols, :ncols] ← C + alpha · AsᵀAs`` (lower triangle) for ``As = A[ar:ar+k, :ncols]``, in place."""
         self._check(A, self.dtype)
         self._check(C, self.dtype)
-        self._syrk(ctypes.byref(_C["L"]), ctypes.byref(_C["T"]), ctypes.byref(ctypes.c_int(ncols)),
-                   ctypes.byref(ctypes.c_int(k)), ctypes.byref(self.scalar(alpha)),
-                   ctypes.c_void_p(self._at(A, ar, 0)), ctypes.byref(ctypes.c_int(A.shape[0])),
-                   ctypes.byref(self.scalar(1.0)), ctypes.c_void_p(C.ctypes.data),
-                   ctypes.byref(ctypes.c_int(C.shape[0])))
+        self.syrk_at(alpha, ncols, k, self._at(A, ar, 0), A.shape[0], C.ctypes.data, C.shape[0])
 
     def trsv_lower(self, L: np.ndarray, x: np.ndarray, trans: bool = False) -> None:
         """``x ← L⁻¹ x`` (or ``L⁻ᵀ x``) in place, L (m, m) lower-triangular Fortran-ordered, x contiguous (m,)."""
         self._check(L, self.dtype)
         if x.dtype != self.dtype or x.ndim != 1 or not x.flags.c_contiguous or x.shape[0] != L.shape[0]:
             raise ValueError("expected a contiguous vector of L's size and dtype")
-        self._trsv(ctypes.byref(_C["L"]), ctypes.byref(_C["T" if trans else "N"]), ctypes.byref(_C["N"]),
-                   ctypes.byref(ctypes.c_int(L.shape[0])), ctypes.c_void_p(L.ctypes.data),
-                   ctypes.byref(ctypes.c_int(L.shape[0])), ctypes.c_void_p(x.ctypes.data),
-                   ctypes.byref(ctypes.c_int(1)))
+        self.trsv_at(L.shape[0], L.ctypes.data, x.ctypes.data, trans)
+
+    def gemv(self, alpha: float, A: np.ndarray, x: np.ndarray, beta: float, y: np.ndarray, trans: bool = False) -> None:
+        """``y ← alpha·A x + beta·y`` (``Aᵀ x`` with ``trans``) in place; A Fortran-ordered, x and y contiguous.
+
+        Why not NumPy's ``@``: NumPy's own OpenBLAS runs one thread per core unless told otherwise, and two
+        solver threads each starting two BLAS threads on 225×225 products fight for the same cores."""
+        self._check(A, self.dtype)
+        m, n = A.shape
+        for v, size in ((x, m if trans else n), (y, n if trans else m)):
+            if v.dtype != self.dtype or v.ndim != 1 or not v.flags.c_contiguous or v.shape[0] != size:
+                raise ValueError("expected contiguous vectors of A's sizes and dtype")
+        self.gemv_at(m, n, alpha, A.ctypes.data, x.ctypes.data, beta, y.ctypes.data, trans)
 
 
 @functools.lru_cache(maxsize=None)
@@ -103,7 +162,7 @@ def _library():
         if "64" in os.path.basename(path):  # an ILP64 build: 64-bit integers, not these signatures
             continue
         for prefix in ("scipy_", ""):
-            if all(hasattr(lib, f"{prefix}{p}{f}_") for p in "sd" for f in ("potrf", "trsm", "syrk", "trsv")):
+            if all(hasattr(lib, f"{prefix}{p}{f}_") for p in "sd" for f in ("potrf", "trsm", "syrk", "trsv", "gemv")):
                 return lib, prefix
     return None
 

@@ -15,9 +15,9 @@ separator block ``m``:
   out of it both ways at once.
 
 The routines are SciPy's OpenBLAS through ctypes (:mod:`htd_refine.core.openblas`), which releases the GIL
-(SciPy's f2py wrappers hold it), and NumPy's matrix-vector products (which release it too). It solves the same
-matrix as the serial factor, rounded in another order: float noise (``tests/optim/test_blocktri_split.py``
-compares it with the serial solve and a float64 dense solve).
+(SciPy's f2py wrappers hold it), the matrix-vector products included (NumPy's would start its own BLAS
+threads). It solves the same matrix as the serial factor, rounded in another order: float noise
+(``tests/optim/test_blocktri_split.py`` compares it with the serial solve and a float64 dense solve).
 
 Used only when the solver is allowed two threads (:func:`set_halves`, set by the pipeline from ``--threads``);
 one thread keeps the serial factor, bit for bit.
@@ -128,88 +128,95 @@ class SplitBlockTri:
         return U
 
     # ---- factorisation -------------------------------------------------------------------------------
-    def _minus_xtx(self, S: np.ndarray, X: np.ndarray) -> None:
-        """S −= XᵀX (lower triangle) on X's zero structure: row block p is nonzero in column blocks ≤ p."""
-        n, g = self.n, self.g
-        self.R.syrk_lower_t(-1.0, X, (g - 1) * n, n, self.b, S)
+    def _minus_xtx(self, sa: int, xa: int) -> None:
+        """S −= XᵀX (lower triangle; S, X b×b at addresses sa, xa) on X's zero structure: row block p of X is
+        nonzero in column blocks ≤ p."""
+        n, g, b, R = self.n, self.g, self.b, self.R
+        R.syrk_at(-1.0, b, n, xa + (g - 1) * n * R.itemsize, b, sa, b)
         for p in range(g - 1):
-            self.R.syrk_lower_t(-1.0, X, p * n, n, (p + 1) * n, S)
+            R.syrk_at(-1.0, (p + 1) * n, n, xa + p * n * R.itemsize, b, sa, b)
 
     def _half(self, count: int, reverse: bool, mu: float) -> tuple[list, list]:
         """Eliminate ``count`` super-blocks in one frame order: their L blocks and couplings X (the last one
         into the separator)."""
-        n, g, R = self.n, self.g, self.R
-        Ls, Xs, X = [], [], None
+        n, g, b, R = self.n, self.g, self.b, self.R
+        Ls, Xs, xa = [], [], None
         for k in range(count):
             S = self._diag(k, reverse, mu)
-            if X is not None:
-                self._minus_xtx(S, X)
-            info = R.potrf_lower(S, self.b)
+            sa = R.addr(S)
+            if xa is not None:
+                self._minus_xtx(sa, xa)
+            info = R.potrf_at(b, sa, b)
             if info != 0:
                 j = self.G - 1 - k if reverse else k
                 raise np.linalg.LinAlgError(f"block {j}: not positive definite (info {info})")
             Ls.append(S)
             X = self._coupling(k, reverse)
+            xa = R.addr(X)
             for q in range(g):  # column block q of the coupling has its rows from block q down
-                R.trsm_lower(S, q * n, X, q * n, q * n, self.b - q * n, n)
+                r = q * n
+                off = (r * b + r) * R.itemsize  # element (r, r) of a b×b Fortran array
+                R.trsm_at(b - r, n, sa + off, b, xa + off, b)
             Xs.append(X)
         return Ls, Xs
 
     def factor(self, mu: float) -> None:
         """Raises ``np.linalg.LinAlgError`` when a pivot block is not positive definite."""
-        m, G = self.m, self.G
+        m, G, R = self.m, self.G, self.R
         (self.Lt, self.Xt), (self.Lb, self.Xb) = in_two(lambda: self._half(m, False, mu),
-                                                         lambda: self._half(G - 1 - m, True, mu))
+                                                        lambda: self._half(G - 1 - m, True, mu))
         S = self._diag(m, False, mu)
-        self._minus_xtx(S, self.Xt[-1])
+        self._minus_xtx(R.addr(S), R.addr(self.Xt[-1]))
         Xb = self.Xb[-1]
         S -= (Xb.T @ Xb)[np.ix_(self.perm, self.perm)]  # the bottom's Schur update, back in frame order
-        info = self.R.potrf_lower(S, self.b)
+        info = R.potrf_at(self.b, R.addr(S), self.b)
         if info != 0:
             raise np.linalg.LinAlgError(f"block {m}: not positive definite (info {info})")
         self.Lm = S
+        # the solves' addresses, once per factorisation (an array's address costs ~5 µs to read)
+        self._addr = {key: [R.addr(a) for a in arrs] for key, arrs in
+                      (("Lt", self.Lt), ("Xt", self.Xt), ("Lb", self.Lb), ("Xb", self.Xb))}
 
     # ---- solve ---------------------------------------------------------------------------------------
-    def _forward(self, r: np.ndarray, Ls: list, Xs: list, reverse: bool) -> list:
-        y, prev = [], None
-        for k, L in enumerate(Ls):
-            j = self.G - 1 - k if reverse else k
-            v = r[j][self.perm] if reverse else r[j].copy()
-            if prev is not None:
-                v -= Xs[k - 1].T @ prev
-            self.R.trsv_lower(L, v)
-            y.append(v)
-            prev = v
-        return y
-
-    def _backward(self, y: list, Ls: list, Xs: list, x_sep: np.ndarray) -> list:
-        xs: list = [None] * len(Ls)
-        nxt = x_sep
-        for k in reversed(range(len(Ls))):
-            v = y[k] - Xs[k] @ nxt
-            self.R.trsv_lower(Ls[k], v, trans=True)
-            xs[k] = nxt = v
-        return xs
+    def _sweep(self, Y: np.ndarray, L: list, X: list, forward: bool) -> None:
+        """In place on the rows of Y (count + 1, b), the last row the separator's (set before ``forward=False``):
+        forward ``y_k = L_k⁻¹ (r_k − X_{k−1}ᵀ y_{k−1})``, or back ``x_k = L_k⁻ᵀ (y_k − X_k x_{k+1})``."""
+        R, b = self.R, self.b
+        ya, step = R.addr(Y), b * R.itemsize
+        count = len(L)
+        if forward:
+            for k in range(count):
+                if k:
+                    R.gemv_at(b, b, -1.0, X[k - 1], ya + (k - 1) * step, 1.0, ya + k * step, trans=True)
+                R.trsv_at(b, L[k], ya + k * step)
+        else:
+            for k in reversed(range(count)):
+                R.gemv_at(b, b, -1.0, X[k], ya + (k + 1) * step, 1.0, ya + k * step)
+                R.trsv_at(b, L[k], ya + k * step, trans=True)
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """x (T, n) for rhs (T, n) in Hb's dtype, after :meth:`factor`."""
-        G, m, b = self.G, self.m, self.b
+        G, m, b, R, A = self.G, self.m, self.b, self.R, self._addr
         r = np.zeros((G * self.g, self.n), self.dtype)
         r[:self.T] = rhs
         r = r.reshape(G, b)
-        yt, yb = in_two(lambda: self._forward(r, self.Lt, self.Xt, False),
-                         lambda: self._forward(r, self.Lb, self.Xb, True))
-        v = r[m] - self.Xt[-1].T @ yt[-1]
-        v -= (self.Xb[-1].T @ yb[-1])[self.perm]
-        self.R.trsv_lower(self.Lm, v)
-        self.R.trsv_lower(self.Lm, v, trans=True)
-        xt, xb = in_two(lambda: self._backward(yt, self.Lt, self.Xt, v),
-                         lambda: self._backward(yb, self.Lb, self.Xb, np.ascontiguousarray(v[self.perm])))
+        cb = G - 1 - m
+        Yt = np.zeros((m + 1, b), self.dtype)
+        Yt[:m] = r[:m]
+        Yb = np.zeros((cb + 1, b), self.dtype)
+        Yb[:cb] = r[G - 1:m:-1][:, self.perm]  # the bottom half in reversed frame order
+        in_two(lambda: self._sweep(Yt, A["Lt"], A["Xt"], True), lambda: self._sweep(Yb, A["Lb"], A["Xb"], True))
+        v, u = r[m].copy(), np.zeros(b, self.dtype)
+        R.gemv_at(b, b, -1.0, A["Xt"][-1], R.addr(Yt[m - 1]), 1.0, R.addr(v), trans=True)
+        R.gemv_at(b, b, 1.0, A["Xb"][-1], R.addr(Yb[cb - 1]), 0.0, R.addr(u), trans=True)
+        v -= u[self.perm]
+        R.trsv_lower(self.Lm, v)
+        R.trsv_lower(self.Lm, v, trans=True)
+        Yt[m], Yb[cb] = v, v[self.perm]
+        in_two(lambda: self._sweep(Yt, A["Lt"], A["Xt"], False), lambda: self._sweep(Yb, A["Lb"], A["Xb"], False))
         x = np.empty((G, b), self.dtype)
-        x[:m] = xt
-        x[m] = v
-        for k, xk in enumerate(xb):
-            x[G - 1 - k] = xk[self.perm]
+        x[:m + 1] = Yt
+        x[m + 1:] = Yb[cb - 1::-1][:, self.perm]
         return x.reshape(-1, self.n)[:self.T]
 
 
