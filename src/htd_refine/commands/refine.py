@@ -36,7 +36,9 @@ def add_runtime_arguments(p) -> None:
         default=1,
         help="CPU threads for torch (default 1: the lm solver runs its many small steps on one thread; "
         "on our 2-core machine 1,000 frames took 3.3 s with 1 thread and 3.35 s with 2, and more threads "
-        "were several times slower when other jobs ran; benchmarks/refine_speed.py)",
+        "were several times slower when other jobs ran; benchmarks/refine_speed.py). 2 or more also split "
+        "the lm solver's factorisation and assembly into two halves of frames, one per thread (the same "
+        "answer to float32 rounding; docs/long.md, round 9)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
