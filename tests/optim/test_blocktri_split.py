@@ -85,3 +85,21 @@ def test_split_error_in_the_second_thread_reaches_the_caller():
     with pytest.raises(ValueError, match="bottom"):
         blocktri_split.in_two(lambda: 1, boom)
     assert blocktri_split.in_two(lambda: 1, lambda: 2) == (1, 2)
+
+
+@pytest.mark.parametrize("T", [7, 40, 41])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_serial_factor_through_ctypes_is_the_f2py_one_bit_for_bit(T, dtype):
+    """One thread: the serial factor calls the same OpenBLAS routines in place (ctypes, less CPU): its L (lower
+    triangles) and X blocks, and so every solve, equal SciPy's f2py wrappers' bit for bit."""
+    _routines(dtype)
+    Hb = random_band(T, n=4, seed=T).numpy().astype(dtype)
+    rhs = np.random.default_rng(T).standard_normal((T, 4)).astype(dtype)
+    a, b = CPUBlockTri(Hb), CPUBlockTri(Hb)
+    assert a.split is None
+    a.factor(0.3)
+    b._factor_f2py(0.3)
+    assert len(a.Ls) == len(b.Ls) == a.G and len(a.Xs) == len(b.Xs) == a.G - 1
+    assert all(np.array_equal(np.tril(x), y) for x, y in zip(a.Ls, b.Ls))
+    assert all(np.array_equal(x, y) for x, y in zip(a.Xs, b.Xs))
+    assert np.array_equal(a.solve(rhs), b.solve(rhs))

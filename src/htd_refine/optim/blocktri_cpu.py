@@ -89,6 +89,18 @@ class CPUBlockTri:
                 self._factor(mu)
 
     def _factor(self, mu: float) -> None:
+        from ..core.openblas import routines
+
+        R = routines(self.dtype)
+        if R is not None:  # the same routines in place through ctypes: the same L and X bit for bit, less CPU
+            from .blocktri_split import SplitBlockTri
+
+            self.Ls, self.Xs = SplitBlockTri(self.H, R, self.group).eliminate(self.G, False, mu, couple_last=False)
+            return
+        self._factor_f2py(mu)
+
+    def _factor_f2py(self, mu: float) -> None:
+        """SciPy's f2py wrappers (where its OpenBLAS cannot be reached through ctypes)."""
         n, g, b = self.n, self.group, self.b
         Ls, Xs = [], []
         X = None

@@ -81,8 +81,6 @@ class SplitBlockTri:
         self.H, self.R, self.g = Hb, R, group
         self.T, self.n = Hb.shape[0], Hb.shape[2]
         self.G, self.b = -(-self.T // group), group * self.n
-        if self.G < 3:
-            raise ValueError("the split factorisation needs at least 3 super-blocks")
         self.dtype = Hb.dtype
         self.m = self.G // 2  # the separator block
         self.perm = np.concatenate([np.arange(q * self.n, (q + 1) * self.n) for q in reversed(range(group))])
@@ -136,9 +134,12 @@ class SplitBlockTri:
         for p in range(g - 1):
             R.syrk_at(-1.0, (p + 1) * n, n, xa + p * n * R.itemsize, b, sa, b)
 
-    def _half(self, count: int, reverse: bool, mu: float) -> tuple[list, list]:
-        """Eliminate ``count`` super-blocks in one frame order: their L blocks and couplings X (the last one
-        into the separator)."""
+    def eliminate(self, count: int, reverse: bool, mu: float, couple_last: bool = True) -> tuple[list, list]:
+        """Eliminate ``count`` super-blocks in one frame order: their L blocks (lower triangles; above them
+        is not cleared) and couplings X (the last one into the separator; none after the last block without
+        ``couple_last``). With ``count = G``, forward and no last coupling, this is the serial factor's
+        recursion in the same operations and order: the same L and X bit for bit
+        (``CPUBlockTri._factor``)."""
         n, g, b, R = self.n, self.g, self.b, self.R
         Ls, Xs, xa = [], [], None
         for k in range(count):
@@ -151,6 +152,8 @@ class SplitBlockTri:
                 j = self.G - 1 - k if reverse else k
                 raise np.linalg.LinAlgError(f"block {j}: not positive definite (info {info})")
             Ls.append(S)
+            if k == count - 1 and not couple_last:
+                break
             X = self._coupling(k, reverse)
             xa = R.addr(X)
             for q in range(g):  # column block q of the coupling has its rows from block q down
@@ -163,8 +166,10 @@ class SplitBlockTri:
     def factor(self, mu: float) -> None:
         """Raises ``np.linalg.LinAlgError`` when a pivot block is not positive definite."""
         m, G, R = self.m, self.G, self.R
-        (self.Lt, self.Xt), (self.Lb, self.Xb) = in_two(lambda: self._half(m, False, mu),
-                                                        lambda: self._half(G - 1 - m, True, mu))
+        if G < 3:
+            raise ValueError("the split factorisation needs at least 3 super-blocks")
+        (self.Lt, self.Xt), (self.Lb, self.Xb) = in_two(lambda: self.eliminate(m, False, mu),
+                                                        lambda: self.eliminate(G - 1 - m, True, mu))
         S = self._diag(m, False, mu)
         self._minus_xtx(R.addr(S), R.addr(self.Xt[-1]))
         Xb = self.Xb[-1]
