@@ -11,7 +11,10 @@ Same algorithm as the torch loop (super-blocks of 3 frames: ``L_i L_iᵀ = S_i +
   (a dense triangular solve and a dense product ``W Wᵀ``).
 * **Calls.** SciPy's ``?potrf``/``?trsm``/``?syrk``/``?trsv`` take 0.4–0.6× the time of torch's
   ``cholesky``/``solve_triangular``/``matmul`` on these 225×225 float32 blocks on this machine (one thread;
-  ``python benchmarks/refine_speed.py --factor``).
+  ``python benchmarks/refine_speed.py --factor``). The factorisation calls them in place on sub-matrices
+  through ctypes (:mod:`htd_refine.core.openblas`, ``blocktri_split.SplitBlockTri.eliminate``): the same L and X
+  bit for bit as the f2py wrappers, which copy every sub-matrix in and out, with 10–25 % less CPU (issue 22,
+  round 9); the f2py path stays where the library cannot be reached that way.
 
 The zero blocks are never added, so the factor equals the dense one up to the rounding of a different
 summation order (float noise; tests/optim/test_banded.py checks it against a dense solve).
