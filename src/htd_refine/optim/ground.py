@@ -44,11 +44,14 @@ SIDES = ((4, 5, 0), (6, 7, 1))  # (toe, heel, COCO ankle) of the left and right 
 
 
 def blended_lock(points: np.ndarray, p: np.ndarray, fps: float, release_speed: Optional[float],
-                 hold_max: Optional[float] = None) -> np.ndarray:
+                 hold_max: Optional[float] = None, accel: Optional[float] = None) -> np.ndarray:
     """Lock targets (T,N,3) with a rate-limited release (module docstring); ``release_speed`` None = the paper's.
 
     ``hold_max`` (m, with a release speed): the correction ``|δ|`` never exceeds it: a "planted" point the refined
     motion carries further away than that is not held still but follows the motion at that offset (no pop).
+    ``accel`` (m/s², with a release speed; None = off): a held or releasing point's target speeds up by at most
+    ``accel / fps`` m/s per frame (:func:`ramped_lock`), so a foot let go accelerates instead of jumping to the
+    motion's speed.
     """
     T = points.shape[0]
     out = np.empty_like(points)
@@ -57,6 +60,8 @@ def blended_lock(points: np.ndarray, p: np.ndarray, fps: float, release_speed: O
         for t in range(1, T):
             out[t] = p[t, :, None] * out[t - 1] + (1.0 - p[t, :, None]) * points[t]
         return out
+    if accel is not None:
+        return ramped_lock(points, p, fps, release_speed, hold_max, accel)
     r = float(release_speed) / float(fps)
     d = np.zeros(points.shape[1:])
     for t in range(1, T):
@@ -67,6 +72,32 @@ def blended_lock(points: np.ndarray, p: np.ndarray, fps: float, release_speed: O
         if hold_max is not None:
             d *= np.minimum(1.0, hold_max / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12))
         out[t] = points[t] + d
+    return out
+
+
+def ramped_lock(points: np.ndarray, p: np.ndarray, fps: float, release_speed: float, hold_max: Optional[float],
+                accel: float) -> np.ndarray:
+    """:func:`blended_lock`'s targets (T,N,3) with the target's speed ramped: where the point is held (p > 0) or
+    still carries a correction, its per-frame displacement grows by at most ``accel / fps²`` m a frame (its speed
+    by ``accel / fps`` m/s); slowing down is not limited (a foot stops at once). The lag this leaves is the
+    correction, released as before at ``release_speed``."""
+    r, a = float(release_speed) / float(fps), float(accel) / float(fps) ** 2
+    out = np.empty_like(points)
+    out[0] = points[0]
+    d, u = np.zeros(points.shape[1:]), np.zeros(points.shape[1:])
+    for t in range(1, points.shape[0]):
+        n = np.linalg.norm(d, axis=-1, keepdims=True)
+        active = (p[t, :, None] > 0) | (n > 1e-9)
+        rel = d * np.clip(1.0 - r / np.maximum(n, 1e-12), 0.0, 1.0)
+        dn = p[t, :, None] * (d - (points[t] - points[t - 1])) + (1.0 - p[t, :, None]) * rel
+        v = points[t] + dn - out[t - 1]
+        sv, cap = np.linalg.norm(v, axis=-1, keepdims=True), np.linalg.norm(u, axis=-1, keepdims=True) + a
+        u = v * np.where(active & (sv > cap), cap / np.maximum(sv, 1e-12), 1.0)
+        d = out[t - 1] + u - points[t]
+        if hold_max is not None:
+            d *= np.minimum(1.0, hold_max / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12))
+        out[t] = points[t] + d
+        u = out[t] - out[t - 1]
     return out
 
 

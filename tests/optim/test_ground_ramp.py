@@ -1,0 +1,46 @@
+"""The ramped lock release (issue 21, round 9: ``PostprocConfig.release_accel``, opt-in)."""
+import numpy as np
+
+from htd_refine.optim.ground import blended_lock, ramped_lock
+
+FPS = 30.0
+
+
+def _held_then_moving(T=120, t_release=20, speed=1.0):
+    """One point: still while held (p = 1) with the motion drifting 2 cm, then let go (p = 0) as the motion moves
+    at ``speed`` m/s."""
+    x = np.zeros((T, 1, 3))
+    x[:t_release, 0, 0] = np.linspace(0.0, 0.02, t_release)
+    x[t_release:, 0, 0] = 0.02 + speed * np.arange(1, T - t_release + 1) / FPS
+    p = np.zeros((T, 1))
+    p[:t_release] = 1.0
+    return x, p
+
+
+def test_release_speed_ramps_with_the_bounded_acceleration():
+    x, p = _held_then_moving()
+    plain = blended_lock(x, p, FPS, 0.07)
+    ramp = blended_lock(x, p, FPS, 0.07, accel=3.0)
+    v_plain = np.linalg.norm(np.diff(plain[:, 0], axis=0), axis=-1) * FPS
+    v_ramp = np.linalg.norm(np.diff(ramp[:, 0], axis=0), axis=-1) * FPS
+    assert v_plain[19] > 0.9  # the plain release jumps to the motion's speed in one frame
+    assert np.all(np.diff(v_ramp) <= 3.0 / FPS + 1e-9)  # never speeds up faster than 3 m/s²
+    assert v_ramp[19] <= 0.1 + 1e-9
+    # the lag is released afterwards: the target is back on the motion by the end
+    assert abs(ramp[-1, 0, 0] - x[-1, 0, 0]) < 1e-6
+
+
+def test_a_free_point_and_a_still_point_are_untouched():
+    T = 40
+    x = np.zeros((T, 2, 3))
+    x[:, 0, 0] = np.sin(np.arange(T) / 3.0)  # a swinging point never held: follows the motion at any acceleration
+    p = np.zeros((T, 2))
+    p[:, 1] = 1.0  # a still point held throughout
+    out = ramped_lock(x, p, FPS, 0.07, None, 3.0)
+    assert np.abs(out - x).max() < 1e-9
+
+
+def test_hold_max_still_caps_the_correction():
+    x, p = _held_then_moving(speed=2.0)
+    out = blended_lock(x, p, FPS, 0.07, hold_max=0.05, accel=1.0)
+    assert np.linalg.norm(out - x, axis=-1).max() <= 0.05 + 1e-9
