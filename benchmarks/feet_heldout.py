@@ -16,6 +16,7 @@ Compare: ``--compare OUT --before A_s2.json A_s3.json`` (or ``--before DIR``, an
 
     python benchmarks/feet_heldout.py --out DIR [--seeds 2,3] [--sources roots,exact,slam]
                                       [--methods init,htd_contact_energy] [--contact-spec SPEC]
+                                      [--postproc-spec FIELD=VALUE,...]
     python benchmarks/feet_heldout.py --compare DIR --before s2.json s3.json [--before-method htd_refine]
                                       [--method htd_contact_energy] [--columns pops,fs,...]
 """
@@ -44,6 +45,8 @@ def run(a) -> int:
     torch.set_num_threads(1)
     if a.contact_spec:
         _contact_spec(a.contact_spec)
+    if a.postproc_spec:
+        _postproc_spec(a.postproc_spec)
     seen = _record_contact()
     os.makedirs(os.path.join(a.out, "claims"), exist_ok=True)
     test, train = dev_pools(None, 6, 6, 240)
@@ -94,6 +97,21 @@ def _contact_spec(spec: str) -> None:
     m = methods.METHOD["htd_contact_energy"]
     methods.METHOD["htd_contact_energy"] = replace(
         m, configure=lambda c: replace(c, energy=replace(c.energy, contact=cfg)))
+
+
+def _postproc_spec(spec: str) -> None:
+    """The ``htd_refine`` row refines with :class:`~htd_refine.optim.postproc.PostprocConfig` fields changed
+    (``FIELD=VALUE[,FIELD=VALUE]``, values as Python literals; round 9: ``release_accel=3.0`` held out against
+    another run's ``htd_refine`` row)."""
+    import ast
+    from dataclasses import replace
+
+    from htd_refine.bench import methods
+
+    kw = {k: ast.literal_eval(v) for k, v in (o.split("=", 1) for o in spec.split(","))}
+    m = methods.METHOD["htd_refine"]
+    methods.METHOD["htd_refine"] = replace(
+        m, configure=lambda c: replace(c, postproc_config=replace(c.postproc_config, **kw)))
 
 
 def _record_contact() -> list:
@@ -191,6 +209,7 @@ def main() -> int:
     ap.add_argument("--sources", default="roots,exact,slam")
     ap.add_argument("--methods", default="init,htd_contact_energy")
     ap.add_argument("--contact-spec", help="the htd_contact_energy row's contact setting (default: on())")
+    ap.add_argument("--postproc-spec", help="the htd_refine row's PostprocConfig changes, FIELD=VALUE[,...]")
     ap.add_argument("--compare")
     ap.add_argument("--before", nargs="*", default=[])
     ap.add_argument("--before-method", default="htd_refine")
