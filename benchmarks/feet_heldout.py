@@ -16,7 +16,7 @@ Compare: ``--compare OUT --before A_s2.json A_s3.json`` (or ``--before DIR``, an
 
     python benchmarks/feet_heldout.py --out DIR [--seeds 2,3] [--sources roots,exact,slam]
                                       [--methods init,htd_contact_energy] [--contact-spec SPEC]
-                                      [--postproc-spec FIELD=VALUE,...]
+                                      [--postproc-spec FIELD=VALUE,...] [--inits tram,gvhmr]
     python benchmarks/feet_heldout.py --compare DIR --before s2.json s3.json [--before-method htd_refine]
                                       [--method htd_contact_energy] [--columns pops,fs,...]
 """
@@ -54,7 +54,7 @@ def run(a) -> int:
     queue = []
     for seed in (int(s) for s in a.seeds.split(",")):
         cfg = BenchConfig(scenes=("static", "moving"), camera_sources=tuple(a.sources.split(",")),
-                          inits=("tram", "gvhmr"), methods=tuple(a.methods.split(",")), ablation_inits=None,
+                          inits=tuple(a.inits.split(",")), methods=tuple(a.methods.split(",")), ablation_inits=None,
                           ablation_scenes=None, seed=seed, solver="lm", max_frames=240, progress=False)
         ranges = cue_ranges(train, cfg)
         queue += [(seed, t) for t in make_tasks(test, cfg, {}, ranges, body, False)]
@@ -208,6 +208,7 @@ def main() -> int:
     ap.add_argument("--seeds", default="2,3")
     ap.add_argument("--sources", default="roots,exact,slam")
     ap.add_argument("--methods", default="init,htd_contact_energy")
+    ap.add_argument("--inits", default="tram,gvhmr")
     ap.add_argument("--contact-spec", help="the htd_contact_energy row's contact setting (default: on())")
     ap.add_argument("--postproc-spec", help="the htd_refine row's PostprocConfig changes, FIELD=VALUE[,...]")
     ap.add_argument("--compare")

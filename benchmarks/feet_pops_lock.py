@@ -14,6 +14,10 @@ foot points, the one its IK pins the targets with (``postproc._lock_targets``' w
   motion's own) sees no contact; split further by the GT still run's length into ``unseen_brief`` (< ``--brief``
   frames, default 6: a swing's turning point, a toe's roll) and ``unseen_long``.
 
+Beside the classes, ``solve``: the share of the pops where the solve's own foot (the refined motion before the
+post-processing, the points the lock reads) already moves faster than 0.2 m/s (round 9: 0.9–1.0, so the pops come
+from the solve and the lock does not hold them).
+
 Settings: ``CONTACT[+FIELD=VALUE...]``, the contact term's spec (``feet_contact_energy.py``'s syntax: ``off``,
 ``on``, ``on@evidence=3``) then :class:`~htd_refine.optim.postproc.PostprocConfig` overrides (values as Python
 literals), e.g. ``off+release_accel=4.0``. Printed per case and setting: pops per 1,000 frames, each class's
@@ -60,6 +64,7 @@ def refine_lock(seq, body, cues, spec: str):
     def grab(*a, **k):
         out = inner(*a, **k)
         got["w"] = np.array(out[1][:, 4:8])
+        got["solve"] = np.array(a[1][:, 4:8])  # the contact points the lock reads (T,4,3), before the IK
         return out
 
     postproc._lock_targets = grab
@@ -70,11 +75,12 @@ def refine_lock(seq, body, cues, spec: str):
         out = refine(seq, body, cues, rc).sequence
     finally:
         postproc._lock_targets = inner
-    return out, got.get("w")
+    return out, got.get("w"), got.get("solve")
 
 
-def lock_split(pred_feet, gt_feet, fps, w, edge: int = 2, brief: int = 6) -> tuple[float, dict]:
-    """(pops per 1,000 frames over the 4 points, {class: pops per 1,000 frames}) for lock weights w (T,4)."""
+def lock_split(pred_feet, gt_feet, fps, w, edge: int = 2, brief: int = 6, solve_feet=None) -> tuple[float, dict]:
+    """(pops per 1,000 frames over the 4 points, {class: pops per 1,000 frames, "solve": share}) for lock weights
+    w (T,4); ``solve_feet`` (T,4,3): the solve's feet before the post-processing (None: no "solve" share)."""
     vp, vg = speeds(pred_feet, fps), speeds(gt_feet, fps)
     still = vg < 0.1
     pop = (vp > 0.2) & still
@@ -91,6 +97,8 @@ def lock_split(pred_feet, gt_feet, fps, w, edge: int = 2, brief: int = 6) -> tup
                        ("unseen_brief", short), ("unseen_long", np.ones_like(pop))):
         out[name] = 1000.0 * float((left & mask).sum()) / pop.shape[0]
         left &= ~mask
+    if solve_feet is not None:
+        out["solve"] = float((speeds(solve_feet, fps)[pop] > 0.2).mean()) if pop.any() else float("nan")
     return 1000.0 * float(pop.sum()) / pop.shape[0], out
 
 
@@ -117,21 +125,22 @@ def main() -> int:
     torch.set_num_threads(1)
     specs = a.settings.split(",")
     rows = []
-    print("clip init key setting | pops/1k | " + " ".join(f"{c:>12s}" for c in CLASSES))
+    print("clip init key setting | pops/1k | " + " ".join(f"{c:>12s}" for c in CLASSES) + " | solve")
     for ci, init, key, gt, _, seq, cues, body in dev_cases(a):
         for s in specs:
-            out, w = refine_lock(seq, body, cues, s)
+            out, w, solve = refine_lock(seq, body, cues, s)
             feet = fk(body, out)[1]
             w = np.zeros(feet.shape[:2]) if w is None else w  # no post-processing ran: no lock
-            rate, cls = lock_split(feet, gt.feet, gt.fps, w, a.edge, a.brief)
+            rate, cls = lock_split(feet, gt.feet, gt.fps, w, a.edge, a.brief, feet if solve is None else solve)
             rows.append({"clip": ci, "init": init, "key": key, "setting": s, "pops": rate, **cls})
             print(f"{ci} {init:5s} {key:13s} {s:24s} | {rate:7.1f} | "
-                  + " ".join(f"{cls[c]:12.1f}" for c in CLASSES), flush=True)
+                  + " ".join(f"{cls[c]:12.1f}" for c in CLASSES) + f" | {cls['solve']:5.2f}", flush=True)
     print("mean over the cases (pops per 1,000 frames, by class)")
     for s in specs:
         r = [x for x in rows if x["setting"] == s]
         print(f"{s:24s} | {np.mean([x['pops'] for x in r]):7.1f} | "
-              + " ".join(f"{np.mean([x[c] for x in r]):12.1f}" for c in CLASSES))
+              + " ".join(f"{np.mean([x[c] for x in r]):12.1f}" for c in CLASSES)
+              + f" | {np.nanmean([x['solve'] for x in r]):5.2f}")
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=1))
     return 0
