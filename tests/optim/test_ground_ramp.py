@@ -24,8 +24,9 @@ def test_release_speed_ramps_with_the_bounded_acceleration():
     v_plain = np.linalg.norm(np.diff(plain[:, 0], axis=0), axis=-1) * FPS
     v_ramp = np.linalg.norm(np.diff(ramp[:, 0], axis=0), axis=-1) * FPS
     assert v_plain[19] > 0.9  # the plain release jumps to the motion's speed in one frame
-    assert np.all(np.diff(v_ramp) <= 3.0 / FPS + 1e-9)  # never speeds up faster than 3 m/s²
-    assert v_ramp[19] <= 0.1 + 1e-9
+    # below 0.3 m/s it never speeds up faster than 3 m/s² (then it follows the motion)
+    assert np.all(np.diff(v_ramp)[v_ramp[:-1] < 0.3 - 1e-9] <= 3.0 / FPS + 1e-9)
+    assert v_ramp[19] <= 0.1 + 1e-9 and v_ramp[20] <= 0.2 + 1e-9
     # the lag is released afterwards: the target is back on the motion by the end
     assert abs(ramp[-1, 0, 0] - x[-1, 0, 0]) < 1e-6
 

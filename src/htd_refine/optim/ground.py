@@ -39,6 +39,8 @@ from ..metrics.feet import UP, Ground, fit_ground
 
 #: least share of the foot-frames (T x 2) that must be planted for ``ground="auto"`` to fit a plane
 MIN_PLANTED_SHARE = 0.01
+#: the ramped release (:func:`ramped_lock`) limits a target's acceleration only below this speed (m/s)
+RAMP_TO = 0.3
 FOOT = (4, 5, 6, 7)  # indices of the foot points among the 8 contact points
 SIDES = ((4, 5, 0), (6, 7, 1))  # (toe, heel, COCO ankle) of the left and right foot
 
@@ -79,9 +81,11 @@ def ramped_lock(points: np.ndarray, p: np.ndarray, fps: float, release_speed: fl
                 accel: float) -> np.ndarray:
     """:func:`blended_lock`'s targets (T,N,3) with the target's speed ramped: where the point is held (p > 0) or
     still carries a correction, its per-frame displacement grows by at most ``accel / fps²`` m a frame (its speed
-    by ``accel / fps`` m/s); slowing down is not limited (a foot stops at once). The lag this leaves is the
-    correction, released as before at ``release_speed``."""
+    by ``accel / fps`` m/s) until it reaches :data:`RAMP_TO` (0.3 m/s, above a pop's 0.2); from there on, and when
+    slowing down, it is not limited (a swing is followed at any acceleration, so the lag stays one ramp's). The
+    lag this leaves is the correction, released as before at ``release_speed``."""
     r, a = float(release_speed) / float(fps), float(accel) / float(fps) ** 2
+    free = RAMP_TO / float(fps)
     out = np.empty_like(points)
     out[0] = points[0]
     d, u = np.zeros(points.shape[1:]), np.zeros(points.shape[1:])
@@ -91,8 +95,9 @@ def ramped_lock(points: np.ndarray, p: np.ndarray, fps: float, release_speed: fl
         rel = d * np.clip(1.0 - r / np.maximum(n, 1e-12), 0.0, 1.0)
         dn = p[t, :, None] * (d - (points[t] - points[t - 1])) + (1.0 - p[t, :, None]) * rel
         v = points[t] + dn - out[t - 1]
-        sv, cap = np.linalg.norm(v, axis=-1, keepdims=True), np.linalg.norm(u, axis=-1, keepdims=True) + a
-        u = v * np.where(active & (sv > cap), cap / np.maximum(sv, 1e-12), 1.0)
+        su = np.linalg.norm(u, axis=-1, keepdims=True)
+        sv, cap = np.linalg.norm(v, axis=-1, keepdims=True), su + a
+        u = v * np.where(active & (su < free) & (sv > cap), cap / np.maximum(sv, 1e-12), 1.0)
         d = out[t - 1] + u - points[t]
         if hold_max is not None:
             d *= np.minimum(1.0, hold_max / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12))
