@@ -107,11 +107,12 @@ def _postproc_spec(spec: str) -> None:
     from dataclasses import replace
 
     from htd_refine.bench import methods
+    from htd_refine.optim.postproc_trials import with_changes
 
     kw = {k: ast.literal_eval(v) for k, v in (o.split("=", 1) for o in spec.split(","))}
     m = methods.METHOD["htd_refine"]
     methods.METHOD["htd_refine"] = replace(
-        m, configure=lambda c: replace(c, postproc_config=replace(c.postproc_config, **kw)))
+        m, configure=lambda c: replace(c, postproc_config=with_changes(c.postproc_config, **kw)))
 
 
 def _record_contact() -> list:

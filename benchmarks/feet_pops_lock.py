@@ -20,7 +20,8 @@ from the solve and the lock does not hold them).
 
 Settings: ``CONTACT[+FIELD=VALUE...]``, the contact term's spec (``feet_contact_energy.py``'s syntax: ``off``,
 ``on``, ``on@evidence=3``) then :class:`~htd_refine.optim.postproc.PostprocConfig` overrides (values as Python
-literals), e.g. ``off+release_accel=4.0``. Printed per case and setting: pops per 1,000 frames, each class's
+literals; a rejected opt-in of :class:`~htd_refine.optim.postproc_trials.PostprocTrials` too), e.g.
+``off+release_accel=3.0``. Printed per case and setting: pops per 1,000 frames, each class's
 pops per 1,000 frames, and (last line) the means over the cases; ``--json`` writes them.
 
     PYTHONPATH=src python benchmarks/feet_pops_lock.py [--clips 0,1] [--inits tram,gvhmr]
@@ -45,6 +46,7 @@ from feet_pops_split import run_masks  # noqa: E402
 
 from htd_refine.bench.methods import fk  # noqa: E402
 from htd_refine.optim import RefineConfig, SolverConfig, postproc, refine  # noqa: E402
+from htd_refine.optim.postproc_trials import with_changes  # noqa: E402
 
 CLASSES = ("release", "enter", "in_lock", "partial", "unseen_brief", "unseen_long")
 
@@ -71,7 +73,7 @@ def refine_lock(seq, body, cues, spec: str):
     try:
         rc = RefineConfig(solver=SolverConfig(method="lm"), progress=False)
         rc = replace(rc, energy=replace(rc.energy, contact=contact),
-                     postproc_config=replace(rc.postproc_config, **pp))
+                     postproc_config=with_changes(rc.postproc_config, **pp))
         out = refine(seq, body, cues, rc).sequence
     finally:
         postproc._lock_targets = inner

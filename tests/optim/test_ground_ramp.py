@@ -1,4 +1,4 @@
-"""The ramped lock release (issue 21, round 9: ``PostprocConfig.release_accel``, opt-in)."""
+"""The ramped lock release (issue 21, round 9: ``PostprocTrials.release_accel``, opt-in)."""
 import numpy as np
 
 from htd_refine.optim.ground import blended_lock, ramped_lock
@@ -45,3 +45,34 @@ def test_hold_max_still_caps_the_correction():
     x, p = _held_then_moving(speed=2.0)
     out = blended_lock(x, p, FPS, 0.07, hold_max=0.05, accel=1.0)
     assert np.linalg.norm(out - x, axis=-1).max() <= 0.05 + 1e-9
+
+
+def test_the_ramp_is_a_trial_not_a_public_field():
+    """A rejected opt-in: the public config (and so every report) has no such field; the benchmarks' specs build a
+    PostprocTrials, which reaches the lock."""
+    from htd_refine.optim.postproc import PostprocConfig
+    from htd_refine.optim.postproc_trials import PostprocTrials, with_changes
+
+    assert not hasattr(PostprocConfig(), "release_accel") and "release_accel" not in PostprocConfig().as_dict()
+    cfg = with_changes(PostprocConfig(), release_accel=3.0)
+    assert isinstance(cfg, PostprocTrials) and cfg.release_accel == 3.0
+    assert type(with_changes(PostprocConfig(), release_speed=0.05)) is PostprocConfig
+
+
+def test_postprocess_reads_the_trial_field():
+    """A foot that slides while its cue says planted, post-processed with the ramp, differs from the plain config's
+    (the ramp reaches the lock); a PostprocTrials at None equals the plain config bit for bit."""
+    import torch
+
+    from htd_refine.optim.postproc import PostprocConfig, postprocess
+    from htd_refine.optim.postproc_trials import PostprocTrials
+    from tests.helpers.postproc import sliding_foot_case
+
+    body, seq, cues = sliding_foot_case(100)  # planted on frames 20-80, then let go
+    d = seq.torch()
+    params = {k: d[k] for k in ("global_orient", "body_pose", "transl")}
+    kw = dict(optimizer="gn", speed_source="cues", ground=None)
+    run = [postprocess(body, params, None, seq.fps, d["R_w2c"], d["t_w2c"], torch.as_tensor(cues.vel), c)[0]
+           for c in (PostprocConfig(**kw), PostprocTrials(**kw), PostprocTrials(release_accel=1.0, **kw))]
+    assert all(torch.equal(run[0][k], run[1][k]) for k in params)
+    assert any(not torch.equal(run[0][k], run[2][k]) for k in params)

@@ -122,9 +122,6 @@ class PostprocConfig:
     #: issue 21 (:mod:`.ground`): the recursive lock lets go at most this fast (m/s): a held foot returns
     #: to the refined motion over several frames instead of jumping back in one (a pop). None = the paper's
     release_speed: Optional[float] = 0.07
-    #: issue 21, round 9 (opt-in, None = off): a held or releasing foot's lock target speeds up by at most this
-    #: (m/s²; :func:`~.ground.ramped_lock`), so a release accelerates over several frames instead of a pop
-    release_accel: Optional[float] = None
     #: ground for the feet: "auto" (robust plane fit to the planted feet), None (off), or a level height (m)
     ground: Union[str, float, None] = "auto"
     #: planted feet within ``ground_band`` (m) of the ground are brought onto it beyond ``ground_snap_tol``,
@@ -402,7 +399,7 @@ def _lock_targets(
     if config.lock == "recursive":
         from .ground import blended_lock
 
-        acc = config.release_accel
+        acc = getattr(config, "release_accel", None)  # a rejected opt-in (postproc_trials.PostprocTrials)
         tg = blended_lock(P_np, p_np, fps, config.release_speed, accel=acc)
         if pd is not p:
             pd_np = pd.cpu().double().numpy()
