@@ -399,11 +399,12 @@ def _lock_targets(
     if config.lock == "recursive":
         from .ground import blended_lock
 
-        tg = blended_lock(P_np, p_np, fps, config.release_speed)
+        acc = getattr(config, "release_accel", None)  # a rejected opt-in (postproc_trials.PostprocTrials)
+        tg = blended_lock(P_np, p_np, fps, config.release_speed, accel=acc)
         if pd is not p:
             pd_np = pd.cpu().double().numpy()
             Cw = camera_centres(R_w2c.detach().cpu().double().numpy(), t_w2c.detach().cpu().double().numpy())
-            depth = blended_lock(P_np, pd_np, fps, config.release_speed, config.depth_hold_max)
+            depth = blended_lock(P_np, pd_np, fps, config.release_speed, config.depth_hold_max, acc)
             tg = split_targets(P_np, tg, depth, Cw)
             p_np = np.maximum(p_np, pd_np)
             p = torch.as_tensor(p_np, dtype=P.dtype, device=P.device)
