@@ -2,6 +2,9 @@
 rays' frames and bias, and what the 2D size factor sees (docs/results.md, "Body shape", round 7).
 
     PYTHONPATH=src python benchmarks/shape_diagnose.py --seed 5 --clip 1 --scene moving --init gvhmr --stature 0.9
+    # round 9: every task of a seed, the rays' bias against the init's true ankle depth error and its cause, the
+    # posed ankle height where the ray meets the floor against the truth's (docs/results.md, "Body shape", round 9)
+    PYTHONPATH=src python benchmarks/shape_diagnose.py --bias --seed 0 [--json /tmp/bias0.json]
 
 Exact camera, floor at the true floor (``--camera-source exact --floor-ground gt``), the round-6 rule, the planted
 test of ``--floor-still`` (default :data:`htd_refine.optim.shape.FLOOR_STILL`; ``image``: rounds 4-7).
@@ -15,7 +18,9 @@ from pathlib import Path
 import numpy as np
 
 
-def _task(a):
+def _tasks(seed, clips, scenes, inits, statures):
+    """Yield ``(stature, clip index, scene kind, init, gt, scene, s_in, body, floor y)``, the tasks of
+    benchmarks/shape_estimate.py (exact camera, floor at the true floor)."""
     import shape_estimate as se
     import torch
 
@@ -23,18 +28,90 @@ def _task(a):
     from htd_refine.body.skeleton import SkeletonBody
     from htd_refine.commands.bench import dev_pools
 
-    test, train = dev_pools(None, max(4, a.clip + 1), 4, 240)
-    cfg = BenchConfig(scenes=[a.scene], inits=[a.init], seed=a.seed, cues="sim", progress=False)
+    test, train = dev_pools(None, max(4, max(clips) + 1), 4, 240)
+    cfg = BenchConfig(scenes=list(scenes), inits=list(inits), seed=seed, cues="sim", progress=False)
     body = SkeletonBody(family=test[0].family)
     with torch.no_grad():
         ranges = cue_ranges(train, cfg)
-    b_true = se.stature_betas(body, a.stature)
-    gt = se.reshape_gt(test[a.clip], body, b_true)
-    scene = make_scene_for(gt, a.scene, a.seed, a.clip)
-    init = simulate_init(gt, scene, a.init, a.seed, a.clip, body, source="exact")
-    cues = make_cues(gt, scene, init, cfg, a.clip, ranges)
-    s_in = init.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf, betas=None)
-    return gt, scene, s_in, body, se.floor_height("gt", gt, s_in, body)
+    for f in statures:
+        b_true = se.stature_betas(body, f)
+        for ci in clips:
+            gt = se.reshape_gt(test[ci], body, b_true)
+            for kind in scenes:
+                scene = make_scene_for(gt, kind, seed, ci)
+                for init_kind in inits:
+                    init = simulate_init(gt, scene, init_kind, seed, ci, body, source="exact")
+                    cues = make_cues(gt, scene, init, cfg, ci, ranges)
+                    s_in = init.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf, betas=None)
+                    yield f, ci, kind, init_kind, gt, scene, s_in, body, se.floor_height("gt", gt, s_in, body)
+
+
+def _task(a):
+    return next(_tasks(a.seed, [a.clip], [a.scene], [a.init], [a.stature]))[4:]
+
+
+def _bias_row(gt, scene, s_in, body, fy, still) -> dict:
+    """One task's rays against the truth: their median factor, the init's true ankle depth error at their frames, the
+    median of their ratio (the rays' bias), and the posed ankle height they meet the floor at against the truth's."""
+    import torch
+
+    from htd_refine.conventions import world_to_camera
+    from htd_refine.optim import shape_floor as sf
+    from htd_refine.optim.shape import estimate_shape
+
+    est2d = estimate_shape(s_in, body)
+    bb = None if est2d.betas is None else torch.as_tensor(est2d.betas)
+    det: dict = {}
+    f, _, rows = sf._planted_ray_factors(s_in, body, np.arange(s_in.num_frames), bb, 0.5, 0.25, 5.0, fy, "both", still,
+                                         det)
+    if f.size == 0:
+        return {"rays": 0}
+    j = np.asarray(sf.ANKLES)[det["side"]]
+    R, t = np.asarray(scene.R_w2c, np.float64), np.asarray(scene.t_w2c, np.float64)
+    gc = np.asarray(gt.coco17, np.float64)
+    z_true = world_to_camera(gc, R, t)[rows, j, 2]
+    with torch.no_grad():
+        ci = sf._rows(s_in, body, np.arange(s_in.num_frames), bb).coco17.double().numpy()
+    z_init = world_to_camera(ci, np.asarray(s_in.R_w2c, np.float64), np.asarray(s_in.t_w2c, np.float64))[rows, j, 2]
+    true_f = z_init / z_true
+    h_true = gc[rows, j, 1] - fy
+    return {"rays": int(f.size), "ray_factor": float(np.median(f)), "true_factor": float(np.median(true_f)),
+            "bias": float(np.median(f / true_f)), "ankle_h_cm": float(100 * np.median(det["ankle_h"])),
+            "true_ankle_h_cm": float(100 * np.median(h_true)),
+            "dh_cm": float(100 * np.median(det["ankle_h"] - h_true)),
+            "camera_h_range_cm": float(100 * np.ptp(det["camera_h"])),
+            "camera_above_ankle_m": float(np.median(det["camera_h"] - h_true))}
+
+
+def bias_table(a) -> int:
+    """``--bias``: :func:`_bias_row` for every task of ``--seed``; the rays' bias against the ankle-height error."""
+    from htd_refine.optim.shape import FLOOR_STILL
+
+    rows = []
+    for f, ci, kind, init, gt, scene, s_in, body, fy in _tasks(a.seed, range(4), ("static", "moving"),
+                                                                ("tram", "gvhmr"), (0.9, 1.0, 1.1)):
+        r = {"stature": f, "clip": gt.name, "scene": kind, "init": init, **_bias_row(gt, scene, s_in, body, fy,
+                                                                                    a.floor_still or FLOOR_STILL)}
+        rows.append(r)
+        if r["rays"]:
+            print(f"x{f:g} {gt.name[:16]:16s} {kind:6s} {init:5s} {r['rays']:3d} rays: x{r['ray_factor']:.3f}, "
+                  f"true x{r['true_factor']:.3f}, bias x{r['bias']:.3f}; ankle height {r['ankle_h_cm']:.1f} cm, "
+                  f"the truth's {r['true_ankle_h_cm']:.1f} ({r['dh_cm']:+.1f}); camera height range "
+                  f"{r['camera_h_range_cm']:.1f} cm", flush=True)
+    ok = [r for r in rows if r["rays"]]
+    b = np.log([r["bias"] for r in ok])
+    # the log bias an ankle height dh too high predicts: the ray meets the floor dh higher, at a depth shorter by
+    # dh / (camera height above the ankle)
+    pred = np.array([r["dh_cm"] / 100 / r["camera_above_ankle_m"] for r in ok])
+    print(f"rays' bias: rms {100 * np.sqrt(np.mean(b**2)):.2f} %, range x{np.exp(b.min()):.3f}-x{np.exp(b.max()):.3f}; "
+          f"the ankle-height error's share: r = {np.corrcoef(b, pred)[0, 1]:.2f}, rms of what it leaves "
+          f"{100 * np.sqrt(np.mean((b - pred) ** 2)):.2f} %; camera height range over a clip's rays at most "
+          f"{max(r['camera_h_range_cm'] for r in ok):.1f} cm")
+    if a.json:
+        from htd_refine.io.atomic import save_json
+
+        save_json(a.json, {"seed": a.seed, "rows": rows})
+    return 0
 
 
 def main(argv=None) -> int:
@@ -46,11 +123,15 @@ def main(argv=None) -> int:
     ap.add_argument("--stature", type=float, default=0.9)
     ap.add_argument("--floor-still", choices=("image", "world"), default=None,
                     help="the rays' planted test (default: optim.shape.FLOOR_STILL, refine --ground y=H's)")
+    ap.add_argument("--bias", action="store_true", help="every task of --seed: the rays' bias and its cause")
+    ap.add_argument("--json", type=Path, help="--bias: the rows as JSON")
     a = ap.parse_args(argv)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import torch
 
     torch.set_num_threads(1)
+    if a.bias:
+        return bias_table(a)
     from htd_refine.body import pose_sequence
     from htd_refine.conventions import world_to_camera
     from htd_refine.optim import shape_floor as sf

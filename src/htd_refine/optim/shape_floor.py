@@ -187,9 +187,14 @@ def _weighted_median(x: np.ndarray, w: np.ndarray) -> float:
     return float(x[o][np.searchsorted(c, 0.5 * c[-1])])
 
 
-def _planted_ray_factors(seq, body, idx, betas, min_conf, speed, min_down_deg, ground_y, feet, still="image"):
+def _planted_ray_factors(seq, body, idx, betas, min_conf, speed, min_down_deg, ground_y, feet, still="image",
+                         detail: Optional[dict] = None):
     """(init ankle depth / the floor's depth, sine of the ray's angle below the horizon, the row of ``idx``), one per
-    planted foot-frame of :func:`ray_depth_factor` (``still``: its planted test, :func:`_ankle_speed`)."""
+    planted foot-frame of :func:`ray_depth_factor` (``still``: its planted test, :func:`_ankle_speed`).
+
+    ``detail``: a dict filled, ray by ray in the same order, with ``side`` (0 left, 1 right), ``ankle_h`` (the posed
+    ankle's height above that foot's lowest point, m: where the ray meets the floor) and ``camera_h`` (the camera
+    centre's height above the floor, m), for benchmarks/shape_diagnose.py."""
     T = seq.num_frames
     nxt = np.minimum(idx + 1, T - 1)
     out = _rows(seq, body, idx, betas)
@@ -228,6 +233,12 @@ def _planted_ray_factors(seq, body, idx, betas, min_conf, speed, min_down_deg, g
         fs.append(z_init[ok] / lam[ok])
         downs.append(down[ok])
         rows.append(np.flatnonzero(ok))
+        if detail is not None:
+            for k, v in (("side", np.full(int(ok.sum()), side)), ("ankle_h", ank_h[ok]),
+                         ("camera_h", c[ok, 1] - float(ground_y))):
+                detail.setdefault(k, []).append(v)
+    if detail is not None:
+        detail.update({k: np.concatenate(v) for k, v in detail.items()})
     return np.concatenate(fs), np.concatenate(downs), np.concatenate(rows)
 
 
