@@ -233,3 +233,26 @@ def test_a_planted_foot_is_found_under_a_moving_camera_by_its_floor_point():
     # both feet's rays (39, x1.037 ±1.9 %), x1.018 applied: 4.0 % against the 2D estimate's 5.8 % (the image test:
     # no rays, the 2D estimate)
     assert e_floor < e_plain - 0.015 and msg.endswith("corrected"), (e_floor, e_plain, msg)
+
+
+def test_refines_ground_path_carries_the_rays_factor_to_the_frames_without_a_planted_foot(walk, monkeypatch):
+    """Round 9: ``refine --ground y=H``'s default (``shape_for_input``, :data:`~htd_refine.optim.shape.FLOOR_TRANSPORT`
+    on with round 8's planted test). The init's depth error drifts x1.00 -> x1.09 -> x1.00 and the ankles are
+    unconfident where it peaks: the default carries the rays' factor to those frames and ends nearer the subject
+    than round 8's rule (transport off)."""
+    import htd_refine.optim.shape as shape
+
+    seq, body, b_true = walk
+    k = 1.0 + 0.09 * np.sin(np.pi * np.arange(T) / (T - 1)) ** 2
+    far = too_far(seq, body, k[:, None])
+    conf = far.kp2d_conf.copy()
+    conf[T // 4: 3 * T // 4, 15:17] = 0.1
+    far = far.replace(kp2d_conf=conf, betas=np.zeros(10, np.float32))
+    L = _bones(body, b_true)
+    err, info = {}, {}
+    for tr in (True, False):
+        monkeypatch.setattr(shape, "FLOOR_TRANSPORT", tr)
+        out = shape_for_input(far, body, ground=0.0)[0]
+        err[tr], info[tr] = float(np.abs(_bones(body, out.betas) / L - 1).mean()), out.meta["shape"]["floor"]
+    assert "carried from the rays' frames to all" in info[True] and "carried" not in info[False], info
+    assert err[True] < err[False] - 0.003, err  # 3.7 -> 3.3 %: the rule weighs the rays as before

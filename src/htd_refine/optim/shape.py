@@ -50,12 +50,13 @@ FLOOR_FEET, FLOOR_PITCH_WEIGHT = "both", 1.0
 #: (:class:`~.shape_floor.FloorRule`; replaces the ±4 % dead band and the 24 planted frames there; tuned on seeds 0-2,
 #: seeds 3-5 held out, docs/results.md "Body shape")
 FLOOR_RULE = FloorRule()
-#: round 7, **off**: carry the rays' depth factor from the frames where a foot is planted to every frame by the 2D
-#: size factor's variation (an HMR's depth error drifts and the rays see only their frames: seed 5's worst task;
-#: :func:`~.shape_floor.ray_depth_factor`'s ``frame_size``). Not the default: the 2D size factor also varies with the
-#: init's pose error (a bow), which it carries as depth; the tuned seed 0's mean rose 0.49 -> 0.57 %
-#: (docs/results.md "Body shape", round 7)
-FLOOR_TRANSPORT = False
+#: carry the rays' depth factor from the frames where a foot is planted to every frame by the 2D size factor's
+#: variation (an HMR's depth error drifts and the rays see only their frames: seed 5's worst task;
+#: :func:`~.shape_floor.ray_depth_factor`'s ``frame_size``). Round 7: off (with the image's planted test the rays sat
+#: on the camera's slow frames only, and the 2D size factor's pose-error variation, carried as depth, raised seed 0's
+#: mean 0.49 -> 0.57 %). Round 9: **on** with round 8's planted test, whose rays cover most frames, so that it carries
+#: only across the gaps (tuned seeds 0-2: no worst task higher; seeds 8-9 held out; docs/results.md "Body shape")
+FLOOR_TRANSPORT = True
 #: round 8: a foot is planted where its ray's floor point, projected by the next frame's camera, stays on its keypoint
 #: ("world"), not where the keypoint stays still in the image ("image", rounds 4-7): a moving camera moved planted
 #: feet in the image, so the rays saw only its slow frames and missed a depth error that drifts (seed 5's worst task).
