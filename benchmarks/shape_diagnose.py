@@ -7,7 +7,8 @@ rays' frames and bias, and what the 2D size factor sees (docs/results.md, "Body 
     PYTHONPATH=src python benchmarks/shape_diagnose.py --bias --seed 0 [--json /tmp/bias0.json]
 
 Exact camera, floor at the true floor (``--camera-source exact --floor-ground gt``), the round-6 rule, the planted
-test of ``--floor-still`` (default :data:`htd_refine.optim.shape.FLOOR_STILL`; ``image``: rounds 4-7).
+test of ``--floor-still`` (default :data:`htd_refine.optim.shape.FLOOR_STILL`; ``image``: rounds 4-7), the transport
+of :data:`htd_refine.optim.shape.FLOOR_TRANSPORT` (refine's; on since round 9).
 """
 from __future__ import annotations
 
@@ -138,6 +139,7 @@ def main(argv=None) -> int:
     from htd_refine.optim.shape import (
         FLOOR_RULE,
         FLOOR_STILL,
+        FLOOR_TRANSPORT,
         ShapeEstimate,
         _bone_factors,
         _frame_size,
@@ -148,7 +150,8 @@ def main(argv=None) -> int:
 
     gt, scene, s_in, body, fy = _task(a)
     est2d = estimate_shape(s_in, body)
-    est = estimate_shape(s_in, body, floor=True, floor_y=fy, floor_rule=FLOOR_RULE, floor_still=still)
+    est = estimate_shape(s_in, body, floor=True, floor_y=fy, floor_rule=FLOOR_RULE, floor_still=still,
+                         floor_transport=FLOOR_TRANSPORT)
     print(f"{gt.name} {a.scene} {a.init} x{a.stature}: 2D estimate x{est2d.stature:.3f}, with the floor "
           f"x{est.stature:.3f} ({est.floor})")
     T, idx = s_in.num_frames, np.arange(s_in.num_frames)
