@@ -8,7 +8,7 @@ rays' frames and bias, and what the 2D size factor sees (docs/results.md, "Body 
 
 Exact camera, floor at the true floor (``--camera-source exact --floor-ground gt``), the round-6 rule, the planted
 test of ``--floor-still`` (default :data:`htd_refine.optim.shape.FLOOR_STILL`; ``image``: rounds 4-7), the transport
-of :data:`htd_refine.optim.shape.FLOOR_TRANSPORT` (refine's; on since round 9).
+of :data:`htd_refine.optim.shape.FLOOR_TRANSPORT` (refine's; off).
 """
 from __future__ import annotations
 

@@ -13,7 +13,7 @@
     PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S
         --camera-source exact --floor on --floor-ground gt --floor-rule on [--floor-transport on]  # round 7, opt-in
         [--floor-still image]  # round 8: the planted test of rounds 4-7 (world, the default, sees moving cameras)
-        [--floor-transport off]  # round 9: the transport is on with --floor-rule on (refine's); off: round 8's rule
+        [--floor-transport on]  # round 9: round 8's rule with the transport (opt-in; rejected held out)
     PYTHONPATH=src python benchmarks/shape_estimate.py --table --seeds 3,4,5 --wa-clips 1 --json /tmp/table.json
 
 With ``--floor on`` each task's row also holds the 2D estimate's error (``bone_err_mean_2d``), the floor given
@@ -177,7 +177,7 @@ def main(argv=None) -> int:
     ap.add_argument("--floor-transport", choices=("on", "legs", "off"), default=None,
                     help="the rays' factor carried from their frames to all frames by the 2D size factor's variation "
                          "(round 7; legs: the thighs' and shins' only); default: optim.shape.FLOOR_TRANSPORT "
-                         "(refine --ground y=H's, on since round 9) with --floor-rule on, else off")
+                         "(refine --ground y=H's, off) with --floor-rule on, else off")
     ap.add_argument("--floor-still", choices=("image", "world"), default=None,
                     help="the rays' planted test: the ankle keypoint still in the image (image, rounds 4-7) or still "
                          "against where its ray's floor point projects in the next frame (world, whatever the camera's "

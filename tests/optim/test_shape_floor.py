@@ -235,24 +235,20 @@ def test_a_planted_foot_is_found_under_a_moving_camera_by_its_floor_point():
     assert e_floor < e_plain - 0.015 and msg.endswith("corrected"), (e_floor, e_plain, msg)
 
 
-def test_refines_ground_path_carries_the_rays_factor_to_the_frames_without_a_planted_foot(walk, monkeypatch):
-    """Round 9: ``refine --ground y=H``'s default (``shape_for_input``, :data:`~htd_refine.optim.shape.FLOOR_TRANSPORT`
-    on with round 8's planted test). The init's depth error drifts x1.00 -> x1.09 -> x1.00 and the ankles are
-    unconfident where it peaks: the default carries the rays' factor to those frames and ends nearer the subject
-    than round 8's rule (transport off)."""
-    import htd_refine.optim.shape as shape
+def test_the_rays_detail_gives_each_rays_side_ankle_and_camera_height(walk):
+    """benchmarks/shape_diagnose.py --bias (round 9): ``detail`` fills, ray by ray, the foot, the posed ankle height
+    the ray meets the floor at (an exact init: the truth's) and the camera's height above the floor (the walk's 1.5 m),
+    and leaves the rays as they are."""
+    from htd_refine.optim.shape_floor import _planted_ray_factors
 
-    seq, body, b_true = walk
-    k = 1.0 + 0.09 * np.sin(np.pi * np.arange(T) / (T - 1)) ** 2
-    far = too_far(seq, body, k[:, None])
-    conf = far.kp2d_conf.copy()
-    conf[T // 4: 3 * T // 4, 15:17] = 0.1
-    far = far.replace(kp2d_conf=conf, betas=np.zeros(10, np.float32))
-    L = _bones(body, b_true)
-    err, info = {}, {}
-    for tr in (True, False):
-        monkeypatch.setattr(shape, "FLOOR_TRANSPORT", tr)
-        out = shape_for_input(far, body, ground=0.0)[0]
-        err[tr], info[tr] = float(np.abs(_bones(body, out.betas) / L - 1).mean()), out.meta["shape"]["floor"]
-    assert "carried from the rays' frames to all" in info[True] and "carried" not in info[False], info
-    assert err[True] < err[False] - 0.003, err  # 3.7 -> 3.3 %: the rule weighs the rays as before
+    seq, body, _ = walk
+    idx = np.arange(T)
+    det: dict = {}
+    args = (seq, body, idx, None, 0.5, 0.25, 5.0, 0.0, "both", "world")
+    f, down, rows = _planted_ray_factors(*args, detail=det)
+    f0, _, rows0 = _planted_ray_factors(*args)
+    np.testing.assert_array_equal(f, f0)
+    np.testing.assert_array_equal(rows, rows0)
+    assert f.size > 10 and all(det[k].shape == f.shape for k in ("side", "ankle_h", "camera_h"))
+    assert set(np.unique(det["side"])) <= {0, 1} and np.allclose(det["camera_h"], 1.5)
+    assert ((det["ankle_h"] > 0.03) & (det["ankle_h"] < 0.2)).all(), det["ankle_h"]

@@ -50,13 +50,14 @@ FLOOR_FEET, FLOOR_PITCH_WEIGHT = "both", 1.0
 #: (:class:`~.shape_floor.FloorRule`; replaces the ±4 % dead band and the 24 planted frames there; tuned on seeds 0-2,
 #: seeds 3-5 held out, docs/results.md "Body shape")
 FLOOR_RULE = FloorRule()
-#: carry the rays' depth factor from the frames where a foot is planted to every frame by the 2D size factor's
+#: **off**: carry the rays' depth factor from the frames where a foot is planted to every frame by the 2D size factor's
 #: variation (an HMR's depth error drifts and the rays see only their frames: seed 5's worst task;
-#: :func:`~.shape_floor.ray_depth_factor`'s ``frame_size``). Round 7: off (with the image's planted test the rays sat
-#: on the camera's slow frames only, and the 2D size factor's pose-error variation, carried as depth, raised seed 0's
-#: mean 0.49 -> 0.57 %). Round 9: **on** with round 8's planted test, whose rays cover most frames, so that it carries
-#: only across the gaps (tuned seeds 0-2: no worst task higher; seeds 8-9 held out; docs/results.md "Body shape")
-FLOOR_TRANSPORT = True
+#: :func:`~.shape_floor.ray_depth_factor`'s ``frame_size``). Not the default: the 2D size factor also varies with the
+#: init's pose error, which it carries as depth. Round 7 (the image's planted test): seed 0's mean 0.49 -> 0.57 %.
+#: Round 9 (round 8's planted test): tuned seeds 0-2 worst 2.54/2.06/1.73 -> 2.54/1.99/1.52 %, but held out, fresh
+#: seed 8 1.52 -> 2.55 % (14 tasks worse, 3 better) and seed 9 2.04 -> 2.04 % (8 worse, 5 better) (docs/results.md
+#: "Body shape", round 9)
+FLOOR_TRANSPORT = False
 #: round 8: a foot is planted where its ray's floor point, projected by the next frame's camera, stays on its keypoint
 #: ("world"), not where the keypoint stays still in the image ("image", rounds 4-7): a moving camera moved planted
 #: feet in the image, so the rays saw only its slow frames and missed a depth error that drifts (seed 5's worst task).
