@@ -233,3 +233,22 @@ def test_a_planted_foot_is_found_under_a_moving_camera_by_its_floor_point():
     # both feet's rays (39, x1.037 ±1.9 %), x1.018 applied: 4.0 % against the 2D estimate's 5.8 % (the image test:
     # no rays, the 2D estimate)
     assert e_floor < e_plain - 0.015 and msg.endswith("corrected"), (e_floor, e_plain, msg)
+
+
+def test_the_rays_detail_gives_each_rays_side_ankle_and_camera_height(walk):
+    """benchmarks/shape_diagnose.py --bias (round 9): ``detail`` fills, ray by ray, the foot, the posed ankle height
+    the ray meets the floor at (an exact init: the truth's) and the camera's height above the floor (the walk's 1.5 m),
+    and leaves the rays as they are."""
+    from htd_refine.optim.shape_floor import _planted_ray_factors
+
+    seq, body, _ = walk
+    idx = np.arange(T)
+    det: dict = {}
+    args = (seq, body, idx, None, 0.5, 0.25, 5.0, 0.0, "both", "world")
+    f, down, rows = _planted_ray_factors(*args, detail=det)
+    f0, _, rows0 = _planted_ray_factors(*args)
+    np.testing.assert_array_equal(f, f0)
+    np.testing.assert_array_equal(rows, rows0)
+    assert f.size > 10 and all(det[k].shape == f.shape for k in ("side", "ankle_h", "camera_h"))
+    assert set(np.unique(det["side"])) <= {0, 1} and np.allclose(det["camera_h"], 1.5)
+    assert ((det["ankle_h"] > 0.03) & (det["ankle_h"] < 0.2)).all(), det["ankle_h"]
