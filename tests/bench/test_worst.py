@@ -39,6 +39,23 @@ def test_worst_case_counts_per_clip_not_pooled():
     assert "1.20 (b)" in text and text.startswith("| init |")
 
 
+def test_clips_over_a_limit_are_split_into_unmarked_and_marked_by_the_guard_status():
+    """The issue's "no clip worse unless marked": over either limit with status "ok" is unmarked; a fallback, an
+    "uncertain" or a retried run is marked (a warning line); within the limits counts in neither."""
+    res = {"_meta": {"per_clip": [_clip("ok_over", 100, 120, 2, 2), _clip("ok_in", 100, 90, 2, 2),
+                                  _clip("unc_over", 100, 100, 2, 3.2, guard="uncertain"),
+                                  _clip("unc_in", 100, 100, 2, 2, guard="uncertain"),
+                                  _clip("fb_over", 100, 130, 2, 2, guard="fallback_init"),
+                                  _clip("no_guard_over", 100, 100, 2, 4, guard=None)]}}
+    (row,) = worst_case(res)
+    assert row["over_limit_unmarked"] == 2  # "ok_over" and the run without a guard status
+    assert row["over_limit_marked"] == {"fallback_init": 1, "uncertain": 1, "retried": 0}
+    assert row["uncertain"] == 2 and row["fallback"] == 1
+    s = summary(res)
+    assert s["over_limit_unmarked"] == 2 and s["over_limit_marked"]["uncertain"] == 1 and s["uncertain"] == 2
+    assert "| 2 / 2 |" in worst_case_text(res, markdown=True)
+
+
 def test_one_clip_over_a_limit_by_either_ratio_and_missing_values_are_not():
     assert clip_ratios(_clip("b", 100, 120, 2, 3.5)) == pytest.approx({"wa_mpjpe": 1.2, "rte": 1.75, "fs": 0.5})
     assert over_limits(clip_ratios(_clip("wa", 100, 111, 2, 2)))  # WA-MPJPE x1.11 > 1.10

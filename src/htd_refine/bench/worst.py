@@ -4,7 +4,10 @@ For each init and ``scene/source`` cell: the per-clip ratios of a method's WA-MP
 the init's, the worst clip of each, how many clips got worse (ratio > 1) and how many broke the
 limits (WA-MPJPE > ×1.10, RTE > ×1.50); from the result guard, how many runs ended with a
 reprojection against their own keypoints worse than the init's *without* being marked a fallback
-(must be 0), and how many were retried or fell back. Checked per clip, never pooled.
+(must be 0), and how many were retried, marked "uncertain" or fell back. The clips over either limit are split by
+the guard's status: *unmarked* ("ok": written as a plain success) and *marked* (``fallback_init``, ``uncertain``,
+``retried``: each written with a ``warning:`` line and its status in the npz, the report and the batch manifest),
+so the issue's "no clip worse unless marked" reads as ``over_limit_unmarked`` = 0. Checked per clip, never pooled.
 """
 from __future__ import annotations
 
@@ -13,6 +16,8 @@ from typing import Optional
 
 RATIO_METRICS = ("wa_mpjpe", "rte", "fs")
 LIMITS = {"wa_mpjpe": 1.10, "rte": 1.50}
+#: guard statuses that mark a run (a ``warning:`` line, the status in the outputs); "ok" (or no guard) does not
+MARKED = ("fallback_init", "uncertain", "retried")
 
 
 def _ratio(a, b) -> Optional[float]:
@@ -53,12 +58,19 @@ def worst_case(res: dict, method: str = "htd_refine") -> list[dict]:
         key = (pc["init"], f"{pc['scene']}/{pc['camera_source']}")
         r = rows.setdefault(key, {"init": key[0], "cell": key[1], "clips": 0, "fallback": 0, "retried": 0,
                                   "reproj_worse_unmarked": 0, "worst": {}, "worse": {k: 0 for k in RATIO_METRICS},
-                                  "over_limit": {k: 0 for k in LIMITS}})
+                                  "over_limit": {k: 0 for k in LIMITS}, "uncertain": 0, "over_limit_unmarked": 0,
+                                  "over_limit_marked": {k: 0 for k in MARKED}})
         r["clips"] += 1
         info = (pc.get("refine") or {}).get(method, {})
         st = info.get("guard")
         r["fallback"] += st == "fallback_init"
         r["retried"] += st == "retried"
+        r["uncertain"] += st == "uncertain"
+        if over_limits(clip_ratios(pc, method)):
+            if st in MARKED:
+                r["over_limit_marked"][st] += 1
+            else:
+                r["over_limit_unmarked"] += 1
         ri, rr = info.get("reprojection_px_init"), info.get("reprojection_px_refined")
         if st != "fallback_init" and ri is not None and rr is not None and rr > ri * 1.02:
             r["reproj_worse_unmarked"] += 1
@@ -81,7 +93,8 @@ def worst_case_text(res: dict, method: str = "htd_refine", markdown: bool = Fals
     if not rows:
         return ""
     head = ["init", "cell", "clips"] + [f"worst {k} ratio (clip)" for k in RATIO_METRICS] + \
-        ["worse WA/RTE/FS", "WA>1.1 / RTE>1.5", "reproj worse, unmarked", "retried", "fallback"]
+        ["worse WA/RTE/FS", "WA>1.1 / RTE>1.5", "over, unmarked / marked", "reproj worse, unmarked", "retried",
+         "uncertain", "fallback"]
     lines = []
     for r in rows:
         cells = [r["init"], r["cell"], str(r["clips"])]
@@ -89,8 +102,9 @@ def worst_case_text(res: dict, method: str = "htd_refine", markdown: bool = Fals
             w = r["worst"].get(k)
             cells.append("–" if w is None else f"{w['ratio']:.2f} ({w['clip']})")
         cells += ["/".join(str(r["worse"][k]) for k in RATIO_METRICS),
-                  "/".join(str(r["over_limit"][k]) for k in LIMITS), str(r["reproj_worse_unmarked"]), str(r["retried"]),
-                  str(r["fallback"])]
+                  "/".join(str(r["over_limit"][k]) for k in LIMITS),
+                  f"{r['over_limit_unmarked']} / {sum(r['over_limit_marked'].values())}",
+                  str(r["reproj_worse_unmarked"]), str(r["retried"]), str(r["uncertain"]), str(r["fallback"])]
         lines.append(cells)
     if markdown:
         out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -102,14 +116,18 @@ def worst_case_text(res: dict, method: str = "htd_refine", markdown: bool = Fals
 
 
 def summary(res: dict, method: str = "htd_refine") -> dict:
-    """Totals over every cell: clips, clips over each limit, unmarked reprojection regressions, fallbacks."""
+    """Totals over every cell: clips, clips over each limit, those over either limit unmarked and marked (by status),
+    unmarked reprojection regressions, retries, "uncertain" marks, fallbacks."""
     rows = worst_case(res, method)
     return {
         "clips": sum(r["clips"] for r in rows),
         "over_limit": {k: sum(r["over_limit"][k] for r in rows) for k in LIMITS},
         "worse": {k: sum(r["worse"][k] for r in rows) for k in RATIO_METRICS},
         "reproj_worse_unmarked": sum(r["reproj_worse_unmarked"] for r in rows),
+        "over_limit_unmarked": sum(r["over_limit_unmarked"] for r in rows),
+        "over_limit_marked": {k: sum(r["over_limit_marked"][k] for r in rows) for k in MARKED},
         "retried": sum(r["retried"] for r in rows),
+        "uncertain": sum(r["uncertain"] for r in rows),
         "fallback": sum(r["fallback"] for r in rows),
         "worst": {
             k: max((r["worst"][k]["ratio"] for r in rows if k in r["worst"]), default=None) for k in RATIO_METRICS
