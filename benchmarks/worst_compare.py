@@ -6,7 +6,8 @@ Each JSON is one seed of ``htd-refine bench ... --json`` (same command before an
 Markdown table per (init, cell): the worst clip's ratio refined / init of WA-MPJPE / RTE and (clips over
 WA x1.10 / RTE x1.50) for every seed before and after (:mod:`htd_refine.bench.worst`); then per seed the
 totals (clips over either limit, worse WA, worst ratios, unmarked reprojection regressions, retries, "uncertain"
-marks and fallbacks, the clips over a limit unmarked / marked, pooled mean WA-MPJPE in mm), and every clip over a limit after, with its scale and guard status.
+marks and fallbacks, the clips over a limit unmarked / marked, pooled mean WA-MPJPE in mm), and every clip over a
+limit after, with its scale and guard status.
 """
 from __future__ import annotations
 
@@ -53,8 +54,8 @@ def _totals(res) -> str:
     wa = [p["metrics"]["htd_refine"]["wa_mpjpe"] for p in pcs]
     return (f"over WA/RTE {s['over_limit']['wa_mpjpe']}/{s['over_limit']['rte']} (either {either}), worse WA "
             f"{s['worse']['wa_mpjpe']}, worst {s['worst']['wa_mpjpe']:.2f} / {s['worst']['rte']:.2f}, reprojection "
-            f"worse unmarked {s['reproj_worse_unmarked']}, retried {s['retried']}, uncertain {s['uncertain']}, fallback "
-            f"{s['fallback']}, over a limit unmarked {s['over_limit_unmarked']} / marked "
+            f"worse unmarked {s['reproj_worse_unmarked']}, retried {s['retried']}, uncertain {s['uncertain']}, "
+            f"fallback {s['fallback']}, over a limit unmarked {s['over_limit_unmarked']} / marked "
             f"{sum(s['over_limit_marked'].values())}, pooled WA {sum(wa) / len(wa):.2f} mm")
 
 
