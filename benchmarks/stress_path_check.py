@@ -5,7 +5,8 @@
 
 ``--rows``: :mod:`stress_anchor`'s JSONs (every stress task's default run, its root path's move from the input's,
 ``path_dev``, and the planted feet's slide of the run and of the refined body on the input's path, ``anchor_w``). For a
-sweep of (slide ratio, path move) and at the shipped thresholds (``PATH_FEET_MARGIN``, ``PATH_MOVE_PCT``): how many
+sweep of (slide ratio, path move) on moving cameras and at the shipped thresholds (``PATH_FEET_MARGIN``,
+``PATH_MOVE_PCT``; with static cameras too, as first tried, and on moving cameras only, as shipped): how many
 tasks the path check flags, how many of them are over a never-worse limit, how many it adds to the two-run mark of
 :mod:`htd_refine.optim.guard_uncertain` (recomputed from the rows at its shipped thresholds), and both marks together.
 ``--static``: every clip over a limit on a static camera (centre travel < ``STATIC_CAMERA_M``) or a static scene,
@@ -39,11 +40,16 @@ def ratio(r) -> float:
     return r["anchor_w"]["skate"] / d if d and d > 0 else float("nan")
 
 
-def counts(rows, slide_ratio: float, path_pct: float) -> str:
+def counts(rows, slide_ratio: float, path_pct: float, moving_only: bool = True) -> str:
+    """One line: what the path check flags at these thresholds (``moving_only``: on moving cameras, as shipped;
+    every stress clip is under 4 s)."""
+    from htd_refine.optim.scale_guard import STATIC_CAMERA_M
+
     o = np.array([over(r, "default") for r in rows])
     u = np.array([two_run_mark(r) for r in rows])
     with np.errstate(invalid="ignore"):
-        m = np.array([ratio(r) < slide_ratio and r["default"]["path_dev"] > path_pct for r in rows])
+        m = np.array([ratio(r) < slide_ratio and r["default"]["path_dev"] > path_pct
+                      and (not moving_only or r["camera_travel_m"] >= STATIC_CAMERA_M) for r in rows])
     both = m | u
     return (f"slide ratio < {slide_ratio:.2f}, path > {path_pct:.1f} %: flagged {m.sum()} ({(m & o).sum()} over a "
             f"limit) | not marked by the two runs {(m & ~u).sum()} ({(m & ~u & o).sum()} over) | both marks "
@@ -83,7 +89,8 @@ def main(argv=None) -> int:
     for s in (0.85, 0.9, 0.95, 1.0):
         for p in (1.5, 2.0, 3.0):
             print(counts(rows, s, p))
-    print("shipped: " + counts(rows, 1.0 - PATH_FEET_MARGIN, PATH_MOVE_PCT))
+    print("shipped, static cameras too: " + counts(rows, 1.0 - PATH_FEET_MARGIN, PATH_MOVE_PCT, moving_only=False))
+    print("shipped (moving cameras): " + counts(rows, 1.0 - PATH_FEET_MARGIN, PATH_MOVE_PCT))
     return 0
 
 

@@ -67,7 +67,11 @@ def test_the_guard_marks_a_short_clip_written_as_refined_and_never_looks_at_a_lo
     for k in ("global_orient", "body_pose", "transl"):
         np.testing.assert_array_equal(getattr(marked.sequence, k), getattr(plain.sequence, k))
     assert "could not judge" in warning_line(marked.guard, "clip.npz")
-    # 4 s or more (where no post-solve check runs), or a run already marked: not looked at
-    for seq, guard in ((make_walk(120), {"status": "ok"}), (noisy, {"status": "uncertain", "reason": "two runs"})):
+    # 4 s or more (where no post-solve check runs), a static camera, or a run already marked: not looked at
+    T = noisy.num_frames
+    static = noisy.replace(R_w2c=np.repeat(np.asarray(noisy.R_w2c)[:1], T, 0),
+                           t_w2c=np.repeat(np.asarray(noisy.t_w2c)[:1], T, 0))
+    for seq, guard in ((make_walk(120), {"status": "ok"}), (static, {"status": "ok"}),
+                       (noisy, {"status": "uncertain", "reason": "two runs"})):
         _mark_path_move(guard, body, seq, plain)
         assert "path_check" not in guard and guard.get("reason") != "path_check: test"

@@ -33,8 +33,8 @@ scale calibration that was applied dropped; or, when the start had been moved, w
 fails too, **fall back to the input** (unchanged, bit for bit) with ``status = "fallback_init"``.
 ``RefineResult.guard`` holds ``status`` ("ok", "uncertain", "retried", "fallback_init"), the checks of every
 attempt and the reasons; "uncertain" is a run that passed but whose post-solve checks' two runs disagree where the
-input could not judge them (:mod:`.guard_uncertain`), or, on a short clip, whose root path left the input's where
-the planted feet do not back the move (:mod:`.guard_path`); the refined motion is written. A retry of a run that
+input could not judge them (:mod:`.guard_uncertain`), or, on a short moving clip, whose root path left the input's
+where the planted feet do not back the move (:mod:`.guard_path`); the refined motion is written. A retry of a run that
 passes, keeping whichever run the input judges better, was measured and not built: over the 193 stress tasks
 with a scale (seeds 0–4) the unscaled run's lower reprojection picked the worse world motion 12 times in 15 and
 took the clips over a limit from 4 to 11 (docs/benchmark.md, sixth pass). ``refine`` writes the status into the
@@ -278,13 +278,13 @@ def _mark_uncertain(guard: dict) -> None:
 
 
 def _mark_path_move(guard: dict, body, seq: MotionSequence, res) -> None:
-    """Status "uncertain" (and why) on a short clip still "ok" whose refined root path left the input's where the
-    planted feet do not back the move (:mod:`.guard_path`: one run suffices, so static cameras are judged too);
-    its figures go into ``guard["path_check"]``. The result is the same."""
+    """Status "uncertain" (and why) on a short moving clip (:func:`short_moving`) still "ok" whose refined root path
+    left the input's where the planted feet do not back the move (:mod:`.guard_path`: one run suffices, so clips no
+    post-solve check solves twice are judged too); its figures go into ``guard["path_check"]``. The result is the
+    same."""
     from .guard_path import path_move_check
-    from .scale_guard import SCALE_LONG_CLIP_S
 
-    if guard.get("status") != "ok" or seq.num_frames / float(seq.fps) >= SCALE_LONG_CLIP_S:
+    if guard.get("status") != "ok" or not short_moving(seq):
         return
     why, info = path_move_check(body, seq, res.sequence)
     guard["path_check"] = info

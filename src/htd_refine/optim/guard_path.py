@@ -14,9 +14,12 @@ root translation replaced by the input's, shifted by the mean difference, so onl
 
 Then the run is marked ``uncertain`` with the reason (the motion written is the refined one, exit code 0), as the
 two-run mark does. Both thresholds are the two-run mark's (``NEARER_PATH_PCT``, ``UNCERTAIN_SLIDE_MARGIN``), not
-tuned here; on the stress benchmark's dev seeds 0–13 the check flags 20 of 1,512 tasks, 9 of them over a
-never-worse limit (docs/benchmark.md, tenth pass). Only on clips under ``SCALE_LONG_CLIP_S`` (where the post-solve
-checks run), so the real GVHMR demos and every clip of 4 s or more are never looked at.
+tuned here. Only on a short moving clip (:func:`~htd_refine.optim.guard.short_moving`: under ``SCALE_LONG_CLIP_S``,
+the camera centre travelling ``STATIC_CAMERA_M`` or more; where the post-solve checks judge by the feet too), so the
+real GVHMR demos and every clip of 4 s or more are never looked at. On a static camera the feet were no judge of
+the move: on the stress benchmark's dev seeds 0–13 the check flagged 6 static-camera runs, none over a limit, each
+refined to well below its init's WA-MPJPE (×0.26–0.46); on moving cameras it flags 14 of 1,512 tasks, 9 of them over
+a never-worse limit (docs/benchmark.md, tenth pass).
 """
 from __future__ import annotations
 
