@@ -90,9 +90,10 @@ def _checked(scaled, alt, nearer):
     from dataclasses import replace
 
     from htd_refine.optim.scale_check import check_scale
+    from htd_refine.optim.scale_trials import with_trials
 
     cfg = RefineConfig(progress=False)
-    cfg = replace(cfg, scale=replace(cfg.scale, nearer_check=nearer))
+    cfg = replace(cfg, scale=with_trials(cfg.scale, nearer_check=nearer))
     return check_scale(None, object(), None, cfg, scaled, lambda *a: alt, skate=True)
 
 

@@ -116,10 +116,7 @@ class ScaleConfig:
     #: on a short clip's moving camera: where a declined scale forced the robust start to remove all the depth,
     #: keep the uncalibrated run when its planted feet slide clearly less (:mod:`~htd_refine.optim.scale_declined`)
     declined_check: bool = True
-    #: in the skate check, where the feet barely chose (the unscaled run slides less, not clearly) and the two runs'
-    #: root paths differ, keep the run nearer the input's root path (:func:`~htd_refine.optim.guard_uncertain.
-    #: nearer_input`; no extra solve)
-    nearer_check: bool = False
+    # the rejected ``nearer_check`` is a benchmark-only trial: :class:`~htd_refine.optim.scale_trials.ScaleTrials`
 
 
 @dataclass

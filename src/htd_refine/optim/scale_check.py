@@ -85,7 +85,7 @@ def check_scale(seq, body, cues, base_config, res, refine, skate: bool = False):
             alt.scale_info = {**(getattr(alt, "scale_info", None) or {}), "reason": (
                 f"dropped after the solve: x{float(res.scale):.3f} made the planted feet slide at {v_s:.3f} m/s, "
                 f"{v_1:.3f} m/s without it (scale_check.SKATE_MIN_GAIN)")}
-        elif getattr(sc, "nearer_check", False):  # the feet barely chose: the input's own root path decides
+        elif getattr(sc, "nearer_check", False):  # a rejected trial (scale_trials): the input's own path decides
             from .guard_uncertain import nearer_input
 
             take, extra = nearer_input(body, seq, res, alt, v_s, v_1, info.get("path_disagreement_pct", float("nan")))
