@@ -10,7 +10,8 @@ sweep of (slide ratio, path move) on moving cameras and at the shipped threshold
 tasks the path check flags, how many of them are over a never-worse limit, how many it adds to the two-run mark of
 :mod:`htd_refine.optim.guard_uncertain` (recomputed from the rows at its shipped thresholds), and both marks together.
 ``--static``: every clip over a limit on a static camera (centre travel < ``STATIC_CAMERA_M``) or a static scene,
-with its start, scale and the path check's figures. A diagnosis from runs already made: no solve.
+with its start, scale and the path check's figures; ``--over``: every clip over a limit and the mark that catches it
+(the two runs', the path check's, none). A diagnosis from runs already made: no solve.
 """
 from __future__ import annotations
 
@@ -74,16 +75,37 @@ def static_lines(rows) -> str:
     return "\n".join(out)
 
 
+def over_lines(rows) -> str:
+    """Every clip over a limit: which mark catches it (the two runs', the path check's on a moving camera, none)."""
+    from htd_refine.optim.guard_path import PATH_FEET_MARGIN, PATH_MOVE_PCT
+    from htd_refine.optim.scale_guard import STATIC_CAMERA_M
+
+    out = []
+    for r in rows:
+        if not over(r, "default"):
+            continue
+        d = r["default"]
+        path = (r["camera_travel_m"] >= STATIC_CAMERA_M and d["path_dev"] > PATH_MOVE_PCT
+                and ratio(r) < 1.0 - PATH_FEET_MARGIN)
+        mark = "two runs" if two_run_mark(r) else ("path check" if path else "none")
+        out.append(f"s{r['seed']} {r['init']} {r['scene']}/{r['source']} {r['clip'][:16]}: "
+                   f"WA x{d['wa'] / r['init_wa']:.2f} RTE x{d['rte'] / r['init_rte']:.2f}, camera travel "
+                   f"{r['camera_travel_m']:.2f} m, path move "
+                   f"{d['path_dev']:.1f} %, slide ratio {ratio(r):.2f}: marked by {mark}")
+    return "\n".join(out)
+
+
 def main(argv=None) -> int:
     from htd_refine.optim.guard_path import PATH_FEET_MARGIN, PATH_MOVE_PCT
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rows", nargs="+", required=True)
     ap.add_argument("--static", action="store_true")
+    ap.add_argument("--over", action="store_true", help="every clip over a limit and the mark that catches it")
     a = ap.parse_args(argv)
     rows = load_rows(a.rows)
-    if a.static:
-        print(static_lines(rows))
+    if a.static or a.over:
+        print(static_lines(rows) if a.static else over_lines(rows))
         return 0
     print(f"{len(rows)} tasks")
     for s in (0.85, 0.9, 0.95, 1.0):
