@@ -11,7 +11,8 @@ tasks the path check flags, how many of them are over a never-worse limit, how m
 :mod:`htd_refine.optim.guard_uncertain` (recomputed from the rows at its shipped thresholds), and both marks together.
 ``--static``: every clip over a limit on a static camera (centre travel < ``STATIC_CAMERA_M``) or a static scene,
 with its start, scale and the path check's figures; ``--over``: every clip over a limit and the mark that catches it
-(the two runs', the path check's, none). A diagnosis from runs already made: no solve.
+(the two runs', the path check's, none); ``--fix``: a fix candidate, the refined body on the input's path where the
+check flags (composed from the rows). A diagnosis from runs already made: no solve.
 """
 from __future__ import annotations
 
@@ -95,6 +96,39 @@ def over_lines(rows) -> str:
     return "\n".join(out)
 
 
+def flagged(r) -> bool:
+    """Whether the shipped path check (moving cameras, ``PATH_MOVE_PCT``, ``PATH_FEET_MARGIN``) flags a row."""
+    from htd_refine.optim.guard_path import PATH_FEET_MARGIN, PATH_MOVE_PCT
+    from htd_refine.optim.scale_guard import STATIC_CAMERA_M
+
+    d = r["default"]
+    return bool(r["camera_travel_m"] >= STATIC_CAMERA_M and d["path_dev"] > PATH_MOVE_PCT
+                and ratio(r) < 1.0 - PATH_FEET_MARGIN)
+
+
+def fix_lines(rows) -> str:
+    """A fix candidate (fixed on dev seeds 0-13 before seeds 18-19 were run): where the path check flags a run, write
+    the refined body on the input's own root path (``anchor_w``, :func:`htd_refine.optim.guard_path.on_input_path`)
+    instead of the refined motion. Per flagged task the change, then clips over a limit and pooled WA-MPJPE."""
+    fl = [r for r in rows if flagged(r)]
+    o0 = sum(over(r, "default") for r in rows)
+    rem = sum(over(r, "default") and not over(r, "anchor_w") for r in fl)
+    add = sum(over(r, "anchor_w") and not over(r, "default") for r in fl)
+    wa0 = float(np.mean([r["default"]["wa"] for r in rows]))
+    wa1 = wa0 + sum(r["anchor_w"]["wa"] - r["default"]["wa"] for r in fl) / max(len(rows), 1)
+    out = []
+    for r in fl:
+        d, a, iw, ir = r["default"], r["anchor_w"], r["init_wa"], r["init_rte"]
+        out.append(f"s{r['seed']} {r['init']} {r['scene']}/{r['source']} {r['clip'][:16]}: WA x{d['wa'] / iw:.2f} -> "
+                   f"{a['wa'] / iw:.2f}, RTE x{d['rte'] / ir:.2f} -> {a['rte'] / ir:.2f}, reprojection "
+                   f"{d['reproj']:.1f} -> {a['reproj']:.1f} px (init {r['init_judged']['reproj']:.0f})")
+    better = sum(r["anchor_w"]["wa"] < r["default"]["wa"] for r in fl)
+    out.append(f"{len(rows)} tasks, {len(fl)} flagged ({better} better, {len(fl) - better} worse by WA-MPJPE); clips "
+               f"over a limit {o0} -> {o0 - rem + add} (removed {rem}, added {add}); pooled WA-MPJPE {wa0:.2f} -> "
+               f"{wa1:.2f} mm")
+    return "\n".join(out)
+
+
 def main(argv=None) -> int:
     from htd_refine.optim.guard_path import PATH_FEET_MARGIN, PATH_MOVE_PCT
 
@@ -102,10 +136,11 @@ def main(argv=None) -> int:
     ap.add_argument("--rows", nargs="+", required=True)
     ap.add_argument("--static", action="store_true")
     ap.add_argument("--over", action="store_true", help="every clip over a limit and the mark that catches it")
+    ap.add_argument("--fix", action="store_true", help="the candidate: the input's path where the check flags")
     a = ap.parse_args(argv)
     rows = load_rows(a.rows)
-    if a.static or a.over:
-        print(static_lines(rows) if a.static else over_lines(rows))
+    if a.static or a.over or a.fix:
+        print(static_lines(rows) if a.static else over_lines(rows) if a.over else fix_lines(rows))
         return 0
     print(f"{len(rows)} tasks")
     for s in (0.85, 0.9, 0.95, 1.0):
