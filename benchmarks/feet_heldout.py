@@ -16,6 +16,7 @@ Compare: ``--compare OUT --before A_s2.json A_s3.json`` (or ``--before DIR``, an
 
     python benchmarks/feet_heldout.py --out DIR [--seeds 2,3] [--sources roots,exact,slam]
                                       [--methods init,htd_contact_energy] [--contact-spec SPEC]
+                                      [--postproc-spec FIELD=VALUE,...] [--inits tram,gvhmr]
     python benchmarks/feet_heldout.py --compare DIR --before s2.json s3.json [--before-method htd_refine]
                                       [--method htd_contact_energy] [--columns pops,fs,...]
 """
@@ -44,6 +45,8 @@ def run(a) -> int:
     torch.set_num_threads(1)
     if a.contact_spec:
         _contact_spec(a.contact_spec)
+    if a.postproc_spec:
+        _postproc_spec(a.postproc_spec)
     seen = _record_contact()
     os.makedirs(os.path.join(a.out, "claims"), exist_ok=True)
     test, train = dev_pools(None, 6, 6, 240)
@@ -51,7 +54,7 @@ def run(a) -> int:
     queue = []
     for seed in (int(s) for s in a.seeds.split(",")):
         cfg = BenchConfig(scenes=("static", "moving"), camera_sources=tuple(a.sources.split(",")),
-                          inits=("tram", "gvhmr"), methods=tuple(a.methods.split(",")), ablation_inits=None,
+                          inits=tuple(a.inits.split(",")), methods=tuple(a.methods.split(",")), ablation_inits=None,
                           ablation_scenes=None, seed=seed, solver="lm", max_frames=240, progress=False)
         ranges = cue_ranges(train, cfg)
         queue += [(seed, t) for t in make_tasks(test, cfg, {}, ranges, body, False)]
@@ -94,6 +97,22 @@ def _contact_spec(spec: str) -> None:
     m = methods.METHOD["htd_contact_energy"]
     methods.METHOD["htd_contact_energy"] = replace(
         m, configure=lambda c: replace(c, energy=replace(c.energy, contact=cfg)))
+
+
+def _postproc_spec(spec: str) -> None:
+    """The ``htd_refine`` row refines with :class:`~htd_refine.optim.postproc.PostprocConfig` fields changed
+    (``FIELD=VALUE[,FIELD=VALUE]``, values as Python literals; round 9: ``release_accel=3.0`` held out against
+    another run's ``htd_refine`` row)."""
+    import ast
+    from dataclasses import replace
+
+    from htd_refine.bench import methods
+    from htd_refine.optim.postproc_trials import with_changes
+
+    kw = {k: ast.literal_eval(v) for k, v in (o.split("=", 1) for o in spec.split(","))}
+    m = methods.METHOD["htd_refine"]
+    methods.METHOD["htd_refine"] = replace(
+        m, configure=lambda c: replace(c, postproc_config=with_changes(c.postproc_config, **kw)))
 
 
 def _record_contact() -> list:
@@ -190,7 +209,9 @@ def main() -> int:
     ap.add_argument("--seeds", default="2,3")
     ap.add_argument("--sources", default="roots,exact,slam")
     ap.add_argument("--methods", default="init,htd_contact_energy")
+    ap.add_argument("--inits", default="tram,gvhmr")
     ap.add_argument("--contact-spec", help="the htd_contact_energy row's contact setting (default: on())")
+    ap.add_argument("--postproc-spec", help="the htd_refine row's PostprocConfig changes, FIELD=VALUE[,...]")
     ap.add_argument("--compare")
     ap.add_argument("--before", nargs="*", default=[])
     ap.add_argument("--before-method", default="htd_refine")
