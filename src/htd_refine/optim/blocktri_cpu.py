@@ -11,7 +11,10 @@ Same algorithm as the torch loop (super-blocks of 3 frames: ``L_i L_iᵀ = S_i +
   (a dense triangular solve and a dense product ``W Wᵀ``).
 * **Calls.** SciPy's ``?potrf``/``?trsm``/``?syrk``/``?trsv`` take 0.4–0.6× the time of torch's
   ``cholesky``/``solve_triangular``/``matmul`` on these 225×225 float32 blocks on this machine (one thread;
-  ``python benchmarks/refine_speed.py --factor``).
+  ``python benchmarks/refine_speed.py --factor``). The factorisation calls them in place on sub-matrices
+  through ctypes (:mod:`htd_refine.core.openblas`, ``blocktri_split.SplitBlockTri.eliminate``): the same L and X
+  bit for bit as the f2py wrappers, which copy every sub-matrix in and out, with 10–25 % less CPU (issue 22,
+  round 9); the f2py path stays where the library cannot be reached that way.
 
 The zero blocks are never added, so the factor equals the dense one up to the rounding of a different
 summation order (float noise; tests/optim/test_banded.py checks it against a dense solve).
@@ -47,6 +50,10 @@ class CPUBlockTri:
         self.potrf, self.trsm, self.syrk, self.trsv = _funcs(Hb.dtype)
         self.Ls: list = []
         self.Xs: list = []
+        from .blocktri_split import split_factor
+
+        # both ends at once in two threads when the solver may use two (blocktri_split.set_halves); else None
+        self.split = split_factor(Hb, group)
 
     def _diag_block(self, i: int, mu: float) -> np.ndarray:
         """S_i + μI, its lower triangle (what potrf reads), Fortran order."""
@@ -79,9 +86,24 @@ class CPUBlockTri:
     def factor(self, mu: float) -> None:
         """Raises ``np.linalg.LinAlgError`` when a pivot block is not positive definite (in Hb's precision)."""
         with blas_threads(self.threads):  # OpenBLAS's default, one thread per core, costs 10x here
-            self._factor(mu)
+            if self.split is not None:
+                self.split.factor(mu)
+            else:
+                self._factor(mu)
 
     def _factor(self, mu: float) -> None:
+        from ..core.openblas import routines
+
+        R = routines(self.dtype)
+        if R is not None:  # the same routines in place through ctypes: the same L and X bit for bit, less CPU
+            from .blocktri_split import SplitBlockTri
+
+            self.Ls, self.Xs = SplitBlockTri(self.H, R, self.group).eliminate(self.G, False, mu, couple_last=False)
+            return
+        self._factor_f2py(mu)
+
+    def _factor_f2py(self, mu: float) -> None:
+        """SciPy's f2py wrappers (where its OpenBLAS cannot be reached through ctypes)."""
         n, g, b = self.n, self.group, self.b
         Ls, Xs = [], []
         X = None
@@ -108,7 +130,7 @@ class CPUBlockTri:
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """x (T, n) of ``(H + μI) x = rhs`` for rhs (T, n) in Hb's dtype, after :meth:`factor`."""
         with blas_threads(self.threads):
-            return self._solve(rhs)
+            return self.split.solve(rhs) if self.split is not None else self._solve(rhs)
 
     def _solve(self, rhs: np.ndarray) -> np.ndarray:
         G, b = self.G, self.b
