@@ -49,14 +49,13 @@ def setting(spec: str) -> ContactEnergyConfig:
     opt-ins of :class:`~htd_refine.optim.contact_trials.ContactTrials` (e.g. ``on@refit_max_rms=0.03``)."""
     import ast
 
-    from htd_refine.optim.contact_trials import TRIAL_FIELDS, with_trials
+    from htd_refine.optim.contact_trials import ContactTrials
+    from htd_refine.optim.trials import with_changes
 
     base, *over = spec.split("@")
-    cfg = _base_setting(base)
     kw = {k: ast.literal_eval(v) for k, v in (o.split("=", 1) for o in over)}
-    if any(k in TRIAL_FIELDS for k in kw):  # a rejected opt-in (optim/contact_trials.py): the docs' negatives
-        cfg = with_trials(cfg)
-    return replace(cfg, **kw)
+    # a rejected opt-in (optim/contact_trials.py) makes it a ContactTrials: the docs' negatives
+    return with_changes(_base_setting(base), ContactTrials, **kw)
 
 
 def _base_setting(spec: str) -> ContactEnergyConfig:

@@ -7,10 +7,11 @@ so a plain :class:`ContactEnergyConfig` behaves as each field's None (off).
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 from typing import Optional
 
 from .energy_contact import ContactEnergyConfig
+from .trials import as_trials, trial_fields
 
 
 @dataclass
@@ -35,10 +36,9 @@ class ContactTrials(ContactEnergyConfig):
 
 
 #: the fields only :class:`ContactTrials` has
-_PUBLIC = {f.name for f in fields(ContactEnergyConfig)}
-TRIAL_FIELDS = tuple(f.name for f in fields(ContactTrials) if f.name not in _PUBLIC)
+TRIAL_FIELDS = trial_fields(ContactTrials)
 
 
 def with_trials(cfg: ContactEnergyConfig) -> ContactTrials:
     """``cfg`` as a :class:`ContactTrials` (its trial fields None unless it is one already)."""
-    return cfg if isinstance(cfg, ContactTrials) else ContactTrials(**asdict(cfg))
+    return as_trials(cfg, ContactTrials)

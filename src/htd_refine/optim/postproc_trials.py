@@ -7,10 +7,12 @@ so a plain :class:`PostprocConfig` behaves as each field's None (off), and its r
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 from typing import Optional
 
 from .postproc import PostprocConfig
+from .trials import trial_fields
+from .trials import with_changes as _with_changes
 
 
 @dataclass
@@ -23,15 +25,10 @@ class PostprocTrials(PostprocConfig):
     release_accel: Optional[float] = None
 
 
-_PUBLIC = {f.name for f in fields(PostprocConfig)}
 #: the fields only :class:`PostprocTrials` has
-TRIAL_FIELDS = tuple(f.name for f in fields(PostprocTrials) if f.name not in _PUBLIC)
+TRIAL_FIELDS = trial_fields(PostprocTrials)
 
 
 def with_changes(cfg: PostprocConfig, **kw) -> PostprocConfig:
     """``cfg`` with the fields ``kw`` changed: a :class:`PostprocTrials` where one of them is a trial field."""
-    if any(k in TRIAL_FIELDS for k in kw) and not isinstance(cfg, PostprocTrials):
-        cfg = PostprocTrials(**asdict(cfg))
-    from dataclasses import replace
-
-    return replace(cfg, **kw)
+    return _with_changes(cfg, PostprocTrials, **kw)

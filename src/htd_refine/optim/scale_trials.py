@@ -6,9 +6,10 @@ pass) and stays so that its benchmark and test reproduce the negative. The libra
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, replace
 
 from .config import ScaleConfig
+from .trials import as_trials, trial_fields
 
 
 @dataclass
@@ -23,14 +24,12 @@ class ScaleTrials(ScaleConfig):
 
 
 #: the fields only :class:`ScaleTrials` has
-_PUBLIC = {f.name for f in fields(ScaleConfig)}
-TRIAL_FIELDS = tuple(f.name for f in fields(ScaleTrials) if f.name not in _PUBLIC)
+TRIAL_FIELDS = trial_fields(ScaleTrials)
 
 
 def with_trials(cfg: ScaleConfig, **trials) -> ScaleTrials:
     """``cfg`` as a :class:`ScaleTrials` with ``trials`` set (its other trial fields as ``cfg`` has them, or off)."""
-    base = asdict(cfg)
-    return ScaleTrials(**{**base, **trials})
+    return replace(as_trials(cfg, ScaleTrials), **trials)
 
 
 __all__ = ["TRIAL_FIELDS", "ScaleTrials", "with_trials"]
