@@ -66,7 +66,8 @@ def worst_case(res: dict, method: str = "htd_refine") -> list[dict]:
         r["fallback"] += st == "fallback_init"
         r["retried"] += st == "retried"
         r["uncertain"] += st == "uncertain"
-        if over_limits(clip_ratios(pc, method)):
+        ratios = clip_ratios(pc, method)
+        if over_limits(ratios):
             if st in MARKED:
                 r["over_limit_marked"][st] += 1
             else:
@@ -74,7 +75,7 @@ def worst_case(res: dict, method: str = "htd_refine") -> list[dict]:
         ri, rr = info.get("reprojection_px_init"), info.get("reprojection_px_refined")
         if st != "fallback_init" and ri is not None and rr is not None and rr > ri * 1.02:
             r["reproj_worse_unmarked"] += 1
-        for k, q in clip_ratios(pc, method).items():
+        for k, q in ratios.items():
             if q is None:
                 continue
             r["worse"][k] += q > 1.0

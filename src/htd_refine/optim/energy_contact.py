@@ -205,8 +205,7 @@ def contact_probability(feet: np.ndarray, speed: np.ndarray, fps: float, ground_
         ph = soft_below(ground.heights(feet), cfg.height)
     p = _ramp(_erode(ps * ph, cfg.erode), cfg.ramp)
     if ground is not None and isinstance(ground_spec, str) and ground_spec.lower() == "auto":  # a given one: used
-        ground, info = _enough_planted(p, ground, info, getattr(cfg, "ground_min_planted", None),
-                                       getattr(cfg, "ground_sparse_rms", None))
+        ground, info = _enough_planted(p, ground, info, cfg.ground_min_planted, cfg.ground_sparse_rms)
     return p, ground, info
 
 
