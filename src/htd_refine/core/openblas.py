@@ -155,11 +155,11 @@ def _library():
 
     f2py_routines()  # the wrappers load the library first (its path is the one they use)
     for path in glob.glob(os.path.join(os.path.dirname(scipy.__file__), os.pardir, "scipy.libs", "*openblas*.so*")):
+        if "openblas64" in os.path.basename(path):  # an ILP64 build: 64-bit integers, not these signatures
+            continue
         try:
             lib = ctypes.CDLL(path)
         except OSError:
-            continue
-        if "64" in os.path.basename(path):  # an ILP64 build: 64-bit integers, not these signatures
             continue
         for prefix in ("scipy_", ""):
             if all(hasattr(lib, f"{prefix}{p}{f}_") for p in "sd" for f in ("potrf", "trsm", "syrk", "trsv", "gemv")):
@@ -168,8 +168,13 @@ def _library():
 
 
 def routines(dtype) -> Optional[Routines]:
-    """:class:`Routines` for float32 / float64, or None where SciPy's OpenBLAS is not found."""
-    dt = np.dtype(dtype)
+    """:class:`Routines` for float32 / float64, or None where SciPy's OpenBLAS is not found. One per precision for
+    the process, so its cached ctypes arguments (:class:`_Args`) serve every factorisation, not only the one."""
+    return _routines(np.dtype(dtype))
+
+
+@functools.lru_cache(maxsize=None)
+def _routines(dt: np.dtype) -> Optional[Routines]:
     if dt not in (np.dtype(np.float32), np.dtype(np.float64)):
         return None
     try:
