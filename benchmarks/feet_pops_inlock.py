@@ -20,25 +20,16 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from feet_contacts_diag import dev_case_arguments, dev_cases, speeds  # noqa: E402
+from feet_pops_lock import refine_capturing_lock  # noqa: E402
 
 from htd_refine.bench.methods import fk  # noqa: E402
-from htd_refine.optim import RefineConfig, SolverConfig, postproc, refine  # noqa: E402
+from htd_refine.optim import RefineConfig, SolverConfig  # noqa: E402
 
 
 def refine_lock_targets(seq, body, cues) -> tuple:
-    """(refined sequence, lock weight (T,4), lock targets (T,4,3), the solve's foot points (T,4,3))."""
-    got, inner = {}, postproc._lock_targets
-
-    def grab(*a, **k):
-        out = inner(*a, **k)
-        got.update(w=np.array(out[1][:, 4:8]), tg=out[2][:, 4:8].double().cpu().numpy(), solve=np.array(a[1][:, 4:8]))
-        return out
-
-    postproc._lock_targets = grab
-    try:
-        out = refine(seq, body, cues, RefineConfig(solver=SolverConfig(method="lm"), progress=False)).sequence
-    finally:
-        postproc._lock_targets = inner
+    """(refined sequence, lock weight (T,4), lock targets (T,4,3), the solve's foot points (T,4,3)), default
+    options."""
+    out, got = refine_capturing_lock(seq, body, cues, RefineConfig(solver=SolverConfig(method="lm"), progress=False))
     return out, got["w"], got["tg"], got["solve"]
 
 

@@ -60,24 +60,32 @@ def parse(spec: str):
 def refine_lock(seq, body, cues, spec: str):
     """(refined sequence, the last post-processing lock weight of the four foot points (T,4))."""
     contact, pp = parse(spec)
+    rc = RefineConfig(solver=SolverConfig(method="lm"), progress=False)
+    rc = replace(rc, energy=replace(rc.energy, contact=contact),
+                 postproc_config=with_changes(rc.postproc_config, **pp))
+    out, got = refine_capturing_lock(seq, body, cues, rc)
+    return out, got.get("w"), got.get("solve")
+
+
+def refine_capturing_lock(seq, body, cues, rc) -> tuple:
+    """(refined sequence, {"w": lock weight (T,4), "tg": lock targets (T,4,3), "solve": the contact points the lock
+    reads (T,4,3), before the IK}) of the four foot points from the refine's last ``postproc._lock_targets`` call
+    (an empty dict where no post-processing ran)."""
     got = {}
     inner = postproc._lock_targets
 
     def grab(*a, **k):
         out = inner(*a, **k)
-        got["w"] = np.array(out[1][:, 4:8])
-        got["solve"] = np.array(a[1][:, 4:8])  # the contact points the lock reads (T,4,3), before the IK
+        got.update(w=np.array(out[1][:, 4:8]), tg=out[2][:, 4:8].double().cpu().numpy(),
+                   solve=np.array(a[1][:, 4:8]))
         return out
 
     postproc._lock_targets = grab
     try:
-        rc = RefineConfig(solver=SolverConfig(method="lm"), progress=False)
-        rc = replace(rc, energy=replace(rc.energy, contact=contact),
-                     postproc_config=with_changes(rc.postproc_config, **pp))
         out = refine(seq, body, cues, rc).sequence
     finally:
         postproc._lock_targets = inner
-    return out, got.get("w"), got.get("solve")
+    return out, got
 
 
 def lock_split(pred_feet, gt_feet, fps, w, edge: int = 2, brief: int = 6, solve_feet=None) -> tuple[float, dict]:
