@@ -8,6 +8,11 @@
     PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S
         --camera-source exact|slam --floor on --floor-ground gt [--floor-deadband 0.04]
     PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S --height true
+    # round 10: no ground: stances triangulated from a moving given camera (--parallax on)
+    PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.1 --methods none --seed S
+        --camera-source exact --parallax on
+    PYTHONPATH=src python benchmarks/shape_estimate.py --table --seeds S,T --max-clips 2 --sources exact --wa-clips 2
+        [--parallax on|off]
     # round 6: refine --ground y=H's rule (--floor-rule on), and the check as written, a row per
     # (camera source x ground known x height given)
     PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S
@@ -183,6 +188,10 @@ def main(argv=None) -> int:
                          "against where its ray's floor point projects in the next frame (world, whatever the camera's "
                          "motion); default: optim.shape.FLOOR_STILL (refine --ground y=H's, world since round 8) with "
                          "--floor-rule on, else image")
+    ap.add_argument("--parallax", choices=("on", "off"), default=None,
+                    help="round 10: stances of a planted foot triangulated from a moving given camera correct the "
+                         "init's depth where no ground is given (optim.shape_parallax, optim.shape.PARALLAX_RULE); "
+                         "default: optim.shape.PARALLAX (shape_for_input's) for --table, else off")
     ap.add_argument("--height", choices=("off", "true"), default="off",
                     help="true: the subject's true standing height given (estimate_shape(height=...), as "
                          "`refine --height M`)")
@@ -214,7 +223,7 @@ def main(argv=None) -> int:
     from htd_refine.data import data_dir
     from htd_refine.metrics import aggregate, evaluate_motion
     from htd_refine.optim import RefineConfig, SolverConfig, refine
-    from htd_refine.optim.shape import FLOOR_RULE, FLOOR_STILL, FLOOR_TRANSPORT, estimate_shape
+    from htd_refine.optim.shape import FLOOR_RULE, FLOOR_STILL, FLOOR_TRANSPORT, PARALLAX_RULE, estimate_shape
     from htd_refine.optim.shape_height import standing_height
 
     if not (a.mocap or data_dir() / "mocap").is_dir():
@@ -275,11 +284,12 @@ def main(argv=None) -> int:
                                                                        else "image"),
                                          **({} if a.floor_pitch_weight is None
                                             else {"floor_pitch_weight": a.floor_pitch_weight}),
-                                         **({"height": standing_height(body, b_true)} if a.height == "true" else {}))
+                                         **({"height": standing_height(body, b_true)} if a.height == "true" else {}),
+                                         **({"parallax": PARALLAX_RULE} if a.parallax == "on" else {}))
                     L_est = bone_lengths(body, est.betas)
                     rel = np.abs(L_est / L_true - 1)
-                    rel2d = rel if a.floor != "on" else np.abs(bone_lengths(body, estimate_shape(s_in, body, **opts)
-                                                                           .betas) / L_true - 1)
+                    rel2d = rel if a.floor != "on" and a.parallax != "on" else np.abs(
+                        bone_lengths(body, estimate_shape(s_in, body, **opts).betas) / L_true - 1)
                     g = _gt_dict(gt, scene)
                     d = per.setdefault(f"x{f:g}", {})
                     for m, betas in (("mean", None), ("true", b_true), ("estimated", est.betas)):
@@ -304,6 +314,7 @@ def main(argv=None) -> int:
                             "reason": est.reason,
                             "depth_factor": est.depth_factor,
                             "floor": est.floor,
+                            "parallax": est.parallax,
                             "floor_y": fy,
                             "bone_err_mean_2d": float(rel2d.mean()),
                             "true_depth_factor": init_depth_error(gt, scene, s_in, body),
@@ -332,10 +343,11 @@ def main(argv=None) -> int:
                                                      if "wa_mpjpe_estimated_over_true" in grp else ""))
     worst = max(r["bone_err_mean"] for r in rows)
     print(f"worst task's mean bone error {100 * worst:.2f} % (target 3 %)")
-    if a.floor == "on":  # tasks the floor evidence moved, against the 2D estimate (0.1 % either way is no change)
+    if a.floor == "on" or a.parallax == "on":  # tasks the evidence moved, against the 2D estimate (±0.1 %: none)
         d = np.array([r["bone_err_mean"] - r["bone_err_mean_2d"] for r in rows])
         out["floor_worse_better"] = [int((d > 1e-3).sum()), int((d < -1e-3).sum())]
-        print(f"floor evidence (ground {a.floor_ground}): worse / better than the 2D estimate "
+        what = f"floor evidence (ground {a.floor_ground})" if a.floor == "on" else "parallax evidence"
+        print(f"{what}: worse / better than the 2D estimate "
               f"{int((d > 1e-3).sum())} / {int((d < -1e-3).sum())} of {len(d)} tasks; 2D estimate's mean / worst "
               f"{100 * np.mean([r['bone_err_mean_2d'] for r in rows]):.2f} / "
               f"{100 * max(r['bone_err_mean_2d'] for r in rows):.2f} %")

@@ -67,6 +67,7 @@ def run_table(a, test, train, body, se) -> dict:
     from htd_refine.optim.shape_height import standing_height
 
     statures = [float(x) for x in a.statures.split(",")]
+    par = {"on": True, "off": False}.get(getattr(a, "parallax", None))  # None: shape_for_input's default
     rows: dict = {}
     for source in a.sources.split(","):
         for seed in [int(s) for s in a.seeds.split(",")]:
@@ -83,7 +84,7 @@ def run_table(a, test, train, body, se) -> dict:
                             est = done[(False, given)]   # camera moves with the init's depth; a height fixes the size
                         else:
                             est, _ = shape_for_input(t["s_in"], body, height=h if given else None,
-                                                     ground=fy if known else None)
+                                                     ground=fy if known else None, parallax=par)
                         done[(known, given)] = est
                         err = float(np.abs(se.bone_lengths(body, est.betas) / L_true - 1).mean())
                         r = rows.setdefault(key, {"err": {}, "wa": {}})

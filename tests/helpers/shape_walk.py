@@ -43,6 +43,34 @@ def floor_walk(T: int = 120, stature_beta: float = 1.7, seed: int = 3, floor_y: 
     return seq.replace(kp2d=kp, kp2d_conf=np.full((T, 17), 0.9, np.float32), betas=None), body, b
 
 
+def standing(T: int = 120, stature_beta: float = 1.7, seed: int = 3, camera_speed: float = 0.0, step_m: float = 0.4):
+    """:func:`floor_walk`'s subject standing with both feet planted on y = 0, except for a shift of ``step_m`` along
+    x over the middle sixth of the frames (so each foot has two stances), filmed by the camera of :func:`camera_path`
+    (trucking at ``camera_speed`` m/s). Same return as :func:`floor_walk`."""
+    from htd_refine.bench.retarget import synthetic_walk_params
+
+    rng = np.random.default_rng(seed)
+    body = SkeletonBody("smplx")
+    go, bp, tr = synthetic_walk_params(T, 30.0, rng, speed_m_s=0.5, turn_deg_s=0.0)[:3]
+    go, bp = np.repeat(go[:1], T, 0), np.repeat(bp[:1], T, 0)
+    u = np.clip((np.arange(T) - 5 * T / 12) / (T / 6), 0.0, 1.0)
+    tr = tr[:1] + np.outer(step_m * (3 * u**2 - 2 * u**3), [1.0, 0.0, 0.0])  # a smooth step
+    b = np.zeros(body.num_betas, np.float32)
+    b[0] = stature_beta
+    R = np.tile(np.diag([1.0, -1.0, -1.0]), (T, 1, 1))
+    t = -np.einsum("tij,tj->ti", R, camera_path(T, 0.0, camera_speed))
+    K = np.array([[1200.0, 0, 540], [0, 1200, 960], [0, 0, 1]])
+    seq = MotionSequence(global_orient=go.astype(np.float32), body_pose=bp.astype(np.float32),
+                         transl=tr.astype(np.float32), R_w2c=R.astype(np.float32), t_w2c=t.astype(np.float32),
+                         K=K.astype(np.float32), fps=30.0, family="smplx", betas=b)
+    out = pose_sequence(body, seq)
+    seq = seq.replace(transl=(tr - float(out.feet[..., 1].min()) * UP).astype(np.float32))
+    cw = pose_sequence(body, seq).coco17.double().numpy()
+    uv = project(world_to_camera(cw, R, t), K)
+    kp = (uv + rng.normal(0, 1.5, uv.shape)).astype(np.float32)
+    return seq.replace(kp2d=kp, kp2d_conf=np.full((T, 17), 0.9, np.float32), betas=None), body, b
+
+
 def too_far(seq, body, factor: float, floor_y: float = 0.0, camera_speed: float = 0.0):
     """The init ``factor`` times too far along the camera rays (its 2D projection kept), camera unchanged
     (:func:`floor_walk`'s ``floor_y`` and ``camera_speed``)."""

@@ -38,6 +38,7 @@ from ..body.betas import betas_apply
 from ..conventions import project, world_to_camera
 from .shape_bones import BONES, _bone_lengths, _bone_targets, _rest_coco
 from .shape_floor import FloorRule
+from .shape_parallax import ParallaxRule
 
 #: round 5's dead band of the floor evidence with a known ground (``estimate_shape(floor_deadband=...)``; refine uses
 #: :data:`FLOOR_RULE` since round 6): tuned on seeds 0-2 with the true floor and the exact camera (docs/results.md)
@@ -63,6 +64,11 @@ FLOOR_TRANSPORT = False
 #: feet in the image, so the rays saw only its slow frames and missed a depth error that drifts (seed 5's worst task).
 #: The same rays with a static camera. Tuned on seeds 0-2, seeds 3-5 and 7 held out (docs/results.md "Body shape")
 FLOOR_STILL = "world"
+#: round 10: where no ground is given and the camera is given (not from the roots), stances of a planted foot
+#: triangulated from the moving camera measure the init's depth (:mod:`.shape_parallax`); how much of it is applied
+PARALLAX_RULE = ParallaxRule()
+#: whether ``shape_for_input`` takes that evidence by default (docs/results.md "Body shape", round 10)
+PARALLAX = False
 #: why a camera recovered from the roots gives the shape estimate no floor evidence (the report's ``shape.floor``)
 NO_FLOOR_FROM_ROOTS = "no floor evidence: the camera is recovered from the roots (it moves with the init's depth)"
 
@@ -79,9 +85,12 @@ class ShapeEstimate:
     depth_factor: float = 1.0  # the init's depth error the floor evidence found (2D factors divided by it)
     floor: str = ""  # what the floor evidence did (htd_refine.optim.shape_floor)
     height_m: Optional[float] = None  # the standing height given by the user (htd_refine.optim.shape_height)
+    parallax: str = ""  # what the parallax evidence did (htd_refine.optim.shape_parallax)
 
     def as_dict(self) -> dict:
         d = asdict(self)
+        if not self.parallax:  # not asked for: the record as before it existed
+            d.pop("parallax")
         if not self.floor:  # the floor evidence was not asked for: the record as before it existed
             d.pop("floor")
             if self.height_m is None:
@@ -285,6 +294,44 @@ def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: di
     return b
 
 
+def _parallax_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: dict, used: list, prior: float,
+                        robust: float, depth_prior: float, max_frames: int, rule) -> torch.Tensor:
+    """The shape refitted to the 2D factors divided by the init's depth error that stances triangulated from a
+    moving given camera give (:mod:`.shape_parallax`), as much of it as ``rule`` (a
+    :class:`~.shape_parallax.ParallaxRule`) applies; ``b`` itself without that evidence. Sets ``res.depth_factor``,
+    ``res.parallax``."""
+    from .camera import FROM_ROOTS, camera_source
+    from .shape_parallax import parallax_depth_factor
+
+    if camera_source(seq) == FROM_ROOTS:
+        res.parallax = "no parallax evidence: the camera is recovered from the roots (it moves with the init's depth)"
+        return b
+    T = seq.num_frames
+    # stances need consecutive frames: blocks of them spread over a long sequence
+    blk = 60
+    idx = np.arange(T) if T <= max_frames else np.unique(np.concatenate(
+        [np.arange(s, s + blk) for s in np.linspace(0, T - blk, max(max_frames // blk, 1)).round().astype(int)]))
+    b0, ka = b, 1.0
+    for _ in range(2):  # the ankle is the posed body's: measure again with the refit
+        pd = parallax_depth_factor(seq, body, idx, betas=b, **rule.rays())
+        if pd.reason:
+            res.parallax = f"no parallax evidence: {pd.reason}"
+            return b0
+        ka = rule.applied(pd)
+        if ka == 1.0:
+            break
+        b = _fit_betas(body, {key: v / ka for key, v in factors.items()}, used, prior, robust,
+                       depth_prior=depth_prior)[0]
+    if ka == 1.0:
+        res.parallax = (f"{pd.stances} stances triangulated: the init's depth x{pd.factor:.3f}, within their own noise "
+                        f"(±{pd.sigma:.1%}; the 2D estimate kept)")
+        return b0
+    res.depth_factor = float(ka)
+    res.parallax = (f"{pd.stances} stances triangulated from the moving camera: the init's depth x{pd.factor:.3f} "
+                    f"(±{pd.sigma:.1%}), x{ka:.3f} applied")
+    return b
+
+
 def _bounded(body, b: torch.Tensor, L0: torch.Tensor, bounds: tuple[float, float], res: ShapeEstimate):
     """``(b, stature)``: the coefficients scaled back so the stature factor is within ``bounds`` (the space is
     linear in them; ``res.reason`` says so), or as they are."""
@@ -313,7 +360,7 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
                    floor_weight: float = 1.0, floor_y: float = 0.0, floor_deadband: float = 0.0,
                    floor_feet: str = FLOOR_FEET, floor_pitch_weight: float = FLOOR_PITCH_WEIGHT,
                    floor_rule=None, floor_transport=False, floor_still: str = "image",
-                   height: Optional[float] = None) -> ShapeEstimate:
+                   height: Optional[float] = None, parallax=None) -> ShapeEstimate:
     """Shape coefficients of ``body`` for the subject of ``seq`` from its 2D keypoints (module docstring).
 
     seq: a :class:`~htd_refine.sequence.MotionSequence` with ``kp2d (T,17,2)`` px and ``kp2d_conf``; its world
@@ -374,6 +421,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
                              floor_weight, ground_y=floor_y, deadband=floor_deadband, rule=floor_rule,
                              rays={"feet": floor_feet, "pitch_weight": floor_pitch_weight, "still": floor_still,
                                    "frame_size": _frame_size(per, used, floor_transport) if floor_transport else None})
+    if parallax is not None and not floor and bool(torch.isfinite(b).all()):
+        b = _parallax_corrected(seq, body, res, b, factors, used, prior, robust, depth_prior, max_frames, parallax)
     b, st = _bounded(body, b, L0, bounds, res) if bool(torch.isfinite(b).all()) else (b, float("nan"))
     if not np.isfinite(st):
         res.reason = "the shape fit did not converge"
@@ -386,7 +435,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     return res
 
 
-def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[float] = None):
+def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[float] = None,
+                    parallax: Optional[bool] = None):
     """``(seq, message)``: ``seq`` with the body's own shape where the input's ``betas`` cannot be used, or
     with its stature fixed to a given standing ``height`` (m; :mod:`.shape_height`).
 
@@ -397,6 +447,10 @@ def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[
     recovered from the roots moves with the init's depth: no floor evidence there. With a SLAM camera (1° of
     rotation drift) the dev pool's floor evidence made more tasks worse than better (docs/results.md, *Body
     shape*): the floor is only as good as the camera's pitch.
+
+    ``parallax`` (None: :data:`PARALLAX`): without a ground or a height and with a given camera, stances of a
+    planted foot triangulated from the camera's own motion correct the init's depth (:mod:`.shape_parallax`, its
+    share from :data:`PARALLAX_RULE`); a static camera gives nothing.
 
     Inputs whose coefficients fit the body (or that carry none) are returned unchanged, with
     message None, unless a height is given. Otherwise the shape is estimated (:func:`estimate_shape`) and
@@ -415,8 +469,14 @@ def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[
         if camera_source(seq) != FROM_ROOTS:
             floor = {"floor": True, "floor_y": float(ground), "floor_rule": FLOOR_RULE,
                      "floor_transport": FLOOR_TRANSPORT, "floor_still": FLOOR_STILL}
+    par = PARALLAX if parallax is None else parallax
+    if par and height is None and not floor and (ground is None or not np.isfinite(ground)):
+        from .camera import FROM_ROOTS, camera_source
+
+        if camera_source(seq) != FROM_ROOTS:
+            floor = {"parallax": PARALLAX_RULE}
     est = estimate_shape(seq, body, height=height, **floor)
-    if height is None and ground is not None and np.isfinite(ground) and not floor:  # the record says why: nothing
+    if height is None and ground is not None and np.isfinite(ground) and "floor" not in floor:  # the record says why
         est.floor = NO_FLOOR_FROM_ROOTS
     how = "estimated from 2D keypoints" if height is None else f"stature from the given height {height:.3f} m"
     info = {"from": how if est.betas is not None else "mean shape", "input_betas": n, **est.as_dict()}
@@ -431,7 +491,8 @@ def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[
     return seq, (f"shape: {src}; estimated from the 2D keypoints ({len(est.bone_factors)} bones over "
                  f"{est.frames} frames): bone lengths x{est.stature:.3f} the mean"
                  + (f", {est.reason}" if est.reason else "")
-                 + (f"; {est.floor}, corrected" if est.floor and est.depth_factor != 1.0 else ""))
+                 + (f"; {est.floor}, corrected" if est.floor and est.depth_factor != 1.0 else "")
+                 + (f"; {est.parallax}, corrected" if est.parallax and est.depth_factor != 1.0 else ""))
 
 
 def shape_fields(seq) -> dict:
