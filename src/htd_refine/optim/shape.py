@@ -67,8 +67,11 @@ FLOOR_STILL = "world"
 #: round 10: where no ground is given and the camera is given (not from the roots), stances of a planted foot
 #: triangulated from the moving camera measure the init's depth (:mod:`.shape_parallax`); how much of it is applied
 PARALLAX_RULE = ParallaxRule()
-#: whether ``shape_for_input`` takes that evidence by default (docs/results.md "Body shape", round 10)
-PARALLAX = False
+#: whether ``shape_for_input`` takes that evidence by default: yes since round 10, by the rule written before the
+#: fresh seeds 10/11 were run (the check's no-ground row: worst 3.66 / 4.00 % either way, mean 1.65 / 1.68 ->
+#: 1.45 / 1.61 %, no task worse by more than 0.11 points, WA-MPJPE 1.006x / 1.006x the true shape's; docs/results.md
+#: "Body shape", round 10)
+PARALLAX = True
 #: why a camera recovered from the roots gives the shape estimate no floor evidence (the report's ``shape.floor``)
 NO_FLOOR_FROM_ROOTS = "no floor evidence: the camera is recovered from the roots (it moves with the init's depth)"
 
