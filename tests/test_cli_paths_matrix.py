@@ -264,14 +264,18 @@ def test_height_with_stream_batch_and_track_all_then_export_and_inspect(demo, tw
 
 def test_a_given_ground_brings_the_floor_evidence_to_the_shape(demo, tmp_path, capsys):
     """--ground y=H with a given camera (the demo's, TRAM-like) and coefficients the body cannot use: the shape
-    estimate takes the floor evidence (the report's shape.floor says what it did); without --ground it does not."""
+    estimate takes the floor evidence (the report's shape.floor says what it did); without --ground it does not, and
+    takes the parallax evidence instead (round 10's default), whose record says why the demo's static camera gives
+    none."""
     with np.load(demo / "init.npz") as z:
         np.savez(tmp_path / "b.npz", **{k: z[k] for k in z.files if k != "betas"}, betas=np.zeros(10, np.float32))
-    floors = {}
+    floors, par = {}, {}
     for extra in ([], ["--ground", "y=0"]):
         _refined(capsys, tmp_path / "b.npz", tmp_path / "o.npz", "--report", tmp_path / "r.json", *extra)
-        floors[bool(extra)] = json.loads((tmp_path / "r.json").read_text())["shape"].get("floor", "")
+        shape = json.loads((tmp_path / "r.json").read_text())["shape"]
+        floors[bool(extra)], par[bool(extra)] = shape.get("floor", ""), shape.get("parallax", "")
     assert floors[False] == "" and floors[True], floors
+    assert "static camera" in par[False] and par[True] == "", par
 
 
 # -- --track all with render / view / export ------------------------------------------------------------

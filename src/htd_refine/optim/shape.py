@@ -399,6 +399,9 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     ``frame_size``, :data:`FLOOR_TRANSPORT`; ``floor_still``: its planted test ``still``, :data:`FLOOR_STILL`).
     height: the subject's standing height (m), given by the user: the stature is fixed to it, the other shape
     directions fitted to the keypoints (:mod:`.shape_height`); the floor, bounds and dead band do not apply.
+    parallax: a :class:`~.shape_parallax.ParallaxRule` (None: not asked for): where the floor is not used and the
+    camera is given, stances of a planted foot triangulated from the camera's motion correct the init's depth by the
+    share the rule applies (:func:`_parallax_corrected`; ``parallax`` says what it did).
     """
     res = ShapeEstimate()
     if not getattr(body, "num_betas", 0):
