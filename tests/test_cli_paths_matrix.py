@@ -424,6 +424,6 @@ def test_bare_on_off_flags_rewrites_only_a_bare_flag():
 
     assert bare_on_off_flags(["refine", "--contact-energy", "a.npz"]) == ["refine", "--contact-energy=on", "a.npz"]
     assert bare_on_off_flags(["refine", "a.npz", "--contact-energy"]) == ["refine", "a.npz", "--contact-energy=on"]
-    for v in ("on", "off", "OFF"):
+    for v in ("on", "off", "OFF", "velocity"):
         assert bare_on_off_flags(["refine", "--contact-energy", v, "a"]) == ["refine", "--contact-energy", v, "a"]
     assert bare_on_off_flags(["refine", "--", "--contact-energy"]) == ["refine", "--", "--contact-energy"]

@@ -122,6 +122,8 @@ def _import_torch(program: bool) -> None:
 
 #: flags that take an optional ``on``/``off`` (``nargs="?"``, ``const="on"``)
 ON_OFF_FLAGS = ("--contact-energy",)
+#: the words such a flag takes as its value (``--contact-energy velocity`` too)
+FLAG_VALUES = ("on", "off", "velocity")
 
 
 def bare_on_off_flags(argv: list) -> list:
@@ -130,7 +132,7 @@ def bare_on_off_flags(argv: list) -> list:
     INPUT`` would read the input path as the flag's value ("invalid choice") and lose the positional."""
     out = list(argv)
     for i, w in enumerate(out):
-        if w in ON_OFF_FLAGS and (i + 1 == len(out) or out[i + 1].lower() not in ("on", "off")):
+        if w in ON_OFF_FLAGS and (i + 1 == len(out) or out[i + 1].lower() not in FLAG_VALUES):
             out[i] = f"{w}=on"
         elif w == "--":  # what follows is positional
             break

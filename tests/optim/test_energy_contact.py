@@ -144,6 +144,26 @@ def test_clean_input_stays_clean_with_the_term():
     assert info["used"] and abs(info["height_m"] - float(o.feet[..., 1].min())) < 0.005, info
 
 
+def test_clean_input_stays_clean_with_the_velocity_part():
+    """Round 10's condition 2 for ``ContactEnergyConfig.velocity()``: exact motion, exact cues come back within
+    1 mm (joints and foot points), and the ground the post-processing finds within 5 mm of the feet's floor; the
+    term fits no ground of its own and runs one solve (no refit)."""
+    from tests.optim.test_ground import standing
+
+    body = SkeletonBody("smpl")
+    seq = standing()
+    o = pose_sequence(body, seq)
+    res = refine(seq, body, exact_cues(body, seq), _config(ContactEnergyConfig.velocity()))
+    o2 = pose_sequence(body, res.sequence)
+    assert float((o2.joints - o.joints).norm(dim=-1).max()) < 0.001
+    assert float((o2.feet - o.feet).norm(dim=-1).max()) < 0.001
+    info = res.solver["contact_energy"]
+    assert not info["used"] and info["mean_p"] > 0.5, info  # feet held, no term ground
+    assert not (res.solver.get("contact_refit") or {}).get("refit")
+    g = res.contact["ground"]
+    assert g["used"] and abs(g["height_m"] - float(o.feet[..., 1].min())) < 0.005, g
+
+
 def test_feet_below_the_ground_are_raised():
     """An init whose feet sink 3 cm below the floor the other frames stand on (its cues say so too) comes up."""
     from tests.optim.test_ground import standing

@@ -25,3 +25,21 @@ def test_contact_energy_with_adam_is_off_by_default_and_a_clear_error_when_asked
 def test_contact_energy_in_a_stream_when_asked():
     assert not refine_config(options_from_cli({"stream": True})).energy.contact.active
     assert refine_config(options_from_cli({"stream": True, "contact_energy": "on"})).energy.contact.active
+
+
+def test_contact_energy_velocity_is_the_term_without_its_ground_part():
+    """``--contact-energy velocity`` (round 10): ``on()`` with ``ground_weight=0``, every other field as ``on()``'s,
+    so it is exactly the setting held out as ``on@ground_weight=0.0``."""
+    from dataclasses import replace
+
+    vel = refine_config(options_from_cli({"contact_energy": "velocity"})).energy.contact
+    on = refine_config(options_from_cli({"contact_energy": "on"})).energy.contact
+    assert vel.active and vel.weight == on.weight == 3000.0 and vel.ground_weight == 0.0
+    assert vel.as_dict() == replace(on, ground_weight=0.0).as_dict()
+    with pytest.raises(InputError, match="--solver lm"):
+        refine_config(options_from_cli({"contact_energy": "velocity", "solver": "adam"}))
+
+
+def test_contact_energy_names_its_values_in_a_bad_one():
+    with pytest.raises(InputError, match="off, velocity, on"):
+        options_from_cli({"contact_energy": "ground"})

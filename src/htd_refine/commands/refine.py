@@ -93,10 +93,11 @@ def _add_solver_arguments(p) -> None:
         "~15x faster (docs/optimizer.md); adam: the paper's 1,500-step schedule",
     )
     p.add_argument("--no-postproc", action="store_true", help="skip the contact post-processing and IK")
-    p.add_argument("--contact-energy", nargs="?", const="on", choices=("on", "off"), default=None,
+    p.add_argument("--contact-energy", nargs="?", const="on", choices=("on", "off", "velocity"), default=None,
                    help="opt-in: the soft contact / ground term in the LM energy (planted feet held, none below "
                         "the ground; halves pops on the benchmark, real demos' reprojection within 1 %%; 1.4x the "
-                        "refine's time on the benchmark, 1.7x on a walk: docs/optimizer.md). LM solver only")
+                        "refine's time on the benchmark: docs/optimizer.md); 'velocity': its velocity part alone "
+                        "(planted feet held, no ground part, one solve); a bare flag is 'on'. LM solver only")
     p.add_argument("--wo-vel", action="store_true", help="ablation: drop the velocity term E_V")
     p.add_argument("--wo-acc", action="store_true", help="ablation: drop the acceleration term E_A")
     p.add_argument("--wo-vel-acc", action="store_true", help="ablation: drop E_V and E_A (2D keypoints only)")

@@ -157,6 +157,15 @@ class ContactEnergyConfig:
                       "radial_curvature": True, "pass1_iters": 1, "refit_iters": 3, "refit_tilt_clamp_deg": 3.0,
                       "ground_min_planted": 0.01, "ground_sparse_rms": 0.035, **kw})
 
+    @classmethod
+    def velocity(cls, **kw) -> "ContactEnergyConfig":
+        """:meth:`on` with its ground part off (``ground_weight=0``): only the planted feet's speed is held (w_c,
+        the 0.1 m/s dead zone), nothing is pulled to a ground or out of it, and with no ground there is no refit
+        (one solve). Round 9's lead, held out on fresh seeds 8/9 in round 10 (docs/optimizer.md, "round 10"). The
+        ground fields of :meth:`on` are kept, inert, so that this is exactly the setting held out
+        (``on@ground_weight=0.0`` in the benchmarks)."""
+        return cls.on(**{"ground_weight": 0.0, **kw})
+
     @property
     def active(self) -> bool:
         return bool(self.weight) or bool(self.ground_weight)

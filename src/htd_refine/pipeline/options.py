@@ -63,7 +63,9 @@ class SolveOptions:
     #: the opt-in soft contact / ground term of the LM energy (issue 21). Round 8 measured it as the default and did
     #: not take it: the 1,000-frame walk, whose feet are hardly ever planted, cost 1.73x the CPU, and every refine
     #: output moved by up to 56 mm on a setting not yet held out on a clean seed (docs/optimizer.md, round 8)
-    contact_energy: bool = False
+    #: ``"velocity"`` is the term's velocity part alone (:meth:`ContactEnergyConfig.velocity`, round 10), ``"on"``
+    #: both parts, ``"off"`` none
+    contact_energy: str = "off"
     use_vel: bool = True                       #: the velocity term E_V
     use_acc: bool = True                       #: the acceleration term E_A
     scale_calibration: bool = True             #: camera scale calibration
@@ -132,7 +134,7 @@ def options_from_cli(o: Mapping[str, Any]) -> RefineOptions:
     cues = CueOptions(spec=g("cues", d.cues.spec), pva_model=g("pva_model"), gate=g("cue_gate") or d.cues.gate)
     wo_both = bool(g("wo_vel_acc", False))
     solve = SolveOptions(solver=g("solver", d.solve.solver), iters=g("iters", d.solve.iters),
-                         postproc=not g("no_postproc", False), contact_energy=_on_off(g("contact_energy")),
+                         postproc=not g("no_postproc", False), contact_energy=contact_mode(g("contact_energy")),
                          use_vel=not (g("wo_vel", False) or wo_both),
                          use_acc=not (g("wo_acc", False) or wo_both),
                          scale_calibration=not g("no_scale_calibration", False),
@@ -153,8 +155,18 @@ def job_from_cli(o: Mapping[str, Any]) -> RefineJob:
                      force=bool(o.get("force", False)))
 
 
-def _on_off(v) -> bool:
-    """``--contact-energy``'s value: "on" / True; "off" / False / None (not given)."""
+#: ``--contact-energy``'s values (:data:`htd_refine.pipeline.steps.CONTACT_SETTINGS` maps them to a setting)
+CONTACT_MODES = ("off", "velocity", "on")
+
+
+def contact_mode(v) -> str:
+    """``--contact-energy``'s value as one of :data:`CONTACT_MODES`: True (a bare flag) is "on"; False / None (not
+    given) "off"."""
     if v is None or isinstance(v, bool):
-        return bool(v)
-    return {"on": True, "off": False}[str(v).lower()]
+        return "on" if v else "off"
+    mode = str(v).lower()
+    if mode not in CONTACT_MODES:
+        from ..core.errors import InputError
+
+        raise InputError(f"--contact-energy {v}: must be one of {', '.join(CONTACT_MODES)}")
+    return mode

@@ -51,10 +51,18 @@ def check_options(o) -> None:
 
 def _check_contact_solver(s) -> None:
     """--contact-energy needs the LM solver (``s``: :class:`SolveOptions`): InputError naming the flag otherwise."""
-    if s.contact_energy and s.solver != "lm":
+    if s.contact_energy != "off" and s.solver != "lm":
         from ..core.errors import InputError
 
         raise InputError("--contact-energy: the soft contact term is in the LM energy only; use --solver lm")
+
+
+def contact_setting(mode: str):
+    """The :class:`~htd_refine.optim.energy_contact.ContactEnergyConfig` of a ``--contact-energy`` value
+    (:data:`~htd_refine.pipeline.options.CONTACT_MODES`)."""
+    from ..optim.energy_contact import ContactEnergyConfig
+
+    return {"off": ContactEnergyConfig, "velocity": ContactEnergyConfig.velocity, "on": ContactEnergyConfig.on}[mode]()
 
 
 def precheck(job: RefineJob) -> None:
@@ -188,7 +196,6 @@ def refine_config(options: RefineOptions):
     import torch
 
     from ..optim import CameraConfig, EnergyConfig, RefineConfig, ScaleConfig, SolverConfig
-    from ..optim.energy_contact import ContactEnergyConfig
     from ..optim.postproc import PostprocConfig
 
     s = options.solve
@@ -198,7 +205,7 @@ def refine_config(options: RefineOptions):
         solver=SolverConfig(method=s.solver, iters=s.iters),
         postproc=s.postproc,
         energy=EnergyConfig(use_vel=s.use_vel, use_acc=s.use_acc,
-                            contact=ContactEnergyConfig.on() if s.contact_energy else ContactEnergyConfig()),
+                            contact=contact_setting(s.contact_energy)),
         scale=ScaleConfig(calibration=s.scale_calibration),
         camera=CameraConfig(smoothing=s.camera_smoothing, refine=s.camera_refine),
         device=torch.device(options.runtime.device),
