@@ -13,7 +13,12 @@ variant, each variant replacing *one* input of the solve by its truth (or one we
   (E_reg ties the solve to the init, λ_reg 1e4);
 * ``init_nobias``: the init's slow local-pose error (``pose_bias_deg``, correlated over 15–20 frames) at 0: a
   joint angle drifting over half a second moves a planted foot at ~0.1 m/s; ``init_nopose``: both the white and
-  the slow local-pose error at 0 (the root's, the orientation's and the camera's errors stay);
+  the slow local-pose error at 0 (the root's, the orientation's and the camera's errors stay); ``init_exact``: every
+  float field of the model at 0 (the init is the GT, up to the camera source's error): what the cues give alone;
+* ``feet_gt`` / ``legs_gt``: the init's local angles of the ankles and feet (with ``legs_gt`` also the hips and
+  knees) replaced by the GT's, the rest of the init as drawn; ``feet_lowpass``: the init's own ankle and foot angles
+  low-passed (σ 2 frames): no cue sees a toe or a heel (COCO-17 stops at the ankle), so only E_reg (to the init)
+  and E_jerk hold the foot's rotation;
 * ``vel_feet`` / ``acc_feet``: the velocity / acceleration cue of the two COCO ankles (the only foot joints the cues
   have) replaced by the GT's camera-space finite differences (``simulate_cues``' own truth, same draw);
 * ``dyn_all``: both cues exact on all 17 joints;
@@ -53,8 +58,10 @@ from htd_refine.commands.bench import dev_pools  # noqa: E402
 from htd_refine.metrics.feet import pops  # noqa: E402
 from htd_refine.optim import RefineConfig, SolverConfig, refine  # noqa: E402
 
-VARIANTS = ("base", "init_nojitter", "init_nobias", "init_nopose", "vel_feet", "acc_feet", "dyn_all", "kp_feet",
-            "kp_all", "jerk_x10", "acc_w0", "reg_x0.1")
+VARIANTS = ("base", "init_nojitter", "init_nobias", "init_nopose", "init_exact", "feet_gt", "legs_gt",
+            "feet_lowpass", "vel_feet", "acc_feet", "dyn_all", "kp_feet", "kp_all", "jerk_x10", "acc_w0", "reg_x0.1")
+#: body_pose joint indices (SMPL joint − 1): ankles 7/8 and feet 10/11; with hips 1/2 and knees 4/5
+JOINTS = {"feet_gt": [6, 7, 9, 10], "legs_gt": [0, 1, 3, 4, 6, 7, 9, 10], "feet_lowpass": [6, 7, 9, 10]}
 ANKLES = (15, 16)  # COCO-17 left / right ankle: the cues' only foot joints
 #: the per-frame parts of each init model's error (bench/simulate.py), zeroed by ``init_nojitter``
 WHITE = {"tram": ("pose_white_deg", "orient_white_deg", "depth_white_m", "lateral_white_m"),
@@ -76,12 +83,15 @@ def still_figures(feet: np.ndarray, gt_feet: np.ndarray, fps: float) -> dict:
 def variant_inputs(name: str, gt, scene, init: str, seed: int, ci: int, body, source: str, cfg, ranges):
     """(init sequence, cues, RefineConfig) of one variant."""
     rc = RefineConfig(solver=SolverConfig(method="lm"), progress=False, postproc=False)
-    zero = {"init_nojitter": WHITE[init], "init_nobias": BIAS, "init_nopose": ("pose_white_deg",) + BIAS}.get(name)
+    zero = {"init_nojitter": WHITE[init], "init_nobias": BIAS, "init_nopose": ("pose_white_deg",) + BIAS,
+            "init_exact": _float_fields(MODELS[init]())}.get(name)
     if zero:
         model = MODELS[init](**{k: 0.0 for k in zero})
         seq = _simulate_with(gt, scene, model, init, seed, ci, body, source)
     else:
         seq = simulate_init(gt, scene, init, seed, ci, body, source)
+    if name in JOINTS:  # the init's local angles at these joints replaced, after the camera source was made
+        seq = _swap_angles(seq, gt, JOINTS[name], name.endswith("_lowpass"))
     cues = make_cues(gt, scene, seq, cfg, ci, ranges)
     if name in ("vel_feet", "acc_feet", "dyn_all", "kp_feet", "kp_all"):
         r = (ranges or {}).get(scene.kind, {})
@@ -105,6 +115,30 @@ def variant_inputs(name: str, gt, scene, init: str, seed: int, ci: int, body, so
     elif name == "reg_x0.1":
         w = replace(w, reg=0.1 * w.reg)
     return seq, cues, replace(rc, energy=replace(rc.energy, weights=w))
+
+
+def _swap_angles(seq, gt, joints, lowpass: bool):
+    """``seq`` with its ``body_pose`` at ``joints`` (indices into body_pose's joints 1..) the GT's, or (``lowpass``)
+    its own low-passed (Gaussian σ 2 frames, on continuous quaternions)."""
+    from scipy.ndimage import gaussian_filter1d
+
+    from htd_refine.bench.filters import smooth_rotvecs
+
+    T = seq.body_pose.shape[0]
+    pose = np.array(seq.body_pose, np.float64).reshape(T, -1, 3)
+    if lowpass:
+        pose[:, joints] = smooth_rotvecs(pose[:, joints], lambda x: gaussian_filter1d(x, 2.0, axis=0, mode="nearest"))
+    else:
+        pose[:, joints] = np.asarray(gt.body_pose, np.float64).reshape(T, -1, 3)[:, joints]
+    return seq.replace(body_pose=pose.reshape(T, -1).astype(np.asarray(seq.body_pose).dtype))
+
+
+def _float_fields(model) -> tuple:
+    """The model's top-level float fields (error sizes, low-pass widths, lag): all 0 is the GT itself (in its own
+    camera; the camera source's errors stay)."""
+    from dataclasses import fields
+
+    return tuple(f.name for f in fields(model) if isinstance(getattr(model, f.name), float))
 
 
 def _simulate_with(gt, scene, model, init, seed, ci, body, source):
