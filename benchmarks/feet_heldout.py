@@ -168,7 +168,7 @@ def compare(a) -> int:
         if b is not None and a.method in m:
             cells[(k[4], f"{k[2]}/{k[3]}")].append((k[0], b, m[a.method]))
     print(f"{a.before_method} -> {a.method}; mean over the tasks done; (worse/better tasks beyond {a.tol} "
-          "relative, ankle_speed_kept by |100 - x|); **bold**: worse beyond seed noise (the larger |seed 2 - seed 3| "
+          "relative, ankle_speed_kept by |100 - x|); **bold**: worse beyond seed noise (the larger |seed A - seed B| "
           "of the two rows' cell means on these tasks, at least 0.05)")
     print("| init | scene/source | tasks (seeds) | " + " | ".join(cols) + " | worse |")
     print("|---|---|---|" + "---|" * (len(cols) + 1))
@@ -192,8 +192,8 @@ def compare(a) -> int:
 
 
 def _beyond_noise(rows, c, bad: np.ndarray, new: np.ndarray) -> bool:
-    """Worse on the mean by more than the seed noise: the larger |seed 2 − seed 3| of the two rows' cell means
-    (tasks of both seeds only; at least 0.05); one seed only: never (no noise to judge by)."""
+    """Worse on the mean by more than the seed noise: the larger |seed A − seed B| (the run's first two seeds) of the
+    two rows' cell means (tasks of both seeds only; at least 0.05); one seed only: never (no noise to judge by)."""
     seed = np.array([r[0] for r in rows])
     if len(set(seed.tolist())) < 2:
         return False
