@@ -40,6 +40,16 @@ def test_contact_energy_velocity_is_the_term_without_its_ground_part():
         refine_config(options_from_cli({"contact_energy": "velocity", "solver": "adam"}))
 
 
+def test_solve_options_still_take_a_bool():
+    """``SolveOptions(contact_energy=True/False)``, the field's type before round 10, means on / off."""
+    from dataclasses import replace
+
+    o = options_from_cli({})
+    on = refine_config(replace(o, solve=replace(o.solve, contact_energy=True))).energy.contact
+    assert on.as_dict() == refine_config(options_from_cli({"contact_energy": "on"})).energy.contact.as_dict()
+    assert not refine_config(replace(o, solve=replace(o.solve, contact_energy=False))).energy.contact.active
+
+
 def test_contact_energy_names_its_values_in_a_bad_one():
     with pytest.raises(InputError, match="off, velocity, on"):
         options_from_cli({"contact_energy": "ground"})

@@ -155,13 +155,13 @@ def job_from_cli(o: Mapping[str, Any]) -> RefineJob:
                      force=bool(o.get("force", False)))
 
 
-#: ``--contact-energy``'s values (:data:`htd_refine.pipeline.steps.CONTACT_SETTINGS` maps them to a setting)
+#: ``--contact-energy``'s values (:func:`htd_refine.pipeline.steps.contact_setting` maps them to a setting)
 CONTACT_MODES = ("off", "velocity", "on")
 
 
 def contact_mode(v) -> str:
-    """``--contact-energy``'s value as one of :data:`CONTACT_MODES`: True (a bare flag) is "on"; False / None (not
-    given) "off"."""
+    """``--contact-energy``'s value as one of :data:`CONTACT_MODES`: True (a bare flag, or a caller's
+    ``SolveOptions(contact_energy=True)`` from before round 10) is "on"; False / None (not given) "off"."""
     if v is None or isinstance(v, bool):
         return "on" if v else "off"
     mode = str(v).lower()

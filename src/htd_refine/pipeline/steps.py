@@ -51,7 +51,9 @@ def check_options(o) -> None:
 
 def _check_contact_solver(s) -> None:
     """--contact-energy needs the LM solver (``s``: :class:`SolveOptions`): InputError naming the flag otherwise."""
-    if s.contact_energy != "off" and s.solver != "lm":
+    from .options import contact_mode
+
+    if contact_mode(s.contact_energy) != "off" and s.solver != "lm":
         from ..core.errors import InputError
 
         raise InputError("--contact-energy: the soft contact term is in the LM energy only; use --solver lm")
@@ -59,10 +61,12 @@ def _check_contact_solver(s) -> None:
 
 def contact_setting(mode: str):
     """The :class:`~htd_refine.optim.energy_contact.ContactEnergyConfig` of a ``--contact-energy`` value
-    (:data:`~htd_refine.pipeline.options.CONTACT_MODES`)."""
+    (:data:`~htd_refine.pipeline.options.CONTACT_MODES`, or a bool as before round 10)."""
     from ..optim.energy_contact import ContactEnergyConfig
+    from .options import contact_mode
 
-    return {"off": ContactEnergyConfig, "velocity": ContactEnergyConfig.velocity, "on": ContactEnergyConfig.on}[mode]()
+    make = {"off": ContactEnergyConfig, "velocity": ContactEnergyConfig.velocity, "on": ContactEnergyConfig.on}
+    return make[contact_mode(mode)]()
 
 
 def precheck(job: RefineJob) -> None:
