@@ -90,6 +90,20 @@ def test_the_parallax_rule_weighs_the_factor_by_its_error():
     assert PARALLAX_RULE == ParallaxRule()
 
 
+def test_a_frozen_keypoint_under_a_static_camera_gives_no_evidence_and_no_error():
+    """Keypoints held at one pixel (a tracker's frozen detection) under a static camera: every ray is the same line (a
+    singular triangulation); the estimate says there is no stance from a moving camera and keeps the 2D one."""
+    still, body, b_true = standing(T)
+    kp = np.repeat(still.kp2d[:1], T, 0)
+    pd = parallax_depth_factor(still.replace(kp2d=kp), body, np.arange(T), torch.as_tensor(b_true))
+    assert pd.reason and pd.stances == 0, pd
+    # a camera that moves along its own axis toward a frozen keypoint: rays through one pixel, also parallel
+    far = too_far(still, body, 1.06).replace(kp2d=kp, t_w2c=(still.t_w2c + np.linspace(0, 0.3, T)[:, None]
+                                                                * np.array([0, 0, 1], np.float32)).astype(np.float32))
+    pd = parallax_depth_factor(far, body, np.arange(T), torch.as_tensor(b_true))
+    assert np.isfinite(pd.factor) and np.isfinite(pd.sigma) or pd.reason, pd
+
+
 def test_runs_split_at_gaps():
     m = np.array([1, 1, 1, 0, 1, 1, 1, 1, 1, 1], bool)
     assert [r.tolist() for r in _runs(m, 3)] == [[0, 1, 2], [4, 5, 6, 7, 8, 9]]

@@ -122,8 +122,15 @@ def parallax_depth_factor(seq, body, idx: np.ndarray, betas=None, min_conf: floa
         runs = _runs(ok, min_run, np.flatnonzero(np.diff(idx) != 1) + 1)
         runs = [c for r in runs for c in np.array_split(r, int(np.ceil(len(r) / max_run)))]  # a foot that moves
         for run in runs:  # within a long run is caught by its piece's miss
+            if float(np.ptp(c[run], axis=0).max()) < 1e-3:  # a camera that does not move: no baseline (and rays
+                continue                                    # that may all be one, a singular system)
             u = d_w[run] / np.linalg.norm(d_w[run], axis=-1, keepdims=True)
-            P, A = _triangulate(c[run], u, z_init[run] * np.linalg.norm(d_w[run], axis=-1))
+            try:
+                P, A = _triangulate(c[run], u, z_init[run] * np.linalg.norm(d_w[run], axis=-1))
+            except np.linalg.LinAlgError:  # parallel rays
+                continue
+            if not np.isfinite(P).all():
+                continue
             zc = world_to_camera(np.broadcast_to(P, (len(run), 3)), R[run], t[run])[:, 2]
             if not (zc > 0.1).all():
                 continue
