@@ -106,6 +106,10 @@ def calibrate_scale(seq: MotionSequence, body, betas, cues: Cues, config: Refine
         scale_res = estimate_scale(o.coco17, o.joints[:, 0], d["R_w2c"], d["t_w2c"], torch.as_tensor(cues.vel),
                                    float(seq.fps), vc, mode=sc.mode, kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf, K=d["K"],
                                    guard=sc.guard)
+        if getattr(sc, "spread_z", 0.0) > 0:  # a benchmark-only trial (optim.scale_trials)
+            from .scale_spread import decline_within_spread
+
+            scale_res = decline_within_spread(scale_res, o.coco17, d, cues, float(seq.fps), sc.spread_z)
         J0 = body.rest_pelvis(betas).detach().cpu().numpy()
         seq = apply_scale(seq, J0, scale_res.scale, sc.mode)
     return seq, scale_res

@@ -68,7 +68,7 @@ from typing import Optional
 import numpy as np
 import torch
 
-from ..conventions import camera_centres, project, world_to_camera
+from ..conventions import camera_centres, world_to_camera
 from ..sequence import MotionSequence
 from .scale_cues import MODES, _velocity_terms
 from .scale_cues import affine_camera_joints as affine_camera_joints  # re-exported: the scale's model and cues
@@ -77,6 +77,7 @@ from .scale_cues import velocity_cost as velocity_cost
 from .scale_guard import SCALE_LONG_CLIP_S as SCALE_LONG_CLIP_S
 from .scale_guard import SCALE_MIN_CLIP_S as SCALE_MIN_CLIP_S
 from .scale_guard import guard_keypoint_scale
+from .scale_spread import keypoint_size_ratios
 
 
 @dataclass
@@ -268,13 +269,6 @@ def _motion_scale(res, joints_world, pelvis_world, R_w2c, t_w2c, K, kp2d, kp2d_c
     return motion_scale(res, Jc, P, np64(K), np64(kp2d), conf, bounds=bounds, deadband=deadband, moving=moving)
 
 
-def _spread(uv: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Per-frame weighted mean distance (px) of points (T,N,2) from their weighted centroid."""
-    ws = w.sum(1).clip(1e-9)
-    c = (uv * w[..., None]).sum(1) / ws[:, None]
-    return (np.linalg.norm(uv - c[:, None], axis=-1) * w).sum(1) / ws
-
-
 def scale_from_keypoint_size(
     joints_world: torch.Tensor,
     R_w2c: torch.Tensor,
@@ -304,20 +298,9 @@ def scale_from_keypoint_size(
         if kp2d_conf is None
         else np.asarray(kp2d_conf.detach().cpu().numpy() if torch.is_tensor(kp2d_conf) else kp2d_conf, f64)
     )
-    Jc = world_to_camera(Jw, R, t)
-    z = Jc[..., 2]
-    ok = np.isfinite(kp).all(-1) & np.isfinite(conf) & (conf >= min_conf) & (z > 0.1)
-    uv = project(Jc, Km, 0.1, near="unit", full_k=True)
-    w = np.where(ok, np.nan_to_num(conf), 0.0)
-    good = ok.sum(1) >= min_points
-    res = ScaleResult(mode="layout", method="keypoint size", samples=int(good.sum()))
-    if good.sum() < max(3, parts):
-        res.reason = "too few frames with confident keypoints"
-        return res
-    kp0 = np.where(ok[..., None], kp, 0.0)
-    r = _spread(uv[good], w[good]) / _spread(kp0[good], w[good]).clip(1e-6)
-    r = r[np.isfinite(r) & (r > 0)]
-    if r.size < max(3, parts):
+    r, n_good = keypoint_size_ratios(Jw, R, t, Km, kp, conf, min_conf, min_points)
+    res = ScaleResult(mode="layout", method="keypoint size", samples=n_good)
+    if n_good < max(3, parts) or r.size < max(3, parts):
         res.reason = "too few frames with confident keypoints"
         return res
     s_raw = float(np.median(r))

@@ -21,6 +21,10 @@ class ScaleTrials(ScaleConfig):
     #: nearer_input`; no extra solve). Rejected held out on stress seeds 14-15: no clip over a limit removed, two
     #: true x1.38 SLAM layouts dropped (pooled WA-MPJPE 70.1 -> 71.3 mm on seed 15)
     nearer_check: bool = False
+    #: on a clip shorter than ``SCALE_LONG_CLIP_S``, decline a keypoint-size scale whose distance from 1 (log) is
+    #: below ``spread_z`` standard errors of the estimate's own per-frame spread (:mod:`.scale_spread`); 0: off.
+    #: Measured on stress seeds 0-19 (docs/benchmark.md, eleventh pass)
+    spread_z: float = 0.0
 
 
 #: the fields only :class:`ScaleTrials` has
