@@ -47,15 +47,18 @@ def test_uncertain_where_the_runs_disagree_and_the_feet_barely_choose():
     assert uncertain_reason(_info(big, 0.30, 0.30 * near)) is not None
     assert uncertain_reason(_info(big, 0.30, 0.30 * near, check="declined_check")).startswith("declined_check")
     assert uncertain_reason(_info(big, 0.30, 0.30 * far)) is None  # the feet chose clearly
-    # the other run's feet slide slower, not by the check's margin (it kept the first): the feet did not back it
-    assert uncertain_reason(_info(big, 0.30, 0.30 / far)) is not None
+    assert uncertain_reason(_info(big, 0.30, 0.30 / far)) is None  # either way (a check's margin is wider)
     assert uncertain_reason(_info(big, 0.30, 0.30 / near)) is not None
-    assert uncertain_reason(_info(0.5 * UNCERTAIN_PATH_PCT, 0.30, 0.30 / far)) is None  # the choice hardly matters
+    # gap=True (not adopted): also where the other run's feet slide slower by more, not by the check's margin
+    assert uncertain_reason(_info(big, 0.30, 0.30 / far), gap=True) is not None
+    assert uncertain_reason(_info(big, 0.30, 0.30 * far), gap=True) is None  # the kept run's feet clearly stiller
+    assert uncertain_reason(_info(0.5 * UNCERTAIN_PATH_PCT, 0.30, 0.30 / far), gap=True) is None
     assert uncertain_reason(_info(0.5 * UNCERTAIN_PATH_PCT, 0.30, 0.30 * near)) is None  # the choice hardly matters
     # the check switched: the kept run is the alternative, judged the same way
     assert uncertain_reason(_info(big, 0.20, 0.20 * near, kept=False)) is not None
     assert uncertain_reason(_info(big, 0.20, 0.20 * far, kept=False)) is None
-    assert uncertain_reason(_info(big, 0.20, 0.20 / far, kept=False)) is not None
+    assert uncertain_reason(_info(big, 0.20, 0.20 / far, kept=False)) is None
+    assert uncertain_reason(_info(big, 0.20, 0.20 / far, kept=False), gap=True) is not None
     assert uncertain_reason(_info(float("nan"), 0.3, 0.3)) is None  # nothing to judge by
     assert uncertain_reason({"scale_check": {"scale": 1.2, "kept": True, "skipped": "agreed"}}) is None
 

@@ -9,13 +9,12 @@ two runs' world pelvis paths after a rigid alignment (as RTE aligns a path, no s
 kept run's path length.
 
 :func:`uncertain_reason` marks such a run (``guard.status = "uncertain"``, with the reason; the motion written is
-the same): the two runs disagree by more than ``UNCERTAIN_PATH_PCT`` and the slide did not prefer the kept run by
-``UNCERTAIN_SLIDE_MARGIN`` (its planted feet slid faster than ``1 / (1 + margin)`` times the other run's). Until the
-eleventh pass the mark asked the two slides to lie within ``1 + margin`` of each other *either way*; where the other
-run's feet slid slower by 10–25 % (not by the check's ``SKATE_MIN_GAIN``, so the check kept the first) the run was
-written as a plain success. That gap held the false ×1.18–1.23 scales every cue agreed on (stress seed 17,
-Human3R-like moving/exact and moving/slam run_feminine: slides ×1.26 and ×1.22 the unscaled runs', RTE ×1.76–1.78);
-docs/benchmark.md, eleventh pass.
+the same): the two runs disagree by more than ``UNCERTAIN_PATH_PCT`` and the slide preferred the kept run by less
+than ``UNCERTAIN_SLIDE_MARGIN`` (the two runs' planted feet slid within ``1 + margin`` times each other).
+``gap=True`` (not the default) also marks the gap between this band and the check's own margin: the other run's feet
+slid slower by 10–25 %, so the check kept the first. On dev stress seed 17 that gap held the false ×1.18–1.23 scales
+every cue agreed on (slides ×1.26 and ×1.22 the unscaled runs'), but held out on seeds 20–21 it flagged 4 runs, none
+over a limit, and caught nothing (docs/benchmark.md, eleventh pass; ``benchmarks/stress_gap_mark.py``).
 Only where a check solved two runs, so inputs the checks leave alone (the real GVHMR demos, clips of 4 s or more,
 inputs whose scale stays 1) are never marked.
 """
@@ -76,7 +75,7 @@ def nearer_input(body, seq, res, alt, v_res: float, v_alt: float, disagreement_p
 
 
 def uncertain_reason(checks: dict, path_pct: float = UNCERTAIN_PATH_PCT,
-                     margin: float = UNCERTAIN_SLIDE_MARGIN) -> Optional[str]:
+                     margin: float = UNCERTAIN_SLIDE_MARGIN, gap: bool = False) -> Optional[str]:
     """Why the input could not judge between the post-solve checks' two runs, or None (module docstring).
 
     ``checks``: ``{"scale_check": info, "declined_check": info}`` as :func:`~htd_refine.optim.guard.guarded_refine`
@@ -88,9 +87,10 @@ def uncertain_reason(checks: dict, path_pct: float = UNCERTAIN_PATH_PCT,
         if p is None or v1 is None or v2 is None or not (np.isfinite(p) and np.isfinite(v1) and np.isfinite(v2)):
             continue
         kept, lost = (v1, v2) if info.get("kept", True) else (v2, v1)
-        # the kept run's feet do not slide clearly (by ``margin``) slower: within the margin either way, or the other
-        # run's slower by more, yet not by the check's own margin (the gap between the two, eleventh pass)
-        if p > path_pct and kept > lost / (1.0 + margin):
+        # the feet did not choose: the slides within ``margin`` of each other either way; ``gap`` (the eleventh pass's
+        # rule, not adopted held out): also where the other run's feet slid slower by more, not by the check's margin
+        barely = max(kept, lost) < (1.0 + margin) * min(kept, lost)
+        if p > path_pct and (barely or (gap and kept > lost / (1.0 + margin))):
             return (f"{key}: its two runs' root paths differ by {p:.1f} % of the path and the planted feet slide at "
                     f"{kept:.3f} m/s against {lost:.3f} m/s: the input does not show which is right")
     return None
