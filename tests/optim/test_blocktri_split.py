@@ -1,4 +1,5 @@
-"""The two-thread block-tridiagonal factor (optim/blocktri_split.py): the same system as the serial one."""
+"""The two-ended block-tridiagonal factor (optim/blocktri_split.py): the one-ended solve to rounding, and the same
+bits in one thread or two."""
 import numpy as np
 import pytest
 import torch
@@ -27,11 +28,18 @@ def _routines(dtype):
     return R
 
 
+def _one_ended(Hb):
+    f = CPUBlockTri(Hb)
+    f.split = None  # the one-ended factor of a band shorter than MIN_BLOCKS super-blocks
+    return f
+
+
 @pytest.mark.parametrize("T", [24, 25, 26, 40, 61])  # 25, 26: padding frames in the bottom half's first block
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_split_solve_equals_serial_and_dense_solve(T, dtype, two_halves):
-    """A random SPD band (JᵀJ over 4-frame windows): the split solve meets the serial and the dense float64
-    solves to rounding, for two damping values on one factor object."""
+    """A random SPD band (JᵀJ over 4-frame windows): the split solve meets the one-ended and the dense float64
+    solves to rounding, for two damping values on one factor object; with one thread (the halves in turn) it
+    is the two threads' solve bit for bit."""
     _routines(dtype)
     Hb64 = random_band(T, n=4, seed=T)
     Hb = Hb64.numpy().astype(dtype)
@@ -39,43 +47,75 @@ def test_split_solve_equals_serial_and_dense_solve(T, dtype, two_halves):
     rhs = np.random.default_rng(T).standard_normal((T, n)).astype(dtype)
     split = CPUBlockTri(Hb)
     assert split.split is not None and split.split.m == split.G // 2
+    serial = _one_ended(Hb)
     blocktri_split.set_halves(1)
-    serial = CPUBlockTri(Hb)
-    assert serial.split is None
+    in_turn = CPUBlockTri(Hb)
+    assert in_turn.split is not None
     tol = 1e-11 if dtype == np.float64 else 3e-5
     for mu in (0.3, 2.0):
         want = torch.linalg.solve(dense(Hb64) + mu * torch.eye(T * n, dtype=F64),
                                   torch.from_numpy(rhs.astype(np.float64)).reshape(-1)).reshape(T, n).numpy()
         serial.factor(mu)
+        blocktri_split.set_halves(2)
         split.factor(mu)
-        a, b = serial.solve(rhs), split.solve(rhs)
+        b = split.solve(rhs)
+        blocktri_split.set_halves(1)
+        in_turn.factor(mu)
+        a, c = serial.solve(rhs), in_turn.solve(rhs)
         assert b.dtype == dtype and b.shape == (T, n)
         scale = np.abs(want).max()
         assert np.abs(b - want).max() / scale < tol
         assert np.abs(b - a).max() / scale < tol
+        assert np.array_equal(b, c)
+        for key in ("Lt", "Xt", "Lb", "Xb"):
+            assert all(np.array_equal(x, y) for x, y in zip(getattr(split.split, key), getattr(in_turn.split, key)))
+        assert np.array_equal(split.split.Lm, in_turn.split.Lm)
+
+
+def test_one_thread_runs_the_halves_in_turn_in_this_thread(monkeypatch):
+    """With one thread (the default) the split factor starts no thread: the halves run here, top first."""
+    _routines(np.float64)
+    started = []
+    real = blocktri_split.threading.Thread.start
+    monkeypatch.setattr(blocktri_split.threading.Thread, "start", lambda self: started.append(1) or real(self))
+    blocktri_split.set_halves(1)
+    order = []
+    assert blocktri_split.in_two(lambda: order.append("top") or 1, lambda: order.append("bottom") or 2) == (1, 2)
+    assert order == ["top", "bottom"]
+    f = CPUBlockTri(random_band(40, n=3).numpy())
+    f.factor(0.5)
+    assert np.isfinite(f.solve(np.ones((40, 3)))).all()
+    assert not started
+    blocktri_split.set_halves(2)
+    f.factor(0.5)
+    assert started
 
 
 def test_split_not_positive_definite_raises_and_a_larger_damping_factors(two_halves):
     _routines(np.float64)
-    for bad in (2, 13, 27):  # a pivot in the top half, at the separator, in the bottom half
-        Hb = random_band(30, n=3).numpy()
-        Hb[bad, 0] -= 1e3 * np.eye(3)
-        f = CPUBlockTri(Hb)
-        assert f.split is not None
-        with pytest.raises(np.linalg.LinAlgError):
-            f.factor(0.0)
-        f.factor(1e4)
-        assert np.isfinite(f.solve(np.ones((30, 3)))).all()
+    for halves in (2, 1):
+        blocktri_split.set_halves(halves)
+        for bad in (2, 13, 27):  # a pivot in the top half, at the separator, in the bottom half
+            Hb = random_band(30, n=3).numpy()
+            Hb[bad, 0] -= 1e3 * np.eye(3)
+            f = CPUBlockTri(Hb)
+            assert f.split is not None
+            with pytest.raises(np.linalg.LinAlgError):
+                f.factor(0.0)
+            f.factor(1e4)
+            assert np.isfinite(f.solve(np.ones((30, 3)))).all()
 
 
-def test_split_only_when_allowed_and_long_enough(two_halves):
-    """One thread (the default) or a short band: the serial factor, bit for bit what it was."""
+def test_split_by_length_whatever_the_thread_count(two_halves):
+    """A short band: the one-ended factor; a long one: the split, with one thread too (so the thread count
+    cannot change the answer)."""
     _routines(np.float64)
     short = random_band(3 * blocktri_split.MIN_BLOCKS - 3, n=3).numpy()
     assert CPUBlockTri(short).split is None
     assert CPUBlockTri(random_band(3 * blocktri_split.MIN_BLOCKS, n=3).numpy()).split is not None
     assert blocktri_split.set_halves(1) == 2 and blocktri_split.halves() == 1
-    assert CPUBlockTri(random_band(40, n=3).numpy()).split is None
+    assert CPUBlockTri(random_band(40, n=3).numpy()).split is not None
+    assert CPUBlockTri(short).split is None
 
 
 def test_split_error_in_the_second_thread_reaches_the_caller():
@@ -96,7 +136,7 @@ def test_serial_factor_through_ctypes_is_the_f2py_one_bit_for_bit(T, dtype):
     Hb = random_band(T, n=4, seed=T).numpy().astype(dtype)
     rhs = np.random.default_rng(T).standard_normal((T, 4)).astype(dtype)
     a, b = CPUBlockTri(Hb), CPUBlockTri(Hb)
-    assert a.split is None
+    a.split = b.split = None  # the one-ended factor (what a band shorter than MIN_BLOCKS super-blocks takes)
     a.factor(0.3)
     b._factor_f2py(0.3)
     assert len(a.Ls) == len(b.Ls) == a.G and len(a.Xs) == len(b.Xs) == a.G - 1

@@ -1,4 +1,5 @@
-"""The Gauss–Newton assembly as two halves in two threads (optim/gn_halves.py): the serial loop's system."""
+"""The Gauss–Newton assembly as two halves (optim/gn_halves.py): the same bits in one thread or two, the chunk
+loop's system to rounding."""
 import pytest
 import torch
 
@@ -44,21 +45,37 @@ def test_assemble_adds_every_chunk_once_across_the_seam(two_halves):
     assert seen and not any(seen)
 
 
-def test_solver_system_in_two_halves_equals_the_serial_one(two_halves):
+def _three_ways(system, monkeypatch):
+    """(two threads, one thread, the chunks in turn) of ``system()``: the halves' systems (E, g, Hb)."""
+    blocktri_split.set_halves(2)
+    two = [t.clone() for t in system()]
+    blocktri_split.set_halves(1)
+    one = [t.clone() for t in system()]
+    monkeypatch.setattr(gn_halves, "MIN_FRAMES", 10 ** 9)
+    loop = [t.clone() for t in system()]
+    monkeypatch.setattr(gn_halves, "MIN_FRAMES", 8)
+    return two, one, loop
+
+
+def _same_bits_and_near_the_loop(two, one, loop):
+    """One thread runs the same halves in turn: the two threads' system bit for bit; the chunk loop sums the
+    seam rows and E in another order (rounding)."""
+    assert all(torch.equal(a, b) for a, b in zip(two, one))
+    (E2, g2, H2), (E1, g1, H1) = two, loop
+    assert float(E2) == pytest.approx(float(E1), rel=1e-13)
+    assert torch.allclose(g2, g1, rtol=1e-12, atol=1e-14 * float(g1.abs().max()))
+    assert torch.allclose(H2, H1, rtol=1e-12, atol=1e-14 * float(H1.abs().max()))
+
+
+def test_solver_system_in_two_halves_equals_the_serial_one(two_halves, monkeypatch):
     prob = _problem(30)
     x = prob.x_init + 0.01 * torch.randn(prob.x_init.shape, dtype=torch.float64,
                                          generator=torch.Generator().manual_seed(0))
     for chunk in (7, 1000):
-        E2, g2, H2 = (t.clone() for t in gn_system(prob, x, chunk=chunk))
-        blocktri_split.set_halves(1)
-        E1, g1, H1 = gn_system(prob, x, chunk=chunk)
-        blocktri_split.set_halves(2)
-        assert float(E2) == pytest.approx(float(E1), rel=1e-13)
-        assert torch.allclose(g2, g1, rtol=1e-12, atol=1e-14 * float(g1.abs().max()))
-        assert torch.allclose(H2, H1, rtol=1e-12, atol=1e-14 * float(H1.abs().max()))
+        _same_bits_and_near_the_loop(*_three_ways(lambda: gn_system(prob, x, chunk=chunk), monkeypatch))
 
 
-def test_ik_system_in_two_halves_equals_the_serial_one(two_halves):
+def test_ik_system_in_two_halves_equals_the_serial_one(two_halves, monkeypatch):
     prob = _problem(30)
     T, D = prob.T, prob.D
     gen = torch.Generator().manual_seed(1)
@@ -68,9 +85,4 @@ def test_ik_system_in_two_halves_equals_the_serial_one(two_halves):
                    generator=gen) * 0.01 + torch.cat((o.coco17[:, [15, 16, 9, 10]], o.feet), 1),
                    torch.ones(8, dtype=torch.float64), 1.0, 0.1, 1.0, 0.01)
     x = prob.x_init + 0.01 * torch.randn(prob.x_init.shape, dtype=torch.float64, generator=gen)
-    E2, g2, H2 = (t.clone() for t in ik.system(x, chunk=7))
-    blocktri_split.set_halves(1)
-    E1, g1, H1 = ik.system(x, chunk=7)
-    assert float(E2) == pytest.approx(float(E1), rel=1e-13)
-    assert torch.allclose(g2, g1, rtol=1e-12, atol=1e-14 * float(g1.abs().max()))
-    assert torch.allclose(H2, H1, rtol=1e-12, atol=1e-14 * float(H1.abs().max()))
+    _same_bits_and_near_the_loop(*_three_ways(lambda: ik.system(x, chunk=7), monkeypatch))

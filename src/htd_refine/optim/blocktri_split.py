@@ -19,8 +19,10 @@ The routines are SciPy's OpenBLAS through ctypes (:mod:`htd_refine.core.openblas
 threads). It solves the same matrix as the serial factor, rounded in another order: float noise
 (``tests/optim/test_blocktri_split.py`` compares it with the serial solve and a float64 dense solve).
 
-Used only when the solver is allowed two threads (:func:`set_halves`, set by the pipeline from ``--threads``);
-one thread keeps the serial factor, bit for bit.
+The split is chosen by the band's length only (:data:`MIN_BLOCKS`), not by the thread count: with one thread
+(:func:`set_halves`, set by the pipeline from ``--threads``) the two halves run one after the other in the
+caller's thread, the same operations on the same arrays in the same order, so the factor and every solve are
+equal bit for bit whatever the thread count (issue 22, round 10: two threads without changing the answer).
 """
 from __future__ import annotations
 
@@ -29,15 +31,16 @@ from typing import Callable, Optional
 
 import numpy as np
 
-#: below this many super-blocks (3 frames each) a second thread costs more than it saves
+#: below this many super-blocks (3 frames each) the one-ended factor (a second thread would cost more than it saves)
 MIN_BLOCKS = 8
 
 _halves = 1
 
 
 def set_halves(n: int) -> int:
-    """Let the CPU factorisation run in ``n`` (1 or 2) threads, process-wide like torch's thread count;
-    returns the previous value."""
+    """Run the two halves of the CPU factorisation and of the assembly in ``n`` (1 or 2) threads, process-wide
+    like torch's thread count (1: one after the other; the results are the same bits); returns the previous
+    value."""
     global _halves
     prev, _halves = _halves, 2 if int(n) >= 2 else 1
     return prev
@@ -48,10 +51,15 @@ def halves() -> int:
 
 
 def in_two(top: Callable[[], object], bottom: Callable[[], object]) -> tuple:
-    """``(top(), bottom())`` with ``bottom`` in a second thread (joined before returning, errors re-raised).
+    """``(top(), bottom())``: with two halves allowed (:func:`set_halves`) ``bottom`` runs in a second thread
+    (joined before returning, errors re-raised), else after ``top`` in this one. The two must not touch the
+    same memory, so the order does not change a bit of what they compute.
 
     A fresh thread per call, not a pool: a live thread would keep the CLI from its fast exit
     (``core/fast_exit.py``), and starting one costs ~0.1 ms against the ~0.1 s it runs."""
+    if _halves < 2:
+        a = top()
+        return a, bottom()
     out: dict = {}
 
     def run():
@@ -172,8 +180,10 @@ class SplitBlockTri:
                                                         lambda: self.eliminate(G - 1 - m, True, mu))
         S = self._diag(m, False, mu)
         self._minus_xtx(R.addr(S), R.addr(self.Xt[-1]))
-        Xb = self.Xb[-1]
-        S -= (Xb.T @ Xb)[np.ix_(self.perm, self.perm)]  # the bottom's Schur update, back in frame order
+        # the bottom's Schur update P X'ᵀX' P, back in frame order (columns of X' permuted; OpenBLAS through
+        # ctypes, not NumPy's `@`, whose own thread count could change its rounding)
+        Xp = np.asfortranarray(self.Xb[-1][:, self.perm])
+        R.syrk_at(-1.0, self.b, self.b, R.addr(Xp), self.b, R.addr(S), self.b)
         info = R.potrf_at(self.b, R.addr(S), self.b)
         if info != 0:
             raise np.linalg.LinAlgError(f"block {m}: not positive definite (info {info})")
@@ -226,9 +236,10 @@ class SplitBlockTri:
 
 
 def split_factor(Hb: np.ndarray, group: int = 3) -> Optional[SplitBlockTri]:
-    """A :class:`SplitBlockTri` for Hb when two halves are allowed (:func:`set_halves`), Hb is long enough
-    and SciPy's OpenBLAS is reachable through ctypes; None otherwise (the caller keeps the serial factor)."""
-    if _halves < 2 or -(-Hb.shape[0] // group) < MIN_BLOCKS:
+    """A :class:`SplitBlockTri` for Hb when Hb is long enough and SciPy's OpenBLAS is reachable through ctypes,
+    whatever the thread count (:func:`set_halves` decides only whether its halves run at once); None otherwise
+    (the caller keeps the one-ended factor)."""
+    if -(-Hb.shape[0] // group) < MIN_BLOCKS:
         return None
     from ..core.openblas import routines
 
