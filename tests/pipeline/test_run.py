@@ -40,8 +40,9 @@ def _parse(*argv):
 
 def test_cli_defaults_are_the_dataclass_defaults():
     job = job_from_cli(vars(_parse("in.npz", "-o", "out.npz")))
-    # the only difference: the CLI pins torch to 1 thread, the library leaves torch's setting
-    assert job == RefineJob("in.npz", "out.npz", options=RefineOptions(runtime=RuntimeOptions(threads=1)))
+    # the only difference: the CLI sets the threads (auto: torch on 1, the solver's halves per core), the library
+    # leaves torch's setting
+    assert job == RefineJob("in.npz", "out.npz", options=RefineOptions(runtime=RuntimeOptions(threads="auto")))
     assert refine_config(job.options) == refine_config(RefineOptions())
 
 

@@ -98,7 +98,9 @@ def job_for(task: dict):
     opts = task.get("options")
     if not isinstance(opts, RefineOptions):
         opts = options_from_cli(dict(opts or {}))
-    opts = replace(opts, runtime=replace(opts.runtime, progress=False))
+    rt = opts.runtime
+    # workers run one item per core: ``auto`` gives each item one thread (the same answer: the halves run in turn)
+    opts = replace(opts, runtime=replace(rt, progress=False, threads=1 if rt.threads == "auto" else rt.threads))
     return RefineJob(input=task["input"], output=task["output"], report=None, options=opts)
 
 

@@ -32,15 +32,29 @@ def add_runtime_arguments(p) -> None:
     p.add_argument("--device", default="cpu", help="torch device (cpu, cuda, cuda:1, ...)")
     p.add_argument(
         "--threads",
-        type=int,
-        default=1,
-        help="CPU threads for torch (default 1: the lm solver runs its many small steps on one thread; "
-        "on our 2-core machine 1,000 frames took 3.3 s with 1 thread and 3.35 s with 2, and more threads "
-        "were several times slower when other jobs ran; benchmarks/refine_speed.py). 2 or more also split "
-        "the lm solver's factorisation and assembly into two halves of frames, one per thread (the same "
-        "answer to float32 rounding; docs/long.md, round 9)",
+        type=threads_arg,
+        default="auto",
+        metavar="auto|N",
+        help="CPU threads (default auto: torch on one thread, since the lm solver runs many small steps, and the "
+        "solver's factorisation and assembly split into two halves of frames, one per core, where the process may "
+        "run on two or more cores; batch items one thread each). N: torch's threads, and 2 or more also run the "
+        "two halves at once. The halves are chosen by length, not by the thread count, so every setting gives the "
+        "same answer bit for bit (docs/long.md, round 10)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def threads_arg(value: str):
+    """``--threads``: ``auto`` or a positive integer."""
+    if value == "auto":
+        return value
+    try:
+        n = int(value)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected auto or a positive integer, got {value!r}")
+    return n
 
 
 def apply_runtime(args) -> None:

@@ -80,7 +80,10 @@ class RuntimeOptions:
     """Where and how loudly it runs."""
 
     device: str = "cpu"                        #: torch device
-    threads: Optional[int] = None              #: torch CPU threads (None: leave torch's setting; the CLI passes 1)
+    #: CPU threads: N (torch's threads; 2 or more run the solver's two halves at once), "auto" (the CLI's
+    #: default: torch on 1, the halves at once where the process may use 2 cores, :func:`.steps.auto_halves`)
+    #: or None (leave torch's and the halves' settings). The answer is the same bits whatever it is.
+    threads: Optional[Union[int, str]] = None
     progress: bool = True                      #: progress bars and progress lines (on stderr)
 
 

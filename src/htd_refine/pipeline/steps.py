@@ -90,18 +90,34 @@ def precheck(job: RefineJob) -> None:
             raise InputError(str(e)) from None
 
 
+def auto_halves() -> int:
+    """The solver's halves for ``--threads auto``: 2 where this process may run on two or more cores, else 1."""
+    import os
+
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not Linux
+        cores = os.cpu_count() or 1
+    return 2 if cores >= 2 else 1
+
+
 def apply_runtime(runtime: RuntimeOptions) -> None:
     """Check the device (a clean error for cudaX, or cuda without CUDA, before any work) and set torch's threads.
 
-    Two or more threads also let the CPU factorisation run from both ends at once (optim/blocktri_split.py:
-    the same solve to float rounding); one keeps the serial factor, bit for bit."""
+    Two or more threads (or ``auto`` on two cores) also run the CPU factorisation's two ends and the assembly's two
+    halves at once (optim/blocktri_split.py, gn_halves.py); one thread runs the same halves in turn: the same bits.
+    ``auto`` keeps torch on one thread: the solver pins it to one anyway (its many small ops), and the other stages
+    then cannot round differently either."""
     import torch
 
     from ..core.device import check_device
     from ..optim.blocktri_split import set_halves
 
     check_device(runtime.device)
-    if runtime.threads and runtime.threads > 0:
+    if runtime.threads == "auto":
+        torch.set_num_threads(1)
+        set_halves(auto_halves())
+    elif runtime.threads and runtime.threads > 0:
         torch.set_num_threads(runtime.threads)
         set_halves(runtime.threads)
 
