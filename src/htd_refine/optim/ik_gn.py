@@ -18,6 +18,7 @@ import torch
 
 from .band_sparse import groups_for
 from .banded import add_jt, diag_products, scalar_band_products, stencil, zeros_buffer
+from .body_halves import body_forward
 from .gn_halves import assemble
 from .jacobian import point_jacobians, point_support
 from .solver_lm import CHUNK_FRAMES
@@ -55,7 +56,7 @@ class IKProblem:
 
     def energy(self, x: torch.Tensor):
         D, T = self.D, self.T
-        o = self.body(x[:, D:D + 3], x[:, :D], x[:, D + 3:D + 6], self.betas)
+        o = body_forward(self.body, x[:, D:D + 3], x[:, :D], x[:, D + 3:D + 6], self.betas)  # two halves
         X, C = self._parts(o)
         e_contact = ((C - self.targets).square().sum(-1) * self.w_c).sum(-1).mean()
         dX = X - self.X_ref

@@ -49,6 +49,7 @@ from .banded import (
     stencil,
     zeros_buffer,
 )
+from .body_halves import body_forward
 from .energy import REF_FOCAL_PX, CueTensors, EnergyWeights, total_energy
 from .gn_halves import assemble
 from .jacobian import point_jacobians, point_support
@@ -151,7 +152,7 @@ class Problem:
         from .energy import jerk_points
 
         p = self.split(x)
-        o = self.body(p["global_orient"], p["body_pose"], p["transl"], self.betas)
+        o = body_forward(self.body, p["global_orient"], p["body_pose"], p["transl"], self.betas)  # two halves
         total, terms = total_energy(o.coco17, p, self.split(self.x_init), self.R_w2c, self.t_eff(x), self.K, self.fps,
                                     self.cues, self.weights, jerk_world=jerk_points(o, self.jerk))
         if self.contact is not None:
