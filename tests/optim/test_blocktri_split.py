@@ -13,7 +13,8 @@ F64 = torch.float64
 
 
 @pytest.fixture
-def two_halves():
+def two_halves(monkeypatch):
+    monkeypatch.setattr(blocktri_split, "MIN_FRAMES", 24)  # these short bands split too
     prev = blocktri_split.set_halves(2)
     yield
     blocktri_split.set_halves(prev)
@@ -30,7 +31,7 @@ def _routines(dtype):
 
 def _one_ended(Hb):
     f = CPUBlockTri(Hb)
-    f.split = None  # the one-ended factor of a band shorter than MIN_BLOCKS super-blocks
+    f.split = None  # the one-ended factor of a band shorter than MIN_FRAMES
     return f
 
 
@@ -73,8 +74,9 @@ def test_split_solve_equals_serial_and_dense_solve(T, dtype, two_halves):
 
 
 def test_one_thread_runs_the_halves_in_turn_in_this_thread(monkeypatch):
-    """With one thread (the default) the split factor starts no thread: the halves run here, top first."""
+    """With one thread the split factor starts no thread: the halves run here, top first."""
     _routines(np.float64)
+    monkeypatch.setattr(blocktri_split, "MIN_FRAMES", 24)
     started = []
     real = blocktri_split.threading.Thread.start
     monkeypatch.setattr(blocktri_split.threading.Thread, "start", lambda self: started.append(1) or real(self))
@@ -110,9 +112,9 @@ def test_split_by_length_whatever_the_thread_count(two_halves):
     """A short band: the one-ended factor; a long one: the split, with one thread too (so the thread count
     cannot change the answer)."""
     _routines(np.float64)
-    short = random_band(3 * blocktri_split.MIN_BLOCKS - 3, n=3).numpy()
+    short = random_band(blocktri_split.MIN_FRAMES - 1, n=3).numpy()
     assert CPUBlockTri(short).split is None
-    assert CPUBlockTri(random_band(3 * blocktri_split.MIN_BLOCKS, n=3).numpy()).split is not None
+    assert CPUBlockTri(random_band(blocktri_split.MIN_FRAMES, n=3).numpy()).split is not None
     assert blocktri_split.set_halves(1) == 2 and blocktri_split.halves() == 1
     assert CPUBlockTri(random_band(40, n=3).numpy()).split is not None
     assert CPUBlockTri(short).split is None
@@ -136,7 +138,7 @@ def test_serial_factor_through_ctypes_is_the_f2py_one_bit_for_bit(T, dtype):
     Hb = random_band(T, n=4, seed=T).numpy().astype(dtype)
     rhs = np.random.default_rng(T).standard_normal((T, 4)).astype(dtype)
     a, b = CPUBlockTri(Hb), CPUBlockTri(Hb)
-    a.split = b.split = None  # the one-ended factor (what a band shorter than MIN_BLOCKS super-blocks takes)
+    a.split = b.split = None  # the one-ended factor (what a band shorter than MIN_FRAMES takes)
     a.factor(0.3)
     b._factor_f2py(0.3)
     assert len(a.Ls) == len(b.Ls) == a.G and len(a.Xs) == len(b.Xs) == a.G - 1

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from htd_refine.cli import main
-from htd_refine.optim import blocktri_split, gn_halves
+from htd_refine.optim import blocktri_split, body_halves, gn_halves
 from htd_refine.pipeline import steps
 from tests.helpers.selfmade import gvhmr_folder
 
@@ -13,8 +13,10 @@ from tests.helpers.selfmade import gvhmr_folder
 def test_every_thread_count_gives_the_same_bits(tmp_path, monkeypatch):
     """The halves are chosen by length: one thread runs them in turn (no second thread), two or ``auto`` on two
     cores at once; every output array is equal bit for bit."""
-    pt = gvhmr_folder(tmp_path / "run", n=30)  # 10 super-blocks: enough for the split factor
-    monkeypatch.setattr(gn_halves, "MIN_FRAMES", 16)  # and let the assembly split too
+    pt = gvhmr_folder(tmp_path / "run", n=30)
+    monkeypatch.setattr(blocktri_split, "MIN_FRAMES", 24)  # let the factor split
+    monkeypatch.setattr(gn_halves, "MIN_FRAMES", 16)  # and the assembly
+    monkeypatch.setattr(body_halves, "MIN_FRAMES", 16)  # and the energies' body pass
     monkeypatch.setattr(steps, "auto_halves", lambda: 2)  # as on a machine with two free cores
     calls, started = [], []
     real_factor, real_start = blocktri_split.SplitBlockTri.factor, blocktri_split.threading.Thread.start

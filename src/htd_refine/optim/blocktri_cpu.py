@@ -52,7 +52,7 @@ class CPUBlockTri:
         self.Xs: list = []
         from .blocktri_split import split_factor
 
-        # both ends at once in two threads when the solver may use two (blocktri_split.set_halves); else None
+        # from both ends from blocktri_split.MIN_FRAMES frames on (in two threads where set_halves allows); else None
         self.split = split_factor(Hb, group)
 
     def _diag_block(self, i: int, mu: float) -> np.ndarray:

@@ -19,7 +19,7 @@ The routines are SciPy's OpenBLAS through ctypes (:mod:`htd_refine.core.openblas
 threads). It solves the same matrix as the serial factor, rounded in another order: float noise
 (``tests/optim/test_blocktri_split.py`` compares it with the serial solve and a float64 dense solve).
 
-The split is chosen by the band's length only (:data:`MIN_BLOCKS`), not by the thread count: with one thread
+The split is chosen by the band's length only (:data:`MIN_FRAMES`), not by the thread count: with one thread
 (:func:`set_halves`, set by the pipeline from ``--threads``) the two halves run one after the other in the
 caller's thread, the same operations on the same arrays in the same order, so the factor and every solve are
 equal bit for bit whatever the thread count (issue 22, round 10: two threads without changing the answer).
@@ -31,8 +31,12 @@ from typing import Callable, Optional
 
 import numpy as np
 
-#: below this many super-blocks (3 frames each) the one-ended factor (a second thread would cost more than it saves)
-MIN_BLOCKS = 8
+#: below this many frames the one-ended factor, as the assembly (``gn_halves.MIN_FRAMES``) and the body's pass
+#: (``body_halves.MIN_FRAMES``): a second thread would cost more than it saves (a 39-frame stream window's factor
+#: and solve: 7.6 ms of CPU in two threads against 6.0 in one, 99 frames 20.2 against 18.5;
+#: ``python benchmarks/halves_cost.py --frames 39 --skip-assembly``), and the stream's windows and short clips
+#: keep the one-ended factor's bits
+MIN_FRAMES = 200
 
 _halves = 1
 
@@ -239,7 +243,7 @@ def split_factor(Hb: np.ndarray, group: int = 3) -> Optional[SplitBlockTri]:
     """A :class:`SplitBlockTri` for Hb when Hb is long enough and SciPy's OpenBLAS is reachable through ctypes,
     whatever the thread count (:func:`set_halves` decides only whether its halves run at once); None otherwise
     (the caller keeps the one-ended factor)."""
-    if -(-Hb.shape[0] // group) < MIN_BLOCKS:
+    if Hb.shape[0] < max(MIN_FRAMES, 3 * group):  # the split needs 3 super-blocks
         return None
     from ..core.openblas import routines
 
