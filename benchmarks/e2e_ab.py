@@ -12,8 +12,9 @@ bytecode and times the first run there (it compiles and writes the bytecode, as 
 ``pip install`` that did not compile) and a second, warm one; with ``--pip`` the package is installed instead
 (``pip install --no-deps --no-build-isolation --target``, from a copy of the tree's ``pyproject.toml``,
 ``README.md`` and ``src/``: pip compiles the bytecode at install, as a default ``pip install`` does).
-``--threads 1 2``: every tree with each thread count in turn (``--threads T`` of the CLI; two or more also
-split the solver's factorisation in two threads, ``optim/blocktri_split.py``). ``--keep DIR``: each variant's
+``--threads 1 2 auto``: every tree with each thread count in turn (``--threads T`` of the CLI; two or more, or
+auto on two cores, run the solver's two halves at once, ``optim/blocktri_split.py``; a tree before round 10
+takes only numbers). ``--keep DIR``: each variant's
 last output npz kept as ``DIR/<k>-<tree>-t<T>.npz``, and the largest difference of every float array against
 the first variant's is printed. Prints every run and the medians per variant, with the 1-minute load; nothing
 is asserted (figures of a shared machine).
@@ -85,7 +86,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--first-run", action="store_true")
     ap.add_argument("--pip", action="store_true", help="--first-run after pip install (bytecode compiled by pip)")
-    ap.add_argument("--threads", type=int, nargs="+", default=[1], help="thread counts to run each tree with")
+    ap.add_argument("--threads", nargs="+", default=["1"],
+                    help="thread counts to run each tree with (N or auto: the CLI's --threads)")
     ap.add_argument("--keep", type=Path, help="keep each variant's last output here and print their differences")
     a = ap.parse_args(argv)
     from long_refine import _machine, write_inputs
