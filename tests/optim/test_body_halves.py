@@ -103,3 +103,28 @@ def test_short_sequences_take_one_pass(monkeypatch):
     with torch.no_grad():
         prob.energy(prob.x_init)
     assert calls == [6, 6]
+
+
+def test_backward_through_the_halves_imports_no_sympy():
+    """torch.autograd.grad with grad_outputs imports torch.fx's symbolic shapes and sympy (≈ 0.45 s once per
+    process); the halves' backward pass calls the engine without that check."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import sys, torch\n"
+            "from htd_refine.optim import body_halves\n"
+            "from tests.helpers.solver import _problem\n"
+            "body_halves.MIN_FRAMES = 8\n"
+            "p = _problem(20)\n"
+            "x = p.x_init.detach().requires_grad_(True)\n"
+            "E, _ = p.energy(x)\n"
+            "(g,) = torch.autograd.grad(E, x)\n"
+            "print(bool(g.abs().max() > 0), [m for m in ('sympy', 'torch.fx.experimental.symbolic_shapes') "
+            "if m in sys.modules])\n")
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join((os.path.join(root, "src"), root))}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300,
+                         cwd=root)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split("\n")[-2] == "True []", out.stdout

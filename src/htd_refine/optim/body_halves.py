@@ -61,6 +61,19 @@ def body_forward(body, global_orient: torch.Tensor, body_pose: torch.Tensor, tra
     return _cat(a, b)
 
 
+def _vjp(outs: tuple, grads: tuple, inputs: tuple) -> tuple:
+    """``torch.autograd.grad(outs, inputs, grads, allow_unused=True)`` without its ``grad_outputs`` check: given
+    tensors there, it imports torch.fx's symbolic shapes and sympy (484 modules, ≈ 0.4–0.5 s of CPU, once per
+    process: the 1,000-frame refine's first run measured that much slower). The engine call it makes is made
+    directly; the grads here have their outputs' shapes and dtypes by construction. (A dot product ⟨o, g⟩ as a new
+    graph root would avoid the check too, but its nodes would be numbered by the calling thread's sequence
+    counter, and the engine's order, so the rounding, would then depend on the thread.)"""
+    run = getattr(getattr(torch.autograd, "graph", None), "_engine_run_backward", None)
+    if run is None:  # another torch: the public call
+        return torch.autograd.grad(outs, inputs, grads, allow_unused=True)
+    return run(outs, grads, False, False, inputs, True, accumulate_grad=False)
+
+
 class _Halves(torch.autograd.Function):
     """The body on two halves of frames, each with its own graph; the backward pass runs both graphs (in turn or
     in two threads, :func:`.blocktri_split.in_two`) and concatenates the parameters' gradients."""
@@ -98,7 +111,7 @@ class _Halves(torch.autograd.Function):
             need = [t for t in ins if t.requires_grad]
             if not outs or not need:
                 return [None] * len(ins)
-            got = iter(torch.autograd.grad(outs, need, gs, allow_unused=True))
+            got = iter(_vjp(tuple(outs), tuple(gs), tuple(need)))
             return [next(got) if t.requires_grad else None for t in ins]
 
         ga, gb = in_two(lambda: back(ia, oa, slice(0, h)), lambda: back(ib, ob, slice(h, None)))
