@@ -60,3 +60,15 @@ def test_batch_items_take_one_thread_for_auto():
         opts = RefineOptions(runtime=RuntimeOptions(threads=given))
         job = job_for({"input": "a.npz", "output": "b.npz", "options": opts})
         assert job.options.runtime.threads == want
+
+
+def test_auto_takes_the_second_core_only_where_one_looks_free(monkeypatch):
+    import os
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
+    for load, want in ((0.3, 2), (1.4, 2), (1.6, 1), (3.0, 1)):
+        monkeypatch.setattr(os, "getloadavg", lambda load=load: (load, load, load))
+        assert steps.auto_halves() == want, load
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0})
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    assert steps.auto_halves() == 1

@@ -36,8 +36,9 @@ def add_runtime_arguments(p) -> None:
         default="auto",
         metavar="auto|N",
         help="CPU threads (default auto: torch on one thread, since the lm solver runs many small steps, and the "
-        "solver's factorisation and assembly split into two halves of frames, one per core, where the process may "
-        "run on two or more cores; batch items one thread each). N: torch's threads, and 2 or more also run the "
+        "solver's factorisation, assembly and energies split into two halves of frames, one per core, where the "
+        "process may run on two or more cores and one looks free (load average); batch items one thread each). "
+        "N: torch's threads, and 2 or more also run the "
         "two halves at once. The halves are chosen by length, not by the thread count, so every setting gives the "
         "same answer bit for bit (docs/long.md, round 10)",
     )

@@ -91,14 +91,26 @@ def precheck(job: RefineJob) -> None:
 
 
 def auto_halves() -> int:
-    """The solver's halves for ``--threads auto``: 2 where this process may run on two or more cores, else 1."""
+    """The solver's halves for ``--threads auto``: 2 where this process may run on two or more cores and one of
+    them looks free (the 1-minute load average below ``cores − 0.5``), else 1.
+
+    Why the load: the halves give the same bits either way, but a second thread only pays on a free core. On this
+    2-core host, 1,000 frames end to end: 1.81 s wall with two threads against 2.21 s with one at load 1.1–1.4, and
+    in process at load 2.2 (another job on the other core) 1.61 s against 1.30 s, with 15 % more CPU (docs/long.md,
+    round 10)."""
     import os
 
     try:
         cores = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):  # not Linux
         cores = os.cpu_count() or 1
-    return 2 if cores >= 2 else 1
+    if cores < 2:
+        return 1
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # no load average here: trust the cores
+        return 2
+    return 2 if load < cores - 0.5 else 1
 
 
 def apply_runtime(runtime: RuntimeOptions) -> None:
