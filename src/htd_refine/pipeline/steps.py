@@ -102,18 +102,46 @@ def precheck(job: RefineJob) -> None:
             raise InputError(str(e)) from None
 
 
+def auto_halves() -> int:
+    """The solver's halves for ``--threads auto``: 2 where this process may run on two or more cores and one of
+    them looks free (the 1-minute load average below ``cores − 0.5``), else 1.
+
+    Why the load: the halves give the same bits either way, but a second thread only pays on a free core. On this
+    2-core host, 1,000 frames end to end: 1.81 s wall with two threads against 2.21 s with one at load 1.1–1.4, and
+    in process at load 2.2 (another job on the other core) 1.61 s against 1.30 s, with 15 % more CPU (docs/long.md,
+    round 10)."""
+    import os
+
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not Linux
+        cores = os.cpu_count() or 1
+    if cores < 2:
+        return 1
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # no load average here: trust the cores
+        return 2
+    return 2 if load < cores - 0.5 else 1
+
+
 def apply_runtime(runtime: RuntimeOptions) -> None:
     """Check the device (a clean error for cudaX, or cuda without CUDA, before any work) and set torch's threads.
 
-    Two or more threads also let the CPU factorisation run from both ends at once (optim/blocktri_split.py:
-    the same solve to float rounding); one keeps the serial factor, bit for bit."""
+    Two or more threads (or ``auto`` on two cores) also run the CPU factorisation's two ends and the assembly's two
+    halves at once (optim/blocktri_split.py, gn_halves.py); one thread runs the same halves in turn: the same bits.
+    ``auto`` keeps torch on one thread: the solver pins it to one anyway (its many small ops), and the other stages
+    then cannot round differently either."""
     import torch
 
     from ..core.device import check_device
     from ..optim.blocktri_split import set_halves
 
     check_device(runtime.device)
-    if runtime.threads and runtime.threads > 0:
+    if runtime.threads == "auto":
+        torch.set_num_threads(1)
+        set_halves(auto_halves())
+    elif runtime.threads and runtime.threads > 0:
         torch.set_num_threads(runtime.threads)
         set_halves(runtime.threads)
 
