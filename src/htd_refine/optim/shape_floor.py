@@ -96,6 +96,20 @@ def _rows(seq, body, rows: np.ndarray, betas: Optional[torch.Tensor] = None):
         return body(arr("global_orient"), arr("body_pose"), arr("transl"), b)
 
 
+def _camera_rows(seq, idx: np.ndarray):
+    """The camera at frames ``idx`` and every frame's keypoints, float64: ``R`` (n,3,3) and ``t`` (n,3) world to
+    camera, ``K`` (n,3,3), the camera centres ``c`` (n,3, world, m), ``kp`` (T,17,2, px) and ``conf`` (T,17; ones
+    where the input has none). One place for the rays of :func:`ray_depth_factor` and of ``shape_parallax``."""
+    idx = np.asarray(idx)
+    R = np.asarray(seq.R_w2c, np.float64)[idx]
+    t = np.asarray(seq.t_w2c, np.float64)[idx]
+    K = np.asarray(seq.K, np.float64)
+    K = K[idx] if K.ndim == 3 else np.broadcast_to(K, (len(idx), 3, 3))
+    kp = np.asarray(seq.kp2d, np.float64)
+    conf = np.ones(kp.shape[:2]) if seq.kp2d_conf is None else np.asarray(seq.kp2d_conf, np.float64)
+    return R, t, K, camera_centres(R, t), kp, conf
+
+
 def ray_depth_factor(seq, body, idx: np.ndarray, betas: Optional[torch.Tensor] = None, min_conf: float = 0.5,
                      speed: float = 0.25, min_frames: int = 10, min_share: float = 0.1,
                      min_down_deg: float = 5.0, ground_y: float = 0.0, feet: str = "lower",
@@ -202,13 +216,7 @@ def _planted_ray_factors(seq, body, idx, betas, min_conf, speed, min_down_deg, g
     lower = np.argmin(low, axis=1)
     n = len(idx)
     ankles = out.coco17[:, list(ANKLES)].double().cpu().numpy()  # (n,2,3) world
-    R = np.asarray(seq.R_w2c, np.float64)[idx]
-    t = np.asarray(seq.t_w2c, np.float64)[idx]
-    K = np.asarray(seq.K, np.float64)
-    K = K[idx] if K.ndim == 3 else np.broadcast_to(K, (n, 3, 3))
-    kp = np.asarray(seq.kp2d, np.float64)
-    conf = np.ones(kp.shape[:2]) if seq.kp2d_conf is None else np.asarray(seq.kp2d_conf, np.float64)
-    c = camera_centres(R, t)
+    R, t, K, c, kp, conf = _camera_rows(seq, idx)
     fs, downs, rows = [], [], []
     for side in (0, 1):
         ank = ankles[:, side]

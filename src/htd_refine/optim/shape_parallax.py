@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..conventions import camera_centres, world_to_camera
-from .shape_floor import ANKLES, _ankle_speed, _rows
+from ..conventions import world_to_camera
+from .shape_floor import ANKLES, _ankle_speed, _camera_rows, _rows
 
 #: shortest stance (frames) triangulated
 MIN_RUN = 6
@@ -95,13 +95,7 @@ def parallax_depth_factor(seq, body, idx: np.ndarray, betas=None, min_conf: floa
     nxt = np.minimum(idx + gap, T - 1)
     out = _rows(seq, body, idx, betas)
     ankles = out.coco17[:, list(ANKLES)].double().cpu().numpy()
-    R = np.asarray(seq.R_w2c, np.float64)[idx]
-    t = np.asarray(seq.t_w2c, np.float64)[idx]
-    K = np.asarray(seq.K, np.float64)
-    K = K[idx] if K.ndim == 3 else np.broadcast_to(K, (n, 3, 3))
-    kp = np.asarray(seq.kp2d, np.float64)
-    conf = np.ones(kp.shape[:2]) if seq.kp2d_conf is None else np.asarray(seq.kp2d_conf, np.float64)
-    c = camera_centres(R, t)
+    R, t, K, c, kp, conf = _camera_rows(seq, idx)
     logs, sigs, spans, rngs, frames = [], [], [], [], 0
     for side in (0, 1):
         j = ANKLES[side]
