@@ -134,7 +134,7 @@ def timed(cmd: list, env_extra: dict | None = None) -> dict:
 
 
 def refine_cmd(
-    src: Path, out: Path, window: str, threads: int, report: Path | None = None, python: str = sys.executable
+    src: Path, out: Path, window: str, threads: str, report: Path | None = None, python: str = sys.executable
 ):
     cmd = [python, "-m", "htd_refine", "refine", str(src), "-o", str(out), "--threads", str(threads), "--quiet",
            "--window", window]
@@ -149,7 +149,7 @@ def _machine() -> str:
     return f"{os.cpu_count()}-core {platform.machine()} CPU, torch {torch.__version__}"
 
 
-def run_e2e(frames: list, window: str, threads: int, keep: Path | None) -> list:
+def run_e2e(frames: list, window: str, threads: str, keep: Path | None) -> list:
     rows = []
     for T in frames:
         with tempfile.TemporaryDirectory() as tmp:
@@ -184,7 +184,7 @@ def _metrics(pred_npz: Path, gt_npz: Path, fps: float) -> tuple[dict, np.ndarray
     return evaluate_motion(pred, gt, fps=fps).metrics, p["joints_world"]
 
 
-def run_compare(T: int, threads: int) -> dict:
+def run_compare(T: int, threads: str) -> dict:
     from htd_refine.metrics.motion import jitter
     from htd_refine.optim.windowed import DEFAULT_CONTEXT, DEFAULT_LOOKAHEAD, plan_windows, window_size
 
@@ -223,7 +223,7 @@ def run_compare(T: int, threads: int) -> dict:
     return {"frames": T, "window": n, "results": res, "seam_over_interior": seams}
 
 
-def run_first(threads: int) -> dict:
+def run_first(threads: str) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         fresh = folder / "site"
@@ -328,7 +328,7 @@ def _same_npz(a: Path, b: Path) -> bool:
         return sorted(x.files) == sorted(y.files) and all(np.array_equal(x[k], y[k]) for k in x.files)
 
 
-def run_batch(T: int, threads: int, interrupt_after_s: float = 0.0) -> dict:
+def run_batch(T: int, threads: str, interrupt_after_s: float = 0.0) -> dict:
     """Three T-frame inputs through `htd-refine batch`: once straight, once interrupted (SIGINT while the
     second item runs) and resumed; every output array must be identical."""
     import signal
@@ -426,7 +426,7 @@ def main(argv=None) -> int:
     )
     p.add_argument("--batch", type=int, metavar="FRAMES", help="three FRAMES-frame inputs: batch interrupted and "
                                                                "resumed")
-    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--threads", default="1", help="the CLI's --threads: N or auto (refine's default)")
     p.add_argument("--keep", type=Path, metavar="DIR", help="--e2e: keep inputs and outputs in DIR/FRAMES/")
     p.add_argument("--json", metavar="PATH")
     args = p.parse_args(argv)
