@@ -29,6 +29,7 @@ does) decide part of the split.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from typing import Optional
 
 import numpy as np
@@ -37,6 +38,7 @@ import torch
 from ..body.betas import betas_apply
 from ..conventions import project, world_to_camera
 from .shape_bones import BONES, _bone_lengths, _bone_targets, _rest_coco
+from .shape_depth import NO_FLOOR_FROM_ROOTS, floor_corrected, parallax_corrected
 from .shape_floor import FloorRule
 from .shape_parallax import ParallaxRule
 
@@ -72,8 +74,6 @@ PARALLAX_RULE = ParallaxRule()
 #: 1.45 / 1.61 %, no task worse by more than 0.11 points, WA-MPJPE 1.006x / 1.006x the true shape's; docs/results.md
 #: "Body shape", round 10)
 PARALLAX = True
-#: why a camera recovered from the roots gives the shape estimate no floor evidence (the report's ``shape.floor``)
-NO_FLOOR_FROM_ROOTS = "no floor evidence: the camera is recovered from the roots (it moves with the init's depth)"
 
 
 @dataclass
@@ -245,94 +245,19 @@ def _fit_betas(body, factors: dict, used: list, prior: float, robust: float = 0.
     return beta0, L0
 
 
-def _floor_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: dict, used: list, prior: float,
-                     robust: float, depth_prior: float, max_frames: int, max_depth_error: float,
-                     weight: float = 1.0, ground_y: float = 0.0, deadband: float = 0.0,
-                     rays: Optional[dict] = None, rule=None) -> torch.Tensor:
-    """The shape refitted to the 2D factors divided by the init's depth error that planted-foot rays meeting
-    the floor y = 0 give (:mod:`.shape_floor`); ``b`` itself without that evidence (a camera recovered from
-    the roots, no planted foot) or when it exceeds ``max_depth_error``. ``weight`` < 1 takes the factor to that
-    power: the geometric mean of the init's depth and the floor's for 0.5, two measures of one depth with
-    errors of a size (docs/results.md). ``rule``: a :class:`~.shape_floor.FloorRule` (the share of the factor
-    applied from the rays' count and spread; ``weight`` and ``deadband`` then unused). Sets ``res.depth_factor``,
-    ``res.floor``."""
-    from .camera import FROM_ROOTS, camera_source
-    from .shape_floor import floor_depth
-
-    T = seq.num_frames
-    idx = np.unique(np.linspace(0, T - 1, min(T, max_frames)).round().astype(int))
-    b0, rd = b, None
-    few = {} if rule is None else {"min_frames": rule.min_rays, "min_share": 0.0}  # the rule weighs a few rays
-    for _ in range(2):  # the ray's ankle height and leg swing are the posed body's: measure again with the refit
-        rd = floor_depth(seq, body, idx, from_roots=camera_source(seq) == FROM_ROOTS, betas=b, ground_y=ground_y,
-                         **(rays or {}), **few)
-        if rd is None:
-            res.floor = NO_FLOOR_FROM_ROOTS
-            return b0
-        if rd.reason:
-            res.floor = f"no floor evidence: {rd.reason}"
-            return b0
-        k = rd.factor
-        moved = "" if rd.transport == 1.0 else f", x{rd.transport:.3f} of it carried from the rays' frames to all"
-        if not (np.isfinite(k) and abs(k - 1.0) <= max_depth_error):
-            res.floor = (f"floor evidence not used: the rays of {rd.frames} planted feet put the init's depth "
-                         f"x{k:.3f} off, more than an init's depth error (±{max_depth_error:.0%})")
-            return b0
-        ka = k**weight if rule is None else rule.applied(rd)
-        if rule is not None and ka == 1.0:
-            break
-        b = _fit_betas(body, {key: v / ka for key, v in factors.items()}, used, prior, robust,
-                       depth_prior=depth_prior)[0]
-    if rule is not None and ka == 1.0:  # within the rays' own noise
-        res.floor = (f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}{moved}, within the "
-                     f"rays' own noise (±{rule.z * rule.sigma(rd):.1%}; the 2D estimate kept)")
-        return b0
-    if rule is None and abs(ka - 1.0) < deadband:  # an HMR's usual depth error: the floor's own error is as large
-        res.floor = (f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}, within the "
-                     f"±{deadband:.0%} dead band of the floor evidence (the 2D estimate kept)")
-        return b0
-    res.depth_factor = float(ka)
-    res.floor = f"{rd.frames} planted-foot rays meet the floor: the init's depth x{k:.3f}{moved}" + (
-        "" if rule is None else f", x{ka:.3f} applied (±{rule.sigma(rd):.1%})")
-    return b
+def _unmeasurable(seq, body, height: Optional[float]) -> str:
+    """Why the subject cannot be measured at all ("" where it can): no shape space, or no keypoints and no height."""
+    if not getattr(body, "num_betas", 0):
+        return "the body has no shape space"
+    if seq.kp2d is None and height is None:
+        return "no 2D keypoints to measure the subject from"
+    return ""
 
 
-def _parallax_corrected(seq, body, res: ShapeEstimate, b: torch.Tensor, factors: dict, used: list, prior: float,
-                        robust: float, depth_prior: float, max_frames: int, rule) -> torch.Tensor:
-    """The shape refitted to the 2D factors divided by the init's depth error that stances triangulated from a
-    moving given camera give (:mod:`.shape_parallax`), as much of it as ``rule`` (a
-    :class:`~.shape_parallax.ParallaxRule`) applies; ``b`` itself without that evidence. Sets ``res.depth_factor``,
-    ``res.parallax``."""
-    from .camera import FROM_ROOTS, camera_source
-    from .shape_parallax import parallax_depth_factor
-
-    if camera_source(seq) == FROM_ROOTS:
-        res.parallax = "no parallax evidence: the camera is recovered from the roots (it moves with the init's depth)"
-        return b
-    T = seq.num_frames
-    # stances need consecutive frames: blocks of them spread over a long sequence
-    blk = 60
-    idx = np.arange(T) if T <= max_frames else np.unique(np.concatenate(
-        [np.arange(s, s + blk) for s in np.linspace(0, T - blk, max(max_frames // blk, 1)).round().astype(int)]))
-    b0, ka = b, 1.0
-    for _ in range(2):  # the ankle is the posed body's: measure again with the refit
-        pd = parallax_depth_factor(seq, body, idx, betas=b, **rule.rays())
-        if pd.reason:
-            res.parallax = f"no parallax evidence: {pd.reason}"
-            return b0
-        ka = rule.applied(pd)
-        if ka == 1.0:
-            break
-        b = _fit_betas(body, {key: v / ka for key, v in factors.items()}, used, prior, robust,
-                       depth_prior=depth_prior)[0]
-    if ka == 1.0:
-        res.parallax = (f"{pd.stances} stances triangulated: the init's depth x{pd.factor:.3f}, within their own noise "
-                        f"(±{pd.sigma:.1%}; the 2D estimate kept)")
-        return b0
-    res.depth_factor = float(ka)
-    res.parallax = (f"{pd.stances} stances triangulated from the moving camera: the init's depth x{pd.factor:.3f} "
-                    f"(±{pd.sigma:.1%}), x{ka:.3f} applied")
-    return b
+def _refit(body, factors: dict, used: list, prior: float, robust: float, depth_prior: float, k: float) -> torch.Tensor:
+    """The shape fitted to the 2D bone factors divided by ``k``, a measured depth error of the init (the floor's or
+    the parallax's, :mod:`.shape_depth`)."""
+    return _fit_betas(body, {key: v / k for key, v in factors.items()}, used, prior, robust, depth_prior=depth_prior)[0]
 
 
 def _bounded(body, b: torch.Tensor, L0: torch.Tensor, bounds: tuple[float, float], res: ShapeEstimate):
@@ -372,28 +297,27 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     stature factor; prior: ridge weight on the non-stature coefficients; max_frames: frames used (evenly spaced);
     deadband: a fitted body whose mean bone-length factor is within ±deadband of 1 keeps the mean shape (``betas``
     None): on the dev pool, subjects of the mean stature were estimated at 0.966–1.020
-    (benchmarks/shape_estimate.py), and on real GVHMR demo 1 an estimate of 1.034 refined slightly worse.
-    robust: Cauchy scale of the bones' relative residuals in the shape fit (:func:`_fit_betas`; 0 = plain least
-    squares, as before): tuned on the dev pool's seed 0, where it cut the mean bone error of ×0.9 / ×1.1 subjects
-    from 1.34 to 1.21 %; on the held-out seed 1 from 1.27 to 0.70 % and the worst task's from 4.6 to 2.1 %.
-    depth_prior: weight of the prior on the log depth factor of the init (:func:`_fit_betas`; 0 = the
-    init's depth is exact: the default). **Opt-in.** 0.1, tuned on the dev pool's seed 0 (0.01–1 tried;
-    0.05–0.1 best), cut the worst task's mean bone error of ×0.9 / ×1.0 / ×1.1 subjects from 3.82 to
-    2.69 %; held out, seed 1 2.14 → 2.47 %, seed 2 5.13 → 3.81 % (benchmarks/shape_estimate.py
-    --depth-prior 0.1). It is not the default because the benchmark's subjects follow the shape space's
-    stature direction exactly, so their proportions are informative by construction; a subject whose
-    keypoints are uniformly 1.12× the mean body's (tests/test_cli_paths_matrix.py) was estimated ×1.063
-    with it (×1.12 without): a uniform size is taken half for a depth error.
-    floor: **opt-in** floor evidence (:mod:`.shape_floor`, :func:`_floor_corrected`): where the camera is not
-    recovered from the roots, planted-foot rays meeting the floor y = 0 measure the init's depth error and the
-    2D factors are divided by it (within ±``max_depth_error``; beyond, the 2D estimate is kept and ``floor``
-    says so); ``floor_weight``: the share of that depth error applied (in log). Not the default: it is only as
-    good as the camera's pitch and the world's y = 0 being the floor the feet stand on, and with the camera
-    recovered from the roots (GVHMR, the benchmark's default) it has no independent evidence (docs/results.md,
-    "Body shape"). ``floor_y``: the floor's height (m, world y; the benchmark's y = 0 is its clip's lowest foot
-    point, up to 12 cm below where its feet stand). ``floor_deadband``: a depth error the floor finds within ±it is
-    not applied (round 5's :data:`FLOOR_DEADBAND`). ``floor_rule``: a :class:`~.shape_floor.FloorRule` (the share from
-    the rays' count and spread, :func:`shape_for_input`'s since round 6; replaces ``floor_weight`` and the dead band).
+    (benchmarks/shape_estimate.py), and on real GVHMR demo 1 an estimate of 1.034 refined slightly worse. robust:
+    Cauchy scale of the bones' relative residuals in the shape fit (:func:`_fit_betas`; 0 = plain least squares, as
+    before): tuned on the dev pool's seed 0, where it cut the mean bone error of ×0.9 / ×1.1 subjects from 1.34 to
+    1.21 %; on the held-out seed 1 from 1.27 to 0.70 % and the worst task's from 4.6 to 2.1 %. depth_prior: weight
+    of the prior on the log depth factor of the init (:func:`_fit_betas`; 0 = the init's depth is exact: the
+    default). **Opt-in.** 0.1, tuned on the dev pool's seed 0 (0.01–1 tried; 0.05–0.1 best), cut the worst task's
+    mean bone error of ×0.9 / ×1.0 / ×1.1 subjects from 3.82 to 2.69 %; held out, seed 1 2.14 → 2.47 %, seed 2 5.13
+    → 3.81 % (benchmarks/shape_estimate.py --depth-prior 0.1). It is not the default because the benchmark's
+    subjects follow the shape space's stature direction exactly, so their proportions are informative by
+    construction; a subject whose keypoints are uniformly 1.12× the mean body's (tests/test_cli_paths_matrix.py) was
+    estimated ×1.063 with it (×1.12 without): a uniform size is taken half for a depth error. floor: **opt-in**
+    floor evidence (:mod:`.shape_floor`, :func:`.shape_depth.floor_corrected`): where the camera is not recovered
+    from the roots, planted-foot rays meeting the floor y = 0 measure the init's depth error and the 2D factors are
+    divided by it (within ±``max_depth_error``; beyond, the 2D estimate is kept and ``floor`` says so);
+    ``floor_weight``: the share of that depth error applied (in log). Not the default: it is only as good as the
+    camera's pitch and the world's y = 0 being the floor the feet stand on, and with the camera recovered from the
+    roots (GVHMR, the benchmark's default) it has no independent evidence (docs/results.md, "Body shape").
+    ``floor_y``: the floor's height (m, world y; the benchmark's y = 0 is its clip's lowest foot point, up to 12 cm
+    below where its feet stand). ``floor_deadband``: a depth error the floor finds within ±it is not applied (round
+    5's :data:`FLOOR_DEADBAND`). ``floor_rule``: a :class:`~.shape_floor.FloorRule` (the share from the rays' count
+    and spread, :func:`shape_for_input`'s since round 6; replaces ``floor_weight`` and the dead band).
     ``floor_feet``, ``floor_pitch_weight``: which planted feet's rays and how they are weighted
     (:func:`~htd_refine.optim.shape_floor.ray_depth_factor`; "lower", 0 = round 4's rule; ``floor_transport``: its
     ``frame_size``, :data:`FLOOR_TRANSPORT`; ``floor_still``: its planted test ``still``, :data:`FLOOR_STILL`).
@@ -401,14 +325,10 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
     directions fitted to the keypoints (:mod:`.shape_height`); the floor, bounds and dead band do not apply.
     parallax: a :class:`~.shape_parallax.ParallaxRule` (None: not asked for): where the floor is not used and the
     camera is given, stances of a planted foot triangulated from the camera's motion correct the init's depth by the
-    share the rule applies (:func:`_parallax_corrected`; ``parallax`` says what it did).
+    share the rule applies (:func:`.shape_depth.parallax_corrected`; ``parallax`` says what it did).
     """
-    res = ShapeEstimate()
-    if not getattr(body, "num_betas", 0):
-        res.reason = "the body has no shape space"
-        return res
-    if seq.kp2d is None and height is None:
-        res.reason = "no 2D keypoints to measure the subject from"
+    res = ShapeEstimate(reason=_unmeasurable(seq, body, height))
+    if res.reason:
         return res
     factors, used, per = ({}, [], None) if seq.kp2d is None else _bone_factors(seq, body, res, min_conf, min_px,
                                                                                min_frames, max_frames)
@@ -422,13 +342,14 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
                       f"(need {min_bones})")
         return res
     b, L0 = _fit_betas(body, factors, used, prior, robust, depth_prior=depth_prior)
+    refit = partial(_refit, body, factors, used, prior, robust, depth_prior)
     if floor and bool(torch.isfinite(b).all()):
-        b = _floor_corrected(seq, body, res, b, factors, used, prior, robust, depth_prior, max_frames, max_depth_error,
-                             floor_weight, ground_y=floor_y, deadband=floor_deadband, rule=floor_rule,
-                             rays={"feet": floor_feet, "pitch_weight": floor_pitch_weight, "still": floor_still,
-                                   "frame_size": _frame_size(per, used, floor_transport) if floor_transport else None})
+        b = floor_corrected(seq, body, res, b, refit, max_frames, max_depth_error, floor_weight, ground_y=floor_y,
+                            deadband=floor_deadband, rule=floor_rule,
+                            rays={"feet": floor_feet, "pitch_weight": floor_pitch_weight, "still": floor_still,
+                                  "frame_size": _frame_size(per, used, floor_transport) if floor_transport else None})
     if parallax is not None and not floor and bool(torch.isfinite(b).all()):
-        b = _parallax_corrected(seq, body, res, b, factors, used, prior, robust, depth_prior, max_frames, parallax)
+        b = parallax_corrected(seq, body, res, b, refit, max_frames, parallax)
     b, st = _bounded(body, b, L0, bounds, res) if bool(torch.isfinite(b).all()) else (b, float("nan"))
     if not np.isfinite(st):
         res.reason = "the shape fit did not converge"

@@ -116,44 +116,65 @@ def parallax_depth_factor(seq, body, idx: np.ndarray, betas=None, min_conf: floa
         runs = _runs(ok, min_run, np.flatnonzero(np.diff(idx) != 1) + 1)
         runs = [c for r in runs for c in np.array_split(r, int(np.ceil(len(r) / max_run)))]  # a foot that moves
         for run in runs:  # within a long run is caught by its piece's miss
-            if float(np.ptp(c[run], axis=0).max()) < 1e-3:  # a camera that does not move: no baseline (and rays
-                continue                                    # that may all be one, a singular system)
-            u = d_w[run] / np.linalg.norm(d_w[run], axis=-1, keepdims=True)
-            try:
-                P, A = _triangulate(c[run], u, z_init[run] * np.linalg.norm(d_w[run], axis=-1))
-            except np.linalg.LinAlgError:  # parallel rays
+            st = _stance(run, c, d_w, z_init, R, t, K, min_baseline_deg, max_miss_px, min_px)
+            if st is None:
                 continue
-            if not np.isfinite(P).all():
-                continue
-            zc = world_to_camera(np.broadcast_to(P, (len(run), 3)), R[run], t[run])[:, 2]
-            if not (zc > 0.1).all():
-                continue
-            to_c = c[run] - P
-            to_c /= np.linalg.norm(to_c, axis=-1, keepdims=True)
-            span = float(np.degrees(np.arccos(np.clip((to_c @ to_c.T).min(), -1.0, 1.0))))
-            if span < min_baseline_deg:
-                continue
-            # the stance's angular noise: its rays' rms miss of P (px at the focal length), at least min_px
-            miss = np.linalg.norm(np.cross(P - c[run], u), axis=-1) / np.linalg.norm(P - c[run], axis=-1)
-            f_px = float(np.median(K[run, 0, 0]))
-            if float(np.sqrt(np.mean(miss**2))) * f_px > max_miss_px:  # the rays do not meet: the foot moved
-                continue
-            s_ang = max(float(np.sqrt(np.mean(miss**2))), min_px / f_px)
-            ubar = u.mean(0) / np.linalg.norm(u.mean(0))
-            var_range = float(ubar @ np.linalg.solve(A, ubar)) * s_ang**2
-            rng = float(np.median(np.linalg.norm(P - c[run], axis=-1)))
-            s_log = np.sqrt(var_range) / rng
-            logs.append(float(np.median(np.log(z_init[run] / zc))))
-            sigs.append(float(s_log))
-            spans.append(span)
-            rngs.append(rng)
+            logs.append(st["log_factor"])
+            sigs.append(st["sigma"])
+            spans.append(st["span_deg"])
+            rngs.append(st["range_m"])
             if detail is not None:
-                detail.append({"side": side, "rows": run, "log_factor": logs[-1], "sigma": float(s_log),
-                               "span_deg": span, "miss_px": float(np.sqrt(np.mean(miss**2))) * f_px})
+                detail.append({"side": side, "rows": run, "log_factor": st["log_factor"], "sigma": st["sigma"],
+                               "span_deg": st["span_deg"], "miss_px": st["miss_px"]})
             frames += len(run)
     if not logs:
         res.reason = "no stance seen from a moving camera (a static camera has no baseline)"
         return res
+    res.factor, res.sigma = _combined(logs, sigs, spans, rngs, motion_m, corr)
+    res.stances, res.frames = len(logs), frames
+    return res
+
+
+def _stance(run, c, d_w, z_init, R, t, K, min_baseline_deg: float, max_miss_px: float, min_px: float):
+    """One stance's rows ``run`` triangulated: a dict of ``log_factor`` (log of the init's depth / the triangulated
+    one, median over the rows), ``sigma`` (its standard error), ``span_deg`` (the rays' largest angle seen from the
+    point), ``range_m`` and ``miss_px`` (the rays' rms miss of the point); None where the stance gives no evidence
+    (a camera that does not move, parallel rays, a point behind the camera, too small a span, rays that do not meet).
+    ``c`` (n,3) camera centres, ``d_w`` (n,3) ray directions scaled to camera depth 1, ``z_init`` (n,) the init's
+    ankle depth (m), ``R``/``t``/``K`` the camera rows (:func:`.shape_floor._camera_rows`)."""
+    if float(np.ptp(c[run], axis=0).max()) < 1e-3:  # a camera that does not move: no baseline (and rays that may
+        return None                                 # all be one, a singular system)
+    u = d_w[run] / np.linalg.norm(d_w[run], axis=-1, keepdims=True)
+    try:
+        P, A = _triangulate(c[run], u, z_init[run] * np.linalg.norm(d_w[run], axis=-1))
+    except np.linalg.LinAlgError:  # parallel rays
+        return None
+    if not np.isfinite(P).all():
+        return None
+    zc = world_to_camera(np.broadcast_to(P, (len(run), 3)), R[run], t[run])[:, 2]
+    if not (zc > 0.1).all():
+        return None
+    to_c = c[run] - P
+    to_c /= np.linalg.norm(to_c, axis=-1, keepdims=True)
+    span = float(np.degrees(np.arccos(np.clip((to_c @ to_c.T).min(), -1.0, 1.0))))
+    if span < min_baseline_deg:
+        return None
+    # the stance's angular noise: its rays' rms miss of P (px at the focal length), at least min_px
+    miss = np.linalg.norm(np.cross(P - c[run], u), axis=-1) / np.linalg.norm(P - c[run], axis=-1)
+    f_px = float(np.median(K[run, 0, 0]))
+    if float(np.sqrt(np.mean(miss**2))) * f_px > max_miss_px:  # the rays do not meet: the foot moved
+        return None
+    s_ang = max(float(np.sqrt(np.mean(miss**2))), min_px / f_px)
+    ubar = u.mean(0) / np.linalg.norm(u.mean(0))
+    var_range = float(ubar @ np.linalg.solve(A, ubar)) * s_ang**2
+    rng = float(np.median(np.linalg.norm(P - c[run], axis=-1)))
+    return {"log_factor": float(np.median(np.log(z_init[run] / zc))), "sigma": float(np.sqrt(var_range) / rng),
+            "span_deg": span, "range_m": rng, "miss_px": float(np.sqrt(np.mean(miss**2))) * f_px}
+
+
+def _combined(logs: list, sigs: list, spans: list, rngs: list, motion_m: float, corr: float) -> tuple[float, float]:
+    """(factor, sigma of its log): the stances' log factors combined by precision, their spread beyond their noise
+    inflating the error."""
     lg, sg, sp = np.array(logs), np.array(sigs), np.array(spans)
     # a planted ankle still moves (heel strike, roll-off) by about motion_m: over a stance whose rays span a small
     # angle that is a depth error of motion_m / (range x span), and a following camera makes it one-signed across
@@ -163,10 +184,7 @@ def parallax_depth_factor(seq, body, idx: np.ndarray, betas=None, min_conf: floa
     m = float((w * lg).sum() / w.sum())
     chi2 = float((w * (lg - m) ** 2).sum())
     infl = max(1.0, np.sqrt(chi2 / (len(lg) - 1))) if len(lg) > 1 else 1.0  # stances that disagree beyond their noise
-    res.factor = float(np.exp(m))
-    res.sigma = float(np.hypot(infl / np.sqrt(w.sum()), corr * float((w * mot).sum() / w.sum())))
-    res.stances, res.frames = len(lg), frames
-    return res
+    return float(np.exp(m)), float(np.hypot(infl / np.sqrt(w.sum()), corr * float((w * mot).sum() / w.sum())))
 
 
 @dataclass(frozen=True)
