@@ -49,7 +49,8 @@ def test_uncertain_where_the_runs_disagree_and_the_feet_barely_choose():
     assert uncertain_reason(_info(big, 0.30, 0.30 * far)) is None  # the feet chose clearly
     assert uncertain_reason(_info(big, 0.30, 0.30 / far)) is None  # either way (a check's margin is wider)
     assert uncertain_reason(_info(big, 0.30, 0.30 / near)) is not None
-    # gap=True (not adopted): also where the other run's feet slide slower by more, not by the check's margin
+    # gap=True (the default's UNCERTAIN_GAP since round 10): also where the other run's feet slide slower by more,
+    # not by the check's margin
     assert uncertain_reason(_info(big, 0.30, 0.30 / far), gap=True) is not None
     assert uncertain_reason(_info(big, 0.30, 0.30 * far), gap=True) is None  # the kept run's feet clearly stiller
     assert uncertain_reason(_info(0.5 * UNCERTAIN_PATH_PCT, 0.30, 0.30 / far), gap=True) is None
@@ -79,6 +80,14 @@ def test_an_uncertain_run_is_marked_and_written_as_refined(body, monkeypatch):
         np.testing.assert_array_equal(getattr(marked.sequence, k), getattr(plain.sequence, k))
     line = warning_line(marked.guard, "clip.npz")
     assert line.startswith("warning: clip.npz:") and "could not judge" in line and "written as refined" in line
+    # the gap between the checks: the other run's feet slid 20 % slower (the check drops a run only at 25 %)
+    gap = _info(2.0 * UNCERTAIN_PATH_PCT, 0.30, 0.25)
+    monkeypatch.setattr(guard, "check_scale", lambda *a, **k: (a[4], gap["scale_check"]))
+    assert refine(noisy, body, cues, RefineConfig(progress=False)).guard["status"] == "uncertain"
+    import htd_refine.optim.guard_uncertain as gu
+
+    monkeypatch.setattr(gu, "UNCERTAIN_GAP", False)  # the ninth pass's band alone
+    assert refine(noisy, body, cues, RefineConfig(progress=False)).guard["status"] == "ok"
 
 
 class _Run:

@@ -270,9 +270,9 @@ def guarded_refine(seq: MotionSequence, body, cues, config, refine):
 def _mark_uncertain(guard: dict) -> None:
     """Status "uncertain" (and why) where the post-solve checks' two runs disagree and the input could not judge
     them (:mod:`.guard_uncertain`); the result is the same."""
-    from .guard_uncertain import uncertain_reason
+    from .guard_uncertain import UNCERTAIN_GAP, uncertain_reason
 
-    why = uncertain_reason(guard)
+    why = uncertain_reason(guard, gap=UNCERTAIN_GAP)
     if why:
         guard.update(status="uncertain", reason=why)
 

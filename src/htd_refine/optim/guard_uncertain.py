@@ -54,6 +54,12 @@ NEARER_PATH_PCT = 2.0
 UNCERTAIN_PATH_PCT = 3.0  # chosen on stress seeds 0-7 (benchmarks/stress_anchor.py --summary)
 #: the two runs' planted feet slide within (1 + margin) × each other: the feet did not choose
 UNCERTAIN_SLIDE_MARGIN = 0.10
+#: round 10: the mark also covers the gap between the two checks, where the other run's feet slid slower by more than
+#: the margin but not by the check's own 25 % (``uncertain_reason(gap=True)``; the motion written is the same). The
+#: rule, committed before any fresh seed (11d3b74), was uninformative on seeds 20/21 (nothing to catch) and held out
+#: once more on fresh stress seeds 22-27: unmarked clips over a limit 5 -> 1, 7 false alarms in 648 tasks (1.1 %);
+#: docs/benchmark.md, "eleventh pass"
+UNCERTAIN_GAP = True
 
 #: per check: (its info key in ``guard``, the slide of the first run, of the alternative)
 _CHECKS = (("scale_check", "feet_speed_scaled_mps", "feet_speed_unscaled_mps"),
@@ -89,7 +95,7 @@ def uncertain_reason(checks: dict, path_pct: float = UNCERTAIN_PATH_PCT,
             continue
         kept, lost = (v1, v2) if info.get("kept", True) else (v2, v1)
         # the feet did not choose: the slides within ``margin`` of each other either way; ``gap`` (the eleventh pass's
-        # rule, not adopted held out): also where the other run's feet slid slower by more, not by the check's margin
+        # rule, :data:`UNCERTAIN_GAP`): also where the other run's feet slid slower by more, not by the check's margin
         barely = max(kept, lost) < (1.0 + margin) * min(kept, lost)
         if p > path_pct and (barely or (gap and kept > lost / (1.0 + margin))):
             return (f"{key}: its two runs' root paths differ by {p:.1f} % of the path and the planted feet slide at "
@@ -97,5 +103,5 @@ def uncertain_reason(checks: dict, path_pct: float = UNCERTAIN_PATH_PCT,
     return None
 
 
-__all__ = ["NEARER_PATH_PCT", "UNCERTAIN_PATH_PCT", "UNCERTAIN_SLIDE_MARGIN", "nearer_input", "path_disagreement_pct",
-           "root_path_m", "uncertain_reason"]
+__all__ = ["NEARER_PATH_PCT", "UNCERTAIN_GAP", "UNCERTAIN_PATH_PCT", "UNCERTAIN_SLIDE_MARGIN", "nearer_input",
+           "path_disagreement_pct", "root_path_m", "uncertain_reason"]
