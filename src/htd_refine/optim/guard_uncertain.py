@@ -11,11 +11,13 @@ kept run's path length.
 :func:`uncertain_reason` marks such a run (``guard.status = "uncertain"``, with the reason; the motion written is
 the same): the two runs disagree by more than ``UNCERTAIN_PATH_PCT`` and the slide preferred the kept run by less
 than ``UNCERTAIN_SLIDE_MARGIN`` (the two runs' planted feet slid within ``1 + margin`` times each other).
-``gap=True`` (not the default) also marks the gap between this band and the check's own margin: the other run's feet
-slid slower by 10–25 %, so the check kept the first. On dev stress seed 17 that gap held the false ×1.18–1.23 scales
-every cue agreed on (slides ×1.26 and ×1.22 the unscaled runs'). On dev seeds 0–19 it caught 4 unmarked clips over
-a limit, with 33 false alarms in 2,160 tasks. Held out on seeds 20–21 there was nothing to catch, and it raised 4
-false alarms (docs/benchmark.md, eleventh pass; ``benchmarks/stress_gap_mark.py``).
+``gap=True`` (the guard's, :data:`UNCERTAIN_GAP`, since round 10; the function's own default stays the band alone)
+also marks the gap between this band and the check's own margin: the other run's feet slid slower by 10–25 %, so
+the check kept the first. On dev stress seed 17 that gap held the false ×1.18–1.23 scales every cue agreed on
+(slides ×1.26 and ×1.22 the unscaled runs'). On dev seeds 0–19 it caught 4 unmarked clips over a limit, with 33
+false alarms in 2,160 tasks. Held out on seeds 20–21 there was nothing to catch (4 false alarms); on seeds 22–27
+it caught 4 of the 5 unmarked clips over a limit of the two-run set, with 7 false alarms in 648 tasks
+(docs/benchmark.md, eleventh pass; ``benchmarks/stress_gap_mark.py``).
 Only where a check solved two runs, so inputs the checks leave alone (the real GVHMR demos, clips of 4 s or more,
 inputs whose scale stays 1) are never marked.
 """
