@@ -122,17 +122,20 @@ def _import_torch(program: bool) -> None:
 
 #: flags that take an optional ``on``/``off`` (``nargs="?"``, ``const="on"``)
 ON_OFF_FLAGS = ("--contact-energy",)
-#: the words such a flag takes as its value (``--contact-energy velocity`` too)
-FLAG_VALUES = ("on", "off", "velocity")
 
 
 def bare_on_off_flags(argv: list) -> list:
-    """``argv`` with each bare on/off flag (:data:`ON_OFF_FLAGS`) not followed by ``on``/``off`` written
-    ``FLAG=on``: argparse gives an optional value the next word whatever it is, so ``refine --contact-energy
-    INPUT`` would read the input path as the flag's value ("invalid choice") and lose the positional."""
+    """``argv`` with each bare on/off flag (:data:`ON_OFF_FLAGS`) not followed by one of its values
+    (:data:`~htd_refine.pipeline.options.CONTACT_MODES`: ``on``, ``off``, ``velocity``) written ``FLAG=on``: argparse
+    gives an optional value the next word whatever it is, so ``refine --contact-energy INPUT`` would read the input
+    path as the flag's value ("invalid choice") and lose the positional."""
     out = list(argv)
+    if not any(w in ON_OFF_FLAGS for w in out):  # the values' module only where such a flag is given
+        return out
+    from .pipeline.options import CONTACT_MODES
+
     for i, w in enumerate(out):
-        if w in ON_OFF_FLAGS and (i + 1 == len(out) or out[i + 1].lower() not in FLAG_VALUES):
+        if w in ON_OFF_FLAGS and (i + 1 == len(out) or out[i + 1].lower() not in CONTACT_MODES):
             out[i] = f"{w}=on"
         elif w == "--":  # what follows is positional
             break

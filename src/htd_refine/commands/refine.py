@@ -108,7 +108,9 @@ def _add_solver_arguments(p) -> None:
         "~15x faster (docs/optimizer.md); adam: the paper's 1,500-step schedule",
     )
     p.add_argument("--no-postproc", action="store_true", help="skip the contact post-processing and IK")
-    p.add_argument("--contact-energy", nargs="?", const="on", choices=("on", "off", "velocity"), default=None,
+    from ..pipeline.options import CONTACT_MODES
+
+    p.add_argument("--contact-energy", nargs="?", const="on", choices=CONTACT_MODES, default=None,
                    help="opt-in: the soft contact / ground term in the LM energy (planted feet held, none below "
                         "the ground; halves pops on the benchmark, real demos' reprojection within 1 %%; 1.4x the "
                         "refine's time on the benchmark: docs/optimizer.md); 'velocity': its velocity part alone "
