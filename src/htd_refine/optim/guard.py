@@ -100,6 +100,13 @@ def _coco_cam(body, seq: MotionSequence):
 
 def figures(seq: MotionSequence, body, cues) -> dict:
     """What the input can judge of one motion (module docstring); NaN where a cue is missing."""
+    return _figures(seq, body, cues)[0]
+
+
+def _figures(seq: MotionSequence, body, cues) -> tuple[dict, Optional[np.ndarray]]:
+    """:func:`figures` and the camera-space COCO-17 joints it computed (None where the parameters are not finite),
+    so that :func:`_judge`'s pose change reuses both motions' instead of running the body twice more (issue 22:
+    two 1,000-frame body passes, ≈ 27 ms of the main thread)."""
     from ..metrics import jitter
     from .robust_start import keypoint_misfit
 
@@ -112,7 +119,7 @@ def figures(seq: MotionSequence, body, cues) -> dict:
     finite = finite and bool(np.isfinite(Jc).all() and np.isfinite(joints).all())
     out["finite"] = finite
     if not finite:
-        return out
+        return out, Jc
     if cues is not None and cues.kp2d is not None:
         kp = np.asarray(cues.kp2d, np.float64)
         conf = np.ones(kp.shape[:2]) if cues.kp2d_conf is None else np.asarray(cues.kp2d_conf, np.float64)
@@ -135,22 +142,29 @@ def figures(seq: MotionSequence, body, cues) -> dict:
     k = min(5, pel.shape[0])
     sm = np.stack([np.convolve(pel[:, i], np.ones(k) / k, mode="valid") for i in range(3)], -1)
     out["root_travel_m"] = float(np.linalg.norm(np.diff(sm, axis=0), axis=-1).sum())
-    return out
+    return out, Jc
 
 
 def pose_change(a: MotionSequence, b: MotionSequence, body) -> float:
     """Mean distance (m) between the centroid-relative camera-space COCO-17 joints of two motions."""
-    Ja, Jb = _coco_cam(body, a)[0], _coco_cam(body, b)[0]
+    return _pose_change(_coco_cam(body, a)[0], _coco_cam(body, b)[0])
+
+
+def _pose_change(Ja: np.ndarray, Jb: np.ndarray) -> float:
+    """:func:`pose_change` of two motions' camera-space COCO-17 joints (T, 17, 3)."""
     d = (Ja - Ja.mean(1, keepdims=True)) - (Jb - Jb.mean(1, keepdims=True))
     v = float(np.linalg.norm(d, axis=-1).mean())
     return v if np.isfinite(v) else float("inf")
 
 
-def _judge(seq, before, res, body, cues) -> tuple[dict, list]:
-    fig = figures(res.sequence, body, cues)
+def _judge(seq, before, res, body, cues, coco_before: Optional[np.ndarray] = None) -> tuple[dict, list]:
+    """The result's figures and failed checks against ``before`` (the input's); ``coco_before``: the input's
+    camera-space COCO-17 joints where :func:`_figures` gave them (else computed again, the same values)."""
+    fig, coco = _figures(res.sequence, body, cues)
     fails = compare(before, fig, res.scale)
     if fig.get("finite"):
-        fig["pose_change_m"] = pose_change(seq, res.sequence, body)
+        Ja = coco_before if coco_before is not None else _coco_cam(body, seq)[0]
+        fig["pose_change_m"] = _pose_change(Ja, coco)
         if fig["pose_change_m"] > POSE_CHANGE_M:
             fails.append(f"pose changed by {fig['pose_change_m']:.3f} m (another body?)")
     return fig, fails
@@ -218,14 +232,14 @@ def guarded_refine(seq: MotionSequence, body, cues, config, refine):
     st = config.streaming
     if st.fixed_frames > 0 or st.warm_start is not None:  # a streaming window: judged as a whole stream
         return refine(seq, body, cues, base)
-    before = figures(seq, body, cues)
+    before, coco_before = _figures(seq, body, cues)
     res = refine(seq, body, cues, base)
     # a scale must lower the solve's energy, and on a short moving clip keep the planted feet still
     moving = short_moving(seq)
     res, scale_check = check_scale(seq, body, cues, base, res, refine, skate=skate_applies(seq, base, moving))
     # so must the start a declined scale forced (:mod:`.scale_declined`)
     res, declined_check = check_declined(seq, body, cues, base, res, refine, skate=moving)
-    fig, fails = _judge(seq, before, res, body, cues)
+    fig, fails = _judge(seq, before, res, body, cues, coco_before)
     attempts = [_attempt("default", res, fig, fails)]
     if not fails:
         res.guard = {"status": "ok", "input": before, "attempts": attempts,
@@ -241,7 +255,7 @@ def guarded_refine(seq: MotionSequence, body, cues, config, refine):
     else:
         retry_cfg = replace(base, robust_start="on")
     res2 = refine(seq, body, cues, retry_cfg)
-    fig2, fails2 = _judge(seq, before, res2, body, cues)
+    fig2, fails2 = _judge(seq, before, res2, body, cues, coco_before)
     attempts.append(_attempt("robust", res2, fig2, fails2))
     if not fails2:
         res2.guard = {
@@ -301,8 +315,8 @@ def guard_result(seq: MotionSequence, body, cues, res, config=None, *, refine):
     No retry (a stream cannot be re-run); ``res.guard`` is set, and a fallback replaces ``res``.
     """
     t0 = time.perf_counter()
-    before = figures(seq, body, cues)
-    fig, fails = _judge(seq, before, res, body, cues)
+    before, coco_before = _figures(seq, body, cues)
+    fig, fails = _judge(seq, before, res, body, cues, coco_before)
     attempts = [_attempt("stream", res, fig, fails)]
     if not fails:
         res.guard = {"status": "ok", "input": before, "attempts": attempts}
