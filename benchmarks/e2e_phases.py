@@ -1,7 +1,7 @@
 """Where the wall of one `htd-refine refine` process goes, phase by phase, main thread and second thread (issue 22).
 
-    PYTHONPATH=src python benchmarks/e2e_phases.py [--frames 1000] [--repeats 3] [--threads auto]
-        [--env NAME=VALUE ...]
+    PYTHONPATH=src python benchmarks/e2e_phases.py [--src OLD/src src] [--frames 1000] [--repeats 3]
+        [--threads auto] [--env NAME=VALUE ...]
 
 Each repeat runs the 1,000-frame walk of ``benchmarks/long_refine.py`` through the real command line as the program
 (``cli.main()`` with ``sys.argv``: the collector frozen after torch's import, the fast exit), under
@@ -12,7 +12,8 @@ the order they run: the interpreter's start (process start time from ``/proc``, 
 first line), the CLI's own imports and parser, ``import torch``, parsing, the command (``refine_file``'s stages
 inside it), what follows the command's return up to the last ``atexit`` handler, and the rest (``os._exit``:
 the outer ``/usr/bin/time`` wall less the probe's). ``--env A=B`` runs each repeat a second time with those
-variables set (alternately), e.g. ``--env OPENBLAS_NUM_THREADS=1``; the benchmark's base environment is
+variables set (alternately), e.g. ``--env OPENBLAS_NUM_THREADS=1``; ``--src``: each source tree in turn (a stage
+an older tree lacks is not timed); the benchmark's base environment is
 ``long_refine.timed``'s (``OMP_NUM_THREADS=1``). The timers themselves cost ≈ 1 µs a call (a few thousand
 calls). Prints every repeat's phases and the medians; nothing is asserted (figures of a shared machine).
 """
@@ -28,7 +29,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src"))
+if sys.argv[1:2] != ["--probe"]:  # the probe imports the tree its PYTHONPATH names (--src)
+    sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 def _since_start() -> float:
@@ -96,6 +98,8 @@ def _probe(out_json: str, cli_argv: list) -> None:
             *path, name = qual.split(".")
             for q in path:
                 owner = getattr(owner, q)
+            if getattr(owner, name, None) is None:  # an older tree
+                continue
             f = wrap(owner, name, label.strip())
             for m in list(sys.modules.values()):  # modules that imported the function by name
                 if getattr(m, "__name__", "").startswith("htd_refine") and m is not owner and \
@@ -130,14 +134,14 @@ def _probe(out_json: str, cli_argv: list) -> None:
     cli.main()
 
 
-def _run_once(src: Path, out: Path, threads: str, env_extra: dict, tmp: Path) -> dict:
+def _run_once(src: Path, out: Path, threads: str, env_extra: dict, tmp: Path, tree: Path) -> dict:
     from long_refine import refine_cmd, timed
 
     probe_json = tmp / "probe.json"
     probe_json.unlink(missing_ok=True)
     cmd = refine_cmd(src, out, "auto", threads)
     cmd = [cmd[0], str(Path(__file__).resolve()), "--probe", str(probe_json), "--", *cmd[3:]]
-    r = timed(cmd, env_extra)
+    r = timed(cmd, {"PYTHONPATH": str(tree), **env_extra})
     rows = json.loads(probe_json.read_text())
     rows["outer"] = {"wall": r["wall_s"], "process": r["cpu_s"], "rss": r["peak_rss_mb"], "load": r["load_before"]}
     return rows
@@ -146,13 +150,16 @@ def _run_once(src: Path, out: Path, threads: str, env_extra: dict, tmp: Path) ->
 def _print(name: str, runs: list) -> None:
     print(f"{name}: {len(runs)} runs; outer wall {', '.join(str(r['outer']['wall']) for r in runs)} s, CPU "
           f"{', '.join(str(r['outer']['process']) for r in runs)} s, load {runs[0]['outer']['load']}")
-    print(f"  {'phase (medians)':52s} {'wall':>7s} {'main CPU':>9s} {'2nd CPU':>8s} {'proc CPU':>9s}  calls")
+    print(f"  {'phase (medians)':52s} {'wall':>7s} {'main CPU':>9s} {'others':>7s} {'proc CPU':>9s}  calls")
     for label in runs[0]["order"]:
         def med(k):
             v = [r["rows"].get(label, {}).get(k) for r in runs]
             v = [x for x in v if x is not None]
             return f"{statistics.median(v):.3f}" if v else "-"
-        print(f"  {label:52s} {med('wall'):>7s} {med('main'):>9s} {med('second'):>8s} {med('process'):>9s}  "
+        others = [r["rows"].get(label, {}) for r in runs]
+        others = [x["process"] - x["main"] for x in others if x.get("main") is not None and x.get("process")]
+        others = f"{statistics.median(others):.3f}" if others else "-"
+        print(f"  {label:52s} {med('wall'):>7s} {med('main'):>9s} {others:>7s} {med('process'):>9s}  "
               f"{med('calls').split('.')[0]}")
     rest = [r["outer"]["wall"] - r["rows"]["probe total"]["wall"] - r["rows"]["interpreter start"]["wall"]
             for r in runs]
@@ -165,6 +172,7 @@ def main(argv=None) -> int:
         _probe(argv[1], argv[3:])
         return 0
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--src", type=Path, nargs="+", default=[ROOT / "src"], help="source trees (holding htd_refine/)")
     ap.add_argument("--frames", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--threads", default="auto")
@@ -172,9 +180,10 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     from long_refine import _machine, write_inputs
 
-    variants = {"base": {}}
+    envs = {"": {}}
     if a.env:
-        variants[" ".join(a.env)] = dict(kv.split("=", 1) for kv in a.env)
+        envs[" " + " ".join(a.env)] = dict(kv.split("=", 1) for kv in a.env)
+    variants = {f"{t.resolve()}{k}": (t.resolve(), e) for t in a.src for k, e in envs.items()}
     print(f"machine: {_machine()}; load {os.getloadavg()[0]:.1f}; {a.frames:,} frames, --threads {a.threads}")
     runs: dict = {k: [] for k in variants}
     with tempfile.TemporaryDirectory() as tmp:
@@ -182,7 +191,8 @@ def main(argv=None) -> int:
         src, _ = write_inputs(a.frames, tmp / "in")
         for rep in range(a.repeats):
             for k in (list(variants) if rep % 2 == 0 else list(variants)[::-1]):
-                runs[k].append(_run_once(src, tmp / "out.npz", a.threads, variants[k], tmp))
+                tree, env = variants[k]
+                runs[k].append(_run_once(src, tmp / "out.npz", a.threads, env, tmp, tree))
                 o = runs[k][-1]["outer"]
                 print(f"{rep + 1}. {k}: {o['wall']} s wall, {o['process']} s CPU, {o['rss']} MB, load {o['load']}",
                       flush=True)

@@ -45,7 +45,7 @@ STAGES = [
     ("htd_refine.optim.shape", "shape_for_input", "shape estimate (from the 2D keypoints)"),
     ("htd_refine.pipeline.run", "resolve_cues", "PVA-Net cues"),
     ("htd_refine.cues.predict", "run_model", "  of which: the network (sliding windows)"),
-    ("htd_refine.optim.guard", "figures", "guard: the input's figures"),
+    ("htd_refine.optim.guard", "_figures", "guard: the input's figures"),  # and the result's (inside _judge)
     ("htd_refine.optim.guard", "_judge", "guard: the result's figures"),
     ("htd_refine.optim.preprocess", "preprocess", "scale calibration, camera policy, robust start"),
     ("htd_refine.optim.refine", "optimise", "LM solve (optimise)"),
@@ -72,7 +72,9 @@ def _wrap(acc, cnt, module: str, qual: str, clock=time.process_time):
     *path, name = qual.split(".")
     for p in path:
         owner = getattr(owner, p)
-    f = getattr(owner, name)
+    f = getattr(owner, name, None)
+    if f is None:  # an older tree (e2e A/B of two trees): that stage is not timed
+        return
 
     @functools.wraps(f)
     def timed(*a, **k):

@@ -1,5 +1,7 @@
 """The two-ended block-tridiagonal factor (optim/blocktri_split.py): the one-ended solve to rounding, and the same
 bits in one thread or two."""
+import threading
+
 import numpy as np
 import pytest
 import torch
@@ -78,8 +80,8 @@ def test_one_thread_runs_the_halves_in_turn_in_this_thread(monkeypatch):
     _routines(np.float64)
     monkeypatch.setattr(blocktri_split, "MIN_FRAMES", 24)
     started = []
-    real = blocktri_split.threading.Thread.start
-    monkeypatch.setattr(blocktri_split.threading.Thread, "start", lambda self: started.append(1) or real(self))
+    real = threading.Thread.start
+    monkeypatch.setattr(threading.Thread, "start", lambda self: started.append(1) or real(self))
     blocktri_split.set_halves(1)
     order = []
     assert blocktri_split.in_two(lambda: order.append("top") or 1, lambda: order.append("bottom") or 2) == (1, 2)

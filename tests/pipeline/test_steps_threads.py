@@ -1,5 +1,7 @@
 """`refine --threads 1|2|auto`: the solver's two-ended factor and two-half assembly, in turn or at once: the same
 bits."""
+import threading
+
 import numpy as np
 import pytest
 import torch
@@ -19,10 +21,10 @@ def test_every_thread_count_gives_the_same_bits(tmp_path, monkeypatch):
     monkeypatch.setattr(body_halves, "MIN_FRAMES", 16)  # and the energies' body pass
     monkeypatch.setattr(steps, "auto_halves", lambda: 2)  # as on a machine with two free cores
     calls, started = [], []
-    real_factor, real_start = blocktri_split.SplitBlockTri.factor, blocktri_split.threading.Thread.start
+    real_factor, real_start = blocktri_split.SplitBlockTri.factor, threading.Thread.start
     monkeypatch.setattr(blocktri_split.SplitBlockTri, "factor",
                         lambda self, mu: calls.append("factor") or real_factor(self, mu))
-    monkeypatch.setattr(blocktri_split.threading.Thread, "start",
+    monkeypatch.setattr(threading.Thread, "start",
                         lambda self: started.append(self.name) or real_start(self))
     out = {}
     for t, halves, torch_threads in (("1", 1, 1), ("2", 2, 2), ("auto", 2, 1)):

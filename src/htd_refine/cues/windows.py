@@ -30,23 +30,60 @@ def _blend_weights(n: int) -> np.ndarray:
 #: cost 0.32 s of CPU at 1,000 frames, batches of them 0.14 s; the batch bounds the activations' memory)
 WINDOW_BATCH = 32
 
+#: from this many frames on (CPU), the batches run two at a time through :func:`htd_refine.core.halves.in_two` (in
+#: two threads where the solver's halves run at once, else in turn: the same bits), and a sequence that fits one
+#: batch is cut into two (issue 22: ≈ 0.05 s of the main thread at 1,000 frames); as the solver's halves
+#: (``optim/blocktri_split.MIN_FRAMES``), shorter clips and stream windows keep one batch
+HALVES_MIN_FRAMES = 200
 
-def _batched_windows(model, feats: dict, T: int, starts, window: int, device: str):
-    """(s, e, one window's denormalised output) for every start in order; full-length windows in batches."""
+
+def window_batches(T: int, starts, window: int, halves: bool = False) -> list[tuple[list[int], int]]:
+    """(starts, length) of each batch: consecutive windows of equal length, ``WINDOW_BATCH`` at most. With
+    ``halves`` a lone batch of 4 or more windows is cut into two (the first the larger): a batch of one window
+    rounds differently from the same window in a batch (measured: 3.4e-5 on the 1,000-frame walk's velocities),
+    batches of 2 or more, as far as measured, do not (tests/cues/test_windows_halves.py)."""
     starts = list(starts)
     length = [min(T, s + window) - s for s in starts]
-    i = 0
+    out, i = [], 0
     while i < len(starts):
         k = i + 1
         while k < len(starts) and k - i < WINDOW_BATCH and length[k] == length[i]:
             k += 1
-        group, L = starts[i:k], length[i]
+        out.append((starts[i:k], length[i]))
+        i = k
+    if halves and len(out) == 1 and len(out[0][0]) >= 4:
+        (group, L), = out
+        h = (len(group) + 1) // 2
+        out = [(group[:h], L), (group[h:], L)]
+    return out
+
+
+def _forward(model, feats: dict, group: list, L: int, device: str):
+    """The network's denormalised output for one batch of windows (no autograd graph, in whichever thread)."""
+    with torch.no_grad():
         b = {k: torch.from_numpy(np.stack([v[s:s + L] for s in group])).float().to(device)
              for k, v in feats.items() if v is not None}
-        out = model.denormalize(model(b))
-        for j, s in enumerate(group):
-            yield s, s + L, _one(out, j)
-        i = k
+        return model.denormalize(model(b))
+
+
+def _batched_windows(model, feats: dict, T: int, starts, window: int, device: str):
+    """(s, e, one window's denormalised output) for every start in order; full-length windows in batches, two
+    batches at a time from ``HALVES_MIN_FRAMES`` frames on (CPU)."""
+    from ..core.halves import in_two
+
+    two = T >= HALVES_MIN_FRAMES and torch.device(device).type == "cpu"
+    batches = window_batches(T, starts, window, halves=two)
+    step = 2 if two else 1
+    for i in range(0, len(batches), step):
+        pair = batches[i:i + step]
+        if len(pair) == 2:
+            (a, La), (b, Lb) = pair
+            outs = in_two(lambda: _forward(model, feats, a, La, device), lambda: _forward(model, feats, b, Lb, device))
+        else:
+            outs = (_forward(model, feats, *pair[0], device),)
+        for (group, L), out in zip(pair, outs):
+            for j, s in enumerate(group):
+                yield s, s + L, _one(out, j)
 
 
 def _one(out, j: int):

@@ -26,10 +26,13 @@ equal bit for bit whatever the thread count (issue 22, round 10: two threads wit
 """
 from __future__ import annotations
 
-import threading
-from typing import Callable, Optional
+from typing import Optional
 
 import numpy as np
+
+# the halves' switch and runner live in core (PVA-Net's windows use them too); the solver's modules and the tests
+# import them from here
+from ..core.halves import halves, in_two, set_halves
 
 #: below this many frames the one-ended factor, as the assembly (``gn_halves.MIN_FRAMES``) and the body's pass
 #: (``body_halves.MIN_FRAMES``): a second thread would cost more than it saves (a 39-frame stream window's factor
@@ -37,51 +40,6 @@ import numpy as np
 #: ``python benchmarks/halves_cost.py --frames 39 --skip-assembly``), and the stream's windows and short clips
 #: keep the one-ended factor's bits
 MIN_FRAMES = 200
-
-_halves = 1
-
-
-def set_halves(n: int) -> int:
-    """Run the two halves of the CPU factorisation and of the assembly in ``n`` (1 or 2) threads, process-wide
-    like torch's thread count (1: one after the other; the results are the same bits); returns the previous
-    value."""
-    global _halves
-    prev, _halves = _halves, 2 if int(n) >= 2 else 1
-    return prev
-
-
-def halves() -> int:
-    return _halves
-
-
-def in_two(top: Callable[[], object], bottom: Callable[[], object]) -> tuple:
-    """``(top(), bottom())``: with two halves allowed (:func:`set_halves`) ``bottom`` runs in a second thread
-    (joined before returning, errors re-raised), else after ``top`` in this one. The two must not touch the
-    same memory, so the order does not change a bit of what they compute.
-
-    A fresh thread per call, not a pool: a live thread would keep the CLI from its fast exit
-    (``core/fast_exit.py``), and starting one costs ~0.1 ms against the ~0.1 s it runs."""
-    if _halves < 2:
-        a = top()
-        return a, bottom()
-    out: dict = {}
-
-    def run():
-        try:
-            out["v"] = bottom()
-        except BaseException as e:  # noqa: BLE001 - re-raised in the caller's thread
-            out["e"] = e
-
-    th = threading.Thread(target=run, name="htd-blocktri-bottom", daemon=True)
-    th.start()
-    try:
-        a = top()
-    finally:
-        th.join()
-    if "e" in out:
-        raise out["e"]
-    return a, out["v"]
-
 
 class SplitBlockTri:
     """Factor and solve ``(H + μI) x = rhs`` for a block band ``Hb (T,4,n,n)`` (see the module docstring).
@@ -249,3 +207,6 @@ def split_factor(Hb: np.ndarray, group: int = 3) -> Optional[SplitBlockTri]:
 
     R = routines(Hb.dtype)
     return SplitBlockTri(Hb, R, group) if R is not None else None
+
+
+__all__ = ["MIN_FRAMES", "SplitBlockTri", "halves", "in_two", "set_halves", "split_factor"]
