@@ -38,6 +38,7 @@ import torch
 from ..core.progress import Progress
 from .band_sparse import groups_for
 from .banded import (
+    BlockTriFactor,
     Damping,
     add_jt,
     band_products,
@@ -430,6 +431,10 @@ def _lm_solve(prob: Problem, settings: LMSettings, progress: bool,
         full += 1
         t_it = time.perf_counter()
         memo.forget()  # no autograd graph alive beside the Jacobians
+        # nor the last factor, unless its buffers are recycled (a torch factor; the CPU one's blocks are new each
+        # time): its ~135 MB at 1,000 frames then hold the heap open and the system's arrays fault in fresh
+        # pages (issue 22: 35k page faults fewer in a process's first refine)
+        reuse, fac = (fac if _recycles(fac) else None), None
         _, g, Hb = prob.system(x, jacobian=settings.jacobian, matrix_dtype=getattr(torch, settings.matrix_dtype))
         if prob.fixed_frames:  # pinned frames: identity rows, no coupling, zero gradient -> zero step
             pin_frames(g, Hb, prob.fixed_frames)
@@ -438,8 +443,8 @@ def _lm_solve(prob: Problem, settings: LMSettings, progress: bool,
             stop = "gtol"
             break
         damping.start(Hb)
-        fac = make_factor(Hb, settings.linear_solver, reuse=fac)
-        del Hb
+        fac = make_factor(Hb, settings.linear_solver, reuse=reuse)
+        del Hb, reuse
         x_new, E_new, rejects = damped_step(fac, g, x, E, memo.value, damping, settings.max_rejects)
         if rejects >= settings.max_rejects:
             stop = "no_decrease"
@@ -458,6 +463,12 @@ def _lm_solve(prob: Problem, settings: LMSettings, progress: bool,
     info = {"history": accept.hist, "iters": len(accept.hist), "full_iters": full, "stop": stop,
             "energy_initial": E0, "energy_final": E, "seconds": time.perf_counter() - t0}
     return x, info
+
+
+def _recycles(fac) -> bool:
+    """Whether :func:`make_factor` can reuse ``fac``'s buffers for the next system (a torch block-tridiagonal
+    factor's; not the CPU one's, nor the banded one's)."""
+    return isinstance(fac, BlockTriFactor) and fac._cpu is None
 
 
 def _chord_steps(prob, settings: LMSettings, fac, damping: Damping, x, E: float, rel: float, accept,
