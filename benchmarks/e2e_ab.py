@@ -112,7 +112,8 @@ def main(argv=None) -> int:
                     kept.append(a.keep / f"{k}-{t.parent.name or t.name}-t{n}.npz")
                     shutil.copy(tmp / "out.npz", kept[-1])
                 print(f"{rep + 1}. {name[(t, n)]}: " + "; ".join(
-                    f"{r['wall_s']} s wall, {r['cpu_s']} s CPU, {r['peak_rss_mb']} MB" for r in rs)
+                    f"{r['wall_s']} s wall, {r['cpu_s']} s CPU (system {r['sys_s']} s, {r['minor_faults']} minor "
+                    f"faults), {r['peak_rss_mb']} MB" for r in rs)
                     + f"; load {rs[0]['load_before']} -> {rs[-1]['load_after']}", flush=True)
     for t, rs in rows.items():
         for k, label in enumerate(("first run", "second run") if a.first_run else ("run",)):

@@ -143,13 +143,16 @@ def _run_once(src: Path, out: Path, threads: str, env_extra: dict, tmp: Path, tr
     cmd = [cmd[0], str(Path(__file__).resolve()), "--probe", str(probe_json), "--", *cmd[3:]]
     r = timed(cmd, {"PYTHONPATH": str(tree), **env_extra})
     rows = json.loads(probe_json.read_text())
-    rows["outer"] = {"wall": r["wall_s"], "process": r["cpu_s"], "rss": r["peak_rss_mb"], "load": r["load_before"]}
+    rows["outer"] = {"wall": r["wall_s"], "process": r["cpu_s"], "rss": r["peak_rss_mb"], "load": r["load_before"],
+                     "sys": r["sys_s"], "faults": r["minor_faults"]}
     return rows
 
 
 def _print(name: str, runs: list) -> None:
     print(f"{name}: {len(runs)} runs; outer wall {', '.join(str(r['outer']['wall']) for r in runs)} s, CPU "
-          f"{', '.join(str(r['outer']['process']) for r in runs)} s, load {runs[0]['outer']['load']}")
+          f"{', '.join(str(r['outer']['process']) for r in runs)} s (system "
+          f"{', '.join(str(r['outer']['sys']) for r in runs)} s), minor faults "
+          f"{', '.join(str(r['outer']['faults']) for r in runs)}, load {runs[0]['outer']['load']}")
     print(f"  {'phase (medians)':52s} {'wall':>7s} {'main CPU':>9s} {'others':>7s} {'proc CPU':>9s}  calls")
     for label in runs[0]["order"]:
         def med(k):
@@ -194,8 +197,8 @@ def main(argv=None) -> int:
                 tree, env = variants[k]
                 runs[k].append(_run_once(src, tmp / "out.npz", a.threads, env, tmp, tree))
                 o = runs[k][-1]["outer"]
-                print(f"{rep + 1}. {k}: {o['wall']} s wall, {o['process']} s CPU, {o['rss']} MB, load {o['load']}",
-                      flush=True)
+                print(f"{rep + 1}. {k}: {o['wall']} s wall, {o['process']} s CPU (system {o['sys']} s, "
+                      f"{o['faults']} minor faults), {o['rss']} MB, load {o['load']}", flush=True)
     for k, rs in runs.items():
         _print(k, rs)
     return 0

@@ -118,14 +118,16 @@ def timed(cmd: list, env_extra: dict | None = None) -> dict:
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "OMP_NUM_THREADS": "1", **(env_extra or {})}
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
-    proc = subprocess.run(["/usr/bin/time", "-f", "%U %S %M"] + cmd, capture_output=True, text=True, env=env)
+    proc = subprocess.run(["/usr/bin/time", "-f", "%U %S %M %R"] + cmd, capture_output=True, text=True, env=env)
     wall = time.perf_counter() - t0
     if proc.returncode:
         raise SystemExit(f"{' '.join(map(str, cmd))} failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
-    user, sys_, maxrss = proc.stderr.strip().splitlines()[-1].split()
+    user, sys_, maxrss, faults = proc.stderr.strip().splitlines()[-1].split()
     return {
         "wall_s": round(wall, 2),
         "cpu_s": round(float(user) + float(sys_), 2),
+        "sys_s": round(float(sys_), 2),
+        "minor_faults": int(faults),
         "peak_rss_mb": round(int(maxrss) / 1024, 1),
         "load_before": round(load0, 2),
         "load_after": round(os.getloadavg()[0], 2),
