@@ -433,7 +433,7 @@ def _lm_solve(prob: Problem, settings: LMSettings, progress: bool,
         memo.forget()  # no autograd graph alive beside the Jacobians
         # nor the last factor, unless its buffers are recycled (a torch factor; the CPU one's blocks are new each
         # time): its ~135 MB at 1,000 frames then hold the heap open and the system's arrays fault in fresh
-        # pages (issue 22: 35k page faults fewer in a process's first refine)
+        # pages (issue 22: 20–30k page faults and ≈ 80 MB of peak memory fewer in a 1,000-frame refine)
         reuse, fac = (fac if _recycles(fac) else None), None
         _, g, Hb = prob.system(x, jacobian=settings.jacobian, matrix_dtype=getattr(torch, settings.matrix_dtype))
         if prob.fixed_frames:  # pinned frames: identity rows, no coupling, zero gradient -> zero step
