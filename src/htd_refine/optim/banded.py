@@ -252,6 +252,12 @@ def make_factor(Hb: torch.Tensor, method: str = "blocktri", reuse=None):
     raise ValueError(f"linear solver must be banded or blocktri, got {method!r}")
 
 
+def recycles(fac) -> bool:
+    """Whether :func:`make_factor` reuses ``fac``'s buffers for the next system: a torch block-tridiagonal factor's
+    (``zeros_buffer``), not the CPU one's (new blocks per factorisation) nor the banded one's."""
+    return isinstance(fac, BlockTriFactor) and fac._cpu is None
+
+
 def solve_damped(Hb: torch.Tensor, mu: float, rhs: torch.Tensor, method: str = "blocktri") -> torch.Tensor:
     """Solve ``(H + μI) δ = rhs`` for the block-banded H of :func:`gn_system`."""
     f = make_factor(Hb, method)

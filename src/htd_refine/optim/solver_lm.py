@@ -38,7 +38,6 @@ import torch
 from ..core.progress import Progress
 from .band_sparse import groups_for
 from .banded import (
-    BlockTriFactor,
     Damping,
     add_jt,
     band_products,
@@ -46,6 +45,7 @@ from .banded import (
     diag_products,
     make_factor,
     pin_frames,
+    recycles,
     scalar_band_products,
     stencil,
     zeros_buffer,
@@ -431,10 +431,9 @@ def _lm_solve(prob: Problem, settings: LMSettings, progress: bool,
         full += 1
         t_it = time.perf_counter()
         memo.forget()  # no autograd graph alive beside the Jacobians
-        # nor the last factor, unless its buffers are recycled (a torch factor; the CPU one's blocks are new each
-        # time): its ~135 MB at 1,000 frames then hold the heap open and the system's arrays fault in fresh
-        # pages (issue 22: 20–30k page faults and ≈ 80 MB of peak memory fewer in a 1,000-frame refine)
-        reuse, fac = (fac if _recycles(fac) else None), None
+        # nor the last factor unless make_factor recycles it: a CPU factor's ~135 MB (1,000 frames) held the heap
+        # open, the system faulted in fresh pages (issue 22: 20–30k faults and ≈ 80 MB of peak fewer)
+        reuse, fac = (fac if recycles(fac) else None), None
         _, g, Hb = prob.system(x, jacobian=settings.jacobian, matrix_dtype=getattr(torch, settings.matrix_dtype))
         if prob.fixed_frames:  # pinned frames: identity rows, no coupling, zero gradient -> zero step
             pin_frames(g, Hb, prob.fixed_frames)
@@ -463,12 +462,6 @@ def _lm_solve(prob: Problem, settings: LMSettings, progress: bool,
     info = {"history": accept.hist, "iters": len(accept.hist), "full_iters": full, "stop": stop,
             "energy_initial": E0, "energy_final": E, "seconds": time.perf_counter() - t0}
     return x, info
-
-
-def _recycles(fac) -> bool:
-    """Whether :func:`make_factor` can reuse ``fac``'s buffers for the next system (a torch block-tridiagonal
-    factor's; not the CPU one's, nor the banded one's)."""
-    return isinstance(fac, BlockTriFactor) and fac._cpu is None
 
 
 def _chord_steps(prob, settings: LMSettings, fac, damping: Damping, x, E: float, rel: float, accept,
