@@ -4,6 +4,7 @@ import threading
 
 import numpy as np
 import pytest
+import torch
 
 import htd_refine.cues.windows as W
 from htd_refine.core.halves import set_halves
@@ -49,11 +50,20 @@ def test_two_threads_equal_one_bit_for_bit(inputs, monkeypatch, restore_halves):
         started.clear()
         out[n] = W.run_model(model, kp_feat, kp_conf, 64, init_feat=init, return_logstd=True)
         assert bool(started) == (n == 2)
+    set_halves(2)
+    torch.set_num_threads(2)  # --threads 2: torch's threads split the batches, no second Python thread
+    try:
+        started.clear()
+        out["torch2"] = W.run_model(model, kp_feat, kp_conf, 64, init_feat=init, return_logstd=True)
+        assert not started
+    finally:
+        torch.set_num_threads(1)
     for a, b in zip(out[1], out[2]):
         if a is None:
             assert b is None
             continue
         np.testing.assert_array_equal(a, b)
+    assert all(x is None or np.isfinite(x).all() for x in out["torch2"])
 
 
 def test_cut_batch_equals_one_batch(inputs, monkeypatch):

@@ -74,11 +74,15 @@ def _batched_windows(model, feats: dict, T: int, starts, window: int, device: st
     two = T >= HALVES_MIN_FRAMES and torch.device(device).type == "cpu"
     batches = window_batches(T, starts, window, halves=two)
     step = 2 if two else 1
+    # torch's own threads (``--threads N`` ≥ 2) split each batch already: a second Python thread on top of them
+    # oversubscribed the cores (slower in 3 of 4 pairs at load 1.5–1.9); in turn is the same bits
+    pair_run = in_two if torch.get_num_threads() == 1 else (lambda top, bottom: (top(), bottom()))
     for i in range(0, len(batches), step):
         pair = batches[i:i + step]
         if len(pair) == 2:
             (a, La), (b, Lb) = pair
-            outs = in_two(lambda: _forward(model, feats, a, La, device), lambda: _forward(model, feats, b, Lb, device))
+            outs = pair_run(lambda: _forward(model, feats, a, La, device),
+                            lambda: _forward(model, feats, b, Lb, device))
         else:
             outs = (_forward(model, feats, *pair[0], device),)
         for (group, L), out in zip(pair, outs):
