@@ -75,7 +75,7 @@ def _triangulate(c: np.ndarray, u: np.ndarray, r: np.ndarray):
 def parallax_depth_factor(seq, body, idx: np.ndarray, betas=None, min_conf: float = 0.5, speed: float = 0.25,
                           min_run: int = MIN_RUN, min_px: float = MIN_PX,
                           min_baseline_deg: float = 1.0, motion_m: float = 0.02, corr: float = 0.5, gap: int = 3,
-                          max_run: int = 30, max_miss_px: float = 4.0,
+                          max_run: int = 30, max_miss_px: float = 4.0, trim: bool = False,
                           detail: "list | None" = None) -> ParallaxDepth:
     """The init's depth error from triangulated stances (module docstring) over the frames ``idx`` (consecutive
     frames are needed: a stance is a run of them). ``betas``: the body posed with the init (the caller's 2D
@@ -116,7 +116,7 @@ def parallax_depth_factor(seq, body, idx: np.ndarray, betas=None, min_conf: floa
         runs = _runs(ok, min_run, np.flatnonzero(np.diff(idx) != 1) + 1)
         runs = [c for r in runs for c in np.array_split(r, int(np.ceil(len(r) / max_run)))]  # a foot that moves
         for run in runs:  # within a long run is caught by its piece's miss
-            st = _stance(run, c, d_w, z_init, R, t, K, min_baseline_deg, max_miss_px, min_px)
+            st = _stance(run, c, d_w, z_init, R, t, K, min_baseline_deg, max_miss_px, min_px, trim, min_run)
             if st is None:
                 continue
             logs.append(st["log_factor"])
@@ -124,9 +124,9 @@ def parallax_depth_factor(seq, body, idx: np.ndarray, betas=None, min_conf: floa
             spans.append(st["span_deg"])
             rngs.append(st["range_m"])
             if detail is not None:
-                detail.append({"side": side, "rows": run, "log_factor": st["log_factor"], "sigma": st["sigma"],
+                detail.append({"side": side, "rows": st["rows"], "log_factor": st["log_factor"], "sigma": st["sigma"],
                                "span_deg": st["span_deg"], "miss_px": st["miss_px"]})
-            frames += len(run)
+            frames += len(st["rows"])
     if not logs:
         res.reason = "no stance seen from a moving camera (a static camera has no baseline)"
         return res
@@ -135,13 +135,48 @@ def parallax_depth_factor(seq, body, idx: np.ndarray, betas=None, min_conf: floa
     return res
 
 
-def _stance(run, c, d_w, z_init, R, t, K, min_baseline_deg: float, max_miss_px: float, min_px: float):
+def _stance(run, c, d_w, z_init, R, t, K, min_baseline_deg: float, max_miss_px: float, min_px: float,
+            trim: bool = False, min_run: int = MIN_RUN):
     """One stance's rows ``run`` triangulated: a dict of ``log_factor`` (log of the init's depth / the triangulated
     one, median over the rows), ``sigma`` (its standard error), ``span_deg`` (the rays' largest angle seen from the
-    point), ``range_m`` and ``miss_px`` (the rays' rms miss of the point); None where the stance gives no evidence
-    (a camera that does not move, parallel rays, a point behind the camera, too small a span, rays that do not meet).
-    ``c`` (n,3) camera centres, ``d_w`` (n,3) ray directions scaled to camera depth 1, ``z_init`` (n,) the init's
-    ankle depth (m), ``R``/``t``/``K`` the camera rows (:func:`.shape_floor._camera_rows`)."""
+    point), ``range_m``, ``miss_px`` (the rays' rms miss of the point) and ``rows`` (the rows used); None where the
+    stance gives no evidence (a camera that does not move, parallel rays, a point behind the camera, too small a
+    span, rays that do not meet). ``c`` (n,3) camera centres, ``d_w`` (n,3) ray directions scaled to camera depth 1,
+    ``z_init`` (n,) the init's ankle depth (m), ``R``/``t``/``K`` the camera rows (:func:`.shape_floor._camera_rows`).
+    ``trim``: where the rays miss by more than ``max_miss_px``, the end row (first or last) whose ray misses most is
+    dropped and the rest triangulated again, down to ``min_run`` rows: a planted ankle moves at heel strike and toe
+    off, the ends of its stance, and is still in between."""
+    run = np.asarray(run)
+    while True:
+        fit = _fit(run, c, d_w, z_init, R, t, K)
+        if fit is None:
+            return None
+        P, A, u, miss = fit
+        f_px = float(np.median(K[run, 0, 0]))
+        rms = float(np.sqrt(np.mean(miss**2)))
+        if rms * f_px <= max_miss_px:
+            break
+        if not trim or len(run) <= min_run:  # the rays do not meet: the foot moved
+            return None
+        run = run[1:] if miss[0] >= miss[-1] else run[:-1]
+    to_c = c[run] - P
+    to_c /= np.linalg.norm(to_c, axis=-1, keepdims=True)
+    span = float(np.degrees(np.arccos(np.clip((to_c @ to_c.T).min(), -1.0, 1.0))))
+    if span < min_baseline_deg:
+        return None
+    # the stance's angular noise: its rays' rms miss of P (px at the focal length), at least min_px
+    s_ang = max(rms, min_px / f_px)
+    ubar = u.mean(0) / np.linalg.norm(u.mean(0))
+    var_range = float(ubar @ np.linalg.solve(A, ubar)) * s_ang**2
+    zc = world_to_camera(np.broadcast_to(P, (len(run), 3)), R[run], t[run])[:, 2]
+    rng = float(np.median(np.linalg.norm(P - c[run], axis=-1)))
+    return {"log_factor": float(np.median(np.log(z_init[run] / zc))), "sigma": float(np.sqrt(var_range) / rng),
+            "span_deg": span, "range_m": rng, "miss_px": rms * f_px, "rows": run}
+
+
+def _fit(run, c, d_w, z_init, R, t, K):
+    """``(P, A, u, miss)``: the rows ``run``'s rays (unit ``u``) triangulated (:func:`_triangulate`) and each ray's
+    angular miss of P (rad); None for a camera that does not move, parallel rays or a point behind the camera."""
     if float(np.ptp(c[run], axis=0).max()) < 1e-3:  # a camera that does not move: no baseline (and rays that may
         return None                                 # all be one, a singular system)
     u = d_w[run] / np.linalg.norm(d_w[run], axis=-1, keepdims=True)
@@ -154,22 +189,8 @@ def _stance(run, c, d_w, z_init, R, t, K, min_baseline_deg: float, max_miss_px: 
     zc = world_to_camera(np.broadcast_to(P, (len(run), 3)), R[run], t[run])[:, 2]
     if not (zc > 0.1).all():
         return None
-    to_c = c[run] - P
-    to_c /= np.linalg.norm(to_c, axis=-1, keepdims=True)
-    span = float(np.degrees(np.arccos(np.clip((to_c @ to_c.T).min(), -1.0, 1.0))))
-    if span < min_baseline_deg:
-        return None
-    # the stance's angular noise: its rays' rms miss of P (px at the focal length), at least min_px
     miss = np.linalg.norm(np.cross(P - c[run], u), axis=-1) / np.linalg.norm(P - c[run], axis=-1)
-    f_px = float(np.median(K[run, 0, 0]))
-    if float(np.sqrt(np.mean(miss**2))) * f_px > max_miss_px:  # the rays do not meet: the foot moved
-        return None
-    s_ang = max(float(np.sqrt(np.mean(miss**2))), min_px / f_px)
-    ubar = u.mean(0) / np.linalg.norm(u.mean(0))
-    var_range = float(ubar @ np.linalg.solve(A, ubar)) * s_ang**2
-    rng = float(np.median(np.linalg.norm(P - c[run], axis=-1)))
-    return {"log_factor": float(np.median(np.log(z_init[run] / zc))), "sigma": float(np.sqrt(var_range) / rng),
-            "span_deg": span, "range_m": rng, "miss_px": float(np.sqrt(np.mean(miss**2))) * f_px}
+    return P, A, u, miss
 
 
 def _combined(logs: list, sigs: list, spans: list, rngs: list, motion_m: float, corr: float) -> tuple[float, float]:
@@ -206,11 +227,12 @@ class ParallaxRule:
     motion_m: float = 0.02  # a planted ankle's own motion over a stance (parallax_depth_factor's)
     corr: float = 0.5  # its share that does not average out over stances
     max_error: float = 0.1  # a factor beyond 1 ± this is no init's depth error: not used (the floor's bound)
+    trim: bool = False  # a piece whose rays miss: its ends dropped until they meet (parallax_depth_factor's)
 
     def rays(self) -> dict:
         """:func:`parallax_depth_factor`'s options from this rule."""
         return {"speed": self.speed, "min_run": self.min_run, "motion_m": self.motion_m, "corr": self.corr,
-                "gap": self.gap, "max_run": self.max_run, "max_miss_px": self.max_miss_px}
+                "gap": self.gap, "max_run": self.max_run, "max_miss_px": self.max_miss_px, "trim": self.trim}
 
     def applied(self, pd: ParallaxDepth) -> float:
         if pd.stances < self.min_stances or not np.isfinite(pd.sigma) or abs(pd.factor - 1.0) > self.max_error:
