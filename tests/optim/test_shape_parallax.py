@@ -45,7 +45,8 @@ def test_stances_from_a_moving_camera_measure_the_init_depth(trucking):
 def test_parallax_corrects_a_too_far_init_without_a_ground(trucking):
     """shape_for_input with no ground and no height, a given moving camera, an init 6 % too far: the 2D estimate takes
     it for a subject 6 % larger; with the parallax evidence the bones are nearer the truth and the line says so. An
-    exact init stays within 1 %; a camera from the roots, or a static camera, gives the 2D estimate bit for bit."""
+    exact init stays within 1 %; a camera from the roots, or a static camera, gives the 2D estimate bit for bit, and
+    the line says that the size then rests on the HMR's depth alone, and why (docs/results.md, "Body shape")."""
     seq, body, b_true = trucking
     L = _bones(body, b_true)
     far = too_far(seq, body, 1.06, camera_speed=SPEED).replace(betas=GV)
@@ -54,15 +55,20 @@ def test_parallax_corrects_a_too_far_init_without_a_ground(trucking):
     e_plain = np.abs(_bones(body, plain.betas) / L - 1).mean()
     e_par = np.abs(_bones(body, out.betas) / L - 1).mean()
     assert e_plain > 0.04 and e_par < e_plain - 0.015, (e_par, e_plain, msg)
-    assert "stances triangulated" in msg and msg.endswith("corrected"), msg
+    assert "stances triangulated" in msg and msg.endswith("corrected") and "depth alone" not in msg, msg
+    assert "size" not in out.meta["shape"]
     exact, msg = shape_for_input(seq.replace(betas=GV), body, parallax=True)
     assert np.abs(_bones(body, exact.betas) / L - 1).mean() < 0.01, msg
     roots = far.replace(meta={**far.meta, "camera": FROM_ROOTS})
-    np.testing.assert_array_equal(shape_for_input(roots, body, parallax=True)[0].betas,
-                                  shape_for_input(roots, body, parallax=False)[0].betas)
+    from_roots, msg = shape_for_input(roots, body, parallax=True)
+    np.testing.assert_array_equal(from_roots.betas, shape_for_input(roots, body, parallax=False)[0].betas)
+    assert msg.count("\n") == 0 and msg.endswith("size from the HMR's depth alone (the camera is recovered from the "
+                                                  "roots; --height M measures it)"), msg
     still, body, _ = standing(T)
     s_far = too_far(still, body, 1.06).replace(betas=GV)
-    kept, _ = shape_for_input(s_far, body, parallax=True)
+    kept, msg = shape_for_input(s_far, body, parallax=True)
+    assert "depth alone (no ground, and the camera gives no baseline" in msg, msg
+    assert kept.meta["shape"]["size"] in msg
     np.testing.assert_array_equal(kept.betas, shape_for_input(s_far, body, parallax=False)[0].betas)
     assert "no stance seen from a moving camera" in kept.meta["shape"]["parallax"]
 

@@ -407,19 +407,42 @@ def shape_for_input(seq, body, height: Optional[float] = None, ground: Optional[
         est.floor = NO_FLOOR_FROM_ROOTS
     how = "estimated from 2D keypoints" if height is None else f"stature from the given height {height:.3f} m"
     info = {"from": how if est.betas is not None else "mean shape", "input_betas": n, **est.as_dict()}
+    alone = _size_unmeasured(seq, height, est)
+    if alone:
+        info["size"] = alone
     meta = {**seq.meta, "shape": info}
     if seq.betas is not None:
         meta["source_betas"] = np.asarray(seq.betas, np.float32).reshape(-1)
     seq = seq.replace(betas=est.betas, meta=meta)
     if est.betas is None:
-        return seq, f"shape: {src}; the body's mean shape ({est.reason})"
+        return seq, f"shape: {src}; the body's mean shape ({est.reason})" + (f"; {alone}" if alone else "")
     if height is not None:
         return seq, f"shape: {est.reason}: bone lengths x{est.stature:.3f} the mean"
     return seq, (f"shape: {src}; estimated from the 2D keypoints ({len(est.bone_factors)} bones over "
                  f"{est.frames} frames): bone lengths x{est.stature:.3f} the mean"
                  + (f", {est.reason}" if est.reason else "")
                  + (f"; {est.floor}, corrected" if est.floor and est.depth_factor != 1.0 else "")
-                 + (f"; {est.parallax}, corrected" if est.parallax and est.depth_factor != 1.0 else ""))
+                 + (f"; {est.parallax}, corrected" if est.parallax and est.depth_factor != 1.0 else "")
+                 + (f"; {alone}" if alone else ""))
+
+
+def _size_unmeasured(seq, height: Optional[float], est) -> str:
+    """One clause where nothing but the HMR's own depth measured the subject's size ("" where a height, a floor or
+    the parallax of a moving given camera did): with no ground and no height, a camera recovered from the roots
+    moves with that depth and a static camera has no baseline (docs/results.md, "Body shape")."""
+    if height is not None or est.depth_factor != 1.0 or not est.bone_factors:
+        return ""
+    from .camera import FROM_ROOTS, camera_source
+
+    if camera_source(seq) == FROM_ROOTS:
+        why = "the camera is recovered from the roots"
+    elif est.floor:
+        why = "the floor's rays did not correct it"
+    elif est.parallax.startswith("no parallax evidence"):
+        why = "no ground, and the camera gives no baseline"
+    else:
+        why = "no ground, and the moving camera's stances were within their noise"
+    return f"size from the HMR's depth alone ({why}; --height M measures it)"
 
 
 def shape_fields(seq) -> dict:
