@@ -12,7 +12,7 @@
     PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.1 --methods none --seed S
         --camera-source exact --parallax on
     PYTHONPATH=src python benchmarks/shape_estimate.py --table --seeds S,T --max-clips 2 --sources exact --wa-clips 2
-        [--parallax on|off]
+        [--parallax on|off] [--parallax-rule '{"min_stances": 3}']  # round 11
     # round 6: refine --ground y=H's rule (--floor-rule on), and the check as written, a row per
     # (camera source x ground known x height given)
     PYTHONPATH=src python benchmarks/shape_estimate.py --statures 0.9,1.0,1.1 --methods none --seed S
@@ -192,6 +192,9 @@ def main(argv=None) -> int:
                     help="round 10: stances of a planted foot triangulated from a moving given camera correct the "
                          "init's depth where no ground is given (optim.shape_parallax, optim.shape.PARALLAX_RULE); "
                          "default: optim.shape.PARALLAX (shape_for_input's) for --table, else off")
+    ap.add_argument("--parallax-rule", default=None,
+                    help="round 11: JSON of ParallaxRule keyword arguments replacing optim.shape.PARALLAX_RULE for "
+                         "this run, e.g. '{\"min_stances\": 3}' (benchmarks/shape_parallax_screen.py)")
     ap.add_argument("--height", choices=("off", "true"), default="off",
                     help="true: the subject's true standing height given (estimate_shape(height=...), as "
                          "`refine --height M`)")
@@ -223,7 +226,15 @@ def main(argv=None) -> int:
     from htd_refine.data import data_dir
     from htd_refine.metrics import aggregate, evaluate_motion
     from htd_refine.optim import RefineConfig, SolverConfig, refine
-    from htd_refine.optim.shape import FLOOR_RULE, FLOOR_STILL, FLOOR_TRANSPORT, PARALLAX_RULE, estimate_shape
+    from htd_refine.optim import shape as _shape
+    from htd_refine.optim.shape import FLOOR_RULE, FLOOR_STILL, FLOOR_TRANSPORT, estimate_shape
+    from htd_refine.optim.shape_parallax import ParallaxRule
+
+    if a.parallax_rule:  # shape_for_input (the --table) reads the module's rule at each call
+        import json
+
+        _shape.PARALLAX_RULE = ParallaxRule(**json.loads(a.parallax_rule))
+    PARALLAX_RULE = _shape.PARALLAX_RULE
     from htd_refine.optim.shape_height import standing_height
 
     if not (a.mocap or data_dir() / "mocap").is_dir():

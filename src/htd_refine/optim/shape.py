@@ -349,7 +349,8 @@ def estimate_shape(seq, body, *, min_conf: float = 0.5, min_px: float = 25.0, mi
                             rays={"feet": floor_feet, "pitch_weight": floor_pitch_weight, "still": floor_still,
                                   "frame_size": _frame_size(per, used, floor_transport) if floor_transport else None})
     if parallax is not None and not floor and bool(torch.isfinite(b).all()):
-        b = parallax_corrected(seq, body, res, b, refit, max_frames, parallax)
+        b = parallax_corrected(seq, body, res, b, refit, max_frames, parallax,
+                               frame_size=_frame_size(per, used) if getattr(parallax, "transport", False) else None)
     b, st = _bounded(body, b, L0, bounds, res) if bool(torch.isfinite(b).all()) else (b, float("nan"))
     if not np.isfinite(st):
         res.reason = "the shape fit did not converge"

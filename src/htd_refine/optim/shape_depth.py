@@ -68,8 +68,20 @@ def floor_corrected(seq, body, res, b: torch.Tensor, refit: Callable[[float], to
     return b
 
 
+def _transported(pd, frame_size: np.ndarray):
+    """``pd`` with its factor carried from the stances' frames (``pd.rows``) to every frame by the 2D size factor's
+    variation (its median over all frames over its median at the stances'; round 7's transport of the floor)."""
+    from dataclasses import replace
+
+    fs = np.asarray(frame_size, np.float64)
+    at = fs[np.asarray(pd.rows, int)] if len(pd.rows) else fs[:0]
+    if not (np.isfinite(at).sum() >= 5 and np.isfinite(fs).sum() >= 10):
+        return pd
+    return replace(pd, factor=float(pd.factor * np.nanmedian(fs) / np.nanmedian(at)))
+
+
 def parallax_corrected(seq, body, res, b: torch.Tensor, refit: Callable[[float], torch.Tensor], max_frames: int,
-                       rule) -> torch.Tensor:
+                       rule, frame_size=None) -> torch.Tensor:
     """The shape refitted to the 2D factors divided by the init's depth error that stances triangulated from a
     moving given camera give (:mod:`.shape_parallax`), as much of it as ``rule`` (a
     :class:`~.shape_parallax.ParallaxRule`) applies; ``b`` itself without that evidence. Sets ``res.depth_factor``,
@@ -88,6 +100,8 @@ def parallax_corrected(seq, body, res, b: torch.Tensor, refit: Callable[[float],
     b0, ka = b, 1.0
     for _ in range(2):  # the ankle is the posed body's: measure again with the refit
         pd = parallax_depth_factor(seq, body, idx, betas=b, **rule.rays())
+        if frame_size is not None and not pd.reason and len(frame_size) == T == len(idx):
+            pd = _transported(pd, frame_size)
         if pd.reason:
             res.parallax = f"no parallax evidence: {pd.reason}"
             return b0

@@ -41,6 +41,7 @@ class ParallaxDepth:
     stances: int = 0
     frames: int = 0
     reason: str = ""
+    rows: tuple = ()  # the rows of ``idx`` the stances used
 
 
 def _runs(mask: np.ndarray, min_run: int, breaks=()) -> list[np.ndarray]:
@@ -96,7 +97,7 @@ def parallax_depth_factor(seq, body, idx: np.ndarray, betas=None, min_conf: floa
     out = _rows(seq, body, idx, betas)
     ankles = out.coco17[:, list(ANKLES)].double().cpu().numpy()
     R, t, K, c, kp, conf = _camera_rows(seq, idx)
-    logs, sigs, spans, rngs, frames = [], [], [], [], 0
+    logs, sigs, spans, rngs, frames, used = [], [], [], [], 0, []
     for side in (0, 1):
         j = ANKLES[side]
         z_init = world_to_camera(ankles[:, side], R, t)[:, 2]
@@ -127,11 +128,12 @@ def parallax_depth_factor(seq, body, idx: np.ndarray, betas=None, min_conf: floa
                 detail.append({"side": side, "rows": st["rows"], "log_factor": st["log_factor"], "sigma": st["sigma"],
                                "span_deg": st["span_deg"], "miss_px": st["miss_px"]})
             frames += len(st["rows"])
+            used.extend(int(r) for r in st["rows"])
     if not logs:
         res.reason = "no stance seen from a moving camera (a static camera has no baseline)"
         return res
     res.factor, res.sigma = _combined(logs, sigs, spans, rngs, motion_m, corr)
-    res.stances, res.frames = len(logs), frames
+    res.stances, res.frames, res.rows = len(logs), frames, tuple(sorted(set(used)))
     return res
 
 
@@ -228,6 +230,7 @@ class ParallaxRule:
     corr: float = 0.5  # its share that does not average out over stances
     max_error: float = 0.1  # a factor beyond 1 ± this is no init's depth error: not used (the floor's bound)
     trim: bool = False  # a piece whose rays miss: its ends dropped until they meet (parallax_depth_factor's)
+    transport: bool = False  # the factor carried to every frame by the 2D size factor (shape_depth._transported)
 
     def rays(self) -> dict:
         """:func:`parallax_depth_factor`'s options from this rule."""
