@@ -9,6 +9,10 @@ use), and the bone error is what the table's "exact, no ground, no height" row r
 (:func:`htd_refine.optim.shape.shape_for_input` with no ground and no height), with ``PARALLAX_RULE`` replaced by
 ``ParallaxRule(**kwargs)`` for each rule. Printed per rule: mean / worst task's mean bone error, the worst task, and
 tasks worse / better than the first rule (by more than 0.1 points), with the largest moves. Bones only: no refine.
+
+``--pieces``: instead, every triangulated piece of the first rule (posed with the 2D estimate, its first pass)
+against the truth, per clip: the rms of its log factor over the init's true ankle depth error at its rows, its own
+σ, and how far the true ankle moved over the piece (what the rays cannot tell from depth along the baseline).
 """
 from __future__ import annotations
 
@@ -49,8 +53,41 @@ def _tasks(seeds, scenes, max_clips):
                         iseq = simulate_init(gt, scene, init, seed, ci, body, source="exact")
                         cues = make_cues(gt, scene, iseq, cfg, ci, ranges)
                         s_in = iseq.replace(kp2d=cues.kp2d, kp2d_conf=cues.kp2d_conf, betas=st.UNUSABLE)
-                        out.append((f"seed {seed} x{f:g} {gt.name} {kind} {init}", s_in, b_true))
+                        out.append((f"seed {seed} x{f:g} {gt.name} {kind} {init}", s_in, b_true,
+                                    (np.asarray(gt.coco17), np.asarray(scene.R_w2c), np.asarray(scene.t_w2c))))
     return body, out
+
+
+def _pieces(body, tasks, rule) -> None:
+    """Print the pieces of ``rule`` against the truth, per clip (``--pieces``)."""
+    import torch
+
+    from htd_refine.conventions import world_to_camera
+    from htd_refine.optim.shape import estimate_shape
+    from htd_refine.optim.shape_floor import ANKLES, _rows
+    from htd_refine.optim.shape_parallax import parallax_depth_factor
+
+    per: dict = {}
+    for key, s_in, _, (gc, Rt, tt) in tasks:
+        s = s_in.replace(betas=None)
+        e = estimate_shape(s, body)
+        b = None if e.betas is None else torch.as_tensor(e.betas)
+        idx, det = np.arange(s.num_frames), []
+        parallax_depth_factor(s, body, idx, betas=b, detail=det, **rule.rays())
+        with torch.no_grad():
+            ank = _rows(s, body, idx, b).coco17[:, list(ANKLES)].double().numpy()
+        R, t = np.asarray(s.R_w2c, np.float64), np.asarray(s.t_w2c, np.float64)
+        for d in det:
+            r, j = d["rows"], ANKLES[d["side"]]
+            zi = world_to_camera(ank[r, d["side"]], R[r], t[r])[:, 2]
+            zt = world_to_camera(gc[r, j], Rt[r], tt[r])[:, 2]
+            per.setdefault(key.split()[2], []).append((d["log_factor"] - np.log(np.median(zi / zt)),
+                                                       float(np.ptp(gc[r, j], axis=0).max()), d["sigma"]))
+    for clip, v in per.items():
+        v = np.array(v)
+        print(f"{clip}: {len(v)} pieces, rms {100 * np.sqrt(np.mean(v[:, 0] ** 2)):.1f} % off the init's true ankle "
+              f"depth error (their sigma's median {100 * np.median(v[:, 2]):.1f} %), the true ankle moved "
+              f"{100 * np.median(v[:, 1]):.1f} cm (median) over a piece")
 
 
 def main(argv=None) -> int:
@@ -59,6 +96,7 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", default="moving")
     ap.add_argument("--max-clips", type=int, default=2)
     ap.add_argument("--rules", default='{"default": {}}', help="JSON: name -> ParallaxRule keyword arguments")
+    ap.add_argument("--pieces", action="store_true", help="the pieces against the truth (module docstring)")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
     import torch
@@ -77,15 +115,18 @@ def main(argv=None) -> int:
     rules = {k: ParallaxRule(**v) for k, v in json.loads(a.rules).items()}
     t0 = time.perf_counter()
     body, tasks = _tasks([int(s) for s in a.seeds.split(",")], a.scenes.split(","), a.max_clips)
+    if a.pieces:
+        _pieces(body, tasks, next(iter(rules.values())))
+        return 0
     errs = {}
     for name, rule in rules.items():
         sh.PARALLAX_RULE = rule
         e = []
-        for _, s_in, b_true in tasks:
+        for _, s_in, b_true, _ in tasks:
             seq, _ = sh.shape_for_input(s_in, body)
             e.append(float(np.abs(se.bone_lengths(body, seq.betas) / se.bone_lengths(body, b_true) - 1).mean()))
         errs[name] = e
-    keys = [k for k, _, _ in tasks]
+    keys = [k for k, *_ in tasks]
     base = np.array(errs[next(iter(rules))])
     for name, e in errs.items():
         e = np.array(e)
