@@ -114,3 +114,41 @@ def test_runs_split_at_gaps():
     m = np.array([1, 1, 1, 0, 1, 1, 1, 1, 1, 1], bool)
     assert [r.tolist() for r in _runs(m, 3)] == [[0, 1, 2], [4, 5, 6, 7, 8, 9]]
     assert [r.tolist() for r in _runs(m, 3, breaks=[7])] == [[0, 1, 2], [4, 5, 6], [7, 8, 9]]
+
+
+def test_trim_drops_the_end_rows_where_the_foot_moved():
+    """``ParallaxRule(trim=True)`` (off by default; round 11's negative on the dev pool): a piece whose last rows see
+    the ankle lift and move fails the 4 px miss; trimmed, its still rows are triangulated at the true depth, and a
+    piece whose rays meet is not trimmed."""
+    from htd_refine.conventions import world_to_camera
+    from htd_refine.optim.shape_parallax import _stance
+
+    n, f = 16, 1000.0
+    R = np.tile(np.eye(3), (n, 1, 1))
+    c = np.stack([np.linspace(0.0, 0.6, n), np.zeros(n), np.zeros(n)], 1)  # the camera trucks 0.6 m along x
+    t = -np.einsum("tij,tj->ti", R, c)
+    K = np.tile(np.array([[f, 0, 500], [0, f, 500], [0, 0, 1.0]]), (n, 1, 1))
+    P = np.tile([0.3, 1.0, 4.0], (n, 1))
+    P[12:] += np.array([0.0, -0.05, 0.08]) * np.arange(1, n - 11)[:, None]  # the heel lifts, the foot moves on
+    z = world_to_camera(P, R, t)[:, 2]
+    d_w = (P - c) / z[:, None]  # rays scaled to camera depth 1 (R = I)
+    run = np.arange(n)
+    assert _stance(run, c, d_w, z, R, t, K, 1.0, 4.0, 2.0) is None
+    st = _stance(run, c, d_w, z, R, t, K, 1.0, 4.0, 2.0, trim=True)
+    assert st is not None and st["rows"][-1] <= 12 and len(st["rows"]) >= 6, st
+    assert abs(st["log_factor"]) < 1e-3 and st["miss_px"] < 4.0, st
+    still = _stance(run[:12], c, d_w, z, R, t, K, 1.0, 4.0, 2.0, trim=True)
+    assert still is not None and len(still["rows"]) == 12
+
+
+def test_transport_carries_the_factor_by_the_size_variation():
+    """``ParallaxRule(transport=True)`` (off by default; round 11's negative): stances at frames whose 2D size factor
+    is 1.00 while most frames' is 1.05 (an init whose depth error grows away from the stances) give the factor times
+    1.05; too few measured frames leave it as it is."""
+    from htd_refine.optim.shape_depth import _transported
+
+    fs = np.full(100, 1.05)
+    fs[:20] = 1.0
+    pd = ParallaxDepth(factor=0.98, sigma=0.01, stances=3, frames=20, rows=tuple(range(20)))
+    assert abs(_transported(pd, fs).factor - 0.98 * 1.05) < 1e-9
+    assert _transported(pd, np.full(100, np.nan)).factor == 0.98
