@@ -81,7 +81,7 @@ def _pieces(body, tasks, rule) -> None:
             r, j = d["rows"], ANKLES[d["side"]]
             zi = world_to_camera(ank[r, d["side"]], R[r], t[r])[:, 2]
             zt = world_to_camera(gc[r, j], Rt[r], tt[r])[:, 2]
-            per.setdefault(key.split()[2], []).append((d["log_factor"] - np.log(np.median(zi / zt)),
+            per.setdefault(key.split()[3], []).append((d["log_factor"] - np.log(np.median(zi / zt)),
                                                        float(np.ptp(gc[r, j], axis=0).max()), d["sigma"]))
     for clip, v in per.items():
         v = np.array(v)
