@@ -24,7 +24,12 @@ variant, each variant replacing *one* input of the solve by its truth (or one we
 * ``dyn_all``: both cues exact on all 17 joints;
 * ``kp_feet`` / ``kp_all``: the 2D keypoints exact (the GT's projection) at the ankles / everywhere, confidences
   as drawn;
-* ``jerk_x10``, ``acc_w0``, ``reg_x0.1``: λ_jerk × 10 (E_smooth), λ_A = 0 (E_A off), λ_reg × 0.1.
+* ``jerk_x10``, ``acc_w0``, ``reg_x0.1``: λ_jerk × 10 (E_smooth), λ_A = 0 (E_A off), λ_reg × 0.1;
+* ``reg_lp1`` / ``reg_lp2`` / ``reg_lp4`` (round 11): E_reg's target the init low-passed by a Gaussian of 1 / 2 / 4
+  frames (``ContactTrials.reg_target_sigma``, :mod:`htd_refine.optim.reg_target`), the solve started at the init;
+  ``reg_adapt``: λ_reg times the acceleration cue's jerk power over the init's, at most 1 (``reg_adapt``);
+  ``reg_adapt_pose`` / ``reg_adapt_legs``: the same factor on θ's pull only / on the legs' θ only (the rest keeps
+  λ_reg).
 
 Printed per case and variant, and as means over the cases: the solve's pops per 1,000 frames (a toe/heel faster
 than 0.2 m/s where the GT's is slower than 0.1 m/s, :func:`htd_refine.metrics.feet.pops`), the mean foot speed
@@ -59,7 +64,8 @@ from htd_refine.metrics.feet import pops  # noqa: E402
 from htd_refine.optim import RefineConfig, SolverConfig, refine  # noqa: E402
 
 VARIANTS = ("base", "init_nojitter", "init_nobias", "init_nopose", "init_exact", "feet_gt", "legs_gt",
-            "feet_lowpass", "vel_feet", "acc_feet", "dyn_all", "kp_feet", "kp_all", "jerk_x10", "acc_w0", "reg_x0.1")
+            "feet_lowpass", "vel_feet", "acc_feet", "dyn_all", "kp_feet", "kp_all", "jerk_x10", "acc_w0", "reg_x0.1",
+            "reg_lp1", "reg_lp2", "reg_lp4", "reg_adapt", "reg_adapt_pose", "reg_adapt_legs")
 #: body_pose joint indices (SMPL joint − 1): ankles 7/8 and feet 10/11; with hips 1/2 and knees 4/5
 JOINTS = {"feet_gt": [6, 7, 9, 10], "legs_gt": [0, 1, 3, 4, 6, 7, 9, 10], "feet_lowpass": [6, 7, 9, 10]}
 ANKLES = (15, 16)  # COCO-17 left / right ankle: the cues' only foot joints
@@ -114,7 +120,18 @@ def variant_inputs(name: str, gt, scene, init: str, seed: int, ci: int, body, so
         w = replace(w, acc=0.0)
     elif name == "reg_x0.1":
         w = replace(w, reg=0.1 * w.reg)
-    return seq, cues, replace(rc, energy=replace(rc.energy, weights=w))
+    contact = rc.energy.contact
+    if name.startswith("reg_lp"):
+        from htd_refine.optim.contact_trials import ContactTrials
+        from htd_refine.optim.trials import with_changes
+
+        contact = with_changes(contact, ContactTrials, reg_target_sigma=float(name[len("reg_lp"):]))
+    elif name.startswith("reg_adapt"):
+        from htd_refine.optim.contact_trials import ContactTrials
+        from htd_refine.optim.trials import with_changes
+
+        contact = with_changes(contact, ContactTrials, reg_adapt=name[len("reg_adapt_"):] or True)
+    return seq, cues, replace(rc, energy=replace(rc.energy, weights=w, contact=contact))
 
 
 def _swap_angles(seq, gt, joints, lowpass: bool):

@@ -33,6 +33,14 @@ class ContactTrials(ContactEnergyConfig):
     #: the refit's own tilt limit (degrees; None: ``ground_tilt_deg``; round 7): the refit to pass 1's feet falls
     #: back to a level plane beyond it, the init's fit (and so p) keeps ``ground_tilt_deg``
     refit_tilt_deg: Optional[float] = None
+    #: issue 21, round 11 (not the contact term's, but read from here so that every feet benchmark's contact spec
+    #: can set it, e.g. ``off@reg_target_sigma=2.0``): E_reg's target low-passed by a Gaussian of this many frames
+    #: (:mod:`.reg_target`; the solve still starts at the init). None: the paper's target, the init itself
+    reg_target_sigma: Optional[float] = None
+    #: issue 21, round 11 (read from here as ``reg_target_sigma``): λ_reg times the acceleration cue's jerk power
+    #: over the init's, at most 1 (:func:`.reg_target.reg_scale`); ``"pose"``: on θ only (Γ, τ keep the paper's);
+    #: ``"legs"``: on the legs' θ only (``reg_target.LEG_JOINTS``). None: the paper's λ_reg
+    reg_adapt: Optional[object] = None
 
 
 #: the fields only :class:`ContactTrials` has

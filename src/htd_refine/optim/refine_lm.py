@@ -70,13 +70,29 @@ def run_lm(st: Stage, targets: CueTensors, lm: LMSettings, progress: bool, start
     c64 = CueTensors(**{k: None if v is None else v.to(f64) for k, v in vars(targets).items()})
     T = init["body_pose"].shape[0]
     extra = [torch.zeros(T, 3, dtype=f64, device=init["transl"].device)] if cam_weight > 0 else []
-    x0 = torch.cat([init[k].to(f64) for k in PARAMS] + extra, dim=1)
+    x_init = torch.cat([init[k].to(f64) for k in PARAMS] + extra, dim=1)
+    x0, start = _reg_centre(st, x_init, extra, start)
     depth_w = config.camera.refine_depth_weight
     prob = Problem(as_float64_body(st.body), init["body_pose"].shape[1], None if st.betas is None else st.betas.to(f64),
                    x0, st.R_w2c.to(f64), st.t_w2c.to(f64), st.K.to(f64), st.fps, c64, config.energy.weights,
                    config.energy.jerk_points, cam_weight=float(cam_weight),
                    cam_weight_depth=None if depth_w is None or not cam_weight else float(depth_w))
     prob.fixed_frames = int(config.streaming.fixed_frames)
+    if getattr(config.energy.contact, "reg_adapt", None):  # round 11's second trial (:func:`.reg_target.reg_scale`)
+        from .reg_target import reg_scale
+
+        k, st.start_info["reg_adapt"] = reg_scale(prob, x_init)
+        mode = config.energy.contact.reg_adapt
+        if mode in ("pose", "legs"):  # θ (or the legs' θ) only: the root's pull (Γ, τ) stays the paper's
+            from .reg_target import LEG_JOINTS
+
+            cols = torch.ones(prob.n_body, dtype=f64, device=x_init.device)
+            joints = range(prob.D // 3) if mode == "pose" else LEG_JOINTS
+            for j in joints:
+                cols[3 * j:3 * j + 3] = k
+            prob.reg_cols = cols
+        else:
+            prob.weights = replace(prob.weights, reg=prob.weights.reg * k)
     prob.contact = contact_term(st) if contact is False else contact
     if start is not None:
         eps = [start["cam_eps"].detach().to(f64)] if extra and "cam_eps" in start else extra
@@ -89,7 +105,7 @@ def run_lm(st: Stage, targets: CueTensors, lm: LMSettings, progress: bool, start
         rows.append(torch.stack([total.detach()] + [terms[k].detach() for k in st.names]))
 
     with torch.no_grad():
-        record(prob.energy(x0))
+        record(prob.energy(x_init))
         x, info = lm_solve(prob, lm, progress=progress, on_accept=lambda z: record(memo.terms(z)), memo=memo)
     g_final = memo.grad(x)  # the final gradient, for the report
     memo.forget()
@@ -125,6 +141,20 @@ def contact_term(st: Stage):
             st.R_w2c.to(f64), st.t_w2c.to(f64), vel, cfg, ground,
             keypoints=(st.targets.kp2d, st.targets.kp2d_conf, st.K) if cfg.evidence is not None else None)
     return st.__dict__["_contact_term"]
+
+
+def _reg_centre(st: Stage, x_init: torch.Tensor, extra: list, start: Optional[dict]):
+    """(E_reg's centre, the start): ``x_init`` and ``start`` as given, unless the benchmark-only
+    ``ContactTrials.reg_target_sigma`` (issue 21, round 11; :mod:`.reg_target`) low-passes the centre, in which
+    case the solve starts at the init itself (where no other start is given)."""
+    sigma = getattr(st.config.energy.contact, "reg_target_sigma", None)
+    if not sigma:
+        return x_init, start
+    from .reg_target import lowpass_target
+
+    f64 = torch.float64
+    target = lowpass_target({k: st.init[k].to(f64) for k in PARAMS}, float(sigma))
+    return torch.cat([target[k] for k in PARAMS] + extra, dim=1), st.init if start is None else start
 
 
 def gm_approach(st: Stage, start: Optional[dict]):

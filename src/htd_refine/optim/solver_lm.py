@@ -125,6 +125,7 @@ class Problem:
     cam_weight_depth: Optional[float] = None
     #: the soft contact term (:class:`~htd_refine.optim.energy_contact.ContactTerm`; None = off)
     contact: Optional[object] = None
+    reg_cols: Optional[torch.Tensor] = None  #: E_reg's per-column factors (n_body,) (round 11's trial; None = 1)
 
     @property
     def T(self) -> int:
@@ -153,7 +154,10 @@ class Problem:
 
         p = self.split(x)
         o = body_forward(self.body, p["global_orient"], p["body_pose"], p["transl"], self.betas)  # two halves
-        total, terms = total_energy(o.coco17, p, self.split(self.x_init), self.R_w2c, self.t_eff(x), self.K, self.fps,
+        r = None if self.reg_cols is None else self.reg_cols.sqrt()  # E_reg of √w·x against √w·x̆: exactly
+        p_reg = p if r is None else self.split(x[:, :self.n_body] * r)
+        x_reg = self.x_init if r is None else self.x_init[:, :self.n_body] * r
+        total, terms = total_energy(o.coco17, p_reg, self.split(x_reg), self.R_w2c, self.t_eff(x), self.K, self.fps,
                                     self.cues, self.weights, jerk_world=jerk_points(o, self.jerk))
         if self.contact is not None:
             from .energy_contact import contact_energy
@@ -338,9 +342,14 @@ def _priors(prob: Problem, x, E, g, Hb):
     if w.reg:
         wr = w.reg / T
         dx = x[:, :nb] - prob.x_init[:, :nb]
-        E = E + wr * (dx * dx).sum()
-        g[:, :nb] += wr * dx
-        Hb[:, 0, :nb, :nb] += wr * torch.eye(nb, dtype=mdt, device=dev)
+        if prob.reg_cols is None:
+            E = E + wr * (dx * dx).sum()
+            g[:, :nb] += wr * dx
+            Hb[:, 0, :nb, :nb] += wr * torch.eye(nb, dtype=mdt, device=dev)
+        else:  # per-column factors (issue 21 round 11's trial, :mod:`.reg_target`)
+            wv = wr * prob.reg_cols.to(dt)
+            E, g[:, :nb] = E + (wv * dx * dx).sum(), g[:, :nb] + wv * dx
+            Hb[:, 0, :nb, :nb] += torch.diag(wv).to(mdt)
     if n > nb:  # camera-correction prior (ε's centre is zero)
         wc = prob.cam_weights().to(dt) / T
         eps = x[:, nb:]
