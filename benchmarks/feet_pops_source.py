@@ -29,7 +29,9 @@ variant, each variant replacing *one* input of the solve by its truth (or one we
   frames (``ContactTrials.reg_target_sigma``, :mod:`htd_refine.optim.reg_target`), the solve started at the init;
   ``reg_adapt``: λ_reg times the acceleration cue's jerk power over the init's, at most 1 (``reg_adapt``);
   ``reg_adapt_pose`` / ``reg_adapt_legs``: the same factor on θ's pull only / on the legs' θ only (the rest keeps
-  λ_reg).
+  λ_reg);
+* ``target_lp1`` / ``target_lp2`` / ``target_lp4`` (not solves): the ``reg_lp`` variants' E_reg target itself, the
+  init low-passed, measured as the init is.
 
 Printed per case and variant, and as means over the cases: the solve's pops per 1,000 frames (a toe/heel faster
 than 0.2 m/s where the GT's is slower than 0.1 m/s, :func:`htd_refine.metrics.feet.pops`), the mean foot speed
@@ -150,6 +152,14 @@ def _swap_angles(seq, gt, joints, lowpass: bool):
     return seq.replace(body_pose=pose.reshape(T, -1).astype(np.asarray(seq.body_pose).dtype))
 
 
+def _lowpassed(seq, sigma: float):
+    """``seq`` with θ, Γ, τ replaced by ``reg_lp``'s E_reg target (:func:`htd_refine.optim.reg_target.lowpass_target`)."""
+    from htd_refine.optim.reg_target import PARAMS, lowpass_target
+
+    t = lowpass_target({k: torch.as_tensor(np.asarray(getattr(seq, k), np.float64)) for k in PARAMS}, sigma)
+    return seq.replace(**{k: t[k].numpy().astype(np.asarray(getattr(seq, k)).dtype) for k in PARAMS})
+
+
 def _float_fields(model) -> tuple:
     """The model's top-level float fields (error sizes, low-pass widths, lag): all 0 is the GT itself (in its own
     camera; the camera source's errors stay)."""
@@ -198,9 +208,12 @@ def main() -> int:
                 print(f"{ci} {init:5s} {key:13s} {'(init)':14s} | {f['pops']:7.1f} | {f['err']:.4f} | "
                       f"{f['fast']:.3f}", flush=True)
                 for name in names:
-                    seq, cues, rc = variant_inputs(name, gt, scene, init, a.seed, ci, body, source, cfg, ranges)
-                    with torch.no_grad():
-                        out = refine(seq, body, cues, rc).sequence
+                    if name.startswith("target_lp"):  # no solve: the low-passed target's own figures
+                        out = _lowpassed(seq0, float(name[len("target_lp"):]))
+                    else:
+                        seq, cues, rc = variant_inputs(name, gt, scene, init, a.seed, ci, body, source, cfg, ranges)
+                        with torch.no_grad():
+                            out = refine(seq, body, cues, rc).sequence
                     f = still_figures(fk(body, out)[1], gt.feet, gt.fps)
                     rows.append({"clip": ci, "init": init, "key": key, "variant": name, **f})
                     print(f"{ci} {init:5s} {key:13s} {name:14s} | {f['pops']:7.1f} | {f['err']:.4f} | "

@@ -101,7 +101,8 @@ def test_the_rejected_opt_ins_are_out_of_the_public_config():
     from htd_refine.optim.contact_trials import TRIAL_FIELDS, ContactTrials, with_trials
     from tests.optim.test_ground import standing
 
-    assert set(TRIAL_FIELDS) == {"lm_ftol", "ground_max_rms", "refit_max_rms", "refit_tilt_deg"}
+    assert set(TRIAL_FIELDS) == {"lm_ftol", "ground_max_rms", "refit_max_rms", "refit_tilt_deg", "reg_target_sigma",
+                                 "reg_adapt"}  # the last two: round 11's E_reg trials (optim/reg_target.py)
     assert not set(TRIAL_FIELDS) & {f.name for f in fields(ContactEnergyConfig)}
     assert isinstance(with_trials(ON), ContactTrials) and with_trials(ON).as_dict() == {
         **ON.as_dict(), **{k: None for k in TRIAL_FIELDS}}

@@ -68,21 +68,8 @@ def test_clean_input_stays_clean_with_the_adaptive_weight():
 
 
 def _scale_of(seq, body, cues) -> float:
-    from htd_refine.optim import reg_target
-
-    seen, inner = [], reg_target.reg_scale
-
-    def spy(prob, x):
-        k, info = inner(prob, x)
-        seen.append(k)
-        return k, info
-
-    reg_target.reg_scale = spy
-    try:
-        refine(seq, body, cues, _config(reg_adapt=True))
-    finally:
-        reg_target.reg_scale = inner
-    return seen[-1]
+    """The factor on λ_reg, as the refine reports it (``result.start["reg_adapt"]``)."""
+    return refine(seq, body, cues, _config(reg_adapt=True)).start["reg_adapt"]["scale"]
 
 
 def test_the_weight_falls_for_a_jittery_init_only():
