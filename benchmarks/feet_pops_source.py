@@ -153,7 +153,8 @@ def _swap_angles(seq, gt, joints, lowpass: bool):
 
 
 def _lowpassed(seq, sigma: float):
-    """``seq`` with θ, Γ, τ replaced by ``reg_lp``'s E_reg target (:func:`htd_refine.optim.reg_target.lowpass_target`)."""
+    """``seq`` with θ, Γ, τ replaced by ``reg_lp``'s E_reg target (:func:`~htd_refine.optim.reg_target.lowpass_target`).
+    """
     from htd_refine.optim.reg_target import PARAMS, lowpass_target
 
     t = lowpass_target({k: torch.as_tensor(np.asarray(getattr(seq, k), np.float64)) for k in PARAMS}, sigma)
