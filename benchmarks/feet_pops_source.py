@@ -28,8 +28,8 @@ variant, each variant replacing *one* input of the solve by its truth (or one we
 * ``reg_lp1`` / ``reg_lp2`` / ``reg_lp4`` (round 11): E_reg's target the init low-passed by a Gaussian of 1 / 2 / 4
   frames (``ContactTrials.reg_target_sigma``, :mod:`htd_refine.optim.reg_target`), the solve started at the init;
   ``reg_adapt``: λ_reg times the acceleration cue's jerk power over the init's, at most 1 (``reg_adapt``);
-  ``reg_adapt_pose`` / ``reg_adapt_legs``: the same factor on θ's pull only / on the legs' θ only (the rest keeps
-  λ_reg);
+  ``reg_adapt_pose`` / ``reg_adapt_legs`` / ``reg_adapt_limbs``: the same factor on θ's pull only / on the legs'
+  θ only / on the hips', knees', shoulders' and elbows' θ only (the rest keeps λ_reg);
 * ``target_lp1`` / ``target_lp2`` / ``target_lp4`` (not solves): the ``reg_lp`` variants' E_reg target itself, the
   init low-passed, measured as the init is.
 
@@ -67,7 +67,8 @@ from htd_refine.optim import RefineConfig, SolverConfig, refine  # noqa: E402
 
 VARIANTS = ("base", "init_nojitter", "init_nobias", "init_nopose", "init_exact", "feet_gt", "legs_gt",
             "feet_lowpass", "vel_feet", "acc_feet", "dyn_all", "kp_feet", "kp_all", "jerk_x10", "acc_w0", "reg_x0.1",
-            "reg_lp1", "reg_lp2", "reg_lp4", "reg_adapt", "reg_adapt_pose", "reg_adapt_legs")
+            "reg_lp1", "reg_lp2", "reg_lp4", "reg_adapt", "reg_adapt_pose", "reg_adapt_legs",
+            "reg_adapt_limbs")
 #: body_pose joint indices (SMPL joint − 1): ankles 7/8 and feet 10/11; with hips 1/2 and knees 4/5
 JOINTS = {"feet_gt": [6, 7, 9, 10], "legs_gt": [0, 1, 3, 4, 6, 7, 9, 10], "feet_lowpass": [6, 7, 9, 10]}
 ANKLES = (15, 16)  # COCO-17 left / right ankle: the cues' only foot joints

@@ -79,20 +79,7 @@ def run_lm(st: Stage, targets: CueTensors, lm: LMSettings, progress: bool, start
                    cam_weight_depth=None if depth_w is None or not cam_weight else float(depth_w))
     prob.fixed_frames = int(config.streaming.fixed_frames)
     if getattr(config.energy.contact, "reg_adapt", None):  # round 11's second trial (:func:`.reg_target.reg_scale`)
-        from .reg_target import reg_scale
-
-        k, st.start_info["reg_adapt"] = reg_scale(prob, x_init)
-        mode = config.energy.contact.reg_adapt
-        if mode in ("pose", "legs"):  # θ (or the legs' θ) only: the root's pull (Γ, τ) stays the paper's
-            from .reg_target import LEG_JOINTS
-
-            cols = torch.ones(prob.n_body, dtype=f64, device=x_init.device)
-            joints = range(prob.D // 3) if mode == "pose" else LEG_JOINTS
-            for j in joints:
-                cols[3 * j:3 * j + 3] = k
-            prob.reg_cols = cols
-        else:
-            prob.weights = replace(prob.weights, reg=prob.weights.reg * k)
+        _adapt_reg(st, prob, x_init)
     prob.contact = contact_term(st) if contact is False else contact
     if start is not None:
         eps = [start["cam_eps"].detach().to(f64)] if extra and "cam_eps" in start else extra
@@ -141,6 +128,24 @@ def contact_term(st: Stage):
             st.R_w2c.to(f64), st.t_w2c.to(f64), vel, cfg, ground,
             keypoints=(st.targets.kp2d, st.targets.kp2d_conf, st.K) if cfg.evidence is not None else None)
     return st.__dict__["_contact_term"]
+
+
+def _adapt_reg(st: Stage, prob: Problem, x_init: torch.Tensor) -> None:
+    """The benchmark-only ``ContactTrials.reg_adapt`` (issue 21, round 11): λ_reg times
+    :func:`.reg_target.reg_scale`'s factor, on every column (True) or on some joints' θ only (``"pose"``, ``"legs"``,
+    ``"limbs"``: Γ, τ and the other joints keep the paper's); the factor is reported in ``st.start_info``."""
+    from .reg_target import LEG_JOINTS, LIMB_JOINTS, reg_scale
+
+    k, st.start_info["reg_adapt"] = reg_scale(prob, x_init)
+    mode = st.config.energy.contact.reg_adapt
+    joints = {"legs": LEG_JOINTS, "limbs": LIMB_JOINTS, "pose": range(prob.D // 3)}.get(mode)
+    if joints is None:
+        prob.weights = replace(prob.weights, reg=prob.weights.reg * k)
+    elif k < 1.0:
+        cols = torch.ones(prob.n_body, dtype=x_init.dtype, device=x_init.device)
+        for j in joints:
+            cols[3 * j:3 * j + 3] = k
+        prob.reg_cols = cols
 
 
 def _reg_centre(st: Stage, x_init: torch.Tensor, extra: list, start: Optional[dict]):

@@ -30,6 +30,11 @@ ROTATIONS = ("body_pose", "global_orient")
 #: body_pose joints (SMPL joint − 1) of the legs: hips 1/2, knees 4/5, ankles 7/8, feet 10/11 (``reg_adapt="legs"``:
 #: round 10 found the TRAM-like pops carried by these angles, −49–50 % with the GT's)
 LEG_JOINTS = (0, 1, 3, 4, 6, 7, 9, 10)
+#: the angles the COCO-17 cues observe one by one (``reg_adapt="limbs"``): hips 1/2 and knees 4/5 (they move the
+#: knee and ankle keypoints), shoulders 16/17 and elbows 18/19 (elbows, wrists). Not the spine, neck and collars (a
+#: chain of five joints under the two shoulder points) nor the ankles and feet (no toe or heel keypoint): round 11's
+#: ``reg_adapt`` raised the acceleration error most on those
+LIMB_JOINTS = (0, 1, 3, 4, 15, 16, 17, 18)
 
 
 def lowpass_target(init: dict, sigma: float) -> dict:
