@@ -116,3 +116,45 @@ def test_per_column_reg_weights_give_the_energy_and_its_gradient():
     Es, g, _ = gn_system(prob, x)
     assert float(Es) == pytest.approx(float(E), rel=1e-10)
     assert float((2 * g - xr.grad).abs().max()) < 1e-8 * float(xr.grad.abs().max())
+
+
+def test_joint_subset_modes_scale_only_their_columns():
+    """``reg_adapt="limbs"`` (and ``"legs"``, ``"pose"``) scale λ_reg on those joints' θ columns only, through
+    ``Problem.reg_cols``; the scalar λ_reg is untouched, and a clean motion keeps the paper's weight."""
+    from htd_refine.optim.body64 import as_float64_body
+    from htd_refine.optim.energy import CueTensors, EnergyWeights
+    from htd_refine.optim.refine_lm import _adapt_reg
+    from htd_refine.optim.reg_target import LIMB_JOINTS
+    from htd_refine.optim.solver_lm import Problem
+
+    assert LIMB_JOINTS == (0, 1, 3, 4, 15, 16, 17, 18)  # hips, knees, shoulders, elbows (SMPL joint − 1)
+    seen = {}
+
+    class _St:
+        start_info = seen
+
+        class config:
+            class energy:
+                contact = ContactTrials(reg_adapt="limbs")
+
+    body = SkeletonBody("smpl")
+    clean = make_walk(T=60)
+    cues = exact_cues(body, clean)
+    for seq, expect_cols in ((clean, False), (make_walk(T=60, pose_noise=0.03, root_noise=0.015), True)):
+        d = seq.torch(dtype=torch.float64)
+        x0 = torch.cat([d[k] for k in ("body_pose", "global_orient", "transl")], 1)
+        prob = Problem(as_float64_body(body), 69, None, x0, d["R_w2c"], d["t_w2c"], d["K"], seq.fps,
+                       CueTensors.from_cues(cues, dtype=torch.float64), EnergyWeights(), "all")
+        _adapt_reg(_St, prob, x0)
+        assert prob.weights.reg == EnergyWeights().reg  # the scalar weight is untouched in the subset modes
+        if not expect_cols:
+            assert seen["reg_adapt"]["scale"] > 0.999  # exact cues of the same motion: no excess (float32 cues)
+            assert prob.reg_cols is None or bool((prob.reg_cols > 0.999).all())
+            continue
+        k = seen["reg_adapt"]["scale"]
+        assert k < 1.0
+        cols = prob.reg_cols.view(-1)
+        limb = [3 * j + c for j in LIMB_JOINTS for c in range(3)]
+        assert torch.allclose(cols[limb], torch.full((len(limb),), k, dtype=cols.dtype))
+        rest = [i for i in range(75) if i not in limb]
+        assert bool((cols[rest] == 1.0).all())
