@@ -45,7 +45,8 @@ def test_stances_from_a_moving_camera_measure_the_init_depth(trucking):
 def test_parallax_corrects_a_too_far_init_without_a_ground(trucking):
     """shape_for_input with no ground and no height, a given moving camera, an init 6 % too far: the 2D estimate takes
     it for a subject 6 % larger; with the parallax evidence the bones are nearer the truth and the line says so. An
-    exact init stays within 1 %; a camera from the roots, or a static camera, gives the 2D estimate bit for bit."""
+    exact init stays within 1 %; a camera from the roots, or a static camera, gives the 2D estimate bit for bit, and
+    the line says that the size then rests on the HMR's depth alone, and why (docs/results.md, "Body shape")."""
     seq, body, b_true = trucking
     L = _bones(body, b_true)
     far = too_far(seq, body, 1.06, camera_speed=SPEED).replace(betas=GV)
@@ -54,15 +55,20 @@ def test_parallax_corrects_a_too_far_init_without_a_ground(trucking):
     e_plain = np.abs(_bones(body, plain.betas) / L - 1).mean()
     e_par = np.abs(_bones(body, out.betas) / L - 1).mean()
     assert e_plain > 0.04 and e_par < e_plain - 0.015, (e_par, e_plain, msg)
-    assert "stances triangulated" in msg and msg.endswith("corrected"), msg
+    assert "stances triangulated" in msg and msg.endswith("corrected") and "depth alone" not in msg, msg
+    assert "size" not in out.meta["shape"]
     exact, msg = shape_for_input(seq.replace(betas=GV), body, parallax=True)
     assert np.abs(_bones(body, exact.betas) / L - 1).mean() < 0.01, msg
     roots = far.replace(meta={**far.meta, "camera": FROM_ROOTS})
-    np.testing.assert_array_equal(shape_for_input(roots, body, parallax=True)[0].betas,
-                                  shape_for_input(roots, body, parallax=False)[0].betas)
+    from_roots, msg = shape_for_input(roots, body, parallax=True)
+    np.testing.assert_array_equal(from_roots.betas, shape_for_input(roots, body, parallax=False)[0].betas)
+    assert msg.count("\n") == 0 and msg.endswith("size from the HMR's depth alone (the camera is recovered from the "
+                                                  "roots; --height M measures it)"), msg
     still, body, _ = standing(T)
     s_far = too_far(still, body, 1.06).replace(betas=GV)
-    kept, _ = shape_for_input(s_far, body, parallax=True)
+    kept, msg = shape_for_input(s_far, body, parallax=True)
+    assert "depth alone (no ground, and the camera gives no baseline" in msg, msg
+    assert kept.meta["shape"]["size"] in msg
     np.testing.assert_array_equal(kept.betas, shape_for_input(s_far, body, parallax=False)[0].betas)
     assert "no stance seen from a moving camera" in kept.meta["shape"]["parallax"]
 
@@ -108,3 +114,41 @@ def test_runs_split_at_gaps():
     m = np.array([1, 1, 1, 0, 1, 1, 1, 1, 1, 1], bool)
     assert [r.tolist() for r in _runs(m, 3)] == [[0, 1, 2], [4, 5, 6, 7, 8, 9]]
     assert [r.tolist() for r in _runs(m, 3, breaks=[7])] == [[0, 1, 2], [4, 5, 6], [7, 8, 9]]
+
+
+def test_trim_drops_the_end_rows_where_the_foot_moved():
+    """``ParallaxRule(trim=True)`` (off by default; round 11's negative on the dev pool): a piece whose last rows see
+    the ankle lift and move fails the 4 px miss; trimmed, its still rows are triangulated at the true depth, and a
+    piece whose rays meet is not trimmed."""
+    from htd_refine.conventions import world_to_camera
+    from htd_refine.optim.shape_parallax import _stance
+
+    n, f = 16, 1000.0
+    R = np.tile(np.eye(3), (n, 1, 1))
+    c = np.stack([np.linspace(0.0, 0.6, n), np.zeros(n), np.zeros(n)], 1)  # the camera trucks 0.6 m along x
+    t = -np.einsum("tij,tj->ti", R, c)
+    K = np.tile(np.array([[f, 0, 500], [0, f, 500], [0, 0, 1.0]]), (n, 1, 1))
+    P = np.tile([0.3, 1.0, 4.0], (n, 1))
+    P[12:] += np.array([0.0, -0.05, 0.08]) * np.arange(1, n - 11)[:, None]  # the heel lifts, the foot moves on
+    z = world_to_camera(P, R, t)[:, 2]
+    d_w = (P - c) / z[:, None]  # rays scaled to camera depth 1 (R = I)
+    run = np.arange(n)
+    assert _stance(run, c, d_w, z, R, t, K, 1.0, 4.0, 2.0) is None
+    st = _stance(run, c, d_w, z, R, t, K, 1.0, 4.0, 2.0, trim=True)
+    assert st is not None and st["rows"][-1] <= 12 and len(st["rows"]) >= 6, st
+    assert abs(st["log_factor"]) < 1e-3 and st["miss_px"] < 4.0, st
+    still = _stance(run[:12], c, d_w, z, R, t, K, 1.0, 4.0, 2.0, trim=True)
+    assert still is not None and len(still["rows"]) == 12
+
+
+def test_transport_carries_the_factor_by_the_size_variation():
+    """``ParallaxRule(transport=True)`` (off by default; round 11's negative): stances at frames whose 2D size factor
+    is 1.00 while most frames' is 1.05 (an init whose depth error grows away from the stances) give the factor times
+    1.05; too few measured frames leave it as it is."""
+    from htd_refine.optim.shape_depth import _transported
+
+    fs = np.full(100, 1.05)
+    fs[:20] = 1.0
+    pd = ParallaxDepth(factor=0.98, sigma=0.01, stances=3, frames=20, rows=tuple(range(20)))
+    assert abs(_transported(pd, fs).factor - 0.98 * 1.05) < 1e-9
+    assert _transported(pd, np.full(100, np.nan)).factor == 0.98
