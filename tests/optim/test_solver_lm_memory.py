@@ -5,7 +5,7 @@ import weakref
 import torch
 
 import htd_refine.optim.solver_lm as S
-from htd_refine.optim.banded import BlockTriFactor, recycles
+from htd_refine.optim.banded import BlockTriFactor
 from tests.helpers.solver import _problem
 
 
@@ -27,7 +27,7 @@ def test_no_cpu_factor_alive_while_the_next_system_is_built(monkeypatch):
     monkeypatch.setattr(type(prob), "system", system)
     x, info = S.lm_solve(prob, S.LMSettings(max_iters=4, chord_steps=0, ftol=1e-15, gtol=1e-12))
     assert info["full_iters"] >= 2 and len(alive_at_system) >= 2
-    assert all(not recycles(r()) for r in made if r() is not None)
+    assert all(not r().recyclable for r in made if r() is not None)
     assert alive_at_system == [0] * len(alive_at_system)
 
 
@@ -35,4 +35,4 @@ def test_a_torch_factor_is_still_recycled():
     Hb = torch.zeros(9, 4, 2, 2, dtype=torch.float64)
     Hb[:, 0] = torch.eye(2, dtype=torch.float64)
     cpu, tor = BlockTriFactor(Hb), BlockTriFactor(Hb, backend="torch")
-    assert not recycles(cpu) and recycles(tor) and not recycles(None)
+    assert not cpu.recyclable and tor.recyclable

@@ -162,6 +162,14 @@ class BlockTriFactor:
     ``W_i = U_iᵀ L_i^{−T}``. Any device; the flops are those of a banded Cholesky.
     """
 
+    @property
+    def recyclable(self) -> bool:
+        """Whether :func:`make_factor` reuses this factor's buffers for the next system (``reuse``): the torch one's
+        (``zeros_buffer``), not the CPU one's, whose blocks are new per factorisation. The LM keeps a factor that is
+        not recyclable no longer than its system: its ≈ 135 MB of blocks at 1,000 frames otherwise held the heap
+        open while the next system faulted in fresh pages (issue 22: 20–30k faults, ≈ 80 MB of peak fewer)."""
+        return self._cpu is None
+
     def __init__(self, Hb: torch.Tensor, group: int = 3, reuse: Optional["BlockTriFactor"] = None,
                  backend: str = "auto"):
         T, _, n, _ = Hb.shape
@@ -250,12 +258,6 @@ def make_factor(Hb: torch.Tensor, method: str = "blocktri", reuse=None):
     if method == "blocktri":
         return BlockTriFactor(Hb, reuse=reuse if isinstance(reuse, BlockTriFactor) else None)
     raise ValueError(f"linear solver must be banded or blocktri, got {method!r}")
-
-
-def recycles(fac) -> bool:
-    """Whether :func:`make_factor` reuses ``fac``'s buffers for the next system: a torch block-tridiagonal factor's
-    (``zeros_buffer``), not the CPU one's (new blocks per factorisation) nor the banded one's."""
-    return isinstance(fac, BlockTriFactor) and fac._cpu is None
 
 
 def solve_damped(Hb: torch.Tensor, mu: float, rhs: torch.Tensor, method: str = "blocktri") -> torch.Tensor:

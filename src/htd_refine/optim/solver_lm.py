@@ -45,7 +45,6 @@ from .banded import (
     diag_products,
     make_factor,
     pin_frames,
-    recycles,
     scalar_band_products,
     stencil,
     zeros_buffer,
@@ -56,8 +55,7 @@ from .gn_halves import assemble
 from .jacobian import point_jacobians, point_support
 from .lm_memo import EnergyMemo
 
-#: frames per chunk of the Jacobian / assembly pass (bounds the peak memory; ≈ 110 MB per
-#: 1,000 frames of float64 Jacobians)
+#: frames per chunk of the Jacobian / assembly pass (bounds the peak memory; ≈ 110 MB per 1,000 frames of float64)
 CHUNK_FRAMES = 1000
 MIN_DEPTH = 1e-3  # m, as htd_refine.conventions.project
 
@@ -439,10 +437,8 @@ def _lm_solve(prob: Problem, settings: LMSettings, progress: bool,
     while full < settings.max_iters:
         full += 1
         t_it = time.perf_counter()
-        memo.forget()  # no autograd graph alive beside the Jacobians
-        # nor the last factor unless make_factor recycles it: a CPU factor's ~135 MB (1,000 frames) held the heap
-        # open, the system faulted in fresh pages (issue 22: 20–30k faults and ≈ 80 MB of peak fewer)
-        reuse, fac = (fac if recycles(fac) else None), None
+        memo.forget()  # no autograd graph alive beside the Jacobians, nor a factor make_factor does not recycle:
+        reuse, fac = (fac if getattr(fac, "recyclable", False) else None), None  # (issue 22: BlockTriFactor.recyclable)
         _, g, Hb = prob.system(x, jacobian=settings.jacobian, matrix_dtype=getattr(torch, settings.matrix_dtype))
         if prob.fixed_frames:  # pinned frames: identity rows, no coupling, zero gradient -> zero step
             pin_frames(g, Hb, prob.fixed_frames)
