@@ -62,6 +62,24 @@ def stress_cases(seed: int, pools, want=None):
                     yield ci, gt, kind, scene, source, init, seq, make_cues(gt, scene, seq, cfg, ci, ranges), body
 
 
+def stress_rows(seed: int, make_row, line):
+    """One row per stress task of ``seed``, ``make_row(case, cfg)`` on each of :func:`stress_cases`'s tuples with
+    the documented stress configuration and torch on one thread, each printed by ``line`` as it is made; None (and a
+    message) without motion capture."""
+    import torch
+
+    torch.set_num_threads(1)
+    pools = stress_pools()
+    if pools is None:
+        return None
+    cfg = stress_config()
+    rows = []
+    for case in stress_cases(seed, pools):
+        rows.append(make_row(case, cfg))
+        print(line(rows[-1]), flush=True)
+    return rows
+
+
 def stress_with_records(seed: int, src: str, pools):
     """Each stress case of ``seed`` (:func:`stress_cases`'s tuple) with its per-clip record in the bench JSON
     ``src`` of the same seed, as ``(case, record)``; cases ``src`` lacks are skipped. Torch runs one thread."""

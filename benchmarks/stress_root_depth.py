@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scale_candidates import finish, stress_cases, stress_config, stress_pools, wa_rte  # noqa: E402
+from scale_candidates import finish, stress_pools, stress_rows, wa_rte  # noqa: E402
 from stress_anchor import judged  # noqa: E402
 from stress_skate_compose import load_rows, over  # noqa: E402
 from stress_skate_solve import camera_travel  # noqa: E402
@@ -220,18 +220,9 @@ def main(argv=None) -> int:
         else:
             print(summary(rows) + "\n" + mark_sweep(rows) if a.summary else "\n".join(line(r) for r in rows))
         return 0
-    import torch
-
-    torch.set_num_threads(1)
-    pools = stress_pools()
-    if pools is None:
+    rows = stress_rows(a.seed, lambda case, cfg: row_for(a.seed, *case[1:], cfg), line)
+    if rows is None:
         return 2
-    cfg = stress_config()
-    rows = []
-    for _, gt, kind, scene, source, init, seq, cues, body in stress_cases(a.seed, pools):
-        r = row_for(a.seed, gt, kind, scene, source, init, seq, cues, body, cfg)
-        rows.append(r)
-        print(line(r), flush=True)
     print(f"{len(rows)} tasks")
     return finish(rows, a.json)
 

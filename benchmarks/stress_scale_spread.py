@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scale_candidates import finish, stress_cases, stress_config, stress_pools  # noqa: E402
+from scale_candidates import finish, stress_rows  # noqa: E402
 
 
 def frame_ratios(seq, body, cues) -> np.ndarray:
@@ -85,17 +85,10 @@ def main(argv=None) -> int:
         rows = [r for p in a.rows for r in json.load(open(p))]
         print("\n".join(line(r) for r in rows if not a.applied or r["s"] != 1.0))
         return 0
-    import torch
-
-    torch.set_num_threads(1)
-    pools = stress_pools()
-    if pools is None:
+    # the case's clip index and scene are not this row's: (gt, kind) then (source, init, seq, cues, body)
+    rows = stress_rows(a.seed, lambda case, cfg: row(a.seed, *case[1:3], *case[4:], cfg), line)
+    if rows is None:
         return 2
-    cfg = stress_config()
-    rows = []
-    for _, gt, kind, _scene, source, init, seq, cues, body in stress_cases(a.seed, pools):
-        rows.append(row(a.seed, gt, kind, source, init, seq, cues, body, cfg))
-        print(line(rows[-1]), flush=True)
     return finish(rows, a.json)
 
 
