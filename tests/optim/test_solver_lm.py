@@ -157,7 +157,7 @@ def test_lm_on_an_smpl_body_uses_torch_func_and_converges(tmp_path, family):
 
 
 def test_jerk_rows_are_a_view_for_consecutive_points_and_equal_the_indexed_rows():
-    from htd_refine.optim.solver_lm import _rows
+    from htd_refine.optim.gn_terms import _rows
 
     A = torch.randn(5, 45, 3, 7, dtype=torch.float64)
     cases = ((list(range(17, 45)), True), (list(range(17)), True), (list(range(17, 45)) + list(range(17)), False))

@@ -20,8 +20,8 @@ from .band_sparse import groups_for
 from .banded import add_jt, diag_products, scalar_band_products, stencil, zeros_buffer
 from .body_halves import body_forward
 from .gn_halves import assemble
+from .gn_terms import CHUNK_FRAMES
 from .jacobian import point_jacobians, point_support
-from .solver_lm import CHUNK_FRAMES
 
 #: COCO-17 indices of the contact joints among the points of point_jacobians (COCO first)
 _COCO_CONTACT = (15, 16, 9, 10)
