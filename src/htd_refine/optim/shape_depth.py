@@ -70,14 +70,16 @@ def floor_corrected(seq, body, res, b: torch.Tensor, refit: Callable[[float], to
 
 def _transported(pd, frame_size: np.ndarray):
     """``pd`` with its factor carried from the stances' frames (``pd.rows``) to every frame by the 2D size factor's
-    variation (its median over all frames over its median at the stances'; round 7's transport of the floor)."""
+    variation (its median over all frames over its median at the stances': round 7's transport of the floor,
+    :func:`.shape_floor._transport`), where at least 5 stance frames and 10 frames are measured."""
     from dataclasses import replace
 
-    fs = np.asarray(frame_size, np.float64)
-    at = fs[np.asarray(pd.rows, int)] if len(pd.rows) else fs[:0]
-    if not (np.isfinite(at).sum() >= 5 and np.isfinite(fs).sum() >= 10):
+    from .shape_floor import _transport
+
+    fs, rows = np.asarray(frame_size, np.float64), np.asarray(pd.rows, int)
+    if not (np.isfinite(fs[rows]).sum() >= 5 and np.isfinite(fs).sum() >= 10):
         return pd
-    return replace(pd, factor=float(pd.factor * np.nanmedian(fs) / np.nanmedian(at)))
+    return replace(pd, factor=float(pd.factor * _transport(fs, rows)))
 
 
 def parallax_corrected(seq, body, res, b: torch.Tensor, refit: Callable[[float], torch.Tensor], max_frames: int,

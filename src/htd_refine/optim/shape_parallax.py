@@ -153,7 +153,7 @@ def _stance(run, c, d_w, z_init, R, t, K, min_baseline_deg: float, max_miss_px: 
         fit = _fit(run, c, d_w, z_init, R, t, K)
         if fit is None:
             return None
-        P, A, u, miss = fit
+        P, A, u, miss, zc = fit
         f_px = float(np.median(K[run, 0, 0]))
         rms = float(np.sqrt(np.mean(miss**2)))
         if rms * f_px <= max_miss_px:
@@ -170,15 +170,15 @@ def _stance(run, c, d_w, z_init, R, t, K, min_baseline_deg: float, max_miss_px: 
     s_ang = max(rms, min_px / f_px)
     ubar = u.mean(0) / np.linalg.norm(u.mean(0))
     var_range = float(ubar @ np.linalg.solve(A, ubar)) * s_ang**2
-    zc = world_to_camera(np.broadcast_to(P, (len(run), 3)), R[run], t[run])[:, 2]
     rng = float(np.median(np.linalg.norm(P - c[run], axis=-1)))
     return {"log_factor": float(np.median(np.log(z_init[run] / zc))), "sigma": float(np.sqrt(var_range) / rng),
             "span_deg": span, "range_m": rng, "miss_px": rms * f_px, "rows": run}
 
 
 def _fit(run, c, d_w, z_init, R, t, K):
-    """``(P, A, u, miss)``: the rows ``run``'s rays (unit ``u``) triangulated (:func:`_triangulate`) and each ray's
-    angular miss of P (rad); None for a camera that does not move, parallel rays or a point behind the camera."""
+    """``(P, A, u, miss, zc)``: the rows ``run``'s rays (unit ``u``) triangulated (:func:`_triangulate`), each ray's
+    angular miss of P (rad) and P's depth in each row's camera (m); None for a camera that does not move, parallel
+    rays or a point behind the camera."""
     if float(np.ptp(c[run], axis=0).max()) < 1e-3:  # a camera that does not move: no baseline (and rays that may
         return None                                 # all be one, a singular system)
     u = d_w[run] / np.linalg.norm(d_w[run], axis=-1, keepdims=True)
@@ -192,7 +192,7 @@ def _fit(run, c, d_w, z_init, R, t, K):
     if not (zc > 0.1).all():
         return None
     miss = np.linalg.norm(np.cross(P - c[run], u), axis=-1) / np.linalg.norm(P - c[run], axis=-1)
-    return P, A, u, miss
+    return P, A, u, miss, zc
 
 
 def _combined(logs: list, sigs: list, spans: list, rngs: list, motion_m: float, corr: float) -> tuple[float, float]:
