@@ -44,7 +44,7 @@ def in_two(top: Callable[[], object], bottom: Callable[[], object]) -> tuple:
         except BaseException as e:  # noqa: BLE001 - re-raised in the caller's thread
             out["e"] = e
 
-    th = threading.Thread(target=run, name="htd-blocktri-bottom", daemon=True)
+    th = threading.Thread(target=run, name="htd-halves-bottom", daemon=True)
     th.start()
     try:
         a = top()
